@@ -62,6 +62,7 @@ class SignalObs:
     Units: pseudorange ``pr`` [m], carrier phase ``cp`` [cycles], Doppler ``dop`` [Hz]
     (positive when approaching, RINEX convention), ``cn0`` [dB-Hz], ``lock_s`` lock time [s]
     (a lower bound; NaN if unknown). ``lli`` carries RINEX LLI bits (LLI_SLIP, LLI_HALF_CYCLE).
+    ``ssi`` is the RINEX signal strength indicator (1..9, 0 unknown).
     Standard deviations are in the same units as their observable; NaN where not given.
     """
 
@@ -75,6 +76,7 @@ class SignalObs:
     pr_std: float = NAN
     cp_std: float = NAN
     dop_std: float = NAN
+    ssi: int = 0  # RINEX signal strength indicator 1..9 (0 = not given), kept for round trips
 
     @property
     def slip(self) -> bool:
