@@ -1,0 +1,99 @@
+"""``coopland report``: accuracy statistics and plots of a solution against a truth or a
+reference solution (summary.json, errors.csv, report.html)."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from .report import (make_report, truth_baseline, truth_ecef, truth_enu, truth_llh,
+                     truth_trajectory)
+
+
+def _truth_from_args(a):
+    n_given = sum(x is not None for x in (a.truth, a.truth_llh, a.truth_enu))
+    if n_given > 1:
+        raise ValueError("give only one of --truth, --truth-llh, --truth-enu")
+    if a.truth is not None:
+        if len(a.truth) == 1:
+            return truth_trajectory(a.truth[0], max_gap_s=a.max_gap, base_ecef=a.base)
+        if len(a.truth) != 3:
+            raise ValueError(f"--truth takes X Y Z (ECEF m) or one trajectory file, got {a.truth}")
+        try:
+            xyz = [float(v) for v in a.truth]
+        except ValueError:
+            raise ValueError(f"--truth X Y Z must be numbers (ECEF m), got {a.truth}") from None
+        return truth_ecef(xyz, a.base) if a.base is None or not a._enu_sol else truth_baseline(xyz, a.base)
+    if a.truth_llh is not None:
+        t = truth_llh(*a.truth_llh)
+        return t if a.base is None else (truth_baseline(t.point, a.base) if a._enu_sol
+                                         else truth_ecef(t.point, a.base))
+    if a.truth_enu is not None:
+        return truth_enu(a.truth_enu)
+    return None
+
+
+def run(a) -> int:
+    from .report import read_pos
+
+    sol = read_pos(a.solution)
+    a._enu_sol = sol.kind == "enu"
+    truth = _truth_from_args(a)
+    rep = make_report(sol, truth, a.ref, threshold_m=a.threshold, baseline_length_m=a.baseline_length,
+                      out_dir=a.output, max_truth_distance_m=a.max_truth_distance * 1e3)
+    s = rep.summary
+    print(_line("solution", s))
+    if "ref" in s:
+        print(_line("reference", s["ref"]))
+    for sec in [s] + ([s["ref"]] if "ref" in s else []):
+        if sec["bad_lines"]:
+            first = sec["bad_line_list"][0]
+            print(f"warning: {sec['file']}: {sec['bad_lines']} malformed line(s) skipped "
+                  f"(first at line {first['line']}: {first['reason']})")
+    print(f"report written to {Path(a.output) / 'report.html'}")
+    return 0
+
+
+def _line(label, s) -> str:
+    def mm(v):
+        return "-" if v is None else f"{v * 1e3:.1f}"
+    rms = s["rms_enu_m"]
+    rms_txt = "-" if rms is None else "/".join(mm(v) for v in rms)
+    wf = "-" if s["wrong_fix_rate"] is None else f"{100 * s['wrong_fix_rate']:.1f}%"
+    ttff = "-" if s["ttff_s"] is None else f"{s['ttff_s']:g}"
+    return (f"{label}: {s['epochs']} epochs, fix {100 * s['fix_rate']:.1f}%, wrong fix {wf}, "
+            f"TTFF {ttff} s, fixed RMS E/N/U {rms_txt} mm, CEP95h {s['cep95_h_m']:.4g} m, "
+            f"max 3-D {s['max_3d_m']:.4g} m")
+
+
+def register(subparsers) -> None:
+    p = subparsers.add_parser(
+        "report", help="accuracy statistics and plots of a .pos solution",
+        description="Accuracy report of a .pos solution (ours or RTKLIB's: llh, ECEF or ENU "
+                    "baseline; GPST/UTC; date or week/TOW time) against a truth, optionally side "
+                    "by side with a reference solution. Without a truth, precision about the mean "
+                    "of the fixed epochs is reported.",
+        formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+    p.add_argument("solution", help="solution .pos file")
+    p.add_argument("--truth", nargs="+", metavar="X",
+                   help="truth: ECEF X Y Z [m] of a static receiver, or a trajectory .pos file")
+    p.add_argument("--truth-llh", nargs=3, type=float, metavar=("LAT", "LON", "H"),
+                   help="static truth: latitude, longitude [deg], ellipsoidal height [m]")
+    p.add_argument("--truth-enu", nargs=3, type=float, metavar=("E", "N", "U"),
+                   help="static truth baseline rover - base, ENU [m] in the base frame")
+    p.add_argument("--base", nargs=3, type=float, metavar=("X", "Y", "Z"),
+                   help="base ECEF [m]: turns --truth into a baseline for ENU-baseline solutions "
+                        "and gives the baseline length of ECEF solutions (default: the file's "
+                        "'ref pos')")
+    p.add_argument("--ref", help="reference solution .pos (e.g. RTKLIB's) to compare side by side")
+    p.add_argument("--threshold", type=float, default=0.10,
+                   help="wrong-fix threshold on the 3-D error of fixed epochs [m]")
+    p.add_argument("--baseline-length", type=float, metavar="L",
+                   help="known baseline length [m] (default: from truth and base when known)")
+    p.add_argument("--max-gap", type=float, default=1.0,
+                   help="trajectory truth: interpolate across truth gaps up to this [s]")
+    p.add_argument("--max-truth-distance", type=float, default=10.0,
+                   help="refuse a truth farther than this from the solution [km]")
+    p.add_argument("-o", "--output", required=True, metavar="REPORT_DIR",
+                   help="directory for summary.json, errors.csv and report.html")
+    p.set_defaults(func=run)
