@@ -1,0 +1,73 @@
+"""GLONASS broadcast orbit: RK4 integration of the PZ-90 equations of motion (GLONASS ICD 2008
+A.3.1.2, as RTKLIB's glorbit) with J2, centrifugal/Coriolis terms and the broadcast luni-solar
+acceleration held constant. Vectorized: every satellite takes the same number of steps, each of
+at most ``max_step_s``, so one numpy RK4 loop serves all satellites.
+
+PZ-90.11 and WGS84 (G1762) agree to a few cm, below broadcast-orbit accuracy: no transformation.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Sequence
+
+import numpy as np
+
+from .ephemeris import GlonassEphemeris
+from .time import GPSTime
+
+MU_GLO = 3.9860044e14      # [m^3/s^2]
+J2_GLO = 1.0826257e-3
+RE_GLO = 6378136.0         # [m]
+OMGE_GLO = 7.292115e-5     # [rad/s]
+MAX_STEP_S = 60.0
+
+
+def _deriv(x: np.ndarray, acc: np.ndarray) -> np.ndarray:
+    """d/dt of states (n,6) [m, m/s] in the rotating PZ-90 frame."""
+    r2 = np.einsum("ij,ij->i", x[:, :3], x[:, :3])
+    r3 = r2 * np.sqrt(r2)
+    a = 1.5 * J2_GLO * MU_GLO * RE_GLO ** 2 / r2 / r3
+    b = 5.0 * x[:, 2] ** 2 / r2
+    c = -MU_GLO / r3 - a * (1.0 - b)
+    w2 = OMGE_GLO ** 2
+    out = np.empty_like(x)
+    out[:, :3] = x[:, 3:]
+    out[:, 3] = (c + w2) * x[:, 0] + 2.0 * OMGE_GLO * x[:, 4] + acc[:, 0]
+    out[:, 4] = (c + w2) * x[:, 1] - 2.0 * OMGE_GLO * x[:, 3] + acc[:, 1]
+    out[:, 5] = (c - 2.0 * a) * x[:, 2] + acc[:, 2]
+    return out
+
+
+def integrate(x0: np.ndarray, acc: np.ndarray, tk: np.ndarray,
+              max_step_s: float = MAX_STEP_S) -> np.ndarray:
+    """Propagate states ``x0`` (n,6) by ``tk`` (n,) [s] (either sign) with RK4."""
+    x = np.array(x0, dtype=float)
+    tk = np.asarray(tk, dtype=float)
+    if x.size == 0:
+        return x
+    nsteps = max(1, int(math.ceil(np.max(np.abs(tk)) / max_step_s - 1e-9)))
+    h = (tk / nsteps)[:, None]
+    for _ in range(nsteps):
+        k1 = _deriv(x, acc)
+        k2 = _deriv(x + 0.5 * h * k1, acc)
+        k3 = _deriv(x + 0.5 * h * k2, acc)
+        k4 = _deriv(x + h * k3, acc)
+        x = x + h / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+    return x
+
+
+def glonass_states(ephs: Sequence[GlonassEphemeris], t: GPSTime, dt=0.0,
+                   max_step_s: float = MAX_STEP_S):
+    """Position (n,3) [m], velocity (n,3) [m/s], clock bias (n,) [s] and drift (n,) [s/s] of
+    GLONASS satellites at ``t + dt[i]`` (GPST). Clock: dts = -taun + gamn (t - toe)."""
+    n = len(ephs)
+    dt = np.broadcast_to(np.asarray(dt, dtype=float), (n,))
+    tk = np.array([t - e.toe for e in ephs], dtype=float) + dt
+    x0 = np.array([e.pos + e.vel for e in ephs], dtype=float).reshape(n, 6)
+    acc = np.array([e.acc for e in ephs], dtype=float).reshape(n, 3)
+    x = integrate(x0, acc, tk, max_step_s)
+    taun = np.array([e.taun for e in ephs], dtype=float)
+    gamn = np.array([e.gamn for e in ephs], dtype=float)
+    clk = -taun + gamn * tk
+    return x[:, :3], x[:, 3:], clk, gamn.copy()
