@@ -1,0 +1,366 @@
+"""Cooperative error-state EKF holding both vehicles (thesis 6.2.2, Algorithm 4).
+
+Each vehicle runs one instance of this filter; it estimates itself *and* the other vehicle.
+A step (nominally 50 Hz) predicts both vehicles (strapdown with that vehicle's IMU if given,
+otherwise a free constant-velocity model), then stacks whatever measurements arrived (any
+subset, including none) into one Joseph-form update.
+
+Time handling: every measurement carries the time it was taken. Measurements taken within the
+current step interval are applied with a τ-correction (see update.py); measurements taken
+earlier, but still inside a short history buffer, trigger a re-predict from the step they
+belong to; older ones, or ones from too far in the future, are refused and counted by reason.
+Measurements slightly in the future are queued until the filter reaches their time.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import Counter
+from dataclasses import dataclass, field
+from typing import Iterable, Optional
+
+import numpy as np
+
+from .measurements import (MEASUREMENT_TYPES, VEHICLES, ImuSample, Measurement,
+                           measurement_vehicles, vehicle_index)
+from .outputs import FilterOutput, RelativeState, VehicleEstimate
+from .quaternion import quat_exp, quat_multiply, quat_normalize, quat_to_rot, rot_to_euler
+from .update import MAX_ROWS, gate_thresholds, joseph_update, mahalanobis2, measurement_rows, write_rows
+from .vehicle_model import NE, NX, ProcessNoise, propagate_free, propagate_strapdown
+
+N = 2 * NE  # joint error-state size
+
+# IMU plausibility limits: beyond these the sample is a sensor fault, not motion
+MAX_ACCEL = 16 * 9.80665  # m/s^2
+MAX_GYRO = 35.0  # rad/s
+
+
+@dataclass(frozen=True)
+class VehicleInit:
+    """Initial estimate of one vehicle: pos/vel ENU (m, m/s), quat body FLU -> ENU [w,x,y,z],
+    cov 15x15 error-state covariance (or its 15 diagonal entries), biases FLU."""
+
+    pos: np.ndarray
+    vel: np.ndarray
+    quat: np.ndarray
+    cov: np.ndarray
+    accel_bias: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    gyro_bias: np.ndarray = field(default_factory=lambda: np.zeros(3))
+
+    def __post_init__(self):
+        for name, n in (("pos", 3), ("vel", 3), ("quat", 4), ("accel_bias", 3), ("gyro_bias", 3)):
+            a = np.asarray(getattr(self, name), dtype=float)
+            if a.shape != (n,) or not np.all(np.isfinite(a)):
+                raise ValueError(f"VehicleInit.{name} must be {n} finite numbers, got {a!r}")
+            object.__setattr__(self, name, a)
+        object.__setattr__(self, "quat", quat_normalize(self.quat))
+        c = np.asarray(self.cov, dtype=float)
+        if c.shape == (NE,):
+            c = np.diag(c)
+        if c.shape != (NE, NE) or not np.all(np.isfinite(c)):
+            raise ValueError(f"VehicleInit.cov must be finite 15x15 or (15,), got shape {c.shape}")
+        try:
+            np.linalg.cholesky(c)
+        except np.linalg.LinAlgError:
+            raise ValueError("VehicleInit.cov is not positive definite") from None
+        object.__setattr__(self, "cov", 0.5 * (c + c.T))
+
+    def nominal(self) -> np.ndarray:
+        return np.concatenate([self.pos, self.vel, self.quat, self.accel_bias, self.gyro_bias])
+
+
+@dataclass(frozen=True)
+class EkfConfig:
+    """own: which vehicle runs this filter ("drone"/"boat"); other_timeout_s: age (s) of the
+    other vehicle's newest accepted measurement beyond which it is flagged unreliable;
+    history_s: how far back (s) a late measurement is re-predicted; max_future_s: how far ahead
+    of the filter a measurement may be queued; max_substep_s: longest single prediction step;
+    gate_prob: chi-square innovation gate probability per measurement."""
+
+    own: str = "drone"
+    other_timeout_s: float = 1.0
+    history_s: float = 1.0
+    max_future_s: float = 0.5
+    max_substep_s: float = 0.05
+    gate_prob: float = 0.9999
+    noise_drone: ProcessNoise = field(default_factory=ProcessNoise)
+    noise_boat: ProcessNoise = field(default_factory=ProcessNoise)
+    nominal_dt: float = 0.02
+
+    def __post_init__(self):
+        vehicle_index(self.own)
+        for name in ("other_timeout_s", "history_s", "max_future_s", "max_substep_s", "nominal_dt"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v > 0.0):
+                raise ValueError(f"EkfConfig.{name} must be finite and > 0, got {v!r}")
+        gate_thresholds(self.gate_prob)
+
+
+class CooperativeEKF:
+    """Joint EKF of drone and boat (30 error states). Use `step()` at the filter rate and
+    `output()` to publish; `rejected` counts refused inputs by reason."""
+
+    def __init__(self, t0: float, drone: VehicleInit, boat: VehicleInit, config: EkfConfig = EkfConfig()):
+        if not math.isfinite(float(t0)):
+            raise ValueError(f"t0 must be finite, got {t0!r}")
+        self.cfg = config
+        self.t = float(t0)
+        self.own = vehicle_index(config.own)
+        self.other = 1 - self.own
+        self.noise = (config.noise_drone, config.noise_boat)
+        self._gate = gate_thresholds(config.gate_prob)
+        self.X = np.stack([drone.nominal(), boat.nominal()])  # (2, 16)
+        self.P = np.zeros((N, N))
+        self.P[:NE, :NE] = drone.cov
+        self.P[NE:, NE:] = boat.cov
+        self.rejected: Counter = Counter()
+        self.n_updates = 0
+        self.n_measurements = 0
+        self.last_aiding = [-math.inf, -math.inf]
+        self._pending: list[Measurement] = []
+        # preallocated work arrays: one 50 Hz step should not allocate per measurement
+        self._F = np.zeros((N, N))
+        self._Q = np.zeros((N, N))
+        self._H = np.zeros((MAX_ROWS, N))
+        self._y = np.zeros(MAX_ROWS)
+        self._R = np.zeros((MAX_ROWS, MAX_ROWS))
+        nh = max(2, int(math.ceil(config.history_s / config.nominal_dt)) + 1)
+        self._hX = np.zeros((nh, 2, NX))
+        self._hP = np.zeros((nh, N, N))
+        self._ht = np.full(nh, -math.inf)
+        self._hdt = np.zeros(nh)
+        self._himu: list = [None] * nh
+        self._hmeas: list = [[] for _ in range(nh)]
+        self._nh = nh
+        self._head = -1  # slot of the newest step
+        self._count = 0  # number of filled slots
+
+    # ------------------------------------------------------------------ prediction
+    def _predict(self, dt: float, imu: tuple) -> None:
+        n_sub = max(1, int(math.ceil(dt / self.cfg.max_substep_s - 1e-9)))
+        h = dt / n_sub
+        F, Q = self._F, self._Q
+        for _ in range(n_sub):
+            for i in (0, 1):
+                sl = slice(NE * i, NE * (i + 1))
+                if imu[i] is not None:
+                    propagate_strapdown(self.X[i], imu[i].accel, imu[i].gyro, h, self.noise[i], F[sl, sl], Q[sl, sl])
+                else:
+                    propagate_free(self.X[i], h, self.noise[i], F[sl, sl], Q[sl, sl])
+            P = F @ self.P @ F.T
+            P += Q
+            self.P = P
+
+    def _check_imu(self, imu: Optional[ImuSample], t_prev: float, t: float, name: str):
+        if imu is None:
+            return None
+        if not isinstance(imu, ImuSample):
+            raise ValueError(f"imu_{name} must be an ImuSample or None, got {type(imu).__name__}")
+        # the sample is held over (t_prev, t]; one taken well outside it belongs to another step
+        tol = 0.5 * self.cfg.nominal_dt
+        if not (t_prev - tol <= imu.t <= t + tol):
+            self.rejected[f"imu_{name}_time"] += 1
+            return None
+        if np.abs(imu.accel).max() > MAX_ACCEL or np.abs(imu.gyro).max() > MAX_GYRO:
+            self.rejected[f"imu_{name}_out_of_range"] += 1
+            return None
+        return imu
+
+    # ------------------------------------------------------------------ update
+    def _update(self, t_slot: float, meas: list, new_ids: set) -> None:
+        """Stacked partial update at filter time t_slot with measurements `meas`; rejections are
+        counted only for measurements in `new_ids` (re-applications during a replay are not)."""
+        if not meas:
+            return
+        H, y, R = self._H, self._y, self._R
+        m = sum(measurement_rows(z) for z in meas)
+        if m > MAX_ROWS:
+            # more rows than the buffers hold: apply in consecutive batches (same result for
+            # uncorrelated measurements)
+            half = len(meas) // 2
+            self._update(t_slot, meas[:half], new_ids)
+            self._update(t_slot, meas[half:], new_ids)
+            return
+        H[:m] = 0.0
+        R[:m, :m] = 0.0
+        blocks = []
+        r = 0
+        for z in meas:
+            k = write_rows(z, self.X, t_slot - z.t, H, y, R, r)
+            if k < 0:
+                if id(z) in new_ids:
+                    self.rejected["heading_undefined"] += 1
+                H[r:r + measurement_rows(z)] = 0.0
+                continue
+            blocks.append((z, r, r + k))
+            r += k
+        if not blocks:
+            return
+        m = r
+        Hm, Rm, ym = H[:m], R[:m, :m], y[:m]
+        PHt = self.P @ Hm.T
+        S = Hm @ PHt + Rm
+        keep = []
+        for z, a, b in blocks:
+            d2 = mahalanobis2(S[a:b, a:b], ym[a:b])
+            if d2 <= self._gate[b - a]:
+                keep.append((z, a, b))
+            elif id(z) in new_ids:
+                self.rejected["gate" if math.isfinite(d2) else "singular"] += 1
+        if not keep:
+            return
+        if len(keep) != len(blocks):
+            idx = np.concatenate([np.arange(a, b) for _, a, b in keep])
+            Hm, Rm, ym, PHt = Hm[idx], Rm[np.ix_(idx, idx)], ym[idx], PHt[:, idx]
+            S = S[np.ix_(idx, idx)]
+        try:
+            dx, Pn = joseph_update(self.P, Hm, Rm, ym, PHt, S)
+        except np.linalg.LinAlgError:
+            self.rejected["singular"] += sum(1 for z, _, _ in keep if id(z) in new_ids)
+            return
+        if not (math.isfinite(float(dx.sum())) and math.isfinite(float(Pn.sum()))):
+            self.rejected["nonfinite_update"] += sum(1 for z, _, _ in keep if id(z) in new_ids)
+            return
+        self._inject(dx)
+        self.P = Pn
+        self.n_updates += 1
+        for z, _, _ in keep:
+            if id(z) in new_ids:
+                self.n_measurements += 1
+            for i in measurement_vehicles(z):
+                if z.t > self.last_aiding[i]:
+                    self.last_aiding[i] = z.t
+
+    def _inject(self, dx: np.ndarray) -> None:
+        for i in (0, 1):
+            d = dx[NE * i:NE * (i + 1)]
+            x = self.X[i]
+            x[0:6] += d[0:6]
+            # global attitude error: R_true = Exp(δθ) R  =>  q_true = Exp(δθ) ⊗ q
+            x[6:10] = quat_normalize(quat_multiply(quat_exp(d[6:9]), x[6:10]))
+            x[10:16] += d[9:15]
+
+    # ------------------------------------------------------------------ history
+    def _push(self, t: float, dt: float, imu: tuple, meas: list) -> int:
+        self._head = (self._head + 1) % self._nh
+        s = self._head
+        self._count = min(self._count + 1, self._nh)
+        self._ht[s] = t
+        self._hdt[s] = dt
+        self._himu[s] = imu
+        self._hmeas[s] = meas
+        np.copyto(self._hX[s], self.X)
+        np.copyto(self._hP[s], self.P)
+        return s
+
+    def _slots_oldest_first(self) -> list[int]:
+        return [(self._head - k) % self._nh for k in range(self._count - 1, -1, -1)]
+
+    def _replay(self, late: list, new_ids: set) -> bool:
+        """Insert late measurements into the steps they belong to and re-run from the earliest;
+        False (nothing re-run) when all of them are older than the history buffer."""
+        slots = self._slots_oldest_first()
+        times = [self._ht[s] for s in slots]
+        first = None
+        for z in late:
+            # slot k covers (t_{k-1}, t_k]; the oldest slot's start time is unknown, so it only
+            # takes measurements at exactly its own time or later
+            k = int(np.searchsorted(times, z.t, side="left"))
+            if k >= len(slots) or (k == 0 and z.t < times[0]):
+                self.rejected["too_old"] += 1
+                continue
+            self._hmeas[slots[k]] = self._hmeas[slots[k]] + [z]
+            new_ids.add(id(z))
+            first = k if first is None else min(first, k)
+        if first is None:
+            return False
+        for j, s in enumerate(slots[first:]):
+            if j > 0:
+                self._predict(self._hdt[s], self._himu[s])
+                np.copyto(self._hX[s], self.X)
+                np.copyto(self._hP[s], self.P)
+            else:
+                np.copyto(self.X, self._hX[s])
+                self.P = self._hP[s].copy()
+            self._update(self._ht[s], self._hmeas[s], new_ids)
+        return True
+
+    # ------------------------------------------------------------------ public
+    def step(self, t: float, imu_drone: Optional[ImuSample] = None, imu_boat: Optional[ImuSample] = None,
+             measurements: Iterable[Measurement] = ()) -> None:
+        """Advance the filter to time t (s) and apply the measurements that arrived.
+
+        imu_drone / imu_boat: the IMU sample held over (t_prev, t] for that vehicle, or None to
+        use the free model. measurements: any subset (including none) of GnssFix,
+        RelativeBaseline, HeightFix, HeadingFix, SharedState, each stamped with the time it
+        was taken. Raises ValueError for a non-finite or non-increasing t or wrong input types;
+        late / future / outlier measurements are counted in `rejected` instead."""
+        try:
+            t = float(t)
+        except (TypeError, ValueError):
+            raise ValueError(f"step time must be a number, got {t!r}") from None
+        if not math.isfinite(t):
+            raise ValueError(f"step time must be finite, got {t}")
+        if not t > self.t:
+            raise ValueError(f"step time {t!r} is not after the filter time {self.t!r} (non-monotonic)")
+        t_prev = self.t
+        imu = (self._check_imu(imu_drone, t_prev, t, "drone"), self._check_imu(imu_boat, t_prev, t, "boat"))
+        now, late = [], []
+        for z in measurements:
+            if not isinstance(z, MEASUREMENT_TYPES):
+                raise ValueError(f"unsupported measurement type {type(z).__name__}")
+            self._pending.append(z)
+        keep = []
+        for z in self._pending:
+            if z.t > t + self.cfg.max_future_s:
+                self.rejected["future"] += 1
+            elif z.t > t:
+                keep.append(z)
+            elif z.t > t_prev:
+                now.append(z)
+            else:
+                late.append(z)
+        self._pending = keep
+
+        X0, P0 = self.X.copy(), self.P
+        self._predict(t - t_prev, imu)
+        if not (math.isfinite(float(self.X.sum())) and math.isfinite(float(self.P.sum()))):
+            # cannot happen with validated inputs; kept so a numerical blow-up never publishes NaN
+            self.rejected["nonfinite_predict"] += 1
+            self.X, self.P = X0, P0
+            self._predict(t - t_prev, (None, None))
+        self.t = t
+        self._push(t, t - t_prev, imu, now)
+        new_ids = {id(z) for z in now}
+        # a replay re-runs the newest step too, so it applies `now` as well
+        if not (late and self._replay(late, new_ids)):
+            self._update(t, now, new_ids)
+
+    def is_reliable(self, vehicle: int) -> bool:
+        return (self.t - self.last_aiding[vehicle]) <= self.cfg.other_timeout_s
+
+    def _vehicle(self, i: int) -> VehicleEstimate:
+        x = self.X[i]
+        R = quat_to_rot(x[6:10])
+        age = self.t - self.last_aiding[i]
+        return VehicleEstimate(
+            pos=x[0:3].copy(), vel=x[3:6].copy(), quat=x[6:10].copy(), euler=rot_to_euler(R),
+            vel_body=R.T @ x[3:6], accel_bias=x[10:13].copy(), gyro_bias=x[13:16].copy(),
+            cov=self.P[NE * i:NE * (i + 1), NE * i:NE * (i + 1)].copy(), aiding_age_s=age,
+            reliable=age <= self.cfg.other_timeout_s)
+
+    def relative(self) -> RelativeState:
+        """Drone minus boat [Δx, Δy, Δh] and rates (ENU) with their 6x6 covariance."""
+        d = self.X[0, 0:6] - self.X[1, 0:6]
+        a, b = slice(0, 6), slice(NE, NE + 6)
+        P = self.P
+        cov = P[a, a] + P[b, b] - P[a, b] - P[b, a]
+        age = self.t - self.last_aiding[self.other]
+        return RelativeState(t=self.t, pos=d[0:3], vel=d[3:6], cov=0.5 * (cov + cov.T),
+                             reliable=age <= self.cfg.other_timeout_s, other_age_s=age)
+
+    def output(self) -> FilterOutput:
+        """The published estimate (thesis Algorithm 4 'Publish')."""
+        rel = self.relative()
+        return FilterOutput(t=self.t, drone=self._vehicle(0), boat=self._vehicle(1), relative=rel,
+                            other_reliable=rel.reliable, rejected=dict(self.rejected))

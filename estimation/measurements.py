@@ -1,0 +1,202 @@
+"""Typed inputs of the cooperative EKF: IMU samples and time-stamped aiding measurements.
+
+Frames: positions/velocities are ENU (m, m/s) about a common local origin shared by both
+vehicles; IMU quantities are body FLU (thesis 2.4). Times are seconds on one common time scale
+(e.g. GPST seconds of week); every measurement carries the time it was *taken*, not received.
+
+Vehicles are named by role, `"drone"` and `"boat"`, so a relative quantity always means
+drone minus boat (the thesis' Δx = x_uav - x_ugv), whichever vehicle runs the filter.
+
+Every constructor validates shape and finiteness and raises ValueError naming the field, so a
+bad sample is refused at the boundary instead of poisoning the filter state.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Optional, Union
+
+import numpy as np
+
+VEHICLES = ("drone", "boat")
+
+
+def vehicle_index(name: str) -> int:
+    """0 for "drone", 1 for "boat"; ValueError otherwise."""
+    try:
+        return VEHICLES.index(name)
+    except ValueError:
+        raise ValueError(f"vehicle must be one of {VEHICLES}, got {name!r}") from None
+
+
+def _time(cls: str, t) -> float:
+    try:
+        t = float(t)
+    except (TypeError, ValueError):
+        raise ValueError(f"{cls}.t must be a number (s), got {t!r}") from None
+    if not math.isfinite(t):
+        raise ValueError(f"{cls}.t must be finite, got {t}")
+    return t
+
+
+def _vec(cls: str, name: str, v, n: int) -> np.ndarray:
+    a = np.asarray(v, dtype=float)
+    if a.shape != (n,):
+        raise ValueError(f"{cls}.{name} must have shape ({n},), got {a.shape}")
+    if not np.all(np.isfinite(a)):
+        raise ValueError(f"{cls}.{name} has non-finite values: {a}")
+    return a
+
+
+def _cov(cls: str, name: str, c, n: int) -> np.ndarray:
+    """Symmetric positive-definite n x n covariance; a vector is taken as its diagonal."""
+    a = np.asarray(c, dtype=float)
+    if a.shape == (n,):
+        a = np.diag(a)
+    if a.shape != (n, n):
+        raise ValueError(f"{cls}.{name} must have shape ({n},{n}) or ({n},), got {a.shape}")
+    if not np.all(np.isfinite(a)):
+        raise ValueError(f"{cls}.{name} has non-finite values")
+    if not np.allclose(a, a.T, rtol=1e-9, atol=1e-12):
+        raise ValueError(f"{cls}.{name} is not symmetric")
+    try:
+        np.linalg.cholesky(a)
+    except np.linalg.LinAlgError:
+        raise ValueError(f"{cls}.{name} is not positive definite") from None
+    return 0.5 * (a + a.T)
+
+
+def _var(cls: str, name: str, v) -> float:
+    try:
+        v = float(v)
+    except (TypeError, ValueError):
+        raise ValueError(f"{cls}.{name} must be a number, got {v!r}") from None
+    if not (math.isfinite(v) and v > 0.0):
+        raise ValueError(f"{cls}.{name} must be finite and > 0, got {v}")
+    return v
+
+
+@dataclass(frozen=True)
+class ImuSample:
+    """One IMU sample: specific force `accel` (m/s^2, FLU; reads +g up when at rest) and
+    angular rate `gyro` (rad/s, FLU), taken at time `t` (s)."""
+
+    t: float
+    accel: np.ndarray
+    gyro: np.ndarray
+
+    def __post_init__(self):
+        object.__setattr__(self, "t", _time("ImuSample", self.t))
+        object.__setattr__(self, "accel", _vec("ImuSample", "accel", self.accel, 3))
+        object.__setattr__(self, "gyro", _vec("ImuSample", "gyro", self.gyro, 3))
+
+
+@dataclass(frozen=True)
+class GnssFix:
+    """Absolute GNSS solution of one vehicle: antenna position `pos` (ENU m) with covariance
+    `pos_cov` (3x3 m^2), optionally velocity `vel` (ENU m/s) with `vel_cov` (3x3 (m/s)^2)."""
+
+    t: float
+    vehicle: str
+    pos: np.ndarray
+    pos_cov: np.ndarray
+    vel: Optional[np.ndarray] = None
+    vel_cov: Optional[np.ndarray] = None
+
+    def __post_init__(self):
+        c = "GnssFix"
+        object.__setattr__(self, "t", _time(c, self.t))
+        vehicle_index(self.vehicle)
+        object.__setattr__(self, "pos", _vec(c, "pos", self.pos, 3))
+        object.__setattr__(self, "pos_cov", _cov(c, "pos_cov", self.pos_cov, 3))
+        if (self.vel is None) != (self.vel_cov is None):
+            raise ValueError("GnssFix.vel and GnssFix.vel_cov must be given together")
+        if self.vel is not None:
+            object.__setattr__(self, "vel", _vec(c, "vel", self.vel, 3))
+            object.__setattr__(self, "vel_cov", _cov(c, "vel_cov", self.vel_cov, 3))
+
+
+@dataclass(frozen=True)
+class RelativeBaseline:
+    """RTK / moving-baseline relative position `baseline` = drone antenna minus boat antenna
+    (ENU m) with covariance `cov` (3x3 m^2)."""
+
+    t: float
+    baseline: np.ndarray
+    cov: np.ndarray
+
+    def __post_init__(self):
+        object.__setattr__(self, "t", _time("RelativeBaseline", self.t))
+        object.__setattr__(self, "baseline", _vec("RelativeBaseline", "baseline", self.baseline, 3))
+        object.__setattr__(self, "cov", _cov("RelativeBaseline", "cov", self.cov, 3))
+
+
+@dataclass(frozen=True)
+class HeightFix:
+    """Barometric / altimeter height `height` (m, ENU up, same datum as the ENU origin) of one
+    vehicle with variance `var` (m^2)."""
+
+    t: float
+    vehicle: str
+    height: float
+    var: float
+
+    def __post_init__(self):
+        object.__setattr__(self, "t", _time("HeightFix", self.t))
+        vehicle_index(self.vehicle)
+        h = _vec("HeightFix", "height", [self.height], 1)[0]
+        object.__setattr__(self, "height", float(h))
+        object.__setattr__(self, "var", _var("HeightFix", "var", self.var))
+
+
+@dataclass(frozen=True)
+class HeadingFix:
+    """Heading (compass / dual antenna) `yaw` of one vehicle: rad, angle of the body forward
+    axis from east, positive counter-clockwise (thesis 2.4); variance `var` (rad^2)."""
+
+    t: float
+    vehicle: str
+    yaw: float
+    var: float
+
+    def __post_init__(self):
+        object.__setattr__(self, "t", _time("HeadingFix", self.t))
+        vehicle_index(self.vehicle)
+        y = _vec("HeadingFix", "yaw", [self.yaw], 1)[0]
+        object.__setattr__(self, "yaw", float(y))
+        object.__setattr__(self, "var", _var("HeadingFix", "var", self.var))
+
+
+@dataclass(frozen=True)
+class SharedState:
+    """State broadcast by the other vehicle over the link: its position `pos` (ENU m) and
+    velocity `vel` (ENU m/s) with joint covariance `cov` (6x6, order pos then vel).
+
+    Treated as an independent measurement; if the sender broadcasts a *filtered* state its
+    errors are time-correlated and `cov` should be inflated accordingly."""
+
+    t: float
+    vehicle: str
+    pos: np.ndarray
+    vel: np.ndarray
+    cov: np.ndarray
+
+    def __post_init__(self):
+        c = "SharedState"
+        object.__setattr__(self, "t", _time(c, self.t))
+        vehicle_index(self.vehicle)
+        object.__setattr__(self, "pos", _vec(c, "pos", self.pos, 3))
+        object.__setattr__(self, "vel", _vec(c, "vel", self.vel, 3))
+        object.__setattr__(self, "cov", _cov(c, "cov", self.cov, 6))
+
+
+Measurement = Union[GnssFix, RelativeBaseline, HeightFix, HeadingFix, SharedState]
+MEASUREMENT_TYPES = (GnssFix, RelativeBaseline, HeightFix, HeadingFix, SharedState)
+
+
+def measurement_vehicles(m: Measurement) -> tuple[int, ...]:
+    """Indices of the vehicles whose state measurement `m` informs."""
+    if isinstance(m, RelativeBaseline):
+        return (0, 1)
+    return (vehicle_index(m.vehicle),)
