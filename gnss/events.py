@@ -51,3 +51,11 @@ class RelPosNed:
     valid: bool
     is_moving_base: bool
     ref_station_id: int
+
+
+@dataclass(frozen=True, slots=True)
+class Problem:
+    """A verified frame (or record) whose content could not be used: byte offset, reason."""
+
+    offset: int
+    reason: str
