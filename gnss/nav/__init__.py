@@ -1,0 +1,12 @@
+"""Broadcast navigation data decoders.
+
+* :class:`SubframeDecoder` (:mod:`.sfrbx`): u-blox RXM-SFRBX words of GPS/QZSS LNAV, Galileo
+  I/NAV, BeiDou D1/D2 and GLONASS strings -> :mod:`gnss.ephemeris` objects.
+* :func:`ephemeris_from_rtcm` (:mod:`.rtcm_eph`): RTCM3 1019/1020/1042/1044/1045/1046.
+
+All outputs follow :mod:`gnss.ephemeris` conventions: GPST times, radians, metres, seconds.
+"""
+
+from .sfrbx import NavProduct, SubframeDecoder
+
+__all__ = ["NavProduct", "SubframeDecoder"]
