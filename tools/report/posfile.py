@@ -3,7 +3,7 @@
 Handled variants (all seen in RTKLIB's ``outsol``):
 
 * coordinates: ``latitude(deg) longitude(deg) height(m)``, ``latitude(d'") longitude(d'")``
-  (degrees minutes seconds, three fields each), ``x/y/z-ecef(m)`` and ``e/n/u-baseline(m)``;
+  (degrees minutes seconds, three fields each for latitude and longitude), ``x/y/z-ecef(m)`` and ``e/n/u-baseline(m)``;
 * time scale from the header label: ``GPST``, ``UTC`` or ``JST`` (UTC+9 h), converted to GPST;
 * time format: ``YYYY/MM/DD HH:MM:SS.SSS`` or ``WWWW SSSSSS.SSS`` (GPS week, time of week);
 * columns after Q and ns are taken by name from the column header line when one is present
@@ -177,7 +177,7 @@ def read_pos(path: str | Path) -> PosSolution:
                 c = [float(v) for v in toks[used:used + 3]]
                 line_fmt = "ecef" if math.sqrt(sum(v * v for v in c)) > 1e6 else "llh"
                 fmt = line_fmt
-            ncoord = 9 if line_fmt == "llh-dms" else 3
+            ncoord = 7 if line_fmt == "llh-dms" else 3   # d m s d m s h
             vals = toks[used:used + ncoord]
             if len(vals) < ncoord or len(toks) < used + ncoord + 2:
                 raise ValueError(f"too few fields ({len(toks)})")
