@@ -1,0 +1,111 @@
+"""Horizontal landing MPC (thesis 4.9): relative position and both vehicles'
+horizontal dynamics, steady-state target tracking (4.3), offset-free
+disturbance model, Riccati terminal cost and the LQR hand-over of Algorithm 2."""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .linear_mpc import LinearMPC
+from .models.linear import LinearModel
+from .results import MPCResult, Status
+from .solver import SolverSettings
+from .target import steady_state_target
+from .terminal import dlqr, terminal_level
+from .tightening import tightening_margins
+
+
+@dataclass
+class HorizontalConfig:
+    """Weights and limits of the horizontal MPC (units of the model states/inputs).
+
+    G/g_lb/g_ub/soft: state rows G x in [g_lb, g_ub] (soft where ``soft``);
+    u_lb/u_ub: hard input box; H: tracked combinations (one per input).
+    w_max: optional box bound of an additive state disturbance for constraint
+    tightening (2.12-2.14) with the LQR as the candidate feedback.
+    """
+
+    N: int
+    Q: np.ndarray
+    R: np.ndarray
+    H: np.ndarray
+    G: np.ndarray
+    g_lb: np.ndarray
+    g_ub: np.ndarray
+    soft: np.ndarray
+    u_lb: np.ndarray
+    u_ub: np.ndarray
+    terminal: str = "riccati"  # or "stage" (QN = Q)
+    w_max: np.ndarray | None = None
+    slack_l1: float = 1e3
+    slack_l2: float = 10.0
+    settings: SolverSettings = field(default_factory=SolverSettings)
+
+
+class HorizontalMPC:
+    def __init__(self, model: LinearModel, cfg: HorizontalConfig, Bd=None, Cd=None):
+        if model.dt is None:
+            raise ValueError("HorizontalMPC needs a discrete-time model (use c2d_zoh)")
+        self.model, self.cfg = model, cfg
+        self.Bd, self.Cd = Bd, Cd
+        self.lqr = dlqr(model.A, model.B, np.asarray(cfg.Q, float), np.asarray(cfg.R, float))
+        self.QN = self.lqr.P if cfg.terminal == "riccati" else np.asarray(cfg.Q, float)
+        self.mpc = LinearMPC(cfg.N, model.nx, model.nu, cfg.G, cfg.soft, model.A != 0, model.B != 0,
+                             cfg.settings, cfg.slack_l1, cfg.slack_l2)
+        self._g_lb, self._g_ub = np.asarray(cfg.g_lb, float), np.asarray(cfg.g_ub, float)
+        self._u_lb, self._u_ub = np.asarray(cfg.u_lb, float), np.asarray(cfg.u_ub, float)
+        if cfg.w_max is not None:
+            nu_x, nu_u = tightening_margins(model.A, model.B, -self.lqr.K, cfg.G, cfg.w_max, cfg.N)
+            self._g_lb = self._g_lb + nu_x[1:]
+            self._g_ub = self._g_ub - nu_x[1:]
+            self._u_lb = self._u_lb + nu_u
+            self._u_ub = self._u_ub - nu_u
+            if np.any(self._g_lb > self._g_ub) or np.any(self._u_lb > self._u_ub):
+                raise ValueError("constraint tightening empties the constraint set: disturbance bound too large")
+
+    @property
+    def N(self) -> int:
+        return self.cfg.N
+
+    def target(self, r, d=None):
+        """(x_s, u_s) of (4.3) for reference r and disturbance estimate d."""
+        if d is not None and self.Bd is None:
+            raise ValueError("a disturbance estimate needs the Bd/Cd disturbance model")
+        return steady_state_target(self.model.A, self.model.B, self.cfg.H, r, self.Bd, self.Cd, d)
+
+    def _c(self, d):
+        return None if d is None else self.Bd @ np.asarray(d, float)
+
+    def terminal_level(self, xs, us) -> float:
+        cfg = self.cfg
+        return terminal_level(self.lqr, xs, us, np.asarray(cfg.G, float), cfg.g_lb, cfg.g_ub, cfg.u_lb, cfg.u_ub)
+
+    def in_terminal_set(self, x0, r, d=None) -> bool:
+        xs, us = self.target(r, d)
+        e = np.asarray(x0, float) - xs
+        return float(e @ self.lqr.P @ e) <= self.terminal_level(xs, us)
+
+    def lqr_command(self, x0, r, d=None) -> MPCResult:
+        """LQR hand-over: u = u_s - K (x - x_s), with its N-step rollout as the plan."""
+        xs, us = self.target(r, d)
+        A, B, K = self.model.A, self.model.B, self.lqr.K
+        c = np.zeros(self.model.nx) if d is None else self._c(d)
+        X = np.empty((self.N + 1, self.model.nx))
+        U = np.empty((self.N, self.model.nu))
+        X[0] = x0
+        for k in range(self.N):
+            U[k] = us - K @ (X[k] - xs)
+            X[k + 1] = A @ X[k] + B @ U[k] + c
+        viol = float(np.max(np.maximum(self.cfg.u_lb - U[0], U[0] - self.cfg.u_ub), initial=0.0))
+        if viol > 1e-9:
+            return MPCResult(Status.BOUND_VIOLATION, None, X, U, 0.0, bound_violation=viol,
+                             message="LQR input outside its limits (state not in the terminal set)")
+        return MPCResult(Status.LQR, U[0].copy(), X, U, 0.0, extra={"xs": xs, "us": us})
+
+    def solve(self, x0, r, d=None, warm: bool = True) -> MPCResult:
+        xs, us = self.target(r, d)
+        res = self.mpc.solve(x0, self.model.A, self.model.B, self.cfg.Q, self.cfg.R, self.QN, xs, us,
+                             self._c(d), self._u_lb, self._u_ub, self._g_lb, self._g_ub, warm=warm)
+        res.extra.update(xs=xs, us=us)
+        return res

@@ -1,0 +1,127 @@
+"""Common machinery of the horizontal and vertical MPC: keeps one OSQP instance
+per horizon, pushes data-only updates, warm-starts from the shifted previous
+plan, and verifies every result before it may become a command."""
+from __future__ import annotations
+
+import numpy as np
+
+from .qp import QPData, StageQP, _stagewise
+from .results import MPCResult, Status
+from .solver import OSQPSolver, SolverSettings
+
+
+class LinearMPC:
+    """Stage-wise linear MPC on OSQP with verified outputs.
+
+    u_tol: largest input-bound violation (absolute, input units) that is
+    treated as solver round-off and clipped; anything larger is reported as
+    BOUND_VIOLATION. x_tol: same for the hard state rows of the rolled-out plan.
+    """
+
+    def __init__(self, N: int, nx: int, nu: int, G=None, soft=None, A_pattern=None, B_pattern=None,
+                 settings: SolverSettings = SolverSettings(), slack_l1=1e3, slack_l2=1.0,
+                 u_tol: float = 1e-3, x_tol: float = 1e-2):
+        self.sq = StageQP(N, nx, nu, G, soft, A_pattern, B_pattern)
+        self.lay = self.sq.lay
+        self.settings = settings
+        self.slack_l1, self.slack_l2 = slack_l1, slack_l2
+        self.u_tol, self.x_tol = u_tol, x_tol
+        self._solver: OSQPSolver | None = None
+        self._last = {}
+        self._z_prev: np.ndarray | None = None
+
+    @property
+    def N(self) -> int:
+        return self.lay.N
+
+    def reset_warm_start(self):
+        self._z_prev = None
+
+    def _changed(self, key, value) -> bool:
+        old = self._last.get(key)
+        if old is not None and old.shape == value.shape and np.array_equal(old, value):
+            return False
+        self._last[key] = value.copy()
+        return True
+
+    def build(self, x0, A, B, Q, R, QN, x_ref, u_ref, c, u_lb, u_ub, g_lb, g_ub) -> QPData:
+        sq = self.sq
+        P = sq.cost_matrix(Q, R, QN, self.slack_l2)
+        q = sq.cost_vector(Q, R, QN, x_ref, u_ref, self.slack_l1)
+        Acon = sq.constraint_matrix(A, B)
+        l, u = sq.bounds(x0, u_lb, u_ub, g_lb, g_ub, c)
+        return QPData(P, q, Acon, l, u, self.lay)
+
+    def solve(self, x0, A, B, Q, R, QN, x_ref, u_ref, c=None, u_lb=None, u_ub=None, g_lb=None, g_ub=None,
+              warm: bool = True) -> MPCResult:
+        L, sq = self.lay, self.sq
+        x0 = np.asarray(x0, dtype=float)
+        if x0.shape != (L.nx,) or not np.all(np.isfinite(x0)):
+            raise ValueError(f"MPC initial state must be a finite ({L.nx},) vector, got {x0}")
+        inf = np.full(L.nu, np.inf)
+        u_lb = -inf if u_lb is None else u_lb
+        u_ub = inf if u_ub is None else u_ub
+        As = _stagewise(A, L.N, (L.nx, L.nx), "A")
+        Bs = _stagewise(B, L.N, (L.nx, L.nu), "B")
+        Qs = _stagewise(Q, L.N, (L.nx, L.nx), "Q")
+        R, QN = np.asarray(R, float), np.asarray(QN, float)
+        q = sq.cost_vector(Qs, R, QN, x_ref, u_ref, self.slack_l1)
+        l, u = sq.bounds(x0, u_lb, u_ub, g_lb, g_ub, c)
+        if self._solver is None:
+            qp = QPData(sq.cost_matrix(Qs, R, QN, self.slack_l2), q, sq.constraint_matrix(As, Bs), l, u, L)
+            self._changed("AB", np.concatenate([As.ravel(), Bs.ravel()]))
+            self._changed("P", np.concatenate([Qs.ravel(), R.ravel(), QN.ravel()]))
+            self._solver = OSQPSolver(qp, self.settings)
+        else:
+            upd = dict(q=q, l=l, u=u)
+            if self._changed("AB", np.concatenate([As.ravel(), Bs.ravel()])):
+                upd["A"] = sq.constraint_matrix(As, Bs)
+            if self._changed("P", np.concatenate([Qs.ravel(), R.ravel(), QN.ravel()])):
+                upd["P"] = sq.cost_matrix(Qs, R, QN, self.slack_l2)
+            self._solver.update(**upd)
+        if warm and self._z_prev is not None:
+            X, U, S = L.split(self._z_prev)
+            X = np.vstack([x0, X[2:], X[-1:]])
+            U = np.vstack([U[1:], U[-1:]])
+            S = np.vstack([np.zeros((1, L.ns)), S[2:], S[-1:]])
+            self._solver.warm_start(x=L.join(X, U, S))
+        elif not warm:
+            self._solver.warm_start(x=np.zeros(L.n_var), y=np.zeros(L.n_con))
+        sol = self._solver.solve()
+        if sol.x is None:
+            self._z_prev = None
+            return MPCResult(sol.status, None, None, None, sol.solve_time, sol.iterations, sol.solver_status,
+                             message=f"QP not solved: {sol.solver_status}")
+        self._z_prev = sol.x
+        return self._verify(sol, x0, As, Bs, c, u_lb, u_ub, g_lb, g_ub)
+
+    def _verify(self, sol, x0, As, Bs, c, u_lb, u_ub, g_lb, g_ub) -> MPCResult:
+        """Clip round-off, reject real violations, roll the plan out through the model."""
+        L, sq = self.lay, self.sq
+        _, U, S = L.split(sol.x)
+        ulb = _stagewise(u_lb, L.N, (L.nu,), "u_lb")
+        uub = _stagewise(u_ub, L.N, (L.nu,), "u_ub")
+        u_viol = float(np.max(np.maximum(ulb - U, U - uub), initial=0.0))
+        base = dict(solve_time=sol.solve_time, iterations=sol.iterations, solver_status=sol.solver_status,
+                    max_slack=float(np.max(S, initial=0.0)))
+        if not np.isfinite(u_viol) or u_viol > self.u_tol:
+            return MPCResult(Status.BOUND_VIOLATION, None, None, None, bound_violation=u_viol,
+                             message=f"input plan exceeds its limits by {u_viol:.3g}", **base)
+        U = np.clip(U, ulb, uub)
+        cs = _stagewise(np.zeros(L.nx) if c is None else c, L.N, (L.nx,), "c")
+        X = np.empty((L.N + 1, L.nx))
+        X[0] = x0
+        for k in range(L.N):
+            X[k + 1] = As[k] @ X[k] + Bs[k] @ U[k] + cs[k]
+        x_viol = 0.0
+        if sq.lay.nh:
+            ng = sq.G.shape[0]
+            glb = _stagewise(np.full(ng, -np.inf) if g_lb is None else g_lb, L.N, (ng,), "g_lb")[:, sq.hard_idx]
+            gub = _stagewise(np.full(ng, np.inf) if g_ub is None else g_ub, L.N, (ng,), "g_ub")[:, sq.hard_idx]
+            GX = X[1:] @ sq.Gh.T
+            x_viol = float(np.max(np.maximum(glb - GX, GX - gub), initial=0.0))
+            if x_viol > self.x_tol:
+                return MPCResult(Status.BOUND_VIOLATION, None, X, U, bound_violation=x_viol,
+                                 message=f"planned trajectory violates a hard state constraint by {x_viol:.3g}",
+                                 **base)
+        return MPCResult(Status.SOLVED, U[0].copy(), X, U, bound_violation=max(u_viol, x_viol), **base)

@@ -1,0 +1,109 @@
+"""Thin OSQP wrapper: setup once, data-only updates, warm start, time limit and
+a strict reading of the solver status."""
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import numpy as np
+import osqp
+import scipy.sparse as sp
+
+from .qp import QPData
+from .results import Status
+
+_STATUS = {
+    osqp.SolverStatus.OSQP_SOLVED: Status.SOLVED,
+    osqp.SolverStatus.OSQP_SOLVED_INACCURATE: Status.INACCURATE,
+    osqp.SolverStatus.OSQP_PRIMAL_INFEASIBLE: Status.INFEASIBLE,
+    osqp.SolverStatus.OSQP_PRIMAL_INFEASIBLE_INACCURATE: Status.INFEASIBLE,
+    osqp.SolverStatus.OSQP_DUAL_INFEASIBLE: Status.INFEASIBLE,
+    osqp.SolverStatus.OSQP_DUAL_INFEASIBLE_INACCURATE: Status.INFEASIBLE,
+    osqp.SolverStatus.OSQP_MAX_ITER_REACHED: Status.MAX_ITER,
+    osqp.SolverStatus.OSQP_TIME_LIMIT_REACHED: Status.TIME_LIMIT,
+}
+
+
+@dataclass(frozen=True)
+class SolverSettings:
+    """OSQP settings. ``time_limit`` in seconds (0 disables)."""
+
+    eps_abs: float = 1e-4
+    eps_rel: float = 1e-4
+    max_iter: int = 4000
+    time_limit: float = 0.05
+    polishing: bool = False
+    warm_starting: bool = True
+    rho: float = 0.1
+    adaptive_rho: bool = True
+    verbose: bool = False
+
+
+@dataclass
+class QPSolution:
+    status: Status
+    solver_status: str
+    x: np.ndarray | None
+    y: np.ndarray | None
+    iterations: int
+    solve_time: float
+
+
+class OSQPSolver:
+    def __init__(self, qp: QPData, settings: SolverSettings = SolverSettings()):
+        self.settings = settings
+        self._setup(qp)
+
+    def _setup(self, qp: QPData):
+        s = self.settings
+        self._solver = osqp.OSQP()
+        self._P_nnz = qp.P_triu().nnz
+        self._A_nnz = qp.A.nnz
+        self._solver.setup(qp.P_triu(), qp.q, qp.A, qp.l, qp.u, verbose=s.verbose, eps_abs=s.eps_abs,
+                           eps_rel=s.eps_rel, max_iter=s.max_iter, time_limit=s.time_limit,
+                           polishing=s.polishing, warm_starting=s.warm_starting, rho=s.rho,
+                           adaptive_rho=s.adaptive_rho)
+        self.qp = qp
+
+    def update(self, q=None, l=None, u=None, P: sp.csc_matrix | None = None, A: sp.csc_matrix | None = None):
+        """Data-only update; a changed sparsity pattern triggers a fresh setup."""
+        kw = {}
+        if P is not None:
+            Pt = sp.triu(P, format="csc")
+            if Pt.nnz != self._P_nnz:
+                raise ValueError("OSQPSolver.update: P sparsity pattern changed")
+            kw["Px"] = Pt.data
+            self.qp.P = P
+        if A is not None:
+            if A.nnz != self._A_nnz:
+                raise ValueError("OSQPSolver.update: A sparsity pattern changed")
+            kw["Ax"] = A.data
+            self.qp.A = A
+        if q is not None:
+            kw["q"] = q
+            self.qp.q = q
+        if l is not None:
+            kw["l"] = l
+            self.qp.l = l
+        if u is not None:
+            kw["u"] = u
+            self.qp.u = u
+        if kw:
+            self._solver.update(**kw)
+
+    def warm_start(self, x=None, y=None):
+        if x is not None or y is not None:
+            self._solver.warm_start(x=x, y=y)
+
+    def solve(self) -> QPSolution:
+        t0 = time.perf_counter()
+        try:
+            res = self._solver.solve(raise_error=False)
+        except Exception as e:  # the C extension can raise on non-finite data
+            return QPSolution(Status.SOLVER_ERROR, f"exception: {e}", None, None, 0, time.perf_counter() - t0)
+        dt = time.perf_counter() - t0
+        status = _STATUS.get(res.info.status_val, Status.SOLVER_ERROR)
+        ok = status is Status.SOLVED and res.x is not None and np.all(np.isfinite(res.x))
+        return QPSolution(status if ok or status is not Status.SOLVED else Status.SOLVER_ERROR,
+                          str(res.info.status), res.x if ok else None, res.y if ok else None,
+                          int(res.info.iter), dt)
