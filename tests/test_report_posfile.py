@@ -125,3 +125,35 @@ def test_format_change_inside_file_is_refused(tmp_path):
     text = ENU_HEADER + line + ENU_HEADER.replace("e-baseline(m)", "x-ecef(m)") + line
     with pytest.raises(ValueError, match="format changes"):
         read_pos(write(tmp_path, "x.pos", text))
+
+
+@pytest.mark.parametrize("pos_format", ["llh", "xyz", "enu"])
+@pytest.mark.parametrize("time_format", ["tow", "ymd"])
+def test_reads_our_own_writer(tmp_path, pos_format, time_format):
+    """Files written by gnss.solution_io (what `coopland post` writes) read back to the same
+    positions, times and statuses, and give the errors they were built with."""
+    from gnss.geodesy import enu_to_ecef
+    from gnss.solution import Solution
+    from gnss.solution_io import write_pos
+    from tools.report import make_report, truth_baseline, truth_ecef
+
+    base = np.array([-4467102.3061, 2683039.5304, -3666949.9820])
+    truth = np.array([-4467074.3577, 2683011.9038, -3667008.2845])
+    t_enu = np.array([9.2928257, -69.6468444, 2.5463809])   # truth - base in the base frame
+    errs = np.array([[0.01, -0.02, 0.03], [0.0, 0.0, 0.0], [0.5, 0.4, -1.0]])
+    t0 = GPSTime(2009, 604799.0)
+    sols = [Solution(time=t0 + k, status=[1, 1, 2][k], pos=enu_to_ecef(e, truth),
+                     cov=np.eye(3) * 1e-4, ns=20 + k, ratio=3.5 + k, age_s=1.0, base_pos=base)
+            for k, e in enumerate(errs)]
+    p = tmp_path / f"ours_{pos_format}_{time_format}.pos"
+    write_pos(p, sols, pos_format, time_format)
+    s = read_pos(p)
+    assert s.bad_lines == [] and len(s) == 3
+    assert s.q.tolist() == [1, 1, 2] and s.ns.tolist() == [20, 21, 22]
+    np.testing.assert_allclose(s.t, [t0.seconds, t0.seconds + 1, t0.seconds + 2])
+    np.testing.assert_allclose(s.ratio, [3.5, 4.5, 5.5])
+    tr = truth_baseline(truth, base) if pos_format == "enu" else truth_ecef(truth)
+    np.testing.assert_allclose(tr.point if pos_format == "enu" else t_enu, t_enu, atol=1e-6)
+    rep = make_report(s, tr)
+    # .pos prints 0.1 mm (ECEF/ENU) or 1e-9 deg (about 0.1 mm): errors come back to that.
+    np.testing.assert_allclose(rep.errors[["e_m", "n_m", "u_m"]].to_numpy(), errs, atol=2e-4)
