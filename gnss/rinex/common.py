@@ -8,10 +8,11 @@ from __future__ import annotations
 
 import datetime as _dt
 import os
+import re
 from dataclasses import dataclass
 from pathlib import Path
 
-from ..time import BDT_GPST_OFFSET_S, GPSTime
+from ..time import BDT_GPST_OFFSET_S, GPS_EPOCH as _GPS_EPOCH, GPSTime, leap_seconds
 
 
 @dataclass(frozen=True, slots=True)
@@ -93,6 +94,14 @@ def fnum(text: str) -> float:
     return float(s.replace("D", "E").replace("d", "e"))
 
 
+_NUMBER = re.compile(r"[+-]?(?:\d+\.?\d*|\.\d+)(?:[DEde][+-]?\d+)?")
+
+
+def numbers(text: str) -> list[float]:
+    """All numbers of a free-layout field group (writers disagree on some header columns)."""
+    return [float(m.replace("D", "E").replace("d", "e")) for m in _NUMBER.findall(text)]
+
+
 def fint(text: str, default: int = 0) -> int:
     s = text.strip()
     return default if not s else int(float(s.replace("D", "E")))
@@ -117,9 +126,13 @@ def parse_datetime(year: int, month: int, day: int, hour: int, minute: int,
 def to_gpst(d: _dt.datetime, time_system: str) -> GPSTime:
     """A RINEX calendar time in ``time_system`` (GPS, GAL, QZS, IRN, BDT, GLO = UTC) to GPST."""
     ts = time_system.upper()
+    # Week and tow straight from the calendar: going through seconds since 1980 (GPSTime's
+    # from_datetime) would cost ~1e-7 s of float resolution and break exact round trips.
+    delta = d - _GPS_EPOCH
+    t = GPSTime(delta.days // 7, (delta.days % 7) * 86400.0 + delta.seconds
+                + delta.microseconds * 1e-6)
     if ts in ("GLO", "UTC"):
-        return GPSTime.from_utc(d)
-    t = GPSTime.from_datetime(d)
+        return t + leap_seconds(d)
     if ts == "BDT":
         return t + BDT_GPST_OFFSET_S
     return t

@@ -28,7 +28,7 @@ from typing import Iterable, Iterator
 from ..ephemeris import (Ephemeris, EphemerisStore, GlonassEphemeris, KeplerEphemeris,
                          KlobucharParams, UtcParams)
 from ..time import GPSTime, SECONDS_IN_WEEK, leap_seconds
-from .common import Reject, fields, fint, fnum, label, parse_datetime, read_lines, sat_id, \
+from .common import Reject, fields, fint, fnum, label, numbers, parse_datetime, read_lines, sat_id, \
     sniff_line, to_gpst
 
 SOURCE = "RINEX"
@@ -69,6 +69,18 @@ class RinexNavFile:
     rejects: list[Reject] = field(default_factory=list)
 
 
+def _time_corr(line: str, start: int, ends: tuple[int, int, int, int]):
+    """(a0, a1, T, W) by the standard columns, else by scanning numbers (layouts vary)."""
+    a, b, c, d = ends
+    try:
+        return fnum(line[start:a]), fnum(line[a:b]), int(line[b:c]), int(line[c:d])
+    except ValueError:
+        v = numbers(line[start:60])
+        if len(v) < 4:
+            raise ValueError(f"expected a0 a1 T W, got {line[:60].strip()!r}") from None
+        return v[0], v[1], int(v[2]), int(v[3])
+
+
 def _parse_header(head: list[str], name: str, rejects: list[Reject]) -> RinexNavHeader:
     if not head or not head[0].strip():
         raise ValueError(f"{name}: empty file, not a RINEX navigation file")
@@ -97,11 +109,9 @@ def _parse_header(head: list[str], name: str, rejects: list[Reject]) -> RinexNav
                 key = line[0:4].strip()
                 h.iono[key] = tuple(fields(line, 5, 12, 4 if key != "GAL" else 3))
             elif lab == "DELTA-UTC: A0,A1,T,W":
-                h.time_corr["GPUT"] = (fnum(line[3:22]), fnum(line[22:41]), fint(line[41:50]),
-                                       fint(line[50:59]))
+                h.time_corr["GPUT"] = _time_corr(line, 3, (22, 41, 50, 59))
             elif lab == "TIME SYSTEM CORR":
-                h.time_corr[line[0:4].strip()] = (fnum(line[5:22]), fnum(line[22:38]),
-                                                  fint(line[38:45]), fint(line[45:50]))
+                h.time_corr[line[0:4].strip()] = _time_corr(line, 5, (22, 38, 45, 50))
             elif lab == "LEAP SECONDS":
                 h.leap_seconds = int(line[0:6])
                 if line[6:24].strip():

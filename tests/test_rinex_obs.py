@@ -1,0 +1,140 @@
+"""RINEX observation reader against the real files of ../shared/data (values read off the text)."""
+
+import math
+import re
+
+import pytest
+
+from gnss.rinex import is_rinex, iter_rinex_obs, read_rinex_obs, sniff, v2_to_v3
+from gnss.time import GPSTime
+
+OBS_FILES = ["rtklib/rinex/07590920.05o", "rtklib/rinex/30400920.05o",
+             "cssrlib/SEPT078M1.21O", "cssrlib/3034078M1.21O"]
+
+
+def _independent_epochs(path):
+    """(epoch count, total satellites) from the epoch lines, counted with a plain regex."""
+    text = path.read_text(encoding="latin-1").splitlines()
+    body = text[next(i for i, ln in enumerate(text) if "END OF HEADER" in ln) + 1:]
+    v3 = re.compile(r"^> \d{4} \d\d \d\d \d\d \d\d [ \d]\d\.\d{7}  [01]([ \d]{3})")
+    v2 = re.compile(r"^ \d\d [ \d]\d [ \d]\d [ \d]\d [ \d]\d [ \d]\d\.\d{7}  [01]([ \d]{3})")
+    n = sats = 0
+    for ln in body:
+        m = v3.match(ln) or v2.match(ln)
+        if m:
+            n += 1
+            sats += int(m.group(1))
+    return n, sats
+
+
+@pytest.mark.parametrize("rel", OBS_FILES)
+def test_epoch_and_satellite_counts(shared, rel):
+    p = shared(rel)
+    n, sats = _independent_epochs(p)
+    f = read_rinex_obs(p)
+    assert f.n_epochs == n
+    assert sum(len(e.sats) for e in f.epochs) == sats
+    assert f.rejects == []
+    times = [e.time for e in f.epochs]
+    assert times == sorted(times)
+
+
+def test_rinex210_values_and_mapping(shared):
+    f = read_rinex_obs(shared("rtklib/rinex/07590920.05o"))
+    h = f.header
+    assert h.version == 2.10 and h.marker_name == "0759"
+    assert h.receiver_type == "TRIMBLE 5700" and h.antenna_type == "TRM29659.00"
+    assert h.v2_obs_types == ["L1", "C1", "L2", "P2"]
+    assert h.obs_types["G"] == ["L1C", "C1C", "L2W", "C2W"]
+    assert h.interval == 30.0
+    assert f.n_epochs == 120 and f.events == 3  # three "4  1" splice comments skipped
+    # 2005-04-02 is a Saturday of GPS week 1316: tow = 6 * 86400.
+    assert h.time_first == GPSTime(1316, 518400.0) == f.epochs[0].time
+    ep = f.epochs[0]
+    assert list(ep.sats) == ["G03", "G07", "G08", "G11", "G19", "G20", "G24", "G28"]
+    g03 = ep.sats["G03"].signals
+    # "  55923622.160    24767686.375    43647388.2424   24767684.8224": L1 C1 L2 P2
+    assert g03["1C"].cp == 55923622.160 and g03["1C"].pr == 24767686.375
+    assert g03["2W"].cp == 43647388.242 and g03["2W"].pr == 24767684.822
+    assert g03["2W"].lli == 4 and g03["1C"].lli == 0  # RINEX 2 bit 2: anti-spoofing on
+    assert set(g03) == {"1C", "2W"}
+    # The spliced epoch " 05  4  2  0 48  0.0040000": receiver clock steering shows in seconds.
+    e = next(e for e in f.epochs if abs(e.time.tow - (518400 + 48 * 60)) < 0.1)
+    assert e.time.tow == pytest.approx(518400 + 48 * 60 + 0.004, abs=1e-6)
+    assert e.sats["G01"].signals["1C"].cp == 1600872.379
+    assert e.sats["G01"].signals["2W"].pr == 25881665.610
+
+
+def test_rinex304_values(shared):
+    f = read_rinex_obs(shared("cssrlib/SEPT078M1.21O"))
+    h = f.header
+    assert h.version == 3.04 and h.marker_name == "SEPT" and h.signal_strength_unit == "DBHZ"
+    assert len(h.obs_types["G"]) == 14 and len(h.obs_types["E"]) == 12
+    assert h.time_first == GPSTime.from_datetime(__import__("datetime").datetime(2021, 3, 19, 12))
+    assert h.time_last - h.time_first == 59.0
+    ep = f.epochs[0]
+    assert len(ep.sats) == 23
+    e01 = ep.sats["E01"].signals
+    # "E01  27530612.397 5 144674360.16505        35.844    27530614.399 6 108036055.09606"
+    assert (e01["1C"].pr, e01["1C"].cp, e01["1C"].cn0, e01["1C"].ssi) == \
+        (27530612.397, 144674360.165, 35.844, 5)
+    assert (e01["5Q"].pr, e01["5Q"].cp, e01["5Q"].ssi) == (27530614.399, 108036055.096, 6)
+    g01 = ep.sats["G01"].signals
+    # C1W/S1W without L1W: signal 1W has a code and C/N0 but no phase.
+    assert g01["1W"].pr == 23733056.096 and g01["1W"].cn0 == 14.375 and math.isnan(g01["1W"].cp)
+    assert g01["2W"].cp == 97183098.325
+    ep30 = f.epochs[30]
+    assert ep30.time - f.epochs[0].time == 30.0 and len(ep30.sats) == 23
+
+
+def test_header_positions_against_truth(shared):
+    """APPROX POSITION XYZ is a receiver estimate: metres from the surveyed truth of README."""
+    truth = {"rtklib/rinex/30400920.05o": (-3978241.958, 3382840.234, 3649900.853),
+             "cssrlib/SEPT078M1.21O": (-3962108.673, 3381309.574, 3668678.638),
+             "cssrlib/3034078M1.21O": (-3959400.631, 3385704.533, 3667523.111)}
+    for rel, t in truth.items():
+        pos = read_rinex_obs(shared(rel)).header.approx_pos
+        assert math.dist(pos, t) < 10.0, rel
+    rover = read_rinex_obs(shared("rtklib/rinex/07590920.05o")).header.approx_pos
+    base = read_rinex_obs(shared("rtklib/rinex/30400920.05o")).header.approx_pos
+    assert math.dist(rover, base) == pytest.approx(3300, abs=100)  # README: 3.3 km baseline
+    r = read_rinex_obs(shared("cssrlib/SEPT078M1.21O")).header.approx_pos
+    b = read_rinex_obs(shared("cssrlib/3034078M1.21O")).header.approx_pos
+    assert math.dist(r, b) == pytest.approx(5290, abs=20)  # README: 5.290 km
+
+
+def test_incremental_reader_is_lazy(shared):
+    p = shared("cssrlib/SEPT078M1.21O")
+    consumed = 0
+
+    def lines():
+        nonlocal consumed
+        with open(p, encoding="latin-1") as fh:
+            for ln in fh:
+                consumed += 1
+                yield ln
+
+    it = iter_rinex_obs(lines(), str(p))
+    first = next(it)
+    second = next(it)
+    assert second.time - first.time == 1.0
+    # header (31 lines) + two epochs of 1 + 23 lines + the look-ahead line, not the whole file
+    assert consumed <= 31 + 2 * 24 + 1
+
+
+def test_sniffing(shared, tmp_path):
+    assert is_rinex(shared("cssrlib/SEPT078M.21P"))
+    k = sniff(shared("rtklib/rinex/07590920.05o"))
+    assert (k.version, k.file_type, k.system) == (2.10, "O", "G")
+    assert not is_rinex(shared("pyubx2/pygpsdata-RXMRAWX.log"))
+    assert not is_rinex(tmp_path)
+    assert not is_rinex(tmp_path / "missing.obs")
+
+
+def test_v2_mapping_table():
+    assert v2_to_v3("G", "P1") == "C1W" and v2_to_v3("G", "C1") == "C1C"
+    assert v2_to_v3("G", "L2") == "L2W" and v2_to_v3("G", "P2") == "C2W"
+    assert v2_to_v3("G", "C2") == "C2X"
+    assert v2_to_v3("R", "L2") == "L2P" and v2_to_v3("R", "C2") == "C2C"
+    assert v2_to_v3("E", "L5") == "L5X" and v2_to_v3("E", "P1") is None
+    assert v2_to_v3("G", "S1") == "S1C" and v2_to_v3("G", "D2") == "D2W"
