@@ -22,9 +22,10 @@ from typing import Iterable, Optional
 import numpy as np
 
 from .measurements import (MEASUREMENT_TYPES, VEHICLES, ImuSample, Measurement,
-                           measurement_vehicles, vehicle_index)
+                           position_aided_vehicles, vehicle_index)
 from .outputs import FilterOutput, RelativeState, VehicleEstimate
 from .quaternion import quat_exp, quat_multiply, quat_normalize, quat_to_rot, rot_to_euler
+from .kernels import predict_joint, update_joint
 from .update import MAX_ROWS, gate_thresholds, joseph_update, mahalanobis2, measurement_rows, write_rows
 from .vehicle_model import NE, NX, ProcessNoise, propagate_free, propagate_strapdown
 
@@ -86,6 +87,7 @@ class EkfConfig:
     noise_drone: ProcessNoise = field(default_factory=ProcessNoise)
     noise_boat: ProcessNoise = field(default_factory=ProcessNoise)
     nominal_dt: float = 0.02
+    use_numba: bool = True  # False: the plain numpy reference path (same maths, ~4x slower)
 
     def __post_init__(self):
         vehicle_index(self.own)
@@ -108,6 +110,11 @@ class CooperativeEKF:
         self.own = vehicle_index(config.own)
         self.other = 1 - self.own
         self.noise = (config.noise_drone, config.noise_boat)
+        self._noise_arr = np.array([[n.accel_nd, n.gyro_nd, n.accel_bias_rw, n.gyro_bias_rw, n.free_accel_nd,
+                                     n.free_rot_nd] for n in self.noise])
+        self._f = np.zeros((2, 3))
+        self._w = np.zeros((2, 3))
+        self._use = np.zeros(2, dtype=np.bool_)
         self._gate = gate_thresholds(config.gate_prob)
         self.X = np.stack([drone.nominal(), boat.nominal()])  # (2, 16)
         self.P = np.zeros((N, N))
@@ -140,6 +147,15 @@ class CooperativeEKF:
         n_sub = max(1, int(math.ceil(dt / self.cfg.max_substep_s - 1e-9)))
         h = dt / n_sub
         F, Q = self._F, self._Q
+        if self.cfg.use_numba:
+            for i in (0, 1):
+                self._use[i] = imu[i] is not None
+                if imu[i] is not None:
+                    self._f[i] = imu[i].accel
+                    self._w[i] = imu[i].gyro
+            for _ in range(n_sub):
+                predict_joint(self.X, self.P, F, Q, self._f, self._w, self._use, h, self._noise_arr)
+            return
         for _ in range(n_sub):
             for i in (0, 1):
                 sl = slice(NE * i, NE * (i + 1))
@@ -197,6 +213,9 @@ class CooperativeEKF:
         if not blocks:
             return
         m = r
+        if self.cfg.use_numba:
+            self._update_compiled(m, blocks, new_ids)
+            return
         Hm, Rm, ym = H[:m], R[:m, :m], y[:m]
         PHt = self.P @ Hm.T
         S = Hm @ PHt + Rm
@@ -223,13 +242,35 @@ class CooperativeEKF:
             return
         self._inject(dx)
         self.P = Pn
+        self._accepted([z for z, _, _ in keep], new_ids)
+
+    def _accepted(self, zs: list, new_ids: set) -> None:
         self.n_updates += 1
-        for z, _, _ in keep:
+        for z in zs:
             if id(z) in new_ids:
                 self.n_measurements += 1
-            for i in measurement_vehicles(z):
+            for i in position_aided_vehicles(z):
                 if z.t > self.last_aiding[i]:
                     self.last_aiding[i] = z.t
+
+    def _update_compiled(self, m: int, blocks: list, new_ids: set) -> None:
+        nb = len(blocks)
+        starts = np.empty(nb + 1, dtype=np.int64)
+        gate = np.empty(nb)
+        for b, (_, a0, a1) in enumerate(blocks):
+            starts[b] = a0
+            gate[b] = self._gate[a1 - a0]
+        starts[nb] = m
+        acc = np.zeros(nb, dtype=np.bool_)
+        status = update_joint(self.X, self.P, self._H, self._R, self._y, m, starts, gate, acc)
+        for b, (z, _, _) in enumerate(blocks):
+            if not acc[b] and id(z) in new_ids:
+                self.rejected["gate"] += 1
+        if status == 0:
+            self._accepted([z for b, (z, _, _) in enumerate(blocks) if acc[b]], new_ids)
+        elif status in (2, 3):
+            self.rejected["singular" if status == 2 else "nonfinite_update"] += sum(
+                1 for b, (z, _, _) in enumerate(blocks) if acc[b] and id(z) in new_ids)
 
     def _inject(self, dx: np.ndarray) -> None:
         for i in (0, 1):
@@ -263,10 +304,9 @@ class CooperativeEKF:
         times = [self._ht[s] for s in slots]
         first = None
         for z in late:
-            # slot k covers (t_{k-1}, t_k]; the oldest slot's start time is unknown, so it only
-            # takes measurements at exactly its own time or later
+            # slot k covers (t_k - dt_k, t_k]
             k = int(np.searchsorted(times, z.t, side="left"))
-            if k >= len(slots) or (k == 0 and z.t < times[0]):
+            if k >= len(slots) or (k == 0 and z.t <= times[0] - self._hdt[slots[0]]):
                 self.rejected["too_old"] += 1
                 continue
             self._hmeas[slots[k]] = self._hmeas[slots[k]] + [z]

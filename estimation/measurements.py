@@ -195,8 +195,12 @@ Measurement = Union[GnssFix, RelativeBaseline, HeightFix, HeadingFix, SharedStat
 MEASUREMENT_TYPES = (GnssFix, RelativeBaseline, HeightFix, HeadingFix, SharedState)
 
 
-def measurement_vehicles(m: Measurement) -> tuple[int, ...]:
-    """Indices of the vehicles whose state measurement `m` informs."""
+def position_aided_vehicles(m: Measurement) -> tuple[int, ...]:
+    """Indices of the vehicles whose horizontal position measurement `m` constrains: these
+    refresh a vehicle's reliability. Height and heading alone do not, since a vehicle whose
+    position is drifting must stay flagged even while its compass keeps reporting."""
     if isinstance(m, RelativeBaseline):
         return (0, 1)
-    return (vehicle_index(m.vehicle),)
+    if isinstance(m, (GnssFix, SharedState)):
+        return (vehicle_index(m.vehicle),)
+    return ()

@@ -15,8 +15,8 @@ class VehicleEstimate:
     pos, vel: ENU (m, m/s); quat: body FLU -> ENU [w,x,y,z]; euler: [roll, pitch, yaw] rad
     (yaw from east, CCW); vel_body: FLU (m/s); accel_bias (FLU m/s^2), gyro_bias (FLU rad/s);
     cov: 15x15 error-state covariance (δp, δv, δθ ENU rad, δb_a, δb_g);
-    aiding_age_s: seconds since the newest accepted absolute/relative measurement of it
-    (inf if none yet); reliable: aiding_age_s <= the filter's timeout."""
+    aiding_age_s: seconds since the newest accepted position measurement of it (GNSS fix,
+    shared state or relative baseline; inf if none yet); reliable: aiding_age_s <= the filter's timeout."""
 
     pos: np.ndarray
     vel: np.ndarray

@@ -169,6 +169,9 @@ def simulate(cfg: SimConfig = SimConfig(), seed: int = 0) -> Scenario:
     truth[:, :, 10:13] = ba
     truth[:, :, 13:16] = bg
 
+    link_up = np.ones(K, dtype=bool)
+    if cfg.dropout is not None:
+        link_up = ~((t >= cfg.dropout[0]) & (t < cfg.dropout[1]))
     sa, sg = cfg.accel_nd / math.sqrt(dt), cfg.gyro_nd / math.sqrt(dt)
     imu = [[None] * K, [None] * K]
     for i, (f, w) in enumerate(((fd, wd), (fb, wb))):
@@ -177,12 +180,11 @@ def simulate(cfg: SimConfig = SimConfig(), seed: int = 0) -> Scenario:
         fn = f + ba[i] + rng.normal(0.0, sa, f.shape)
         wn = w + bg[i] + rng.normal(0.0, sg, w.shape)
         for k in range(1, K):
-            # sample k is held over (t[k-1], t[k]]: the interval that starts at k-1
-            imu[i][k] = ImuSample(t[k], fn[k - 1], wn[k - 1])
+            # sample k is held over (t[k-1], t[k]]: the interval that starts at k-1; the boat's
+            # relayed IMU is lost with the link
+            if i == 0 or link_up[k]:
+                imu[i][k] = ImuSample(t[k], fn[k - 1], wn[k - 1])
 
-    link_up = np.ones(K, dtype=bool)
-    if cfg.dropout is not None:
-        link_up = ~((t >= cfg.dropout[0]) & (t < cfg.dropout[1]))
     meas = [[] for _ in range(K)]
 
     def at(i, k, delta):
