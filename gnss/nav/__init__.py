@@ -7,6 +7,7 @@
 All outputs follow :mod:`gnss.ephemeris` conventions: GPST times, radians, metres, seconds.
 """
 
+from .rtcm_eph import EPHEMERIS_MESSAGES, ephemeris_from_rtcm
 from .sfrbx import NavProduct, SubframeDecoder
 
-__all__ = ["NavProduct", "SubframeDecoder"]
+__all__ = ["EPHEMERIS_MESSAGES", "NavProduct", "SubframeDecoder", "ephemeris_from_rtcm"]

@@ -76,7 +76,7 @@ class GlonassDecoder:
                ref: GPSTime | None) -> GlonassEphemeris | None:
         s1, s2, s3, s4 = s[1], s[2], s[3], s[4]
         n = s4.u(70, 5)
-        if 1 <= slot <= 24 and n and n != slot:
+        if 1 <= slot <= 32 and n and n != slot:
             bump(self.stats, "glonass_slot_mismatch")
             return None
         slot = n or slot

@@ -84,7 +84,7 @@ class SubframeDecoder:
             return self._gal.feed(sv_id, sig_id, words, near)
         if gnss_id == GNSS_BEIDOU and sig_id in _BDS_D1D2_SIGS and 1 <= sv_id <= 63:
             return self._bds.feed(sv_id, words, near)
-        if gnss_id == GNSS_GLONASS and sig_id in _GLO_SIGS and (1 <= sv_id <= 24 or sv_id == 255):
+        if gnss_id == GNSS_GLONASS and sig_id in _GLO_SIGS and (1 <= sv_id <= 32 or sv_id == 255):
             return self._glo.feed(sv_id, freq_id, words, near or self.time_ref)
         bump(self.stats, f"unsupported_{name}_sig{sig_id}")
         return []
