@@ -1,5 +1,5 @@
-"""Receiver velocity and clock drift from Doppler by weighted least squares (RTKLIB resdop
-model, including the Sagnac rate term)."""
+"""Receiver velocity and clock drift from Doppler by weighted least squares: range rate with
+the Sagnac rate term and the flight-time rate correction."""
 
 from __future__ import annotations
 
@@ -35,9 +35,13 @@ def doppler_velocity(x: np.ndarray, st: SatStates, meas: CodeMeasurements, ok: n
     drift = 0.0
     q = None
     for it in range(4):
-        rate = (np.einsum("ij,ij->i", vs - vr, e)
-                + OMGE_WGS84 / CLIGHT * (vs[:, 1] * x[0] + rs[:, 1] * vr[0]
-                                         - vs[:, 0] * x[1] - rs[:, 0] * vr[1]))
+        # The satellite moves during the flight time, which itself changes at the range rate:
+        # d rho/dt = (e.vs - e.vr) / (1 + e.vs/c) (a ~1 cm/s effect RTKLIB neglects).
+        esv = np.einsum("ij,ij->i", vs, e)
+        rate = ((esv - e @ vr) / (1.0 + esv / CLIGHT)
+                # time derivative of the Sagnac term omega_e (xs yr - ys xr) / c
+                + OMGE_WGS84 / CLIGHT * (vs[:, 0] * x[1] + rs[:, 0] * vr[1]
+                                         - vs[:, 1] * x[0] - rs[:, 1] * vr[0]))
         v = rr - (rate + drift - CLIGHT * st.drift[idx])
         h = np.hstack([-e, np.ones((len(idx), 1))])
         if it == 2:  # one outlier pass once the solution is close
