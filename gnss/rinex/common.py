@@ -162,7 +162,8 @@ def sat_id(text: str, default_system: str = "G") -> str:
     if len(t) < 2:
         raise ValueError(f"bad satellite id {text!r}")
     sys = t[0] if t[0] != " " else default_system
-    prn = int(t[1:])
+    num = t[1:].strip()
+    prn = int(num) if num.isdigit() else -1
     if sys not in "GREJCSI" or not 0 < prn < 100:
         raise ValueError(f"bad satellite id {text!r}")
     return f"{sys}{prn:02d}"

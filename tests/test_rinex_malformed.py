@@ -1,0 +1,135 @@
+"""Bad RINEX input: clear errors naming the file, counted rejects with line numbers, no tracebacks."""
+
+import math
+import random
+
+import pytest
+
+from gnss.rinex import read_rinex_nav, read_rinex_obs
+
+OBS2 = "rtklib/rinex/07590920.05o"
+OBS3 = "cssrlib/SEPT078M1.21O"
+NAV2 = "rtklib/rinex/07590920.05n"
+NAV3 = "cssrlib/SEPT078M.21P"
+
+
+def _lines(p):
+    return p.read_text(encoding="latin-1").splitlines(keepends=True)
+
+
+def _end_of_header(lines):
+    return next(i for i, ln in enumerate(lines) if "END OF HEADER" in ln)
+
+
+@pytest.mark.parametrize("reader", [read_rinex_obs, read_rinex_nav])
+def test_empty_garbage_directory_missing(tmp_path, reader):
+    empty = tmp_path / "empty.rnx"
+    empty.write_bytes(b"")
+    with pytest.raises(ValueError, match="empty.rnx.*empty file"):
+        reader(empty)
+    junk = tmp_path / "junk.bin"
+    junk.write_bytes(bytes(random.Random(1).randrange(256) for _ in range(5000)))
+    with pytest.raises(ValueError, match="junk.bin.*not a RINEX file"):
+        reader(junk)
+    with pytest.raises(OSError, match="is a directory"):
+        reader(tmp_path)
+    with pytest.raises(OSError, match="nope.rnx"):
+        reader(tmp_path / "nope.rnx")
+
+
+def test_wrong_kind_and_unended_header(shared, tmp_path):
+    with pytest.raises(ValueError, match="SEPT078M.21P.*not an observation file"):
+        read_rinex_obs(shared(NAV3))
+    with pytest.raises(ValueError, match="SEPT078M1.21O.*not a navigation file"):
+        read_rinex_nav(shared(OBS3))
+    head = _lines(shared(OBS3))[:10]
+    p = tmp_path / "cut_header.21o"
+    p.write_text("".join(head))
+    with pytest.raises(ValueError, match="cut_header.21o.*no END OF HEADER"):
+        read_rinex_obs(p)
+
+
+@pytest.mark.parametrize("rel", [OBS3, OBS2])
+def test_truncated_observation_file(shared, tmp_path, rel):
+    lines = _lines(shared(rel))
+    full = read_rinex_obs(shared(rel))
+    # Cut in the middle of the 11th epoch (after its epoch line and 3 satellites).
+    h = _end_of_header(lines) + 1
+    starts = [i for i in range(h, len(lines)) if lines[i].startswith((">", " 05  4"))]
+    cut = starts[10] + 4  # one line per satellite in both files (RINEX 2: 4 types, 5 a line)
+    p = tmp_path / "trunc.rnx"
+    p.write_text("".join(lines[:cut]))
+    f = read_rinex_obs(p)
+    assert f.n_epochs == 11
+    assert len(f.epochs[10].sats) == 3
+    assert [e.time for e in f.epochs[:10]] == [e.time for e in full.epochs[:10]]
+    (rej,) = f.rejects
+    assert rej.file == str(p) and rej.line == starts[10] + 1 and "truncated epoch" in rej.reason
+
+
+def test_garbage_lines_and_bad_numbers_are_counted(shared, tmp_path):
+    lines = _lines(shared(OBS3))
+    h = _end_of_header(lines) + 1
+    starts = [i for i in range(h, len(lines)) if lines[i].startswith(">")]
+    bad = list(lines)
+    # A corrupted number in epoch 6's first satellite, garbage between epochs 20 and 21 and a
+    # broken epoch line (epoch 40, whose satellites are then skipped as lines outside an epoch).
+    i6 = starts[5] + 1
+    bad[i6] = bad[i6][:5] + "12x45678.397" + bad[i6][17:]
+    bad[starts[39]] = "> 2021 03 1? 12 00 39.0000000  0 23\n"
+    bad.insert(starts[20], "\x00\x01 this is not RINEX \xff\n")
+    p = tmp_path / "bad.21o"
+    p.write_text("".join(bad), encoding="latin-1")
+    f = read_rinex_obs(p)
+    full = read_rinex_obs(shared(OBS3))
+    assert f.n_epochs == full.n_epochs - 1
+    reasons = [(r.line, r.reason) for r in f.rejects]
+    assert reasons[0][0] == i6 + 1 and "bad number '12x45678.397'" in reasons[0][1]
+    assert reasons[1][0] == starts[20] + 1 and "expected an epoch line" in reasons[1][1]
+    assert reasons[2][0] == starts[39] + 2 and "bad epoch line" in reasons[2][1]
+    # The broken epoch's 23 satellite lines are each reported, nothing else is lost.
+    assert len(f.rejects) == 3 + 23
+    sat = lines[i6][:3]
+    want, got = full.epochs[5].sats[sat].signals, f.epochs[5].sats[sat].signals
+    assert math.isnan(got["1C"].pr) and got["1C"].cp == want["1C"].cp  # only the bad value lost
+    assert got["5Q"].pr == want["5Q"].pr
+
+
+def test_truncated_and_corrupt_navigation_records(shared, tmp_path):
+    lines = _lines(shared(NAV2))
+    h = _end_of_header(lines) + 1
+    # Record k spans lines h + 8k .. h + 8k + 7 in this file (GPS: 1 + 7 lines).
+    bad = lines[:h + 8 * 5 + 3] + lines[h + 8 * 6:]  # record 6 loses its last 5 orbit lines
+    bad[h + 8 * 2] = "XX" + bad[h + 8 * 2][2:]       # record 3: a broken PRN field
+    bad = bad[:-2]                                   # the last record is cut too
+    p = tmp_path / "bad.05n"
+    p.write_text("".join(bad))
+    f = read_rinex_nav(p)
+    n_full = sum(read_rinex_nav(shared(NAV2)).records.values())
+    assert sum(f.records.values()) == n_full - 3
+    assert [r.line for r in f.rejects] == [h + 8 * 2 + 1, h + 8 * 5 + 1, len(bad) - 5]
+    assert "bad satellite id" in f.rejects[0].reason
+    assert "truncated record, 2 of 7 orbit lines" in f.rejects[1].reason
+    assert "truncated record, 5 of 7" in f.rejects[2].reason
+
+
+@pytest.mark.parametrize("rel", [OBS2, OBS3, NAV2, NAV3])
+def test_random_mutations_never_raise(shared, tmp_path, rel):
+    """Flip bytes / drop lines at random in the body: the readers report, never raise."""
+    raw = bytearray(shared(rel).read_bytes())
+    start = raw.index(b"END OF HEADER") + 14
+    rng = random.Random(rel)
+    reader = read_rinex_nav if rel in (NAV2, NAV3) else read_rinex_obs
+    for trial in range(12):
+        data = bytearray(raw)
+        for _ in range(30):
+            k = rng.randrange(start, len(data))
+            data[k] = rng.choice(b"0123456789 .-+DEX>G\n\x00\xff")
+        if trial % 3 == 0:
+            cut = rng.randrange(start, len(data))
+            data = data[:cut] + data[cut + rng.randrange(1, 400):]
+        p = tmp_path / f"m{trial}"
+        p.write_bytes(bytes(data))
+        f = reader(p)
+        for r in f.rejects:
+            assert r.file == str(p) and r.line > 0 and r.reason
