@@ -76,3 +76,15 @@ def test_cli_bad_inputs(tmp_path, shared):
     # Latitude sign lost: thousands of km away.
     with pytest.raises(ValueError, match=r"truth is 73\d\d\.\d km from the solution"):
         run([str(sol), "--truth-llh", "35.316", "149.010", "802.6", "-o", str(tmp_path / "o")])
+
+
+def test_cli_mixed_kinds_each_get_their_truth(shared, tmp_path):
+    # ECEF solution next to an ENU-baseline reference: --truth with --base serves both.
+    sol = shared(REF + "str24-str17_kinematic_rtklib-demo5_patched.pos")
+    ref = shared(REF + "str24-str17_moving-base-enu_rtklib-demo5_patched.pos")
+    out = tmp_path / "r"
+    run([str(sol), "--truth", *STR24, "--base", *STR17, "--ref", str(ref), "-o", str(out)])
+    s = json.loads((out / "summary.json").read_text())
+    assert s["truth"]["mode"] == "static" and s["ref"]["truth"]["frame"] == "enu"
+    assert round(s["ref"]["baseline_length_error_m"] * 1e3, 1) == -1.4
+    assert s["sol_minus_ref"]["stats"] is None and "not compared" in s["sol_minus_ref"]["note"]

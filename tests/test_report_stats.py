@@ -159,3 +159,18 @@ def test_bad_truths_give_clear_messages(tmp_path):
         truth_llh(100.0, 10.0, 0.0)
     with pytest.raises(ValueError, match="no overlapping epochs between solution"):
         make_report(sol, truth_enu(TRUTH_ENU), enu_file(tmp_path, name="late.pos", day="2024/03/02"))
+
+
+def test_wrong_fix_by_baseline_length_without_truth(tmp_path):
+    # No truth vector, only the length: the fixed epoch 12 cm off in height changes the length
+    # by less than the threshold here, so put a 0.5 m error along the baseline direction.
+    rows = list(ROWS)
+    d = np.array(TRUTH_ENU) / np.linalg.norm(TRUTH_ENU) * 0.5
+    rows[6] = (6, 1, *d)
+    rep = make_report(enu_file(tmp_path, rows), None, baseline_length_m=math.hypot(10, 20))
+    st = rep.stats
+    assert st.wrong_fix_basis == "baseline length error"
+    assert st.wrong_fixes == 1 and st.wrong_fix_rate == pytest.approx(1 / 5)
+    # ... and with neither truth nor length there is no wrong-fix figure at all.
+    rep2 = make_report(enu_file(tmp_path, rows), None)
+    assert rep2.stats.wrong_fix_rate is None and rep2.stats.wrong_fix_basis is None

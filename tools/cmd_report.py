@@ -6,41 +6,46 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from .report import (make_report, truth_baseline, truth_ecef, truth_enu, truth_llh,
+from .report import (make_report, read_pos, truth_baseline, truth_ecef, truth_enu, truth_llh,
                      truth_trajectory)
 
 
-def _truth_from_args(a):
+def _truth_for(a, kind: str):
+    """The truth of the command line for a solution of ``kind`` ("ecef" or "enu"): with --base,
+    an absolute truth becomes the baseline truth - base for ENU-baseline solutions."""
     n_given = sum(x is not None for x in (a.truth, a.truth_llh, a.truth_enu))
     if n_given > 1:
         raise ValueError("give only one of --truth, --truth-llh, --truth-enu")
+    point = None
     if a.truth is not None:
         if len(a.truth) == 1:
             return truth_trajectory(a.truth[0], max_gap_s=a.max_gap, base_ecef=a.base)
         if len(a.truth) != 3:
             raise ValueError(f"--truth takes X Y Z (ECEF m) or one trajectory file, got {a.truth}")
         try:
-            xyz = [float(v) for v in a.truth]
+            point = [float(v) for v in a.truth]
         except ValueError:
             raise ValueError(f"--truth X Y Z must be numbers (ECEF m), got {a.truth}") from None
-        return truth_ecef(xyz, a.base) if a.base is None or not a._enu_sol else truth_baseline(xyz, a.base)
-    if a.truth_llh is not None:
-        t = truth_llh(*a.truth_llh)
-        return t if a.base is None else (truth_baseline(t.point, a.base) if a._enu_sol
-                                         else truth_ecef(t.point, a.base))
-    if a.truth_enu is not None:
+        truth = truth_ecef(point, a.base)
+    elif a.truth_llh is not None:
+        truth = truth_llh(*a.truth_llh, base_ecef=a.base)
+    elif a.truth_enu is not None:
         return truth_enu(a.truth_enu)
-    return None
+    else:
+        return None
+    if kind == "enu" and a.base is not None:
+        return truth_baseline(truth.point, a.base)
+    return truth
 
 
 def run(a) -> int:
-    from .report import read_pos
-
     sol = read_pos(a.solution)
-    a._enu_sol = sol.kind == "enu"
-    truth = _truth_from_args(a)
-    rep = make_report(sol, truth, a.ref, threshold_m=a.threshold, baseline_length_m=a.baseline_length,
-                      out_dir=a.output, max_truth_distance_m=a.max_truth_distance * 1e3)
+    ref = read_pos(a.ref) if a.ref else None
+    truth = _truth_for(a, sol.kind)
+    ref_truth = _truth_for(a, ref.kind) if ref is not None else None
+    rep = make_report(sol, truth, ref, threshold_m=a.threshold, baseline_length_m=a.baseline_length,
+                      out_dir=a.output, max_truth_distance_m=a.max_truth_distance * 1e3,
+                      ref_truth=ref_truth)
     s = rep.summary
     print(_line("solution", s))
     if "ref" in s:
@@ -50,6 +55,9 @@ def run(a) -> int:
             first = sec["bad_line_list"][0]
             print(f"warning: {sec['file']}: {sec['bad_lines']} malformed line(s) skipped "
                   f"(first at line {first['line']}: {first['reason']})")
+        if sec["epochs_unmatched"]:
+            print(f"warning: {sec['file']}: {sec['epochs_unmatched']} epoch(s) without a truth "
+                  "epoch were not evaluated")
     print(f"report written to {Path(a.output) / 'report.html'}")
     return 0
 

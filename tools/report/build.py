@@ -106,11 +106,12 @@ def _section(ev: Evaluated) -> dict:
 
 def make_report(solution, truth: Truth | None = None, ref=None, *, threshold_m: float = 0.10,
                 baseline_length_m: float | None = None, out_dir: str | Path | None = None,
-                max_truth_distance_m: float = 10e3) -> Report:
+                max_truth_distance_m: float = 10e3, ref_truth: Truth | None = None) -> Report:
     """Evaluate ``solution`` (path or :class:`PosSolution`) against ``truth`` (see
     :mod:`tools.report.truth`; None = precision about the mean of fixed epochs) and optionally a
     reference solution ``ref`` evaluated against the same truth (without truth, each about its
-    own mean). Writes the report files to ``out_dir`` when given. ValueError/OSError on bad
+    own mean; ``ref_truth`` overrides the truth of the reference, e.g. a baseline truth for an
+    ENU-baseline reference next to an ECEF solution). Writes the report files to ``out_dir`` when given. ValueError/OSError on bad
     input, with the file named."""
     if not threshold_m > 0:
         raise ValueError(f"wrong-fix threshold must be > 0 m, got {threshold_m}")
@@ -121,7 +122,7 @@ def make_report(solution, truth: Truth | None = None, ref=None, *, threshold_m: 
     common = None
     note = ""
     if ref is not None:
-        ref_ev = evaluate(_as_solution(ref), truth, threshold_m, baseline_length_m, max_truth_distance_m)
+        ref_ev = evaluate(_as_solution(ref), ref_truth if ref_truth is not None else truth, threshold_m, baseline_length_m, max_truth_distance_m)
         diff, common, note = difference(main.sol, ref_ev.sol)
         if common == 0 and not note.startswith("not compared"):
             raise ValueError(f"no overlapping epochs between solution {main.sol.path} and reference "

@@ -42,7 +42,8 @@ _ROWS = [
     ("epochs in file (not matched)", lambda s: f"{s['epochs_in_file']} ({s['epochs_unmatched']})"),
     ("malformed lines skipped", lambda s: _f(s["bad_lines"])),
     ("fix rate", lambda s: _pct(s["fix_rate"])),
-    ("wrong-fix rate", lambda s: _pct(s["wrong_fix_rate"])),
+    ("wrong-fix rate", lambda s: _pct(s["wrong_fix_rate"]) + (
+        f" (by {s['stats']['wrong_fix_basis']})" if s["stats"]["wrong_fix_basis"] else "")),
     ("time to first fix", lambda s: _f(s["ttff_s"], "s")),
     ("fix losses", lambda s: _f(s["stats"]["fix_losses"])),
     ("gaps (missing epochs)", lambda s: f"{s['stats']['gaps']} ({s['stats']['missing_epochs']})"),
@@ -107,7 +108,9 @@ def _warnings(label: str, s: dict) -> str:
         items.append(f"{s['duplicate_epochs']} repeated epoch(s) dropped (first kept).")
     if s["precision_only"]:
         items.append("No truth given: errors are about the solution's "
-                     f"{escape(s['truth']['label'])} - precision, not accuracy; no wrong-fix rate.")
+                     f"{escape(s['truth']['label'])} - precision, not accuracy"
+                     + ("; wrong fixes judged by the baseline length." if s["stats"]["wrong_fix_basis"]
+                        else "; no wrong-fix rate."))
     if not items:
         return ""
     return f"<div class='warn'><b>{escape(label)}</b><ul>" + "".join(f"<li>{i}</li>" for i in items) + "</ul></div>"

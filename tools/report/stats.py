@@ -6,7 +6,9 @@ Definitions (so that numbers can be checked by hand):
 * CEP50/CEP95 are empirical percentiles (numpy's linear interpolation) of the horizontal
   (sqrt(e^2 + n^2)) or 3-D error magnitudes - no distribution is assumed;
 * fix rate = fixed epochs / evaluated epochs; wrong-fix rate = fixed epochs with 3-D error above
-  the threshold / fixed epochs (undefined without truth);
+  the threshold / fixed epochs; without truth but with a known baseline length, fixed epochs
+  whose |length error| is above the threshold (a wrong fix of a moving baseline shows in its
+  length); undefined otherwise;
 * time to first fix = time of the first fixed epoch - time of the first evaluated epoch [s];
 * a fix loss is a fixed epoch followed by a non-fixed epoch or by a gap (a time step above 1.5
   nominal intervals, the nominal interval being the median step).
@@ -64,6 +66,7 @@ class SolutionStats:
     fix_rate: float
     wrong_fixes: int | None
     wrong_fix_rate: float | None
+    wrong_fix_basis: str | None     # "3-D error", "baseline length error" or None
     threshold_m: float
     ttff_s: float | None
     first_fix_epoch: int | None     # 1-based index among evaluated epochs
@@ -111,7 +114,8 @@ def _baseline_stats(df: pd.DataFrame, fixed: np.ndarray) -> BaselineStats | None
 
 
 def solution_stats(df: pd.DataFrame, threshold_m: float = 0.10, has_truth: bool = True) -> SolutionStats:
-    """Statistics of per-epoch errors ``df``; wrong fixes only when ``has_truth``."""
+    """Statistics of per-epoch errors ``df``; wrong fixes from the 3-D error when ``has_truth``,
+    else from the baseline length error when that is known."""
     if len(df) == 0:
         raise ValueError("no epochs to evaluate")
     t = df["t_gpst_s"].to_numpy()
@@ -130,12 +134,18 @@ def solution_stats(df: pd.DataFrame, threshold_m: float = 0.10, has_truth: bool 
         missing = int(np.sum(np.round(steps[big] / interval) - 1))
     losses = int(np.sum(fixed[:-1] & (~fixed[1:] | gap_after[:-1]))) if n > 1 else 0
     first = int(np.argmax(fixed)) if nfix else None
-    wrong = int(np.sum(fixed & (d3 > threshold_m))) if has_truth else None
+    if has_truth:
+        basis, wrong = "3-D error", int(np.sum(fixed & (d3 > threshold_m)))
+    elif "length_err_m" in df:
+        basis = "baseline length error"
+        wrong = int(np.sum(fixed & (np.abs(df["length_err_m"].to_numpy()) > threshold_m)))
+    else:
+        basis, wrong = None, None
     by_status = {STATUS_NAMES[s]: group_stats(df[q == s], n) for s in sorted(set(q.tolist()))}
     return SolutionStats(
         epochs=n, fix_epochs=nfix, fix_rate=nfix / n,
         wrong_fixes=wrong, wrong_fix_rate=(wrong / nfix if nfix and wrong is not None else None),
-        threshold_m=threshold_m,
+        wrong_fix_basis=basis if nfix else None, threshold_m=threshold_m,
         ttff_s=float(t[first] - t[0]) if first is not None else None,
         first_fix_epoch=first + 1 if first is not None else None,
         fix_losses=losses, gaps=int(gap_after.sum()), missing_epochs=missing, interval_s=interval,
