@@ -54,6 +54,10 @@ class SimConfig:
     init_vel_sigma: float = 0.5
     init_att_sigma: tuple = (0.03, 0.03, 0.1)
 
+    def __post_init__(self):
+        if not (self.duration >= 2.0 and 0.0 < self.dt <= 0.1):
+            raise ValueError(f"SimConfig needs duration >= 2 s and 0 < dt <= 0.1 s, got {self.duration}, {self.dt}")
+
 
 @dataclass
 class Scenario:
@@ -99,7 +103,8 @@ def _boat_kinematics(t, cfg):
 
 
 def _drone_kinematics(t, cfg, boat_acc):
-    s, ds, dds = _smooth(t, 5.0, cfg.duration - 5.0)
+    margin = min(5.0, 0.1 * cfg.duration)
+    s, ds, dds = _smooth(t, margin, cfg.duration - margin)
     o0, o1 = np.array(cfg.start_offset), np.array(cfg.end_offset)
     acc = np.empty_like(boat_acc)
     acc[:, 0:2] = boat_acc[:, 0:2] + dds[:, None] * (o1 - o0)[0:2]
