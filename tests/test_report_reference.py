@@ -152,7 +152,8 @@ def test_full_report_html_and_summary(shared, tmp_path):
     assert s["ref"]["epochs"] == 621 and s["sol_minus_ref"]["common_epochs"] == 621
     # the per-epoch CSV holds every evaluated epoch
     csv = (out / "errors.csv").read_text().splitlines()
-    assert len(csv) == len(rows) + 1 and csv[0].startswith("t_gpst_s,week,tow_s,status")
+    assert len(csv) == len(rows) + 1 and csv[0].startswith("t_gpst_s,week,tow_s,time_gpst,status")
+    assert csv[1].split(",")[3] == "2018-07-14 23:50:09"
 
 
 def test_partial_file_reported_with_bad_lines(shared, tmp_path):

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from gnss.geodesy import WGS84_A
-from tools.report import (make_report, read_pos, truth_ecef, truth_enu, truth_llh,
+from tools.report import (make_report, truth_ecef, truth_enu, truth_llh,
                           truth_trajectory)
 
 TRUTH_ENU = (10.0, 20.0, 0.0)

@@ -6,13 +6,13 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from .report import (make_report, read_pos, truth_baseline, truth_ecef, truth_enu, truth_llh,
-                     truth_trajectory)
 
 
 def _truth_for(a, kind: str):
     """The truth of the command line for a solution of ``kind`` ("ecef" or "enu"): with --base,
     an absolute truth becomes the baseline truth - base for ENU-baseline solutions."""
+    from .report import truth_baseline, truth_ecef, truth_enu, truth_llh, truth_trajectory
+
     n_given = sum(x is not None for x in (a.truth, a.truth_llh, a.truth_enu))
     if n_given > 1:
         raise ValueError("give only one of --truth, --truth-llh, --truth-enu")
@@ -39,6 +39,9 @@ def _truth_for(a, kind: str):
 
 
 def run(a) -> int:
+    # Imported here so that `coopland --help` and other commands do not load pandas/matplotlib.
+    from .report import make_report, read_pos
+
     sol = read_pos(a.solution)
     ref = read_pos(a.ref) if a.ref else None
     truth = _truth_for(a, sol.kind)

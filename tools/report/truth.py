@@ -14,7 +14,7 @@ import numpy as np
 import pandas as pd
 
 from gnss.geodesy import ecef_to_enu, ecef_to_geodetic, enu_rotation, geodetic_to_ecef
-from gnss.time import GPSTime, SECONDS_IN_WEEK
+from gnss.time import GPS_EPOCH, GPSTime, SECONDS_IN_WEEK
 
 from .posfile import STATUS_NAMES, PosSolution, read_pos
 
@@ -163,7 +163,7 @@ def epoch_errors(sol: PosSolution, truth: Truth | None, baseline_length_m: float
     """Per-epoch errors of ``sol`` against ``truth`` (None: mean of fixed epochs).
 
     Returns a DataFrame with one row per evaluated epoch - ``t_gpst_s`` (s since the GPS epoch),
-    ``week``, ``tow_s``, ``status`` (1..6), ``status_name``, ``ns``, ``ratio``, ``age_s``,
+    ``week``, ``tow_s``, ``time_gpst`` (timestamp, GPST, no leap seconds), ``status`` (1..6), ``status_name``, ``ns``, ``ratio``, ``age_s``,
     ``e_m n_m u_m`` (solution - truth in the truth's local ENU frame), ``h_m`` (horizontal),
     ``d3_m`` (3-D) and, where a baseline length is known, ``length_m`` and ``length_err_m`` - and
     the truth actually used. ValueError for frame mismatches, no overlapping epochs, or a truth
@@ -200,6 +200,7 @@ def epoch_errors(sol: PosSolution, truth: Truth | None, baseline_length_m: float
     week = np.floor(t / SECONDS_IN_WEEK).astype(int)
     df = pd.DataFrame({
         "t_gpst_s": t, "week": week, "tow_s": np.round(t - week * SECONDS_IN_WEEK, 6),
+        "time_gpst": pd.Timestamp(GPS_EPOCH) + pd.to_timedelta(np.round(t * 1e3), unit="ms"),
         "status": sol.q[sel], "status_name": [STATUS_NAMES[q] for q in sol.q[sel]],
         "ns": sol.ns[sel], "ratio": sol.ratio[sel], "age_s": sol.age[sel],
         "e_m": enu[:, 0], "n_m": enu[:, 1], "u_m": enu[:, 2],
