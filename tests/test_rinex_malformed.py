@@ -1,4 +1,4 @@
-"""Bad RINEX input: clear errors naming the file, counted rejects with line numbers, no tracebacks."""
+"""Bad RINEX input: clear errors naming the file, rejects with line numbers, no tracebacks."""
 
 import math
 import random
@@ -133,3 +133,33 @@ def test_random_mutations_never_raise(shared, tmp_path, rel):
         f = reader(p)
         for r in f.rejects:
             assert r.file == str(p) and r.line > 0 and r.reason
+
+
+def test_compressed_files_are_named(tmp_path):
+    crx = tmp_path / "a.21d"
+    crx.write_text("1.0                 COMPACT RINEX FORMAT                    CRINEX VERS   / TYPE\n")
+    with pytest.raises(ValueError, match="a.21d.*Hatanaka.*crx2rnx"):
+        read_rinex_obs(crx)
+    gz = tmp_path / "a.21o.gz"
+    gz.write_bytes(b"\x1f\x8b\x08\x00" + bytes(100))
+    with pytest.raises(ValueError, match="a.21o.gz.*gzip"):
+        read_rinex_obs(gz)
+
+
+def test_rinex3_event_and_cycle_slip_records_skipped(shared, tmp_path):
+    lines = _lines(shared(OBS3))
+    h = _end_of_header(lines) + 1
+    starts = [i for i in range(h, len(lines)) if lines[i].startswith(">")]
+    sat_line = lines[starts[10] + 1]
+    extra = ["> 2021 03 19 12 00 10.5000000  3  2\n",
+             "NEW OCCUPATION                                              MARKER NAME\n",
+             "                                                            COMMENT\n",
+             ">                              4  1\n",
+             "an external event comment                                   COMMENT\n",
+             "> 2021 03 19 12 00 10.0000000  6  1\n", sat_line]
+    p = tmp_path / "events.21o"
+    p.write_text("".join(lines[:starts[11]] + extra + lines[starts[11]:]))
+    f = read_rinex_obs(p)
+    assert f.rejects == [] and f.events == 2 and f.slip_records == 1
+    full = read_rinex_obs(shared(OBS3))
+    assert [e.time for e in f.epochs] == [e.time for e in full.epochs]

@@ -138,3 +138,64 @@ def test_v2_mapping_table():
     assert v2_to_v3("R", "L2") == "L2P" and v2_to_v3("R", "C2") == "C2C"
     assert v2_to_v3("E", "L5") == "L5X" and v2_to_v3("E", "P1") is None
     assert v2_to_v3("G", "S1") == "S1C" and v2_to_v3("G", "D2") == "D2W"
+
+
+def _v2_field(v, lli=" ", ssi=" "):
+    return f"{v:14.3f}{lli}{ssi}" if v is not None else " " * 16
+
+
+def _mixed_v211_text():
+    """A RINEX 2.11 mixed file written by hand to the format: 14 satellites (continued satellite
+    list), 8 observation types (2 lines per satellite), receiver clock offset, an event epoch."""
+    hdr = [
+        "     2.11           OBSERVATION DATA    M (MIXED)           RINEX VERSION / TYPE",
+        "TEST                                                        MARKER NAME",
+        "     8    C1    P1    L1    D1    S1    P2    L2    C2      # / TYPES OF OBSERV",
+        "  2021     3    19    12     0    0.0000000     GPS         TIME OF FIRST OBS",
+        "                                                            END OF HEADER",
+    ]
+    sats = [f"G{k:02d}" for k in range(1, 11)] + ["R01", "R02", "R24", "S20"]
+    body = [" 21  3 19 12  0  0.0000000  0 14" + "".join(sats[:12]) + f"{0.000123456:12.9f}",
+            " " * 32 + "".join(sats[12:])]
+    for k, s in enumerate(sats):
+        pr = 20000000.0 + 1000 * k
+        vals = [pr + 0.1, pr + 0.2, 105000000.0 + k, -1234.5 + k, 45.0, pr + 3.3,
+                81000000.0 + k, pr + 4.4]
+        lli = ["1" if s == "G03" else " " for _ in vals]
+        fl = [_v2_field(v, lli[j] if j in (2, 6) else " ", "7" if j == 2 else " ")
+              for j, v in enumerate(vals)]
+        body.append("".join(fl[:5]))
+        body.append("".join(fl[5:]).rstrip())
+    body += ["                            4  1",
+             "A COMMENT INSIDE THE DATA                                   COMMENT",
+             " 21  3 19 12  0 30.0000000  0  1G05",
+             _v2_field(21000000.0) + " " * 32 + _v2_field(None),  # C1 and D1 only
+             ""]
+    return "\n".join(hdr + body) + "\n"
+
+
+def test_rinex211_mixed_layout(tmp_path):
+    p = tmp_path / "mixed.21o"
+    p.write_text(_mixed_v211_text())
+    f = read_rinex_obs(p)
+    assert f.rejects == []
+    assert f.n_epochs == 2 and f.events == 1
+    e0 = f.epochs[0]
+    assert len(e0.sats) == 14 and e0.clock_offset_s == 0.000123456
+    g3 = e0.sats["G03"].signals
+    pr = 20002000.0
+    assert (g3["1C"].pr, g3["1C"].cp, g3["1C"].dop, g3["1C"].cn0) == (pr + 0.1, 105000002.0,
+                                                                      -1232.5, 45.0)
+    assert g3["1C"].lli == 1 and g3["1C"].ssi == 7 and g3["2W"].lli == 1
+    assert g3["1W"].pr == pr + 0.2 and math.isnan(g3["1W"].cp)
+    assert (g3["2W"].pr, g3["2W"].cp) == (pr + 3.3, 81000002.0) and g3["2X"].pr == pr + 4.4
+    r24 = e0.sats["R24"].signals  # second satellite line, GLONASS mapping
+    pr = 20000000.0 + 1000 * 12
+    assert set(r24) == {"1C", "1P", "2P", "2C"}
+    assert r24["1P"].pr == pr + 0.2 and r24["2P"].cp == 81000012.0 and r24["2C"].pr == pr + 4.4
+    s20 = e0.sats["S20"].signals
+    assert set(s20) == {"1C"} and s20["1C"].pr == 20013000.1
+    e1 = f.epochs[1]
+    assert e1.time - e0.time == 30.0 and list(e1.sats) == ["G05"]
+    g5 = e1.sats["G05"].signals["1C"]
+    assert g5.pr == 21000000.0 and math.isnan(g5.dop)

@@ -167,7 +167,7 @@ def _synthetic_store() -> EphemerisStore:
     for sat in ("C01", "C30"):
         s.add(KeplerEphemeris(sat=sat, iode=1, iodc=1, toe=bdt, toc=bdt, toe_sys=475200.0,
                               tgd2=-1.04e-8, **kep))
-    # A BeiDou toe just across the BDT week boundary from GPST: BDT Sat 23:59:50 = GPST Sun 00:00:04.
+    # A BeiDou toe across the week boundary: BDT Sat 23:59:50 = GPST Sun 00:00:04.
     s.add(KeplerEphemeris(sat="C20", iode=3, iodc=3, toe=GPSTime(2150, 4.0),
                           toc=GPSTime(2150, 4.0), toe_sys=604790.0, tgd2=0.0, **kep))
     for sat, fcn, hh in (("R03", -4, 12), ("R17", 6, 23)):
@@ -175,7 +175,8 @@ def _synthetic_store() -> EphemerisStore:
         s.add(GlonassEphemeris(
             sat=sat, iode=((hh * 3600 + 900 + 10800) % 86400) // 900, fcn=fcn,
             toe=GPSTime.from_utc(toe_utc), tof=GPSTime.from_utc(toe_utc - dt.timedelta(minutes=15)),
-            pos=(-8368145.99609, 7625522.46094, 23171751.4648), vel=(362.098693848, 599.67, -2764.7),
+            pos=(-8368145.99609, 7625522.46094, 23171751.4648),
+            vel=(362.098693848, 599.67, -2764.7),
             acc=(9.313225746e-7, -1.862645149e-6, 0.0), taun=-1.635253429410e-4,
             gamn=3.637978807090e-12, health=0, age_d=2))
     s.iono = KlobucharParams((1.118e-8, 7.451e-9, -5.96e-8, -5.96e-8), (90110.0, 0.0, -196600.0,

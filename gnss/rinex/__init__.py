@@ -1,6 +1,7 @@
 """RINEX 2.10/2.11/3.0x observation and navigation readers, RINEX 3.04 writers.
 
-Readers produce the project's model (:class:`gnss.obs.Epoch`, :class:`gnss.ephemeris.EphemerisStore`),
+Readers produce the project's model (:class:`gnss.obs.Epoch`,
+:class:`gnss.ephemeris.EphemerisStore`),
 all times GPST. Malformed lines are reported as :class:`Reject` (file, line, reason), never raised;
 a file that is not RINEX raises ValueError naming it, an unreadable path OSError.
 """

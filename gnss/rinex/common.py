@@ -65,6 +65,17 @@ def sniff_line(first: str) -> RinexKind | None:
     return RinexKind(version, ftype, system)
 
 
+def not_rinex(name: str, first: str) -> ValueError:
+    """The error for a file whose first line is not a RINEX VERSION / TYPE line."""
+    if "CRINEX VERS" in first[60:80]:
+        why = "Hatanaka-compressed (CRINEX): decompress it with crx2rnx first"
+    elif first.startswith("\x1f\x8b") or first.startswith("\x1f\x9d"):
+        why = "gzip/compress-compressed: decompress it first"
+    else:
+        why = "line 1 has no 'RINEX VERSION / TYPE'"
+    return ValueError(f"{name}: not a RINEX file ({why})")
+
+
 def sniff(path: str | os.PathLike) -> RinexKind | None:
     """The RINEX kind of a file from its first line, or None (not RINEX, unreadable, a folder)."""
     try:

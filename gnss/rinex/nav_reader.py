@@ -28,8 +28,8 @@ from typing import Iterable, Iterator
 from ..ephemeris import (Ephemeris, EphemerisStore, GlonassEphemeris, KeplerEphemeris,
                          KlobucharParams, UtcParams)
 from ..time import GPSTime, SECONDS_IN_WEEK, leap_seconds
-from .common import Reject, fields, fint, fnum, label, numbers, parse_datetime, read_lines, sat_id, \
-    sniff_line, to_gpst
+from .common import Reject, fields, fint, fnum, label, not_rinex, numbers, parse_datetime, \
+    read_lines, sat_id, sniff_line, to_gpst
 
 SOURCE = "RINEX"
 _ORBIT_LINES = {"G": 7, "E": 7, "J": 7, "C": 7, "I": 7, "R": 3, "S": 3}
@@ -86,7 +86,7 @@ def _parse_header(head: list[str], name: str, rejects: list[Reject]) -> RinexNav
         raise ValueError(f"{name}: empty file, not a RINEX navigation file")
     kind = sniff_line(head[0])
     if kind is None:
-        raise ValueError(f"{name}: not a RINEX file (line 1 has no 'RINEX VERSION / TYPE')")
+        raise not_rinex(name, head[0])
     if kind.file_type not in "NGH" or (kind.version >= 3 and kind.file_type != "N"):
         raise ValueError(f"{name}: RINEX type {kind.file_type!r} is not a navigation file")
     if not 2.0 <= kind.version < 4.0:

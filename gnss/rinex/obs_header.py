@@ -28,7 +28,7 @@ import re
 from dataclasses import dataclass, field
 
 from ..time import GPSTime
-from .common import Reject, fnum, label, parse_datetime, sniff_line, to_gpst
+from .common import Reject, fnum, label, not_rinex, parse_datetime, sniff_line, to_gpst
 
 _V2_BAND = {  # band digit -> (GPS, GLONASS, Galileo, QZSS, SBAS) attribute
     "1": {"G": "C", "R": "C", "E": "X", "J": "C", "S": "C"},
@@ -121,7 +121,7 @@ def parse_obs_header(lines: list[str], name: str, rejects: list[Reject]) -> Rine
         raise ValueError(f"{name}: empty file, not a RINEX observation file")
     kind = sniff_line(lines[0])
     if kind is None:
-        raise ValueError(f"{name}: not a RINEX file (line 1 has no 'RINEX VERSION / TYPE')")
+        raise not_rinex(name, lines[0])
     if kind.file_type != "O":
         raise ValueError(f"{name}: RINEX type {kind.file_type!r} is not an observation file")
     if not 2.0 <= kind.version < 4.0:
@@ -137,7 +137,8 @@ def parse_obs_header(lines: list[str], name: str, rejects: list[Reject]) -> Rine
                 h.n_header_lines = i
                 break
             if lab == "PGM / RUN BY / DATE":
-                h.program, h.run_by, h.date = line[0:20].strip(), line[20:40].strip(), line[40:60].strip()
+                h.program, h.run_by, h.date = (line[0:20].strip(), line[20:40].strip(),
+                                               line[40:60].strip())
             elif lab == "COMMENT":
                 h.comments.append(line[:60].rstrip())
             elif lab == "MARKER NAME":

@@ -116,8 +116,8 @@ class RinexObsReader:
                     ignored.add(f"{sys}:{t}")
             self._cols[sys] = cols
         if ignored:
-            self.rejects.append(Reject(name, h.n_header_lines, "observation types not in the model, "
-                                       f"ignored: {' '.join(sorted(ignored))}"))
+            self.rejects.append(Reject(name, h.n_header_lines, "observation types not in the "
+                                       f"model, ignored: {' '.join(sorted(ignored))}"))
         self._ntypes = len(h.v2_obs_types)
 
     def _reject(self, no: int, reason: str) -> None:
