@@ -101,6 +101,14 @@ def _section(ev: Evaluated) -> dict:
         "precision_only": ev.truth.mode == "mean",
         "stats": ev.stats.to_dict(),
     })
+    if ev.stats.baseline is not None:
+        if s.kind == "enu":
+            src = "ENU baseline in the file"
+        elif ev.truth.base_ecef is not None:
+            src = f"base {[round(float(v), 4) for v in ev.truth.base_ecef]} (given)"
+        else:
+            src = f"base {[round(float(v), 4) for v in s.ref_pos]} (file's 'ref pos')"
+        d["stats"]["baseline"]["length_from"] = src
     return d
 
 

@@ -87,6 +87,7 @@ def _baseline_table(label: str, s: dict) -> str:
     if not b:
         return ""
     return (f"<h3>{escape(label)}: baseline length ({escape(b['epochs_used'])} epochs)</h3><table>"
+            f"<tr><th class='l'>length from</th><td>{escape(b.get('length_from', ''))}</td></tr>"
             f"<tr><th class='l'>expected</th><td>{_f(b['expected_length_m'], 'm', digits=9)}</td></tr>"
             f"<tr><th class='l'>mean measured</th><td>{_f(b['mean_length_m'], 'm', digits=9)}</td></tr>"
             f"<tr><th class='l'>error mean / RMS / std</th><td>{_f(b['mean_error_m'], 'mm', 1e3)} / "

@@ -46,6 +46,7 @@ class Truth:
             d["point_m"] = [float(v) for v in self.point]
         if self.trajectory is not None:
             d["trajectory"] = self.trajectory.path
+            d["trajectory_bad_lines"] = len(self.trajectory.bad_lines)
         if self.base_ecef is not None:
             d["base_ecef_m"] = [float(v) for v in self.base_ecef]
         return d
