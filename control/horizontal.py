@@ -38,8 +38,8 @@ class HorizontalConfig:
     u_ub: np.ndarray
     terminal: str = "riccati"  # or "stage" (QN = Q)
     w_max: np.ndarray | None = None
-    slack_l1: float = 1e3
-    slack_l2: float = 10.0
+    slack_l1: float = 100.0  # exact-penalty weight (> the constraint multipliers)
+    slack_l2: float = 1.0
     settings: SolverSettings = field(default_factory=SolverSettings)
 
 

@@ -29,6 +29,7 @@ class LinearMPC:
         self._solver: OSQPSolver | None = None
         self._last = {}
         self._z_prev: np.ndarray | None = None
+        self._y_prev: np.ndarray | None = None
 
     @property
     def N(self) -> int:
@@ -84,7 +85,7 @@ class LinearMPC:
             X = np.vstack([x0, X[2:], X[-1:]])
             U = np.vstack([U[1:], U[-1:]])
             S = np.vstack([np.zeros((1, L.ns)), S[2:], S[-1:]])
-            self._solver.warm_start(x=L.join(X, U, S))
+            self._solver.warm_start(x=L.join(X, U, S), y=self._shift_duals(self._y_prev))
         elif not warm:
             self._solver.warm_start(x=np.zeros(L.n_var), y=np.zeros(L.n_con))
         sol = self._solver.solve()
@@ -92,8 +93,16 @@ class LinearMPC:
             self._z_prev = None
             return MPCResult(sol.status, None, None, None, sol.solve_time, sol.iterations, sol.solver_status,
                              message=f"QP not solved: {sol.solver_status}")
-        self._z_prev = sol.x
+        self._z_prev, self._y_prev = sol.x, sol.y
         return self._verify(sol, x0, As, Bs, c, u_lb, u_ub, g_lb, g_ub)
+
+    def _shift_duals(self, y):
+        """Shift the stage-ordered multipliers one stage, like the primal warm start."""
+        L = self.lay
+        head, body, tail = y[: L.nx], y[L.nx: L.nx + L.N * L.row_block], y[L.nx + L.N * L.row_block:]
+        body = body.reshape(L.N, L.row_block)
+        body = np.vstack([body[1:], body[-1:]])
+        return np.concatenate([head, body.ravel(), tail])
 
     def _verify(self, sol, x0, As, Bs, c, u_lb, u_ub, g_lb, g_ub) -> MPCResult:
         """Clip round-off, reject real violations, roll the plan out through the model."""

@@ -210,9 +210,31 @@ class StageQP:
         self._ai, self._aj, self._bi, self._bj = ai, aj, bi, bj
 
     def _build_P_structure(self):
+        self._P_key = None  # pattern fixed on the first cost_matrix call
+
+    def _P_pattern(self, Qs, R, QN):
+        """Entries of P: union of the stage-cost nonzeros plus the full diagonal."""
         L = self.lay
-        self._Q_mask = np.ones((L.nx, L.nx), bool)
-        self._R_mask = np.ones((L.nu, L.nu), bool)
+        eye = lambda n: np.eye(n, dtype=bool)
+        qm = np.any(Qs != 0, axis=0) | eye(L.nx)
+        rm = (R != 0) | eye(L.nu)
+        qnm = (QN != 0) | eye(L.nx)
+        rows, cols = [], []
+        qi, qj = np.nonzero(qm)
+        ri, rj = np.nonzero(rm)
+        base = np.arange(L.N)[:, None] * L.var_block
+        so, uo = L.nx, L.nx + L.ns
+        rows = np.hstack([base + qi, base + so + np.arange(L.ns), base + uo + ri]).ravel()
+        cols = np.hstack([base + qj, base + so + np.arange(L.ns), base + uo + rj]).ravel()
+        ni, nj = np.nonzero(qnm)
+        t0 = L.N * L.var_block
+        rows = np.concatenate([rows, t0 + ni, t0 + L.nx + np.arange(L.ns)])
+        cols = np.concatenate([cols, t0 + nj, t0 + L.nx + np.arange(L.ns)])
+        order = np.lexsort((rows, cols))
+        self._P_masks = (qm, rm, qnm, (qi, qj), (ri, rj), (ni, nj))
+        self._P_order = order
+        self._P_rows = rows[order]
+        self._P_indptr = np.searchsorted(cols[order], np.arange(L.n_var + 1))
 
     # ------------------------------------------------------------ values
     def constraint_matrix(self, A, B) -> sp.csc_matrix:
@@ -227,23 +249,22 @@ class StageQP:
         return sp.csc_matrix((data, self._A_rows, self._A_indptr), shape=(L.n_con, L.n_var))
 
     def cost_matrix(self, Q, R, QN, rho2) -> sp.csc_matrix:
+        """Full symmetric P (= 2 x the thesis weights) with a pattern fixed on first use."""
         L = self.lay
         Qs = _stagewise(Q, L.N, (L.nx, L.nx), "Q")
         R = np.asarray(R, dtype=float)
         QN = np.asarray(QN, dtype=float)
         rho2 = np.broadcast_to(np.asarray(rho2, dtype=float), (L.ns,))
-        blocks = []
-        for k in range(L.N):
-            blocks += [sp.csc_matrix(2 * Qs[k]), sp.diags(2 * rho2), sp.csc_matrix(2 * R)]
-        blocks += [sp.csc_matrix(2 * QN), sp.diags(2 * rho2)]
-        P = sp.block_diag(blocks, format="coo")
-        # Keep the full diagonal explicit so stage-varying weights (e.g. b1 q_h = 0)
-        # stay data-only updates for OSQP.
-        n = L.n_var
-        rows = np.concatenate([P.row, np.arange(n)])
-        cols = np.concatenate([P.col, np.arange(n)])
-        data = np.concatenate([P.data, np.zeros(n)])
-        return sp.csc_matrix((data, (rows, cols)), shape=(n, n))
+        if self._P_key is None:
+            self._P_pattern(Qs, R, QN)
+            self._P_key = True
+        qm, rm, qnm, (qi, qj), (ri, rj), (ni, nj) = self._P_masks
+        if np.any(Qs[:, ~qm] != 0) or np.any(R[~rm] != 0) or np.any(QN[~qnm] != 0):
+            raise ValueError("cost matrices have nonzeros outside the fixed QP sparsity pattern")
+        body = np.hstack([2 * Qs[:, qi, qj], np.broadcast_to(2 * rho2, (L.N, L.ns)),
+                          np.broadcast_to(2 * R[ri, rj], (L.N, ri.size))]).ravel()
+        data = np.concatenate([body, 2 * QN[ni, nj], 2 * rho2])[self._P_order]
+        return sp.csc_matrix((data, self._P_rows, self._P_indptr), shape=(L.n_var, L.n_var))
 
     def cost_vector(self, Q, R, QN, x_ref, u_ref, rho1) -> np.ndarray:
         L = self.lay

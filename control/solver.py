@@ -31,11 +31,13 @@ class SolverSettings:
     eps_abs: float = 1e-4
     eps_rel: float = 1e-4
     max_iter: int = 4000
-    time_limit: float = 0.05
+    time_limit: float = 0.1
+    first_time_limit: float = 2.0
     polishing: bool = False
     warm_starting: bool = True
     rho: float = 0.1
     adaptive_rho: bool = True
+    adaptive_rho_interval: int = 0  # 0: OSQP chooses from the setup time
     verbose: bool = False
 
 
@@ -59,11 +61,14 @@ class OSQPSolver:
         self._solver = osqp.OSQP()
         self._P_nnz = qp.P_triu().nnz
         self._A_nnz = qp.A.nnz
+        # The first (cold) solve happens before the manoeuvre is engaged and may
+        # take longer; every later solve gets the per-sample limit.
         self._solver.setup(qp.P_triu(), qp.q, qp.A, qp.l, qp.u, verbose=s.verbose, eps_abs=s.eps_abs,
-                           eps_rel=s.eps_rel, max_iter=s.max_iter, time_limit=s.time_limit,
+                           eps_rel=s.eps_rel, max_iter=s.max_iter, time_limit=s.first_time_limit,
                            polishing=s.polishing, warm_starting=s.warm_starting, rho=s.rho,
-                           adaptive_rho=s.adaptive_rho)
+                           adaptive_rho=s.adaptive_rho, adaptive_rho_interval=s.adaptive_rho_interval)
         self.qp = qp
+        self._first_done = False
 
     def update(self, q=None, l=None, u=None, P: sp.csc_matrix | None = None, A: sp.csc_matrix | None = None):
         """Data-only update; a changed sparsity pattern triggers a fresh setup."""
@@ -102,6 +107,9 @@ class OSQPSolver:
         except Exception as e:  # the C extension can raise on non-finite data
             return QPSolution(Status.SOLVER_ERROR, f"exception: {e}", None, None, 0, time.perf_counter() - t0)
         dt = time.perf_counter() - t0
+        if not self._first_done:
+            self._first_done = True
+            self._solver.update_settings(time_limit=self.settings.time_limit)
         status = _STATUS.get(res.info.status_val, Status.SOLVER_ERROR)
         ok = status is Status.SOLVED and res.x is not None and np.all(np.isfinite(res.x))
         return QPSolution(status if ok or status is not Status.SOLVED else Status.SOLVER_ERROR,

@@ -41,8 +41,8 @@ class VerticalConfig:
     zone: SafetyZone = field(default_factory=SafetyZone)
     b1_scaling: bool = True  # MPC2 (4.11); False gives the always-penalised MPC1 behaviour
     h_cut: float = 0.05
-    slack_l1: float = 1e3
-    slack_l2: float = 10.0
+    slack_l1: float = 100.0  # exact-penalty weight (> the constraint multipliers)
+    slack_l2: float = 1.0
     settings: SolverSettings = field(default_factory=SolverSettings)
 
 
