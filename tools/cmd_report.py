@@ -3,7 +3,6 @@ reference solution (summary.json, errors.csv, report.html)."""
 
 from __future__ import annotations
 
-import argparse
 from pathlib import Path
 
 
@@ -83,11 +82,11 @@ def register(subparsers) -> None:
         description="Accuracy report of a .pos solution (ours or RTKLIB's: llh, ECEF or ENU "
                     "baseline; GPST/UTC; date or week/TOW time) against a truth, optionally side "
                     "by side with a reference solution. Without a truth, precision about the mean "
-                    "of the fixed epochs is reported.",
-        formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+                    "of the fixed epochs is reported. Put SOLUTION first: --truth takes 1 or 3 values.")
     p.add_argument("solution", help="solution .pos file")
-    p.add_argument("--truth", nargs="+", metavar="X",
-                   help="truth: ECEF X Y Z [m] of a static receiver, or a trajectory .pos file")
+    p.add_argument("--truth", nargs="+", metavar="TRUTH",
+                   help="truth: X Y Z (ECEF m) of a static receiver, or TRAJ.pos, a trajectory (any .pos "
+                        "variant, matched by time)")
     p.add_argument("--truth-llh", nargs=3, type=float, metavar=("LAT", "LON", "H"),
                    help="static truth: latitude, longitude [deg], ellipsoidal height [m]")
     p.add_argument("--truth-enu", nargs=3, type=float, metavar=("E", "N", "U"),
@@ -96,15 +95,17 @@ def register(subparsers) -> None:
                    help="base ECEF [m]: turns --truth into a baseline for ENU-baseline solutions "
                         "and gives the baseline length of ECEF solutions (default: the file's "
                         "'ref pos')")
-    p.add_argument("--ref", help="reference solution .pos (e.g. RTKLIB's) to compare side by side")
-    p.add_argument("--threshold", type=float, default=0.10,
-                   help="wrong-fix threshold on the 3-D error of fixed epochs [m]")
+    p.add_argument("--ref", metavar="REF.pos", help="reference solution .pos (e.g. RTKLIB's) to compare side by side")
+    p.add_argument("--threshold", type=float, default=0.10, metavar="M",
+                   help="wrong-fix threshold on the 3-D error of fixed epochs [m] (default %(default)s)")
     p.add_argument("--baseline-length", type=float, metavar="L",
                    help="known baseline length [m] (default: from truth and base when known)")
-    p.add_argument("--max-gap", type=float, default=1.0,
-                   help="trajectory truth: interpolate across truth gaps up to this [s]")
-    p.add_argument("--max-truth-distance", type=float, default=10.0,
-                   help="refuse a truth farther than this from the solution [km]")
+    p.add_argument("--max-gap", type=float, default=1.0, metavar="S",
+                   help="trajectory truth: interpolate across truth gaps up to S seconds "
+                        "(default %(default)s)")
+    p.add_argument("--max-truth-distance", type=float, default=10.0, metavar="KM",
+                   help="refuse a truth farther than KM from the solution (median 3-D error; "
+                        "default %(default)s)")
     p.add_argument("-o", "--output", required=True, metavar="REPORT_DIR",
                    help="directory for summary.json, errors.csv and report.html")
     p.set_defaults(func=run)
