@@ -31,7 +31,8 @@ def glonass_date_gpst(n4: int, nt: int, tod_s: float) -> GPSTime:
 class GlonassDecoder:
     """Per-satellite frame assembly. Counts in ``stats``: ``glonass_hamming_fail``,
     ``glonass_bad_string_number``, ``glonass_page_not_used`` (almanac strings 6-15),
-    ``glonass_waiting_date`` (strings 1-4 complete but no N4 and no reference time yet),
+    ``glonass_waiting_date`` (strings 1-4 complete but no N4 and no reference time yet: held
+    until string 5 or another system's time arrives),
     ``glonass_slot_mismatch``, ``glonass_ephemeris``."""
 
     def __init__(self, stats: dict[str, int]) -> None:
@@ -39,6 +40,7 @@ class GlonassDecoder:
         self._frames: dict[int, tuple[int, dict[int, Bits]]] = {}
         self._emitted: dict[str, tuple[int, float]] = {}
         self._n4: int | None = None
+        self._waiting: dict[str, int] = {}     # sat -> freq_id of frames held for a date
 
     def feed(self, slot: int, freq_id: int, words: list[int],
              ref: GPSTime | None) -> list:
@@ -54,13 +56,16 @@ class GlonassDecoder:
         if not 1 <= m <= 15:
             bump(self.stats, "glonass_bad_string_number")
             return []
+        out: list = []
         if m == 5:
             n4 = string.u(49, 5)
             if n4:
                 self._n4 = n4
+        if self._waiting and (self._n4 or ref is not None):
+            out = self.retry(ref)
         if m > 5:
             bump(self.stats, "glonass_page_not_used")
-            return []
+            return out
         frame_id = int(words[3])
         fid, strings = self._frames.get(slot, (None, {}))
         if fid != frame_id:
@@ -68,9 +73,21 @@ class GlonassDecoder:
             self._frames[slot] = (frame_id, strings)
         strings[m] = string
         if m > 4 or not all(i in strings for i in (1, 2, 3, 4)):
-            return []
+            return out
         eph = self._build(slot, freq_id, strings, ref)
-        return [eph] if eph is not None else []
+        return out + ([eph] if eph is not None else [])
+
+    def retry(self, ref: GPSTime | None) -> list:
+        """Build the held complete frames now that a date (N4 or ``ref``) may be known."""
+        out = []
+        for slot, (fid, strings) in list(self._frames.items()):
+            if all(i in strings for i in (1, 2, 3, 4)):
+                sat = f"R{(strings[4].u(70, 5) or slot):02d}"
+                if sat in self._waiting:
+                    eph = self._build(slot, self._waiting.pop(sat), strings, ref)
+                    if eph is not None:
+                        out.append(eph)
+        return out
 
     def _build(self, slot: int, freq_id: int, s: dict[int, Bits],
                ref: GPSTime | None) -> GlonassEphemeris | None:
@@ -88,8 +105,10 @@ class GlonassDecoder:
             toe = glonass_tod_to_gpst(None, tb * 900.0, ref)
         else:
             bump(self.stats, "glonass_waiting_date")
+            self._waiting[f"R{slot:02d}"] = freq_id
             return None
         sat = f"R{slot:02d}"
+        self._waiting.pop(sat, None)
         if self._emitted.get(sat) == (tb, toe.seconds):
             return None
         tk = s1.u(9, 5) * 3600.0 + s1.u(14, 6) * 60.0 + s1.u(20, 1) * 30.0

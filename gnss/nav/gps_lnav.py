@@ -53,8 +53,7 @@ class LnavDecoder:
         self.stats = stats
         self._sub: dict[str, dict[int, Bits]] = {}
         self._emitted: dict[str, tuple[int, float]] = {}
-        self._last_iono: KlobucharParams | None = None
-        self._last_utc: UtcParams | None = None
+        self._seen_iono_utc: set = set()
         self._pending_page18: Bits | None = None
         self.last_time: GPSTime | None = None   # transmission time of the newest subframe
 
@@ -155,14 +154,12 @@ class LnavDecoder:
         )
         iono = KlobucharParams(alpha=alpha, beta=beta, source="UBX SFRBX")
         # Satellites share one iono model but their UTC uploads differ (tot, A0): emit each
-        # on change only.
+        # distinct set once.
         out = []
-        if iono != self._last_iono:
-            self._last_iono = iono
-            out.append(iono)
-        if utc != self._last_utc:
-            self._last_utc = utc
-            out.append(utc)
+        for p in (iono, utc):
+            if p not in self._seen_iono_utc:
+                self._seen_iono_utc.add(p)
+                out.append(p)
         if out:
             bump(self.stats, "gps_iono_utc", len(out))
         return out

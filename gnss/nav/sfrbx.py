@@ -63,7 +63,9 @@ class SubframeDecoder:
         ``gnss_id``/``sv_id``/``sig_id``/``freq_id``: the u-blox fields (GLONASS channel =
         ``freq_id`` - 7); ``words``: the dwrd values (unsigned 32-bit ints, as pyubx2 gives
         them). ``near``: a GPST within a few months of the data, to resolve truncated week
-        numbers (GPS 10-bit etc.) and GLONASS days; None = use the times decoded so far.
+        numbers (GPS 10-bit etc.); None = use the times decoded so far. GLONASS is dated by
+        its own N4/NT day numbers or, until string 5 arrives, by the GPS/Galileo/BeiDou time
+        decoded here (never by ``near``, which may be only a date).
 
         Returns the ephemerides (:class:`KeplerEphemeris`, :class:`GlonassEphemeris`) and GPS
         :class:`KlobucharParams`/:class:`UtcParams` this message completed (usually none); each
@@ -85,6 +87,6 @@ class SubframeDecoder:
         if gnss_id == GNSS_BEIDOU and sig_id in _BDS_D1D2_SIGS and 1 <= sv_id <= 63:
             return self._bds.feed(sv_id, words, near)
         if gnss_id == GNSS_GLONASS and sig_id in _GLO_SIGS and (1 <= sv_id <= 32 or sv_id == 255):
-            return self._glo.feed(sv_id, freq_id, words, near or self.time_ref)
+            return self._glo.feed(sv_id, freq_id, words, self.time_ref)
         bump(self.stats, f"unsupported_{name}_sig{sig_id}")
         return []
