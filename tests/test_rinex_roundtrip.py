@@ -81,7 +81,8 @@ def _assert_stores_equal(a: EphemerisStore, b: EphemerisStore):
     for e in a.all():
         e2 = b.ephs[e.sat][(e.iode, round(e.toe.seconds, 3))]
         for f in dataclasses.fields(e):
-            if f.name == "source":
+            # RINEX 3.04 GLONASS records have no L1/L2 delay difference (3.05 added it).
+            if f.name == "source" or f.name == "dtaun":
                 continue
             x, y = getattr(e, f.name), getattr(e2, f.name)
             if isinstance(x, tuple):
@@ -160,7 +161,9 @@ def _synthetic_store() -> EphemerisStore:
     s.add(KeplerEphemeris(sat="G01", iode=63, iodc=63, toe=toe, toc=toe, toe_sys=475200.0,
                           fit_h=4.0, **kep))
     s.add(KeplerEphemeris(sat="J02", iode=12, iodc=524, toe=toe, toc=toe, toe_sys=475200.0,
-                          fit_h=2.0, **kep))
+                          fit_h=2.0, **{**kep, "ura_m": math.nan}))
+    s.add(KeplerEphemeris(sat="E12", iode=102, iodc=102, toe=toe, toc=toe, toe_sys=475200.0,
+                          data_source=258, **kep))  # F/NAV: no BGD E5b/E1 (NaN)
     s.add(KeplerEphemeris(sat="E11", iode=101, iodc=101, toe=toe, toc=toe, toe_sys=475200.0,
                           data_source=517, **{**kep, "tgd": 1.1e-9, "ura_m": 3.12}, tgd2=1.3e-9))
     bdt = GPSTime(2149, 475214.0)
@@ -191,11 +194,46 @@ def _synthetic_store() -> EphemerisStore:
 def test_nav_roundtrip_synthetic_all_systems(tmp_path):
     a = _synthetic_store()
     out = tmp_path / "syn.nav"
-    assert write_rinex_nav(out, a) == len(a) == 8
+    assert write_rinex_nav(out, a) == len(a) == 9
     text = out.read_text()
     # BeiDou epochs are BDT in the file; GLONASS epochs UTC.
     assert "C01 2021 03 19 12 00 00" in text and "R03 2021 03 19 12 15 00" in text
     assert "C20 2021 03 20 23 59 50" in text
     b = read_rinex_nav(out)
-    assert b.rejects == [] and b.records == {"G": 1, "J": 1, "E": 1, "C": 3, "R": 2}
+    assert b.rejects == [] and b.records == {"G": 1, "J": 1, "E": 2, "C": 3, "R": 2}
     _assert_stores_equal(a, b.store)
+
+
+@pytest.mark.parametrize("rel", ["pygnssutils/pygpsdata_testobsnavdata.log",
+                                 "rtklib/rcvraw/testglo.rtcm3"])
+def test_convert_binary_logs_roundtrip(shared, tmp_path, rel):
+    """UBX RAWX / RTCM 1004+1012 epochs written as RINEX 3.04 and read back: every value RINEX can
+    carry comes back (LLI only travels with a phase; all-NaN signals have nothing to write)."""
+    from gnss.reader import read_log
+
+    d = read_log(shared(rel))
+    assert d.epochs and len(d.nav)
+    write_rinex_obs(tmp_path / "o.rnx", d.epochs)
+    b = read_rinex_obs(tmp_path / "o.rnx")
+    assert b.rejects == [] and b.n_epochs == len(d.epochs)
+    n = 0
+    for ea, eb in zip(d.epochs, b.epochs):
+        assert abs(ea.time - eb.time) < 1e-6
+        for sat, so in ea.sats.items():
+            for code, x in so.signals.items():
+                vals = (x.pr, x.cp, x.dop, x.cn0)
+                if all(math.isnan(v) for v in vals):
+                    continue
+                y = eb.sats[sat].signals[code]
+                for u, v in zip(vals, (y.pr, y.cp, y.dop, y.cn0)):
+                    assert _same(u, v, abs_=5e-4 + 1e-9), (sat, code)
+                if not math.isnan(x.cp):
+                    assert y.lli == x.lli
+                if so.glo_fcn is not None:
+                    assert eb.sats[sat].glo_fcn == so.glo_fcn
+                n += 1
+    assert n > 1000
+    write_rinex_nav(tmp_path / "n.rnx", d.nav)
+    nb = read_rinex_nav(tmp_path / "n.rnx")
+    assert nb.rejects == [] and len(nb.store) == len(d.nav)
+    _assert_stores_equal(d.nav, nb.store)

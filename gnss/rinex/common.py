@@ -96,12 +96,12 @@ def label(line: str) -> str:
     return line[60:80].strip()
 
 
-def fnum(text: str) -> float:
-    """A FORTRAN number field: D/d exponents allowed, blank means 0 (RINEX nav convention).
-    ValueError if not a number."""
+def fnum(text: str, blank: float = 0.0) -> float:
+    """A FORTRAN number field: D/d exponents allowed, blank means ``blank`` (0 by the RINEX nav
+    convention). ValueError if not a number."""
     s = text.strip()
     if not s:
-        return 0.0
+        return blank
     return float(s.replace("D", "E").replace("d", "e"))
 
 
@@ -118,9 +118,10 @@ def fint(text: str, default: int = 0) -> int:
     return default if not s else int(float(s.replace("D", "E")))
 
 
-def fields(line: str, start: int, width: int, n: int) -> list[float]:
-    """``n`` number fields of ``width`` columns from ``start``; missing trailing fields are 0."""
-    return [fnum(line[start + i * width:start + (i + 1) * width]) for i in range(n)]
+def fields(line: str, start: int, width: int, n: int, blank: float = 0.0) -> list[float]:
+    """``n`` number fields of ``width`` columns from ``start``; blank or missing ones are
+    ``blank``."""
+    return [fnum(line[start + i * width:start + (i + 1) * width], blank) for i in range(n)]
 
 
 def parse_datetime(year: int, month: int, day: int, hour: int, minute: int,

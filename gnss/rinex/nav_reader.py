@@ -32,6 +32,7 @@ from .common import Reject, fields, fint, fnum, label, not_rinex, numbers, parse
     read_lines, sat_id, sniff_line, to_gpst
 
 SOURCE = "RINEX"
+NAN = math.nan
 _ORBIT_LINES = {"G": 7, "E": 7, "J": 7, "C": 7, "I": 7, "R": 3, "S": 3}
 _V2_SYSTEM = {"N": "G", "G": "R", "H": "S"}
 
@@ -142,7 +143,7 @@ def _kepler(sat: str, toc_dt: _dt.datetime, d: list[float]) -> KeplerEphemeris:
     else:
         fit = 4.0
     iode = int(d[3])
-    iodc = {"E": iode, "C": int(d[28])}.get(sys, int(d[26]))
+    iodc = iode if sys == "E" else int(d[28] if sys == "C" else d[26])
     return KeplerEphemeris(
         sat=sat, iode=iode, iodc=iodc, toe=toe, toc=toc, toe_sys=toes, sqrt_a=d[10], e=d[8],
         i0=d[15], omega0=d[13], omega=d[17], m0=d[6], delta_n=d[5], idot=d[19], omega_dot=d[18],
@@ -228,16 +229,16 @@ class RinexNavReader:
             sat = sat_id(first[0:3])
             toc = parse_datetime(int(first[4:8]), int(first[9:11]), int(first[12:14]),
                                  int(first[15:17]), int(first[18:20]), float(first[21:23]))
-            d = fields(first, 23, 19, 3)
+            d = fields(first, 23, 19, 3, NAN)
             for ln in rec[1:]:
-                d += fields(ln, 4, 19, 4)
+                d += fields(ln, 4, 19, 4, NAN)
         else:
             sat = sat_id(self.header.system + first[0:2].replace(" ", "0"))
             toc = parse_datetime(int(first[3:5]), int(first[6:8]), int(first[9:11]),
                                  int(first[12:14]), int(first[15:17]), float(first[17:22]))
-            d = fields(first, 22, 19, 3)
+            d = fields(first, 22, 19, 3, NAN)
             for ln in rec[1:]:
-                d += fields(ln, 3, 19, 4)
+                d += fields(ln, 3, 19, 4, NAN)
         sys = sat[0]
         need = _ORBIT_LINES[sys]
         if len(rec) - 1 < need:
@@ -245,7 +246,11 @@ class RinexNavReader:
         if sys in "SI":
             self.skipped[f"{sat[0]} records (no model type)"] += 1
             return None
-        d += [0.0] * max(0, 31 - len(d))
+        d += [NAN] * max(0, 31 - len(d))
+        # Blank means 0 in RINEX nav, except an unknown accuracy and a blank Galileo BGD E5b/E1
+        # (F/NAV does not carry it): those stay NaN, as the model has them.
+        keep = () if sys == "R" else (23, 26) if sys == "E" else (23,)
+        d = [0.0 if (math.isnan(v) and k not in keep) else v for k, v in enumerate(d)]
         return _glonass(sat, toc, d, self._v3) if sys == "R" else _kepler(sat, toc, d)
 
     def iono_utc(self, first_week: int | None = None) -> tuple[KlobucharParams | None,

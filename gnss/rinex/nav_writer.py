@@ -63,7 +63,7 @@ def format_kepler(e: KeplerEphemeris) -> list[str]:
         _orbit([e.toe_sys, e.cic, e.omega0, e.cis]),
         _orbit([e.i0, e.crc, e.omega, e.omega_dot]),
         _orbit([e.idot, f20, float(week), f22]),
-        _orbit([e.ura_m if not math.isnan(e.ura_m) else 0.0, float(e.health), e.tgd, f26]),
+        _orbit([e.ura_m, float(e.health), e.tgd, f26]),  # NaN -> blank
         _orbit(last),
     ]
 

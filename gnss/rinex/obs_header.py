@@ -200,5 +200,7 @@ def parse_obs_header(lines: list[str], name: str, rejects: list[Reject]) -> Rine
             mapped = [v2_to_v3(sys, t) for t in h.v2_obs_types]
             h.obs_types[sys] = [t for t in mapped if t]
     elif not h.obs_types:
-        raise ValueError(f"{name}: RINEX 3 header has no 'SYS / # / OBS TYPES'")
+        # Legal for a file of empty epochs (our writer makes one from a log without signals);
+        # any satellite line is then rejected as having no observation types.
+        rejects.append(Reject(name, h.n_header_lines, "header has no SYS / # / OBS TYPES"))
     return h
