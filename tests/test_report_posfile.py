@@ -157,3 +157,34 @@ def test_reads_our_own_writer(tmp_path, pos_format, time_format):
     rep = make_report(s, tr)
     # .pos prints 0.1 mm (ECEF/ENU) or 1e-9 deg (about 0.1 mm): errors come back to that.
     np.testing.assert_allclose(rep.errors[["e_m", "n_m", "u_m"]].to_numpy(), errs, atol=2e-4)
+
+
+GOOD_LINES = [
+    "2009 604217.000  -4467074.3854   2683011.9264  -3667008.3080   1  30   0.0057   0.0043   0.0049  -0.0043  -0.0034   0.0042  -1.00    4.0",
+    "2018/07/14 23:50:17.000   9.3319  -69.3510   2.6355   2  30   0.6531   0.8430   2.0613  -0.2839   0.4382  -0.4438  -1.00    0.0",
+    "%  GPST   x-ecef(m) y-ecef(m) z-ecef(m) Q ns sdx(m) sdy(m) sdz(m) sdxy(m) sdyz(m) sdzx(m) age(s) ratio",
+    "% ref pos   :  -4467102.3061   2683039.5304  -3666949.9820",
+]
+
+
+def test_arbitrary_garbage_never_escapes_as_another_error(tmp_path):
+    """Whatever the bytes, reading gives a solution or a ValueError naming the file."""
+    from hypothesis import HealthCheck, given, settings
+    from hypothesis import strategies as st
+
+    line = st.one_of(st.sampled_from(GOOD_LINES), st.text(max_size=60),
+                     st.sampled_from(GOOD_LINES).map(lambda s: s[: len(s) // 2]))
+
+    @settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+    @given(st.lists(line, max_size=12))
+    def check(lines):
+        p = tmp_path / "fuzz.pos"
+        p.write_text("\n".join(lines), encoding="utf-8", errors="surrogatepass")
+        try:
+            s = read_pos(p)
+        except ValueError as exc:
+            assert "fuzz.pos" in str(exc)
+            return
+        assert len(s) >= 1 and len(s) + len(s.bad_lines) + s.duplicates <= len(lines)
+
+    check()

@@ -143,7 +143,7 @@ def read_pos(path: str | Path) -> PosSolution:
     holds no valid epoch or mixes coordinate formats. Bad lines are counted in ``bad_lines``."""
     p = Path(path)
     try:
-        text = p.read_text(encoding="utf-8", errors="replace")
+        text = p.read_bytes().decode("utf-8", errors="replace")   # no newline translation
     except OSError as exc:
         raise OSError(f"{p}: cannot read solution file ({exc.strerror or exc})") from exc
     header: list[str] = []
@@ -151,8 +151,11 @@ def read_pos(path: str | Path) -> PosSolution:
     ref_pos = None
     scale, fmt, tail = "GPST", None, list(_DEFAULT_TAIL)
     rows_t, rows_c, rows_q, rows_ns, rows_tail = [], [], [], [], []
-    lines = text.splitlines()
+    # Split on "\n" only, so line numbers are those of editors and sed (splitlines would also
+    # break on \x85, \x0c, ... found in corrupted files).
+    lines = text.split("\n")
     for lineno, raw in enumerate(lines, start=1):
+        raw = raw.rstrip("\r")
         line = raw.strip()
         if not line:
             continue
@@ -194,8 +197,11 @@ def read_pos(path: str | Path) -> PosSolution:
                 raise ValueError("non-finite coordinate")
             if line_fmt in ("llh", "llh-dms") and not (abs(c[0]) <= 90.0 and abs(c[1]) <= 360.0):
                 raise ValueError(f"latitude/longitude out of range: {c[0]} {c[1]}")
-        except (ValueError, IndexError) as exc:
-            bad.append(BadLine(lineno, str(exc) if str(exc) else type(exc).__name__, raw[:120]))
+        except IndexError:
+            bad.append(BadLine(lineno, f"too few fields ({len(toks)})", raw[:120]))
+            continue
+        except ValueError as exc:
+            bad.append(BadLine(lineno, str(exc) or "unreadable value", raw[:120]))
             continue
         if scale == "UTC":
             t += leap_seconds(GPS_EPOCH + _dt.timedelta(seconds=t))
@@ -207,11 +213,11 @@ def read_pos(path: str | Path) -> PosSolution:
         rows_ns.append(ns)
         rows_tail.append(rest)
     if not rows_t:
-        why = "empty file" if not lines else "no valid solution epoch"
+        why = "empty file" if not text.strip() else "no valid solution epoch"
         extra = f"; {len(bad)} malformed line(s), first at line {bad[0].line}: {bad[0].reason}" if bad else ""
         raise ValueError(f"{p}: {why}{extra}")
     return _assemble(p, fmt, scale, tail, rows_t, rows_c, rows_q, rows_ns, rows_tail,
-                     ref_pos, header, bad, len(lines))
+                     ref_pos, header, bad, len(lines) - (lines[-1] == ""))
 
 
 def _assemble(p, fmt, scale, tail, rows_t, rows_c, rows_q, rows_ns, rows_tail,
