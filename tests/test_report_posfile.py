@@ -179,12 +179,14 @@ def test_arbitrary_garbage_never_escapes_as_another_error(tmp_path):
     @given(st.lists(line, max_size=12))
     def check(lines):
         p = tmp_path / "fuzz.pos"
-        p.write_text("\n".join(lines), encoding="utf-8", errors="surrogatepass")
+        text = "\n".join(lines)
+        p.write_bytes(text.encode("utf-8", errors="surrogatepass"))
         try:
             s = read_pos(p)
         except ValueError as exc:
             assert "fuzz.pos" in str(exc)
             return
-        assert len(s) >= 1 and len(s) + len(s.bad_lines) + s.duplicates <= len(lines)
+        # every data line is an epoch, a counted bad line or a counted duplicate
+        assert len(s) >= 1 and len(s) + len(s.bad_lines) + s.duplicates <= len(text.split("\n"))
 
     check()
