@@ -199,3 +199,20 @@ def test_rinex211_mixed_layout(tmp_path):
     assert e1.time - e0.time == 30.0 and list(e1.sats) == ["G05"]
     g5 = e1.sats["G05"].signals["1C"]
     assert g5.pr == 21000000.0 and math.isnan(g5.dop)
+
+
+def test_rinex302_beidou_b1_is_band_2(tmp_path):
+    text = "\n".join([
+        "     3.02           OBSERVATION DATA    C                   RINEX VERSION / TYPE",
+        "C    3 C1I L1I S1I                                          SYS / # / OBS TYPES",
+        "  2021     3    19    12     0    0.0000000     GPS         TIME OF FIRST OBS",
+        "                                                            END OF HEADER",
+        "> 2021 03 19 12 00  0.0000000  0  1",
+        "C06  37000000.125 7 192600000.500 7        35.000",
+        ""])
+    p = tmp_path / "bds.rnx"
+    p.write_text(text)
+    f = read_rinex_obs(p)
+    assert f.rejects == []
+    sig = f.epochs[0].sats["C06"].signals["2I"]
+    assert (sig.pr, sig.cp, sig.cn0, sig.ssi) == (37000000.125, 192600000.5, 35.0, 7)

@@ -8,6 +8,8 @@ Units as in the model: pr [m], cp [cycles], dop [Hz], cn0 [dB-Hz] (RINEX S obser
 S values are receiver-dependent and are taken as dB-Hz). LLI bits are taken from the phase (L)
 observation, where RINEX defines them; SSI from the phase if present, else the first observable.
 Event epochs (flags 2-5) and cycle-slip records (flag 6) are skipped and counted.
+RINEX <= 3.02 BeiDou band-1 types (C1I, L1I ...) are B1I and become code 2I, as in RINEX 3.03+
+(RTKLIB does the same).
 """
 
 from __future__ import annotations
@@ -110,6 +112,8 @@ class RinexObsReader:
             cols = []
             for j, t in enumerate(src):
                 t3 = v2_to_v3(sys, t) if not self._v3 else t
+                if self._v3 and sys == "C" and h.version < 3.025 and t3[1:2] == "1":
+                    t3 = t3[0] + "2" + t3[2:]  # RINEX 3.02 named BeiDou B1I band 1 (3.03+: 2)
                 if t3 and len(t3) == 3 and t3[0] in "CLDS":
                     cols.append((j, t3[0], t3[1:]))
                 elif self._v3 or t3 is None and sys == "G":
