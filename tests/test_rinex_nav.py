@@ -147,3 +147,14 @@ def test_mixed_v3_glonass_beidou(tmp_path):
     assert c.toe_sys == 475200.0 and c.is_beidou_geo
     assert (c.iode, c.iodc, c.tgd, c.tgd2, c.ura_m) == (1, 1, 1.42e-8, -1.04e-8, 2.0)
     assert math.isclose(c.sqrt_a ** 2, 6493.35224724 ** 2)
+
+
+def test_incremental_nav_reader():
+    from gnss.rinex import RinexNavReader
+
+    r = RinexNavReader(iter(MIXED_V3.splitlines(keepends=True)), "mixed-stream")
+    assert r.header.version == 3.04 and r.header.leap_seconds == 18
+    sats = [e.sat for e in r]
+    assert sats == ["R03", "C01"] and r.rejects == []
+    gps, bds, utc = r.iono_utc()
+    assert gps is None and bds.beta[0] == 0.9011e5 and utc.wnt == 2149
