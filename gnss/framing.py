@@ -27,7 +27,7 @@ UBX_MAX_PAYLOAD = 16384
 NMEA_MAX_LEN = 120  # 82 by the standard; proprietary sentences run longer
 _UBX_CLASSES = frozenset({0x01, 0x02, 0x04, 0x05, 0x06, 0x09, 0x0A, 0x0B, 0x0D, 0x10, 0x13,
                           0x21, 0x27, 0x28, 0x29, 0xF0, 0xF1})
-_SYNC = re.compile(rb"\xb5\x62|\xd3|\$")
+_SYNC = re.compile(rb"\xb5(?:\x62|\Z)|\xd3|\$")  # a lone 0xB5 at the end may be a UBX start
 _NMEA_BODY = re.compile(rb"\$[\x20-\x7e]{3,%d}?\*([0-9A-Fa-f]{2})\r?\n" % NMEA_MAX_LEN)
 
 R_GARBAGE = "bytes outside any frame"
@@ -97,6 +97,17 @@ class Framer:
     def feed(self, data: bytes) -> list[Frame]:
         """Add bytes; return the frames verified so far (in stream order)."""
         self._buf += data
+        return self._scan(final=False)
+
+    def finish(self) -> list[Frame]:
+        """End of stream. A candidate that was waiting for more bytes is now known to be
+        truncated (or a false sync): skip it byte by byte so frames behind it are recovered.
+        Returns those frames."""
+        out = self._scan(final=True)
+        self._close_junk(self._base)
+        return out
+
+    def _scan(self, final: bool) -> list[Frame]:
         buf, out = self._buf, []
         n = len(buf)
         pos = 0
@@ -111,7 +122,9 @@ class Framer:
                 pos = m.start()
             res = self._try_frame(buf, pos, n)
             if res is None:          # need more bytes to decide
-                break
+                if not final:
+                    break
+                res = R_TRUNC
             if isinstance(res, str):  # not a valid frame here: skip one byte and resync
                 self._junk(pos, res)
                 pos += 1
@@ -125,15 +138,6 @@ class Framer:
         del buf[:pos]
         self._base += pos
         return out
-
-    def finish(self) -> None:
-        """End of stream: whatever is left could not be completed."""
-        if self._buf:
-            if self._junk_start < 0:
-                self._junk(0, R_TRUNC)
-            self._base += len(self._buf)
-            self._buf.clear()
-        self._close_junk(self._base)
 
     # ------------------------------------------------------------------------------------
     @staticmethod

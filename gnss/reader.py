@@ -42,20 +42,25 @@ class StreamDecoder:
     def feed(self, data: bytes) -> list:
         out: list = []
         for fr in self.framer.feed(data):
-            if fr.kind == RTCM3:
-                out.extend(self.rtcm.decode(fr.data, fr.offset))
-            elif fr.kind == UBX:
-                res = self.ubx.decode(fr.data, fr.offset)
-                out.extend(res)
-                if self.rtcm.clock is None and self.ubx.clock is not None:
-                    self.rtcm.clock = self.ubx.clock  # RAWX dates RTCM in mixed base logs
-            elif fr.kind == NMEA:
-                self.nmea_counts[_nmea_type(fr.data)] += 1
+            out.extend(self._frame(fr))
         return out
 
+    def _frame(self, fr) -> list:
+        if fr.kind == RTCM3:
+            return self.rtcm.decode(fr.data, fr.offset)
+        if fr.kind == UBX:
+            res = self.ubx.decode(fr.data, fr.offset)
+            if self.rtcm.clock is None and self.ubx.clock is not None:
+                self.rtcm.clock = self.ubx.clock  # RAWX dates RTCM in mixed base logs
+            return res
+        self.nmea_counts[_nmea_type(fr.data)] += 1
+        return []
+
     def finish(self) -> list:
-        self.framer.finish()
-        return self.rtcm.flush()
+        out: list = []
+        for fr in self.framer.finish():
+            out.extend(self._frame(fr))
+        return out + self.rtcm.flush()
 
     # ------------------------------------------------------------------------------------
     def message_counts(self) -> dict[str, int]:
@@ -162,12 +167,6 @@ def _check_path(path: str | os.PathLike) -> Path:
     return p
 
 
-def is_rinex(path: str | os.PathLike) -> bool:
-    with open(path, "rb") as f:
-        head = f.read(200)
-    return b"RINEX VERSION / TYPE" in head
-
-
 def read_log(path: str | os.PathLike, time_hint: GPSTime | None = None,
              progress: Callable[[int], None] | None = None) -> LogData:
     """Read a whole UBX / RTCM3 / RINEX log. ``time_hint`` dates MSM streams (default: a date in
@@ -175,6 +174,8 @@ def read_log(path: str | os.PathLike, time_hint: GPSTime | None = None,
     chunk. Raises OSError for a missing/unreadable path; content problems are reported in the
     returned ``rejects``/``problems``, never raised."""
     p = _check_path(path)
+    from .rinex import is_rinex
+
     if is_rinex(p):
         from .rinex_log import read_rinex_log
 

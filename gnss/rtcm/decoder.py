@@ -26,6 +26,7 @@ from . import legacy
 from .msm import MsmMessage, decode_msm, msm_kind
 
 MAX_UNDATED = 7200         # MSMs held while no week is known (about 20 min of 5-system 1 Hz)
+MAX_EPH_WAIT = 300         # messages held for an exact date before trusting an ephemeris week
 MAX_BACKWARD_S = 600.0     # an epoch this far before the clock is out of order
 MAX_FORWARD_S = 86400.0    # or this far after it: a corrupt time field, not a data gap
 _STATION_MSGS = {1005, 1006, 1007, 1008, 1033}
@@ -33,9 +34,17 @@ _EPH_MSGS = {1019, 1020, 1041, 1042, 1044, 1045, 1046}
 _LEGACY_OBS = {1001, 1002, 1003, 1004, 1009, 1010, 1011, 1012}
 
 
+_LAMBDA: dict[tuple, float] = {}
+
+
 def _wavelength(sat: str, code: str, fcn: int | None) -> float:
-    f = carrier_frequency(sat, code, fcn)
-    return CLIGHT / f if f == f else math.nan
+    """Carrier wavelength [m] (NaN if unknown); memoised, it is asked for every cell."""
+    key = (sat[0], code[0], fcn) if sat[0] == "R" else (sat[0], code[0])
+    lam = _LAMBDA.get(key)
+    if lam is None:
+        f = carrier_frequency(sat, code, fcn)
+        lam = _LAMBDA[key] = CLIGHT / f if f == f else math.nan
+    return lam
 
 
 class RtcmDecoder:
@@ -54,6 +63,11 @@ class RtcmDecoder:
         self._undated: deque = deque()
         self._locks = LockTracker()
         self._bds_gpst: set[int] = set()
+        self._seen: set[bytes] = set()
+        # An ephemeris toe dates the stream only loosely: at a week's end its week number may
+        # name the week of transmission while toe is in the next one. It is used only if no
+        # exact source (1013, hint, UBX RAWX) shows up within MAX_EPH_WAIT held messages.
+        self._eph_clock: GPSTime | None = None
 
     # ------------------------------------------------------------------------------------
     def decode(self, frame: bytes, offset: int = 0) -> list:
@@ -70,7 +84,14 @@ class RtcmDecoder:
                 return []
             if msg_no in _LEGACY_OBS:
                 return self._submit(RTCMReader.parse(bytes(frame)), offset)
-            if msg_no in _STATION_MSGS or msg_no in _EPH_MSGS or msg_no == 1013:
+            if msg_no == 1013:
+                return self._on_1013(payload)
+            if msg_no in _STATION_MSGS or msg_no in _EPH_MSGS:
+                # Stations and ephemerides repeat every few seconds: parse each content once.
+                key = bytes(payload)
+                if key in self._seen:
+                    return []
+                self._seen.add(key)
                 return self._on_pyrtcm(msg_no, frame, offset)
         except (ValueError, KeyError, AttributeError, TypeError, IndexError, ImportError) as exc:
             self._problem(offset, f"message {msg_no} not decodable: {exc}")
@@ -78,6 +99,9 @@ class RtcmDecoder:
 
     def flush(self) -> list:
         """End of data: close open epochs; observations still undated are reported."""
+        if self.clock is None and self._eph_clock is not None:
+            self.clock = self._eph_clock
+            self.counts["dated_by_ephemeris"] += 1
         out = self._drain()
         if self._undated:
             self._problem(self._undated[0][1], f"{len(self._undated)} observation messages could "
@@ -97,6 +121,10 @@ class RtcmDecoder:
         if len(self._undated) >= MAX_UNDATED:
             self._problem(self._undated.popleft()[1], "undated message dropped (no date known)")
         self._undated.append((msg, offset))
+        if self.clock is None and self._eph_clock is not None and \
+                len(self._undated) > MAX_EPH_WAIT:
+            self.clock = self._eph_clock
+            self.counts["dated_by_ephemeris"] += 1
         return self._drain()
 
     @staticmethod
@@ -230,14 +258,21 @@ class RtcmDecoder:
                                   lock_s=lk, lli=lli), fcn)
 
     # ------------------------------------------------------------------------------------
+    def _on_1013(self, payload: bytes) -> list:
+        """1013 system parameters: MJD and UTC second of day date the stream exactly."""
+        if self.clock_exact:
+            return []
+        if len(payload) < 9:
+            raise ValueError("1013 shorter than its header")
+        v = int.from_bytes(payload[:9], "big")
+        mjd, sod, leap = (v >> 32) & 0xFFFF, (v >> 15) & 0x1FFFF, (v >> 2) & 0xFF
+        t = GPSTime.from_seconds(legacy.gpst_from_mjd(mjd, sod, leap))
+        self.clock, self.clock_exact = t, True
+        return self._drain()
+
     def _on_pyrtcm(self, msg_no: int, frame: bytes, offset: int) -> list:
         msg = RTCMReader.parse(bytes(frame))
         out: list = []
-        if msg_no == 1013:
-            t = GPSTime.from_seconds(legacy.system_time_1013(msg))
-            if not self.clock_exact:
-                self.clock, self.clock_exact = t, True
-            return self._drain()
         if msg_no in _STATION_MSGS:
             info = legacy.station_info(msg)
             old = self.stations.get(info.station_id)
@@ -265,10 +300,8 @@ class RtcmDecoder:
         if eph.sat[0] == "R" and getattr(eph, "fcn", None) is not None:
             self.glo_fcn[eph.sat] = eph.fcn
         out.append(eph)
-        if self.clock is None and eph.sat[0] != "R":
-            # The ephemeris week dates the stream to within its validity (hours).
-            self.clock = eph.toe
-            out.extend(self._drain())
+        if self._eph_clock is None and eph.sat[0] != "R":
+            self._eph_clock = eph.toe
         return out
 
     def _on_legacy(self, msg, msg_no: int, offset: int) -> list:

@@ -117,11 +117,10 @@ def _chars(msg, df: str, count_df: str) -> str:
     return "".join(str(getattr(msg, f"{df}_{i:02d}", "")) for i in range(1, n + 1)).strip()
 
 
-def system_time_1013(msg):
-    """1013: (MJD, UTC seconds of day, leap seconds) -> GPST seconds since the GPS epoch."""
-    mjd, sod, leap = int(msg.DF051), int(msg.DF052), int(msg.DF054)
-    # GPS epoch 1980-01-06 is MJD 44244
-    return (mjd - 44244) * 86400.0 + sod + leap
+def gpst_from_mjd(mjd: int, utc_sod: int, leap: int) -> float:
+    """1013 fields (MJD, UTC seconds of day, GPS-UTC leap seconds) -> GPST seconds since the
+    GPS epoch (1980-01-06 = MJD 44244)."""
+    return (mjd - 44244) * 86400.0 + utc_sod + leap
 
 
 def wavelength_of(freq_hz: float) -> float:

@@ -1,0 +1,196 @@
+"""RTCM3 logs of ../shared/data read completely and correctly (independent checks: pyrtcm's own
+framing and field decoding, the 1005/1006 coordinates in the data README, epoch continuity)."""
+
+import io
+from collections import Counter
+
+import numpy as np
+import pytest
+from pyrtcm import RTCMReader
+
+from gnss.framing import Framer
+from gnss.reader import read_log
+from gnss.rtcm.msm import decode_msm, msm_kind
+from gnss.time import GPSTime, parse_time_hint
+
+SW = "swift-gnss-converters/"
+STR17_ECEF = (-4467102.3061, 2683039.5304, -3666949.9820)
+STR24_ECEF = (-4467074.3577, 2683011.9038, -3667008.2845)
+
+
+def pyrtcm_counts(path) -> Counter:
+    c: Counter = Counter()
+    for raw, _ in RTCMReader(io.BytesIO(path.read_bytes()), quitonerror=0, parsed=False):
+        c[f"RTCM {(raw[3] << 4) | (raw[4] >> 4)}"] += 1
+    return c
+
+
+@pytest.fixture(scope="module")
+def str17():
+    from conftest import shared_file
+    return read_log(shared_file(SW + "week-rollover-STR17.rtcm3"))
+
+
+@pytest.fixture(scope="module")
+def str24():
+    from conftest import shared_file
+    return read_log(shared_file(SW + "week-rollover-STR24.rtcm3"))
+
+
+@pytest.mark.parametrize("rel", [
+    SW + "week-rollover-STR17.rtcm3", SW + "week-rollover-STR24.rtcm3",
+    SW + "dropped-packets-STR24.rtcm3", SW + "missing-beidou-STR17.rtcm3", SW + "trimble.rtcm",
+    SW + "msm7.rtcm", SW + "sept.rtcm", SW + "mixed-msm-legacy.rtcm", SW + "eph.rtcm",
+    "rtklib/rcvraw/GMSD7_20121014.rtcm3", "rtklib/rcvraw/testglo.rtcm3",
+    "pyrtcm/pygpsdata-NTRIP-USCL00CHL0.log", "pygnssutils/pygpsdata-rtcm3.log",
+])
+def test_every_rtcm_message_is_counted_like_pyrtcm(shared, rel):
+    p = shared(rel)
+    d = read_log(p)
+    ours = Counter({k: v for k, v in d.messages.items() if k.startswith("RTCM")})
+    assert ours == pyrtcm_counts(p)
+    # every byte is in a verified frame or in a reported reject range
+    assert d.rejected_bytes < 0.01 * d.size
+
+
+def test_str17_epochs_dated_across_the_week_rollover(str17):
+    ts = np.array([e.time.seconds for e in str17.epochs])
+    assert len(str17.epochs) == 1126 == str17.messages["RTCM 1077"]
+    assert str17.epochs[0].time.iso() == "2018-07-14T23:50:18.000"
+    assert str17.epochs[-1].time.iso() == "2018-07-15T00:09:03.000"
+    assert np.all(np.diff(ts) == 1.0)
+    assert str17.epochs[-1].time.week == 2010 and str17.epochs[0].time.week == 2009
+    # the 14 BeiDou epochs written without the week wrap are recovered, not misdated
+    assert all(e.systems == set("GRECJ") for e in str17.epochs)
+    assert not [p for p in str17.problems if "MSM epoch" in p.reason]
+
+
+def test_str24_epochs_complete(str24):
+    assert len(str24.epochs) == 1134
+    ts = np.array([e.time.seconds for e in str24.epochs])
+    assert np.all(np.diff(ts) == 1.0)
+    assert str24.epochs[0].time.iso() == "2018-07-14T23:50:09.000"
+    # one epoch misses its GPS MSM (1074 count is one short): kept with the four other systems
+    assert Counter(len(e.systems) for e in str24.epochs) == {5: 1133, 4: 1}
+
+
+def test_station_positions_match_the_published_1006(str17, str24):
+    assert str17.station_ecef == pytest.approx(STR17_ECEF, abs=1e-4)
+    assert str24.station_ecef == pytest.approx(STR24_ECEF, abs=1e-4)
+    b = np.subtract(STR24_ECEF, STR17_ECEF)
+    assert np.linalg.norm(b) == pytest.approx(70.310, abs=5e-4)
+    st = next(iter(str17.stations.values()))
+    assert "ASH701945C_M" in st.antenna and "POLARX5" in st.receiver
+
+
+def test_simultaneous_stations_see_the_same_satellites_with_consistent_ranges(str17, str24):
+    """STR17 and STR24 are 70.31 m apart: for every common satellite and signal the
+    pseudorange single difference minus the receivers' clock difference is a projection of the
+    baseline, so its spread over satellites cannot exceed 2 x 70.31 m (plus noise)."""
+    a = {e.time: e for e in str17.epochs}
+    common_epochs = 0
+    for e24 in str24.epochs[::60]:
+        e17 = a.get(e24.time)
+        if e17 is None:
+            continue
+        common_epochs += 1
+        sds = []
+        for sat, so in e24.sats.items():
+            if sat[0] != "G" or sat not in e17.sats:
+                continue
+            s17, s24 = e17.sats[sat].signals.get("1C"), so.signals.get("1C")
+            if s17 and s24 and s17.pr == s17.pr and s24.pr == s24.pr:
+                sds.append(s24.pr - s17.pr)
+        assert len(sds) >= 6
+        sds = np.array(sds)
+        assert np.ptp(sds) < 2 * 70.31 + 10
+    assert common_epochs >= 15
+
+
+def test_msm_cells_match_pyrtcm_field_decoding(shared):
+    """Every cell of the first MSM of each type, our numpy decoder vs pyrtcm's scaled fields."""
+    seen = set()
+    for rel in (SW + "week-rollover-STR17.rtcm3", SW + "week-rollover-STR24.rtcm3",
+                "pyrtcm/pygpsdata-NTRIP-USCL00CHL0.log"):
+        data = shared(rel).read_bytes()
+        for f in Framer().feed(data):
+            p = f.data[3:-3]
+            no = (p[0] << 4) | (p[1] >> 4)
+            k = msm_kind(no)
+            if not k or k[1] < 4 or no in seen:
+                continue
+            seen.add(no)
+            m = decode_msm(p)
+            r = RTCMReader.parse(f.data)
+            msm67 = k[1] >= 6
+            for c in range(len(m.cell_code)):
+                i = int(m.cell_sat[c]) + 1
+                assert m.cell_code[c] == getattr(r, f"CELLSIG_{c + 1:02d}")
+                rough = getattr(r, f"DF397_{i:02d}") + getattr(r, f"DF398_{i:02d}")
+                fpr = getattr(r, f"DF405_{c + 1:02d}" if msm67 else f"DF400_{c + 1:02d}")
+                fph = getattr(r, f"DF406_{c + 1:02d}" if msm67 else f"DF401_{c + 1:02d}")
+                if m.pr_m[c] == m.pr_m[c]:
+                    assert m.pr_m[c] == pytest.approx((rough + fpr) * 299792.458, abs=1e-3)
+                if m.phase_m[c] == m.phase_m[c]:
+                    assert m.phase_m[c] == pytest.approx((rough + fph) * 299792.458, abs=1e-3)
+                cn = getattr(r, f"DF408_{c + 1:02d}" if msm67 else f"DF403_{c + 1:02d}")
+                assert (m.cn0[c] if m.cn0[c] == m.cn0[c] else 0) == pytest.approx(cn)
+                if k[1] in (5, 7):
+                    rr = getattr(r, f"DF399_{i:02d}") + getattr(r, f"DF404_{c + 1:02d}")
+                    if m.rate_mps[c] == m.rate_mps[c]:
+                        assert m.rate_mps[c] == pytest.approx(rr, abs=1e-6)
+    assert {1077, 1087, 1097, 1117, 1127, 1074, 1084, 1094, 1114, 1124} <= seen
+
+
+def test_observables_are_physical(str17):
+    """Ranges of MEO satellites 19 000 - 26 000 km (GEO/IGSO up to 42 000 km); phase in cycles
+    agrees with the pseudorange in metres to within the ambiguity offset drift; Doppler sign."""
+    ep = str17.epochs[500]
+    for sat, so in ep.sats.items():
+        for code, s in so.signals.items():
+            if s.pr == s.pr:
+                assert 1.9e7 < s.pr < 4.2e7, (sat, code, s.pr)
+            assert s.cn0 != s.cn0 or 0 < s.cn0 < 64  # PolaRx5 reports L2 P(Y) as low as 4 dB-Hz
+    # phase-rate over 1 s matches Doppler (-lambda * doppler = range rate)
+    e1, e2 = str17.epochs[500], str17.epochs[501]
+    for sat in e1.sats:
+        a, b = e1.signal(sat, "1C"), e2.signal(sat, "1C")
+        if sat[0] == "G" and a and b and a.cp == a.cp and b.cp == b.cp and not b.slip:
+            assert (b.cp - a.cp) == pytest.approx(-0.5 * (a.dop + b.dop), abs=2.0)
+
+
+def test_glonass_channel_numbers_from_msm7(str17):
+    fcn = {s: so.glo_fcn for e in str17.epochs[:5] for s, so in e.sats.items() if s[0] == "R"}
+    assert fcn and all(v is not None and -7 <= v <= 6 for v in fcn.values())
+    # R phases need the channel: present and finite
+    ep = str17.epochs[10]
+    assert any(sig.cp == sig.cp for s, so in ep.sats.items() if s[0] == "R"
+               for sig in so.signals.values())
+
+
+def test_truncated_msm7_file_with_10bit_week_dated_by_file_name(shared):
+    d = read_log(shared("rtklib/rcvraw/GMSD7_20121014.rtcm3"))
+    assert d.time_hint == GPSTime.from_datetime(__import__("datetime").datetime(2012, 10, 14))
+    assert len(d.epochs) == 257 == d.messages["RTCM 1077"]
+    assert d.epochs[0].time.to_datetime().year == 2012
+    assert d.rejects[-1].reason == "truncated frame at end of data"
+    assert d.rejects[-1].offset + d.rejects[-1].length == d.size
+
+
+def test_legacy_1004_1012_with_glonass(shared):
+    d = read_log(shared("rtklib/rcvraw/testglo.rtcm3"), parse_time_hint("2009-12-18"))
+    assert len(d.epochs) == 186 == d.messages["RTCM 1004"]
+    assert d.epochs[0].time.to_datetime().date().isoformat() == "2009-12-18"
+    ep = d.epochs[20]
+    assert {"G", "R"} <= ep.systems
+    g = next(so for s, so in ep.sats.items() if s[0] == "G")
+    assert {"1C", "2W"} <= set(g.signals) or {"1C", "2P"} <= set(g.signals)
+    assert d.station_ecef == pytest.approx((-3869297.5138, 3436571.3345, 3717369.3757), abs=1e-3)
+
+
+def test_msm_without_any_date_is_reported_not_misdated(shared):
+    d = read_log(shared(SW + "mixed-msm-legacy.rtcm"))
+    assert d.epochs == []
+    assert any("time hint" in p.reason for p in d.problems)
+    d2 = read_log(shared(SW + "mixed-msm-legacy.rtcm"), parse_time_hint("2021-01-01"))
+    assert len(d2.epochs) == 34
