@@ -130,7 +130,8 @@ def receiver_clock_residuals(ephs, epochs, rcv, iono=None,
 def rtcm_messages(path: str, ids: set[str]) -> list:
     out = []
     with open(path, "rb") as f:
-        for _raw, msg in RTCMReader(f, quitonerror=0):
+        # msgfilter: pyrtcm parses only these (the MSM of STR17 would take seconds)
+        for _raw, msg in RTCMReader(f, quitonerror=0, msgfilter=tuple(int(i) for i in ids)):
             if msg is not None and msg.identity in ids:
                 out.append(msg)
     return out

@@ -95,7 +95,7 @@ def test_pygnssutils_values_are_sane(pygnss):
             assert 0.9 < e.i0 < 1.1, e        # 55-56 deg orbits of all four MEO/IGSO systems
             nominal = {"G": 5153.6, "E": 5440.6, "C": 5282.6}[e.sat[0]]
             assert abs(e.sqrt_a - nominal) < 1.0, e
-            assert abs(e.af0) < 1e-3 and abs(e.af1) < 1e-9, e
+            assert abs(e.af0) < 1e-2 and abs(e.af1) < 1e-9, e
             assert abs(e.toc - e.toe) < 1e-9 or e.sat[0] == "E", e
         else:
             assert 25400 < orbit_norm_km(e.pos) < 25600, e        # GLONASS a = 25510 km

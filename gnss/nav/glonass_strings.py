@@ -28,6 +28,27 @@ def glonass_date_gpst(n4: int, nt: int, tod_s: float) -> GPSTime:
     return GPSTime.from_utc(moscow - _dt.timedelta(hours=3))
 
 
+def glonass_toe(n4: int | None, nt: int, tb: int, near: GPSTime | None) -> GPSTime | None:
+    """GPST of tb [15 min] on day ``nt`` of four-year interval ``n4``, or None if undatable.
+
+    A broadcast N4 that puts the date more than two days from ``near`` is not trusted (real
+    streams carry a wrong N4 for single satellites); the interval is then taken from ``near``.
+    Without N4/NT the day nearest ``near`` is used.
+    """
+    tod = tb * 900.0
+    if not 1 <= nt <= 1461:
+        return glonass_tod_to_gpst(None, tod, near) if near is not None else None
+    if n4 and (near is None or abs(glonass_date_gpst(n4, nt, tod) - near) < 2 * 86400.0):
+        return glonass_date_gpst(n4, nt, tod)
+    if near is None:
+        return None
+    n4_near = (near.to_datetime().year - 1996) // 4 + 1
+    cands = [glonass_date_gpst(n, nt, tod) for n in (n4_near - 1, n4_near, n4_near + 1) if n >= 1]
+    best = min(cands, key=lambda t: abs(t - near))
+    # NT is only trusted if it agrees with the hint; otherwise use the time of day alone
+    return best if abs(best - near) < 2 * 86400.0 else glonass_tod_to_gpst(None, tod, near)
+
+
 class GlonassDecoder:
     """Per-satellite frame assembly. Counts in ``stats``: ``glonass_hamming_fail``,
     ``glonass_bad_string_number``, ``glonass_page_not_used`` (almanac strings 6-15),
@@ -98,12 +119,8 @@ class GlonassDecoder:
             return None
         slot = n or slot
         tb = s2.u(9, 7)
-        nt = s4.u(59, 11)
-        if self._n4 and 1 <= nt <= 1461:
-            toe = glonass_date_gpst(self._n4, nt, tb * 900.0)
-        elif ref is not None:
-            toe = glonass_tod_to_gpst(None, tb * 900.0, ref)
-        else:
+        toe = glonass_toe(self._n4, s4.u(59, 11), tb, ref)
+        if toe is None:
             bump(self.stats, "glonass_waiting_date")
             self._waiting[f"R{slot:02d}"] = freq_id
             return None

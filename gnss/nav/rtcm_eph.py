@@ -18,7 +18,7 @@ from ..time import (BDT_GPST_OFFSET_S, BDT_WEEK_OFFSET, GAL_WEEK_OFFSET, SECONDS
                     GPSTime, glonass_tod_to_gpst, resolve_tow, resolve_week)
 from .bits import SC2RAD
 from .common import galileo_sisa_m, ura_m
-from .glonass_strings import glonass_date_gpst
+from .glonass_strings import glonass_toe
 
 EPHEMERIS_MESSAGES = frozenset({1019, 1020, 1042, 1044, 1045, 1046})
 _P2 = [2.0 ** -k for k in range(70)]
@@ -210,12 +210,8 @@ def _glonass(msg, near: GPSTime | None) -> GlonassEphemeris:
     tk = int(f["tk"])
     tk_h, tk_m, tk_30 = tk >> 7, (tk >> 1) & 0x3F, tk & 1
     _check(tk_h < 24 and tk_m < 60, where, "tk (DF107)", f"{tk_h}:{tk_m}:{30 * tk_30}")
-    nt, n4 = int(f["nt"]), int(f["n4"])
-    if f["more"] and n4 >= 1 and 1 <= nt <= 1461:
-        toe = glonass_date_gpst(n4, nt, tb * 900.0)
-    elif near is not None:
-        toe = glonass_tod_to_gpst(None, tb * 900.0, near)
-    else:
+    toe = glonass_toe(int(f["n4"]) if f["more"] else None, int(f["nt"]), tb, near)
+    if toe is None:
         raise ValueError(f"{where}: no N4/NT date in the message and no time hint to date tb")
     tof = glonass_tod_to_gpst(None, tk_h * 3600.0 + tk_m * 60.0 + tk_30 * 30.0, toe)
     return GlonassEphemeris(
