@@ -38,8 +38,12 @@ class HorizontalConfig:
     u_ub: np.ndarray
     terminal: str = "riccati"  # or "stage" (QN = Q)
     w_max: np.ndarray | None = None
-    slack_l1: float = 100.0  # exact-penalty weight (> the constraint multipliers)
-    slack_l2: float = 1.0
+    # Exact-penalty weight: the slacks vanish whenever l1 exceeds the constraint
+    # multipliers. The multipliers grow with the tracking error, so for very
+    # large relative offsets the soft attitude limits can be exceeded slightly
+    # (reported as MPCResult.max_slack); larger l1 slows OSQP markedly.
+    slack_l1: float = 1e4
+    slack_l2: float = 100.0
     settings: SolverSettings = field(default_factory=SolverSettings)
 
 

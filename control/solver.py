@@ -24,9 +24,15 @@ _STATUS = {
 }
 
 
+def _limit(t: float) -> float:
+    # OSQP 1.x rejects 0; a huge limit is "no limit".
+    return t if t > 0 else 1e10
+
+
 @dataclass(frozen=True)
 class SolverSettings:
-    """OSQP settings. ``time_limit`` in seconds (0 disables)."""
+    """OSQP settings. ``time_limit`` in seconds per solve (0 disables);
+    ``first_time_limit`` applies to the first, cold solve of a new problem."""
 
     eps_abs: float = 1e-4
     eps_rel: float = 1e-4
@@ -64,7 +70,7 @@ class OSQPSolver:
         # The first (cold) solve happens before the manoeuvre is engaged and may
         # take longer; every later solve gets the per-sample limit.
         self._solver.setup(qp.P_triu(), qp.q, qp.A, qp.l, qp.u, verbose=s.verbose, eps_abs=s.eps_abs,
-                           eps_rel=s.eps_rel, max_iter=s.max_iter, time_limit=s.first_time_limit,
+                           eps_rel=s.eps_rel, max_iter=s.max_iter, time_limit=_limit(s.first_time_limit),
                            polishing=s.polishing, warm_starting=s.warm_starting, rho=s.rho,
                            adaptive_rho=s.adaptive_rho, adaptive_rho_interval=s.adaptive_rho_interval)
         self.qp = qp
@@ -109,7 +115,7 @@ class OSQPSolver:
         dt = time.perf_counter() - t0
         if not self._first_done:
             self._first_done = True
-            self._solver.update_settings(time_limit=self.settings.time_limit)
+            self._solver.update_settings(time_limit=_limit(self.settings.time_limit))
         status = _STATUS.get(res.info.status_val, Status.SOLVER_ERROR)
         ok = status is Status.SOLVED and res.x is not None and np.all(np.isfinite(res.x))
         return QPSolution(status if ok or status is not Status.SOLVED else Status.SOLVER_ERROR,
