@@ -7,6 +7,8 @@ Angles are radians unless a name ends in ``_deg``; distances metres; ECEF is WGS
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 WGS84_A = 6378137.0                 # semi-major axis [m]
@@ -20,6 +22,8 @@ def ecef_to_geodetic(xyz) -> np.ndarray:
     height [m]. Bowring's iteration to below 1e-12 rad (a few iterations suffice everywhere
     but the Earth's centre, which returns lat 0 / height -a)."""
     xyz = np.asarray(xyz, dtype=float)
+    if xyz.shape == (3,):
+        return np.array(_ecef_to_geodetic_scalar(*xyz))
     x, y, z = xyz[..., 0], xyz[..., 1], xyz[..., 2]
     p2 = x * x + y * y
     p = np.sqrt(p2)
@@ -39,6 +43,27 @@ def ecef_to_geodetic(xyz) -> np.ndarray:
                    np.where(z > 0, np.pi / 2, -np.pi / 2))
     h = np.sqrt(p2 + zk * zk) - v
     return np.stack([lat, lon, h], axis=-1)
+
+
+def _ecef_to_geodetic_scalar(x: float, y: float, z: float) -> tuple[float, float, float]:
+    # Same iteration as the array path, in plain floats: the solver converts one point per
+    # iteration and numpy's per-call overhead dominated there.
+    p2 = x * x + y * y
+    zk, v = z, WGS84_A
+    for _ in range(10):
+        r = math.sqrt(p2 + zk * zk)
+        sinlat = zk / r if r > 0 else 0.0
+        v = WGS84_A / math.sqrt(1.0 - WGS84_E2 * sinlat * sinlat)
+        zn = z + v * WGS84_E2 * sinlat
+        done = abs(zn - zk) < 1e-4
+        zk = zn
+        if done:
+            break
+    if p2 > 1e-12:
+        lat = math.atan(zk / math.sqrt(p2))
+    else:
+        lat = math.pi / 2 if z > 0 else -math.pi / 2
+    return lat, math.atan2(y, x), math.sqrt(p2 + zk * zk) - v
 
 
 def geodetic_to_ecef(llh) -> np.ndarray:

@@ -1,7 +1,8 @@
 """GLONASS broadcast orbit: RK4 integration of the PZ-90 equations of motion (GLONASS ICD 2008
 A.3.1.2, as RTKLIB's glorbit) with J2, centrifugal/Coriolis terms and the broadcast luni-solar
 acceleration held constant. Vectorized: every satellite takes the same number of steps, each of
-at most ``max_step_s``, so one numpy RK4 loop serves all satellites.
+at most ``max_step_s`` (``integrate``), or, for the solver, states cached on a 60 s grid from
+toe plus one final step (``glonass_states``).
 
 PZ-90.11 and WGS84 (G1762) agree to a few cm, below broadcast-orbit accuracy: no transformation.
 """
@@ -57,16 +58,54 @@ def integrate(x0: np.ndarray, acc: np.ndarray, tk: np.ndarray,
     return x
 
 
+# States on a 60 s grid from each ephemeris' toe, so that consecutive epochs (and the transmit-
+# time iterations) need one RK4 step from the nearest grid point instead of integrating from toe
+# again: identical step sequence to integrating from toe in 60 s steps plus a remainder (RTKLIB).
+_GRID: dict[tuple, dict[int, np.ndarray]] = {}
+_GRID_MAX_EPHS = 4096
+
+
+def _rk4_step(x: np.ndarray, acc: np.ndarray, h) -> np.ndarray:
+    h = np.asarray(h, dtype=float).reshape(-1, 1)
+    k1 = _deriv(x, acc)
+    k2 = _deriv(x + 0.5 * h * k1, acc)
+    k3 = _deriv(x + 0.5 * h * k2, acc)
+    k4 = _deriv(x + h * k3, acc)
+    return x + h / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+
+
+def _grid_state(eph: GlonassEphemeris, k: int, max_step_s: float) -> np.ndarray:
+    key = (eph.sat, eph.iode, eph.toe.seconds, eph.pos, eph.vel, eph.acc, max_step_s)
+    grid = _GRID.get(key)
+    if grid is None:
+        if len(_GRID) >= _GRID_MAX_EPHS:
+            _GRID.clear()
+        grid = _GRID[key] = {0: np.array([eph.pos + eph.vel], dtype=float)}
+    if k in grid:
+        return grid[k]
+    step = 1 if k > 0 else -1
+    j = max((i for i in grid if 0 <= i * step <= k * step), key=abs)
+    acc = np.array([eph.acc], dtype=float)
+    x = grid[j]
+    for m in range(j + step, k + step, step):
+        x = _rk4_step(x, acc, step * max_step_s)
+        grid[m] = x
+    return x
+
+
 def glonass_states(ephs: Sequence[GlonassEphemeris], t: GPSTime, dt=0.0,
                    max_step_s: float = MAX_STEP_S):
     """Position (n,3) [m], velocity (n,3) [m/s], clock bias (n,) [s] and drift (n,) [s/s] of
-    GLONASS satellites at ``t + dt[i]`` (GPST). Clock: dts = -taun + gamn (t - toe)."""
+    GLONASS satellites at ``t + dt[i]`` (GPST). Clock: dts = -taun + gamn (t - toe).
+    Integration: 60 s RK4 steps from toe (cached) and one final step for the remainder."""
     n = len(ephs)
     dt = np.broadcast_to(np.asarray(dt, dtype=float), (n,))
     tk = np.array([t - e.toe for e in ephs], dtype=float) + dt
-    x0 = np.array([e.pos + e.vel for e in ephs], dtype=float).reshape(n, 6)
+    k = np.trunc(tk / max_step_s).astype(int)
+    x = np.vstack([_grid_state(e, int(ki), max_step_s) for e, ki in zip(ephs, k)]) if n else \
+        np.zeros((0, 6))
     acc = np.array([e.acc for e in ephs], dtype=float).reshape(n, 3)
-    x = integrate(x0, acc, tk, max_step_s)
+    x = _rk4_step(x, acc, tk - k * max_step_s)
     taun = np.array([e.taun for e in ephs], dtype=float)
     gamn = np.array([e.gamn for e in ephs], dtype=float)
     clk = -taun + gamn * tk

@@ -42,14 +42,32 @@ class SatStates:
     drift: np.ndarray
 
 
+_KEPLER_FIELDS = ("sqrt_a", "e", "i0", "omega0", "omega", "m0", "delta_n", "idot", "omega_dot",
+                  "cuc", "cus", "crc", "crs", "cic", "cis", "af0", "af1", "af2", "toe_sys")
+# Parameter vectors per ephemeris object (the solver asks for the same ones every epoch); the
+# object is kept in the value so its id cannot be reused while cached.
+_PARAMS: dict[int, tuple[KeplerEphemeris, np.ndarray]] = {}
+
+
+def _param_vector(e: KeplerEphemeris) -> np.ndarray:
+    hit = _PARAMS.get(id(e))
+    if hit is not None and hit[0] is e:
+        return hit[1]
+    if len(_PARAMS) > 20000:
+        _PARAMS.clear()
+    sysc = e.sat[0]
+    v = np.array([getattr(e, n) for n in _KEPLER_FIELDS]
+                 + [MU.get(sysc, MU["G"]), OMGE.get(sysc, OMGE["G"]), float(e.is_beidou_geo)],
+                 dtype=float)
+    _PARAMS[id(e)] = (e, v)
+    return v
+
+
 def _kepler_arrays(ephs: Sequence[KeplerEphemeris]) -> dict[str, np.ndarray]:
-    names = ("sqrt_a", "e", "i0", "omega0", "omega", "m0", "delta_n", "idot", "omega_dot",
-             "cuc", "cus", "crc", "crs", "cic", "cis", "af0", "af1", "af2")
-    out = {n: np.array([getattr(e, n) for e in ephs], dtype=float) for n in names}
-    out["mu"] = np.array([MU.get(e.sat[0], MU["G"]) for e in ephs])
-    out["omge"] = np.array([OMGE.get(e.sat[0], OMGE["G"]) for e in ephs])
-    out["geo"] = np.array([e.is_beidou_geo for e in ephs], dtype=bool)
-    out["toe_sys"] = np.array([e.toe_sys for e in ephs], dtype=float)
+    m = np.stack([_param_vector(e) for e in ephs], axis=1)
+    out = {n: m[i] for i, n in enumerate(_KEPLER_FIELDS)}
+    k = len(_KEPLER_FIELDS)
+    out["mu"], out["omge"], out["geo"] = m[k], m[k + 1], m[k + 2].astype(bool)
     return out
 
 
@@ -163,13 +181,14 @@ def satellite_clock(ephs: Sequence[Ephemeris], t: GPSTime, dt=0.0) -> np.ndarray
 
 
 def transmit_states(ephs: Sequence[Ephemeris | None], t_rx: GPSTime, pr_m,
-                    iterations: int = 3) -> SatStates:
+                    iterations: int = 2) -> SatStates:
     """Satellite states at the signal transmit time for pseudoranges ``pr_m`` (n,) [m]
     received at ``t_rx`` (receiver clock time, GPST).
 
     Algorithm 9's travel time tau = (P - c dt_r + c dt_s)/c gives the transmit time
     t_rx - dt_r - tau = t_rx - P/c - dt_s, independent of the receiver clock; only the
-    satellite clock needs iterating (it changes by < 1e-9 s per iteration after two).
+    satellite clock needs iterating: after the second evaluation the clock error left is
+    drift x bias, about 1e-14 s.
     """
     pr = np.asarray(pr_m, dtype=float)
     dt = -pr / CLIGHT

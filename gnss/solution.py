@@ -35,9 +35,9 @@ class Solution:
 
     ``time``: GPST of the solution (reception time corrected by the receiver clock).
     ``pos`` (3,) ECEF [m]; ``cov`` (3,3) ECEF [m^2]; ``vel`` (3,) ECEF [m/s] or None, ``vel_cov``.
-    ``clock_m``: receiver clock per system in metres (c * dt_r of that system's signals; the
-    first system is the reference, the others include their inter-system bias) and ``isb_m``
-    the differences to the reference. ``clock_drift_mps``: c * clock drift [m/s].
+    ``clock_m``: receiver clock per clock group in metres (c * dt_r of that system's signals;
+    the first is the reference, the others include their inter-system bias; QZSS shares "G")
+    and ``isb_m`` the differences to the reference. ``clock_drift_mps``: c * clock drift [m/s].
     ``status``: RTKLIB Q code (0 = no solution, then ``reason`` says why). ``quality``: a short
     flag ("ok", "raim-excluded", "raim-failed", "few-sats", "no-ephemeris", "diverged", ...).
     ``residuals``: post-fit pseudorange residuals [m] per used satellite; ``excluded``:

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field, replace
+from functools import lru_cache
 
 import numpy as np
 from scipy.stats import chi2 as _chi2
@@ -26,6 +27,14 @@ from .spp_obs import CodeMeasurements, select_code
 from .spp_velocity import doppler_velocity
 
 SYSTEM_ORDER = "GRECJSI"
+# Receiver clock groups (system -> the system whose clock it shares). QZSS could share GPS's
+# clock, but on STR24 its L1C/A+L2C combination sits ~5 m from GPS's L1C/A+L2P (no ISC in the
+# broadcast model) and sharing made the 3-D RMS 0.3 m worse: each system gets its own bias.
+CLOCK_GROUP: dict[str, str] = {}
+
+
+def clock_group(system: str) -> str:
+    return CLOCK_GROUP.get(system, system)
 _SYS_ERR_FACTOR = {"G": 1.0, "R": 1.5, "E": 1.0, "C": 1.0, "J": 1.0, "S": 3.0, "I": 1.5}
 
 
@@ -85,7 +94,8 @@ def _measurement_model(x: np.ndarray, clk: dict[str, float], meas: CodeMeasureme
         above = np.ones(len(rng), bool)
     ok = use & above
     idx = np.flatnonzero(ok)
-    systems = [s for s in SYSTEM_ORDER if any(meas.sats[i][0] == s for i in idx)]
+    present = {clock_group(meas.sats[i][0]) for i in idx}
+    systems = [s for s in SYSTEM_ORDER if s in present]
     iono = np.zeros(len(idx))
     iono_var = np.zeros(len(idx))
     trop = np.zeros(len(idx))
@@ -104,7 +114,7 @@ def _measurement_model(x: np.ndarray, clk: dict[str, float], meas: CodeMeasureme
         if opts.tropo:
             trop = saastamoinen_delay_m(lat, hgt, e_i)
             trop_var = (0.3 / (np.sin(e_i) + 0.1)) ** 2
-    sysidx = np.array([systems.index(meas.sats[i][0]) for i in idx], dtype=int)
+    sysidx = np.array([systems.index(clock_group(meas.sats[i][0])) for i in idx], dtype=int)
     h = np.zeros((len(idx), 3 + len(systems)))
     h[:, :3] = -los[idx]
     h[np.arange(len(idx)), 3 + sysidx] = 1.0
@@ -120,6 +130,12 @@ def _measurement_model(x: np.ndarray, clk: dict[str, float], meas: CodeMeasureme
     var = ((fac * meas.noise_factor[idx]) ** 2 * (a * a + a * a / sin_el ** 2) * cn0_fac
            + ura[idx] ** 2 + iono_var + trop_var)
     return _Geometry(h, v, var, e_i, los[idx], systems), ok
+
+
+@lru_cache(maxsize=256)
+def chi2_threshold(dof: int, alpha: float) -> float:
+    """Chi-square test threshold for ``dof`` degrees of freedom at false-alarm rate ``alpha``."""
+    return float(_chi2.ppf(1.0 - alpha, dof))
 
 
 def _wls(g: _Geometry) -> tuple[np.ndarray, np.ndarray]:
@@ -262,7 +278,7 @@ def _raim(res, meas, st, use, opts, store, tow, ura, excluded):
         if dof < 1:
             return res, quality if quality != "ok" else "no-redundancy"
         chi = float(np.sum(g.v ** 2 / g.var))
-        if chi <= _chi2.ppf(1.0 - opts.raim_alpha, dof):
+        if chi <= chi2_threshold(dof, opts.raim_alpha):
             return res, quality
         if dof < 2:
             return res, "raim-failed"
@@ -281,7 +297,7 @@ def _raim(res, meas, st, use, opts, store, tow, ura, excluded):
         use, res, quality = trial_use, new, "raim-excluded"
     x, clk, g, ok, q, iters = res
     dof = len(g.v) - g.h.shape[1]
-    if float(np.sum(g.v ** 2 / g.var)) > _chi2.ppf(1.0 - opts.raim_alpha, max(dof, 1)):
+    if float(np.sum(g.v ** 2 / g.var)) > chi2_threshold(max(dof, 1), opts.raim_alpha):
         quality = "raim-failed"
     return res, quality
 

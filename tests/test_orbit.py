@@ -190,3 +190,16 @@ def test_rinex3_mixed_nav_two_sources(shared):
             assert lo < r < hi, sat
             checked += 1
     assert checked >= 5
+
+
+def test_glonass_cached_grid_matches_fine_integration_and_is_repeatable():
+    eph = _glo_eph()
+    x0 = np.array([eph.pos + eph.vel])
+    acc = np.array([eph.acc])
+    for tk in (1234.5, -777.7, 30.0):
+        fine = integrate(x0, acc, np.array([tk]), 1.0)
+        a = glonass_states([eph], T0, [tk])
+        b = glonass_states([eph], T0, [tk])  # second call served from the cached grid
+        np.testing.assert_array_equal(a[0], b[0])
+        assert np.linalg.norm(a[0][0] - fine[0, :3]) < 0.01
+        assert np.linalg.norm(a[1][0] - fine[0, 3:]) < 1e-5

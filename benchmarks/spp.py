@@ -1,0 +1,90 @@
+"""SPP benchmark: ``coopland post --mode single`` on STR24 end to end (RTCM bytes -> .pos).
+
+Prints per-configuration lines and, as the LAST line, one JSON object with ``epochs_per_s``
+(wall time of read + solve + write), ``rms_3d_m`` and RMS ENU vs. the STR24 1006 position,
+and the same statistics of RTKLIB demo5's SPP of the same data (reference .pos, read in the
+same run) with the ratio of our 3-D RMS to RTKLIB's.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
+SHARED = (ROOT / ".." / "shared" / "data").resolve()
+STR24 = SHARED / "swift-gnss-converters" / "week-rollover-STR24.rtcm3"
+RTKLIB_POS = SHARED / "reference" / "str24_single_rtklib-demo5.pos"
+TRUTH = np.array([-4467074.3577, 2683011.9038, -3667008.2845])  # STR24 1006 ARP (README)
+
+
+def _stats(xyz: np.ndarray) -> dict:
+    from gnss.geodesy import ecef_to_enu
+
+    enu = ecef_to_enu(xyz, TRUTH)
+    rms = np.sqrt(np.mean(enu ** 2, axis=0))
+    return {"epochs": int(len(xyz)), "rms_enu_m": [round(float(v), 3) for v in rms],
+            "rms_3d_m": round(float(np.sqrt(np.mean(np.sum(enu ** 2, axis=1)))), 3),
+            "max_3d_m": round(float(np.max(np.linalg.norm(enu, axis=1))), 3)}
+
+
+def _read_pos_xyz(path: Path) -> np.ndarray:
+    rows = []
+    for line in path.read_text().splitlines():
+        if line.startswith("%") or not line.strip():
+            continue
+        t = line.split()
+        rows.append([float(t[2]), float(t[3]), float(t[4])])
+    return np.array(rows)
+
+
+def run_post(extra: list[str], out: Path) -> tuple[float, int]:
+    from tools import cmd_post
+
+    p = argparse.ArgumentParser()
+    sub = p.add_subparsers()
+    cmd_post.register(sub)
+    args = p.parse_args(["post", str(STR24), "--time-hint", "2018-07-14", "--pos-format", "xyz",
+                         "--no-progress", "-o", str(out)] + extra)
+    t0 = time.perf_counter()
+    rc = args.func(args)
+    return time.perf_counter() - t0, rc
+
+
+def main() -> int:
+    if not STR24.exists():
+        print(json.dumps({"error": f"shared data not present: {STR24}"}))
+        return 1
+    result: dict = {"file": STR24.name, "bytes": STR24.stat().st_size}
+    configs = {"all5_auto": [], "all5_klobuchar": ["--iono", "klobuchar"],
+               "GECJ_auto": ["--systems", "G,E,C,J"], "all5_auto_mask15": ["--elev-mask", "15"]}
+    with tempfile.TemporaryDirectory() as d:
+        for name, extra in configs.items():
+            out = Path(d) / f"{name}.pos"
+            wall, rc = run_post(extra, out)
+            st = _stats(_read_pos_xyz(out))
+            st["wall_s"] = round(wall, 3)
+            st["epochs_per_s"] = round(st["epochs"] / wall, 1)
+            print(f"{name}: {st}")
+            result[name] = st
+    main_cfg = result["all5_auto"]
+    result["epochs_per_s"] = main_cfg["epochs_per_s"]
+    result["rms_3d_m"] = main_cfg["rms_3d_m"]
+    result["rms_enu_m"] = main_cfg["rms_enu_m"]
+    if RTKLIB_POS.exists():
+        ref = _stats(_read_pos_xyz(RTKLIB_POS))
+        result["rtklib_demo5"] = ref
+        result["rms_3d_ratio_vs_rtklib"] = round(main_cfg["rms_3d_m"] / ref["rms_3d_m"], 3)
+    print(json.dumps(result))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

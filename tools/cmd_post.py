@@ -1,0 +1,142 @@
+"""``coopland post``: post-process a receiver log (UBX, RTCM3 or RINEX) into an RTKLIB .pos file.
+
+Only ``--mode single`` (SPP, thesis Algorithm 9) exists so far; later modes plug in here.
+"""
+
+from __future__ import annotations
+
+import sys
+from collections import Counter
+from pathlib import Path
+
+SYSTEM_LETTERS = "GRECJ"
+
+
+def register(sub) -> None:
+    p = sub.add_parser("post", help="post-process a log into positions (.pos)",
+                       description="Post-process a UBX / RTCM3 / RINEX log into an RTKLIB-"
+                                   "compatible .pos file (GPST; RTKLIB column layout).")
+    p.add_argument("log", help="observation log: UBX, RTCM3 or RINEX observation file")
+    p.add_argument("--mode", choices=["single"], default="single",
+                   help="positioning mode (default: single = SPP)")
+    p.add_argument("--systems", default="G,R,E,C,J",
+                   help="constellations to use, comma separated from G,R,E,C,J (default all)")
+    p.add_argument("--elev-mask", type=float, default=10.0, metavar="DEG",
+                   help="elevation mask [deg] (default 10)")
+    p.add_argument("--iono", choices=["auto", "iflc", "klobuchar", "off"], default="auto",
+                   help="ionosphere: auto = iono-free where dual frequency, else Klobuchar")
+    p.add_argument("--nav", action="append", default=[], metavar="FILE",
+                   help="extra ephemeris source (RINEX nav or any log with ephemerides); "
+                        "repeatable")
+    p.add_argument("--time-hint", metavar="YYYY-MM-DD",
+                   help="date of an RTCM MSM log (MSM carries no week number)")
+    p.add_argument("--pos-format", choices=["llh", "xyz"], default="llh",
+                   help="position columns (default llh)")
+    p.add_argument("--time-format", choices=["tow", "ymd"], default="tow",
+                   help="time column: GPS week + TOW (default) or YYYY/MM/DD HH:MM:SS.SSS")
+    p.add_argument("--nmea", metavar="FILE", help="also write NMEA GGA+RMC sentences")
+    p.add_argument("--csv", metavar="FILE", help="also write a CSV table of all epochs")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
+    p.add_argument("-o", "--output", required=True, metavar="OUT.pos", help="output .pos file")
+    p.set_defaults(func=run)
+
+
+def _systems(text: str) -> str:
+    letters = [s.strip().upper() for s in text.split(",") if s.strip()]
+    bad = [s for s in letters if len(s) != 1 or s not in SYSTEM_LETTERS]
+    if bad or not letters:
+        raise ValueError(f"--systems {text!r}: expected comma-separated letters from "
+                         f"{','.join(SYSTEM_LETTERS)}")
+    return "".join(letters)
+
+
+def _sibling_navs(path: Path) -> list[Path]:
+    """RINEX 2 navigation files next to an observation file (``x.05o`` -> ``x.05n``/``x.05g``)."""
+    if len(path.suffix) == 4 and path.suffix[-1] in "oO":
+        return [c for c in (path.with_suffix(path.suffix[:-1] + ch) for ch in "nNgGpPlL")
+                if c.exists() and c != path]
+    return []
+
+
+def _is_rinex(path: Path) -> bool:
+    try:
+        with open(path, "rb") as f:
+            return b"RINEX VERSION / TYPE" in f.read(200)
+    except OSError:
+        return False
+
+
+def load_inputs(log: str, navs: list[str], time_hint, progress: bool):
+    """Read the observation log and all ephemeris sources; returns (LogData, nav sources)."""
+    from gnss.reader import read_log
+
+    p = Path(log)
+    bar = None
+    if progress and p.is_file():
+        from tqdm import tqdm
+
+        bar = tqdm(total=p.stat().st_size, unit="B", unit_scale=True, desc="read",
+                   file=sys.stderr, leave=False)
+    data = read_log(log, time_hint=time_hint, progress=bar.update if bar else None)
+    if bar:
+        bar.close()
+    sources = list(navs)
+    if not navs and _is_rinex(p):
+        sources += [str(c) for c in _sibling_navs(p)]
+    for nav in sources:
+        extra = read_log(nav, time_hint=time_hint or data.time_hint)
+        data.nav.merge(extra.nav)
+    return data, sources
+
+
+def run(args) -> int:
+    from gnss.solution_io import PosWriter, nmea_gga, nmea_rmc, write_csv
+    from gnss.spp import SppOptions, SppSolver
+    from gnss.time import parse_time_hint
+
+    systems = _systems(args.systems)
+    hint = parse_time_hint(args.time_hint) if args.time_hint else None
+    progress = not args.no_progress
+    data, navs = load_inputs(args.log, args.nav, hint, progress)
+    if not data.epochs:
+        raise ValueError(f"{args.log}: no observation epochs found")
+    if len(data.nav) == 0:
+        raise ValueError(f"{args.log}: no ephemerides in the log or in --nav sources "
+                         f"({', '.join(navs) or 'none given'})")
+    opts = SppOptions(systems=systems, elev_mask_deg=args.elev_mask, iono=args.iono)
+    solver = SppSolver(data.nav, opts)
+    epochs = data.epochs
+    it = epochs
+    if progress:
+        from tqdm import tqdm
+
+        it = tqdm(epochs, unit="epoch", desc="solve", file=sys.stderr, leave=False)
+    sols = []
+    quality: Counter = Counter()
+    reasons: Counter = Counter()
+    with open(args.output, "w") as out:
+        writer = PosWriter(out, args.pos_format, args.time_format, comment_failures=True,
+                           program="coopland post --mode single",
+                           inputs=[args.log] + navs,
+                           extra=[f"systems   : {systems}", f"elev mask : {args.elev_mask:g} deg",
+                                  f"iono      : {args.iono}", "tropo     : saastamoinen"])
+        writer.write_header(epochs[0].time, epochs[-1].time)
+        for ep in it:
+            sol = solver.solve(ep)
+            writer.write(sol)
+            quality[sol.quality] += 1
+            if not sol.ok:
+                reasons[sol.reason.split(":")[0]] += 1
+            if args.nmea or args.csv:
+                sols.append(sol)
+    if args.nmea:
+        with open(args.nmea, "w") as f:
+            for s in sols:
+                f.write(nmea_gga(s) + "\r\n" + nmea_rmc(s) + "\r\n")
+    if args.csv:
+        write_csv(args.csv, sols)
+    print(f"{args.output}: {writer.written} of {len(epochs)} epochs solved "
+          f"({', '.join(f'{k} {v}' for k, v in quality.most_common())})", file=sys.stderr)
+    for r, n in reasons.most_common():
+        print(f"  unsolved: {n} x {r}", file=sys.stderr)
+    return 0 if writer.written else 1
