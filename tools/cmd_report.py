@@ -95,7 +95,8 @@ def register(subparsers) -> None:
                    help="base ECEF [m]: turns --truth into a baseline for ENU-baseline solutions "
                         "and gives the baseline length of ECEF solutions (default: the file's "
                         "'ref pos')")
-    p.add_argument("--ref", metavar="REF.pos", help="reference solution .pos (e.g. RTKLIB's) to compare side by side")
+    p.add_argument("--ref", metavar="REF.pos",
+                   help="reference solution .pos (e.g. RTKLIB's) to compare side by side")
     p.add_argument("--threshold", type=float, default=0.10, metavar="M",
                    help="wrong-fix threshold on the 3-D error of fixed epochs [m] (default %(default)s)")
     p.add_argument("--baseline-length", type=float, metavar="L",

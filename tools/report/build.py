@@ -119,8 +119,8 @@ def make_report(solution, truth: Truth | None = None, ref=None, *, threshold_m: 
     :mod:`tools.report.truth`; None = precision about the mean of fixed epochs) and optionally a
     reference solution ``ref`` evaluated against the same truth (without truth, each about its
     own mean; ``ref_truth`` overrides the truth of the reference, e.g. a baseline truth for an
-    ENU-baseline reference next to an ECEF solution). Writes the report files to ``out_dir`` when given. ValueError/OSError on bad
-    input, with the file named."""
+    ENU-baseline reference next to an ECEF solution). Writes the report files to ``out_dir``
+    when given. ValueError/OSError on bad input, with the file named."""
     if not threshold_m > 0:
         raise ValueError(f"wrong-fix threshold must be > 0 m, got {threshold_m}")
     if baseline_length_m is not None and not baseline_length_m > 0:
@@ -130,7 +130,8 @@ def make_report(solution, truth: Truth | None = None, ref=None, *, threshold_m: 
     common = None
     note = ""
     if ref is not None:
-        ref_ev = evaluate(_as_solution(ref), ref_truth if ref_truth is not None else truth, threshold_m, baseline_length_m, max_truth_distance_m)
+        ref_ev = evaluate(_as_solution(ref), ref_truth if ref_truth is not None else truth,
+                          threshold_m, baseline_length_m, max_truth_distance_m)
         diff, common, note = difference(main.sol, ref_ev.sol)
         if common == 0 and not note.startswith("not compared"):
             raise ValueError(f"no overlapping epochs between solution {main.sol.path} and reference "

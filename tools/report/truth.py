@@ -164,7 +164,8 @@ def epoch_errors(sol: PosSolution, truth: Truth | None, baseline_length_m: float
     """Per-epoch errors of ``sol`` against ``truth`` (None: mean of fixed epochs).
 
     Returns a DataFrame with one row per evaluated epoch - ``t_gpst_s`` (s since the GPS epoch),
-    ``week``, ``tow_s``, ``time_gpst`` (timestamp, GPST, no leap seconds), ``status`` (1..6), ``status_name``, ``ns``, ``ratio``, ``age_s``,
+    ``week``, ``tow_s``, ``time_gpst`` (timestamp, GPST, no leap seconds), ``status`` (1..6),
+    ``status_name``, ``ns``, ``ratio``, ``age_s``,
     ``e_m n_m u_m`` (solution - truth in the truth's local ENU frame), ``h_m`` (horizontal),
     ``d3_m`` (3-D) and, where a baseline length is known, ``length_m`` and ``length_err_m`` - and
     the truth actually used. ValueError for frame mismatches, no overlapping epochs, or a truth
