@@ -25,7 +25,8 @@ from .measurements import (MEASUREMENT_TYPES, VEHICLES, ImuSample, Measurement,
                            position_aided_vehicles, vehicle_index)
 from .outputs import FilterOutput, RelativeState, VehicleEstimate
 from .quaternion import quat_exp, quat_multiply, quat_normalize, quat_to_rot, rot_to_euler
-from .kernels import predict_joint, update_joint
+from .kernels import assemble_rows, predict_joint, update_joint
+from .measurements import ROWS
 from .update import MAX_ROWS, gate_thresholds, joseph_update, mahalanobis2, measurement_rows, write_rows
 from .vehicle_model import NE, NX, ProcessNoise, propagate_free, propagate_strapdown
 
@@ -116,6 +117,7 @@ class CooperativeEKF:
         self._w = np.zeros((2, 3))
         self._use = np.zeros(2, dtype=np.bool_)
         self._gate = gate_thresholds(config.gate_prob)
+        self._gate_arr = np.array([-1.0] + [self._gate[d] for d in range(1, 7)])
         self.X = np.stack([drone.nominal(), boat.nominal()])  # (2, 16)
         self.P = np.zeros((N, N))
         self.P[:NE, :NE] = drone.cov
@@ -131,6 +133,13 @@ class CooperativeEKF:
         self._H = np.zeros((MAX_ROWS, N))
         self._y = np.zeros(MAX_ROWS)
         self._R = np.zeros((MAX_ROWS, MAX_ROWS))
+        self._mk = np.zeros(MAX_ROWS, dtype=np.int64)
+        self._mv = np.zeros(MAX_ROWS, dtype=np.int64)
+        self._mt = np.zeros(MAX_ROWS)
+        self._mz = np.zeros((MAX_ROWS, 6))
+        self._mc = np.zeros((MAX_ROWS, 6, 6))
+        self._starts = np.zeros(MAX_ROWS + 1, dtype=np.int64)
+        self._acc = np.zeros(MAX_ROWS, dtype=np.bool_)
         nh = max(2, int(math.ceil(config.history_s / config.nominal_dt)) + 1)
         self._hX = np.zeros((nh, 2, NX))
         self._hP = np.zeros((nh, N, N))
@@ -177,7 +186,7 @@ class CooperativeEKF:
         if not (t_prev - tol <= imu.t <= t + tol):
             self.rejected[f"imu_{name}_time"] += 1
             return None
-        if np.abs(imu.accel).max() > MAX_ACCEL or np.abs(imu.gyro).max() > MAX_GYRO:
+        if imu._max_abs[0] > MAX_ACCEL or imu._max_abs[1] > MAX_GYRO:
             self.rejected[f"imu_{name}_out_of_range"] += 1
             return None
         return imu
@@ -189,13 +198,16 @@ class CooperativeEKF:
         if not meas:
             return
         H, y, R = self._H, self._y, self._R
-        m = sum(measurement_rows(z) for z in meas)
+        m = sum(ROWS[z._packed[0]] for z in meas)
         if m > MAX_ROWS:
             # more rows than the buffers hold: apply in consecutive batches (same result for
             # uncorrelated measurements)
             half = len(meas) // 2
             self._update(t_slot, meas[:half], new_ids)
             self._update(t_slot, meas[half:], new_ids)
+            return
+        if self.cfg.use_numba:
+            self._update_compiled(t_slot, meas, new_ids)
             return
         H[:m] = 0.0
         R[:m, :m] = 0.0
@@ -213,9 +225,6 @@ class CooperativeEKF:
         if not blocks:
             return
         m = r
-        if self.cfg.use_numba:
-            self._update_compiled(m, blocks, new_ids)
-            return
         Hm, Rm, ym = H[:m], R[:m, :m], y[:m]
         PHt = self.P @ Hm.T
         S = Hm @ PHt + Rm
@@ -225,7 +234,7 @@ class CooperativeEKF:
             if d2 <= self._gate[b - a]:
                 keep.append((z, a, b))
             elif id(z) in new_ids:
-                self.rejected["gate" if math.isfinite(d2) else "singular"] += 1
+                self.rejected["gate"] += 1  # also a non-PD block (d2 = inf), as the compiled path
         if not keep:
             return
         if len(keep) != len(blocks):
@@ -253,24 +262,30 @@ class CooperativeEKF:
                 if z.t > self.last_aiding[i]:
                     self.last_aiding[i] = z.t
 
-    def _update_compiled(self, m: int, blocks: list, new_ids: set) -> None:
-        nb = len(blocks)
-        starts = np.empty(nb + 1, dtype=np.int64)
-        gate = np.empty(nb)
-        for b, (_, a0, a1) in enumerate(blocks):
-            starts[b] = a0
-            gate[b] = self._gate[a1 - a0]
-        starts[nb] = m
-        acc = np.zeros(nb, dtype=np.bool_)
-        status = update_joint(self.X, self.P, self._H, self._R, self._y, m, starts, gate, acc)
-        for b, (z, _, _) in enumerate(blocks):
-            if not acc[b] and id(z) in new_ids:
-                self.rejected["gate"] += 1
+    def _update_compiled(self, t_slot: float, meas: list, new_ids: set) -> None:
+        """The same update as the numpy path of _update, with row assembly, gating and the
+        Joseph update in compiled kernels (kernels.py)."""
+        nm = len(meas)
+        for j, z in enumerate(meas):
+            kd, vi, zz, cc = z._packed
+            self._mk[j] = kd
+            self._mv[j] = vi
+            self._mt[j] = t_slot - z.t
+            self._mz[j] = zz
+            self._mc[j] = cc
+        starts = self._starts[:nm + 1]
+        m = assemble_rows(self.X, self._mk, self._mv, self._mt, self._mz, self._mc, nm,
+                          self._H, self._y, self._R, starts)
+        acc = self._acc[:nm]
+        status = update_joint(self.X, self.P, self._H, self._R, self._y, m, starts, self._gate_arr, acc)
+        for j, z in enumerate(meas):
+            if not acc[j] and id(z) in new_ids:
+                self.rejected["heading_undefined" if starts[j] == starts[j + 1] else "gate"] += 1
         if status == 0:
-            self._accepted([z for b, (z, _, _) in enumerate(blocks) if acc[b]], new_ids)
+            self._accepted([z for j, z in enumerate(meas) if acc[j]], new_ids)
         elif status in (2, 3):
             self.rejected["singular" if status == 2 else "nonfinite_update"] += sum(
-                1 for b, (z, _, _) in enumerate(blocks) if acc[b] and id(z) in new_ids)
+                1 for j, z in enumerate(meas) if acc[j] and id(z) in new_ids)
 
     def _inject(self, dx: np.ndarray) -> None:
         for i in (0, 1):

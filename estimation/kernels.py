@@ -115,6 +115,70 @@ def predict_joint(X, P, F, Q, f, w, use_imu, dt, noise):
 
 
 @njit(cache=True)
+def assemble_rows(X, kinds, veh, tau, mz, mc, nm, H, y, R, starts):
+    """Write the rows of nm packed measurements (see measurements._pack) into H, y, R, as
+    update.write_rows does. starts[j] is set to the first row of measurement j (starts[nm] =
+    total rows); a heading with undefined yaw (body x-axis vertical) gets no rows.
+    Returns the number of rows."""
+    r = 0
+    Rm = np.empty((3, 3))
+    for j in range(nm):
+        starts[j] = r
+        kd, i, tj = kinds[j], veh[j], tau[j]
+        e = 15 * i
+        x = X[i]
+        nr = 0
+        if kd == 0 or kd == 1 or kd == 5:  # position (+ velocity)
+            for k in range(3):
+                H[r + k, :] = 0.0
+                H[r + k, e + k] = 1.0
+                H[r + k, e + 3 + k] = -tj
+                y[r + k] = mz[j, k] - (x[k] - tj * x[3 + k])
+            nr = 3
+            if kd != 0:
+                for k in range(3):
+                    H[r + 3 + k, :] = 0.0
+                    H[r + 3 + k, e + 3 + k] = 1.0
+                    y[r + 3 + k] = mz[j, 3 + k] - x[3 + k]
+                nr = 6
+        elif kd == 2:  # baseline drone - boat
+            for k in range(3):
+                H[r + k, :] = 0.0
+                H[r + k, k] = 1.0
+                H[r + k, 3 + k] = -tj
+                H[r + k, 15 + k] = -1.0
+                H[r + k, 18 + k] = tj
+                y[r + k] = mz[j, k] - ((X[0, k] - tj * X[0, 3 + k]) - (X[1, k] - tj * X[1, 3 + k]))
+            nr = 3
+        elif kd == 3:  # height
+            H[r, :] = 0.0
+            H[r, e + 2] = 1.0
+            H[r, e + 5] = -tj
+            y[r] = mz[j, 0] - (x[2] - tj * x[5])
+            nr = 1
+        elif kd == 4:  # heading
+            _rot(x[6:10], Rm)
+            c = Rm[0, 0] ** 2 + Rm[1, 0] ** 2
+            if c >= 1e-6:
+                H[r, :] = 0.0
+                H[r, e + 6] = -Rm[0, 0] * Rm[2, 0] / c
+                H[r, e + 7] = -Rm[1, 0] * Rm[2, 0] / c
+                H[r, e + 8] = 1.0
+                d = mz[j, 0] - math.atan2(Rm[1, 0], Rm[0, 0])
+                y[r] = (d + math.pi) % (2.0 * math.pi) - math.pi
+                nr = 1
+        for a in range(nr):
+            for b in range(r + nr):
+                R[r + a, b] = 0.0
+                R[b, r + a] = 0.0
+            for b in range(nr):
+                R[r + a, r + b] = mc[j, a, b]
+        r += nr
+    starts[nm] = r
+    return r
+
+
+@njit(cache=True)
 def _chol_d2(S, y):
     """y^T S^-1 y via Cholesky; -1 when S is not positive definite."""
     n = S.shape[0]
@@ -143,57 +207,120 @@ def _chol_d2(S, y):
 
 
 @njit(cache=True)
+def _cholesky(A, L):
+    """Lower Cholesky factor of A into L; False when A is not positive definite."""
+    n = A.shape[0]
+    for j in range(n):
+        s = A[j, j]
+        for k in range(j):
+            s -= L[j, k] * L[j, k]
+        if not s > 0.0:
+            return False
+        L[j, j] = math.sqrt(s)
+        for i in range(j + 1, n):
+            s = A[i, j]
+            for k in range(j):
+                s -= L[i, k] * L[j, k]
+            L[i, j] = s / L[j, j]
+        for i in range(j):
+            L[i, j] = 0.0
+    return True
+
+
+@njit(cache=True)
 def update_joint(X, P, H, R, y, m, starts, gate, accepted):
-    """Gate each measurement block (rows starts[b]:starts[b+1] of the m stacked rows) with its
-    chi-square threshold gate[b], then one Joseph-form update with the accepted rows and inject
+    """Gate each measurement block (rows starts[b]:starts[b+1] of the m stacked rows) with the
+    chi-square threshold gate[rows of the block] (gate[0] < 0 refuses empty blocks), then one Joseph-form update with the accepted rows and inject
     the correction into X. accepted[b] is set per block. Returns 0 ok, 1 nothing accepted,
-    2 singular innovation covariance, 3 non-finite result (X, P then left unchanged)."""
-    Hm = H[:m]
-    PHt = P @ Hm.T
-    S = Hm @ PHt + R[:m, :m]
+    2 singular innovation covariance, 3 non-finite result (X, P then left unchanged).
+
+    H rows are sparse (<= 4 entries each), so P H^T, H P H^T and K H are formed from the
+    nonzeros; the Joseph products themselves are dense."""
+    n = P.shape[0]
+    nzc = np.empty((m, n), dtype=np.int64)
+    nzv = np.empty((m, n))
+    nnz = np.zeros(m, dtype=np.int64)
+    for r in range(m):
+        for j in range(n):
+            if H[r, j] != 0.0:
+                nzc[r, nnz[r]] = j
+                nzv[r, nnz[r]] = H[r, j]
+                nnz[r] += 1
+    # HP = H P row by row (P symmetric, so HP = (P H^T)^T); rows of P are contiguous
+    HP = np.zeros((m, n))
+    for r in range(m):
+        for k in range(nnz[r]):
+            j, v = nzc[r, k], nzv[r, k]
+            for i in range(n):
+                HP[r, i] += v * P[j, i]
+    S = np.empty((m, m))
+    for r in range(m):
+        for c in range(m):
+            s = R[r, c]
+            for k in range(nnz[c]):
+                s += nzv[c, k] * HP[r, nzc[c, k]]
+            S[r, c] = s
     nb = len(starts) - 1
     idx = np.empty(m, dtype=np.int64)
     na = 0
     for b in range(nb):
         a0, a1 = starts[b], starts[b + 1]
-        d2 = _chol_d2(S[a0:a1, a0:a1].copy(), y[a0:a1].copy())
-        accepted[b] = 0.0 <= d2 <= gate[b]
+        d2 = _chol_d2(S[a0:a1, a0:a1], y[a0:a1])
+        accepted[b] = 0.0 <= d2 <= gate[a1 - a0]
         if accepted[b]:
             for r in range(a0, a1):
                 idx[na] = r
                 na += 1
     if na == 0:
         return 1
-    idx = idx[:na]
-    Ha = np.empty((na, Hm.shape[1]))
     Sa = np.empty((na, na))
     Ra = np.empty((na, na))
     ya = np.empty(na)
-    PHa = np.empty((P.shape[0], na))
     for r in range(na):
-        Ha[r] = Hm[idx[r]]
         ya[r] = y[idx[r]]
-        PHa[:, r] = PHt[:, idx[r]]
         for c in range(na):
             Sa[r, c] = S[idx[r], idx[c]]
             Ra[r, c] = R[idx[r], idx[c]]
-    # S must be PD for the gain; a failed factorisation means the rows are degenerate
-    for r in range(na):
-        if not Sa[r, r] > 0.0:
-            return 2
-    try:
-        Kt = np.linalg.solve(Sa, PHa.T)
-    except Exception:  # noqa: BLE001 - numba raises a generic error for singular systems
+    L = np.empty((na, na))
+    if not _cholesky(Sa, L):
         return 2
-    K = Kt.T.copy()
-    dx = K @ ya
-    IKH = -(K @ Ha)
-    for k in range(IKH.shape[0]):
-        IKH[k, k] += 1.0
-    Pn = IKH @ P @ IKH.T + K @ Ra @ Kt
+    # K^T = S^-1 (P H^T)^T by forward and back substitution with the Cholesky factor
+    Kt = np.empty((na, n))
+    for r in range(na):
+        for i in range(n):
+            Kt[r, i] = HP[idx[r], i]
+    # explicit inner loops: row-vector expressions would allocate a temporary per (r, k)
+    for r in range(na):
+        for k in range(r):
+            lrk = L[r, k]
+            for i in range(n):
+                Kt[r, i] -= lrk * Kt[k, i]
+        d = 1.0 / L[r, r]
+        for i in range(n):
+            Kt[r, i] *= d
+    for r in range(na - 1, -1, -1):
+        for k in range(r + 1, na):
+            lkr = L[k, r]
+            for i in range(n):
+                Kt[r, i] -= lkr * Kt[k, i]
+        d = 1.0 / L[r, r]
+        for i in range(n):
+            Kt[r, i] *= d
+    K = np.ascontiguousarray(Kt.T)
+    dx = np.zeros(n)
+    for a in range(na):
+        for i in range(n):
+            dx[i] += Kt[a, i] * ya[a]
+    IKH = np.eye(n)
+    for a in range(na):
+        r = idx[a]
+        for k in range(nnz[r]):
+            j, v = nzc[r, k], nzv[r, k]
+            for i in range(n):
+                IKH[i, j] -= Kt[a, i] * v
+    Pn = (IKH @ P) @ IKH.T + (K @ Ra) @ Kt
     if not (np.all(np.isfinite(dx)) and np.all(np.isfinite(Pn))):
         return 3
-    n = P.shape[0]
     for r in range(n):
         for c in range(r, n):
             v = 0.5 * (Pn[r, c] + Pn[c, r])
@@ -204,7 +331,7 @@ def update_joint(X, P, H, R, y, m, starts, gate, accepted):
         x = X[i]
         for k in range(6):
             x[k] += dx[o + k]
-        _qmul_exp(x[6:10], dx[o + 6:o + 9].copy(), True)
+        _qmul_exp(x[6:10], dx[o + 6:o + 9], True)
         for k in range(6):
             x[10 + k] += dx[o + 9 + k]
     return 0

@@ -77,6 +77,20 @@ def _var(cls: str, name: str, v) -> float:
     return v
 
 
+# packed form for the compiled update: kind code, rows, vehicle index, value (6,), cov (6, 6)
+KIND_POS, KIND_POSVEL, KIND_BASELINE, KIND_HEIGHT, KIND_HEADING, KIND_SHARED = range(6)
+ROWS = (3, 6, 3, 1, 1, 6)
+
+
+def _pack(obj, kind: int, veh: int, z, cov) -> None:
+    zz = np.zeros(6)
+    cc = np.zeros((6, 6))
+    n = ROWS[kind]
+    zz[:n] = z
+    cc[:n, :n] = cov
+    object.__setattr__(obj, "_packed", (kind, veh, zz, cc))
+
+
 @dataclass(frozen=True)
 class ImuSample:
     """One IMU sample: specific force `accel` (m/s^2, FLU; reads +g up when at rest) and
@@ -90,6 +104,8 @@ class ImuSample:
         object.__setattr__(self, "t", _time("ImuSample", self.t))
         object.__setattr__(self, "accel", _vec("ImuSample", "accel", self.accel, 3))
         object.__setattr__(self, "gyro", _vec("ImuSample", "gyro", self.gyro, 3))
+        # plausibility is judged by the filter (and counted there), so keep the magnitudes handy
+        object.__setattr__(self, "_max_abs", (float(np.abs(self.accel).max()), float(np.abs(self.gyro).max())))
 
 
 @dataclass(frozen=True)
@@ -115,6 +131,11 @@ class GnssFix:
         if self.vel is not None:
             object.__setattr__(self, "vel", _vec(c, "vel", self.vel, 3))
             object.__setattr__(self, "vel_cov", _cov(c, "vel_cov", self.vel_cov, 3))
+            cov = np.zeros((6, 6))
+            cov[:3, :3], cov[3:, 3:] = self.pos_cov, self.vel_cov
+            _pack(self, KIND_POSVEL, vehicle_index(self.vehicle), np.r_[self.pos, self.vel], cov)
+        else:
+            _pack(self, KIND_POS, vehicle_index(self.vehicle), self.pos, self.pos_cov)
 
 
 @dataclass(frozen=True)
@@ -130,6 +151,7 @@ class RelativeBaseline:
         object.__setattr__(self, "t", _time("RelativeBaseline", self.t))
         object.__setattr__(self, "baseline", _vec("RelativeBaseline", "baseline", self.baseline, 3))
         object.__setattr__(self, "cov", _cov("RelativeBaseline", "cov", self.cov, 3))
+        _pack(self, KIND_BASELINE, 0, self.baseline, self.cov)
 
 
 @dataclass(frozen=True)
@@ -148,6 +170,7 @@ class HeightFix:
         h = _vec("HeightFix", "height", [self.height], 1)[0]
         object.__setattr__(self, "height", float(h))
         object.__setattr__(self, "var", _var("HeightFix", "var", self.var))
+        _pack(self, KIND_HEIGHT, vehicle_index(self.vehicle), [self.height], [[self.var]])
 
 
 @dataclass(frozen=True)
@@ -166,6 +189,7 @@ class HeadingFix:
         y = _vec("HeadingFix", "yaw", [self.yaw], 1)[0]
         object.__setattr__(self, "yaw", float(y))
         object.__setattr__(self, "var", _var("HeadingFix", "var", self.var))
+        _pack(self, KIND_HEADING, vehicle_index(self.vehicle), [self.yaw], [[self.var]])
 
 
 @dataclass(frozen=True)
@@ -189,6 +213,7 @@ class SharedState:
         object.__setattr__(self, "pos", _vec(c, "pos", self.pos, 3))
         object.__setattr__(self, "vel", _vec(c, "vel", self.vel, 3))
         object.__setattr__(self, "cov", _cov(c, "cov", self.cov, 6))
+        _pack(self, KIND_SHARED, vehicle_index(self.vehicle), np.r_[self.pos, self.vel], self.cov)
 
 
 Measurement = Union[GnssFix, RelativeBaseline, HeightFix, HeadingFix, SharedState]
