@@ -84,8 +84,13 @@ def select_code(epoch: Epoch, sats: Sequence[str], ephs: Sequence[Ephemeris],
             continue
         fcn = _fcn(so, eph)
         s1 = _first(so, prio[0])
+        second = prio[1] if len(prio) > 1 else ()
+        if s1 is None and second:
+            # No primary band (e.g. BeiDou C02 without B1I): a single-frequency measurement on
+            # the second band, whose group delay the broadcast message also gives.
+            s1, second = _first(so, second), ()
         if s1 is None:
-            why[sat] = "no usable primary-band pseudorange"
+            why[sat] = "no usable pseudorange on a supported signal"
             continue
         f1 = carrier_frequency(sat, s1.code, fcn)
         d1 = group_delay_m(eph, s1.code)
@@ -95,8 +100,8 @@ def select_code(epoch: Epoch, sats: Sequence[str], ephs: Sequence[Ephemeris],
             continue
         lam1 = CLIGHT / f1
         row = None
-        if iono in ("auto", "iflc") and len(prio) > 1:
-            s2 = _first(so, prio[1])
+        if iono in ("auto", "iflc") and second:
+            s2 = _first(so, second)
             if s2 is not None:
                 f2 = carrier_frequency(sat, s2.code, fcn)
                 d2 = group_delay_m(eph, s2.code)

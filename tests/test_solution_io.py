@@ -1,0 +1,153 @@
+"""Solution outputs: byte-exact RTKLIB .pos layout (against RTKLIB demo5's own files), NMEA,
+CSV/DataFrame, and the SPP baseline test."""
+
+import math
+
+import numpy as np
+import pytest
+
+from gnss.baseline import baseline_series, baseline_solution, baseline_stats, spp_baseline
+from gnss.geodesy import enu_rotation, enu_to_ecef, ecef_to_geodetic, geodetic_to_ecef
+from gnss.solution import Dop, Q_FIX, Q_NONE, Q_SINGLE, Solution
+from gnss.solution_io import (PosWriter, _nmea, format_time, nmea_gga, nmea_rmc, pos_header,
+                              pos_line, solutions_to_dataframe, write_csv, write_pos)
+from gnss.time import GPSTime
+
+
+def _cov_from_sd(sd):
+    """Inverse of RTKLIB's sqvar: (sdx, sdy, sdz, sdxy, sdyz, sdzx) -> symmetric covariance."""
+    sx, sy, sz, sxy, syz, szx = sd
+    c = lambda v: math.copysign(v * v, v)
+    return np.array([[sx * sx, c(sxy), c(szx)], [c(sxy), sy * sy, c(syz)],
+                     [c(szx), c(syz), sz * sz]])
+
+
+def _ref_lines(shared, name):
+    lines = shared(f"reference/{name}").read_text().splitlines()
+    head = [ln for ln in lines if ln.startswith("%")]
+    data = [ln for ln in lines if ln and not ln.startswith("%")]
+    return head, data
+
+
+def test_xyz_lines_and_header_match_rtklib_byte_for_byte(shared):
+    head, data = _ref_lines(shared, "str24_single_rtklib-demo5.pos")
+    assert pos_header("xyz", "tow").splitlines()[-1] == head[-1]
+    assert pos_header("xyz").splitlines()[-2] == head[-2]
+    for line in data[::97]:
+        t = line.split()
+        sol = Solution(time=GPSTime(int(t[0]), float(t[1])), status=int(t[5]),
+                       pos=np.array([float(v) for v in t[2:5]]), ns=int(t[6]),
+                       cov=_cov_from_sd([float(v) for v in t[7:13]]), age_s=float(t[13]),
+                       ratio=float(t[14]))
+        assert pos_line(sol, "xyz", "tow") == line
+
+
+def test_enu_lines_match_rtklib_layout(shared):
+    head, data = _ref_lines(shared, "str24-str17_moving-base-enu_rtklib-demo5_patched.pos")
+    assert pos_header("enu", "tow").splitlines()[-1] == head[-1]
+    base = np.array([-4467102.3061, 2683039.5304, -3666949.9820])
+    lat, lon, _ = ecef_to_geodetic(base)
+    e = enu_rotation(lat, lon)
+    for line in data[::101]:
+        t = line.split()
+        enu = np.array([float(v) for v in t[2:5]])
+        sde, sdn, sdu, sden, sdnu, sdue = (float(v) for v in t[7:13])
+        q = _cov_from_sd([sde, sdn, sdu, sden, sdnu, sdue])
+        sol = Solution(time=GPSTime(int(t[0]), float(t[1])), status=int(t[5]), ns=int(t[6]),
+                       pos=enu_to_ecef(enu, base), cov=e.T @ q @ e, age_s=float(t[13]),
+                       ratio=float(t[14]), base_pos=base)
+        out = pos_line(sol, "enu", "tow")
+        assert len(out) == len(line)
+        assert [c == " " for c in out] == [c == " " for c in line]  # same column layout
+        np.testing.assert_allclose([float(v) for v in out.split()[2:13]],
+                                   [float(v) for v in t[2:13]], atol=1.5e-4)
+
+
+def test_llh_and_ymd_formats_read_back(tmp_path):
+    from tools.report.posfile import read_pos
+
+    pos = geodetic_to_ecef([math.radians(-35.3), math.radians(149.0), 800.0])
+    cov = np.diag([4.0, 1.0, 9.0])
+    sols = [Solution(time=GPSTime(2009, 604799.9996 + k), status=Q_SINGLE, pos=pos + k,
+                     cov=cov, ns=12) for k in range(3)]
+    sols.append(Solution(time=GPSTime(2010, 5.0), reason="too few satellites"))
+    for fmt in ("llh", "xyz"):
+        for tf in ("tow", "ymd"):
+            p = tmp_path / f"o_{fmt}_{tf}.pos"
+            assert write_pos(p, sols, fmt, tf) == 3
+            back = read_pos(p)
+            assert len(back) == 3 and not back.bad_lines
+            np.testing.assert_allclose(back.xyz, np.array([s.pos for s in sols[:3]]), atol=1e-3)
+            np.testing.assert_allclose(back.t, [s.time.seconds for s in sols[:3]], atol=1e-3)
+    assert format_time(GPSTime(2009, 604799.9996), "ymd") == "2018/07/15 00:00:00.000"
+
+
+def test_writer_counts_failures_and_rejects_bad_options():
+    import io
+
+    buf = io.StringIO()
+    w = PosWriter(buf, "llh", comment_failures=True)
+    w.write(Solution(time=GPSTime(2009, 1.0), reason="too few satellites: 2"))
+    assert w.skipped == 1 and w.written == 0
+    assert "% 2009      1.000 no solution: too few satellites: 2" in buf.getvalue()
+    with pytest.raises(ValueError, match="position format"):
+        PosWriter(buf, "utm")
+    with pytest.raises(ValueError, match="time format"):
+        PosWriter(buf, "llh", "julian")
+    with pytest.raises(ValueError, match="reference position"):
+        pos_line(Solution(time=GPSTime(1, 0.0), status=Q_SINGLE, pos=np.ones(3) * 6e6,
+                          cov=np.eye(3)), "enu")
+
+
+def test_nmea_checksum_and_fields():
+    # A widely published example sentence and its checksum.
+    assert _nmea("GPGGA,123519,4807.038,N,01131.000,E,1,08,0.9,545.4,M,46.9,M,,") == \
+        "$GPGGA,123519,4807.038,N,01131.000,E,1,08,0.9,545.4,M,46.9,M,,*47"
+    pos = geodetic_to_ecef([math.radians(48.1173), math.radians(11.516666667), 545.4])
+    t = GPSTime.from_utc(__import__("datetime").datetime(2018, 7, 14, 12, 35, 19))
+    sol = Solution(time=t, status=Q_FIX, pos=pos, cov=np.eye(3), ns=8, dop=Dop(hdop=0.9),
+                   vel=np.zeros(3))
+    gga = nmea_gga(sol)
+    f = gga.split(",")
+    assert f[1] == "123519.00" and f[2].startswith("4807.038") and f[3] == "N"
+    assert f[4].startswith("01131.000") and f[6] == "4" and f[7] == "08" and f[9] == "545.400"
+    cs = 0
+    for ch in gga[1:gga.index("*")].encode():
+        cs ^= ch
+    assert gga.endswith(f"*{cs:02X}")
+    rmc = nmea_rmc(sol).split(",")
+    assert rmc[2] == "A" and rmc[9] == "140718"
+    assert nmea_gga(Solution(time=t)).split(",")[6] == "0"
+
+
+def test_dataframe_and_csv(tmp_path):
+    pos = geodetic_to_ecef([0.5, 0.2, 10.0])
+    sols = [Solution(time=GPSTime(2000, 10.0), status=Q_SINGLE, pos=pos, cov=np.eye(3), ns=9,
+                     clock_m={"G": 12.0}),
+            Solution(time=GPSTime(2000, 11.0), reason="too few satellites")]
+    df = solutions_to_dataframe(sols)
+    assert list(df.status) == [Q_SINGLE, Q_NONE]
+    assert df.lat_deg[0] == pytest.approx(math.degrees(0.5))
+    assert df.clock_m[0] == 12.0 and df.reason[1] == "too few satellites"
+    assert write_csv(tmp_path / "s.csv", sols) == 2
+    assert (tmp_path / "s.csv").read_text().count("\n") == 3
+
+
+def test_spp_baseline_haversine_and_series():
+    a = geodetic_to_ecef([math.radians(10.0), math.radians(20.0), 5.0])
+    b = enu_to_ecef([30.0, 40.0, 1.0], a)
+    t = GPSTime(2000, 1.0)
+    sa = Solution(time=t, status=Q_SINGLE, pos=a, cov=np.eye(3), ns=8)
+    sb = Solution(time=t + 0.001, status=Q_SINGLE, pos=b, cov=np.eye(3) * 2, ns=7)
+    r = spp_baseline(sa, sb)
+    np.testing.assert_allclose(r.enu, [30.0, 40.0, 1.0], atol=1e-6)
+    assert r.length_m == pytest.approx(math.sqrt(2501.0))
+    assert r.haversine_m == pytest.approx(50.0, rel=0.01)  # horizontal, sphere vs ellipsoid
+    np.testing.assert_allclose(np.diag(r.cov_enu), [3.0, 3.0, 3.0])
+    series = baseline_series([sa, Solution(time=t + 5)], [sb, Solution(time=t + 5)])
+    assert len(series) == 1
+    st = baseline_stats(series, true_length_m=50.0)
+    assert st["epochs"] == 1 and st["length_rms_error_m"] == pytest.approx(0.01, abs=1e-3)
+    bs = baseline_solution(r, a)
+    np.testing.assert_allclose(bs.pos, b, atol=1e-6)
+    assert "30.0000" in pos_line(bs, "enu")

@@ -1,0 +1,88 @@
+"""SPP on the real STR24/STR17 RTCM logs (two stations, known 1006 coordinates, 70.310 m apart):
+accuracy against the surveyed positions and RTKLIB demo5, faults, and the SPP baseline test."""
+
+import numpy as np
+import pytest
+
+from gnss.baseline import baseline_series, baseline_stats
+from gnss.geodesy import ecef_to_enu
+from gnss.spp import SppSolver
+
+STR24_TRUTH = np.array([-4467074.3577, 2683011.9038, -3667008.2845])
+STR17_TRUTH = np.array([-4467102.3061, 2683039.5304, -3666949.9820])
+RTKLIB_SPP_RMS_3D_M = 4.14  # README: RTKLIB demo5 SPP of STR24, all constellations
+
+
+def _read(shared, name):
+    from gnss.reader import read_log
+    from gnss.time import parse_time_hint
+
+    return read_log(shared(f"swift-gnss-converters/{name}"),
+                    time_hint=parse_time_hint("2018-07-14"))
+
+
+@pytest.fixture(scope="module")
+def str24():
+    from conftest import shared_file
+
+    log = _read(shared_file, "week-rollover-STR24.rtcm3")
+    solver = SppSolver(log.nav)
+    return log, [solver.solve(e) for e in log.epochs]
+
+
+def _rms3d(sols, truth):
+    enu = np.array([ecef_to_enu(s.pos, truth) for s in sols if s.ok])
+    return float(np.sqrt(np.mean(np.sum(enu ** 2, axis=1)))), enu
+
+
+def test_str24_every_epoch_solved_and_beats_rtklib(str24):
+    log, sols = str24
+    assert len(sols) == len(log.epochs) > 1100
+    assert all(s.ok for s in sols), [s.reason for s in sols if not s.ok][:3]
+    np.testing.assert_allclose(log.station_ecef, STR24_TRUTH, atol=1e-3)
+    rms, enu = _rms3d(sols, STR24_TRUTH)
+    assert rms < 0.8 * RTKLIB_SPP_RMS_3D_M, rms
+    assert np.max(np.linalg.norm(enu, axis=1)) < 10.0
+    systems = set().union(*(set(x[0] for x in s.sats) for s in sols))
+    assert systems >= {"G", "R", "E", "C"}
+    # Residuals are metre-level: satellite orbits/clocks of every system (incl. BeiDou GEO and
+    # GLONASS RK4) are right.
+    for sysl in "GREC":
+        res = np.concatenate([[v for k, v in s.residuals.items() if k[0] == sysl]
+                              for s in sols[::50]])
+        assert np.sqrt(np.mean(res ** 2)) < 3.0, sysl
+    geo = [v for s in sols[::50] for k, v in s.residuals.items() if k in ("C01", "C02", "C03",
+                                                                           "C04", "C05")]
+    assert len(geo) > 20 and np.sqrt(np.mean(np.square(geo))) < 3.0
+
+
+def test_str24_injected_fault_is_excluded(str24):
+    import copy
+
+    log, sols = str24
+    solver = SppSolver(log.nav)
+    for ep, ref in list(zip(log.epochs, sols))[200:230]:
+        ep = copy.deepcopy(ep)
+        victim = sorted(s for s in ref.sats if s[0] == "G")[0]
+        for sig in ep.sats[victim].signals.values():
+            sig.pr += 100.0
+        sol = solver.solve(ep)
+        assert sol.ok and victim not in sol.sats
+        assert "RAIM" in sol.excluded[victim]
+        assert np.linalg.norm(sol.pos - ref.pos) < 1.5
+
+
+def test_str17_and_spp_baseline(str24, shared):
+    log24, sols24 = str24
+    log17 = _read(shared, "week-rollover-STR17.rtcm3")
+    solver = SppSolver(log17.nav)
+    sols17 = [solver.solve(e) for e in log17.epochs[::2]]
+    assert all(s.ok for s in sols17)
+    rms, _ = _rms3d(sols17, STR17_TRUTH)
+    assert rms < RTKLIB_SPP_RMS_3D_M, rms
+    base = baseline_series(sols17, sols24)
+    stats = baseline_stats(base, true_length_m=70.310)
+    assert stats["epochs"] > 500
+    # Independent SPP solutions: metre-level baseline error (the thesis saw up to 3.5 m).
+    assert abs(stats["length_mean_m"] - 70.310) < 2.0
+    assert stats["length_rms_error_m"] < 3.0
