@@ -49,9 +49,12 @@ def measure(ctrl: QuadBoatLandingController, drone: np.ndarray, boat: np.ndarray
 
 
 def simulate_landing(ctrl: QuadBoatLandingController, drone0, boat0, T: float, accel_ext=None,
-                     heave: SineHeave | None = None, replay_steps: int = 5) -> SimLog:
+                     heave: SineHeave | None = None, replay_steps: int = 5,
+                     predict_heave: bool = True) -> SimLog:
     """Run Algorithm 2 at the controller's sample time until touchdown or T.
 
+    ``predict_heave=False`` hides the deck motion from the controller (it
+    plans for a flat deck) while the simulated deck still moves.
     On a failed controller step the supervisor replays the last verified plan
     for up to ``replay_steps`` samples (section 6.2.1), then aborts.
     """
@@ -66,7 +69,12 @@ def simulate_landing(ctrl: QuadBoatLandingController, drone0, boat0, T: float, a
         t = i * dt
         tk = t + dt * np.arange(N + 1)
         ts.append(t), D.append(drone.copy()), Bt.append(boat.copy()), Hv.append(float(heave.z(t)))
-        step = ctrl.step(measure(ctrl, drone, boat), heave.z(tk), heave.zdot(tk))
+        if predict_heave:
+            step = ctrl.step(measure(ctrl, drone, boat), heave.z(tk), heave.zdot(tk))
+        else:
+            m = measure(ctrl, drone, boat)
+            m.h -= float(heave.z(t))  # the drone only knows its height above the deck
+            step = ctrl.step(m)
         st.append(step.status.value)
         stime.append(step.solve_time)
         if step.status.value == "motor_cutoff":
