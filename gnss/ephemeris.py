@@ -138,8 +138,8 @@ MAX_AGE_S = {"G": 7200.0, "J": 7200.0, "E": 14400.0, "C": 21600.0, "R": 1800.0, 
 class EphemerisStore:
     """All navigation data decoded so far, keyed by satellite and issue of data.
 
-    ``add`` keeps the first copy of an issue; a later copy with the same (sat, iode) but a different
-    toe replaces it (IODE reuse across days). ``select`` picks the healthy ephemeris whose toe is
+    ``add`` keeps the first copy of an issue (sat, iode, toe, Galileo data source); the same IODE
+    with another toe is another issue (IODE reuse across days). ``select`` picks the healthy ephemeris whose toe is
     nearest ``t`` within the system's age limit.
     """
 
@@ -151,7 +151,8 @@ class EphemerisStore:
     def add(self, eph: Ephemeris) -> bool:
         """Store ``eph``; True if it was new."""
         per_sat = self.ephs.setdefault(eph.sat, {})
-        key = (eph.iode, round(eph.toe.seconds, 3))
+        # Galileo I/NAV and F/NAV of one IODnav differ in clock terms (E1/E5b vs E1/E5a): keep both
+        key = (eph.iode, round(eph.toe.seconds, 3), getattr(eph, "data_source", 0))
         if key in per_sat:
             return False
         per_sat[key] = eph
@@ -163,13 +164,15 @@ class EphemerisStore:
         if not cands:
             return None
         limit = MAX_AGE_S.get(sat[0], 7200.0) if max_age_s is None else max_age_s
-        best, best_dt = None, math.inf
+        best, best_key = None, (math.inf, 0)
         for eph in cands.values():
             if eph.health and not allow_unhealthy:
                 continue
             dt = abs(t - eph.toe)
-            if dt <= limit and dt < best_dt:
-                best, best_dt = eph, dt
+            # at equal age prefer Galileo I/NAV (E1/E5b clock, the E1 user's) over F/NAV
+            key = (dt, 1 if getattr(eph, "data_source", 0) & 0x2 else 0)
+            if dt <= limit and key < best_key:
+                best, best_key = eph, key
         return best
 
     def all(self) -> list[Ephemeris]:

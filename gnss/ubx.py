@@ -161,10 +161,10 @@ class UbxDecoder:
 
     def _relpos(self, frame: bytes) -> RelPosNed:
         m = UBXReader.parse(frame)
-        # relPos* in cm plus relPosHP* in 0.1 mm (pyubx2 scales HP to cm)
-        ned = tuple((getattr(m, f"relPos{a}") + getattr(m, f"relPosHP{a}")) * 1e-2 for a in "NED")
-        acc = tuple(getattr(m, f"acc{a}") * 1e-2 for a in "NED")
-        length = (m.relPosLength + m.relPosHPLength) * 1e-2
+        # pyubx2 folds the 0.1 mm high-precision parts into relPos* [cm]; acc* are in mm
+        ned = tuple(getattr(m, f"relPos{a}") * 1e-2 for a in "NED")
+        acc = tuple(getattr(m, f"acc{a}") * 1e-3 for a in "NED")
+        length = m.relPosLength * 1e-2
         return RelPosNed(self.clock, ned, acc, length, float(m.relPosHeading),
                          bool(m.carrSoln == 2), bool(m.relPosValid), bool(m.isMoving),
-                         int(m.refStationId))
+                         int(m.refStationID))

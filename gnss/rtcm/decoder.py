@@ -247,6 +247,9 @@ class RtcmDecoder:
             if not code:
                 self.counts["msm_unknown_signal"] += 1
                 continue
+            if pr[c] != pr[c] and ph[c] != ph[c]:
+                self.counts["msm_cell_invalid"] += 1  # both sentinels: nothing observed
+                continue
             sat, fcn = sats[isat], fcns[isat]
             lam = _wavelength(sat, code, fcn)
             lk = lock[c] * 1e-3
