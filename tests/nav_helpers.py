@@ -52,12 +52,13 @@ def sfrbx_records(path: str) -> list[tuple[int, int, int, int, list[int]]]:
 
 @functools.lru_cache(maxsize=None)
 def decode_log(path: str, near: GPSTime | None = None):
-    """(products, stats) of all SFRBX messages of ``path`` through one SubframeDecoder."""
+    """(products, stats, incomplete) of all SFRBX messages of ``path`` through one
+    SubframeDecoder."""
     dec = SubframeDecoder()
     out = []
     for rec in sfrbx_records(path):
         out.extend(dec.feed(*rec, near))
-    return tuple(out), dict(dec.stats)
+    return tuple(out), dict(dec.stats), dec.incomplete()
 
 
 def rawx_epochs(path: str) -> list[tuple[GPSTime, list[tuple[str, str, float]]]]:

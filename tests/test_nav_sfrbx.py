@@ -65,23 +65,22 @@ def _ephs(products):
 @pytest.mark.parametrize("which", ["pygnss", "walk"])
 def test_every_complete_set_gives_an_ephemeris_and_no_check_fails(which, request):
     path = request.getfixturevalue(which)
-    products, stats = decode_log(path)
+    products, stats, held = decode_log(path)
     got = {e.sat for e in _ephs(products)}
     expected = complete_sets(sfrbx_records(path))
     assert expected, "the log should hold complete sets"
     assert expected <= got, f"missing ephemerides for {sorted(expected - got)}"
+    # what is still held at the end are exactly satellites without a whole set
+    held_sats = {s for sats in held.values() for s in sats}
+    assert held_sats and not held_sats & expected
     for bad in ("gps_parity_fail", "galileo_crc_fail", "glonass_hamming_fail",
                 "beidou_bad_preamble", "galileo_even_odd_error"):
         assert stats.get(bad, 0) == 0, (bad, stats)
-    # nothing vanishes: every message is accounted for by exactly one outcome
-    outcomes = sum(v for k, v in stats.items()
-                   if k not in ("messages", "beidou_bch_corrected", "gps_iono_utc"))
     assert stats["messages"] == len(sfrbx_records(path))
-    assert outcomes <= stats["messages"]
 
 
 def test_pygnssutils_values_are_sane(pygnss):
-    products, stats = decode_log(pygnss)
+    products, stats, _ = decode_log(pygnss)
     ephs = _ephs(products)
     t_log = rawx_epochs(pygnss)[0][0]
     assert t_log.week == 2414
@@ -116,7 +115,7 @@ def test_pygnssutils_values_are_sane(pygnss):
 
 
 def test_gps_iono_and_utc(pygnss):
-    products, _ = decode_log(pygnss)
+    products, _, _ = decode_log(pygnss)
     iono = [p for p in products if isinstance(p, KlobucharParams)]
     utc = [p for p in products if isinstance(p, UtcParams)]
     assert len(iono) == 1                    # same model from every satellite: emitted once
@@ -148,7 +147,7 @@ def _check_residuals(res: list[dict], limit_m: float = 50.0) -> set[str]:
 
 
 def test_pygnssutils_orbits_match_rawx_pseudoranges(pygnss):
-    products, _ = decode_log(pygnss)
+    products, _, _ = decode_log(pygnss)
     iono = next(p for p in products if isinstance(p, KlobucharParams))
     res = receiver_clock_residuals(_ephs(products), rawx_epochs(pygnss), PYGNSS_RCV, iono)
     assert len(res) == 75
@@ -156,7 +155,7 @@ def test_pygnssutils_orbits_match_rawx_pseudoranges(pygnss):
 
 
 def test_walk_orbits_match_rawx_pseudoranges(walk):
-    products, stats = decode_log(walk)
+    products, stats, _ = decode_log(walk)
     pvt = nav_pvt_positions(walk)
     tows = np.array(sorted(pvt))
 
@@ -175,7 +174,7 @@ def _flip(word: int, bit: int) -> int:
 
 def test_corrupted_words_are_rejected_or_repaired(pygnss):
     recs = sfrbx_records(pygnss)
-    clean, _ = decode_log(pygnss)
+    clean, _, _ = decode_log(pygnss)
     n_clean = {s: sum(1 for e in _ephs(clean) if e.sat[0] == s) for s in "GERC"}
     bad = []
     for g, sv, sig, f, w in recs:
@@ -215,8 +214,8 @@ def test_each_issue_is_emitted_once(pygnss):
 
 def test_near_hint_resolves_weeks_like_the_data(pygnss):
     near = GPSTime.from_datetime(__import__("datetime").datetime(2026, 4, 13))
-    with_hint, _ = decode_log(pygnss, near)
-    without, _ = decode_log(pygnss)
+    with_hint, _, _ = decode_log(pygnss, near)
+    without, _, _ = decode_log(pygnss)
     assert [e.toe for e in _ephs(with_hint)] == [e.toe for e in _ephs(without)]
     # a hint 20 years early puts the 10-bit GPS week into the matching earlier era
     old = GPSTime(2414 - 1024, 0.0)

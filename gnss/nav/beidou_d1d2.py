@@ -58,6 +58,10 @@ class BeidouDecoder:
         self._emitted: dict[str, tuple[int, float]] = {}
         self.last_time: GPSTime | None = None
 
+    def held_satellites(self) -> list[str]:
+        """Satellites with data held but no ephemeris emitted yet."""
+        return [s for s, parts in self._sub.items() if parts and s not in self._emitted]
+
     def feed(self, prn: int, words: list[int], near: GPSTime | None) -> list:
         if len(words) < 10:
             bump(self.stats, "beidou_short_subframe")

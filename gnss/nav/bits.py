@@ -25,7 +25,8 @@ class Bits:
         self.n = n
 
     @classmethod
-    def from_words(cls, words, bits_per_word: int, keep: int | None = None, skip: int = 0) -> "Bits":
+    def from_words(cls, words, bits_per_word: int, keep: int | None = None,
+                   skip: int = 0) -> "Bits":
         """Concatenate ``keep`` bits of each word, starting ``skip`` bits below its top bit.
 
         ``bits_per_word`` is the word width the top bit refers to (e.g. 32 for UBX dwrds, 30 for

@@ -57,6 +57,10 @@ class InavDecoder:
         self._emitted: dict[str, tuple[int, float]] = {}
         self.last_time: GPSTime | None = None
 
+    def held_satellites(self) -> list[str]:
+        """Satellites with data held but no ephemeris emitted yet."""
+        return [s for s, parts in self._words.items() if parts and s not in self._emitted]
+
     def feed(self, prn: int, sig_id: int, words: list[int], near: GPSTime | None) -> list:
         w = inav_page_word(words, self.stats)
         if w is None:

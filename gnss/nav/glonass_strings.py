@@ -63,6 +63,11 @@ class GlonassDecoder:
         self._n4: int | None = None
         self._waiting: dict[str, int] = {}     # sat -> freq_id of frames held for a date
 
+    def held_satellites(self) -> list[str]:
+        """Satellites with strings held but no ephemeris emitted yet."""
+        return [f"R{slot:02d}" for slot, (_fid, strings) in self._frames.items()
+                if strings and f"R{slot:02d}" not in self._emitted]
+
     def feed(self, slot: int, freq_id: int, words: list[int],
              ref: GPSTime | None) -> list:
         if len(words) < 4:

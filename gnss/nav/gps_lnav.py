@@ -57,6 +57,10 @@ class LnavDecoder:
         self._pending_page18: Bits | None = None
         self.last_time: GPSTime | None = None   # transmission time of the newest subframe
 
+    def held_satellites(self) -> list[str]:
+        """Satellites with data held but no ephemeris emitted yet."""
+        return [s for s, parts in self._sub.items() if parts and s not in self._emitted]
+
     def feed(self, prn: int, words: list[int], near: GPSTime | None) -> list:
         k = self.key
         if len(words) < 10:

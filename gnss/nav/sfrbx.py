@@ -17,7 +17,8 @@ from .gps_lnav import LnavDecoder
 NavProduct = KeplerEphemeris | GlonassEphemeris | KlobucharParams | UtcParams
 
 # u-blox gnssId values
-GNSS_GPS, GNSS_SBAS, GNSS_GALILEO, GNSS_BEIDOU, GNSS_IMES, GNSS_QZSS, GNSS_GLONASS = 0, 1, 2, 3, 4, 5, 6
+GNSS_GPS, GNSS_SBAS, GNSS_GALILEO, GNSS_BEIDOU = 0, 1, 2, 3
+GNSS_IMES, GNSS_QZSS, GNSS_GLONASS = 4, 5, 6
 
 # sigId values whose SFRBX payload is a message type decoded here (u-blox F9/X20 interface
 # descriptions): GPS/QZSS L1 C/A LNAV; Galileo E1-B and E5b-I I/NAV; BeiDou B1I, B2I, B3I D1/D2;
@@ -48,6 +49,15 @@ class SubframeDecoder:
         self._gal = InavDecoder(self.stats)
         self._bds = BeidouDecoder(self.stats)
         self._glo = GlonassDecoder(self.stats)
+
+    def incomplete(self) -> dict[str, list[str]]:
+        """Satellites whose navigation data arrived but never formed a complete set (yet), per
+        system letter: what a log ends with still held (e.g. GPS subframes 1-2 without 3)."""
+        out: dict[str, list[str]] = {}
+        for dec in (self._gps, self._qzss, self._gal, self._bds, self._glo):
+            for sat in dec.held_satellites():
+                out.setdefault(sat[0], []).append(sat)
+        return {k: sorted(v) for k, v in out.items()}
 
     @property
     def time_ref(self) -> GPSTime | None:
