@@ -1,0 +1,53 @@
+"""``coopland post`` (tools/cmd_post.py) end to end on small real files."""
+
+import argparse
+
+import numpy as np
+import pytest
+
+from tools import cmd_post
+
+
+def _run(argv):
+    p = argparse.ArgumentParser(prog="coopland")
+    sub = p.add_subparsers(dest="command")
+    cmd_post.register(sub)
+    args = p.parse_args(["post"] + argv)
+    return args.func(args)
+
+
+def test_post_rinex_with_nav_option(shared, tmp_path):
+    from tools.report.posfile import read_pos
+
+    out = tmp_path / "sept.pos"
+    nmea = tmp_path / "sept.nmea"
+    rc = _run([str(shared("cssrlib/SEPT078M1.21O")), "--nav", str(shared("cssrlib/SEPT078M.21P")),
+               "--systems", "G,E,J", "--elev-mask", "15", "--no-progress", "--nmea", str(nmea),
+               "-o", str(out)])
+    assert rc == 0
+    pos = read_pos(out)
+    assert len(pos) == 60 and set(pos.q) == {5}
+    truth = np.array([-3962108.673, 3381309.574, 3668678.638])
+    assert np.sqrt(np.mean(np.sum((pos.xyz - truth) ** 2, axis=1))) < 3.0
+    text = out.read_text()
+    assert "% inp file  : " in text and "elev mask : 15 deg" in text
+    assert nmea.read_text().count("$GPGGA") == 60
+
+
+def test_post_finds_sibling_rinex2_nav(shared, tmp_path):
+    out = tmp_path / "r.pos"
+    assert _run([str(shared("rtklib/rinex/07590920.05o")), "--pos-format", "xyz",
+                 "--time-format", "ymd", "--no-progress", "-o", str(out)]) == 0
+    lines = [ln for ln in out.read_text().splitlines() if not ln.startswith("%")]
+    assert len(lines) == 120 and lines[0].startswith("2005/04/02 00:00:")
+
+
+def test_post_errors_are_clear(shared, tmp_path):
+    with pytest.raises(ValueError, match="--systems"):
+        _run([str(shared("rtklib/rinex/07590920.05o")), "--systems", "G,X", "-o",
+              str(tmp_path / "x.pos")])
+    with pytest.raises(OSError, match="nope.ubx"):
+        _run([str(tmp_path / "nope.ubx"), "-o", str(tmp_path / "x.pos"), "--no-progress"])
+    with pytest.raises(ValueError, match="no ephemerides"):
+        _run([str(shared("pyubx2/pygpsdata-RXMRAWX.log")), "-o", str(tmp_path / "x.pos"),
+              "--no-progress"])
