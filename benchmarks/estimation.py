@@ -3,12 +3,14 @@
 Prints human-readable lines, then ONE JSON object as the last line. Figures:
   ekf_step_ms            predict + stacked update, full measurement set every 50 Hz step
                          (drone+boat IMU, drone GNSS pos/vel, boat shared state, baseline,
-                         baro, two headings = 20 rows), compiled path
+                         baro, two headings = 18 rows), compiled path; the inputs' dataclass
+                         validation is done at their construction and not included
   ekf_step_numpy_ms      same with the plain numpy reference path
+  input_validation_ms_full_set  constructing (validating) the 8 input objects of one full step
   ekf_step_realistic_ms  mean step in the landing scenario (5-10 Hz sensors, link latency ->
                          history re-predicts)
-  update_vs_filterpy     time of our compiled Joseph update / filterpy KalmanFilter.update for
-                         the same 30-state, 20-row update (peer ratio, < 1 is faster)
+  update_vs_filterpy     time of our compiled gated Joseph update / filterpy's (also Joseph form)
+                         KalmanFilter.update for the same 30-state, 18-row update (< 1: faster)
   nees_in_bounds_pct     % of steps whose NEES averaged over the Monte-Carlo runs lies in its
                          two-sided 95 % chi-square interval
   rel_pos_rms_m          relative position (drone - boat) RMS E, N, U after 10 s
@@ -33,7 +35,7 @@ from filterpy.kalman import KalmanFilter  # noqa: E402
 from estimation.consistency import error_state, nees, nees_bounds  # noqa: E402
 from estimation.ekf import CooperativeEKF, EkfConfig  # noqa: E402
 from estimation.heave import HeaveEstimator, estimate_heave  # noqa: E402
-from estimation.kernels import update_joint  # noqa: E402
+from estimation.kernels import assemble_rows, update_joint  # noqa: E402
 from estimation.sim import SimConfig, simulate  # noqa: E402
 
 
@@ -54,38 +56,49 @@ def bench_ekf_speed():
     full = SimConfig(duration=30.0, gnss_rate=50, rel_rate=50, baro_rate=50, heading_rate=50,
                      rel_latency=0.0, link_latency=0.0)
     sc = simulate(full, seed=1)
-    rows = sum(6 if type(z).__name__ in ("GnssFix", "SharedState") else 3 if type(z).__name__ == "RelativeBaseline"
-               else 1 for z in sc.meas[100])
     _time_run(simulate(SimConfig(duration=3.0), seed=0))  # load compiled kernels
     best = min(_time_run(sc)[0] for _ in range(3))
     numpy_ms = _time_run(sc, use_numba=False)[0]
     real_ms = min(_time_run(simulate(SimConfig(duration=30.0), seed=2))[0] for _ in range(3))
-    # peer: one 30-state, `rows`-row Joseph update, ours vs filterpy
+    # peer: the real stacked update of the last full-set step, ours vs filterpy's KalmanFilter
     f = _time_run(sc)[1]
-    rng = np.random.default_rng(0)
-    H = np.zeros((32, 30))
-    H[:rows] = rng.normal(size=(rows, 30)) * (rng.random((rows, 30)) < 0.15)
-    H[np.arange(rows), np.arange(rows)] = 1.0
-    R = np.eye(32) * 0.5
-    y = rng.normal(size=32) * 0.01
-    starts = np.array([0, rows], dtype=np.int64)
-    gate = np.array([1e12])
-    acc = np.zeros(1, dtype=np.bool_)
-    n = 2000
     X0, P0 = f.X.copy(), f.P.copy()
+    meas = sc.meas[-1]
+    for j, z in enumerate(meas):
+        kd, vi, zz, cc = z._packed
+        f._mk[j], f._mv[j], f._mt[j], f._mz[j], f._mc[j] = kd, vi, sc.t[-1] - z.t, zz, cc
+    starts = np.zeros(len(meas) + 1, dtype=np.int64)
+    m = assemble_rows(X0, f._mk, f._mv, f._mt, f._mz, f._mc, len(meas), f._H, f._y, f._R, starts)
+    H, R, y = f._H.copy(), f._R.copy(), f._y.copy()
+    acc = np.zeros(len(meas), dtype=np.bool_)
+    n = 2000
     t0 = time.perf_counter()
     for _ in range(n):
-        update_joint(X0.copy(), P0.copy(), H, R, y, rows, starts, gate, acc)
+        status = update_joint(X0.copy(), P0.copy(), H, R, y, m, starts, f._gate_arr, acc)
     ours = (time.perf_counter() - t0) / n
-    kf = KalmanFilter(dim_x=30, dim_z=rows)
+    assert status == 0 and acc.all(), "benchmark update was not fully applied"
+    kf = KalmanFilter(dim_x=30, dim_z=m)
     t0 = time.perf_counter()
     for _ in range(n):
         kf.x = np.zeros((30, 1))
         kf.P = P0.copy()
-        kf.update(y[:rows].reshape(-1, 1), R=R[:rows, :rows], H=H[:rows])
+        kf.update(y[:m].reshape(-1, 1), R=R[:m, :m], H=H[:m, :30])
     peer = (time.perf_counter() - t0) / n
+    rows = m
+    # the per-input validation (shapes, finiteness, covariance Cholesky) paid at construction
+    from estimation.measurements import GnssFix, HeadingFix, HeightFix, ImuSample, RelativeBaseline, SharedState
+    c3, c6 = np.eye(3), np.eye(6)
+    v = np.array([1.0, 2.0, 3.0])
+    t0 = time.perf_counter()
+    for _ in range(500):
+        ImuSample(1.0, v, v), ImuSample(1.0, v, v)
+        GnssFix(1.0, "drone", v, c3, v, c3), SharedState(1.0, "boat", v, v, c6)
+        RelativeBaseline(1.0, v, c3), HeightFix(1.0, "drone", 1.0, 1.0)
+        HeadingFix(1.0, "drone", 1.0, 1.0), HeadingFix(1.0, "boat", 1.0, 1.0)
+    validation_ms = (time.perf_counter() - t0) / 500 * 1e3
     return {"ekf_step_ms": round(best, 4), "ekf_step_numpy_ms": round(numpy_ms, 4),
             "ekf_step_realistic_ms": round(real_ms, 4), "ekf_rows_full_set": rows,
+            "input_validation_ms_full_set": round(validation_ms, 4),
             "update_us": round(ours * 1e6, 1), "filterpy_update_us": round(peer * 1e6, 1),
             "update_vs_filterpy": round(ours / peer, 3)}
 

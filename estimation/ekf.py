@@ -21,12 +21,11 @@ from typing import Iterable, Optional
 
 import numpy as np
 
-from .measurements import (MEASUREMENT_TYPES, VEHICLES, ImuSample, Measurement,
-                           position_aided_vehicles, vehicle_index)
+from .measurements import (MEASUREMENT_TYPES, ROWS, ImuSample, Measurement, position_aided_vehicles,
+                           vehicle_index)
 from .outputs import FilterOutput, RelativeState, VehicleEstimate
 from .quaternion import quat_exp, quat_multiply, quat_normalize, quat_to_rot, rot_to_euler
 from .kernels import assemble_rows, predict_joint, update_joint
-from .measurements import ROWS
 from .update import MAX_ROWS, gate_thresholds, joseph_update, mahalanobis2, measurement_rows, write_rows
 from .vehicle_model import NE, NX, ProcessNoise, propagate_free, propagate_strapdown
 

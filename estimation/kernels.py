@@ -266,7 +266,7 @@ def update_joint(X, P, H, R, y, m, starts, gate, accepted):
     for b in range(nb):
         a0, a1 = starts[b], starts[b + 1]
         d2 = _chol_d2(S[a0:a1, a0:a1], y[a0:a1])
-        accepted[b] = 0.0 <= d2 <= gate[a1 - a0]
+        accepted[b] = a1 - a0 < len(gate) and 0.0 <= d2 <= gate[a1 - a0]
         if accepted[b]:
             for r in range(a0, a1):
                 idx[na] = r

@@ -14,7 +14,7 @@ bad sample is refused at the boundary instead of poisoning the filter state.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Optional, Union
 
 import numpy as np

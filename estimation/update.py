@@ -19,7 +19,7 @@ from scipy.stats import chi2
 from .measurements import (GnssFix, HeadingFix, HeightFix, Measurement, RelativeBaseline,
                            SharedState, vehicle_index)
 from .quaternion import quat_to_rot, wrap_angle
-from .vehicle_model import NE, NX
+from .vehicle_model import NE
 
 MAX_ROWS = 32
 

@@ -164,3 +164,17 @@ def test_outliers_late_and_future_measurements_are_counted():
     f.step(0.54)
     assert f.n_measurements == n + 1
     assert sum(f.output().rejected.values()) == 3
+
+
+@pytest.mark.parametrize("use_numba", [True, False])
+def test_heading_with_vertical_body_axis_is_refused_and_counted(use_numba):
+    from estimation.ekf import VehicleInit
+    cov = np.full(15, 1e-2)
+    nose_up = euler_to_quat(0.0, -math.pi / 2, 0.0)  # body x-axis points straight up: yaw undefined
+    f = CooperativeEKF(0.0, VehicleInit([0, 0, 5.0], np.zeros(3), nose_up, cov),
+                       VehicleInit(np.zeros(3), np.zeros(3), euler_to_quat(0, 0, 0), cov),
+                       EkfConfig(use_numba=use_numba))
+    f.step(0.02, measurements=[HeadingFix(0.02, "drone", 0.5, 0.01), HeightFix(0.02, "drone", 5.2, 0.01)])
+    assert f.rejected == {"heading_undefined": 1}
+    assert f.n_measurements == 1 and f.X[0, 2] > 5.1
+    assert np.all(np.isfinite(f.P))
