@@ -9,8 +9,10 @@ from collections import defaultdict
 import numpy as np
 import pytest
 
+from gnss.atmosphere import klobuchar_delay_m
 from gnss.ephemeris import GlonassEphemeris, KeplerEphemeris, KlobucharParams, UtcParams
 from gnss.nav import SubframeDecoder
+from gnss.geodesy import ecef_to_geodetic
 from gnss.nav.bits import Bits
 from gnss.time import GPSTime
 from nav_helpers import (PYGNSS_LOG, PYGNSS_RCV, WALK_LOG, decode_log, nav_pvt_positions,
@@ -116,7 +118,7 @@ def test_pygnssutils_values_are_sane(pygnss):
 
 def test_gps_iono_and_utc(pygnss):
     products, _, _ = decode_log(pygnss)
-    iono = [p for p in products if isinstance(p, KlobucharParams)]
+    iono = [p for p in products if isinstance(p, KlobucharParams) and p.source == "UBX SFRBX"]
     utc = [p for p in products if isinstance(p, UtcParams)]
     assert len(iono) == 1                    # same model from every satellite: emitted once
     assert utc
@@ -126,6 +128,15 @@ def test_gps_iono_and_utc(pygnss):
         assert abs(u.a0) < 1e-7 and abs(u.a1) < 1e-12
     a, b = iono[0].alpha, iono[0].beta
     assert 1e-9 < a[0] < 1e-7 and 5e4 < b[0] < 3e5
+    # BeiDou broadcasts its own Klobuchar fit (D1 subframe 1): both models must describe the
+    # same sky, i.e. similar vertical delays here and now
+    bds = [p for p in products if isinstance(p, KlobucharParams) and p.source.startswith("BDS")]
+    assert len(bds) == 1
+    lat, lon, _h = ecef_to_geodetic(PYGNSS_RCV)
+    tow = rawx_epochs(pygnss)[0][0].tow
+    zen = [float(klobuchar_delay_m(m, tow, lat, lon, np.array([0.0]), np.array([np.pi / 2]))[0])
+           for m in (iono[0], bds[0])]
+    assert all(0.5 < z < 30.0 for z in zen) and 1 / 3 < zen[0] / zen[1] < 3, zen
 
 
 def _check_residuals(res: list[dict], limit_m: float = 50.0) -> set[str]:
@@ -148,7 +159,7 @@ def _check_residuals(res: list[dict], limit_m: float = 50.0) -> set[str]:
 
 def test_pygnssutils_orbits_match_rawx_pseudoranges(pygnss):
     products, _, _ = decode_log(pygnss)
-    iono = next(p for p in products if isinstance(p, KlobucharParams))
+    iono = next(p for p in products if isinstance(p, KlobucharParams) and p.source == "UBX SFRBX")
     res = receiver_clock_residuals(_ephs(products), rawx_epochs(pygnss), PYGNSS_RCV, iono)
     assert len(res) == 75
     assert _check_residuals(res) == {"G", "E", "C", "R"}

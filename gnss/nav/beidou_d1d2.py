@@ -11,7 +11,7 @@ Times: BDT seconds of week are shifted +14 s to GPST; ``toe_sys`` keeps the broa
 
 from __future__ import annotations
 
-from ..ephemeris import KeplerEphemeris
+from ..ephemeris import KeplerEphemeris, KlobucharParams
 from ..time import BDT_GPST_OFFSET_S, BDT_WEEK_OFFSET, GPSTime, resolve_tow, resolve_week
 from .bits import SC2RAD, Bits, bch15_decode
 from .common import bump, ura_m
@@ -50,13 +50,15 @@ class BeidouDecoder:
     """Per-satellite D1/D2 assembly. Counts in ``stats``: ``beidou_bch_corrected`` (codewords
     with one bit fixed), ``beidou_bad_preamble``, ``beidou_bad_subframe_id``,
     ``beidou_page_not_used`` (almanac/integrity subframes and D2 pages we do not need),
-    ``beidou_toe_toc_mismatch``, ``beidou_ephemeris``."""
+    ``beidou_toe_toc_mismatch``, ``beidou_ephemeris``, ``beidou_iono`` (D1 Klobuchar sets
+    emitted as :class:`KlobucharParams` with ``source`` "BDS D1 UBX SFRBX")."""
 
     def __init__(self, stats: dict[str, int]) -> None:
         self.stats = stats
         self._sub: dict[str, dict[int, Bits]] = {}
         self._emitted: dict[str, tuple[int, float]] = {}
         self.last_time: GPSTime | None = None
+        self._seen_iono: set[KlobucharParams] = set()
 
     def held_satellites(self) -> list[str]:
         """Satellites with data held but no ephemeris emitted yet."""
@@ -90,9 +92,16 @@ class BeidouDecoder:
                 bump(self.stats, "beidou_page_not_used")
                 return []
             subs[fra_id] = b
+            out = []
             if fra_id == 1:
                 self._note_time(b.u(60, 13), _sow(b), near)
+                iono = _d1_klobuchar(b)
+                if iono not in self._seen_iono:
+                    self._seen_iono.add(iono)
+                    bump(self.stats, "beidou_iono")
+                    out.append(iono)
             eph = self._try_d1(sat, near) if fra_id == 3 else None
+            return out + ([eph] if eph is not None else [])
         return [eph] if eph is not None else []
 
     def _note_time(self, wn: int, sow: int, near: GPSTime | None) -> None:
@@ -202,6 +211,17 @@ class BeidouDecoder:
         self._emitted[sat] = (f["iode"], toe_s)
         bump(self.stats, "beidou_ephemeris")
         return eph
+
+
+def _d1_klobuchar(s1: Bits) -> KlobucharParams:
+    """BeiDou Klobuchar coefficients of a D1 subframe 1 (same units as GPS: s, s/sc, ...).
+    ``source`` starts with "BDS" so that stores keep it apart from the GPS model."""
+    p = _P2
+    alpha = (s1.s(126, 8) * p[30], s1.s(134, 8) * p[27], s1.s(150, 8) * p[24],
+             s1.s(158, 8) * p[24])
+    beta = (s1.cat_s((166, 6), (180, 2)) * 2.0 ** 11, s1.s(182, 8) * 2.0 ** 14,
+            s1.s(190, 8) * 2.0 ** 16, s1.cat_s((198, 4), (210, 4)) * 2.0 ** 16)
+    return KlobucharParams(alpha=alpha, beta=beta, source="BDS D1 UBX SFRBX")
 
 
 def _sow(b: Bits) -> int:

@@ -77,9 +77,10 @@ class SubframeDecoder:
         its own N4/NT day numbers or, until string 5 arrives, by the GPS/Galileo/BeiDou time
         decoded here (never by ``near``, which may be only a date).
 
-        Returns the ephemerides (:class:`KeplerEphemeris`, :class:`GlonassEphemeris`) and GPS
-        :class:`KlobucharParams`/:class:`UtcParams` this message completed (usually none); each
-        issue of data is returned once. Bad input never raises: it is counted in ``stats``.
+        Returns the ephemerides (:class:`KeplerEphemeris`, :class:`GlonassEphemeris`), GPS
+        :class:`KlobucharParams`/:class:`UtcParams` and BeiDou :class:`KlobucharParams`
+        (``source`` starting "BDS") this message completed (usually none); each issue of data
+        is returned once. Bad input never raises: it is counted in ``stats``.
         """
         bump(self.stats, "messages")
         try:
