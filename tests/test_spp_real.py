@@ -30,6 +30,13 @@ def str24():
     return log, [solver.solve(e) for e in log.epochs]
 
 
+@pytest.fixture(scope="module")
+def str17_log():
+    from conftest import shared_file
+
+    return _read(shared_file, "week-rollover-STR17.rtcm3")
+
+
 def _rms3d(sols, truth):
     enu = np.array([ecef_to_enu(s.pos, truth) for s in sols if s.ok])
     return float(np.sqrt(np.mean(np.sum(enu ** 2, axis=1)))), enu
@@ -72,9 +79,9 @@ def test_str24_injected_fault_is_excluded(str24):
         assert np.linalg.norm(sol.pos - ref.pos) < 1.5
 
 
-def test_str17_and_spp_baseline(str24, shared):
+def test_str17_and_spp_baseline(str24, str17_log):
     log24, sols24 = str24
-    log17 = _read(shared, "week-rollover-STR17.rtcm3")
+    log17 = str17_log
     solver = SppSolver(log17.nav)
     sols17 = [solver.solve(e) for e in log17.epochs[::2]]
     assert all(s.ok for s in sols17)
@@ -86,3 +93,50 @@ def test_str17_and_spp_baseline(str24, shared):
     # Independent SPP solutions: metre-level baseline error (the thesis saw up to 3.5 m).
     assert abs(stats["length_mean_m"] - 70.310) < 2.0
     assert stats["length_rms_error_m"] < 3.0
+
+
+def test_consecutive_real_ephemerides_agree_glonass_and_beidou_geo(str24):
+    """Real broadcast issues (RTCM 1020 GLONASS 30 min apart, 1042 BeiDou incl. GEO, 1019 GPS)
+    propagated to the midpoint between their reference times agree within metres: checks the
+    RK4 integration and the GEO rotation on real ephemerides."""
+    from gnss.orbit import satellite_states
+
+    log, _ = str24
+    checked = {"R": 0, "C": 0, "G": 0}
+    geo = 0
+    for sat in log.nav.satellites():
+        if sat[0] not in checked:
+            continue
+        ephs = sorted(log.nav.ephs[sat].values(), key=lambda e: e.toe.seconds)
+        for a, b in zip(ephs, ephs[1:]):
+            gap = b.toe - a.toe
+            if not 0 < gap <= 7200 or a.health or b.health:
+                continue
+            mid = a.toe + gap / 2
+            pa, pb = satellite_states([a], mid), satellite_states([b], mid)
+            assert np.linalg.norm(pa.pos - pb.pos) < 15.0, (sat, np.linalg.norm(pa.pos - pb.pos))
+            assert abs(pa.clk[0] - pb.clk[0]) * 299792458.0 < 15.0, sat
+            checked[sat[0]] += 1
+            geo += sat in ("C01", "C02", "C03", "C04", "C05")
+    assert checked["R"] >= 3 and checked["C"] >= 3 and checked["G"] >= 3, checked
+    assert geo >= 1
+
+
+def test_same_issue_from_two_stations_is_identical(str24, str17_log):
+    """STR17 (Septentrio) and STR24 (Trimble) broadcast the same ephemeris issues: decoded from
+    the two independent streams they give the same orbit to the millimetre."""
+    from gnss.orbit import satellite_states
+
+    log24, sols = str24
+    log17 = str17_log
+    t = sols[500].time
+    common = 0
+    for sat in sorted(set(log24.nav.satellites()) & set(log17.nav.satellites())):
+        for key, a in log24.nav.ephs[sat].items():
+            b = log17.nav.ephs[sat].get(key)
+            if b is None:
+                continue
+            pa, pb = satellite_states([a], t), satellite_states([b], t)
+            assert np.linalg.norm(pa.pos - pb.pos) < 1e-3, sat
+            common += 1
+    assert common >= 20
