@@ -87,6 +87,9 @@ def test_str17_and_spp_baseline(str24, str17_log):
     assert all(s.ok for s in sols17)
     rms, _ = _rms3d(sols17, STR17_TRUTH)
     assert rms < RTKLIB_SPP_RMS_3D_M, rms
+    # MSM7 carries phase-range rates: the static antenna's Doppler velocity is ~0.
+    vel = np.array([s.vel for s in sols17])
+    assert np.all(np.sqrt(np.mean(vel ** 2, axis=0)) < 0.03)
     base = baseline_series(sols17, sols24)
     stats = baseline_stats(base, true_length_m=70.310)
     assert stats["epochs"] > 500
