@@ -241,6 +241,11 @@ def solve_spp(epoch: Epoch, store: EphemerisStore, opts: SppOptions = SppOptions
     x, clk, g, ok, q, iters = res
     for i in np.flatnonzero(use & ~ok):
         excluded.setdefault(meas.sats[i], "below elevation mask")
+    radius = float(np.linalg.norm(x))
+    if not 6.0e6 < radius < 1.6e7:  # from below the crust to 10 000 km up: not a receiver
+        sol.reason = f"implausible solution {radius / 1e3:.0f} km from the Earth's centre"
+        sol.quality = "diverged"
+        return sol
     dof = len(g.v) - g.h.shape[1]
     chi = float(np.sum(g.v ** 2 / g.var))
     dop = _dops(g, x)

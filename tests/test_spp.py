@@ -174,3 +174,15 @@ def test_real_rinex_every_epoch_solved(shared, obs, nav, truth, tol):
     res = np.concatenate([list(s.residuals.values()) for s in sols])
     assert np.sqrt(np.mean(res ** 2)) < 3.0
     assert all(s.dop.pdop < 5 for s in sols)
+
+
+def test_garbage_pseudoranges_never_give_a_position(ephs):
+    rng = np.random.default_rng(3)
+    ep = exact_epoch(ephs, T0 + 100, RCV, CLK, CODES)
+    for so in ep.sats.values():
+        for s in so.signals.values():
+            s.pr = rng.uniform(1.9e7, 2.6e7)
+    sol = solve_spp(ep, store_of(ephs))
+    # Either rejected with a reason or flagged by RAIM: never a silent "ok".
+    assert (not sol.ok and sol.reason) or sol.quality in ("raim-failed", "raim-excluded",
+                                                          "high-gdop")
