@@ -61,9 +61,11 @@ def decode_log(path: str, near: GPSTime | None = None):
     return tuple(out), dict(dec.stats), dec.incomplete()
 
 
-def rawx_epochs(path: str) -> list[tuple[GPSTime, list[tuple[str, str, float]]]]:
-    """Per RAWX epoch: receive time and (sat, code, pseudorange [m]) of first-frequency
-    signals with prValid."""
+def rawx_epochs(path: str, codes: dict | None = None
+                ) -> list[tuple[GPSTime, list[tuple[str, str, float]]]]:
+    """Per RAWX epoch: receive time and (sat, code, pseudorange [m]) of the signals in
+    ``codes`` ((gnssId, sigId) -> RINEX code; default first-frequency) with prValid."""
+    codes = L1_CODES if codes is None else codes
     eps = []
     for ident, m in ubx_messages(path):
         if ident != "RXM-RAWX":
@@ -72,10 +74,10 @@ def rawx_epochs(path: str) -> list[tuple[GPSTime, list[tuple[str, str, float]]]]
         meas = []
         for i in range(1, m.numMeas + 1):
             g, sig = getattr(m, f"gnssId_{i:02d}"), getattr(m, f"sigId_{i:02d}")
-            if (g, sig) not in L1_CODES or not getattr(m, f"prValid_{i:02d}"):
+            if (g, sig) not in codes or not getattr(m, f"prValid_{i:02d}"):
                 continue
             sat = f"{UBX_SYS[g]}{getattr(m, f'svId_{i:02d}'):02d}"
-            meas.append((sat, L1_CODES[(g, sig)], float(getattr(m, f"prMes_{i:02d}"))))
+            meas.append((sat, codes[(g, sig)], float(getattr(m, f"prMes_{i:02d}"))))
         eps.append((t, meas))
     return eps
 

@@ -14,6 +14,7 @@ from gnss.ephemeris import GlonassEphemeris, KeplerEphemeris, KlobucharParams, U
 from gnss.nav import SubframeDecoder
 from gnss.geodesy import ecef_to_geodetic
 from gnss.nav.bits import Bits
+from gnss.orbit import satellite_states
 from gnss.time import GPSTime
 from nav_helpers import (PYGNSS_LOG, PYGNSS_RCV, WALK_LOG, decode_log, nav_pvt_positions,
                          orbit_norm_km, rawx_epochs, receiver_clock_residuals, sfrbx_records)
@@ -177,6 +178,34 @@ def test_walk_orbits_match_rawx_pseudoranges(walk):
     assert _check_residuals(res) == {"G", "E", "C"}
     weeks = {e.toe.week for e in _ephs(products)}
     assert weeks == {2381}                  # 2025-08-28 (NAV-PVT date of the log)
+
+
+def test_walk_galileo_fnav_matches_inav(walk):
+    """E5a F/NAV and E1-B I/NAV carry the same orbit and BGD(E1,E5a) in different page layouts;
+    their clocks refer to E1/E5a vs E1/E5b and differ by nanoseconds."""
+    products, _, _ = decode_log(walk)
+    fnav = {e.sat: e for e in _ephs(products) if e.data_source == 258}
+    inav = {e.sat: e for e in _ephs(products) if e.sat[0] == "E" and e.data_source & 1}
+    common = [s for s in fnav if s in inav and fnav[s].iode == inav[s].iode]
+    assert len(common) >= 6
+    for s in common:
+        f, i = fnav[s], inav[s]
+        assert f.toe == i.toe and f.tgd == i.tgd and math.isnan(f.tgd2)
+        assert abs(f.af0 - i.af0) < 5e-9
+        for t in (f.toe - 3600.0, f.toe + 3600.0):
+            d = satellite_states([f], t).pos - satellite_states([i], t).pos
+            assert float(np.linalg.norm(d)) < 1e-3
+    # and the F/NAV clock explains the E5a pseudoranges like I/NAV explains E1
+    pvt = nav_pvt_positions(walk)
+    tows = np.array(sorted(pvt))
+
+    def rcv(t: GPSTime):
+        return pvt[float(tows[np.argmin(np.abs(tows - t.tow))])]
+
+    e5a = rawx_epochs(walk, {(0, 0): "1C", (2, 4): "5Q"})[::40]
+    res = receiver_clock_residuals(list(fnav.values()) + [e for e in _ephs(products)
+                                                          if e.sat[0] == "G"], e5a, rcv)
+    assert _check_residuals(res) == {"G", "E"}
 
 
 def _flip(word: int, bit: int) -> int:

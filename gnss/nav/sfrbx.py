@@ -10,6 +10,7 @@ from ..ephemeris import GlonassEphemeris, KeplerEphemeris, KlobucharParams, UtcP
 from ..time import GPSTime
 from .beidou_d1d2 import BeidouDecoder
 from .common import bump
+from .galileo_fnav import FnavDecoder
 from .galileo_inav import InavDecoder
 from .glonass_strings import GlonassDecoder
 from .gps_lnav import LnavDecoder
@@ -21,11 +22,12 @@ GNSS_GPS, GNSS_SBAS, GNSS_GALILEO, GNSS_BEIDOU = 0, 1, 2, 3
 GNSS_IMES, GNSS_QZSS, GNSS_GLONASS = 4, 5, 6
 
 # sigId values whose SFRBX payload is a message type decoded here (u-blox F9/X20 interface
-# descriptions): GPS/QZSS L1 C/A LNAV; Galileo E1-B and E5b-I I/NAV; BeiDou B1I, B2I, B3I D1/D2;
-# GLONASS L1OF/L2OF. Others (GPS L2C/L5 CNAV, Galileo E5a F/NAV, E6, BeiDou B1C/B2a, SBAS)
+# descriptions): GPS/QZSS L1 C/A LNAV; Galileo E1-B and E5b-I I/NAV, E5a-I F/NAV; BeiDou B1I,
+# B2I, B3I D1/D2; GLONASS L1OF/L2OF. Others (GPS L2C/L5 CNAV, Galileo E6, BeiDou B1C/B2a, SBAS)
 # are counted as ``unsupported_<system>_sig<id>``.
 _LNAV_SIGS = {0}
 _INAV_SIGS = {1, 5}
+_FNAV_SIGS = {3}
 _BDS_D1D2_SIGS = {0, 1, 2, 3, 4, 10}
 _GLO_SIGS = {0, 2}
 _NAMES = {GNSS_GPS: "gps", GNSS_SBAS: "sbas", GNSS_GALILEO: "galileo", GNSS_BEIDOU: "beidou",
@@ -47,6 +49,7 @@ class SubframeDecoder:
         self._gps = LnavDecoder("G", self.stats)
         self._qzss = LnavDecoder("J", self.stats)
         self._gal = InavDecoder(self.stats)
+        self._fnav = FnavDecoder(self.stats)
         self._bds = BeidouDecoder(self.stats)
         self._glo = GlonassDecoder(self.stats)
 
@@ -54,7 +57,7 @@ class SubframeDecoder:
         """Satellites whose navigation data arrived but never formed a complete set (yet), per
         system letter: what a log ends with still held (e.g. GPS subframes 1-2 without 3)."""
         out: dict[str, list[str]] = {}
-        for dec in (self._gps, self._qzss, self._gal, self._bds, self._glo):
+        for dec in (self._gps, self._qzss, self._gal, self._fnav, self._bds, self._glo):
             for sat in dec.held_satellites():
                 out.setdefault(sat[0], []).append(sat)
         return {k: sorted(v) for k, v in out.items()}
@@ -62,7 +65,7 @@ class SubframeDecoder:
     @property
     def time_ref(self) -> GPSTime | None:
         """Newest transmission time [GPST] decoded from GPS/Galileo/BeiDou navigation data."""
-        times = [d.last_time for d in (self._gps, self._gal, self._bds, self._qzss)
+        times = [d.last_time for d in (self._gps, self._gal, self._fnav, self._bds, self._qzss)
                  if d.last_time is not None]
         return max(times) if times else None
 
@@ -95,6 +98,8 @@ class SubframeDecoder:
             return self._qzss.feed(sv_id, words, near)
         if gnss_id == GNSS_GALILEO and sig_id in _INAV_SIGS and 1 <= sv_id <= 36:
             return self._gal.feed(sv_id, sig_id, words, near)
+        if gnss_id == GNSS_GALILEO and sig_id in _FNAV_SIGS and 1 <= sv_id <= 36:
+            return self._fnav.feed(sv_id, words, near)
         if gnss_id == GNSS_BEIDOU and sig_id in _BDS_D1D2_SIGS and 1 <= sv_id <= 63:
             return self._bds.feed(sv_id, words, near)
         if gnss_id == GNSS_GLONASS and sig_id in _GLO_SIGS and (1 <= sv_id <= 32 or sv_id == 255):
