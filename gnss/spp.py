@@ -170,7 +170,9 @@ def _estimate(x0, clk0, meas, sat_pos, sat_clk, use, opts, store, tow, ura):
         g, ok = _measurement_model(x, clk, meas, sat_pos, sat_clk, use, opts, store, tow, ura)
         n, nx = len(g.v), 3 + len(g.systems)
         if n < nx or n < 4:
-            return f"too few satellites ({n} usable for {nx} unknowns)"
+            where = " above the elevation mask" if np.dot(x, x) > 1e12 else ""
+            return (f"too few satellites{where} ({n} usable for {nx} unknowns at iteration "
+                    f"{it})")
         try:
             dx, q = _wls(g)
         except np.linalg.LinAlgError:
