@@ -39,6 +39,18 @@ from estimation.kernels import assemble_rows, update_joint  # noqa: E402
 from estimation.sim import SimConfig, simulate  # noqa: E402
 
 
+def _per_call(fn, n, reps=5):
+    """Best-of-`reps` mean time (s) of fn() over n calls: the minimum is the least disturbed by
+    other processes on a shared machine."""
+    best = math.inf
+    for _ in range(reps):
+        t0 = time.perf_counter()
+        for _ in range(n):
+            fn()
+        best = min(best, (time.perf_counter() - t0) / n)
+    return best
+
+
 def _filter(sc, **kw):
     return CooperativeEKF(sc.t[0], sc.init_drone, sc.init_boat,
                           EkfConfig(noise_drone=sc.noise, noise_boat=sc.noise, **kw))
@@ -57,45 +69,42 @@ def bench_ekf_speed():
                      rel_latency=0.0, link_latency=0.0)
     sc = simulate(full, seed=1)
     _time_run(simulate(SimConfig(duration=3.0), seed=0))  # load compiled kernels
-    best = min(_time_run(sc)[0] for _ in range(3))
+    best = min(_time_run(sc)[0] for _ in range(5))
     numpy_ms = _time_run(sc, use_numba=False)[0]
-    real_ms = min(_time_run(simulate(SimConfig(duration=30.0), seed=2))[0] for _ in range(3))
+    real_sc = simulate(SimConfig(duration=30.0), seed=2)
+    real_ms = min(_time_run(real_sc)[0] for _ in range(5))
     # peer: the real stacked update of the last full-set step, ours vs filterpy's KalmanFilter
     f = _time_run(sc)[1]
     X0, P0 = f.X.copy(), f.P.copy()
     meas = sc.meas[-1]
     for j, z in enumerate(meas):
-        kd, vi, zz, cc = z._packed
-        f._mk[j], f._mv[j], f._mt[j], f._mz[j], f._mc[j] = kd, vi, sc.t[-1] - z.t, zz, cc
+        f._pk[j] = z._packed
     starts = np.zeros(len(meas) + 1, dtype=np.int64)
-    m = assemble_rows(X0, f._mk, f._mv, f._mt, f._mz, f._mc, len(meas), f._H, f._y, f._R, starts)
+    m = assemble_rows(X0, f._pk, len(meas), sc.t[-1], f._H, f._y, f._R, starts)
     H, R, y = f._H.copy(), f._R.copy(), f._y.copy()
     acc = np.zeros(len(meas), dtype=np.bool_)
-    n = 2000
-    t0 = time.perf_counter()
-    for _ in range(n):
-        status = update_joint(X0.copy(), P0.copy(), H, R, y, m, starts, f._gate_arr, acc)
-    ours = (time.perf_counter() - t0) / n
+    status = update_joint(X0.copy(), P0.copy(), H, R, y, m, starts, f._gate_arr, acc)
     assert status == 0 and acc.all(), "benchmark update was not fully applied"
+    ours = _per_call(lambda: update_joint(X0.copy(), P0.copy(), H, R, y, m, starts, f._gate_arr, acc), 400)
     kf = KalmanFilter(dim_x=30, dim_z=m)
-    t0 = time.perf_counter()
-    for _ in range(n):
+
+    def peer_update():
         kf.x = np.zeros((30, 1))
         kf.P = P0.copy()
         kf.update(y[:m].reshape(-1, 1), R=R[:m, :m], H=H[:m, :30])
-    peer = (time.perf_counter() - t0) / n
+    peer = _per_call(peer_update, 400)
     rows = m
     # the per-input validation (shapes, finiteness, covariance Cholesky) paid at construction
     from estimation.measurements import GnssFix, HeadingFix, HeightFix, ImuSample, RelativeBaseline, SharedState
     c3, c6 = np.eye(3), np.eye(6)
     v = np.array([1.0, 2.0, 3.0])
-    t0 = time.perf_counter()
-    for _ in range(500):
-        ImuSample(1.0, v, v), ImuSample(1.0, v, v)
-        GnssFix(1.0, "drone", v, c3, v, c3), SharedState(1.0, "boat", v, v, c6)
-        RelativeBaseline(1.0, v, c3), HeightFix(1.0, "drone", 1.0, 1.0)
-        HeadingFix(1.0, "drone", 1.0, 1.0), HeadingFix(1.0, "boat", 1.0, 1.0)
-    validation_ms = (time.perf_counter() - t0) / 500 * 1e3
+
+    def build():
+        return (ImuSample(1.0, v, v), ImuSample(1.0, v, v),
+                GnssFix(1.0, "drone", v, c3, v, c3), SharedState(1.0, "boat", v, v, c6),
+                RelativeBaseline(1.0, v, c3), HeightFix(1.0, "drone", 1.0, 1.0),
+                HeadingFix(1.0, "drone", 1.0, 1.0), HeadingFix(1.0, "boat", 1.0, 1.0))
+    validation_ms = _per_call(build, 200) * 1e3
     return {"ekf_step_ms": round(best, 4), "ekf_step_numpy_ms": round(numpy_ms, 4),
             "ekf_step_realistic_ms": round(real_ms, 4), "ekf_rows_full_set": rows,
             "input_validation_ms_full_set": round(validation_ms, 4),
@@ -157,19 +166,12 @@ def _heave_case(period, seed, A=0.8, fs=20.0, M=1000):
 def bench_heave():
     f7, a7, p7, (t, a) = _heave_case(7.0, 1)
     f10, a10, p10, _ = _heave_case(10.0, 2)
-    n = 300
-    estimate_heave(t, a)
-    t0 = time.perf_counter()
-    for _ in range(n):
-        estimate_heave(t, a)
-    ms = (time.perf_counter() - t0) / n * 1e3
+    ms = _per_call(lambda: estimate_heave(t, a), 60) * 1e3
     rng = np.random.default_rng(3)
     acc2 = (-(2 * math.pi / 7) ** 2 * 0.8 * np.sin(2 * math.pi / 7 * t)
             - (2 * math.pi / 10) ** 2 * 0.5 * np.sin(2 * math.pi / 10 * t + 1.0) + rng.normal(0, 0.05, t.size))
-    t0 = time.perf_counter()
-    for _ in range(n):
-        e2 = estimate_heave(t, acc2, n_components=2)
-    ms2 = (time.perf_counter() - t0) / n * 1e3
+    ms2 = _per_call(lambda: estimate_heave(t, acc2, n_components=2), 30) * 1e3
+    e2 = estimate_heave(t, acc2, n_components=2)
     fs = sorted(c.freq_hz for c in e2.components)
     two_err = max(abs(fs[0] / 0.1 - 1), abs(fs[1] * 7 - 1)) * 100 if len(fs) == 2 else None
     return {"heave_ms": round(ms, 4), "heave_2comp_ms": round(ms2, 4),

@@ -21,7 +21,7 @@ from typing import Iterable, Optional
 
 import numpy as np
 
-from .measurements import (MEASUREMENT_TYPES, ROWS, ImuSample, Measurement, position_aided_vehicles,
+from .measurements import (MEASUREMENT_TYPES, PACK_LEN, ROWS, ImuSample, Measurement, position_aided_vehicles,
                            vehicle_index)
 from .outputs import FilterOutput, RelativeState, VehicleEstimate
 from .quaternion import quat_exp, quat_multiply, quat_normalize, quat_to_rot, rot_to_euler
@@ -132,11 +132,7 @@ class CooperativeEKF:
         self._H = np.zeros((MAX_ROWS, N))
         self._y = np.zeros(MAX_ROWS)
         self._R = np.zeros((MAX_ROWS, MAX_ROWS))
-        self._mk = np.zeros(MAX_ROWS, dtype=np.int64)
-        self._mv = np.zeros(MAX_ROWS, dtype=np.int64)
-        self._mt = np.zeros(MAX_ROWS)
-        self._mz = np.zeros((MAX_ROWS, 6))
-        self._mc = np.zeros((MAX_ROWS, 6, 6))
+        self._pk = np.zeros((MAX_ROWS, PACK_LEN))
         self._starts = np.zeros(MAX_ROWS + 1, dtype=np.int64)
         self._acc = np.zeros(MAX_ROWS, dtype=np.bool_)
         nh = max(2, int(math.ceil(config.history_s / config.nominal_dt)) + 1)
@@ -197,7 +193,7 @@ class CooperativeEKF:
         if not meas:
             return
         H, y, R = self._H, self._y, self._R
-        m = sum(ROWS[z._packed[0]] for z in meas)
+        m = sum(ROWS[z._kind] for z in meas)
         if m > MAX_ROWS:
             # more rows than the buffers hold: apply in consecutive batches (same result for
             # uncorrelated measurements)
@@ -265,16 +261,11 @@ class CooperativeEKF:
         """The same update as the numpy path of _update, with row assembly, gating and the
         Joseph update in compiled kernels (kernels.py)."""
         nm = len(meas)
+        pk = self._pk
         for j, z in enumerate(meas):
-            kd, vi, zz, cc = z._packed
-            self._mk[j] = kd
-            self._mv[j] = vi
-            self._mt[j] = t_slot - z.t
-            self._mz[j] = zz
-            self._mc[j] = cc
+            pk[j] = z._packed
         starts = self._starts[:nm + 1]
-        m = assemble_rows(self.X, self._mk, self._mv, self._mt, self._mz, self._mc, nm,
-                          self._H, self._y, self._R, starts)
+        m = assemble_rows(self.X, pk, nm, t_slot, self._H, self._y, self._R, starts)
         acc = self._acc[:nm]
         status = update_joint(self.X, self.P, self._H, self._R, self._y, m, starts, self._gate_arr, acc)
         for j, z in enumerate(meas):

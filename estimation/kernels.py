@@ -115,16 +115,16 @@ def predict_joint(X, P, F, Q, f, w, use_imu, dt, noise):
 
 
 @njit(cache=True)
-def assemble_rows(X, kinds, veh, tau, mz, mc, nm, H, y, R, starts):
-    """Write the rows of nm packed measurements (see measurements._pack) into H, y, R, as
-    update.write_rows does. starts[j] is set to the first row of measurement j (starts[nm] =
-    total rows); a heading with undefined yaw (body x-axis vertical) gets no rows.
-    Returns the number of rows."""
+def assemble_rows(X, pk, nm, t_slot, H, y, R, starts):
+    """Write the rows of nm packed measurements pk[:nm] (see measurements._pack) into H, y, R
+    for filter time t_slot, as update.write_rows does. starts[j] is set to the first row of
+    measurement j (starts[nm] = total rows); a heading with undefined yaw (body x-axis
+    vertical) gets no rows. Returns the number of rows."""
     r = 0
     Rm = np.empty((3, 3))
     for j in range(nm):
         starts[j] = r
-        kd, i, tj = kinds[j], veh[j], tau[j]
+        kd, i, tj = int(pk[j, 0]), int(pk[j, 1]), t_slot - pk[j, 2]
         e = 15 * i
         x = X[i]
         nr = 0
@@ -133,13 +133,13 @@ def assemble_rows(X, kinds, veh, tau, mz, mc, nm, H, y, R, starts):
                 H[r + k, :] = 0.0
                 H[r + k, e + k] = 1.0
                 H[r + k, e + 3 + k] = -tj
-                y[r + k] = mz[j, k] - (x[k] - tj * x[3 + k])
+                y[r + k] = pk[j, 3 + k] - (x[k] - tj * x[3 + k])
             nr = 3
             if kd != 0:
                 for k in range(3):
                     H[r + 3 + k, :] = 0.0
                     H[r + 3 + k, e + 3 + k] = 1.0
-                    y[r + 3 + k] = mz[j, 3 + k] - x[3 + k]
+                    y[r + 3 + k] = pk[j, 3 + 3 + k] - x[3 + k]
                 nr = 6
         elif kd == 2:  # baseline drone - boat
             for k in range(3):
@@ -148,13 +148,13 @@ def assemble_rows(X, kinds, veh, tau, mz, mc, nm, H, y, R, starts):
                 H[r + k, 3 + k] = -tj
                 H[r + k, 15 + k] = -1.0
                 H[r + k, 18 + k] = tj
-                y[r + k] = mz[j, k] - ((X[0, k] - tj * X[0, 3 + k]) - (X[1, k] - tj * X[1, 3 + k]))
+                y[r + k] = pk[j, 3 + k] - ((X[0, k] - tj * X[0, 3 + k]) - (X[1, k] - tj * X[1, 3 + k]))
             nr = 3
         elif kd == 3:  # height
             H[r, :] = 0.0
             H[r, e + 2] = 1.0
             H[r, e + 5] = -tj
-            y[r] = mz[j, 0] - (x[2] - tj * x[5])
+            y[r] = pk[j, 3 + 0] - (x[2] - tj * x[5])
             nr = 1
         elif kd == 4:  # heading
             _rot(x[6:10], Rm)
@@ -164,7 +164,7 @@ def assemble_rows(X, kinds, veh, tau, mz, mc, nm, H, y, R, starts):
                 H[r, e + 6] = -Rm[0, 0] * Rm[2, 0] / c
                 H[r, e + 7] = -Rm[1, 0] * Rm[2, 0] / c
                 H[r, e + 8] = 1.0
-                d = mz[j, 0] - math.atan2(Rm[1, 0], Rm[0, 0])
+                d = pk[j, 3 + 0] - math.atan2(Rm[1, 0], Rm[0, 0])
                 y[r] = (d + math.pi) % (2.0 * math.pi) - math.pi
                 nr = 1
         for a in range(nr):
@@ -172,7 +172,7 @@ def assemble_rows(X, kinds, veh, tau, mz, mc, nm, H, y, R, starts):
                 R[r + a, b] = 0.0
                 R[b, r + a] = 0.0
             for b in range(nr):
-                R[r + a, r + b] = mc[j, a, b]
+                R[r + a, r + b] = pk[j, 9 + 6 * a + b]
         r += nr
     starts[nm] = r
     return r

@@ -44,7 +44,7 @@ def _vec(cls: str, name: str, v, n: int) -> np.ndarray:
     a = np.asarray(v, dtype=float)
     if a.shape != (n,):
         raise ValueError(f"{cls}.{name} must have shape ({n},), got {a.shape}")
-    if not np.all(np.isfinite(a)):
+    if not np.isfinite(a).all():
         raise ValueError(f"{cls}.{name} has non-finite values: {a}")
     return a
 
@@ -56,15 +56,26 @@ def _cov(cls: str, name: str, c, n: int) -> np.ndarray:
         a = np.diag(a)
     if a.shape != (n, n):
         raise ValueError(f"{cls}.{name} must have shape ({n},{n}) or ({n},), got {a.shape}")
-    if not np.all(np.isfinite(a)):
+    if not np.isfinite(a).all():
         raise ValueError(f"{cls}.{name} has non-finite values")
-    if not np.allclose(a, a.T, rtol=1e-9, atol=1e-12):
+    # cheaper than np.allclose, which dominated the cost of building a measurement
+    if float(np.abs(a - a.T).max()) > 1e-9 * float(np.abs(a).max()) + 1e-12:
         raise ValueError(f"{cls}.{name} is not symmetric")
     try:
         np.linalg.cholesky(a)
     except np.linalg.LinAlgError:
         raise ValueError(f"{cls}.{name} is not positive definite") from None
     return 0.5 * (a + a.T)
+
+
+def _scalar(cls: str, name: str, v) -> float:
+    try:
+        v = float(v)
+    except (TypeError, ValueError):
+        raise ValueError(f"{cls}.{name} must be a number, got {v!r}") from None
+    if not math.isfinite(v):
+        raise ValueError(f"{cls}.{name} has non-finite values: {v}")
+    return v
 
 
 def _var(cls: str, name: str, v) -> float:
@@ -82,13 +93,19 @@ KIND_POS, KIND_POSVEL, KIND_BASELINE, KIND_HEIGHT, KIND_HEADING, KIND_SHARED = r
 ROWS = (3, 6, 3, 1, 1, 6)
 
 
+PACK_LEN = 3 + 6 + 36  # kind, vehicle, t, value (6), covariance (6x6 row-major)
+
+
 def _pack(obj, kind: int, veh: int, z, cov) -> None:
-    zz = np.zeros(6)
-    cc = np.zeros((6, 6))
+    """Store the measurement once as one flat float row, so a filter step copies a single array
+    per measurement into its compiled update instead of five."""
+    row = np.zeros(PACK_LEN)
     n = ROWS[kind]
-    zz[:n] = z
-    cc[:n, :n] = cov
-    object.__setattr__(obj, "_packed", (kind, veh, zz, cc))
+    row[0], row[1], row[2] = kind, veh, obj.t
+    row[3:3 + n] = z
+    row[9:].reshape(6, 6)[:n, :n] = cov
+    object.__setattr__(obj, "_packed", row)
+    object.__setattr__(obj, "_kind", kind)
 
 
 @dataclass(frozen=True)
@@ -133,7 +150,7 @@ class GnssFix:
             object.__setattr__(self, "vel_cov", _cov(c, "vel_cov", self.vel_cov, 3))
             cov = np.zeros((6, 6))
             cov[:3, :3], cov[3:, 3:] = self.pos_cov, self.vel_cov
-            _pack(self, KIND_POSVEL, vehicle_index(self.vehicle), np.r_[self.pos, self.vel], cov)
+            _pack(self, KIND_POSVEL, vehicle_index(self.vehicle), np.concatenate((self.pos, self.vel)), cov)
         else:
             _pack(self, KIND_POS, vehicle_index(self.vehicle), self.pos, self.pos_cov)
 
@@ -167,8 +184,7 @@ class HeightFix:
     def __post_init__(self):
         object.__setattr__(self, "t", _time("HeightFix", self.t))
         vehicle_index(self.vehicle)
-        h = _vec("HeightFix", "height", [self.height], 1)[0]
-        object.__setattr__(self, "height", float(h))
+        object.__setattr__(self, "height", _scalar("HeightFix", "height", self.height))
         object.__setattr__(self, "var", _var("HeightFix", "var", self.var))
         _pack(self, KIND_HEIGHT, vehicle_index(self.vehicle), [self.height], [[self.var]])
 
@@ -186,8 +202,7 @@ class HeadingFix:
     def __post_init__(self):
         object.__setattr__(self, "t", _time("HeadingFix", self.t))
         vehicle_index(self.vehicle)
-        y = _vec("HeadingFix", "yaw", [self.yaw], 1)[0]
-        object.__setattr__(self, "yaw", float(y))
+        object.__setattr__(self, "yaw", _scalar("HeadingFix", "yaw", self.yaw))
         object.__setattr__(self, "var", _var("HeadingFix", "var", self.var))
         _pack(self, KIND_HEADING, vehicle_index(self.vehicle), [self.yaw], [[self.var]])
 
@@ -213,7 +228,7 @@ class SharedState:
         object.__setattr__(self, "pos", _vec(c, "pos", self.pos, 3))
         object.__setattr__(self, "vel", _vec(c, "vel", self.vel, 3))
         object.__setattr__(self, "cov", _cov(c, "cov", self.cov, 6))
-        _pack(self, KIND_SHARED, vehicle_index(self.vehicle), np.r_[self.pos, self.vel], self.cov)
+        _pack(self, KIND_SHARED, vehicle_index(self.vehicle), np.concatenate((self.pos, self.vel)), self.cov)
 
 
 Measurement = Union[GnssFix, RelativeBaseline, HeightFix, HeadingFix, SharedState]
