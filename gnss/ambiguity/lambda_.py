@@ -1,0 +1,133 @@
+"""Integer least-squares ambiguity estimation by (M)LAMBDA.
+
+Given float ambiguities a (cycles) with covariance Q (cycles^2), find the m integer vectors with
+the smallest squared distance (a - N)^T Q^{-1} (a - N). Steps: LtDL factorization (de Jonge &
+Tiberius 1996), Z-transform decorrelation with integer Gauss transformations and permutations,
+and the depth-first shrinking search of Chang, Yang & Zhou (2005), as in RTKLIB's ``lambda()``;
+the candidates are mapped back with N = Z^{-T} z.
+
+Written here rather than taken from a library: the only Python LAMBDA on PyPI (cssrlib's
+``mlambda``) is pure numpy, pulls in a GNSS toolkit with heavy dependencies and exits the
+interpreter on a non-positive-definite Q; its search is slower than the compiled one here
+(see benchmarks/lambda_ar.py).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from gnss.ambiguity import _kernels as K
+
+_STATUS = {K.OK: "ok", K.LOOP_LIMIT: "search loop limit reached"}
+
+
+@dataclass(frozen=True)
+class Decorrelation:
+    """LtDL factorization of the decorrelated covariance Qz = Z^T Q Z = L^T diag(D) L.
+
+    Z: (n, n) integer unimodular matrix, z = Z^T a. L: (n, n) unit lower triangular. D: (n,)
+    conditional variances (cycles^2); D[i] is conditioned on i+1..n-1.
+    """
+
+    Z: np.ndarray
+    L: np.ndarray
+    D: np.ndarray
+
+
+@dataclass(frozen=True)
+class LambdaResult:
+    """Output of :func:`lambda_search`.
+
+    candidates: (m, n) int64, the m best integer ambiguity vectors in the ORIGINAL space, best
+        first. sq_norms: (m,) squared norms (a - N)^T Q^{-1} (a - N), ascending (dimensionless).
+    Z: (n, n) int64 unimodular decorrelating matrix (z = Z^T a). L, D: LtDL of Z^T Q Z.
+    status: "ok", or "search loop limit reached" (then candidates are the best found so far).
+    """
+
+    candidates: np.ndarray
+    sq_norms: np.ndarray
+    Z: np.ndarray
+    L: np.ndarray
+    D: np.ndarray
+    status: str
+
+    @property
+    def ok(self) -> bool:
+        return self.status == "ok"
+
+
+def check_inputs(a_float, Q) -> tuple[np.ndarray, np.ndarray]:
+    """Validate and return (a (n,), Q (n, n) symmetrized) as float64; ValueError otherwise."""
+    a = np.asarray(a_float, dtype=float)
+    Qm = np.asarray(Q, dtype=float)
+    if a.ndim != 1 or a.size == 0:
+        raise ValueError(f"a_float must be a non-empty 1-D array, got shape {a.shape}")
+    n = a.size
+    if Qm.shape != (n, n):
+        raise ValueError(f"Q must have shape ({n}, {n}) to match a_float, got {Qm.shape}")
+    if not np.all(np.isfinite(a)):
+        raise ValueError(f"a_float has non-finite entries at indices {np.flatnonzero(~np.isfinite(a)).tolist()}")
+    if not np.all(np.isfinite(Qm)):
+        bad = np.argwhere(~np.isfinite(Qm))[0]
+        raise ValueError(f"Q has non-finite entries (first at [{bad[0]}, {bad[1]}])")
+    scale = np.max(np.abs(Qm))
+    asym = np.max(np.abs(Qm - Qm.T))
+    if asym > 1e-8 * scale:
+        raise ValueError(f"Q is not symmetric (max |Q - Q^T| = {asym:.3g}, max |Q| = {scale:.3g})")
+    return a, 0.5 * (Qm + Qm.T)
+
+
+def decorrelate(Q: np.ndarray) -> Decorrelation:
+    """LtDL-factorize and Z-reduce a symmetric positive-definite Q (cycles^2).
+
+    Raises ValueError if Q is not positive definite (a conditional variance D[i] <= 0).
+    """
+    Qm = np.ascontiguousarray(Q, dtype=float)
+    L, D, st = K.ltdl(Qm)
+    if st != K.OK:
+        i = int(np.flatnonzero(~(D > 0))[-1]) if np.any(~(D > 0)) else -1
+        raise ValueError(
+            f"Q is not positive definite: conditional variance D[{i}] = {D[i]:.3g} <= 0 "
+            "in the LtDL factorization")
+    Z = K.reduction(L, D)
+    # Rounding in the Gauss steps keeps Z integral; guard against a float drift anyway.
+    Zi = np.rint(Z).astype(np.int64)
+    return Decorrelation(Zi, L, D)
+
+
+def search_decorrelated(dec: Decorrelation, z_float: np.ndarray, m: int = 2,
+                        maxloop: int = 10_000_000) -> tuple[np.ndarray, np.ndarray, str]:
+    """Search the m best integer z given the decorrelated factorization; z-space output.
+
+    The integer part of z_float is removed before the search and added back, so precision and
+    the result do not depend on how large the ambiguities are (integer-shift invariance).
+    Returns (zc (m, n) int64, sq_norms (m,), status).
+    """
+    z = np.asarray(z_float, dtype=float)
+    z0 = np.floor(z + 0.5)
+    zn, s, st = K.search(dec.L, dec.D, z - z0, int(m), int(maxloop))
+    zc = np.rint(zn).astype(np.int64) + z0.astype(np.int64)
+    return zc, s, _STATUS[st]
+
+
+def lambda_search(a_float: np.ndarray, Q: np.ndarray, m: int = 2) -> LambdaResult:
+    """m best integer least-squares solutions of float ambiguities a_float (cycles), cov Q.
+
+    Raises ValueError on shape mismatch, NaN/inf, asymmetric or non-positive-definite Q, m < 1.
+    """
+    if int(m) != m or m < 1:
+        raise ValueError(f"m (number of candidates) must be a positive integer, got {m!r}")
+    a, Qs = check_inputs(a_float, Q)
+    dec = decorrelate(Qs)
+    # Work on the fractional part: large ambiguities (1e5 cycles) then cost no precision.
+    a0 = np.floor(a + 0.5)
+    zf = dec.Z.T.astype(float) @ (a - a0)
+    zc, s, status = search_decorrelated(dec, zf, int(m))
+    # N = Z^{-T} z; Z^{-1} is integral because Z is unimodular.
+    Zinv_T = np.rint(np.linalg.inv(dec.Z.astype(float)).T).astype(np.int64)
+    if not np.array_equal(Zinv_T.T @ dec.Z, np.eye(a.size, dtype=np.int64)):
+        raise ArithmeticError("inverse of the unimodular Z lost integrality (entries too large)")
+    cands = zc @ Zinv_T.T + a0.astype(np.int64)
+    return LambdaResult(cands, s, dec.Z, dec.L, dec.D, status)
