@@ -105,6 +105,7 @@ class HorizontalMPC:
         if viol > 1e-9:
             return MPCResult(Status.BOUND_VIOLATION, None, X, U, 0.0, bound_violation=viol,
                              message="LQR input outside its limits (state not in the terminal set)")
+        self.mpc.seed_warm_start(X, U)
         return MPCResult(Status.LQR, U[0].copy(), X, U, 0.0, extra={"xs": xs, "us": us})
 
     def solve(self, x0, r, d=None, warm: bool = True) -> MPCResult:

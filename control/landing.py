@@ -59,8 +59,9 @@ class LandingStep:
     horizontal: MPCResult | None
     vertical: MPCResult | None
     used_lqr: bool
-    solve_time: float
+    solve_time: float  # wall-clock seconds of the whole step
     message: str = ""
+    cpu_time: float = 0.0  # CPU seconds of this thread (insensitive to other load on the machine)
 
     @property
     def ok(self) -> bool:
@@ -128,6 +129,14 @@ class QuadBoatLandingController:
         self._observer_started = False
 
     def step(self, state: QuadBoatState, heave=None, heave_rate=None, warm: bool = True) -> LandingStep:
+        """One sample of Algorithm 2. heave, heave_rate: predicted deck height (m) and
+        rate (m/s) for stages 0..N (None = flat deck at 0)."""
+        c0 = time.thread_time()
+        out = self._step(state, heave, heave_rate, warm)
+        out.cpu_time = time.thread_time() - c0
+        return out
+
+    def _step(self, state: QuadBoatState, heave, heave_rate, warm: bool) -> LandingStep:
         s = self.setup
         t0 = time.perf_counter()
         x_h = np.asarray(state.x_h, float)

@@ -14,13 +14,14 @@ class LinearMPC:
     """Stage-wise linear MPC on OSQP with verified outputs.
 
     u_tol: largest input-bound violation (absolute, input units) that is
-    treated as solver round-off and clipped; anything larger is reported as
+    treated as solver round-off and clipped (OSQP's relative tolerance times
+    the problem scale reaches a few 1e-3); anything larger is reported as
     BOUND_VIOLATION. x_tol: same for the hard state rows of the rolled-out plan.
     """
 
     def __init__(self, N: int, nx: int, nu: int, G=None, soft=None, A_pattern=None, B_pattern=None,
                  settings: SolverSettings = SolverSettings(), slack_l1=1e3, slack_l2=1.0,
-                 u_tol: float = 1e-3, x_tol: float = 1e-2):
+                 u_tol: float = 5e-3, x_tol: float = 1e-2):
         self.sq = StageQP(N, nx, nu, G, soft, A_pattern, B_pattern)
         self.lay = self.sq.lay
         self.settings = settings
@@ -37,6 +38,14 @@ class LinearMPC:
 
     def reset_warm_start(self):
         self._z_prev = None
+
+    def seed_warm_start(self, X: np.ndarray, U: np.ndarray):
+        """Use an externally computed plan (e.g. the LQR rollout) as the next warm start.
+
+        Its constraints are inactive (terminal set), so zero multipliers are consistent.
+        """
+        self._z_prev = self.lay.join(X, U)
+        self._y_prev = np.zeros(self.lay.n_con)
 
     def _changed(self, key, value) -> bool:
         old = self._last.get(key)

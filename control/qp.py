@@ -155,7 +155,7 @@ class StageQP:
     def _build_A_structure(self):
         L = self.lay
         nx, nu, nh, ns, N = L.nx, L.nu, L.nh, L.ns, L.N
-        rows, cols, self._A_slots = [], [], []  # slots: which entries carry A_k / B_k values
+        rows, cols = [], []
         const = []
 
         def add(r, c, v):

@@ -50,7 +50,7 @@ def measure(ctrl: QuadBoatLandingController, drone: np.ndarray, boat: np.ndarray
 
 def simulate_landing(ctrl: QuadBoatLandingController, drone0, boat0, T: float, accel_ext=None,
                      heave: SineHeave | None = None, replay_steps: int = 5,
-                     predict_heave: bool = True) -> SimLog:
+                     predict_heave: bool = True, warm: bool = True) -> SimLog:
     """Run Algorithm 2 at the controller's sample time until touchdown or T.
 
     ``predict_heave=False`` hides the deck motion from the controller (it
@@ -63,6 +63,7 @@ def simulate_landing(ctrl: QuadBoatLandingController, drone0, boat0, T: float, a
     drone, boat = np.asarray(drone0, float).copy(), np.asarray(boat0, float).copy()
     ts, D, Bt, Hv, st, stime, cmds = [], [], [], [], [], [], []
     plan, plan_age, fails = None, 0, 0
+    qp_times, cpu_times = [], []
     log = None
     steps = int(round(T / dt))
     for i in range(steps + 1):
@@ -70,13 +71,16 @@ def simulate_landing(ctrl: QuadBoatLandingController, drone0, boat0, T: float, a
         tk = t + dt * np.arange(N + 1)
         ts.append(t), D.append(drone.copy()), Bt.append(boat.copy()), Hv.append(float(heave.z(t)))
         if predict_heave:
-            step = ctrl.step(measure(ctrl, drone, boat), heave.z(tk), heave.zdot(tk))
+            step = ctrl.step(measure(ctrl, drone, boat), heave.z(tk), heave.zdot(tk), warm=warm)
         else:
             m = measure(ctrl, drone, boat)
             m.h -= float(heave.z(t))  # the drone only knows its height above the deck
-            step = ctrl.step(m)
+            step = ctrl.step(m, warm=warm)
         st.append(step.status.value)
         stime.append(step.solve_time)
+        qp_t = sum(r.solve_time for r in (step.horizontal, step.vertical) if r is not None)
+        qp_times.append(qp_t)
+        cpu_times.append(step.cpu_time)
         if step.status.value == "motor_cutoff":
             cmds.append(step.command)
             log = dict(touchdown_time=t, touchdown_rel_vz=float(drone[5] - heave.zdot(t)),
@@ -100,7 +104,8 @@ def simulate_landing(ctrl: QuadBoatLandingController, drone0, boat0, T: float, a
         u_b = np.array([cmd.v_usv, cmd.chi_usv])
         drone = rk4_step(lambda x, u, t: quad_nonlinear(x, u, t, ctrl.setup.quad, accel_ext), drone, u_d, dt, t=t)
         boat = rk4_step(lambda x, u, t: boat_nonlinear(x, u, t, ctrl.setup.boat), boat, u_b, dt, t=t)
-    out = SimLog(np.array(ts), np.array(D), np.array(Bt), np.array(Hv), st, np.array(stime), cmds, failures=fails)
+    out = SimLog(np.array(ts), np.array(D), np.array(Bt), np.array(Hv), st, np.array(stime), cmds, failures=fails,
+                 extra={"qp_time": np.array(qp_times), "cpu_time": np.array(cpu_times)})
     for k, v in (log or {}).items():
         setattr(out, k, v)
     return out

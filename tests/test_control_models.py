@@ -7,7 +7,7 @@ from control.models import (LinearModel, c2d_zoh, fixedwing_nonlinear, fixedwing
                             quad12_continuous, quad_nonlinear, quad_vertical_continuous,
                             quadboat_horizontal_continuous, quadboat_horizontal_reduced, quadboat_reduction,
                             rk4_step, boat_nonlinear, ugv_nonlinear)
-from control.models import test12
+from control.models import b1 as test12
 from control.models.quadboat import QuadParams
 
 
@@ -125,3 +125,12 @@ def test_model_shape_errors_are_clear():
         LinearModel(np.zeros((2, 2)), np.zeros((2, 1)), ("a",), ("u",))
     with pytest.raises(ValueError, match="continuous"):
         c2d_zoh(c2d_zoh(quad_vertical_continuous(), 0.1), 0.1)
+
+
+def test_control_does_not_import_gnss_or_tools():
+    import subprocess
+    import sys
+    code = ("import sys, control, control.sim; "
+            "bad = [m for m in sys.modules if m.split('.')[0] in ('gnss', 'tools', 'estimation')]; "
+            "assert not bad, bad")
+    subprocess.run([sys.executable, "-c", code], check=True, cwd=str(__import__("pathlib").Path(__file__).parents[1]))
