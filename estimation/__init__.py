@@ -10,7 +10,7 @@ Imports nothing from gnss/ or control/: inputs are the dataclasses of estimation
 
 from .consistency import error_state, nees, nees_bounds
 from .ekf import CooperativeEKF, EkfConfig, VehicleInit
-from .heave import HeaveComponent, HeaveEstimate, HeaveEstimator, estimate_heave
+from .heave import HeaveComponent, HeaveEstimate, HeaveEstimator, estimate_heave, vertical_acceleration
 from .measurements import (GnssFix, HeadingFix, HeightFix, ImuSample, RelativeBaseline, SharedState,
                            VEHICLES)
 from .outputs import FilterOutput, RelativeState, VehicleEstimate
@@ -20,6 +20,6 @@ __all__ = [
     "CooperativeEKF", "EkfConfig", "VehicleInit", "ProcessNoise", "GRAVITY_ENU",
     "ImuSample", "GnssFix", "RelativeBaseline", "HeightFix", "HeadingFix", "SharedState", "VEHICLES",
     "FilterOutput", "RelativeState", "VehicleEstimate",
-    "HeaveComponent", "HeaveEstimate", "HeaveEstimator", "estimate_heave",
+    "HeaveComponent", "HeaveEstimate", "HeaveEstimator", "estimate_heave", "vertical_acceleration",
     "error_state", "nees", "nees_bounds",
 ]

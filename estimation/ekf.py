@@ -10,6 +10,13 @@ current step interval are applied with a τ-correction (see update.py); measurem
 earlier, but still inside a short history buffer, trigger a re-predict from the step they
 belong to; older ones, or ones from too far in the future, are refused and counted by reason.
 Measurements slightly in the future are queued until the filter reaches their time.
+
+Why not filterpy's ExtendedKalmanFilter: it works on an additive state vector (no
+multiplicative quaternion error state) with a fixed measurement size, and one of its updates
+costs more than the whole 0.1 ms step budget (benchmarks/estimation.py reports
+filterpy_update_us). filterpy's Joseph-form KalmanFilter.update serves instead as the
+independent reference for our update in tests/test_estimation_update.py and as the benchmark
+peer.
 """
 
 from __future__ import annotations

@@ -182,6 +182,24 @@ def estimate_heave(t, az, *, n_components: int = 1, fmin: float = 0.04, fmax: fl
     return HeaveEstimate(t_ref, tuple(comps), conf, conf >= min_confidence, reason, n, explained, first_ratio)
 
 
+def vertical_acceleration(accel_flu, quat) -> np.ndarray:
+    """Vertical (ENU up) kinematic acceleration (m/s^2) from IMU specific force `accel_flu`
+    (N, 3) FLU and attitude `quat` (N, 4) [w,x,y,z] body -> ENU, e.g. the EKF's boat attitude:
+    a_up = (R(q) f)_up - g. This is the input estimate_heave expects."""
+    f = np.asarray(accel_flu, dtype=float)
+    q = np.asarray(quat, dtype=float)
+    if f.ndim != 2 or f.shape[1] != 3 or q.shape != (f.shape[0], 4):
+        raise ValueError(f"need accel_flu (N, 3) and quat (N, 4), got {f.shape} and {q.shape}")
+    w, x, y, z = q.T
+    n = np.sqrt(w * w + x * x + y * y + z * z)
+    if not np.all(np.isfinite(n) & (n > 0)):
+        raise ValueError("quat has non-finite or zero rows")
+    w, x, y, z = w / n, x / n, y / n, z / n
+    # third row of R(q): the up component of a body vector
+    up = 2.0 * (x * z - w * y) * f[:, 0] + 2.0 * (y * z + w * x) * f[:, 1] + (1.0 - 2.0 * (x * x + y * y)) * f[:, 2]
+    return up - 9.80665
+
+
 class HeaveEstimator:
     """Streaming front end: keeps the newest `window` samples (thesis: M = 1000 at 20 Hz).
 

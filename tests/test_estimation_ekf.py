@@ -178,3 +178,18 @@ def test_heading_with_vertical_body_axis_is_refused_and_counted(use_numba):
     assert f.rejected == {"heading_undefined": 1}
     assert f.n_measurements == 1 and f.X[0, 2] > 5.1
     assert np.all(np.isfinite(f.P))
+
+
+def test_filter_on_the_boat_flags_the_drone():
+    f = _static_filter(own="boat", other_timeout_s=0.5)
+    fix = lambda t: GnssFix(t, "drone", [0.0, 0.0, 10.0], np.eye(3))  # noqa: E731
+    f.step(0.02, measurements=[fix(0.02), GnssFix(0.02, "boat", [0.0, 0.0, 0.0], np.eye(3))])
+    assert f.output().other_reliable
+    for k in range(2, 30):  # only the boat's own fixes keep coming
+        f.step(0.02 * k, measurements=[GnssFix(0.02 * k, "boat", [0.0, 0.0, 0.0], np.eye(3))])
+    out = f.output()
+    assert not out.other_reliable and not out.relative.reliable
+    assert out.boat.reliable and not out.drone.reliable
+    assert out.relative.other_age_s == pytest.approx(0.58 - 0.02)
+    f.step(0.60, measurements=[fix(0.60)])
+    assert f.output().other_reliable

@@ -129,3 +129,21 @@ def test_bad_input_errors_and_counted_rejections():
     est.add(t[-1] + 5.0, 0.0)  # long gap: window restarts
     assert est.rejected["gap_reset"] == 1 and est.n_samples == 1
     assert est.estimate().reason == "too_few_samples"
+
+
+def test_heave_from_simulated_boat_imu_and_attitude():
+    # the boat IMU of the landing simulation (rolling, pitching, turning, accelerating boat)
+    # rotated to ENU with the true attitude gives the heave: period and amplitude recovered
+    from estimation.heave import vertical_acceleration
+    from estimation.sim import SimConfig, simulate
+    sc = simulate(SimConfig(duration=52.0, heave_period=7.0, heave_amp=0.8), seed=3)
+    k = np.arange(1, len(sc.t))
+    f = np.array([sc.imu_boat[i].accel for i in k])
+    q = sc.truth[k - 1, 1, 6:10]  # sample k is held over (t[k-1], t[k]]
+    a_up = vertical_acceleration(f, q)
+    e = estimate_heave(sc.t[k - 1], a_up, full_samples=len(k))
+    c = e.components[0]
+    assert c.freq_hz == pytest.approx(1 / 7, rel=0.01)
+    assert c.amplitude_m == pytest.approx(0.8, rel=0.05)  # includes the sim's constant accel bias
+    with pytest.raises(ValueError, match="quat"):
+        vertical_acceleration(f, q[:-1])
