@@ -22,7 +22,7 @@ class BaselineResult:
     """Rover minus base at one epoch. ``enu`` [m] in the local frame at the base solution,
     ``ecef`` [m], ``length_m`` 3-D length, ``haversine_m`` great-circle distance of the two
     latitude/longitude pairs (horizontal, on the mean Earth sphere), ``cov_enu`` (3,3) [m^2]
-    of the difference assuming independent solutions."""
+    of the difference assuming independent solutions; ``base_pos`` the base's SPP ECEF [m]."""
 
     time: GPSTime
     ecef: np.ndarray
@@ -31,6 +31,7 @@ class BaselineResult:
     haversine_m: float
     cov_enu: np.ndarray
     ns: int
+    base_pos: np.ndarray | None = None
 
 
 def spp_baseline(base: Solution, rover: Solution) -> BaselineResult | None:
@@ -43,7 +44,8 @@ def spp_baseline(base: Solution, rover: Solution) -> BaselineResult | None:
     hav = float(haversine_m(lb[0], lb[1], lr[0], lr[1]))
     cov = np.nan_to_num(base.cov) + np.nan_to_num(rover.cov)
     return BaselineResult(rover.time, d, enu, float(np.linalg.norm(d)), hav,
-                          covariance_ecef_to_enu(cov, base.pos), min(base.ns, rover.ns))
+                          covariance_ecef_to_enu(cov, base.pos), min(base.ns, rover.ns),
+                          np.array(base.pos, dtype=float))
 
 
 def baseline_series(base_sols: Iterable[Solution], rover_sols: Iterable[Solution],
@@ -65,10 +67,11 @@ def baseline_series(base_sols: Iterable[Solution], rover_sols: Iterable[Solution
     return out
 
 
-def baseline_solution(b: BaselineResult, base_pos_ecef) -> Solution:
+def baseline_solution(b: BaselineResult, base_pos_ecef=None) -> Solution:
     """A :class:`Solution` carrying the baseline as an ENU-baseline output (rover position =
-    ``base_pos_ecef`` + baseline), so the .pos writer can emit it with ``pos_format="enu"``."""
-    base_pos = np.asarray(base_pos_ecef, float)
+    ``base_pos_ecef`` (default: the base's SPP position) + baseline), so the .pos writer can
+    emit it with ``pos_format="enu"``."""
+    base_pos = np.asarray(b.base_pos if base_pos_ecef is None else base_pos_ecef, float)
     lat, lon, _ = ecef_to_geodetic(base_pos)
     e = enu_rotation(lat, lon)
     sol = Solution(time=b.time, status=Q_SINGLE, pos=base_pos + e.T @ b.enu,

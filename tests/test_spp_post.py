@@ -51,3 +51,19 @@ def test_post_errors_are_clear(shared, tmp_path):
     with pytest.raises(ValueError, match="no ephemerides"):
         _run([str(shared("pyubx2/pygpsdata-RXMRAWX.log")), "-o", str(tmp_path / "x.pos"),
               "--no-progress"])
+
+
+def test_post_baseline_mode(shared, tmp_path, capsys):
+    from tools.report.posfile import read_pos
+
+    out = tmp_path / "b.pos"
+    assert _run([str(shared("rtklib/rinex/07590920.05o")), "--mode", "baseline", "--base",
+                 str(shared("rtklib/rinex/30400920.05o")), "--no-progress", "-o", str(out)]) == 0
+    pos = read_pos(out)
+    assert pos.kind == "enu" and len(pos) == 120
+    length = np.linalg.norm(pos.xyz, axis=1)
+    assert abs(length.mean() - 3300.0) < 100.0  # README: 3.3 km baseline
+    assert length.std() < 2.0
+    assert "Haversine" in capsys.readouterr().err
+    with pytest.raises(ValueError, match="--base"):
+        _run([str(shared("rtklib/rinex/07590920.05o")), "--mode", "baseline", "-o", str(out)])

@@ -1,6 +1,8 @@
 """``coopland post``: post-process a receiver log (UBX, RTCM3 or RINEX) into an RTKLIB .pos file.
 
-Only ``--mode single`` (SPP, thesis Algorithm 9) exists so far; later modes plug in here.
+Modes: ``single`` (SPP, thesis Algorithm 9) and ``baseline`` (thesis 8.1.1: rover and ``--base``
+solved independently by SPP, their ENU difference written as an ENU-baseline .pos, and the
+Haversine distance summarised). Later (RTK) modes plug in here.
 """
 
 from __future__ import annotations
@@ -17,8 +19,10 @@ def register(sub) -> None:
                        description="Post-process a UBX / RTCM3 / RINEX log into an RTKLIB-"
                                    "compatible .pos file (GPST; RTKLIB column layout).")
     p.add_argument("log", help="observation log: UBX, RTCM3 or RINEX observation file")
-    p.add_argument("--mode", choices=["single"], default="single",
-                   help="positioning mode (default: single = SPP)")
+    p.add_argument("--mode", choices=["single", "baseline"], default="single",
+                   help="single = SPP (default); baseline = rover minus --base, both by SPP")
+    p.add_argument("--base", metavar="LOG",
+                   help="base station log for --mode baseline (UBX, RTCM3 or RINEX)")
     p.add_argument("--systems", default="G,R,E,C,J",
                    help="constellations to use, comma separated from G,R,E,C,J (default all)")
     p.add_argument("--elev-mask", type=float, default=10.0, metavar="DEG",
@@ -30,8 +34,8 @@ def register(sub) -> None:
                         "repeatable")
     p.add_argument("--time-hint", metavar="YYYY-MM-DD",
                    help="date of an RTCM MSM log (MSM carries no week number)")
-    p.add_argument("--pos-format", choices=["llh", "xyz"], default="llh",
-                   help="position columns (default llh)")
+    p.add_argument("--pos-format", choices=["llh", "xyz", "enu"], default=None,
+                   help="position columns (default llh; enu baseline in --mode baseline)")
     p.add_argument("--time-format", choices=["tow", "ymd"], default="tow",
                    help="time column: GPS week + TOW (default) or YYYY/MM/DD HH:MM:SS.SSS")
     p.add_argument("--nmea", metavar="FILE", help="also write NMEA GGA+RMC sentences")
@@ -89,54 +93,83 @@ def load_inputs(log: str, navs: list[str], time_hint, progress: bool):
     return data, sources
 
 
-def run(args) -> int:
-    from gnss.solution_io import PosWriter, nmea_gga, nmea_rmc, write_csv
-    from gnss.spp import SppOptions, SppSolver
-    from gnss.time import parse_time_hint
+def _solve_all(data, opts, progress: bool, desc: str):
+    from gnss.spp import SppSolver
 
-    systems = _systems(args.systems)
-    hint = parse_time_hint(args.time_hint) if args.time_hint else None
-    progress = not args.no_progress
-    data, navs = load_inputs(args.log, args.nav, hint, progress)
-    if not data.epochs:
-        raise ValueError(f"{args.log}: no observation epochs found")
-    if len(data.nav) == 0:
-        raise ValueError(f"{args.log}: no ephemerides in the log or in --nav sources "
-                         f"({', '.join(navs) or 'none given'})")
-    opts = SppOptions(systems=systems, elev_mask_deg=args.elev_mask, iono=args.iono)
     solver = SppSolver(data.nav, opts)
-    epochs = data.epochs
-    it = epochs
+    it = data.epochs
     if progress:
         from tqdm import tqdm
 
-        it = tqdm(epochs, unit="epoch", desc="solve", file=sys.stderr, leave=False)
-    sols = []
-    quality: Counter = Counter()
-    reasons: Counter = Counter()
+        it = tqdm(data.epochs, unit="epoch", desc=desc, file=sys.stderr, leave=False)
+    return [solver.solve(ep) for ep in it]
+
+
+def _summary(name: str, sols, n_epochs: int, written: int) -> None:
+    quality = Counter(s.quality for s in sols)
+    reasons = Counter(s.reason.split(" (")[0].split(":")[0] for s in sols if not s.ok)
+    print(f"{name}: {written} of {n_epochs} epochs written "
+          f"({', '.join(f'{k} {v}' for k, v in quality.most_common())})", file=sys.stderr)
+    for r, n in reasons.most_common():
+        print(f"  unsolved: {n} x {r}", file=sys.stderr)
+
+
+def run(args) -> int:
+    from gnss.baseline import baseline_series, baseline_solution, baseline_stats
+    from gnss.solution_io import PosWriter, nmea_gga, nmea_rmc, write_csv
+    from gnss.spp import SppOptions
+    from gnss.time import parse_time_hint
+
+    systems = _systems(args.systems)
+    if args.mode == "baseline" and not args.base:
+        raise ValueError("--mode baseline needs --base LOG (the reference receiver's log)")
+    pos_format = args.pos_format or ("enu" if args.mode == "baseline" else "llh")
+    if pos_format == "enu" and args.mode != "baseline":
+        raise ValueError("--pos-format enu is an ENU baseline: use it with --mode baseline")
+    hint = parse_time_hint(args.time_hint) if args.time_hint else None
+    progress = not args.no_progress
+    data, navs = load_inputs(args.log, args.nav, hint, progress)
+    logs = [(args.log, data)]
+    if args.mode == "baseline":
+        base, _ = load_inputs(args.base, args.nav, hint or data.time_hint, progress)
+        # Broadcast ephemerides are the same for every receiver: both solve with the union.
+        data.nav.merge(base.nav)
+        base.nav.merge(data.nav)
+        logs.append((args.base, base))
+    for name, d in logs:
+        if not d.epochs:
+            raise ValueError(f"{name}: no observation epochs found")
+        if len(d.nav) == 0:
+            raise ValueError(f"{name}: no ephemerides in the log or in --nav sources "
+                             f"({', '.join(navs) or 'none given'})")
+    opts = SppOptions(systems=systems, elev_mask_deg=args.elev_mask, iono=args.iono)
+    sols = _solve_all(data, opts, progress, "solve")
+    out_sols = sols
+    if args.mode == "baseline":
+        base_sols = _solve_all(logs[1][1], opts, progress, "solve base")
+        results = baseline_series(base_sols, sols)
+        out_sols = [baseline_solution(b) for b in results]
+    epochs = data.epochs
     with open(args.output, "w") as out:
-        writer = PosWriter(out, args.pos_format, args.time_format, comment_failures=True,
-                           program="coopland post --mode single",
-                           inputs=[args.log] + navs,
+        writer = PosWriter(out, pos_format, args.time_format, comment_failures=True,
+                           program=f"coopland post --mode {args.mode}",
+                           inputs=[args.log] + ([args.base] if args.base else []) + navs,
                            extra=[f"systems   : {systems}", f"elev mask : {args.elev_mask:g} deg",
                                   f"iono      : {args.iono}", "tropo     : saastamoinen"])
         writer.write_header(epochs[0].time, epochs[-1].time)
-        for ep in it:
-            sol = solver.solve(ep)
-            writer.write(sol)
-            quality[sol.quality] += 1
-            if not sol.ok:
-                reasons[sol.reason.split(":")[0]] += 1
-            if args.nmea or args.csv:
-                sols.append(sol)
+        for s in out_sols:
+            writer.write(s)
     if args.nmea:
         with open(args.nmea, "w") as f:
             for s in sols:
                 f.write(nmea_gga(s) + "\r\n" + nmea_rmc(s) + "\r\n")
     if args.csv:
         write_csv(args.csv, sols)
-    print(f"{args.output}: {writer.written} of {len(epochs)} epochs solved "
-          f"({', '.join(f'{k} {v}' for k, v in quality.most_common())})", file=sys.stderr)
-    for r, n in reasons.most_common():
-        print(f"  unsolved: {n} x {r}", file=sys.stderr)
+    _summary(args.output, sols, len(epochs), writer.written)
+    if args.mode == "baseline":
+        st = baseline_stats(results)
+        if st["epochs"]:
+            print(f"  baseline: {st['epochs']} epochs paired, length {st['length_mean_m']:.3f} "
+                  f"+- {st['length_std_m']:.3f} m, Haversine {st['haversine_mean_m']:.3f} +- "
+                  f"{st['haversine_std_m']:.3f} m", file=sys.stderr)
     return 0 if writer.written else 1
