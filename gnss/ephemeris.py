@@ -148,11 +148,21 @@ class EphemerisStore:
     iono_bds: KlobucharParams | None = None
     utc: UtcParams | None = None
 
+    @staticmethod
+    def key(eph: Ephemeris) -> tuple[int, float, int]:
+        """Identity of an issue within its satellite: (iode, toe [s], Galileo data source).
+        Galileo I/NAV and F/NAV of one IODnav differ in clock terms (E1/E5b vs E1/E5a)."""
+        return (eph.iode, round(eph.toe.seconds, 3), getattr(eph, "data_source", 0))
+
+    def find(self, sat: str, iode: int, toe: GPSTime) -> list[Ephemeris]:
+        """Every stored issue of ``sat`` with this IODE and toe (any Galileo data source)."""
+        return [e for k, e in self.ephs.get(sat, {}).items()
+                if k[0] == iode and abs(k[1] - toe.seconds) < 1e-3]
+
     def add(self, eph: Ephemeris) -> bool:
         """Store ``eph``; True if it was new."""
         per_sat = self.ephs.setdefault(eph.sat, {})
-        # Galileo I/NAV and F/NAV of one IODnav differ in clock terms (E1/E5b vs E1/E5a): keep both
-        key = (eph.iode, round(eph.toe.seconds, 3), getattr(eph, "data_source", 0))
+        key = self.key(eph)
         if key in per_sat:
             return False
         per_sat[key] = eph

@@ -44,7 +44,7 @@ def test_rinex210_gps_record(shared):
         (-2.793967723850e-09, -5.329070518200e-15, 61440.0, 13)  # 13 s: IERS, 2005
     # First record: " 1 05  4  2  2  0  0.0 3.966595977540D-04 1.705302565820D-12 ..."
     week, tow = _gps_week_tow(dt.datetime(2005, 4, 2, 2))
-    e = s.ephs["G01"][(140, GPSTime(week, tow).seconds)]
+    e = s.find("G01", 140, GPSTime(week, tow))[0]
     assert isinstance(e, KeplerEphemeris)
     assert e.toc == GPSTime(week, tow) == e.toe and e.toe_sys == 5.256e5 == tow
     assert (e.af0, e.af1, e.af2) == (3.966595977540e-04, 1.705302565820e-12, 0.0)
@@ -66,7 +66,7 @@ def test_rinex304_galileo_record(shared):
     assert f.header.leap_seconds == 18 and f.store.utc is None  # no TIME SYSTEM CORR in file
     assert f.header.iono["GAL"] == (45.50, 0.05859, 0.002228)
     week, tow = _gps_week_tow(dt.datetime(2021, 3, 19, 10, 40))
-    e = f.store.ephs["E08"][(16, GPSTime(week, tow).seconds)]
+    e = f.store.find("E08", 16, GPSTime(week, tow))[0]
     # "E08 2021 03 19 10 40 00  .603088719072D-02 ..." ; data sources 516 = I/NAV E1-B, E5b
     assert e.af0 == 0.603088719072e-02 and e.data_source in (516, 258)
     assert e.iode == 16 and e.sqrt_a == 0.544061199188e4 and e.toe_sys == 0.4704e6 == tow

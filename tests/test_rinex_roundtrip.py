@@ -79,7 +79,7 @@ def test_nav_roundtrip_real_files(shared, tmp_path, rel):
 
 def _assert_stores_equal(a: EphemerisStore, b: EphemerisStore):
     for e in a.all():
-        e2 = b.ephs[e.sat][(e.iode, round(e.toe.seconds, 3))]
+        e2 = b.ephs[e.sat][b.key(e)]
         for f in dataclasses.fields(e):
             # RINEX 3.04 GLONASS records have no L1/L2 delay difference (3.05 added it).
             if f.name == "source" or f.name == "dtaun":

@@ -22,6 +22,7 @@ from ..obs import CLIGHT, LLI_HALF_CYCLE, LLI_SLIP, Epoch, SignalObs, carrier_fr
 from ..slips import LockTracker
 from ..time import (BDT_GPST_OFFSET_S, SECONDS_IN_WEEK, GPSTime, glonass_tod_to_gpst,
                     resolve_tow)
+from ..nav.rtcm_eph import ephemeris_from_rtcm
 from . import legacy
 from .msm import MsmMessage, decode_msm, msm_kind
 
@@ -68,6 +69,7 @@ class RtcmDecoder:
         # name the week of transmission while toe is in the next one. It is used only if no
         # exact source (1013, hint, UBX RAWX) shows up within MAX_EPH_WAIT held messages.
         self._eph_clock: GPSTime | None = None
+        self._eph_held: list[tuple[bytes, int]] = []
 
     # ------------------------------------------------------------------------------------
     def decode(self, frame: bytes, offset: int = 0) -> list:
@@ -92,8 +94,10 @@ class RtcmDecoder:
                 if key in self._seen:
                     return []
                 self._seen.add(key)
+                if msg_no in _EPH_MSGS and self.clock is None:
+                    return self._hold_ephemeris(frame, offset)
                 return self._on_pyrtcm(msg_no, frame, offset)
-        except (ValueError, KeyError, AttributeError, TypeError, IndexError, ImportError) as exc:
+        except (ValueError, KeyError, AttributeError, TypeError, IndexError) as exc:
             self._problem(offset, f"message {msg_no} not decodable: {exc}")
         return []
 
@@ -134,8 +138,26 @@ class RtcmDecoder:
             return msg.system == "R" and (msg.epoch_raw >> 27) >= 7
         return int(msg.identity) >= 1009
 
+    def _hold_ephemeris(self, frame: bytes, offset: int) -> list:
+        """Without a clock an ephemeris near a week's end may be dated a week wrong (its week
+        number can be the week of transmission while toe lies in the next): keep the frame and
+        decode it once the stream is dated; meanwhile its toe is a fallback date."""
+        self._eph_held.append((frame, offset))
+        if self._eph_clock is None:
+            eph = ephemeris_from_rtcm(RTCMReader.parse(bytes(frame)), None)
+            if eph is not None and eph.sat[0] != "R":
+                self._eph_clock = eph.toe
+        return []
+
     def _drain(self) -> list:
         out: list = []
+        if self.clock is not None and self._eph_held:
+            held, self._eph_held = self._eph_held, []
+            for frame, off in held:
+                try:
+                    out.extend(self._on_ephemeris(RTCMReader.parse(bytes(frame)), off))
+                except (ValueError, KeyError, AttributeError, TypeError, IndexError) as exc:
+                    self._problem(off, f"ephemeris not decodable: {exc}")
         while self._undated and self.clock is not None:
             msg, off = self._undated[0]
             if not self.clock_exact and self._needs_day(msg):
@@ -294,8 +316,6 @@ class RtcmDecoder:
         return out
 
     def _on_ephemeris(self, msg, offset: int) -> list:
-        from ..nav.rtcm_eph import ephemeris_from_rtcm
-
         out: list = []
         eph = ephemeris_from_rtcm(msg, self.clock)
         if eph is None:
@@ -303,8 +323,6 @@ class RtcmDecoder:
         if eph.sat[0] == "R" and getattr(eph, "fcn", None) is not None:
             self.glo_fcn[eph.sat] = eph.fcn
         out.append(eph)
-        if self._eph_clock is None and eph.sat[0] != "R":
-            self._eph_clock = eph.toe
         return out
 
     def _on_legacy(self, msg, msg_no: int, offset: int) -> list:
