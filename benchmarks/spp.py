@@ -1,4 +1,5 @@
-"""SPP benchmark: ``coopland post --mode single`` on STR24 end to end (RTCM bytes -> .pos).
+"""SPP benchmark: ``coopland post --mode single`` on STR24 end to end (RTCM bytes -> .pos), and
+the SPP baseline mode STR24 - STR17 (surveyed 70.310 m apart).
 
 Prints per-configuration lines and, as the LAST line, one JSON object with ``epochs_per_s``
 (wall time of read + solve + write), ``rms_3d_m`` and RMS ENU vs. the STR24 1006 position,
@@ -21,6 +22,8 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 SHARED = (ROOT / ".." / "shared" / "data").resolve()
 STR24 = SHARED / "swift-gnss-converters" / "week-rollover-STR24.rtcm3"
+STR17 = SHARED / "swift-gnss-converters" / "week-rollover-STR17.rtcm3"
+BASELINE_M = 70.310  # README: STR17-STR24 surveyed baseline
 RTKLIB_POS = SHARED / "reference" / "str24_single_rtklib-demo5.pos"
 TRUTH = np.array([-4467074.3577, 2683011.9038, -3667008.2845])  # STR24 1006 ARP (README)
 
@@ -51,8 +54,9 @@ def run_post(extra: list[str], out: Path) -> tuple[float, int]:
     p = argparse.ArgumentParser()
     sub = p.add_subparsers()
     cmd_post.register(sub)
-    args = p.parse_args(["post", str(STR24), "--time-hint", "2018-07-14", "--pos-format", "xyz",
-                         "--no-progress", "-o", str(out)] + extra)
+    fmt = [] if "--mode" in extra else ["--pos-format", "xyz"]
+    args = p.parse_args(["post", str(STR24), "--time-hint", "2018-07-14", "--no-progress",
+                         "-o", str(out)] + fmt + extra)
     t0 = time.perf_counter()
     rc = args.func(args)
     return time.perf_counter() - t0, rc
@@ -74,6 +78,15 @@ def main() -> int:
             st["epochs_per_s"] = round(st["epochs"] / wall, 1)
             print(f"{name}: {st}")
             result[name] = st
+        out = Path(d) / "baseline.pos"
+        wall, rc = run_post(["--mode", "baseline", "--base", str(STR17)], out)
+        enu = _read_pos_xyz(out)
+        length = np.linalg.norm(enu, axis=1)
+        result["spp_baseline_str24_str17"] = {
+            "epochs": int(len(enu)), "wall_s": round(wall, 3),
+            "length_mean_m": round(float(length.mean()), 3),
+            "length_rms_error_m": round(float(np.sqrt(np.mean((length - BASELINE_M) ** 2))), 3)}
+        print(f"spp baseline: {result['spp_baseline_str24_str17']}")
     main_cfg = result["all5_auto"]
     result["epochs_per_s"] = main_cfg["epochs_per_s"]
     result["rms_3d_m"] = main_cfg["rms_3d_m"]
