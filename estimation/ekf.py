@@ -71,7 +71,7 @@ class VehicleInit:
             np.linalg.cholesky(c)
         except np.linalg.LinAlgError:
             raise ValueError("VehicleInit.cov is not positive definite") from None
-        object.__setattr__(self, "cov", 0.5 * (c + c.T))
+        object.__setattr__(self, "cov", 0.5 * c + 0.5 * c.T)
 
     def nominal(self) -> np.ndarray:
         return np.concatenate([self.pos, self.vel, self.quat, self.accel_bias, self.gyro_bias])
@@ -177,6 +177,22 @@ class CooperativeEKF:
             P = F @ self.P @ F.T
             P += Q
             self.P = P
+
+    def _safe_predict(self, dt: float, imu: tuple, count: bool) -> tuple:
+        """_predict that never leaves a non-finite state: on overflow (only reachable with
+        absurd covariances, e.g. 1e308 m^2) it falls back to the free model, and failing that
+        holds the previous state. Returns the IMU tuple actually used."""
+        X0, P0 = self.X.copy(), self.P.copy()  # the compiled predict works in place
+        for use in (imu, (None, None)):
+            with np.errstate(over="ignore", invalid="ignore"):  # overflow is detected just below
+                self._predict(dt, use)
+            if np.isfinite(self.X).all() and np.isfinite(self.P).all():
+                return use
+            if count:
+                self.rejected["nonfinite_predict"] += 1
+                count = False
+            self.X, self.P = X0.copy(), P0.copy()
+        return (None, None)
 
     def _check_imu(self, imu: Optional[ImuSample], t_prev: float, t: float, name: str):
         if imu is None:
@@ -328,7 +344,7 @@ class CooperativeEKF:
             return False
         for j, s in enumerate(slots[first:]):
             if j > 0:
-                self._predict(self._hdt[s], self._himu[s])
+                self._safe_predict(self._hdt[s], self._himu[s], count=False)
                 np.copyto(self._hX[s], self.X)
                 np.copyto(self._hP[s], self.P)
             else:
@@ -374,13 +390,7 @@ class CooperativeEKF:
                 late.append(z)
         self._pending = keep
 
-        X0, P0 = self.X.copy(), self.P
-        self._predict(t - t_prev, imu)
-        if not (math.isfinite(float(self.X.sum())) and math.isfinite(float(self.P.sum()))):
-            # cannot happen with validated inputs; kept so a numerical blow-up never publishes NaN
-            self.rejected["nonfinite_predict"] += 1
-            self.X, self.P = X0, P0
-            self._predict(t - t_prev, (None, None))
+        imu = self._safe_predict(t - t_prev, imu, count=True)
         self.t = t
         self._push(t, t - t_prev, imu, now)
         new_ids = {id(z) for z in now}

@@ -323,7 +323,7 @@ def update_joint(X, P, H, R, y, m, starts, gate, accepted):
         return 3
     for r in range(n):
         for c in range(r, n):
-            v = 0.5 * (Pn[r, c] + Pn[c, r])
+            v = 0.5 * Pn[r, c] + 0.5 * Pn[c, r]
             P[r, c] = v
             P[c, r] = v
     for i in range(2):

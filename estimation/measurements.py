@@ -65,7 +65,7 @@ def _cov(cls: str, name: str, c, n: int) -> np.ndarray:
         np.linalg.cholesky(a)
     except np.linalg.LinAlgError:
         raise ValueError(f"{cls}.{name} is not positive definite") from None
-    return 0.5 * (a + a.T)
+    return 0.5 * a + 0.5 * a.T  # halves first: no overflow near float max
 
 
 def _scalar(cls: str, name: str, v) -> float:

@@ -102,3 +102,15 @@ def test_random_garbage_never_makes_the_state_nan():
     assert refused > 0 and sum(f.rejected.values()) > 0
     out = f.output()
     assert np.all(np.isfinite(out.relative.cov))
+
+
+def test_overflowing_covariance_never_publishes_nan():
+    # 1e308 m^2 is absurd but finite and PD: the prediction overflows and must be contained
+    huge = np.array([1.7e308] * 6 + [1e-3] * 9)
+    d = VehicleInit([0.0, 0.0, 10.0], np.zeros(3), euler_to_quat(0, 0, 0), huge)
+    b = VehicleInit(np.zeros(3), np.zeros(3), euler_to_quat(0, 0, 0), huge)
+    for use_numba in (True, False):
+        f = CooperativeEKF(0.0, d, b, EkfConfig(use_numba=use_numba))
+        f.step(1.0, imu_drone=ImuSample(1.0, [0, 0, 9.8], [0, 0, 0]))
+        assert f.rejected["nonfinite_predict"] == 1
+        assert np.all(np.isfinite(f.X)) and np.all(np.isfinite(f.P)) and f.t == 1.0
