@@ -82,3 +82,23 @@ def test_saastamoinen_standard_values():
     assert 0.05 < zwd < 0.2
     assert tropo_mapping(math.pi / 2) == pytest.approx(1.0, abs=1e-6)
     assert tropo_mapping(math.radians(30)) == pytest.approx(2.0, rel=0.01)
+
+
+@pytest.mark.parametrize("tow,alpha,beta,lat,lon,az,el,expected", [
+    # Worked values from libswiftnav's tests/check_ionosphere.c (independent implementation);
+    # the second is the classic Klobuchar example (40 N, 260 E, az 210, el 20 deg).
+    (479820, (0.1583e-7, -0.7451e-8, -0.5960e-7, 0.1192e-6),
+     (0.1290e6, -0.2130e6, 0.6554e5, 0.3277e6), -35.3, 149.1, 0.0, 15.0, 7.202),
+    (593100, (0.3820e-7, 0.1490e-7, -0.1790e-6, 0.0), (0.1430e6, 0.0, -0.3280e6, 0.1130e6),
+     40.0, 260.0, 210.0, 20.0, 23.784),
+    (345600, (1.304e-8, 0, -5.96e-8, 5.96e-8), (1.106e5, -65540.0, -2.621e5, 3.932e5),
+     math.degrees(0.70605), math.degrees(-0.076233), math.degrees(2.62049),
+     math.degrees(0.2939), 3.4929),
+])
+def test_klobuchar_published_values(tow, alpha, beta, lat, lon, az, el, expected):
+    from gnss.ephemeris import KlobucharParams
+
+    d = klobuchar_delay_m(KlobucharParams(alpha, beta), tow, math.radians(lat),
+                          math.radians(lon), np.array([math.radians(az)]),
+                          np.array([math.radians(el)]))
+    assert d[0] == pytest.approx(expected, abs=1e-3)
