@@ -1,0 +1,152 @@
+"""LAMBDA search and decorrelation against brute force, a textbook example and invariants."""
+
+import numpy as np
+import pytest
+
+from ambiguity_helpers import brute_force, random_problem
+from gnss.ambiguity import decorrelate, lambda_search
+
+# de Jonge & Tiberius (1996) / Teunissen's classic 3-D example.
+A3 = np.array([5.45, 3.10, 2.97])
+Q3 = np.array([[6.290, 5.978, 0.544],
+               [5.978, 6.292, 2.340],
+               [0.544, 2.340, 6.288]])
+
+
+@pytest.mark.parametrize("n,count,corr", [(2, 40, 0.95), (3, 30, 0.95), (4, 25, 0.95),
+                                          (5, 15, 0.95), (6, 8, 0.95), (3, 20, 0.995),
+                                          (4, 20, 0.995)])
+def test_matches_brute_force(n, count, corr):
+    rng = np.random.default_rng(100 * n + int(corr * 1000))
+    checked = 0
+    while checked < count:
+        a, Q = random_problem(rng, n, corr=corr)
+        try:
+            N, d = brute_force(a, Q, m=2)
+        except RuntimeError:  # box too large for enumeration: draw another problem
+            continue
+        r = lambda_search(a, Q, m=2)
+        assert r.ok
+        np.testing.assert_array_equal(r.candidates, N)
+        np.testing.assert_allclose(r.sq_norms, d, rtol=1e-9, atol=1e-12)
+        checked += 1
+
+
+def test_three_best_match_brute_force():
+    rng = np.random.default_rng(7)
+    for _ in range(15):
+        a, Q = random_problem(rng, 4)
+        N, d = brute_force(a, Q, m=3)
+        r = lambda_search(a, Q, m=3)
+        np.testing.assert_array_equal(r.candidates, N)
+        np.testing.assert_allclose(r.sq_norms, d, rtol=1e-9)
+
+
+def test_textbook_three_dimensional_example():
+    N, d = brute_force(A3, Q3, m=2)
+    np.testing.assert_array_equal(N[0], [5, 3, 4])  # the value the literature gives
+    r = lambda_search(A3, Q3)
+    np.testing.assert_array_equal(r.candidates, N)
+    np.testing.assert_allclose(r.sq_norms, d, rtol=1e-12)
+    # Squared norm of [5, 3, 4] computed directly.
+    e = A3 - [5, 3, 4]
+    assert r.sq_norms[0] == pytest.approx(e @ np.linalg.solve(Q3, e), rel=1e-12)
+
+
+def test_ltdl_reconstructs_decorrelated_covariance_and_z_is_unimodular():
+    rng = np.random.default_rng(3)
+    for n in (3, 8, 20):
+        _, Q = random_problem(rng, n, corr=0.999)
+        dec = decorrelate(Q)
+        assert dec.Z.dtype == np.int64
+        assert abs(round(np.linalg.det(dec.Z.astype(float)))) == 1
+        Qz = dec.Z.T @ Q @ dec.Z
+        np.testing.assert_allclose(dec.L.T @ np.diag(dec.D) @ dec.L, Qz,
+                                   rtol=1e-9, atol=1e-9 * np.abs(Qz).max())
+        np.testing.assert_allclose(np.diag(dec.L), 1.0)
+        assert np.all(np.triu(dec.L, 1) == 0)
+        # Integer Gauss steps leave |L_ij| <= 1/2 below the diagonal.
+        assert np.all(np.abs(np.tril(dec.L, -1)) <= 0.5 + 1e-9)
+
+
+def test_decorrelation_reduces_correlation_and_condition():
+    rng = np.random.default_rng(4)
+    _, Q = random_problem(rng, 10, corr=0.999)
+    dec = decorrelate(Q)
+    Qz = dec.Z.T @ Q @ dec.Z
+
+    def max_corr(M):
+        s = np.sqrt(np.diag(M))
+        C = M / np.outer(s, s)
+        return np.max(np.abs(C - np.diag(np.diag(C))))
+
+    assert max_corr(Q) > 0.99
+    assert max_corr(Qz) < 0.7
+    assert np.linalg.cond(Qz) < np.linalg.cond(Q) / 100
+    # Determinant is preserved (|det Z| = 1): product of conditional variances unchanged.
+    assert np.sum(np.log(dec.D)) == pytest.approx(np.linalg.slogdet(Q)[1], rel=1e-9)
+
+
+def test_textbook_example_decorrelation_volume_preserved():
+    dec = decorrelate(Q3)
+    assert np.prod(dec.D) == pytest.approx(np.linalg.det(Q3), rel=1e-10)
+    # Ambiguity search space elongation drops: decorrelated variances are far smaller.
+    assert np.max(np.diag(dec.Z.T @ Q3 @ dec.Z)) < np.min(np.diag(Q3))
+
+
+def test_integer_shift_invariance():
+    rng = np.random.default_rng(5)
+    for n in (3, 7, 15):
+        a, Q = random_problem(rng, n)
+        base = lambda_search(a, Q, m=2)
+        for shift in (rng.integers(-1000, 1000, n), np.full(n, 123456)):
+            r = lambda_search(a + shift, Q, m=2)
+            np.testing.assert_array_equal(r.candidates, base.candidates + shift)
+            np.testing.assert_allclose(r.sq_norms, base.sq_norms, rtol=1e-6)
+
+
+def test_exact_integer_input_gives_zero_norm():
+    Q = np.array([[2.0, 1.9], [1.9, 2.0]])
+    r = lambda_search(np.array([3.0, -7.0]), Q)
+    np.testing.assert_array_equal(r.candidates[0], [3, -7])
+    assert r.sq_norms[0] == 0.0
+    assert r.sq_norms[1] > 0.0
+
+
+def test_one_dimensional():
+    r = lambda_search(np.array([0.3]), np.array([[1.0]]), m=3)
+    np.testing.assert_array_equal(r.candidates[:, 0], [0, 1, -1])
+    np.testing.assert_allclose(r.sq_norms, [0.09, 0.49, 1.69])
+
+
+def test_high_dimension_best_is_no_worse_than_bootstrap_and_truth():
+    # n = 40 is far beyond brute force; check ILS optimality against two feasible points.
+    rng = np.random.default_rng(6)
+    a, Q = random_problem(rng, 40, corr=0.99, scale=0.3)
+    r = lambda_search(a, Q)
+    Qi = np.linalg.inv(Q)
+    for N in (np.rint(a), r.candidates[0] + np.eye(40, dtype=int)[0]):
+        e = a - N
+        assert r.sq_norms[0] <= e @ Qi @ e + 1e-9
+    e = a - r.candidates[0]
+    assert r.sq_norms[0] == pytest.approx(e @ Qi @ e, rel=1e-8)
+
+
+@pytest.mark.parametrize("a,Q,msg", [
+    (np.array([1.0, np.nan]), np.eye(2), "non-finite"),
+    (np.array([1.0, 2.0]), np.array([[1.0, np.inf], [np.inf, 1.0]]), "non-finite"),
+    (np.array([1.0, 2.0]), np.eye(3), "shape"),
+    (np.array([[1.0, 2.0]]), np.eye(2), "1-D"),
+    (np.array([]), np.zeros((0, 0)), "non-empty"),
+    (np.array([1.0, 2.0]), np.array([[1.0, 2.0], [2.0, 1.0]]), "positive definite"),
+    (np.array([1.0, 2.0]), np.array([[1.0, 0.0], [0.0, 0.0]]), "positive definite"),
+    (np.array([1.0, 2.0]), np.array([[1.0, 0.5], [0.1, 1.0]]), "symmetric"),
+])
+def test_bad_input(a, Q, msg):
+    with pytest.raises(ValueError, match=msg):
+        lambda_search(a, Q)
+
+
+def test_bad_candidate_count():
+    with pytest.raises(ValueError, match="m"):
+        lambda_search(A3, Q3, m=0)
