@@ -41,7 +41,8 @@ class Solution:
     ``status``: RTKLIB Q code (0 = no solution, then ``reason`` says why). ``quality``: a short
     flag ("ok", "raim-excluded", "raim-failed", "few-sats", "no-ephemeris", "diverged", ...).
     ``residuals``: post-fit pseudorange residuals [m] per used satellite; ``excluded``:
-    satellite -> reason for every satellite observed but not used.
+    satellite -> reason for every satellite observed but not used. ``azel_deg``: azimuth and
+    elevation [deg] of the used satellites.
     ``base_pos``: ECEF [m] of the reference for relative (ENU baseline) output, else None.
     ``age_s``: differential age [s]; ``ratio``: ambiguity ratio test (0 for single).
     """
@@ -58,6 +59,7 @@ class Solution:
     ns: int = 0
     sats: tuple[str, ...] = ()
     residuals: dict[str, float] = field(default_factory=dict)
+    azel_deg: dict[str, tuple[float, float]] = field(default_factory=dict)
     excluded: dict[str, str] = field(default_factory=dict)
     dop: Dop = field(default_factory=Dop)
     quality: str = ""

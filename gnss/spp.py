@@ -71,9 +71,10 @@ class _Geometry:
     h: np.ndarray          # design matrix (n, 3 + nsys)
     v: np.ndarray          # prefit residuals [m]
     var: np.ndarray        # measurement variances [m^2]
-    el: np.ndarray
+    el: np.ndarray         # elevations [rad]
     los: np.ndarray        # unit vectors receiver->satellite (n,3)
     systems: list[str] = field(default_factory=list)
+    az: np.ndarray | None = None  # azimuths [rad]
 
 
 def _measurement_model(x: np.ndarray, clk: dict[str, float], meas: CodeMeasurements,
@@ -129,7 +130,7 @@ def _measurement_model(x: np.ndarray, clk: dict[str, float], meas: CodeMeasureme
                        1.0)
     var = ((fac * meas.noise_factor[idx]) ** 2 * (a * a + a * a / sin_el ** 2) * cn0_fac
            + ura[idx] ** 2 + iono_var + trop_var)
-    return _Geometry(h, v, var, e_i, los[idx], systems), ok
+    return _Geometry(h, v, var, e_i, los[idx], systems, az[idx]), ok
 
 
 @lru_cache(maxsize=256)
@@ -263,6 +264,8 @@ def solve_spp(epoch: Epoch, store: EphemerisStore, opts: SppOptions = SppOptions
     sol.ns = len(idx)
     sol.sats = tuple(meas.sats[i] for i in idx)
     sol.residuals = {meas.sats[i]: float(r) for i, r in zip(idx, g.v)}
+    sol.azel_deg = {meas.sats[i]: (math.degrees(a), math.degrees(e))
+                    for i, a, e in zip(idx, g.az, g.el)}
     sol.dop = dop
     sol.chi2, sol.dof, sol.iterations = chi, dof, iters
     sol.quality = quality

@@ -35,6 +35,8 @@ def test_exact_pseudoranges_give_exact_position_and_isb(ephs, iono):
     assert sol.ns == len(ephs)
     assert abs(sol.time - (T0 + 100)) < 1e-9  # solution time = tag - receiver clock
     assert 1.0 < sol.dop.pdop < sol.dop.gdop < 5.0
+    assert set(sol.azel_deg) == set(sol.sats)
+    assert all(12.0 < el <= 90.0 and 0.0 <= az < 360.0 for az, el in sol.azel_deg.values())
 
 
 def test_single_frequency_without_iono_model_is_biased(ephs):
