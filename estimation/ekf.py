@@ -301,6 +301,8 @@ class CooperativeEKF:
                 1 for j, z in enumerate(meas) if acc[j] and id(z) in new_ids)
 
     def _inject(self, dx: np.ndarray) -> None:
+        # the error-state reset Jacobian I - [δθ/2]x is taken as identity: δθ per 50 Hz update
+        # is milliradians, and the Monte-Carlo NEES test shows no resulting inconsistency
         for i in (0, 1):
             d = dx[NE * i:NE * (i + 1)]
             x = self.X[i]

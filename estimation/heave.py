@@ -86,34 +86,37 @@ def _peak(resid: np.ndarray, window: np.ndarray, fs: float, fmin: float, fmax: f
     return (k + max(-0.5, min(0.5, delta))) * fs / n, ratio
 
 
-def _fit(tau: np.ndarray, a: np.ndarray, w: np.ndarray, iters: int = 6):
-    """Gauss-Newton fit of a(τ) = c0 + Σ α_i cos(w_i τ) + β_i sin(w_i τ); w rad/s initial guesses.
-    Returns (w, alpha, beta, c0, residual)."""
+def _linear_fit(tau: np.ndarray, a: np.ndarray, w: np.ndarray):
+    """Least-squares c0, α, β of a(τ) = c0 + Σ α_i cos(w_i τ) + β_i sin(w_i τ) at fixed w."""
     K = len(w)
+    ph = np.outer(tau, w)
+    C, S = np.cos(ph), np.sin(ph)
+    A = np.empty((len(tau), 1 + 2 * K))
+    A[:, 0] = 1.0
+    A[:, 1:1 + K], A[:, 1 + K:] = C, S
+    coef = np.linalg.solve(A.T @ A, A.T @ a)
+    return A, C, S, coef[0], coef[1:1 + K], coef[1 + K:], a - A @ coef
+
+
+def _fit(tau: np.ndarray, a: np.ndarray, w: np.ndarray, max_iter: int = 6):
+    """Gauss-Newton refinement of the frequencies w (rad/s) of a(τ) = c0 + Σ α_i cos(w_i τ) +
+    β_i sin(w_i τ); returns (w, alpha, beta, c0, residual)."""
     span = tau[-1] - tau[0]
+    lim = math.pi / span  # half an FFT bin (rad/s)
     w = w.copy()
-    for _ in range(iters + 1):
-        ph = np.outer(tau, w)
-        C, S = np.cos(ph), np.sin(ph)
-        A = np.empty((len(tau), 1 + 2 * K))
-        A[:, 0] = 1.0
-        A[:, 1:1 + K], A[:, 1 + K:] = C, S
-        coef = np.linalg.solve(A.T @ A, A.T @ a)
-        c0, al, be = coef[0], coef[1:1 + K], coef[1 + K:]
-        resid = a - A @ coef
-        if _ == iters:
-            break
+    K = len(w)
+    A, C, S, c0, al, be, resid = _linear_fit(tau, a, w)
+    for _ in range(max_iter):
         # frequency columns scaled by the window span so the normal matrix is well conditioned
         J = np.empty((len(tau), 1 + 3 * K))
         J[:, :1 + 2 * K] = A
         J[:, 1 + 2 * K:] = (tau[:, None] * span) * (-al * S + be * C)
-        d = np.linalg.solve(J.T @ J, J.T @ resid)
-        dw = d[1 + 2 * K:] * span
-        # never move more than half an FFT bin per iteration: keeps GN in the basin it started in
-        lim = math.pi / span
+        dw = np.linalg.solve(J.T @ J, J.T @ resid)[1 + 2 * K:] * span
+        # never move more than half a bin per iteration: keeps GN in the basin it started in
         w += np.clip(dw, -lim, lim)
-        if np.max(np.abs(dw)) < 1e-9:
-            iters = _ + 1
+        A, C, S, c0, al, be, resid = _linear_fit(tau, a, w)
+        if np.max(np.abs(dw)) < 1e-6 * lim:
+            break
     return w, al, be, c0, resid
 
 
