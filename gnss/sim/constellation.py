@@ -210,7 +210,7 @@ def _kepler_issue(m: SatelliteModel, toe: GPSTime, interval_s: float) -> KeplerE
         crs=_q(m.crs, r["cr"]), cic=_q(m.cic, r["cu"]), cis=_q(m.cis, r["cu"]),
         af0=af0, af1=_q(m.af1, r["af1"]), af2=0.0, tgd=_q(m.tgd, r["tgd"]),
         tgd2=_q(m.tgd2, r["tgd"]) if sys in "EC" else math.nan, health=0,
-        ura_m={"G": 2.0, "J": 2.0, "E": 3.12, "C": 2.0}[sys], fit_h=4.0, source="simulated",
+        ura_m={"G": 2.4, "J": 2.4, "E": 3.12, "C": 2.4}[sys], fit_h=4.0, source="simulated",
         data_source=517 if sys == "E" else 0)
 
 

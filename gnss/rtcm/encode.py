@@ -1,0 +1,493 @@
+"""RTCM3 encoders (RTCM 10403.3): MSM4/MSM7 observations from an :class:`~gnss.obs.Epoch`,
+1005/1006 station position, 1013 system parameters, and ephemerides 1019 (GPS), 1042 (BeiDou),
+1045/1046 (Galileo F/NAV, I/NAV) from a :class:`~gnss.ephemeris.KeplerEphemeris`.
+
+Why our own: pyrtcm (1.2.1) parses but does not build messages; the simulator needs real bytes
+that go through the project's framer and decoder. Field layouts follow the standard; the tests
+check every field against pyrtcm's independent parser and our decoder.
+
+Frames are 0xD3, 6 reserved bits, 10-bit length, payload, CRC-24Q (:func:`gnss.crc.crc24q`).
+Values that do not fit their field raise ValueError naming the message and field, except MSM
+cell values out of their fine range, which are sent as the standard's "invalid" sentinel and
+counted in :attr:`RtcmEncoder.counts` (as a receiver would do).
+"""
+
+from __future__ import annotations
+
+import math
+from collections import Counter
+from typing import Iterable, Sequence
+
+from ..crc import crc24q
+from ..ephemeris import KeplerEphemeris
+from ..nav.common import URA_M, galileo_sisa_m
+from ..obs import CLIGHT, LLI_HALF_CYCLE, LLI_SLIP, Epoch, SatObs, carrier_frequency
+from ..time import (BDT_GPST_OFFSET_S, BDT_WEEK_OFFSET, GAL_WEEK_OFFSET, GPSTime,
+                    leap_seconds)
+from .msm import MSM_SYSTEMS, PRN_OFFSET, RANGE_MS, SIGNAL_CODES
+
+SC = math.pi  # semicircles -> rad, as the decoders use
+MAX_CELLS = 64
+_MSM_BASE = {s: n for n, s in MSM_SYSTEMS.items()}  # "G" -> 107
+SIGNAL_IDS = {s: {c: i + 1 for i, c in enumerate(codes) if c} for s, codes in SIGNAL_CODES.items()}
+
+
+class BitWriter:
+    """Big-endian bit packer; ``u``/``s`` append unsigned / two's-complement fields."""
+
+    def __init__(self, where: str = "") -> None:
+        self.value = 0
+        self.nbits = 0
+        self.where = where
+
+    def u(self, v: int, width: int, name: str = "") -> None:
+        v = int(v)
+        if not 0 <= v < (1 << width):
+            raise ValueError(f"{self.where}: {name or 'field'} = {v} does not fit {width} bits")
+        self.value = (self.value << width) | v
+        self.nbits += width
+
+    def s(self, v: int, width: int, name: str = "") -> None:
+        v = int(v)
+        lim = 1 << (width - 1)
+        if not -lim <= v < lim:
+            raise ValueError(f"{self.where}: {name or 'field'} = {v} does not fit {width} "
+                             "signed bits")
+        self.u(v & ((1 << width) - 1), width, name)
+
+    def to_bytes(self) -> bytes:
+        pad = (-self.nbits) % 8
+        return (self.value << pad).to_bytes((self.nbits + pad) // 8, "big")
+
+
+def frame(payload: bytes) -> bytes:
+    """An RTCM3 frame around ``payload`` (at most 1023 bytes)."""
+    if len(payload) > 1023:
+        raise ValueError(f"RTCM3 payload of {len(payload)} bytes exceeds 1023")
+    head = bytes([0xD3, len(payload) >> 8, len(payload) & 0xFF])
+    body = head + payload
+    return body + crc24q(body).to_bytes(3, "big")
+
+
+# --- lock time indicators ------------------------------------------------------------------
+def lock_indicator_ext(lock_ms: float) -> int:
+    """DF407 (MSM6/7, 10 bits) for a lock time [ms]: the largest indicator whose minimum lock
+    time (RTCM 10403.3 table 3.5-76: i for i < 64, then 2^k i - off_k over bands of 32) does
+    not exceed ``lock_ms``."""
+    t = int(max(lock_ms, 0.0))
+    if t < 64:
+        return t
+    if t >= 67108864:
+        return 704
+    k = t.bit_length() - 6                 # band k covers [32 * 2^k, 64 * 2^k)
+    off = 0
+    for j in range(1, k + 1):
+        off += 2 ** (j - 1) * (64 + 32 * (j - 1))
+    return (t + off) >> k
+
+
+def lock_indicator(lock_ms: float) -> int:
+    """DF402 (MSM4/5, 4 bits): 0 below 32 ms, else 1 + floor(log2(lock_ms / 32)), at most 15."""
+    t = max(lock_ms, 0.0)
+    if t < 32:
+        return 0
+    return min(15, int(math.floor(math.log2(t / 32.0))) + 1)
+
+
+# --- time fields ---------------------------------------------------------------------------
+def msm_epoch_field(system: str, t: GPSTime) -> int:
+    """The 30-bit MSM epoch time of GPST ``t``: ms of week in the system's time (BDT for
+    BeiDou), GLONASS day of week << 27 | ms of day in Moscow time."""
+    if system == "R":
+        s = t.tow - leap_seconds(t.to_datetime()) + 10800.0
+        dow = int(s // 86400.0) % 7
+        tod_ms = int(round((s % 86400.0) * 1000.0)) % 86400000
+        return (dow << 27) | tod_ms
+    tow = (t - BDT_GPST_OFFSET_S).tow if system == "C" else t.tow
+    return int(round(tow * 1000.0)) % 604800000
+
+
+# --- MSM -----------------------------------------------------------------------------------
+def _wavelength(sat: str, code: str, so: SatObs) -> float:
+    f = carrier_frequency(sat, code, so.glo_fcn)
+    return CLIGHT / f if f == f else math.nan
+
+
+def _fine(x: float, lsb: float, width: int) -> tuple[int, bool]:
+    """Quantised fine value and whether it fits; NaN or overflow -> the invalid sentinel."""
+    lim = 1 << (width - 1)
+    if not math.isfinite(x):
+        return -lim, False
+    n = int(round(x / lsb))
+    if not -lim < n < lim:
+        return -lim, False
+    return n, True
+
+
+def encode_msm(epoch: Epoch, system: str, msm: int = 7, station_id: int = 0,
+               multiple: bool = False, sats: Sequence[str] | None = None, iods: int = 0,
+               lock_ms: dict | None = None, counts: Counter | None = None) -> bytes:
+    """One MSM4 or MSM7 frame of ``system`` for the satellites ``sats`` of ``epoch`` (all of
+    the system by default; at most 64 cells). ``lock_ms`` maps (sat, code) to the lock time
+    [ms] to send (default: the signal's ``lock_s``). ``counts`` collects invalidated cells."""
+    if msm not in (4, 7):
+        raise ValueError(f"MSM{msm}: only MSM4 and MSM7 are encoded")
+    if system not in _MSM_BASE:
+        raise ValueError(f"system {system!r} has no MSM")
+    counts = counts if counts is not None else Counter()
+    where = f"MSM{msm} {system}"
+    ids = SIGNAL_IDS[system]
+    names = sorted(s for s in (sats if sats is not None else epoch.sats) if s[0] == system)
+    sat_ids = [int(s[1:]) - PRN_OFFSET[system] for s in names]
+    for s, i in zip(names, sat_ids):
+        if not 1 <= i <= 64:
+            raise ValueError(f"{where}: satellite {s} has no MSM satellite id")
+    sig_ids = sorted({ids[c] for s in names for c in epoch.sats[s].signals if c in ids})
+    cells = [(s, c) for s in names for c in sorted(epoch.sats[s].signals, key=lambda c: ids.get(c, 99))
+             if c in ids]
+    unknown = sum(len(epoch.sats[s].signals) for s in names) - len(cells)
+    if unknown:
+        counts["signal_without_msm_id"] += unknown
+    if len(names) * len(sig_ids) > MAX_CELLS:
+        raise ValueError(f"{where}: {len(names)} satellites x {len(sig_ids)} signals exceeds "
+                         f"{MAX_CELLS} cells; split the satellites")
+    w = BitWriter(where)
+    w.u(_MSM_BASE[system] * 10 + msm, 12, "DF002")
+    w.u(station_id, 12, "DF003")
+    w.u(msm_epoch_field(system, epoch.time), 30, "epoch time")
+    w.u(int(multiple), 1, "DF393")
+    w.u(iods, 3, "DF409")
+    w.u(0, 7, "reserved")
+    w.u(0, 2, "DF411")
+    w.u(0, 2, "DF412")
+    w.u(0, 1, "DF417")
+    w.u(0, 3, "DF418")
+    sat_mask = 0
+    for i in sat_ids:
+        sat_mask |= 1 << (64 - i)
+    sig_mask = 0
+    for i in sig_ids:
+        sig_mask |= 1 << (32 - i)
+    w.u(sat_mask, 64, "DF394")
+    w.u(sig_mask, 32, "DF395")
+    order = sorted(range(len(names)), key=lambda k: sat_ids[k])
+    names = [names[k] for k in order]
+    have = {(s, ids[c]) for s, c in cells}
+    for s in names:
+        for j in sig_ids:
+            w.u(int((s, j) in have), 1, "DF396")
+    # cells in satellite-major, signal-id order, as the standard lays them out
+    cells = [(s, c) for s in names
+             for c in sorted((c for c in epoch.sats[s].signals if c in ids), key=ids.get)]
+
+    rough, rough_rate = {}, {}
+    for s in names:
+        so = epoch.sats[s]
+        r = rr = math.nan
+        for c in sorted((c for c in so.signals if c in ids), key=ids.get):
+            sig, lam = so.signals[c], _wavelength(s, c, so)
+            if not math.isfinite(r):
+                r = sig.pr if math.isfinite(sig.pr) else sig.cp * lam
+            if not math.isfinite(rr) and math.isfinite(sig.dop) and math.isfinite(lam):
+                rr = -sig.dop * lam
+        r_ms = r / RANGE_MS
+        rough[s] = round(r_ms * 1024.0) / 1024.0 if math.isfinite(r_ms) and 0 <= r_ms < 255 \
+            else math.nan
+        rough_rate[s] = round(rr) if math.isfinite(rr) and abs(rr) < 8191 else math.nan
+    for s in names:
+        rv = rough[s]
+        w.u(255 if rv != rv else int(rv), 8, "DF397")
+    if msm == 7:
+        for s in names:
+            fcn = epoch.sats[s].glo_fcn
+            w.u(fcn + 7 if system == "R" and fcn is not None else (15 if system == "R" else 0),
+                4, "extended satellite info")
+    for s in names:
+        rv = rough[s]
+        w.u(0 if rv != rv else int(round((rv - int(rv)) * 1024.0)), 10, "DF398")
+    if msm == 7:
+        for s in names:
+            rr = rough_rate[s]
+            w.s(-8192 if rr != rr else int(rr), 14, "DF399")
+
+    pr_lsb, ph_lsb, pr_w, ph_w = ((2.0 ** -29, 2.0 ** -31, 20, 24) if msm == 7
+                                  else (2.0 ** -24, 2.0 ** -29, 15, 22))
+    fpr, fph, lck, hlf, cnr, frr = [], [], [], [], [], []
+    for s, c in cells:
+        so = epoch.sats[s]
+        sig, lam = so.signals[c], _wavelength(s, c, so)
+        rv = rough[s]
+        n, ok = _fine(sig.pr / RANGE_MS - rv, pr_lsb, pr_w)
+        if not ok and math.isfinite(sig.pr):
+            counts["pr_out_of_range"] += 1
+        fpr.append(n)
+        n, ok = _fine(sig.cp * lam / RANGE_MS - rv, ph_lsb, ph_w)
+        if not ok and math.isfinite(sig.cp):
+            counts["phase_out_of_range"] += 1
+        fph.append(n)
+        lk = (lock_ms or {}).get((s, c))
+        if lk is None:
+            lk = sig.lock_s * 1000.0 if math.isfinite(sig.lock_s) else 0.0
+        lck.append(lock_indicator_ext(lk) if msm == 7 else lock_indicator(lk))
+        hlf.append(1 if sig.lli & LLI_HALF_CYCLE else 0)
+        cn = sig.cn0
+        if msm == 7:
+            cnr.append(min(max(int(round(cn * 16.0)), 1), 1023) if math.isfinite(cn) else 0)
+            n, ok = _fine(-sig.dop * lam - rough_rate[s], 1e-4, 15)
+            frr.append(n)
+        else:
+            cnr.append(min(max(int(round(cn)), 1), 63) if math.isfinite(cn) else 0)
+    for v in fpr:
+        w.s(v, pr_w, "fine pseudorange")
+    for v in fph:
+        w.s(v, ph_w, "fine phaserange")
+    for v in lck:
+        w.u(v, 10 if msm == 7 else 4, "lock time indicator")
+    for v in hlf:
+        w.u(v, 1, "DF420")
+    for v in cnr:
+        w.u(v, 10 if msm == 7 else 6, "CNR")
+    if msm == 7:
+        for v in frr:
+            w.s(v, 15, "DF404")
+    return frame(w.to_bytes())
+
+
+class RtcmEncoder:
+    """Stateful encoder of one station's stream: MSMs per epoch (split at 64 cells, the
+    multiple-message bit set on all but the last MSM of an epoch), with lock times that restart
+    at every LLI slip flag even where the epoch's own lock time does not (RINEX input), so a
+    decoder sees each slip. ``counts`` tallies invalidated cells and frames written."""
+
+    def __init__(self, station_id: int = 0, msm: int = 7, systems: str = "GRECJ") -> None:
+        self.station_id = station_id
+        self.msm = msm
+        self.systems = systems
+        self.counts: Counter = Counter()
+        self._slip_at: dict[tuple[str, str], float] = {}
+        self._last: dict[tuple[str, str], float] = {}
+
+    def _lock_times(self, epoch: Epoch) -> dict[tuple[str, str], float]:
+        t = epoch.time.seconds
+        out = {}
+        for sat, sig in epoch.iter_signals():
+            key = (sat, sig.code)
+            if sig.lli & LLI_SLIP:
+                self._slip_at[key] = t
+            lock = sig.lock_s if math.isfinite(sig.lock_s) else t - self._last.get(key, t)
+            if key in self._slip_at:
+                lock = min(lock, t - self._slip_at[key])
+            self._last.setdefault(key, t)
+            out[key] = max(lock, 0.0) * 1000.0
+        return out
+
+    def epoch(self, epoch: Epoch) -> bytes:
+        """All MSM frames of ``epoch`` for this encoder's systems, concatenated."""
+        locks = self._lock_times(epoch)
+        groups: list[tuple[str, list[str]]] = []
+        for sys in self.systems:
+            names = sorted(s for s in epoch.sats if s[0] == sys)
+            if not names:
+                continue
+            ids = SIGNAL_IDS.get(sys, {})
+            nsig = len({c for s in names for c in epoch.sats[s].signals if c in ids})
+            per = max(1, MAX_CELLS // max(nsig, 1))
+            for k in range(0, len(names), per):
+                groups.append((sys, names[k:k + per]))
+        out = []
+        for g, (sys, names) in enumerate(groups):
+            out.append(encode_msm(epoch, sys, self.msm, self.station_id,
+                                  multiple=g < len(groups) - 1, sats=names, lock_ms=locks,
+                                  counts=self.counts))
+        self.counts["msm_frames"] += len(out)
+        return b"".join(out)
+
+    def ephemerides(self, ephs: Iterable[KeplerEphemeris], galileo: str = "inav") -> bytes:
+        return b"".join(encode_ephemeris(e, galileo) for e in ephs)
+
+
+# --- station and system messages -----------------------------------------------------------
+def encode_station(station_id: int, ecef, antenna_height_m: float | None = None,
+                   systems: str = "GRE") -> bytes:
+    """1005 (or 1006 when ``antenna_height_m`` is given): antenna reference point ECEF [m]."""
+    msg = 1005 if antenna_height_m is None else 1006
+    w = BitWriter(f"RTCM {msg}")
+    w.u(msg, 12, "DF002")
+    w.u(station_id, 12, "DF003")
+    w.u(0, 6, "DF021")
+    w.u(int("G" in systems), 1, "DF022")
+    w.u(int("R" in systems), 1, "DF023")
+    w.u(int("E" in systems), 1, "DF024")
+    w.u(0, 1, "DF141")
+    x, y, z = (float(v) for v in ecef)
+    w.s(round(x * 1e4), 38, "DF025")
+    w.u(1, 1, "DF142")
+    w.u(0, 1, "reserved")
+    w.s(round(y * 1e4), 38, "DF026")
+    w.u(0, 2, "DF364")
+    w.s(round(z * 1e4), 38, "DF027")
+    if antenna_height_m is not None:
+        w.u(round(antenna_height_m * 1e4), 16, "DF028")
+    return frame(w.to_bytes())
+
+
+def encode_1013(station_id: int, t: GPSTime) -> bytes:
+    """1013 system parameters dating the stream: MJD, UTC second of day, GPS-UTC leap seconds
+    (no message announcements)."""
+    ls = leap_seconds(t.to_datetime())
+    utc = t.seconds - ls
+    mjd = int(utc // 86400) + 44244
+    w = BitWriter("RTCM 1013")
+    w.u(1013, 12, "DF002")
+    w.u(station_id, 12, "DF003")
+    w.u(mjd, 16, "DF051")
+    w.u(int(utc % 86400), 17, "DF052")
+    w.u(0, 5, "DF053")
+    w.u(ls, 8, "DF054")
+    return frame(w.to_bytes())
+
+
+# --- ephemerides ---------------------------------------------------------------------------
+def _ura_index(m: float) -> int:
+    if not math.isfinite(m):
+        return 15
+    return next((i for i, v in enumerate(URA_M[:15]) if v >= m - 1e-9), 14)
+
+
+def _sisa_index(m: float) -> int:
+    if not math.isfinite(m):
+        return 255
+    return min(range(126), key=lambda i: abs(galileo_sisa_m(i) - m))
+
+
+def _int(v: float, lsb: float, where: str, name: str) -> int:
+    if not math.isfinite(v):
+        raise ValueError(f"{where}: {name} is not finite")
+    return int(round(v / lsb))
+
+
+# (attribute, width, lsb, signed, semicircles) in message order for the Kepler block
+_P = [2.0 ** -k for k in range(70)]
+
+
+def _kepler_fields(w: BitWriter, e: KeplerEphemeris, spec) -> None:
+    for attr, width, lsb, signed, sc in spec:
+        v = getattr(e, attr) / SC if sc else getattr(e, attr)
+        n = _int(v, lsb, w.where, attr)
+        (w.s if signed else w.u)(n, width, attr)
+
+
+def encode_ephemeris(eph: KeplerEphemeris, galileo: str = "inav") -> bytes:
+    """1019 (GPS), 1042 (BeiDou), 1046 (Galileo I/NAV, ``galileo="inav"``) or 1045 (F/NAV)
+    frame of a Keplerian ephemeris. ValueError for other systems or out-of-range values."""
+    sys = eph.sat[0]
+    if sys == "G":
+        return _encode_1019(eph)
+    if sys == "E":
+        if galileo not in ("inav", "fnav"):
+            raise ValueError(f"galileo={galileo!r}: expected 'inav' or 'fnav'")
+        return _encode_gal(eph, 1046 if galileo == "inav" else 1045)
+    if sys == "C":
+        return _encode_1042(eph)
+    raise ValueError(f"{eph.sat}: no ephemeris encoder for system {sys!r} (GPS, Galileo, BeiDou)")
+
+
+def _encode_1019(e: KeplerEphemeris) -> bytes:
+    w = BitWriter(f"RTCM 1019 {e.sat}")
+    w.u(1019, 12, "DF002")
+    w.u(int(e.sat[1:]), 6, "DF009")
+    w.u(e.toe.week % 1024, 10, "DF076")
+    w.u(_ura_index(e.ura_m), 4, "DF077")
+    w.u(1, 2, "DF078")
+    w.s(_int(e.idot / SC, _P[43], w.where, "idot"), 14, "DF079")
+    w.u(e.iode, 8, "DF071")
+    w.u(_int(e.toc.tow, 16.0, w.where, "toc"), 16, "DF081")
+    _kepler_fields(w, e, [("af2", 8, _P[55], True, False), ("af1", 16, _P[43], True, False),
+                          ("af0", 22, _P[31], True, False)])
+    w.u(e.iodc, 10, "DF085")
+    _orbit(w, e, _ORBIT_GPS_GAL, 16, 16.0)
+    w.s(_int(e.tgd, _P[31], w.where, "tgd"), 8, "DF101")
+    w.u(e.health, 6, "DF102")
+    w.u(0, 1, "DF103")
+    w.u(int(e.fit_h > 4.0), 1, "DF137")
+    return frame(w.to_bytes())
+
+
+# Crs .. Omega_dot, shared by 1019 and 1045/1046 (toe is inserted after sqrt_a).
+_ORBIT_GPS_GAL = [("crs", 16, _P[5], True, False), ("delta_n", 16, _P[43], True, True),
+                  ("m0", 32, _P[31], True, True), ("cuc", 16, _P[29], True, False),
+                  ("e", 32, _P[33], False, False), ("cus", 16, _P[29], True, False),
+                  ("sqrt_a", 32, _P[19], False, False), ("@toe", 0, 0, False, False),
+                  ("cic", 16, _P[29], True, False), ("omega0", 32, _P[31], True, True),
+                  ("cis", 16, _P[29], True, False), ("i0", 32, _P[31], True, True),
+                  ("crc", 16, _P[5], True, False), ("omega", 32, _P[31], True, True),
+                  ("omega_dot", 24, _P[43], True, True)]
+
+
+def _orbit(w: BitWriter, e: KeplerEphemeris, spec, toe_width: int, toe_lsb: float) -> None:
+    for item in spec:
+        if item[0] == "@toe":
+            w.u(_int(e.toe_sys, toe_lsb, w.where, "toe"), toe_width, "toe")
+        else:
+            _kepler_fields(w, e, [item])
+
+
+def _encode_gal(e: KeplerEphemeris, msg: int) -> bytes:
+    w = BitWriter(f"RTCM {msg} {e.sat}")
+    w.u(msg, 12, "DF002")
+    w.u(int(e.sat[1:]), 6, "DF252")
+    w.u((e.toe.week - GAL_WEEK_OFFSET) % 4096, 12, "DF289")
+    w.u(e.iode, 10, "DF290")
+    w.u(_sisa_index(e.ura_m), 8, "SISA")
+    w.s(_int(e.idot / SC, _P[43], w.where, "idot"), 14, "DF292")
+    w.u(_int(e.toc.tow, 60.0, w.where, "toc"), 14, "DF293")
+    _kepler_fields(w, e, [("af2", 6, _P[59], True, False), ("af1", 21, _P[46], True, False),
+                          ("af0", 31, _P[34], True, False)])
+    _orbit(w, e, _ORBIT_GPS_GAL, 14, 60.0)
+    w.s(_int(e.tgd, _P[32], w.where, "BGD E1/E5a"), 10, "DF312")
+    h = e.health
+    if msg == 1045:
+        w.u((h >> 4) & 3, 2, "DF314")
+        w.u((h >> 3) & 1, 1, "DF315")
+        w.u(0, 7, "reserved")
+    else:
+        tgd2 = e.tgd2 if math.isfinite(e.tgd2) else 0.0
+        w.s(_int(tgd2, _P[32], w.where, "BGD E5b/E1"), 10, "DF313")
+        w.u((h >> 7) & 3, 2, "DF316")
+        w.u((h >> 6) & 1, 1, "DF317")
+        w.u((h >> 1) & 3, 2, "DF287")
+        w.u(h & 1, 1, "DF288")
+        w.u(0, 2, "reserved")
+    return frame(w.to_bytes())
+
+
+_ORBIT_BDS = [("crs", 18, _P[6], True, False), ("delta_n", 16, _P[43], True, True),
+              ("m0", 32, _P[31], True, True), ("cuc", 18, _P[31], True, False),
+              ("e", 32, _P[33], False, False), ("cus", 18, _P[31], True, False),
+              ("sqrt_a", 32, _P[19], False, False), ("@toe", 0, 0, False, False),
+              ("cic", 18, _P[31], True, False), ("omega0", 32, _P[31], True, True),
+              ("cis", 18, _P[31], True, False), ("i0", 32, _P[31], True, True),
+              ("crc", 18, _P[6], True, False), ("omega", 32, _P[31], True, True),
+              ("omega_dot", 24, _P[43], True, True)]
+
+
+def _encode_1042(e: KeplerEphemeris) -> bytes:
+    w = BitWriter(f"RTCM 1042 {e.sat}")
+    toe_bdt = e.toe - BDT_GPST_OFFSET_S
+    toc_bdt = e.toc - BDT_GPST_OFFSET_S
+    w.u(1042, 12, "DF002")
+    w.u(int(e.sat[1:]), 6, "DF488")
+    w.u((toe_bdt.week - BDT_WEEK_OFFSET) % 8192, 13, "DF489")
+    w.u(_ura_index(e.ura_m), 4, "DF490")
+    w.s(_int(e.idot / SC, _P[43], w.where, "idot"), 14, "DF491")
+    w.u(e.iode % 32, 5, "DF492")
+    w.u(_int(toc_bdt.tow, 8.0, w.where, "toc"), 17, "DF493")
+    _kepler_fields(w, e, [("af2", 11, _P[66], True, False), ("af1", 22, _P[50], True, False),
+                          ("af0", 24, _P[33], True, False)])
+    w.u(e.iodc % 32, 5, "DF497")
+    _orbit(w, e, _ORBIT_BDS, 17, 8.0)
+    w.s(_int(e.tgd, 1e-10, w.where, "TGD1"), 10, "DF513")
+    tgd2 = e.tgd2 if math.isfinite(e.tgd2) else 0.0
+    w.s(_int(tgd2, 1e-10, w.where, "TGD2"), 10, "DF514")
+    w.u(e.health & 1, 1, "DF515")
+    return frame(w.to_bytes())
