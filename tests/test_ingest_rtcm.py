@@ -83,28 +83,46 @@ def test_station_positions_match_the_published_1006(str17, str24):
     assert "ASH701945C_M" in st.antenna and "POLARX5" in st.receiver
 
 
-def test_simultaneous_stations_see_the_same_satellites_with_consistent_ranges(str17, str24):
-    """STR17 and STR24 are 70.31 m apart: for every common satellite and signal the
-    pseudorange single difference minus the receivers' clock difference is a projection of the
-    baseline, so its spread over satellites cannot exceed 2 x 70.31 m (plus noise)."""
+def test_simultaneous_stations_ranges_agree_with_the_baseline_geometry(str17, str24):
+    """STR17 and STR24 (70.31 m apart, recorded simultaneously) see the same satellites at the
+    same epochs. For each common signal, the pseudorange single difference minus the geometric
+    range difference (broadcast orbits, 1006 positions) is the receivers' clock difference plus
+    a per-system/per-signal bias: after removing its median over satellites it must be metres
+    at most (the raw single differences themselves spread over tens of metres)."""
+    from gnss.orbit import geometric_range, select_ephemerides, transmit_states
+
     a = {e.time: e for e in str17.epochs}
-    common_epochs = 0
-    for e24 in str24.epochs[::60]:
+    nav = str24.nav
+    nav.merge(str17.nav)
+    r17, r24 = np.array(STR17_ECEF), np.array(STR24_ECEF)
+    spread_raw, resid = [], []
+    for e24 in str24.epochs[::50]:
         e17 = a.get(e24.time)
-        if e17 is None:
+        if e17 is None:          # STR24 starts 9 s before STR17
             continue
-        common_epochs += 1
-        sds = []
-        for sat, so in e24.sats.items():
-            if sat[0] != "G" or sat not in e17.sats:
+        assert len(set(e17.sats) & set(e24.sats)) >= 25
+        for sysl, code in (("G", "1C"), ("E", "1C"), ("C", "2I"), ("R", "1C")):
+            sats, sd = [], []
+            for sat, so in e24.sats.items():
+                s24, s17 = so.signals.get(code), e17.signal(sat, code)
+                if sat[0] == sysl and s24 and s17 and s24.pr == s24.pr and s17.pr == s17.pr:
+                    sats.append(sat)
+                    sd.append(s24.pr - s17.pr)
+            if len(sats) < 4:
                 continue
-            s17, s24 = e17.sats[sat].signals.get("1C"), so.signals.get("1C")
-            if s17 and s24 and s17.pr == s17.pr and s24.pr == s24.pr:
-                sds.append(s24.pr - s17.pr)
-        assert len(sds) >= 6
-        sds = np.array(sds)
-        assert np.ptp(sds) < 2 * 70.31 + 10
-    assert common_epochs >= 15
+            ephs, _ = select_ephemerides(nav, sats, e24.time)
+            keep = [i for i, e in enumerate(ephs) if e is not None]
+            pr = np.array([e24.sats[sats[i]].signals[code].pr for i in keep])
+            st = transmit_states([ephs[i] for i in keep], e24.time, pr)
+            g24, _ = geometric_range(st.pos, r24)
+            g17, _ = geometric_range(st.pos, r17)
+            d = np.array(sd)[keep] - (g24 - g17)
+            resid.extend(d - np.median(d))
+            spread_raw.append(np.ptp(np.array(sd)[keep]))
+    resid = np.abs(np.array(resid))
+    assert len(resid) > 300
+    assert np.percentile(resid, 95) < 3.0 and resid.max() < 15.0
+    assert np.median(spread_raw) > 20.0      # the geometry term is really there and removed
 
 
 def test_msm_cells_match_pyrtcm_field_decoding(shared):
