@@ -1,8 +1,9 @@
 """Measurement models and the stacked partial update (thesis Algorithm 4).
 
 Each measurement contributes its own rows of H, R and the innovation y; whatever subset arrived
-in a step (including none) is stacked into one update. Rows are written into preallocated
-buffers so a 50 Hz step does not allocate per measurement.
+in a step (including none) is stacked into one update. This is the numpy reference
+implementation (EkfConfig(use_numba=False)); kernels.assemble_rows / kernels.update_joint do
+the same arithmetic compiled, and the tests check the two against each other.
 
 A measurement taken τ = t_filter - t_meas seconds before the filter time (at most one step) is
 compared with the state moved back along its velocity, h = p - τ v, so it is applied at the
