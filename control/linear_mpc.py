@@ -17,16 +17,18 @@ class LinearMPC:
     treated as solver round-off and clipped (OSQP's relative tolerance times
     the problem scale reaches a few 1e-3); anything larger is reported as
     BOUND_VIOLATION. x_tol: same for the hard state rows of the rolled-out plan.
+    refine: on a violation, continue once from the iterate with tighter tolerances.
     """
 
     def __init__(self, N: int, nx: int, nu: int, G=None, soft=None, A_pattern=None, B_pattern=None,
                  settings: SolverSettings = SolverSettings(), slack_l1=1e3, slack_l2=1.0,
-                 u_tol: float = 5e-3, x_tol: float = 1e-2):
+                 u_tol: float = 5e-3, x_tol: float = 1e-2, refine: bool = True):
         self.sq = StageQP(N, nx, nu, G, soft, A_pattern, B_pattern)
         self.lay = self.sq.lay
         self.settings = settings
         self.slack_l1, self.slack_l2 = slack_l1, slack_l2
         self.u_tol, self.x_tol = u_tol, x_tol
+        self.refine = refine
         self._solver: OSQPSolver | None = None
         self._last = {}
         self._z_prev: np.ndarray | None = None
@@ -103,7 +105,23 @@ class LinearMPC:
             return MPCResult(sol.status, None, None, None, sol.solve_time, sol.iterations, sol.solver_status,
                              message=f"QP not solved: {sol.solver_status}")
         self._z_prev, self._y_prev = sol.x, sol.y
-        return self._verify(sol, x0, As, Bs, c, u_lb, u_ub, g_lb, g_ub)
+        res = self._verify(sol, x0, As, Bs, c, u_lb, u_ub, g_lb, g_ub)
+        if res.status is Status.BOUND_VIOLATION and self.refine:
+            # OSQP's termination test is relative to the problem scale, so a
+            # "solved" iterate can still exceed its own limits: continue once from
+            # it with 10x tighter tolerances before giving up.
+            first = sol
+            sol = self._solver.refine(sol, factor=0.1)
+            sol.solve_time += first.solve_time
+            sol.iterations += first.iterations
+            if sol.x is None:
+                self._z_prev = None
+                return MPCResult(sol.status, None, None, None, sol.solve_time, sol.iterations, sol.solver_status,
+                                 message=f"refinement after a bound violation failed: {sol.solver_status}")
+            self._z_prev, self._y_prev = sol.x, sol.y
+            res = self._verify(sol, x0, As, Bs, c, u_lb, u_ub, g_lb, g_ub)
+            res.extra["refined"] = True
+        return res
 
     def _shift_duals(self, y):
         """Shift the stage-ordered multipliers one stage, like the primal warm start."""

@@ -106,6 +106,16 @@ class OSQPSolver:
         if x is not None or y is not None:
             self._solver.warm_start(x=x, y=y)
 
+    def refine(self, sol: QPSolution, factor: float = 0.1) -> QPSolution:
+        """Continue from a returned iterate with tolerances scaled by ``factor``."""
+        st = self.settings
+        self._solver.update_settings(eps_abs=st.eps_abs * factor, eps_rel=st.eps_rel * factor)
+        try:
+            self._solver.warm_start(x=sol.x, y=sol.y)
+            return self.solve()
+        finally:
+            self._solver.update_settings(eps_abs=st.eps_abs, eps_rel=st.eps_rel)
+
     def solve(self) -> QPSolution:
         t0 = time.perf_counter()
         try:

@@ -17,6 +17,8 @@ from .linear_mpc import LinearMPC
 from .results import MPCResult, Status
 from .safety import SafetyZone
 from .solver import SolverSettings
+from .terminal import dlqr
+from .tightening import tightening_margins
 
 
 @dataclass
@@ -41,6 +43,11 @@ class VerticalConfig:
     zone: SafetyZone = field(default_factory=SafetyZone)
     b1_scaling: bool = True  # MPC2 (4.11); False gives the always-penalised MPC1 behaviour
     h_cut: float = 0.05
+    # Optional box bound (altitude m, rate) of the one-step model error; the
+    # hard altitude bound and the input limits are then tightened along the
+    # horizon (2.12-2.14, Algorithm 8) so that a plan riding the safety bound
+    # stays feasible at the next sample despite that error.
+    w_max: tuple[float, float] | None = None
     slack_l1: float = 100.0  # exact-penalty weight (> the constraint multipliers)
     slack_l2: float = 1.0
     settings: SolverSettings = field(default_factory=SolverSettings)
@@ -112,10 +119,24 @@ class VerticalMPC:
         Q[:, 1, 1] = cfg.q_rate
         QN = np.diag([qh[cfg.N], cfg.q_rate])
         x_ref = np.column_stack([hv, np.zeros(cfg.N + 1)])
-        g_lb = np.column_stack([h_min[1:], np.full(cfg.N, cfg.rate_min), td[1:]])
+        u_lb, u_ub = np.full((cfg.N, 1), cfg.u_min), np.full((cfg.N, 1), cfg.u_max)
+        h_plan = h_min
+        if cfg.w_max is not None:
+            # candidate feedback: LQR of the first-stage model (for the LTV model
+            # the speed changes little over the horizon)
+            A0 = np.asarray(A)[0] if np.ndim(A) == 3 else np.asarray(A)
+            B0 = np.asarray(B)[0] if np.ndim(B) == 3 else np.asarray(B)
+            K = dlqr(A0, B0, np.eye(2), np.eye(1)).K
+            nu_x, nu_u = tightening_margins(A0, B0, -K, np.array([[1.0, 0.0]]), np.asarray(cfg.w_max), cfg.N)
+            # tighten the zone bound only: touching the deck is the goal, so the
+            # ground part (h >= deck) is not backed off
+            fb = cfg.zone.h_min(self._stage(dx_pred, "dx_pred"), self._stage(dy_pred, "dy_pred"))
+            h_plan = self._stage(heave, "heave") + np.maximum(fb + nu_x[:, 0], 0.0)
+            u_lb, u_ub = u_lb + nu_u, u_ub - nu_u
+        g_lb = np.column_stack([h_plan[1:], np.full(cfg.N, cfg.rate_min), td[1:]])
         g_ub = np.column_stack([np.full(cfg.N, np.inf), np.full(cfg.N, cfg.rate_max), np.full(cfg.N, np.inf)])
         res = self.mpc.solve(x0, A, B, Q, np.array([[cfg.r]]), QN, x_ref, np.zeros(1), None,
-                             np.array([cfg.u_min]), np.array([cfg.u_max]), g_lb, g_ub, warm=warm)
+                             u_lb, u_ub, g_lb, g_ub, warm=warm)
         res.extra.update(h_min=h_min, b1=b1)
         if res.status is Status.INFEASIBLE:
             res.message = "safety constraint cannot be met from this state (hard constraint): " + res.message

@@ -1,0 +1,49 @@
+"""Fixed-wing drone on a ground vehicle (thesis 4.3/4.4): closed loop on the
+nonlinear models with the LTV vertical MPC, MPC1 vs MPC2 (Fig 4.7)."""
+import numpy as np
+import pytest
+
+from control.landing_fw import FixedWingLandingController, FixedWingSetup, simulate_fixedwing_landing
+
+GAMMA_TD = np.deg2rad(-2.0)
+
+
+def fly(b1, dx0, w_max=(0.05, 0.005)):
+    ctrl = FixedWingLandingController(FixedWingSetup(N=50, b1_scaling=b1, w_max=w_max))
+    uav = np.array([dx0, 3.0, 10.0, 20.0, 0, 0, 0, 0])
+    ugv = np.array([0.0, 0.0, 20.0, 0, 0])
+    return ctrl, simulate_fixedwing_landing(ctrl, uav, ugv, 60.0)
+
+
+@pytest.fixture(scope="module")
+def runs():
+    return {b1: fly(b1, -80.0) for b1 in (True, False)}
+
+
+def test_both_controllers_land_safely(runs):
+    for ctrl, log in runs.values():
+        assert log.touchdown_time is not None, log.status[-3:]
+        zone = ctrl.vertical.cfg.zone
+        assert zone.violation(log.dx, log.dy, log.uav[:, 2]).max() <= 0.01
+        # touchdown vertical speed respects w_td = v0 gamma_td (3.11, linearised in 4.2.4)
+        assert log.touchdown_w >= 20.0 * GAMMA_TD - 0.05
+        i = len(log.t) - 1
+        assert np.hypot(log.dx[i], log.dy[i]) < zone.dl
+
+
+def test_mpc1_descends_early_mpc2_only_when_landing_is_reachable(runs):
+    _, mpc2 = runs[True]
+    _, mpc1 = runs[False]
+    i = int(round(4.0 / 0.4))  # 4 s in, still ~60 m behind
+    assert mpc1.dx[i] < -50 and mpc2.dx[i] < -50
+    assert mpc1.uav[i, 2] < 4.5  # MPC1: down to the safety altitude hs = 4 m
+    assert mpc2.uav[i, 2] > 8.5  # MPC2: still high
+    assert abs(mpc1.touchdown_time - mpc2.touchdown_time) <= 2.0
+
+
+def test_without_tightening_mpc1_riding_the_bound_becomes_infeasible():
+    # MPC1 rides the hard safety bound at full pull-up; with no back-off the
+    # model mismatch makes the next problem infeasible, which is reported (no command)
+    ctrl, log = fly(False, -80.0, w_max=None)
+    assert log.touchdown_time is None
+    assert log.status[-1] in ("infeasible", "bound_violation")
