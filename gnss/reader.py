@@ -33,17 +33,25 @@ class StreamDecoder:
     :class:`RelPosNed`. ``finish()`` flushes what is pending at the end of the stream.
     """
 
-    def __init__(self, time_hint: GPSTime | None = None) -> None:
+    def __init__(self, time_hint: GPSTime | None = None,
+                 epoch_timeout_s: float | None = None) -> None:
+        """``epoch_timeout_s`` (live streams): close an RTCM epoch whose closing message never
+        came after this much wall time without a new message (see :meth:`poll`)."""
         self.framer = Framer()
-        self.rtcm = RtcmDecoder(time_hint)
+        self.rtcm = RtcmDecoder(time_hint, epoch_timeout_s)
         self.ubx = UbxDecoder()
         self.nmea_counts: Counter = Counter()
 
     def feed(self, data: bytes) -> list:
-        out: list = []
+        out: list = self.rtcm.expire()
         for fr in self.framer.feed(data):
             out.extend(self._frame(fr))
         return out
+
+    def poll(self) -> list:
+        """Objects completed by the passing of time alone (epochs whose closing message was
+        lost): call it when a live source has been silent for a while."""
+        return self.rtcm.expire()
 
     def _frame(self, fr) -> list:
         if fr.kind == RTCM3:

@@ -212,3 +212,27 @@ def test_msm_without_any_date_is_reported_not_misdated(shared):
     assert any("time hint" in p.reason for p in d.problems)
     d2 = read_log(shared(SW + "mixed-msm-legacy.rtcm"), parse_time_hint("2021-01-01"))
     assert len(d2.epochs) == 34
+
+
+def test_epoch_closed_by_wall_clock_timeout_on_live_stream(shared):
+    """A live stream whose last MSM of an epoch (multiple-message bit set) is followed by
+    silence: the epoch is closed after the timeout instead of waiting for the next epoch."""
+    from gnss.rtcm.decoder import RtcmDecoder
+
+    data = shared(SW + "week-rollover-STR17.rtcm3").read_bytes()
+    frames = Framer().feed(data[:200000])
+    clock = [0.0]
+    dec = RtcmDecoder(parse_time_hint("2018-07-14"), epoch_timeout_s=0.5,
+                      wall_clock=lambda: clock[0])
+    # feed up to and including the first GLONASS MSM of the 5th epoch (MMB set: more to come)
+    n_ep = 0
+    for f in frames:
+        no = (f.data[3] << 4) | (f.data[4] >> 4)
+        n_ep += sum(1 for o in dec.decode(f.data, f.offset) if type(o).__name__ == "Epoch")
+        if n_ep == 4 and no == 1087:
+            break
+    assert dec.expire() == []          # not yet timed out
+    clock[0] += 1.0
+    (ep,) = dec.expire()
+    assert ep.systems == {"G", "R"}
+    assert dec.counts["epoch_closed_by_timeout"] == 1

@@ -13,6 +13,7 @@ field's range or far from the clock is rejected with a reason, and does not move
 from __future__ import annotations
 
 import math
+import time as _time
 from collections import Counter, deque
 
 from pyrtcm import RTCMReader
@@ -51,7 +52,8 @@ def _wavelength(sat: str, code: str, fcn: int | None) -> float:
 class RtcmDecoder:
     """Turns RTCM3 frames (bytes incl. header and CRC) into model objects."""
 
-    def __init__(self, time_hint: GPSTime | None = None) -> None:
+    def __init__(self, time_hint: GPSTime | None = None, epoch_timeout_s: float | None = None,
+                 wall_clock=None) -> None:
         self.clock: GPSTime | None = time_hint
         # A hint or an ephemeris toe dates the stream only to within hours: good enough for the
         # week of a time-of-week, not for the day of a GLONASS time-of-day.
@@ -61,6 +63,11 @@ class RtcmDecoder:
         self.problems: list[Problem] = []
         self.stations: dict[int, StationInfo] = {}
         self._pending: dict[int, Epoch] = {}
+        # Live streams: an epoch whose last MSM (multiple-message bit set) was followed by
+        # nothing for epoch_timeout_s of wall time is closed by expire().
+        self.epoch_timeout_s = epoch_timeout_s
+        self._wall = wall_clock or _time.monotonic
+        self._last_wall: dict[int, float] = {}
         self._undated: deque = deque()
         self._locks = LockTracker()
         self._bds_gpst: set[int] = set()
@@ -100,6 +107,18 @@ class RtcmDecoder:
         except (ValueError, KeyError, AttributeError, TypeError, IndexError) as exc:
             self._problem(offset, f"message {msg_no} not decodable: {exc}")
         return []
+
+    def expire(self) -> list:
+        """Close pending epochs that have waited longer than ``epoch_timeout_s`` (wall time)."""
+        if self.epoch_timeout_s is None:
+            return []
+        now = self._wall()
+        out = []
+        for sid in [s for s, w in self._last_wall.items()
+                    if s in self._pending and now - w > self.epoch_timeout_s]:
+            self.counts["epoch_closed_by_timeout"] += 1
+            out.append(self._pending.pop(sid))
+        return out
 
     def flush(self) -> list:
         """End of data: close open epochs; observations still undated are reported."""
@@ -236,6 +255,7 @@ class RtcmDecoder:
             ep = self._pending[m.station_id] = Epoch(t, station_id=m.station_id,
                                                      source=f"RTCM MSM{m.msm}")
         self._add_cells(ep, m)
+        self._last_wall[m.station_id] = self._wall()
         self._advance(t)
         if not m.multiple:
             out.append(self._pending.pop(m.station_id))
