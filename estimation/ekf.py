@@ -13,8 +13,8 @@ Measurements slightly in the future are queued until the filter reaches their ti
 
 Why not filterpy's ExtendedKalmanFilter: it works on an additive state vector (no
 multiplicative quaternion error state) with a fixed measurement size, and one of its updates
-costs more than the whole 0.1 ms step budget (benchmarks/estimation.py reports
-filterpy_update_us). filterpy's Joseph-form KalmanFilter.update serves instead as the
+alone takes most of the 0.1 ms step budget, 2-3x our compiled update (benchmarks/estimation.py
+reports filterpy_update_us and update_vs_filterpy). filterpy's Joseph-form KalmanFilter.update serves instead as the
 independent reference for our update in tests/test_estimation_update.py and as the benchmark
 peer.
 """
@@ -401,6 +401,7 @@ class CooperativeEKF:
             self._update(t, now, new_ids)
 
     def is_reliable(self, vehicle: int) -> bool:
+        """True when vehicle (0 drone, 1 boat) had an accepted position measurement within the timeout."""
         return (self.t - self.last_aiding[vehicle]) <= self.cfg.other_timeout_s
 
     def _vehicle(self, i: int) -> VehicleEstimate:
