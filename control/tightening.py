@@ -25,6 +25,20 @@ def tightening_margins(A, B, K_seq, G, w_max, N: int, E=None):
     Ks = [np.asarray(K, float) for K in (K_seq if isinstance(K_seq, (list, tuple)) else [K_seq])]
     nu_x = np.zeros((N + 1, G.shape[0]))
     nu_u = np.zeros((N, B.shape[1]))
+    if len(Ks) == 1:
+        # constant feedback: the error m steps after its injection is Acl^m E w,
+        # so the margins are cumulative sums over m (O(N) instead of O(N^2))
+        K = Ks[0]
+        Acl = A + B @ K
+        L = E.copy()
+        gx, gu = np.zeros((N, G.shape[0])), np.zeros((N, B.shape[1]))
+        for m in range(N):
+            gx[m] = np.abs(G @ L) @ w_max
+            gu[m] = np.abs(K @ L) @ w_max
+            L = Acl @ L
+        nu_x[1:] = np.cumsum(gx, axis=0)
+        nu_u[1:] = np.cumsum(gu[: N - 1], axis=0)
+        return nu_x, nu_u
     # Error of the disturbance w_j injected at step j, propagated by the candidate law.
     for j in range(N):
         L = E.copy()

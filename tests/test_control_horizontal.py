@@ -190,6 +190,10 @@ def test_tightening_margins_equal_brute_force_support():
         if i < N:
             assert nu_u[i][0] == pytest.approx(best_u, abs=1e-12)
     assert np.all(np.diff(nu_x, axis=0) >= -1e-15) and np.all(nu_x[0] == 0)
+    # the constant-gain fast path equals the general time-varying recursion
+    nx2, nu2 = tightening_margins(A, B, [K, K], G, w, N)
+    np.testing.assert_allclose(nx2, nu_x, atol=1e-15)
+    np.testing.assert_allclose(nu2, nu_u, atol=1e-15)
 
 
 def test_tightened_mpc_plans_inside_tightened_limits():

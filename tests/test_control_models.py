@@ -114,6 +114,13 @@ def test_fixedwing_ltv_uses_predicted_speed():
         tau = 0.87
         expect = v[k] * tau * (1 - np.exp(-0.4 / tau))
         assert A[k, 0, 1] == pytest.approx(expect, rel=1e-10)
+    # the closed form equals the matrix-exponential ZOH
+    from control.models import LinearModel
+    for k in range(3):
+        m = LinearModel(np.array([[0.0, v[k]], [0.0, -1 / 0.87]]), np.array([[0.0], [1 / 0.87]]), ("h", "g"), ("u",))
+        d = c2d_zoh(m, 0.4)
+        np.testing.assert_allclose(A[k], d.A, atol=1e-12)
+        np.testing.assert_allclose(B[k], d.B, atol=1e-12)
     red = fw_ugv_horizontal_reduced(c2d_zoh(fw_ugv_horizontal_continuous(), 0.4))
     assert red.states == ("dx", "dy", "v_uav", "a_uav", "chi_uav", "x3_uav", "v_ugv", "a_ugv", "chi_ugv")
 

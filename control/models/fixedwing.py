@@ -82,17 +82,20 @@ def fixedwing_vertical_ltv(v_star: np.ndarray, dt: float, p: FixedWingParams = F
     """Discrete LTV vertical model (4.10): [h, gamma], h' = v*(t) gamma, gamma' = (k_g gamma_cmd - gamma)/tau_g.
 
     ``v_star`` (m/s, length N) is the ground speed predicted by the horizontal
-    MPC; each stage is discretized exactly (ZOH) with its own speed.
+    MPC; each stage is discretized exactly (ZOH) with its own speed, in closed
+    form (the same result as c2d_zoh, without N matrix exponentials).
     Returns arrays A (N, 2, 2), B (N, 2, 1).
     """
-    v_star = np.asarray(v_star, dtype=float).ravel()
-    As = np.empty((v_star.size, 2, 2))
-    Bs = np.empty((v_star.size, 2, 1))
-    for k, v in enumerate(v_star):
-        m = LinearModel(np.array([[0.0, v], [0.0, -1.0 / p.tau_gamma]]),
-                        np.array([[0.0], [p.k_gamma / p.tau_gamma]]), ("h", "gamma"), ("gamma_cmd",))
-        d = c2d_zoh(m, dt)
-        As[k], Bs[k] = d.A, d.B
+    v = np.asarray(v_star, dtype=float).ravel()
+    tau, k = p.tau_gamma, p.k_gamma
+    e = np.exp(-dt / tau)
+    As = np.zeros((v.size, 2, 2))
+    Bs = np.zeros((v.size, 2, 1))
+    As[:, 0, 0] = 1.0
+    As[:, 0, 1] = v * tau * (1.0 - e)
+    As[:, 1, 1] = e
+    Bs[:, 0, 0] = v * k * (dt - tau * (1.0 - e))
+    Bs[:, 1, 0] = k * (1.0 - e)
     return As, Bs
 
 
