@@ -11,6 +11,8 @@ from .attitude import correct_attitude
 from .horizontal import HorizontalConfig, HorizontalMPC
 from .landing import (LandingCommand, LandingStep, QuadBoatLandingController, QuadBoatSetup, QuadBoatState,
                       quadboat_horizontal_config)
+from .landing_fw import (FixedWingLandingController, FixedWingSetup, FixedWingStep, fw_horizontal_config,
+                         simulate_fixedwing_landing)
 from .linear_mpc import LinearMPC
 from .observer import DisturbanceObserver, disturbance_model
 from .qp import QPData, StageLayout, StageQP, build_qp

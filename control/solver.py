@@ -45,6 +45,7 @@ class SolverSettings:
     adaptive_rho: bool = True
     adaptive_rho_interval: int = 0  # 0: OSQP chooses from the setup time
     verbose: bool = False
+    extra: tuple = ()  # further OSQP settings as (name, value) pairs, e.g. (("alpha", 1.6),)
 
 
 @dataclass
@@ -72,7 +73,8 @@ class OSQPSolver:
         self._solver.setup(qp.P_triu(), qp.q, qp.A, qp.l, qp.u, verbose=s.verbose, eps_abs=s.eps_abs,
                            eps_rel=s.eps_rel, max_iter=s.max_iter, time_limit=_limit(s.first_time_limit),
                            polishing=s.polishing, warm_starting=s.warm_starting, rho=s.rho,
-                           adaptive_rho=s.adaptive_rho, adaptive_rho_interval=s.adaptive_rho_interval)
+                           adaptive_rho=s.adaptive_rho, adaptive_rho_interval=s.adaptive_rho_interval,
+                           **dict(s.extra))
         self.qp = qp
         self._first_done = False
 

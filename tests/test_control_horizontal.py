@@ -10,7 +10,6 @@ from control.horizontal import HorizontalConfig, HorizontalMPC
 from control.landing import QuadBoatLandingController, QuadBoatSetup
 from control.models import (boat_nonlinear, c2d_zoh, fw_ugv_horizontal_continuous, fw_ugv_horizontal_reduced,
                             quad_nonlinear, rk4_step)
-from control.observer import DisturbanceObserver
 from control.results import Status
 from control.sim import measure
 from control.solver import SolverSettings

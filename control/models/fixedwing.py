@@ -13,7 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .linear import LinearModel, block_diag_models, c2d_zoh, reduce_model, relative_reduction
+from .linear import LinearModel, block_diag_models, reduce_model, relative_reduction
 
 
 @dataclass(frozen=True)
