@@ -1,0 +1,84 @@
+"""The bundled sample in data/: reproducible byte for byte, read back completely, consistent
+with its truth file."""
+
+import csv
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from gnss.geodesy import ecef_to_enu
+from gnss.reader import read_log
+from gnss.spp import SppSolver
+from gnss.time import GPSTime
+from tools import make_sample
+
+DATA = Path(__file__).resolve().parent.parent / "data"
+
+
+@pytest.fixture(scope="module")
+def built():
+    return make_sample.build_sample()
+
+
+@pytest.fixture(scope="module")
+def truth():
+    with open(DATA / "sample_truth.csv", newline="") as f:
+        rows = list(csv.DictReader(f))
+    return rows
+
+
+def test_generator_reproduces_committed_files(built):
+    assert set(built) == set(make_sample.FILES)
+    for name, content in built.items():
+        assert (DATA / name).read_bytes() == content, f"{name} differs from a fresh run"
+    assert sum(len(c) for c in built.values()) <= 300_000
+
+
+def test_main_writes_the_files(tmp_path, built):
+    assert make_sample.main(["--out", str(tmp_path)]) == 0
+    for name, content in built.items():
+        assert (tmp_path / name).read_bytes() == content
+
+
+@pytest.mark.parametrize("name", ["sample_base.rtcm3", "sample_rover.rtcm3"])
+def test_sample_decodes_completely(name, truth):
+    d = read_log(DATA / name)                  # no time hint: 1013 dates the stream
+    assert d.rejects == [] and d.problems == []
+    assert len(d.epochs) == make_sample.N_EPOCHS == len(truth)
+    for ep, row in zip(d.epochs, truth):
+        assert ep.time == GPSTime(int(row["gpst_week"]), float(row["gpst_tow"]))
+        assert ep.systems == set(make_sample.SYSTEMS)
+        assert len(ep.sats) >= 20
+    observed = {s for ep in d.epochs for s in ep.sats}
+    assert observed <= set(d.nav.satellites())
+    assert d.messages["RTCM 1077"] == d.messages["RTCM 1097"] == d.messages["RTCM 1127"] == 120
+    if "base" in name:
+        assert np.allclose(d.station_ecef, make_sample.BASE_ECEF, atol=1e-4)
+        assert d.messages["RTCM 1005"] == 12
+    else:
+        assert "RTCM 1005" not in d.messages
+
+
+def test_sample_truth_geometry_and_spp(truth):
+    base = np.array([[float(r[f"base_{k}_m"]) for k in "xyz"] for r in truth])
+    rover = np.array([[float(r[f"rover_{k}_m"]) for k in "xyz"] for r in truth])
+    assert np.allclose(base, make_sample.BASE_ECEF, atol=1e-4)
+    dist = np.linalg.norm(ecef_to_enu(rover, make_sample.BASE_ECEF), axis=1)
+    assert 20.0 <= dist.min() and dist.max() <= 50.0
+    speed = np.linalg.norm(np.diff(rover, axis=0), axis=1)
+    assert 0.5 < np.median(speed) < 3.0       # a slow boat, 1 Hz
+    for name, pos in (("sample_base.rtcm3", base), ("sample_rover.rtcm3", rover)):
+        d = read_log(DATA / name)
+        solver = SppSolver(d.nav)
+        err = np.array([np.linalg.norm(solver.solve(ep).pos - p) for ep, p in zip(d.epochs, pos)])
+        assert err.max() < 5.0, name
+
+
+def test_rover_carries_injected_slips_base_none():
+    slips = {}
+    for name in ("sample_base.rtcm3", "sample_rover.rtcm3"):
+        d = read_log(DATA / name)
+        slips[name] = sum(1 for ep in d.epochs for _, s in ep.iter_signals() if s.slip)
+    assert slips["sample_base.rtcm3"] == 0
+    assert slips["sample_rover.rtcm3"] >= 2
