@@ -11,7 +11,7 @@ receiver position (Sagnac, elevation mask, atmosphere, weights), which is Algori
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 from functools import lru_cache
 
 import numpy as np
@@ -22,7 +22,7 @@ from .ephemeris import EphemerisStore, KeplerEphemeris
 from .geodesy import azel, ecef_to_geodetic, enu_rotation
 from .obs import CLIGHT, Epoch
 from .orbit import geometric_range, select_ephemerides, transmit_states
-from .solution import Q_NONE, Q_SINGLE, Dop, Solution
+from .solution import Q_SINGLE, Dop, Solution
 from .spp_obs import CodeMeasurements, select_code
 from .spp_velocity import doppler_velocity
 
@@ -329,7 +329,3 @@ class SppSolver:
         if sol.ok:
             self.last = sol
         return sol
-
-
-def with_options(opts: SppOptions, **kw) -> SppOptions:
-    return replace(opts, **kw)

@@ -12,7 +12,7 @@ import math
 import numpy as np
 
 from gnss.atmosphere import klobuchar_delay_m, saastamoinen_delay_m
-from gnss.ephemeris import EphemerisStore, GlonassEphemeris, KeplerEphemeris, KlobucharParams
+from gnss.ephemeris import EphemerisStore, KeplerEphemeris, KlobucharParams
 from gnss.geodesy import azel, ecef_to_geodetic
 from gnss.obs import CLIGHT, Epoch, SignalObs, carrier_frequency
 from gnss.orbit import OMGE_WGS84, group_delay_m, kepler_states, satellite_states

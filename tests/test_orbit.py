@@ -12,7 +12,6 @@ from gnss.glonass_orbit import MU_GLO, OMGE_GLO, _deriv, glonass_states, integra
 from gnss.obs import CLIGHT
 from gnss.orbit import (MU, geometric_range, group_delay_m, kepler_states, sagnac_rotate,
                         satellite_states, select_ephemerides, transmit_states)
-from gnss.time import GPSTime
 
 from synth_gnss import T0, kepler_eph
 

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from gnss.geodesy import ecef_to_enu
-from gnss.obs import CLIGHT, Epoch, SignalObs
+from gnss.obs import CLIGHT, Epoch
 from gnss.orbit import OMGE_WGS84, satellite_states
 from gnss.spp import SppOptions, SppSolver, solve_spp
 from gnss.solution import Q_NONE, Q_SINGLE
