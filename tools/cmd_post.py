@@ -40,7 +40,7 @@ def register(sub) -> None:
                    help="time column: GPS week + TOW (default) or YYYY/MM/DD HH:MM:SS.SSS")
     p.add_argument("--nmea", metavar="FILE", help="also write NMEA GGA+RMC sentences")
     p.add_argument("--csv", metavar="FILE", help="also write a CSV table of all epochs")
-    p.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar (default: shown when stderr is a terminal)")
     p.add_argument("-o", "--output", required=True, metavar="OUT.pos", help="output .pos file")
     p.set_defaults(func=run)
 
@@ -127,7 +127,8 @@ def run(args) -> int:
     if pos_format == "enu" and args.mode != "baseline":
         raise ValueError("--pos-format enu is an ENU baseline: use it with --mode baseline")
     hint = parse_time_hint(args.time_hint) if args.time_hint else None
-    progress = not args.no_progress
+    # A bar only on a terminal: redirected stderr (CI logs) would get every refresh line.
+    progress = not args.no_progress and sys.stderr.isatty()
     data, navs = load_inputs(args.log, args.nav, hint, progress)
     logs = [(args.log, data)]
     if args.mode == "baseline":
