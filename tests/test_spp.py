@@ -166,6 +166,8 @@ def _run_rinex(shared, obs_name, nav_name, opts=SppOptions()):
      (-3978241.958, 3382840.234, 3649900.853), 6.0),
     ("cssrlib/SEPT078M1.21O", "cssrlib/SEPT078M.21P", (-3962108.673, 3381309.574, 3668678.638),
      3.0),
+    ("cssrlib/3034078M1.21O", "cssrlib/SEPT078M.21P", (-3959400.631, 3385704.533, 3667523.111),
+     3.0),
 ])
 def test_real_rinex_every_epoch_solved(shared, obs, nav, truth, tol):
     sols = _run_rinex(shared, obs, nav)
