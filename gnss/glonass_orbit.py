@@ -102,10 +102,14 @@ def glonass_states(ephs: Sequence[GlonassEphemeris], t: GPSTime, dt=0.0,
     dt = np.broadcast_to(np.asarray(dt, dtype=float), (n,))
     tk = np.array([t - e.toe for e in ephs], dtype=float) + dt
     k = np.trunc(tk / max_step_s).astype(int)
-    x = np.vstack([_grid_state(e, int(ki), max_step_s) for e, ki in zip(ephs, k)]) if n else \
-        np.zeros((0, 6))
     acc = np.array([e.acc for e in ephs], dtype=float).reshape(n, 3)
-    x = _rk4_step(x, acc, tk - k * max_step_s)
+    # A state vector inside the Earth (corrupt ephemeris) would divide by ~0: NaN rows instead.
+    with np.errstate(all="ignore"):
+        x = np.vstack([_grid_state(e, int(ki), max_step_s) for e, ki in zip(ephs, k)]) if n \
+            else np.zeros((0, 6))
+        x = _rk4_step(x, acc, tk - k * max_step_s)
+    bad = np.array([sum(c * c for c in e.pos) < 1e12 for e in ephs], dtype=bool)
+    x[bad] = np.nan
     taun = np.array([e.taun for e in ephs], dtype=float)
     gamn = np.array([e.gamn for e in ephs], dtype=float)
     clk = -taun + gamn * tk

@@ -77,7 +77,19 @@ def kepler_states(ephs: Sequence[KeplerEphemeris], t: GPSTime, dt=0.0):
     ``t`` GPST, ``dt`` (n,) [s] per-satellite offsets (e.g. minus the flight time), so all
     differences to toe/toc are formed in double precision without week arithmetic.
     Returns pos (n,3) [m], vel (n,3) [m/s], clk (n,) [s] (polynomial + relativistic), drift (n,).
+    Physically impossible elements (semi-major axis below 1000 km, e outside [0, 1)) give NaN
+    rows instead of floating-point warnings.
     """
+    with np.errstate(all="ignore"):
+        pos, vel, clk, drift = _kepler_states(ephs, t, dt)
+    p = _kepler_arrays(ephs)
+    bad = ~((p["sqrt_a"] ** 2 > 1e6) & (p["e"] >= 0.0) & (p["e"] < 1.0))
+    if bad.any():
+        pos[bad], vel[bad], clk[bad], drift[bad] = np.nan, np.nan, np.nan, np.nan
+    return pos, vel, clk, drift
+
+
+def _kepler_states(ephs: Sequence[KeplerEphemeris], t: GPSTime, dt):
     n = len(ephs)
     dt = np.broadcast_to(np.asarray(dt, dtype=float), (n,))
     p = _kepler_arrays(ephs)

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from gnss.geodesy import ecef_to_enu
-from gnss.obs import CLIGHT, Epoch
+from gnss.obs import CLIGHT, Epoch, SignalObs
 from gnss.orbit import OMGE_WGS84, satellite_states
 from gnss.spp import SppOptions, SppSolver, solve_spp
 from gnss.solution import Q_NONE, Q_SINGLE
@@ -190,3 +190,19 @@ def test_garbage_pseudoranges_never_give_a_position(ephs):
     # Either rejected with a reason or flagged by RAIM: never a silent "ok".
     assert (not sol.ok and sol.reason) or sol.quality in ("raim-failed", "raim-excluded",
                                                           "high-gdop")
+
+
+def test_corrupt_ephemerides_are_excluded_without_warnings(ephs):
+    import dataclasses
+    import warnings
+
+    ep = exact_epoch(ephs, T0 + 100, RCV, CLK, CODES)
+    bad = [dataclasses.replace(ephs[0], sqrt_a=0.0), dataclasses.replace(ephs[1], e=1.5)]
+    glo = dataclasses.replace(_glo_eph(), pos=(0.0, 0.0, 0.0))
+    ep.add("R07", SignalObs("1C", pr=2.2e7, cn0=40.0), glo_fcn=5)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        sol = solve_spp(ep, store_of(bad + list(ephs[2:]) + [glo]))
+    assert sol.ok and np.linalg.norm(sol.pos - RCV) < 1e-3
+    for s in (ephs[0].sat, ephs[1].sat, "R07"):
+        assert sol.excluded[s] == "satellite position not computable"
