@@ -1,0 +1,111 @@
+"""Double differences of carrier phase and pseudorange, with their covariance.
+
+Rover and base rows are matched by (satellite, slot) into single differences (rover - base),
+then differenced against a reference satellite per group (system, slot, rover code, base code):
+the highest-elevation satellite of the group. Mixed tracking modes (e.g. Galileo 1X on one
+receiver, 1C on the other) are fine within a group, because the constant phase offset between
+two modes is the same for every satellite and cancels in the double difference; across groups
+it would not, hence the code pair in the group key.
+
+The DD covariance is built from single-difference variances as D diag(var_sd) D^T (RTKLIB's
+ddcov): every DD of a group shares the reference satellite's variance off the diagonal.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .zd import ZdModel, ZdObs
+
+SYS_FACTOR = {"G": 1.0, "R": 1.5, "E": 1.0, "C": 1.0, "J": 1.0}
+
+
+@dataclass
+class SingleDiff:
+    """Rows common to rover and base (aligned arrays). ``ir``/``ib`` index the rover/base
+    ZdObs; ``sd_l``/``sd_p`` single-differenced phase/code residuals [m] at the rover's
+    linearization point; ``var_l``/``var_p`` their variances [m^2]; ``el`` rover elevation
+    [rad]; ``group`` (n,) int group id; ``groups`` the keys (sys, slot, rcode, bcode)."""
+
+    ir: np.ndarray
+    ib: np.ndarray
+    sat: np.ndarray
+    slot: np.ndarray
+    lam: np.ndarray
+    sd_l: np.ndarray
+    sd_p: np.ndarray
+    var_l: np.ndarray
+    var_p: np.ndarray
+    el: np.ndarray
+    los: np.ndarray
+    group: np.ndarray
+    groups: list
+
+    @property
+    def n(self) -> int:
+        return len(self.ir)
+
+    def keys(self) -> list[tuple[str, int]]:
+        return list(zip(self.sat.tolist(), self.slot.tolist()))
+
+
+def zd_variance(sat: np.ndarray, el: np.ndarray, a: float, b: float) -> np.ndarray:
+    """RTKLIB's zero-difference phase variance fac^2 (a^2 + b^2 / sin^2 el) [m^2]."""
+    fac = np.array([SYS_FACTOR.get(s[0], 1.0) for s in sat])
+    s = np.maximum(np.sin(el), 0.05)
+    return fac * fac * (a * a + b * b / (s * s))
+
+
+def match(rz: ZdObs, rm: ZdModel, bz: ZdObs, bm: ZdModel, elev_mask: float, a: float,
+          b: float, code_ratio: float) -> SingleDiff:
+    """Single differences of the rows both receivers have, above ``elev_mask`` [rad] at both."""
+    bidx = {k: i for i, k in enumerate(bz.keys())}
+    ir, ib = [], []
+    for i, k in enumerate(rz.keys()):
+        j = bidx.get(k)
+        if j is not None:
+            ir.append(i)
+            ib.append(j)
+    ir = np.array(ir, int)
+    ib = np.array(ib, int)
+    if len(ir):
+        ok = (rm.el[ir] >= elev_mask) & (bm.el[ib] >= elev_mask)
+        ir, ib = ir[ok], ib[ok]
+    sat = rz.sat[ir]
+    slot = rz.slot[ir]
+    var_r = zd_variance(sat, rm.el[ir], a, b)
+    var_b = zd_variance(sat, bm.el[ib], a, b)
+    var_l = var_r + var_b
+    keys = [(s[0], int(f), rc, bc) for s, f, rc, bc in zip(sat, slot, rz.code[ir], bz.code[ib])]
+    groups = sorted(set(keys))
+    gid = {g: k for k, g in enumerate(groups)}
+    group = np.array([gid[k] for k in keys], int)
+    return SingleDiff(ir, ib, sat, slot, rz.lam[ir], rm.res_l[ir] - bm.res_l[ib],
+                      rm.res_p[ir] - bm.res_p[ib], var_l, var_l * code_ratio ** 2, rm.el[ir],
+                      rm.los[ir], group, groups)
+
+
+def references(sd: SingleDiff, usable: np.ndarray) -> np.ndarray:
+    """Reference row per group (highest rover elevation among ``usable`` rows); -1 if the
+    group has fewer than two usable rows."""
+    ng = len(sd.groups)
+    ref = np.full(ng, -1, int)
+    for g in range(ng):
+        idx = np.flatnonzero((sd.group == g) & usable)
+        if len(idx) >= 2:
+            ref[g] = idx[np.argmax(sd.el[idx])]
+    return ref
+
+
+def dd_operator(sd: SingleDiff, usable: np.ndarray, ref: np.ndarray
+                ) -> tuple[np.ndarray, np.ndarray]:
+    """(D, rows): D (m, n_sd) with +1 at each usable non-reference row and -1 at its group's
+    reference; ``rows`` (m,) the SD row of each DD's non-reference satellite."""
+    rows = np.flatnonzero(usable & (ref[sd.group] >= 0))
+    rows = rows[rows != ref[sd.group[rows]]]
+    D = np.zeros((len(rows), sd.n))
+    D[np.arange(len(rows)), rows] = 1.0
+    D[np.arange(len(rows)), ref[sd.group[rows]]] = -1.0
+    return D, rows

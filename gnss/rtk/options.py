@@ -1,0 +1,137 @@
+"""Options of the RTK / moving-baseline filter, readable from a TOML file.
+
+Defaults follow RTKLIB demo5's rnx2rtkp defaults where a choice had to be made (15 deg mask,
+ratio 3, fix-and-hold, a = b = 3 mm phase sigma, code/phase error ratio 300).
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import tomllib
+from dataclasses import dataclass, fields, replace
+
+MODES = ("kinematic", "static", "moving-base")
+AR_MODES = ("continuous", "instantaneous", "fix-and-hold", "off")
+
+
+@dataclass(frozen=True)
+class RtkOptions:
+    """Options of :class:`gnss.rtk.RtkSolver`.
+
+    mode: "kinematic" (rover moves; base at a known position), "static" (rover still: no
+        process noise on the position), "moving-base" (base position is the base's own SPP
+        each epoch; the output is the relative vector rover - base).
+    base_pos: ECEF [m] of the base antenna; None = the 1005/1006 position of the base log.
+    baseline_length_m: known antenna separation [m] (moving-base), applied as a
+        pseudo-measurement with sigma ``baseline_sigma_m``; None = unconstrained.
+    systems: constellation letters used. frequencies: carrier bands per system (1-3; slot 1 =
+        L1/E1/B1I, 2 = L2/E5b/B2I, 3 = L5/E5a/B3I).
+    elev_mask_deg: elevation mask [deg]; ar_elev_mask_deg: mask for ambiguities that are fixed.
+    phase_sigma_a_m, phase_sigma_b_m: zero-difference phase sigma a + b/sin(el) model [m]
+        (variance a^2 + b^2/sin^2 el, RTKLIB's); code_phase_ratio: code sigma / phase sigma.
+    sys_factor: variance factor per system (sigma multiplier).
+    ar: "continuous" (fix each epoch, no feedback), "instantaneous" (every epoch from scratch),
+        "fix-and-hold" (validated fixes fed back as tight constraints), "off" (float only).
+    ratio: ratio-test threshold; ratio_adaptive: demo5's threshold that varies with the number
+        of ambiguities; min_success: bootstrapped success-rate gate; min_fix_ambiguities;
+        glonass_ar: also fix GLONASS (needs matching inter-channel biases; off by default).
+    min_lock_epochs: epochs an ambiguity must be tracked before it enters AR.
+    hold_after: consecutive fixed epochs before fix-and-hold starts feeding back;
+        hold_sigma_cycles: sigma of the hold constraint.
+    max_age_s: largest differential age (rover time - base time) [s] used.
+    max_outage_epochs: epochs a satellite may be missing before its ambiguity is dropped.
+    slip_gf_m: geometry-free jump [m] taken as a slip; slip_doppler_cycles: phase vs.
+        Doppler-predicted change [cycles] taken as a slip (0 disables).
+    reject_sigma: innovations beyond this many sigma are rejected; max_innovation_m: and
+        beyond this absolute value [m]; phase rejected on 2 consecutive epochs resets it.
+    accel_h_mps2, accel_v_mps2: process noise (acceleration) for the kinematic velocity
+        model; dynamics False = position re-estimated every epoch (white noise, 30 m sigma).
+    amb_init_sigma_cycles: sigma of a new ambiguity; amb_process_noise: cycles/sqrt(s).
+    """
+
+    mode: str = "kinematic"
+    base_pos: tuple[float, float, float] | None = None
+    baseline_length_m: float | None = None
+    baseline_sigma_m: float = 0.001
+    systems: str = "GRECJ"
+    frequencies: int = 2
+    elev_mask_deg: float = 15.0
+    ar_elev_mask_deg: float = 15.0
+    phase_sigma_a_m: float = 0.003
+    phase_sigma_b_m: float = 0.003
+    code_phase_ratio: float = 300.0
+    tropo: bool = True
+    ar: str = "fix-and-hold"
+    ratio: float = 3.0
+    ratio_adaptive: bool = False
+    min_success: float = 0.999
+    min_fix_ambiguities: int = 4
+    partial_ar: bool = True
+    glonass_ar: bool = False
+    min_lock_epochs: int = 0
+    hold_after: int = 5
+    hold_sigma_cycles: float = 0.03
+    max_age_s: float = 30.0
+    max_outage_epochs: int = 5
+    slip_gf_m: float = 0.05
+    slip_doppler_cycles: float = 0.0
+    reject_sigma: float = 5.0
+    max_innovation_m: float = 30.0
+    dynamics: bool = True
+    accel_h_mps2: float = 3.0
+    accel_v_mps2: float = 1.0
+    amb_init_sigma_cycles: float = 30.0
+    amb_process_noise: float = 1e-4
+
+    def __post_init__(self) -> None:
+        if self.mode not in MODES:
+            raise ValueError(f"mode {self.mode!r}: expected one of {MODES}")
+        if self.ar not in AR_MODES:
+            raise ValueError(f"ar {self.ar!r}: expected one of {AR_MODES}")
+        if not 1 <= int(self.frequencies) <= 3:
+            raise ValueError(f"frequencies {self.frequencies!r}: expected 1, 2 or 3")
+        if not self.ratio >= 1.0:
+            raise ValueError(f"ratio {self.ratio!r}: must be >= 1")
+        if not self.max_age_s > 0:
+            raise ValueError(f"max_age_s {self.max_age_s!r}: must be > 0")
+        bad = set(self.systems) - set("GRECJ")
+        if bad or not self.systems:
+            raise ValueError(f"systems {self.systems!r}: letters from GRECJ")
+        if self.base_pos is not None:
+            bp = tuple(float(v) for v in self.base_pos)
+            if len(bp) != 3 or not all(math.isfinite(v) for v in bp):
+                raise ValueError(f"base_pos {self.base_pos!r}: expected 3 finite ECEF values [m]")
+            object.__setattr__(self, "base_pos", bp)
+        if self.baseline_length_m is not None and not self.baseline_length_m > 0:
+            raise ValueError(f"baseline_length_m {self.baseline_length_m!r}: must be > 0")
+
+    def with_(self, **kw) -> "RtkOptions":
+        return replace(self, **kw)
+
+
+def load_options(path: str | os.PathLike, base: RtkOptions | None = None) -> RtkOptions:
+    """Options from a TOML file: keys are :class:`RtkOptions` field names, at the top level or
+    in an ``[rtk]`` table (dashes allowed for underscores). Unknown keys raise ValueError
+    naming the key and the file."""
+    try:
+        with open(path, "rb") as f:
+            doc = tomllib.load(f)
+    except tomllib.TOMLDecodeError as e:
+        raise ValueError(f"{path}: not valid TOML ({e})") from None
+    table = doc.get("rtk", doc)
+    if not isinstance(table, dict):
+        raise ValueError(f"{path}: [rtk] must be a table")
+    names = {f.name for f in fields(RtkOptions)}
+    kw = {}
+    for k, v in table.items():
+        key = k.replace("-", "_")
+        if key not in names:
+            raise ValueError(f"{path}: unknown option {k!r} (known: {', '.join(sorted(names))})")
+        if key == "base_pos" and v is not None:
+            v = tuple(v)
+        kw[key] = v
+    try:
+        return replace(base or RtkOptions(), **kw)
+    except (TypeError, ValueError) as e:
+        raise ValueError(f"{path}: {e}") from None

@@ -1,0 +1,71 @@
+"""Post-processing a rover log against a base log: epoch time matching and the solver loop."""
+
+from __future__ import annotations
+
+import bisect
+from typing import Callable
+
+from ..ephemeris import EphemerisStore
+from ..reader import LogData
+from ..solution import Solution
+from .options import RtkOptions
+from .solver import RtkSolver
+
+SYNC_TOL_S = 0.005  # base epochs up to this much after the rover epoch count as simultaneous
+
+
+def merged_nav(*logs: LogData) -> EphemerisStore:
+    """One ephemeris store with the broadcast data of every log (same satellites, same
+    broadcast: the union covers gaps in either receiver's decoding)."""
+    nav = EphemerisStore()
+    for lg in logs:
+        nav.merge(lg.nav)
+    return nav
+
+
+def match_base(rover_times: list[float], base_times: list[float]) -> list[int]:
+    """For each rover time [s], the index of the latest base epoch at or before it (within
+    SYNC_TOL_S after), or -1. Both lists increasing (GPST seconds)."""
+    out = []
+    for t in rover_times:
+        k = bisect.bisect_right(base_times, t + SYNC_TOL_S) - 1
+        out.append(k)
+    return out
+
+
+def post_process(rover: LogData, base: LogData, options: RtkOptions = RtkOptions(),
+                 progress: Callable[[int], None] | None = None,
+                 solver: RtkSolver | None = None) -> list[Solution]:
+    """RTK / moving-baseline solutions of every rover epoch of ``rover`` against ``base``.
+
+    The base position is ``options.base_pos``, else the base log's 1005/1006 position (not
+    needed in moving-base mode); ValueError when neither exists. Each rover epoch gets the
+    latest base epoch not after it; the solver reuses a base epoch while its age is within
+    ``options.max_age_s``. ``progress(n)`` is called per rover epoch.
+    """
+    if not rover.epochs:
+        raise ValueError(f"{rover.path}: no observation epochs")
+    if not base.epochs:
+        raise ValueError(f"{base.path}: no observation epochs")
+    solver = solver or RtkSolver(options)
+    if options.mode != "moving-base" and options.base_pos is None:
+        if base.station_ecef is None:
+            raise ValueError(f"{base.path}: no base position (no RTCM 1005/1006 station "
+                             "message, no RINEX APPROX POSITION); give --base-pos X Y Z")
+        solver.set_base_position(base.station_ecef)
+    nav = merged_nav(rover, base)
+    r_ep = sorted(rover.epochs, key=lambda e: e.time.seconds)
+    b_ep = sorted(base.epochs, key=lambda e: e.time.seconds)
+    b_times = [e.time.seconds for e in b_ep]
+    idx = match_base([e.time.seconds for e in r_ep], b_times)
+    out = []
+    last = -1
+    for ep, k in zip(r_ep, idx):
+        b = None
+        if k >= 0 and k != last:
+            b = b_ep[k]
+            last = k
+        out.append(solver.update(ep, b, nav))
+        if progress:
+            progress(1)
+    return out

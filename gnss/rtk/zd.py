@@ -1,0 +1,163 @@
+"""Undifferenced (zero-difference) observations of one receiver epoch, as flat arrays.
+
+One row per (satellite, frequency slot) with a pseudorange and a carrier phase: the signal
+chosen by :data:`SIGNAL_PRIORITY`, its wavelength, the satellite state at the transmit time
+(computed once per epoch: it depends on the pseudorange, not on the receiver position) and,
+from :func:`model`, the range model at a receiver position. Everything per row is vectorized;
+the RTK filter differences these arrays between the receivers.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..atmosphere import saastamoinen_delay_m
+from ..ephemeris import EphemerisStore, GlonassEphemeris
+from ..geodesy import ecef_to_geodetic, enu_rotation
+from ..obs import CLIGHT, LLI_HALF_CYCLE, LLI_SLIP, Epoch, carrier_frequency
+from ..orbit import OMGE_WGS84, select_ephemerides, transmit_states
+
+# Frequency slots (RTKLIB's L1/L2/L5 indices) -> signal codes by preference, per system.
+# The same code is preferred on both receivers, so a system's DDs share one tracking mode
+# wherever possible (mixed modes can differ by a quarter cycle; see ``group`` in dd.py).
+SIGNAL_PRIORITY: dict[str, tuple[tuple[str, ...], ...]] = {
+    "G": (("1C", "1W", "1P", "1X", "1L", "1S"), ("2W", "2P", "2X", "2L", "2S", "2C", "2D"),
+          ("5X", "5Q", "5I")),
+    "J": (("1C", "1X", "1L", "1S"), ("2X", "2L", "2S"), ("5X", "5Q", "5I")),
+    "E": (("1C", "1X", "1B"), ("7Q", "7X", "7I"), ("5Q", "5X", "5I")),
+    "C": (("2I", "2X", "2Q"), ("7I", "7X", "7Q"), ("6I", "6X", "6Q")),
+    "R": (("1C", "1P"), ("2C", "2P"), ()),
+}
+
+
+@dataclass
+class ZdObs:
+    """Rows (satellite, slot) of one receiver epoch; arrays aligned with ``sat``/``slot``.
+
+    pr [m], cp [cycles], dop [Hz], lam [m], lli (RINEX bits), lock_s [s], cn0 [dB-Hz];
+    sat_pos (n,3) ECEF [m] at transmit time, sat_clk (n,) [s]; ``code`` the RINEX code used.
+    """
+
+    time: object
+    sat: np.ndarray          # (n,) str
+    slot: np.ndarray         # (n,) int 0..2
+    code: np.ndarray         # (n,) str
+    pr: np.ndarray
+    cp: np.ndarray
+    dop: np.ndarray
+    lam: np.ndarray
+    lli: np.ndarray
+    lock_s: np.ndarray
+    cn0: np.ndarray
+    sat_pos: np.ndarray
+    sat_clk: np.ndarray
+    excluded: dict
+
+    @property
+    def n(self) -> int:
+        return len(self.sat)
+
+    def keys(self) -> list[tuple[str, int]]:
+        return list(zip(self.sat.tolist(), self.slot.tolist()))
+
+
+def build_zd(epoch: Epoch, nav: EphemerisStore, systems: str, nfreq: int) -> ZdObs:
+    """Flatten ``epoch`` into rows with satellite states; satellites without an ephemeris or
+    without a pseudorange+phase on any slot are listed in ``excluded`` with the reason."""
+    excluded: dict[str, str] = {}
+    cand = [s for s in sorted(epoch.sats) if s[0] in systems]
+    for s in epoch.sats:
+        if s[0] not in systems:
+            excluded[s] = f"system {s[0]} not selected"
+    ephs, why = select_ephemerides(nav, cand, epoch.time)
+    excluded.update(why)
+    rows = []
+    sat_eph, sat_pr = [], []
+    for sat, eph in zip(cand, ephs):
+        if eph is None:
+            continue
+        so = epoch.sats[sat]
+        fcn = so.glo_fcn
+        if fcn is None and isinstance(eph, GlonassEphemeris):
+            fcn = eph.fcn
+        prio = SIGNAL_PRIORITY.get(sat[0], ())
+        first_pr = math.nan
+        got = False
+        for slot in range(min(nfreq, len(prio))):
+            for code in prio[slot]:
+                sig = so.signals.get(code)
+                if sig is None or not (sig.pr > 0 and math.isfinite(sig.cp) and sig.cp != 0):
+                    continue
+                f = carrier_frequency(sat, code, fcn)
+                if not math.isfinite(f):
+                    break
+                rows.append((sat, slot, code, sig.pr, sig.cp, sig.dop, CLIGHT / f, sig.lli,
+                             sig.lock_s, sig.cn0, len(sat_eph)))
+                if not math.isfinite(first_pr):
+                    first_pr = sig.pr
+                got = True
+                break
+        if got:
+            sat_eph.append(eph)
+            sat_pr.append(first_pr)
+        else:
+            excluded[sat] = "no pseudorange+phase on a used signal"
+    if not rows:
+        e = np.zeros(0)
+        return ZdObs(epoch.time, np.zeros(0, "U3"), np.zeros(0, int), np.zeros(0, "U2"), e, e, e,
+                     e, np.zeros(0, int), e, e, np.zeros((0, 3)), e, excluded)
+    st = transmit_states(sat_eph, epoch.time, np.array(sat_pr))
+    cols = list(zip(*rows))
+    isat = np.array(cols[10], int)
+    zd = ZdObs(epoch.time, np.array(cols[0]), np.array(cols[1], int), np.array(cols[2]),
+               np.array(cols[3], float), np.array(cols[4], float), np.array(cols[5], float),
+               np.array(cols[6], float), np.array(cols[7], int), np.array(cols[8], float),
+               np.array(cols[9], float), st.pos[isat], st.clk[isat], excluded)
+    ok = np.all(np.isfinite(zd.sat_pos), axis=1) & np.isfinite(zd.sat_clk)
+    if not ok.all():
+        for s in set(zd.sat[~ok].tolist()):
+            excluded[s] = "satellite position not computable"
+        zd = subset(zd, ok)
+    return zd
+
+
+def subset(zd: ZdObs, mask) -> ZdObs:
+    return ZdObs(zd.time, zd.sat[mask], zd.slot[mask], zd.code[mask], zd.pr[mask], zd.cp[mask],
+                 zd.dop[mask], zd.lam[mask], zd.lli[mask], zd.lock_s[mask], zd.cn0[mask],
+                 zd.sat_pos[mask], zd.sat_clk[mask], zd.excluded)
+
+
+@dataclass
+class ZdModel:
+    """Range model of ZdObs rows at one receiver position: ``model`` = range (with Sagnac)
+    - c dts + troposphere [m]; ``los`` (n,3) unit vectors receiver -> satellite; ``el``
+    elevation [rad]; residuals ``res_p`` = pr - model, ``res_l`` = lam cp - model [m]."""
+
+    model: np.ndarray
+    los: np.ndarray
+    el: np.ndarray
+    res_p: np.ndarray
+    res_l: np.ndarray
+
+
+def model(zd: ZdObs, rcv: np.ndarray, tropo: bool = True) -> ZdModel:
+    """Evaluate the range model of every row at receiver ECEF ``rcv`` [m]."""
+    d = zd.sat_pos - rcv
+    r = np.sqrt(np.einsum("ij,ij->i", d, d))
+    los = d / r[:, None]
+    rng = r + OMGE_WGS84 * (zd.sat_pos[:, 0] * rcv[1] - zd.sat_pos[:, 1] * rcv[0]) / CLIGHT
+    lat, lon, h = ecef_to_geodetic(rcv)
+    up = enu_rotation(lat, lon)[2]
+    el = np.arcsin(np.clip(los @ up, -1.0, 1.0))
+    m = rng - CLIGHT * zd.sat_clk
+    if tropo:
+        m = m + saastamoinen_delay_m(lat, h, np.maximum(el, 0.01))
+    return ZdModel(m, los, el, zd.pr - m, zd.lam * zd.cp - m)
+
+
+def slip_flags(zd: ZdObs) -> tuple[np.ndarray, np.ndarray]:
+    """(loss-of-lock, half-cycle) flags per row from the RINEX LLI bits."""
+    return (zd.lli & LLI_SLIP) != 0, (zd.lli & LLI_HALF_CYCLE) != 0
