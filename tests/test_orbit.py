@@ -202,3 +202,23 @@ def test_glonass_cached_grid_matches_fine_integration_and_is_repeatable():
         np.testing.assert_array_equal(a[0], b[0])
         assert np.linalg.norm(a[0][0] - fine[0, :3]) < 0.01
         assert np.linalg.norm(a[1][0] - fine[0, 3:]) < 1e-5
+
+
+def test_glonass_icd_appendix_j_example():
+    """GLONASS CDMA ICD (2016) Appendix J worked example: state at tb = 11700 s propagated to
+    ti = 12300 s. Its simplified-algorithm result (J.2) is reproduced to ~1 cm when the tiny
+    broadcast accelerations are left out, and the precise result (J.1, computed luni-solar
+    accelerations) is met within 0.6 m using the broadcast accelerations (1.7e-9, -5.41e-9
+    km/s^2)."""
+    x0 = np.array([[7003.008789e3, -12206.626953e3, 21280.765625e3,
+                    0.7835417e3, 2.8042530e3, 1.3525150e3]])
+    j2_pos = np.array([7523.174853e3, -10506.962176e3, 21999.239866e3])
+    j2_vel = np.array([0.95012609e3, 2.85568710e3, 1.04068137e3])
+    j1_pos = np.array([7523.174819e3, -10506.961965e3, 21999.239413e3])
+    j1_vel = np.array([0.950126007e3, 2.855687825e3, 1.040679862e3])
+    x = integrate(x0, np.zeros((1, 3)), np.array([600.0]))
+    assert np.linalg.norm(x[0, :3] - j2_pos) < 0.02
+    assert np.linalg.norm(x[0, 3:] - j2_vel) < 1e-4
+    x = integrate(x0, np.array([[0.0, 1.7e-6, -5.41e-6]]), np.array([600.0]))
+    assert np.linalg.norm(x[0, :3] - j1_pos) < 0.6
+    assert np.linalg.norm(x[0, 3:] - j1_vel) < 2e-3
