@@ -238,6 +238,21 @@ def test_unquantised_ephemeris_within_format_resolution():
     assert np.linalg.norm(sa.pos - sb.pos) < 0.05 and d < 0.15 and dc < 5e-10
 
 
+def test_glonass_1020_roundtrip():
+    const = make_constellation(T0, "R", seed=4)
+    for sat in const.sats:
+        eph = const.ephemeris(sat, T0)
+        raw = encode_ephemeris(eph)
+        m = RTCMReader.parse(raw)
+        assert int(m.identity) == 1020 and m.DF038 == int(sat[1:]) and m.DF040 == eph.fcn + 7
+        back = ephemeris_from_rtcm(m, None)          # N4/NT date it without a hint
+        assert replace(back, source=eph.source) == eph
+        d, dc = _orbit_diff(eph, back, T0)
+        assert d == 0.0 and dc == 0.0
+    with pytest.raises(ValueError, match="tb"):
+        encode_ephemeris(replace(eph, toe=eph.toe + 60.0))
+
+
 def test_bad_values_name_the_field():
     eph = kepler_eph("G12", omega0=1.0, m0=0.3, toe=T0, af0=0.01)
     with pytest.raises(ValueError, match="af0"):

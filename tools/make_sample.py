@@ -6,7 +6,7 @@ scenario made by the project's own simulator (:mod:`gnss.sim`) and encoder
 
 * ``sample_base.rtcm3``: a static base (station 101) at :data:`BASE_ECEF` — 1013 (dates the
   stream), 1005 every 10 s, MSM7 every epoch, ephemerides (1019/1046/1042) of the tracked
-  satellites at the start and every 60 s.
+  satellites when first tracked and every 60 s (:class:`gnss.sim.stream.RtcmStreamer`).
 * ``sample_rover.rtcm3``: a boat antenna (station 202) circling 25-42 m from the base with
   heave and sway — 1013, MSM7 and ephemerides; cycle slips and outages injected.
 * ``sample_truth.csv``: per epoch the GPST tag (week, tow), the rover and base ECEF [m] at their
@@ -28,10 +28,10 @@ from pathlib import Path
 import numpy as np
 
 from gnss.geodesy import geodetic_to_ecef
-from gnss.rtcm.encode import RtcmEncoder, encode_1013, encode_ephemeris, encode_station
 from gnss.sim.constellation import make_constellation
 from gnss.sim.observations import ObservationSimulator
 from gnss.sim.receiver import ErrorModel
+from gnss.sim.stream import RtcmStreamer, StreamOptions
 from gnss.sim.trajectory import boat_path
 from gnss.time import GPSTime
 
@@ -57,8 +57,12 @@ def build_sample() -> dict[str, bytes]:
     sim = ObservationSimulator(const, {"base": BASE_ECEF, "rover": rover},
                                {"base": BASE_ERRORS, "rover": ROVER_ERRORS}, seed=SEED,
                                station_ids={"base": BASE_ID, "rover": ROVER_ID})
-    enc = {"base": RtcmEncoder(BASE_ID, 7, SYSTEMS), "rover": RtcmEncoder(ROVER_ID, 7, SYSTEMS)}
-    out = {"base": [encode_1013(BASE_ID, T0)], "rover": [encode_1013(ROVER_ID, T0)]}
+    streams = {
+        "base": RtcmStreamer(const, BASE_ID, StreamOptions(station_ecef=tuple(BASE_ECEF),
+                                                           systems=SYSTEMS)),
+        "rover": RtcmStreamer(const, ROVER_ID, StreamOptions(systems=SYSTEMS)),
+    }
+    out: dict[str, list[bytes]] = {"base": [], "rover": []}
     truth = io.StringIO()
     truth.write("gpst_week,gpst_tow,rover_x_m,rover_y_m,rover_z_m,base_x_m,base_y_m,base_z_m,"
                 "rover_clock_s,base_clock_s\n")
@@ -66,13 +70,7 @@ def build_sample() -> dict[str, bytes]:
         t = T0 + float(k)
         sims = sim.step(t)
         for name in ("base", "rover"):
-            se = sims[name]
-            if name == "base" and k % 10 == 0:
-                out[name].append(encode_station(BASE_ID, BASE_ECEF, systems=SYSTEMS))
-            if k % 60 == 0:
-                ephs = [const.ephemeris(s, se.truth.t_true) for s in sorted(se.epoch.sats)]
-                out[name].append(b"".join(encode_ephemeris(e) for e in ephs))
-            out[name].append(enc[name].epoch(se.epoch))
+            out[name].append(streams[name].encode(sims[name]))
         r, b = sims["rover"].truth, sims["base"].truth
         truth.write(f"{t.week},{t.tow:.3f},{r.pos[0]:.4f},{r.pos[1]:.4f},{r.pos[2]:.4f},"
                     f"{b.pos[0]:.4f},{b.pos[1]:.4f},{b.pos[2]:.4f},{r.clock_s:.12e},"

@@ -6,7 +6,7 @@ Why our own: pyrtcm (1.2.1) parses but does not build messages; the simulator ne
 that go through the project's framer and decoder. Field layouts follow the standard; the tests
 check every field against pyrtcm's independent parser and our decoder.
 
-Frames are 0xD3, 6 reserved bits, 10-bit length, payload, CRC-24Q (:func:`gnss.crc.crc24q`).
+Frames: :mod:`gnss.rtcm.bitwriter`; ephemeris encoders: :mod:`gnss.rtcm.encode_eph` (re-exported).
 Values that do not fit their field raise ValueError naming the message and field, except MSM
 cell values out of their fine range, which are sent as the standard's "invalid" sentinel and
 counted in :attr:`RtcmEncoder.counts` (as a receiver would do).
@@ -18,55 +18,16 @@ import math
 from collections import Counter
 from typing import Iterable, Sequence
 
-from ..crc import crc24q
-from ..ephemeris import KeplerEphemeris
-from ..nav.common import URA_M, galileo_sisa_m
+from ..ephemeris import GlonassEphemeris, KeplerEphemeris
 from ..obs import CLIGHT, LLI_HALF_CYCLE, LLI_SLIP, Epoch, SatObs, carrier_frequency
-from ..time import (BDT_GPST_OFFSET_S, BDT_WEEK_OFFSET, GAL_WEEK_OFFSET, GPSTime,
-                    leap_seconds)
+from ..time import BDT_GPST_OFFSET_S, GPSTime, leap_seconds
+from .bitwriter import BitWriter, frame
+from .encode_eph import encode_ephemeris
 from .msm import MSM_SYSTEMS, PRN_OFFSET, RANGE_MS, SIGNAL_CODES
 
-SC = math.pi  # semicircles -> rad, as the decoders use
 MAX_CELLS = 64
 _MSM_BASE = {s: n for n, s in MSM_SYSTEMS.items()}  # "G" -> 107
 SIGNAL_IDS = {s: {c: i + 1 for i, c in enumerate(codes) if c} for s, codes in SIGNAL_CODES.items()}
-
-
-class BitWriter:
-    """Big-endian bit packer; ``u``/``s`` append unsigned / two's-complement fields."""
-
-    def __init__(self, where: str = "") -> None:
-        self.value = 0
-        self.nbits = 0
-        self.where = where
-
-    def u(self, v: int, width: int, name: str = "") -> None:
-        v = int(v)
-        if not 0 <= v < (1 << width):
-            raise ValueError(f"{self.where}: {name or 'field'} = {v} does not fit {width} bits")
-        self.value = (self.value << width) | v
-        self.nbits += width
-
-    def s(self, v: int, width: int, name: str = "") -> None:
-        v = int(v)
-        lim = 1 << (width - 1)
-        if not -lim <= v < lim:
-            raise ValueError(f"{self.where}: {name or 'field'} = {v} does not fit {width} "
-                             "signed bits")
-        self.u(v & ((1 << width) - 1), width, name)
-
-    def to_bytes(self) -> bytes:
-        pad = (-self.nbits) % 8
-        return (self.value << pad).to_bytes((self.nbits + pad) // 8, "big")
-
-
-def frame(payload: bytes) -> bytes:
-    """An RTCM3 frame around ``payload`` (at most 1023 bytes)."""
-    if len(payload) > 1023:
-        raise ValueError(f"RTCM3 payload of {len(payload)} bytes exceeds 1023")
-    head = bytes([0xD3, len(payload) >> 8, len(payload) & 0xFF])
-    body = head + payload
-    return body + crc24q(body).to_bytes(3, "big")
 
 
 # --- lock time indicators ------------------------------------------------------------------
@@ -302,7 +263,8 @@ class RtcmEncoder:
         self.counts["msm_frames"] += len(out)
         return b"".join(out)
 
-    def ephemerides(self, ephs: Iterable[KeplerEphemeris], galileo: str = "inav") -> bytes:
+    def ephemerides(self, ephs: Iterable[KeplerEphemeris | GlonassEphemeris],
+                    galileo: str = "inav") -> bytes:
         return b"".join(encode_ephemeris(e, galileo) for e in ephs)
 
 
@@ -347,147 +309,5 @@ def encode_1013(station_id: int, t: GPSTime) -> bytes:
     return frame(w.to_bytes())
 
 
-# --- ephemerides ---------------------------------------------------------------------------
-def _ura_index(m: float) -> int:
-    if not math.isfinite(m):
-        return 15
-    return next((i for i, v in enumerate(URA_M[:15]) if v >= m - 1e-9), 14)
-
-
-def _sisa_index(m: float) -> int:
-    if not math.isfinite(m):
-        return 255
-    return min(range(126), key=lambda i: abs(galileo_sisa_m(i) - m))
-
-
-def _int(v: float, lsb: float, where: str, name: str) -> int:
-    if not math.isfinite(v):
-        raise ValueError(f"{where}: {name} is not finite")
-    return int(round(v / lsb))
-
-
-# (attribute, width, lsb, signed, semicircles) in message order for the Kepler block
-_P = [2.0 ** -k for k in range(70)]
-
-
-def _kepler_fields(w: BitWriter, e: KeplerEphemeris, spec) -> None:
-    for attr, width, lsb, signed, sc in spec:
-        v = getattr(e, attr) / SC if sc else getattr(e, attr)
-        n = _int(v, lsb, w.where, attr)
-        (w.s if signed else w.u)(n, width, attr)
-
-
-def encode_ephemeris(eph: KeplerEphemeris, galileo: str = "inav") -> bytes:
-    """1019 (GPS), 1042 (BeiDou), 1046 (Galileo I/NAV, ``galileo="inav"``) or 1045 (F/NAV)
-    frame of a Keplerian ephemeris. ValueError for other systems or out-of-range values."""
-    sys = eph.sat[0]
-    if sys == "G":
-        return _encode_1019(eph)
-    if sys == "E":
-        if galileo not in ("inav", "fnav"):
-            raise ValueError(f"galileo={galileo!r}: expected 'inav' or 'fnav'")
-        return _encode_gal(eph, 1046 if galileo == "inav" else 1045)
-    if sys == "C":
-        return _encode_1042(eph)
-    raise ValueError(f"{eph.sat}: no ephemeris encoder for system {sys!r} (GPS, Galileo, BeiDou)")
-
-
-def _encode_1019(e: KeplerEphemeris) -> bytes:
-    w = BitWriter(f"RTCM 1019 {e.sat}")
-    w.u(1019, 12, "DF002")
-    w.u(int(e.sat[1:]), 6, "DF009")
-    w.u(e.toe.week % 1024, 10, "DF076")
-    w.u(_ura_index(e.ura_m), 4, "DF077")
-    w.u(1, 2, "DF078")
-    w.s(_int(e.idot / SC, _P[43], w.where, "idot"), 14, "DF079")
-    w.u(e.iode, 8, "DF071")
-    w.u(_int(e.toc.tow, 16.0, w.where, "toc"), 16, "DF081")
-    _kepler_fields(w, e, [("af2", 8, _P[55], True, False), ("af1", 16, _P[43], True, False),
-                          ("af0", 22, _P[31], True, False)])
-    w.u(e.iodc, 10, "DF085")
-    _orbit(w, e, _ORBIT_GPS_GAL, 16, 16.0)
-    w.s(_int(e.tgd, _P[31], w.where, "tgd"), 8, "DF101")
-    w.u(e.health, 6, "DF102")
-    w.u(0, 1, "DF103")
-    w.u(int(e.fit_h > 4.0), 1, "DF137")
-    return frame(w.to_bytes())
-
-
-# Crs .. Omega_dot, shared by 1019 and 1045/1046 (toe is inserted after sqrt_a).
-_ORBIT_GPS_GAL = [("crs", 16, _P[5], True, False), ("delta_n", 16, _P[43], True, True),
-                  ("m0", 32, _P[31], True, True), ("cuc", 16, _P[29], True, False),
-                  ("e", 32, _P[33], False, False), ("cus", 16, _P[29], True, False),
-                  ("sqrt_a", 32, _P[19], False, False), ("@toe", 0, 0, False, False),
-                  ("cic", 16, _P[29], True, False), ("omega0", 32, _P[31], True, True),
-                  ("cis", 16, _P[29], True, False), ("i0", 32, _P[31], True, True),
-                  ("crc", 16, _P[5], True, False), ("omega", 32, _P[31], True, True),
-                  ("omega_dot", 24, _P[43], True, True)]
-
-
-def _orbit(w: BitWriter, e: KeplerEphemeris, spec, toe_width: int, toe_lsb: float) -> None:
-    for item in spec:
-        if item[0] == "@toe":
-            w.u(_int(e.toe_sys, toe_lsb, w.where, "toe"), toe_width, "toe")
-        else:
-            _kepler_fields(w, e, [item])
-
-
-def _encode_gal(e: KeplerEphemeris, msg: int) -> bytes:
-    w = BitWriter(f"RTCM {msg} {e.sat}")
-    w.u(msg, 12, "DF002")
-    w.u(int(e.sat[1:]), 6, "DF252")
-    w.u((e.toe.week - GAL_WEEK_OFFSET) % 4096, 12, "DF289")
-    w.u(e.iode, 10, "DF290")
-    w.u(_sisa_index(e.ura_m), 8, "SISA")
-    w.s(_int(e.idot / SC, _P[43], w.where, "idot"), 14, "DF292")
-    w.u(_int(e.toc.tow, 60.0, w.where, "toc"), 14, "DF293")
-    _kepler_fields(w, e, [("af2", 6, _P[59], True, False), ("af1", 21, _P[46], True, False),
-                          ("af0", 31, _P[34], True, False)])
-    _orbit(w, e, _ORBIT_GPS_GAL, 14, 60.0)
-    w.s(_int(e.tgd, _P[32], w.where, "BGD E1/E5a"), 10, "DF312")
-    h = e.health
-    if msg == 1045:
-        w.u((h >> 4) & 3, 2, "DF314")
-        w.u((h >> 3) & 1, 1, "DF315")
-        w.u(0, 7, "reserved")
-    else:
-        tgd2 = e.tgd2 if math.isfinite(e.tgd2) else 0.0
-        w.s(_int(tgd2, _P[32], w.where, "BGD E5b/E1"), 10, "DF313")
-        w.u((h >> 7) & 3, 2, "DF316")
-        w.u((h >> 6) & 1, 1, "DF317")
-        w.u((h >> 1) & 3, 2, "DF287")
-        w.u(h & 1, 1, "DF288")
-        w.u(0, 2, "reserved")
-    return frame(w.to_bytes())
-
-
-_ORBIT_BDS = [("crs", 18, _P[6], True, False), ("delta_n", 16, _P[43], True, True),
-              ("m0", 32, _P[31], True, True), ("cuc", 18, _P[31], True, False),
-              ("e", 32, _P[33], False, False), ("cus", 18, _P[31], True, False),
-              ("sqrt_a", 32, _P[19], False, False), ("@toe", 0, 0, False, False),
-              ("cic", 18, _P[31], True, False), ("omega0", 32, _P[31], True, True),
-              ("cis", 18, _P[31], True, False), ("i0", 32, _P[31], True, True),
-              ("crc", 18, _P[6], True, False), ("omega", 32, _P[31], True, True),
-              ("omega_dot", 24, _P[43], True, True)]
-
-
-def _encode_1042(e: KeplerEphemeris) -> bytes:
-    w = BitWriter(f"RTCM 1042 {e.sat}")
-    toe_bdt = e.toe - BDT_GPST_OFFSET_S
-    toc_bdt = e.toc - BDT_GPST_OFFSET_S
-    w.u(1042, 12, "DF002")
-    w.u(int(e.sat[1:]), 6, "DF488")
-    w.u((toe_bdt.week - BDT_WEEK_OFFSET) % 8192, 13, "DF489")
-    w.u(_ura_index(e.ura_m), 4, "DF490")
-    w.s(_int(e.idot / SC, _P[43], w.where, "idot"), 14, "DF491")
-    w.u(e.iode % 32, 5, "DF492")
-    w.u(_int(toc_bdt.tow, 8.0, w.where, "toc"), 17, "DF493")
-    _kepler_fields(w, e, [("af2", 11, _P[66], True, False), ("af1", 22, _P[50], True, False),
-                          ("af0", 24, _P[33], True, False)])
-    w.u(e.iodc % 32, 5, "DF497")
-    _orbit(w, e, _ORBIT_BDS, 17, 8.0)
-    w.s(_int(e.tgd, 1e-10, w.where, "TGD1"), 10, "DF513")
-    tgd2 = e.tgd2 if math.isfinite(e.tgd2) else 0.0
-    w.s(_int(tgd2, 1e-10, w.where, "TGD2"), 10, "DF514")
-    w.u(e.health & 1, 1, "DF515")
-    return frame(w.to_bytes())
+__all__ = ["BitWriter", "RtcmEncoder", "encode_1013", "encode_ephemeris", "encode_msm",
+           "encode_station", "frame", "lock_indicator", "lock_indicator_ext", "msm_epoch_field"]

@@ -23,7 +23,7 @@ from typing import Mapping
 
 import numpy as np
 
-from ..atmosphere import KLOBUCHAR_DEFAULT, klobuchar_delay_m, saastamoinen_delay_m
+from ..atmosphere import F_L1, KLOBUCHAR_DEFAULT, klobuchar_delay_m, saastamoinen_delay_m
 from ..ephemeris import EphemerisStore, GlonassEphemeris, KlobucharParams
 from ..geodesy import azel, ecef_to_geodetic
 from ..obs import CLIGHT, Epoch, SignalObs, carrier_frequency
@@ -164,7 +164,11 @@ class ObservationSimulator:
         trop = (saastamoinen_delay_m(lat, hgt, el[idx]) * em.tropo_scale if em.tropo
                 else np.zeros(len(idx)))
         env = multipath_envelope(el[idx])
+        # L1 delay for all satellites at once; each signal scales it by (f_L1 / f)^2
+        iono_l1 = (klobuchar_delay_m(self.iono_params, t_true.tow, lat, lon, az[idx], el[idx])
+                   * em.iono_scale if em.iono else np.zeros(len(idx)))
         rng = st.rng
+        cn0_el = [cn0_model(el[idx], b) for b in range(max(len(c) for c in self.signals.values()))]
         for j, i in enumerate(vis):
             sat = self.sats[i]
             t_s = t_true.seconds
@@ -183,10 +187,9 @@ class ObservationSimulator:
                 if not (math.isfinite(f) and math.isfinite(gd)):
                     continue
                 lam = CLIGHT / f
-                iono = (float(klobuchar_delay_m(self.iono_params, t_true.tow, lat, lon, az[i],
-                                                el[i], f)) * em.iono_scale if em.iono else 0.0)
+                iono = float(iono_l1[j]) * (F_L1 / f) ** 2
                 tr = st.track(sat, code, t_s, dt, (gd + 2.0 * iono) / lam, first)
-                cn0 = float(cn0_model(el[i], b)) + rng.normal(0.0, 0.3)
+                cn0 = float(cn0_el[b][j]) + rng.normal(0.0, 0.3)
                 k_noise = 10.0 ** ((em.cn0_ref_dbhz - cn0) / 20.0)
                 half, hflag = st.half_cycle(tr, t_s)
                 pr = (geo + iono + trop[j] + gd + em.multipath_code_m * env[j] * tr.mp_code
@@ -204,10 +207,10 @@ class ObservationSimulator:
         return SimEpoch(ep, truth)
 
 
-def _light_time(ephs, t_true: GPSTime, rcv: np.ndarray, iterations: int = 4):
+def _light_time(ephs, t_true: GPSTime, rcv: np.ndarray, iterations: int = 2):
     """Satellite states at transmit time and the geometric range [m] to ``rcv`` in the frame of
     reception, solving tau = |R(omega tau) r_s(t - tau) - r_r| / c by fixed point (converges
-    by a factor ~1e-5 per iteration). Returns pos (rotated), vel (rotated), clk, drift, rho."""
+    by a factor ~1e-5 per iteration: from 75 ms the second step is at 1e-12 s). Returns pos (rotated), vel (rotated), clk, drift, rho."""
     n = len(ephs)
     tau = np.full(n, 0.075)
     for _ in range(iterations):
