@@ -150,3 +150,22 @@ def test_bad_input(a, Q, msg):
 def test_bad_candidate_count():
     with pytest.raises(ValueError, match="m"):
         lambda_search(A3, Q3, m=0)
+
+
+def test_plain_and_pivoted_ltdl_kernels():
+    from gnss.ambiguity import _kernels as K
+    rng = np.random.default_rng(8)
+    _, Q = random_problem(rng, 7, corr=0.99)
+    L, D, perm, st = K.ltdl(Q, False)
+    assert st == K.OK and np.array_equal(perm, np.arange(7))
+    np.testing.assert_allclose(L.T @ np.diag(D) @ L, Q, rtol=1e-12, atol=1e-12)
+    # Unconditioned last, fully conditioned first: D[-1] = Q[-1,-1], D[0] = 1 / (Q^-1)[0,0].
+    assert D[-1] == pytest.approx(Q[-1, -1], rel=1e-14)
+    assert D[0] == pytest.approx(1 / np.linalg.inv(Q)[0, 0], rel=1e-9)
+    Lp, Dp, pp, st = K.ltdl(Q, True)
+    assert st == K.OK and sorted(pp) == list(range(7))
+    Qp = Q[np.ix_(pp, pp)]
+    np.testing.assert_allclose(Lp.T @ np.diag(Dp) @ Lp, Qp, rtol=1e-10, atol=1e-12)
+    assert np.prod(Dp) == pytest.approx(np.prod(D), rel=1e-9)
+    # Pivoting puts the smallest diagonal entry last.
+    assert Dp[-1] == pytest.approx(np.min(np.diag(Q)))

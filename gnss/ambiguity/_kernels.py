@@ -28,27 +28,55 @@ LOOP_LIMIT = 2
 
 
 @njit(cache=True)
-def ltdl(Q):
-    """Q = L^T diag(D) L. Returns (L, D, status); status NOT_POSITIVE_DEFINITE stops at a D <= 0."""
+def ltdl(Q, pivot):
+    """Q[perm][:, perm] = L^T diag(D) L. Returns (L, D, perm, status).
+
+    pivot=True: symmetric pivoting of MLAMBDA (Chang et al. 2005, sec. 3.1): at each step
+    (from the last index down) the smallest remaining diagonal of the Schur complement is
+    moved to the current position, so D comes out nearly decreasing and the reduction needs
+    far fewer permutations (measured on the simulated DD covariances, n = 60: 1504 -> 341
+    swaps, reduction 1.15 ms -> 0.20 ms). pivot=False: plain factorization, perm = identity
+    (RTKLIB's ``LD``). status NOT_POSITIVE_DEFINITE stops at a pivot D <= 0 (or NaN).
+    """
     n = Q.shape[0]
     A = Q.copy()
     L = np.zeros((n, n))
     D = np.zeros(n)
+    perm = np.arange(n)
     for i in range(n - 1, -1, -1):
+        if pivot:
+            p = i
+            for j in range(i):
+                if A[j, j] < A[p, p]:
+                    p = j
+            if p != i:
+                for c in range(n):
+                    t = A[p, c]
+                    A[p, c] = A[i, c]
+                    A[i, c] = t
+                for r in range(n):
+                    t = A[r, p]
+                    A[r, p] = A[r, i]
+                    A[r, i] = t
+                for r in range(i + 1, n):
+                    t = L[r, p]
+                    L[r, p] = L[r, i]
+                    L[r, i] = t
+                tp = perm[p]
+                perm[p] = perm[i]
+                perm[i] = tp
         D[i] = A[i, i]
         if not D[i] > 0.0:  # also catches NaN
-            return L, D, NOT_POSITIVE_DEFINITE
-        a = np.sqrt(D[i])
-        for j in range(i + 1):
-            L[i, j] = A[i, j] / a
+            return L, D, perm, NOT_POSITIVE_DEFINITE
+        L[i, i] = 1.0
+        for j in range(i):
+            L[i, j] = A[i, j] / D[i]
+        # Schur complement of the leading block, kept full and symmetric for the pivoting.
         for j in range(i):
             lij = L[i, j]
-            for k in range(j + 1):
-                A[j, k] -= L[i, k] * lij
-        lii = L[i, i]
-        for j in range(i + 1):
-            L[i, j] /= lii
-    return L, D, OK
+            for k in range(i):
+                A[j, k] -= lij * A[i, k]
+    return L, D, perm, OK
 
 
 @njit(cache=True)
@@ -88,8 +116,9 @@ def _perm(L, D, j, delta, Z):
 
 
 @njit(cache=True)
-def reduction(L, D):
-    """Decorrelate in place (MLAMBDA reduction); returns the integer unimodular Z (float array).
+def reduction(L, D, Z):
+    """Decorrelate L, D in place (LAMBDA reduction as in RTKLIB); Z (float, unimodular, e.g.
+    the pivoting permutation) is updated in place so that Z^T Q Z = L^T diag(D) L holds.
 
     A permutation is done only if it lowers D[j+1] by more than a relative 1e-12: RTKLIB uses
     an absolute 1e-6, which for well-determined ambiguities (D ~ 1e-5 cycle^2 after a few
@@ -97,7 +126,6 @@ def reduction(L, D):
     rounding.
     """
     n = D.shape[0]
-    Z = np.eye(n)
     j = n - 2
     k = n - 2
     while j >= 0:
@@ -111,15 +139,68 @@ def reduction(L, D):
             j = n - 2
         else:
             j -= 1
-    return Z
 
 
 @njit(cache=True)
-def search(L, D, zs, m, maxloop):
+def initial_radius(L, D, zs, m):
+    """Upper bound of the m-th smallest squared norm, to start the search with a finite radius.
+
+    de Jonge & Tiberius (1996) "chistart": the bootstrapped (sequentially rounded) vector and
+    its n neighbours (one level rounded the other way, the levels below re-bootstrapped) are
+    n + 1 distinct integer vectors, so the m-th smallest of their norms bounds the m-th best.
+    Without it the shrinking search's first radius comes from the zig-zag at level 0, which
+    can be 1/D[0] and makes the search explode when all D are small (measured: random SPD
+    Q, n = 40, cond 6e6: 159 ms -> see benchmarks/lambda_ar.py "rand" rows). O(n^3 / 3).
+    Returns inf when m > n + 1.
+    """
+    n = D.shape[0]
+    if m > n + 1:
+        return np.inf
+    S = np.zeros((n, n))
+    zb = np.zeros(n)
+    z = np.zeros(n)
+    dist = np.zeros(n)
+    norms = np.zeros(n + 1)
+    zb[n - 1] = zs[n - 1]
+    for k in range(n - 1, -1, -1):
+        z[k] = np.floor(zb[k] + 0.5)
+        y = zb[k] - z[k]
+        d = dist[k] + y * y / D[k]
+        if k > 0:
+            dist[k - 1] = d
+            dz = z[k] - zb[k]
+            for i in range(k):
+                S[k - 1, i] = S[k, i] + dz * L[k, i]
+            zb[k - 1] = zs[k - 1] + S[k - 1, k - 1]
+        else:
+            norms[n] = d
+    srow = np.zeros(n)
+    for k in range(n):
+        y = zb[k] - z[k]
+        zk = z[k] + (-1.0 if y <= 0.0 else 1.0)
+        yk = zb[k] - zk
+        d = dist[k] + yk * yk / D[k]
+        for i in range(k):
+            srow[i] = S[k, i] + (zk - zb[k]) * L[k, i]
+        for j in range(k - 1, -1, -1):
+            zbj = zs[j] + srow[j]
+            zj = np.floor(zbj + 0.5)
+            yj = zbj - zj
+            d += yj * yj / D[j]
+            for i in range(j):
+                srow[i] += (zj - zbj) * L[j, i]
+        norms[k] = d
+    norms.sort()
+    return norms[m - 1]
+
+
+@njit(cache=True)
+def search(L, D, zs, m, maxloop, radius=np.inf):
     """MLAMBDA depth-first search with shrinking ellipsoid for the m best integer vectors.
 
     Minimizes (z - zs)^T (L^T D L)^{-1} (z - zs). Returns (zn (m, n), s (m,), status), sorted
     by squared norm s ascending. Enumeration starts at index n-1 (see module docstring).
+    radius: initial squared radius; must be >= the m-th best norm (see initial_radius).
     """
     n = D.shape[0]
     S = np.zeros((n, n))
@@ -131,7 +212,7 @@ def search(L, D, zs, m, maxloop):
     s = np.full(m, np.inf)
     nn = 0
     imax = 0
-    maxdist = np.inf
+    maxdist = radius
     k = n - 1
     zb[k] = zs[k]
     z[k] = np.floor(zb[k] + 0.5)

@@ -85,13 +85,14 @@ def decorrelate(Q: np.ndarray) -> Decorrelation:
     Raises ValueError if Q is not positive definite (a conditional variance D[i] <= 0).
     """
     Qm = np.ascontiguousarray(Q, dtype=float)
-    L, D, st = K.ltdl(Qm)
+    L, D, perm, st = K.ltdl(Qm, True)
     if st != K.OK:
-        i = int(np.flatnonzero(~(D > 0))[-1]) if np.any(~(D > 0)) else -1
+        i = int(np.flatnonzero(~(D > 0))[-1])
         raise ValueError(
-            f"Q is not positive definite: conditional variance D[{i}] = {D[i]:.3g} <= 0 "
-            "in the LtDL factorization")
-    Z = K.reduction(L, D)
+            f"Q is not positive definite: conditional variance {D[i]:.3g} <= 0 for ambiguity "
+            f"{int(perm[i])} in the LtDL factorization")
+    Z = np.ascontiguousarray(np.eye(Qm.shape[0])[:, perm])
+    K.reduction(L, D, Z)
     # Rounding in the Gauss steps keeps Z integral; guard against a float drift anyway.
     Zi = np.rint(Z).astype(np.int64)
     return Decorrelation(Zi, L, D)
@@ -107,7 +108,10 @@ def search_decorrelated(dec: Decorrelation, z_float: np.ndarray, m: int = 2,
     """
     z = np.asarray(z_float, dtype=float)
     z0 = np.floor(z + 0.5)
-    zn, s, st = K.search(dec.L, dec.D, z - z0, int(m), int(maxloop))
+    zf = z - z0
+    # Slightly enlarged so the bounding vectors themselves are not lost to rounding.
+    radius = K.initial_radius(dec.L, dec.D, zf, int(m)) * (1.0 + 1e-9) + 1e-12
+    zn, s, st = K.search(dec.L, dec.D, zf, int(m), int(maxloop), radius)
     zc = np.rint(zn).astype(np.int64) + z0.astype(np.int64)
     return zc, s, _STATUS[st]
 
