@@ -181,3 +181,53 @@ def test_elevation_mask_and_determinism(const):
         sim.step(T0)
     with pytest.raises(ValueError, match="ECEF"):
         ObservationSimulator(const, {"a": [0.0, 0.0, 1.0]})
+
+
+def test_code_minus_phase_is_twice_the_ionosphere(const):
+    # P - lambda L = 2 I + group delay - lambda N: the ionosphere delays code and advances phase
+    from gnss.orbit import group_delay_m
+
+    sim = ObservationSimulator(const, {"a": SITE}, ErrorModel.off(iono=True, tropo=True), seed=2)
+    se = sim.run(T0, 1)["a"][0]
+    n = 0
+    for sat, sig in se.epoch.iter_signals():
+        so = se.epoch.sats[sat]
+        lam = CLIGHT / carrier_frequency(sat, sig.code, so.glo_fcn)
+        eph = const.ephemeris(sat, se.truth.t_true)
+        i = se.truth.iono_m[(sat, sig.code)]
+        assert i > 0.5                                     # metres on L-band at daytime
+        cmp_ = sig.pr - sig.cp * lam
+        want = 2 * i + group_delay_m(eph, sig.code) - lam * se.truth.ambiguity[(sat, sig.code)]
+        assert cmp_ == pytest.approx(want, abs=1e-6)
+        n += 1
+        # the 1/f^2 law between the signals of a satellite
+        first = next(iter(so.signals))
+        f0 = carrier_frequency(sat, first, so.glo_fcn)
+        f = carrier_frequency(sat, sig.code, so.glo_fcn)
+        assert i / se.truth.iono_m[(sat, first)] == pytest.approx((f0 / f) ** 2, rel=1e-12)
+    assert n > 40
+
+
+@pytest.mark.parametrize("moving,tol_hz", [(False, 2e-4), (True, 5e-3)])
+def test_doppler_is_minus_the_phase_rate(const, moving, tol_hz):
+    # The mean of the two end Dopplers equals minus the mean phase rate up to dt^2/12 times
+    # the range jerk: ~1e-5 m/s static, ~1e-3 m/s on a 1 m/s boat turning on a 10 m circle.
+    ant = boat_path(SITE, T0, speed_mps=1.0, heave_m=0.0, sway_m=0.0) if moving else SITE
+    sim = ObservationSimulator(const, {"a": ant}, ErrorModel.off(), seed=2)
+    a, b = sim.run(T0, 2)["a"]
+    dt = b.truth.t_true - a.truth.t_true
+    n = 0
+    for sat, sig in b.epoch.iter_signals():
+        s0 = a.epoch.signal(sat, sig.code)
+        rate = (sig.cp - s0.cp) / dt
+        assert 0.5 * (sig.dop + s0.dop) == pytest.approx(-rate, abs=tol_hz)
+        assert abs(sig.dop) > 10.0
+        n += 1
+    assert n > 40
+
+
+def test_error_model_rejects_bad_values():
+    with pytest.raises(ValueError, match="slip_rate"):
+        ErrorModel(slip_rate=-1.0)
+    with pytest.raises(ValueError, match="elev_mask_deg"):
+        ErrorModel(elev_mask_deg=95.0)

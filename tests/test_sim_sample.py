@@ -22,6 +22,12 @@ def built():
 
 
 @pytest.fixture(scope="module")
+def logs():
+    # no time hint: the streams' 1013 dates them
+    return {n: read_log(DATA / n) for n in ("sample_base.rtcm3", "sample_rover.rtcm3")}
+
+
+@pytest.fixture(scope="module")
 def truth():
     with open(DATA / "sample_truth.csv", newline="") as f:
         rows = list(csv.DictReader(f))
@@ -42,8 +48,8 @@ def test_main_writes_the_files(tmp_path, built):
 
 
 @pytest.mark.parametrize("name", ["sample_base.rtcm3", "sample_rover.rtcm3"])
-def test_sample_decodes_completely(name, truth):
-    d = read_log(DATA / name)                  # no time hint: 1013 dates the stream
+def test_sample_decodes_completely(name, truth, logs):
+    d = logs[name]
     assert d.rejects == [] and d.problems == []
     assert len(d.epochs) == make_sample.N_EPOCHS == len(truth)
     for ep, row in zip(d.epochs, truth):
@@ -60,7 +66,7 @@ def test_sample_decodes_completely(name, truth):
         assert "RTCM 1005" not in d.messages
 
 
-def test_sample_truth_geometry_and_spp(truth):
+def test_sample_truth_geometry_and_spp(truth, logs):
     base = np.array([[float(r[f"base_{k}_m"]) for k in "xyz"] for r in truth])
     rover = np.array([[float(r[f"rover_{k}_m"]) for k in "xyz"] for r in truth])
     assert np.allclose(base, make_sample.BASE_ECEF, atol=1e-4)
@@ -69,16 +75,48 @@ def test_sample_truth_geometry_and_spp(truth):
     speed = np.linalg.norm(np.diff(rover, axis=0), axis=1)
     assert 0.5 < np.median(speed) < 3.0       # a slow boat, 1 Hz
     for name, pos in (("sample_base.rtcm3", base), ("sample_rover.rtcm3", rover)):
-        d = read_log(DATA / name)
+        d = logs[name]
         solver = SppSolver(d.nav)
         err = np.array([np.linalg.norm(solver.solve(ep).pos - p) for ep, p in zip(d.epochs, pos)])
         assert err.max() < 5.0, name
 
 
-def test_rover_carries_injected_slips_base_none():
+def test_rover_carries_injected_slips_base_none(logs):
     slips = {}
-    for name in ("sample_base.rtcm3", "sample_rover.rtcm3"):
-        d = read_log(DATA / name)
+    for name, d in logs.items():
         slips[name] = sum(1 for ep in d.epochs for _, s in ep.iter_signals() if s.slip)
     assert slips["sample_base.rtcm3"] == 0
     assert slips["sample_rover.rtcm3"] >= 2
+
+
+def test_sample_double_differences_are_integers(truth, logs):
+    """Through the whole encode/decode path and with the solver's own range model
+    (transmit_states + geometric_range, not the simulator's light-time code), the base-rover
+    double-differenced phase minus geometry is an integer number of cycles plus millimetres."""
+    from gnss.obs import CLIGHT, carrier_frequency
+    from gnss.orbit import geometric_range, transmit_states
+
+    logs = {n: logs[f"sample_{n}.rtcm3"] for n in ("base", "rover")}
+    pos = {n: np.array([[float(r[f"{n}_{k}_m"]) for k in "xyz"] for r in truth])
+           for n in ("base", "rover")}
+    resid = []
+    for k in range(len(truth)):
+        sd = {}
+        for n, d in logs.items():
+            ep = d.epochs[k]
+            sats = sorted(s for s in ep.sats if s[0] == "G" and ep.signal(s, "1C") is not None)
+            ephs = [d.nav.select(s, ep.time) for s in sats]
+            pr = np.array([ep.signal(s, "1C").pr for s in sats])
+            st = transmit_states(ephs, ep.time, pr)
+            rho, _ = geometric_range(st.pos, pos[n][k])
+            lam = CLIGHT / carrier_frequency("G01", "1C")
+            sd[n] = {s: ep.signal(s, "1C").cp * lam - rho[i] + CLIGHT * st.clk[i]
+                     for i, s in enumerate(sats)}
+        common = sorted(set(sd["base"]) & set(sd["rover"]))
+        ref = common[0]
+        for s in common[1:]:
+            dd = (sd["rover"][s] - sd["rover"][ref]) - (sd["base"][s] - sd["base"][ref])
+            resid.append(dd / lam - round(dd / lam))
+    resid = np.array(resid) * lam
+    assert len(resid) > 1000
+    assert np.abs(resid).max() < 0.05 and resid.std() < 0.01

@@ -156,11 +156,14 @@ class ObservationSimulator:
             return SimEpoch(ep, truth)
         idx = np.array(vis)
         e_los = (pos[idx] - rcv) / rho[idx, None]
-        # range rate incl. the rate of the Sagnac term omega_e (xs yr - ys xr) / c
-        vs = vel[idx]
+        # Exact rate of rho = |R(w tau) r_s(t - tau) - r_r(t)| with tau = rho / c: with
+        # A = e.R v_s, B = w e.(p_y, -p_x, 0), C = e.v_r, rho' = (A - C) / (1 + (A - B) / c).
+        # (The frame is that of reception, so no separate Sagnac-rate term appears.)
         ps = pos[idx]
-        rdot = np.einsum("ij,ij->i", e_los, vs - vr) + OMGE_WGS84 / CLIGHT * (
-            vs[:, 0] * rcv[1] + ps[:, 0] * vr[1] - vs[:, 1] * rcv[0] - ps[:, 1] * vr[0])
+        a_ = np.einsum("ij,ij->i", e_los, vel[idx])
+        b_ = OMGE_WGS84 * (e_los[:, 0] * ps[:, 1] - e_los[:, 1] * ps[:, 0])
+        c_ = e_los @ vr
+        rdot = (a_ - c_) / (1.0 + (a_ - b_) / CLIGHT)
         trop = (saastamoinen_delay_m(lat, hgt, el[idx]) * em.tropo_scale if em.tropo
                 else np.zeros(len(idx)))
         env = multipath_envelope(el[idx])

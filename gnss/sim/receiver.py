@@ -54,6 +54,21 @@ class ErrorModel:
     half_cycle_s: float = 0.0
     elev_mask_deg: float = 10.0
 
+    def __post_init__(self) -> None:
+        for name in ("iono_scale", "tropo_scale", "clock_bias_noise", "clock_drift_noise",
+                     "code_sigma_m", "phase_sigma_m", "doppler_sigma_hz", "multipath_code_m",
+                     "multipath_phase_m", "multipath_tau_s", "slip_rate", "outage_rate",
+                     "outage_mean_s", "half_cycle_s"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v >= 0):
+                raise ValueError(f"ErrorModel.{name} = {v!r}: must be finite and >= 0")
+        if not -90.0 <= self.elev_mask_deg < 90.0:
+            raise ValueError(f"ErrorModel.elev_mask_deg = {self.elev_mask_deg!r}: "
+                             "expected -90..90 degrees")
+        if abs(self.clock_bias_s) >= 0.1:
+            raise ValueError(f"ErrorModel.clock_bias_s = {self.clock_bias_s!r}: "
+                             "a receiver clock beyond 100 ms does not fit RTCM MSM ranges")
+
     @classmethod
     def off(cls, **kw) -> "ErrorModel":
         """No atmosphere, noise, multipath or events; the receiver clock stays (it is part of
