@@ -95,12 +95,16 @@ def test_msm_roundtrip_through_our_decoder(sim_epochs, msm):
     assert sum(1 for ep in out for _, s in ep.iter_signals() if s.lli & LLI_HALF_CYCLE) > 0
 
 
-def test_msm7_agrees_with_pyrtcm(sim_epochs):
+@pytest.mark.parametrize("msm", [7, 4])
+def test_msm_agrees_with_pyrtcm(sim_epochs, msm):
     _, eps = sim_epochs
     ep = eps[-1]
     fr = Framer()
-    frames = [f.data for f in fr.feed(RtcmEncoder(5, 7).epoch(ep))]
+    frames = [f.data for f in fr.feed(RtcmEncoder(5, msm).epoch(ep))]
     assert [f.kind for f in fr.finish()] == []
+    f_pr, f_ph, f_cn = ("DF405", "DF406", "DF408") if msm == 7 else ("DF400", "DF401", "DF403")
+    pr_tol = 2.0 ** (-30 if msm == 7 else -25) * RANGE_MS + 1e-9
+    ph_tol = 2.0 ** (-32 if msm == 7 else -30) * RANGE_MS + 1e-9
     systems = set()
     for k, raw in enumerate(frames):
         assert crc24q(raw) == 0                           # CRC over message + CRC vanishes
@@ -108,6 +112,7 @@ def test_msm7_agrees_with_pyrtcm(sim_epochs):
         meta, sats, cells = parse_msm(m)
         assert m.DF393 == (1 if k < len(frames) - 1 else 0)
         sysc = {"107": "G", "108": "R", "109": "E", "112": "C", "111": "J"}[m.identity[:3]]
+        assert int(m.identity[3]) == msm
         systems.add(sysc)
         assert meta["epoch"] == msm_epoch_field(sysc, ep.time) % (1 << 27 if sysc == "R" else 1 << 30)
         rough = {c["PRN"]: c["DF397"] + c["DF398"] for c in sats}
@@ -117,10 +122,13 @@ def test_msm7_agrees_with_pyrtcm(sim_epochs):
             sig = ep.signal(sat, c["CELLSIG"])
             lam = _lam(sat, sig.code, ep.sats[sat])
             r = rough[c["CELLPRN"]]
-            assert abs((r + c["DF405"]) * RANGE_MS - sig.pr) < 2.0 ** -30 * RANGE_MS + 1e-9
-            assert abs((r + c["DF406"]) * RANGE_MS - sig.cp * lam) < 2.0 ** -32 * RANGE_MS + 1e-9
-            assert c["DF408"] == sig.cn0
+            assert abs((r + c[f_pr]) * RANGE_MS - sig.pr) < pr_tol
+            assert abs((r + c[f_ph]) * RANGE_MS - sig.cp * lam) < ph_tol
+            assert c[f_cn] == (sig.cn0 if msm == 7 else round(sig.cn0))
             assert c["DF420"] == int(bool(sig.lli & LLI_HALF_CYCLE))
+            if msm == 7:
+                rate = next(x for x in sats if x["PRN"] == c["CELLPRN"])["DF399"] + c["DF404"]
+                assert abs(rate + sig.dop * lam) <= 0.5e-4 + 1e-9
     assert systems == {"G", "R", "E", "C", "J"}
 
 

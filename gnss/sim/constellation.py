@@ -185,10 +185,12 @@ class Constellation:
         return st
 
 
-def _kepler_issue(m: SatelliteModel, toe: GPSTime, interval_s: float) -> KeplerEphemeris:
+def _kepler_issue(m: SatelliteModel, toe: GPSTime, interval_s: float,
+                  system: str | None = None) -> KeplerEphemeris:
     """The issue with reference time ``toe`` of satellite model ``m``: mean elements carried
-    from ``t_ref`` to toe, then quantised to the broadcast resolution."""
-    sys = m.sat[0]
+    from ``t_ref`` to toe, then quantised to the broadcast resolution of ``system`` (default
+    the satellite's; GLONASS borrows GPS's constants for its reference orbit)."""
+    sys = system or m.sat[0]
     r = _RES[sys]
     dt = toe.seconds - m.t_ref
     toe_sys = _system_toe_tow(sys, toe)
@@ -224,8 +226,7 @@ def galileo_fnav(eph: KeplerEphemeris) -> KeplerEphemeris:
 
 def _glonass_issue(m: SatelliteModel, toe: GPSTime) -> GlonassEphemeris:
     """State vector at toe from the Keplerian reference orbit (ECEF, rotating frame)."""
-    k = replace(m, sat="G01")  # borrow the GPS constants for the Kepler evaluation
-    eph = _kepler_issue(k, toe, 1800.0)
+    eph = _kepler_issue(m, toe, 1800.0, system="G")
     pos, vel, _, _ = kepler_states([eph], toe)
     dt = toe.seconds - m.t_ref
     taun = _q(-(m.af0 + m.af1 * dt), 2.0 ** -30)
@@ -271,8 +272,7 @@ def _satellite(sat: str, slot: int, n: int, shell: ShellSpec, epoch: GPSTime,
     # Mean anomaly so that the argument of latitude is u (to first order in e).
     m0 = _wrap(u - omega)
     a = shell.a_m * (1.0 + rng.normal(0.0, 2e-5))
-    sys_k = "G" if sys == "R" else sys
-    toe_sys = _system_toe_tow(sys_k, epoch)
+    toe_sys = _system_toe_tow(sys, epoch)
     # The node's Earth-fixed longitude at the reference epoch is Omega0 - omge toe_sys; the
     # planes' spacing is what matters, so Omega0 is taken as the plane angle itself.
     omega0 = _wrap(raan_inertial)
