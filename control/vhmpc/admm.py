@@ -1,0 +1,402 @@
+"""OSQP's ADMM on the stage-wise KKT factorization (thesis 5.5-5.7).
+
+Why not osqp itself: its Python API has no hook for the linear system, and
+its AMD-ordered LDL' must be redone from scratch for every horizon. This
+implements the same iteration (Ruiz scaling, rho/sigma/alpha, over-relaxation,
+the unscaled primal/dual residual and duality-gap termination test with
+eps_abs/eps_rel, primal/dual infeasibility certificates, adaptive rho) on the
+forward-recursive factorization of ``kernels``, whose per-stage Schur
+complements are kept so that a horizon change refactors only the stages past
+min(N, N') and a model change from stage j only the stages from j.
+
+Units are those of the QP; times in seconds.
+"""
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from . import kernels as kn
+from .stage import StageData
+
+RHO_MIN, RHO_MAX, RHO_EQ_OVER_RHO_INEQ, RHO_TOL = 1e-6, 1e6, 1e3, 1e-4
+MIN_SCALING, MAX_SCALING = 1e-4, 1e4
+
+SOLVED = "solved"
+SOLVED_INACCURATE = "solved inaccurate"
+PRIMAL_INFEASIBLE = "primal infeasible"
+DUAL_INFEASIBLE = "dual infeasible"
+MAX_ITER = "maximum iterations reached"
+TIME_LIMIT = "time limit reached"
+NON_CONVEX = "non convex"
+
+
+@dataclass(frozen=True)
+class ADMMSettings:
+    """Defaults are osqp 1.1.3's. time_limit 0 = none (checked every check_termination iterations)."""
+
+    rho: float = 0.1
+    sigma: float = 1e-6
+    alpha: float = 1.6
+    eps_abs: float = 1e-3
+    eps_rel: float = 1e-3
+    eps_prim_inf: float = 1e-4
+    eps_dual_inf: float = 1e-4
+    max_iter: int = 4000
+    check_termination: int = 25
+    check_dualgap: bool = True
+    scaling: int = 10
+    adaptive_rho: bool = True
+    adaptive_rho_interval: int = 50
+    adaptive_rho_tolerance: float = 5.0
+    time_limit: float = 0.0
+
+    def __post_init__(self):
+        if self.check_termination < 1:
+            raise ValueError("check_termination must be >= 1")
+        if not (self.rho > 0 and self.sigma > 0 and 0 < self.alpha < 2):
+            raise ValueError(f"need rho > 0, sigma > 0, 0 < alpha < 2; got {self.rho}, {self.sigma}, {self.alpha}")
+
+
+@dataclass
+class StageSolution:
+    """x: (N+1, nv) stage variables; yl (N+1, m), yc (N+1, nc) multipliers (OSQP sign
+    convention); obj = 1/2 x'Px + q'x (without StageData constants)."""
+
+    status: str
+    N: int
+    x: np.ndarray | None
+    yl: np.ndarray | None
+    yc: np.ndarray | None
+    obj: float
+    iterations: int
+    solve_time: float
+    prim_res: float
+    dual_res: float
+    rho: float
+
+    @property
+    def ok(self) -> bool:
+        return self.status == SOLVED
+
+
+def _pattern(*arrays):
+    mask = np.zeros(arrays[0].shape[1:], bool)
+    for a in arrays:
+        mask |= np.any(a != 0, axis=0)
+    i, j = np.nonzero(mask)
+    return mask, np.ascontiguousarray(i, np.int64), np.ascontiguousarray(j, np.int64)
+
+
+def _limit(v):
+    v = np.where(v < MIN_SCALING, 1.0, v)
+    return np.minimum(v, MAX_SCALING)
+
+
+def ruiz(d: StageData, iters: int):
+    """OSQP's modified Ruiz equilibration of the N_max problem, stage-wise.
+
+    Returns (D (K,nv), El (K,m) interior rows, Elt (K,m) terminal rows,
+    Ec (K,nc), c). The scaling is fixed once, for every horizon, so that a
+    horizon change does not change the scaled stages already factored (any
+    positive diagonal scaling is a valid preconditioner).
+    """
+    K, nv, m, nc = d.K, d.nv, d.m, d.nc
+    Nm = K - 1
+    D, El, Elt, Ec, c = np.ones((K, nv)), np.ones((K, m)), np.ones((K, m)), np.ones((K, nc)), 1.0
+    Pn = d.P.copy()
+    Pn[Nm] = d.Pt[Nm]
+    Cn = d.C.copy()
+    Cn[Nm] = d.Ct[Nm]
+    qn = d.q.copy()
+    qn[Nm] = d.qt[Nm]
+    for _ in range(iters):
+        Ps = c * np.abs(Pn) * D[:, :, None] * D[:, None, :]
+        Cs = np.abs(Cn) * El[:, :, None] * D[:, None, :]
+        Cts = np.abs(d.Ct) * Elt[:, :, None] * D[:, None, :]
+        Es = np.abs(d.E) * Ec[:, :, None] * D[:, None, :]
+        Fs = np.zeros_like(Es)
+        Fs[1:] = np.abs(d.F[1:]) * Ec[1:, :, None] * D[:-1, None, :]
+        col = np.maximum(np.maximum(Ps.max(axis=1), Cs.max(axis=1)), Es.max(axis=1))
+        col[:-1] = np.maximum(col[:-1], Fs[1:].max(axis=1))
+        rowl = Cs.max(axis=2)
+        rowt = Cts.max(axis=2)
+        rowc = np.maximum(Es.max(axis=2), Fs.max(axis=2))
+        Dt = 1.0 / np.sqrt(_limit(col))
+        D *= Dt
+        El *= 1.0 / np.sqrt(_limit(rowl))
+        Elt *= 1.0 / np.sqrt(_limit(rowt))
+        Ec *= 1.0 / np.sqrt(_limit(rowc))
+        Ps = c * np.abs(Pn) * D[:, :, None] * D[:, None, :]
+        real = np.ones((K, nv), bool)
+        real[Nm] = d.tmask
+        cn = _limit(np.array([Ps.max(axis=1)[real].mean()]))[0]
+        qi = _limit(np.array([np.abs(c * D * qn)[real].max(initial=0.0)]))[0]
+        ct = _limit(np.array([max(cn, qi)]))[0]
+        c *= 1.0 / ct
+    return D, El, Elt, Ec, c
+
+
+def rho_vector(lo, up, rho):
+    """OSQP's per-row step sizes: loose rows RHO_MIN, equalities 1e3 rho."""
+    r = np.full(lo.shape, rho)
+    r[(up - lo) < RHO_TOL] = RHO_EQ_OVER_RHO_INEQ * rho
+    r[(lo <= -kn.INF_BOUND) & (up >= kn.INF_BOUND)] = RHO_MIN
+    return r
+
+
+class StageOSQP:
+    """OSQP on a StageData, for any horizon N <= N_max, with a horizon-extendable KKT factorization."""
+
+    def __init__(self, data: StageData, settings: ADMMSettings = ADMMSettings(), N: int | None = None):
+        self.data = data.copy()
+        self.settings = settings
+        self.rho = settings.rho
+        d = self.data
+        K, nv, m, nc = d.K, d.nv, d.m, d.nc
+        self.D, self.El, self.Elt, self.Ec, self.c = ruiz(d, settings.scaling) if settings.scaling else (
+            np.ones((K, nv)), np.ones((K, m)), np.ones((K, m)), np.ones((K, nc)), 1.0)
+        self._scale_matrices(0)
+        self._scale_vectors()
+        z = lambda *s: np.zeros(s)
+        self.Lint, self.WT = z(K, nv, nv), z(K, self.ecols.size, nv)
+        self.Lterm, self._H = z(nv, nv), z(nv, nv)
+        self.x, self.xt, self.xp, self.b = z(K, nv), z(K, nv), z(K, nv), z(K, nv)
+        self.zl, self.yl, self.ylp, self.ztl, self.tl = z(K, m), z(K, m), z(K, m), z(K, m), z(K, m)
+        self.zc, self.yc, self.ycp, self.ztc, self.tc = z(K, nc), z(K, nc), z(K, nc), z(K, nc), z(K, nc)
+        self._w = [z(K, nv), z(K, nv), z(K, m), z(K, nc), z(K, nv)]
+        self._info = np.zeros(12)
+        self._valid = 0  # interior stages with valid factors
+        self._term = -1  # horizon of the valid terminal factor
+        self.stages_factored = 0  # counter, for tests and measurements
+        self._N = -1
+        self.set_horizon(d.N_max if N is None else N)
+
+    # ------------------------------------------------------------ data
+    def _scale_matrices(self, k0: int):
+        d, D, c = self.data, self.D, self.c
+        self.Ps = c * d.P * D[:, :, None] * D[:, None, :]
+        self.Pts = c * d.Pt * D[:, :, None] * D[:, None, :]
+        self.Cs = d.C * self.El[:, :, None] * D[:, None, :]
+        self.Cts = d.Ct * self.Elt[:, :, None] * D[:, None, :]
+        self.E = np.ascontiguousarray(d.E * self.Ec[:, :, None] * D[:, None, :])
+        F = np.zeros_like(d.F)
+        F[1:] = d.F[1:] * self.Ec[1:, :, None] * D[:-1, None, :]
+        self.F = F
+        _, self.Ppi, self.Ppj = _pattern(self.Ps, self.Pts)
+        _, self.Cpi, self.Cpj = _pattern(self.Cs, self.Cts)
+        emask, self.Epi, self.Epj = _pattern(self.E)
+        _, self.Fpi, self.Fpj = _pattern(self.F)
+        ecols = np.flatnonzero(emask.any(axis=0))
+        if hasattr(self, "ecols") and not np.array_equal(ecols, self.ecols):
+            self.WT = np.zeros((d.K, ecols.size, d.nv))
+            k0 = 0
+        self.ecols = np.ascontiguousarray(ecols, np.int64)
+        self.Pc, self.Cc = self.Ps.copy(), self.Cs.copy()
+        if getattr(self, "_N", -1) >= 0:
+            self.Pc[self._N], self.Cc[self._N] = self.Pts[self._N], self.Cts[self._N]
+        self._invalidate(k0)
+
+    def _scale_vectors(self):
+        d, c = self.data, self.c
+        self.qs, self.qts = c * d.q * self.D, c * d.qt * self.D
+        self.ls, self.us = d.l * self.El, d.u * self.El
+        self.lts, self.uts = d.lt * self.Elt, d.ut * self.Elt
+        self.lcs, self.ucs = d.lc * self.Ec, d.uc * self.Ec
+        self._set_rho_vectors(self.rho)
+        self.qc, self.lo, self.up = self.qs.copy(), self.ls.copy(), self.us.copy()
+        if getattr(self, "_N", -1) >= 0:
+            N = self._N
+            self.qc[N], self.lo[N], self.up[N], self.rl[N] = self.qts[N], self.lts[N], self.uts[N], self.rlt[N]
+
+    def _set_rho_vectors(self, rho):
+        rli, rlt = rho_vector(self.ls, self.us, rho), rho_vector(self.lts, self.uts, rho)
+        rc = rho_vector(self.lcs, self.ucs, rho)
+        old = getattr(self, "rli", None)
+        if old is not None:
+            changed = np.flatnonzero(np.any(old != rli, axis=1) | np.any(self.rlt != rlt, axis=1)
+                                     | np.any(self.rc != rc, axis=1))
+            if changed.size:
+                # coupling block j enters the pivot of stage j - 1
+                self._invalidate(max(int(changed[0]) - 1, 0))
+        self.rli, self.rlt, self.rc = rli, rlt, np.ascontiguousarray(rc)
+        self.rl = rli.copy()
+        if getattr(self, "_N", -1) >= 0:
+            self.rl[self._N] = rlt[self._N]
+
+    def _invalidate(self, k: int):
+        self._valid = min(getattr(self, "_valid", 0), max(k, 0))
+        self._term = -1
+
+    def update_vectors(self, q=None, qt=None, l=None, u=None, lt=None, ut=None, lc=None, uc=None, const=None,
+                       const_t=None):
+        """Replace (K, ...) vectors of the raw data; refactors only if a row changes between
+        equality/inequality/free (which changes its rho, as in OSQP)."""
+        d = self.data
+        for name, v in dict(q=q, qt=qt, l=l, u=u, lt=lt, ut=ut, lc=lc, uc=uc, const=const, const_t=const_t).items():
+            if v is not None:
+                v = np.asarray(v, float)
+                if v.shape != getattr(d, name).shape:
+                    raise ValueError(f"update_vectors: {name} must have shape {getattr(d, name).shape}, got {v.shape}")
+                setattr(d, name, v.copy())
+        if np.any(d.l > d.u) or np.any(d.lt > d.ut) or np.any(d.lc > d.uc):
+            raise ValueError("update_vectors: a lower bound exceeds its upper bound")
+        self._scale_vectors()
+
+    def update_model(self, from_stage: int, P=None, Pt=None, C=None, Ct=None, E=None, F=None):
+        """Replace matrices of stages from_stage..N_max (arrays of shape (K - from_stage, ...)).
+
+        F[j] couples w_{j-1} into the rows of block j, so F from block j changes
+        the pivot of stage j - 1. Only the factors from the first affected stage on are redone.
+        """
+        d = self.data
+        j = int(from_stage)
+        if not 0 <= j < d.K:
+            raise ValueError(f"update_model: from_stage {j} outside 0..{d.K - 1}")
+        first = j
+        for name, v in dict(P=P, Pt=Pt, C=C, Ct=Ct, E=E, F=F).items():
+            if v is None:
+                continue
+            v = np.asarray(v, float)
+            want = getattr(d, name)[j:].shape
+            if v.shape != want:
+                raise ValueError(f"update_model: {name} must have shape {want}, got {v.shape}")
+            getattr(d, name)[j:] = v
+            if name in ("E", "F"):
+                first = min(first, max(j - 1, 0))
+        self._scale_matrices(first)
+
+    # ------------------------------------------------------------ horizon
+    @property
+    def N(self) -> int:
+        return self._N
+
+    def set_horizon(self, N: int):
+        """Make stage N the terminal one (O(1) data moves; the factor is updated lazily)."""
+        d = self.data
+        if not 1 <= N <= d.N_max:
+            raise ValueError(f"horizon N={N} outside 1..{d.N_max}")
+        old = self._N
+        if old == N:
+            return
+        if old >= 0:
+            self.Pc[old], self.Cc[old], self.qc[old] = self.Ps[old], self.Cs[old], self.qs[old]
+            self.lo[old], self.up[old], self.rl[old] = self.ls[old], self.us[old], self.rli[old]
+        self.Pc[N], self.Cc[N], self.qc[N] = self.Pts[N], self.Cts[N], self.qts[N]
+        self.lo[N], self.up[N], self.rl[N] = self.lts[N], self.uts[N], self.rlt[N]
+        self._N = N
+
+    def factorize(self):
+        """Bring the factorization up to date for the current horizon; returns the stages factored."""
+        N = self._N
+        if self._term == N and self._valid >= N:
+            return 0
+        k0 = min(self._valid, N)
+        bad = kn.factor(k0, N, self.settings.sigma, self.Pc, self.Cc, self.rl, self.E, self.F, self.rc, self.ecols,
+                        self.Lint, self.WT, self.Lterm, self._H)
+        if bad >= 0:
+            self._invalidate(bad)
+            raise ValueError(f"KKT pivot of stage {bad} is not positive definite (P not positive semidefinite?)")
+        self._valid = max(self._valid, N)
+        self._term = N
+        self.stages_factored += N - k0 + 1
+        return N - k0 + 1
+
+    # ------------------------------------------------------------ iterates
+    def warm_start(self, x=None, y=None):
+        """x: (>= N+1, nv) unscaled stage variables (z is set to A x as OSQP does);
+        y: (yl, yc) unscaled multipliers, each (>= N+1, ...)."""
+        N1 = self._N + 1
+        if x is not None:
+            x = np.asarray(x, float)
+            if x.ndim != 2 or x.shape[0] < N1 or x.shape[1] != self.data.nv:
+                raise ValueError(f"warm_start: x must be ({N1}, {self.data.nv}), got {x.shape}")
+            self.x[:N1] = x[:N1] / self.D[:N1]
+            self.x[N1 - 1, ~self.data.tmask] = 0.0
+            kn.a_mul(self._N, self.Cc, self.Cpi, self.Cpj, self.E, self.Epi, self.Epj, self.F, self.Fpi, self.Fpj,
+                     self.x, self.zl, self.zc)
+        if y is not None:
+            yl, yc = (np.asarray(a, float) for a in y)
+            self.yl[:N1] = self.c * yl[:N1] / self._elc()[:N1]
+            self.yc[:N1] = self.c * yc[:N1] / self.Ec[:N1]
+
+    def _elc(self):
+        el = self.El.copy()
+        el[self._N] = self.Elt[self._N]
+        return el
+
+    def cold_start(self):
+        for a in (self.x, self.zl, self.zc, self.yl, self.yc):
+            a[:] = 0.0
+
+    def _set_rho(self, rho):
+        self.rho = float(np.clip(rho, RHO_MIN, RHO_MAX))
+        self._set_rho_vectors(self.rho)
+        self._invalidate(0)
+
+    def _args(self):
+        return (self.Pc, self.qc, self.Cc, self.Cpi, self.Cpj, self.E, self.Epi, self.Epj, self.F, self.Fpi, self.Fpj)
+
+    def solve(self) -> StageSolution:
+        st = self.settings
+        t0 = time.perf_counter()
+        N = self._N
+        self.factorize()
+        el = self._elc()
+        info = self._info
+        it = 0
+        status = MAX_ITER
+        chunk = st.check_termination
+        Pc, qc, Cc, Cpi, Cpj, E, Epi, Epj, F, Fpi, Fpj = self._args()
+        w = self._w
+        while it < st.max_iter:
+            n = min(chunk, st.max_iter - it)
+            kn.admm_iterate(N, n, st.sigma, st.alpha, Pc, qc, Cc, Cpi, Cpj, E, Epi, Epj, F, Fpi, Fpj,
+                            self.lo, self.up, self.rl, self.lcs, self.ucs, self.rc, self.Lint, self.WT, self.Lterm,
+                            self.ecols, self.x, self.zl, self.zc, self.yl, self.yc, self.xp, self.ylp, self.ycp,
+                            self.xt, self.ztl, self.ztc, self.b, self.tl, self.tc)
+            it += n
+            kn.residuals(N, self.c, Pc, self.Ppi, self.Ppj, qc, Cc, Cpi, Cpj, E, Epi, Epj, F, Fpi, Fpj,
+                         self.lo, self.up, self.lcs, self.ucs, self.D, el, self.Ec, self.x, self.zl, self.zc,
+                         self.yl, self.yc, self.ztl, self.ztc, w[0], w[1], info)
+            if self._converged(info, 1.0):
+                status = SOLVED
+                break
+            if kn.primal_infeasible(N, st.eps_prim_inf, Cc, Cpi, Cpj, E, Epi, Epj, F, Fpi, Fpj, self.lo, self.up,
+                                    self.lcs, self.ucs, self.D, el, self.Ec, self.yl, self.yc, self.ylp, self.ycp,
+                                    w[2], w[3], w[4]):
+                status = PRIMAL_INFEASIBLE
+                break
+            if kn.dual_infeasible(N, st.eps_dual_inf, self.c, Pc, self.Ppi, self.Ppj, qc, Cc, Cpi, Cpj, E, Epi, Epj,
+                                  F, Fpi, Fpj, self.lo, self.up, self.lcs, self.ucs, self.D, el, self.Ec, self.x,
+                                  self.xp, w[0], w[1], self.ztl, self.ztc):
+                status = DUAL_INFEASIBLE
+                break
+            if st.time_limit > 0 and time.perf_counter() - t0 > st.time_limit:
+                status = TIME_LIMIT
+                break
+            if st.adaptive_rho and it % st.adaptive_rho_interval < chunk:
+                new = self.rho * np.sqrt(info[9] / (info[10] + 1e-30))
+                if new > self.rho * st.adaptive_rho_tolerance or new < self.rho / st.adaptive_rho_tolerance:
+                    self._set_rho(new)
+                    self.factorize()
+        if status in (MAX_ITER, TIME_LIMIT) and self._converged(info, 10.0):
+            status = SOLVED_INACCURATE
+        ok = status in (SOLVED, SOLVED_INACCURATE)
+        N1 = N + 1
+        x = self.x[:N1] * self.D[:N1] if ok else None
+        yl = self.yl[:N1] * el[:N1] / self.c if ok else None
+        yc = self.yc[:N1] * self.Ec[:N1] / self.c if ok else None
+        obj = float(info[11]) if ok else (np.inf if status == PRIMAL_INFEASIBLE else np.nan)
+        return StageSolution(status, N, x, yl, yc, obj, it, time.perf_counter() - t0, float(info[0]),
+                             float(info[3]), self.rho)
+
+    def _converged(self, info, f):
+        st = self.settings
+        ea, er = st.eps_abs * f, st.eps_rel * f
+        ok = info[0] <= ea + er * max(info[1], info[2]) and info[3] <= ea + er * max(info[4], info[5], info[6])
+        if ok and st.check_dualgap:
+            ok = abs(info[7]) <= ea + er * info[8]
+        return bool(ok)

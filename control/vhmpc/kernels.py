@@ -1,0 +1,444 @@
+"""Compiled kernels of the stage-wise OSQP iteration (thesis 5.5, Algorithm 3).
+
+Why numba: the per-stage blocks are tiny (tens of rows), so the work is
+dominated by loop overhead that numpy cannot vectorize across the recursion;
+a pure-Python loop costs ~100x more.
+
+Data layout, for a horizon N (arrays have a leading stage axis K >= N + 1):
+
+* w_k in R^nv: the variables of stage k (the terminal stage N is padded to nv
+  with unused variables that have zero cost and no rows, so they stay 0);
+* local rows of stage k:   lo_k <= C_k w_k <= up_k            (m rows);
+* coupling rows of block j: lc_j <= E_j w_j + F_j w_{j-1} <= uc_j  (nc rows,
+  F_0 = 0; j = 0 is typically x_0 = x(0), j >= 1 the dynamics).
+
+Eliminating the row multipliers of the KKT matrix
+[[P + sigma I, A'], [A, -diag(1/rho)]] (all its odd pivots are diagonal once
+the rows are grouped by stage, the permutation P0 of 5.5) leaves the block
+tridiagonal positive definite matrix M = P + sigma I + A' diag(rho) A with
+
+    M_kk = P_k + sigma I + C_k' r C_k + E_k' r E_k + F_{k+1}' r F_{k+1}   (no F term at k = N)
+    M_k,k+1 = O_k = F_{k+1}' r E_{k+1},
+
+factored by the forward recursion S_0 = M_00, S_{k+1} = M_{k+1,k+1} - W_k' W_k,
+L_k = chol(S_k), W_k = L_k^-1 O_k. S_k depends on stages 0..k only, so the
+factors of stages < N do not depend on the horizon: changing N only
+recomputes the stages from min(N, N') on (and the terminal one), and a
+change of the model from stage j recomputes from j. O_k is nonzero only in the
+columns ``ecols`` touched by the coupling rows (the states), so W_k is stored
+transposed as (ne, nv).
+"""
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+INF_BOUND = 1e19  # |bound| above this is treated as infinite (OSQP uses 1e30)
+BIG = 1e30
+
+
+# ------------------------------------------------------------------ dense helpers
+@njit(cache=True)
+def _chol(S, L):
+    """Lower Cholesky S = L L' (row-major loops); False if S is not positive definite."""
+    n = S.shape[0]
+    for j in range(n):
+        s = S[j, j]
+        for p in range(j):
+            s -= L[j, p] * L[j, p]
+        if not s > 0.0:
+            return False
+        d = np.sqrt(s)
+        L[j, j] = d
+        for i in range(j + 1, n):
+            t = S[i, j]
+            for p in range(j):
+                t -= L[i, p] * L[j, p]
+            L[i, j] = t / d
+        for i in range(j):
+            L[i, j] = 0.0
+    return True
+
+
+@njit(cache=True)
+def _fwd(L, b):
+    """b <- L^-1 b."""
+    n = L.shape[0]
+    for i in range(n):
+        s = b[i]
+        for p in range(i):
+            s -= L[i, p] * b[p]
+        b[i] = s / L[i, i]
+
+
+@njit(cache=True)
+def _bwd(L, b):
+    """b <- L^-T b (column sweep so that L is read by rows)."""
+    n = L.shape[0]
+    for i in range(n - 1, -1, -1):
+        xi = b[i] / L[i, i]
+        b[i] = xi
+        for p in range(i):
+            b[p] -= L[i, p] * xi
+
+
+@njit(cache=True)
+def _add_gram(H, M, r):
+    """H += M' diag(r) M, skipping zero entries."""
+    nr, n = M.shape
+    for i in range(nr):
+        ri = r[i]
+        if ri == 0.0:
+            continue
+        for a in range(n):
+            ma = M[i, a]
+            if ma == 0.0:
+                continue
+            f = ri * ma
+            for b in range(n):
+                H[a, b] += f * M[i, b]
+
+
+# ------------------------------------------------------------------ factorization
+@njit(cache=True)
+def factor(k0, N, sigma, Pc, Cc, rl, E, F, rc, ecols, Lint, WT, Lterm, H):
+    """Forward recursion of Algorithm 3 for stages k0..N (interior k < N, terminal N).
+
+    Needs Lint/WT of the stages < k0 (the stored Schur complements). ``Pc``,
+    ``Cc``, ``rl`` hold the terminal version at index N. Returns the first
+    stage whose pivot is not positive definite, or -1.
+    """
+    nv = Pc.shape[1]
+    ne = ecols.shape[0]
+    for k in range(k0, N + 1):
+        for a in range(nv):
+            for b in range(nv):
+                H[a, b] = Pc[k, a, b]
+            H[a, a] += sigma
+        _add_gram(H, Cc[k], rl[k])
+        _add_gram(H, E[k], rc[k])
+        if k < N:
+            _add_gram(H, F[k + 1], rc[k + 1])
+        if k > 0:
+            Wp = WT[k - 1]
+            for c1 in range(ne):
+                for c2 in range(ne):
+                    s = 0.0
+                    for a in range(nv):
+                        s += Wp[c1, a] * Wp[c2, a]
+                    H[ecols[c1], ecols[c2]] -= s
+        if k == N:
+            if not _chol(H, Lterm):
+                return k
+            return -1
+        L = Lint[k]
+        if not _chol(H, L):
+            return k
+        Fk, Ek, rk = F[k + 1], E[k + 1], rc[k + 1]
+        Wk = WT[k]
+        for c in range(ne):
+            col = ecols[c]
+            for a in range(nv):
+                s = 0.0
+                for i in range(Fk.shape[0]):
+                    s += Fk[i, a] * rk[i] * Ek[i, col]
+                Wk[c, a] = s
+            _fwd(L, Wk[c])
+    return -1
+
+
+@njit(cache=True)
+def kkt_solve(N, Lint, WT, Lterm, ecols, b, x):
+    """x <- M^-1 b for the block tridiagonal M factored by ``factor`` (b, x: (K, nv))."""
+    nv = b.shape[1]
+    ne = ecols.shape[0]
+    for k in range(N + 1):
+        for a in range(nv):
+            x[k, a] = b[k, a]
+        if k > 0:
+            Wp = WT[k - 1]
+            for c in range(ne):
+                s = 0.0
+                for a in range(nv):
+                    s += Wp[c, a] * x[k - 1, a]
+                x[k, ecols[c]] -= s
+        _fwd(Lterm if k == N else Lint[k], x[k])
+    for k in range(N, -1, -1):
+        if k < N:
+            Wk = WT[k]
+            for c in range(ne):
+                v = x[k + 1, ecols[c]]
+                for a in range(nv):
+                    x[k, a] -= Wk[c, a] * v
+        _bwd(Lterm if k == N else Lint[k], x[k])
+
+
+# ------------------------------------------------------------------ products with the stage matrices
+@njit(cache=True)
+def a_mul(N, Cc, Cpi, Cpj, E, Epi, Epj, F, Fpi, Fpj, x, zl, zc):
+    """(zl, zc) <- A x using the union nonzero patterns of C, E, F."""
+    for k in range(N + 1):
+        for i in range(zl.shape[1]):
+            zl[k, i] = 0.0
+        for i in range(zc.shape[1]):
+            zc[k, i] = 0.0
+        Ck, Ek = Cc[k], E[k]
+        for p in range(Cpi.shape[0]):
+            zl[k, Cpi[p]] += Ck[Cpi[p], Cpj[p]] * x[k, Cpj[p]]
+        for p in range(Epi.shape[0]):
+            zc[k, Epi[p]] += Ek[Epi[p], Epj[p]] * x[k, Epj[p]]
+        if k > 0:
+            Fk = F[k]
+            for p in range(Fpi.shape[0]):
+                zc[k, Fpi[p]] += Fk[Fpi[p], Fpj[p]] * x[k - 1, Fpj[p]]
+
+
+@njit(cache=True)
+def at_mul(N, Cc, Cpi, Cpj, E, Epi, Epj, F, Fpi, Fpj, yl, yc, out):
+    """out <- A' y."""
+    for k in range(N + 1):
+        for a in range(out.shape[1]):
+            out[k, a] = 0.0
+        Ck, Ek = Cc[k], E[k]
+        for p in range(Cpi.shape[0]):
+            out[k, Cpj[p]] += Ck[Cpi[p], Cpj[p]] * yl[k, Cpi[p]]
+        for p in range(Epi.shape[0]):
+            out[k, Epj[p]] += Ek[Epi[p], Epj[p]] * yc[k, Epi[p]]
+        if k < N:
+            Fn = F[k + 1]
+            for p in range(Fpi.shape[0]):
+                out[k, Fpj[p]] += Fn[Fpi[p], Fpj[p]] * yc[k + 1, Fpi[p]]
+
+
+@njit(cache=True)
+def p_mul(N, Pc, Ppi, Ppj, x, out):
+    for k in range(N + 1):
+        for a in range(out.shape[1]):
+            out[k, a] = 0.0
+        Pk = Pc[k]
+        for p in range(Ppi.shape[0]):
+            out[k, Ppi[p]] += Pk[Ppi[p], Ppj[p]] * x[k, Ppj[p]]
+
+
+# ------------------------------------------------------------------ ADMM
+@njit(cache=True)
+def _update_rows(n_rows, alpha, zt, z, y, lo, up, r):
+    """OSQP's z and y steps with over-relaxation for one block of rows."""
+    for i in range(n_rows):
+        zr = alpha * zt[i] + (1.0 - alpha) * z[i]
+        zn = zr + y[i] / r[i]
+        if zn < lo[i]:
+            zn = lo[i]
+        elif zn > up[i]:
+            zn = up[i]
+        y[i] += r[i] * (zr - zn)
+        z[i] = zn
+
+
+@njit(cache=True)
+def admm_iterate(N, n_iter, sigma, alpha,
+                 Pc, qc, Cc, Cpi, Cpj, E, Epi, Epj, F, Fpi, Fpj,
+                 lo, up, rl, lc, uc, rc, Lint, WT, Lterm, ecols,
+                 x, zl, zc, yl, yc, xp, ylp, ycp, xt, ztl, ztc, b, tl, tc):
+    """n_iter OSQP iterations on the scaled problem; the previous iterate of the
+    last one is left in (xp, ylp, ycp) for the infeasibility tests."""
+    K1 = N + 1
+    nv = x.shape[1]
+    m, nc = zl.shape[1], zc.shape[1]
+    for it in range(n_iter):
+        if it == n_iter - 1:
+            for k in range(K1):
+                for a in range(nv):
+                    xp[k, a] = x[k, a]
+                for i in range(m):
+                    ylp[k, i] = yl[k, i]
+                for i in range(nc):
+                    ycp[k, i] = yc[k, i]
+        # right-hand side of the reduced KKT system: sigma x - q + A'(rho z - y)
+        for k in range(K1):
+            for i in range(m):
+                tl[k, i] = rl[k, i] * zl[k, i] - yl[k, i]
+            for i in range(nc):
+                tc[k, i] = rc[k, i] * zc[k, i] - yc[k, i]
+        at_mul(N, Cc, Cpi, Cpj, E, Epi, Epj, F, Fpi, Fpj, tl, tc, b)
+        for k in range(K1):
+            for a in range(nv):
+                b[k, a] += sigma * x[k, a] - qc[k, a]
+        kkt_solve(N, Lint, WT, Lterm, ecols, b, xt)
+        a_mul(N, Cc, Cpi, Cpj, E, Epi, Epj, F, Fpi, Fpj, xt, ztl, ztc)  # z~ = A x~
+        for k in range(K1):
+            for a in range(nv):
+                x[k, a] = alpha * xt[k, a] + (1.0 - alpha) * x[k, a]
+            _update_rows(m, alpha, ztl[k], zl[k], yl[k], lo[k], up[k], rl[k])
+            _update_rows(nc, alpha, ztc[k], zc[k], yc[k], lc[k], uc[k], rc[k])
+
+
+
+@njit(cache=True)
+def _polar(v, lo, up):
+    """Project a multiplier (step) onto the polar of the recession cone of [lo, up], as OSQP does."""
+    if up >= INF_BOUND:
+        if lo <= -INF_BOUND:
+            return 0.0
+        return min(v, 0.0)
+    if lo <= -INF_BOUND:
+        return max(v, 0.0)
+    return v
+
+
+@njit(cache=True)
+def _support(v, lo, up):
+    """u' v+ + l' v- after the projection (round-off on infinite sides ignored)."""
+    v = _polar(v, lo, up)
+    if v > 0.0:
+        return up * v
+    if v < 0.0:
+        return lo * v
+    return 0.0
+
+
+@njit(cache=True)
+def _nmax(v, k1):
+    s = 0.0
+    for k in range(k1):
+        for i in range(v.shape[1]):
+            a = abs(v[k, i])
+            if a > s:
+                s = a
+    return s
+
+
+@njit(cache=True)
+def residuals(N, cscale, Pc, Ppi, Ppj, qc, Cc, Cpi, Cpj, E, Epi, Epj, F, Fpi, Fpj,
+              lo, up, lc, uc, Dv, El, Ec, x, zl, zc, yl, yc, axl, axc, px, aty, out):
+    """Unscaled OSQP residuals and tolerances' ingredients into ``out``:
+
+    [prim_res, max|Ax|, max|z|, dual_res, max|Px|, max|A'y|, max|q|,
+     gap, max(|x'Px|, |q'x|, |support|), scaled prim ratio, scaled dual ratio, objective]
+    """
+    K1 = N + 1
+    a_mul(N, Cc, Cpi, Cpj, E, Epi, Epj, F, Fpi, Fpj, x, axl, axc)
+    p_mul(N, Pc, Ppi, Ppj, x, px)
+    at_mul(N, Cc, Cpi, Cpj, E, Epi, Epj, F, Fpi, Fpj, yl, yc, aty)
+    pr = ax = zz = 0.0
+    spr = sax = szz = 0.0
+    supp = 0.0
+    for k in range(K1):
+        for i in range(zl.shape[1]):
+            e = 1.0 / El[k, i]
+            d = axl[k, i] - zl[k, i]
+            pr = max(pr, abs(e * d))
+            ax = max(ax, abs(e * axl[k, i]))
+            zz = max(zz, abs(e * zl[k, i]))
+            spr = max(spr, abs(d))
+            sax = max(sax, abs(axl[k, i]))
+            szz = max(szz, abs(zl[k, i]))
+            supp += _support(yl[k, i], lo[k, i], up[k, i])
+        for i in range(zc.shape[1]):
+            e = 1.0 / Ec[k, i]
+            d = axc[k, i] - zc[k, i]
+            pr = max(pr, abs(e * d))
+            ax = max(ax, abs(e * axc[k, i]))
+            zz = max(zz, abs(e * zc[k, i]))
+            spr = max(spr, abs(d))
+            sax = max(sax, abs(axc[k, i]))
+            szz = max(szz, abs(zc[k, i]))
+            supp += _support(yc[k, i], lc[k, i], uc[k, i])
+    dr = npx = naty = nq = 0.0
+    sdr = spx = saty = sq = 0.0
+    xpx = qx = 0.0
+    for k in range(K1):
+        for a in range(x.shape[1]):
+            di = 1.0 / (Dv[k, a] * cscale)
+            g = px[k, a] + qc[k, a] + aty[k, a]
+            dr = max(dr, abs(di * g))
+            npx = max(npx, abs(di * px[k, a]))
+            naty = max(naty, abs(di * aty[k, a]))
+            nq = max(nq, abs(di * qc[k, a]))
+            sdr = max(sdr, abs(g))
+            spx = max(spx, abs(px[k, a]))
+            saty = max(saty, abs(aty[k, a]))
+            sq = max(sq, abs(qc[k, a]))
+            xpx += x[k, a] * px[k, a]
+            qx += qc[k, a] * x[k, a]
+    ic = 1.0 / cscale
+    out[0] = pr
+    out[1] = ax
+    out[2] = zz
+    out[3] = dr
+    out[4] = npx
+    out[5] = naty
+    out[6] = nq
+    # duality gap of OSQP 1.x: x'Px + q'x + support of [l, u] at y (unscaled)
+    out[7] = (xpx + qx + supp) * ic
+    out[8] = max(abs(xpx), max(abs(qx), abs(supp))) * ic
+    out[9] = spr / (max(sax, szz) + 1e-30)
+    out[10] = sdr / (max(spx, max(saty, sq)) + 1e-30)
+    out[11] = (0.5 * xpx + qx) * ic
+
+
+@njit(cache=True)
+def primal_infeasible(N, eps, Cc, Cpi, Cpj, E, Epi, Epj, F, Fpi, Fpj, lo, up, lc, uc, Dv, El, Ec,
+                      yl, yc, ylp, ycp, dyl, dyc, atdy):
+    """OSQP's certificate: ||E dy|| > 0, u'dy+ + l'dy- < eps ||dy||, ||D^-1 A'dy|| < eps ||dy||."""
+    K1 = N + 1
+    nd = 0.0
+    for k in range(K1):
+        for i in range(yl.shape[1]):
+            dyl[k, i] = yl[k, i] - ylp[k, i]
+            nd = max(nd, abs(El[k, i] * dyl[k, i]))
+        for i in range(yc.shape[1]):
+            dyc[k, i] = yc[k, i] - ycp[k, i]
+            nd = max(nd, abs(Ec[k, i] * dyc[k, i]))
+    if nd <= 1e-20:
+        return False
+    lhs = 0.0
+    for k in range(K1):
+        for i in range(yl.shape[1]):
+            dyl[k, i] = _polar(dyl[k, i], lo[k, i], up[k, i])
+            lhs += _support(dyl[k, i], lo[k, i], up[k, i])
+        for i in range(yc.shape[1]):
+            dyc[k, i] = _polar(dyc[k, i], lc[k, i], uc[k, i])
+            lhs += _support(dyc[k, i], lc[k, i], uc[k, i])
+    if not lhs < eps * nd:
+        return False
+    at_mul(N, Cc, Cpi, Cpj, E, Epi, Epj, F, Fpi, Fpj, dyl, dyc, atdy)
+    na = 0.0
+    for k in range(K1):
+        for a in range(atdy.shape[1]):
+            na = max(na, abs(atdy[k, a] / Dv[k, a]))
+    return na < eps * nd
+
+
+@njit(cache=True)
+def dual_infeasible(N, eps, cscale, Pc, Ppi, Ppj, qc, Cc, Cpi, Cpj, E, Epi, Epj, F, Fpi, Fpj,
+                    lo, up, lc, uc, Dv, El, Ec, x, xp, dx, pdx, adxl, adxc):
+    """OSQP's certificate: q'dx < -eps ||dx||, ||P dx|| < eps ||dx||, A dx in the recession cone."""
+    K1 = N + 1
+    nd = 0.0
+    qdx = 0.0
+    for k in range(K1):
+        for a in range(x.shape[1]):
+            dx[k, a] = x[k, a] - xp[k, a]
+            nd = max(nd, abs(Dv[k, a] * dx[k, a]))
+            qdx += qc[k, a] * dx[k, a]
+    if nd <= 1e-20:
+        return False
+    if not qdx / cscale < -eps * nd:
+        return False
+    p_mul(N, Pc, Ppi, Ppj, dx, pdx)
+    for k in range(K1):
+        for a in range(x.shape[1]):
+            if abs(pdx[k, a] / (Dv[k, a] * cscale)) >= eps * nd:
+                return False
+    a_mul(N, Cc, Cpi, Cpj, E, Epi, Epj, F, Fpi, Fpj, dx, adxl, adxc)
+    for k in range(K1):
+        for i in range(adxl.shape[1]):
+            v = adxl[k, i] / El[k, i]
+            if (up[k, i] < INF_BOUND and v > eps * nd) or (lo[k, i] > -INF_BOUND and v < -eps * nd):
+                return False
+        for i in range(adxc.shape[1]):
+            v = adxc[k, i] / Ec[k, i]
+            if (uc[k, i] < INF_BOUND and v > eps * nd) or (lc[k, i] > -INF_BOUND and v < -eps * nd):
+                return False
+    return True
