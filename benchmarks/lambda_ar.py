@@ -17,7 +17,11 @@ Prints human-readable lines, then ONE JSON object as the last line:
                         one-time JIT load (excluded)
   jit_compile_s         first call in a fresh process with an empty numba cache (compile)
   jit_cache_load_s      first call in this process (loads numba's on-disk cache if present)
-  stress_ms_nN          median time on the stress set (5 problems, one run each)
+  resolve_ms_nN         median time of resolve() (search, success-rate gate, ratio test with
+                        threshold 3; the rival is only searched inside 3 * s1) on the DD set
+  stress_ms_nN          median lambda_search time on the stress set (5 problems, one run each);
+                        stress_loop_limit_nN: fraction that hit the 10M-node search budget
+  stress_resolve_ms_nN  median resolve() time on the stress set; stress_fixed_nN: fraction fixed
   stress_peer_ms_nN     cssrlib on the stress set, n <= 20 (it takes ~1 s at n = 30)
   interp_ms_nN          same pipeline with the kernels run by the interpreter (``py_func``),
                         the "pure numpy" alternative to numba; n <= 30 only (it is slow)
@@ -48,7 +52,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 T_IMPORT = time.perf_counter()
 from gnss.ambiguity import _kernels as K  # noqa: E402
-from gnss.ambiguity import lambda_search  # noqa: E402
+from gnss.ambiguity import lambda_search, resolve  # noqa: E402
 from gnss.ambiguity.lambda_ import check_inputs  # noqa: E402
 
 # Wavelengths (m) of two frequencies per system: GPS L1/L2, Galileo E1/E5b, BeiDou B1I/B2I,
@@ -238,7 +242,9 @@ def main():
         out[f"fix_ok_n{n}"] = round(float(np.mean(ok)), 3)
         ms = _median_ms(lambda a, Q: lambda_search(a, Q, 2), probs)
         out[f"lambda_ms_n{n}"] = round(ms, 4)
-        line = f"n={n:2d}  cond~{np.median(conds):.1e}  lambda {ms:8.4f} ms"
+        out[f"resolve_ms_n{n}"] = round(_median_ms(resolve, probs), 4)
+        line = (f"n={n:2d}  cond~{np.median(conds):.1e}  lambda {ms:8.4f} ms  "
+                f"resolve {out[f'resolve_ms_n{n}']:8.4f} ms")
         if n <= 30:
             sub = probs[:5]
             for a, Q, _ in sub:
@@ -265,8 +271,14 @@ def main():
             probs.append((np.linalg.cholesky(Q) @ rng.normal(size=n), Q, None))
         ms = _median_ms(lambda a, Q: lambda_search(a, Q, 2), probs, repeat=1)
         out[f"stress_ms_n{n}"] = round(ms, 3)
+        out[f"stress_loop_limit_n{n}"] = float(np.mean(
+            [not lambda_search(a, Q).ok for a, Q, _ in probs]))
+        rms = _median_ms(resolve, probs, repeat=1)
+        out[f"stress_resolve_ms_n{n}"] = round(rms, 3)
+        out[f"stress_fixed_n{n}"] = float(np.mean([resolve(a, Q).fixed for a, Q, _ in probs]))
         line = (f"stress n={n:2d}  cond~{np.median([np.linalg.cond(q) for _, q, _ in probs]):.1e}"
-                f"  lambda {ms:9.3f} ms")
+                f"  lambda {ms:9.3f} ms (loop limit {out[f'stress_loop_limit_n{n}']:.0%})"
+                f"  resolve {rms:7.3f} ms")
         if peer is not None and n <= 20:
             pms = _median_ms(lambda a, Q: peer.mlambda(a, Q, 2), probs, repeat=1)
             out[f"stress_peer_ms_n{n}"] = round(pms, 3)

@@ -32,9 +32,11 @@ def test_full_fix_when_all_strong():
     np.testing.assert_array_equal(f.a_fixed, N)
     np.testing.assert_array_equal(f.Q_fixed, 0.0)
     r = lambda_search(a, Q)
-    assert f.ratio == pytest.approx(ratio_value(r.sq_norms))
+    # No rival inside 3 * s1: the reported ratio is the bound; the exact one is above it.
+    assert f.ratio_is_lower_bound and f.ratio == f.threshold == 3.0
+    assert ratio_value(r.sq_norms) > 3.0
     assert f.success_rate == pytest.approx(success_rate(r.D))
-    assert f.ratio >= 3.0 and f.success_rate >= 0.999
+    assert f.success_rate >= 0.999
 
 
 def test_partial_fix_in_decorrelated_space_when_full_set_fails():
@@ -86,13 +88,24 @@ def test_adaptive_ratio_fixes_what_the_fixed_threshold_rejects():
     expected_ratio = ((1 - f_) / f_) ** 2  # ~2.0
     strict = resolve(a, Q, ratio=3.0)
     assert not strict.fixed and "ratio 2.000 < 3.000 with 20" in strict.reason
-    assert strict.ratio == pytest.approx(expected_ratio)
+    assert strict.ratio == pytest.approx(expected_ratio) and not strict.ratio_is_lower_bound
     adaptive = resolve(a, Q, ratio=3.0, adaptive=True)
     assert adaptive.fixed and adaptive.n_fixed == n
     assert adaptive.threshold == pytest.approx(1.687, abs=1e-3)
-    assert adaptive.ratio == pytest.approx(expected_ratio)
+    assert adaptive.ratio == adaptive.threshold and adaptive.ratio_is_lower_bound
+    # Just below the true ratio passes (the rival lies outside 1.99 * s1), just above fails.
+    assert resolve(a, Q, ratio=1.999).fixed
+    assert not resolve(a, Q, ratio=2.001).fixed
     assert adaptive.success_rate == pytest.approx(math.erf(1 / (2 * math.sqrt(2 * v))) ** n)
     np.testing.assert_array_equal(adaptive.a_fixed, 0.0)
+
+
+def test_search_budget_exhausted_is_not_fixed():
+    a, Q, _ = _strong_weak()
+    f = resolve(a[:6], Q[:6, :6], maxloop=3)
+    assert not f.fixed and "loop limit" in f.reason
+    r = lambda_search(a, Q, maxloop=3)
+    assert not r.ok and r.status == "search loop limit reached"
 
 
 def test_too_few_ambiguities():

@@ -6,9 +6,11 @@ search. Every kernel is plain Python + numpy that numba compiles; ``kernel.py_fu
 code run by the interpreter and is what the benchmark times as the "pure numpy" path.
 
 Measured on this machine (2 cores, benchmarks/lambda_ar.py, simulated dual-frequency DD float
-covariances): the compiled path is ~100-400x faster than the interpreted one (n = 10: ~0.03 ms
-vs ~4 ms; n = 40: ~0.3 ms vs ~70 ms), so numba is kept. The search is a branchy scalar
-loop with data-dependent length, which numpy cannot vectorize, hence the compilation.
+covariances, whole lambda_search): compiled 0.065 / 0.17 / 0.25 ms at n = 10 / 20 / 30 against
+1.7 / 12.7 / 68 ms for the same kernels interpreted (25-270x) and 3.2 / 15 / 56 ms for
+cssrlib's vectorized-numpy mlambda, so numba is kept. The search is a branchy scalar loop of
+data-dependent length, and the reduction a sequence of dependent rank-2 updates: neither
+vectorizes in numpy beyond one row at a time.
 
 Conventions (all row-major numpy, indices as in RTKLIB):
   Q = L^T diag(D) L, L unit lower triangular; D[n-1] is the unconditional variance of the last

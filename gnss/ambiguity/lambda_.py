@@ -68,7 +68,8 @@ def check_inputs(a_float, Q) -> tuple[np.ndarray, np.ndarray]:
     if Qm.shape != (n, n):
         raise ValueError(f"Q must have shape ({n}, {n}) to match a_float, got {Qm.shape}")
     if not np.all(np.isfinite(a)):
-        raise ValueError(f"a_float has non-finite entries at indices {np.flatnonzero(~np.isfinite(a)).tolist()}")
+        bad = np.flatnonzero(~np.isfinite(a)).tolist()
+        raise ValueError(f"a_float has non-finite entries at indices {bad}")
     if not np.all(np.isfinite(Qm)):
         bad = np.argwhere(~np.isfinite(Qm))[0]
         raise ValueError(f"Q has non-finite entries (first at [{bad[0]}, {bad[1]}])")
@@ -99,26 +100,34 @@ def decorrelate(Q: np.ndarray) -> Decorrelation:
 
 
 def search_decorrelated(dec: Decorrelation, z_float: np.ndarray, m: int = 2,
-                        maxloop: int = 10_000_000) -> tuple[np.ndarray, np.ndarray, str]:
+                        maxloop: int = 10_000_000,
+                        radius: float | None = None) -> tuple[np.ndarray, np.ndarray, str]:
     """Search the m best integer z given the decorrelated factorization; z-space output.
 
     The integer part of z_float is removed before the search and added back, so precision and
     the result do not depend on how large the ambiguities are (integer-shift invariance).
+    radius: optional cap on the squared norm; then only vectors with norm < radius are found
+    and missing candidates have sq_norm inf (their rows are meaningless).
     Returns (zc (m, n) int64, sq_norms (m,), status).
     """
     z = np.asarray(z_float, dtype=float)
     z0 = np.floor(z + 0.5)
     zf = z - z0
     # Slightly enlarged so the bounding vectors themselves are not lost to rounding.
-    radius = K.initial_radius(dec.L, dec.D, zf, int(m)) * (1.0 + 1e-9) + 1e-12
-    zn, s, st = K.search(dec.L, dec.D, zf, int(m), int(maxloop), radius)
+    r0 = K.initial_radius(dec.L, dec.D, zf, int(m)) * (1.0 + 1e-9) + 1e-12
+    if radius is not None:
+        r0 = min(r0, float(radius))
+    zn, s, st = K.search(dec.L, dec.D, zf, int(m), int(maxloop), r0)
     zc = np.rint(zn).astype(np.int64) + z0.astype(np.int64)
     return zc, s, _STATUS[st]
 
 
-def lambda_search(a_float: np.ndarray, Q: np.ndarray, m: int = 2) -> LambdaResult:
+def lambda_search(a_float: np.ndarray, Q: np.ndarray, m: int = 2,
+                  maxloop: int = 10_000_000) -> LambdaResult:
     """m best integer least-squares solutions of float ambiguities a_float (cycles), cov Q.
 
+    maxloop bounds the search's node visits (10M is ~0.1-0.2 s here); on reaching it the
+    status says so and the candidates are the best found, not necessarily the optimum.
     Raises ValueError on shape mismatch, NaN/inf, asymmetric or non-positive-definite Q, m < 1.
     """
     if int(m) != m or m < 1:
@@ -128,7 +137,7 @@ def lambda_search(a_float: np.ndarray, Q: np.ndarray, m: int = 2) -> LambdaResul
     # Work on the fractional part: large ambiguities (1e5 cycles) then cost no precision.
     a0 = np.floor(a + 0.5)
     zf = dec.Z.T.astype(float) @ (a - a0)
-    zc, s, status = search_decorrelated(dec, zf, int(m))
+    zc, s, status = search_decorrelated(dec, zf, int(m), maxloop)
     # N = Z^{-T} z; Z^{-1} is integral because Z is unimodular.
     Zinv_T = np.rint(np.linalg.inv(dec.Z.astype(float)).T).astype(np.int64)
     if not np.array_equal(Zinv_T.T @ dec.Z, np.eye(a.size, dtype=np.int64)):

@@ -23,9 +23,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from gnss.ambiguity.lambda_ import (Decorrelation, check_inputs, decorrelate, lambda_search,
+from gnss.ambiguity.lambda_ import (Decorrelation, check_inputs, decorrelate,
                                     search_decorrelated)
-from gnss.ambiguity.validate import ratio_threshold, ratio_value, success_rate
+from gnss.ambiguity.validate import ratio_threshold, success_rate
 
 
 @dataclass(frozen=True)
@@ -42,6 +42,9 @@ class FixResult:
     n_fixed: p. ratio, threshold: s2/s1 and the threshold it was tested against, for the
         accepted subset (for the full set if nothing passed). success_rate: bootstrapped P_s
         of the same set. reason: "" if fixed, else why not. n_tried: subsets searched.
+    ratio_is_lower_bound: the second-best candidate is only searched inside
+        threshold * s1 (all validation needs, and far cheaper than the exact second best
+        when the fix is strong); if none lies inside, ``ratio`` is that lower bound.
     """
 
     fixed: bool
@@ -56,6 +59,18 @@ class FixResult:
     success_rate: float
     reason: str
     n_tried: int
+    ratio_is_lower_bound: bool = False
+
+
+@dataclass(frozen=True)
+class _Attempt:
+    """One candidate set: constraints Zs^T a = back(c) for the integer solution c of the
+    decorrelated sub-problem (dec, zf)."""
+
+    Zs: np.ndarray
+    dec: Decorrelation
+    zf: np.ndarray
+    back: object
 
 
 def _condition(a, Q, Zs, zfix):
@@ -74,20 +89,35 @@ def _condition(a, Q, Zs, zfix):
     return a_c, Q_c, mask
 
 
-def _validate(s, D, p, ratio, adaptive, min_success):
-    """(passed, ratio, threshold, P_s, reason) for one candidate set of size p."""
-    ps = success_rate(D)
-    r = ratio_value(s)
+def _validate(att, ratio, adaptive, min_success, maxloop):
+    """(passed, c, ratio, threshold, P_s, ratio_is_bound, reason) for one attempt."""
+    p = att.Zs.shape[1]
+    ps = success_rate(att.dec.D)
     thr = ratio_threshold(p, ratio, adaptive)
     if ps < min_success:
-        return False, r, thr, ps, f"success rate {ps:.6f} < {min_success} with {p} ambiguities"
-    if r < thr:
-        return False, r, thr, ps, f"ratio {r:.3f} < {thr:.3f} with {p} ambiguities"
-    return True, r, thr, ps, ""
+        return (False, None, np.nan, thr, ps, False,
+                f"success rate {ps:.6f} < {min_success} with {p} ambiguities")
+    c1, s1, st = search_decorrelated(att.dec, att.zf, 1, maxloop)
+    if st == "ok":
+        # Any rival inside thr * s1 makes the test fail; none inside means ratio >= thr.
+        cap = thr * s1[0] * (1.0 + 1e-9) + 1e-12
+        c2, s2, st = search_decorrelated(att.dec, att.zf, 2, maxloop, radius=cap)
+    if st != "ok":
+        return False, None, np.nan, thr, ps, False, f"{st} with {p} ambiguities"
+    if s1[0] == 0.0:
+        r, bound = np.inf, False
+    elif np.isfinite(s2[1]):
+        r, bound = float(s2[1] / s2[0]), False
+    else:
+        r, bound = float(thr), True
+    if not bound and r < thr:
+        return False, None, r, thr, ps, False, f"ratio {r:.3f} < {thr:.3f} with {p} ambiguities"
+    return True, c1[0], r, thr, ps, bound, ""
 
 
 def resolve(a_float, Q, ratio: float = 3.0, adaptive: bool = False, min_fixed: int = 4,
-            min_success: float = 0.999, priority=None) -> FixResult:
+            min_success: float = 0.999, priority=None,
+            maxloop: int = 10_000_000) -> FixResult:
     """Resolve, validate and if needed partially resolve float ambiguities.
 
     a_float: (n,) float ambiguities (cycles); Q: (n, n) covariance (cycles^2).
@@ -95,6 +125,7 @@ def resolve(a_float, Q, ratio: float = 3.0, adaptive: bool = False, min_fixed: i
     min_fixed: smallest number of ambiguities (or z-combinations) worth fixing.
     min_success: minimum bootstrapped success rate of the fixed set (0 disables the gate).
     priority: optional (n,) weights, e.g. elevation (deg); lowest dropped first.
+    maxloop: search node budget per subset; a subset whose search exceeds it is not fixed.
     Raises ValueError on bad input (see :func:`gnss.ambiguity.lambda_search`).
     """
     a, Qs = check_inputs(a_float, Q)
@@ -115,18 +146,19 @@ def resolve(a_float, Q, ratio: float = 3.0, adaptive: bool = False, min_fixed: i
     first = None
     last_reason = f"only {n} ambiguities, fewer than min_fixed = {min_fixed}"
     tried = 0
-    for Zs, zc, s, D in attempts:
+    for att in attempts:
         tried += 1
-        ok, r, thr, ps, why = _validate(s, D, Zs.shape[1], ratio, adaptive, min_success)
+        ok, c, r, thr, ps, bound, why = _validate(att, ratio, adaptive, min_success, maxloop)
         if first is None:
             first = (r, thr, ps, why)
         if ok:
-            zfix = zc[0]
-            if Zs.shape[1] == n and np.array_equal(Zs, np.eye(n, dtype=np.int64)):
+            p = att.Zs.shape[1]
+            zfix = att.back(c)
+            if p == n and np.array_equal(att.Zs, np.eye(n, dtype=np.int64)):
                 a_c, Q_c, mask = zfix.astype(float), np.zeros((n, n)), np.ones(n, bool)
             else:
-                a_c, Q_c, mask = _condition(a, Qs, Zs.astype(float), zfix.astype(float))
-            return FixResult(True, a_c, Q_c, mask, Zs, zfix, Zs.shape[1], r, thr, ps, "", tried)
+                a_c, Q_c, mask = _condition(a, Qs, att.Zs.astype(float), zfix.astype(float))
+            return FixResult(True, a_c, Q_c, mask, att.Zs, zfix, p, r, thr, ps, "", tried, bound)
         last_reason = why
     r, thr, ps, why = first if first is not None else (np.nan, np.nan, np.nan, last_reason)
     reason = why if tried <= 1 else (
@@ -135,36 +167,39 @@ def resolve(a_float, Q, ratio: float = 3.0, adaptive: bool = False, min_fixed: i
                      np.zeros(0, np.int64), 0, r, thr, ps, reason, tried)
 
 
+def _unimodular_inverse_T(Z):
+    Zi = np.rint(np.linalg.inv(Z.astype(float)).T).astype(np.int64)
+    if not np.array_equal(Zi.T @ Z, np.eye(Z.shape[0], dtype=np.int64)):
+        raise ArithmeticError("inverse of the unimodular Z lost integrality")
+    return Zi
+
+
 def _attempts_decorrelated(a, Q, min_fixed):
-    """Yield (Z_sub, z candidates, sq_norms, D_sub) dropping leading decorrelated ambiguities."""
+    """Attempts dropping leading decorrelated ambiguities (largest conditional variance)."""
     n = a.size
     if n < min_fixed:
         return
     dec = decorrelate(Q)
-    a0 = np.floor(a + 0.5)
+    a0 = np.floor(a + 0.5).astype(np.int64)
     zf = dec.Z.T.astype(float) @ (a - a0)
-    z0 = dec.Z.T @ a0.astype(np.int64)
-    for k in range(0, n - min_fixed + 1):
+    z0 = dec.Z.T @ a0
+    Zinv_T = _unimodular_inverse_T(dec.Z)
+    # Full set: reported in the original space, exact integers, no conditioning needed.
+    yield _Attempt(np.eye(n, dtype=np.int64), dec, zf, lambda c: Zinv_T @ c + a0)
+    for k in range(1, n - min_fixed + 1):
         sub = Decorrelation(dec.Z[:, k:], np.ascontiguousarray(dec.L[k:, k:]), dec.D[k:].copy())
-        zc, s, status = search_decorrelated(sub, zf[k:], 2)
-        if status != "ok":
-            continue
-        if k == 0:
-            # Full set: report it in the original space, exact integers, no conditioning.
-            Zinv_T = np.rint(np.linalg.inv(dec.Z.astype(float)).T).astype(np.int64)
-            yield np.eye(n, dtype=np.int64), zc @ Zinv_T.T + a0.astype(np.int64), s, dec.D
-        else:
-            yield dec.Z[:, k:], zc + z0[k:], s, dec.D[k:]
+        yield _Attempt(dec.Z[:, k:], sub, zf[k:], lambda c, k=k: c + z0[k:])
 
 
 def _attempts_priority(a, Q, priority, min_fixed):
-    """Yield attempts on subsets of the original ambiguities, lowest priority dropped first."""
+    """Attempts on subsets of the original ambiguities, lowest priority dropped first."""
     n = a.size
     order = np.argsort(priority, kind="stable")
     eye = np.eye(n, dtype=np.int64)
     for k in range(0, n - min_fixed + 1):
         keep = np.sort(order[k:])
-        res = lambda_search(a[keep], Q[np.ix_(keep, keep)], 2)
-        if not res.ok:
-            continue
-        yield eye[:, keep], res.candidates, res.sq_norms, res.D
+        dec = decorrelate(Q[np.ix_(keep, keep)])
+        a0 = np.floor(a[keep] + 0.5).astype(np.int64)
+        zf = dec.Z.T.astype(float) @ (a[keep] - a0)
+        Zinv_T = _unimodular_inverse_T(dec.Z)
+        yield _Attempt(eye[:, keep], dec, zf, lambda c, Zi=Zinv_T, a0=a0: Zi @ c + a0)
