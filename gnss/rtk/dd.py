@@ -19,6 +19,7 @@ import numpy as np
 
 from .zd import ZdModel, ZdObs
 
+_DD_SYS = {"J": "G"}
 SYS_FACTOR = {"G": 1.0, "R": 1.5, "E": 1.0, "C": 1.0, "J": 1.0}
 
 
@@ -78,7 +79,9 @@ def match(rz: ZdObs, rm: ZdModel, bz: ZdObs, bm: ZdModel, elev_mask: float, a: f
     var_r = zd_variance(sat, rm.el[ir], a, b)
     var_b = zd_variance(sat, bm.el[ib], a, b)
     var_l = var_r + var_b
-    keys = [(s[0], int(f), rc, bc) for s, f, rc, bc in zip(sat, slot, rz.code[ir], bz.code[ib])]
+    # QZSS is interoperable with GPS (same frequencies, time frame): they share references.
+    keys = [(_DD_SYS.get(s[0], s[0]), int(f), rc, bc)
+            for s, f, rc, bc in zip(sat, slot, rz.code[ir], bz.code[ib])]
     groups = sorted(set(keys))
     gid = {g: k for k, g in enumerate(groups)}
     group = np.array([gid[k] for k in keys], int)

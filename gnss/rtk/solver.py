@@ -118,7 +118,7 @@ class RtkSolver:
             why = "base epoch unusable"
         if not why and abs(age) > opt.max_age_s:
             why = f"age of differential {age:.1f} s > {opt.max_age_s:g} s"
-        rz = build_zd(rover, nav, opt.systems, opt.frequencies)
+        rz = build_zd(rover, nav, opt.systems, opt.frequencies, self._base_zd)
         r_slips = self._slip_r.detect(rz)
         if why:
             return self._single(rover, nav, why, age)
@@ -201,7 +201,7 @@ class RtkSolver:
             H, v, R, m = self._dd_system(sd, cols, use_l, use_p)
             if len(v) == 0:
                 return self._fail(rover, "no double differences (one satellite per group)", age)
-            S_diag = np.einsum("ij,jk,ik->i", H, st.P, H) + np.diag(R)
+            S_diag = ((H @ st.P) * H).sum(axis=1) + np.diag(R)
             w = np.abs(v) / np.sqrt(S_diag)
             bad = (w > opt.reject_sigma) | (np.abs(v) > opt.max_innovation_m)
             bad[m["n_l"] + m["n_p"]:] = False  # never the baseline-length constraint

@@ -55,6 +55,7 @@ class ZdObs:
     sat_pos: np.ndarray
     sat_clk: np.ndarray
     excluded: dict
+    states: dict | None = None  # sat -> (ephemeris, pos, vel, clk, drift, transmit time [s])
 
     @property
     def n(self) -> int:
@@ -64,9 +65,16 @@ class ZdObs:
         return list(zip(self.sat.tolist(), self.slot.tolist()))
 
 
-def build_zd(epoch: Epoch, nav: EphemerisStore, systems: str, nfreq: int) -> ZdObs:
+def build_zd(epoch: Epoch, nav: EphemerisStore, systems: str, nfreq: int,
+             ref: ZdObs | None = None) -> ZdObs:
     """Flatten ``epoch`` into rows with satellite states; satellites without an ephemeris or
-    without a pseudorange+phase on any slot are listed in ``excluded`` with the reason."""
+    without a pseudorange+phase on any slot are listed in ``excluded`` with the reason.
+
+    ``ref``: the other receiver's rows of the same instant (within 1 ms): satellites it has
+    with the same ephemeris take its states moved linearly to this receiver's transmit time
+    (the transmit times differ by < 1 ms plus the clock offsets, so the neglected
+    acceleration term is below a micrometre) instead of evaluating the orbit again.
+    """
     excluded: dict[str, str] = {}
     cand = [s for s in sorted(epoch.sats) if s[0] in systems]
     for s in epoch.sats:
@@ -75,7 +83,7 @@ def build_zd(epoch: Epoch, nav: EphemerisStore, systems: str, nfreq: int) -> ZdO
     ephs, why = select_ephemerides(nav, cand, epoch.time)
     excluded.update(why)
     rows = []
-    sat_eph, sat_pr = [], []
+    sat_eph, sat_pr, sat_names = [], [], []
     for sat, eph in zip(cand, ephs):
         if eph is None:
             continue
@@ -85,7 +93,6 @@ def build_zd(epoch: Epoch, nav: EphemerisStore, systems: str, nfreq: int) -> ZdO
             fcn = eph.fcn
         prio = SIGNAL_PRIORITY.get(sat[0], ())
         first_pr = math.nan
-        got = False
         for slot in range(min(nfreq, len(prio))):
             for code in prio[slot]:
                 sig = so.signals.get(code)
@@ -98,24 +105,24 @@ def build_zd(epoch: Epoch, nav: EphemerisStore, systems: str, nfreq: int) -> ZdO
                              sig.lock_s, sig.cn0, len(sat_eph)))
                 if not math.isfinite(first_pr):
                     first_pr = sig.pr
-                got = True
                 break
-        if got:
+        if math.isfinite(first_pr):
             sat_eph.append(eph)
             sat_pr.append(first_pr)
+            sat_names.append(sat)
         else:
             excluded[sat] = "no pseudorange+phase on a used signal"
     if not rows:
         e = np.zeros(0)
         return ZdObs(epoch.time, np.zeros(0, "U3"), np.zeros(0, int), np.zeros(0, "U2"), e, e, e,
-                     e, np.zeros(0, int), e, e, np.zeros((0, 3)), e, excluded)
-    st = transmit_states(sat_eph, epoch.time, np.array(sat_pr))
+                     e, np.zeros(0, int), e, e, np.zeros((0, 3)), e, excluded, {})
+    pos, clk, states = _states(epoch, sat_names, sat_eph, np.array(sat_pr), ref)
     cols = list(zip(*rows))
     isat = np.array(cols[10], int)
     zd = ZdObs(epoch.time, np.array(cols[0]), np.array(cols[1], int), np.array(cols[2]),
                np.array(cols[3], float), np.array(cols[4], float), np.array(cols[5], float),
                np.array(cols[6], float), np.array(cols[7], int), np.array(cols[8], float),
-               np.array(cols[9], float), st.pos[isat], st.clk[isat], excluded)
+               np.array(cols[9], float), pos[isat], clk[isat], excluded, states)
     ok = np.all(np.isfinite(zd.sat_pos), axis=1) & np.isfinite(zd.sat_clk)
     if not ok.all():
         for s in set(zd.sat[~ok].tolist()):
@@ -124,10 +131,49 @@ def build_zd(epoch: Epoch, nav: EphemerisStore, systems: str, nfreq: int) -> ZdO
     return zd
 
 
+def _states(epoch, sats, ephs, pr, ref):
+    """Satellite pos (n,3), clk (n,) at the transmit times of pseudoranges ``pr``, and the
+    per-satellite cache for a later :func:`build_zd` ``ref``."""
+    n = len(sats)
+    pos = np.full((n, 3), np.nan)
+    clk = np.full(n, np.nan)
+    t_rx = epoch.time.seconds
+    reuse = np.zeros(n, bool)
+    if ref is not None and ref.states and abs(ref.time.seconds - t_rx) < 1e-3:
+        rs = ref.states
+        for i, (s, e) in enumerate(zip(sats, ephs)):
+            hit = rs.get(s)
+            if hit is not None and hit[0] is e:
+                reuse[i] = True
+        if reuse.any():
+            idx = np.flatnonzero(reuse)
+            hits = [rs[sats[i]] for i in idx]
+            p0 = np.array([h[1] for h in hits])
+            v0 = np.array([h[2] for h in hits])
+            c0 = np.array([h[3] for h in hits])
+            d0 = np.array([h[4] for h in hits])
+            t0 = np.array([h[5] for h in hits])
+            t_tx = t_rx - pr[idx] / CLIGHT - c0  # clock error left: drift x dt, ~1e-14 s
+            dt = t_tx - t0
+            pos[idx] = p0 + v0 * dt[:, None]
+            clk[idx] = c0 + d0 * dt
+    vel = np.full((n, 3), np.nan)
+    drift = np.full(n, np.nan)
+    new = np.flatnonzero(~reuse)
+    if len(new):
+        st = transmit_states([ephs[i] for i in new], epoch.time, pr[new])
+        pos[new], clk[new], vel[new], drift[new] = st.pos, st.clk, st.vel, st.drift
+    states = {}
+    t_tx_all = t_rx - pr / CLIGHT - np.where(np.isfinite(clk), clk, 0.0)
+    for i in new:
+        states[sats[i]] = (ephs[i], pos[i], vel[i], clk[i], drift[i], t_tx_all[i])
+    return pos, clk, states
+
+
 def subset(zd: ZdObs, mask) -> ZdObs:
     return ZdObs(zd.time, zd.sat[mask], zd.slot[mask], zd.code[mask], zd.pr[mask], zd.cp[mask],
                  zd.dop[mask], zd.lam[mask], zd.lli[mask], zd.lock_s[mask], zd.cn0[mask],
-                 zd.sat_pos[mask], zd.sat_clk[mask], zd.excluded)
+                 zd.sat_pos[mask], zd.sat_clk[mask], zd.excluded, zd.states)
 
 
 @dataclass
