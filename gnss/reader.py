@@ -58,8 +58,12 @@ class StreamDecoder:
             return self.rtcm.decode(fr.data, fr.offset)
         if fr.kind == UBX:
             res = self.ubx.decode(fr.data, fr.offset)
-            if self.rtcm.clock is None and self.ubx.clock is not None:
-                self.rtcm.clock = self.ubx.clock  # RAWX dates RTCM in mixed base logs
+            if not self.rtcm.clock_exact:  # RAWX / NAV-PVT date RTCM in mixed base logs
+                for obj in res:
+                    t = getattr(obj, "time", None)
+                    if isinstance(obj, (Epoch, ReceiverPvt)) and t is not None:
+                        res = res + self.rtcm.external_time(t)
+                        break
             return res
         self.nmea_counts[_nmea_type(fr.data)] += 1
         return []

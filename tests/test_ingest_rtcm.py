@@ -236,3 +236,14 @@ def test_epoch_closed_by_wall_clock_timeout_on_live_stream(shared):
     (ep,) = dec.expire()
     assert ep.systems == {"G", "R"}
     assert dec.counts["epoch_closed_by_timeout"] == 1
+
+
+def test_mixed_base_log_dated_by_ubx_nav_pvt(shared):
+    """u-blox F9P base log: RTCM MSM7 with UBX NAV-PVT and NMEA interleaved; MSM carries no week,
+    the NAV-PVT date in the same stream dates it."""
+    d = read_log(shared("pygnssutils/pygpsdata-rtcm3.log"))
+    assert len(d.epochs) == 158 == d.messages["RTCM 1077"]
+    assert d.epochs[0].time.to_datetime().date() == d.pvt[0].time.to_datetime().date()
+    assert abs(d.epochs[0].time - d.pvt[0].time) < 2.0
+    assert d.messages["UBX NAV-PVT"] == 158 and sum(v for k, v in d.messages.items()
+                                                     if k.startswith("NMEA")) > 4000

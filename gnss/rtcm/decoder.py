@@ -108,6 +108,14 @@ class RtcmDecoder:
             self._problem(offset, f"message {msg_no} not decodable: {exc}")
         return []
 
+    def external_time(self, t: GPSTime) -> list:
+        """An exact GPST from another source in the same stream (UBX RAWX or NAV-PVT in a
+        mixed base log): dates the MSMs held so far. Returns what that completes."""
+        if self.clock_exact:
+            return []
+        self.clock, self.clock_exact = t, True
+        return self._drain()
+
     def expire(self) -> list:
         """Close pending epochs that have waited longer than ``epoch_timeout_s`` (wall time)."""
         if self.epoch_timeout_s is None:
