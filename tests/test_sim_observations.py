@@ -181,6 +181,8 @@ def test_elevation_mask_and_determinism(const):
         sim.step(T0)
     with pytest.raises(ValueError, match="ECEF"):
         ObservationSimulator(const, {"a": [0.0, 0.0, 1.0]})
+    with pytest.raises(ValueError, match="antenna b: trajectory"):
+        ObservationSimulator(const, {"b": lambda t: np.zeros(2)}).step(T0)
 
 
 def test_code_minus_phase_is_twice_the_ionosphere(const):

@@ -184,7 +184,7 @@ def encode_msm(epoch: Epoch, system: str, msm: int = 7, station_id: int = 0,
         fpr.append(n)
         n, ok = _fine(sig.cp * lam / RANGE_MS - rv, ph_lsb, ph_w)
         if not ok and math.isfinite(sig.cp):
-            counts["phase_out_of_range"] += 1
+            counts["phase_out_of_range" if math.isfinite(lam) else "phase_without_wavelength"] += 1
         fph.append(n)
         lk = (lock_ms or {}).get((s, c))
         if lk is None:

@@ -138,20 +138,32 @@ class ObservationSimulator:
         t_true = t_rx - bias
         traj = self.traj[name]
         rcv = np.asarray(traj(t_true), dtype=float)
+        if rcv.shape != (3,) or not np.all(np.isfinite(rcv)) or np.dot(rcv, rcv) < 3.6e13:
+            raise ValueError(f"antenna {name}: trajectory gave {rcv!r} at {t_true}, not an "
+                             "ECEF point [m] near the Earth")
         vr = velocity(traj, t_true)
         lat, lon, hgt = ecef_to_geodetic(rcv)
 
-        ephs = [self.const.ephemeris(s, t_true) for s in self.sats]
-        pos, vel, clk, drift, rho = _light_time(ephs, t_true, rcv)
-        az, el = azel(pos, rcv)
         mask = math.radians(em.elev_mask_deg)
         ep = Epoch(time=t_rx, station_id=self.station_ids.get(name), source="simulated")
         truth = AntennaTruth(t_rx, t_true, rcv, vr, bias, st.drift)
-
-        vis = [i for i in range(len(self.sats)) if el[i] >= mask]
-        for i in range(len(self.sats)):
+        # Cull with positions at reception time (a satellite moves < 0.02 deg of elevation in
+        # the flight time), then solve the light time for the candidates only.
+        all_ephs = [self.const.ephemeris(s, t_true) for s in self.sats]
+        _, el0 = azel(satellite_states(all_ephs, t_true).pos, rcv)
+        cand = np.flatnonzero(el0 >= mask - math.radians(1.0))
+        for i in np.flatnonzero(el0 < mask - math.radians(1.0)):
+            st.lose(self.sats[i])
+        sats = [self.sats[i] for i in cand]
+        ephs = [all_ephs[i] for i in cand]
+        if not sats:
+            return SimEpoch(ep, truth)
+        pos, vel, clk, drift, rho = _light_time(ephs, t_true, rcv)
+        az, el = azel(pos, rcv)
+        vis = [i for i in range(len(sats)) if el[i] >= mask]
+        for i in range(len(sats)):
             if el[i] < mask:
-                st.lose(self.sats[i])
+                st.lose(sats[i])
         if not vis:
             return SimEpoch(ep, truth)
         idx = np.array(vis)
@@ -173,7 +185,7 @@ class ObservationSimulator:
         rng = st.rng
         cn0_el = [cn0_model(el[idx], b) for b in range(max(len(c) for c in self.signals.values()))]
         for j, i in enumerate(vis):
-            sat = self.sats[i]
+            sat = sats[i]
             t_s = t_true.seconds
             if st.in_outage(sat, t_s, dt):
                 continue

@@ -115,7 +115,7 @@ class ReceiverState:
     bias: float
     drift: float
     t_last: float | None = None
-    tracks: dict[tuple[str, str], Track] = field(default_factory=dict)
+    tracks: dict[str, dict[str, Track]] = field(default_factory=dict)   # sat -> code -> track
     seen: set = field(default_factory=set)
     outage_until: dict[str, float] = field(default_factory=dict)
     ms_jumps: int = 0
@@ -150,8 +150,7 @@ class ReceiverState:
         return False
 
     def _drop(self, sat: str) -> None:
-        for key in [k for k in self.tracks if k[0] == sat]:
-            del self.tracks[key]
+        self.tracks.pop(sat, None)
 
     def lose(self, sat: str) -> None:
         """The satellite is not tracked this epoch (set, masked): its tracks end."""
@@ -165,7 +164,8 @@ class ReceiverState:
         tracking before the simulation started (lock time drawn, no LLI)."""
         e = self.errors
         key = (sat, code)
-        tr = self.tracks.get(key)
+        per_sat = self.tracks.setdefault(sat, {})
+        tr = per_sat.get(code)
         rng = self.rng
         if tr is None:
             amb = int(round(init_cycles)) + int(rng.integers(-200, 201))
@@ -175,7 +175,7 @@ class ReceiverState:
                 tr.flag = LLI_SLIP
             if e.half_cycle_s > 0 and not first_epoch and rng.random() < 0.5:
                 tr.half = 0.5
-            self.tracks[key] = tr
+            per_sat[code] = tr
             self.seen.add(key)
             return tr
         tr.flag = 0
