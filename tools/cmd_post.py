@@ -151,6 +151,9 @@ def run(args) -> int:
         results = baseline_series(base_sols, sols)
         out_sols = [baseline_solution(b) for b in results]
     epochs = data.epochs
+    for f in (args.output, args.nmea, args.csv):
+        if f:
+            Path(f).parent.mkdir(parents=True, exist_ok=True)
     with open(args.output, "w") as out:
         writer = PosWriter(out, pos_format, args.time_format, comment_failures=True,
                            program=f"coopland post --mode {args.mode}",
