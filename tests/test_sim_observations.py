@@ -55,6 +55,19 @@ def test_spp_with_atmosphere_and_noise_within_metres(const):
     assert err.mean() > 0.05
 
 
+def test_inter_system_biases_are_estimated_by_spp(const):
+    em = ErrorModel.off(isb_m=(("E", 7.5), ("C", -12.0)))
+    sim = ObservationSimulator(const, {"a": SITE}, em, seed=1)
+    store = sim.store(T0, T0 + 1)
+    se = sim.run(T0, 1)["a"][0]
+    sol = solve_spp(se.epoch, store, SppOptions(tropo=False, iono="off", raim=False))
+    assert np.linalg.norm(sol.pos - se.truth.pos) < 0.01
+    assert sol.isb_m["E"] == pytest.approx(7.5, abs=0.01)
+    assert sol.isb_m["C"] == pytest.approx(-12.0, abs=0.01)
+    with pytest.raises(ValueError, match="isb_m"):
+        ErrorModel(isb_m=(("E",),))
+
+
 def test_single_frequency_spp_sees_the_ionosphere(const):
     # Without the correction the vertical error follows the (metres-large) ionosphere, with the
     # same Klobuchar model the simulator used it goes away.

@@ -183,6 +183,7 @@ class ObservationSimulator:
         iono_l1 = (klobuchar_delay_m(self.iono_params, t_true.tow, lat, lon, az[idx], el[idx])
                    * em.iono_scale if em.iono else np.zeros(len(idx)))
         rng = st.rng
+        isb = dict(em.isb_m)
         cn0_el = [cn0_model(el[idx], b) for b in range(max(len(c) for c in self.signals.values()))]
         for j, i in enumerate(vis):
             sat = sats[i]
@@ -191,7 +192,7 @@ class ObservationSimulator:
                 continue
             eph = ephs[i]
             fcn = eph.fcn if isinstance(eph, GlonassEphemeris) else None
-            geo = rho[i] + CLIGHT * (bias - clk[i])
+            geo = rho[i] + CLIGHT * (bias - clk[i]) + isb.get(sat[0], 0.0)
             truth.rho[sat] = float(rho[i])
             truth.el[sat] = float(el[i])
             truth.sat_clock_s[sat] = float(clk[i])
@@ -225,7 +226,8 @@ class ObservationSimulator:
 def _light_time(ephs, t_true: GPSTime, rcv: np.ndarray, iterations: int = 2):
     """Satellite states at transmit time and the geometric range [m] to ``rcv`` in the frame of
     reception, solving tau = |R(omega tau) r_s(t - tau) - r_r| / c by fixed point (converges
-    by a factor ~1e-5 per iteration: from 75 ms the second step is at 1e-12 s). Returns pos (rotated), vel (rotated), clk, drift, rho."""
+    by a factor ~1e-5 per iteration: from 75 ms the second step is at 1e-12 s).
+    Returns pos (rotated), vel (rotated), clk, drift, rho."""
     n = len(ephs)
     tau = np.full(n, 0.075)
     for _ in range(iterations):

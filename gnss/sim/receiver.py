@@ -30,6 +30,8 @@ class ErrorModel:
     cycle slips per signal per second, ``outage_rate`` per satellite per second, lasting
     ``outage_mean_s`` on average (exponential); ``half_cycle_s``: after (re)acquisition the
     phase may be off by half a cycle (flagged) for this long. ``elev_mask_deg``.
+    ``isb_m``: receiver inter-system biases [m] on code and phase, as (system, bias) pairs
+    (e.g. (("E", 2.5), ("C", -4.0))); they cancel in double differences within a system.
     """
 
     iono: bool = True
@@ -53,6 +55,7 @@ class ErrorModel:
     outage_mean_s: float = 5.0
     half_cycle_s: float = 0.0
     elev_mask_deg: float = 10.0
+    isb_m: tuple[tuple[str, float], ...] = ()
 
     def __post_init__(self) -> None:
         for name in ("iono_scale", "tropo_scale", "clock_bias_noise", "clock_drift_noise",
@@ -65,6 +68,9 @@ class ErrorModel:
         if not -90.0 <= self.elev_mask_deg < 90.0:
             raise ValueError(f"ErrorModel.elev_mask_deg = {self.elev_mask_deg!r}: "
                              "expected -90..90 degrees")
+        for item in self.isb_m:
+            if len(item) != 2 or not isinstance(item[0], str) or not math.isfinite(item[1]):
+                raise ValueError(f"ErrorModel.isb_m item {item!r}: expected (system, metres)")
         if abs(self.clock_bias_s) >= 0.1:
             raise ValueError(f"ErrorModel.clock_bias_s = {self.clock_bias_s!r}: "
                              "a receiver clock beyond 100 ms does not fit RTCM MSM ranges")
