@@ -32,9 +32,8 @@ def test_full_fix_when_all_strong():
     np.testing.assert_array_equal(f.a_fixed, N)
     np.testing.assert_array_equal(f.Q_fixed, 0.0)
     r = lambda_search(a, Q)
-    # No rival inside 3 * s1: the reported ratio is the bound; the exact one is above it.
-    assert f.ratio_is_lower_bound and f.ratio == f.threshold == 3.0
-    assert ratio_value(r.sq_norms) > 3.0
+    assert not f.ratio_is_lower_bound and f.threshold == 3.0
+    assert f.ratio == pytest.approx(ratio_value(r.sq_norms)) and f.ratio > 3.0
     assert f.success_rate == pytest.approx(success_rate(r.D))
     assert f.success_rate >= 0.999
 
@@ -92,12 +91,30 @@ def test_adaptive_ratio_fixes_what_the_fixed_threshold_rejects():
     adaptive = resolve(a, Q, ratio=3.0, adaptive=True)
     assert adaptive.fixed and adaptive.n_fixed == n
     assert adaptive.threshold == pytest.approx(1.687, abs=1e-3)
-    assert adaptive.ratio == adaptive.threshold and adaptive.ratio_is_lower_bound
+    assert adaptive.ratio == pytest.approx(expected_ratio) and not adaptive.ratio_is_lower_bound
     # Just below the true ratio passes (the rival lies outside 1.99 * s1), just above fails.
     assert resolve(a, Q, ratio=1.999).fixed
     assert not resolve(a, Q, ratio=2.001).fixed
     assert adaptive.success_rate == pytest.approx(math.erf(1 / (2 * math.sqrt(2 * v))) ** n)
     np.testing.assert_array_equal(adaptive.a_fixed, 0.0)
+
+
+def test_strong_fix_far_rival_reports_ratio_lower_bound():
+    # 60 ambiguities decorrelated to tiny conditional variances: the exact second best is
+    # far away and expensive to enumerate, the validation (no rival inside 3 s1) is not.
+    rng = np.random.default_rng(1060)
+    n = 60
+    U, _ = np.linalg.qr(rng.normal(size=(n, n)))
+    ev = np.r_[rng.uniform(10, 100, 4), np.exp(rng.uniform(np.log(1e-5), np.log(1e-3), n - 4))]
+    Q = (U * ev) @ U.T
+    Q = 0.5 * (Q + Q.T)
+    N = rng.integers(-500, 500, n)
+    a = N + np.linalg.cholesky(Q) @ rng.normal(size=n)
+    f = resolve(a, Q)
+    assert f.fixed and f.n_fixed == n
+    np.testing.assert_array_equal(f.a_fixed, N)
+    assert f.ratio_is_lower_bound and f.ratio == f.threshold == 3.0
+    assert not lambda_search(a, Q, maxloop=100_000).ok
 
 
 def test_search_budget_exhausted_is_not_fixed():

@@ -28,6 +28,10 @@ from gnss.ambiguity.lambda_ import (Decorrelation, check_inputs, decorrelate,
 from gnss.ambiguity.validate import ratio_threshold, success_rate
 
 
+# Node budget for the exact second-best search after a pass (~1-2 ms here).
+_EXACT_RATIO_LOOPS = 100_000
+
+
 @dataclass(frozen=True)
 class FixResult:
     """Outcome of :func:`resolve`. Ambiguities in cycles, covariances in cycles^2.
@@ -42,9 +46,10 @@ class FixResult:
     n_fixed: p. ratio, threshold: s2/s1 and the threshold it was tested against, for the
         accepted subset (for the full set if nothing passed). success_rate: bootstrapped P_s
         of the same set. reason: "" if fixed, else why not. n_tried: subsets searched.
-    ratio_is_lower_bound: the second-best candidate is only searched inside
-        threshold * s1 (all validation needs, and far cheaper than the exact second best
-        when the fix is strong); if none lies inside, ``ratio`` is that lower bound.
+    ratio_is_lower_bound: validation searches the second-best candidate only inside
+        threshold * s1 (all the test needs, and far cheaper than the exact second best when
+        the fix is strong). After a pass the exact ratio is computed on a small node budget;
+        if that runs out, ``ratio`` is the threshold, a lower bound, and this flag is set.
     """
 
     fixed: bool
@@ -109,7 +114,13 @@ def _validate(att, ratio, adaptive, min_success, maxloop):
     elif np.isfinite(s2[1]):
         r, bound = float(s2[1] / s2[0]), False
     else:
-        r, bound = float(thr), True
+        # Passed. The exact ratio is wanted for logs; it is cheap unless the fix is very
+        # strong (second best far away), so try it on a small budget and else keep the bound.
+        c2, s2, st = search_decorrelated(att.dec, att.zf, 2, min(maxloop, _EXACT_RATIO_LOOPS))
+        if st == "ok":
+            r, bound = float(s2[1] / s2[0]), False
+        else:
+            r, bound = float(thr), True
     if not bound and r < thr:
         return False, None, r, thr, ps, False, f"ratio {r:.3f} < {thr:.3f} with {p} ambiguities"
     return True, c1[0], r, thr, ps, bound, ""
