@@ -6,11 +6,11 @@ search. Every kernel is plain Python + numpy that numba compiles; ``kernel.py_fu
 code run by the interpreter and is what the benchmark times as the "pure numpy" path.
 
 Measured on this machine (2 cores, benchmarks/lambda_ar.py, simulated dual-frequency DD float
-covariances, whole lambda_search): compiled 0.065 / 0.17 / 0.25 ms at n = 10 / 20 / 30 against
-1.7 / 12.7 / 68 ms for the same kernels interpreted (25-270x) and 3.2 / 15 / 56 ms for
-cssrlib's vectorized-numpy mlambda, so numba is kept. The search is a branchy scalar loop of
-data-dependent length, and the reduction a sequence of dependent rank-2 updates: neither
-vectorizes in numpy beyond one row at a time.
+covariances, whole lambda_search, two runs under different load): compiled 0.07-0.08 /
+0.17-0.18 / 0.25-0.27 ms at n = 10 / 20 / 30, against 1.7-6.4 / 13-32 / 68-85 ms for the
+same kernels interpreted (25-320x) and 3-7 / 15-31 / 56-64 ms for cssrlib's vectorized-numpy
+mlambda, so numba is kept. The search is a branchy scalar loop of data-dependent length and
+the reduction a chain of dependent rank-2 updates: neither vectorizes in numpy beyond a row.
 
 Conventions (all row-major numpy, indices as in RTKLIB):
   Q = L^T diag(D) L, L unit lower triangular; D[n-1] is the unconditional variance of the last
