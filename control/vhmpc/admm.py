@@ -195,8 +195,15 @@ class StageOSQP:
             k0 = 0
         self.ecols = np.ascontiguousarray(ecols, np.int64)
         self.Pc, self.Cc = self.Ps.copy(), self.Cs.copy()
+        # values on the union patterns, for the per-iteration products
+        self.Pvi, self.Pvt = self.Ps[:, self.Ppi, self.Ppj], self.Pts[:, self.Ppi, self.Ppj]
+        self.Cvi, self.Cvt = self.Cs[:, self.Cpi, self.Cpj], self.Cts[:, self.Cpi, self.Cpj]
+        self.Ev = np.ascontiguousarray(self.E[:, self.Epi, self.Epj])
+        self.Fv = np.ascontiguousarray(self.F[:, self.Fpi, self.Fpj])
+        self.Pv, self.Cv = self.Pvi.copy(), self.Cvi.copy()
         if getattr(self, "_N", -1) >= 0:
-            self.Pc[self._N], self.Cc[self._N] = self.Pts[self._N], self.Cts[self._N]
+            N = self._N
+            self.Pc[N], self.Cc[N], self.Pv[N], self.Cv[N] = self.Pts[N], self.Cts[N], self.Pvt[N], self.Cvt[N]
         self._invalidate(k0)
 
     def _scale_vectors(self):
@@ -283,8 +290,10 @@ class StageOSQP:
             return
         if old >= 0:
             self.Pc[old], self.Cc[old], self.qc[old] = self.Ps[old], self.Cs[old], self.qs[old]
+            self.Pv[old], self.Cv[old] = self.Pvi[old], self.Cvi[old]
             self.lo[old], self.up[old], self.rl[old] = self.ls[old], self.us[old], self.rli[old]
         self.Pc[N], self.Cc[N], self.qc[N] = self.Pts[N], self.Cts[N], self.qts[N]
+        self.Pv[N], self.Cv[N] = self.Pvt[N], self.Cvt[N]
         self.lo[N], self.up[N], self.rl[N] = self.lts[N], self.uts[N], self.rlt[N]
         self._N = N
 
@@ -315,8 +324,8 @@ class StageOSQP:
                 raise ValueError(f"warm_start: x must be ({N1}, {self.data.nv}), got {x.shape}")
             self.x[:N1] = x[:N1] / self.D[:N1]
             self.x[N1 - 1, ~self.data.tmask] = 0.0
-            kn.a_mul(self._N, self.Cc, self.Cpi, self.Cpj, self.E, self.Epi, self.Epj, self.F, self.Fpi, self.Fpj,
-                     self.x, self.zl, self.zc)
+            kn.a_mul(self._N, self.Cv, self.Cpi, self.Cpj, self.Ev, self.Epi, self.Epj, self.Fv, self.Fpi,
+                     self.Fpj, self.x, self.zl, self.zc)
         if y is not None:
             yl, yc = (np.asarray(a, float) for a in y)
             self.yl[:N1] = self.c * yl[:N1] / self._elc()[:N1]
@@ -337,7 +346,7 @@ class StageOSQP:
         self._invalidate(0)
 
     def _args(self):
-        return (self.Pc, self.qc, self.Cc, self.Cpi, self.Cpj, self.E, self.Epi, self.Epj, self.F, self.Fpi, self.Fpj)
+        return (self.Pv, self.qc, self.Cv, self.Cpi, self.Cpj, self.Ev, self.Epi, self.Epj, self.Fv, self.Fpi, self.Fpj)
 
     def solve(self) -> StageSolution:
         st = self.settings

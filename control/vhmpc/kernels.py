@@ -34,7 +34,7 @@ import numpy as np
 from numba import njit
 
 INF_BOUND = 1e19  # |bound| above this is treated as infinite (OSQP uses 1e30)
-BIG = 1e30
+_LA = {'reassoc', 'contract', 'arcp'}  # no 'ninf'/'nnan': bounds are infinite
 
 
 # ------------------------------------------------------------------ dense helpers
@@ -60,7 +60,7 @@ def _chol(S, L):
     return True
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=_LA)
 def _fwd(L, b):
     """b <- L^-1 b."""
     n = L.shape[0]
@@ -71,7 +71,7 @@ def _fwd(L, b):
         b[i] = s / L[i, i]
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=_LA)
 def _bwd(L, b):
     """b <- L^-T b (column sweep so that L is read by rows)."""
     n = L.shape[0]
@@ -147,7 +147,7 @@ def factor(k0, N, sigma, Pc, Cc, rl, E, F, rc, ecols, Lint, WT, Lterm, H):
     return -1
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=_LA)
 def kkt_solve(N, Lint, WT, Lterm, ecols, b, x):
     """x <- M^-1 b for the block tridiagonal M factored by ``factor`` (b, x: (K, nv))."""
     nv = b.shape[1]
@@ -174,9 +174,9 @@ def kkt_solve(N, Lint, WT, Lterm, ecols, b, x):
 
 
 # ------------------------------------------------------------------ products with the stage matrices
-@njit(cache=True)
+@njit(cache=True, fastmath=_LA)
 def a_mul(N, Cc, Cpi, Cpj, E, Epi, Epj, F, Fpi, Fpj, x, zl, zc):
-    """(zl, zc) <- A x using the union nonzero patterns of C, E, F."""
+    """(zl, zc) <- A x; Cc/E/F hold the values (K, nnz) on the union nonzero patterns (i, j)."""
     for k in range(N + 1):
         for i in range(zl.shape[1]):
             zl[k, i] = 0.0
@@ -184,16 +184,16 @@ def a_mul(N, Cc, Cpi, Cpj, E, Epi, Epj, F, Fpi, Fpj, x, zl, zc):
             zc[k, i] = 0.0
         Ck, Ek = Cc[k], E[k]
         for p in range(Cpi.shape[0]):
-            zl[k, Cpi[p]] += Ck[Cpi[p], Cpj[p]] * x[k, Cpj[p]]
+            zl[k, Cpi[p]] += Ck[p] * x[k, Cpj[p]]
         for p in range(Epi.shape[0]):
-            zc[k, Epi[p]] += Ek[Epi[p], Epj[p]] * x[k, Epj[p]]
+            zc[k, Epi[p]] += Ek[p] * x[k, Epj[p]]
         if k > 0:
             Fk = F[k]
             for p in range(Fpi.shape[0]):
-                zc[k, Fpi[p]] += Fk[Fpi[p], Fpj[p]] * x[k - 1, Fpj[p]]
+                zc[k, Fpi[p]] += Fk[p] * x[k - 1, Fpj[p]]
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=_LA)
 def at_mul(N, Cc, Cpi, Cpj, E, Epi, Epj, F, Fpi, Fpj, yl, yc, out):
     """out <- A' y."""
     for k in range(N + 1):
@@ -201,23 +201,23 @@ def at_mul(N, Cc, Cpi, Cpj, E, Epi, Epj, F, Fpi, Fpj, yl, yc, out):
             out[k, a] = 0.0
         Ck, Ek = Cc[k], E[k]
         for p in range(Cpi.shape[0]):
-            out[k, Cpj[p]] += Ck[Cpi[p], Cpj[p]] * yl[k, Cpi[p]]
+            out[k, Cpj[p]] += Ck[p] * yl[k, Cpi[p]]
         for p in range(Epi.shape[0]):
-            out[k, Epj[p]] += Ek[Epi[p], Epj[p]] * yc[k, Epi[p]]
+            out[k, Epj[p]] += Ek[p] * yc[k, Epi[p]]
         if k < N:
             Fn = F[k + 1]
             for p in range(Fpi.shape[0]):
-                out[k, Fpj[p]] += Fn[Fpi[p], Fpj[p]] * yc[k + 1, Fpi[p]]
+                out[k, Fpj[p]] += Fn[p] * yc[k + 1, Fpi[p]]
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=_LA)
 def p_mul(N, Pc, Ppi, Ppj, x, out):
     for k in range(N + 1):
         for a in range(out.shape[1]):
             out[k, a] = 0.0
         Pk = Pc[k]
         for p in range(Ppi.shape[0]):
-            out[k, Ppi[p]] += Pk[Ppi[p], Ppj[p]] * x[k, Ppj[p]]
+            out[k, Ppi[p]] += Pk[p] * x[k, Ppj[p]]
 
 
 # ------------------------------------------------------------------ ADMM

@@ -1,0 +1,200 @@
+"""VH-MPC inner problem: horizon-change cost and VH step times, ours vs osqp.
+
+Ours = control.vhmpc.StageOSQP (OSQP's ADMM on the forward-recursive stage
+factorization); peers = stock osqp 1.1.3 with a new setup per horizon (a) and
+with one cached workspace per horizon (b). Same settings for all (eps 1e-4,
+check_termination 25, adaptive rho every 50 iterations). Problem: the
+quadcopter/boat horizontal VH-MPC (control.vhmpc.scenarios) and an LTV
+variant linearized about a turning heading (a new model every sample, so no
+workspace can be reused). Numba compile/cache-load time is measured
+separately and excluded. Last line: one JSON object.
+"""
+from __future__ import annotations
+
+import json
+import time
+
+import numpy as np
+import osqp
+import scipy.sparse as sp
+
+from control.vhmpc import ADMMSettings, StageOSQP, to_sparse
+from control.vhmpc.outer import VHConfig
+from control.vhmpc.scenarios import ltv_quadboat_models, quadboat_vh
+
+EPS = 1e-4
+SET = ADMMSettings(eps_abs=EPS, eps_rel=EPS)
+OSQP_KW = dict(verbose=False, eps_abs=EPS, eps_rel=EPS, check_termination=25, adaptive_rho_interval=50,
+               polishing=False, warm_starting=True)
+STEPS = 25
+
+
+def ms(t):
+    return 1e3 * t
+
+
+def osqp_setup(P, q, A, l, u):
+    m = osqp.OSQP()
+    m.setup(sp.triu(P, format="csc"), q, A, l, u, **OSQP_KW)
+    return m
+
+
+def initial_state(xs, k=0):
+    x = xs.copy()
+    x[0], x[1] = -15.0 + 0.05 * k, 6.0 - 0.02 * k
+    return x
+
+
+def refactor_vs_N(data, Ns):
+    s = StageOSQP(data, SET, N=10)
+    out = {}
+    for N in Ns:
+        ours, setup = [], []
+        for rep in range(30):
+            s.set_horizon(N + 1)
+            s.factorize()
+            t0 = time.perf_counter()
+            s.set_horizon(N)  # truncate by one
+            s.factorize()
+            t1 = time.perf_counter()
+            s.set_horizon(N + 1)  # extend by one
+            s.factorize()
+            t2 = time.perf_counter()
+            ours.append(max(t1 - t0, t2 - t1))
+        P, q, A, l, u, _ = to_sparse(data, N)
+        for rep in range(7):
+            t0 = time.perf_counter()
+            osqp_setup(P, q, A, l, u)
+            setup.append(time.perf_counter() - t0)
+        out[N] = (ms(np.median(ours)), ms(np.median(setup)))
+    return out
+
+
+def vh_steps(prob, Nc, ltv_models=None):
+    """Per-step wall time (s) of testing horizons Nc-1, Nc-2, Nc for (a), (b), (c)."""
+    mpc = prob.mpc
+    solver = mpc.solver
+    data0 = solver.data.copy()
+    horizons = (Nc - 1, Nc - 2, Nc)
+    ta, tb, tc, diffs = [], [], [], []
+    cached = {}
+    if ltv_models is None:
+        for N in horizons:
+            P, q, A, l, u, mp = to_sparse(data0, N)
+            cached[N] = (osqp_setup(P, q, A, l, u), mp)
+    prev_a, prev_c = {}, {}
+    for k in range(STEPS):
+        x0 = initial_state(prob.xs, k)
+        lc, uc = mpc.stages.coupling_bounds(x0)
+        if ltv_models is not None:
+            As, Bs = ltv_models[k]
+        # ---- (c) ours
+        t0 = time.perf_counter()
+        if ltv_models is not None:
+            solver.update_model(1, F=mpc.stages.coupling_F(As, Bs))
+        solver.update_vectors(lc=lc, uc=uc)
+        sols = {}
+        for N in horizons:
+            solver.set_horizon(N)
+            if N in prev_c:
+                solver.warm_start(x=prev_c[N].x, y=(prev_c[N].yl, prev_c[N].yc))
+            sols[N] = solver.solve()
+        tc.append(time.perf_counter() - t0)
+        prev_c = sols
+        d = solver.data
+        # ---- (a) osqp, new setup per horizon (matrix assembly excluded)
+        flat = {N: to_sparse(d, N) for N in horizons}
+        t = 0.0
+        for N in horizons:
+            P, q, A, l, u, mp = flat[N]
+            t0 = time.perf_counter()
+            m = osqp_setup(P, q, A, l, u)
+            if N in prev_a:
+                m.warm_start(x=prev_a[N][0], y=prev_a[N][1])
+            r = m.solve()
+            t += time.perf_counter() - t0
+            prev_a[N] = (r.x, r.y)
+            if sols[N].ok and r.info.status_val == 1:
+                diffs.append(np.abs(mp.stage_to_x(sols[N].x) - r.x).max())
+        ta.append(t)
+        # ---- (b) osqp, one cached workspace per horizon (LTI only)
+        if ltv_models is None:
+            t = 0.0
+            for N in horizons:
+                m, mp = cached[N]
+                P, q, A, l, u, _ = flat[N]
+                t0 = time.perf_counter()
+                m.update(q=q, l=l, u=u)
+                m.solve()
+                t += time.perf_counter() - t0
+            tb.append(t)
+    return np.array(ta), np.array(tb), np.array(tc), max(diffs) if diffs else float("nan")
+
+
+def accuracy(prob, Ns):
+    """Max |x_ours - x_osqp| at tight tolerances (1e-7) on the rendezvous QP."""
+    worst = 0.0
+    for N in Ns:
+        s = StageOSQP(prob.mpc.solver.data, ADMMSettings(eps_abs=1e-7, eps_rel=1e-7, max_iter=50000), N=N)
+        lc, uc = prob.mpc.stages.coupling_bounds(initial_state(prob.xs))
+        s.update_vectors(lc=lc, uc=uc)
+        sol = s.solve()
+        P, q, A, l, u, mp = to_sparse(s.data, N)
+        m = osqp.OSQP()
+        m.setup(sp.triu(P, format="csc"), q, A, l, u, verbose=False, eps_abs=1e-7, eps_rel=1e-7, max_iter=50000)
+        r = m.solve()
+        if not sol.ok or r.info.status_val != 1:
+            raise RuntimeError(f"accuracy run N={N}: ours {sol.status}, osqp {r.info.status}")
+        worst = max(worst, float(np.abs(mp.stage_to_x(sol.x) - r.x).max()))
+    return worst
+
+
+def main():
+    t0 = time.perf_counter()
+    prob = quadboat_vh(cfg=VHConfig(N_max=201))
+    s = StageOSQP(prob.mpc.solver.data, SET, N=20)
+    s.solve()
+    compile_s = time.perf_counter() - t0
+    out = {"numba_compile_or_cache_load_s": round(compile_s, 2)}
+    Ns = [10, 25, 50, 100, 150, 200]
+    rf = refactor_vs_N(prob.mpc.solver.data, Ns)
+    print("N  refactor_ms(ours, |dN|=1)  setup_ms(osqp)")
+    for N in Ns:
+        print(f"{N:4d} {rf[N][0]:10.4f} {rf[N][1]:10.3f}")
+    out["refactor_ms_N200"] = round(rf[200][0], 4)
+    out["setup_ms_osqp_N200"] = round(rf[200][1], 3)
+    out["refactor_ms_by_N"] = {str(N): round(rf[N][0], 4) for N in Ns}
+    out["setup_ms_osqp_by_N"] = {str(N): round(rf[N][1], 3) for N in Ns}
+    diffs = []
+    for Nc in (100, 200):
+        ta, tb, tc, dmax = vh_steps(prob, Nc)
+        diffs.append(dmax)
+        print(f"LTI N~{Nc}: step ms p50/p99  (a) setup {ms(np.median(ta)):.2f}/{ms(np.percentile(ta, 99)):.2f}"
+              f"  (b) cached {ms(np.median(tb)):.2f}/{ms(np.percentile(tb, 99)):.2f}"
+              f"  (c) ours {ms(np.median(tc)):.2f}/{ms(np.percentile(tc, 99)):.2f}")
+        out[f"lti_N{Nc}_ms_p50"] = {"osqp_setup": round(ms(np.median(ta)), 3),
+                                   "osqp_cached": round(ms(np.median(tb)), 3), "ours": round(ms(np.median(tc)), 3)}
+        if Nc == 100:
+            out["vh_step_ms_p99_N100"] = round(ms(np.percentile(tc, 99)), 3)
+            out["lti_ratio_vs_cached"] = round(float(np.median(tc) / np.median(tb)), 3)
+            out["lti_ratio_vs_setup"] = round(float(np.median(tc) / np.median(ta)), 3)
+    # LTV: the boat turns at 0.1 rad/s; each sample's model sequence is re-linearized along it.
+    heading = 0.01 * np.arange(STEPS + 201)
+    seq = ltv_quadboat_models(prob.setup, heading)
+    for Nc in (100,):
+        prob_l = quadboat_vh(cfg=VHConfig(N_max=201))
+        models = [(seq[0][k:k + 201], seq[1][k:k + 201]) for k in range(STEPS)]
+        ta, _, tc, dmax = vh_steps(prob_l, Nc, models)
+        diffs.append(dmax)
+        print(f"LTV N~{Nc}: step ms p50/p99  (a) setup {ms(np.median(ta)):.2f}/{ms(np.percentile(ta, 99)):.2f}"
+              f"  (c) ours {ms(np.median(tc)):.2f}/{ms(np.percentile(tc, 99)):.2f}")
+        out["ltv_ratio_vs_setup"] = round(float(np.median(tc) / np.median(ta)), 3)
+        out["ltv_N100_ms_p50"] = {"osqp_setup": round(ms(np.median(ta)), 3), "ours": round(ms(np.median(tc)), 3)}
+    out["max_step_solution_diff_vs_osqp_eps1e-4"] = round(float(max(diffs)), 6)
+    out["max_solution_diff_vs_osqp"] = accuracy(prob, (50, 100, 200))
+    out["benchmark_s"] = round(time.perf_counter() - t0, 1)
+    print(json.dumps(out))
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,226 @@
+"""Outer problem of VH-MPC (thesis 5.4, Fig 5.4): minimize J_N + c N over the
+horizon N subject to feasibility, by a local integer search warm-started
+from the previous optimum minus one, within a time budget t_max.
+
+Prop. 1 (QN the infinite-horizon cost-to-go) makes J_N non-increasing in N,
+so J_N + c N is convex in N and a local search suffices. Each candidate
+horizon is solved by StageOSQP, whose factorization follows the horizon at
+O(|dN|) cost.
+"""
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .admm import PRIMAL_INFEASIBLE, SOLVED, ADMMSettings, StageOSQP
+from .mpc import MPCStages
+
+
+@dataclass
+class Trial:
+    N: int
+    status: str
+    value: float  # J_N + c N (inf if not solved)
+    iterations: int
+    seconds: float
+
+
+@dataclass
+class VHResult:
+    """status 'solved' when a feasible horizon was found; X (N+1, nx), U (N, nu) its plan."""
+
+    status: str
+    N: int
+    u0: np.ndarray | None
+    X: np.ndarray | None
+    U: np.ndarray | None
+    value: float
+    trials: list[Trial] = field(default_factory=list)
+    seconds: float = 0.0
+
+    @property
+    def ok(self) -> bool:
+        return self.status == SOLVED
+
+
+def initial_horizon(dist: float, closing_speed: float, a_max: float, v_max: float, dt: float, margin: float = 1.3,
+                    N_min: int = 2, N_max: int = 200) -> int:
+    """Time-to-rendezvous estimate (samples): rest-to-rest bang-bang with a speed cap
+    over the distance ``dist`` (m) left after the current closing speed (m/s) is used."""
+    if not (a_max > 0 and v_max > 0 and dt > 0):
+        raise ValueError("initial_horizon: a_max, v_max and dt must be positive")
+    d = max(float(dist), 0.0)
+    t_acc = v_max / a_max
+    t = 2 * np.sqrt(d / a_max) if d < v_max * t_acc else d / v_max + t_acc
+    t = max(t - 0.5 * max(closing_speed, 0.0) / a_max, 0.0)
+    return int(np.clip(np.ceil(margin * t / dt), N_min, N_max))
+
+
+@dataclass
+class VHConfig:
+    """c: horizon weight of (5.3) (cost units per sample); t_max: time budget of one
+    search (s; thesis 0.05 horizontal, 0.02 vertical)."""
+
+    N_max: int = 200
+    N_min: int = 2
+    c: float = 5.0
+    t_max: float = 0.05
+    max_trials: int = 50
+    settings: ADMMSettings = field(default_factory=lambda: ADMMSettings(eps_abs=1e-4, eps_rel=1e-4))
+
+
+class VHMPC:
+    """Variable-horizon linear MPC with a hard terminal set (the rendezvous set).
+
+    Model x+ = A x + B u + c (LTI: (nx, nx)/(nx, nu); LTV: per stage through
+    ``set_model``). K: LQR gain for the warm-start tail (u = u_ref - K (x - x_ref)).
+    G/soft/g_lb/g_ub: state rows; T/t_lb/t_ub: terminal set rows (hard).
+    """
+
+    def __init__(self, A, B, Q, R, QN, K, cfg: VHConfig, G=None, soft=None, g_lb=None, g_ub=None, u_lb=None,
+                 u_ub=None, T=None, t_lb=None, t_ub=None, slack_l1=1e3, slack_l2=1.0, x_ref=None, u_ref=None):
+        self.cfg = cfg
+        A, B = np.asarray(A, float), np.asarray(B, float)
+        nx, nu = A.shape[-1], B.shape[-1]
+        self.stages = MPCStages(cfg.N_max, nx, nu, G, soft, T, slack_l1, slack_l2)
+        self.K = np.asarray(K, float)
+        self.Q, self.R, self.QN = Q, R, QN
+        self._A = np.broadcast_to(A, (cfg.N_max, nx, nx)).copy() if A.ndim == 2 else A.copy()
+        self._B = np.broadcast_to(B, (cfg.N_max, nx, nu)).copy() if B.ndim == 2 else B.copy()
+        self._c = np.zeros((cfg.N_max, nx))
+        self.x_ref = np.zeros(nx) if x_ref is None else np.asarray(x_ref, float)
+        self.u_ref = np.zeros(nu) if u_ref is None else np.asarray(u_ref, float)
+        self._bounds = (u_lb, u_ub, g_lb, g_ub, t_lb, t_ub)
+        data = self.stages.build(self._A, self._B, Q, R, QN, np.zeros(nx), self.x_ref, self.u_ref, None, u_lb, u_ub,
+                                 g_lb, g_ub, t_lb, t_ub)
+        self.solver = StageOSQP(data, cfg.settings, N=min(cfg.N_max, 10))
+        self.N_prev: int | None = None
+        self._prev = None  # (X, U, yl, yc) of the last accepted plan
+
+    @property
+    def nx(self) -> int:
+        return self.stages.lay.nx
+
+    def set_model(self, A_seq, B_seq, from_stage: int = 0, c_seq=None):
+        """Per-stage model (stages from_stage..N_max-1); refactors only from from_stage."""
+        j = int(from_stage)
+        A_seq, B_seq = np.asarray(A_seq, float), np.asarray(B_seq, float)
+        self._A[j:], self._B[j:] = A_seq, B_seq
+        F = self.stages.coupling_F(A_seq, B_seq)
+        self.solver.update_model(j + 1, F=F)
+        if c_seq is not None:
+            self._c[j:] = c_seq
+
+    def set_reference(self, x_ref, u_ref):
+        self.x_ref, self.u_ref = np.asarray(x_ref, float), np.asarray(u_ref, float)
+        P, q, Pt, qt, const, const_t = self.stages.cost(self.Q, self.R, self.QN, self.x_ref, self.u_ref)
+        self.solver.update_vectors(q=q, qt=qt, const=const, const_t=const_t)
+
+    def reset(self):
+        self.N_prev, self._prev = None, None
+
+    # -------------------------------------------------------------- warm start
+    def _rollout(self, x, k0, n):
+        """LQR tail of n steps from state x at stage k0."""
+        X, U = [x], []
+        xr = self.x_ref if self.x_ref.ndim == 1 else None
+        ur = self.u_ref if self.u_ref.ndim == 1 else None
+        for i in range(n):
+            k = min(k0 + i, self.cfg.N_max - 1)
+            xrk = xr if xr is not None else self.x_ref[min(k, len(self.x_ref) - 1)]
+            urk = ur if ur is not None else self.u_ref[min(k, len(self.u_ref) - 1)]
+            u = urk - self.K @ (X[-1] - xrk)
+            U.append(u)
+            X.append(self._A[k] @ X[-1] + self._B[k] @ u + self._c[k])
+        return np.array(X[1:]).reshape(n, -1), np.array(U).reshape(n, -1)
+
+    def _warm(self, x0, N):
+        L = self.stages.lay
+        if self._prev is None:
+            Xt, Ut = self._rollout(x0, 0, N)
+            X = np.vstack([x0, Xt])
+            w = self.stages.join(X, Ut)
+            self.solver.warm_start(x=w)
+            return
+        X, U, yl, yc = self._prev
+        n = min(N, U.shape[0])
+        Xw, Uw = X[: n + 1].copy(), U[:n].copy()
+        Xw[0] = x0
+        if N > n:
+            Xt, Ut = self._rollout(Xw[-1], n, N - n)
+            Xw, Uw = np.vstack([Xw, Xt]), np.vstack([Uw, Ut])
+        ylw = np.zeros((N + 1, L.m))
+        ycw = np.zeros((N + 1, L.nx))
+        k = min(N, yl.shape[0] - 1)
+        ylw[:k], ycw[: k + 1] = yl[:k], yc[: k + 1]
+        self.solver.warm_start(x=self.stages.join(Xw, Uw), y=(ylw, ycw))
+
+    # -------------------------------------------------------------- search
+    def _evaluate(self, N, x0, trials):
+        t0 = time.perf_counter()
+        self.solver.set_horizon(N)
+        self._warm(x0, N)
+        sol = self.solver.solve()
+        v = sol.obj + self.solver.data.constant(N) + self.cfg.c * N if sol.ok else np.inf
+        trials.append(Trial(N, sol.status, v, sol.iterations, time.perf_counter() - t0))
+        return v, sol
+
+    def step(self, x0, N_guess: int | None = None) -> VHResult:
+        """One VH-MPC sample from the measured state x0 (N_guess: initial horizon when
+        there is no previous optimum)."""
+        cfg = self.cfg
+        t0 = time.perf_counter()
+        x0 = np.asarray(x0, float)
+        lc, uc = self.stages.coupling_bounds(x0, self._c)
+        self.solver.update_vectors(lc=lc, uc=uc)
+        if self.N_prev is None:
+            if N_guess is None:
+                raise ValueError("VHMPC.step: first call needs N_guess (e.g. from initial_horizon)")
+            N_hat = int(N_guess)
+        else:
+            N_hat = self.N_prev - 1
+        N_hat = int(np.clip(N_hat, cfg.N_min, cfg.N_max))
+        trials: list = []
+        best = (np.inf, None, None)
+        budget = lambda: time.perf_counter() - t0 < cfg.t_max and len(trials) < cfg.max_trials
+
+        def consider(N):
+            nonlocal best
+            v, sol = self._evaluate(N, x0, trials)
+            if v < best[0]:
+                best = (v, N, sol)
+            return v
+
+        v_hat = consider(N_hat)
+        # Feasibility first: grow the horizon until the terminal set is reachable.
+        N = N_hat
+        while not np.isfinite(v_hat) and N < cfg.N_max and budget():
+            N = min(cfg.N_max, N + max(1, N // 10))
+            v_hat = consider(N)
+        if np.isfinite(v_hat):
+            N_hat = N
+            # Fig 5.4: try one neighbour, walk while improving; else try the other side.
+            for direction in (-1, +1):
+                N = N_hat + direction
+                improved = False
+                while cfg.N_min <= N <= cfg.N_max and budget():
+                    v = consider(N)
+                    if best[1] == N:  # consider() kept it: it improved
+                        improved = True
+                        N += direction
+                    else:
+                        break
+                if improved:
+                    break
+        v, N, sol = best
+        secs = time.perf_counter() - t0
+        if sol is None:
+            return VHResult(PRIMAL_INFEASIBLE if trials and trials[-1].status == PRIMAL_INFEASIBLE else trials[-1].status,
+                            -1, None, None, None, np.inf, trials, secs)
+        X, U, S = self.stages.split(sol.x, N)
+        self.N_prev = N
+        # keep the plan shifted by one sample for the next warm start
+        self._prev = (X[1:], U[1:], sol.yl[1:], np.vstack([sol.yc[:1], sol.yc[2:]]))
+        return VHResult(SOLVED, N, U[0].copy(), X, U, v, trials, secs)
