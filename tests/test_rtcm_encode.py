@@ -184,6 +184,20 @@ def test_lock_restarts_on_lli_even_when_the_input_lock_grows():
     assert lli == [0, 0, 0, 1, 0]
 
 
+def test_lock_without_input_lock_time_restarts_after_a_gap():
+    enc = RtcmEncoder(1, 7, "G")
+    data = b""
+    for k in (0, 1, 2, 3, 6, 7):                  # the signal is missing at 4 and 5
+        ep = Epoch(T0 + k)
+        ep.add("G01", SignalObs("1C", pr=2.1e7, cp=1.1e8 + k, dop=1.0, cn0=40.0))
+        data += enc.epoch(ep)
+    _, objs = _decode(data)
+    eps = [o for o in objs if isinstance(o, Epoch)]
+    assert [o.signal("G01", "1C").lli for o in eps] == [0, 0, 0, 0, 1, 0]
+    want = [_LOCK_EXT_MS[lock_indicator_ext(ms)] / 1e3 for ms in (0, 1e3, 2e3, 3e3, 0, 1e3)]
+    assert [o.signal("G01", "1C").lock_s for o in eps] == want
+
+
 def test_station_and_1013():
     data = encode_1013(9, T0) + encode_station(9, SITE) + encode_station(9, SITE, 1.2345)
     dec, objs = _decode(data)

@@ -226,19 +226,32 @@ class RtcmEncoder:
         self.systems = systems
         self.counts: Counter = Counter()
         self._slip_at: dict[tuple[str, str], float] = {}
-        self._last: dict[tuple[str, str], float] = {}
+        self._start: dict[tuple[str, str], float] = {}
+        self._seen_at: dict[tuple[str, str], float] = {}
+        self._t_prev: float | None = None
+        self._interval = math.inf
 
     def _lock_times(self, epoch: Epoch) -> dict[tuple[str, str], float]:
+        """Lock time [ms] per (sat, code) to send: the epoch's own, cut at the last LLI slip;
+        where the input has none (NaN), the time since the signal was first seen without a
+        gap (unseen for more than 1.5 observation intervals = tracking restarted: the safe
+        reading for a stream that gives no lock times)."""
         t = epoch.time.seconds
+        if self._t_prev is not None and t > self._t_prev:
+            self._interval = min(self._interval, t - self._t_prev)
+        self._t_prev = t
         out = {}
         for sat, sig in epoch.iter_signals():
             key = (sat, sig.code)
             if sig.lli & LLI_SLIP:
                 self._slip_at[key] = t
-            lock = sig.lock_s if math.isfinite(sig.lock_s) else t - self._last.get(key, t)
+            last = self._seen_at.get(key)
+            if last is None or t - last > 1.5 * self._interval:
+                self._start[key] = t
+            self._seen_at[key] = t
+            lock = sig.lock_s if math.isfinite(sig.lock_s) else t - self._start[key]
             if key in self._slip_at:
                 lock = min(lock, t - self._slip_at[key])
-            self._last.setdefault(key, t)
             out[key] = max(lock, 0.0) * 1000.0
         return out
 
