@@ -68,7 +68,7 @@ class RtkSolver:
         self._nfix = 0
         self.stats = {"epochs": 0, "fixed": 0, "float": 0, "single": 0, "none": 0,
                       "rejected_rows": 0, "amb_resets": 0, "slips": 0, "hold_updates": 0,
-                      "fix_rejected_validation": 0}
+                      "fix_rejected_validation": 0, "length_updates": 0}
 
     # ------------------------------------------------------------------------------------
     def set_base_position(self, ecef) -> None:
@@ -204,12 +204,13 @@ class RtkSolver:
             S_diag = ((H @ st.P) * H).sum(axis=1) + np.diag(R)
             w = np.abs(v) / np.sqrt(S_diag)
             bad = (w > opt.reject_sigma) | (np.abs(v) > opt.max_innovation_m)
-            bad[m["n_l"] + m["n_p"]:] = False  # never the baseline-length constraint
             if not bad.any():
                 break
             self.stats["rejected_rows"] += 1
             self._reject(sd, keys, m, bad, w, use_l, use_p)
         st.update(H, v, R)
+        if opt.baseline_length_m is not None:
+            self._length_constraint()
         used = np.zeros(sd.n, bool)
         used[m["rows_l"]] = True
         used[m["refs"]] = True
@@ -227,6 +228,38 @@ class RtkSolver:
             self.stats["amb_resets"] += sum(1 for k in drop if st.info[k].rejects >= 2)
             st.remove_ambiguities(drop)
         return sol
+
+    def _length_constraint(self) -> None:
+        """Known antenna separation |b| = L as a measurement, by the iterated EKF: |b| is
+        relinearized at each iterate, so a loose float baseline does not bias the update."""
+        st, L0 = self.st, self.opt.baseline_length_m
+        x0, P0 = st.x, st.P
+        # While the baseline is still metres uncertain (first SPP-differenced epochs) the
+        # sphere |b| = L is far from linear over the uncertainty and a tight constraint
+        # would make the float solution over-confident: wait for the phase to converge.
+        if np.trace(P0[:3, :3]) > (0.1 * max(L0, 1.0)) ** 2:
+            return
+        r = self.opt.baseline_sigma_m ** 2
+        xi = x0.copy()
+        for _ in range(5):
+            b = xi[:3]
+            L = float(np.linalg.norm(b))
+            if L < 1e-6:
+                return
+            h = np.zeros(x0.size)
+            h[:3] = b / L
+            Ph = P0 @ h
+            s = float(h @ Ph) + r
+            k = Ph / s
+            x_new = x0 + k * (L0 - L - h @ (x0 - xi))
+            done = np.linalg.norm(x_new[:3] - xi[:3]) < 1e-5
+            xi = x_new
+            if done:
+                break
+        st.x = xi
+        self.stats["length_updates"] += 1
+        P = P0 - np.outer(k, Ph)
+        st.P = 0.5 * (P + P.T)
 
     def _reject(self, sd, keys, m, bad, w, use_l, use_p) -> None:
         """Drop the worst row; when most of a group's DDs fail together, blame its reference
@@ -249,8 +282,8 @@ class RtkSolver:
 
     def _dd_system(self, sd: SingleDiff, cols: np.ndarray, use_l: np.ndarray,
                    use_p: np.ndarray):
-        """H, innovations v = z - h(x), covariance R of the phase DDs then the code DDs (then
-        the baseline-length constraint); ``m`` describes the blocks (counts, SD rows)."""
+        """H, innovations v = z - h(x), covariance R of the phase DDs then the code DDs;
+        ``m`` describes the blocks (counts, SD rows)."""
         st = self.st
         ref = references(sd, use_l & use_p)
         self._last_ref = ref
@@ -267,29 +300,13 @@ class RtkSolver:
         vl = Dl @ sd.sd_l - (Dl @ A) @ st.x
         vp = Dp @ sd.sd_p
         nl, npr = len(rows_l), len(rows_p)
-        blocks_H = [Hl, Hp]
-        blocks_v = [vl, vp]
         ntot = nl + npr
-        L = None
-        if self.opt.baseline_length_m is not None:
-            b = st.x[:3]
-            L = float(np.linalg.norm(b))
-            if L > 1e-3:
-                h = np.zeros((1, nx))
-                h[0, :3] = b / L
-                blocks_H.append(h)
-                blocks_v.append(np.array([self.opt.baseline_length_m - L]))
-                ntot += 1
-            else:
-                L = None
         R = np.zeros((ntot, ntot))
         R[:nl, :nl] = (Dl * sd.var_l) @ Dl.T
         R[nl:nl + npr, nl:nl + npr] = (Dp * sd.var_p) @ Dp.T
-        if L is not None:
-            R[-1, -1] = self.opt.baseline_sigma_m ** 2
         m = {"n_l": nl, "n_p": npr, "rows_l": rows_l, "rows_p": rows_p,
              "refs": ref[ref >= 0], "Dl": Dl, "A": A}
-        return np.vstack(blocks_H), np.concatenate(blocks_v), R, m
+        return np.vstack([Hl, Hp]), np.concatenate([vl, vp]), R, m
 
     # ------------------------------------------------------------------------------------
     def _solution(self, rover: Epoch, rz: ZdObs, sd: SingleDiff, used: np.ndarray,
