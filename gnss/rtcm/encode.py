@@ -98,14 +98,17 @@ def encode_msm(epoch: Epoch, system: str, msm: int = 7, station_id: int = 0,
     counts = counts if counts is not None else Counter()
     where = f"MSM{msm} {system}"
     ids = SIGNAL_IDS[system]
-    names = sorted(s for s in (sats if sats is not None else epoch.sats) if s[0] == system)
+    names = [s for s in (sats if sats is not None else epoch.sats)
+             if s[0] == system and s in epoch.sats]
+    names.sort(key=lambda s: int(s[1:]))
     sat_ids = [int(s[1:]) - PRN_OFFSET[system] for s in names]
     for s, i in zip(names, sat_ids):
         if not 1 <= i <= 64:
             raise ValueError(f"{where}: satellite {s} has no MSM satellite id")
-    sig_ids = sorted({ids[c] for s in names for c in epoch.sats[s].signals if c in ids})
-    cells = [(s, c) for s in names for c in sorted(epoch.sats[s].signals, key=lambda c: ids.get(c, 99))
-             if c in ids]
+    # cells in satellite-major, signal-id order, as the standard lays them out
+    cells = [(s, c) for s in names
+             for c in sorted((c for c in epoch.sats[s].signals if c in ids), key=ids.get)]
+    sig_ids = sorted({ids[c] for _, c in cells})
     unknown = sum(len(epoch.sats[s].signals) for s in names) - len(cells)
     if unknown:
         counts["signal_without_msm_id"] += unknown
@@ -123,23 +126,12 @@ def encode_msm(epoch: Epoch, system: str, msm: int = 7, station_id: int = 0,
     w.u(0, 2, "DF412")
     w.u(0, 1, "DF417")
     w.u(0, 3, "DF418")
-    sat_mask = 0
-    for i in sat_ids:
-        sat_mask |= 1 << (64 - i)
-    sig_mask = 0
-    for i in sig_ids:
-        sig_mask |= 1 << (32 - i)
-    w.u(sat_mask, 64, "DF394")
-    w.u(sig_mask, 32, "DF395")
-    order = sorted(range(len(names)), key=lambda k: sat_ids[k])
-    names = [names[k] for k in order]
+    w.u(sum(1 << (64 - i) for i in sat_ids), 64, "DF394")
+    w.u(sum(1 << (32 - i) for i in sig_ids), 32, "DF395")
     have = {(s, ids[c]) for s, c in cells}
     for s in names:
         for j in sig_ids:
             w.u(int((s, j) in have), 1, "DF396")
-    # cells in satellite-major, signal-id order, as the standard lays them out
-    cells = [(s, c) for s in names
-             for c in sorted((c for c in epoch.sats[s].signals if c in ids), key=ids.get)]
 
     rough, rough_rate = {}, {}
     for s in names:
