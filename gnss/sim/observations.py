@@ -97,7 +97,10 @@ class ObservationSimulator:
         self.iono_params = iono_params
         self.states: dict[str, ReceiverState] = {}
         for k, n in enumerate(self.names):
-            em = errors[n] if isinstance(errors, Mapping) else errors
+            em = errors.get(n) if isinstance(errors, Mapping) else errors
+            if not isinstance(em, ErrorModel):
+                raise ValueError(f"antenna {n}: no ErrorModel given (errors has "
+                                 f"{sorted(errors) if isinstance(errors, Mapping) else errors!r})")
             rng = np.random.default_rng([seed, k])
             bias = em.clock_bias_s * (1.0 + 0.5 * rng.uniform(-1.0, 1.0)) * (1 if k % 2 == 0
                                                                               else -1)
