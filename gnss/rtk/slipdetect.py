@@ -52,10 +52,14 @@ class SlipDetector:
             if self.doppler_cycles > 0 and dt > 0 and math.isfinite(zd.dop[i]) and math.isfinite(dp):
                 # RINEX: positive Doppler = approaching = phase (range) decreasing.
                 dop_dev.append((k, (zd.cp[i] - cp) + 0.5 * (zd.dop[i] + dp) * dt))
-        if dop_dev and len(dop_dev) >= 3:
-            vals = np.array([d for _, d in dop_dev])
-            med = np.median(vals)
-            for (k, d) in dop_dev:
+        # Per slot: a receiver clock drift or jump shifts every phase of a band by the same
+        # number of cycles (c dt / lambda); at least 3 satellites make the median robust.
+        for slot in {k[1] for k, _ in dop_dev}:
+            part = [(k, d) for k, d in dop_dev if k[1] == slot]
+            if len(part) < 3:
+                continue
+            med = float(np.median([d for _, d in part]))
+            for k, d in part:
                 if abs(d - med) > self.doppler_cycles:
                     if k not in slipped:
                         self.counts["doppler"] += 1

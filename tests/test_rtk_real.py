@@ -1,0 +1,105 @@
+"""RTK on real receiver logs against surveyed truth (shared data; skipped where absent)."""
+
+import numpy as np
+import pytest
+
+from gnss.geodesy import ecef_to_enu
+from gnss.reader import read_log
+from gnss.rtk import RtkOptions, post_process
+from gnss.solution import Q_FIX, Q_FLOAT
+
+STR24 = np.array([-4467074.3577, 2683011.9038, -3667008.2845])  # 1006 ARP
+STR17 = np.array([-4467102.3061, 2683039.5304, -3666949.9820])
+SEPT = np.array([-3962108.673, 3381309.574, 3668678.638])
+SEPT_BASE = (-3959400.631, 3385704.533, 3667523.111)
+N_STR = 300
+
+
+@pytest.fixture(scope="module")
+def str_pair():
+    from tests.conftest import shared_file
+
+    r = read_log(shared_file("swift-gnss-converters/week-rollover-STR24.rtcm3"))
+    b = read_log(shared_file("swift-gnss-converters/week-rollover-STR17.rtcm3"))
+    r.epochs = r.epochs[:N_STR]
+    return r, b
+
+
+def _with_base(sols, base):
+    t0 = base.epochs[0].time.seconds
+    return [s for s in sols if s.time.seconds >= t0 - 0.01]
+
+
+def test_str_kinematic_fixes_and_is_centimetric(str_pair):
+    rover, base = str_pair
+    assert np.allclose(base.station_ecef, STR17, atol=1e-3)  # base position from RTCM 1006
+    sols = _with_base(post_process(rover, base, RtkOptions()), base)
+    assert len(sols) >= 280
+    fixed = [s for s in sols if s.status == Q_FIX]
+    assert len(fixed) >= 0.99 * len(sols)
+    enu = np.array([ecef_to_enu(s.pos, STR24) for s in fixed])
+    assert np.all(np.linalg.norm(enu, axis=1) < 0.10)             # no wrong fix
+    assert np.sqrt(np.mean(enu[:, 0] ** 2 + enu[:, 1] ** 2)) < 0.01
+    # antenna phase-centre offsets are not modelled: a few cm up, as in RTKLIB (44 mm)
+    assert 0.0 < np.mean(enu[:, 2]) < 0.07
+
+
+def test_str_moving_base_length(str_pair):
+    rover, base = str_pair
+    sols = _with_base(post_process(rover, base, RtkOptions(mode="moving-base")), base)
+    fixed = [s for s in sols if s.status == Q_FIX]
+    assert len(fixed) >= 0.99 * len(sols)
+    lengths = np.array([np.linalg.norm(s.pos - s.base_pos) for s in fixed])
+    assert abs(lengths.mean() - 70.310) < 0.003
+    # the base really is its own SPP, metres from its surveyed position
+    assert max(np.linalg.norm(s.base_pos - STR17) for s in fixed) > 0.3
+
+
+def test_str_instantaneous_ar(str_pair):
+    rover, base = str_pair
+    rover = type(rover)(**{**rover.__dict__, "epochs": rover.epochs[:60]})
+    sols = _with_base(post_process(rover, base, RtkOptions(ar="instantaneous")), base)
+    fixed = [s for s in sols if s.status == Q_FIX]
+    assert len(fixed) >= 0.9 * len(sols)
+    assert all(np.linalg.norm(s.pos - STR24) < 0.10 for s in fixed)
+
+
+def test_sept078_fix_rate(shared):
+    d = "cssrlib/"
+    rover = read_log(shared(d + "SEPT078M1.21O"))
+    base = read_log(shared(d + "3034078M1.21O"))
+    rover.nav.merge(read_log(shared(d + "SEPT078M.21P")).nav)
+    sols = post_process(rover, base, RtkOptions(base_pos=SEPT_BASE))
+    assert len(sols) == 60
+    fixed = [s for s in sols if s.status == Q_FIX]
+    assert len(fixed) >= 0.87 * 60
+    assert all(np.linalg.norm(s.pos - SEPT) < 0.10 for s in fixed)
+    # 5.3 km baseline between the two truths
+    assert abs(np.linalg.norm(np.array(SEPT_BASE) - SEPT) - 5290.0) < 1.0
+
+
+def test_cli_writes_rtklib_pos(shared, tmp_path):
+    from tools.post_rtk import main
+
+    d = "cssrlib/"
+    out = tmp_path / "sept.pos"
+    rc = main([str(shared(d + "SEPT078M1.21O")), str(shared(d + "3034078M1.21O")),
+               "--nav", str(shared(d + "SEPT078M.21P")), "--base-pos", *map(str, SEPT_BASE),
+               "--ar", "continuous", "--ratio", "3", "--enu", "--no-progress", "-o", str(out)])
+    assert rc == 0
+    rows = [ln.split() for ln in out.read_text().splitlines() if not ln.startswith("%")]
+    assert len(rows) == 60
+    enu = np.array([[float(v) for v in r[2:5]] for r in rows])
+    truth = ecef_to_enu(SEPT, np.array(SEPT_BASE))
+    q = np.array([int(r[5]) for r in rows])
+    assert set(q) <= {Q_FIX, Q_FLOAT}
+    assert np.all(np.linalg.norm(enu[q == Q_FIX] - truth, axis=1) < 0.10)
+
+
+def test_missing_base_position_is_a_clear_error(shared):
+    d = "cssrlib/"
+    rover = read_log(shared(d + "SEPT078M1.21O"))
+    base = read_log(shared(d + "3034078M1.21O"))
+    base.stations.clear()
+    with pytest.raises(ValueError, match="no base position"):
+        post_process(rover, base, RtkOptions())
