@@ -219,7 +219,7 @@ def _orbit_diff(a, b, t0):
     return d, dc
 
 
-@pytest.mark.parametrize("sat,msg", [("G07", 1019), ("E11", 1046), ("E11", 1045),
+@pytest.mark.parametrize("sat,msg", [("G07", 1019), ("E11", 1046), ("E11", 1045), ("J02", 1044),
                                      ("C23", 1042)])
 def test_ephemeris_roundtrip(sat, msg):
     const = make_constellation(T0, sat[0], seed=3)
@@ -241,7 +241,7 @@ def test_ephemeris_roundtrip(sat, msg):
     d, dc = _orbit_diff(eph, back, T0)
     assert d < 1e-6 and dc < 1e-15
     # pyrtcm's own reading of a few fields (independent of our ephemeris code)
-    sqa = {1019: "DF092", 1042: "DF504", 1045: "DF303", 1046: "DF303"}[msg]
+    sqa = {1019: "DF092", 1042: "DF504", 1044: "DF441", 1045: "DF303", 1046: "DF303"}[msg]
     assert getattr(m, sqa) == pytest.approx(eph.sqrt_a, rel=1e-12)
 
 
@@ -280,6 +280,6 @@ def test_bad_values_name_the_field():
     with pytest.raises(ValueError, match="af0"):
         encode_ephemeris(eph)
     with pytest.raises(ValueError, match="no ephemeris encoder"):
-        encode_ephemeris(replace(eph, sat="J01"))
+        encode_ephemeris(replace(eph, sat="I01"))
     with pytest.raises(ValueError, match="1023"):
         frame(bytes(1024))

@@ -105,3 +105,29 @@ def test_deterministic_in_seed():
     c = make_constellation(T0, "GE", seed=6)
     assert a.ephemeris("G03", T0) == b.ephemeris("G03", T0)
     assert a.ephemeris("G03", T0) != c.ephemeris("G03", T0)
+
+
+def test_qzss_quasi_zenith_over_japan():
+    const = make_constellation(T0, "J", seed=2)
+    assert const.sats == ["J01", "J02", "J03", "J07"]
+    tokyo = geodetic_to_ecef([math.radians(35.7), math.radians(139.7), 40.0])
+    times = [T0 + float(dt) for dt in range(0, 86400, 1800)]
+    tracks = {}
+    for sat in const.sats:
+        pos = np.array([_pos(const, sat, t) for t in times])
+        lat, lon = np.degrees(ecef_to_geodetic(pos)[:, :2]).T
+        tracks[sat] = (lat, lon)
+        _, el = azel(pos, tokyo)
+        if sat == "J07":                       # GEO at 127 E: fixed in the sky
+            assert np.ptp(lon) < 0.1 and abs(lon.mean() - 127.0) < 0.1
+            assert np.ptp(el) < 0.01
+        else:
+            assert abs(np.abs(lat).max() - 41.0) < 0.5
+            assert abs(0.5 * (lon.min() + lon.max()) - 135.0) < 2.0
+            assert np.sum(el > math.radians(60.0)) >= 16        # high over Japan 8 h a day
+    # one ground track, 8 sidereal hours apart: J02 is now where J01 will be in 8 h
+    lag = SIDEREAL_DAY / 3
+    p1 = _pos(const, "J01", T0 + lag)
+    p2 = _pos(const, "J02", T0 + 2 * lag)
+    p3 = _pos(const, "J03", T0 + 3 * lag)
+    assert np.linalg.norm(p1 - p2) < 50e3 and np.linalg.norm(p1 - p3) < 50e3

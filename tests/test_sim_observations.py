@@ -21,7 +21,7 @@ SITE = geodetic_to_ecef([math.radians(-35.3), math.radians(149.1), 600.0])
 
 @pytest.fixture(scope="module")
 def const():
-    return make_constellation(T0, "GECR", seed=7)
+    return make_constellation(T0, "GECRJ", seed=7)
 
 
 def _spp_errors(const, errors, opts, traj, n=20, seed=1):

@@ -1,5 +1,5 @@
-"""RTCM3 ephemeris encoders (RTCM 10403.3): 1019 GPS, 1042 BeiDou, 1045/1046 Galileo F/NAV and
-I/NAV from :class:`~gnss.ephemeris.KeplerEphemeris`, 1020 GLONASS from
+"""RTCM3 ephemeris encoders (RTCM 10403.3): 1019 GPS, 1044 QZSS, 1042 BeiDou, 1045/1046 Galileo
+F/NAV and I/NAV from :class:`~gnss.ephemeris.KeplerEphemeris`, 1020 GLONASS from
 :class:`~gnss.ephemeris.GlonassEphemeris`. Inverse of :mod:`gnss.nav.rtcm_eph`; layouts from
 the standard, checked field by field against pyrtcm's parser in tests/test_rtcm_encode.py.
 Values outside their field raise ValueError naming the message, satellite and field.
@@ -48,8 +48,8 @@ def _kepler_fields(w: BitWriter, e: KeplerEphemeris, spec) -> None:
 
 
 def encode_ephemeris(eph: KeplerEphemeris | GlonassEphemeris, galileo: str = "inav") -> bytes:
-    """1019 (GPS), 1042 (BeiDou), 1046 (Galileo I/NAV, ``galileo="inav"``) or 1045 (F/NAV)
-    frame of a Keplerian ephemeris, 1020 of a GLONASS one. ValueError for other systems or
+    """1019 (GPS), 1044 (QZSS), 1042 (BeiDou), 1046 (Galileo I/NAV, ``galileo="inav"``) or
+    1045 (F/NAV) frame of a Keplerian ephemeris, 1020 of a GLONASS one. ValueError for other systems or
     out-of-range values."""
     if isinstance(eph, GlonassEphemeris):
         return _encode_1020(eph)
@@ -62,7 +62,10 @@ def encode_ephemeris(eph: KeplerEphemeris | GlonassEphemeris, galileo: str = "in
         return _encode_gal(eph, 1046 if galileo == "inav" else 1045)
     if sys == "C":
         return _encode_1042(eph)
-    raise ValueError(f"{eph.sat}: no ephemeris encoder for system {sys!r} (GPS, Galileo, BeiDou)")
+    if sys == "J":
+        return _encode_1044(eph)
+    raise ValueError(f"{eph.sat}: no ephemeris encoder for system {sys!r} (GPS, Galileo, BeiDou, "
+                     "QZSS, GLONASS)")
 
 
 def _encode_1019(e: KeplerEphemeris) -> bytes:
@@ -86,7 +89,28 @@ def _encode_1019(e: KeplerEphemeris) -> bytes:
     return frame(w.to_bytes())
 
 
-# Crs .. Omega_dot, shared by 1019 and 1045/1046 (toe is inserted after sqrt_a).
+def _encode_1044(e: KeplerEphemeris) -> bytes:
+    # Same fields as 1019 in another order; toc first, IDOT and the week near the end.
+    w = BitWriter(f"RTCM 1044 {e.sat}")
+    w.u(1044, 12, "DF002")
+    w.u(int(e.sat[1:]), 4, "DF429")
+    w.u(_int(e.toc.tow, 16.0, w.where, "toc"), 16, "DF430")
+    _kepler_fields(w, e, [("af2", 8, _P[55], True, False), ("af1", 16, _P[43], True, False),
+                          ("af0", 22, _P[31], True, False)])
+    w.u(e.iode, 8, "DF434")
+    _orbit(w, e, _ORBIT_GPS_GAL, 16, 16.0)
+    w.s(_int(e.idot / SC, _P[43], w.where, "idot"), 14, "DF450")
+    w.u(1, 2, "DF451")
+    w.u(e.toe.week % 1024, 10, "DF452")
+    w.u(_ura_index(e.ura_m), 4, "DF453")
+    w.u(e.health, 6, "DF454")
+    w.s(_int(e.tgd, _P[31], w.where, "tgd"), 8, "DF455")
+    w.u(e.iodc, 10, "DF456")
+    w.u(int(e.fit_h > 2.0), 1, "DF457")   # QZSS: 0 = 2 h, 1 = more
+    return frame(w.to_bytes())
+
+
+# Crs .. Omega_dot, shared by 1019, 1044 and 1045/1046 (toe is inserted after sqrt_a).
 _ORBIT_GPS_GAL = [("crs", 16, _P[5], True, False), ("delta_n", 16, _P[43], True, True),
                   ("m0", 32, _P[31], True, True), ("cuc", 16, _P[29], True, False),
                   ("e", 32, _P[33], False, False), ("cus", 16, _P[29], True, False),

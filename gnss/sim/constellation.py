@@ -205,7 +205,7 @@ def _kepler_issue(m: SatelliteModel, toe: GPSTime, interval_s: float,
     return KeplerEphemeris(
         sat=m.sat, iode=iode, iodc=iodc, toe=toe, toc=toe, toe_sys=toe_sys,
         sqrt_a=_q(math.sqrt(m.a), _SQA), e=_q(m.e, _E), i0=_q_sc(m.i0 + m.idot * dt, _ANG),
-        omega0=_q_sc(omega0, _ANG), omega=_q_sc(m.omega, _ANG),
+        omega0=_q_sc(omega0, _ANG), omega=_q_sc(_wrap(m.omega), _ANG),
         m0=_q_sc(_wrap(m.m0 + n * dt), _ANG), delta_n=_q_sc(m.delta_n, _RATE),
         idot=_q_sc(m.idot, _RATE), omega_dot=_q_sc(m.omega_dot, _RATE),
         cuc=_q(m.cuc, r["cu"]), cus=_q(m.cus, r["cu"]), crc=_q(m.crc, r["cr"]),
@@ -240,14 +240,18 @@ def _glonass_issue(m: SatelliteModel, toe: GPSTime) -> GlonassEphemeris:
 
 def make_constellation(epoch: GPSTime, systems: str = "GEC", seed: int = 0,
                        n_gps: int = 31, issue_interval_s: float = 7200.0) -> Constellation:
-    """A constellation for ``systems`` (any of "G", "E", "C" (BeiDou MEO), "R") around
-    ``epoch``. ``n_gps`` (24..31) GPS satellites over 6 planes. Deterministic in ``seed``."""
+    """A constellation for ``systems`` (any of "G", "E", "C" (BeiDou MEO), "R", "J" (QZSS: three
+    quasi-zenith orbits and one GEO over Japan)) around ``epoch``. ``n_gps`` (24..31) GPS satellites over 6 planes. Deterministic in ``seed``."""
     rng = np.random.default_rng(seed)
     sats: dict[str, SatelliteModel] = {}
     shells = {"G": GPS_SHELL, "E": GALILEO_SHELL, "C": BEIDOU_MEO_SHELL, "R": GLONASS_SHELL}
     for sys in systems:
+        if sys == "J":
+            for prn, model in _qzss(epoch, rng).items():
+                sats[f"J{prn:02d}"] = model
+            continue
         if sys not in shells:
-            raise ValueError(f"system {sys!r}: the simulator knows G, E, C and R")
+            raise ValueError(f"system {sys!r}: the simulator knows G, E, C, R and J")
         shell = shells[sys]
         prns = shell.prns[: n_gps] if sys == "G" else shell.prns
         if sys == "G" and not 24 <= n_gps <= 31:
@@ -287,3 +291,39 @@ def _satellite(sat: str, slot: int, n: int, shell: ShellSpec, epoch: GPSTime,
         af1=rng.uniform(-5e-12, 5e-12), tgd=rng.uniform(-1.2e-8, 1.2e-8),
         tgd2=rng.uniform(-1.2e-8, 1.2e-8), t_ref=epoch.seconds, iode0=int(rng.integers(0, 32)),
         fcn=GLONASS_FCN.get(int(sat[1:]), 0) if sys == "R" else 0)
+
+
+# ascending-node longitude of the quasi-zenith orbits: with e 0.075 and perigee 270 deg the
+# figure-8 is lopsided, and this node puts its mean longitude at 135 E (as QZSS's)
+QZSS_NODE_LON_DEG = 143.6
+QZSS_GEO_LON_DEG = 127.0
+
+
+def _qzss(epoch: GPSTime, rng: np.random.Generator) -> dict[int, SatelliteModel]:
+    """J01-J03 on quasi-zenith orbits (geosynchronous, e 0.075, i 41 deg, perigee 270 deg) that
+    follow one ground track 8 sidereal hours apart, and the GEO J07."""
+    a = (MU["J"] / OMGE["J"] ** 2) ** (1.0 / 3.0)          # one revolution per sidereal day
+    toe_sys = _system_toe_tow("J", epoch)
+    out = {}
+    for k, prn in enumerate((1, 2, 3, 7)):
+        geo = prn == 7
+        e = 2e-4 if geo else 0.075
+        omega = 0.0 if geo else math.radians(270.0)
+        # J01 is at its ascending node now (true anomaly 90 deg); satellite k reaches it k
+        # thirds of a sidereal day later (mean anomaly 120 deg k behind), when the Earth has
+        # turned by 120 deg k: its node is that much further east now.
+        nu = -omega
+        ecc = 2.0 * math.atan(math.sqrt((1 - e) / (1 + e)) * math.tan(nu / 2.0))
+        m0 = _wrap(ecc - e * math.sin(ecc) - (0.0 if geo else 2 * math.pi * k / 3))
+        node_lon = math.radians(QZSS_GEO_LON_DEG if geo else QZSS_NODE_LON_DEG) + \
+            (0.0 if geo else 2 * math.pi * k / 3)
+        out[prn] = SatelliteModel(
+            sat=f"J{prn:02d}", a=a, e=e, i0=math.radians(0.05 if geo else 41.0), omega0_ref=
+            _wrap(node_lon + OMGE["J"] * toe_sys), toe_sys_ref=toe_sys, omega=omega, m0=m0,
+            delta_n=0.0, idot=0.0, omega_dot=rng.normal(-3e-9, 1e-10),
+            cuc=rng.normal(0.0, 2e-6), cus=rng.normal(0.0, 2e-6), crc=rng.normal(0.0, 100.0),
+            crs=rng.normal(0.0, 100.0), cic=rng.normal(0.0, 1e-7), cis=rng.normal(0.0, 1e-7),
+            af0=rng.uniform(-4e-4, 4e-4), af1=rng.uniform(-5e-12, 5e-12),
+            tgd=rng.uniform(-1.2e-8, 1.2e-8), tgd2=math.nan, t_ref=epoch.seconds,
+            iode0=int(rng.integers(0, 32)))
+    return out
