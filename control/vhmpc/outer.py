@@ -68,7 +68,9 @@ class VHConfig:
     c: float = 5.0
     t_max: float = 0.05
     max_trials: int = 50
-    settings: ADMMSettings = field(default_factory=lambda: ADMMSettings(eps_abs=1e-4, eps_rel=1e-4))
+    # Near the feasibility boundary ADMM converges slowly; an unconverged trial
+    # counts as infeasible, so a trial is capped well below OSQP's 4000.
+    settings: ADMMSettings = field(default_factory=lambda: ADMMSettings(eps_abs=1e-4, eps_rel=1e-4, max_iter=500))
 
 
 class VHMPC:
@@ -98,6 +100,7 @@ class VHMPC:
         self.solver = StageOSQP(data, cfg.settings, N=min(cfg.N_max, 10))
         self.N_prev: int | None = None
         self._prev = None  # (X, U, yl, yc) of the last accepted plan
+        self._resume: int | None = None  # where an unfinished feasibility search continues
 
     @property
     def nx(self) -> int:
@@ -119,7 +122,7 @@ class VHMPC:
         self.solver.update_vectors(q=q, qt=qt, const=const, const_t=const_t)
 
     def reset(self):
-        self.N_prev, self._prev = None, None
+        self.N_prev, self._prev, self._resume = None, None, None
 
     # -------------------------------------------------------------- warm start
     def _rollout(self, x, k0, n):
@@ -142,7 +145,8 @@ class VHMPC:
             Xt, Ut = self._rollout(x0, 0, N)
             X = np.vstack([x0, Xt])
             w = self.stages.join(X, Ut)
-            self.solver.warm_start(x=w)
+            # zero duals: those left by an infeasible trial diverge (they are its certificate)
+            self.solver.warm_start(x=w, y=(np.zeros((N + 1, L.m)), np.zeros((N + 1, L.nx))))
             return
         X, U, yl, yc = self._prev
         n = min(N, U.shape[0])
@@ -176,9 +180,9 @@ class VHMPC:
         lc, uc = self.stages.coupling_bounds(x0, self._c)
         self.solver.update_vectors(lc=lc, uc=uc)
         if self.N_prev is None:
-            if N_guess is None:
+            if N_guess is None and self._resume is None:
                 raise ValueError("VHMPC.step: first call needs N_guess (e.g. from initial_horizon)")
-            N_hat = int(N_guess)
+            N_hat = int(N_guess) if self._resume is None else self._resume
         else:
             N_hat = self.N_prev - 1
         N_hat = int(np.clip(N_hat, cfg.N_min, cfg.N_max))
@@ -197,7 +201,7 @@ class VHMPC:
         # Feasibility first: grow the horizon until the terminal set is reachable.
         N = N_hat
         while not np.isfinite(v_hat) and N < cfg.N_max and budget():
-            N = min(cfg.N_max, N + max(1, N // 10))
+            N = min(cfg.N_max, N + max(2, N // 4))
             v_hat = consider(N)
         if np.isfinite(v_hat):
             N_hat = N
@@ -214,13 +218,17 @@ class VHMPC:
                         break
                 if improved:
                     break
+        last_tried = trials[-1].N
         v, N, sol = best
         secs = time.perf_counter() - t0
         if sol is None:
+            # no feasible horizon within the budget: the next sample resumes the growth
+            self.N_prev, self._prev = None, None
+            self._resume = int(min(cfg.N_max, last_tried + max(2, last_tried // 4)))
             return VHResult(PRIMAL_INFEASIBLE if trials and trials[-1].status == PRIMAL_INFEASIBLE else trials[-1].status,
                             -1, None, None, None, np.inf, trials, secs)
         X, U, S = self.stages.split(sol.x, N)
-        self.N_prev = N
+        self.N_prev, self._resume = N, None
         # keep the plan shifted by one sample for the next warm start
         self._prev = (X[1:], U[1:], sol.yl[1:], np.vstack([sol.yc[:1], sol.yc[2:]]))
         return VHResult(SOLVED, N, U[0].copy(), X, U, v, trials, secs)
