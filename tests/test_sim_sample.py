@@ -120,3 +120,25 @@ def test_sample_double_differences_are_integers(truth, logs):
     resid = np.array(resid) * lam
     assert len(resid) > 1000
     assert np.abs(resid).max() < 0.05 and resid.std() < 0.01
+
+
+@pytest.mark.parametrize("mode", ["kinematic", "moving-base"])
+def test_sample_is_fixed_by_the_rtk_pipeline(truth, logs, mode):
+    """The bundled default is what `coopland post` runs on: the project's RTK pipeline fixes it
+    and lands on the truth (kinematic: rover position; moving base: baseline length)."""
+    from gnss.rtk.options import RtkOptions
+    from gnss.rtk.post import post_process
+    from gnss.solution import Q_FIX
+
+    base = np.array([[float(r[f"base_{k}_m"]) for k in "xyz"] for r in truth])
+    rover = np.array([[float(r[f"rover_{k}_m"]) for k in "xyz"] for r in truth])
+    sols = post_process(logs["sample_rover.rtcm3"], logs["sample_base.rtcm3"],
+                        RtkOptions(mode=mode))
+    fixed = [k for k, s in enumerate(sols) if s.status == Q_FIX]
+    assert len(fixed) >= 0.95 * len(sols)
+    if mode == "kinematic":
+        err = np.linalg.norm(np.array([sols[k].pos for k in fixed]) - rover[fixed], axis=1)
+    else:
+        length = np.array([np.linalg.norm(sols[k].pos - sols[k].base_pos) for k in fixed])
+        err = np.abs(length - np.linalg.norm(rover - base, axis=1)[fixed])
+    assert np.max(err) < 0.03
