@@ -19,7 +19,6 @@ import numpy as np
 
 from .zd import ZdModel, ZdObs
 
-_DD_SYS = {"J": "G"}
 SYS_FACTOR = {"G": 1.0, "R": 1.5, "E": 1.0, "C": 1.0, "J": 1.0}
 
 
@@ -60,8 +59,10 @@ def zd_variance(sat: np.ndarray, el: np.ndarray, a: float, b: float) -> np.ndarr
 
 
 def match(rz: ZdObs, rm: ZdModel, bz: ZdObs, bm: ZdModel, elev_mask: float, a: float,
-          b: float, code_ratio: float) -> SingleDiff:
-    """Single differences of the rows both receivers have, above ``elev_mask`` [rad] at both."""
+          b: float, code_ratio: float, qzss_as_gps: bool = False) -> SingleDiff:
+    """Single differences of the rows both receivers have, above ``elev_mask`` [rad] at both.
+    ``qzss_as_gps``: QZSS satellites share the GPS reference (same signals; assumes no
+    GPS-QZSS inter-system phase bias between the two receivers)."""
     bidx = {k: i for i, k in enumerate(bz.keys())}
     ir, ib = [], []
     for i, k in enumerate(rz.keys()):
@@ -79,8 +80,8 @@ def match(rz: ZdObs, rm: ZdModel, bz: ZdObs, bm: ZdModel, elev_mask: float, a: f
     var_r = zd_variance(sat, rm.el[ir], a, b)
     var_b = zd_variance(sat, bm.el[ib], a, b)
     var_l = var_r + var_b
-    # QZSS is interoperable with GPS (same frequencies, time frame): they share references.
-    keys = [(_DD_SYS.get(s[0], s[0]), int(f), rc, bc)
+    dd_sys = {"J": "G"} if qzss_as_gps else {}
+    keys = [(dd_sys.get(s[0], s[0]), int(f), rc, bc)
             for s, f, rc, bc in zip(sat, slot, rz.code[ir], bz.code[ib])]
     groups = sorted(set(keys))
     gid = {g: k for k, g in enumerate(groups)}

@@ -30,7 +30,10 @@ class RtkOptions:
     elev_mask_deg: elevation mask [deg]; ar_elev_mask_deg: mask for ambiguities that are fixed.
     phase_sigma_a_m, phase_sigma_b_m: zero-difference phase sigma a + b/sin(el) model [m]
         (variance a^2 + b^2/sin^2 el, RTKLIB's); code_phase_ratio: code sigma / phase sigma.
-    sys_factor: variance factor per system (sigma multiplier).
+    tropo: Saastamoinen troposphere in both receivers' models (matters for height
+        differences). qzss_as_gps: difference QZSS against the GPS reference (RTKLIB does);
+        off by default because on STR24/STR17 (Trimble vs Septentrio) it biased the fixed
+        solution by ~4 mm (a GPS-QZSS inter-system phase bias between the receivers).
     ar: "continuous" (fix each epoch, no feedback), "instantaneous" (every epoch from scratch),
         "fix-and-hold" (validated fixes fed back as tight constraints), "off" (float only).
     ratio: ratio-test threshold; ratio_adaptive: demo5's threshold that varies with the number
@@ -62,6 +65,7 @@ class RtkOptions:
     phase_sigma_b_m: float = 0.003
     code_phase_ratio: float = 300.0
     tropo: bool = True
+    qzss_as_gps: bool = False
     ar: str = "fix-and-hold"
     ratio: float = 3.0
     ratio_adaptive: bool = False

@@ -175,7 +175,7 @@ class RtkSolver:
         rpos = self._base_xyz + st.x[:3]
         rm = model(rz, rpos, opt.tropo)
         sd = match(rz, rm, bz, bm, math.radians(opt.elev_mask_deg), opt.phase_sigma_a_m,
-                   opt.phase_sigma_b_m, opt.code_phase_ratio)
+                   opt.phase_sigma_b_m, opt.code_phase_ratio, opt.qzss_as_gps)
         if sd.n < 2:
             return self._fail(rover, f"{sd.n} signals common to rover and base", age)
         keys = sd.keys()

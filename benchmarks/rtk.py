@@ -1,0 +1,177 @@
+"""Benchmark of gnss.rtk on the STR24 (rover) / STR17 (base) pair, straight from the raw RTCM.
+
+Measures, in one run:
+  str_wall_s        bytes -> .pos: read both .rtcm3 logs, kinematic fix-and-hold RTK of every
+                    rover epoch, .pos written (imports and numba cache load excluded: a warm-up
+                    run on 30 epochs first)
+  read_s, solve_s   the two parts of it
+  epoch_ms_p50/p99  latency of RtkSolver.update per rover epoch with base data
+  spp_ms_p50        in the same run, SPP of the same rover epochs (peer inside the project;
+                    rtk_vs_spp = epoch_ms_p50 / spp_ms_p50). RTKLIB's C is not installed here;
+                    its ~5 s for this pair is quoted in the issue, not measured.
+  fix_rate          fixed / rover epochs that have base data (the first 9 rover epochs
+                    precede the base log); fix_rate_all: fixed / all rover epochs
+  wrong_fixes       fixed epochs > 10 cm from the STR24 1006 position
+  fix_h_rms_m, fix_u_mean_m   horizontal RMS and mean up error of the fixed epochs
+  mb_fix_rate, mb_len_err_mm  moving-base mode: fix rate and mean baseline length - 70.310 m
+  inst_fix_rate, inst_wrong_fixes   instantaneous (single-epoch) AR
+  lambda_ms_nN      median gnss.ambiguity.lambda_search time on the float DD ambiguity
+                    covariance of this data's first RTK epoch (3 frequencies; leading N x N
+                    block), N = 10..max available
+Last stdout line: one JSON object.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
+
+from gnss.ambiguity import lambda_search  # noqa: E402
+from gnss.geodesy import ecef_to_enu  # noqa: E402
+from gnss.reader import read_log  # noqa: E402
+from gnss.rtk import RtkOptions, RtkSolver, post_process  # noqa: E402
+from gnss.rtk.ar import dd_ambiguity_map  # noqa: E402
+from gnss.rtk.dd import match  # noqa: E402
+from gnss.spp import SppSolver  # noqa: E402
+from tools.post_rtk import write_rtk_pos  # noqa: E402
+
+DATA = (ROOT / ".." / "shared" / "data" / "swift-gnss-converters").resolve()
+ROVER = DATA / "week-rollover-STR24.rtcm3"
+BASE = DATA / "week-rollover-STR17.rtcm3"
+TRUTH = np.array([-4467074.3577, 2683011.9038, -3667008.2845])
+
+
+class TimedSolver(RtkSolver):
+    def __init__(self, opts):
+        super().__init__(opts)
+        self.ms: list[float] = []
+
+    def update(self, rover, base, nav):
+        t = time.perf_counter()
+        sol = super().update(rover, base, nav)
+        self.ms.append((time.perf_counter() - t) * 1e3)
+        return sol
+
+
+def evaluate(sols, t_base0):
+    with_base = [s for s in sols if s.time.seconds >= t_base0 - 0.01]
+    fixed = [s for s in with_base if s.status == 1]
+    enu = np.array([ecef_to_enu(s.pos, TRUTH) for s in fixed]) if fixed else np.zeros((0, 3))
+    err = np.linalg.norm(enu, axis=1)
+    return with_base, fixed, enu, int((err > 0.10).sum())
+
+
+def lambda_times(rover, base):
+    """DD ambiguity covariance of the first float epoch (3 frequencies), timed by size."""
+    opts = RtkOptions(frequencies=3, ar="off")
+    solver = RtkSolver(opts)
+    solver.set_base_position(base.station_ecef)
+    from gnss.rtk import merged_nav
+
+    nav = merged_nav(rover, base)
+    k = next(i for i, e in enumerate(rover.epochs) if abs(e.time - base.epochs[0].time) < 0.01)
+    for j in range(3):  # three epochs: a float solution, not the code-only first one
+        solver.update(rover.epochs[k + j], base.epochs[j], nav)
+    st = solver.st
+    keys = [key for key in st.amb if key[0][0] != "R"]
+    cols = np.array([st.amb[key] for key in keys])
+    groups = {}
+    gid = np.array([groups.setdefault((key[0][0].replace("J", "G"), key[1]), len(groups))
+                    for key in keys])
+    T, _ = dd_ambiguity_map(cols, gid, np.arange(len(cols), dtype=float), st.x.size)
+    a = T @ st.x
+    Q = T @ st.P @ T.T
+    Q = 0.5 * (Q + Q.T)
+    out = {}
+    for n in (10, 20, 30, 40, 50, 60):
+        if n > len(a):
+            break
+        lambda_search(a[:n], Q[:n, :n])  # warm
+        ts = []
+        for _ in range(15):
+            t = time.perf_counter()
+            lambda_search(a[:n], Q[:n, :n])
+            ts.append((time.perf_counter() - t) * 1e3)
+        out[f"lambda_ms_n{n}"] = round(float(np.median(ts)), 3)
+    out["lambda_n_available"] = int(len(a))
+    return out
+
+
+def main() -> int:
+    if not ROVER.exists() or not BASE.exists():
+        print(json.dumps({"error": f"shared data not found under {DATA}"}))
+        return 1
+    res: dict = {}
+    # Warm-up: imports, numba cache load of the LAMBDA kernels.
+    r = read_log(ROVER)
+    b = read_log(BASE)
+    r30 = type(r)(**{**r.__dict__, "epochs": r.epochs[:30]})
+    post_process(r30, b, RtkOptions())
+
+    out = Path(tempfile.mkdtemp()) / "str.pos"
+    t0 = time.perf_counter()
+    rover = read_log(ROVER)
+    base = read_log(BASE)
+    t1 = time.perf_counter()
+    opts = RtkOptions()
+    solver = TimedSolver(opts)
+    sols = post_process(rover, base, opts, solver=solver)
+    write_rtk_pos(out, sols, opts, inputs=[str(ROVER), str(BASE)])
+    t2 = time.perf_counter()
+    res["str_wall_s"] = round(t2 - t0, 3)
+    res["read_s"] = round(t1 - t0, 3)
+    res["solve_s"] = round(t2 - t1, 3)
+    t_b0 = base.epochs[0].time.seconds
+    ms = np.array([m for m, s in zip(solver.ms, sols) if s.time.seconds >= t_b0 - 0.01])
+    res["epoch_ms_p50"] = round(float(np.percentile(ms, 50)), 3)
+    res["epoch_ms_p99"] = round(float(np.percentile(ms, 99)), 3)
+    with_base, fixed, enu, wrong = evaluate(sols, t_b0)
+    res["epochs"] = len(sols)
+    res["epochs_with_base"] = len(with_base)
+    res["fixed"] = len(fixed)
+    res["fix_rate"] = round(len(fixed) / len(with_base), 4)
+    res["fix_rate_all"] = round(len(fixed) / len(sols), 4)
+    res["wrong_fixes"] = wrong
+    res["fix_h_rms_m"] = round(float(np.sqrt(np.mean(enu[:, 0] ** 2 + enu[:, 1] ** 2))), 4)
+    res["fix_u_mean_m"] = round(float(enu[:, 2].mean()), 4)
+    res["pos_lines"] = sum(1 for ln in out.read_text().splitlines() if not ln.startswith("%"))
+    os.remove(out)
+
+    spp = SppSolver(rover.nav)
+    ts = []
+    for ep in rover.epochs[9:309]:
+        t = time.perf_counter()
+        spp.solve(ep)
+        ts.append((time.perf_counter() - t) * 1e3)
+    res["spp_ms_p50"] = round(float(np.median(ts)), 3)
+    res["rtk_vs_spp"] = round(res["epoch_ms_p50"] / res["spp_ms_p50"], 3)
+
+    mb = post_process(rover, base, RtkOptions(mode="moving-base"))
+    mb_base, mb_fixed, _, _ = evaluate(mb, t_b0)
+    lengths = np.array([np.linalg.norm(s.pos - s.base_pos) for s in mb_fixed])
+    res["mb_fix_rate"] = round(len(mb_fixed) / len(mb_base), 4)
+    res["mb_len_err_mm"] = round(float((lengths.mean() - 70.310) * 1e3), 3)
+
+    inst = post_process(rover, base, RtkOptions(ar="instantaneous"))
+    i_base, i_fixed, _, i_wrong = evaluate(inst, t_b0)
+    res["inst_fix_rate"] = round(len(i_fixed) / len(i_base), 4)
+    res["inst_wrong_fixes"] = i_wrong
+
+    res.update(lambda_times(rover, base))
+    for k, v in res.items():
+        print(f"{k:>20s}: {v}")
+    print(json.dumps(res))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
