@@ -55,6 +55,30 @@ def test_spp_with_atmosphere_and_noise_within_metres(const):
     assert err.mean() > 0.05
 
 
+def test_signal_in_space_error_moves_spp_but_cancels_between_antennas(const):
+    near = SITE + np.array([20.0, -10.0, 5.0])
+    opts = SppOptions(tropo=False, iono="off", raim=False)
+    sim = ObservationSimulator(const, {"a": SITE, "b": near}, ErrorModel.off(), seed=1,
+                               sisre_m=0.5)
+    store = sim.store(T0, T0 + 3)
+    run = sim.run(T0, 3)
+    for ea, eb in zip(run["a"], run["b"]):
+        err = np.linalg.norm(solve_spp(ea.epoch, store, opts).pos - SITE)
+        assert 0.05 < err < 5.0
+        # the same range error on both antennas: single differences see none of it
+        for sat, sig in ea.epoch.iter_signals():
+            other = eb.epoch.signal(sat, sig.code)
+            if other is None:
+                continue
+            sd = sig.pr - other.pr
+            sd_true = (ea.truth.rho[sat] - eb.truth.rho[sat]
+                       + CLIGHT * (ea.truth.clock_s - eb.truth.clock_s
+                                   - ea.truth.sat_clock_s[sat] + eb.truth.sat_clock_s[sat]))
+            assert sd == pytest.approx(sd_true, abs=1e-6)
+    with pytest.raises(ValueError, match="sisre"):
+        ObservationSimulator(const, {"a": SITE}, sisre_m=-1.0)
+
+
 def test_inter_system_biases_are_estimated_by_spp(const):
     em = ErrorModel.off(isb_m=(("E", 7.5), ("C", -12.0)))
     sim = ObservationSimulator(const, {"a": SITE}, em, seed=1)

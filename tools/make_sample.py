@@ -9,6 +9,8 @@ scenario made by the project's own simulator (:mod:`gnss.sim`) and encoder
   satellites when first tracked and every 60 s (:class:`gnss.sim.stream.RtcmStreamer`).
 * ``sample_rover.rtcm3``: a boat antenna (station 202) circling 25-42 m from the base with
   heave and sway — 1013, MSM7 and ephemerides; cycle slips and outages injected.
+* Both: ionosphere and troposphere, 0.3 m signal-in-space error (common to the two receivers),
+  noise and multipath (stronger on the boat), separate receiver clocks.
 * ``sample_truth.csv``: per epoch the GPST tag (week, tow), the rover and base ECEF [m] at their
   true reception times, and both receiver clock biases [s].
 
@@ -43,6 +45,7 @@ BASE_ID, ROVER_ID = 101, 202
 # A pier in the Trondheim fjord; rounded to the 0.1 mm of RTCM 1005 so the message is exact.
 BASE_ECEF = np.round(geodetic_to_ecef([math.radians(63.4400), math.radians(10.4000), 42.0]), 4)
 ROVER_CENTRE_ENU = (30.0, 15.0, -2.0)
+SISRE_M = 0.3   # broadcast orbit/clock error [m], common to both receivers
 FILES = ("sample_base.rtcm3", "sample_rover.rtcm3", "sample_truth.csv")
 
 BASE_ERRORS = ErrorModel(multipath_code_m=0.3, multipath_phase_m=0.003)
@@ -56,7 +59,7 @@ def build_sample() -> dict[str, bytes]:
     rover = boat_path(BASE_ECEF, T0, centre_enu=ROVER_CENTRE_ENU, radius_m=8.0, speed_mps=1.2)
     sim = ObservationSimulator(const, {"base": BASE_ECEF, "rover": rover},
                                {"base": BASE_ERRORS, "rover": ROVER_ERRORS}, seed=SEED,
-                               station_ids={"base": BASE_ID, "rover": ROVER_ID})
+                               station_ids={"base": BASE_ID, "rover": ROVER_ID}, sisre_m=SISRE_M)
     streams = {
         "base": RtcmStreamer(const, BASE_ID, StreamOptions(station_ecef=tuple(BASE_ECEF),
                                                            systems=SYSTEMS)),

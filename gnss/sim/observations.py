@@ -76,6 +76,9 @@ class ObservationSimulator:
     ``errors``: one :class:`ErrorModel` for all antennas or a mapping name -> model.
     ``signals``: codes per system (default :data:`DEFAULT_SIGNALS`); ``systems`` restricts the
     constellation. ``iono_params``: the "true" ionosphere (Klobuchar coefficients).
+    ``sisre_m``: signal-in-space range error [m, 1 sigma] of the broadcast orbit and clock, a
+    first-order Gauss-Markov process per satellite with correlation time ``sisre_tau_s``,
+    the same for every antenna (satellite-side: it cancels between nearby antennas).
     Each antenna has its own receiver clock, noise, multipath and slips, drawn from a generator
     seeded by (``seed``, antenna index). Call :meth:`step` with increasing epoch tags.
     """
@@ -83,7 +86,8 @@ class ObservationSimulator:
     def __init__(self, constellation: Constellation, antennas: Mapping[str, object],
                  errors: ErrorModel | Mapping[str, ErrorModel] = ErrorModel(), seed: int = 0,
                  signals: Mapping[str, tuple[str, ...]] | None = None, systems: str | None = None,
-                 iono_params: KlobucharParams = KLOBUCHAR_DEFAULT, station_ids=None):
+                 iono_params: KlobucharParams = KLOBUCHAR_DEFAULT, station_ids=None,
+                 sisre_m: float = 0.0, sisre_tau_s: float = 1800.0):
         if not antennas:
             raise ValueError("ObservationSimulator needs at least one antenna")
         self.const = constellation
@@ -95,6 +99,15 @@ class ObservationSimulator:
         if not self.sats:
             raise ValueError(f"no satellites of systems {sel!r} with signals configured")
         self.iono_params = iono_params
+        if not (math.isfinite(sisre_m) and sisre_m >= 0 and sisre_tau_s > 0):
+            raise ValueError(f"sisre_m = {sisre_m!r}, sisre_tau_s = {sisre_tau_s!r}: expected "
+                             ">= 0 and > 0")
+        self.sisre_m, self.sisre_tau_s = sisre_m, sisre_tau_s
+        self._sis_rng = np.random.default_rng([seed, 1 << 20])
+        self._sis = np.zeros(len(self.sats)) if sisre_m == 0 else \
+            self._sis_rng.normal(0.0, sisre_m, len(self.sats))
+        self._sis_t: float | None = None
+        self._sis_index = {s: i for i, s in enumerate(self.sats)}
         self.states: dict[str, ReceiverState] = {}
         for k, n in enumerate(self.names):
             em = errors.get(n) if isinstance(errors, Mapping) else errors
@@ -117,7 +130,17 @@ class ObservationSimulator:
 
     def step(self, t_rx: GPSTime) -> dict[str, SimEpoch]:
         """Observations of every antenna for the epoch tagged ``t_rx`` (receiver time, GPST)."""
+        self._advance_sisre(t_rx.seconds)
         return {n: self._antenna_epoch(n, t_rx) for n in self.names}
+
+    def _advance_sisre(self, t: float) -> None:
+        if self.sisre_m == 0:
+            return
+        if self._sis_t is not None and t > self._sis_t:
+            a = math.exp(-(t - self._sis_t) / self.sisre_tau_s)
+            self._sis = a * self._sis + math.sqrt(1 - a * a) * self.sisre_m * \
+                self._sis_rng.normal(size=len(self._sis))
+        self._sis_t = t
 
     def run(self, t0: GPSTime, n: int, interval_s: float = 1.0) -> dict[str, list[SimEpoch]]:
         """``n`` epochs from ``t0`` every ``interval_s`` seconds, per antenna."""
@@ -195,7 +218,8 @@ class ObservationSimulator:
                 continue
             eph = ephs[i]
             fcn = eph.fcn if isinstance(eph, GlonassEphemeris) else None
-            geo = rho[i] + CLIGHT * (bias - clk[i]) + isb.get(sat[0], 0.0)
+            geo = (rho[i] + CLIGHT * (bias - clk[i]) + isb.get(sat[0], 0.0)
+                   + self._sis[self._sis_index[sat]])
             truth.rho[sat] = float(rho[i])
             truth.el[sat] = float(el[i])
             truth.sat_clock_s[sat] = float(clk[i])
