@@ -1,0 +1,34 @@
+"""Landing controllers by name for the simulator: 'mpc' (control.landing, fixed
+horizon) and 'vhmpc' (variable horizon, see tools.sim.vh_controller)."""
+from __future__ import annotations
+
+from control.landing import QuadBoatLandingController, QuadBoatSetup
+from control.safety import SafetyZone
+
+from .scenarios import Scenario
+
+CONTROLLERS = ("mpc", "vhmpc")
+MPC_HORIZON = 50  # samples (5 s at 10 Hz; thesis B.2)
+# The vertical MPC plans the touchdown at -0.5 m/s relative; the velocity loop lag
+# (tau_w = 0.4 s at 10 Hz commands) and the heave-prediction error add up to ~0.15 m/s
+# in the closed loop, so the plan aims at -0.3 m/s to meet the -0.5 m/s requirement.
+TOUCHDOWN_RATE_PLAN = -0.3
+# Safety is judged on the thesis zone (ds 2.0, hs 4.0, dl 0.5); the controller plans on one
+# shifted 0.1 m outwards (0.27 m higher on the slope) so that estimation error (RTK fix
+# ~2 cm, heave prediction a few cm) and the linear-vs-nonlinear model gap stay outside it.
+EVAL_ZONE = SafetyZone()
+PLAN_ZONE = SafetyZone(ds=1.9, hs=4.0, dl=0.4)
+
+
+def make_controller(name: str, sc: Scenario):
+    """(controller, horizon_of(step) -> samples) for a controller name."""
+    setup = QuadBoatSetup(N=MPC_HORIZON, dt=sc.ctrl_dt, v_ref=sc.v_ref, zone=PLAN_ZONE)
+    if name == "mpc":
+        c = QuadBoatLandingController(setup)
+        c.vertical.cfg.td_rate = TOUCHDOWN_RATE_PLAN
+        return c, lambda step: float(setup.N)
+    if name == "vhmpc":
+        from .vh_controller import VHLandingController
+        c = VHLandingController(setup)
+        return c, c.horizon_of
+    raise ValueError(f"unknown controller {name!r}; choose one of {', '.join(CONTROLLERS)}")

@@ -1,0 +1,250 @@
+"""One closed-loop landing: truth plant, IMUs and GNSS, the Wi-Fi link, the
+drone's cooperative EKF at 50 Hz, the boat's heave estimator, and the
+supervisor + landing controller at 10 Hz. Deterministic given the seed.
+
+Information flow (thesis 6.2): the controller and supervisor run on the
+drone. The drone's EKF takes its own IMU and GNSS directly; the boat's GNSS
+solution, its RTCM-derived moving baseline and its heave estimate arrive over
+the link (latency, loss, outages); the boat's commands go back over the link.
+"""
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from control.landing import QuadBoatState
+from control.safety import SafetyZone
+from control.supervisor import BoatCommand, DroneCommand, Mode, Supervisor, SupervisorConfig, SupervisorInput
+from estimation import CooperativeEKF, EkfConfig, HeaveEstimator, VehicleInit
+
+from .controllers import EVAL_ZONE, make_controller
+from .gnss_model import ErrorModelGnss
+from .link import Link
+from .plant import Plant, draw_environment
+from .scenarios import Scenario
+
+VIOLATION_TOL_M = 0.05  # truth depth inside the danger zone counted as a violation (estimation noise ~2 cm)
+HEAVE_HISTORY_S = 50.0  # boat's heave estimator window (thesis M = 1000 samples at 20 Hz = 50 s),
+HEAVE_RATE_DIV = 2      # fed at 25 Hz; it has been running for a full window before the landing starts
+WARMUP_S = 2.0          # estimator runs before the supervisor takes over
+
+
+@dataclass
+class Start:
+    """Initial drone position relative to the boat (m; ENU offsets, height above the deck) and speed (m/s, east)."""
+
+    dx: float
+    dy: float
+    h: float
+    speed: float
+
+
+def draw_start(sc: Scenario, rng: np.random.Generator) -> Start:
+    r = rng.uniform(*sc.start_radius)
+    b = rng.uniform(*sc.start_bearing)
+    return Start(r * math.cos(b), r * math.sin(b), rng.uniform(*sc.start_height), rng.uniform(*sc.start_speed))
+
+
+@dataclass
+class RunResult:
+    """Outcome and traces of one landing. Traces at the controller rate:
+    t, dx, dy, h_rel (truth), mode, horizon, solver_ms; touchdown_* are truth values at motor cut-off."""
+
+    seed: int
+    start: Start
+    controller: str
+    gnss_mode: str
+    landed: bool
+    attempts: int
+    aborts: int
+    abort_reasons: list
+    touchdown_t: float | None
+    touchdown_vz: float | None
+    touchdown_err: float | None
+    min_margin: float
+    violation: float
+    sim_time: float
+    wall_time: float
+    contact_before_cutoff: bool
+    trace: dict = field(default_factory=dict)
+    gnss_counts: dict = field(default_factory=dict)
+    link_stats: dict = field(default_factory=dict)
+    ekf_rejected: dict = field(default_factory=dict)
+    clipped: int = 0
+
+    @property
+    def first_attempt(self) -> bool:
+        return self.landed and self.aborts == 0
+
+
+class SimVehicle:
+    """VehicleInterface of the simulator: drone commands go straight to the autopilot
+    (the supervisor runs on the drone), boat commands over the link."""
+
+    def __init__(self, plant: Plant, downlink: Link):
+        self.plant, self.downlink = plant, downlink
+
+    def send_drone(self, t: float, cmd: DroneCommand) -> None:
+        self.plant.u_drone = np.array([cmd.phi, cmd.theta, cmd.psidot, cmd.vz])
+        if cmd.motors_off and not self.plant.motors_off:
+            self.plant.cut_motors()
+
+    def send_boat(self, t: float, cmd: BoatCommand) -> None:
+        self.downlink.send(t, ("boat_cmd", cmd))
+
+
+def _ekf_init(plant: Plant, rng) -> CooperativeEKF:
+    d, b = plant.drone, plant.boat
+    cov = np.array([1.0] * 3 + [0.3] * 3 + [0.05] * 3 + [0.05] * 3 + [0.01] * 3) ** 2
+    dinit = VehicleInit(d[0:3] + rng.normal(0, 1.0, 3), d[3:6] + rng.normal(0, 0.3, 3), plant.drone_quat(), cov)
+    binit = VehicleInit(plant.boat_pos() + rng.normal(0, 1.0, 3), plant.boat_vel() + rng.normal(0, 0.3, 3),
+                        np.array([math.cos(b[3] / 2), 0, 0, math.sin(b[3] / 2)]), cov)
+    return CooperativeEKF(plant.t - 0.02, dinit, binit, EkfConfig(own="drone"))
+
+
+def run_landing(sc: Scenario, controller: str = "mpc", seed: int = 0, gnss: str = "model",
+                start: Start | None = None, supervisor: SupervisorConfig | None = None,
+                record: bool = True) -> RunResult:
+    """Simulate one landing attempt sequence (with retries) until touchdown, give-up or sc.t_max."""
+    wall0 = time.perf_counter()
+    rng = np.random.default_rng(seed)
+    env_rng, sens_rng, link_rng, gnss_rng = (np.random.default_rng(s) for s in rng.integers(0, 2**63, 4))
+    start = start or draw_start(sc, rng)
+    waves, wind = draw_environment(sc, env_rng)
+    dt, n_ctrl = sc.est_dt, int(round(sc.ctrl_dt / sc.est_dt))
+    boat0 = np.array([0.0, 0.0, sc.v_ref, 0.0])
+    drone0 = np.zeros(12)
+    drone0[0:3] = [start.dx, start.dy, start.h + waves.z(0.0)]
+    drone0[3] = start.speed
+    plant = Plant(drone0, boat0, waves, wind)
+    outages = []
+    if sc.comm_outage is not None:
+        lo, hi, dur = sc.comm_outage
+        t0 = WARMUP_S + env_rng.uniform(lo, hi)
+        outages.append((t0, t0 + dur))
+    uplink = Link(sc.comm_delay_s, sc.comm_loss, link_rng, outages)    # boat -> drone
+    downlink = Link(sc.comm_delay_s, sc.comm_loss, link_rng, outages)  # drone -> boat
+    if gnss == "model":
+        gnss_src = ErrorModelGnss(sc.gnss, gnss_rng)
+    elif gnss == "raw":
+        from .gnss_raw import RawGnss
+        gnss_src = RawGnss(sc.gnss, gnss_rng)
+    else:
+        raise ValueError(f"gnss mode must be 'raw' or 'model', got {gnss!r}")
+    ctrl, horizon_of = make_controller(controller, sc)
+    sup = Supervisor(ctrl, SimVehicle(plant, downlink), supervisor or SupervisorConfig())
+    zone: SafetyZone = EVAL_ZONE
+    ekf = _ekf_init(plant, sens_rng)
+    accel_bias = sc.accel_bias * sens_rng.standard_normal(3)
+
+    # the boat's heave estimator has seen the last HEAVE_HISTORY_S of its vertical acceleration
+    hdt = HEAVE_RATE_DIV * dt
+    heave_est = HeaveEstimator(window=int(round(HEAVE_HISTORY_S / hdt)), n_components=max(1, len(sc.waves)))
+    th = np.arange(-HEAVE_HISTORY_S, -1e-9, hdt)
+    heave_est.add(th, waves.zddot(th) + sc.accel_noise * sens_rng.standard_normal(th.size))
+    heave_model, heave_rx_t = None, -np.inf
+    gnss_sigma, last_boat_rx = np.inf, -np.inf
+    gyro = np.zeros(3)
+
+    T = {k: [] for k in ("t", "dx", "dy", "h_rel", "mode", "horizon", "solver_ms", "est_dx", "est_dy", "gnss")}
+    n_steps = int(round((sc.t_max + WARMUP_S) / dt))
+    min_margin, viol = np.inf, -np.inf
+    td = None
+    contact = False
+    quality = "none"
+    for i in range(n_steps + 1):
+        t = plant.t
+        # ---- boat side: IMU into its heave estimator; heave model and GNSS over the link
+        if i % HEAVE_RATE_DIV == 0:
+            heave_est.add(t, plant.boat_vertical_accel(sens_rng, sc.accel_noise))
+        if i % int(round(1.0 / dt)) == 0:
+            est = heave_est.estimate()
+            if est.trusted:
+                uplink.send(t, ("heave", est))
+        if i % int(round(1.0 / (sc.gnss.rate_hz * dt))) == 0:
+            ep = gnss_src.epoch(t, plant.drone[0:3].copy(), plant.drone[3:6].copy(), plant.boat_pos(),
+                                plant.boat_vel())
+            meas = [ep.drone_fix] if ep.drone_fix is not None else []
+            # the baseline needs the boat's RTCM, so it is only known on the drone after the link
+            uplink.send(t, ("gnss", ep))
+        else:
+            meas = []
+        for kind, msg in uplink.receive(t):
+            if kind == "heave":
+                heave_model, heave_rx_t = msg, t
+            else:
+                last_boat_rx = max(last_boat_rx, msg.t)
+                if msg.boat_fix is not None:
+                    meas.append(msg.boat_fix)
+                if msg.baseline is not None:
+                    meas.append(msg.baseline)
+                gnss_sigma, quality = msg.sigma_h, msg.quality
+        for kind, cmd in downlink.receive(t):
+            plant.u_boat = np.array([cmd.v, cmd.chi])
+        imu = plant.drone_imu(t, sens_rng, sc.accel_noise, sc.gyro_noise, accel_bias)
+        gyro = imu.gyro
+        ekf.step(t, imu_drone=imu if not plant.motors_off else None, measurements=meas)
+
+        # ---- drone side: supervisor + controller at 10 Hz
+        if i % n_ctrl == 0 and t >= WARMUP_S - 1e-9 and td is None:
+            out = ekf.output()
+            rel, dr, bo = out.relative, out.drone, out.boat
+            heave = heave_rate = None
+            h_mean = float(rel.pos[2])
+            if heave_model is not None and t - heave_rx_t < 5.0:
+                tk = t + ctrl.setup.dt * np.arange(ctrl.setup.N + 1)
+                heave = heave_model.predict(tk)
+                eps = 1e-3
+                heave_rate = (heave_model.predict(tk + eps) - heave_model.predict(tk - eps)) / (2 * eps)
+                h_mean += float(heave[0])
+            vb = bo.vel
+            x_h = np.array([rel.pos[0], rel.pos[1], dr.vel[0], dr.vel[1], dr.euler[0], dr.euler[1],
+                            gyro[0], gyro[1], math.hypot(vb[0], vb[1]),
+                            math.atan2(vb[1], vb[0]) - ctrl.setup.psi0])
+            state = QuadBoatState(x_h, h_mean, float(dr.vel[2]), float(dr.euler[2]))
+            inp = SupervisorInput(t, state, out.t, bool(out.other_reliable),
+                                  gnss_sigma if t - last_boat_rx < 1.0 else np.inf, heave, heave_rate,
+                                  other_age_s=t - last_boat_rx)
+            res = sup.step(inp)
+            st = res.step
+            if record:
+                T["t"].append(t)
+                dx, dy = plant.drone[0] - plant.boat[0], plant.drone[1] - plant.boat[1]
+                T["dx"].append(dx), T["dy"].append(dy), T["h_rel"].append(plant.drone[2] - plant.deck_z())
+                T["mode"].append(res.mode.value)
+                T["horizon"].append(horizon_of(st) if st is not None else np.nan)
+                T["solver_ms"].append(1e3 * st.solve_time if st is not None and st.status.value != "motor_cutoff"
+                                      else np.nan)
+                T["est_dx"].append(rel.pos[0]), T["est_dy"].append(rel.pos[1]), T["gnss"].append(quality)
+            if res.mode == Mode.TOUCHDOWN:
+                dvz = plant.drone[5] - plant.deck_zdot()
+                td = (t, float(dvz), float(math.hypot(plant.drone[0] - plant.boat[0], plant.drone[1] - plant.boat[1])))
+            if sup.mode == Mode.FAILED:
+                break
+        # ---- truth safety bookkeeping
+        if not plant.motors_off:
+            dx, dy = plant.drone[0] - plant.boat[0], plant.drone[1] - plant.boat[1]
+            h_rel = plant.drone[2] - plant.deck_z()
+            margin = float(h_rel - zone.h_min(dx, dy))
+            min_margin = min(min_margin, margin)
+            viol = max(viol, float(zone.violation(dx, dy, h_rel)))
+            if h_rel <= 0.0 and td is None:
+                # the deck came up before the controller cut the motors: count it as a touchdown
+                contact = True
+                td = (t, float(plant.drone[5] - plant.deck_zdot()), float(math.hypot(dx, dy)))
+                plant.cut_motors()
+        if td is not None:
+            break
+        plant.advance(dt)
+    trace = {k: np.asarray(v) for k, v in T.items()} if record else {}
+    return RunResult(
+        seed=seed, start=start, controller=controller, gnss_mode=gnss, landed=td is not None,
+        attempts=1 + sup.retries, aborts=sup.aborts, abort_reasons=sup.abort_reasons,
+        touchdown_t=None if td is None else td[0] - WARMUP_S, touchdown_vz=None if td is None else td[1],
+        touchdown_err=None if td is None else td[2], min_margin=min_margin, violation=viol,
+        sim_time=plant.t, wall_time=time.perf_counter() - wall0, contact_before_cutoff=contact, trace=trace,
+        gnss_counts=dict(gnss_src.counts), link_stats=dict(uplink.stats), ekf_rejected=dict(ekf.rejected),
+        clipped=sup.clipped)
