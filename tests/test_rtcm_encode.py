@@ -140,6 +140,22 @@ def test_glonass_epoch_time_and_day():
     assert msm_epoch_field("C", t) == round((t.tow - 14.0) * 1000)
 
 
+def test_epochs_across_the_week_rollover():
+    # BeiDou time is 14 s behind: its MSM epoch field belongs to the previous week for 14 s
+    t_start = GPSTime(2411, 0.0) - 3.0
+    const = make_constellation(t_start, "GECR", seed=5)
+    sim = ObservationSimulator(const, {"a": SITE}, ErrorModel(), seed=5)
+    sims = [sim.step(t_start + k)["a"] for k in range(8)]
+    assert msm_epoch_field("C", sims[4].epoch.time) == (604800 - 13) * 1000
+    data = encode_1013(3, t_start) + b"".join(RtcmEncoder(3, 7).epoch(se.epoch) for se in sims)
+    dec = StreamDecoder()
+    objs = dec.feed(data) + dec.finish()
+    assert not dec.problems()
+    out = [o for o in objs if isinstance(o, Epoch)]
+    assert [o.time for o in out] == [se.epoch.time for se in sims]
+    assert all(set(o.sats) == set(se.epoch.sats) for o, se in zip(out, sims))
+
+
 def test_more_than_64_cells_split_and_merge(sim_epochs):
     _, eps = sim_epochs
     ep = Epoch(T0)
