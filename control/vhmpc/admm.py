@@ -147,14 +147,45 @@ def rho_vector(lo, up, rho):
     return r
 
 
+def stage_ordering(d: StageData) -> np.ndarray:
+    """In-stage variable order grouping the decoupled subsystems (connected components
+    of the stage graph: cost, rows and the coupling to the next stage), so that the
+    factors are block diagonal within a stage and their profile is tight."""
+    from scipy.sparse.csgraph import connected_components
+
+    nz = lambda a: (a != 0).any(axis=0)
+    adj = nz(d.P)  # the terminal cost (e.g. a Riccati matrix) is left out: its factor is solved dense
+    for M in (d.C, d.Ct, d.E, d.F):
+        S = nz(M).astype(int)
+        adj |= (S.T @ S) > 0
+    O = (nz(d.F).astype(int).T @ nz(d.E).astype(int)) > 0  # stage k var a -- stage k+1 var b
+    adj |= O | O.T
+    _, lab = connected_components(adj, directed=False)
+    first = {c: i for i, c in reversed(list(enumerate(lab)))}
+    return np.array(sorted(range(d.nv), key=lambda i: (first[lab[i]], i)), dtype=np.int64)
+
+
+def _permute(d: StageData, perm) -> StageData:
+    """Reorder the in-stage variables: new variable i is old variable perm[i]."""
+    p = perm
+    out = d.copy()
+    out.P, out.Pt = d.P[:, p][:, :, p], d.Pt[:, p][:, :, p]
+    out.q, out.qt = d.q[:, p], d.qt[:, p]
+    out.C, out.Ct, out.E, out.F = d.C[:, :, p], d.Ct[:, :, p], d.E[:, :, p], d.F[:, :, p]
+    out.tmask = d.tmask[p]
+    return out
+
+
 class StageOSQP:
     """OSQP on a StageData, for any horizon N <= N_max, with a horizon-extendable KKT factorization."""
 
     def __init__(self, data: StageData, settings: ADMMSettings = ADMMSettings(), N: int | None = None):
-        self.data = data.copy()
+        self.data = data.copy()  # as given (user variable order)
         self.settings = settings
         self.rho = settings.rho
-        d = self.data
+        self.perm = stage_ordering(data)
+        self.iperm = np.argsort(self.perm)
+        self._pd = d = _permute(self.data, self.perm)  # internal variable order
         K, nv, m, nc = d.K, d.nv, d.m, d.nc
         self.D, self.El, self.Elt, self.Ec, self.c = ruiz(d, settings.scaling) if settings.scaling else (
             np.ones((K, nv)), np.ones((K, m)), np.ones((K, m)), np.ones((K, nc)), 1.0)
@@ -168,6 +199,7 @@ class StageOSQP:
         self.zc, self.yc, self.ycp, self.ztc, self.tc = z(K, nc), z(K, nc), z(K, nc), z(K, nc), z(K, nc)
         self._w = [z(K, nv), z(K, nv), z(K, m), z(K, nc), z(K, nv)]
         self._info = np.zeros(12)
+        self._Lmask = None  # union nonzero patterns of the factors (grown as stages are factored)
         self._valid = 0  # interior stages with valid factors
         self._term = -1  # horizon of the valid terminal factor
         self.stages_factored = 0  # counter, for tests and measurements
@@ -176,7 +208,7 @@ class StageOSQP:
 
     # ------------------------------------------------------------ data
     def _scale_matrices(self, k0: int):
-        d, D, c = self.data, self.D, self.c
+        d, D, c = self._pd, self.D, self.c
         self.Ps = c * d.P * D[:, :, None] * D[:, None, :]
         self.Pts = c * d.Pt * D[:, :, None] * D[:, None, :]
         self.Cs = d.C * self.El[:, :, None] * D[:, None, :]
@@ -207,7 +239,7 @@ class StageOSQP:
         self._invalidate(k0)
 
     def _scale_vectors(self):
-        d, c = self.data, self.c
+        d, c = self._pd, self.c
         self.qs, self.qts = c * d.q * self.D, c * d.qt * self.D
         self.ls, self.us = d.l * self.El, d.u * self.El
         self.lts, self.uts = d.lt * self.Elt, d.ut * self.Elt
@@ -250,6 +282,10 @@ class StageOSQP:
                 setattr(d, name, v.copy())
         if np.any(d.l > d.u) or np.any(d.lt > d.ut) or np.any(d.lc > d.uc):
             raise ValueError("update_vectors: a lower bound exceeds its upper bound")
+        pd = self._pd
+        pd.q, pd.qt = d.q[:, self.perm], d.qt[:, self.perm]
+        pd.l, pd.u, pd.lt, pd.ut, pd.lc, pd.uc = d.l, d.u, d.lt, d.ut, d.lc, d.uc
+        pd.const, pd.const_t = d.const, d.const_t
         self._scale_vectors()
 
     def update_model(self, from_stage: int, P=None, Pt=None, C=None, Ct=None, E=None, F=None):
@@ -273,6 +309,9 @@ class StageOSQP:
             getattr(d, name)[j:] = v
             if name in ("E", "F"):
                 first = min(first, max(j - 1, 0))
+        p, pd = self.perm, self._pd
+        pd.P, pd.Pt = d.P[:, p][:, :, p], d.Pt[:, p][:, :, p]
+        pd.C, pd.Ct, pd.E, pd.F = d.C[:, :, p], d.Ct[:, :, p], d.E[:, :, p], d.F[:, :, p]
         self._scale_matrices(first)
 
     # ------------------------------------------------------------ horizon
@@ -311,7 +350,26 @@ class StageOSQP:
         self._valid = max(self._valid, N)
         self._term = N
         self.stages_factored += N - k0 + 1
+        self._update_factor_pattern(k0, N)
         return N - k0 + 1
+
+    def _update_factor_pattern(self, k0, N):
+        """Grow the union nonzero patterns of the factors by the stages just computed."""
+        Lm = np.any(self.Lint[k0:N] != 0, axis=0) | np.eye(self.Lterm.shape[0], dtype=bool)
+        Wm = np.any(self.WT[k0:N] != 0, axis=0)
+        if getattr(self, "_Lmask", None) is not None and self._Lmask.shape == Lm.shape \
+                and self._Wmask.shape == Wm.shape and not np.any(Lm & ~self._Lmask) and not np.any(Wm & ~self._Wmask):
+            return
+        if getattr(self, "_Lmask", None) is not None and self._Lmask.shape == Lm.shape \
+                and self._Wmask.shape == Wm.shape:
+            Lm |= self._Lmask
+            Wm |= self._Wmask
+        self._Lmask, self._Wmask = Lm, Wm
+        nv = Lm.shape[0]
+        self.Lfirst = np.ascontiguousarray([int(np.argmax(Lm[i, : i + 1])) for i in range(nv)], np.int64)
+        rows = Wm.any(axis=1)
+        self.Wlo = np.ascontiguousarray(np.where(rows, np.argmax(Wm, axis=1), 0), np.int64)
+        self.Whi = np.ascontiguousarray(np.where(rows, nv - np.argmax(Wm[:, ::-1], axis=1), 0), np.int64)
 
     # ------------------------------------------------------------ iterates
     def warm_start(self, x=None, y=None):
@@ -322,8 +380,8 @@ class StageOSQP:
             x = np.asarray(x, float)
             if x.ndim != 2 or x.shape[0] < N1 or x.shape[1] != self.data.nv:
                 raise ValueError(f"warm_start: x must be ({N1}, {self.data.nv}), got {x.shape}")
-            self.x[:N1] = x[:N1] / self.D[:N1]
-            self.x[N1 - 1, ~self.data.tmask] = 0.0
+            self.x[:N1] = x[:N1][:, self.perm] / self.D[:N1]
+            self.x[N1 - 1, ~self._pd.tmask] = 0.0
             kn.a_mul(self._N, self.Cv, self.Cpi, self.Cpj, self.Ev, self.Epi, self.Epj, self.Fv, self.Fpi,
                      self.Fpj, self.x, self.zl, self.zc)
         if y is not None:
@@ -363,8 +421,9 @@ class StageOSQP:
         while it < st.max_iter:
             n = min(chunk, st.max_iter - it)
             kn.admm_iterate(N, n, st.sigma, st.alpha, Pc, qc, Cc, Cpi, Cpj, E, Epi, Epj, F, Fpi, Fpj,
-                            self.lo, self.up, self.rl, self.lcs, self.ucs, self.rc, self.Lint, self.WT, self.Lterm,
-                            self.ecols, self.x, self.zl, self.zc, self.yl, self.yc, self.xp, self.ylp, self.ycp,
+                            self.lo, self.up, self.rl, 1.0 / self.rl, self.lcs, self.ucs, self.rc, 1.0 / self.rc,
+                            self.Lint, self.WT, self.Lterm, self.ecols, self.Lfirst, self.Wlo, self.Whi,
+                            self.x, self.zl, self.zc, self.yl, self.yc, self.xp, self.ylp, self.ycp,
                             self.xt, self.ztl, self.ztc, self.b, self.tl, self.tc)
             it += n
             kn.residuals(N, self.c, Pc, self.Ppi, self.Ppj, qc, Cc, Cpi, Cpj, E, Epi, Epj, F, Fpi, Fpj,
@@ -395,7 +454,7 @@ class StageOSQP:
             status = SOLVED_INACCURATE
         ok = status in (SOLVED, SOLVED_INACCURATE)
         N1 = N + 1
-        x = self.x[:N1] * self.D[:N1] if ok else None
+        x = (self.x[:N1] * self.D[:N1])[:, self.iperm] if ok else None
         yl = self.yl[:N1] * el[:N1] / self.c if ok else None
         yc = self.yc[:N1] * self.Ec[:N1] / self.c if ok else None
         obj = float(info[11]) if ok else (np.inf if status == PRIMAL_INFEASIBLE else np.nan)

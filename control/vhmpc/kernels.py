@@ -148,29 +148,50 @@ def factor(k0, N, sigma, Pc, Cc, rl, E, F, rc, ecols, Lint, WT, Lterm, H):
 
 
 @njit(cache=True, fastmath=_LA)
-def kkt_solve(N, Lint, WT, Lterm, ecols, b, x):
-    """x <- M^-1 b for the block tridiagonal M factored by ``factor`` (b, x: (K, nv))."""
+def kkt_solve(N, Lint, WT, Lterm, ecols, Lfirst, Wlo, Whi, b, x):
+    """x <- M^-1 b for the block tridiagonal M factored by ``factor`` (b, x: (K, nv)).
+
+    The factors are stored dense but only their profile is visited: row i of
+    L_k is nonzero in columns Lfirst[i]..i and row c of W_k' in Wlo[c]..Whi[c]-1
+    (union over the stages). StageOSQP orders each stage's variables by
+    decoupled groups (e.g. the x and y axes of the landing model), which makes
+    the profile tight while keeping contiguous, vectorizable loops.
+    """
     nv = b.shape[1]
     ne = ecols.shape[0]
     for k in range(N + 1):
+        L = Lterm if k == N else Lint[k]
+        xk = x[k]
         for a in range(nv):
-            x[k, a] = b[k, a]
+            xk[a] = b[k, a]
         if k > 0:
             Wp = WT[k - 1]
+            xp = x[k - 1]
             for c in range(ne):
                 s = 0.0
-                for a in range(nv):
-                    s += Wp[c, a] * x[k - 1, a]
-                x[k, ecols[c]] -= s
-        _fwd(Lterm if k == N else Lint[k], x[k])
+                for a in range(Wlo[c], Whi[c]):
+                    s += Wp[c, a] * xp[a]
+                xk[ecols[c]] -= s
+        for i in range(nv):
+            s = xk[i]
+            for p in range(0 if k == N else Lfirst[i], i):  # the terminal factor is dense
+                s -= L[i, p] * xk[p]
+            xk[i] = s / L[i, i]
     for k in range(N, -1, -1):
+        L = Lterm if k == N else Lint[k]
+        xk = x[k]
         if k < N:
             Wk = WT[k]
+            xn = x[k + 1]
             for c in range(ne):
-                v = x[k + 1, ecols[c]]
-                for a in range(nv):
-                    x[k, a] -= Wk[c, a] * v
-        _bwd(Lterm if k == N else Lint[k], x[k])
+                v = xn[ecols[c]]
+                for a in range(Wlo[c], Whi[c]):
+                    xk[a] -= Wk[c, a] * v
+        for i in range(nv - 1, -1, -1):
+            xi = xk[i] / L[i, i]
+            xk[i] = xi
+            for p in range(0 if k == N else Lfirst[i], i):
+                xk[p] -= L[i, p] * xi
 
 
 # ------------------------------------------------------------------ products with the stage matrices
@@ -222,11 +243,11 @@ def p_mul(N, Pc, Ppi, Ppj, x, out):
 
 # ------------------------------------------------------------------ ADMM
 @njit(cache=True)
-def _update_rows(n_rows, alpha, zt, z, y, lo, up, r):
-    """OSQP's z and y steps with over-relaxation for one block of rows."""
+def _update_rows(n_rows, alpha, zt, z, y, lo, up, r, ri):
+    """OSQP's z and y steps with over-relaxation for one block of rows (ri = 1/r)."""
     for i in range(n_rows):
         zr = alpha * zt[i] + (1.0 - alpha) * z[i]
-        zn = zr + y[i] / r[i]
+        zn = zr + y[i] * ri[i]
         if zn < lo[i]:
             zn = lo[i]
         elif zn > up[i]:
@@ -238,7 +259,7 @@ def _update_rows(n_rows, alpha, zt, z, y, lo, up, r):
 @njit(cache=True)
 def admm_iterate(N, n_iter, sigma, alpha,
                  Pc, qc, Cc, Cpi, Cpj, E, Epi, Epj, F, Fpi, Fpj,
-                 lo, up, rl, lc, uc, rc, Lint, WT, Lterm, ecols,
+                 lo, up, rl, rli, lc, uc, rc, rci, Lint, WT, Lterm, ecols, Lfirst, Wlo, Whi,
                  x, zl, zc, yl, yc, xp, ylp, ycp, xt, ztl, ztc, b, tl, tc):
     """n_iter OSQP iterations on the scaled problem; the previous iterate of the
     last one is left in (xp, ylp, ycp) for the infeasibility tests."""
@@ -264,13 +285,13 @@ def admm_iterate(N, n_iter, sigma, alpha,
         for k in range(K1):
             for a in range(nv):
                 b[k, a] += sigma * x[k, a] - qc[k, a]
-        kkt_solve(N, Lint, WT, Lterm, ecols, b, xt)
+        kkt_solve(N, Lint, WT, Lterm, ecols, Lfirst, Wlo, Whi, b, xt)
         a_mul(N, Cc, Cpi, Cpj, E, Epi, Epj, F, Fpi, Fpj, xt, ztl, ztc)  # z~ = A x~
         for k in range(K1):
             for a in range(nv):
                 x[k, a] = alpha * xt[k, a] + (1.0 - alpha) * x[k, a]
-            _update_rows(m, alpha, ztl[k], zl[k], yl[k], lo[k], up[k], rl[k])
-            _update_rows(nc, alpha, ztc[k], zc[k], yc[k], lc[k], uc[k], rc[k])
+            _update_rows(m, alpha, ztl[k], zl[k], yl[k], lo[k], up[k], rl[k], rli[k])
+            _update_rows(nc, alpha, ztc[k], zc[k], yc[k], lc[k], uc[k], rc[k], rci[k])
 
 
 

@@ -159,13 +159,32 @@ class VHMPC:
         ycw = np.zeros((N + 1, L.nx))
         k = min(N, yl.shape[0] - 1)
         ylw[:k], ycw[: k + 1] = yl[:k], yc[: k + 1]
+        ylw[N] = yl[-1]  # the terminal rows' multipliers go to the new terminal stage
         self.solver.warm_start(x=self.stages.join(Xw, Uw), y=(ylw, ycw))
 
     # -------------------------------------------------------------- search
-    def _evaluate(self, N, x0, trials):
+    def _warm_stretch(self, x0, N, ref):
+        """Warm start for horizon N from this sample's solution at another horizon:
+        the same manoeuvre stretched in time (samples k N_ref / N), multipliers alike."""
+        N_ref, sol = ref
+        L = self.stages.lay
+        t_new = np.arange(N + 1) * (N_ref / N)
+        t_ref = np.arange(N_ref + 1)
+        interp = lambda a, tn, tr: np.stack([np.interp(tn, tr, a[:, i]) for i in range(a.shape[1])], axis=1)
+        w = interp(sol.x[:N_ref], t_new[:N], t_ref[:N_ref])
+        w = np.vstack([w, sol.x[N_ref:N_ref + 1]])
+        w[0, L.xs()] = x0
+        yl = np.vstack([interp(sol.yl[:N_ref], t_new[:N], t_ref[:N_ref]), sol.yl[N_ref:N_ref + 1]])
+        yc = interp(sol.yc, t_new, t_ref)
+        self.solver.warm_start(x=w, y=(yl, yc))
+
+    def _evaluate(self, N, x0, trials, ref=None):
         t0 = time.perf_counter()
         self.solver.set_horizon(N)
-        self._warm(x0, N)
+        if ref is None:
+            self._warm(x0, N)
+        else:
+            self._warm_stretch(x0, N, ref)
         sol = self.solver.solve()
         v = sol.obj + self.solver.data.constant(N) + self.cfg.c * N if sol.ok else np.inf
         trials.append(Trial(N, sol.status, v, sol.iterations, time.perf_counter() - t0))
@@ -192,7 +211,8 @@ class VHMPC:
 
         def consider(N):
             nonlocal best
-            v, sol = self._evaluate(N, x0, trials)
+            # neighbours start from the best plan of this sample, stretched to N
+            v, sol = self._evaluate(N, x0, trials, None if best[2] is None else (best[1], best[2]))
             if v < best[0]:
                 best = (v, N, sol)
             return v
@@ -230,5 +250,5 @@ class VHMPC:
         X, U, S = self.stages.split(sol.x, N)
         self.N_prev, self._resume = N, None
         # keep the plan shifted by one sample for the next warm start
-        self._prev = (X[1:], U[1:], sol.yl[1:], np.vstack([sol.yc[:1], sol.yc[2:]]))
+        self._prev = (X[1:], U[1:], sol.yl[1:], sol.yc[1:])
         return VHResult(SOLVED, N, U[0].copy(), X, U, v, trials, secs)
