@@ -45,7 +45,8 @@ class RtkOptions:
     max_age_s: largest differential age (rover time - base time) [s] used.
     max_outage_epochs: epochs a satellite may be missing before its ambiguity is dropped.
     slip_gf_m: geometry-free jump [m] taken as a slip; slip_doppler_cycles: phase vs.
-        Doppler-predicted change [cycles] taken as a slip (0 disables).
+        Doppler-predicted change [cycles] taken as a slip (0 disables; 5 leaves room for
+        the trapezoidal Doppler integration under ~10 m/s^3 jerk over 1 s).
     reject_sigma: innovations beyond this many sigma are rejected; max_innovation_m: and
         beyond this absolute value [m]; phase rejected on 2 consecutive epochs resets it.
     accel_h_mps2, accel_v_mps2: process noise (acceleration) for the kinematic velocity
@@ -79,7 +80,7 @@ class RtkOptions:
     max_age_s: float = 30.0
     max_outage_epochs: int = 5
     slip_gf_m: float = 0.05
-    slip_doppler_cycles: float = 0.0
+    slip_doppler_cycles: float = 5.0
     reject_sigma: float = 5.0
     max_innovation_m: float = 30.0
     dynamics: bool = True
