@@ -103,3 +103,11 @@ def test_missing_base_position_is_a_clear_error(shared):
     base.stations.clear()
     with pytest.raises(ValueError, match="no base position"):
         post_process(rover, base, RtkOptions())
+
+
+def test_logs_from_different_days_are_refused(shared):
+    d = "swift-gnss-converters/"
+    rover = read_log(shared(d + "dropped-packets-STR24.rtcm3"))
+    base = read_log(shared(d + "missing-beidou-STR17.rtcm3"))
+    with pytest.raises(ValueError, match="do not overlap in time"):
+        post_process(rover, base, RtkOptions())

@@ -47,6 +47,14 @@ def post_process(rover: LogData, base: LogData, options: RtkOptions = RtkOptions
         raise ValueError(f"{rover.path}: no observation epochs")
     if not base.epochs:
         raise ValueError(f"{base.path}: no observation epochs")
+    r_ep = sorted(rover.epochs, key=lambda e: e.time.seconds)
+    b_ep = sorted(base.epochs, key=lambda e: e.time.seconds)
+    r0, r1 = r_ep[0].time, r_ep[-1].time
+    b0, b1 = b_ep[0].time, b_ep[-1].time
+    if b0 - r1 > SYNC_TOL_S or r0 - b1 > options.max_age_s:
+        raise ValueError("rover and base observations do not overlap in time within the "
+                         f"{options.max_age_s:g} s age limit: {rover.path} {r0.iso()} .. "
+                         f"{r1.iso()}, {base.path} {b0.iso()} .. {b1.iso()} (GPST)")
     solver = solver or RtkSolver(options)
     if options.mode != "moving-base" and options.base_pos is None:
         if base.station_ecef is None:
@@ -54,8 +62,6 @@ def post_process(rover: LogData, base: LogData, options: RtkOptions = RtkOptions
                              "message, no RINEX APPROX POSITION); give --base-pos X Y Z")
         solver.set_base_position(base.station_ecef)
     nav = merged_nav(rover, base)
-    r_ep = sorted(rover.epochs, key=lambda e: e.time.seconds)
-    b_ep = sorted(base.epochs, key=lambda e: e.time.seconds)
     b_times = [e.time.seconds for e in b_ep]
     idx = match_base([e.time.seconds for e in r_ep], b_times)
     out = []
