@@ -13,6 +13,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 from functools import lru_cache
+from typing import Mapping
 
 import numpy as np
 from scipy.stats import chi2 as _chi2
@@ -24,6 +25,7 @@ from .obs import CLIGHT, Epoch
 from .orbit import geometric_range, select_ephemerides, transmit_states
 from .solution import Q_SINGLE, Dop, Solution
 from .spp_obs import CodeMeasurements, select_code
+from .spp_smooth import CodeSmoother, SmoothingOptions
 from .spp_velocity import doppler_velocity
 
 SYSTEM_ORDER = "GRECJSI"
@@ -48,6 +50,13 @@ class SppOptions:
     ``cn0_ref_dbhz``: signals weaker than this get their variance scaled by 10^((ref-cn0)/10).
     ``raim_alpha``: false-alarm probability of the chi-square test; ``raim_max_exclude``: at
     most this many satellites are excluded per epoch. ``max_gdop``: solutions above are flagged.
+    ``signal_weighting``: the C/N0 factor is applied to each signal of a combination and
+    propagated through it (False: the primary signal's C/N0 and the nominal combination factor,
+    as before). ``smoothing``: :class:`SppSolver` carrier-smooths the code (Hatch filter,
+    :mod:`gnss.spp_smooth`, options ``smoothing_opts``); :func:`solve_spp` alone is stateless
+    and never smooths. ``smooth_var_floor``: the variance of a smoothed code is taken as
+    max(1/n, floor) times the raw one after n averaged epochs (multipath is correlated over
+    minutes, so averaging stops paying long before n reaches the window).
     """
 
     systems: str = "GRECJ"
@@ -62,6 +71,10 @@ class SppOptions:
     max_iter: int = 15
     max_gdop: float = 30.0
     velocity: bool = True
+    signal_weighting: bool = False
+    smoothing: bool = True
+    smoothing_opts: SmoothingOptions = SmoothingOptions()
+    smooth_var_floor: float = 1.0
 
 
 @dataclass
@@ -125,11 +138,14 @@ def _measurement_model(x: np.ndarray, clk: dict[str, float], meas: CodeMeasureme
     sin_el = np.maximum(np.sin(e_i), 0.05)
     a = opts.code_sigma_m
     fac = np.array([_SYS_ERR_FACTOR.get(meas.sats[i][0], 1.0) for i in idx])
-    cn0 = meas.cn0[idx]
-    cn0_fac = np.where(np.isfinite(cn0), 10.0 ** (np.maximum(opts.cn0_ref_dbhz - cn0, 0.0) / 10.0),
-                       1.0)
-    var = ((fac * meas.noise_factor[idx]) ** 2 * (a * a + a * a / sin_el ** 2) * cn0_fac
-           + ura[idx] ** 2 + iono_var + trop_var)
+    if meas.var_factor is not None:
+        code_fac = fac ** 2 * meas.var_factor[idx]
+    else:
+        cn0 = meas.cn0[idx]
+        cn0_fac = np.where(np.isfinite(cn0),
+                           10.0 ** (np.maximum(opts.cn0_ref_dbhz - cn0, 0.0) / 10.0), 1.0)
+        code_fac = (fac * meas.noise_factor[idx]) ** 2 * cn0_fac
+    var = code_fac * (a * a + a * a / sin_el ** 2) + ura[idx] ** 2 + iono_var + trop_var
     return _Geometry(h, v, var, e_i, los[idx], systems, az[idx]), ok
 
 
@@ -191,12 +207,15 @@ def _estimate(x0, clk0, meas, sat_pos, sat_clk, use, opts, store, tow, ura):
 
 
 def solve_spp(epoch: Epoch, store: EphemerisStore, opts: SppOptions = SppOptions(),
-              x0=None, clk0: dict[str, float] | None = None) -> Solution:
+              x0=None, clk0: dict[str, float] | None = None, *,
+              smooth_var: Mapping[tuple[str, str], float] | None = None) -> Solution:
     """Single point position of ``epoch`` with the broadcast data in ``store``.
 
     ``x0`` ECEF [m] initial position (e.g. the previous solution; the Earth's centre if None),
-    ``clk0`` initial receiver clocks [m] by system. Never raises for bad data: the returned
-    :class:`Solution` has status 0 and a ``reason`` when no position could be computed.
+    ``clk0`` initial receiver clocks [m] by system. ``smooth_var``: per (sat, signal code) the
+    variance ratio of already carrier-smoothed pseudoranges in ``epoch`` (see
+    :class:`SppSolver`). Never raises for bad data: the returned :class:`Solution` has status 0
+    and a ``reason`` when no position could be computed.
     """
     t = epoch.time
     sol = Solution(time=t)
@@ -210,7 +229,8 @@ def solve_spp(epoch: Epoch, store: EphemerisStore, opts: SppOptions = SppOptions
     ephs, why = select_ephemerides(store, cand, t)
     excluded.update(why)
     have = [(s, e) for s, e in zip(cand, ephs) if e is not None]
-    meas, why = select_code(epoch, [s for s, _ in have], [e for _, e in have], opts.iono)
+    meas, why = select_code(epoch, [s for s, _ in have], [e for _, e in have], opts.iono,
+                            opts.cn0_ref_dbhz if opts.signal_weighting else None, smooth_var)
     excluded.update(why)
     sol.excluded = excluded
     if len(meas.sats) < 4:
@@ -314,18 +334,26 @@ def _raim(res, meas, st, use, opts, store, tow, ura, excluded):
 
 class SppSolver:
     """Incremental SPP: ``solve(epoch)`` -> :class:`Solution`, keeping the last good solution
-    as the next initial guess. ``store`` may be filled while solving (live streams)."""
+    as the next initial guess and, with ``opts.smoothing`` (default), carrier-smoothing the
+    code over successive epochs (:class:`gnss.spp_smooth.CodeSmoother`, state per satellite and
+    signal; feed epochs in time order). ``store`` may be filled while solving (live streams)."""
 
     def __init__(self, store: EphemerisStore, opts: SppOptions = SppOptions()):
         self.store = store
         self.opts = opts
         self.last: Solution | None = None
+        self.smoother = CodeSmoother(opts.smoothing_opts) if opts.smoothing else None
 
     def solve(self, epoch: Epoch) -> Solution:
         x0 = clk0 = None
         if self.last is not None and self.last.ok and abs(epoch.time - self.last.time) < 600:
             x0, clk0 = self.last.pos, self.last.clock_m
-        sol = solve_spp(epoch, self.store, self.opts, x0, clk0)
+        smooth_var = None
+        if self.smoother is not None:
+            epoch, counts = self.smoother.smooth(epoch)
+            floor = self.opts.smooth_var_floor
+            smooth_var = {k: max(1.0 / n, floor) for k, n in counts.items() if n > 1}
+        sol = solve_spp(epoch, self.store, self.opts, x0, clk0, smooth_var=smooth_var)
         if sol.ok:
             self.last = sol
         return sol

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Sequence
+from typing import Mapping, Sequence
 
 import numpy as np
 
@@ -37,6 +37,10 @@ class CodeMeasurements:
     broadcast ionosphere) ; ``iflc``: True where ``pr`` is ionosphere-free; ``cn0`` [dB-Hz] of
     the primary; ``dop`` [Hz] primary Doppler (NaN if absent) and ``lam`` its wavelength [m];
     ``noise_factor``: factor on the code sigma from the combination (1 single, ~3 L1/L2 IF).
+    ``var_factor``: factor on the zenith code variance of the measurement, propagated through
+    the combination from each signal's own C/N0 and carrier smoothing (see
+    :func:`select_code`); None when not computed (then ``noise_factor ** 2`` and the primary
+    C/N0 apply).
     """
 
     sats: tuple[str, ...]
@@ -48,6 +52,7 @@ class CodeMeasurements:
     dop: np.ndarray
     lam: np.ndarray
     noise_factor: np.ndarray
+    var_factor: np.ndarray | None = None
 
 
 def _first(so: SatObs, codes: Sequence[str]):
@@ -64,18 +69,39 @@ def _fcn(so: SatObs, eph: Ephemeris) -> int | None:
     return eph.fcn if isinstance(eph, GlonassEphemeris) else None
 
 
+def signal_variance_factor(cn0: float, cn0_ref_dbhz: float, smooth: float = 1.0) -> float:
+    """Factor on the code variance of one signal: 10^((ref - C/N0)/10) below the reference
+    C/N0 (code noise variance goes as 1/(C/N0)), 1 above or when C/N0 is unknown; times the
+    variance ratio ``smooth`` of carrier smoothing."""
+    c = 10.0 ** (max(cn0_ref_dbhz - cn0, 0.0) / 10.0) if math.isfinite(cn0) else 1.0
+    return c * smooth
+
+
 def select_code(epoch: Epoch, sats: Sequence[str], ephs: Sequence[Ephemeris],
-                iono: str = "auto") -> tuple[CodeMeasurements, dict[str, str]]:
+                iono: str = "auto", cn0_ref_dbhz: float | None = None,
+                smooth_var: Mapping[tuple[str, str], float] | None = None
+                ) -> tuple[CodeMeasurements, dict[str, str]]:
     """Measurements for ``sats`` (each with its ephemeris in ``ephs``) of ``epoch``.
 
     ``iono``: "auto" (ionosphere-free where two bands are tracked, else single), "iflc" (only
     dual-frequency satellites), "klobuchar"/"off" (single frequency only). Returns the
     measurements and a reason for every satellite left out.
+    With ``cn0_ref_dbhz`` the result carries ``var_factor``: per signal
+    :func:`signal_variance_factor` (its own C/N0, and ``smooth_var[(sat, code)]``, the
+    smoothing variance ratio, default 1), through the combination
+    (g^2 v1 + v2) / (g - 1)^2 for the ionosphere-free one: a weak second signal (e.g. the
+    semi-codeless L2 P(Y), often 10 dB below L1 C/A) weighs on the combination as it should.
     """
     if iono not in ("auto", "iflc", "klobuchar", "off"):
         raise ValueError(f"iono option {iono!r}: expected auto, iflc, klobuchar or off")
     rows = []
+    vfs = []
     why: dict[str, str] = {}
+    sv = smooth_var or {}
+    ref = cn0_ref_dbhz if cn0_ref_dbhz is not None else math.nan
+
+    def vf(sat, s):
+        return signal_variance_factor(s.cn0, ref, sv.get((sat, s.code), 1.0))
     for sat, eph in zip(sats, ephs):
         so = epoch.sats[sat]
         prio = SIGNAL_PRIORITY.get(sat[0])
@@ -110,18 +136,22 @@ def select_code(epoch: Epoch, sats: Sequence[str], ephs: Sequence[Ephemeris],
                     pr = (g * (s1.pr - d1) - (s2.pr - d2)) / (g - 1.0)
                     nf = math.sqrt(g * g + 1.0) / (g - 1.0)
                     row = (sat, f"{s1.code}+{s2.code}", pr, f1, True, s1.cn0, s1.dop, lam1, nf)
+                    v = (g * g * vf(sat, s1) + vf(sat, s2)) / (g - 1.0) ** 2
         if row is None:
             if iono == "iflc":
                 why[sat] = "no second-band pseudorange for the ionosphere-free combination"
                 continue
             row = (sat, s1.code, s1.pr - d1, f1, False, s1.cn0, s1.dop, lam1, 1.0)
+            v = vf(sat, s1)
         rows.append(row)
+        vfs.append(v)
     if not rows:
         empty = np.zeros(0)
         return CodeMeasurements((), (), empty, empty, empty.astype(bool), empty, empty, empty,
-                                empty), why
+                                empty, None if cn0_ref_dbhz is None else empty), why
     cols = list(zip(*rows))
     return CodeMeasurements(tuple(cols[0]), tuple(cols[1]), np.array(cols[2], float),
                             np.array(cols[3], float), np.array(cols[4], bool),
                             np.array(cols[5], float), np.array(cols[6], float),
-                            np.array(cols[7], float), np.array(cols[8], float)), why
+                            np.array(cols[7], float), np.array(cols[8], float),
+                            None if cn0_ref_dbhz is None else np.array(vfs, float)), why

@@ -66,9 +66,12 @@ def test_str24_every_epoch_solved_and_beats_rtklib(str24):
 def test_str24_injected_fault_is_excluded(str24):
     import copy
 
-    log, sols = str24
-    solver = SppSolver(log.nav)
-    for ep, ref in list(zip(log.epochs, sols))[200:230]:
+    log, _ = str24
+    # The reference is a solver fed the same epochs without the fault (the carrier smoothing
+    # of both then has the same history).
+    solver, clean = SppSolver(log.nav), SppSolver(log.nav)
+    for ep in log.epochs[200:230]:
+        ref = clean.solve(ep)
         ep = copy.deepcopy(ep)
         victim = sorted(s for s in ref.sats if s[0] == "G")[0]
         for sig in ep.sats[victim].signals.values():
