@@ -18,11 +18,17 @@ TOUCHDOWN_RATE_PLAN = -0.3
 # ~2 cm, heave prediction a few cm) and the linear-vs-nonlinear model gap stay outside it.
 EVAL_ZONE = SafetyZone()
 PLAN_ZONE = SafetyZone(ds=1.9, hs=4.0, dl=0.4)
+# The offset-free disturbance observer (control.observer) turns the estimation noise of
+# the attitude and rate states into boat speed/course commands jumping between their
+# limits from one sample to the next (measured: 0 <-> 2.9 m/s, +-1.5 rad). With the
+# link down the boat then holds a wild last command. Plain MPC on the EKF state is used.
+OFFSET_FREE = False
 
 
 def make_controller(name: str, sc: Scenario):
     """(controller, horizon_of(step) -> samples) for a controller name."""
-    setup = QuadBoatSetup(N=MPC_HORIZON, dt=sc.ctrl_dt, v_ref=sc.v_ref, zone=PLAN_ZONE)
+    setup = QuadBoatSetup(N=MPC_HORIZON, dt=sc.ctrl_dt, v_ref=sc.v_ref, zone=PLAN_ZONE,
+                          offset_free=OFFSET_FREE)
     if name == "mpc":
         c = QuadBoatLandingController(setup)
         c.vertical.cfg.td_rate = TOUCHDOWN_RATE_PLAN
@@ -32,3 +38,8 @@ def make_controller(name: str, sc: Scenario):
         c = VHLandingController(setup)
         return c, c.horizon_of
     raise ValueError(f"unknown controller {name!r}; choose one of {', '.join(CONTROLLERS)}")
+
+
+def controller_note(name: str) -> str:
+    """A sentence to print when a controller is not what its name promises (else '')."""
+    return ""

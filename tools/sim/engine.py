@@ -30,6 +30,7 @@ VIOLATION_TOL_M = 0.05  # truth depth inside the danger zone counted as a violat
 HEAVE_HISTORY_S = 50.0  # boat's heave estimator window (thesis M = 1000 samples at 20 Hz = 50 s),
 HEAVE_RATE_DIV = 2      # fed at 25 Hz; it has been running for a full window before the landing starts
 WARMUP_S = 2.0          # estimator runs before the supervisor takes over
+BOAT_CMD_TIMEOUT_S = 0.5  # boat-side rule: without commands this long it returns to its reference course/speed
 
 
 @dataclass
@@ -148,6 +149,7 @@ def run_landing(sc: Scenario, controller: str = "mpc", seed: int = 0, gnss: str 
     heave_model, heave_rx_t = None, -np.inf
     gnss_sigma, last_boat_rx = np.inf, -np.inf
     gyro = np.zeros(3)
+    boat_cmd_t = WARMUP_S
 
     T = {k: [] for k in ("t", "dx", "dy", "h_rel", "mode", "horizon", "solver_ms", "est_dx", "est_dy", "gnss")}
     n_steps = int(round((sc.t_max + WARMUP_S) / dt))
@@ -184,6 +186,9 @@ def run_landing(sc: Scenario, controller: str = "mpc", seed: int = 0, gnss: str 
                 gnss_sigma, quality = msg.sigma_h, msg.quality
         for kind, cmd in downlink.receive(t):
             plant.u_boat = np.array([cmd.v, cmd.chi])
+            boat_cmd_t = t
+        if t - boat_cmd_t > BOAT_CMD_TIMEOUT_S:
+            plant.u_boat = np.array([sc.v_ref, ctrl.setup.psi0])
         imu = plant.drone_imu(t, sens_rng, sc.accel_noise, sc.gyro_noise, accel_bias)
         gyro = imu.gyro
         ekf.step(t, imu_drone=imu if not plant.motors_off else None, measurements=meas)

@@ -1,0 +1,74 @@
+"""``coopland sim``: Monte Carlo closed-loop landings on a moving boat (tools.sim)."""
+from __future__ import annotations
+
+import json
+import sys
+import time
+from pathlib import Path
+
+from .sim.controllers import CONTROLLERS, controller_note
+from .sim.montecarlo import run_seed, summarize
+from .sim.engine import run_landing
+from .sim.report import write_report
+from .sim.scenarios import SCENARIOS, get_scenario
+
+
+def register(subparsers) -> None:
+    p = subparsers.add_parser(
+        "sim", help="Monte Carlo landings of the quadcopter on a moving boat",
+        description="Closed-loop landings (nonlinear drone and boat, waves, wind, IMU, GNSS, Wi-Fi link, EKF, "
+                    "supervisor + MPC) from random initial relative positions. Writes summary.json and index.html.")
+    p.add_argument("--scenario", default="quad-boat", choices=sorted(SCENARIOS), help="default: quad-boat")
+    p.add_argument("--controller", action="append", choices=CONTROLLERS,
+                   help="mpc or vhmpc (repeat for both; default: mpc)")
+    p.add_argument("--runs", type=int, default=20, help="landings per controller (default 20; thesis Fig 7.11: 300)")
+    p.add_argument("--seed", type=int, default=0, help="base seed; run k uses seed*100003+k")
+    p.add_argument("--gnss", choices=("model", "raw"), default="model",
+                   help="GNSS error model (default, fast) or raw observations through the RTK pipeline")
+    p.add_argument("-o", "--output", default="sim-out", help="output folder (default sim-out)")
+    p.set_defaults(func=run)
+
+
+def _progress(total: int, desc: str):
+    if sys.stderr.isatty():
+        from tqdm import tqdm
+        return tqdm(total=total, desc=desc, unit="run")
+    return None
+
+
+def run(args) -> int:
+    if args.runs < 1:
+        raise ValueError(f"--runs must be >= 1, got {args.runs}")
+    sc = get_scenario(args.scenario)
+    out = Path(args.output)
+    out.mkdir(parents=True, exist_ok=True)
+    ctrls = args.controller or ["mpc"]
+    by_ctrl, summary, notes = {}, {}, []
+    for name in dict.fromkeys(ctrls):
+        note = controller_note(name)
+        if note:
+            notes.append(note)
+        bar = _progress(args.runs, f"{args.scenario} {name}")
+        t0 = time.perf_counter()
+        res = []
+        for k in range(args.runs):
+            res.append(run_landing(sc, name, seed=run_seed(args.seed, k), gnss=args.gnss))
+            if bar is not None:
+                bar.update(1)
+                bar.set_postfix(landed=sum(r.landed for r in res), aborts=sum(r.aborts for r in res))
+        if bar is not None:
+            bar.close()
+        by_ctrl[name] = res
+        summary[name] = summarize(res, time.perf_counter() - t0)
+        summary[name].update(scenario=args.scenario, gnss=args.gnss, seed=args.seed)
+    (out / "summary.json").write_text(json.dumps(summary, indent=1), encoding="utf-8")
+    page = write_report(out, args.scenario, by_ctrl, summary, notes)
+    for name, s in summary.items():
+        print(f"{args.scenario} {name}: {s['landed']}/{s['runs']} landed, first attempt {s['first_attempt_rate']:.0%}, "
+              f"{s['safety_violations']} safety violations, touchdown vz >= {s['touchdown_vz_min_mps']} m/s, "
+              f"error <= {s['touchdown_err_max_m']} m, median {s['time_to_land_s_median']} s, "
+              f"x{s['realtime_factor']} real time")
+    for n in notes:
+        print(n)
+    print(f"wrote {out / 'summary.json'} and {page}")
+    return 0

@@ -1,0 +1,79 @@
+"""Monte Carlo over random initial relative positions and the summary statistics
+of summary.json (one object per controller)."""
+from __future__ import annotations
+
+import time
+from collections import Counter
+
+import numpy as np
+
+from .engine import VIOLATION_TOL_M, RunResult, run_landing
+from .scenarios import Scenario
+
+TOUCHDOWN_VZ_MIN = -0.5   # m/s, relative (requirement)
+TOUCHDOWN_ERR_MAX = 0.3   # m, horizontal (requirement)
+
+
+def run_seeds(sc: Scenario, controller: str, seed: int, runs: int, gnss: str = "model", progress=None,
+              record: bool = True) -> list[RunResult]:
+    """Run `runs` landings; run k uses seed (seed * 100003 + k) so a run is reproducible alone."""
+    out = []
+    for k in range(runs):
+        out.append(run_landing(sc, controller, seed=run_seed(seed, k), gnss=gnss, record=record))
+        if progress is not None:
+            progress(out[-1])
+    return out
+
+
+def run_seed(seed: int, k: int) -> int:
+    return int(seed) * 100003 + int(k)
+
+
+def _f(x):
+    return None if x is None or not np.isfinite(x) else round(float(x), 4)
+
+
+def summarize(results: list[RunResult], wall_s: float | None = None) -> dict:
+    """The per-controller summary object of summary.json (units in the key names)."""
+    n = len(results)
+    landed = [r for r in results if r.landed]
+    vz = [r.touchdown_vz for r in landed]
+    err = [r.touchdown_err for r in landed]
+    solver = np.concatenate([r.trace["solver_ms"] for r in results if r.trace]) if results and results[0].trace \
+        else np.array([])
+    solver = solver[np.isfinite(solver)]
+    sim_t = sum(r.sim_time for r in results)
+    wall = sum(r.wall_time for r in results) if wall_s is None else wall_s
+    reasons = Counter()
+    for r in results:
+        for a in r.abort_reasons:
+            reasons[a.split(":")[0].split(" for ")[0][:60]] += 1
+    return {
+        "runs": n,
+        "landed": len(landed),
+        "first_attempt_rate": _f(sum(r.first_attempt for r in results) / n) if n else None,
+        "retries": int(sum(r.attempts - 1 for r in results)),
+        "aborts": int(sum(r.aborts for r in results)),
+        "failures": int(n - len(landed)),
+        "safety_violations": int(sum(r.violation > VIOLATION_TOL_M for r in results)),
+        "safety_violation_tol_m": VIOLATION_TOL_M,
+        "max_violation_m": _f(max((r.violation for r in results), default=None)),
+        "touchdown_vz_min_mps": _f(min(vz)) if vz else None,
+        "touchdown_vz_ok": int(sum(v >= TOUCHDOWN_VZ_MIN for v in vz)),
+        "touchdown_err_max_m": _f(max(err)) if err else None,
+        "touchdown_err_ok": int(sum(e <= TOUCHDOWN_ERR_MAX for e in err)),
+        "contact_before_cutoff": int(sum(r.contact_before_cutoff for r in results)),
+        "time_to_land_s_median": _f(np.median([r.touchdown_t for r in landed])) if landed else None,
+        "min_safety_margin_m": _f(min(r.min_margin for r in results)) if n else None,
+        "solver_ms_p50": _f(np.percentile(solver, 50)) if solver.size else None,
+        "solver_ms_p99": _f(np.percentile(solver, 99)) if solver.size else None,
+        "realtime_factor": _f(sim_t / wall) if wall > 0 else None,
+        "abort_reasons": dict(reasons),
+        "gnss_epochs": dict(sum((Counter(r.gnss_counts) for r in results), Counter())),
+    }
+
+
+def timed_runs(sc: Scenario, controller: str, seed: int, runs: int, gnss: str = "model", progress=None):
+    t0 = time.perf_counter()
+    res = run_seeds(sc, controller, seed, runs, gnss, progress)
+    return res, time.perf_counter() - t0
