@@ -22,7 +22,7 @@ def dense_kkt(s: StageOSQP):
 
 def kkt_apply_inverse(s, b):
     x = np.zeros_like(b)
-    kn.kkt_solve(s.N, s.Lint, s.WT, s.Lterm, s.ecols, s.Lfirst, s.Wlo, s.Whi, b, x)
+    kn.kkt_solve(s.N, s.Lint, s.WT, s.WTt, s.Lterm, s.ecols, s.Lfirst, s.Wlo, s.Whi, b, x)
     return x
 
 

@@ -98,45 +98,61 @@ def _limit(v):
 def ruiz(d: StageData, iters: int):
     """OSQP's modified Ruiz equilibration of the N_max problem, stage-wise.
 
-    Returns (D (K,nv), El (K,m) interior rows, Elt (K,m) terminal rows,
-    Ec (K,nc), c). The scaling is fixed once, for every horizon, so that a
-    horizon change does not change the scaled stages already factored (any
-    positive diagonal scaling is a valid preconditioner).
+    Returns (D (K,nv) interior-role and Dt (K,nv) terminal-role variable
+    scalings, El (K,m) interior and Elt (K,m) terminal local rows, Ec (K,nc)
+    coupling rows, cost scaling c). The terminal role of every stage gets its
+    own column scaling (its cost, e.g. a Riccati matrix, differs from the stage
+    cost), computed alongside as extra columns. The scaling is fixed once for
+    every horizon, so that a horizon change does not change the scaled stages
+    already factored (any positive diagonal scaling is a valid preconditioner).
     """
     K, nv, m, nc = d.K, d.nv, d.m, d.nc
     Nm = K - 1
-    D, El, Elt, Ec, c = np.ones((K, nv)), np.ones((K, m)), np.ones((K, m)), np.ones((K, nc)), 1.0
-    Pn = d.P.copy()
-    Pn[Nm] = d.Pt[Nm]
-    Cn = d.C.copy()
-    Cn[Nm] = d.Ct[Nm]
-    qn = d.q.copy()
-    qn[Nm] = d.qt[Nm]
-    for _ in range(iters):
-        Ps = c * np.abs(Pn) * D[:, :, None] * D[:, None, :]
-        Cs = np.abs(Cn) * El[:, :, None] * D[:, None, :]
-        Cts = np.abs(d.Ct) * Elt[:, :, None] * D[:, None, :]
-        Es = np.abs(d.E) * Ec[:, :, None] * D[:, None, :]
+    D, Dt = np.ones((K, nv)), np.ones((K, nv))
+    El, Elt, Ec, c = np.ones((K, m)), np.ones((K, m)), np.ones((K, nc)), 1.0
+    real = np.ones((K, nv), bool)
+    real[Nm] = d.tmask
+
+    def norms(D, Dt, El, Elt, Ec, c):
+        Dn = D.copy()
+        Dn[Nm] = Dt[Nm]  # stage N_max plays the terminal role in the N_max problem
+        Ps = c * np.abs(d.P) * Dn[:, :, None] * Dn[:, None, :]
+        Ps[Nm] = c * np.abs(d.Pt[Nm]) * Dt[Nm][:, None] * Dt[Nm][None, :]
+        Pts = c * np.abs(d.Pt) * Dt[:, :, None] * Dt[:, None, :]
+        Cs = np.abs(d.C) * El[:, :, None] * Dn[:, None, :]
+        Cts = np.abs(d.Ct) * Elt[:, :, None] * Dt[:, None, :]
+        Es = np.abs(d.E) * Ec[:, :, None] * Dn[:, None, :]
+        Ets = np.abs(d.E) * Ec[:, :, None] * Dt[:, None, :]
         Fs = np.zeros_like(Es)
-        Fs[1:] = np.abs(d.F[1:]) * Ec[1:, :, None] * D[:-1, None, :]
+        Fs[1:] = np.abs(d.F[1:]) * Ec[1:, :, None] * Dn[:-1, None, :]
         col = np.maximum(np.maximum(Ps.max(axis=1), Cs.max(axis=1)), Es.max(axis=1))
         col[:-1] = np.maximum(col[:-1], Fs[1:].max(axis=1))
+        colt = np.maximum(np.maximum(Pts.max(axis=1), Cts.max(axis=1)), Ets.max(axis=1))
+        col[Nm] = colt[Nm]
         rowl = Cs.max(axis=2)
+        rowl[Nm] = 1.0  # the interior rows of stage N_max are not in the N_max problem
         rowt = Cts.max(axis=2)
         rowc = np.maximum(Es.max(axis=2), Fs.max(axis=2))
-        Dt = 1.0 / np.sqrt(_limit(col))
-        D *= Dt
+        return Ps, col, colt, rowl, rowt, rowc
+
+    for _ in range(iters):
+        _, col, colt, rowl, rowt, rowc = norms(D, Dt, El, Elt, Ec, c)
+        D *= 1.0 / np.sqrt(_limit(col))
+        Dt *= 1.0 / np.sqrt(_limit(colt))
         El *= 1.0 / np.sqrt(_limit(rowl))
         Elt *= 1.0 / np.sqrt(_limit(rowt))
         Ec *= 1.0 / np.sqrt(_limit(rowc))
-        Ps = c * np.abs(Pn) * D[:, :, None] * D[:, None, :]
-        real = np.ones((K, nv), bool)
-        real[Nm] = d.tmask
+        Ps = norms(D, Dt, El, Elt, Ec, c)[0]
+        Dn = D.copy()
+        Dn[Nm] = Dt[Nm]
+        qn = d.q.copy()
+        qn[Nm] = d.qt[Nm]
         cn = _limit(np.array([Ps.max(axis=1)[real].mean()]))[0]
-        qi = _limit(np.array([np.abs(c * D * qn)[real].max(initial=0.0)]))[0]
+        qi = _limit(np.array([np.abs(c * Dn * qn)[real].max(initial=0.0)]))[0]
         ct = _limit(np.array([max(cn, qi)]))[0]
         c *= 1.0 / ct
-    return D, El, Elt, Ec, c
+    D[Nm] = Dt[Nm]
+    return D, Dt, El, Elt, Ec, c
 
 
 def rho_vector(lo, up, rho):
@@ -187,12 +203,12 @@ class StageOSQP:
         self.iperm = np.argsort(self.perm)
         self._pd = d = _permute(self.data, self.perm)  # internal variable order
         K, nv, m, nc = d.K, d.nv, d.m, d.nc
-        self.D, self.El, self.Elt, self.Ec, self.c = ruiz(d, settings.scaling) if settings.scaling else (
-            np.ones((K, nv)), np.ones((K, m)), np.ones((K, m)), np.ones((K, nc)), 1.0)
+        self.D, self.Dt, self.El, self.Elt, self.Ec, self.c = ruiz(d, settings.scaling) if settings.scaling else (
+            np.ones((K, nv)), np.ones((K, nv)), np.ones((K, m)), np.ones((K, m)), np.ones((K, nc)), 1.0)
         self._scale_matrices(0)
         self._scale_vectors()
         z = lambda *s: np.zeros(s)
-        self.Lint, self.WT = z(K, nv, nv), z(K, self.ecols.size, nv)
+        self.Lint, self.WT, self.WTt = z(K, nv, nv), z(K, self.ecols.size, nv), z(self.ecols.size, nv)
         self.Lterm, self._H = z(nv, nv), z(nv, nv)
         self.x, self.xt, self.xp, self.b = z(K, nv), z(K, nv), z(K, nv), z(K, nv)
         self.zl, self.yl, self.ylp, self.ztl, self.tl = z(K, m), z(K, m), z(K, m), z(K, m), z(K, m)
@@ -208,39 +224,44 @@ class StageOSQP:
 
     # ------------------------------------------------------------ data
     def _scale_matrices(self, k0: int):
-        d, D, c = self._pd, self.D, self.c
+        d, D, Dt, c = self._pd, self.D, self.Dt, self.c
         self.Ps = c * d.P * D[:, :, None] * D[:, None, :]
-        self.Pts = c * d.Pt * D[:, :, None] * D[:, None, :]
+        self.Pts = c * d.Pt * Dt[:, :, None] * Dt[:, None, :]
         self.Cs = d.C * self.El[:, :, None] * D[:, None, :]
-        self.Cts = d.Ct * self.Elt[:, :, None] * D[:, None, :]
-        self.E = np.ascontiguousarray(d.E * self.Ec[:, :, None] * D[:, None, :])
+        self.Cts = d.Ct * self.Elt[:, :, None] * Dt[:, None, :]
+        self.Es = np.ascontiguousarray(d.E * self.Ec[:, :, None] * D[:, None, :])
+        self.Ets = np.ascontiguousarray(d.E * self.Ec[:, :, None] * Dt[:, None, :])
         F = np.zeros_like(d.F)
         F[1:] = d.F[1:] * self.Ec[1:, :, None] * D[:-1, None, :]
         self.F = F
         _, self.Ppi, self.Ppj = _pattern(self.Ps, self.Pts)
         _, self.Cpi, self.Cpj = _pattern(self.Cs, self.Cts)
-        emask, self.Epi, self.Epj = _pattern(self.E)
+        emask, self.Epi, self.Epj = _pattern(self.Es, self.Ets)
         _, self.Fpi, self.Fpj = _pattern(self.F)
         ecols = np.flatnonzero(emask.any(axis=0))
         if hasattr(self, "ecols") and not np.array_equal(ecols, self.ecols):
             self.WT = np.zeros((d.K, ecols.size, d.nv))
+            self.WTt = np.zeros((ecols.size, d.nv))
             k0 = 0
         self.ecols = np.ascontiguousarray(ecols, np.int64)
         self.Pc, self.Cc = self.Ps.copy(), self.Cs.copy()
         # values on the union patterns, for the per-iteration products
         self.Pvi, self.Pvt = self.Ps[:, self.Ppi, self.Ppj], self.Pts[:, self.Ppi, self.Ppj]
         self.Cvi, self.Cvt = self.Cs[:, self.Cpi, self.Cpj], self.Cts[:, self.Cpi, self.Cpj]
-        self.Ev = np.ascontiguousarray(self.E[:, self.Epi, self.Epj])
+        self.Evi, self.Evt = self.Es[:, self.Epi, self.Epj], self.Ets[:, self.Epi, self.Epj]
+        self.E, self.Ev = self.Es.copy(), self.Evi.copy()
+        self.Dc = D.copy()  # variable scaling of the current roles
         self.Fv = np.ascontiguousarray(self.F[:, self.Fpi, self.Fpj])
         self.Pv, self.Cv = self.Pvi.copy(), self.Cvi.copy()
         if getattr(self, "_N", -1) >= 0:
             N = self._N
             self.Pc[N], self.Cc[N], self.Pv[N], self.Cv[N] = self.Pts[N], self.Cts[N], self.Pvt[N], self.Cvt[N]
+            self.E[N], self.Ev[N], self.Dc[N] = self.Ets[N], self.Evt[N], self.Dt[N]
         self._invalidate(k0)
 
     def _scale_vectors(self):
         d, c = self._pd, self.c
-        self.qs, self.qts = c * d.q * self.D, c * d.qt * self.D
+        self.qs, self.qts = c * d.q * self.D, c * d.qt * self.Dt
         self.ls, self.us = d.l * self.El, d.u * self.El
         self.lts, self.uts = d.lt * self.Elt, d.ut * self.Elt
         self.lcs, self.ucs = d.lc * self.Ec, d.uc * self.Ec
@@ -330,9 +351,11 @@ class StageOSQP:
         if old >= 0:
             self.Pc[old], self.Cc[old], self.qc[old] = self.Ps[old], self.Cs[old], self.qs[old]
             self.Pv[old], self.Cv[old] = self.Pvi[old], self.Cvi[old]
+            self.E[old], self.Ev[old], self.Dc[old] = self.Es[old], self.Evi[old], self.D[old]
             self.lo[old], self.up[old], self.rl[old] = self.ls[old], self.us[old], self.rli[old]
         self.Pc[N], self.Cc[N], self.qc[N] = self.Pts[N], self.Cts[N], self.qts[N]
         self.Pv[N], self.Cv[N] = self.Pvt[N], self.Cvt[N]
+        self.E[N], self.Ev[N], self.Dc[N] = self.Ets[N], self.Evt[N], self.Dt[N]
         self.lo[N], self.up[N], self.rl[N] = self.lts[N], self.uts[N], self.rlt[N]
         self._N = N
 
@@ -342,8 +365,8 @@ class StageOSQP:
         if self._term == N and self._valid >= N:
             return 0
         k0 = min(self._valid, N)
-        bad = kn.factor(k0, N, self.settings.sigma, self.Pc, self.Cc, self.rl, self.E, self.F, self.rc, self.ecols,
-                        self.Lint, self.WT, self.Lterm, self._H)
+        bad = kn.factor(k0, N, self.settings.sigma, self.Pc, self.Cc, self.rl, self.Es, self.Ets, self.F, self.rc,
+                        self.ecols, self.Lint, self.WT, self.WTt, self.Lterm, self._H)
         if bad >= 0:
             self._invalidate(bad)
             raise ValueError(f"KKT pivot of stage {bad} is not positive definite (P not positive semidefinite?)")
@@ -355,8 +378,10 @@ class StageOSQP:
 
     def _update_factor_pattern(self, k0, N):
         """Grow the union nonzero patterns of the factors by the stages just computed."""
+        if k0 >= N and getattr(self, "_Lmask", None) is not None and not np.any((self.WTt != 0) & ~self._Wmask):
+            return  # only the terminal factor changed (solved dense) and its link fits the pattern
         Lm = np.any(self.Lint[k0:N] != 0, axis=0) | np.eye(self.Lterm.shape[0], dtype=bool)
-        Wm = np.any(self.WT[k0:N] != 0, axis=0)
+        Wm = np.any(self.WT[k0:N] != 0, axis=0) | (self.WTt != 0)
         if getattr(self, "_Lmask", None) is not None and self._Lmask.shape == Lm.shape \
                 and self._Wmask.shape == Wm.shape and not np.any(Lm & ~self._Lmask) and not np.any(Wm & ~self._Wmask):
             return
@@ -380,7 +405,7 @@ class StageOSQP:
             x = np.asarray(x, float)
             if x.ndim != 2 or x.shape[0] < N1 or x.shape[1] != self.data.nv:
                 raise ValueError(f"warm_start: x must be ({N1}, {self.data.nv}), got {x.shape}")
-            self.x[:N1] = x[:N1][:, self.perm] / self.D[:N1]
+            self.x[:N1] = x[:N1][:, self.perm] / self.Dc[:N1]
             self.x[N1 - 1, ~self._pd.tmask] = 0.0
             kn.a_mul(self._N, self.Cv, self.Cpi, self.Cpj, self.Ev, self.Epi, self.Epj, self.Fv, self.Fpi,
                      self.Fpj, self.x, self.zl, self.zc)
@@ -422,23 +447,23 @@ class StageOSQP:
             n = min(chunk, st.max_iter - it)
             kn.admm_iterate(N, n, st.sigma, st.alpha, Pc, qc, Cc, Cpi, Cpj, E, Epi, Epj, F, Fpi, Fpj,
                             self.lo, self.up, self.rl, 1.0 / self.rl, self.lcs, self.ucs, self.rc, 1.0 / self.rc,
-                            self.Lint, self.WT, self.Lterm, self.ecols, self.Lfirst, self.Wlo, self.Whi,
+                            self.Lint, self.WT, self.WTt, self.Lterm, self.ecols, self.Lfirst, self.Wlo, self.Whi,
                             self.x, self.zl, self.zc, self.yl, self.yc, self.xp, self.ylp, self.ycp,
                             self.xt, self.ztl, self.ztc, self.b, self.tl, self.tc)
             it += n
             kn.residuals(N, self.c, Pc, self.Ppi, self.Ppj, qc, Cc, Cpi, Cpj, E, Epi, Epj, F, Fpi, Fpj,
-                         self.lo, self.up, self.lcs, self.ucs, self.D, el, self.Ec, self.x, self.zl, self.zc,
+                         self.lo, self.up, self.lcs, self.ucs, self.Dc, el, self.Ec, self.x, self.zl, self.zc,
                          self.yl, self.yc, self.ztl, self.ztc, w[0], w[1], info)
             if self._converged(info, 1.0):
                 status = SOLVED
                 break
             if kn.primal_infeasible(N, st.eps_prim_inf, Cc, Cpi, Cpj, E, Epi, Epj, F, Fpi, Fpj, self.lo, self.up,
-                                    self.lcs, self.ucs, self.D, el, self.Ec, self.yl, self.yc, self.ylp, self.ycp,
+                                    self.lcs, self.ucs, self.Dc, el, self.Ec, self.yl, self.yc, self.ylp, self.ycp,
                                     w[2], w[3], w[4]):
                 status = PRIMAL_INFEASIBLE
                 break
             if kn.dual_infeasible(N, st.eps_dual_inf, self.c, Pc, self.Ppi, self.Ppj, qc, Cc, Cpi, Cpj, E, Epi, Epj,
-                                  F, Fpi, Fpj, self.lo, self.up, self.lcs, self.ucs, self.D, el, self.Ec, self.x,
+                                  F, Fpi, Fpj, self.lo, self.up, self.lcs, self.ucs, self.Dc, el, self.Ec, self.x,
                                   self.xp, w[0], w[1], self.ztl, self.ztc):
                 status = DUAL_INFEASIBLE
                 break
@@ -454,7 +479,7 @@ class StageOSQP:
             status = SOLVED_INACCURATE
         ok = status in (SOLVED, SOLVED_INACCURATE)
         N1 = N + 1
-        x = (self.x[:N1] * self.D[:N1])[:, self.iperm] if ok else None
+        x = (self.x[:N1] * self.Dc[:N1])[:, self.iperm] if ok else None
         yl = self.yl[:N1] * el[:N1] / self.c if ok else None
         yc = self.yc[:N1] * self.Ec[:N1] / self.c if ok else None
         obj = float(info[11]) if ok else (np.inf if status == PRIMAL_INFEASIBLE else np.nan)

@@ -101,54 +101,64 @@ def _add_gram(H, M, r):
 
 # ------------------------------------------------------------------ factorization
 @njit(cache=True)
-def factor(k0, N, sigma, Pc, Cc, rl, E, F, rc, ecols, Lint, WT, Lterm, H):
+def _link(L, F, r, E, ecols, W):
+    """W (ne, nv) <- (L^-1 F' diag(r) E[:, ecols])' : the off-diagonal factor block."""
+    nv = L.shape[0]
+    for c in range(ecols.shape[0]):
+        col = ecols[c]
+        for a in range(nv):
+            s = 0.0
+            for i in range(F.shape[0]):
+                s += F[i, a] * r[i] * E[i, col]
+            W[c, a] = s
+        _fwd(L, W[c])
+
+
+@njit(cache=True)
+def factor(k0, N, sigma, Pc, Cc, rl, Ei, Et, F, rc, ecols, Lint, WT, WTt, Lterm, H):
     """Forward recursion of Algorithm 3 for stages k0..N (interior k < N, terminal N).
 
     Needs Lint/WT of the stages < k0 (the stored Schur complements). ``Pc``,
-    ``Cc``, ``rl`` hold the terminal version at index N. Returns the first
+    ``Cc``, ``rl`` hold the terminal version at index N. Ei/Et are the coupling
+    matrices E_k scaled for stage k in its interior/terminal role: the stored
+    W_k always link to an interior stage k + 1, and the link to the terminal
+    stage (WTt) is recomputed with every terminal pivot. Returns the first
     stage whose pivot is not positive definite, or -1.
     """
     nv = Pc.shape[1]
     ne = ecols.shape[0]
     for k in range(k0, N + 1):
+        term = k == N
         for a in range(nv):
             for b in range(nv):
                 H[a, b] = Pc[k, a, b]
             H[a, a] += sigma
         _add_gram(H, Cc[k], rl[k])
-        _add_gram(H, E[k], rc[k])
-        if k < N:
+        _add_gram(H, Et[k] if term else Ei[k], rc[k])
+        if not term:
             _add_gram(H, F[k + 1], rc[k + 1])
         if k > 0:
-            Wp = WT[k - 1]
+            if term:
+                _link(Lint[k - 1], F[k], rc[k], Et[k], ecols, WTt)
+            Wp = WTt if term else WT[k - 1]
             for c1 in range(ne):
                 for c2 in range(ne):
                     s = 0.0
                     for a in range(nv):
                         s += Wp[c1, a] * Wp[c2, a]
                     H[ecols[c1], ecols[c2]] -= s
-        if k == N:
+        if term:
             if not _chol(H, Lterm):
                 return k
             return -1
-        L = Lint[k]
-        if not _chol(H, L):
+        if not _chol(H, Lint[k]):
             return k
-        Fk, Ek, rk = F[k + 1], E[k + 1], rc[k + 1]
-        Wk = WT[k]
-        for c in range(ne):
-            col = ecols[c]
-            for a in range(nv):
-                s = 0.0
-                for i in range(Fk.shape[0]):
-                    s += Fk[i, a] * rk[i] * Ek[i, col]
-                Wk[c, a] = s
-            _fwd(L, Wk[c])
+        _link(Lint[k], F[k + 1], rc[k + 1], Ei[k + 1], ecols, WT[k])
     return -1
 
 
 @njit(cache=True, fastmath=_LA)
-def kkt_solve(N, Lint, WT, Lterm, ecols, Lfirst, Wlo, Whi, b, x):
+def kkt_solve(N, Lint, WT, WTt, Lterm, ecols, Lfirst, Wlo, Whi, b, x):
     """x <- M^-1 b for the block tridiagonal M factored by ``factor`` (b, x: (K, nv)).
 
     The factors are stored dense but only their profile is visited: row i of
@@ -165,7 +175,7 @@ def kkt_solve(N, Lint, WT, Lterm, ecols, Lfirst, Wlo, Whi, b, x):
         for a in range(nv):
             xk[a] = b[k, a]
         if k > 0:
-            Wp = WT[k - 1]
+            Wp = WTt if k == N else WT[k - 1]
             xp = x[k - 1]
             for c in range(ne):
                 s = 0.0
@@ -181,7 +191,7 @@ def kkt_solve(N, Lint, WT, Lterm, ecols, Lfirst, Wlo, Whi, b, x):
         L = Lterm if k == N else Lint[k]
         xk = x[k]
         if k < N:
-            Wk = WT[k]
+            Wk = WTt if k == N - 1 else WT[k]
             xn = x[k + 1]
             for c in range(ne):
                 v = xn[ecols[c]]
@@ -243,29 +253,16 @@ def p_mul(N, Pc, Ppi, Ppj, x, out):
 
 # ------------------------------------------------------------------ ADMM
 @njit(cache=True)
-def _update_rows(n_rows, alpha, zt, z, y, lo, up, r, ri):
-    """OSQP's z and y steps with over-relaxation for one block of rows (ri = 1/r)."""
-    for i in range(n_rows):
-        zr = alpha * zt[i] + (1.0 - alpha) * z[i]
-        zn = zr + y[i] * ri[i]
-        if zn < lo[i]:
-            zn = lo[i]
-        elif zn > up[i]:
-            zn = up[i]
-        y[i] += r[i] * (zr - zn)
-        z[i] = zn
-
-
-@njit(cache=True)
 def admm_iterate(N, n_iter, sigma, alpha,
                  Pc, qc, Cc, Cpi, Cpj, E, Epi, Epj, F, Fpi, Fpj,
-                 lo, up, rl, rli, lc, uc, rc, rci, Lint, WT, Lterm, ecols, Lfirst, Wlo, Whi,
+                 lo, up, rl, rli, lc, uc, rc, rci, Lint, WT, WTt, Lterm, ecols, Lfirst, Wlo, Whi,
                  x, zl, zc, yl, yc, xp, ylp, ycp, xt, ztl, ztc, b, tl, tc):
-    """n_iter OSQP iterations on the scaled problem; the previous iterate of the
-    last one is left in (xp, ylp, ycp) for the infeasibility tests."""
+    """n_iter OSQP iterations on the scaled problem (rli, rci = 1/rho); the previous
+    iterate of the last one is left in (xp, ylp, ycp) for the infeasibility tests."""
     K1 = N + 1
     nv = x.shape[1]
     m, nc = zl.shape[1], zc.shape[1]
+    a1 = 1.0 - alpha
     for it in range(n_iter):
         if it == n_iter - 1:
             for k in range(K1):
@@ -285,14 +282,30 @@ def admm_iterate(N, n_iter, sigma, alpha,
         for k in range(K1):
             for a in range(nv):
                 b[k, a] += sigma * x[k, a] - qc[k, a]
-        kkt_solve(N, Lint, WT, Lterm, ecols, Lfirst, Wlo, Whi, b, xt)
+        kkt_solve(N, Lint, WT, WTt, Lterm, ecols, Lfirst, Wlo, Whi, b, xt)
         a_mul(N, Cc, Cpi, Cpj, E, Epi, Epj, F, Fpi, Fpj, xt, ztl, ztc)  # z~ = A x~
+        # over-relaxed x, z and y steps (z projected on [l, u])
         for k in range(K1):
             for a in range(nv):
-                x[k, a] = alpha * xt[k, a] + (1.0 - alpha) * x[k, a]
-            _update_rows(m, alpha, ztl[k], zl[k], yl[k], lo[k], up[k], rl[k], rli[k])
-            _update_rows(nc, alpha, ztc[k], zc[k], yc[k], lc[k], uc[k], rc[k], rci[k])
-
+                x[k, a] = alpha * xt[k, a] + a1 * x[k, a]
+            for i in range(m):
+                zr = alpha * ztl[k, i] + a1 * zl[k, i]
+                zn = zr + yl[k, i] * rli[k, i]
+                if zn < lo[k, i]:
+                    zn = lo[k, i]
+                elif zn > up[k, i]:
+                    zn = up[k, i]
+                yl[k, i] += rl[k, i] * (zr - zn)
+                zl[k, i] = zn
+            for i in range(nc):
+                zr = alpha * ztc[k, i] + a1 * zc[k, i]
+                zn = zr + yc[k, i] * rci[k, i]
+                if zn < lc[k, i]:
+                    zn = lc[k, i]
+                elif zn > uc[k, i]:
+                    zn = uc[k, i]
+                yc[k, i] += rc[k, i] * (zr - zn)
+                zc[k, i] = zn
 
 
 @njit(cache=True)
