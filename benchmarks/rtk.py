@@ -40,7 +40,6 @@ from gnss.geodesy import ecef_to_enu  # noqa: E402
 from gnss.reader import read_log  # noqa: E402
 from gnss.rtk import RtkOptions, RtkSolver, post_process  # noqa: E402
 from gnss.rtk.ar import dd_ambiguity_map  # noqa: E402
-from gnss.rtk.dd import match  # noqa: E402
 from gnss.spp import SppSolver  # noqa: E402
 from tools.post_rtk import write_rtk_pos  # noqa: E402
 

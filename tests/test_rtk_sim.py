@@ -49,7 +49,6 @@ def test_exact_without_errors_fixes_to_the_truth(const):
     # The held double-differenced ambiguities are the simulator's integers.
     st_ = solver.st
     truth_r, truth_b = eps["rover"][-1].truth, eps["base"][-1].truth
-    from gnss.rtk.zd import SIGNAL_PRIORITY
     checked = 0
     by_group = {}
     for (sat, slot), col in st_.amb.items():

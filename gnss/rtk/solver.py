@@ -24,7 +24,7 @@ import numpy as np
 from ..ephemeris import EphemerisStore
 from ..geodesy import ecef_to_geodetic, enu_rotation
 from ..obs import CLIGHT, Epoch
-from ..solution import Q_FIX, Q_FLOAT, Q_NONE, Q_SINGLE, Solution
+from ..solution import Q_FIX, Q_FLOAT, Q_NONE, Solution
 from ..spp import SppOptions, SppSolver
 from .ar import ArOutcome, dd_ambiguity_map, resolve_state
 from .dd import SingleDiff, dd_operator, match, references
@@ -221,6 +221,15 @@ class RtkSolver:
                 info.lock += 1
                 info.rejects = 0
         sol = self._solution(rover, rz, sd, used, age)
+        # Solution time = reception time: the epoch tag minus the rover clock, which the
+        # undifferenced code residuals carry (median over one system: no inter-system bias).
+        sysk = "G" if np.any(np.char.startswith(rz.sat, "G")) else (rz.sat[0][0] if rz.n else "")
+        sel = np.char.startswith(rz.sat, sysk) if sysk else np.zeros(0, bool)
+        if sel.any():
+            dtr = float(np.median(model(rz, sol.pos, opt.tropo).res_p[sel])) / CLIGHT
+            if abs(dtr) < 1.0:
+                sol.time = rover.time - dtr
+                sol.clock_m = {sysk: dtr * CLIGHT}
         # Ambiguities rejected on 2 consecutive epochs or missing too long: drop them.
         drop = [k for k, inf in st.info.items()
                 if inf.rejects >= 2 or inf.outage > opt.max_outage_epochs]
