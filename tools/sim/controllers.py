@@ -40,6 +40,19 @@ def make_controller(name: str, sc: Scenario):
     raise ValueError(f"unknown controller {name!r}; choose one of {', '.join(CONTROLLERS)}")
 
 
+def vhmpc_available() -> bool:
+    try:
+        from .vh_controller import VHLandingController  # noqa: F401
+    except ImportError:
+        return False
+    return True
+
+
+def preferred_controller() -> str:
+    """VH-MPC when it is available, else the fixed-horizon MPC."""
+    return "vhmpc" if vhmpc_available() else "mpc"
+
+
 def controller_note(name: str) -> str:
     """A sentence to print when a controller is not what its name promises (else '')."""
     return ""
