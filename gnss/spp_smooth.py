@@ -130,9 +130,11 @@ class CodeSmoother:
                 ps = smoothed.get(code)
                 new.signals[code] = sig if ps is None else replace(sig, pr=ps)
             out.sats[sat] = new
+        # Signals unseen for longer than a gap restart when they come back: drop them now.
         for key in [k for k in self._tracks if k not in seen
                     and t - self._tracks[k].t > self.opts.max_gap_s]:
             del self._tracks[key]
+            self._restarts["gap"] += 1
         return out, counts
 
     # --------------------------------------------------------------------------------------
