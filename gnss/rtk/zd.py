@@ -18,7 +18,7 @@ from ..atmosphere import saastamoinen_delay_m
 from ..ephemeris import EphemerisStore, GlonassEphemeris
 from ..geodesy import ecef_to_geodetic, enu_rotation
 from ..obs import CLIGHT, LLI_HALF_CYCLE, LLI_SLIP, Epoch, carrier_frequency
-from ..orbit import OMGE_WGS84, select_ephemerides, transmit_states
+from ..orbit import OMGE_WGS84, satellite_states, select_ephemerides
 
 # Frequency slots (RTKLIB's L1/L2/L5 indices) -> signal codes by preference, per system.
 # The same code is preferred on both receivers, so a system's DDs share one tracking mode
@@ -70,18 +70,24 @@ def build_zd(epoch: Epoch, nav: EphemerisStore, systems: str, nfreq: int,
     """Flatten ``epoch`` into rows with satellite states; satellites without an ephemeris or
     without a pseudorange+phase on any slot are listed in ``excluded`` with the reason.
 
-    ``ref``: the other receiver's rows of the same instant (within 1 ms): satellites it has
-    with the same ephemeris take its states moved linearly to this receiver's transmit time
-    (the transmit times differ by < 1 ms plus the clock offsets, so the neglected
-    acceleration term is below a micrometre) instead of evaluating the orbit again.
+    ``ref``: the other receiver's rows (the base's): its ephemeris issue is used for every
+    satellite it has; at the same instant (within 1 ms) its states are moved linearly to this
+    receiver's transmit time (the transmit times differ by < 1 ms plus the clock offsets, so
+    the neglected acceleration term is below a micrometre) instead of evaluating the orbit.
     """
     excluded: dict[str, str] = {}
     cand = [s for s in sorted(epoch.sats) if s[0] in systems]
     for s in epoch.sats:
         if s[0] not in systems:
             excluded[s] = f"system {s[0]} not selected"
-    ephs, why = select_ephemerides(nav, cand, epoch.time)
+    # Both receivers must use the same issue of a satellite's ephemeris, or the clock
+    # difference between issues (decimetres) would stay in the single difference.
+    shared = ref.states if ref is not None and ref.states else {}
+    own = [s for s in cand if s not in shared]
+    sel, why = select_ephemerides(nav, own, epoch.time)
     excluded.update(why)
+    chosen = dict(zip(own, sel))
+    ephs = [shared[s][0] if s in shared else chosen[s] for s in cand]
     rows = []
     sat_eph, sat_pr, sat_names = [], [], []
     for sat, eph in zip(cand, ephs):
@@ -161,8 +167,14 @@ def _states(epoch, sats, ephs, pr, ref):
     drift = np.full(n, np.nan)
     new = np.flatnonzero(~reuse)
     if len(new):
-        st = transmit_states([ephs[i] for i in new], epoch.time, pr[new])
-        pos[new], clk[new], vel[new], drift[new] = st.pos, st.clk, st.vel, st.drift
+        # One orbit evaluation at t_rx - P/c, then the satellite clock (< 1 ms) applied
+        # linearly: what a second evaluation would give to 0.3 micrometres (0.6 m/s^2 x
+        # (1 ms)^2 / 2), at half the cost.
+        st = satellite_states([ephs[i] for i in new], epoch.time, -pr[new] / CLIGHT)
+        c = np.where(np.isfinite(st.clk), st.clk, 0.0)
+        pos[new] = st.pos - st.vel * c[:, None]
+        clk[new] = st.clk - st.drift * c
+        vel[new], drift[new] = st.vel, st.drift
     states = {}
     t_tx_all = t_rx - pr / CLIGHT - np.where(np.isfinite(clk), clk, 0.0)
     for i in new:
