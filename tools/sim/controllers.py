@@ -36,6 +36,7 @@ def make_controller(name: str, sc: Scenario):
     if name == "vhmpc":
         from .vh_controller import VHLandingController
         c = VHLandingController(setup)
+        c.vertical.cfg.td_rate = TOUCHDOWN_RATE_PLAN
         return c, c.horizon_of
     raise ValueError(f"unknown controller {name!r}; choose one of {', '.join(CONTROLLERS)}")
 
