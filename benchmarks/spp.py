@@ -2,9 +2,11 @@
 the SPP baseline mode STR24 - STR17 (surveyed 70.310 m apart).
 
 Prints per-configuration lines and, as the LAST line, one JSON object with ``epochs_per_s``
-(wall time of read + solve + write), ``rms_3d_m`` and RMS ENU vs. the STR24 1006 position,
-and the same statistics of RTKLIB demo5's SPP of the same data (reference .pos, read in the
-same run) with the ratio of our 3-D RMS to RTKLIB's.
+(wall time of read + solve + write), ``rms_3d_m``, ``rms_enu_m`` and ``cep95_m`` (95th
+percentile of the horizontal error) vs. the STR24 1006 position for the default configuration
+(carrier-smoothed code), the same figures without smoothing (``unsmoothed``), the statistics of
+RTKLIB demo5's SPP of the same data (reference .pos, read in the same run) and the ratios of
+ours to RTKLIB's per axis (``rms_enu_ratio_vs_rtklib``, < 1 = better), in 3-D and for CEP95.
 """
 
 from __future__ import annotations
@@ -34,6 +36,9 @@ def _stats(xyz: np.ndarray) -> dict:
     enu = ecef_to_enu(xyz, TRUTH)
     rms = np.sqrt(np.mean(enu ** 2, axis=0))
     return {"epochs": int(len(xyz)), "rms_enu_m": [round(float(v), 3) for v in rms],
+            "mean_enu_m": [round(float(v), 3) for v in enu.mean(axis=0)],
+            "std_enu_m": [round(float(v), 3) for v in enu.std(axis=0)],
+            "cep95_m": round(float(np.percentile(np.linalg.norm(enu[:, :2], axis=1), 95)), 3),
             "rms_3d_m": round(float(np.sqrt(np.mean(np.sum(enu ** 2, axis=1)))), 3),
             "max_3d_m": round(float(np.max(np.linalg.norm(enu, axis=1))), 3)}
 
@@ -67,7 +72,8 @@ def main() -> int:
         print(json.dumps({"error": f"shared data not present: {STR24}"}))
         return 1
     result: dict = {"file": STR24.name, "bytes": STR24.stat().st_size}
-    configs = {"all5_auto": [], "all5_klobuchar": ["--iono", "klobuchar"],
+    configs = {"all5_auto": [], "all5_auto_unsmoothed": ["--no-smoothing"],
+               "all5_klobuchar": ["--iono", "klobuchar"],
                "GECJ_auto": ["--systems", "G,E,C,J"], "all5_auto_mask15": ["--elev-mask", "15"]}
     with tempfile.TemporaryDirectory() as d:
         for name, extra in configs.items():
@@ -88,13 +94,29 @@ def main() -> int:
             "length_rms_error_m": round(float(np.sqrt(np.mean((length - BASELINE_M) ** 2))), 3)}
         print(f"spp baseline: {result['spp_baseline_str24_str17']}")
     main_cfg = result["all5_auto"]
+    raw_cfg = result["all5_auto_unsmoothed"]
     result["epochs_per_s"] = main_cfg["epochs_per_s"]
     result["rms_3d_m"] = main_cfg["rms_3d_m"]
     result["rms_enu_m"] = main_cfg["rms_enu_m"]
+    result["cep95_m"] = main_cfg["cep95_m"]
+    result["std_enu_m"] = main_cfg["std_enu_m"]
+    result["unsmoothed"] = {k: raw_cfg[k] for k in ("rms_enu_m", "std_enu_m", "rms_3d_m",
+                                                     "cep95_m", "epochs_per_s")}
     if RTKLIB_POS.exists():
         ref = _stats(_read_pos_xyz(RTKLIB_POS))
         result["rtklib_demo5"] = ref
-        result["rms_3d_ratio_vs_rtklib"] = round(main_cfg["rms_3d_m"] / ref["rms_3d_m"], 3)
+
+        def ratios(cfg):
+            return {"rms_enu_ratio_vs_rtklib": [round(a / b, 3) for a, b in
+                                                zip(cfg["rms_enu_m"], ref["rms_enu_m"])],
+                    "rms_3d_ratio_vs_rtklib": round(cfg["rms_3d_m"] / ref["rms_3d_m"], 3),
+                    "cep95_ratio_vs_rtklib": round(cfg["cep95_m"] / ref["cep95_m"], 3),
+                    # noise about the mean (what smoothing acts on), separately from the bias
+                    "std_enu_ratio_vs_rtklib": [round(a / b, 3) for a, b in
+                                                zip(cfg["std_enu_m"], ref["std_enu_m"])]}
+
+        result.update(ratios(main_cfg))
+        result["unsmoothed"].update(ratios(raw_cfg))
     print(json.dumps(result))
     return 0
 

@@ -67,3 +67,23 @@ def test_post_baseline_mode(shared, tmp_path, capsys):
     assert "Haversine" in capsys.readouterr().err
     with pytest.raises(ValueError, match="--base"):
         _run([str(shared("rtklib/rinex/07590920.05o")), "--mode", "baseline", "-o", str(out)])
+
+
+def test_post_smoothing_default_and_no_smoothing(shared, tmp_path):
+    from tools.report.posfile import read_pos
+
+    truth = np.array([-3962108.673, 3381309.574, 3668678.638])
+    args = [str(shared("cssrlib/SEPT078M1.21O")), "--nav", str(shared("cssrlib/SEPT078M.21P")),
+            "--no-progress"]
+    std = {}
+    for name, extra in (("smooth", []), ("raw", ["--no-smoothing"])):
+        out = tmp_path / f"{name}.pos"
+        assert _run(args + extra + ["-o", str(out)]) == 0
+        pos = read_pos(out)
+        assert len(pos) == 60
+        assert np.sqrt(np.mean(np.sum((pos.xyz - truth) ** 2, axis=1))) < 1.5
+        std[name] = np.linalg.norm(pos.xyz.std(axis=0))
+        head = out.read_text()
+        assert ("smoothing : off" in head) == (name == "raw")
+    # measured (ENU std): 3-D scatter 0.59 m raw -> 0.26 m smoothed over this minute
+    assert std["smooth"] < 0.6 * std["raw"], std

@@ -29,6 +29,9 @@ def register(sub) -> None:
                    help="elevation mask [deg] (default 10)")
     p.add_argument("--iono", choices=["auto", "iflc", "klobuchar", "off"], default="auto",
                    help="ionosphere: auto = iono-free where dual frequency, else Klobuchar")
+    p.add_argument("--no-smoothing", action="store_true",
+                   help="SPP without carrier smoothing of the code (default: Hatch filter, "
+                        "100 s window, restarted on slips)")
     p.add_argument("--nav", action="append", default=[], metavar="FILE",
                    help="extra ephemeris source (RINEX nav or any log with ephemerides); "
                         "repeatable")
@@ -143,7 +146,8 @@ def run(args) -> int:
         if len(d.nav) == 0:
             raise ValueError(f"{name}: no ephemerides in the log or in --nav sources "
                              f"({', '.join(navs) or 'none given'})")
-    opts = SppOptions(systems=systems, elev_mask_deg=args.elev_mask, iono=args.iono)
+    opts = SppOptions(systems=systems, elev_mask_deg=args.elev_mask, iono=args.iono,
+                      smoothing=not getattr(args, "no_smoothing", False))
     sols = _solve_all(data, opts, progress, "solve")
     out_sols = sols
     if args.mode == "baseline":
@@ -159,7 +163,9 @@ def run(args) -> int:
                            program=f"coopland post --mode {args.mode}",
                            inputs=[args.log] + ([args.base] if args.base else []) + navs,
                            extra=[f"systems   : {systems}", f"elev mask : {args.elev_mask:g} deg",
-                                  f"iono      : {args.iono}", "tropo     : saastamoinen"])
+                                  f"iono      : {args.iono}", "tropo     : saastamoinen",
+                                  "smoothing : " + ("hatch (carrier-smoothed code)"
+                                                    if opts.smoothing else "off")])
         writer.write_header(epochs[0].time, epochs[-1].time)
         for s in out_sols:
             writer.write(s)
