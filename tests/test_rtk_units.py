@@ -119,3 +119,22 @@ def test_match_base_latest_not_after():
     base = [9.0, 11.002, 14.0]
     assert match_base(rover, base) == [0, 1, 1, 1, 2]
     assert match_base([5.0], base) == [-1]
+
+
+def test_cli_options_config_then_overrides(tmp_path):
+    import argparse
+
+    from tools.post_rtk import add_rtk_args, rtk_options
+
+    cfg = tmp_path / "o.toml"
+    cfg.write_text('mode = "static"\nratio = 2.0\nmax_age_s = 10.0\n')
+    p = argparse.ArgumentParser()
+    add_rtk_args(p)
+    o = rtk_options(p.parse_args(["--config", str(cfg), "--ratio", "4", "--ar", "continuous",
+                                  "--base-pos", "1", "2", "3"]))
+    assert (o.mode, o.ratio, o.ar, o.max_age_s) == ("static", 4.0, "continuous", 10.0)
+    assert o.base_pos == (1.0, 2.0, 3.0)
+    o = rtk_options(p.parse_args(["--mode", "moving-base", "--baseline-length", "1.5"]))
+    assert o.mode == "moving-base" and o.baseline_length_m == 1.5 and o.ar == "fix-and-hold"
+    with pytest.raises(SystemExit):
+        p.parse_args(["--mode", "flying"])

@@ -80,9 +80,8 @@ class FilterState:
         PHt = self.P @ H.T
         S = H @ PHt + R
         try:
-            c = np.linalg.cholesky(S)
-            K = np.linalg.solve(c.T, np.linalg.solve(c, PHt.T)).T
-        except np.linalg.LinAlgError:
+            K = np.linalg.solve(S, PHt.T).T
+        except np.linalg.LinAlgError:  # singular S (duplicate rows): least squares gain
             K = np.linalg.lstsq(S, PHt.T, rcond=None)[0].T
         self.x = self.x + K @ v
         P = self.P - K @ PHt.T
