@@ -45,6 +45,10 @@ class HorizontalConfig:
     slack_l1: float = 1e4
     slack_l2: float = 100.0
     settings: SolverSettings = field(default_factory=SolverSettings)
+    # Typical magnitudes of the states and inputs in their own units (None: no
+    # scaling); OSQP then works in variables of similar size (see OSQPSolver).
+    x_scale: np.ndarray | None = None
+    u_scale: np.ndarray | None = None
 
 
 class HorizontalMPC:
@@ -56,7 +60,8 @@ class HorizontalMPC:
         self.lqr = dlqr(model.A, model.B, np.asarray(cfg.Q, float), np.asarray(cfg.R, float))
         self.QN = self.lqr.P if cfg.terminal == "riccati" else np.asarray(cfg.Q, float)
         self.mpc = LinearMPC(cfg.N, model.nx, model.nu, cfg.G, cfg.soft, model.A != 0, model.B != 0,
-                             cfg.settings, cfg.slack_l1, cfg.slack_l2)
+                             cfg.settings, cfg.slack_l1, cfg.slack_l2, x_scale=cfg.x_scale,
+                             u_scale=cfg.u_scale)
         self._g_lb, self._g_ub = np.asarray(cfg.g_lb, float), np.asarray(cfg.g_ub, float)
         self._u_lb, self._u_ub = np.asarray(cfg.u_lb, float), np.asarray(cfg.u_ub, float)
         if cfg.w_max is not None:

@@ -105,8 +105,13 @@ def quadboat_horizontal_config(s: QuadBoatSetup) -> HorizontalConfig:
     g_ub = np.array([vm, vm, a, a, s.boat_speed_max])
     u_lb = np.array([-a, -a, 0.0, -s.course_cmd_limit])
     u_ub = np.array([a, a, s.boat_speed_max, s.course_cmd_limit])
+    # Typical magnitudes for OSQP's variable scaling: relative positions of
+    # tens of m, speeds of m/s, attitudes at their 0.25 rad limit, attitude
+    # rates of ~2 rad/s (w ~ 10 rad/s natural frequency), boat course 0.5 rad.
+    x_scale = np.array([10.0, 10.0, 5.0, 5.0, a, a, 2.0, 2.0, s.boat_speed_max, 0.5])
+    u_scale = np.array([a, a, s.boat_speed_max, s.course_cmd_limit])
     return HorizontalConfig(N=s.N, Q=Q, R=R, H=H, G=G, g_lb=g_lb, g_ub=g_ub, soft=np.ones(len(idx), bool),
-                            u_lb=u_lb, u_ub=u_ub, settings=s.settings)
+                            u_lb=u_lb, u_ub=u_ub, settings=s.settings, x_scale=x_scale, u_scale=u_scale)
 
 
 class QuadBoatLandingController:

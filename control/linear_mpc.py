@@ -5,9 +5,26 @@ from __future__ import annotations
 
 import numpy as np
 
-from .qp import QPData, StageQP, _stagewise
+from .qp import QPData, StageQP, _stagewise, stage_scales
 from .results import MPCResult, Status
 from .solver import OSQPSolver, SolverSettings
+
+
+def rollout(As: np.ndarray, Bs: np.ndarray, c, x0: np.ndarray, U: np.ndarray) -> np.ndarray:
+    """States (N+1, nx) of x_{k+1} = A_k x_k + B_k u_k + c_k from x0 (As (N, nx, nx), Bs (N, nx, nu))."""
+    N, nx = U.shape[0], As.shape[-1]
+    w = np.einsum("kij,kj->ki", Bs, U)
+    if c is not None:
+        w += _stagewise(c, N, (nx,), "c")
+    X = np.empty((N + 1, nx))
+    X[0] = x0
+    for k in range(N):  # a recursion: only the small matvec stays in the loop
+        X[k + 1] = As[k] @ X[k] + w[k]
+    return X
+
+
+SLACK_COST_UNIT = 100.0
+SLACK_MIN_FRACTION = 1e-2
 
 
 class LinearMPC:
@@ -18,13 +35,29 @@ class LinearMPC:
     the problem scale reaches a few 1e-3); anything larger is reported as
     BOUND_VIOLATION. x_tol: same for the hard state rows of the rolled-out plan.
     refine: on a violation, continue once from the iterate with tighter tolerances.
+    x_scale (nx,), u_scale (nu,): typical magnitudes of states and inputs in their
+    own units; when given, OSQP works on variables and rows scaled to O(1)
+    (see OSQPSolver). Results are always in user units. Slacks are then counted
+    in units whose l1 cost is SLACK_COST_UNIT: with the raw exact-penalty weight
+    (1e4) as a cost coefficient, OSQP's relative dual tolerance (relative to
+    max|q|) was 1e4 x eps, i.e. first inputs off by up to 1e-2 rad.
     """
 
     def __init__(self, N: int, nx: int, nu: int, G=None, soft=None, A_pattern=None, B_pattern=None,
                  settings: SolverSettings = SolverSettings(), slack_l1=1e3, slack_l2=1.0,
-                 u_tol: float = 5e-3, x_tol: float = 1e-2, refine: bool = True):
+                 u_tol: float = 5e-3, x_tol: float = 1e-2, refine: bool = True, x_scale=None, u_scale=None):
         self.sq = StageQP(N, nx, nu, G, soft, A_pattern, B_pattern)
         self.lay = self.sq.lay
+        self._scales = (None, None)
+        if x_scale is not None or u_scale is not None:
+            xs = np.ones(nx) if x_scale is None else np.asarray(x_scale, float)
+            us = np.ones(nu) if u_scale is None else np.asarray(u_scale, float)
+            row = np.max(np.abs(self.sq.Gs) * xs, axis=1, initial=0.0)
+            # slack unit: l1 cost SLACK_COST_UNIT, but not below 1e-2 of its row's
+            # scale (a vanishing slack column makes OSQP report false infeasibility)
+            ss = np.clip(SLACK_COST_UNIT / np.maximum(np.asarray(slack_l1, float), 1e-300),
+                         SLACK_MIN_FRACTION * row, row)
+            self._scales = stage_scales(self.sq, xs, us, ss if ss.size else None)
         self.settings = settings
         self.slack_l1, self.slack_l2 = slack_l1, slack_l2
         self.u_tol, self.x_tol = u_tol, x_tol
@@ -83,7 +116,7 @@ class LinearMPC:
             qp = QPData(sq.cost_matrix(Qs, R, QN, self.slack_l2), q, sq.constraint_matrix(As, Bs), l, u, L)
             self._changed("AB", np.concatenate([As.ravel(), Bs.ravel()]))
             self._changed("P", np.concatenate([Qs.ravel(), R.ravel(), QN.ravel()]))
-            self._solver = OSQPSolver(qp, self.settings)
+            self._solver = OSQPSolver(qp, self.settings, *self._scales)
         else:
             upd = dict(q=q, l=l, u=u)
             if self._changed("AB", np.concatenate([As.ravel(), Bs.ravel()])):
@@ -92,16 +125,15 @@ class LinearMPC:
                 upd["P"] = sq.cost_matrix(Qs, R, QN, self.slack_l2)
             self._solver.update(**upd)
         if warm and self._z_prev is not None:
-            X, U, S = L.split(self._z_prev)
-            X = np.vstack([x0, X[2:], X[-1:]])
-            U = np.vstack([U[1:], U[-1:]])
-            S = np.vstack([np.zeros((1, L.ns)), S[2:], S[-1:]])
-            self._solver.warm_start(x=L.join(X, U, S), y=self._shift_duals(self._y_prev))
+            self._solver.warm_start(x=self._shifted_primal(x0, As, Bs, c, g_lb, g_ub),
+                                    y=self._shift_duals(self._y_prev))
         elif not warm:
             self._solver.warm_start(x=np.zeros(L.n_var), y=np.zeros(L.n_con))
         sol = self._solver.solve()
         if sol.x is None:
-            self._z_prev = None
+            # An unfinished iterate is never a command, but it is where the next
+            # sample's solve should continue from (shifted like a solution).
+            self._z_prev, self._y_prev = sol.x_iter, sol.y_iter
             return MPCResult(sol.status, None, None, None, sol.solve_time, sol.iterations, sol.solver_status,
                              message=f"QP not solved: {sol.solver_status}")
         self._z_prev, self._y_prev = sol.x, sol.y
@@ -122,6 +154,23 @@ class LinearMPC:
             res = self._verify(sol, x0, As, Bs, c, u_lb, u_ub, g_lb, g_ub)
             res.extra["refined"] = True
         return res
+
+    def _shifted_primal(self, x0, As, Bs, c, g_lb, g_ub) -> np.ndarray:
+        """Warm start: the previous input plan shifted one stage, rolled out from
+        the new x0 through the current model (so the new measurement and
+        disturbance estimate already enter the states), slacks from the rollout."""
+        L, sq = self.lay, self.sq
+        _, U, _ = L.split(self._z_prev)
+        U = np.vstack([U[1:], U[-1:]])
+        X = rollout(As, Bs, c, x0, U)
+        S = np.zeros((L.N + 1, L.ns))
+        if L.ns:
+            ng = sq.G.shape[0]
+            glb = _stagewise(np.full(ng, -np.inf) if g_lb is None else g_lb, L.N, (ng,), "g_lb")[:, sq.soft_idx]
+            gub = _stagewise(np.full(ng, np.inf) if g_ub is None else g_ub, L.N, (ng,), "g_ub")[:, sq.soft_idx]
+            GX = X[1:] @ sq.Gs.T
+            S[1:] = np.maximum(0.0, np.maximum(glb - GX, GX - gub))
+        return L.join(X, U, S)
 
     def _shift_duals(self, y):
         """Shift the stage-ordered multipliers one stage, like the primal warm start."""
@@ -144,11 +193,7 @@ class LinearMPC:
             return MPCResult(Status.BOUND_VIOLATION, None, None, None, bound_violation=u_viol,
                              message=f"input plan exceeds its limits by {u_viol:.3g}", **base)
         U = np.clip(U, ulb, uub)
-        cs = _stagewise(np.zeros(L.nx) if c is None else c, L.N, (L.nx,), "c")
-        X = np.empty((L.N + 1, L.nx))
-        X[0] = x0
-        for k in range(L.N):
-            X[k + 1] = As[k] @ X[k] + Bs[k] @ U[k] + cs[k]
+        X = rollout(As, Bs, c, x0, U)
         x_viol = 0.0
         if sq.lay.nh:
             ng = sq.G.shape[0]

@@ -328,3 +328,32 @@ def build_qp(A, B, N: int, x0, Q, R, QN, x_ref=None, u_ref=None, c=None, u_lb=No
     Acon = sq.constraint_matrix(A, B)
     l, u = sq.bounds(x0, -inf if u_lb is None else u_lb, inf if u_ub is None else u_ub, g_lb, g_ub, c)
     return QPData(P, q, Acon, l, u, sq.lay)
+
+
+def stage_scales(sq: StageQP, x_scale, u_scale, slack_scale=None) -> tuple[np.ndarray, np.ndarray]:
+    """Typical magnitudes (var_scale, con_scale) of every variable and row of the QP.
+
+    x_scale (nx,), u_scale (nu,): typical size of each state and input in its
+    own unit (e.g. 10 m, 5 m/s, 0.25 rad). A state row G_i x and its slack get
+    max_j |G_ij| x_scale_j; dynamics rows get the scale of the state they define.
+    slack_scale (scalar or (ns,)): typical slack size in its row's unit (default
+    the row scale). For OSQPSolver's diagonal scaling (see there for why).
+    """
+    L = sq.lay
+    xs = np.asarray(x_scale, float)
+    us = np.asarray(u_scale, float)
+    if xs.shape != (L.nx,) or us.shape != (L.nu,):
+        raise ValueError(f"scales: x_scale must have {L.nx} and u_scale {L.nu} entries, got {xs.shape}, {us.shape}")
+    if not (np.all(np.isfinite(xs)) and np.all(xs > 0) and np.all(np.isfinite(us)) and np.all(us > 0)):
+        raise ValueError("scales: x_scale and u_scale must be finite and positive")
+    gh = np.max(np.abs(sq.Gh) * xs, axis=1, initial=0.0)
+    gs = np.max(np.abs(sq.Gs) * xs, axis=1, initial=0.0)
+    if np.any(gh <= 0) or np.any(gs <= 0):
+        raise ValueError("scales: a state-constraint row of G is all zeros")
+    ss = gs if slack_scale is None else np.broadcast_to(np.asarray(slack_scale, float), gs.shape).copy()
+    if np.any(~np.isfinite(ss)) or np.any(ss <= 0):
+        raise ValueError("scales: slack_scale must be finite and positive")
+    var = np.concatenate([np.tile(np.concatenate([xs, ss, us]), L.N), xs, ss])
+    state = np.concatenate([gh, gs, gs, gs])
+    con = np.concatenate([xs, np.tile(np.concatenate([xs, us, state]), L.N), state])
+    return var, con

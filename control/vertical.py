@@ -51,6 +51,10 @@ class VerticalConfig:
     slack_l1: float = 100.0  # exact-penalty weight (> the constraint multipliers)
     slack_l2: float = 1.0
     settings: SolverSettings = field(default_factory=SolverSettings)
+    # Typical magnitudes of [h, rate] and of the input for OSQP's variable
+    # scaling (see OSQPSolver); None: unscaled.
+    x_scale: tuple[float, float] | None = None
+    u_scale: float | None = None
 
 
 def fixedwing_vertical_config(N: int, gamma_min=np.deg2rad(-10.0), gamma_max=np.deg2rad(10.0),
@@ -73,7 +77,8 @@ class VerticalMPC:
         soft = np.array([False, True, True])  # the safety bound is hard
         A_pat = np.array([[True, True], [False, True]]) if ltv else (self.A != 0)
         B_pat = np.array([[True], [True]]) if ltv else (self.B != 0)
-        self.mpc = LinearMPC(cfg.N, 2, 1, G, soft, A_pat, B_pat, cfg.settings, cfg.slack_l1, cfg.slack_l2)
+        self.mpc = LinearMPC(cfg.N, 2, 1, G, soft, A_pat, B_pat, cfg.settings, cfg.slack_l1, cfg.slack_l2,
+                             x_scale=cfg.x_scale, u_scale=None if cfg.u_scale is None else [cfg.u_scale])
 
     @property
     def N(self) -> int:

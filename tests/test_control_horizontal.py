@@ -16,7 +16,7 @@ from control.solver import SolverSettings
 from control.tightening import tightening_margins
 
 TIGHT = SolverSettings(eps_abs=1e-9, eps_rel=1e-9, max_iter=200000, time_limit=0, first_time_limit=0,
-                       polishing=True)
+                       polishing=True, check_dualgap=True)  # reference solves: every stopping test on
 
 
 @pytest.fixture(scope="module")

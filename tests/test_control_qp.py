@@ -13,7 +13,7 @@ from control.results import Status
 from control.solver import OSQPSolver, SolverSettings
 
 TIGHT = SolverSettings(eps_abs=1e-9, eps_rel=1e-9, max_iter=200000, time_limit=0, first_time_limit=0,
-                       polishing=True)
+                       polishing=True, check_dualgap=True)  # reference solves: every stopping test on
 
 
 def cvxpy_mpc(A, B, N, x0, Q, R, QN, xr, ur, c, u_lb, u_ub, G, g_lb, g_ub, soft, l1, l2):

@@ -12,7 +12,7 @@ from control.solver import SolverSettings
 from control.vertical import VerticalConfig, VerticalMPC, fixedwing_vertical_config
 
 TIGHT = SolverSettings(eps_abs=1e-8, eps_rel=1e-8, max_iter=200000, time_limit=0, first_time_limit=0,
-                       polishing=True)
+                       polishing=True, check_dualgap=True)  # reference solves: every stopping test on
 QV = c2d_zoh(quad_vertical_continuous(), 0.1)
 
 
