@@ -157,3 +157,22 @@ def test_moving_base_relative_vector_and_length(const):
     base_err = [np.linalg.norm(s.base_pos - deck(e.truth.t_true)) for s, e in fixed]
     assert max(base_err) > 0.05
 
+
+
+def test_filter_restarts_when_the_rover_jumps(const):
+    """A rover that teleports 200 m (e.g. a log spliced from two sites) must not stay lost:
+    the code DDs disagree with the prediction, the filter restarts from SPP and fixes again."""
+    far = enu_to_ecef([200.0, 150.0, 0.0], BASE)
+    sim = ObservationSimulator(const, {"base": BASE, "a": ROVER, "b": far}, ErrorModel(), seed=1)
+    nav = sim.store(T0, T0 + 30)
+    eps = sim.run(T0, 30)
+    solver = RtkSolver(RtkOptions(systems="GEC"))
+    solver.set_base_position(BASE)
+    sols = []
+    for k in range(30):
+        rover = eps["a"][k] if k < 15 else eps["b"][k]
+        sols.append(solver.update(rover.epoch, eps["base"][k].epoch, nav))
+    assert solver.stats["restarts"] >= 1
+    late = [s for s in sols[20:] if s.status == Q_FIX]
+    assert len(late) >= 8
+    assert all(np.linalg.norm(s.pos - far) < 0.05 for s in late)

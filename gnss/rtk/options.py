@@ -37,8 +37,9 @@ class RtkOptions:
     ar: "continuous" (fix each epoch, no feedback), "instantaneous" (every epoch from scratch),
         "fix-and-hold" (validated fixes fed back as tight constraints), "off" (float only).
     ratio: ratio-test threshold; ratio_adaptive: demo5's threshold that varies with the number
-        of ambiguities; min_success: bootstrapped success-rate gate; min_fix_ambiguities;
-        glonass_ar: also fix GLONASS (needs matching inter-channel biases; off by default).
+        of ambiguities; min_success: bootstrapped success-rate gate; min_fix_ambiguities. GLONASS
+        (FDMA) ambiguities are kept float: their double differences carry receiver
+        inter-channel biases and a common phase offset times the wavelength difference.
     min_lock_epochs: epochs an ambiguity must be tracked before it enters AR.
     hold_after: consecutive fixed epochs before fix-and-hold starts feeding back;
         hold_sigma_cycles: sigma of the hold constraint.
@@ -73,7 +74,6 @@ class RtkOptions:
     min_success: float = 0.999
     min_fix_ambiguities: int = 4
     partial_ar: bool = True
-    glonass_ar: bool = False
     min_lock_epochs: int = 0
     hold_after: int = 5
     hold_sigma_cycles: float = 0.03

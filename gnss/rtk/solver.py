@@ -68,7 +68,7 @@ class RtkSolver:
         self._nfix = 0
         self.stats = {"epochs": 0, "fixed": 0, "float": 0, "single": 0, "none": 0,
                       "rejected_rows": 0, "amb_resets": 0, "slips": 0, "hold_updates": 0,
-                      "fix_rejected_validation": 0, "length_updates": 0}
+                      "fix_rejected_validation": 0, "length_updates": 0, "restarts": 0}
 
     # ------------------------------------------------------------------------------------
     def set_base_position(self, ecef) -> None:
@@ -141,7 +141,7 @@ class RtkSolver:
             self.stats["slips"] += len(slipped)
             self.st.remove_ambiguities(slipped)
         self._base_slips = set()  # applied once per base epoch
-        return self._measure(rover, rz, age)
+        return self._measure(rover, rz, age, nav)
 
     # ------------------------------------------------------------------------------------
     def _predict(self, dt: float) -> None:
@@ -169,7 +169,8 @@ class RtkSolver:
             idx = np.arange(n, st.x.size)
             st.P[idx, idx] += opt.amb_process_noise ** 2 * abs(dt)
 
-    def _measure(self, rover: Epoch, rz: ZdObs, age: float) -> Solution:
+    def _measure(self, rover: Epoch, rz: ZdObs, age: float, nav: EphemerisStore,
+                 restarted: bool = False) -> Solution:
         opt, st = self.opt, self.st
         bz, bm = self._base_zd, self._base_model
         rpos = self._base_xyz + st.x[:3]
@@ -197,10 +198,22 @@ class RtkSolver:
         use_l = np.ones(sd.n, bool)
         use_p = np.ones(sd.n, bool)
         self._xlin = st.x[:3].copy()
-        for _attempt in range(8):
+        for attempt in range(8):
             H, v, R, m = self._dd_system(sd, cols, use_l, use_p)
             if len(v) == 0:
                 return self._fail(rover, "no double differences (one satellite per group)", age)
+            vp = v[m["n_l"]:m["n_l"] + m["n_p"]]
+            if attempt == 0 and not restarted and len(vp) >= 3 and \
+                    np.median(np.abs(vp)) > opt.max_innovation_m / 3.0:
+                # Most code DDs disagree with the predicted baseline: the filter has lost the
+                # rover (long outage, wrong dynamics). Restart from SPP.
+                sol = self._spp("rover", nav, rover)
+                if not sol.ok:
+                    return self._fail(rover, f"filter lost and no SPP: {sol.reason}", age)
+                self.stats["restarts"] += 1
+                self.st.init_position(sol.pos - self._base_xyz, VAR_POS_INIT)
+                self._nfix = 0
+                return self._measure(rover, rz, age, nav, restarted=True)
             S_diag = ((H @ st.P) * H).sum(axis=1) + np.diag(R)
             w = np.abs(v) / np.sqrt(S_diag)
             bad = (w > opt.reject_sigma) | (np.abs(v) > opt.max_innovation_m)
@@ -362,7 +375,7 @@ class RtkSolver:
                 continue
             inf = st.info[k]
             if inf.half_cycle or inf.lock < opt.min_lock_epochs or (
-                    k[0][0] == "R" and not opt.glonass_ar):
+                    k[0][0] == "R"):
                 elig[i] = False
         idx = np.flatnonzero(elig)
         cols = np.array([st.amb[keys[i]] for i in idx], int)
