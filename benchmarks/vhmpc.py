@@ -26,7 +26,7 @@ EPS = 1e-4
 SET = ADMMSettings(eps_abs=EPS, eps_rel=EPS)
 OSQP_KW = dict(verbose=False, eps_abs=EPS, eps_rel=EPS, check_termination=25, adaptive_rho_interval=50,
                polishing=False, warm_starting=True)
-STEPS = 25
+STEPS = 40  # timed samples per case, after one untimed cold-start sample
 
 
 def ms(t):
@@ -71,19 +71,21 @@ def refactor_vs_N(data, Ns):
 
 
 def vh_steps(prob, Nc, ltv_models=None):
-    """Per-step wall time (s) of testing horizons Nc-1, Nc-2, Nc for (a), (b), (c)."""
+    """Per-step wall time (s) of testing horizons Nc-1, Nc-2, Nc for (a), (b), (c), and the
+    ADMM iterations per step. Sample 0 (cold start of every method) is not timed."""
     mpc = prob.mpc
     solver = mpc.solver
     data0 = solver.data.copy()
     horizons = (Nc - 1, Nc - 2, Nc)
     ta, tb, tc, diffs = [], [], [], []
+    iters = {"a": 0, "b": 0, "c": 0}
     cached = {}
     if ltv_models is None:
         for N in horizons:
             P, q, A, l, u, mp = to_sparse(data0, N)
             cached[N] = (osqp_setup(P, q, A, l, u), mp)
     prev_a, prev_c = {}, {}
-    for k in range(STEPS):
+    for k in range(STEPS + 1):
         x0 = initial_state(prob.xs, k)
         lc, uc = mpc.stages.coupling_bounds(x0)
         if ltv_models is not None:
@@ -100,6 +102,7 @@ def vh_steps(prob, Nc, ltv_models=None):
                 solver.warm_start(x=prev_c[N].x, y=(prev_c[N].yl, prev_c[N].yc))
             sols[N] = solver.solve()
         tc.append(time.perf_counter() - t0)
+        iters["c"] += sum(sl.iterations for sl in sols.values()) if k else 0
         prev_c = sols
         d = solver.data
         # ---- (a) osqp, new setup per horizon (matrix assembly excluded)
@@ -114,6 +117,7 @@ def vh_steps(prob, Nc, ltv_models=None):
             r = m.solve()
             t += time.perf_counter() - t0
             prev_a[N] = (r.x, r.y)
+            iters["a"] += r.info.iter if k else 0
             if sols[N].ok and r.info.status_val == 1:
                 diffs.append(np.abs(mp.stage_to_x(sols[N].x) - r.x).max())
         ta.append(t)
@@ -125,10 +129,12 @@ def vh_steps(prob, Nc, ltv_models=None):
                 P, q, A, l, u, _ = flat[N]
                 t0 = time.perf_counter()
                 m.update(q=q, l=l, u=u)
-                m.solve()
+                iters["b"] += m.solve().info.iter if k else 0
                 t += time.perf_counter() - t0
             tb.append(t)
-    return np.array(ta), np.array(tb), np.array(tc), max(diffs) if diffs else float("nan")
+    cut = lambda t: np.array(t[1:])
+    per = {m: round(v / STEPS, 1) for m, v in iters.items() if v}
+    return cut(ta), cut(tb), cut(tc), max(diffs) if diffs else float("nan"), per
 
 
 def accuracy(prob, Ns):
@@ -167,11 +173,12 @@ def main():
     out["setup_ms_osqp_by_N"] = {str(N): round(rf[N][1], 3) for N in Ns}
     diffs = []
     for Nc in (100, 200):
-        ta, tb, tc, dmax = vh_steps(prob, Nc)
+        ta, tb, tc, dmax, its = vh_steps(prob, Nc)
         diffs.append(dmax)
         print(f"LTI N~{Nc}: step ms p50/p99  (a) setup {ms(np.median(ta)):.2f}/{ms(np.percentile(ta, 99)):.2f}"
               f"  (b) cached {ms(np.median(tb)):.2f}/{ms(np.percentile(tb, 99)):.2f}"
-              f"  (c) ours {ms(np.median(tc)):.2f}/{ms(np.percentile(tc, 99)):.2f}")
+              f"  (c) ours {ms(np.median(tc)):.2f}/{ms(np.percentile(tc, 99)):.2f}   ADMM iterations/step {its}")
+        out[f"lti_N{Nc}_iterations_per_step"] = its
         out[f"lti_N{Nc}_ms_p50"] = {"osqp_setup": round(ms(np.median(ta)), 3),
                                    "osqp_cached": round(ms(np.median(tb)), 3), "ours": round(ms(np.median(tc)), 3)}
         if Nc == 100:
@@ -179,15 +186,16 @@ def main():
             out["lti_ratio_vs_cached"] = round(float(np.median(tc) / np.median(tb)), 3)
             out["lti_ratio_vs_setup"] = round(float(np.median(tc) / np.median(ta)), 3)
     # LTV: the boat turns at 0.1 rad/s; each sample's model sequence is re-linearized along it.
-    heading = 0.01 * np.arange(STEPS + 201)
+    heading = 0.01 * np.arange(STEPS + 202)
     seq = ltv_quadboat_models(prob.setup, heading)
     for Nc in (100,):
         prob_l = quadboat_vh(cfg=VHConfig(N_max=201))
-        models = [(seq[0][k:k + 201], seq[1][k:k + 201]) for k in range(STEPS)]
-        ta, _, tc, dmax = vh_steps(prob_l, Nc, models)
+        models = [(seq[0][k:k + 201], seq[1][k:k + 201]) for k in range(STEPS + 1)]
+        ta, _, tc, dmax, its = vh_steps(prob_l, Nc, models)
         diffs.append(dmax)
         print(f"LTV N~{Nc}: step ms p50/p99  (a) setup {ms(np.median(ta)):.2f}/{ms(np.percentile(ta, 99)):.2f}"
-              f"  (c) ours {ms(np.median(tc)):.2f}/{ms(np.percentile(tc, 99)):.2f}")
+              f"  (c) ours {ms(np.median(tc)):.2f}/{ms(np.percentile(tc, 99)):.2f}   ADMM iterations/step {its}")
+        out["ltv_N100_iterations_per_step"] = its
         out["ltv_ratio_vs_setup"] = round(float(np.median(tc) / np.median(ta)), 3)
         out["ltv_N100_ms_p50"] = {"osqp_setup": round(ms(np.median(ta)), 3), "ours": round(ms(np.median(tc)), 3)}
     out["max_step_solution_diff_vs_osqp_eps1e-4"] = round(float(max(diffs)), 6)

@@ -205,6 +205,7 @@ class StageOSQP:
         K, nv, m, nc = d.K, d.nv, d.m, d.nc
         self.D, self.Dt, self.El, self.Elt, self.Ec, self.c = ruiz(d, settings.scaling) if settings.scaling else (
             np.ones((K, nv)), np.ones((K, nv)), np.ones((K, m)), np.ones((K, m)), np.ones((K, nc)), 1.0)
+        self._masks = None
         self._scale_matrices(0)
         self._scale_vectors()
         z = lambda *s: np.zeros(s)
@@ -223,38 +224,71 @@ class StageOSQP:
         self.set_horizon(d.N_max if N is None else N)
 
     # ------------------------------------------------------------ data
-    def _scale_matrices(self, k0: int):
+    def _scale_matrices(self, k0: int, j: int = 0, fields=("P", "Pt", "C", "Ct", "E", "F")):
+        """Scaled matrices of stages (coupling blocks) j.. and invalidate the factors from k0."""
         d, D, Dt, c = self._pd, self.D, self.Dt, self.c
-        self.Ps = c * d.P * D[:, :, None] * D[:, None, :]
-        self.Pts = c * d.Pt * Dt[:, :, None] * Dt[:, None, :]
-        self.Cs = d.C * self.El[:, :, None] * D[:, None, :]
-        self.Cts = d.Ct * self.Elt[:, :, None] * Dt[:, None, :]
-        self.Es = np.ascontiguousarray(d.E * self.Ec[:, :, None] * D[:, None, :])
-        self.Ets = np.ascontiguousarray(d.E * self.Ec[:, :, None] * Dt[:, None, :])
-        F = np.zeros_like(d.F)
-        F[1:] = d.F[1:] * self.Ec[1:, :, None] * D[:-1, None, :]
-        self.F = F
-        _, self.Ppi, self.Ppj = _pattern(self.Ps, self.Pts)
-        _, self.Cpi, self.Cpj = _pattern(self.Cs, self.Cts)
-        emask, self.Epi, self.Epj = _pattern(self.Es, self.Ets)
-        _, self.Fpi, self.Fpj = _pattern(self.F)
-        ecols = np.flatnonzero(emask.any(axis=0))
-        if hasattr(self, "ecols") and not np.array_equal(ecols, self.ecols):
-            self.WT = np.zeros((d.K, ecols.size, d.nv))
-            self.WTt = np.zeros((ecols.size, d.nv))
-            k0 = 0
-        self.ecols = np.ascontiguousarray(ecols, np.int64)
-        self.Pc, self.Cc = self.Ps.copy(), self.Cs.copy()
-        # values on the union patterns, for the per-iteration products
-        self.Pvi, self.Pvt = self.Ps[:, self.Ppi, self.Ppj], self.Pts[:, self.Ppi, self.Ppj]
-        self.Cvi, self.Cvt = self.Cs[:, self.Cpi, self.Cpj], self.Cts[:, self.Cpi, self.Cpj]
-        self.Evi, self.Evt = self.Es[:, self.Epi, self.Epj], self.Ets[:, self.Epi, self.Epj]
-        self.E, self.Ev = self.Es.copy(), self.Evi.copy()
-        self.Dc = D.copy()  # variable scaling of the current roles
-        self.Fv = np.ascontiguousarray(self.F[:, self.Fpi, self.Fpj])
-        self.Pv, self.Cv = self.Pvi.copy(), self.Cvi.copy()
-        if getattr(self, "_N", -1) >= 0:
-            N = self._N
+        sl = slice(j, d.K)
+        if j == 0 or not hasattr(self, "Ps"):
+            j, sl = 0, slice(0, d.K)
+            fields = ("P", "Pt", "C", "Ct", "E", "F")
+            z = np.zeros_like
+            self.Ps, self.Pts, self.Cs, self.Cts = z(d.P), z(d.P), z(d.C), z(d.C)
+            self.Es, self.Ets, self.F = z(d.E), z(d.E), z(d.F)
+        Ds, Dts = D[sl], Dt[sl]
+        if "P" in fields:
+            self.Ps[sl] = c * d.P[sl] * Ds[:, :, None] * Ds[:, None, :]
+        if "Pt" in fields:
+            self.Pts[sl] = c * d.Pt[sl] * Dts[:, :, None] * Dts[:, None, :]
+        if "C" in fields:
+            self.Cs[sl] = d.C[sl] * self.El[sl, :, None] * Ds[:, None, :]
+        if "Ct" in fields:
+            self.Cts[sl] = d.Ct[sl] * self.Elt[sl, :, None] * Dts[:, None, :]
+        if "E" in fields:
+            self.Es[sl] = d.E[sl] * self.Ec[sl, :, None] * Ds[:, None, :]
+            self.Ets[sl] = d.E[sl] * self.Ec[sl, :, None] * Dts[:, None, :]
+        f0 = max(j, 1)
+        if "F" in fields:
+            self.F[f0:] = d.F[f0:] * self.Ec[f0:, :, None] * D[f0 - 1:-1, None, :]
+        groups = [(("P", "Pt"), (self.Ps, self.Pts)), (("C", "Ct"), (self.Cs, self.Cts)), (("E",), (self.Es, self.Ets)),
+                  (("F",), (self.F,))]
+        grown = j == 0 or any(np.any(_pattern(*(m[sl] for m in arrs))[0] & ~old)
+                              for (names, arrs), old in zip(groups, self._masks) if set(names) & set(fields))
+        if grown:
+            # (re)build the union patterns and the value arrays of all stages
+            full = ((self.Ps, self.Pts), (self.Cs, self.Cts), (self.Es, self.Ets), (self.F,))
+            pats = [_pattern(*m) for m in full]
+            self._masks = [p[0] for p in pats]
+            (_, self.Ppi, self.Ppj), (_, self.Cpi, self.Cpj), (emask, self.Epi, self.Epj), (_, self.Fpi, self.Fpj) = pats
+            ecols = np.flatnonzero(emask.any(axis=0))
+            if hasattr(self, "ecols") and not np.array_equal(ecols, self.ecols):
+                self.WT = np.zeros((d.K, ecols.size, d.nv))
+                self.WTt = np.zeros((ecols.size, d.nv))
+                k0 = 0
+            self.ecols = np.ascontiguousarray(ecols, np.int64)
+            j, sl = 0, slice(0, d.K)
+            self.Pvi, self.Pvt = self.Ps[:, self.Ppi, self.Ppj], self.Pts[:, self.Ppi, self.Ppj]
+            self.Cvi, self.Cvt = self.Cs[:, self.Cpi, self.Cpj], self.Cts[:, self.Cpi, self.Cpj]
+            self.Evi, self.Evt = self.Es[:, self.Epi, self.Epj], self.Ets[:, self.Epi, self.Epj]
+            self.Fv = np.ascontiguousarray(self.F[:, self.Fpi, self.Fpj])
+            self.Pc, self.Cc, self.E = self.Ps.copy(), self.Cs.copy(), self.Es.copy()
+            self.Pv, self.Cv, self.Ev = self.Pvi.copy(), self.Cvi.copy(), self.Evi.copy()
+            self.Dc = D.copy()  # variable scaling of the current roles
+        else:
+            # values on the union patterns, for the per-iteration products
+            if "P" in fields or "Pt" in fields:
+                self.Pvi[sl], self.Pvt[sl] = self.Ps[sl][:, self.Ppi, self.Ppj], self.Pts[sl][:, self.Ppi, self.Ppj]
+                self.Pc[sl], self.Pv[sl] = self.Ps[sl], self.Pvi[sl]
+            if "C" in fields or "Ct" in fields:
+                self.Cvi[sl], self.Cvt[sl] = self.Cs[sl][:, self.Cpi, self.Cpj], self.Cts[sl][:, self.Cpi, self.Cpj]
+                self.Cc[sl], self.Cv[sl] = self.Cs[sl], self.Cvi[sl]
+            if "E" in fields:
+                self.Evi[sl], self.Evt[sl] = self.Es[sl][:, self.Epi, self.Epj], self.Ets[sl][:, self.Epi, self.Epj]
+                self.E[sl], self.Ev[sl] = self.Es[sl], self.Evi[sl]
+            if "F" in fields:
+                self.Fv[f0:] = self.F[f0:][:, self.Fpi, self.Fpj]
+            self.Dc[sl] = D[sl]
+        N = getattr(self, "_N", -1)
+        if N >= j:
             self.Pc[N], self.Cc[N], self.Pv[N], self.Cv[N] = self.Pts[N], self.Cts[N], self.Pvt[N], self.Cvt[N]
             self.E[N], self.Ev[N], self.Dc[N] = self.Ets[N], self.Evt[N], self.Dt[N]
         self._invalidate(k0)
@@ -330,10 +364,13 @@ class StageOSQP:
             getattr(d, name)[j:] = v
             if name in ("E", "F"):
                 first = min(first, max(j - 1, 0))
-        p, pd = self.perm, self._pd
-        pd.P, pd.Pt = d.P[:, p][:, :, p], d.Pt[:, p][:, :, p]
-        pd.C, pd.Ct, pd.E, pd.F = d.C[:, :, p], d.Ct[:, :, p], d.E[:, :, p], d.F[:, :, p]
-        self._scale_matrices(first)
+        p, pd, s = self.perm, self._pd, slice(j, d.K)
+        given = [n for n, v in dict(P=P, Pt=Pt, C=C, Ct=Ct, E=E, F=F).items() if v is not None]
+        for name in given:
+            src = getattr(d, name)[s]
+            getattr(pd, name)[s] = src[:, p][:, :, p] if name in ("P", "Pt") else src[:, :, p]
+        if given:
+            self._scale_matrices(first, j, tuple(given))
 
     # ------------------------------------------------------------ horizon
     @property

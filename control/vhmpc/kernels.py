@@ -40,7 +40,11 @@ _LA = {'reassoc', 'contract', 'arcp'}  # no 'ninf'/'nnan': bounds are infinite
 # ------------------------------------------------------------------ dense helpers
 @njit(cache=True)
 def _chol(S, L):
-    """Lower Cholesky S = L L' (row-major loops); False if S is not positive definite."""
+    """Lower Cholesky S = L L' (row-major loops); False if S is not positive definite.
+
+    L's diagonal holds the reciprocals 1/L_ii: the substitutions then multiply,
+    and a division (~5x the latency of a multiply) is off their critical path.
+    """
     n = S.shape[0]
     for j in range(n):
         s = S[j, j]
@@ -49,12 +53,12 @@ def _chol(S, L):
         if not s > 0.0:
             return False
         d = np.sqrt(s)
-        L[j, j] = d
         for i in range(j + 1, n):
             t = S[i, j]
             for p in range(j):
                 t -= L[i, p] * L[j, p]
             L[i, j] = t / d
+        L[j, j] = 1.0 / d
         for i in range(j):
             L[i, j] = 0.0
     return True
@@ -62,13 +66,13 @@ def _chol(S, L):
 
 @njit(cache=True, fastmath=_LA)
 def _fwd(L, b):
-    """b <- L^-1 b."""
+    """b <- L^-1 b (L from _chol, reciprocal diagonal)."""
     n = L.shape[0]
     for i in range(n):
         s = b[i]
         for p in range(i):
             s -= L[i, p] * b[p]
-        b[i] = s / L[i, i]
+        b[i] = s * L[i, i]
 
 
 @njit(cache=True, fastmath=_LA)
@@ -76,7 +80,7 @@ def _bwd(L, b):
     """b <- L^-T b (column sweep so that L is read by rows)."""
     n = L.shape[0]
     for i in range(n - 1, -1, -1):
-        xi = b[i] / L[i, i]
+        xi = b[i] * L[i, i]
         b[i] = xi
         for p in range(i):
             b[p] -= L[i, p] * xi
@@ -186,7 +190,7 @@ def kkt_solve(N, Lint, WT, WTt, Lterm, ecols, Lfirst, Wlo, Whi, b, x):
             s = xk[i]
             for p in range(0 if k == N else Lfirst[i], i):  # the terminal factor is dense
                 s -= L[i, p] * xk[p]
-            xk[i] = s / L[i, i]
+            xk[i] = s * L[i, i]
     for k in range(N, -1, -1):
         L = Lterm if k == N else Lint[k]
         xk = x[k]
@@ -198,7 +202,7 @@ def kkt_solve(N, Lint, WT, WTt, Lterm, ecols, Lfirst, Wlo, Whi, b, x):
                 for a in range(Wlo[c], Whi[c]):
                     xk[a] -= Wk[c, a] * v
         for i in range(nv - 1, -1, -1):
-            xi = xk[i] / L[i, i]
+            xi = xk[i] * L[i, i]
             xk[i] = xi
             for p in range(0 if k == N else Lfirst[i], i):
                 xk[p] -= L[i, p] * xi
