@@ -75,6 +75,23 @@ def test_smoothing_reduces_position_noise(const):
     assert np.linalg.norm(rms[False]) > 0.5        # the noise was there to remove
 
 
+def test_smoothing_has_no_lag_on_a_moving_receiver(const):
+    # The phase carries the dynamics: on a boat at 5 m/s with code noise only, the smoothed
+    # solution follows the truth (no lag) and is less noisy than the raw one.
+    from gnss.sim.trajectory import boat_path
+
+    em = ErrorModel.off(code_sigma_m=0.5, phase_sigma_m=0.002)
+    sim = ObservationSimulator(const, {"a": boat_path(SITE, T0, speed_mps=5.0)}, em, seed=4)
+    store, eps = sim.store(T0, T0 + 150), sim.run(T0, 150)["a"]
+    err = {}
+    for smooth in (False, True):
+        solver = SppSolver(store, SppOptions(smoothing=smooth, iono="off", tropo=False))
+        err[smooth] = np.array([ecef_to_enu(solver.solve(se.epoch).pos, se.truth.pos)
+                                for se in eps])[50:]
+    assert np.all(np.abs(err[True].mean(axis=0)) < 0.1), err[True].mean(axis=0)
+    assert np.all(err[True].std(axis=0) < 0.5 * err[False].std(axis=0))
+
+
 def _solve_with_smoother(eps, opts=SmoothingOptions()):
     sm = CodeSmoother(opts)
     return sm, [sm.smooth(se.epoch) for se in eps]
