@@ -1,0 +1,162 @@
+"""Closed-loop landing simulator (tools.sim): physics and sensor facts, the error-model
+GNSS statistics, the link, full landings, comm loss and the CLI output."""
+import json
+import math
+
+import numpy as np
+import pytest
+
+from estimation.quaternion import quat_multiply, quat_exp, quat_to_rot
+from tools.sim import Start, get_scenario, run_landing
+from tools.sim.controllers import EVAL_ZONE
+from tools.sim.gnss_model import FIX, FLOAT, ErrorModelGnss
+from tools.sim.link import Link
+from tools.sim.plant import Plant, Waves, Wind
+from tools.sim.scenarios import GnssErrorModel
+
+NEAR = Start(dx=-7.0, dy=2.0, h=6.0, speed=2.0)
+
+
+def test_drone_imu_integrates_back_to_the_truth():
+    """Strapdown integration of the noise-free IMU (EKF's conventions) follows the plant."""
+    waves = Waves(np.array([0.0]), np.array([1.0]), np.array([0.0]))
+    d0 = np.zeros(12)
+    d0[2], d0[3] = 10.0, 1.0
+    p = Plant(d0, np.array([0.0, 0.0, 2.0, 0.0]), waves, Wind(np.zeros(2), []))
+    p.u_drone = np.array([0.1, 0.15, 0.3, 0.5])  # roll, pitch, yaw rate and climb at once
+    rng = np.random.default_rng(0)
+    dt = 0.002
+    imu = p.drone_imu(0.0, rng, 0.0, 0.0, np.zeros(3))
+    # at rest-like level hover the accelerometer reads +g up
+    assert imu.accel[2] == pytest.approx(9.80665 + (0.5 - 0.0) / 0.4, rel=1e-9)
+    q, v, pos = p.drone_quat(), p.drone[3:6].copy(), p.drone[0:3].copy()
+    for k in range(1000):
+        imu = p.drone_imu(k * dt, rng, 0.0, 0.0, np.zeros(3))
+        a = quat_to_rot(q) @ imu.accel + np.array([0, 0, -9.80665])
+        pos, v = pos + v * dt + 0.5 * a * dt * dt, v + a * dt
+        q = quat_multiply(q, quat_exp(imu.gyro * dt))
+        p.advance(dt)
+    assert np.linalg.norm(v - p.drone[3:6]) < 0.02
+    assert np.linalg.norm(pos - p.drone[0:3]) < 0.02
+    assert np.abs(q - p.drone_quat()).max() < 5e-3 or np.abs(q + p.drone_quat()).max() < 5e-3
+
+
+def test_waves_derivatives_are_consistent():
+    w = Waves(np.array([0.8, 0.1]), 2 * np.pi / np.array([10.0, 4.0]), np.array([0.3, 1.0]))
+    t = np.linspace(0, 20, 101)
+    h = 1e-4
+    assert np.allclose((w.z(t + h) - w.z(t - h)) / (2 * h), w.zdot(t), atol=1e-6)
+    assert np.allclose((w.zdot(t + h) - w.zdot(t - h)) / (2 * h), w.zddot(t), atol=1e-6)
+    assert w.z(t).max() <= 0.9 + 1e-12
+
+
+def test_error_model_noise_and_fix_availability():
+    m = GnssErrorModel(mtbf_fix_s=20.0, time_to_fix_s=5.0, start_fixed=True)
+    g = ErrorModelGnss(m, np.random.default_rng(3))
+    n = 15000
+    fix_err, states = [], []
+    p = np.zeros(3)
+    for k in range(n):
+        e = g.epoch(0.1 * k, p + 1.0, np.zeros(3), p, np.zeros(3))
+        states.append(e.quality)
+        if e.quality == FIX:
+            fix_err.append(e.baseline.baseline - 1.0)
+            assert e.sigma_h == m.sigma_fix_h
+        else:
+            assert e.sigma_h > 0.3
+    fix_err = np.array(fix_err)
+    assert np.std(fix_err[:, 0]) == pytest.approx(m.sigma_fix_h, rel=0.05)
+    assert np.std(fix_err[:, 2]) == pytest.approx(m.sigma_fix_v, rel=0.05)
+    # two-state Markov chain: float fraction = ttf / (mtbf + ttf) = 0.2
+    assert states.count(FLOAT) / n == pytest.approx(0.2, abs=0.05)
+
+
+def test_link_delay_loss_and_outage():
+    link = Link(0.075, 0.1, np.random.default_rng(1), outages=[(50.0, 60.0)])
+    got = []
+    for k in range(1000):
+        t = 0.1 * k
+        link.send(t, t)
+        got += [(t, m) for m in link.receive(t)]
+    delays = np.array([t - m for t, m in got])
+    assert np.all(delays >= 0.075 - 1e-9) and np.all(delays < 0.175)
+    assert link.stats["lost_outage"] == 100
+    assert link.stats["lost_random"] / 900 == pytest.approx(0.1, abs=0.03)
+    assert not any(50.0 <= m < 60.0 for _, m in got)
+
+
+def _check_landing(r):
+    assert r.landed, r.abort_reasons
+    assert r.violation <= 0.05
+    assert r.touchdown_vz >= -0.5
+    assert r.touchdown_err <= 0.3
+    # the trace agrees with the zone bookkeeping
+    tr = r.trace
+    assert np.min(tr["h_rel"] - EVAL_ZONE.h_min(tr["dx"], tr["dy"])) >= r.min_margin - 1e-9
+
+
+def test_mpc_landing_is_safe_and_deterministic():
+    sc = get_scenario("quad-boat")
+    r = run_landing(sc, "mpc", seed=4, start=NEAR)
+    _check_landing(r)
+    assert r.first_attempt and r.touchdown_t < 20.0
+    r2 = run_landing(sc, "mpc", seed=4, start=NEAR)
+    assert r2.touchdown_t == r.touchdown_t and r2.touchdown_vz == r.touchdown_vz
+
+
+def test_vhmpc_landing_reports_its_decreasing_horizon():
+    r = run_landing(get_scenario("quad-boat"), "vhmpc", seed=2, start=NEAR)
+    _check_landing(r)
+    N = r.trace["horizon"]
+    N = N[np.isfinite(N) & (N > 0)]
+    assert N.size > 10 and N[0] > N[-1]
+
+
+def test_comm_loss_longer_than_m_aborts_safely_then_lands():
+    sc = get_scenario("quad-boat-commloss").with_(comm_outage=(1.0, 1.0, 2.0))
+    r = run_landing(sc, "mpc", seed=1, start=Start(-5.0, 1.0, 5.0, 2.0))
+    assert r.aborts >= 1 and "other vehicle" in r.abort_reasons[0]
+    assert r.violation <= 0.05
+    assert r.landed and r.attempts == 2
+    assert "abort" in set(r.trace["mode"]) and "hold" in set(r.trace["mode"])
+
+
+def test_bad_mode_names_are_clear_errors():
+    with pytest.raises(ValueError, match="gnss mode"):
+        run_landing(get_scenario("quad-boat"), "mpc", gnss="rinex")
+    with pytest.raises(ValueError, match="unknown controller"):
+        run_landing(get_scenario("quad-boat"), "pid")
+    with pytest.raises(ValueError, match="unknown scenario"):
+        get_scenario("quad-car")
+
+
+def test_raw_gnss_baseline_is_centimetric_when_fixed():
+    from tools.sim.gnss_raw import RawGnss
+    g = RawGnss(GnssErrorModel(), np.random.default_rng(5))
+    errs = []
+    for k in range(20):
+        t = 0.1 * k
+        bp, bv = np.array([2.0 * t, 0.0, 0.3 * math.sin(t)]), np.array([2.0, 0.0, 0.3 * math.cos(t)])
+        dp, dv = bp + np.array([-10.0 + 0.5 * t, 3.0, 8.0 - 0.5 * t]), np.array([2.5, 0.0, -0.5])
+        e = g.epoch(t, dp, dv, bp, bv)
+        if e.quality == FIX:
+            errs.append(np.linalg.norm(e.baseline.baseline - (dp - bp)))
+    assert len(errs) >= 15 and max(errs) < 0.05
+    assert g.decoded_epochs == 20  # every boat epoch went through RTCM3 bytes
+
+
+def test_cli_sim_writes_summary_and_report(tmp_path):
+    import argparse
+
+    from tools import cmd_sim
+    p = argparse.ArgumentParser()
+    cmd_sim.register(p.add_subparsers())
+    a = p.parse_args(["sim", "--runs", "2", "--seed", "3", "-o", str(tmp_path)])
+    assert a.func(a) == 0
+    s = json.loads((tmp_path / "summary.json").read_text())["mpc"]
+    for k in ("runs", "first_attempt_rate", "retries", "failures", "safety_violations", "touchdown_vz_min_mps",
+              "touchdown_err_max_m", "time_to_land_s_median", "min_safety_margin_m", "solver_ms_p50",
+              "solver_ms_p99", "realtime_factor"):
+        assert k in s
+    assert s["runs"] == 2 and s["landed"] + s["failures"] == 2
+    assert (tmp_path / "index.html").read_text().count("data:image/png;base64,") == 4
