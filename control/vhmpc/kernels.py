@@ -336,17 +336,6 @@ def _support(v, lo, up):
 
 
 @njit(cache=True)
-def _nmax(v, k1):
-    s = 0.0
-    for k in range(k1):
-        for i in range(v.shape[1]):
-            a = abs(v[k, i])
-            if a > s:
-                s = a
-    return s
-
-
-@njit(cache=True)
 def residuals(N, cscale, Pc, Ppi, Ppj, qc, Cc, Cpi, Cpj, E, Epi, Epj, F, Fpi, Fpj,
               lo, up, lc, uc, Dv, El, Ec, x, zl, zc, yl, yc, axl, axc, px, aty, out):
     """Unscaled OSQP residuals and tolerances' ingredients into ``out``:

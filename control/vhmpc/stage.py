@@ -11,7 +11,7 @@ so one StageData serves every horizon N <= K - 1.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, replace
 
 import numpy as np
 import scipy.sparse as sp
