@@ -111,3 +111,13 @@ def test_logs_from_different_days_are_refused(shared):
     base = read_log(shared(d + "missing-beidou-STR17.rtcm3"))
     with pytest.raises(ValueError, match="do not overlap in time"):
         post_process(rover, base, RtkOptions())
+
+
+def test_four_satellites_are_never_fixed(str_pair):
+    """STR with Galileo only: 4 common satellites above 15 deg. A wrong integer set fits
+    four satellites' phases exactly; it was once fixed and held 1.4 m off. Now: float."""
+    rover, base = str_pair
+    sols = _with_base(post_process(rover, base, RtkOptions(systems="E")), base)
+    assert all(s.status == Q_FLOAT for s in sols)
+    assert all("fewer than 5" in s.reason for s in sols)
+    assert np.linalg.norm(sols[-1].pos - STR24) < 2.0

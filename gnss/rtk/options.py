@@ -41,6 +41,9 @@ class RtkOptions:
         (FDMA) ambiguities are kept float: their double differences carry receiver
         inter-channel biases and a common phase offset times the wavelength difference.
     min_lock_epochs: epochs an ambiguity must be tracked before it enters AR.
+    min_fix_sats: fewest satellites (references included) in an ambiguity set that may be
+        fixed; min_hold_sats: fewest for the fix-and-hold feedback. With 4 satellites a wrong
+        integer set can fit the phases exactly (no redundancy) and holding it is fatal.
     hold_after: consecutive fixed epochs before fix-and-hold starts feeding back;
         hold_sigma_cycles: sigma of the hold constraint.
     max_age_s: largest differential age (rover time - base time) [s] used.
@@ -75,6 +78,8 @@ class RtkOptions:
     min_fix_ambiguities: int = 4
     partial_ar: bool = True
     min_lock_epochs: int = 0
+    min_fix_sats: int = 5
+    min_hold_sats: int = 6
     hold_after: int = 5
     hold_sigma_cycles: float = 0.03
     max_age_s: float = 30.0

@@ -343,7 +343,8 @@ class RtkSolver:
             sol.quality = f"fix {out.n_fixed}/{out.n_amb}"
             self._nfix += 1
             self.stats["fixed"] += 1
-            if opt.ar == "fix-and-hold" and self._nfix >= opt.hold_after:
+            if opt.ar == "fix-and-hold" and self._nfix >= opt.hold_after and \
+                    self._ar_sats >= opt.min_hold_sats:
                 R = np.eye(len(out.z)) * opt.hold_sigma_cycles ** 2
                 st.update(out.C, out.z - out.C @ st.x, R)
                 self.stats["hold_updates"] += 1
@@ -378,6 +379,16 @@ class RtkSolver:
                     k[0][0] == "R"):
                 elig[i] = False
         idx = np.flatnonzero(elig)
+        # Groups with a single eligible satellite contribute no DD: do not count them.
+        g_ok = np.isin(sd.group[idx], [g for g in np.unique(sd.group[idx])
+                                       if np.sum(sd.group[idx] == g) >= 2])
+        idx = idx[g_ok]
+        n_sats = len(set(sd.sat[idx].tolist()))
+        self._ar_sats = n_sats
+        if n_sats < opt.min_fix_sats:
+            return ArOutcome(False, st.x, st.P, np.zeros((0, st.x.size)), np.zeros(0), 0, 0,
+                             0.0, 0.0, f"{n_sats} satellites for AR, fewer than "
+                                       f"{opt.min_fix_sats}")
         cols = np.array([st.amb[keys[i]] for i in idx], int)
         T, pri = dd_ambiguity_map(cols, sd.group[idx], sd.el[idx], st.x.size)
         out = resolve_state(st.x, st.P, T, np.degrees(pri), opt.ratio, opt.ratio_adaptive,
