@@ -55,5 +55,8 @@ def preferred_controller() -> str:
 
 
 def controller_note(name: str) -> str:
-    """A sentence to print when a controller is not what its name promises (else '')."""
-    return ""
+    """What the controller name stands for in this simulator (printed with results)."""
+    if name == "vhmpc":
+        return ("vhmpc: variable-horizon horizontal MPC (control.vhmpc, rendezvous terminal set, horizon "
+                f"search) with the fixed-horizon vertical MPC (N = {MPC_HORIZON}) and LQR hand-over")
+    return f"mpc: fixed-horizon decoupled MPC of Algorithm 2 (control.landing, N = {MPC_HORIZON})"

@@ -66,6 +66,10 @@ def fig_horizon_solver(results: list[RunResult], title: str) -> str:
         ax.plot(t, tr["horizon"], lw=1.0)
         ax2.plot(t, tr["solver_ms"], lw=0.6, ls="--", alpha=0.7)
     ax.set(xlabel="time (s)", ylabel="horizon N (samples, solid)", title=title)
+    ms = np.concatenate([r.trace["solver_ms"] for r in results[:10]])
+    ms = ms[np.isfinite(ms)]
+    if ms.size:  # the first call of a process may include numba compilation: keep the axis readable
+        ax2.set_ylim(0, 1.5 * np.percentile(ms, 99) if ms.size > 20 else 1.2 * ms.max())
     ax2.set_ylabel("controller step (ms, dashed)")
     return _png(fig)
 
