@@ -7,8 +7,7 @@ import time
 from pathlib import Path
 
 from .sim.controllers import CONTROLLERS, controller_note
-from .sim.montecarlo import run_seed, summarize
-from .sim.engine import run_landing
+from .sim.montecarlo import run_seeds, summarize
 from .sim.report import write_report
 from .sim.scenarios import SCENARIOS, get_scenario
 
@@ -50,12 +49,15 @@ def run(args) -> int:
             notes.append(note)
         bar = _progress(args.runs, f"{args.scenario} {name}")
         t0 = time.perf_counter()
-        res = []
-        for k in range(args.runs):
-            res.append(run_landing(sc, name, seed=run_seed(args.seed, k), gnss=args.gnss))
+        done = []
+
+        def tick(r):
+            done.append(r)
             if bar is not None:
                 bar.update(1)
-                bar.set_postfix(landed=sum(r.landed for r in res), aborts=sum(r.aborts for r in res))
+                bar.set_postfix(landed=sum(x.landed for x in done), aborts=sum(x.aborts for x in done))
+
+        res = run_seeds(sc, name, args.seed, args.runs, args.gnss, progress=tick)
         if bar is not None:
             bar.close()
         by_ctrl[name] = res

@@ -15,7 +15,7 @@ import math
 import numpy as np
 
 from estimation import GnssFix, RelativeBaseline
-from gnss.geodesy import covariance_ecef_to_enu, ecef_to_enu, enu_rotation, ecef_to_geodetic, geodetic_to_ecef
+from gnss.geodesy import enu_rotation, geodetic_to_ecef
 from gnss.reader import StreamDecoder
 from gnss.obs import Epoch
 from gnss.rtk import RtkOptions, RtkSolver

@@ -2,7 +2,6 @@
 of summary.json (one object per controller)."""
 from __future__ import annotations
 
-import time
 from collections import Counter
 
 import numpy as np
@@ -71,9 +70,3 @@ def summarize(results: list[RunResult], wall_s: float | None = None) -> dict:
         "abort_reasons": dict(reasons),
         "gnss_epochs": dict(sum((Counter(r.gnss_counts) for r in results), Counter())),
     }
-
-
-def timed_runs(sc: Scenario, controller: str, seed: int, runs: int, gnss: str = "model", progress=None):
-    t0 = time.perf_counter()
-    res = run_seeds(sc, controller, seed, runs, gnss, progress)
-    return res, time.perf_counter() - t0
