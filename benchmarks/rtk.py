@@ -4,6 +4,8 @@ Measures, in one run:
   str_wall_s        bytes -> .pos: read both .rtcm3 logs, kinematic fix-and-hold RTK of every
                     rover epoch, .pos written (imports and numba cache load excluded: a warm-up
                     run on 30 epochs first)
+  str_cpu_s         the same in process CPU time (less sensitive to other load on the
+                    machine; load_avg_1min is printed alongside)
   read_s, solve_s   the two parts of it
   epoch_ms_p50/p99  latency of RtkSolver.update per rover epoch with base data
   spp_ms_p50        in the same run, SPP of the same rover epochs (peer inside the project;
@@ -117,6 +119,7 @@ def main() -> int:
     post_process(r30, b, RtkOptions())
 
     out = Path(tempfile.mkdtemp()) / "str.pos"
+    c0 = time.process_time()
     t0 = time.perf_counter()
     rover = read_log(ROVER)
     base = read_log(BASE)
@@ -127,6 +130,8 @@ def main() -> int:
     write_rtk_pos(out, sols, opts, inputs=[str(ROVER), str(BASE)])
     t2 = time.perf_counter()
     res["str_wall_s"] = round(t2 - t0, 3)
+    res["str_cpu_s"] = round(time.process_time() - c0, 3)
+    res["load_avg_1min"] = round(os.getloadavg()[0], 2)
     res["read_s"] = round(t1 - t0, 3)
     res["solve_s"] = round(t2 - t1, 3)
     t_b0 = base.epochs[0].time.seconds
