@@ -20,7 +20,7 @@ import scipy.sparse as sp
 
 from control.vhmpc import ADMMSettings, StageOSQP, to_sparse
 from control.vhmpc.outer import VHConfig
-from control.vhmpc.scenarios import ltv_quadboat_models, quadboat_vh
+from control.vhmpc.scenarios import ltv_quadboat_models, quadboat_initial_horizon, quadboat_vh
 
 EPS = 1e-4
 SET = ADMMSettings(eps_abs=EPS, eps_rel=EPS)
@@ -137,6 +137,30 @@ def vh_steps(prob, Nc, ltv_models=None):
     return cut(ta), cut(tb), cut(tc), max(diffs) if diffs else float("nan"), per
 
 
+def closed_loop(dx, dy, c=200.0):
+    """VH-MPC landing on the linear quadcopter/boat model with the thesis budget t_max = 50 ms:
+    (N, wall ms) per sample from the start to the rendezvous."""
+    prob = quadboat_vh(cfg=VHConfig(N_max=201, c=c, t_max=0.05))
+    x = prob.xs.copy()
+    x[0], x[1] = dx, dy
+    guess = quadboat_initial_horizon(prob, x)
+    trace, plan, missed = [], None, 0
+    for _ in range(300):
+        r = prob.mpc.step(x, N_guess=guess)
+        if r.ok:
+            plan = list(r.U)
+            trace.append((r.N, ms(r.seconds)))
+        else:
+            # no plan within the budget: replay the last plan (what the supervisor does)
+            missed += 1
+            if not plan:
+                raise RuntimeError(f"closed loop: first sample failed ({r.status})")
+        x = prob.A @ x + prob.B @ plan.pop(0)
+        if r.ok and r.N <= prob.mpc.cfg.N_min:
+            break
+    return guess, np.array(trace), missed
+
+
 def accuracy(prob, Ns):
     """Max |x_ours - x_osqp| at tight tolerances (1e-7) on the rendezvous QP."""
     worst = 0.0
@@ -198,6 +222,18 @@ def main():
         out["ltv_N100_iterations_per_step"] = its
         out["ltv_ratio_vs_setup"] = round(float(np.median(tc) / np.median(ta)), 3)
         out["ltv_N100_ms_p50"] = {"osqp_setup": round(ms(np.median(ta)), 3), "ours": round(ms(np.median(tc)), 3)}
+    for dx, dy in ((-15.0, 6.0), (-40.0, 10.0)):
+        guess, tr, missed = closed_loop(dx, dy)
+        dN = np.diff(tr[:, 0])
+        key = f"closed_loop_dx{int(-dx)}"
+        out[key] = {"N_guess": guess, "N_first": int(tr[0, 0]), "samples": len(tr) + missed, "missed": missed,
+                    "share_dN_minus1": round(float(np.mean(dN == -1)), 3),
+                    "step_ms_median_first10": round(float(np.median(tr[:10, 1])), 2),
+                    "step_ms_median_last10": round(float(np.median(tr[-10:, 1])), 2),
+                    "step_ms_max": round(float(tr[:, 1].max()), 2)}
+        print(f"closed loop from dx={dx}, dy={dy}: guess N={guess}, first N={int(tr[0, 0])}, {len(tr)} samples, "
+              f"dN=-1 in {100 * np.mean(dN == -1):.0f}% of samples, step ms median first/last 10: "
+              f"{np.median(tr[:10, 1]):.1f}/{np.median(tr[-10:, 1]):.1f}, samples without a plan in budget: {missed}")
     out["max_step_solution_diff_vs_osqp_eps1e-4"] = round(float(max(diffs)), 6)
     out["max_solution_diff_vs_osqp"] = accuracy(prob, (50, 100, 200))
     out["benchmark_s"] = round(time.perf_counter() - t0, 1)

@@ -365,9 +365,12 @@ class StageOSQP:
     def _args(self):
         return (self.Pv, self.qc, self.Cv, self.Cpi, self.Cpj, self.Ev, self.Epi, self.Epj, self.Fv, self.Fpi, self.Fpj)
 
-    def solve(self) -> StageSolution:
+    def solve(self, time_limit: float | None = None) -> StageSolution:
+        """Run OSQP's ADMM from the current iterate. time_limit (s) overrides the
+        setting for this call (checked every check_termination iterations)."""
         st = self.settings
         t0 = time.perf_counter()
+        limit = st.time_limit if time_limit is None else time_limit
         N = self._N
         self.factorize()
         el = self._elc()
@@ -401,7 +404,7 @@ class StageOSQP:
                                   self.xp, w[0], w[1], self.ztl, self.ztc):
                 status = DUAL_INFEASIBLE
                 break
-            if st.time_limit > 0 and time.perf_counter() - t0 > st.time_limit:
+            if limit > 0 and time.perf_counter() - t0 > limit:
                 status = TIME_LIMIT
                 break
             if st.adaptive_rho and it % st.adaptive_rho_interval < chunk:

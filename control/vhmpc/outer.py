@@ -178,14 +178,14 @@ class VHMPC:
         yc = interp(sol.yc, t_new, t_ref)
         self.solver.warm_start(x=w, y=(yl, yc))
 
-    def _evaluate(self, N, x0, trials, ref=None):
+    def _evaluate(self, N, x0, trials, ref=None, time_left=0.0):
         t0 = time.perf_counter()
         self.solver.set_horizon(N)
         if ref is None:
             self._warm(x0, N)
         else:
             self._warm_stretch(x0, N, ref)
-        sol = self.solver.solve()
+        sol = self.solver.solve(time_limit=max(time_left, 1e-6))
         v = sol.obj + self.solver.data.constant(N) + self.cfg.c * N if sol.ok else np.inf
         trials.append(Trial(N, sol.status, v, sol.iterations, time.perf_counter() - t0))
         return v, sol
@@ -212,7 +212,9 @@ class VHMPC:
         def consider(N):
             nonlocal best
             # neighbours start from the best plan of this sample, stretched to N
-            v, sol = self._evaluate(N, x0, trials, None if best[2] is None else (best[1], best[2]))
+            # a trial may use what is left of the budget, but the first one always runs
+            left = cfg.t_max - (time.perf_counter() - t0) if trials else cfg.t_max
+            v, sol = self._evaluate(N, x0, trials, None if best[2] is None else (best[1], best[2]), left)
             if v < best[0]:
                 best = (v, N, sol)
             return v
@@ -242,11 +244,17 @@ class VHMPC:
         v, N, sol = best
         secs = time.perf_counter() - t0
         if sol is None:
-            # no feasible horizon within the budget: the next sample resumes the growth
-            self.N_prev, self._prev = None, None
-            self._resume = int(min(cfg.N_max, last_tried + max(2, last_tried // 4)))
-            return VHResult(PRIMAL_INFEASIBLE if trials and trials[-1].status == PRIMAL_INFEASIBLE else trials[-1].status,
-                            -1, None, None, None, np.inf, trials, secs)
+            status = PRIMAL_INFEASIBLE if all(t.status == PRIMAL_INFEASIBLE for t in trials) else trials[-1].status
+            if status != PRIMAL_INFEASIBLE and self._prev is not None and self._prev[1].shape[0] > 1:
+                # out of budget, not infeasible: keep the old plan, one more sample on, for the next warm start
+                X, U, yl, yc = self._prev
+                self._prev = (X[1:], U[1:], yl[1:], yc[1:])
+                self.N_prev -= 1
+            else:
+                # no feasible horizon: the next sample resumes the growth of the horizon
+                self.N_prev, self._prev = None, None
+                self._resume = int(min(cfg.N_max, last_tried + max(2, last_tried // 4)))
+            return VHResult(status, -1, None, None, None, np.inf, trials, secs)
         X, U, S = self.stages.split(sol.x, N)
         self.N_prev, self._resume = N, None
         # keep the plan shifted by one sample for the next warm start

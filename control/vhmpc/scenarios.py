@@ -12,7 +12,7 @@ from ..models.linear import c2d_zoh
 from ..models.quadboat import quadboat_horizontal_continuous, quadboat_horizontal_reduced
 from ..target import steady_state_target
 from ..terminal import dlqr
-from .outer import VHConfig, VHMPC
+from .outer import VHConfig, VHMPC, initial_horizon
 
 # dx, dy keep a token weight so that the DARE (terminal cost and LQR tail) has a
 # stabilizing solution; the rendezvous itself is enforced by the terminal set.
@@ -60,6 +60,18 @@ def quadboat_vh(setup: QuadBoatSetup = QuadBoatSetup(), cfg: VHConfig = VHConfig
     mpc = VHMPC(A, B, Q, R, lqr.P, lqr.K, cfg, hc.G, hc.soft, hc.g_lb, hc.g_ub, hc.u_lb, hc.u_ub, T, Tx - t, Tx + t,
                 hc.slack_l1, hc.slack_l2, xs, us)
     return QuadBoatVH(mpc, model.A, model.B, xs, us, s)
+
+
+def quadboat_initial_horizon(prob: QuadBoatVH, x, margin: float = 1.3) -> int:
+    """Time-to-rendezvous guess (samples) from the relative position and velocity of the
+    reduced state x, with the acceleration the attitude limit allows (g tan(limit))."""
+    s = prob.setup
+    rel_p = np.hypot(x[0], x[1])
+    rel_v = np.array([x[2] - x[8], x[3] - s.v_ref * x[9]])
+    closing = -float(rel_v @ np.array([x[0], x[1]])) / max(rel_p, 1e-9)
+    a_max = 9.81 * np.tan(s.attitude_limit)
+    return initial_horizon(rel_p, closing, a_max, s.drone_speed_max, s.dt, margin,
+                           prob.mpc.cfg.N_min, prob.mpc.cfg.N_max)
 
 
 def ltv_quadboat_models(s: QuadBoatSetup, psi_seq):
