@@ -7,7 +7,13 @@ step_cpu_ms = CPU time of the same step (robust to other load on the machine);
 qp_ms = the two OSQP solve calls only. The per-solve time limit is raised to
 1 s here so that the time distribution is measured rather than truncated;
 over_100ms counts steps that would have missed the 10 Hz sample. Peer: clarabel (interior point) on the
-same horizontal QPs, as a ratio measured in this run.
+same horizontal QPs, as a ratio measured in this run. Accuracy: at N = 100
+(warm) every other horizontal QP that was solved in the loop is re-solved
+by clarabel, and the first-input difference (rad, attitude commands) is
+reported, so a speed-up bought with loose tolerances would show.
+replayed_steps: failed steps bridged by replaying the last verified plan
+(thesis 6.2.1), counted separately from fresh solutions; failed_steps
+counts all unsolved steps (replayed or aborted).
 Prints one JSON object as its last line.
 """
 from __future__ import annotations
@@ -44,10 +50,28 @@ def scenarios():
     return [(d1, boat, gust), (d2, boat, None)]
 
 
-def run(N: int, warm: bool):
+def _recorder(ctrl, store):
+    """Wrap ctrl.step to keep (q, l, u, first input) of every solved horizontal QP."""
+    orig = ctrl.step
+
+    def step(*a, **k):
+        out = orig(*a, **k)
+        h = out.horizontal
+        if out.ok and h is not None and h.status.value == "solved":
+            qp = ctrl.horizontal.mpc._solver.qp
+            store.append((qp.P, qp.A, qp.q.copy(), qp.l.copy(), qp.u.copy(), qp.layout, h.u_pred[0].copy(),
+                          h.iterations))
+        return out
+    ctrl.step = step
+
+
+def run(N: int, warm: bool, store=None):
     step_ms, cpu_ms, qp_ms, viol, fails, landed, statuses = [], [], [], 0, 0, 0, {}
+    replays = 0
     for drone, boat, wind in scenarios():
         ctrl = QuadBoatLandingController(QuadBoatSetup(N=N, settings=SolverSettings(time_limit=1.0)))
+        if store is not None:
+            _recorder(ctrl, store)
         log = simulate_landing(ctrl, drone, boat, T=40.0, accel_ext=wind, warm=warm)
         # the first step holds the one-off cold setup of both solvers; it is
         # done before the manoeuvre is engaged and is reported separately
@@ -56,10 +80,37 @@ def run(N: int, warm: bool):
         cpu_ms += list(log.extra["cpu_time"][1:] * 1e3)
         viol += sum(1 for c in log.commands if not c.motors_off and not ctrl.command_within_limits(c))
         fails += log.failures
+        replays += log.replays
         landed += int(log.touchdown_time is not None)
         for s in log.status:
             statuses[s] = statuses.get(s, 0) + 1
-    return np.array(step_ms), np.array(cpu_ms), np.array(qp_ms), viol, fails, landed, statuses
+    return np.array(step_ms), np.array(cpu_ms), np.array(qp_ms), viol, fails, landed, statuses, replays
+
+
+def _clarabel_solve(P, q, A0, l, u):
+    import clarabel
+    import scipy.sparse as sp
+    eq = np.isclose(l, u)
+    lo = ~eq & np.isfinite(l)
+    hi = ~eq & np.isfinite(u)
+    A = sp.vstack([A0[eq], A0[hi], -A0[lo]]).tocsc()
+    b = np.concatenate([u[eq], u[hi], -l[lo]])
+    st = clarabel.DefaultSettings()
+    st.verbose = False
+    sol = clarabel.DefaultSolver(sp.triu(P, format="csc"), q, A, b,
+                                 [clarabel.ZeroConeT(int(eq.sum())), clarabel.NonnegativeConeT(int(hi.sum() + lo.sum()))],
+                                 st).solve()
+    return np.array(sol.x) if "Solved" in str(sol.status) else None
+
+
+def accuracy(store, every: int = 2):
+    """Attitude first-input error (rad) of the loop's OSQP solutions against clarabel."""
+    err = []
+    for P, A, q, l, u, lay, u0, _ in store[::every]:
+        x = _clarabel_solve(P, q, A, l, u)
+        if x is not None:
+            err.append(float(np.abs(x[lay.u(0)][:2] - u0[:2]).max()))
+    return np.array(err)
 
 
 def clarabel_ratio(N: int = 100, n_problems: int = 20):
@@ -78,7 +129,7 @@ def clarabel_ratio(N: int = 100, n_problems: int = 20):
         xs, us = h.target(ctrl.r)
         qp = h.mpc.build(x0, h.model.A, h.model.B, h.cfg.Q, h.cfg.R, h.QN, xs, us, None, h._u_lb, h._u_ub,
                          h._g_lb, h._g_ub)
-        s = OSQPSolver(qp, SolverSettings(first_time_limit=0))
+        s = OSQPSolver(qp, SolverSettings(first_time_limit=0), *h.mpc._scales)  # as in the controller
         sol = s.solve()
         t_osqp.append(sol.solve_time)
         # clarabel: equality rows -> zero cone, finite bounds -> nonnegative cone
@@ -109,9 +160,11 @@ def main():
     total_fail = 0
     print(f"{'N':>4} {'mode':>5} {'steps':>5} {'step p50':>9} {'step p99':>9} {'cpu p50':>8} {'cpu p99':>8} "
           f"{'qp p50':>8} {'qp p99':>8} {'fails':>5} {'landed':>6}   (ms)")
+    store = []
     for N in HORIZONS:
         for warm in (True, False):
-            step, cpu, qp, viol, fails, landed, statuses = run(N, warm)
+            step, cpu, qp, viol, fails, landed, statuses, replays = run(N, warm, store if (N, warm) == (100, True)
+                                                                        else None)
             tag = "warm" if warm else "cold"
             p50, p99 = np.percentile(step, 50), np.percentile(step, 99)
             q50, q99 = np.percentile(qp, 50), np.percentile(qp, 99)
@@ -127,9 +180,19 @@ def main():
             out[f"qp_ms_p50_N{N}{sfx}"] = round(float(q50), 3)
             out[f"qp_ms_p99_N{N}{sfx}"] = round(float(q99), 3)
             out[f"failed_steps_N{N}{sfx}"] = int(fails)
+            out[f"replayed_steps_N{N}{sfx}"] = int(replays)
             out[f"landed_N{N}{sfx}"] = int(landed)
             total_viol += viol
             total_fail += fails
+    its = np.array([r[-1] for r in store])
+    out["h_iterations_p50_N100"] = float(np.percentile(its, 50))
+    out["h_iterations_p99_N100"] = float(np.percentile(its, 99))
+    err = accuracy(store)
+    print(f"N=100 warm: first attitude input vs clarabel on {err.size} loop QPs: p50 {np.median(err):.1e}, "
+          f"p99 {np.percentile(err, 99):.1e}, max {err.max():.1e} rad; {int(np.sum(err > 1e-3))} above 1e-3 rad")
+    out["u0_err_rad_p99_N100"] = float(f"{np.percentile(err, 99):.2e}")
+    out["u0_err_rad_max_N100"] = float(f"{err.max():.2e}")
+    out["u0_err_over_1mrad_N100"] = int(np.sum(err > 1e-3))
     ratio, osqp_ms, dev = clarabel_ratio()
     print(f"clarabel/osqp time ratio on 20 cold N=100 horizontal QPs: {ratio:.2f} "
           f"(osqp median {osqp_ms:.2f} ms, max first-input difference {dev:.2e})")

@@ -25,6 +25,7 @@ class SimLog:
     touchdown_rel_vz: float | None = None
     touchdown_offset: tuple | None = None
     failures: int = 0
+    replays: int = 0  # failed steps bridged by replaying the last verified plan (6.2.1)
     aborted: bool = False
     extra: dict = field(default_factory=dict)
 
@@ -62,7 +63,8 @@ def simulate_landing(ctrl: QuadBoatLandingController, drone0, boat0, T: float, a
     heave = heave or SineHeave(0.0)
     drone, boat = np.asarray(drone0, float).copy(), np.asarray(boat0, float).copy()
     ts, D, Bt, Hv, st, stime, cmds = [], [], [], [], [], [], []
-    plan, plan_age, fails = None, 0, 0
+    plan, plan_age, fails, replays = None, 0, 0, 0
+    replayed = []
     qp_times, cpu_times = [], []
     log = None
     steps = int(round(T / dt))
@@ -96,16 +98,20 @@ def simulate_landing(ctrl: QuadBoatLandingController, drone0, boat0, T: float, a
             if plan is None or plan_age >= min(replay_steps, N):
                 log = dict(aborted=True)
                 break
+            # explicitly a replay of the plan made plan_age samples ago, never a fresh solution
+            replays += 1
             uh, uv = plan[0][plan_age], plan[1][plan_age]
             cmd = LandingCommand(float(uh[0]), float(uh[1]), 0.0, float(uv[0]), float(uh[2]),
                                  ctrl.setup.psi0 + float(uh[3]))
         cmds.append(cmd)
+        replayed.append(not step.ok)
         u_d = np.array([cmd.phi, cmd.theta, cmd.psidot, cmd.vz])
         u_b = np.array([cmd.v_usv, cmd.chi_usv])
         drone = rk4_step(lambda x, u, t: quad_nonlinear(x, u, t, ctrl.setup.quad, accel_ext), drone, u_d, dt, t=t)
         boat = rk4_step(lambda x, u, t: boat_nonlinear(x, u, t, ctrl.setup.boat), boat, u_b, dt, t=t)
     out = SimLog(np.array(ts), np.array(D), np.array(Bt), np.array(Hv), st, np.array(stime), cmds, failures=fails,
-                 extra={"qp_time": np.array(qp_times), "cpu_time": np.array(cpu_times)})
+                 replays=replays, extra={"qp_time": np.array(qp_times), "cpu_time": np.array(cpu_times),
+                                         "replayed": np.array(replayed, bool)})
     for k, v in (log or {}).items():
         setattr(out, k, v)
     return out

@@ -95,13 +95,13 @@ class OSQPSolver:
     def __init__(self, qp: QPData, settings: SolverSettings = SolverSettings(), var_scale=None, con_scale=None):
         self.settings = settings
         n, m = qp.A.shape[1], qp.A.shape[0]
-        self._D = np.ones(n) if var_scale is None else np.asarray(var_scale, float).copy()
-        self._Einv = np.ones(m) if con_scale is None else 1.0 / np.asarray(con_scale, float)
-        if self._D.shape != (n,) or self._Einv.shape != (m,):
+        D = np.ones(n) if var_scale is None else np.asarray(var_scale, float)
+        E = np.ones(m) if con_scale is None else np.asarray(con_scale, float)
+        if D.shape != (n,) or E.shape != (m,):
             raise ValueError(f"OSQPSolver: scale vectors must have {n} (variables) and {m} (rows) entries")
-        if not (np.all(np.isfinite(self._D)) and np.all(self._D > 0) and np.all(np.isfinite(self._Einv))
-                and np.all(self._Einv > 0)):
+        if not (np.all(np.isfinite(D)) and np.all(D > 0) and np.all(np.isfinite(E)) and np.all(E > 0)):
             raise ValueError("OSQPSolver: scale factors must be finite and positive")
+        self._D, self._Einv = D.copy(), 1.0 / E
         self._setup(qp)
 
     def _scaled_P(self, Pt: sp.csc_matrix) -> np.ndarray:
