@@ -63,6 +63,7 @@ class RtkSolver:
         self._base_zd: ZdObs | None = None
         self._base_model = None
         self._base_slips: set = set()
+        self._rover_slips: set = set()
         self._base_sol: Solution | None = None
         self._t_prev: float | None = None
         self._nfix = 0
@@ -119,7 +120,8 @@ class RtkSolver:
         if not why and abs(age) > opt.max_age_s:
             why = f"age of differential {age:.1f} s > {opt.max_age_s:g} s"
         rz = build_zd(rover, nav, opt.systems, opt.frequencies, self._base_zd)
-        r_slips = self._slip_r.detect(rz)
+        # Slips seen while no differential solution is possible still count later.
+        self._rover_slips |= self._slip_r.detect(rz)
         if why:
             return self._single(rover, nav, why, age)
         t = rover.time.seconds
@@ -136,11 +138,12 @@ class RtkSolver:
         for info in self.st.info.values():
             info.outage += 1
         # Slips of either receiver reset that ambiguity only.
-        slipped = (r_slips | self._base_slips) & set(self.st.amb)
+        slipped = (self._rover_slips | self._base_slips) & set(self.st.amb)
         if slipped:
             self.stats["slips"] += len(slipped)
             self.st.remove_ambiguities(slipped)
-        self._base_slips = set()  # applied once per base epoch
+        self._base_slips = set()
+        self._rover_slips = set()
         return self._measure(rover, rz, age, nav)
 
     # ------------------------------------------------------------------------------------
@@ -180,8 +183,8 @@ class RtkSolver:
         if sd.n < 2:
             return self._fail(rover, f"{sd.n} signals common to rover and base", age)
         keys = sd.keys()
-        r_lli, r_half = slip_flags(rz)
-        b_lli, b_half = slip_flags(bz)
+        _, r_half = slip_flags(rz)
+        _, b_half = slip_flags(bz)
         half = r_half[sd.ir] | b_half[sd.ib]
         # New ambiguities, or the signal code changed under an existing one.
         for i, k in enumerate(keys):
