@@ -124,3 +124,20 @@ def test_terminal_set_too_far_for_short_horizon_both_infeasible():
         assert r.info.status == want and sol.status == want
         if want == "solved":
             assert np.abs(mp.stage_to_x(sol.x) - r.x).max() < 1e-2
+
+
+def test_time_varying_landing_qp_matches_osqp():
+    """LTV rendezvous QP (model re-linearized along a turning heading) against osqp."""
+    psi = 0.02 * np.arange(40)
+    prob = quadboat_vh(cfg=VHConfig(N_max=40), psi_seq=psi)
+    x0 = prob.xs.copy()
+    x0[0], x0[1] = -8.0, 3.0
+    lc, uc = prob.mpc.stages.coupling_bounds(x0)
+    prob.mpc.solver.update_vectors(lc=lc, uc=uc)
+    d = prob.mpc.solver.data
+    assert not np.allclose(d.F[1], d.F[39])  # really time-varying
+    P, q, A, l, u, mp = to_sparse(d, 40)
+    r = run_osqp(P, q, A, l, u, **TIGHT)
+    sol = StageOSQP(d, ADMMSettings(**TIGHT), N=40).solve()
+    assert r.info.status == "solved" and sol.status == SOLVED
+    assert np.abs(mp.stage_to_x(sol.x) - r.x).max() < 1e-3

@@ -88,3 +88,23 @@ def test_landing_time_does_not_depend_on_the_initial_guess():
         _, _, t_land = closed_loop(prob, N_guess=guess)
         times.append(t_land)
     assert max(times) - min(times) <= 2, times
+
+
+def test_model_update_from_a_stage_and_bad_input():
+    prob = quadboat_vh(cfg=VHConfig(**CFG))
+    mpc = prob.mpc
+    r = mpc.step(start_state(prob), N_guess=60)
+    assert r.ok
+    N = mpc.solver.N
+    j = N - 10
+    before = mpc.solver.stages_factored
+    A2 = np.broadcast_to(prob.A, (mpc.cfg.N_max - j, 10, 10)).copy()
+    A2[:, 0, 2] *= 1.01  # the model changes from stage j on
+    mpc.set_model(A2, np.broadcast_to(prob.B, (mpc.cfg.N_max - j, 10, 4)), from_stage=j)
+    mpc.solver.factorize()
+    # stages j..N-1 and the terminal one
+    assert mpc.solver.stages_factored - before == N - j + 1
+    with pytest.raises(ValueError, match="x0"):
+        mpc.step(np.zeros(9))
+    with pytest.raises(ValueError, match="N_guess"):
+        quadboat_vh(cfg=VHConfig(**CFG)).mpc.step(start_state(prob))
