@@ -6,6 +6,8 @@ inter-system bias [m] per further system (GLONASS's also absorbs its inter-frequ
 The satellite positions depend only on the pseudoranges (see :func:`gnss.orbit.transmit_states`),
 so they are computed once per epoch; each Gauss-Newton iteration re-evaluates what depends on the
 receiver position (Sagnac, elevation mask, atmosphere, weights), which is Algorithm 9's outer loop.
+:func:`solve_spp` is single-epoch and stateless; :class:`SppSolver` adds carrier smoothing of
+the code (:mod:`gnss.spp_smooth`) over successive epochs.
 """
 
 from __future__ import annotations
@@ -51,12 +53,18 @@ class SppOptions:
     ``raim_alpha``: false-alarm probability of the chi-square test; ``raim_max_exclude``: at
     most this many satellites are excluded per epoch. ``max_gdop``: solutions above are flagged.
     ``signal_weighting``: the C/N0 factor is applied to each signal of a combination and
-    propagated through it (False: the primary signal's C/N0 and the nominal combination factor,
-    as before). ``smoothing``: :class:`SppSolver` carrier-smooths the code (Hatch filter,
+    propagated through it (False, the default: the primary signal's C/N0 and the nominal
+    combination factor). Off by default because reported C/N0 is not comparable across signal
+    types: on STR24 (Trimble) the semi-codeless L2 P(Y) reports 20-37 dB-Hz yet has 6 cm of
+    epoch-to-epoch code noise against 27 cm for L1 C/A at 45 dB-Hz, and the propagated
+    weighting made STR24 (and, with smoothing, STR17 and a u-blox log) worse.
+    ``smoothing``: :class:`SppSolver` carrier-smooths the code (Hatch filter,
     :mod:`gnss.spp_smooth`, options ``smoothing_opts``); :func:`solve_spp` alone is stateless
-    and never smooths. ``smooth_var_floor``: the variance of a smoothed code is taken as
-    max(1/n, floor) times the raw one after n averaged epochs (multipath is correlated over
-    minutes, so averaging stops paying long before n reaches the window).
+    and never smooths. ``smooth_var_floor`` (used with ``signal_weighting``): the variance of
+    a smoothed code is taken as max(1/n, floor) times the raw one after n averaged epochs.
+    The default 1 leaves weights alone: multipath is correlated over minutes, and trusting the
+    1/n reduction (floor 0.1) pulled the pygnssutils u-blox solution 15 m off by letting a few
+    smoothed satellites outweigh the rest.
     """
 
     systems: str = "GRECJ"
