@@ -33,9 +33,9 @@ def ms(t):
     return 1e3 * t
 
 
-def osqp_setup(P, q, A, l, u):
+def osqp_setup(P, q, A, l, u, eps=EPS):
     m = osqp.OSQP()
-    m.setup(sp.triu(P, format="csc"), q, A, l, u, **OSQP_KW)
+    m.setup(sp.triu(P, format="csc"), q, A, l, u, **dict(OSQP_KW, eps_abs=eps, eps_rel=eps))
     return m
 
 
@@ -70,11 +70,17 @@ def refactor_vs_N(data, Ns):
     return out
 
 
+def vh_problem(eps=EPS):
+    """The rendezvous VH-MPC problem with the same ADMM settings as the osqp peers."""
+    return quadboat_vh(cfg=VHConfig(N_max=201, settings=ADMMSettings(eps_abs=eps, eps_rel=eps)))
+
+
 def vh_steps(prob, Nc, ltv_models=None):
     """Per-step wall time (s) of testing horizons Nc-1, Nc-2, Nc for (a), (b), (c), and the
     ADMM iterations per step. Sample 0 (cold start of every method) is not timed."""
     mpc = prob.mpc
     solver = mpc.solver
+    eps = solver.settings.eps_abs
     data0 = solver.data.copy()
     horizons = (Nc - 1, Nc - 2, Nc)
     ta, tb, tc, diffs = [], [], [], []
@@ -83,7 +89,7 @@ def vh_steps(prob, Nc, ltv_models=None):
     if ltv_models is None:
         for N in horizons:
             P, q, A, l, u, mp = to_sparse(data0, N)
-            cached[N] = (osqp_setup(P, q, A, l, u), mp)
+            cached[N] = (osqp_setup(P, q, A, l, u, eps), mp)
     prev_a, prev_c = {}, {}
     for k in range(STEPS + 1):
         x0 = initial_state(prob.xs, k)
@@ -111,7 +117,7 @@ def vh_steps(prob, Nc, ltv_models=None):
         for N in horizons:
             P, q, A, l, u, mp = flat[N]
             t0 = time.perf_counter()
-            m = osqp_setup(P, q, A, l, u)
+            m = osqp_setup(P, q, A, l, u, eps)
             if N in prev_a:
                 m.warm_start(x=prev_a[N][0], y=prev_a[N][1])
             r = m.solve()
@@ -181,7 +187,7 @@ def accuracy(prob, Ns):
 
 def main():
     t0 = time.perf_counter()
-    prob = quadboat_vh(cfg=VHConfig(N_max=201))
+    prob = vh_problem()
     s = StageOSQP(prob.mpc.solver.data, SET, N=20)
     s.solve()
     compile_s = time.perf_counter() - t0
@@ -209,11 +215,19 @@ def main():
             out["vh_step_ms_p99_N100"] = round(ms(np.percentile(tc, 99)), 3)
             out["lti_ratio_vs_cached"] = round(float(np.median(tc) / np.median(tb)), 3)
             out["lti_ratio_vs_setup"] = round(float(np.median(tc) / np.median(ta)), 3)
+    # the same at osqp's default tolerance 1e-3 (the thesis: "we do not require a very high accuracy")
+    ta, tb, tc, _, its = vh_steps(vh_problem(1e-3), 100)
+    print(f"LTI N~100 eps 1e-3: step ms p50/p99  (a) setup {ms(np.median(ta)):.2f}/{ms(np.percentile(ta, 99)):.2f}"
+          f"  (b) cached {ms(np.median(tb)):.2f}/{ms(np.percentile(tb, 99)):.2f}"
+          f"  (c) ours {ms(np.median(tc)):.2f}/{ms(np.percentile(tc, 99)):.2f}   ADMM iterations/step {its}")
+    out["eps1e-3"] = {"vh_step_ms_p99_N100": round(ms(np.percentile(tc, 99)), 3),
+                      "lti_ratio_vs_cached": round(float(np.median(tc) / np.median(tb)), 3),
+                      "lti_ratio_vs_setup": round(float(np.median(tc) / np.median(ta)), 3), "iterations_per_step": its}
     # LTV: the boat turns at 0.1 rad/s; each sample's model sequence is re-linearized along it.
     heading = 0.01 * np.arange(STEPS + 202)
     seq = ltv_quadboat_models(prob.setup, heading)
     for Nc in (100,):
-        prob_l = quadboat_vh(cfg=VHConfig(N_max=201))
+        prob_l = vh_problem()
         models = [(seq[0][k:k + 201], seq[1][k:k + 201]) for k in range(STEPS + 1)]
         ta, _, tc, dmax, its = vh_steps(prob_l, Nc, models)
         diffs.append(dmax)
