@@ -39,9 +39,14 @@ class HorizontalConfig:
     terminal: str = "riccati"  # or "stage" (QN = Q)
     w_max: np.ndarray | None = None
     # Exact-penalty weight: the slacks vanish whenever l1 exceeds the constraint
-    # multipliers. The multipliers grow with the tracking error, so for very
-    # large relative offsets the soft attitude limits can be exceeded slightly
-    # (reported as MPCResult.max_slack); larger l1 slows OSQP markedly.
+    # multipliers. The multipliers grow with the tracking error and the horizon:
+    # on the benchmark landings (N = 100) the theta-row multipliers of the hard
+    # problem reach 7e4 (p99) and 2.5e5 (wind gust beyond the 0.25 rad
+    # authority), so on a few transient steps the soft attitude limits are
+    # exceeded in the plan (MPCResult.max_slack, up to 0.05 rad there; the
+    # input box stays hard). Raising l1 does not help OSQP: the slacks are
+    # scaled to a unit of l1 cost 100 (LinearMPC) so l1 no longer sets the
+    # dual tolerance, but the multipliers themselves stay that large.
     slack_l1: float = 1e4
     slack_l2: float = 100.0
     settings: SolverSettings = field(default_factory=SolverSettings)
