@@ -31,8 +31,11 @@ class SlipDetector:
         t = zd.time.seconds
         keys = zd.keys()
         lli, _half = slip_flags(zd)
+        # Python floats: indexing numpy arrays element by element costs more than the test.
+        lock_s, dop, cp_now, lam = (zd.lock_s.tolist(), zd.dop.tolist(), zd.cp.tolist(),
+                                    zd.lam.tolist())
         slipped: set = set()
-        for k, f in zip(keys, lli):
+        for k, f in zip(keys, lli.tolist()):
             if f:
                 slipped.add(k)
                 self.counts["lli"] += 1
@@ -44,14 +47,14 @@ class SlipDetector:
                 continue
             tp, cp, dp, lp = prev
             dt = t - tp
-            lk = zd.lock_s[i]
+            lk = lock_s[i]
             if math.isfinite(lk) and math.isfinite(lp) and dt > 0 and (lk < lp or lk < dt - 0.5):
                 if k not in slipped:
                     self.counts["lock"] += 1
                 slipped.add(k)
-            if self.doppler_cycles > 0 and dt > 0 and math.isfinite(zd.dop[i]) and math.isfinite(dp):
+            if self.doppler_cycles > 0 and dt > 0 and math.isfinite(dop[i]) and math.isfinite(dp):
                 # RINEX: positive Doppler = approaching = phase (range) decreasing.
-                dop_dev.append((k, (zd.cp[i] - cp) + 0.5 * (zd.dop[i] + dp) * dt))
+                dop_dev.append((k, (cp_now[i] - cp) + 0.5 * (dop[i] + dp) * dt))
         # Per slot: a receiver clock drift or jump shifts every phase of a band by the same
         # number of cycles (c dt / lambda); at least 3 satellites make the median robust.
         for slot in {k[1] for k, _ in dop_dev}:
@@ -74,7 +77,7 @@ class SlipDetector:
             j = first.get(s)
             if f == 0 or j is None:
                 continue
-            g = zd.lam[j] * zd.cp[j] - zd.lam[i] * zd.cp[i]
+            g = lam[j] * cp_now[j] - lam[i] * cp_now[i]
             gf_now[(s, f)] = g
             gp = self._gf.get((s, f))
             if gp is not None and abs(g - gp) > self.gf_m:
@@ -83,5 +86,5 @@ class SlipDetector:
                 slipped.add((s, f))
                 slipped.add((s, 0))
         self._gf = gf_now
-        self._prev = {k: (t, zd.cp[i], zd.dop[i], zd.lock_s[i]) for i, k in enumerate(keys)}
+        self._prev = {k: (t, cp_now[i], dop[i], lock_s[i]) for i, k in enumerate(keys)}
         return slipped

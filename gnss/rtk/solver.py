@@ -224,6 +224,7 @@ class RtkSolver:
                 break
             self.stats["rejected_rows"] += 1
             self._reject(sd, keys, m, bad, w, use_l, use_p)
+        self._last_sys = (m, np.diag(R)[:m["n_l"]].copy())
         st.update(H, v, R)
         if opt.baseline_length_m is not None:
             self._length_constraint()
@@ -404,17 +405,13 @@ class RtkSolver:
 
     def _validate(self, sd: SingleDiff, used: np.ndarray, xa: np.ndarray) -> bool:
         """Fixed-solution phase DD residuals within 4 sigma (RTKLIB valpos), evaluated
-        linearly about the epoch's linearization point."""
-        st = self.st
-        keys = sd.keys()
-        cols = np.array([st.amb[k] for k in keys], int)
-        H, v, R, m = self._dd_system(sd, cols, used, used)
-        nl = m["n_l"]
-        if nl == 0:
+        linearly about the epoch's linearization point with the epoch's DD operator."""
+        m, r_diag = self._last_sys
+        if m["n_l"] == 0:
             return True
         Dl, A = m["Dl"], m["A"]
         res = Dl @ sd.sd_l - (Dl @ (-sd.los)) @ (xa[:3] - self._xlin) - (Dl @ A) @ xa
-        return bool(np.all(res ** 2 <= 16.0 * np.diag(R)[:nl]))
+        return bool(np.all(res ** 2 <= 16.0 * r_diag))
 
     def _single(self, rover: Epoch, nav: EphemerisStore, why: str, age: float) -> Solution:
         sol = self._spp("rover", nav, rover)

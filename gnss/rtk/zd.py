@@ -33,6 +33,9 @@ SIGNAL_PRIORITY: dict[str, tuple[tuple[str, ...], ...]] = {
 }
 
 
+_LAMBDA: dict[tuple[str, str, int | None], float] = {}  # wavelength [m] (0: unknown)
+
+
 @dataclass
 class ZdObs:
     """Rows (satellite, slot) of one receiver epoch; arrays aligned with ``sat``/``slot``.
@@ -104,10 +107,13 @@ def build_zd(epoch: Epoch, nav: EphemerisStore, systems: str, nfreq: int,
                 sig = so.signals.get(code)
                 if sig is None or not (sig.pr > 0 and math.isfinite(sig.cp) and sig.cp != 0):
                     continue
-                f = carrier_frequency(sat, code, fcn)
-                if not math.isfinite(f):
+                lam = _LAMBDA.get((sat, code, fcn))
+                if lam is None:
+                    f = carrier_frequency(sat, code, fcn)
+                    lam = _LAMBDA[(sat, code, fcn)] = CLIGHT / f if math.isfinite(f) else 0.0
+                if lam == 0.0:
                     break
-                rows.append((sat, slot, code, sig.pr, sig.cp, sig.dop, CLIGHT / f, sig.lli,
+                rows.append((sat, slot, code, sig.pr, sig.cp, sig.dop, lam, sig.lli,
                              sig.lock_s, sig.cn0, len(sat_eph)))
                 if not math.isfinite(first_pr):
                     first_pr = sig.pr
