@@ -6,7 +6,7 @@ Measures, in one run:
                     run on 30 epochs first)
   str_cpu_s         the same in process CPU time (less sensitive to other load on the
                     machine; load_avg_1min is printed alongside)
-  read_s, solve_s   the two parts of it
+  read_s, solve_s   the two parts of it (read_cpu_s, solve_cpu_s in CPU time)
   epoch_ms_p50/p99  latency of RtkSolver.update per rover epoch with base data
   spp_ms_p50        in the same run, SPP of the same rover epochs (peer inside the project;
                     rtk_vs_spp = epoch_ms_p50 / spp_ms_p50). RTKLIB's C is not installed here;
@@ -124,13 +124,17 @@ def main() -> int:
     rover = read_log(ROVER)
     base = read_log(BASE)
     t1 = time.perf_counter()
+    c1 = time.process_time()
     opts = RtkOptions()
     solver = TimedSolver(opts)
     sols = post_process(rover, base, opts, solver=solver)
     write_rtk_pos(out, sols, opts, inputs=[str(ROVER), str(BASE)])
     t2 = time.perf_counter()
     res["str_wall_s"] = round(t2 - t0, 3)
-    res["str_cpu_s"] = round(time.process_time() - c0, 3)
+    c2 = time.process_time()
+    res["str_cpu_s"] = round(c2 - c0, 3)
+    res["read_cpu_s"] = round(c1 - c0, 3)
+    res["solve_cpu_s"] = round(c2 - c1, 3)
     res["load_avg_1min"] = round(os.getloadavg()[0], 2)
     res["read_s"] = round(t1 - t0, 3)
     res["solve_s"] = round(t2 - t1, 3)
