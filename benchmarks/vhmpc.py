@@ -33,9 +33,9 @@ def ms(t):
     return 1e3 * t
 
 
-def osqp_setup(P, q, A, l, u, eps=EPS):
+def osqp_setup(P, q, A, l, u, eps=EPS, rho=0.1):
     m = osqp.OSQP()
-    m.setup(sp.triu(P, format="csc"), q, A, l, u, **dict(OSQP_KW, eps_abs=eps, eps_rel=eps))
+    m.setup(sp.triu(P, format="csc"), q, A, l, u, **dict(OSQP_KW, eps_abs=eps, eps_rel=eps, rho=rho))
     return m
 
 
@@ -70,9 +70,9 @@ def refactor_vs_N(data, Ns):
     return out
 
 
-def vh_problem(eps=EPS):
+def vh_problem(eps=EPS, rho=0.1):
     """The rendezvous VH-MPC problem with the same ADMM settings as the osqp peers."""
-    return quadboat_vh(cfg=VHConfig(N_max=201, settings=ADMMSettings(eps_abs=eps, eps_rel=eps)))
+    return quadboat_vh(cfg=VHConfig(N_max=201, settings=ADMMSettings(eps_abs=eps, eps_rel=eps, rho=rho)))
 
 
 def vh_steps(prob, Nc, ltv_models=None):
@@ -80,7 +80,7 @@ def vh_steps(prob, Nc, ltv_models=None):
     ADMM iterations per step. Sample 0 (cold start of every method) is not timed."""
     mpc = prob.mpc
     solver = mpc.solver
-    eps = solver.settings.eps_abs
+    eps, rho = solver.settings.eps_abs, solver.settings.rho
     data0 = solver.data.copy()
     horizons = (Nc - 1, Nc - 2, Nc)
     ta, tb, tc, diffs = [], [], [], []
@@ -89,7 +89,7 @@ def vh_steps(prob, Nc, ltv_models=None):
     if ltv_models is None:
         for N in horizons:
             P, q, A, l, u, mp = to_sparse(data0, N)
-            cached[N] = (osqp_setup(P, q, A, l, u, eps), mp)
+            cached[N] = (osqp_setup(P, q, A, l, u, eps, rho), mp)
     prev_a, prev_c = {}, {}
     for k in range(STEPS + 1):
         x0 = initial_state(prob.xs, k)
@@ -117,7 +117,7 @@ def vh_steps(prob, Nc, ltv_models=None):
         for N in horizons:
             P, q, A, l, u, mp = flat[N]
             t0 = time.perf_counter()
-            m = osqp_setup(P, q, A, l, u, eps)
+            m = osqp_setup(P, q, A, l, u, eps, rho)
             if N in prev_a:
                 m.warm_start(x=prev_a[N][0], y=prev_a[N][1])
             r = m.solve()
@@ -223,6 +223,14 @@ def main():
     out["eps1e-3"] = {"vh_step_ms_p99_N100": round(ms(np.percentile(tc, 99)), 3),
                       "lti_ratio_vs_cached": round(float(np.median(tc) / np.median(tb)), 3),
                       "lti_ratio_vs_setup": round(float(np.median(tc) / np.median(ta)), 3), "iterations_per_step": its}
+    # sensitivity to the initial rho (the same for every solver): 0.03 suits this problem better
+    ta, tb, tc, _, its = vh_steps(vh_problem(EPS, 0.03), 100)
+    print(f"LTI N~100 rho 0.03: step ms p50/p99  (a) setup {ms(np.median(ta)):.2f}/{ms(np.percentile(ta, 99)):.2f}"
+          f"  (b) cached {ms(np.median(tb)):.2f}/{ms(np.percentile(tb, 99)):.2f}"
+          f"  (c) ours {ms(np.median(tc)):.2f}/{ms(np.percentile(tc, 99)):.2f}   ADMM iterations/step {its}")
+    out["rho0.03"] = {"vh_step_ms_p99_N100": round(ms(np.percentile(tc, 99)), 3),
+                      "lti_ratio_vs_cached": round(float(np.median(tc) / np.median(tb)), 3),
+                      "lti_ratio_vs_setup": round(float(np.median(tc) / np.median(ta)), 3), "iterations_per_step": its}
     # LTV: the boat turns at 0.1 rad/s; each sample's model sequence is re-linearized along it.
     heading = 0.01 * np.arange(STEPS + 202)
     seq = ltv_quadboat_models(prob.setup, heading)
@@ -244,7 +252,8 @@ def main():
                     "share_dN_minus1": round(float(np.mean(dN == -1)), 3),
                     "step_ms_median_first10": round(float(np.median(tr[:10, 1])), 2),
                     "step_ms_median_last10": round(float(np.median(tr[-10:, 1])), 2),
-                    "step_ms_max": round(float(tr[:, 1].max()), 2)}
+                    "first_sample_ms": round(float(tr[0, 1]), 2),  # cold start, budget t_first
+                    "step_ms_max_after_first": round(float(tr[1:, 1].max()), 2)}
         print(f"closed loop from dx={dx}, dy={dy}: guess N={guess}, first N={int(tr[0, 0])}, {len(tr)} samples, "
               f"dN=-1 in {100 * np.mean(dN == -1):.0f}% of samples, step ms median first/last 10: "
               f"{np.median(tr[:10, 1]):.1f}/{np.median(tr[-10:, 1]):.1f}, samples without a plan in budget: {missed}")

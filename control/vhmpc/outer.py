@@ -61,12 +61,14 @@ def initial_horizon(dist: float, closing_speed: float, a_max: float, v_max: floa
 @dataclass
 class VHConfig:
     """c: horizon weight of (5.3) (cost units per sample); t_max: time budget of one
-    search (s; thesis 0.05 horizontal, 0.02 vertical)."""
+    search (s; thesis 0.05 horizontal, 0.02 vertical); t_first: budget of a search
+    without a previous optimum (the cold start before the manoeuvre is engaged)."""
 
     N_max: int = 200
     N_min: int = 2
     c: float = 5.0
     t_max: float = 0.05
+    t_first: float = 2.0
     max_trials: int = 50
     # Near the feasibility boundary ADMM converges slowly; an unconverged trial
     # counts as infeasible, so a trial is capped well below OSQP's 4000.
@@ -207,13 +209,14 @@ class VHMPC:
         N_hat = int(np.clip(N_hat, cfg.N_min, cfg.N_max))
         trials: list = []
         best = (np.inf, None, None)
-        budget = lambda: time.perf_counter() - t0 < cfg.t_max and len(trials) < cfg.max_trials
+        t_max = cfg.t_first if self._prev is None else cfg.t_max
+        budget = lambda: time.perf_counter() - t0 < t_max and len(trials) < cfg.max_trials
 
         def consider(N):
             nonlocal best
             # neighbours start from the best plan of this sample, stretched to N
             # a trial may use what is left of the budget, but the first one always runs
-            left = cfg.t_max - (time.perf_counter() - t0) if trials else cfg.t_max
+            left = t_max - (time.perf_counter() - t0) if trials else t_max
             v, sol = self._evaluate(N, x0, trials, None if best[2] is None else (best[1], best[2]), left)
             if v < best[0]:
                 best = (v, N, sol)
