@@ -96,7 +96,6 @@ class VHMPC:
         self._c = np.zeros((cfg.N_max, nx))
         self.x_ref = np.zeros(nx) if x_ref is None else np.asarray(x_ref, float)
         self.u_ref = np.zeros(nu) if u_ref is None else np.asarray(u_ref, float)
-        self._bounds = (u_lb, u_ub, g_lb, g_ub, t_lb, t_ub)
         data = self.stages.build(self._A, self._B, Q, R, QN, np.zeros(nx), self.x_ref, self.u_ref, None, u_lb, u_ub,
                                  g_lb, g_ub, t_lb, t_ub)
         self.solver = StageOSQP(data, cfg.settings, N=min(cfg.N_max, 10))
@@ -109,7 +108,9 @@ class VHMPC:
         return self.stages.lay.nx
 
     def set_model(self, A_seq, B_seq, from_stage: int = 0, c_seq=None):
-        """Per-stage model (stages from_stage..N_max-1); refactors only from from_stage."""
+        """Per-stage model of stages j = from_stage..N_max-1: A_seq (N_max - j, nx, nx),
+        B_seq (N_max - j, nx, nu), optional affine c_seq (N_max - j, nx). Only the
+        factors from stage j on are recomputed (thesis 5.6: a re-linearized tail)."""
         j = int(from_stage)
         A_seq, B_seq = np.asarray(A_seq, float), np.asarray(B_seq, float)
         self._A[j:], self._B[j:] = A_seq, B_seq
