@@ -15,7 +15,7 @@ from .landing_fw import (FixedWingLandingController, FixedWingSetup, FixedWingSt
                          simulate_fixedwing_landing)
 from .linear_mpc import LinearMPC
 from .observer import DisturbanceObserver, disturbance_model
-from .qp import QPData, StageLayout, StageQP, build_qp
+from .qp import QPData, StageLayout, StageQP, build_qp, stage_scales
 from .results import MPCResult, Status
 from .safety import SafetyZone
 from .solver import OSQPSolver, QPSolution, SolverSettings
