@@ -20,7 +20,8 @@ from ..ambiguity import resolve
 class ArOutcome:
     """``fixed``: a validated fix; ``x``/``P`` the fixed state and covariance (float ones when
     not fixed); ``C``/``z`` the fixed constraints (C x = z) over the full state; ``n_amb``
-    DD ambiguities tried, ``n_fixed`` constraints fixed; ``ratio``; ``reason`` if not fixed."""
+    DD ambiguities tried, ``n_fixed`` constraints fixed; ``ratio`` (a lower bound when
+    ``ratio_is_lower_bound``: the rival was not searched exactly); ``reason`` if not fixed."""
 
     fixed: bool
     x: np.ndarray
@@ -32,6 +33,7 @@ class ArOutcome:
     ratio: float
     success_rate: float
     reason: str
+    ratio_is_lower_bound: bool = False
 
 
 def dd_ambiguity_map(cols: np.ndarray, group: np.ndarray, el: np.ndarray, nx: int
@@ -90,4 +92,4 @@ def resolve_state(x: np.ndarray, P: np.ndarray, T: np.ndarray, priority: np.ndar
     xa = x + K @ (z - C @ x)
     Pa = P - K @ PC.T
     return ArOutcome(True, xa, 0.5 * (Pa + Pa.T), C, z, m, fr.n_fixed, float(fr.ratio),
-                     float(fr.success_rate), "")
+                     float(fr.success_rate), "", bool(getattr(fr, "ratio_is_lower_bound", False)))

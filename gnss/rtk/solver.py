@@ -344,7 +344,8 @@ class RtkSolver:
         if out is not None and out.fixed:
             x, P = out.x, out.P
             sol.status, sol.ratio = Q_FIX, out.ratio
-            sol.quality = f"fix {out.n_fixed}/{out.n_amb}"
+            sol.quality = f"fix {out.n_fixed}/{out.n_amb}" + (
+                f", ratio >= {out.ratio:g}" if out.ratio_is_lower_bound else "")
             self._nfix += 1
             self.stats["fixed"] += 1
             if opt.ar == "fix-and-hold" and self._nfix >= opt.hold_after and \
