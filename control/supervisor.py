@@ -10,8 +10,10 @@ the safe altitude and stop trying).
 Every sample the supervisor checks, in order: the time stamp of the estimate,
 the other vehicle's reliability flag, the GNSS relative-position quality (in
 DESCEND), the measured danger zone, and the MPC result. A stale estimate or an
-unsolved QP is bridged by replaying the last optimal input sequence for up to
-``replay_max`` samples (6.2.1), then the landing is aborted. Every abort is
+unsolved QP (time or iteration limit, inaccurate) is bridged by replaying the last optimal input sequence for up to
+``replay_max`` samples (6.2.1), then the landing is aborted; a QP proved
+infeasible aborts at once (the safety bound cannot be met from the current state,
+so the old plan cannot be either). Every abort is
 logged with a reason (``Supervisor.events``).
 
 Commands leave through a ``VehicleInterface`` with the DJI Matrice 100 command
@@ -100,6 +102,7 @@ class SupervisorConfig:
     gnss_grace_s how long it may be exceeded (a float solution passes through briefly);
     max_other_age_s: oldest acceptable data from the other vehicle (link delay plus a lost
     packet or two); safe_altitude_m: abort target above the deck; climb_rate: abort climb (m/s);
+    velocity_gain: 1/s of the boat-velocity matching while aborted;
     danger_tol_m: measured depth inside the danger zone that triggers an abort;
     rearm_s: time the estimate must be healthy in HOLD before a retry; max_retries."""
 
@@ -109,9 +112,10 @@ class SupervisorConfig:
     gnss_sigma_max_m: float = 0.15
     gnss_grace_s: float = 0.5
     safe_altitude_m: float = 5.0
-    climb_rate: float = 2.0
+    climb_rate: float = 3.0
+    velocity_gain: float = 1.0
     altitude_gain: float = 1.0
-    danger_tol_m: float = 0.25
+    danger_tol_m: float = 0.1
     rearm_s: float = 1.0
     max_retries: int = 2
     limits: M100Limits = field(default_factory=M100Limits)
@@ -179,7 +183,6 @@ class Supervisor:
         self._plan_age = 0
         self._bad_gnss_since: float | None = None
         self._healthy_since: float | None = None
-        self._hold_velocity = np.zeros(2)
         self._last_t = -math.inf
         self.clipped = 0
 
@@ -191,7 +194,6 @@ class Supervisor:
     def abort(self, t: float, reason: str, inp: SupervisorInput) -> None:
         self.aborts += 1
         self._plan, self._plan_age = None, 0
-        self._hold_velocity = np.asarray(inp.state.x_h[2:4], float).copy()
         self._transition(t, Mode.ABORT, reason)
 
     @property
@@ -207,17 +209,21 @@ class Supervisor:
         return float(inp.state.h) - hv0
 
     def _safe_flight(self, inp: SupervisorInput, climb: bool) -> DroneCommand:
-        """Level flight at the velocity held since the abort (pitch/roll trim against the
-        drag), climbing to / holding the safe altitude above the deck."""
+        """Climb to (or hold) the safe altitude above the deck while matching the boat's
+        velocity as last estimated, so that the drone neither drifts out over the danger
+        zone's slope nor towards the deck while it climbs (a level drone would fall behind
+        the boat by the drag). Small-angle inverse of 3.18 for the attitude."""
         q = self.ctrl.setup.quad
         psi = float(inp.state.psi)
-        v = np.asarray(inp.state.x_h[2:4], float)
-        # acceleration wanted in the local frame: hold velocity + cancel drag (small-angle inverse of 3.18)
-        a = 0.5 * (self._hold_velocity - v) + np.array([q.kd_x * v[0], q.kd_y * v[1]])
+        x = np.asarray(inp.state.x_h, float)
+        v = x[2:4]
+        chi = self.ctrl.setup.psi0 + float(x[9])
+        v_boat = float(x[8]) * np.array([math.cos(chi), math.sin(chi)])
+        a = self.cfg.velocity_gain * (v_boat - v) + np.array([q.kd_x * v[0], q.kd_y * v[1]])
         c, s = math.cos(psi), math.sin(psi)
         theta = (c * a[0] + s * a[1]) / G
         phi = (s * a[0] - c * a[1]) / G
-        lim = 0.2
+        lim = self.ctrl.setup.attitude_limit
         err = self.cfg.safe_altitude_m - self._height_above_deck(inp)
         vz = self.cfg.climb_rate if climb else float(np.clip(self.cfg.altitude_gain * err, -1.0, 1.0))
         yaw_err = (self.ctrl.setup.psi0 - psi + math.pi) % (2 * math.pi) - math.pi
@@ -323,6 +329,11 @@ class Supervisor:
         if not stale:
             step = self.ctrl.step(st, inp.heave, inp.heave_rate)
             if step.status.value == "motor_cutoff":
+                r = float(zone.radius(dx, dy))
+                if r > zone.dl:
+                    # Fig 3.2: landing completes only when close; off the landing area go around
+                    self.abort(t, f"touchdown height reached {r:.2f} m from the deck centre (> dl {zone.dl} m)", inp)
+                    return self._safe_step(t, inp)
                 self._transition(t, Mode.TOUCHDOWN, f"touchdown: height above deck {h_rel:.3f} m, motors cut")
                 return SupervisorOutput(Mode.TOUCHDOWN, DroneCommand(0.0, 0.0, 0.0, 0.0, True), self._boat_nominal(),
                                         step)
@@ -330,6 +341,11 @@ class Supervisor:
                 self._plan = (step.horizontal.u_pred, step.vertical.u_pred)
                 self._plan_age = 0
                 return SupervisorOutput(self.mode, _drone_of(step.command), _boat_of(step.command), step)
+            if step.status.value == "infeasible":
+                # proved infeasible: the safety constraint cannot be met from here, so an old
+                # plan cannot be trusted either; climbing is the only safe action
+                self.abort(t, f"QP infeasible: {step.message}", inp)
+                return self._safe_step(t, inp)
         why = stale or f"controller step failed: {step.status.value} ({step.message})"
         cmd = self._replay(t, why, inp)
         if cmd is None:

@@ -156,3 +156,11 @@ def test_time_must_advance():
         sup.step(inp(1.0, state()))
     with pytest.raises(ValueError, match="replay_max"):
         SupervisorConfig(replay_max=-1)
+
+
+def test_touchdown_height_off_the_landing_area_goes_around():
+    sup = Supervisor(QuadBoatLandingController(QuadBoatSetup(N=30)), Recorder())
+    # 0.55 m out: bound 4 * 0.05 / 1.5 = 0.13 m, 0.09 m deep (below the 0.1 m abort depth)
+    out = sup.step(inp(0.0, state(dx=0.55, dy=0.0, h=0.04)))
+    assert out.mode == Mode.ABORT and not out.drone.motors_off and out.drone.vz > 0
+    assert sup.abort_reasons[0].startswith("touchdown height reached 0.55 m from the deck centre")

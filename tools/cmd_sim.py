@@ -7,7 +7,7 @@ import time
 from pathlib import Path
 
 from .sim.controllers import CONTROLLERS, controller_note
-from .sim.montecarlo import run_seeds, summarize
+from .sim.montecarlo import run_record, run_seeds, summarize
 from .sim.report import write_report
 from .sim.scenarios import SCENARIOS, get_scenario
 
@@ -16,7 +16,7 @@ def register(subparsers) -> None:
     p = subparsers.add_parser(
         "sim", help="Monte Carlo landings of the quadcopter on a moving boat",
         description="Closed-loop landings (nonlinear drone and boat, waves, wind, IMU, GNSS, Wi-Fi link, EKF, "
-                    "supervisor + MPC) from random initial relative positions. Writes summary.json and index.html.")
+                    "supervisor + MPC) from random initial relative positions. Writes summary.json, runs.json (one record per run) and index.html.")
     p.add_argument("--scenario", default="quad-boat", choices=sorted(SCENARIOS), help="default: quad-boat")
     p.add_argument("--controller", action="append", choices=CONTROLLERS,
                    help="mpc or vhmpc (repeat for both; default: mpc)")
@@ -64,6 +64,8 @@ def run(args) -> int:
         summary[name] = summarize(res, time.perf_counter() - t0)
         summary[name].update(scenario=args.scenario, gnss=args.gnss, seed=args.seed)
     (out / "summary.json").write_text(json.dumps(summary, indent=1), encoding="utf-8")
+    (out / "runs.json").write_text(json.dumps({n: [run_record(r) for r in rs] for n, rs in by_ctrl.items()},
+                                              indent=0), encoding="utf-8")
     page = write_report(out, args.scenario, by_ctrl, summary, notes)
     for name, s in summary.items():
         print(f"{args.scenario} {name}: {s['landed']}/{s['runs']} landed, first attempt {s['first_attempt_rate']:.0%}, "

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from control.landing import QuadBoatLandingController, QuadBoatSetup
 from control.safety import SafetyZone
+from control.solver import SolverSettings
 
 from .scenarios import Scenario
 
@@ -23,12 +24,17 @@ PLAN_ZONE = SafetyZone(ds=1.9, hs=4.0, dl=0.4)
 # limits from one sample to the next (measured: 0 <-> 2.9 m/s, +-1.5 rad). With the
 # link down the boat then holds a wild last command. Plain MPC on the EKF state is used.
 OFFSET_FREE = False
+# No wall-clock limits inside the simulator: a time budget makes the outcome depend on the
+# machine's load, and a seed must reproduce a run. Iteration caps stay; the step times are
+# measured and reported (solver_ms_p50/p99) to judge real-time fitness instead.
+SETTINGS = SolverSettings(time_limit=0.0, first_time_limit=0.0)
+VH_T_MAX = 1e9  # s: the VH horizon search is bounded by VHConfig.max_trials only
 
 
 def make_controller(name: str, sc: Scenario):
     """(controller, horizon_of(step) -> samples) for a controller name."""
     setup = QuadBoatSetup(N=MPC_HORIZON, dt=sc.ctrl_dt, v_ref=sc.v_ref, zone=PLAN_ZONE,
-                          offset_free=OFFSET_FREE)
+                          offset_free=OFFSET_FREE, settings=SETTINGS)
     if name == "mpc":
         c = QuadBoatLandingController(setup)
         c.vertical.cfg.td_rate = TOUCHDOWN_RATE_PLAN

@@ -32,6 +32,16 @@ def _f(x):
     return None if x is None or not np.isfinite(x) else round(float(x), 4)
 
 
+def run_record(r: RunResult) -> dict:
+    """One run's outcome for runs.json (rerun it alone with run_landing(..., seed=r.seed))."""
+    return {"seed": r.seed, "start": [round(r.start.dx, 3), round(r.start.dy, 3), round(r.start.h, 3),
+                                      round(r.start.speed, 3)],
+            "landed": r.landed, "attempts": r.attempts, "aborts": r.abort_reasons,
+            "touchdown_t_s": _f(r.touchdown_t), "touchdown_vz_mps": _f(r.touchdown_vz),
+            "touchdown_err_m": _f(r.touchdown_err), "min_margin_m": _f(r.min_margin),
+            "violation_m": _f(r.violation), "gnss_epochs": r.gnss_counts}
+
+
 def summarize(results: list[RunResult], wall_s: float | None = None) -> dict:
     """The per-controller summary object of summary.json (units in the key names)."""
     n = len(results)

@@ -20,6 +20,7 @@ from control.results import MPCResult, Status
 from control.vhmpc.outer import VHConfig, initial_horizon
 from control.vhmpc.scenarios import quadboat_vh
 
+VH_T_MAX = 1e9    # s; see tools.sim.controllers.SETTINGS (no wall-clock limits in the simulator)
 V_CLOSE_MAX = 6.0  # m/s, relative closing speed used for the first horizon guess
 POS_TOL = 0.1   # m, terminal set half-width on dx, dy
 VEL_TOL = 0.2   # m/s, on the relative velocity
@@ -31,7 +32,7 @@ class VHLandingController:
         self.base = QuadBoatLandingController(setup)  # vertical MPC, LQR hand-over, limits
         self.vertical = self.base.vertical
         # a tight rendezvous set: the touchdown error budget is 0.3 m and the descent follows the plan
-        self.vh = quadboat_vh(setup, cfg or VHConfig(N_max=200, t_max=0.05), pos_tol=POS_TOL, vel_tol=VEL_TOL)
+        self.vh = quadboat_vh(setup, cfg or VHConfig(N_max=200, t_max=VH_T_MAX), pos_tol=POS_TOL, vel_tol=VEL_TOL)
         self.a_max = G * np.tan(setup.attitude_limit)
         self.last_N = 0
 
