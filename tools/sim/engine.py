@@ -52,7 +52,9 @@ def draw_start(sc: Scenario, rng: np.random.Generator) -> Start:
 @dataclass
 class RunResult:
     """Outcome and traces of one landing. Traces at the controller rate:
-    t, dx, dy, h_rel (truth), mode, horizon, solver_ms; touchdown_* are truth values at motor cut-off."""
+    t, dx, dy, h_rel (truth), mode, horizon, solver_ms; touchdown_* are truth values at motor cut-off.
+    violation: deepest truth entry (m) into the danger zone, f_b - h where f_b > 0 (<= 0: never entered;
+    the deck itself, f_b <= 0 inside dl, is where the drone lands)."""
 
     seed: int
     start: Start
@@ -75,6 +77,7 @@ class RunResult:
     link_stats: dict = field(default_factory=dict)
     ekf_rejected: dict = field(default_factory=dict)
     clipped: int = 0
+    violation_at: tuple | None = None  # (t s, dx m, dy m, h m) where the zone was entered deepest
 
     @property
     def first_attempt(self) -> bool:
@@ -153,7 +156,7 @@ def run_landing(sc: Scenario, controller: str = "mpc", seed: int = 0, gnss: str 
 
     T = {k: [] for k in ("t", "dx", "dy", "h_rel", "mode", "horizon", "solver_ms", "est_dx", "est_dy", "gnss")}
     n_steps = int(round((sc.t_max + WARMUP_S) / dt))
-    min_margin, viol = np.inf, -np.inf
+    min_margin, viol, viol_at = np.inf, -np.inf, None
     td = None
     contact = False
     quality = "none"
@@ -235,7 +238,13 @@ def run_landing(sc: Scenario, controller: str = "mpc", seed: int = 0, gnss: str 
             h_rel = plant.drone[2] - plant.deck_z()
             margin = float(h_rel - zone.h_min(dx, dy))
             min_margin = min(min_margin, margin)
-            viol = max(viol, float(zone.violation(dx, dy, h_rel)))
+            # inside the danger zone proper (bound above the deck); below the deck is the
+            # touchdown itself, caught by the contact check right after
+            fb = float(zone.h_min(dx, dy))
+            v = fb - h_rel if fb > 0 else -np.inf
+            if v > viol:
+                viol, viol_at = v, (round(plant.t - WARMUP_S, 2), round(float(dx), 3), round(float(dy), 3),
+                                    round(float(h_rel), 3))
             if h_rel <= 0.0 and td is None:
                 # the deck came up before the controller cut the motors: count it as a touchdown
                 contact = True
@@ -252,4 +261,4 @@ def run_landing(sc: Scenario, controller: str = "mpc", seed: int = 0, gnss: str 
         touchdown_err=None if td is None else td[2], min_margin=min_margin, violation=viol,
         sim_time=plant.t, wall_time=time.perf_counter() - wall0, contact_before_cutoff=contact, trace=trace,
         gnss_counts=dict(gnss_src.counts), link_stats=dict(uplink.stats), ekf_rejected=dict(ekf.rejected),
-        clipped=sup.clipped)
+        clipped=sup.clipped, violation_at=viol_at)

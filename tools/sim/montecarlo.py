@@ -39,7 +39,7 @@ def run_record(r: RunResult) -> dict:
             "landed": r.landed, "attempts": r.attempts, "aborts": r.abort_reasons,
             "touchdown_t_s": _f(r.touchdown_t), "touchdown_vz_mps": _f(r.touchdown_vz),
             "touchdown_err_m": _f(r.touchdown_err), "min_margin_m": _f(r.min_margin),
-            "violation_m": _f(r.violation), "gnss_epochs": r.gnss_counts}
+            "violation_m": _f(r.violation), "violation_at_t_dx_dy_h": r.violation_at, "gnss_epochs": r.gnss_counts}
 
 
 def summarize(results: list[RunResult], wall_s: float | None = None) -> dict:
