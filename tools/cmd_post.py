@@ -1,8 +1,9 @@
 """``coopland post``: post-process a receiver log (UBX, RTCM3 or RINEX) into an RTKLIB .pos file.
 
-Modes: ``single`` (SPP, thesis Algorithm 9) and ``baseline`` (thesis 8.1.1: rover and ``--base``
+Modes: ``single`` (SPP, thesis Algorithm 9); ``baseline`` (thesis 8.1.1: rover and base
 solved independently by SPP, their ENU difference written as an ENU-baseline .pos, and the
-Haversine distance summarised). Later (RTK) modes plug in here.
+Haversine distance summarised); ``kinematic`` / ``static`` / ``moving-base`` (double-difference
+RTK with LAMBDA, :mod:`tools.post_rtk`).
 """
 
 from __future__ import annotations
@@ -11,6 +12,8 @@ import sys
 from collections import Counter
 from pathlib import Path
 
+from .post_rtk import RTK_MODES, add_rtk_args, run_rtk
+
 SYSTEM_LETTERS = "GRECJ"
 
 
@@ -18,15 +21,18 @@ def register(sub) -> None:
     p = sub.add_parser("post", help="post-process a log into positions (.pos)",
                        description="Post-process a UBX / RTCM3 / RINEX log into an RTKLIB-"
                                    "compatible .pos file (GPST; RTKLIB column layout).")
-    p.add_argument("log", help="observation log: UBX, RTCM3 or RINEX observation file")
-    p.add_argument("--mode", choices=["single", "baseline"], default="single",
-                   help="single = SPP (default); baseline = rover minus --base, both by SPP")
-    p.add_argument("--base", metavar="LOG",
-                   help="base station log for --mode baseline (UBX, RTCM3 or RINEX)")
+    p.add_argument("log", help="(rover) observation log: UBX, RTCM3 or RINEX observation file")
+    p.add_argument("base_log", nargs="?", metavar="BASE",
+                   help="base receiver log for the relative modes (UBX, RTCM3 or RINEX)")
+    p.add_argument("--mode", choices=["single", "baseline", *RTK_MODES], default=None,
+                   help="single = SPP (default without BASE); kinematic (default with BASE), "
+                        "static, moving-base = RTK against BASE; baseline = rover minus base, "
+                        "both by SPP (thesis 8.1.1)")
+    p.add_argument("--base", metavar="LOG", help="the base log, as an option (same as BASE)")
     p.add_argument("--systems", default="G,R,E,C,J",
                    help="constellations to use, comma separated from G,R,E,C,J (default all)")
-    p.add_argument("--elev-mask", type=float, default=10.0, metavar="DEG",
-                   help="elevation mask [deg] (default 10)")
+    p.add_argument("--elev-mask", type=float, default=None, metavar="DEG",
+                   help="elevation mask [deg] (default 10 for SPP, 15 for RTK)")
     p.add_argument("--iono", choices=["auto", "iflc", "klobuchar", "off"], default="auto",
                    help="ionosphere: auto = iono-free where dual frequency, else Klobuchar")
     p.add_argument("--no-smoothing", action="store_true",
@@ -45,6 +51,7 @@ def register(sub) -> None:
     p.add_argument("--csv", metavar="FILE", help="also write a CSV table of all epochs")
     p.add_argument("--no-progress", action="store_true", help="no progress bar (default: shown when stderr is a terminal)")
     p.add_argument("-o", "--output", required=True, metavar="OUT.pos", help="output .pos file")
+    add_rtk_args(p, mode=False)
     p.set_defaults(func=run)
 
 
@@ -117,6 +124,22 @@ def _summary(name: str, sols, n_epochs: int, written: int) -> None:
         print(f"  unsolved: {n} x {r}", file=sys.stderr)
 
 
+def _run_rtk(args) -> int:
+    from gnss.time import parse_time_hint
+
+    hint = parse_time_hint(args.time_hint) if args.time_hint else None
+    progress = not args.no_progress and sys.stderr.isatty()
+    args.no_progress = not progress
+    rover, navs = load_inputs(args.log, args.nav, hint, progress)
+    base, _ = load_inputs(args.base, args.nav, hint or rover.time_hint, progress)
+    for name, d in ((args.log, rover), (args.base, base)):
+        if not d.epochs:
+            raise ValueError(f"{name}: no observation epochs found")
+    Path(args.output).parent.mkdir(parents=True, exist_ok=True)
+    sols = run_rtk(args, rover, base)
+    return 0 if any(s.ok for s in sols) else 1
+
+
 def run(args) -> int:
     from gnss.baseline import baseline_series, baseline_solution, baseline_stats
     from gnss.solution_io import PosWriter, nmea_gga, nmea_rmc, write_csv
@@ -124,8 +147,18 @@ def run(args) -> int:
     from gnss.time import parse_time_hint
 
     systems = _systems(args.systems)
-    if args.mode == "baseline" and not args.base:
-        raise ValueError("--mode baseline needs --base LOG (the reference receiver's log)")
+    if args.base_log and args.base and args.base_log != args.base:
+        raise ValueError(f"two base logs given: {args.base_log} and --base {args.base}")
+    args.base = args.base or args.base_log
+    if args.mode is None:
+        args.mode = "kinematic" if args.base else "single"
+    if args.mode != "single" and not args.base:
+        raise ValueError(f"--mode {args.mode} needs a BASE log (positional or --base LOG: "
+                         "the reference receiver's log)")
+    if args.mode in RTK_MODES:
+        return _run_rtk(args)
+    if args.elev_mask is None:
+        args.elev_mask = 10.0
     pos_format = args.pos_format or ("enu" if args.mode == "baseline" else "llh")
     if pos_format == "enu" and args.mode != "baseline":
         raise ValueError("--pos-format enu is an ENU baseline: use it with --mode baseline")

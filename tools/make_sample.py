@@ -29,12 +29,14 @@ from pathlib import Path
 
 import numpy as np
 
+
 from gnss.geodesy import geodetic_to_ecef
 from gnss.sim.constellation import make_constellation
 from gnss.sim.observations import ObservationSimulator
 from gnss.sim.receiver import ErrorModel
 from gnss.sim.stream import RtcmStreamer, StreamOptions
 from gnss.sim.trajectory import boat_path
+from gnss.solution_io import format_time, pos_header
 from gnss.time import GPSTime
 
 SEED = 20260315
@@ -46,7 +48,7 @@ BASE_ID, ROVER_ID = 101, 202
 BASE_ECEF = np.round(geodetic_to_ecef([math.radians(63.4400), math.radians(10.4000), 42.0]), 4)
 ROVER_CENTRE_ENU = (30.0, 15.0, -2.0)
 SISRE_M = 0.3   # broadcast orbit/clock error [m], common to both receivers
-FILES = ("sample_base.rtcm3", "sample_rover.rtcm3", "sample_truth.csv")
+FILES = ("sample_base.rtcm3", "sample_rover.rtcm3", "sample_truth.csv", "sample_truth.pos")
 
 BASE_ERRORS = ErrorModel(multipath_code_m=0.3, multipath_phase_m=0.003)
 ROVER_ERRORS = ErrorModel(multipath_code_m=0.8, multipath_phase_m=0.006, slip_rate=1.0 / 2500,
@@ -67,6 +69,10 @@ def build_sample() -> dict[str, bytes]:
     }
     out: dict[str, list[bytes]] = {"base": [], "rover": []}
     truth = io.StringIO()
+    # the rover truth also as an RTKLIB xyz .pos trajectory, so `coopland report --truth` reads it
+    truth_pos = io.StringIO()
+    truth_pos.write(pos_header("xyz", "tow", program="tools/make_sample.py (rover truth)",
+                               ref_pos=BASE_ECEF))
     truth.write("gpst_week,gpst_tow,rover_x_m,rover_y_m,rover_z_m,base_x_m,base_y_m,base_z_m,"
                 "rover_clock_s,base_clock_s\n")
     for k in range(N_EPOCHS):
@@ -78,8 +84,11 @@ def build_sample() -> dict[str, bytes]:
         truth.write(f"{t.week},{t.tow:.3f},{r.pos[0]:.4f},{r.pos[1]:.4f},{r.pos[2]:.4f},"
                     f"{b.pos[0]:.4f},{b.pos[1]:.4f},{b.pos[2]:.4f},{r.clock_s:.12e},"
                     f"{b.clock_s:.12e}\n")
+        truth_pos.write(f"{format_time(t, 'tow')} {r.pos[0]:14.4f} {r.pos[1]:14.4f} "
+                        f"{r.pos[2]:14.4f}   1  99" + f" {0.0:8.4f}" * 6 + f" {0.0:6.2f} {0.0:6.1f}\n")
     return {FILES[0]: b"".join(out["base"]), FILES[1]: b"".join(out["rover"]),
-            FILES[2]: truth.getvalue().encode("ascii")}
+            FILES[2]: truth.getvalue().encode("ascii"),
+            FILES[3]: truth_pos.getvalue().encode("ascii")}
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -62,7 +62,7 @@ def rtk_options(args):
         letters = "".join(s.strip().upper() for s in systems.split(",") if s.strip())
         kw["systems"] = "".join(c for c in letters if c in "GRECJ")
     elev = getattr(args, "elev_mask", None)
-    if elev is not None and elev != 10.0:  # cmd_post's SPP default; RTK keeps its 15 deg
+    if elev is not None:
         kw["elev_mask_deg"] = elev
     return opt.with_(**kw) if kw else opt
 
