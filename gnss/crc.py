@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+from numba import njit
 
 _POLY = 0x1864CFB
 
@@ -21,14 +22,25 @@ def _table() -> list[int]:
 
 _T = _table()
 
-def crc24q(data, start: int = 0, end: int | None = None) -> int:
-    """CRC-24Q (RTCM 10403, Qualcomm) of ``data[start:end]``."""
-    end = len(data) if end is None else end
-    t = _T
+_T_NP = np.array(_T, dtype=np.uint32)
+
+
+@njit(cache=True, nogil=True)
+def _crc24q_kernel(buf, table):  # pragma: no cover - compiled
     crc = 0
-    for i in range(start, end):
-        crc = ((crc << 8) & 0xFFFFFF) ^ t[(crc >> 16) ^ data[i]]
+    for b in buf:
+        crc = ((crc << 8) & 0xFFFFFF) ^ table[(crc >> 16) ^ b]
     return crc
+
+
+def crc24q(data, start: int = 0, end: int | None = None) -> int:
+    """CRC-24Q (RTCM 10403, Qualcomm) of ``data[start:end]``.
+
+    Compiled because it touches every byte of an RTCM stream: the pure-Python table loop took
+    0.33 s of the 2.2 s of reading STR17 (benchmarks/ingest.py); compiled it is ~1 % of that."""
+    end = len(data) if end is None else end
+    buf = np.frombuffer(memoryview(data)[start:end], dtype=np.uint8)
+    return int(_crc24q_kernel(buf, _T_NP))
 
 
 def crc24q_bits(bits: np.ndarray) -> int:

@@ -19,7 +19,8 @@ from collections import Counter, deque
 from pyrtcm import RTCMReader
 
 from ..events import Problem, StationInfo
-from ..obs import CLIGHT, LLI_HALF_CYCLE, LLI_SLIP, Epoch, SignalObs, carrier_frequency, sat_name
+from ..obs import (CLIGHT, LLI_HALF_CYCLE, LLI_SLIP, Epoch, SatObs, SignalObs,
+                   carrier_frequency, sat_name)
 from ..slips import LockTracker
 from ..time import (BDT_GPST_OFFSET_S, SECONDS_IN_WEEK, GPSTime, glonass_tod_to_gpst,
                     resolve_tow)
@@ -36,17 +37,9 @@ _EPH_MSGS = {1019, 1020, 1041, 1042, 1044, 1045, 1046}
 _LEGACY_OBS = {1001, 1002, 1003, 1004, 1009, 1010, 1011, 1012}
 
 
-_LAMBDA: dict[tuple, float] = {}
-
-
 def _wavelength(sat: str, code: str, fcn: int | None) -> float:
-    """Carrier wavelength [m] (NaN if unknown); memoised, it is asked for every cell."""
-    key = (sat[0], code[0], fcn) if sat[0] == "R" else (sat[0], code[0])
-    lam = _LAMBDA.get(key)
-    if lam is None:
-        f = carrier_frequency(sat, code, fcn)
-        lam = _LAMBDA[key] = CLIGHT / f if f == f else math.nan
-    return lam
+    f = carrier_frequency(sat, code, fcn)
+    return CLIGHT / f if f == f else math.nan
 
 
 class RtcmDecoder:
@@ -281,6 +274,7 @@ class RtcmDecoder:
         return t
 
     def _add_cells(self, ep: Epoch, m: MsmMessage) -> None:
+        # Hot loop of RTCM reading (one pass per cell): plain lists and locals on purpose.
         sys = m.system
         ts = ep.time.seconds
         sats = [sat_name(sys, int(p)) for p in m.prn.tolist()]
@@ -293,22 +287,32 @@ class RtcmDecoder:
         pr, ph, rate = m.pr_m.tolist(), m.phase_m.tolist(), m.rate_mps.tolist()
         lock, lock_hi, half, cn0 = (m.lock_ms.tolist(), m.lock_hi_ms.tolist(), m.half.tolist(),
                                     m.cn0.tolist())
+        slipped = self._locks.slipped
+        sid = ep.station_id
+        cur = None
+        lams: dict[tuple, float] = {}  # by (band, GLONASS channel): one system per message
         for c, (isat, code) in enumerate(zip(m.cell_sat.tolist(), m.cell_code)):
             if not code:
                 self.counts["msm_unknown_signal"] += 1
                 continue
-            if pr[c] != pr[c] and ph[c] != ph[c]:
+            p, f = pr[c], ph[c]
+            if p != p and f != f:
                 self.counts["msm_cell_invalid"] += 1  # both sentinels: nothing observed
                 continue
-            sat, fcn = sats[isat], fcns[isat]
-            lam = _wavelength(sat, code, fcn)
+            sat = sats[isat]
+            if cur is None or cur.sat != sat:
+                cur = ep.sats.get(sat)
+                if cur is None:
+                    cur = ep.sats[sat] = SatObs(sat, glo_fcn=fcns[isat])
+            key = (code[0], fcns[isat])
+            lam = lams.get(key)
+            if lam is None:
+                lam = lams[key] = _wavelength(sat, code, fcns[isat])
             lk = lock[c] * 1e-3
-            lli = LLI_SLIP if self._locks.slipped((ep.station_id, sat, code), ts, lk,
-                                                  lock_hi[c] * 1e-3) else 0
+            lli = LLI_SLIP if slipped((sid, sat, code), ts, lk, lock_hi[c] * 1e-3) else 0
             if half[c]:
                 lli |= LLI_HALF_CYCLE
-            ep.add(sat, SignalObs(code, pr=pr[c], cp=ph[c] / lam, dop=-rate[c] / lam, cn0=cn0[c],
-                                  lock_s=lk, lli=lli), fcn)
+            cur.signals[code] = SignalObs(code, p, f / lam, -rate[c] / lam, cn0[c], lk, lli)
 
     # ------------------------------------------------------------------------------------
     def _on_1013(self, payload: bytes) -> list:

@@ -11,6 +11,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 
 from ..obs import CLIGHT
 
@@ -90,16 +91,26 @@ class MsmMessage:
     cn0: np.ndarray
 
 
-def _cols(bits: np.ndarray, start: int, width: int, count: int, signed: bool) -> np.ndarray:
-    """``count`` consecutive ``width``-bit fields from ``start`` as int64 (two's complement if
-    ``signed``)."""
-    if count == 0:
-        return np.zeros(0, dtype=np.int64)
-    blk = bits[start:start + width * count].reshape(count, width).astype(np.int64)
-    v = blk @ (np.int64(1) << np.arange(width - 1, -1, -1, dtype=np.int64))
-    if signed:
-        v = np.where(v >= (1 << (width - 1)), v - (1 << width), v)
-    return v
+@njit(cache=True, nogil=True)
+def _cols_kernel(buf, start, width, count, signed):  # pragma: no cover - compiled
+    out = np.empty(count, dtype=np.int64)
+    pos = start
+    for k in range(count):
+        v = 0
+        for _ in range(width):
+            v = (v << 1) | ((buf[pos >> 3] >> (7 - (pos & 7))) & 1)
+            pos += 1
+        if signed and v >= (1 << (width - 1)):
+            v -= 1 << width
+        out[k] = v
+    return out
+
+
+def _cols(buf: np.ndarray, start: int, width: int, count: int, signed: bool) -> np.ndarray:
+    """``count`` consecutive ``width``-bit fields from bit ``start`` of ``buf`` (uint8) as int64
+    (two's complement if ``signed``). Compiled: ten such columns per MSM made numpy's
+    reshape/matmul per column a third of RTCM reading time."""
+    return _cols_kernel(buf, start, width, count, signed)
 
 
 def _lock_ext_table() -> np.ndarray:
@@ -138,8 +149,8 @@ def decode_msm(payload: bytes) -> MsmMessage:
     sys, mtype = kind
     if mtype < 4:
         raise ValueError(f"MSM{mtype} (message {msg_no}) carries no full observables; unsupported")
-    bits = np.unpackbits(np.frombuffer(payload, dtype=np.uint8))
-    nbits = bits.size
+    bits = np.frombuffer(payload, dtype=np.uint8)
+    nbits = bits.size * 8
     if nbits < 169:
         raise ValueError(f"message {msg_no}: {nbits} bits, shorter than the MSM header")
     v = int.from_bytes(payload, "big")
@@ -164,7 +175,7 @@ def decode_msm(payload: bytes) -> MsmMessage:
     pos = 169
     if pos + nsat * nsig > nbits:
         raise ValueError(f"message {msg_no}: truncated in the cell mask (DF396)")
-    cmask = bits[pos:pos + nsat * nsig].reshape(nsat, nsig).astype(bool)
+    cmask = _cols(bits, pos, 1, nsat * nsig, False).reshape(nsat, nsig).astype(bool)
     pos += nsat * nsig
     cell_sat, cell_sig = np.nonzero(cmask)
     ncell = cell_sat.size
