@@ -121,3 +121,28 @@ def test_four_satellites_are_never_fixed(str_pair):
     assert all(s.status == Q_FLOAT for s in sols)
     assert all("fewer than 5" in s.reason for s in sols)
     assert np.linalg.norm(sols[-1].pos - STR24) < 2.0
+
+
+def test_str_first_200_fixed_solutions_are_pinned(str_pair):
+    """Speed work must not move results: the fixed solutions of the first 200 STR epochs,
+    kinematic and moving-base, equal (1e-6 m) those recorded in tests/data before it."""
+    from pathlib import Path
+
+    rover, base = str_pair
+    rover = type(rover)(**{**rover.__dict__, "epochs": rover.epochs[:200]})
+    ref: dict[str, dict[float, np.ndarray]] = {}
+    path = Path(__file__).parent / "data" / "rtk_str200_fixed.csv"
+    for ln in path.read_text().splitlines():
+        if ln.startswith("#"):
+            continue
+        mode, *vals = ln.split(",")
+        v = np.array([float(x) for x in vals])
+        ref.setdefault(mode, {})[round(v[0], 3)] = v[1:]
+    assert set(ref) == {"kinematic", "moving-base"}
+    for mode, want in ref.items():
+        sols = post_process(rover, base, RtkOptions(mode=mode))
+        got = {round(s.time.seconds, 3): np.concatenate([s.pos, s.base_pos])
+               for s in sols if s.status == Q_FIX}
+        assert sorted(got) == sorted(want), mode
+        err = max(float(np.max(np.abs(got[t] - want[t]))) for t in want)
+        assert err < 1e-6, f"{mode}: fixed solutions moved by {err:.3g} m"
