@@ -18,6 +18,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from . import iterate as fi
 from . import kernels as kn
 from .scaling import RHO_MAX, RHO_MIN, _permute, rho_vector, ruiz, stage_ordering
 from .stage import StageData
@@ -108,6 +109,7 @@ class StageOSQP:
         z = lambda *s: np.zeros(s)
         self.Lint, self.WT, self.WTt = z(K, nv, nv), z(K, self.ecols.size, nv), z(self.ecols.size, nv)
         self.Lterm, self._H = z(nv, nv), z(nv, nv)
+        self.Li, self.LiT, self.LiN, self.LiNT, self._e = z(K, nv, nv), z(K, nv, nv), z(nv, nv), z(nv, nv), z(nv)
         self.x, self.xt, self.xp, self.b = z(K, nv), z(K, nv), z(K, nv), z(K, nv)
         self.zl, self.yl, self.ylp, self.ztl, self.tl = z(K, m), z(K, m), z(K, m), z(K, m), z(K, m)
         self.zc, self.yc, self.ycp, self.ztc, self.tc = z(K, nc), z(K, nc), z(K, nc), z(K, nc), z(K, nc)
@@ -304,17 +306,21 @@ class StageOSQP:
         if bad >= 0:
             self._invalidate(bad)
             raise ValueError(f"KKT pivot of stage {bad} is not positive definite (P not positive semidefinite?)")
+        fi.invert(k0, N, self.Lint, self.Lterm, self.Li, self.LiT, self.LiN, self.LiNT, self._e)
         self._valid = max(self._valid, N)
         self._term = N
         self.stages_factored += N - k0 + 1
         self._update_factor_pattern(k0, N)
+        self._gather_factors(k0, N)
         return N - k0 + 1
 
     def _update_factor_pattern(self, k0, N):
         """Grow the union nonzero patterns of the factors by the stages just computed."""
         if k0 >= N and getattr(self, "_Lmask", None) is not None and not np.any((self.WTt != 0) & ~self._Wmask):
             return  # only the terminal factor changed (solved dense) and its link fits the pattern
-        Lm = np.any(self.Lint[k0:N] != 0, axis=0) | np.eye(self.Lterm.shape[0], dtype=bool)
+        # L's pattern for the substitutions, L^-1's (its fill) for the products with the inverse
+        Lm = np.any(self.Lint[k0:N] != 0, axis=0) | np.any(self.Li[k0:N] != 0, axis=0) \
+            | np.eye(self.Lterm.shape[0], dtype=bool)
         Wm = np.any(self.WT[k0:N] != 0, axis=0) | (self.WTt != 0)
         if getattr(self, "_Lmask", None) is not None and self._Lmask.shape == Lm.shape \
                 and self._Wmask.shape == Wm.shape and not np.any(Lm & ~self._Lmask) and not np.any(Wm & ~self._Wmask):
@@ -329,6 +335,41 @@ class StageOSQP:
         rows = Wm.any(axis=1)
         self.Wlo = np.ascontiguousarray(np.where(rows, np.argmax(Wm, axis=1), 0), np.int64)
         self.Whi = np.ascontiguousarray(np.where(rows, nv - np.argmax(Wm[:, ::-1], axis=1), 0), np.int64)
+        # sparse index pairs of the fused iteration (kernels of ``iterate``), each in the
+        # order where consecutive entries update different outputs
+        r, c = np.nonzero(Lm.T)  # column-major: forward product x[r] += L^-1[r, c] b[c]
+        self._Lrc = (np.ascontiguousarray(c, np.int64), np.ascontiguousarray(r, np.int64))
+        r, c = np.nonzero(Lm)  # row-major: backward x[c] += L^-1[r, c] v[r]
+        self._LrcT = (np.ascontiguousarray(r, np.int64), np.ascontiguousarray(c, np.int64))
+        a_, c_ = np.nonzero(Wm.T)  # W'(c, a): forward b[ecols[c]] -= W'[c, a] x[a], by column a
+        self._Wac = (np.ascontiguousarray(c_, np.int64), np.ascontiguousarray(a_, np.int64))
+        c_, a_ = np.nonzero(Wm)  # backward v[a] -= W'[c, a] x[ecols[c]], by row c
+        self._WacT = (np.ascontiguousarray(c_, np.int64), np.ascontiguousarray(a_, np.int64))
+        self._pattern_grown = True
+
+    def _gather_factors(self, k0, N):
+        """Values of the interior factors of stages k0..N-1 on the sparse patterns (all the
+        factored stages if the patterns grew) and the argument tuple of ``iterate``."""
+        n = N
+        if getattr(self, "_pattern_grown", True) or not hasattr(self, "_Lv"):
+            k0 = 0
+            K = self.Lint.shape[0]
+            self._Lv = np.zeros((K, self._Lrc[0].size))
+            self._LvT = np.zeros((K, self._LrcT[0].size))
+            self._Wv = np.zeros((K, self._Wac[0].size))
+            self._WvT = np.zeros((K, self._WacT[0].size))
+            self._pattern_grown = False
+            n = max(self._valid, N)
+        if k0 < n:
+            sl = slice(k0, n)
+            self._Lv[sl] = self.Li[sl][:, self._Lrc[0], self._Lrc[1]]
+            self._LvT[sl] = self.Li[sl][:, self._LrcT[0], self._LrcT[1]]
+            self._Wv[sl] = self.WT[sl][:, self._Wac[0], self._Wac[1]]
+            self._WvT[sl] = self.WT[sl][:, self._WacT[0], self._WacT[1]]
+        e = self.ecols
+        self._fargs = (self._Lv, self._Lrc[0], self._Lrc[1], self._LvT, self._LrcT[0], self._LrcT[1],
+                       self.LiN, self.LiNT, self._Wv, e[self._Wac[0]], self._Wac[1],
+                       self._WvT, e[self._WacT[0]], self._WacT[1], self.WTt)
 
     # ------------------------------------------------------------ iterates
     def warm_start(self, x=None, y=None):
@@ -380,13 +421,13 @@ class StageOSQP:
         chunk = st.check_termination
         Pc, qc, Cc, Cpi, Cpj, E, Epi, Epj, F, Fpi, Fpj = self._args()
         w = self._w
+        rli, rci = 1.0 / self.rl, 1.0 / self.rc
         while it < st.max_iter:
             n = min(chunk, st.max_iter - it)
-            kn.admm_iterate(N, n, st.sigma, st.alpha, Pc, qc, Cc, Cpi, Cpj, E, Epi, Epj, F, Fpi, Fpj,
-                            self.lo, self.up, self.rl, 1.0 / self.rl, self.lcs, self.ucs, self.rc, 1.0 / self.rc,
-                            self.Lint, self.WT, self.WTt, self.Lterm, self.ecols, self.Lfirst, self.Wlo, self.Whi,
-                            self.x, self.zl, self.zc, self.yl, self.yc, self.xp, self.ylp, self.ycp,
-                            self.xt, self.ztl, self.ztc, self.b, self.tl, self.tc)
+            fi.admm_iterate(N, n, st.sigma, st.alpha, qc, Cc, Cpi, Cpj, E, Epi, Epj, F, Fpi, Fpj,
+                            self.lo, self.up, self.rl, rli, self.lcs, self.ucs, self.rc, rci, *self._fargs, self.ecols,
+                            self.x, self.zl, self.zc, self.yl, self.yc,
+                            self.xp, self.ylp, self.ycp, self.xt)
             it += n
             kn.residuals(N, self.c, Pc, self.Ppi, self.Ppj, qc, Cc, Cpi, Cpj, E, Epi, Epj, F, Fpi, Fpj,
                          self.lo, self.up, self.lcs, self.ucs, self.Dc, el, self.Ec, self.x, self.zl, self.zc,
@@ -412,6 +453,7 @@ class StageOSQP:
                 if new > self.rho * st.adaptive_rho_tolerance or new < self.rho / st.adaptive_rho_tolerance:
                     self._set_rho(new)
                     self.factorize()
+                    rli, rci = 1.0 / self.rl, 1.0 / self.rc
         if status in (MAX_ITER, TIME_LIMIT) and self._converged(info, 10.0):
             status = SOLVED_INACCURATE
         ok = status in (SOLVED, SOLVED_INACCURATE)
