@@ -16,9 +16,10 @@ MPC_HORIZON = 50  # samples (5 s at 10 Hz; thesis B.2)
 TOUCHDOWN_RATE_PLAN = -0.3
 # Safety is judged on the thesis zone (ds 2.0, hs 4.0, dl 0.5); the controller plans on one
 # shifted 0.1 m outwards (0.27 m higher on the slope) so that estimation error (RTK fix
-# ~2 cm, heave prediction a few cm) and the linear-vs-nonlinear model gap stay outside it.
+# ~2 cm, heave prediction a few cm) and the linear-vs-nonlinear model gap stay outside it;
+# its plateau is 0.1 m higher because the drone rides it with a few cm of tracking error.
 EVAL_ZONE = SafetyZone()
-PLAN_ZONE = SafetyZone(ds=1.9, hs=4.0, dl=0.4)
+PLAN_ZONE = SafetyZone(ds=1.9, hs=4.1, dl=0.4)
 # The offset-free disturbance observer (control.observer) turns the estimation noise of
 # the attitude and rate states into boat speed/course commands jumping between their
 # limits from one sample to the next (measured: 0 <-> 2.9 m/s, +-1.5 rad). With the

@@ -184,7 +184,12 @@ def run_landing(sc: Scenario, controller: str = "mpc", seed: int = 0, gnss: str 
                 last_boat_rx = max(last_boat_rx, msg.t)
                 if msg.boat_fix is not None:
                     meas.append(msg.boat_fix)
-                if msg.baseline is not None:
+                # Only fixed baselines aid the EKF: a float solution's error is a bias that wanders
+                # over tens of seconds, and fusing it epoch by epoch as white noise made the filter
+                # overconfident in a 0.5 m-biased relative position that then gated out the fixed
+                # baselines once they returned (seen in a waves-gust run). Its quality still
+                # reaches the supervisor.
+                if msg.baseline is not None and msg.quality == "fix":
                     meas.append(msg.baseline)
                 gnss_sigma, quality = msg.sigma_h, msg.quality
         for kind, cmd in downlink.receive(t):
