@@ -146,3 +146,39 @@ def test_str_first_200_fixed_solutions_are_pinned(str_pair):
         assert sorted(got) == sorted(want), mode
         err = max(float(np.max(np.abs(got[t] - want[t]))) for t in want)
         assert err < 1e-6, f"{mode}: fixed solutions moved by {err:.3g} m"
+
+
+def test_batched_base_rows_equal_per_epoch_rows(str_pair):
+    """build_zd_many (one orbit evaluation for many epochs) gives the rows build_zd gives."""
+    from gnss.rtk.zd import build_zd, build_zd_many
+
+    _, base = str_pair
+    eps = base.epochs[:40]
+    many = build_zd_many(eps, base.nav, "GRECJ", 2)
+    for e, z in zip(eps, many):
+        one = build_zd(e, base.nav, "GRECJ", 2)
+        assert one.keys() == z.keys() and one.excluded == z.excluded
+        assert np.max(np.abs(one.sat_pos - z.sat_pos)) < 1e-6           # m
+        assert np.max(np.abs(one.sat_clk - z.sat_clk)) * 299792458.0 < 1e-6
+        assert np.array_equal(one.cp, z.cp) and np.array_equal(one.pr, z.pr)
+
+
+def test_cached_ephemeris_selection_matches_the_store(str_pair):
+    """The interval cache of gnss.rtk.zd picks what EphemerisStore.select picks, on a sweep
+    of times across ephemeris changes (every 97 s over 6 h)."""
+    from gnss.rtk.zd import _select_ephemerides
+
+    _, base = str_pair
+    nav = base.nav
+    sats = nav.satellites()
+    t0 = base.epochs[0].time
+    changes = 0
+    prev = None
+    for k in range(-120, 120):
+        t = t0 + 97.0 * k
+        got, _ = _select_ephemerides(nav, sats, t)
+        want = [nav.select(s, t) for s in sats]
+        assert all(g is w for g, w in zip(got, want)), t.iso()
+        changes += prev is not None and any(a is not b for a, b in zip(got, prev))
+        prev = got
+    assert changes >= 3  # the sweep really crossed ephemeris boundaries

@@ -41,23 +41,23 @@ def dd_ambiguity_map(cols: np.ndarray, group: np.ndarray, el: np.ndarray, nx: in
     """T (m, nx) mapping the state to DD ambiguities of eligible SD ambiguities at state
     columns ``cols`` with group ids ``group`` and elevations ``el``; also the elevation of
     each DD's non-reference satellite (for partial-fixing priority)."""
-    rows, pri = [], []
+    ii, rr = [], []
     for g in np.unique(group):
         idx = np.flatnonzero(group == g)
         if len(idx) < 2:
             continue
         r = idx[np.argmax(el[idx])]
-        for i in idx:
-            if i == r:
-                continue
-            t = np.zeros(nx)
-            t[cols[i]] = 1.0
-            t[cols[r]] = -1.0
-            rows.append(t)
-            pri.append(el[i])
-    if not rows:
+        idx = idx[idx != r]
+        ii.append(idx)
+        rr.append(np.full(len(idx), r))
+    if not ii:
         return np.zeros((0, nx)), np.zeros(0)
-    return np.array(rows), np.array(pri)
+    ii, rr = np.concatenate(ii), np.concatenate(rr)
+    T = np.zeros((len(ii), nx))
+    k = np.arange(len(ii))
+    T[k, cols[ii]] = 1.0
+    T[k, cols[rr]] = -1.0
+    return T, el[ii]
 
 
 def resolve_state(x: np.ndarray, P: np.ndarray, T: np.ndarray, priority: np.ndarray,

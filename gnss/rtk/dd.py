@@ -53,7 +53,7 @@ class SingleDiff:
 
 def zd_variance(sat: np.ndarray, el: np.ndarray, a: float, b: float) -> np.ndarray:
     """RTKLIB's zero-difference phase variance fac^2 (a^2 + b^2 / sin^2 el) [m^2]."""
-    fac = np.array([SYS_FACTOR.get(s[0], 1.0) for s in sat])
+    fac = np.array([SYS_FACTOR.get(s[0], 1.0) for s in sat.tolist()])
     s = np.maximum(np.sin(el), 0.05)
     return fac * fac * (a * a + b * b / (s * s))
 
@@ -64,14 +64,9 @@ def match(rz: ZdObs, rm: ZdModel, bz: ZdObs, bm: ZdModel, elev_mask: float, a: f
     ``qzss_as_gps``: QZSS satellites share the GPS reference (same signals; assumes no
     GPS-QZSS inter-system phase bias between the two receivers)."""
     bidx = {k: i for i, k in enumerate(bz.keys())}
-    ir, ib = [], []
-    for i, k in enumerate(rz.keys()):
-        j = bidx.get(k)
-        if j is not None:
-            ir.append(i)
-            ib.append(j)
-    ir = np.array(ir, int)
-    ib = np.array(ib, int)
+    jb = np.array([bidx.get(k, -1) for k in rz.keys()], int)
+    ir = np.flatnonzero(jb >= 0)
+    ib = jb[ir]
     if len(ir):
         ok = (rm.el[ir] >= elev_mask) & (bm.el[ib] >= elev_mask)
         ir, ib = ir[ok], ib[ok]
@@ -81,8 +76,9 @@ def match(rz: ZdObs, rm: ZdModel, bz: ZdObs, bm: ZdModel, elev_mask: float, a: f
     var_b = zd_variance(sat, bm.el[ib], a, b)
     var_l = var_r + var_b
     dd_sys = {"J": "G"} if qzss_as_gps else {}
-    keys = [(dd_sys.get(s[0], s[0]), int(f), rc, bc)
-            for s, f, rc, bc in zip(sat, slot, rz.code[ir], bz.code[ib])]
+    keys = [(dd_sys.get(s[0], s[0]), f, rc, bc)
+            for s, f, rc, bc in zip(sat.tolist(), slot.tolist(), rz.code[ir].tolist(),
+                                    bz.code[ib].tolist())]
     groups = sorted(set(keys))
     gid = {g: k for k, g in enumerate(groups)}
     group = np.array([gid[k] for k in keys], int)

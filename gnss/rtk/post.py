@@ -11,7 +11,8 @@ from ..solution import Solution
 from .options import RtkOptions
 from .solver import RtkSolver
 
-SYNC_TOL_S = 0.005  # base epochs up to this much after the rover epoch count as simultaneous
+SYNC_TOL_S = 0.005
+PREFETCH_EPOCHS = 300  # base epochs whose satellite states are evaluated in one batch  # base epochs up to this much after the rover epoch count as simultaneous
 
 
 def merged_nav(*logs: LogData) -> EphemerisStore:
@@ -66,11 +67,15 @@ def post_process(rover: LogData, base: LogData, options: RtkOptions = RtkOptions
     idx = match_base([e.time.seconds for e in r_ep], b_times)
     out = []
     last = -1
+    fetched = -1  # base epochs [.. fetched) handed to solver.prefetch_base
     for ep, k in zip(r_ep, idx):
         b = None
         if k >= 0 and k != last:
             b = b_ep[k]
             last = k
+            if k >= fetched:
+                fetched = k + PREFETCH_EPOCHS
+                solver.prefetch_base(b_ep[k:fetched], nav)
         out.append(solver.update(ep, b, nav))
         if progress:
             progress(1)

@@ -23,7 +23,10 @@ class SlipDetector:
     def __init__(self, gf_m: float = 0.05, doppler_cycles: float = 0.0) -> None:
         self.gf_m = gf_m
         self.doppler_cycles = doppler_cycles
-        self._prev: dict[tuple[str, int], tuple[float, float, float, float]] = {}
+        # Previous epoch: its time, row index per key, and its cp/dop/lock_s arrays.
+        self._t_prev = math.nan
+        self._idx: dict[tuple[str, int], int] = {}
+        self._arr = (np.zeros(0), np.zeros(0), np.zeros(0))
         self._gf: dict[tuple[str, int], float] = {}
         self.counts = {"lli": 0, "lock": 0, "gf": 0, "doppler": 0}
 
@@ -31,43 +34,45 @@ class SlipDetector:
         t = zd.time.seconds
         keys = zd.keys()
         lli, _half = slip_flags(zd)
-        # Python floats: indexing numpy arrays element by element costs more than the test.
-        lock_s, dop, cp_now, lam = (zd.lock_s.tolist(), zd.dop.tolist(), zd.cp.tolist(),
-                                    zd.lam.tolist())
-        slipped: set = set()
-        for k, f in zip(keys, lli.tolist()):
-            if f:
-                slipped.add(k)
-                self.counts["lli"] += 1
-        # Lock time went down (tracking restarted) or is shorter than the gap.
-        dop_dev = []
-        for i, k in enumerate(keys):
-            prev = self._prev.get(k)
-            if prev is None:
-                continue
-            tp, cp, dp, lp = prev
-            dt = t - tp
-            lk = lock_s[i]
-            if math.isfinite(lk) and math.isfinite(lp) and dt > 0 and (lk < lp or lk < dt - 0.5):
-                if k not in slipped:
+        slipped: set = {keys[i] for i in np.flatnonzero(lli)}
+        self.counts["lli"] += len(slipped)
+        cp_now, dop, lock_s = zd.cp, zd.dop, zd.lock_s
+        # Rows seen in the previous epoch (one loop of dict look-ups, the rest vectorized).
+        prev = np.array([self._idx.get(k, -1) for k in keys], int)
+        cur = np.flatnonzero(prev >= 0)
+        dt = t - self._t_prev
+        if len(cur) and dt > 0:
+            pi = prev[cur]
+            cp_p, dop_p, lock_p = (a[pi] for a in self._arr)
+            # Lock time went down (tracking restarted) or is shorter than the gap.
+            lk = lock_s[cur]
+            with np.errstate(invalid="ignore"):
+                lost = np.isfinite(lk) & np.isfinite(lock_p) & ((lk < lock_p) | (lk < dt - 0.5))
+            for i in cur[lost]:
+                if keys[i] not in slipped:
                     self.counts["lock"] += 1
-                slipped.add(k)
-            if self.doppler_cycles > 0 and dt > 0 and math.isfinite(dop[i]) and math.isfinite(dp):
+                    slipped.add(keys[i])
+            if self.doppler_cycles > 0:
                 # RINEX: positive Doppler = approaching = phase (range) decreasing.
-                dop_dev.append((k, (cp_now[i] - cp) + 0.5 * (dop[i] + dp) * dt))
-        # Per slot: a receiver clock drift or jump shifts every phase of a band by the same
-        # number of cycles (c dt / lambda); at least 3 satellites make the median robust.
-        for slot in {k[1] for k, _ in dop_dev}:
-            part = [(k, d) for k, d in dop_dev if k[1] == slot]
-            if len(part) < 3:
-                continue
-            med = float(np.median([d for _, d in part]))
-            for k, d in part:
-                if abs(d - med) > self.doppler_cycles:
-                    if k not in slipped:
-                        self.counts["doppler"] += 1
-                    slipped.add(k)
+                dn = dop[cur]
+                ok = np.isfinite(dn) & np.isfinite(dop_p)
+                dev = (cp_now[cur] - cp_p) + 0.5 * (dn + dop_p) * dt
+                rows, dev = cur[ok], dev[ok]
+                slot = zd.slot[rows]
+                # Per slot: a receiver clock drift or jump shifts every phase of a band by
+                # the same number of cycles (c dt / lambda); at least 3 satellites make the
+                # median robust.
+                for f in np.unique(slot):
+                    sel = slot == f
+                    if sel.sum() < 3:
+                        continue
+                    d = dev[sel]
+                    for i in rows[sel][np.abs(d - np.median(d)) > self.doppler_cycles]:
+                        if keys[i] not in slipped:
+                            self.counts["doppler"] += 1
+                            slipped.add(keys[i])
         # Geometry-free between slot 0 and each other slot of the same satellite.
+        lam_cp = (zd.lam * cp_now).tolist()
         first: dict[str, int] = {}
         for i, (s, f) in enumerate(keys):
             if f == 0:
@@ -77,7 +82,7 @@ class SlipDetector:
             j = first.get(s)
             if f == 0 or j is None:
                 continue
-            g = lam[j] * cp_now[j] - lam[i] * cp_now[i]
+            g = lam_cp[j] - lam_cp[i]
             gf_now[(s, f)] = g
             gp = self._gf.get((s, f))
             if gp is not None and abs(g - gp) > self.gf_m:
@@ -86,5 +91,7 @@ class SlipDetector:
                 slipped.add((s, f))
                 slipped.add((s, 0))
         self._gf = gf_now
-        self._prev = {k: (t, cp_now[i], dop[i], lock_s[i]) for i, k in enumerate(keys)}
+        self._t_prev = t
+        self._idx = {k: i for i, k in enumerate(keys)}
+        self._arr = (cp_now, dop, lock_s)
         return slipped

@@ -31,7 +31,7 @@ from .dd import SingleDiff, dd_operator, match, references
 from .options import RtkOptions
 from .slipdetect import SlipDetector
 from .state import AmbInfo, FilterState, process_noise_cv
-from .zd import ZdObs, build_zd, model, slip_flags
+from .zd import ZdObs, build_zd, build_zd_many, model, slip_flags
 
 VAR_POS_INIT = 30.0 ** 2     # [m^2] position from SPP
 MAX_GAP_S = 120.0            # longer gaps restart the baseline from SPP
@@ -61,6 +61,7 @@ class RtkSolver:
         self._slip_b = SlipDetector(options.slip_gf_m, options.slip_doppler_cycles)
         self._base_epoch: Epoch | None = None
         self._base_zd: ZdObs | None = None
+        self._prefetched: dict[int, tuple] = {}
         self._base_model = None
         self._base_slips: set = set()
         self._rover_slips: set = set()
@@ -76,6 +77,14 @@ class RtkSolver:
         """Known base antenna position ECEF [m] (RTK modes); ignored in moving-base mode."""
         self.base_pos = np.asarray(ecef, float)
 
+    def prefetch_base(self, epochs: list[Epoch], nav: EphemerisStore) -> None:
+        """Prepare the zero-difference rows of base epochs that :meth:`update` will be given
+        later (post-processing knows them ahead): their satellite states are evaluated in
+        one vectorized call instead of one per epoch. Results are unchanged; epochs never
+        passed to ``update`` are simply dropped at the next prefetch."""
+        zds = build_zd_many(list(epochs), nav, self.opt.systems, self.opt.frequencies)
+        self._prefetched = {id(e): (e, nav, z) for e, z in zip(epochs, zds)}
+
     def _spp(self, which: str, nav: EphemerisStore, epoch: Epoch) -> Solution:
         attr = "_rover_spp" if which == "rover" else "_base_spp"
         s = getattr(self, attr)
@@ -87,7 +96,11 @@ class RtkSolver:
     def _set_base(self, base_epoch: Epoch, nav: EphemerisStore) -> str:
         """Cache the rows and model of a new base epoch; '' or why it cannot be used."""
         self._base_epoch = base_epoch
-        self._base_zd = build_zd(base_epoch, nav, self.opt.systems, self.opt.frequencies)
+        hit = self._prefetched.pop(id(base_epoch), None)
+        if hit is not None and hit[0] is base_epoch and hit[1] is nav:
+            self._base_zd = hit[2]
+        else:
+            self._base_zd = build_zd(base_epoch, nav, self.opt.systems, self.opt.frequencies)
         self._base_slips = self._slip_b.detect(self._base_zd)
         self._base_model = None
         if self.opt.mode == "moving-base":
@@ -185,18 +198,19 @@ class RtkSolver:
         keys = sd.keys()
         _, r_half = slip_flags(rz)
         _, b_half = slip_flags(bz)
-        half = r_half[sd.ir] | b_half[sd.ib]
+        half = (r_half[sd.ir] | b_half[sd.ib]).tolist()
         # New ambiguities, or the signal code changed under an existing one.
-        for i, k in enumerate(keys):
-            codes = (rz.code[sd.ir[i]], bz.code[sd.ib[i]])
+        for i, (k, codes) in enumerate(zip(keys, zip(rz.code[sd.ir].tolist(),
+                                                     bz.code[sd.ib].tolist()))):
             info = st.info.get(k)
             if info is not None and info.codes != codes:
                 st.remove_ambiguities([k])
                 info = None
             if info is None:
                 n0 = (sd.sd_l[i] - sd.sd_p[i]) / sd.lam[i]
-                st.add_ambiguity(k, n0, opt.amb_init_sigma_cycles ** 2, AmbInfo(codes, sd.lam[i]))
-            st.info[k].half_cycle = bool(half[i])
+                info = AmbInfo(codes, sd.lam[i])
+                st.add_ambiguity(k, n0, opt.amb_init_sigma_cycles ** 2, info)
+            info.half_cycle = half[i]
         cols = np.array([st.amb[k] for k in keys], int)
         use_l = np.ones(sd.n, bool)
         use_p = np.ones(sd.n, bool)
@@ -231,17 +245,17 @@ class RtkSolver:
         used = np.zeros(sd.n, bool)
         used[m["rows_l"]] = True
         used[m["refs"]] = True
-        for i, k in enumerate(keys):
-            if used[i]:
-                info = st.info[k]
-                info.outage = 0
-                info.lock += 1
-                info.rejects = 0
+        for i in np.flatnonzero(used).tolist():
+            info = st.info[keys[i]]
+            info.outage = 0
+            info.lock += 1
+            info.rejects = 0
         sol = self._solution(rover, rz, sd, used, age)
         # Solution time = reception time: the epoch tag minus the rover clock, which the
         # undifferenced code residuals carry (median over one system: no inter-system bias).
-        sysk = "G" if np.any(np.char.startswith(rz.sat, "G")) else (rz.sat[0][0] if rz.n else "")
-        sel = np.char.startswith(rz.sat, sysk) if sysk else np.zeros(0, bool)
+        sys1 = rz.sat.astype("U1")
+        sysk = "G" if np.any(sys1 == "G") else (rz.sat[0][0] if rz.n else "")
+        sel = sys1 == sysk if sysk else np.zeros(0, bool)
         if sel.any():
             dtr = float(np.median(model(rz, sol.pos, opt.tropo).res_p[sel])) / CLIGHT
             if abs(dtr) < 1.0:
@@ -376,18 +390,14 @@ class RtkSolver:
         el_mask = math.radians(opt.ar_elev_mask_deg)
         keys = sd.keys()
         elig = used & (sd.el >= el_mask)
-        for i, k in enumerate(keys):
-            if not elig[i]:
-                continue
+        for i in np.flatnonzero(elig).tolist():
+            k = keys[i]
             inf = st.info[k]
-            if inf.half_cycle or inf.lock < opt.min_lock_epochs or (
-                    k[0][0] == "R"):
+            if inf.half_cycle or inf.lock < opt.min_lock_epochs or k[0][0] == "R":
                 elig[i] = False
         idx = np.flatnonzero(elig)
         # Groups with a single eligible satellite contribute no DD: do not count them.
-        g_ok = np.isin(sd.group[idx], [g for g in np.unique(sd.group[idx])
-                                       if np.sum(sd.group[idx] == g) >= 2])
-        idx = idx[g_ok]
+        idx = idx[np.bincount(sd.group[idx], minlength=len(sd.groups))[sd.group[idx]] >= 2]
         n_sats = len(set(sd.sat[idx].tolist()))
         self._ar_sats = n_sats
         if n_sats < opt.min_fix_sats:

@@ -15,10 +15,10 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..atmosphere import saastamoinen_delay_m
-from ..ephemeris import EphemerisStore, GlonassEphemeris
+from ..ephemeris import MAX_AGE_S, EphemerisStore, GlonassEphemeris
 from ..geodesy import ecef_to_geodetic, enu_rotation
 from ..obs import CLIGHT, LLI_HALF_CYCLE, LLI_SLIP, Epoch, carrier_frequency
-from ..orbit import OMGE_WGS84, satellite_states, select_ephemerides
+from ..orbit import OMGE_WGS84, SatStates, satellite_states, select_ephemerides
 
 # Frequency slots (RTKLIB's L1/L2/L5 indices) -> signal codes by preference, per system.
 # The same code is preferred on both receivers, so a system's DDs share one tracking mode
@@ -68,6 +68,85 @@ class ZdObs:
         return list(zip(self.sat.tolist(), self.slot.tolist()))
 
 
+_PLANS: dict[tuple, tuple] = {}
+
+
+def _signal_plan(sat: str, signals: dict, nfreq: int, fcn: int | None) -> tuple:
+    """Per slot, the tracked codes of :data:`SIGNAL_PRIORITY` in preference order with their
+    wavelengths [m] (0: unknown frequency). Cached per (satellite, tracked code set): the
+    signal set of a satellite rarely changes between epochs, and walking the priority
+    lists with dictionary look-ups was a tenth of the RTK epoch time."""
+    key = (sat, nfreq, fcn, tuple(signals))
+    plan = _PLANS.get(key)
+    if plan is not None:
+        return plan
+    if len(_PLANS) > 50000:
+        _PLANS.clear()
+    prio = SIGNAL_PRIORITY.get(sat[0], ())
+    out = []
+    for slot in range(min(nfreq, len(prio))):
+        opts = []
+        for code in prio[slot]:
+            if code not in signals:
+                continue
+            lam = _LAMBDA.get((sat, code, fcn))
+            if lam is None:
+                f = carrier_frequency(sat, code, fcn)
+                lam = _LAMBDA[(sat, code, fcn)] = CLIGHT / f if math.isfinite(f) else 0.0
+            opts.append((code, lam))
+        if opts:
+            out.append((slot, tuple(opts)))
+    plan = _PLANS[key] = tuple(out)
+    return plan
+
+
+_SEL_MARGIN_S = 1e-3
+_SELECTED: dict[str, tuple] = {}  # sat -> (store, n candidates, ephemeris, t_lo, t_hi)
+
+
+def _select_ephemerides(nav: EphemerisStore, sats: list[str], t) -> tuple[list, dict]:
+    """:func:`gnss.orbit.select_ephemerides`, remembering for each pick the open interval of
+    times [GPST s] over which ``nav.select`` must give the same ephemeris (nearest toe of the
+    healthy ones, within the age limit: bounded by the midpoints to the neighbouring toes and
+    toe +- limit, shrunk by 1 ms against rounding). The scan over every stored issue of every
+    satellite each epoch was a tenth of the RTK time; the store only grows, so a changed
+    issue count invalidates the entry."""
+    ts = t.seconds
+    out: list = []
+    todo: list[int] = []
+    for i, s in enumerate(sats):
+        c = _SELECTED.get(s)
+        if c is not None and c[0] is nav and c[1] == len(nav.ephs.get(s, ())) and \
+                c[3] < ts < c[4]:
+            out.append(c[2])
+        else:
+            out.append(None)
+            todo.append(i)
+    if not todo:
+        return out, {}
+    sel, why = select_ephemerides(nav, [sats[i] for i in todo], t)
+    if len(_SELECTED) > 5000:
+        _SELECTED.clear()
+    for i, e in zip(todo, sel):
+        out[i] = e
+        if e is None:
+            continue
+        cands = nav.ephs.get(sats[i], {})
+        limit = MAX_AGE_S.get(sats[i][0], 7200.0)
+        toe = e.toe.seconds
+        lo, hi = toe - limit, toe + limit
+        for d in cands.values():
+            if d is e or d.health:
+                continue
+            td = d.toe.seconds
+            if td > toe:
+                hi = min(hi, 0.5 * (toe + td))
+            elif td < toe:
+                lo = max(lo, 0.5 * (toe + td))
+        _SELECTED[sats[i]] = (nav, len(cands), e, lo + _SEL_MARGIN_S, hi - _SEL_MARGIN_S)
+    return out, why
+
+
 def build_zd(epoch: Epoch, nav: EphemerisStore, systems: str, nfreq: int,
              ref: ZdObs | None = None) -> ZdObs:
     """Flatten ``epoch`` into rows with satellite states; satellites without an ephemeris or
@@ -78,6 +157,38 @@ def build_zd(epoch: Epoch, nav: EphemerisStore, systems: str, nfreq: int,
     receiver's transmit time (the transmit times differ by < 1 ms plus the clock offsets, so
     the neglected acceleration term is below a micrometre) instead of evaluating the orbit.
     """
+    return _finish(epoch, *_flatten(epoch, nav, systems, nfreq, ref), ref)
+
+
+def build_zd_many(epochs: list[Epoch], nav: EphemerisStore, systems: str, nfreq: int
+                  ) -> list[ZdObs]:
+    """``[build_zd(e, nav, systems, nfreq) for e in epochs]`` (no ``ref``) with one orbit
+    evaluation for all epochs' satellites: per-epoch evaluation of ~40 satellites was a fifth
+    of the RTK time, almost all of it numpy call overhead. Same results to rounding (the
+    transmit times enter as offsets from the first epoch, ~1e-12 s)."""
+    if not epochs:
+        return []
+    flats = [_flatten(e, nav, systems, nfreq, None) for e in epochs]
+    t0 = epochs[0].time
+    ephs, dts = [], []
+    for e, f in zip(epochs, flats):
+        ephs.extend(f[3])
+        dts.append((e.time - t0) - np.array(f[4], float) / CLIGHT)
+    st = satellite_states(ephs, t0, np.concatenate(dts)) if ephs else None
+    out, k = [], 0
+    for e, f in zip(epochs, flats):
+        n = len(f[3])
+        orbit = None if st is None else (st.pos[k:k + n], st.vel[k:k + n], st.clk[k:k + n],
+                                         st.drift[k:k + n])
+        k += n
+        out.append(_finish(e, *f, None, orbit))
+    return out
+
+
+def _flatten(epoch: Epoch, nav: EphemerisStore, systems: str, nfreq: int,
+             ref: ZdObs | None):
+    """Rows of :func:`build_zd` before satellite states: (excluded, rows, sat names,
+    ephemerides and first pseudoranges of the satellites with rows)."""
     excluded: dict[str, str] = {}
     cand = [s for s in sorted(epoch.sats) if s[0] in systems]
     for s in epoch.sats:
@@ -87,7 +198,7 @@ def build_zd(epoch: Epoch, nav: EphemerisStore, systems: str, nfreq: int,
     # difference between issues (decimetres) would stay in the single difference.
     shared = ref.states if ref is not None and ref.states else {}
     own = [s for s in cand if s not in shared]
-    sel, why = select_ephemerides(nav, own, epoch.time)
+    sel, why = _select_ephemerides(nav, own, epoch.time)
     excluded.update(why)
     chosen = dict(zip(own, sel))
     ephs = [shared[s][0] if s in shared else chosen[s] for s in cand]
@@ -100,17 +211,13 @@ def build_zd(epoch: Epoch, nav: EphemerisStore, systems: str, nfreq: int,
         fcn = so.glo_fcn
         if fcn is None and isinstance(eph, GlonassEphemeris):
             fcn = eph.fcn
-        prio = SIGNAL_PRIORITY.get(sat[0], ())
+        plan = _signal_plan(sat, so.signals, nfreq, fcn)
         first_pr = math.nan
-        for slot in range(min(nfreq, len(prio))):
-            for code in prio[slot]:
-                sig = so.signals.get(code)
-                if sig is None or not (sig.pr > 0 and math.isfinite(sig.cp) and sig.cp != 0):
+        for slot, options in plan:
+            for code, lam in options:
+                sig = so.signals[code]
+                if not (sig.pr > 0 and math.isfinite(sig.cp) and sig.cp != 0):
                     continue
-                lam = _LAMBDA.get((sat, code, fcn))
-                if lam is None:
-                    f = carrier_frequency(sat, code, fcn)
-                    lam = _LAMBDA[(sat, code, fcn)] = CLIGHT / f if math.isfinite(f) else 0.0
                 if lam == 0.0:
                     break
                 rows.append((sat, slot, code, sig.pr, sig.cp, sig.dop, lam, sig.lli,
@@ -124,11 +231,16 @@ def build_zd(epoch: Epoch, nav: EphemerisStore, systems: str, nfreq: int,
             sat_names.append(sat)
         else:
             excluded[sat] = "no pseudorange+phase on a used signal"
+    return excluded, rows, sat_names, sat_eph, sat_pr
+
+
+def _finish(epoch: Epoch, excluded: dict, rows: list, sat_names: list, sat_eph: list,
+            sat_pr: list, ref: ZdObs | None, orbit: tuple | None = None) -> ZdObs:
     if not rows:
         e = np.zeros(0)
         return ZdObs(epoch.time, np.zeros(0, "U3"), np.zeros(0, int), np.zeros(0, "U2"), e, e, e,
                      e, np.zeros(0, int), e, e, np.zeros((0, 3)), e, excluded, {})
-    pos, clk, states = _states(epoch, sat_names, sat_eph, np.array(sat_pr), ref)
+    pos, clk, states = _states(epoch, sat_names, sat_eph, np.array(sat_pr), ref, orbit)
     cols = list(zip(*rows))
     isat = np.array(cols[10], int)
     zd = ZdObs(epoch.time, np.array(cols[0]), np.array(cols[1], int), np.array(cols[2]),
@@ -143,9 +255,10 @@ def build_zd(epoch: Epoch, nav: EphemerisStore, systems: str, nfreq: int,
     return zd
 
 
-def _states(epoch, sats, ephs, pr, ref):
+def _states(epoch, sats, ephs, pr, ref, orbit=None):
     """Satellite pos (n,3), clk (n,) at the transmit times of pseudoranges ``pr``, and the
-    per-satellite cache for a later :func:`build_zd` ``ref``."""
+    per-satellite cache for a later :func:`build_zd` ``ref``. ``orbit``: (pos, vel, clk,
+    drift) of every satellite at t_rx - pr/c already evaluated (``ref`` must be None)."""
     n = len(sats)
     pos = np.full((n, 3), np.nan)
     clk = np.full(n, np.nan)
@@ -176,7 +289,10 @@ def _states(epoch, sats, ephs, pr, ref):
         # One orbit evaluation at t_rx - P/c, then the satellite clock (< 1 ms) applied
         # linearly: what a second evaluation would give to 0.3 micrometres (0.6 m/s^2 x
         # (1 ms)^2 / 2), at half the cost.
-        st = satellite_states([ephs[i] for i in new], epoch.time, -pr[new] / CLIGHT)
+        if orbit is not None:
+            st = SatStates(tuple(sats), *orbit)
+        else:
+            st = satellite_states([ephs[i] for i in new], epoch.time, -pr[new] / CLIGHT)
         c = np.where(np.isfinite(st.clk), st.clk, 0.0)
         pos[new] = st.pos - st.vel * c[:, None]
         clk[new] = st.clk - st.drift * c
