@@ -1,4 +1,4 @@
-"""The fused ADMM iteration (control.vhmpc.iterate) against the reference iteration of
+"""The stage-vectorized ADMM iteration (control.vhmpc.sweeps) against the reference iteration of
 control.vhmpc.kernels (substitutions with L_k, one pass per ADMM step): same iterates
 after k iterations up to round-off, on the landing problem and on random stage QPs,
 also after a horizon change and a model update (which regrow the factor patterns)."""
@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from control.vhmpc import ADMMSettings, StageOSQP, to_sparse
-from control.vhmpc import iterate as fi
+from control.vhmpc import sweeps as sw
 from control.vhmpc import kernels as kn
 from control.vhmpc.outer import VHConfig
 from control.vhmpc.scenarios import quadboat_vh
@@ -28,9 +28,8 @@ def _run(s, state, n, fused):
     Pc, qc, Cc, Cpi, Cpj, E, Epi, Epj, F, Fpi, Fpj = s._args()
     rli, rci = 1.0 / s.rl, 1.0 / s.rc
     if fused:
-        fi.admm_iterate(N, n, st.sigma, st.alpha, qc, Cc, Cpi, Cpj, E, Epi, Epj, F, Fpi, Fpj, s.lo, s.up, s.rl,
-                        rli, s.lcs, s.ucs, s.rc, rci, *s._fargs, s.ecols, s.x, s.zl, s.zc, s.yl, s.yc, s.xp,
-                        s.ylp, s.ycp, s.xt)
+        sw.admm_iterate(N, n, st.sigma, st.alpha, qc, Cc, Cpi, Cpj, E, Epi, Epj, F, Fpi, Fpj, s.lo, s.up, s.rl,
+                        rli, s.lcs, s.ucs, s.rc, rci, *s._fargs, s.x, s.zl, s.zc, s.yl, s.yc, s.xp, s.ylp, s.ycp)
     else:
         kn.admm_iterate(N, n, st.sigma, st.alpha, Pc, qc, Cc, Cpi, Cpj, E, Epi, Epj, F, Fpi, Fpj, s.lo, s.up,
                         s.rl, rli, s.lcs, s.ucs, s.rc, rci, s.Lint, s.WT, s.WTt, s.Lterm, s.ecols, s.Lfirst,
@@ -61,9 +60,12 @@ def test_fused_iterates_equal_reference_on_landing_problem():
     s.set_horizon(55)
     assert s.solve().ok
     _assert_same_iterates(s, seed=1)
-    s.set_horizon(62)  # extend: stages 55..61 factored, terminal moves
-    s.factorize()
-    _assert_same_iterates(s, seed=2)
+    # extend (stages 55..61 factored), shrink (the old terminal-link slots must turn back
+    # into interior links when the horizon grows again), extend past the old horizon
+    for seed, N in enumerate((62, 61, 59, 60, 64), start=2):
+        s.set_horizon(N)
+        s.factorize()
+        _assert_same_iterates(s, seed=seed, ks=(1, 12))
 
 
 @pytest.mark.parametrize("seed,eq", [(0, 0), (4, 2)])
@@ -92,5 +94,5 @@ def test_inverted_factor_solve_matches_dense_solve():
     b = np.random.default_rng(1).normal(size=(d.K, d.nv))
     ref = np.linalg.solve(M, mp.stage_to_x(b))
     x = np.zeros_like(b)
-    fi.kkt_solve_inv(12, *s._fargs, s.ecols, b.copy(), x)
+    sw.kkt_solve_t(12, *s._fargs, b.copy(), x)
     assert np.abs(mp.stage_to_x(x) - ref).max() < 1e-9 * max(1.0, np.abs(ref).max())

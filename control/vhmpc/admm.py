@@ -18,7 +18,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from . import iterate as fi
+from . import sweeps as sw
 from . import kernels as kn
 from .scaling import RHO_MAX, RHO_MIN, _permute, rho_vector, ruiz, stage_ordering
 from .stage import StageData
@@ -109,7 +109,7 @@ class StageOSQP:
         z = lambda *s: np.zeros(s)
         self.Lint, self.WT, self.WTt = z(K, nv, nv), z(K, self.ecols.size, nv), z(self.ecols.size, nv)
         self.Lterm, self._H = z(nv, nv), z(nv, nv)
-        self.Li, self.LiT, self.LiN, self.LiNT, self._e = z(K, nv, nv), z(K, nv, nv), z(nv, nv), z(nv, nv), z(nv)
+        self.Li, self.LiN, self.LiNT, self._e = z(K, nv, nv), z(nv, nv), z(nv, nv), z(nv)
         self.x, self.xt, self.xp, self.b = z(K, nv), z(K, nv), z(K, nv), z(K, nv)
         self.zl, self.yl, self.ylp, self.ztl, self.tl = z(K, m), z(K, m), z(K, m), z(K, m), z(K, m)
         self.zc, self.yc, self.ycp, self.ztc, self.tc = z(K, nc), z(K, nc), z(K, nc), z(K, nc), z(K, nc)
@@ -306,7 +306,7 @@ class StageOSQP:
         if bad >= 0:
             self._invalidate(bad)
             raise ValueError(f"KKT pivot of stage {bad} is not positive definite (P not positive semidefinite?)")
-        fi.invert(k0, N, self.Lint, self.Lterm, self.Li, self.LiT, self.LiN, self.LiNT, self._e)
+        sw.invert(k0, N, self.Lint, self.Lterm, self.Li, self.LiN, self.LiNT, self._e)
         self._valid = max(self._valid, N)
         self._term = N
         self.stages_factored += N - k0 + 1
@@ -318,7 +318,7 @@ class StageOSQP:
         """Grow the union nonzero patterns of the factors by the stages just computed."""
         if k0 >= N and getattr(self, "_Lmask", None) is not None and not np.any((self.WTt != 0) & ~self._Wmask):
             return  # only the terminal factor changed (solved dense) and its link fits the pattern
-        # L's pattern for the substitutions, L^-1's (its fill) for the products with the inverse
+        # L's pattern for the reference substitutions, L^-1's for the products of ``sweeps``
         Lm = np.any(self.Lint[k0:N] != 0, axis=0) | np.any(self.Li[k0:N] != 0, axis=0) \
             | np.eye(self.Lterm.shape[0], dtype=bool)
         Wm = np.any(self.WT[k0:N] != 0, axis=0) | (self.WTt != 0)
@@ -335,41 +335,53 @@ class StageOSQP:
         rows = Wm.any(axis=1)
         self.Wlo = np.ascontiguousarray(np.where(rows, np.argmax(Wm, axis=1), 0), np.int64)
         self.Whi = np.ascontiguousarray(np.where(rows, nv - np.argmax(Wm[:, ::-1], axis=1), 0), np.int64)
-        # sparse index pairs of the fused iteration (kernels of ``iterate``), each in the
-        # order where consecutive entries update different outputs
-        r, c = np.nonzero(Lm.T)  # column-major: forward product x[r] += L^-1[r, c] b[c]
-        self._Lrc = (np.ascontiguousarray(c, np.int64), np.ascontiguousarray(r, np.int64))
-        r, c = np.nonzero(Lm)  # row-major: backward x[c] += L^-1[r, c] v[r]
-        self._LrcT = (np.ascontiguousarray(r, np.int64), np.ascontiguousarray(c, np.int64))
-        a_, c_ = np.nonzero(Wm.T)  # W'(c, a): forward b[ecols[c]] -= W'[c, a] x[a], by column a
-        self._Wac = (np.ascontiguousarray(c_, np.int64), np.ascontiguousarray(a_, np.int64))
-        c_, a_ = np.nonzero(Wm)  # backward v[a] -= W'[c, a] x[ecols[c]], by row c
-        self._WacT = (np.ascontiguousarray(c_, np.int64), np.ascontiguousarray(a_, np.int64))
         self._pattern_grown = True
 
     def _gather_factors(self, k0, N):
-        """Values of the interior factors of stages k0..N-1 on the sparse patterns (all the
-        factored stages if the patterns grew) and the argument tuple of ``iterate``."""
-        n = N
-        if getattr(self, "_pattern_grown", True) or not hasattr(self, "_Lv"):
-            k0 = 0
-            K = self.Lint.shape[0]
-            self._Lv = np.zeros((K, self._Lrc[0].size))
-            self._LvT = np.zeros((K, self._LrcT[0].size))
-            self._Wv = np.zeros((K, self._Wac[0].size))
-            self._WvT = np.zeros((K, self._WacT[0].size))
+        """Pack the operators of ``sweeps`` for the stages k0..N-1: values (entries, K) on
+        union patterns derived from the factor patterns (all stages if they grew); slot N-1
+        holds the link to the terminal stage."""
+        ne, nv = self.ecols.size, self.Lint.shape[1]
+        K = self.Lint.shape[0]
+        if not hasattr(self, "_Hd"):
+            z = np.zeros
+            self._Hd, self._Zd, self._Ht, self._Zt = z((K, ne, ne)), z((K, nv, ne)), z((ne, ne)), z((nv, ne))
+        sw.links(k0, N, self.Li, self.WT, self.WTt, self.ecols, self._Hd, self._Zd, self._Ht, self._Zt)
+        grown = getattr(self, "_pattern_grown", True) or not hasattr(self, "_pk")
+        if grown:
+            Lm, Wm = self._Lmask, self._Wmask
+            Zm = (Wm.astype(int) @ Lm.astype(int)).T > 0  # pattern of (W' L^-1)'
+            ix = lambda m: tuple(np.ascontiguousarray(a, np.int64) for a in np.nonzero(m))
+            # H twice: row-major (backward recursion) and column-major (forward), see sweeps
+            self._pk = dict(L=ix(Lm), Y=ix(Lm[:, self.ecols]), D=ix(Wm), H=ix(Zm[self.ecols].T),
+                            G=ix(Zm[self.ecols])[::-1], Z=ix(Zm))
+            self._pv = {n: np.zeros((K, r.size) if n in "HG" else (r.size, K)) for n, (r, _) in self._pk.items()}
             self._pattern_grown = False
-            n = max(self._valid, N)
-        if k0 < n:
-            sl = slice(k0, n)
-            self._Lv[sl] = self.Li[sl][:, self._Lrc[0], self._Lrc[1]]
-            self._LvT[sl] = self.Li[sl][:, self._LrcT[0], self._LrcT[1]]
-            self._Wv[sl] = self.WT[sl][:, self._Wac[0], self._Wac[1]]
-            self._WvT[sl] = self.WT[sl][:, self._WacT[0], self._WacT[1]]
-        e = self.ecols
-        self._fargs = (self._Lv, self._Lrc[0], self._Lrc[1], self._LvT, self._LrcT[0], self._LrcT[1],
-                       self.LiN, self.LiNT, self._Wv, e[self._Wac[0]], self._Wac[1],
-                       self._WvT, e[self._WacT[0]], self._WacT[1], self.WTt)
+        t, old = N - 1, getattr(self, "_tslot", -1)
+        self._pack(slice(0, self._valid) if grown else slice(k0, t))
+        if 0 <= old != t and old < self._valid:
+            self._pack(slice(old, old + 1))  # the previous terminal link slot is interior again
+        pk, pv, e = self._pk, self._pv, self.ecols
+        pv["L"][:, t] = self.Li[t][pk["L"]]
+        pv["Y"][:, t] = self.Li[t][pk["Y"][0], e[pk["Y"][1]]]
+        pv["D"][:, t] = self.WTt[pk["D"]]
+        pv["H"][t] = self._Ht[pk["H"]]
+        pv["G"][t] = self._Ht[pk["G"]]
+        pv["Z"][:, t] = self._Zt[pk["Z"]]
+        self._tslot = t
+        self._fargs = tuple(a for n in "LYDHGZ" for a in (pv[n],) + pk[n]) + (self.LiN, self.LiNT, self.ecols)
+
+    def _pack(self, sl):
+        """Packed values of the interior operators of stages sl."""
+        if sl.start >= sl.stop:
+            return
+        pk, pv, e = self._pk, self._pv, self.ecols
+        pv["L"][:, sl] = self.Li[sl][:, pk["L"][0], pk["L"][1]].T
+        pv["Y"][:, sl] = self.Li[sl][:, pk["Y"][0], e[pk["Y"][1]]].T
+        pv["D"][:, sl] = self.WT[sl][:, pk["D"][0], pk["D"][1]].T
+        pv["H"][sl] = self._Hd[sl][:, pk["H"][0], pk["H"][1]]
+        pv["G"][sl] = self._Hd[sl][:, pk["G"][0], pk["G"][1]]
+        pv["Z"][:, sl] = self._Zd[sl][:, pk["Z"][0], pk["Z"][1]].T
 
     # ------------------------------------------------------------ iterates
     def warm_start(self, x=None, y=None):
@@ -424,10 +436,9 @@ class StageOSQP:
         rli, rci = 1.0 / self.rl, 1.0 / self.rc
         while it < st.max_iter:
             n = min(chunk, st.max_iter - it)
-            fi.admm_iterate(N, n, st.sigma, st.alpha, qc, Cc, Cpi, Cpj, E, Epi, Epj, F, Fpi, Fpj,
-                            self.lo, self.up, self.rl, rli, self.lcs, self.ucs, self.rc, rci, *self._fargs, self.ecols,
-                            self.x, self.zl, self.zc, self.yl, self.yc,
-                            self.xp, self.ylp, self.ycp, self.xt)
+            sw.admm_iterate(N, n, st.sigma, st.alpha, qc, Cc, Cpi, Cpj, E, Epi, Epj, F, Fpi, Fpj,
+                            self.lo, self.up, self.rl, rli, self.lcs, self.ucs, self.rc, rci, *self._fargs,
+                            self.x, self.zl, self.zc, self.yl, self.yc, self.xp, self.ylp, self.ycp)
             it += n
             kn.residuals(N, self.c, Pc, self.Ppi, self.Ppj, qc, Cc, Cpi, Cpj, E, Epi, Epj, F, Fpi, Fpj,
                          self.lo, self.up, self.lcs, self.ucs, self.Dc, el, self.Ec, self.x, self.zl, self.zc,

@@ -1,0 +1,257 @@
+"""The OSQP iteration of StageOSQP with the stage-local work vectorized across stages.
+
+Same ADMM steps as the reference ``kernels.admm_iterate`` (same iterates up
+to round-off, pinned by tests/test_vhmpc_iterate.py). Why a second form: at
+these block sizes (tens of variables, ~60 nonzeros per factor) a loop over
+the entries of one stage is bound by scalar loads/stores (~1 ns per entry),
+whereas a loop over the stages for one entry is a contiguous SIMD loop. The
+only truly sequential part of the block recursion is the interface through
+the coupled states (``ecols``, ne of them). With c_k = L_k^-1 b_k and
+s_k = W'_k y_k (W'_k (ne, nv) the stored off-diagonal factor, transposed):
+
+    forward   s_k = W'_k c_k - H_k s_{k-1},      y_k = c_k - L_k^-1[:, ecols] s_{k-1}
+    backward  u_k = (L_k^-T y_k)[ecols] - H_k' u_{k+1},  x_k = L_k^-T y_k - Z_k u_{k+1}
+
+with H_k = W'_k L_k^-1[:, ecols] (ne x ne) and Z_k = (W'_k L_k^-1)' (nv x ne)
+precomputed per refactor (``links``). H is packed twice (G: column-major for the
+forward recursion, H: row-major for the backward one) so that consecutive
+entries update different outputs (no store-to-load chains in the scalar loops). Everything but the two ne-sized
+recursions runs over all stages at once, in a transposed layout (entry, stage).
+Stage N (terminal, dense factor) is done on its own; the link of stage N-1 to
+it uses the terminal versions (packed into slot N-1 by ``packing``).
+"""
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+from .kernels import _LA, _fwd
+
+
+@njit(cache=True)
+def invert(k0, N, Lint, Lterm, Li, LiN, LiNT, e):
+    """Li[k] = L_k^-1 for the interior stages k0..N-1 and (LiN, LiNT) = (L_N^-1, L_N^-T) of the
+    terminal factor Lterm; L's diagonal holds reciprocals (kernels._chol)."""
+    nv = Lterm.shape[0]
+    for k in range(k0, N + 1):
+        L = Lterm if k == N else Lint[k]
+        A = LiN if k == N else Li[k]
+        for j in range(nv):
+            for i in range(nv):
+                e[i] = 0.0
+            e[j] = 1.0
+            _fwd(L, e)
+            for i in range(nv):
+                A[i, j] = e[i] if i >= j else 0.0
+    for i in range(nv):
+        for j in range(nv):
+            LiNT[j, i] = LiN[i, j]
+
+
+@njit(cache=True)
+def links(k0, N, Li, WT, WTt, ecols, H, Z, Ht, Zt):
+    """Z[k] = (W'_k L_k^-1)', H[k] = Z[k][ecols]' for interior stages k0..N-1 and the
+    terminal-link versions (Ht, Zt) of stage N-1 (W' = WTt)."""
+    ne, nv = WT.shape[1], WT.shape[2]
+    for kk in range(k0, N + 1):
+        k = min(kk, N - 1)
+        W = WTt if kk == N else WT[k]
+        Hk = Ht if kk == N else H[k]
+        Zk = Zt if kk == N else Z[k]
+        L = Li[k]
+        for c in range(ne):
+            for j in range(nv):
+                s = 0.0
+                for a in range(j, nv):
+                    s += W[c, a] * L[a, j]
+                Zk[j, c] = s
+        for c in range(ne):
+            for d in range(ne):
+                Hk[c, d] = Zk[ecols[d], c]
+
+
+@njit(cache=True, fastmath=_LA, inline="always")
+def _spmv(out, V, R, C, inp, n, sign):
+    """out[R[p], k] += sign V[p, k] inp[C[p], k] for k < n (inner loop over stages: SIMD)."""
+    for p in range(R.shape[0]):
+        o, v, i = out[R[p]], V[p], inp[C[p]]
+        for k in range(n):
+            o[k] += sign * v[k] * i[k]
+
+
+@njit(cache=True, fastmath=_LA)
+def _solve_t(N, Lv, Lr, Lc, Yv, Yr, Yc, Dv, Dr, Dc, Hv, Hr, Hc, Gv, Gr, Gc, Zv, Zr, Zc, LiN, LiNT, ecols,
+             b, c, d, sT, uT, e, x, sv, tv, wv):
+    """x <- M^-1 b in the transposed layout (b, x: (nv, >= N+1)); c, d, e, sT, uT scratch."""
+    nv = b.shape[0]
+    ne = ecols.shape[0]
+    # stage-local: c = L^-1 b, d = W' c   (stages 0..N-1)
+    c[:, :N] = 0.0
+    _spmv(c, Lv, Lr, Lc, b, N, 1.0)
+    d[:, :N] = 0.0
+    _spmv(d, Dv, Dr, Dc, c, N, 1.0)
+    # sequential interface: s_k = d_k - H_k s_{k-1}; sT[:, k+1] = s_k
+    for i in range(ne):
+        sT[i, 0] = 0.0
+        sv[i] = 0.0
+    for k in range(N):
+        for i in range(ne):
+            tv[i] = d[i, k]
+        h = Gv[k]
+        for p in range(Gr.shape[0]):
+            tv[Gr[p]] -= h[p] * sv[Gc[p]]
+        for i in range(ne):
+            sv[i] = tv[i]
+            sT[i, k + 1] = tv[i]
+    # y = c - L^-1[:, ecols] s_{k-1}   (into c)
+    _spmv(c, Yv, Yr, Yc, sT, N, -1.0)
+    # terminal stage: y_N = L_N^-1 (b_N - S s_{N-1}), x_N = L_N^-T y_N
+    for a in range(nv):
+        wv[a] = b[a, N]
+    for i in range(ne):
+        wv[ecols[i]] -= sT[i, N]
+    for i in range(nv):
+        s = 0.0
+        for j in range(nv):
+            s += LiN[i, j] * wv[j]
+        c[i, N] = s
+    for p in range(nv):
+        s = 0.0
+        for i in range(nv):
+            s += LiNT[p, i] * c[i, N]
+        x[p, N] = s
+    # stage-local: e = L^-T y
+    e[:, :N] = 0.0
+    _spmv(e, Lv, Lc, Lr, c, N, 1.0)
+    # sequential interface backward: u_k = e_k[ecols] - H_k' u_{k+1}, u_N = x_N[ecols]
+    for i in range(ne):
+        sv[i] = x[ecols[i], N]
+        uT[i, N] = sv[i]
+    for k in range(N - 1, -1, -1):
+        for i in range(ne):
+            tv[i] = e[ecols[i], k]
+        h = Hv[k]
+        for p in range(Hr.shape[0]):
+            tv[Hc[p]] -= h[p] * sv[Hr[p]]
+        for i in range(ne):
+            sv[i] = tv[i]
+            uT[i, k] = tv[i]
+    # x = e - Z u_{k+1}
+    for a in range(nv):
+        for k in range(N):
+            x[a, k] = e[a, k]
+    for p in range(Zr.shape[0]):
+        o, v, i = x[Zr[p]], Zv[p], uT[Zc[p]]
+        for k in range(N):
+            o[k] -= v[k] * i[k + 1]
+
+
+@njit(cache=True)
+def kkt_solve_t(N, Lv, Lr, Lc, Yv, Yr, Yc, Dv, Dr, Dc, Hv, Hr, Hc, Gv, Gr, Gc, Zv, Zr, Zc, LiN, LiNT, ecols, b, x):
+    """x <- M^-1 b with b, x in the stage layout (K, nv) (for tests and one-off solves)."""
+    K, nv = b.shape
+    ne = ecols.shape[0]
+    bT = np.ascontiguousarray(b.T)
+    xT = np.zeros((nv, K))
+    c, e = np.zeros((nv, K)), np.zeros((nv, K))
+    d = np.zeros((ne, K))
+    sT, uT = np.zeros((ne, K + 1)), np.zeros((ne, K + 1))
+    _solve_t(N, Lv, Lr, Lc, Yv, Yr, Yc, Dv, Dr, Dc, Hv, Hr, Hc, Gv, Gr, Gc, Zv, Zr, Zc, LiN, LiNT, ecols,
+             bT, c, d, sT, uT, e, xT, np.zeros(ne), np.zeros(ne), np.zeros(nv))
+    for k in range(N + 1):
+        for a in range(nv):
+            x[k, a] = xT[a, k]
+
+
+@njit(cache=True)
+def _tr(a, n):
+    """(n, cols) rows of a stage array -> (cols, n) contiguous."""
+    out = np.empty((a.shape[1], n))
+    for k in range(n):
+        for i in range(a.shape[1]):
+            out[i, k] = a[k, i]
+    return out
+
+
+@njit(cache=True)
+def _untr(aT, a, n):
+    for k in range(n):
+        for i in range(a.shape[1]):
+            a[k, i] = aT[i, k]
+
+
+@njit(cache=True, fastmath=_LA, inline="always")
+def _rows(alpha, a1, zt, z, y, lo, up, r, ri, n):
+    """Relaxed z step projected on [lo, up] and the y step (rows x stages)."""
+    for i in range(zt.shape[0]):
+        for k in range(n):
+            zr = alpha * zt[i, k] + a1 * z[i, k]
+            zn = min(max(zr + y[i, k] * ri[i, k], lo[i, k]), up[i, k])
+            y[i, k] += r[i, k] * (zr - zn)
+            z[i, k] = zn
+
+
+@njit(cache=True, fastmath=_LA)
+def admm_iterate(N, n_iter, sigma, alpha, qc, Cc, Cpi, Cpj, E, Epi, Epj, F, Fpi, Fpj,
+                 lo, up, rl, rli, lc, uc, rc, rci,
+                 Lv, Lr, Lc, Yv, Yr, Yc, Dv, Dr, Dc, Hv, Hr, Hc, Gv, Gr, Gc, Zv, Zr, Zc, LiN, LiNT, ecols,
+                 x, zl, zc, yl, yc, xp, ylp, ycp):
+    """n_iter OSQP iterations on the scaled problem (rli, rci = 1/rho), as kernels.admm_iterate
+    (arguments in the stage layout); the previous iterate of the last one is left in (xp, ylp, ycp)."""
+    n = N + 1
+    nv, ne = x.shape[1], ecols.shape[0]
+    xT, zlT, zcT, ylT, ycT = _tr(x, n), _tr(zl, n), _tr(zc, n), _tr(yl, n), _tr(yc, n)
+    qT, loT, upT, rlT, rliT = _tr(qc, n), _tr(lo, n), _tr(up, n), _tr(rl, n), _tr(rli, n)
+    lcT, ucT, rcT, rciT = _tr(lc, n), _tr(uc, n), _tr(rc, n), _tr(rci, n)
+    CT, ET, FT = _tr(Cc, n), _tr(E, n), _tr(F, n)
+    m, nc = zlT.shape[0], zcT.shape[0]
+    tl, tc = np.empty((m, n)), np.empty((nc, n))
+    b, xt = np.empty((nv, n)), np.empty((nv, n))
+    ztl, ztc = np.empty((m, n)), np.empty((nc, n))
+    c, e, d = np.empty((nv, n)), np.empty((nv, n)), np.empty((ne, n))
+    sT, uT = np.empty((ne, n + 1)), np.empty((ne, n + 1))
+    sv, tv, wv = np.empty(ne), np.empty(ne), np.empty(nv)
+    a1 = 1.0 - alpha
+    for it in range(n_iter):
+        if it == n_iter - 1:
+            _untr(xT, xp, n)
+            _untr(ylT, ylp, n)
+            _untr(ycT, ycp, n)
+        for i in range(m):
+            for k in range(n):
+                tl[i, k] = rlT[i, k] * zlT[i, k] - ylT[i, k]
+        for i in range(nc):
+            for k in range(n):
+                tc[i, k] = rcT[i, k] * zcT[i, k] - ycT[i, k]
+        # b = A'(rho z - y) + sigma x - q, summed per entry in the reference's order (C, E, F)
+        b[:, :] = 0.0
+        _spmv(b, CT, Cpj, Cpi, tl, n, 1.0)
+        _spmv(b, ET, Epj, Epi, tc, n, 1.0)
+        for p in range(Fpi.shape[0]):
+            o, v, i = b[Fpj[p]], FT[p], tc[Fpi[p]]
+            for k in range(N):
+                o[k] += v[k + 1] * i[k + 1]
+        for a in range(nv):
+            for k in range(n):
+                b[a, k] += sigma * xT[a, k] - qT[a, k]
+        _solve_t(N, Lv, Lr, Lc, Yv, Yr, Yc, Dv, Dr, Dc, Hv, Hr, Hc, Gv, Gr, Gc, Zv, Zr, Zc, LiN, LiNT, ecols,
+                 b, c, d, sT, uT, e, xt, sv, tv, wv)
+        # z~ = A x~ (C; E then F per entry as the reference), relaxed/projected steps
+        ztl[:, :] = 0.0
+        _spmv(ztl, CT, Cpi, Cpj, xt, n, 1.0)
+        ztc[:, :] = 0.0
+        _spmv(ztc, ET, Epi, Epj, xt, n, 1.0)
+        for p in range(Fpi.shape[0]):
+            o, v, i = ztc[Fpi[p]], FT[p], xt[Fpj[p]]
+            for k in range(1, n):
+                o[k] += v[k] * i[k - 1]
+        for a in range(nv):
+            for k in range(n):
+                xT[a, k] = alpha * xt[a, k] + a1 * xT[a, k]
+        _rows(alpha, a1, ztl, zlT, ylT, loT, upT, rlT, rliT, n)
+        _rows(alpha, a1, ztc, zcT, ycT, lcT, ucT, rcT, rciT, n)
+    _untr(xT, x, n)
+    _untr(zlT, zl, n)
+    _untr(zcT, zc, n)
+    _untr(ylT, yl, n)
+    _untr(ycT, yc, n)
