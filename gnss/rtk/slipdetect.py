@@ -11,6 +11,7 @@ satellites is removed first because receiver clock drift and jumps shift every s
 from __future__ import annotations
 
 import math
+import statistics
 
 import numpy as np
 
@@ -67,7 +68,8 @@ class SlipDetector:
                     if sel.sum() < 3:
                         continue
                     d = dev[sel]
-                    for i in rows[sel][np.abs(d - np.median(d)) > self.doppler_cycles]:
+                    med = statistics.median(d.tolist())  # numpy's: same value, 10x the cost
+                    for i in rows[sel][np.abs(d - med) > self.doppler_cycles]:
                         if keys[i] not in slipped:
                             self.counts["doppler"] += 1
                             slipped.add(keys[i])

@@ -18,6 +18,7 @@ The state is the baseline b = rover - base (ECEF), so RTK (known base) and movin
 from __future__ import annotations
 
 import math
+import statistics
 
 import numpy as np
 
@@ -221,7 +222,7 @@ class RtkSolver:
                 return self._fail(rover, "no double differences (one satellite per group)", age)
             vp = v[m["n_l"]:m["n_l"] + m["n_p"]]
             if attempt == 0 and not restarted and len(vp) >= 3 and \
-                    np.median(np.abs(vp)) > opt.max_innovation_m / 3.0:
+                    statistics.median(np.abs(vp).tolist()) > opt.max_innovation_m / 3.0:
                 # Most code DDs disagree with the predicted baseline: the filter has lost the
                 # rover (long outage, wrong dynamics). Restart from SPP.
                 sol = self._spp("rover", nav, rover)
@@ -257,7 +258,7 @@ class RtkSolver:
         sysk = "G" if np.any(sys1 == "G") else (rz.sat[0][0] if rz.n else "")
         sel = sys1 == sysk if sysk else np.zeros(0, bool)
         if sel.any():
-            dtr = float(np.median(model(rz, sol.pos, opt.tropo).res_p[sel])) / CLIGHT
+            dtr = statistics.median(model(rz, sol.pos, opt.tropo).res_p[sel].tolist()) / CLIGHT
             if abs(dtr) < 1.0:
                 sol.time = rover.time - dtr
                 sol.clock_m = {sysk: dtr * CLIGHT}
