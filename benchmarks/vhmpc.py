@@ -1,4 +1,4 @@
-"""VH-MPC inner problem: horizon-change cost and VH step times, ours vs osqp.
+"""VH-MPC inner problem: horizon-change cost and VH step times (wall and CPU), ours vs osqp.
 
 Ours = control.vhmpc.StageOSQP (OSQP's ADMM on the forward-recursive stage
 factorization); peers = stock osqp 1.1.3 with a new setup per horizon (a) and
@@ -84,6 +84,7 @@ def vh_steps(prob, Nc, ltv_models=None):
     data0 = solver.data.copy()
     horizons = (Nc - 1, Nc - 2, Nc)
     ta, tb, tc, diffs = [], [], [], []
+    cpu = {"a": [], "b": [], "c": []}  # time.process_time per step (robust to a shared machine)
     iters = {"a": 0, "b": 0, "c": 0}
     cached = {}
     if ltv_models is None:
@@ -97,7 +98,7 @@ def vh_steps(prob, Nc, ltv_models=None):
         if ltv_models is not None:
             As, Bs = ltv_models[k]
         # ---- (c) ours
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         if ltv_models is not None:
             solver.update_model(1, F=mpc.stages.coupling_F(As, Bs))
         solver.update_vectors(lc=lc, uc=uc)
@@ -108,39 +109,60 @@ def vh_steps(prob, Nc, ltv_models=None):
                 solver.warm_start(x=prev_c[N].x, y=(prev_c[N].yl, prev_c[N].yc))
             sols[N] = solver.solve()
         tc.append(time.perf_counter() - t0)
+        cpu["c"].append(time.process_time() - c0)
         iters["c"] += sum(sl.iterations for sl in sols.values()) if k else 0
         prev_c = sols
         d = solver.data
         # ---- (a) osqp, new setup per horizon (matrix assembly excluded)
         flat = {N: to_sparse(d, N) for N in horizons}
-        t = 0.0
+        t = c = 0.0
         for N in horizons:
             P, q, A, l, u, mp = flat[N]
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), time.process_time()
             m = osqp_setup(P, q, A, l, u, eps, rho)
             if N in prev_a:
                 m.warm_start(x=prev_a[N][0], y=prev_a[N][1])
             r = m.solve()
             t += time.perf_counter() - t0
+            c += time.process_time() - c0
             prev_a[N] = (r.x, r.y)
             iters["a"] += r.info.iter if k else 0
             if sols[N].ok and r.info.status_val == 1:
                 diffs.append(np.abs(mp.stage_to_x(sols[N].x) - r.x).max())
         ta.append(t)
+        cpu["a"].append(c)
         # ---- (b) osqp, one cached workspace per horizon (LTI only)
         if ltv_models is None:
-            t = 0.0
+            t = c = 0.0
             for N in horizons:
                 m, mp = cached[N]
                 P, q, A, l, u, _ = flat[N]
-                t0 = time.perf_counter()
+                t0, c0 = time.perf_counter(), time.process_time()
                 m.update(q=q, l=l, u=u)
                 iters["b"] += m.solve().info.iter if k else 0
                 t += time.perf_counter() - t0
+                c += time.process_time() - c0
             tb.append(t)
+            cpu["b"].append(c)
     cut = lambda t: np.array(t[1:])
     per = {m: round(v / STEPS, 1) for m, v in iters.items() if v}
+    global LAST_CPU
+    LAST_CPU = {m: cut(v) for m, v in cpu.items() if v}
     return cut(ta), cut(tb), cut(tc), max(diffs) if diffs else float("nan"), per
+
+
+LAST_CPU = {}  # per-step CPU times of the last vh_steps call
+
+
+def cpu_summary():
+    """Medians (ms) and ratios of the per-step CPU times of the last vh_steps call."""
+    c = LAST_CPU
+    out = {f"{m}_ms_p50": round(ms(np.median(v)), 3) for m, v in c.items()}
+    out["ours_ms_p99"] = round(ms(np.percentile(c["c"], 99)), 3)
+    if "b" in c:
+        out["ratio_vs_cached"] = round(float(np.median(c["c"]) / np.median(c["b"])), 3)
+    out["ratio_vs_setup"] = round(float(np.median(c["c"]) / np.median(c["a"])), 3)
+    return out
 
 
 def closed_loop(dx, dy, c=200.0):
@@ -211,6 +233,7 @@ def main():
         out[f"lti_N{Nc}_iterations_per_step"] = its
         out[f"lti_N{Nc}_ms_p50"] = {"osqp_setup": round(ms(np.median(ta)), 3),
                                    "osqp_cached": round(ms(np.median(tb)), 3), "ours": round(ms(np.median(tc)), 3)}
+        out[f"lti_N{Nc}_cpu"] = cpu_summary()
         if Nc == 100:
             out["vh_step_ms_p99_N100"] = round(ms(np.percentile(tc, 99)), 3)
             out["lti_ratio_vs_cached"] = round(float(np.median(tc) / np.median(tb)), 3)
@@ -242,6 +265,7 @@ def main():
         print(f"LTV N~{Nc}: step ms p50/p99  (a) setup {ms(np.median(ta)):.2f}/{ms(np.percentile(ta, 99)):.2f}"
               f"  (c) ours {ms(np.median(tc)):.2f}/{ms(np.percentile(tc, 99)):.2f}   ADMM iterations/step {its}")
         out["ltv_N100_iterations_per_step"] = its
+        out["ltv_N100_cpu"] = cpu_summary()
         out["ltv_ratio_vs_setup"] = round(float(np.median(tc) / np.median(ta)), 3)
         out["ltv_N100_ms_p50"] = {"osqp_setup": round(ms(np.median(ta)), 3), "ours": round(ms(np.median(tc)), 3)}
     for dx, dy in ((-15.0, 6.0), (-40.0, 10.0)):

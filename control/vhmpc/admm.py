@@ -7,7 +7,9 @@ the unscaled primal/dual residual and duality-gap termination test with
 eps_abs/eps_rel, primal/dual infeasibility certificates, adaptive rho) on the
 forward-recursive factorization of ``kernels``, whose per-stage Schur
 complements are kept so that a horizon change refactors only the stages past
-min(N, N') and a model change from stage j only the stages from j.
+min(N, N') and a model change from stage j only the stages from j. The
+iteration itself runs in ``sweeps`` (stage-vectorized, on the inverted factors
+packed by ``_gather_factors``); ``kernels.admm_iterate`` is its reference form.
 
 Units are those of the QP; times in seconds.
 """

@@ -262,7 +262,10 @@ def admm_iterate(N, n_iter, sigma, alpha,
                  lo, up, rl, rli, lc, uc, rc, rci, Lint, WT, WTt, Lterm, ecols, Lfirst, Wlo, Whi,
                  x, zl, zc, yl, yc, xp, ylp, ycp, xt, ztl, ztc, b, tl, tc):
     """n_iter OSQP iterations on the scaled problem (rli, rci = 1/rho); the previous
-    iterate of the last one is left in (xp, ylp, ycp) for the infeasibility tests."""
+    iterate of the last one is left in (xp, ylp, ycp) for the infeasibility tests.
+
+    Reference form of the iteration (one pass per ADMM step, substitutions with
+    L_k): StageOSQP runs ``sweeps.admm_iterate``, which tests pin to this one."""
     K1 = N + 1
     nv = x.shape[1]
     m, nc = zl.shape[1], zc.shape[1]
