@@ -354,10 +354,9 @@ class StageOSQP:
             Lm, Wm = self._Lmask, self._Wmask
             Zm = (Wm.astype(int) @ Lm.astype(int)).T > 0  # pattern of (W' L^-1)'
             ix = lambda m: tuple(np.ascontiguousarray(a, np.int64) for a in np.nonzero(m))
-            # H twice: row-major (backward recursion) and column-major (forward), see sweeps
-            self._pk = dict(L=ix(Lm), Y=ix(Lm[:, self.ecols]), D=ix(Wm), H=ix(Zm[self.ecols].T),
-                            G=ix(Zm[self.ecols])[::-1], Z=ix(Zm))
-            self._pv = {n: np.zeros((K, r.size) if n in "HG" else (r.size, K)) for n, (r, _) in self._pk.items()}
+            self._pk = dict(L=ix(Lm), Y=ix(Lm[:, self.ecols]), D=ix(Wm), Z=ix(Zm))
+            self._pv = {n: np.zeros((r.size, K)) for n, (r, _) in self._pk.items()}
+            self._pv["H"], self._pv["HT"] = np.zeros((K, ne, ne)), np.zeros((K, ne, ne))  # dense: see sweeps
             self._pattern_grown = False
         t, old = N - 1, getattr(self, "_tslot", -1)
         self._pack(slice(0, self._valid) if grown else slice(k0, t))
@@ -367,11 +366,11 @@ class StageOSQP:
         pv["L"][:, t] = self.Li[t][pk["L"]]
         pv["Y"][:, t] = self.Li[t][pk["Y"][0], e[pk["Y"][1]]]
         pv["D"][:, t] = self.WTt[pk["D"]]
-        pv["H"][t] = self._Ht[pk["H"]]
-        pv["G"][t] = self._Ht[pk["G"]]
+        pv["H"][t], pv["HT"][t] = self._Ht, self._Ht.T
         pv["Z"][:, t] = self._Zt[pk["Z"]]
         self._tslot = t
-        self._fargs = tuple(a for n in "LYDHGZ" for a in (pv[n],) + pk[n]) + (self.LiN, self.LiNT, self.ecols)
+        self._fargs = (tuple(a for n in "LYD" for a in (pv[n],) + pk[n]) + (pv["H"], pv["HT"], pv["Z"]) + pk["Z"]
+                       + (self.LiN, self.LiNT, self.ecols))
 
     def _pack(self, sl):
         """Packed values of the interior operators of stages sl."""
@@ -381,8 +380,7 @@ class StageOSQP:
         pv["L"][:, sl] = self.Li[sl][:, pk["L"][0], pk["L"][1]].T
         pv["Y"][:, sl] = self.Li[sl][:, pk["Y"][0], e[pk["Y"][1]]].T
         pv["D"][:, sl] = self.WT[sl][:, pk["D"][0], pk["D"][1]].T
-        pv["H"][sl] = self._Hd[sl][:, pk["H"][0], pk["H"][1]]
-        pv["G"][sl] = self._Hd[sl][:, pk["G"][0], pk["G"][1]]
+        pv["H"][sl], pv["HT"][sl] = self._Hd[sl], self._Hd[sl].transpose(0, 2, 1)
         pv["Z"][:, sl] = self._Zd[sl][:, pk["Z"][0], pk["Z"][1]].T
 
     # ------------------------------------------------------------ iterates

@@ -16,14 +16,14 @@ with H_k = W'_k L_k^-1[:, ecols] (ne x ne) and Z_k = (W'_k L_k^-1)' (nv x ne)
 precomputed per refactor (``links``). Everything but the two ne-sized
 recursions runs over all stages at once, in a transposed layout (entry, stage);
 the operators are packed by StageOSQP._gather_factors as values (entries, K) on
-union patterns. H is packed twice (G: column-major for the forward recursion,
-H: row-major for the backward one) so that consecutive entries of the scalar
-recursions update different outputs (no store-to-load chains). Stage N
+union patterns; H and H' are kept dense (K, ne, ne): in the scalar recursions
+a fixed-length dot product per row (vectorizable, accumulated in a register)
+measured faster than a sparse scatter over its ~50 nonzeros. Stage N
 (terminal, dense factor) is done on its own; the link of stage N-1 to it uses
 the terminal versions, packed into slot N-1.
 
 Measured (benchmark problem, N = 100, nv = 19, ne = 10, min CPU time): 61 us
-per iteration for the reference, ~30 us for this form, of which ~8.5 us the
+per iteration for the reference, ~27 us for this form, of which ~6 us the
 two interface recursions and ~7.5 us the stage-vectorized products.
 """
 from __future__ import annotations
@@ -86,7 +86,7 @@ def _spmv(out, V, R, C, inp, n, sign):
 
 
 @njit(cache=True, fastmath=_LA)
-def _solve_t(N, Lv, Lr, Lc, Yv, Yr, Yc, Dv, Dr, Dc, Hv, Hr, Hc, Gv, Gr, Gc, Zv, Zr, Zc, LiN, LiNT, ecols,
+def _solve_t(N, Lv, Lr, Lc, Yv, Yr, Yc, Dv, Dr, Dc, Hp, HpT, Zv, Zr, Zc, LiN, LiNT, ecols,
              b, c, d, sT, uT, e, x, sv, tv, wv):
     """x <- M^-1 b in the transposed layout (b, x: (nv, >= N+1)); c, d, e, sT, uT scratch."""
     nv = b.shape[0]
@@ -101,11 +101,12 @@ def _solve_t(N, Lv, Lr, Lc, Yv, Yr, Yc, Dv, Dr, Dc, Hv, Hr, Hc, Gv, Gr, Gc, Zv, 
         sT[i, 0] = 0.0
         sv[i] = 0.0
     for k in range(N):
+        h = Hp[k]
         for i in range(ne):
-            tv[i] = d[i, k]
-        h = Gv[k]
-        for p in range(Gr.shape[0]):
-            tv[Gr[p]] -= h[p] * sv[Gc[p]]
+            acc = d[i, k]
+            for j in range(ne):
+                acc -= h[i, j] * sv[j]
+            tv[i] = acc
         for i in range(ne):
             sv[i] = tv[i]
             sT[i, k + 1] = tv[i]
@@ -134,11 +135,12 @@ def _solve_t(N, Lv, Lr, Lc, Yv, Yr, Yc, Dv, Dr, Dc, Hv, Hr, Hc, Gv, Gr, Gc, Zv, 
         sv[i] = x[ecols[i], N]
         uT[i, N] = sv[i]
     for k in range(N - 1, -1, -1):
+        h = HpT[k]
         for i in range(ne):
-            tv[i] = e[ecols[i], k]
-        h = Hv[k]
-        for p in range(Hr.shape[0]):
-            tv[Hc[p]] -= h[p] * sv[Hr[p]]
+            acc = e[ecols[i], k]
+            for j in range(ne):
+                acc -= h[i, j] * sv[j]
+            tv[i] = acc
         for i in range(ne):
             sv[i] = tv[i]
             uT[i, k] = tv[i]
@@ -153,7 +155,7 @@ def _solve_t(N, Lv, Lr, Lc, Yv, Yr, Yc, Dv, Dr, Dc, Hv, Hr, Hc, Gv, Gr, Gc, Zv, 
 
 
 @njit(cache=True)
-def kkt_solve_t(N, Lv, Lr, Lc, Yv, Yr, Yc, Dv, Dr, Dc, Hv, Hr, Hc, Gv, Gr, Gc, Zv, Zr, Zc, LiN, LiNT, ecols, b, x):
+def kkt_solve_t(N, Lv, Lr, Lc, Yv, Yr, Yc, Dv, Dr, Dc, Hp, HpT, Zv, Zr, Zc, LiN, LiNT, ecols, b, x):
     """x <- M^-1 b with b, x in the stage layout (K, nv) (for tests and one-off solves)."""
     K, nv = b.shape
     ne = ecols.shape[0]
@@ -162,7 +164,7 @@ def kkt_solve_t(N, Lv, Lr, Lc, Yv, Yr, Yc, Dv, Dr, Dc, Hv, Hr, Hc, Gv, Gr, Gc, Z
     c, e = np.zeros((nv, K)), np.zeros((nv, K))
     d = np.zeros((ne, K))
     sT, uT = np.zeros((ne, K + 1)), np.zeros((ne, K + 1))
-    _solve_t(N, Lv, Lr, Lc, Yv, Yr, Yc, Dv, Dr, Dc, Hv, Hr, Hc, Gv, Gr, Gc, Zv, Zr, Zc, LiN, LiNT, ecols,
+    _solve_t(N, Lv, Lr, Lc, Yv, Yr, Yc, Dv, Dr, Dc, Hp, HpT, Zv, Zr, Zc, LiN, LiNT, ecols,
              bT, c, d, sT, uT, e, xT, np.zeros(ne), np.zeros(ne), np.zeros(nv))
     for k in range(N + 1):
         for a in range(nv):
@@ -200,7 +202,7 @@ def _rows(alpha, a1, zt, z, y, lo, up, r, ri, n):
 @njit(cache=True, fastmath=_LA)
 def admm_iterate(N, n_iter, sigma, alpha, qc, Cc, Cpi, Cpj, E, Epi, Epj, F, Fpi, Fpj,
                  lo, up, rl, rli, lc, uc, rc, rci,
-                 Lv, Lr, Lc, Yv, Yr, Yc, Dv, Dr, Dc, Hv, Hr, Hc, Gv, Gr, Gc, Zv, Zr, Zc, LiN, LiNT, ecols,
+                 Lv, Lr, Lc, Yv, Yr, Yc, Dv, Dr, Dc, Hp, HpT, Zv, Zr, Zc, LiN, LiNT, ecols,
                  x, zl, zc, yl, yc, xp, ylp, ycp):
     """n_iter OSQP iterations on the scaled problem (rli, rci = 1/rho), as kernels.admm_iterate
     (arguments in the stage layout); the previous iterate of the last one is left in (xp, ylp, ycp)."""
@@ -240,7 +242,7 @@ def admm_iterate(N, n_iter, sigma, alpha, qc, Cc, Cpi, Cpj, E, Epi, Epj, F, Fpi,
         for a in range(nv):
             for k in range(n):
                 b[a, k] += sigma * xT[a, k] - qT[a, k]
-        _solve_t(N, Lv, Lr, Lc, Yv, Yr, Yc, Dv, Dr, Dc, Hv, Hr, Hc, Gv, Gr, Gc, Zv, Zr, Zc, LiN, LiNT, ecols,
+        _solve_t(N, Lv, Lr, Lc, Yv, Yr, Yc, Dv, Dr, Dc, Hp, HpT, Zv, Zr, Zc, LiN, LiNT, ecols,
                  b, c, d, sT, uT, e, xt, sv, tv, wv)
         # z~ = A x~ (C; E then F per entry as the reference), relaxed/projected steps
         ztl[:, :] = 0.0
