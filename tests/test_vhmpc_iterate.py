@@ -28,8 +28,8 @@ def _run(s, state, n, fused):
     Pc, qc, Cc, Cpi, Cpj, E, Epi, Epj, F, Fpi, Fpj = s._args()
     rli, rci = 1.0 / s.rl, 1.0 / s.rc
     if fused:
-        sw.admm_iterate(N, n, st.sigma, st.alpha, qc, Cc, Cpi, Cpj, E, Epi, Epj, F, Fpi, Fpj, s.lo, s.up, s.rl,
-                        rli, s.lcs, s.ucs, s.rc, rci, *s._fargs, s.x, s.zl, s.zc, s.yl, s.yc, s.xp, s.ylp, s.ycp)
+        sw.admm_iterate(N, n, st.sigma, st.alpha, *s._problem_t(), *s._fargs,
+                        s.x, s.zl, s.zc, s.yl, s.yc, s.xp, s.ylp, s.ycp)
     else:
         kn.admm_iterate(N, n, st.sigma, st.alpha, Pc, qc, Cc, Cpi, Cpj, E, Epi, Epj, F, Fpi, Fpj, s.lo, s.up,
                         s.rl, rli, s.lcs, s.ucs, s.rc, rci, s.Lint, s.WT, s.WTt, s.Lterm, s.ecols, s.Lfirst,

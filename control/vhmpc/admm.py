@@ -433,11 +433,10 @@ class StageOSQP:
         chunk = st.check_termination
         Pc, qc, Cc, Cpi, Cpj, E, Epi, Epj, F, Fpi, Fpj = self._args()
         w = self._w
-        rli, rci = 1.0 / self.rl, 1.0 / self.rc
+        prm = self._problem_t()
         while it < st.max_iter:
             n = min(chunk, st.max_iter - it)
-            sw.admm_iterate(N, n, st.sigma, st.alpha, qc, Cc, Cpi, Cpj, E, Epi, Epj, F, Fpi, Fpj,
-                            self.lo, self.up, self.rl, rli, self.lcs, self.ucs, self.rc, rci, *self._fargs,
+            sw.admm_iterate(N, n, st.sigma, st.alpha, *prm, *self._fargs,
                             self.x, self.zl, self.zc, self.yl, self.yc, self.xp, self.ylp, self.ycp)
             it += n
             kn.residuals(N, self.c, Pc, self.Ppi, self.Ppj, qc, Cc, Cpi, Cpj, E, Epi, Epj, F, Fpi, Fpj,
@@ -464,7 +463,7 @@ class StageOSQP:
                 if new > self.rho * st.adaptive_rho_tolerance or new < self.rho / st.adaptive_rho_tolerance:
                     self._set_rho(new)
                     self.factorize()
-                    rli, rci = 1.0 / self.rl, 1.0 / self.rc
+                    prm = self._problem_t()
         if status in (MAX_ITER, TIME_LIMIT) and self._converged(info, 10.0):
             status = SOLVED_INACCURATE
         ok = status in (SOLVED, SOLVED_INACCURATE)
@@ -475,6 +474,13 @@ class StageOSQP:
         obj = float(info[11]) if ok else (np.inf if status == PRIMAL_INFEASIBLE else np.nan)
         return StageSolution(status, N, x, yl, yc, obj, it, time.perf_counter() - t0, float(info[0]),
                              float(info[3]), self.rho)
+
+    def _problem_t(self):
+        """Transposed problem data of the iteration (constant until rho or the horizon changes)."""
+        _, qc, Cc, Cpi, Cpj, E, Epi, Epj, F, Fpi, Fpj = self._args()
+        q, C, Et, Ft, lo, up, rl, rli, lc, uc, rc, rci = sw.problem_t(
+            self._N, qc, Cc, E, F, self.lo, self.up, self.rl, 1.0 / self.rl, self.lcs, self.ucs, self.rc, 1.0 / self.rc)
+        return q, C, Cpi, Cpj, Et, Epi, Epj, Ft, Fpi, Fpj, lo, up, rl, rli, lc, uc, rc, rci
 
     def _converged(self, info, f):
         st = self.settings

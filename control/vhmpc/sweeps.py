@@ -199,19 +199,26 @@ def _rows(alpha, a1, zt, z, y, lo, up, r, ri, n):
             z[i, k] = zn
 
 
+@njit(cache=True)
+def problem_t(N, qc, Cc, E, F, lo, up, rl, rli, lc, uc, rc, rci):
+    """The per-solve constant data of ``admm_iterate`` in the transposed layout
+    (entry, stage), stages 0..N: (q, C, E, F, lo, up, rl, rli, lc, uc, rc, rci)."""
+    n = N + 1
+    return (_tr(qc, n), _tr(Cc, n), _tr(E, n), _tr(F, n), _tr(lo, n), _tr(up, n), _tr(rl, n), _tr(rli, n),
+            _tr(lc, n), _tr(uc, n), _tr(rc, n), _tr(rci, n))
+
+
 @njit(cache=True, fastmath=_LA)
-def admm_iterate(N, n_iter, sigma, alpha, qc, Cc, Cpi, Cpj, E, Epi, Epj, F, Fpi, Fpj,
-                 lo, up, rl, rli, lc, uc, rc, rci,
+def admm_iterate(N, n_iter, sigma, alpha, qT, CT, Cpi, Cpj, ET, Epi, Epj, FT, Fpi, Fpj,
+                 loT, upT, rlT, rliT, lcT, ucT, rcT, rciT,
                  Lv, Lr, Lc, Yv, Yr, Yc, Dv, Dr, Dc, Hp, HpT, Zv, Zr, Zc, LiN, LiNT, ecols,
                  x, zl, zc, yl, yc, xp, ylp, ycp):
-    """n_iter OSQP iterations on the scaled problem (rli, rci = 1/rho), as kernels.admm_iterate
-    (arguments in the stage layout); the previous iterate of the last one is left in (xp, ylp, ycp)."""
+    """n_iter OSQP iterations on the scaled problem, as kernels.admm_iterate. The problem
+    data come transposed from ``problem_t`` (rliT, rciT = 1/rho), the iterates in the stage
+    layout; the previous iterate of the last iteration is left in (xp, ylp, ycp)."""
     n = N + 1
     nv, ne = x.shape[1], ecols.shape[0]
     xT, zlT, zcT, ylT, ycT = _tr(x, n), _tr(zl, n), _tr(zc, n), _tr(yl, n), _tr(yc, n)
-    qT, loT, upT, rlT, rliT = _tr(qc, n), _tr(lo, n), _tr(up, n), _tr(rl, n), _tr(rli, n)
-    lcT, ucT, rcT, rciT = _tr(lc, n), _tr(uc, n), _tr(rc, n), _tr(rci, n)
-    CT, ET, FT = _tr(Cc, n), _tr(E, n), _tr(F, n)
     m, nc = zlT.shape[0], zcT.shape[0]
     tl, tc = np.empty((m, n)), np.empty((nc, n))
     b, xt = np.empty((nv, n)), np.empty((nv, n))
