@@ -331,14 +331,19 @@ class RtkSolver:
         Dl, rows_l = dd_operator(sd, use_l, ref)
         Dp, rows_p = dd_operator(sd, use_p, ref)
         nx = st.x.size
-        A = np.zeros((sd.n, nx))
-        A[np.arange(sd.n), cols] = sd.lam
+        # Ambiguity part of the phase rows, D (diag(lam) at the SD columns), set directly:
+        # +lam of the satellite, -lam of its group's reference.
+        k = np.arange(len(rows_l))
+        refs_l = ref[sd.group[rows_l]]
+        Hamb = np.zeros((len(rows_l), nx))
+        Hamb[k, cols[rows_l]] = sd.lam[rows_l]
+        Hamb[k, cols[refs_l]] = -sd.lam[refs_l]
         mlos = -sd.los
-        Hl = Dl @ A
+        Hl = Hamb.copy()
         Hl[:, :3] += Dl @ mlos
         Hp = np.zeros((len(rows_p), nx))
         Hp[:, :3] = Dp @ mlos
-        vl = Dl @ sd.sd_l - (Dl @ A) @ st.x
+        vl = Dl @ sd.sd_l - Hamb @ st.x
         vp = Dp @ sd.sd_p
         nl, npr = len(rows_l), len(rows_p)
         ntot = nl + npr
@@ -346,7 +351,7 @@ class RtkSolver:
         R[:nl, :nl] = (Dl * sd.var_l) @ Dl.T
         R[nl:nl + npr, nl:nl + npr] = (Dp * sd.var_p) @ Dp.T
         m = {"n_l": nl, "n_p": npr, "rows_l": rows_l, "rows_p": rows_p,
-             "refs": ref[ref >= 0], "Dl": Dl, "A": A}
+             "refs": ref[ref >= 0], "Dl": Dl, "Hamb": Hamb}
         return np.vstack([Hl, Hp]), np.concatenate([vl, vp]), R, m
 
     # ------------------------------------------------------------------------------------
@@ -421,8 +426,8 @@ class RtkSolver:
         m, r_diag = self._last_sys
         if m["n_l"] == 0:
             return True
-        Dl, A = m["Dl"], m["A"]
-        res = Dl @ sd.sd_l - (Dl @ (-sd.los)) @ (xa[:3] - self._xlin) - (Dl @ A) @ xa
+        Dl = m["Dl"]
+        res = Dl @ sd.sd_l - (Dl @ (-sd.los)) @ (xa[:3] - self._xlin) - m["Hamb"] @ xa
         return bool(np.all(res ** 2 <= 16.0 * r_diag))
 
     def _single(self, rover: Epoch, nav: EphemerisStore, why: str, age: float) -> Solution:

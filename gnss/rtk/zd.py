@@ -202,7 +202,8 @@ def _flatten(epoch: Epoch, nav: EphemerisStore, systems: str, nfreq: int,
     excluded.update(why)
     chosen = dict(zip(own, sel))
     ephs = [shared[s][0] if s in shared else chosen[s] for s in cand]
-    rows = []
+    rows: list = []
+    add, isfinite = rows.append, math.isfinite
     sat_eph, sat_pr, sat_names = [], [], []
     for sat, eph in zip(cand, ephs):
         if eph is None:
@@ -211,21 +212,22 @@ def _flatten(epoch: Epoch, nav: EphemerisStore, systems: str, nfreq: int,
         fcn = so.glo_fcn
         if fcn is None and isinstance(eph, GlonassEphemeris):
             fcn = eph.fcn
-        plan = _signal_plan(sat, so.signals, nfreq, fcn)
+        signals = so.signals
         first_pr = math.nan
-        for slot, options in plan:
+        k = len(sat_eph)
+        for slot, options in _signal_plan(sat, signals, nfreq, fcn):
             for code, lam in options:
-                sig = so.signals[code]
-                if not (sig.pr > 0 and math.isfinite(sig.cp) and sig.cp != 0):
+                sig = signals[code]
+                cp = sig.cp
+                if not (sig.pr > 0 and isfinite(cp) and cp != 0):
                     continue
                 if lam == 0.0:
                     break
-                rows.append((sat, slot, code, sig.pr, sig.cp, sig.dop, lam, sig.lli,
-                             sig.lock_s, sig.cn0, len(sat_eph)))
-                if not math.isfinite(first_pr):
+                add((sat, slot, code, sig.pr, cp, sig.dop, lam, sig.lli, sig.lock_s, sig.cn0, k))
+                if not isfinite(first_pr):
                     first_pr = sig.pr
                 break
-        if math.isfinite(first_pr):
+        if isfinite(first_pr):
             sat_eph.append(eph)
             sat_pr.append(first_pr)
             sat_names.append(sat)
