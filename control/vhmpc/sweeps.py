@@ -31,24 +31,25 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from .kernels import _LA, _fwd
+from .kernels import _LA
 
 
 @njit(cache=True)
 def invert(k0, N, Lint, Lterm, Li, LiN, LiNT, e):
     """Li[k] = L_k^-1 for the interior stages k0..N-1 and (LiN, LiNT) = (L_N^-1, L_N^-T) of the
-    terminal factor Lterm; L's diagonal holds reciprocals (kernels._chol)."""
+    terminal factor Lterm; L's diagonal holds reciprocals (kernels._chol). e: unused scratch."""
     nv = Lterm.shape[0]
     for k in range(k0, N + 1):
         L = Lterm if k == N else Lint[k]
         A = LiN if k == N else Li[k]
-        for j in range(nv):
-            for i in range(nv):
-                e[i] = 0.0
-            e[j] = 1.0
-            _fwd(L, e)
-            for i in range(nv):
-                A[i, j] = e[i] if i >= j else 0.0
+        for j in range(nv):  # column j = L^-1 e_j: zero above j, so the substitution starts at j
+            for i in range(j):
+                A[i, j] = 0.0
+            for i in range(j, nv):
+                s = 1.0 if i == j else 0.0
+                for p in range(j, i):
+                    s -= L[i, p] * A[p, j]
+                A[i, j] = s * L[i, i]
     for i in range(nv):
         for j in range(nv):
             LiNT[j, i] = LiN[i, j]
