@@ -111,7 +111,7 @@ class StageOSQP:
         z = lambda *s: np.zeros(s)
         self.Lint, self.WT, self.WTt = z(K, nv, nv), z(K, self.ecols.size, nv), z(self.ecols.size, nv)
         self.Lterm, self._H = z(nv, nv), z(nv, nv)
-        self.Li, self.LiN, self.LiNT, self._e = z(K, nv, nv), z(nv, nv), z(nv, nv), z(nv)
+        self.Li, self.LiN, self.LiNT = z(K, nv, nv), z(nv, nv), z(nv, nv)
         self.x, self.xt, self.xp, self.b = z(K, nv), z(K, nv), z(K, nv), z(K, nv)
         self.zl, self.yl, self.ylp, self.ztl, self.tl = z(K, m), z(K, m), z(K, m), z(K, m), z(K, m)
         self.zc, self.yc, self.ycp, self.ztc, self.tc = z(K, nc), z(K, nc), z(K, nc), z(K, nc), z(K, nc)
@@ -308,7 +308,7 @@ class StageOSQP:
         if bad >= 0:
             self._invalidate(bad)
             raise ValueError(f"KKT pivot of stage {bad} is not positive definite (P not positive semidefinite?)")
-        sw.invert(k0, N, self.Lint, self.Lterm, self.Li, self.LiN, self.LiNT, self._e)
+        sw.invert(k0, N, self.Lint, self.Lterm, self.Li, self.LiN, self.LiNT)
         self._valid = max(self._valid, N)
         self._term = N
         self.stages_factored += N - k0 + 1

@@ -35,9 +35,9 @@ from .kernels import _LA
 
 
 @njit(cache=True)
-def invert(k0, N, Lint, Lterm, Li, LiN, LiNT, e):
+def invert(k0, N, Lint, Lterm, Li, LiN, LiNT):
     """Li[k] = L_k^-1 for the interior stages k0..N-1 and (LiN, LiNT) = (L_N^-1, L_N^-T) of the
-    terminal factor Lterm; L's diagonal holds reciprocals (kernels._chol). e: unused scratch."""
+    terminal factor Lterm; L's diagonal holds reciprocals (kernels._chol)."""
     nv = Lterm.shape[0]
     for k in range(k0, N + 1):
         L = Lterm if k == N else Lint[k]
