@@ -16,6 +16,11 @@ Measures, in one run:
   wrong_fixes       fixed epochs > 10 cm from the STR24 1006 position
   fix_h_rms_m, fix_u_mean_m   horizontal RMS and mean up error of the fixed epochs
   mb_fix_rate, mb_len_err_mm  moving-base mode: fix rate and mean baseline length - 70.310 m
+  kin_len_err_mm    the same length error of the kinematic (known-base) fixed epochs: equal
+                    to mb_len_err_mm means the moving base's own SPP position costs nothing
+                    and the bias is common to both modes (antenna phase centres, site)
+  demo5_mb_len_err_mm  RTKLIB demo5's moving-base length error from its .pos in
+                    ../shared/data/reference (hand-patched base log), read in the same run
   inst_fix_rate, inst_wrong_fixes   instantaneous (single-epoch) AR
   lambda_ms_nN      median gnss.ambiguity.lambda_search time on the float DD ambiguity
                     covariance of this data's first RTK epoch (3 frequencies; leading N x N
@@ -151,6 +156,8 @@ def main() -> int:
     res["wrong_fixes"] = wrong
     res["fix_h_rms_m"] = round(float(np.sqrt(np.mean(enu[:, 0] ** 2 + enu[:, 1] ** 2))), 4)
     res["fix_u_mean_m"] = round(float(enu[:, 2].mean()), 4)
+    kin_len = np.array([np.linalg.norm(s.pos - s.base_pos) for s in fixed])
+    res["kin_len_err_mm"] = round(float((kin_len.mean() - 70.310) * 1e3), 3)
     res["pos_lines"] = sum(1 for ln in out.read_text().splitlines() if not ln.startswith("%"))
     os.remove(out)
 
@@ -168,6 +175,13 @@ def main() -> int:
     lengths = np.array([np.linalg.norm(s.pos - s.base_pos) for s in mb_fixed])
     res["mb_fix_rate"] = round(len(mb_fixed) / len(mb_base), 4)
     res["mb_len_err_mm"] = round(float((lengths.mean() - 70.310) * 1e3), 3)
+    ref = DATA.parent / "reference" / "str24-str17_moving-base-enu_rtklib-demo5_patched.pos"
+    if ref.exists():
+        rows = [ln.split() for ln in ref.read_text().splitlines()
+                if ln.strip() and not ln.startswith("%")]
+        enu_fix = np.array([[float(v) for v in r[2:5]] for r in rows if r[5] == "1"])
+        res["demo5_mb_len_err_mm"] = round(
+            float((np.linalg.norm(enu_fix, axis=1).mean() - 70.310) * 1e3), 3)
 
     inst = post_process(rover, base, RtkOptions(ar="instantaneous"))
     i_base, i_fixed, _, i_wrong = evaluate(inst, t_b0)
