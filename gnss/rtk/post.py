@@ -11,8 +11,8 @@ from ..solution import Solution
 from .options import RtkOptions
 from .solver import RtkSolver
 
-SYNC_TOL_S = 0.005
-PREFETCH_EPOCHS = 300  # base epochs whose satellite states are evaluated in one batch  # base epochs up to this much after the rover epoch count as simultaneous
+SYNC_TOL_S = 0.005  # base epochs up to this much after the rover epoch count as simultaneous
+PREFETCH_EPOCHS = 300  # base epochs whose satellite states are evaluated in one batch
 
 
 def merged_nav(*logs: LogData) -> EphemerisStore:
