@@ -114,6 +114,20 @@ def quadboat_horizontal_config(s: QuadBoatSetup) -> HorizontalConfig:
                             u_lb=u_lb, u_ub=u_ub, settings=s.settings, x_scale=x_scale, u_scale=u_scale)
 
 
+def compose_command(s: "QuadBoatSetup", state: "QuadBoatState", u, vz_cmd: float) -> "LandingCommand":
+    """The drone/boat command from the horizontal plan's first input ``u`` (roll, pitch [rad],
+    boat speed [m/s], course offset [rad]) and the vertical plan's ``vz_cmd`` [m/s]: the attitude
+    corrected for the commanded vertical acceleration (4.15) and a yaw-rate hold on psi0."""
+    phi, theta, sat = float(u[0]), float(u[1]), False
+    if s.attitude_correction:
+        vz_dot = (s.quad.k_w * vz_cmd - state.vz) / s.quad.tau_w
+        phi, theta, sat = correct_attitude(phi, theta, vz_dot, limit=s.attitude_limit)
+    err = (s.psi0 - state.psi + np.pi) % (2 * np.pi) - np.pi
+    psidot = float(np.clip(s.yaw_gain * err, -YAW_RATE_LIMIT, YAW_RATE_LIMIT))
+    return LandingCommand(phi, theta, psidot, vz_cmd, float(u[2]), s.psi0 + float(u[3]),
+                          attitude_saturated=sat)
+
+
 class QuadBoatLandingController:
     """Algorithm 2 for the quadcopter/boat scenario."""
 
@@ -168,17 +182,9 @@ class QuadBoatLandingController:
             return LandingStep(vres.status, None, hres, vres, used_lqr, time.perf_counter() - t0,
                                "vertical: " + vres.message)
         u = hres.command
-        vz_cmd = float(vres.command[0])
-        phi, theta, sat = float(u[0]), float(u[1]), False
-        if s.attitude_correction:
-            vz_dot = (s.quad.k_w * vz_cmd - state.vz) / s.quad.tau_w
-            phi, theta, sat = correct_attitude(phi, theta, vz_dot, limit=s.attitude_limit)
-        err = (s.psi0 - state.psi + np.pi) % (2 * np.pi) - np.pi
-        psidot = float(np.clip(s.yaw_gain * err, -YAW_RATE_LIMIT, YAW_RATE_LIMIT))
+        cmd = compose_command(s, state, u, float(vres.command[0]))
         if self.observer is not None:
             self.observer.predict(u)
-        cmd = LandingCommand(phi, theta, psidot, vz_cmd, float(u[2]), s.psi0 + float(u[3]),
-                             attitude_saturated=sat)
         return LandingStep(Status.LQR if used_lqr else Status.SOLVED, cmd, hres, vres, used_lqr,
                            time.perf_counter() - t0)
 

@@ -13,8 +13,8 @@ import time
 
 import numpy as np
 
-from control.attitude import correct_attitude
-from control.landing import YAW_RATE_LIMIT, LandingCommand, LandingStep, QuadBoatLandingController, QuadBoatSetup
+from control.landing import (LandingCommand, LandingStep, QuadBoatLandingController,
+                             QuadBoatSetup, compose_command)
 from control.models.quadboat import G
 from control.results import MPCResult, Status
 from control.vhmpc.outer import VHConfig, initial_horizon
@@ -100,12 +100,5 @@ class VHLandingController:
         if not vres.ok:
             return LandingStep(vres.status, None, hres, vres, False, time.perf_counter() - t0,
                                "vertical: " + vres.message)
-        vz_cmd = float(vres.command[0])
-        phi, theta, sat = float(u[0]), float(u[1]), False
-        if s.attitude_correction:
-            vz_dot = (s.quad.k_w * vz_cmd - state.vz) / s.quad.tau_w
-            phi, theta, sat = correct_attitude(phi, theta, vz_dot, limit=s.attitude_limit)
-        err = (s.psi0 - state.psi + np.pi) % (2 * np.pi) - np.pi
-        psidot = float(np.clip(s.yaw_gain * err, -YAW_RATE_LIMIT, YAW_RATE_LIMIT))
-        cmd = LandingCommand(phi, theta, psidot, vz_cmd, float(u[2]), s.psi0 + float(u[3]), attitude_saturated=sat)
+        cmd = compose_command(s, state, u, float(vres.command[0]))
         return LandingStep(Status.SOLVED, cmd, hres, vres, False, time.perf_counter() - t0)
