@@ -16,7 +16,7 @@ from typing import Callable, Iterable
 
 from .ephemeris import EphemerisStore, GlonassEphemeris, KeplerEphemeris, KlobucharParams, UtcParams
 from .events import Problem, ReceiverPvt, RelPosNed, StationInfo
-from .framing import NMEA, RTCM3, UBX, Framer, Reject
+from .framing import RTCM3, UBX, Framer, Reject
 from .obs import Epoch
 from .rtcm.decoder import RtcmDecoder
 from .time import GPSTime

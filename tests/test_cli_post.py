@@ -3,7 +3,6 @@
 import json
 
 import numpy as np
-import pytest
 
 from tools.cli import main
 from tools.report import read_pos
