@@ -7,7 +7,7 @@ from pathlib import Path
 
 from gnss.rinex import RinexObsHeader, write_rinex_nav, write_rinex_obs
 
-from .logargs import add_log_args, load
+from .logargs import add_log_args, load, make_output_dir
 
 
 def register(sub) -> None:
@@ -21,10 +21,7 @@ def register(sub) -> None:
 
 def run(args) -> int:
     d = load(args, progress=True)
-    out = Path(args.out)
-    if out.exists() and not out.is_dir():
-        raise ValueError(f"{out}: exists and is not a folder")
-    out.mkdir(parents=True, exist_ok=True)
+    out = make_output_dir(args.out)
     stem = Path(d.path).name.split(".")[0]
     wrote = []
     if d.epochs:

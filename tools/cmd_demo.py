@@ -5,8 +5,8 @@ from __future__ import annotations
 
 import json
 import time
-from pathlib import Path
 
+from .logargs import make_output_dir
 from .sim.controllers import controller_note, preferred_controller
 from .sim.engine import Start, run_landing
 from .sim.montecarlo import summarize
@@ -35,6 +35,7 @@ def run(args) -> int:
     ctrl = preferred_controller()
     note = controller_note(ctrl)
     gnss = args.gnss
+    out = make_output_dir(args.output)
     t0 = time.perf_counter()
     try:
         r = run_landing(sc, ctrl, seed=DEMO_SEED, gnss=gnss, start=DEMO_START)
@@ -43,10 +44,8 @@ def run(args) -> int:
         gnss = "model"
         r = run_landing(sc, ctrl, seed=DEMO_SEED, gnss=gnss, start=DEMO_START)
     wall = time.perf_counter() - t0
-    out = Path(args.output)
     summary = {ctrl: summarize([r], wall)}
     summary[ctrl].update(scenario=sc.name, gnss=gnss, seed=DEMO_SEED)
-    out.mkdir(parents=True, exist_ok=True)
     (out / "summary.json").write_text(json.dumps(summary, indent=1), encoding="utf-8")
     notes = [sc.description, f"controller {ctrl}, GNSS {gnss}"] + ([note] if note else [])
     page = write_report(out, sc.name, {ctrl: [r]}, summary, notes)

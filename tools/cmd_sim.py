@@ -4,8 +4,8 @@ from __future__ import annotations
 import json
 import sys
 import time
-from pathlib import Path
 
+from .logargs import make_output_dir
 from .sim.controllers import CONTROLLERS, controller_note
 from .sim.montecarlo import run_record, run_seeds, summarize
 from .sim.report import write_report
@@ -39,8 +39,7 @@ def run(args) -> int:
     if args.runs < 1:
         raise ValueError(f"--runs must be >= 1, got {args.runs}")
     sc = get_scenario(args.scenario)
-    out = Path(args.output)
-    out.mkdir(parents=True, exist_ok=True)
+    out = make_output_dir(args.output)
     ctrls = args.controller or ["mpc"]
     by_ctrl, summary, notes = {}, {}, []
     for name in dict.fromkeys(ctrls):

@@ -32,3 +32,12 @@ def load(args, progress: bool = False) -> LogData:
     finally:
         if bar:
             bar.close()
+
+
+def make_output_dir(path) -> Path:
+    """Create an output folder; a clear error if the path exists as something else."""
+    out = Path(path)
+    if out.exists() and not out.is_dir():
+        raise ValueError(f"{out}: exists and is not a folder")
+    out.mkdir(parents=True, exist_ok=True)
+    return out

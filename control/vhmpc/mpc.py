@@ -14,16 +14,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..qp import _stagewise
 from .stage import StageData
 
 
-def _per_stage(a, n, shape, name):
-    a = np.asarray(a, dtype=float)
-    if a.shape == shape:
-        return np.broadcast_to(a, (n,) + shape).copy()
-    if a.shape == (n,) + shape:
-        return a.copy()
-    raise ValueError(f"{name}: expected shape {shape} or {(n,) + shape}, got {a.shape}")
+# One broadcast rule for stage data in both QP builders.
+_per_stage = _stagewise
 
 
 @dataclass(frozen=True)
@@ -161,7 +157,7 @@ class MPCStages:
         return l, u, lt, ut
 
     def coupling_bounds(self, x0, c=None):
-        L, K = self.lay, self.N_max + 1
+        L = self.lay
         x0 = np.asarray(x0, float)
         if x0.shape != (L.nx,) or not np.all(np.isfinite(x0)):
             raise ValueError(f"x0 must be a finite ({L.nx},) vector, got {x0}")
