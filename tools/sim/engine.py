@@ -139,6 +139,9 @@ def run_landing(sc: Scenario, controller: str = "mpc", seed: int = 0, gnss: str 
     else:
         raise ValueError(f"gnss mode must be 'raw' or 'model', got {gnss!r}")
     ctrl, horizon_of = make_controller(controller, sc)
+    # Distributed MPC (tools.sim.dmpc_controller): half of the controller runs on the boat and
+    # the halves exchange plans over the link. Centralized controllers have no boat node.
+    node = getattr(ctrl, "boat_node", None)
     sup = Supervisor(ctrl, SimVehicle(plant, downlink), supervisor or SupervisorConfig())
     zone: SafetyZone = EVAL_ZONE
     ekf = _ekf_init(plant, sens_rng)
@@ -180,6 +183,8 @@ def run_landing(sc: Scenario, controller: str = "mpc", seed: int = 0, gnss: str 
         for kind, msg in uplink.receive(t):
             if kind == "heave":
                 heave_model, heave_rx_t = msg, t
+            elif kind == "plan":
+                ctrl.receive(t, msg)
             else:
                 last_boat_rx = max(last_boat_rx, msg.t)
                 if msg.boat_fix is not None:
@@ -193,8 +198,18 @@ def run_landing(sc: Scenario, controller: str = "mpc", seed: int = 0, gnss: str 
                     meas.append(msg.baseline)
                 gnss_sigma, quality = msg.sigma_h, msg.quality
         for kind, cmd in downlink.receive(t):
+            if kind == "plan":
+                node.receive(t, cmd)
+                continue
             plant.u_boat = np.array([cmd.v, cmd.chi])
             boat_cmd_t = t
+        if node is not None and i % n_ctrl == 0 and t >= WARMUP_S - 1e-9 and td is None:
+            # the boat's half of the distributed MPC; None: it follows the drone's commands
+            u_b, plans = node.step(t, plant.boat.copy())
+            for m in plans:
+                uplink.send(t, ("plan", m))
+            if u_b is not None:
+                plant.u_boat, boat_cmd_t = np.asarray(u_b, float), t
         if t - boat_cmd_t > BOAT_CMD_TIMEOUT_S:
             plant.u_boat = np.array([sc.v_ref, ctrl.setup.psi0])
         imu = plant.drone_imu(t, sens_rng, sc.accel_noise, sc.gyro_noise, accel_bias)
@@ -221,7 +236,12 @@ def run_landing(sc: Scenario, controller: str = "mpc", seed: int = 0, gnss: str 
             inp = SupervisorInput(t, state, out.t, bool(out.other_reliable),
                                   gnss_sigma if t - last_boat_rx < 1.0 else np.inf, heave, heave_rate,
                                   other_age_s=t - last_boat_rx)
+            if node is not None:
+                inp = ctrl.before_step(t, inp, out)
             res = sup.step(inp)
+            if node is not None:
+                for m in ctrl.outbox(t):
+                    downlink.send(t, ("plan", m))
             st = res.step
             if record:
                 T["t"].append(t)
