@@ -1,0 +1,181 @@
+"""Low-level autopilots of the Rascal 110 (thesis section 7.2, appendix A): the
+commands of the landing MPC (acceleration along the path, flight-path angle,
+course) turned into throttle, elevator, aileron and rudder.
+
+Longitudinal: a Total Energy Control System (Lambregts [111]). With specific
+energy rates in units of g (dimensionless),
+
+    total        E' = gamma + a / g      -> throttle   (thrust changes total energy)
+    distribution L' = gamma - a / g      -> pitch      (elevator trades speed for height)
+
+each loop is a PI controller on the error of its rate plus a feed-forward of
+its command, so that a commanded climb gets its extra thrust at once and a
+commanded acceleration its nose-down pitch at once; a pitch-attitude loop with
+pitch-rate damping turns the pitch command into elevator.
+
+Lateral (cascaded, appendix A figure A.1): course error -> course-rate command
+-> coordinated-turn bank command -> aileron (PD on bank, P on roll rate), and a
+rudder yaw damper / turn coordinator on the yaw-rate excess over the steady
+coordinated-turn rate plus sideslip.
+
+Frames and units: ENU course chi (rad, from east towards north, as in
+control.models.fixedwing), gamma (rad, up positive), a (m/s^2 along the
+flight path), aircraft attitude in the aerospace convention (roll right wing
+down +, pitch nose up +), body rates p, q, r (rad/s, FRD). Surface outputs are
+the JSBSim normalized commands: throttle [0, 1], elevator / aileron / rudder
+[-1, 1] with the JSBSim signs (elevator + = trailing edge down = nose down,
+aileron + = roll right, rudder + = nose left).
+
+Pure Python scalar arithmetic (math, not numpy): the autopilot runs at the
+120 Hz FDM rate, where numpy's per-call overhead would dominate.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+G = 9.80665
+
+
+@dataclass(frozen=True)
+class AutopilotGains:
+    """Gains tuned on the JSBSim Rascal 110 at 20-30 m/s (benchmarks/fixedwing_id.py
+    identifies the resulting closed loop). Why each value:
+
+    - ``k_thr_ff`` throttle per unit of commanded total-energy rate: the
+      throttle change that holds a 1 g-unit energy rate at 25 m/s (measured:
+      ~0.1 rad climb at constant speed needs ~+0.12 throttle), so the
+      feed-forward alone gives most of the response;
+      ``k_thr_p`` / ``k_thr_i`` close the loop on the measured rate; the
+      integrator is the trim throttle.
+    - ``k_pitch_ff`` pitch per unit of commanded distribution rate: with a
+      fast path response (alpha settles in ~0.1 s at 25 m/s) a gamma command
+      needs about the same pitch change, a = g L' needs ~pitch change L';
+      ``k_pitch_p`` / ``k_pitch_i`` trim the remainder.
+    - ``k_theta`` / ``k_q`` pitch attitude loop (elevator per rad, per rad/s):
+      stiff enough for a ~0.3 s pitch response, q damping against the
+      lightly damped short period of this model.
+    - ``k_chi`` course-rate command per rad of course error (1/s): sets the
+      course bandwidth (~ thesis C.1 course model, natural frequency ~2 rad/s).
+    - ``k_phi`` / ``k_p`` aileron per rad of bank error / per rad/s roll rate.
+    - ``k_r`` / ``k_beta`` rudder per rad/s excess yaw rate / per rad sideslip.
+    - limits: bank 35 deg (the MPC course commands stay small), pitch
+      -15..+20 deg, throttle slew 1.5 /s (JSBSim's electric engine gives NaN
+      on a throttle step from rest, and a real ESC is slew limited as well).
+    """
+
+    k_thr_ff: float = 1.2
+    k_thr_p: float = 0.8
+    k_thr_i: float = 1.5
+    k_pitch_ff: float = 1.0
+    k_pitch_p: float = 0.5
+    k_pitch_i: float = 1.0
+    k_theta: float = 3.0
+    k_q: float = 0.3
+    k_chi: float = 1.2
+    k_chi_i: float = 0.2
+    k_phi: float = 2.0
+    k_p: float = 0.15
+    k_r: float = 0.5
+    k_beta: float = 0.5
+    phi_max: float = math.radians(35.0)
+    theta_min: float = math.radians(-15.0)
+    theta_max: float = math.radians(20.0)
+    throttle_slew: float = 1.5
+
+
+@dataclass
+class AirframeState:
+    """What the autopilot measures (see module docstring for frames/units)."""
+
+    v: float          # ground speed along the path, m/s
+    a: float          # d v / dt, m/s^2
+    gamma: float      # flight-path angle, rad
+    chi: float        # ENU course, rad
+    airspeed: float   # true airspeed, m/s
+    roll: float       # rad, right wing down +
+    pitch: float      # rad, nose up +
+    p: float          # body roll rate, rad/s
+    q: float          # body pitch rate, rad/s
+    r: float          # body yaw rate, rad/s
+    beta: float       # sideslip, rad
+
+
+@dataclass
+class Surfaces:
+    """JSBSim normalized commands."""
+
+    throttle: float
+    elevator: float
+    aileron: float
+    rudder: float
+
+
+def wrap_pi(a: float) -> float:
+    """Angle in (-pi, pi]."""
+    return a - 2.0 * math.pi * math.floor((a + math.pi) / (2.0 * math.pi))
+
+
+def _clip(x: float, lo: float, hi: float) -> float:
+    return lo if x < lo else hi if x > hi else x
+
+
+class FwAutopilot:
+    """TECS + cascaded lateral autopilot; call :meth:`update` at the FDM rate."""
+
+    def __init__(self, gains: AutopilotGains = AutopilotGains()):
+        self.g = gains
+        self.reset(0.0, 0.0, 0.0, 0.0)
+
+    def reset(self, throttle_trim: float, pitch_trim: float, elevator_trim: float, throttle_now: float = 0.0) -> None:
+        """Integrators at the trim values (throttle, pitch rad, elevator norm);
+        ``throttle_now`` is where the slew limiter starts."""
+        self.i_thr = throttle_trim
+        self.i_pitch = pitch_trim
+        self.elev_trim = elevator_trim
+        self.i_chi = 0.0
+        self.throttle = throttle_now
+        self.last_pitch_cmd = pitch_trim
+        self.last_phi_cmd = 0.0
+
+    def update(self, s: AirframeState, a_cmd: float, gamma_cmd: float, chi_cmd: float, dt: float,
+               freeze_integrators: bool = False) -> Surfaces:
+        g = self.g
+        # --- TECS (specific energy rates, units of g) ---
+        e_cmd_total = gamma_cmd + a_cmd / G
+        e_cmd_dist = gamma_cmd - a_cmd / G
+        e_total = (gamma_cmd - s.gamma) + (a_cmd - s.a) / G
+        e_dist = (gamma_cmd - s.gamma) - (a_cmd - s.a) / G
+
+        thr_raw = self.i_thr + g.k_thr_ff * e_cmd_total + g.k_thr_p * e_total
+        thr_sat = _clip(thr_raw, 0.0, 1.0)
+        step = g.throttle_slew * dt
+        self.throttle = _clip(thr_sat, self.throttle - step, self.throttle + step)
+        # conditional integration: no wind-up while the throttle is at a limit
+        # and the error pushes further into it
+        if not freeze_integrators and not ((thr_raw >= 1.0 and e_total > 0) or (thr_raw <= 0.0 and e_total < 0)):
+            self.i_thr = _clip(self.i_thr + g.k_thr_i * e_total * dt, 0.0, 1.0)
+
+        pitch_raw = self.i_pitch + g.k_pitch_ff * e_cmd_dist + g.k_pitch_p * e_dist
+        pitch_cmd = _clip(pitch_raw, g.theta_min, g.theta_max)
+        if not freeze_integrators and pitch_cmd == pitch_raw:
+            self.i_pitch = _clip(self.i_pitch + g.k_pitch_i * e_dist * dt, g.theta_min, g.theta_max)
+        self.last_pitch_cmd = pitch_cmd
+        # elevator + is nose down: a pitch-up error needs negative elevator
+        elevator = _clip(self.elev_trim - g.k_theta * (pitch_cmd - s.pitch) + g.k_q * s.q, -1.0, 1.0)
+
+        # --- lateral cascade ---
+        e_chi = wrap_pi(chi_cmd - s.chi)
+        if not freeze_integrators:
+            self.i_chi = _clip(self.i_chi + g.k_chi_i * e_chi * dt, -0.2, 0.2)
+        # ENU course grows anticlockwise (towards north), while a right bank
+        # (+roll) turns clockwise: a positive course error needs a left bank
+        chi_dot_cmd = g.k_chi * e_chi + self.i_chi
+        v = max(s.v, 1.0)
+        phi_cmd = -_clip(math.atan(chi_dot_cmd * v / G), -g.phi_max, g.phi_max)
+        self.last_phi_cmd = phi_cmd
+        aileron = _clip(g.k_phi * (phi_cmd - s.roll) - g.k_p * s.p, -1.0, 1.0)
+        # steady coordinated turn yaw rate (FRD r, nose right +) = g/V tan(phi) cos(phi)
+        r_turn = G / max(s.airspeed, 1.0) * math.sin(s.roll)
+        rudder = _clip(g.k_r * (s.r - r_turn) - g.k_beta * s.beta, -1.0, 1.0)
+        return Surfaces(self.throttle, elevator, aileron, rudder)
