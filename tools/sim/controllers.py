@@ -8,7 +8,7 @@ from control.solver import SolverSettings
 
 from .scenarios import Scenario
 
-CONTROLLERS = ("mpc", "vhmpc")
+CONTROLLERS = ("mpc", "vhmpc", "dmpc")
 MPC_HORIZON = 50  # samples (5 s at 10 Hz; thesis B.2)
 # The vertical MPC plans the touchdown at -0.5 m/s relative; the velocity loop lag
 # (tau_w = 0.4 s at 10 Hz commands) and the heave-prediction error add up to ~0.15 m/s
@@ -45,6 +45,11 @@ def make_controller(name: str, sc: Scenario):
         c = VHLandingController(setup)
         c.vertical.cfg.td_rate = TOUCHDOWN_RATE_PLAN
         return c, c.horizon_of
+    if name == "dmpc":
+        from .dmpc_controller import DistributedLandingController
+        c = DistributedLandingController(setup)
+        c.vertical.cfg.td_rate = TOUCHDOWN_RATE_PLAN
+        return c, c.horizon_of
     raise ValueError(f"unknown controller {name!r}; choose one of {', '.join(CONTROLLERS)}")
 
 
@@ -66,4 +71,8 @@ def controller_note(name: str) -> str:
     if name == "vhmpc":
         return ("vhmpc: variable-horizon horizontal MPC (control.vhmpc, rendezvous terminal set, horizon "
                 f"search) with the fixed-horizon vertical MPC (N = {MPC_HORIZON}) and LQR hand-over")
+    if name == "dmpc":
+        return ("dmpc: distributed horizontal MPC of thesis 6.6 (tools.sim.dmpc_controller: drone and boat each "
+                f"solve their own problem against the other's last plan sent over the link, N = {MPC_HORIZON}) "
+                "with the vertical MPC on the drone")
     return f"mpc: fixed-horizon decoupled MPC of Algorithm 2 (control.landing, N = {MPC_HORIZON})"
