@@ -101,6 +101,10 @@ SCENARIOS = {
         "more than the supervisor's m = 5) starting between 3 and 8 s: the supervisor must abort "
         "safely, climb, and retry once the link is back.",
         waves=(WaveComponent(0.8, 10.0), WaveComponent(0.1, 4.0)), comm_outage=(3.0, 8.0, 2.0), t_max=90.0),
+    "quad-boat-commloss-2.5s": Scenario(
+        "quad-boat-commloss-2.5s", "thesis 6.6 / Fig 6.13: quad-boat with a total Wi-Fi outage of 2.5 s "
+        "starting 4 s into the landing (no messages either way): centralized vs distributed MPC.",
+        waves=(WaveComponent(0.8, 10.0), WaveComponent(0.1, 4.0)), comm_outage=(4.0, 4.0, 2.5), t_max=90.0),
 }
 
 
