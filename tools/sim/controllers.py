@@ -1,5 +1,6 @@
 """Landing controllers by name for the simulator: 'mpc' (control.landing, fixed
-horizon) and 'vhmpc' (variable horizon, see tools.sim.vh_controller)."""
+horizon), 'vhmpc' (variable horizon, see tools.sim.vh_controller) and 'pd' (the
+hybrid PD baseline of thesis 3.1, control.pd)."""
 from __future__ import annotations
 
 from control.landing import QuadBoatLandingController, QuadBoatSetup
@@ -8,7 +9,7 @@ from control.solver import SolverSettings
 
 from .scenarios import Scenario
 
-CONTROLLERS = ("mpc", "vhmpc", "dmpc")
+CONTROLLERS = ("mpc", "vhmpc", "dmpc", "pd")
 MPC_HORIZON = 50  # samples (5 s at 10 Hz; thesis B.2)
 # The vertical MPC plans the touchdown at -0.5 m/s relative; the velocity loop lag
 # (tau_w = 0.4 s at 10 Hz commands) and the heave-prediction error add up to ~0.15 m/s
@@ -50,6 +51,11 @@ def make_controller(name: str, sc: Scenario):
         c = DistributedLandingController(setup)
         c.vertical.cfg.td_rate = TOUCHDOWN_RATE_PLAN
         return c, c.horizon_of
+    if name == "pd":
+        from control.pd import QuadBoatPDController, quad_pd_gains
+        # same setup (limits, zone) as the MPC and the same planned touchdown rate
+        c = QuadBoatPDController(setup, quad_pd_gains(setup.quad, setup.boat, td_rate=TOUCHDOWN_RATE_PLAN))
+        return c, c.horizon_of
     raise ValueError(f"unknown controller {name!r}; choose one of {', '.join(CONTROLLERS)}")
 
 
@@ -75,4 +81,7 @@ def controller_note(name: str) -> str:
         return ("dmpc: distributed horizontal MPC of thesis 6.6 (tools.sim.dmpc_controller: drone and boat each "
                 f"solve their own problem against the other's last plan sent over the link, N = {MPC_HORIZON}) "
                 "with the vertical MPC on the drone")
+    if name == "pd":
+        return ("pd: hybrid PD baseline of thesis 3.1 (control.pd: PD on relative position/velocity, flare law 3.2, "
+                "gains by pole placement on Table C.1), same limits and supervisor as the MPC")
     return f"mpc: fixed-horizon decoupled MPC of Algorithm 2 (control.landing, N = {MPC_HORIZON})"

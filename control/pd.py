@@ -1,0 +1,347 @@
+"""Hybrid PD landing controller of thesis section 3.1 (the controller of the original
+fixed-wing-on-car experiments, Fig 3.2) for the quadcopter landing on a boat, and the
+pieces it shares with the fixed-wing variant (control.pd_fw): the flare law (3.2), the
+pole-placement gain design and the Fig 3.2 zone automaton with abort and retry.
+
+Horizontal (3.1): PD on the relative position and velocity (drone - boat, ENU m, m/s)
+to a horizontal acceleration, inverted to roll/pitch with the small-angle model the MPC
+uses; the boat is commanded too, as the ground vehicle is in (3.1): its speed grows
+with the along-track offset (k2 term) and its course turns towards the cross-track
+offset (k5 term). Vertical: hold a safe altitude outside the descent area, inside it
+descend with the altitude-dependent flare law (3.2) written for the vertical speed:
+    v_z = v_z0                     for h >= h_f = -v_z0 T - h_b
+    h' + (h + h_b)/T = 0           below (h = height above the deck).
+Limits are those of the MPC (QuadBoatSetup: attitude +-0.25 rad, boat speed and course;
+vertical speed +-2.5 m/s). Gains come from the Table C.1 models, not from tuning:
+see ``quad_pd_gains``.
+
+Abort and retry: in the simulator the supervisor (control.supervisor, the "outer
+controller" of thesis 7.4.1 that watches both MPC and PD) does it. ``HybridLogic`` is the
+same Fig 3.2 automaton for running the PD without that supervisor (``supervised=False``)
+and for the fixed-wing PD.
+"""
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+from enum import Enum
+
+import numpy as np
+from scipy.linalg import expm
+from scipy.optimize import brentq
+
+from .landing import YAW_RATE_LIMIT, LandingCommand, LandingStep, QuadBoatSetup, QuadBoatState, compose_command
+from .models.quadboat import G, BoatParams, QuadParams
+from .results import MPCResult, Status
+from .safety import SafetyZone
+
+ZETA = 1.0 / math.sqrt(2.0)  # design damping of every loop
+SEPARATION = 5.0             # outer loop natural frequency = inner loop's / SEPARATION (cascade rule)
+REPLAY_SAMPLES = 6           # length of the "plan" a PD hands the supervisor: its command held (ZOH)
+
+
+# ------------------------------------------------------------------ gain design
+def pd_second_order(omega: float, zeta: float = ZETA) -> tuple[float, float]:
+    """(kp, kd) putting a double integrator's poles at s^2 + 2 zeta omega s + omega^2."""
+    if not (omega > 0 and zeta > 0):
+        raise ValueError(f"pd_second_order needs omega > 0 and zeta > 0, got {omega}, {zeta}")
+    return omega**2, 2.0 * zeta * omega
+
+
+def first_order_loop_gain(tau: float, zeta: float = ZETA) -> float:
+    """Gain k of a P loop around an integrator behind a first-order lag tau:
+    tau s^2 + s + k = 0 has damping zeta for k = 1 / (4 zeta^2 tau)."""
+    if not (tau > 0 and zeta > 0):
+        raise ValueError(f"first_order_loop_gain needs tau > 0 and zeta > 0, got {tau}, {zeta}")
+    return 1.0 / (4.0 * zeta**2 * tau)
+
+
+@dataclass(frozen=True)
+class FlareLaw:
+    """Flare law (3.2) on a vertical rate (m/s, up, negative = sinking): rate0 above
+    h_f, h' = -(h + hb)/T below; h in m above the landing surface."""
+
+    T: float
+    hb: float
+    rate0: float
+
+    def __post_init__(self):
+        if not (self.T > 0 and self.hb > 0 and self.rate0 < 0):
+            raise ValueError(f"FlareLaw needs T > 0, hb > 0, rate0 < 0; got {self}")
+
+    @property
+    def h_flare(self) -> float:
+        """Switching height -(T rate0 + hb) of (3.2), where both branches give rate0."""
+        return -self.T * self.rate0 - self.hb
+
+    @property
+    def touchdown_rate(self) -> float:
+        return -self.hb / self.T
+
+    def rate(self, h):
+        h = np.asarray(h, float)
+        return np.where(h >= self.h_flare, self.rate0, -(h + self.hb) / self.T)
+
+
+def flare_design(tau: float, rate0: float, td_rate: float, zeta: float = 1.0) -> FlareLaw:
+    """Flare law (3.2) for a first-order rate response with time constant tau (s).
+
+    Below h_f the flare is a P loop on e = h + hb with gain 1/T around the lagging rate:
+    tau T e'' + T e' + e = 0, damping sqrt(T / tau) / 2, so T = 4 zeta^2 tau (zeta 1: the
+    flare never overshoots). The flare starts at e = -T rate0 with rate rate0 whatever hb
+    is, so the touchdown rate is the rate on that trajectory where e falls to hb: hb is read
+    off the closed-form response where the *achieved* rate equals td_rate (m/s, < 0)."""
+    if not (tau > 0 and zeta > 0 and td_rate < 0 and rate0 < td_rate):
+        raise ValueError(f"flare_design needs tau > 0, zeta > 0, rate0 < td_rate < 0; got {tau}, {zeta}, "
+                         f"{rate0}, {td_rate}")
+    T = 4.0 * zeta**2 * tau
+    A = np.array([[0.0, 1.0], [-1.0 / (tau * T), -1.0 / tau]])
+    x0 = np.array([-T * rate0, rate0])
+    ts = np.linspace(0.0, 20.0 * T, 2001)
+    Ad = expm(A * (ts[1] - ts[0]))
+    xs = [x0]
+    for _ in ts[1:]:
+        xs.append(Ad @ xs[-1])
+    rates = np.array(xs)[:, 1]
+    k = int(np.argmax(rates >= td_rate))
+    if k == 0:
+        raise ValueError(f"flare_design: the rate never reaches {td_rate} m/s")
+    t_td = brentq(lambda t: (expm(A * t) @ x0)[1] - td_rate, ts[k - 1], ts[k])
+    hb = float((expm(A * t_td) @ x0)[0])
+    if not hb > 0:
+        raise ValueError(f"flare_design: damping {zeta} overshoots (e = {hb:.3f} m at rate {td_rate} m/s); "
+                         "use zeta >= 1")
+    return FlareLaw(T=T, hb=hb, rate0=rate0)
+
+
+@dataclass(frozen=True)
+class QuadPDGains:
+    """kp (1/s^2), kd (1/s): horizontal PD; k_hold (1/s): altitude hold; k_boat_v (1/s): boat
+    speed per m of along-track offset (k2 of 3.1); k_boat_chi (1/s): boat course (rad) per
+    m/s of cross-track closing wanted (k5 of 3.1, divided by v_ref in use); hold_altitude
+    (m above the deck) outside the descent area; descend_radius (m, None = the zone's ds)."""
+
+    kp: float
+    kd: float
+    k_hold: float
+    k_boat_v: float
+    k_boat_chi: float
+    flare: FlareLaw
+    hold_altitude: float = 5.0
+    descend_radius: float | None = None
+
+
+def quad_pd_gains(quad: QuadParams = QuadParams(), boat: BoatParams = BoatParams(), vz_min: float = -2.5,
+                  td_rate: float = -0.3, hold_altitude: float = 5.0) -> QuadPDGains:
+    """Gains by pole placement on the Table C.1 responses.
+
+    Horizontal: the slower attitude loop (roll, omega 9 rad/s) is the inner loop; the
+    relative-position loop gets omega_p = 9/5 = 1.8 rad/s at damping 1/sqrt 2 (drag is fed
+    forward, so the outer plant is a double integrator). Altitude hold: P loop around the
+    first-order v_z response (tau_w 0.4 s) at damping 1/sqrt 2. Boat (3.1's k2, k5): P loops
+    around the boat's speed and course lags at damping 1/sqrt 2. Flare: flare_design on
+    tau_w, descending at the v_z limit, aiming at td_rate (the simulator passes the MPC's
+    planned touchdown rate, so both controllers aim at the same value)."""
+    omega_p = min(quad.w_phi, quad.w_theta) / SEPARATION
+    kp, kd = pd_second_order(omega_p)
+    return QuadPDGains(kp=kp, kd=kd, k_hold=first_order_loop_gain(quad.tau_w / quad.k_w),
+                       k_boat_v=first_order_loop_gain(boat.tau_v) / boat.k_v,
+                       k_boat_chi=first_order_loop_gain(boat.tau_chi) / boat.k_chi,
+                       flare=flare_design(quad.tau_w, vz_min, td_rate), hold_altitude=hold_altitude)
+
+
+# ------------------------------------------------------------------ Fig 3.2 automaton
+class PDMode(str, Enum):
+    HOLD = "hold"          # alignment: hold the safe altitude until close
+    DESCEND = "descend"    # inside the descent area: flare law
+    ABORT = "abort"        # dangerous state: go to the safe altitude
+    SAFE_HOLD = "safe_hold"  # hold the safe altitude, then retry
+    LANDED = "landed"
+    FAILED = "failed"      # retries used up: hold the safe altitude
+
+
+@dataclass
+class HybridConfig:
+    """danger_tol (m): depth inside the zone that triggers the abort (the supervisor's
+    default); safe_altitude (m above the deck); rearm_s: hold time before a retry."""
+
+    danger_tol: float = 0.1
+    safe_altitude: float = 5.0
+    rearm_s: float = 1.0
+    max_retries: int = 2
+    h_cut: float = 0.05
+
+
+@dataclass
+class HybridLogic:
+    """The zone automaton of Fig 3.2: switching on the distance between the vehicles and the
+    height above the landing surface. Call ``update`` once per sample."""
+
+    zone: SafetyZone
+    cfg: HybridConfig = field(default_factory=HybridConfig)
+    descend_radius: float | None = None
+    mode: PDMode = PDMode.HOLD
+    retries: int = 0
+    aborts: int = 0
+    events: list = field(default_factory=list)
+    _hold_since: float | None = None
+
+    def _to(self, t: float, mode: PDMode, why: str) -> None:
+        self.events.append((t, mode.value, why))
+        self.mode = mode
+
+    def update(self, t: float, dx: float, dy: float, h_rel: float) -> PDMode:
+        r = float(self.zone.radius(dx, dy))
+        rd = self.zone.ds if self.descend_radius is None else self.descend_radius
+        if self.mode in (PDMode.HOLD, PDMode.DESCEND):
+            depth = max(float(self.zone.h_min(dx, dy)), 0.0) - h_rel
+            if depth > self.cfg.danger_tol:
+                self.aborts += 1
+                self._to(t, PDMode.ABORT, f"inside the danger zone by {depth:.2f} m (r {r:.2f} m, h {h_rel:.2f} m)")
+            elif h_rel <= self.cfg.h_cut:
+                if r <= self.zone.dl:
+                    self._to(t, PDMode.LANDED, f"touchdown {r:.2f} m from the centre")
+                else:
+                    self.aborts += 1
+                    self._to(t, PDMode.ABORT, f"touchdown height {r:.2f} m from the centre (> dl): go around")
+            elif r < rd and self.mode == PDMode.HOLD:
+                self._to(t, PDMode.DESCEND, f"close: radius {r:.2f} m")
+            elif r >= rd and self.mode == PDMode.DESCEND:
+                self._to(t, PDMode.HOLD, f"left the descent area: radius {r:.2f} m")
+        if self.mode == PDMode.ABORT and h_rel >= self.cfg.safe_altitude - 0.1:
+            self._to(t, PDMode.SAFE_HOLD, f"safe altitude {h_rel:.2f} m reached")
+            self._hold_since = t
+        if self.mode == PDMode.SAFE_HOLD and t - self._hold_since >= self.cfg.rearm_s - 1e-9:
+            if self.retries >= self.cfg.max_retries:
+                self._to(t, PDMode.FAILED, f"giving up after {self.retries} retries")
+            else:
+                self.retries += 1
+                self._to(t, PDMode.HOLD, f"retry {self.retries}")
+        return self.mode
+
+
+# ------------------------------------------------------------------ quadcopter / boat PD
+@dataclass
+class PDVerticalConfig:
+    """What the supervisor reads from ``controller.vertical.cfg``: the safety zone, the
+    motor cut-off height (m) and the vertical-speed command limits (m/s)."""
+
+    zone: SafetyZone
+    h_cut: float = 0.05
+    u_min: float = -2.5
+    u_max: float = 2.5
+    td_rate: float = -0.3
+
+
+@dataclass
+class PDVertical:
+    cfg: PDVerticalConfig
+
+
+def quad_horizontal_pd(x_h: np.ndarray, psi: float, g: QuadPDGains, s: QuadBoatSetup) -> np.ndarray:
+    """[phi, theta (rad), boat speed (m/s), boat course offset (rad)] from the horizontal
+    state x_h of QuadBoatState (B.2 order) and the drone heading psi (rad)."""
+    dp = x_h[0:2]
+    v = x_h[2:4]
+    chi_b = s.psi0 + x_h[9]
+    v_rel = v - x_h[8] * np.array([math.cos(chi_b), math.sin(chi_b)])
+    a = -g.kp * dp - g.kd * v_rel + np.array([s.quad.kd_x * v[0], s.quad.kd_y * v[1]])  # drag fed forward
+    c, sn = math.cos(psi), math.sin(psi)
+    lim = s.attitude_limit
+    theta = float(np.clip((c * a[0] + sn * a[1]) / G, -lim, lim))
+    phi = float(np.clip((sn * a[0] - c * a[1]) / G, -lim, lim))
+    c0, s0 = math.cos(s.psi0), math.sin(s.psi0)
+    along, cross = c0 * dp[0] + s0 * dp[1], -s0 * dp[0] + c0 * dp[1]
+    v_b = float(np.clip(s.v_ref + g.k_boat_v * along, 0.0, s.boat_speed_max))
+    dchi = float(np.clip(g.k_boat_chi * cross / max(s.v_ref, 0.5), -s.course_cmd_limit, s.course_cmd_limit))
+    return np.array([phi, theta, v_b, dchi])
+
+
+class QuadBoatPDController:
+    """Hybrid PD of thesis 3.1 with the step() interface of QuadBoatLandingController, so the
+    supervisor and the simulator drive it unchanged. A PD has no optimisation: the status is
+    SOLVED (or MOTOR_CUTOFF at h <= h_cut) unless the input is not finite (SOLVER_ERROR).
+
+    supervised=True (simulator): the supervisor does abort/retry and only calls step() in its
+    landing modes. supervised=False: the built-in Fig 3.2 automaton (``self.logic``) does."""
+
+    def __init__(self, setup: QuadBoatSetup = QuadBoatSetup(), gains: QuadPDGains | None = None,
+                 supervised: bool = True, hybrid: HybridConfig | None = None):
+        self.setup = s = setup
+        lo, hi = -2.5, 2.5  # vertical speed command limits of the vertical MPC (appendix B.2)
+        self.gains = gains or quad_pd_gains(s.quad, s.boat, vz_min=lo)
+        self.vertical = PDVertical(PDVerticalConfig(zone=s.zone, u_min=lo, u_max=hi,
+                                                    td_rate=self.gains.flare.touchdown_rate))
+        self.supervised = supervised
+        self.hybrid_cfg = hybrid or HybridConfig(safe_altitude=self.gains.hold_altitude)
+        self.reset()
+
+    def reset(self) -> None:
+        self.logic = HybridLogic(self.setup.zone, self.hybrid_cfg, self.gains.descend_radius)
+        self._t = 0.0
+
+    @staticmethod
+    def horizon_of(step) -> float:
+        return float("nan")  # no prediction horizon
+
+    @property
+    def mode(self) -> PDMode:
+        return self.logic.mode
+
+    def command_within_limits(self, cmd: LandingCommand) -> bool:
+        s, vc, e = self.setup, self.vertical.cfg, 1e-12
+        return (abs(cmd.phi) <= s.attitude_limit + e and abs(cmd.theta) <= s.attitude_limit + e
+                and abs(cmd.psidot) <= YAW_RATE_LIMIT + e and vc.u_min - e <= cmd.vz <= vc.u_max + e
+                and -e <= cmd.v_usv <= s.boat_speed_max + e and abs(cmd.chi_usv - s.psi0) <= s.course_cmd_limit + e)
+
+    def step(self, state: QuadBoatState, heave=None, heave_rate=None, warm: bool = True) -> LandingStep:
+        """One sample (the controller's dt). heave, heave_rate: predicted deck height (m) and
+        rate (m/s), only stage 0 is used (None = flat deck); warm is ignored."""
+        c0, t0 = time.thread_time(), time.perf_counter()
+        out = self._step(state, heave, heave_rate)
+        out.solve_time = time.perf_counter() - t0
+        out.cpu_time = time.thread_time() - c0
+        return out
+
+    def _step(self, state: QuadBoatState, heave, heave_rate) -> LandingStep:
+        s, g, vc = self.setup, self.gains, self.vertical.cfg
+        x_h = np.asarray(state.x_h, float)
+        hv0 = 0.0 if heave is None else float(np.asarray(heave, float).ravel()[0])
+        hr0 = 0.0 if heave_rate is None else float(np.asarray(heave_rate, float).ravel()[0])
+        vals = [*x_h, state.h, state.vz, state.psi, hv0, hr0]
+        if x_h.shape != (10,) or not all(math.isfinite(v) for v in vals):
+            return LandingStep(Status.SOLVER_ERROR, None, None, None, False, 0.0,
+                               f"PD: state must be 10 finite values plus finite h, vz, psi, heave (got x_h "
+                               f"shape {x_h.shape}, h {state.h}, vz {state.vz}, heave {hv0})")
+        h_rel = state.h - hv0
+        if self.supervised:
+            if h_rel <= vc.h_cut:
+                return self._cutoff()
+            r = float(s.zone.radius(x_h[0], x_h[1]))
+            rd = s.zone.ds if g.descend_radius is None else g.descend_radius
+            mode = PDMode.DESCEND if r < rd else PDMode.HOLD
+        else:
+            self._t += s.dt
+            mode = self.logic.update(self._t, x_h[0], x_h[1], h_rel)
+            if mode == PDMode.LANDED:
+                return self._cutoff()
+        u = quad_horizontal_pd(x_h, state.psi, g, s)
+        if mode == PDMode.DESCEND:
+            # flare (3.2) on the height above the deck, plus the deck's own rate
+            vz = hr0 + float(g.flare.rate(h_rel))
+        elif mode == PDMode.ABORT:
+            vz = vc.u_max
+        else:  # HOLD, SAFE_HOLD, FAILED: hold the safe altitude above the mean deck
+            vz = g.k_hold * (g.hold_altitude - state.h)
+        vz = float(np.clip(vz, vc.u_min, vc.u_max))
+        cmd = compose_command(s, state, u, vz)
+        # the "plan" a PD can offer for replay is its command held
+        hres = MPCResult(Status.SOLVED, u, None, np.tile(u, (REPLAY_SAMPLES, 1)), 0.0, extra={"mode": mode.value})
+        vres = MPCResult(Status.SOLVED, np.array([vz]), None, np.full((REPLAY_SAMPLES, 1), vz), 0.0)
+        return LandingStep(Status.SOLVED, cmd, hres, vres, False, 0.0, f"PD {mode.value}")
+
+    def _cutoff(self) -> LandingStep:
+        s = self.setup
+        cmd = LandingCommand(0.0, 0.0, 0.0, 0.0, s.v_ref, s.psi0, motors_off=True)
+        return LandingStep(Status.MOTOR_CUTOFF, cmd, None, None, False, 0.0, "touchdown: motors cut")
