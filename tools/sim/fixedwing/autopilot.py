@@ -65,23 +65,26 @@ class AutopilotGains:
     """
 
     k_thr_ff: float = 1.2
-    k_thr_p: float = 0.8
-    k_thr_i: float = 1.5
-    k_pitch_ff: float = 1.0
+    k_thr_p: float = 1.5
+    k_thr_i: float = 5.0
+    k_pitch_ff: float = 0.5
     k_pitch_p: float = 0.5
     k_pitch_i: float = 1.0
     k_theta: float = 3.0
     k_q: float = 0.3
-    k_chi: float = 1.2
-    k_chi_i: float = 0.2
-    k_phi: float = 2.0
-    k_p: float = 0.15
+    k_chi: float = 1.5
+    k_chi_i: float = 0.3
+    k_phi: float = 4.0
+    k_phi_i: float = 1.0
+    k_p: float = 0.1
     k_r: float = 0.5
     k_beta: float = 0.5
     phi_max: float = math.radians(35.0)
     theta_min: float = math.radians(-15.0)
     theta_max: float = math.radians(20.0)
     throttle_slew: float = 1.5
+    tau_a_ref: float = 0.7
+    tau_gamma_ref: float = 0.55
 
 
 @dataclass
@@ -127,20 +130,32 @@ class FwAutopilot:
         self.g = gains
         self.reset(0.0, 0.0, 0.0, 0.0)
 
-    def reset(self, throttle_trim: float, pitch_trim: float, elevator_trim: float, throttle_now: float = 0.0) -> None:
-        """Integrators at the trim values (throttle, pitch rad, elevator norm);
+    def reset(self, throttle_trim: float, pitch_trim: float, elevator_trim: float, throttle_now: float = 0.0,
+              aileron_trim: float = 0.0, course_rate_trim: float = 0.0) -> None:
+        """Integrators at the trim values (throttle, pitch rad, elevator and aileron
+        norm, course-rate bias rad/s);
         ``throttle_now`` is where the slew limiter starts."""
         self.i_thr = throttle_trim
         self.i_pitch = pitch_trim
         self.elev_trim = elevator_trim
-        self.i_chi = 0.0
+        self.i_ail = aileron_trim
+        self.i_chi = course_rate_trim
         self.throttle = throttle_now
         self.last_pitch_cmd = pitch_trim
         self.last_phi_cmd = 0.0
+        self.a_ref = 0.0
+        self.gamma_ref = 0.0
 
     def update(self, s: AirframeState, a_cmd: float, gamma_cmd: float, chi_cmd: float, dt: float,
                freeze_integrators: bool = False) -> Surfaces:
         g = self.g
+        # reference model (TECS time constants, as PX4's FW_T_TIME_CONST): the
+        # energy loops track first-order filtered commands, which sets the
+        # closed-loop lag the MPC model (3.7e-f) assumes and keeps the
+        # elevator/throttle from kicking on command steps
+        self.a_ref += (a_cmd - self.a_ref) * min(1.0, dt / g.tau_a_ref)
+        self.gamma_ref += (gamma_cmd - self.gamma_ref) * min(1.0, dt / g.tau_gamma_ref)
+        a_cmd, gamma_cmd = self.a_ref, self.gamma_ref
         # --- TECS (specific energy rates, units of g) ---
         e_cmd_total = gamma_cmd + a_cmd / G
         e_cmd_dist = gamma_cmd - a_cmd / G
@@ -166,15 +181,23 @@ class FwAutopilot:
 
         # --- lateral cascade ---
         e_chi = wrap_pi(chi_cmd - s.chi)
-        if not freeze_integrators:
-            self.i_chi = _clip(self.i_chi + g.k_chi_i * e_chi * dt, -0.2, 0.2)
         # ENU course grows anticlockwise (towards north), while a right bank
         # (+roll) turns clockwise: a positive course error needs a left bank
+        # the course integrator supplies the small steady bank that straight
+        # flight needs against the propeller torque/sideslip (roll ~ -0.9 deg
+        # here); near the commanded course only, so course steps do not wind it up
+        if not freeze_integrators and abs(e_chi) < 0.1:
+            self.i_chi = _clip(self.i_chi + g.k_chi_i * e_chi * dt, -0.1, 0.1)
         chi_dot_cmd = g.k_chi * e_chi + self.i_chi
         v = max(s.v, 1.0)
         phi_cmd = -_clip(math.atan(chi_dot_cmd * v / G), -g.phi_max, g.phi_max)
         self.last_phi_cmd = phi_cmd
-        aileron = _clip(g.k_phi * (phi_cmd - s.roll) - g.k_p * s.p, -1.0, 1.0)
+        e_phi = phi_cmd - s.roll
+        # the integrator is the aileron trim (propeller torque, asymmetries);
+        # it integrates only near the commanded bank so turns do not wind it up
+        if not freeze_integrators and abs(e_phi) < 0.1:
+            self.i_ail = _clip(self.i_ail + g.k_phi_i * e_phi * dt, -0.3, 0.3)
+        aileron = _clip(self.i_ail + g.k_phi * e_phi - g.k_p * s.p, -1.0, 1.0)
         # steady coordinated turn yaw rate (FRD r, nose right +) = g/V tan(phi) cos(phi)
         r_turn = G / max(s.airspeed, 1.0) * math.sin(s.roll)
         rudder = _clip(g.k_r * (s.r - r_turn) - g.k_beta * s.beta, -1.0, 1.0)

@@ -284,12 +284,14 @@ class RascalPlant:
             raise RuntimeError(f"trim did not settle: v {st.v:.2f} m/s (want {v}), gamma {st.gamma:.4f} rad")
         fdm = self.fdm
         alpha, theta = fdm["aero/alpha-rad"], fdm["attitude/theta-rad"]
-        thr, elev = self.ap.throttle, fdm["fcs/elevator-cmd-norm"]
+        thr, elev, ail = self.ap.throttle, fdm["fcs/elevator-cmd-norm"], self.ap.i_ail
+        chi_i = self.ap.i_chi
         self._trim_alpha, self._trim_throttle = alpha, thr
         self._place(x, y, h, v, chi, alpha)
         # integrators carry the trim: the throttle, and the pitch with the
         # elevator that holds it at zero attitude error
-        self.ap.reset(thr, theta, elev, throttle_now=thr)
+        self.ap.reset(thr, theta, elev, throttle_now=thr, aileron_trim=ail,
+                      course_rate_trim=chi_i)
         self.t, self.steps = 0.0, 0
         return self._truth(*self._measure())
 
