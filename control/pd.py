@@ -258,6 +258,17 @@ def quad_horizontal_pd(x_h: np.ndarray, psi: float, g: QuadPDGains, s: QuadBoatS
     return np.array([phi, theta, v_b, dchi])
 
 
+def deck_rate_preview(heave_rate, dt: float, tau: float) -> float:
+    """Deck rate (m/s) predicted tau seconds ahead, from the heave-rate prediction at stages
+    0, dt, 2 dt, ...: a first-order velocity loop (time constant tau) delivers a slowly
+    varying command about tau late, so feeding the deck rate forward tau early compensates
+    the lag (the MPC gets the same prediction over its horizon)."""
+    r = np.asarray(heave_rate, float).ravel()
+    if r.size == 0:
+        raise ValueError("deck_rate_preview: empty heave-rate prediction")
+    return float(np.interp(tau, dt * np.arange(r.size), r))
+
+
 class QuadBoatPDController:
     """Hybrid PD of thesis 3.1 with the step() interface of QuadBoatLandingController, so the
     supervisor and the simulator drive it unchanged. A PD has no optimisation: the status is
@@ -297,7 +308,8 @@ class QuadBoatPDController:
 
     def step(self, state: QuadBoatState, heave=None, heave_rate=None, warm: bool = True) -> LandingStep:
         """One sample (the controller's dt). heave, heave_rate: predicted deck height (m) and
-        rate (m/s), only stage 0 is used (None = flat deck); warm is ignored."""
+        rate (m/s) at stages 0, dt, ... (None = flat deck): the height at stage 0 and the rate
+        tau_w ahead are used; warm is ignored."""
         c0, t0 = time.thread_time(), time.perf_counter()
         out = self._step(state, heave, heave_rate)
         out.solve_time = time.perf_counter() - t0
@@ -308,7 +320,7 @@ class QuadBoatPDController:
         s, g, vc = self.setup, self.gains, self.vertical.cfg
         x_h = np.asarray(state.x_h, float)
         hv0 = 0.0 if heave is None else float(np.asarray(heave, float).ravel()[0])
-        hr0 = 0.0 if heave_rate is None else float(np.asarray(heave_rate, float).ravel()[0])
+        hr0 = 0.0 if heave_rate is None else deck_rate_preview(heave_rate, s.dt, s.quad.tau_w)
         vals = [*x_h, state.h, state.vz, state.psi, hv0, hr0]
         if x_h.shape != (10,) or not all(math.isfinite(v) for v in vals):
             return LandingStep(Status.SOLVER_ERROR, None, None, None, False, 0.0,
@@ -332,8 +344,8 @@ class QuadBoatPDController:
             vz = hr0 + float(g.flare.rate(h_rel))
         elif mode == PDMode.ABORT:
             vz = vc.u_max
-        else:  # HOLD, SAFE_HOLD, FAILED: hold the safe altitude above the mean deck
-            vz = g.k_hold * (g.hold_altitude - state.h)
+        else:  # HOLD, SAFE_HOLD, FAILED: hold the safe altitude above the deck (as the supervisor does)
+            vz = hr0 + g.k_hold * (g.hold_altitude - h_rel)
         vz = float(np.clip(vz, vc.u_min, vc.u_max))
         cmd = compose_command(s, state, u, vz)
         # the "plan" a PD can offer for replay is its command held
