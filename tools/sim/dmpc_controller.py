@@ -54,6 +54,44 @@ def _wrap(a: float) -> float:
     return (a + math.pi) % (2 * math.pi) - math.pi
 
 
+class DeadReckoner:
+    """The drone's relative state while link data is missing: the boat moves along its last
+    plan, the drone along its own navigation solution, both from the last relative estimate
+    made with fresh link data (the anchor). For at most hold_s after the anchor."""
+
+    def __init__(self, psi0: float, hold_s: float = PLAN_HOLD_S):
+        self.psi0, self.hold_s = float(psi0), float(hold_s)
+        self._anchor = None
+        self.counts: Counter = Counter()
+
+    def apply(self, t: float, inp, ekf_out, plans: PlanStore):
+        """inp unchanged when the link data is fresh (it becomes the anchor) or when no
+        dead-reckoning is possible (no plan / anchor, or older than hold_s); else a copy with
+        the dead-reckoned state, other_reliable True, other_age_s 0 and a grown rel_sigma_m."""
+        st = inp.state
+        x = np.asarray(st.x_h, float)
+        dpos = np.asarray(ekf_out.drone.pos, float)
+        if inp.other_reliable and inp.other_age_s <= FRESH_AGE_S and math.isfinite(inp.rel_sigma_m):
+            self._anchor = (float(t), x[0:2].copy(), dpos.copy(), float(st.h), float(inp.rel_sigma_m))
+            return inp
+        bp = plans.plan
+        if (self._anchor is None or bp is None or not plans.valid(t, self.hold_s)
+                or t - self._anchor[0] > self.hold_s):
+            self.counts["stale_no_plan"] += 1
+            return inp
+        ta, rel_a, dpos_a, h_a, sig_a = self._anchor
+        xn = x.copy()
+        xn[0:2] = rel_a + (dpos[0:2] - dpos_a[0:2]) - (bp.pos_at(t) - bp.pos_at(ta))
+        vb = bp.vel_at(t)
+        xn[8], xn[9] = math.hypot(vb[0], vb[1]), _wrap(math.atan2(vb[1], vb[0]) - self.psi0)
+        # height above the mean deck level: that level is fixed in the world, so the drone's
+        # own vertical displacement carries it (the EKF's boat height extrapolates the heave)
+        h = h_a + float(dpos[2] - dpos_a[2])
+        self.counts["dead_reckoned"] += 1
+        return replace(inp, state=replace(st, x_h=xn, h=h), other_reliable=True, other_age_s=0.0,
+                       rel_sigma_m=sig_a + DR_SIGMA_RATE * (t - ta))
+
+
 class BoatNode:
     """Algorithm 7 on the boat. step(t, boat) with the boat's own navigation state
     [x, y (m, ENU), v (m/s), chi (rad)] returns (input [v_cmd, chi_cmd] or None, plans to send)."""
@@ -126,7 +164,7 @@ class DistributedLandingController:
         self.boat_node = BoatNode(setup, hold_s)
         self._t: float | None = None
         self._plan_out: SharedPlan | None = None
-        self._anchor = None
+        self.dr = DeadReckoner(setup.psi0, hold_s)
         self.counts: Counter = Counter()
 
     # ------------------------------------------------------------ engine hooks
@@ -140,28 +178,7 @@ class DistributedLandingController:
         replace the relative state by its dead-reckoned value (module docstring)."""
         self._t = float(t)
         self._plan_out = None
-        st = inp.state
-        x = np.asarray(st.x_h, float)
-        dpos = np.asarray(ekf_out.drone.pos, float)
-        if inp.other_reliable and inp.other_age_s <= FRESH_AGE_S and math.isfinite(inp.rel_sigma_m):
-            self._anchor = (float(t), x[0:2].copy(), dpos.copy(), float(st.h), float(inp.rel_sigma_m))
-            return inp
-        bp = self.boat_plans.plan
-        if (self._anchor is None or bp is None or not self.boat_plans.valid(t, self.hold_s)
-                or t - self._anchor[0] > self.hold_s):
-            self.counts["stale_no_plan"] += 1
-            return inp
-        ta, rel_a, dpos_a, h_a, sig_a = self._anchor
-        xn = x.copy()
-        xn[0:2] = rel_a + (dpos[0:2] - dpos_a[0:2]) - (bp.pos_at(t) - bp.pos_at(ta))
-        vb = bp.vel_at(t)
-        xn[8], xn[9] = math.hypot(vb[0], vb[1]), _wrap(math.atan2(vb[1], vb[0]) - self.setup.psi0)
-        # height above the mean deck level: that level is fixed in the world, so the drone's
-        # own vertical displacement carries it (the EKF's boat height extrapolates the heave)
-        h = h_a + float(dpos[2] - dpos_a[2])
-        self.counts["dead_reckoned"] += 1
-        return replace(inp, state=replace(st, x_h=xn, h=h), other_reliable=True, other_age_s=0.0,
-                       rel_sigma_m=sig_a + DR_SIGMA_RATE * (t - ta))
+        return self.dr.apply(t, inp, ekf_out, self.boat_plans)
 
     def outbox(self, t: float) -> list:
         """The plan made this sample, else a cancel (the supervisor did not run the controller)."""
