@@ -9,7 +9,7 @@ from control.solver import SolverSettings
 
 from .scenarios import Scenario
 
-CONTROLLERS = ("mpc", "vhmpc", "dmpc", "pd")
+CONTROLLERS = ("mpc", "vhmpc", "dmpc", "pd", "mpc-hold")
 MPC_HORIZON = 50  # samples (5 s at 10 Hz; thesis B.2)
 # The vertical MPC plans the touchdown at -0.5 m/s relative; the velocity loop lag
 # (tau_w = 0.4 s at 10 Hz commands) and the heave-prediction error add up to ~0.15 m/s
@@ -56,6 +56,11 @@ def make_controller(name: str, sc: Scenario):
         # same setup (limits, zone) as the MPC and the same planned touchdown rate
         c = QuadBoatPDController(setup, quad_pd_gains(setup.quad, setup.boat, td_rate=TOUCHDOWN_RATE_PLAN))
         return c, c.horizon_of
+    if name == "mpc-hold":
+        from .central_hold import CentralHoldController
+        c = CentralHoldController(setup)
+        c.vertical.cfg.td_rate = TOUCHDOWN_RATE_PLAN
+        return c, lambda step: float(setup.N)
     raise ValueError(f"unknown controller {name!r}; choose one of {', '.join(CONTROLLERS)}")
 
 
@@ -84,4 +89,7 @@ def controller_note(name: str) -> str:
     if name == "pd":
         return ("pd: hybrid PD baseline of thesis 3.1 (control.pd: PD on relative position/velocity, flare law 3.2, "
                 "gains by pole placement on Table C.1), same limits and supervisor as the MPC")
+    if name == "mpc-hold":
+        return ("mpc-hold: the centralized MPC (Algorithm 5) flown through a link break on its own prediction of "
+                "the boat, as in the thesis experiment of Fig 6.13 (tools.sim.central_hold; comparison only)")
     return f"mpc: fixed-horizon decoupled MPC of Algorithm 2 (control.landing, N = {MPC_HORIZON})"
