@@ -22,6 +22,7 @@ import numpy as np
 
 from . import sweeps as sw
 from . import kernels as kn
+from . import loop as lp
 from .scaling import RHO_MAX, RHO_MIN, _permute, rho_vector, ruiz, stage_ordering
 from .stage import StageData
 
@@ -33,6 +34,7 @@ DUAL_INFEASIBLE = "dual infeasible"
 MAX_ITER = "maximum iterations reached"
 TIME_LIMIT = "time limit reached"
 NON_CONVEX = "non convex"
+_STATUS = {0: SOLVED, 1: PRIMAL_INFEASIBLE, 2: DUAL_INFEASIBLE, 3: TIME_LIMIT, 4: MAX_ITER}
 
 
 @dataclass(frozen=True)
@@ -116,7 +118,7 @@ class StageOSQP:
         self.zl, self.yl, self.ylp, self.ztl, self.tl = z(K, m), z(K, m), z(K, m), z(K, m), z(K, m)
         self.zc, self.yc, self.ycp, self.ztc, self.tc = z(K, nc), z(K, nc), z(K, nc), z(K, nc), z(K, nc)
         self._w = [z(K, nv), z(K, nv), z(K, m), z(K, nc), z(K, nv)]
-        self._info = np.zeros(12)
+        self._info = np.zeros(13)  # residuals (kernels.residuals) + proposed rho
         self._Lmask = None  # union nonzero patterns of the factors (grown as stages are factored)
         self._valid = 0  # interior stages with valid factors
         self._term = -1  # horizon of the valid terminal factor
@@ -242,6 +244,15 @@ class StageOSQP:
         pd.q, pd.qt = d.q[:, self.perm], d.qt[:, self.perm]
         pd.l, pd.u, pd.lt, pd.ut, pd.lc, pd.uc = d.l, d.u, d.lt, d.ut, d.lc, d.uc
         pd.const, pd.const_t = d.const, d.const_t
+        if q is None and qt is None and l is None and u is None and lt is None and ut is None:
+            # the MPC's per-sample update (x0 and affine terms in the coupling rows): rescale only those
+            self.lcs, self.ucs = d.lc * self.Ec, d.uc * self.Ec
+            rc = rho_vector(self.lcs, self.ucs, self.rho)
+            changed = np.flatnonzero(np.any(rc != self.rc, axis=1))
+            if changed.size:
+                self._invalidate(max(int(changed[0]) - 1, 0))  # coupling block j enters the pivot of j - 1
+                self.rc = np.ascontiguousarray(rc)
+            return
         self._scale_vectors()
 
     def update_model(self, from_stage: int, P=None, Pt=None, C=None, Ct=None, E=None, F=None):
@@ -419,8 +430,9 @@ class StageOSQP:
         return (self.Pv, self.qc, self.Cv, self.Cpi, self.Cpj, self.Ev, self.Epi, self.Epj, self.Fv, self.Fpi, self.Fpj)
 
     def solve(self, time_limit: float | None = None) -> StageSolution:
-        """Run OSQP's ADMM from the current iterate. time_limit (s) overrides the
-        setting for this call (checked every check_termination iterations)."""
+        """Run OSQP's ADMM from the current iterate (the whole loop in ``loop.run``).
+        time_limit (s) overrides the setting for this call (checked every
+        check_termination iterations)."""
         st = self.settings
         t0 = time.perf_counter()
         limit = st.time_limit if time_limit is None else time_limit
@@ -429,41 +441,18 @@ class StageOSQP:
         el = self._elc()
         info = self._info
         it = 0
-        status = MAX_ITER
-        chunk = st.check_termination
-        Pc, qc, Cc, Cpi, Cpj, E, Epi, Epj, F, Fpi, Fpj = self._args()
-        w = self._w
-        prm = self._problem_t()
-        while it < st.max_iter:
-            n = min(chunk, st.max_iter - it)
-            sw.admm_iterate(N, n, st.sigma, st.alpha, *prm, *self._fargs,
-                            self.x, self.zl, self.zc, self.yl, self.yc, self.xp, self.ylp, self.ycp)
-            it += n
-            kn.residuals(N, self.c, Pc, self.Ppi, self.Ppj, qc, Cc, Cpi, Cpj, E, Epi, Epj, F, Fpi, Fpj,
-                         self.lo, self.up, self.lcs, self.ucs, self.Dc, el, self.Ec, self.x, self.zl, self.zc,
-                         self.yl, self.yc, self.ztl, self.ztc, w[0], w[1], info)
-            if self._converged(info, 1.0):
-                status = SOLVED
+        while True:
+            code, it = lp.run(N, it, st.max_iter, st.check_termination, st.sigma, st.alpha, self.c, st.eps_abs,
+                              st.eps_rel, st.eps_prim_inf, st.eps_dual_inf, st.check_dualgap, st.adaptive_rho,
+                              st.adaptive_rho_interval, st.adaptive_rho_tolerance, self.rho, t0, float(limit),
+                              self.Pv, self.Ppi, self.Ppj, *self._args()[1:], self.lo, self.up, self.rl, self.lcs,
+                              self.ucs, self.rc, self.Dc, el, self.Ec, *self._fargs, self.x, self.zl, self.zc,
+                              self.yl, self.yc, info)
+            if code != lp.NEW_RHO:
                 break
-            if kn.primal_infeasible(N, st.eps_prim_inf, Cc, Cpi, Cpj, E, Epi, Epj, F, Fpi, Fpj, self.lo, self.up,
-                                    self.lcs, self.ucs, self.Dc, el, self.Ec, self.yl, self.yc, self.ylp, self.ycp,
-                                    w[2], w[3], w[4]):
-                status = PRIMAL_INFEASIBLE
-                break
-            if kn.dual_infeasible(N, st.eps_dual_inf, self.c, Pc, self.Ppi, self.Ppj, qc, Cc, Cpi, Cpj, E, Epi, Epj,
-                                  F, Fpi, Fpj, self.lo, self.up, self.lcs, self.ucs, self.Dc, el, self.Ec, self.x,
-                                  self.xp, w[0], w[1], self.ztl, self.ztc):
-                status = DUAL_INFEASIBLE
-                break
-            if limit > 0 and time.perf_counter() - t0 > limit:
-                status = TIME_LIMIT
-                break
-            if st.adaptive_rho and it % st.adaptive_rho_interval < chunk:
-                new = self.rho * np.sqrt(info[9] / (info[10] + 1e-30))
-                if new > self.rho * st.adaptive_rho_tolerance or new < self.rho / st.adaptive_rho_tolerance:
-                    self._set_rho(new)
-                    self.factorize()
-                    prm = self._problem_t()
+            self._set_rho(info[12])
+            self.factorize()
+        status = _STATUS[code]
         if status in (MAX_ITER, TIME_LIMIT) and self._converged(info, 10.0):
             status = SOLVED_INACCURATE
         ok = status in (SOLVED, SOLVED_INACCURATE)
@@ -476,7 +465,7 @@ class StageOSQP:
                              float(info[3]), self.rho)
 
     def _problem_t(self):
-        """Transposed problem data of the iteration (constant until rho or the horizon changes)."""
+        """Transposed problem data of ``sweeps.admm_iterate`` (constant until rho or the horizon changes)."""
         _, qc, Cc, Cpi, Cpj, E, Epi, Epj, F, Fpi, Fpj = self._args()
         q, C, Et, Ft, lo, up, rl, rli, lc, uc, rc, rci = sw.problem_t(
             self._N, qc, Cc, E, F, self.lo, self.up, self.rl, 1.0 / self.rl, self.lcs, self.ucs, self.rc, 1.0 / self.rc)

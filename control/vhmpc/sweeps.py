@@ -210,64 +210,82 @@ def problem_t(N, qc, Cc, E, F, lo, up, rl, rli, lc, uc, rc, rci):
 
 
 @njit(cache=True, fastmath=_LA)
-def admm_iterate(N, n_iter, sigma, alpha, qT, CT, Cpi, Cpj, ET, Epi, Epj, FT, Fpi, Fpj,
-                 loT, upT, rlT, rliT, lcT, ucT, rcT, rciT,
-                 Lv, Lr, Lc, Yv, Yr, Yc, Dv, Dr, Dc, Hp, HpT, Zv, Zr, Zc, LiN, LiNT, ecols,
-                 x, zl, zc, yl, yc, xp, ylp, ycp):
-    """n_iter OSQP iterations on the scaled problem, as kernels.admm_iterate. The problem
-    data come transposed from ``problem_t`` (rliT, rciT = 1/rho), the iterates in the stage
-    layout; the previous iterate of the last iteration is left in (xp, ylp, ycp)."""
+def steps_t(N, n_iter, sigma, alpha, qT, CT, Cpi, Cpj, ET, Epi, Epj, FT, Fpi, Fpj,
+            loT, upT, rlT, rliT, lcT, ucT, rcT, rciT,
+            Lv, Lr, Lc, Yv, Yr, Yc, Dv, Dr, Dc, Hp, HpT, Zv, Zr, Zc, LiN, LiNT, ecols,
+            xT, zlT, zcT, ylT, ycT, xpT, ylpT, ycpT,
+            tl, tc, b, xt, ztl, ztc, c, e, d, sT, uT, sv, tv, wv):
+    """n_iter OSQP iterations, everything transposed (entry, stage); the iterate before
+    the last iteration is left in (xpT, ylpT, ycpT). The remaining arguments are scratch."""
     n = N + 1
-    nv, ne = x.shape[1], ecols.shape[0]
-    xT, zlT, zcT, ylT, ycT = _tr(x, n), _tr(zl, n), _tr(zc, n), _tr(yl, n), _tr(yc, n)
+    nv = xT.shape[0]
     m, nc = zlT.shape[0], zcT.shape[0]
-    tl, tc = np.empty((m, n)), np.empty((nc, n))
-    b, xt = np.empty((nv, n)), np.empty((nv, n))
-    ztl, ztc = np.empty((m, n)), np.empty((nc, n))
-    c, e, d = np.empty((nv, n)), np.empty((nv, n)), np.empty((ne, n))
-    sT, uT = np.empty((ne, n + 1)), np.empty((ne, n + 1))
-    sv, tv, wv = np.empty(ne), np.empty(ne), np.empty(nv)
     a1 = 1.0 - alpha
     for it in range(n_iter):
         if it == n_iter - 1:
-            _untr(xT, xp, n)
-            _untr(ylT, ylp, n)
-            _untr(ycT, ycp, n)
+            xpT[:, :n] = xT[:, :n]
+            ylpT[:, :n] = ylT[:, :n]
+            ycpT[:, :n] = ycT[:, :n]
         for i in range(m):
             for k in range(n):
-                tl[i, k] = rlT[i, k] * zlT[i, k] - ylT[i, k]
+               tl[i, k] = rlT[i, k] * zlT[i, k] - ylT[i, k]
         for i in range(nc):
             for k in range(n):
-                tc[i, k] = rcT[i, k] * zcT[i, k] - ycT[i, k]
+               tc[i, k] = rcT[i, k] * zcT[i, k] - ycT[i, k]
         # b = A'(rho z - y) + sigma x - q, summed per entry in the reference's order (C, E, F)
-        b[:, :] = 0.0
+        b[:, :n] = 0.0
         _spmv(b, CT, Cpj, Cpi, tl, n, 1.0)
         _spmv(b, ET, Epj, Epi, tc, n, 1.0)
         for p in range(Fpi.shape[0]):
             o, v, i = b[Fpj[p]], FT[p], tc[Fpi[p]]
             for k in range(N):
-                o[k] += v[k + 1] * i[k + 1]
+               o[k] += v[k + 1] * i[k + 1]
         for a in range(nv):
             for k in range(n):
-                b[a, k] += sigma * xT[a, k] - qT[a, k]
+               b[a, k] += sigma * xT[a, k] - qT[a, k]
         _solve_t(N, Lv, Lr, Lc, Yv, Yr, Yc, Dv, Dr, Dc, Hp, HpT, Zv, Zr, Zc, LiN, LiNT, ecols,
-                 b, c, d, sT, uT, e, xt, sv, tv, wv)
+                b, c, d, sT, uT, e, xt, sv, tv, wv)
         # z~ = A x~ (C; E then F per entry as the reference), relaxed/projected steps
-        ztl[:, :] = 0.0
+        ztl[:, :n] = 0.0
         _spmv(ztl, CT, Cpi, Cpj, xt, n, 1.0)
-        ztc[:, :] = 0.0
+        ztc[:, :n] = 0.0
         _spmv(ztc, ET, Epi, Epj, xt, n, 1.0)
         for p in range(Fpi.shape[0]):
             o, v, i = ztc[Fpi[p]], FT[p], xt[Fpj[p]]
             for k in range(1, n):
-                o[k] += v[k] * i[k - 1]
+               o[k] += v[k] * i[k - 1]
         for a in range(nv):
             for k in range(n):
-                xT[a, k] = alpha * xt[a, k] + a1 * xT[a, k]
+               xT[a, k] = alpha * xt[a, k] + a1 * xT[a, k]
         _rows(alpha, a1, ztl, zlT, ylT, loT, upT, rlT, rliT, n)
         _rows(alpha, a1, ztc, zcT, ycT, lcT, ucT, rcT, rciT, n)
-    _untr(xT, x, n)
-    _untr(zlT, zl, n)
-    _untr(zcT, zc, n)
-    _untr(ylT, yl, n)
-    _untr(ycT, yc, n)
+
+
+
+@njit(cache=True)
+def admm_iterate(N, n_iter, sigma, alpha, qT, CT, Cpi, Cpj, ET, Epi, Epj, FT, Fpi, Fpj,
+                 loT, upT, rlT, rliT, lcT, ucT, rcT, rciT,
+                 Lv, Lr, Lc, Yv, Yr, Yc, Dv, Dr, Dc, Hp, HpT, Zv, Zr, Zc, LiN, LiNT, ecols,
+                 x, zl, zc, yl, yc, xp, ylp, ycp):
+    """n_iter OSQP iterations on the scaled problem, as kernels.admm_iterate, with the
+    iterates in the stage layout (``steps_t`` on transposed copies; tests pin it to the
+    reference). The problem data come transposed from ``problem_t`` (rliT, rciT = 1/rho);
+    the previous iterate of the last iteration is left in (xp, ylp, ycp)."""
+    n = N + 1
+    nv, ne = x.shape[1], ecols.shape[0]
+    xT, zlT, zcT, ylT, ycT = _tr(x, n), _tr(zl, n), _tr(zc, n), _tr(yl, n), _tr(yc, n)
+    m, nc = zlT.shape[0], zcT.shape[0]
+    xpT, ylpT, ycpT = np.empty((nv, n)), np.empty((m, n)), np.empty((nc, n))
+    steps_t(N, n_iter, sigma, alpha, qT, CT, Cpi, Cpj, ET, Epi, Epj, FT, Fpi, Fpj,
+            loT, upT, rlT, rliT, lcT, ucT, rcT, rciT,
+            Lv, Lr, Lc, Yv, Yr, Yc, Dv, Dr, Dc, Hp, HpT, Zv, Zr, Zc, LiN, LiNT, ecols,
+            xT, zlT, zcT, ylT, ycT, xpT, ylpT, ycpT,
+            np.empty((m, n)), np.empty((nc, n)), np.empty((nv, n)), np.empty((nv, n)), np.empty((m, n)),
+            np.empty((nc, n)), np.empty((nv, n)), np.empty((nv, n)), np.empty((ne, n)), np.empty((ne, n + 1)),
+            np.empty((ne, n + 1)), np.empty(ne), np.empty(ne), np.empty(nv))
+    for src, dst in ((xT, x), (zlT, zl), (zcT, zc), (ylT, yl), (ycT, yc)):
+        _untr(src, dst, n)
+    if n_iter > 0:
+        _untr(xpT, xp, n)
+        _untr(ylpT, ylp, n)
+        _untr(ycpT, ycp, n)
