@@ -157,7 +157,8 @@ def run_landing(sc: Scenario, controller: str = "mpc", seed: int = 0, gnss: str 
     gyro = np.zeros(3)
     boat_cmd_t = WARMUP_S
 
-    T = {k: [] for k in ("t", "dx", "dy", "h_rel", "mode", "horizon", "solver_ms", "est_dx", "est_dy", "gnss")}
+    T = {k: [] for k in ("t", "dx", "dy", "h_rel", "mode", "horizon", "solver_ms", "est_dx", "est_dy", "gnss",
+                         "rel_sigma")}
     n_steps = int(round((sc.t_max + WARMUP_S) / dt))
     min_margin, viol, viol_at = np.inf, -np.inf, None
     td = None
@@ -211,7 +212,7 @@ def run_landing(sc: Scenario, controller: str = "mpc", seed: int = 0, gnss: str 
             if u_b is not None:
                 plant.u_boat, boat_cmd_t = np.asarray(u_b, float), t
         if t - boat_cmd_t > BOAT_CMD_TIMEOUT_S:
-            plant.u_boat = np.array([sc.v_ref, ctrl.setup.psi0])
+            plant.u_boat = np.array([0.0 if sc.boat_no_command == "stop" else sc.v_ref, ctrl.setup.psi0])
         imu = plant.drone_imu(t, sens_rng, sc.accel_noise, sc.gyro_noise, accel_bias)
         gyro = imu.gyro
         ekf.step(t, imu_drone=imu if not plant.motors_off else None, measurements=meas)
@@ -252,6 +253,7 @@ def run_landing(sc: Scenario, controller: str = "mpc", seed: int = 0, gnss: str 
                 T["solver_ms"].append(1e3 * st.solve_time if st is not None and st.status.value != "motor_cutoff"
                                       else np.nan)
                 T["est_dx"].append(rel.pos[0]), T["est_dy"].append(rel.pos[1]), T["gnss"].append(quality)
+                T["rel_sigma"].append(math.sqrt(max(np.linalg.eigvalsh(rel.cov[0:2, 0:2]))))
             if res.mode == Mode.TOUCHDOWN:
                 dvz = plant.drone[5] - plant.deck_zdot()
                 td = (t, float(dvz), float(math.hypot(plant.drone[0] - plant.boat[0], plant.drone[1] - plant.boat[1])))

@@ -69,6 +69,9 @@ class Scenario:
     comm_delay_s: float = 0.075
     comm_loss: float = 0.02
     comm_outage: tuple | None = None
+    # what the boat does when no command has arrived for 0.5 s: "nominal" (reference course and
+    # speed) or "stop" (throttle cut, the thesis 6.6 boat that "stops applying control inputs")
+    boat_no_command: str = "nominal"
     gnss: GnssErrorModel = field(default_factory=GnssErrorModel)
     accel_noise: float = 0.05     # IMU white noise per 50 Hz sample, m/s^2
     gyro_noise: float = 0.005     # rad/s
@@ -80,6 +83,11 @@ class Scenario:
     t_max: float = 60.0
     ctrl_dt: float = 0.1
     est_dt: float = 0.02
+
+    def __post_init__(self):
+        if self.boat_no_command not in ("nominal", "stop"):
+            raise ValueError(f"Scenario {self.name!r}: boat_no_command must be 'nominal' or 'stop', "
+                             f"got {self.boat_no_command!r}")
 
     def with_(self, **kw) -> "Scenario":
         return replace(self, **kw)
@@ -105,6 +113,11 @@ SCENARIOS = {
         "quad-boat-commloss-2.5s", "thesis 6.6 / Fig 6.13: quad-boat with a total Wi-Fi outage of 2.5 s "
         "starting 4 s into the landing (no messages either way): centralized vs distributed MPC.",
         waves=(WaveComponent(0.8, 10.0), WaveComponent(0.1, 4.0)), comm_outage=(4.0, 4.0, 2.5), t_max=90.0),
+    "quad-boat-commloss-2.5s-stop": Scenario(
+        "quad-boat-commloss-2.5s-stop", "quad-boat-commloss-2.5s with the thesis' boat behaviour: without "
+        "commands it cuts its throttle (speed command 0) instead of resuming its reference speed.",
+        waves=(WaveComponent(0.8, 10.0), WaveComponent(0.1, 4.0)), comm_outage=(4.0, 4.0, 2.5), t_max=90.0,
+        boat_no_command="stop"),
 }
 
 
