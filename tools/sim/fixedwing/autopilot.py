@@ -39,35 +39,47 @@ G = 9.80665
 
 @dataclass(frozen=True)
 class AutopilotGains:
-    """Gains tuned on the JSBSim Rascal 110 at 20-30 m/s (benchmarks/fixedwing_id.py
-    identifies the resulting closed loop). Why each value:
+    """Gains tuned by hand on the JSBSim Rascal 110 at 25 m/s against the C.1
+    responses (benchmarks/fixedwing_id.py identifies the resulting closed loop).
+    Why each value:
 
-    - ``k_thr_ff`` throttle per unit of commanded total-energy rate: the
-      throttle change that holds a 1 g-unit energy rate at 25 m/s (measured:
-      ~0.1 rad climb at constant speed needs ~+0.12 throttle), so the
-      feed-forward alone gives most of the response;
-      ``k_thr_p`` / ``k_thr_i`` close the loop on the measured rate; the
+    - ``tau_a_ref`` / ``tau_gamma_ref`` (s): TECS time constants of the command
+      reference model. The loops behind them add ~0.05-0.15 s of lag, so
+      0.55 s / 0.7 s give identified closed-loop constants of ~0.6 s / ~0.86 s,
+      the C.1 values the MPC model (3.7e-f) assumes.
+    - ``k_thr_ff`` throttle per g-unit of commanded energy rate. Measured on
+      this model: holding a climb at constant speed costs ~2.2 throttle per
+      g-unit, accelerating ~3.4 (drag grows with speed); 1.2 supplies about
+      half at once, which avoids the non-minimum-phase kick of a larger jump.
+      ``k_thr_p`` 3 / ``k_thr_i`` 10 (per g-unit, per g-unit s) close the loop;
+      the integral is high because drag keeps rising during an acceleration
+      (with 1.5 the steady acceleration drooped to 0.8 of the command). The
       integrator is the trim throttle.
-    - ``k_pitch_ff`` pitch per unit of commanded distribution rate: with a
-      fast path response (alpha settles in ~0.1 s at 25 m/s) a gamma command
-      needs about the same pitch change, a = g L' needs ~pitch change L';
-      ``k_pitch_p`` / ``k_pitch_i`` trim the remainder.
-    - ``k_theta`` / ``k_q`` pitch attitude loop (elevator per rad, per rad/s):
-      stiff enough for a ~0.3 s pitch response, q damping against the
-      lightly damped short period of this model.
-    - ``k_chi`` course-rate command per rad of course error (1/s): sets the
-      course bandwidth (~ thesis C.1 course model, natural frequency ~2 rad/s).
-    - ``k_phi`` / ``k_p`` aileron per rad of bank error / per rad/s roll rate.
-    - ``k_r`` / ``k_beta`` rudder per rad/s excess yaw rate / per rad sideslip.
-    - limits: bank 35 deg (the MPC course commands stay small), pitch
-      -15..+20 deg, throttle slew 1.5 /s (JSBSim's electric engine gives NaN
-      on a throttle step from rest, and a real ESC is slew limited as well).
+    - ``k_pitch_ff`` 0.8 rad per rad of gamma command: at 25 m/s the path
+      follows pitch within ~0.1 s (alpha lag), so a gamma change needs about
+      the same pitch change; 1.0 overshot. ``k_pitch_ff_a`` 0: accelerating at
+      constant gamma needs thrust, not nose-down pitch (0.5 lost 0.8 m in a
+      3 s, 1 m/s^2 acceleration). ``k_pitch_p`` / ``k_pitch_i`` trim the rest.
+    - ``k_theta`` 3 / ``k_q`` 0.3: pitch attitude loop (elevator norm per rad,
+      per rad/s), the q term damps the short period.
+    - ``k_chi`` 1.5 1/s course-rate command per rad of course error, and
+      ``k_chi_i`` the steady bank straight flight needs (~-0.9 deg here).
+    - ``k_phi`` 4 / ``k_p`` 0.1: aileron per rad of bank error / rad/s of roll
+      rate. Full aileron gives only ~2 rad/s of roll rate on this model
+      (Clda 0.13 vs Clp -0.4), so a stiffer bank loop only saturates;
+      ``k_phi_i`` is the aileron trim (propeller torque).
+    - ``k_r`` / ``k_beta``: rudder per rad/s of yaw rate above the
+      coordinated-turn rate / per rad of sideslip (yaw damper, coordination).
+    - limits: bank 35 deg, pitch -15..+20 deg, throttle slew 1.5 /s (JSBSim's
+      electric engine misbehaves on a throttle step from rest, and a real ESC
+      is slew limited too).
     """
 
     k_thr_ff: float = 1.2
-    k_thr_p: float = 1.5
-    k_thr_i: float = 5.0
-    k_pitch_ff: float = 0.5
+    k_thr_p: float = 3.0
+    k_thr_i: float = 10.0
+    k_pitch_ff: float = 0.8
+    k_pitch_ff_a: float = 0.0
     k_pitch_p: float = 0.5
     k_pitch_i: float = 1.0
     k_theta: float = 3.0
@@ -83,8 +95,8 @@ class AutopilotGains:
     theta_min: float = math.radians(-15.0)
     theta_max: float = math.radians(20.0)
     throttle_slew: float = 1.5
-    tau_a_ref: float = 0.7
-    tau_gamma_ref: float = 0.55
+    tau_a_ref: float = 0.55
+    tau_gamma_ref: float = 0.7
 
 
 @dataclass
@@ -158,7 +170,9 @@ class FwAutopilot:
         a_cmd, gamma_cmd = self.a_ref, self.gamma_ref
         # --- TECS (specific energy rates, units of g) ---
         e_cmd_total = gamma_cmd + a_cmd / G
-        e_cmd_dist = gamma_cmd - a_cmd / G
+        # pitch feed-forward of the gamma command only: accelerating at constant
+        # gamma needs thrust, not a nose-down pitch (that would lose height)
+        e_cmd_dist = gamma_cmd - g.k_pitch_ff_a * a_cmd / G
         e_total = (gamma_cmd - s.gamma) + (a_cmd - s.a) / G
         e_dist = (gamma_cmd - s.gamma) - (a_cmd - s.a) / G
 

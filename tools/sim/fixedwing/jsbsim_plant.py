@@ -30,8 +30,10 @@ ImportError says how to install it.
 """
 from __future__ import annotations
 
+import ctypes
 import math
 import os
+import sys
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -93,6 +95,15 @@ def resolve_root(root: str | os.PathLike | None = None) -> Path:
     return p
 
 
+def _libc_fflush() -> None:
+    # JSBSim writes through C++ streams synced with C stdio: flush them while
+    # fd 1 still points at /dev/null
+    try:
+        ctypes.CDLL(None).fflush(None)
+    except (OSError, AttributeError):
+        pass
+
+
 class _Quiet:
     """Silence JSBSim's C++ stdout chatter (model load messages) at the fd level,
     so CLI and benchmark output stay parseable."""
@@ -103,7 +114,7 @@ class _Quiet:
         except OSError:
             self.fd = None
             return self
-        os.sys.stdout.flush()
+        sys.stdout.flush()
         devnull = os.open(os.devnull, os.O_WRONLY)
         os.dup2(devnull, 1)
         os.close(devnull)
@@ -111,6 +122,7 @@ class _Quiet:
 
     def __exit__(self, *exc):
         if self.fd is not None:
+            _libc_fflush()
             os.dup2(self.fd, 1)
             os.close(self.fd)
         return False
@@ -224,7 +236,11 @@ class RascalPlant:
         a = (u * ud + vb * vdd + w * wd) / vb2 * FT if vb2 > 1e-6 else 0.0
         gamma = math.atan2(-vd, vh)
         chi = math.atan2(vn, ve)
-        st = AirframeState(v=v, a=a, gamma=gamma, chi=chi, airspeed=vt * FT, roll=phi, pitch=th, p=p, q=q, r=r,
+        # true airspeed |v_ground - wind| (no turbulence model is enabled), not
+        # vt-fps: JSBSim refreshes that only in the next step after a reset
+        we, wn, wu = self.wind
+        airspeed = math.sqrt((ve - we) ** 2 + (vn - wn) ** 2 + (-vd - wu) ** 2)
+        st = AirframeState(v=v, a=a, gamma=gamma, chi=chi, airspeed=airspeed, roll=phi, pitch=th, p=p, q=q, r=r,
                            beta=beta)
         return st, (lat, lon, hsl, vn, ve, vd, phi, th, psi)
 
