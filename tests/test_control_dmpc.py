@@ -235,3 +235,18 @@ def test_commloss_break_distributed_lands_centralized_aborts():
     assert d.landed and d.aborts == 0 and d.violation <= 0.05 and d.touchdown_err < 0.3
     # the centralized controller's boat gets no commands: the supervisor aborts the landing
     assert c.aborts >= 1 and any("old" in a for a in c.abort_reasons)
+
+
+def test_commloss_break_with_stopping_boat_centralized_hold_violates():
+    """The thesis' boat (no commands: throttle cut) with the centralized MPC flown through the
+    break on its own prediction of the boat (Fig 6.13a) and the distributed one (Fig 6.13b)."""
+    from tools.sim.engine import VIOLATION_TOL_M, run_landing
+    from tools.sim.scenarios import SCENARIOS
+    sc = SCENARIOS["quad-boat-commloss-2.5s-stop"]
+    h = run_landing(sc, "mpc-hold", seed=1, record=False)
+    d = run_landing(sc, "dmpc", seed=1, record=False)
+    # measured: 0.77 m deep inside the danger zone 7.1 s into the landing (the boat fell behind
+    # the drone that descended expecting it to keep up), then an abort
+    assert h.violation > VIOLATION_TOL_M and 4.0 <= h.violation_at[0] <= 9.0
+    assert h.aborts >= 1
+    assert d.landed and d.aborts == 0 and d.violation <= VIOLATION_TOL_M
