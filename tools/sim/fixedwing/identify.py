@@ -193,3 +193,28 @@ def identify(plant=None, root: str | None = None, v0: float = 25.0) -> Identifie
     return Identified(tau_a_s=fa.tau, k_a=fa.k, rmse_a=fa.rmse, tau_gamma_s=fg.tau, k_gamma=fg.k,
                       rmse_gamma=fg.rmse, k1=fc.k1, k2=fc.k2, k3=fc.k3, k4=fc.k4, rmse_chi=fc.rmse_chi,
                       rmse_x3=fc.rmse_x3, sim_s=sim, wall_s=wall)
+
+
+@dataclass
+class StepMetrics:
+    rise_s: float       # 10 % -> 90 % of the step
+    overshoot: float    # peak above the step, fraction of the step
+    settle_s: float     # last time outside +-5 % of the step, after the step
+
+
+def step_metrics(t: np.ndarray, y: np.ndarray, t_step: float, amp: float, window_s: float = 8.0) -> StepMetrics:
+    """Rise time, overshoot and 5 % settling time of ``y`` for a step of ``amp``
+    at ``t_step`` (y measured from its pre-step value)."""
+    m = (t >= t_step) & (t < t_step + window_s)
+    tt, yy = t[m] - t_step, (y[m] - y[np.searchsorted(t, t_step)]) / amp
+    if not np.any(yy >= 0.9):
+        return StepMetrics(float("inf"), float(yy.max() - 1.0), float("inf"))
+    r10, r90 = tt[np.argmax(yy >= 0.1)], tt[np.argmax(yy >= 0.9)]
+    out = np.nonzero(np.abs(yy - 1.0) > 0.05)[0]
+    return StepMetrics(float(r90 - r10), float(yy.max() - 1.0), float(tt[out[-1]]) if out.size else 0.0)
+
+
+def c1_course_response(rec: StepRecord, k=(THESIS_C1["k1"], THESIS_C1["k2"], THESIS_C1["k3"], THESIS_C1["k4"])):
+    """chi of the C.1 course model driven by the recorded course command."""
+    dt = float(np.median(np.diff(rec.t)))
+    return _course_sim(np.asarray(k, float), rec.cmd[:-1], np.array([rec.y[0], rec.y2[0]]), dt)[:, 0]
