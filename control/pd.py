@@ -7,10 +7,12 @@ Horizontal (3.1): PD on the relative position and velocity (drone - boat, ENU m,
 to a horizontal acceleration, inverted to roll/pitch with the small-angle model the MPC
 uses; the boat is commanded too, as the ground vehicle is in (3.1): its speed grows
 with the along-track offset (k2 term) and its course turns towards the cross-track
-offset (k5 term). Vertical: hold a safe altitude outside the descent area, inside it
-descend with the altitude-dependent flare law (3.2) written for the vertical speed:
+offset (k5 term). Vertical: hold a safe altitude above the deck outside the descent
+area (zone radius >= ds, the supervisor's DESCEND test); inside it descend with the
+altitude-dependent flare law (3.2) written for the vertical speed relative to the deck:
     v_z = v_z0                     for h >= h_f = -v_z0 T - h_b
-    h' + (h + h_b)/T = 0           below (h = height above the deck).
+    h' + (h + h_b)/T = 0           below (h = height above the deck),
+plus the predicted deck rate tau_w ahead (deck_rate_preview) in both modes.
 Limits are those of the MPC (QuadBoatSetup: attitude +-0.25 rad, boat speed and course;
 vertical speed +-2.5 m/s). Gains come from the Table C.1 models, not from tuning:
 see ``quad_pd_gains``.
@@ -31,7 +33,8 @@ import numpy as np
 from scipy.linalg import expm
 from scipy.optimize import brentq
 
-from .landing import YAW_RATE_LIMIT, LandingCommand, LandingStep, QuadBoatSetup, QuadBoatState, compose_command
+from .attitude import correct_attitude
+from .landing import YAW_RATE_LIMIT, LandingCommand, LandingStep, QuadBoatSetup, QuadBoatState
 from .models.quadboat import G, BoatParams, QuadParams
 from .results import MPCResult, Status
 from .safety import SafetyZone
@@ -258,6 +261,24 @@ def quad_horizontal_pd(x_h: np.ndarray, psi: float, g: QuadPDGains, s: QuadBoatS
     return np.array([phi, theta, v_b, dchi])
 
 
+VZ_DOT_MAX = 5.0  # m/s^2, the SDK's vertical acceleration limit (thesis 4.5.3)
+
+
+def _compose(s: QuadBoatSetup, state: QuadBoatState, u: np.ndarray, vz: float) -> LandingCommand:
+    """control.landing.compose_command (attitude correction 4.15, yaw hold on psi0) with the
+    predicted vertical acceleration bounded by the SDK's +-5 m/s^2 (4.5.3): a PD steps its
+    v_z command (hold -> descend, -> cut-off) where the MPC's plan is smooth, and the
+    first-order prediction (k_w vz_cmd - vz)/tau_w of such a step can exceed g, which leaves
+    4.15 undefined."""
+    phi, theta, sat = float(u[0]), float(u[1]), False
+    if s.attitude_correction:
+        vz_dot = float(np.clip((s.quad.k_w * vz - state.vz) / s.quad.tau_w, -VZ_DOT_MAX, VZ_DOT_MAX))
+        phi, theta, sat = correct_attitude(phi, theta, vz_dot, limit=s.attitude_limit)
+    err = (s.psi0 - state.psi + math.pi) % (2 * math.pi) - math.pi
+    psidot = float(np.clip(s.yaw_gain * err, -YAW_RATE_LIMIT, YAW_RATE_LIMIT))
+    return LandingCommand(phi, theta, psidot, vz, float(u[2]), s.psi0 + float(u[3]), attitude_saturated=sat)
+
+
 def deck_rate_preview(heave_rate, dt: float, tau: float) -> float:
     """Deck rate (m/s) predicted tau seconds ahead, from the heave-rate prediction at stages
     0, dt, 2 dt, ...: a first-order velocity loop (time constant tau) delivers a slowly
@@ -347,7 +368,7 @@ class QuadBoatPDController:
         else:  # HOLD, SAFE_HOLD, FAILED: hold the safe altitude above the deck (as the supervisor does)
             vz = hr0 + g.k_hold * (g.hold_altitude - h_rel)
         vz = float(np.clip(vz, vc.u_min, vc.u_max))
-        cmd = compose_command(s, state, u, vz)
+        cmd = _compose(s, state, u, vz)
         # the "plan" a PD can offer for replay is its command held
         hres = MPCResult(Status.SOLVED, u, None, np.tile(u, (REPLAY_SAMPLES, 1)), 0.0, extra={"mode": mode.value})
         vres = MPCResult(Status.SOLVED, np.array([vz]), None, np.full((REPLAY_SAMPLES, 1), vz), 0.0)

@@ -29,7 +29,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .landing_fw import FixedWingSetup, FixedWingStep
-from .models.fixedwing import FixedWingParams, UGVParams
+from .models.fixedwing import FixedWingParams
 from .pd import (REPLAY_SAMPLES, SEPARATION, ZETA, FlareLaw, HybridConfig, HybridLogic, PDMode, PDVerticalConfig,
                  PDVertical, first_order_loop_gain, flare_design)
 from .results import MPCResult, Status
