@@ -252,3 +252,23 @@ def test_identified_closed_loop_near_appendix_c1(plant):
     # the fitted course model is stable and has unit DC gain (chi -> chi_cmd)
     A = np.array([[-r.k1, r.k2], [-r.k3, r.k4]])
     assert np.all(np.linalg.eigvals(A).real < 0)
+
+
+def test_plant_clock_follows_odd_dt(plant):
+    plant.reset(0.0, 0.0, 20.0, 25.0, 0.0)
+    for _ in range(50):
+        tr = plant.step(0.0, 0.0, 0.0, 0.023)  # 2.76 FDM steps per call
+    assert tr.t == pytest.approx(50 * 0.023, abs=0.5 / plant.rate_hz + 1e-9)
+
+
+def test_jsbsim_ground_is_100_m_below_the_road(plant):
+    """JSBSim's terrain lies DATUM_MSL_M below h = 0, so its gear touches only
+    there (CG ~0.4 m above the wheels' contact), never at the car roof."""
+    plant.reset(0.0, 0.0, -95.0, 25.0, 0.0)
+    assert not plant.on_ground
+    for _ in range(200):
+        tr = plant.step(0.0, -0.1, 0.0, 0.05)
+        if plant.on_ground:
+            break
+    assert plant.on_ground
+    assert -DATUM_MSL_M < tr.h < -DATUM_MSL_M + 1.0

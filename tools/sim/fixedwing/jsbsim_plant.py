@@ -157,6 +157,7 @@ class RascalPlant:
         self.wind = tuple(float(w) for w in wind_enu)
         self.fdm = None
         self.t = 0.0
+        self._t_target = 0.0
         self.steps = 0
         self._trim_alpha = math.radians(3.0)
         self._trim_throttle = 0.4
@@ -308,12 +309,14 @@ class RascalPlant:
         # elevator that holds it at zero attitude error
         self.ap.reset(thr, theta, elev, throttle_now=thr, aileron_trim=ail,
                       course_rate_trim=chi_i)
-        self.t, self.steps = 0.0, 0
+        self.t, self.steps, self._t_target = 0.0, 0, 0.0
         return self._truth(*self._measure())
 
     def step(self, a_cmd: float, gamma_cmd: float, chi_cmd: float, dt: float) -> FwTruth:
         """Hold the commands (a m/s^2 along the path, gamma rad, ENU course rad)
-        for dt seconds (rounded to whole FDM steps, at least one)."""
+        for dt seconds. The FDM runs whole steps of 1/rate_hz: a dt shorter than
+        one step may run none (the returned t says where the plant is); over
+        many calls the plant time follows the sum of dt to half a step."""
         if self.fdm is None:
             raise RuntimeError("RascalPlant.step before reset")
         for name, val in (("a_cmd", a_cmd), ("gamma_cmd", gamma_cmd), ("chi_cmd", chi_cmd), ("dt", dt)):
@@ -321,8 +324,11 @@ class RascalPlant:
                 raise ValueError(f"step: {name} = {val} is not finite")
         if dt <= 0:
             raise ValueError(f"step: dt = {dt} s must be positive")
-        n = max(1, int(round(dt * self.rate_hz)))
-        return self._truth(*self._run(n, a_cmd, gamma_cmd, chi_cmd))
+        # whole FDM steps that keep the plant clock on the caller's clock: the
+        # fraction left over is carried to the next call, not lost
+        self._t_target += dt
+        n = int(round((self._t_target - self.t) * self.rate_hz))
+        return self._truth(*self._run(max(n, 0), a_cmd, gamma_cmd, chi_cmd))
 
     def truth(self) -> FwTruth:
         if self.fdm is None:
