@@ -272,3 +272,17 @@ def test_jsbsim_ground_is_100_m_below_the_road(plant):
             break
     assert plant.on_ground
     assert -DATUM_MSL_M < tr.h < -DATUM_MSL_M + 1.0
+
+
+def test_motor_cut_holds_gamma_and_slows(plant):
+    plant.reset(0.0, 0.0, 20.0, 25.0, 0.0)
+    plant.set_motor_cut()
+    gs = []
+    for _ in range(20):
+        tr = plant.step(0.0, -0.06, 0.0, 0.1)
+        gs.append(tr.gamma)
+    assert tr.throttle == 0.0
+    assert max(abs(g + 0.06) for g in gs[12:]) < 0.01
+    assert tr.v < 24.5
+    plant.reset(0.0, 0.0, 20.0, 25.0, 0.0)  # reset clears the cut
+    assert plant.step(0.0, 0.0, 0.0, 0.1).throttle > 0.2

@@ -157,6 +157,7 @@ class FwAutopilot:
         self.last_phi_cmd = 0.0
         self.a_ref = 0.0
         self.gamma_ref = 0.0
+        self.motor_cut = False
 
     def update(self, s: AirframeState, a_cmd: float, gamma_cmd: float, chi_cmd: float, dt: float,
                freeze_integrators: bool = False) -> Surfaces:
@@ -174,16 +175,23 @@ class FwAutopilot:
         # gamma needs thrust, not a nose-down pitch (that would lose height)
         e_cmd_dist = gamma_cmd - g.k_pitch_ff_a * a_cmd / G
         e_total = (gamma_cmd - s.gamma) + (a_cmd - s.a) / G
-        e_dist = (gamma_cmd - s.gamma) - (a_cmd - s.a) / G
+        # with the motor cut nothing controls the speed: the pitch loop tracks
+        # gamma alone (flight-path priority) instead of diving for speed
+        e_dist = (gamma_cmd - s.gamma) - (0.0 if self.motor_cut else (a_cmd - s.a) / G)
 
-        thr_raw = self.i_thr + g.k_thr_ff * e_cmd_total + g.k_thr_p * e_total
-        thr_sat = _clip(thr_raw, 0.0, 1.0)
-        step = g.throttle_slew * dt
-        self.throttle = _clip(thr_sat, self.throttle - step, self.throttle + step)
-        # conditional integration: no wind-up while the throttle is at a limit
-        # and the error pushes further into it
-        if not freeze_integrators and not ((thr_raw >= 1.0 and e_total > 0) or (thr_raw <= 0.0 and e_total < 0)):
-            self.i_thr = _clip(self.i_thr + g.k_thr_i * e_total * dt, 0.0, 1.0)
+        if self.motor_cut:
+            # cut is immediate (only a step up from rest upsets JSBSim's motor);
+            # the pitch loop alone then holds gamma while the speed decays
+            self.throttle = 0.0
+        else:
+            thr_raw = self.i_thr + g.k_thr_ff * e_cmd_total + g.k_thr_p * e_total
+            thr_sat = _clip(thr_raw, 0.0, 1.0)
+            step = g.throttle_slew * dt
+            self.throttle = _clip(thr_sat, self.throttle - step, self.throttle + step)
+            # conditional integration: no wind-up while the throttle is at a
+            # limit and the error pushes further into it
+            if not freeze_integrators and not ((thr_raw >= 1.0 and e_total > 0) or (thr_raw <= 0.0 and e_total < 0)):
+                self.i_thr = _clip(self.i_thr + g.k_thr_i * e_total * dt, 0.0, 1.0)
 
         pitch_raw = self.i_pitch + g.k_pitch_ff * e_cmd_dist + g.k_pitch_p * e_dist
         pitch_cmd = _clip(pitch_raw, g.theta_min, g.theta_max)

@@ -330,6 +330,12 @@ class RascalPlant:
         n = int(round((self._t_target - self.t) * self.rate_hz))
         return self._truth(*self._run(max(n, 0), a_cmd, gamma_cmd, chi_cmd))
 
+    def set_motor_cut(self, cut: bool = True) -> None:
+        """Motor off (throttle 0 at once) until the next reset or set_motor_cut(False):
+        for the final flare onto the roof. The autopilot keeps the flight-path
+        command with the elevator, the speed decays."""
+        self.ap.motor_cut = bool(cut)
+
     def truth(self) -> FwTruth:
         if self.fdm is None:
             raise RuntimeError("RascalPlant.truth before reset")
