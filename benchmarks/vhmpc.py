@@ -3,7 +3,8 @@
 Ours = control.vhmpc.StageOSQP (OSQP's ADMM on the forward-recursive stage
 factorization); peers = stock osqp 1.1.3 with a new setup per horizon (a) and
 with one cached workspace per horizon (b). Same settings for all (eps 1e-4,
-check_termination 25, adaptive rho every 50 iterations). Problem: the
+check_termination 10, adaptive rho every 50 iterations at tolerance 2: VHConfig's
+defaults; a sub-run repeats the N ~ 100 case at osqp's 25 / 5). Problem: the
 quadcopter/boat horizontal VH-MPC (control.vhmpc.scenarios) and an LTV
 variant linearized about a turning heading (a new model every sample, so no
 workspace can be reused). Numba compile/cache-load time is measured
@@ -23,9 +24,10 @@ from control.vhmpc.outer import VHConfig
 from control.vhmpc.scenarios import ltv_quadboat_models, quadboat_initial_horizon, quadboat_vh
 
 EPS = 1e-4
-SET = ADMMSettings(eps_abs=EPS, eps_rel=EPS)
-OSQP_KW = dict(verbose=False, eps_abs=EPS, eps_rel=EPS, check_termination=25, adaptive_rho_interval=50,
-               polishing=False, warm_starting=True)
+CHECK, RHO_TOL = 10, 2.0  # VHConfig's defaults (osqp's: 25, 5; the "osqp_defaults" sub-run)
+SET = ADMMSettings(eps_abs=EPS, eps_rel=EPS, check_termination=CHECK, adaptive_rho_tolerance=RHO_TOL)
+OSQP_KW = dict(verbose=False, eps_abs=EPS, eps_rel=EPS, check_termination=CHECK, adaptive_rho_interval=50,
+               adaptive_rho_tolerance=RHO_TOL, polishing=False, warm_starting=True)
 STEPS = 40  # timed samples per case, after one untimed cold-start sample
 
 
@@ -33,9 +35,12 @@ def ms(t):
     return 1e3 * t
 
 
-def osqp_setup(P, q, A, l, u, eps=EPS, rho=0.1):
+def osqp_setup(P, q, A, l, u, eps=EPS, rho=0.1, check=None, tol=None):
+    kw = dict(OSQP_KW, eps_abs=eps, eps_rel=eps, rho=rho)
+    if check is not None:
+        kw.update(check_termination=check, adaptive_rho_tolerance=tol)
     m = osqp.OSQP()
-    m.setup(sp.triu(P, format="csc"), q, A, l, u, **dict(OSQP_KW, eps_abs=eps, eps_rel=eps, rho=rho))
+    m.setup(sp.triu(P, format="csc"), q, A, l, u, **kw)
     return m
 
 
@@ -70,9 +75,10 @@ def refactor_vs_N(data, Ns):
     return out
 
 
-def vh_problem(eps=EPS, rho=0.1):
+def vh_problem(eps=EPS, rho=0.1, check=CHECK, tol=RHO_TOL):
     """The rendezvous VH-MPC problem with the same ADMM settings as the osqp peers."""
-    return quadboat_vh(cfg=VHConfig(N_max=201, settings=ADMMSettings(eps_abs=eps, eps_rel=eps, rho=rho)))
+    return quadboat_vh(cfg=VHConfig(N_max=201, settings=ADMMSettings(
+        eps_abs=eps, eps_rel=eps, rho=rho, check_termination=check, adaptive_rho_tolerance=tol)))
 
 
 def vh_steps(prob, Nc, ltv_models=None):
@@ -81,6 +87,7 @@ def vh_steps(prob, Nc, ltv_models=None):
     mpc = prob.mpc
     solver = mpc.solver
     eps, rho = solver.settings.eps_abs, solver.settings.rho
+    ck, tol = solver.settings.check_termination, solver.settings.adaptive_rho_tolerance
     data0 = solver.data.copy()
     horizons = (Nc - 1, Nc - 2, Nc)
     ta, tb, tc, diffs = [], [], [], []
@@ -90,7 +97,7 @@ def vh_steps(prob, Nc, ltv_models=None):
     if ltv_models is None:
         for N in horizons:
             P, q, A, l, u, mp = to_sparse(data0, N)
-            cached[N] = (osqp_setup(P, q, A, l, u, eps, rho), mp)
+            cached[N] = (osqp_setup(P, q, A, l, u, eps, rho, ck, tol), mp)
     prev_a, prev_c = {}, {}
     for k in range(STEPS + 1):
         x0 = initial_state(prob.xs, k)
@@ -119,7 +126,7 @@ def vh_steps(prob, Nc, ltv_models=None):
         for N in horizons:
             P, q, A, l, u, mp = flat[N]
             t0, c0 = time.perf_counter(), time.process_time()
-            m = osqp_setup(P, q, A, l, u, eps, rho)
+            m = osqp_setup(P, q, A, l, u, eps, rho, ck, tol)
             if N in prev_a:
                 m.warm_start(x=prev_a[N][0], y=prev_a[N][1])
             r = m.solve()
@@ -238,22 +245,18 @@ def main():
             out["vh_step_ms_p99_N100"] = round(ms(np.percentile(tc, 99)), 3)
             out["lti_ratio_vs_cached"] = round(float(np.median(tc) / np.median(tb)), 3)
             out["lti_ratio_vs_setup"] = round(float(np.median(tc) / np.median(ta)), 3)
-    # the same at osqp's default tolerance 1e-3 (the thesis: "we do not require a very high accuracy")
-    ta, tb, tc, _, its = vh_steps(vh_problem(1e-3), 100)
-    print(f"LTI N~100 eps 1e-3: step ms p50/p99  (a) setup {ms(np.median(ta)):.2f}/{ms(np.percentile(ta, 99)):.2f}"
-          f"  (b) cached {ms(np.median(tb)):.2f}/{ms(np.percentile(tb, 99)):.2f}"
-          f"  (c) ours {ms(np.median(tc)):.2f}/{ms(np.percentile(tc, 99)):.2f}   ADMM iterations/step {its}")
-    out["eps1e-3"] = {"vh_step_ms_p99_N100": round(ms(np.percentile(tc, 99)), 3),
-                      "lti_ratio_vs_cached": round(float(np.median(tc) / np.median(tb)), 3),
-                      "lti_ratio_vs_setup": round(float(np.median(tc) / np.median(ta)), 3), "iterations_per_step": its}
-    # sensitivity to the initial rho (the same for every solver): 0.03 suits this problem better
-    ta, tb, tc, _, its = vh_steps(vh_problem(EPS, 0.03), 100)
-    print(f"LTI N~100 rho 0.03: step ms p50/p99  (a) setup {ms(np.median(ta)):.2f}/{ms(np.percentile(ta, 99)):.2f}"
-          f"  (b) cached {ms(np.median(tb)):.2f}/{ms(np.percentile(tb, 99)):.2f}"
-          f"  (c) ours {ms(np.median(tc)):.2f}/{ms(np.percentile(tc, 99)):.2f}   ADMM iterations/step {its}")
-    out["rho0.03"] = {"vh_step_ms_p99_N100": round(ms(np.percentile(tc, 99)), 3),
-                      "lti_ratio_vs_cached": round(float(np.median(tc) / np.median(tb)), 3),
-                      "lti_ratio_vs_setup": round(float(np.median(tc) / np.median(ta)), 3), "iterations_per_step": its}
+    # sensitivity runs (the same settings for every solver in each)
+    for key, label, kw in (("eps1e-3", "eps 1e-3", dict(eps=1e-3)),  # osqp's default tolerance
+                           ("rho0.03", "rho 0.03", dict(rho=0.03)),
+                           ("osqp_defaults_check25_tol5", "check 25, rho tol 5", dict(check=25, tol=5.0))):
+        ta, tb, tc, _, its = vh_steps(vh_problem(**kw), 100)
+        print(f"LTI N~100 {label}: step ms p50/p99  (a) setup {ms(np.median(ta)):.2f}/{ms(np.percentile(ta, 99)):.2f}"
+              f"  (b) cached {ms(np.median(tb)):.2f}/{ms(np.percentile(tb, 99)):.2f}"
+              f"  (c) ours {ms(np.median(tc)):.2f}/{ms(np.percentile(tc, 99)):.2f}   ADMM iterations/step {its}")
+        out[key] = {"vh_step_ms_p99_N100": round(ms(np.percentile(tc, 99)), 3),
+                    "lti_ratio_vs_cached": round(float(np.median(tc) / np.median(tb)), 3),
+                    "lti_ratio_vs_setup": round(float(np.median(tc) / np.median(ta)), 3),
+                    "iterations_per_step": its, "cpu": cpu_summary()}
     # LTV: the boat turns at 0.1 rad/s; each sample's model sequence is re-linearized along it.
     heading = 0.01 * np.arange(STEPS + 202)
     seq = ltv_quadboat_models(prob.setup, heading)

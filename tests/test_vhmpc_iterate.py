@@ -96,3 +96,46 @@ def test_inverted_factor_solve_matches_dense_solve():
     x = np.zeros_like(b)
     sw.kkt_solve_t(12, *s._fargs, b.copy(), x)
     assert np.abs(mp.stage_to_x(x) - ref).max() < 1e-9 * max(1.0, np.abs(ref).max())
+
+
+def test_transposed_residuals_equal_reference():
+    """loop.residuals_t (branch-free bounds, transposed, two-stage) against kernels.residuals
+    on a mid-solve iterate of the landing problem (finite and infinite bounds, equalities)."""
+    from control.vhmpc import loop as lp
+    prob = quadboat_vh(cfg=VHConfig(N_max=60, settings=ADMMSettings(eps_abs=1e-4, eps_rel=1e-4, max_iter=15)))
+    s = prob.mpc.solver
+    x0 = prob.xs.copy()
+    x0[0], x0[1] = -10.0, 4.0
+    lc, uc = prob.mpc.stages.coupling_bounds(x0)
+    s.update_vectors(lc=lc, uc=uc)
+    s.set_horizon(45)
+    s.solve()  # 15 iterations: far from converged, multipliers of both signs
+    N, n = s.N, s.N + 1
+    el = s._elc()
+    ref = np.zeros(12)
+    kn.residuals(N, s.c, s.Pv, s.Ppi, s.Ppj, s.qc, s.Cv, s.Cpi, s.Cpj, s.Ev, s.Epi, s.Epj, s.Fv, s.Fpi, s.Fpj,
+                 s.lo, s.up, s.lcs, s.ucs, s.Dc, el, s.Ec, s.x, s.zl, s.zc, s.yl, s.yc,
+                 np.zeros_like(s.zl), np.zeros_like(s.zc), np.zeros_like(s.x), np.zeros_like(s.x), ref)
+    T = lambda a: sw._tr(a, n)
+    m, nc, nv = s.zl.shape[1], s.zc.shape[1], s.x.shape[1]
+    bl = tuple(np.zeros((m, n)) for _ in range(4))
+    bc = tuple(np.zeros((nc, n)) for _ in range(4))
+    lp.bound_parts(T(s.lo), T(s.up), n, *bl)
+    lp.bound_parts(T(s.lcs), T(s.ucs), n, *bc)
+    assert np.isinf(s.up).any() and np.isfinite(s.up).any()
+    out = np.zeros(13)
+    work = [np.zeros((r, n)) for r in (m, nc, nv, nv)]
+    full = lp.residuals_t(N, s.c, T(s.Pv), s.Ppi, s.Ppj, T(s.qc), T(s.Cv), s.Cpi, s.Cpj, T(s.Ev), s.Epi, s.Epj,
+                          T(s.Fv), s.Fpi, s.Fpj, bl[0], bl[1], bc[0], bc[1], 1.0 / (T(s.Dc) * s.c), 1.0 / T(el),
+                          1.0 / T(s.Ec), T(s.x), T(s.zl), T(s.zc), T(s.yl), T(s.yc), *work, out,
+                          np.array([np.inf, 0.0]), True)
+    assert full
+    assert ref[0] > 1e-3 and abs(ref[7]) > 1e-6  # not converged: the comparison is not between zeros
+    np.testing.assert_allclose(out[:12], ref, rtol=1e-9, atol=1e-12)
+    # the shortcut: a primal tolerance it fails skips the dual part but keeps the primal entries
+    assert not lp.residuals_t(N, s.c, T(s.Pv), s.Ppi, s.Ppj, T(s.qc), T(s.Cv), s.Cpi, s.Cpj, T(s.Ev), s.Epi,
+                              s.Epj, T(s.Fv), s.Fpi, s.Fpj, bl[0], bl[1], bc[0], bc[1], 1.0 / (T(s.Dc) * s.c),
+                              1.0 / T(el), 1.0 / T(s.Ec), T(s.x), T(s.zl), T(s.zc), T(s.yl), T(s.yc), *work, out,
+                              np.array([0.0, 0.0]), False)
+    np.testing.assert_allclose(out[:3], ref[:3], rtol=1e-9)
+    assert np.isinf(out[3])

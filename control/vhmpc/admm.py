@@ -39,7 +39,8 @@ _STATUS = {0: SOLVED, 1: PRIMAL_INFEASIBLE, 2: DUAL_INFEASIBLE, 3: TIME_LIMIT, 4
 
 @dataclass(frozen=True)
 class ADMMSettings:
-    """Defaults are osqp 1.1.3's. time_limit 0 = none (checked every check_termination iterations)."""
+    """Defaults are osqp 1.1.3's. time_limit 0 = none (checked every check_termination iterations);
+    polish: OSQP's solution polishing (control.vhmpc.polish) after a solved run."""
 
     rho: float = 0.1
     sigma: float = 1e-6
@@ -56,6 +57,9 @@ class ADMMSettings:
     adaptive_rho_interval: int = 50
     adaptive_rho_tolerance: float = 5.0
     time_limit: float = 0.0
+    polish: bool = False
+    delta: float = 1e-6  # polishing: regularization of the reduced KKT system
+    polish_refine_iter: int = 3
 
     def __post_init__(self):
         if self.check_termination < 1:
@@ -80,6 +84,7 @@ class StageSolution:
     prim_res: float
     dual_res: float
     rho: float
+    polish_status: str = ""  # polish.POLISH_* when ADMMSettings.polish is set
 
     @property
     def ok(self) -> bool:
@@ -461,8 +466,12 @@ class StageOSQP:
         yl = self.yl[:N1] * el[:N1] / self.c if ok else None
         yc = self.yc[:N1] * self.Ec[:N1] / self.c if ok else None
         obj = float(info[11]) if ok else (np.inf if status == PRIMAL_INFEASIBLE else np.nan)
-        return StageSolution(status, N, x, yl, yc, obj, it, time.perf_counter() - t0, float(info[0]),
-                             float(info[3]), self.rho)
+        sol = StageSolution(status, N, x, yl, yc, obj, it, 0.0, float(info[0]), float(info[3]), self.rho)
+        if ok and st.polish:
+            from .polish import polish  # polish builds on StageOSQP: imported late
+            sol = polish(self, sol, st.delta, st.polish_refine_iter)
+        sol.solve_time = time.perf_counter() - t0
+        return sol
 
     def _problem_t(self):
         """Transposed problem data of ``sweeps.admm_iterate`` (constant until rho or the horizon changes)."""

@@ -71,8 +71,12 @@ class VHConfig:
     t_first: float = 2.0
     max_trials: int = 50
     # Near the feasibility boundary ADMM converges slowly; an unconverged trial
-    # counts as infeasible, so a trial is capped well below OSQP's 4000.
-    settings: ADMMSettings = field(default_factory=lambda: ADMMSettings(eps_abs=1e-4, eps_rel=1e-4, max_iter=500))
+    # counts as infeasible, so a trial is capped well below OSQP's 4000. Checks are
+    # cheap in the compiled loop (every 10 iterations instead of OSQP's 25) and a
+    # refactor costs ~0.1 ms, so rho adapts at a tighter tolerance than OSQP's 5
+    # (benchmarks/vhmpc.py: ~60 instead of 150 iterations per 3-horizon step).
+    settings: ADMMSettings = field(default_factory=lambda: ADMMSettings(
+        eps_abs=1e-4, eps_rel=1e-4, max_iter=500, check_termination=10, adaptive_rho_tolerance=2.0))
 
 
 class VHMPC:
