@@ -49,7 +49,8 @@ def jsbsim_speed(p: RascalPlant, sim_s: float = 60.0) -> float:
 
 
 def main() -> dict:
-    root = os.environ.get("COOPLAND_JSBSIM_ROOT") or str(Path(__file__).resolve().parent.parent / ".." / "shared" / "jsbsim")
+    root = (os.environ.get("COOPLAND_JSBSIM_ROOT")
+            or str(Path(__file__).resolve().parent.parent / ".." / "shared" / "jsbsim"))
     p = RascalPlant(root=root)
     t0 = time.perf_counter()
     p.reset(0.0, 0.0, 20.0, 25.0, 0.0)

@@ -135,7 +135,7 @@ _READ = ("position/lat-geod-rad", "position/long-gc-rad", "position/h-sl-ft",
          "velocities/u-fps", "velocities/v-fps", "velocities/w-fps",
          "attitude/phi-rad", "attitude/theta-rad", "attitude/psi-rad",
          "velocities/p-rad_sec", "velocities/q-rad_sec", "velocities/r-rad_sec",
-         "velocities/vt-fps", "aero/beta-rad", "aero/alpha-rad")
+         "aero/beta-rad")
 _WRITE = ("fcs/throttle-cmd-norm", "fcs/elevator-cmd-norm", "fcs/aileron-cmd-norm", "fcs/rudder-cmd-norm")
 
 
@@ -226,7 +226,7 @@ class RascalPlant:
         self._apply_wind()
 
     def _measure(self) -> tuple[AirframeState, tuple]:
-        (lat, lon, hsl, vn, ve, vd, ud, vdd, wd, u, vb, w, phi, th, psi, p, q, r, vt, beta, _alpha) = (
+        (lat, lon, hsl, vn, ve, vd, ud, vdd, wd, u, vb, w, phi, th, psi, p, q, r, beta) = (
             n.get_double_value() for n in self._r)
         vn, ve, vd = vn * FT, ve * FT, vd * FT
         vh = math.hypot(vn, ve)
@@ -288,8 +288,9 @@ class RascalPlant:
             raise ValueError(f"reset: ground speed {v} m/s outside the Rascal's 12..45 m/s envelope")
         self._load()
         self.t, self.steps = 0.0, 0
-        # settle far above the ground, away from the requested point
-        self._place(0.0, 0.0, 200.0, v, chi, self._trim_alpha)
+        # settle at the requested height (same air density, so the same trim),
+        # but at least 30 m above JSBSim's terrain for the settling transient
+        self._place(0.0, 0.0, max(h, 30.0 - DATUM_MSL_M), v, chi, self._trim_alpha)
         self.ap.reset(self._trim_throttle, self._trim_alpha, 0.0, throttle_now=0.0)
         n = int(round(self.TRIM_SETTLE_S * self.rate_hz))
         st, raw = self._measure()
