@@ -240,7 +240,7 @@ def test_bad_commands(plant):
 def test_identified_closed_loop_near_appendix_c1(plant):
     """Closed-loop responses fitted in the C.1 model forms. Tolerances: time
     constants 15 %, gains 8 %; the course loop in C.1 form reproduces JSBSim's
-    course to 0.03 rad RMS (k1..k4 themselves differ from C.1: see the report)."""
+    course to 0.02 rad RMS on a 0.3 rad step (k1..k4 themselves differ from C.1: see the report)."""
     from tools.sim.fixedwing.identify import THESIS_C1, identify
     r = identify(plant)
     assert r.tau_a_s == pytest.approx(THESIS_C1["tau_a_s"], rel=0.15)
@@ -248,7 +248,7 @@ def test_identified_closed_loop_near_appendix_c1(plant):
     assert r.tau_gamma_s == pytest.approx(THESIS_C1["tau_gamma_s"], rel=0.15)
     assert r.k_gamma == pytest.approx(THESIS_C1["k_gamma"], rel=0.08)
     assert r.rmse_a < 0.1 and r.rmse_gamma < 0.006
-    assert r.rmse_chi < 0.03
+    assert r.rmse_chi < 0.02 and r.rmse_x3 < 0.03
     # the fitted course model is stable and has unit DC gain (chi -> chi_cmd)
     A = np.array([[-r.k1, r.k2], [-r.k3, r.k4]])
     assert np.all(np.linalg.eigvals(A).real < 0)

@@ -164,7 +164,10 @@ def fit_course(rec: StepRecord, x3_weight: float = 1.0) -> CourseFit:
         X = _course_sim(k, u, x0, dt)
         return np.concatenate([X[:, 0] - rec.y, x3_weight * (X[:, 1] - rec.y2)])
 
-    res = least_squares(resid, x0=[2.0, 3.0, 2.0, 0.5], bounds=([0.01, -20, -20, -20], [20, 20, 20, 20]))
+    # k1 is left free in sign: a bank-to-turn aircraft's course first moves
+    # the wrong way (adverse yaw) and only then follows the bank, which this
+    # form can only express with k1 < 0 (C.1's k1 > 0 is an instant course rate)
+    res = least_squares(resid, x0=[2.0, 3.0, 2.0, 0.5], bounds=([-20.0] * 4, [20.0] * 4))
     n = rec.y.size
     return CourseFit(*(float(v) for v in res.x), rmse_chi=float(np.sqrt(np.mean(res.fun[:n] ** 2))),
                      rmse_x3=float(np.sqrt(np.mean((res.fun[n:] / x3_weight) ** 2))))
