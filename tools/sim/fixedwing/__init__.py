@@ -6,5 +6,7 @@ JSBSim is optional: importing this package does not import it; constructing a
 """
 from .autopilot import AirframeState, AutopilotGains, FwAutopilot, Surfaces
 from .jsbsim_plant import FwTruth, RascalPlant, resolve_root
+from .ugv import UgvPlant, UgvTruth
 
-__all__ = ["AirframeState", "AutopilotGains", "FwAutopilot", "Surfaces", "FwTruth", "RascalPlant", "resolve_root"]
+__all__ = ["AirframeState", "AutopilotGains", "FwAutopilot", "Surfaces", "FwTruth", "RascalPlant", "resolve_root",
+           "UgvPlant", "UgvTruth"]
