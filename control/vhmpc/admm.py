@@ -334,8 +334,10 @@ class StageOSQP:
 
     def _update_factor_pattern(self, k0, N):
         """Grow the union nonzero patterns of the factors by the stages just computed."""
-        if k0 >= N and getattr(self, "_Lmask", None) is not None and not np.any((self.WTt != 0) & ~self._Wmask):
-            return  # only the terminal factor changed (solved dense) and its link fits the pattern
+        if getattr(self, "_Lmask", None) is not None and self._Lmask.shape == self.Lterm.shape \
+                and self._Wmask.shape == self.WTt.shape \
+                and not sw.outside(k0, N, self.Lint, self.Li, self.WT, self.WTt, self._Lmask, self._Wmask):
+            return  # the new stages fit the patterns (the usual case of a horizon change: no numpy passes)
         # L's pattern for the reference substitutions, L^-1's for the products of ``sweeps``
         Lm = np.any(self.Lint[k0:N] != 0, axis=0) | np.any(self.Li[k0:N] != 0, axis=0) \
             | np.eye(self.Lterm.shape[0], dtype=bool)

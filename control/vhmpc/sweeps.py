@@ -56,6 +56,27 @@ def invert(k0, N, Lint, Lterm, Li, LiN, LiNT):
 
 
 @njit(cache=True)
+def outside(k0, N, Lint, Li, WT, WTt, Lmask, Wmask):
+    """True if a factor of the stages k0..N-1 (L, L^-1, W') or the terminal link WTt has a
+    nonzero outside the union patterns (Lmask, Wmask)."""
+    nv, ne = Lmask.shape[0], Wmask.shape[0]
+    for k in range(k0, N):
+        for i in range(nv):
+            for j in range(nv):
+                if not Lmask[i, j] and (Lint[k, i, j] != 0.0 or Li[k, i, j] != 0.0):
+                    return True
+        for c in range(ne):
+            for a in range(nv):
+                if not Wmask[c, a] and WT[k, c, a] != 0.0:
+                    return True
+    for c in range(ne):
+        for a in range(nv):
+            if not Wmask[c, a] and WTt[c, a] != 0.0:
+                return True
+    return False
+
+
+@njit(cache=True)
 def links(k0, N, Li, WT, WTt, ecols, H, Z, Ht, Zt):
     """Z[k] = (W'_k L_k^-1)', H[k] = Z[k][ecols]' for interior stages k0..N-1 and the
     terminal-link versions (Ht, Zt) of stage N-1 (W' = WTt)."""
