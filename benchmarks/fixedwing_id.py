@@ -1,6 +1,6 @@
 """Rascal 110 in JSBSim with the TECS / cascaded lateral autopilots: closed-loop
 parameters identified from step tests (tools.sim.fixedwing.identify) against
-thesis appendix C.1, course step metrics of JSBSim vs the C.1 course model, and
+thesis appendix C.1 (at 25 m/s, and at 20 and 30 m/s in by_speed_m_s), course step metrics of JSBSim vs the C.1 course model, and
 plant speed.
 
 wall_ms_per_sim_s: wall time of RascalPlant.step (autopilot + FDM at 120 Hz,
@@ -62,6 +62,12 @@ def main() -> dict:
     c1 = c1_course_response(rc)
     mc = step_metrics(rc.t, c1, t_step, amp)
     rms_c1 = float(np.sqrt(np.mean((c1 - rc.y) ** 2)))
+    # the MPC flies 15..30 m/s: the same identification at the envelope's ends
+    by_speed = {}
+    for v in (20.0, 30.0):
+        rv = identify(p, v0=v)
+        by_speed[f"{v:.0f}"] = {k: round(getattr(rv, k), 3) for k in ("tau_a_s", "k_a", "tau_gamma_s", "k_gamma",
+                                                                      "k1", "k2", "k3", "k4")}
     ours = [plant_speed(p) for _ in range(3)]
     peer = [jsbsim_speed(p) for _ in range(3)]
     wall, raw = statistics.median(ours), statistics.median(peer)
@@ -76,6 +82,8 @@ def main() -> dict:
           f"settle {mc.settle_s:.2f} s | RMS(C.1 - JSBSim) {rms_c1:.3f} rad")
     print(f"plant step {wall:.2f} ms per simulated s (JSBSim alone {raw:.2f}); reset (flown trim) {reset_ms:.1f} ms; "
           f"load {os.getloadavg()[0]:.2f}")
+    for v, d in by_speed.items():
+        print(f"at {v} m/s: " + ", ".join(f"{k} {x:.3f}" for k, x in d.items()))
     out = {"tau_a_s": r.tau_a_s, "k_a": r.k_a, "tau_gamma_s": r.tau_gamma_s, "k_gamma": r.k_gamma,
            "course_k1": r.k1, "course_k2": r.k2, "course_k3": r.k3, "course_k4": r.k4,
            "rmse_a": r.rmse_a, "rmse_gamma": r.rmse_gamma, "rmse_chi": r.rmse_chi,
@@ -87,7 +95,7 @@ def main() -> dict:
            "c1_course_rise_s": mc.rise_s, "c1_course_overshoot": mc.overshoot, "c1_course_settle5_s": mc.settle_s,
            "course_rms_c1_vs_jsbsim_rad": rms_c1,
            "wall_ms_per_sim_s": wall, "jsbsim_only_ms_per_sim_s": raw, "plant_over_jsbsim": wall / raw,
-           "reset_ms": reset_ms, "loadavg_1min": os.getloadavg()[0]}
+           "reset_ms": reset_ms, "loadavg_1min": os.getloadavg()[0], "by_speed_m_s": by_speed}
     return {k: (round(v, 4) if isinstance(v, float) else v) for k, v in out.items()}
 
 

@@ -174,6 +174,21 @@ def test_wind_gives_ground_speed_not_airspeed(plant):
         plant.set_wind((0.0, 0.0, 0.0))
 
 
+def test_crosswind_course_is_ground_track(plant):
+    """5 m/s wind from the south on an eastward course: the autopilot crabs (yaw
+    into the wind) and the ground track stays east."""
+    plant.set_wind((0.0, 5.0, 0.0))
+    try:
+        plant.reset(0.0, 0.0, 20.0, 25.0, 0.0)
+        for _ in range(100):
+            tr = plant.step(0.0, 0.0, 0.0, 0.1)
+        assert abs(tr.y) < 2.0 and abs(tr.chi) < 0.01
+        assert tr.yaw == pytest.approx(-math.atan2(5.0, 25.0), abs=0.03)  # nose right of the track (south)
+        assert tr.airspeed == pytest.approx(math.hypot(25.0, 5.0), abs=0.3)
+    finally:
+        plant.set_wind((0.0, 0.0, 0.0))
+
+
 def test_gamma_step_climbs_as_commanded(plant):
     plant.reset(0.0, 0.0, 20.0, 25.0, 0.0)
     g_cmd = 0.06
