@@ -154,8 +154,8 @@ class RascalPlant:
         self.rate_hz = float(rate_hz)
         self.dt_fdm = 1.0 / self.rate_hz
         self.ap = FwAutopilot(gains)
-        self.wind = tuple(float(w) for w in wind_enu)
         self.fdm = None
+        self.set_wind(wind_enu)
         self.t = 0.0
         self._t_target = 0.0
         self.steps = 0
