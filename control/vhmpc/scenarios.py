@@ -39,15 +39,16 @@ def quadboat_terminal_rows(v0: float) -> np.ndarray:
 
 
 def quadboat_vh(setup: QuadBoatSetup = QuadBoatSetup(), cfg: VHConfig = VHConfig(), pos_tol: float = 0.3,
-                vel_tol: float = 0.3, psi_seq=None) -> QuadBoatVH:
+                vel_tol: float = 0.3, psi_seq=None, Q=None) -> QuadBoatVH:
     """Horizontal VH-MPC of the quadcopter/boat; ``psi_seq`` (N_max,) optional per-stage
-    linearization headings (rad) for an LTV model."""
+    linearization headings (rad) for an LTV model; Q (10, 10) replaces the B.2 state
+    weights (its dx, dy entries are set to POSITION_WEIGHT)."""
     s = setup
     full = quadboat_horizontal_continuous(s.quad, s.boat, psi0=s.psi0, v0=s.v_ref)
     model = quadboat_horizontal_reduced(c2d_zoh(full, s.dt))
     A, B = model.A, model.B
     hc = quadboat_horizontal_config(s)
-    Q = np.array(hc.Q, float)
+    Q = np.array(hc.Q if Q is None else Q, float)
     Q[0, 0] = Q[1, 1] = POSITION_WEIGHT
     R = np.array(hc.R, float)
     lqr = dlqr(A, B, Q, R)
