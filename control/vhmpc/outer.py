@@ -102,6 +102,8 @@ class VHMPC:
         self.u_ref = np.zeros(nu) if u_ref is None else np.asarray(u_ref, float)
         data = self.stages.build(self._A, self._B, Q, R, QN, np.zeros(nx), self.x_ref, self.u_ref, None, u_lb, u_ub,
                                  g_lb, g_ub, t_lb, t_ub)
+        inf = np.full(nu, np.inf)
+        self._bounds = (-inf if u_lb is None else u_lb, inf if u_ub is None else u_ub, t_lb, t_ub)
         self.solver = StageOSQP(data, cfg.settings, N=min(cfg.N_max, 10))
         self.N_prev: int | None = None
         self._prev = None  # (X, U, yl, yc) of the last accepted plan
@@ -127,6 +129,14 @@ class VHMPC:
         self.x_ref, self.u_ref = np.asarray(x_ref, float), np.asarray(u_ref, float)
         P, q, Pt, qt, const, const_t = self.stages.cost(self.Q, self.R, self.QN, self.x_ref, self.u_ref)
         self.solver.update_vectors(q=q, qt=qt, const=const, const_t=const_t)
+
+    def set_state_bounds(self, g_lb=None, g_ub=None):
+        """Bounds of the state rows G for stages 1..N_max ((ng,) or (N_max, ng); None = unbounded),
+        e.g. an altitude floor that follows another controller's plan. Refactors only if a
+        row changes between equality/inequality/free (its rho changes, as in OSQP)."""
+        u_lb, u_ub, t_lb, t_ub = self._bounds
+        l, u, lt, ut = self.stages.local_bounds(u_lb, u_ub, g_lb, g_ub, t_lb, t_ub)
+        self.solver.update_vectors(l=l, u=u, lt=lt, ut=ut)
 
     def reset(self):
         self.N_prev, self._prev, self._resume = None, None, None

@@ -1,0 +1,77 @@
+"""Fixed-wing VH-MPC (control.vhmpc.fixedwing) closed loop on the nonlinear fixed-wing and
+UGV models of control.landing_fw: it lands inside the safety zone, both horizons shrink by
+one per sample, and the LTV vertical model is refactored only from its first changed stage."""
+import numpy as np
+import pytest
+
+from control.landing_fw import FixedWingSetup, simulate_fixedwing_landing
+from control.results import Status
+from control.vhmpc.fixedwing import FixedWingVHConfig, FixedWingVHController
+from control.vhmpc.outer import VHConfig
+
+
+def deterministic_cfg():
+    # budget by trial count, not wall time, so the run does not depend on the machine's load
+    return FixedWingVHConfig(horizontal=VHConfig(N_max=100, c=50.0, t_max=10.0, t_first=10.0, max_trials=8),
+                             vertical=VHConfig(N_max=120, c=10.0, t_max=10.0, t_first=10.0, max_trials=8))
+
+
+@pytest.fixture(scope="module")
+def landing():
+    ctrl = FixedWingVHController(FixedWingSetup(), deterministic_cfg())
+    steps = []
+    step = ctrl.step
+
+    def logged(*a, **k):
+        steps.append(step(*a, **k))
+        return steps[-1]
+
+    ctrl.step = logged
+    uav = np.array([-80.0, 3.0, 10.0, 20.0, 0, 0, 0, 0])  # 80 m behind, 3 m beside, 10 m up, same speed
+    ugv = np.array([0.0, 0.0, 20.0, 0, 0])
+    return ctrl, simulate_fixedwing_landing(ctrl, uav, ugv, 60.0), steps
+
+
+def test_lands_on_the_platform(landing):
+    ctrl, log, steps = landing
+    assert log.touchdown_time is not None, [s.status.value for s in steps[-3:]]
+    zone = ctrl.setup.zone
+    assert abs(log.dx[-1]) <= zone.dl and abs(log.dy[-1]) <= zone.dl  # inside the landing square
+    assert -0.8 <= log.touchdown_w <= 0.0  # m/s: not above the touchdown flight-path angle (-2 deg at 20 m/s)
+    assert log.touchdown_time < 25.0
+    # the safety zone: never below its floor (small tolerance for the nonlinear plant vs the plan)
+    floor = np.maximum(zone.h_min(log.dx, log.dy), 0.0)
+    assert np.all(log.uav[:, 2] >= floor - 0.15)
+    assert ctrl.replays == 0
+
+
+def test_horizons_shrink_by_one_per_sample(landing):
+    ctrl, log, steps = landing
+    Nh = np.array([s.horizontal.extra["N"] for s in steps if s.status is not Status.MOTOR_CUTOFF])
+    Nv = np.array([s.vertical.extra["N"] for s in steps if s.status is not Status.MOTOR_CUTOFF])
+    n_min = ctrl.hz.cfg.N_min
+    for N in (Nh, Nv):
+        k = int(np.argmax(N <= n_min))  # first sample at the minimum horizon
+        assert k > 10 and np.mean(np.diff(N[: k + 1]) == -1) >= 0.9, N
+    # the vertical horizon is not shorter than the horizontal one (it must wait for the alignment)
+    assert np.all(Nv >= np.minimum(Nh, Nv[0]))
+
+
+def test_vertical_model_refactored_from_the_first_changed_stage():
+    ctrl = FixedWingVHController(FixedWingSetup(), deterministic_cfg())
+    s = ctrl.vt.solver
+    s.set_horizon(40)
+    s.factorize()
+    v = np.full(ctrl.vt.cfg.N_max, 20.0)
+    assert ctrl._relinearize(v) == ctrl.vt.cfg.N_max  # unchanged speeds: no new model
+    assert s.factorize() == 0
+    v[30:] = 21.0  # the plan's speed changes from stage 30 on
+    assert ctrl._relinearize(v) == 30
+    # the model of stage 30 (its coupling into stage 31) enters stage 30's pivot first:
+    # stages 30..39 and the terminal one are redone, 0..29 are kept
+    assert s.factorize() == 40 - 30 + 1
+    v[30:] = 21.01  # below the linearization grid: same model
+    assert ctrl._relinearize(v) == ctrl.vt.cfg.N_max and s.factorize() == 0
+    # the new speed is in the model: h' = v gamma over one sample
+    A = ctrl.vt._A
+    assert A[30, 0, 1] > A[29, 0, 1] * 21.0 / 20.0 * (1 - 1e-12)
