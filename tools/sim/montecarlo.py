@@ -42,8 +42,11 @@ def run_record(r: RunResult) -> dict:
             "violation_m": _f(r.violation), "violation_at_t_dx_dy_h": r.violation_at, "gnss_epochs": r.gnss_counts}
 
 
-def summarize(results: list[RunResult], wall_s: float | None = None) -> dict:
-    """The per-controller summary object of summary.json (units in the key names)."""
+def summarize(results: list[RunResult], wall_s: float | None = None, vz_min: float = TOUCHDOWN_VZ_MIN,
+              err_max: float = TOUCHDOWN_ERR_MAX) -> dict:
+    """The per-controller summary object of summary.json (units in the key names).
+    vz_min (m/s) and err_max (m): the scenario's touchdown requirements counted in
+    touchdown_vz_ok / touchdown_err_ok (defaults: the quad-boat ones)."""
     n = len(results)
     landed = [r for r in results if r.landed]
     vz = [r.touchdown_vz for r in landed]
@@ -68,9 +71,9 @@ def summarize(results: list[RunResult], wall_s: float | None = None) -> dict:
         "safety_violation_tol_m": VIOLATION_TOL_M,
         "max_violation_m": _f(max((r.violation for r in results), default=None)),
         "touchdown_vz_min_mps": _f(min(vz)) if vz else None,
-        "touchdown_vz_ok": int(sum(v >= TOUCHDOWN_VZ_MIN for v in vz)),
+        "touchdown_vz_ok": int(sum(v >= vz_min for v in vz)),
         "touchdown_err_max_m": _f(max(err)) if err else None,
-        "touchdown_err_ok": int(sum(e <= TOUCHDOWN_ERR_MAX for e in err)),
+        "touchdown_err_ok": int(sum(e <= err_max for e in err)),
         "contact_before_cutoff": int(sum(r.contact_before_cutoff for r in results)),
         "time_to_land_s_median": _f(np.median([r.touchdown_t for r in landed])) if landed else None,
         "min_safety_margin_m": _f(min(r.min_margin for r in results)) if n else None,
