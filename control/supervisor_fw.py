@@ -102,7 +102,7 @@ class FixedWingSupervisor:
     def __init__(self, controller, config: FwSupervisorConfig = FwSupervisorConfig()):
         self.ctrl, self.cfg = controller, config
         s = controller.setup
-        vc = controller.vertical.cfg if hasattr(controller, "vertical") else None
+        vc = vertical_config(controller)
         self.zone = config.zone or s.zone
         self.gamma_lim = (vc.u_min, vc.u_max) if vc is not None else (-math.radians(10), math.radians(10))
         self.mode = Mode.ALIGN
@@ -270,6 +270,12 @@ class FixedWingSupervisor:
             return None
         self.events.append(Event(t, "replay", self.mode.value, f"{why}; replaying plan sample {self._plan_age}"))
         return self._plan[self._plan_age].copy()
+
+
+def vertical_config(controller):
+    """The controller's vertical MPC configuration (gamma limits, touchdown angle), or None."""
+    v = getattr(controller, "vertical", None)
+    return getattr(v, "cfg", None) or getattr(controller, "vcfg", None)
 
 
 def _message(step) -> str:

@@ -10,6 +10,7 @@ from .sim.controllers import CONTROLLERS, controller_note
 from .sim.montecarlo import run_record, run_seeds, summarize
 from .sim.report import write_report
 from .sim.scenarios import SCENARIOS, get_scenario
+from .sim.fixedwing.scenario import FIXEDWING_SCENARIOS, PLANTS
 
 
 def register(subparsers) -> None:
@@ -17,13 +18,17 @@ def register(subparsers) -> None:
         "sim", help="Monte Carlo landings of the quadcopter on a moving boat",
         description="Closed-loop landings (nonlinear drone and boat, waves, wind, IMU, GNSS, Wi-Fi link, EKF, "
                     "supervisor + MPC) from random initial relative positions. Writes summary.json, runs.json (one record per run) and index.html.")
-    p.add_argument("--scenario", default="quad-boat", choices=sorted(SCENARIOS), help="default: quad-boat")
+    p.add_argument("--scenario", default="quad-boat", choices=sorted(SCENARIOS) + sorted(FIXEDWING_SCENARIOS),
+                   help="default: quad-boat; fixedwing-car: the Rascal 110 landing on a car (thesis ch. 7)")
     p.add_argument("--controller", action="append", choices=CONTROLLERS,
                    help="mpc or vhmpc (repeat for both; default: mpc)")
     p.add_argument("--runs", type=int, default=20, help="landings per controller (default 20; thesis Fig 7.11: 300)")
     p.add_argument("--seed", type=int, default=0, help="base seed; run k uses seed*100003+k")
     p.add_argument("--gnss", choices=("model", "raw"), default="model",
                    help="GNSS error model (default, fast) or raw observations through the RTK pipeline")
+    p.add_argument("--plant", choices=PLANTS, default=None,
+                   help="fixedwing-car truth plant: jsbsim (Rascal 110, needs pip install jsbsim), model (identified "
+                        "C.1 model) or auto (default: jsbsim when available)")
     p.add_argument("-o", "--output", default="sim-out", help="output folder (default sim-out)")
     p.set_defaults(func=run)
 
@@ -38,6 +43,11 @@ def _progress(total: int, desc: str):
 def run(args) -> int:
     if args.runs < 1:
         raise ValueError(f"--runs must be >= 1, got {args.runs}")
+    if args.scenario in FIXEDWING_SCENARIOS:
+        from .sim.fixedwing.cli import run_fixedwing
+        return run_fixedwing(args, make_output_dir(args.output), _progress)
+    if getattr(args, "plant", None):
+        raise ValueError(f"--plant applies to the fixed-wing scenarios ({', '.join(FIXEDWING_SCENARIOS)}) only")
     sc = get_scenario(args.scenario)
     out = make_output_dir(args.output)
     ctrls = args.controller or ["mpc"]

@@ -4,13 +4,16 @@ FixedWingStep-like result (status, command [a_uav, gamma, chi_uav, a_ugv, chi_ug
 horizontal, vertical, solve_time).
 
 * 'mpc': control.landing_fw.FixedWingLandingController (decoupled MPC of 4.3, LTV vertical
-  model 4.10, flight-path-angle touchdown constraint 4.2.4), fixed horizon.
+  model 4.10, flight-path-angle touchdown constraint 4.2.4), fixed horizon;
+* 'vhmpc': control.vhmpc.fixedwing.FixedWingVHController (variable horizon, chapter 5 / 7.5);
+* 'pd': control.pd_fw.FixedWingPDController (hybrid PD of 3.1, the baseline of 7.4.1).
 """
 from __future__ import annotations
 
 import numpy as np
 
-from control.landing_fw import FixedWingLandingController, FixedWingSetup
+from control.horizontal import HorizontalMPC
+from control.landing_fw import FixedWingLandingController, FixedWingSetup, fw_horizontal_config
 from control.safety import SafetyZone
 from control.solver import SolverSettings
 
@@ -25,8 +28,13 @@ PLAN_ZONE = SafetyZone(ds=1.9, hs=4.1, dl=0.3)
 SETTINGS = SolverSettings(time_limit=0.0, first_time_limit=0.0)
 
 
-def fw_setup(ctrl_dt: float) -> FixedWingSetup:
-    return FixedWingSetup(dt=ctrl_dt, zone=PLAN_ZONE, settings=SETTINGS)
+# Thesis 7.5: the fixed-horizon MPC of the FlightGear simulations penalizes the dx, dy error
+# with weight 5 (the VH-MPC uses c = 5 instead).
+Q_DXDY = 5.0
+
+
+def fw_setup(ctrl_dt: float, accel_limit: float = FixedWingSetup.accel_limit) -> FixedWingSetup:
+    return FixedWingSetup(dt=ctrl_dt, zone=PLAN_ZONE, settings=SETTINGS, accel_limit=accel_limit)
 
 
 class InterSampleVertical:
@@ -62,23 +70,57 @@ class InterSampleVertical:
 
 def _mpc(setup: FixedWingSetup):
     c = FixedWingLandingController(setup)
+    cfg = fw_horizontal_config(setup)
+    cfg.Q = cfg.Q.copy()
+    cfg.Q[0, 0] = cfg.Q[1, 1] = Q_DXDY
+    c.horizontal = HorizontalMPC(c.h_model, cfg)
     c.vertical = InterSampleVertical(c.vertical)
     return c, lambda step: float(setup.N)
 
 
-FACTORIES = {"mpc": _mpc}
-NOTES = {"mpc": "mpc: fixed-horizon decoupled MPC of 4.3 (control.landing_fw, N = {N}, dt = {dt} s) with the "
-                "LTV vertical model and the flight-path-angle touchdown constraint"}
+VH_T_MAX = 1e9  # s: the VH horizon searches are bounded by VHConfig.max_trials only (determinism)
+
+
+def _vhmpc(setup: FixedWingSetup):
+    from control.vhmpc.fixedwing import FixedWingVHConfig, FixedWingVHController
+    from control.vhmpc.outer import VHConfig
+    d = FixedWingVHConfig()
+    cfg = FixedWingVHConfig(
+        horizontal=VHConfig(N_max=d.horizontal.N_max, c=d.horizontal.c, t_max=VH_T_MAX, t_first=VH_T_MAX),
+        vertical=VHConfig(N_max=d.vertical.N_max, c=d.vertical.c, t_max=VH_T_MAX, t_first=VH_T_MAX))
+    c = FixedWingVHController(setup, cfg)
+
+    def horizon_of(step):
+        h = getattr(step, "horizontal", None)
+        return float(h.extra.get("N", np.nan)) if h is not None else np.nan
+    return c, horizon_of
+
+
+def _pd(setup: FixedWingSetup):
+    from control.pd_fw import FixedWingPDController
+    c = FixedWingPDController(setup)
+    return c, c.horizon_of
+
+
+FACTORIES = {"mpc": _mpc, "vhmpc": _vhmpc, "pd": _pd}
+NOTES = {"mpc": "mpc: fixed-horizon decoupled MPC of 4.3 (control.landing_fw, N = {N}, dt = {dt} s, dx/dy weight "
+                f"{Q_DXDY:g}) with the LTV vertical model, the flight-path-angle touchdown constraint and the "
+                "safety bound held between samples",
+         "vhmpc": "vhmpc: variable-horizon horizontal and vertical MPC (control.vhmpc.fixedwing, rendezvous "
+                  "terminal set), dt = {dt} s, no wall-clock budget in the simulator",
+         "pd": "pd: hybrid PD baseline of thesis 3.1 / 7.4.1 (control.pd_fw: PD on dx, dy, flare law 3.2), "
+               "dt = {dt} s"}
 FW_CONTROLLERS = tuple(FACTORIES)
 
 
-def make_fw_controller(name: str, ctrl_dt: float):
-    """(controller, horizon_of(step) -> samples) for a controller name."""
+def make_fw_controller(name: str, ctrl_dt: float, accel_limit: float = FixedWingSetup.accel_limit):
+    """(controller, horizon_of(step) -> samples) for a controller name; accel_limit (m/s^2)
+    bounds both vehicles' acceleration commands."""
     try:
         f = FACTORIES[name]
     except KeyError:
         raise ValueError(f"unknown fixed-wing controller {name!r}; available: {', '.join(FACTORIES)}") from None
-    return f(fw_setup(ctrl_dt))
+    return f(fw_setup(ctrl_dt, accel_limit))
 
 
 def fw_controller_note(name: str, ctrl_dt: float) -> str:

@@ -20,7 +20,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from control.supervisor import Mode
-from control.supervisor_fw import FixedWingSupervisor, FwSupervisorConfig, FwSupervisorInput
+from control.supervisor_fw import FixedWingSupervisor, FwSupervisorConfig, FwSupervisorInput, vertical_config
 
 from ..engine import VIOLATION_TOL_M, RunResult, Start
 from ..gnss_model import ErrorModelGnss
@@ -92,12 +92,13 @@ def run_fixedwing_landing(sc: FixedWingScenario, controller: str = "mpc", seed: 
     nav_rng, link_rng, gnss_rng = (np.random.default_rng(s) for s in rng.integers(0, 2**63, 3))
     start = start or draw_fw_start(sc, rng)
     uav_plant, plant_name = make_plant(plant or sc.plant, sc.wind_enu)
-    ctrl, horizon_of = make_fw_controller(controller, sc.ctrl_dt)
+    ctrl, horizon_of = make_fw_controller(controller, sc.ctrl_dt, sc.accel_limit)
     s = ctrl.setup
     cfg = supervisor or FwSupervisorConfig(runway_end_m=sc.runway_length_m - sc.stop_margin_m, zone=EVAL_ZONE)
     sup = FixedWingSupervisor(ctrl, cfg)
     zone, nav, fw = EVAL_ZONE, sc.nav, s.fw
-    gamma_td = float(ctrl.vertical.cfg.td_rate) if hasattr(ctrl, "vertical") else math.radians(-2.0)
+    vcfg = vertical_config(ctrl)
+    gamma_td = float(vcfg.td_rate) if vcfg is not None else math.radians(-2.0)
     roof = sc.roof_height_m
     dt = sc.phys_dt
     n_ctrl = int(round(sc.ctrl_dt / dt))

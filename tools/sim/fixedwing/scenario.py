@@ -39,7 +39,8 @@ class FixedWingScenario:
     roof_height_m: landing platform above the ground (the UAV's height h is above the ground
     in the plant, above the roof in the controller); runway_*: the car must stop before the
     runway end and stay within the half-width of the centre line; stop_margin_m: the landing is
-    given up when the car is this close to the runway end; wind_enu: steady wind (m/s)."""
+    given up when the car is this close to the runway end; wind_enu: steady wind (m/s);
+    accel_limit: acceleration command limit of both vehicles (m/s^2, FixedWingSetup's)."""
 
     name: str
     description: str
@@ -61,6 +62,7 @@ class FixedWingScenario:
     phys_dt: float = 0.025  # 3 JSBSim steps at 120 Hz (RascalPlant rounds dt to whole FDM steps)
     ctrl_dt: float = FixedWingSetup().dt
     plant: str = "auto"
+    accel_limit: float = FixedWingSetup.accel_limit
 
     def __post_init__(self):
         if self.plant not in PLANTS:
