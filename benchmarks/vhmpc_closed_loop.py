@@ -40,7 +40,7 @@ MAX_SAMPLES = 400
 
 
 def vh(c=C_HORIZON, Q=None):
-    return quadboat_vh(cfg=VHConfig(N_max=200, c=c, t_max=10.0, t_first=10.0, max_trials=8), Q=Q)
+    return quadboat_vh(cfg=VHConfig(N_max=200, c=c, t_max=1e9, t_first=1e9, max_trials=8), Q=Q)
 
 
 def start(prob, dx, dy):

@@ -11,9 +11,10 @@ from control.vhmpc.outer import VHConfig
 
 
 def deterministic_cfg():
-    # budget by trial count, not wall time, so the run does not depend on the machine's load
-    return FixedWingVHConfig(horizontal=VHConfig(N_max=100, c=50.0, t_max=10.0, t_first=10.0, max_trials=8),
-                             vertical=VHConfig(N_max=120, c=10.0, t_max=10.0, t_first=10.0, max_trials=8))
+    # budget by trial count only (no wall-clock limit: a cold numba cache compiles during the first
+    # sample), so the run does not depend on the machine
+    return FixedWingVHConfig(horizontal=VHConfig(N_max=100, c=50.0, t_max=1e9, t_first=1e9, max_trials=8),
+                             vertical=VHConfig(N_max=120, c=10.0, t_max=1e9, t_first=1e9, max_trials=8))
 
 
 @pytest.fixture(scope="module")

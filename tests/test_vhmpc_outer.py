@@ -8,7 +8,7 @@ from control.vhmpc.outer import VHConfig, initial_horizon
 from control.vhmpc.scenarios import quadboat_vh
 
 # Budget by trial count rather than wall time so the tests are deterministic.
-CFG = dict(N_max=120, c=200.0, t_max=10.0, max_trials=8)
+CFG = dict(N_max=120, c=200.0, t_max=1e9, t_first=1e9, max_trials=8)
 
 
 def start_state(prob, dx=-15.0, dy=6.0):
