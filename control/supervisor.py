@@ -2,19 +2,34 @@
 with the safeguards of section 6.2.1.
 
 Modes: ALIGN (MPC running, drone outside the descent area), DESCEND (MPC
-running, inside the +-ds descent area), TOUCHDOWN (motors cut at h <= h_cut),
+running, inside the +-ds descent area), PAUSE (inside the descent area with a
+relative-position estimate too uncertain to descend on: the horizontal MPC keeps
+aligning, the height above the deck is held), TOUCHDOWN (motors cut at h <= h_cut),
 ABORT (climb to the safe altitude), HOLD (hold the safe altitude until the
 estimate is trustworthy again, then retry), FAILED (retries exhausted: hold
 the safe altitude and stop trying).
 
 Every sample the supervisor checks, in order: the time stamp of the estimate,
-the other vehicle's reliability flag, the GNSS relative-position quality (in
-DESCEND), the measured danger zone, and the MPC result. A stale estimate or an
+the other vehicle's reliability flag, the relative-position uncertainty (in
+DESCEND/PAUSE), the measured danger zone, and the MPC result. A stale estimate or an
 unsolved QP (time or iteration limit, inaccurate) is bridged by replaying the last optimal input sequence for up to
-``replay_max`` samples (6.2.1), then the landing is aborted; a QP proved
-infeasible aborts at once (the safety bound cannot be met from the current state,
-so the old plan cannot be either). Every abort is
-logged with a reason (``Supervisor.events``).
+``replay_max`` samples (6.2.1), then the landing is aborted. A vertical QP proved
+infeasible (the altitude bound of the horizontal plan cannot be met from the current
+state, so the old plan cannot be trusted either) is bridged for up to ``replay_max``
+samples by climbing at the vertical MPC's full rate on the fresh horizontal plan: the
+bound is a lower bound on the altitude, so climbing is the direction of feasibility,
+and the measured danger-zone check still aborts if the drone is actually inside. A
+horizontal QP proved infeasible aborts at once. Every abort is logged with a reason
+(``Supervisor.events``).
+
+Relative-position quality (6.2.1: abort on a GNSS relative-position quality below a
+threshold). ``rel_sigma_m`` is the horizontal 1-sigma of the relative position the
+controller actually uses (the filter's). A float RTK period makes it grow slowly (the
+filter dead-reckons on IMU and Doppler; measured ~1.5 cm/s in the simulator) rather
+than jump to the float solution's own ~0.3 m. Above ``gnss_sigma_max_m`` the descent
+pauses at a height that clears the danger zone dilated by ``pause_sigma_k`` sigmas; it
+resumes when the uncertainty is back. Only an estimate too poor to keep the drone over
+the deck (``gnss_sigma_abort_m``) or a pause longer than ``pause_max_s`` aborts.
 
 Commands leave through a ``VehicleInterface`` with the DJI Matrice 100 command
 set of Table 6.2 (roll, pitch, yaw rate, vertical speed); the simulator
@@ -30,7 +45,7 @@ from typing import Optional, Protocol
 
 import numpy as np
 
-from .landing import LandingCommand, LandingStep, QuadBoatLandingController, QuadBoatState
+from .landing import LandingCommand, LandingStep, QuadBoatLandingController, QuadBoatState, compose_command
 from .models.quadboat import G
 
 
@@ -41,6 +56,7 @@ class Mode(str, Enum):
     ABORT = "abort"
     HOLD = "hold"
     FAILED = "failed"
+    PAUSE = "pause"
 
 
 @dataclass(frozen=True)
@@ -77,12 +93,12 @@ class BoatCommand:
 
 def clamp_m100(cmd: DroneCommand, lim: M100Limits = M100Limits()) -> tuple[DroneCommand, bool]:
     """The command clipped to Table 6.2; second value True when anything was clipped."""
-    a = lim.attitude_max
-    out = DroneCommand(float(np.clip(cmd.phi, -a, a)), float(np.clip(cmd.theta, -a, a)),
-                       float(np.clip(cmd.psidot, -lim.yaw_rate_max, lim.yaw_rate_max)),
-                       float(np.clip(cmd.vz, lim.vz_min, lim.vz_max)), cmd.motors_off)
     if not all(math.isfinite(v) for v in (cmd.phi, cmd.theta, cmd.psidot, cmd.vz)):
         raise ValueError(f"non-finite drone command {cmd}")
+    a, r = lim.attitude_max, lim.yaw_rate_max
+    out = DroneCommand(min(max(float(cmd.phi), -a), a), min(max(float(cmd.theta), -a), a),
+                       min(max(float(cmd.psidot), -r), r), min(max(float(cmd.vz), lim.vz_min), lim.vz_max),
+                       cmd.motors_off)
     return out, out != cmd
 
 
@@ -98,8 +114,12 @@ class VehicleInterface(Protocol):
 class SupervisorConfig:
     """replay_max: m of 6.2.1 (samples of the last plan that may be replayed);
     max_estimate_age_s: oldest acceptable estimate time stamp; gnss_sigma_max_m: worst
-    acceptable horizontal relative-position standard deviation during the descent, and
-    gnss_grace_s how long it may be exceeded (a float solution passes through briefly);
+    horizontal relative-position standard deviation (m) to descend on (also required in HOLD
+    before a retry), and gnss_grace_s how long it may be exceeded before the descent pauses;
+    gnss_sigma_abort_m: standard deviation that aborts a paused descent (the estimate can no
+    longer keep the drone over the landing area, half-width dl = 0.5 m); pause_max_s: longest
+    pause before an abort; pause_sigma_k / pause_clearance_m: the paused height clears the
+    danger zone bound at the estimated radius plus k sigma by this much (m);
     max_other_age_s: oldest acceptable data from the other vehicle (link delay plus a lost
     packet or two); safe_altitude_m: abort target above the deck; climb_rate: abort climb (m/s);
     velocity_gain: 1/s of the boat-velocity matching while aborted;
@@ -109,8 +129,12 @@ class SupervisorConfig:
     replay_max: int = 5
     max_estimate_age_s: float = 0.15
     max_other_age_s: float = 0.3
-    gnss_sigma_max_m: float = 0.15
-    gnss_grace_s: float = 0.5
+    gnss_sigma_max_m: float = 0.1
+    gnss_grace_s: float = 0.3
+    gnss_sigma_abort_m: float = 0.3
+    pause_max_s: float = 30.0
+    pause_sigma_k: float = 3.0
+    pause_clearance_m: float = 0.2
     safe_altitude_m: float = 5.0
     climb_rate: float = 3.0
     velocity_gain: float = 1.0
@@ -123,7 +147,8 @@ class SupervisorConfig:
     def __post_init__(self):
         if self.replay_max < 0 or self.max_retries < 0:
             raise ValueError("SupervisorConfig: replay_max and max_retries must be >= 0")
-        for name in ("max_estimate_age_s", "max_other_age_s", "gnss_sigma_max_m", "safe_altitude_m", "climb_rate", "rearm_s"):
+        for name in ("max_estimate_age_s", "max_other_age_s", "gnss_sigma_max_m", "gnss_sigma_abort_m",
+                     "pause_max_s", "safe_altitude_m", "climb_rate", "rearm_s"):
             if not getattr(self, name) > 0:
                 raise ValueError(f"SupervisorConfig.{name} must be > 0, got {getattr(self, name)!r}")
 
@@ -135,8 +160,10 @@ class SupervisorInput:
     state: the estimate for the controller (QuadBoatState, h above the mean deck level);
     state_t: the time stamp of that estimate; other_reliable: the EKF's flag for the other
     vehicle; other_age_s: age (s) of the newest data received from the other vehicle (a
-    link outage makes it grow); rel_sigma_m: horizontal 1-sigma of the relative position (m, from the GNSS
-    solution or the filter); heave/heave_rate: predicted deck motion for stages 0..N or None."""
+    link outage makes it grow); rel_sigma_m: horizontal 1-sigma of the relative position (m) the
+    controller uses (the filter's covariance); heave/heave_rate: predicted deck motion for
+    stages 0..N or None; gnss_quality: the RTK solution state ("fix", "float", ...) for the
+    logged reasons only."""
 
     t: float
     state: QuadBoatState
@@ -146,12 +173,13 @@ class SupervisorInput:
     heave: Optional[np.ndarray] = None
     heave_rate: Optional[np.ndarray] = None
     other_age_s: float = 0.0
+    gnss_quality: str = ""
 
 
 @dataclass(frozen=True)
 class Event:
     t: float
-    kind: str      # "mode" (a transition) or "replay"
+    kind: str      # "mode" (a transition), "replay" or "climb" (infeasible vertical QP bridged)
     mode: str
     reason: str
 
@@ -182,6 +210,9 @@ class Supervisor:
         self._plan = None          # (u_h (N, 4), u_v (N, 1)) of the last verified solution
         self._plan_age = 0
         self._bad_gnss_since: float | None = None
+        self._pause_since = 0.0
+        self._pause_h = 0.0        # height above the deck held while paused (m)
+        self._climb_out = 0        # consecutive samples bridged by climbing (infeasible vertical QP)
         self._healthy_since: float | None = None
         self._last_t = -math.inf
         self.clipped = 0
@@ -193,7 +224,7 @@ class Supervisor:
 
     def abort(self, t: float, reason: str, inp: SupervisorInput) -> None:
         self.aborts += 1
-        self._plan, self._plan_age = None, 0
+        self._plan, self._plan_age, self._climb_out = None, 0, 0
         self._transition(t, Mode.ABORT, reason)
 
     @property
@@ -242,14 +273,64 @@ class Supervisor:
         return ""
 
     def _replay(self, t: float, why: str, inp: SupervisorInput) -> Optional[DroneCommand]:
-        """Next input of the last optimal sequence, or None when m samples are used up."""
+        """Next input of the last optimal sequence, or None when m samples are used up
+        (paused: the horizontal inputs with the height hold)."""
         self._plan_age += 1
         if self._plan is None or self._plan_age > self.cfg.replay_max or self._plan_age >= len(self._plan[0]):
             return None
         self.events.append(Event(t, "replay", self.mode.value, f"{why}; replaying plan sample {self._plan_age}"))
         uh, uv = self._plan[0][self._plan_age], self._plan[1][self._plan_age]
         self._replay_boat = BoatCommand(float(uh[2]), self.ctrl.setup.psi0 + float(uh[3]))
-        return DroneCommand(float(uh[0]), float(uh[1]), 0.0, float(uv[0]))
+        vz = self._pause_vz(inp) if self.mode == Mode.PAUSE else float(uv[0])
+        return DroneCommand(float(uh[0]), float(uh[1]), 0.0, vz)
+
+    def _pause_vz(self, inp: SupervisorInput) -> float:
+        """Vertical speed (m/s) that holds the paused height above the predicted deck: the
+        height at the pause, raised to clear the planning zone's bound at the estimated
+        radius dilated by pause_sigma_k sigmas (the drone may be that far out)."""
+        cfg, zone = self.cfg, self.ctrl.vertical.cfg.zone
+        x = inp.state.x_h
+        r = float(zone.radius(x[0], x[1])) + cfg.pause_sigma_k * min(float(inp.rel_sigma_m), 1e3)
+        need = max(float(zone.h_min(r, 0.0)), 0.0) + cfg.pause_clearance_m
+        self._pause_h = max(self._pause_h, need)
+        deck_rate = 0.0 if inp.heave_rate is None else float(np.asarray(inp.heave_rate).ravel()[0])
+        err = self._pause_h - self._height_above_deck(inp)
+        return float(np.clip(deck_rate + cfg.altitude_gain * err, -1.0, cfg.climb_rate))
+
+    def _quality(self, inp: SupervisorInput) -> str:
+        q = f", RTK {inp.gnss_quality}" if inp.gnss_quality else ""
+        return f"relative position sigma {inp.rel_sigma_m:.3f} m{q}"
+
+    def _check_estimate_quality(self, t: float, inp: SupervisorInput) -> bool:
+        """Descend / pause / abort on the relative-position uncertainty (DESCEND and PAUSE
+        only: outside the descent area the drone keeps the zone's plateau height anyway).
+        True when the landing was aborted."""
+        cfg = self.cfg
+        if self.mode not in (Mode.DESCEND, Mode.PAUSE):
+            self._bad_gnss_since = None
+            return False
+        sigma = float(inp.rel_sigma_m)
+        if sigma <= cfg.gnss_sigma_max_m:
+            self._bad_gnss_since = None
+            if self.mode == Mode.PAUSE:
+                self._transition(t, Mode.DESCEND, f"descent resumed: {self._quality(inp)} <= {cfg.gnss_sigma_max_m} m "
+                                                  f"after {t - self._pause_since:.1f} s")
+            return False
+        if self._bad_gnss_since is None:
+            self._bad_gnss_since = t
+        if self.mode == Mode.DESCEND and t - self._bad_gnss_since >= cfg.gnss_grace_s - 1e-9:
+            self._pause_since, self._pause_h = t, self._height_above_deck(inp)
+            self._transition(t, Mode.PAUSE, f"descent paused at {self._pause_h:.2f} m: {self._quality(inp)} > "
+                                            f"{cfg.gnss_sigma_max_m} m")
+        if self.mode == Mode.PAUSE:
+            if sigma > cfg.gnss_sigma_abort_m:
+                self.abort(t, f"GNSS {self._quality(inp)} > {cfg.gnss_sigma_abort_m} m while paused", inp)
+                return True
+            if t - self._pause_since > cfg.pause_max_s:
+                self.abort(t, f"GNSS {self._quality(inp)} > {cfg.gnss_sigma_max_m} m for "
+                              f"{t - self._pause_since:.1f} s (pause limit {cfg.pause_max_s} s)", inp)
+                return True
+        return False
 
     # ------------------------------------------------------------------ main
     def step(self, inp: SupervisorInput) -> SupervisorOutput:
@@ -257,7 +338,7 @@ class Supervisor:
         if not t > self._last_t:
             raise ValueError(f"Supervisor.step: time {t} is not after the previous step {self._last_t}")
         self._last_t = t
-        if self.mode in (Mode.ALIGN, Mode.DESCEND):
+        if self.mode in (Mode.ALIGN, Mode.DESCEND, Mode.PAUSE):
             out = self._landing_step(t, inp)
         elif self.mode == Mode.TOUCHDOWN:
             out = SupervisorOutput(Mode.TOUCHDOWN, DroneCommand(0.0, 0.0, 0.0, 0.0, True), self._boat_nominal(), None)
@@ -303,21 +384,14 @@ class Supervisor:
         inside = float(zone.radius(dx, dy)) < zone.ds
         if inside and self.mode == Mode.ALIGN:
             self._transition(t, Mode.DESCEND, f"inside the descent area (radius {float(zone.radius(dx, dy)):.2f} m)")
-        elif not inside and self.mode == Mode.DESCEND:
+        elif not inside and self.mode in (Mode.DESCEND, Mode.PAUSE):
             self._transition(t, Mode.ALIGN, f"left the descent area (radius {float(zone.radius(dx, dy)):.2f} m)")
 
         if not inp.other_reliable:
             self.abort(t, "estimate of the other vehicle unreliable (no recent aiding)", inp)
             return self._safe_step(t, inp)
-        if self.mode == Mode.DESCEND and inp.rel_sigma_m > cfg.gnss_sigma_max_m:
-            if self._bad_gnss_since is None:
-                self._bad_gnss_since = t
-            if t - self._bad_gnss_since > cfg.gnss_grace_s:
-                self.abort(t, f"GNSS relative position sigma {inp.rel_sigma_m:.3f} m > {cfg.gnss_sigma_max_m} m "
-                              f"for {t - self._bad_gnss_since:.2f} s during the descent", inp)
-                return self._safe_step(t, inp)
-        else:
-            self._bad_gnss_since = None
+        if self._check_estimate_quality(t, inp):
+            return self._safe_step(t, inp)
         h_rel = self._height_above_deck(inp)
         depth = float(max(zone.h_min(dx, dy), 0.0) - h_rel)
         if depth > cfg.danger_tol_m:
@@ -340,11 +414,27 @@ class Supervisor:
             if step.ok:
                 self._plan = (step.horizontal.u_pred, step.vertical.u_pred)
                 self._plan_age = 0
-                return SupervisorOutput(self.mode, _drone_of(step.command), _boat_of(step.command), step)
+                self._climb_out = 0
+                cmd = step.command
+                if self.mode == Mode.PAUSE:
+                    cmd = compose_command(self.ctrl.setup, st, step.horizontal.command, self._pause_vz(inp))
+                return SupervisorOutput(self.mode, _drone_of(cmd), _boat_of(cmd), step)
             if step.status.value == "infeasible":
                 # proved infeasible: the safety constraint cannot be met from here, so an old
-                # plan cannot be trusted either; climbing is the only safe action
-                self.abort(t, f"QP infeasible: {step.message}", inp)
+                # plan cannot be trusted either
+                self._plan, self._plan_age = None, 0
+                h_ok = step.horizontal is not None and step.horizontal.ok and step.horizontal.command is not None
+                if h_ok and step.vertical is not None and self._climb_out < cfg.replay_max:
+                    # the vertical bound cannot be met: climb (the direction of feasibility) on the
+                    # fresh horizontal plan for up to m samples before giving up the attempt
+                    self._climb_out += 1
+                    vz = float(self.ctrl.vertical.cfg.u_max)
+                    self.events.append(Event(t, "climb", self.mode.value, f"QP infeasible: {step.message}; climbing at "
+                                             f"{vz} m/s on the horizontal plan ({self._climb_out}/{cfg.replay_max})"))
+                    cmd = compose_command(self.ctrl.setup, st, step.horizontal.command, vz)
+                    return SupervisorOutput(self.mode, _drone_of(cmd), _boat_of(cmd), step)
+                n = f" for {self._climb_out + 1} samples" if self._climb_out else ""
+                self.abort(t, f"QP infeasible{n}: {step.message}", inp)
                 return self._safe_step(t, inp)
         why = stale or f"controller step failed: {step.status.value} ({step.message})"
         cmd = self._replay(t, why, inp)

@@ -41,6 +41,29 @@ def test_drone_imu_integrates_back_to_the_truth():
     assert np.abs(q - p.drone_quat()).max() < 5e-3 or np.abs(q + p.drone_quat()).max() < 5e-3
 
 
+def test_compiled_plant_is_the_reference_model():
+    """plant_kernels integrates control.models.quadboat's equations: same RK4 result as
+    rk4_step(quad_nonlinear / boat_nonlinear) and the same ideal IMU, also across a gust edge."""
+    from control.models.linear import rk4_step
+    from control.models.quadboat import BoatParams, QuadParams, boat_nonlinear, quad_nonlinear
+    from tools.sim import plant_kernels as K
+    from tools.sim.plant import body_rates, rot_zyx
+    rng = np.random.default_rng(1)
+    wind = Wind(np.array([0.1, -0.2]), [(0.005, 0.013, np.array([3.0, 1.0]))])
+    qp, bp = K.quad_params(QuadParams()), K.boat_params(BoatParams())
+    for _ in range(10):
+        x, u, t = rng.normal(size=12) * 0.3, rng.normal(size=4) * 0.2, rng.uniform(0.0, 0.015)
+        ref = rk4_step(lambda x, u, t: quad_nonlinear(x, u, t, QuadParams(), wind), x, u, 0.02, substeps=2, t=t)
+        assert np.abs(K.drone_rk4(x, u, t, 0.02, 2, qp, *wind.arrays()) - ref).max() < 1e-12
+        b, ub = rng.normal(size=4), rng.normal(size=2)
+        refb = rk4_step(lambda x, u, t: boat_nonlinear(x, u, t, BoatParams()), b, ub, 0.02, substeps=1)
+        assert np.abs(K.boat_rk4(b, ub, 0.02, bp) - refb).max() < 1e-12
+        d = quad_nonlinear(x, u, t, QuadParams(), wind)
+        f, w = K.drone_imu_ideal(x, u, t, qp, *wind.arrays(), -9.80665)
+        assert np.abs(f - rot_zyx(*x[6:9]).T @ (d[3:6] - np.array([0, 0, -9.80665]))).max() < 1e-12
+        assert np.abs(w - body_rates(x[6], x[7], x[9], x[10], x[11])).max() < 1e-12
+
+
 def test_waves_derivatives_are_consistent():
     w = Waves(np.array([0.8, 0.1]), 2 * np.pi / np.array([10.0, 4.0]), np.array([0.3, 1.0]))
     t = np.linspace(0, 20, 101)
@@ -119,6 +142,23 @@ def test_comm_loss_longer_than_m_aborts_safely_then_lands():
     assert r.violation <= 0.05
     assert r.landed and r.attempts == 2
     assert "abort" in set(r.trace["mode"]) and "hold" in set(r.trace["mode"])
+
+
+def test_float_rtk_during_the_descent_pauses_it_instead_of_aborting():
+    """Fix lost every ~6 s for ~6 s: the filter dead-reckons with an honest covariance (its sigma
+    bounds the true error), the supervisor continues or pauses the descent on it, never aborts."""
+    sc = get_scenario("quad-boat").with_(gnss=GnssErrorModel(mtbf_fix_s=6.0, time_to_fix_s=6.0))
+    r = run_landing(sc, "mpc", seed=0, start=Start(-8.0, 3.0, 6.0, 1.0))
+    tr = r.trace
+    assert r.gnss_counts["float"] > 100 and "pause" in set(tr["mode"])
+    assert r.landed and r.aborts == 0 and r.violation <= 0.05 and r.touchdown_err <= 0.3
+    fl = tr["gnss"] != "fix"
+    z = np.hypot(tr["est_dx"] - tr["dx"], tr["est_dy"] - tr["dy"])[fl] / tr["rel_sigma"][fl]
+    assert np.mean(z**2) < 3.0 and z.max() < 4.0  # 2-D: E[z^2] = 2 for a consistent filter
+    # descending on a sigma above the supervisor's 0.1 m for at most its 0.3 s grace (3 samples)
+    over = (tr["mode"] == "descend") & (tr["rel_sigma"] > 0.1)
+    runs = np.diff(np.flatnonzero(np.diff(np.concatenate([[0], over.astype(int), [0]]))))[::2]
+    assert not over.any() or runs.max() <= 3
 
 
 def test_bad_mode_names_are_clear_errors():

@@ -4,7 +4,7 @@ import math
 import numpy as np
 import pytest
 
-from control.landing import QuadBoatLandingController, QuadBoatSetup, QuadBoatState
+from control.landing import QuadBoatLandingController, QuadBoatSetup, QuadBoatState, compose_command
 from control.results import Status
 from control.supervisor import (DroneCommand, M100Limits, Mode, Supervisor, SupervisorConfig, SupervisorInput,
                                 clamp_m100)
@@ -38,6 +38,12 @@ class LateSolver:
         if self.n > self.ok_steps:
             s.status, s.command, s.message = Status.TIME_LIMIT, None, "time limit"
         return s
+
+
+def plain_controller():
+    """The landing controller as the simulator runs it (no disturbance observer, which would read
+    the jumps between the hand-made states of these tests as disturbances)."""
+    return QuadBoatLandingController(QuadBoatSetup(N=30, offset_free=False))
 
 
 def state(dx=-8.0, dy=1.0, h=6.0, v=2.0, vz=0.0):
@@ -128,14 +134,75 @@ def test_unreliable_other_vehicle_aborts_at_once_climbs_holds_and_retries():
     assert kinds.count("abort") == 2 and kinds[-1] == "failed"
 
 
-def test_float_gnss_during_descent_aborts_after_the_grace_time_but_not_in_alignment():
-    cfg = SupervisorConfig(gnss_sigma_max_m=0.15, gnss_grace_s=0.25)
-    sup = Supervisor(QuadBoatLandingController(QuadBoatSetup(N=30)), Recorder(), cfg)
-    for k in range(5):  # far away (ALIGN): a float solution is acceptable
-        assert sup.step(inp(0.1 * k, state(dx=-8.0), rel_sigma_m=0.4)).mode == Mode.ALIGN
-    modes = [sup.step(inp(0.5 + 0.1 * k, state(dx=-0.3, dy=0.1, h=4.5), rel_sigma_m=0.4)).mode for k in range(5)]
-    assert modes[:3] == [Mode.DESCEND] * 3 and modes[3] == Mode.ABORT
-    assert sup.abort_reasons[0].startswith("GNSS relative position sigma 0.400 m > 0.15 m")
+def test_uncertain_estimate_pauses_the_descent_holds_the_height_and_resumes():
+    cfg = SupervisorConfig(gnss_sigma_max_m=0.1, gnss_grace_s=0.25)
+    sup = Supervisor(plain_controller(), Recorder(), cfg)
+    for k in range(5):  # far away (ALIGN): the drone stays on the zone's plateau, sigma does not matter
+        assert sup.step(inp(0.1 * k, state(dx=-8.0), rel_sigma_m=0.25)).mode == Mode.ALIGN
+    outs = [sup.step(inp(0.5 + 0.1 * k, state(dx=-0.2, dy=0.1, h=3.0), rel_sigma_m=0.15)) for k in range(6)]
+    modes = [o.mode for o in outs]
+    assert modes[:3] == [Mode.DESCEND] * 3 and modes[3:] == [Mode.PAUSE] * 3
+    assert sup.aborts == 0
+    ev = [e for e in sup.events if e.mode == "pause"][0]
+    assert ev.reason.startswith("descent paused at 3.00 m: relative position sigma 0.150 m > 0.1 m")
+    # paused: the horizontal MPC keeps aligning, the height above the deck (3.0 m, which clears the
+    # zone at radius 0.2 + 3 * 0.15 m) is held, so the vertical speed command is ~0 on a flat deck
+    o = outs[-1]
+    assert abs(o.drone.vz) < 1e-9
+    h_cmd = compose_command(sup.ctrl.setup, state(dx=-0.2, dy=0.1, h=3.0), o.step.horizontal.command, 0.0)
+    assert o.drone.phi == pytest.approx(h_cmd.phi) and o.drone.theta == pytest.approx(h_cmd.theta)
+    assert o.boat.v == pytest.approx(o.step.horizontal.command[2])
+    # the fix comes back: the descent resumes where it was
+    o = sup.step(inp(1.1, state(dx=-0.2, dy=0.1, h=3.0), rel_sigma_m=0.03))
+    assert o.mode == Mode.DESCEND and o.drone.vz < 0 and sup.aborts == 0
+    assert sup.events[-1].reason.startswith("descent resumed: relative position sigma 0.030 m")
+
+
+def test_paused_height_clears_the_zone_dilated_by_the_uncertainty_and_follows_the_deck():
+    sup = Supervisor(plain_controller(), Recorder(),
+                     SupervisorConfig(gnss_grace_s=0.0, pause_clearance_m=0.2, pause_sigma_k=3.0))
+    heave, rate = np.full(31, 0.3), np.full(31, 0.4)  # deck 0.3 m above its mean, rising at 0.4 m/s
+    o = sup.step(inp(0.0, state(dx=0.6, dy=0.0, h=1.3), rel_sigma_m=0.12, heave=heave, heave_rate=rate))
+    assert o.mode == Mode.PAUSE
+    # the drone may be at radius 0.6 + 3 * 0.12 m, where the bound is 4 (0.96 - 0.5) / 1.5 = 1.227 m;
+    # 0.2 m above that; now 1.0 m above the deck: climb 1/s * 0.427 m plus the deck's rate
+    assert o.drone.vz == pytest.approx(0.4 + (4 * (0.96 - 0.5) / 1.5 + 0.2 - 1.0), abs=1e-9)
+
+
+def test_an_estimate_too_poor_or_a_pause_too_long_aborts():
+    cfg = SupervisorConfig(gnss_sigma_max_m=0.1, gnss_sigma_abort_m=0.3, gnss_grace_s=0.0, pause_max_s=1.0)
+    sup = Supervisor(plain_controller(), Recorder(), cfg)
+    assert sup.step(inp(0.0, state(dx=-0.3, h=3.0), rel_sigma_m=0.2)).mode == Mode.PAUSE
+    assert sup.step(inp(0.1, state(dx=-0.3, h=3.0), rel_sigma_m=0.35)).mode == Mode.ABORT
+    assert sup.abort_reasons == ["GNSS relative position sigma 0.350 m > 0.3 m while paused"]
+    sup = Supervisor(plain_controller(), Recorder(), cfg)
+    modes = [sup.step(inp(0.1 * k, state(dx=-0.3, h=3.0), rel_sigma_m=0.2, gnss_quality="float")).mode
+             for k in range(13)]
+    assert modes[:11] == [Mode.PAUSE] * 11 and modes[11] == Mode.ABORT
+    assert sup.abort_reasons[0].startswith("GNSS relative position sigma 0.200 m, RTK float > 0.1 m for 1.1 s")
+
+
+def test_infeasible_vertical_qp_climbs_on_the_horizontal_plan_for_m_samples_then_aborts():
+    sup = Supervisor(plain_controller(), Recorder(),
+                     SupervisorConfig(replay_max=3, safe_altitude_m=8.0))
+    # 1 m out, 1.5 m above the deck, sinking at 1 m/s and drifting outwards at 2 m/s relative: the
+    # bound (1.33 m here) rises faster than the drone can climb, but it is not inside the zone yet
+    st = state(dx=-1.0, dy=0.0, h=1.5, v=0.0, vz=-1.0)
+    outs = [sup.step(inp(0.1 * k, st)) for k in range(4)]
+    for o in outs[:3]:
+        assert o.mode == Mode.DESCEND and o.step.status == Status.INFEASIBLE and o.step.horizontal.ok
+        assert o.drone.vz == pytest.approx(sup.ctrl.vertical.cfg.u_max)
+        # the attitude is the horizontal MPC's, corrected for the commanded climb (4.15)
+        c = compose_command(sup.ctrl.setup, st, o.step.horizontal.command, sup.ctrl.vertical.cfg.u_max)
+        assert (o.drone.phi, o.drone.theta) == pytest.approx((c.phi, c.theta))
+    assert [e.kind for e in sup.events].count("climb") == 3 and sup.aborts == 1
+    assert outs[3].mode == Mode.ABORT and sup.abort_reasons[0].startswith("QP infeasible for 4 samples: vertical")
+    # a feasible step in between restarts the count (no disturbance observer: the state jumps here)
+    sup = Supervisor(QuadBoatLandingController(QuadBoatSetup(N=30, offset_free=False)), Recorder(),
+                     SupervisorConfig(replay_max=1))
+    assert sup.step(inp(0.0, st)).mode == Mode.DESCEND
+    assert sup.step(inp(0.1, state(dx=-1.0, dy=0.0, h=3.0, v=2.0))).step.ok
+    assert sup.step(inp(0.2, st)).mode == Mode.DESCEND and sup.aborts == 0
 
 
 def test_danger_zone_entry_aborts_and_touchdown_cuts_motors():

@@ -109,6 +109,24 @@ def _ekf_init(plant: Plant, rng) -> CooperativeEKF:
     return CooperativeEKF(plant.t - 0.02, dinit, binit, EkfConfig(own="drone"))
 
 
+def _zone_bound(zone: SafetyZone, dx: float, dy: float) -> float:
+    """zone.h_min for one point (m above the deck), without numpy's per-call cost (50 Hz)."""
+    r = max(abs(dx), abs(dy)) if zone.shape == "square" else math.hypot(dx, dy)
+    return zone.hs * min(1.0, (r - zone.dl) / (zone.ds - zone.dl))
+
+
+def _heave_prediction(model, tk: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Deck heave z (m) and its rate (m/s) of the boat's sinusoid model at the times tk (s)."""
+    tau = tk - model.t_ref
+    z, zdot = np.zeros_like(tau), np.zeros_like(tau)
+    for c in model.components:
+        w = 2.0 * math.pi * c.freq_hz
+        ph = w * tau + c.phase_rad
+        z += c.amplitude_m * np.sin(ph)
+        zdot += c.amplitude_m * w * np.cos(ph)
+    return z, zdot
+
+
 def run_landing(sc: Scenario, controller: str = "mpc", seed: int = 0, gnss: str = "model",
                 start: Start | None = None, supervisor: SupervisorConfig | None = None,
                 record: bool = True) -> RunResult:
@@ -153,13 +171,16 @@ def run_landing(sc: Scenario, controller: str = "mpc", seed: int = 0, gnss: str 
     th = np.arange(-HEAVE_HISTORY_S, -1e-9, hdt)
     heave_est.add(th, waves.zddot(th) + sc.accel_noise * sens_rng.standard_normal(th.size))
     heave_model, heave_rx_t = None, -np.inf
-    gnss_sigma, last_boat_rx = np.inf, -np.inf
+    last_boat_rx = -np.inf
     gyro = np.zeros(3)
     boat_cmd_t = WARMUP_S
 
     T = {k: [] for k in ("t", "dx", "dy", "h_rel", "mode", "horizon", "solver_ms", "est_dx", "est_dy", "gnss",
                          "rel_sigma")}
     n_steps = int(round((sc.t_max + WARMUP_S) / dt))
+    n_heave_fit = int(round(1.0 / dt))                    # boat's heave model refit: 1 Hz
+    n_gnss = int(round(1.0 / (sc.gnss.rate_hz * dt)))
+    k_stage = ctrl.setup.dt * np.arange(ctrl.setup.N + 1)  # controller stage times (s from now)
     min_margin, viol, viol_at = np.inf, -np.inf, None
     td = None
     contact = False
@@ -169,11 +190,11 @@ def run_landing(sc: Scenario, controller: str = "mpc", seed: int = 0, gnss: str 
         # ---- boat side: IMU into its heave estimator; heave model and GNSS over the link
         if i % HEAVE_RATE_DIV == 0:
             heave_est.add(t, plant.boat_vertical_accel(sens_rng, sc.accel_noise))
-        if i % int(round(1.0 / dt)) == 0:
+        if i % n_heave_fit == 0:
             est = heave_est.estimate()
             if est.trusted:
                 uplink.send(t, ("heave", est))
-        if i % int(round(1.0 / (sc.gnss.rate_hz * dt))) == 0:
+        if i % n_gnss == 0:
             ep = gnss_src.epoch(t, plant.drone[0:3].copy(), plant.drone[3:6].copy(), plant.boat_pos(),
                                 plant.boat_vel())
             meas = [ep.drone_fix] if ep.drone_fix is not None else []
@@ -197,7 +218,7 @@ def run_landing(sc: Scenario, controller: str = "mpc", seed: int = 0, gnss: str 
                 # reaches the supervisor.
                 if msg.baseline is not None and msg.quality == "fix":
                     meas.append(msg.baseline)
-                gnss_sigma, quality = msg.sigma_h, msg.quality
+                quality = msg.quality
         for kind, cmd in downlink.receive(t):
             if kind == "plan":
                 node.receive(t, cmd)
@@ -224,19 +245,18 @@ def run_landing(sc: Scenario, controller: str = "mpc", seed: int = 0, gnss: str 
             heave = heave_rate = None
             h_mean = float(rel.pos[2])
             if heave_model is not None and t - heave_rx_t < 5.0:
-                tk = t + ctrl.setup.dt * np.arange(ctrl.setup.N + 1)
-                heave = heave_model.predict(tk)
-                eps = 1e-3
-                heave_rate = (heave_model.predict(tk + eps) - heave_model.predict(tk - eps)) / (2 * eps)
+                heave, heave_rate = _heave_prediction(heave_model, t + k_stage)
                 h_mean += float(heave[0])
             vb = bo.vel
             x_h = np.array([rel.pos[0], rel.pos[1], dr.vel[0], dr.vel[1], dr.euler[0], dr.euler[1],
                             gyro[0], gyro[1], math.hypot(vb[0], vb[1]),
                             math.atan2(vb[1], vb[0]) - ctrl.setup.psi0])
             state = QuadBoatState(x_h, h_mean, float(dr.vel[2]), float(dr.euler[2]))
-            inp = SupervisorInput(t, state, out.t, bool(out.other_reliable),
-                                  gnss_sigma if t - last_boat_rx < 1.0 else np.inf, heave, heave_rate,
-                                  other_age_s=t - last_boat_rx)
+            # the quality the supervisor judges is that of the relative position the controller
+            # uses: the filter's (fed by fixed baselines only), not the float solution's own sigma
+            rel_sigma = math.sqrt(max(float(np.linalg.eigvalsh(rel.cov[0:2, 0:2])[-1]), 0.0))
+            inp = SupervisorInput(t, state, out.t, bool(out.other_reliable), rel_sigma, heave, heave_rate,
+                                  other_age_s=t - last_boat_rx, gnss_quality=quality)
             if node is not None:
                 inp = ctrl.before_step(t, inp, out)
             res = sup.step(inp)
@@ -253,7 +273,7 @@ def run_landing(sc: Scenario, controller: str = "mpc", seed: int = 0, gnss: str 
                 T["solver_ms"].append(1e3 * st.solve_time if st is not None and st.status.value != "motor_cutoff"
                                       else np.nan)
                 T["est_dx"].append(rel.pos[0]), T["est_dy"].append(rel.pos[1]), T["gnss"].append(quality)
-                T["rel_sigma"].append(math.sqrt(max(np.linalg.eigvalsh(rel.cov[0:2, 0:2]))))
+                T["rel_sigma"].append(rel_sigma)
             if res.mode == Mode.TOUCHDOWN:
                 dvz = plant.drone[5] - plant.deck_zdot()
                 td = (t, float(dvz), float(math.hypot(plant.drone[0] - plant.boat[0], plant.drone[1] - plant.boat[1])))
@@ -261,13 +281,12 @@ def run_landing(sc: Scenario, controller: str = "mpc", seed: int = 0, gnss: str 
                 break
         # ---- truth safety bookkeeping
         if not plant.motors_off:
-            dx, dy = plant.drone[0] - plant.boat[0], plant.drone[1] - plant.boat[1]
-            h_rel = plant.drone[2] - plant.deck_z()
-            margin = float(h_rel - zone.h_min(dx, dy))
-            min_margin = min(min_margin, margin)
+            dx, dy = float(plant.drone[0] - plant.boat[0]), float(plant.drone[1] - plant.boat[1])
+            h_rel = float(plant.drone[2]) - plant.deck_z()
+            fb = _zone_bound(zone, dx, dy)
+            min_margin = min(min_margin, h_rel - fb)
             # inside the danger zone proper (bound above the deck); below the deck is the
             # touchdown itself, caught by the contact check right after
-            fb = float(zone.h_min(dx, dy))
             v = fb - h_rel if fb > 0 else -np.inf
             if v > viol:
                 viol, viol_at = v, (round(plant.t - WARMUP_S, 2), round(float(dx), 3), round(float(dy), 3),

@@ -6,15 +6,16 @@ angles of control.models.quad_nonlinear); the boat rides flat with yaw = course.
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
 
-from control.models.linear import rk4_step
-from control.models.quadboat import BoatParams, QuadParams, boat_nonlinear, quad_nonlinear
+from control.models.quadboat import BoatParams, QuadParams, quad_nonlinear
 from estimation import GRAVITY_ENU, ImuSample
 from estimation.quaternion import euler_to_quat
 
+from . import plant_kernels as K
 from .scenarios import Scenario
 
 
@@ -53,6 +54,13 @@ class Wind:
                 a = a + g
         return np.array([a[0], a[1], 0.0])
 
+    def arrays(self) -> tuple:
+        """(steady (2,), gust starts (n,), ends (n,), accelerations (n, 2)) for plant_kernels."""
+        t0 = np.array([g[0] for g in self.gusts], float)
+        t1 = np.array([g[1] for g in self.gusts], float)
+        acc = np.array([g[2] for g in self.gusts], float).reshape(len(self.gusts), 2)
+        return np.asarray(self.steady, float)[:2].copy(), t0, t1, acc
+
 
 def draw_environment(sc: Scenario, rng: np.random.Generator) -> tuple[Waves, Wind]:
     amp = np.array([w.amplitude for w in sc.waves], float)
@@ -87,7 +95,9 @@ class Plant:
     """Drone + boat truth, integrated with RK4 at the estimator step (commands held).
 
     Two RK4 substeps of 10 ms for the drone: its fastest mode (pitch, 11 rad/s) gives
-    h*w = 0.11, well inside RK4's accurate range; the slow boat takes one."""
+    h*w = 0.11, well inside RK4's accurate range; the slow boat takes one. The integrators
+    are the compiled ones of plant_kernels (the equations of control.models.quadboat); the
+    deck heave at the current time is evaluated once per step and reused."""
 
     def __init__(self, drone0: np.ndarray, boat0: np.ndarray, waves: Waves, wind: Wind,
                  quad: QuadParams = QuadParams(), boat: BoatParams = BoatParams()):
@@ -99,12 +109,24 @@ class Plant:
         self.u_boat = np.array([self.boat[2], self.boat[3]])
         self.motors_off = False
         self.t = 0.0
+        self._qp, self._bp = K.quad_params(quad), K.boat_params(boat)
+        self._wind = wind.arrays()
+        self._wave_terms = [(float(a), float(w), float(p)) for a, w, p in zip(waves.amp, waves.omega, waves.phase)]
+        self._deck_at(self.t)
+
+    def _deck_at(self, t: float) -> None:
+        # a handful of components: scalar math beats numpy's per-call overhead here
+        z = zd = zdd = 0.0
+        for a, w, p in self._wave_terms:
+            s, c = math.sin(w * t + p), math.cos(w * t + p)
+            z, zd, zdd = z + a * s, zd + a * w * c, zdd - a * w * w * s
+        self._z, self._zdot, self._zddot = z, zd, zdd
 
     def deck_z(self, t=None) -> float:
-        return float(self.waves.z(self.t if t is None else t))
+        return self._z if t is None else float(self.waves.z(t))
 
     def deck_zdot(self, t=None) -> float:
-        return float(self.waves.zdot(self.t if t is None else t))
+        return self._zdot if t is None else float(self.waves.zdot(t))
 
     def boat_pos(self) -> np.ndarray:
         return np.array([self.boat[0], self.boat[1], self.deck_z()])
@@ -118,10 +140,11 @@ class Plant:
 
     def advance(self, dt: float) -> None:
         if not self.motors_off:
-            self.drone = rk4_step(lambda x, u, t: quad_nonlinear(x, u, t, self.quad, self.wind), self.drone,
-                                  self.u_drone, dt, substeps=2, t=self.t)
-        self.boat = rk4_step(lambda x, u, t: boat_nonlinear(x, u, t, self.bp), self.boat, self.u_boat, dt, substeps=1, t=self.t)
+            self.drone = K.drone_rk4(self.drone, np.asarray(self.u_drone, float), self.t, dt, 2, self._qp,
+                                     *self._wind)
+        self.boat = K.boat_rk4(self.boat, np.asarray(self.u_boat, float), dt, self._bp)
         self.t += dt
+        self._deck_at(self.t)
         if self.motors_off:  # resting on the deck
             self.drone[0:2] = self.boat[0:2] + self._rest_offset
             self.drone[2] = self.deck_z()
@@ -133,16 +156,14 @@ class Plant:
 
     # ------------------------------------------------------------------ IMUs
     def drone_imu(self, t: float, rng, accel_noise: float, gyro_noise: float, bias: np.ndarray) -> ImuSample:
-        x = self.drone
-        d = self.drone_deriv()
-        f_enu = d[3:6] - GRAVITY_ENU
-        R = rot_zyx(x[6], x[7], x[8])
-        f = R.T @ f_enu + bias + accel_noise * rng.standard_normal(3)
-        w = body_rates(x[6], x[7], x[9], x[10], x[11]) + gyro_noise * rng.standard_normal(3)
+        f, w = K.drone_imu_ideal(self.drone, np.asarray(self.u_drone, float), self.t, self._qp, *self._wind,
+                                 float(GRAVITY_ENU[2]))
+        f += bias + accel_noise * rng.standard_normal(3)
+        w += gyro_noise * rng.standard_normal(3)
         return ImuSample(t, f, w)
 
     def boat_vertical_accel(self, rng, noise: float) -> float:
-        return float(self.waves.zddot(self.t)) + noise * rng.standard_normal()
+        return self._zddot + noise * rng.standard_normal()
 
     def drone_quat(self) -> np.ndarray:
         return euler_to_quat(self.drone[6], self.drone[7], self.drone[8])
