@@ -1,7 +1,9 @@
 """VH-MPC closed loop on the quadcopter/boat horizontal model (thesis 6.5, 7.5):
 the horizon behaviour of Figs 6.8/6.9/7.13, the landing time against the initial
 guess of N (Fig 7.14) and the overshoot against a fixed-horizon MPC with a
-quadratic penalty on the relative position (Fig 7.9).
+quadratic penalty on the relative position (Fig 7.9); and the fixed-wing/UGV
+VH-MPC (control.vhmpc.fixedwing) against the fixed-horizon controller of
+control.landing_fw on the nonlinear models.
 
 Plant: the same linear reduced model the controllers use (control.vhmpc.scenarios,
 dt = 0.1 s), so the numbers isolate the controller; a gust is a kick of the drone's
@@ -215,12 +217,53 @@ def overshoot_section(out):
         [r["vh_landing_samples"] - r["fixed_rendezvous_samples"] for r in res.values()]))
 
 
+def fixedwing_section(out):
+    """Fixed-wing on the UGV (nonlinear models of control.landing_fw): VH-MPC against the
+    fixed-horizon controller of 4.3 from the same starts; horizons, touchdown time and error."""
+    from control.landing_fw import FixedWingLandingController, FixedWingSetup, simulate_fixedwing_landing
+    from control.vhmpc.fixedwing import FixedWingVHConfig, FixedWingVHController
+    res = {}
+    for dx0 in (-40.0, -80.0, -120.0):
+        uav = np.array([dx0, 3.0, 10.0, 20.0, 0, 0, 0, 0])
+        ugv = np.array([0.0, 0.0, 20.0, 0, 0])
+        cfg = FixedWingVHConfig(horizontal=VHConfig(N_max=100, c=50.0, t_max=1e9, t_first=1e9, max_trials=8),
+                                vertical=VHConfig(N_max=120, c=10.0, t_max=1e9, t_first=1e9, max_trials=8))
+        vh_ctrl = FixedWingVHController(FixedWingSetup(), cfg)
+        steps, step = [], vh_ctrl.step
+        vh_ctrl.step = lambda *a, **k: steps.append(step(*a, **k)) or steps[-1]
+        lv = simulate_fixedwing_landing(vh_ctrl, uav, ugv, 60.0)
+        lf = simulate_fixedwing_landing(FixedWingLandingController(FixedWingSetup()), uav, ugv, 60.0)
+        live = [x for x in steps if x.horizontal is not None and x.vertical is not None]
+        Nh = np.array([x.horizontal.extra["N"] for x in live], float)
+        Nv = np.array([x.vertical.extra["N"] for x in live], float)
+        j = np.array([x.vertical.extra.get("relinearized_from", 0) for x in live])
+        k = int(np.argmax(Nh <= 2)) if np.any(Nh <= 2) else len(Nh)
+        err = lambda lg: round(float(np.hypot(lg.dx[-1], lg.dy[-1])), 3)
+        res[f"dx{int(dx0)}"] = {
+            "vh_touchdown_s": None if lv.touchdown_time is None else round(lv.touchdown_time, 2),
+            "fixed_touchdown_s": None if lf.touchdown_time is None else round(lf.touchdown_time, 2),
+            "vh_touchdown_error_m": err(lv), "fixed_touchdown_error_m": err(lf),
+            "vh_touchdown_w_mps": None if lv.touchdown_w is None else round(lv.touchdown_w, 3),
+            "fixed_touchdown_w_mps": None if lf.touchdown_w is None else round(lf.touchdown_w, 3),
+            "horizontal_N_first": int(Nh[0]), "vertical_N_first": int(Nv[0]),
+            "horizontal_slope": round(slope(Nh[1:k + 1]), 3),
+            "vertical_share_dN_minus1": round(float(np.mean(np.diff(Nv[: k + 1]) == -1)), 3),
+            "vertical_relinearized_from_stage_median": float(np.median(j)),
+            "vertical_samples_relinearized_from_stage0": round(float(np.mean(j == 0)), 3)}
+        print(f"fixed-wing dx0={dx0}: touchdown VH {lv.touchdown_time:.1f} s (error {err(lv)} m), fixed N=50 "
+              f"{lf.touchdown_time:.1f} s (error {err(lf)} m); horizons {int(Nh[0])}/{int(Nv[0])} at the start, "
+              f"horizontal slope {slope(Nh[1:k + 1]):.3f}; vertical re-linearized from stage 0 in "
+              f"{100 * np.mean(j == 0):.0f}% of samples")
+    out["fixedwing"] = res
+
+
 def main():
     t0 = time.perf_counter()
     out = {"c_per_sample": C_HORIZON, "dt_s": QuadBoatSetup().dt}
     horizon_section(out)
     guess_section(out)
     overshoot_section(out)
+    fixedwing_section(out)
     out["benchmark_s"] = round(time.perf_counter() - t0, 1)
     print(json.dumps(out))
 
