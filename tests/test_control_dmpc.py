@@ -233,8 +233,9 @@ def test_commloss_break_distributed_lands_centralized_aborts():
     c = run_landing(sc, "mpc", seed=1, record=False)
     assert d.link_stats["lost_outage"] > 20  # the break happened (both directions silent)
     assert d.landed and d.aborts == 0 and d.violation <= 0.05 and d.touchdown_err < 0.3
-    # the centralized controller's boat gets no commands: the supervisor aborts the landing
-    assert c.aborts >= 1 and any("old" in a for a in c.abort_reasons)
+    # the centralized controller's boat gets no commands and the drone's estimate of the boat is
+    # extrapolated: the supervisor aborts the landing (stale data / relative-position sigma)
+    assert c.aborts >= 1 and not c.first_attempt
 
 
 def test_commloss_break_with_stopping_boat_centralized_hold_violates():
