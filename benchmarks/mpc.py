@@ -50,29 +50,33 @@ def scenarios():
     return [(d1, boat, gust), (d2, boat, None)]
 
 
-def _recorder(ctrl, store):
-    """Wrap ctrl.step to keep (q, l, u, first input) of every solved horizontal QP."""
+def _recorder(ctrl, store, its):
+    """Wrap ctrl.step to keep (P, A, q, l, u, layout, first input) of every solved
+    horizontal QP, and the OSQP iterations of both QPs of every step."""
     orig = ctrl.step
 
     def step(*a, **k):
         out = orig(*a, **k)
-        h = out.horizontal
+        h, v = out.horizontal, out.vertical
+        its.append((None if h is None or out.used_lqr else h.iterations, None if v is None else v.iterations))
         if out.ok and h is not None and h.status.value == "solved":
             qp = ctrl.horizontal.mpc._solver.qp
-            store.append((qp.P, qp.A, qp.q.copy(), qp.l.copy(), qp.u.copy(), qp.layout, h.u_pred[0].copy(),
-                          h.iterations))
+            store.append((qp.P, qp.A, qp.q.copy(), qp.l.copy(), qp.u.copy(), qp.layout, h.u_pred[0].copy()))
         return out
     ctrl.step = step
 
 
-def run(N: int, warm: bool, store=None):
+def run(N: int, warm: bool, store=None, its=None):
     step_ms, cpu_ms, qp_ms, viol, fails, landed, statuses = [], [], [], 0, 0, 0, {}
     replays = 0
     for drone, boat, wind in scenarios():
         ctrl = QuadBoatLandingController(QuadBoatSetup(N=N, settings=SolverSettings(time_limit=1.0)))
         if store is not None:
-            _recorder(ctrl, store)
+            _recorder(ctrl, store, its)
+        n0 = len(its) if its is not None else 0
         log = simulate_landing(ctrl, drone, boat, T=40.0, accel_ext=wind, warm=warm)
+        if its is not None:
+            del its[n0]  # the one-off cold first step, as for the times
         # the first step holds the one-off cold setup of both solvers; it is
         # done before the manoeuvre is engaged and is reported separately
         step_ms += list(log.solve_time[1:] * 1e3)
@@ -106,7 +110,7 @@ def _clarabel_solve(P, q, A0, l, u):
 def accuracy(store, every: int = 2):
     """Attitude first-input error (rad) of the loop's OSQP solutions against clarabel."""
     err = []
-    for P, A, q, l, u, lay, u0, _ in store[::every]:
+    for P, A, q, l, u, lay, u0 in store[::every]:
         x = _clarabel_solve(P, q, A, l, u)
         if x is not None:
             err.append(float(np.abs(x[lay.u(0)][:2] - u0[:2]).max()))
@@ -160,11 +164,12 @@ def main():
     total_fail = 0
     print(f"{'N':>4} {'mode':>5} {'steps':>5} {'step p50':>9} {'step p99':>9} {'cpu p50':>8} {'cpu p99':>8} "
           f"{'qp p50':>8} {'qp p99':>8} {'fails':>5} {'landed':>6}   (ms)")
-    store = []
+    store, its = [], []
     for N in HORIZONS:
         for warm in (True, False):
-            step, cpu, qp, viol, fails, landed, statuses, replays = run(N, warm, store if (N, warm) == (100, True)
-                                                                        else None)
+            rec = (N, warm) == (100, True)
+            step, cpu, qp, viol, fails, landed, statuses, replays = run(N, warm, store if rec else None,
+                                                                        its if rec else None)
             tag = "warm" if warm else "cold"
             p50, p99 = np.percentile(step, 50), np.percentile(step, 99)
             q50, q99 = np.percentile(qp, 50), np.percentile(qp, 99)
@@ -184,9 +189,21 @@ def main():
             out[f"landed_N{N}{sfx}"] = int(landed)
             total_viol += viol
             total_fail += fails
-    its = np.array([r[-1] for r in store])
-    out["h_iterations_p50_N100"] = float(np.percentile(its, 50))
-    out["h_iterations_p99_N100"] = float(np.percentile(its, 99))
+    # OSQP iterations per step at N = 100 (warm): horizontal (MPC steps only) and vertical
+    h_its = np.array([h for h, _ in its if h is not None])
+    v_its = np.array([v for _, v in its if v is not None])
+    both = np.array([(h or 0) + (v or 0) for h, v in its])
+    out["h_iterations_p50_N100"] = float(np.percentile(h_its, 50))
+    out["h_iterations_p99_N100"] = float(np.percentile(h_its, 99))
+    out["h_iterations_max_N100"] = int(h_its.max())
+    out["v_iterations_p99_N100"] = float(np.percentile(v_its, 99))
+    v_max = int(v_its.max())
+    out["v_iterations_max_N100"] = v_max
+    out["step_iterations_p99_N100"] = float(np.percentile(both, 99))
+    out["steps_over_200_iterations_N100"] = int(np.sum(both > 200))
+    print(f"N=100 warm OSQP iterations per step: horizontal p50 {np.percentile(h_its, 50):.0f} "
+          f"p99 {np.percentile(h_its, 99):.0f} max {h_its.max()}; vertical p99 {np.percentile(v_its, 99):.0f} "
+          f"max {v_max}; both p99 {np.percentile(both, 99):.0f}, {int(np.sum(both > 200))} steps > 200")
     err = accuracy(store)
     print(f"N=100 warm: first attitude input vs clarabel on {err.size} loop QPs: p50 {np.median(err):.1e}, "
           f"p99 {np.percentile(err, 99):.1e}, max {err.max():.1e} rad; {int(np.sum(err > 1e-3))} above 1e-3 rad")

@@ -7,12 +7,12 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .linear_mpc import LinearMPC
+from .linear_mpc import LinearMPC, _recursion
 from .models.linear import LinearModel
 from .results import MPCResult, Status
 from .solver import SolverSettings
-from .target import steady_state_target
-from .terminal import dlqr, terminal_level
+from .target import SteadyStateTarget
+from .terminal import TerminalSet, dlqr
 from .tightening import tightening_margins
 
 
@@ -77,40 +77,51 @@ class HorizontalMPC:
             self._u_ub = self._u_ub - nu_u
             if np.any(self._g_lb > self._g_ub) or np.any(self._u_lb > self._u_ub):
                 raise ValueError("constraint tightening empties the constraint set: disturbance bound too large")
+        self._target = SteadyStateTarget(model.A, model.B, cfg.H, Bd, Cd)
+        self._terminal = TerminalSet(self.lqr, np.asarray(cfg.G, float), cfg.g_lb, cfg.g_ub, cfg.u_lb, cfg.u_ub)
+        self._target_key = None
+        self._target_val = None
 
     @property
     def N(self) -> int:
         return self.cfg.N
 
     def target(self, r, d=None):
-        """(x_s, u_s) of (4.3) for reference r and disturbance estimate d."""
+        """(x_s, u_s) of (4.3) for reference r and disturbance estimate d.
+
+        A sample asks twice with the same (r, d) (terminal-set test, then the
+        MPC reference): the last answer is kept."""
         if d is not None and self.Bd is None:
             raise ValueError("a disturbance estimate needs the Bd/Cd disturbance model")
-        return steady_state_target(self.model.A, self.model.B, self.cfg.H, r, self.Bd, self.Cd, d)
+        r = np.asarray(r, float)
+        key = (r.tobytes(), None if d is None else np.asarray(d, float).tobytes())
+        if key != self._target_key:
+            self._target_val = self._target(r, d)
+            self._target_key = key
+        xs, us = self._target_val
+        return xs.copy(), us.copy()
 
     def _c(self, d):
         return None if d is None else self.Bd @ np.asarray(d, float)
 
     def terminal_level(self, xs, us) -> float:
-        cfg = self.cfg
-        return terminal_level(self.lqr, xs, us, np.asarray(cfg.G, float), cfg.g_lb, cfg.g_ub, cfg.u_lb, cfg.u_ub)
+        return self._terminal.level(xs, us)
 
     def in_terminal_set(self, x0, r, d=None) -> bool:
         xs, us = self.target(r, d)
-        e = np.asarray(x0, float) - xs
-        return float(e @ self.lqr.P @ e) <= self.terminal_level(xs, us)
+        return self._terminal.contains(x0, xs, us)
 
     def lqr_command(self, x0, r, d=None) -> MPCResult:
         """LQR hand-over: u = u_s - K (x - x_s), with its N-step rollout as the plan."""
         xs, us = self.target(r, d)
         A, B, K = self.model.A, self.model.B, self.lqr.K
         c = np.zeros(self.model.nx) if d is None else self._c(d)
-        X = np.empty((self.N + 1, self.model.nx))
-        U = np.empty((self.N, self.model.nu))
-        X[0] = x0
-        for k in range(self.N):
-            U[k] = us - K @ (X[k] - xs)
-            X[k + 1] = A @ X[k] + B @ U[k] + c
+        # closed loop x+ = (A - B K) x + B (u_s + K x_s) + c, then u from the states
+        N, nx = self.N, self.model.nx
+        Acl = np.broadcast_to(A - B @ K, (N, nx, nx))
+        w = np.broadcast_to(B @ (us + K @ xs) + c, (N, nx))
+        X = _recursion(np.ascontiguousarray(Acl), np.ascontiguousarray(w), np.asarray(x0, float))
+        U = us - (X[:-1] - xs) @ K.T
         viol = float(np.max(np.maximum(self.cfg.u_lb - U[0], U[0] - self.cfg.u_ub), initial=0.0))
         if viol > 1e-9:
             return MPCResult(Status.BOUND_VIOLATION, None, X, U, 0.0, bound_violation=viol,

@@ -4,23 +4,38 @@ plan, and verifies every result before it may become a command."""
 from __future__ import annotations
 
 import numpy as np
+from numba import njit
 
 from .qp import QPData, StageQP, _stagewise, stage_scales
 from .results import MPCResult, Status
 from .solver import OSQPSolver, SolverSettings
 
 
+@njit(cache=True)
+def _recursion(As, W, x0):  # pragma: no cover - compiled
+    N, nx = W.shape
+    X = np.empty((N + 1, nx))
+    X[0] = x0
+    for k in range(N):
+        for i in range(nx):
+            acc = W[k, i]
+            for j in range(nx):
+                acc += As[k, i, j] * X[k, j]
+            X[k + 1, i] = acc
+    return X
+
+
 def rollout(As: np.ndarray, Bs: np.ndarray, c, x0: np.ndarray, U: np.ndarray) -> np.ndarray:
-    """States (N+1, nx) of x_{k+1} = A_k x_k + B_k u_k + c_k from x0 (As (N, nx, nx), Bs (N, nx, nu))."""
+    """States (N+1, nx) of x_{k+1} = A_k x_k + B_k u_k + c_k from x0 (As (N, nx, nx), Bs (N, nx, nu)).
+
+    The recursion is compiled (numba): as N small numpy matvecs it was the
+    largest Python cost of a controller sample (two rollouts per QP, 0.15 ms
+    each at N = 100, benchmarks/mpc.py profile)."""
     N, nx = U.shape[0], As.shape[-1]
     w = np.einsum("kij,kj->ki", Bs, U)
     if c is not None:
         w += _stagewise(c, N, (nx,), "c")
-    X = np.empty((N + 1, nx))
-    X[0] = x0
-    for k in range(N):  # a recursion: only the small matvec stays in the loop
-        X[k + 1] = As[k] @ X[k] + w[k]
-    return X
+    return _recursion(np.ascontiguousarray(As, dtype=float), np.ascontiguousarray(w), np.asarray(x0, float))
 
 
 SLACK_COST_UNIT = 100.0

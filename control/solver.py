@@ -57,7 +57,14 @@ class SolverSettings:
     warm_starting: bool = True
     rho: float = 0.1
     adaptive_rho: bool = True
-    adaptive_rho_interval: int = 0  # 0: OSQP chooses from the setup time
+    # 0: OSQP 1.x's default for iteration-based adaptation, 4 x check_termination
+    # iterations (its verbose header prints the value in use)
+    adaptive_rho_interval: int = 0
+    # Residual check (and possible exit) every check_termination iterations.
+    # OSQP's default 25 makes even an unchanged warm-started problem cost 25
+    # iterations; with 10 the median horizontal solve at N = 100 takes 20 and the
+    # first-input error against clarabel stays as before (benchmarks/mpc.py).
+    check_termination: int = 10
     verbose: bool = False
     iter_budget: int = 0
     check_dualgap: bool = False
@@ -125,12 +132,12 @@ class OSQPSolver:
         As = sp.csc_matrix((self._scaled_A(A), A.indices, A.indptr), shape=A.shape)
         # The first (cold) solve happens before the manoeuvre is engaged and may
         # take longer; every later solve gets the per-sample limit.
-        self._solver.setup(Ps, self._D * qp.q, As, self._Einv * qp.l, self._Einv * qp.u, verbose=s.verbose,
-                           eps_abs=s.eps_abs,
-                           eps_rel=s.eps_rel, max_iter=s.max_iter, time_limit=_limit(s.first_time_limit),
-                           polishing=s.polishing, warm_starting=s.warm_starting, rho=s.rho,
-                           adaptive_rho=s.adaptive_rho, adaptive_rho_interval=s.adaptive_rho_interval,
-                           check_dualgap=s.check_dualgap, **dict(s.extra))
+        kw = dict(verbose=s.verbose, eps_abs=s.eps_abs, eps_rel=s.eps_rel, max_iter=s.max_iter,
+                  time_limit=_limit(s.first_time_limit), polishing=s.polishing, warm_starting=s.warm_starting,
+                  rho=s.rho, adaptive_rho=s.adaptive_rho, adaptive_rho_interval=s.adaptive_rho_interval,
+                  check_dualgap=s.check_dualgap, check_termination=s.check_termination)
+        kw.update(dict(s.extra))  # explicit extra settings win
+        self._solver.setup(Ps, self._D * qp.q, As, self._Einv * qp.l, self._Einv * qp.u, **kw)
         self.qp = qp
         self._first_done = False
 

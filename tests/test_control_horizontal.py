@@ -229,3 +229,57 @@ def test_fixedwing_ugv_horizontal_mpc_rendezvous_plan():
     assert r.status is Status.SOLVED and r.max_slack < 1e-6
     assert np.all(r.x_pred[:, 2] >= 15.0 - 1e-5)  # fixed-wing minimum speed
     assert abs(r.x_pred[-1, 0]) < abs(x0[0]) / 4  # closing the gap within 16 s
+
+
+def test_cached_target_follows_the_disturbance_estimate(ctrl):
+    # the per-sample cache must never hand out the target of another (r, d)
+    h = ctrl.horizontal
+    rng = np.random.default_rng(8)
+    A, B = h.model.A, h.model.B
+    for _ in range(4):
+        d = rng.normal(size=h.Bd.shape[1]) * 0.1
+        r = ctrl.r + rng.normal(size=4) * 0.2
+        for _ in range(2):  # second call is served from the cache
+            xs, us = h.target(r, d)
+            np.testing.assert_allclose(A @ xs + B @ us + h.Bd @ d, xs, atol=1e-10)
+            np.testing.assert_allclose(h.cfg.H @ (xs + h.Cd @ d), r, atol=1e-10)
+        xs[:] = 99.0  # callers may modify what they get
+        assert not np.any(h.target(r, d)[0] == 99.0)
+
+
+def test_terminal_level_touches_the_binding_limit(ctrl):
+    # independent check of the ellipsoid level: the boundary point maximising the
+    # binding row reaches that row's limit exactly, and no row is exceeded
+    h = ctrl.horizontal
+    cfg = h.cfg
+    xs, us = h.target(ctrl.r)
+    c = h.terminal_level(xs, us)
+    P = h.lqr.P
+    rows = np.vstack([cfg.G, -h.lqr.K])
+    lo = np.concatenate([cfg.g_lb - cfg.G @ xs, cfg.u_lb - us])
+    hi = np.concatenate([cfg.g_ub - cfg.G @ xs, cfg.u_ub - us])
+    reach = []
+    for r_ in rows:
+        # maximiser of r'e on {e' P e <= c}: e = sqrt(c) P^-1 r / sqrt(r' P^-1 r)
+        v = np.linalg.solve(P, r_)
+        e = np.sqrt(c) * v / np.sqrt(r_ @ v)
+        np.testing.assert_allclose(e @ P @ e, c, rtol=1e-9)
+        reach.append(r_ @ e)
+    reach = np.array(reach)
+    slack = np.minimum(hi - reach, -lo - reach)  # symmetric ellipsoid: -e reaches -reach
+    assert np.all(slack >= -1e-9)
+    assert np.min(slack) == pytest.approx(0.0, abs=1e-9)
+
+
+def test_lqr_plan_is_the_closed_loop_recursion(ctrl):
+    h = ctrl.horizontal
+    xs, us = h.target(ctrl.r)
+    x0 = xs + np.r_[0.2, -0.1, 0.05, 0.0, 0.01, -0.01, 0.0, 0.0, 0.1, 0.01]
+    res = h.lqr_command(x0, ctrl.r)
+    X = np.empty((h.N + 1, 10))
+    X[0] = x0
+    for k in range(h.N):
+        u = us - h.lqr.K @ (X[k] - xs)
+        np.testing.assert_allclose(res.u_pred[k], u, atol=1e-12)
+        X[k + 1] = h.model.A @ X[k] + h.model.B @ u
+    np.testing.assert_allclose(res.x_pred, X, atol=1e-12)

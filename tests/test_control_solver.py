@@ -130,3 +130,29 @@ def test_unfinished_steps_are_replayed_explicitly_then_aborted():
         c = log.commands[age]
         assert c.phi == pytest.approx(plan["h"][age][0]) and c.theta == pytest.approx(plan["h"][age][1])
         assert c.vz == pytest.approx(plan["v"][age][0])
+
+
+def test_rollout_is_the_model_recursion():
+    from control.linear_mpc import rollout
+    rng = np.random.default_rng(4)
+    N, nx, nu = 30, 5, 2
+    As, Bs = rng.normal(size=(N, nx, nx)) * 0.4, rng.normal(size=(N, nx, nu))
+    U, x0, c = rng.normal(size=(N, nu)), rng.normal(size=nx), rng.normal(size=(N, nx))
+    X = rollout(As, Bs, c, x0, U)
+    x = x0.copy()
+    np.testing.assert_array_equal(X[0], x0)
+    for k in range(N):
+        x = As[k] @ x + Bs[k] @ U[k] + c[k]
+        np.testing.assert_allclose(X[k + 1], x, rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(rollout(As, Bs, None, x0, U)[1], As[0] @ x0 + Bs[0] @ U[0], atol=1e-12)
+
+
+def test_check_termination_interval_reaches_osqp():
+    _, qp = _vertical_qp()
+    for interval in (5, 10, 25):
+        sol = OSQPSolver(qp, SolverSettings(check_termination=interval, polishing=False)).solve()
+        assert sol.status is Status.SOLVED
+        assert sol.iterations % interval == 0  # OSQP can only stop at a check
+    # an explicit extra setting overrides the field
+    s = OSQPSolver(qp, SolverSettings(check_termination=10, polishing=False, extra=(("check_termination", 7),)))
+    assert s.solve().iterations % 7 == 0
