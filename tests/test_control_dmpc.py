@@ -2,7 +2,6 @@
 centralized problem, plan shifting/extrapolation, and behaviour when plans stop arriving."""
 from __future__ import annotations
 
-import math
 from dataclasses import replace
 
 import numpy as np
