@@ -2,6 +2,7 @@
 centralized problem, plan shifting/extrapolation, and behaviour when plans stop arriving."""
 from __future__ import annotations
 
+import math
 from dataclasses import replace
 
 import numpy as np
@@ -250,3 +251,20 @@ def test_commloss_break_with_stopping_boat_centralized_hold_violates():
     assert h.violation > VIOLATION_TOL_M and 4.0 <= h.violation_at[0] <= 9.0
     assert h.aborts >= 1
     assert d.landed and d.aborts == 0 and d.violation <= VIOLATION_TOL_M
+
+
+def test_centralized_boat_prediction_as_plan():
+    from types import SimpleNamespace
+
+    from tools.sim.central_hold import predicted_boat_plan
+    N, dt = SETUP.N, SETUP.dt
+    X = np.zeros((N + 1, 10))
+    X[:, 8] = 2.0 + 0.1 * np.arange(N + 1)  # speeding up by 1 m/s^2
+    X[:, 9] = math.pi / 2  # heading north (dchi from psi0 = 0)
+    U = np.tile([3.0, 0.2, 2.5, 0.1], (N, 1))
+    p = predicted_boat_plan(4.0, SETUP, SimpleNamespace(horizontal=SimpleNamespace(x_pred=X, u_pred=U)))
+    k = np.arange(N + 1) * dt
+    np.testing.assert_allclose(p.pos[:, 1], 2.0 * k + 0.5 * k**2, atol=1e-9)  # exact for linear speed
+    np.testing.assert_allclose(p.pos[:, 0], 0.0, atol=1e-9)
+    np.testing.assert_allclose(p.vel[:, 1], X[:, 8])
+    assert p.t0 == 4.0 and p.sender == "boat" and np.array_equal(p.u, U[:, 2:4])
