@@ -39,8 +39,8 @@ PLAN_HOLD_S = 3.0      # s a node acts on the other's last plan (thesis break: 2
 FRESH_AGE_S = 0.25     # s: link data this recent counts as fresh (10 Hz GNSS: 0.1 s, 0.2 s with one packet
                        # lost); later the filter has extrapolated the boat and its sigma has grown
 DR_SIGMA_RATE = 0.03   # m/s: growth of the relative-position 1-sigma while dead-reckoning (assumed
-                       # boat plan-tracking error plus own-navigation drift; measured in the 2.5 s break:
-                       # <= 0.09 m after 2.3 s, vs 0.2-0.4 m for the EKF extrapolation)
+                       # boat plan-tracking error plus own-navigation drift; measured in the 2.5 s break, 6 runs:
+                       # <= 0.1 m after 2.4 s, vs 0.19-0.43 m for the EKF extrapolation)
 
 
 @dataclass(frozen=True)
