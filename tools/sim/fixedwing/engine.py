@@ -70,6 +70,32 @@ class _NavErrors:
         return self.e
 
 
+X3_MODE = "observer"
+X3_GAIN = 0.0
+
+
+class CourseObserver:
+    """Second state x3 of the identified C.1 course model, propagated through that model
+    with the applied course commands (ZOH over one controller sample) and reset to the
+    measured course each sample; x3 is corrected by l_gain times the course prediction error."""
+
+    def __init__(self, p, dt: float, l_gain: float = 0.0):
+        from control.models.linear import LinearModel, c2d_zoh
+        A = np.array([[-p.k1, p.k2], [-p.k3, p.k4]])
+        B = np.array([[p.k1], [p.k3]])
+        m = c2d_zoh(LinearModel(A, B, ("chi", "x3"), ("chi_cmd",)), dt)
+        self.A, self.B, self.l = m.A, m.B[:, 0], float(l_gain)
+        self.x = None
+
+    def update(self, chi_meas: float, chi_cmd_prev: float) -> float:
+        if self.x is None:
+            self.x = np.array([chi_meas, 0.0])
+            return 0.0
+        pred = self.A @ self.x + self.B * chi_cmd_prev
+        self.x = np.array([chi_meas, pred[1] + self.l * (chi_meas - pred[0])])
+        return float(self.x[1])
+
+
 @dataclass
 class _CarNav:
     t: float
@@ -122,6 +148,7 @@ def run_fixedwing_landing(sc: FixedWingScenario, controller: str = "mpc", seed: 
     u_car = np.array([0.0, 0.0])
     car_cmd_t = -math.inf
     car_x0 = None
+    course_obs = CourseObserver(fw, sc.ctrl_dt, l_gain=X3_GAIN)
     uav_err = _NavErrors([nav.v, nav.a, nav.gamma, nav.chi, nav.roll], nav.tau_s, sc.ctrl_dt, nav_rng)
     car_err = _NavErrors([nav.v, nav.a, nav.chi], nav.tau_s, GNSS_DIV_S, nav_rng)
 
@@ -180,8 +207,11 @@ def run_fixedwing_landing(sc: FixedWingScenario, controller: str = "mpc", seed: 
             ev, ea, egam, echi, eroll = uav_err.next()
             v_m, a_m, gamma_m, chi_m, roll_m = tru.v + ev, tru.a + ea, tru.gamma + egam, tru.chi + echi, tru.roll + eroll
             chi_dot_m = -9.80665 * math.tan(roll_m) / max(v_m, 1.0)
-            # the C.1 course model's second state from the course rate and the last command
-            x3 = (chi_dot_m + fw.k1 * (chi_m - u_uav[2])) / fw.k2
+            if X3_MODE == "observer":
+                x3 = course_obs.update(chi_m, u_uav[2])
+            else:
+                # the C.1 course model's second state from the course rate and the last command
+                x3 = (chi_dot_m + fw.k1 * (chi_m - u_uav[2])) / fw.k2
             age_car = t - car_nav.t
             # The MPC sees the along-track closing speed as v_uav - v_ugv. Both speeds carry
             # their own nav errors, while the filtered relative velocity (RTK + Doppler) is
