@@ -157,7 +157,7 @@ class FixedWingVHController:
         """x_h: reduced horizontal state [dx, dy, v_uav, a_uav, chi_uav, x3, v_ugv, a_ugv, chi_ugv];
         h (m above the deck), gamma (rad). Command [a_uav, gamma_cmd, chi_uav, a_ugv, chi_ugv]."""
         t0 = time.perf_counter()
-        s, vc = self.setup, self.vcfg
+        vc = self.vcfg
         x_h = np.asarray(x_h, float)
         if h <= vc.h_cut:
             return FixedWingStep(Status.MOTOR_CUTOFF, np.zeros(5), None, None, time.perf_counter() - t0)
