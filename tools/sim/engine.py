@@ -78,6 +78,9 @@ class RunResult:
     ekf_rejected: dict = field(default_factory=dict)
     clipped: int = 0
     violation_at: tuple | None = None  # (t s, dx m, dy m, h m) where the zone was entered deepest
+    cpu_time: float = 0.0   # CPU seconds of the run (process time: insensitive to other load on the machine)
+    pauses: int = 0         # descents paused on an uncertain relative estimate (supervisor PAUSE)
+    climbs: int = 0         # samples bridged by climbing after an infeasible vertical QP
 
     @property
     def first_attempt(self) -> bool:
@@ -131,7 +134,7 @@ def run_landing(sc: Scenario, controller: str = "mpc", seed: int = 0, gnss: str 
                 start: Start | None = None, supervisor: SupervisorConfig | None = None,
                 record: bool = True) -> RunResult:
     """Simulate one landing attempt sequence (with retries) until touchdown, give-up or sc.t_max."""
-    wall0 = time.perf_counter()
+    wall0, cpu0 = time.perf_counter(), time.process_time()
     rng = np.random.default_rng(seed)
     env_rng, sens_rng, link_rng, gnss_rng = (np.random.default_rng(s) for s in rng.integers(0, 2**63, 4))
     start = start or draw_start(sc, rng)
@@ -307,4 +310,6 @@ def run_landing(sc: Scenario, controller: str = "mpc", seed: int = 0, gnss: str 
         touchdown_err=None if td is None else td[2], min_margin=min_margin, violation=viol,
         sim_time=plant.t, wall_time=time.perf_counter() - wall0, contact_before_cutoff=contact, trace=trace,
         gnss_counts=dict(gnss_src.counts), link_stats=dict(uplink.stats), ekf_rejected=dict(ekf.rejected),
-        clipped=sup.clipped, violation_at=viol_at)
+        clipped=sup.clipped, violation_at=viol_at, cpu_time=time.process_time() - cpu0,
+        pauses=sum(e.kind == "mode" and e.mode == Mode.PAUSE.value for e in sup.events),
+        climbs=sum(e.kind == "climb" for e in sup.events))

@@ -39,7 +39,8 @@ def run_record(r: RunResult) -> dict:
             "landed": r.landed, "attempts": r.attempts, "aborts": r.abort_reasons,
             "touchdown_t_s": _f(r.touchdown_t), "touchdown_vz_mps": _f(r.touchdown_vz),
             "touchdown_err_m": _f(r.touchdown_err), "min_margin_m": _f(r.min_margin),
-            "violation_m": _f(r.violation), "violation_at_t_dx_dy_h": r.violation_at, "gnss_epochs": r.gnss_counts}
+            "violation_m": _f(r.violation), "violation_at_t_dx_dy_h": r.violation_at, "gnss_epochs": r.gnss_counts,
+            "pauses": getattr(r, "pauses", 0), "climb_samples": getattr(r, "climbs", 0)}
 
 
 def summarize(results: list[RunResult], wall_s: float | None = None, vz_min: float = TOUCHDOWN_VZ_MIN,
@@ -56,6 +57,7 @@ def summarize(results: list[RunResult], wall_s: float | None = None, vz_min: flo
     solver = solver[np.isfinite(solver)]
     sim_t = sum(r.sim_time for r in results)
     wall = sum(r.wall_time for r in results) if wall_s is None else wall_s
+    cpu = sum(getattr(r, "cpu_time", 0.0) for r in results)
     reasons = Counter()
     for r in results:
         for a in r.abort_reasons:
@@ -80,6 +82,10 @@ def summarize(results: list[RunResult], wall_s: float | None = None, vz_min: flo
         "solver_ms_p50": _f(np.percentile(solver, 50)) if solver.size else None,
         "solver_ms_p99": _f(np.percentile(solver, 99)) if solver.size else None,
         "realtime_factor": _f(sim_t / wall) if wall > 0 else None,
+        # simulated s per CPU s of the runs: the realtime factor of an otherwise idle machine
+        "cpu_realtime_factor": _f(sim_t / cpu) if cpu > 0 else None,
+        "paused_runs": int(sum(getattr(r, "pauses", 0) > 0 for r in results)),
+        "climb_samples": int(sum(getattr(r, "climbs", 0) for r in results)),
         "abort_reasons": dict(reasons),
         "gnss_epochs": dict(sum((Counter(r.gnss_counts) for r in results), Counter())),
     }
