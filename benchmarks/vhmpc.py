@@ -13,6 +13,7 @@ separately and excluded. Last line: one JSON object.
 from __future__ import annotations
 
 import json
+import os
 import time
 
 import numpy as np
@@ -287,6 +288,9 @@ def main():
     out["max_step_solution_diff_vs_osqp_eps1e-4"] = round(float(max(diffs)), 6)
     out["max_solution_diff_vs_osqp"] = accuracy(prob, (50, 100, 200))
     out["benchmark_s"] = round(time.perf_counter() - t0, 1)
+    # timings are wall/CPU on a shared machine: the load they were taken at
+    out["load_avg_1_5_15min"] = [round(v, 2) for v in os.getloadavg()]
+    out["cpu_count"] = os.cpu_count()
     print(json.dumps(out))
 
 

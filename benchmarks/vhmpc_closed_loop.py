@@ -24,6 +24,7 @@ shrinking by one per sample). Last line: one JSON object.
 from __future__ import annotations
 
 import json
+import os
 import time
 from dataclasses import replace
 
@@ -265,6 +266,9 @@ def main():
     overshoot_section(out)
     fixedwing_section(out)
     out["benchmark_s"] = round(time.perf_counter() - t0, 1)
+    # timings are wall/CPU on a shared machine: the load they were taken at
+    out["load_avg_1_5_15min"] = [round(v, 2) for v in os.getloadavg()]
+    out["cpu_count"] = os.cpu_count()
     print(json.dumps(out))
 
 
