@@ -18,16 +18,17 @@ iterations per step at N = 100 (warm), horizontal and vertical, so the tail
 can be read without timing noise.
 
 Where the tail comes from (measured on the QPs of this run): the slow steps
-(more than 200 iterations of both QPs together: 18 of 392) are mostly those where the pitch
-plan rides its state limit |theta| <= 0.25 rad while the pitch command sits
-at, or within ~3e-4 rad of, its identical limit (k_theta = 1, so the two
-limits coincide at steady state): a nearly degenerate active set. ADMM then
-plateaus with a primal residual just above its tolerance, and OSQP's polish
-(rank-deficient reduced KKT) fails on all of the 30 slowest QPs. Without the
-attitude state rows the horizontal tail drops to p99 ~150, max ~275 (the
-vertical QP's own tail, up to ~900, remains). No OSQP setting tried (rho, adaptive-rho interval/tolerance/mode, Ruiz iterations, sigma,
-alpha, row/column/cost scalings, slack weights, dual warm-start variants)
-removed the tail without a larger first-input error against clarabel.
+(more than 200 iterations of both QPs together: 18 of 392) are mostly those
+where the pitch plan rides its state limit |theta| <= 0.25 rad while the pitch
+command sits at, or within ~3e-4 rad of, its identical limit (k_theta = 1, so
+the two limits coincide at steady state): a nearly degenerate active set. ADMM
+then plateaus with a primal residual just above its tolerance, and OSQP's
+polish (rank-deficient reduced KKT) fails on all of the 30 slowest QPs.
+Without the attitude state rows the horizontal tail drops to p99 ~150, max
+~275 (the vertical QP's own tail, up to ~900, remains). No OSQP setting tried
+(rho, adaptive-rho interval/tolerance/mode, Ruiz iterations, sigma, alpha,
+row/column/cost scalings, slack weights, dual warm-start variants) removed the
+tail without a larger first-input error against clarabel.
 Prints one JSON object as its last line.
 """
 from __future__ import annotations
