@@ -14,6 +14,7 @@ import numpy as np
 
 from control.horizontal import HorizontalMPC
 from control.landing_fw import FixedWingLandingController, FixedWingSetup, fw_horizontal_config
+from control.models.fixedwing import FixedWingParams
 from control.safety import SafetyZone
 from control.solver import SolverSettings
 
@@ -33,8 +34,10 @@ SETTINGS = SolverSettings(time_limit=0.0, first_time_limit=0.0)
 Q_DXDY = 5.0
 
 
-def fw_setup(ctrl_dt: float, accel_limit: float = FixedWingSetup.accel_limit) -> FixedWingSetup:
-    return FixedWingSetup(dt=ctrl_dt, zone=PLAN_ZONE, settings=SETTINGS, accel_limit=accel_limit)
+def fw_setup(ctrl_dt: float, accel_limit: float = FixedWingSetup.accel_limit,
+             fw: FixedWingParams | None = None) -> FixedWingSetup:
+    return FixedWingSetup(dt=ctrl_dt, zone=PLAN_ZONE, settings=SETTINGS, accel_limit=accel_limit,
+                          fw=fw or FixedWingParams())
 
 
 class InterSampleVertical:
@@ -68,11 +71,15 @@ class InterSampleVertical:
         return self.inner.solve(x0, dx[pick], dy[pick], **kw)
 
 
-def _mpc(setup: FixedWingSetup):
+def _mpc(setup: FixedWingSetup, uav_accel_limit: float | None = None):
     c = FixedWingLandingController(setup)
     cfg = fw_horizontal_config(setup)
     cfg.Q = cfg.Q.copy()
     cfg.Q[0, 0] = cfg.Q[1, 1] = Q_DXDY
+    if uav_accel_limit is not None:  # the UAV's own limit: command (input 0) and state (row 1)
+        a = float(uav_accel_limit)
+        cfg.u_lb, cfg.u_ub, cfg.g_lb, cfg.g_ub = (np.array(v, float) for v in (cfg.u_lb, cfg.u_ub, cfg.g_lb, cfg.g_ub))
+        cfg.u_lb[0], cfg.u_ub[0], cfg.g_lb[1], cfg.g_ub[1] = -a, a, -a, a
     c.horizontal = HorizontalMPC(c.h_model, cfg)
     c.vertical = InterSampleVertical(c.vertical)
     return c, lambda step: float(setup.N)
@@ -81,7 +88,7 @@ def _mpc(setup: FixedWingSetup):
 VH_T_MAX = 1e9  # s: the VH horizon searches are bounded by VHConfig.max_trials only (determinism)
 
 
-def _vhmpc(setup: FixedWingSetup):
+def _vhmpc(setup: FixedWingSetup, uav_accel_limit: float | None = None):
     from control.vhmpc.fixedwing import FixedWingVHConfig, FixedWingVHController
     from control.vhmpc.outer import VHConfig
     d = FixedWingVHConfig()
@@ -96,7 +103,7 @@ def _vhmpc(setup: FixedWingSetup):
     return c, horizon_of
 
 
-def _pd(setup: FixedWingSetup):
+def _pd(setup: FixedWingSetup, uav_accel_limit: float | None = None):
     from control.pd_fw import FixedWingPDController
     c = FixedWingPDController(setup)
     return c, c.horizon_of
@@ -113,14 +120,17 @@ NOTES = {"mpc": "mpc: fixed-horizon decoupled MPC of 4.3 (control.landing_fw, N 
 FW_CONTROLLERS = tuple(FACTORIES)
 
 
-def make_fw_controller(name: str, ctrl_dt: float, accel_limit: float = FixedWingSetup.accel_limit):
+def make_fw_controller(name: str, ctrl_dt: float, accel_limit: float = FixedWingSetup.accel_limit,
+                       fw: FixedWingParams | None = None, uav_accel_limit: float | None = None):
     """(controller, horizon_of(step) -> samples) for a controller name; accel_limit (m/s^2)
-    bounds both vehicles' acceleration commands."""
+    bounds both vehicles' acceleration commands; fw: the UAV model the controller uses
+    (default: the C.1 parameters); uav_accel_limit: a tighter UAV acceleration limit for the
+    plan (m/s^2; 'mpc' only)."""
     try:
         f = FACTORIES[name]
     except KeyError:
         raise ValueError(f"unknown fixed-wing controller {name!r}; available: {', '.join(FACTORIES)}") from None
-    return f(fw_setup(ctrl_dt, accel_limit))
+    return f(fw_setup(ctrl_dt, accel_limit, fw), uav_accel_limit)
 
 
 def fw_controller_note(name: str, ctrl_dt: float) -> str:

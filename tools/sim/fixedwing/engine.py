@@ -27,6 +27,7 @@ from ..gnss_model import ErrorModelGnss
 from ..link import Link
 from .controllers import EVAL_ZONE, make_fw_controller
 from .estimator import RelativeKF
+from .identify import rascal_jsbsim_params
 from .plants import CarPlant, make_plant
 from .scenario import FixedWingScenario
 
@@ -70,6 +71,11 @@ class _NavErrors:
         return self.e
 
 
+# The model-based controllers plan with the course model identified on the plant they fly
+# (tools.sim.fixedwing.identify); the PD keeps its own C.1-based gain design.
+MODEL_FOR_PLANT = {"jsbsim": rascal_jsbsim_params()}
+MODEL_BASED = ("mpc", "vhmpc")
+UAV_ACCEL_FOR_PLANT = {}
 X3_MODE = "observer"
 X3_GAIN = 0.0
 
@@ -118,7 +124,9 @@ def run_fixedwing_landing(sc: FixedWingScenario, controller: str = "mpc", seed: 
     nav_rng, link_rng, gnss_rng = (np.random.default_rng(s) for s in rng.integers(0, 2**63, 3))
     start = start or draw_fw_start(sc, rng)
     uav_plant, plant_name = make_plant(plant or sc.plant, sc.wind_enu)
-    ctrl, horizon_of = make_fw_controller(controller, sc.ctrl_dt, sc.accel_limit)
+    fw_model = MODEL_FOR_PLANT.get(plant_name) if controller in MODEL_BASED else None
+    ctrl, horizon_of = make_fw_controller(controller, sc.ctrl_dt, sc.accel_limit, fw_model,
+                                         UAV_ACCEL_FOR_PLANT.get(plant_name))
     s = ctrl.setup
     cfg = supervisor or FwSupervisorConfig(runway_end_m=sc.runway_length_m - sc.stop_margin_m, zone=EVAL_ZONE)
     sup = FixedWingSupervisor(ctrl, cfg)
