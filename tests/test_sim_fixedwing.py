@@ -185,3 +185,18 @@ def test_cli_fixedwing_car(tmp_path):
     bad = p.parse_args(["sim", "--plant", "model", "-o", str(tmp_path / "z")])
     with pytest.raises(ValueError, match="--plant applies"):
         bad.func(bad)
+
+
+def test_course_model_identified_on_the_jsbsim_rascal():
+    """The constants the controllers use on --plant jsbsim are what the identification gives,
+    and they fit the JSBSim autopilot's course response far better than the thesis' C.1."""
+    pytest.importorskip("jsbsim")
+    from tools.sim.fixedwing.identify import RASCAL_JSBSIM_COURSE, identify_rascal_course
+    from tools.sim.fixedwing.jsbsim_plant import RascalPlant, resolve_root
+    try:
+        root = resolve_root()
+    except OSError as e:
+        pytest.skip(f"shared JSBSim data not present: {e}")
+    k, rms, rms_c1 = identify_rascal_course(RascalPlant(root))
+    assert np.allclose(k, RASCAL_JSBSIM_COURSE, rtol=1e-3)
+    assert rms < 0.03 and rms_c1 > 4 * rms
