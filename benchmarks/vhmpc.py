@@ -3,7 +3,7 @@
 Ours = control.vhmpc.StageOSQP (OSQP's ADMM on the forward-recursive stage
 factorization); peers = stock osqp 1.1.3 with a new setup per horizon (a) and
 with one cached workspace per horizon (b). Same settings for all (eps 1e-4,
-check_termination 10, adaptive rho every 50 iterations at tolerance 2: VHConfig's
+check_termination 5, adaptive rho every 50 iterations at tolerance 2: VHConfig's
 defaults; a sub-run repeats the N ~ 100 case at osqp's 25 / 5). Problem: the
 quadcopter/boat horizontal VH-MPC (control.vhmpc.scenarios) and an LTV
 variant linearized about a turning heading (a new model every sample, so no
@@ -25,7 +25,7 @@ from control.vhmpc.outer import VHConfig
 from control.vhmpc.scenarios import ltv_quadboat_models, quadboat_initial_horizon, quadboat_vh
 
 EPS = 1e-4
-CHECK, RHO_TOL = 10, 2.0  # VHConfig's defaults (osqp's: 25, 5; the "osqp_defaults" sub-run)
+CHECK, RHO_TOL = 5, 2.0  # VHConfig's defaults (osqp's: 25, 5; the "osqp_defaults" sub-run)
 SET = ADMMSettings(eps_abs=EPS, eps_rel=EPS, check_termination=CHECK, adaptive_rho_tolerance=RHO_TOL)
 OSQP_KW = dict(verbose=False, eps_abs=EPS, eps_rel=EPS, check_termination=CHECK, adaptive_rho_interval=50,
                adaptive_rho_tolerance=RHO_TOL, polishing=False, warm_starting=True)

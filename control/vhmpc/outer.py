@@ -72,11 +72,12 @@ class VHConfig:
     max_trials: int = 50
     # Near the feasibility boundary ADMM converges slowly; an unconverged trial
     # counts as infeasible, so a trial is capped well below OSQP's 4000. Checks are
-    # cheap in the compiled loop (every 10 iterations instead of OSQP's 25) and a
-    # refactor costs ~0.1 ms, so rho adapts at a tighter tolerance than OSQP's 5
-    # (benchmarks/vhmpc.py: ~60 instead of 150 iterations per 3-horizon step).
+    # cheap in the compiled loop (~20 us at N = 100, under one iteration: every 5
+    # iterations instead of OSQP's 25) and a refactor costs ~0.1 ms, so rho adapts at
+    # a tighter tolerance than OSQP's 5 (benchmarks/vhmpc.py, 3-horizon steps:
+    # 62 / 67 iterations at N ~ 100 / 200, at most 75, instead of 150 / 75).
     settings: ADMMSettings = field(default_factory=lambda: ADMMSettings(
-        eps_abs=1e-4, eps_rel=1e-4, max_iter=500, check_termination=10, adaptive_rho_tolerance=2.0))
+        eps_abs=1e-4, eps_rel=1e-4, max_iter=500, check_termination=5, adaptive_rho_tolerance=2.0))
 
 
 class VHMPC:
