@@ -4,12 +4,17 @@ realtime_factor = simulated seconds / wall seconds over a few quad-boat landings
 (plant RK4 at 50 Hz, IMU, GNSS error model, link, cooperative EKF at 50 Hz, heave
 estimator, supervisor + MPC at 10 Hz). The controller's share is measured from
 its step times, giving the factor of everything else (sim_only_realtime_factor).
+The machine is shared: wall-clock factors drop with other load, so the same factors
+are also given per CPU second of this process (cpu_realtime_factor, the factor of an
+otherwise idle core; controller CPU from the steps' thread CPU time), with the load.
 Peer: control.sim.simulate_landing (truth-state feedback, no sensors, no EKF) on
-the same starts, in the same run. Last line: one JSON object.
+the same starts, in the same run. Usage: python benchmarks/sim.py [mpc|vhmpc].
+Last line: one JSON object.
 """
 from __future__ import annotations
 
 import json
+import os
 import sys
 import time
 from pathlib import Path
@@ -31,14 +36,17 @@ STARTS = [Start(-15.0, 6.0, 8.0, 1.0), Start(10.0, -8.0, 10.0, 0.5), Start(-6.0,
 def main(controller: str = "mpc") -> dict:
     sc = get_scenario("quad-boat")
     run_landing(sc, controller, seed=0, start=STARTS[0])  # warm numba/osqp caches
-    sim_t = wall = ctrl = 0.0
+    sim_t = wall = ctrl = cpu = ctrl_cpu = 0.0
     landed = 0
+    load0 = os.getloadavg()[0]
     for k, s in enumerate(STARTS):
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         r = run_landing(sc, controller, seed=k, start=s)
         wall += time.perf_counter() - t0
+        cpu += time.process_time() - c0
         sim_t += r.sim_time
         ctrl += float(np.nansum(r.trace["solver_ms"])) / 1e3
+        ctrl_cpu += float(np.nansum(r.trace.get("solver_cpu_ms", np.nan))) / 1e3
         landed += r.landed
     peer_t = peer_wall = 0.0
     for s in STARTS:
@@ -55,6 +63,10 @@ def main(controller: str = "mpc") -> dict:
             "simulated_s": round(sim_t, 1), "wall_s": round(wall, 2), "realtime_factor": round(ours, 1),
             "controller_share": round(ctrl / wall, 3),
             "sim_only_realtime_factor": round(sim_t / max(wall - ctrl, 1e-9), 1),
+            "cpu_s": round(cpu, 2), "cpu_realtime_factor": round(sim_t / cpu, 1),
+            "controller_cpu_share": round(ctrl_cpu / cpu, 3),
+            "sim_only_cpu_realtime_factor": round(sim_t / max(cpu - ctrl_cpu, 1e-9), 1),
+            "load_avg_1min": [round(load0, 2), round(os.getloadavg()[0], 2)],
             "peer": "control.sim.simulate_landing (no sensors/EKF)", "peer_realtime_factor": round(peer, 1),
             "ratio_vs_peer": round(ours / peer, 3), "goal_realtime_factor": 50, "warmup_s_included": WARMUP_S}
 

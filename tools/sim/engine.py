@@ -178,8 +178,8 @@ def run_landing(sc: Scenario, controller: str = "mpc", seed: int = 0, gnss: str 
     gyro = np.zeros(3)
     boat_cmd_t = WARMUP_S
 
-    T = {k: [] for k in ("t", "dx", "dy", "h_rel", "mode", "horizon", "solver_ms", "est_dx", "est_dy", "gnss",
-                         "rel_sigma")}
+    T = {k: [] for k in ("t", "dx", "dy", "h_rel", "mode", "horizon", "solver_ms", "solver_cpu_ms", "est_dx",
+                         "est_dy", "gnss", "rel_sigma")}
     n_steps = int(round((sc.t_max + WARMUP_S) / dt))
     n_heave_fit = int(round(1.0 / dt))                    # boat's heave model refit: 1 Hz
     n_gnss = int(round(1.0 / (sc.gnss.rate_hz * dt)))
@@ -273,8 +273,9 @@ def run_landing(sc: Scenario, controller: str = "mpc", seed: int = 0, gnss: str 
                 T["dx"].append(dx), T["dy"].append(dy), T["h_rel"].append(plant.drone[2] - plant.deck_z())
                 T["mode"].append(res.mode.value)
                 T["horizon"].append(horizon_of(st) if st is not None else np.nan)
-                T["solver_ms"].append(1e3 * st.solve_time if st is not None and st.status.value != "motor_cutoff"
-                                      else np.nan)
+                solved = st is not None and st.status.value != "motor_cutoff"
+                T["solver_ms"].append(1e3 * st.solve_time if solved else np.nan)
+                T["solver_cpu_ms"].append(1e3 * st.cpu_time if solved else np.nan)
                 T["est_dx"].append(rel.pos[0]), T["est_dy"].append(rel.pos[1]), T["gnss"].append(quality)
                 T["rel_sigma"].append(rel_sigma)
             if res.mode == Mode.TOUCHDOWN:

@@ -55,6 +55,9 @@ def summarize(results: list[RunResult], wall_s: float | None = None, vz_min: flo
     solver = np.concatenate([r.trace["solver_ms"] for r in results if r.trace]) if results and results[0].trace \
         else np.array([])
     solver = solver[np.isfinite(solver)]
+    solver_cpu = np.concatenate([r.trace.get("solver_cpu_ms", []) for r in results if r.trace]) if results \
+        and results[0].trace else np.array([])
+    solver_cpu = solver_cpu[np.isfinite(solver_cpu)]
     sim_t = sum(r.sim_time for r in results)
     wall = sum(r.wall_time for r in results) if wall_s is None else wall_s
     cpu = sum(getattr(r, "cpu_time", 0.0) for r in results)
@@ -81,6 +84,9 @@ def summarize(results: list[RunResult], wall_s: float | None = None, vz_min: flo
         "min_safety_margin_m": _f(min(r.min_margin for r in results)) if n else None,
         "solver_ms_p50": _f(np.percentile(solver, 50)) if solver.size else None,
         "solver_ms_p99": _f(np.percentile(solver, 99)) if solver.size else None,
+        # the same steps in CPU time of the controller's thread (wall times grow with other load)
+        "solver_cpu_ms_p50": _f(np.percentile(solver_cpu, 50)) if solver_cpu.size else None,
+        "solver_cpu_ms_p99": _f(np.percentile(solver_cpu, 99)) if solver_cpu.size else None,
         "realtime_factor": _f(sim_t / wall) if wall > 0 else None,
         # simulated s per CPU s of the runs: the realtime factor of an otherwise idle machine
         "cpu_realtime_factor": _f(sim_t / cpu) if cpu > 0 else None,
