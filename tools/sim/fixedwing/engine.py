@@ -119,7 +119,7 @@ def run_fixedwing_landing(sc: FixedWingScenario, controller: str = "mpc", seed: 
     plant: 'model', 'jsbsim' or 'auto' (default: the scenario's)."""
     if gnss != "model":
         raise ValueError(f"fixedwing-car supports the error-model GNSS only (--gnss model), got {gnss!r}")
-    wall0 = time.perf_counter()
+    wall0, cpu0 = time.perf_counter(), time.process_time()
     rng = np.random.default_rng(seed)
     nav_rng, link_rng, gnss_rng = (np.random.default_rng(s) for s in rng.integers(0, 2**63, 3))
     start = start or draw_fw_start(sc, rng)
@@ -160,8 +160,8 @@ def run_fixedwing_landing(sc: FixedWingScenario, controller: str = "mpc", seed: 
     uav_err = _NavErrors([nav.v, nav.a, nav.gamma, nav.chi, nav.roll], nav.tau_s, sc.ctrl_dt, nav_rng)
     car_err = _NavErrors([nav.v, nav.a, nav.chi], nav.tau_s, GNSS_DIV_S, nav_rng)
 
-    T = {k: [] for k in ("t", "dx", "dy", "h_rel", "mode", "horizon", "solver_ms", "est_dx", "est_dy", "gnss",
-                         "car_x", "v_uav", "v_car", "gamma")}
+    T = {k: [] for k in ("t", "dx", "dy", "h_rel", "mode", "horizon", "solver_ms", "solver_cpu_ms", "est_dx", "est_dy",
+                         "gnss", "car_x", "v_uav", "v_car", "gamma")}
     n_steps = int(round((sc.t_max + WARMUP_S) / dt))
     min_margin, viol, viol_at = math.inf, -math.inf, None
     td = None
@@ -231,7 +231,9 @@ def run_fixedwing_landing(sc: FixedWingScenario, controller: str = "mpc", seed: 
             inp = FwSupervisorInput(t, x_h, float(rel.pos[2]), gamma_m, rel.t_meas, other_age_s=age_car,
                                     rel_sigma_m=rel_sigma if t - last_gnss_t < 1.0 else math.inf,
                                     car_x=car_nav.x + car_nav.v * age_car, car_y=car_nav.y)
+            c0 = time.process_time()
             res = sup.step(inp)
+            step_cpu = time.process_time() - c0
             u_uav = res.command[0:3].copy()
             if res.mode == Mode.TOUCHDOWN:
                 # motor cut at h_cut: without thrust the aircraft settles onto the roof; the
@@ -244,8 +246,9 @@ def run_fixedwing_landing(sc: FixedWingScenario, controller: str = "mpc", seed: 
                 T["mode"].append(res.mode.value)
                 st = res.step
                 T["horizon"].append(horizon_of(st) if st is not None else np.nan)
-                T["solver_ms"].append(1e3 * st.solve_time if st is not None and st.status.value != "motor_cutoff"
-                                      else np.nan)
+                solved = st is not None and st.status.value != "motor_cutoff"
+                T["solver_ms"].append(1e3 * st.solve_time if solved else np.nan)
+                T["solver_cpu_ms"].append(1e3 * step_cpu if solved else np.nan)  # supervisor + controller step
                 T["est_dx"].append(rel.pos[0]), T["est_dy"].append(rel.pos[1]), T["gnss"].append(quality)
                 T["car_x"].append(cx[0] - car_x0), T["v_uav"].append(tru.v), T["v_car"].append(cx[2])
                 T["gamma"].append(tru.gamma)
@@ -287,7 +290,7 @@ def run_fixedwing_landing(sc: FixedWingScenario, controller: str = "mpc", seed: 
         trace={k: np.asarray(v) for k, v in T.items()} if record else {},
         gnss_counts=dict(gnss_src.counts), link_stats=dict(uplink.stats),
         ekf_rejected={"out_of_order": kf.rejected_old} if kf is not None else {}, clipped=sup.clipped,
-        violation_at=viol_at, plant=plant_name, touchdown_gamma=td[3] if td else None,
+        violation_at=viol_at, cpu_time=time.process_time() - cpu0, plant=plant_name, touchdown_gamma=td[3] if td else None,
         touchdown_radius=td[4] if td else None,
         runway_used_m=(cx[0] - car_x0) if landed and car_x0 is not None else None,
         max_car_offset_m=max_car_y, runway_violation=runway_violation, crashed=crashed)
