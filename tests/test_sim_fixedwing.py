@@ -19,7 +19,7 @@ from tools.sim.fixedwing.controllers import InterSampleVertical, make_fw_control
 from tools.sim.fixedwing.engine import CourseObserver, run_fixedwing_landing
 from tools.sim.fixedwing.estimator import RelativeKF
 from tools.sim.fixedwing.montecarlo import summarize_fw, touchdown_requirements
-from tools.sim.fixedwing.plants import CarPlant, ModelPlant
+from tools.sim.fixedwing.plants import ModelPlant
 from tools.sim.fixedwing.scenario import FIXEDWING_SCENARIOS
 
 SC = FIXEDWING_SCENARIOS["fixedwing-car"]
@@ -41,9 +41,6 @@ def test_model_plant_first_order_responses_and_kinematics():
     tr = plant.step(1.0, 0.0, 0.0, 3.0)  # acceleration: a = k_a (1 - exp(-t/tau_a)), v = v0 + int a
     assert tr.a == pytest.approx(p.k_a * (1 - math.exp(-3.0 / p.tau_a)), abs=1e-6)
     assert tr.v == pytest.approx(20.0 + p.k_a * (3.0 - p.tau_a * (1 - math.exp(-3.0 / p.tau_a))), abs=1e-5)
-    car = CarPlant()
-    car.reset(0.0, 0.0, 10.0, 0.0)
-    assert car.step(0.0, 0.0, 2.0)[0] == pytest.approx(20.0, abs=1e-9)
 
 
 def test_course_observer_tracks_the_model_state_exactly():

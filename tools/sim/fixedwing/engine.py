@@ -28,7 +28,8 @@ from ..link import Link
 from .controllers import EVAL_ZONE, make_fw_controller
 from .estimator import RelativeKF
 from .identify import rascal_jsbsim_params
-from .plants import CarPlant, make_plant
+from .plants import make_plant
+from .ugv import UgvPlant
 from .scenario import FixedWingScenario
 
 WARMUP_S = 0.5           # straight, level flight before the supervisor takes over (filter converges)
@@ -143,7 +144,7 @@ def run_fixedwing_landing(sc: FixedWingScenario, controller: str = "mpc", seed: 
 
     # place the vehicles so that after the straight warm-up the offset is the drawn start
     back = (start.speed - sc.ugv_speed) * WARMUP_S
-    car = CarPlant(s.ugv)
+    car = UgvPlant(s.ugv, roof_h=roof)
     car.reset(0.0, 0.0, sc.ugv_speed, 0.0)
     tru = uav_plant.reset(start.dx - back, start.dy, roof + start.h, start.speed, 0.0)
     uplink = Link(sc.comm_delay_s, sc.comm_loss, link_rng)    # car -> UAV
@@ -261,7 +262,8 @@ def run_fixedwing_landing(sc: FixedWingScenario, controller: str = "mpc", seed: 
 
         # ---- truth: advance, then contact and safety bookkeeping
         tru = uav_plant.step(float(u_uav[0]), float(u_uav[1]), float(u_uav[2]), dt)
-        cx = car.step(float(u_car[0]), float(u_car[1]), dt)
+        car.step(float(u_car[0]), float(u_car[1]), dt)
+        cx = car.x
         t = (i + 1) * dt
         dx, dy, h_rel = tru.x - cx[0], tru.y - cx[1], tru.h - roof
         max_car_y = max(max_car_y, abs(cx[1]))

@@ -5,7 +5,7 @@
 * the JSBSim Rascal 110 with its TECS and lateral autopilots
   (tools.sim.fixedwing.jsbsim_plant.RascalPlant, optional: ``pip install jsbsim``).
 
-The car is always the UGV model (3.8) (CarPlant). Frame: runway-aligned ENU, SI units;
+The car is always the UGV model (3.8) (tools.sim.fixedwing.ugv.UgvPlant). Frame: runway-aligned ENU, SI units;
 the UAV height h is above the ground.
 """
 from __future__ import annotations
@@ -15,7 +15,7 @@ from typing import Protocol
 
 import numpy as np
 
-from control.models.fixedwing import FixedWingParams, UGVParams, fixedwing_nonlinear, ugv_nonlinear
+from control.models.fixedwing import FixedWingParams, fixedwing_nonlinear
 from control.models.linear import rk4_step
 
 from .jsbsim_plant import FwTruth
@@ -79,27 +79,6 @@ class ModelPlant:
         return FwTruth(self.t, float(x), float(y), float(h), vg, float(a), math.asin(vel[2] / vg),
                        math.atan2(vel[1], vel[0]), roll, -float(gam), float(chi), float(v), chi_dot=float(chi_dot),
                        vx=float(vel[0]), vy=float(vel[1]), vh=float(vel[2]))
-
-
-class CarPlant:
-    """UGV model (3.8): state [x, y, v, a, chi] under RK4, inputs [a_cmd, chi_cmd]."""
-
-    def __init__(self, params: UGVParams = UGVParams(), max_dt: float = 0.02):
-        self.p, self.max_dt = params, float(max_dt)
-        self.x = np.zeros(5)
-
-    def reset(self, x, y, v, chi) -> np.ndarray:
-        self.x = np.array([x, y, v, 0.0, chi], float)
-        return self.x.copy()
-
-    def step(self, a_cmd, chi_cmd, dt) -> np.ndarray:
-        u = np.array([a_cmd, chi_cmd], float)
-        n = max(1, int(math.ceil(dt / self.max_dt - 1e-9)))
-        for _ in range(n):
-            # a car cannot reverse on the runway: the speed stays >= 0
-            self.x = rk4_step(lambda x, u, t: ugv_nonlinear(x, u, t, self.p), self.x, u, dt / n)
-            self.x[2] = max(self.x[2], 0.0)
-        return self.x.copy()
 
 
 def jsbsim_available() -> tuple[bool, str]:
