@@ -197,3 +197,12 @@ def test_course_model_identified_on_the_jsbsim_rascal():
     k, rms, rms_c1 = identify_rascal_course(RascalPlant(root))
     assert np.allclose(k, RASCAL_JSBSIM_COURSE, rtol=1e-3)
     assert rms < 0.03 and rms_c1 > 4 * rms
+
+
+def test_jsbsim_plant_without_its_data_explains_the_install(tmp_path, monkeypatch):
+    from tools.sim.fixedwing.plants import make_plant
+    monkeypatch.setenv("COOPLAND_JSBSIM_ROOT", str(tmp_path))  # a root without the Rascal files
+    with pytest.raises((OSError, ImportError), match="pip install jsbsim"):
+        make_plant("jsbsim")
+    plant, name = make_plant("auto")  # auto falls back to the identified model
+    assert name == "model" and isinstance(plant, ModelPlant)

@@ -55,7 +55,8 @@ def run_fixedwing(args, out, progress=None) -> int:
               f"{s['first_attempt_rate']:.0%}, {s['safety_violations']} safety violations, {s['crashes']} crashes, "
               f"touchdown constraint met {s['touchdown_constraint_met']}/{s['landed']} (w >= "
               f"{s['touchdown_vz_required_mps']} m/s), error <= {s['touchdown_err_max_m']} m, median "
-              f"{s['time_to_land_s_median']} s, x{s['realtime_factor']} real time (CPU: x{s.get('cpu_realtime_factor')})")
+              f"{s['time_to_land_s_median']} s, x{s['realtime_factor']} real time "
+              f"(CPU: x{s.get('cpu_realtime_factor')})")
     for n in notes:
         print(n)
     print(f"wrote {out / 'summary.json'} and {page}", file=sys.stdout)

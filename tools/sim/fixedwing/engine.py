@@ -214,7 +214,8 @@ def run_fixedwing_landing(sc: FixedWingScenario, controller: str = "mpc", seed: 
                 raise RuntimeError("no fixed GNSS baseline or car state during the warm-up; scenario too lossy")
             rel = kf.estimate(t)
             ev, ea, egam, echi, eroll = uav_err.next()
-            v_m, a_m, gamma_m, chi_m, roll_m = tru.v + ev, tru.a + ea, tru.gamma + egam, tru.chi + echi, tru.roll + eroll
+            v_m, a_m, gamma_m = tru.v + ev, tru.a + ea, tru.gamma + egam
+            chi_m, roll_m = tru.chi + echi, tru.roll + eroll
             chi_dot_m = -9.80665 * math.tan(roll_m) / max(v_m, 1.0)
             if X3_MODE == "observer":
                 x3 = course_obs.update(chi_m, u_uav[2])
@@ -292,7 +293,8 @@ def run_fixedwing_landing(sc: FixedWingScenario, controller: str = "mpc", seed: 
         trace={k: np.asarray(v) for k, v in T.items()} if record else {},
         gnss_counts=dict(gnss_src.counts), link_stats=dict(uplink.stats),
         ekf_rejected={"out_of_order": kf.rejected_old} if kf is not None else {}, clipped=sup.clipped,
-        violation_at=viol_at, cpu_time=time.process_time() - cpu0, plant=plant_name, touchdown_gamma=td[3] if td else None,
+        violation_at=viol_at, cpu_time=time.process_time() - cpu0, plant=plant_name,
+        touchdown_gamma=td[3] if td else None,
         touchdown_radius=td[4] if td else None,
         runway_used_m=(cx[0] - car_x0) if landed and car_x0 is not None else None,
         max_car_offset_m=max_car_y, runway_violation=runway_violation, crashed=crashed)

@@ -56,7 +56,8 @@ def summarize_fw(sc: FixedWingScenario, results: list[FwRunResult], wall_s: floa
 
 def fw_run_record(r: FwRunResult) -> dict:
     d = run_record(r)
-    d.update(plant=r.plant, touchdown_gamma_deg=_f(None if r.touchdown_gamma is None else math.degrees(r.touchdown_gamma)),
+    gam = None if r.touchdown_gamma is None else math.degrees(r.touchdown_gamma)
+    d.update(plant=r.plant, touchdown_gamma_deg=_f(gam),
              touchdown_radius_m=_f(r.touchdown_radius), runway_used_m=_f(r.runway_used_m), crashed=r.crashed,
              runway_violation=r.runway_violation)
     return d

@@ -81,16 +81,6 @@ class ModelPlant:
                        vx=float(vel[0]), vy=float(vel[1]), vh=float(vel[2]))
 
 
-def jsbsim_available() -> tuple[bool, str]:
-    """(True, '') when the JSBSim plant can be built here, else (False, why)."""
-    try:
-        plant = make_plant("jsbsim")
-    except (ImportError, OSError, RuntimeError, ValueError) as e:
-        return False, str(e)
-    del plant
-    return True, ""
-
-
 def make_plant(choice: str, wind_enu=(0.0, 0.0, 0.0)) -> tuple[FwPlant, str]:
     """(plant, name) for 'model', 'jsbsim' or 'auto' (JSBSim when available, else the model)."""
     if choice == "model":
@@ -98,7 +88,6 @@ def make_plant(choice: str, wind_enu=(0.0, 0.0, 0.0)) -> tuple[FwPlant, str]:
     if choice not in ("jsbsim", "auto"):
         raise ValueError(f"plant must be 'auto', 'model' or 'jsbsim', got {choice!r}")
     try:
-        import jsbsim  # noqa: F401
         from .jsbsim_plant import RascalPlant
         return RascalPlant(wind_enu=wind_enu), "jsbsim"
     except (ImportError, OSError, RuntimeError) as e:

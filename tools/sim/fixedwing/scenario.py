@@ -9,8 +9,6 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field, replace
 
-import numpy as np
-
 from control.landing_fw import FixedWingSetup
 
 from ..scenarios import GnssErrorModel
