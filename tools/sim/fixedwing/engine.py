@@ -19,7 +19,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from control.supervisor import Mode
+from control.supervisor import Event, Mode
 from control.supervisor_fw import FixedWingSupervisor, FwSupervisorConfig, FwSupervisorInput, vertical_config
 
 from ..engine import VIOLATION_TOL_M, RunResult, Start
@@ -166,7 +166,7 @@ def run_fixedwing_landing(sc: FixedWingScenario, controller: str = "mpc", seed: 
     n_steps = int(round((sc.t_max + WARMUP_S) / dt))
     min_margin, viol, viol_at = math.inf, -math.inf, None
     td = None
-    contact_before_cut, crashed, runway_violation = False, False, False
+    contact_before_cut, crashed, runway_violation, go_around = False, False, False, False
     max_car_y = 0.0
     cut_t = None
     for i in range(n_steps + 1):
@@ -281,9 +281,15 @@ def run_fixedwing_landing(sc: FixedWingScenario, controller: str = "mpc", seed: 
             r = float(zone.radius(dx, dy))
             contact_before_cut = cut_t is None
             crashed = r > zone.dl
+            # a roof contact while going around (the climb had not yet lifted the aircraft
+            # clear) is not a landing, even inside the landing area
+            go_around = sup.mode in (Mode.ABORT, Mode.HOLD, Mode.FAILED)
+            if go_around and not crashed:
+                sup.events.append(Event(t, "mode", Mode.FAILED.value, f"roof contact during the go-around "
+                                                                      f"({sup.mode.value}, radius {r:.2f} m)"))
             td = (t - WARMUP_S, float(tru.vh), math.hypot(dx, dy), float(tru.gamma), r)
             break
-    landed = td is not None and not crashed
+    landed = td is not None and not crashed and not go_around
     return FwRunResult(
         seed=seed, start=start, controller=controller, gnss_mode=gnss, landed=landed,
         attempts=1 + sup.retries, aborts=sup.aborts, abort_reasons=sup.abort_reasons,
