@@ -35,6 +35,7 @@ class FwSupervisorConfig:
     oldest acceptable car data (link delay plus lost packets); gnss_sigma_max_m / gnss_grace_s:
     worst horizontal relative sigma during the descent and for how long; safe_altitude_m:
     go-around height above the roof; climb_gamma: go-around flight-path angle (rad);
+    the UAV matches the car's speed while it goes around and holds;
     altitude_gain: rad of gamma per m of height error in HOLD; speed_gain: 1/s;
     lateral_gain: rad of course per m of lateral offset from the car's line;
     danger_tol_m: measured depth inside the danger zone (``zone``) that triggers an abort;
@@ -47,7 +48,7 @@ class FwSupervisorConfig:
     gnss_sigma_max_m: float = 0.15
     gnss_grace_s: float = 0.8
     safe_altitude_m: float = 10.0
-    climb_gamma: float = math.radians(5.0)
+    climb_gamma: float = math.radians(10.0)  # the vertical MPC's gamma_max: the steepest allowed
     altitude_gain: float = 0.02
     speed_gain: float = 0.5
     lateral_gain: float = 0.02
@@ -143,11 +144,15 @@ class FixedWingSupervisor:
         line; the car returns to its reference speed on the centre line (or brakes)."""
         s, cfg = self.ctrl.setup, self.cfg
         x = np.asarray(inp.x_h, float)
-        a_uav = cfg.speed_gain * (s.v_ref - x[2])
+        # match the car's speed (within the UAV's speed range), as the quadcopter supervisor
+        # matches the boat's velocity: flying on at the reference speed while the car is
+        # faster or slower carries the climbing aircraft out over the zone's slope at low height
+        v_target = float(np.clip(x[6], s.v_min, s.v_max))
+        a_uav = cfg.speed_gain * (v_target - x[2])
         if climb:
             gam = cfg.climb_gamma
         else:
-            lim = cfg.climb_gamma
+            lim = math.radians(5.0)
             gam = float(np.clip(cfg.altitude_gain * (cfg.safe_altitude_m - inp.h), -lim, lim))
         chi_uav = -cfg.lateral_gain * (float(x[1]) + inp.car_y)
         a_car = -s.accel_limit if car_stop else cfg.speed_gain * (s.v_ref - x[6])
