@@ -162,9 +162,9 @@ class FixedWingSupervisor:
     def _health(self, inp: FwSupervisorInput) -> str:
         age = inp.t - inp.state_t
         if not (math.isfinite(age) and -1e-9 <= age <= self.cfg.max_estimate_age_s):
-            return f"estimate time stamp {inp.state_t:.3f} s is {age:.3f} s old (max {self.cfg.max_estimate_age_s} s)"
+            return f"stale estimate: time stamp {inp.state_t:.3f} s is {age:.3f} s old (max {self.cfg.max_estimate_age_s} s)"
         if not inp.other_age_s <= self.cfg.max_other_age_s:
-            return f"newest car data is {inp.other_age_s:.2f} s old (max {self.cfg.max_other_age_s} s)"
+            return f"stale car data: newest is {inp.other_age_s:.2f} s old (max {self.cfg.max_other_age_s} s)"
         return ""
 
     def step(self, inp: FwSupervisorInput) -> FwSupervisorOutput:
@@ -173,7 +173,7 @@ class FixedWingSupervisor:
             raise ValueError(f"FixedWingSupervisor.step: time {t} is not after the previous step {self._last_t}")
         self._last_t = t
         if self.mode in (Mode.ALIGN, Mode.DESCEND, Mode.ABORT, Mode.HOLD) and inp.car_x > self.cfg.runway_end_m:
-            self._transition(t, Mode.FAILED, f"runway end: car at {inp.car_x:.0f} m > {self.cfg.runway_end_m:.0f} m "
+            self._transition(t, Mode.FAILED, f"runway end reached: car at {inp.car_x:.0f} m > {self.cfg.runway_end_m:.0f} m "
                                              f"before touchdown")
         if self.mode in (Mode.ALIGN, Mode.DESCEND):
             out = self._landing_step(t, inp)
@@ -233,7 +233,7 @@ class FixedWingSupervisor:
             self._bad_gnss_since = None
         depth = float(max(zone.h_min(dx, dy), 0.0) - inp.h)
         if depth > cfg.danger_tol_m:
-            self.abort(t, f"inside the danger zone by {depth:.2f} m (dx {dx:.2f}, dy {dy:.2f}, h {inp.h:.2f})")
+            self.abort(t, f"inside the danger zone: {depth:.2f} m deep (dx {dx:.2f}, dy {dy:.2f}, h {inp.h:.2f})")
             return self._safe_step(t, inp)
         stale = self._health(inp)
         step = None
@@ -241,7 +241,8 @@ class FixedWingSupervisor:
             step = self.ctrl.step(inp.x_h, inp.h, inp.gamma)
             if step.status.value == "motor_cutoff":
                 if r > zone.dl:
-                    self.abort(t, f"touchdown height reached {r:.2f} m from the roof centre (> dl {zone.dl} m)")
+                    self.abort(t, f"touchdown height reached off the landing area: {r:.2f} m from the roof centre "
+                               f"(> dl {zone.dl} m)")
                     return self._safe_step(t, inp)
                 self._transition(t, Mode.TOUCHDOWN, f"touchdown: height above the roof {inp.h:.3f} m, motor cut")
                 c = self._last_cmd if self._last_cmd is not None else np.zeros(5)
@@ -250,7 +251,7 @@ class FixedWingSupervisor:
                 self._store_plan(step)
                 return FwSupervisorOutput(self.mode, np.asarray(step.command, float), step)
             if step.status.value == "infeasible":
-                self.abort(t, f"QP infeasible ({_message(step)})")
+                self.abort(t, f"QP infeasible: {_message(step)}")
                 return self._safe_step(t, inp)
         why = stale or f"controller step failed: {step.status.value} ({_message(step)})"
         cmd = self._replay(t, why)

@@ -94,7 +94,7 @@ def test_supervisor_go_around_retry_and_runway_end():
     ctrl, _ = make_fw_controller("mpc", 0.4)
     sup = FixedWingSupervisor(ctrl, FwSupervisorConfig(zone=SafetyZone(), runway_end_m=1000.0, max_retries=1))
     out = sup.step(_sup_input(0.4, -1.2, 0.0, 1.0))  # f_b(1.2) = 1.87 m: 0.87 m inside the danger zone
-    assert out.mode == Mode.ABORT and "danger zone by 0.87" in sup.abort_reasons[0]
+    assert out.mode == Mode.ABORT and "danger zone: 0.87 m deep" in sup.abort_reasons[0]
     assert out.command[1] == pytest.approx(math.radians(10.0))  # go-around climb at gamma_max
     out = sup.step(_sup_input(0.8, -1.2, 0.0, 9.6))
     assert out.mode == Mode.HOLD

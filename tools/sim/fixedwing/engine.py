@@ -285,8 +285,8 @@ def run_fixedwing_landing(sc: FixedWingScenario, controller: str = "mpc", seed: 
             # clear) is not a landing, even inside the landing area
             go_around = sup.mode in (Mode.ABORT, Mode.HOLD, Mode.FAILED)
             if go_around and not crashed:
-                sup.events.append(Event(t, "mode", Mode.FAILED.value, f"roof contact during the go-around "
-                                                                      f"({sup.mode.value}, radius {r:.2f} m)"))
+                sup.events.append(Event(t, "mode", Mode.FAILED.value, f"roof contact during the go-around: "
+                                                                      f"{sup.mode.value}, radius {r:.2f} m"))
             td = (t - WARMUP_S, float(tru.vh), math.hypot(dx, dy), float(tru.gamma), r)
             break
     landed = td is not None and not crashed and not go_around
