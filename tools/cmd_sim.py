@@ -15,13 +15,15 @@ from .sim.fixedwing.scenario import FIXEDWING_SCENARIOS, PLANTS
 
 def register(subparsers) -> None:
     p = subparsers.add_parser(
-        "sim", help="Monte Carlo landings of the quadcopter on a moving boat",
-        description="Closed-loop landings (nonlinear drone and boat, waves, wind, IMU, GNSS, Wi-Fi link, EKF, "
+        "sim", help="Monte Carlo landings: quadcopter on a moving boat, fixed-wing on a car",
+        description="Closed-loop landings (nonlinear drone and boat or fixed-wing and car, waves, wind, IMU, GNSS, Wi-Fi link, estimator, "
                     "supervisor + MPC) from random initial relative positions. Writes summary.json, runs.json (one record per run) and index.html.")
     p.add_argument("--scenario", default="quad-boat", choices=sorted(SCENARIOS) + sorted(FIXEDWING_SCENARIOS),
                    help="default: quad-boat; fixedwing-car: the Rascal 110 landing on a car (thesis ch. 7)")
     p.add_argument("--controller", action="append", choices=CONTROLLERS,
-                   help="mpc or vhmpc (repeat for both; default: mpc)")
+                   help="mpc (centralized fixed horizon), vhmpc (variable horizon), dmpc (distributed, quad-boat), "
+                        "pd (hybrid PD baseline of thesis 3.1), mpc-hold (centralized, flies through link loss "
+                        "on its own boat prediction: comparison only); repeat to compare; default: mpc")
     p.add_argument("--runs", type=int, default=20, help="landings per controller (default 20; thesis Fig 7.11: 300)")
     p.add_argument("--seed", type=int, default=0, help="base seed; run k uses seed*100003+k")
     p.add_argument("--gnss", choices=("model", "raw"), default="model",
