@@ -91,8 +91,16 @@ def fig_landing_map(results: list[RunResult], title: str) -> str:
     return _png(fig)
 
 
-def write_report(out_dir: Path, scenario: str, by_controller: dict, summary: dict, notes: list[str] = ()) -> Path:
-    """index.html with one section per controller; returns its path."""
+QUAD_FIGURES = ((fig_h_vs_distance, "Height above the deck vs horizontal distance, with the danger zone"),
+                (fig_dxdy, "Relative position vs time (thesis Fig 6.7)"),
+                (fig_horizon_solver, "Horizon and controller step time vs time (thesis Fig 6.9)"),
+                (fig_landing_map, "Time to land over the initial relative positions"))
+
+
+def write_report(out_dir: Path, scenario: str, by_controller: dict, summary: dict, notes: list[str] = (),
+                 figures=None) -> Path:
+    """index.html with one section per controller; returns its path. figures: (fig(results, title) ->
+    base64 PNG, caption) pairs drawn for each controller (default: the quad-boat figures)."""
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     parts = [f"<html><head><meta charset='utf-8'><title>coopland sim: {html.escape(scenario)}</title></head>"
@@ -105,10 +113,7 @@ def write_report(out_dir: Path, scenario: str, by_controller: dict, summary: dic
         parts.append(f"<h2>{html.escape(lab)}</h2><pre>{html.escape(json.dumps(summary[name], indent=1))}</pre>")
         if not recorded:
             continue
-        for fn, cap in ((fig_h_vs_distance, "Height above the deck vs horizontal distance, with the danger zone"),
-                        (fig_dxdy, "Relative position vs time (thesis Fig 6.7)"),
-                        (fig_horizon_solver, "Horizon and controller step time vs time (thesis Fig 6.9)"),
-                        (fig_landing_map, "Time to land over the initial relative positions")):
+        for fn, cap in figures or QUAD_FIGURES:
             parts.append(f"<h3>{html.escape(cap)}</h3><img src='data:image/png;base64,{fn(recorded, lab)}'/>")
     parts.append("</body></html>")
     path = out_dir / "index.html"

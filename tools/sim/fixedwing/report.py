@@ -3,13 +3,11 @@ zone (thesis Fig 7.7), dx/dy vs time, horizon and controller step time (Figs 7.1
 time to land over the initial offsets (Fig 7.11). Truth values throughout."""
 from __future__ import annotations
 
-import html
-import json
 from pathlib import Path
 
 import numpy as np
 
-from ..report import MAX_TRACES, _png, fig_dxdy, fig_horizon_solver, plt
+from ..report import MAX_TRACES, _png, fig_dxdy, fig_horizon_solver, plt, write_report
 from .controllers import EVAL_ZONE
 
 
@@ -44,24 +42,11 @@ def fig_landing_map(results, title: str) -> str:
     return _png(fig)
 
 
+FW_FIGURES = ((fig_h_vs_dx, "Height above the roof vs dx, with the danger zone (thesis Fig 7.7)"),
+              (fig_dxdy, "Relative position vs time"),
+              (fig_horizon_solver, "Horizon and controller step time vs time (thesis Figs 7.12, 7.13)"),
+              (fig_landing_map, "Time to land over the initial relative positions (thesis Fig 7.11)"))
+
+
 def write_fw_report(out_dir: Path, scenario: str, by_controller: dict, summary: dict, notes=()) -> Path:
-    out_dir = Path(out_dir)
-    out_dir.mkdir(parents=True, exist_ok=True)
-    parts = [f"<html><head><meta charset='utf-8'><title>coopland sim: {html.escape(scenario)}</title></head>"
-             f"<body style='font-family:sans-serif'><h1>Landing simulation: {html.escape(scenario)}</h1>"]
-    parts += [f"<p>{html.escape(n)}</p>" for n in notes]
-    for name, results in by_controller.items():
-        recorded = [r for r in results if r.trace]
-        lab = f"{name} ({len(results)} runs)"
-        parts.append(f"<h2>{html.escape(lab)}</h2><pre>{html.escape(json.dumps(summary[name], indent=1))}</pre>")
-        if not recorded:
-            continue
-        for fn, cap in ((fig_h_vs_dx, "Height above the roof vs dx, with the danger zone (thesis Fig 7.7)"),
-                        (fig_dxdy, "Relative position vs time"),
-                        (fig_horizon_solver, "Horizon and controller step time vs time (thesis Figs 7.12, 7.13)"),
-                        (fig_landing_map, "Time to land over the initial relative positions (thesis Fig 7.11)")):
-            parts.append(f"<h3>{html.escape(cap)}</h3><img src='data:image/png;base64,{fn(recorded, lab)}'/>")
-    parts.append("</body></html>")
-    path = out_dir / "index.html"
-    path.write_text("\n".join(parts), encoding="utf-8")
-    return path
+    return write_report(out_dir, scenario, by_controller, summary, notes, figures=FW_FIGURES)
