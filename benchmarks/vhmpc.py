@@ -222,6 +222,12 @@ def main():
     s.solve()
     compile_s = time.perf_counter() - t0
     out = {"numba_compile_or_cache_load_s": round(compile_s, 2)}
+    # One untimed pass of the N~100 sequence first: in a fresh process the first warm step runs
+    # code paths (horizon change, warm start, rho update) for the first time and measured ~6 ms
+    # against ~3 ms on the same step in a second pass; a controller does that once at start-up,
+    # so it is reported on its own instead of setting the p99 of 40 steps.
+    _, _, tw, _, _ = vh_steps(vh_problem(), 100)
+    out["first_step_ms_fresh_process"] = round(ms(tw[0]), 3)
     Ns = [10, 25, 50, 100, 150, 200]
     rf = refactor_vs_N(prob.mpc.solver.data, Ns)
     print("N  refactor_ms(ours, |dN|=1)  setup_ms(osqp)")
