@@ -74,8 +74,10 @@ def fig_horizon_solver(results: list[RunResult], title: str) -> str:
     return _png(fig)
 
 
-def fig_landing_map(results: list[RunResult], title: str) -> str:
-    fig, ax = plt.subplots(figsize=(5.5, 5))
+def fig_landing_map(results: list[RunResult], title: str, other: str = "boat (heading east)",
+                    equal_aspect: bool = True) -> str:
+    """Time to land over the initial relative positions; `other` labels the landing platform."""
+    fig, ax = plt.subplots(figsize=(5.5, 5) if equal_aspect else (6, 4.5))
     x = np.array([r.start.dx for r in results])
     y = np.array([r.start.dy for r in results])
     t = np.array([np.nan if r.touchdown_t is None else r.touchdown_t for r in results])
@@ -84,9 +86,12 @@ def fig_landing_map(results: list[RunResult], title: str) -> str:
     retry = np.array([r.aborts > 0 for r in results])
     ax.scatter(x[retry & ok], y[retry & ok], facecolors="none", edgecolors="tab:orange", s=70, label="retried")
     ax.scatter(x[~ok], y[~ok], marker="x", color="tab:red", s=40, label="not landed")
-    ax.plot(0, 0, marker=">", color="k", ms=10, label="boat (heading east)")
-    fig.colorbar(sc, ax=ax, label="time to land (s)")
-    ax.set(xlabel="initial dx (m)", ylabel="initial dy (m)", title=title, aspect="equal")
+    ax.plot(0, 0, marker=">", color="k", ms=10, label=other)
+    if ok.any():
+        fig.colorbar(sc, ax=ax, label="time to land (s)")
+    ax.set(xlabel="initial dx (m)", ylabel="initial dy (m)", title=title)
+    if equal_aspect:
+        ax.set_aspect("equal")
     ax.legend(fontsize=8, loc="best", framealpha=0.6)
     return _png(fig)
 

@@ -8,6 +8,7 @@ from pathlib import Path
 import numpy as np
 
 from ..report import MAX_TRACES, _png, fig_dxdy, fig_horizon_solver, plt, write_report
+from ..report import fig_landing_map as _fig_landing_map
 from .controllers import EVAL_ZONE
 
 
@@ -25,21 +26,7 @@ def fig_h_vs_dx(results, title: str) -> str:
 
 
 def fig_landing_map(results, title: str) -> str:
-    fig, ax = plt.subplots(figsize=(6, 4.5))
-    x = np.array([r.start.dx for r in results])
-    y = np.array([r.start.dy for r in results])
-    t = np.array([np.nan if r.touchdown_t is None else r.touchdown_t for r in results])
-    ok = np.isfinite(t)
-    sc = ax.scatter(x[ok], y[ok], c=t[ok], cmap="viridis", s=25)
-    retry = np.array([r.aborts > 0 for r in results])
-    ax.scatter(x[retry & ok], y[retry & ok], facecolors="none", edgecolors="tab:orange", s=70, label="retried")
-    ax.scatter(x[~ok], y[~ok], marker="x", color="tab:red", s=40, label="not landed")
-    ax.plot(0, 0, marker=">", color="k", ms=10, label="car (along the runway)")
-    if ok.any():
-        fig.colorbar(sc, ax=ax, label="time to land (s)")
-    ax.set(xlabel="initial dx (m)", ylabel="initial dy (m)", title=title)
-    ax.legend(fontsize=8, loc="best", framealpha=0.6)
-    return _png(fig)
+    return _fig_landing_map(results, title, other="car (along the runway)", equal_aspect=False)
 
 
 FW_FIGURES = ((fig_h_vs_dx, "Height above the roof vs dx, with the danger zone (thesis Fig 7.7)"),
