@@ -22,7 +22,7 @@ import numpy as np
 from numba import njit, objmode
 
 from .kernels import INF_BOUND, _LA
-from .sweeps import _spmv, _tr, steps_t
+from .sweeps import _a_t, _at_t, _spmv, _tr, steps_t
 
 # return codes of ``run``
 SOLVED, PRIMAL_INF, DUAL_INF, TIME_LIMIT, MAX_ITER, NEW_RHO = 0, 1, 2, 3, 4, 5
@@ -33,33 +33,6 @@ def _now():
     with objmode(t="float64"):
         t = time.perf_counter()
     return t
-
-
-@njit(cache=True, fastmath=_LA, inline="always")
-def _a_t(N, CT, Cpi, Cpj, ET, Epi, Epj, FT, Fpi, Fpj, xT, axl, axc):
-    """(axl, axc) <- A x, transposed."""
-    n = N + 1
-    axl[:, :n] = 0.0
-    _spmv(axl, CT, Cpi, Cpj, xT, n, 1.0)
-    axc[:, :n] = 0.0
-    _spmv(axc, ET, Epi, Epj, xT, n, 1.0)
-    for p in range(Fpi.shape[0]):
-        o, v, i = axc[Fpi[p]], FT[p], xT[Fpj[p]]
-        for k in range(1, n):
-            o[k] += v[k] * i[k - 1]
-
-
-@njit(cache=True, fastmath=_LA, inline="always")
-def _at_t(N, CT, Cpi, Cpj, ET, Epi, Epj, FT, Fpi, Fpj, ylT, ycT, out):
-    """out <- A' y, transposed."""
-    n = N + 1
-    out[:, :n] = 0.0
-    _spmv(out, CT, Cpj, Cpi, ylT, n, 1.0)
-    _spmv(out, ET, Epj, Epi, ycT, n, 1.0)
-    for p in range(Fpi.shape[0]):
-        o, v, i = out[Fpj[p]], FT[p], ycT[Fpi[p]]
-        for k in range(N):
-            o[k] += v[k + 1] * i[k + 1]
 
 
 @njit(cache=True)

@@ -107,6 +107,33 @@ def _spmv(out, V, R, C, inp, n, sign):
             o[k] += sign * v[k] * i[k]
 
 
+@njit(cache=True, fastmath=_LA, inline="always")
+def _a_t(N, CT, Cpi, Cpj, ET, Epi, Epj, FT, Fpi, Fpj, xT, axl, axc):
+    """(axl, axc) <- A x, transposed."""
+    n = N + 1
+    axl[:, :n] = 0.0
+    _spmv(axl, CT, Cpi, Cpj, xT, n, 1.0)
+    axc[:, :n] = 0.0
+    _spmv(axc, ET, Epi, Epj, xT, n, 1.0)
+    for p in range(Fpi.shape[0]):
+        o, v, i = axc[Fpi[p]], FT[p], xT[Fpj[p]]
+        for k in range(1, n):
+            o[k] += v[k] * i[k - 1]
+
+
+@njit(cache=True, fastmath=_LA, inline="always")
+def _at_t(N, CT, Cpi, Cpj, ET, Epi, Epj, FT, Fpi, Fpj, ylT, ycT, out):
+    """out <- A' y, transposed."""
+    n = N + 1
+    out[:, :n] = 0.0
+    _spmv(out, CT, Cpj, Cpi, ylT, n, 1.0)
+    _spmv(out, ET, Epj, Epi, ycT, n, 1.0)
+    for p in range(Fpi.shape[0]):
+        o, v, i = out[Fpj[p]], FT[p], ycT[Fpi[p]]
+        for k in range(N):
+            o[k] += v[k + 1] * i[k + 1]
+
+
 @njit(cache=True, fastmath=_LA)
 def _solve_t(N, Lv, Lr, Lc, Yv, Yr, Yc, Dv, Dr, Dc, Hp, HpT, Zv, Zr, Zc, LiN, LiNT, ecols,
              b, c, d, sT, uT, e, x, sv, tv, wv):
@@ -254,27 +281,14 @@ def steps_t(N, n_iter, sigma, alpha, qT, CT, Cpi, Cpj, ET, Epi, Epj, FT, Fpi, Fp
             for k in range(n):
                tc[i, k] = rcT[i, k] * zcT[i, k] - ycT[i, k]
         # b = A'(rho z - y) + sigma x - q, summed per entry in the reference's order (C, E, F)
-        b[:, :n] = 0.0
-        _spmv(b, CT, Cpj, Cpi, tl, n, 1.0)
-        _spmv(b, ET, Epj, Epi, tc, n, 1.0)
-        for p in range(Fpi.shape[0]):
-            o, v, i = b[Fpj[p]], FT[p], tc[Fpi[p]]
-            for k in range(N):
-               o[k] += v[k + 1] * i[k + 1]
+        _at_t(N, CT, Cpi, Cpj, ET, Epi, Epj, FT, Fpi, Fpj, tl, tc, b)
         for a in range(nv):
             for k in range(n):
                b[a, k] += sigma * xT[a, k] - qT[a, k]
         _solve_t(N, Lv, Lr, Lc, Yv, Yr, Yc, Dv, Dr, Dc, Hp, HpT, Zv, Zr, Zc, LiN, LiNT, ecols,
                 b, c, d, sT, uT, e, xt, sv, tv, wv)
         # z~ = A x~ (C; E then F per entry as the reference), relaxed/projected steps
-        ztl[:, :n] = 0.0
-        _spmv(ztl, CT, Cpi, Cpj, xt, n, 1.0)
-        ztc[:, :n] = 0.0
-        _spmv(ztc, ET, Epi, Epj, xt, n, 1.0)
-        for p in range(Fpi.shape[0]):
-            o, v, i = ztc[Fpi[p]], FT[p], xt[Fpj[p]]
-            for k in range(1, n):
-               o[k] += v[k] * i[k - 1]
+        _a_t(N, CT, Cpi, Cpj, ET, Epi, Epj, FT, Fpi, Fpj, xt, ztl, ztc)
         for a in range(nv):
             for k in range(n):
                xT[a, k] = alpha * xt[a, k] + a1 * xT[a, k]
