@@ -1,8 +1,6 @@
 """StageOSQP against stock osqp 1.1.3: same solutions, same verdicts."""
 import numpy as np
-import osqp
 import pytest
-import scipy.sparse as sp
 
 from control.landing import QuadBoatLandingController, QuadBoatSetup
 from control.qp import build_qp
@@ -11,15 +9,10 @@ from control.vhmpc.admm import DUAL_INFEASIBLE, PRIMAL_INFEASIBLE, SOLVED
 from control.vhmpc.mpc import MPCStages
 from control.vhmpc.outer import VHConfig
 from control.vhmpc.scenarios import quadboat_vh
-from vhmpc_helpers import random_stage_qp
+from vhmpc_helpers import random_stage_qp, run_osqp
 
 TIGHT = dict(eps_abs=1e-7, eps_rel=1e-7, max_iter=50000)
 
-
-def run_osqp(P, q, A, l, u, **kw):
-    m = osqp.OSQP()
-    m.setup(sp.triu(P, format="csc"), q, A, l, u, verbose=False, **kw)
-    return m.solve(raise_error=False)
 
 
 @pytest.mark.parametrize("seed,eq", [(0, 0), (1, 1), (2, 2), (3, 0)])

@@ -2,21 +2,14 @@
 polish: same active set, same polished point; and the polished point is really more
 accurate than the ADMM one (checked against a tight-tolerance solve)."""
 import numpy as np
-import osqp
 import pytest
-import scipy.sparse as sp
 
 from control.vhmpc import ADMMSettings, StageOSQP, to_sparse
 from control.vhmpc.outer import VHConfig
 from control.vhmpc.polish import POLISH_FAILED, POLISH_SUCCESS, active_set
 from control.vhmpc.scenarios import quadboat_vh
-from vhmpc_helpers import random_stage_qp
+from vhmpc_helpers import random_stage_qp, run_osqp
 
-
-def _osqp(P, q, A, l, u, **kw):
-    m = osqp.OSQP()
-    m.setup(sp.triu(P, format="csc"), q, A, l, u, verbose=False, **kw)
-    return m.solve(raise_error=False)
 
 
 @pytest.mark.parametrize("seed,eq", [(0, 0), (1, 1), (2, 0), (5, 0)])
@@ -24,8 +17,8 @@ def test_polish_matches_osqp_polish_on_random_qps(seed, eq):
     d = random_stage_qp(21, seed=seed, eq_rows=eq)
     N = 20
     P, q, A, l, u, mp = to_sparse(d, N)
-    ref = _osqp(P, q, A, l, u, polishing=True)  # default eps 1e-3, as ours
-    tight = _osqp(P, q, A, l, u, eps_abs=1e-10, eps_rel=1e-10, max_iter=200000)
+    ref = run_osqp(P, q, A, l, u, polishing=True)  # default eps 1e-3, as ours
+    tight = run_osqp(P, q, A, l, u, eps_abs=1e-10, eps_rel=1e-10, max_iter=200000)
     assert ref.info.status_polish == 1 and tight.info.status == "solved"
     plain = StageOSQP(d, ADMMSettings(), N=N).solve()
     sol = StageOSQP(d, ADMMSettings(polish=True), N=N).solve()
@@ -41,7 +34,7 @@ def test_polish_matches_osqp_polish_on_random_qps(seed, eq):
 
 
 @pytest.mark.parametrize("N,dx", [(50, -15.0), (30, -5.0)])
-def test_landing_problem_same_polish_verdict_as_osqp(N, dx):
+def test_landing_problem_same_polish_verdict_asrun_osqp(N, dx):
     """The landing QP is degenerate (slack rows s >= 0 with soft rows at their bounds): the
     guessed active set gives no better point, for osqp as for us; the ADMM solution stays."""
     prob = quadboat_vh(cfg=VHConfig(N_max=60))
@@ -54,7 +47,7 @@ def test_landing_problem_same_polish_verdict_as_osqp(N, dx):
         s.update_vectors(lc=lc, uc=uc)
         sols.append(s.solve())
     P, q, A, l, u, mp = to_sparse(s.data, N)
-    ref = _osqp(P, q, A, l, u, eps_abs=1e-4, eps_rel=1e-4, polishing=True)
+    ref = run_osqp(P, q, A, l, u, eps_abs=1e-4, eps_rel=1e-4, polishing=True)
     assert ref.info.status == "solved" and ref.info.status_polish == -1
     assert sols[1].ok and sols[1].polish_status == POLISH_FAILED
     np.testing.assert_array_equal(sols[1].x, sols[0].x)

@@ -1,5 +1,7 @@
-"""Random stage-structured QPs for the VH-MPC tests."""
+"""Random stage-structured QPs for the VH-MPC tests, and the stock osqp reference solve."""
 import numpy as np
+import osqp
+import scipy.sparse as sp
 
 from control.vhmpc import StageData
 
@@ -40,3 +42,10 @@ def random_stage_qp(K, nx=3, nu=2, m=4, seed=0, eq_rows=0, infeasible=False):
         l[k, 2], u[k, 2] = 1.0, 2.0
         l[k, 3], u[k, 3] = -2.0, -1.0
     return StageData(P, q, C, l, u, P.copy(), q.copy(), C.copy(), l.copy(), u.copy(), E, F, lc, lc.copy())
+
+
+def run_osqp(P, q, A, l, u, **kw):
+    """Stock osqp on the flattened problem (upper triangle of P, as osqp expects)."""
+    m = osqp.OSQP()
+    m.setup(sp.triu(P, format="csc"), q, A, l, u, verbose=False, **kw)
+    return m.solve(raise_error=False)
