@@ -53,6 +53,26 @@ def fw_horizontal_config(s: FixedWingSetup) -> HorizontalConfig:
                             u_ub=np.array([a, s.course_limit, a, s.course_limit]), settings=s.settings)
 
 
+def intersample_worst(zone: SafetyZone, dx, dy) -> tuple[np.ndarray, np.ndarray]:
+    """Per stage k, the relative position (m) among the plan's stages k-1, k, k+1 with the
+    largest zone radius, for holding the safety bound between samples.
+
+    The bound f_b is imposed at the sample instants only; at 0.4 s and a few m/s of relative
+    speed the UAV moves 1-2 m between samples, and a plan that drops from the plateau (outside
+    ds) to the slope in one sample cuts the zone's corner in between. Along one sample the
+    relative motion is close to a straight segment, on which the (square or circular) radius
+    is convex and f_b non-decreasing in it, so f_b there is at most its larger end value;
+    requiring h_k >= f_b at the positions returned here keeps both ends of every segment, and
+    so the whole segment, above the bound."""
+    dx, dy = np.asarray(dx, float), np.asarray(dy, float)
+    r = zone.radius(dx, dy)
+    n = r.size
+    idx = np.arange(n)
+    cand = np.stack([np.maximum(idx - 1, 0), idx, np.minimum(idx + 1, n - 1)])
+    pick = cand[np.argmax(r[cand], axis=0), idx]
+    return dx[pick], dy[pick]
+
+
 @dataclass
 class FixedWingStep:
     status: Status

@@ -13,7 +13,8 @@ Every sample the supervisor checks, in order: the runway end, the time stamp of 
 and of the car's data, the GNSS relative-position quality (in DESCEND), the measured danger
 zone, and the controller result. An unsolved QP or a stale estimate is bridged by replaying
 the last optimal input sequence for up to replay_max samples, then the landing is aborted;
-a QP proved infeasible aborts at once. Every mode change is logged with a reason.
+a QP proved infeasible is bridged by climbing on the horizontal plan when only the vertical
+problem failed (for up to climb_max samples), else it aborts at once. Every mode change is logged with a reason.
 Units: m, s, rad; runway-aligned frame (x along the runway, h above the car roof).
 """
 from __future__ import annotations
@@ -40,7 +41,9 @@ class FwSupervisorConfig:
     lateral_gain: rad of course per m of lateral offset from the car's line;
     danger_tol_m: measured depth inside the danger zone (``zone``) that triggers an abort;
     runway_end_m: car position along the runway beyond which the landing is given up;
-    rearm_s; max_retries."""
+    rearm_s; max_retries; climb_max: consecutive samples a vertical QP proved infeasible (the
+    horizontal one solved) is bridged by climbing at climb_gamma on the horizontal plan before
+    the landing is aborted (2 s at the 0.4 s controller rate)."""
 
     replay_max: int = 2
     max_estimate_age_s: float = 0.5
@@ -56,11 +59,12 @@ class FwSupervisorConfig:
     runway_end_m: float = math.inf
     rearm_s: float = 1.0
     max_retries: int = 2
+    climb_max: int = 5
     zone: Optional[SafetyZone] = None  # the danger zone watched (None: the controller's planning zone)
 
     def __post_init__(self):
-        if self.replay_max < 0 or self.max_retries < 0:
-            raise ValueError("FwSupervisorConfig: replay_max and max_retries must be >= 0")
+        if self.replay_max < 0 or self.max_retries < 0 or self.climb_max < 0:
+            raise ValueError("FwSupervisorConfig: replay_max, max_retries and climb_max must be >= 0")
         for name in ("max_estimate_age_s", "max_other_age_s", "gnss_sigma_max_m", "safe_altitude_m",
                      "climb_gamma", "rearm_s"):
             if not getattr(self, name) > 0:
@@ -107,7 +111,8 @@ class FixedWingSupervisor:
         self.zone = config.zone or s.zone
         self.gamma_lim = (vc.u_min, vc.u_max) if vc is not None else (-math.radians(10), math.radians(10))
         self.mode = Mode.ALIGN
-        self.retries = self.aborts = self.clipped = 0
+        self.retries = self.aborts = self.clipped = self.climbs = 0
+        self._climb_out = 0  # consecutive samples bridged by climbing (infeasible vertical QP)
         self.events: list[Event] = []
         self._plan = None
         self._plan_age = 0
@@ -126,7 +131,7 @@ class FixedWingSupervisor:
 
     def abort(self, t: float, reason: str) -> None:
         self.aborts += 1
-        self._plan, self._plan_age = None, 0
+        self._plan, self._plan_age, self._climb_out = None, 0, 0
         self._transition(t, Mode.ABORT, reason)
 
     def _clip(self, c: np.ndarray) -> tuple[np.ndarray, bool]:
@@ -248,10 +253,27 @@ class FixedWingSupervisor:
                 c = self._last_cmd if self._last_cmd is not None else np.zeros(5)
                 return FwSupervisorOutput(Mode.TOUCHDOWN, np.array([0.0, c[1], c[2], 0.0, c[4]]), step)
             if step.ok:
+                self._climb_out = 0
                 self._store_plan(step)
                 return FwSupervisorOutput(self.mode, np.asarray(step.command, float), step)
             if step.status.value == "infeasible":
-                self.abort(t, f"QP infeasible: {_message(step)}")
+                # proved infeasible: an old plan cannot be trusted either
+                self._plan, self._plan_age = None, 0
+                h = getattr(step, "horizontal", None)
+                h_ok = h is not None and h.ok and h.command is not None and getattr(step, "vertical", None) is not None
+                if h_ok and self._climb_out < cfg.climb_max:
+                    # only the vertical bound cannot be met (e.g. a start or a gust that puts the
+                    # aircraft below the zone's slope): the bound is a floor, so climbing is the
+                    # direction of feasibility; climb at gamma_max on the fresh horizontal plan
+                    self._climb_out += 1
+                    self.climbs += 1
+                    u = np.asarray(h.command, float)
+                    self.events.append(Event(t, "climb", self.mode.value, f"QP infeasible: {_message(step)}; climbing "
+                                             f"at gamma {math.degrees(cfg.climb_gamma):.1f} deg on the horizontal "
+                                             f"plan ({self._climb_out}/{cfg.climb_max})"))
+                    return FwSupervisorOutput(self.mode, np.array([u[0], cfg.climb_gamma, u[1], u[2], u[3]]), step)
+                n = f" for {self._climb_out + 1} samples" if self._climb_out else ""
+                self.abort(t, f"QP infeasible{n}: {_message(step)}")
                 return self._safe_step(t, inp)
         why = stale or f"controller step failed: {step.status.value} ({_message(step)})"
         cmd = self._replay(t, why)

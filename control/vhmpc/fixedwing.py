@@ -16,12 +16,12 @@ Frames and units as control.models.fixedwing (runway frame, m, rad, s).
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
 from ..horizontal import HorizontalMPC
-from ..landing_fw import FixedWingSetup, FixedWingStep, fw_horizontal_config
+from ..landing_fw import FixedWingSetup, FixedWingStep, fw_horizontal_config, intersample_worst
 from ..models.fixedwing import fixedwing_vertical_ltv, fw_ugv_horizontal_continuous, fw_ugv_horizontal_reduced
 from ..models.linear import c2d_zoh
 from ..results import MPCResult, Status
@@ -38,6 +38,15 @@ POSITION_WEIGHT = 1e-3  # dx, dy: a token weight (stabilizable DARE); the rendez
 V_GRID = 0.05
 
 
+# The vertical problem (h in m, up to 20; gamma in rad; a hard floor riding the zone's plateau
+# for tens of stages, then the deck) converges slowly at VHConfig's rho 0.1: from the
+# fixedwing-car starts (h 20 m, dx -13..-80 m) a feasible horizon needed 1155 iterations, past
+# the 500 cap at which a trial counts as infeasible, so every horizon "failed" (measured: 0/20
+# landed). At rho 1 the same trial converges in ~400; the cap is 2000 so that a feasible
+# horizon is not mistaken for an infeasible one.
+VERTICAL_ADMM = replace(VHConfig().settings, rho=1.0, max_iter=2000)
+
+
 @dataclass
 class FixedWingVHConfig:
     """Horizontal/vertical VH settings (thesis budgets t_max 50 ms / 20 ms). pos_tol (m),
@@ -45,8 +54,11 @@ class FixedWingVHConfig:
     vertical terminal set h_N <= deck_tol."""
 
     horizontal: VHConfig = field(default_factory=lambda: VHConfig(N_max=100, c=50.0, t_max=0.05))
-    vertical: VHConfig = field(default_factory=lambda: VHConfig(N_max=120, c=10.0, t_max=0.02))
-    pos_tol: float = 0.5
+    vertical: VHConfig = field(default_factory=lambda: VHConfig(N_max=120, c=10.0, t_max=0.02,
+                                                                settings=VERTICAL_ADMM))
+    # inside the planning zone's landing area (dl 0.3 m): the token-weight plan rides the
+    # rendezvous set's edge, and from an edge outside dl the floor keeps the deck out of reach
+    pos_tol: float = 0.25
     vel_tol: float = 0.5
     chi_tol: float = 0.05
     deck_tol: float = 0.3
@@ -80,6 +92,13 @@ class FixedWingVHController:
         T = fw_terminal_rows()
         tol = np.array([cfg.pos_tol, cfg.pos_tol, cfg.vel_tol, cfg.chi_tol])
         self.K_h = lqr.K
+        # The plan's tail past the rendezvous is what the controller then flies: the hand-over
+        # LQR of self.base (position weight of fw_horizontal_config), not the VH's own gain,
+        # whose token position weight lets dx drift metres out of the landing area while the
+        # accelerations left at the rendezvous decay (the vertical floor then rises back to
+        # hs along the tail and the deck is unreachable at any horizon).
+        self.K_tail = self.base.lqr.K
+        self._T, self._t_lb, self._t_ub = T, T @ self.xs - tol, T @ self.xs + tol
         self.hz = VHMPC(m.A, m.B, Q, R, lqr.P, lqr.K, cfg.horizontal, hc.G, hc.soft, hc.g_lb, hc.g_ub, hc.u_lb,
                         hc.u_ub, T, T @ self.xs - tol, T @ self.xs + tol, hc.slack_l1, hc.slack_l2, self.xs, self.us)
         self._hc = hc
@@ -123,14 +142,19 @@ class FixedWingVHController:
         return g_lb, g_ub
 
     def _extend(self, X, U, n):
-        """The horizontal plan extended to n inputs by the LQR tail u = u_s - K (x - x_s)."""
-        A, B, K = self.h_model.A, self.h_model.B, self.K_h
+        """The horizontal plan extended to n inputs by the hand-over LQR u = u_s - K (x - x_s)."""
+        A, B, K = self.h_model.A, self.h_model.B, self.K_tail
         X, U = list(X), list(U)
         while len(U) < n:
             u = self.us - K @ (X[-1] - self.xs)
             U.append(u)
             X.append(A @ X[-1] + B @ u)
         return np.array(X[: n + 1]), np.array(U[:n])
+
+    def in_rendezvous(self, x_h) -> bool:
+        """Whether the reduced horizontal state is inside the rendezvous set (the VH terminal set)."""
+        y = self._T @ np.asarray(x_h, float)
+        return bool(np.all(y >= self._t_lb) and np.all(y <= self._t_ub))
 
     def _horizontal_guess(self, x):
         s = self.setup
@@ -162,14 +186,23 @@ class FixedWingVHController:
         if h <= vc.h_cut:
             return FixedWingStep(Status.MOTOR_CUTOFF, np.zeros(5), None, None, time.perf_counter() - t0)
         Nv_max = self.vt.cfg.N_max
-        if self.base.in_terminal_set(x_h, self.r):
-            hres = self.base.lqr_command(x_h, self.r)  # rendezvous reached: LQR hand-over
-            if not hres.ok:
+        hres = None
+        near = self.in_rendezvous(x_h) or (self.hz.N_prev is not None and self.hz.N_prev <= self.hz.cfg.N_min)
+        if self.base.in_terminal_set(x_h, self.r) or near:
+            # rendezvous reached (or N_min samples away): LQR hand-over. There the VH problem
+            # only asks to reach or stay in the box (token position weight), so the relative
+            # position wanders to the box edge and, with the course-model gap, out of it while
+            # the deck is approached; the hand-over LQR (position weight) centres it.
+            hres = self.base.lqr_command(x_h, self.r)
+            if hres.ok:
+                hres.extra["N"] = 0
+                X, U = self._extend(hres.x_pred, hres.u_pred, Nv_max)
+                self.hz.reset()
+            elif self.base.in_terminal_set(x_h, self.r):
                 return FixedWingStep(hres.status, None, hres, None, time.perf_counter() - t0)
-            hres.extra["N"] = 0
-            X, U = self._extend(hres.x_pred, hres.u_pred, Nv_max)
-            self.hz.reset()
-        else:
+            else:
+                hres = None  # LQR input outside its limits: the VH problem goes on
+        if hres is None:
             r = self.hz.step(x_h, N_guess=self._horizontal_guess(x_h))
             if not r.ok:
                 st = Status.INFEASIBLE if r.status == "primal infeasible" else Status.MAX_ITER
@@ -182,7 +215,8 @@ class FixedWingVHController:
                              iterations=sum(t.iterations for t in r.trials), extra={"N": r.N, "trials": len(r.trials)})
         # vertical: floor from the (extended) horizontal plan, model from its ground speed
         # the ground part (h >= deck) is not backed off: touching the deck is the goal
-        floor = np.maximum(vc.zone.h_min(X[1:, 0], X[1:, 1]) + self._nu_h[1:], 0.0)
+        # and held between samples (control.landing_fw.intersample_worst)
+        floor = np.maximum(vc.zone.h_min(*intersample_worst(vc.zone, X[:, 0], X[:, 1]))[1:] + self._nu_h[1:], 0.0)
         self.vt.set_state_bounds(*self._vertical_rows(floor))
         before = self.vt.solver.stages_factored
         j = self._relinearize(np.maximum(X[:-1, 2], 1.0))

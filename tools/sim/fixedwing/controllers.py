@@ -13,7 +13,7 @@ from __future__ import annotations
 import numpy as np
 
 from control.horizontal import HorizontalMPC
-from control.landing_fw import FixedWingLandingController, FixedWingSetup, fw_horizontal_config
+from control.landing_fw import FixedWingLandingController, FixedWingSetup, fw_horizontal_config, intersample_worst
 from control.models.fixedwing import FixedWingParams
 from control.safety import SafetyZone
 from control.solver import SolverSettings
@@ -41,18 +41,9 @@ def fw_setup(ctrl_dt: float, accel_limit: float = FixedWingSetup.accel_limit,
 
 
 class InterSampleVertical:
-    """The vertical MPC with the safety bound held between samples.
-
-    The bound f_b is imposed at the sample instants only; at 0.4 s and a few m/s of
-    relative speed the UAV moves 1-2 m between samples, and a plan that drops from the
-    plateau (outside ds) to the slope in one sample cuts the zone's corner in between
-    (measured: 0.27 m deep at r = ds on the identified model without any noise). Along one
-    sample the relative motion is close to a straight segment, on which the square (or
-    circular) radius is convex and f_b non-decreasing in it, so f_b there is at most its
-    larger end value; requiring h_k >= f_b at stages k-1, k, k+1 therefore keeps both ends
-    of every segment above the bound over the whole segment. Done by handing the vertical
-    MPC, per stage, the neighbouring relative position with the largest radius.
-    """
+    """The vertical MPC with the safety bound held between samples (measured without it: the
+    plan cut the zone's corner 0.27 m deep at r = ds on the identified model without any
+    noise); see control.landing_fw.intersample_worst."""
 
     def __init__(self, vertical):
         self.inner = vertical
@@ -62,13 +53,7 @@ class InterSampleVertical:
         return getattr(self.inner, name)
 
     def solve(self, x0, dx_pred, dy_pred, **kw):
-        dx, dy = np.asarray(dx_pred, float), np.asarray(dy_pred, float)
-        r = self.cfg.zone.radius(dx, dy)
-        n = r.size
-        idx = np.arange(n)
-        cand = np.stack([np.maximum(idx - 1, 0), idx, np.minimum(idx + 1, n - 1)])
-        pick = cand[np.argmax(r[cand], axis=0), idx]
-        return self.inner.solve(x0, dx[pick], dy[pick], **kw)
+        return self.inner.solve(x0, *intersample_worst(self.cfg.zone, dx_pred, dy_pred), **kw)
 
 
 def _mpc(setup: FixedWingSetup, uav_accel_limit: float | None = None):
@@ -94,7 +79,8 @@ def _vhmpc(setup: FixedWingSetup, uav_accel_limit: float | None = None):
     d = FixedWingVHConfig()
     cfg = FixedWingVHConfig(
         horizontal=VHConfig(N_max=d.horizontal.N_max, c=d.horizontal.c, t_max=VH_T_MAX, t_first=VH_T_MAX),
-        vertical=VHConfig(N_max=d.vertical.N_max, c=d.vertical.c, t_max=VH_T_MAX, t_first=VH_T_MAX))
+        vertical=VHConfig(N_max=d.vertical.N_max, c=d.vertical.c, t_max=VH_T_MAX, t_first=VH_T_MAX,
+                          settings=d.vertical.settings))
     c = FixedWingVHController(setup, cfg)
 
     def horizon_of(step):

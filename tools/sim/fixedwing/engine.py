@@ -292,7 +292,7 @@ def run_fixedwing_landing(sc: FixedWingScenario, controller: str = "mpc", seed: 
     landed = td is not None and not crashed and not go_around
     return FwRunResult(
         seed=seed, start=start, controller=controller, gnss_mode=gnss, landed=landed,
-        attempts=1 + sup.retries, aborts=sup.aborts, abort_reasons=sup.abort_reasons,
+        attempts=1 + sup.retries, aborts=sup.aborts, climbs=sup.climbs, abort_reasons=sup.abort_reasons,
         touchdown_t=td[0] if landed else None, touchdown_vz=td[1] if landed else None,
         touchdown_err=td[2] if landed else None, min_margin=min_margin, violation=viol,
         sim_time=t - WARMUP_S, wall_time=time.perf_counter() - wall0, contact_before_cutoff=contact_before_cut,
