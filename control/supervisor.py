@@ -31,6 +31,18 @@ pauses at a height that clears the danger zone dilated by ``pause_sigma_k`` sigm
 resumes when the uncertainty is back. Only an estimate too poor to keep the drone over
 the deck (``gnss_sigma_abort_m``) or a pause longer than ``pause_max_s`` aborts.
 
+Unmodelled disturbance (a wind gust). The MPC's prediction models no wind, and a
+gust stronger than the drone's attitude authority pushes it out over the danger zone's
+slope faster than the vertical plan can climb: the vertical QP turns infeasible ~0.8 s
+after the gust sets in, at a height where the slope demands ~2.7 m of climb per metre of
+drift. The gust shows first in the plan's own prediction: the measured drone velocity
+departs from the velocity the last fresh horizontal plan predicted for this sample. An
+unexplained horizontal acceleration above ``dist_accel_max`` pauses the descent at once
+(the plan it rests on is wrong); the paused height then also clears the zone at the
+position the current relative velocity reaches within ``pause_lookahead_s``, which
+makes the drone climb while it is being pushed out. The descent resumes when the
+prediction has matched the measurements for ``dist_settle_s``.
+
 Commands leave through a ``VehicleInterface`` with the DJI Matrice 100 command
 set of Table 6.2 (roll, pitch, yaw rate, vertical speed); the simulator
 implements it, a MAVLink backend can later. No gnss/ or tools/ imports: the
@@ -119,7 +131,12 @@ class SupervisorConfig:
     gnss_sigma_abort_m: standard deviation that aborts a paused descent (the estimate can no
     longer keep the drone over the landing area, half-width dl = 0.5 m); pause_max_s: longest
     pause before an abort; pause_sigma_k / pause_clearance_m: the paused height clears the
-    danger zone bound at the estimated radius plus k sigma by this much (m);
+    danger zone bound at the estimated radius plus k sigma by this much (m), at the radius the
+    estimated relative velocity reaches in pause_lookahead_s (s) if that is farther out;
+    dist_accel_max: horizontal acceleration (m/s^2) of the drone unexplained by the last
+    plan's one-step prediction that pauses the descent (a gust; the closed loop's own
+    prediction error stays below ~0.3 m/s^2), dist_settle_s: how long (s) it must stay below
+    before the descent resumes;
     max_other_age_s: oldest acceptable data from the other vehicle (link delay plus a lost
     packet or two); safe_altitude_m: abort target above the deck; climb_rate: abort climb (m/s);
     velocity_gain: 1/s of the boat-velocity matching while aborted;
@@ -135,6 +152,9 @@ class SupervisorConfig:
     pause_max_s: float = 30.0
     pause_sigma_k: float = 3.0
     pause_clearance_m: float = 0.2
+    dist_accel_max: float = 1.0
+    dist_settle_s: float = 1.0
+    pause_lookahead_s: float = 1.0
     safe_altitude_m: float = 5.0
     climb_rate: float = 3.0
     velocity_gain: float = 1.0
@@ -147,8 +167,11 @@ class SupervisorConfig:
     def __post_init__(self):
         if self.replay_max < 0 or self.max_retries < 0:
             raise ValueError("SupervisorConfig: replay_max and max_retries must be >= 0")
+        for name in ("dist_settle_s", "pause_lookahead_s"):
+            if not getattr(self, name) >= 0:
+                raise ValueError(f"SupervisorConfig.{name} must be >= 0, got {getattr(self, name)!r}")
         for name in ("max_estimate_age_s", "max_other_age_s", "gnss_sigma_max_m", "gnss_sigma_abort_m",
-                     "pause_max_s", "safe_altitude_m", "climb_rate", "rearm_s"):
+                     "pause_max_s", "safe_altitude_m", "climb_rate", "rearm_s", "dist_accel_max"):
             if not getattr(self, name) > 0:
                 raise ValueError(f"SupervisorConfig.{name} must be > 0, got {getattr(self, name)!r}")
 
@@ -216,6 +239,10 @@ class Supervisor:
         self._healthy_since: float | None = None
         self._last_t = -math.inf
         self.clipped = 0
+        self._pred_v = None        # (t, drone velocity (2,) m/s) the last fresh plan predicted for its next sample
+        self._dist_t = -math.inf   # last time an unexplained acceleration above dist_accel_max was seen
+        self._dist_a = 0.0         # ... and that acceleration (m/s^2)
+        self.unexplained_accel = math.nan  # m/s^2 at the last sample (nan: no prediction to compare with)
 
     # ------------------------------------------------------------------ helpers
     def _transition(self, t: float, mode: Mode, reason: str) -> None:
@@ -225,6 +252,7 @@ class Supervisor:
     def abort(self, t: float, reason: str, inp: SupervisorInput) -> None:
         self.aborts += 1
         self._plan, self._plan_age, self._climb_out = None, 0, 0
+        self._pred_v = None
         self._transition(t, Mode.ABORT, reason)
 
     @property
@@ -290,45 +318,92 @@ class Supervisor:
         radius dilated by pause_sigma_k sigmas (the drone may be that far out)."""
         cfg, zone = self.cfg, self.ctrl.vertical.cfg.zone
         x = inp.state.x_h
-        r = float(zone.radius(x[0], x[1])) + cfg.pause_sigma_k * min(float(inp.rel_sigma_m), 1e3)
+        chi = self.ctrl.setup.psi0 + float(x[9])
+        T = cfg.pause_lookahead_s
+        # where the current relative velocity carries the drone (a gust pushes it outwards)
+        ahead = (float(x[0]) + T * (float(x[2]) - float(x[8]) * math.cos(chi)),
+                 float(x[1]) + T * (float(x[3]) - float(x[8]) * math.sin(chi)))
+        r = max(float(zone.radius(x[0], x[1])), float(zone.radius(*ahead)))
+        r += cfg.pause_sigma_k * min(float(inp.rel_sigma_m), 1e3)
         need = max(float(zone.h_min(r, 0.0)), 0.0) + cfg.pause_clearance_m
         self._pause_h = max(self._pause_h, need)
         deck_rate = 0.0 if inp.heave_rate is None else float(np.asarray(inp.heave_rate).ravel()[0])
         err = self._pause_h - self._height_above_deck(inp)
-        return float(np.clip(deck_rate + cfg.altitude_gain * err, -1.0, cfg.climb_rate))
+        return float(np.clip(deck_rate + cfg.altitude_gain * err, -1.0, self._pause_climb_max()))
+
+    def _pause_climb_max(self) -> float:
+        """Fastest climb (m/s) while paused. The controller keeps running in PAUSE and
+        corrects its attitude for the vertical acceleration its own vertical plan commands
+        (4.15); from a climb faster than k_w u_min + tau_w (g - 0.1) its fastest descent
+        command asks for more than free fall, which that correction cannot express. Holding
+        below that keeps every sample of the paused controller defined."""
+        q, vc = self.ctrl.setup.quad, self.ctrl.vertical.cfg
+        return float(min(self.cfg.climb_rate, 0.95 * (q.k_w * vc.u_min + q.tau_w * (G - 0.1))))
 
     def _quality(self, inp: SupervisorInput) -> str:
         q = f", RTK {inp.gnss_quality}" if inp.gnss_quality else ""
         return f"relative position sigma {inp.rel_sigma_m:.3f} m{q}"
 
+    def _check_unexplained_accel(self, t: float, inp: SupervisorInput) -> None:
+        """Compare the measured drone velocity with the one the last fresh horizontal plan
+        predicted for this sample; remember when the difference, as an acceleration over the
+        elapsed time, exceeded dist_accel_max (a disturbance the model does not know)."""
+        pred, self._pred_v = self._pred_v, None
+        self.unexplained_accel = math.nan
+        if pred is None:
+            return
+        t_pred, v_pred = pred
+        dt = t - t_pred
+        if not 0.0 < dt <= 1.5 * self.ctrl.setup.dt:
+            return  # a skipped sample: the one-step prediction is not for now
+        v = np.asarray(inp.state.x_h, float)[2:4]
+        self.unexplained_accel = a = float(np.hypot(*(v - v_pred))) / dt
+        if a > self.cfg.dist_accel_max:
+            self._dist_t, self._dist_a = t, a
+
+    def _remember_prediction(self, t: float, step: LandingStep) -> None:
+        X = None if step.horizontal is None else step.horizontal.x_pred
+        if X is not None and np.ndim(X) == 2 and X.shape[0] >= 2 and X.shape[1] >= 4:
+            self._pred_v = (t, np.array(X[1, 2:4], float))
+
     def _check_estimate_quality(self, t: float, inp: SupervisorInput) -> bool:
-        """Descend / pause / abort on the relative-position uncertainty (DESCEND and PAUSE
-        only: outside the descent area the drone keeps the zone's plateau height anyway).
-        True when the landing was aborted."""
+        """Descend / pause / abort on the relative-position uncertainty and on an unexplained
+        acceleration (DESCEND and PAUSE only: outside the descent area the drone keeps the
+        zone's plateau height anyway). True when the landing was aborted."""
         cfg = self.cfg
         if self.mode not in (Mode.DESCEND, Mode.PAUSE):
             self._bad_gnss_since = None
             return False
         sigma = float(inp.rel_sigma_m)
-        if sigma <= cfg.gnss_sigma_max_m:
+        gnss_ok = sigma <= cfg.gnss_sigma_max_m
+        if gnss_ok:
             self._bad_gnss_since = None
-            if self.mode == Mode.PAUSE:
-                self._transition(t, Mode.DESCEND, f"descent resumed: {self._quality(inp)} <= {cfg.gnss_sigma_max_m} m "
-                                                  f"after {t - self._pause_since:.1f} s")
-            return False
-        if self._bad_gnss_since is None:
+        elif self._bad_gnss_since is None:
             self._bad_gnss_since = t
-        if self.mode == Mode.DESCEND and t - self._bad_gnss_since >= cfg.gnss_grace_s - 1e-9:
+        gust = t - self._dist_t < cfg.dist_settle_s - 1e-9
+        if self.mode == Mode.PAUSE:
+            if gnss_ok and not gust:
+                self._transition(t, Mode.DESCEND, f"descent resumed: {self._quality(inp)} <= {cfg.gnss_sigma_max_m} m, "
+                                                  f"plan prediction matched for {cfg.dist_settle_s} s, "
+                                                  f"after {t - self._pause_since:.1f} s")
+                return False
+        elif not gnss_ok and t - self._bad_gnss_since >= cfg.gnss_grace_s - 1e-9:
             self._pause_since, self._pause_h = t, self._height_above_deck(inp)
             self._transition(t, Mode.PAUSE, f"descent paused at {self._pause_h:.2f} m: {self._quality(inp)} > "
                                             f"{cfg.gnss_sigma_max_m} m")
+        elif gust:
+            self._pause_since, self._pause_h = t, self._height_above_deck(inp)
+            self._transition(t, Mode.PAUSE, f"descent paused at {self._pause_h:.2f} m: unexplained horizontal "
+                                            f"acceleration {self._dist_a:.2f} m/s^2 > "
+                                            f"{cfg.dist_accel_max} m/s^2 {t - self._dist_t:.1f} s ago (gust)")
         if self.mode == Mode.PAUSE:
             if sigma > cfg.gnss_sigma_abort_m:
                 self.abort(t, f"GNSS {self._quality(inp)} > {cfg.gnss_sigma_abort_m} m while paused", inp)
                 return True
             if t - self._pause_since > cfg.pause_max_s:
-                self.abort(t, f"GNSS {self._quality(inp)} > {cfg.gnss_sigma_max_m} m for "
-                              f"{t - self._pause_since:.1f} s (pause limit {cfg.pause_max_s} s)", inp)
+                why = f"GNSS {self._quality(inp)} > {cfg.gnss_sigma_max_m} m" if not gnss_ok else \
+                    "unexplained horizontal acceleration"
+                self.abort(t, f"{why} for {t - self._pause_since:.1f} s (pause limit {cfg.pause_max_s} s)", inp)
                 return True
         return False
 
@@ -370,7 +445,7 @@ class Supervisor:
                 else:
                     self.retries += 1
                     reset_controller(self.ctrl)
-                    self._bad_gnss_since = None
+                    self._bad_gnss_since, self._dist_t = None, -math.inf
                     self._transition(t, Mode.ALIGN, f"retry {self.retries}: estimate healthy for "
                                                     f"{self.cfg.rearm_s} s")
         climb = self.mode == Mode.ABORT
@@ -387,6 +462,7 @@ class Supervisor:
         elif not inside and self.mode in (Mode.DESCEND, Mode.PAUSE):
             self._transition(t, Mode.ALIGN, f"left the descent area (radius {float(zone.radius(dx, dy)):.2f} m)")
 
+        self._check_unexplained_accel(t, inp)
         if not inp.other_reliable:
             self.abort(t, "estimate of the other vehicle unreliable (no recent aiding)", inp)
             return self._safe_step(t, inp)
@@ -415,6 +491,7 @@ class Supervisor:
                 self._plan = (step.horizontal.u_pred, step.vertical.u_pred)
                 self._plan_age = 0
                 self._climb_out = 0
+                self._remember_prediction(t, step)
                 cmd = step.command
                 if self.mode == Mode.PAUSE:
                     cmd = compose_command(self.ctrl.setup, st, step.horizontal.command, self._pause_vz(inp))
@@ -428,10 +505,13 @@ class Supervisor:
                     # the vertical bound cannot be met: climb (the direction of feasibility) on the
                     # fresh horizontal plan for up to m samples before giving up the attempt
                     self._climb_out += 1
-                    vz = float(self.ctrl.vertical.cfg.u_max)
+                    # paused, the climb is the pause's own (bounded so that the running controller's
+                    # attitude correction stays defined, see _pause_climb_max)
+                    vz = self._pause_climb_max() if self.mode == Mode.PAUSE else float(self.ctrl.vertical.cfg.u_max)
                     self.events.append(Event(t, "climb", self.mode.value, f"QP infeasible: {step.message}; climbing at "
                                              f"{vz} m/s on the horizontal plan ({self._climb_out}/{cfg.replay_max})"))
                     cmd = compose_command(self.ctrl.setup, st, step.horizontal.command, vz)
+                    self._remember_prediction(t, step)
                     return SupervisorOutput(self.mode, _drone_of(cmd), _boat_of(cmd), step)
                 n = f" for {self._climb_out + 1} samples" if self._climb_out else ""
                 self.abort(t, f"QP infeasible{n}: {step.message}", inp)

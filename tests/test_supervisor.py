@@ -197,9 +197,10 @@ def test_infeasible_vertical_qp_climbs_on_the_horizontal_plan_for_m_samples_then
         assert (o.drone.phi, o.drone.theta) == pytest.approx((c.phi, c.theta))
     assert [e.kind for e in sup.events].count("climb") == 3 and sup.aborts == 1
     assert outs[3].mode == Mode.ABORT and sup.abort_reasons[0].startswith("QP infeasible for 4 samples: vertical")
-    # a feasible step in between restarts the count (no disturbance observer: the state jumps here)
+    # a feasible step in between restarts the count (no disturbance observer, no unexplained-
+    # acceleration pause: the hand-made state jumps here)
     sup = Supervisor(QuadBoatLandingController(QuadBoatSetup(N=30, offset_free=False)), Recorder(),
-                     SupervisorConfig(replay_max=1))
+                     SupervisorConfig(replay_max=1, dist_accel_max=math.inf))
     assert sup.step(inp(0.0, st)).mode == Mode.DESCEND
     assert sup.step(inp(0.1, state(dx=-1.0, dy=0.0, h=3.0, v=2.0))).step.ok
     assert sup.step(inp(0.2, st)).mode == Mode.DESCEND and sup.aborts == 0
@@ -231,3 +232,73 @@ def test_touchdown_height_off_the_landing_area_goes_around():
     out = sup.step(inp(0.0, state(dx=0.55, dy=0.0, h=0.04)))
     assert out.mode == Mode.ABORT and not out.drone.motors_off and out.drone.vz > 0
     assert sup.abort_reasons[0].startswith("touchdown height reached 0.55 m from the deck centre")
+
+
+def _predicted(o, h=2.0, dvy=0.0):
+    """The state the last plan predicted for the next sample (optionally with a velocity kick)."""
+    x = np.array(o.step.horizontal.x_pred[1], float)
+    x[3] += dvy
+    return QuadBoatState(x, h, 0.0, 0.0)
+
+
+def test_unexplained_acceleration_pauses_the_descent_until_the_prediction_matches_again():
+    sup = Supervisor(plain_controller(), Recorder(), SupervisorConfig(dist_accel_max=1.0, dist_settle_s=1.0))
+    o = sup.step(inp(0.0, state(dx=-0.3, dy=0.1, h=2.0, v=2.0)))
+    assert o.mode == Mode.DESCEND and math.isnan(sup.unexplained_accel)  # nothing predicted yet
+    for k in range(1, 5):  # the drone does what the plan predicted: nothing unexplained
+        o = sup.step(inp(0.1 * k, _predicted(o)))
+        assert o.mode == Mode.DESCEND and sup.unexplained_accel < 1e-6
+    assert o.drone.vz < -0.5  # descending
+    # a gust: the north velocity is 0.2 m/s off the prediction after 0.1 s, 2 m/s^2 unexplained
+    o = sup.step(inp(0.5, _predicted(o, dvy=0.2)))
+    assert sup.unexplained_accel == pytest.approx(2.0, rel=1e-6)
+    assert o.mode == Mode.PAUSE and sup.aborts == 0
+    assert "unexplained horizontal acceleration 2.00 m/s^2 > 1.0 m/s^2" in sup.events[-1].reason
+    assert o.drone.vz >= -1e-9  # no longer descending on a plan the measurements contradict
+    modes = []
+    for k in range(6, 17):
+        o = sup.step(inp(0.1 * k, _predicted(o)))
+        modes.append(o.mode)
+    # resumed once the prediction has matched for dist_settle_s (the gust was last seen at 0.5 s)
+    assert modes[:modes.index(Mode.DESCEND)] == [Mode.PAUSE] * 9 and modes[-1] == Mode.DESCEND
+    assert sup.events[-1].reason.startswith("descent resumed") and sup.aborts == 0
+
+
+def test_paused_height_clears_the_zone_where_the_relative_velocity_carries_the_drone():
+    # paused 0.6 m out at 1.3 m, drifting outwards at 0.5 m/s relative to the boat (2.5 vs 2 m/s):
+    # in pause_lookahead_s = 1 s it is 1.1 m out, where the bound is 4 (1.1 - 0.5) / 1.5 = 1.6 m
+    cfg = SupervisorConfig(gnss_grace_s=0.0, pause_clearance_m=0.2, pause_sigma_k=0.0, pause_lookahead_s=1.0)
+    sup = Supervisor(plain_controller(), Recorder(), cfg)
+    o = sup.step(inp(0.0, state(dx=0.6, dy=0.0, h=1.3, v=2.5), rel_sigma_m=0.12))
+    assert o.mode == Mode.PAUSE
+    assert o.drone.vz == pytest.approx(4 * (1.1 - 0.5) / 1.5 + 0.2 - 1.3, abs=1e-9)
+    # drifting inwards, the height at the pause (above the bound here) is held
+    sup = Supervisor(plain_controller(), Recorder(), cfg)
+    o = sup.step(inp(0.0, state(dx=0.6, dy=0.0, h=1.3, v=1.5), rel_sigma_m=0.12))
+    assert o.mode == Mode.PAUSE and abs(o.drone.vz) < 1e-9
+
+
+def test_paused_climb_stays_within_what_the_running_controller_can_follow():
+    # the paused controller keeps running and corrects its attitude for its own vertical plan; from
+    # a climb faster than k_w u_min + tau_w (g - 0.1) its -2.5 m/s descent command would ask for
+    # more than free fall
+    sup = Supervisor(plain_controller(), Recorder(), SupervisorConfig(gnss_grace_s=0.0, climb_rate=3.0))
+    # 0.9 m out at 1 m, sigma 0.2 m: the zone bound at 0.9 + 3 * 0.2 m is 2.67 m, 1.87 m of climb
+    o = sup.step(inp(0.0, state(dx=0.9, dy=0.0, h=1.0, v=2.0), rel_sigma_m=0.2))
+    q, vc = sup.ctrl.setup.quad, sup.ctrl.vertical.cfg
+    vmax = 0.95 * (q.k_w * vc.u_min + q.tau_w * (9.81 - 0.1))
+    assert o.mode == Mode.PAUSE and o.drone.vz == pytest.approx(vmax) and 1.0 < vmax < 1.4
+    # from that climb the controller's fastest descent command still composes; from a faster one not
+    u = o.step.horizontal.command
+    compose_command(sup.ctrl.setup, state(dx=0.9, h=1.0, vz=vmax), u, vc.u_min)
+    with pytest.raises(ValueError, match="thrust margin"):
+        compose_command(sup.ctrl.setup, state(dx=0.9, h=1.0, vz=1.5), u, vc.u_min)
+    o = sup.step(inp(0.1, state(dx=0.0, dy=0.0, h=3.0, v=2.0, vz=vmax), rel_sigma_m=0.2))
+    assert o.mode == Mode.PAUSE and o.step.ok
+
+
+def test_config_rejects_a_non_positive_disturbance_threshold():
+    with pytest.raises(ValueError, match="dist_accel_max"):
+        SupervisorConfig(dist_accel_max=0.0)
+    with pytest.raises(ValueError, match="pause_lookahead_s"):
+        SupervisorConfig(pause_lookahead_s=-1.0)
