@@ -25,6 +25,13 @@ PLAN_ZONE = SafetyZone(ds=1.9, hs=4.1, dl=0.4)
 # the attitude and rate states into boat speed/course commands jumping between their
 # limits from one sample to the next (measured: 0 <-> 2.9 m/s, +-1.5 rad). With the
 # link down the boat then holds a wild last command. Plain MPC on the EKF state is used.
+# Re-measured on quad-boat-waves-gust (issue 9, seeds 0-4 and the gust-abort seeds 140, 210,
+# 243, 271, 275): with the observer 4 of 10 aborted (2 of the 4 old gust aborts fixed, 2 seeds that
+# landed first time now aborting). The boat commands still jump 0 <-> 5 m/s and +-1.57 rad before
+# the gust; in it the estimate (|d| 0.3 -> 1.6) is held constant over the 5 s horizon, the planned
+# relative position runs 20-77 m out, the altitude bound derived from it is the zone's plateau at
+# every stage and the vertical QP stays infeasible until the abort (seed 1). Gusts are handled by
+# the supervisor's pause on the plan's one-step prediction error (control.supervisor) instead.
 OFFSET_FREE = False
 # No wall-clock limits inside the simulator: a time budget makes the outcome depend on the
 # machine's load, and a seed must reproduce a run. Iteration caps stay; the step times are
