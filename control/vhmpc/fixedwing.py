@@ -124,6 +124,7 @@ class FixedWingVHController:
                         u_lb, u_ub, np.array([[1.0, 0.0]]), np.array([-np.inf]),
                         np.array([cfg.deck_tol]), vc.slack_l1, vc.slack_l2, np.zeros(2), np.zeros(1))
         self.replays = 0  # samples whose vertical command came from the previous plan
+        self._handed_over = False  # flying the hand-over LQR after the rendezvous
         self._v_lin = np.full(Nv, float(s.v_ref))  # linearization speeds of the vertical model's stages
         self.refactored = []  # per sample: (first re-linearized stage j, stages the vertical factorization redid)
 
@@ -132,6 +133,7 @@ class FixedWingVHController:
         self.vt.reset()
         self.refactored.clear()
         self.replays = 0
+        self._handed_over = False
 
     # ---------------------------------------------------------------- pieces
     def _vertical_rows(self, h_floor):
@@ -187,13 +189,17 @@ class FixedWingVHController:
             return FixedWingStep(Status.MOTOR_CUTOFF, np.zeros(5), None, None, time.perf_counter() - t0)
         Nv_max = self.vt.cfg.N_max
         hres = None
-        near = self.in_rendezvous(x_h) or (self.hz.N_prev is not None and self.hz.N_prev <= self.hz.cfg.N_min)
+        # once handed over the LQR stays on while its input is inside the limits (alternating
+        # with an N_min VH plan each sample measured slower to centre the relative position)
+        near = self._handed_over or self.in_rendezvous(x_h) or (
+            self.hz.N_prev is not None and self.hz.N_prev <= self.hz.cfg.N_min)
         if self.base.in_terminal_set(x_h, self.r) or near:
             # rendezvous reached (or N_min samples away): LQR hand-over. There the VH problem
             # only asks to reach or stay in the box (token position weight), so the relative
             # position wanders to the box edge and, with the course-model gap, out of it while
             # the deck is approached; the hand-over LQR (position weight) centres it.
             hres = self.base.lqr_command(x_h, self.r)
+            self._handed_over = hres.ok
             if hres.ok:
                 hres.extra["N"] = 0
                 X, U = self._extend(hres.x_pred, hres.u_pred, Nv_max)
