@@ -5,9 +5,11 @@ re-linearized every sample with the ground speed v*(t) of the horizontal plan.
 
 The vertical problem changes its model every sample; only the stages from the
 first one whose linearization changed are refactored (StageOSQP.update_model from
-stage j, thesis 5.5). The horizontal plan is extended past its horizon by its LQR
-tail so that the vertical problem (longer: it must wait for the alignment before
-it may descend) has dx, dy and v* for all its stages. Same step() signature and
+stage j, thesis 5.5). The horizontal plan is extended past its horizon by the
+hand-over LQR (what the controller flies once the rendezvous is reached or N_min
+samples away) so that the vertical problem (longer: it must wait for the alignment
+before it may descend) has dx, dy and v* for all its stages; the safety floor is held
+between samples as in the fixed-horizon controller. Same step() signature and
 FixedWingStep result as control.landing_fw.FixedWingLandingController, so
 control.landing_fw.simulate_fixedwing_landing and the simulator drive either.
 
