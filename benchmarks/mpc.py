@@ -4,7 +4,7 @@ N = 20, 50, 100, 200, warm (shifted previous plan) and cold (zero start).
 
 step_ms = wall time of one controller step (both QPs, data updates, checks);
 step_cpu_ms = CPU time of the same step (robust to other load on the machine);
-qp_ms = the two OSQP solve calls only. The per-solve time limit is raised to
+qp_ms = the two QP solver calls only. The per-solve time limit is raised to
 1 s here so that the time distribution is measured rather than truncated;
 over_100ms counts steps that would have missed the 10 Hz sample. Peer: clarabel (interior point) on the
 same horizontal QPs, as a ratio measured in this run. Accuracy: at N = 100
@@ -13,11 +13,16 @@ by clarabel, and the first-input difference (rad, attitude commands) is
 reported, so a speed-up bought with loose tolerances would show.
 replayed_steps: failed steps bridged by replaying the last verified plan
 (thesis 6.2.1), counted separately from fresh solutions; failed_steps
-counts all unsolved steps (replayed or aborted). *_iterations_*: OSQP
+counts all unsolved steps (replayed or aborted). *_iterations_*: solver
 iterations per step at N = 100 (warm), horizontal and vertical, so the tail
 can be read without timing noise.
 
-Where the tail comes from (measured on the QPs of this run): the slow steps
+Solvers: the controller's default backend (the stage-structured interior-point
+solver of control/ipm.py) is timed over all N; stock OSQP, on the same landings
+at N = 100 (warm), is the peer in the same run (keys osqp_*, and the ratios
+ipm_over_osqp_*).
+
+Why the default is not OSQP (measured on the QPs of this run): the slow OSQP steps
 (more than 200 iterations of both QPs together: 18 of 392) are mostly those
 where the pitch plan rides its state limit |theta| <= 0.25 rad while the pitch
 command sits at, or within ~3e-4 rad of, its identical limit (k_theta = 1, so
@@ -67,25 +72,35 @@ def scenarios():
 
 def _recorder(ctrl, store, its):
     """Wrap ctrl.step to keep (P, A, q, l, u, layout, first input) of every solved
-    horizontal QP, and the OSQP iterations of both QPs of every step."""
+    horizontal QP, and the solver iterations of both QPs of every step."""
     orig = ctrl.step
+    mpc = ctrl.horizontal.mpc
+    orig_solve = mpc.solve
+    last = {}
+
+    def solve(*a, **k):  # the QP data as the solver saw it, whichever backend
+        last["args"] = a
+        return orig_solve(*a, **k)
+    mpc.solve = solve
 
     def step(*a, **k):
+        last.pop("args", None)
         out = orig(*a, **k)
         h, v = out.horizontal, out.vertical
         its.append((None if h is None or out.used_lqr else h.iterations, None if v is None else v.iterations))
-        if out.ok and h is not None and h.status.value == "solved":
-            qp = ctrl.horizontal.mpc._solver.qp
-            store.append((qp.P, qp.A, qp.q.copy(), qp.l.copy(), qp.u.copy(), qp.layout, h.u_pred[0].copy()))
+        if out.ok and h is not None and h.status.value == "solved" and "args" in last:
+            qp = mpc.build(*last["args"][:13])
+            store.append((qp.P, qp.A, qp.q, qp.l, qp.u, qp.layout, h.u_pred[0].copy()))
         return out
     ctrl.step = step
 
 
-def run(N: int, warm: bool, store=None, its=None):
+def run(N: int, warm: bool, store=None, its=None, backend: str = SolverSettings.backend):
     step_ms, cpu_ms, qp_ms, viol, fails, landed, statuses = [], [], [], 0, 0, 0, {}
     replays = 0
     for drone, boat, wind in scenarios():
-        ctrl = QuadBoatLandingController(QuadBoatSetup(N=N, settings=SolverSettings(time_limit=1.0)))
+        ctrl = QuadBoatLandingController(QuadBoatSetup(N=N, settings=SolverSettings(time_limit=1.0,
+                                                                                    backend=backend)))
         if store is not None:
             _recorder(ctrl, store, its)
         n0 = len(its) if its is not None else 0
@@ -171,60 +186,86 @@ def clarabel_ratio(N: int = 100, n_problems: int = 20):
     return float(np.median(t_cl) / np.median(t_osqp)), float(np.median(t_osqp) * 1e3), float(max(dev))
 
 
+def iteration_stats(its, out, prefix=""):
+    """Solver iterations per step at N = 100 (warm): horizontal (MPC steps only) and vertical."""
+    h_its = np.array([h for h, _ in its if h is not None])
+    v_its = np.array([v for _, v in its if v is not None])
+    both = np.array([(h or 0) + (v or 0) for h, v in its])
+    out[f"{prefix}h_iterations_p50_N100"] = float(np.percentile(h_its, 50))
+    out[f"{prefix}h_iterations_p99_N100"] = float(np.percentile(h_its, 99))
+    out[f"{prefix}h_iterations_max_N100"] = int(h_its.max())
+    out[f"{prefix}v_iterations_p99_N100"] = float(np.percentile(v_its, 99))
+    out[f"{prefix}v_iterations_max_N100"] = int(v_its.max())
+    out[f"{prefix}step_iterations_p99_N100"] = float(np.percentile(both, 99))
+    return (f"horizontal p50 {np.percentile(h_its, 50):.0f} p99 {np.percentile(h_its, 99):.0f} max {h_its.max()}; "
+            f"vertical p99 {np.percentile(v_its, 99):.0f} max {v_its.max()}")
+
+
+def accuracy_stats(store, out, prefix=""):
+    err = accuracy(store)
+    out[f"{prefix}u0_err_rad_p99_N100"] = float(f"{np.percentile(err, 99):.2e}")
+    out[f"{prefix}u0_err_rad_max_N100"] = float(f"{err.max():.2e}")
+    out[f"{prefix}u0_err_over_1mrad_N100"] = int(np.sum(err > 1e-3))
+    return (f"first attitude input vs clarabel on {err.size} loop QPs: p50 {np.median(err):.1e}, "
+            f"p99 {np.percentile(err, 99):.1e}, max {err.max():.1e} rad; {int(np.sum(err > 1e-3))} above 1e-3 rad")
+
+
 def main():
     t_start = time.perf_counter()
+    backend = SolverSettings.backend
     out = {"machine": f"{platform.machine()} {os.cpu_count()} cores, load {os.getloadavg()[0]:.2f}",
-           "scenario": "quad/boat closed loop, nonlinear models, 2 landings per N (gust + offset)"}
+           "scenario": "quad/boat closed loop, nonlinear models, 2 landings per N (gust + offset)",
+           "backend": backend}
     total_viol = 0
     total_fail = 0
+    print(f"backend {backend}")
     print(f"{'N':>4} {'mode':>5} {'steps':>5} {'step p50':>9} {'step p99':>9} {'cpu p50':>8} {'cpu p99':>8} "
           f"{'qp p50':>8} {'qp p99':>8} {'fails':>5} {'landed':>6}   (ms)")
+
+    def one(N, warm, be, store=None, its=None, prefix=""):
+        step, cpu, qp, viol, fails, landed, statuses, replays = run(N, warm, store, its, be)
+        tag = "warm" if warm else "cold"
+        p50, p99 = np.percentile(step, 50), np.percentile(step, 99)
+        q50, q99 = np.percentile(qp, 50), np.percentile(qp, 99)
+        print(f"{N:>4} {tag:>5} {step.size:>5} {p50:>9.2f} {p99:>9.2f} {np.percentile(cpu, 50):>8.2f} "
+              f"{np.percentile(cpu, 99):>8.2f} {q50:>8.2f} {q99:>8.2f} {fails:>5} "
+              f"{landed:>6}/2  {statuses}  [{be}]")
+        sfx = "" if warm else "_cold"
+        out[f"{prefix}step_ms_p50_N{N}{sfx}"] = round(float(p50), 3)
+        out[f"{prefix}step_ms_p99_N{N}{sfx}"] = round(float(p99), 3)
+        out[f"{prefix}step_cpu_ms_p50_N{N}{sfx}"] = round(float(np.percentile(cpu, 50)), 3)
+        out[f"{prefix}step_cpu_ms_p99_N{N}{sfx}"] = round(float(np.percentile(cpu, 99)), 3)
+        out[f"{prefix}over_100ms_N{N}{sfx}"] = int(np.sum(step > 100.0))
+        out[f"{prefix}qp_ms_p50_N{N}{sfx}"] = round(float(q50), 3)
+        out[f"{prefix}qp_ms_p99_N{N}{sfx}"] = round(float(q99), 3)
+        out[f"{prefix}failed_steps_N{N}{sfx}"] = int(fails)
+        out[f"{prefix}replayed_steps_N{N}{sfx}"] = int(replays)
+        out[f"{prefix}landed_N{N}{sfx}"] = int(landed)
+        return viol, fails
+
     store, its = [], []
     for N in HORIZONS:
         for warm in (True, False):
             rec = (N, warm) == (100, True)
-            step, cpu, qp, viol, fails, landed, statuses, replays = run(N, warm, store if rec else None,
-                                                                        its if rec else None)
-            tag = "warm" if warm else "cold"
-            p50, p99 = np.percentile(step, 50), np.percentile(step, 99)
-            q50, q99 = np.percentile(qp, 50), np.percentile(qp, 99)
-            print(f"{N:>4} {tag:>5} {step.size:>5} {p50:>9.2f} {p99:>9.2f} {np.percentile(cpu, 50):>8.2f} "
-                  f"{np.percentile(cpu, 99):>8.2f} {q50:>8.2f} {q99:>8.2f} {fails:>5} "
-                  f"{landed:>6}/2  {statuses}")
-            sfx = "" if warm else "_cold"
-            out[f"step_ms_p50_N{N}{sfx}"] = round(float(p50), 3)
-            out[f"step_ms_p99_N{N}{sfx}"] = round(float(p99), 3)
-            out[f"step_cpu_ms_p50_N{N}{sfx}"] = round(float(np.percentile(cpu, 50)), 3)
-            out[f"step_cpu_ms_p99_N{N}{sfx}"] = round(float(np.percentile(cpu, 99)), 3)
-            out[f"over_100ms_N{N}{sfx}"] = int(np.sum(step > 100.0))
-            out[f"qp_ms_p50_N{N}{sfx}"] = round(float(q50), 3)
-            out[f"qp_ms_p99_N{N}{sfx}"] = round(float(q99), 3)
-            out[f"failed_steps_N{N}{sfx}"] = int(fails)
-            out[f"replayed_steps_N{N}{sfx}"] = int(replays)
-            out[f"landed_N{N}{sfx}"] = int(landed)
+            viol, fails = one(N, warm, backend, store if rec else None, its if rec else None)
             total_viol += viol
             total_fail += fails
-    # OSQP iterations per step at N = 100 (warm): horizontal (MPC steps only) and vertical
-    h_its = np.array([h for h, _ in its if h is not None])
-    v_its = np.array([v for _, v in its if v is not None])
-    both = np.array([(h or 0) + (v or 0) for h, v in its])
-    out["h_iterations_p50_N100"] = float(np.percentile(h_its, 50))
-    out["h_iterations_p99_N100"] = float(np.percentile(h_its, 99))
-    out["h_iterations_max_N100"] = int(h_its.max())
-    out["v_iterations_p99_N100"] = float(np.percentile(v_its, 99))
-    v_max = int(v_its.max())
-    out["v_iterations_max_N100"] = v_max
-    out["step_iterations_p99_N100"] = float(np.percentile(both, 99))
-    out["steps_over_200_iterations_N100"] = int(np.sum(both > 200))
-    print(f"N=100 warm OSQP iterations per step: horizontal p50 {np.percentile(h_its, 50):.0f} "
-          f"p99 {np.percentile(h_its, 99):.0f} max {h_its.max()}; vertical p99 {np.percentile(v_its, 99):.0f} "
-          f"max {v_max}; both p99 {np.percentile(both, 99):.0f}, {int(np.sum(both > 200))} steps > 200")
-    err = accuracy(store)
-    print(f"N=100 warm: first attitude input vs clarabel on {err.size} loop QPs: p50 {np.median(err):.1e}, "
-          f"p99 {np.percentile(err, 99):.1e}, max {err.max():.1e} rad; {int(np.sum(err > 1e-3))} above 1e-3 rad")
-    out["u0_err_rad_p99_N100"] = float(f"{np.percentile(err, 99):.2e}")
-    out["u0_err_rad_max_N100"] = float(f"{err.max():.2e}")
-    out["u0_err_over_1mrad_N100"] = int(np.sum(err > 1e-3))
+    print(f"N=100 warm {backend} iterations per step: {iteration_stats(its, out)}")
+    print(f"N=100 warm {backend}: {accuracy_stats(store, out)}")
+    # the peer in the same run: stock OSQP on the same landings (N = 100, warm)
+    peer = "osqp" if backend != "osqp" else "ipm"
+    p_store, p_its = [], []
+    viol, fails = one(100, True, peer, p_store, p_its, prefix=f"{peer}_")
+    total_viol += viol
+    total_fail += fails
+    print(f"N=100 warm {peer} iterations per step: {iteration_stats(p_its, out, f'{peer}_')}")
+    print(f"N=100 warm {peer}: {accuracy_stats(p_store, out, f'{peer}_')}")
+    for q in ("p50", "p99"):
+        out[f"{backend}_over_{peer}_step_{q}_N100"] = round(out[f"step_ms_{q}_N100"] / out[f"{peer}_step_ms_{q}_N100"], 3)
+        out[f"{backend}_over_{peer}_step_cpu_{q}_N100"] = round(
+            out[f"step_cpu_ms_{q}_N100"] / out[f"{peer}_step_cpu_ms_{q}_N100"], 3)
+    print(f"{backend}/{peer} step time at N=100 (warm, same run): p50 x{out[f'{backend}_over_{peer}_step_p50_N100']}, "
+          f"p99 x{out[f'{backend}_over_{peer}_step_p99_N100']}")
     ratio, osqp_ms, dev = clarabel_ratio()
     print(f"clarabel/osqp time ratio on 20 cold N=100 horizontal QPs: {ratio:.2f} "
           f"(osqp median {osqp_ms:.2f} ms, max first-input difference {dev:.2e})")

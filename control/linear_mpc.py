@@ -3,12 +3,15 @@ per horizon, pushes data-only updates, warm-starts from the shifted previous
 plan, and verifies every result before it may become a command."""
 from __future__ import annotations
 
+import time
+
 import numpy as np
 from numba import njit
 
+from .ipm import StageIPM
 from .qp import QPData, StageQP, _stagewise, stage_scales
 from .results import MPCResult, Status
-from .solver import OSQPSolver, SolverSettings
+from .solver import OSQPSolver, QPSolution, SolverSettings
 
 
 @njit(cache=True)
@@ -78,6 +81,16 @@ class LinearMPC:
         self.u_tol, self.x_tol = u_tol, x_tol
         self.refine = refine
         self._solver: OSQPSolver | None = None
+        self._ipm: StageIPM | None = None
+        self._ipm_done = False
+        if settings.backend == "ipm":
+            # built (and its kernel compiled or loaded from numba's cache) here, not in the
+            # first timed solve
+            var = self._scales[0]
+            L = self.lay
+            self._ipm = StageIPM(self.sq, None if var is None else var[: L.nx],
+                                 None if var is None else var[L.nx + L.ns: L.nx + L.ns + L.nu],
+                                 eps=settings.ipm_eps, max_iter=settings.ipm_max_iter)
         self._last = {}
         self._z_prev: np.ndarray | None = None
         self._y_prev: np.ndarray | None = None
@@ -125,6 +138,10 @@ class LinearMPC:
         Bs = _stagewise(B, L.N, (L.nx, L.nu), "B")
         Qs = _stagewise(Q, L.N, (L.nx, L.nx), "Q")
         R, QN = np.asarray(R, float), np.asarray(QN, float)
+        if self.settings.backend == "ipm":
+            res = self._solve_ipm(x0, As, Bs, Qs, R, QN, x_ref, u_ref, c, u_lb, u_ub, g_lb, g_ub)
+            if res is not None:
+                return res
         q = sq.cost_vector(Qs, R, QN, x_ref, u_ref, self.slack_l1)
         l, u = sq.bounds(x0, u_lb, u_ub, g_lb, g_ub, c)
         if self._solver is None:
@@ -141,7 +158,7 @@ class LinearMPC:
             self._solver.update(**upd)
         if warm and self._z_prev is not None:
             self._solver.warm_start(x=self._shifted_primal(x0, As, Bs, c, g_lb, g_ub),
-                                    y=self._shift_duals(self._y_prev))
+                                    y=None if self._y_prev is None else self._shift_duals(self._y_prev))
         elif not warm:
             self._solver.warm_start(x=np.zeros(L.n_var), y=np.zeros(L.n_con))
         sol = self._solver.solve()
@@ -169,6 +186,28 @@ class LinearMPC:
             res = self._verify(sol, x0, As, Bs, c, u_lb, u_ub, g_lb, g_ub)
             res.extra["refined"] = True
         return res
+
+    def _solve_ipm(self, x0, As, Bs, Qs, R, QN, x_ref, u_ref, c, u_lb, u_ub, g_lb, g_ub) -> MPCResult | None:
+        """The interior-point solve; None when it did not converge (the caller then runs OSQP,
+        whose infeasibility certificate or solution decides)."""
+        L = self.lay
+        t0 = time.perf_counter()
+        r = self._ipm.solve(x0, As, Bs, c, Qs, R, QN, x_ref, u_ref, u_lb, u_ub, g_lb, g_ub,
+                            self.slack_l1, self.slack_l2)
+        dt = time.perf_counter() - t0
+        if not r.converged:
+            return None
+        z = L.join(r.X, r.U, r.S)
+        limit = self.settings.time_limit if self._ipm_done else self.settings.first_time_limit
+        self._ipm_done = True
+        if limit > 0 and dt > limit:
+            # a plan that arrives after its sample is not a command (the supervisor replays)
+            self._z_prev, self._y_prev = z, None
+            return MPCResult(Status.TIME_LIMIT, None, None, None, dt, r.iterations, "time limit (ipm)",
+                             message=f"QP solved in {dt * 1e3:.1f} ms, over the {limit * 1e3:.0f} ms limit")
+        self._z_prev, self._y_prev = z, None
+        sol = QPSolution(Status.SOLVED, "solved (ipm)", z, None, r.iterations, dt)
+        return self._verify(sol, x0, As, Bs, c, u_lb, u_ub, g_lb, g_ub)
 
     def _shifted_primal(self, x0, As, Bs, c, g_lb, g_ub) -> np.ndarray:
         """Warm start: the previous input plan shifted one stage, rolled out from

@@ -69,6 +69,16 @@ class SolverSettings:
     iter_budget: int = 0
     check_dualgap: bool = False
     extra: tuple = ()  # further OSQP settings as (name, value) pairs, e.g. (("alpha", 1.6),)
+    # "osqp", or "ipm": the stage-structured interior-point solver of control/ipm.py
+    # (bounded iteration count whatever the active set; OSQP gives the verdict
+    # whenever it does not converge). ipm_eps: its tolerance in scaled units.
+    backend: str = "ipm"
+    ipm_eps: float = 1e-9
+    ipm_max_iter: int = 40
+
+    def __post_init__(self):
+        if self.backend not in ("osqp", "ipm"):
+            raise ValueError(f"SolverSettings.backend must be 'osqp' or 'ipm', got {self.backend!r}")
 
 
 @dataclass

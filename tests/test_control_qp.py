@@ -14,6 +14,11 @@ from control.solver import OSQPSolver, SolverSettings
 
 TIGHT = SolverSettings(eps_abs=1e-9, eps_rel=1e-9, max_iter=200000, time_limit=0, first_time_limit=0,
                        polishing=True, check_dualgap=True)  # reference solves: every stopping test on
+BACKENDS = pytest.mark.parametrize("backend", ["osqp", "ipm"])
+
+
+def tight(backend: str) -> SolverSettings:
+    return SolverSettings(**{**TIGHT.__dict__, "backend": backend})
 
 
 def cvxpy_mpc(A, B, N, x0, Q, R, QN, xr, ur, c, u_lb, u_ub, G, g_lb, g_ub, soft, l1, l2):
@@ -34,6 +39,9 @@ def cvxpy_mpc(A, B, N, x0, Q, R, QN, xr, ur, c, u_lb, u_ub, G, g_lb, g_ub, soft,
             fh = np.isfinite(lo[~soft])
             if fh.any():
                 cons.append(Gh[fh] @ X[k] >= lo[~soft][fh])
+            fh = np.isfinite(hi[~soft])
+            if fh.any():
+                cons.append(Gh[fh] @ X[k] <= hi[~soft][fh])
         if ns:
             s = S[k, :ns]
             lo_s, hi_s = lo[soft], hi[soft]
@@ -50,8 +58,9 @@ def cvxpy_mpc(A, B, N, x0, Q, R, QN, xr, ur, c, u_lb, u_ub, G, g_lb, g_ub, soft,
     return X.value, U.value, prob.value
 
 
-def test_horizontal_qp_agrees_with_clarabel():
-    s = QuadBoatSetup(N=30, v_ref=2.0, offset_free=True, settings=TIGHT)
+@BACKENDS
+def test_horizontal_qp_agrees_with_clarabel(backend):
+    s = QuadBoatSetup(N=30, v_ref=2.0, offset_free=True, settings=tight(backend))
     ctrl = QuadBoatLandingController(s)
     h = ctrl.horizontal
     x0 = np.array([-25.0, 6.0, 0.5, -0.3, 0.1, -0.05, 0, 0, 1.0, 0.2])
@@ -70,8 +79,9 @@ def test_horizontal_qp_agrees_with_clarabel():
     np.testing.assert_allclose(res.x_pred, X, atol=2e-3)
 
 
-def test_vertical_qp_agrees_with_clarabel_with_active_safety_bound():
-    ctrl = QuadBoatLandingController(QuadBoatSetup(N=40, settings=TIGHT))
+@BACKENDS
+def test_vertical_qp_agrees_with_clarabel_with_active_safety_bound(backend):
+    ctrl = QuadBoatLandingController(QuadBoatSetup(N=40, settings=tight(backend)))
     v = ctrl.vertical
     N = 40
     dx = np.linspace(-8.0, 0.0, N + 1)
@@ -154,7 +164,7 @@ def test_soft_constraints_exact_when_feasible_and_keep_qp_feasible_otherwise():
 
 
 def test_unsolved_results_are_never_commands():
-    ctrl = QuadBoatLandingController(QuadBoatSetup(N=50, settings=SolverSettings(max_iter=25, first_time_limit=0)))
+    ctrl = QuadBoatLandingController(QuadBoatSetup(N=50, settings=SolverSettings(max_iter=25, first_time_limit=0, backend="osqp")))
     x0 = np.array([-30.0, 5.0, 0, 0, 0, 0, 0, 0, 2.0, 0])
     res = ctrl.horizontal.solve(x0, ctrl.r)
     assert res.status is Status.MAX_ITER and res.command is None and not res.ok
@@ -170,7 +180,8 @@ def test_loose_tolerance_bound_violations_are_caught():
     d = c2d_zoh(quad_vertical_continuous(), 0.1)
     found = 0
     for eps in (1e-1, 3e-1, 1.0):
-        mpc = LinearMPC(40, 2, 1, None, None, settings=SolverSettings(eps_abs=eps, eps_rel=eps, polishing=False),
+        mpc = LinearMPC(40, 2, 1, None, None, settings=SolverSettings(eps_abs=eps, eps_rel=eps, polishing=False,
+                                                                      backend="osqp"),
                         u_tol=1e-6)
         r = mpc.solve([20.0, 0.0], d.A, d.B, np.diag([10.0, 0.0]), np.array([[0.01]]), np.diag([10.0, 0]),
                       np.zeros(2), np.zeros(1), None, [-1.0], [1.0])

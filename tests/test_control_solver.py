@@ -89,7 +89,7 @@ def test_horizontal_mpc_scaled_and_unscaled_agree():
 
 def test_iteration_budget_reports_unfinished_solves_and_keeps_the_iterate():
     d = c2d_zoh(quad_vertical_continuous(), 0.1)
-    st = SolverSettings(eps_abs=1e-9, eps_rel=1e-9, iter_budget=3, first_time_limit=0, time_limit=0)
+    st = SolverSettings(eps_abs=1e-9, eps_rel=1e-9, iter_budget=3, first_time_limit=0, time_limit=0, backend="osqp")
     mpc = LinearMPC(40, 2, 1, None, None, settings=st)
     args = (d.A, d.B, np.diag([10.0, 1.0]), np.array([[0.1]]), np.diag([10.0, 1.0]), np.zeros(2), np.zeros(1),
             None, [-2.5], [2.5])
@@ -106,7 +106,7 @@ def test_unfinished_steps_are_replayed_explicitly_then_aborted():
     """Supervisor fallback (6.2.1): a step that is not solved in time gives no
     command; the last verified plan is replayed for a bounded number of
     samples, and each replay is counted as such in the log."""
-    st = SolverSettings(iter_budget=1, first_time_limit=0, time_limit=0)
+    st = SolverSettings(iter_budget=1, first_time_limit=0, time_limit=0, backend="osqp")
     ctrl = QuadBoatLandingController(QuadBoatSetup(N=30, settings=st))
     drone = np.zeros(12)
     drone[0], drone[2], drone[3] = -20.0, 10.0, 2.0

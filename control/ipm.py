@@ -1,0 +1,266 @@
+"""Stage-structured interior-point solver for the MPC QP of control/qp.py.
+
+Why our own: OSQP (ADMM) solves the landing QPs in ~20 iterations on most
+samples but needs 500-3700 on the few where the attitude plan rides its limit
+while the command sits at the identical limit (a degenerate active set), which
+no OSQP setting removed (benchmarks/mpc.py). An interior-point method takes
+10-20 Newton steps whatever the active set; the general sparse IPMs available
+(piqp, clarabel) spend ~0.3 ms per step on the N = 100 horizontal QP as a
+generic sparse factorization, while the stage structure allows a Riccati
+recursion of O(N (nx^3 + nu^3)) (control/ipm_kernels.py). Same problem, same
+solution (tests compare with OSQP and clarabel); infeasibility verdicts are
+left to OSQP, which returns a certificate (LinearMPC falls back to it whenever
+this solver does not converge).
+
+Everything is solved in the diagonally scaled variables of OSQPSolver (states
+and inputs in units of their typical size, each state row in units of its own
+scale), so the tolerance is per unit of each quantity.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from scipy.sparse import csr_matrix
+from scipy.sparse.csgraph import connected_components
+
+from .ipm_kernels import ipm_solve
+from .qp import StageQP, _stagewise
+
+# Entries below this fraction of their matrix's largest entry do not couple
+# subsystems (round-off of the ZOH discretization and of the Riccati terminal cost).
+COUPLING_TOL = 1e-12
+
+
+def subsystems(As, Bs, Qs, R, QN, G) -> list[tuple[np.ndarray, np.ndarray, np.ndarray]]:
+    """Independent parts of the stage QP as (state indices, input indices, G rows).
+
+    Two states/inputs belong together if any stage's A, B, Q, QN, R or a
+    constraint row couples them. The quadcopter/boat horizontal problem splits
+    into the along- and cross-course axes (pitch/boat speed and roll/boat course),
+    each solved on its own: the Riccati cost grows with nx^3."""
+    nx, nu = As.shape[-1], Bs.shape[-1]
+
+    def nz(M):
+        M = np.abs(M)
+        return M > COUPLING_TOL * max(float(M.max(initial=0.0)), 1e-300)
+
+    n = nx + nu
+    C = np.zeros((n, n), bool)
+    C[:nx, :nx] = np.any(nz(As), axis=0) | np.any(nz(Qs), axis=0) | nz(QN)
+    C[:nx, nx:] = np.any(nz(Bs), axis=0)
+    C[nx:, nx:] = nz(R)
+    for row in nz(G) if G.size else []:
+        idx = np.flatnonzero(row)
+        C[np.ix_(idx, idx)] = True
+    _, lab = connected_components(csr_matrix(C | C.T | np.eye(n, dtype=bool)), directed=False)
+    out = []
+    for c in np.unique(lab):
+        xi = np.flatnonzero(lab[:nx] == c)
+        ui = np.flatnonzero(lab[nx:] == c)
+        gi = np.array([j for j in range(G.shape[0]) if np.any(nz(G)[j, xi])], int) if G.size else np.zeros(0, int)
+        out.append((xi, ui, gi))
+    return out
+
+
+def _compile():
+    """Compile (or load from numba's cache) the kernel on a 1-state problem, so that the
+    first solve of a controller is not timed with the compilation in it."""
+    one = np.ones((1, 1, 1))
+    rows = (np.zeros(2, np.int64), np.full(2, -1, np.int64), np.zeros(2), np.full(2, -1, np.int64),
+            np.zeros(2, np.int64), np.array([1.0, -1.0]), np.array([-1.0, -1.0]))
+    ipm_solve(one, one, np.zeros((1, 1)), np.ones((2, 1, 1)), np.zeros((2, 1)), np.eye(1), np.zeros((1, 1)),
+              np.zeros(0), np.zeros(0), np.zeros((0, 1)), *rows, np.zeros(1), np.zeros((1, 1)), 1e-9, 5,
+              1.0, 0.1, 0.995)
+
+
+def _per_stage(a, n: int, shape: tuple, name: str) -> np.ndarray:
+    """(n, *shape) view of a constant or per-stage array, without copying a per-stage one."""
+    a = np.asarray(a, dtype=float)
+    if a.shape == (n,) + shape:
+        return a
+    return _stagewise(a, n, shape, name)
+
+
+@dataclass
+class IPMResult:
+    X: np.ndarray  # (N+1, nx) user units
+    U: np.ndarray  # (N, nu)
+    S: np.ndarray  # (N+1, ns)
+    converged: bool
+    iterations: int
+    status: str
+
+
+class StageIPM:
+    """Interior-point solver for one StageQP structure.
+
+    x_scale (nx,), u_scale (nu,): typical magnitudes (None: 1); ``eps``: primal
+    tolerance in scaled units, dual tolerance eps x the largest cost gradient.
+    """
+
+    def __init__(self, sq: StageQP, x_scale=None, u_scale=None, eps: float = 1e-7, max_iter: int = 60):
+        L = sq.lay
+        self.sq, self.lay = sq, L
+        self.xs = np.ones(L.nx) if x_scale is None else np.asarray(x_scale, float)
+        self.us = np.ones(L.nu) if u_scale is None else np.asarray(u_scale, float)
+        if self.xs.shape != (L.nx,) or self.us.shape != (L.nu,) or np.any(self.xs <= 0) or np.any(self.us <= 0):
+            raise ValueError("StageIPM: x_scale/u_scale must be positive with nx/nu entries")
+        G = sq.G
+        self.row_scale = np.max(np.abs(G) * self.xs, axis=1, initial=0.0) if G.size else np.zeros(0)
+        if np.any(self.row_scale <= 0):
+            raise ValueError("StageIPM: a state-constraint row of G is all zeros")
+        self.G = G * self.xs / self.row_scale[:, None] if G.size else np.zeros((0, L.nx))
+        # slack j belongs to G row soft_idx[j]
+        self.slack_of_row = np.full(G.shape[0], -1, np.int64)
+        self.slack_of_row[sq.soft_idx] = np.arange(sq.soft_idx.size)
+        self.eps, self.max_iter = float(eps), int(max_iter)
+        self._partition = None
+        self.init = (1.0, 0.1, 0.995)
+        self._mask = None
+        self._model_key = None
+        self._model_val = None
+        _compile()
+
+    def _rows(self, cache: dict, glb, gub, slack_of_row, ns, ulb, uub):
+        """One-sided rows (stage, G row, sign, slack, input, sign, rhs), all scaled:
+        glb/gub (N, ng) for stages 1..N, ulb/uub (N, nu) for stages 0..N-1. The index part
+        depends only on which bounds are finite and is kept in ``cache``."""
+        fin = (np.isfinite(glb), np.isfinite(gub), np.isfinite(ulb), np.isfinite(uub))
+        key = b"".join(np.packbits(f).tobytes() for f in fin)
+        if cache.get("key") != key:
+            N = ulb.shape[0]
+            parts = []
+
+            def add(k, g, gs, j, v, vs):
+                n = k.size
+                parts.append([k] + [np.broadcast_to(x, n) for x in (g, gs, j, v, vs)])
+
+            gl, gu, ul, uu = (np.nonzero(f) for f in fin)
+            add(gl[0] + 1, gl[1], 1.0, slack_of_row[gl[1]], -1, 0.0)
+            add(gu[0] + 1, gu[1], -1.0, slack_of_row[gu[1]], -1, 0.0)
+            sk, sj = np.nonzero(np.ones((N, ns), bool))
+            add(sk + 1, -1, 0.0, sj, -1, 0.0)
+            add(ul[0], -1, 0.0, -1, ul[1], 1.0)
+            add(uu[0], -1, 0.0, -1, uu[1], -1.0)
+            cols = [np.concatenate([p[i] for p in parts]) for i in range(6)]
+            cache["rows"] = tuple(np.ascontiguousarray(cols[i], np.int64 if i in (0, 1, 3, 4) else float)
+                                  for i in range(6))
+            cache["gather"] = (gl, gu, sk.size, ul, uu)
+            cache["key"] = key
+        gl, gu, n_s, ul, uu = cache["gather"]
+        d = np.concatenate([glb[gl], -gub[gu], np.zeros(n_s), ulb[ul], -uub[uu]])
+        return cache["rows"] + (d,)
+
+    def solve(self, x0, As, Bs, c, Qs, R, QN, x_ref, u_ref, u_lb, u_ub, g_lb, g_ub, slack_l1, slack_l2,
+              U_start=None) -> IPMResult:
+        """Same arguments as StageQP's builders (per-stage arrays, user units); g bounds for stages 1..N."""
+        L, sq = self.lay, self.sq
+        N, nx, nu, ns, ng = L.N, L.nx, L.nu, L.ns, sq.G.shape[0]
+        xs, us = self.xs, self.us
+        As, Bs, Qs = _per_stage(As, N, (nx, nx), "A"), _per_stage(Bs, N, (nx, nu), "B"), _per_stage(Qs, N, (nx, nx), "Q")
+        R, QN = np.asarray(R, float), np.asarray(QN, float)
+        model = self._model(As, Bs, Qs, R, QN, slack_l1, slack_l2)
+        c = np.zeros((N, nx)) if c is None else _per_stage(c, N, (nx,), "c")
+        xr = _per_stage(x_ref, N + 1, (nx,), "x_ref")
+        ur = _per_stage(u_ref, N, (nu,), "u_ref")
+        ulb = _per_stage(u_lb, N, (nu,), "u_lb") / us
+        uub = _per_stage(u_ub, N, (nu,), "u_ub") / us
+        e = self.row_scale
+        glb = (np.full((N, ng), -np.inf) if g_lb is None else _per_stage(g_lb, N, (ng,), "g_lb")) / e
+        gub = (np.full((N, ng), np.inf) if g_ub is None else _per_stage(g_ub, N, (ng,), "g_ub")) / e
+        # linear cost terms of the scaled problem (x = xs x~, u = us u~)
+        qx = np.empty((N + 1, nx))
+        qx[:N] = -2 * np.einsum("kij,kj->ki", Qs, xr[:N])
+        qx[N] = -2 * QN @ xr[N]
+        qx *= xs
+        qu = (-2 * ur @ R.T) * us
+        ct = c / xs
+        U0 = np.zeros((N, nu)) if U_start is None else np.clip(U_start / us, ulb, uub)
+        x0t = np.asarray(x0, float) / xs
+        X, U, S = np.empty((N + 1, nx)), np.empty((N, nu)), np.zeros((N + 1, ns))
+        converged, iters, status = True, 0, 0
+        for part, (xi, ui, gi, si, sor) in zip(model["parts"], model["index"]):
+            rows = self._rows(part["rows"], glb[:, gi], gub[:, gi], sor, si.size, ulb[:, ui], uub[:, ui])
+            Xc, Uc, Sc, st, it, _ = ipm_solve(
+                part["A"], part["B"], np.ascontiguousarray(ct[:, xi]), part["Hx"], np.ascontiguousarray(qx[:, xi]),
+                part["Hu"], np.ascontiguousarray(qu[:, ui]), part["hs"], part["qs"], part["G"], *rows,
+                np.ascontiguousarray(x0t[xi]), np.ascontiguousarray(U0[:, ui]), self.eps, self.max_iter, *self.init)
+            X[:, xi], U[:, ui], S[:, si] = Xc, Uc, Sc
+            converged &= st == 0
+            iters = max(iters, int(it))
+            status = max(status, int(st))
+        names = {0: "solved", 1: "iteration limit", 2: "Newton matrix not positive definite"}
+        return IPMResult(X * xs, U * us, S * self.row_scale[sq.soft_idx], bool(converged), iters, names[status])
+
+    def _model(self, As, Bs, Qs, R, QN, slack_l1, slack_l2) -> dict:
+        """Scaled model and quadratic cost per subsystem, kept while the matrices are unchanged
+        (an LTI controller builds them once)."""
+        key = (As, Bs, Qs, R, QN, np.broadcast_to(np.asarray(slack_l1, float), (self.lay.ns,)),
+               np.broadcast_to(np.asarray(slack_l2, float), (self.lay.ns,)))
+        if self._model_key is not None and all(a.shape == b.shape and np.array_equal(a, b)
+                                               for a, b in zip(key, self._model_key)):
+            return self._model_val
+        L, sq, xs, us = self.lay, self.sq, self.xs, self.us
+        N, nx = L.N, L.nx
+        At = As * (xs[None, None, :] / xs[None, :, None])
+        Bt = Bs * (us[None, None, :] / xs[None, :, None])
+        Hx = np.empty((N + 1, nx, nx))
+        Hx[:N] = 2 * Qs
+        Hx[N] = 2 * QN
+        Hx *= xs[None, :, None] * xs[None, None, :]
+        Hu = 2 * R * np.outer(us, us)
+        e_s = self.row_scale[sq.soft_idx]
+        hs = 2 * key[6] * e_s ** 2
+        qs = key[5] * e_s
+        parts, index = [], []
+        for xi, ui, gi, si in self._parts(As, Bs, Qs, R, QN):
+            # the slack of a soft G row gi[r] is local slack number sor[r]
+            local = {int(j): n for n, j in enumerate(si)}
+            sor = np.array([local.get(int(self.slack_of_row[g]), -1) for g in gi], np.int64)
+            C = np.ascontiguousarray
+            parts.append(dict(A=C(At[:, xi][:, :, xi]), B=C(Bt[:, xi][:, :, ui]), Hx=C(Hx[:, xi][:, :, xi]),
+                              Hu=C(Hu[np.ix_(ui, ui)]), hs=C(hs[si]), qs=C(qs[si]), G=C(self.G[np.ix_(gi, xi)]),
+                              rows={}))
+            index.append((xi, ui, gi, si, sor))
+        self._model_key = tuple(np.array(k, copy=True) for k in key)
+        self._model_val = dict(parts=parts, index=index)
+        return self._model_val
+
+    def _parts(self, As, Bs, Qs, R, QN):
+        """Subsystems (x idx, u idx, G rows, slack idx) for these matrices; recomputed only when
+        an entry outside the cached partition becomes significant."""
+        if self._partition is not None and self._partition_holds(As, Bs, Qs, R, QN):
+            return self._partition
+        sq = self.sq
+        parts = []
+        for xi, ui, gi in subsystems(As, Bs, Qs, R, QN, sq.G):
+            si = np.array(sorted(int(self.slack_of_row[g]) for g in gi if self.slack_of_row[g] >= 0), int)
+            parts.append((xi, ui, gi, si))
+        if len(parts) > 1 and any(p[0].size == 0 or p[1].size == 0 for p in parts):
+            # an uncontrolled or state-less part: solve the problem as one
+            nx, nu = self.lay.nx, self.lay.nu
+            parts = [(np.arange(nx), np.arange(nu), np.arange(sq.G.shape[0]),
+                      np.arange(self.lay.ns))]
+        self._partition = parts
+        self._mask = self._partition_mask(parts)
+        return parts
+
+    def _partition_mask(self, parts):
+        nx, nu = self.lay.nx, self.lay.nu
+        mx, mu, mxu = np.zeros((nx, nx), bool), np.zeros((nu, nu), bool), np.zeros((nx, nu), bool)
+        for xi, ui, _, _ in parts:
+            mx[np.ix_(xi, xi)] = True
+            mu[np.ix_(ui, ui)] = True
+            mxu[np.ix_(xi, ui)] = True
+        return ~mx, ~mu, ~mxu
+
+    def _partition_holds(self, As, Bs, Qs, R, QN) -> bool:
+        ox, ou, oxu = self._mask
+
+        def small(M, out):
+            M = np.abs(M)
+            return float(M[..., out].max(initial=0.0)) <= COUPLING_TOL * max(float(M.max(initial=0.0)), 1e-300)
+
+        return small(As, ox) and small(Qs, ox) and small(QN, ox) and small(Bs, oxu) and small(R, ou)

@@ -1,0 +1,481 @@
+"""Compiled core of the stage-structured interior-point QP solver (control/ipm.py).
+
+The problem is the stage QP of control/qp.py in one-sided row form:
+
+    min  sum_k 1/2 x_k' Hx_k x_k + qx_k' x_k + 1/2 u_k' Hu u_k + qu_k' u_k
+                + 1/2 hs s_k^2 + qs' s_k
+    s.t. x_{k+1} = A_k x_k + B_k u_k + c_k,  x_0 fixed,
+         r_i(z) = gsign_i G[g_i] x_k + s_k[j_i] + usign_i u_k[v_i] - d_i >= 0   (rows i)
+
+Each row touches one stage; g_i, j_i, v_i are -1 when the row has no state,
+slack or input part, and a row has either a state/slack part or an input part
+(the input box), never both (the Newton matrix has no x-u coupling terms). Mehrotra predictor-corrector; the Newton system of every
+iteration is the equality-constrained stage QP with Hessian H + C' W C, solved
+by a Riccati recursion after eliminating the (diagonal) slacks stage by stage:
+O(N (nx^3 + nu^3)) per iteration, and the iteration count does not depend on
+how degenerate the active set is (the ADMM tail this solver exists to avoid,
+benchmarks/mpc.py).
+"""
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+
+@njit(cache=True, fastmath=True, error_model="numpy")
+def _rows_value(X, U, S, gnz, gidx, gval, rk, rg, rgs, rj, rv, rvs, rd, out):  # pragma: no cover - compiled
+    for i in range(rk.size):
+        k = rk[i]
+        a = -rd[i]
+        g = rg[i]
+        if g >= 0:
+            acc = 0.0
+            for q in range(gnz[g]):
+                acc += gval[g, q] * X[k, gidx[g, q]]
+            a += rgs[i] * acc
+        if rj[i] >= 0:
+            a += S[k, rj[i]]
+        if rv[i] >= 0:
+            a += rvs[i] * U[k, rv[i]]
+        out[i] = a
+
+
+@njit(cache=True, fastmath=True, error_model="numpy")
+def _rows_transpose(v, gnz, gidx, gval, rk, rg, rgs, rj, rv, rvs, gx, gs, gu):  # pragma: no cover - compiled
+    """gx, gs, gu += C' v (per stage)."""
+    for i in range(rk.size):
+        k = rk[i]
+        g = rg[i]
+        if g >= 0:
+            for q in range(gnz[g]):
+                gx[k, gidx[g, q]] += rgs[i] * gval[g, q] * v[i]
+        if rj[i] >= 0:
+            gs[k, rj[i]] += v[i]
+        if rv[i] >= 0:
+            gu[k, rv[i]] += rvs[i] * v[i]
+
+
+@njit(cache=True, fastmath=True, error_model="numpy")
+def _chol_solve_inplace(M, b, n):  # pragma: no cover - compiled
+    """Cholesky of the leading n x n of M (overwritten by L), then solve M y = b in place.
+    Returns False if M is not positive definite."""
+    for j in range(n):
+        d = M[j, j]
+        for l in range(j):
+            d -= M[j, l] * M[j, l]
+        if d <= 0.0:
+            return False
+        d = np.sqrt(d)
+        M[j, j] = d
+        for i in range(j + 1, n):
+            a = M[i, j]
+            for l in range(j):
+                a -= M[i, l] * M[j, l]
+            M[i, j] = a / d
+    return True
+
+
+@njit(cache=True, fastmath=True, error_model="numpy")
+def _lsolve(L, b, n):  # pragma: no cover - compiled
+    for i in range(n):
+        a = b[i]
+        for l in range(i):
+            a -= L[i, l] * b[l]
+        b[i] = a / L[i, i]
+
+
+@njit(cache=True, fastmath=True, error_model="numpy")
+def _ltsolve(L, b, n):  # pragma: no cover - compiled
+    for i in range(n - 1, -1, -1):
+        a = b[i]
+        for l in range(i + 1, n):
+            a -= L[l, i] * b[l]
+        b[i] = a / L[i, i]
+
+
+@njit(cache=True, fastmath=True, error_model="numpy")
+def _factor(As, Bs, Hx, Hu, hs, gnz, gidx, gval, rk, rg, rgs, rj, rv, W, Hd_s, Hxs, Ls, Ys, Ks, Ps):  # pragma: no cover
+    """Riccati factorization of the Newton matrix H + C' W C (W the barrier weights per row):
+    slack diagonal Hd_s, x-slack coupling Hxs, and per stage the Cholesky factor Ls of
+    R_e = H_uu + B' P B, Ys = Ls^-1 B' P A, the feedback Ks = -R_e^-1 B' P A and the cost-to-go
+    Hessians Ps. Returns False if R_e is not positive definite."""
+    N, nx, nu = Bs.shape[0], Bs.shape[1], Bs.shape[2]
+    ns = hs.size
+    Hk = Hx.copy()
+    Hd_u = np.zeros((N, nu))  # barrier weights of the input rows (added to Hu's diagonal)
+    for k in range(N + 1):
+        for j in range(ns):
+            Hd_s[k, j] = hs[j]
+    Hxs[:, :, :] = 0.0
+    for i in range(rk.size):
+        k, w = rk[i], W[i]
+        g = rg[i]
+        if g >= 0:
+            for q in range(gnz[g]):
+                a, ga = gidx[g, q], gval[g, q]
+                for q2 in range(gnz[g]):
+                    Hk[k, a, gidx[g, q2]] += w * ga * gval[g, q2]
+                if rj[i] >= 0:
+                    Hxs[k, a, rj[i]] += w * rgs[i] * ga
+        if rj[i] >= 0:
+            Hd_s[k, rj[i]] += w
+        if rv[i] >= 0:
+            Hd_u[k, rv[i]] += w
+    # eliminate the slacks: ds = -(gs + Hxs' dx) / Hd_s
+    for k in range(N + 1):
+        for j in range(ns):
+            inv = 1.0 / Hd_s[k, j]
+            for a in range(nx):
+                ca = Hxs[k, a, j]
+                if ca != 0.0:
+                    for b in range(nx):
+                        Hk[k, a, b] -= ca * Hxs[k, b, j] * inv
+    Ps[N] = Hk[N]
+    PA = np.empty((nx, nx))
+    PB = np.empty((nx, nu))
+    col = np.empty(nu)
+    for k in range(N - 1, -1, -1):
+        A, B, P, L = As[k], Bs[k], Ps[k + 1], Ls[k]
+        for a in range(nx):
+            for b in range(nx):
+                acc = 0.0
+                for l in range(nx):
+                    acc += P[a, l] * A[l, b]
+                PA[a, b] = acc
+            for b in range(nu):
+                acc = 0.0
+                for l in range(nx):
+                    acc += P[a, l] * B[l, b]
+                PB[a, b] = acc
+        for a in range(nu):
+            for b in range(nu):
+                acc = Hu[a, b] + (Hd_u[k, a] if a == b else 0.0)
+                for l in range(nx):
+                    acc += B[l, a] * PB[l, b]
+                L[a, b] = acc
+            for b in range(nx):
+                acc = 0.0
+                for l in range(nx):
+                    acc += B[l, a] * PA[l, b]
+                Ys[k, a, b] = acc
+        if not _chol_solve_inplace(L, col, nu):
+            return False
+        for b in range(nx):
+            for a in range(nu):
+                col[a] = Ys[k, a, b]
+            _lsolve(L, col, nu)
+            for a in range(nu):
+                Ys[k, a, b] = col[a]
+            _ltsolve(L, col, nu)
+            for a in range(nu):
+                Ks[k, a, b] = -col[a]
+        if k > 0:
+            Pn = Ps[k]
+            for a in range(nx):
+                for b in range(a, nx):
+                    acc = Hk[k, a, b]
+                    for l in range(nx):
+                        acc += A[l, a] * PA[l, b]
+                    for l in range(nu):
+                        acc -= Ys[k, l, a] * Ys[k, l, b]
+                    Pn[a, b] = acc
+                    Pn[b, a] = acc
+    return True
+
+
+@njit(cache=True, fastmath=True, error_model="numpy")
+def _newton_solve(As, Bs, gx, gs, gu, f, Hd_s, Hxs, Ls, Ys, Ks, Ps, ps, kf, dX, dU, dS):  # pragma: no cover
+    """Newton step (dX, dU, dS) for the gradients gx (N+1, nx), gs (N+1, ns), gu (N, nu) and
+    dynamics offsets f (dx_{k+1} = A dx_k + B du_k + f_k, dx_0 = 0) on a _factor result;
+    ps (N+1, nx) receives the cost-to-go gradients (the dynamics multipliers' step)."""
+    N, nx, nu = Bs.shape[0], Bs.shape[1], Bs.shape[2]
+    ns = gs.shape[1]
+    gk = gx.copy()
+    for k in range(N + 1):
+        for j in range(ns):
+            inv = gs[k, j] / Hd_s[k, j]
+            for a in range(nx):
+                gk[k, a] -= Hxs[k, a, j] * inv
+    ps[N] = gk[N]
+    Pf = np.empty(nx)
+    for k in range(N - 1, -1, -1):
+        A, B, P, p, L = As[k], Bs[k], Ps[k + 1], ps[k + 1], Ls[k]
+        for a in range(nx):
+            acc = p[a]
+            for b in range(nx):
+                acc += P[a, b] * f[k, b]
+            Pf[a] = acc
+        y = kf[k]
+        for a in range(nu):
+            acc = gu[k, a]
+            for l in range(nx):
+                acc += B[l, a] * Pf[l]
+            y[a] = acc
+        _lsolve(L, y, nu)
+        if k > 0:
+            for a in range(nx):
+                acc = gk[k, a]
+                for l in range(nx):
+                    acc += A[l, a] * Pf[l]
+                for l in range(nu):
+                    acc -= Ys[k, l, a] * y[l]
+                ps[k, a] = acc
+        _ltsolve(L, y, nu)
+        for a in range(nu):
+            y[a] = -y[a]
+    for a in range(nx):
+        dX[0, a] = 0.0
+    for k in range(N):
+        A, B = As[k], Bs[k]
+        for a in range(nu):
+            acc = kf[k, a]
+            for b in range(nx):
+                acc += Ks[k, a, b] * dX[k, b]
+            dU[k, a] = acc
+        for a in range(nx):
+            acc = f[k, a]
+            for b in range(nx):
+                acc += A[a, b] * dX[k, b]
+            for b in range(nu):
+                acc += B[a, b] * dU[k, b]
+            dX[k + 1, a] = acc
+    for j in range(ns):
+        dS[0, j] = 0.0
+    for k in range(1, N + 1):
+        for j in range(ns):
+            acc = gs[k, j]
+            for a in range(nx):
+                acc += Hxs[k, a, j] * dX[k, a]
+            dS[k, j] = -acc / Hd_s[k, j]
+
+
+@njit(cache=True, fastmath=True, error_model="numpy")
+def _max_step(t, dt, lam, dlam):  # pragma: no cover - compiled
+    a = 1.0
+    for i in range(t.size):
+        if dt[i] < 0.0:
+            a = min(a, -t[i] / dt[i])
+        if dlam[i] < 0.0:
+            a = min(a, -lam[i] / dlam[i])
+    return a
+
+
+@njit(cache=True, fastmath=True, error_model="numpy")
+def ipm_solve(As, Bs, c, Hx, qx, Hu, qu, hs, qs, G, rk, rg, rgs, rj, rv, rvs, rd, x0, U0,
+              eps, max_iter, t0=1.0, lam0=0.1, step=0.995):  # pragma: no cover - compiled
+    """Mehrotra predictor-corrector on the stage QP (module docstring).
+
+    As (N, nx, nx), Bs (N, nx, nu), c (N, nx); Hx (N+1, nx, nx), qx (N+1, nx);
+    Hu (nu, nu), qu (N, nu); hs (ns,), qs (ns,); G (ng, nx); rows rk..rd (m,);
+    x0 (nx,); U0 (N, nu) the starting inputs (the states start from their rollout);
+    t0, lam0: starting row slacks (lower bound) and multipliers (x the largest cost gradient);
+    step: fraction of the step to the boundary.
+    Stops when the primal residual and every row's complementarity t_i lam_i / max(1, lam_i)
+    are <= eps, and the stationarity residuals are <= eps x the largest cost gradient of
+    their block (states and inputs; slacks, whose exact-penalty weights may be 1e4-1e7
+    times larger and must not loosen the test on the inputs).
+    Returns (X, U, S, status, iterations, mu): status 0 solved, 1 iteration limit,
+    2 numerical failure (Newton matrix not positive definite)."""
+    N, nx, nu = Bs.shape[0], Bs.shape[1], Bs.shape[2]
+    ns = hs.size
+    m = rk.size
+    X = np.zeros((N + 1, nx))
+    U = U0.copy()
+    S = np.zeros((N + 1, ns))
+    X[0] = x0
+    # G rows as (count, columns, values) of their nonzeros: most rows are one state
+    ng = G.shape[0]
+    gnz = np.zeros(ng, np.int64)
+    gidx = np.zeros((ng, nx), np.int64)
+    gval = np.zeros((ng, nx))
+    for g in range(ng):
+        for a in range(nx):
+            if G[g, a] != 0.0:
+                gidx[g, gnz[g]] = a
+                gval[g, gnz[g]] = G[g, a]
+                gnz[g] += 1
+    for k in range(N):
+        X[k + 1] = As[k] @ X[k] + Bs[k] @ U[k] + c[k]
+    nu_ = np.zeros((N + 1, nx))  # dynamics multipliers (nu_[k] of the row defining x_k)
+    r = np.empty(m)
+    _rows_value(X, U, S, gnz, gidx, gval, rk, rg, rgs, rj, rv, rvs, rd, r)
+    # slacks start inside: t = max(r, t0) shifts a violated row into the interior; the
+    # starting multipliers are lam0 x the largest cost gradient (in the scaled problem the
+    # exact-penalty weights set it, and multipliers of active soft rows end near it: with
+    # lam0 = 0.1 the landing QPs take 8-10 iterations against 17 from lam = 1)
+    xscale = 1.0  # size of the state/input cost gradient
+    for k in range(N + 1):
+        for a in range(nx):
+            xscale = max(xscale, abs(qx[k, a]))
+    for k in range(N):
+        for a in range(nu):
+            xscale = max(xscale, abs(qu[k, a]))
+    sscale = 1.0  # size of the exact-penalty weights
+    for j in range(ns):
+        sscale = max(sscale, abs(qs[j]))
+    gscale = max(xscale, sscale)
+    t = np.empty(m)
+    lam = np.empty(m)
+    for i in range(m):
+        t[i] = max(r[i], t0)
+        lam[i] = lam0 * gscale
+    rdx = np.empty((N + 1, nx))
+    rds = np.empty((N + 1, ns))
+    rdu = np.empty((N, nu))
+    f = np.empty((N, nx))
+    rc = np.empty(m)
+    W = np.empty(m)
+    v = np.empty(m)
+    gx = np.empty((N + 1, nx))
+    gs = np.empty((N + 1, ns))
+    gu = np.empty((N, nu))
+    dX = np.empty((N + 1, nx))
+    dU = np.empty((N, nu))
+    dS = np.empty((N + 1, ns))
+    Ls = np.empty((N, nu, nu))
+    Ks = np.empty((N, nu, nx))
+    kf = np.empty((N, nu))
+    Ps = np.empty((N + 1, nx, nx))
+    ps = np.empty((N + 1, nx))
+    Ys = np.empty((N, nu, nx))
+    Hd_s = np.empty((N + 1, ns))
+    Hxs = np.empty((N + 1, nx, ns))
+    dt = np.empty(m)
+    Cdx = np.empty(m)
+    zero_m = np.zeros(m)
+    dlam = np.empty(m)
+    dXa = np.empty((N + 1, nx))
+    dUa = np.empty((N, nu))
+    dSa = np.empty((N + 1, ns))
+    dta = np.empty(m)
+    dlama = np.empty(m)
+    status = 1
+    it = 0
+    mu = 0.0
+    for it in range(max_iter + 1):
+        # residuals: stationarity (x_1..x_N, u, s), dynamics, rows
+        for k in range(N + 1):
+            for a in range(nx):
+                acc = qx[k, a] + nu_[k, a]
+                for b in range(nx):
+                    acc += Hx[k, a, b] * X[k, b]
+                if k < N:
+                    for b in range(nx):
+                        acc -= As[k, b, a] * nu_[k + 1, b]
+                rdx[k, a] = acc
+            for j in range(ns):
+                rds[k, j] = hs[j] * S[k, j] + qs[j]
+        for k in range(N):
+            for a in range(nu):
+                acc = qu[k, a]
+                for b in range(nu):
+                    acc += Hu[a, b] * U[k, b]
+                for b in range(nx):
+                    acc -= Bs[k, b, a] * nu_[k + 1, b]
+                rdu[k, a] = acc
+        for i in range(m):
+            v[i] = -lam[i]
+        _rows_transpose(v, gnz, gidx, gval, rk, rg, rgs, rj, rv, rvs, rdx, rds, rdu)
+        for a in range(nx):
+            rdx[0, a] = 0.0  # x_0 is fixed
+        for j in range(ns):
+            rds[0, j] = 0.0
+        pres = 0.0
+        for k in range(N):
+            for a in range(nx):
+                acc = X[k + 1, a] - c[k, a]
+                for b in range(nx):
+                    acc -= As[k, a, b] * X[k, b]
+                for b in range(nu):
+                    acc -= Bs[k, a, b] * U[k, b]
+                f[k, a] = -acc
+                pres = max(pres, abs(acc))
+        # r = C z - d: evaluated at the start, then updated with each step (rows are affine)
+        mu = 0.0
+        cmax = 0.0
+        for i in range(m):
+            rc[i] = r[i] - t[i]
+            pres = max(pres, abs(rc[i]))
+            mu += t[i] * lam[i]
+            # complementarity per row: an active row (large lam) within eps of its bound,
+            # an inactive one (t ~ 1) with a multiplier below eps
+            cmax = max(cmax, t[i] * lam[i] / max(1.0, lam[i]))
+        mu = mu / max(m, 1)
+        dres = 0.0
+        for k in range(N + 1):
+            for a in range(nx):
+                dres = max(dres, abs(rdx[k, a]))
+        for k in range(N):
+            for a in range(nu):
+                dres = max(dres, abs(rdu[k, a]))
+        sres = 0.0
+        for k in range(N + 1):
+            for j in range(ns):
+                sres = max(sres, abs(rds[k, j]))
+        if pres <= eps and dres <= eps * xscale and sres <= eps * sscale and cmax <= eps:
+            status = 0
+            break
+        if it == max_iter:
+            break
+        for i in range(m):
+            W[i] = lam[i] / t[i]
+        # predictor: r_s = t lam
+        for i in range(m):
+            v[i] = W[i] * rc[i] + lam[i]
+        gx[:, :] = rdx
+        gs[:, :] = rds
+        gu[:, :] = rdu
+        _rows_transpose(v, gnz, gidx, gval, rk, rg, rgs, rj, rv, rvs, gx, gs, gu)
+        for a in range(nx):
+            gx[0, a] = 0.0
+        if not _factor(As, Bs, Hx, Hu, hs, gnz, gidx, gval, rk, rg, rgs, rj, rv, W, Hd_s, Hxs, Ls, Ys, Ks, Ps):
+            status = 2
+            break
+        _newton_solve(As, Bs, gx, gs, gu, f, Hd_s, Hxs, Ls, Ys, Ks, Ps, ps, kf, dXa, dUa, dSa)
+        _rows_value(dXa, dUa, dSa, gnz, gidx, gval, rk, rg, rgs, rj, rv, rvs, zero_m, dta)
+        for i in range(m):
+            dta[i] += rc[i]
+            dlama[i] = -W[i] * dta[i] - lam[i]
+        a_aff = _max_step(t, dta, lam, dlama)
+        mu_aff = 0.0
+        for i in range(m):
+            mu_aff += (t[i] + a_aff * dta[i]) * (lam[i] + a_aff * dlama[i])
+        mu_aff /= max(m, 1)
+        sigma = (mu_aff / mu) ** 3 if mu > 0 else 0.0
+        # corrector: r_s = t lam + dt_aff dlam_aff - sigma mu
+        for i in range(m):
+            rs = t[i] * lam[i] + dta[i] * dlama[i] - sigma * mu
+            v[i] = W[i] * rc[i] + rs / t[i]
+        gx[:, :] = rdx
+        gs[:, :] = rds
+        gu[:, :] = rdu
+        _rows_transpose(v, gnz, gidx, gval, rk, rg, rgs, rj, rv, rvs, gx, gs, gu)
+        for a in range(nx):
+            gx[0, a] = 0.0
+        _newton_solve(As, Bs, gx, gs, gu, f, Hd_s, Hxs, Ls, Ys, Ks, Ps, ps, kf, dX, dU, dS)
+        _rows_value(dX, dU, dS, gnz, gidx, gval, rk, rg, rgs, rj, rv, rvs, zero_m, Cdx)
+        for i in range(m):
+            dt[i] = Cdx[i] + rc[i]
+            rs = t[i] * lam[i] + dta[i] * dlama[i] - sigma * mu
+            dlam[i] = -W[i] * dt[i] - rs / t[i]
+        alpha = min(1.0, step * _max_step(t, dt, lam, dlam))
+        # the dynamics multipliers' step: dnu_k = -(P_k dx_k + p_k), the costate of the Newton system
+        for k in range(1, N + 1):
+            for a in range(nx):
+                acc = ps[k, a]
+                for b in range(nx):
+                    acc += Ps[k, a, b] * dX[k, b]
+                nu_[k, a] -= alpha * acc
+        for k in range(N + 1):
+            for a in range(nx):
+                X[k, a] += alpha * dX[k, a]
+            for j in range(ns):
+                S[k, j] += alpha * dS[k, j]
+        for k in range(N):
+            for a in range(nu):
+                U[k, a] += alpha * dU[k, a]
+        for i in range(m):
+            t[i] += alpha * dt[i]
+            lam[i] += alpha * dlam[i]
+            r[i] += alpha * Cdx[i]
+    return X, U, S, status, it, mu
