@@ -3,8 +3,9 @@ with the safeguards of section 6.2.1.
 
 Modes: ALIGN (MPC running, drone outside the descent area), DESCEND (MPC
 running, inside the +-ds descent area), PAUSE (inside the descent area with a
-relative-position estimate too uncertain to descend on: the horizontal MPC keeps
-aligning, the height above the deck is held), TOUCHDOWN (motors cut at h <= h_cut),
+relative-position estimate too uncertain to descend on, or a plan contradicted by an
+unexplained acceleration: the horizontal MPC keeps aligning, the height above the deck
+is held or raised, and never climbs slower than the vertical MPC's own command), TOUCHDOWN (motors cut at h <= h_cut),
 ABORT (climb to the safe altitude), HOLD (hold the safe altitude until the
 estimate is trustworthy again, then retry), FAILED (retries exhausted: hold
 the safe altitude and stop trying).
@@ -309,7 +310,7 @@ class Supervisor:
         self.events.append(Event(t, "replay", self.mode.value, f"{why}; replaying plan sample {self._plan_age}"))
         uh, uv = self._plan[0][self._plan_age], self._plan[1][self._plan_age]
         self._replay_boat = BoatCommand(float(uh[2]), self.ctrl.setup.psi0 + float(uh[3]))
-        vz = self._pause_vz(inp) if self.mode == Mode.PAUSE else float(uv[0])
+        vz = max(self._pause_vz(inp), float(uv[0])) if self.mode == Mode.PAUSE else float(uv[0])
         return DroneCommand(float(uh[0]), float(uh[1]), 0.0, vz)
 
     def _pause_vz(self, inp: SupervisorInput) -> float:
@@ -494,7 +495,10 @@ class Supervisor:
                 self._remember_prediction(t, step)
                 cmd = step.command
                 if self.mode == Mode.PAUSE:
-                    cmd = compose_command(self.ctrl.setup, st, step.horizontal.command, self._pause_vz(inp))
+                    # hold (or raise) the height, but climb as the vertical plan does where the
+                    # safety bound along the horizontal plan rises faster than the hold would
+                    vz = max(self._pause_vz(inp), float(cmd.vz))
+                    cmd = compose_command(self.ctrl.setup, st, step.horizontal.command, vz)
                 return SupervisorOutput(self.mode, _drone_of(cmd), _boat_of(cmd), step)
             if step.status.value == "infeasible":
                 # proved infeasible: the safety constraint cannot be met from here, so an old

@@ -30,3 +30,11 @@ def test_gust_low_over_the_deck_pauses_and_climbs_instead_of_aborting():
 def test_no_unexplained_acceleration_pause_without_a_gust():
     r = run_landing(get_scenario("quad-boat"), "mpc", seed=140)
     assert r.first_attempt and r.pauses == 0
+
+
+def test_gust_along_the_approach_climbs_with_the_vertical_plan_while_paused():
+    # seed 218: the gust sets in as the drone enters the descent area at 2.3 m/s relative and pushes
+    # it across the deck towards the far edge. The horizontal plan predicts the overshoot and the
+    # vertical MPC climbs for it; a pause holding its height alone entered the zone there (abort).
+    r = run_landing(get_scenario("quad-boat-waves-gust"), "mpc", seed=218, record=False)
+    assert r.first_attempt and r.pauses >= 1 and r.violation <= VIOLATION_TOL_M

@@ -302,3 +302,17 @@ def test_config_rejects_a_non_positive_disturbance_threshold():
         SupervisorConfig(dist_accel_max=0.0)
     with pytest.raises(ValueError, match="pause_lookahead_s"):
         SupervisorConfig(pause_lookahead_s=-1.0)
+
+
+def test_paused_drone_climbs_as_the_vertical_plan_does_where_its_safety_bound_rises():
+    # 0.6 m out at 1.6 m, 1.5 m/s outwards relative: the horizontal plan overshoots to 1.18 m out,
+    # the bound along it rises, and the vertical MPC climbs; the hold alone (no lookahead, no sigma
+    # dilation) would keep vz = 0 here
+    cfg = SupervisorConfig(gnss_grace_s=0.0, pause_sigma_k=0.0, pause_lookahead_s=0.0)
+    sup = Supervisor(plain_controller(), Recorder(), cfg)
+    st = state(dx=0.6, dy=0.0, h=1.6, v=3.5)
+    o = sup.step(inp(0.0, st, rel_sigma_m=0.12))
+    assert sup._pause_vz(inp(0.1, st, rel_sigma_m=0.12)) == 0.0
+    assert o.mode == Mode.PAUSE and o.step.ok and o.step.horizontal.x_pred[:, 0].max() > 1.1
+    mpc_vz = float(o.step.vertical.command[0])
+    assert mpc_vz > 0.5 and o.drone.vz == pytest.approx(mpc_vz)
