@@ -135,9 +135,10 @@ class SupervisorConfig:
     danger zone bound at the estimated radius plus k sigma by this much (m), at the radius the
     estimated relative velocity reaches in pause_lookahead_s (s) if that is farther out;
     dist_accel_max: horizontal acceleration (m/s^2) of the drone unexplained by the last
-    plan's one-step prediction that pauses the descent (a gust; the closed loop's own
-    prediction error stays below ~0.3 m/s^2), dist_settle_s: how long (s) it must stay below
-    before the descent resumes;
+    plan's one-step prediction that pauses the descent (a gust; without one the closed loop's
+    own prediction error in the descent stayed below 0.41 m/s^2 in 20 quad-boat landings, p99
+    0.35, and the 3 m/s^2 gust shows 1.7-3.2 m/s^2 on its first sample), dist_settle_s: how long
+    (s) it must stay below before the descent resumes;
     max_other_age_s: oldest acceptable data from the other vehicle (link delay plus a lost
     packet or two); safe_altitude_m: abort target above the deck; climb_rate: abort climb (m/s);
     velocity_gain: 1/s of the boat-velocity matching while aborted;
