@@ -88,3 +88,14 @@ def test_supervisor_climbs_on_an_infeasible_vertical_qp_then_aborts():
     with pytest.raises(ValueError, match="climb_max"):
         FwSupervisorConfig(climb_max=-1)
 
+
+
+def test_mpc_climbs_through_an_infeasible_vertical_qp_instead_of_going_around():
+    # run_seed(1, 44): dx -19.3 m, dy -6.4 m. The car's slow speed-up makes the UAV pass it and
+    # come back low over the zone's slope, where one vertical QP is infeasible; before the
+    # climb bridging the supervisor went around (2 attempts); now one climb sample restores it
+    r = run_fixedwing_landing(SC, "mpc", seed=run_seed(1, 44), plant="model", record=False)
+    w_td, _, err_max = touchdown_requirements(SC)
+    assert r.landed and r.first_attempt and r.aborts == 0, r.abort_reasons
+    assert r.climbs >= 1 and r.violation <= 0.0
+    assert r.touchdown_vz >= w_td and r.touchdown_radius <= err_max
