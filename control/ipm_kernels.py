@@ -94,11 +94,14 @@ def _ltsolve(L, b, n):  # pragma: no cover - compiled
 
 
 @njit(cache=True, fastmath=True, error_model="numpy")
-def _factor(As, Bs, Hx, Hu, hs, gnz, gidx, gval, rk, rg, rgs, rj, rv, W, Hd_s, Hxs, Ls, Ys, Ks, Ps):  # pragma: no cover
+def _factor(As, Bs, acnt, aidx, bcnt, bidx, Hx, Hu, hs, gnz, gidx, gval, rk, rg, rgs, rj, rv, W, Hd_s, Hxs, Ls, Ys,
+            Ks, Ps):  # pragma: no cover
     """Riccati factorization of the Newton matrix H + C' W C (W the barrier weights per row):
     slack diagonal Hd_s, x-slack coupling Hxs, and per stage the Cholesky factor Ls of
     R_e = H_uu + B' P B, Ys = Ls^-1 B' P A, the feedback Ks = -R_e^-1 B' P A and the cost-to-go
-    Hessians Ps. Returns False if R_e is not positive definite."""
+    Hessians Ps. acnt/aidx, bcnt/bidx: the rows of the nonzeros in each column of A and B
+    (union over the stages): the products skip the structural zeros. Returns False if R_e
+    is not positive definite."""
     N, nx, nu = Bs.shape[0], Bs.shape[1], Bs.shape[2]
     ns = hs.size
     Hk = Hx.copy()
@@ -139,23 +142,27 @@ def _factor(As, Bs, Hx, Hu, hs, gnz, gidx, gval, rk, rg, rgs, rj, rv, W, Hd_s, H
         for a in range(nx):
             for b in range(nx):
                 acc = 0.0
-                for l in range(nx):
+                for q in range(acnt[b]):
+                    l = aidx[b, q]
                     acc += P[a, l] * A[l, b]
                 PA[a, b] = acc
             for b in range(nu):
                 acc = 0.0
-                for l in range(nx):
+                for q in range(bcnt[b]):
+                    l = bidx[b, q]
                     acc += P[a, l] * B[l, b]
                 PB[a, b] = acc
         for a in range(nu):
             for b in range(nu):
                 acc = Hu[a, b] + (Hd_u[k, a] if a == b else 0.0)
-                for l in range(nx):
+                for q in range(bcnt[a]):
+                    l = bidx[a, q]
                     acc += B[l, a] * PB[l, b]
                 L[a, b] = acc
             for b in range(nx):
                 acc = 0.0
-                for l in range(nx):
+                for q in range(bcnt[a]):
+                    l = bidx[a, q]
                     acc += B[l, a] * PA[l, b]
                 Ys[k, a, b] = acc
         if not _chol_solve_inplace(L, col, nu):
@@ -174,7 +181,8 @@ def _factor(As, Bs, Hx, Hu, hs, gnz, gidx, gval, rk, rg, rgs, rj, rv, W, Hd_s, H
             for a in range(nx):
                 for b in range(a, nx):
                     acc = Hk[k, a, b]
-                    for l in range(nx):
+                    for q in range(acnt[a]):
+                        l = aidx[a, q]
                         acc += A[l, a] * PA[l, b]
                     for l in range(nu):
                         acc -= Ys[k, l, a] * Ys[k, l, b]
@@ -294,6 +302,31 @@ def ipm_solve(As, Bs, c, Hx, qx, Hu, qu, hs, qs, G, rk, rg, rgs, rj, rv, rvs, rd
                 gidx[g, gnz[g]] = a
                 gval[g, gnz[g]] = G[g, a]
                 gnz[g] += 1
+    # rows of the nonzeros of each column of A and B over all stages
+    acnt = np.zeros(nx, np.int64)
+    aidx = np.zeros((nx, nx), np.int64)
+    for b in range(nx):
+        for l in range(nx):
+            nzb = False
+            for k in range(N):
+                if As[k, l, b] != 0.0:
+                    nzb = True
+                    break
+            if nzb:
+                aidx[b, acnt[b]] = l
+                acnt[b] += 1
+    bcnt = np.zeros(nu, np.int64)
+    bidx = np.zeros((nu, nx), np.int64)
+    for b in range(nu):
+        for l in range(nx):
+            nzb = False
+            for k in range(N):
+                if Bs[k, l, b] != 0.0:
+                    nzb = True
+                    break
+            if nzb:
+                bidx[b, bcnt[b]] = l
+                bcnt[b] += 1
     for k in range(N):
         X[k + 1] = As[k] @ X[k] + Bs[k] @ U[k] + c[k]
     nu_ = np.zeros((N + 1, nx))  # dynamics multipliers (nu_[k] of the row defining x_k)
@@ -373,13 +406,11 @@ def ipm_solve(As, Bs, c, Hx, qx, Hu, qu, hs, qs, G, rk, rg, rgs, rj, rv, rvs, rd
                 for b in range(nx):
                     acc -= Bs[k, b, a] * nu_[k + 1, b]
                 rdu[k, a] = acc
-        for i in range(m):
-            v[i] = -lam[i]
-        _rows_transpose(v, gnz, gidx, gval, rk, rg, rgs, rj, rv, rvs, rdx, rds, rdu)
         for a in range(nx):
             rdx[0, a] = 0.0  # x_0 is fixed
         for j in range(ns):
             rds[0, j] = 0.0
+        # (rdx, rdu, rds: the stationarity residual without the rows' -C' lam term)
         pres = 0.0
         for k in range(N):
             for a in range(nx):
@@ -401,34 +432,39 @@ def ipm_solve(As, Bs, c, Hx, qx, Hu, qu, hs, qs, G, rk, rg, rgs, rj, rv, rvs, rd
             # an inactive one (t ~ 1) with a multiplier below eps
             cmax = max(cmax, t[i] * lam[i] / max(1.0, lam[i]))
         mu = mu / max(m, 1)
-        dres = 0.0
-        for k in range(N + 1):
-            for a in range(nx):
-                dres = max(dres, abs(rdx[k, a]))
-        for k in range(N):
-            for a in range(nu):
-                dres = max(dres, abs(rdu[k, a]))
-        sres = 0.0
-        for k in range(N + 1):
-            for j in range(ns):
-                sres = max(sres, abs(rds[k, j]))
-        if pres <= eps and dres <= eps * xscale and sres <= eps * sscale and cmax <= eps:
-            status = 0
-            break
+        if pres <= eps and cmax <= eps:
+            # only now the full stationarity residual (one more C' pass)
+            gx[:, :] = rdx
+            gs[:, :] = rds
+            gu[:, :] = rdu
+            for i in range(m):
+                v[i] = -lam[i]
+            _rows_transpose(v, gnz, gidx, gval, rk, rg, rgs, rj, rv, rvs, gx, gs, gu)
+            dres = 0.0
+            for k in range(N + 1):
+                for a in range(nx):
+                    dres = max(dres, abs(gx[k, a]))
+            for k in range(N):
+                for a in range(nu):
+                    dres = max(dres, abs(gu[k, a]))
+            sres = 0.0
+            for k in range(N + 1):
+                for j in range(ns):
+                    sres = max(sres, abs(gs[k, j]))
+            if dres <= eps * xscale and sres <= eps * sscale:
+                status = 0
+                break
         if it == max_iter:
             break
+        # predictor (r_s = t lam): gradient r_d + C'(W r_c + lam) = base + C'(W r_c)
         for i in range(m):
             W[i] = lam[i] / t[i]
-        # predictor: r_s = t lam
-        for i in range(m):
-            v[i] = W[i] * rc[i] + lam[i]
+            v[i] = W[i] * rc[i]
         gx[:, :] = rdx
         gs[:, :] = rds
         gu[:, :] = rdu
         _rows_transpose(v, gnz, gidx, gval, rk, rg, rgs, rj, rv, rvs, gx, gs, gu)
-        for a in range(nx):
-            gx[0, a] = 0.0
-        if not _factor(As, Bs, Hx, Hu, hs, gnz, gidx, gval, rk, rg, rgs, rj, rv, W, Hd_s, Hxs, Ls, Ys, Ks, Ps):
+        if not _factor(As, Bs, acnt, aidx, bcnt, bidx, Hx, Hu, hs, gnz, gidx, gval, rk, rg, rgs, rj, rv, W, Hd_s, Hxs, Ls, Ys, Ks, Ps):
             status = 2
             break
         _newton_solve(As, Bs, gx, gs, gu, f, Hd_s, Hxs, Ls, Ys, Ks, Ps, ps, kf, dXa, dUa, dSa)
@@ -445,13 +481,11 @@ def ipm_solve(As, Bs, c, Hx, qx, Hu, qu, hs, qs, G, rk, rg, rgs, rj, rv, rvs, rd
         # corrector: r_s = t lam + dt_aff dlam_aff - sigma mu
         for i in range(m):
             rs = t[i] * lam[i] + dta[i] * dlama[i] - sigma * mu
-            v[i] = W[i] * rc[i] + rs / t[i]
+            v[i] = W[i] * rc[i] + rs / t[i] - lam[i]
         gx[:, :] = rdx
         gs[:, :] = rds
         gu[:, :] = rdu
         _rows_transpose(v, gnz, gidx, gval, rk, rg, rgs, rj, rv, rvs, gx, gs, gu)
-        for a in range(nx):
-            gx[0, a] = 0.0
         _newton_solve(As, Bs, gx, gs, gu, f, Hd_s, Hxs, Ls, Ys, Ks, Ps, ps, kf, dX, dU, dS)
         _rows_value(dX, dU, dS, gnz, gidx, gval, rk, rg, rgs, rj, rv, rvs, zero_m, Cdx)
         for i in range(m):
