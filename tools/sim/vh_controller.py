@@ -32,7 +32,10 @@ class VHLandingController:
         self.base = QuadBoatLandingController(setup)  # vertical MPC, LQR hand-over, limits
         self.vertical = self.base.vertical
         # a tight rendezvous set: the touchdown error budget is 0.3 m and the descent follows the plan
-        self.vh = quadboat_vh(setup, cfg or VHConfig(N_max=200, t_max=VH_T_MAX), pos_tol=POS_TOL, vel_tol=VEL_TOL)
+        # t_first too: a cold start's budget is wall-clock as well (a first run on a new machine
+        # compiles the numba kernels inside it and aborted on 'time limit reached')
+        self.vh = quadboat_vh(setup, cfg or VHConfig(N_max=200, t_max=VH_T_MAX, t_first=VH_T_MAX), pos_tol=POS_TOL,
+                              vel_tol=VEL_TOL)
         self.a_max = G * np.tan(setup.attitude_limit)
         self.last_N = 0
 
