@@ -10,11 +10,13 @@ MPC plans a fresh approach; and the car drives a runway of finite length (thesis
 landing is given up before its end.
 
 Every sample the supervisor checks, in order: the runway end, the time stamp of the estimate
-and of the car's data, the GNSS relative-position quality (in DESCEND), the measured danger
-zone, and the controller result. An unsolved QP or a stale estimate is bridged by replaying
-the last optimal input sequence for up to replay_max samples, then the landing is aborted;
-a QP proved infeasible is bridged by climbing on the horizontal plan when only the vertical
-problem failed (for up to climb_max samples), else it aborts at once. Every mode change is logged with a reason.
+and of the car's data, the relative-position quality (in DESCEND: a poor one pauses the
+descent, height held clear of the zone, then aborts if it lasts or worsens), the measured
+danger zone, and the controller result. An unsolved QP or a stale estimate is bridged by
+replaying the last optimal input sequence for up to replay_max samples, then the landing is
+aborted; a QP proved infeasible is bridged by climbing on the horizontal plan when only the
+vertical problem failed (for up to climb_max samples), else it aborts at once. Every mode
+change, pause and climb is logged with a reason.
 Units: m, s, rad; runway-aligned frame (x along the runway, h above the car roof).
 """
 from __future__ import annotations
@@ -43,7 +45,12 @@ class FwSupervisorConfig:
     runway_end_m: car position along the runway beyond which the landing is given up;
     rearm_s; max_retries; climb_max: consecutive samples a vertical QP proved infeasible (the
     horizontal one solved) is bridged by climbing at climb_gamma on the horizontal plan before
-    the landing is aborted (2 s at the 0.4 s controller rate)."""
+    the landing is aborted (2 s at the 0.4 s controller rate); pause_*: after gnss_grace_s of a
+    sigma above gnss_sigma_max_m the descent pauses (the controller keeps aligning, the height
+    is held pause_clearance_m above the danger zone widened by 3 sigma, gamma = pause_gain (rad
+    per m) times the height error) for up to pause_max_s while sigma <= pause_sigma_max_m, and
+    resumes when sigma is back; beyond either it aborts. pause_gain 0.05 rad/m: a loop gain
+    v * 0.05 = 1 /s at 20 m/s, below the 1 / tau_gamma (1.15 /s) of the flight-path response."""
 
     replay_max: int = 2
     max_estimate_age_s: float = 0.5
@@ -60,13 +67,17 @@ class FwSupervisorConfig:
     rearm_s: float = 1.0
     max_retries: int = 2
     climb_max: int = 5
+    pause_sigma_max_m: float = 0.5
+    pause_max_s: float = 30.0
+    pause_clearance_m: float = 1.0
+    pause_gain: float = 0.05
     zone: Optional[SafetyZone] = None  # the danger zone watched (None: the controller's planning zone)
 
     def __post_init__(self):
         if self.replay_max < 0 or self.max_retries < 0 or self.climb_max < 0:
             raise ValueError("FwSupervisorConfig: replay_max, max_retries and climb_max must be >= 0")
         for name in ("max_estimate_age_s", "max_other_age_s", "gnss_sigma_max_m", "safe_altitude_m",
-                     "climb_gamma", "rearm_s"):
+                     "climb_gamma", "rearm_s", "pause_sigma_max_m", "pause_gain"):
             if not getattr(self, name) > 0:
                 raise ValueError(f"FwSupervisorConfig.{name} must be > 0, got {getattr(self, name)!r}")
 
@@ -113,6 +124,8 @@ class FixedWingSupervisor:
         self.mode = Mode.ALIGN
         self.retries = self.aborts = self.clipped = self.climbs = 0
         self._climb_out = 0  # consecutive samples bridged by climbing (infeasible vertical QP)
+        self.pauses = 0  # descents paused on a poor relative position
+        self._paused = False
         self.events: list[Event] = []
         self._plan = None
         self._plan_age = 0
@@ -131,7 +144,7 @@ class FixedWingSupervisor:
 
     def abort(self, t: float, reason: str) -> None:
         self.aborts += 1
-        self._plan, self._plan_age, self._climb_out = None, 0, 0
+        self._plan, self._plan_age, self._climb_out, self._paused = None, 0, 0, False
         self._transition(t, Mode.ABORT, reason)
 
     def _clip(self, c: np.ndarray) -> tuple[np.ndarray, bool]:
@@ -227,15 +240,28 @@ class FixedWingSupervisor:
             self._transition(t, Mode.DESCEND, f"inside the descent area (radius {r:.2f} m)")
         elif r >= zone.ds and self.mode == Mode.DESCEND:
             self._transition(t, Mode.ALIGN, f"left the descent area (radius {r:.2f} m)")
+        paused = False
         if self.mode == Mode.DESCEND and inp.rel_sigma_m > cfg.gnss_sigma_max_m:
             if self._bad_gnss_since is None:
                 self._bad_gnss_since = t
-            if t - self._bad_gnss_since > cfg.gnss_grace_s:
-                self.abort(t, f"GNSS relative position sigma {inp.rel_sigma_m:.3f} m > {cfg.gnss_sigma_max_m} m "
-                              f"for {t - self._bad_gnss_since:.2f} s during the descent")
-                return self._safe_step(t, inp)
+            bad_s = t - self._bad_gnss_since
+            if bad_s > cfg.gnss_grace_s:
+                if inp.rel_sigma_m > cfg.pause_sigma_max_m or bad_s > cfg.gnss_grace_s + cfg.pause_max_s:
+                    self.abort(t, f"GNSS relative position sigma {inp.rel_sigma_m:.3f} m > {cfg.gnss_sigma_max_m} m "
+                                  f"for {bad_s:.2f} s during the descent")
+                    return self._safe_step(t, inp)
+                # a float period the filter bridges (Doppler-aided): pause the descent rather
+                # than go around; the approach goes on, the height is held clear of the zone
+                paused = True
+                if not self._paused:
+                    self.pauses += 1
+                    self.events.append(Event(t, "pause", self.mode.value, f"descent paused: relative position sigma "
+                                             f"{inp.rel_sigma_m:.3f} m > {cfg.gnss_sigma_max_m} m for {bad_s:.2f} s"))
         else:
             self._bad_gnss_since = None
+        if self._paused and not paused:
+            self.events.append(Event(t, "pause", self.mode.value, "descent resumed"))
+        self._paused = paused
         depth = float(max(zone.h_min(dx, dy), 0.0) - inp.h)
         if depth > cfg.danger_tol_m:
             self.abort(t, f"inside the danger zone: {depth:.2f} m deep (dx {dx:.2f}, dy {dy:.2f}, h {inp.h:.2f})")
@@ -255,7 +281,10 @@ class FixedWingSupervisor:
             if step.ok:
                 self._climb_out = 0
                 self._store_plan(step)
-                return FwSupervisorOutput(self.mode, np.asarray(step.command, float), step)
+                cmd = np.asarray(step.command, float).copy()
+                if paused:
+                    cmd[1] = self._pause_gamma(inp, r)
+                return FwSupervisorOutput(self.mode, cmd, step)
             if step.status.value == "infeasible":
                 # proved infeasible: an old plan cannot be trusted either
                 self._plan, self._plan_age = None, 0
@@ -281,6 +310,13 @@ class FixedWingSupervisor:
             self.abort(t, f"{why}; no plan left to replay (m = {cfg.replay_max})")
             return self._safe_step(t, inp)
         return FwSupervisorOutput(self.mode, cmd, step, replayed=self._plan_age)
+
+    def _pause_gamma(self, inp: FwSupervisorInput, r: float) -> float:
+        """Flight-path angle (rad) of a paused descent: hold the height pause_clearance_m above
+        the danger zone at the radius widened by 3 sigma of the relative position."""
+        cfg = self.cfg
+        h_hold = max(float(self.zone.h_min(r + 3.0 * inp.rel_sigma_m, 0.0)), 0.0) + cfg.pause_clearance_m
+        return float(np.clip(cfg.pause_gain * (h_hold - inp.h), -math.radians(5.0), cfg.climb_gamma))
 
     def _store_plan(self, step) -> None:
         h, v = getattr(step, "horizontal", None), getattr(step, "vertical", None)

@@ -99,3 +99,34 @@ def test_mpc_climbs_through_an_infeasible_vertical_qp_instead_of_going_around():
     assert r.landed and r.first_attempt and r.aborts == 0, r.abort_reasons
     assert r.climbs >= 1 and r.violation <= 0.0
     assert r.touchdown_vz >= w_td and r.touchdown_radius <= err_max
+
+
+def _desc_inp(t, sigma, h=3.0):
+    x_h = np.array([-0.3, 0.2, 20.0, 0.0, 0.0, 0.0, 20.0, 0.0, 0.0])
+    return FwSupervisorInput(t, x_h, h, 0.0, t - 0.1, other_age_s=0.1, rel_sigma_m=sigma)
+
+
+def test_supervisor_pauses_the_descent_on_a_poor_estimate_then_resumes_or_aborts():
+    ctrl, _ = make_fw_controller("mpc", 0.4)
+    cfg = FwSupervisorConfig(zone=SafetyZone(), gnss_grace_s=0.8, pause_max_s=2.0)
+    sup = FixedWingSupervisor(ctrl, cfg)
+    assert sup.step(_desc_inp(0.4, 0.02)).mode == Mode.DESCEND
+    # sigma 0.2 > 0.15 from 0.8 s on; the grace (0.8 s) is over after 1.6 s
+    outs = [sup.step(_desc_inp(0.4 * k, 0.2)) for k in range(2, 7)]
+    assert [o.mode for o in outs] == [Mode.DESCEND] * 5 and sup.aborts == 0 and sup.pauses == 1
+    for o in outs[:3]:  # within the grace: the MPC's own command
+        assert o.command[1] == pytest.approx(np.clip(o.step.command[1], -0.2, 0.2))
+    # past the grace: the height is held 1 m above the zone at the radius widened by 3 sigma
+    h_hold = float(SafetyZone().h_min(0.3 + 0.6, 0.0)) + 1.0  # 1.8 m
+    for o in outs[3:]:
+        assert o.command[1] == pytest.approx(0.05 * (h_hold - 3.0))
+        assert o.step.ok and o.command[1] != pytest.approx(np.clip(o.step.command[1], -0.2, 0.2))
+    o = sup.step(_desc_inp(2.8, 0.02))  # fix back: the MPC's own command again
+    assert o.mode == Mode.DESCEND and o.command[1] == pytest.approx(np.clip(o.step.command[1], -0.2, 0.2))
+    assert [e.reason for e in sup.events if e.kind == "pause"][-1] == "descent resumed"
+    # too poor (> pause_sigma_max_m 0.5 m) after the grace: go around
+    t = 2.8
+    for _ in range(4):
+        t += 0.4
+        o = sup.step(_desc_inp(t, 0.6))
+    assert o.mode in (Mode.ABORT, Mode.HOLD) and "sigma 0.600 m > 0.15 m" in sup.abort_reasons[0]

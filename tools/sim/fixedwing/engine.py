@@ -162,7 +162,7 @@ def run_fixedwing_landing(sc: FixedWingScenario, controller: str = "mpc", seed: 
     car_err = _NavErrors([nav.v, nav.a, nav.chi], nav.tau_s, GNSS_DIV_S, nav_rng)
 
     T = {k: [] for k in ("t", "dx", "dy", "h_rel", "mode", "horizon", "solver_ms", "solver_cpu_ms", "est_dx", "est_dy",
-                         "gnss", "car_x", "v_uav", "v_car", "gamma")}
+                         "gnss", "rel_sigma", "car_x", "v_uav", "v_car", "gamma")}
     n_steps = int(round((sc.t_max + WARMUP_S) / dt))
     min_margin, viol, viol_at = math.inf, -math.inf, None
     td = None
@@ -230,8 +230,13 @@ def run_fixedwing_landing(sc: FixedWingScenario, controller: str = "mpc", seed: 
             chi_car = car_nav.chi
             v_car = (v_m * math.cos(gamma_m) * math.cos(chi_m) - rel.vel[0]) / max(math.cos(chi_car), 0.5)
             x_h = np.array([rel.pos[0], rel.pos[1], v_m, a_m, chi_m, x3, v_car, car_nav.a, chi_car])
+            # the quality the supervisor judges is that of the relative position the controller
+            # flies on: the filter's (fixed baselines aid it, Doppler keeps it through a float
+            # period), not the float solution's own sigma (which aborted descents at once on
+            # every float epoch, ~0.3 m, while the filter was still at a few cm); as the
+            # quad-boat engine (tools.sim.engine)
             inp = FwSupervisorInput(t, x_h, float(rel.pos[2]), gamma_m, rel.t_meas, other_age_s=age_car,
-                                    rel_sigma_m=rel_sigma if t - last_gnss_t < 1.0 else math.inf,
+                                    rel_sigma_m=rel.pos_sigma if t - last_gnss_t < 1.0 else math.inf,
                                     car_x=car_nav.x + car_nav.v * age_car, car_y=car_nav.y)
             c0 = time.process_time()
             res = sup.step(inp)
@@ -252,6 +257,7 @@ def run_fixedwing_landing(sc: FixedWingScenario, controller: str = "mpc", seed: 
                 T["solver_ms"].append(1e3 * st.solve_time if solved else np.nan)
                 T["solver_cpu_ms"].append(1e3 * step_cpu if solved else np.nan)  # supervisor + controller step
                 T["est_dx"].append(rel.pos[0]), T["est_dy"].append(rel.pos[1]), T["gnss"].append(quality)
+                T["rel_sigma"].append(rel.pos_sigma)
                 T["car_x"].append(cx[0] - car_x0), T["v_uav"].append(tru.v), T["v_car"].append(cx[2])
                 T["gamma"].append(tru.gamma)
             if res.mode == Mode.TOUCHDOWN:
@@ -292,7 +298,7 @@ def run_fixedwing_landing(sc: FixedWingScenario, controller: str = "mpc", seed: 
     landed = td is not None and not crashed and not go_around
     return FwRunResult(
         seed=seed, start=start, controller=controller, gnss_mode=gnss, landed=landed,
-        attempts=1 + sup.retries, aborts=sup.aborts, climbs=sup.climbs, abort_reasons=sup.abort_reasons,
+        attempts=1 + sup.retries, aborts=sup.aborts, climbs=sup.climbs, pauses=sup.pauses, abort_reasons=sup.abort_reasons,
         touchdown_t=td[0] if landed else None, touchdown_vz=td[1] if landed else None,
         touchdown_err=td[2] if landed else None, min_margin=min_margin, violation=viol,
         sim_time=t - WARMUP_S, wall_time=time.perf_counter() - wall0, contact_before_cutoff=contact_before_cut,
