@@ -152,7 +152,7 @@ def run_fixedwing_landing(sc: FixedWingScenario, controller: str = "mpc", seed: 
     gnss_src = ErrorModelGnss(sc.gnss, gnss_rng)
     kf: RelativeKF | None = None
     car_nav: _CarNav | None = None
-    rel_sigma, quality, last_gnss_t = math.inf, "none", -math.inf
+    quality, last_gnss_t = "none", -math.inf
     u_uav = np.array([0.0, 0.0, 0.0])
     u_car = np.array([0.0, 0.0])
     car_cmd_t = -math.inf
@@ -186,7 +186,7 @@ def run_fixedwing_landing(sc: FixedWingScenario, controller: str = "mpc", seed: 
                 car_nav = msg
                 continue
             last_gnss_t = msg.t
-            rel_sigma, quality = msg.sigma_h, msg.quality
+            quality = msg.quality
             if msg.drone_fix is None or msg.boat_fix is None:
                 continue
             vrel = msg.drone_fix.vel - msg.boat_fix.vel
@@ -298,7 +298,8 @@ def run_fixedwing_landing(sc: FixedWingScenario, controller: str = "mpc", seed: 
     landed = td is not None and not crashed and not go_around
     return FwRunResult(
         seed=seed, start=start, controller=controller, gnss_mode=gnss, landed=landed,
-        attempts=1 + sup.retries, aborts=sup.aborts, climbs=sup.climbs, pauses=sup.pauses, abort_reasons=sup.abort_reasons,
+        attempts=1 + sup.retries, aborts=sup.aborts, climbs=sup.climbs, pauses=sup.pauses,
+        abort_reasons=sup.abort_reasons,
         touchdown_t=td[0] if landed else None, touchdown_vz=td[1] if landed else None,
         touchdown_err=td[2] if landed else None, min_margin=min_margin, violation=viol,
         sim_time=t - WARMUP_S, wall_time=time.perf_counter() - wall0, contact_before_cutoff=contact_before_cut,
