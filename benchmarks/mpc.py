@@ -1,6 +1,8 @@
 """Benchmark: per-step solve time of the decoupled landing MPC (horizontal +
 vertical) on closed-loop quadcopter/boat landings with the nonlinear models,
-N = 20, 50, 100, 200, warm (shifted previous plan) and cold (zero start).
+N = 20, 50, 100, 200, warm (shifted previous plan) and cold (zero start; the
+interior-point default does not warm-start, so its warm and cold runs differ only
+by noise, while OSQP's do).
 
 step_ms = wall time of one controller step (both QPs, data updates, checks);
 step_cpu_ms = CPU time of the same step (robust to other load on the machine);
@@ -33,7 +35,9 @@ Without the attitude state rows the horizontal tail drops to p99 ~150, max
 ~275 (the vertical QP's own tail, up to ~900, remains). No OSQP setting tried
 (rho, adaptive-rho interval/tolerance/mode, Ruiz iterations, sigma, alpha,
 row/column/cost scalings, slack weights, dual warm-start variants) removed the
-tail without a larger first-input error against clarabel.
+tail without a larger first-input error against clarabel. The interior-point
+solver takes 8-17 Newton steps on the same QPs (h_iterations_*) and matches
+clarabel more closely than OSQP does (u0_err_* vs osqp_u0_err_*).
 Prints one JSON object as its last line.
 """
 from __future__ import annotations
