@@ -95,7 +95,7 @@ def _ltsolve(L, b, n):  # pragma: no cover - compiled
 
 @njit(cache=True, fastmath=True, error_model="numpy")
 def _factor(As, Bs, acnt, aidx, bcnt, bidx, Hx, Hu, hs, gnz, gidx, gval, rk, rg, rgs, rj, rv, W, Hd_s, Hxs, Ls, Ys,
-            Ks, Ps):  # pragma: no cover
+            Ks, Ps, Hk, Hd_u, PA, PB, col):  # pragma: no cover
     """Riccati factorization of the Newton matrix H + C' W C (W the barrier weights per row):
     slack diagonal Hd_s, x-slack coupling Hxs, and per stage the Cholesky factor Ls of
     R_e = H_uu + B' P B, Ys = Ls^-1 B' P A, the feedback Ks = -R_e^-1 B' P A and the cost-to-go
@@ -104,8 +104,8 @@ def _factor(As, Bs, acnt, aidx, bcnt, bidx, Hx, Hu, hs, gnz, gidx, gval, rk, rg,
     is not positive definite."""
     N, nx, nu = Bs.shape[0], Bs.shape[1], Bs.shape[2]
     ns = hs.size
-    Hk = Hx.copy()
-    Hd_u = np.zeros((N, nu))  # barrier weights of the input rows (added to Hu's diagonal)
+    Hk[:, :, :] = Hx
+    Hd_u[:, :] = 0.0  # barrier weights of the input rows (added to Hu's diagonal)
     for k in range(N + 1):
         for j in range(ns):
             Hd_s[k, j] = hs[j]
@@ -134,9 +134,6 @@ def _factor(As, Bs, acnt, aidx, bcnt, bidx, Hx, Hu, hs, gnz, gidx, gval, rk, rg,
                     for b in range(nx):
                         Hk[k, a, b] -= ca * Hxs[k, b, j] * inv
     Ps[N] = Hk[N]
-    PA = np.empty((nx, nx))
-    PB = np.empty((nx, nu))
-    col = np.empty(nu)
     for k in range(N - 1, -1, -1):
         A, B, P, L = As[k], Bs[k], Ps[k + 1], Ls[k]
         for a in range(nx):
@@ -192,20 +189,19 @@ def _factor(As, Bs, acnt, aidx, bcnt, bidx, Hx, Hu, hs, gnz, gidx, gval, rk, rg,
 
 
 @njit(cache=True, fastmath=True, error_model="numpy")
-def _newton_solve(As, Bs, gx, gs, gu, f, Hd_s, Hxs, Ls, Ys, Ks, Ps, ps, kf, dX, dU, dS):  # pragma: no cover
+def _newton_solve(As, Bs, gx, gs, gu, f, Hd_s, Hxs, Ls, Ys, Ks, Ps, ps, kf, dX, dU, dS, gk, Pf):  # pragma: no cover
     """Newton step (dX, dU, dS) for the gradients gx (N+1, nx), gs (N+1, ns), gu (N, nu) and
     dynamics offsets f (dx_{k+1} = A dx_k + B du_k + f_k, dx_0 = 0) on a _factor result;
     ps (N+1, nx) receives the cost-to-go gradients (the dynamics multipliers' step)."""
     N, nx, nu = Bs.shape[0], Bs.shape[1], Bs.shape[2]
     ns = gs.shape[1]
-    gk = gx.copy()
+    gk[:, :] = gx
     for k in range(N + 1):
         for j in range(ns):
             inv = gs[k, j] / Hd_s[k, j]
             for a in range(nx):
                 gk[k, a] -= Hxs[k, a, j] * inv
     ps[N] = gk[N]
-    Pf = np.empty(nx)
     for k in range(N - 1, -1, -1):
         A, B, P, p, L = As[k], Bs[k], Ps[k + 1], ps[k + 1], Ls[k]
         for a in range(nx):
@@ -371,6 +367,13 @@ def ipm_solve(As, Bs, c, Hx, qx, Hu, qu, hs, qs, G, rk, rg, rgs, rj, rv, rvs, rd
     Ps = np.empty((N + 1, nx, nx))
     ps = np.empty((N + 1, nx))
     Ys = np.empty((N, nu, nx))
+    Hk = np.empty((N + 1, nx, nx))
+    Hd_u = np.empty((N, nu))
+    PA = np.empty((nx, nx))
+    PB = np.empty((nx, nu))
+    col = np.empty(nu)
+    gk = np.empty((N + 1, nx))
+    Pf = np.empty(nx)
     Hd_s = np.empty((N + 1, ns))
     Hxs = np.empty((N + 1, nx, ns))
     dt = np.empty(m)
@@ -464,10 +467,11 @@ def ipm_solve(As, Bs, c, Hx, qx, Hu, qu, hs, qs, G, rk, rg, rgs, rj, rv, rvs, rd
         gs[:, :] = rds
         gu[:, :] = rdu
         _rows_transpose(v, gnz, gidx, gval, rk, rg, rgs, rj, rv, rvs, gx, gs, gu)
-        if not _factor(As, Bs, acnt, aidx, bcnt, bidx, Hx, Hu, hs, gnz, gidx, gval, rk, rg, rgs, rj, rv, W, Hd_s, Hxs, Ls, Ys, Ks, Ps):
+        if not _factor(As, Bs, acnt, aidx, bcnt, bidx, Hx, Hu, hs, gnz, gidx, gval, rk, rg, rgs, rj, rv, W,
+                       Hd_s, Hxs, Ls, Ys, Ks, Ps, Hk, Hd_u, PA, PB, col):
             status = 2
             break
-        _newton_solve(As, Bs, gx, gs, gu, f, Hd_s, Hxs, Ls, Ys, Ks, Ps, ps, kf, dXa, dUa, dSa)
+        _newton_solve(As, Bs, gx, gs, gu, f, Hd_s, Hxs, Ls, Ys, Ks, Ps, ps, kf, dXa, dUa, dSa, gk, Pf)
         _rows_value(dXa, dUa, dSa, gnz, gidx, gval, rk, rg, rgs, rj, rv, rvs, zero_m, dta)
         for i in range(m):
             dta[i] += rc[i]
@@ -486,7 +490,7 @@ def ipm_solve(As, Bs, c, Hx, qx, Hu, qu, hs, qs, G, rk, rg, rgs, rj, rv, rvs, rd
         gs[:, :] = rds
         gu[:, :] = rdu
         _rows_transpose(v, gnz, gidx, gval, rk, rg, rgs, rj, rv, rvs, gx, gs, gu)
-        _newton_solve(As, Bs, gx, gs, gu, f, Hd_s, Hxs, Ls, Ys, Ks, Ps, ps, kf, dX, dU, dS)
+        _newton_solve(As, Bs, gx, gs, gu, f, Hd_s, Hxs, Ls, Ys, Ks, Ps, ps, kf, dX, dU, dS, gk, Pf)
         _rows_value(dX, dU, dS, gnz, gidx, gval, rk, rg, rgs, rj, rv, rvs, zero_m, Cdx)
         for i in range(m):
             dt[i] = Cdx[i] + rc[i]
