@@ -159,7 +159,8 @@ class StageIPM:
         L, sq = self.lay, self.sq
         N, nx, nu, ns, ng = L.N, L.nx, L.nu, L.ns, sq.G.shape[0]
         xs, us = self.xs, self.us
-        As, Bs, Qs = _per_stage(As, N, (nx, nx), "A"), _per_stage(Bs, N, (nx, nu), "B"), _per_stage(Qs, N, (nx, nx), "Q")
+        As, Bs = _per_stage(As, N, (nx, nx), "A"), _per_stage(Bs, N, (nx, nu), "B")
+        Qs = _per_stage(Qs, N, (nx, nx), "Q")
         R, QN = np.asarray(R, float), np.asarray(QN, float)
         model = self._model(As, Bs, Qs, R, QN, slack_l1, slack_l2)
         c = np.zeros((N, nx)) if c is None else _per_stage(c, N, (nx,), "c")

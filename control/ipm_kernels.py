@@ -9,7 +9,8 @@ The problem is the stage QP of control/qp.py in one-sided row form:
 
 Each row touches one stage; g_i, j_i, v_i are -1 when the row has no state,
 slack or input part, and a row has either a state/slack part or an input part
-(the input box), never both (the Newton matrix has no x-u coupling terms). Mehrotra predictor-corrector; the Newton system of every
+(the input box), never both (the Newton matrix has no x-u coupling terms).
+Mehrotra predictor-corrector; the Newton system of every
 iteration is the equality-constrained stage QP with Hessian H + C' W C, solved
 by a Riccati recursion after eliminating the (diagonal) slacks stage by stage:
 O(N (nx^3 + nu^3)) per iteration, and the iteration count does not depend on
