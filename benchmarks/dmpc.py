@@ -8,9 +8,11 @@ see control.dmpc), so they steer to the same plans (tests/test_control_dmpc.py);
 only the problem structure differs. Each loop runs on its own commands; in the
 distributed loop plans are exchanged once per sample (the other's plan from the
 previous sample, shifted one stage). Times: wall time of the whole solve call
-(data update, OSQP, verification) and its CPU time (thread_time, robust to other
+(data update, QP solver, verification) and its CPU time (thread_time, robust to other
 load). The two distributed nodes run on different vehicles, so the distributed
 step time is the larger of the two (dist_ms_*); their sum (one CPU) is reported too.
+Solver: LinearMPC's default backend (the interior-point solver of control/ipm.py;
+*_iter_* are its Newton steps).
 Prints one JSON object as its last line.
 """
 from __future__ import annotations
@@ -72,7 +74,7 @@ def central_loop(full, start):
     z, wall, cpu, its = _z0(start), [], [], []
     for k in range(STEPS):
         res, w, c = _timed(mpc.solve, _reduce(z), r)
-        if k > 0:  # the first, cold solve includes the OSQP setup
+        if k > 0:  # the first, cold solve includes the solver setup
             wall.append(w), cpu.append(c), its.append(res.iterations)
         if not res.ok:
             raise RuntimeError(f"centralized solve failed at step {k}: {res.status.value} {res.message}")
@@ -149,8 +151,9 @@ def main():
         "ratio_dist_vs_central_p99": round(float(np.percentile(mx_w, 99) / np.percentile(cw, 99)), 3),
         "central_cpu_ms_p50_N193": _p(cc, 50), "dist_cpu_ms_p50_N193": _p(mx_c, 50),
         "ratio_dist_vs_central_cpu_p50": round(float(np.percentile(mx_c, 50) / np.percentile(cc, 50)), 3),
-        "central_osqp_iter_p50": _p(ci, 50), "central_osqp_iter_p99": _p(ci, 99),
-        "dist_osqp_iter_p50": _p(di, 50), "dist_osqp_iter_p99": _p(di, 99),
+        "backend": SolverSettings.backend,
+        "central_iter_p50": _p(ci, 50), "central_iter_p99": _p(ci, 99),
+        "dist_iter_p50": _p(di, 50), "dist_iter_p99": _p(di, 99),
         "final_distance_m_central": [round(e, 4) for e in cend],
         "final_distance_m_dist": [round(e, 4) for e in dend],
         "machine": platform.machine(), "load_1min": round(os.getloadavg()[0], 2),

@@ -153,7 +153,7 @@ def _split_weights(setup: QuadBoatSetup):
 
 
 class _Half:
-    """One vehicle's part of problem (6.3) on LinearMPC (OSQP): own dynamics, the other's
+    """One vehicle's part of problem (6.3) on LinearMPC: own dynamics, the other's
     positions as a stage-wise reference of the own position rows."""
 
     def __init__(self, A, B, idx_x, idx_u, cfg, xs, us, soft_rows):
