@@ -380,6 +380,7 @@ def ipm_solve(As, Bs, c, Hx, qx, Hu, qu, hs, qs, G, rk, rg, rgs, rj, rv, rvs, rd
     dt = np.empty(m)
     Cdx = np.empty(m)
     zero_m = np.zeros(m)
+    neg_rc = np.empty(m)
     dlam = np.empty(m)
     dXa = np.empty((N + 1, nx))
     dUa = np.empty((N, nu))
@@ -430,6 +431,7 @@ def ipm_solve(As, Bs, c, Hx, qx, Hu, qu, hs, qs, G, rk, rg, rgs, rj, rv, rvs, rd
         cmax = 0.0
         for i in range(m):
             rc[i] = r[i] - t[i]
+            neg_rc[i] = -rc[i]
             pres = max(pres, abs(rc[i]))
             mu += t[i] * lam[i]
             # complementarity per row: an active row (large lam) within eps of its bound,
@@ -473,11 +475,16 @@ def ipm_solve(As, Bs, c, Hx, qx, Hu, qu, hs, qs, G, rk, rg, rgs, rj, rv, rvs, rd
             status = 2
             break
         _newton_solve(As, Bs, gx, gs, gu, f, Hd_s, Hxs, Ls, Ys, Ks, Ps, ps, kf, dXa, dUa, dSa, gk, Pf)
-        _rows_value(dXa, dUa, dSa, gnz, gidx, gval, rk, rg, rgs, rj, rv, rvs, zero_m, dta)
+        # dt = C dz + r_c (rows_value with d = -r_c), then dlam and the step to the boundary in one pass
+        _rows_value(dXa, dUa, dSa, gnz, gidx, gval, rk, rg, rgs, rj, rv, rvs, neg_rc, dta)
+        a_aff = 1.0
         for i in range(m):
-            dta[i] += rc[i]
-            dlama[i] = -W[i] * dta[i] - lam[i]
-        a_aff = _max_step(t, dta, lam, dlama)
+            dl = -W[i] * dta[i] - lam[i]
+            dlama[i] = dl
+            if dta[i] < 0.0:
+                a_aff = min(a_aff, -t[i] / dta[i])
+            if dl < 0.0:
+                a_aff = min(a_aff, -lam[i] / dl)
         mu_aff = 0.0
         for i in range(m):
             mu_aff += (t[i] + a_aff * dta[i]) * (lam[i] + a_aff * dlama[i])
@@ -493,11 +500,18 @@ def ipm_solve(As, Bs, c, Hx, qx, Hu, qu, hs, qs, G, rk, rg, rgs, rj, rv, rvs, rd
         _rows_transpose(v, gnz, gidx, gval, rk, rg, rgs, rj, rv, rvs, gx, gs, gu)
         _newton_solve(As, Bs, gx, gs, gu, f, Hd_s, Hxs, Ls, Ys, Ks, Ps, ps, kf, dX, dU, dS, gk, Pf)
         _rows_value(dX, dU, dS, gnz, gidx, gval, rk, rg, rgs, rj, rv, rvs, zero_m, Cdx)
+        a_max = 1.0
         for i in range(m):
-            dt[i] = Cdx[i] + rc[i]
+            dti = Cdx[i] + rc[i]
+            dt[i] = dti
             rs = t[i] * lam[i] + dta[i] * dlama[i] - sigma * mu
-            dlam[i] = -W[i] * dt[i] - rs / t[i]
-        alpha = min(1.0, step * _max_step(t, dt, lam, dlam))
+            dl = -W[i] * dti - rs / t[i]
+            dlam[i] = dl
+            if dti < 0.0:
+                a_max = min(a_max, -t[i] / dti)
+            if dl < 0.0:
+                a_max = min(a_max, -lam[i] / dl)
+        alpha = min(1.0, step * a_max)
         # the dynamics multipliers' step: dnu_k = -(P_k dx_k + p_k), the costate of the Newton system
         for k in range(1, N + 1):
             for a in range(nx):
