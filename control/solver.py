@@ -73,7 +73,7 @@ class SolverSettings:
     # (bounded iteration count whatever the active set; OSQP gives the verdict
     # whenever it does not converge). ipm_eps: its tolerance in scaled units.
     backend: str = "ipm"
-    ipm_eps: float = 1e-7
+    ipm_eps: float = 1e-6
     ipm_max_iter: int = 40
 
     def __post_init__(self):

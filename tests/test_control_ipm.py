@@ -13,7 +13,7 @@ from control.results import Status
 from control.solver import SolverSettings
 from tests.test_control_qp import cvxpy_mpc
 
-IPM = SolverSettings(backend="ipm", time_limit=0, first_time_limit=0)
+IPM = SolverSettings(backend="ipm", time_limit=0, first_time_limit=0, ipm_eps=1e-9)  # reference accuracy
 
 
 def random_problem(rng, N=12, nx=4, nu=2, ltv=False):
