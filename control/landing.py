@@ -9,7 +9,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .attitude import correct_attitude
+from .attitude import G, correct_attitude
 from .horizontal import HorizontalConfig, HorizontalMPC
 from .models.linear import c2d_zoh
 from .models.quadboat import (BoatParams, QuadParams, quad_vertical_continuous, quadboat_horizontal_continuous,
@@ -19,6 +19,10 @@ from .results import MPCResult, Status
 from .safety import SafetyZone
 from .solver import SolverSettings
 from .vertical import VerticalConfig, VerticalMPC
+
+# Largest downward acceleration the attitude correction assumes, as a fraction of g
+# (thrust near zero: the vertical-speed loop cannot do more).
+VZ_DOT_MIN_FRACTION = 0.9
 
 YAW_RATE_LIMIT = 5.0 / 6.0 * np.pi  # Table 6.2, rad/s
 
@@ -121,6 +125,9 @@ def compose_command(s: "QuadBoatSetup", state: "QuadBoatState", u, vz_cmd: float
     phi, theta, sat = float(u[0]), float(u[1]), False
     if s.attitude_correction:
         vz_dot = (s.quad.k_w * vz_cmd - state.vz) / s.quad.tau_w
+        # the thrust cannot pull the drone down faster than gravity: a descent command right
+        # after a climb asks the first-order speed model for more than that
+        vz_dot = max(vz_dot, -VZ_DOT_MIN_FRACTION * G)
         phi, theta, sat = correct_attitude(phi, theta, vz_dot, limit=s.attitude_limit)
     err = (s.psi0 - state.psi + np.pi) % (2 * np.pi) - np.pi
     psidot = float(np.clip(s.yaw_gain * err, -YAW_RATE_LIMIT, YAW_RATE_LIMIT))

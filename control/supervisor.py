@@ -288,8 +288,9 @@ class Supervisor:
         """Fastest climb (m/s) while paused. The controller keeps running in PAUSE and
         corrects its attitude for the vertical acceleration its own vertical plan commands
         (4.15); from a climb faster than k_w u_min + tau_w (g - 0.1) its fastest descent
-        command asks for more than free fall, which that correction cannot express. Holding
-        below that keeps every sample of the paused controller defined."""
+        command asks for more than free fall, which compose_command can only bound (at
+        -0.9 g, attitude saturated). Holding below that keeps the paused controller's
+        resumed descent within what the thrust can follow."""
         q, vc = self.ctrl.setup.quad, self.ctrl.vertical.cfg
         return float(min(self.cfg.climb_rate, 0.95 * (q.k_w * vc.u_min + q.tau_w * (G - 0.1))))
 

@@ -164,3 +164,15 @@ def test_attitude_correction_restores_planned_horizontal_acceleration(vz_dot):
         assert (ph2, th2) == pytest.approx((phi, theta))
     _, th3, sat3 = correct_attitude(0.0, 0.25, -2.5, limit=0.25)
     assert sat3 and th3 == 0.25
+
+
+def test_descent_command_right_after_a_climb_gives_a_limited_attitude():
+    """Climbing at 1.5 m/s, then commanded -2.5 m/s: the first-order speed model asks for
+    -10 m/s^2, more than gravity can give; the correction assumes -0.9 g and saturates."""
+    from control.landing import QuadBoatSetup, QuadBoatState, compose_command
+    s = QuadBoatSetup()
+    st = QuadBoatState(np.zeros(10), h=3.0, vz=1.5, psi=0.0)
+    assert (s.quad.k_w * -2.5 - 1.5) / s.quad.tau_w < -G  # the case that used to raise
+    cmd = compose_command(s, st, np.array([0.1, -0.2, 2.0, 0.0]), -2.5)
+    assert cmd.vz == -2.5 and cmd.attitude_saturated
+    assert abs(cmd.theta) == pytest.approx(s.attitude_limit) and abs(cmd.phi) <= s.attitude_limit

@@ -288,11 +288,13 @@ def test_paused_climb_stays_within_what_the_running_controller_can_follow():
     q, vc = sup.ctrl.setup.quad, sup.ctrl.vertical.cfg
     vmax = 0.95 * (q.k_w * vc.u_min + q.tau_w * (9.81 - 0.1))
     assert o.mode == Mode.PAUSE and o.drone.vz == pytest.approx(vmax) and 1.0 < vmax < 1.4
-    # from that climb the controller's fastest descent command still composes; from a faster one not
+    # the controller's fastest descent command composes from that climb and from a faster one
+    # (whose downward acceleration compose_command bounds at -0.9 g), within the attitude limit
     u = o.step.horizontal.command
-    compose_command(sup.ctrl.setup, state(dx=0.9, h=1.0, vz=vmax), u, vc.u_min)
-    with pytest.raises(ValueError, match="thrust margin"):
-        compose_command(sup.ctrl.setup, state(dx=0.9, h=1.0, vz=1.5), u, vc.u_min)
+    lim = sup.ctrl.setup.attitude_limit
+    for vz in (vmax, 1.5):
+        cmd = compose_command(sup.ctrl.setup, state(dx=0.9, h=1.0, vz=vz), u, vc.u_min)
+        assert abs(cmd.phi) <= lim and abs(cmd.theta) <= lim and cmd.vz == vc.u_min
     o = sup.step(inp(0.1, state(dx=0.0, dy=0.0, h=3.0, v=2.0, vz=vmax), rel_sigma_m=0.2))
     assert o.mode == Mode.PAUSE and o.step.ok
 
