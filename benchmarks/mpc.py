@@ -247,23 +247,23 @@ def main():
         out[f"{prefix}landed_N{N}{sfx}"] = int(landed)
         return viol, fails
 
-    store, its = [], []
     for N in HORIZONS:
         for warm in (True, False):
-            rec = (N, warm) == (100, True)
-            viol, fails = one(N, warm, backend, store if rec else None, its if rec else None)
+            viol, fails = one(N, warm, backend)
             total_viol += viol
             total_fail += fails
-    print(f"N=100 warm {backend} iterations per step: {iteration_stats(its, out)}")
-    print(f"N=100 warm {backend}: {accuracy_stats(store, out)}")
     # the peer in the same run: stock OSQP on the same landings (N = 100, warm)
     peer = "osqp" if backend != "osqp" else "ipm"
-    p_store, p_its = [], []
-    viol, fails = one(100, True, peer, p_store, p_its, prefix=f"{peer}_")
+    viol, fails = one(100, True, peer, prefix=f"{peer}_")
     total_viol += viol
     total_fail += fails
-    print(f"N=100 warm {peer} iterations per step: {iteration_stats(p_its, out, f'{peer}_')}")
-    print(f"N=100 warm {peer}: {accuracy_stats(p_store, out, f'{peer}_')}")
+    # iterations and accuracy from separate, untimed passes: keeping every QP for the
+    # clarabel check allocates enough to put garbage collections into the timed steps
+    for be, prefix in ((backend, ""), (peer, f"{peer}_")):
+        store, its = [], []
+        run(100, True, store, its, be)
+        print(f"N=100 warm {be} iterations per step: {iteration_stats(its, out, prefix)}")
+        print(f"N=100 warm {be}: {accuracy_stats(store, out, prefix)}")
     for q in ("p50", "p99"):
         out[f"{backend}_over_{peer}_step_{q}_N100"] = round(out[f"step_ms_{q}_N100"] / out[f"{peer}_step_ms_{q}_N100"], 3)
         out[f"{backend}_over_{peer}_step_cpu_{q}_N100"] = round(
