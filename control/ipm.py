@@ -4,7 +4,7 @@ Why our own: OSQP (ADMM) solves the landing QPs in ~20 iterations on most
 samples but needs 500-3700 on the few where the attitude plan rides its limit
 while the command sits at the identical limit (a degenerate active set), which
 no OSQP setting removed (benchmarks/mpc.py). An interior-point method takes
-10-20 Newton steps whatever the active set; the general sparse IPMs available
+8-16 Newton steps whatever the active set; the general sparse IPMs available
 (piqp, clarabel) spend ~0.3 ms per step on the N = 100 horizontal QP as a
 generic sparse factorization, while the stage structure allows a Riccati
 recursion of O(N (nx^3 + nu^3)) (control/ipm_kernels.py). Same problem, same
