@@ -59,6 +59,23 @@ def _rows_transpose(v, gnz, gidx, gval, rk, rg, rgs, rj, rv, rvs, gx, gs, gu):  
 
 
 @njit(cache=True, fastmath=True, error_model="numpy")
+def _column_rows(Ms):  # pragma: no cover - compiled
+    """(count (m,), rows (m, n)): the rows of the nonzeros in each column of the per-stage
+    matrices Ms (N, n, m), union over the stages."""
+    N, n, m = Ms.shape
+    cnt = np.zeros(m, np.int64)
+    rows = np.zeros((m, n), np.int64)
+    for b in range(m):
+        for r in range(n):
+            for k in range(N):
+                if Ms[k, r, b] != 0.0:
+                    rows[b, cnt[b]] = r
+                    cnt[b] += 1
+                    break
+    return cnt, rows
+
+
+@njit(cache=True, fastmath=True, error_model="numpy")
 def _max_step(t, dt, lam, dlam):  # pragma: no cover - compiled
     a = 1.0
     for i in range(t.size):
@@ -104,30 +121,8 @@ def ipm_solve(As, Bs, c, Hx, qx, Hu, qu, hs, qs, G, rk, rg, rgs, rj, rv, rvs, rd
                 gval[g, gnz[g]] = G[g, a]
                 gnz[g] += 1
     # rows of the nonzeros of each column of A and B over all stages
-    acnt = np.zeros(nx, np.int64)
-    aidx = np.zeros((nx, nx), np.int64)
-    for b in range(nx):
-        for l in range(nx):
-            nzb = False
-            for k in range(N):
-                if As[k, l, b] != 0.0:
-                    nzb = True
-                    break
-            if nzb:
-                aidx[b, acnt[b]] = l
-                acnt[b] += 1
-    bcnt = np.zeros(nu, np.int64)
-    bidx = np.zeros((nu, nx), np.int64)
-    for b in range(nu):
-        for l in range(nx):
-            nzb = False
-            for k in range(N):
-                if Bs[k, l, b] != 0.0:
-                    nzb = True
-                    break
-            if nzb:
-                bidx[b, bcnt[b]] = l
-                bcnt[b] += 1
+    acnt, aidx = _column_rows(As)
+    bcnt, bidx = _column_rows(Bs)
     for k in range(N):
         X[k + 1] = As[k] @ X[k] + Bs[k] @ U[k] + c[k]
     nu_ = np.zeros((N + 1, nx))  # dynamics multipliers (nu_[k] of the row defining x_k)
