@@ -135,6 +135,16 @@ def compose_command(s: "QuadBoatSetup", state: "QuadBoatState", u, vz_cmd: float
                           attitude_saturated=sat)
 
 
+def motor_cutoff_step(s: "QuadBoatSetup", state: "QuadBoatState", heave, h_cut: float, t0: float):
+    """Algorithm 2's motor cut-off: the step (motors off) when the drone is within h_cut (m) of
+    the deck (heave[0], m; None = flat deck at 0), else None. t0: perf_counter at step start."""
+    hv0 = 0.0 if heave is None else float(np.asarray(heave).ravel()[0])
+    if state.h - hv0 > h_cut:
+        return None
+    cmd = LandingCommand(0.0, 0.0, 0.0, 0.0, s.v_ref, s.psi0, motors_off=True)
+    return LandingStep(Status.MOTOR_CUTOFF, cmd, None, None, False, time.perf_counter() - t0, "touchdown: motors cut")
+
+
 class QuadBoatLandingController:
     """Algorithm 2 for the quadcopter/boat scenario."""
 
@@ -172,11 +182,9 @@ class QuadBoatLandingController:
                 self.observer.reset(x_h)
                 self._observer_started = True
             x_h, d = self.observer.correct(x_h)
-        hv0 = 0.0 if heave is None else float(np.asarray(heave).ravel()[0])
-        if state.h - hv0 <= self.vertical.cfg.h_cut:
-            cmd = LandingCommand(0.0, 0.0, 0.0, 0.0, s.v_ref, s.psi0, motors_off=True)
-            return LandingStep(Status.MOTOR_CUTOFF, cmd, None, None, False, time.perf_counter() - t0,
-                               "touchdown: motors cut")
+        cut = motor_cutoff_step(s, state, heave, self.vertical.cfg.h_cut, t0)
+        if cut is not None:
+            return cut
         used_lqr = self.horizontal.in_terminal_set(x_h, self.r, d)
         hres = self.horizontal.lqr_command(x_h, self.r, d) if used_lqr else self.horizontal.solve(x_h, self.r, d,
                                                                                                   warm=warm)

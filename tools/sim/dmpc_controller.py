@@ -29,7 +29,7 @@ import numpy as np
 from control.dmpc import (BoatHorizontalMPC, DroneHorizontalMPC, PlanStore, SharedPlan, boat_plan,
                           constant_velocity_plan, drone_plan)
 from control.landing import (LandingCommand, LandingStep, QuadBoatSetup, QuadBoatState, YAW_RATE_LIMIT,
-                             compose_command)
+                             compose_command, motor_cutoff_step)
 from control.models.linear import c2d_zoh
 from control.models.quadboat import quad_vertical_continuous
 from control.results import MPCResult, Status
@@ -214,11 +214,9 @@ class DistributedLandingController:
         s, t, N = self.setup, self._t, self.setup.N
         t0 = time.perf_counter()
         x_h = np.asarray(state.x_h, float)
-        hv0 = 0.0 if heave is None else float(np.asarray(heave).ravel()[0])
-        if state.h - hv0 <= self.vertical.cfg.h_cut:
-            cmd = LandingCommand(0.0, 0.0, 0.0, 0.0, s.v_ref, s.psi0, motors_off=True)
-            return LandingStep(Status.MOTOR_CUTOFF, cmd, None, None, False, time.perf_counter() - t0,
-                               "touchdown: motors cut")
+        cut = motor_cutoff_step(s, state, heave, self.vertical.cfg.h_cut, t0)
+        if cut is not None:
+            return cut
         bp = self._boat_plan(t, x_h)
         target = DroneHorizontalMPC.target(bp, t, N)
         dres = self.drone.solve(x_h[0:8], target, warm=warm)

@@ -13,8 +13,8 @@ import time
 
 import numpy as np
 
-from control.landing import (LandingCommand, LandingStep, QuadBoatLandingController,
-                             QuadBoatSetup, compose_command)
+from control.landing import (LandingStep, QuadBoatLandingController,
+                             QuadBoatSetup, compose_command, motor_cutoff_step)
 from control.models.quadboat import G
 from control.results import MPCResult, Status
 from control.vhmpc.outer import VHConfig, initial_horizon
@@ -70,11 +70,9 @@ class VHLandingController:
         s = self.setup
         t0 = time.perf_counter()
         x_h = np.asarray(state.x_h, float)
-        hv0 = 0.0 if heave is None else float(np.asarray(heave).ravel()[0])
-        if state.h - hv0 <= self.vertical.cfg.h_cut:
-            cmd = LandingCommand(0.0, 0.0, 0.0, 0.0, s.v_ref, s.psi0, motors_off=True)
-            return LandingStep(Status.MOTOR_CUTOFF, cmd, None, None, False, time.perf_counter() - t0,
-                               "touchdown: motors cut")
+        cut = motor_cutoff_step(s, state, heave, self.vertical.cfg.h_cut, t0)
+        if cut is not None:
+            return cut
         hz = self.base.horizontal
         if hz.in_terminal_set(x_h, self.base.r):
             # rendezvous reached: the fixed controller's LQR hand-over (Algorithm 2)
