@@ -75,6 +75,10 @@ def _compile():
               1.0, 0.1, 0.995)
 
 
+def _same(key, arrays) -> bool:
+    return key is not None and all(a.shape == b.shape and np.array_equal(a, b) for a, b in zip(key, arrays))
+
+
 def _per_stage(a, n: int, shape: tuple, name: str) -> np.ndarray:
     """(n, *shape) view of a constant or per-stage array, without copying a per-stage one."""
     a = np.asarray(a, dtype=float)
@@ -119,14 +123,16 @@ class StageIPM:
         self._partition = None
         self.init = (1.0, 0.1, 0.995)
         self._mask = None
-        self._model_key = None
-        self._model_val = None
+        self._model_val = {}
+        self._dyn_key = self._cost_key = None
         _compile()
 
     def _rows(self, cache: dict, glb, gub, slack_of_row, ns, ulb, uub):
         """One-sided rows (stage, G row, sign, slack, input, sign, rhs), all scaled:
         glb/gub (N, ng) for stages 1..N, ulb/uub (N, nu) for stages 0..N-1. The index part
         depends only on which bounds are finite and is kept in ``cache``."""
+        if _same(cache.get("bounds"), (glb, gub, ulb, uub)):
+            return cache["out"]  # the horizontal MPC's bounds are the same every sample
         fin = (np.isfinite(glb), np.isfinite(gub), np.isfinite(ulb), np.isfinite(uub))
         key = b"".join(np.packbits(f).tobytes() for f in fin)
         if cache.get("key") != key:
@@ -151,7 +157,9 @@ class StageIPM:
             cache["key"] = key
         gl, gu, n_s, ul, uu = cache["gather"]
         d = np.concatenate([glb[gl], -gub[gu], np.zeros(n_s), ulb[ul], -uub[uu]])
-        return cache["rows"] + (d,)
+        cache["bounds"] = tuple(np.array(b, copy=True) for b in (glb, gub, ulb, uub))
+        cache["out"] = cache["rows"] + (d,)
+        return cache["out"]
 
     def solve(self, x0, As, Bs, c, Qs, R, QN, x_ref, u_ref, u_lb, u_ub, g_lb, g_ub, slack_l1, slack_l2,
               U_start=None) -> IPMResult:
@@ -182,12 +190,21 @@ class StageIPM:
         x0t = np.asarray(x0, float) / xs
         X, U, S = np.empty((N + 1, nx)), np.empty((N, nu)), np.zeros((N + 1, ns))
         converged, iters, status = True, 0, 0
+        C = np.ascontiguousarray
+        if len(model["index"]) == 1:  # one subsystem with everything: no slicing
+            part, (xi, ui, gi, si, sor) = model["parts"][0], model["index"][0]
+            rows = self._rows(part["rows"], glb, gub, sor, si.size, ulb, uub)
+            X, U, S, st, it, _ = ipm_solve(part["A"], part["B"], C(ct), part["Hx"], qx, part["Hu"], C(qu),
+                                           part["hs"], part["qs"], part["G"], *rows, x0t, C(U0), self.eps,
+                                           self.max_iter, *self.init)
+            names = {0: "solved", 1: "iteration limit", 2: "Newton matrix not positive definite"}
+            return IPMResult(X * xs, U * us, S * self.row_scale[sq.soft_idx], st == 0, int(it), names[int(st)])
         for part, (xi, ui, gi, si, sor) in zip(model["parts"], model["index"]):
             rows = self._rows(part["rows"], glb[:, gi], gub[:, gi], sor, si.size, ulb[:, ui], uub[:, ui])
             Xc, Uc, Sc, st, it, _ = ipm_solve(
-                part["A"], part["B"], np.ascontiguousarray(ct[:, xi]), part["Hx"], np.ascontiguousarray(qx[:, xi]),
-                part["Hu"], np.ascontiguousarray(qu[:, ui]), part["hs"], part["qs"], part["G"], *rows,
-                np.ascontiguousarray(x0t[xi]), np.ascontiguousarray(U0[:, ui]), self.eps, self.max_iter, *self.init)
+                part["A"], part["B"], C(ct[:, xi]), part["Hx"], C(qx[:, xi]), part["Hu"], C(qu[:, ui]),
+                part["hs"], part["qs"], part["G"], *rows, C(x0t[xi]), C(U0[:, ui]), self.eps, self.max_iter,
+                *self.init)
             X[:, xi], U[:, ui], S[:, si] = Xc, Uc, Sc
             converged &= st == 0
             iters = max(iters, int(it))
@@ -196,42 +213,51 @@ class StageIPM:
         return IPMResult(X * xs, U * us, S * self.row_scale[sq.soft_idx], bool(converged), iters, names[status])
 
     def _model(self, As, Bs, Qs, R, QN, slack_l1, slack_l2) -> dict:
-        """Scaled model and quadratic cost per subsystem, kept while the matrices are unchanged
-        (an LTI controller builds them once)."""
-        key = (As, Bs, Qs, R, QN, np.broadcast_to(np.asarray(slack_l1, float), (self.lay.ns,)),
-               np.broadcast_to(np.asarray(slack_l2, float), (self.lay.ns,)))
-        if self._model_key is not None and all(a.shape == b.shape and np.array_equal(a, b)
-                                               for a, b in zip(key, self._model_key)):
+        """Scaled model and quadratic cost per subsystem. The dynamics and the cost are kept
+        apart while unchanged: an LTI controller scales its model once, the vertical MPC
+        (stage weights b1 changing every sample) only re-scales its cost."""
+        ns = self.lay.ns
+        l1 = np.broadcast_to(np.asarray(slack_l1, float), (ns,))
+        l2 = np.broadcast_to(np.asarray(slack_l2, float), (ns,))
+        dyn_same = _same(self._dyn_key, (As, Bs))
+        cost_same = _same(self._cost_key, (Qs, R, QN, l1, l2))
+        if dyn_same and cost_same:
             return self._model_val
+        index = self._parts(As, Bs, Qs, R, QN)
+        if index is not self._model_val.get("index"):
+            self._model_val = {"index": index, "parts": [{"rows": {}} for _ in index]}
+            dyn_same = cost_same = False
+        parts = self._model_val["parts"]
         L, sq, xs, us = self.lay, self.sq, self.xs, self.us
         N, nx = L.N, L.nx
-        At = As * (xs[None, None, :] / xs[None, :, None])
-        Bt = Bs * (us[None, None, :] / xs[None, :, None])
-        Hx = np.empty((N + 1, nx, nx))
-        Hx[:N] = 2 * Qs
-        Hx[N] = 2 * QN
-        Hx *= xs[None, :, None] * xs[None, None, :]
-        Hu = 2 * R * np.outer(us, us)
-        e_s = self.row_scale[sq.soft_idx]
-        hs = 2 * key[6] * e_s ** 2
-        qs = key[5] * e_s
-        parts, index = [], []
-        for xi, ui, gi, si in self._parts(As, Bs, Qs, R, QN):
-            # the slack of a soft G row gi[r] is local slack number sor[r]
-            local = {int(j): n for n, j in enumerate(si)}
-            sor = np.array([local.get(int(self.slack_of_row[g]), -1) for g in gi], np.int64)
-            C = np.ascontiguousarray
-            parts.append(dict(A=C(At[:, xi][:, :, xi]), B=C(Bt[:, xi][:, :, ui]), Hx=C(Hx[:, xi][:, :, xi]),
-                              Hu=C(Hu[np.ix_(ui, ui)]), hs=C(hs[si]), qs=C(qs[si]), G=C(self.G[np.ix_(gi, xi)]),
-                              rows={}))
-            index.append((xi, ui, gi, si, sor))
-        self._model_key = tuple(np.array(k, copy=True) for k in key)
-        self._model_val = dict(parts=parts, index=index)
+        C = np.ascontiguousarray
+        whole = len(index) == 1  # one subsystem with every state and input: no slicing
+        if not dyn_same:
+            At = As * (xs[None, None, :] / xs[None, :, None])
+            Bt = Bs * (us[None, None, :] / xs[None, :, None])
+            for part, (xi, ui, gi, si, sor) in zip(parts, index):
+                part["A"] = C(At) if whole else C(At[:, xi][:, :, xi])
+                part["B"] = C(Bt) if whole else C(Bt[:, xi][:, :, ui])
+                part["G"] = C(self.G[np.ix_(gi, xi)])
+            self._dyn_key = (As.copy(), Bs.copy())
+        if not cost_same:
+            Hx = np.empty((N + 1, nx, nx))
+            Hx[:N] = 2 * Qs
+            Hx[N] = 2 * QN
+            Hx *= xs[None, :, None] * xs[None, None, :]
+            Hu = 2 * R * np.outer(us, us)
+            e_s = self.row_scale[sq.soft_idx]
+            hs, qs = 2 * l2 * e_s ** 2, l1 * e_s
+            for part, (xi, ui, gi, si, sor) in zip(parts, index):
+                part["Hx"] = Hx if whole else C(Hx[:, xi][:, :, xi])
+                part["Hu"] = C(Hu[np.ix_(ui, ui)])
+                part["hs"], part["qs"] = C(hs[si]), C(qs[si])
+            self._cost_key = tuple(np.array(k, copy=True) for k in (Qs, R, QN, l1, l2))
         return self._model_val
 
     def _parts(self, As, Bs, Qs, R, QN):
-        """Subsystems (x idx, u idx, G rows, slack idx) for these matrices; recomputed only when
-        an entry outside the cached partition becomes significant."""
+        """Subsystems (x idx, u idx, G rows, slack idx, local slack of each G row) for these
+        matrices; recomputed only when an entry outside the cached partition becomes significant."""
         if self._partition is not None and self._partition_holds(As, Bs, Qs, R, QN):
             return self._partition
         sq = self.sq
@@ -242,16 +268,20 @@ class StageIPM:
         if len(parts) > 1 and any(p[0].size == 0 or p[1].size == 0 for p in parts):
             # an uncontrolled or state-less part: solve the problem as one
             nx, nu = self.lay.nx, self.lay.nu
-            parts = [(np.arange(nx), np.arange(nu), np.arange(sq.G.shape[0]),
-                      np.arange(self.lay.ns))]
-        self._partition = parts
-        self._mask = self._partition_mask(parts)
-        return parts
+            parts = [(np.arange(nx), np.arange(nu), np.arange(sq.G.shape[0]), np.arange(self.lay.ns))]
+        index = []
+        for xi, ui, gi, si in parts:
+            local = {int(j): n for n, j in enumerate(si)}
+            sor = np.array([local.get(int(self.slack_of_row[g]), -1) for g in gi], np.int64)
+            index.append((xi, ui, gi, si, sor))
+        self._partition = index
+        self._mask = self._partition_mask(index)
+        return index
 
     def _partition_mask(self, parts):
         nx, nu = self.lay.nx, self.lay.nu
         mx, mu, mxu = np.zeros((nx, nx), bool), np.zeros((nu, nu), bool), np.zeros((nx, nu), bool)
-        for xi, ui, _, _ in parts:
+        for xi, ui, *_ in parts:
             mx[np.ix_(xi, xi)] = True
             mu[np.ix_(ui, ui)] = True
             mxu[np.ix_(xi, ui)] = True

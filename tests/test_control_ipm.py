@@ -103,7 +103,7 @@ def test_split_solution_equals_the_coupled_solve():
     split = StageIPM(mpc.sq, var[:L.nx], var[L.nx + L.ns:L.nx + L.ns + L.nu])
     one = StageIPM(mpc.sq, var[:L.nx], var[L.nx + L.ns:L.nx + L.ns + L.nu])
     r1 = split.solve(*args)
-    one._partition = [(np.arange(10), np.arange(4), np.arange(5), np.arange(5))]
+    one._partition = [(np.arange(10), np.arange(4), np.arange(5), np.arange(5), np.arange(5))]
     one._mask = one._partition_mask(one._partition)
     r2 = one.solve(*args)
     assert len(split._partition) == 2 and r1.converged and r2.converged
