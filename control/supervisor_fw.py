@@ -50,7 +50,11 @@ class FwSupervisorConfig:
     is held pause_clearance_m above the danger zone widened by 3 sigma, gamma = pause_gain (rad
     per m) times the height error) for up to pause_max_s while sigma <= pause_sigma_max_m, and
     resumes when sigma is back; beyond either it aborts. pause_gain 0.05 rad/m: a loop gain
-    v * 0.05 = 1 /s at 20 m/s, below the 1 / tau_gamma (1.15 /s) of the flight-path response."""
+    v * 0.05 = 1 /s at 20 m/s, below the 1 / tau_gamma (1.15 /s) of the flight-path response.
+    flare_margin / flare_lookahead_s: the flare floor of the flight-path command in ALIGN and
+    DESCEND, gamma_cmd >= k1 h_pred + gamma_td + flare_margin (rad; k1, gamma_td the vertical
+    MPC's touchdown line of 4.2.4, h_pred the height flare_lookahead_s ahead at the current
+    sink rate); flare_margin None switches it off (see :meth:`FixedWingSupervisor._flare_floor`)."""
 
     replay_max: int = 2
     max_estimate_age_s: float = 0.5
@@ -72,6 +76,8 @@ class FwSupervisorConfig:
     pause_clearance_m: float = 1.0
     pause_gain: float = 0.05
     zone: Optional[SafetyZone] = None  # the danger zone watched (None: the controller's planning zone)
+    flare_margin: Optional[float] = math.radians(0.5)
+    flare_lookahead_s: float = 0.8
 
     def __post_init__(self):
         if self.replay_max < 0 or self.max_retries < 0 or self.climb_max < 0:
@@ -80,6 +86,9 @@ class FwSupervisorConfig:
                      "climb_gamma", "rearm_s", "pause_sigma_max_m", "pause_gain"):
             if not getattr(self, name) > 0:
                 raise ValueError(f"FwSupervisorConfig.{name} must be > 0, got {getattr(self, name)!r}")
+        if self.flare_margin is not None and not (math.isfinite(self.flare_margin) and self.flare_lookahead_s >= 0):
+            raise ValueError(f"FwSupervisorConfig: flare_margin {self.flare_margin!r} must be finite (or None) and "
+                             f"flare_lookahead_s {self.flare_lookahead_s!r} >= 0")
 
 
 @dataclass
@@ -195,6 +204,8 @@ class FixedWingSupervisor:
                                              f"before touchdown")
         if self.mode in (Mode.ALIGN, Mode.DESCEND):
             out = self._landing_step(t, inp)
+            if out.mode in (Mode.ALIGN, Mode.DESCEND):
+                out.command[1] = max(out.command[1], self._flare_floor(inp))
         elif self.mode == Mode.TOUCHDOWN:
             c = self._last_cmd if self._last_cmd is not None else np.zeros(5)
             out = FwSupervisorOutput(Mode.TOUCHDOWN, np.array([0.0, c[1], c[2], 0.0, c[4]]))
@@ -310,6 +321,28 @@ class FixedWingSupervisor:
             self.abort(t, f"{why}; no plan left to replay (m = {cfg.replay_max})")
             return self._safe_step(t, inp)
         return FwSupervisorOutput(self.mode, cmd, step, replayed=self._plan_age)
+
+    def _flare_floor(self, inp: FwSupervisorInput) -> float:
+        """Lowest flight-path command (rad) near the roof: the touchdown line of 4.2.4,
+        gamma >= k1 h + gamma_td, applied to the command at the height h_pred the aircraft
+        reaches flare_lookahead_s ahead, plus flare_margin; -inf when off or without a
+        vertical MPC (the PD has its own flare law, 3.2).
+
+        The vertical MPC imposes the line on the planned state at the samples, through the
+        identified first-order flight-path model (tau_gamma ~0.87 s). The JSBSim Rascal's
+        closed loop (TECS reference filter + pitch loop + alpha lag) answers later: it keeps
+        going down ~0.1 s after a command is lifted and rises slower, so a plan that rides the
+        line with a command far below it (-7 deg at 1.6 m) hit the roof at -3..-7 deg, before the
+        next sample could lift the nose. Keeping the command itself on the safe side of the
+        line one control period plus the response lag ahead is the flare of a real autopilot
+        (the commanded sink shrinks with the height) and holds whatever the plant's lag; on
+        the identified model it is almost never active (its plans reach the line from above)."""
+        vc = vertical_config(self.ctrl)
+        if self.cfg.flare_margin is None or vc is None or not hasattr(vc, "k1"):
+            return -math.inf
+        vz = float(inp.x_h[2]) * math.sin(inp.gamma)
+        h_pred = max(inp.h + self.cfg.flare_lookahead_s * min(vz, 0.0), 0.0)
+        return float(vc.k1 * h_pred + vc.td_rate + self.cfg.flare_margin)
 
     def _pause_gamma(self, inp: FwSupervisorInput, r: float) -> float:
         """Flight-path angle (rad) of a paused descent: hold the height pause_clearance_m above
