@@ -76,3 +76,14 @@ def test_jsbsim_touchdown_meets_the_flight_path_constraint(controller, k, monkey
     # and the slower JSBSim flight-path response carries the aircraft onto the roof steeply
     old = runs["none"]
     assert old.touchdown_gamma is not None and old.touchdown_gamma < gamma_td - 1 * DEG
+
+
+def test_supervisor_step_raises_a_command_below_the_floor():
+    # 3 m above the roof, level, 0.3 m off centre: the fixed-horizon MPC dives at its -10 deg limit
+    # (the first-order model pulls out in time); the floor at 3 m (no sink yet) is -6.3 deg
+    ctrl, _ = make_fw_controller("mpc", SC.ctrl_dt, SC.accel_limit)
+    x_h = np.array([-0.3, 0.2, 20.0, 0.0, 0.0, 0.0, 20.0, 0.0, 0.0])
+    inp = FwSupervisorInput(0.4, x_h, 3.0, 0.0, 0.3, other_age_s=0.1, rel_sigma_m=0.02)
+    o = FixedWingSupervisor(ctrl, FwSupervisorConfig(zone=EVAL_ZONE)).step(inp)
+    assert o.step.ok and o.step.command[1] < -6.3 * DEG
+    assert o.command[1] == pytest.approx((-1.6 * 3.0 - 1.5) * DEG, abs=1e-9)

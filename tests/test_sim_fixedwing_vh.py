@@ -93,8 +93,11 @@ def test_supervisor_climbs_on_an_infeasible_vertical_qp_then_aborts():
 def test_mpc_climbs_through_an_infeasible_vertical_qp_instead_of_going_around():
     # run_seed(1, 44): dx -19.3 m, dy -6.4 m. The car's slow speed-up makes the UAV pass it and
     # come back low over the zone's slope, where one vertical QP is infeasible; before the
-    # climb bridging the supervisor went around (2 attempts); now one climb sample restores it
-    r = run_fixedwing_landing(SC, "mpc", seed=run_seed(1, 44), plant="model", record=False)
+    # climb bridging the supervisor went around (2 attempts); now one climb sample restores it.
+    # Without the flare floor: with it the plan never gets that low and no QP is infeasible
+    from tools.sim.fixedwing.controllers import EVAL_ZONE
+    cfg = FwSupervisorConfig(runway_end_m=SC.runway_length_m - SC.stop_margin_m, zone=EVAL_ZONE, flare_margin=None)
+    r = run_fixedwing_landing(SC, "mpc", seed=run_seed(1, 44), plant="model", supervisor=cfg, record=False)
     w_td, _, err_max = touchdown_requirements(SC)
     assert r.landed and r.first_attempt and r.aborts == 0, r.abort_reasons
     assert r.climbs >= 1 and r.violation <= 0.0
@@ -108,7 +111,8 @@ def _desc_inp(t, sigma, h=3.0):
 
 def test_supervisor_pauses_the_descent_on_a_poor_estimate_then_resumes_or_aborts():
     ctrl, _ = make_fw_controller("mpc", 0.4)
-    cfg = FwSupervisorConfig(zone=SafetyZone(), gnss_grace_s=0.8, pause_max_s=2.0)
+    # flare floor off: the checks below compare with the MPC's own command at h 3 m
+    cfg = FwSupervisorConfig(zone=SafetyZone(), gnss_grace_s=0.8, pause_max_s=2.0, flare_margin=None)
     sup = FixedWingSupervisor(ctrl, cfg)
     assert sup.step(_desc_inp(0.4, 0.02)).mode == Mode.DESCEND
     # sigma 0.2 > 0.15 from 0.8 s on; the grace (0.8 s) is over after 1.6 s
