@@ -59,6 +59,16 @@ def _rows_transpose(v, gnz, gidx, gval, rk, rg, rgs, rj, rv, rvs, gx, gs, gu):  
 
 
 @njit(cache=True, fastmath=True, error_model="numpy")
+def _max_abs(M, floor):  # pragma: no cover - compiled
+    """max(floor, max |M_ij|) of a 2-D array."""
+    out = floor
+    for i in range(M.shape[0]):
+        for j in range(M.shape[1]):
+            out = max(out, abs(M[i, j]))
+    return out
+
+
+@njit(cache=True, fastmath=True, error_model="numpy")
 def _column_rows(Ms):  # pragma: no cover - compiled
     """(count (m,), rows (m, n)): the rows of the nonzeros in each column of the per-stage
     matrices Ms (N, n, m), union over the stages."""
@@ -132,13 +142,7 @@ def ipm_solve(As, Bs, c, Hx, qx, Hu, qu, hs, qs, G, rk, rg, rgs, rj, rv, rvs, rd
     # starting multipliers are lam0 x the largest cost gradient (in the scaled problem the
     # exact-penalty weights set it, and multipliers of active soft rows end near it: with
     # lam0 = 0.1 the landing QPs take 8-10 iterations against 17 from lam = 1)
-    xscale = 1.0  # size of the state/input cost gradient
-    for k in range(N + 1):
-        for a in range(nx):
-            xscale = max(xscale, abs(qx[k, a]))
-    for k in range(N):
-        for a in range(nu):
-            xscale = max(xscale, abs(qu[k, a]))
+    xscale = max(_max_abs(qx, 1.0), _max_abs(qu, 1.0))  # size of the state/input cost gradient
     sscale = 1.0  # size of the exact-penalty weights
     for j in range(ns):
         sscale = max(sscale, abs(qs[j]))
@@ -245,17 +249,8 @@ def ipm_solve(As, Bs, c, Hx, qx, Hu, qu, hs, qs, G, rk, rg, rgs, rj, rv, rvs, rd
             for i in range(m):
                 v[i] = -lam[i]
             _rows_transpose(v, gnz, gidx, gval, rk, rg, rgs, rj, rv, rvs, gx, gs, gu)
-            dres = 0.0
-            for k in range(N + 1):
-                for a in range(nx):
-                    dres = max(dres, abs(gx[k, a]))
-            for k in range(N):
-                for a in range(nu):
-                    dres = max(dres, abs(gu[k, a]))
-            sres = 0.0
-            for k in range(N + 1):
-                for j in range(ns):
-                    sres = max(sres, abs(gs[k, j]))
+            dres = max(_max_abs(gx, 0.0), _max_abs(gu, 0.0))
+            sres = _max_abs(gs, 0.0)
             if dres <= eps * xscale and sres <= eps * sscale:
                 status = 0
                 break

@@ -3,8 +3,6 @@ its value against the touchdown line of thesis 4.2.4 worked by hand, and, on the
 Rascal 110, touchdowns that meet gamma >= gamma_td where the unfloored MPC plans hit the
 roof at -3..-7 deg (skips without jsbsim or ../shared/jsbsim)."""
 import math
-import os
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -14,9 +12,8 @@ from tools.sim.fixedwing.controllers import EVAL_ZONE, make_fw_controller
 from tools.sim.fixedwing.engine import run_fixedwing_landing
 from tools.sim.fixedwing.montecarlo import run_seed, touchdown_requirements
 from tools.sim.fixedwing.scenario import FIXEDWING_SCENARIOS
+from tests.conftest import JSB_ROOT, jsbsim_root_or_skip
 
-ROOT = Path(__file__).resolve().parent.parent
-JSB_ROOT = os.environ.get("COOPLAND_JSBSIM_ROOT") or str((ROOT / ".." / "shared" / "jsbsim").resolve())
 SC = FIXEDWING_SCENARIOS["fixedwing-car"]
 DEG = math.radians(1.0)
 
@@ -46,15 +43,7 @@ def test_flare_floor_is_the_touchdown_line_ahead():
 
 
 def _jsbsim_or_skip(monkeypatch):
-    try:
-        import jsbsim  # noqa: F401
-    except ImportError:
-        pytest.skip("jsbsim not installed (pip install jsbsim)")
-    from tools.sim.fixedwing.jsbsim_plant import resolve_root
-    try:
-        resolve_root(JSB_ROOT)
-    except OSError as e:
-        pytest.skip(f"JSBSim aircraft root not present: {e}")
+    jsbsim_root_or_skip()
     monkeypatch.setenv("COOPLAND_JSBSIM_ROOT", JSB_ROOT)
 
 

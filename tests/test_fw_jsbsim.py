@@ -1,7 +1,6 @@
 """Rascal 110 JSBSim truth plant, its autopilots, the identification of the closed
 loop against thesis appendix C.1, and the UGV truth plant."""
 import math
-import os
 import sys
 from pathlib import Path
 
@@ -11,22 +10,13 @@ import pytest
 from tools.sim.fixedwing.autopilot import AirframeState, FwAutopilot, wrap_pi
 from tools.sim.fixedwing.jsbsim_plant import FT, DATUM_MSL_M, RascalPlant, resolve_root
 from tools.sim.fixedwing.ugv import UgvPlant
+from tests.conftest import JSB_ROOT, jsbsim_root_or_skip
 
-ROOT = Path(__file__).resolve().parent.parent
-JSB_ROOT = os.environ.get("COOPLAND_JSBSIM_ROOT") or str((ROOT / ".." / "shared" / "jsbsim").resolve())
 
 
 @pytest.fixture(scope="module")
 def plant():
-    try:
-        import jsbsim  # noqa: F401
-    except ImportError:
-        pytest.skip("jsbsim not installed (pip install jsbsim)")
-    try:
-        resolve_root(JSB_ROOT)
-    except OSError as e:
-        pytest.skip(f"JSBSim aircraft root not present: {e}")
-    return RascalPlant(root=JSB_ROOT)
+    return RascalPlant(root=jsbsim_root_or_skip())
 
 
 # ---------- without JSBSim ----------
