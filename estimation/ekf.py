@@ -32,7 +32,7 @@ from .measurements import (MEASUREMENT_TYPES, PACK_LEN, ROWS, ImuSample, Measure
                            vehicle_index)
 from .outputs import FilterOutput, RelativeState, VehicleEstimate
 from .quaternion import quat_exp, quat_multiply, quat_normalize, quat_to_rot, rot_to_euler
-from .kernels import assemble_rows, predict_joint, update_joint
+from .kernels import assemble_rows, predict_joint, predict_safe, update_joint
 from .update import MAX_ROWS, gate_thresholds, joseph_update, mahalanobis2, measurement_rows, write_rows
 from .vehicle_model import NE, NX, ProcessNoise, propagate_free, propagate_strapdown
 
@@ -139,6 +139,8 @@ class CooperativeEKF:
         self._H = np.zeros((MAX_ROWS, N))
         self._y = np.zeros(MAX_ROWS)
         self._R = np.zeros((MAX_ROWS, MAX_ROWS))
+        self._X0 = np.zeros((2, NX))
+        self._P0 = np.zeros((N, N))
         self._pk = np.zeros((MAX_ROWS, PACK_LEN))
         self._starts = np.zeros(MAX_ROWS + 1, dtype=np.int64)
         self._acc = np.zeros(MAX_ROWS, dtype=np.bool_)
@@ -182,7 +184,21 @@ class CooperativeEKF:
         """_predict that never leaves a non-finite state: on overflow (only reachable with
         absurd covariances, e.g. 1e308 m^2) it falls back to the free model, and failing that
         holds the previous state. Returns the IMU tuple actually used."""
-        X0, P0 = self.X.copy(), self.P.copy()  # the compiled predict works in place
+        if self.cfg.use_numba:
+            n_sub = max(1, int(math.ceil(dt / self.cfg.max_substep_s - 1e-9)))
+            for i in (0, 1):
+                self._use[i] = imu[i] is not None
+                if imu[i] is not None:
+                    self._f[i] = imu[i].accel
+                    self._w[i] = imu[i].gyro
+            status = predict_safe(self.X, self.P, self._F, self._Q, self._f, self._w, self._use, dt / n_sub,
+                                  n_sub, self._noise_arr, self._X0, self._P0)
+            if status == 0:
+                return imu
+            if count:
+                self.rejected["nonfinite_predict"] += 1
+            return (None, None)
+        X0, P0 = self.X.copy(), self.P.copy()
         for use in (imu, (None, None)):
             with np.errstate(over="ignore", invalid="ignore"):  # overflow is detected just below
                 self._predict(dt, use)

@@ -115,6 +115,26 @@ def predict_joint(X, P, F, Q, f, w, use_imu, dt, noise):
 
 
 @njit(cache=True)
+def predict_safe(X, P, F, Q, f, w, use_imu, h, n_sub, noise, X0, P0):
+    """n_sub predict_joint steps of h s each that never leave a non-finite X or P (the compiled
+    form of CooperativeEKF._safe_predict: one call per filter step instead of a Python-level
+    copy / errstate / finiteness round per step). On overflow X, P are restored and the free
+    model (use_imu all False, set in place) is tried; failing that they are held.
+    X0, P0: work arrays shaped like X, P. Returns 0 (as asked), 1 (free model) or 2 (held)."""
+    X0[:, :] = X
+    P0[:, :] = P
+    for attempt in range(2):
+        for _ in range(n_sub):
+            predict_joint(X, P, F, Q, f, w, use_imu, h, noise)
+        if np.all(np.isfinite(X)) and np.all(np.isfinite(P)):
+            return attempt
+        X[:, :] = X0
+        P[:, :] = P0
+        use_imu[:] = False
+    return 2
+
+
+@njit(cache=True)
 def assemble_rows(X, pk, nm, t_slot, H, y, R, starts):
     """Write the rows of nm packed measurements pk[:nm] (see measurements._pack) into H, y, R
     for filter time t_slot, as update.write_rows does. starts[j] is set to the first row of

@@ -9,6 +9,13 @@ drone minus boat (the thesis' Δx = x_uav - x_ugv), whichever vehicle runs the f
 
 Every constructor validates shape and finiteness and raises ValueError naming the field, so a
 bad sample is refused at the boundary instead of poisoning the filter state.
+
+`ImuSample.trusted`, `GnssFix.trusted` and `RelativeBaseline.trusted` are the fast path for
+values a program computed itself (the simulator builds ~50 per simulated second, and the full
+validation with a Cholesky per covariance was ~40 % of its non-controller time): they still
+refuse a non-finite time or value, but take the covariances as already validated (e.g. the
+fields of one measurement built normally) and skip the shape checks. Data read from outside
+the program must go through the validating constructors.
 """
 
 from __future__ import annotations
@@ -96,6 +103,17 @@ ROWS = (3, 6, 3, 1, 1, 6)
 PACK_LEN = 3 + 6 + 36  # kind, vehicle, t, value (6), covariance (6x6 row-major)
 
 
+def _set(obj, **fields) -> None:
+    for k, v in fields.items():
+        object.__setattr__(obj, k, v)
+
+
+def _check_packed(cls: str, row: np.ndarray, n: int) -> None:
+    """The trusted constructors' remaining check: time and values finite (one call for all)."""
+    if not np.isfinite(row[2:3 + n]).all():
+        raise ValueError(f"{cls}: non-finite time or value in {row[2:3 + n]}")
+
+
 def _pack(obj, kind: int, veh: int, z, cov) -> None:
     """Store the measurement once as one flat float row, so a filter step copies a single array
     per measurement into its compiled update instead of five."""
@@ -123,6 +141,17 @@ class ImuSample:
         object.__setattr__(self, "gyro", _vec("ImuSample", "gyro", self.gyro, 3))
         # plausibility is judged by the filter (and counted there), so keep the magnitudes handy
         object.__setattr__(self, "_max_abs", (float(np.abs(self.accel).max()), float(np.abs(self.gyro).max())))
+
+    @classmethod
+    def trusted(cls, t: float, accel: np.ndarray, gyro: np.ndarray) -> "ImuSample":
+        """Fast constructor for a sample the caller computed (float (3,) arrays, stored as
+        given): only finiteness is checked (ValueError otherwise). See the module docstring."""
+        obj = object.__new__(cls)
+        ma, mg = float(np.abs(accel).max()), float(np.abs(gyro).max())  # NaN propagates through max
+        if not (math.isfinite(t) and math.isfinite(ma) and math.isfinite(mg)):
+            raise ValueError(f"ImuSample: non-finite t, accel or gyro ({t}, {accel}, {gyro})")
+        _set(obj, t=float(t), accel=accel, gyro=gyro, _max_abs=(ma, mg))
+        return obj
 
 
 @dataclass(frozen=True)
@@ -154,6 +183,30 @@ class GnssFix:
         else:
             _pack(self, KIND_POS, vehicle_index(self.vehicle), self.pos, self.pos_cov)
 
+    @classmethod
+    def trusted(cls, t: float, vehicle: str, pos: np.ndarray, pos_cov: np.ndarray,
+                vel: Optional[np.ndarray] = None, vel_cov: Optional[np.ndarray] = None) -> "GnssFix":
+        """Fast constructor for a fix the caller computed: float (3,) pos/vel, and pos_cov /
+        vel_cov that already passed validation (symmetric positive-definite (3, 3), e.g. the
+        fields of a GnssFix built normally). Arrays are stored, not copied. Checks only the
+        vehicle name and the finiteness of t, pos and vel (ValueError otherwise)."""
+        veh = vehicle_index(vehicle)
+        if (vel is None) != (vel_cov is None):
+            raise ValueError("GnssFix.vel and GnssFix.vel_cov must be given together")
+        obj = object.__new__(cls)
+        _set(obj, t=float(t), vehicle=vehicle, pos=pos, pos_cov=pos_cov, vel=vel, vel_cov=vel_cov)
+        row = np.zeros(PACK_LEN)
+        row[0], row[1], row[2] = KIND_POS if vel is None else KIND_POSVEL, veh, t
+        row[3:6] = pos
+        c = row[9:].reshape(6, 6)
+        c[:3, :3] = pos_cov
+        if vel is not None:
+            row[6:9] = vel
+            c[3:, 3:] = vel_cov
+        _check_packed("GnssFix", row, 3 if vel is None else 6)
+        _set(obj, _packed=row, _kind=int(row[0]))
+        return obj
+
 
 @dataclass(frozen=True)
 class RelativeBaseline:
@@ -169,6 +222,21 @@ class RelativeBaseline:
         object.__setattr__(self, "baseline", _vec("RelativeBaseline", "baseline", self.baseline, 3))
         object.__setattr__(self, "cov", _cov("RelativeBaseline", "cov", self.cov, 3))
         _pack(self, KIND_BASELINE, 0, self.baseline, self.cov)
+
+    @classmethod
+    def trusted(cls, t: float, baseline: np.ndarray, cov: np.ndarray) -> "RelativeBaseline":
+        """Fast constructor for a baseline the caller computed: float (3,) baseline and a cov
+        that already passed validation (stored, not copied). Checks only the finiteness of t
+        and baseline (ValueError otherwise)."""
+        obj = object.__new__(cls)
+        _set(obj, t=float(t), baseline=baseline, cov=cov)
+        row = np.zeros(PACK_LEN)
+        row[0], row[1], row[2] = KIND_BASELINE, 0, t
+        row[3:6] = baseline
+        row[9:].reshape(6, 6)[:3, :3] = cov
+        _check_packed("RelativeBaseline", row, 3)
+        _set(obj, _packed=row, _kind=KIND_BASELINE)
+        return obj
 
 
 @dataclass(frozen=True)

@@ -33,6 +33,11 @@ class GnssEpoch:
 
 
 class ErrorModelGnss:
+    """The error-model GNSS of one run; epoch() at the GNSS rate. Noise draws, in order per
+    epoch: the Markov transition's uniforms, then one normal vector of the float bias drive (3),
+    the drone's and the boat's position and velocity noise (4 x 3) and, unless in an outage,
+    the baseline noise (3)."""
+
     def __init__(self, m: GnssErrorModel, rng: np.random.Generator):
         self.m, self.rng = m, rng
         self.state = FIX if m.start_fixed else FLOAT
@@ -40,6 +45,22 @@ class ErrorModelGnss:
         self.outage_until = -np.inf
         self.dt = 1.0 / m.rate_hz
         self.counts = {FIX: 0, FLOAT: 0, NONE: 0}
+        # constants of every epoch: the bias decay and drive, and the covariances, validated once
+        # by normally built measurements and then shared read-only by the epochs' fixes, which
+        # are built with the trusted constructors (a Cholesky per covariance per epoch was most
+        # of this model's cost)
+        a = np.exp(-self.dt / m.tau_float)
+        self._decay, self._drive = a, np.sqrt(1 - a * a) * m.float_bias * np.array([1, 1, 1.5])
+        z = np.zeros(3)
+        ref = GnssFix(0.0, "drone", z, np.eye(3) * m.abs_sigma**2, z, np.eye(3) * m.vel_sigma**2)
+        self._pc, self._vc = _frozen(ref.pos_cov), _frozen(ref.vel_cov)
+        self._s_fix = np.array([m.sigma_fix_h, m.sigma_fix_h, m.sigma_fix_v])
+        self._s_float = np.array([m.sigma_float_h, m.sigma_float_h, m.sigma_float_v])
+        # a float solution reports its ambiguity-driven uncertainty, not just the noise
+        s_rep = np.sqrt(self._s_float**2 + (m.float_bias * np.array([1, 1, 1.5]))**2)
+        self._cov_fix = _frozen(RelativeBaseline(0.0, z, np.diag(self._s_fix**2)).cov)
+        self._cov_float = _frozen(RelativeBaseline(0.0, z, np.diag(s_rep**2)).cov)
+        self._sig_h = {FIX: float(m.sigma_fix_h), FLOAT: float(s_rep[0])}
 
     def _transition(self, t: float) -> None:
         m, r, dt = self.m, self.rng, self.dt
@@ -56,29 +77,28 @@ class ErrorModelGnss:
             self.state = FIX
 
     def epoch(self, t: float, drone_pos, drone_vel, boat_pos, boat_vel) -> GnssEpoch:
-        m, r = self.m, self.rng
+        """One epoch at time t (s) from the truth positions (ENU m) and velocities (m/s)."""
+        m = self.m
         self._transition(t)
-        a = np.exp(-self.dt / m.tau_float)
-        self.bias = a * self.bias + np.sqrt(1 - a * a) * m.float_bias * np.array([1, 1, 1.5]) * r.standard_normal(3)
-        truth = np.asarray(drone_pos) - np.asarray(boat_pos)
-        vc = np.eye(3) * m.vel_sigma**2
-        pc = np.eye(3) * m.abs_sigma**2
-        dfix = GnssFix(t, "drone", drone_pos + m.abs_sigma * r.standard_normal(3), pc,
-                       drone_vel + m.vel_sigma * r.standard_normal(3), vc)
-        bfix = GnssFix(t, "boat", boat_pos + m.abs_sigma * r.standard_normal(3), pc,
-                       boat_vel + m.vel_sigma * r.standard_normal(3), vc)
-        if t < self.outage_until:
+        outage = t < self.outage_until
+        n = self.rng.standard_normal(15 if outage else 18)  # one draw: the same stream as 5-6 draws of 3
+        self.bias = self._decay * self.bias + self._drive * n[0:3]
+        mk = GnssFix.trusted
+        dfix = mk(t, "drone", drone_pos + m.abs_sigma * n[3:6], self._pc, drone_vel + m.vel_sigma * n[6:9], self._vc)
+        bfix = mk(t, "boat", boat_pos + m.abs_sigma * n[9:12], self._pc, boat_vel + m.vel_sigma * n[12:15], self._vc)
+        if outage:
             self.counts[NONE] += 1
             return GnssEpoch(t, None, NONE, np.inf, dfix, bfix)
+        truth = np.asarray(drone_pos) - np.asarray(boat_pos)
         if self.state == FIX:
-            s = np.array([m.sigma_fix_h, m.sigma_fix_h, m.sigma_fix_v])
-            b = truth + s * r.standard_normal(3)
-            sig_h = m.sigma_fix_h
+            b, cov = truth + self._s_fix * n[15:18], self._cov_fix
         else:
-            s = np.array([m.sigma_float_h, m.sigma_float_h, m.sigma_float_v])
-            b = truth + self.bias + s * r.standard_normal(3)
-            # a float solution reports its ambiguity-driven uncertainty, not just the noise
-            s = np.sqrt(s**2 + (m.float_bias * np.array([1, 1, 1.5]))**2)
-            sig_h = float(s[0])
+            b, cov = truth + self.bias + self._s_float * n[15:18], self._cov_float
         self.counts[self.state] += 1
-        return GnssEpoch(t, RelativeBaseline(t, b, np.diag(s**2)), self.state, float(sig_h), dfix, bfix)
+        return GnssEpoch(t, RelativeBaseline.trusted(t, b, cov), self.state, self._sig_h[self.state], dfix, bfix)
+
+
+def _frozen(a: np.ndarray) -> np.ndarray:
+    """a, made read-only: it is shared by every epoch's measurements."""
+    a.setflags(write=False)
+    return a

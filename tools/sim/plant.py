@@ -18,6 +18,8 @@ from estimation.quaternion import euler_to_quat
 from . import plant_kernels as K
 from .scenarios import Scenario
 
+_GRAVITY_Z = float(GRAVITY_ENU[2])
+
 
 @dataclass
 class Waves:
@@ -157,10 +159,12 @@ class Plant:
     # ------------------------------------------------------------------ IMUs
     def drone_imu(self, t: float, rng, accel_noise: float, gyro_noise: float, bias: np.ndarray) -> ImuSample:
         f, w = K.drone_imu_ideal(self.drone, np.asarray(self.u_drone, float), self.t, self._qp, *self._wind,
-                                 float(GRAVITY_ENU[2]))
-        f += bias + accel_noise * rng.standard_normal(3)
-        w += gyro_noise * rng.standard_normal(3)
-        return ImuSample(t, f, w)
+                                 _GRAVITY_Z)
+        n = rng.standard_normal(6)  # one draw: the same stream as accel (3) then gyro (3)
+        f += bias + accel_noise * n[:3]
+        w += gyro_noise * n[3:]
+        # the arrays are the kernel's fresh outputs: the trusted constructor checks finiteness only
+        return ImuSample.trusted(t, f, w)
 
     def boat_vertical_accel(self, rng, noise: float) -> float:
         return self._zddot + noise * rng.standard_normal()

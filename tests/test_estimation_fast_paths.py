@@ -1,0 +1,107 @@
+"""The trusted measurement constructors (the simulator's fast path) build the same objects as
+the validating ones, still refuse non-finite values, and leave the user-facing validation as it
+was; the compiled safe prediction matches the numpy path."""
+
+import math
+
+import numpy as np
+import pytest
+
+from estimation.ekf import CooperativeEKF, EkfConfig, VehicleInit
+from estimation.measurements import GnssFix, ImuSample, RelativeBaseline
+from estimation.quaternion import euler_to_quat
+
+
+def _same(a, b, fields):
+    for name in fields:
+        x, y = getattr(a, name), getattr(b, name)
+        if isinstance(x, np.ndarray) or isinstance(y, np.ndarray):
+            assert np.array_equal(x, y), name
+        else:
+            assert x == y, name
+    assert np.array_equal(a._packed, b._packed) and a._kind == b._kind
+
+
+def _filter(use_numba=True):
+    cov = np.array([4, 4, 9, 1, 1, 1, 1e-3, 1e-3, 1e-2, 1e-3, 1e-3, 1e-3, 1e-6, 1e-6, 1e-6], float)
+    d = VehicleInit([0.0, 0.0, 10.0], [1.0, 0.0, 0.0], euler_to_quat(0.05, -0.02, 0.3), cov)
+    b = VehicleInit([3.0, 1.0, 0.0], [2.0, 0.0, 0.0], euler_to_quat(0, 0, 0.1), cov)
+    return CooperativeEKF(0.0, d, b, EkfConfig(use_numba=use_numba))
+
+
+def test_trusted_constructors_build_the_validated_objects():
+    rng = np.random.default_rng(3)
+    p, v, bl = rng.normal(size=3), rng.normal(size=3), rng.normal(size=3)
+    A = rng.normal(size=(3, 3))
+    pc, vc = A @ A.T + np.eye(3), np.diag([0.1, 0.2, 0.3])
+    ref = GnssFix(2.5, "boat", p, pc, v, vc)
+    _same(GnssFix.trusted(2.5, "boat", p, ref.pos_cov, v, ref.vel_cov), ref,
+          ("t", "vehicle", "pos", "pos_cov", "vel", "vel_cov"))
+    ref = GnssFix(1.0, "drone", p, pc)
+    fast = GnssFix.trusted(1.0, "drone", p, ref.pos_cov)
+    _same(fast, ref, ("t", "vehicle", "pos", "pos_cov", "vel", "vel_cov"))
+    assert fast.vel is None and fast._kind == 0
+    ref = RelativeBaseline(0.7, bl, pc)
+    _same(RelativeBaseline.trusted(0.7, bl, ref.cov), ref, ("t", "baseline", "cov"))
+    f, w = np.array([0.1, -0.3, 9.7]), np.array([0.01, -0.5, 0.2])
+    ref = ImuSample(0.02, f, w)
+    fast = ImuSample.trusted(0.02, f, w)
+    assert fast.t == ref.t and np.array_equal(fast.accel, ref.accel) and np.array_equal(fast.gyro, ref.gyro)
+    assert fast._max_abs == ref._max_abs == (9.7, 0.5)
+
+
+def test_filter_gives_identical_estimates_with_trusted_inputs():
+    rng = np.random.default_rng(7)
+    pc, vc, bc = np.eye(3) * 1.0, np.eye(3) * 0.05 ** 2, np.diag([0.015, 0.015, 0.025]) ** 2
+    slow, fast = _filter(), _filter()
+    for k in range(1, 60):
+        t = 0.02 * k
+        f, w = np.array([0.2, 0.0, 9.81]) + 0.05 * rng.normal(size=3), 0.01 * rng.normal(size=3)
+        meas_s, meas_f = [], []
+        if k % 5 == 0:
+            # near the initial estimates, so that the gate accepts them
+            p, v = np.array([0.0, 0, 10]) + 0.5 * rng.normal(size=3), np.array([1.0, 0, 0]) + 0.05 * rng.normal(size=3)
+            b = np.array([-3.0, -1, 10]) + 0.1 * rng.normal(size=3)
+            meas_s = [GnssFix(t, "drone", p, pc, v, vc), GnssFix(t - 0.01, "boat", p - [-3, -1, 10], pc),
+                      RelativeBaseline(t - 0.08, b, bc)]  # late: a replay
+            meas_f = [GnssFix.trusted(t, "drone", p, pc, v, vc), GnssFix.trusted(t - 0.01, "boat", p - [-3, -1, 10], pc),
+                      RelativeBaseline.trusted(t - 0.08, b, bc)]
+        slow.step(t, imu_drone=ImuSample(t, f, w), measurements=meas_s)
+        fast.step(t, imu_drone=ImuSample.trusted(t, f, w), measurements=meas_f)
+        assert np.array_equal(slow.X, fast.X) and np.array_equal(slow.P, fast.P), k
+    assert slow.n_measurements == fast.n_measurements > 20
+    assert slow.last_aiding == fast.last_aiding and slow.rejected == fast.rejected
+
+
+@pytest.mark.parametrize("make, match", [
+    (lambda: GnssFix.trusted(0.0, "drone", np.array([0, np.nan, 0.0]), np.eye(3)), "GnssFix: non-finite"),
+    (lambda: GnssFix.trusted(np.inf, "drone", np.zeros(3), np.eye(3)), "GnssFix: non-finite"),
+    (lambda: GnssFix.trusted(0.0, "drone", np.zeros(3), np.eye(3), np.array([np.inf, 0, 0]), np.eye(3)),
+     "GnssFix: non-finite"),
+    (lambda: GnssFix.trusted(0.0, "drone", np.zeros(3), np.eye(3), np.zeros(3)), "given together"),
+    (lambda: GnssFix.trusted(0.0, "car", np.zeros(3), np.eye(3)), "vehicle must be one of"),
+    (lambda: RelativeBaseline.trusted(0.0, np.array([0, 0, -np.inf]), np.eye(3)), "RelativeBaseline: non-finite"),
+    (lambda: ImuSample.trusted(0.0, np.array([0, 0, np.nan]), np.zeros(3)), "ImuSample: non-finite"),
+    (lambda: ImuSample.trusted(math.nan, np.zeros(3), np.zeros(3)), "ImuSample: non-finite"),
+    (lambda: ImuSample.trusted(0.0, np.zeros(3), np.array([np.inf, 0, 0])), "ImuSample: non-finite"),
+    # the validating constructors are unchanged: a bad covariance from a user is still refused
+    (lambda: GnssFix(0.0, "drone", np.zeros(3), np.diag([1.0, -1.0, 1.0])), "pos_cov is not positive definite"),
+    (lambda: RelativeBaseline(0.0, np.zeros(3), [[1, 2, 0], [0, 1, 0], [0, 0, 1]]), "not symmetric"),
+])
+def test_trusted_constructors_still_refuse_non_finite_values(make, match):
+    with pytest.raises(ValueError, match=match):
+        make()
+
+
+def test_compiled_safe_prediction_matches_the_numpy_path():
+    rng = np.random.default_rng(11)
+    a, b = _filter(True), _filter(False)
+    t = 0.0
+    for k in range(40):
+        dt = 0.02 if k % 7 else 0.13  # a long gap: several substeps
+        t += dt
+        imu = ImuSample(t, np.array([0.1, 0.0, 9.8]) + 0.1 * rng.normal(size=3), 0.02 * rng.normal(size=3))
+        a.step(t, imu_drone=imu)
+        b.step(t, imu_drone=imu)
+    assert np.allclose(a.X, b.X, rtol=1e-12, atol=1e-12)
+    assert np.allclose(a.P, b.P, rtol=1e-9, atol=1e-15)

@@ -1,0 +1,98 @@
+"""The simulator's fast paths give the numbers of the straightforward formulation: the GNSS
+error model's batched draws and trusted measurements, the IMU's single draw, and the heave
+estimator's cached work."""
+import numpy as np
+
+from estimation import GnssFix, ImuSample, RelativeBaseline
+from tools.sim.gnss_model import FIX, FLOAT, NONE, ErrorModelGnss
+from tools.sim.plant import Plant, Waves, Wind
+from tools.sim.scenarios import GnssErrorModel
+
+
+class _ReferenceGnss:
+    """The error model written plainly: one draw of 3 per noise vector, validating constructors."""
+
+    def __init__(self, m, rng):
+        self.m, self.rng = m, rng
+        self.state = FIX if m.start_fixed else FLOAT
+        self.bias = rng.standard_normal(3) * m.float_bias * np.array([1, 1, 1.5])
+        self.outage_until = -np.inf
+        self.dt = 1.0 / m.rate_hz
+
+    def epoch(self, t, dp, dv, bp, bv):
+        m, r, dt = self.m, self.rng, self.dt
+        if t >= self.outage_until:
+            if m.outage_rate_per_s > 0 and r.random() < m.outage_rate_per_s * dt:
+                self.outage_until, self.state = t + m.outage_s, FLOAT
+            elif self.state == FIX and r.random() < dt / m.mtbf_fix_s:
+                self.state = FLOAT
+                self.bias = r.standard_normal(3) * m.float_bias * np.array([1, 1, 1.5])
+            elif self.state == FLOAT and r.random() < dt / m.time_to_fix_s:
+                self.state = FIX
+        a = np.exp(-dt / m.tau_float)
+        self.bias = a * self.bias + np.sqrt(1 - a * a) * m.float_bias * np.array([1, 1, 1.5]) * r.standard_normal(3)
+        pc, vc = np.eye(3) * m.abs_sigma ** 2, np.eye(3) * m.vel_sigma ** 2
+        dfix = GnssFix(t, "drone", dp + m.abs_sigma * r.standard_normal(3), pc, dv + m.vel_sigma * r.standard_normal(3), vc)
+        bfix = GnssFix(t, "boat", bp + m.abs_sigma * r.standard_normal(3), pc, bv + m.vel_sigma * r.standard_normal(3), vc)
+        if t < self.outage_until:
+            return None, NONE, np.inf, dfix, bfix
+        if self.state == FIX:
+            s = np.array([m.sigma_fix_h, m.sigma_fix_h, m.sigma_fix_v])
+            b, sig = dp - bp + s * r.standard_normal(3), m.sigma_fix_h
+        else:
+            s = np.array([m.sigma_float_h, m.sigma_float_h, m.sigma_float_v])
+            b = dp - bp + self.bias + s * r.standard_normal(3)
+            s = np.sqrt(s ** 2 + (m.float_bias * np.array([1, 1, 1.5])) ** 2)
+            sig = float(s[0])
+        return RelativeBaseline(t, b, np.diag(s ** 2)), self.state, sig, dfix, bfix
+
+
+def test_error_model_epochs_equal_the_plain_formulation():
+    # short fix/float times and outages so that every branch and its draws occur
+    m = GnssErrorModel(mtbf_fix_s=3.0, time_to_fix_s=2.0, outage_rate_per_s=0.2, outage_s=0.7)
+    fast, ref = ErrorModelGnss(m, np.random.default_rng(5)), _ReferenceGnss(m, np.random.default_rng(5))
+    seen = set()
+    for k in range(600):
+        t = 0.1 * k
+        dp, dv = np.array([3.0, -2.0, 8.0]) + 0.01 * k, np.array([2.0, 0.1, -0.3])
+        bp, bv = np.array([0.1 * k, 0.0, 0.4]), np.array([2.0, 0.0, 0.1])
+        e = fast.epoch(t, dp, dv, bp, bv)
+        bl, q, sig, dfix, bfix = ref.epoch(t, dp, dv, bp, bv)
+        seen.add(q)
+        assert e.quality == q and e.sigma_h == sig
+        for x, y in ((e.drone_fix, dfix), (e.boat_fix, bfix)):
+            assert x.vehicle == y.vehicle and x.t == y.t
+            for name in ("pos", "pos_cov", "vel", "vel_cov", "_packed"):
+                assert np.array_equal(getattr(x, name), getattr(y, name)), (k, name)
+        if bl is None:
+            assert e.baseline is None
+        else:
+            assert np.array_equal(e.baseline.baseline, bl.baseline) and np.array_equal(e.baseline.cov, bl.cov)
+            assert np.array_equal(e.baseline._packed, bl._packed)
+    assert seen == {FIX, FLOAT, NONE}
+    assert sum(fast.counts.values()) == 600
+
+
+def test_error_model_shares_read_only_covariances():
+    g = ErrorModelGnss(GnssErrorModel(), np.random.default_rng(0))
+    e = g.epoch(0.0, np.zeros(3), np.zeros(3), np.ones(3), np.zeros(3))
+    assert not e.drone_fix.pos_cov.flags.writeable and not e.baseline.cov.flags.writeable
+    assert np.array_equal(e.drone_fix.pos_cov, np.eye(3))
+
+
+def test_drone_imu_single_draw_equals_two_draws():
+    waves = Waves(np.array([0.8]), np.array([0.6]), np.array([0.3]))
+    x0 = np.zeros(12)
+    x0[[2, 3, 6, 7, 9]] = [5.0, 1.0, 0.1, -0.05, 0.2]
+    p = Plant(x0, np.array([0.0, 0.0, 2.0, 0.0]), waves, Wind(np.zeros(2), []))
+    p.u_drone = np.array([0.05, 0.02, 0.1, -0.3])
+    bias = np.array([0.01, -0.02, 0.03])
+    imu = p.drone_imu(0.0, np.random.default_rng(9), 0.05, 0.005, bias)
+    from tools.sim import plant_kernels as K
+    f, w = K.drone_imu_ideal(p.drone, p.u_drone, p.t, p._qp, *p._wind, -9.80665)
+    r = np.random.default_rng(9)
+    f += bias + 0.05 * r.standard_normal(3)
+    w += 0.005 * r.standard_normal(3)
+    ref = ImuSample(0.0, f, w)
+    assert np.array_equal(imu.accel, ref.accel) and np.array_equal(imu.gyro, ref.gyro)
+    assert imu._max_abs == ref._max_abs
