@@ -20,6 +20,7 @@ from __future__ import annotations
 import math
 from collections import Counter
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
 
@@ -87,15 +88,18 @@ def _peak(resid: np.ndarray, window: np.ndarray, fs: float, fmin: float, fmax: f
 
 
 def _linear_fit(tau: np.ndarray, a: np.ndarray, w: np.ndarray):
-    """Least-squares c0, α, β of a(τ) = c0 + Σ α_i cos(w_i τ) + β_i sin(w_i τ) at fixed w."""
+    """Least-squares c0, α, β of a(τ) = c0 + Σ α_i cos(w_i τ) + β_i sin(w_i τ) at fixed w.
+    Returns the design matrix transposed, At = [1; cos(w_i τ); sin(w_i τ)] ((1 + 2K, n): one
+    contiguous row per column, so every array operation runs along the n samples), c0, α, β and
+    the residual."""
     K = len(w)
-    ph = np.outer(tau, w)
-    C, S = np.cos(ph), np.sin(ph)
-    A = np.empty((len(tau), 1 + 2 * K))
-    A[:, 0] = 1.0
-    A[:, 1:1 + K], A[:, 1 + K:] = C, S
-    coef = np.linalg.solve(A.T @ A, A.T @ a)
-    return A, C, S, coef[0], coef[1:1 + K], coef[1 + K:], a - A @ coef
+    At = np.empty((1 + 2 * K, len(tau)))
+    At[0] = 1.0
+    ph = w[:, None] * tau
+    np.cos(ph, out=At[1:1 + K])
+    np.sin(ph, out=At[1 + K:])
+    coef = np.linalg.solve(At @ At.T, At @ a)
+    return At, coef[0], coef[1:1 + K], coef[1 + K:], a - coef @ At
 
 
 def _fit(tau: np.ndarray, a: np.ndarray, w: np.ndarray, max_iter: int = 6):
@@ -105,16 +109,18 @@ def _fit(tau: np.ndarray, a: np.ndarray, w: np.ndarray, max_iter: int = 6):
     lim = math.pi / span  # half an FFT bin (rad/s)
     w = w.copy()
     K = len(w)
-    A, C, S, c0, al, be, resid = _linear_fit(tau, a, w)
+    At, c0, al, be, resid = _linear_fit(tau, a, w)
+    ts = tau * span
+    Jt = np.empty((1 + 3 * K, len(tau)))
     for _ in range(max_iter):
         # frequency columns scaled by the window span so the normal matrix is well conditioned
-        J = np.empty((len(tau), 1 + 3 * K))
-        J[:, :1 + 2 * K] = A
-        J[:, 1 + 2 * K:] = (tau[:, None] * span) * (-al * S + be * C)
-        dw = np.linalg.solve(J.T @ J, J.T @ resid)[1 + 2 * K:] * span
+        Jt[:1 + 2 * K] = At
+        for i in range(K):
+            Jt[1 + 2 * K + i] = ts * (-al[i] * At[1 + K + i] + be[i] * At[1 + i])
+        dw = np.linalg.solve(Jt @ Jt.T, Jt @ resid)[1 + 2 * K:] * span
         # never move more than half a bin per iteration: keeps GN in the basin it started in
         w += np.clip(dw, -lim, lim)
-        A, C, S, c0, al, be, resid = _linear_fit(tau, a, w)
+        At, c0, al, be, resid = _linear_fit(tau, a, w)
         if np.max(np.abs(dw)) < 1e-6 * lim:
             break
     return w, al, be, c0, resid
@@ -139,8 +145,30 @@ def estimate_heave(t, az, *, n_components: int = 1, fmin: float = 0.04, fmax: fl
     if len(t) > 1 and not np.all(np.diff(t) > 0):
         i = int(np.argmin(np.diff(t) > 0))
         raise ValueError(f"t is not strictly increasing at index {i + 1} ({t[i]} -> {t[i + 1]})")
+    _check_params(n_components, fmin, fmax)
+    return _estimate_checked(t, az, n_components=n_components, fmin=fmin, fmax=fmax, min_samples=min_samples,
+                             full_samples=full_samples, min_peak_ratio=min_peak_ratio, min_confidence=min_confidence)
+
+
+def _check_params(n_components: int, fmin: float, fmax: float) -> None:
     if n_components < 1 or not (0 < fmin < fmax):
         raise ValueError(f"need n_components >= 1 and 0 < fmin < fmax, got {n_components}, {fmin}, {fmax}")
+
+
+@lru_cache(maxsize=8)
+def _hann(n: int) -> np.ndarray:
+    """np.hanning(n), computed once per window length (read-only: it is shared)."""
+    w = np.hanning(n)
+    w.setflags(write=False)
+    return w
+
+
+def _estimate_checked(t: np.ndarray, az: np.ndarray, *, n_components: int = 1, fmin: float = 0.04,
+                      fmax: float = 0.5, min_samples: int = 200, full_samples: int = 1000,
+                      min_peak_ratio: float = 10.0, min_confidence: float = 0.5) -> HeaveEstimate:
+    """estimate_heave on input already known good (1-D float arrays, finite, t strictly
+    increasing; parameters checked): HeaveEstimator's buffer guarantees it, so its 1 Hz refit
+    does not re-validate the whole window."""
     n = len(t)
     t_ref = float(t[-1]) if n else math.nan
     if n < max(min_samples, 8):
@@ -150,7 +178,7 @@ def estimate_heave(t, az, *, n_components: int = 1, fmin: float = 0.04, fmax: fl
     tau = t - 0.5 * (t[0] + t[-1])  # centred time keeps the fit well conditioned
     a = az - az.mean()
     var_a = float(a @ a) / n
-    window = np.hanning(n)
+    window = _hann(n)
     w = np.zeros(0)
     resid = a
     first_ratio = 0.0
@@ -218,6 +246,7 @@ class HeaveEstimator:
         self.window = int(window)
         self.max_gap_s = max_gap_s
         self.kwargs = {"full_samples": self.window, **estimate_kwargs}
+        _check_params(self.kwargs.get("n_components", 1), self.kwargs.get("fmin", 0.04), self.kwargs.get("fmax", 0.5))
         self._t = np.empty(2 * self.window)
         self._a = np.empty(2 * self.window)
         self._n = 0
@@ -225,30 +254,36 @@ class HeaveEstimator:
 
     def add(self, t, az) -> None:
         """Append sample(s): scalars or equal-length 1-D arrays (s, m/s^2)."""
+        if type(t) is float and type(az) is float:  # the streaming case: no array round trip
+            self._add_one(t, az)
+            return
         t = np.atleast_1d(np.asarray(t, dtype=float))
         az = np.atleast_1d(np.asarray(az, dtype=float))
         if t.ndim != 1 or az.shape != t.shape:
             raise ValueError(f"t and az must be scalars or 1-D of equal length, got {t.shape} and {az.shape}")
-        for ti, ai in zip(t, az):
-            if not (math.isfinite(ti) and math.isfinite(ai)):
-                self.rejected["nonfinite"] += 1
-                continue
-            if self._n:
-                last = self._t[self._n - 1]
-                if not ti > last:
-                    self.rejected["non_monotonic"] += 1
-                    continue
-                if ti - last > self.max_gap_s:
-                    self.rejected["gap_reset"] += 1
-                    self._n = 0
-            if self._n == len(self._t):
-                # amortised shift: one copy per `window` samples rather than per sample
-                self._t[:self.window] = self._t[self._n - self.window:self._n]
-                self._a[:self.window] = self._a[self._n - self.window:self._n]
-                self._n = self.window
-            self._t[self._n] = ti
-            self._a[self._n] = ai
-            self._n += 1
+        for ti, ai in zip(t.tolist(), az.tolist()):
+            self._add_one(ti, ai)
+
+    def _add_one(self, ti: float, ai: float) -> None:
+        if not (math.isfinite(ti) and math.isfinite(ai)):
+            self.rejected["nonfinite"] += 1
+            return
+        if self._n:
+            last = self._t[self._n - 1]
+            if not ti > last:
+                self.rejected["non_monotonic"] += 1
+                return
+            if ti - last > self.max_gap_s:
+                self.rejected["gap_reset"] += 1
+                self._n = 0
+        if self._n == len(self._t):
+            # amortised shift: one copy per `window` samples rather than per sample
+            self._t[:self.window] = self._t[self._n - self.window:self._n]
+            self._a[:self.window] = self._a[self._n - self.window:self._n]
+            self._n = self.window
+        self._t[self._n] = ti
+        self._a[self._n] = ai
+        self._n += 1
 
     @property
     def n_samples(self) -> int:
@@ -257,4 +292,6 @@ class HeaveEstimator:
     def estimate(self) -> HeaveEstimate:
         """Heave model from the newest `window` samples."""
         lo = max(0, self._n - self.window)
-        return estimate_heave(self._t[lo:self._n], self._a[lo:self._n], **self.kwargs)
+        # add() only stores finite samples with increasing times, and the parameters were checked
+        # at construction: the whole-window validation of estimate_heave is not repeated
+        return _estimate_checked(self._t[lo:self._n], self._a[lo:self._n], **self.kwargs)

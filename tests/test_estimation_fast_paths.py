@@ -105,3 +105,26 @@ def test_compiled_safe_prediction_matches_the_numpy_path():
         b.step(t, imu_drone=imu)
     assert np.allclose(a.X, b.X, rtol=1e-12, atol=1e-12)
     assert np.allclose(a.P, b.P, rtol=1e-9, atol=1e-15)
+
+
+def test_heave_estimator_refit_equals_the_validating_function():
+    from estimation.heave import HeaveEstimator, estimate_heave
+    rng = np.random.default_rng(2)
+    t = np.arange(0.0, 60.0, 0.04)
+    az = (-0.8 * (2 * np.pi / 10) ** 2 * np.sin(2 * np.pi / 10 * t + 0.4)
+          - 0.1 * (2 * np.pi / 4) ** 2 * np.sin(2 * np.pi / 4 * t) + 0.05 * rng.standard_normal(t.size))
+    bulk, stream = HeaveEstimator(window=1250, n_components=2), HeaveEstimator(window=1250, n_components=2)
+    bulk.add(t[:1000], az[:1000])
+    bulk.add(t[1000:], az[1000:])
+    for ti, ai in zip(t.tolist(), az.tolist()):  # the scalar fast path of add()
+        stream.add(ti, ai)
+    stream.add(float("nan"), 0.0)
+    stream.add(1.0, 0.0)  # not after the newest sample
+    assert stream.rejected == {"nonfinite": 1, "non_monotonic": 1}
+    e = stream.estimate()
+    assert e == bulk.estimate() == estimate_heave(t[-1250:], az[-1250:], n_components=2, full_samples=1250)
+    assert e.trusted and abs(e.components[0].amplitude_m - 0.8) < 0.02 and abs(e.components[0].freq_hz - 0.1) < 1e-3
+    with pytest.raises(ValueError, match="n_components >= 1"):
+        HeaveEstimator(window=100, n_components=0)  # refused when built, not only at the first refit
+    with pytest.raises(ValueError, match="not strictly increasing"):
+        estimate_heave(t[::-1], az, n_components=1)
