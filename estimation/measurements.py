@@ -104,8 +104,9 @@ PACK_LEN = 3 + 6 + 36  # kind, vehicle, t, value (6), covariance (6x6 row-major)
 
 
 def _set(obj, **fields) -> None:
-    for k, v in fields.items():
-        object.__setattr__(obj, k, v)
+    # a frozen dataclass (without slots) keeps its fields in __dict__, which is where
+    # object.__setattr__ would put them too
+    obj.__dict__.update(fields)
 
 
 def _check_packed(cls: str, row: np.ndarray, n: int) -> None:
@@ -147,10 +148,11 @@ class ImuSample:
         """Fast constructor for a sample the caller computed (float (3,) arrays, stored as
         given): only finiteness is checked (ValueError otherwise). See the module docstring."""
         obj = object.__new__(cls)
-        ma, mg = float(np.abs(accel).max()), float(np.abs(gyro).max())  # NaN propagates through max
-        if not (math.isfinite(t) and math.isfinite(ma) and math.isfinite(mg)):
+        (a0, a1, a2), (g0, g1, g2) = accel.tolist(), gyro.tolist()  # Python floats: cheap scalar checks
+        if not all(map(math.isfinite, (t, a0, a1, a2, g0, g1, g2))):
             raise ValueError(f"ImuSample: non-finite t, accel or gyro ({t}, {accel}, {gyro})")
-        _set(obj, t=float(t), accel=accel, gyro=gyro, _max_abs=(ma, mg))
+        _set(obj, t=float(t), accel=accel, gyro=gyro,
+             _max_abs=(max(abs(a0), abs(a1), abs(a2)), max(abs(g0), abs(g1), abs(g2))))
         return obj
 
 

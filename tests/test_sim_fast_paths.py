@@ -96,3 +96,27 @@ def test_drone_imu_single_draw_equals_two_draws():
     ref = ImuSample(0.0, f, w)
     assert np.array_equal(imu.accel, ref.accel) and np.array_equal(imu.gyro, ref.gyro)
     assert imu._max_abs == ref._max_abs
+
+
+def test_fused_plant_step_equals_the_separate_kernels():
+    from control.models.quadboat import BoatParams, QuadParams
+    from tools.sim import plant_kernels as K
+    waves = Waves(np.array([0.8, 0.1]), np.array([0.63, 1.57]), np.array([0.3, 2.0]))
+    wind = Wind(np.array([0.1, -0.2]), [(0.01, 0.05, np.array([3.0, 1.0]))])
+    x0 = np.zeros(12)
+    x0[[0, 2, 3, 6, 7, 9]] = [1.0, 5.0, 1.0, 0.1, -0.05, 0.2]
+    p = Plant(x0, np.array([0.0, 0.0, 2.0, 0.1]), waves, wind)
+    p.u_drone, p.u_boat = np.array([0.05, 0.02, 0.1, -0.3]), np.array([2.5, 0.2])
+    d, b, t = x0.copy(), np.array([0.0, 0.0, 2.0, 0.1]), 0.0
+    qp, bp = K.quad_params(QuadParams()), K.boat_params(BoatParams())
+    for _ in range(5):
+        p.advance(0.02)
+        d = K.drone_rk4(d, p.u_drone, t, 0.02, 2, qp, *wind.arrays())
+        b = K.boat_rk4(b, p.u_boat, 0.02, bp)
+        t += 0.02
+        assert np.array_equal(p.drone, d) and np.array_equal(p.boat, b) and p.t == t
+        assert abs(p.deck_z() - float(waves.z(t))) < 1e-14 and abs(p.deck_zdot() - float(waves.zdot(t))) < 1e-14
+        assert abs(p.boat_vertical_accel(np.random.default_rng(0), 0.0) - float(waves.zddot(t))) < 1e-14
+    p.cut_motors()
+    p.advance(0.02)  # motors off: the drone rides on the deck
+    assert p.drone[2] == p.deck_z() and np.array_equal(p.drone[3:6], p.boat_vel())

@@ -6,7 +6,6 @@ angles of control.models.quad_nonlinear); the boat rides flat with yaw = course.
 """
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -113,16 +112,10 @@ class Plant:
         self.t = 0.0
         self._qp, self._bp = K.quad_params(quad), K.boat_params(boat)
         self._wind = wind.arrays()
-        self._wave_terms = [(float(a), float(w), float(p)) for a, w, p in zip(waves.amp, waves.omega, waves.phase)]
-        self._deck_at(self.t)
-
-    def _deck_at(self, t: float) -> None:
-        # a handful of components: scalar math beats numpy's per-call overhead here
-        z = zd = zdd = 0.0
-        for a, w, p in self._wave_terms:
-            s, c = math.sin(w * t + p), math.cos(w * t + p)
-            z, zd, zdd = z + a * s, zd + a * w * c, zdd - a * w * w * s
-        self._z, self._zdot, self._zddot = z, zd, zdd
+        self._waves = tuple(np.ascontiguousarray(a, float) for a in (waves.amp, waves.omega, waves.phase))
+        self._deck = np.zeros(3)
+        K.deck_heave(self.t, *self._waves, self._deck)
+        self._z, self._zdot, self._zddot = self._deck.tolist()
 
     def deck_z(self, t=None) -> float:
         return self._z if t is None else float(self.waves.z(t))
@@ -141,12 +134,12 @@ class Plant:
         return quad_nonlinear(self.drone, self.u_drone, self.t if t is None else t, self.quad, self.wind)
 
     def advance(self, dt: float) -> None:
-        if not self.motors_off:
-            self.drone = K.drone_rk4(self.drone, np.asarray(self.u_drone, float), self.t, dt, 2, self._qp,
-                                     *self._wind)
-        self.boat = K.boat_rk4(self.boat, np.asarray(self.u_boat, float), dt, self._bp)
+        # one compiled call for the drone, the boat and the deck heave at the new time
+        self.drone, self.boat = K.plant_step(self.drone, self.boat, np.asarray(self.u_drone, float),
+                                             np.asarray(self.u_boat, float), self.t, dt, 2, self._qp, self._bp,
+                                             *self._wind, *self._waves, not self.motors_off, self._deck)
         self.t += dt
-        self._deck_at(self.t)
+        self._z, self._zdot, self._zddot = self._deck.tolist()
         if self.motors_off:  # resting on the deck
             self.drone[0:2] = self.boat[0:2] + self._rest_offset
             self.drone[2] = self.deck_z()
@@ -158,11 +151,9 @@ class Plant:
 
     # ------------------------------------------------------------------ IMUs
     def drone_imu(self, t: float, rng, accel_noise: float, gyro_noise: float, bias: np.ndarray) -> ImuSample:
-        f, w = K.drone_imu_ideal(self.drone, np.asarray(self.u_drone, float), self.t, self._qp, *self._wind,
-                                 _GRAVITY_Z)
         n = rng.standard_normal(6)  # one draw: the same stream as accel (3) then gyro (3)
-        f += bias + accel_noise * n[:3]
-        w += gyro_noise * n[3:]
+        f, w = K.drone_imu_noisy(self.drone, np.asarray(self.u_drone, float), self.t, self._qp, *self._wind,
+                                 _GRAVITY_Z, bias, float(accel_noise), float(gyro_noise), n)
         # the arrays are the kernel's fresh outputs: the trusted constructor checks finiteness only
         return ImuSample.trusted(t, f, w)
 

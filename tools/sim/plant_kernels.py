@@ -133,3 +133,38 @@ def drone_imu_ideal(x, u, t, p, steady, g_t0, g_t1, g_acc, gravity_z):
     r[1] = w2 * cf + w3 * sf * ct
     r[2] = -w2 * sf + w3 * cf * ct
     return f, r
+
+
+@njit(cache=True)
+def drone_imu_noisy(x, u, t, p, steady, g_t0, g_t1, g_acc, gravity_z, bias, accel_noise, gyro_noise, n):
+    """drone_imu_ideal plus the sensor errors: f + (bias + accel_noise n[0:3]), w + gyro_noise n[3:6]
+    (n: 6 standard normal draws). One call instead of the ideal kernel and four tiny numpy
+    operations per 50 Hz sample; the same arithmetic element by element."""
+    f, r = drone_imu_ideal(x, u, t, p, steady, g_t0, g_t1, g_acc, gravity_z)
+    for k in range(3):
+        f[k] = f[k] + (bias[k] + accel_noise * n[k])
+        r[k] = r[k] + gyro_noise * n[3 + k]
+    return f, r
+
+
+@njit(cache=True)
+def deck_heave(t, amp, omega, phase, out):
+    """Deck heave z, dz/dt, d2z/dt2 (m, m/s, m/s^2) of the wave sum at time t into out (3,)."""
+    z = zd = zdd = 0.0
+    for j in range(amp.size):
+        a, w = amp[j], omega[j]
+        s, c = math.sin(w * t + phase[j]), math.cos(w * t + phase[j])
+        z, zd, zdd = z + a * s, zd + a * w * c, zdd - a * w * w * s
+    out[0], out[1], out[2] = z, zd, zdd
+
+
+@njit(cache=True)
+def plant_step(drone, boat, u_drone, u_boat, t, dt, substeps, qp, bp, steady, g_t0, g_t1, g_acc, amp, omega,
+               phase, drone_free, deck):
+    """One plant step of dt s from time t: the drone's RK4 (when drone_free; else it is returned
+    unchanged), the boat's, and the deck heave at t + dt into deck (3,). Returns the new drone
+    and boat states (fresh arrays)."""
+    d = drone_rk4(drone, u_drone, t, dt, substeps, qp, steady, g_t0, g_t1, g_acc) if drone_free else drone
+    b = boat_rk4(boat, u_boat, dt, bp)
+    deck_heave(t + dt, amp, omega, phase, deck)
+    return d, b
