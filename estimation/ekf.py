@@ -32,7 +32,7 @@ from .measurements import (MEASUREMENT_TYPES, PACK_LEN, ROWS, ImuSample, Measure
                            vehicle_index)
 from .outputs import FilterOutput, RelativeState, VehicleEstimate
 from .quaternion import quat_exp, quat_multiply, quat_normalize, quat_to_rot, rot_to_euler
-from .kernels import assemble_rows, predict_joint, predict_safe, update_joint
+from .kernels import assemble_rows, predict_joint, predict_safe, predict_slots, update_joint
 from .update import MAX_ROWS, gate_thresholds, joseph_update, mahalanobis2, measurement_rows, write_rows
 from .vehicle_model import NE, NX, ProcessNoise, propagate_free, propagate_strapdown
 
@@ -150,6 +150,10 @@ class CooperativeEKF:
         self._ht = np.full(nh, -math.inf)
         self._hdt = np.zeros(nh)
         self._himu: list = [None] * nh
+        self._hf = np.zeros((nh, 2, 3))  # the IMU samples of each slot for the compiled replay
+        self._hw = np.zeros((nh, 2, 3))
+        self._huse = np.zeros((nh, 2), dtype=np.bool_)
+        self._use_tmp = np.zeros(2, dtype=np.bool_)
         self._hmeas: list = [[] for _ in range(nh)]
         self._nh = nh
         self._head = -1  # slot of the newest step
@@ -185,14 +189,18 @@ class CooperativeEKF:
         absurd covariances, e.g. 1e308 m^2) it falls back to the free model, and failing that
         holds the previous state. Returns the IMU tuple actually used."""
         if self.cfg.use_numba:
-            n_sub = max(1, int(math.ceil(dt / self.cfg.max_substep_s - 1e-9)))
-            for i in (0, 1):
-                self._use[i] = imu[i] is not None
-                if imu[i] is not None:
-                    self._f[i] = imu[i].accel
-                    self._w[i] = imu[i].gyro
-            status = predict_safe(self.X, self.P, self._F, self._Q, self._f, self._w, self._use, dt / n_sub,
-                                  n_sub, self._noise_arr, self._X0, self._P0)
+            # the IMU arrays go straight into the history slot this step will be pushed to,
+            # where a replay finds them (predict_safe clears the flags it had to give up)
+            s = (self._head + 1) % self._nh
+            f, w, use = self._hf[s], self._hw[s], self._huse[s]
+            a, b = imu
+            use[0], use[1] = a is not None, b is not None
+            if a is not None:
+                f[0], w[0] = a.accel, a.gyro
+            if b is not None:
+                f[1], w[1] = b.accel, b.gyro
+            status = predict_safe(self.X, self.P, self._F, self._Q, f, w, use, dt, self.cfg.max_substep_s,
+                                  self._noise_arr, self._X0, self._P0)
             if status == 0:
                 return imu
             if count:
@@ -340,35 +348,63 @@ class CooperativeEKF:
         np.copyto(self._hP[s], self.P)
         return s
 
-    def _slots_oldest_first(self) -> list[int]:
-        return [(self._head - k) % self._nh for k in range(self._count - 1, -1, -1)]
+    def _slot_age(self, tz: float) -> int:
+        """Age (0 = newest step) of the history slot a measurement taken at tz belongs to: the
+        oldest slot with time >= tz, as a left-sided search over the slot times, walking back
+        from the newest since late measurements are a few steps old; -1 when none qualifies
+        (tz after the newest step, or before the oldest slot's interval)."""
+        ht, nh, head = self._ht, self._nh, self._head
+        if not ht[head] >= tz:
+            return -1
+        a = 0
+        while a + 1 < self._count and ht[(head - a - 1) % nh] >= tz:
+            a += 1
+        if a == self._count - 1:
+            s = (head - a) % nh
+            if tz <= ht[s] - self._hdt[s]:
+                return -1
+        return a
 
     def _replay(self, late: list, new_ids: set) -> bool:
         """Insert late measurements into the steps they belong to and re-run from the earliest;
         False (nothing re-run) when all of them are older than the history buffer."""
-        slots = self._slots_oldest_first()
-        times = [self._ht[s] for s in slots]
-        first = None
+        first = -1
         for z in late:
             # slot k covers (t_k - dt_k, t_k]
-            k = int(np.searchsorted(times, z.t, side="left"))
-            if k >= len(slots) or (k == 0 and z.t <= times[0] - self._hdt[slots[0]]):
+            a = self._slot_age(z.t)
+            if a < 0:
                 self.rejected["too_old"] += 1
                 continue
-            self._hmeas[slots[k]] = self._hmeas[slots[k]] + [z]
+            s = (self._head - a) % self._nh
+            self._hmeas[s] = self._hmeas[s] + [z]
             new_ids.add(id(z))
-            first = k if first is None else min(first, k)
-        if first is None:
+            first = max(first, a)
+        if first < 0:
             return False
-        for j, s in enumerate(slots[first:]):
-            if j > 0:
+        nh, head = self._nh, self._head
+        s = (head - first) % nh
+        np.copyto(self.X, self._hX[s])
+        self.P = self._hP[s].copy()
+        self._update(self._ht[s], self._hmeas[s], new_ids)
+        rest = [(head - a) % nh for a in range(first - 1, -1, -1)]
+        if not self.cfg.use_numba:
+            for s in rest:
                 self._safe_predict(self._hdt[s], self._himu[s], count=False)
                 np.copyto(self._hX[s], self.X)
                 np.copyto(self._hP[s], self.P)
-            else:
-                np.copyto(self.X, self._hX[s])
-                self.P = self._hP[s].copy()
-            self._update(self._ht[s], self._hmeas[s], new_ids)
+                self._update(self._ht[s], self._hmeas[s], new_ids)
+            return True
+        # compiled: re-predict runs of slots in one call each, updating where measurements are
+        j = 0
+        while j < len(rest):
+            k = j
+            while k < len(rest) - 1 and not self._hmeas[rest[k]]:
+                k += 1
+            predict_slots(self.X, self.P, self._F, self._Q, self._hX, self._hP, self._hf, self._hw, self._huse,
+                          self._hdt, np.array(rest[j:k + 1], dtype=np.int64), self.cfg.max_substep_s,
+                          self._noise_arr, self._X0, self._P0, self._use_tmp)
+            self._update(self._ht[rest[k]], self._hmeas[rest[k]], new_ids)
+            j = k + 1
         return True
 
     # ------------------------------------------------------------------ public

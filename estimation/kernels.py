@@ -115,12 +115,14 @@ def predict_joint(X, P, F, Q, f, w, use_imu, dt, noise):
 
 
 @njit(cache=True)
-def predict_safe(X, P, F, Q, f, w, use_imu, h, n_sub, noise, X0, P0):
-    """n_sub predict_joint steps of h s each that never leave a non-finite X or P (the compiled
-    form of CooperativeEKF._safe_predict: one call per filter step instead of a Python-level
-    copy / errstate / finiteness round per step). On overflow X, P are restored and the free
-    model (use_imu all False, set in place) is tried; failing that they are held.
-    X0, P0: work arrays shaped like X, P. Returns 0 (as asked), 1 (free model) or 2 (held)."""
+def predict_safe(X, P, F, Q, f, w, use_imu, dt, max_substep, noise, X0, P0):
+    """Advance X, P by dt s in ceil(dt / max_substep) predict_joint steps, never leaving a
+    non-finite X or P (the compiled form of CooperativeEKF._safe_predict: one call per filter
+    step instead of a Python-level copy / errstate / finiteness round). On overflow X, P are
+    restored and the free model (use_imu all False, set in place) is tried; failing that they
+    are held. X0, P0: work arrays shaped like X, P. Returns 0 (as asked), 1 (free model) or 2 (held)."""
+    n_sub = max(1, int(math.ceil(dt / max_substep - 1e-9)))
+    h = dt / n_sub
     X0[:, :] = X
     P0[:, :] = P
     for attempt in range(2):
@@ -132,6 +134,18 @@ def predict_safe(X, P, F, Q, f, w, use_imu, h, n_sub, noise, X0, P0):
         P[:, :] = P0
         use_imu[:] = False
     return 2
+
+
+@njit(cache=True)
+def predict_slots(X, P, F, Q, hX, hP, hf, hw, huse, hdt, slots, max_substep, noise, X0, P0, use):
+    """Re-predict the history slots `slots` in order (a late-measurement replay): for each,
+    predict_safe over its interval hdt[s] with its stored IMU (hf, hw, huse; huse itself is left
+    as recorded), then store X, P in hX[s], hP[s]. use: (2,) bool work array."""
+    for s in slots:
+        use[:] = huse[s]
+        predict_safe(X, P, F, Q, hf[s], hw[s], use, hdt[s], max_substep, noise, X0, P0)
+        hX[s] = X
+        hP[s] = P
 
 
 @njit(cache=True)

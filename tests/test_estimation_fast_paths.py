@@ -128,3 +128,38 @@ def test_heave_estimator_refit_equals_the_validating_function():
         HeaveEstimator(window=100, n_components=0)  # refused when built, not only at the first refit
     with pytest.raises(ValueError, match="not strictly increasing"):
         estimate_heave(t[::-1], az, n_components=1)
+
+
+def _reference_slot(f, tz):
+    """The slot search written as a left-sided searchsorted over the slot times, oldest first
+    (the formulation the walk-back of CooperativeEKF._slot_age replaces); -1: refused."""
+    slots = [(f._head - k) % f._nh for k in range(f._count - 1, -1, -1)]
+    times = [f._ht[s] for s in slots]
+    k = int(np.searchsorted(times, tz, side="left"))
+    if k >= len(slots) or (k == 0 and tz <= times[0] - f._hdt[slots[0]]):
+        return -1
+    return slots[k]
+
+
+def test_replay_slot_search_and_compiled_replay_match_the_reference():
+    rng = np.random.default_rng(4)
+    fast, ref = _filter(True), _filter(False)
+    t, pc = 0.0, np.eye(3) * 0.5
+    for k in range(120):
+        t += 0.02 if k % 9 else 0.07  # uneven steps, some with several prediction substeps
+        imu = ImuSample(t, np.array([0.2, 0.0, 9.81]) + 0.05 * rng.normal(size=3), 0.01 * rng.normal(size=3))
+        meas = []
+        if k % 4 == 0:
+            meas.append(GnssFix(t - 0.005, "drone", np.array([0.0, 0, 10]) + 0.3 * rng.normal(size=3), pc))
+        if k % 6 == 3:  # late by 1-60 steps: replays, and some older than the 1 s history
+            age = float(rng.choice([0.03, 0.1, 0.35, 0.9, 1.5]))
+            meas.append(GnssFix(t - age, "boat", np.array([3.0, 1, 0]) + 0.3 * rng.normal(size=3), pc))
+        if k > 60:
+            for tz in (t - 0.001, t - 0.02, t - 0.5, t - 0.99, t - 1.2, t + 0.01, fast._ht[fast._head]):
+                a = fast._slot_age(tz)
+                assert (-1 if a < 0 else (fast._head - a) % fast._nh) == _reference_slot(fast, tz)
+        fast.step(t, imu_drone=imu, measurements=meas)
+        ref.step(t, imu_drone=imu, measurements=meas)
+    assert fast.rejected == ref.rejected and fast.rejected["too_old"] > 0
+    assert fast.n_measurements == ref.n_measurements > 30
+    assert np.allclose(fast.X, ref.X, rtol=1e-9, atol=1e-11) and np.allclose(fast.P, ref.P, rtol=1e-7, atol=1e-14)
