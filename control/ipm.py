@@ -26,11 +26,22 @@ from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import connected_components
 
 from .ipm_kernels import ipm_solve
-from .qp import StageQP, _stagewise
+from .qp import StageQP, _stage_view
 
 # Entries below this fraction of their matrix's largest entry do not couple
 # subsystems (round-off of the ZOH discretization and of the Riccati terminal cost).
 COUPLING_TOL = 1e-12
+# Warm start from the previous sample's solution shifted one stage (inputs, row and
+# dynamics multipliers): rows start at their value on the rollout but at least
+# WARM_T_FLOOR, multipliers at least WARM_LAM_FLOOR x the largest cost gradient, so no
+# complementarity pair starts at zero (then Mehrotra's shift, control/ipm_kernels.py).
+# Measured on the quad-boat closed loop (N = 50): 8.2 -> 5.2 iterations on the horizontal
+# QPs and 9.2 -> 3.8 on the vertical ones, first inputs within 1e-5 of the cold solves;
+# floors 10x larger or smaller cost 0.5-1 iteration.
+# A warm start that does not converge is repeated cold (capping the warm try at half the
+# iteration budget raised both the mean and, on samples near the cap, the worst case).
+WARM_T_FLOOR = 1e-2
+WARM_LAM_FLOOR = 1e-3
 
 
 def subsystems(As, Bs, Qs, R, QN, G) -> list[tuple[np.ndarray, np.ndarray, np.ndarray]]:
@@ -72,19 +83,41 @@ def _compile():
             np.zeros(2, np.int64), np.array([1.0, -1.0]), np.array([-1.0, -1.0]))
     ipm_solve(one, one, np.zeros((1, 1)), np.ones((2, 1, 1)), np.zeros((2, 1)), np.eye(1), np.zeros((1, 1)),
               np.zeros(0), np.zeros(0), np.zeros((0, 1)), *rows, np.zeros(1), np.zeros((1, 1)), 1e-9, 5,
-              1.0, 0.1, 0.995)
+              1.0, 0.1, 0.995, *_COLD)
+
+
+_COLD = (np.zeros(0), np.zeros((0, 0)), 0.0, 0.0)  # ipm_solve's warm-start arguments for a cold start
+
+
+def _shift_map(rows) -> np.ndarray:
+    """Index of each one-sided row's counterpart one stage later (itself at the last stage):
+    the warm start shifts the multipliers like the inputs."""
+    stage = rows[0].tolist()
+    kinds = list(zip(*(r.tolist() for r in rows[1:6])))  # (G row, sign, slack, input, sign)
+    where = {(kind, k): i for i, (kind, k) in enumerate(zip(kinds, stage))}
+    return np.array([where.get((kind, k + 1), i) for i, (kind, k) in enumerate(zip(kinds, stage))], np.int64)
+
+
+def _shift(a: np.ndarray) -> np.ndarray:
+    """Per-stage rows moved one stage earlier, the last one repeated."""
+    return np.ascontiguousarray(np.concatenate([a[1:], a[-1:]]))
 
 
 def _same(key, arrays) -> bool:
-    return key is not None and all(a.shape == b.shape and np.array_equal(a, b) for a, b in zip(key, arrays))
+    """Whether arrays equal the stored key (_keep). A read-only array that owns its data, kept
+    as itself, is compared by identity (LinearMPC hands over the same read-only model while it
+    is unchanged)."""
+    return key is not None and all((a is b and _frozen(a))
+                                   or (a.shape == b.shape and np.array_equal(a, b)) for a, b in zip(key, arrays))
 
 
-def _per_stage(a, n: int, shape: tuple, name: str) -> np.ndarray:
-    """(n, *shape) view of a constant or per-stage array, without copying a per-stage one."""
-    a = np.asarray(a, dtype=float)
-    if a.shape == (n,) + shape:
-        return a
-    return _stagewise(a, n, shape, name)
+def _frozen(a: np.ndarray) -> bool:
+    return not a.flags.writeable and a.base is None
+
+
+def _keep(arrays) -> tuple:
+    """Key of arrays for _same: frozen ones as themselves, the others copied."""
+    return tuple(a if _frozen(a) else np.array(a, copy=True) for a in arrays)
 
 
 @dataclass
@@ -124,7 +157,7 @@ class StageIPM:
         self.init = (1.0, 0.1, 0.995)
         self._mask = None
         self._model_val = {}
-        self._dyn_key = self._cost_key = None
+        self._dyn_key = self._cost_key = self._slack_key = None
         _compile()
 
     def _rows(self, cache: dict, glb, gub, slack_of_row, ns, ulb, uub):
@@ -162,23 +195,25 @@ class StageIPM:
         return cache["out"]
 
     def solve(self, x0, As, Bs, c, Qs, R, QN, x_ref, u_ref, u_lb, u_ub, g_lb, g_ub, slack_l1, slack_l2,
-              U_start=None) -> IPMResult:
-        """Same arguments as StageQP's builders (per-stage arrays, user units); g bounds for stages 1..N."""
+              U_start=None, warm: bool = True) -> IPMResult:
+        """Same arguments as StageQP's builders (per-stage arrays, user units); g bounds for stages 1..N.
+        warm: start from the previous solve's solution shifted one stage (WARM_T_FLOOR), when
+        there is one for the same row structure; U_start (N, nu) otherwise seeds the inputs."""
         L, sq = self.lay, self.sq
         N, nx, nu, ns, ng = L.N, L.nx, L.nu, L.ns, sq.G.shape[0]
         xs, us = self.xs, self.us
-        As, Bs = _per_stage(As, N, (nx, nx), "A"), _per_stage(Bs, N, (nx, nu), "B")
-        Qs = _per_stage(Qs, N, (nx, nx), "Q")
+        As, Bs = _stage_view(As, N, (nx, nx), "A"), _stage_view(Bs, N, (nx, nu), "B")
+        Qs = _stage_view(Qs, N, (nx, nx), "Q")
         R, QN = np.asarray(R, float), np.asarray(QN, float)
         model = self._model(As, Bs, Qs, R, QN, slack_l1, slack_l2)
-        c = np.zeros((N, nx)) if c is None else _per_stage(c, N, (nx,), "c")
-        xr = _per_stage(x_ref, N + 1, (nx,), "x_ref")
-        ur = _per_stage(u_ref, N, (nu,), "u_ref")
-        ulb = _per_stage(u_lb, N, (nu,), "u_lb") / us
-        uub = _per_stage(u_ub, N, (nu,), "u_ub") / us
+        c = np.zeros((N, nx)) if c is None else _stage_view(c, N, (nx,), "c")
+        xr = _stage_view(x_ref, N + 1, (nx,), "x_ref")
+        ur = _stage_view(u_ref, N, (nu,), "u_ref")
+        ulb = _stage_view(u_lb, N, (nu,), "u_lb") / us
+        uub = _stage_view(u_ub, N, (nu,), "u_ub") / us
         e = self.row_scale
-        glb = (np.full((N, ng), -np.inf) if g_lb is None else _per_stage(g_lb, N, (ng,), "g_lb")) / e
-        gub = (np.full((N, ng), np.inf) if g_ub is None else _per_stage(g_ub, N, (ng,), "g_ub")) / e
+        glb = (np.full((N, ng), -np.inf) if g_lb is None else _stage_view(g_lb, N, (ng,), "g_lb")) / e
+        gub = (np.full((N, ng), np.inf) if g_ub is None else _stage_view(g_ub, N, (ng,), "g_ub")) / e
         # linear cost terms of the scaled problem (x = xs x~, u = us u~)
         qx = np.empty((N + 1, nx))
         qx[:N] = -2 * np.einsum("kij,kj->ki", Qs, xr[:N])
@@ -194,17 +229,13 @@ class StageIPM:
         if len(model["index"]) == 1:  # one subsystem with everything: no slicing
             part, (xi, ui, gi, si, sor) = model["parts"][0], model["index"][0]
             rows = self._rows(part["rows"], glb, gub, sor, si.size, ulb, uub)
-            X, U, S, st, it, _ = ipm_solve(part["A"], part["B"], C(ct), part["Hx"], qx, part["Hu"], C(qu),
-                                           part["hs"], part["qs"], part["G"], *rows, x0t, C(U0), self.eps,
-                                           self.max_iter, *self.init)
+            X, U, S, st, it = self._kernel(part, rows, C(ct), qx, C(qu), x0t, C(U0), warm)
             names = {0: "solved", 1: "iteration limit", 2: "Newton matrix not positive definite"}
             return IPMResult(X * xs, U * us, S * self.row_scale[sq.soft_idx], st == 0, int(it), names[int(st)])
         for part, (xi, ui, gi, si, sor) in zip(model["parts"], model["index"]):
             rows = self._rows(part["rows"], glb[:, gi], gub[:, gi], sor, si.size, ulb[:, ui], uub[:, ui])
-            Xc, Uc, Sc, st, it, _ = ipm_solve(
-                part["A"], part["B"], C(ct[:, xi]), part["Hx"], C(qx[:, xi]), part["Hu"], C(qu[:, ui]),
-                part["hs"], part["qs"], part["G"], *rows, C(x0t[xi]), C(U0[:, ui]), self.eps, self.max_iter,
-                *self.init)
+            Xc, Uc, Sc, st, it = self._kernel(part, rows, C(ct[:, xi]), C(qx[:, xi]), C(qu[:, ui]),
+                                              C(x0t[xi]), C(U0[:, ui]), warm)
             X[:, xi], U[:, ui], S[:, si] = Xc, Uc, Sc
             converged &= st == 0
             iters = max(iters, int(it))
@@ -212,13 +243,51 @@ class StageIPM:
         names = {0: "solved", 1: "iteration limit", 2: "Newton matrix not positive definite"}
         return IPMResult(X * xs, U * us, S * self.row_scale[sq.soft_idx], bool(converged), iters, names[status])
 
+    def reset_warm_start(self):
+        for part in self._model_val.get("parts", []):
+            part.pop("warm", None)
+
+    def _kernel(self, part, rows, ct, qx, qu, x0t, U0, warm: bool):
+        """One subsystem's solve, warm from its previous solution when that had the same rows;
+        (X, U, S, status, iterations) with the iterations of a failed warm try included."""
+        prev = part.pop("warm", None) if warm else None
+        args = (part["A"], part["B"], ct, part["Hx"], qx, part["Hu"], qu, part["hs"], part["qs"], part["G"],
+                *rows, x0t)
+        tried = 0
+        if prev is not None and prev[0] is rows[0]:
+            _, U_prev, lam, nu = prev
+            shift = part["rows"]["shift"]
+            X, U, S, st, it, _, lam, nu = ipm_solve(*args, _shift(U_prev), self.eps, self.max_iter, *self.init,
+                                                    np.ascontiguousarray(lam[shift]), _shift(nu), WARM_T_FLOOR,
+                                                    WARM_LAM_FLOOR)
+            if st == 0:
+                part["warm"] = (rows[0], U, lam, nu)
+                return X, U, S, st, it
+            tried = it
+        X, U, S, st, it, _, lam, nu = ipm_solve(*args, U0, self.eps, self.max_iter, *self.init, *_COLD)
+        if st == 0 and warm:
+            if part["rows"].get("shift_of") is not rows[0]:  # once per row structure
+                part["rows"]["shift"], part["rows"]["shift_of"] = _shift_map(rows), rows[0]
+            part["warm"] = (rows[0], U, lam, nu)
+        return X, U, S, st, it + tried
+
+    def _slack_weights(self, slack_l1, slack_l2) -> tuple[np.ndarray, np.ndarray]:
+        """(ns,) frozen l1 and l2 slack weights, the same objects while the values are unchanged."""
+        a1, a2 = np.asarray(slack_l1, float), np.asarray(slack_l2, float)
+        key = (a1.shape, a1.tobytes(), a2.shape, a2.tobytes())
+        if self._slack_key != key:
+            ns = self.lay.ns
+            w = tuple(np.array(np.broadcast_to(a, (ns,))) for a in (a1, a2))
+            for a in w:
+                a.flags.writeable = False
+            self._slack_key, self._slack = key, w
+        return self._slack
+
     def _model(self, As, Bs, Qs, R, QN, slack_l1, slack_l2) -> dict:
         """Scaled model and quadratic cost per subsystem. The dynamics and the cost are kept
         apart while unchanged: an LTI controller scales its model once, the vertical MPC
         (stage weights b1 changing every sample) only re-scales its cost."""
-        ns = self.lay.ns
-        l1 = np.broadcast_to(np.asarray(slack_l1, float), (ns,))
-        l2 = np.broadcast_to(np.asarray(slack_l2, float), (ns,))
+        l1, l2 = self._slack_weights(slack_l1, slack_l2)
         dyn_same = _same(self._dyn_key, (As, Bs))
         cost_same = _same(self._cost_key, (Qs, R, QN, l1, l2))
         if dyn_same and cost_same:
@@ -239,7 +308,7 @@ class StageIPM:
                 part["A"] = C(At) if whole else C(At[:, xi][:, :, xi])
                 part["B"] = C(Bt) if whole else C(Bt[:, xi][:, :, ui])
                 part["G"] = C(self.G[np.ix_(gi, xi)])
-            self._dyn_key = (As.copy(), Bs.copy())
+            self._dyn_key = _keep((As, Bs))
         if not cost_same:
             Hx = np.empty((N + 1, nx, nx))
             Hx[:N] = 2 * Qs
@@ -252,7 +321,7 @@ class StageIPM:
                 part["Hx"] = Hx if whole else C(Hx[:, xi][:, :, xi])
                 part["Hu"] = C(Hu[np.ix_(ui, ui)])
                 part["hs"], part["qs"] = C(hs[si]), C(qs[si])
-            self._cost_key = tuple(np.array(k, copy=True) for k in (Qs, R, QN, l1, l2))
+            self._cost_key = _keep((Qs, R, QN, l1, l2))
         return self._model_val
 
     def _parts(self, As, Bs, Qs, R, QN):

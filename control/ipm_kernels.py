@@ -98,7 +98,7 @@ def _max_step(t, dt, lam, dlam):  # pragma: no cover - compiled
 
 @njit(cache=True, fastmath=True, error_model="numpy")
 def ipm_solve(As, Bs, c, Hx, qx, Hu, qu, hs, qs, G, rk, rg, rgs, rj, rv, rvs, rd, x0, U0,
-              eps, max_iter, t0=1.0, lam0=0.1, step=0.995):  # pragma: no cover - compiled
+              eps, max_iter, t0, lam0, step, lam_w, nu_w, t_floor, lam_floor):  # pragma: no cover - compiled
     """Mehrotra predictor-corrector on the stage QP (module docstring).
 
     As (N, nx, nx), Bs (N, nx, nu), c (N, nx); Hx (N+1, nx, nx), qx (N+1, nx);
@@ -106,12 +106,17 @@ def ipm_solve(As, Bs, c, Hx, qx, Hu, qu, hs, qs, G, rk, rg, rgs, rj, rv, rvs, rd
     x0 (nx,); U0 (N, nu) the starting inputs (the states start from their rollout);
     t0, lam0: starting row slacks (lower bound) and multipliers (x the largest cost gradient);
     step: fraction of the step to the boundary.
+    Warm start (lam_w of size m): the row multipliers start from lam_w (floored at lam_floor x
+    the largest cost gradient), the row slacks from the rows' values at the U0 rollout (floored
+    at t_floor), both then shifted by half their mean complementarity, and the dynamics
+    multipliers from nu_w (N+1, nx); otherwise (lam_w empty) the cold start above.
     Stops when the primal residual and every row's complementarity t_i lam_i / max(1, lam_i)
     are <= eps, and the stationarity residuals are <= eps x the largest cost gradient of
     their block (states and inputs; slacks, whose exact-penalty weights may be 1e4-1e7
     times larger and must not loosen the test on the inputs).
-    Returns (X, U, S, status, iterations, mu): status 0 solved, 1 iteration limit,
-    2 numerical failure (Newton matrix not positive definite)."""
+    Returns (X, U, S, status, iterations, mu, lam, nu): status 0 solved, 1 iteration limit,
+    2 numerical failure (Newton matrix not positive definite); lam (m,) and nu (N+1, nx) the
+    final multipliers (a warm start of the next, shifted problem)."""
     N, nx, nu = Bs.shape[0], Bs.shape[1], Bs.shape[2]
     ns = hs.size
     m = rk.size
@@ -149,9 +154,29 @@ def ipm_solve(As, Bs, c, Hx, qx, Hu, qu, hs, qs, G, rk, rg, rgs, rj, rv, rvs, rd
     gscale = max(xscale, sscale)
     t = np.empty(m)
     lam = np.empty(m)
+    warm = lam_w.size == m and m > 0
     for i in range(m):
-        t[i] = max(r[i], t0)
-        lam[i] = lam0 * gscale
+        if warm:
+            t[i] = max(r[i], t_floor)
+            lam[i] = max(lam_w[i], lam_floor * gscale)
+        else:
+            t[i] = max(r[i], t0)
+            lam[i] = lam0 * gscale
+    if warm:
+        nu_[:, :] = nu_w
+        # Mehrotra's starting-point shift: both sides of every pair move by the mean
+        # complementarity, so pairs the changed problem left near zero (a row the old
+        # multipliers call active that the new x0 moved away from) do not start the
+        # iteration off-centre (a warm start without it took up to 80 % more iterations
+        # than a cold one when x0 jumped between samples; with it ~15 %)
+        tl, ts, ls = 0.0, 0.0, 0.0
+        for i in range(m):
+            tl += t[i] * lam[i]
+            ts += t[i]
+            ls += lam[i]
+        for i in range(m):
+            t[i] += 0.5 * tl / ls
+            lam[i] += 0.5 * tl / ts
     rdx = np.empty((N + 1, nx))
     rds = np.empty((N + 1, ns))
     rdu = np.empty((N, nu))
@@ -325,4 +350,4 @@ def ipm_solve(As, Bs, c, Hx, qx, Hu, qu, hs, qs, G, rk, rg, rgs, rj, rv, rvs, rd
             t[i] += alpha * dt[i]
             lam[i] += alpha * dlam[i]
             r[i] += alpha * Cdx[i]
-    return X, U, S, status, it, mu
+    return X, U, S, status, it, mu, lam, nu_

@@ -9,7 +9,7 @@ import numpy as np
 from numba import njit
 
 from .ipm import StageIPM
-from .qp import QPData, StageQP, _stagewise, stage_scales
+from .qp import QPData, StageQP, _stage_view, _stagewise, stage_scales
 from .results import MPCResult, Status
 from .solver import OSQPSolver, QPSolution, SolverSettings
 
@@ -37,7 +37,7 @@ def rollout(As: np.ndarray, Bs: np.ndarray, c, x0: np.ndarray, U: np.ndarray) ->
     N, nx = U.shape[0], As.shape[-1]
     w = np.einsum("kij,kj->ki", Bs, U)
     if c is not None:
-        w += _stagewise(c, N, (nx,), "c")
+        w += _stage_view(c, N, (nx,), "c")
     return _recursion(np.ascontiguousarray(As, dtype=float), np.ascontiguousarray(w), np.asarray(x0, float))
 
 
@@ -92,6 +92,7 @@ class LinearMPC:
                                  None if var is None else var[L.nx + L.ns: L.nx + L.ns + L.nu],
                                  eps=settings.ipm_eps, max_iter=settings.ipm_max_iter)
         self._last = {}
+        self._stage_cache = {}
         self._z_prev: np.ndarray | None = None
         self._y_prev: np.ndarray | None = None
 
@@ -101,6 +102,8 @@ class LinearMPC:
 
     def reset_warm_start(self):
         self._z_prev = None
+        if self._ipm is not None:
+            self._ipm.reset_warm_start()
 
     def seed_warm_start(self, X: np.ndarray, U: np.ndarray):
         """Use an externally computed plan (e.g. the LQR rollout) as the next warm start.
@@ -109,6 +112,21 @@ class LinearMPC:
         """
         self._z_prev = self.lay.join(X, U)
         self._y_prev = np.zeros(self.lay.n_con)
+        if self._ipm is not None:  # its multipliers would be those of a plan samples old
+            self._ipm.reset_warm_start()
+
+    def _stage_model(self, name: str, a, shape: tuple) -> np.ndarray:
+        """(N, *shape) per-stage copy of a constant or per-stage model matrix, read-only and the
+        same object while the input is unchanged: the solvers then see an unchanged model in
+        O(1) instead of comparing N stage matrices every sample."""
+        a = np.asarray(a, dtype=float)
+        hit = self._stage_cache.get(name)
+        if hit is not None and hit[0].shape == a.shape and np.array_equal(hit[0], a):
+            return hit[1]
+        out = _stagewise(a, self.lay.N, shape, name)
+        out.flags.writeable = False
+        self._stage_cache[name] = (a.copy(), out)
+        return out
 
     def _changed(self, key, value) -> bool:
         old = self._last.get(key)
@@ -134,12 +152,12 @@ class LinearMPC:
         inf = np.full(L.nu, np.inf)
         u_lb = -inf if u_lb is None else u_lb
         u_ub = inf if u_ub is None else u_ub
-        As = _stagewise(A, L.N, (L.nx, L.nx), "A")
-        Bs = _stagewise(B, L.N, (L.nx, L.nu), "B")
-        Qs = _stagewise(Q, L.N, (L.nx, L.nx), "Q")
+        As = self._stage_model("A", A, (L.nx, L.nx))
+        Bs = self._stage_model("B", B, (L.nx, L.nu))
+        Qs = self._stage_model("Q", Q, (L.nx, L.nx))
         R, QN = np.asarray(R, float), np.asarray(QN, float)
         if self.settings.backend == "ipm":
-            res = self._solve_ipm(x0, As, Bs, Qs, R, QN, x_ref, u_ref, c, u_lb, u_ub, g_lb, g_ub)
+            res = self._solve_ipm(x0, As, Bs, Qs, R, QN, x_ref, u_ref, c, u_lb, u_ub, g_lb, g_ub, warm)
             if res is not None:
                 return res
         q = sq.cost_vector(Qs, R, QN, x_ref, u_ref, self.slack_l1)
@@ -187,13 +205,15 @@ class LinearMPC:
             res.extra["refined"] = True
         return res
 
-    def _solve_ipm(self, x0, As, Bs, Qs, R, QN, x_ref, u_ref, c, u_lb, u_ub, g_lb, g_ub) -> MPCResult | None:
-        """The interior-point solve; None when it did not converge (the caller then runs OSQP,
-        whose infeasibility certificate or solution decides)."""
+    def _solve_ipm(self, x0, As, Bs, Qs, R, QN, x_ref, u_ref, c, u_lb, u_ub, g_lb, g_ub,
+                   warm: bool = True) -> MPCResult | None:
+        """The interior-point solve (warm: from the previous solution shifted one stage); None
+        when it did not converge (the caller then runs OSQP, whose infeasibility certificate or
+        solution decides)."""
         L = self.lay
         t0 = time.perf_counter()
         r = self._ipm.solve(x0, As, Bs, c, Qs, R, QN, x_ref, u_ref, u_lb, u_ub, g_lb, g_ub,
-                            self.slack_l1, self.slack_l2)
+                            self.slack_l1, self.slack_l2, warm=warm)
         dt = time.perf_counter() - t0
         if not r.converged:
             return None
@@ -207,7 +227,7 @@ class LinearMPC:
                              message=f"QP solved in {dt * 1e3:.1f} ms, over the {limit * 1e3:.0f} ms limit")
         self._z_prev, self._y_prev = z, None
         sol = QPSolution(Status.SOLVED, "solved (ipm)", z, None, r.iterations, dt)
-        return self._verify(sol, x0, As, Bs, c, u_lb, u_ub, g_lb, g_ub)
+        return self._verify(sol, x0, As, Bs, c, u_lb, u_ub, g_lb, g_ub, US=(r.U, r.S))
 
     def _shifted_primal(self, x0, As, Bs, c, g_lb, g_ub) -> np.ndarray:
         """Warm start: the previous input plan shifted one stage, rolled out from
@@ -220,8 +240,8 @@ class LinearMPC:
         S = np.zeros((L.N + 1, L.ns))
         if L.ns:
             ng = sq.G.shape[0]
-            glb = _stagewise(np.full(ng, -np.inf) if g_lb is None else g_lb, L.N, (ng,), "g_lb")[:, sq.soft_idx]
-            gub = _stagewise(np.full(ng, np.inf) if g_ub is None else g_ub, L.N, (ng,), "g_ub")[:, sq.soft_idx]
+            glb = _stage_view(np.full(ng, -np.inf) if g_lb is None else g_lb, L.N, (ng,), "g_lb")[:, sq.soft_idx]
+            gub = _stage_view(np.full(ng, np.inf) if g_ub is None else g_ub, L.N, (ng,), "g_ub")[:, sq.soft_idx]
             GX = X[1:] @ sq.Gs.T
             S[1:] = np.maximum(0.0, np.maximum(glb - GX, GX - gub))
         return L.join(X, U, S)
@@ -234,12 +254,13 @@ class LinearMPC:
         body = np.vstack([body[1:], body[-1:]])
         return np.concatenate([head, body.ravel(), tail])
 
-    def _verify(self, sol, x0, As, Bs, c, u_lb, u_ub, g_lb, g_ub) -> MPCResult:
-        """Clip round-off, reject real violations, roll the plan out through the model."""
+    def _verify(self, sol, x0, As, Bs, c, u_lb, u_ub, g_lb, g_ub, US=None) -> MPCResult:
+        """Clip round-off, reject real violations, roll the plan out through the model.
+        US: the solution's (U, S) when the solver gave them apart (else split from sol.x)."""
         L, sq = self.lay, self.sq
-        _, U, S = L.split(sol.x)
-        ulb = _stagewise(u_lb, L.N, (L.nu,), "u_lb")
-        uub = _stagewise(u_ub, L.N, (L.nu,), "u_ub")
+        U, S = L.split(sol.x)[1:] if US is None else US
+        ulb = _stage_view(u_lb, L.N, (L.nu,), "u_lb")
+        uub = _stage_view(u_ub, L.N, (L.nu,), "u_ub")
         u_viol = float(np.max(np.maximum(ulb - U, U - uub), initial=0.0))
         base = dict(solve_time=sol.solve_time, iterations=sol.iterations, solver_status=sol.solver_status,
                     max_slack=float(np.max(S, initial=0.0)))
@@ -251,8 +272,8 @@ class LinearMPC:
         x_viol = 0.0
         if sq.lay.nh:
             ng = sq.G.shape[0]
-            glb = _stagewise(np.full(ng, -np.inf) if g_lb is None else g_lb, L.N, (ng,), "g_lb")[:, sq.hard_idx]
-            gub = _stagewise(np.full(ng, np.inf) if g_ub is None else g_ub, L.N, (ng,), "g_ub")[:, sq.hard_idx]
+            glb = _stage_view(np.full(ng, -np.inf) if g_lb is None else g_lb, L.N, (ng,), "g_lb")[:, sq.hard_idx]
+            gub = _stage_view(np.full(ng, np.inf) if g_ub is None else g_ub, L.N, (ng,), "g_ub")[:, sq.hard_idx]
             GX = X[1:] @ sq.Gh.T
             x_viol = float(np.max(np.maximum(glb - GX, GX - gub), initial=0.0))
             if x_viol > self.x_tol:

@@ -43,6 +43,17 @@ def _stagewise(a, n_stages: int, shape: tuple[int, ...], name: str) -> np.ndarra
     raise ValueError(f"{name}: expected shape {shape} or {(n_stages,) + shape}, got {a.shape}")
 
 
+def _stage_view(a, n_stages: int, shape: tuple[int, ...], name: str) -> np.ndarray:
+    """Like _stagewise, for read-only use: a per-stage array as itself, a constant one as a
+    read-only broadcast view (no copy of N stages every sample)."""
+    a = np.asarray(a, dtype=float)
+    if a.shape == (n_stages,) + shape:
+        return a
+    if a.shape == shape:
+        return np.broadcast_to(a, (n_stages,) + shape)
+    raise ValueError(f"{name}: expected shape {shape} or {(n_stages,) + shape}, got {a.shape}")
+
+
 @dataclass
 class QPData:
     """A QP in OSQP form. P is the full symmetric matrix (use P_triu for OSQP)."""

@@ -141,3 +141,48 @@ def test_stage_ipm_rejects_bad_scales():
     sq = StageQP(5, 2, 1, np.eye(2), [True, False])
     with pytest.raises(ValueError, match="x_scale"):
         StageIPM(sq, x_scale=[1.0, -1.0])
+
+
+def _solve(mpc, p, x0, warm=True):
+    return mpc.solve(x0, p["A"], p["B"], p["Q"], p["R"], p["QN"], p["xr"], p["ur"], p["c"], p["u_lb"], p["u_ub"],
+                     p["g_lb"], p["g_ub"], warm=warm)
+
+
+def test_warm_start_gives_the_cold_solution_in_fewer_iterations():
+    """Closed loops (x0: the plan's next state plus a small disturbance) on random stage QPs."""
+    settings = SolverSettings(backend="ipm", time_limit=0, first_time_limit=0, ipm_eps=1e-8)
+    it_w, it_c = [], []
+    for seed in range(6):
+        p = random_problem(np.random.default_rng(100 + seed), N=30)
+        warm = LinearMPC(p["N"], 4, 2, p["G"], p["soft"], settings=settings, slack_l1=50.0, slack_l2=1.0)
+        cold = LinearMPC(p["N"], 4, 2, p["G"], p["soft"], settings=settings, slack_l1=50.0, slack_l2=1.0)
+        x0, noise = p["x0"], np.random.default_rng(seed)
+        for k in range(15):
+            rw, rc = _solve(warm, p, x0), _solve(cold, p, x0, warm=False)
+            assert rw.status is Status.SOLVED and rc.status is Status.SOLVED
+            assert rw.solver_status == rc.solver_status == "solved (ipm)"
+            np.testing.assert_allclose(rw.u_pred, rc.u_pred, atol=1e-5)
+            if k == 0:
+                assert rw.iterations == rc.iterations  # nothing to start from yet
+            else:
+                it_w.append(rw.iterations)
+                it_c.append(rc.iterations)
+            x0 = rc.x_pred[1] + 0.02 * noise.normal(size=x0.size)
+    assert np.mean(it_w) < 0.85 * np.mean(it_c)
+
+
+def test_a_warm_start_far_from_the_solution_still_converges_and_reset_goes_cold():
+    rng = np.random.default_rng(5)
+    p = random_problem(rng, N=20)
+    settings = SolverSettings(backend="ipm", time_limit=0, first_time_limit=0, ipm_eps=1e-8, ipm_max_iter=40)
+    mpc = LinearMPC(p["N"], 4, 2, p["G"], p["soft"], settings=settings, slack_l1=50.0, slack_l2=1.0)
+    ref = LinearMPC(p["N"], 4, 2, p["G"], p["soft"], settings=settings, slack_l1=50.0, slack_l2=1.0)
+    _solve(mpc, p, p["x0"])
+    far = -5.0 * p["x0"] + 3.0  # the previous plan's multipliers belong to a very different problem
+    r, c = _solve(mpc, p, far), _solve(ref, p, far, warm=False)
+    assert r.status is Status.SOLVED and r.solver_status == "solved (ipm)"
+    np.testing.assert_allclose(r.u_pred, c.u_pred, atol=1e-5)
+    mpc.reset_warm_start()
+    again = _solve(mpc, p, far)
+    assert again.iterations == c.iterations
+    np.testing.assert_allclose(again.u_pred, c.u_pred, atol=1e-9)
