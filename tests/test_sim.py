@@ -200,3 +200,26 @@ def test_cli_sim_writes_summary_and_report(tmp_path):
         assert k in s
     assert s["runs"] == 2 and s["landed"] + s["failures"] == 2
     assert (tmp_path / "index.html").read_text().count("data:image/png;base64,") == 4
+
+
+def test_parallel_runs_give_the_serial_results(tmp_path):
+    import argparse
+
+    from tools import cmd_sim
+    p = argparse.ArgumentParser()
+    cmd_sim.register(p.add_subparsers())
+    runs = {}
+    for jobs in (1, 2):
+        out = tmp_path / f"j{jobs}"
+        a = p.parse_args(["sim", "--runs", "3", "--seed", "4", "--jobs", str(jobs), "-o", str(out)])
+        assert a.func(a) == 0
+        runs[jobs] = json.loads((out / "runs.json").read_text())["mpc"]
+        assert json.loads((out / "summary.json").read_text())["mpc"]["jobs"] == jobs
+    assert [r["seed"] for r in runs[2]] == [r["seed"] for r in runs[1]]
+    for r1, r2 in zip(runs[1], runs[2]):
+        for k in ("landed", "attempts", "touchdown_t_s", "touchdown_vz_mps", "touchdown_err_m", "min_margin_m",
+                  "violation_m"):
+            assert r1[k] == r2[k], k
+    bad = p.parse_args(["sim", "--jobs", "0", "-o", str(tmp_path / "bad")])
+    with pytest.raises(ValueError, match="--jobs"):
+        bad.func(bad)

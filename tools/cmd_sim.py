@@ -31,6 +31,9 @@ def register(subparsers) -> None:
     p.add_argument("--plant", choices=PLANTS, default=None,
                    help="fixedwing-car truth plant: jsbsim (Rascal 110, needs pip install jsbsim), model (identified "
                         "C.1 model) or auto (default: jsbsim when available)")
+    p.add_argument("--jobs", type=int, default=1,
+                   help="worker processes sharing the runs (default 1; results are the same for any value, "
+                        "realtime_factor in summary.json is then the Monte Carlo throughput)")
     p.add_argument("-o", "--output", default="sim-out", help="output folder (default sim-out)")
     p.set_defaults(func=run)
 
@@ -45,6 +48,8 @@ def _progress(total: int, desc: str):
 def run(args) -> int:
     if args.runs < 1:
         raise ValueError(f"--runs must be >= 1, got {args.runs}")
+    if args.jobs < 1:
+        raise ValueError(f"--jobs must be >= 1, got {args.jobs}")
     if args.scenario in FIXEDWING_SCENARIOS:
         from .sim.fixedwing.cli import run_fixedwing
         return run_fixedwing(args, make_output_dir(args.output), _progress)
@@ -68,12 +73,12 @@ def run(args) -> int:
                 bar.update(1)
                 bar.set_postfix(landed=sum(x.landed for x in done), aborts=sum(x.aborts for x in done))
 
-        res = run_seeds(sc, name, args.seed, args.runs, args.gnss, progress=tick)
+        res = run_seeds(sc, name, args.seed, args.runs, args.gnss, progress=tick, jobs=args.jobs)
         if bar is not None:
             bar.close()
         by_ctrl[name] = res
         summary[name] = summarize(res, time.perf_counter() - t0)
-        summary[name].update(scenario=args.scenario, gnss=args.gnss, seed=args.seed)
+        summary[name].update(scenario=args.scenario, gnss=args.gnss, seed=args.seed, jobs=args.jobs)
     (out / "summary.json").write_text(json.dumps(summary, indent=1), encoding="utf-8")
     (out / "runs.json").write_text(json.dumps({n: [run_record(r) for r in rs] for n, rs in by_ctrl.items()},
                                               indent=0), encoding="utf-8")

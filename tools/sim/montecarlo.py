@@ -14,13 +14,41 @@ TOUCHDOWN_ERR_MAX = 0.3   # m, horizontal (requirement)
 
 
 def run_seeds(sc: Scenario, controller: str, seed: int, runs: int, gnss: str = "model", progress=None,
-              record: bool = True) -> list[RunResult]:
-    """Run `runs` landings; run k uses seed (seed * 100003 + k) so a run is reproducible alone."""
-    out = []
-    for k in range(runs):
-        out.append(run_landing(sc, controller, seed=run_seed(seed, k), gnss=gnss, record=record))
-        if progress is not None:
-            progress(out[-1])
+              record: bool = True, jobs: int = 1) -> list[RunResult]:
+    """Run `runs` landings; run k uses seed (seed * 100003 + k) so a run is reproducible alone.
+
+    jobs > 1: that many worker processes share the runs. Every run depends on its own seed
+    only, so the results (returned in run order) are those of jobs = 1; progress is called
+    as runs finish."""
+    seeds = [run_seed(seed, k) for k in range(runs)]
+    if jobs < 1:
+        raise ValueError(f"jobs must be >= 1, got {jobs}")
+    if jobs == 1 or runs == 1:
+        out = []
+        for s in seeds:
+            out.append(run_landing(sc, controller, seed=s, gnss=gnss, record=record))
+            if progress is not None:
+                progress(out[-1])
+        return out
+    return parallel_runs(run_landing, [((sc, controller), dict(seed=s, gnss=gnss, record=record)) for s in seeds],
+                         jobs, progress)
+
+
+def parallel_runs(fn, calls: list[tuple[tuple, dict]], jobs: int, progress=None) -> list:
+    """fn(*args, **kwargs) for each (args, kwargs) of calls in `jobs` worker processes,
+    results in the order of calls. Workers are spawned (a fresh interpreter each: forking a
+    process that holds numba/OpenBLAS state is not safe) and load the compiled kernels from
+    numba's cache."""
+    import multiprocessing as mp
+    from concurrent.futures import ProcessPoolExecutor, as_completed
+
+    out = [None] * len(calls)
+    with ProcessPoolExecutor(max_workers=min(jobs, len(calls)), mp_context=mp.get_context("spawn")) as ex:
+        futures = {ex.submit(fn, *a, **kw): i for i, (a, kw) in enumerate(calls)}
+        for f in as_completed(futures):
+            out[futures[f]] = f.result()
+            if progress is not None:
+                progress(out[futures[f]])
     return out
 
 
