@@ -457,12 +457,12 @@ class CooperativeEKF:
         return (self.t - self.last_aiding[vehicle]) <= self.cfg.other_timeout_s
 
     def _vehicle(self, i: int) -> VehicleEstimate:
-        x = self.X[i]
+        x = self.X[i].copy()  # one private copy; the published vectors are disjoint views of it
         R = quat_to_rot(x[6:10])
         age = self.t - self.last_aiding[i]
         return VehicleEstimate(
-            pos=x[0:3].copy(), vel=x[3:6].copy(), quat=x[6:10].copy(), euler=rot_to_euler(R),
-            vel_body=R.T @ x[3:6], accel_bias=x[10:13].copy(), gyro_bias=x[13:16].copy(),
+            pos=x[0:3], vel=x[3:6], quat=x[6:10], euler=rot_to_euler(R),
+            vel_body=R.T @ x[3:6], accel_bias=x[10:13], gyro_bias=x[13:16],
             cov=self.P[NE * i:NE * (i + 1), NE * i:NE * (i + 1)].copy(), aiding_age_s=age,
             reliable=age <= self.cfg.other_timeout_s)
 

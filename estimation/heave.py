@@ -24,6 +24,8 @@ from functools import lru_cache
 
 import numpy as np
 
+from .heave_kernels import fit as _compiled_fit  # the same fit as _fit below, compiled
+
 
 @dataclass(frozen=True)
 class HeaveComponent:
@@ -104,7 +106,8 @@ def _linear_fit(tau: np.ndarray, a: np.ndarray, w: np.ndarray):
 
 def _fit(tau: np.ndarray, a: np.ndarray, w: np.ndarray, max_iter: int = 6):
     """Gauss-Newton refinement of the frequencies w (rad/s) of a(τ) = c0 + Σ α_i cos(w_i τ) +
-    β_i sin(w_i τ); returns (w, alpha, beta, c0, residual)."""
+    β_i sin(w_i τ); returns (w, alpha, beta, c0, residual). The numpy reference of
+    heave_kernels.fit, which the estimator uses."""
     span = tau[-1] - tau[0]
     lim = math.pi / span  # half an FFT bin (rad/s)
     w = w.copy()
@@ -189,7 +192,7 @@ def _estimate_checked(t: np.ndarray, az: np.ndarray, *, n_components: int = 1, f
             first_ratio = ratio
         if f is None or ratio < min_peak_ratio:
             break
-        w, al, be, _, resid = _fit(tau, a, np.append(w, 2.0 * math.pi * f))
+        w, al, be, _, resid = _compiled_fit(tau, a, np.append(w, 2.0 * math.pi * f), 6)
     if len(w) == 0 or var_a <= 0.0:
         return HeaveEstimate(t_ref, (), 0.0, False, "flat_spectrum", n, 0.0, first_ratio)
 

@@ -60,7 +60,8 @@ def quat_normalize(q: np.ndarray) -> np.ndarray:
 
 def quat_to_rot(q: np.ndarray) -> np.ndarray:
     """3x3 rotation matrix R(q) mapping body FLU vectors to ENU."""
-    w, x, y, z = q
+    # Python floats: the same IEEE arithmetic as numpy scalars at a fraction of the cost
+    w, x, y, z = q.tolist() if isinstance(q, np.ndarray) else q
     return np.array([
         [1.0 - 2.0 * (y * y + z * z), 2.0 * (x * y - w * z), 2.0 * (x * z + w * y)],
         [2.0 * (x * y + w * z), 1.0 - 2.0 * (x * x + z * z), 2.0 * (y * z - w * x)],

@@ -163,3 +163,22 @@ def test_replay_slot_search_and_compiled_replay_match_the_reference():
     assert fast.rejected == ref.rejected and fast.rejected["too_old"] > 0
     assert fast.n_measurements == ref.n_measurements > 30
     assert np.allclose(fast.X, ref.X, rtol=1e-9, atol=1e-11) and np.allclose(fast.P, ref.P, rtol=1e-7, atol=1e-14)
+
+
+@pytest.mark.parametrize("K", [1, 2, 3])
+def test_compiled_heave_fit_matches_the_numpy_reference(K):
+    from estimation.heave import _fit
+    from estimation.heave_kernels import fit
+    rng = np.random.default_rng(K)
+    t = np.cumsum(0.04 + 1e-4 * rng.random(1250))
+    tau = t - 0.5 * (t[0] + t[-1])
+    w_true = np.array([0.63, 1.05, 1.57])[:K]
+    a = sum(rng.uniform(0.2, 1.0) * np.sin(wi * tau + rng.uniform(0, 6)) for wi in w_true)
+    a = a + 0.05 * rng.standard_normal(t.size) + 0.01
+    w0 = w_true + 0.003 * rng.standard_normal(K)  # an FFT-peak-like start, within half a bin
+    w_start = w0.copy()
+    ref, got = _fit(tau, a, w0, 6), fit(tau, a, w0, 6)
+    for x, y in zip(ref, got):
+        assert np.allclose(x, y, rtol=1e-10, atol=1e-12)
+    assert np.abs(got[0] - w_true).max() < 2e-3  # and it converges to the true frequencies
+    assert np.array_equal(w0, w_start)  # the start is not modified in place

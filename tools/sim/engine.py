@@ -118,16 +118,23 @@ def _zone_bound(zone: SafetyZone, dx: float, dy: float) -> float:
     return zone.hs * min(1.0, (r - zone.dl) / (zone.ds - zone.dl))
 
 
+def _max_eig2(cov: np.ndarray) -> float:
+    """Largest eigenvalue of the symmetric 2x2 block cov[0:2, 0:2] (m^2), in closed form:
+    the same value as np.linalg.eigvalsh to round-off, without a LAPACK call per 10 Hz step."""
+    (a, b), (_, d) = cov[0:2, 0:2].tolist()
+    return 0.5 * (a + d) + math.hypot(0.5 * (a - d), b)
+
+
 def _heave_prediction(model, tk: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Deck heave z (m) and its rate (m/s) of the boat's sinusoid model at the times tk (s)."""
     tau = tk - model.t_ref
-    z, zdot = np.zeros_like(tau), np.zeros_like(tau)
-    for c in model.components:
-        w = 2.0 * math.pi * c.freq_hz
-        ph = w * tau + c.phase_rad
-        z += c.amplitude_m * np.sin(ph)
-        zdot += c.amplitude_m * w * np.cos(ph)
-    return z, zdot
+    if not model.components:
+        return np.zeros_like(tau), np.zeros_like(tau)
+    # all components at once ((K, n) arrays), summed over K in component order
+    w = np.array([2.0 * math.pi * c.freq_hz for c in model.components])
+    amp = np.array([c.amplitude_m for c in model.components])
+    ph = w[:, None] * tau + np.array([c.phase_rad for c in model.components])[:, None]
+    return (amp[:, None] * np.sin(ph)).sum(axis=0), ((amp * w)[:, None] * np.cos(ph)).sum(axis=0)
 
 
 def run_landing(sc: Scenario, controller: str = "mpc", seed: int = 0, gnss: str = "model",
@@ -257,7 +264,7 @@ def run_landing(sc: Scenario, controller: str = "mpc", seed: int = 0, gnss: str 
             state = QuadBoatState(x_h, h_mean, float(dr.vel[2]), float(dr.euler[2]))
             # the quality the supervisor judges is that of the relative position the controller
             # uses: the filter's (fed by fixed baselines only), not the float solution's own sigma
-            rel_sigma = math.sqrt(max(float(np.linalg.eigvalsh(rel.cov[0:2, 0:2])[-1]), 0.0))
+            rel_sigma = math.sqrt(max(_max_eig2(rel.cov), 0.0))
             inp = SupervisorInput(t, state, out.t, bool(out.other_reliable), rel_sigma, heave, heave_rate,
                                   other_age_s=t - last_boat_rx, gnss_quality=quality)
             if node is not None:
