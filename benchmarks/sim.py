@@ -8,8 +8,10 @@ The machine is shared: wall-clock factors drop with other load, so the same fact
 are also given per CPU second of this process (cpu_realtime_factor, the factor of an
 otherwise idle core; controller CPU from the steps' thread CPU time), with the load.
 Peer: control.sim.simulate_landing (truth-state feedback, no sensors, no EKF) on
-the same starts, in the same run. Usage: python benchmarks/sim.py [mpc|vhmpc].
-Last line: one JSON object.
+the same starts, in the same run. Monte Carlo throughput: tools.sim.montecarlo.run_seeds
+over MC_RUNS random starts with jobs = 1 and jobs = 2 (worker processes, spawn and
+numba-cache load included), same run (mc_realtime_factor_jobs1/2, mc_jobs2_speedup).
+Usage: python benchmarks/sim.py [mpc|vhmpc]. Last line: one JSON object.
 """
 from __future__ import annotations
 
@@ -28,9 +30,21 @@ from control.landing import QuadBoatLandingController, QuadBoatSetup  # noqa: E4
 from control.models import SineHeave  # noqa: E402
 from control.sim import simulate_landing  # noqa: E402
 from tools.sim import Start, get_scenario, run_landing  # noqa: E402
+from tools.sim.montecarlo import run_seeds  # noqa: E402
 from tools.sim.engine import WARMUP_S  # noqa: E402
 
 STARTS = [Start(-15.0, 6.0, 8.0, 1.0), Start(10.0, -8.0, 10.0, 0.5), Start(-6.0, -12.0, 9.0, 2.0)]
+MC_RUNS = 12
+
+
+def monte_carlo(sc, controller: str) -> dict:
+    out = {}
+    for jobs in (1, 2):
+        t0 = time.perf_counter()
+        res = run_seeds(sc, controller, seed=0, runs=MC_RUNS, jobs=jobs, record=False)
+        out[jobs] = sum(r.sim_time for r in res) / (time.perf_counter() - t0)
+    return {"mc_runs": MC_RUNS, "mc_realtime_factor_jobs1": round(out[1], 1),
+            "mc_realtime_factor_jobs2": round(out[2], 1), "mc_jobs2_speedup": round(out[2] / out[1], 2)}
 
 
 def main(controller: str = "mpc") -> dict:
@@ -59,7 +73,8 @@ def main(controller: str = "mpc") -> dict:
         peer_t += log.t[-1]
     ours = sim_t / wall
     peer = peer_t / peer_wall
-    return {"benchmark": "sim", "controller": controller, "runs": len(STARTS), "landed": landed,
+    mc = monte_carlo(sc, controller)
+    return {**mc, "benchmark": "sim", "controller": controller, "runs": len(STARTS), "landed": landed,
             "simulated_s": round(sim_t, 1), "wall_s": round(wall, 2), "realtime_factor": round(ours, 1),
             "controller_share": round(ctrl / wall, 3),
             "sim_only_realtime_factor": round(sim_t / max(wall - ctrl, 1e-9), 1),

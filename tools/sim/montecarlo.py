@@ -17,7 +17,7 @@ def run_seeds(sc: Scenario, controller: str, seed: int, runs: int, gnss: str = "
               record: bool = True, jobs: int = 1) -> list[RunResult]:
     """Run `runs` landings; run k uses seed (seed * 100003 + k) so a run is reproducible alone.
 
-    jobs > 1: that many worker processes share the runs. Every run depends on its own seed
+    jobs > 1: that many worker processes share the runs (parallel_runs). Every run depends on its own seed
     only, so the results (returned in run order) are those of jobs = 1; progress is called
     as runs finish."""
     seeds = [run_seed(seed, k) for k in range(runs)]
@@ -36,20 +36,38 @@ def run_seeds(sc: Scenario, controller: str, seed: int, runs: int, gnss: str = "
 
 def parallel_runs(fn, calls: list[tuple[tuple, dict]], jobs: int, progress=None) -> list:
     """fn(*args, **kwargs) for each (args, kwargs) of calls in `jobs` worker processes,
-    results in the order of calls. Workers are spawned (a fresh interpreter each: forking a
-    process that holds numba/OpenBLAS state is not safe) and load the compiled kernels from
-    numba's cache."""
+    results in the order of calls.
+
+    Workers are forked where the platform can (Linux): they inherit the imported modules
+    and the compiled numba kernels, so a pool starts in ~0.05 s; spawned workers (macOS,
+    Windows) re-import everything and load numba's cache first (measured 3-6 s per pool,
+    more than a whole 20-run Monte Carlo gains on 2 cores)."""
     import multiprocessing as mp
+    import os
     from concurrent.futures import ProcessPoolExecutor, as_completed
 
     out = [None] * len(calls)
-    with ProcessPoolExecutor(max_workers=min(jobs, len(calls)), mp_context=mp.get_context("spawn")) as ex:
-        futures = {ex.submit(fn, *a, **kw): i for i, (a, kw) in enumerate(calls)}
-        for f in as_completed(futures):
-            out[futures[f]] = f.result()
-            if progress is not None:
-                progress(out[futures[f]])
+    method = "fork" if "fork" in mp.get_all_start_methods() else "spawn"
+    # one BLAS/OpenMP thread per spawned worker: the workers are the parallelism
+    saved = {k: os.environ.get(k) for k in _THREAD_VARS}
+    os.environ.update({k: "1" for k in _THREAD_VARS})
+    try:
+        with ProcessPoolExecutor(max_workers=min(jobs, len(calls)), mp_context=mp.get_context(method)) as ex:
+            futures = {ex.submit(fn, *a, **kw): i for i, (a, kw) in enumerate(calls)}
+            for f in as_completed(futures):
+                out[futures[f]] = f.result()
+                if progress is not None:
+                    progress(out[futures[f]])
+    finally:
+        for k, v in saved.items():
+            if v is None:
+                os.environ.pop(k, None)
+            else:
+                os.environ[k] = v
     return out
+
+
+_THREAD_VARS = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS", "NUMBA_NUM_THREADS")
 
 
 def run_seed(seed: int, k: int) -> int:
