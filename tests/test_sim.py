@@ -223,3 +223,15 @@ def test_parallel_runs_give_the_serial_results(tmp_path):
     bad = p.parse_args(["sim", "--jobs", "0", "-o", str(tmp_path / "bad")])
     with pytest.raises(ValueError, match="--jobs"):
         bad.func(bad)
+
+
+def test_parallel_fixedwing_runs_give_the_serial_results():
+    from tools.sim.fixedwing.montecarlo import run_fw_seeds
+    from tools.sim.fixedwing.scenario import FIXEDWING_SCENARIOS
+    sc = FIXEDWING_SCENARIOS["fixedwing-car"]
+    one = run_fw_seeds(sc, "mpc", 2, 2, plant="model", record=False)
+    two = run_fw_seeds(sc, "mpc", 2, 2, plant="model", record=False, jobs=2)
+    assert [r.seed for r in one] == [r.seed for r in two]
+    for a, b in zip(one, two):
+        assert (a.landed, a.attempts, a.touchdown_t, a.touchdown_err, a.violation) == \
+            (b.landed, b.attempts, b.touchdown_t, b.touchdown_err, b.violation)

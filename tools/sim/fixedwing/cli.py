@@ -40,7 +40,8 @@ def run_fixedwing(args, out, progress=None) -> int:
             if bar is not None:
                 bar.update(1)
 
-        res = run_fw_seeds(sc, name, args.seed, args.runs, plant=plant_name, progress=tick)
+        res = run_fw_seeds(sc, name, args.seed, args.runs, plant=plant_name, progress=tick,
+                           jobs=getattr(args, "jobs", 1))
         if bar is not None:
             bar.close()
         by_ctrl[name] = res
