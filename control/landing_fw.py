@@ -39,6 +39,9 @@ class FixedWingSetup:
     settings: SolverSettings = field(default_factory=SolverSettings)
 
 
+COURSE_R = (1.0, 30.0, 1.0, 100.0)  # input weights [a_uav, chi_uav, a_ugv, chi_ugv] (see fw_horizontal_config)
+
+
 def fw_horizontal_config(s: FixedWingSetup) -> HorizontalConfig:
     """State [dx, dy, v_uav, a_uav, chi_uav, x3, v_ugv, a_ugv, chi_ugv]; inputs [a_uav, chi_uav, a_ugv, chi_ugv]."""
     H = np.zeros((4, 9))
@@ -47,7 +50,13 @@ def fw_horizontal_config(s: FixedWingSetup) -> HorizontalConfig:
     G = np.zeros((4, 9))
     G[np.arange(4), idx] = 1.0
     a = s.accel_limit
-    return HorizontalConfig(N=s.N, Q=np.diag([1, 1, 1, 0.1, 1, 0.1, 1, 0.1, 10.0]), R=np.diag([1.0, 10, 1, 10]),
+    # Course-command weights 30 (UAV) and 100 (car) per rad^2: at 10 each the plan closed a
+    # 1 m lateral error within one or two 0.4 s samples, mostly by swerving the car +-28 deg
+    # at 20 m/s; on the JSBSim Rascal, whose course answers ~0.3 s late, that loop
+    # limit-cycled at a 1.6 s period (+-2 m, measured: 6 of 10 starts into the danger zone).
+    # The heavier weights keep the lateral loop well inside the band where the identified
+    # course model holds, and a car's steering at speed gentle.
+    return HorizontalConfig(N=s.N, Q=np.diag([1, 1, 1, 0.1, 1, 0.1, 1, 0.1, 10.0]), R=np.diag(COURSE_R),
                             H=H, G=G, g_lb=np.array([s.v_min, -a, 0.0, -a]), g_ub=np.array([s.v_max, a, s.v_max, a]),
                             soft=np.ones(4, bool), u_lb=np.array([-a, -s.course_limit, -a, -s.course_limit]),
                             u_ub=np.array([a, s.course_limit, a, s.course_limit]), settings=s.settings)

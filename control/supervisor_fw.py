@@ -54,7 +54,13 @@ class FwSupervisorConfig:
     flare_margin / flare_lookahead_s: the flare floor of the flight-path command in ALIGN and
     DESCEND, gamma_cmd >= k1 h_pred + gamma_td + flare_margin (rad; k1, gamma_td the vertical
     MPC's touchdown line of 4.2.4, h_pred the height flare_lookahead_s ahead at the current
-    sink rate); flare_margin None switches it off (see :meth:`FixedWingSupervisor._flare_floor`)."""
+    sink rate); flare_margin None switches it off (see :meth:`FixedWingSupervisor._flare_floor`);
+    flare_over_zone: the height in that line is taken above the planning zone's floor f_b under
+    the aircraft (the plateau hs outside the descent area, the slope inside it, the roof at the
+    centre), not above the roof only: the same response lag makes a dive onto the plateau
+    undershoot it as a dive onto the roof does; flare_ceiling (rad, None: off): the highest
+    flight-path command over the planning zone's landing area once the height flare_lookahead_s
+    ahead is the roof (see :meth:`FixedWingSupervisor._flare_ceiling`)."""
 
     replay_max: int = 2
     max_estimate_age_s: float = 0.5
@@ -78,6 +84,8 @@ class FwSupervisorConfig:
     zone: Optional[SafetyZone] = None  # the danger zone watched (None: the controller's planning zone)
     flare_margin: Optional[float] = math.radians(0.5)
     flare_lookahead_s: float = 0.8
+    flare_over_zone: bool = True
+    flare_ceiling: Optional[float] = 0.0
 
     def __post_init__(self):
         if self.replay_max < 0 or self.max_retries < 0 or self.climb_max < 0:
@@ -205,7 +213,7 @@ class FixedWingSupervisor:
         if self.mode in (Mode.ALIGN, Mode.DESCEND):
             out = self._landing_step(t, inp)
             if out.mode in (Mode.ALIGN, Mode.DESCEND):
-                out.command[1] = max(out.command[1], self._flare_floor(inp))
+                out.command[1] = min(max(out.command[1], self._flare_floor(inp)), self._flare_ceiling(inp))
         elif self.mode == Mode.TOUCHDOWN:
             c = self._last_cmd if self._last_cmd is not None else np.zeros(5)
             out = FwSupervisorOutput(Mode.TOUCHDOWN, np.array([0.0, c[1], c[2], 0.0, c[4]]))
@@ -323,7 +331,8 @@ class FixedWingSupervisor:
         return FwSupervisorOutput(self.mode, cmd, step, replayed=self._plan_age)
 
     def _flare_floor(self, inp: FwSupervisorInput) -> float:
-        """Lowest flight-path command (rad) near the roof: the touchdown line of 4.2.4,
+        """Lowest flight-path command (rad) near the roof (or the zone floor below, see
+        FwSupervisorConfig.flare_over_zone): the touchdown line of 4.2.4,
         gamma >= k1 h + gamma_td, applied to the command at the height h_pred the aircraft
         reaches flare_lookahead_s ahead, plus flare_margin; -inf when off or without a
         vertical MPC (the PD has its own flare law, 3.2).
@@ -341,8 +350,32 @@ class FixedWingSupervisor:
         if self.cfg.flare_margin is None or vc is None or not hasattr(vc, "k1"):
             return -math.inf
         vz = float(inp.x_h[2]) * math.sin(inp.gamma)
-        h_pred = max(inp.h + self.cfg.flare_lookahead_s * min(vz, 0.0), 0.0)
+        floor = 0.0
+        if self.cfg.flare_over_zone:
+            floor = max(float(vc.zone.h_min(float(inp.x_h[0]), float(inp.x_h[1]))), 0.0)
+        h_pred = max(inp.h - floor + self.cfg.flare_lookahead_s * min(vz, 0.0), 0.0)
         return float(vc.k1 * h_pred + vc.td_rate + self.cfg.flare_margin)
+
+    def _flare_ceiling(self, inp: FwSupervisorInput) -> float:
+        """Highest flight-path command (rad): flare_ceiling over the planning zone's landing
+        area (radius <= dl) once the height flare_lookahead_s ahead at the current sink rate is
+        the roof, else +inf (also when off or without a vertical MPC).
+
+        The vertical MPC's plan ends level on the roof (its terminal set is h = 0), so in the
+        last sample before the motor cut it commands a climb (+3 deg at 0.2 m) to flatten the
+        first-order model's path. The JSBSim Rascal answers that late: it was still sinking at
+        the cut and then ballooned 0.15 m, touching down 1.2 s later while the car drew away
+        (measured: 0.5 m off the centre, a crash). Over the landing area at touchdown height a
+        climb is only a balloon; a go-around is the supervisor's abort, not this command."""
+        vc = vertical_config(self.ctrl)
+        if self.cfg.flare_ceiling is None or vc is None or not hasattr(vc, "k1"):
+            return math.inf
+        if float(vc.zone.h_min(float(inp.x_h[0]), float(inp.x_h[1]))) > 0.0:
+            return math.inf
+        vz = float(inp.x_h[2]) * math.sin(inp.gamma)
+        if inp.h + self.cfg.flare_lookahead_s * min(vz, 0.0) > 0.0:
+            return math.inf
+        return float(self.cfg.flare_ceiling)
 
     def _pause_gamma(self, inp: FwSupervisorInput, r: float) -> float:
         """Flight-path angle (rad) of a paused descent: hold the height pause_clearance_m above

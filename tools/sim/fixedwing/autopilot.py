@@ -62,14 +62,21 @@ class AutopilotGains:
       3 s, 1 m/s^2 acceleration). ``k_pitch_p`` / ``k_pitch_i`` trim the rest.
     - ``k_theta`` 3 / ``k_q`` 0.3: pitch attitude loop (elevator norm per rad,
       per rad/s), the q term damps the short period.
-    - ``k_chi`` 1.5 1/s course-rate command per rad of course error, and
+    - ``k_chi`` 2 1/s course-rate command per rad of course error, and
       ``k_chi_i`` the steady bank straight flight needs (~-0.9 deg here).
-    - ``k_phi`` 4 / ``k_p`` 0.1: aileron per rad of bank error / rad/s of roll
+    - ``k_phi`` 8 / ``k_p`` 0.2: aileron per rad of bank error / rad/s of roll
       rate. Full aileron gives only ~2 rad/s of roll rate on this model
-      (Clda 0.13 vs Clp -0.4), so a stiffer bank loop only saturates;
-      ``k_phi_i`` is the aileron trim (propeller torque).
-    - ``k_r`` / ``k_beta``: rudder per rad/s of yaw rate above the
+      (Clda 0.13 vs Clp -0.4): large course steps stay roll-rate and bank
+      limited whatever the gain, the stiffer loop speeds up the small ones
+      the landing flies; ``k_phi_i`` is the aileron trim (propeller torque).
+    - ``k_r`` 4 / ``k_beta`` 2: rudder per rad/s of yaw rate above the
       coordinated-turn rate / per rad of sideslip (yaw damper, coordination).
+      With 0.5 / 0.5 the adverse yaw of a roll-in built 2 deg of sideslip whose
+      side force held the flight path straight: a 0.05 rad course step first
+      moved the wrong way and left 10 % only after 0.6 s, overshooting 33 %
+      (the 1.5 / 4 / 0.1 lateral gains); a landing MPC sampling at 0.4 s
+      limit-cycled on that lag. Now 10 % after 0.3 s, no wrong-way motion,
+      4 % overshoot (measured at 22 m/s; identify_rascal_course refits).
     - limits: bank 35 deg, pitch -15..+20 deg, throttle slew 1.5 /s (JSBSim's
       electric engine misbehaves on a throttle step from rest, and a real ESC
       is slew limited too).
@@ -84,13 +91,13 @@ class AutopilotGains:
     k_pitch_i: float = 1.0
     k_theta: float = 3.0
     k_q: float = 0.3
-    k_chi: float = 1.5
+    k_chi: float = 2.0
     k_chi_i: float = 0.3
-    k_phi: float = 4.0
+    k_phi: float = 8.0
     k_phi_i: float = 1.0
-    k_p: float = 0.1
-    k_r: float = 0.5
-    k_beta: float = 0.5
+    k_p: float = 0.2
+    k_r: float = 4.0
+    k_beta: float = 2.0
     phi_max: float = math.radians(35.0)
     theta_min: float = math.radians(-15.0)
     theta_max: float = math.radians(20.0)

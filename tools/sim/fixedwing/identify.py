@@ -232,7 +232,7 @@ def c1_course_response(rec: StepRecord, k=(THESIS_C1["k1"], THESIS_C1["k2"], THE
 
 # identify_rascal_course() on jsbsim 1.3.3 with the Rascal110-JSBSim of ../shared/jsbsim;
 # tests/test_sim_fixedwing.py re-identifies and checks these
-RASCAL_JSBSIM_COURSE = (-1.33192228, 3.50485057, 2.4506873, -3.43154435)
+RASCAL_JSBSIM_COURSE = (-1.05468049, 3.32655889, 2.91366019, -4.18547182)
 COURSE_ID_DT = 0.025  # s
 
 
