@@ -110,8 +110,39 @@ def predict_joint(X, P, F, Q, f, w, use_imu, dt, noise):
             Q[o + 6 + k, o + 6 + k] = qg * dt
             Q[o + 9 + k, o + 9 + k] = qba
             Q[o + 12 + k, o + 12 + k] = qbg
-    Pn = F @ P @ F.T + Q
-    P[:, :] = Pn
+    _propagate_cov(F, P, Q)
+
+
+@njit(cache=True)
+def _propagate_cov(F, P, Q):
+    """P <- F P F^T + Q for the transition predict_joint builds: F = I + E with E nonzero only
+    in rows o..o+8 and columns o+3..o+14 of each vehicle's block (o = 0, 15). The products are
+    formed from those <= 9 entries per row (contiguous row updates) instead of two dense 30^3
+    BLAS products, the larger part of a filter step; P symmetric gives F P F^T = F (F P)^T.
+    Same result as the dense form to round-off (the EKF tests compare it with the numpy path)."""
+    n = P.shape[0]
+    G = P.copy()  # F P
+    for o in (0, 15):
+        for r in range(o, o + 9):
+            for k in range(o + 3, o + 15):
+                e = F[r, k]
+                if e != 0.0 and k != r:  # the identity is G's / GT's own row
+                    for i in range(n):
+                        G[r, i] += e * P[k, i]
+    GT = np.ascontiguousarray(G.T)  # rows of G^T: the columns of F P
+    for r in range(n):
+        for i in range(n):
+            P[r, i] = GT[r, i]
+    for o in (0, 15):
+        for r in range(o, o + 9):
+            for k in range(o + 3, o + 15):
+                e = F[r, k]
+                if e != 0.0 and k != r:  # the identity is G's / GT's own row
+                    for i in range(n):
+                        P[r, i] += e * GT[k, i]
+    for r in range(n):
+        for i in range(n):
+            P[r, i] += Q[r, i]
 
 
 @njit(cache=True)

@@ -13,6 +13,7 @@ time it was taken rather than at the step time.
 from __future__ import annotations
 
 import math
+from functools import lru_cache
 
 import numpy as np
 from scipy.stats import chi2
@@ -29,7 +30,14 @@ def gate_thresholds(prob: float) -> dict[int, float]:
     """Chi-square innovation gate d^2 thresholds for 1..6 measurement rows at probability `prob`."""
     if not (0.0 < prob < 1.0):
         raise ValueError(f"gate probability must be in (0, 1), got {prob}")
-    return {d: float(chi2.ppf(prob, d)) for d in range(1, 7)}
+    return dict(_gate_thresholds(float(prob)))
+
+
+@lru_cache(maxsize=16)
+def _gate_thresholds(prob: float) -> tuple:
+    # scipy's chi2.ppf costs ~1 ms for the six values, paid twice per filter (config and filter)
+    # and so per simulated landing: computed once per probability
+    return tuple((d, float(chi2.ppf(prob, d))) for d in range(1, 7))
 
 
 def measurement_rows(m: Measurement) -> int:

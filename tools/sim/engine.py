@@ -128,13 +128,13 @@ def _max_eig2(cov: np.ndarray) -> float:
 def _heave_prediction(model, tk: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Deck heave z (m) and its rate (m/s) of the boat's sinusoid model at the times tk (s)."""
     tau = tk - model.t_ref
-    if not model.components:
-        return np.zeros_like(tau), np.zeros_like(tau)
-    # all components at once ((K, n) arrays), summed over K in component order
-    w = np.array([2.0 * math.pi * c.freq_hz for c in model.components])
-    amp = np.array([c.amplitude_m for c in model.components])
-    ph = w[:, None] * tau + np.array([c.phase_rad for c in model.components])[:, None]
-    return (amp[:, None] * np.sin(ph)).sum(axis=0), ((amp * w)[:, None] * np.cos(ph)).sum(axis=0)
+    z, zdot = np.zeros_like(tau), np.zeros_like(tau)
+    for c in model.components:
+        w = 2.0 * math.pi * c.freq_hz
+        ph = w * tau + c.phase_rad
+        z += c.amplitude_m * np.sin(ph)
+        zdot += c.amplitude_m * w * np.cos(ph)
+    return z, zdot
 
 
 def run_landing(sc: Scenario, controller: str = "mpc", seed: int = 0, gnss: str = "model",
