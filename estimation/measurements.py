@@ -110,8 +110,9 @@ def _set(obj, **fields) -> None:
 
 
 def _check_packed(cls: str, row: np.ndarray, n: int) -> None:
-    """The trusted constructors' remaining check: time and values finite (one call for all)."""
-    if not np.isfinite(row[2:3 + n]).all():
+    """The trusted constructors' remaining check: time and values finite (as Python floats:
+    a third of the cost of np.isfinite(...).all() on these few entries)."""
+    if not all(map(math.isfinite, row[2:3 + n].tolist())):
         raise ValueError(f"{cls}: non-finite time or value in {row[2:3 + n]}")
 
 
@@ -195,10 +196,9 @@ class GnssFix:
         veh = vehicle_index(vehicle)
         if (vel is None) != (vel_cov is None):
             raise ValueError("GnssFix.vel and GnssFix.vel_cov must be given together")
-        obj = object.__new__(cls)
-        _set(obj, t=float(t), vehicle=vehicle, pos=pos, pos_cov=pos_cov, vel=vel, vel_cov=vel_cov)
+        kind = KIND_POS if vel is None else KIND_POSVEL
         row = np.zeros(PACK_LEN)
-        row[0], row[1], row[2] = KIND_POS if vel is None else KIND_POSVEL, veh, t
+        row[0], row[1], row[2] = kind, veh, t
         row[3:6] = pos
         c = row[9:].reshape(6, 6)
         c[:3, :3] = pos_cov
@@ -206,7 +206,9 @@ class GnssFix:
             row[6:9] = vel
             c[3:, 3:] = vel_cov
         _check_packed("GnssFix", row, 3 if vel is None else 6)
-        _set(obj, _packed=row, _kind=int(row[0]))
+        obj = object.__new__(cls)
+        _set(obj, t=float(t), vehicle=vehicle, pos=pos, pos_cov=pos_cov, vel=vel, vel_cov=vel_cov, _packed=row,
+             _kind=kind)
         return obj
 
 
@@ -230,14 +232,13 @@ class RelativeBaseline:
         """Fast constructor for a baseline the caller computed: float (3,) baseline and a cov
         that already passed validation (stored, not copied). Checks only the finiteness of t
         and baseline (ValueError otherwise)."""
-        obj = object.__new__(cls)
-        _set(obj, t=float(t), baseline=baseline, cov=cov)
         row = np.zeros(PACK_LEN)
         row[0], row[1], row[2] = KIND_BASELINE, 0, t
         row[3:6] = baseline
         row[9:].reshape(6, 6)[:3, :3] = cov
         _check_packed("RelativeBaseline", row, 3)
-        _set(obj, _packed=row, _kind=KIND_BASELINE)
+        obj = object.__new__(cls)
+        _set(obj, t=float(t), baseline=baseline, cov=cov, _packed=row, _kind=KIND_BASELINE)
         return obj
 
 

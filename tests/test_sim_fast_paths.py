@@ -120,3 +120,19 @@ def test_fused_plant_step_equals_the_separate_kernels():
     p.cut_motors()
     p.advance(0.02)  # motors off: the drone rides on the deck
     assert p.drone[2] == p.deck_z() and np.array_equal(p.drone[3:6], p.boat_vel())
+
+
+def test_heave_prediction_kernel_matches_the_model():
+    from estimation import HeaveComponent, HeaveEstimate
+    from tools.sim.engine import _heave_prediction
+    m = HeaveEstimate(3.0, (HeaveComponent(0.1, 0.8, 0.3), HeaveComponent(0.25, 0.1, -2.0)), 0.9, True, "ok",
+                      1250, 0.9, 100.0)
+    tk = 4.2 + 0.1 * np.arange(51)
+    z, zdot = _heave_prediction(m, tk)
+    assert np.allclose(z, m.predict(tk), rtol=0, atol=1e-14)
+    # the rate is the derivative of the height: central differences agree to O(h^2)
+    h = 1e-5
+    assert np.allclose(zdot, (m.predict(tk + h) - m.predict(tk - h)) / (2 * h), rtol=0, atol=1e-8)
+    flat = HeaveEstimate(3.0, (), 0.0, False, "flat_spectrum", 10, 0.0, 0.0)
+    z0, zd0 = _heave_prediction(flat, tk)
+    assert z0.shape == zd0.shape == tk.shape and not z0.any() and not zd0.any()

@@ -24,6 +24,7 @@ from .controllers import EVAL_ZONE, make_controller
 from .gnss_model import ErrorModelGnss
 from .link import Link
 from .plant import Plant, draw_environment
+from .plant_kernels import sinusoid_sum
 from .scenarios import Scenario
 
 VIOLATION_TOL_M = 0.05  # truth depth inside the danger zone counted as a violation (estimation noise ~2 cm)
@@ -127,14 +128,10 @@ def _max_eig2(cov: np.ndarray) -> float:
 
 def _heave_prediction(model, tk: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Deck heave z (m) and its rate (m/s) of the boat's sinusoid model at the times tk (s)."""
-    tau = tk - model.t_ref
-    z, zdot = np.zeros_like(tau), np.zeros_like(tau)
-    for c in model.components:
-        w = 2.0 * math.pi * c.freq_hz
-        ph = w * tau + c.phase_rad
-        z += c.amplitude_m * np.sin(ph)
-        zdot += c.amplitude_m * w * np.cos(ph)
-    return z, zdot
+    cs = model.components
+    return sinusoid_sum(tk - model.t_ref, np.array([c.amplitude_m for c in cs], float),
+                        np.array([2.0 * math.pi * c.freq_hz for c in cs], float),
+                        np.array([c.phase_rad for c in cs], float))
 
 
 def run_landing(sc: Scenario, controller: str = "mpc", seed: int = 0, gnss: str = "model",

@@ -20,14 +20,14 @@ class Link:
         self.outages = [(float(a), float(b)) for a, b in outages]
         self._q: list = []
         self._n = count()
-        self.stats: Counter = Counter()
+        self.stats: Counter = Counter(delivered=0)  # receive() skips the count when nothing is due
 
     def down(self, t: float) -> bool:
         return any(a <= t < b for a, b in self.outages)
 
     def send(self, t: float, msg) -> None:
         self.stats["sent"] += 1
-        if self.down(t):
+        if self.outages and self.down(t):
             self.stats["lost_outage"] += 1
             return
         if self.rng.random() < self.loss:
@@ -36,6 +36,8 @@ class Link:
         heapq.heappush(self._q, (t + self.delay, next(self._n), msg))
 
     def receive(self, t: float) -> list:
+        if not (self._q and self._q[0][0] <= t + 1e-9):
+            return []  # the common case at 50 Hz: nothing due
         out = []
         while self._q and self._q[0][0] <= t + 1e-9:
             out.append(heapq.heappop(self._q)[2])

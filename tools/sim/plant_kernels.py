@@ -168,3 +168,20 @@ def plant_step(drone, boat, u_drone, u_boat, t, dt, substeps, qp, bp, steady, g_
     b = boat_rk4(boat, u_boat, dt, bp)
     deck_heave(t + dt, amp, omega, phase, deck)
     return d, b
+
+
+@njit(cache=True)
+def sinusoid_sum(tau, amp, omega, phase):
+    """z = Σ amp_j sin(omega_j tau + phase_j) and its rate Σ amp_j omega_j cos(...) at the times
+    tau (s): the deck heave (m) and rate (m/s) of a heave model over the controller's horizon,
+    one call instead of ~20 numpy operations on 51 stage times."""
+    z = np.zeros(tau.size)
+    zd = np.zeros(tau.size)
+    for j in range(amp.size):
+        a, w, p = amp[j], omega[j], phase[j]
+        aw = a * w
+        for i in range(tau.size):
+            ph = w * tau[i] + p
+            z[i] += a * math.sin(ph)
+            zd[i] += aw * math.cos(ph)
+    return z, zd
