@@ -32,7 +32,7 @@ from .measurements import (MEASUREMENT_TYPES, PACK_LEN, ROWS, ImuSample, Measure
                            vehicle_index)
 from .outputs import FilterOutput, RelativeState, VehicleEstimate
 from .quaternion import quat_exp, quat_multiply, quat_normalize, quat_to_rot, rot_to_euler
-from .kernels import assemble_rows, predict_joint, predict_safe, predict_slots, update_joint
+from .kernels import assemble_rows, predict_safe, predict_slots, update_joint
 from .update import MAX_ROWS, gate_thresholds, joseph_update, mahalanobis2, measurement_rows, write_rows
 from .vehicle_model import NE, NX, ProcessNoise, propagate_free, propagate_strapdown
 
@@ -119,9 +119,6 @@ class CooperativeEKF:
         self.noise = (config.noise_drone, config.noise_boat)
         self._noise_arr = np.array([[n.accel_nd, n.gyro_nd, n.accel_bias_rw, n.gyro_bias_rw, n.free_accel_nd,
                                      n.free_rot_nd] for n in self.noise])
-        self._f = np.zeros((2, 3))
-        self._w = np.zeros((2, 3))
-        self._use = np.zeros(2, dtype=np.bool_)
         self._gate = gate_thresholds(config.gate_prob)
         self._gate_arr = np.array([-1.0] + [self._gate[d] for d in range(1, 7)])
         self.X = np.stack([drone.nominal(), boat.nominal()])  # (2, 16)
@@ -161,18 +158,11 @@ class CooperativeEKF:
 
     # ------------------------------------------------------------------ prediction
     def _predict(self, dt: float, imu: tuple) -> None:
+        """The numpy reference prediction (use_numba=False); the compiled path is
+        kernels.predict_safe, called from _safe_predict."""
         n_sub = max(1, int(math.ceil(dt / self.cfg.max_substep_s - 1e-9)))
         h = dt / n_sub
         F, Q = self._F, self._Q
-        if self.cfg.use_numba:
-            for i in (0, 1):
-                self._use[i] = imu[i] is not None
-                if imu[i] is not None:
-                    self._f[i] = imu[i].accel
-                    self._w[i] = imu[i].gyro
-            for _ in range(n_sub):
-                predict_joint(self.X, self.P, F, Q, self._f, self._w, self._use, h, self._noise_arr)
-            return
         for _ in range(n_sub):
             for i in (0, 1):
                 sl = slice(NE * i, NE * (i + 1))
