@@ -32,7 +32,7 @@ from .measurements import (MEASUREMENT_TYPES, PACK_LEN, ROWS, ImuSample, Measure
                            vehicle_index)
 from .outputs import FilterOutput, RelativeState, VehicleEstimate
 from .quaternion import quat_exp, quat_multiply, quat_normalize, quat_to_rot, rot_to_euler
-from .kernels import assemble_rows, predict_safe, predict_slots, update_joint
+from .kernels import assemble_rows, predict_safe, predict_slots, publish, update_joint
 from .update import MAX_ROWS, gate_thresholds, joseph_update, mahalanobis2, measurement_rows, write_rows
 from .vehicle_model import NE, NX, ProcessNoise, propagate_free, propagate_strapdown
 
@@ -468,6 +468,22 @@ class CooperativeEKF:
 
     def output(self) -> FilterOutput:
         """The published estimate (thesis Algorithm 4 'Publish')."""
-        rel = self.relative()
-        return FilterOutput(t=self.t, drone=self._vehicle(0), boat=self._vehicle(1), relative=rel,
-                            other_reliable=rel.reliable, rejected=dict(self.rejected))
+        if not self.cfg.use_numba:
+            rel = self.relative()
+            return FilterOutput(t=self.t, drone=self._vehicle(0), boat=self._vehicle(1), relative=rel,
+                                other_reliable=rel.reliable, rejected=dict(self.rejected))
+        # compiled: the same quantities from one kernel call (fresh arrays; the published vectors
+        # are disjoint views of them)
+        Xc, euler, vel_body, cov, d, rel_cov = publish(self.X, self.P)
+        veh = []
+        for i in (0, 1):
+            x = Xc[i]
+            age = self.t - self.last_aiding[i]
+            veh.append(VehicleEstimate(
+                pos=x[0:3], vel=x[3:6], quat=x[6:10], euler=euler[i], vel_body=vel_body[i], accel_bias=x[10:13],
+                gyro_bias=x[13:16], cov=cov[i], aiding_age_s=age, reliable=age <= self.cfg.other_timeout_s))
+        age = self.t - self.last_aiding[self.other]
+        rel = RelativeState(t=self.t, pos=d[0:3], vel=d[3:6], cov=rel_cov, reliable=age <= self.cfg.other_timeout_s,
+                            other_age_s=age)
+        return FilterOutput(t=self.t, drone=veh[0], boat=veh[1], relative=rel, other_reliable=rel.reliable,
+                            rejected=dict(self.rejected))

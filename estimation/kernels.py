@@ -400,3 +400,38 @@ def update_joint(X, P, H, R, y, m, starts, gate, accepted):
         for k in range(6):
             x[10 + k] += dx[o + 9 + k]
     return 0
+
+
+@njit(cache=True)
+def publish(X, P):
+    """What CooperativeEKF.output publishes, in one call: a copy of X, each vehicle's ZYX Euler
+    angles [roll, pitch, yaw] and body velocity R^T v, copies of its 15x15 covariance block,
+    and the relative (drone - boat) position/velocity with its symmetrized 6x6 covariance.
+    The same formulas as quaternion.quat_to_rot / rot_to_euler and CooperativeEKF.relative."""
+    Xc = X.copy()
+    euler = np.empty((2, 3))
+    vel_body = np.empty((2, 3))
+    cov = np.empty((2, 15, 15))
+    R = np.empty((3, 3))
+    for i in range(2):
+        _rot(Xc[i, 6:10], R)
+        euler[i, 0] = math.atan2(R[2, 1], R[2, 2])
+        euler[i, 1] = -math.asin(max(-1.0, min(1.0, R[2, 0])))
+        euler[i, 2] = math.atan2(R[1, 0], R[0, 0])
+        for k in range(3):
+            vel_body[i, k] = R[0, k] * Xc[i, 3] + R[1, k] * Xc[i, 4] + R[2, k] * Xc[i, 5]
+        o = 15 * i
+        for r in range(15):
+            for c in range(15):
+                cov[i, r, c] = P[o + r, o + c]
+    rel = np.empty(6)
+    c6 = np.empty((6, 6))
+    for r in range(6):
+        rel[r] = X[0, r] - X[1, r]
+        for c in range(6):
+            c6[r, c] = P[r, c] + P[15 + r, 15 + c] - P[r, 15 + c] - P[15 + r, c]
+    rel_cov = np.empty((6, 6))
+    for r in range(6):
+        for c in range(6):
+            rel_cov[r, c] = 0.5 * (c6[r, c] + c6[c, r])
+    return Xc, euler, vel_body, cov, rel, rel_cov

@@ -182,3 +182,29 @@ def test_compiled_heave_fit_matches_the_numpy_reference(K):
         assert np.allclose(x, y, rtol=1e-10, atol=1e-12)
     assert np.abs(got[0] - w_true).max() < 2e-3  # and it converges to the true frequencies
     assert np.array_equal(w0, w_start)  # the start is not modified in place
+
+
+def test_compiled_output_publishes_what_the_numpy_path_does():
+    rng = np.random.default_rng(8)
+    f = _filter(True)
+    for k in range(1, 30):
+        t = 0.02 * k
+        imu = ImuSample(t, np.array([0.3, -0.1, 9.81]) + 0.1 * rng.normal(size=3), 0.05 * rng.normal(size=3))
+        meas = [GnssFix(t, "boat", np.array([3.0, 1, 0]) + 0.3 * rng.normal(size=3), np.eye(3) * 0.5)] if k % 3 else []
+        f.step(t, imu_drone=imu, measurements=meas)
+    fast = f.output()
+    f.cfg = EkfConfig(use_numba=False)  # the same filter state through the numpy path
+    ref = f.output()
+    for a, b in ((fast.drone, ref.drone), (fast.boat, ref.boat)):
+        for name in ("pos", "vel", "quat", "accel_bias", "gyro_bias", "cov"):
+            assert np.array_equal(getattr(a, name), getattr(b, name)), name
+        assert np.allclose(a.euler, b.euler, rtol=0, atol=1e-15) and np.allclose(a.vel_body, b.vel_body, atol=1e-15)
+        assert a.aiding_age_s == b.aiding_age_s and a.reliable == b.reliable
+    assert np.array_equal(fast.relative.pos, ref.relative.pos) and np.array_equal(fast.relative.vel, ref.relative.vel)
+    assert np.array_equal(fast.relative.cov, ref.relative.cov) and fast.relative.reliable == ref.relative.reliable
+    assert fast.t == ref.t and fast.other_reliable == ref.other_reliable and fast.rejected == ref.rejected
+    # published arrays are the caller's: changing them leaves the filter alone
+    fast.drone.pos[:] = 1e9
+    fast.relative.cov[:] = 0.0
+    assert f.X[0, 0] != 1e9 and f.output().relative.cov[0, 0] > 0
+    assert abs(fast.drone.euler[2]) > 0.25  # the yaw it was started with (0.3 rad), not a default
