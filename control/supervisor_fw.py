@@ -363,10 +363,12 @@ class FixedWingSupervisor:
 
         The vertical MPC's plan ends level on the roof (its terminal set is h = 0), so in the
         last sample before the motor cut it commands a climb (+3 deg at 0.2 m) to flatten the
-        first-order model's path. The JSBSim Rascal answers that late: it was still sinking at
-        the cut and then ballooned 0.15 m, touching down 1.2 s later while the car drew away
-        (measured: 0.5 m off the centre, a crash). Over the landing area at touchdown height a
-        climb is only a balloon; a go-around is the supervisor's abort, not this command."""
+        first-order model's path. The JSBSim Rascal answers that late: on one start it was still
+        sinking at the cut, then ballooned 0.15 m and touched down 1.2 s later while the car drew
+        away, 0.5 m off the centre (a crash; measured while tuning the lateral loop). Over 30
+        JSBSim starts (seed 1) the ceiling takes the VH-MPC's worst touchdown error from 0.44 m
+        to 0.33 m. Over the landing area at touchdown height a climb is only a balloon; a
+        go-around is the supervisor's abort, not this command."""
         vc = vertical_config(self.ctrl)
         if self.cfg.flare_ceiling is None or vc is None or not hasattr(vc, "k1"):
             return math.inf

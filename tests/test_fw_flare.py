@@ -52,9 +52,11 @@ def test_jsbsim_touchdown_meets_the_flight_path_constraint(controller, k, monkey
     _jsbsim_or_skip(monkeypatch)
     w_td, gamma_td, err_max = touchdown_requirements(SC)
     runs = {}
-    for name, margin in (("floor", FwSupervisorConfig.flare_margin), ("none", None)):
+    # "none": the supervisor before the flare floor (no floor, no touchdown-height ceiling)
+    for name, margin, ceiling in (("floor", FwSupervisorConfig.flare_margin, FwSupervisorConfig.flare_ceiling),
+                                  ("none", None, None)):
         cfg = FwSupervisorConfig(runway_end_m=SC.runway_length_m - SC.stop_margin_m, zone=EVAL_ZONE,
-                                 flare_margin=margin)
+                                 flare_margin=margin, flare_ceiling=ceiling)
         runs[name] = run_fixedwing_landing(SC, controller, seed=run_seed(1, k), plant="jsbsim", supervisor=cfg,
                                            record=False)
     r = runs["floor"]

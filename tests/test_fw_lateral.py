@@ -71,14 +71,13 @@ def test_flare_ceiling_only_over_the_landing_area_at_touchdown_height():
 
 
 def test_no_steady_lateral_offset_from_the_course_nav_error(monkeypatch):
-    # identified model, start dx -40 m, dy 5 m, seed 7: with the autopilot holding the truth
-    # course while the MPC reads the nav course (0.3 deg error), the course model never settles
+    # identified model, start dx -40 m, dy 5 m, seed 7: with the autopilots holding the truth
+    # course while the MPC reads the nav courses (0.3 deg error), the course model never settles
     # and dy stays ~ -0.28 m; the touchdown then waits for the 0.3 m landing area of the plan
     start = Start(-40.0, 5.0, 20.0, 25.0)
     dy_mean, t_td = {}, {}
     for on in (True, False):
         monkeypatch.setattr(fw_engine, "AUTOPILOT_ON_NAV", on)
-        monkeypatch.setattr(fw_engine, "CAR_VEL_FROM_RELATIVE", on)
         r = run_fixedwing_landing(SC, "mpc", seed=7, start=start, plant="model")
         late = r.trace["t"] > 8.0
         dy_mean[on], t_td[on] = float(np.mean(r.trace["dy"][late])), r.touchdown_t

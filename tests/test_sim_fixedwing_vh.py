@@ -91,17 +91,17 @@ def test_supervisor_climbs_on_an_infeasible_vertical_qp_then_aborts():
 
 
 def test_mpc_climbs_through_an_infeasible_vertical_qp_instead_of_going_around():
-    # run_seed(1, 15): dx +9.6 m, dy -2.5 m. The UAV starts ahead of the slow car, so the car
-    # comes up from behind it low over the zone's slope, where one vertical QP is infeasible;
-    # without the climb bridging (climb_max 0) the supervisor goes around (2 attempts); with it
-    # one climb sample restores it. Without the flare floor: with it the plan never gets that
-    # low and no QP is infeasible
+    # run_seed(1, 44): dx -19.3 m, dy -6.4 m. The car's slow speed-up makes the UAV pass it and
+    # come back low over the zone's slope, where one vertical QP is infeasible; without the
+    # climb bridging (climb_max 0) the supervisor goes around (2 attempts); with it one climb
+    # sample restores it. Without the flare floor: with it the plan never gets that low and no
+    # QP is infeasible
     from tools.sim.fixedwing.controllers import EVAL_ZONE
     runs = {}
     for climb_max in (FwSupervisorConfig.climb_max, 0):
         cfg = FwSupervisorConfig(runway_end_m=SC.runway_length_m - SC.stop_margin_m, zone=EVAL_ZONE,
                                  flare_margin=None, climb_max=climb_max)
-        runs[climb_max] = run_fixedwing_landing(SC, "mpc", seed=run_seed(1, 15), plant="model", supervisor=cfg,
+        runs[climb_max] = run_fixedwing_landing(SC, "mpc", seed=run_seed(1, 44), plant="model", supervisor=cfg,
                                                 record=False)
     r = runs[FwSupervisorConfig.climb_max]
     w_td, _, err_max = touchdown_requirements(SC)

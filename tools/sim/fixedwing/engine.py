@@ -78,16 +78,12 @@ MODEL_FOR_PLANT = {"jsbsim": rascal_jsbsim_params()}
 MODEL_BASED = ("mpc", "vhmpc")
 UAV_ACCEL_FOR_PLANT = {}
 X3_MODE = "observer"
-# The car's velocity handed to the controller is the UAV's own (nav) velocity minus the
-# filtered relative one (RTK baseline + Doppler), in both axes, so that the course
-# difference the MPC predicts the lateral motion from is the measured relative lateral
-# velocity; the car's own nav course (0.3 deg error, 75-175 ms old over the link) is not used.
-CAR_VEL_FROM_RELATIVE = True
-# The UAV's autopilot holds its course on the same nav solution the MPC reads (one INS):
-# the truth plant flies chi_cmd - nav error. With the autopilot on the truth course instead,
-# the MPC saw a course that never settled on its command (the 0.3 deg nav error), which
-# through the course model left a steady 0.15-0.3 m lateral offset (measured, --plant model,
-# seed 7 from dx -40, dy 5: dy -0.28 m for 7 s, touchdown 5 s late; 0.0 m with either off).
+# Each vehicle's autopilot holds its course on the same nav solution the MPC reads (one INS
+# per vehicle): the truth plants fly chi_cmd minus their nav course error. With the autopilots
+# on the truth course instead, the MPC saw a course that never settled on its command (the
+# 0.3 deg nav error), which through the course model left a steady 0.15-0.3 m lateral offset
+# (measured, --plant model, seed 7 from dx -40, dy 5: dy -0.28 m for 7 s and the touchdown
+# 3.5 s later, waiting for the plan's 0.3 m landing area; +0.03 m with the autopilots on nav).
 AUTOPILOT_ON_NAV = True
 X3_GAIN = 0.0
 
@@ -179,7 +175,7 @@ def run_fixedwing_landing(sc: FixedWingScenario, controller: str = "mpc", seed: 
     td = None
     contact_before_cut, crashed, runway_violation, go_around = False, False, False, False
     max_car_y = 0.0
-    chi_nav_err = 0.0  # course error of the nav solution the autopilot holds its course on (rad)
+    chi_nav_err = car_chi_err = 0.0  # course errors of the nav solutions the autopilots hold (rad)
     cut_t = None
     for i in range(n_steps + 1):
         t = i * dt
@@ -192,6 +188,8 @@ def run_fixedwing_landing(sc: FixedWingScenario, controller: str = "mpc", seed: 
             vel_car = np.array([cx[2] * math.cos(cx[4]), cx[2] * math.sin(cx[4]), 0.0])
             uplink.send(t, ("gnss", gnss_src.epoch(t, ant_uav, vel_uav, ant_car, vel_car)))
             ev, ea, echi = car_err.next()
+            if AUTOPILOT_ON_NAV:
+                car_chi_err = echi
             uplink.send(t, ("car", _CarNav(t, cx[0], cx[1], cx[2] + ev, cx[3] + ea, cx[4] + echi)))
         for kind, msg in uplink.receive(t):
             if kind == "car":
@@ -241,13 +239,8 @@ def run_fixedwing_landing(sc: FixedWingScenario, controller: str = "mpc", seed: 
             # their own nav errors, while the filtered relative velocity (RTK + Doppler) is
             # much better: the car speed handed to the controller is the UAV's along-track
             # speed minus the relative one, so their difference is the measured closing speed.
-            if CAR_VEL_FROM_RELATIVE:
-                vx_car = v_m * math.cos(gamma_m) * math.cos(chi_m) - rel.vel[0]
-                vy_car = v_m * math.cos(gamma_m) * math.sin(chi_m) - rel.vel[1]
-                v_car, chi_car = math.hypot(vx_car, vy_car), math.atan2(vy_car, vx_car)
-            else:
-                chi_car = car_nav.chi
-                v_car = (v_m * math.cos(gamma_m) * math.cos(chi_m) - rel.vel[0]) / max(math.cos(chi_car), 0.5)
+            chi_car = car_nav.chi
+            v_car = (v_m * math.cos(gamma_m) * math.cos(chi_m) - rel.vel[0]) / max(math.cos(chi_car), 0.5)
             x_h = np.array([rel.pos[0], rel.pos[1], v_m, a_m, chi_m, x3, v_car, car_nav.a, chi_car])
             # the quality the supervisor judges is that of the relative position the controller
             # flies on: the filter's (fixed baselines aid it, Doppler keeps it through a float
@@ -288,7 +281,7 @@ def run_fixedwing_landing(sc: FixedWingScenario, controller: str = "mpc", seed: 
 
         # ---- truth: advance, then contact and safety bookkeeping
         tru = uav_plant.step(float(u_uav[0]), float(u_uav[1]), float(u_uav[2]) - chi_nav_err, dt)
-        car.step(float(u_car[0]), float(u_car[1]), dt)
+        car.step(float(u_car[0]), float(u_car[1]) - car_chi_err, dt)
         cx = car.x
         t = (i + 1) * dt
         dx, dy, h_rel = tru.x - cx[0], tru.y - cx[1], tru.h - roof
