@@ -32,7 +32,7 @@ from .measurements import (MEASUREMENT_TYPES, PACK_LEN, ROWS, ImuSample, Measure
                            vehicle_index)
 from .outputs import FilterOutput, RelativeState, VehicleEstimate
 from .quaternion import quat_exp, quat_multiply, quat_normalize, quat_to_rot, rot_to_euler
-from .kernels import assemble_rows, predict_safe, predict_slots, publish, update_joint
+from .kernels import assemble_rows, predict_into, predict_slots, publish, update_joint
 from .update import MAX_ROWS, gate_thresholds, joseph_update, mahalanobis2, measurement_rows, write_rows
 from .vehicle_model import NE, NX, ProcessNoise, propagate_free, propagate_strapdown
 
@@ -159,7 +159,7 @@ class CooperativeEKF:
     # ------------------------------------------------------------------ prediction
     def _predict(self, dt: float, imu: tuple) -> None:
         """The numpy reference prediction (use_numba=False); the compiled path is
-        kernels.predict_safe, called from _safe_predict."""
+        kernels.predict_into, called from _safe_predict."""
         n_sub = max(1, int(math.ceil(dt / self.cfg.max_substep_s - 1e-9)))
         h = dt / n_sub
         F, Q = self._F, self._Q
@@ -180,7 +180,7 @@ class CooperativeEKF:
         holds the previous state. Returns the IMU tuple actually used."""
         if self.cfg.use_numba:
             # the IMU arrays go straight into the history slot this step will be pushed to,
-            # where a replay finds them (predict_safe clears the flags it had to give up)
+            # where a replay finds them, and the kernel stores the predicted X, P there too
             s = (self._head + 1) % self._nh
             f, w, use = self._hf[s], self._hw[s], self._huse[s]
             a, b = imu
@@ -189,8 +189,8 @@ class CooperativeEKF:
                 f[0], w[0] = a.accel, a.gyro
             if b is not None:
                 f[1], w[1] = b.accel, b.gyro
-            status = predict_safe(self.X, self.P, self._F, self._Q, f, w, use, dt, self.cfg.max_substep_s,
-                                  self._noise_arr, self._X0, self._P0)
+            status = predict_into(self.X, self.P, self._F, self._Q, self._hf, self._hw, self._huse, s, dt,
+                                  self.cfg.max_substep_s, self._noise_arr, self._X0, self._P0, self._hX, self._hP)
             if status == 0:
                 return imu
             if count:
@@ -305,6 +305,7 @@ class CooperativeEKF:
         m = assemble_rows(self.X, pk, nm, t_slot, self._H, self._y, self._R, starts)
         acc = self._acc[:nm]
         status = update_joint(self.X, self.P, self._H, self._R, self._y, m, starts, self._gate_arr, acc)
+        acc = acc.tolist()  # Python bools for the bookkeeping loops
         for j, z in enumerate(meas):
             if not acc[j] and id(z) in new_ids:
                 self.rejected["heading_undefined" if starts[j] == starts[j + 1] else "gate"] += 1
@@ -334,8 +335,9 @@ class CooperativeEKF:
         self._hdt[s] = dt
         self._himu[s] = imu
         self._hmeas[s] = meas
-        np.copyto(self._hX[s], self.X)
-        np.copyto(self._hP[s], self.P)
+        if not self.cfg.use_numba:  # the compiled prediction has stored X, P in the slot already
+            np.copyto(self._hX[s], self.X)
+            np.copyto(self._hP[s], self.P)
         return s
 
     def _slot_age(self, tz: float) -> int:

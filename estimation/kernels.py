@@ -168,6 +168,17 @@ def predict_safe(X, P, F, Q, f, w, use_imu, dt, max_substep, noise, X0, P0):
 
 
 @njit(cache=True)
+def predict_into(X, P, F, Q, hf, hw, huse, s, dt, max_substep, noise, X0, P0, hX, hP):
+    """predict_safe with the IMU stored in history slot s (hf[s], hw[s], huse[s]; the flags it
+    gives up are cleared there), then X, P stored in that slot as well: a filter step's
+    prediction and history push in one call. Returns predict_safe's status."""
+    status = predict_safe(X, P, F, Q, hf[s], hw[s], huse[s], dt, max_substep, noise, X0, P0)
+    hX[s] = X
+    hP[s] = P
+    return status
+
+
+@njit(cache=True)
 def predict_slots(X, P, F, Q, hX, hP, hf, hw, huse, hdt, slots, max_substep, noise, X0, P0, use):
     """Re-predict the history slots `slots` in order (a late-measurement replay): for each,
     predict_safe over its interval hdt[s] with its stored IMU (hf, hw, huse; huse itself is left
