@@ -20,6 +20,7 @@ from control.safety import SafetyZone
 from control.supervisor import BoatCommand, DroneCommand, Mode, Supervisor, SupervisorConfig, SupervisorInput
 from estimation import CooperativeEKF, EkfConfig, HeaveEstimator, VehicleInit
 
+from .blas import single_blas_thread
 from .controllers import EVAL_ZONE, make_controller
 from .gnss_model import ErrorModelGnss
 from .link import Link
@@ -137,7 +138,14 @@ def _heave_prediction(model, tk: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 def run_landing(sc: Scenario, controller: str = "mpc", seed: int = 0, gnss: str = "model",
                 start: Start | None = None, supervisor: SupervisorConfig | None = None,
                 record: bool = True) -> RunResult:
-    """Simulate one landing attempt sequence (with retries) until touchdown, give-up or sc.t_max."""
+    """Simulate one landing attempt sequence (with retries) until touchdown, give-up or sc.t_max
+    (with one BLAS thread, tools.sim.blas)."""
+    with single_blas_thread():
+        return _run_landing(sc, controller, seed, gnss, start, supervisor, record)
+
+
+def _run_landing(sc: Scenario, controller: str, seed: int, gnss: str, start: Start | None,
+                 supervisor: SupervisorConfig | None, record: bool) -> RunResult:
     wall0, cpu0 = time.perf_counter(), time.process_time()
     rng = np.random.default_rng(seed)
     env_rng, sens_rng, link_rng, gnss_rng = (np.random.default_rng(s) for s in rng.integers(0, 2**63, 4))
