@@ -158,6 +158,7 @@ class StageIPM:
         self._mask = None
         self._model_val = {}
         self._dyn_key = self._cost_key = self._slack_key = None
+        self._bounds_val = None
         _compile()
 
     def _rows(self, cache: dict, glb, gub, slack_of_row, ns, ulb, uub):
@@ -209,11 +210,7 @@ class StageIPM:
         c = np.zeros((N, nx)) if c is None else _stage_view(c, N, (nx,), "c")
         xr = _stage_view(x_ref, N + 1, (nx,), "x_ref")
         ur = _stage_view(u_ref, N, (nu,), "u_ref")
-        ulb = _stage_view(u_lb, N, (nu,), "u_lb") / us
-        uub = _stage_view(u_ub, N, (nu,), "u_ub") / us
-        e = self.row_scale
-        glb = (np.full((N, ng), -np.inf) if g_lb is None else _stage_view(g_lb, N, (ng,), "g_lb")) / e
-        gub = (np.full((N, ng), np.inf) if g_ub is None else _stage_view(g_ub, N, (ng,), "g_ub")) / e
+        ulb, uub, rows_of = self._bounds(model, u_lb, u_ub, g_lb, g_ub)
         # linear cost terms of the scaled problem (x = xs x~, u = us u~)
         qx = np.empty((N + 1, nx))
         qx[:N] = -2 * np.einsum("kij,kj->ki", Qs, xr[:N])
@@ -227,13 +224,11 @@ class StageIPM:
         converged, iters, status = True, 0, 0
         C = np.ascontiguousarray
         if len(model["index"]) == 1:  # one subsystem with everything: no slicing
-            part, (xi, ui, gi, si, sor) = model["parts"][0], model["index"][0]
-            rows = self._rows(part["rows"], glb, gub, sor, si.size, ulb, uub)
-            X, U, S, st, it = self._kernel(part, rows, C(ct), qx, C(qu), x0t, C(U0), warm)
+            part = model["parts"][0]
+            X, U, S, st, it = self._kernel(part, rows_of[0], C(ct), qx, C(qu), x0t, C(U0), warm)
             names = {0: "solved", 1: "iteration limit", 2: "Newton matrix not positive definite"}
             return IPMResult(X * xs, U * us, S * self.row_scale[sq.soft_idx], st == 0, int(it), names[int(st)])
-        for part, (xi, ui, gi, si, sor) in zip(model["parts"], model["index"]):
-            rows = self._rows(part["rows"], glb[:, gi], gub[:, gi], sor, si.size, ulb[:, ui], uub[:, ui])
+        for part, (xi, ui, gi, si, sor), rows in zip(model["parts"], model["index"], rows_of):
             Xc, Uc, Sc, st, it = self._kernel(part, rows, C(ct[:, xi]), C(qx[:, xi]), C(qu[:, ui]),
                                               C(x0t[xi]), C(U0[:, ui]), warm)
             X[:, xi], U[:, ui], S[:, si] = Xc, Uc, Sc
@@ -242,6 +237,29 @@ class StageIPM:
             status = max(status, int(st))
         names = {0: "solved", 1: "iteration limit", 2: "Newton matrix not positive definite"}
         return IPMResult(X * xs, U * us, S * self.row_scale[sq.soft_idx], bool(converged), iters, names[status])
+
+    def _bounds(self, model, u_lb, u_ub, g_lb, g_ub):
+        """Scaled input bounds (N, nu) and each subsystem's rows (_rows); kept while the bounds
+        as given are unchanged (the horizontal MPC's are the same every sample)."""
+        key = tuple(None if b is None else (np.shape(b), np.asarray(b, float).tobytes())
+                    for b in (u_lb, u_ub, g_lb, g_ub))
+        hit = self._bounds_val
+        if hit is not None and hit[0] == key and hit[1] is model["index"]:
+            return hit[2:]
+        N, nu, ng, us = self.lay.N, self.lay.nu, self.sq.G.shape[0], self.us
+        ulb = _stage_view(u_lb, N, (nu,), "u_lb") / us
+        uub = _stage_view(u_ub, N, (nu,), "u_ub") / us
+        e = self.row_scale
+        glb = (np.full((N, ng), -np.inf) if g_lb is None else _stage_view(g_lb, N, (ng,), "g_lb")) / e
+        gub = (np.full((N, ng), np.inf) if g_ub is None else _stage_view(g_ub, N, (ng,), "g_ub")) / e
+        if len(model["index"]) == 1:
+            (_, _, _, si, sor), = model["index"]
+            rows_of = [self._rows(model["parts"][0]["rows"], glb, gub, sor, si.size, ulb, uub)]
+        else:
+            rows_of = [self._rows(part["rows"], glb[:, gi], gub[:, gi], sor, si.size, ulb[:, ui], uub[:, ui])
+                       for part, (xi, ui, gi, si, sor) in zip(model["parts"], model["index"])]
+        self._bounds_val = (key, model["index"], ulb, uub, rows_of)
+        return ulb, uub, rows_of
 
     def reset_warm_start(self):
         for part in self._model_val.get("parts", []):
