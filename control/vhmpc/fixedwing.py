@@ -34,6 +34,11 @@ from ..vertical import fixedwing_vertical_config
 from .outer import VHConfig, VHMPC, initial_horizon
 
 POSITION_WEIGHT = 1e-3  # dx, dy: a token weight (stabilizable DARE); the rendezvous is the terminal set
+# dx, dy weight of the hand-over LQR (the tail flown after the rendezvous, self.base): the
+# fixed-horizon MPC's 5 (thesis 7.5). With fw_horizontal_config's 1 against its course weights
+# 30 / 100 the hand-over let the relative position drift 0.3-0.5 m during the last seconds on
+# JSBSim (seed 3, 300 starts: 2 touchdowns off the landing area; 0 with 5).
+HANDOVER_POSITION_WEIGHT = 5.0
 # Linearization speeds are rounded to this grid (m/s), so that a stage whose predicted speed
 # moved by less keeps its model and its factors. The model error this adds to h' = v gamma is
 # at most 0.025 m/s * 0.17 rad * 0.4 s = 2 mm per step, inside the w_max tightening (5 cm).
@@ -84,9 +89,11 @@ class FixedWingVHController:
         full = fw_ugv_horizontal_continuous(s.fw, s.ugv, v0=s.v_ref)
         self.h_model = m = fw_ugv_horizontal_reduced(c2d_zoh(full, s.dt))
         hc = fw_horizontal_config(s)
+        Q = np.array(hc.Q, float)
+        hc.Q = Q.copy()
+        hc.Q[0, 0] = hc.Q[1, 1] = HANDOVER_POSITION_WEIGHT
         self.base = HorizontalMPC(m, hc)  # its LQR terminal set: the hand-over after the rendezvous
         self.r = np.array([0.0, 0.0, s.v_ref, 0.0])
-        Q = np.array(hc.Q, float)
         Q[0, 0] = Q[1, 1] = POSITION_WEIGHT
         R = np.array(hc.R, float)
         lqr = dlqr(m.A, m.B, Q, R)

@@ -225,7 +225,7 @@ def c1_course_response(rec: StepRecord, k=(THESIS_C1["k1"], THESIS_C1["k2"], THE
 
 # --- the course model the model-based controllers use on the JSBSim plant ------------------
 # Why: the thesis' C.1 values describe the FlightGear autopilot; on this JSBSim autopilot they
-# give 0.12 rad rms course error on the identification doublet (0.02 rad refitted), and the MPC
+# give 0.10 rad rms course error on the identification doublet (0.011 rad refitted), and the MPC
 # planning with them drives the landing into a +-2..5 m lateral limit cycle (measured, 4 of 4
 # starts aborted). The speed and flight-path-angle responses match C.1 closely (see identify()),
 # so only the course parameters are replaced, as thesis 7.3 did for its FlightGear autopilots.
