@@ -56,8 +56,8 @@ def fw_horizontal_config(s: FixedWingSetup) -> HorizontalConfig:
     # limit-cycled at a 1.6 s period (+-2 m, measured: 6 of 10 starts into the danger zone).
     # The heavier weights keep the lateral loop well inside the band where the identified
     # course model holds, and a car's steering at speed gentle (JSBSim, seed 3, 30 starts,
-    # first attempt: 63 % at 10/10 with the autopilot before its yaw-damper retune, 97 % with
-    # it; 100 % at 30/100 with either; the identified model: 100 % at both).
+    # fixed-horizon MPC, first attempt: 60 % / 63 % at 10/10 with the autopilot before / after
+    # its yaw-damper retune, 100 % at 30/100 with either).
     return HorizontalConfig(N=s.N, Q=np.diag([1, 1, 1, 0.1, 1, 0.1, 1, 0.1, 10.0]), R=np.diag(COURSE_R),
                             H=H, G=G, g_lb=np.array([s.v_min, -a, 0.0, -a]), g_ub=np.array([s.v_max, a, s.v_max, a]),
                             soft=np.ones(4, bool), u_lb=np.array([-a, -s.course_limit, -a, -s.course_limit]),
