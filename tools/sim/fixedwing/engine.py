@@ -22,6 +22,7 @@ import numpy as np
 from control.supervisor import Event, Mode
 from control.supervisor_fw import FixedWingSupervisor, FwSupervisorConfig, FwSupervisorInput, vertical_config
 
+from ..blas import single_blas_thread
 from ..engine import VIOLATION_TOL_M, RunResult, Start
 from ..gnss_model import ErrorModelGnss
 from ..link import Link
@@ -124,9 +125,16 @@ def run_fixedwing_landing(sc: FixedWingScenario, controller: str = "mpc", seed: 
                           start: Start | None = None, plant: str | None = None,
                           supervisor: FwSupervisorConfig | None = None, record: bool = True) -> FwRunResult:
     """Simulate one landing (with go-arounds and retries) until touchdown, give-up or sc.t_max.
-    plant: 'model', 'jsbsim' or 'auto' (default: the scenario's)."""
+    plant: 'model', 'jsbsim' or 'auto' (default: the scenario's). One BLAS thread while it runs
+    (tools.sim.blas)."""
     if gnss != "model":
         raise ValueError(f"fixedwing-car supports the error-model GNSS only (--gnss model), got {gnss!r}")
+    with single_blas_thread():
+        return _run_fixedwing_landing(sc, controller, seed, start, plant, supervisor, record)
+
+
+def _run_fixedwing_landing(sc: FixedWingScenario, controller: str, seed: int, start: Start | None,
+                           plant: str | None, supervisor: FwSupervisorConfig | None, record: bool) -> FwRunResult:
     wall0, cpu0 = time.perf_counter(), time.process_time()
     rng = np.random.default_rng(seed)
     nav_rng, link_rng, gnss_rng = (np.random.default_rng(s) for s in rng.integers(0, 2**63, 3))
@@ -309,7 +317,7 @@ def run_fixedwing_landing(sc: FixedWingScenario, controller: str = "mpc", seed: 
             break
     landed = td is not None and not crashed and not go_around
     return FwRunResult(
-        seed=seed, start=start, controller=controller, gnss_mode=gnss, landed=landed,
+        seed=seed, start=start, controller=controller, gnss_mode="model", landed=landed,
         attempts=1 + sup.retries, aborts=sup.aborts, climbs=sup.climbs, pauses=sup.pauses,
         abort_reasons=sup.abort_reasons,
         touchdown_t=td[0] if landed else None, touchdown_vz=td[1] if landed else None,
