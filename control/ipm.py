@@ -164,9 +164,8 @@ class StageIPM:
     def _rows(self, cache: dict, glb, gub, slack_of_row, ns, ulb, uub):
         """One-sided rows (stage, G row, sign, slack, input, sign, rhs), all scaled:
         glb/gub (N, ng) for stages 1..N, ulb/uub (N, nu) for stages 0..N-1. The index part
-        depends only on which bounds are finite and is kept in ``cache``."""
-        if _same(cache.get("bounds"), (glb, gub, ulb, uub)):
-            return cache["out"]  # the horizontal MPC's bounds are the same every sample
+        depends only on which bounds are finite and is kept in ``cache`` (unchanged bounds
+        do not get here: _bounds keeps the result)."""
         fin = (np.isfinite(glb), np.isfinite(gub), np.isfinite(ulb), np.isfinite(uub))
         key = b"".join(np.packbits(f).tobytes() for f in fin)
         if cache.get("key") != key:
@@ -191,9 +190,7 @@ class StageIPM:
             cache["key"] = key
         gl, gu, n_s, ul, uu = cache["gather"]
         d = np.concatenate([glb[gl], -gub[gu], np.zeros(n_s), ulb[ul], -uub[uu]])
-        cache["bounds"] = tuple(np.array(b, copy=True) for b in (glb, gub, ulb, uub))
-        cache["out"] = cache["rows"] + (d,)
-        return cache["out"]
+        return cache["rows"] + (d,)
 
     def solve(self, x0, As, Bs, c, Qs, R, QN, x_ref, u_ref, u_lb, u_ub, g_lb, g_ub, slack_l1, slack_l2,
               U_start=None, warm: bool = True) -> IPMResult:

@@ -122,27 +122,29 @@ def _propagate_cov(F, P, Q):
     Same result as the dense form to round-off (the EKF tests compare it with the numpy path)."""
     n = P.shape[0]
     G = P.copy()  # F P
-    for o in (0, 15):
-        for r in range(o, o + 9):
-            for k in range(o + 3, o + 15):
-                e = F[r, k]
-                if e != 0.0 and k != r:  # the identity is G's / GT's own row
-                    for i in range(n):
-                        G[r, i] += e * P[k, i]
+    _add_offdiag_rows(F, P, G)
     GT = np.ascontiguousarray(G.T)  # rows of G^T: the columns of F P
     for r in range(n):
         for i in range(n):
             P[r, i] = GT[r, i]
+    _add_offdiag_rows(F, GT, P)  # F (F P)^T
+    for r in range(n):
+        for i in range(n):
+            P[r, i] += Q[r, i]
+
+
+@njit(cache=True)
+def _add_offdiag_rows(F, src, dst):
+    """dst += (F - I) src over the nonzero block of F that _propagate_cov describes (dst
+    already holds I src)."""
+    n = src.shape[1]
     for o in (0, 15):
         for r in range(o, o + 9):
             for k in range(o + 3, o + 15):
                 e = F[r, k]
-                if e != 0.0 and k != r:  # the identity is G's / GT's own row
+                if e != 0.0 and k != r:  # the identity is dst's own row
                     for i in range(n):
-                        P[r, i] += e * GT[k, i]
-    for r in range(n):
-        for i in range(n):
-            P[r, i] += Q[r, i]
+                        dst[r, i] += e * src[k, i]
 
 
 @njit(cache=True)

@@ -16,58 +16,41 @@ TOUCHDOWN_ERR_MAX = 0.3   # m, horizontal (requirement)
 def run_seeds(sc: Scenario, controller: str, seed: int, runs: int, gnss: str = "model", progress=None,
               record: bool = True, jobs: int = 1) -> list[RunResult]:
     """Run `runs` landings; run k uses seed (seed * 100003 + k) so a run is reproducible alone.
-
-    jobs > 1: that many worker processes share the runs (parallel_runs). Every run depends on its own seed
-    only, so the results (returned in run order) are those of jobs = 1; progress is called
-    as runs finish."""
-    seeds = [run_seed(seed, k) for k in range(runs)]
-    if jobs < 1:
-        raise ValueError(f"jobs must be >= 1, got {jobs}")
-    if jobs == 1 or runs == 1:
-        out = []
-        for s in seeds:
-            out.append(run_landing(sc, controller, seed=s, gnss=gnss, record=record))
-            if progress is not None:
-                progress(out[-1])
-        return out
-    return parallel_runs(run_landing, [((sc, controller), dict(seed=s, gnss=gnss, record=record)) for s in seeds],
-                         jobs, progress)
+    jobs > 1: that many worker processes share the runs (run_calls), same results."""
+    return run_calls(run_landing, [((sc, controller), dict(seed=run_seed(seed, k), gnss=gnss, record=record))
+                                   for k in range(runs)], jobs, progress)
 
 
-def parallel_runs(fn, calls: list[tuple[tuple, dict]], jobs: int, progress=None) -> list:
-    """fn(*args, **kwargs) for each (args, kwargs) of calls in `jobs` worker processes,
-    results in the order of calls.
+def run_calls(fn, calls: list[tuple[tuple, dict]], jobs: int = 1, progress=None) -> list:
+    """fn(*args, **kwargs) for each (args, kwargs) of calls, results in the order of calls;
+    progress(result) as each finishes. jobs > 1: in that many worker processes (every run
+    depends on its own seed only, so the results are those of jobs = 1).
 
     Workers are forked where the platform can (Linux): they inherit the imported modules
     and the compiled numba kernels, so a pool starts in ~0.05 s; spawned workers (macOS,
-    Windows) re-import everything and load numba's cache first (measured 3-6 s per pool,
-    more than a whole 20-run Monte Carlo gains on 2 cores)."""
+    Windows) re-import everything and load numba's cache first (measured 3-6 s per pool).
+    Each run limits BLAS to one thread itself (tools.sim.blas)."""
+    if jobs < 1:
+        raise ValueError(f"jobs must be >= 1, got {jobs}")
+    if jobs == 1 or len(calls) <= 1:
+        out = []
+        for a, kw in calls:
+            out.append(fn(*a, **kw))
+            if progress is not None:
+                progress(out[-1])
+        return out
     import multiprocessing as mp
-    import os
     from concurrent.futures import ProcessPoolExecutor, as_completed
 
     out = [None] * len(calls)
     method = "fork" if "fork" in mp.get_all_start_methods() else "spawn"
-    # one BLAS/OpenMP thread per spawned worker: the workers are the parallelism
-    saved = {k: os.environ.get(k) for k in _THREAD_VARS}
-    os.environ.update({k: "1" for k in _THREAD_VARS})
-    try:
-        with ProcessPoolExecutor(max_workers=min(jobs, len(calls)), mp_context=mp.get_context(method)) as ex:
-            futures = {ex.submit(fn, *a, **kw): i for i, (a, kw) in enumerate(calls)}
-            for f in as_completed(futures):
-                out[futures[f]] = f.result()
-                if progress is not None:
-                    progress(out[futures[f]])
-    finally:
-        for k, v in saved.items():
-            if v is None:
-                os.environ.pop(k, None)
-            else:
-                os.environ[k] = v
+    with ProcessPoolExecutor(max_workers=min(jobs, len(calls)), mp_context=mp.get_context(method)) as ex:
+        futures = {ex.submit(fn, *a, **kw): i for i, (a, kw) in enumerate(calls)}
+        for f in as_completed(futures):
+            out[futures[f]] = f.result()
+            if progress is not None:
+                progress(out[futures[f]])
     return out
-
-
-_THREAD_VARS = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS", "NUMBA_NUM_THREADS")
 
 
 def run_seed(seed: int, k: int) -> int:

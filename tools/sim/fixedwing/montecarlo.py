@@ -7,7 +7,7 @@ import math
 
 import numpy as np
 
-from ..montecarlo import _f, parallel_runs, run_record, run_seed, summarize
+from ..montecarlo import _f, run_calls, run_record, run_seed, summarize
 from .controllers import EVAL_ZONE, fw_setup
 from .engine import FwRunResult, run_fixedwing_landing
 from .scenario import FixedWingScenario
@@ -25,18 +25,9 @@ def run_fw_seeds(sc: FixedWingScenario, controller: str, seed: int, runs: int, p
                  progress=None, record: bool = True, jobs: int = 1) -> list[FwRunResult]:
     """`runs` landings; run k uses seed run_seed(seed, k), as the quad-boat Monte Carlo
     (jobs > 1: shared by that many worker processes, same results)."""
-    if jobs < 1:
-        raise ValueError(f"jobs must be >= 1, got {jobs}")
-    seeds = [run_seed(seed, k) for k in range(runs)]
-    if jobs > 1 and runs > 1:
-        return parallel_runs(run_fixedwing_landing, [((sc, controller), dict(seed=s, plant=plant, record=record))
-                                                     for s in seeds], jobs, progress)
-    out = []
-    for s in seeds:
-        out.append(run_fixedwing_landing(sc, controller, seed=s, plant=plant, record=record))
-        if progress is not None:
-            progress(out[-1])
-    return out
+    return run_calls(run_fixedwing_landing, [((sc, controller), dict(seed=run_seed(seed, k), plant=plant,
+                                                                     record=record)) for k in range(runs)],
+                     jobs, progress)
 
 
 def summarize_fw(sc: FixedWingScenario, results: list[FwRunResult], wall_s: float | None = None) -> dict:
