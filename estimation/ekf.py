@@ -32,7 +32,7 @@ from .measurements import (MEASUREMENT_TYPES, PACK_LEN, ROWS, ImuSample, Measure
                            vehicle_index)
 from .outputs import FilterOutput, RelativeState, VehicleEstimate
 from .quaternion import quat_exp, quat_multiply, quat_normalize, quat_to_rot, rot_to_euler
-from .kernels import assemble_rows, predict_into, predict_slots, publish, update_joint
+from .kernels import MODE_ACCEL, MODE_FREE, MODE_IMU, assemble_rows, predict_into, predict_slots, publish, update_joint
 from .update import MAX_ROWS, gate_thresholds, joseph_update, mahalanobis2, measurement_rows, write_rows
 from .vehicle_model import NE, NX, ProcessNoise, propagate_free, propagate_strapdown
 
@@ -118,7 +118,7 @@ class CooperativeEKF:
         self.other = 1 - self.own
         self.noise = (config.noise_drone, config.noise_boat)
         self._noise_arr = np.array([[n.accel_nd, n.gyro_nd, n.accel_bias_rw, n.gyro_bias_rw, n.free_accel_nd,
-                                     n.free_rot_nd] for n in self.noise])
+                                     n.free_rot_nd, n.known_accel_nd] for n in self.noise])
         self._gate = gate_thresholds(config.gate_prob)
         self._gate_arr = np.array([-1.0] + [self._gate[d] for d in range(1, 7)])
         self.X = np.stack([drone.nominal(), boat.nominal()])  # (2, 16)
@@ -149,8 +149,8 @@ class CooperativeEKF:
         self._himu: list = [None] * nh
         self._hf = np.zeros((nh, 2, 3))  # the IMU samples of each slot for the compiled replay
         self._hw = np.zeros((nh, 2, 3))
-        self._huse = np.zeros((nh, 2), dtype=np.bool_)
-        self._use_tmp = np.zeros(2, dtype=np.bool_)
+        self._huse = np.zeros((nh, 2), dtype=np.int8)  # kernels.MODE_* of each vehicle per slot
+        self._use_tmp = np.zeros(2, dtype=np.int8)
         self._hmeas: list = [[] for _ in range(nh)]
         self._nh = nh
         self._head = -1  # slot of the newest step
@@ -159,17 +159,19 @@ class CooperativeEKF:
     # ------------------------------------------------------------------ prediction
     def _predict(self, dt: float, imu: tuple) -> None:
         """The numpy reference prediction (use_numba=False); the compiled path is
-        kernels.predict_into, called from _safe_predict."""
+        kernels.predict_into, called from _safe_predict. imu: per vehicle an ImuSample, a known
+        acceleration (3,) ENU m/s^2, or None (free model)."""
         n_sub = max(1, int(math.ceil(dt / self.cfg.max_substep_s - 1e-9)))
         h = dt / n_sub
         F, Q = self._F, self._Q
         for _ in range(n_sub):
             for i in (0, 1):
                 sl = slice(NE * i, NE * (i + 1))
-                if imu[i] is not None:
-                    propagate_strapdown(self.X[i], imu[i].accel, imu[i].gyro, h, self.noise[i], F[sl, sl], Q[sl, sl])
+                u = imu[i]
+                if isinstance(u, ImuSample):
+                    propagate_strapdown(self.X[i], u.accel, u.gyro, h, self.noise[i], F[sl, sl], Q[sl, sl])
                 else:
-                    propagate_free(self.X[i], h, self.noise[i], F[sl, sl], Q[sl, sl])
+                    propagate_free(self.X[i], h, self.noise[i], F[sl, sl], Q[sl, sl], accel=u)
             P = F @ self.P @ F.T
             P += Q
             self.P = P
@@ -183,12 +185,15 @@ class CooperativeEKF:
             # where a replay finds them, and the kernel stores the predicted X, P there too
             s = (self._head + 1) % self._nh
             f, w, use = self._hf[s], self._hw[s], self._huse[s]
-            a, b = imu
-            use[0], use[1] = a is not None, b is not None
-            if a is not None:
-                f[0], w[0] = a.accel, a.gyro
-            if b is not None:
-                f[1], w[1] = b.accel, b.gyro
+            for i, u in enumerate(imu):
+                if u is None:
+                    use[i] = MODE_FREE
+                elif isinstance(u, ImuSample):
+                    use[i] = MODE_IMU
+                    f[i], w[i] = u.accel, u.gyro
+                else:
+                    use[i] = MODE_ACCEL
+                    f[i] = u
             status = predict_into(self.X, self.P, self._F, self._Q, self._hf, self._hw, self._huse, s, dt,
                                   self.cfg.max_substep_s, self._noise_arr, self._X0, self._P0, self._hX, self._hP)
             if status == 0:
@@ -222,6 +227,20 @@ class CooperativeEKF:
             self.rejected[f"imu_{name}_out_of_range"] += 1
             return None
         return imu
+
+    def _check_accel(self, accel, name: str):
+        """A known acceleration (3,) ENU m/s^2 as a float array, None when absent or refused
+        (counted: a non-finite or implausible one is a fault upstream, not motion)."""
+        if accel is None:
+            return None
+        try:
+            a = np.asarray(accel, dtype=float).reshape(3)
+        except (TypeError, ValueError):
+            raise ValueError(f"accel_{name} must be 3 numbers (ENU m/s^2) or None, got {accel!r}") from None
+        if not (np.isfinite(a).all() and float(np.abs(a).max()) <= MAX_ACCEL):
+            self.rejected[f"accel_{name}_out_of_range"] += 1
+            return None
+        return a
 
     # ------------------------------------------------------------------ update
     def _update(self, t_slot: float, meas: list, new_ids: set) -> None:
@@ -401,11 +420,14 @@ class CooperativeEKF:
 
     # ------------------------------------------------------------------ public
     def step(self, t: float, imu_drone: Optional[ImuSample] = None, imu_boat: Optional[ImuSample] = None,
-             measurements: Iterable[Measurement] = ()) -> None:
+             measurements: Iterable[Measurement] = (), accel_drone=None, accel_boat=None) -> None:
         """Advance the filter to time t (s) and apply the measurements that arrived.
 
         imu_drone / imu_boat: the IMU sample held over (t_prev, t] for that vehicle, or None to
-        use the free model. measurements: any subset (including none) of GnssFix,
+        use the free model. accel_drone / accel_boat: for a vehicle without an IMU sample, its
+        known acceleration over the step (ENU m/s^2, e.g. the response to the commands the
+        drone sent the boat), predicted with ProcessNoise.known_accel_nd; ignored when that
+        vehicle's IMU sample is given. measurements: any subset (including none) of GnssFix,
         RelativeBaseline, HeightFix, HeadingFix, SharedState, each stamped with the time it
         was taken. Raises ValueError for a non-finite or non-increasing t or wrong input types;
         late / future / outlier measurements are counted in `rejected` instead."""
@@ -418,7 +440,11 @@ class CooperativeEKF:
         if not t > self.t:
             raise ValueError(f"step time {t!r} is not after the filter time {self.t!r} (non-monotonic)")
         t_prev = self.t
-        imu = (self._check_imu(imu_drone, t_prev, t, "drone"), self._check_imu(imu_boat, t_prev, t, "boat"))
+        imu = [self._check_imu(imu_drone, t_prev, t, "drone"), self._check_imu(imu_boat, t_prev, t, "boat")]
+        for i, (a, name) in enumerate(((accel_drone, "drone"), (accel_boat, "boat"))):
+            if imu[i] is None:
+                imu[i] = self._check_accel(a, name)
+        imu = tuple(imu)
         now, late = [], []
         for z in measurements:
             if not isinstance(z, MEASUREMENT_TYPES):

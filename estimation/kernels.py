@@ -13,8 +13,12 @@ import math
 import numpy as np
 from numba import njit
 
-# noise row layout: accel_nd, gyro_nd, accel_bias_rw, gyro_bias_rw, free_accel_nd, free_rot_nd
+# noise row layout: accel_nd, gyro_nd, accel_bias_rw, gyro_bias_rw, free_accel_nd, free_rot_nd,
+# known_accel_nd
 G = -9.80665
+# per-vehicle prediction mode of a step (int8): constant velocity, strapdown on the vehicle's IMU,
+# or constant velocity plus a known acceleration (e.g. what the commands sent to it imply)
+MODE_FREE, MODE_IMU, MODE_ACCEL = 0, 1, 2
 
 
 @njit(cache=True)
@@ -54,10 +58,11 @@ def _qmul_exp(q, v, left):
 
 
 @njit(cache=True)
-def predict_joint(X, P, F, Q, f, w, use_imu, dt, noise):
+def predict_joint(X, P, F, Q, f, w, mode, dt, noise):
     """Advance the (2, 16) nominal state X and the 30x30 covariance P by dt (s), in place.
-    f, w: (2, 3) IMU specific force / rate (FLU); use_imu: (2,) bool (False: free model);
-    noise: (2, 6) rows as ProcessNoise. F, Q: 30x30 work arrays."""
+    mode: (2,) per vehicle, MODE_FREE / MODE_IMU (f, w: IMU specific force / rate, FLU) /
+    MODE_ACCEL (f: known acceleration, ENU m/s^2; w unused); noise: (2, 7) rows as
+    ProcessNoise. F, Q: 30x30 work arrays."""
     F[:, :] = 0.0
     Q[:, :] = 0.0
     R = np.empty((3, 3))
@@ -68,7 +73,7 @@ def predict_joint(X, P, F, Q, f, w, use_imu, dt, noise):
             F[o + k, o + k] = 1.0
         for k in range(3):
             F[o + k, o + 3 + k] = dt
-        if use_imu[i]:
+        if mode[i] == MODE_IMU:
             _rot(x[6:10], R)
             fb0, fb1, fb2 = f[i, 0] - x[10], f[i, 1] - x[11], f[i, 2] - x[12]
             a0 = R[0, 0] * fb0 + R[0, 1] * fb1 + R[0, 2] * fb2
@@ -95,6 +100,14 @@ def predict_joint(X, P, F, Q, f, w, use_imu, dt, noise):
             qg = noise[i, 1] ** 2
             qba = noise[i, 2] ** 2 * dt
             qbg = noise[i, 3] ** 2 * dt
+        elif mode[i] == MODE_ACCEL:
+            for k in range(3):
+                x[k] += x[3 + k] * dt + 0.5 * dt * dt * f[i, k]
+                x[3 + k] += f[i, k] * dt
+            qa = noise[i, 6] ** 2
+            qg = noise[i, 5] ** 2
+            qba = 0.0
+            qbg = 0.0
         else:
             for k in range(3):
                 x[k] += x[3 + k] * dt
@@ -148,11 +161,11 @@ def _add_offdiag_rows(F, src, dst):
 
 
 @njit(cache=True)
-def predict_safe(X, P, F, Q, f, w, use_imu, dt, max_substep, noise, X0, P0):
+def predict_safe(X, P, F, Q, f, w, mode, dt, max_substep, noise, X0, P0):
     """Advance X, P by dt s in ceil(dt / max_substep) predict_joint steps, never leaving a
     non-finite X or P (the compiled form of CooperativeEKF._safe_predict: one call per filter
     step instead of a Python-level copy / errstate / finiteness round). On overflow X, P are
-    restored and the free model (use_imu all False, set in place) is tried; failing that they
+    restored and the free model (mode all MODE_FREE, set in place) is tried; failing that they
     are held. X0, P0: work arrays shaped like X, P. Returns 0 (as asked), 1 (free model) or 2 (held)."""
     n_sub = max(1, int(math.ceil(dt / max_substep - 1e-9)))
     h = dt / n_sub
@@ -160,18 +173,18 @@ def predict_safe(X, P, F, Q, f, w, use_imu, dt, max_substep, noise, X0, P0):
     P0[:, :] = P
     for attempt in range(2):
         for _ in range(n_sub):
-            predict_joint(X, P, F, Q, f, w, use_imu, h, noise)
+            predict_joint(X, P, F, Q, f, w, mode, h, noise)
         if np.all(np.isfinite(X)) and np.all(np.isfinite(P)):
             return attempt
         X[:, :] = X0
         P[:, :] = P0
-        use_imu[:] = False
+        mode[:] = MODE_FREE
     return 2
 
 
 @njit(cache=True)
 def predict_into(X, P, F, Q, hf, hw, huse, s, dt, max_substep, noise, X0, P0, hX, hP):
-    """predict_safe with the IMU stored in history slot s (hf[s], hw[s], huse[s]; the flags it
+    """predict_safe with the inputs stored in history slot s (hf[s], hw[s], huse[s]; the modes it
     gives up are cleared there), then X, P stored in that slot as well: a filter step's
     prediction and history push in one call. Returns predict_safe's status."""
     status = predict_safe(X, P, F, Q, hf[s], hw[s], huse[s], dt, max_substep, noise, X0, P0)
@@ -183,8 +196,8 @@ def predict_into(X, P, F, Q, hf, hw, huse, s, dt, max_substep, noise, X0, P0, hX
 @njit(cache=True)
 def predict_slots(X, P, F, Q, hX, hP, hf, hw, huse, hdt, slots, max_substep, noise, X0, P0, use):
     """Re-predict the history slots `slots` in order (a late-measurement replay): for each,
-    predict_safe over its interval hdt[s] with its stored IMU (hf, hw, huse; huse itself is left
-    as recorded), then store X, P in hX[s], hP[s]. use: (2,) bool work array."""
+    predict_safe over its interval hdt[s] with its stored inputs (hf, hw, huse; huse itself is
+    left as recorded), then store X, P in hX[s], hP[s]. use: (2,) int8 work array."""
     for s in slots:
         use[:] = huse[s]
         predict_safe(X, P, F, Q, hf[s], hw[s], use, hdt[s], max_substep, noise, X0, P0)

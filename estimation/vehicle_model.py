@@ -9,7 +9,10 @@ which is why a 4-element quaternion state (thesis 6.2.2) becomes 3 covariance ro
 Two propagation models:
 * strapdown (IMU available): v' = R(q)(f - b_a) + g, q' = q ⊗ (ω - b_g) (thesis 2.4 kinematics);
 * free (no IMU for this vehicle this step, e.g. the other vehicle when only its broadcast state
-  arrives): constant velocity and attitude driven by white acceleration / rotation noise.
+  arrives): constant velocity and attitude driven by white acceleration / rotation noise, or,
+  when the vehicle's acceleration is known (the drone knows the speed and course commands it
+  sends the boat, and the boat's response to them), that acceleration plus a smaller white
+  noise for the model error.
 """
 
 from __future__ import annotations
@@ -37,6 +40,10 @@ class ProcessNoise:
     rad/s/sqrt(Hz); accel_bias_rw: m/s^3/sqrt(Hz); gyro_bias_rw: rad/s^2/sqrt(Hz);
     free_accel_nd / free_rot_nd: white acceleration (m/s^2/sqrt(Hz)) and rotation-rate
     (rad/s/sqrt(Hz)) noise of the free model used when no IMU sample is available.
+    known_accel_nd: white acceleration (m/s^2/sqrt(Hz)) about a known acceleration given to
+    the free model: the error of predicting the vehicle from its commands (command delay and
+    loss, an unmodelled current or wave push). 0.3 covers a boat's 0.1-0.3 m/s^2 of
+    unpredicted surge/sway; 1.0 for free_accel_nd covers its commanded manoeuvres themselves.
     """
 
     accel_nd: float = 0.02
@@ -45,9 +52,11 @@ class ProcessNoise:
     gyro_bias_rw: float = 1e-5
     free_accel_nd: float = 1.0
     free_rot_nd: float = 0.05
+    known_accel_nd: float = 0.3
 
     def __post_init__(self):
-        for name in ("accel_nd", "gyro_nd", "accel_bias_rw", "gyro_bias_rw", "free_accel_nd", "free_rot_nd"):
+        for name in ("accel_nd", "gyro_nd", "accel_bias_rw", "gyro_bias_rw", "free_accel_nd", "free_rot_nd",
+                     "known_accel_nd"):
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0.0):
                 raise ValueError(f"ProcessNoise.{name} must be a finite number >= 0, got {v!r}")
@@ -88,15 +97,25 @@ def propagate_strapdown(x: np.ndarray, f_meas: np.ndarray, w_meas: np.ndarray, d
     Q[EBG, EBG] = np.eye(3) * (noise.gyro_bias_rw ** 2 * dt)
 
 
-def propagate_free(x: np.ndarray, dt: float, noise: ProcessNoise, F: np.ndarray, Q: np.ndarray) -> None:
+def propagate_free(x: np.ndarray, dt: float, noise: ProcessNoise, F: np.ndarray, Q: np.ndarray,
+                   accel: np.ndarray | None = None) -> None:
     """Constant-velocity / constant-attitude step of `x` (16,) by `dt` s, in place; F, Q as in
-    propagate_strapdown. Biases are held (no IMU is being corrected)."""
-    x[P_] += x[V_] * dt
+    propagate_strapdown. Biases are held (no IMU is being corrected). accel: known acceleration
+    over the step (ENU m/s^2), then with noise.known_accel_nd instead of free_accel_nd. Its
+    dependence on the state (a boat's speed response) is left out of F: over a 20 ms step it
+    is dt / tau ~ 1 % of the identity."""
+    if accel is None:
+        x[P_] += x[V_] * dt
+        qa = noise.free_accel_nd ** 2
+    else:
+        x[P_] += x[V_] * dt + 0.5 * dt * dt * accel
+        x[V_] += accel * dt
+        qa = noise.known_accel_nd ** 2
     F[:] = 0.0
     F[range(NE), range(NE)] = 1.0
     F[EP, EV] = np.eye(3) * dt
     Q[:] = 0.0
-    _white_accel_block(Q, EP, EV, noise.free_accel_nd ** 2, dt)
+    _white_accel_block(Q, EP, EV, qa, dt)
     Q[ETH, ETH] = np.eye(3) * (noise.free_rot_nd ** 2 * dt)
 
 

@@ -193,3 +193,41 @@ def test_filter_on_the_boat_flags_the_drone():
     assert out.relative.other_age_s == pytest.approx(0.58 - 0.02)
     f.step(0.60, measurements=[fix(0.60)])
     assert f.output().other_reliable
+
+
+def test_known_boat_acceleration_bridges_a_link_dropout_better_than_the_free_model():
+    """The drone knows what it commanded the boat: fed as the boat's known acceleration (here
+    the truth plus a 0.05 m/s^2 model error, a sixth of its acceleration), a 2 s link dropout
+    while the boat accelerates at 0.3 m/s^2 costs far less relative accuracy than the free
+    model's, and the smaller sigma stays honest."""
+    sc = simulate(SimConfig(duration=22.0, boat_imu_shared=False, dropout=(18.0, 20.0)), seed=3)
+    dt = np.diff(sc.t)
+    acc = np.vstack([np.zeros(3), np.diff(sc.truth[:, 1, 3:6], axis=0) / dt[:, None]])
+    acc_model = acc + np.array([0.05, -0.05, 0.0])
+    res = {}
+    for name, a in (("free", None), ("known", acc_model)):
+        f = _filter(sc)
+        err, sd = [], []
+        for k in range(1, len(sc.t)):
+            f.step(sc.t[k], sc.imu_drone[k], sc.imu_boat[k], sc.meas[k],
+                   accel_boat=None if a is None else a[k])
+            if 18.0 <= sc.t[k] <= 20.1:
+                r = f.relative()
+                err.append(np.hypot(*(r.pos[:2] - (sc.truth[k, 0, :2] - sc.truth[k, 1, :2]))))
+                sd.append(math.sqrt(np.linalg.eigvalsh(r.cov[:2, :2]).max()))
+        res[name] = (np.array(err), np.array(sd))
+    (e_free, s_free), (e_known, s_known) = res["free"], res["known"]
+    print("worst in the dropout: free err %.3f sd %.3f; known err %.3f sd %.3f"
+          % (e_free.max(), s_free.max(), e_known.max(), s_known.max()))
+    assert s_known.max() < 0.5 * s_free.max()
+    assert e_known.max() < 0.5 * e_free.max()
+    assert np.all(e_known <= 3.0 * np.sqrt(2.0) * s_known + 0.01)
+
+
+def test_known_acceleration_input_is_checked():
+    sc = simulate(SimConfig(duration=3.0, boat_imu_shared=False), seed=1)
+    f = _filter(sc)
+    with pytest.raises(ValueError, match="accel_boat"):
+        f.step(sc.t[1], sc.imu_drone[1], None, sc.meas[1], accel_boat="fast")
+    f.step(sc.t[1], sc.imu_drone[1], None, sc.meas[1], accel_boat=[np.nan, 0.0, 0.0])
+    assert f.rejected["accel_boat_out_of_range"] == 1 and np.isfinite(f.X).all()

@@ -5,7 +5,7 @@ import pytest
 from filterpy.kalman import KalmanFilter
 
 from estimation.ekf import CooperativeEKF, EkfConfig
-from estimation.kernels import predict_joint
+from estimation.kernels import MODE_ACCEL, MODE_FREE, MODE_IMU, predict_joint
 from estimation.sim import SimConfig, simulate
 from estimation.update import joseph_update
 from estimation.vehicle_model import ProcessNoise, propagate_free, propagate_strapdown
@@ -65,20 +65,21 @@ def test_predict_kernel_matches_numpy_model():
         X[i, 6:10] /= np.linalg.norm(X[i, 6:10]) * np.sign(X[i, 6])
     P = _random_spd(rng, 30) * 0.01
     f, w = rng.normal(size=(2, 3)) + [0, 0, 9.8], rng.normal(size=(2, 3)) * 0.3
-    nd = ProcessNoise(0.03, 0.004, 1e-4, 1e-5, 0.7, 0.02)
+    nd = ProcessNoise(0.03, 0.004, 1e-4, 1e-5, 0.7, 0.02, 0.2)
     noise = np.array([[nd.accel_nd, nd.gyro_nd, nd.accel_bias_rw, nd.gyro_bias_rw, nd.free_accel_nd,
-                       nd.free_rot_nd]] * 2)
-    for use in ([True, True], [True, False], [False, False]):
+                       nd.free_rot_nd, nd.known_accel_nd]] * 2)
+    I, A, FR = MODE_IMU, MODE_ACCEL, MODE_FREE
+    for mode in ([I, I], [I, FR], [FR, FR], [I, A], [A, FR]):
         Xk, Pk = X.copy(), P.copy()
-        predict_joint(Xk, Pk, np.zeros((30, 30)), np.zeros((30, 30)), f, w, np.array(use), 0.02, noise)
+        predict_joint(Xk, Pk, np.zeros((30, 30)), np.zeros((30, 30)), f, w, np.array(mode, np.int8), 0.02, noise)
         Xr = X.copy()
         F, Q = np.zeros((30, 30)), np.zeros((30, 30))
         for i in (0, 1):
             s = slice(15 * i, 15 * i + 15)
-            if use[i]:
+            if mode[i] == I:
                 propagate_strapdown(Xr[i], f[i], w[i], 0.02, nd, F[s, s], Q[s, s])
             else:
-                propagate_free(Xr[i], 0.02, nd, F[s, s], Q[s, s])
+                propagate_free(Xr[i], 0.02, nd, F[s, s], Q[s, s], accel=f[i] if mode[i] == A else None)
         np.testing.assert_allclose(Xk, Xr, rtol=1e-12, atol=1e-14)
         np.testing.assert_allclose(Pk, F @ P @ F.T + Q, rtol=1e-10, atol=1e-14)
 

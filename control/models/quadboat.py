@@ -12,6 +12,7 @@ thesis. Two values are not in Table C.1 and are documented here:
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -164,6 +165,18 @@ def boat_nonlinear(x: np.ndarray, u: np.ndarray, t: float = 0.0, p: BoatParams =
     v_c, chi_c = u
     return np.array([v * np.cos(chi), v * np.sin(chi), (p.k_v * v_c - v) / p.tau_v,
                      (p.k_chi * chi_c - chi) / p.tau_chi])
+
+
+def boat_accel(v: float, chi: float, v_cmd: float, chi_cmd: float, p: BoatParams = BoatParams()) -> tuple[float, float]:
+    """Horizontal acceleration (x, y; m/s^2) of boat_nonlinear at speed v (m/s) and course chi
+    (rad, from east CCW) under the commands (v_cmd m/s, chi_cmd rad): d/dt (v cos chi, v sin chi).
+    The course error is taken the short way round, so a course estimate from atan2 may sit
+    on the other side of +-pi from the command."""
+    dchi = math.remainder(p.k_chi * chi_cmd - chi, 2.0 * math.pi)
+    vdot = (p.k_v * v_cmd - v) / p.tau_v
+    w = dchi / p.tau_chi
+    c, s = math.cos(chi), math.sin(chi)
+    return vdot * c - v * w * s, vdot * s + v * w * c
 
 
 @dataclass(frozen=True)

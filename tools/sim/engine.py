@@ -16,6 +16,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from control.landing import QuadBoatState
+from control.models.quadboat import boat_accel
 from control.safety import SafetyZone
 from control.supervisor import BoatCommand, DroneCommand, Mode, Supervisor, SupervisorConfig, SupervisorInput
 from estimation import CooperativeEKF, EkfConfig, HeaveEstimator, VehicleInit
@@ -95,6 +96,7 @@ class SimVehicle:
 
     def __init__(self, plant: Plant, downlink: Link):
         self.plant, self.downlink = plant, downlink
+        self.boat_cmd: BoatCommand | None = None  # the newest command sent (delivered or not)
 
     def send_drone(self, t: float, cmd: DroneCommand) -> None:
         self.plant.u_drone = np.array([cmd.phi, cmd.theta, cmd.psidot, cmd.vz])
@@ -102,6 +104,7 @@ class SimVehicle:
             self.plant.cut_motors()
 
     def send_boat(self, t: float, cmd: BoatCommand) -> None:
+        self.boat_cmd = cmd
         self.downlink.send(t, ("boat_cmd", cmd))
 
 
@@ -135,6 +138,28 @@ def _heave_prediction(model, tk: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
                         np.array([c.phase_rad for c in cs], float))
 
 
+def _heave_accel(model, t: float) -> float:
+    """Deck vertical acceleration (m/s^2) of the boat's sinusoid model at time t (s)."""
+    a = 0.0
+    for c in model.components:
+        w = 2.0 * math.pi * c.freq_hz
+        a -= c.amplitude_m * w * w * math.sin(w * (t - model.t_ref) + c.phase_rad)
+    return a
+
+
+def _boat_accel(vehicle: SimVehicle, ekf: CooperativeEKF, heave_model, t: float):
+    """The boat's acceleration (ENU m/s^2) over the next filter step as the drone predicts it:
+    the boat model's response to the newest command the drone sent, from the filter's boat
+    velocity, and the deck heave of the boat's heave model. None (the free model) until both
+    exist, and in the distributed MPC, where the boat commands itself."""
+    cmd = vehicle.boat_cmd
+    if cmd is None or heave_model is None:
+        return None
+    vx, vy = float(ekf.X[1, 3]), float(ekf.X[1, 4])
+    ax, ay = boat_accel(math.hypot(vx, vy), math.atan2(vy, vx), cmd.v, cmd.chi, vehicle.plant.bp)
+    return (ax, ay, _heave_accel(heave_model, t))
+
+
 def run_landing(sc: Scenario, controller: str = "mpc", seed: int = 0, gnss: str = "model",
                 start: Start | None = None, supervisor: SupervisorConfig | None = None,
                 record: bool = True) -> RunResult:
@@ -157,11 +182,7 @@ def _run_landing(sc: Scenario, controller: str, seed: int, gnss: str, start: Sta
     drone0[0:3] = [start.dx, start.dy, start.h + waves.z(0.0)]
     drone0[3] = start.speed
     plant = Plant(drone0, boat0, waves, wind)
-    outages = []
-    if sc.comm_outage is not None:
-        lo, hi, dur = sc.comm_outage
-        t0 = WARMUP_S + env_rng.uniform(lo, hi)
-        outages.append((t0, t0 + dur))
+    outages = sc.outages(env_rng, WARMUP_S)
     uplink = Link(sc.comm_delay_s, sc.comm_loss, link_rng, outages)    # boat -> drone
     downlink = Link(sc.comm_delay_s, sc.comm_loss, link_rng, outages)  # drone -> boat
     if gnss == "model":
@@ -175,7 +196,8 @@ def _run_landing(sc: Scenario, controller: str, seed: int, gnss: str, start: Sta
     # Distributed MPC (tools.sim.dmpc_controller): half of the controller runs on the boat and
     # the halves exchange plans over the link. Centralized controllers have no boat node.
     node = getattr(ctrl, "boat_node", None)
-    sup = Supervisor(ctrl, SimVehicle(plant, downlink), supervisor or SupervisorConfig())
+    vehicle = SimVehicle(plant, downlink)
+    sup = Supervisor(ctrl, vehicle, supervisor or SupervisorConfig())
     zone: SafetyZone = EVAL_ZONE
     ekf = _ekf_init(plant, sens_rng)
     accel_bias = sc.accel_bias * sens_rng.standard_normal(3)
@@ -251,7 +273,9 @@ def _run_landing(sc: Scenario, controller: str, seed: int, gnss: str, start: Sta
             plant.u_boat = np.array([0.0 if sc.boat_no_command == "stop" else sc.v_ref, ctrl.setup.psi0])
         imu = plant.drone_imu(t, sens_rng, sc.accel_noise, sc.gyro_noise, accel_bias)
         gyro = imu.gyro
-        ekf.step(t, imu_drone=imu if not plant.motors_off else None, measurements=meas)
+        accel_boat = None if node is not None else _boat_accel(
+            vehicle, ekf, heave_model if t - heave_rx_t < 5.0 else None, t)
+        ekf.step(t, imu_drone=imu if not plant.motors_off else None, measurements=meas, accel_boat=accel_boat)
 
         # ---- drone side: supervisor + controller at 10 Hz
         if i % n_ctrl == 0 and t >= WARMUP_S - 1e-9 and td is None:
