@@ -155,7 +155,8 @@ class SupervisorInput:
 @dataclass(frozen=True)
 class Event:
     t: float
-    kind: str      # "mode" (a transition), "replay" or "climb" (infeasible vertical QP bridged)
+    kind: str      # "mode" (a transition), "replay" or "climb" (infeasible vertical QP bridged),
+                   # "wait" (the first attempt not started: inputs not yet healthy)
     mode: str
     reason: str
 
@@ -184,6 +185,7 @@ class Supervisor:
         self.aborts = 0
         self.events: list[Event] = []
         self._plan = None          # (u_h (N, 4), u_v (N, 1)) of the last verified solution
+        self._started = False      # a first plan was made (the first attempt has begun)
         self._plan_age = 0
         self._bad_gnss_since: float | None = None
         self._pause_since = 0.0
@@ -220,11 +222,12 @@ class Supervisor:
         hv0 = 0.0 if inp.heave is None else float(np.asarray(inp.heave).ravel()[0])
         return float(inp.state.h) - hv0
 
-    def _safe_flight(self, inp: SupervisorInput, climb: bool) -> DroneCommand:
+    def _safe_flight(self, inp: SupervisorInput, climb: bool, hold_height: bool = False) -> DroneCommand:
         """Climb to (or hold) the safe altitude above the deck while matching the boat's
         velocity as last estimated, so that the drone neither drifts out over the danger
         zone's slope nor towards the deck while it climbs (a level drone would fall behind
-        the boat by the drag). Small-angle inverse of 3.18 for the attitude."""
+        the boat by the drag). Small-angle inverse of 3.18 for the attitude. hold_height:
+        keep the present height instead (vz 0)."""
         q = self.ctrl.setup.quad
         psi = float(inp.state.psi)
         x = np.asarray(inp.state.x_h, float)
@@ -238,6 +241,8 @@ class Supervisor:
         lim = self.ctrl.setup.attitude_limit
         err = self.cfg.safe_altitude_m - self._height_above_deck(inp)
         vz = self.cfg.climb_rate if climb else float(np.clip(self.cfg.altitude_gain * err, -1.0, 1.0))
+        if hold_height:
+            vz = 0.0
         yaw_err = (self.ctrl.setup.psi0 - psi + math.pi) % (2 * math.pi) - math.pi
         return DroneCommand(float(np.clip(phi, -lim, lim)), float(np.clip(theta, -lim, lim)),
                             float(self.ctrl.setup.yaw_gain * yaw_err), vz)
@@ -417,6 +422,16 @@ class Supervisor:
             self._transition(t, Mode.ALIGN, f"left the descent area (radius {float(zone.radius(dx, dy)):.2f} m)")
 
         self._check_unexplained_accel(t, inp)
+        if not self._started:
+            # Before the first plan, unhealthy inputs (e.g. boat data two lost packets old when
+            # the supervisor is engaged) defer the start: an attempt that has not begun is not
+            # aborted. The drone holds its height and matches the boat meanwhile.
+            problem = self._estimate_healthy(inp)
+            if problem:
+                if not self.events or self.events[-1].kind != "wait":
+                    self.events.append(Event(t, "wait", self.mode.value, f"start deferred: {problem}"))
+                return SupervisorOutput(self.mode, self._safe_flight(inp, False, hold_height=True),
+                                        self._boat_nominal(), None)
         if not inp.other_reliable:
             self.abort(t, "estimate of the other vehicle unreliable (no recent aiding)", inp)
             return self._safe_step(t, inp)
@@ -442,6 +457,7 @@ class Supervisor:
                 return SupervisorOutput(Mode.TOUCHDOWN, DroneCommand(0.0, 0.0, 0.0, 0.0, True), self._boat_nominal(),
                                         step)
             if step.ok:
+                self._started = True
                 self._plan = (step.horizontal.u_pred, step.vertical.u_pred)
                 self._plan_age = 0
                 self._climb_out = 0

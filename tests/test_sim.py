@@ -12,6 +12,8 @@ from tools.sim.controllers import EVAL_ZONE
 from tools.sim.gnss_model import FIX, FLOAT, ErrorModelGnss
 from tools.sim.link import Link
 from tools.sim.plant import Plant, Waves, Wind
+from tools.sim.scenarios import BURST_GAP_S
+from control.supervisor import SupervisorConfig
 from tools.sim.scenarios import GnssErrorModel
 
 NEAR = Start(dx=-7.0, dy=2.0, h=6.0, speed=2.0)
@@ -136,7 +138,7 @@ def test_vhmpc_landing_reports_its_decreasing_horizon():
 
 
 def test_comm_loss_longer_than_m_aborts_safely_then_lands():
-    sc = get_scenario("quad-boat-commloss").with_(comm_outage=(1.0, 1.0, 2.0))
+    sc = get_scenario("quad-boat-commloss-long").with_(comm_outage=(1.0, 1.0, 2.0))
     r = run_landing(sc, "mpc", seed=1, start=Start(-5.0, 1.0, 5.0, 2.0))
     assert r.aborts >= 1 and "other vehicle" in r.abort_reasons[0]
     assert r.violation <= 0.05
@@ -144,13 +146,50 @@ def test_comm_loss_longer_than_m_aborts_safely_then_lands():
     assert "abort" in set(r.trace["mode"]) and "hold" in set(r.trace["mode"])
 
 
+def test_comm_bursts_are_short_separate_outages():
+    sc = get_scenario("quad-boat-commloss")
+    every, lo, hi = sc.comm_bursts
+    assert hi <= 0.1 * SupervisorConfig().replay_max  # each one below m samples
+    out = [o for k in range(200) for o in sc.outages(np.random.default_rng(k), 2.0)]
+    assert all(a >= 2.0 for a, _ in out)
+    d = np.array([b - a for a, b in out])
+    assert d.min() >= lo and d.max() <= hi
+    runs = [sc.outages(np.random.default_rng(k), 2.0) for k in range(200)]
+    gaps = np.array([b[0] - a[1] for o in runs for a, b in zip(o, o[1:])])
+    assert gaps.min() >= BURST_GAP_S
+    # 60 s per run, one burst per 1 + 4 + 0.25 s on average
+    assert 60.0 / (BURST_GAP_S + every + 0.5 * (lo + hi)) * 0.9 < len(out) / 200 < 60.0 / (BURST_GAP_S + every) * 1.1
+    with pytest.raises(ValueError, match="comm_bursts"):
+        sc.with_(comm_bursts=(4.0, 0.5, 0.2))
+
+
+def test_comm_bursts_below_m_are_bridged_without_an_abort():
+    """Outages of up to 4 samples: the supervisor replays its last plan through them, the drone's
+    filter predicts the boat from the commands it sent, and the landing goes on."""
+    sc = get_scenario("quad-boat-commloss").with_(comm_bursts=(0.5, 0.35, 0.4))  # one every ~1.9 s
+    r = run_landing(sc, "mpc", seed=3, start=Start(-6.0, 2.0, 6.0, 2.0))
+    assert r.link_stats.get("lost_outage", 0) > 20
+    assert r.landed and r.aborts == 0 and r.violation <= 0.05 and r.touchdown_err <= 0.3
+
+
+def test_supervisor_defers_the_start_on_stale_data_instead_of_aborting():
+    """Boat data lost for the first 0.4 s after the supervisor is engaged: it waits, holding
+    height, and the first attempt starts once the data is fresh."""
+    sc = get_scenario("quad-boat").with_(comm_outage=(-0.3, -0.3, 0.7))
+    r = run_landing(sc, "mpc", seed=2, start=NEAR)
+    assert r.landed and r.aborts == 0
+    assert r.trace["h_rel"][3] == pytest.approx(r.trace["h_rel"][0], abs=0.3)
+
+
 def test_float_rtk_during_the_descent_pauses_it_instead_of_aborting():
     """Fix lost every ~6 s for ~6 s: the filter dead-reckons with an honest covariance (its sigma
-    bounds the true error), the supervisor continues or pauses the descent on it, never aborts."""
+    bounds the true error), the supervisor continues or pauses the descent on it, never aborts.
+    (With the boat predicted from its commands this run's sigma stays near 0.1 m: it lands
+    without a pause; test_supervisor covers the pause itself.)"""
     sc = get_scenario("quad-boat").with_(gnss=GnssErrorModel(mtbf_fix_s=6.0, time_to_fix_s=6.0))
     r = run_landing(sc, "mpc", seed=0, start=Start(-8.0, 3.0, 6.0, 1.0))
     tr = r.trace
-    assert r.gnss_counts["float"] > 100 and "pause" in set(tr["mode"])
+    assert r.gnss_counts["float"] > 100
     assert r.landed and r.aborts == 0 and r.violation <= 0.05 and r.touchdown_err <= 0.3
     fl = tr["gnss"] != "fix"
     z = np.hypot(tr["est_dx"] - tr["dx"], tr["est_dy"] - tr["dy"])[fl] / tr["rel_sigma"][fl]

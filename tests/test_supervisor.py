@@ -114,6 +114,7 @@ def test_link_silence_beyond_m_samples_aborts():
 def test_unreliable_other_vehicle_aborts_at_once_climbs_holds_and_retries():
     cfg = SupervisorConfig(safe_altitude_m=5.0, rearm_s=0.3, max_retries=1)
     sup = Supervisor(QuadBoatLandingController(QuadBoatSetup(N=30)), Recorder(), cfg)
+    assert sup.step(inp(-0.1, state(dx=-1.0, h=2.0))).step.ok  # the attempt has begun
     out = sup.step(inp(0.0, state(dx=-1.0, h=2.0), other_reliable=False))
     assert out.mode == Mode.ABORT and out.drone.vz == pytest.approx(3.0)
     assert sup.abort_reasons == ["estimate of the other vehicle unreliable (no recent aiding)"]
@@ -132,6 +133,20 @@ def test_unreliable_other_vehicle_aborts_at_once_climbs_holds_and_retries():
     assert sup.mode == Mode.FAILED and sup.retries == 1
     kinds = [e.mode for e in sup.events if e.kind == "mode"]
     assert kinds.count("abort") == 2 and kinds[-1] == "failed"
+
+
+def test_unhealthy_inputs_before_the_first_plan_defer_the_start_without_an_abort():
+    sup = Supervisor(QuadBoatLandingController(QuadBoatSetup(N=30)), Recorder(), SupervisorConfig())
+    for k in range(3):
+        out = sup.step(inp(0.1 * k, state(dx=-3.0, h=6.0), other_age_s=0.45))
+        assert out.mode == Mode.ALIGN and out.step is None and out.drone.vz == 0.0
+    assert sup.aborts == 0 and [e.kind for e in sup.events] == ["wait"]
+    assert "0.45 s old" in sup.events[0].reason
+    out = sup.step(inp(0.3, state(dx=-3.0, h=6.0)))
+    assert out.step is not None and out.step.ok
+    # once begun, the same staleness is bridged by the plan, then aborts
+    outs = [sup.step(inp(0.4 + 0.1 * k, state(dx=-3.0, h=6.0), other_age_s=0.45)) for k in range(7)]
+    assert [o.replayed for o in outs[:5]] == [1, 2, 3, 4, 5] and sup.aborts == 1
 
 
 def test_uncertain_estimate_pauses_the_descent_holds_the_height_and_resumes():

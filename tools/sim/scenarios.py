@@ -10,6 +10,11 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 
+# link time between two short outages: bursts closer than this would be one longer outage,
+# which is the long-outage scenario's case (abort after m samples), not the bursts'
+BURST_GAP_S = 1.0
+
+
 @dataclass(frozen=True)
 class WaveComponent:
     """One heave sinusoid: amplitude (m), period (s); the phase is drawn per run."""
@@ -58,7 +63,10 @@ class GnssErrorModel:
 class Scenario:
     """One landing setup. start_*: ranges (lo, hi) of the random initial relative position of
     the drone (radius from the boat, bearing, height above the deck) and its initial speed.
-    comm_outage: (earliest start, latest start, duration) of a total link outage, or None."""
+    comm_outage: (earliest start, latest start, duration) of a total link outage, or None;
+    comm_bursts: (mean interval, shortest, longest duration) of repeated short total outages
+    (durations uniform; each starts BURST_GAP_S plus an exponential time with that mean after
+    the previous one ended, from the supervisor's take-over to t_max), or None."""
 
     name: str
     description: str
@@ -69,6 +77,7 @@ class Scenario:
     comm_delay_s: float = 0.075
     comm_loss: float = 0.02
     comm_outage: tuple | None = None
+    comm_bursts: tuple | None = None
     # what the boat does when no command has arrived for 0.5 s: "nominal" (reference course and
     # speed) or "stop" (throttle cut, the thesis 6.6 boat that "stops applying control inputs")
     boat_no_command: str = "nominal"
@@ -88,6 +97,35 @@ class Scenario:
         if self.boat_no_command not in ("nominal", "stop"):
             raise ValueError(f"Scenario {self.name!r}: boat_no_command must be 'nominal' or 'stop', "
                              f"got {self.boat_no_command!r}")
+        if self.comm_bursts is not None:
+            ok = len(self.comm_bursts) == 3
+            if ok:
+                every, d_lo, d_hi = (float(v) for v in self.comm_bursts)
+                ok = every > 0 and 0 < d_lo <= d_hi
+            if not ok:
+                raise ValueError(f"Scenario {self.name!r}: comm_bursts must be (mean interval > 0, shortest > 0, "
+                                 f"longest >= shortest) in s, got {self.comm_bursts!r}")
+
+    def outages(self, rng: np.random.Generator, t_start: float) -> list[tuple[float, float]]:
+        """Total link outages (start, end) in s of simulation time for one run; t_start: when the
+        supervisor takes over. The single outage is drawn first, so adding bursts to a scenario
+        leaves its other random draws as they were."""
+        out = []
+        if self.comm_outage is not None:
+            lo, hi, dur = self.comm_outage
+            t0 = t_start + rng.uniform(lo, hi)
+            out.append((t0, t0 + dur))
+        if self.comm_bursts is not None:
+            every, d_lo, d_hi = self.comm_bursts
+            t = t_start
+            while True:
+                t += rng.exponential(every)
+                if t >= t_start + self.t_max:
+                    break
+                d = rng.uniform(d_lo, d_hi)
+                out.append((t, t + d))
+                t += d + BURST_GAP_S
+        return sorted(out)
 
     def with_(self, **kw) -> "Scenario":
         return replace(self, **kw)
@@ -105,7 +143,13 @@ SCENARIOS = {
         gusts=(Gust(3.0, 1.0),), steady_wind=0.15,
         gnss=GnssErrorModel(mtbf_fix_s=60.0, time_to_fix_s=3.0)),
     "quad-boat-commloss": Scenario(
-        "quad-boat-commloss", "quad-boat with a total Wi-Fi outage of 2 s (20 controller samples, "
+        "quad-boat-commloss", "quad-boat over a poor Wi-Fi link: 5 % packet loss and total outages of "
+        "0.1-0.4 s (1-4 samples, below the supervisor's m = 5) every 4 s on average, which the "
+        "supervisor bridges: data up to 0.3 s old (link delay and a lost packet), then up to m samples "
+        "of the last optimal plan.",
+        waves=(WaveComponent(0.8, 10.0), WaveComponent(0.1, 4.0)), comm_loss=0.05, comm_bursts=(4.0, 0.1, 0.4)),
+    "quad-boat-commloss-long": Scenario(
+        "quad-boat-commloss-long", "quad-boat with a total Wi-Fi outage of 2 s (20 controller samples, "
         "more than the supervisor's m = 5) starting between 3 and 8 s: the supervisor must abort "
         "safely, climb, and retry once the link is back.",
         waves=(WaveComponent(0.8, 10.0), WaveComponent(0.1, 4.0)), comm_outage=(3.0, 8.0, 2.0), t_max=90.0),
