@@ -97,6 +97,15 @@ class FixedWingStep:
         return self.status.ok
 
 
+def motor_cut(h: float, gamma: float, h_cut: float) -> bool:
+    """Algorithm 2's motor cut-off for the fixed-wing: at h <= h_cut (m above the roof), but not
+    while the flight path (gamma, rad) still points up. An aircraft that balloons in the flare
+    and has its motor cut at the roof floats on for seconds without control, falling behind
+    the car (JSBSim Rascal: 2.7 s, then a roof contact 1.9 m from the centre); flown on, the
+    controller settles it onto the roof."""
+    return h <= h_cut and gamma <= 0.0
+
+
 class FixedWingLandingController:
     def __init__(self, setup: FixedWingSetup = FixedWingSetup()):
         self.setup = s = setup
@@ -110,7 +119,7 @@ class FixedWingLandingController:
     def step(self, x_h, h: float, gamma: float, warm: bool = True) -> FixedWingStep:
         t0 = time.perf_counter()
         x_h = np.asarray(x_h, float)
-        if h <= self.vertical.cfg.h_cut:
+        if motor_cut(h, gamma, self.vertical.cfg.h_cut):
             return FixedWingStep(Status.MOTOR_CUTOFF, np.zeros(5), None, None, time.perf_counter() - t0)
         lqr = self.horizontal.in_terminal_set(x_h, self.r)
         hres = self.horizontal.lqr_command(x_h, self.r) if lqr else self.horizontal.solve(x_h, self.r, warm=warm)

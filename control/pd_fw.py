@@ -28,7 +28,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .landing_fw import FixedWingSetup, FixedWingStep
+from .landing_fw import FixedWingSetup, FixedWingStep, motor_cut
 from .models.fixedwing import FixedWingParams
 from .pd import (REPLAY_SAMPLES, SEPARATION, ZETA, FlareLaw, HybridConfig, HybridLogic, PDMode, PDVerticalConfig,
                  PDVertical, first_order_loop_gain, flare_design)
@@ -152,7 +152,7 @@ class FixedWingPDController:
                                                                     f"finite (x_h shape {x_h.shape}, h {h}, "
                                                                     f"gamma {gamma})"), None, 0.0)
         if self.supervised:
-            if h <= vc.h_cut:
+            if motor_cut(h, gamma, vc.h_cut):
                 return FixedWingStep(Status.MOTOR_CUTOFF, np.zeros(5), None, None, 0.0)
             r = float(s.zone.radius(x_h[0], x_h[1]))
             mode = PDMode.DESCEND if r < (s.zone.ds if g.descend_radius is None else g.descend_radius) \

@@ -357,8 +357,8 @@ class FixedWingSupervisor:
         return float(vc.k1 * h_pred + vc.td_rate + self.cfg.flare_margin)
 
     def _flare_ceiling(self, inp: FwSupervisorInput) -> float:
-        """Highest flight-path command (rad): flare_ceiling over the planning zone's landing
-        area (radius <= dl) once the height flare_lookahead_s ahead at the current sink rate is
+        """Highest flight-path command (rad): flare_ceiling over the landing area of the
+        watched zone (radius <= dl) once the height flare_lookahead_s ahead at the current sink rate is
         the roof, else +inf (also when off or without a vertical MPC).
 
         The vertical MPC's plan ends level on the roof (its terminal set is h = 0), so in the
@@ -372,7 +372,11 @@ class FixedWingSupervisor:
         vc = vertical_config(self.ctrl)
         if self.cfg.flare_ceiling is None or vc is None or not hasattr(vc, "k1"):
             return math.inf
-        if float(vc.zone.h_min(float(inp.x_h[0]), float(inp.x_h[1]))) > 0.0:
+        # the landing area is the watched zone's (where a touchdown counts, see _landing_step),
+        # not the tighter planning zone's: between the two (0.3-0.5 m off the centre in the
+        # simulator) the vertical MPC's floor is above the roof and it commanded +10 deg at
+        # 0.07 m, a balloon to 1.3 m and a second, harder touchdown (JSBSim, 3 of 600 starts)
+        if float(self.zone.radius(float(inp.x_h[0]), float(inp.x_h[1]))) > self.zone.dl:
             return math.inf
         vz = float(inp.x_h[2]) * math.sin(inp.gamma)
         if inp.h + self.cfg.flare_lookahead_s * min(vz, 0.0) > 0.0:

@@ -47,3 +47,15 @@ def test_without_tightening_mpc1_riding_the_bound_becomes_infeasible():
     ctrl, log = fly(False, -80.0, w_max=None)
     assert log.touchdown_time is None
     assert log.status[-1] in ("infeasible", "bound_violation")
+
+
+def test_motor_is_cut_at_the_roof_only_while_settling_not_while_ballooning():
+    from control.landing_fw import motor_cut
+    from control.results import Status
+    from control.vhmpc.fixedwing import FixedWingVHController
+    x_h = np.array([0.0, 0.05, 20.0, 0.0, 0.0, 0.0, 20.0, 0.0, 0.0])
+    for ctrl in (FixedWingLandingController(FixedWingSetup()), FixedWingVHController()):
+        assert ctrl.step(x_h, 0.04, np.deg2rad(-1.5)).status is Status.MOTOR_CUTOFF
+        st = ctrl.step(x_h, 0.04, np.deg2rad(1.0))  # nose still up: fly it onto the roof
+        assert st.status is not Status.MOTOR_CUTOFF and st.command is not None
+    assert motor_cut(0.05, 0.0, 0.05) and not motor_cut(0.06, -0.1, 0.05) and not motor_cut(0.0, 0.01, 0.05)

@@ -58,8 +58,14 @@ def test_flare_ceiling_only_over_the_landing_area_at_touchdown_height():
     assert sup._flare_ceiling(_inp(0.1, 0.1, 0.19, -1.8 * DEG)) == 0.0
     # 0.6 m up at the same sink: the roof is 0.95 s away, no cap yet
     assert sup._flare_ceiling(_inp(0.1, 0.1, 0.6, -1.8 * DEG)) == math.inf
-    # outside the planning zone's landing area (dl 0.3 m) a climb may be needed: never capped
+    # outside the landing area of the zone the supervisor watches (here the planning zone's,
+    # dl 0.3 m) a climb may be needed: never capped
     assert sup._flare_ceiling(_inp(0.35, 0.0, 0.05, -1.8 * DEG)) == math.inf
+    # the simulator watches the thesis zone (dl 0.5 m): 0.35 m off the centre is on the landing
+    # area, where the planning zone's floor (0.23 m) would have the MPC climb into a balloon
+    watched = FixedWingSupervisor(ctrl, FwSupervisorConfig(zone=EVAL_ZONE))
+    assert watched._flare_ceiling(_inp(0.35, 0.0, 0.05, -1.8 * DEG)) == 0.0
+    assert watched._flare_ceiling(_inp(0.0, -0.55, 0.05, -1.8 * DEG)) == math.inf
     assert FixedWingSupervisor(ctrl, FwSupervisorConfig(flare_ceiling=None))._flare_ceiling(
         _inp(0.1, 0.1, 0.19, -1.8 * DEG)) == math.inf
     # through step(): the MPC's own command there is a climb (it ends its plan level on the roof)
@@ -73,7 +79,8 @@ def test_flare_ceiling_only_over_the_landing_area_at_touchdown_height():
 def test_no_steady_lateral_offset_from_the_course_nav_error(monkeypatch):
     # identified model, start dx -40 m, dy 5 m, seed 7: with the autopilots holding the truth
     # course while the MPC reads the nav courses (0.3 deg error), the course model never settles
-    # and dy stays ~ -0.28 m; the touchdown then waits for the 0.3 m landing area of the plan
+    # and dy stays ~ -0.28 m (the touchdown used to wait for the 0.3 m landing area of the plan;
+    # since the flare ceiling covers the watched zone's 0.5 m landing area it no longer does)
     start = Start(-40.0, 5.0, 20.0, 25.0)
     dy_mean, t_td = {}, {}
     for on in (True, False):
@@ -83,7 +90,7 @@ def test_no_steady_lateral_offset_from_the_course_nav_error(monkeypatch):
         dy_mean[on], t_td[on] = float(np.mean(r.trace["dy"][late])), r.touchdown_t
         assert r.landed and r.first_attempt
     assert abs(dy_mean[True]) < 0.1 < 0.2 < abs(dy_mean[False])
-    assert t_td[True] < t_td[False] - 2.0
+    assert t_td[True] <= t_td[False]
 
 
 def _course_step(gains, amp=0.05, v=22.0, dt=0.025, T=3.0):

@@ -23,7 +23,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from ..horizontal import HorizontalMPC
-from ..landing_fw import FixedWingSetup, FixedWingStep, fw_horizontal_config, intersample_worst
+from ..landing_fw import FixedWingSetup, FixedWingStep, fw_horizontal_config, intersample_worst, motor_cut
 from ..models.fixedwing import fixedwing_vertical_ltv, fw_ugv_horizontal_continuous, fw_ugv_horizontal_reduced
 from ..models.linear import c2d_zoh
 from ..results import MPCResult, Status
@@ -194,7 +194,7 @@ class FixedWingVHController:
         t0 = time.perf_counter()
         vc = self.vcfg
         x_h = np.asarray(x_h, float)
-        if h <= vc.h_cut:
+        if motor_cut(h, gamma, vc.h_cut):
             return FixedWingStep(Status.MOTOR_CUTOFF, np.zeros(5), None, None, time.perf_counter() - t0)
         Nv_max = self.vt.cfg.N_max
         hres = None
