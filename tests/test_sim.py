@@ -274,3 +274,24 @@ def test_parallel_fixedwing_runs_give_the_serial_results():
     for a, b in zip(one, two):
         assert (a.landed, a.attempts, a.touchdown_t, a.touchdown_err, a.violation) == \
             (b.landed, b.attempts, b.touchdown_t, b.touchdown_err, b.violation)
+
+
+def test_heave_acceleration_is_the_second_derivative_of_the_heave_prediction():
+    from estimation.heave import HeaveComponent, HeaveEstimate
+    from tools.sim.engine import _heave_accel, _heave_prediction
+    model = HeaveEstimate(3.0, (HeaveComponent(0.1, 0.8, 0.3), HeaveComponent(0.25, 0.1, -1.0)), 1.0, True, "",
+                          1000, 1.0, 50.0)
+    t, e = 7.3, 1e-3
+    _, zd = _heave_prediction(model, np.array([t - e, t + e]))
+    assert _heave_accel(model, t) == pytest.approx((zd[1] - zd[0]) / (2 * e), rel=1e-5)
+
+
+def test_boat_acceleration_model_matches_boat_nonlinear_and_wraps_the_course():
+    from control.models.quadboat import boat_accel, boat_nonlinear
+    x, u, e = np.array([0.0, 0.0, 2.0, 0.3]), np.array([2.5, 0.1]), 1e-6
+    d = boat_nonlinear(x, u)
+    fd = (boat_nonlinear(x + e * d, u)[:2] - d[:2]) / e
+    np.testing.assert_allclose(boat_accel(2.0, 0.3, 2.5, 0.1), fd, rtol=1e-5)
+    # a course just past -pi and a command just below +pi: a 0.2 rad turn, not 2 pi - 0.2
+    a = np.array(boat_accel(2.0, -math.pi + 0.1, 2.0, math.pi - 0.1))
+    assert np.linalg.norm(a) == pytest.approx(2.0 * 0.2 / 2.0, rel=1e-9)
