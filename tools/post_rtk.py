@@ -39,6 +39,16 @@ def add_rtk_args(parser: argparse.ArgumentParser, mode: bool = True) -> None:
                    help="known antenna separation [m] (moving-base constraint)")
     g.add_argument("--max-age", type=float, default=None, metavar="S",
                    help="largest age of differential [s] (default 30)")
+    g.add_argument("--atx", default=None, metavar="FILE",
+                   help="ANTEX file (e.g. IGS igs20.atx) of receiver antenna phase-centre "
+                        "offsets/variations: positions become antenna reference points "
+                        "(default: no antenna model)")
+    g.add_argument("--rover-antenna", default=None, metavar="NAME",
+                   help="rover antenna type + radome as in the ANTEX file, e.g. "
+                        "'LEIAR25.R3 NONE' (default: the log's RTCM 1008/1033 or RINEX "
+                        "ANT # / TYPE)")
+    g.add_argument("--base-antenna", default=None, metavar="NAME",
+                   help="base antenna type + radome (default: from the base log)")
 
 
 def rtk_options(args):
@@ -53,7 +63,8 @@ def rtk_options(args):
     if getattr(args, "base_pos", None) is not None:
         kw["base_pos"] = tuple(args.base_pos)
     for name, field in (("ar", "ar"), ("ratio", "ratio"), ("baseline_length", "baseline_length_m"),
-                        ("max_age", "max_age_s")):
+                        ("max_age", "max_age_s"), ("atx", "antex_path"),
+                        ("rover_antenna", "rover_antenna"), ("base_antenna", "base_antenna")):
         v = getattr(args, name, None)
         if v is not None:
             kw[field] = v
@@ -108,6 +119,8 @@ def write_rtk_pos(path, sols, opt, enu: bool = False, inputs=(), time_format: st
              f"elev mask : {opt.elev_mask_deg:g} deg", f"max age   : {opt.max_age_s:g} s"]
     if opt.baseline_length_m is not None:
         extra.append(f"baseline  : {opt.baseline_length_m:g} m constraint")
+    if opt.antex_path is not None:
+        extra.append(f"antex     : {opt.antex_path}")
     with open(path, "w") as out:
         w = PosWriter(out, fmt, time_format, comment_failures=True,
                       program=f"coopland post --mode {opt.mode}", inputs=list(inputs),

@@ -56,6 +56,11 @@ class RtkOptions:
     accel_h_mps2, accel_v_mps2: process noise (acceleration) for the kinematic velocity
         model; dynamics False = position re-estimated every epoch (white noise, 30 m sigma).
     amb_init_sigma_cycles: sigma of a new ambiguity; amb_process_noise: cycles/sqrt(s).
+    antex_path: ANTEX file (e.g. IGS igs20.atx) of receiver antenna phase-centre offsets and
+        variations, applied to both receivers' range models (positions are then antenna
+        reference points); None = no antenna model. rover_antenna, base_antenna: antenna
+        type + radome as in the file (``"LEIAR25.R3 NONE"``); None = the log's descriptor
+        (RTCM 1008/1033, RINEX ANT # / TYPE). Both need ``antex_path``.
     """
 
     mode: str = "kinematic"
@@ -93,6 +98,9 @@ class RtkOptions:
     accel_v_mps2: float = 1.0
     amb_init_sigma_cycles: float = 30.0
     amb_process_noise: float = 1e-4
+    antex_path: str | None = None
+    rover_antenna: str | None = None
+    base_antenna: str | None = None
 
     def __post_init__(self) -> None:
         if self.mode not in MODES:
@@ -115,6 +123,15 @@ class RtkOptions:
             object.__setattr__(self, "base_pos", bp)
         if self.baseline_length_m is not None and not self.baseline_length_m > 0:
             raise ValueError(f"baseline_length_m {self.baseline_length_m!r}: must be > 0")
+        for name in ("rover_antenna", "base_antenna"):
+            v = getattr(self, name)
+            if v is not None and (not isinstance(v, str) or not v.strip()):
+                raise ValueError(f"{name} {v!r}: expected an antenna type name")
+            if v is not None and self.antex_path is None:
+                raise ValueError(f"{name} {v!r} given without antex_path (the ANTEX file "
+                                 "holding its phase-centre model)")
+        if self.antex_path is not None:
+            object.__setattr__(self, "antex_path", os.fspath(self.antex_path))
 
     def with_(self, **kw) -> "RtkOptions":
         return replace(self, **kw)

@@ -24,6 +24,14 @@ def merged_nav(*logs: LogData) -> EphemerisStore:
     return nav
 
 
+def log_antenna(log: LogData) -> str | None:
+    """The antenna descriptor (type + radome) of a log's station record, or None."""
+    for st in log.stations.values():
+        if st.antenna and st.antenna.strip():
+            return st.antenna
+    return None
+
+
 def match_base(rover_times: list[float], base_times: list[float]) -> list[int]:
     """For each rover time [s], the index of the latest base epoch at or before it (within
     SYNC_TOL_S after), or -1. Both lists increasing (GPST seconds)."""
@@ -42,7 +50,9 @@ def post_process(rover: LogData, base: LogData, options: RtkOptions = RtkOptions
     The base position is ``options.base_pos``, else the base log's 1005/1006 position (not
     needed in moving-base mode); ValueError when neither exists. Each rover epoch gets the
     latest base epoch not after it; the solver reuses a base epoch while its age is within
-    ``options.max_age_s``. ``progress(n)`` is called per rover epoch.
+    ``options.max_age_s``. ``progress(n)`` is called per rover epoch. With
+    ``options.antex_path``, antennas the options do not name are taken from the logs'
+    station records (:func:`log_antenna`).
     """
     if not rover.epochs:
         raise ValueError(f"{rover.path}: no observation epochs")
@@ -57,6 +67,10 @@ def post_process(rover: LogData, base: LogData, options: RtkOptions = RtkOptions
                          f"{options.max_age_s:g} s age limit: {rover.path} {r0.iso()} .. "
                          f"{r1.iso()}, {base.path} {b0.iso()} .. {b1.iso()} (GPST)")
     solver = solver or RtkSolver(options)
+    if options.antex_path is not None:
+        # Antenna types from the logs (RTCM 1008/1033, RINEX ANT # / TYPE) where the options
+        # name none; the solver raises before the first epoch if one is still unknown.
+        solver.set_antennas(log_antenna(rover), log_antenna(base))
     if options.mode != "moving-base" and options.base_pos is None:
         if base.station_ecef is None:
             raise ValueError(f"{base.path}: no base position (no RTCM 1005/1006 station "

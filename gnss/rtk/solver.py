@@ -22,6 +22,7 @@ import statistics
 
 import numpy as np
 
+from ..antex import ReceiverAntenna, load_antex
 from ..ephemeris import EphemerisStore
 from ..geodesy import ecef_to_geodetic, enu_rotation
 from ..obs import CLIGHT, Epoch
@@ -69,11 +70,42 @@ class RtkSolver:
         self._base_sol: Solution | None = None
         self._t_prev: float | None = None
         self._nfix = 0
+        self._antennas: dict[str, ReceiverAntenna | None] = {"rover": None, "base": None}
+        if options.antex_path is not None:
+            atx = load_antex(options.antex_path)
+            for which, name in (("rover", options.rover_antenna),
+                                ("base", options.base_antenna)):
+                if name is not None:
+                    self._antennas[which] = atx.find(name)
         self.stats = {"epochs": 0, "fixed": 0, "float": 0, "single": 0, "none": 0,
                       "rejected_rows": 0, "amb_resets": 0, "slips": 0, "hold_updates": 0,
                       "fix_rejected_validation": 0, "length_updates": 0, "restarts": 0}
 
     # ------------------------------------------------------------------------------------
+    def set_antennas(self, rover: str | None = None, base: str | None = None) -> None:
+        """Antenna types (``"LEIAR25.R3 NONE"``) of receivers whose name the options do not
+        give, e.g. from the logs' RTCM 1008/1033; looked up in ``options.antex_path``
+        (ValueError when that is None or the name is not in the file). Options' names win."""
+        if self.opt.antex_path is None:
+            raise ValueError("set_antennas needs options.antex_path (an ANTEX file)")
+        atx = load_antex(self.opt.antex_path)
+        for which, name in (("rover", rover), ("base", base)):
+            if name is not None and self._antennas[which] is None:
+                self._antennas[which] = atx.find(name)
+
+    @property
+    def antennas(self) -> dict[str, ReceiverAntenna | None]:
+        """Receiver antenna models in use, ``{"rover": ..., "base": ...}`` (None: none)."""
+        return dict(self._antennas)
+
+    def _check_antennas(self) -> None:
+        if self.opt.antex_path is not None:
+            missing = [w for w, a in self._antennas.items() if a is None]
+            if missing:
+                raise ValueError(f"antex_path {self.opt.antex_path}: no antenna type for the "
+                                 f"{' and '.join(missing)} (give {missing[0]}_antenna, or "
+                                 "logs with RTCM 1008/1033 or a RINEX ANT # / TYPE)")
+
     def set_base_position(self, ecef) -> None:
         """Known base antenna position ECEF [m] (RTK modes); ignored in moving-base mode."""
         self.base_pos = np.asarray(ecef, float)
@@ -115,13 +147,16 @@ class RtkSolver:
                 return "no base position (give options.base_pos or RTCM 1005/1006)"
             pos = self.base_pos
         self._base_xyz = np.array(pos, float)
-        self._base_model = model(self._base_zd, self._base_xyz, self.opt.tropo)
+        self._base_model = model(self._base_zd, self._base_xyz, self.opt.tropo,
+                                 self._antennas["base"])
         return ""
 
     # ------------------------------------------------------------------------------------
     def update(self, rover: Epoch, base: Epoch | None, nav: EphemerisStore) -> Solution:
         """Process one rover epoch with the base epoch matched to it (or None)."""
         opt = self.opt
+        if self.stats["epochs"] == 0:
+            self._check_antennas()
         self.stats["epochs"] += 1
         why = ""
         if base is not None and base is not self._base_epoch:
@@ -191,7 +226,7 @@ class RtkSolver:
         opt, st = self.opt, self.st
         bz, bm = self._base_zd, self._base_model
         rpos = self._base_xyz + st.x[:3]
-        rm = model(rz, rpos, opt.tropo)
+        rm = model(rz, rpos, opt.tropo, self._antennas["rover"])
         sd = match(rz, rm, bz, bm, math.radians(opt.elev_mask_deg), opt.phase_sigma_a_m,
                    opt.phase_sigma_b_m, opt.code_phase_ratio, opt.qzss_as_gps)
         if sd.n < 2:
@@ -258,7 +293,8 @@ class RtkSolver:
         sysk = "G" if np.any(sys1 == "G") else (rz.sat[0][0] if rz.n else "")
         sel = sys1 == sysk if sysk else np.zeros(0, bool)
         if sel.any():
-            dtr = statistics.median(model(rz, sol.pos, opt.tropo).res_p[sel].tolist()) / CLIGHT
+            res_p = model(rz, sol.pos, opt.tropo, self._antennas["rover"]).res_p
+            dtr = statistics.median(res_p[sel].tolist()) / CLIGHT
             if abs(dtr) < 1.0:
                 sol.time = rover.time - dtr
                 sol.clock_m = {sysk: dtr * CLIGHT}

@@ -14,6 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..antex import ReceiverAntenna, row_corrections
 from ..atmosphere import saastamoinen_delay_m
 from ..ephemeris import MAX_AGE_S, EphemerisStore, GlonassEphemeris
 from ..geodesy import ecef_to_geodetic, enu_rotation
@@ -325,18 +326,28 @@ class ZdModel:
     res_l: np.ndarray
 
 
-def model(zd: ZdObs, rcv: np.ndarray, tropo: bool = True) -> ZdModel:
-    """Evaluate the range model of every row at receiver ECEF ``rcv`` [m]."""
+def model(zd: ZdObs, rcv: np.ndarray, tropo: bool = True,
+          antenna: ReceiverAntenna | None = None) -> ZdModel:
+    """Evaluate the range model of every row at receiver ECEF ``rcv`` [m].
+
+    ``antenna``: receiver antenna model (:mod:`gnss.antex`); its phase-centre offset and
+    variation for each row's frequency are added to code and phase alike (RTKLIB), so
+    ``rcv`` is the antenna reference point. None: no antenna model (``rcv`` is whatever
+    point the phases refer to, results unchanged)."""
     d = zd.sat_pos - rcv
     r = np.sqrt(np.einsum("ij,ij->i", d, d))
     los = d / r[:, None]
     rng = r + OMGE_WGS84 * (zd.sat_pos[:, 0] * rcv[1] - zd.sat_pos[:, 1] * rcv[0]) / CLIGHT
     lat, lon, h = ecef_to_geodetic(rcv)
-    up = enu_rotation(lat, lon)[2]
+    rot = enu_rotation(lat, lon)
+    up = rot[2]
     el = np.arcsin(np.clip(los @ up, -1.0, 1.0))
     m = rng - CLIGHT * zd.sat_clk
     if tropo:
         m = m + saastamoinen_delay_m(lat, h, np.maximum(el, 0.01))
+    if antenna is not None and zd.n:
+        az = np.arctan2(los @ rot[0], los @ rot[1])
+        m = m + row_corrections(antenna, zd.sat, zd.code, el, az)
     return ZdModel(m, los, el, zd.pr - m, zd.lam * zd.cp - m)
 
 
