@@ -267,10 +267,10 @@ def _mean_fixed_enu(rover, base, opt):
         s.time.seconds for s in fixed}
 
 
-def _offset_file(tmp_path, name, rover_codes, neu_mm):
+def _offset_file(tmp_path, name, rover_codes, neu_mm, noazi_mm=(0.0,) * 19):
     text = (header()
             + antenna("LEIAR25.R3", "NONE",
-                      {c: (neu_mm, [0.0] * 19, None) for c in rover_codes})
+                      {c: (neu_mm, list(noazi_mm), None) for c in rover_codes})
             + antenna("ASH701945C_M", "NONE",
                       {c: ((0.0, 0.0, 0.0), [0.0] * 19, None) for c in ("G01", "G02", "G05")}))
     p = tmp_path / name
@@ -293,3 +293,36 @@ def test_str_pair_up_and_north_offsets_move_the_arp(str_logs, tmp_path):
     assert len(t0 & t1) >= 100 and len(t0 & t2) >= 100
     np.testing.assert_allclose(e1 - e0, [0.0, 0.0, -0.100], atol=0.002)
     np.testing.assert_allclose(e2 - e0, [0.0, -0.010, 0.0], atol=0.002)
+    # a PCV of -100 mm cos(zenith) is the same range change as +100 mm up (linear
+    # interpolation between the 5-degree nodes errs by < 0.1 mm)
+    pcv = _offset_file(tmp_path, "pcv.atx", ALL_CODES, (0.0, 0.0, 0.0),
+                       np.round(-100.0 * np.cos(np.radians(ZEN)), 2))
+    e3, _ = _mean_fixed_enu(rover, base, RtkOptions(antex_path=pcv))
+    np.testing.assert_allclose(e3 - e1, [0.0, 0.0, 0.0], atol=0.001)
+
+
+def test_cli_post_atx_on_the_bundled_sample(tmp_path, capsys):
+    """`coopland post --atx`: the bundled sample logs carry no antenna descriptor, so the
+    names must be given; +50 mm up on the rover antenna lowers every fixed ARP by 50 mm."""
+    from tools.cli import main
+    from tools.report import read_pos
+    from tests.conftest import ROOT
+
+    rover, base = str(ROOT / "data" / "sample_rover.rtcm3"), str(ROOT / "data" /
+                                                                 "sample_base.rtcm3")
+    up = _offset_file(tmp_path, "up.atx", ["G01", "G02", "G05"], (0.0, 0.0, 50.0))
+    assert main(["post", rover, base, "--no-progress", "--atx", up,
+                 "-o", str(tmp_path / "x.pos")]) == 2
+    assert "no antenna type for the rover and base" in capsys.readouterr().err
+    out0, out1 = tmp_path / "plain.pos", tmp_path / "atx.pos"
+    assert main(["post", rover, base, "--no-progress", "-o", str(out0)]) == 0
+    assert main(["post", rover, base, "--no-progress", "--atx", up,
+                 "--rover-antenna", "LEIAR25.R3 NONE", "--base-antenna", "ASH701945C_M",
+                 "-o", str(out1)]) == 0
+    a, b = read_pos(out0), read_pos(out1)
+    assert any("antex" in h for h in b.header)
+    both = (a.q == 1) & (b.q == 1)
+    assert both.sum() >= 100 and np.array_equal(a.t, b.t)
+    ref = a.xyz[both][0]
+    d = ecef_to_enu(b.xyz[both], ref) - ecef_to_enu(a.xyz[both], ref)
+    np.testing.assert_allclose(d.mean(axis=0), [0.0, 0.0, -0.050], atol=0.002)
