@@ -227,7 +227,7 @@ class _Parser:
                     raise self.fail(lineno, "START OF FREQUENCY inside a frequency")
                 if ant["zen"] is None or ant["dazi"] is None:
                     raise self.fail(lineno, "frequency before DAZI and ZEN1 / ZEN2 / DZEN")
-                code = line[3:6].strip()
+                code = (line[3:4] + line[4:6].replace(" ", "0")).strip()  # 3X,A1,I2: "G 1"
                 if not re.fullmatch(r"[A-Z]\d\d", code):
                     raise self.fail(lineno, f"frequency code {code!r} (expected e.g. G01)")
                 freq = (code, {"line": lineno, "neu": None, "noazi": None, "azi": []})
