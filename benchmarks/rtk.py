@@ -9,8 +9,7 @@ Measures, in one run:
   read_s, solve_s   the two parts of it (read_cpu_s, solve_cpu_s in CPU time)
   epoch_ms_p50/p99  latency of RtkSolver.update per rover epoch with base data
   spp_ms_p50        in the same run, SPP of the same rover epochs (peer inside the project;
-                    rtk_vs_spp = epoch_ms_p50 / spp_ms_p50). RTKLIB's C is not installed here;
-                    its ~5 s for this pair is quoted in the issue, not measured.
+                    rtk_vs_spp = epoch_ms_p50 / spp_ms_p50).
   fix_rate          fixed / rover epochs that have base data (the first 9 rover epochs
                     precede the base log); fix_rate_all: fixed / all rover epochs
   wrong_fixes       fixed epochs > 10 cm from the STR24 1006 position
@@ -22,6 +21,12 @@ Measures, in one run:
   demo5_mb_len_err_mm  RTKLIB demo5's moving-base length error from its .pos in
                     ../shared/data/reference (hand-patched base log), read in the same run
   inst_fix_rate, inst_wrong_fixes   instantaneous (single-epoch) AR
+  rtklib_*          when RTKLIB's convbin and rnx2rtkp are on PATH (apt install rtklib): the
+                    same raw files through convbin -> rnx2rtkp (kinematic, settings as ours) in
+                    this run: wall time, epochs output, fixed, wrong fixes; ms_per_epoch and
+                    ratio_per_epoch_vs_rtklib compare the wall time per output epoch (RTKLIB
+                    outputs only the 621 epochs before STR17's BeiDou time glitch),
+                    ratio_wall_vs_rtklib the whole runs
   lambda_ms_nN      median gnss.ambiguity.lambda_search time on the float DD ambiguity
                     covariance of this data's first RTK epoch (3 frequencies; leading N x N
                     block), N = 10..max available
@@ -112,6 +117,56 @@ def lambda_times(rover, base):
     return out
 
 
+# RTKLIB's settings closest to ours (RtkOptions defaults): kinematic, L1+L2, GPS+GLO+GAL+QZS+BDS
+# (navsys 1+4+8+16+32), 15 deg mask, Saastamoinen, fix-and-hold, ratio 3; the base position from the
+# RINEX header (which convbin fills from RTCM 1006)
+RTKLIB_CONF = """pos1-posmode=kinematic
+pos1-frequency=l1+l2
+pos1-soltype=forward
+pos1-elmask=15
+pos1-navsys=61
+pos1-tropopt=saas
+pos1-ionoopt=brdc
+pos2-armode=fix-and-hold
+pos2-gloarmode=off
+pos2-arthres=3
+out-solformat=xyz
+ant2-postype=rinexhead
+"""
+
+
+def rtklib_peer() -> dict:
+    """RTKLIB's C on the same raw files, in this run, when its command-line tools are installed
+    (Debian/Ubuntu: apt install rtklib): convbin RTCM3 -> RINEX for both logs, then rnx2rtkp
+    kinematic; wall time of the three processes. Empty when the tools are absent."""
+    import shutil
+    import subprocess
+    convbin, rnx2rtkp = shutil.which("convbin"), shutil.which("rnx2rtkp")
+    if not (convbin and rnx2rtkp):
+        return {}
+    d = Path(tempfile.mkdtemp())
+    (d / "kin.conf").write_text(RTKLIB_CONF)
+    t0 = time.perf_counter()
+    for name, src in (("rov", ROVER), ("base", BASE)):
+        # -tr: the logs' approximate start, RTCM3 carries no week number
+        subprocess.run([convbin, "-r", "rtcm3", "-tr", "2018/07/14", "23:50:00", "-v", "3.03", "-od", "-os",
+                        "-o", str(d / f"{name}.obs"), "-n", str(d / f"{name}.nav"), str(src)],
+                       check=True, capture_output=True)
+    t1 = time.perf_counter()
+    subprocess.run([rnx2rtkp, "-k", str(d / "kin.conf"), "-o", str(d / "kin.pos"), str(d / "rov.obs"),
+                    str(d / "base.obs"), str(d / "rov.nav"), str(d / "base.nav")], check=True, capture_output=True)
+    t2 = time.perf_counter()
+    rows = [ln.split() for ln in (d / "kin.pos").read_text().splitlines() if ln.strip() and not ln.startswith("%")]
+    fixed = [r for r in rows if r[5] == "1"]
+    xyz = np.array([[float(v) for v in r[2:5]] for r in fixed]) if fixed else np.zeros((0, 3))
+    enu = np.array([ecef_to_enu(x, TRUTH) for x in xyz]) if fixed else np.zeros((0, 3))
+    shutil.rmtree(d, ignore_errors=True)
+    return {"rtklib_wall_s": round(t2 - t0, 3), "rtklib_convbin_s": round(t1 - t0, 3),
+            "rtklib_epochs": len(rows), "rtklib_fixed": len(fixed),
+            "rtklib_wrong_fixes": int((np.linalg.norm(enu, axis=1) > 0.10).sum()),
+            "rtklib_ms_per_epoch": round(1e3 * (t2 - t0) / max(len(rows), 1), 3)}
+
+
 def main() -> int:
     if not ROVER.exists() or not BASE.exists():
         print(json.dumps({"error": f"shared data not found under {DATA}"}))
@@ -189,6 +244,14 @@ def main() -> int:
     res["inst_wrong_fixes"] = i_wrong
 
     res.update(lambda_times(rover, base))
+    peer = rtklib_peer()
+    res["ms_per_epoch"] = round(1e3 * res["str_wall_s"] / res["epochs"], 3)
+    if peer:
+        res.update(peer)
+        # per output epoch: RTKLIB from the raw files outputs only the epochs before the base
+        # log's BeiDou time glitch (README of ../shared/data); the whole-file ratio is given too
+        res["ratio_per_epoch_vs_rtklib"] = round(res["ms_per_epoch"] / peer["rtklib_ms_per_epoch"], 3)
+        res["ratio_wall_vs_rtklib"] = round(res["str_wall_s"] / peer["rtklib_wall_s"], 3)
     for k, v in res.items():
         print(f"{k:>20s}: {v}")
     print(json.dumps(res))
