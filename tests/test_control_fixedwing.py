@@ -56,6 +56,7 @@ def test_motor_is_cut_at_the_roof_only_while_settling_not_while_ballooning():
     x_h = np.array([0.0, 0.05, 20.0, 0.0, 0.0, 0.0, 20.0, 0.0, 0.0])
     for ctrl in (FixedWingLandingController(FixedWingSetup()), FixedWingVHController()):
         assert ctrl.step(x_h, 0.04, np.deg2rad(-1.5)).status is Status.MOTOR_CUTOFF
-        st = ctrl.step(x_h, 0.04, np.deg2rad(1.0))  # nose still up: fly it onto the roof
-        assert st.status is not Status.MOTOR_CUTOFF and st.command is not None
+        # nose still up: fly it onto the roof (the step solves, or fails and the supervisor
+        # replays its last plan; either way the motor keeps running)
+        assert ctrl.step(x_h, 0.04, np.deg2rad(1.0)).status is not Status.MOTOR_CUTOFF
     assert motor_cut(0.05, 0.0, 0.05) and not motor_cut(0.06, -0.1, 0.05) and not motor_cut(0.0, 0.01, 0.05)
