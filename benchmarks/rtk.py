@@ -26,7 +26,9 @@ Measures, in one run:
                     this run: wall time, epochs output, fixed, wrong fixes; ms_per_epoch and
                     ratio_per_epoch_vs_rtklib compare the wall time per output epoch (RTKLIB
                     outputs only the 621 epochs before STR17's BeiDou time glitch),
-                    ratio_wall_vs_rtklib the whole runs
+                    ratio_wall_vs_rtklib the whole runs; rtklib_len_err_mm its mean fixed
+                    rover-base length - 70.310 m, kin_len_err_mm_rtklib_epochs ours over the
+                    same epochs (the antenna phase-centre bias is common to both)
   lambda_ms_nN      median gnss.ambiguity.lambda_search time on the float DD ambiguity
                     covariance of this data's first RTK epoch (3 frequencies; leading N x N
                     block), N = 10..max available
@@ -37,6 +39,7 @@ from __future__ import annotations
 
 import json
 import os
+from datetime import datetime
 import sys
 import tempfile
 import time
@@ -135,7 +138,7 @@ ant2-postype=rinexhead
 """
 
 
-def rtklib_peer() -> dict:
+def rtklib_peer(base_ecef) -> dict:
     """RTKLIB's C on the same raw files, in this run, when its command-line tools are installed
     (Debian/Ubuntu: apt install rtklib): convbin RTCM3 -> RINEX for both logs, then rnx2rtkp
     kinematic; wall time of the three processes. Empty when the tools are absent."""
@@ -161,10 +164,16 @@ def rtklib_peer() -> dict:
     xyz = np.array([[float(v) for v in r[2:5]] for r in fixed]) if fixed else np.zeros((0, 3))
     enu = np.array([ecef_to_enu(x, TRUTH) for x in xyz]) if fixed else np.zeros((0, 3))
     shutil.rmtree(d, ignore_errors=True)
-    return {"rtklib_wall_s": round(t2 - t0, 3), "rtklib_convbin_s": round(t1 - t0, 3),
-            "rtklib_epochs": len(rows), "rtklib_fixed": len(fixed),
-            "rtklib_wrong_fixes": int((np.linalg.norm(enu, axis=1) > 0.10).sum()),
-            "rtklib_ms_per_epoch": round(1e3 * (t2 - t0) / max(len(rows), 1), 3)}
+    out = {"rtklib_wall_s": round(t2 - t0, 3), "rtklib_convbin_s": round(t1 - t0, 3),
+           "rtklib_epochs": len(rows), "rtklib_fixed": len(fixed),
+           "rtklib_wrong_fixes": int((np.linalg.norm(enu, axis=1) > 0.10).sum()),
+           "rtklib_ms_per_epoch": round(1e3 * (t2 - t0) / max(len(rows), 1), 3)}
+    if fixed:
+        out["rtklib_len_err_mm"] = round(float((np.linalg.norm(xyz - base_ecef, axis=1).mean() - 70.310) * 1e3), 3)
+        # its last epoch (GPST calendar, no leap seconds) bounds ours for the same-epoch comparison
+        last = datetime.strptime(" ".join(rows[-1][0:2]), "%Y/%m/%d %H:%M:%S.%f")
+        out["_rtklib_last_s"] = (last - datetime(1980, 1, 6)).total_seconds()
+    return out
 
 
 def main() -> int:
@@ -244,8 +253,12 @@ def main() -> int:
     res["inst_wrong_fixes"] = i_wrong
 
     res.update(lambda_times(rover, base))
-    peer = rtklib_peer()
+    peer = rtklib_peer(np.asarray(base.station_ecef, float))
     res["ms_per_epoch"] = round(1e3 * res["str_wall_s"] / res["epochs"], 3)
+    last = peer.pop("_rtklib_last_s", None)
+    if last is not None:
+        same = [L for s, L in zip(fixed, kin_len) if s.time.seconds <= last + 0.01]
+        res["kin_len_err_mm_rtklib_epochs"] = round(float((np.mean(same) - 70.310) * 1e3), 3)
     if peer:
         res.update(peer)
         # per output epoch: RTKLIB from the raw files outputs only the epochs before the base
