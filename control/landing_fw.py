@@ -5,6 +5,7 @@ simulation on the nonlinear models (3.7, 3.8). Frames and units as in
 control.models.fixedwing (runway-aligned, m, rad, s)."""
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass, field
 
@@ -37,6 +38,23 @@ class FixedWingSetup:
     fw: FixedWingParams = field(default_factory=FixedWingParams)
     ugv: UGVParams = field(default_factory=UGVParams)
     settings: SolverSettings = field(default_factory=SolverSettings)
+    # rad added to the touchdown line the fixed-horizon vertical MPC plans on (touchdown_line).
+    # Its plans ride the line to the roof (JSBSim touchdowns within 0.1 deg of it), and the
+    # JSBSim Rascal's flight path lags the identified first-order model: without the margin 3 of
+    # 900 JSBSim landings (seeds 3, 5, 7) ended 0.02-0.06 deg below gamma_td. The VH-MPC, whose
+    # plan ends at its own landing time, touched down 0.02-0.07 deg above the line in those
+    # runs and plans on the linearized line (control.vhmpc.fixedwing).
+    touchdown_margin: float = math.radians(0.25)
+
+
+def touchdown_line(setup: FixedWingSetup, gamma_td: float, v_stage) -> np.ndarray:
+    """Offset (rad) of the touchdown line gamma >= k1 h + offset at each stage, from the stage's
+    predicted speed v_stage (m/s): the sink-rate constraint (3.11) w = v gamma >= w_td with
+    w_td = v0 gamma_td, at the speed the plan flies there instead of linearized about v0
+    (4.2.4; landing at 21 m/s the linearized line allows a sink 5 % beyond w_td), plus
+    setup.touchdown_margin."""
+    v = np.maximum(np.asarray(v_stage, float), 1.0)
+    return setup.v_ref * gamma_td / v + setup.touchdown_margin
 
 
 COURSE_R = (1.0, 30.0, 1.0, 100.0)  # input weights [a_uav, chi_uav, a_ugv, chi_ugv] (see fw_horizontal_config)
@@ -127,7 +145,9 @@ class FixedWingLandingController:
             return FixedWingStep(hres.status, None, hres, None, time.perf_counter() - t0)
         v_star = np.maximum(hres.x_pred[:-1, 2], 1.0)  # predicted ground speed, stages 0..N-1
         A, B = fixedwing_vertical_ltv(v_star, self.setup.dt, self.setup.fw)
-        vres = self.vertical.solve([h, gamma], hres.x_pred[:, 0], hres.x_pred[:, 1], A_seq=A, B_seq=B, warm=warm)
+        td = touchdown_line(self.setup, self.vertical.cfg.td_rate, hres.x_pred[:, 2])
+        vres = self.vertical.solve([h, gamma], hres.x_pred[:, 0], hres.x_pred[:, 1], A_seq=A, B_seq=B, warm=warm,
+                                   td_offset=td)
         if not vres.ok:
             return FixedWingStep(vres.status, None, hres, vres, time.perf_counter() - t0)
         u = hres.command

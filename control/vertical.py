@@ -93,23 +93,26 @@ class VerticalMPC:
             raise ValueError(f"{name} must have N+1 = {N + 1} entries (stages 0..N), got {a.size}")
         return a
 
-    def bounds(self, dx_pred, dy_pred, heave=None, heave_rate=None):
-        """Per-stage h lower bound (k = 0..N), b1*, and the touchdown right-hand side."""
+    def bounds(self, dx_pred, dy_pred, heave=None, heave_rate=None, td_offset=None):
+        """Per-stage h lower bound (k = 0..N), b1*, and the touchdown right-hand side;
+        td_offset (N+1,): per-stage offset of the touchdown line instead of cfg.td_rate."""
         cfg = self.cfg
         dx, dy = self._stage(dx_pred, "dx_pred"), self._stage(dy_pred, "dy_pred")
         hv, hvr = self._stage(heave, "heave"), self._stage(heave_rate, "heave_rate")
         h_min = hv + np.maximum(cfg.zone.h_min(dx, dy), 0.0)
         b1 = cfg.zone.b1(dx, dy)
-        td = cfg.td_rate + hvr - cfg.k1 * hv
+        base = cfg.td_rate if td_offset is None else self._stage(td_offset, "td_offset")
+        td = base + hvr - cfg.k1 * hv
         return h_min, b1, td
 
     def solve(self, x0, dx_pred, dy_pred, heave=None, heave_rate=None, A_seq=None, B_seq=None,
-              warm: bool = True) -> MPCResult:
+              warm: bool = True, td_offset=None) -> MPCResult:
         """x0 = [h, rate]; dx_pred, dy_pred (N+1,) from the horizontal plan;
-        heave, heave_rate (N+1,) the predicted deck height (m) and rate (m/s)."""
+        heave, heave_rate (N+1,) the predicted deck height (m) and rate (m/s); td_offset
+        (N+1,) per-stage touchdown-line offset (default cfg.td_rate, see bounds)."""
         cfg = self.cfg
         x0 = np.asarray(x0, float)
-        h_min, b1, td = self.bounds(dx_pred, dy_pred, heave, heave_rate)
+        h_min, b1, td = self.bounds(dx_pred, dy_pred, heave, heave_rate, td_offset)
         hv = self._stage(heave, "heave")
         if x0[0] - hv[0] <= cfg.h_cut:
             return MPCResult(Status.MOTOR_CUTOFF, np.zeros(1), None, None, 0.0,

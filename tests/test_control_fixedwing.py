@@ -60,3 +60,20 @@ def test_motor_is_cut_at_the_roof_only_while_settling_not_while_ballooning():
         # replays its last plan; either way the motor keeps running)
         assert ctrl.step(x_h, 0.04, np.deg2rad(1.0)).status is not Status.MOTOR_CUTOFF
     assert motor_cut(0.05, 0.0, 0.05) and not motor_cut(0.06, -0.1, 0.05) and not motor_cut(0.0, 0.01, 0.05)
+
+
+def test_touchdown_line_is_the_sink_rate_limit_at_the_planned_speed_plus_the_margin():
+    from control.landing_fw import touchdown_line
+    s = FixedWingSetup()
+    w_td = s.v_ref * GAMMA_TD  # (3.11): -0.698 m/s at v0 = 20 m/s
+    v = np.array([20.0, 21.0, 25.0])
+    line = touchdown_line(s, GAMMA_TD, v) - s.touchdown_margin
+    np.testing.assert_allclose(v * line, w_td)  # w = v gamma on the line, whatever the speed
+    assert line[0] == pytest.approx(GAMMA_TD) and line[1] > GAMMA_TD
+    # the vertical MPC takes it as its per-stage touchdown right-hand side
+    ctrl = FixedWingLandingController(s)
+    N = ctrl.vertical.N
+    _, _, td = ctrl.vertical.bounds(np.zeros(N + 1), np.zeros(N + 1), td_offset=np.full(N + 1, -0.01))
+    np.testing.assert_allclose(td, -0.01)
+    _, _, td0 = ctrl.vertical.bounds(np.zeros(N + 1), np.zeros(N + 1))
+    np.testing.assert_allclose(td0, GAMMA_TD)
