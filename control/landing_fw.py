@@ -40,7 +40,7 @@ class FixedWingSetup:
     settings: SolverSettings = field(default_factory=SolverSettings)
     # rad added to the touchdown line the fixed-horizon vertical MPC plans on (touchdown_line).
     # Its plans ride the line to the roof (JSBSim touchdowns within 0.1 deg of it), and the
-    # JSBSim Rascal's flight path lags the identified first-order model: without the margin 3 of
+    # JSBSim Rascal's flight path lags the identified first-order model: without the margin 2 of
     # 900 JSBSim landings (seeds 3, 5, 7) ended 0.02-0.06 deg below gamma_td. The VH-MPC, whose
     # plan ends at its own landing time, touched down 0.02-0.07 deg above the line in those
     # runs and plans on the linearized line (control.vhmpc.fixedwing).

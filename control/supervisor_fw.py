@@ -375,7 +375,7 @@ class FixedWingSupervisor:
         # the landing area is the watched zone's (where a touchdown counts, see _landing_step),
         # not the tighter planning zone's: between the two (0.3-0.5 m off the centre in the
         # simulator) the vertical MPC's floor is above the roof and it commanded +10 deg at
-        # 0.07 m, a balloon to 1.3 m and a second, harder touchdown (JSBSim, 3 of 600 starts)
+        # 0.07 m, a balloon to 1.3 m and a second, harder touchdown (JSBSim: 2 of 1 200 starts)
         if float(self.zone.radius(float(inp.x_h[0]), float(inp.x_h[1]))) > self.zone.dl:
             return math.inf
         vz = float(inp.x_h[2]) * math.sin(inp.gamma)

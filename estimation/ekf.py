@@ -32,15 +32,13 @@ from .measurements import (MEASUREMENT_TYPES, PACK_LEN, ROWS, ImuSample, Measure
                            vehicle_index)
 from .outputs import FilterOutput, RelativeState, VehicleEstimate
 from .quaternion import quat_exp, quat_multiply, quat_normalize, quat_to_rot, rot_to_euler
+from .step_inputs import check_accel, check_imu
 from .kernels import MODE_ACCEL, MODE_FREE, MODE_IMU, assemble_rows, predict_into, predict_slots, publish, update_joint
 from .update import MAX_ROWS, gate_thresholds, joseph_update, mahalanobis2, measurement_rows, write_rows
 from .vehicle_model import NE, NX, ProcessNoise, propagate_free, propagate_strapdown
 
 N = 2 * NE  # joint error-state size
 
-# IMU plausibility limits: beyond these the sample is a sensor fault, not motion
-MAX_ACCEL = 16 * 9.80665  # m/s^2
-MAX_GYRO = 35.0  # rad/s
 
 
 @dataclass(frozen=True)
@@ -212,35 +210,6 @@ class CooperativeEKF:
                 count = False
             self.X, self.P = X0.copy(), P0.copy()
         return (None, None)
-
-    def _check_imu(self, imu: Optional[ImuSample], t_prev: float, t: float, name: str):
-        if imu is None:
-            return None
-        if not isinstance(imu, ImuSample):
-            raise ValueError(f"imu_{name} must be an ImuSample or None, got {type(imu).__name__}")
-        # the sample is held over (t_prev, t]; one taken well outside it belongs to another step
-        tol = 0.5 * self.cfg.nominal_dt
-        if not (t_prev - tol <= imu.t <= t + tol):
-            self.rejected[f"imu_{name}_time"] += 1
-            return None
-        if imu._max_abs[0] > MAX_ACCEL or imu._max_abs[1] > MAX_GYRO:
-            self.rejected[f"imu_{name}_out_of_range"] += 1
-            return None
-        return imu
-
-    def _check_accel(self, accel, name: str):
-        """A known acceleration (3,) ENU m/s^2 as a float array, None when absent or refused
-        (counted: a non-finite or implausible one is a fault upstream, not motion)."""
-        if accel is None:
-            return None
-        try:
-            a = np.asarray(accel, dtype=float).reshape(3)
-        except (TypeError, ValueError):
-            raise ValueError(f"accel_{name} must be 3 numbers (ENU m/s^2) or None, got {accel!r}") from None
-        if not (np.isfinite(a).all() and float(np.abs(a).max()) <= MAX_ACCEL):
-            self.rejected[f"accel_{name}_out_of_range"] += 1
-            return None
-        return a
 
     # ------------------------------------------------------------------ update
     def _update(self, t_slot: float, meas: list, new_ids: set) -> None:
@@ -440,10 +409,17 @@ class CooperativeEKF:
         if not t > self.t:
             raise ValueError(f"step time {t!r} is not after the filter time {self.t!r} (non-monotonic)")
         t_prev = self.t
-        imu = [self._check_imu(imu_drone, t_prev, t, "drone"), self._check_imu(imu_boat, t_prev, t, "boat")]
-        for i, (a, name) in enumerate(((accel_drone, "drone"), (accel_boat, "boat"))):
-            if imu[i] is None:
-                imu[i] = self._check_accel(a, name)
+        tol = 0.5 * self.cfg.nominal_dt
+        imu = []
+        for name, sample, accel in (("drone", imu_drone, accel_drone), ("boat", imu_boat, accel_boat)):
+            u, why = check_imu(sample, t_prev, t, tol, name)
+            if why is not None:
+                self.rejected[why] += 1
+            if u is None:  # no usable IMU sample: the known acceleration, if any
+                u, why = check_accel(accel, name)
+                if why is not None:
+                    self.rejected[why] += 1
+            imu.append(u)
         imu = tuple(imu)
         now, late = [], []
         for z in measurements:

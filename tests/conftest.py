@@ -20,6 +20,16 @@ def shared():
     return shared_file
 
 
+def read_str_pair(n_rover_epochs: int):
+    """The STR24 (rover, first n epochs) / STR17 (base) logs of ../shared/data, freshly read."""
+    from gnss.reader import read_log
+
+    r = read_log(shared_file("swift-gnss-converters/week-rollover-STR24.rtcm3"))
+    b = read_log(shared_file("swift-gnss-converters/week-rollover-STR17.rtcm3"))
+    r.epochs = r.epochs[:n_rover_epochs]
+    return r, b
+
+
 JSB_ROOT = os.environ.get("COOPLAND_JSBSIM_ROOT") or str((ROOT / ".." / "shared" / "jsbsim").resolve())
 
 

@@ -246,13 +246,9 @@ ALL_CODES = ["G01", "G02", "G05", "R01", "R02", "E01", "E05", "E07", "C02", "C07
 
 @pytest.fixture(scope="module")
 def str_logs():
-    from gnss.reader import read_log
-    from tests.conftest import shared_file
+    from tests.conftest import read_str_pair
 
-    r = read_log(shared_file("swift-gnss-converters/week-rollover-STR24.rtcm3"))
-    b = read_log(shared_file("swift-gnss-converters/week-rollover-STR17.rtcm3"))
-    r.epochs = r.epochs[:N_E2E]
-    return r, b
+    return read_str_pair(N_E2E)
 
 
 def _mean_fixed_enu(rover, base, opt):

@@ -17,12 +17,9 @@ N_STR = 300
 
 @pytest.fixture(scope="module")
 def str_pair():
-    from tests.conftest import shared_file
+    from tests.conftest import read_str_pair
 
-    r = read_log(shared_file("swift-gnss-converters/week-rollover-STR24.rtcm3"))
-    b = read_log(shared_file("swift-gnss-converters/week-rollover-STR17.rtcm3"))
-    r.epochs = r.epochs[:N_STR]
-    return r, b
+    return read_str_pair(N_STR)
 
 
 def _with_base(sols, base):

@@ -159,8 +159,9 @@ def test_comm_bursts_are_short_separate_outages():
     assert gaps.min() >= BURST_GAP_S
     # 60 s per run, one burst per 1 + 4 + 0.25 s on average
     assert 60.0 / (BURST_GAP_S + every + 0.5 * (lo + hi)) * 0.9 < len(out) / 200 < 60.0 / (BURST_GAP_S + every) * 1.1
-    with pytest.raises(ValueError, match="comm_bursts"):
-        sc.with_(comm_bursts=(4.0, 0.5, 0.2))
+    for bad in ((4.0, 0.5, 0.2), (4.0, 0.2), ("often", 0.1, 0.2), 4.0):
+        with pytest.raises(ValueError, match="comm_bursts"):
+            sc.with_(comm_bursts=bad)
 
 
 def test_comm_bursts_below_m_are_bridged_without_an_abort():

@@ -98,10 +98,11 @@ class Scenario:
             raise ValueError(f"Scenario {self.name!r}: boat_no_command must be 'nominal' or 'stop', "
                              f"got {self.boat_no_command!r}")
         if self.comm_bursts is not None:
-            ok = len(self.comm_bursts) == 3
-            if ok:
+            try:
                 every, d_lo, d_hi = (float(v) for v in self.comm_bursts)
                 ok = every > 0 and 0 < d_lo <= d_hi
+            except (TypeError, ValueError):  # not three numbers
+                ok = False
             if not ok:
                 raise ValueError(f"Scenario {self.name!r}: comm_bursts must be (mean interval > 0, shortest > 0, "
                                  f"longest >= shortest) in s, got {self.comm_bursts!r}")
