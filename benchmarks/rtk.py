@@ -29,6 +29,14 @@ Measures, in one run:
                     ratio_wall_vs_rtklib the whole runs; rtklib_len_err_mm its mean fixed
                     rover-base length - 70.310 m, kin_len_err_mm_rtklib_epochs ours over the
                     same epochs (the antenna phase-centre bias is common to both)
+  demo5_raw_*       when also the pyrtklib5 binding of RTKLIB demo5 (EX 2.5.0) is installed
+                    (pip install ".[peers]"): demo5's postpos on the same RINEX, kinematic
+                    (demo5_raw_kin_*) and moving base (demo5_raw_mb_*, base position unknown);
+                    demo5_wall_s convbin + postpos, ratio_per_epoch_vs_demo5; ours over the
+                    epochs demo5 fixed: kin_len_err_mm_demo5_raw_kin_epochs,
+                    mb_len_err_mm_demo5_raw_mb_epochs
+  glonass_ar_on_epoch, glonass_icb_g1/g2   when GLONASS AR ("auto") began, and the inter-
+                    channel bias difference it calibrated [cycles per channel]
   lambda_ms_nN      median gnss.ambiguity.lambda_search time on the float DD ambiguity
                     covariance of this data's first RTK epoch (3 frequencies; leading N x N
                     block), N = 10..max available
@@ -122,7 +130,9 @@ def lambda_times(rover, base):
 
 # RTKLIB's settings closest to ours (RtkOptions defaults): kinematic, L1+L2, GPS+GLO+GAL+QZS+BDS
 # (navsys 1+4+8+16+32), 15 deg mask, Saastamoinen, fix-and-hold, ratio 3; the base position from the
-# RINEX header (which convbin fills from RTCM 1006)
+# RINEX header (which convbin fills from RTCM 1006). GLONASS AR with the receivers' inter-channel
+# biases calibrated, as our glonass_ar="auto" does on this mixed pair: 2.4.3's autocal, demo5's
+# fix-and-hold (its default). demo5 leaves BeiDou AR at its default, off.
 RTKLIB_CONF = """pos1-posmode=kinematic
 pos1-frequency=l1+l2
 pos1-soltype=forward
@@ -131,24 +141,75 @@ pos1-navsys=61
 pos1-tropopt=saas
 pos1-ionoopt=brdc
 pos2-armode=fix-and-hold
-pos2-gloarmode=off
+pos2-gloarmode=GLOARMODE
 pos2-arthres=3
 out-solformat=xyz
 ant2-postype=rinexhead
 """
+# moving base: base position unknown (its own SPP each epoch), ENU baseline out
+RTKLIB_MB_CONF = RTKLIB_CONF.replace("pos1-posmode=kinematic", "pos1-posmode=movingbase").replace(
+    "out-solformat=xyz", "out-solformat=enu").replace("ant2-postype=rinexhead", "ant2-postype=single")
+
+# demo5 (RTKLIB EX 2.5.0, the pyrtklib5 binding) in a child process: its option tables are C
+# globals. Prints the seconds postpos took.
+_DEMO5 = """import sys, time, pyrtklib5 as p
+conf, out, *files = sys.argv[1:]
+p.resetsysopts()
+if not p.loadopts(conf, p.sysopts[0]):
+    sys.exit("demo5: cannot read " + conf)
+po, so, fo = p.prcopt_t(), p.solopt_t(), p.filopt_t()
+p.getsysopts(po, so, fo)
+t = time.perf_counter()
+rc = p.postpos(p.gtime_t(), p.gtime_t(), 0.0, 0.0, po, so, fo, files, len(files), out, "", "")
+print(time.perf_counter() - t)
+sys.exit(rc)
+"""
 
 
-def rtklib_peer(base_ecef) -> dict:
-    """RTKLIB's C on the same raw files, in this run, when its command-line tools are installed
-    (Debian/Ubuntu: apt install rtklib): convbin RTCM3 -> RINEX for both logs, then rnx2rtkp
-    kinematic; wall time of the three processes. Empty when the tools are absent."""
+def _pos_rows(path: Path) -> list[list[str]]:
+    return [ln.split() for ln in path.read_text().splitlines() if ln.strip() and not ln.startswith("%")]
+
+
+def _gpst_s(row: list[str]) -> float:
+    """GPST [s since 1980-01-06] of a .pos row (calendar "YYYY/MM/DD hh:mm:ss" or "week tow")."""
+    if "/" in row[0]:
+        d = datetime.strptime(" ".join(row[0:2]), "%Y/%m/%d %H:%M:%S.%f")
+        return (d - datetime(1980, 1, 6)).total_seconds()
+    return int(row[0]) * 604800.0 + float(row[1])
+
+
+def _peer_stats(prefix: str, rows: list[list[str]], base_ecef, enu_out: bool) -> dict:
+    """Epochs, fixed, wrong fixes and mean fixed length - 70.310 m of one peer .pos; the
+    fixed epochs' GPST under ``_<prefix>_fixed_s`` for the same-epoch comparison."""
+    fixed = [r for r in rows if r[5] == "1"]
+    v = np.array([[float(x) for x in r[2:5]] for r in fixed]) if fixed else np.zeros((0, 3))
+    out = {f"{prefix}_epochs": len(rows), f"{prefix}_fixed": len(fixed)}
+    if enu_out:   # ENU baseline: length only (no absolute rover position)
+        lengths = np.linalg.norm(v, axis=1)
+    else:
+        enu = np.array([ecef_to_enu(x, TRUTH) for x in v]) if fixed else np.zeros((0, 3))
+        out[f"{prefix}_wrong_fixes"] = int((np.linalg.norm(enu, axis=1) > 0.10).sum())
+        lengths = np.linalg.norm(v - base_ecef, axis=1)
+    if fixed:
+        out[f"{prefix}_len_err_mm"] = round(float((lengths.mean() - 70.310) * 1e3), 3)
+        out[f"_{prefix}_fixed_s"] = [_gpst_s(r) for r in fixed]
+    return out
+
+
+def rtklib_peers(base_ecef) -> dict:
+    """RTKLIB's C on the same raw files, in this run: convbin RTCM3 -> RINEX for both logs
+    (Debian/Ubuntu: apt install rtklib), then RTKLIB 2.4.3's rnx2rtkp (kinematic) and, when the
+    pyrtklib5 binding is installed (pip install pyrtklib5), demo5's postpos (kinematic and moving
+    base) on the same RINEX. Wall times; empty when convbin is absent."""
     import shutil
     import subprocess
     convbin, rnx2rtkp = shutil.which("convbin"), shutil.which("rnx2rtkp")
-    if not (convbin and rnx2rtkp):
+    if not convbin:
         return {}
     d = Path(tempfile.mkdtemp())
-    (d / "kin.conf").write_text(RTKLIB_CONF)
+    for name, text in (("kin", RTKLIB_CONF), ("mb", RTKLIB_MB_CONF)):
+        (d / f"{name}.conf").write_text(text.replace("GLOARMODE", "autocal"))
+        (d / f"{name}5.conf").write_text(text.replace("GLOARMODE", "fix-and-hold"))
     t0 = time.perf_counter()
     for name, src in (("rov", ROVER), ("base", BASE)):
         # -tr: the logs' approximate start, RTCM3 carries no week number
@@ -156,24 +217,44 @@ def rtklib_peer(base_ecef) -> dict:
                         "-o", str(d / f"{name}.obs"), "-n", str(d / f"{name}.nav"), str(src)],
                        check=True, capture_output=True)
     t1 = time.perf_counter()
-    subprocess.run([rnx2rtkp, "-k", str(d / "kin.conf"), "-o", str(d / "kin.pos"), str(d / "rov.obs"),
-                    str(d / "base.obs"), str(d / "rov.nav"), str(d / "base.nav")], check=True, capture_output=True)
-    t2 = time.perf_counter()
-    rows = [ln.split() for ln in (d / "kin.pos").read_text().splitlines() if ln.strip() and not ln.startswith("%")]
-    fixed = [r for r in rows if r[5] == "1"]
-    xyz = np.array([[float(v) for v in r[2:5]] for r in fixed]) if fixed else np.zeros((0, 3))
-    enu = np.array([ecef_to_enu(x, TRUTH) for x in xyz]) if fixed else np.zeros((0, 3))
+    files = [str(d / f) for f in ("rov.obs", "base.obs", "rov.nav", "base.nav")]
+    out: dict = {"rtklib_convbin_s": round(t1 - t0, 3)}
+    if rnx2rtkp:
+        subprocess.run([rnx2rtkp, "-k", str(d / "kin.conf"), "-o", str(d / "kin.pos"), *files],
+                       check=True, capture_output=True)
+        t2 = time.perf_counter()
+        rows = _pos_rows(d / "kin.pos")
+        out.update(_peer_stats("rtklib", rows, base_ecef, enu_out=False))
+        out["rtklib_wall_s"] = round(t2 - t0, 3)
+        out["rtklib_ms_per_epoch"] = round(1e3 * (t2 - t0) / max(len(rows), 1), 3)
+    try:
+        import pyrtklib5  # noqa: F401
+    except ImportError:
+        out["demo5_raw"] = "not installed (pip install pyrtklib5)"
+    else:
+        (d / "demo5.py").write_text(_DEMO5)
+        for mode, conf in (("kin", "kin5.conf"), ("mb", "mb5.conf")):
+            p = subprocess.run([sys.executable, str(d / "demo5.py"), str(d / conf), str(d / f"d5{mode}.pos"),
+                                *files], capture_output=True, text=True)
+            if p.returncode != 0:
+                out[f"demo5_raw_{mode}"] = f"failed: {(p.stderr or p.stdout).strip()[-200:]}"
+                continue
+            rows = _pos_rows(d / f"d5{mode}.pos")
+            out.update(_peer_stats(f"demo5_raw_{mode}", rows, base_ecef, enu_out=mode == "mb"))
+            if mode == "kin":
+                postpos_s = float(p.stdout.split()[-1])
+                out["demo5_wall_s"] = round(t1 - t0 + postpos_s, 3)
+                out["demo5_ms_per_epoch"] = round(1e3 * (t1 - t0 + postpos_s) / max(len(rows), 1), 3)
     shutil.rmtree(d, ignore_errors=True)
-    out = {"rtklib_wall_s": round(t2 - t0, 3), "rtklib_convbin_s": round(t1 - t0, 3),
-           "rtklib_epochs": len(rows), "rtklib_fixed": len(fixed),
-           "rtklib_wrong_fixes": int((np.linalg.norm(enu, axis=1) > 0.10).sum()),
-           "rtklib_ms_per_epoch": round(1e3 * (t2 - t0) / max(len(rows), 1), 3)}
-    if fixed:
-        out["rtklib_len_err_mm"] = round(float((np.linalg.norm(xyz - base_ecef, axis=1).mean() - 70.310) * 1e3), 3)
-        # its last epoch (GPST calendar, no leap seconds) bounds ours for the same-epoch comparison
-        last = datetime.strptime(" ".join(rows[-1][0:2]), "%Y/%m/%d %H:%M:%S.%f")
-        out["_rtklib_last_s"] = (last - datetime(1980, 1, 6)).total_seconds()
     return out
+
+
+def _same_epochs(sols, lengths, times_s) -> float:
+    """Our mean fixed length - 70.310 m [mm] over the epochs a peer fixed."""
+    want = np.round(np.asarray(times_s))
+    ours = np.round(np.array([s.time.seconds for s in sols]))
+    keep = np.isin(ours, want)
+    return round(float((np.asarray(lengths)[keep].mean() - 70.310) * 1e3), 3) if keep.any() else float("nan")
 
 
 def main() -> int:
@@ -218,6 +299,9 @@ def main() -> int:
     res["fix_rate"] = round(len(fixed) / len(with_base), 4)
     res["fix_rate_all"] = round(len(fixed) / len(sols), 4)
     res["wrong_fixes"] = wrong
+    res["glonass_ar_on_epoch"] = solver.stats.get("glonass_ar_on_epoch")
+    for slot, c in (solver.glonass.icb or {}).items():
+        res[f"glonass_icb_g{slot + 1}"] = round(c, 4)
     res["fix_h_rms_m"] = round(float(np.sqrt(np.mean(enu[:, 0] ** 2 + enu[:, 1] ** 2))), 4)
     res["fix_u_mean_m"] = round(float(enu[:, 2].mean()), 4)
     kin_len = np.array([np.linalg.norm(s.pos - s.base_pos) for s in fixed])
@@ -253,18 +337,23 @@ def main() -> int:
     res["inst_wrong_fixes"] = i_wrong
 
     res.update(lambda_times(rover, base))
-    peer = rtklib_peer(np.asarray(base.station_ecef, float))
+    peer = rtklib_peers(np.asarray(base.station_ecef, float))
     res["ms_per_epoch"] = round(1e3 * res["str_wall_s"] / res["epochs"], 3)
-    last = peer.pop("_rtklib_last_s", None)
-    if last is not None:
-        same = [L for s, L in zip(fixed, kin_len) if s.time.seconds <= last + 0.01]
-        res["kin_len_err_mm_rtklib_epochs"] = round(float((np.mean(same) - 70.310) * 1e3), 3)
-    if peer:
-        res.update(peer)
+    # Same-epoch length comparisons: the peers stop at STR17's BeiDou time glitch (621 epochs).
+    for key, ours_sols, ours_len in (("rtklib", fixed, kin_len), ("demo5_raw_kin", fixed, kin_len),
+                                     ("demo5_raw_mb", mb_fixed, lengths)):
+        times = peer.pop(f"_{key}_fixed_s", None)
+        if times:
+            mode = "mb" if key == "demo5_raw_mb" else "kin"
+            res[f"{mode}_len_err_mm_{key}_epochs"] = _same_epochs(ours_sols, ours_len, times)
+    res.update(peer)
+    if "rtklib_ms_per_epoch" in peer:
         # per output epoch: RTKLIB from the raw files outputs only the epochs before the base
         # log's BeiDou time glitch (README of ../shared/data); the whole-file ratio is given too
         res["ratio_per_epoch_vs_rtklib"] = round(res["ms_per_epoch"] / peer["rtklib_ms_per_epoch"], 3)
         res["ratio_wall_vs_rtklib"] = round(res["str_wall_s"] / peer["rtklib_wall_s"], 3)
+    if "demo5_ms_per_epoch" in peer:
+        res["ratio_per_epoch_vs_demo5"] = round(res["ms_per_epoch"] / peer["demo5_ms_per_epoch"], 3)
     for k, v in res.items():
         print(f"{k:>20s}: {v}")
     print(json.dumps(res))

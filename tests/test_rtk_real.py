@@ -137,7 +137,8 @@ def test_str_first_200_fixed_solutions_are_pinned(str_pair):
         ref.setdefault(mode, {})[round(v[0], 3)] = v[1:]
     assert set(ref) == {"kinematic", "moving-base"}
     for mode, want in ref.items():
-        sols = post_process(rover, base, RtkOptions(mode=mode))
+        # recorded before GLONASS AR existed: the GLONASS-float model is what stays pinned
+        sols = post_process(rover, base, RtkOptions(mode=mode, glonass_ar="off"))
         got = {round(s.time.seconds, 3): np.concatenate([s.pos, s.base_pos])
                for s in sols if s.status == Q_FIX}
         assert sorted(got) == sorted(want), mode

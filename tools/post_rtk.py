@@ -30,6 +30,11 @@ def add_rtk_args(parser: argparse.ArgumentParser, mode: bool = True) -> None:
                    default=None, help="integer ambiguity resolution mode (default fix-and-hold)")
     g.add_argument("--ratio", type=float, default=None, metavar="R",
                    help="ratio-test threshold (default 3)")
+    g.add_argument("--glonass-ar", choices=["auto", "on", "off"], default=None,
+                   help="GLONASS integer ambiguities: auto (default: at once when both logs "
+                        "name the same receiver type, else after calibrating the receivers' "
+                        "inter-channel biases from the data), on (same receiver make and "
+                        "firmware: biases cancel), off (float)")
     g.add_argument("--enu", action="store_true",
                    help="write the ENU baseline rover - base instead of positions")
     g.add_argument("--config", metavar="FILE.toml",
@@ -62,7 +67,7 @@ def rtk_options(args):
         kw["mode"] = mode
     if getattr(args, "base_pos", None) is not None:
         kw["base_pos"] = tuple(args.base_pos)
-    for name, field in (("ar", "ar"), ("ratio", "ratio"), ("baseline_length", "baseline_length_m"),
+    for name, field in (("ar", "ar"), ("ratio", "ratio"), ("glonass_ar", "glonass_ar"), ("baseline_length", "baseline_length_m"),
                         ("max_age", "max_age_s"), ("atx", "antex_path"),
                         ("rover_antenna", "rover_antenna"), ("base_antenna", "base_antenna")):
         v = getattr(args, name, None)
@@ -81,9 +86,10 @@ def rtk_options(args):
 def run_rtk(args, rover_log, base_log) -> list:
     """Solve ``rover_log`` against ``base_log`` (both :class:`gnss.reader.LogData`) with the
     options in ``args``; writes ``args.output`` (if set) and returns the solutions."""
-    from gnss.rtk import post_process
+    from gnss.rtk import RtkSolver, post_process
 
     opt = rtk_options(args)
+    solver = RtkSolver(opt)
     bar = None
     if not getattr(args, "no_progress", False):
         from tqdm import tqdm
@@ -91,14 +97,19 @@ def run_rtk(args, rover_log, base_log) -> list:
         bar = tqdm(total=len(rover_log.epochs), unit="epoch", desc="rtk", file=sys.stderr,
                    leave=False)
     try:
-        sols = post_process(rover_log, base_log, opt, progress=bar.update if bar else None)
+        sols = post_process(rover_log, base_log, opt, progress=bar.update if bar else None,
+                            solver=solver)
     finally:
         if bar:
             bar.close()
+    glo = glonass_note(solver, sols)
     if getattr(args, "output", None):
         write_rtk_pos(args.output, sols, opt, enu=bool(getattr(args, "enu", False)),
                       inputs=[rover_log.path, base_log.path],
-                      time_format=getattr(args, "time_format", "tow") or "tow")
+                      time_format=getattr(args, "time_format", "tow") or "tow",
+                      notes=[f"glonass ar: {glo}"] if glo else [])
+    if glo:
+        print(f"GLONASS AR: {glo}", file=sys.stderr)
     summary = Counter(s.status for s in sols)
     names = {1: "fix", 2: "float", 4: "dgps", 5: "single", 0: "none"}
     print(f"{getattr(args, 'output', '') or 'rtk'}: {len(sols)} epochs, "
@@ -107,9 +118,29 @@ def run_rtk(args, rover_log, base_log) -> list:
     return sols
 
 
-def write_rtk_pos(path, sols, opt, enu: bool = False, inputs=(), time_format: str = "tow") -> int:
+def glonass_note(solver, sols) -> str:
+    """What became of GLONASS AR in a finished run of ``solver`` (an RtkSolver) that gave
+    ``sols``; "" when no solution used a GLONASS satellite."""
+    if not any(sat[0] == "R" for s in sols for sat in s.sats):
+        return ""
+    g, opt = solver.glonass, solver.opt
+    if not g.on:
+        return ("off" if opt.glonass_ar == "off" else
+                "auto, stayed float (the GLONASS double differences did not show calibratable "
+                "inter-channel biases)")
+    if g.icb is None:
+        return f"{opt.glonass_ar}, fixed (inter-channel biases taken to cancel)"
+    names = {0: "G1", 1: "G2"}
+    icb = ", ".join(f"{names.get(k, k)} {v:+.4f}" for k, v in sorted(g.icb.items()))
+    return (f"auto, fixed from epoch {solver.stats.get('glonass_ar_on_epoch', '?')} with the "
+            f"calibrated inter-channel bias difference {icb} cycle per channel")
+
+
+def write_rtk_pos(path, sols, opt, enu: bool = False, inputs=(), time_format: str = "tow",
+                  notes=()) -> int:
     """RTKLIB .pos of the solutions: ECEF-derived llh, or the ENU baseline (``enu``); epochs
-    without a relative vector are written as ``%`` comments with the reason."""
+    without a relative vector are written as ``%`` comments with the reason. ``notes``:
+    further header lines."""
     from gnss.solution import Q_NONE
     from gnss.solution_io import PosWriter
 
@@ -121,6 +152,7 @@ def write_rtk_pos(path, sols, opt, enu: bool = False, inputs=(), time_format: st
         extra.append(f"baseline  : {opt.baseline_length_m:g} m constraint")
     if opt.antex_path is not None:
         extra.append(f"antex     : {opt.antex_path}")
+    extra.extend(notes)
     with open(path, "w") as out:
         w = PosWriter(out, fmt, time_format, comment_failures=True,
                       program=f"coopland post --mode {opt.mode}", inputs=list(inputs),

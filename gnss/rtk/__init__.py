@@ -4,12 +4,14 @@ over the baseline and single-difference ambiguities, LAMBDA integer resolution
 
 Entry points: :class:`RtkSolver` (incremental: one rover epoch in, one Solution out) and
 :func:`post_process` (two logs in, a list of Solutions out); :class:`RtkOptions` /
-:func:`load_options` (TOML).
+:func:`load_options` (TOML). GLONASS ambiguities are fixed once their inter-channel biases
+are known to cancel or calibrated (:mod:`gnss.rtk.glonass`).
 """
 
-from .options import AR_MODES, MODES, RtkOptions, load_options
+from .glonass import GlonassAr
+from .options import AR_MODES, GLONASS_AR_MODES, MODES, RtkOptions, load_options
 from .post import match_base, merged_nav, post_process
 from .solver import RtkSolver
 
-__all__ = ["AR_MODES", "MODES", "RtkOptions", "RtkSolver", "load_options", "match_base",
-           "merged_nav", "post_process"]
+__all__ = ["AR_MODES", "GLONASS_AR_MODES", "GlonassAr", "MODES", "RtkOptions", "RtkSolver",
+           "load_options", "match_base", "merged_nav", "post_process"]

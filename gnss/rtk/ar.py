@@ -62,14 +62,17 @@ def dd_ambiguity_map(cols: np.ndarray, group: np.ndarray, el: np.ndarray, nx: in
 
 def resolve_state(x: np.ndarray, P: np.ndarray, T: np.ndarray, priority: np.ndarray,
                   ratio: float, adaptive: bool, min_fixed: int, min_success: float,
-                  partial: bool) -> ArOutcome:
-    """Resolve the DD ambiguities T x of the state (x, P) and condition the state on them."""
+                  partial: bool, offset: np.ndarray | None = None) -> ArOutcome:
+    """Resolve the DD ambiguities T x of the state (x, P) and condition the state on them.
+    ``offset`` [cycles] (one per row of T): known non-integer parts, T x - offset is integer
+    (GLONASS inter-channel biases); the constraints then hold T x at integer + offset."""
     m = T.shape[0]
     empty = ArOutcome(False, x, P, np.zeros((0, x.size)), np.zeros(0), m, 0, 0.0, 0.0, "")
     if m < min_fixed:
         empty.reason = f"{m} DD ambiguities eligible, fewer than {min_fixed}"
         return empty
-    b = T @ x
+    off = np.zeros(m) if offset is None else np.asarray(offset, float)
+    b = T @ x - off
     Qb = T @ P @ T.T
     Qb = 0.5 * (Qb + Qb.T)
     try:
@@ -85,7 +88,7 @@ def resolve_state(x: np.ndarray, P: np.ndarray, T: np.ndarray, priority: np.ndar
         empty.reason = fr.reason
         return empty
     C = fr.Z_fixed.T.astype(float) @ T
-    z = fr.z_fixed.astype(float)
+    z = fr.z_fixed.astype(float) + fr.Z_fixed.T.astype(float) @ off
     PC = P @ C.T
     S = C @ PC
     K = np.linalg.solve(S, PC.T).T

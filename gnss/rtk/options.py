@@ -13,6 +13,7 @@ from dataclasses import dataclass, fields, replace
 
 MODES = ("kinematic", "static", "moving-base")
 AR_MODES = ("continuous", "instantaneous", "fix-and-hold", "off")
+GLONASS_AR_MODES = ("off", "on", "auto")
 
 
 @dataclass(frozen=True)
@@ -37,9 +38,15 @@ class RtkOptions:
     ar: "continuous" (fix each epoch, no feedback), "instantaneous" (every epoch from scratch),
         "fix-and-hold" (validated fixes fed back as tight constraints), "off" (float only).
     ratio: ratio-test threshold; ratio_adaptive: demo5's threshold that varies with the number
-        of ambiguities; min_success: bootstrapped success-rate gate; min_fix_ambiguities. GLONASS
-        (FDMA) ambiguities are kept float: their double differences carry receiver
-        inter-channel biases and a common phase offset times the wavelength difference.
+        of ambiguities; min_success: bootstrapped success-rate gate; min_fix_ambiguities.
+    glonass_ar: GLONASS (FDMA) ambiguities enter AR: "off" (float, the safe default: their
+        double differences carry the receivers' inter-channel biases, which differ between
+        receiver makes by up to centimetres per channel step), "on" (the user states both
+        receivers are the same make and firmware, so the biases cancel; RTKLIB's
+        gloarmode=on), "auto" (on from the start when both logs name the same receiver type
+        in RTCM 1033 or a RINEX REC # / TYPE / VERS header; otherwise on once the data show
+        the biases cancel: with the other systems fixed, every GLONASS double-difference
+        ambiguity within 0.1 cycle of an integer for 10 epochs; RtkSolver.GLO_CHECK_*).
     min_lock_epochs: epochs an ambiguity must be tracked before it enters AR.
     min_fix_sats: fewest satellites (references included) in an ambiguity set that may be
         fixed; min_hold_sats: fewest for the fix-and-hold feedback. With 4 satellites a wrong
@@ -80,6 +87,7 @@ class RtkOptions:
     ratio: float = 3.0
     ratio_adaptive: bool = False
     min_success: float = 0.999
+    glonass_ar: str = "auto"
     min_fix_ambiguities: int = 4
     partial_ar: bool = True
     min_lock_epochs: int = 0
@@ -107,6 +115,8 @@ class RtkOptions:
             raise ValueError(f"mode {self.mode!r}: expected one of {MODES}")
         if self.ar not in AR_MODES:
             raise ValueError(f"ar {self.ar!r}: expected one of {AR_MODES}")
+        if self.glonass_ar not in GLONASS_AR_MODES:
+            raise ValueError(f"glonass_ar {self.glonass_ar!r}: expected one of {GLONASS_AR_MODES}")
         if not 1 <= int(self.frequencies) <= 3:
             raise ValueError(f"frequencies {self.frequencies!r}: expected 1, 2 or 3")
         if not self.ratio >= 1.0:

@@ -32,6 +32,14 @@ def log_antenna(log: LogData) -> str | None:
     return None
 
 
+def log_receiver(log: LogData) -> str | None:
+    """The receiver type of a log's station record (RTCM 1033, RINEX REC # / TYPE), or None."""
+    for st in log.stations.values():
+        if st.receiver and st.receiver.strip():
+            return st.receiver
+    return None
+
+
 def match_base(rover_times: list[float], base_times: list[float]) -> list[int]:
     """For each rover time [s], the index of the latest base epoch at or before it (within
     SYNC_TOL_S after), or -1. Both lists increasing (GPST seconds)."""
@@ -52,7 +60,8 @@ def post_process(rover: LogData, base: LogData, options: RtkOptions = RtkOptions
     latest base epoch not after it; the solver reuses a base epoch while its age is within
     ``options.max_age_s``. ``progress(n)`` is called per rover epoch. With
     ``options.antex_path``, antennas the options do not name are taken from the logs'
-    station records (:func:`log_antenna`).
+    station records (:func:`log_antenna`); with ``options.glonass_ar == "auto"`` their
+    receiver types can put GLONASS into AR at once (:meth:`GlonassAr.set_receivers`).
     """
     if not rover.epochs:
         raise ValueError(f"{rover.path}: no observation epochs")
@@ -71,6 +80,7 @@ def post_process(rover: LogData, base: LogData, options: RtkOptions = RtkOptions
         # Antenna types from the logs (RTCM 1008/1033, RINEX ANT # / TYPE) where the options
         # name none; the solver raises before the first epoch if one is still unknown.
         solver.set_antennas(log_antenna(rover), log_antenna(base))
+    solver.glonass.set_receivers(log_receiver(rover), log_receiver(base))
     if options.mode != "moving-base" and options.base_pos is None:
         if base.station_ecef is None:
             raise ValueError(f"{base.path}: no base position (no RTCM 1005/1006 station "

@@ -30,6 +30,7 @@ from ..solution import Q_FIX, Q_FLOAT, Q_NONE, Solution
 from ..spp import SppOptions, SppSolver
 from .ar import ArOutcome, dd_ambiguity_map, resolve_state
 from .dd import SingleDiff, dd_operator, match, references
+from .glonass import GlonassAr
 from .options import RtkOptions
 from .slipdetect import SlipDetector
 from .state import AmbInfo, FilterState, process_noise_cv
@@ -70,6 +71,9 @@ class RtkSolver:
         self._base_sol: Solution | None = None
         self._t_prev: float | None = None
         self._nfix = 0
+        # GLONASS AR: on or not, calibrated inter-channel biases; glonass.set_receivers(rover,
+        # base) with the logs' receiver types (RTCM 1033 / RINEX) lets "auto" skip calibration
+        self.glonass = GlonassAr(options.glonass_ar)
         self._antennas: dict[str, ReceiverAntenna | None] = {"rover": None, "base": None}
         if options.antex_path is not None:
             atx = load_antex(options.antex_path)
@@ -435,7 +439,8 @@ class RtkSolver:
         for i in np.flatnonzero(elig).tolist():
             k = keys[i]
             inf = st.info[k]
-            if inf.half_cycle or inf.lock < opt.min_lock_epochs or k[0][0] == "R":
+            if inf.half_cycle or inf.lock < opt.min_lock_epochs or \
+                    (k[0][0] == "R" and not self.glonass.eligible(k[1])):
                 elig[i] = False
         idx = np.flatnonzero(elig)
         # Groups with a single eligible satellite contribute no DD: do not count them.
@@ -448,13 +453,20 @@ class RtkSolver:
                                        f"{opt.min_fix_sats}")
         cols = np.array([st.amb[keys[i]] for i in idx], int)
         T, pri = dd_ambiguity_map(cols, sd.group[idx], sd.el[idx], st.x.size)
+        is_glo = sd.sat[idx].astype("U1") == "R"
+        off = self.glonass.offsets(T, cols, sd.lam[idx], sd.slot[idx], is_glo)
         out = resolve_state(st.x, st.P, T, np.degrees(pri), opt.ratio, opt.ratio_adaptive,
-                            opt.min_fix_ambiguities, opt.min_success, opt.partial_ar)
+                            opt.min_fix_ambiguities, opt.min_success, opt.partial_ar, off)
         if out.fixed and not self._validate(sd, used, out.x):
             self.stats["fix_rejected_validation"] += 1
             out = ArOutcome(False, st.x, st.P, out.C[:0], out.z[:0], out.n_amb, 0, out.ratio,
                             out.success_rate, "fixed phase residuals failed validation")
+        if out.fixed and not self.glonass.on and opt.glonass_ar == "auto" and \
+                self.glonass.test_fixed(sd, used, st, math.radians(opt.ar_elev_mask_deg),
+                                     opt.min_lock_epochs, out.x, out.P):
+            self.stats["glonass_ar_on_epoch"] = self.stats["epochs"]
         return out
+
 
     def _validate(self, sd: SingleDiff, used: np.ndarray, xa: np.ndarray) -> bool:
         """Fixed-solution phase DD residuals within 4 sigma (RTKLIB valpos), evaluated

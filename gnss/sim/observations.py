@@ -220,6 +220,8 @@ class ObservationSimulator:
             fcn = eph.fcn if isinstance(eph, GlonassEphemeris) else None
             geo = (rho[i] + CLIGHT * (bias - clk[i]) + isb.get(sat[0], 0.0)
                    + self._sis[self._sis_index[sat]])
+            ifb, icb = ((fcn * em.glonass_code_ifb_m, fcn * em.glonass_phase_icb_m)
+                        if fcn is not None else (0.0, 0.0))
             truth.rho[sat] = float(rho[i])
             truth.el[sat] = float(el[i])
             truth.sat_clock_s[sat] = float(clk[i])
@@ -235,9 +237,9 @@ class ObservationSimulator:
                 cn0 = float(cn0_el[b][j]) + rng.normal(0.0, 0.3)
                 k_noise = 10.0 ** ((em.cn0_ref_dbhz - cn0) / 20.0)
                 half, hflag = st.half_cycle(tr, t_s)
-                pr = (geo + iono + trop[j] + gd + em.multipath_code_m * env[j] * tr.mp_code
+                pr = (geo + ifb + iono + trop[j] + gd + em.multipath_code_m * env[j] * tr.mp_code
                       + rng.normal(0.0, 1.0) * em.code_sigma_m * k_noise)
-                ph_m = (geo - iono + trop[j] + em.multipath_phase_m * env[j] * tr.mp_phase
+                ph_m = (geo + icb - iono + trop[j] + em.multipath_phase_m * env[j] * tr.mp_phase
                         + rng.normal(0.0, 1.0) * em.phase_sigma_m * k_noise)
                 dop = (-(rdot[j] + CLIGHT * (st.drift - drift[i])) / lam
                        + rng.normal(0.0, 1.0) * em.doppler_sigma_hz * k_noise)

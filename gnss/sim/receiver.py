@@ -32,6 +32,10 @@ class ErrorModel:
     phase may be off by half a cycle (flagged) for this long. ``elev_mask_deg``.
     ``isb_m``: receiver inter-system biases [m] on code and phase, as (system, bias) pairs
     (e.g. (("E", 2.5), ("C", -4.0))); they cancel in double differences within a system.
+    ``glonass_code_ifb_m``, ``glonass_phase_icb_m``: GLONASS inter-frequency code and
+    inter-channel phase biases [m per frequency channel number k], added k times to that
+    satellite's pseudoranges / carrier phases. They do not cancel in GLONASS double differences
+    unless the other receiver has the same (receivers of one make do, different makes differ).
     """
 
     iono: bool = True
@@ -56,6 +60,8 @@ class ErrorModel:
     half_cycle_s: float = 0.0
     elev_mask_deg: float = 10.0
     isb_m: tuple[tuple[str, float], ...] = ()
+    glonass_code_ifb_m: float = 0.0
+    glonass_phase_icb_m: float = 0.0
 
     def __post_init__(self) -> None:
         for name in ("iono_scale", "tropo_scale", "clock_bias_noise", "clock_drift_noise",
@@ -68,6 +74,9 @@ class ErrorModel:
         if not -90.0 <= self.elev_mask_deg < 90.0:
             raise ValueError(f"ErrorModel.elev_mask_deg = {self.elev_mask_deg!r}: "
                              "expected -90..90 degrees")
+        for name in ("glonass_code_ifb_m", "glonass_phase_icb_m"):
+            if not math.isfinite(getattr(self, name)):
+                raise ValueError(f"ErrorModel.{name} = {getattr(self, name)!r}: must be finite")
         for item in self.isb_m:
             if len(item) != 2 or not isinstance(item[0], str) or not math.isfinite(item[1]):
                 raise ValueError(f"ErrorModel.isb_m item {item!r}: expected (system, metres)")
