@@ -4,15 +4,15 @@ A GLONASS double difference between satellites on frequency channels k_i and k_r
 difference of the two receivers' inter-channel biases: about linear in the channel, so
 c_slot * (k_i - k_ref) cycles. Receivers of one make share them (c = 0, RTKLIB's
 gloarmode=on); different makes differ by up to some hundredths of a cycle per channel
-(STR24 Trimble NetR9 vs STR17 Septentrio PolaRx5: -0.045 cycle per channel on G1), so a DD
-of satellites 4 channels apart is 0.18 cycle off an integer and fixing it as an integer
+(STR24 Trimble NetR9 vs STR17 Septentrio PolaRx5: -0.048 cycle per channel on G1), so a DD
+of satellites 4 channels apart is 0.19 cycle off an integer and fixing it as an integer
 is wrong.
 
 ``glonass_ar`` "auto" measures c instead of assuming it: once the other systems are fixed,
 the GLONASS float DDs of the fixed solution are integer + c (k_i - k_ref) to a few
 hundredths of a cycle; fitting c per frequency slot on GLO_CHECK_EPOCHS consecutive epochs,
-with every residual below GLO_FRAC_CYC, calibrates it (RTKLIB demo5 reaches the same end by
-letting held GLONASS states absorb the biases). AR then fixes T x - c dk to integers.
+with every residual below GLO_FRAC_CYC, calibrates it (RTKLIB's gloarmode=autocal estimates it
+as a filter state instead). AR then fixes T x - c dk to integers.
 """
 
 from __future__ import annotations
