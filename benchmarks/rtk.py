@@ -325,8 +325,7 @@ def main() -> int:
     res["mb_len_err_mm"] = round(float((lengths.mean() - 70.310) * 1e3), 3)
     ref = DATA.parent / "reference" / "str24-str17_moving-base-enu_rtklib-demo5_patched.pos"
     if ref.exists():
-        rows = [ln.split() for ln in ref.read_text().splitlines()
-                if ln.strip() and not ln.startswith("%")]
+        rows = _pos_rows(ref)
         enu_fix = np.array([[float(v) for v in r[2:5]] for r in rows if r[5] == "1"])
         res["demo5_mb_len_err_mm"] = round(
             float((np.linalg.norm(enu_fix, axis=1).mean() - 70.310) * 1e3), 3)

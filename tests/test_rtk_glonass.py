@@ -66,8 +66,9 @@ def test_receiver_types_and_modes():
     assert not GlonassAr("off").set_receivers("X", "X")
     on = GlonassAr("on")
     assert on.on and on.icb is None and on.eligible(1)
-    with pytest.raises(ValueError, match="glonass_ar"):
-        RtkOptions(glonass_ar="maybe")
+    for bad in (lambda: RtkOptions(glonass_ar="maybe"), lambda: GlonassAr("ON")):
+        with pytest.raises(ValueError, match="glonass_ar"):
+            bad()
 
 
 def _glonass_run(errors, opts, n=45, receivers=(None, None)):

@@ -24,6 +24,8 @@ import numpy as np
 from ..obs import CLIGHT
 from .ar import dd_ambiguity_map
 
+GLONASS_AR_MODES = ("off", "on", "auto")
+
 # FDMA carriers: f = F0 + k * DF per slot (G1, G2) [Hz]
 _F0 = {0: 1602.0e6, 1: 1246.0e6}
 _DF = {0: 0.5625e6, 1: 0.4375e6}
@@ -67,6 +69,8 @@ class GlonassAr:
     """GLONASS AR state of one RTK filter: on or not, and the calibrated bias per slot."""
 
     def __init__(self, mode: str) -> None:
+        if mode not in GLONASS_AR_MODES:
+            raise ValueError(f"glonass_ar {mode!r}: expected one of {GLONASS_AR_MODES}")
         self.mode = mode
         self.on = mode == "on"
         # slot -> c [cycles per channel] once calibrated; None: biases taken to cancel

@@ -11,9 +11,10 @@ import os
 import tomllib
 from dataclasses import dataclass, fields, replace
 
+from .glonass import GLONASS_AR_MODES
+
 MODES = ("kinematic", "static", "moving-base")
 AR_MODES = ("continuous", "instantaneous", "fix-and-hold", "off")
-GLONASS_AR_MODES = ("off", "on", "auto")
 
 
 @dataclass(frozen=True)
@@ -39,14 +40,14 @@ class RtkOptions:
         "fix-and-hold" (validated fixes fed back as tight constraints), "off" (float only).
     ratio: ratio-test threshold; ratio_adaptive: demo5's threshold that varies with the number
         of ambiguities; min_success: bootstrapped success-rate gate; min_fix_ambiguities.
-    glonass_ar: GLONASS (FDMA) ambiguities enter AR: "off" (float, the safe default: their
-        double differences carry the receivers' inter-channel biases, which differ between
-        receiver makes by up to centimetres per channel step), "on" (the user states both
-        receivers are the same make and firmware, so the biases cancel; RTKLIB's
-        gloarmode=on), "auto" (on from the start when both logs name the same receiver type
-        in RTCM 1033 or a RINEX REC # / TYPE / VERS header; otherwise on once the data show
-        the biases cancel: with the other systems fixed, every GLONASS double-difference
-        ambiguity within 0.1 cycle of an integer for 10 epochs; RtkSolver.GLO_CHECK_*).
+    glonass_ar: whether GLONASS (FDMA) ambiguities enter AR. Their double differences carry
+        the receivers' inter-channel biases, which differ between receiver makes by up to
+        centimetres per channel step. "auto" (default): on from the start when both logs name
+        the same receiver type (RTCM 1033, RINEX REC # / TYPE / VERS); otherwise on once the
+        biases are calibrated from the data (with the other systems fixed, a bias linear in
+        the channel leaves every GLONASS DD within 0.05 cycle of an integer for 10 epochs;
+        :mod:`gnss.rtk.glonass`), then fixed with the bias removed. "on": the biases are taken
+        to cancel (same make and firmware; RTKLIB's gloarmode=on). "off": float.
     min_lock_epochs: epochs an ambiguity must be tracked before it enters AR.
     min_fix_sats: fewest satellites (references included) in an ambiguity set that may be
         fixed; min_hold_sats: fewest for the fix-and-hold feedback. With 4 satellites a wrong

@@ -467,7 +467,6 @@ class RtkSolver:
             self.stats["glonass_ar_on_epoch"] = self.stats["epochs"]
         return out
 
-
     def _validate(self, sd: SingleDiff, used: np.ndarray, xa: np.ndarray) -> bool:
         """Fixed-solution phase DD residuals within 4 sigma (RTKLIB valpos), evaluated
         linearly about the epoch's linearization point with the epoch's DD operator."""
