@@ -1,14 +1,13 @@
 """``coopland sim``: Monte Carlo closed-loop landings on a moving boat (tools.sim)."""
 from __future__ import annotations
 
-import json
 import sys
-import time
 
 from tools.cli.logargs import make_output_dir
+from tools.cluster import add_cluster_arg
 from tools.sim.controllers import CONTROLLERS, controller_note
 from tools.sim.fixedwing.scenario import FIXEDWING_SCENARIOS, PLANTS
-from tools.sim.montecarlo import run_record, run_seeds, summarize
+from tools.sim.montecarlo import run_record, summarize
 from tools.sim.report import write_report
 from tools.sim.scenarios import SCENARIOS, get_scenario
 
@@ -34,15 +33,12 @@ def register(subparsers) -> None:
     p.add_argument("--jobs", type=int, default=1,
                    help="worker processes sharing the runs (default 1; results are the same for any value, "
                         "realtime_factor in summary.json is then the Monte Carlo throughput)")
+    add_cluster_arg(p)
+    p.add_argument("--resume", action="store_true",
+                   help="continue the campaign in the output folder's runs.jsonl: run only the runs missing "
+                        "(or failed) there; the scenario, --gnss, --plant and --seed must be the same")
     p.add_argument("-o", "--output", default="sim-out", help="output folder (default sim-out)")
     p.set_defaults(func=run)
-
-
-def _progress(total: int, desc: str):
-    if sys.stderr.isatty():
-        from tqdm import tqdm
-        return tqdm(total=total, desc=desc, unit="run")
-    return None
 
 
 def run(args) -> int:
@@ -50,40 +46,31 @@ def run(args) -> int:
         raise ValueError(f"--runs must be >= 1, got {args.runs}")
     if args.jobs < 1:
         raise ValueError(f"--jobs must be >= 1, got {args.jobs}")
+    if getattr(args, "cluster", None) and args.jobs != 1:
+        raise ValueError("--jobs and --cluster are alternatives: the cluster's workers share the runs")
     if args.scenario in FIXEDWING_SCENARIOS:
         from tools.sim.fixedwing.cli import run_fixedwing
-        return run_fixedwing(args, make_output_dir(args.output), _progress)
+        return run_fixedwing(args, make_output_dir(args.output))
     if getattr(args, "plant", None):
         raise ValueError(f"--plant applies to the fixed-wing scenarios ({', '.join(FIXEDWING_SCENARIOS)}) only")
+    from tools.sim.campaign import Campaign, campaign_options, failed_note, run_campaign, summaries, write_runs
+
     sc = get_scenario(args.scenario)
     out = make_output_dir(args.output)
     ctrls = args.controller or ["mpc"]
-    by_ctrl, summary, notes = {}, {}, []
-    for name in dict.fromkeys(ctrls):
-        note = controller_note(name)
-        if note:
-            notes.append(note)
-        bar = _progress(args.runs, f"{args.scenario} {name}")
-        t0 = time.perf_counter()
-        done = []
-
-        def tick(r):
-            done.append(r)
-            if bar is not None:
-                bar.update(1)
-                bar.set_postfix(landed=sum(x.landed for x in done), aborts=sum(x.aborts for x in done))
-
-        res = run_seeds(sc, name, args.seed, args.runs, args.gnss, progress=tick, jobs=args.jobs)
-        if bar is not None:
-            bar.close()
-        by_ctrl[name] = res
-        summary[name] = summarize(res, time.perf_counter() - t0)
-        summary[name].update(scenario=args.scenario, gnss=args.gnss, seed=args.seed, jobs=args.jobs)
-    (out / "summary.json").write_text(json.dumps(summary, indent=1), encoding="utf-8")
-    (out / "runs.json").write_text(json.dumps({n: [run_record(r) for r in rs] for n, rs in by_ctrl.items()},
-                                              indent=0), encoding="utf-8")
+    ctrls = list(dict.fromkeys(ctrls))
+    notes = [n for n in map(controller_note, ctrls) if n]
+    outcome = run_campaign(Campaign(args.scenario, sc, args.gnss, args.seed), ctrls, args.runs, out,
+                           **campaign_options(args))
+    summary = summaries(outcome, summarize, scenario=args.scenario, gnss=args.gnss, seed=args.seed,
+                        jobs=args.jobs, cluster=getattr(args, "cluster", None))
+    write_runs(out, outcome, summary, run_record)
+    by_ctrl = outcome.results
     page = write_report(out, args.scenario, by_ctrl, summary, notes)
     for name, s in summary.items():
+        if not s["runs"]:
+            print(f"{args.scenario} {name}: no run finished")
+            continue
         print(f"{args.scenario} {name}: {s['landed']}/{s['runs']} landed, first attempt {s['first_attempt_rate']:.0%}, "
               f"{s['safety_violations']} safety violations, touchdown vz >= {s['touchdown_vz_min_mps']} m/s, "
               f"error <= {s['touchdown_err_max_m']} m, median {s['time_to_land_s_median']} s, "
@@ -91,4 +78,8 @@ def run(args) -> int:
     for n in notes:
         print(n)
     print(f"wrote {out / 'summary.json'} and {page}")
-    return 0
+    bad = failed_note(outcome)
+    if bad:
+        print(bad, file=sys.stderr)
+    return 1 if bad else 0
+

@@ -23,33 +23,16 @@ def run_seeds(sc: Scenario, controller: str, seed: int, runs: int, gnss: str = "
 
 def run_calls(fn, calls: list[tuple[tuple, dict]], jobs: int = 1, progress=None) -> list:
     """fn(*args, **kwargs) for each (args, kwargs) of calls, results in the order of calls;
-    progress(result) as each finishes. jobs > 1: in that many worker processes (every run
-    depends on its own seed only, so the results are those of jobs = 1).
-
-    Workers are forked where the platform can (Linux): they inherit the imported modules
-    and the compiled numba kernels, so a pool starts in ~0.05 s; spawned workers (macOS,
-    Windows) re-import everything and load numba's cache first (measured 3-6 s per pool).
-    Each run limits BLAS to one thread itself (tools.sim.blas)."""
-    if jobs < 1:
-        raise ValueError(f"jobs must be >= 1, got {jobs}")
-    if jobs == 1 or len(calls) <= 1:
-        out = []
-        for a, kw in calls:
-            out.append(fn(*a, **kw))
-            if progress is not None:
-                progress(out[-1])
-        return out
-    import multiprocessing as mp
-    from concurrent.futures import ProcessPoolExecutor, as_completed
+    progress(result) as each finishes. jobs > 1: in that many worker processes
+    (tools.tasks.run_tasks; every run depends on its own seed only, so the results are those of
+    jobs = 1). Each run limits BLAS to one thread itself (tools.sim.blas)."""
+    from tools.tasks import Task, run_tasks
 
     out = [None] * len(calls)
-    method = "fork" if "fork" in mp.get_all_start_methods() else "spawn"
-    with ProcessPoolExecutor(max_workers=min(jobs, len(calls)), mp_context=mp.get_context(method)) as ex:
-        futures = {ex.submit(fn, *a, **kw): i for i, (a, kw) in enumerate(calls)}
-        for f in as_completed(futures):
-            out[futures[f]] = f.result()
-            if progress is not None:
-                progress(out[futures[f]])
+    for done in run_tasks([Task(str(i), fn, a, kw) for i, (a, kw) in enumerate(calls)], jobs, capture=False):
+        out[int(done.key)] = done.value
+        if progress is not None:
+            progress(done.value)
     return out
 
 

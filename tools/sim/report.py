@@ -113,7 +113,7 @@ def write_report(out_dir: Path, scenario: str, by_controller: dict, summary: dic
     for n in notes:
         parts.append(f"<p>{html.escape(n)}</p>")
     for name, results in by_controller.items():
-        recorded = [r for r in results if r.trace]
+        recorded = [r for r in results if "dx" in r.trace]   # campaigns keep the traces of the first runs
         lab = f"{name} ({len(results)} runs)"
         parts.append(f"<h2>{html.escape(lab)}</h2><pre>{html.escape(json.dumps(summary[name], indent=1))}</pre>")
         if not recorded:

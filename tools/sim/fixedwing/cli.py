@@ -1,19 +1,20 @@
 """`coopland sim --scenario fixedwing-car`: the fixed-wing branch of tools.cli.sim."""
 from __future__ import annotations
 
-import json
 import sys
-import time
+from functools import partial
 
+from tools.sim.campaign import Campaign, campaign_options, failed_note, run_campaign, summaries, write_runs
 from tools.sim.fixedwing.controllers import FW_CONTROLLERS, fw_controller_note
-from tools.sim.fixedwing.montecarlo import fw_run_record, run_fw_seeds, summarize_fw
+from tools.sim.fixedwing.montecarlo import fw_run_record, summarize_fw
 from tools.sim.fixedwing.plants import JSBSIM_HELP, make_plant
 from tools.sim.fixedwing.report import write_fw_report
 from tools.sim.fixedwing.scenario import FIXEDWING_SCENARIOS
 
 
-def run_fixedwing(args, out, progress=None) -> int:
-    """args: scenario, controller (list or None), runs, seed, gnss, plant; out: output folder."""
+def run_fixedwing(args, out) -> int:
+    """args: scenario, controller (list or None), runs, seed, gnss, plant, jobs, cluster, resume;
+    out: output folder."""
     sc = FIXEDWING_SCENARIOS[args.scenario]
     if args.gnss != "model":
         raise ValueError(f"--scenario {args.scenario} supports --gnss model only (raw GNSS is the quad-boat's)")
@@ -30,28 +31,18 @@ def run_fixedwing(args, out, progress=None) -> int:
     notes = [f"plant: {plant_name}" + ("" if plant_name == "jsbsim" else
                                         " (identified closed-loop model of C.1; for the JSBSim Rascal 110: "
                                         + JSBSIM_HELP.split(": ", 1)[1] + ")")]
-    by_ctrl, summary = {}, {}
-    for name in ctrls:
-        notes.append(fw_controller_note(name, sc.ctrl_dt))
-        bar = progress(args.runs, f"{args.scenario} {name}") if progress else None
-        t0 = time.perf_counter()
-
-        def tick(r):
-            if bar is not None:
-                bar.update(1)
-
-        res = run_fw_seeds(sc, name, args.seed, args.runs, plant=plant_name, progress=tick,
-                           jobs=getattr(args, "jobs", 1))
-        if bar is not None:
-            bar.close()
-        by_ctrl[name] = res
-        summary[name] = summarize_fw(sc, res, time.perf_counter() - t0)
-        summary[name].update(scenario=args.scenario, gnss=args.gnss, seed=args.seed)
-    (out / "summary.json").write_text(json.dumps(summary, indent=1), encoding="utf-8")
-    (out / "runs.json").write_text(json.dumps({n: [fw_run_record(r) for r in rs] for n, rs in by_ctrl.items()},
-                                              indent=0), encoding="utf-8")
+    notes += [fw_controller_note(name, sc.ctrl_dt) for name in ctrls]
+    outcome = run_campaign(Campaign(args.scenario, sc, args.gnss, args.seed, plant=plant_name), ctrls, args.runs,
+                           out, **campaign_options(args))
+    summary = summaries(outcome, partial(summarize_fw, sc), scenario=args.scenario, gnss=args.gnss,
+                        seed=args.seed, jobs=args.jobs, cluster=getattr(args, "cluster", None))
+    write_runs(out, outcome, summary, fw_run_record)
+    by_ctrl = outcome.results
     page = write_fw_report(out, args.scenario, by_ctrl, summary, notes)
     for name, s in summary.items():
+        if not s["runs"]:
+            print(f"{args.scenario} [{plant_name}] {name}: no run finished")
+            continue
         print(f"{args.scenario} [{plant_name}] {name}: {s['landed']}/{s['runs']} landed, first attempt "
               f"{s['first_attempt_rate']:.0%}, {s['safety_violations']} safety violations, {s['crashes']} crashes, "
               f"touchdown constraint met {s['touchdown_constraint_met']}/{s['landed']} (w >= "
@@ -61,4 +52,7 @@ def run_fixedwing(args, out, progress=None) -> int:
     for n in notes:
         print(n)
     print(f"wrote {out / 'summary.json'} and {page}", file=sys.stdout)
-    return 0
+    bad = failed_note(outcome)
+    if bad:
+        print(bad, file=sys.stderr)
+    return 1 if bad else 0

@@ -1,0 +1,122 @@
+"""``--cluster``: a Dask distributed client for :func:`tools.tasks.run_tasks`.
+
+``tcp://HOST:PORT`` (or ``HOST:PORT``) connects to a running scheduler (``dask scheduler``,
+workers started with ``dask worker tcp://HOST:PORT``); ``local`` / ``local:N`` starts a
+``LocalCluster`` of N worker processes of one thread each (default: one per CPU) for the
+duration of the command. Dask is the optional extra ``cluster``: it is imported here only, when
+a command is given ``--cluster``.
+"""
+from __future__ import annotations
+
+import hashlib
+import os
+import sys
+from contextlib import contextmanager
+from pathlib import Path
+
+INSTALL_HINT = "pip install -e \".[cluster]\" (or pip install \"dask[distributed]\")"
+CONNECT_TIMEOUT_S = 15.0
+WORKER_WAIT_S = 60.0
+_PACKAGES = ("gnss", "estimation", "control", "tools")
+
+
+def add_cluster_arg(p) -> None:
+    p.add_argument("--cluster", metavar="ADDRESS", default=None,
+                   help="run on a Dask cluster: tcp://HOST:PORT of a scheduler (dask scheduler; "
+                        "workers: dask worker tcp://HOST:PORT --nthreads 1), or local[:WORKERS] for a "
+                        "LocalCluster on this machine (default one worker per CPU). Needs "
+                        + INSTALL_HINT)
+
+
+def parse_cluster(spec: str) -> tuple[str, int | str]:
+    """("local", workers) or ("remote", address); ValueError naming the bad value."""
+    s = spec.strip()
+    if s == "local" or s.startswith("local:"):
+        n = s[6:] if s.startswith("local:") else ""
+        if n and not (n.isdigit() and int(n) >= 1):
+            raise ValueError(f"--cluster {spec}: local:WORKERS needs a worker count >= 1")
+        return "local", int(n) if n else (os.cpu_count() or 1)
+    addr = s if "://" in s else f"tcp://{s}"
+    scheme, _, rest = addr.partition("://")
+    host, _, port = rest.rpartition(":")
+    if scheme not in ("tcp", "tls", "ucx", "inproc") or not host or not port.isdigit():
+        raise ValueError(f"--cluster {spec}: expected tcp://HOST:PORT of a Dask scheduler or local[:WORKERS]")
+    return "remote", addr
+
+
+def code_fingerprint() -> str:
+    """A hash of the project's source files: workers running other code would give other results."""
+    h = hashlib.sha1()
+    root = Path(__file__).resolve().parent.parent
+    for pkg in _PACKAGES:
+        for f in sorted((root / pkg).rglob("*.py")):
+            h.update(str(f.relative_to(root)).encode())
+            h.update(f.read_bytes())
+    return h.hexdigest()[:12]
+
+
+def _probe() -> str:
+    return code_fingerprint()
+
+
+def _import_distributed():
+    try:
+        import distributed  # noqa: F401
+    except ImportError:
+        raise ValueError(f"--cluster needs Dask distributed, which is not installed: {INSTALL_HINT}") from None
+    return distributed
+
+
+@contextmanager
+def dask_client(spec: str, log=None):
+    """A connected ``distributed.Client`` for ``spec`` (closed, and a local cluster shut down,
+    on exit). Checks that a worker is there and that every worker runs this code; ``log``
+    (default: stderr) gets one line about the cluster and warnings."""
+    kind, val = parse_cluster(spec)
+    distributed = _import_distributed()
+    say = log or (lambda m: print(m, file=sys.stderr))
+    cluster = None
+    try:
+        if kind == "local":
+            # processes, one thread each: a landing or an RTK run is single-threaded Python
+            cluster = distributed.LocalCluster(n_workers=val, threads_per_worker=1, processes=True,
+                                               dashboard_address=None, silence_logs=40)
+            client = distributed.Client(cluster)
+        else:
+            try:
+                client = distributed.Client(val, timeout=f"{CONNECT_TIMEOUT_S}s")
+            except (OSError, TimeoutError) as exc:
+                raise ValueError(f"--cluster {spec}: no Dask scheduler answered at {val} within "
+                                 f"{CONNECT_TIMEOUT_S:g} s ({exc}); start one with: dask scheduler") from None
+    except BaseException:
+        if cluster is not None:
+            cluster.close()
+        raise
+    try:
+        try:
+            client.wait_for_workers(1, timeout=WORKER_WAIT_S)
+        except (TimeoutError, OSError):
+            raise ValueError(f"--cluster {spec}: no worker joined the scheduler within {WORKER_WAIT_S:g} s; "
+                             f"start workers with: dask worker {val} --nthreads 1") from None
+        _check_workers(client, spec, say)
+        n = len(client.scheduler_info().get("workers", {}))
+        say(f"cluster {val if kind == 'remote' else f'local ({val} workers)'}: {n} worker(s), "
+            f"dashboard {client.dashboard_link if kind == 'remote' else 'off'}")
+        yield client
+    finally:
+        client.close()
+        if cluster is not None:
+            cluster.close()
+
+
+def _check_workers(client, spec: str, say) -> None:
+    try:
+        seen = client.run(_probe)
+    except Exception as exc:  # noqa: BLE001 - a worker that cannot import the project
+        raise ValueError(f"--cluster {spec}: the workers cannot run coopland ({type(exc).__name__}: {exc}); "
+                         f"install it on every worker: {INSTALL_HINT}") from None
+    here = code_fingerprint()
+    other = sorted(w for w, fp in seen.items() if fp != here)
+    if other:
+        say(f"warning: {len(other)} worker(s) run other coopland source than this machine "
+            f"({', '.join(other[:3])}{' ...' if len(other) > 3 else ''}): results may differ from a local run")

@@ -1,0 +1,117 @@
+"""Independent tasks run serially, in local worker processes (``--jobs``) or on a Dask cluster
+(``--cluster``), their outcomes handed back as they finish so that the caller can stream them to
+disk and drive a progress bar.
+
+Every task must be pure - its value depends on its arguments only - so that a task that was
+running on a worker that died can be run again elsewhere with the same outcome (Dask does that by
+itself) and so that the order of completion never changes a result.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any, Callable, Iterator
+
+# A task whose worker died this many times is given up (Dask's scheduler setting
+# distributed.scheduler.allowed-failures, default 3, applies on a remote scheduler): it is the
+# task that kills its workers (out of memory, a crash in compiled code), not bad luck.
+TASK_RETRIES = 1  # reruns of a task that raised outside its own error handling (deserialization)
+
+
+@dataclass(frozen=True)
+class Task:
+    """fn(*args, **kwargs) under a key that is unique in its batch and stable between runs
+    (Dask's task key: equal keys are taken to be equal results)."""
+
+    key: str
+    fn: Callable
+    args: tuple = ()
+    kwargs: dict = field(default_factory=dict)
+
+
+@dataclass
+class Done:
+    """A finished task: its value, or why there is none (``error``: the exception text, or the
+    cluster giving up on it)."""
+
+    key: str
+    value: Any = None
+    error: str | None = None
+
+
+def _call(task: Task):
+    return task.fn(*task.args, **task.kwargs)
+
+
+def _error_text(exc: BaseException) -> str:
+    return f"{type(exc).__name__}: {exc}"
+
+
+def run_tasks(tasks: list[Task], jobs: int = 1, client=None, capture: bool = True) -> Iterator[Done]:
+    """Run ``tasks`` and yield a :class:`Done` for each as it finishes (in completion order).
+
+    ``client``: a ``distributed.Client`` (see :mod:`tools.cluster`); else ``jobs`` local
+    processes (1: in this process, in order). ``capture``: an exception of a task becomes
+    ``Done.error`` (False: it propagates; on a cluster errors are always captured). Closing the
+    iterator early (or Ctrl-C) cancels the tasks not yet started."""
+    if jobs < 1:
+        raise ValueError(f"jobs must be >= 1, got {jobs}")
+    if client is not None:
+        yield from _run_dask(tasks, client)
+    elif jobs == 1 or len(tasks) <= 1:
+        for t in tasks:
+            try:
+                value = _call(t)
+            except Exception as exc:  # noqa: BLE001 - reported per task, the batch goes on
+                if not capture:
+                    raise
+                yield Done(t.key, error=_error_text(exc))
+                continue
+            yield Done(t.key, value)
+    else:
+        yield from _run_processes(tasks, jobs, capture)
+
+
+def _run_processes(tasks: list[Task], jobs: int, capture: bool) -> Iterator[Done]:
+    """Workers are forked where the platform can (Linux): they inherit the imported modules and
+    the compiled numba kernels, so a pool starts in ~0.05 s; spawned workers (macOS, Windows)
+    re-import everything and load numba's cache first (measured 3-6 s per pool)."""
+    import multiprocessing as mp
+    from concurrent.futures import ProcessPoolExecutor, as_completed
+
+    method = "fork" if "fork" in mp.get_all_start_methods() else "spawn"
+    ex = ProcessPoolExecutor(max_workers=min(jobs, len(tasks)), mp_context=mp.get_context(method))
+    try:
+        futures = {ex.submit(_call, t): t for t in tasks}
+        for f in as_completed(futures):
+            t = futures.pop(f)
+            exc = f.exception()
+            if exc is None:
+                yield Done(t.key, f.result())
+            elif capture:
+                yield Done(t.key, error=_error_text(exc))
+            else:
+                raise exc
+    finally:
+        ex.shutdown(wait=True, cancel_futures=True)
+
+
+def _run_dask(tasks: list[Task], client) -> Iterator[Done]:
+    from distributed import as_completed
+
+    futures = client.map(_call, tasks, key=[t.key for t in tasks], retries=TASK_RETRIES, pure=True)
+    keys = {f.key: t.key for f, t in zip(futures, tasks)}
+    try:
+        for f in as_completed(futures):
+            key = keys[f.key]
+            if f.status == "finished":
+                done = Done(key, f.result())
+            elif f.status == "error":
+                # KilledWorker (the task was running on each of the workers that died under it)
+                # included: its text says so
+                done = Done(key, error=_error_text(f.exception()))
+            else:
+                done = Done(key, error=f"task {f.status} (lost the scheduler?)")
+            f.release()
+            yield done
+    finally:
+        client.cancel([f for f in futures if not f.done()])
