@@ -38,6 +38,17 @@ class Done:
     error: str | None = None
 
 
+def progress_bar(total: int, desc: str, unit: str, initial: int = 0, show: bool | None = None):
+    """A tqdm bar on stderr (its rate is of this session: ``initial`` counts as already done), or
+    None when stderr is not a terminal (a redirected log would get every refresh) or not ``show``."""
+    import sys
+
+    if not (sys.stderr.isatty() if show is None else show):
+        return None
+    from tqdm import tqdm
+    return tqdm(total=total, initial=initial, desc=desc, unit=unit, file=sys.stderr)
+
+
 def _call(task: Task):
     return task.fn(*task.args, **task.kwargs)
 

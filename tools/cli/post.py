@@ -12,6 +12,7 @@ import sys
 from collections import Counter
 from pathlib import Path
 
+from tools.batch.cli import add_batch_args
 from tools.cli.post_rtk import RTK_MODES, add_rtk_args, run_rtk
 
 SYSTEM_LETTERS = "GRECJ"
@@ -21,7 +22,7 @@ def register(sub) -> None:
     p = sub.add_parser("post", help="post-process a log into positions (.pos)",
                        description="Post-process a UBX / RTCM3 / RINEX log into an RTKLIB-"
                                    "compatible .pos file (GPST; RTKLIB column layout).")
-    p.add_argument("log", help="(rover) observation log: UBX, RTCM3 or RINEX observation file")
+    p.add_argument("log", nargs="?", help="(rover) observation log: UBX, RTCM3 or RINEX observation file")
     p.add_argument("base_log", nargs="?", metavar="BASE",
                    help="base receiver log for the relative modes (UBX, RTCM3 or RINEX)")
     p.add_argument("--mode", choices=["single", "baseline", *RTK_MODES], default=None,
@@ -50,8 +51,10 @@ def register(sub) -> None:
     p.add_argument("--nmea", metavar="FILE", help="also write NMEA GGA+RMC sentences")
     p.add_argument("--csv", metavar="FILE", help="also write a CSV table of all epochs")
     p.add_argument("--no-progress", action="store_true", help="no progress bar (default: shown when stderr is a terminal)")
-    p.add_argument("-o", "--output", required=True, metavar="OUT.pos", help="output .pos file")
+    p.add_argument("-o", "--output", required=True, metavar="OUT.pos",
+                   help="output .pos file (with --batch: the output folder)")
     add_rtk_args(p, mode=False)
+    add_batch_args(p)
     p.set_defaults(func=run)
 
 
@@ -146,6 +149,11 @@ def run(args) -> int:
     from gnss.spp.solver import SppOptions
     from gnss.time import parse_time_hint
 
+    if getattr(args, "batch", None) or getattr(args, "cluster", None) or getattr(args, "jobs", None):
+        from tools.batch.cli import run_batch
+        return run_batch(args)
+    if not args.log:
+        raise ValueError("give the (rover) LOG to post-process, or --batch MANIFEST")
     systems = _systems(args.systems)
     if args.base_log and args.base and args.base_log != args.base:
         raise ValueError(f"two base logs given: {args.base_log} and --base {args.base}")

@@ -38,6 +38,14 @@ def _truth_for(a, kind: str):
 
 
 def run(a) -> int:
+    if getattr(a, "batch", None):
+        if a.solution:
+            raise ValueError("--batch DIR compares the jobs of a batch folder: no SOLUTION with it")
+        from tools.batch.page import write_page
+        print(f"batch comparison written to {write_page(a.batch, a.output)}")
+        return 0
+    if not a.solution or not a.output:
+        raise ValueError("give SOLUTION.pos and -o REPORT_DIR (or --batch DIR)")
     # Imported here so that `coopland --help` and other commands do not load pandas/matplotlib.
     from tools.report import make_report, read_pos
 
@@ -83,7 +91,7 @@ def register(subparsers) -> None:
                     "baseline; GPST/UTC; date or week/TOW time) against a truth, optionally side "
                     "by side with a reference solution. Without a truth, precision about the mean "
                     "of the fixed epochs is reported. Put SOLUTION first: --truth takes 1 or 3 values.")
-    p.add_argument("solution", help="solution .pos file")
+    p.add_argument("solution", nargs="?", help="solution .pos file")
     p.add_argument("--truth", nargs="+", metavar="TRUTH",
                    help="truth: X Y Z (ECEF m) of a static receiver, or TRAJ.pos, a trajectory (any .pos "
                         "variant, matched by time)")
@@ -107,6 +115,9 @@ def register(subparsers) -> None:
     p.add_argument("--max-truth-distance", type=float, default=10.0, metavar="KM",
                    help="refuse a truth farther than KM from the solution (median 3-D error; "
                         "default %(default)s)")
-    p.add_argument("-o", "--output", required=True, metavar="REPORT_DIR",
-                   help="directory for summary.json, errors.csv and report.html")
+    p.add_argument("-o", "--output", metavar="REPORT_DIR",
+                   help="directory for summary.json, errors.csv and report.html (required; with --batch: "
+                        "where batch.html goes, default the batch folder)")
+    p.add_argument("--batch", metavar="DIR",
+                   help="one comparison page (batch.html) of the jobs of a coopland post --batch folder")
     p.set_defaults(func=run)

@@ -35,7 +35,7 @@ import numpy as np
 
 from tools.sim.engine import RunResult, Start
 from tools.sim.montecarlo import run_seed
-from tools.tasks import Task, run_tasks
+from tools.tasks import Task, progress_bar, run_tasks
 
 FORMAT = 1
 TRACE_RUNS = 60          # = tools.sim.report.MAX_TRACES (not imported here: that module loads matplotlib)
@@ -290,10 +290,11 @@ def _wall(recs: list[dict]) -> float:
 # ---- the campaign --------------------------------------------------------------------------
 
 def run_campaign(camp: Campaign, controllers: list[str], runs: int, out_dir, *, resume: bool = False,
-                 jobs: int = 1, cluster: str | None = None, progress: bool = False, log=None) -> Outcome:
+                 jobs: int = 1, cluster: str | None = None, progress: bool | None = None, log=None) -> Outcome:
     """Run the missing runs k < ``runs`` of each controller (all of them unless ``resume``),
     streaming each to out_dir/runs.jsonl, and return the campaign read back from that file.
-    ``cluster``: a --cluster address (tools.cluster), else ``jobs`` local processes."""
+    ``cluster``: a --cluster address (tools.cluster), else ``jobs`` local processes. ``progress``:
+    a bar per controller (None: when stderr is a terminal)."""
     say = log or (lambda m: print(m, file=sys.stderr))
     cls = RunResult
     if camp.plant is not None:
@@ -316,7 +317,7 @@ def run_campaign(camp: Campaign, controllers: list[str], runs: int, out_dir, *, 
                     f"{len(todo)} to run")
             keys = {f"coopland-landing-{c}-{run_seed(camp.seed, k)}-{camp.token}": k for k in todo}
             tasks = [Task(key, landing_task, (camp, c, k, k < TRACE_RUNS)) for key, k in keys.items()]
-            bar = _bar(runs, runs - len(todo), f"{camp.scenario} {c}") if progress else None
+            bar = progress_bar(runs, f"{camp.scenario} {c}", "run", initial=runs - len(todo), show=progress)
             counts = {"failed": 0, "landed": 0}
             try:
                 for done in run_tasks(tasks, jobs, client):
@@ -339,13 +340,7 @@ def run_campaign(camp: Campaign, controllers: list[str], runs: int, out_dir, *, 
 
 def campaign_options(args) -> dict:
     """run_campaign's keyword arguments from the ``coopland sim`` command line."""
-    return dict(resume=getattr(args, "resume", False), jobs=args.jobs, cluster=getattr(args, "cluster", None),
-                progress=sys.stderr.isatty())
-
-
-def _bar(total: int, initial: int, desc: str):
-    from tqdm import tqdm
-    return tqdm(total=total, initial=initial, desc=desc, unit="run", file=sys.stderr)
+    return dict(resume=getattr(args, "resume", False), jobs=args.jobs, cluster=getattr(args, "cluster", None))
 
 
 def summaries(outcome: Outcome, summarize_fn, **extra) -> dict:
