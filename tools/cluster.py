@@ -59,9 +59,12 @@ def _probe() -> str:
     return code_fingerprint()
 
 
-def _import_distributed():
+def require_dask(spec: str):
+    """Check a --cluster value and that Dask distributed is installed (before any work starts);
+    returns the distributed module."""
+    parse_cluster(spec)
     try:
-        import distributed  # noqa: F401
+        import distributed
     except ImportError:
         raise ValueError(f"--cluster needs Dask distributed, which is not installed: {INSTALL_HINT}") from None
     return distributed
@@ -72,8 +75,8 @@ def dask_client(spec: str, log=None):
     """A connected ``distributed.Client`` for ``spec`` (closed, and a local cluster shut down,
     on exit). Checks that a worker is there and that every worker runs this code; ``log``
     (default: stderr) gets one line about the cluster and warnings."""
+    distributed = require_dask(spec)
     kind, val = parse_cluster(spec)
-    distributed = _import_distributed()
     say = log or (lambda m: print(m, file=sys.stderr))
     cluster = None
     try:

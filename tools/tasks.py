@@ -58,7 +58,8 @@ def _error_text(exc: BaseException) -> str:
 
 
 def run_tasks(tasks: list[Task], jobs: int = 1, client=None, capture: bool = True) -> Iterator[Done]:
-    """Run ``tasks`` and yield a :class:`Done` for each as it finishes (in completion order).
+    """Run ``tasks`` and yield a :class:`Done` for each as it finishes (in completion order);
+    they are started in the order given.
 
     ``client``: a ``distributed.Client`` (see :mod:`tools.cluster`); else ``jobs`` local
     processes (1: in this process, in order). ``capture``: an exception of a task becomes
@@ -109,7 +110,10 @@ def _run_processes(tasks: list[Task], jobs: int, capture: bool) -> Iterator[Done
 def _run_dask(tasks: list[Task], client) -> Iterator[Done]:
     from distributed import as_completed
 
-    futures = client.map(_call, tasks, key=[t.key for t in tasks], retries=TASK_RETRIES, pure=True)
+    # one submit per task, each with its own priority: the cluster starts them in this order
+    # (a client.map batch shares one priority and the scheduler may order it by key)
+    futures = [client.submit(_call, t, key=t.key, retries=TASK_RETRIES, pure=True, priority=len(tasks) - i)
+               for i, t in enumerate(tasks)]
     keys = {f.key: t.key for f, t in zip(futures, tasks)}
     try:
         for f in as_completed(futures):

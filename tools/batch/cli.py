@@ -5,12 +5,13 @@ manifest order (rows are appended as jobs finish, then sorted at the end)."""
 from __future__ import annotations
 
 import csv
+import os
 import sys
 import uuid
 from contextlib import ExitStack
 from pathlib import Path
 
-from tools.cluster import add_cluster_arg
+from tools.cluster import add_cluster_arg, require_dask
 
 _OURS = {"batch", "cluster", "jobs", "output", "func", "command", "no_progress"}
 
@@ -39,6 +40,8 @@ def run_batch(args) -> int:
         raise ValueError(f"--jobs must be >= 1, got {jobs}")
     if args.cluster and args.jobs is not None:
         raise ValueError("--jobs and --cluster are alternatives: the cluster's workers share the jobs")
+    if args.cluster:
+        require_dask(args.cluster)
     if args.log or args.base_log:
         raise ValueError("--batch takes the logs from the manifest: no LOG/BASE on the command line")
     defaults = vars(_post_parser().parse_args(["-o", "-"]))
@@ -49,8 +52,11 @@ def run_batch(args) -> int:
     manifest = read_manifest(args.batch)
     out = make_output_dir(args.output).resolve()   # workers may run elsewhere: absolute paths
     tag = uuid.uuid4().hex[:8]                      # a fresh Dask key per batch: inputs may have changed
-    tasks = [Task(f"coopland-post-{j.name}-{tag}", run_job, (j, str(out))) for j in manifest]
-    name_of = {t.key: j.name for t, j in zip(tasks, manifest)}
+    # the longest jobs first (by input size, where this machine sees the files): fewer workers idle
+    # at the end while one big pair finishes
+    order = sorted(manifest, key=_input_bytes, reverse=True)
+    tasks = [Task(f"coopland-post-{j.name}-{tag}", run_job, (j, str(out))) for j in order]
+    name_of = {t.key: j.name for t, j in zip(tasks, order)}
     rows: dict = {}
     table = out / "batch.csv"
     with ExitStack() as stack:
@@ -79,6 +85,16 @@ def run_batch(args) -> int:
         if r["status"] != "ok":
             print(f"  {r['name']}: {r['status']}: {r['error']}", file=sys.stderr)
     return 0 if counts["ok"] == len(manifest) else 1
+
+
+def _input_bytes(job) -> int:
+    n = 0
+    for f in (job.rover, job.base):
+        try:
+            n += os.stat(f).st_size if f else 0
+        except OSError:
+            pass
+    return n
 
 
 def _write_table(path: Path, rows: list[dict], fields) -> None:

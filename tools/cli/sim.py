@@ -4,7 +4,7 @@ from __future__ import annotations
 import sys
 
 from tools.cli.logargs import make_output_dir
-from tools.cluster import add_cluster_arg
+from tools.cluster import add_cluster_arg, require_dask
 from tools.sim.controllers import CONTROLLERS, controller_note
 from tools.sim.fixedwing.scenario import FIXEDWING_SCENARIOS, PLANTS
 from tools.sim.montecarlo import run_record, summarize
@@ -48,6 +48,8 @@ def run(args) -> int:
         raise ValueError(f"--jobs must be >= 1, got {args.jobs}")
     if getattr(args, "cluster", None) and args.jobs != 1:
         raise ValueError("--jobs and --cluster are alternatives: the cluster's workers share the runs")
+    if getattr(args, "cluster", None):
+        require_dask(args.cluster)
     if args.scenario in FIXEDWING_SCENARIOS:
         from tools.sim.fixedwing.cli import run_fixedwing
         return run_fixedwing(args, make_output_dir(args.output))

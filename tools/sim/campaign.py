@@ -186,10 +186,10 @@ class RunLog:
                     from None
             if i == 1:
                 self._check_header(obj)
-            elif isinstance(obj, dict) and "session" in obj:
-                self.sessions.append(obj["session"])
             elif _is_record(obj):
                 self.records.append(obj)
+            elif isinstance(obj, dict) and isinstance(obj.get("session"), dict):
+                self.sessions.append(obj["session"])
             else:
                 raise ValueError(f"{self.path} line {i}: neither a session nor a run record")
         if keep < len(raw) or not raw[:keep].endswith(b"\n"):

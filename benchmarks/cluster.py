@@ -1,0 +1,139 @@
+"""Monte Carlo campaign and batch post-processing: serial vs a 2-worker Dask cluster, same run.
+
+The cluster is real: ``dask scheduler`` and two ``dask worker --nthreads 1`` processes on
+loopback (tests/dask_helpers.ProcessCluster). Both sides are warm when timed - this process has
+run a landing and a post-processing job, every worker has imported the project and run one
+landing (numba's kernels loaded) - so the figures compare steady-state throughput; the cluster
+start is reported apart (cluster_start_s).
+
+* campaign: the same RUNS quad-boat MPC landings (tools.sim.campaign.run_campaign, runs.jsonl
+  streamed) with jobs = 1 here (serial_s) and on the cluster (cluster_s, client connection and
+  worker check included); speedup = serial_s / cluster_s; identical: every run record equal.
+* overhead_ms_per_task = (workers x cluster_s - sum of the runs' own wall time on the workers) /
+  runs: worker time not spent inside a landing - scheduling, transfer, encoding the record, and
+  the tail where one worker idles while the other finishes (1 - speedup / workers of the ideal).
+  noop_task_ms: the same pipeline (tools.tasks.run_tasks) on NOOP trivial tasks, wall per task.
+* batch: coopland post --batch of 20 jobs (the real pairs of ../shared/data and data/sample_*,
+  repeated) with --jobs 1 and with --cluster; batch_speedup = serial / cluster wall time.
+
+The machine's 2 cores are shared with other work: the 1-minute load average before and after
+is given (load_avg_1min); speedups are depressed while it is above ~0.5. Last line: one JSON object.
+"""
+from __future__ import annotations
+
+import json
+import os
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))            # benchmarks/ holds estimation.py: the project first
+sys.path.append(str(ROOT / "tests"))     # ProcessCluster
+
+from dask_helpers import ProcessCluster  # noqa: E402
+from tools.cli import main as coopland  # noqa: E402
+from tools.sim.campaign import Campaign, landing_task, run_campaign  # noqa: E402
+from tools.sim.montecarlo import run_record  # noqa: E402
+from tools.sim.scenarios import get_scenario  # noqa: E402
+from tools.tasks import Task, run_tasks  # noqa: E402
+
+RUNS, SEED, WORKERS, BATCH_JOBS, NOOP = 40, 7, 2, 20, 200
+SHARED = (ROOT / ".." / "shared" / "data").resolve()
+DATA = ROOT / "data"
+# (name, rover, base, mode, options, truth): the README's truths of ../shared/data
+PAIRS = [
+    ("sample", DATA / "sample_rover.rtcm3", DATA / "sample_base.rtcm3", "kinematic", "", str(DATA / "sample_truth.pos")),
+    ("str", SHARED / "swift-gnss-converters/week-rollover-STR24.rtcm3",
+     SHARED / "swift-gnss-converters/week-rollover-STR17.rtcm3", "kinematic", "",
+     "-4467074.3577 2683011.9038 -3667008.2845"),
+    ("sept", SHARED / "cssrlib/SEPT078M1.21O", SHARED / "cssrlib/3034078M1.21O", "kinematic",
+     f"--nav {SHARED / 'cssrlib/SEPT078M.21P'} --base-pos -3959400.631 3385704.533 3667523.111",
+     "-3962108.673 3381309.574 3668678.638"),
+    ("rinex2", SHARED / "rtklib/rinex/07590920.05o", SHARED / "rtklib/rinex/30400920.05o", "kinematic",
+     "--base-pos -3978241.958 3382840.234 3649900.853", ""),
+    ("geofis", SHARED / "geofis-ppk/rover_2022-02-25_13-26-06_GNSS-1.obs",
+     SHARED / "geofis-ppk/base_2022-02-25_00-00-00_GNSS-1.obs", "static",
+     f"--nav {SHARED / 'geofis-ppk/base_2022-02-25_00-00-00_GNSS-1.nav'} "
+     "--base-pos 2078720.6329 -5683487.5402 2007608.6397", "2077971.2964 -5684020.9218 2006789.7159"),
+]
+
+
+def _noop(i: int) -> int:
+    return i
+
+
+def _manifest(path: Path) -> tuple[int, list[str]]:
+    pairs = [p for p in PAIRS if p[1].exists() and p[2].exists()]
+    missing = [p[0] for p in PAIRS if p not in pairs]
+    lines = ["name,rover,base,mode,options,truth"]
+    for i in range(BATCH_JOBS):
+        name, rover, base, mode, opts, truth = pairs[i % len(pairs)]
+        lines.append(f'{name}-{i // len(pairs) + 1},{rover},{base},{mode},"{opts}",{truth}')
+    path.write_text("\n".join(lines) + "\n")
+    return len(pairs), missing
+
+
+def _rows(pos: Path) -> list[str]:
+    """The solution lines of a .pos (its % header names the output file and the time of the run)."""
+    return [ln for ln in pos.read_text().splitlines() if not ln.startswith("%")]
+
+
+def _batch(manifest: Path, out: Path, extra: list[str]) -> tuple[float, int]:
+    t0 = time.perf_counter()
+    rc = coopland(["post", "--batch", str(manifest), *extra, "-o", str(out)])
+    return time.perf_counter() - t0, rc
+
+
+def main() -> dict:
+    load0 = os.getloadavg()[0]
+    tmp = Path(tempfile.mkdtemp(prefix="coopland-cluster-bench-"))
+    camp = Campaign("quad-boat", get_scenario("quad-boat"), "model", SEED)
+    landing_task(camp, "mpc", RUNS, False)          # warm: numba kernels, imports (a run not timed)
+    manifest = tmp / "jobs.csv"
+    n_pairs, missing = _manifest(manifest)
+    t0 = time.perf_counter()
+    with ProcessCluster(workers=WORKERS, log_dir=tmp / "dask") as cl:
+        from distributed import Client
+        with Client(cl.address) as c:                 # every worker runs one landing: kernels loaded
+            c.run(landing_task, camp, "mpc", RUNS + 1, False)
+        start_s = time.perf_counter() - t0
+
+        t0 = time.perf_counter()
+        ser = run_campaign(camp, ["mpc"], RUNS, tmp / "serial", progress=False, log=lambda m: None)
+        serial_s = time.perf_counter() - t0
+        t0 = time.perf_counter()
+        clu = run_campaign(camp, ["mpc"], RUNS, tmp / "cluster", cluster=cl.address, progress=False,
+                           log=lambda m: None)
+        cluster_s = time.perf_counter() - t0
+        identical = [run_record(r) for r in ser.results["mpc"]] == [run_record(r) for r in clu.results["mpc"]]
+        identical = identical and len(clu.results["mpc"]) == RUNS
+        run_s = sum(r.wall_time for r in clu.results["mpc"])
+        with Client(cl.address) as c:
+            t0 = time.perf_counter()
+            list(run_tasks([Task(f"noop-{i}", _noop, (i,)) for i in range(NOOP)], client=c))
+            noop_ms = (time.perf_counter() - t0) / NOOP * 1e3
+
+        # the batch: serial in this process (warm after one job), then on the cluster
+        coopland(["post", str(PAIRS[0][1]), str(PAIRS[0][2]), "--no-progress", "-o", str(tmp / "warm.pos")])
+        batch_serial_s, rc1 = _batch(manifest, tmp / "batch-serial", ["--jobs", "1"])
+        batch_cluster_s, rc2 = _batch(manifest, tmp / "batch-cluster", ["--cluster", cl.address])
+    same_pos = all(_rows(tmp / "batch-serial" / f.name) == _rows(f) for f in (tmp / "batch-cluster").glob("*.pos"))
+    return {
+        "benchmark": "cluster", "runs": RUNS, "workers": WORKERS, "scenario": "quad-boat", "controller": "mpc",
+        "serial_s": round(serial_s, 2), "cluster_s": round(cluster_s, 2),
+        "speedup": round(serial_s / cluster_s, 3), "goal_speedup": 1.8,
+        "overhead_ms_per_task": round((WORKERS * cluster_s - run_s) / RUNS * 1e3, 1), "goal_overhead_ms": 50,
+        "run_s_mean_on_workers": round(run_s / RUNS, 3), "noop_task_ms": round(noop_ms, 2),
+        "identical": bool(identical), "cluster_start_s": round(start_s, 1),
+        "batch_jobs": BATCH_JOBS, "batch_pairs": n_pairs, "batch_pairs_missing": missing,
+        "batch_serial_s": round(batch_serial_s, 2), "batch_cluster_s": round(batch_cluster_s, 2),
+        "batch_speedup": round(batch_serial_s / batch_cluster_s, 3), "batch_all_ok": rc1 == 0 and rc2 == 0,
+        "batch_pos_identical": bool(same_pos),
+        "load_avg_1min": [round(load0, 2), round(os.getloadavg()[0], 2)], "cpus": os.cpu_count(),
+    }
+
+
+if __name__ == "__main__":
+    print(json.dumps(main()))

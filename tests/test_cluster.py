@@ -1,0 +1,375 @@
+"""Monte Carlo campaigns and batch post-processing beyond one process: runs.jsonl streaming and
+--resume, a real Dask cluster (scheduler and two workers as separate processes on loopback) that
+loses a worker mid-campaign, and a batch with bad jobs."""
+from __future__ import annotations
+
+import csv
+import json
+import os
+import re
+import signal
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import pytest
+
+from tools.sim.campaign import Campaign, RunLog, decode, encode, read_outcome, run_campaign
+from tools.sim.montecarlo import run_record
+from tools.sim.scenarios import get_scenario
+
+ROOT = Path(__file__).resolve().parent.parent
+DATA = ROOT / "data"
+RUNS, SEED = 6, 4
+
+
+def _cli(argv: list[str]) -> int:
+    from tools.cli import build_parser
+
+    a = build_parser().parse_args(argv)
+    return a.func(a)
+
+
+def _records(path: Path) -> list[dict]:
+    return [r for r in map(json.loads, path.read_text().splitlines()) if "controller" in r]
+
+
+def _runs_json(out: Path) -> list[dict]:
+    return json.loads((out / "runs.json").read_text())["mpc"]
+
+
+def _as_json(results) -> list[dict]:
+    """run_record of each result as runs.json holds it (tuples become lists)."""
+    return json.loads(json.dumps([run_record(r) for r in results]))
+
+
+@pytest.fixture(scope="module")
+def serial(tmp_path_factory):
+    """The reference: `coopland sim --runs 6 --seed 4` in this process, one run after the other."""
+    out = tmp_path_factory.mktemp("serial")
+    assert _cli(["sim", "--runs", str(RUNS), "--seed", str(SEED), "-o", str(out)]) == 0
+    return out
+
+
+@pytest.fixture(scope="module")
+def cluster(tmp_path_factory):
+    pytest.importorskip("distributed", reason="Dask is the optional extra: pip install -e \".[cluster]\"")
+    from dask_helpers import ProcessCluster
+
+    with ProcessCluster(workers=2, log_dir=tmp_path_factory.mktemp("dask")) as c:
+        yield c
+
+
+# ---- runs.jsonl ------------------------------------------------------------------------------
+
+def test_a_run_survives_runs_jsonl_bit_for_bit(serial):
+    from tools.sim.engine import run_landing
+
+    rec = _records(serial / "runs.jsonl")[0]
+    r = run_landing(get_scenario("quad-boat"), "mpc", seed=rec["seed"])
+    back = decode(json.loads(json.dumps(encode(r), allow_nan=False)))
+    assert run_record(back) == run_record(r)
+    for k in ("t", "dx", "dy", "h_rel", "mode", "horizon", "rel_sigma"):
+        assert back.trace[k].dtype == r.trace[k].dtype and back.trace[k].tolist() == r.trace[k].tolist()
+    assert back.violation == r.violation and back.min_margin == r.min_margin   # -inf / inf included
+    # the serial campaign's own records are those of the direct runs
+    assert run_record(decode(rec["result"])) == run_record(r)
+
+
+def test_resume_after_an_interrupted_campaign(serial, tmp_path):
+    out = tmp_path / "camp"
+    env = dict(os.environ, PYTHONPATH=str(ROOT))
+    p = subprocess.Popen([sys.executable, "-m", "tools.cli", "sim", "--runs", str(RUNS), "--seed", str(SEED),
+                          "-o", str(out)], env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                         start_new_session=True)
+    try:
+        deadline = time.monotonic() + 300
+        while time.monotonic() < deadline and p.poll() is None:
+            if (out / "runs.jsonl").exists() and len(_records(out / "runs.jsonl")) >= 2:
+                break
+            time.sleep(0.2)
+        assert p.poll() is None, "the campaign ended before it could be interrupted"
+    finally:
+        os.killpg(p.pid, signal.SIGKILL)     # a hard stop: power cut, OOM killer, scancel
+        p.wait(timeout=30)
+    first = _records(out / "runs.jsonl")
+    assert 2 <= len(first) < RUNS
+    with open(out / "runs.jsonl", "a") as f:  # and the write it was in the middle of
+        f.write('{"controller":"mpc","k":5,"seed":4000')
+
+    with pytest.raises(ValueError, match="already holds .* --resume"):
+        _cli(["sim", "--runs", str(RUNS), "--seed", str(SEED), "-o", str(out)])
+    with pytest.raises(ValueError, match="seed 4 .*now 5"):
+        _cli(["sim", "--runs", str(RUNS), "--seed", "5", "--resume", "-o", str(out)])
+
+    assert _cli(["sim", "--runs", str(RUNS), "--seed", str(SEED), "--resume", "-o", str(out)]) == 0
+    recs = _records(out / "runs.jsonl")
+    assert [r["k"] for r in recs[:len(first)]] == [r["k"] for r in first]
+    assert sorted(r["k"] for r in recs) == list(range(RUNS))          # each run once: none rerun
+    assert {r["session"] for r in recs[len(first):]} == {2}
+    assert _runs_json(out) == _runs_json(serial)
+    s = json.loads((out / "summary.json").read_text())["mpc"]
+    assert s["runs"] == RUNS and s["runs_failed"] == 0
+    # a complete campaign resumes to itself without running anything
+    assert _cli(["sim", "--runs", str(RUNS), "--seed", str(SEED), "--resume", "-o", str(out)]) == 0
+    assert len(_records(out / "runs.jsonl")) == RUNS
+
+
+def test_a_failing_run_is_recorded_the_campaign_goes_on_and_resume_reruns_it(serial, tmp_path, monkeypatch):
+    import tools.sim.engine as engine
+
+    done = {r["seed"]: decode(r["result"]) for r in _records(serial / "runs.jsonl")}
+    broken = sorted(done)[2]
+
+    def fake(sc, controller, seed, gnss, record):   # the serial runs, one of them broken
+        if seed == broken:
+            raise FloatingPointError("solver blew up")
+        return done[seed]
+
+    monkeypatch.setattr(engine, "run_landing", fake)
+    camp = Campaign("quad-boat", get_scenario("quad-boat"), "model", SEED)
+    out = run_campaign(camp, ["mpc"], RUNS, tmp_path, progress=False)
+    assert len(out.results["mpc"]) == RUNS - 1
+    assert out.failed["mpc"] == [{"k": 2, "seed": broken, "error": "FloatingPointError: solver blew up"}]
+    assert _cli(["sim", "--runs", str(RUNS), "--seed", str(SEED), "--resume", "-o", str(tmp_path)]) == 1
+    monkeypatch.setattr(engine, "run_landing", lambda sc, controller, seed, gnss, record: done[seed])
+    out = run_campaign(camp, ["mpc"], RUNS, tmp_path, resume=True, progress=False)
+    assert not out.failed["mpc"] and [r.seed for r in out.results["mpc"]] == sorted(done)
+    assert _as_json(out.results["mpc"]) == _runs_json(serial)
+
+
+def test_runs_jsonl_problems_are_named(tmp_path):
+    camp = Campaign("quad-boat", get_scenario("quad-boat"), "model", SEED)
+    log = tmp_path / "runs.jsonl"
+    log.write_text('{"campaign": ' + json.dumps(camp.header()) + '}\nnot json\n')
+    with pytest.raises(ValueError, match="runs.jsonl line 2: not a JSON record"):
+        RunLog(log, camp, resume=True)
+    log.write_text('{"something": 1}\n')
+    with pytest.raises(ValueError, match="line 1: not a coopland campaign header"):
+        RunLog(log, camp, resume=True)
+    other = Campaign("quad-boat-commloss", get_scenario("quad-boat-commloss"), "model", SEED)
+    log.write_text(json.dumps({"campaign": other.header()}) + "\n")
+    with pytest.raises(ValueError, match="scenario 'quad-boat-commloss' .now 'quad-boat'"):
+        RunLog(log, camp, resume=True)
+    assert read_outcome(log, ["mpc"], 3).results == {"mpc": []}
+
+
+# ---- the cluster -------------------------------------------------------------------------------
+
+def test_cluster_without_dask_is_a_one_line_error(monkeypatch, tmp_path, capsys):
+    from tools.cli import main
+
+    monkeypatch.setitem(sys.modules, "distributed", None)     # as if not installed
+    assert main(["sim", "--runs", "2", "--cluster", "local:2", "-o", str(tmp_path / "x")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and 'pip install -e ".[cluster]"' in err
+    assert main(["post", "--batch", str(tmp_path / "m.csv"), "--cluster", "local", "-o", str(tmp_path)]) == 2
+    assert "pip install" in capsys.readouterr().err
+
+
+def test_the_commands_do_not_import_dask():
+    code = ("import sys, tools.cli; tools.cli.build_parser(); "
+            "print(sorted(m for m in sys.modules if m.split('.')[0] in ('dask', 'distributed')))")
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120,
+                       env=dict(os.environ, PYTHONPATH=str(ROOT)))
+    assert r.returncode == 0 and r.stdout.strip() == "[]", r.stderr
+
+
+def test_cluster_addresses():
+    from tools.cluster import parse_cluster
+
+    assert parse_cluster("local:3") == ("local", 3)
+    assert parse_cluster("local")[0] == "local"
+    assert parse_cluster("10.0.0.5:8786") == ("remote", "tcp://10.0.0.5:8786")
+    assert parse_cluster("tcp://sched:8786") == ("remote", "tcp://sched:8786")
+    for bad in ("local:0", "local:x", "sched", "http://sched:8786"):
+        with pytest.raises(ValueError, match="--cluster"):
+            parse_cluster(bad)
+
+
+def test_no_scheduler_is_a_clear_error(tmp_path, monkeypatch):
+    pytest.importorskip("distributed", reason="Dask is the optional extra: pip install -e \".[cluster]\"")
+    from dask_helpers import free_port
+
+    import tools.cluster
+    monkeypatch.setattr(tools.cluster, "CONNECT_TIMEOUT_S", 2.0)
+
+    with pytest.raises(ValueError, match="no Dask scheduler answered .* dask scheduler"):
+        _cli(["sim", "--runs", "1", "--cluster", f"127.0.0.1:{free_port()}", "-o", str(tmp_path)])
+
+
+def test_cluster_campaign_loses_a_worker_and_still_gives_every_serial_run_once(serial, cluster, tmp_path):
+    camp = Campaign("quad-boat", get_scenario("quad-boat"), "model", SEED)
+    victim = cluster.worker_pids(1)
+    result, failure = {}, []
+
+    def campaign():
+        try:
+            result["out"] = run_campaign(camp, ["mpc"], RUNS, tmp_path, cluster=cluster.address, progress=False,
+                                         log=lambda m: None)
+        except BaseException as exc:  # noqa: BLE001 - re-raised in the test thread
+            failure.append(exc)
+
+    th = threading.Thread(target=campaign, daemon=True)
+    th.start()
+    log = tmp_path / "runs.jsonl"
+    held = None
+    deadline = time.monotonic() + 400
+    while th.is_alive() and time.monotonic() < deadline:
+        recs = _records(log) if log.exists() else []
+        # right after the victim hands in a run it holds the next one: kill it mid-run
+        if any(int(r["worker"].rsplit(":", 1)[1]) in victim for r in recs):
+            held = cluster.processing(1)
+            cluster.kill_worker(1)
+            break
+        time.sleep(0.05)
+    th.join(timeout=600)
+    try:
+        assert not failure, failure
+        assert held, "the victim worker held no run when it was killed: nothing was retried"
+        recs = _records(log)
+        assert sorted(r["k"] for r in recs) == list(range(RUNS)) and all(r["ok"] for r in recs)
+        lost = {int(key.split("-")[3]) - SEED * 100003 for key in held}
+        assert lost <= {r["k"] for r in recs}          # the lost run was done again elsewhere
+        assert _as_json(result["out"].results["mpc"]) == _runs_json(serial)
+    finally:
+        cluster.add_worker()          # two workers again for the next test
+
+
+def test_cluster_sim_command_gives_the_serial_runs(serial, cluster, tmp_path):
+    assert _cli(["sim", "--runs", str(RUNS), "--seed", str(SEED), "--cluster", cluster.address,
+                 "-o", str(tmp_path)]) == 0
+    assert _runs_json(tmp_path) == _runs_json(serial)
+    s = json.loads((tmp_path / "summary.json").read_text())["mpc"]
+    assert s["cluster"] == cluster.address and s["runs"] == RUNS
+    workers = {r["worker"] for r in _records(tmp_path / "runs.jsonl")}
+    assert len(workers) == 2                       # both workers took runs
+    assert (tmp_path / "index.html").read_text().count("data:image/png;base64,") == 4
+
+
+# ---- batch post-processing -----------------------------------------------------------------
+
+def _pos_rows(path: Path) -> list[str]:
+    return [ln for ln in path.read_text().splitlines() if not ln.startswith("%")]
+
+
+def test_batch_post_on_the_cluster_with_bad_jobs_and_the_comparison_page(cluster, tmp_path):
+    (tmp_path / "garbage.rtcm3").write_bytes(b"\x00\x01 not a GNSS log " * 100)
+    man = tmp_path / "jobs.csv"
+    man.write_text("# one job a line; relative paths are relative to this file\n"
+                   "name,rover,base,mode,options,truth\n"
+                   f"rtk,{DATA}/sample_rover.rtcm3,{DATA}/sample_base.rtcm3,kinematic,--ar fix-and-hold,"
+                   f"{DATA}/sample_truth.pos\n"
+                   f"garbage,garbage.rtcm3,{DATA}/sample_base.rtcm3,,,\n"
+                   "missing,no-such-file.ubx,,single,,\n"
+                   f"spp,{DATA}/sample_rover.rtcm3,,single,--elev-mask 12,\n")
+    out = tmp_path / "out"
+    assert _cli(["post", "--batch", str(man), "--cluster", cluster.address, "-o", str(out)]) == 1
+    with open(out / "batch.csv", newline="") as f:
+        rows = list(csv.DictReader(f))
+    assert [r["name"] for r in rows] == ["rtk", "garbage", "missing", "spp"]           # manifest order
+    st = {r["name"]: r for r in rows}
+    assert st["rtk"]["status"] == "ok" and st["spp"]["status"] == "ok"
+    assert st["garbage"]["status"] == "failed" and "garbage.rtcm3" in st["garbage"]["error"]
+    assert st["missing"]["status"] == "failed" and "no-such-file.ubx" in st["missing"]["error"]
+    assert int(st["rtk"]["epochs"]) == 120 and float(st["rtk"]["fix_rate"]) > 0.9
+    assert float(st["rtk"]["rms_u_m"]) < 0.02 and st["rtk"]["truth"] == "given"
+    assert float(st["spp"]["fix_rate"]) == 0.0 and int(st["spp"]["epochs"]) == 120
+    summary = json.loads((out / "rtk" / "summary.json").read_text())
+    assert summary["status"] == "ok" and summary["report"]["epochs"] == 120
+    assert any("120 epochs" in ln for ln in summary["log"])             # the run's own messages
+    bad = json.loads((out / "garbage" / "summary.json").read_text())
+    assert bad["status"] == "failed" and bad["error"] == st["garbage"]["error"]
+    assert not (out / "garbage.pos").exists() and not list(out.glob(".*.part"))
+    # the cluster's solution is the one `coopland post` gives on this machine
+    one = tmp_path / "one.pos"
+    assert _cli(["post", str(DATA / "sample_rover.rtcm3"), str(DATA / "sample_base.rtcm3"), "--ar",
+                 "fix-and-hold", "--no-progress", "-o", str(one)]) == 0
+    assert _pos_rows(out / "rtk.pos") == _pos_rows(one)
+
+    assert _cli(["report", "--batch", str(out)]) == 0
+    page = (out / "batch.html").read_text()
+    assert page.count("data:image/png;base64,") == 3 and not re.search(r"src=['\"](?!data:)", page)
+    for name in ("rtk", "garbage", "missing", "spp", "no-such-file.ubx"):
+        assert name in page
+
+
+def test_batch_with_local_processes_and_a_toml_manifest(tmp_path):
+    sub = tmp_path / "m"
+    sub.mkdir()
+    man = sub / "jobs.toml"
+    rel = os.path.relpath(DATA, sub)
+    man.write_text(f'[defaults]\nmode = "kinematic"\noptions = {{ar = "instantaneous"}}\n\n'
+                   f'[[job]]\nrover = "{rel}/sample_rover.rtcm3"\nbase = "{rel}/sample_base.rtcm3"\n'
+                   f'truth = "{rel}/sample_truth.pos"\noptions = {{ratio = 2.5, max_age = 20}}\n\n'
+                   f'[[job]]\nrover = "{rel}/sample_rover.rtcm3"\nmode = "single"\n')
+    assert _cli(["post", "--batch", str(man), "--jobs", "2", "-o", str(tmp_path / "out")]) == 0
+    with open(tmp_path / "out" / "batch.csv", newline="") as f:
+        rows = list(csv.DictReader(f))
+    # default names from the rover file, made unique; the TOML tables became options
+    assert [r["name"] for r in rows] == ["sample_rover", "sample_rover-2"]
+    assert rows[0]["options"] == "--ar instantaneous --ratio 2.5 --max-age 20" and rows[0]["mode"] == "kinematic"
+    assert rows[1]["mode"] == "single" and all(r["status"] == "ok" for r in rows)
+    head = (tmp_path / "out" / "sample_rover.pos").read_text()
+    assert "instantaneous (ratio 2.5)" in head and "max age   : 20 s" in head
+
+
+@pytest.mark.parametrize("text, match", [
+    ("rover,colour\nx.ubx,red\n", "unknown: colour"),
+    ("base\nx.ubx\n", "'rover'"),
+    ("rover,options\nx.ubx,--ratio three\n", "line 2: argument --ratio: invalid float value"),
+    ("rover,options\nx.ubx,-o elsewhere.pos\n", "line 2: options: -o is set by the batch"),
+    ("rover,mode\nx.ubx,warp\n", "line 2: argument --mode: invalid choice"),
+    ("name,rover\na,x.ubx\nA,y.ubx\n", "line 3: name 'A' already used at .* line 2"),
+    ("name,rover\nbad/name,x.ubx\n", "name 'bad/name'"),
+    ("rover,truth\nx.ubx,1 2\n", "truth '1 2'"),
+    ("rover\n", "no jobs"),
+])
+def test_manifest_errors_name_the_line_and_field(tmp_path, text, match):
+    from tools.batch.manifest import read_manifest
+
+    man = tmp_path / "jobs.csv"
+    man.write_text(text)
+    with pytest.raises(ValueError, match=match):
+        read_manifest(man)
+
+
+def test_batch_refuses_per_job_options_on_its_command_line(tmp_path):
+    man = tmp_path / "jobs.csv"
+    man.write_text(f"rover\n{DATA}/sample_rover.rtcm3\n")
+    with pytest.raises(ValueError, match="manifest's options column.*--ratio"):
+        _cli(["post", "--batch", str(man), "--ratio", "2", "-o", str(tmp_path / "o")])
+    with pytest.raises(ValueError, match="no LOG/BASE"):
+        _cli(["post", str(DATA / "sample_rover.rtcm3"), "--batch", str(man), "-o", str(tmp_path / "o")])
+    with pytest.raises(ValueError, match="--batch MANIFEST only"):
+        _cli(["post", str(DATA / "sample_rover.rtcm3"), "--jobs", "2", "-o", str(tmp_path / "o.pos")])
+
+
+def _readme_block(after: str) -> str:
+    """The indented code block that follows the README paragraph starting with ``after``."""
+    text = (ROOT / "README.md").read_text()
+    lines = text[text.index(after):].splitlines()
+    i = next(k for k, ln in enumerate(lines) if ln.startswith("    "))
+    block = []
+    for ln in lines[i:]:
+        if ln.strip() and not ln.startswith("    "):
+            break
+        block.append(ln[4:])
+    return "\n".join(block).strip()
+
+
+def test_the_readme_manifests_are_valid(tmp_path):
+    from tools.batch.manifest import read_manifest
+
+    (tmp_path / "jobs.csv").write_text(_readme_block("belong to the batch, not to a job.") + "\n")
+    jobs = read_manifest(tmp_path / "jobs.csv")
+    assert [j.name for j in jobs] == ["sample", "str", "sept", "spp"]
+    assert jobs[0].truth == (str(tmp_path / "data" / "sample_truth.pos"),)
+    assert jobs[2].args.nav == [os.path.abspath(tmp_path / "../shared/data/cssrlib/SEPT078M.21P")]
+    assert jobs[2].args.base_pos == [-3959400.631, 3385704.533, 3667523.111]
+    (tmp_path / "jobs.toml").write_text(_readme_block("The same in TOML") + "\n")
+    job, = read_manifest(tmp_path / "jobs.toml")
+    assert job.mode == "kinematic" and job.options == "--max-age 20 --ar instantaneous --ratio 2.5"
+    assert (job.args.max_age, job.args.ar, job.args.ratio) == (20.0, "instantaneous", 2.5)
