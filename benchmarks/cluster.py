@@ -3,7 +3,7 @@
 The cluster is real: ``dask scheduler`` and two ``dask worker --nthreads 1`` processes on
 loopback (tests/dask_helpers.ProcessCluster). Both sides are warm when timed - this process has
 run a landing and a post-processing job, every worker has imported the project and run one
-landing (numba's kernels loaded) - so the figures compare steady-state throughput; the cluster
+landing and one post-processing job (numba's kernels loaded) - so the figures compare steady-state throughput; the cluster
 start is reported apart (cluster_start_s).
 
 * campaign: the same RUNS quad-boat MPC landings (tools.sim.campaign.run_campaign, runs.jsonl
@@ -21,6 +21,7 @@ is given (load_avg_1min); speedups are depressed while it is above ~0.5. Last li
 """
 from __future__ import annotations
 
+import dataclasses
 import json
 import os
 import sys
@@ -33,6 +34,8 @@ sys.path.insert(0, str(ROOT))            # benchmarks/ holds estimation.py: the 
 sys.path.append(str(ROOT / "tests"))     # ProcessCluster
 
 from dask_helpers import ProcessCluster  # noqa: E402
+from tools.batch.job import run_job  # noqa: E402
+from tools.batch.manifest import read_manifest  # noqa: E402
 from tools.cli import main as coopland  # noqa: E402
 from tools.sim.campaign import Campaign, landing_task, run_campaign  # noqa: E402
 from tools.sim.montecarlo import run_record  # noqa: E402
@@ -58,10 +61,6 @@ PAIRS = [
      f"--nav {SHARED / 'geofis-ppk/base_2022-02-25_00-00-00_GNSS-1.nav'} "
      "--base-pos 2078720.6329 -5683487.5402 2007608.6397", "2077971.2964 -5684020.9218 2006789.7159"),
 ]
-
-
-def _noop(i: int) -> int:
-    return i
 
 
 def _manifest(path: Path) -> tuple[int, list[str]]:
@@ -96,8 +95,12 @@ def main() -> dict:
     t0 = time.perf_counter()
     with ProcessCluster(workers=WORKERS, log_dir=tmp / "dask") as cl:
         from distributed import Client
-        with Client(cl.address) as c:                 # every worker runs one landing: kernels loaded
+        with Client(cl.address) as c:   # every worker runs one landing and one post job: kernels loaded
             c.run(landing_task, camp, "mpc", RUNS + 1, False)
+            warm = read_manifest(manifest)[0]
+            for i, w in enumerate(c.scheduler_info()["workers"]):
+                job = dataclasses.replace(warm, name=f"warm{i}")
+                assert c.submit(run_job, job, str(tmp / "warm"), workers=[w], pure=False).result()["status"] == "ok"
         start_s = time.perf_counter() - t0
 
         t0 = time.perf_counter()
@@ -112,8 +115,9 @@ def main() -> dict:
         run_s = sum(r.wall_time for r in clu.results["mpc"])
         with Client(cl.address) as c:
             t0 = time.perf_counter()
-            list(run_tasks([Task(f"noop-{i}", _noop, (i,)) for i in range(NOOP)], client=c))
+            done = list(run_tasks([Task(f"noop-{i}", abs, (-i,)) for i in range(NOOP)], client=c))
             noop_ms = (time.perf_counter() - t0) / NOOP * 1e3
+            assert sorted(d.value for d in done) == list(range(NOOP)), [d.error for d in done if d.error][:3]
 
         # the batch: serial in this process (warm after one job), then on the cluster
         coopland(["post", str(PAIRS[0][1]), str(PAIRS[0][2]), "--no-progress", "-o", str(tmp / "warm.pos")])

@@ -299,43 +299,54 @@ def run_campaign(camp: Campaign, controllers: list[str], runs: int, out_dir, *, 
     cls = RunResult
     if camp.plant is not None:
         from tools.sim.fixedwing.engine import FwRunResult as cls
+    Path(out_dir).mkdir(parents=True, exist_ok=True)
     store = RunLog(Path(out_dir) / "runs.jsonl", camp, resume)
-    with ExitStack() as stack:
-        client = None
-        if cluster:
-            from tools.cluster import dask_client
-            client = stack.enter_context(dask_client(cluster, log=say))
-        store.begin_session(f"cluster {cluster}" if cluster else f"jobs {jobs}")
-        stack.callback(store.close)
-        for n in store.notes:
-            say(n)
-        for c in controllers:
-            have = store.done(c)
-            todo = [k for k in range(runs) if k not in have]
-            if resume:
-                say(f"{camp.scenario} {c}: {runs - len(todo)} of {runs} runs already in {store.path.name}, "
-                    f"{len(todo)} to run")
-            keys = {f"coopland-landing-{c}-{run_seed(camp.seed, k)}-{camp.token}": k for k in todo}
-            tasks = [Task(key, landing_task, (camp, c, k, k < TRACE_RUNS)) for key, k in keys.items()]
-            bar = progress_bar(runs, f"{camp.scenario} {c}", "run", initial=runs - len(todo), show=progress)
-            counts = {"failed": 0, "landed": 0}
-            try:
-                for done in run_tasks(tasks, jobs, client):
-                    rec = done.value
-                    if done.error is not None:   # the task itself was lost (a worker died too often)
-                        k = keys[done.key]
-                        rec = {"controller": c, "k": k, "seed": run_seed(camp.seed, k), "ok": False,
-                               "error": done.error, "worker": None}
-                    store.append(rec)
-                    counts["failed"] += not rec["ok"]
-                    counts["landed"] += bool(rec["ok"] and rec["result"]["landed"])
-                    if bar is not None:
-                        bar.update(1)
-                        bar.set_postfix(counts)
-            finally:
-                if bar is not None:
-                    bar.close()
+    try:
+        with ExitStack() as stack:
+            client = None
+            if cluster:
+                from tools.cluster import dask_client
+                client = stack.enter_context(dask_client(cluster, log=say))
+            store.begin_session(f"cluster {cluster}" if cluster else f"jobs {jobs}")
+            stack.callback(store.close)
+            for n in store.notes:
+                say(n)
+            for c in controllers:
+                todo = [k for k in range(runs) if k not in store.done(c)]
+                if resume:
+                    say(f"{camp.scenario} {c}: {runs - len(todo)} of {runs} runs already in {store.path.name}, "
+                        f"{len(todo)} to run")
+                _run_controller(store, camp, c, todo, runs, jobs, client, progress)
+    except KeyboardInterrupt:
+        say(f"interrupted: {store.path} holds {len(store.records)} finished run(s); the same command with "
+            "--resume continues the campaign")
+        raise
     return read_outcome(store.path, controllers, runs, cls)
+
+
+def _run_controller(store: RunLog, camp: Campaign, c: str, todo: list[int], runs: int, jobs: int, client,
+                    progress) -> None:
+    """Runs ``todo`` of controller ``c``, each appended to ``store`` as it finishes."""
+    keys = {f"coopland-landing-{c}-{run_seed(camp.seed, k)}-{camp.token}": k for k in todo}
+    tasks = [Task(key, landing_task, (camp, c, k, k < TRACE_RUNS)) for key, k in keys.items()]
+    bar = progress_bar(runs, f"{camp.scenario} {c}", "run", initial=runs - len(todo), show=progress)
+    counts = {"failed": 0, "landed": 0}
+    try:
+        for done in run_tasks(tasks, jobs, client):
+            rec = done.value
+            if done.error is not None:   # the task itself was lost (its workers kept dying)
+                k = keys[done.key]
+                rec = {"controller": c, "k": k, "seed": run_seed(camp.seed, k), "ok": False, "error": done.error,
+                       "worker": None}
+            store.append(rec)
+            counts["failed"] += not rec["ok"]
+            counts["landed"] += bool(rec["ok"] and rec["result"]["landed"])
+            if bar is not None:
+                bar.update(1)
+                bar.set_postfix(counts)
+    finally:
+        if bar is not None:
+            bar.close()
 
 
 def campaign_options(args) -> dict:
