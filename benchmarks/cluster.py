@@ -9,9 +9,13 @@ start is reported apart (cluster_start_s).
 * campaign: the same RUNS quad-boat MPC landings (tools.sim.campaign.run_campaign, runs.jsonl
   streamed) with jobs = 1 here (serial_s) and on the cluster (cluster_s, client connection and
   worker check included); speedup = serial_s / cluster_s; identical: every run record equal.
-* overhead_ms_per_task = (workers x cluster_s - sum of the runs' own wall time on the workers) /
-  runs: worker time not spent inside a landing - scheduling, transfer, encoding the record, and
-  the tail where one worker idles while the other finishes (1 - speedup / workers of the ideal).
+* overhead_ms_per_task: what distributing costs per run, from the scheduler's task stream (the
+  workers' own start/stop times of every task): the gaps on each worker between the end of one
+  landing task and the start of its next (result hand-in, scheduling, transfer:
+  worker_gap_ms_per_task) plus the time inside each task outside the landing itself (seed, record
+  encoding: in_task_ms_per_task), over the runs. idle_ms_per_task = (workers x cluster_s - sum of
+  the runs' own wall times) / runs also counts the start and the tail, where one worker idles while
+  the other finishes its last run (that part shrinks with campaign size, not per task).
   noop_task_ms: the same pipeline (tools.tasks.run_tasks) on NOOP trivial tasks, wall per task.
 * batch: coopland post --batch of 20 jobs (the real pairs of ../shared/data and data/sample_*,
   repeated) with --jobs 1 and with --cluster; batch_speedup = serial / cluster wall time.
@@ -74,6 +78,23 @@ def _manifest(path: Path) -> tuple[int, list[str]]:
     return len(pairs), missing
 
 
+def _timeline(stream: list[dict]) -> tuple[float, float]:
+    """(sum over workers of the gaps between consecutive landing tasks, sum of the tasks' compute
+    spans) in s, from the scheduler's task stream."""
+    spans: dict = {}
+    for rec in stream:
+        if str(rec.get("key", "")).startswith("coopland-landing"):
+            for ss in rec.get("startstops", ()):
+                if ss["action"] == "compute":
+                    spans.setdefault(rec["worker"], []).append((ss["start"], ss["stop"]))
+    gaps = task = 0.0
+    for sp in spans.values():
+        sp.sort()
+        gaps += sum(max(b[0] - a[1], 0.0) for a, b in zip(sp, sp[1:]))
+        task += sum(b - a for a, b in sp)
+    return gaps, task
+
+
 def _rows(pos: Path) -> list[str]:
     """The solution lines of a .pos (its % header names the output file and the time of the run)."""
     return [ln for ln in pos.read_text().splitlines() if not ln.startswith("%")]
@@ -94,7 +115,7 @@ def main() -> dict:
     n_pairs, missing = _manifest(manifest)
     t0 = time.perf_counter()
     with ProcessCluster(workers=WORKERS, log_dir=tmp / "dask") as cl:
-        from distributed import Client
+        from distributed import Client, get_task_stream
         with Client(cl.address) as c:   # every worker runs one landing and one post job: kernels loaded
             c.run(landing_task, camp, "mpc", RUNS + 1, False)
             warm = read_manifest(manifest)[0]
@@ -106,13 +127,15 @@ def main() -> dict:
         t0 = time.perf_counter()
         ser = run_campaign(camp, ["mpc"], RUNS, tmp / "serial", progress=False, log=lambda m: None)
         serial_s = time.perf_counter() - t0
-        t0 = time.perf_counter()
-        clu = run_campaign(camp, ["mpc"], RUNS, tmp / "cluster", cluster=cl.address, progress=False,
-                           log=lambda m: None)
-        cluster_s = time.perf_counter() - t0
+        with Client(cl.address) as c, get_task_stream(client=c) as stream:   # the workers' own timeline
+            t0 = time.perf_counter()
+            clu = run_campaign(camp, ["mpc"], RUNS, tmp / "cluster", cluster=cl.address, progress=False,
+                               log=lambda m: None)
+            cluster_s = time.perf_counter() - t0
         identical = [run_record(r) for r in ser.results["mpc"]] == [run_record(r) for r in clu.results["mpc"]]
         identical = identical and len(clu.results["mpc"]) == RUNS
         run_s = sum(r.wall_time for r in clu.results["mpc"])
+        gaps_s, task_s = _timeline(stream.data)
         with Client(cl.address) as c:
             t0 = time.perf_counter()
             done = list(run_tasks([Task(f"noop-{i}", abs, (-i,)) for i in range(NOOP)], client=c))
@@ -128,7 +151,10 @@ def main() -> dict:
         "benchmark": "cluster", "runs": RUNS, "workers": WORKERS, "scenario": "quad-boat", "controller": "mpc",
         "serial_s": round(serial_s, 2), "cluster_s": round(cluster_s, 2),
         "speedup": round(serial_s / cluster_s, 3), "goal_speedup": 1.8,
-        "overhead_ms_per_task": round((WORKERS * cluster_s - run_s) / RUNS * 1e3, 1), "goal_overhead_ms": 50,
+        "overhead_ms_per_task": round((gaps_s + task_s - run_s) / RUNS * 1e3, 1), "goal_overhead_ms": 50,
+        "worker_gap_ms_per_task": round(gaps_s / RUNS * 1e3, 1),
+        "in_task_ms_per_task": round((task_s - run_s) / RUNS * 1e3, 1),
+        "idle_ms_per_task": round((WORKERS * cluster_s - run_s) / RUNS * 1e3, 1),
         "run_s_mean_on_workers": round(run_s / RUNS, 3), "noop_task_ms": round(noop_ms, 2),
         "identical": bool(identical), "cluster_start_s": round(start_s, 1),
         "batch_jobs": BATCH_JOBS, "batch_pairs": n_pairs, "batch_pairs_missing": missing,

@@ -373,3 +373,13 @@ def test_the_readme_manifests_are_valid(tmp_path):
     job, = read_manifest(tmp_path / "jobs.toml")
     assert job.mode == "kinematic" and job.options == "--max-age 20 --ar instantaneous --ratio 2.5"
     assert (job.args.max_age, job.args.ar, job.args.ratio) == (20.0, "instantaneous", 2.5)
+
+
+def test_local_cluster_runs_a_batch(tmp_path, capsys):
+    pytest.importorskip("distributed", reason="Dask is the optional extra: pip install -e \".[cluster]\"")
+    man = tmp_path / "jobs.csv"
+    man.write_text(f"name,rover,mode\nspp,{DATA}/sample_rover.rtcm3,single\n")
+    assert _cli(["post", "--batch", str(man), "--cluster", "local:1", "-o", str(tmp_path / "out")]) == 0
+    assert "cluster local (1 worker processes): 1 worker(s)" in capsys.readouterr().err
+    row, = csv.DictReader(open(tmp_path / "out" / "batch.csv", newline=""))
+    assert row["status"] == "ok" and int(row["epochs"]) == 120 and row["worker"].split(":")[1] != str(os.getpid())

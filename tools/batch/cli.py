@@ -28,7 +28,7 @@ def add_batch_args(p) -> None:
 
 def run_batch(args) -> int:
     from tools.batch.job import ROW_FIELDS, STATUSES, run_job
-    from tools.batch.manifest import _post_parser, read_manifest
+    from tools.batch.manifest import post_parser, read_manifest
     from tools.cli.logargs import make_output_dir
     from tools.cluster import dask_client
     from tools.tasks import Task, progress_bar, run_tasks
@@ -44,7 +44,7 @@ def run_batch(args) -> int:
         require_dask(args.cluster)
     if args.log or args.base_log:
         raise ValueError("--batch takes the logs from the manifest: no LOG/BASE on the command line")
-    defaults = vars(_post_parser().parse_args(["-o", "-"]))
+    defaults = vars(post_parser().parse_args(["-o", "-"]))
     given = sorted(k for k, v in vars(args).items() if k not in _OURS and k in defaults and defaults[k] != v)
     if given:
         raise ValueError("--batch: give job options in the manifest's options column, not on the command line "

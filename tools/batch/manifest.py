@@ -49,7 +49,8 @@ class _Raising(argparse.ArgumentParser):
         raise ValueError(message)
 
 
-def _post_parser() -> argparse.ArgumentParser:
+def post_parser() -> argparse.ArgumentParser:
+    """The `coopland post` parser, raising ValueError instead of exiting on a bad option."""
     from tools.cli import post
 
     sub = _Raising(prog="coopland", add_help=False).add_subparsers(dest="command")
@@ -67,7 +68,7 @@ def read_manifest(path) -> list[BatchJob]:
     rows = _toml_rows(p, text) if p.suffix.lower() == ".toml" else _csv_rows(p, text)
     if not rows:
         raise ValueError(f"{p}: no jobs in the manifest")
-    parser, base_dir = _post_parser(), p.parent
+    parser, base_dir = post_parser(), p.parent
     jobs, names = [], {}
     for where, row in rows:
         job = _job(parser, base_dir, where, row)
