@@ -103,7 +103,7 @@ def dask_client(spec: str, log=None):
                              f"start workers with: dask worker {val} --nthreads 1") from None
         _check_workers(client, spec, say)
         n = len(client.scheduler_info().get("workers", {}))
-        say(f"cluster {val if kind == 'remote' else f'local ({val} workers)'}: {n} worker(s)")
+        say(f"cluster {val if kind == 'remote' else f'local ({val} worker processes)'}: {n} worker(s)")
         yield client
     finally:
         client.close()
