@@ -121,7 +121,8 @@ def main() -> dict:
             warm = read_manifest(manifest)[0]
             for i, w in enumerate(c.scheduler_info()["workers"]):
                 job = dataclasses.replace(warm, name=f"warm{i}")
-                assert c.submit(run_job, job, str(tmp / "warm"), workers=[w], pure=False).result()["status"] == "ok"
+                row = c.submit(run_job, job, str(tmp / "warm"), workers=[w], pure=False).result()
+                assert row["status"] == "ok", row
         start_s = time.perf_counter() - t0
 
         t0 = time.perf_counter()

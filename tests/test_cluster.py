@@ -383,3 +383,28 @@ def test_local_cluster_runs_a_batch(tmp_path, capsys):
     assert "cluster local (1 worker processes): 1 worker(s)" in capsys.readouterr().err
     row, = csv.DictReader(open(tmp_path / "out" / "batch.csv", newline=""))
     assert row["status"] == "ok" and int(row["epochs"]) == 120 and row["worker"].split(":")[1] != str(os.getpid())
+
+
+def test_job_messages_are_captured_per_thread():
+    """A Dask worker with several threads runs jobs side by side: each job's summary gets its own
+    messages, and sys.stderr is the real one again afterwards."""
+    from tools.batch.job import _capture_start, _capture_stop
+
+    real, logs, go = sys.stderr, {}, threading.Barrier(2)
+
+    def job(name):
+        buf = _capture_start()
+        go.wait(timeout=10)
+        for i in range(50):
+            print(f"{name} {i}", file=sys.stderr)
+        go.wait(timeout=10)
+        _capture_stop()
+        logs[name] = buf.getvalue().splitlines()
+
+    threads = [threading.Thread(target=job, args=(n,)) for n in ("a", "b")]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join(timeout=30)
+    assert logs == {n: [f"{n} {i}" for i in range(50)] for n in ("a", "b")}
+    assert sys.stderr is real

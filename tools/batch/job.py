@@ -33,21 +33,31 @@ STATUSES = ("ok", "no-solution", "failed")
 class _PerThreadStderr(io.TextIOBase):
     """sys.stderr that sends each thread's writes to that thread's buffer while it captures
     (a Dask worker may run several jobs in threads of one process; swapping sys.stderr per job,
-    as contextlib.redirect_stderr does, would mix them and could leave the wrong stream behind)."""
+    as contextlib.redirect_stderr does, would mix them and could leave the wrong stream behind).
+    Installed while at least one job runs; other threads write through to the real stream."""
 
     def __init__(self, real):
-        self.real, self.local = real, threading.local()
+        self.real, self.local, self.users = real, threading.local(), 0
+
+    def _target(self):
+        buf = getattr(self.local, "buf", None)
+        return self.real if buf is None else buf
 
     def write(self, s):
-        buf = getattr(self.local, "buf", None)
-        return (buf if buf is not None else self.real).write(s)
+        return self._target().write(s)
 
     def flush(self):
-        if getattr(self.local, "buf", None) is None:
-            self.real.flush()
+        self._target().flush()
 
     def isatty(self):
-        return False
+        return self._target() is self.real and self.real.isatty()
+
+    def fileno(self):
+        return self.real.fileno()
+
+    @property
+    def encoding(self):
+        return getattr(self.real, "encoding", "utf-8")
 
 
 _install_lock = threading.Lock()
@@ -57,14 +67,21 @@ def _capture_start() -> io.StringIO:
     with _install_lock:
         if not isinstance(sys.stderr, _PerThreadStderr):
             sys.stderr = _PerThreadStderr(sys.stderr)
+        sys.stderr.users += 1
+        proxy = sys.stderr
     buf = io.StringIO()
-    sys.stderr.local.buf = buf
+    proxy.local.buf = buf
     return buf
 
 
 def _capture_stop() -> None:
-    if isinstance(sys.stderr, _PerThreadStderr):
-        sys.stderr.local.buf = None
+    with _install_lock:
+        proxy = sys.stderr
+        if isinstance(proxy, _PerThreadStderr):
+            proxy.local.buf = None
+            proxy.users -= 1
+            if proxy.users == 0:
+                sys.stderr = proxy.real
 
 
 def run_job(job: BatchJob, out_dir: str) -> dict:
