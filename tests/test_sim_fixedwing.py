@@ -189,14 +189,18 @@ def test_course_model_identified_on_the_jsbsim_rascal():
     """The constants the controllers use on --plant jsbsim are what the identification gives,
     and they fit the JSBSim autopilot's course response far better than the thesis' C.1."""
     pytest.importorskip("jsbsim")
-    from tools.sim.fixedwing.identify import RASCAL_JSBSIM_COURSE, identify_rascal_course
+    from tools.sim.fixedwing.identify import RASCAL_JSBSIM_COURSE, course_fit_rms, identify_rascal_course
     from tools.sim.fixedwing.jsbsim_plant import RascalPlant, resolve_root
     try:
         root = resolve_root()
     except OSError as e:
         pytest.skip(f"shared JSBSim data not present: {e}")
     k, rms, rms_c1 = identify_rascal_course(RascalPlant(root))
-    assert np.allclose(k, RASCAL_JSBSIM_COURSE, rtol=1e-3)
+    # k2 and k3 trade off along a flat valley of the fit (the least-squares run lands at different points
+    # of it: 3.33/2.91 and 3.18/3.05 fit to 1e-12 rad alike), so the constants are checked by
+    # how well they fit, and the well-determined k1, k4 by value
+    assert course_fit_rms(RascalPlant(root), RASCAL_JSBSIM_COURSE) <= rms * (1 + 1e-3)
+    assert np.allclose(np.asarray(k)[[0, 3]], np.asarray(RASCAL_JSBSIM_COURSE)[[0, 3]], rtol=1e-3)
     assert rms < 0.03 and rms_c1 > 4 * rms
 
 
