@@ -25,12 +25,13 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .inputs import check_finite, check_plan_arrays
 from .landing import QuadBoatSetup, quadboat_horizontal_config
 from .linear_mpc import LinearMPC
 from .models.linear import c2d_zoh
 from .models.quadboat import (boat_continuous, quad_horizontal_continuous, quadboat_horizontal_continuous,
                               quadboat_horizontal_reduced)
-from .results import MPCResult
+from .results import MPCResult, Status
 from .target import steady_state_target
 
 # index maps into the centralized reduced state [dx, dy, vx, vy, phi, theta, w1, w2, v_usv, dchi]
@@ -63,8 +64,9 @@ class SharedPlan:
         if n < 2 or self.pos.shape != (n, 2) or self.vel.shape != (n, 2) or self.u.shape[0] != n - 1:
             raise ValueError(f"SharedPlan: pos/vel must be (N+1, 2) and u (N, nu), got {self.pos.shape}, "
                              f"{self.vel.shape}, {self.u.shape}")
-        if not (np.all(np.isfinite(self.pos)) and np.all(np.isfinite(self.vel)) and np.all(np.isfinite(self.u))):
-            raise ValueError(f"SharedPlan from the {self.sender} at t0 = {self.t0}: non-finite entries")
+        why = check_plan_arrays(self.pos, self.vel, self.u, self.t0, self.dt)
+        if why:
+            raise ValueError(f"SharedPlan from the {self.sender} at t0 = {self.t0}: {why}")
 
     @property
     def N(self) -> int:
@@ -118,9 +120,19 @@ class PlanStore:
         self.plan: SharedPlan | None = None
         self.received = 0
         self.stale_dropped = 0  # messages older than the held plan (out of order on the link)
+        self.refused = 0        # messages whose content control.inputs refuses (kept out of the store)
+        self.last_refusal = ""
 
     def put(self, plan: SharedPlan) -> bool:
+        """Keep ``plan`` if it is newer than the held one; False (and counted) if it is older or
+        its content is not plausible (the arrays of a frozen plan can still be changed)."""
         self.received += 1
+        why = check_plan_arrays(plan.pos, plan.vel, plan.u, plan.t0, plan.dt) if isinstance(plan, SharedPlan) else \
+            f"not a SharedPlan: {type(plan).__name__}"
+        if why:
+            self.refused += 1
+            self.last_refusal = why
+            return False
         if self.plan is not None and plan.t0 <= self.plan.t0:
             self.stale_dropped += 1
             return False
@@ -176,11 +188,12 @@ class _Half:
         self.xs, self.us = np.asarray(xs, float)[idx_x], np.asarray(us, float)[idx_u]
 
     def solve(self, x0, other_pos, warm: bool = True) -> MPCResult:
-        """x0: own state in F(t); other_pos (N+1, 2): the other vehicle's positions in F(t)."""
+        """x0: own state in F(t); other_pos (N+1, 2): the other vehicle's positions in F(t).
+        A non-finite one is refused (Status.INVALID_INPUT) before the solver is touched."""
+        why = check_finite("x0", x0, (self.A.shape[0],)) or check_finite("other_pos", other_pos, (self.N + 1, 2))
+        if why:
+            return MPCResult(Status.INVALID_INPUT, None, None, None, 0.0, message="input refused: " + why)
         other_pos = np.asarray(other_pos, float)
-        if other_pos.shape != (self.N + 1, 2) or not np.all(np.isfinite(other_pos)):
-            raise ValueError(f"distributed MPC: the other vehicle's positions must be finite ({self.N + 1}, 2), "
-                             f"got {other_pos.shape}")
         x_ref = np.broadcast_to(self.xs, (self.N + 1, self.xs.size)).copy()
         x_ref[:, 0:2] = other_pos  # the rendezvous target (the centralized dx, dy -> 0)
         return self.mpc.solve(x0, self.A, self.B, self.Q, self.R, self.QN, x_ref, self.us, None, self.u_lb,

@@ -11,6 +11,7 @@ import numpy as np
 
 from .attitude import G, correct_attitude
 from .horizontal import HorizontalConfig, HorizontalMPC
+from .inputs import LANDING_COMMAND_FIELDS, check_command, check_quad_inputs
 from .models.linear import c2d_zoh
 from .models.quadboat import (BoatParams, QuadParams, quad_vertical_continuous, quadboat_horizontal_continuous,
                               quadboat_horizontal_reduced)
@@ -70,6 +71,32 @@ class LandingStep:
     @property
     def ok(self) -> bool:
         return self.status.ok
+
+    @classmethod
+    def refused(cls, why: str) -> "LandingStep":
+        """The result of a sample whose input was refused (control.inputs): no command."""
+        return cls(Status.INVALID_INPUT, None, None, None, False, 0.0, "input refused: " + why)
+
+
+def checked_step(run, state, heave, heave_rate, n_stages, *args) -> LandingStep:
+    """One quadcopter/boat controller sample through control.inputs, for every controller
+    with the QuadBoatLandingController.step interface: the inputs are checked before
+    ``run(state, heave, heave_rate, *args)`` sees them (refused: Status.INVALID_INPUT and
+    nothing run, so no observer, warm start or clock is touched), and an ok result whose
+    command has a non-finite field becomes SOLVER_ERROR without a command (never sent).
+    n_stages: entries the heave prediction must have (N+1; None = any). Sets solve_time
+    (wall-clock s) and cpu_time (CPU s of this thread) of the whole sample."""
+    c0, t0 = time.thread_time(), time.perf_counter()
+    why = check_quad_inputs(state, heave, heave_rate, n_stages)
+    out = LandingStep.refused(why) if why else run(state, heave, heave_rate, *args)
+    if out.ok:
+        bad = "no command" if out.command is None else check_command(out.command, LANDING_COMMAND_FIELDS)
+        if bad:
+            out = LandingStep(Status.SOLVER_ERROR, None, out.horizontal, out.vertical, out.used_lqr, 0.0,
+                              f"command refused: {bad} ({out.message or out.status.value})")
+    out.solve_time = time.perf_counter() - t0
+    out.cpu_time = time.thread_time() - c0
+    return out
 
 
 @dataclass
@@ -139,7 +166,7 @@ def motor_cutoff_step(s: "QuadBoatSetup", state: "QuadBoatState", heave, h_cut: 
     """Algorithm 2's motor cut-off: the step (motors off) when the drone is within h_cut (m) of
     the deck (heave[0], m; None = flat deck at 0), else None. t0: perf_counter at step start."""
     hv0 = 0.0 if heave is None else float(np.asarray(heave).ravel()[0])
-    if state.h - hv0 > h_cut:
+    if not state.h - hv0 <= h_cut:  # written so that a NaN never cuts the motors
         return None
     cmd = LandingCommand(0.0, 0.0, 0.0, 0.0, s.v_ref, s.psi0, motors_off=True)
     return LandingStep(Status.MOTOR_CUTOFF, cmd, None, None, False, time.perf_counter() - t0, "touchdown: motors cut")
@@ -166,11 +193,9 @@ class QuadBoatLandingController:
 
     def step(self, state: QuadBoatState, heave=None, heave_rate=None, warm: bool = True) -> LandingStep:
         """One sample of Algorithm 2. heave, heave_rate: predicted deck height (m) and
-        rate (m/s) for stages 0..N (None = flat deck at 0)."""
-        c0 = time.thread_time()
-        out = self._step(state, heave, heave_rate, warm)
-        out.cpu_time = time.thread_time() - c0
-        return out
+        rate (m/s) for stages 0..N (None = flat deck at 0). An input control.inputs refuses
+        gives Status.INVALID_INPUT and leaves the controller as it was."""
+        return checked_step(self._step, state, heave, heave_rate, self.setup.N + 1, warm)
 
     def _step(self, state: QuadBoatState, heave, heave_rate, warm: bool) -> LandingStep:
         s = self.setup

@@ -12,6 +12,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .horizontal import HorizontalConfig, HorizontalMPC
+from .inputs import FW_COMMAND_FIELDS, check_command, check_fw_inputs
 from .models.fixedwing import (FixedWingParams, UGVParams, fixedwing_nonlinear, fixedwing_vertical_ltv,
                                fw_ugv_horizontal_continuous, fw_ugv_horizontal_reduced, ugv_nonlinear)
 from .models.linear import c2d_zoh, rk4_step
@@ -109,10 +110,32 @@ class FixedWingStep:
     horizontal: MPCResult | None
     vertical: MPCResult | None
     solve_time: float
+    message: str = ""
 
     @property
     def ok(self) -> bool:
         return self.status.ok
+
+    @classmethod
+    def refused(cls, why: str) -> "FixedWingStep":
+        """The result of a sample whose input was refused (control.inputs): no command."""
+        return cls(Status.INVALID_INPUT, None, None, None, 0.0, "input refused: " + why)
+
+
+def checked_fw_step(run, x_h, h, gamma, *args) -> FixedWingStep:
+    """One fixed-wing controller sample through control.inputs (as control.landing.checked_step):
+    x_h, h, gamma are checked before ``run(x_h array, float h, float gamma, *args)`` sees them
+    (refused: Status.INVALID_INPUT, nothing run), and an ok result with a non-finite command
+    field becomes SOLVER_ERROR without a command. Sets solve_time (wall-clock s)."""
+    t0 = time.perf_counter()
+    why = check_fw_inputs(x_h, h, gamma)
+    out = FixedWingStep.refused(why) if why else run(np.asarray(x_h, float).ravel(), float(h), float(gamma), *args)
+    if out.ok:
+        bad = "no command" if out.command is None else check_command(out.command, FW_COMMAND_FIELDS)
+        if bad:
+            out = FixedWingStep(Status.SOLVER_ERROR, None, out.horizontal, out.vertical, 0.0, "command refused: " + bad)
+    out.solve_time = time.perf_counter() - t0
+    return out
 
 
 def motor_cut(h: float, gamma: float, h_cut: float) -> bool:
@@ -135,8 +158,12 @@ class FixedWingLandingController:
         self.r = np.array([0.0, 0.0, s.v_ref, 0.0])
 
     def step(self, x_h, h: float, gamma: float, warm: bool = True) -> FixedWingStep:
+        """x_h [dx, dy, v_uav, a_uav, chi_uav, x3, v_ugv, a_ugv, chi_ugv], h (m above the roof),
+        gamma (rad); an input control.inputs refuses gives Status.INVALID_INPUT."""
+        return checked_fw_step(self._step, x_h, h, gamma, warm)
+
+    def _step(self, x_h: np.ndarray, h: float, gamma: float, warm: bool) -> FixedWingStep:
         t0 = time.perf_counter()
-        x_h = np.asarray(x_h, float)
         if motor_cut(h, gamma, self.vertical.cfg.h_cut):
             return FixedWingStep(Status.MOTOR_CUTOFF, np.zeros(5), None, None, time.perf_counter() - t0)
         lqr = self.horizontal.in_terminal_set(x_h, self.r)

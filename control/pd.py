@@ -25,7 +25,6 @@ and for the fixed-wing PD.
 from __future__ import annotations
 
 import math
-import time
 from dataclasses import dataclass, field
 from enum import Enum
 
@@ -34,7 +33,7 @@ from scipy.linalg import expm
 from scipy.optimize import brentq
 
 from .attitude import correct_attitude
-from .landing import YAW_RATE_LIMIT, LandingCommand, LandingStep, QuadBoatSetup, QuadBoatState
+from .landing import YAW_RATE_LIMIT, LandingCommand, LandingStep, QuadBoatSetup, QuadBoatState, checked_step
 from .models.quadboat import G, BoatParams, QuadParams
 from .results import MPCResult, Status
 from .safety import SafetyZone
@@ -293,7 +292,8 @@ def deck_rate_preview(heave_rate, dt: float, tau: float) -> float:
 class QuadBoatPDController:
     """Hybrid PD of thesis 3.1 with the step() interface of QuadBoatLandingController, so the
     supervisor and the simulator drive it unchanged. A PD has no optimisation: the status is
-    SOLVED (or MOTOR_CUTOFF at h <= h_cut) unless the input is not finite (SOLVER_ERROR).
+    SOLVED (or MOTOR_CUTOFF at h <= h_cut) unless control.inputs refuses the input
+    (INVALID_INPUT).
 
     supervised=True (simulator): the supervisor does abort/retry and only calls step() in its
     landing modes. supervised=False: the built-in Fig 3.2 automaton (``self.logic``) does."""
@@ -330,23 +330,15 @@ class QuadBoatPDController:
     def step(self, state: QuadBoatState, heave=None, heave_rate=None, warm: bool = True) -> LandingStep:
         """One sample (the controller's dt). heave, heave_rate: predicted deck height (m) and
         rate (m/s) at stages 0, dt, ... (None = flat deck): the height at stage 0 and the rate
-        tau_w ahead are used; warm is ignored."""
-        c0, t0 = time.thread_time(), time.perf_counter()
-        out = self._step(state, heave, heave_rate)
-        out.solve_time = time.perf_counter() - t0
-        out.cpu_time = time.thread_time() - c0
-        return out
+        tau_w ahead are used; warm is ignored. An input control.inputs refuses gives
+        Status.INVALID_INPUT (the automaton's clock does not advance)."""
+        return checked_step(self._step, state, heave, heave_rate, None)
 
     def _step(self, state: QuadBoatState, heave, heave_rate) -> LandingStep:
         s, g, vc = self.setup, self.gains, self.vertical.cfg
         x_h = np.asarray(state.x_h, float)
         hv0 = 0.0 if heave is None else float(np.asarray(heave, float).ravel()[0])
         hr0 = 0.0 if heave_rate is None else deck_rate_preview(heave_rate, s.dt, s.quad.tau_w)
-        vals = [*x_h, state.h, state.vz, state.psi, hv0, hr0]
-        if x_h.shape != (10,) or not all(math.isfinite(v) for v in vals):
-            return LandingStep(Status.SOLVER_ERROR, None, None, None, False, 0.0,
-                               f"PD: state must be 10 finite values plus finite h, vz, psi, heave (got x_h "
-                               f"shape {x_h.shape}, h {state.h}, vz {state.vz}, heave {hv0})")
         h_rel = state.h - hv0
         if self.supervised:
             if h_rel <= vc.h_cut:

@@ -23,12 +23,11 @@ automaton control.pd.HybridLogic with ``supervised=False``. Units m, s, rad.
 from __future__ import annotations
 
 import math
-import time
 from dataclasses import dataclass
 
 import numpy as np
 
-from .landing_fw import FixedWingSetup, FixedWingStep, motor_cut
+from .landing_fw import FixedWingSetup, FixedWingStep, checked_fw_step, motor_cut
 from .models.fixedwing import FixedWingParams
 from .pd import (REPLAY_SAMPLES, SEPARATION, ZETA, FlareLaw, HybridConfig, HybridLogic, PDMode, PDVerticalConfig,
                  PDVertical, first_order_loop_gain, flare_design)
@@ -111,7 +110,8 @@ def fw_horizontal_pd(x_h: np.ndarray, g: FwPDGains, s: FixedWingSetup) -> np.nda
 
 class FixedWingPDController:
     """Hybrid PD of 3.1 for the fixed-wing/car scenario. step() returns a FixedWingStep whose
-    status is SOLVED (MOTOR_CUTOFF at h <= h_cut; SOLVER_ERROR for a non-finite input) and
+    status is SOLVED (MOTOR_CUTOFF at h <= h_cut; INVALID_INPUT for an input control.inputs
+    refuses) and
     whose horizontal/vertical "plans" are the current command held (for the supervisor's replay)."""
 
     def __init__(self, setup: FixedWingSetup = FixedWingSetup(), gains: FwPDGains | None = None,
@@ -138,19 +138,12 @@ class FixedWingPDController:
 
     def step(self, x_h, h: float, gamma: float, warm: bool = True) -> FixedWingStep:
         """One sample (setup.dt): x_h as fw_horizontal_pd, h height above the roof (m), gamma
-        flight-path angle (rad); warm is ignored."""
-        t0 = time.perf_counter()
-        out = self._step(np.asarray(x_h, float), float(h), float(gamma))
-        out.solve_time = time.perf_counter() - t0
-        return out
+        flight-path angle (rad); warm is ignored. An input control.inputs refuses gives
+        Status.INVALID_INPUT (the automaton's clock does not advance)."""
+        return checked_fw_step(self._step, x_h, h, gamma)
 
     def _step(self, x_h: np.ndarray, h: float, gamma: float) -> FixedWingStep:
         s, g, vc = self.setup, self.gains, self.vertical.cfg
-        if x_h.shape != (9,) or not np.all(np.isfinite(x_h)) or not (math.isfinite(h) and math.isfinite(gamma)):
-            return FixedWingStep(Status.SOLVER_ERROR, None, MPCResult(
-                Status.SOLVER_ERROR, None, None, None, 0.0, message=f"PD: x_h must be 9 finite values and h, gamma "
-                                                                    f"finite (x_h shape {x_h.shape}, h {h}, "
-                                                                    f"gamma {gamma})"), None, 0.0)
         if self.supervised:
             if motor_cut(h, gamma, vc.h_cut):
                 return FixedWingStep(Status.MOTOR_CUTOFF, np.zeros(5), None, None, 0.0)

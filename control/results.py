@@ -16,7 +16,8 @@ class Status(str, Enum):
     MAX_ITER = "max_iter"              # iteration limit reached
     INACCURATE = "inaccurate"          # solved only to reduced accuracy
     BOUND_VIOLATION = "bound_violation"  # returned plan violates its own hard limits
-    SOLVER_ERROR = "solver_error"
+    SOLVER_ERROR = "solver_error"      # the solver failed, or its command had a non-finite field
+    INVALID_INPUT = "invalid_input"    # input refused before anything else (control.inputs); no state changed
 
     @property
     def ok(self) -> bool:

@@ -23,6 +23,14 @@ and the measured danger-zone check still aborts if the drone is actually inside.
 horizontal QP proved infeasible aborts at once. Every abort is logged with a reason
 (``Supervisor.events``).
 
+Refused input (control.inputs: a non-finite or implausible state, deck prediction, sigma or
+time stamp, as a faulty estimator or a corrupted message delivers). Nothing is computed from
+it: in the landing modes it is bridged like a stale estimate (replay for up to
+``replay_max`` samples, then abort), never a motor cut; in ABORT the drone climbs level at
+``climb_rate`` until the height dead-reckoned from the last usable estimate on the commanded
+climb reaches the safe altitude, then holds; HOLD and FAILED hold level. The first sample of
+every run of refusals is logged (event kind "refused"); ``refused_steps`` counts them.
+
 Relative-position quality (6.2.1: abort on a GNSS relative-position quality below a
 threshold). ``rel_sigma_m`` is the horizontal 1-sigma of the relative position the
 controller actually uses (the filter's). A float RTK period makes it grow slowly (the
@@ -56,6 +64,7 @@ from typing import Optional
 
 import numpy as np
 
+from .inputs import check_command, check_quad_inputs, check_supervisor_extra
 from .landing import LandingCommand, LandingStep, QuadBoatLandingController, compose_command
 from .models.quadboat import G
 # the interface types live in control.supervisor_types and the command set in control.vehicle;
@@ -91,6 +100,9 @@ class Supervisor:
         self._dist_t = -math.inf   # last time an unexplained acceleration above dist_accel_max was seen
         self._dist_a = 0.0         # ... and that acceleration (m/s^2)
         self.unexplained_accel = math.nan  # m/s^2 at the last sample (nan: no prediction to compare with)
+        self.refused_steps = 0     # samples whose input control.inputs refused
+        self._refused = ""         # why this sample's input was refused ('' = usable)
+        self._blind_h = 0.0        # height above the deck (m): the last usable one, then dead-reckoned
 
     # ------------------------------------------------------------------ helpers
     def _transition(self, t: float, mode: Mode, reason: str) -> None:
@@ -160,7 +172,9 @@ class Supervisor:
         self.events.append(Event(t, "replay", self.mode.value, f"{why}; replaying plan sample {self._plan_age}"))
         uh, uv = self._plan[0][self._plan_age], self._plan[1][self._plan_age]
         self._replay_boat = BoatCommand(float(uh[2]), self.ctrl.setup.psi0 + float(uh[3]))
-        vz = max(self._pause_vz(inp), float(uv[0])) if self.mode == Mode.PAUSE else float(uv[0])
+        vz = float(uv[0])
+        if self.mode == Mode.PAUSE:  # never lower than the pause's hold (or, without an input, level)
+            vz = max(0.0 if self._refused else self._pause_vz(inp), vz)
         return DroneCommand(float(uh[0]), float(uh[1]), 0.0, vz)
 
     def _pause_vz(self, inp: SupervisorInput) -> float:
@@ -264,13 +278,20 @@ class Supervisor:
         t = float(inp.t)
         if not t > self._last_t:
             raise ValueError(f"Supervisor.step: time {t} is not after the previous step {self._last_t}")
-        self._last_t = t
+        dt, self._last_t = t - self._last_t, t
+        self._check_input(t, inp, dt)
         if self.mode in (Mode.ALIGN, Mode.DESCEND, Mode.PAUSE):
             out = self._landing_step(t, inp)
         elif self.mode == Mode.TOUCHDOWN:
             out = SupervisorOutput(Mode.TOUCHDOWN, DroneCommand(0.0, 0.0, 0.0, 0.0, True), self._boat_nominal(), None)
         else:
             out = self._safe_step(t, inp)
+        bad = check_command(out.drone, ("phi", "theta", "psidot", "vz"), "drone command") or \
+            check_command(out.boat, ("v", "chi"), "boat command")
+        if bad:  # a backstop: never sent (control.inputs keeps the causes out)
+            if self.mode != Mode.ABORT:
+                self.abort(t, f"{bad}; climbing level", inp)
+            out = SupervisorOutput(self.mode, self._blind_flight(), self._boat_nominal(), out.step)
         cmd, clipped = clamp_m100(out.drone, self.cfg.limits)
         out.drone, out.clipped = cmd, clipped
         self.clipped += int(clipped)
@@ -278,7 +299,33 @@ class Supervisor:
         self.vehicle.send_boat(t, out.boat)
         return out
 
+    def _check_input(self, t: float, inp: SupervisorInput, dt: float) -> None:
+        """Refuse (and log the first of a run of) inputs control.inputs rejects; keep the height
+        above the deck for flying without them (dead-reckoned on the commanded climb)."""
+        was = self._refused
+        self._refused = check_quad_inputs(inp.state, inp.heave, inp.heave_rate) or check_supervisor_extra(
+            inp.rel_sigma_m, inp.state_t, inp.other_age_s)
+        if not self._refused:
+            self._blind_h = self._height_above_deck(inp)
+            return
+        self.refused_steps += 1
+        if self.mode == Mode.ABORT and math.isfinite(dt):
+            self._blind_h += self._blind_climb() * dt
+        if not was:
+            self.events.append(Event(t, "refused", self.mode.value, f"input refused: {self._refused}"))
+
+    def _blind_climb(self) -> float:
+        return self.cfg.climb_rate if self._blind_h < self.cfg.safe_altitude_m else 0.0
+
+    def _blind_flight(self) -> DroneCommand:
+        """Without a usable estimate: level, no yaw rate; in ABORT climb to the dead-reckoned
+        safe altitude, otherwise hold the height."""
+        return DroneCommand(0.0, 0.0, 0.0, self._blind_climb() if self.mode == Mode.ABORT else 0.0)
+
     def _safe_step(self, t: float, inp: SupervisorInput) -> SupervisorOutput:
+        if self._refused:
+            self._healthy_since = None
+            return SupervisorOutput(self.mode, self._blind_flight(), self._boat_nominal(), None)
         h = self._height_above_deck(inp)
         if self.mode == Mode.ABORT and h >= self.cfg.safe_altitude_m - 0.1:
             self._transition(t, Mode.HOLD, f"safe altitude {h:.2f} m reached")
@@ -303,7 +350,22 @@ class Supervisor:
         climb = self.mode == Mode.ABORT
         return SupervisorOutput(self.mode, self._safe_flight(inp, climb), self._boat_nominal(), None)
 
+    def _refused_landing_step(self, t: float, inp: SupervisorInput) -> SupervisorOutput:
+        """A landing-mode sample without a usable input: as a stale estimate (nothing from the
+        input is used, the controller is not run)."""
+        self._pred_v, self.unexplained_accel = None, math.nan
+        if not self._started:
+            return SupervisorOutput(self.mode, self._blind_flight(), self._boat_nominal(), None)
+        why = f"input refused: {self._refused}"
+        cmd = self._replay(t, why, inp)
+        if cmd is None:
+            self.abort(t, f"{why}; no plan left to replay (m = {self.cfg.replay_max})", inp)
+            return self._safe_step(t, inp)
+        return SupervisorOutput(self.mode, cmd, self._replay_boat, None, replayed=self._plan_age)
+
     def _landing_step(self, t: float, inp: SupervisorInput) -> SupervisorOutput:
+        if self._refused:
+            return self._refused_landing_step(t, inp)
         cfg = self.cfg
         st = inp.state
         dx, dy = float(st.x_h[0]), float(st.x_h[1])

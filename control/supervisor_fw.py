@@ -17,6 +17,12 @@ replaying the last optimal input sequence for up to replay_max samples, then the
 aborted; a QP proved infeasible is bridged by climbing on the horizontal plan when only the
 vertical problem failed (for up to climb_max samples), else it aborts at once. Every mode
 change, pause and climb is logged with a reason.
+An input control.inputs refuses (non-finite or implausible x_h, h, gamma, sigma, time stamps,
+car position) is used for nothing: in ALIGN/DESCEND it is bridged like a stale estimate
+(replay, then abort), never a motor cut; in ABORT the aircraft climbs wings-level at
+climb_gamma on the runway heading until the height dead-reckoned from the last usable
+estimate reaches the safe altitude, then flies level; HOLD and FAILED fly level (event kind
+"refused" at the first sample of every run; ``refused_steps`` counts them).
 Units: m, s, rad; runway-aligned frame (x along the runway, h above the car roof).
 """
 from __future__ import annotations
@@ -27,6 +33,7 @@ from typing import Optional
 
 import numpy as np
 
+from .inputs import CAR_POS, check_fw_inputs, check_supervisor_extra, check_values
 from .safety import SafetyZone
 from .supervisor import Event, Mode, reset_controller
 
@@ -150,6 +157,9 @@ class FixedWingSupervisor:
         self._healthy_since: Optional[float] = None
         self._last_t = -math.inf
         self._last_cmd = None
+        self.refused_steps = 0
+        self._refused = ""          # why this sample's input was refused ('' = usable)
+        self._blind = (0.0, 0.0)    # (height above the roof m, ground speed m/s): last usable, h dead-reckoned
 
     @property
     def abort_reasons(self) -> list[str]:
@@ -170,7 +180,10 @@ class FixedWingSupervisor:
         lo = np.array([-a, self.gamma_lim[0], -chi, -a, -chi])
         hi = np.array([a, self.gamma_lim[1], chi, a, chi])
         if not np.all(np.isfinite(c)):
-            raise ValueError(f"non-finite fixed-wing command {c}")
+            # a backstop, never sent (control.inputs keeps the causes out): go around wings level
+            if self.mode != Mode.ABORT:
+                self.abort(self._last_t, f"non-finite fixed-wing command {c}; climbing wings level")
+            c = np.array([0.0, self._blind_gamma(), 0.0, 0.0, 0.0])
         out = np.clip(c, lo, hi)
         return out, bool(np.any(out != c))
 
@@ -206,7 +219,14 @@ class FixedWingSupervisor:
         t = float(inp.t)
         if not t > self._last_t:
             raise ValueError(f"FixedWingSupervisor.step: time {t} is not after the previous step {self._last_t}")
-        self._last_t = t
+        dt, self._last_t = t - self._last_t, t
+        self._check_input(t, inp, dt)
+        if self._refused:
+            out = self._refused_step(t, inp)
+            out.command, out.clipped = self._clip(out.command)
+            self.clipped += int(out.clipped)
+            self._last_cmd = out.command
+            return out
         if self.mode in (Mode.ALIGN, Mode.DESCEND, Mode.ABORT, Mode.HOLD) and inp.car_x > self.cfg.runway_end_m:
             self._transition(t, Mode.FAILED, f"runway end reached: car at {inp.car_x:.0f} m > {self.cfg.runway_end_m:.0f} m "
                                              f"before touchdown")
@@ -226,6 +246,39 @@ class FixedWingSupervisor:
         self.clipped += int(out.clipped)
         self._last_cmd = out.command
         return out
+
+    def _check_input(self, t: float, inp: FwSupervisorInput, dt: float) -> None:
+        was = self._refused
+        self._refused = check_fw_inputs(inp.x_h, inp.h, inp.gamma) or check_supervisor_extra(
+            inp.rel_sigma_m, inp.state_t, inp.other_age_s) or check_values("car_x, car_y", (inp.car_x, inp.car_y),
+                                                                            CAR_POS)
+        if not self._refused:
+            self._blind = (float(inp.h), float(np.asarray(inp.x_h, float).ravel()[2]))
+            return
+        self.refused_steps += 1
+        h, v = self._blind
+        if self.mode == Mode.ABORT and math.isfinite(dt):
+            self._blind = (h + v * math.sin(self._blind_gamma()) * dt, v)
+        if not was:
+            self.events.append(Event(t, "refused", self.mode.value, f"input refused: {self._refused}"))
+
+    def _blind_gamma(self) -> float:
+        return self.cfg.climb_gamma if self.mode == Mode.ABORT and self._blind[0] < self.cfg.safe_altitude_m else 0.0
+
+    def _refused_step(self, t: float, inp: FwSupervisorInput) -> FwSupervisorOutput:
+        """A sample without a usable input: replay in ALIGN/DESCEND (then abort); otherwise
+        wings level on the runway heading, no acceleration, climbing in ABORT (see module doc)."""
+        if self.mode in (Mode.ALIGN, Mode.DESCEND):
+            why = f"input refused: {self._refused}"
+            cmd = self._replay(t, why)
+            if cmd is not None:
+                return FwSupervisorOutput(self.mode, cmd, None, replayed=self._plan_age)
+            self.abort(t, f"{why}; no plan left to replay (m = {self.cfg.replay_max})")
+        if self.mode == Mode.TOUCHDOWN:
+            c = self._last_cmd if self._last_cmd is not None else np.zeros(5)
+            return FwSupervisorOutput(Mode.TOUCHDOWN, np.array([0.0, c[1], c[2], 0.0, c[4]]))
+        self._healthy_since = None
+        return FwSupervisorOutput(self.mode, np.array([0.0, self._blind_gamma(), 0.0, 0.0, 0.0]))
 
     def _safe_step(self, t: float, inp: FwSupervisorInput) -> FwSupervisorOutput:
         cfg = self.cfg

@@ -14,6 +14,7 @@ from control.horizontal import HorizontalMPC
 from control.landing import QuadBoatSetup, QuadBoatState, quadboat_horizontal_config
 from control.models.linear import c2d_zoh
 from control.models.quadboat import quadboat_horizontal_continuous, quadboat_horizontal_reduced
+from control.results import Status
 from control.supervisor import SupervisorInput
 
 SETUP = QuadBoatSetup(N=50, offset_free=False)
@@ -153,8 +154,8 @@ def test_plan_validation_and_store():
     older = replace(p, t0=9.9)
     assert not st.put(older) and st.plan is p and st.stale_dropped == 1  # late delivery ignored
     assert st.valid(12.9, 3.0) and not st.valid(13.1, 3.0)
-    with pytest.raises(ValueError, match="finite"):
-        DroneHorizontalMPC(SETUP).solve(np.zeros(8), np.zeros((10, 2)))
+    bad = DroneHorizontalMPC(SETUP).solve(np.zeros(8), np.zeros((10, 2)))
+    assert bad.status == Status.INVALID_INPUT and "other_pos" in bad.message
 
 
 def test_boat_node_holds_the_last_plan_then_gives_up():

@@ -244,7 +244,7 @@ def test_quad_pd_modes_and_invalid_input():
     assert near.horizontal.extra["mode"] == "descend" and near.command.vz == pytest.approx(-2.5)
     assert ctrl.step(_state(dx=0.0, dy=0.0, h=0.04)).status == Status.MOTOR_CUTOFF
     bad = ctrl.step(_state(dx=float("nan")))
-    assert bad.status == Status.SOLVER_ERROR and bad.command is None and "finite" in bad.message
+    assert bad.status == Status.INVALID_INPUT and bad.command is None and "x_h[0] (dx)" in bad.message
 
 
 class Recorder:
@@ -284,7 +284,7 @@ def test_fixedwing_pd_interface_and_landing():
     assert math.radians(-10) <= step.command[1] <= math.radians(10)
     assert step.command[0] == -a  # 15 m/s faster than the car: brake
     assert ctrl.step(np.zeros(9), 0.04, 0.0).status == Status.MOTOR_CUTOFF
-    assert ctrl.step(np.full(9, np.nan), 5.0, 0.0).status == Status.SOLVER_ERROR
+    assert ctrl.step(np.full(9, np.nan), 5.0, 0.0).status == Status.INVALID_INPUT
     # the Fig 3.2 automaton on the nonlinear models (3.7, 3.8): lands on the roof
     c = FixedWingPDController(s, supervised=False)
     log = simulate_fixedwing_landing(c, [-20.0, -10.0, 20.0, 25.0, 0, 0, 0, 0], [0, 0, 10.0, 0, 0], 120.0)

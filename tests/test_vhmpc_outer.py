@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from control.vhmpc import ADMMSettings, StageOSQP
-from control.vhmpc.outer import VHConfig, initial_horizon
+from control.vhmpc.outer import INVALID_INPUT, VHConfig, initial_horizon
 from control.vhmpc.scenarios import quadboat_vh
 
 # Budget by trial count rather than wall time so the tests are deterministic.
@@ -104,7 +104,7 @@ def test_model_update_from_a_stage_and_bad_input():
     mpc.solver.factorize()
     # stages j..N-1 and the terminal one
     assert mpc.solver.stages_factored - before == N - j + 1
-    with pytest.raises(ValueError, match="x0"):
-        mpc.step(np.zeros(9))
+    bad = mpc.step(np.zeros(9))  # a wrong shape is refused like a non-finite state
+    assert not bad.ok and bad.status == INVALID_INPUT and "x0 must have shape (10,)" in bad.message
     with pytest.raises(ValueError, match="N_guess"):
         quadboat_vh(cfg=VHConfig(**CFG)).mpc.step(start_state(prob))

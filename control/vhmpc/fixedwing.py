@@ -23,7 +23,8 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from ..horizontal import HorizontalMPC
-from ..landing_fw import FixedWingSetup, FixedWingStep, fw_horizontal_config, intersample_worst, motor_cut
+from ..landing_fw import (FixedWingSetup, FixedWingStep, checked_fw_step, fw_horizontal_config, intersample_worst,
+                          motor_cut)
 from ..models.fixedwing import fixedwing_vertical_ltv, fw_ugv_horizontal_continuous, fw_ugv_horizontal_reduced
 from ..models.linear import c2d_zoh
 from ..results import MPCResult, Status
@@ -190,10 +191,13 @@ class FixedWingVHController:
     # ---------------------------------------------------------------- step
     def step(self, x_h, h: float, gamma: float, warm: bool = True) -> FixedWingStep:
         """x_h: reduced horizontal state [dx, dy, v_uav, a_uav, chi_uav, x3, v_ugv, a_ugv, chi_ugv];
-        h (m above the deck), gamma (rad). Command [a_uav, gamma_cmd, chi_uav, a_ugv, chi_ugv]."""
+        h (m above the deck), gamma (rad). Command [a_uav, gamma_cmd, chi_uav, a_ugv, chi_ugv].
+        An input control.inputs refuses gives Status.INVALID_INPUT (both VH problems untouched)."""
+        return checked_fw_step(self._step, x_h, h, gamma)
+
+    def _step(self, x_h: np.ndarray, h: float, gamma: float) -> FixedWingStep:
         t0 = time.perf_counter()
         vc = self.vcfg
-        x_h = np.asarray(x_h, float)
         if motor_cut(h, gamma, vc.h_cut):
             return FixedWingStep(Status.MOTOR_CUTOFF, np.zeros(5), None, None, time.perf_counter() - t0)
         Nv_max = self.vt.cfg.N_max

@@ -14,8 +14,12 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ..inputs import check_finite
 from .admm import PRIMAL_INFEASIBLE, SOLVED, ADMMSettings, StageOSQP
 from .mpc import MPCStages
+
+INVALID_INPUT = "invalid input"  # VHResult.status of a refused x0 (the search state is untouched)
+SOLVER_ERROR = "solver error"    # VHResult.status of a "solved" plan with a non-finite entry
 
 
 @dataclass
@@ -29,7 +33,8 @@ class Trial:
 
 @dataclass
 class VHResult:
-    """status 'solved' when a feasible horizon was found; X (N+1, nx), U (N, nu) its plan."""
+    """status 'solved' when a feasible horizon was found; X (N+1, nx), U (N, nu) its plan;
+    message: why an input was refused (status INVALID_INPUT)."""
 
     status: str
     N: int
@@ -39,6 +44,7 @@ class VHResult:
     value: float
     trials: list[Trial] = field(default_factory=list)
     seconds: float = 0.0
+    message: str = ""
 
     @property
     def ok(self) -> bool:
@@ -210,9 +216,14 @@ class VHMPC:
 
     def step(self, x0, N_guess: int | None = None) -> VHResult:
         """One VH-MPC sample from the measured state x0 (N_guess: initial horizon when
-        there is no previous optimum)."""
+        there is no previous optimum). A non-finite x0 is refused (status INVALID_INPUT)
+        before the solver or the warm start is touched."""
         cfg = self.cfg
         t0 = time.perf_counter()
+        why = check_finite("x0", x0, (self.nx,))
+        if why:
+            return VHResult(INVALID_INPUT, -1, None, None, None, np.inf, [], time.perf_counter() - t0,
+                            "input refused: " + why)
         x0 = np.asarray(x0, float)
         lc, uc = self.stages.coupling_bounds(x0, self._c)
         self.solver.update_vectors(lc=lc, uc=uc)
@@ -275,6 +286,10 @@ class VHMPC:
                 self._resume = int(min(cfg.N_max, last_tried + max(2, last_tried // 4)))
             return VHResult(status, -1, None, None, None, np.inf, trials, secs)
         X, U, S = self.stages.split(sol.x, N)
+        bad = check_finite("plan", X) or check_finite("u", U)
+        if bad:  # never a command (a diverged iterate the termination test let through)
+            self.reset()
+            return VHResult(SOLVER_ERROR, -1, None, None, None, np.inf, trials, secs, bad)
         self.N_prev, self._resume = N, None
         # keep the plan shifted by one sample for the next warm start
         self._prev = (X[1:], U[1:], sol.yl[1:], sol.yc[1:])

@@ -28,8 +28,9 @@ import numpy as np
 
 from control.dmpc import (BoatHorizontalMPC, DroneHorizontalMPC, PlanStore, SharedPlan, boat_plan,
                           constant_velocity_plan, drone_plan)
+from control.inputs import BOAT_NAV, check_quad_state, check_values
 from control.landing import (LandingCommand, LandingStep, QuadBoatSetup, QuadBoatState, YAW_RATE_LIMIT,
-                             compose_command, motor_cutoff_step)
+                             checked_step, compose_command, motor_cutoff_step)
 from control.models.linear import c2d_zoh
 from control.models.quadboat import quad_vertical_continuous
 from control.results import MPCResult, Status
@@ -72,6 +73,9 @@ class DeadReckoner:
         st = inp.state
         x = np.asarray(st.x_h, float)
         dpos = np.asarray(ekf_out.drone.pos, float)
+        if check_quad_state(st) or not np.all(np.isfinite(dpos)):
+            self.counts["refused_input"] += 1  # never an anchor: it would carry the fault on for hold_s
+            return inp
         if inp.other_reliable and inp.other_age_s <= FRESH_AGE_S and math.isfinite(inp.rel_sigma_m):
             self._anchor = (float(t), x[0:2].copy(), dpos.copy(), float(st.h), float(inp.rel_sigma_m))
             return inp
@@ -123,6 +127,11 @@ class BoatNode:
 
     def step(self, t: float, boat) -> tuple[np.ndarray | None, list]:
         s = self.setup
+        why = check_values("boat", boat, BOAT_NAV) or ("" if math.isfinite(t) else f"t = {t}")
+        if why:
+            # the boat's fallback, as for a failed solve (engine rule); the history is kept clean
+            self.counts["refused_input"] += 1
+            return None, []
         boat = np.asarray(boat, float)
         self._hist_t.append(float(t))
         self._hist_p.append(boat[0:2].copy())
@@ -194,10 +203,8 @@ class DistributedLandingController:
         return float(self.setup.N)
 
     def step(self, state: QuadBoatState, heave=None, heave_rate=None, warm: bool = True) -> LandingStep:
-        c0 = time.thread_time()
-        out = self._step(state, heave, heave_rate, warm)
-        out.cpu_time = time.thread_time() - c0
-        return out
+        """As QuadBoatLandingController.step (inputs checked by control.inputs first)."""
+        return checked_step(self._step, state, heave, heave_rate, self.setup.N + 1, warm)
 
     def _boat_plan(self, t: float, x_h: np.ndarray) -> SharedPlan:
         if self.boat_plans.valid(t, self.hold_s):

@@ -14,7 +14,7 @@ import time
 import numpy as np
 
 from control.landing import (LandingStep, QuadBoatLandingController,
-                             QuadBoatSetup, compose_command, motor_cutoff_step)
+                             QuadBoatSetup, checked_step, compose_command, motor_cutoff_step)
 from control.models.quadboat import G
 from control.results import MPCResult, Status
 from control.vhmpc.outer import VHConfig, initial_horizon
@@ -61,10 +61,8 @@ class VHLandingController:
         return np.array(X[: n + 1]), np.array(U[:n])
 
     def step(self, state, heave=None, heave_rate=None, warm: bool = True) -> LandingStep:
-        c0 = time.thread_time()
-        out = self._step(state, heave, heave_rate)
-        out.cpu_time = time.thread_time() - c0
-        return out
+        """As QuadBoatLandingController.step (inputs checked by control.inputs first)."""
+        return checked_step(self._step, state, heave, heave_rate, self.setup.N + 1)
 
     def _step(self, state, heave, heave_rate) -> LandingStep:
         s = self.setup
