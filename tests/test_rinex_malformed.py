@@ -163,3 +163,37 @@ def test_rinex3_event_and_cycle_slip_records_skipped(shared, tmp_path):
     assert f.rejects == [] and f.events == 2 and f.slip_records == 1
     full = read_rinex_obs(shared(OBS3))
     assert [e.time for e in f.epochs] == [e.time for e in full.epochs]
+
+
+def test_superscript_digit_in_an_lli_column_loses_only_that_observation(shared, tmp_path):
+    """Issue 19 item 5: one byte 0xB2 (latin-1 '²', which str.isdigit() accepts) in a RINEX 2
+    LLI column rejected the whole file; now that phase is skipped and counted with its line."""
+    lines = _lines(shared(OBS2))
+    i = _end_of_header(lines) + 2          # epoch 1, first satellite (G03), L1 field
+    bad = list(lines)
+    bad[i] = bad[i][:14] + "\xb2" + bad[i][15:]
+    bad[i + 1] = bad[i + 1][:31] + "\xb3" + bad[i + 1][32:]  # G07 C1's signal-strength column
+    p = tmp_path / "lli.05o"
+    p.write_text("".join(bad), encoding="latin-1")
+    f, full = read_rinex_obs(p), read_rinex_obs(shared(OBS2))
+    assert f.n_epochs == full.n_epochs
+    assert [(r.file, r.line) for r in f.rejects] == [(str(p), i + 1), (str(p), i + 2)]
+    assert "G03 L1C: damaged LLI field '²' (not a digit)" in f.rejects[0].reason
+    assert "G07 C1C: damaged signal strength field '³'" in f.rejects[1].reason
+    got, want = f.epochs[0].sats["G03"].signals["1C"], full.epochs[0].sats["G03"].signals["1C"]
+    assert math.isnan(got.cp) and got.pr == want.pr
+    assert math.isnan(f.epochs[0].sats["G07"].signals["1C"].pr)
+
+
+@pytest.mark.parametrize("text", ["nan", "inf", "-Infinity", "1_000.5", "1.5E+03"])
+def test_observation_fields_are_plain_decimals(shared, tmp_path, text):
+    lines = _lines(shared(OBS2))
+    i = _end_of_header(lines) + 2
+    bad = list(lines)
+    bad[i] = f"{text:>14s}" + bad[i][14:]
+    p = tmp_path / "num.05o"
+    p.write_text("".join(bad), encoding="latin-1")
+    f = read_rinex_obs(p)
+    (rej,) = f.rejects
+    assert rej.line == i + 1 and f"bad number {text!r}" in rej.reason
+    assert math.isnan(f.epochs[0].sats["G03"].signals["1C"].cp)

@@ -113,6 +113,28 @@ def numbers(text: str) -> list[float]:
     return [float(m.replace("D", "E").replace("d", "e")) for m in _NUMBER.findall(text)]
 
 
+# An observation field (F14.3): a plain decimal. float() alone would also take "nan", "inf",
+# "1_000" and exponents, none of which a RINEX writer produces: such a field is damage.
+_OBS_VALUE = re.compile(r"[+-]?(?:\d+\.?\d*|\.\d+)")
+DIGITS = "0123456789"  # str.isdigit() also accepts superscripts such as '²' (latin-1 0xB2)
+
+
+def obs_value(text: str) -> float:
+    """The number of an observation field (blank-stripped); ValueError if it is not one."""
+    s = text.strip()
+    if not _OBS_VALUE.fullmatch(s):
+        raise ValueError(f"bad number {s!r}")
+    return float(s)
+
+
+def flag_digit(ch: str) -> int | None:
+    """A one-column flag (LLI, signal strength, epoch flag): its value, 0 when blank, None when
+    the column holds anything but an ASCII digit (damage)."""
+    if not ch.strip():
+        return 0
+    return DIGITS.index(ch) if len(ch) == 1 and ch in DIGITS else None
+
+
 def fint(text: str, default: int = 0) -> int:
     s = text.strip()
     return default if not s else int(float(s.replace("D", "E")))
@@ -175,7 +197,7 @@ def sat_id(text: str, default_system: str = "G") -> str:
         raise ValueError(f"bad satellite id {text!r}")
     sys = t[0] if t[0] != " " else default_system
     num = t[1:].strip()
-    prn = int(num) if num.isdigit() else -1
+    prn = int(num) if num and all(c in DIGITS for c in num) else -1
     if sys not in "GREJCSI" or not 0 < prn < 100:
         raise ValueError(f"bad satellite id {text!r}")
     return f"{sys}{prn:02d}"

@@ -21,7 +21,7 @@ from dataclasses import dataclass, field
 from typing import Iterable, Iterator
 
 from ..obs import Epoch, SatObs, SignalObs
-from .common import Reject, label, parse_datetime, read_lines, sat_id, to_gpst
+from .common import DIGITS, Reject, flag_digit, label, obs_value, parse_datetime, read_lines, sat_id, to_gpst
 from .obs_header import RinexObsHeader, parse_obs_header, v2_to_v3
 
 _V2_EPOCH = re.compile(r"^ [ \d]\d [ \d]\d [ \d]\d [ \d]\d [ \d]\d[ \d]{2}\d\.\d+  [0-6][ \d]{2}\d")
@@ -33,8 +33,9 @@ def _is_event(line: str, fc: int, n0: int, n1: int) -> bool:
     if len(line) <= fc or line[fc] not in "23456" or line[fc - 2:fc] != "  ":
         return False
     head = line[1:fc - 2]
+    n = line[n0:n1].strip()
     return (not head.strip() or bool((_V3_EPOCH if line[0] == ">" else _V2_EPOCH).match(line))) \
-        and line[n0:n1].strip().isdigit()
+        and bool(n) and all(c in DIGITS for c in n)
 
 
 @dataclass
@@ -132,27 +133,33 @@ class RinexObsReader:
 
     # --- shared -----------------------------------------------------------------------------
     def _put(self, so: SatObs, cols: list[tuple[int, str, str]], text_of, no: int) -> None:
+        """The observations of one satellite record; a damaged field (not a number, an LLI or
+        signal-strength column that is not a digit) loses only its observation, counted in
+        ``rejects`` with the line: an LLI that cannot be read may hide a cycle slip."""
         for j, obs, code in cols:
             f = text_of(j)
             v = f[:14].strip()
             if not v:
                 continue
             try:
-                val = float(v)
-            except ValueError:
-                self._reject(no, f"{so.sat} {obs}{code}: bad number {v!r}")
+                val = obs_value(v)
+            except ValueError as e:
+                self._reject(no, f"{so.sat} {obs}{code}: {e}: observation skipped")
+                continue
+            lli, ssi_v = flag_digit(f[14:15]), flag_digit(f[15:16])
+            if lli is None or ssi_v is None:
+                what, ch = ("LLI", f[14:15]) if lli is None else ("signal strength", f[15:16])
+                self._reject(no, f"{so.sat} {obs}{code}: damaged {what} field {ch!r} (not a digit): "
+                                 "observation skipped")
                 continue
             sig = so.signals.get(code)
             if sig is None:
                 sig = so.signals[code] = SignalObs(code)
-            ssi = f[15:16]
-            ssi_v = int(ssi) if ssi.isdigit() else 0
             if obs == "C":
                 sig.pr = val
             elif obs == "L":
                 sig.cp = val
-                lli = f[14:15]
-                sig.lli = int(lli) if lli.isdigit() else 0
+                sig.lli = lli
             elif obs == "D":
                 sig.dop = val
             else:
