@@ -24,6 +24,7 @@ from .atmosphere import klobuchar_delay_m, saastamoinen_delay_m
 from .ephemeris import EphemerisStore, KeplerEphemeris
 from .geodesy import azel, ecef_to_geodetic, enu_rotation
 from .obs import CLIGHT, Epoch
+from .option_checks import ELEVATION_MASK, Range, at_least, check_fields, positive
 from .orbit import geometric_range, select_ephemerides, transmit_states
 from .solution import Q_SINGLE, Dop, Solution
 from .spp_obs import CodeMeasurements, select_code
@@ -40,6 +41,14 @@ CLOCK_GROUP: dict[str, str] = {}
 def clock_group(system: str) -> str:
     return CLOCK_GROUP.get(system, system)
 _SYS_ERR_FACTOR = {"G": 1.0, "R": 1.5, "E": 1.0, "C": 1.0, "J": 1.0, "S": 3.0, "I": 1.5}
+
+
+IONO_MODES = ("auto", "iflc", "klobuchar", "off")
+# Ranges and choices of SppOptions (gnss.option_checks; types from the annotations)
+SPP_RANGES = {"elev_mask_deg": ELEVATION_MASK, "iono": Range(choices=IONO_MODES), "code_sigma_m": positive("m"),
+              "cn0_ref_dbhz": Range(0.0, 100.0, unit="dB-Hz"), "raim_alpha": Range(0.0, 1.0, True, True),
+              "raim_max_exclude": at_least(0), "max_iter": at_least(1), "max_gdop": positive(),
+              "smooth_var_floor": Range(0.0, 1.0, lo_open=True)}
 
 
 @dataclass(frozen=True, slots=True)
@@ -83,6 +92,11 @@ class SppOptions:
     smoothing: bool = True
     smoothing_opts: SmoothingOptions = SmoothingOptions()
     smooth_var_floor: float = 1.0
+
+    def __post_init__(self) -> None:
+        check_fields(self, SPP_RANGES)
+        if not self.systems or set(self.systems) - set("GRECJ"):
+            raise ValueError(f"systems {self.systems!r}: letters from GRECJ")
 
 
 @dataclass

@@ -105,7 +105,7 @@ def test_options_from_toml(tmp_path):
     with pytest.raises(ValueError, match="unknown option 'ratoi'"):
         load_options(p)
     p.write_text('mode = "flying"\n')
-    with pytest.raises(ValueError, match="mode 'flying'"):
+    with pytest.raises(ValueError, match="key 'mode' = \"flying\": expected one of"):
         load_options(p)
     p.write_text('mode = [\n')
     with pytest.raises(ValueError, match="not valid TOML"):
@@ -131,9 +131,9 @@ def test_cli_options_config_then_overrides(tmp_path):
     p = argparse.ArgumentParser()
     add_rtk_args(p)
     o = rtk_options(p.parse_args(["--config", str(cfg), "--ratio", "4", "--ar", "continuous",
-                                  "--base-pos", "1", "2", "3"]))
+                                  "--base-pos", "-4467102.3", "2683039.5", "-3666950"]))
     assert (o.mode, o.ratio, o.ar, o.max_age_s) == ("static", 4.0, "continuous", 10.0)
-    assert o.base_pos == (1.0, 2.0, 3.0)
+    assert o.base_pos == (-4467102.3, 2683039.5, -3666950.0)
     o = rtk_options(p.parse_args(["--mode", "moving-base", "--baseline-length", "1.5"]))
     assert o.mode == "moving-base" and o.baseline_length_m == 1.5 and o.ar == "fix-and-hold"
     with pytest.raises(SystemExit):

@@ -8,13 +8,48 @@ from __future__ import annotations
 
 import math
 import os
-import tomllib
-from dataclasses import dataclass, fields, replace
+from dataclasses import dataclass, replace
 
+from ..option_checks import (ELEVATION_MASK, Range, at_least, check_fields, positive, read_toml, show,
+                             table_options)
 from .glonass import GLONASS_AR_MODES
 
 MODES = ("kinematic", "static", "moving-base")
 AR_MODES = ("continuous", "instantaneous", "fix-and-hold", "off")
+# An ECEF antenna position is this far from the Earth's centre [m] (the geoid lies 6357-6378
+# km out; the Dead Sea shore to a high mountain or a drone's flight adds or removes ~10 km).
+EARTH_RADIUS_RANGE_M = (6.34e6, 6.40e6)
+
+# Ranges and choices of the options (gnss.option_checks; the types come from the annotations).
+RANGES = {
+    "mode": Range(choices=MODES), "ar": Range(choices=AR_MODES), "glonass_ar": Range(choices=GLONASS_AR_MODES),
+    "baseline_length_m": positive("m"), "baseline_sigma_m": positive("m"), "frequencies": Range(1, 3),
+    "elev_mask_deg": ELEVATION_MASK, "ar_elev_mask_deg": ELEVATION_MASK,
+    "phase_sigma_a_m": Range(0.0, 1.0, unit="m"), "phase_sigma_b_m": Range(0.0, 1.0, unit="m"),
+    "code_phase_ratio": at_least(1.0), "ratio": at_least(1.0), "min_success": Range(0.0, 1.0),
+    "min_fix_ambiguities": at_least(1), "min_lock_epochs": at_least(0), "min_fix_sats": at_least(2),
+    "min_hold_sats": at_least(2), "hold_after": at_least(0), "hold_sigma_cycles": positive("cycles"),
+    "max_age_s": positive("s"), "max_outage_epochs": at_least(0), "slip_gf_m": positive("m"),
+    "slip_doppler_cycles": at_least(0.0, "cycles"), "reject_sigma": positive(), "max_innovation_m": positive("m"),
+    "accel_h_mps2": at_least(0.0, "m/s^2"), "accel_v_mps2": at_least(0.0, "m/s^2"),
+    "amb_init_sigma_cycles": positive("cycles"), "amb_process_noise": at_least(0.0),
+}
+
+
+def base_pos_problem(pos) -> str:
+    """'' for a plausible ECEF antenna position [m] (3 finite values near the Earth's surface)."""
+    try:
+        bp = tuple(float(v) for v in pos)
+    except (TypeError, ValueError):
+        return "expected 3 ECEF values [m]"
+    if len(bp) != 3 or not all(math.isfinite(v) for v in bp):
+        return "expected 3 finite ECEF values [m]"
+    r = math.sqrt(sum(v * v for v in bp))
+    lo, hi = EARTH_RADIUS_RANGE_M
+    if not lo <= r <= hi:
+        return (f"{r / 1e3:.1f} km from the Earth's centre; an antenna on the Earth is "
+                f"{lo / 1e3:.0f}-{hi / 1e3:.0f} km from it (ECEF X Y Z in metres)")
+    return ""
 
 
 @dataclass(frozen=True)
@@ -112,28 +147,19 @@ class RtkOptions:
     base_antenna: str | None = None
 
     def __post_init__(self) -> None:
-        if self.mode not in MODES:
-            raise ValueError(f"mode {self.mode!r}: expected one of {MODES}")
-        if self.ar not in AR_MODES:
-            raise ValueError(f"ar {self.ar!r}: expected one of {AR_MODES}")
-        if self.glonass_ar not in GLONASS_AR_MODES:
-            raise ValueError(f"glonass_ar {self.glonass_ar!r}: expected one of {GLONASS_AR_MODES}")
-        if not 1 <= int(self.frequencies) <= 3:
-            raise ValueError(f"frequencies {self.frequencies!r}: expected 1, 2 or 3")
-        if not self.ratio >= 1.0:
-            raise ValueError(f"ratio {self.ratio!r}: must be >= 1")
-        if not self.max_age_s > 0:
-            raise ValueError(f"max_age_s {self.max_age_s!r}: must be > 0")
+        if isinstance(self.antex_path, os.PathLike):
+            object.__setattr__(self, "antex_path", os.fspath(self.antex_path))
+        check_fields(self, RANGES)
         bad = set(self.systems) - set("GRECJ")
         if bad or not self.systems:
             raise ValueError(f"systems {self.systems!r}: letters from GRECJ")
+        if self.phase_sigma_a_m + self.phase_sigma_b_m <= 0:
+            raise ValueError("phase_sigma_a_m and phase_sigma_b_m are both 0: the phase would have no noise")
         if self.base_pos is not None:
-            bp = tuple(float(v) for v in self.base_pos)
-            if len(bp) != 3 or not all(math.isfinite(v) for v in bp):
-                raise ValueError(f"base_pos {self.base_pos!r}: expected 3 finite ECEF values [m]")
-            object.__setattr__(self, "base_pos", bp)
-        if self.baseline_length_m is not None and not self.baseline_length_m > 0:
-            raise ValueError(f"baseline_length_m {self.baseline_length_m!r}: must be > 0")
+            why = base_pos_problem(self.base_pos)
+            if why:
+                raise ValueError(f"base_pos {self.base_pos!r}: {why}")
+            object.__setattr__(self, "base_pos", tuple(float(v) for v in self.base_pos))
         for name in ("rover_antenna", "base_antenna"):
             v = getattr(self, name)
             if v is not None and (not isinstance(v, str) or not v.strip()):
@@ -141,34 +167,32 @@ class RtkOptions:
             if v is not None and self.antex_path is None:
                 raise ValueError(f"{name} {v!r} given without antex_path (the ANTEX file "
                                  "holding its phase-centre model)")
-        if self.antex_path is not None:
-            object.__setattr__(self, "antex_path", os.fspath(self.antex_path))
 
     def with_(self, **kw) -> "RtkOptions":
         return replace(self, **kw)
 
 
+def rtk_table(doc: dict, path) -> dict:
+    """The RTK options table of a parsed config: ``[rtk]``, else the top level without the
+    tables of other tools (``[spp]``)."""
+    for name in ("rtk", "spp"):
+        if not isinstance(doc.get(name, {}), dict):
+            raise ValueError(f"{path}: [{name}] must be a table")
+    table = doc.get("rtk", {k: v for k, v in doc.items() if k != "spp"})
+    return table
+
+
 def load_options(path: str | os.PathLike, base: RtkOptions | None = None) -> RtkOptions:
     """Options from a TOML file: keys are :class:`RtkOptions` field names, at the top level or
-    in an ``[rtk]`` table (dashes allowed for underscores). Unknown keys raise ValueError
-    naming the key and the file."""
-    try:
-        with open(path, "rb") as f:
-            doc = tomllib.load(f)
-    except tomllib.TOMLDecodeError as e:
-        raise ValueError(f"{path}: not valid TOML ({e})") from None
-    table = doc.get("rtk", doc)
-    if not isinstance(table, dict):
-        raise ValueError(f"{path}: [rtk] must be a table")
-    names = {f.name for f in fields(RtkOptions)}
-    kw = {}
-    for k, v in table.items():
-        key = k.replace("-", "_")
-        if key not in names:
-            raise ValueError(f"{path}: unknown option {k!r} (known: {', '.join(sorted(names))})")
-        if key == "base_pos" and v is not None:
-            v = tuple(v)
-        kw[key] = v
+    in an ``[rtk]`` table (dashes allowed for underscores). ValueError naming the file, the key
+    and the value for an unknown key or a value of the wrong type or range (``ratio = "three"``,
+    ``elev_mask_deg = 95``, ``base_pos = [0, 0, 0]``), and for a file that is not TOML text."""
+    table = rtk_table(read_toml(path), path)
+    kw = table_options(RtkOptions, table, RANGES, str(path))
+    if "base_pos" in kw:
+        why = base_pos_problem(kw["base_pos"])
+        if why:
+            raise ValueError(f"{path}: key 'base_pos' = {show(kw['base_pos'])}: {why}")
     try:
         return replace(base or RtkOptions(), **kw)
     except (TypeError, ValueError) as e:
