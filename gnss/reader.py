@@ -208,7 +208,31 @@ def read_log(path: str | os.PathLike, time_hint: GPSTime | None = None,
     data.problems = dec.problems()
     kinds = {k for k, v in dec.framer.frame_counts.items() if v}
     data.format = "+".join(sorted(kinds)) if kinds else "unknown"
+    if hint is not None and "RTCM3" in kinds:
+        return _check_hint(p, data, hint, time_hint is not None, dec.rtcm.first_1013)
     return data
+
+
+def _check_hint(p: Path, data: LogData, hint: GPSTime, explicit: bool, first_1013) -> LogData:
+    """The log read with ``hint`` if the log's own dates agree with it (gnss.time_hint); else a
+    ValueError for a hint the caller gave, or the log re-read with its own date for a hint taken
+    from the file name (and a problem saying so)."""
+    from .time_hint import hint_conflict
+
+    bad = hint_conflict(hint, data.nav, first_1013)
+    if bad is None:
+        return data
+    own, what = bad
+    days = (own - hint) / 86400.0
+    day = lambda t: t.to_datetime().strftime("%Y-%m-%d")  # noqa: E731
+    if explicit:
+        raise ValueError(f"{p}: the time hint {day(hint)} contradicts the log: {what} date it "
+                         f"{own.iso()} GPST ({days:+.1f} days); give the hint {day(own)} or none "
+                         "(the log dates itself)")
+    fixed = read_log(p, own)
+    fixed.problems.insert(0, Problem(0, f"the date {day(hint)} in the file name contradicts {what} "
+                                        f"({own.iso()} GPST): dated by the log instead"))
+    return fixed
 
 
 def iter_log(chunks: Iterable[bytes], time_hint: GPSTime | None = None):

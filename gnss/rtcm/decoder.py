@@ -70,6 +70,7 @@ class RtcmDecoder:
         # exact source (1013, hint, UBX RAWX) shows up within MAX_EPH_WAIT held messages.
         self._eph_clock: GPSTime | None = None
         self._eph_held: list[tuple[bytes, int]] = []
+        self.first_1013: GPSTime | None = None  # the stream's own exact date (gnss.time_hint checks a hint by it)
 
     # ------------------------------------------------------------------------------------
     def decode(self, frame: bytes, offset: int = 0) -> list:
@@ -317,13 +318,17 @@ class RtcmDecoder:
     # ------------------------------------------------------------------------------------
     def _on_1013(self, payload: bytes) -> list:
         """1013 system parameters: MJD and UTC second of day date the stream exactly."""
-        if self.clock_exact:
+        if self.clock_exact and self.first_1013 is not None:
             return []
         if len(payload) < 9:
             raise ValueError("1013 shorter than its header")
         v = int.from_bytes(payload[:9], "big")
         mjd, sod, leap = (v >> 32) & 0xFFFF, (v >> 15) & 0x1FFFF, (v >> 2) & 0xFF
         t = GPSTime.from_seconds(legacy.gpst_from_mjd(mjd, sod, leap))
+        if self.first_1013 is None:
+            self.first_1013 = t
+        if self.clock_exact:
+            return []
         self.clock, self.clock_exact = t, True
         return self._drain()
 
