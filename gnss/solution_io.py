@@ -132,9 +132,9 @@ class PosWriter:
         self._header_done = False
 
     def write_header(self, start: GPSTime | None = None, end: GPSTime | None = None) -> None:
+        # "% ref pos" in every format: the base position lets a report compute the baseline
         self.out.write(pos_header(self.pos_format, self.time_format, start=start, end=end,
-                                  ref_pos=self.ref_pos if self.pos_format == "enu" else None,
-                                  **self.header_kw))
+                                  ref_pos=self.ref_pos, **self.header_kw))
         self._header_done = True
 
     def write(self, sol: Solution) -> None:

@@ -12,7 +12,9 @@ import sys
 from collections import Counter
 from pathlib import Path
 
-from .post_rtk import RTK_MODES, add_rtk_args, run_rtk
+from .outfiles import Outputs
+from .post_options import check_post_args, config_notes
+from .post_rtk import RTK_MODES, add_rtk_args, run_rtk, write_extra_outputs
 
 SYSTEM_LETTERS = "GRECJ"
 
@@ -29,15 +31,16 @@ def register(sub) -> None:
                         "static, moving-base = RTK against BASE; baseline = rover minus base, "
                         "both by SPP (thesis 8.1.1)")
     p.add_argument("--base", metavar="LOG", help="the base log, as an option (same as BASE)")
-    p.add_argument("--systems", default="G,R,E,C,J",
+    p.add_argument("--systems", default=None,
                    help="constellations to use, comma separated from G,R,E,C,J (default all)")
     p.add_argument("--elev-mask", type=float, default=None, metavar="DEG",
                    help="elevation mask [deg] (default 10 for SPP, 15 for RTK)")
-    p.add_argument("--iono", choices=["auto", "iflc", "klobuchar", "off"], default="auto",
-                   help="ionosphere: auto = iono-free where dual frequency, else Klobuchar")
+    p.add_argument("--iono", choices=["auto", "iflc", "klobuchar", "off"], default=None,
+                   help="SPP ionosphere (--mode single/baseline): auto (default) = iono-free where "
+                        "dual frequency, else Klobuchar")
     p.add_argument("--no-smoothing", action="store_true",
-                   help="SPP without carrier smoothing of the code (default: Hatch filter, "
-                        "100 s window, restarted on slips)")
+                   help="SPP (--mode single/baseline) without carrier smoothing of the code "
+                        "(default: Hatch filter, 100 s window, restarted on slips)")
     p.add_argument("--nav", action="append", default=[], metavar="FILE",
                    help="extra ephemeris source (RINEX nav or any log with ephemerides); "
                         "repeatable")
@@ -47,8 +50,8 @@ def register(sub) -> None:
                    help="position columns (default llh; enu baseline in --mode baseline)")
     p.add_argument("--time-format", choices=["tow", "ymd"], default="tow",
                    help="time column: GPS week + TOW (default) or YYYY/MM/DD HH:MM:SS.SSS")
-    p.add_argument("--nmea", metavar="FILE", help="also write NMEA GGA+RMC sentences")
-    p.add_argument("--csv", metavar="FILE", help="also write a CSV table of all epochs")
+    p.add_argument("--nmea", metavar="FILE", help="also write NMEA GGA+RMC sentences (any mode)")
+    p.add_argument("--csv", metavar="FILE", help="also write a CSV table of all epochs (any mode)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar (default: shown when stderr is a terminal)")
     p.add_argument("-o", "--output", required=True, metavar="OUT.pos", help="output .pos file")
     add_rtk_args(p, mode=False)
@@ -80,6 +83,13 @@ def _is_rinex(path: Path) -> bool:
         return False
 
 
+def nav_sources(log: str, navs: list[str]) -> list[str]:
+    """The ephemeris files read with ``log``: the --nav files, else the RINEX 2 navigation
+    files beside a RINEX observation file."""
+    p = Path(log)
+    return list(navs) if navs or not _is_rinex(p) else [str(c) for c in _sibling_navs(p)]
+
+
 def load_inputs(log: str, navs: list[str], time_hint, progress: bool):
     """Read the observation log and all ephemeris sources; returns (LogData, nav sources)."""
     from gnss.reader import read_log
@@ -94,9 +104,7 @@ def load_inputs(log: str, navs: list[str], time_hint, progress: bool):
     data = read_log(log, time_hint=time_hint, progress=bar.update if bar else None)
     if bar:
         bar.close()
-    sources = list(navs)
-    if not navs and _is_rinex(p):
-        sources += [str(c) for c in _sibling_navs(p)]
+    sources = nav_sources(log, navs)
     for nav in sources:
         extra = read_log(nav, time_hint=time_hint or data.time_hint)
         data.nav.merge(extra.nav)
@@ -124,29 +132,44 @@ def _summary(name: str, sols, n_epochs: int, written: int) -> None:
         print(f"  unsolved: {n} x {r}", file=sys.stderr)
 
 
-def _run_rtk(args) -> int:
+def _run_rtk(args, cfg, out: Outputs) -> int:
     from gnss.time import parse_time_hint
 
     hint = parse_time_hint(args.time_hint) if args.time_hint else None
     progress = not args.no_progress and sys.stderr.isatty()
     args.no_progress = not progress
     rover, navs = load_inputs(args.log, args.nav, hint, progress)
-    base, _ = load_inputs(args.base, args.nav, hint or rover.time_hint, progress)
+    base, base_navs = load_inputs(args.base, args.nav, hint or rover.time_hint, progress)
     for name, d in ((args.log, rover), (args.base, base)):
         if not d.epochs:
             raise ValueError(f"{name}: no observation epochs found")
-    Path(args.output).parent.mkdir(parents=True, exist_ok=True)
-    sols = run_rtk(args, rover, base)
+    sols = run_rtk(args, rover, base, outputs=out, navs=list(dict.fromkeys(navs + base_navs)), config=cfg)
     return 0 if any(s.ok for s in sols) else 1
 
 
-def run(args) -> int:
-    from gnss.baseline import baseline_series, baseline_solution, baseline_stats
-    from gnss.solution_io import PosWriter, nmea_gga, nmea_rmc, write_csv
-    from gnss.spp import SppOptions
-    from gnss.time import parse_time_hint
+def _spp_options(args, cfg):
+    """SppOptions: the options file's (or the defaults), then the command line."""
+    from dataclasses import replace
 
-    systems = _systems(args.systems)
+    from gnss.spp import SppOptions
+
+    kw = {}
+    if args.systems:
+        kw["systems"] = _systems(args.systems)
+    if args.elev_mask is not None:
+        kw["elev_mask_deg"] = args.elev_mask
+    if args.iono is not None:
+        kw["iono"] = args.iono
+    if args.no_smoothing:
+        kw["smoothing"] = False
+    return replace(cfg.spp if cfg is not None else SppOptions(), **kw)
+
+
+def run(args) -> int:
+    from gnss.config import load_config
+
+    if args.systems:
+        _systems(args.systems)
     if args.base_log and args.base and args.base_log != args.base:
         raise ValueError(f"two base logs given: {args.base_log} and --base {args.base}")
     args.base = args.base or args.base_log
@@ -155,13 +178,27 @@ def run(args) -> int:
     if args.mode != "single" and not args.base:
         raise ValueError(f"--mode {args.mode} needs a BASE log (positional or --base LOG: "
                          "the reference receiver's log)")
-    if args.mode in RTK_MODES:
-        return _run_rtk(args)
-    if args.elev_mask is None:
-        args.elev_mask = 10.0
+    check_post_args(args)
+    if args.mode not in RTK_MODES and args.pos_format == "enu" and args.mode != "baseline":
+        raise ValueError("--pos-format enu is an ENU baseline: use it with --mode baseline or an RTK mode")
+    cfg = load_config(args.config) if args.config else None
+    for note in config_notes(cfg, args.mode):
+        print(f"note: {note}", file=sys.stderr)
+    inputs = [args.log, args.base, *nav_sources(args.log, args.nav), args.config, getattr(args, "atx", None)]
+    if args.base:
+        inputs += nav_sources(args.base, args.nav)
+    # every output under a temporary name until the run succeeded; none may be an input
+    with Outputs({"-o": args.output, "--nmea": args.nmea, "--csv": args.csv}, inputs) as out:
+        return _run_rtk(args, cfg, out) if args.mode in RTK_MODES else _run_spp(args, cfg, out)
+
+
+def _run_spp(args, cfg, out: Outputs) -> int:
+    from gnss.baseline import baseline_series, baseline_solution, baseline_stats
+    from gnss.solution_io import PosWriter
+    from gnss.time import parse_time_hint
+
+    opts = _spp_options(args, cfg)
     pos_format = args.pos_format or ("enu" if args.mode == "baseline" else "llh")
-    if pos_format == "enu" and args.mode != "baseline":
-        raise ValueError("--pos-format enu is an ENU baseline: use it with --mode baseline")
     hint = parse_time_hint(args.time_hint) if args.time_hint else None
     # A bar only on a terminal: redirected stderr (CI logs) would get every refresh line.
     progress = not args.no_progress and sys.stderr.isatty()
@@ -179,8 +216,6 @@ def run(args) -> int:
         if len(d.nav) == 0:
             raise ValueError(f"{name}: no ephemerides in the log or in --nav sources "
                              f"({', '.join(navs) or 'none given'})")
-    opts = SppOptions(systems=systems, elev_mask_deg=args.elev_mask, iono=args.iono,
-                      smoothing=not getattr(args, "no_smoothing", False))
     sols = _solve_all(data, opts, progress, "solve")
     out_sols = sols
     if args.mode == "baseline":
@@ -188,26 +223,19 @@ def run(args) -> int:
         results = baseline_series(base_sols, sols)
         out_sols = [baseline_solution(b) for b in results]
     epochs = data.epochs
-    for f in (args.output, args.nmea, args.csv):
-        if f:
-            Path(f).parent.mkdir(parents=True, exist_ok=True)
-    with open(args.output, "w") as out:
-        writer = PosWriter(out, pos_format, args.time_format, comment_failures=True,
+    extra = [f"systems   : {opts.systems}", f"elev mask : {opts.elev_mask_deg:g} deg", f"iono      : {opts.iono}",
+             "tropo     : " + ("saastamoinen" if opts.tropo else "off"),
+             "smoothing : " + ("hatch (carrier-smoothed code)" if opts.smoothing else "off")]
+    if args.config:
+        extra.append(f"config    : {args.config}")
+    with open(out.tmp("-o"), "w") as f:
+        writer = PosWriter(f, pos_format, args.time_format, comment_failures=True,
                            program=f"coopland post --mode {args.mode}",
-                           inputs=[args.log] + ([args.base] if args.base else []) + navs,
-                           extra=[f"systems   : {systems}", f"elev mask : {args.elev_mask:g} deg",
-                                  f"iono      : {args.iono}", "tropo     : saastamoinen",
-                                  "smoothing : " + ("hatch (carrier-smoothed code)"
-                                                    if opts.smoothing else "off")])
+                           inputs=[args.log] + ([args.base] if args.base else []) + navs, extra=extra)
         writer.write_header(epochs[0].time, epochs[-1].time)
         for s in out_sols:
             writer.write(s)
-    if args.nmea:
-        with open(args.nmea, "w") as f:
-            for s in sols:
-                f.write(nmea_gga(s) + "\r\n" + nmea_rmc(s) + "\r\n")
-    if args.csv:
-        write_csv(args.csv, sols)
+    write_extra_outputs(args, sols, lambda key, path: out.tmp(key))
     _summary(args.output, sols, len(epochs), writer.written)
     if args.mode == "baseline":
         st = baseline_stats(results)

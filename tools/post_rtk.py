@@ -56,11 +56,19 @@ def add_rtk_args(parser: argparse.ArgumentParser, mode: bool = True) -> None:
                    help="base antenna type + radome (default: from the base log)")
 
 
-def rtk_options(args):
-    """RtkOptions from ``--config`` then the explicit command-line options."""
+def rtk_options(args, config=None):
+    """RtkOptions from the options file (``config``: a read gnss.config.Config, else
+    ``--config``) then the explicit command-line options, each range-checked with its option
+    named (tools.post_options)."""
     from gnss.rtk import RtkOptions, load_options
 
-    opt = load_options(args.config) if getattr(args, "config", None) else RtkOptions()
+    from .post_options import check_values
+
+    check_values(args)
+    if config is not None:
+        opt = config.rtk
+    else:
+        opt = load_options(args.config) if getattr(args, "config", None) else RtkOptions()
     kw = {}
     mode = getattr(args, "mode", None)
     if mode in RTK_MODES:
@@ -83,12 +91,33 @@ def rtk_options(args):
     return opt.with_(**kw) if kw else opt
 
 
-def run_rtk(args, rover_log, base_log) -> list:
+def base_position(opt, base_log):
+    """(ECEF [m] or None, where it came from, approximate?) of the base antenna the run uses:
+    the options' base_pos, else the base log's station record (None in moving-base mode)."""
+    if opt.mode == "moving-base":
+        return None, "", False
+    if opt.base_pos is not None:
+        return opt.base_pos, "given (--base-pos / base_pos)", False
+    st = next((s for s in base_log.stations.values() if s.ecef is not None), None)
+    if st is None:
+        return None, "", False
+    approx = "APPROX POSITION" in st.source
+    return st.ecef, f"{st.source} of {base_log.path}", approx
+
+
+def run_rtk(args, rover_log, base_log, outputs=None, navs=(), config=None) -> list:
     """Solve ``rover_log`` against ``base_log`` (both :class:`gnss.reader.LogData`) with the
-    options in ``args``; writes ``args.output`` (if set) and returns the solutions."""
+    options in ``args``; writes ``args.output`` (if set; to ``outputs.tmp("-o")`` with a
+    tools.outfiles.Outputs, and --nmea / --csv likewise) and returns the solutions.
+    ``navs``: the extra ephemeris files read (listed in the .pos header)."""
     from gnss.rtk import RtkSolver, post_process
 
-    opt = rtk_options(args)
+    opt = rtk_options(args, config)
+    ref, ref_src, approx = base_position(opt, base_log)
+    if approx:
+        print(f"warning: base position {' '.join(f'{v:.4f}' for v in ref)} m is the {ref_src}: a receiver's "
+              "approximate position, often metres off, and every fixed solution inherits its error; give "
+              "--base-pos X Y Z (the surveyed antenna position) for accurate positions", file=sys.stderr)
     solver = RtkSolver(opt)
     bar = None
     if not getattr(args, "no_progress", False):
@@ -103,11 +132,19 @@ def run_rtk(args, rover_log, base_log) -> list:
         if bar:
             bar.close()
     glo = glonass_note(solver, sols)
+    notes = [f"glonass ar: {glo}"] if glo else []
+    if ref is not None:
+        notes.append(f"ref source: {ref_src}" + (" - APPROXIMATE (a receiver's own estimate, often metres off: "
+                                                 "fixed solutions inherit its error)" if approx else ""))
+    if getattr(args, "config", None):
+        notes.append(f"config    : {args.config}")
+    dest = lambda key, path: outputs.tmp(key) if outputs is not None and key in outputs else path  # noqa: E731
     if getattr(args, "output", None):
-        write_rtk_pos(args.output, sols, opt, enu=bool(getattr(args, "enu", False)),
-                      inputs=[rover_log.path, base_log.path],
-                      time_format=getattr(args, "time_format", "tow") or "tow",
-                      notes=[f"glonass ar: {glo}"] if glo else [])
+        fmt = "enu" if getattr(args, "enu", False) else (getattr(args, "pos_format", None) or "llh")
+        write_rtk_pos(dest("-o", args.output), sols, opt, inputs=[rover_log.path, base_log.path, *navs],
+                      time_format=getattr(args, "time_format", "tow") or "tow", notes=notes, pos_format=fmt,
+                      ref_pos=ref)
+    write_extra_outputs(args, sols, dest)
     if glo:
         print(f"GLONASS AR: {glo}", file=sys.stderr)
     summary = Counter(s.status for s in sols)
@@ -136,15 +173,30 @@ def glonass_note(solver, sols) -> str:
             f"calibrated inter-channel bias difference {icb} cycle per channel")
 
 
+def write_extra_outputs(args, sols, dest=lambda key, path: path) -> None:
+    """--nmea (GGA + RMC per solved epoch) and --csv (every epoch) of ``sols``, to
+    ``dest(option, path)``."""
+    from gnss.solution_io import nmea_gga, nmea_rmc, write_csv
+
+    if getattr(args, "nmea", None):
+        with open(dest("--nmea", args.nmea), "w") as f:
+            for s in sols:
+                f.write(nmea_gga(s) + "\r\n" + nmea_rmc(s) + "\r\n")
+    if getattr(args, "csv", None):
+        write_csv(dest("--csv", args.csv), sols)
+
+
 def write_rtk_pos(path, sols, opt, enu: bool = False, inputs=(), time_format: str = "tow",
-                  notes=()) -> int:
-    """RTKLIB .pos of the solutions: ECEF-derived llh, or the ENU baseline (``enu``); epochs
-    without a relative vector are written as ``%`` comments with the reason. ``notes``:
-    further header lines."""
+                  notes=(), pos_format: str | None = None, ref_pos=None) -> int:
+    """RTKLIB .pos of the solutions: ``pos_format`` llh (default), xyz (ECEF) or enu (the
+    baseline rover - base; also ``enu=True``); epochs without a relative vector are written as
+    ``%`` comments with the reason. ``ref_pos``: the base position [ECEF m] written as
+    ``% ref pos`` (so reports can compute the baseline). ``notes``: further header lines."""
     from gnss.solution import Q_NONE
     from gnss.solution_io import PosWriter
 
-    fmt = "enu" if enu else "llh"
+    fmt = "enu" if enu else (pos_format or "llh")
+    enu = fmt == "enu"
     extra = [f"pos mode  : {opt.mode}", f"ar mode   : {opt.ar} (ratio {opt.ratio:g})",
              f"systems   : {opt.systems}, {opt.frequencies} frequencies",
              f"elev mask : {opt.elev_mask_deg:g} deg", f"max age   : {opt.max_age_s:g} s"]
@@ -154,7 +206,7 @@ def write_rtk_pos(path, sols, opt, enu: bool = False, inputs=(), time_format: st
         extra.append(f"antex     : {opt.antex_path}")
     extra.extend(notes)
     with open(path, "w") as out:
-        w = PosWriter(out, fmt, time_format, comment_failures=True,
+        w = PosWriter(out, fmt, time_format, ref_pos=ref_pos, comment_failures=True,
                       program=f"coopland post --mode {opt.mode}", inputs=list(inputs),
                       extra=extra)
         good = [s for s in sols if s.ok]

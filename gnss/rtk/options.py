@@ -187,7 +187,11 @@ def load_options(path: str | os.PathLike, base: RtkOptions | None = None) -> Rtk
     in an ``[rtk]`` table (dashes allowed for underscores). ValueError naming the file, the key
     and the value for an unknown key or a value of the wrong type or range (``ratio = "three"``,
     ``elev_mask_deg = 95``, ``base_pos = [0, 0, 0]``), and for a file that is not TOML text."""
-    table = rtk_table(read_toml(path), path)
+    return options_from_table(rtk_table(read_toml(path), path), path, base)
+
+
+def options_from_table(table: dict, path, base: RtkOptions | None = None) -> RtkOptions:
+    """RtkOptions from one parsed TOML table of ``path`` (see :func:`load_options`)."""
     kw = table_options(RtkOptions, table, RANGES, str(path))
     if "base_pos" in kw:
         why = base_pos_problem(kw["base_pos"])

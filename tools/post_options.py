@@ -1,0 +1,86 @@
+"""The command-line options of ``coopland post`` checked against each other and the mode before
+anything is read: every value range-checked with the option named (gnss.option_checks), and
+every option either honoured by the mode or refused with a message saying which modes use it
+(a silently ignored option is a result the user did not ask for). ``coopland live`` uses the
+same checks for the options it shares."""
+
+from __future__ import annotations
+
+from gnss.option_checks import ELEVATION_MASK, value_problem
+from gnss.rtk.options import RANGES, RtkOptions, base_pos_problem
+
+RTK_MODES = ("kinematic", "static", "moving-base")
+# options only the single-point modes use, with their defaults (the value when not given)
+SPP_ONLY = {"iono": ("--iono", None), "no_smoothing": ("--no-smoothing", False)}
+# options only the RTK modes use
+RTK_ONLY = {"base_pos": ("--base-pos", None), "ar": ("--ar", None), "ratio": ("--ratio", None),
+            "glonass_ar": ("--glonass-ar", None), "enu": ("--enu", False),
+            "baseline_length": ("--baseline-length", None), "max_age": ("--max-age", None),
+            "atx": ("--atx", None), "rover_antenna": ("--rover-antenna", None),
+            "base_antenna": ("--base-antenna", None)}
+# numeric options and the RtkOptions field whose range they take
+RTK_VALUES = {"ratio": ("--ratio", "ratio"), "max_age": ("--max-age", "max_age_s"),
+              "baseline_length": ("--baseline-length", "baseline_length_m")}
+
+
+def _given(args, name: str, default) -> bool:
+    return getattr(args, name, default) != default
+
+
+def check_values(args) -> None:
+    """ValueError "--option value: why" for an out-of-range number (any mode)."""
+    em = getattr(args, "elev_mask", None)
+    if em is not None:
+        why = ELEVATION_MASK.problem(em) if em == em else "must be a finite number"
+        if why:
+            raise ValueError(f"--elev-mask {em:g}: {why}")
+    for name, (flag, field) in RTK_VALUES.items():
+        v = getattr(args, name, None)
+        if v is not None:
+            why = value_problem(RtkOptions, field, v, RANGES)
+            if why:
+                raise ValueError(f"{flag} {v:g}: {why}")
+    bp = getattr(args, "base_pos", None)
+    if bp is not None:
+        why = base_pos_problem(bp)
+        if why:
+            raise ValueError(f"--base-pos {' '.join(f'{v:g}' for v in bp)}: {why}")
+
+
+def check_mode_options(args) -> None:
+    """ValueError for an option the chosen mode would not use."""
+    mode = args.mode
+    rtk = mode in RTK_MODES
+    if rtk:
+        for name, (flag, default) in SPP_ONLY.items():
+            if _given(args, name, default):
+                raise ValueError(f"{flag} applies to --mode single and baseline (single-point positioning); "
+                                 f"--mode {mode} differences the carrier phases of both receivers "
+                                 "(the ionosphere and the code noise cancel or are estimated): leave it out")
+        fmt = getattr(args, "pos_format", None)
+        if getattr(args, "enu", False) and fmt not in (None, "enu"):
+            raise ValueError(f"--enu and --pos-format {fmt} contradict each other: give one")
+        return
+    for name, (flag, default) in RTK_ONLY.items():
+        if _given(args, name, default):
+            hint = " (in --mode baseline the output is ENU already: --pos-format enu)" if name == "enu" else ""
+            raise ValueError(f"{flag} applies to the RTK modes ({', '.join(RTK_MODES)}), not to "
+                             f"--mode {mode}{hint}")
+
+
+def check_post_args(args) -> None:
+    """All checks of a ``coopland post`` command line (mode already resolved)."""
+    check_values(args)
+    check_mode_options(args)
+
+
+def config_notes(cfg, mode: str) -> list[str]:
+    """What of an options file the mode leaves aside (said on stderr, not silently dropped)."""
+    if cfg is None:
+        return []
+    if mode in RTK_MODES:
+        keys = cfg.spp_table_keys
+        return [f"{cfg.path}: [spp] {', '.join(keys)} applies to --mode single/baseline only: not used"] if keys \
+            else []
+    keys = cfg.rtk_only_keys
+    return [f"{cfg.path}: {', '.join(keys)} applies to the RTK modes only: not used by --mode {mode}"] if keys else []
