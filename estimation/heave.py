@@ -81,6 +81,8 @@ def _peak(resid: np.ndarray, window: np.ndarray, fs: float, fmin: float, fmax: f
         return None, 0.0
     band = pw[k0:k1 + 1]
     k = k0 + int(np.argmax(band))
+    if not pw[k] > 0:  # no power at all (constant data): no peak, and nothing a fit could resolve
+        return None, 0.0
     med = float(np.median(band))
     ratio = float(pw[k] / med) if med > 0 else math.inf
     a, b, c = np.log(pw[k - 1:k + 2] + 1e-300)
@@ -137,7 +139,9 @@ def estimate_heave(t, az, *, n_components: int = 1, fmin: float = 0.04, fmax: fl
 
     Up to n_components sinusoids with frequencies in [fmin, fmax] Hz; a further component is
     only added while its spectral peak stands min_peak_ratio above the median (a flat spectrum
-    yields no component). Raises ValueError for wrong shapes, non-finite or non-increasing input."""
+    yields no component; so does constant data, a calm deck: the estimate is then invalid with
+    reason "flat_spectrum", not an exception). Raises ValueError for wrong shapes, non-finite or
+    non-increasing input."""
     t = np.asarray(t, dtype=float)
     az = np.asarray(az, dtype=float)
     if t.ndim != 1 or az.shape != t.shape:
@@ -192,7 +196,10 @@ def _estimate_checked(t: np.ndarray, az: np.ndarray, *, n_components: int = 1, f
             first_ratio = ratio
         if f is None or ratio < min_peak_ratio:
             break
-        w, al, be, _, resid = _compiled_fit(tau, a, np.append(w, 2.0 * math.pi * f), 6)
+        try:
+            w, al, be, _, resid = _compiled_fit(tau, a, np.append(w, 2.0 * math.pi * f), 6)
+        except np.linalg.LinAlgError:  # frequencies too close to separate in this window
+            break
     if len(w) == 0 or var_a <= 0.0:
         return HeaveEstimate(t_ref, (), 0.0, False, "flat_spectrum", n, 0.0, first_ratio)
 

@@ -147,3 +147,18 @@ def test_heave_from_simulated_boat_imu_and_attitude():
     assert c.amplitude_m == pytest.approx(0.8, rel=0.05)  # includes the sim's constant accel bias
     with pytest.raises(ValueError, match="quat"):
         vertical_acceleration(f, q[:-1])
+
+
+def test_constant_data_is_a_flat_spectrum_not_an_exception():
+    """Issue 19: constant data (a calm deck) raised numpy's LinAlgError; it is a flat spectrum."""
+    import numpy as np
+
+    from estimation.heave import HeaveEstimator, estimate_heave
+    t = np.arange(0.0, 60.0, 0.05)
+    for level in (0.0, 3.0, -9.80665):
+        est = estimate_heave(t, np.full_like(t, level))
+        assert not est.trusted and est.reason == "flat_spectrum" and est.components == ()
+    h = HeaveEstimator(window=400)
+    for ti in t:
+        h.add(float(ti), 0.0)
+    assert h.estimate().reason == "flat_spectrum"

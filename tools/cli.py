@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 
 from . import cmd_convert, cmd_demo, cmd_info, cmd_post, cmd_report, cmd_sim
@@ -22,7 +23,17 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
-        return int(args.func(args) or 0)
+        rc = int(args.func(args) or 0)
+        sys.stdout.flush()  # here, so that a closed pipe is seen below and not at interpreter exit
+        return rc
+    except BrokenPipeError:
+        # whoever read our output has stopped (`coopland info LOG | head`): not an error of ours.
+        # Point stdout at /dev/null so the interpreter's final flush does not complain either.
+        try:
+            os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        except (OSError, ValueError, AttributeError):  # no real file descriptor behind stdout
+            pass
+        return 141  # 128 + SIGPIPE, what a killed writer of a pipe reports
     except KeyboardInterrupt:
         print("coopland: interrupted", file=sys.stderr)
         return 130

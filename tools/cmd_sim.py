@@ -50,6 +50,8 @@ def run(args) -> int:
         raise ValueError(f"--runs must be >= 1, got {args.runs}")
     if args.jobs < 1:
         raise ValueError(f"--jobs must be >= 1, got {args.jobs}")
+    if args.seed < 0:
+        raise ValueError(f"--seed must be >= 0, got {args.seed}")
     if args.scenario in FIXEDWING_SCENARIOS:
         from .sim.fixedwing.cli import run_fixedwing
         return run_fixedwing(args, make_output_dir(args.output), _progress)

@@ -1,0 +1,181 @@
+"""Issue 19 items 6-11 as a user meets them on the command line: a wrong time hint, options a
+mode would ignore, out-of-range values, outputs that overwrite an input or survive a failure,
+the .pos header a report needs, and the small ones (a closed pipe, a negative seed)."""
+
+import json
+import os
+import re
+import subprocess
+import sys
+
+import pytest
+
+from tools.cli import main
+
+from conftest import ROOT, shared_file
+
+DATA = ROOT / "data"
+ROVER, BASE = DATA / "sample_rover.rtcm3", DATA / "sample_base.rtcm3"
+STR24 = "swift-gnss-converters/week-rollover-STR24.rtcm3"
+
+
+def _post(tmp_path, *extra, rover=ROVER, base=BASE):
+    out = tmp_path / "o.pos"
+    argv = ["post", str(rover)] + ([str(base)] if base else []) + ["--no-progress", "-o", str(out), *extra]
+    return main(argv), out
+
+
+# ------------------------------------------------------------------ item 6: time hint
+@pytest.mark.parametrize("hint,days", [("2001-01-01", "+6404.0"), ("2018-07-01", "+14.0")])
+def test_a_time_hint_the_log_contradicts_is_refused(tmp_path, capsys, hint, days):
+    p = shared_file(STR24)
+    assert main(["info", str(p), "--time-hint", hint]) == 2
+    err = capsys.readouterr().err
+    assert f"the time hint {hint} contradicts the log: its RTCM 1013 system parameters date it " \
+           f"2018-07-14T23:50:18.000 GPST ({days} days); give the hint 2018-07-14" in err
+    assert main(["info", str(p), "--time-hint", "2018-07-14", "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["epochs"] == 1134
+
+
+def test_without_1013_the_ephemerides_date_the_log(tmp_path, capsys):
+    from gnss.framing import Framer
+    raw = shared_file(STR24).read_bytes()
+    fr = Framer()
+    frames = fr.feed(raw) + fr.finish()
+    kept = b"".join(f.data for f in frames if ((f.data[3] << 4) | (f.data[4] >> 4)) != 1013)
+    p = tmp_path / "no1013.rtcm3"
+    p.write_bytes(kept)
+    assert main(["info", str(p), "--time-hint", "2018-06-20"]) == 2
+    assert "its Galileo/BeiDou ephemerides date it 2018-07-1" in capsys.readouterr().err
+
+
+def test_a_wrong_date_in_the_file_name_is_corrected_and_said(tmp_path, capsys):
+    p = tmp_path / "STR24_20200101.rtcm3"
+    p.write_bytes(shared_file(STR24).read_bytes())
+    assert main(["info", str(p), "--json"]) == 0
+    s = json.loads(capsys.readouterr().out)
+    assert s["epochs"] == 1134 and s["first_epoch"].startswith("2018-07-14T23:50")
+    assert any("the date 2020-01-01 in the file name contradicts" in q["reason"] for q in s["problems"])
+
+
+# ------------------------------------------------------------------ items 7, 8: options per mode and ranges
+@pytest.mark.parametrize("extra,word", [
+    (["--iono", "off"], "--iono applies to --mode single and baseline"),
+    (["--no-smoothing"], "--no-smoothing applies to --mode single and baseline"),
+    (["--elev-mask", "95"], "--elev-mask 95: must be in [0, 90) deg"),
+    (["--elev-mask", "nan"], "--elev-mask nan: must be a finite number"),
+    (["--elev-mask", "-10"], "--elev-mask -10: must be in [0, 90) deg"),
+    (["--base-pos", "0", "0", "0"], "--base-pos 0 0 0: 0.0 km from the Earth's centre"),
+    (["--ratio", "0.5"], "--ratio 0.5: must be >= 1"),
+    (["--enu", "--pos-format", "xyz"], "--enu and --pos-format xyz contradict"),
+])
+def test_rtk_refuses_what_it_would_ignore_or_cannot_use(tmp_path, capsys, extra, word):
+    rc, out = _post(tmp_path, *extra)
+    assert rc == 2 and word in capsys.readouterr().err
+    assert not out.exists() and not list(tmp_path.iterdir())  # nothing written, not even a temp
+
+
+@pytest.mark.parametrize("extra,flag", [(["--ratio", "3"], "--ratio"), (["--ar", "off"], "--ar"),
+                                        (["--base-pos", "-4467102", "2683039", "-3666950"], "--base-pos"),
+                                        (["--max-age", "5"], "--max-age")])
+def test_single_mode_refuses_rtk_options(tmp_path, capsys, extra, flag):
+    rc, _ = _post(tmp_path, *extra, base=None)
+    assert rc == 2 and f"{flag} applies to the RTK modes" in capsys.readouterr().err
+
+
+def test_rtk_honours_pos_format_csv_and_nmea(tmp_path, capsys):
+    csv, nmea = tmp_path / "o.csv", tmp_path / "o.nmea"
+    rc, out = _post(tmp_path, "--pos-format", "xyz", "--csv", str(csv), "--nmea", str(nmea))
+    assert rc == 0
+    text = out.read_text()
+    assert "x-ecef(m)" in text and "% ref pos   :" in text and "% ref source: RTCM" in text
+    rows = csv.read_text().splitlines()
+    assert rows[0].startswith("time,week,tow,status") and len(rows) == 121
+    gga = [ln for ln in nmea.read_text().splitlines() if ln.startswith("$GPGGA")]
+    assert len(gga) == 120 and sum(ln.split(",")[6] == "4" for ln in gga) >= 100  # RTK fixed quality
+
+
+def test_single_mode_honours_the_config_file(tmp_path, capsys):
+    cfg = tmp_path / "c.toml"
+    cfg.write_text('elev_mask_deg = 20\nratio = 2\n[spp]\niono = "klobuchar"\nsmoothing = false\n')
+    rc, out = _post(tmp_path, "--config", str(cfg), base=None)
+    assert rc in (0, 1)
+    head = out.read_text()
+    assert "% elev mask : 20 deg" in head and "% iono      : klobuchar" in head and "% smoothing : off" in head
+    assert "ratio applies to the RTK modes only: not used by --mode single" in capsys.readouterr().err
+    cfg.write_text("elev_mask_deg = [1, 2]\n")
+    rc, _ = _post(tmp_path, "--config", str(cfg), base=None)
+    assert rc == 2 and f"{cfg}: key 'elev_mask_deg' = [1, 2]: must be a number" in capsys.readouterr().err
+
+
+# ------------------------------------------------------------------ item 9: outputs
+def test_outputs_all_or_none(tmp_path, capsys):
+    blocked = tmp_path / "file"
+    blocked.write_text("x")
+    rc, out = _post(tmp_path, "--nmea", str(blocked / "sub" / "o.nmea"))  # a file where a folder must be
+    assert rc == 2 and "--nmea" in capsys.readouterr().err
+    assert not out.exists() and sorted(p.name for p in tmp_path.iterdir()) == ["file"]
+
+
+def test_an_output_that_is_an_input_is_refused(tmp_path, capsys):
+    log = tmp_path / "x.rtcm3"
+    log.write_bytes(ROVER.read_bytes())
+    assert main(["post", str(log), "-o", str(log)]) == 2
+    assert "is an input of this command" in capsys.readouterr().err and log.read_bytes() == ROVER.read_bytes()
+    assert main(["post", str(log), "-o", str(tmp_path / "a.pos"), "--csv", str(tmp_path / "a.pos")]) == 2
+    assert "also given as" in capsys.readouterr().err
+
+
+def test_convert_of_observations_without_obs_types_fails(tmp_path, capsys):
+    src = shared_file("cssrlib/SEPT078M1.21O")
+    p = tmp_path / "noobs.21o"
+    p.write_text("".join(ln for ln in src.read_text(encoding="latin-1").splitlines(keepends=True)
+                         if "SYS / # / OBS TYPES" not in ln), encoding="latin-1")
+    assert main(["convert", str(p), "-o", str(tmp_path / "out")]) == 2
+    assert "60 epochs but no satellite observations" in capsys.readouterr().err
+    assert not list((tmp_path / "out").iterdir())
+
+
+# ------------------------------------------------------------------ item 10: .pos header
+def test_rtk_header_lists_nav_files_and_the_approximate_base(tmp_path, capsys):
+    d = "cssrlib/"
+    rover, base, nav = (shared_file(d + n) for n in ("SEPT078M1.21O", "3034078M1.21O", "SEPT078M.21P"))
+    out = tmp_path / "s.pos"
+    assert main(["post", str(rover), str(base), "--nav", str(nav), "--no-progress", "-o", str(out)]) == 0
+    err = capsys.readouterr().err
+    assert "warning: base position" in err and "RINEX APPROX POSITION XYZ" in err and "--base-pos" in err
+    head = [ln for ln in out.read_text().splitlines() if ln.startswith("%")]
+    assert f"% inp file  : {nav}" in head
+    assert any(ln.startswith("% ref pos   :") for ln in head)
+    assert any("ref source: RINEX APPROX POSITION XYZ" in ln and "APPROXIMATE" in ln for ln in head)
+    # the report computes the baseline length of our own file from its ref pos
+    from tools.report import read_pos
+    assert read_pos(out).ref_pos is not None
+    assert main(["report", str(out), "--baseline-length", "5290", "-o", str(tmp_path / "rep")]) == 0
+    s = json.loads((tmp_path / "rep" / "summary.json").read_text())
+    assert s["stats"]["baseline"]["mean_length_m"] == pytest.approx(5290, abs=10)
+
+
+# ------------------------------------------------------------------ item 11: the small ones
+def test_a_closed_pipe_is_not_an_error_message(tmp_path):
+    r, w = os.pipe()
+    os.close(r)  # the reader is gone before the first line (`coopland info LOG | head -0`)
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    p = subprocess.run([sys.executable, "-m", "tools.cli", "info", str(ROVER)], stdout=w, stderr=subprocess.PIPE,
+                       env=env, timeout=300)
+    os.close(w)
+    assert p.returncode == 141 and b"Broken pipe" not in p.stderr and b"Traceback" not in p.stderr
+
+
+def test_sim_negative_seed_names_the_option(capsys):
+    assert main(["sim", "--seed", "-1", "-o", "/nonexistent-never-written"]) == 2
+    assert "--seed must be >= 0, got -1" in capsys.readouterr().err
+
+
+def test_readme_epoch_example_is_true_on_str24():
+    text = (ROOT / "README.md").read_text()
+    m = re.search(r'ep = log\.epochs\[(\d+)\].*\n.*ep\.sats\["(\w+)"\]\.signals\["(\w+)"\]\.pr', text)
+    assert m, "README's read_log example changed"
+    from gnss.reader import read_log
+    ep = read_log(shared_file(STR24)).epochs[int(m[1])]
+    assert ep.sats[m[2]].signals[m[3]].pr > 1e7
