@@ -146,3 +146,15 @@ def test_fixedwing_supervisor_any_bad_field_never_cuts(field, i, value, start, r
         if start <= k < start + run:
             assert out.step is None
     assert sup.mode != Mode.TOUCHDOWN
+
+
+def test_a_step_the_controller_refuses_is_replayed_then_aborted():
+    """The supervisor's own check passes a deck prediction of any length; the MPC needs N+1
+    stages and refuses the step: bridged like any failed step, never a cut."""
+    sup = quad_sup(replay_max=2)
+    assert sup.step(SupervisorInput(0.0, state(), 0.0)).step.ok
+    outs = [sup.step(SupervisorInput(0.1 * k, state(h=0.03, dx=0.0, dy=0.0), 0.1 * k, heave=np.zeros(5)))
+            for k in (1, 2, 3)]
+    assert [o.replayed for o in outs[:2]] == [1, 2] and outs[0].step.status.value == "invalid_input"
+    assert outs[2].mode == Mode.ABORT and "heave must be 31 numbers" in sup.abort_reasons[0]
+    assert not any(o.drone.motors_off for o in outs)
