@@ -35,7 +35,6 @@ HEIGHT_MIN_M = -20.0        # m: a drone this far below the mean deck level is i
 HEIGHT_MAX_M = 1e4
 DECK_MAX_M = 20.0           # m: deck heave prediction about the mean deck level
 DECK_RATE_MAX = 20.0        # m/s
-SIGMA_MAX_M = 1e6           # m: a relative-position standard deviation
 
 
 @dataclass(frozen=True)
@@ -70,7 +69,6 @@ FW_H = Limit("h", HEIGHT_MIN_M, HEIGHT_MAX_M, "m")
 FW_GAMMA = _sym("gamma", GAMMA_MAX, "rad")
 # the boat's own navigation state of the distributed controller's boat node
 BOAT_NAV = (_sym("x", 1e7, "m"), _sym("y", 1e7, "m"), _sym("v", SPEED_MAX, "m/s"), _sym("chi", HEADING_MAX, "rad"))
-REL_SIGMA = Limit("rel_sigma_m", 0.0, SIGMA_MAX_M, "m")
 CAR_POS = (_sym("car_x", 1e7, "m"), _sym("car_y", 1e7, "m"))
 
 # the commands that leave control/ (LandingCommand fields; the fixed-wing command vector)
@@ -221,15 +219,16 @@ def check_plan_arrays(pos, vel, u, t0, dt) -> str:
 
 def check_supervisor_extra(rel_sigma_m, state_t, other_age_s) -> str:
     """The supervisors' own inputs besides the controller's: the relative-position sigma (m,
-    >= 0), the estimate's time stamp (s, finite) and the other vehicle's data age (s; +inf =
-    never received is allowed, NaN is not)."""
-    why = check_values("rel_sigma_m", rel_sigma_m, REL_SIGMA)
-    if why:
-        return why
+    >= 0; +inf = no quality known, which the supervisors judge as too poor), the estimate's time
+    stamp (s, finite) and the other vehicle's data age (s; +inf = never received; NaN is not
+    allowed for either)."""
     try:
-        ts, age = float(state_t), float(other_age_s)
+        sigma, ts, age = float(rel_sigma_m), float(state_t), float(other_age_s)
     except (TypeError, ValueError):
-        return f"state_t / other_age_s must be numbers, got {state_t!r}, {other_age_s!r}"
+        return f"rel_sigma_m / state_t / other_age_s must be numbers, got {rel_sigma_m!r}, {state_t!r}, " \
+               f"{other_age_s!r}"
+    if not sigma >= 0:
+        return f"rel_sigma_m = {sigma} is not a standard deviation (>= 0)"
     if not math.isfinite(ts):
         return f"state_t = {ts} is not finite"
     if math.isnan(age):

@@ -59,7 +59,7 @@ def test_refusal_before_the_first_plan_holds_without_an_abort():
     sup = quad_sup()
     out = sup.step(SupervisorInput(0.0, state(dx=-8.0, h=6.0), 0.0, rel_sigma_m=math.nan))
     assert out.mode == Mode.ALIGN and out.step is None and out.drone == type(out.drone)(0.0, 0.0, 0.0, 0.0)
-    assert sup.aborts == 0 and "rel_sigma_m = nan" in sup.events[0].reason
+    assert sup.aborts == 0 and "rel_sigma_m = nan is not a standard deviation" in sup.events[0].reason
 
 
 def test_stale_estimate_at_the_deck_never_cuts():
@@ -94,8 +94,8 @@ def test_quad_supervisor_any_bad_field_never_cuts_and_sends_finite_commands(fiel
                 kw[field][i] = value
             elif field == "state_t":
                 state_t = value
-            elif field == "other_age_s" and math.isinf(value):
-                continue  # never received: a legitimate (stale) age, not a refusal
+            elif field in ("other_age_s", "rel_sigma_m") and value > 0:
+                continue  # never received / no quality known: legitimate (judged too poor), not a refusal
             else:
                 kw[field] = value if field != "other_age_s" else math.nan
         out = sup.step(SupervisorInput(t, st_, state_t, **kw))
@@ -136,14 +136,15 @@ def test_fixedwing_supervisor_any_bad_field_never_cuts(field, i, value, start, r
     for k in range(start + run + 3):
         t = 0.4 * k
         kw = dict(x_h=X_FW.copy(), h=1.0, gamma=-0.03, state_t=t)
-        if start <= k < start + run:
+        bad = start <= k < start + run and not (field == "rel_sigma_m" and value > 0)  # +inf: no quality known
+        if bad:
             if field == "x_h":
                 kw["x_h"][i] = value
             else:
                 kw[field] = value
         out = sup.step(FwSupervisorInput(t, **kw))
         assert np.all(np.isfinite(out.command))
-        if start <= k < start + run:
+        if bad:
             assert out.step is None
     assert sup.mode != Mode.TOUCHDOWN
 
