@@ -1,6 +1,6 @@
 """Checks of what a landing controller or supervisor is handed each sample (the state, the
 deck prediction, a shared plan) and of the command it hands on. One place for all
-controllers (control.landing, control.pd, control.landing_fw, control.pd_fw, control.dmpc,
+controllers (control.quadboat.controller, control.quadboat.pd, control.fixedwing.controller, control.fixedwing.pd, control.quadboat.dmpc,
 control.vhmpc) and both supervisors.
 
 Every check returns '' when the input may be used, else one line naming the field, its
@@ -200,7 +200,7 @@ def check_command(values, names: Sequence[str], label: str = "command") -> str:
 
 
 def check_plan_arrays(pos, vel, u, t0, dt) -> str:
-    """A shared plan (control.dmpc.SharedPlan): finite time stamp, positive sample time, finite
+    """A shared plan (control.quadboat.dmpc.SharedPlan): finite time stamp, positive sample time, finite
     and plausible positions (m) and velocities (m/s), finite inputs."""
     if not (isinstance(t0, (int, float, np.floating, np.integer)) and math.isfinite(float(t0))):
         return f"plan t0 = {t0!r} is not a finite time"

@@ -10,9 +10,9 @@ from __future__ import annotations
 import os
 from dataclasses import dataclass, replace
 
-from .option_checks import read_toml, table_options
-from .rtk.options import RtkOptions, options_from_table, rtk_table
-from .spp import SPP_RANGES, SppOptions
+from gnss.option_checks import read_toml, table_options
+from gnss.rtk.options import RtkOptions, options_from_table, rtk_table
+from gnss.spp.solver import SPP_RANGES, SppOptions
 
 SHARED_KEYS = ("systems", "elev_mask_deg", "tropo")
 

@@ -38,7 +38,7 @@ def test_a_time_hint_the_log_contradicts_is_refused(tmp_path, capsys, hint, days
 
 
 def test_without_1013_the_ephemerides_date_the_log(tmp_path, capsys):
-    from gnss.framing import Framer
+    from gnss.io.framing import Framer
     raw = shared_file(STR24).read_bytes()
     fr = Framer()
     frames = fr.feed(raw) + fr.finish()
@@ -176,6 +176,6 @@ def test_readme_epoch_example_is_true_on_str24():
     text = (ROOT / "README.md").read_text()
     m = re.search(r'ep = log\.epochs\[(\d+)\].*\n.*ep\.sats\["(\w+)"\]\.signals\["(\w+)"\]\.pr', text)
     assert m, "README's read_log example changed"
-    from gnss.reader import read_log
+    from gnss.io.reader import read_log
     ep = read_log(shared_file(STR24)).epochs[int(m[1])]
     assert ep.sats[m[2]].signals[m[3]].pr > 1e7

@@ -15,7 +15,7 @@ from hypothesis import strategies as st
 from gnss.option_checks import value_problem
 from gnss.rtk import RtkOptions, load_options
 from gnss.rtk.options import RANGES
-from gnss.spp import SPP_RANGES, SppOptions
+from gnss.spp.solver import SPP_RANGES, SppOptions
 
 KEYS = [f.name for f in fields(RtkOptions)]
 SPP_KEYS = [f.name for f in fields(SppOptions) if f.name != "smoothing_opts"]

@@ -13,17 +13,17 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from control import inputs
-from control.dmpc import BoatHorizontalMPC, DroneHorizontalMPC, PlanStore, constant_velocity_plan
-from control.landing import QuadBoatLandingController, QuadBoatSetup, QuadBoatState
-from control.landing_fw import FixedWingLandingController, FixedWingSetup
-from control.pd import QuadBoatPDController
-from control.pd_fw import FixedWingPDController
+from control.fixedwing.controller import FixedWingLandingController, FixedWingSetup
+from control.fixedwing.pd import FixedWingPDController
+from control.fixedwing.vhmpc import FixedWingVHConfig, FixedWingVHController
+from control.qp.osqp_solver import SolverSettings
+from control.quadboat.controller import QuadBoatLandingController, QuadBoatSetup, QuadBoatState
+from control.quadboat.dmpc import BoatHorizontalMPC, DroneHorizontalMPC, PlanStore, constant_velocity_plan
+from control.quadboat.pd import QuadBoatPDController
+from control.quadboat.supervisor import SupervisorInput
+from control.quadboat.vhmpc import quadboat_vh
 from control.results import Status
-from control.solver import SolverSettings
-from control.supervisor import SupervisorInput
-from control.vhmpc.fixedwing import FixedWingVHConfig, FixedWingVHController
 from control.vhmpc.outer import INVALID_INPUT, VHConfig
-from control.vhmpc.scenarios import quadboat_vh
 
 # no wall-clock limits: the twin comparison must not depend on the machine's load
 SETTINGS = SolverSettings(time_limit=0.0, first_time_limit=0.0)

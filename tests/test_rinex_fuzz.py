@@ -8,8 +8,8 @@ import math
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from gnss.rinex import read_rinex_obs
-from gnss.rinex.obs_reader import _V2_EPOCH
+from gnss.io.rinex import read_rinex_obs
+from gnss.io.rinex.obs_reader import _V2_EPOCH
 
 from conftest import SHARED
 
@@ -77,7 +77,7 @@ NAV_TEXT = [p.read_text(encoding="latin-1").splitlines(keepends=True) for p in N
                                                 min_size=1, max_size=8))
 def test_damaged_navigation_record_headers_never_raise(tmp_path, which, picks):
     """The PRN and epoch digits (columns 1-23) of navigation records."""
-    from gnss.rinex import read_rinex_nav
+    from gnss.io.rinex import read_rinex_nav
     if not NAV_TEXT:
         return
     lines = list(NAV_TEXT[which % len(NAV_TEXT)])

@@ -10,11 +10,12 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from control.landing import QuadBoatLandingController, QuadBoatSetup, QuadBoatState
-from control.landing_fw import FixedWingSetup
-from control.pd_fw import FixedWingPDController
-from control.supervisor import Mode, Supervisor, SupervisorConfig, SupervisorInput
-from control.supervisor_fw import FixedWingSupervisor, FwSupervisorConfig, FwSupervisorInput
+from control.fixedwing.controller import FixedWingSetup
+from control.fixedwing.pd import FixedWingPDController
+from control.fixedwing.supervisor import FixedWingSupervisor, FwSupervisorConfig, FwSupervisorInput
+from control.quadboat.controller import QuadBoatLandingController, QuadBoatSetup, QuadBoatState
+from control.quadboat.supervisor import Supervisor, SupervisorConfig, SupervisorInput
+from control.supervision import Mode
 
 from test_supervisor import Recorder
 

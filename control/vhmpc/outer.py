@@ -14,9 +14,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..inputs import check_finite
-from .admm import PRIMAL_INFEASIBLE, SOLVED, ADMMSettings, StageOSQP
-from .mpc import MPCStages
+from control.inputs import check_finite
+from control.vhmpc.admm import PRIMAL_INFEASIBLE, SOLVED, ADMMSettings, StageOSQP
+from control.vhmpc.mpc import MPCStages
 
 INVALID_INPUT = "invalid input"  # VHResult.status of a refused x0 (the search state is untouched)
 SOLVER_ERROR = "solver error"    # VHResult.status of a "solved" plan with a non-finite entry

@@ -10,9 +10,9 @@ import math
 import os
 from dataclasses import dataclass, replace
 
-from ..option_checks import (ELEVATION_MASK, Range, at_least, check_fields, positive, read_toml, show,
-                             table_options)
-from .glonass import GLONASS_AR_MODES
+from gnss.option_checks import (ELEVATION_MASK, Range, at_least, check_fields, positive, read_toml, show,
+                                table_options)
+from gnss.rtk.glonass import GLONASS_AR_MODES
 
 MODES = ("kinematic", "static", "moving-base")
 AR_MODES = ("continuous", "instantaneous", "fix-and-hold", "off")

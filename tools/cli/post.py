@@ -1,0 +1,246 @@
+"""``coopland post``: post-process a receiver log (UBX, RTCM3 or RINEX) into an RTKLIB .pos file.
+
+Modes: ``single`` (SPP, thesis Algorithm 9); ``baseline`` (thesis 8.1.1: rover and base
+solved independently by SPP, their ENU difference written as an ENU-baseline .pos, and the
+Haversine distance summarised); ``kinematic`` / ``static`` / ``moving-base`` (double-difference
+RTK with LAMBDA, :mod:`tools.cli.post_rtk`).
+"""
+
+from __future__ import annotations
+
+import sys
+from collections import Counter
+from pathlib import Path
+
+from tools.cli.outfiles import Outputs
+from tools.cli.post_options import check_post_args, config_notes
+from tools.cli.post_rtk import RTK_MODES, add_rtk_args, run_rtk, write_extra_outputs
+
+SYSTEM_LETTERS = "GRECJ"
+
+
+def register(sub) -> None:
+    p = sub.add_parser("post", help="post-process a log into positions (.pos)",
+                       description="Post-process a UBX / RTCM3 / RINEX log into an RTKLIB-"
+                                   "compatible .pos file (GPST; RTKLIB column layout).")
+    p.add_argument("log", help="(rover) observation log: UBX, RTCM3 or RINEX observation file")
+    p.add_argument("base_log", nargs="?", metavar="BASE",
+                   help="base receiver log for the relative modes (UBX, RTCM3 or RINEX)")
+    p.add_argument("--mode", choices=["single", "baseline", *RTK_MODES], default=None,
+                   help="single = SPP (default without BASE); kinematic (default with BASE), "
+                        "static, moving-base = RTK against BASE; baseline = rover minus base, "
+                        "both by SPP (thesis 8.1.1)")
+    p.add_argument("--base", metavar="LOG", help="the base log, as an option (same as BASE)")
+    p.add_argument("--systems", default=None,
+                   help="constellations to use, comma separated from G,R,E,C,J (default all)")
+    p.add_argument("--elev-mask", type=float, default=None, metavar="DEG",
+                   help="elevation mask [deg] (default 10 for SPP, 15 for RTK)")
+    p.add_argument("--iono", choices=["auto", "iflc", "klobuchar", "off"], default=None,
+                   help="SPP ionosphere (--mode single/baseline): auto (default) = iono-free where "
+                        "dual frequency, else Klobuchar")
+    p.add_argument("--no-smoothing", action="store_true",
+                   help="SPP (--mode single/baseline) without carrier smoothing of the code "
+                        "(default: Hatch filter, 100 s window, restarted on slips)")
+    p.add_argument("--nav", action="append", default=[], metavar="FILE",
+                   help="extra ephemeris source (RINEX nav or any log with ephemerides); "
+                        "repeatable")
+    p.add_argument("--time-hint", metavar="YYYY-MM-DD",
+                   help="date of an RTCM MSM log (MSM carries no week number)")
+    p.add_argument("--pos-format", choices=["llh", "xyz", "enu"], default=None,
+                   help="position columns (default llh; enu baseline in --mode baseline)")
+    p.add_argument("--time-format", choices=["tow", "ymd"], default="tow",
+                   help="time column: GPS week + TOW (default) or YYYY/MM/DD HH:MM:SS.SSS")
+    p.add_argument("--nmea", metavar="FILE", help="also write NMEA GGA+RMC sentences (any mode)")
+    p.add_argument("--csv", metavar="FILE", help="also write a CSV table of all epochs (any mode)")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar (default: shown when stderr is a terminal)")
+    p.add_argument("-o", "--output", required=True, metavar="OUT.pos", help="output .pos file")
+    add_rtk_args(p, mode=False)
+    p.set_defaults(func=run)
+
+
+def _systems(text: str) -> str:
+    letters = [s.strip().upper() for s in text.split(",") if s.strip()]
+    bad = [s for s in letters if len(s) != 1 or s not in SYSTEM_LETTERS]
+    if bad or not letters:
+        raise ValueError(f"--systems {text!r}: expected comma-separated letters from "
+                         f"{','.join(SYSTEM_LETTERS)}")
+    return "".join(letters)
+
+
+def _sibling_navs(path: Path) -> list[Path]:
+    """RINEX 2 navigation files next to an observation file (``x.05o`` -> ``x.05n``/``x.05g``)."""
+    if len(path.suffix) == 4 and path.suffix[-1] in "oO":
+        return [c for c in (path.with_suffix(path.suffix[:-1] + ch) for ch in "nNgGpPlL")
+                if c.exists() and c != path]
+    return []
+
+
+def _is_rinex(path: Path) -> bool:
+    try:
+        with open(path, "rb") as f:
+            return b"RINEX VERSION / TYPE" in f.read(200)
+    except OSError:
+        return False
+
+
+def nav_sources(log: str, navs: list[str]) -> list[str]:
+    """The ephemeris files read with ``log``: the --nav files, else the RINEX 2 navigation
+    files beside a RINEX observation file."""
+    p = Path(log)
+    return list(navs) if navs or not _is_rinex(p) else [str(c) for c in _sibling_navs(p)]
+
+
+def load_inputs(log: str, navs: list[str], time_hint, progress: bool):
+    """Read the observation log and all ephemeris sources; returns (LogData, nav sources)."""
+    from gnss.io.reader import read_log
+
+    p = Path(log)
+    bar = None
+    if progress and p.is_file():
+        from tqdm import tqdm
+
+        bar = tqdm(total=p.stat().st_size, unit="B", unit_scale=True, desc="read",
+                   file=sys.stderr, leave=False)
+    data = read_log(log, time_hint=time_hint, progress=bar.update if bar else None)
+    if bar:
+        bar.close()
+    sources = nav_sources(log, navs)
+    for nav in sources:
+        extra = read_log(nav, time_hint=time_hint or data.time_hint)
+        data.nav.merge(extra.nav)
+    return data, sources
+
+
+def _solve_all(data, opts, progress: bool, desc: str):
+    from gnss.spp.solver import SppSolver
+
+    solver = SppSolver(data.nav, opts)
+    it = data.epochs
+    if progress:
+        from tqdm import tqdm
+
+        it = tqdm(data.epochs, unit="epoch", desc=desc, file=sys.stderr, leave=False)
+    return [solver.solve(ep) for ep in it]
+
+
+def _summary(name: str, sols, n_epochs: int, written: int) -> None:
+    quality = Counter(s.quality for s in sols)
+    reasons = Counter(s.reason.split(" (")[0].split(":")[0] for s in sols if not s.ok)
+    print(f"{name}: {written} of {n_epochs} epochs written "
+          f"({', '.join(f'{k} {v}' for k, v in quality.most_common())})", file=sys.stderr)
+    for r, n in reasons.most_common():
+        print(f"  unsolved: {n} x {r}", file=sys.stderr)
+
+
+def _run_rtk(args, cfg, out: Outputs) -> int:
+    from gnss.time import parse_time_hint
+
+    hint = parse_time_hint(args.time_hint) if args.time_hint else None
+    progress = not args.no_progress and sys.stderr.isatty()
+    args.no_progress = not progress
+    rover, navs = load_inputs(args.log, args.nav, hint, progress)
+    base, base_navs = load_inputs(args.base, args.nav, hint or rover.time_hint, progress)
+    for name, d in ((args.log, rover), (args.base, base)):
+        if not d.epochs:
+            raise ValueError(f"{name}: no observation epochs found")
+    sols = run_rtk(args, rover, base, outputs=out, navs=list(dict.fromkeys(navs + base_navs)), config=cfg)
+    return 0 if any(s.ok for s in sols) else 1
+
+
+def _spp_options(args, cfg):
+    """SppOptions: the options file's (or the defaults), then the command line."""
+    from dataclasses import replace
+
+    from gnss.spp.solver import SppOptions
+
+    kw = {}
+    if args.systems:
+        kw["systems"] = _systems(args.systems)
+    if args.elev_mask is not None:
+        kw["elev_mask_deg"] = args.elev_mask
+    if args.iono is not None:
+        kw["iono"] = args.iono
+    if args.no_smoothing:
+        kw["smoothing"] = False
+    return replace(cfg.spp if cfg is not None else SppOptions(), **kw)
+
+
+def run(args) -> int:
+    from gnss.config import load_config
+
+    if args.systems:
+        _systems(args.systems)
+    if args.base_log and args.base and args.base_log != args.base:
+        raise ValueError(f"two base logs given: {args.base_log} and --base {args.base}")
+    args.base = args.base or args.base_log
+    if args.mode is None:
+        args.mode = "kinematic" if args.base else "single"
+    if args.mode != "single" and not args.base:
+        raise ValueError(f"--mode {args.mode} needs a BASE log (positional or --base LOG: "
+                         "the reference receiver's log)")
+    check_post_args(args)
+    if args.mode not in RTK_MODES and args.pos_format == "enu" and args.mode != "baseline":
+        raise ValueError("--pos-format enu is an ENU baseline: use it with --mode baseline or an RTK mode")
+    cfg = load_config(args.config) if args.config else None
+    for note in config_notes(cfg, args.mode):
+        print(f"note: {note}", file=sys.stderr)
+    inputs = [args.log, args.base, *nav_sources(args.log, args.nav), args.config, getattr(args, "atx", None)]
+    if args.base:
+        inputs += nav_sources(args.base, args.nav)
+    # every output under a temporary name until the run succeeded; none may be an input
+    with Outputs({"-o": args.output, "--nmea": args.nmea, "--csv": args.csv}, inputs) as out:
+        return _run_rtk(args, cfg, out) if args.mode in RTK_MODES else _run_spp(args, cfg, out)
+
+
+def _run_spp(args, cfg, out: Outputs) -> int:
+    from gnss.spp.baseline import baseline_series, baseline_solution, baseline_stats
+    from gnss.solution.output import PosWriter
+    from gnss.time import parse_time_hint
+
+    opts = _spp_options(args, cfg)
+    pos_format = args.pos_format or ("enu" if args.mode == "baseline" else "llh")
+    hint = parse_time_hint(args.time_hint) if args.time_hint else None
+    # A bar only on a terminal: redirected stderr (CI logs) would get every refresh line.
+    progress = not args.no_progress and sys.stderr.isatty()
+    data, navs = load_inputs(args.log, args.nav, hint, progress)
+    logs = [(args.log, data)]
+    if args.mode == "baseline":
+        base, _ = load_inputs(args.base, args.nav, hint or data.time_hint, progress)
+        # Broadcast ephemerides are the same for every receiver: both solve with the union.
+        data.nav.merge(base.nav)
+        base.nav.merge(data.nav)
+        logs.append((args.base, base))
+    for name, d in logs:
+        if not d.epochs:
+            raise ValueError(f"{name}: no observation epochs found")
+        if len(d.nav) == 0:
+            raise ValueError(f"{name}: no ephemerides in the log or in --nav sources "
+                             f"({', '.join(navs) or 'none given'})")
+    sols = _solve_all(data, opts, progress, "solve")
+    out_sols = sols
+    if args.mode == "baseline":
+        base_sols = _solve_all(logs[1][1], opts, progress, "solve base")
+        results = baseline_series(base_sols, sols)
+        out_sols = [baseline_solution(b) for b in results]
+    epochs = data.epochs
+    extra = [f"systems   : {opts.systems}", f"elev mask : {opts.elev_mask_deg:g} deg", f"iono      : {opts.iono}",
+             "tropo     : " + ("saastamoinen" if opts.tropo else "off"),
+             "smoothing : " + ("hatch (carrier-smoothed code)" if opts.smoothing else "off")]
+    if args.config:
+        extra.append(f"config    : {args.config}")
+    with open(out.tmp("-o"), "w") as f:
+        writer = PosWriter(f, pos_format, args.time_format, comment_failures=True,
+                           program=f"coopland post --mode {args.mode}",
+                           inputs=[args.log] + ([args.base] if args.base else []) + navs, extra=extra)
+        writer.write_header(epochs[0].time, epochs[-1].time)
+        for s in out_sols:
+            writer.write(s)
+    write_extra_outputs(args, sols, lambda key, path: out.tmp(key))
+    _summary(args.output, sols, len(epochs), writer.written)
+    if args.mode == "baseline":
+        st = baseline_stats(results)
+        if st["epochs"]:
+            print(f"  baseline: {st['epochs']} epochs paired, length {st['length_mean_m']:.3f} "
+                  f"+- {st['length_std_m']:.3f} m, Haversine {st['haversine_mean_m']:.3f} +- "
+                  f"{st['haversine_std_m']:.3f} m", file=sys.stderr)
+    return 0 if writer.written else 1
