@@ -15,6 +15,7 @@ from control.quadboat.dmpc import (BoatHorizontalMPC, DroneHorizontalMPC, PlanSt
                                    constant_velocity_plan, drone_plan, exchange_iterations)
 from control.quadboat.model import quadboat_horizontal_continuous, quadboat_horizontal_reduced
 from control.quadboat.supervisor import SupervisorInput
+from control.results import Status
 
 SETUP = QuadBoatSetup(N=50, offset_free=False)
 R_REF = np.array([0.0, 0.0, SETUP.v_ref, 0.0])
@@ -153,8 +154,8 @@ def test_plan_validation_and_store():
     older = replace(p, t0=9.9)
     assert not st.put(older) and st.plan is p and st.stale_dropped == 1  # late delivery ignored
     assert st.valid(12.9, 3.0) and not st.valid(13.1, 3.0)
-    with pytest.raises(ValueError, match="finite"):
-        DroneHorizontalMPC(SETUP).solve(np.zeros(8), np.zeros((10, 2)))
+    bad = DroneHorizontalMPC(SETUP).solve(np.zeros(8), np.zeros((10, 2)))
+    assert bad.status == Status.INVALID_INPUT and "other_pos" in bad.message
 
 
 def test_boat_node_holds_the_last_plan_then_gives_up():

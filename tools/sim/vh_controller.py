@@ -13,7 +13,7 @@ import time
 
 import numpy as np
 
-from control.quadboat.controller import (LandingStep, QuadBoatLandingController, QuadBoatSetup,
+from control.quadboat.controller import (LandingStep, QuadBoatLandingController, QuadBoatSetup, checked_step,
                                          compose_command, motor_cutoff_step)
 from control.quadboat.model import G
 from control.quadboat.vhmpc import quadboat_vh
@@ -61,10 +61,8 @@ class VHLandingController:
         return np.array(X[: n + 1]), np.array(U[:n])
 
     def step(self, state, heave=None, heave_rate=None, warm: bool = True) -> LandingStep:
-        c0 = time.thread_time()
-        out = self._step(state, heave, heave_rate)
-        out.cpu_time = time.thread_time() - c0
-        return out
+        """As QuadBoatLandingController.step (inputs checked by control.inputs first)."""
+        return checked_step(self._step, state, heave, heave_rate, self.setup.N + 1)
 
     def _step(self, state, heave, heave_rate) -> LandingStep:
         s = self.setup
