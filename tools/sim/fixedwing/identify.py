@@ -241,25 +241,32 @@ def course_sequence(t: float) -> float:
     return 0.15 if t < 3 else (-0.1 if t < 6 else 0.05)
 
 
-def identify_rascal_course(plant, v: float = 20.0) -> tuple[np.ndarray, float, float]:
-    """(k1..k4, rms course fit error [rad], rms error of the C.1 values [rad]) from the
-    plant's course response to course_sequence at speed v [m/s]."""
-    from control.fixedwing.model import FixedWingParams
-
+def _course_residual(plant, v: float):
+    """Residual function k -> model course minus the plant's course [rad] over course_sequence."""
     dt = COURSE_ID_DT
     plant.reset(0.0, 0.0, 100.0, v, 0.0)
     n = int(round(9.0 / dt))
     u = np.array([course_sequence(i * dt) for i in range(n)])
     chi = np.array([plant.step(0.0, 0.0, c, dt).chi for c in u])
+    return lambda k: _course_sim(np.asarray(k, float), u, np.zeros(2), dt)[1:, 0] - chi
+
+
+def identify_rascal_course(plant, v: float = 20.0) -> tuple[np.ndarray, float, float]:
+    """(k1..k4, rms course fit error [rad], rms error of the C.1 values [rad]) from the
+    plant's course response to course_sequence at speed v [m/s]."""
+    from control.fixedwing.model import FixedWingParams
+
+    resid = _course_residual(plant, v)
     p0 = FixedWingParams()
     k0 = np.array([p0.k1, p0.k2, p0.k3, p0.k4])
-
-    def resid(k):
-        return _course_sim(k, u, np.zeros(2), dt)[1:, 0] - chi
-
     sol = least_squares(resid, k0)
     rms0 = float(np.sqrt(np.mean(resid(k0) ** 2)))
     return sol.x, float(np.sqrt(np.mean(sol.fun ** 2))), rms0
+
+
+def course_fit_rms(plant, k, v: float = 20.0) -> float:
+    """rms course error [rad] of the model with constants k against the plant's response."""
+    return float(np.sqrt(np.mean(_course_residual(plant, v)(k) ** 2)))
 
 
 def rascal_jsbsim_params():
