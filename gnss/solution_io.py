@@ -221,6 +221,12 @@ def nmea_rmc(sol: Solution, talker: str = "GP") -> str:
                  f"{'E' if lon >= 0 else 'W'},{spd:.3f},{crs:.1f},{date},,,{mode}")
 
 
+def nmea_hdt(heading_deg: float | None, talker: str = "GP") -> str:
+    """NMEA HDT: true heading [deg]; an empty field when there is none."""
+    h = "" if heading_deg is None or not math.isfinite(heading_deg) else f"{heading_deg % 360.0:.3f}"
+    return _nmea(f"{talker}HDT,{h},T")
+
+
 # --- tables ------------------------------------------------------------------------------
 DATAFRAME_COLUMNS = ["time", "week", "tow", "status", "quality", "ns", "x", "y", "z", "lat_deg",
                      "lon_deg", "height_m", "sdn", "sde", "sdu", "vx", "vy", "vz", "clock_m",

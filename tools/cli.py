@@ -6,6 +6,7 @@ import argparse
 import sys
 
 from . import cmd_convert, cmd_demo, cmd_info, cmd_post, cmd_report, cmd_sim
+from .live import cli as cmd_live  # registration only: the session loads when it runs
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -14,7 +15,7 @@ def build_parser() -> argparse.ArgumentParser:
         description="GNSS relative positioning and cooperative landing on moving platforms.")
     sub = p.add_subparsers(dest="command", metavar="COMMAND")
     sub.required = True
-    for mod in (cmd_demo, cmd_sim, cmd_info, cmd_convert, cmd_post, cmd_report):
+    for mod in (cmd_demo, cmd_sim, cmd_info, cmd_convert, cmd_post, cmd_live, cmd_report):
         mod.register(sub)
     return p
 

@@ -124,6 +124,13 @@ def _summary(name: str, sols, n_epochs: int, written: int) -> None:
         print(f"  unsolved: {n} x {r}", file=sys.stderr)
 
 
+def spp_header_lines(opts) -> list[str]:
+    """The .pos header lines describing SppOptions (shared with ``coopland live``)."""
+    return [f"systems   : {opts.systems}", f"elev mask : {opts.elev_mask_deg:g} deg",
+            f"iono      : {opts.iono}", "tropo     : saastamoinen",
+            "smoothing : " + ("hatch (carrier-smoothed code)" if opts.smoothing else "off")]
+
+
 def _run_rtk(args) -> int:
     from gnss.time import parse_time_hint
 
@@ -195,10 +202,7 @@ def run(args) -> int:
         writer = PosWriter(out, pos_format, args.time_format, comment_failures=True,
                            program=f"coopland post --mode {args.mode}",
                            inputs=[args.log] + ([args.base] if args.base else []) + navs,
-                           extra=[f"systems   : {systems}", f"elev mask : {args.elev_mask:g} deg",
-                                  f"iono      : {args.iono}", "tropo     : saastamoinen",
-                                  "smoothing : " + ("hatch (carrier-smoothed code)"
-                                                    if opts.smoothing else "off")])
+                           extra=spp_header_lines(opts))
         writer.write_header(epochs[0].time, epochs[-1].time)
         for s in out_sols:
             writer.write(s)

@@ -141,10 +141,22 @@ def write_rtk_pos(path, sols, opt, enu: bool = False, inputs=(), time_format: st
     """RTKLIB .pos of the solutions: ECEF-derived llh, or the ENU baseline (``enu``); epochs
     without a relative vector are written as ``%`` comments with the reason. ``notes``:
     further header lines."""
-    from gnss.solution import Q_NONE
     from gnss.solution_io import PosWriter
 
     fmt = "enu" if enu else "llh"
+    with open(path, "w") as out:
+        w = PosWriter(out, fmt, time_format, comment_failures=True,
+                      program=f"coopland post --mode {opt.mode}", inputs=list(inputs),
+                      extra=rtk_header_lines(opt) + list(notes))
+        good = [s for s in sols if s.ok]
+        w.write_header(good[0].time if good else None, good[-1].time if good else None)
+        for s in sols:
+            w.write(relative_or_none(s) if enu else s)
+    return w.written
+
+
+def rtk_header_lines(opt) -> list[str]:
+    """The .pos header lines describing the RTK options (shared with ``coopland live``)."""
     extra = [f"pos mode  : {opt.mode}", f"ar mode   : {opt.ar} (ratio {opt.ratio:g})",
              f"systems   : {opt.systems}, {opt.frequencies} frequencies",
              f"elev mask : {opt.elev_mask_deg:g} deg", f"max age   : {opt.max_age_s:g} s"]
@@ -152,19 +164,18 @@ def write_rtk_pos(path, sols, opt, enu: bool = False, inputs=(), time_format: st
         extra.append(f"baseline  : {opt.baseline_length_m:g} m constraint")
     if opt.antex_path is not None:
         extra.append(f"antex     : {opt.antex_path}")
-    extra.extend(notes)
-    with open(path, "w") as out:
-        w = PosWriter(out, fmt, time_format, comment_failures=True,
-                      program=f"coopland post --mode {opt.mode}", inputs=list(inputs),
-                      extra=extra)
-        good = [s for s in sols if s.ok]
-        w.write_header(good[0].time if good else None, good[-1].time if good else None)
-        for s in sols:
-            if enu and s.ok and s.base_pos is None:
-                s = dataclasses.replace(s, status=Q_NONE,
-                                        reason=f"no relative vector ({s.reason or 'no base'})")
-            w.write(s)
-    return w.written
+    return extra
+
+
+def relative_or_none(s):
+    """For ENU-baseline output: a solution without a relative vector (single, no base)
+    becomes status none with the reason, as an ENU line needs a reference."""
+    from gnss.solution import Q_NONE
+
+    if s.ok and s.base_pos is None:
+        return dataclasses.replace(s, status=Q_NONE,
+                                   reason=f"no relative vector ({s.reason or 'no base'})")
+    return s
 
 
 def main(argv=None) -> int:

@@ -1,0 +1,152 @@
+"""``coopland live``: RTK / moving-baseline / single positioning from live streams.
+
+Registration is light (argparse and the SPEC grammar); the session, the decoders and the
+solver are imported only when the command runs.
+"""
+
+from __future__ import annotations
+
+import argparse
+import signal
+import sys
+
+from ..post_rtk import RTK_MODES, add_rtk_args
+from .spec import forms_text
+
+EPILOG = f"""input SPECs (--rover, --base):
+{forms_text(False)}
+
+output SPECs (--out, repeatable; FORMAT pos = RTKLIB .pos lines, nmea = GGA+RMC(+HDT),
+json = one object per line):
+{forms_text(True)}
+
+examples:
+  coopland live --rover serial:/dev/ttyACM0:115200 \\
+      --base ntrip://user:pass@caster.example:2101/MOUNT?gga=10 --out file:rover.pos
+  coopland live --rover file:rover.rtcm3?speed=10 --base file:base.rtcm3?speed=10 \\
+      --out json+udp://127.0.0.1:5600 --log-raw raw/
+"""
+
+
+def register(sub) -> None:
+    p = sub.add_parser(
+        "live", help="real-time positioning from serial / TCP / NTRIP / file streams",
+        description="Live RTK, moving-baseline or single positioning: rover (and base) "
+                    "streams in, solutions out each epoch. Same solver, options and TOML "
+                    "keys as `coopland post`.",
+        epilog=EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--rover", required=True, metavar="SPEC", help="rover input stream")
+    p.add_argument("--base", metavar="SPEC",
+                   help="base (reference / moving base) input stream; without it: single")
+    p.add_argument("--mode", choices=["single", *RTK_MODES], default=None,
+                   help="single (default without --base), kinematic (default with --base), "
+                        "static, moving-base")
+    p.add_argument("--out", action="append", default=[], metavar="SPEC",
+                   help="solution output (repeatable; default: stdout .pos lines)")
+    p.add_argument("--log-raw", metavar="DIR",
+                   help="write every input's bytes to DIR/<stream>_<UTC start>.raw, a new "
+                        "file each UTC hour, before decoding")
+    p.add_argument("--max-retries", type=int, default=None, metavar="N",
+                   help="give a stream up after N failed reconnection attempts in a row "
+                        "(backoff 1, 2, 4 ... 30 s; default: retry forever)")
+    p.add_argument("--base-wait", type=float, default=0.5, metavar="S",
+                   help="longest wait [s] of a rover epoch for the base epoch of its time "
+                        "before it is solved with older base data (default 0.5)")
+    p.add_argument("--nav", action="append", default=[], metavar="FILE",
+                   help="broadcast ephemerides to start with (RINEX nav or any log); "
+                        "repeatable")
+    p.add_argument("--systems", default="G,R,E,C,J",
+                   help="constellations, comma separated from G,R,E,C,J (default all)")
+    p.add_argument("--elev-mask", type=float, default=None, metavar="DEG",
+                   help="elevation mask [deg] (default 10 single, 15 RTK)")
+    p.add_argument("--time-hint", metavar="YYYY-MM-DD",
+                   help="date of RTCM MSM streams (MSM carries no week number)")
+    p.add_argument("--time-format", choices=["tow", "ymd"], default="tow",
+                   help=".pos time column: GPS week + TOW (default) or date and time")
+    p.add_argument("--quiet", action="store_true", help="no status line on stderr")
+    add_rtk_args(p, mode=False)
+    p.set_defaults(func=run)
+
+
+def _session(args):
+    from gnss.time import parse_time_hint
+
+    from ..cmd_post import _systems
+    from ..post_rtk import rtk_options
+    from .session import LiveSession
+    from .spec import parse_input, parse_output
+
+    rover = parse_input(args.rover)
+    base = parse_input(args.base) if args.base else None
+    outs = [parse_output(o) for o in (args.out or ["stdout"])]
+    systems = _systems(args.systems)
+    mode = args.mode or ("kinematic" if base else "single")
+    if mode != "single" and base is None:
+        raise ValueError(f"--mode {mode} needs --base SPEC (the reference receiver's stream)")
+    if mode == "single" and base is not None:
+        raise ValueError("--mode single takes no --base (drop --base, or pick an RTK mode)")
+    args.mode = mode
+    hint = parse_time_hint(args.time_hint) if args.time_hint else None
+    opts = spp = None
+    if mode == "single":
+        from gnss.spp import SppOptions
+
+        spp = SppOptions(systems=systems, elev_mask_deg=10.0 if args.elev_mask is None
+                         else args.elev_mask)
+    else:
+        opts = rtk_options(args)
+    return LiveSession(rover, base, opts, outs, base_wait_s=args.base_wait,
+                       max_retries=args.max_retries, log_raw=args.log_raw, time_hint=hint,
+                       nav=args.nav, spp_options=spp, enu=bool(args.enu),
+                       time_format=args.time_format)
+
+
+def run(args) -> int:
+    import logging
+
+    log = logging.getLogger("coopland.live")
+    if not log.handlers:
+        h = logging.StreamHandler(sys.stderr)
+        h.setFormatter(logging.Formatter("coopland live: %(message)s"))
+        log.addHandler(h)
+        log.setLevel(logging.INFO)
+        log.propagate = False
+    session = _session(args)
+    stopped = []
+
+    def on_signal(signum, _frame):
+        stopped.append(signum)
+        session.stop()
+
+    old = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
+    tty = sys.stderr.isatty()
+    try:
+        session.start()
+        while not session.wait(1.0):
+            if not args.quiet:
+                line = session.status().line()
+                sys.stderr.write(("\r\033[K" + line) if tty else line + "\n")
+                sys.stderr.flush()
+    finally:
+        session.close()
+        for s, h in old.items():
+            signal.signal(s, h)
+    st = session.status(window_s=float("inf"))
+    if tty and not args.quiet:
+        sys.stderr.write("\n")
+    counts = ", ".join(f"{k} {st.counts[k]}" for k in ("fix", "float", "dgps", "single",
+                                                       "none") if st.counts.get(k))
+    lat = session.latencies_s()
+    from .status import latency_stats
+
+    p50, pmax = latency_stats(lat)
+    print(f"coopland live: {st.epochs} epochs ({counts or 'none solved'}); latency "
+          f"p50 {p50:.1f} ms, max {pmax:.1f} ms; rejects {st.rejects} B; reconnects "
+          f"{st.reconnects}" + (f"; base late {st.counts['base_late']}"
+                                if st.counts.get("base_late") else ""), file=sys.stderr)
+    if stopped:
+        return 0
+    if session.error:
+        print(f"coopland live: error: {session.error}", file=sys.stderr)
+        return 2
+    return 0 if st.epochs else 1

@@ -1,0 +1,475 @@
+"""``LiveSession``: rover (+ base) byte streams in, :class:`LiveSolution` s out, in real time.
+
+Threads: one :class:`~tools.live.reader.StreamReader` per input (bytes -> raw log ->
+:class:`gnss.reader.StreamDecoder` -> the inbox) and one engine thread that applies
+navigation data and station records as they arrive, matches each rover epoch with a base
+epoch by post-processing's rule (:mod:`tools.live.matching`), runs the project's incremental
+:class:`gnss.rtk.RtkSolver` (or :class:`gnss.spp.SppSolver` without a base), writes the
+outputs and hands the solution to the callback, the iterator and async iterators. Nothing
+here prints: problems go to the ``coopland.live`` logger and into :meth:`status`.
+
+Objects are taken from each stream in the order they were received. The engine holds a rover
+epoch until its base match is final, and it takes no base object past that point, so a replay
+at ``speed=max`` (never late, only ended) is deterministic and, given the same base position
+and navigation data, equal to ``coopland post``. On live streams base objects are taken as
+they arrive.
+"""
+
+from __future__ import annotations
+
+import collections
+import logging
+import math
+import queue
+import threading
+import time
+from dataclasses import dataclass
+from typing import Callable, Iterable, Iterator
+
+from gnss.ephemeris import EphemerisStore, GlonassEphemeris, KeplerEphemeris, KlobucharParams
+from gnss.ephemeris import UtcParams
+from gnss.events import StationInfo
+from gnss.obs import Epoch
+from gnss.rtk import RtkOptions
+from gnss.solution import Q_NONE, STATUS_NAMES, Solution
+from gnss.time import GPSTime
+
+from .matching import BaseMatcher
+from .pacing import ReplayClock
+from .rawlog import RawLog
+from .reader import Inbox, Item, StreamReader, StreamStats
+from .spec import StreamSpec, parse_input
+from .status import LiveStatus, LiveSolution, latency_stats
+from .transports import Source, make_source
+
+log = logging.getLogger("coopland.live")
+_END = object()
+TICK_S = 0.25
+
+
+@dataclass
+class _Pending:
+    epoch: Epoch
+    mono: float
+    wall: float
+
+
+class LiveSession:
+    """Live relative (or single) positioning of ``rover`` against ``base``.
+
+    ``rover``, ``base``: input SPECs (:mod:`tools.live.spec`), parsed specs or
+    :class:`~tools.live.transports.Source` objects; ``base=None`` is single point
+    positioning. ``options``: :class:`gnss.rtk.RtkOptions` (mode, max_age_s, base_pos ...;
+    the ``coopland post`` options and TOML keys). ``outputs``: output SPECs or
+    :class:`~tools.live.outputs.Output` objects. ``on_solution``: called in the engine thread
+    with every :class:`LiveSolution` (keep it short). ``base_wait_s``: how long a rover epoch
+    waits for its base epoch on a live base before it is solved with the newest base data
+    it has (flagged ``base_late``). ``max_retries``: failed reconnection attempts in a row
+    before a stream is given up (None: never). ``log_raw``: directory of the raw logs.
+    ``time_hint``: date of MSM streams (:func:`gnss.time.parse_time_hint`). ``nav``: files
+    with broadcast ephemerides loaded before the start (RINEX nav or any log).
+    ``spp_options``: :class:`gnss.spp.SppOptions` of single mode. ``queue_size``: solutions
+    kept for the iterator (the oldest are dropped, and counted, when nobody reads).
+
+    Lifecycle: ``start()``, then iterate / wait, ``stop()`` (any thread), ``close()`` (joins
+    and flushes); or ``with LiveSession(...) as s: for sol in s: ...``; or ``run()``.
+    """
+
+    def __init__(self, rover, base=None, options: RtkOptions | None = None,
+                 outputs: Iterable = (), *, on_solution: Callable[[LiveSolution], None] | None
+                 = None, base_wait_s: float = 0.5, max_retries: int | None = None,
+                 log_raw: str | None = None, time_hint: GPSTime | None = None,
+                 nav: Iterable[str] = (), spp_options=None, queue_size: int = 1000,
+                 epoch_timeout_s: float = 1.0, enu: bool = False,
+                 time_format: str = "tow") -> None:
+        if base_wait_s < 0:
+            raise ValueError(f"base_wait_s {base_wait_s!r}: must be >= 0")
+        if max_retries is not None and max_retries < 0:
+            raise ValueError(f"max_retries {max_retries!r}: must be >= 0 or None")
+        self.options = options if options is not None else (RtkOptions() if base else None)
+        self.mode = "single" if base is None else self.options.mode
+        self.base_wait_s = base_wait_s
+        self._specs = {"rover": rover, "base": base}
+        self._roles = ("rover",) if base is None else ("rover", "base")
+        self._stop = threading.Event()
+        self.inbox = Inbox(self._roles)
+        self._sources = self._make_sources()
+        self.max_retries = max_retries
+        self.log_raw = log_raw
+        self.time_hint = time_hint
+        self.epoch_timeout_s = epoch_timeout_s
+        self.nav = EphemerisStore()
+        self._nav_files = list(nav)
+        from .outputs import OutputContext, make_output
+
+        ctx = OutputContext(mode=self.mode, options=self.options, enu=enu,
+                            time_format=time_format,
+                            inputs=[str(s) for s in self._sources.values()])
+        self.outputs = [make_output(o, ctx) for o in outputs]
+        self._listeners: list[Callable] = []
+        if on_solution is not None:
+            self._listeners.append(lambda s: s is not _END and on_solution(s))
+        self._queue: queue.Queue = queue.Queue(maxsize=max(1, queue_size))
+        self._listeners.append(self._enqueue)
+        self._lock = threading.Lock()
+        self._readers: dict[str, StreamReader] = {}
+        self._engine: threading.Thread | None = None
+        self._raw: dict[str, RawLog] = {}
+        self._solver = self._spp = None
+        self._spp_options = spp_options
+        self._matcher = BaseMatcher()
+        self._pending: _Pending | None = None
+        self._base_stalled = False
+        self._last_rover_t = -math.inf
+        self._receivers = {"rover": None, "base": None}
+        self._antenna_names = {"rover": None, "base": None}
+        self._last: LiveSolution | None = None
+        self._lat = collections.deque(maxlen=100000)
+        self._counts: collections.Counter = collections.Counter()
+        self.error = ""
+        self.started = self.finished = False
+
+    # ------------------------------------------------------------------------------------
+    def _make_sources(self) -> dict[str, Source]:
+        specs = {}
+        for role in self._roles:
+            s = self._specs[role]
+            specs[role] = s if isinstance(s, (Source, StreamSpec)) else parse_input(str(s))
+        files = [s for s in specs.values() if isinstance(s, StreamSpec) and s.kind == "file"]
+        clocks: dict[float, ReplayClock] = {}
+        for sp in files:  # replays at one speed share a clock: their epochs keep their offsets
+            n = sum(1 for f in files if f.speed == sp.speed)
+            clocks.setdefault(sp.speed, ReplayClock(sp.speed, n))
+        out = {}
+        for role, s in specs.items():
+            if isinstance(s, Source):
+                out[role] = s
+            else:
+                out[role] = make_source(s, clocks.get(s.speed) if s.kind == "file" else None,
+                                        **({"gga": self._gga} if s.kind == "ntrip" else {}))
+        return out
+
+    def _gga(self) -> str | None:
+        from gnss.solution_io import nmea_gga
+
+        last = self._last
+        return nmea_gga(last.solution) if last is not None and last.solution.ok else None
+
+    # ------------------------------------------------------------------------------------
+    def start(self) -> "LiveSession":
+        """Open the outputs (errors raise here), load ``nav`` files, start the threads."""
+        if self.started:
+            return self
+        from gnss.reader import read_log
+
+        for path in self._nav_files:
+            self.nav.merge(read_log(path, time_hint=self.time_hint).nav)
+        if self.mode == "single":
+            from gnss.spp import SppOptions, SppSolver
+
+            self._spp = SppSolver(self.nav, self._spp_options or SppOptions())
+        else:
+            from gnss.rtk import RtkSolver
+
+            self._solver = RtkSolver(self.options)
+        opened = []
+        try:
+            for o in self.outputs:
+                o.open()
+                opened.append(o)
+        except BaseException:
+            for o in opened:
+                o.close()
+            raise
+        for role, src in self._sources.items():
+            raw = RawLog(self.log_raw, role) if self.log_raw else None
+            if raw is not None:
+                self._raw[role] = raw
+            self._readers[role] = StreamReader(role, src, self.inbox, self._stop,
+                                               self.time_hint, raw, self.max_retries,
+                                               self.epoch_timeout_s)
+        self.started = True
+        self._t_start = time.monotonic()
+        self._engine = threading.Thread(target=self._engine_main, name="live-engine",
+                                        daemon=True)
+        self._engine.start()
+        for r in self._readers.values():
+            r.start()
+        return self
+
+    def stop(self) -> None:
+        """Ask every thread to finish (returns at once; safe from any thread or a signal)."""
+        self._stop.set()
+        with self.inbox.cv:
+            self.inbox.cv.notify_all()
+
+    def wait(self, timeout: float | None = None) -> bool:
+        """Block until the session has finished (the rover stream ended, a stream failed
+        fatally, or stop()); whether it has."""
+        if self._engine is None:
+            return True
+        self._engine.join(timeout)
+        return not self._engine.is_alive()
+
+    def close(self, timeout: float = 10.0) -> None:
+        """Stop, join the threads, flush and close every output and raw log."""
+        self.stop()
+        end = time.monotonic() + timeout
+        for t in [*self._readers.values(), self._engine]:
+            if t is not None and t.is_alive():
+                t.join(max(0.0, end - time.monotonic()))
+        for o in self.outputs:
+            try:
+                o.close()
+            except OSError as e:
+                log.warning("closing %s: %s", o, e)
+        for raw in self._raw.values():
+            raw.close()
+
+    def run(self) -> LiveStatus:
+        """start(), wait for the end, close(); the final status."""
+        self.start()
+        try:
+            self.wait()
+        finally:
+            self.close()
+        return self.status()
+
+    def __enter__(self) -> "LiveSession":
+        return self.start()
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    # ------------------------------------------------------------------------------------
+    def _enqueue(self, item) -> None:
+        while True:
+            try:
+                self._queue.put_nowait(item)
+                return
+            except queue.Full:
+                try:
+                    self._queue.get_nowait()
+                    self._counts["dropped_by_reader"] += 1
+                except queue.Empty:
+                    pass
+
+    def _emit(self, item) -> None:
+        for fn in list(self._listeners):
+            try:
+                fn(item)
+            except Exception:
+                self._counts["callback_errors"] += 1
+                log.exception("solution callback failed")
+
+    def solutions(self, timeout: float | None = None) -> Iterator[LiveSolution]:
+        """The solutions, as they come, until the session ends (``timeout``: longest wait
+        for one [s], then the iterator ends)."""
+        while True:
+            try:
+                item = self._queue.get(timeout=timeout)
+            except queue.Empty:
+                return
+            if item is _END:
+                self._queue.put(_END)  # other iterators end too
+                return
+            yield item
+
+    __iter__ = solutions
+
+    async def asolutions(self):
+        """``async for sol in session.asolutions()``: the solutions in an asyncio loop."""
+        import asyncio
+
+        loop = asyncio.get_running_loop()
+        aq: asyncio.Queue = asyncio.Queue()
+
+        def push(item):
+            loop.call_soon_threadsafe(aq.put_nowait, item)
+
+        with self._lock:
+            self._listeners.append(push)
+            if self.finished:
+                push(_END)
+        try:
+            while True:
+                item = await aq.get()
+                if item is _END:
+                    return
+                yield item
+        finally:
+            with self._lock:
+                if push in self._listeners:
+                    self._listeners.remove(push)
+
+    # ------------------------------------------------------------------------------------
+    def stream_stats(self) -> tuple[StreamStats, ...]:
+        return tuple(r.stats.snapshot() for r in self._readers.values())
+
+    def status(self, window_s: float = 10.0) -> LiveStatus:
+        """A snapshot for the status line: the last solution, latency over the last
+        ``window_s`` seconds, per-stream bytes/rejects/reconnects, counters."""
+        now = time.monotonic()
+        recent = [lat for t, lat in list(self._lat) if now - t <= window_s]
+        p50, pmax = latency_stats(recent)
+        last = self._last
+        return LiveStatus(mode=self.mode, epochs=self._counts["epochs"],
+                          last=last, latency_ms_p50=p50, latency_ms_max=pmax,
+                          streams=self.stream_stats(), counts=dict(self._counts),
+                          running=self.started and not self.finished, error=self.error)
+
+    def latencies_s(self) -> list[float]:
+        """Latency of every solution so far [s]: rover epoch's last byte in -> written."""
+        return [lat for _, lat in list(self._lat)]
+
+    # ------------------------------------------------------------------------------------
+    def _engine_main(self) -> None:
+        try:
+            while True:
+                act = self._next()
+                if act is None:
+                    break
+                kind, payload = act
+                if kind == "solve":
+                    self._solve(*payload)
+                else:
+                    self._apply(kind, payload)
+        except Exception as e:
+            self.error = self.error or f"{type(e).__name__}: {e}"
+            log.exception("live engine failed")
+        finally:
+            for r in self._readers.values():
+                if r.fatal and not self.error:
+                    self.error = r.fatal
+            self.finished = True
+            self._stop.set()
+            for o in self.outputs:
+                try:
+                    o.flush()
+                except OSError:
+                    pass
+            with self._lock:
+                self._emit(_END)
+
+    def _next(self):
+        """The engine's next step under the inbox lock: ("solve", (pending, late)), (role,
+        Item), or None at the end. Waits while nothing can be done."""
+        ib = self.inbox
+        rover_rt = self._sources["rover"].realtime
+        base_src = self._sources.get("base")
+        with ib.cv:
+            while True:
+                if self._stop.is_set():
+                    return None
+                for r in self._readers.values():
+                    if r.fatal:
+                        self.error = r.fatal
+                        return None
+                p = self._pending
+                rq = ib.queues["rover"]
+                bq = ib.queues.get("base")
+                if p is not None:
+                    if base_src is None or self._matcher.final_for(p.epoch.time.seconds):
+                        self._pending = None
+                        return "solve", (p, False)
+                    if bq:
+                        return "base", bq.popleft()
+                    if ib.ended["base"]:
+                        self._pending = None
+                        return "solve", (p, False)
+                    if base_src.realtime:
+                        wait = p.mono + self.base_wait_s - time.monotonic()
+                        if self._base_stalled or wait <= 0:
+                            self._base_stalled = True
+                            self._pending = None
+                            return "solve", (p, True)
+                        ib.cv.wait(min(wait, TICK_S))
+                    else:
+                        ib.cv.wait(TICK_S)
+                    continue
+                if rq:
+                    return "rover", rq.popleft()
+                if bq and (rover_rt or ib.ended["rover"]):
+                    return "base", bq.popleft()
+                if ib.ended["rover"]:
+                    return None
+                ib.cv.wait(TICK_S)
+
+    def _apply(self, role: str, item: Item) -> None:
+        o = item.obj
+        if isinstance(o, Epoch):
+            if role == "base":
+                if self._matcher.add(o):
+                    self._base_stalled = False
+                    self._matcher.prune(self._last_rover_t)
+                else:
+                    self._counts["base_epochs_out_of_order"] += 1
+                return
+            t = o.time.seconds
+            if t <= self._last_rover_t + 1e-9:
+                self._counts["rover_epochs_out_of_order"] += 1
+                return
+            self._last_rover_t = t
+            self._pending = _Pending(o, item.mono, item.wall)
+        elif isinstance(o, (KeplerEphemeris, GlonassEphemeris)):
+            self.nav.add(o)
+        elif isinstance(o, KlobucharParams):
+            if o.source.startswith("BDS"):
+                self.nav.iono_bds = self.nav.iono_bds or o
+            else:
+                self.nav.iono = self.nav.iono or o
+        elif isinstance(o, UtcParams):
+            self.nav.utc = self.nav.utc or o
+        elif isinstance(o, StationInfo):
+            self._station(role, o)
+
+    def _station(self, role: str, st: StationInfo) -> None:
+        sv = self._solver
+        if sv is None:
+            return
+        if role == "base" and st.ecef is not None and self.options.base_pos is None:
+            if sv.base_pos is None or tuple(sv.base_pos) != tuple(st.ecef):
+                sv.set_base_position(st.ecef)
+        if st.receiver and st.receiver.strip():
+            self._receivers[role] = st.receiver
+            sv.glonass.set_receivers(self._receivers["rover"], self._receivers["base"])
+        if st.antenna and st.antenna.strip() and self.options.antex_path is not None:
+            self._antenna_names[role] = st.antenna
+            sv.set_antennas(**{role: st.antenna})
+
+    def _solve(self, p: _Pending, late: bool) -> None:
+        ep = p.epoch
+        base_t = None
+        if self._spp is not None:
+            sol = self._spp.solve(ep)
+        else:
+            b, matched = self._matcher.select(ep.time.seconds)
+            base_t = matched.time if matched is not None else None
+            missing = [w for w, a in self._solver.antennas.items() if a is None] \
+                if self.options.antex_path is not None else []
+            if missing:
+                sol = Solution(time=ep.time, status=Q_NONE, reason="no antenna type yet for "
+                               f"the {' and '.join(missing)} (RTCM 1008/1033) for antex_path")
+            else:
+                sol = self._solver.update(ep, b, self.nav)
+            late = late and (matched is None or ep.time.seconds - matched.time.seconds
+                             > self._matcher.tol)
+        self._counts["epochs"] += 1
+        self._counts[STATUS_NAMES.get(sol.status, str(sol.status))] += 1
+        if late:
+            self._counts["base_late"] += 1
+        ls = LiveSolution(solution=sol, index=self._counts["epochs"] - 1, mode=self.mode,
+                          received_mono=p.mono, received_wall=p.wall,
+                          solved_mono=time.monotonic(), base_time=base_t, base_late=late)
+        for o in self.outputs:
+            try:
+                o.write(ls)
+            except OSError as e:
+                self._counts["output_errors"] += 1
+                log.warning("output %s: %s", o, e)
+        done = time.monotonic()
+        self._lat.append((done, done - p.mono))
+        self._last = ls
+        with self._lock:
+            self._emit(ls)
+
