@@ -43,10 +43,14 @@ class StreamDecoder:
         self.nmea_counts: Counter = Counter()
 
     def feed(self, data: bytes) -> list:
-        out: list = self.rtcm.expire()
+        return list(self.feed_iter(data))
+
+    def feed_iter(self, data: bytes):
+        """:meth:`feed` as a generator: each object as soon as its frame is decoded, so a
+        live reader hands an epoch on before decoding the ephemerides that follow it."""
+        yield from self.rtcm.expire()
         for fr in self.framer.feed(data):
-            out.extend(self._frame(fr))
-        return out
+            yield from self._frame(fr)
 
     def poll(self) -> list:
         """Objects completed by the passing of time alone (epochs whose closing message was

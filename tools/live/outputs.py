@@ -116,7 +116,7 @@ def solution_record(ls: LiveSolution) -> dict:
            "ecef": None, "llh": None, "enu": None, "sd_enu": None, "heading_deg": None}
     if s.ok and np.all(np.isfinite(s.pos)):
         lat, lon, h = s.llh
-        rec["ecef"] = [_num(v) for v in s.pos]
+        rec["ecef"] = [float(v) for v in s.pos]  # full precision: comparable with post
         rec["llh"] = [_num(math.degrees(lat), 9), _num(math.degrees(lon), 9), _num(h)]
         rec["sd_enu"] = [_num(v) for v in s.sd_enu]
         enu = ls.baseline_enu

@@ -15,6 +15,7 @@ import threading
 import time
 from dataclasses import dataclass, field, replace
 
+from gnss.obs import Epoch
 from gnss.reader import StreamDecoder
 
 from .rawlog import RawLog
@@ -23,6 +24,7 @@ from .transports import Source, StreamEnded, StreamFatal, backoff_delays
 log = logging.getLogger("coopland.live")
 READ_TIMEOUT_S = 0.2
 INBOX_MAX = 20000  # objects queued per stream before its reader waits for the session
+YIELD_MAX_S = 0.05  # longest a live reader defers decoding to a running solve
 
 
 @dataclass
@@ -63,6 +65,7 @@ class Inbox:
 
     roles: tuple[str, ...]
     cv: threading.Condition = field(default_factory=threading.Condition)
+    solves: int = 0  # epochs the session has solved (readers wait on it, see YIELD_MAX_S)
     queues: dict = field(default_factory=dict)
     ended: dict = field(default_factory=dict)
 
@@ -77,6 +80,21 @@ class Inbox:
                 self.cv.wait(0.2)
             self.queues[role].extend(items)
             self.cv.notify_all()
+
+    def solved(self) -> None:
+        with self.cv:
+            self.solves += 1
+            self.cv.notify_all()
+
+    def wait_solve(self, after: int, timeout: float) -> None:
+        """Wait until more than ``after`` epochs are solved, at most ``timeout`` s."""
+        end = time.monotonic() + timeout
+        with self.cv:
+            while self.solves <= after:
+                left = end - time.monotonic()
+                if left <= 0:
+                    return
+                self.cv.wait(left)
 
     def end(self, role: str) -> None:
         with self.cv:
@@ -179,9 +197,19 @@ class StreamReader(threading.Thread):
                 self.raw.write(data)
             st.bytes_in += len(data)
             st.last_data = mono
-            objs = self.dec.feed(data)
+            objs: list = []
+            for o in self.dec.feed_iter(data):
+                objs.append(o)
+                if isinstance(o, Epoch):
+                    st.epochs += 1
+                    n = self.inbox.solves
+                    self._push(objs, mono, wall)
+                    objs = []
+                    if self.source.realtime:
+                        # what follows (ephemerides) can wait for the solve this epoch
+                        # allows: decoding them meanwhile would only share the GIL with it
+                        self.inbox.wait_solve(n, YIELD_MAX_S)
             self._count()
-            st.epochs += sum(1 for o in objs if type(o).__name__ == "Epoch")
             self._push(objs, mono, wall)
 
     def _give_up(self, why: str) -> None:

@@ -470,6 +470,7 @@ class LiveSession:
         done = time.monotonic()
         self._lat.append((done, done - p.mono))
         self._last = ls
+        self.inbox.solved()
         with self._lock:
             self._emit(ls)
 

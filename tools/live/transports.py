@@ -230,7 +230,7 @@ class FileSource(Source):
         if not p.is_file():
             raise StreamFatal(f"{self.spec.redacted()}: no such file")
         self.f = open(p, "rb")
-        self._segments = self._cut() if not math.isinf(self.spec.speed) else self._blocks()
+        self._segments = epoch_bursts(self.f) if not math.isinf(self.spec.speed) else self._blocks()
         first = None
         if not math.isinf(self.spec.speed):
             self._pending = next(self._segments, None)
@@ -247,32 +247,6 @@ class FileSource(Source):
         while block := self.f.read(BLOCK):
             yield None, block
 
-    def _cut(self):
-        """(data time, bytes) bursts: each ends where a frame of a later epoch begins."""
-        framer = Framer()
-        buf, buf_start = bytearray(), 0
-        cur, last, days = None, None, 0.0
-        while block := self.f.read(BLOCK):
-            buf += block
-            for fr in framer.feed(block):
-                t = frame_time_of_day(fr)
-                if t is None:
-                    continue
-                if last is not None and t + days < last - DAY / 2:
-                    days += DAY
-                t += days
-                last = t
-                if cur is not None and t <= cur + EPOCH_TOL_S:
-                    continue
-                cut = fr.offset - buf_start
-                if cut > 0:
-                    yield cur, bytes(buf[:cut])
-                    del buf[:cut]
-                    buf_start = fr.offset
-                cur = t
-        if buf:
-            yield cur, bytes(buf)
-
     def read(self, timeout: float) -> bytes | None:
         if self._pending is None:
             self._pending = next(self._segments, None)
@@ -288,6 +262,34 @@ class FileSource(Source):
         if self.f is not None:
             self.f.close()
             self.f = None
+
+
+def epoch_bursts(f):
+    """(data time [s of day, unwrapped] or None, bytes) of a binary file object, cut where a
+    frame of a later epoch begins: every byte once, in order (garbage included)."""
+    framer = Framer()
+    buf, buf_start = bytearray(), 0
+    cur, last, days = None, None, 0.0
+    while block := f.read(BLOCK):
+        buf += block
+        for fr in framer.feed(block):
+            t = frame_time_of_day(fr)
+            if t is None:
+                continue
+            if last is not None and t + days < last - DAY / 2:
+                days += DAY
+            t += days
+            last = t
+            if cur is not None and t <= cur + EPOCH_TOL_S:
+                continue
+            cut = fr.offset - buf_start
+            if cut > 0:
+                yield cur, bytes(buf[:cut])
+                del buf[:cut]
+                buf_start = fr.offset
+            cur = t
+    if buf:
+        yield cur, bytes(buf)
 
 
 def make_source(spec: StreamSpec, clock: ReplayClock | None = None, **kw) -> Source:

@@ -1,0 +1,333 @@
+"""Benchmark of ``coopland live`` against RTKLIB's rtkrcv on the same real-time replay.
+
+Set-up (all on loopback, every process stopped by its PID): the STR24 (rover) and STR17
+(base) logs are replayed at SPEED x real time (default 10: 10 rover epochs per second) by
+two epoch-paced feeders sharing one clock (:mod:`tools.live.pacing`) into two RTKLIB
+``str2str`` casters. Each caster serves its stream as an NTRIP mount (``ntripc://``, read by
+``coopland live``) and as a TCP server (read by ``rtkrcv`` and by a probe): str2str writes
+every chunk to all its outputs in one cycle, so all three readers get the same bytes at the
+same moment. (rtkrcv reads TCP because Debian's rtkrcv 2.4.3 b34 maps its option
+``inpstr-type=ntripcli`` to an FTP stream.)
+
+Peers, in the same run: ``coopland live --mode kinematic`` (subprocess, as a user runs it)
+and ``rtkrcv`` (under faketime at the data's date, since RTKLIB dates MSM from the PC clock;
+the monotonic clock stays real). Both: kinematic, L1+L2, GPS+GLONASS+Galileo+QZSS+BeiDou,
+15 deg mask, fix-and-hold, ratio 3, max age 30 s, broadcast iono/Saastamoinen, the base
+position from the base stream's 1006, solutions to a TCP server read by this script.
+rtkrcv runs GLONASS AR off (its 2.4.3 has no calibration; ours calibrates and fixes
+GLONASS from epoch 25, more work for us) at its default 10 ms server cycle.
+
+Latency, defined the same way for both: from the moment the probe (a plain TCP client of
+the rover caster, decoding with the project's StreamDecoder) has received the rover epoch's
+last byte, to the moment this script receives that epoch's solution line from the peer's
+output socket. It covers the peer's read, decode, base matching (ours waits for the base
+epoch of the same time; rtkrcv takes the base data it has), solve and output write, plus the
+loopback hops. ``latency_ms_p50/p99`` ours, ``rtkrcv_latency_ms_p50/p99`` rtkrcv's, over the
+epochs both output; ``latency_ratio_vs_rtkrcv`` = ours p99 / rtkrcv p99.
+
+``epochs``: rover epochs the probe saw; ``epochs_out``: of them, those our live solution
+stream reported (a .pos line or a "% no solution" line); ``same_as_post``: ``coopland post``
+on the same files (base position from the log, as post reads it) gives the same status and
+position (1e-6 m, from the full-precision JSON output) on every epoch not flagged
+``base_late`` (``base_late_epochs`` counts those; ``coopland live`` gets ``--nav`` with the
+two logs and ``--base-pos`` with the 1006 position, the a-priori information post has from
+the whole files; without them the first epochs differ until the ephemerides and 1006
+arrive). ``cpu_s_per_epoch``: CPU time (user+system) of the coopland live process per
+epoch (``rtkrcv_cpu_s_per_epoch`` likewise). Absolute times move with the machine's load
+(printed as ``load_avg_1min``); the ratio is measured in one run.
+Last stdout line: one JSON object.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import shutil
+import socket
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
+sys.path.insert(0, str(ROOT / "tests"))
+
+from gnss.obs import Epoch  # noqa: E402
+from gnss.reader import StreamDecoder, read_log  # noqa: E402
+from gnss.rtk import RtkOptions, post_process  # noqa: E402
+from live_helpers import Feeder, Proc, free_port, wait_port  # noqa: E402
+from tools.live.pacing import ReplayClock  # noqa: E402
+
+DATA = (ROOT / ".." / "shared" / "data" / "swift-gnss-converters").resolve()
+ROVER = DATA / "week-rollover-STR24.rtcm3"
+BASE = DATA / "week-rollover-STR17.rtcm3"
+LOOP = "127.0.0.1"
+FAKETIME_LIB = "/usr/lib/x86_64-linux-gnu/faketime/libfaketime.so.1"
+
+RTKRCV_CONF = """pos1-posmode=kinematic
+pos1-frequency=l1+2
+pos1-soltype=forward
+pos1-elmask=15
+pos1-dynamics=on
+pos1-ionoopt=brdc
+pos1-tropopt=saas
+pos1-sateph=brdc
+pos1-navsys=61
+pos2-armode=fix-and-hold
+pos2-gloarmode=off
+pos2-arthres=3
+pos2-arlockcnt=0
+pos2-arelmask=15
+pos2-maxage=30
+out-solformat=xyz
+out-timeform=tow
+out-outhead=off
+ant2-postype=rtcm
+misc-timeinterp=off
+misc-svrcycle=10
+misc-navmsgsel=all
+inpstr1-type=tcpcli
+inpstr1-path={rover}
+inpstr1-format=rtcm3
+inpstr2-type=tcpcli
+inpstr2-path={base}
+inpstr2-format=rtcm3
+outstr1-type=tcpsvr
+outstr1-path=:{out}
+outstr1-format=xyz
+"""
+
+
+class LineReader(threading.Thread):
+    """Reads a peer's solution socket; every line with its arrival (monotonic)."""
+
+    def __init__(self, port: int, timeout: float = 10.0) -> None:
+        super().__init__(daemon=True)
+        wait_port(port, timeout)
+        self.sock = socket.create_connection((LOOP, port))
+        self.sock.settimeout(0.2)
+        self.lines: list[tuple[float, str]] = []
+        self.stop = threading.Event()
+
+    def run(self) -> None:
+        buf = b""
+        while not self.stop.is_set():
+            try:
+                data = self.sock.recv(65536)
+            except socket.timeout:
+                continue
+            except OSError:
+                break
+            if not data:
+                break
+            t = time.monotonic()
+            buf += data
+            *lines, buf = buf.split(b"\n")
+            self.lines += [(t, ln.decode("ascii", "replace").strip()) for ln in lines]
+        self.sock.close()
+
+
+class Probe(threading.Thread):
+    """A TCP client of the rover caster: when each rover epoch's last byte arrived."""
+
+    def __init__(self, port: int, time_hint) -> None:
+        super().__init__(daemon=True)
+        wait_port(port)
+        self.sock = socket.create_connection((LOOP, port))
+        self.sock.settimeout(0.2)
+        self.dec = StreamDecoder(time_hint)
+        self.arrival: dict[float, float] = {}
+        self.stop = threading.Event()
+
+    def run(self) -> None:
+        while not self.stop.is_set():
+            try:
+                data = self.sock.recv(65536)
+            except socket.timeout:
+                continue
+            if not data:
+                break
+            t = time.monotonic()
+            for o in self.dec.feed(data):
+                if isinstance(o, Epoch):
+                    self.arrival.setdefault(round(o.time.tow, 1), t)
+        self.sock.close()
+
+
+def caster(feed_port: int, mount: str) -> tuple[Proc, int, int]:
+    ntrip, tcp = free_port(), free_port()
+    p = Proc([shutil.which("str2str"), "-in", f"tcpcli://{LOOP}:{feed_port}",
+              "-out", f"ntripc://:{ntrip}/{mount}:benchmark", "-out", f"tcpsvr://:{tcp}",
+              "-r", "200"])
+    wait_port(ntrip)
+    wait_port(tcp)
+    return p, ntrip, tcp
+
+
+def cpu_s(pid: int) -> float:
+    with open(f"/proc/{pid}/stat") as f:
+        parts = f.read().rsplit(")", 1)[1].split()
+    return (int(parts[11]) + int(parts[12])) / os.sysconf("SC_CLK_TCK")
+
+
+def tow_of(line: str) -> float | None:
+    """TOW of a .pos line ('WEEK TOW ...' or '% WEEK TOW no solution: ...')."""
+    p = line.lstrip("% ").split()
+    if len(p) >= 2:
+        try:
+            int(p[0])
+            return round(float(p[1]), 1)
+        except ValueError:
+            return None
+    return None
+
+
+def pct(v, q):
+    return round(float(np.percentile(v, q)), 2) if len(v) else None
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--speed", type=float, default=10.0)
+    ap.add_argument("--epochs", type=int, default=0, help="stop after N rover epochs (0: all)")
+    args = ap.parse_args()
+    for tool in ("str2str", "rtkrcv", "faketime"):
+        if shutil.which(tool) is None:
+            print(json.dumps({"error": f"{tool} not installed (apt-get install -y rtklib "
+                              "faketime)"}))
+            return 1
+    if not ROVER.exists():
+        print(json.dumps({"error": f"shared data not present: {ROVER}"}))
+        return 1
+    from gnss.time import parse_time_hint
+
+    hint_text = "2018-07-14"
+    hint = parse_time_hint(hint_text)
+    base_log = read_log(BASE, time_hint=hint)
+    base_pos = base_log.station_ecef
+    work = Path(tempfile.mkdtemp(prefix="live-bench-"))
+    procs: list[Proc] = []
+    threads = []
+    clock = ReplayClock(args.speed, 2)
+    fr = Feeder(ROVER, args.speed, clock, port=free_port())
+    fb = Feeder(BASE, args.speed, clock, port=free_port())
+    try:
+        cr, r_ntrip, r_tcp = caster(fr.port, "ROVER")
+        cb, b_ntrip, b_tcp = caster(fb.port, "BASE")
+        procs += [cr, cb]
+        fr.wait_clients(1)
+        fb.wait_clients(1)
+        ours_port, rk_port = free_port(), free_port()
+        live = Proc([sys.executable, "-m", "tools.cli", "live",
+                     "--rover", f"ntrip://{LOOP}:{r_ntrip}/ROVER",
+                     "--base", f"ntrip://{LOOP}:{b_ntrip}/BASE", "--time-hint", hint_text,
+                     "--nav", ROVER, "--nav", BASE, "--base-pos", *map(repr, base_pos),
+                     "--out", f"pos+tcpsrv://{LOOP}:{ours_port}",
+                     "--out", f"json+file:{work / 'live.json'}", "--quiet"],
+                    cwd=ROOT, env=dict(os.environ, PYTHONPATH=str(ROOT)),
+                    stderr=open(work / "live.err", "w"))
+        procs.append(live)
+        (work / "rtk.conf").write_text(RTKRCV_CONF.format(rover=f"{LOOP}:{r_tcp}",
+                                                          base=f"{LOOP}:{b_tcp}", out=rk_port))
+        env = dict(os.environ, FAKETIME="@2018-07-14 23:49:55", LD_PRELOAD=FAKETIME_LIB,
+                   FAKETIME_DONT_FAKE_MONOTONIC="1")
+        rk = Proc([shutil.which("rtkrcv"), "-s", "-p", free_port(), "-o", work / "rtk.conf"],
+                  cwd=work, env=env)
+        procs.append(rk)
+        ours, theirs = LineReader(ours_port, 120.0), LineReader(rk_port)
+        probe = Probe(r_tcp, hint)
+        threads = [ours, theirs, probe]
+        for t in threads:
+            t.start()
+        # both peers connected to both casters before the first byte
+        end = time.monotonic() + 30
+        while time.monotonic() < end and not (live.p.poll() is None and
+                                               (work / "live.json").exists()):
+            time.sleep(0.1)
+        time.sleep(2.0)
+        cpu0 = {p.pid: cpu_s(p.pid) for p in (live, rk)}
+        fr.start()
+        fb.start()
+        n_stop = args.epochs or 10 ** 9
+        while not (fr.done.is_set() and fb.done.is_set()) and len(probe.arrival) < n_stop:
+            time.sleep(0.2)
+        time.sleep(3.0)  # the last solutions
+        cpu1 = {p.pid: cpu_s(p.pid) for p in (live, rk)}
+        live.stop()
+        rk.stop()
+    finally:
+        for t in threads:
+            t.stop.set()
+            if t.ident is not None:
+                t.join(2)
+        fr.close()
+        fb.close()
+        for p in procs:
+            p.stop()
+    arrival = probe.arrival
+    ours_t = {}
+    for t, ln in ours.lines:
+        tow = tow_of(ln) if ln[:1].isdigit() or "no solution" in ln else None
+        if tow is not None and tow in arrival:
+            ours_t.setdefault(tow, t)
+    rk_t = {}
+    for t, ln in theirs.lines:
+        tow = tow_of(ln)
+        if tow is not None and tow in arrival:
+            rk_t.setdefault(tow, t)
+    both = sorted(set(ours_t) & set(rk_t))
+    lat_o = np.array([ours_t[k] - arrival[k] for k in both]) * 1e3
+    lat_r = np.array([rk_t[k] - arrival[k] for k in both]) * 1e3
+    lat_all = np.array([ours_t[k] - arrival[k] for k in ours_t]) * 1e3
+    # same as post: JSON (full precision ECEF) against post_process on the same files
+    recs = [json.loads(x) for x in (work / "live.json").read_text().splitlines() if x]
+    rover_log = read_log(ROVER, time_hint=hint)
+    post = {round(s.time.tow, 1): s for s in post_process(rover_log, base_log, RtkOptions())}
+    same, late, compared = True, 0, 0
+    for r in recs:
+        if r["base_late"]:
+            late += 1
+            continue
+        p = post.get(round(r["tow"], 1))
+        if p is None:
+            continue
+        compared += 1
+        if p.status != r["q"] or (p.ok and (r["ecef"] is None or
+                                            np.max(np.abs(np.array(r["ecef"]) - p.pos)) > 1e-6)):
+            same = False
+    n_ep = len(arrival)
+    out = {
+        "speed": args.speed,
+        "epochs": n_ep,
+        "epochs_out": len(ours_t),
+        "same_as_post": bool(same and compared > 0),
+        "compared_with_post": compared,
+        "base_late_epochs": late,
+        "latency_ms_p50": pct(lat_o, 50),
+        "latency_ms_p99": pct(lat_o, 99),
+        "latency_ms_max": round(float(lat_o.max()), 2) if len(lat_o) else None,
+        "latency_ms_p99_all_epochs": pct(lat_all, 99),
+        "cpu_s_per_epoch": round((cpu1[live.pid] - cpu0[live.pid]) / max(1, len(ours_t)), 5),
+        "rtkrcv_epochs_out": len(rk_t),
+        "rtkrcv_latency_ms_p50": pct(lat_r, 50),
+        "rtkrcv_latency_ms_p99": pct(lat_r, 99),
+        "rtkrcv_cpu_s_per_epoch": round((cpu1[rk.pid] - cpu0[rk.pid]) / max(1, len(rk_t)), 5),
+        "latency_ratio_vs_rtkrcv": (round(float(np.percentile(lat_o, 99) /
+                                                np.percentile(lat_r, 99)), 3)
+                                    if len(lat_o) and len(lat_r) else None),
+        "epochs_compared_with_rtkrcv": len(both),
+        "load_avg_1min": round(os.getloadavg()[0], 2),
+    }
+    shutil.rmtree(work, ignore_errors=True)
+    print(json.dumps(out))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
