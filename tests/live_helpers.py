@@ -256,3 +256,100 @@ class PtyWriter:
         if self.fd is not None:
             os.close(self.fd)
             self.fd = None
+
+
+class ChunkedCaster(threading.Thread):
+    """A minimal NTRIP 2.0 caster (HTTP/1.1, ``Transfer-Encoding: chunked``), for the one
+    protocol feature no caster in Debian speaks: RTKLIB's str2str answers every request in
+    NTRIP 1.0 and pygnssutils' caster sends an unchunked body. Follows RTCM 10410.1: 401
+    without the right Basic credentials, 404 for an unknown mount, the sourcetable on
+    ``GET /``. Data come from :meth:`send` (a Feeder's ``write``); chunks are cut at random
+    sizes so frames straddle chunk boundaries."""
+
+    def __init__(self, mount: str, user: str = "", password: str = "", seed: int = 5) -> None:
+        super().__init__(daemon=True)
+        self.mount, self.user, self.password = mount, user, password
+        self.port = free_port()
+        self.srv = socket.socket()
+        self.srv.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+        self.srv.bind((LOOP, self.port))
+        self.srv.listen(4)
+        self.srv.settimeout(0.1)
+        self.clients: list[socket.socket] = []
+        self.rng = random.Random(seed)
+        self.stop = threading.Event()
+        self.lock = threading.Lock()
+
+    def _answer(self, c: socket.socket) -> None:
+        import base64
+
+        req = b""
+        c.settimeout(2.0)
+        while b"\r\n\r\n" not in req:
+            d = c.recv(4096)
+            if not d:
+                c.close()
+                return
+            req += d
+        lines = req.decode("latin-1").split("\r\n")
+        path = lines[0].split()[1]
+        hdr = {k.strip().lower(): v.strip() for k, _, v in (ln.partition(":") for ln in lines[1:])}
+        head = "Ntrip-Version: Ntrip/2.0\r\nServer: coopland-test-caster\r\n"
+        if path == "/":
+            table = f"STR;{self.mount};test;RTCM 3.2;;2;GPS;;;0;0;test;none;B;N;0;\r\nENDSOURCETABLE\r\n"
+            c.sendall((f"HTTP/1.1 200 OK\r\n{head}Content-Type: gnss/sourcetable\r\n"
+                       f"Content-Length: {len(table)}\r\nConnection: close\r\n\r\n{table}").encode())
+            c.close()
+            return
+        want = "Basic " + base64.b64encode(f"{self.user}:{self.password}".encode()).decode()
+        if self.user and hdr.get("authorization") != want:
+            c.sendall(f"HTTP/1.1 401 Unauthorized\r\n{head}WWW-Authenticate: Basic "
+                      f"realm=\"{path}\"\r\nConnection: close\r\n\r\n".encode())
+            c.close()
+            return
+        if path != "/" + self.mount:
+            c.sendall(f"HTTP/1.1 404 Not Found\r\n{head}Connection: close\r\n\r\n".encode())
+            c.close()
+            return
+        c.sendall(f"HTTP/1.1 200 OK\r\n{head}Content-Type: gnss/data\r\nTransfer-Encoding: "
+                  "chunked\r\nCache-Control: no-store\r\n\r\n".encode())
+        c.settimeout(2.0)
+        with self.lock:
+            self.clients.append(c)
+
+    def run(self) -> None:
+        while not self.stop.is_set():
+            try:
+                c, _ = self.srv.accept()
+            except (socket.timeout, OSError):
+                continue
+            threading.Thread(target=self._answer, args=(c,), daemon=True).start()
+
+    def send(self, data: bytes) -> None:
+        out = b""
+        i = 0
+        while i < len(data):
+            n = self.rng.randint(1, 700)
+            part = data[i:i + n]
+            out += f"{len(part):X}\r\n".encode() + part + b"\r\n"
+            i += n
+        with self.lock:
+            for c in list(self.clients):
+                try:
+                    c.sendall(out)
+                except OSError:
+                    self.clients.remove(c)
+                    c.close()
+
+    def close(self) -> None:
+        self.stop.set()
+        if self.ident is not None:
+            self.join(2)
+        with self.lock:
+            for c in self.clients:
+                try:
+                    c.sendall(b"0\r\n\r\n")
+                except OSError:
+                    pass
+                c.close()
+        self.srv.close()

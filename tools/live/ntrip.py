@@ -166,6 +166,8 @@ class NtripSource(TcpClientSource):
             try:
                 data = self.recv(left)
             except ConnectionError:
+                if b"\r\n" in buf and _looks_textual(buf):  # a status line, then closed
+                    return buf.split(b"\r\n", 1)[0].decode("latin-1").strip(), {}, b""
                 if buf:
                     raise StreamFatal(f"{self.spec.redacted()}: not an NTRIP caster (it "
                                       f"answered {_show(buf)} and closed)") from None
