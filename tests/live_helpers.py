@@ -130,14 +130,13 @@ class Feeder(threading.Thread):
             while not self.stop.is_set():
                 if self.srv is not None:
                     self._accept()
-                pending = self.src._pending
                 try:
                     data = self.src.read(0.05)
                 except StreamEnded:
                     break
                 if data is None:
                     continue
-                t = pending[0] if pending else None
+                t = self.src.last_time
                 if t is not None and t_first is None:
                     t_first = t
                 if self.pause and t is not None and t_first is not None and \

@@ -224,6 +224,7 @@ class FileSource(Source):
         self.f = None
         self._segments = None
         self._pending: tuple[float | None, bytes] | None = None
+        self.last_time: float | None = None
 
     def open(self) -> None:
         p = Path(self.spec.path)
@@ -256,6 +257,7 @@ class FileSource(Source):
         if t is not None and not self.clock.due(t, timeout):
             return None
         self._pending = None
+        self.last_time = t  # data time [s of day] of the burst returned (None: undated)
         return data
 
     def close(self) -> None:
