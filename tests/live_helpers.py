@@ -15,11 +15,14 @@ import threading
 import time
 from pathlib import Path
 
+import numpy as np
+
 from tools.live.pacing import ReplayClock
 from tools.live.spec import parse_input
 from tools.live.transports import FileSource, StreamEnded, epoch_bursts
 
 LOOP = "127.0.0.1"
+ROOT = str(Path(__file__).resolve().parent.parent)
 
 
 def free_port() -> int:
@@ -35,6 +38,20 @@ def need(tool: str) -> str:
     if path is None:
         pytest.skip(f"{tool} not installed (apt-get install -y rtklib socat)")
     return path
+
+
+def assert_same(live, post, tol=1e-6, skip=()):
+    """Epoch for epoch: same time, same status, positions within ``tol`` [m]."""
+    assert len(live) == len(post)
+    bad = []
+    for i, (a, p) in enumerate(zip(live, post)):
+        if i in skip:
+            continue
+        s = a.solution
+        d = float(np.max(np.abs(s.pos - p.pos))) if s.ok and p.ok else 0.0
+        if s.time != p.time or s.status != p.status or s.ok != p.ok or d > tol:
+            bad.append((i, s.status, p.status, d, s.reason, p.reason))
+    assert not bad, f"{len(bad)} epochs differ from post, first: {bad[:3]}"
 
 
 def excerpt(path, seconds: float, out: Path) -> Path:

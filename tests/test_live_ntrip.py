@@ -13,9 +13,8 @@ import time
 import pytest
 
 from gnss.rtk import RtkOptions
-from live_helpers import (STR17, STR17_ECEF, STR24, ChunkedCaster, Feeder, caster, excerpt,
-                          free_port, need, tcp_server)
-from test_live_replay import ROOT, assert_same
+from live_helpers import (ROOT, STR17, STR17_ECEF, STR24, ChunkedCaster, Feeder, assert_same,
+                          caster, excerpt, free_port, need, tcp_server)
 from tools.live import LiveSession
 from tools.live.pacing import ReplayClock
 

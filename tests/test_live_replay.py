@@ -13,27 +13,10 @@ import numpy as np
 import pytest
 
 from gnss.rtk import RtkOptions, post_process
-from live_helpers import (STR17, STR17_ECEF, STR24, Feeder, Proc, excerpt, free_port,
-                          need, tcp_server)
+from live_helpers import (ROOT, STR17, STR17_ECEF, STR24, Feeder, Proc, assert_same, excerpt,
+                          free_port, need, tcp_server)
 from tools.live import LiveSession
 from tools.live.pacing import ReplayClock
-
-ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-
-
-def assert_same(live, post, tol=1e-6, skip=()):
-    """Epoch for epoch: same time, same status, positions within ``tol`` [m]."""
-    assert len(live) == len(post)
-    bad = []
-    for i, (a, p) in enumerate(zip(live, post)):
-        if i in skip:
-            continue
-        s = a.solution
-        d = float(np.max(np.abs(s.pos - p.pos))) if s.ok and p.ok else 0.0
-        if s.time != p.time or s.status != p.status or s.ok != p.ok or d > tol:
-            bad.append((i, s.status, p.status, d, s.reason, p.reason))
-    assert not bad, f"{len(bad)} epochs differ from post, first: {bad[:3]}"
-
 
 @pytest.fixture(scope="module")
 def str_pair():
