@@ -45,7 +45,6 @@ import json
 import os
 import shutil
 import socket
-import subprocess
 import sys
 import tempfile
 import threading
@@ -161,10 +160,12 @@ class Probe(threading.Thread):
 
 
 def caster(feed_port: int, mount: str) -> tuple[Proc, int, int]:
+    # -s 0: no inactivity timeout (str2str drops an input silent for 10 s and the first
+    # burst after its reconnection is lost)
     ntrip, tcp = free_port(), free_port()
     p = Proc([shutil.which("str2str"), "-in", f"tcpcli://{LOOP}:{feed_port}",
               "-out", f"ntripc://:{ntrip}/{mount}:benchmark", "-out", f"tcpsvr://:{tcp}",
-              "-r", "200"])
+              "-r", "200", "-s", "0"])
     wait_port(ntrip)
     wait_port(tcp)
     return p, ntrip, tcp
@@ -229,7 +230,8 @@ def main() -> int:
                      "--base", f"ntrip://{LOOP}:{b_ntrip}/BASE", "--time-hint", hint_text,
                      "--nav", ROVER, "--nav", BASE, "--base-pos", *map(repr, base_pos),
                      "--out", f"pos+tcpsrv://{LOOP}:{ours_port}",
-                     "--out", f"json+file:{work / 'live.json'}", "--quiet"],
+                     "--out", f"json+file:{work / 'live.json'}", "--quiet",
+                     "--log-raw", work / "raw"],
                     cwd=ROOT, env=dict(os.environ, PYTHONPATH=str(ROOT)),
                     stderr=open(work / "live.err", "w"))
         procs.append(live)
@@ -246,11 +248,11 @@ def main() -> int:
         for t in threads:
             t.start()
         # both peers connected to both casters before the first byte
-        end = time.monotonic() + 30
-        while time.monotonic() < end and not (live.p.poll() is None and
-                                               (work / "live.json").exists()):
+        end = time.monotonic() + 120
+        while time.monotonic() < end and live.p.poll() is None and \
+                (work / "live.err").read_text().count(": connected") < 2:
             time.sleep(0.1)
-        time.sleep(2.0)
+        time.sleep(2.0)  # rtkrcv too
         cpu0 = {p.pid: cpu_s(p.pid) for p in (live, rk)}
         fr.start()
         fb.start()
@@ -289,7 +291,7 @@ def main() -> int:
     recs = [json.loads(x) for x in (work / "live.json").read_text().splitlines() if x]
     rover_log = read_log(ROVER, time_hint=hint)
     post = {round(s.time.tow, 1): s for s in post_process(rover_log, base_log, RtkOptions())}
-    same, late, compared = True, 0, 0
+    late, compared, mismatch = 0, 0, []
     for r in recs:
         if r["base_late"]:
             late += 1
@@ -298,16 +300,21 @@ def main() -> int:
         if p is None:
             continue
         compared += 1
-        if p.status != r["q"] or (p.ok and (r["ecef"] is None or
-                                            np.max(np.abs(np.array(r["ecef"]) - p.pos)) > 1e-6)):
-            same = False
+        d = (float(np.max(np.abs(np.array(r["ecef"]) - p.pos)))
+             if p.ok and r["ecef"] is not None else 0.0)
+        if p.status != r["q"] or d > 1e-6 or p.ok != (r["ecef"] is not None):
+            mismatch.append(f"tow {r['tow']}: live {r['status']} post {p.status} d {d:.2g} m")
+    same = not mismatch
     n_ep = len(arrival)
     out = {
         "speed": args.speed,
         "epochs": n_ep,
         "epochs_out": len(ours_t),
+        "epochs_missing": sorted(set(arrival) - set(ours_t))[:5],
         "same_as_post": bool(same and compared > 0),
         "compared_with_post": compared,
+        "post_mismatches": len(mismatch),
+        "first_mismatch": mismatch[0] if mismatch else "",
         "base_late_epochs": late,
         "latency_ms_p50": pct(lat_o, 50),
         "latency_ms_p99": pct(lat_o, 99),
@@ -324,7 +331,10 @@ def main() -> int:
         "epochs_compared_with_rtkrcv": len(both),
         "load_avg_1min": round(os.getloadavg()[0], 2),
     }
-    shutil.rmtree(work, ignore_errors=True)
+    if not os.environ.get("LIVE_BENCH_KEEP"):
+        shutil.rmtree(work, ignore_errors=True)
+    else:
+        out["work_dir"] = str(work)
     print(json.dumps(out))
     return 0
 

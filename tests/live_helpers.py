@@ -216,10 +216,11 @@ def wait_port(port: int, timeout: float = 10.0) -> None:
 
 def caster(feed_port: int, port: int, mount: str, user: str = "", password: str = "",
            relay_back: bool = False) -> Proc:
-    """RTKLIB str2str as an NTRIP caster (ntripc://) of the bytes of a TCP server."""
+    """RTKLIB str2str as an NTRIP caster (ntripc://) of the bytes of a TCP server (``-s 0``:
+    no inactivity timeout, which would drop a quiet input and lose the first burst after)."""
     cred = f"{user}:{password}@" if user else ""
     args = [need("str2str"), "-in", f"tcpcli://{LOOP}:{feed_port}",
-            "-out", f"ntripc://{cred}:{port}/{mount}:coopland test", "-r", "200"]
+            "-out", f"ntripc://{cred}:{port}/{mount}:coopland test", "-r", "200", "-s", "0"]
     if relay_back:
         args += ["-b", "1"]
     p = Proc(args)
@@ -230,7 +231,7 @@ def caster(feed_port: int, port: int, mount: str, user: str = "", password: str 
 def tcp_server(feed_port: int, port: int) -> Proc:
     """RTKLIB str2str as a TCP server (tcpsvr://) of the bytes of a TCP server."""
     p = Proc([need("str2str"), "-in", f"tcpcli://{LOOP}:{feed_port}",
-              "-out", f"tcpsvr://:{port}", "-r", "200"])
+              "-out", f"tcpsvr://:{port}", "-r", "200", "-s", "0"])
     wait_port(port)
     return p
 

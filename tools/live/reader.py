@@ -161,6 +161,8 @@ class StreamReader(threading.Thread):
             if opened_before:
                 st.reconnects += 1
                 log.warning("%s %s: reconnected (%d)", self.role, st.spec, st.reconnects)
+            else:
+                log.info("%s %s: connected", self.role, st.spec)
             opened_before = True
             st.state, st.error, st.failed_attempts = "up", "", 0
             try:

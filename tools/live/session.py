@@ -45,6 +45,7 @@ from .transports import Source, make_source
 log = logging.getLogger("coopland.live")
 _END = object()
 TICK_S = 0.25
+STALL_SILENCE_S = 2.0
 
 
 @dataclass
@@ -119,7 +120,6 @@ class LiveSession:
         self._spp_options = spp_options
         self._matcher = BaseMatcher()
         self._pending: _Pending | None = None
-        self._base_stalled = False
         self._last_rover_t = -math.inf
         self._receivers = {"rover": None, "base": None}
         self._antenna_names = {"rover": None, "base": None}
@@ -378,9 +378,9 @@ class LiveSession:
                         self._pending = None
                         return "solve", (p, False)
                     if base_src.realtime:
-                        wait = p.mono + self.base_wait_s - time.monotonic()
-                        if self._base_stalled or wait <= 0:
-                            self._base_stalled = True
+                        now = time.monotonic()
+                        wait = p.mono + self.base_wait_s - now
+                        if wait <= 0 or self._base_silent(now):
                             self._pending = None
                             return "solve", (p, True)
                         ib.cv.wait(min(wait, TICK_S))
@@ -395,12 +395,19 @@ class LiveSession:
                     return None
                 ib.cv.wait(TICK_S)
 
+    def _base_silent(self, now: float) -> bool:
+        """A base that has sent no byte for STALL_SILENCE_S (at least 4 base_wait) is out:
+        rover epochs stop waiting for it (each would pay base_wait) until it speaks again.
+        A base that is merely slower than the rover is waited for, as post would match."""
+        r = self._readers.get("base")
+        last = r.stats.last_data if r is not None and r.stats.last_data else self._t_start
+        return now - last > max(STALL_SILENCE_S, 4.0 * self.base_wait_s)
+
     def _apply(self, role: str, item: Item) -> None:
         o = item.obj
         if isinstance(o, Epoch):
             if role == "base":
                 if self._matcher.add(o):
-                    self._base_stalled = False
                     self._matcher.prune(self._last_rover_t)
                 else:
                     self._counts["base_epochs_out_of_order"] += 1
