@@ -155,7 +155,7 @@ class Probe(threading.Thread):
             t = time.monotonic()
             for o in self.dec.feed(data):
                 if isinstance(o, Epoch):
-                    self.arrival.setdefault(round(o.time.tow, 1), t)
+                    self.arrival.setdefault(round(o.time.tow, 1) % 604800.0, t)
         self.sock.close()
 
 
@@ -183,7 +183,7 @@ def tow_of(line: str) -> float | None:
     if len(p) >= 2:
         try:
             int(p[0])
-            return round(float(p[1]), 1)
+            return round(float(p[1]), 1) % 604800.0  # "2009 604800.000" is tow 0 of 2010
         except ValueError:
             return None
     return None
@@ -290,13 +290,14 @@ def main() -> int:
     # same as post: JSON (full precision ECEF) against post_process on the same files
     recs = [json.loads(x) for x in (work / "live.json").read_text().splitlines() if x]
     rover_log = read_log(ROVER, time_hint=hint)
-    post = {round(s.time.tow, 1): s for s in post_process(rover_log, base_log, RtkOptions())}
+    post = {round(s.time.tow, 1) % 604800.0: s
+            for s in post_process(rover_log, base_log, RtkOptions())}
     late, compared, mismatch = 0, 0, []
     for r in recs:
         if r["base_late"]:
             late += 1
             continue
-        p = post.get(round(r["tow"], 1))
+        p = post.get(round(r["tow"], 1) % 604800.0)
         if p is None:
             continue
         compared += 1
