@@ -57,8 +57,8 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "tests"))
 
+from gnss.io.reader import StreamDecoder, read_log  # noqa: E402
 from gnss.obs import Epoch  # noqa: E402
-from gnss.reader import StreamDecoder, read_log  # noqa: E402
 from gnss.rtk import RtkOptions, post_process  # noqa: E402
 from live_helpers import Feeder, Proc, free_port, wait_port  # noqa: E402
 from tools.live.pacing import ReplayClock  # noqa: E402

@@ -21,7 +21,7 @@ from tools.live.pacing import ReplayClock
 @pytest.fixture(scope="module")
 def str_pair():
     from conftest import shared_file
-    from gnss.reader import read_log
+    from gnss.io.reader import read_log
 
     r, b = shared_file(STR24), shared_file(STR17)
     rl, bl = read_log(r), read_log(b)
@@ -50,7 +50,7 @@ def test_speed_max_without_priors_differs_only_until_the_base_position(str_pair,
     first 1006 (base epoch 12) it gives single solutions where post, knowing the whole
     file, fixes; from the first fix on every status equals post's, the positions within
     2 mm at first (the filter started from another state) and 2e-5 m 200 epochs later."""
-    from gnss.reader import read_log
+    from gnss.io.reader import read_log
 
     r, b, _ = str_pair
     rx, bx = excerpt(r, 320, tmp_path / "r.rtcm3"), excerpt(b, 320, tmp_path / "b.rtcm3")
@@ -74,7 +74,7 @@ def test_raw_logs_rerun_by_post_give_the_live_solutions(str_pair, tmp_path):
     """Streams through a real TCP server (str2str tcpsvr) at 20x: --log-raw keeps every
     byte (the raw logs equal what was sent), and coopland post on the raw logs gives the
     live solutions epoch for epoch (except epochs whose base really came late)."""
-    from gnss.reader import read_log
+    from gnss.io.reader import read_log
     from gnss.time import parse_time_hint
 
     need("str2str")

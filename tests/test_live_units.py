@@ -152,7 +152,7 @@ def test_raw_log_rotates_each_utc_hour(tmp_path):
 
 
 def test_pacing_peeks_one_time_per_epoch(shared):
-    from gnss.reader import read_log
+    from gnss.io.reader import read_log
     from tools.live.transports import epoch_bursts
 
     path = shared("swift-gnss-converters/week-rollover-STR24.rtcm3")
@@ -168,7 +168,7 @@ def test_pacing_peeks_one_time_per_epoch(shared):
 
 
 def test_json_and_nmea_outputs(tmp_path):
-    from gnss.solution import Q_FIX, Solution
+    from gnss.solution.model import Q_FIX, Solution
     from tools.live.outputs import OutputContext, make_output
     from tools.live.status import LiveSolution
 

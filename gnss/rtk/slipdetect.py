@@ -15,7 +15,7 @@ import statistics
 
 import numpy as np
 
-from .zd import ZdObs, slip_flags
+from gnss.rtk.zd import ZdObs, slip_flags
 
 
 class SlipDetector:

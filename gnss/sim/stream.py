@@ -4,7 +4,7 @@
 into bytes: 1013 (dates the stream) first, 1005 station position every ``station_every_s``
 (base stations only), each tracked satellite's broadcast ephemeris when first seen, when its
 issue changes and every ``ephemeris_every_s``, and MSM7 (or MSM4) observations every epoch.
-The bytes go through :class:`gnss.reader.StreamDecoder` like a real receiver's, which is how
+The bytes go through :class:`gnss.io.reader.StreamDecoder` like a real receiver's, which is how
 the landing simulator puts GNSS in the loop.
 """
 
@@ -14,9 +14,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..rtcm.encode import RtcmEncoder, encode_1013, encode_ephemeris, encode_station
-from .constellation import Constellation
-from .observations import SimEpoch
+from gnss.io.rtcm.encode import RtcmEncoder, encode_1013, encode_ephemeris, encode_station
+from gnss.sim.constellation import Constellation
+from gnss.sim.observations import SimEpoch
 
 
 @dataclass(frozen=True, slots=True)

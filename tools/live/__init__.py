@@ -17,15 +17,15 @@ __all__ = ["LiveSession", "LiveSolution", "LiveStatus", "SpecError", "parse_inpu
 
 def __getattr__(name):
     if name == "LiveSession":
-        from .session import LiveSession
+        from tools.live.session import LiveSession
 
         return LiveSession
     if name in ("LiveSolution", "LiveStatus"):
-        from . import status
+        from tools.live import status
 
         return getattr(status, name)
     if name in ("SpecError", "parse_input", "parse_output"):
-        from . import spec
+        from tools.live import spec
 
         return getattr(spec, name)
     raise AttributeError(name)

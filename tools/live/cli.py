@@ -10,8 +10,8 @@ import argparse
 import signal
 import sys
 
-from ..post_rtk import RTK_MODES, add_rtk_args
-from .spec import forms_text
+from tools.cli.post_rtk import RTK_MODES, add_rtk_args
+from tools.live.spec import forms_text
 
 EPILOG = f"""input SPECs (--rover, --base):
 {forms_text(False)}
@@ -71,10 +71,10 @@ def register(sub) -> None:
 def _session(args):
     from gnss.time import parse_time_hint
 
-    from ..cmd_post import _systems
-    from ..post_rtk import rtk_options
-    from .session import LiveSession
-    from .spec import parse_input, parse_output
+    from tools.cli.post import _systems
+    from tools.cli.post_rtk import rtk_options
+    from tools.live.session import LiveSession
+    from tools.live.spec import parse_input, parse_output
 
     rover = parse_input(args.rover)
     base = parse_input(args.base) if args.base else None
@@ -89,7 +89,7 @@ def _session(args):
     hint = parse_time_hint(args.time_hint) if args.time_hint else None
     opts = spp = None
     if mode == "single":
-        from gnss.spp import SppOptions
+        from gnss.spp.solver import SppOptions
 
         spp = SppOptions(systems=systems, elev_mask_deg=10.0 if args.elev_mask is None
                          else args.elev_mask)
@@ -137,7 +137,7 @@ def run(args) -> int:
     counts = ", ".join(f"{k} {st.counts[k]}" for k in ("fix", "float", "dgps", "single",
                                                        "none") if st.counts.get(k))
     lat = session.latencies_s()
-    from .status import latency_stats
+    from tools.live.status import latency_stats
 
     p50, pmax = latency_stats(lat)
     print(f"coopland live: {st.epochs} epochs ({counts or 'none solved'}); latency "

@@ -20,8 +20,8 @@ import base64
 import time
 from typing import Callable
 
-from .spec import StreamSpec
-from .transports import StreamFatal, TcpClientSource
+from tools.live.spec import StreamSpec
+from tools.live.transports import StreamFatal, TcpClientSource
 
 USER_AGENT = "NTRIP coopland/0.1"
 HEADER_MAX = 16384

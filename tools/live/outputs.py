@@ -3,7 +3,7 @@ stdout, TCP server/client, UDP, serial). Whole lines are written and flushed per
 
 ``pos``: the RTKLIB .pos of ``coopland post`` (same header lines, same columns, epochs
 without a solution as ``%`` comments); a TCP client gets the header when it connects.
-``nmea``: GGA and RMC (:mod:`gnss.solution_io`), plus HDT (base -> rover heading) in
+``nmea``: GGA and RMC (:mod:`gnss.solution.output`), plus HDT (base -> rover heading) in
 moving-base mode. ``json``: one object per line — time, status, position, ENU baseline,
 sigmas, satellites, ratio, age of differential, latency.
 """
@@ -21,8 +21,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .spec import StreamSpec, parse_output
-from .status import LiveSolution
+from tools.live.spec import StreamSpec, parse_output
+from tools.live.status import LiveSolution
 
 
 @dataclass(frozen=True)
@@ -39,16 +39,16 @@ class OutputContext:
 # --- formats ---------------------------------------------------------------------------
 class PosFormat:
     def __init__(self, ctx: OutputContext) -> None:
-        from gnss.solution_io import PosWriter
+        from gnss.solution.output import PosWriter
 
         if ctx.mode == "single":
-            from gnss.spp import SppOptions
+            from gnss.spp.solver import SppOptions
 
-            from ..cmd_post import spp_header_lines
+            from tools.cli.post import spp_header_lines
 
             extra = spp_header_lines(SppOptions())
         else:
-            from ..post_rtk import rtk_header_lines
+            from tools.cli.post_rtk import rtk_header_lines
 
             extra = rtk_header_lines(ctx.options)
         self.enu = ctx.enu and ctx.mode != "single"
@@ -68,7 +68,7 @@ class PosFormat:
     def format(self, ls: LiveSolution) -> str:
         s = ls.solution
         if self.enu:
-            from ..post_rtk import relative_or_none
+            from tools.cli.post_rtk import relative_or_none
 
             s = relative_or_none(s)
         self.writer.write(s)
@@ -82,7 +82,7 @@ class NmeaFormat:
         self.heading = ctx.mode == "moving-base"
 
     def format(self, ls: LiveSolution) -> str:
-        from gnss.solution_io import nmea_gga, nmea_hdt, nmea_rmc
+        from gnss.solution.output import nmea_gga, nmea_hdt, nmea_rmc
 
         s = ls.solution
         out = nmea_gga(s) + "\r\n" + nmea_rmc(s) + "\r\n"

@@ -19,7 +19,7 @@ import struct
 import threading
 import time
 
-from gnss.framing import RTCM3, UBX, Frame
+from gnss.io.framing import RTCM3, UBX, Frame
 
 DAY = 86400.0
 _GLO_UTC_OFFSET = -10800.0 + 18.0  # Moscow time -> GPST (leap seconds since 2017) [s]

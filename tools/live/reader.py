@@ -1,7 +1,7 @@
 """One thread per input: open (reconnecting with backoff), read, log raw, decode, hand over.
 
 Bytes go to the raw log first (nothing received is lost), then through the project's
-incremental :class:`gnss.reader.StreamDecoder`; the decoded objects go to the session's
+incremental :class:`gnss.io.reader.StreamDecoder`; the decoded objects go to the session's
 :class:`Inbox` stamped with the arrival time of the chunk that completed them. A dropped
 peer or a vanished device is retried after 1, 2, 4 ... 30 s (reset once data flows again);
 ``max_retries`` failed attempts in a row end the stream.
@@ -15,11 +15,11 @@ import threading
 import time
 from dataclasses import dataclass, field, replace
 
+from gnss.io.reader import StreamDecoder
 from gnss.obs import Epoch
-from gnss.reader import StreamDecoder
 
-from .rawlog import RawLog
-from .transports import Source, StreamEnded, StreamFatal, backoff_delays
+from tools.live.rawlog import RawLog
+from tools.live.transports import Source, StreamEnded, StreamFatal, backoff_delays
 
 log = logging.getLogger("coopland.live")
 READ_TIMEOUT_S = 0.2

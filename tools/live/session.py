@@ -1,7 +1,7 @@
 """``LiveSession``: rover (+ base) byte streams in, :class:`LiveSolution` s out, in real time.
 
 Threads: one :class:`~tools.live.reader.StreamReader` per input (bytes -> raw log ->
-:class:`gnss.reader.StreamDecoder` -> the inbox) and one engine thread that applies
+:class:`gnss.io.reader.StreamDecoder` -> the inbox) and one engine thread that applies
 navigation data and station records as they arrive, matches each rover epoch with a base
 epoch by post-processing's rule (:mod:`tools.live.matching`), runs the project's incremental
 :class:`gnss.rtk.RtkSolver` (or :class:`gnss.spp.SppSolver` without a base), writes the
@@ -26,21 +26,21 @@ import time
 from dataclasses import dataclass
 from typing import Callable, Iterable, Iterator
 
-from gnss.ephemeris import EphemerisStore, GlonassEphemeris, KeplerEphemeris, KlobucharParams
-from gnss.ephemeris import UtcParams
-from gnss.events import StationInfo
+from gnss.io.events import StationInfo
+from gnss.models.ephemeris import EphemerisStore, GlonassEphemeris, KeplerEphemeris, KlobucharParams
+from gnss.models.ephemeris import UtcParams
 from gnss.obs import Epoch
 from gnss.rtk import RtkOptions
-from gnss.solution import Q_NONE, STATUS_NAMES, Solution
+from gnss.solution.model import Q_NONE, STATUS_NAMES, Solution
 from gnss.time import GPSTime
 
-from .matching import BaseMatcher
-from .pacing import ReplayClock
-from .rawlog import RawLog
-from .reader import Inbox, Item, StreamReader, StreamStats
-from .spec import StreamSpec, parse_input
-from .status import LiveStatus, LiveSolution, latency_stats
-from .transports import Source, make_source
+from tools.live.matching import BaseMatcher
+from tools.live.pacing import ReplayClock
+from tools.live.rawlog import RawLog
+from tools.live.reader import Inbox, Item, StreamReader, StreamStats
+from tools.live.spec import StreamSpec, parse_input
+from tools.live.status import LiveStatus, LiveSolution, latency_stats
+from tools.live.transports import Source, make_source
 
 log = logging.getLogger("coopland.live")
 _END = object()
@@ -101,7 +101,7 @@ class LiveSession:
         self.epoch_timeout_s = epoch_timeout_s
         self.nav = EphemerisStore()
         self._nav_files = list(nav)
-        from .outputs import OutputContext, make_output
+        from tools.live.outputs import OutputContext, make_output
 
         ctx = OutputContext(mode=self.mode, options=self.options, enu=enu,
                             time_format=time_format,
@@ -150,7 +150,7 @@ class LiveSession:
         return out
 
     def _gga(self) -> str | None:
-        from gnss.solution_io import nmea_gga
+        from gnss.solution.output import nmea_gga
 
         last = self._last
         return nmea_gga(last.solution) if last is not None and last.solution.ok else None
@@ -160,12 +160,12 @@ class LiveSession:
         """Open the outputs (errors raise here), load ``nav`` files, start the threads."""
         if self.started:
             return self
-        from gnss.reader import read_log
+        from gnss.io.reader import read_log
 
         for path in self._nav_files:
             self.nav.merge(read_log(path, time_hint=self.time_hint).nav)
         if self.mode == "single":
-            from gnss.spp import SppOptions, SppSolver
+            from gnss.spp.solver import SppOptions, SppSolver
 
             self._spp = SppSolver(self.nav, self._spp_options or SppOptions())
         else:

@@ -7,10 +7,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from gnss.solution import STATUS_NAMES, Solution
+from gnss.solution.model import STATUS_NAMES, Solution
 from gnss.time import GPSTime
 
-from .reader import StreamStats
+from tools.live.reader import StreamStats
 
 
 @dataclass(frozen=True)

@@ -14,10 +14,10 @@ import select
 import socket
 from pathlib import Path
 
-from gnss.framing import Framer
+from gnss.io.framing import Framer
 
-from .pacing import DAY, ReplayClock, frame_time_of_day
-from .spec import StreamSpec
+from tools.live.pacing import DAY, ReplayClock, frame_time_of_day
+from tools.live.spec import StreamSpec
 
 BLOCK = 1 << 16
 EPOCH_TOL_S = 5e-4  # frames whose times differ by less belong to one epoch
@@ -307,7 +307,7 @@ def make_source(spec: StreamSpec, clock: ReplayClock | None = None, **kw) -> Sou
     if spec.kind == "file":
         return FileSource(spec, clock)
     if spec.kind == "ntrip":
-        from .ntrip import NtripSource
+        from tools.live.ntrip import NtripSource
 
         return NtripSource(spec, **kw)
     raise ValueError(f"{spec.redacted()}: not an input")
