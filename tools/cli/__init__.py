@@ -8,6 +8,7 @@ import sys
 
 from tools.cli import (convert as cmd_convert, demo as cmd_demo, info as cmd_info, post as cmd_post,
                        report as cmd_report, sim as cmd_sim)
+from tools.live import cli as cmd_live  # registration only: the session loads when it runs
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -16,7 +17,7 @@ def build_parser() -> argparse.ArgumentParser:
         description="GNSS relative positioning and cooperative landing on moving platforms.")
     sub = p.add_subparsers(dest="command", metavar="COMMAND")
     sub.required = True
-    for mod in (cmd_demo, cmd_sim, cmd_info, cmd_convert, cmd_post, cmd_report):
+    for mod in (cmd_demo, cmd_sim, cmd_info, cmd_convert, cmd_post, cmd_live, cmd_report):
         mod.register(sub)
     return p
 
