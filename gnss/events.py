@@ -21,6 +21,20 @@ class StationInfo:
 
 
 @dataclass(frozen=True, slots=True)
+class ReceiverInfo:
+    """A receiver's description of itself (UBX MON-VER). ``receiver``: the type compared
+    between two logs, made of the module and firmware extensions (``"u-blox NEO-M8P-2 HPG
+    1.40"``), else the software version; ``software``/``hardware`` the raw version strings,
+    ``extensions`` the extension strings."""
+
+    receiver: str
+    software: str = ""
+    hardware: str = ""
+    extensions: tuple[str, ...] = ()
+    source: str = ""
+
+
+@dataclass(frozen=True, slots=True)
 class ReceiverPvt:
     """The receiver's own navigation solution (UBX NAV-PVT): geodetic WGS84 position
     [deg, deg, m ellipsoidal], NED velocity [m/s], fix type (0 none, 2 2-D, 3 3-D, 4 GNSS+DR,

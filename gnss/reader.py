@@ -15,10 +15,11 @@ from pathlib import Path
 from typing import Callable, Iterable
 
 from .ephemeris import EphemerisStore, GlonassEphemeris, KeplerEphemeris, KlobucharParams, UtcParams
-from .events import Problem, ReceiverPvt, RelPosNed, StationInfo
+from .events import Problem, ReceiverInfo, ReceiverPvt, RelPosNed, StationInfo
 from .framing import RTCM3, UBX, Framer, Reject
 from .obs import Epoch
 from .rtcm.decoder import RtcmDecoder
+from .sources import SourceReport, separate
 from .time import GPSTime
 from .ubx import UbxDecoder
 
@@ -101,7 +102,12 @@ def _nmea_type(sentence: bytes) -> str:
 
 @dataclass
 class LogData:
-    """Everything read from one log. Times GPST; positions ECEF [m]."""
+    """Everything read from one log. Times GPST; positions ECEF [m].
+
+    ``epochs`` are those of one observation source, the richest (:mod:`gnss.sources`);
+    ``sources`` reports every source found (the used one first) and ``source_epochs`` holds
+    each source's epochs by name (:meth:`use_source` switches). ``receiver``: the receiver's
+    own description (UBX MON-VER), if the log has one."""
 
     path: str
     format: str
@@ -115,6 +121,31 @@ class LogData:
     rejects: list[Reject] = field(default_factory=list)
     problems: list[Problem] = field(default_factory=list)
     time_hint: GPSTime | None = None
+    sources: list[SourceReport] = field(default_factory=list)
+    source_epochs: dict[str, list[Epoch]] = field(default_factory=dict)
+    receiver: ReceiverInfo | None = None
+
+    @property
+    def source(self) -> SourceReport | None:
+        """The source whose epochs are in ``epochs``."""
+        return next((r for r in self.sources if r.used), None)
+
+    @property
+    def doppler_usable(self) -> bool:
+        """Whether the used source's Doppler agrees with its carrier phase (slip tests may
+        use it); True when unchecked."""
+        src = self.source
+        return src is None or src.doppler.usable
+
+    def use_source(self, name: str) -> None:
+        """Hand on the epochs of source ``name`` (one of ``sources``) instead of the
+        richest; ValueError naming the sources if there is none of that name."""
+        if name not in self.source_epochs:
+            raise ValueError(f"{self.path}: no observation source {name!r} (sources: "
+                             f"{', '.join(r.name for r in self.sources) or 'none'})")
+        self.epochs = self.source_epochs[name]
+        for r in self.sources:
+            r.used = r.name == name
 
     @property
     def rejected_bytes(self) -> int:
@@ -152,6 +183,8 @@ def collect(obj, data: LogData) -> None:
         data.pvt.append(obj)
     elif isinstance(obj, RelPosNed):
         data.relpos.append(obj)
+    elif isinstance(obj, ReceiverInfo):
+        data.receiver = obj
 
 
 _DATE_IN_NAME = re.compile(r"(?<!\d)((?:19|20)\d{2})[-_]?(\d{2})[-_]?(\d{2})(?!\d)")
@@ -191,7 +224,7 @@ def read_log(path: str | os.PathLike, time_hint: GPSTime | None = None,
     if is_rinex(p):
         from .rinex_log import read_rinex_log
 
-        return read_rinex_log(p)
+        return split_sources(read_rinex_log(p))
     hint = time_hint or time_hint_from_name(p)
     data = LogData(str(p), "binary", p.stat().st_size, time_hint=hint)
     dec = StreamDecoder(hint)
@@ -208,6 +241,15 @@ def read_log(path: str | os.PathLike, time_hint: GPSTime | None = None,
     data.problems = dec.problems()
     kinds = {k for k, v in dec.framer.frame_counts.items() if v}
     data.format = "+".join(sorted(kinds)) if kinds else "unknown"
+    return split_sources(data)
+
+
+def split_sources(data: LogData) -> LogData:
+    """Keep one observation source in ``data.epochs`` (:func:`gnss.sources.separate`), fill
+    ``sources``/``source_epochs`` and report several sources and bad Doppler as problems."""
+    used, reports, groups, problems = separate(data.epochs)
+    data.epochs, data.sources, data.source_epochs = used, reports, groups
+    data.problems = problems + data.problems
     return data
 
 

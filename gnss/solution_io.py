@@ -16,7 +16,8 @@ from typing import IO, Iterable, Sequence
 import numpy as np
 
 from .geodesy import covariance_ecef_to_enu, ecef_to_enu, ecef_to_geodetic, enu_rotation
-from .solution import Q_DGPS, Q_FIX, Q_FLOAT, Q_PPP, Q_SBAS, Q_SINGLE, Solution
+from .solution import (Q_DGPS, Q_FIX, Q_FLOAT, Q_PPP, Q_SBAS, Q_SINGLE, STATUS_NAMES,
+                       Solution)
 from .time import GPSTime
 
 POS_FORMATS = ("llh", "xyz", "enu")
@@ -114,19 +115,32 @@ def pos_line(sol: Solution, pos_format: str = "llh", time_format: str = "tow",
     raise ValueError(f"position format {pos_format!r}: expected one of {POS_FORMATS}")
 
 
+def reason_comment(sol: Solution, time_format: str = "tow") -> str:
+    """The ``%`` comment line of a solution that is not fixed: ``% TIME STATUS: REASON``
+    (STATUS float, dgps, single or "no solution"; REASON "category: detail", see
+    :data:`gnss.rtk.fixing.REASONS`). RTKLIB tools skip ``%`` lines, so the data columns stay
+    RTKLIB's."""
+    status = "no solution" if not sol.ok else STATUS_NAMES.get(sol.status, str(sol.status))
+    return f"% {format_time(sol.time, time_format)} {status}: {sol.reason or sol.quality}"
+
+
 class PosWriter:
     """Incremental .pos writer: header on the first solution, one line per solved epoch.
     ``skipped`` counts epochs without a solution (written as ``%`` comments when
-    ``comment_failures``, so nothing is lost silently)."""
+    ``comment_failures``, so nothing is lost silently); ``comment_reasons``: also a comment
+    line (:func:`reason_comment`) after every solved epoch that is not fixed and has a
+    reason."""
 
     def __init__(self, out: IO[str], pos_format: str = "llh", time_format: str = "tow",
-                 ref_pos=None, comment_failures: bool = False, **header_kw):
+                 ref_pos=None, comment_failures: bool = False, comment_reasons: bool = False,
+                 **header_kw):
         if pos_format not in POS_FORMATS:
             raise ValueError(f"position format {pos_format!r}: expected one of {POS_FORMATS}")
         format_time(GPSTime(0, 0.0), time_format)  # validates the time format early
         self.out, self.pos_format, self.time_format = out, pos_format, time_format
         self.ref_pos = ref_pos
         self.comment_failures = comment_failures
+        self.comment_reasons = comment_reasons
         self.header_kw = header_kw
         self.written = self.skipped = 0
         self._header_done = False
@@ -144,10 +158,11 @@ class PosWriter:
         if line is None:
             self.skipped += 1
             if self.comment_failures:
-                self.out.write(f"% {format_time(sol.time, self.time_format)} no solution: "
-                               f"{sol.reason or sol.quality}\n")
+                self.out.write(reason_comment(sol, self.time_format) + "\n")
             return
         self.out.write(line + "\n")
+        if self.comment_reasons and sol.status != Q_FIX and sol.reason:
+            self.out.write(reason_comment(sol, self.time_format) + "\n")
         self.written += 1
 
 

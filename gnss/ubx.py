@@ -1,6 +1,7 @@
 """Stateful u-blox UBX decoder: RXM-RAWX observations, RXM-SFRBX navigation subframes, NAV-PVT
 and NAV-RELPOSNED receiver solutions.
 
+MON-VER (the receiver's type and firmware) becomes a :class:`ReceiverInfo`.
 RXM-RAWX and RXM-SFRBX are unpacked here from their fixed binary layout (u-blox F9 interface
 description) because pyubx2 replaces gnssId/sigId by display names, and the numeric ids are what
 the signal mapping and the subframe decoders need; the tests check our RAWX values against
@@ -17,7 +18,7 @@ from collections import Counter
 import numpy as np
 from pyubx2 import UBXReader
 
-from .events import ReceiverPvt, RelPosNed
+from .events import ReceiverInfo, ReceiverPvt, RelPosNed
 from .obs import LLI_HALF_CYCLE, LLI_SLIP, Epoch, SignalObs, sat_name
 from .slips import LockTracker
 from .time import GPSTime
@@ -83,6 +84,24 @@ def decode_sfrbx(payload: bytes) -> tuple[int, int, int, int, list[int]]:
     return gnss, sv, sig, freq, list(struct.unpack_from(f"<{nwords}I", payload, 8))
 
 
+def decode_mon_ver(payload: bytes) -> ReceiverInfo:
+    """MON-VER payload (30-byte software, 10-byte hardware, 30-byte extension strings) as a
+    :class:`ReceiverInfo`; the type string is "u-blox MOD FWVER" where the extensions name
+    them (``MOD=NEO-M8P-2``, ``FWVER=HPG 1.40``)."""
+    if len(payload) < 40 or (len(payload) - 40) % 30:
+        raise ValueError(f"MON-VER payload {len(payload)} bytes: expected 40 + 30 n")
+
+    def text(b: bytes) -> str:
+        return b.split(b"\0", 1)[0].decode("ascii", "replace").strip()
+
+    sw, hw = text(payload[:30]), text(payload[30:40])
+    ext = tuple(t for t in (text(payload[k:k + 30]) for k in range(40, len(payload), 30)) if t)
+    kv = dict(e.split("=", 1) for e in ext if "=" in e)
+    parts = [kv[k].strip() for k in ("MOD", "FWVER") if kv.get(k, "").strip()]
+    receiver = "u-blox " + (" ".join(parts) if parts else sw)
+    return ReceiverInfo(receiver, sw, hw, ext, "UBX MON-VER")
+
+
 class UbxDecoder:
     """Turns verified UBX frames into Epochs, ephemerides/iono/UTC, ReceiverPvt, RelPosNed."""
 
@@ -98,7 +117,7 @@ class UbxDecoder:
         cls_id = (frame[2], frame[3])
         payload = frame[6:-2]
         name = {(0x02, 0x15): "RXM-RAWX", (0x02, 0x13): "RXM-SFRBX", (0x01, 0x07): "NAV-PVT",
-                (0x01, 0x3C): "NAV-RELPOSNED"}.get(cls_id)
+                (0x01, 0x3C): "NAV-RELPOSNED", (0x0A, 0x04): "MON-VER"}.get(cls_id)
         self.counts[name or f"UBX-{cls_id[0]:02X}-{cls_id[1]:02X}"] += 1
         try:
             if name == "RXM-RAWX":
@@ -109,6 +128,8 @@ class UbxDecoder:
                 return [self._pvt(frame)]
             if name == "NAV-RELPOSNED":
                 return [self._relpos(frame)]
+            if name == "MON-VER":
+                return [decode_mon_ver(payload)]
         except (ValueError, struct.error, AttributeError, TypeError) as exc:
             self.problems.append((offset, f"{name}: {exc}"))
         return []

@@ -185,8 +185,10 @@ def test_cli_reports_what_became_of_glonass(tmp_path, capsys):
                "--glonass-ar", "auto", "--no-progress", "-o", str(out)])
     assert rc == 0
     head = [ln for ln in out.read_text().splitlines() if ln.startswith("% glonass ar")]
-    assert len(head) == 1 and "auto, fixed from epoch" in head[0] and "G1 -0.04" in head[0]
-    assert "GLONASS AR: auto, fixed" in capsys.readouterr().err
+    assert len(head) == 1 and "fixed from epoch" in head[0] and "G1 -0.04" in head[0]
+    # it says why it had to calibrate: the logs' RTCM 1033 name two makes
+    assert "auto (different receiver types (rover TRIMBLE NETR9, base SEPT POLARX5))" in head[0]
+    assert "GLONASS AR: auto (" in capsys.readouterr().err
     assert rtk_options(argparse.Namespace(glonass_ar="off")).glonass_ar == "off"
 
 

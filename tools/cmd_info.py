@@ -50,6 +50,8 @@ def summarise(d: LogData) -> dict:
                       "antenna_height_m": s.antenna_height_m, "antenna": s.antenna,
                       "receiver": s.receiver, "source": s.source} for s in d.stations.values()],
         "receiver_solutions": len(d.pvt),
+        "receiver": d.receiver.receiver if d.receiver else None,
+        "sources": [r.to_dict() for r in d.sources],
         "time_hint": d.time_hint.iso() if d.time_hint else None,
         "rejected_bytes": d.rejected_bytes,
         "rejects": [{"offset": r.offset, "length": r.length, "reason": r.reason}
@@ -82,6 +84,16 @@ def run(args) -> int:
         pos = ("ECEF " + " ".join(f"{x:.4f}" for x in st["ecef_m"])) if st["ecef_m"] else "no position"
         extra = " ".join(x for x in (st["antenna"], st["receiver"]) if x)
         print(f"station {st['id']}: {pos} m {extra} [{st['source']}]")
+    if s["receiver"]:
+        print(f"receiver: {s['receiver']} [{d.receiver.source}]")
+    if len(s["sources"]) > 1 or any(r["doppler"]["verdict"] not in ("ok", "none", "too few")
+                                    for r in s["sources"]):
+        print("observation sources:")
+        for r in s["sources"]:
+            dop = r["doppler"]
+            print(f"  {r['name']:28s} {r['epochs']:7d} epochs  {r['first_epoch']} .. "
+                  f"{r['last_epoch']}  {'USED' if r['used'] else 'not used'}, Doppler "
+                  f"{dop['verdict']} ({dop['agree']}/{dop['checks']} agree with the phase)")
     print(f"rejected: {s['rejected_bytes']} bytes in {len(s['rejects'])} ranges")
     for r in s["rejects"][:args.max_rejects]:
         print(f"  offset {r['offset']:>10d}  {r['length']:>7d} bytes  {r['reason']}")
@@ -92,5 +104,6 @@ def run(args) -> int:
         print(f"problems: {len(s['problems'])}")
         for reason, n in reasons.most_common(args.max_rejects):
             first = next(p["offset"] for p in s["problems"] if p["reason"] == reason)
-            print(f"  {n:6d} x {reason} (first at {first})")
+            # offset -1: a finding about the whole log (sources, Doppler), not one frame
+            print(f"  {n:6d} x {reason}" + (f" (first at {first})" if first >= 0 else ""))
     return 0

@@ -60,6 +60,9 @@ def run(a) -> int:
         if sec["epochs_unmatched"]:
             print(f"warning: {sec['file']}: {sec['epochs_unmatched']} epoch(s) without a truth "
                   "epoch were not evaluated")
+        for status, cats in sec.get("reasons", {}).items():
+            print(f"{sec['file']}: {sum(cats.values())} {status} epoch(s) by reason: "
+                  + ", ".join(f"{k} {v}" for k, v in cats.items()))
     print(f"report written to {Path(a.output) / 'report.html'}")
     return 0
 

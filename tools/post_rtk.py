@@ -54,6 +54,12 @@ def add_rtk_args(parser: argparse.ArgumentParser, mode: bool = True) -> None:
                         "ANT # / TYPE)")
     g.add_argument("--base-antenna", default=None, metavar="NAME",
                    help="base antenna type + radome (default: from the base log)")
+    g.add_argument("--rover-receiver", default=None, metavar="TYPE",
+                   help="rover receiver type, e.g. 'u-blox NEO-M8P-2 HPG 1.40' (default: the "
+                        "log's RTCM 1033, RINEX REC # / TYPE or UBX MON-VER); the same type "
+                        "on both sides lets --glonass-ar auto fix GLONASS at once")
+    g.add_argument("--base-receiver", default=None, metavar="TYPE",
+                   help="base receiver type (default: from the base log)")
 
 
 def rtk_options(args):
@@ -69,7 +75,8 @@ def rtk_options(args):
         kw["base_pos"] = tuple(args.base_pos)
     for name, field in (("ar", "ar"), ("ratio", "ratio"), ("glonass_ar", "glonass_ar"), ("baseline_length", "baseline_length_m"),
                         ("max_age", "max_age_s"), ("atx", "antex_path"),
-                        ("rover_antenna", "rover_antenna"), ("base_antenna", "base_antenna")):
+                        ("rover_antenna", "rover_antenna"), ("base_antenna", "base_antenna"),
+                        ("rover_receiver", "rover_receiver"), ("base_receiver", "base_receiver")):
         v = getattr(args, name, None)
         if v is not None:
             kw[field] = v
@@ -103,13 +110,13 @@ def run_rtk(args, rover_log, base_log) -> list:
         if bar:
             bar.close()
     glo = glonass_note(solver, sols)
+    notes = ([f"glonass ar: {glo}"] if glo else []) + run_notes(solver, rover_log, base_log)
     if getattr(args, "output", None):
         write_rtk_pos(args.output, sols, opt, enu=bool(getattr(args, "enu", False)),
                       inputs=[rover_log.path, base_log.path],
-                      time_format=getattr(args, "time_format", "tow") or "tow",
-                      notes=[f"glonass ar: {glo}"] if glo else [])
-    if glo:
-        print(f"GLONASS AR: {glo}", file=sys.stderr)
+                      time_format=getattr(args, "time_format", "tow") or "tow", notes=notes)
+    for n in notes:
+        print(n.replace("glonass ar:", "GLONASS AR:", 1), file=sys.stderr)
     summary = Counter(s.status for s in sols)
     names = {1: "fix", 2: "float", 4: "dgps", 5: "single", 0: "none"}
     print(f"{getattr(args, 'output', '') or 'rtk'}: {len(sols)} epochs, "
@@ -118,22 +125,49 @@ def run_rtk(args, rover_log, base_log) -> list:
     return sols
 
 
+def run_notes(solver, rover_log, base_log) -> list[str]:
+    """Header/stderr lines about a finished run: the observation source used in each log
+    when it had several, slip tests switched off, and the ambiguity resets per satellite."""
+    out = []
+    for which, log in (("rover", rover_log), ("base", base_log)):
+        src = log.source
+        if len(log.sources) > 1 and src is not None:
+            others = ", ".join(r.name for r in log.sources if not r.used)
+            out.append(f"{which} source: {src.name} ({src.epochs} epochs; not used: {others})")
+    for which, tests in solver.slip_tests_off().items():
+        for test, why in tests.items():
+            out.append(f"slip test : {which} {test} off ({why})")
+    if solver.resets:
+        top = ", ".join(f"{s} {n}" for s, n in solver.resets.most_common(8))
+        more = " ..." if len(solver.resets) > 8 else ""
+        out.append(f"resets    : {sum(solver.resets.values())} ambiguity resets ({top}{more})")
+    if solver.stats.get("code_check_resets"):
+        out.append(f"code check: {solver.stats['code_check_resets']} fixes contradicted by the "
+                   "code, all ambiguities reset")
+    return out
+
+
 def glonass_note(solver, sols) -> str:
     """What became of GLONASS AR in a finished run of ``solver`` (an RtkSolver) that gave
     ``sols``; "" when no solution used a GLONASS satellite."""
     if not any(sat[0] == "R" for s in sols for sat in s.sats):
         return ""
     g, opt = solver.glonass, solver.opt
+    if opt.glonass_ar == "off":
+        return "off"
+    if opt.glonass_ar == "on":
+        return "on, fixed (inter-channel biases taken to cancel)"
+    why = g.receiver_note()
     if not g.on:
-        return ("off" if opt.glonass_ar == "off" else
-                "auto, stayed float (the GLONASS double differences did not show calibratable "
-                "inter-channel biases)")
+        return (f"auto, stayed float: {why}, so the inter-channel biases had to be calibrated "
+                "from the data, and the GLONASS double differences did not allow it")
     if g.icb is None:
-        return f"{opt.glonass_ar}, fixed (inter-channel biases taken to cancel)"
+        return (f"auto, fixed from the start: both receivers are {g.receivers[0]} (inter-"
+                "channel biases cancel)")
     names = {0: "G1", 1: "G2"}
     icb = ", ".join(f"{names.get(k, k)} {v:+.4f}" for k, v in sorted(g.icb.items()))
-    return (f"auto, fixed from epoch {solver.stats.get('glonass_ar_on_epoch', '?')} with the "
-            f"calibrated inter-channel bias difference {icb} cycle per channel")
+    return (f"auto ({why}), fixed from epoch {solver.stats.get('glonass_ar_on_epoch', '?')} "
+            f"with the calibrated inter-channel bias difference {icb} cycle per channel")
 
 
 def write_rtk_pos(path, sols, opt, enu: bool = False, inputs=(), time_format: str = "tow",
@@ -154,7 +188,7 @@ def write_rtk_pos(path, sols, opt, enu: bool = False, inputs=(), time_format: st
         extra.append(f"antex     : {opt.antex_path}")
     extra.extend(notes)
     with open(path, "w") as out:
-        w = PosWriter(out, fmt, time_format, comment_failures=True,
+        w = PosWriter(out, fmt, time_format, comment_failures=True, comment_reasons=True,
                       program=f"coopland post --mode {opt.mode}", inputs=list(inputs),
                       extra=extra)
         good = [s for s in sols if s.ok]

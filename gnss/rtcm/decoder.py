@@ -55,12 +55,14 @@ class RtcmDecoder:
         self.counts: Counter = Counter()
         self.problems: list[Problem] = []
         self.stations: dict[int, StationInfo] = {}
-        self._pending: dict[int, Epoch] = {}
+        # Open epochs by (station, "msm" | "legacy"): a station sending both MSM and legacy
+        # observations is two sources (their phases need not share integers), never merged.
+        self._pending: dict[tuple[int, str], Epoch] = {}
         # Live streams: an epoch whose last MSM (multiple-message bit set) was followed by
         # nothing for epoch_timeout_s of wall time is closed by expire().
         self.epoch_timeout_s = epoch_timeout_s
         self._wall = wall_clock or _time.monotonic
-        self._last_wall: dict[int, float] = {}
+        self._last_wall: dict[tuple[int, str], float] = {}
         self._undated: deque = deque()
         self._locks = LockTracker()
         self._bds_gpst: set[int] = set()
@@ -246,20 +248,20 @@ class RtcmDecoder:
         t = self._msm_time(m, offset)
         if t is None:
             return out
-        ep = self._pending.get(m.station_id)
+        key = (m.station_id, "msm")
+        ep = self._pending.get(key)
         if m.system == "C":
             t = self._bds_time_scale(m.station_id, t, ep)
         if ep is not None and abs(ep.time - t) > 1e-4:
-            out.append(self._pending.pop(m.station_id))
+            out.append(self._pending.pop(key))
             ep = None
         if ep is None:
-            ep = self._pending[m.station_id] = Epoch(t, station_id=m.station_id,
-                                                     source=f"RTCM MSM{m.msm}")
+            ep = self._pending[key] = Epoch(t, station_id=m.station_id, source=f"RTCM MSM{m.msm}")
         self._add_cells(ep, m)
-        self._last_wall[m.station_id] = self._wall()
+        self._last_wall[key] = self._wall()
         self._advance(t)
         if not m.multiple:
-            out.append(self._pending.pop(m.station_id))
+            out.append(self._pending.pop(key))
         return out
 
     def _bds_time_scale(self, sid: int, t: GPSTime, ep: Epoch | None) -> GPSTime:
@@ -364,12 +366,13 @@ class RtcmDecoder:
         else:
             t = resolve_tow(int(msg.DF004) * 1e-3, self.clock)
         sid = int(msg.DF003)
-        ep = self._pending.get(sid)
+        key = (sid, "legacy")
+        ep = self._pending.get(key)
         if ep is not None and abs(ep.time - t) > 1e-4:
-            out.append(self._pending.pop(sid))
+            out.append(self._pending.pop(key))
             ep = None
         if ep is None:
-            ep = self._pending[sid] = Epoch(t, station_id=sid, source=f"RTCM {msg_no}")
+            ep = self._pending[key] = Epoch(t, station_id=sid, source=f"RTCM {msg_no}")
         for sat, fcn, sig, lock_s in legacy.legacy_observations(msg, _wavelength):
             if fcn is not None:
                 self.glo_fcn[sat] = fcn
@@ -380,5 +383,5 @@ class RtcmDecoder:
             ep.add(sat, sig, fcn)
         self._advance(t)
         if not int(msg.DF005):  # synchronous GNSS flag clear: no more messages for this epoch
-            out.append(self._pending.pop(sid))
+            out.append(self._pending.pop(key))
         return out

@@ -87,10 +87,13 @@ def _fine(x: float, lsb: float, width: int) -> tuple[int, bool]:
 
 def encode_msm(epoch: Epoch, system: str, msm: int = 7, station_id: int = 0,
                multiple: bool = False, sats: Sequence[str] | None = None, iods: int = 0,
-               lock_ms: dict | None = None, counts: Counter | None = None) -> bytes:
+               lock_ms: dict | None = None, counts: Counter | None = None,
+               rate_sign: int = 1) -> bytes:
     """One MSM4 or MSM7 frame of ``system`` for the satellites ``sats`` of ``epoch`` (all of
     the system by default; at most 64 cells). ``lock_ms`` maps (sat, code) to the lock time
-    [ms] to send (default: the signal's ``lock_s``). ``counts`` collects invalidated cells."""
+    [ms] to send (default: the signal's ``lock_s``). ``counts`` collects invalidated cells.
+    ``rate_sign`` -1 writes the phase-range rate with the Doppler's sign instead of RTCM's
+    (positive receding): a non-conforming encoder, for testing that readers detect it."""
     if msm not in (4, 7):
         raise ValueError(f"MSM{msm}: only MSM4 and MSM7 are encoded")
     if system not in _MSM_BASE:
@@ -142,7 +145,7 @@ def encode_msm(epoch: Epoch, system: str, msm: int = 7, station_id: int = 0,
             if not math.isfinite(r):
                 r = sig.pr if math.isfinite(sig.pr) else sig.cp * lam
             if not math.isfinite(rr) and math.isfinite(sig.dop) and math.isfinite(lam):
-                rr = -sig.dop * lam
+                rr = -sig.dop * lam * rate_sign
         r_ms = r / RANGE_MS
         rough[s] = round(r_ms * 1024.0) / 1024.0 if math.isfinite(r_ms) and 0 <= r_ms < 255 \
             else math.nan
@@ -186,7 +189,7 @@ def encode_msm(epoch: Epoch, system: str, msm: int = 7, station_id: int = 0,
         cn = sig.cn0
         if msm == 7:
             cnr.append(min(max(int(round(cn * 16.0)), 1), 1023) if math.isfinite(cn) else 0)
-            n, ok = _fine(-sig.dop * lam - rough_rate[s], 1e-4, 15)
+            n, ok = _fine(-sig.dop * lam * rate_sign - rough_rate[s], 1e-4, 15)
             frr.append(n)
         else:
             cnr.append(min(max(int(round(cn)), 1), 63) if math.isfinite(cn) else 0)
@@ -212,9 +215,11 @@ class RtcmEncoder:
     at every LLI slip flag even where the epoch's own lock time does not (RINEX input), so a
     decoder sees each slip. ``counts`` tallies invalidated cells and frames written."""
 
-    def __init__(self, station_id: int = 0, msm: int = 7, systems: str = "GRECJ") -> None:
+    def __init__(self, station_id: int = 0, msm: int = 7, systems: str = "GRECJ",
+                 rate_sign: int = 1) -> None:
         self.station_id = station_id
         self.msm = msm
+        self.rate_sign = rate_sign
         self.systems = systems
         self.counts: Counter = Counter()
         self._slip_at: dict[tuple[str, str], float] = {}
@@ -264,7 +269,7 @@ class RtcmEncoder:
         for g, (sys, names) in enumerate(groups):
             out.append(encode_msm(epoch, sys, self.msm, self.station_id,
                                   multiple=g < len(groups) - 1, sats=names, lock_ms=locks,
-                                  counts=self.counts))
+                                  counts=self.counts, rate_sign=self.rate_sign))
         self.counts["msm_frames"] += len(out)
         return b"".join(out)
 

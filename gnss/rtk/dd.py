@@ -109,3 +109,39 @@ def dd_operator(sd: SingleDiff, usable: np.ndarray, ref: np.ndarray
     D[np.arange(len(rows)), rows] = 1.0
     D[np.arange(len(rows)), ref[sd.group[rows]]] = -1.0
     return D, rows
+
+
+def dd_system(x: np.ndarray, sd: SingleDiff, cols: np.ndarray, use_l: np.ndarray,
+              use_p: np.ndarray):
+    """The epoch's double differences for a filter state ``x`` (baseline first, ambiguities
+    at columns ``cols`` of the SD rows): H, innovations v = z - h(x), covariance R of the
+    phase DDs then the code DDs, and ``m`` describing the blocks: counts ``n_l``/``n_p``,
+    DD rows ``rows_l``/``rows_p``, references ``ref`` per group (``refs`` the used ones), DD
+    operators ``Dl``/``Dp``, the ambiguity part ``Hamb`` of the phase rows, and the phase DD
+    variances ``var_l`` [m^2]."""
+    ref = references(sd, use_l & use_p)
+    Dl, rows_l = dd_operator(sd, use_l, ref)
+    Dp, rows_p = dd_operator(sd, use_p, ref)
+    nx = x.size
+    # Ambiguity part of the phase rows, D (diag(lam) at the SD columns), set directly:
+    # +lam of the satellite, -lam of its group's reference.
+    k = np.arange(len(rows_l))
+    refs_l = ref[sd.group[rows_l]]
+    Hamb = np.zeros((len(rows_l), nx))
+    Hamb[k, cols[rows_l]] = sd.lam[rows_l]
+    Hamb[k, cols[refs_l]] = -sd.lam[refs_l]
+    mlos = -sd.los
+    Hl = Hamb.copy()
+    Hl[:, :3] += Dl @ mlos
+    Hp = np.zeros((len(rows_p), nx))
+    Hp[:, :3] = Dp @ mlos
+    vl = Dl @ sd.sd_l - Hamb @ x
+    vp = Dp @ sd.sd_p
+    nl, npr = len(rows_l), len(rows_p)
+    R = np.zeros((nl + npr, nl + npr))
+    R[:nl, :nl] = (Dl * sd.var_l) @ Dl.T
+    R[nl:, nl:] = (Dp * sd.var_p) @ Dp.T
+    m = {"n_l": nl, "n_p": npr, "rows_l": rows_l, "rows_p": rows_p, "ref": ref,
+         "refs": ref[ref >= 0], "Dl": Dl, "Dp": Dp, "Hamb": Hamb,
+         "var_l": np.diag(R)[:nl].copy()}
+    return np.vstack([Hl, Hp]), np.concatenate([vl, vp]), R, m

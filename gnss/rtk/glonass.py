@@ -76,6 +76,7 @@ class GlonassAr:
         # slot -> c [cycles per channel] once calibrated; None: biases taken to cancel
         self.icb: dict[int, float] | None = None
         self._hist: list[dict[int, float]] = []
+        self.receivers: tuple[str, str] = ("", "")   # as given to set_receivers
 
     def eligible(self, slot: int) -> bool:
         """Whether GLONASS ambiguities of this frequency slot may be fixed."""
@@ -86,10 +87,27 @@ class GlonassAr:
         unknown). "auto": the same known type on both sides (case and spacing ignored)
         switches AR on with the biases taken to cancel, without calibration. Returns
         whether AR is on."""
+        self.receivers = ((rover or "").strip(), (base or "").strip())
         if self.mode == "auto" and not self.on:
-            r, b = (" ".join((x or "").upper().split()) for x in (rover, base))
+            r, b = (" ".join(x.upper().split()) for x in self.receivers)
             self.on = bool(r) and r == b
         return self.on
+
+    def receiver_note(self) -> str:
+        """Why "auto" had to calibrate: which receiver type was missing or different; ''
+        when both are known and the same."""
+        r, b = self.receivers
+        if r and b:
+            same = " ".join(r.upper().split()) == " ".join(b.upper().split())
+            return "" if same else f"different receiver types (rover {r}, base {b})"
+        if not r and not b:
+            missing, known = "rover and base", ""
+        elif not r:
+            missing, known = "rover", f"; base: {b}"
+        else:
+            missing, known = "base", f"; rover: {r}"
+        return (f"{missing} receiver type unknown{known} (the log has no RTCM 1033, RINEX "
+                "REC # / TYPE or UBX MON-VER: name it with --rover-receiver/--base-receiver)")
 
     def offsets(self, T: np.ndarray, cols: np.ndarray, lam: np.ndarray, slot: np.ndarray,
                 is_glo: np.ndarray) -> np.ndarray | None:

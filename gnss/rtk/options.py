@@ -48,12 +48,26 @@ class RtkOptions:
         the channel leaves every GLONASS DD within 0.05 cycle of an integer for 10 epochs;
         :mod:`gnss.rtk.glonass`), then fixed with the bias removed. "on": the biases are taken
         to cancel (same make and firmware; RTKLIB's gloarmode=on). "off": float.
-    min_lock_epochs: epochs an ambiguity must be tracked before it enters AR.
+    min_lock_epochs: epochs an ambiguity must be tracked before it enters AR (RTKLIB's
+        arlockcnt, default 0 as there). ar_elev_mask_deg: RTKLIB's arelmask.
     min_fix_sats: fewest satellites (references included) in an ambiguity set that may be
-        fixed; min_hold_sats: fewest for the fix-and-hold feedback. With 4 satellites a wrong
-        integer set can fit the phases exactly (no redundancy) and holding it is fatal.
-    hold_after: consecutive fixed epochs before fix-and-hold starts feeding back;
-        hold_sigma_cycles: sigma of the hold constraint.
+        fixed (RTKLIB minfixsats, 4 there); min_hold_sats: fewest for the fix-and-hold feedback
+        (minholdsats, 5 there). One more than RTKLIB each: with 4 satellites a wrong integer
+        set can fit the phases exactly (no redundancy) and holding it is fatal.
+    hold_after: consecutive validated fixes before fix-and-hold starts feeding back (RTKLIB's
+        arminfix); hold_sigma_cycles: sigma of the hold constraint.
+    fix_float_sigma: a fix whose position lies beyond this Mahalanobis distance from the
+        float one (3 dof, in the covariance of their difference) is rejected.
+    jump_sigma, jump_min_m: between consecutive fixes the fixed-minus-float offset may move
+        by jump_sigma sigma + jump_min_m [m] at most; after a jump, jump_confirm more fixes
+        must agree before one is output.
+    code_check_sigma, code_check_min_m, code_check_tau_s: the code double differences around
+        the fixed solutions, accumulated with correlation time tau [s]: a correction beyond
+        sigma (chi, 3 dof) and longer than min_m [m] rejects the fix and resets every
+        ambiguity (it also catches a held wrong fix). code_check_sigma 0 disables it.
+    rover_receiver, base_receiver: receiver types (e.g. "u-blox NEO-M8P-2 HPG 1.40") when a
+        log names none (RTCM 1033, RINEX REC # / TYPE, UBX MON-VER) or names it wrongly; used
+        by glonass_ar "auto" (the same type on both sides fixes GLONASS at once).
     max_age_s: largest differential age (rover time - base time) [s] used.
     max_outage_epochs: epochs a satellite may be missing before its ambiguity is dropped.
     slip_gf_m: geometry-free jump [m] taken as a slip; slip_doppler_cycles: phase vs.
@@ -96,6 +110,13 @@ class RtkOptions:
     min_hold_sats: int = 6
     hold_after: int = 5
     hold_sigma_cycles: float = 0.03
+    fix_float_sigma: float = 4.0
+    jump_sigma: float = 4.0
+    jump_min_m: float = 0.05
+    jump_confirm: int = 2
+    code_check_sigma: float = 5.0
+    code_check_min_m: float = 0.5
+    code_check_tau_s: float = 30.0
     max_age_s: float = 30.0
     max_outage_epochs: int = 5
     slip_gf_m: float = 0.05
@@ -110,6 +131,8 @@ class RtkOptions:
     antex_path: str | None = None
     rover_antenna: str | None = None
     base_antenna: str | None = None
+    rover_receiver: str | None = None
+    base_receiver: str | None = None
 
     def __post_init__(self) -> None:
         if self.mode not in MODES:

@@ -33,10 +33,13 @@ def log_antenna(log: LogData) -> str | None:
 
 
 def log_receiver(log: LogData) -> str | None:
-    """The receiver type of a log's station record (RTCM 1033, RINEX REC # / TYPE), or None."""
+    """The receiver type of a log: its station record (RTCM 1033, RINEX REC # / TYPE), else
+    the receiver's own description (UBX MON-VER), else None."""
     for st in log.stations.values():
         if st.receiver and st.receiver.strip():
             return st.receiver
+    if log.receiver is not None and log.receiver.receiver.strip():
+        return log.receiver.receiver
     return None
 
 
@@ -61,7 +64,10 @@ def post_process(rover: LogData, base: LogData, options: RtkOptions = RtkOptions
     ``options.max_age_s``. ``progress(n)`` is called per rover epoch. With
     ``options.antex_path``, antennas the options do not name are taken from the logs'
     station records (:func:`log_antenna`); with ``options.glonass_ar == "auto"`` their
-    receiver types can put GLONASS into AR at once (:meth:`GlonassAr.set_receivers`).
+    receiver types (``options.rover_receiver``/``base_receiver`` first, else
+    :func:`log_receiver`) can put GLONASS into AR at once (:meth:`GlonassAr.set_receivers`).
+    A log whose Doppler disagrees with its phase (:attr:`LogData.doppler_usable`) gets no
+    Doppler slip test.
     """
     if not rover.epochs:
         raise ValueError(f"{rover.path}: no observation epochs")
@@ -80,7 +86,9 @@ def post_process(rover: LogData, base: LogData, options: RtkOptions = RtkOptions
         # Antenna types from the logs (RTCM 1008/1033, RINEX ANT # / TYPE) where the options
         # name none; the solver raises before the first epoch if one is still unknown.
         solver.set_antennas(log_antenna(rover), log_antenna(base))
-    solver.glonass.set_receivers(log_receiver(rover), log_receiver(base))
+    solver.glonass.set_receivers(options.rover_receiver or log_receiver(rover),
+                                 options.base_receiver or log_receiver(base))
+    solver.set_doppler_usable(rover.doppler_usable, base.doppler_usable)
     if options.mode != "moving-base" and options.base_pos is None:
         if base.station_ecef is None:
             raise ValueError(f"{base.path}: no base position (no RTCM 1005/1006 station "

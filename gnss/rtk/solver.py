@@ -5,12 +5,15 @@ Per epoch (RTKLIB rtkpos.c's relpos, written anew and vectorized):
      cached while the same base epoch is reused (age of differential grows);
   2. time update of the baseline (static: none; kinematic: constant velocity or white noise;
      moving-base: as kinematic) and of the ambiguities (tiny random walk);
-  3. slips (LLI, lock time, geometry-free, Doppler) and outages reset/drop single ambiguities,
-     new (satellite, slot) pairs get an ambiguity from phase - code;
+  3. slips (LLI, half-cycle flag, lock time, geometry-free, Doppler; a test that fires on
+     most satellites epoch after epoch is switched off for that receiver) and outages
+     reset/drop single ambiguities, counted per satellite in ``resets``; new (satellite,
+     slot) pairs get an ambiguity from phase - code;
   4. DD phase and code innovations with the D diag(var) D^T covariance; innovation test
      (|v| > k sigma or > max) rejects rows, repeated phase rejection resets the ambiguity;
-  5. Kalman update, then integer resolution (:mod:`gnss.rtk.ar`), validation of the fixed
-     phase residuals, and for fix-and-hold the fixed constraints fed back.
+  5. Kalman update, then integer fixing with its validation and hold (:mod:`gnss.rtk.fixing`).
+Every epoch with a solution gives one: without double differences (too few satellites per
+system, no base data) the rover's SPP, flagged single, with the reason.
 The state is the baseline b = rover - base (ECEF), so RTK (known base) and moving-base
 (base = its own SPP each epoch) share every line; the solution is rover = base + b.
 """
@@ -19,6 +22,7 @@ from __future__ import annotations
 
 import math
 import statistics
+from collections import Counter
 
 import numpy as np
 
@@ -28,12 +32,12 @@ from ..geodesy import ecef_to_geodetic, enu_rotation
 from ..obs import CLIGHT, Epoch
 from ..solution import Q_FIX, Q_FLOAT, Q_NONE, Solution
 from ..spp import SppOptions, SppSolver
-from .ar import ArOutcome, dd_ambiguity_map, resolve_state
-from .dd import SingleDiff, dd_operator, match, references
+from .dd import SingleDiff, dd_system, match
+from .fixing import Fixer
 from .glonass import GlonassAr
 from .options import RtkOptions
 from .slipdetect import SlipDetector
-from .state import AmbInfo, FilterState, process_noise_cv
+from .state import AmbInfo, FilterState, length_constraint, process_noise_cv
 from .zd import ZdObs, build_zd, build_zd_many, model, slip_flags
 
 VAR_POS_INIT = 30.0 ** 2     # [m^2] position from SPP
@@ -68,9 +72,9 @@ class RtkSolver:
         self._base_model = None
         self._base_slips: set = set()
         self._rover_slips: set = set()
+        self._reset_keys: set = set()   # ambiguities reset by slips or rejections, not re-made
         self._base_sol: Solution | None = None
         self._t_prev: float | None = None
-        self._nfix = 0
         # GLONASS AR: on or not, calibrated inter-channel biases; glonass.set_receivers(rover,
         # base) with the logs' receiver types (RTCM 1033 / RINEX) lets "auto" skip calibration
         self.glonass = GlonassAr(options.glonass_ar)
@@ -83,7 +87,10 @@ class RtkSolver:
                     self._antennas[which] = atx.find(name)
         self.stats = {"epochs": 0, "fixed": 0, "float": 0, "single": 0, "none": 0,
                       "rejected_rows": 0, "amb_resets": 0, "slips": 0, "hold_updates": 0,
-                      "fix_rejected_validation": 0, "length_updates": 0, "restarts": 0}
+                      "fix_rejected_validation": 0, "length_updates": 0, "restarts": 0,
+                      "code_check_resets": 0}
+        self.resets: Counter = Counter()   # satellite -> ambiguity resets (slips, rejections)
+        self.fixer = Fixer(options, self.glonass, self.stats)
 
     # ------------------------------------------------------------------------------------
     def set_antennas(self, rover: str | None = None, base: str | None = None) -> None:
@@ -109,6 +116,32 @@ class RtkSolver:
                 raise ValueError(f"antex_path {self.opt.antex_path}: no antenna type for the "
                                  f"{' and '.join(missing)} (give {missing[0]}_antenna, or "
                                  "logs with RTCM 1008/1033 or a RINEX ANT # / TYPE)")
+
+    def set_doppler_usable(self, rover: bool = True, base: bool = True) -> None:
+        """Whether each receiver's Doppler agrees with its phase (``LogData.doppler_usable``):
+        a receiver whose Doppler does not gets no Doppler slip test."""
+        for ok, det in ((rover, self._slip_r), (base, self._slip_b)):
+            if not ok:
+                det.disable("doppler", "the log's Doppler disagrees with its carrier phase")
+
+    def slip_tests_off(self) -> dict[str, dict[str, str]]:
+        """Slip tests switched off per receiver ("rover"/"base"): test -> why."""
+        return {w: dict(d.disabled) for w, d in (("rover", self._slip_r), ("base", self._slip_b))
+                if d.disabled}
+
+    def _restart(self, pos_ecef: np.ndarray) -> None:
+        self.st.init_position(pos_ecef - self._base_xyz, VAR_POS_INIT)
+        self.fixer.restart()
+        self._reset_keys.clear()
+
+    def _drop(self, keys, counter: str) -> None:
+        """Reset (remove) ambiguities, counted in ``stats[counter]`` and per satellite."""
+        keys = [k for k in keys if k in self.st.amb]
+        if keys:
+            self._reset_keys.update(keys)
+            self.stats[counter] += len(keys)
+            self.resets.update(k[0] for k in keys)
+            self.st.remove_ambiguities(keys)
 
     def set_base_position(self, ecef) -> None:
         """Known base antenna position ECEF [m] (RTK modes); ignored in moving-base mode."""
@@ -144,11 +177,11 @@ class RtkSolver:
             sol = self._spp("base", nav, base_epoch)
             self._base_sol = sol
             if not sol.ok:
-                return f"no base SPP: {sol.reason}"
+                return f"no base: no base SPP ({sol.reason})"
             pos = sol.pos
         else:
             if self.base_pos is None:
-                return "no base position (give options.base_pos or RTCM 1005/1006)"
+                return "no base: no base position (give options.base_pos or RTCM 1005/1006)"
             pos = self.base_pos
         self._base_xyz = np.array(pos, float)
         self._base_model = model(self._base_zd, self._base_xyz, self.opt.tropo,
@@ -166,12 +199,12 @@ class RtkSolver:
         if base is not None and base is not self._base_epoch:
             why = self._set_base(base, nav)
         elif self._base_epoch is None:
-            why = "no base observations yet"
+            why = "no base: no base observations yet"
         age = rover.time - self._base_epoch.time if self._base_epoch is not None else math.inf
         if not why and self._base_model is None:
-            why = "base epoch unusable"
+            why = "no base: base epoch unusable"
         if not why and abs(age) > opt.max_age_s:
-            why = f"age of differential {age:.1f} s > {opt.max_age_s:g} s"
+            why = f"no base: age of differential {age:.1f} s > {opt.max_age_s:g} s"
         rz = build_zd(rover, nav, opt.systems, opt.frequencies, self._base_zd)
         # Slips seen while no differential solution is possible still count later.
         self._rover_slips |= self._slip_r.detect(rz)
@@ -182,19 +215,16 @@ class RtkSolver:
                 self._t_prev is not None and abs(t - self._t_prev) > MAX_GAP_S):
             sol = self._spp("rover", nav, rover)
             if not sol.ok:
-                return self._fail(rover, f"no rover SPP to start from: {sol.reason}", age)
-            self.st.init_position(sol.pos - self._base_xyz, VAR_POS_INIT)
-            self._nfix = 0
+                return self._fail(rover, f"spp: no rover SPP to start the filter from "
+                                         f"({sol.reason})", age)
+            self._restart(sol.pos)
         else:
             self._predict(t - self._t_prev)
         self._t_prev = t
         for info in self.st.info.values():
             info.outage += 1
         # Slips of either receiver reset that ambiguity only.
-        slipped = (self._rover_slips | self._base_slips) & set(self.st.amb)
-        if slipped:
-            self.stats["slips"] += len(slipped)
-            self.st.remove_ambiguities(slipped)
+        self._drop((self._rover_slips | self._base_slips) & set(self.st.amb), "slips")
         self._base_slips = set()
         self._rover_slips = set()
         return self._measure(rover, rz, age, nav)
@@ -234,7 +264,8 @@ class RtkSolver:
         sd = match(rz, rm, bz, bm, math.radians(opt.elev_mask_deg), opt.phase_sigma_a_m,
                    opt.phase_sigma_b_m, opt.code_phase_ratio, opt.qzss_as_gps)
         if sd.n < 2:
-            return self._fail(rover, f"{sd.n} signals common to rover and base", age)
+            return self._single(rover, nav, f"satellites: {sd.n} signals common to rover and "
+                                            "base above the mask", age)
         keys = sd.keys()
         _, r_half = slip_flags(rz)
         _, b_half = slip_flags(bz)
@@ -248,7 +279,8 @@ class RtkSolver:
                 info = None
             if info is None:
                 n0 = (sd.sd_l[i] - sd.sd_p[i]) / sd.lam[i]
-                info = AmbInfo(codes, sd.lam[i])
+                info = AmbInfo(codes, sd.lam[i], after_slip=k in self._reset_keys)
+                self._reset_keys.discard(k)
                 st.add_ambiguity(k, n0, opt.amb_init_sigma_cycles ** 2, info)
             info.half_cycle = half[i]
         cols = np.array([st.amb[k] for k in keys], int)
@@ -256,20 +288,20 @@ class RtkSolver:
         use_p = np.ones(sd.n, bool)
         self._xlin = st.x[:3].copy()
         for attempt in range(8):
-            H, v, R, m = self._dd_system(sd, cols, use_l, use_p)
+            H, v, R, m = dd_system(st.x, sd, cols, use_l, use_p)
+            self._last_ref = m["ref"]
             if len(v) == 0:
-                return self._fail(rover, "no double differences (one satellite per group)", age)
+                return self._single(rover, nav, "satellites: no double differences (fewer "
+                                                "than two satellites in every system)", age)
             vp = v[m["n_l"]:m["n_l"] + m["n_p"]]
             if attempt == 0 and not restarted and len(vp) >= 3 and \
                     statistics.median(np.abs(vp).tolist()) > opt.max_innovation_m / 3.0:
                 # Most code DDs disagree with the predicted baseline: the filter has lost the
-                # rover (long outage, wrong dynamics). Restart from SPP.
+                # rover (long outage, wrong dynamics). Restart from SPP, or without one from
+                # the prediction with the SPP's uncertainty (the code DDs then place it).
                 sol = self._spp("rover", nav, rover)
-                if not sol.ok:
-                    return self._fail(rover, f"filter lost and no SPP: {sol.reason}", age)
                 self.stats["restarts"] += 1
-                self.st.init_position(sol.pos - self._base_xyz, VAR_POS_INIT)
-                self._nfix = 0
+                self._restart(sol.pos if sol.ok else self._base_xyz + st.x[:3])
                 return self._measure(rover, rz, age, nav, restarted=True)
             S_diag = ((H @ st.P) * H).sum(axis=1) + np.diag(R)
             w = np.abs(v) / np.sqrt(S_diag)
@@ -278,10 +310,11 @@ class RtkSolver:
                 break
             self.stats["rejected_rows"] += 1
             self._reject(sd, keys, m, bad, w, use_l, use_p)
-        self._last_sys = (m, np.diag(R)[:m["n_l"]].copy())
+        m["xlin"] = self._xlin
         st.update(H, v, R)
-        if opt.baseline_length_m is not None:
-            self._length_constraint()
+        if opt.baseline_length_m is not None and \
+                length_constraint(st, opt.baseline_length_m, opt.baseline_sigma_m):
+            self.stats["length_updates"] += 1
         used = np.zeros(sd.n, bool)
         used[m["rows_l"]] = True
         used[m["refs"]] = True
@@ -290,7 +323,7 @@ class RtkSolver:
             info.outage = 0
             info.lock += 1
             info.rejects = 0
-        sol = self._solution(rover, rz, sd, used, age)
+        sol = self._solution(rover, sd, used, m, age)
         # Solution time = reception time: the epoch tag minus the rover clock, which the
         # undifferenced code residuals carry (median over one system: no inter-system bias).
         sys1 = rz.sat.astype("U1")
@@ -303,44 +336,10 @@ class RtkSolver:
                 sol.time = rover.time - dtr
                 sol.clock_m = {sysk: dtr * CLIGHT}
         # Ambiguities rejected on 2 consecutive epochs or missing too long: drop them.
-        drop = [k for k, inf in st.info.items()
-                if inf.rejects >= 2 or inf.outage > opt.max_outage_epochs]
-        if drop:
-            self.stats["amb_resets"] += sum(1 for k in drop if st.info[k].rejects >= 2)
-            st.remove_ambiguities(drop)
+        self._drop([k for k, inf in st.info.items() if inf.rejects >= 2], "amb_resets")
+        st.remove_ambiguities([k for k, inf in st.info.items()
+                               if inf.outage > opt.max_outage_epochs])
         return sol
-
-    def _length_constraint(self) -> None:
-        """Known antenna separation |b| = L as a measurement, by the iterated EKF: |b| is
-        relinearized at each iterate, so a loose float baseline does not bias the update."""
-        st, L0 = self.st, self.opt.baseline_length_m
-        x0, P0 = st.x, st.P
-        # While the baseline is still metres uncertain (first SPP-differenced epochs) the
-        # sphere |b| = L is far from linear over the uncertainty and a tight constraint
-        # would make the float solution over-confident: wait for the phase to converge.
-        if np.trace(P0[:3, :3]) > (0.1 * max(L0, 1.0)) ** 2:
-            return
-        r = self.opt.baseline_sigma_m ** 2
-        xi = x0.copy()
-        for _ in range(5):
-            b = xi[:3]
-            L = float(np.linalg.norm(b))
-            if L < 1e-6:
-                return
-            h = np.zeros(x0.size)
-            h[:3] = b / L
-            Ph = P0 @ h
-            s = float(h @ Ph) + r
-            k = Ph / s
-            x_new = x0 + k * (L0 - L - h @ (x0 - xi))
-            done = np.linalg.norm(x_new[:3] - xi[:3]) < 1e-5
-            xi = x_new
-            if done:
-                break
-        st.x = xi
-        self.stats["length_updates"] += 1
-        P = P0 - np.outer(k, Ph)
-        st.P = 0.5 * (P + P.T)
 
     def _reject(self, sd, keys, m, bad, w, use_l, use_p) -> None:
         """Drop the worst row; when most of a group's DDs fail together, blame its reference
@@ -361,66 +360,23 @@ class RtkSolver:
         if phase:
             self.st.info[keys[i]].rejects += 1
 
-    def _dd_system(self, sd: SingleDiff, cols: np.ndarray, use_l: np.ndarray,
-                   use_p: np.ndarray):
-        """H, innovations v = z - h(x), covariance R of the phase DDs then the code DDs;
-        ``m`` describes the blocks (counts, SD rows)."""
-        st = self.st
-        ref = references(sd, use_l & use_p)
-        self._last_ref = ref
-        Dl, rows_l = dd_operator(sd, use_l, ref)
-        Dp, rows_p = dd_operator(sd, use_p, ref)
-        nx = st.x.size
-        # Ambiguity part of the phase rows, D (diag(lam) at the SD columns), set directly:
-        # +lam of the satellite, -lam of its group's reference.
-        k = np.arange(len(rows_l))
-        refs_l = ref[sd.group[rows_l]]
-        Hamb = np.zeros((len(rows_l), nx))
-        Hamb[k, cols[rows_l]] = sd.lam[rows_l]
-        Hamb[k, cols[refs_l]] = -sd.lam[refs_l]
-        mlos = -sd.los
-        Hl = Hamb.copy()
-        Hl[:, :3] += Dl @ mlos
-        Hp = np.zeros((len(rows_p), nx))
-        Hp[:, :3] = Dp @ mlos
-        vl = Dl @ sd.sd_l - Hamb @ st.x
-        vp = Dp @ sd.sd_p
-        nl, npr = len(rows_l), len(rows_p)
-        ntot = nl + npr
-        R = np.zeros((ntot, ntot))
-        R[:nl, :nl] = (Dl * sd.var_l) @ Dl.T
-        R[nl:nl + npr, nl:nl + npr] = (Dp * sd.var_p) @ Dp.T
-        m = {"n_l": nl, "n_p": npr, "rows_l": rows_l, "rows_p": rows_p,
-             "refs": ref[ref >= 0], "Dl": Dl, "Hamb": Hamb}
-        return np.vstack([Hl, Hp]), np.concatenate([vl, vp]), R, m
-
     # ------------------------------------------------------------------------------------
-    def _solution(self, rover: Epoch, rz: ZdObs, sd: SingleDiff, used: np.ndarray,
+    def _solution(self, rover: Epoch, sd: SingleDiff, used: np.ndarray, m: dict,
                   age: float) -> Solution:
-        opt, st = self.opt, self.st
+        st = self.st
         sol = Solution(time=rover.time, age_s=float(age))
         sol.base_pos = self._base_xyz.copy()
-        out = self._resolve(sd, used) if opt.ar != "off" else None
-        if out is not None and out.fixed:
-            x, P = out.x, out.P
-            sol.status, sol.ratio = Q_FIX, out.ratio
-            sol.quality = f"fix {out.n_fixed}/{out.n_amb}" + (
-                f", ratio >= {out.ratio:g}" if out.ratio_is_lower_bound else "")
-            self._nfix += 1
-            self.stats["fixed"] += 1
-            if opt.ar == "fix-and-hold" and self._nfix >= opt.hold_after and \
-                    self._ar_sats >= opt.min_hold_sats:
-                R = np.eye(len(out.z)) * opt.hold_sigma_cycles ** 2
-                st.update(out.C, out.z - out.C @ st.x, R)
-                self.stats["hold_updates"] += 1
-        else:
+        out = self.fixer.step(st, sd, used, m, rover.time.seconds)
+        sol.status = Q_FIX if out.fixed else Q_FLOAT
+        sol.ratio, sol.quality, sol.reason = out.ratio, out.quality, out.reason
+        x, P = out.x, out.P
+        if out.reset_all:
+            # A fix (and what was held before it) contradicts the code: every ambiguity and
+            # the position go back to the code's uncertainty, so none of it survives.
+            self.stats["code_check_resets"] += 1
+            self._drop(list(st.amb), "amb_resets")
+            self._restart(self._base_xyz + st.x[:3])
             x, P = st.x, st.P
-            sol.status = Q_FLOAT
-            sol.ratio = 0.0 if out is None else out.ratio
-            sol.quality = "float"
-            sol.reason = "" if out is None else out.reason
-            self._nfix = 0
-            self.stats["float"] += 1
         sol.pos = self._base_xyz + x[:3]
         sol.cov = P[:3, :3].copy()
         if st.npos == 6:
@@ -430,52 +386,6 @@ class RtkSolver:
         sol.sats = tuple(sats)
         sol.ns = len(sats)
         return sol
-
-    def _resolve(self, sd: SingleDiff, used: np.ndarray) -> ArOutcome:
-        opt, st = self.opt, self.st
-        el_mask = math.radians(opt.ar_elev_mask_deg)
-        keys = sd.keys()
-        elig = used & (sd.el >= el_mask)
-        for i in np.flatnonzero(elig).tolist():
-            k = keys[i]
-            inf = st.info[k]
-            if inf.half_cycle or inf.lock < opt.min_lock_epochs or \
-                    (k[0][0] == "R" and not self.glonass.eligible(k[1])):
-                elig[i] = False
-        idx = np.flatnonzero(elig)
-        # Groups with a single eligible satellite contribute no DD: do not count them.
-        idx = idx[np.bincount(sd.group[idx], minlength=len(sd.groups))[sd.group[idx]] >= 2]
-        n_sats = len(set(sd.sat[idx].tolist()))
-        self._ar_sats = n_sats
-        if n_sats < opt.min_fix_sats:
-            return ArOutcome(False, st.x, st.P, np.zeros((0, st.x.size)), np.zeros(0), 0, 0,
-                             0.0, 0.0, f"{n_sats} satellites for AR, fewer than "
-                                       f"{opt.min_fix_sats}")
-        cols = np.array([st.amb[keys[i]] for i in idx], int)
-        T, pri = dd_ambiguity_map(cols, sd.group[idx], sd.el[idx], st.x.size)
-        is_glo = sd.sat[idx].astype("U1") == "R"
-        off = self.glonass.offsets(T, cols, sd.lam[idx], sd.slot[idx], is_glo)
-        out = resolve_state(st.x, st.P, T, np.degrees(pri), opt.ratio, opt.ratio_adaptive,
-                            opt.min_fix_ambiguities, opt.min_success, opt.partial_ar, off)
-        if out.fixed and not self._validate(sd, used, out.x):
-            self.stats["fix_rejected_validation"] += 1
-            out = ArOutcome(False, st.x, st.P, out.C[:0], out.z[:0], out.n_amb, 0, out.ratio,
-                            out.success_rate, "fixed phase residuals failed validation")
-        if out.fixed and not self.glonass.on and opt.glonass_ar == "auto" and \
-                self.glonass.test_fixed(sd, used, st, math.radians(opt.ar_elev_mask_deg),
-                                     opt.min_lock_epochs, out.x, out.P):
-            self.stats["glonass_ar_on_epoch"] = self.stats["epochs"]
-        return out
-
-    def _validate(self, sd: SingleDiff, used: np.ndarray, xa: np.ndarray) -> bool:
-        """Fixed-solution phase DD residuals within 4 sigma (RTKLIB valpos), evaluated
-        linearly about the epoch's linearization point with the epoch's DD operator."""
-        m, r_diag = self._last_sys
-        if m["n_l"] == 0:
-            return True
-        Dl = m["Dl"]
-        res = Dl @ sd.sd_l - (Dl @ (-sd.los)) @ (xa[:3] - self._xlin) - m["Hamb"] @ xa
-        return bool(np.all(res ** 2 <= 16.0 * r_diag))
 
     def _single(self, rover: Epoch, nav: EphemerisStore, why: str, age: float) -> Solution:
         sol = self._spp("rover", nav, rover)
@@ -488,6 +398,7 @@ class RtkSolver:
                 sol.base_pos = self.base_pos.copy()
         else:
             self.stats["none"] += 1
+            sol.reason = f"{why}; no rover SPP either ({sol.reason})"
         return sol
 
     def _fail(self, rover: Epoch, why: str, age: float) -> Solution:

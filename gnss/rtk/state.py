@@ -17,8 +17,7 @@ import numpy as np
 class AmbInfo:
     """Book-keeping of one ambiguity state. ``codes`` (rover, base) signal codes it belongs
     to; ``lock`` epochs since (re)initialisation; ``outage`` epochs since last used;
-    ``rejects`` consecutive epochs with the phase rejected; ``fixed_epochs`` consecutive
-    epochs in a validated fix."""
+    ``rejects`` consecutive epochs with the phase rejected; ``half_cycle`` flagged."""
 
     codes: tuple[str, str]
     lam: float
@@ -26,6 +25,7 @@ class AmbInfo:
     outage: int = 0
     rejects: int = 0
     half_cycle: bool = False
+    after_slip: bool = False   # re-created after its predecessor was reset by a slip
 
 
 @dataclass
@@ -86,6 +86,38 @@ class FilterState:
         self.x = self.x + K @ v
         P = self.P - K @ PHt.T
         self.P = 0.5 * (P + P.T)
+
+
+def length_constraint(st: FilterState, length_m: float, sigma_m: float) -> bool:
+    """Known antenna separation |b| = L as a measurement of the baseline of ``st``, by the
+    iterated EKF: |b| is relinearized at each iterate, so a loose float baseline does not bias
+    the update. Skipped (False) while the baseline is still metres uncertain (the first
+    SPP-differenced epochs): the sphere |b| = L is far from linear over that uncertainty and
+    a tight constraint would make the float over-confident; wait for the phase to converge."""
+    x0, P0 = st.x, st.P
+    if np.trace(P0[:3, :3]) > (0.1 * max(length_m, 1.0)) ** 2:
+        return False
+    r = sigma_m ** 2
+    xi = x0.copy()
+    for _ in range(5):
+        b = xi[:3]
+        L = float(np.linalg.norm(b))
+        if L < 1e-6:
+            return False
+        h = np.zeros(x0.size)
+        h[:3] = b / L
+        Ph = P0 @ h
+        s = float(h @ Ph) + r
+        k = Ph / s
+        x_new = x0 + k * (length_m - L - h @ (x0 - xi))
+        done = np.linalg.norm(x_new[:3] - xi[:3]) < 1e-5
+        xi = x_new
+        if done:
+            break
+    st.x = xi
+    P = P0 - np.outer(k, Ph)
+    st.P = 0.5 * (P + P.T)
+    return True
 
 
 def process_noise_cv(dt: float, q_enu: np.ndarray, rot_enu: np.ndarray) -> np.ndarray:

@@ -214,6 +214,9 @@ class ObservationSimulator:
         for j, i in enumerate(vis):
             sat = sats[i]
             t_s = t_true.seconds
+            if em.blockages and st.blocked(t_s, math.degrees(el[i])):
+                st.lose(sat)
+                continue
             if st.in_outage(sat, t_s, dt):
                 continue
             eph = ephs[i]

@@ -36,6 +36,9 @@ class ErrorModel:
     inter-channel phase biases [m per frequency channel number k], added k times to that
     satellite's pseudoranges / carrier phases. They do not cancel in GLONASS double differences
     unless the other receiver has the same (receivers of one make do, different makes differ).
+    ``blockages``: sky blocked for a while, as (start, end [s GPST], elevation [deg]) triples:
+    between start and end every satellite below that elevation is lost (90: a bridge or a
+    tunnel, all of them; 40: a street between buildings); tracking restarts after it.
     """
 
     iono: bool = True
@@ -62,6 +65,7 @@ class ErrorModel:
     isb_m: tuple[tuple[str, float], ...] = ()
     glonass_code_ifb_m: float = 0.0
     glonass_phase_icb_m: float = 0.0
+    blockages: tuple[tuple[float, float, float], ...] = ()
 
     def __post_init__(self) -> None:
         for name in ("iono_scale", "tropo_scale", "clock_bias_noise", "clock_drift_noise",
@@ -80,6 +84,10 @@ class ErrorModel:
         for item in self.isb_m:
             if len(item) != 2 or not isinstance(item[0], str) or not math.isfinite(item[1]):
                 raise ValueError(f"ErrorModel.isb_m item {item!r}: expected (system, metres)")
+        for item in self.blockages:
+            if len(item) != 3 or not all(math.isfinite(v) for v in item) or item[1] < item[0]:
+                raise ValueError(f"ErrorModel.blockages item {item!r}: expected (start s, "
+                                 "end s >= start, elevation deg)")
         if abs(self.clock_bias_s) >= 0.1:
             raise ValueError(f"ErrorModel.clock_bias_s = {self.clock_bias_s!r}: "
                              "a receiver clock beyond 100 ms does not fit RTCM MSM ranges")
@@ -163,6 +171,10 @@ class ReceiverState:
             self._drop(sat)
             return True
         return False
+
+    def blocked(self, t: float, el_deg: float) -> bool:
+        """True if a blockage hides a satellite at elevation ``el_deg`` at true time ``t``."""
+        return any(a <= t < b and el_deg < e for a, b, e in self.errors.blockages)
 
     def _drop(self, sat: str) -> None:
         self.tracks.pop(sat, None)

@@ -97,6 +97,7 @@ def _section(ev: Evaluated) -> dict:
         "duplicate_epochs": s.duplicates,
         "bad_lines": len(s.bad_lines),
         "bad_line_list": [{"line": b.line, "reason": b.reason} for b in s.bad_lines[:MAX_BAD_LINES_LISTED]],
+        "reasons": s.reason_counts(),
         "truth": ev.truth.describe(),
         "precision_only": ev.truth.mode == "mean",
         "stats": ev.stats.to_dict(),

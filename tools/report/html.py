@@ -107,6 +107,9 @@ def _warnings(label: str, s: dict) -> str:
         items.append(f"{s['epochs_unmatched']} epoch(s) have no truth epoch and are not evaluated.")
     if s["duplicate_epochs"]:
         items.append(f"{s['duplicate_epochs']} repeated epoch(s) dropped (first kept).")
+    for status, cats in s.get("reasons", {}).items():
+        items.append(f"{sum(cats.values())} {escape(status)} epoch(s) by reason: "
+                     + ", ".join(f"{escape(k)} {v}" for k, v in cats.items()) + ".")
     if s["precision_only"]:
         items.append("No truth given: errors are about the solution's "
                      f"{escape(s['truth']['label'])} - precision, not accuracy"

@@ -10,6 +10,10 @@ Handled variants (all seen in RTKLIB's ``outsol``):
   (demo5 adds velocity columns on request), otherwise RTKLIB's default order
   sd x6, age, ratio.
 
+Comment lines ``% TIME STATUS: CATEGORY: detail`` (``coopland post`` writes one after every
+epoch that is not fixed, and for every epoch without a solution) are collected as the reasons
+of those epochs; :meth:`PosSolution.reason_counts` counts them per status and category.
+
 Malformed data lines are not fatal: each is recorded as a :class:`BadLine` (line number, reason)
 so a report can say what was skipped. A file with no valid epoch at all raises ValueError.
 """
@@ -33,6 +37,8 @@ STATUS_NAMES = {1: "fix", 2: "float", 3: "sbas", 4: "dgps", 5: "single", 6: "ppp
 _DEFAULT_TAIL = ["sd1", "sd2", "sd3", "sd12", "sd23", "sd31", "age", "ratio"]
 _TIME_LABELS = ("GPST", "UTC", "JST")
 _DATE_RE = re.compile(r"^\d{4}/\d{1,2}/\d{1,2}$")
+_REASON_RE = re.compile(r"^%\s+(\d{4}/\d{1,2}/\d{1,2}\s+[\d:.]+|\d{1,4}\s+[\d.]+)\s+"
+                        r"(float|dgps|single|sbas|ppp|no solution):\s*(.*)$")
 
 
 @dataclass(frozen=True, slots=True)
@@ -72,9 +78,20 @@ class PosSolution:
     bad_lines: list[BadLine] = field(default_factory=list)
     duplicates: int = 0             # epochs dropped because their time repeated an earlier one
     lines_total: int = 0
+    reasons: list[tuple[str, str]] = field(default_factory=list)  # (status, reason) per comment
 
     def __len__(self) -> int:
         return len(self.t)
+
+    def reason_counts(self) -> dict[str, dict[str, int]]:
+        """Epochs per status ("float", "single", "no solution", ...) and reason category (the
+        text before the reason's first colon), most frequent first."""
+        out: dict[str, dict[str, int]] = {}
+        for status, reason in self.reasons:
+            cat = reason.split(":", 1)[0].strip() if ":" in reason else reason.strip()
+            d = out.setdefault(status, {})
+            d[cat or "unknown"] = d.get(cat or "unknown", 0) + 1
+        return {k: dict(sorted(v.items(), key=lambda kv: -kv[1])) for k, v in out.items()}
 
 
 def _parse_ref_pos(line: str) -> np.ndarray | None:
@@ -149,6 +166,7 @@ def read_pos(path: str | Path) -> PosSolution:
     header: list[str] = []
     bad: list[BadLine] = []
     ref_pos = None
+    reasons: list[tuple[str, str]] = []
     scale, fmt, tail = "GPST", None, list(_DEFAULT_TAIL)
     rows_t, rows_c, rows_q, rows_ns, rows_tail = [], [], [], [], []
     # Split on "\n" only, so line numbers are those of editors and sed (splitlines would also
@@ -158,6 +176,9 @@ def read_pos(path: str | Path) -> PosSolution:
         raw = raw.rstrip("\r")
         line = raw.strip()
         if not line:
+            continue
+        if line.startswith("%") and (m := _REASON_RE.match(line)):
+            reasons.append((m.group(2), m.group(3)))
             continue
         if line.startswith("%") or line.startswith("#"):
             header.append(raw)
@@ -216,8 +237,10 @@ def read_pos(path: str | Path) -> PosSolution:
         why = "empty file" if not text.strip() else "no valid solution epoch"
         extra = f"; {len(bad)} malformed line(s), first at line {bad[0].line}: {bad[0].reason}" if bad else ""
         raise ValueError(f"{p}: {why}{extra}")
-    return _assemble(p, fmt, scale, tail, rows_t, rows_c, rows_q, rows_ns, rows_tail,
-                     ref_pos, header, bad, len(lines) - (lines[-1] == ""))
+    sol = _assemble(p, fmt, scale, tail, rows_t, rows_c, rows_q, rows_ns, rows_tail,
+                    ref_pos, header, bad, len(lines) - (lines[-1] == ""))
+    sol.reasons = reasons
+    return sol
 
 
 def _assemble(p, fmt, scale, tail, rows_t, rows_c, rows_q, rows_ns, rows_tail,
