@@ -91,6 +91,11 @@ class StreamDecoder:
     def problems(self) -> list[Problem]:
         ps = list(self.rtcm.problems)
         ps += [Problem(o, r) for o, r in self.ubx.problems]
+        n = self.ubx.counts.get("rawx_phase_std_too_large", 0)
+        if n:
+            ps.append(Problem(-1, f"RXM-RAWX: {n} carrier phases not used: cpStdev beyond "
+                                  f"{'14 (Gen9)' if self.ubx.generation == 9 else '5 (Gen8)'}, "
+                                  "the limit of RTKLIB demo5's u-blox decoder"))
         return sorted(ps, key=lambda p: p.offset)
 
 

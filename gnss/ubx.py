@@ -44,6 +44,14 @@ _RAWX_MEAS = np.dtype([("pr", "<f8"), ("cp", "<f8"), ("do", "<f4"), ("gnss", "u1
                        ("prstd", "u1"), ("cpstd", "u1"), ("dostd", "u1"), ("trk", "u1"),
                        ("res", "u1")])
 _LOCK_MAX_MS = 64500  # RAWX lock time saturates here
+# Carrier-phase rules of RTKLIB demo5's u-blox decoder (rtklibexplorer's findings on M8 and
+# F9 logs, adopted so that our UBX reading and RINEX made by its convbin agree):
+# phases with cpStdev index above 5 (Gen8: M8T/M8P) or 14 (Gen9: F9P, recognised by a sigId
+# above 1) are not usable; index 15 is a slip; a change of the "half cycle subtracted" bit
+# is a slip; BeiDou GEO phases are half a cycle off the MEO/IGSO ones.
+_CPSTD_VALID = {8: 5, 9: 14}
+_CPSTD_SLIP = 15
+_BDS_GEO = set(range(1, 6)) | set(range(59, 64))
 
 
 def ubx_sat(gnss_id: int, sv_id: int) -> str | None:
@@ -110,6 +118,9 @@ class UbxDecoder:
         self.problems: list[tuple[int, str]] = []
         self.clock: GPSTime | None = None
         self._locks = LockTracker()
+        self.generation = 8                       # 9 once a Gen9 signal id was seen
+        self._halfc: dict[tuple[str, str], int] = {}
+        self._slip_next: set[tuple[str, str]] = set()   # phase dropped on a slip: flag next
         self._nav = None
         self.nav_stats: Counter = Counter()
 
@@ -140,6 +151,8 @@ class UbxDecoder:
         self.clock = t
         ep = Epoch(t, flag=1 if rec_stat & 0x02 else 0, source="UBX RXM-RAWX")
         ts = t.seconds
+        if self.generation == 8 and len(meas) and int(meas["sig"].max()) > 1:
+            self.generation = 9
         for m in meas.tolist():
             pr, cp, do, gnss, sv, sig, freq, lock, cno, prstd, cpstd, dostd, trk, _ = m
             sat = ubx_sat(gnss, sv)
@@ -147,16 +160,33 @@ class UbxDecoder:
             if sat is None or code is None:
                 self.counts["rawx_unmapped_signal"] += 1
                 continue
+            key = (sat, code)
             pr_ok, cp_ok, half_ok = trk & 1, trk & 2, trk & 4
+            std_idx = cpstd & 0x0F
             lock_s = lock * 1e-3
             hi = math.inf if lock >= _LOCK_MAX_MS else lock_s + 1e-3
-            lli = LLI_SLIP if self._locks.slipped((sat, code), ts, lock_s, hi) else 0
+            lli = LLI_SLIP if self._locks.slipped(key, ts, lock_s, hi) else 0
+            halfc = 1 if trk & 8 else 0
+            if self._halfc.get(key, halfc) != halfc:
+                lli |= LLI_SLIP
+                self.counts["rawx_half_cycle_subtract_changed"] += 1
+            self._halfc[key] = halfc
+            if std_idx >= _CPSTD_SLIP:
+                self._slip_next.add(key)
+            if cp_ok and (cp == -0.5 or std_idx > _CPSTD_VALID[self.generation]):
+                cp_ok = 0
+                self.counts["rawx_phase_std_too_large"] += 1
+            if cp_ok and key in self._slip_next:
+                lli |= LLI_SLIP
+                self._slip_next.discard(key)
+            if cp_ok and sat[0] == "C" and int(sat[1:]) in _BDS_GEO:
+                cp += 0.5
             if cp_ok and not half_ok:
                 lli |= LLI_HALF_CYCLE
             ep.add(sat, SignalObs(
                 code, pr=pr if pr_ok else math.nan, cp=cp if cp_ok else math.nan, dop=do,
                 cn0=float(cno) if cno else math.nan, lock_s=lock_s, lli=lli,
-                pr_std=0.01 * 2 ** (prstd & 0x0F), cp_std=0.004 * (cpstd & 0x0F) if cp_ok else math.nan,
+                pr_std=0.01 * 2 ** (prstd & 0x0F), cp_std=0.004 * std_idx if cp_ok else math.nan,
                 dop_std=0.002 * 2 ** (dostd & 0x0F)),
                 glo_fcn=freq - 7 if sat[0] == "R" else None)
         return ep

@@ -36,11 +36,12 @@ def _sv_id(sat: str) -> int:
     return prn + 100 if sat[0] == "S" else prn
 
 
-def _std_index(value: float, lsb: float, log2: bool) -> int:
-    """The 4-bit RAWX standard-deviation index of ``value`` (0.01 * 2^n for code, 0.004 * n
-    for phase, 0.002 * 2^n for Doppler); 15 when unknown."""
+def _std_index(value: float, lsb: float, log2: bool, unknown: int) -> int:
+    """The 4-bit RAWX standard-deviation index of ``value`` (0.01 * 2^n m for code, 0.004 n
+    cycles for phase, 0.002 * 2^n Hz for Doppler); ``unknown`` when not given (a typical
+    good-signal value: readers drop phases whose index is large)."""
     if not (math.isfinite(value) and value > 0):
-        return 15
+        return unknown
     n = math.log2(value / lsb) if log2 else value / lsb
     return min(max(int(round(n)), 0), 15)
 
@@ -73,8 +74,8 @@ def encode_rawx(epoch: Epoch, leap_s: int = 18, version: int = 1) -> bytes:
                 "<ddfBBBBHBBBBBx", sig.pr if pr_ok else 0.0, sig.cp if cp_ok else 0.0,
                 sig.dop if math.isfinite(sig.dop) else 0.0, g, sv, sid if version else 0, freq,
                 min(int(lock), _LOCK_MAX_MS), min(max(cno, 0), 255),
-                _std_index(sig.pr_std, 0.01, True), _std_index(sig.cp_std, 0.004, False),
-                _std_index(sig.dop_std, 0.002, True), trk))
+                _std_index(sig.pr_std, 0.01, True, 5), _std_index(sig.cp_std, 0.004, False, 2),
+                _std_index(sig.dop_std, 0.002, True, 4), trk))
     if len(meas) > 255:
         raise ValueError(f"RXM-RAWX of {epoch.time.iso()}: {len(meas)} measurements, more "
                          "than numMeas (255) can count")
