@@ -48,8 +48,9 @@ class DopplerCheck:
 
     @property
     def usable(self) -> bool:
-        """Whether a slip test may use this source's Doppler."""
-        return self.verdict in ("ok", "too few")
+        """False when the Doppler is known to disagree with the phase (a slip test must not
+        use it); True otherwise (agrees, too few checks, or no Doppler to use anyway)."""
+        return self.verdict not in ("opposite sign", "inconsistent")
 
 
 @dataclass

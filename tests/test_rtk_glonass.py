@@ -149,7 +149,9 @@ def test_different_receivers_are_calibrated_before_glonass_is_fixed():
         return np.mean([np.linalg.norm(s.pos - ROVER) for s in ss[on_at:] if s.status == Q_FIX])
 
     assert mean_err(sols) < mean_err(off_sols) + 0.001
-    assert mean_err(on_sols) > 1.5 * mean_err(sols)
+    # (1.47 x since the post-fit residual test and the fix validation keep the worst of the
+    # blind fixes out; 1.5 x before)
+    assert mean_err(on_sols) > 1.3 * mean_err(sols)
 
 
 def test_mixed_make_str_pair_calibrates_and_keeps_every_fix():

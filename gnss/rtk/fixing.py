@@ -28,12 +28,13 @@ from .ar import ArOutcome, dd_ambiguity_map, resolve_state
 from .dd import SingleDiff
 from .glonass import GlonassAr
 from .options import RtkOptions
-from .validate import CodeMonitor, fixed_float_distance, jump_distance, residuals_ok
+from .validate import CodeMonitor, fixed_float_distance, jump_distance, residual_outliers
 
 # Categories of a float (or no-fix) reason, the text before the first colon.
 REASONS = ("ar off", "no base", "satellites", "slips", "ratio", "success rate", "validation",
            "jump", "code check", "lambda", "spp")
 STABLE_LOCK = 10   # epochs of tracking after which an ambiguity counts as stable for PAR
+RESIDUAL_RETRIES = 2  # fixes retried without the satellites whose fixed residuals failed
 
 
 @dataclass
@@ -84,10 +85,12 @@ class Fixer:
         self._confirm = 0
         self.code.reset()
 
-    def _eligible(self, st, sd: SingleDiff, used: np.ndarray) -> np.ndarray:
+    def _eligible(self, st, sd: SingleDiff, used: np.ndarray, exclude=()) -> np.ndarray:
         opt = self.opt
         keys = sd.keys()
         elig = used & (sd.el >= math.radians(opt.ar_elev_mask_deg))
+        if exclude:
+            elig &= ~np.isin(sd.sat, list(exclude))
         for i in np.flatnonzero(elig).tolist():
             k = keys[i]
             inf = st.info[k]
@@ -106,6 +109,20 @@ class Fixer:
         if opt.ar == "off":
             return FixOutcome(False, st.x, st.P, reason="ar off: integer fixing disabled")
         out, why = self._resolve(st, sd, used)
+        # A satellite whose phase does not fit the fixed solution (multipath, an undetected
+        # slip) spoils the whole fix: retry without it, as partial AR would have.
+        excl: set[str] = set()
+        for _ in range(RESIDUAL_RETRIES):
+            if out is None or not out.fixed:
+                break
+            outliers = residual_outliers(sd, dd, out.x)
+            if not outliers:
+                break
+            excl.add(outliers[0])
+            retry, why2 = self._resolve(st, sd, used, excl)
+            if retry is None or not retry.fixed:
+                break
+            out, why = retry, why2
         if out is None:
             self._float()
             return FixOutcome(False, st.x, st.P, reason=why)
@@ -133,17 +150,19 @@ class Fixer:
             st.update(out.C, out.z - out.C @ st.x, R)
             self.stats["hold_updates"] += 1
             res.held = True
+            res.quality += ", held"
         return res
 
     def _float(self) -> None:
         self.nfix = 0
         self.stats["float"] += 1
 
-    def _resolve(self, st, sd: SingleDiff, used: np.ndarray
+    def _resolve(self, st, sd: SingleDiff, used: np.ndarray, exclude=()
                  ) -> tuple[ArOutcome | None, str]:
-        """(LAMBDA outcome, reason if not fixed); outcome None when AR was not attempted."""
+        """(LAMBDA outcome, reason if not fixed); outcome None when AR was not attempted.
+        ``exclude``: satellites kept out of AR."""
         opt = self.opt
-        idx = self._eligible(st, sd, used)
+        idx = self._eligible(st, sd, used, exclude)
         n_sats = len(set(sd.sat[idx].tolist()))
         self.ar_sats = n_sats
         keys = sd.keys()
@@ -178,8 +197,10 @@ class Fixer:
     def _validate(self, st, sd: SingleDiff, out: ArOutcome, dd: dict, t: float) -> str:
         """'' when the fix passes every check, else the float reason."""
         opt = self.opt
-        if not residuals_ok(sd, dd, out.x):
-            return "validation: fixed phase residuals beyond 4 sigma"
+        outliers = residual_outliers(sd, dd, out.x)
+        if outliers:
+            return (f"validation: fixed phase residuals beyond 4 sigma "
+                    f"({', '.join(outliers[:4])})")
         d = fixed_float_distance(st.x, st.P, out.x, out.P)
         if d > opt.fix_float_sigma:
             return (f"validation: fixed solution {d:.1f} sigma from the float "

@@ -42,6 +42,7 @@ from .zd import ZdObs, build_zd, build_zd_many, model, slip_flags
 
 VAR_POS_INIT = 30.0 ** 2     # [m^2] position from SPP
 MAX_GAP_S = 120.0            # longer gaps restart the baseline from SPP
+MAX_REJECT_PASSES = 8        # one-by-one rejections before all failing rows go at once
 
 
 class RtkSolver:
@@ -286,8 +287,9 @@ class RtkSolver:
         cols = np.array([st.amb[k] for k in keys], int)
         use_l = np.ones(sd.n, bool)
         use_p = np.ones(sd.n, bool)
+        self._blamed: set[int] = set()   # groups whose reference was blamed this epoch
         self._xlin = st.x[:3].copy()
-        for attempt in range(8):
+        for attempt in range(MAX_REJECT_PASSES + 1):
             H, v, R, m = dd_system(st.x, sd, cols, use_l, use_p)
             self._last_ref = m["ref"]
             if len(v) == 0:
@@ -308,10 +310,25 @@ class RtkSolver:
             bad = (w > opt.reject_sigma) | (np.abs(v) > opt.max_innovation_m)
             if not bad.any():
                 break
+            if attempt == MAX_REJECT_PASSES:
+                # Still failing after one-by-one rejection: drop every failing row at once
+                # rather than update with them (a few metres pulled into the float).
+                rows_l, rows_p = m["rows_l"][bad[:m["n_l"]]], m["rows_p"][bad[m["n_l"]:]]
+                self.stats["rejected_rows"] += len(rows_l) + len(rows_p)
+                use_l[rows_l] = False
+                use_p[rows_p] = False
+                for r in rows_l.tolist():
+                    st.info[keys[r]].rejects += 1
+                H, v, R, m = dd_system(st.x, sd, cols, use_l, use_p)
+                self._last_ref = m["ref"]
+                if len(v) == 0:
+                    return self._single(rover, nav, "satellites: every double difference "
+                                                    "rejected", age)
+                break
             self.stats["rejected_rows"] += 1
             self._reject(sd, keys, m, bad, w, use_l, use_p)
+        H, v, R, m = self._update_checked(st, sd, keys, cols, use_l, use_p, H, v, R, m)
         m["xlin"] = self._xlin
-        st.update(H, v, R)
         if opt.baseline_length_m is not None and \
                 length_constraint(st, opt.baseline_length_m, opt.baseline_sigma_m):
             self.stats["length_updates"] += 1
@@ -341,9 +358,37 @@ class RtkSolver:
                                if inf.outage > opt.max_outage_epochs])
         return sol
 
+    def _update_checked(self, st, sd, keys, cols, use_l, use_p, H, v, R, m):
+        """Kalman update, then the post-fit phase residuals against their sigma: the
+        innovation test alone passes gross phase errors whenever the prior position is
+        loose (kinematic process noise: metres), and two sets of precise phases that
+        disagree (an undetected jump of several satellites) then meet half way. Rows beyond
+        ``reject_sigma`` after the update are rejected one by one from the prior state."""
+        x0, P0 = st.x.copy(), st.P.copy()
+        for _ in range(MAX_REJECT_PASSES):
+            st.update(H, v, R)
+            nl = m["n_l"]
+            if nl == 0:
+                break
+            r = v[:nl] - H[:nl] @ (st.x - x0)
+            w = np.zeros(len(v))
+            w[:nl] = np.abs(r) / np.sqrt(np.diag(R)[:nl])
+            bad = w > self.opt.reject_sigma
+            if not bad.any():
+                break
+            st.x, st.P = x0.copy(), P0.copy()
+            self.stats["rejected_rows"] += 1
+            self._reject(sd, keys, m, bad, w, use_l, use_p)
+            H, v, R, m = dd_system(st.x, sd, cols, use_l, use_p)
+            self._last_ref = m["ref"]
+        return H, v, R, m
+
     def _reject(self, sd, keys, m, bad, w, use_l, use_p) -> None:
         """Drop the worst row; when most of a group's DDs fail together, blame its reference
-        satellite (an undetected slip on the reference spoils every DD of the group)."""
+        satellite (an undetected slip on the reference spoils every DD of the group). If they
+        still fail against the next reference, most of the group jumped at once (an
+        undetected slip of many satellites): all its phases are dropped this epoch and its
+        ambiguities reset, rather than blaming one reference after the other for ever."""
         n_l = m["n_l"]
         j = int(np.argmax(np.where(bad, w, -1.0)))
         phase = j < n_l
@@ -354,6 +399,13 @@ class RtkSolver:
         g = sd.group[i]
         in_g = sd.group[rows] == g
         if in_g.sum() >= 2 and (sel & in_g).sum() > 0.5 * in_g.sum():
+            if phase and g in self._blamed:
+                for r in np.flatnonzero((sd.group == g) & use_l).tolist():
+                    use_l[r] = False
+                    self.st.info[keys[r]].rejects = 2
+                return
+            if phase:
+                self._blamed.add(g)
             i = self._last_ref[g]
         mask = use_l if phase else use_p
         mask[i] = False

@@ -1,7 +1,7 @@
 """Checks a fixed RTK solution must pass (:mod:`gnss.rtk.fixing`).
 
-* :func:`residuals_ok`: the fixed solution's phase double-difference residuals within 4 sigma
-  (RTKLIB's valpos), evaluated linearly about the epoch's linearization point.
+* :func:`residual_outliers`: the fixed solution's phase double-difference residuals within 4
+  sigma (RTKLIB's valpos), evaluated linearly about the epoch's linearization point.
 * :func:`fixed_float_distance`: the fixed position against the float one in the metric of
   their difference's covariance P_float - P_fixed (what conditioning on correct integers
   gives): a fix far outside the float's own uncertainty contradicts the data.
@@ -32,13 +32,17 @@ _FLOOR_M2 = 1e-6  # (1 mm)^2 added to difference covariances (held fixes make th
 VAR_FACTOR_MIN = 0.05  # the code is never taken to be better than 0.22 x its model sigma
 
 
-def residuals_ok(sd: SingleDiff, dd: dict, xa: np.ndarray) -> bool:
-    """Fixed-solution phase DD residuals within 4 sigma of their variance."""
+def residual_outliers(sd: SingleDiff, dd: dict, xa: np.ndarray) -> list[str]:
+    """Satellites whose fixed-solution phase DD residual exceeds 4 sigma, worst first
+    (empty: the fix passes)."""
     if dd["n_l"] == 0:
-        return True
+        return []
     Dl = dd["Dl"]
     res = Dl @ sd.sd_l - (Dl @ (-sd.los)) @ (xa[:3] - dd["xlin"]) - dd["Hamb"] @ xa
-    return bool(np.all(res ** 2 <= 16.0 * dd["var_l"]))
+    w = res ** 2 / (16.0 * dd["var_l"])
+    bad = np.flatnonzero(w > 1.0)
+    names = [str(sd.sat[dd["rows_l"][j]]) for j in bad[np.argsort(-w[bad])]]
+    return list(dict.fromkeys(names))
 
 
 def fixed_float_distance(x: np.ndarray, P: np.ndarray, xa: np.ndarray, Pa: np.ndarray) -> float:
