@@ -47,7 +47,6 @@ from __future__ import annotations
 
 import json
 import os
-from datetime import datetime
 import sys
 import tempfile
 import time
@@ -57,6 +56,7 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
+sys.path.insert(0, str(ROOT / "benchmarks"))
 
 from gnss.ambiguity import lambda_search  # noqa: E402
 from gnss.geodesy import ecef_to_enu  # noqa: E402
@@ -150,32 +150,9 @@ ant2-postype=rinexhead
 RTKLIB_MB_CONF = RTKLIB_CONF.replace("pos1-posmode=kinematic", "pos1-posmode=movingbase").replace(
     "out-solformat=xyz", "out-solformat=enu").replace("ant2-postype=rinexhead", "ant2-postype=single")
 
-# demo5 (RTKLIB EX 2.5.0, the pyrtklib5 binding) in a child process: its option tables are C
-# globals. Prints the seconds postpos took.
-_DEMO5 = """import sys, time, pyrtklib5 as p
-conf, out, *files = sys.argv[1:]
-p.resetsysopts()
-if not p.loadopts(conf, p.sysopts[0]):
-    sys.exit("demo5: cannot read " + conf)
-po, so, fo = p.prcopt_t(), p.solopt_t(), p.filopt_t()
-p.getsysopts(po, so, fo)
-t = time.perf_counter()
-rc = p.postpos(p.gtime_t(), p.gtime_t(), 0.0, 0.0, po, so, fo, files, len(files), out, "", "")
-print(time.perf_counter() - t)
-sys.exit(rc)
-"""
-
-
-def _pos_rows(path: Path) -> list[list[str]]:
-    return [ln.split() for ln in path.read_text().splitlines() if ln.strip() and not ln.startswith("%")]
-
-
-def _gpst_s(row: list[str]) -> float:
-    """GPST [s since 1980-01-06] of a .pos row (calendar "YYYY/MM/DD hh:mm:ss" or "week tow")."""
-    if "/" in row[0]:
-        d = datetime.strptime(" ".join(row[0:2]), "%Y/%m/%d %H:%M:%S.%f")
-        return (d - datetime(1980, 1, 6)).total_seconds()
-    return int(row[0]) * 604800.0 + float(row[1])
+from rtklib_peers import DEMO5_SCRIPT as _DEMO5  # noqa: E402
+from rtklib_peers import gpst_s as _gpst_s  # noqa: E402
+from rtklib_peers import pos_rows as _pos_rows  # noqa: E402
 
 
 def _peer_stats(prefix: str, rows: list[list[str]], base_ecef, enu_out: bool) -> dict:

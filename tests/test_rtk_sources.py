@@ -151,3 +151,28 @@ def test_receiver_types_from_mon_ver_and_the_command_line(pair, tmp_path):
     solver = RtkSolver(opts)
     sols = post_process(r, b, opts, solver=solver)
     assert "both receivers are" in glonass_note(solver, sols)
+
+
+def test_post_writes_a_reason_for_every_float_epoch_and_report_counts_them(pair, tmp_path,
+                                                                         capsys):
+    from tools.cli import main
+    from tools.report.posfile import read_pos
+
+    out = tmp_path / "m8p.pos"
+    assert main(["post", str(pair.rover), str(pair.base), "--mode", "static",
+                 "--no-progress", "-o", str(out)]) == 0
+    err = capsys.readouterr().err
+    assert "base source: UBX RXM-RAWX (240 epochs; not used: RTCM MSM station 0)" in err
+    text = out.read_text().splitlines()
+    assert "% base source: UBX RXM-RAWX (240 epochs; not used: RTCM MSM station 0)" in text
+    p = read_pos(out)
+    floats = int((p.q != 1).sum())
+    assert floats >= 1 and len(p.reasons) == floats
+    assert all(st == "float" and r.split(":")[0] in ("success rate", "ratio", "slips",
+                                                      "satellites") for st, r in p.reasons)
+    truth = [f"{v:.4f}" for v in pair.pos[0]]
+    assert main(["report", str(out), "--truth", *truth, "-o", str(tmp_path / "rep")]) == 0
+    summary = json.loads((tmp_path / "rep" / "summary.json").read_text())
+    assert sum(summary["reasons"]["float"].values()) == floats
+    assert "float epoch(s) by reason" in capsys.readouterr().out
+    assert summary["wrong_fix_rate"] == 0.0
