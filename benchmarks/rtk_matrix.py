@@ -31,6 +31,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import shutil
 import sys
 import tempfile
 from dataclasses import dataclass, field
@@ -272,6 +273,7 @@ def main(argv=None) -> int:
                   + ("" if r["targets_met"] else f"  FAILS: {'; '.join(r['failures'])}"),
                   flush=True)
     done = [v for v in out.values() if "targets_met" in v]
+    shutil.rmtree(tmp, ignore_errors=True)
     summary = {"sets": out, "all_targets_met": bool(done) and all(v["targets_met"] for v in done),
                "load_avg_1min": peers.env_load(), "demo5": peers.have_demo5(),
                "rtklib243": peers.have_rnx2rtkp()}

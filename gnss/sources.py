@@ -197,3 +197,40 @@ def separate(epochs: list[Epoch]) -> tuple[list[Epoch], list[SourceReport],
                                         f"{r.doppler.checks} checks: not used for slip "
                                         "detection"))
     return groups[used], reports, groups, problems
+
+
+class SourceSelector:
+    """The live-stream counterpart of :func:`separate`: epochs in, only those of one source
+    out. The first source with carrier phases is passed at once; a more lossless one (lower
+    rank: RAWX before MSM before legacy) seen within ``settle_s`` of the first epoch takes
+    over, once; after that the choice is final, and every epoch of another source is counted
+    in ``dropped`` (source -> epochs). ``switched`` tells the caller the solver should
+    treat its next epoch as a new stream (e.g. reset the filter)."""
+
+    def __init__(self, settle_s: float = 10.0) -> None:
+        self.settle_s = settle_s
+        self.source: str | None = None
+        self.dropped: dict[str, int] = {}
+        self.switched = False
+        self._t0: float | None = None
+        self._final = False
+
+    def feed(self, epoch: Epoch) -> Epoch | None:
+        key = source_key(epoch)
+        self.switched = False
+        if self.source is None:
+            if not _phases([epoch]):
+                return None
+            self.source, self._t0 = key, epoch.time.seconds
+            return epoch
+        if key == self.source:
+            return epoch
+        rank = _RANK.get(key.split(" station ")[0], 9)
+        cur = _RANK.get(self.source.split(" station ")[0], 9)
+        if not self._final and rank < cur and _phases([epoch]) and \
+                epoch.time.seconds - self._t0 <= self.settle_s:
+            self.dropped[self.source] = self.dropped.get(self.source, 0)
+            self.source, self._final, self.switched = key, True, True
+            return epoch
+        self.dropped[key] = self.dropped.get(key, 0) + 1
+        return None

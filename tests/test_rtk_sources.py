@@ -176,3 +176,22 @@ def test_post_writes_a_reason_for_every_float_epoch_and_report_counts_them(pair,
     assert sum(summary["reasons"]["float"].values()) == floats
     assert "float epoch(s) by reason" in capsys.readouterr().out
     assert summary["wrong_fix_rate"] == 0.0
+
+
+def test_live_selector_keeps_one_source(pair):
+    """A live base stream of the mixed log: the first epochs may come from either protocol;
+    the selector settles on RAWX and drops every MSM epoch after that."""
+    from gnss.reader import StreamDecoder
+    from gnss.obs import Epoch
+    from gnss.sources import SourceSelector
+
+    dec, sel = StreamDecoder(), SourceSelector()
+    data = pair.base.read_bytes()
+    passed = []
+    for k in range(0, len(data), 4096):
+        for obj in dec.feed(data[k:k + 4096]):
+            if isinstance(obj, Epoch) and sel.feed(obj) is not None:
+                passed.append(obj)
+    assert sel.source == "UBX RXM-RAWX"
+    assert {e.source for e in passed[2:]} == {"UBX RXM-RAWX"}
+    assert sel.dropped["RTCM MSM station 0"] >= 230
