@@ -4,14 +4,14 @@
 N = 193, on closed-loop quadcopter/boat rendezvous with the linear 12-state plant.
 
 Both use the same split-able cost (B.2 weights, stage weight as terminal weight,
-see control.dmpc), so they steer to the same plans (tests/test_control_dmpc.py);
+see control.quadboat.dmpc), so they steer to the same plans (tests/test_control_dmpc.py);
 only the problem structure differs. Each loop runs on its own commands; in the
 distributed loop plans are exchanged once per sample (the other's plan from the
 previous sample, shifted one stage). Times: wall time of the whole solve call
 (data update, QP solver, verification) and its CPU time (thread_time, robust to other
 load). The two distributed nodes run on different vehicles, so the distributed
 step time is the larger of the two (dist_ms_*); their sum (one CPU) is reported too.
-Solver: LinearMPC's default backend (the interior-point solver of control/ipm.py;
+Solver: LinearMPC's default backend (the interior-point solver of control/qp/ipm.py;
 *_iter_* are its Newton steps).
 Prints one JSON object as its last line.
 """
@@ -29,13 +29,13 @@ sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."
 
 from dataclasses import replace  # noqa: E402
 
-from control.dmpc import (BoatHorizontalMPC, DroneHorizontalMPC, boat_plan, constant_velocity_plan,  # noqa: E402
-                          drone_plan)
-from control.horizontal import HorizontalMPC  # noqa: E402
-from control.landing import QuadBoatSetup, quadboat_horizontal_config  # noqa: E402
-from control.models.linear import c2d_zoh  # noqa: E402
-from control.models.quadboat import quadboat_horizontal_continuous, quadboat_horizontal_reduced  # noqa: E402
-from control.solver import SolverSettings  # noqa: E402
+from control.mpc.horizontal import HorizontalMPC  # noqa: E402
+from control.mpc.linear_model import c2d_zoh  # noqa: E402
+from control.qp.osqp_solver import SolverSettings  # noqa: E402
+from control.quadboat.controller import QuadBoatSetup, quadboat_horizontal_config  # noqa: E402
+from control.quadboat.dmpc import (BoatHorizontalMPC, DroneHorizontalMPC, boat_plan, constant_velocity_plan,
+                                   drone_plan)
+from control.quadboat.model import quadboat_horizontal_continuous, quadboat_horizontal_reduced  # noqa: E402
 
 N = 193
 STEPS = 150  # 15 s at 10 Hz per start

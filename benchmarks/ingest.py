@@ -21,7 +21,7 @@ DATA = ROOT.parent / "shared" / "data"
 from pyrtcm import RTCMReader  # noqa: E402
 from pyubx2 import UBXReader  # noqa: E402
 
-from gnss.reader import StreamDecoder  # noqa: E402
+from gnss.io.reader import StreamDecoder  # noqa: E402
 from gnss.time import parse_time_hint  # noqa: E402
 
 STR = [DATA / "swift-gnss-converters" / "week-rollover-STR17.rtcm3",

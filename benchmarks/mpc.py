@@ -20,7 +20,7 @@ iterations per step at N = 100 (warm), horizontal and vertical, so the tail
 can be read without timing noise.
 
 Solvers: the controller's default backend (the stage-structured interior-point
-solver of control/ipm.py) is timed over all N; stock OSQP, on the same landings
+solver of control/qp/ipm.py) is timed over all N; stock OSQP, on the same landings
 at N = 100 (warm), is the peer in the same run (keys osqp_*, and the ratios
 ipm_over_osqp_*).
 
@@ -52,9 +52,9 @@ import numpy as np
 
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."))
 
-from control.landing import QuadBoatLandingController, QuadBoatSetup  # noqa: E402
-from control.sim import simulate_landing  # noqa: E402
-from control.solver import SolverSettings  # noqa: E402
+from control.qp.osqp_solver import SolverSettings  # noqa: E402
+from control.quadboat.controller import QuadBoatLandingController, QuadBoatSetup  # noqa: E402
+from control.quadboat.sim import simulate_landing  # noqa: E402
 
 HORIZONS = (20, 50, 100, 200)
 
@@ -156,7 +156,7 @@ def clarabel_ratio(N: int = 100, n_problems: int = 20):
     import clarabel
     import scipy.sparse as sp
 
-    from control.solver import OSQPSolver, SolverSettings
+    from control.qp.osqp_solver import OSQPSolver, SolverSettings
     ctrl = QuadBoatLandingController(QuadBoatSetup(N=N, offset_free=False))
     h = ctrl.horizontal
     rng = np.random.default_rng(0)

@@ -60,11 +60,11 @@ sys.path.insert(0, str(ROOT / "benchmarks"))
 
 from gnss.ambiguity import lambda_search  # noqa: E402
 from gnss.geodesy import ecef_to_enu  # noqa: E402
-from gnss.reader import read_log  # noqa: E402
+from gnss.io.reader import read_log  # noqa: E402
 from gnss.rtk import RtkOptions, RtkSolver, post_process  # noqa: E402
 from gnss.rtk.ar import dd_ambiguity_map  # noqa: E402
-from gnss.spp import SppSolver  # noqa: E402
-from tools.post_rtk import write_rtk_pos  # noqa: E402
+from gnss.spp.solver import SppSolver  # noqa: E402
+from tools.cli.post_rtk import write_rtk_pos  # noqa: E402
 
 DATA = (ROOT / ".." / "shared" / "data" / "swift-gnss-converters").resolve()
 ROVER = DATA / "week-rollover-STR24.rtcm3"

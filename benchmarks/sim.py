@@ -7,7 +7,7 @@ its step times, giving the factor of everything else (sim_only_realtime_factor).
 The machine is shared: wall-clock factors drop with other load, so the same factors
 are also given per CPU second of this process (cpu_realtime_factor, the factor of an
 otherwise idle core; controller CPU from the steps' thread CPU time), with the load.
-Peer: control.sim.simulate_landing (truth-state feedback, no sensors, no EKF) on
+Peer: control.quadboat.sim.simulate_landing (truth-state feedback, no sensors, no EKF) on
 the same starts, in the same run. Monte Carlo throughput: tools.sim.montecarlo.run_seeds
 over MC_RUNS random starts with jobs = 1 and jobs = 2 (worker processes, spawn and
 numba-cache load included), same run (mc_realtime_factor_jobs1/2, mc_jobs2_speedup).
@@ -26,12 +26,12 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 import numpy as np  # noqa: E402
 
-from control.landing import QuadBoatLandingController, QuadBoatSetup  # noqa: E402
-from control.models import SineHeave  # noqa: E402
-from control.sim import simulate_landing  # noqa: E402
+from control.quadboat.controller import QuadBoatLandingController, QuadBoatSetup  # noqa: E402
+from control.quadboat.model import SineHeave  # noqa: E402
+from control.quadboat.sim import simulate_landing  # noqa: E402
 from tools.sim import Start, get_scenario, run_landing  # noqa: E402
-from tools.sim.montecarlo import run_seeds  # noqa: E402
 from tools.sim.engine import WARMUP_S  # noqa: E402
+from tools.sim.montecarlo import run_seeds  # noqa: E402
 
 STARTS = [Start(-15.0, 6.0, 8.0, 1.0), Start(10.0, -8.0, 10.0, 0.5), Start(-6.0, -12.0, 9.0, 2.0)]
 MC_RUNS = 12
@@ -82,7 +82,7 @@ def main(controller: str = "mpc") -> dict:
             "controller_cpu_share": round(ctrl_cpu / cpu, 3),
             "sim_only_cpu_realtime_factor": round(sim_t / max(cpu - ctrl_cpu, 1e-9), 1),
             "load_avg_1min": [round(load0, 2), round(os.getloadavg()[0], 2)],
-            "peer": "control.sim.simulate_landing (no sensors/EKF)", "peer_realtime_factor": round(peer, 1),
+            "peer": "control.quadboat.sim.simulate_landing (no sensors/EKF)", "peer_realtime_factor": round(peer, 1),
             "ratio_vs_peer": round(ours / peer, 3), "goal_realtime_factor": 50, "warmup_s_included": WARMUP_S}
 
 

@@ -54,7 +54,7 @@ def _read_pos_xyz(path: Path) -> np.ndarray:
 
 
 def run_post(extra: list[str], out: Path) -> tuple[float, int]:
-    from tools import cmd_post
+    from tools.cli import post as cmd_post
 
     p = argparse.ArgumentParser()
     sub = p.add_subparsers()

@@ -5,7 +5,7 @@ factorization); peers = stock osqp 1.1.3 with a new setup per horizon (a) and
 with one cached workspace per horizon (b). Same settings for all (eps 1e-4,
 check_termination 5, adaptive rho every 50 iterations at tolerance 2: VHConfig's
 defaults; a sub-run repeats the N ~ 100 case at osqp's 25 / 5). Problem: the
-quadcopter/boat horizontal VH-MPC (control.vhmpc.scenarios) and an LTV
+quadcopter/boat horizontal VH-MPC (control.quadboat.vhmpc) and an LTV
 variant linearized about a turning heading (a new model every sample, so no
 workspace can be reused). Numba compile/cache-load time is measured
 separately and excluded. Last line: one JSON object.
@@ -20,9 +20,9 @@ import numpy as np
 import osqp
 import scipy.sparse as sp
 
+from control.quadboat.vhmpc import ltv_quadboat_models, quadboat_initial_horizon, quadboat_vh
 from control.vhmpc import ADMMSettings, StageOSQP, to_sparse
 from control.vhmpc.outer import VHConfig
-from control.vhmpc.scenarios import ltv_quadboat_models, quadboat_initial_horizon, quadboat_vh
 
 EPS = 1e-4
 CHECK, RHO_TOL = 5, 2.0  # VHConfig's defaults (osqp's: 25, 5; the "osqp_defaults" sub-run)

@@ -2,16 +2,16 @@
 the horizon behaviour of Figs 6.8/6.9/7.13, the landing time against the initial
 guess of N (Fig 7.14) and the overshoot against a fixed-horizon MPC with a
 quadratic penalty on the relative position (Fig 7.9); and the fixed-wing/UGV
-VH-MPC (control.vhmpc.fixedwing) against the fixed-horizon controller of
-control.landing_fw on the nonlinear models.
+VH-MPC (control.fixedwing.vhmpc) against the fixed-horizon controller of
+control.fixedwing.controller on the nonlinear models.
 
-Plant: the same linear reduced model the controllers use (control.vhmpc.scenarios,
+Plant: the same linear reduced model the controllers use (control.quadboat.vhmpc,
 dt = 0.1 s), so the numbers isolate the controller; a gust is a kick of the drone's
 velocity. The outer search is budgeted by trial count (max_trials 8, as in the
 tests), not wall time, so the horizons do not depend on the load of the machine;
 the per-sample CPU times (time.process_time) are measured alongside.
 
-Fixed-horizon baseline: control.horizontal.HorizontalMPC with the B.2 weights
+Fixed-horizon baseline: control.mpc.horizontal.HorizontalMPC with the B.2 weights
 (quadratic weight 5 on dx, dy, Riccati terminal cost, N = 50), i.e. the normal MPC
 of Fig 7.9; VH-MPC: the same weights but dx, dy at 1e-3, the rendezvous as a
 terminal set (|dp| <= 0.3 m, |dv| <= 0.3 m/s) and c = 200 per sample (5.3). The
@@ -30,10 +30,10 @@ from dataclasses import replace
 
 import numpy as np
 
-from control.horizontal import HorizontalMPC
-from control.landing import QuadBoatSetup, quadboat_horizontal_config
+from control.mpc.horizontal import HorizontalMPC
+from control.quadboat.controller import QuadBoatSetup, quadboat_horizontal_config
+from control.quadboat.vhmpc import quadboat_initial_horizon, quadboat_vh
 from control.vhmpc.outer import VHConfig
-from control.vhmpc.scenarios import quadboat_initial_horizon, quadboat_vh
 
 C_HORIZON = 200.0   # cost per sample of horizon, in the units of our J_N (see below)
 TOL = 0.3           # m and m/s: the rendezvous set of both controllers
@@ -105,8 +105,8 @@ def run_fixed(setup, x, A, B, Q=None):
 
 
 def _model(setup):
-    from control.models.linear import c2d_zoh
-    from control.models.quadboat import quadboat_horizontal_continuous, quadboat_horizontal_reduced
+    from control.mpc.linear_model import c2d_zoh
+    from control.quadboat.model import quadboat_horizontal_continuous, quadboat_horizontal_reduced
     full = quadboat_horizontal_continuous(setup.quad, setup.boat, psi0=setup.psi0, v0=setup.v_ref)
     return quadboat_horizontal_reduced(c2d_zoh(full, setup.dt))
 
@@ -219,10 +219,11 @@ def overshoot_section(out):
 
 
 def fixedwing_section(out):
-    """Fixed-wing on the UGV (nonlinear models of control.landing_fw): VH-MPC against the
+    """Fixed-wing on the UGV (nonlinear models of control.fixedwing.controller): VH-MPC against the
     fixed-horizon controller of 4.3 from the same starts; horizons, touchdown time and error."""
-    from control.landing_fw import FixedWingLandingController, FixedWingSetup, simulate_fixedwing_landing
-    from control.vhmpc.fixedwing import FixedWingVHConfig, FixedWingVHController
+    from control.fixedwing.controller import (FixedWingLandingController, FixedWingSetup,
+                                              simulate_fixedwing_landing)
+    from control.fixedwing.vhmpc import FixedWingVHConfig, FixedWingVHController
     res = {}
     for dx0 in (-40.0, -80.0, -120.0):
         uav = np.array([dx0, 3.0, 10.0, 20.0, 0, 0, 0, 0])

@@ -8,13 +8,13 @@
 Imports nothing from gnss/ or control/: inputs are the dataclasses of estimation.measurements.
 """
 
-from .consistency import error_state, nees, nees_bounds
-from .ekf import CooperativeEKF, EkfConfig, VehicleInit
-from .heave import HeaveComponent, HeaveEstimate, HeaveEstimator, estimate_heave, vertical_acceleration
-from .measurements import (GnssFix, HeadingFix, HeightFix, ImuSample, RelativeBaseline, SharedState,
-                           VEHICLES)
-from .outputs import FilterOutput, RelativeState, VehicleEstimate
-from .vehicle_model import GRAVITY_ENU, ProcessNoise
+from estimation.consistency import error_state, nees, nees_bounds
+from estimation.ekf import CooperativeEKF, EkfConfig, VehicleInit
+from estimation.heave import HeaveComponent, HeaveEstimate, HeaveEstimator, estimate_heave, vertical_acceleration
+from estimation.measurements import (GnssFix, HeadingFix, HeightFix, ImuSample, RelativeBaseline, SharedState,
+                                     VEHICLES)
+from estimation.outputs import FilterOutput, RelativeState, VehicleEstimate
+from estimation.vehicle_model import GRAVITY_ENU, ProcessNoise
 
 __all__ = [
     "CooperativeEKF", "EkfConfig", "VehicleInit", "ProcessNoise", "GRAVITY_ENU",

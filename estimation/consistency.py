@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 from scipy.stats import chi2
 
-from .quaternion import quat_log, quat_multiply
-from .vehicle_model import NE
+from estimation.quaternion import quat_log, quat_multiply
+from estimation.vehicle_model import NE
 
 
 def error_state(x_true: np.ndarray, x_est: np.ndarray) -> np.ndarray:

@@ -28,14 +28,14 @@ from typing import Iterable, Optional
 
 import numpy as np
 
-from .measurements import (MEASUREMENT_TYPES, PACK_LEN, ROWS, ImuSample, Measurement, position_aided_vehicles,
-                           vehicle_index)
-from .outputs import FilterOutput, RelativeState, VehicleEstimate
-from .quaternion import quat_exp, quat_multiply, quat_normalize, quat_to_rot, rot_to_euler
-from .step_inputs import check_accel, check_imu
-from .kernels import MODE_ACCEL, MODE_FREE, MODE_IMU, assemble_rows, predict_into, predict_slots, publish, update_joint
-from .update import MAX_ROWS, gate_thresholds, joseph_update, mahalanobis2, measurement_rows, write_rows
-from .vehicle_model import NE, NX, ProcessNoise, propagate_free, propagate_strapdown
+from estimation.measurements import (MEASUREMENT_TYPES, PACK_LEN, ROWS, ImuSample, Measurement, position_aided_vehicles,
+                                     vehicle_index)
+from estimation.outputs import FilterOutput, RelativeState, VehicleEstimate
+from estimation.quaternion import quat_exp, quat_multiply, quat_normalize, quat_to_rot, rot_to_euler
+from estimation.step_inputs import check_accel, check_imu
+from estimation.kernels import MODE_ACCEL, MODE_FREE, MODE_IMU, assemble_rows, predict_into, predict_slots, publish, update_joint
+from estimation.update import MAX_ROWS, gate_thresholds, joseph_update, mahalanobis2, measurement_rows, write_rows
+from estimation.vehicle_model import NE, NX, ProcessNoise, propagate_free, propagate_strapdown
 
 N = 2 * NE  # joint error-state size
 

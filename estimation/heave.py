@@ -24,7 +24,7 @@ from functools import lru_cache
 
 import numpy as np
 
-from .heave_kernels import fit as _compiled_fit  # the same fit as _fit below, compiled
+from estimation.heave_kernels import fit as _compiled_fit  # the same fit as _fit below, compiled
 
 
 @dataclass(frozen=True)

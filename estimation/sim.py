@@ -15,10 +15,10 @@ from typing import Optional
 
 import numpy as np
 
-from .ekf import VehicleInit
-from .measurements import GnssFix, HeadingFix, HeightFix, ImuSample, RelativeBaseline, SharedState
-from .quaternion import euler_to_quat, quat_exp, quat_log, quat_multiply, quat_to_rot, rot_to_quat
-from .vehicle_model import GRAVITY_ENU, ProcessNoise
+from estimation.ekf import VehicleInit
+from estimation.measurements import GnssFix, HeadingFix, HeightFix, ImuSample, RelativeBaseline, SharedState
+from estimation.quaternion import euler_to_quat, quat_exp, quat_log, quat_multiply, quat_to_rot, rot_to_quat
+from estimation.vehicle_model import GRAVITY_ENU, ProcessNoise
 
 
 @dataclass(frozen=True)

@@ -8,7 +8,7 @@ from typing import Optional
 
 import numpy as np
 
-from .measurements import ImuSample
+from estimation.measurements import ImuSample
 
 # IMU plausibility limits: beyond these the sample is a sensor fault, not motion
 MAX_ACCEL = 16 * 9.80665  # m/s^2

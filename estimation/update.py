@@ -18,10 +18,10 @@ from functools import lru_cache
 import numpy as np
 from scipy.stats import chi2
 
-from .measurements import (GnssFix, HeadingFix, HeightFix, Measurement, RelativeBaseline,
-                           SharedState, vehicle_index)
-from .quaternion import quat_to_rot, wrap_angle
-from .vehicle_model import NE
+from estimation.measurements import (GnssFix, HeadingFix, HeightFix, Measurement, RelativeBaseline,
+                                     SharedState, vehicle_index)
+from estimation.quaternion import quat_to_rot, wrap_angle
+from estimation.vehicle_model import NE
 
 MAX_ROWS = 32
 

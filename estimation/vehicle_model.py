@@ -22,7 +22,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .quaternion import quat_exp, quat_multiply, quat_to_rot
+from estimation.quaternion import quat_exp, quat_multiply, quat_to_rot
 
 GRAVITY_ENU = np.array([0.0, 0.0, -9.80665])  # m/s^2, up is +z
 

@@ -11,7 +11,7 @@ import math
 from dataclasses import dataclass, field
 from typing import Iterable, Iterator
 
-from .time import GPSTime
+from gnss.time import GPSTime
 
 NAN = math.nan
 SYSTEMS = "GREJCSI"  # GPS, GLONASS, Galileo, QZSS, BeiDou, SBAS, NavIC

@@ -22,7 +22,7 @@ def shared():
 
 def read_str_pair(n_rover_epochs: int):
     """The STR24 (rover, first n epochs) / STR17 (base) logs of ../shared/data, freshly read."""
-    from gnss.reader import read_log
+    from gnss.io.reader import read_log
 
     r = read_log(shared_file("swift-gnss-converters/week-rollover-STR24.rtcm3"))
     b = read_log(shared_file("swift-gnss-converters/week-rollover-STR17.rtcm3"))

@@ -11,12 +11,12 @@ import numpy as np
 from pyrtcm import RTCMReader
 from pyubx2 import UBXReader
 
-from gnss.ephemeris import EphemerisStore
-from gnss.nav import SubframeDecoder
-from gnss.atmosphere import klobuchar_delay_m, saastamoinen_delay_m
 from gnss.geodesy import azel, ecef_to_geodetic, geodetic_to_ecef
+from gnss.io.nav import SubframeDecoder
+from gnss.models.atmosphere import klobuchar_delay_m, saastamoinen_delay_m
+from gnss.models.ephemeris import EphemerisStore
+from gnss.models.orbit import geometric_range, group_delay_m, transmit_states
 from gnss.obs import CLIGHT, carrier_frequency
-from gnss.orbit import geometric_range, group_delay_m, transmit_states
 from gnss.time import GPSTime
 
 PYGNSS_LOG = "pygnssutils/pygpsdata_testobsnavdata.log"

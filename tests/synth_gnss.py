@@ -11,11 +11,11 @@ import math
 
 import numpy as np
 
-from gnss.atmosphere import klobuchar_delay_m, saastamoinen_delay_m
-from gnss.ephemeris import EphemerisStore, KeplerEphemeris, KlobucharParams
 from gnss.geodesy import azel, ecef_to_geodetic
+from gnss.models.atmosphere import klobuchar_delay_m, saastamoinen_delay_m
+from gnss.models.ephemeris import EphemerisStore, KeplerEphemeris, KlobucharParams
+from gnss.models.orbit import OMGE_WGS84, group_delay_m, kepler_states, satellite_states
 from gnss.obs import CLIGHT, Epoch, SignalObs, carrier_frequency
-from gnss.orbit import OMGE_WGS84, group_delay_m, kepler_states, satellite_states
 from gnss.time import GPSTime
 
 T0 = GPSTime(2009, 604000.0)

@@ -1,4 +1,4 @@
-"""ANTEX receiver antenna models (gnss.antex) and their use in the RTK range model."""
+"""ANTEX receiver antenna models (gnss.models.antex) and their use in the RTK range model."""
 
 import argparse
 import math
@@ -6,8 +6,8 @@ import math
 import numpy as np
 import pytest
 
-from gnss.antex import GPS_FALLBACK, antenna_key, load_antex, read_antex
 from gnss.geodesy import ecef_to_enu, ecef_to_geodetic, enu_rotation
+from gnss.models.antex import GPS_FALLBACK, antenna_key, load_antex, read_antex
 from gnss.rtk import RtkOptions, load_options
 from gnss.rtk.zd import ZdObs, model
 
@@ -221,7 +221,7 @@ def test_options_and_cli(tmp_path, atx):
     cfg.write_text(f'antex-path = "{atx}"\nbase_antenna = "ASH701945C_M SCIS"\n')
     opt = load_options(cfg)
     assert opt.antex_path == str(atx) and opt.base_antenna == "ASH701945C_M SCIS"
-    from tools.post_rtk import add_rtk_args, rtk_options
+    from tools.cli.post_rtk import add_rtk_args, rtk_options
 
     p = argparse.ArgumentParser()
     add_rtk_args(p)
@@ -253,7 +253,7 @@ def str_logs():
 
 def _mean_fixed_enu(rover, base, opt):
     from gnss.rtk import post_process
-    from gnss.solution import Q_FIX
+    from gnss.solution.model import Q_FIX
 
     sols = post_process(rover, base, opt)
     fixed = [s for s in sols if s.status == Q_FIX]

@@ -110,7 +110,7 @@ def test_convert_writes_rinex_that_reads_back(shared, tmp_path, capsys):
     obs = tmp_path / "week-rollover-STR24_MO.rnx"
     nav = tmp_path / "week-rollover-STR24_MN.rnx"
     assert obs.exists() and "wrote" in out
-    from gnss.reader import read_log
+    from gnss.io.reader import read_log
     a, b = read_log(p), read_log(obs)
     assert len(a.epochs) == len(b.epochs)
     assert b.station_ecef == pytest.approx(a.station_ecef, abs=1e-3)
@@ -140,7 +140,7 @@ def test_every_subcommand_has_help():
 
 
 def test_gnss_does_not_import_higher_layers():
-    code = ("import sys, gnss.reader, gnss.rinex, gnss.ubx, gnss.rtcm.decoder, gnss.framing;"
+    code = ("import sys, gnss.io.reader, gnss.io.rinex, gnss.io.ubx, gnss.io.rtcm.decoder, gnss.io.framing;"
             "import pkgutil, importlib, gnss;"
             "[importlib.import_module(m.name) for m in pkgutil.walk_packages(gnss.__path__, 'gnss.')];"
             "bad=[m for m in sys.modules if m.split('.')[0] in ('control','estimation','tools')];"

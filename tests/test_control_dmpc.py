@@ -1,4 +1,4 @@
-"""Distributed horizontal MPC (control.dmpc, tools.sim.dmpc_controller): agreement with the
+"""Distributed horizontal MPC (control.quadboat.dmpc, tools.sim.dmpc_controller): agreement with the
 centralized problem, plan shifting/extrapolation, and behaviour when plans stop arriving."""
 from __future__ import annotations
 
@@ -8,13 +8,13 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from control.dmpc import (BoatHorizontalMPC, DroneHorizontalMPC, PlanStore, SharedPlan, boat_plan,
-                          constant_velocity_plan, drone_plan, exchange_iterations)
-from control.horizontal import HorizontalMPC
-from control.landing import QuadBoatSetup, QuadBoatState, quadboat_horizontal_config
-from control.models.linear import c2d_zoh
-from control.models.quadboat import quadboat_horizontal_continuous, quadboat_horizontal_reduced
-from control.supervisor import SupervisorInput
+from control.mpc.horizontal import HorizontalMPC
+from control.mpc.linear_model import c2d_zoh
+from control.quadboat.controller import QuadBoatSetup, QuadBoatState, quadboat_horizontal_config
+from control.quadboat.dmpc import (BoatHorizontalMPC, DroneHorizontalMPC, PlanStore, SharedPlan, boat_plan,
+                                   constant_velocity_plan, drone_plan, exchange_iterations)
+from control.quadboat.model import quadboat_horizontal_continuous, quadboat_horizontal_reduced
+from control.quadboat.supervisor import SupervisorInput
 
 SETUP = QuadBoatSetup(N=50, offset_free=False)
 R_REF = np.array([0.0, 0.0, SETUP.v_ref, 0.0])
@@ -28,7 +28,7 @@ def _models():
 
 
 def _central():
-    # the same split-able cost: stage weight as terminal weight (see control.dmpc docstring)
+    # the same split-able cost: stage weight as terminal weight (see control.quadboat.dmpc docstring)
     _, red = _models()
     return HorizontalMPC(red, replace(quadboat_horizontal_config(SETUP), terminal="stage"))
 

@@ -3,7 +3,8 @@ nonlinear models with the LTV vertical MPC, MPC1 vs MPC2 (Fig 4.7)."""
 import numpy as np
 import pytest
 
-from control.landing_fw import FixedWingLandingController, FixedWingSetup, simulate_fixedwing_landing
+from control.fixedwing.controller import (FixedWingLandingController, FixedWingSetup,
+                                          simulate_fixedwing_landing)
 
 GAMMA_TD = np.deg2rad(-2.0)
 
@@ -50,9 +51,9 @@ def test_without_tightening_mpc1_riding_the_bound_becomes_infeasible():
 
 
 def test_motor_is_cut_at_the_roof_only_while_settling_not_while_ballooning():
-    from control.landing_fw import motor_cut
+    from control.fixedwing.controller import motor_cut
     from control.results import Status
-    from control.vhmpc.fixedwing import FixedWingVHController
+    from control.fixedwing.vhmpc import FixedWingVHController
     x_h = np.array([0.0, 0.05, 20.0, 0.0, 0.0, 0.0, 20.0, 0.0, 0.0])
     for ctrl in (FixedWingLandingController(FixedWingSetup()), FixedWingVHController()):
         assert ctrl.step(x_h, 0.04, np.deg2rad(-1.5)).status is Status.MOTOR_CUTOFF
@@ -63,7 +64,7 @@ def test_motor_is_cut_at_the_roof_only_while_settling_not_while_ballooning():
 
 
 def test_touchdown_line_is_the_sink_rate_limit_at_the_planned_speed_plus_the_margin():
-    from control.landing_fw import touchdown_line
+    from control.fixedwing.controller import touchdown_line
     s = FixedWingSetup()
     w_td = s.v_ref * GAMMA_TD  # (3.11): -0.698 m/s at v0 = 20 m/s
     v = np.array([20.0, 21.0, 25.0])

@@ -6,14 +6,15 @@ import itertools
 import numpy as np
 import pytest
 
-from control.horizontal import HorizontalConfig, HorizontalMPC
-from control.landing import QuadBoatLandingController, QuadBoatSetup
-from control.models import (boat_nonlinear, c2d_zoh, fw_ugv_horizontal_continuous, fw_ugv_horizontal_reduced,
-                            quad_nonlinear, rk4_step)
+from control.fixedwing.model import fw_ugv_horizontal_continuous, fw_ugv_horizontal_reduced
+from control.mpc.horizontal import HorizontalConfig, HorizontalMPC
+from control.mpc.linear_model import c2d_zoh, rk4_step
+from control.mpc.tightening import tightening_margins
+from control.qp.osqp_solver import SolverSettings
+from control.quadboat.controller import QuadBoatLandingController, QuadBoatSetup
+from control.quadboat.model import boat_nonlinear, quad_nonlinear
+from control.quadboat.sim import measure
 from control.results import Status
-from control.sim import measure
-from control.solver import SolverSettings
-from control.tightening import tightening_margins
 
 TIGHT = SolverSettings(eps_abs=1e-9, eps_rel=1e-9, max_iter=200000, time_limit=0, first_time_limit=0,
                        polishing=True, check_dualgap=True)  # reference solves: every stopping test on

@@ -1,16 +1,16 @@
-"""The stage-structured interior-point solver (control/ipm.py): same solutions as an
+"""The stage-structured interior-point solver (control/qp/ipm.py): same solutions as an
 independent cvxpy/clarabel formulation on random stage QPs (hard and soft state rows,
 infinite bounds, time-varying models), exact decoupling into independent subsystems,
 and OSQP's verdict whenever it does not converge."""
 import numpy as np
 import pytest
 
-from control.ipm import StageIPM, subsystems
-from control.landing import QuadBoatLandingController, QuadBoatSetup
-from control.linear_mpc import LinearMPC
-from control.qp import StageQP
+from control.mpc.linear_mpc import LinearMPC
+from control.qp.ipm import StageIPM, subsystems
+from control.qp.osqp_solver import SolverSettings
+from control.qp.problem import StageQP
+from control.quadboat.controller import QuadBoatLandingController, QuadBoatSetup
 from control.results import Status
-from control.solver import SolverSettings
 from tests.test_control_qp import cvxpy_mpc
 
 IPM = SolverSettings(backend="ipm", time_limit=0, first_time_limit=0, ipm_eps=1e-9)  # reference accuracy

@@ -2,10 +2,10 @@
 import numpy as np
 import pytest
 
-from control.landing import QuadBoatLandingController, QuadBoatSetup
-from control.models import SineHeave
-from control.safety import SafetyZone
-from control.sim import simulate_landing
+from control.mpc.safety import SafetyZone
+from control.quadboat.controller import QuadBoatLandingController, QuadBoatSetup
+from control.quadboat.model import SineHeave
+from control.quadboat.sim import simulate_landing
 
 VZ_TD = -0.5
 
@@ -55,7 +55,7 @@ def test_mpc2_descends_only_when_landing_is_reachable():
 def test_mpc2_altitude_is_held_while_the_plan_cannot_land():
     ctrl = QuadBoatLandingController(QuadBoatSetup(N=30, b1_scaling=True))
     drone, boat = start(dx=-40.0, dy=0.0)
-    from control.sim import measure
+    from control.quadboat.sim import measure
     step = ctrl.step(measure(ctrl, drone, boat))
     assert step.ok and np.all(step.vertical.extra["b1"] == 0)
     assert abs(step.command.vz) < 1e-3

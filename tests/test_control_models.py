@@ -2,13 +2,14 @@
 import numpy as np
 import pytest
 
-from control.models import (LinearModel, c2d_zoh, fixedwing_nonlinear, fixedwing_vertical_ltv,
-                            fw_ugv_horizontal_continuous, fw_ugv_horizontal_reduced, numerical_jacobians,
-                            quad12_continuous, quad_nonlinear, quad_vertical_continuous,
-                            quadboat_horizontal_continuous, quadboat_horizontal_reduced, quadboat_reduction,
-                            rk4_step, boat_nonlinear, ugv_nonlinear)
-from control.models import b1 as test12
-from control.models.quadboat import QuadParams
+from control.fixedwing.model import (fixedwing_nonlinear, fixedwing_vertical_ltv,
+                                     fw_ugv_horizontal_continuous, fw_ugv_horizontal_reduced, ugv_nonlinear)
+from control.mpc.linear_model import LinearModel, c2d_zoh, numerical_jacobians, rk4_step
+from control.quadboat import b1 as test12
+from control.quadboat.model import (quad12_continuous, quad_nonlinear, quad_vertical_continuous,
+                                    quadboat_horizontal_continuous, quadboat_horizontal_reduced,
+                                    quadboat_reduction, boat_nonlinear)
+from control.quadboat.model import QuadParams
 
 
 def test_zoh_double_integrator_and_first_order_exact():
@@ -115,7 +116,7 @@ def test_fixedwing_ltv_uses_predicted_speed():
         expect = v[k] * tau * (1 - np.exp(-0.4 / tau))
         assert A[k, 0, 1] == pytest.approx(expect, rel=1e-10)
     # the closed form equals the matrix-exponential ZOH
-    from control.models import LinearModel
+    from control.mpc.linear_model import LinearModel
     for k in range(3):
         m = LinearModel(np.array([[0.0, v[k]], [0.0, -1 / 0.87]]), np.array([[0.0], [1 / 0.87]]), ("h", "g"), ("u",))
         d = c2d_zoh(m, 0.4)
@@ -137,7 +138,7 @@ def test_model_shape_errors_are_clear():
 def test_control_does_not_import_gnss_or_tools():
     import subprocess
     import sys
-    code = ("import sys, control, control.sim; "
+    code = ("import sys, control, control.quadboat.sim; "
             "bad = [m for m in sys.modules if m.split('.')[0] in ('gnss', 'tools', 'estimation')]; "
             "assert not bad, bad")
     subprocess.run([sys.executable, "-c", code], check=True, cwd=str(__import__("pathlib").Path(__file__).parents[1]))

@@ -1,4 +1,4 @@
-"""Hybrid PD baseline of thesis 3.1 (control.pd, control.pd_fw): gains, flare law (3.2),
+"""Hybrid PD baseline of thesis 3.1 (control.quadboat.pd, control.fixedwing.pd): gains, flare law (3.2),
 the Fig 3.2 zone automaton with abort/retry, and the controller interfaces."""
 import dataclasses
 import math
@@ -7,18 +7,19 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from control.landing import QuadBoatSetup, QuadBoatState
-from control.landing_fw import FixedWingSetup, FixedWingStep, simulate_fixedwing_landing
-from control.models.fixedwing import fw_ugv_horizontal_continuous, fw_ugv_horizontal_reduced
-from control.models.linear import c2d_zoh
-from control.models.quadboat import quadboat_horizontal_continuous, quadboat_horizontal_reduced
-from control.pd import (FlareLaw, HybridConfig, HybridLogic, PDMode, QuadBoatPDController, deck_rate_preview,
-                        flare_design, quad_horizontal_pd, quad_pd_gains)
-from control.pd_fw import GAMMA_TD, FixedWingPDController, fw_horizontal_pd, fw_pd_gains, speed_loop
+from control.fixedwing.controller import FixedWingSetup, FixedWingStep, simulate_fixedwing_landing
+from control.fixedwing.model import fw_ugv_horizontal_continuous, fw_ugv_horizontal_reduced
+from control.fixedwing.pd import GAMMA_TD, FixedWingPDController, fw_horizontal_pd, fw_pd_gains, speed_loop
+from control.mpc.linear_model import c2d_zoh
+from control.mpc.safety import SafetyZone
+from control.pd_law import FlareLaw, HybridConfig, HybridLogic, PDMode, flare_design
+from control.quadboat.controller import QuadBoatSetup, QuadBoatState
+from control.quadboat.model import quadboat_horizontal_continuous, quadboat_horizontal_reduced
+from control.quadboat.pd import QuadBoatPDController, deck_rate_preview, quad_horizontal_pd, quad_pd_gains
+from control.quadboat.sim import simulate_landing
+from control.quadboat.supervisor import Supervisor, SupervisorInput
 from control.results import Status
-from control.safety import SafetyZone
-from control.sim import simulate_landing
-from control.supervisor import Mode, Supervisor, SupervisorInput
+from control.supervision import Mode
 
 
 def jacobian(f, x0, eps=1e-6):

@@ -5,12 +5,13 @@ import cvxpy as cp
 import numpy as np
 import pytest
 
-from control.landing import QuadBoatLandingController, QuadBoatSetup, quadboat_horizontal_config
-from control.linear_mpc import LinearMPC
-from control.models import c2d_zoh, quad_vertical_continuous
-from control.qp import StageQP, build_qp
+from control.mpc.linear_model import c2d_zoh
+from control.mpc.linear_mpc import LinearMPC
+from control.qp.osqp_solver import OSQPSolver, SolverSettings
+from control.qp.problem import StageQP, build_qp
+from control.quadboat.controller import QuadBoatLandingController, QuadBoatSetup, quadboat_horizontal_config
+from control.quadboat.model import quad_vertical_continuous
 from control.results import Status
-from control.solver import OSQPSolver, SolverSettings
 
 TIGHT = SolverSettings(eps_abs=1e-9, eps_rel=1e-9, max_iter=200000, time_limit=0, first_time_limit=0,
                        polishing=True, check_dualgap=True)  # reference solves: every stopping test on

@@ -3,13 +3,14 @@ per-sample iteration budget and the explicit replay of the last plan."""
 import numpy as np
 import pytest
 
-from control.landing import QuadBoatLandingController, QuadBoatSetup
-from control.linear_mpc import LinearMPC
-from control.models import c2d_zoh, quad_vertical_continuous
-from control.qp import StageQP, build_qp, stage_scales
+from control.mpc.linear_model import c2d_zoh
+from control.mpc.linear_mpc import LinearMPC
+from control.qp.osqp_solver import OSQPSolver, SolverSettings
+from control.qp.problem import StageQP, build_qp, stage_scales
+from control.quadboat.controller import QuadBoatLandingController, QuadBoatSetup
+from control.quadboat.model import quad_vertical_continuous
+from control.quadboat.sim import simulate_landing
 from control.results import Status
-from control.sim import simulate_landing
-from control.solver import OSQPSolver, SolverSettings
 
 TIGHT = SolverSettings(eps_abs=1e-10, eps_rel=1e-10, max_iter=200000, time_limit=0, first_time_limit=0,
                        polishing=True, check_dualgap=True)
@@ -79,7 +80,7 @@ def test_horizontal_mpc_scaled_and_unscaled_agree():
     ctrl = QuadBoatLandingController(QuadBoatSetup(N=30, settings=TIGHT))
     h = ctrl.horizontal
     assert h.cfg.x_scale is not None  # the quadcopter/boat controller runs scaled
-    from control.horizontal import HorizontalConfig, HorizontalMPC
+    from control.mpc.horizontal import HorizontalConfig, HorizontalMPC
     plain = HorizontalMPC(h.model, HorizontalConfig(**{**h.cfg.__dict__, "x_scale": None, "u_scale": None}))
     x0 = np.array([-25.0, 6.0, 3.0, -1.0, 0.1, -0.2, 0.5, 0.0, 1.5, 0.2])
     a, b = h.solve(x0, ctrl.r), plain.solve(x0, ctrl.r)
@@ -133,7 +134,7 @@ def test_unfinished_steps_are_replayed_explicitly_then_aborted():
 
 
 def test_rollout_is_the_model_recursion():
-    from control.linear_mpc import rollout
+    from control.mpc.linear_mpc import rollout
     rng = np.random.default_rng(4)
     N, nx, nu = 30, 5, 2
     As, Bs = rng.normal(size=(N, nx, nx)) * 0.4, rng.normal(size=(N, nx, nu))

@@ -4,12 +4,14 @@ cut-off, infeasibility reporting, fixed-wing LTV variant, attitude correction.""
 import numpy as np
 import pytest
 
-from control.attitude import G, correct_attitude
-from control.models import c2d_zoh, fixedwing_vertical_ltv, quad_vertical_continuous
+from control.fixedwing.model import fixedwing_vertical_ltv
+from control.mpc.linear_model import c2d_zoh
+from control.mpc.safety import SafetyZone
+from control.mpc.vertical import VerticalConfig, VerticalMPC, fixedwing_vertical_config
+from control.qp.osqp_solver import SolverSettings
+from control.quadboat.attitude import G, correct_attitude
+from control.quadboat.model import quad_vertical_continuous
 from control.results import Status
-from control.safety import SafetyZone
-from control.solver import SolverSettings
-from control.vertical import VerticalConfig, VerticalMPC, fixedwing_vertical_config
 
 TIGHT = SolverSettings(eps_abs=1e-8, eps_rel=1e-8, max_iter=200000, time_limit=0, first_time_limit=0,
                        polishing=True, check_dualgap=True)  # reference solves: every stopping test on
@@ -169,7 +171,7 @@ def test_attitude_correction_restores_planned_horizontal_acceleration(vz_dot):
 def test_descent_command_right_after_a_climb_gives_a_limited_attitude():
     """Climbing at 1.5 m/s, then commanded -2.5 m/s: the first-order speed model asks for
     -10 m/s^2, more than gravity can give; the correction assumes -0.9 g and saturates."""
-    from control.landing import QuadBoatSetup, QuadBoatState, compose_command
+    from control.quadboat.controller import QuadBoatSetup, QuadBoatState, compose_command
     s = QuadBoatSetup()
     st = QuadBoatState(np.zeros(10), h=3.0, vz=1.5, psi=0.0)
     assert (s.quad.k_w * -2.5 - 1.5) / s.quad.tau_w < -G  # the case that used to raise

@@ -5,8 +5,8 @@ import random
 import pytest
 from pyubx2 import UBXMessage
 
-from gnss.crc import crc24q, ubx_checksum
-from gnss.framing import NMEA, RTCM3, UBX, Framer
+from gnss.io.crc import crc24q, ubx_checksum
+from gnss.io.framing import NMEA, RTCM3, UBX, Framer
 
 
 def rtcm_frame(payload: bytes) -> bytes:

@@ -1,4 +1,4 @@
-"""The fixed-wing supervisor's flare floor on the flight-path command (control.supervisor_fw):
+"""The fixed-wing supervisor's flare floor on the flight-path command (control.fixedwing.supervisor):
 its value against the touchdown line of thesis 4.2.4 worked by hand, and, on the JSBSim
 Rascal 110, touchdowns that meet gamma >= gamma_td where the unfloored MPC plans hit the
 roof at -3..-7 deg (skips without jsbsim or ../shared/jsbsim)."""
@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from control.supervisor_fw import FixedWingSupervisor, FwSupervisorConfig, FwSupervisorInput
+from control.fixedwing.supervisor import FixedWingSupervisor, FwSupervisorConfig, FwSupervisorInput
 from tools.sim.fixedwing.controllers import EVAL_ZONE, make_fw_controller
 from tools.sim.fixedwing.engine import run_fixedwing_landing
 from tools.sim.fixedwing.montecarlo import run_seed, touchdown_requirements

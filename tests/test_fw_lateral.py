@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 import tools.sim.fixedwing.engine as fw_engine
-from control.supervisor_fw import FixedWingSupervisor, FwSupervisorConfig, FwSupervisorInput
+from control.fixedwing.supervisor import FixedWingSupervisor, FwSupervisorConfig, FwSupervisorInput
 from tools.sim.engine import Start
 from tools.sim.fixedwing.autopilot import AutopilotGains
 from tools.sim.fixedwing.controllers import EVAL_ZONE, PLAN_ZONE, make_fw_controller

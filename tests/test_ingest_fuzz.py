@@ -6,8 +6,8 @@ from collections import Counter
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from gnss.framing import Framer
-from gnss.reader import StreamDecoder
+from gnss.io.framing import Framer
+from gnss.io.reader import StreamDecoder
 
 from conftest import SHARED
 

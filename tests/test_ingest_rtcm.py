@@ -8,9 +8,9 @@ import numpy as np
 import pytest
 from pyrtcm import RTCMReader
 
-from gnss.framing import Framer
-from gnss.reader import read_log
-from gnss.rtcm.msm import decode_msm, msm_kind
+from gnss.io.framing import Framer
+from gnss.io.reader import read_log
+from gnss.io.rtcm.msm import decode_msm, msm_kind
 from gnss.time import GPSTime, parse_time_hint
 
 SW = "swift-gnss-converters/"
@@ -89,7 +89,7 @@ def test_simultaneous_stations_ranges_agree_with_the_baseline_geometry(str17, st
     range difference (broadcast orbits, 1006 positions) is the receivers' clock difference plus
     a per-system/per-signal bias: after removing its median over satellites it must be metres
     at most (the raw single differences themselves spread over tens of metres)."""
-    from gnss.orbit import geometric_range, select_ephemerides, transmit_states
+    from gnss.models.orbit import geometric_range, select_ephemerides, transmit_states
 
     a = {e.time: e for e in str17.epochs}
     nav = str24.nav
@@ -217,7 +217,7 @@ def test_msm_without_any_date_is_reported_not_misdated(shared):
 def test_epoch_closed_by_wall_clock_timeout_on_live_stream(shared):
     """A live stream whose last MSM of an epoch (multiple-message bit set) is followed by
     silence: the epoch is closed after the timeout instead of waiting for the next epoch."""
-    from gnss.rtcm.decoder import RtcmDecoder
+    from gnss.io.rtcm.decoder import RtcmDecoder
 
     data = shared(SW + "week-rollover-STR17.rtcm3").read_bytes()
     frames = Framer().feed(data[:200000])

@@ -6,10 +6,10 @@ import numpy as np
 import pytest
 from pyubx2 import UBXReader
 
-from gnss.framing import Framer
+from gnss.io.framing import Framer
+from gnss.io.reader import read_log
+from gnss.io.ubx import SIGNAL_CODE, UbxDecoder, decode_rawx
 from gnss.obs import LLI_HALF_CYCLE
-from gnss.reader import read_log
-from gnss.ubx import SIGNAL_CODE, UbxDecoder, decode_rawx
 
 
 @pytest.mark.parametrize("rel,epochs,pvt", [
@@ -78,7 +78,7 @@ def test_nav_pvt_time_and_position(shared):
 def test_relposned_decoded_with_high_precision_parts():
     # u-blox F9 NAV-RELPOSNED v1 laid out by hand (pyubx2 cannot build the HP bytes)
     import struct
-    from gnss.crc import ubx_checksum
+    from gnss.io.crc import ubx_checksum
     flags = 1 | 2 | 4 | (2 << 3) | (1 << 5)       # fixOK, diff, valid, carrSoln=2, isMoving
     payload = struct.pack("<BBHIiiiiiIbbbbIIIIIII", 1, 0, 3, 1000, 123, -45, 6, 131,
                           34010000, 0, 5, -3, 2, 4, 12, 20, 31, 20, 100000, 0, flags)
@@ -99,7 +99,7 @@ def test_corrupt_rawx_length_is_a_problem_not_a_crash():
     payload = bytes(16)
     payload = payload[:11] + bytes([3]) + payload[12:]
     body = bytes([0x02, 0x15, len(payload), 0]) + payload
-    from gnss.crc import ubx_checksum
+    from gnss.io.crc import ubx_checksum
     ck = ubx_checksum(body, 0, len(body))
     frame = b"\xb5\x62" + body + bytes(ck)
     assert dec.decode(frame, offset=77) == []

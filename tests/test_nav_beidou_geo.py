@@ -9,9 +9,9 @@ import math
 
 import numpy as np
 
-from gnss.ephemeris import KeplerEphemeris
-from gnss.nav import SubframeDecoder, ephemeris_from_rtcm
-from gnss.orbit import satellite_states
+from gnss.io.nav import SubframeDecoder, ephemeris_from_rtcm
+from gnss.models.ephemeris import KeplerEphemeris
+from gnss.models.orbit import satellite_states
 from gnss.time import GPSTime
 from nav_helpers import rtcm_messages
 

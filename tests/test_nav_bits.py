@@ -6,9 +6,8 @@ import random
 
 import pytest
 
-from gnss.nav.bits import (Bits, _GLO_GROUPS, bch15_decode, glonass_string_ok, gps_parity,
-                           gps_parity_ok)
-from gnss.nav.gps_lnav import lnav_words_ok
+from gnss.io.nav.bits import Bits, _GLO_GROUPS, bch15_decode, glonass_string_ok, gps_parity, gps_parity_ok
+from gnss.io.nav.gps_lnav import lnav_words_ok
 from nav_helpers import PYGNSS_LOG, sfrbx_records
 
 

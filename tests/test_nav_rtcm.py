@@ -12,10 +12,10 @@ from pyrtcm import RTCMReader
 from pyrtcm.rtcmtypes_core import RTCM_DATA_FIELDS
 from pyrtcm.rtcmtypes_get import RTCM_PAYLOADS_GET
 
-from gnss.crc import crc24q
-from gnss.ephemeris import GlonassEphemeris, KeplerEphemeris
-from gnss.nav import ephemeris_from_rtcm
-from gnss.orbit import satellite_states
+from gnss.io.crc import crc24q
+from gnss.io.nav import ephemeris_from_rtcm
+from gnss.models.ephemeris import GlonassEphemeris, KeplerEphemeris
+from gnss.models.orbit import satellite_states
 from gnss.time import GPSTime
 from nav_helpers import orbit_norm_km, rtcm_messages
 

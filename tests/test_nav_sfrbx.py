@@ -9,12 +9,12 @@ from collections import defaultdict
 import numpy as np
 import pytest
 
-from gnss.atmosphere import klobuchar_delay_m
-from gnss.ephemeris import GlonassEphemeris, KeplerEphemeris, KlobucharParams, UtcParams
-from gnss.nav import SubframeDecoder
 from gnss.geodesy import ecef_to_geodetic
-from gnss.nav.bits import Bits
-from gnss.orbit import satellite_states
+from gnss.io.nav import SubframeDecoder
+from gnss.io.nav.bits import Bits
+from gnss.models.atmosphere import klobuchar_delay_m
+from gnss.models.ephemeris import GlonassEphemeris, KeplerEphemeris, KlobucharParams, UtcParams
+from gnss.models.orbit import satellite_states
 from gnss.time import GPSTime
 from nav_helpers import (PYGNSS_LOG, PYGNSS_RCV, WALK_LOG, decode_log, nav_pvt_positions,
                          orbit_norm_km, rawx_epochs, receiver_clock_residuals, sfrbx_records)

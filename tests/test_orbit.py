@@ -7,11 +7,11 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from gnss.ephemeris import GlonassEphemeris
-from gnss.glonass_orbit import MU_GLO, OMGE_GLO, _deriv, glonass_states, integrate
+from gnss.models.ephemeris import GlonassEphemeris
+from gnss.models.glonass_orbit import MU_GLO, OMGE_GLO, _deriv, glonass_states, integrate
+from gnss.models.orbit import (MU, geometric_range, group_delay_m, kepler_states, sagnac_rotate,
+                               satellite_states, select_ephemerides, transmit_states)
 from gnss.obs import CLIGHT
-from gnss.orbit import (MU, geometric_range, group_delay_m, kepler_states, sagnac_rotate,
-                        satellite_states, select_ephemerides, transmit_states)
 
 from synth_gnss import T0, kepler_eph
 
@@ -130,7 +130,7 @@ def test_transmit_time_satisfies_pseudorange_equation():
 
 
 def test_selection_reasons(tmp_path):
-    from gnss.ephemeris import EphemerisStore
+    from gnss.models.ephemeris import EphemerisStore
 
     store = EphemerisStore()
     store.add(kepler_eph("G01", 0, 0))
@@ -142,7 +142,7 @@ def test_selection_reasons(tmp_path):
 
 
 def _nav_store(shared, name):
-    from gnss.rinex.nav_reader import read_rinex_nav
+    from gnss.io.rinex.nav_reader import read_rinex_nav
 
     return read_rinex_nav(shared(name)).store
 

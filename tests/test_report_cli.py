@@ -5,7 +5,7 @@ import json
 
 import pytest
 
-from tools import cmd_report
+from tools.cli import report as cmd_report
 
 STR24 = ["-4467074.3577", "2683011.9038", "-3667008.2845"]
 STR17 = ["-4467102.3061", "2683039.5304", "-3666949.9820"]

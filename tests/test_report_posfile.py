@@ -130,11 +130,11 @@ def test_format_change_inside_file_is_refused(tmp_path):
 @pytest.mark.parametrize("pos_format", ["llh", "xyz", "enu"])
 @pytest.mark.parametrize("time_format", ["tow", "ymd"])
 def test_reads_our_own_writer(tmp_path, pos_format, time_format):
-    """Files written by gnss.solution_io (what `coopland post` writes) read back to the same
+    """Files written by gnss.solution.output (what `coopland post` writes) read back to the same
     positions, times and statuses, and give the errors they were built with."""
     from gnss.geodesy import enu_to_ecef
-    from gnss.solution import Solution
-    from gnss.solution_io import write_pos
+    from gnss.solution.model import Solution
+    from gnss.solution.output import write_pos
     from tools.report import make_report, truth_baseline, truth_ecef
 
     base = np.array([-4467102.3061, 2683039.5304, -3666949.9820])

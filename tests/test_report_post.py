@@ -5,7 +5,7 @@ import json
 
 import numpy as np
 
-from tools import cmd_post, cmd_report
+from tools.cli import post as cmd_post, report as cmd_report
 
 SEPT = ["-3962108.673", "3381309.574", "3668678.638"]   # surveyed rover position (data README)
 

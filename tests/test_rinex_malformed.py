@@ -5,7 +5,7 @@ import random
 
 import pytest
 
-from gnss.rinex import read_rinex_nav, read_rinex_obs
+from gnss.io.rinex import read_rinex_nav, read_rinex_obs
 
 OBS2 = "rtklib/rinex/07590920.05o"
 OBS3 = "cssrlib/SEPT078M1.21O"

@@ -6,8 +6,8 @@ import re
 
 import pytest
 
-from gnss.ephemeris import GlonassEphemeris, KeplerEphemeris
-from gnss.rinex import read_rinex_nav
+from gnss.io.rinex import read_rinex_nav
+from gnss.models.ephemeris import GlonassEphemeris, KeplerEphemeris
 from gnss.time import GPSTime
 
 NAV_FILES = ["rtklib/rinex/07590920.05n", "rtklib/rinex/30400920.05n", "cssrlib/SEPT078M.21P"]
@@ -150,7 +150,7 @@ def test_mixed_v3_glonass_beidou(tmp_path):
 
 
 def test_incremental_nav_reader():
-    from gnss.rinex import RinexNavReader
+    from gnss.io.rinex import RinexNavReader
 
     r = RinexNavReader(iter(MIXED_V3.splitlines(keepends=True)), "mixed-stream")
     assert r.header.version == 3.04 and r.header.leap_seconds == 18

@@ -5,7 +5,7 @@ import re
 
 import pytest
 
-from gnss.rinex import is_rinex, iter_rinex_obs, read_rinex_obs, sniff, v2_to_v3
+from gnss.io.rinex import is_rinex, iter_rinex_obs, read_rinex_obs, sniff, v2_to_v3
 from gnss.time import GPSTime
 
 OBS_FILES = ["rtklib/rinex/07590920.05o", "rtklib/rinex/30400920.05o",

@@ -6,11 +6,10 @@ import math
 
 import pytest
 
-from gnss.ephemeris import (EphemerisStore, GlonassEphemeris, KeplerEphemeris, KlobucharParams,
-                            UtcParams)
+from gnss.io.rinex import RinexObsHeader, read_rinex_nav, read_rinex_obs, write_rinex_nav, write_rinex_obs
+from gnss.models.ephemeris import (EphemerisStore, GlonassEphemeris, KeplerEphemeris, KlobucharParams,
+                                   UtcParams)
 from gnss.obs import Epoch, SignalObs
-from gnss.rinex import (RinexObsHeader, read_rinex_nav, read_rinex_obs, write_rinex_nav,
-                        write_rinex_obs)
 from gnss.time import GPSTime
 
 OBS_FILES = ["rtklib/rinex/07590920.05o", "rtklib/rinex/30400920.05o",
@@ -209,7 +208,7 @@ def test_nav_roundtrip_synthetic_all_systems(tmp_path):
 def test_convert_binary_logs_roundtrip(shared, tmp_path, rel):
     """UBX RAWX / RTCM 1004+1012 epochs written as RINEX 3.04 and read back: every value RINEX can
     carry comes back (LLI only travels with a phase; all-NaN signals have nothing to write)."""
-    from gnss.reader import read_log
+    from gnss.io.reader import read_log
 
     d = read_log(shared(rel))
     assert d.epochs and len(d.nav)

@@ -8,16 +8,15 @@ import numpy as np
 import pytest
 from pyrtcm import RTCMReader, parse_msm
 
-from gnss.crc import crc24q
-from gnss.framing import Framer
-from gnss.nav.rtcm_eph import ephemeris_from_rtcm
+from gnss.io.crc import crc24q
+from gnss.io.framing import Framer
+from gnss.io.nav.rtcm_eph import ephemeris_from_rtcm
+from gnss.io.reader import StreamDecoder
+from gnss.io.rtcm.encode import (RtcmEncoder, encode_1013, encode_ephemeris, encode_msm, encode_station,
+                                 frame, lock_indicator, lock_indicator_ext, msm_epoch_field)
+from gnss.io.rtcm.msm import RANGE_MS, _LOCK_EXT_MS, _LOCK_IND_MS
+from gnss.models.orbit import satellite_states
 from gnss.obs import CLIGHT, LLI_HALF_CYCLE, Epoch, SatObs, SignalObs, carrier_frequency
-from gnss.orbit import satellite_states
-from gnss.reader import StreamDecoder
-from gnss.rtcm.encode import (RtcmEncoder, encode_1013, encode_ephemeris, encode_msm,
-                              encode_station, frame, lock_indicator, lock_indicator_ext,
-                              msm_epoch_field)
-from gnss.rtcm.msm import RANGE_MS, _LOCK_EXT_MS, _LOCK_IND_MS
 from gnss.sim.constellation import galileo_fnav, make_constellation
 from gnss.sim.observations import ObservationSimulator
 from gnss.sim.receiver import ErrorModel

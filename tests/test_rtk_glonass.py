@@ -13,7 +13,7 @@ from gnss.rtk.glonass import GLO_CHECK_EPOCHS, channel_numbers, fit_icb
 from gnss.sim.constellation import make_constellation
 from gnss.sim.observations import ObservationSimulator
 from gnss.sim.receiver import ErrorModel
-from gnss.solution import Q_FIX
+from gnss.solution.model import Q_FIX
 from gnss.time import GPSTime
 
 T0 = GPSTime(2410, 36000.0)
@@ -178,7 +178,7 @@ def test_mixed_make_str_pair_calibrates_and_keeps_every_fix():
 
 def test_cli_reports_what_became_of_glonass(tmp_path, capsys):
     from tests.conftest import shared_file
-    from tools.post_rtk import main, rtk_options
+    from tools.cli.post_rtk import main, rtk_options
     import argparse
 
     out = tmp_path / "str.pos"

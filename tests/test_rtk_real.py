@@ -4,9 +4,9 @@ import numpy as np
 import pytest
 
 from gnss.geodesy import ecef_to_enu
-from gnss.reader import read_log
+from gnss.io.reader import read_log
 from gnss.rtk import RtkOptions, post_process
-from gnss.solution import Q_FIX, Q_FLOAT
+from gnss.solution.model import Q_FIX, Q_FLOAT
 
 STR24 = np.array([-4467074.3577, 2683011.9038, -3667008.2845])  # 1006 ARP
 STR17 = np.array([-4467102.3061, 2683039.5304, -3666949.9820])
@@ -76,7 +76,7 @@ def test_sept078_fix_rate(shared):
 
 
 def test_cli_writes_rtklib_pos(shared, tmp_path):
-    from tools.post_rtk import main
+    from tools.cli.post_rtk import main
 
     d = "cssrlib/"
     out = tmp_path / "sept.pos"

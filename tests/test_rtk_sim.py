@@ -12,7 +12,7 @@ from gnss.sim.constellation import make_constellation
 from gnss.sim.observations import ObservationSimulator
 from gnss.sim.receiver import ErrorModel
 from gnss.sim.trajectory import boat_path
-from gnss.solution import Q_FIX, Q_FLOAT, Q_SINGLE
+from gnss.solution.model import Q_FIX, Q_FLOAT, Q_SINGLE
 from gnss.time import GPSTime
 
 T0 = GPSTime(2410, 36000.0)

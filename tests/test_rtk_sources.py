@@ -7,10 +7,11 @@ import json
 import numpy as np
 import pytest
 
-from gnss.reader import LogData, read_log
+from gnss.io.logdata import LogData
+from gnss.io.reader import read_log
 from gnss.rtk import RtkOptions, RtkSolver, post_process
 from gnss.sim.ublox_logs import write_ublox_pair
-from gnss.solution import Q_FIX
+from gnss.solution.model import Q_FIX
 from gnss.time import parse_time_hint
 
 
@@ -132,7 +133,7 @@ def test_msm_and_legacy_of_one_station_are_two_sources(shared):
 
 
 def test_receiver_types_from_mon_ver_and_the_command_line(pair, tmp_path):
-    from tools.post_rtk import glonass_note
+    from tools.cli.post_rtk import glonass_note
 
     r, b = read_log(pair.rover), read_log(pair.base)
     assert r.receiver.receiver == b.receiver.receiver == "u-blox NEO-M8P-2 HPG 1.40"
@@ -181,9 +182,9 @@ def test_post_writes_a_reason_for_every_float_epoch_and_report_counts_them(pair,
 def test_live_selector_keeps_one_source(pair):
     """A live base stream of the mixed log: the first epochs may come from either protocol;
     the selector settles on RAWX and drops every MSM epoch after that."""
-    from gnss.reader import StreamDecoder
+    from gnss.io.reader import StreamDecoder
     from gnss.obs import Epoch
-    from gnss.sources import SourceSelector
+    from gnss.io.sources import SourceSelector
 
     dec, sel = StreamDecoder(), SourceSelector()
     data = pair.base.read_bytes()

@@ -124,7 +124,7 @@ def test_match_base_latest_not_after():
 def test_cli_options_config_then_overrides(tmp_path):
     import argparse
 
-    from tools.post_rtk import add_rtk_args, rtk_options
+    from tools.cli.post_rtk import add_rtk_args, rtk_options
 
     cfg = tmp_path / "o.toml"
     cfg.write_text('mode = "static"\nratio = 2.0\nmax_age_s = 10.0\n')

@@ -19,7 +19,7 @@ from gnss.rtk.zd import ZdObs
 from gnss.sim.constellation import make_constellation
 from gnss.sim.observations import ObservationSimulator
 from gnss.sim.receiver import ErrorModel
-from gnss.solution import Q_FIX, Q_FLOAT, Q_SINGLE
+from gnss.solution.model import Q_FIX, Q_FLOAT, Q_SINGLE
 from gnss.time import GPSTime
 
 T0 = GPSTime(2410, 36000.0)
@@ -104,7 +104,7 @@ def test_code_monitor_sees_a_fixed_solution_the_code_disagrees_with(offset, fire
 
 def _receiver_to_sat_units(nav, eps):
     """Per rover epoch: satellite -> unit vector satellite -> receiver (range grows along it)."""
-    from gnss.orbit import satellite_states
+    from gnss.models.orbit import satellite_states
 
     out = []
     for r in eps["rover"]:
@@ -239,7 +239,7 @@ def test_half_cycle_flag_change_is_a_slip():
 def _rawx(tow, meas, version=1):
     body = b"".join(struct.pack("<ddfBBBBHBBBBBx", *m) for m in meas)
     payload = struct.pack("<dHbBBB2x", tow, 2300, 18, len(meas), 1, version) + body
-    from gnss.ubx_encode import ubx_frame
+    from gnss.io.ubx_encode import ubx_frame
     return ubx_frame(0x02, 0x15, payload)
 
 
@@ -247,7 +247,7 @@ def test_ublox_rawx_phase_rules():
     """RTKLIB demo5's u-blox rules: cpStdev beyond 5 (Gen8) not used, index 15 flags the next
     phase as slipped, a change of the half-cycle-subtracted bit is a slip, BeiDou GEO phases
     are half a cycle off."""
-    from gnss.ubx import UbxDecoder
+    from gnss.io.ubx import UbxDecoder
 
     dec = UbxDecoder()
     trk = 1 | 2 | 4

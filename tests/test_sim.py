@@ -6,6 +6,7 @@ import math
 import numpy as np
 import pytest
 
+from control.quadboat.supervisor import SupervisorConfig
 from estimation.quaternion import quat_multiply, quat_exp, quat_to_rot
 from tools.sim import Start, get_scenario, run_landing
 from tools.sim.controllers import EVAL_ZONE
@@ -13,7 +14,6 @@ from tools.sim.gnss_model import FIX, FLOAT, ErrorModelGnss
 from tools.sim.link import Link
 from tools.sim.plant import Plant, Waves, Wind
 from tools.sim.scenarios import BURST_GAP_S
-from control.supervisor import SupervisorConfig
 from tools.sim.scenarios import GnssErrorModel
 
 NEAR = Start(dx=-7.0, dy=2.0, h=6.0, speed=2.0)
@@ -44,10 +44,10 @@ def test_drone_imu_integrates_back_to_the_truth():
 
 
 def test_compiled_plant_is_the_reference_model():
-    """plant_kernels integrates control.models.quadboat's equations: same RK4 result as
+    """plant_kernels integrates control.quadboat.model's equations: same RK4 result as
     rk4_step(quad_nonlinear / boat_nonlinear) and the same ideal IMU, also across a gust edge."""
-    from control.models.linear import rk4_step
-    from control.models.quadboat import BoatParams, QuadParams, boat_nonlinear, quad_nonlinear
+    from control.mpc.linear_model import rk4_step
+    from control.quadboat.model import BoatParams, QuadParams, boat_nonlinear, quad_nonlinear
     from tools.sim import plant_kernels as K
     from tools.sim.plant import body_rates, rot_zyx
     rng = np.random.default_rng(1)
@@ -228,7 +228,7 @@ def test_raw_gnss_baseline_is_centimetric_when_fixed():
 def test_cli_sim_writes_summary_and_report(tmp_path):
     import argparse
 
-    from tools import cmd_sim
+    from tools.cli import sim as cmd_sim
     p = argparse.ArgumentParser()
     cmd_sim.register(p.add_subparsers())
     a = p.parse_args(["sim", "--runs", "2", "--seed", "3", "-o", str(tmp_path)])
@@ -245,7 +245,7 @@ def test_cli_sim_writes_summary_and_report(tmp_path):
 def test_parallel_runs_give_the_serial_results(tmp_path):
     import argparse
 
-    from tools import cmd_sim
+    from tools.cli import sim as cmd_sim
     p = argparse.ArgumentParser()
     cmd_sim.register(p.add_subparsers())
     runs = {}
@@ -288,7 +288,7 @@ def test_heave_acceleration_is_the_second_derivative_of_the_heave_prediction():
 
 
 def test_boat_acceleration_model_matches_boat_nonlinear_and_wraps_the_course():
-    from control.models.quadboat import boat_accel, boat_nonlinear
+    from control.quadboat.model import boat_accel, boat_nonlinear
     x, u, e = np.array([0.0, 0.0, 2.0, 0.3]), np.array([2.5, 0.1]), 1e-6
     d = boat_nonlinear(x, u)
     fd = (boat_nonlinear(x + e * d, u)[:2] - d[:2]) / e

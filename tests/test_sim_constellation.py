@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from gnss.geodesy import azel, ecef_to_geodetic, geodetic_to_ecef
-from gnss.orbit import satellite_states
+from gnss.models.orbit import satellite_states
 from gnss.sim.constellation import galileo_fnav, make_constellation
 from gnss.time import GPSTime
 

@@ -99,7 +99,7 @@ def test_drone_imu_single_draw_equals_two_draws():
 
 
 def test_fused_plant_step_equals_the_separate_kernels():
-    from control.models.quadboat import BoatParams, QuadParams
+    from control.quadboat.model import BoatParams, QuadParams
     from tools.sim import plant_kernels as K
     waves = Waves(np.array([0.8, 0.1]), np.array([0.63, 1.57]), np.array([0.3, 2.0]))
     wind = Wind(np.array([0.1, -0.2]), [(0.01, 0.05, np.array([3.0, 1.0]))])

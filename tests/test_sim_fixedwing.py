@@ -9,11 +9,12 @@ import math
 import numpy as np
 import pytest
 
-from control.landing_fw import FixedWingLandingController, FixedWingSetup, simulate_fixedwing_landing
-from control.models.fixedwing import FixedWingParams
-from control.safety import SafetyZone
-from control.supervisor import Mode
-from control.supervisor_fw import FixedWingSupervisor, FwSupervisorConfig, FwSupervisorInput
+from control.fixedwing.controller import (FixedWingLandingController, FixedWingSetup,
+                                          simulate_fixedwing_landing)
+from control.fixedwing.model import FixedWingParams
+from control.fixedwing.supervisor import FixedWingSupervisor, FwSupervisorConfig, FwSupervisorInput
+from control.mpc.safety import SafetyZone
+from control.supervision import Mode
 from tools.sim.engine import Start
 from tools.sim.fixedwing.controllers import InterSampleVertical, make_fw_controller
 from tools.sim.fixedwing.engine import CourseObserver, run_fixedwing_landing
@@ -143,7 +144,7 @@ def test_mpc_lands_first_attempt_within_the_requirements(landing):
     assert r.touchdown_err <= err_max and r.touchdown_radius <= err_max
     # the touchdown is truth contact: the trace ends within one sample above the roof
     assert r.trace["h_rel"][-1] < 0.5 and r.touchdown_t >= r.trace["t"][-1]
-    # same start without noise, delay and supervisor (control.landing_fw's own loop): the
+    # same start without noise, delay and supervisor (control.fixedwing.controller's own loop): the
     # sensors and link cost at most a few seconds
     ctrl, _ = make_fw_controller("mpc", 0.4)
     uav = np.array([START.dx, START.dy, START.h, START.speed, 0, 0, 0, 0])
@@ -160,7 +161,7 @@ def test_runs_are_deterministic_and_summarized(landing):
 
 
 def test_cli_fixedwing_car(tmp_path):
-    from tools import cmd_sim
+    from tools.cli import sim as cmd_sim
     p = argparse.ArgumentParser()
     cmd_sim.register(p.add_subparsers())
     a = p.parse_args(["sim", "--scenario", "fixedwing-car", "--controller", "pd", "--runs", "1", "--plant", "model",

@@ -6,11 +6,11 @@ import math
 import numpy as np
 import pytest
 
-from control.landing_fw import FixedWingStep
+from control.fixedwing.controller import FixedWingStep
+from control.fixedwing.supervisor import FixedWingSupervisor, FwSupervisorConfig, FwSupervisorInput
+from control.mpc.safety import SafetyZone
 from control.results import MPCResult, Status
-from control.safety import SafetyZone
-from control.supervisor import Mode
-from control.supervisor_fw import FixedWingSupervisor, FwSupervisorConfig, FwSupervisorInput
+from control.supervision import Mode
 from tools.sim.fixedwing.controllers import PLAN_ZONE, make_fw_controller
 from tools.sim.fixedwing.engine import run_fixedwing_landing
 from tools.sim.fixedwing.montecarlo import touchdown_requirements

@@ -1,5 +1,5 @@
 """Closed loop through a wind gust stronger than the drone's attitude authority (quad-boat-waves-gust):
-the supervisor's unexplained-acceleration pause keeps the first attempt (control.supervisor)."""
+the supervisor's unexplained-acceleration pause keeps the first attempt (control.quadboat.supervisor)."""
 import numpy as np
 
 from tools.sim import get_scenario, run_landing

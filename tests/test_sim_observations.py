@@ -12,7 +12,7 @@ from gnss.sim.constellation import make_constellation
 from gnss.sim.observations import ObservationSimulator
 from gnss.sim.receiver import ErrorModel
 from gnss.sim.trajectory import boat_path
-from gnss.spp import SppOptions, SppSolver, solve_spp
+from gnss.spp.solver import SppOptions, SppSolver, solve_spp
 from gnss.time import GPSTime
 
 T0 = GPSTime(2410, 36000.0)
@@ -224,7 +224,7 @@ def test_elevation_mask_and_determinism(const):
 
 def test_code_minus_phase_is_twice_the_ionosphere(const):
     # P - lambda L = 2 I + group delay - lambda N: the ionosphere delays code and advances phase
-    from gnss.orbit import group_delay_m
+    from gnss.models.orbit import group_delay_m
 
     sim = ObservationSimulator(const, {"a": SITE}, ErrorModel.off(iono=True, tropo=True), seed=2)
     se = sim.run(T0, 1)["a"][0]

@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 
 from gnss.geodesy import ecef_to_enu
-from gnss.reader import read_log
-from gnss.spp import SppSolver
+from gnss.io.reader import read_log
+from gnss.spp.solver import SppSolver
 from gnss.time import GPSTime
 from tools import make_sample
 
@@ -94,7 +94,7 @@ def test_sample_double_differences_are_integers(truth, logs):
     (transmit_states + geometric_range, not the simulator's light-time code), the base-rover
     double-differenced phase minus geometry is an integer number of cycles plus millimetres."""
     from gnss.obs import CLIGHT, carrier_frequency
-    from gnss.orbit import geometric_range, transmit_states
+    from gnss.models.orbit import geometric_range, transmit_states
 
     logs = {n: logs[f"sample_{n}.rtcm3"] for n in ("base", "rover")}
     pos = {n: np.array([[float(r[f"{n}_{k}_m"]) for k in "xyz"] for r in truth])
@@ -128,7 +128,7 @@ def test_sample_is_fixed_by_the_rtk_pipeline(truth, logs, mode):
     and lands on the truth (kinematic: rover position; moving base: baseline length)."""
     from gnss.rtk.options import RtkOptions
     from gnss.rtk.post import post_process
-    from gnss.solution import Q_FIX
+    from gnss.solution.model import Q_FIX
 
     base = np.array([[float(r[f"base_{k}_m"]) for k in "xyz"] for r in truth])
     rover = np.array([[float(r[f"rover_{k}_m"]) for k in "xyz"] for r in truth])

@@ -2,15 +2,15 @@
 
 import numpy as np
 
-from gnss.ephemeris import EphemerisStore, GlonassEphemeris
 from gnss.geodesy import geodetic_to_ecef
+from gnss.io.reader import StreamDecoder
+from gnss.models.ephemeris import EphemerisStore, GlonassEphemeris
 from gnss.obs import Epoch
-from gnss.reader import StreamDecoder
 from gnss.sim.constellation import make_constellation
 from gnss.sim.observations import ObservationSimulator
 from gnss.sim.receiver import ErrorModel
 from gnss.sim.stream import RtcmStreamer, StreamOptions
-from gnss.spp import SppSolver
+from gnss.spp.solver import SppSolver
 from gnss.time import GPSTime
 
 T0 = GPSTime(2410, 36000.0)

@@ -6,11 +6,11 @@ import math
 import numpy as np
 import pytest
 
-from gnss.baseline import baseline_series, baseline_solution, baseline_stats, spp_baseline
 from gnss.geodesy import enu_rotation, enu_to_ecef, ecef_to_geodetic, geodetic_to_ecef
-from gnss.solution import Dop, Q_FIX, Q_NONE, Q_SINGLE, Solution
-from gnss.solution_io import (PosWriter, _nmea, format_time, nmea_gga, nmea_rmc, pos_header,
-                              pos_line, solutions_to_dataframe, write_csv, write_pos)
+from gnss.solution.model import Dop, Q_FIX, Q_NONE, Q_SINGLE, Solution
+from gnss.solution.output import (PosWriter, _nmea, format_time, nmea_gga, nmea_rmc, pos_header, pos_line,
+                                  solutions_to_dataframe, write_csv, write_pos)
+from gnss.spp.baseline import baseline_series, baseline_solution, baseline_stats, spp_baseline
 from gnss.time import GPSTime
 
 

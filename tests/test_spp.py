@@ -6,10 +6,10 @@ import numpy as np
 import pytest
 
 from gnss.geodesy import ecef_to_enu
+from gnss.models.orbit import OMGE_WGS84, satellite_states
 from gnss.obs import CLIGHT, Epoch, SignalObs
-from gnss.orbit import OMGE_WGS84, satellite_states
-from gnss.spp import SppOptions, SppSolver, solve_spp
-from gnss.solution import Q_NONE, Q_SINGLE
+from gnss.solution.model import Q_NONE, Q_SINGLE
+from gnss.spp.solver import SppOptions, SppSolver, solve_spp
 
 from synth_gnss import RCV, T0, constellation, exact_epoch, store_of
 from test_orbit import _glo_eph
@@ -91,7 +91,7 @@ def test_too_few_satellites_and_missing_ephemerides(ephs):
 def test_glonass_and_mask_and_systems_filter(ephs):
     glo = [_glo_eph()]
     # Put the GLONASS satellite above the receiver: rotate its state so it is visible.
-    from gnss.ephemeris import GlonassEphemeris
+    from gnss.models.ephemeris import GlonassEphemeris
     up = RCV / np.linalg.norm(RCV) * 25510e3
     g = glo[0]
     vel = np.cross(up / np.linalg.norm(up), [0, 0, 1.0]) * 3000.0
@@ -152,8 +152,8 @@ def test_incremental_solver_uses_previous_solution(ephs):
 
 
 def _run_rinex(shared, obs_name, nav_name, opts=SppOptions()):
-    from gnss.rinex.nav_reader import read_rinex_nav
-    from gnss.rinex.obs_reader import read_rinex_obs
+    from gnss.io.rinex.nav_reader import read_rinex_nav
+    from gnss.io.rinex.obs_reader import read_rinex_obs
 
     store = read_rinex_nav(shared(nav_name)).store
     epochs = read_rinex_obs(shared(obs_name)).epochs

@@ -5,10 +5,10 @@ import math
 import numpy as np
 import pytest
 
-from gnss.atmosphere import (F_L1, klobuchar_delay_m, saastamoinen_zenith_m, standard_atmosphere,
-                             tropo_mapping)
 from gnss.geodesy import (WGS84_A, WGS84_F, azel, ecef_to_enu, ecef_to_geodetic, enu_to_ecef,
                           geodetic_to_ecef, haversine_m)
+from gnss.models.atmosphere import (F_L1, klobuchar_delay_m, saastamoinen_zenith_m, standard_atmosphere,
+                                    tropo_mapping)
 from gnss.obs import CLIGHT
 
 from synth_gnss import IONO
@@ -96,7 +96,7 @@ def test_saastamoinen_standard_values():
      math.degrees(0.2939), 3.4929),
 ])
 def test_klobuchar_published_values(tow, alpha, beta, lat, lon, az, el, expected):
-    from gnss.ephemeris import KlobucharParams
+    from gnss.models.ephemeris import KlobucharParams
 
     d = klobuchar_delay_m(KlobucharParams(alpha, beta), tow, math.radians(lat),
                           math.radians(lon), np.array([math.radians(az)]),

@@ -1,11 +1,11 @@
-"""``coopland post`` (tools/cmd_post.py) end to end on small real files."""
+"""``coopland post`` (tools/cli/post.py) end to end on small real files."""
 
 import argparse
 
 import numpy as np
 import pytest
 
-from tools import cmd_post
+from tools.cli import post as cmd_post
 
 
 def _run(argv):

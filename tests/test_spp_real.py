@@ -4,9 +4,9 @@ accuracy against the surveyed positions and RTKLIB demo5, faults, and the SPP ba
 import numpy as np
 import pytest
 
-from gnss.baseline import baseline_series, baseline_stats
 from gnss.geodesy import ecef_to_enu
-from gnss.spp import SppSolver
+from gnss.spp.baseline import baseline_series, baseline_stats
+from gnss.spp.solver import SppSolver
 
 STR24_TRUTH = np.array([-4467074.3577, 2683011.9038, -3667008.2845])
 STR17_TRUTH = np.array([-4467102.3061, 2683039.5304, -3666949.9820])
@@ -14,7 +14,7 @@ RTKLIB_SPP_RMS_3D_M = 4.14  # README: RTKLIB demo5 SPP of STR24, all constellati
 
 
 def _read(shared, name):
-    from gnss.reader import read_log
+    from gnss.io.reader import read_log
     from gnss.time import parse_time_hint
 
     return read_log(shared(f"swift-gnss-converters/{name}"),
@@ -105,7 +105,7 @@ def test_consecutive_real_ephemerides_agree_glonass_and_beidou_geo(str24):
     """Real broadcast issues (RTCM 1020 GLONASS 30 min apart, 1042 BeiDou incl. GEO, 1019 GPS)
     propagated to the midpoint between their reference times agree within metres: checks the
     RK4 integration and the GEO rotation on real ephemerides."""
-    from gnss.orbit import satellite_states
+    from gnss.models.orbit import satellite_states
 
     log, _ = str24
     checked = {"R": 0, "C": 0, "G": 0}
@@ -131,7 +131,7 @@ def test_consecutive_real_ephemerides_agree_glonass_and_beidou_geo(str24):
 def test_same_issue_from_two_stations_is_identical(str24, str17_log):
     """STR17 (Septentrio) and STR24 (Trimble) broadcast the same ephemeris issues: decoded from
     the two independent streams they give the same orbit to the millimetre."""
-    from gnss.orbit import satellite_states
+    from gnss.models.orbit import satellite_states
 
     log24, sols = str24
     log17 = str17_log

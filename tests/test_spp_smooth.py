@@ -1,4 +1,4 @@
-"""Carrier-smoothed code (gnss.spp_smooth) on simulated data with known truth, and on STR24."""
+"""Carrier-smoothed code (gnss.spp.smoothing) on simulated data with known truth, and on STR24."""
 
 import copy
 import math
@@ -11,8 +11,8 @@ from gnss.obs import LLI_SLIP
 from gnss.sim.constellation import make_constellation
 from gnss.sim.observations import ObservationSimulator
 from gnss.sim.receiver import ErrorModel
-from gnss.spp import SppOptions, SppSolver
-from gnss.spp_smooth import CodeSmoother, SmoothingOptions
+from gnss.spp.smoothing import CodeSmoother, SmoothingOptions
+from gnss.spp.solver import SppOptions, SppSolver
 from gnss.time import GPSTime
 
 T0 = GPSTime(2410, 36000.0)
@@ -171,7 +171,7 @@ RTKLIB_RMS_ENU = np.array([0.200, 0.937, 4.031])   # reference .pos vs truth (RE
 
 
 def test_str24_smoothed_beats_unsmoothed_and_rtklib_vertically(shared):
-    from gnss.reader import read_log
+    from gnss.io.reader import read_log
     from gnss.time import parse_time_hint
 
     log = read_log(shared("swift-gnss-converters/week-rollover-STR24.rtcm3"),

@@ -6,11 +6,11 @@ import math
 import numpy as np
 
 from gnss.geodesy import ecef_to_enu, enu_rotation, geodetic_to_ecef
-from gnss.spp import SppSolver
+from gnss.spp.solver import SppSolver
 
 
 def _solve(path):
-    from gnss.reader import read_log
+    from gnss.io.reader import read_log
 
     log = read_log(path)
     solver = SppSolver(log.nav)

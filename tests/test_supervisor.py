@@ -4,10 +4,12 @@ import math
 import numpy as np
 import pytest
 
-from control.landing import QuadBoatLandingController, QuadBoatSetup, QuadBoatState, compose_command
+from control.quadboat.controller import (QuadBoatLandingController, QuadBoatSetup, QuadBoatState,
+                                         compose_command)
+from control.quadboat.supervisor import (DroneCommand, M100Limits, Supervisor, SupervisorConfig,
+                                         SupervisorInput, clamp_m100)
 from control.results import Status
-from control.supervisor import (DroneCommand, M100Limits, Mode, Supervisor, SupervisorConfig, SupervisorInput,
-                                clamp_m100)
+from control.supervision import Mode
 
 
 class Recorder:

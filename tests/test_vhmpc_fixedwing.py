@@ -1,12 +1,12 @@
-"""Fixed-wing VH-MPC (control.vhmpc.fixedwing) closed loop on the nonlinear fixed-wing and
-UGV models of control.landing_fw: it lands inside the safety zone, both horizons shrink by
+"""Fixed-wing VH-MPC (control.fixedwing.vhmpc) closed loop on the nonlinear fixed-wing and
+UGV models of control.fixedwing.controller: it lands inside the safety zone, both horizons shrink by
 one per sample, and the LTV vertical model is refactored only from its first changed stage."""
 import numpy as np
 import pytest
 
-from control.landing_fw import FixedWingSetup, simulate_fixedwing_landing
+from control.fixedwing.controller import FixedWingSetup, simulate_fixedwing_landing
+from control.fixedwing.vhmpc import FixedWingVHConfig, FixedWingVHController
 from control.results import Status
-from control.vhmpc.fixedwing import FixedWingVHConfig, FixedWingVHController
 from control.vhmpc.outer import VHConfig
 
 

@@ -5,11 +5,11 @@ also after a horizon change and a model update (which regrow the factor patterns
 import numpy as np
 import pytest
 
+from control.quadboat.vhmpc import quadboat_vh
 from control.vhmpc import ADMMSettings, StageOSQP, to_sparse
 from control.vhmpc import sweeps as sw
 from control.vhmpc import kernels as kn
 from control.vhmpc.outer import VHConfig
-from control.vhmpc.scenarios import quadboat_vh
 from vhmpc_helpers import random_stage_qp
 
 STATE = ("x", "zl", "zc", "yl", "yc")

@@ -2,13 +2,13 @@
 import numpy as np
 import pytest
 
-from control.landing import QuadBoatLandingController, QuadBoatSetup
-from control.qp import build_qp
+from control.qp.problem import build_qp
+from control.quadboat.controller import QuadBoatLandingController, QuadBoatSetup
+from control.quadboat.vhmpc import quadboat_vh
 from control.vhmpc import ADMMSettings, StageOSQP, from_qpdata, to_sparse
 from control.vhmpc.admm import DUAL_INFEASIBLE, PRIMAL_INFEASIBLE, SOLVED
 from control.vhmpc.mpc import MPCStages
 from control.vhmpc.outer import VHConfig
-from control.vhmpc.scenarios import quadboat_vh
 from vhmpc_helpers import random_stage_qp, run_osqp
 
 TIGHT = dict(eps_abs=1e-7, eps_rel=1e-7, max_iter=50000)

@@ -3,9 +3,9 @@ quadcopter/boat model (thesis Figs 6.8, 6.9, 7.13, 7.14)."""
 import numpy as np
 import pytest
 
+from control.quadboat.vhmpc import quadboat_vh
 from control.vhmpc import ADMMSettings, StageOSQP
 from control.vhmpc.outer import VHConfig, initial_horizon
-from control.vhmpc.scenarios import quadboat_vh
 
 # Budget by trial count rather than wall time so the tests are deterministic.
 CFG = dict(N_max=120, c=200.0, t_max=1e9, t_first=1e9, max_trials=8)

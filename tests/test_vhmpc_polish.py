@@ -4,10 +4,10 @@ accurate than the ADMM one (checked against a tight-tolerance solve)."""
 import numpy as np
 import pytest
 
+from control.quadboat.vhmpc import quadboat_vh
 from control.vhmpc import ADMMSettings, StageOSQP, to_sparse
 from control.vhmpc.outer import VHConfig
 from control.vhmpc.polish import POLISH_FAILED, POLISH_SUCCESS, active_set
-from control.vhmpc.scenarios import quadboat_vh
 from vhmpc_helpers import random_stage_qp, run_osqp
 
 

@@ -1,6 +1,6 @@
 """Generate the project's bundled default input in ``data/``: a deterministic two-receiver RTCM3
 scenario made by the project's own simulator (:mod:`gnss.sim`) and encoder
-(:mod:`gnss.rtcm.encode`).
+(:mod:`gnss.io.rtcm.encode`).
 
 120 s at 1 Hz from 2026-03-15 10:00:00 GPST, GPS L1C/L2W + Galileo E1C/E5Q + BeiDou B1I/B2I:
 
@@ -36,7 +36,7 @@ from gnss.sim.observations import ObservationSimulator
 from gnss.sim.receiver import ErrorModel
 from gnss.sim.stream import RtcmStreamer, StreamOptions
 from gnss.sim.trajectory import boat_path
-from gnss.solution_io import format_time, pos_header
+from gnss.solution.output import format_time, pos_header
 from gnss.time import GPSTime
 
 SEED = 20260315

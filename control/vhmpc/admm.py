@@ -23,12 +23,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from . import sweeps as sw
-from . import kernels as kn
-from . import loop as lp
-from .packing import FactorPacking
-from .scaling import RHO_MAX, RHO_MIN, _permute, rho_vector, ruiz, stage_ordering
-from .stage import StageData
+from control.vhmpc import sweeps as sw
+from control.vhmpc import kernels as kn
+from control.vhmpc import loop as lp
+from control.vhmpc.packing import FactorPacking
+from control.vhmpc.scaling import RHO_MAX, RHO_MIN, _permute, rho_vector, ruiz, stage_ordering
+from control.vhmpc.stage import StageData
 
 
 SOLVED = "solved"
@@ -386,7 +386,7 @@ class StageOSQP(FactorPacking):
         obj = float(info[11]) if ok else (np.inf if status == PRIMAL_INFEASIBLE else np.nan)
         sol = StageSolution(status, N, x, yl, yc, obj, it, 0.0, float(info[0]), float(info[3]), self.rho)
         if ok and st.polish:
-            from .polish import polish  # polish builds on StageOSQP: imported late
+            from control.vhmpc.polish import polish  # polish builds on StageOSQP: imported late
             sol = polish(self, sol, st.delta, st.polish_refine_iter)
         sol.solve_time = time.perf_counter() - t0
         return sol

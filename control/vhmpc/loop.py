@@ -21,8 +21,8 @@ import time
 import numpy as np
 from numba import njit, objmode
 
-from .kernels import INF_BOUND, _LA
-from .sweeps import _a_t, _at_t, _spmv, _tr, steps_t
+from control.vhmpc.kernels import INF_BOUND, _LA
+from control.vhmpc.sweeps import _a_t, _at_t, _spmv, _tr, steps_t
 
 # return codes of ``run``
 SOLVED, PRIMAL_INF, DUAL_INF, TIME_LIMIT, MAX_ITER, NEW_RHO = 0, 1, 2, 3, 4, 5

@@ -14,8 +14,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..qp import _stagewise
-from .stage import StageData
+from control.qp.problem import _stagewise
+from control.vhmpc.stage import StageData
 
 
 # One broadcast rule for stage data in both QP builders.

@@ -14,8 +14,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .admm import PRIMAL_INFEASIBLE, SOLVED, ADMMSettings, StageOSQP
-from .mpc import MPCStages
+from control.vhmpc.admm import PRIMAL_INFEASIBLE, SOLVED, ADMMSettings, StageOSQP
+from control.vhmpc.mpc import MPCStages
 
 
 @dataclass

@@ -12,8 +12,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from . import kernels as kn
-from . import sweeps as sw
+from control.vhmpc import kernels as kn
+from control.vhmpc import sweeps as sw
 
 
 class FactorPacking:

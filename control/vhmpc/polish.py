@@ -22,7 +22,7 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.sparse.linalg import splu
 
-from .stage import to_sparse
+from control.vhmpc.stage import to_sparse
 
 POLISH_SUCCESS, POLISH_FAILED, POLISH_NO_ACTIVE_SET = "polished", "polish failed", "no active set"
 

@@ -6,8 +6,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from . import kernels as kn
-from .stage import StageData
+from control.vhmpc import kernels as kn
+from control.vhmpc.stage import StageData
 
 RHO_MIN, RHO_MAX, RHO_EQ_OVER_RHO_INEQ, RHO_TOL = 1e-6, 1e6, 1e3, 1e-4
 MIN_SCALING, MAX_SCALING = 1e-4, 1e4

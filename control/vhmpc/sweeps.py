@@ -31,7 +31,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from .kernels import _LA
+from control.vhmpc.kernels import _LA
 
 
 @njit(cache=True)

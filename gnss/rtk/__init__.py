@@ -8,10 +8,10 @@ Entry points: :class:`RtkSolver` (incremental: one rover epoch in, one Solution 
 are known to cancel or calibrated (:mod:`gnss.rtk.glonass`).
 """
 
-from .glonass import GlonassAr
-from .options import AR_MODES, GLONASS_AR_MODES, MODES, RtkOptions, load_options
-from .post import match_base, merged_nav, post_process
-from .solver import RtkSolver
+from gnss.rtk.glonass import GlonassAr
+from gnss.rtk.options import AR_MODES, GLONASS_AR_MODES, MODES, RtkOptions, load_options
+from gnss.rtk.post import match_base, merged_nav, post_process
+from gnss.rtk.solver import RtkSolver
 
 __all__ = ["AR_MODES", "GLONASS_AR_MODES", "GlonassAr", "MODES", "RtkOptions", "RtkSolver",
            "load_options", "match_base", "merged_nav", "post_process"]

@@ -13,7 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..ambiguity import resolve
+from gnss.ambiguity import resolve
 
 
 @dataclass

@@ -17,7 +17,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .zd import ZdModel, ZdObs
+from gnss.rtk.zd import ZdModel, ZdObs
 
 SYS_FACTOR = {"G": 1.0, "R": 1.5, "E": 1.0, "C": 1.0, "J": 1.0}
 

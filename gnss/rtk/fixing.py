@@ -24,11 +24,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .ar import ArOutcome, dd_ambiguity_map, resolve_state
-from .dd import SingleDiff
-from .glonass import GlonassAr
-from .options import RtkOptions
-from .validate import CodeMonitor, fixed_float_distance, jump_distance, residual_outliers
+from gnss.rtk.ar import ArOutcome, dd_ambiguity_map, resolve_state
+from gnss.rtk.dd import SingleDiff
+from gnss.rtk.glonass import GlonassAr
+from gnss.rtk.options import RtkOptions
+from gnss.rtk.validate import CodeMonitor, fixed_float_distance, jump_distance, residual_outliers
 
 # Categories of a float (or no-fix) reason, the text before the first colon.
 REASONS = ("ar off", "no base", "satellites", "slips", "ratio", "success rate", "validation",

@@ -21,8 +21,8 @@ import math
 
 import numpy as np
 
-from ..obs import CLIGHT
-from .ar import dd_ambiguity_map
+from gnss.obs import CLIGHT
+from gnss.rtk.ar import dd_ambiguity_map
 
 GLONASS_AR_MODES = ("off", "on", "auto")
 

@@ -11,7 +11,7 @@ import os
 import tomllib
 from dataclasses import dataclass, fields, replace
 
-from .glonass import GLONASS_AR_MODES
+from gnss.rtk.glonass import GLONASS_AR_MODES
 
 MODES = ("kinematic", "static", "moving-base")
 AR_MODES = ("continuous", "instantaneous", "fix-and-hold", "off")

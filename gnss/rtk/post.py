@@ -5,11 +5,11 @@ from __future__ import annotations
 import bisect
 from typing import Callable
 
-from ..ephemeris import EphemerisStore
-from ..reader import LogData
-from ..solution import Solution
-from .options import RtkOptions
-from .solver import RtkSolver
+from gnss.io.logdata import LogData
+from gnss.models.ephemeris import EphemerisStore
+from gnss.rtk.options import RtkOptions
+from gnss.rtk.solver import RtkSolver
+from gnss.solution.model import Solution
 
 SYNC_TOL_S = 0.005  # base epochs up to this much after the rover epoch count as simultaneous
 PREFETCH_EPOCHS = 300  # base epochs whose satellite states are evaluated in one batch

@@ -25,7 +25,7 @@ from collections import deque
 
 import numpy as np
 
-from .zd import ZdObs, slip_flags
+from gnss.rtk.zd import ZdObs, slip_flags
 
 MONITOR_EPOCHS = 20      # epochs over which each test's firing is watched
 MONITOR_MIN_ROWS = 3     # an epoch counts for a test only with this many rows checked

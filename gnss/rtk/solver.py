@@ -26,19 +26,19 @@ from collections import Counter
 
 import numpy as np
 
-from ..antex import ReceiverAntenna, load_antex
-from ..ephemeris import EphemerisStore
-from ..geodesy import ecef_to_geodetic, enu_rotation
-from ..obs import CLIGHT, Epoch
-from ..solution import Q_FIX, Q_FLOAT, Q_NONE, Solution
-from ..spp import SppOptions, SppSolver
-from .dd import SingleDiff, dd_system, match
-from .fixing import Fixer
-from .glonass import GlonassAr
-from .options import RtkOptions
-from .slipdetect import SlipDetector
-from .state import AmbInfo, FilterState, length_constraint, process_noise_cv
-from .zd import ZdObs, build_zd, build_zd_many, model, slip_flags
+from gnss.geodesy import ecef_to_geodetic, enu_rotation
+from gnss.models.antex import ReceiverAntenna, load_antex
+from gnss.models.ephemeris import EphemerisStore
+from gnss.obs import CLIGHT, Epoch
+from gnss.rtk.dd import SingleDiff, dd_system, match
+from gnss.rtk.fixing import Fixer
+from gnss.rtk.glonass import GlonassAr
+from gnss.rtk.options import RtkOptions
+from gnss.rtk.slipdetect import SlipDetector
+from gnss.rtk.state import AmbInfo, FilterState, length_constraint, process_noise_cv
+from gnss.rtk.zd import ZdObs, build_zd, build_zd_many, model, slip_flags
+from gnss.solution.model import Q_FIX, Q_FLOAT, Q_NONE, Solution
+from gnss.spp.solver import SppOptions, SppSolver
 
 VAR_POS_INIT = 30.0 ** 2     # [m^2] position from SPP
 MAX_GAP_S = 120.0            # longer gaps restart the baseline from SPP

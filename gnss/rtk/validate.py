@@ -26,7 +26,7 @@ import math
 
 import numpy as np
 
-from .dd import SingleDiff
+from gnss.rtk.dd import SingleDiff
 
 _FLOOR_M2 = 1e-6  # (1 mm)^2 added to difference covariances (held fixes make them ~0)
 VAR_FACTOR_MIN = 0.05  # the code is never taken to be better than 0.22 x its model sigma

@@ -14,12 +14,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..antex import ReceiverAntenna, row_corrections
-from ..atmosphere import saastamoinen_delay_m
-from ..ephemeris import MAX_AGE_S, EphemerisStore, GlonassEphemeris
-from ..geodesy import ecef_to_geodetic, enu_rotation
-from ..obs import CLIGHT, LLI_HALF_CYCLE, LLI_SLIP, Epoch, carrier_frequency
-from ..orbit import OMGE_WGS84, SatStates, satellite_states, select_ephemerides
+from gnss.geodesy import ecef_to_geodetic, enu_rotation
+from gnss.models.antex import ReceiverAntenna, row_corrections
+from gnss.models.atmosphere import saastamoinen_delay_m
+from gnss.models.ephemeris import MAX_AGE_S, EphemerisStore, GlonassEphemeris
+from gnss.models.orbit import OMGE_WGS84, SatStates, satellite_states, select_ephemerides
+from gnss.obs import CLIGHT, LLI_HALF_CYCLE, LLI_SLIP, Epoch, carrier_frequency
 
 # Frequency slots (RTKLIB's L1/L2/L5 indices) -> signal codes by preference, per system.
 # The same code is preferred on both receivers, so a system's DDs share one tracking mode
@@ -106,7 +106,7 @@ _SELECTED: dict[str, tuple] = {}  # sat -> (store, n candidates, ephemeris, t_lo
 
 
 def _select_ephemerides(nav: EphemerisStore, sats: list[str], t) -> tuple[list, dict]:
-    """:func:`gnss.orbit.select_ephemerides`, remembering for each pick the open interval of
+    """:func:`gnss.models.orbit.select_ephemerides`, remembering for each pick the open interval of
     times [GPST s] over which ``nav.select`` must give the same ephemeris (nearest toe of the
     healthy ones, within the age limit: bounded by the midpoints to the neighbouring toes and
     toe +- limit, shrunk by 1 ms against rounding). The scan over every stored issue of every
@@ -330,7 +330,7 @@ def model(zd: ZdObs, rcv: np.ndarray, tropo: bool = True,
           antenna: ReceiverAntenna | None = None) -> ZdModel:
     """Evaluate the range model of every row at receiver ECEF ``rcv`` [m].
 
-    ``antenna``: receiver antenna model (:mod:`gnss.antex`); its phase-centre offset and
+    ``antenna``: receiver antenna model (:mod:`gnss.models.antex`); its phase-centre offset and
     variation for each row's frequency are added to code and phase alike (RTKLIB), so
     ``rcv`` is the antenna reference point. None: no antenna model (``rcv`` is whatever
     point the phases refer to, results unchanged)."""

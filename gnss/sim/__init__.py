@@ -2,7 +2,7 @@
 of one or more antennas, in the project's own observation model (see :mod:`gnss.obs`), and
 their RTCM3 byte streams.
 
-Typical use (two antennas, RTCM bytes that :class:`gnss.reader.StreamDecoder` reads)::
+Typical use (two antennas, RTCM bytes that :class:`gnss.io.reader.StreamDecoder` reads)::
 
     const = make_constellation(t0, "GEC", seed=1)
     sim = ObservationSimulator(const, {"base": base_ecef, "rover": rover_traj}, ErrorModel())
@@ -14,11 +14,11 @@ Typical use (two antennas, RTCM bytes that :class:`gnss.reader.StreamDecoder` re
         rover_bytes = rover_tx.encode(ep["rover"])
 """
 
-from .constellation import Constellation, galileo_fnav, make_constellation
-from .observations import DEFAULT_SIGNALS, AntennaTruth, ObservationSimulator, SimEpoch
-from .receiver import ErrorModel
-from .stream import RtcmStreamer, StreamOptions
-from .trajectory import as_trajectory, boat_path
+from gnss.sim.constellation import Constellation, galileo_fnav, make_constellation
+from gnss.sim.observations import DEFAULT_SIGNALS, AntennaTruth, ObservationSimulator, SimEpoch
+from gnss.sim.receiver import ErrorModel
+from gnss.sim.stream import RtcmStreamer, StreamOptions
+from gnss.sim.trajectory import as_trajectory, boat_path
 
 __all__ = ["AntennaTruth", "Constellation", "DEFAULT_SIGNALS", "ErrorModel",
            "ObservationSimulator", "RtcmStreamer", "SimEpoch", "StreamOptions", "as_trajectory",

@@ -10,7 +10,7 @@ Every parameter is quantised to the resolution of its RTCM field (1019 GPS, 1045
 orbit the simulator used is exactly the one the receiver of the stream computes.
 
 GLONASS satellites (optional) are given as :class:`GlonassEphemeris` state vectors at toe
-(every 30 min), derived from a Keplerian orbit; they are integrated by :mod:`gnss.glonass_orbit`.
+(every 30 min), derived from a Keplerian orbit; they are integrated by :mod:`gnss.models.glonass_orbit`.
 """
 
 from __future__ import annotations
@@ -20,9 +20,9 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from ..ephemeris import EphemerisStore, GlonassEphemeris, KeplerEphemeris
-from ..orbit import MU, OMGE, kepler_states
-from ..time import BDT_GPST_OFFSET_S, GPSTime, leap_seconds
+from gnss.models.ephemeris import EphemerisStore, GlonassEphemeris, KeplerEphemeris
+from gnss.models.orbit import MU, OMGE, kepler_states
+from gnss.time import BDT_GPST_OFFSET_S, GPSTime, leap_seconds
 
 SC = math.pi  # semicircle -> rad, as the decoders use
 

@@ -9,8 +9,8 @@ bias dtr so that the epoch is tagged t + dtr, as receivers tag their epochs):
 
 rho is the light-time solution in the Earth-fixed frame of reception (satellite at transmit
 time rotated by the Earth's turn during the flight), dts the broadcast clock incl. relativity
-(:func:`gnss.orbit.satellite_states`), d_f the broadcast group delay of the signal
-(:func:`gnss.orbit.group_delay_m`), I_f Klobuchar scaled by 1/f^2, T Saastamoinen: the same
+(:func:`gnss.models.orbit.satellite_states`), d_f the broadcast group delay of the signal
+(:func:`gnss.models.orbit.group_delay_m`), I_f Klobuchar scaled by 1/f^2, T Saastamoinen: the same
 functions the SPP solver models, so with errors off SPP returns the antenna to millimetres.
 The atmosphere is evaluated at each antenna, so antennas tens of metres apart share it.
 """
@@ -23,15 +23,15 @@ from typing import Mapping
 
 import numpy as np
 
-from ..atmosphere import F_L1, KLOBUCHAR_DEFAULT, klobuchar_delay_m, saastamoinen_delay_m
-from ..ephemeris import EphemerisStore, GlonassEphemeris, KlobucharParams
-from ..geodesy import azel, ecef_to_geodetic
-from ..obs import CLIGHT, Epoch, SignalObs, carrier_frequency
-from ..orbit import OMGE_WGS84, group_delay_m, satellite_states
-from ..time import GPSTime
-from .constellation import Constellation
-from .receiver import ErrorModel, ReceiverState, cn0_model, multipath_envelope
-from .trajectory import Trajectory, as_trajectory, velocity
+from gnss.geodesy import azel, ecef_to_geodetic
+from gnss.models.atmosphere import F_L1, KLOBUCHAR_DEFAULT, klobuchar_delay_m, saastamoinen_delay_m
+from gnss.models.ephemeris import EphemerisStore, GlonassEphemeris, KlobucharParams
+from gnss.models.orbit import OMGE_WGS84, group_delay_m, satellite_states
+from gnss.obs import CLIGHT, Epoch, SignalObs, carrier_frequency
+from gnss.sim.constellation import Constellation
+from gnss.sim.receiver import ErrorModel, ReceiverState, cn0_model, multipath_envelope
+from gnss.sim.trajectory import Trajectory, as_trajectory, velocity
+from gnss.time import GPSTime
 
 # Signals per system (RINEX 3 codes), primary first.
 DEFAULT_SIGNALS: dict[str, tuple[str, ...]] = {

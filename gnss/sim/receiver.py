@@ -12,7 +12,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..obs import LLI_HALF_CYCLE, LLI_SLIP
+from gnss.obs import LLI_HALF_CYCLE, LLI_SLIP
 
 
 @dataclass(frozen=True, slots=True)

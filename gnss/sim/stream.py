@@ -4,7 +4,7 @@
 into bytes: 1013 (dates the stream) first, 1005 station position every ``station_every_s``
 (base stations only), each tracked satellite's broadcast ephemeris when first seen, when its
 issue changes and every ``ephemeris_every_s``, and MSM7 (or MSM4) observations every epoch.
-The bytes go through :class:`gnss.reader.StreamDecoder` like a real receiver's, which is how
+The bytes go through :class:`gnss.io.reader.StreamDecoder` like a real receiver's, which is how
 the landing simulator puts GNSS in the loop.
 
 :class:`UbxStreamer` writes the same epochs as a u-blox receiver logs them (MON-VER once, then
@@ -18,17 +18,17 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..rtcm.encode import RtcmEncoder, encode_1013, encode_ephemeris, encode_station
-from ..ubx_encode import encode_mon_ver, encode_rawx
-from .constellation import Constellation
-from .observations import SimEpoch
+from gnss.io.rtcm.encode import RtcmEncoder, encode_1013, encode_ephemeris, encode_station
+from gnss.io.ubx_encode import encode_mon_ver, encode_rawx
+from gnss.sim.constellation import Constellation
+from gnss.sim.observations import SimEpoch
 
 
 @dataclass(frozen=True, slots=True)
 class StreamOptions:
     """What a stream carries besides observations. ``station_ecef`` [m] makes it a base
     stream (1005); ``msm`` 4 or 7; ``systems`` to encode (MSM and ephemerides); ``rate_sign``
-    -1: MSM7 phase-range rates with the wrong sign (see :func:`gnss.rtcm.encode.encode_msm`)."""
+    -1: MSM7 phase-range rates with the wrong sign (see :func:`gnss.io.rtcm.encode.encode_msm`)."""
 
     station_ecef: tuple[float, float, float] | None = None
     station_every_s: float = 10.0

@@ -13,8 +13,8 @@ from typing import Callable, Sequence
 
 import numpy as np
 
-from ..geodesy import enu_to_ecef
-from ..time import GPSTime
+from gnss.geodesy import enu_to_ecef
+from gnss.time import GPSTime
 
 Trajectory = Callable[[GPSTime], np.ndarray]
 

@@ -16,14 +16,14 @@ from pathlib import Path
 
 import numpy as np
 
-from ..geodesy import enu_to_ecef, geodetic_to_ecef
-from ..rinex.nav_writer import write_rinex_nav
-from ..time import GPSTime
-from .constellation import make_constellation
-from .observations import ObservationSimulator
-from .receiver import ErrorModel
-from .stream import RtcmStreamer, StreamOptions, UbxStreamer
-from .trajectory import drive_path
+from gnss.geodesy import enu_to_ecef, geodetic_to_ecef
+from gnss.io.rinex.nav_writer import write_rinex_nav
+from gnss.sim.constellation import make_constellation
+from gnss.sim.observations import ObservationSimulator
+from gnss.sim.receiver import ErrorModel
+from gnss.sim.stream import RtcmStreamer, StreamOptions, UbxStreamer
+from gnss.sim.trajectory import drive_path
+from gnss.time import GPSTime
 
 M8P_SIGNALS = {"G": ("1C",), "R": ("1C",)}
 T0 = GPSTime(2410, 36000.0)

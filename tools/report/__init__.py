@@ -9,11 +9,11 @@ Library use::
     rep.summary         # the dict written to summary.json
 """
 
-from .build import Evaluated, Report, make_report, write_report
-from .posfile import BadLine, PosSolution, STATUS_NAMES, read_pos
-from .stats import BaselineStats, GroupStats, SolutionStats, solution_stats
-from .truth import (Truth, epoch_errors, match_epochs, truth_baseline, truth_ecef, truth_enu,
-                    truth_llh, truth_trajectory)
+from tools.report.build import Evaluated, Report, make_report, write_report
+from tools.report.posfile import BadLine, PosSolution, STATUS_NAMES, read_pos
+from tools.report.stats import BaselineStats, GroupStats, SolutionStats, solution_stats
+from tools.report.truth import (Truth, epoch_errors, match_epochs, truth_baseline, truth_ecef, truth_enu,
+                                truth_llh, truth_trajectory)
 
 __all__ = ["make_report", "write_report", "Report", "Evaluated", "read_pos", "PosSolution",
            "BadLine", "STATUS_NAMES", "SolutionStats", "GroupStats", "BaselineStats",

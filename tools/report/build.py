@@ -11,9 +11,9 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from .posfile import PosSolution, read_pos
-from .stats import GroupStats, SolutionStats, group_stats, headline, solution_stats
-from .truth import Truth, _enu_at, epoch_errors, match_epochs
+from tools.report.posfile import PosSolution, read_pos
+from tools.report.stats import GroupStats, SolutionStats, group_stats, headline, solution_stats
+from tools.report.truth import Truth, _enu_at, epoch_errors, match_epochs
 
 MAX_BAD_LINES_LISTED = 50
 
@@ -152,7 +152,7 @@ def make_report(solution, truth: Truth | None = None, ref=None, *, threshold_m: 
 
 def write_report(rep: Report, out_dir: str | Path) -> Path:
     """Write summary.json, errors.csv (errors_ref.csv) and report.html into ``out_dir``."""
-    from .html import render_html   # matplotlib is imported only when writing
+    from tools.report.html import render_html   # matplotlib is imported only when writing
 
     out = Path(out_dir)
     try:

@@ -6,7 +6,7 @@ import base64
 import datetime as _dt
 from html import escape
 
-from .plots import all_figures
+from tools.report.plots import all_figures
 
 _CSS = """
 body{font-family:sans-serif;margin:2em;max-width:1100px;color:#222}

@@ -15,7 +15,7 @@ matplotlib.use("Agg")  # headless: reports are made on servers and in CI
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from .posfile import STATUS_NAMES  # noqa: E402
+from tools.report.posfile import STATUS_NAMES  # noqa: E402
 
 # RTKLIB rtkplot's colours, which users already know: fix green, float orange, single red.
 STATUS_COLOURS = {1: "#00aa00", 2: "#ff9900", 3: "#cc00cc", 4: "#0000ff", 5: "#ff0000", 6: "#00aaaa"}

@@ -21,7 +21,7 @@ from dataclasses import asdict, dataclass, field
 import numpy as np
 import pandas as pd
 
-from .posfile import STATUS_NAMES
+from tools.report.posfile import STATUS_NAMES
 
 
 @dataclass

@@ -16,7 +16,7 @@ import pandas as pd
 from gnss.geodesy import ecef_to_enu, ecef_to_geodetic, enu_rotation, geodetic_to_ecef
 from gnss.time import GPS_EPOCH, GPSTime, SECONDS_IN_WEEK
 
-from .posfile import STATUS_NAMES, PosSolution, read_pos
+from tools.report.posfile import STATUS_NAMES, PosSolution, read_pos
 
 MATCH_TOL_S = 5e-4   # epochs closer than this are the same instant (files print ms)
 

@@ -7,8 +7,8 @@ estimator, and the supervisor + landing MPC; Monte Carlo runner and report.
     r = run_landing(get_scenario("quad-boat"), "mpc", seed=1)
     r.landed, r.touchdown_vz, r.touchdown_err
 """
-from .engine import RunResult, Start, draw_start, run_landing
-from .scenarios import SCENARIOS, GnssErrorModel, Gust, Scenario, WaveComponent, get_scenario
+from tools.sim.engine import RunResult, Start, draw_start, run_landing
+from tools.sim.scenarios import SCENARIOS, GnssErrorModel, Gust, Scenario, WaveComponent, get_scenario
 
 __all__ = ["RunResult", "Start", "draw_start", "run_landing", "SCENARIOS", "GnssErrorModel", "Gust", "Scenario",
            "WaveComponent", "get_scenario"]

@@ -16,10 +16,10 @@ import math
 
 import numpy as np
 
-from control.dmpc import PlanStore, SharedPlan
-from control.landing import LandingStep, QuadBoatLandingController, QuadBoatSetup, QuadBoatState
+from control.quadboat.controller import LandingStep, QuadBoatLandingController, QuadBoatSetup, QuadBoatState
+from control.quadboat.dmpc import PlanStore, SharedPlan
 
-from .dmpc_controller import PLAN_HOLD_S, DeadReckoner
+from tools.sim.dmpc_controller import PLAN_HOLD_S, DeadReckoner
 
 
 class FollowerBoat:

@@ -1,13 +1,13 @@
-"""Landing controllers by name for the simulator: 'mpc' (control.landing, fixed
+"""Landing controllers by name for the simulator: 'mpc' (control.quadboat.controller, fixed
 horizon), 'vhmpc' (variable horizon, see tools.sim.vh_controller) and 'pd' (the
-hybrid PD baseline of thesis 3.1, control.pd)."""
+hybrid PD baseline of thesis 3.1, control.quadboat.pd)."""
 from __future__ import annotations
 
-from control.landing import QuadBoatLandingController, QuadBoatSetup
-from control.safety import SafetyZone
-from control.solver import SolverSettings
+from control.mpc.safety import SafetyZone
+from control.qp.osqp_solver import SolverSettings
+from control.quadboat.controller import QuadBoatLandingController, QuadBoatSetup
 
-from .scenarios import Scenario
+from tools.sim.scenarios import Scenario
 
 CONTROLLERS = ("mpc", "vhmpc", "dmpc", "pd", "mpc-hold")
 MPC_HORIZON = 50  # samples (5 s at 10 Hz; thesis B.2)
@@ -21,7 +21,7 @@ TOUCHDOWN_RATE_PLAN = -0.3
 # its plateau is 0.1 m higher because the drone rides it with a few cm of tracking error.
 EVAL_ZONE = SafetyZone()
 PLAN_ZONE = SafetyZone(ds=1.9, hs=4.1, dl=0.4)
-# The offset-free disturbance observer (control.observer) turns the estimation noise of
+# The offset-free disturbance observer (control.mpc.observer) turns the estimation noise of
 # the attitude and rate states into boat speed/course commands jumping between their
 # limits from one sample to the next (measured: 0 <-> 2.9 m/s, +-1.5 rad). With the
 # link down the boat then holds a wild last command. Plain MPC on the EKF state is used.
@@ -31,7 +31,7 @@ PLAN_ZONE = SafetyZone(ds=1.9, hs=4.1, dl=0.4)
 # the gust; in it the estimate (|d| 0.3 -> 1.6) is held constant over the 5 s horizon, the planned
 # relative position runs 20-77 m out, the altitude bound derived from it is the zone's plateau at
 # every stage and the vertical QP stays infeasible until the abort (seed 1). Gusts are handled by
-# the supervisor's pause on the plan's one-step prediction error (control.supervisor) instead.
+# the supervisor's pause on the plan's one-step prediction error (control.quadboat.supervisor) instead.
 OFFSET_FREE = False
 # No wall-clock limits inside the simulator: a time budget makes the outcome depend on the
 # machine's load, and a seed must reproduce a run. Iteration caps stay; the step times are
@@ -49,22 +49,22 @@ def make_controller(name: str, sc: Scenario):
         c.vertical.cfg.td_rate = TOUCHDOWN_RATE_PLAN
         return c, lambda step: float(setup.N)
     if name == "vhmpc":
-        from .vh_controller import VHLandingController
+        from tools.sim.vh_controller import VHLandingController
         c = VHLandingController(setup)
         c.vertical.cfg.td_rate = TOUCHDOWN_RATE_PLAN
         return c, c.horizon_of
     if name == "dmpc":
-        from .dmpc_controller import DistributedLandingController
+        from tools.sim.dmpc_controller import DistributedLandingController
         c = DistributedLandingController(setup)
         c.vertical.cfg.td_rate = TOUCHDOWN_RATE_PLAN
         return c, c.horizon_of
     if name == "pd":
-        from control.pd import QuadBoatPDController, quad_pd_gains
+        from control.quadboat.pd import QuadBoatPDController, quad_pd_gains
         # same setup (limits, zone) as the MPC and the same planned touchdown rate
         c = QuadBoatPDController(setup, quad_pd_gains(setup.quad, setup.boat, td_rate=TOUCHDOWN_RATE_PLAN))
         return c, c.horizon_of
     if name == "mpc-hold":
-        from .central_hold import CentralHoldController
+        from tools.sim.central_hold import CentralHoldController
         c = CentralHoldController(setup)
         c.vertical.cfg.td_rate = TOUCHDOWN_RATE_PLAN
         return c, lambda step: float(setup.N)
@@ -73,7 +73,7 @@ def make_controller(name: str, sc: Scenario):
 
 def vhmpc_available() -> bool:
     try:
-        from .vh_controller import VHLandingController  # noqa: F401
+        from tools.sim.vh_controller import VHLandingController  # noqa: F401
     except ImportError:
         return False
     return True
@@ -94,9 +94,9 @@ def controller_note(name: str) -> str:
                 f"solve their own problem against the other's last plan sent over the link, N = {MPC_HORIZON}) "
                 "with the vertical MPC on the drone")
     if name == "pd":
-        return ("pd: hybrid PD baseline of thesis 3.1 (control.pd: PD on relative position/velocity, flare law 3.2, "
+        return ("pd: hybrid PD baseline of thesis 3.1 (control.quadboat.pd: PD on relative position/velocity, flare law 3.2, "
                 "gains by pole placement on Table C.1), same limits and supervisor as the MPC")
     if name == "mpc-hold":
         return ("mpc-hold: the centralized MPC (Algorithm 5) flown through a link break on its own prediction of "
                 "the boat, as in the thesis experiment of Fig 6.13 (tools.sim.central_hold; comparison only)")
-    return f"mpc: fixed-horizon decoupled MPC of Algorithm 2 (control.landing, N = {MPC_HORIZON})"
+    return f"mpc: fixed-horizon decoupled MPC of Algorithm 2 (control.quadboat.controller, N = {MPC_HORIZON})"

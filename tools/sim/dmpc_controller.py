@@ -3,9 +3,9 @@ the drone half (DistributedLandingController: drone horizontal problem 6.3 again
 the boat's last shared plan, vertical MPC 6.2 on the predicted distance, attitude
 correction, motor cut-off) and the boat half (BoatNode: boat horizontal problem 6.3
 against the drone's last shared plan). Plans travel over the engine's link (delay,
-loss, outages) as control.dmpc.SharedPlan messages.
+loss, outages) as control.quadboat.dmpc.SharedPlan messages.
 
-Same step() interface as control.landing.QuadBoatLandingController for the
+Same step() interface as control.quadboat.controller.QuadBoatLandingController for the
 supervisor; the engine additionally calls before_step / outbox / receive on the
 drone half and receive / step on ``boat_node`` (tools.sim.engine).
 
@@ -26,14 +26,14 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from control.dmpc import (BoatHorizontalMPC, DroneHorizontalMPC, PlanStore, SharedPlan, boat_plan,
-                          constant_velocity_plan, drone_plan)
-from control.landing import (LandingCommand, LandingStep, QuadBoatSetup, QuadBoatState, YAW_RATE_LIMIT,
-                             compose_command, motor_cutoff_step)
-from control.models.linear import c2d_zoh
-from control.models.quadboat import quad_vertical_continuous
+from control.mpc.linear_model import c2d_zoh
+from control.mpc.vertical import VerticalConfig, VerticalMPC
+from control.quadboat.controller import (LandingCommand, LandingStep, QuadBoatSetup, QuadBoatState,
+                                         YAW_RATE_LIMIT, compose_command, motor_cutoff_step)
+from control.quadboat.dmpc import (BoatHorizontalMPC, DroneHorizontalMPC, PlanStore, SharedPlan, boat_plan,
+                                   constant_velocity_plan, drone_plan)
+from control.quadboat.model import quad_vertical_continuous
 from control.results import MPCResult, Status
-from control.vertical import VerticalConfig, VerticalMPC
 
 PLAN_HOLD_S = 3.0      # s a node acts on the other's last plan (thesis break: 2.5 s; plan horizon 5 s)
 FRESH_AGE_S = 0.25     # s: link data this recent counts as fresh (10 Hz GNSS: 0.1 s, 0.2 s with one packet

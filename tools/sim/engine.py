@@ -15,19 +15,21 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from control.landing import QuadBoatState
-from control.models.quadboat import boat_accel
-from control.safety import SafetyZone
-from control.supervisor import BoatCommand, DroneCommand, Mode, Supervisor, SupervisorConfig, SupervisorInput
+from control.mpc.safety import SafetyZone
+from control.quadboat.controller import QuadBoatState
+from control.quadboat.model import boat_accel
+from control.quadboat.supervisor import (BoatCommand, DroneCommand, Supervisor, SupervisorConfig,
+                                         SupervisorInput)
+from control.supervision import Mode
 from estimation import CooperativeEKF, EkfConfig, HeaveEstimator, VehicleInit
 
-from .blas import single_blas_thread
-from .controllers import EVAL_ZONE, make_controller
-from .gnss_model import ErrorModelGnss
-from .link import Link
-from .plant import Plant, draw_environment
-from .plant_kernels import sinusoid_sum
-from .scenarios import Scenario
+from tools.sim.blas import single_blas_thread
+from tools.sim.controllers import EVAL_ZONE, make_controller
+from tools.sim.gnss_model import ErrorModelGnss
+from tools.sim.link import Link
+from tools.sim.plant import Plant, draw_environment
+from tools.sim.plant_kernels import sinusoid_sum
+from tools.sim.scenarios import Scenario
 
 VIOLATION_TOL_M = 0.05  # truth depth inside the danger zone counted as a violation (estimation noise ~2 cm)
 HEAVE_HISTORY_S = 50.0  # boat's heave estimator window (thesis M = 1000 samples at 20 Hz = 50 s),
@@ -188,7 +190,7 @@ def _run_landing(sc: Scenario, controller: str, seed: int, gnss: str, start: Sta
     if gnss == "model":
         gnss_src = ErrorModelGnss(sc.gnss, gnss_rng)
     elif gnss == "raw":
-        from .gnss_raw import RawGnss
+        from tools.sim.gnss_raw import RawGnss
         gnss_src = RawGnss(sc.gnss, gnss_rng)
     else:
         raise ValueError(f"gnss mode must be 'raw' or 'model', got {gnss!r}")

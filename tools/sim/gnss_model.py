@@ -13,7 +13,7 @@ import numpy as np
 
 from estimation import GnssFix, RelativeBaseline
 
-from .scenarios import GnssErrorModel
+from tools.sim.scenarios import GnssErrorModel
 
 FIX, FLOAT, NONE = "fix", "float", "none"
 

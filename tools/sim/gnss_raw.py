@@ -2,7 +2,7 @@
 boat antennas (gnss.sim: broadcast ephemerides, satellite and receiver clocks,
 ionosphere and troposphere common to both antennas, noise, multipath, slips),
 the boat's observations sent as RTCM3 MSM7 bytes (gnss.sim.stream) and decoded on
-the drone (gnss.reader.StreamDecoder), then the moving-baseline RTK filter
+the drone (gnss.io.reader.StreamDecoder), then the moving-baseline RTK filter
 (gnss.rtk, mode "moving-base") and single-point solutions of each receiver.
 
 Produces the same GnssEpoch records as the error model (tools.sim.gnss_model):
@@ -16,16 +16,16 @@ import numpy as np
 
 from estimation import GnssFix, RelativeBaseline
 from gnss.geodesy import enu_rotation, geodetic_to_ecef
-from gnss.reader import StreamDecoder
+from gnss.io.reader import StreamDecoder
 from gnss.obs import Epoch
 from gnss.rtk import RtkOptions, RtkSolver
 from gnss.sim import ErrorModel, ObservationSimulator, RtcmStreamer, StreamOptions, make_constellation
-from gnss.solution import Q_FIX, Q_FLOAT
-from gnss.spp import solve_spp
+from gnss.solution.model import Q_FIX, Q_FLOAT
+from gnss.spp.solver import solve_spp
 from gnss.time import GPSTime
 
-from .gnss_model import FIX, FLOAT, NONE, GnssEpoch
-from .scenarios import GnssErrorModel
+from tools.sim.gnss_model import FIX, FLOAT, NONE, GnssEpoch
+from tools.sim.scenarios import GnssErrorModel
 
 ORIGIN_LLH = (math.radians(59.35), math.radians(18.07), 0.0)  # Stockholm archipelago, sea level
 T0 = GPSTime(2410, 36000.0)

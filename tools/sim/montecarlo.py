@@ -6,8 +6,8 @@ from collections import Counter
 
 import numpy as np
 
-from .engine import VIOLATION_TOL_M, RunResult, run_landing
-from .scenarios import Scenario
+from tools.sim.engine import VIOLATION_TOL_M, RunResult, run_landing
+from tools.sim.scenarios import Scenario
 
 TOUCHDOWN_VZ_MIN = -0.5   # m/s, relative (requirement)
 TOUCHDOWN_ERR_MAX = 0.3   # m, horizontal (requirement)

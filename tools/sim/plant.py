@@ -10,12 +10,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from control.models.quadboat import BoatParams, QuadParams, quad_nonlinear
+from control.quadboat.model import BoatParams, QuadParams, quad_nonlinear
 from estimation import GRAVITY_ENU, ImuSample
 from estimation.quaternion import euler_to_quat
 
-from . import plant_kernels as K
-from .scenarios import Scenario
+from tools.sim import plant_kernels as K
+from tools.sim.scenarios import Scenario
 
 _GRAVITY_Z = float(GRAVITY_ENU[2])
 
@@ -97,7 +97,7 @@ class Plant:
 
     Two RK4 substeps of 10 ms for the drone: its fastest mode (pitch, 11 rad/s) gives
     h*w = 0.11, well inside RK4's accurate range; the slow boat takes one. The integrators
-    are the compiled ones of plant_kernels (the equations of control.models.quadboat); the
+    are the compiled ones of plant_kernels (the equations of control.quadboat.model); the
     deck heave at the current time is evaluated once per step and reused."""
 
     def __init__(self, drone0: np.ndarray, boat0: np.ndarray, waves: Waves, wind: Wind,

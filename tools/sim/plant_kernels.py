@@ -1,11 +1,11 @@
 """Compiled truth dynamics for tools.sim.plant: RK4 of the nonlinear quadcopter (3.18,
-control.models.quadboat.quad_nonlinear) and boat (3.21, boat_nonlinear), and the drone's
+control.quadboat.model.quad_nonlinear) and boat (3.21, boat_nonlinear), and the drone's
 ideal IMU reading.
 
 Why compiled: the plant is integrated every 20 ms with two RK4 substeps (8 derivative
 evaluations) plus one for the IMU; as numpy scalar code these were ~11 % of a Monte Carlo
 landing's time (cProfile of a quad-boat run), about as much as the OSQP solves of the
-vertical MPC. The equations are the ones of control.models.quadboat, written out for
+vertical MPC. The equations are the ones of control.quadboat.model, written out for
 numba; tests/test_sim.py pins both integrators and the IMU to the reference functions.
 
 Parameter vectors (see quad_params / boat_params): the QuadParams / BoatParams fields in
@@ -18,7 +18,7 @@ import math
 import numpy as np
 from numba import njit
 
-from control.models.quadboat import G, BoatParams, QuadParams
+from control.quadboat.model import G, BoatParams, QuadParams
 
 
 def quad_params(p: QuadParams) -> np.ndarray:

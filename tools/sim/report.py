@@ -14,8 +14,8 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from .controllers import EVAL_ZONE  # noqa: E402
-from .engine import RunResult  # noqa: E402
+from tools.sim.controllers import EVAL_ZONE  # noqa: E402
+from tools.sim.engine import RunResult  # noqa: E402
 
 MAX_TRACES = 60  # more lines only blur the figure
 

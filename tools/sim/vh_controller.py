@@ -3,7 +3,7 @@ control.vhmpc (rendezvous terminal set, outer horizon search of Fig 5.4) in plac
 of the fixed-horizon horizontal MPC of Algorithm 2, with the same vertical MPC,
 attitude correction, LQR hand-over inside the terminal set and motor cut-off.
 
-Same step() interface as control.landing.QuadBoatLandingController, so the
+Same step() interface as control.quadboat.controller.QuadBoatLandingController, so the
 supervisor drives either. Lives in tools/sim because control.vhmpc (issue 8)
 provides the horizontal problem only; the vertical horizon stays fixed at
 setup.N (the horizontal plan is extended past its horizon by the LQR tail)."""
@@ -13,12 +13,12 @@ import time
 
 import numpy as np
 
-from control.landing import (LandingStep, QuadBoatLandingController,
-                             QuadBoatSetup, compose_command, motor_cutoff_step)
-from control.models.quadboat import G
+from control.quadboat.controller import (LandingStep, QuadBoatLandingController, QuadBoatSetup,
+                                         compose_command, motor_cutoff_step)
+from control.quadboat.model import G
+from control.quadboat.vhmpc import quadboat_vh
 from control.results import MPCResult, Status
 from control.vhmpc.outer import VHConfig, initial_horizon
-from control.vhmpc.scenarios import quadboat_vh
 
 VH_T_MAX = 1e9    # s; see tools.sim.controllers.SETTINGS (no wall-clock limits in the simulator)
 V_CLOSE_MAX = 6.0  # m/s, relative closing speed used for the first horizon guess

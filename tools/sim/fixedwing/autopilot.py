@@ -19,7 +19,7 @@ rudder yaw damper / turn coordinator on the yaw-rate excess over the steady
 coordinated-turn rate plus sideslip.
 
 Frames and units: ENU course chi (rad, from east towards north, as in
-control.models.fixedwing), gamma (rad, up positive), a (m/s^2 along the
+control.fixedwing.model), gamma (rad, up positive), a (m/s^2 along the
 flight path), aircraft attitude in the aerospace convention (roll right wing
 down +, pitch nose up +), body rates p, q, r (rad/s, FRD). Surface outputs are
 the JSBSim normalized commands: throttle [0, 1], elevator / aileron / rudder

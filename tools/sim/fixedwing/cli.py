@@ -1,15 +1,15 @@
-"""`coopland sim --scenario fixedwing-car`: the fixed-wing branch of tools.cmd_sim."""
+"""`coopland sim --scenario fixedwing-car`: the fixed-wing branch of tools.cli.sim."""
 from __future__ import annotations
 
 import json
 import sys
 import time
 
-from .controllers import FW_CONTROLLERS, fw_controller_note
-from .montecarlo import fw_run_record, run_fw_seeds, summarize_fw
-from .plants import JSBSIM_HELP, make_plant
-from .report import write_fw_report
-from .scenario import FIXEDWING_SCENARIOS
+from tools.sim.fixedwing.controllers import FW_CONTROLLERS, fw_controller_note
+from tools.sim.fixedwing.montecarlo import fw_run_record, run_fw_seeds, summarize_fw
+from tools.sim.fixedwing.plants import JSBSIM_HELP, make_plant
+from tools.sim.fixedwing.report import write_fw_report
+from tools.sim.fixedwing.scenario import FIXEDWING_SCENARIOS
 
 
 def run_fixedwing(args, out, progress=None) -> int:

@@ -1,22 +1,23 @@
 """Fixed-wing landing controllers by name for the `fixedwing-car` simulator. Each has
-``setup`` (control.landing_fw.FixedWingSetup) and ``step(x_h, h, gamma)`` returning a
+``setup`` (control.fixedwing.controller.FixedWingSetup) and ``step(x_h, h, gamma)`` returning a
 FixedWingStep-like result (status, command [a_uav, gamma, chi_uav, a_ugv, chi_ugv],
 horizontal, vertical, solve_time).
 
-* 'mpc': control.landing_fw.FixedWingLandingController (decoupled MPC of 4.3, LTV vertical
+* 'mpc': control.fixedwing.controller.FixedWingLandingController (decoupled MPC of 4.3, LTV vertical
   model 4.10, flight-path-angle touchdown constraint 4.2.4), fixed horizon;
-* 'vhmpc': control.vhmpc.fixedwing.FixedWingVHController (variable horizon, chapter 5 / 7.5);
-* 'pd': control.pd_fw.FixedWingPDController (hybrid PD of 3.1, the baseline of 7.4.1).
+* 'vhmpc': control.fixedwing.vhmpc.FixedWingVHController (variable horizon, chapter 5 / 7.5);
+* 'pd': control.fixedwing.pd.FixedWingPDController (hybrid PD of 3.1, the baseline of 7.4.1).
 """
 from __future__ import annotations
 
 import numpy as np
 
-from control.horizontal import HorizontalMPC
-from control.landing_fw import FixedWingLandingController, FixedWingSetup, fw_horizontal_config, intersample_worst
-from control.models.fixedwing import FixedWingParams
-from control.safety import SafetyZone
-from control.solver import SolverSettings
+from control.fixedwing.controller import (FixedWingLandingController, FixedWingSetup, fw_horizontal_config,
+                                          intersample_worst)
+from control.fixedwing.model import FixedWingParams
+from control.mpc.horizontal import HorizontalMPC
+from control.mpc.safety import SafetyZone
+from control.qp.osqp_solver import SolverSettings
 
 # Safety is judged on the thesis zone (ds 2.0, hs 4.0, dl 0.5); the controller plans on one
 # with a 0.3 m landing area, so that the touchdown (which the vertical MPC takes at the first
@@ -43,7 +44,7 @@ def fw_setup(ctrl_dt: float, accel_limit: float = FixedWingSetup.accel_limit,
 class InterSampleVertical:
     """The vertical MPC with the safety bound held between samples (measured without it: the
     plan cut the zone's corner 0.27 m deep at r = ds on the identified model without any
-    noise); see control.landing_fw.intersample_worst."""
+    noise); see control.fixedwing.controller.intersample_worst."""
 
     def __init__(self, vertical):
         self.inner = vertical
@@ -74,7 +75,7 @@ VH_T_MAX = 1e9  # s: the VH horizon searches are bounded by VHConfig.max_trials 
 
 
 def _vhmpc(setup: FixedWingSetup, uav_accel_limit: float | None = None):
-    from control.vhmpc.fixedwing import FixedWingVHConfig, FixedWingVHController
+    from control.fixedwing.vhmpc import FixedWingVHConfig, FixedWingVHController
     from control.vhmpc.outer import VHConfig
     d = FixedWingVHConfig()
     cfg = FixedWingVHConfig(
@@ -90,18 +91,18 @@ def _vhmpc(setup: FixedWingSetup, uav_accel_limit: float | None = None):
 
 
 def _pd(setup: FixedWingSetup, uav_accel_limit: float | None = None):
-    from control.pd_fw import FixedWingPDController
+    from control.fixedwing.pd import FixedWingPDController
     c = FixedWingPDController(setup)
     return c, c.horizon_of
 
 
 FACTORIES = {"mpc": _mpc, "vhmpc": _vhmpc, "pd": _pd}
-NOTES = {"mpc": "mpc: fixed-horizon decoupled MPC of 4.3 (control.landing_fw, N = {N}, dt = {dt} s, dx/dy weight "
+NOTES = {"mpc": "mpc: fixed-horizon decoupled MPC of 4.3 (control.fixedwing.controller, N = {N}, dt = {dt} s, dx/dy weight "
                 f"{Q_DXDY:g}) with the LTV vertical model, the flight-path-angle touchdown constraint and the "
                 "safety bound held between samples",
-         "vhmpc": "vhmpc: variable-horizon horizontal and vertical MPC (control.vhmpc.fixedwing, rendezvous "
+         "vhmpc": "vhmpc: variable-horizon horizontal and vertical MPC (control.fixedwing.vhmpc, rendezvous "
                   "terminal set), dt = {dt} s, no wall-clock budget in the simulator",
-         "pd": "pd: hybrid PD baseline of thesis 3.1 / 7.4.1 (control.pd_fw: PD on dx, dy, flare law 3.2), "
+         "pd": "pd: hybrid PD baseline of thesis 3.1 / 7.4.1 (control.fixedwing.pd: PD on dx, dy, flare law 3.2), "
                "dt = {dt} s"}
 FW_CONTROLLERS = tuple(FACTORIES)
 

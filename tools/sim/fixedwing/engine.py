@@ -19,19 +19,20 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from control.supervisor import Event, Mode
-from control.supervisor_fw import FixedWingSupervisor, FwSupervisorConfig, FwSupervisorInput, vertical_config
+from control.fixedwing.supervisor import (FixedWingSupervisor, FwSupervisorConfig, FwSupervisorInput,
+                                          vertical_config)
+from control.supervision import Event, Mode
 
-from ..blas import single_blas_thread
-from ..engine import VIOLATION_TOL_M, RunResult, Start
-from ..gnss_model import ErrorModelGnss
-from ..link import Link
-from .controllers import EVAL_ZONE, make_fw_controller
-from .estimator import RelativeKF
-from .identify import rascal_jsbsim_params
-from .plants import make_plant
-from .ugv import UgvPlant
-from .scenario import FixedWingScenario
+from tools.sim.blas import single_blas_thread
+from tools.sim.engine import VIOLATION_TOL_M, RunResult, Start
+from tools.sim.fixedwing.controllers import EVAL_ZONE, make_fw_controller
+from tools.sim.fixedwing.estimator import RelativeKF
+from tools.sim.fixedwing.identify import rascal_jsbsim_params
+from tools.sim.fixedwing.plants import make_plant
+from tools.sim.fixedwing.scenario import FixedWingScenario
+from tools.sim.fixedwing.ugv import UgvPlant
+from tools.sim.gnss_model import ErrorModelGnss
+from tools.sim.link import Link
 
 WARMUP_S = 0.5           # straight, level flight before the supervisor takes over (filter converges)
 GNSS_DIV_S = 0.1         # GNSS and car-state rate 10 Hz (thesis 6.2)
@@ -95,7 +96,7 @@ class CourseObserver:
     measured course each sample; x3 is corrected by l_gain times the course prediction error."""
 
     def __init__(self, p, dt: float, l_gain: float = 0.0):
-        from control.models.linear import LinearModel, c2d_zoh
+        from control.mpc.linear_model import LinearModel, c2d_zoh
         A = np.array([[-p.k1, p.k2], [-p.k3, p.k4]])
         B = np.array([[p.k1], [p.k3]])
         m = c2d_zoh(LinearModel(A, B, ("chi", "x3"), ("chi_cmd",)), dt)

@@ -184,7 +184,7 @@ def identify(plant=None, root: str | None = None, v0: float = 25.0) -> Identifie
     """Fly the three step tests on ``plant`` (a RascalPlant; made from ``root``
     if None) and fit the C.1 model forms."""
     if plant is None:
-        from .jsbsim_plant import RascalPlant
+        from tools.sim.fixedwing.jsbsim_plant import RascalPlant
         plant = RascalPlant(root=root)
     t0 = time.perf_counter()
     ra = step_test(plant, "a", A_TEST, v0)
@@ -244,7 +244,7 @@ def course_sequence(t: float) -> float:
 def identify_rascal_course(plant, v: float = 20.0) -> tuple[np.ndarray, float, float]:
     """(k1..k4, rms course fit error [rad], rms error of the C.1 values [rad]) from the
     plant's course response to course_sequence at speed v [m/s]."""
-    from control.models.fixedwing import FixedWingParams
+    from control.fixedwing.model import FixedWingParams
 
     dt = COURSE_ID_DT
     plant.reset(0.0, 0.0, 100.0, v, 0.0)
@@ -263,9 +263,9 @@ def identify_rascal_course(plant, v: float = 20.0) -> tuple[np.ndarray, float, f
 
 
 def rascal_jsbsim_params():
-    """C.1 parameters (control.models.fixedwing.FixedWingParams) with the course model
+    """C.1 parameters (control.fixedwing.model.FixedWingParams) with the course model
     identified on the JSBSim plant."""
-    from control.models.fixedwing import FixedWingParams
+    from control.fixedwing.model import FixedWingParams
 
     k1, k2, k3, k4 = RASCAL_JSBSIM_COURSE
     return FixedWingParams(k1=k1, k2=k2, k3=k3, k4=k4)

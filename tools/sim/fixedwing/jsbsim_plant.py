@@ -18,7 +18,7 @@ Frames and units (SI throughout):
   ground below the road.
 - v ground speed |v_ENU| (m/s, 3-D, as in (3.7)), a = dv/dt (m/s^2),
   gamma = atan2(v_up, |v_horizontal|), chi = atan2(v_north, v_east) (rad,
-  from east towards north: the course of control.models.fixedwing).
+  from east towards north: the course of control.fixedwing.model).
 - Attitude roll/pitch/yaw: FLU body, ZYX Euler angles in ENU (the
   convention of tools.sim.plant / estimation.quaternion): roll = right wing
   down +, pitch = nose DOWN + (so pitch = -theta of the aerospace NED
@@ -37,7 +37,7 @@ import sys
 from dataclasses import dataclass
 from pathlib import Path
 
-from .autopilot import AirframeState, AutopilotGains, FwAutopilot, wrap_pi
+from tools.sim.fixedwing.autopilot import AirframeState, AutopilotGains, FwAutopilot, wrap_pi
 
 FT = 0.3048
 DATUM_MSL_M = 100.0

@@ -7,10 +7,10 @@ import math
 
 import numpy as np
 
-from ..montecarlo import _f, run_calls, run_record, run_seed, summarize
-from .controllers import EVAL_ZONE, fw_setup
-from .engine import FwRunResult, run_fixedwing_landing
-from .scenario import FixedWingScenario
+from tools.sim.montecarlo import _f, run_calls, run_record, run_seed, summarize
+from tools.sim.fixedwing.controllers import EVAL_ZONE, fw_setup
+from tools.sim.fixedwing.engine import FwRunResult, run_fixedwing_landing
+from tools.sim.fixedwing.scenario import FixedWingScenario
 
 
 def touchdown_requirements(sc: FixedWingScenario) -> tuple[float, float, float]:

@@ -15,10 +15,10 @@ from typing import Protocol
 
 import numpy as np
 
-from control.models.fixedwing import FixedWingParams, fixedwing_nonlinear
-from control.models.linear import rk4_step
+from control.fixedwing.model import FixedWingParams, fixedwing_nonlinear
+from control.mpc.linear_model import rk4_step
 
-from .jsbsim_plant import FwTruth
+from tools.sim.fixedwing.jsbsim_plant import FwTruth
 
 G = 9.81
 JSBSIM_HELP = ("the JSBSim plant needs the optional jsbsim package and the Rascal 110 data: "
@@ -88,7 +88,7 @@ def make_plant(choice: str, wind_enu=(0.0, 0.0, 0.0)) -> tuple[FwPlant, str]:
     if choice not in ("jsbsim", "auto"):
         raise ValueError(f"plant must be 'auto', 'model' or 'jsbsim', got {choice!r}")
     try:
-        from .jsbsim_plant import RascalPlant
+        from tools.sim.fixedwing.jsbsim_plant import RascalPlant
         return RascalPlant(wind_enu=wind_enu), "jsbsim"
     except (ImportError, OSError, RuntimeError) as e:
         if choice == "auto":

@@ -7,9 +7,9 @@ from pathlib import Path
 
 import numpy as np
 
-from ..report import MAX_TRACES, _png, fig_dxdy, fig_horizon_solver, plt, write_report
-from ..report import fig_landing_map as _fig_landing_map
-from .controllers import EVAL_ZONE
+from tools.sim.report import MAX_TRACES, _png, fig_dxdy, fig_horizon_solver, plt, write_report
+from tools.sim.report import fig_landing_map as _fig_landing_map
+from tools.sim.fixedwing.controllers import EVAL_ZONE
 
 
 def fig_h_vs_dx(results, title: str) -> str:

@@ -9,9 +9,9 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field, replace
 
-from control.landing_fw import FixedWingSetup
+from control.fixedwing.controller import FixedWingSetup
 
-from ..scenarios import GnssErrorModel
+from tools.sim.scenarios import GnssErrorModel
 
 PLANTS = ("auto", "model", "jsbsim")
 

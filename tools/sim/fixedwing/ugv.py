@@ -1,5 +1,5 @@
 """The ground vehicle (thesis model 3.8, C.1 time constants) as the truth plant of
-the fixed-wing-on-car landing: control.models.fixedwing.ugv_nonlinear
+the fixed-wing-on-car landing: control.fixedwing.model.ugv_nonlinear
 integrated with RK4, plus the physical limits a car has and the linear model
 does not (no reversing, a top speed, bounded acceleration command).
 
@@ -13,8 +13,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from control.models.fixedwing import UGVParams, ugv_nonlinear
-from control.models.linear import rk4_step
+from control.fixedwing.model import UGVParams, ugv_nonlinear
+from control.mpc.linear_model import rk4_step
 
 
 @dataclass

@@ -1,0 +1,267 @@
+"""VH-MPC landing controller for the fixed-wing drone on a ground vehicle (thesis 7.5):
+a horizontal VH-MPC (rendezvous terminal set on the relative position, speed and
+course) and a vertical VH-MPC whose terminal set is the deck, on the LTV model (4.10)
+re-linearized every sample with the ground speed v*(t) of the horizontal plan.
+
+The vertical problem changes its model every sample; only the stages from the
+first one whose linearization changed are refactored (StageOSQP.update_model from
+stage j, thesis 5.5). The horizontal plan is extended past its horizon by the
+hand-over LQR (what the controller flies once the rendezvous is reached or N_min
+samples away) so that the vertical problem (longer: it must wait for the alignment
+before it may descend) has dx, dy and v* for all its stages; the safety floor is held
+between samples as in the fixed-horizon controller. Same step() signature and
+FixedWingStep result as control.fixedwing.controller.FixedWingLandingController, so
+control.fixedwing.controller.simulate_fixedwing_landing and the simulator drive either.
+
+Frames and units as control.fixedwing.model (runway frame, m, rad, s).
+"""
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+
+from control.fixedwing.controller import (FixedWingSetup, FixedWingStep, fw_horizontal_config,
+                                          intersample_worst, motor_cut)
+from control.fixedwing.model import (fixedwing_vertical_ltv, fw_ugv_horizontal_continuous,
+                                     fw_ugv_horizontal_reduced)
+from control.mpc.horizontal import HorizontalMPC
+from control.mpc.linear_model import c2d_zoh
+from control.mpc.target import steady_state_target
+from control.mpc.terminal import dlqr
+from control.mpc.tightening import tightening_margins
+from control.mpc.vertical import fixedwing_vertical_config
+from control.results import MPCResult, Status
+from control.vhmpc.outer import VHConfig, VHMPC, initial_horizon
+
+POSITION_WEIGHT = 1e-3  # dx, dy: a token weight (stabilizable DARE); the rendezvous is the terminal set
+# dx, dy weight of the hand-over LQR (the tail flown after the rendezvous, self.base): the
+# fixed-horizon MPC's 5 (thesis 7.5). With fw_horizontal_config's 1 against its course weights
+# 30 / 100 the hand-over let the relative position drift 0.3-0.5 m during the last seconds on
+# JSBSim (seed 3, 300 starts: 2 touchdowns off the landing area; 0 with 5).
+HANDOVER_POSITION_WEIGHT = 5.0
+# Linearization speeds are rounded to this grid (m/s), so that a stage whose predicted speed
+# moved by less keeps its model and its factors. The model error this adds to h' = v gamma is
+# at most 0.025 m/s * 0.17 rad * 0.4 s = 2 mm per step, inside the w_max tightening (5 cm).
+V_GRID = 0.05
+
+
+# The vertical problem (h in m, up to 20; gamma in rad; a hard floor riding the zone's plateau
+# for tens of stages, then the deck) converges slowly at VHConfig's rho 0.1: from the
+# fixedwing-car starts (h 20 m, dx -13..-80 m) a feasible horizon needed 1155 iterations, past
+# the 500 cap at which a trial counts as infeasible, so every horizon "failed" (measured: 0/20
+# landed). At rho 1 the same trial converges in ~400; the cap is 2000 so that a feasible
+# horizon is not mistaken for an infeasible one.
+VERTICAL_ADMM = replace(VHConfig().settings, rho=1.0, max_iter=2000)
+
+
+@dataclass
+class FixedWingVHConfig:
+    """Horizontal/vertical VH settings (thesis budgets t_max 50 ms / 20 ms). pos_tol (m),
+    vel_tol (m/s), chi_tol (rad): half-widths of the rendezvous set; deck_tol (m): the
+    vertical terminal set h_N <= deck_tol."""
+
+    horizontal: VHConfig = field(default_factory=lambda: VHConfig(N_max=100, c=50.0, t_max=0.05))
+    vertical: VHConfig = field(default_factory=lambda: VHConfig(N_max=120, c=10.0, t_max=0.02,
+                                                                settings=VERTICAL_ADMM))
+    # inside the planning zone's landing area (dl 0.3 m): the token-weight plan rides the
+    # rendezvous set's edge, and from an edge outside dl the floor keeps the deck out of reach
+    pos_tol: float = 0.25
+    vel_tol: float = 0.5
+    chi_tol: float = 0.05
+    deck_tol: float = 0.3
+
+
+def fw_terminal_rows() -> np.ndarray:
+    """Rows [dx, dy, v_uav - v_ugv, chi_uav - chi_ugv] of the reduced horizontal state."""
+    T = np.zeros((4, 9))
+    T[0, 0] = T[1, 1] = 1.0
+    T[2, 2], T[2, 6] = 1.0, -1.0
+    T[3, 4], T[3, 8] = 1.0, -1.0
+    return T
+
+
+class FixedWingVHController:
+    """Variable-horizon fixed-wing/UGV landing controller (see module doc)."""
+
+    def __init__(self, setup: FixedWingSetup = FixedWingSetup(), cfg: FixedWingVHConfig | None = None):
+        self.setup = s = setup
+        self.cfg = cfg = cfg or FixedWingVHConfig()
+        full = fw_ugv_horizontal_continuous(s.fw, s.ugv, v0=s.v_ref)
+        self.h_model = m = fw_ugv_horizontal_reduced(c2d_zoh(full, s.dt))
+        hc = fw_horizontal_config(s)
+        Q = np.array(hc.Q, float)
+        hc.Q = Q.copy()
+        hc.Q[0, 0] = hc.Q[1, 1] = HANDOVER_POSITION_WEIGHT
+        self.base = HorizontalMPC(m, hc)  # its LQR terminal set: the hand-over after the rendezvous
+        self.r = np.array([0.0, 0.0, s.v_ref, 0.0])
+        Q[0, 0] = Q[1, 1] = POSITION_WEIGHT
+        R = np.array(hc.R, float)
+        lqr = dlqr(m.A, m.B, Q, R)
+        self.xs, self.us = steady_state_target(m.A, m.B, hc.H, self.r)
+        T = fw_terminal_rows()
+        tol = np.array([cfg.pos_tol, cfg.pos_tol, cfg.vel_tol, cfg.chi_tol])
+        self.K_h = lqr.K
+        # The plan's tail past the rendezvous is what the controller then flies: the hand-over
+        # LQR of self.base (position weight of fw_horizontal_config), not the VH's own gain,
+        # whose token position weight lets dx drift metres out of the landing area while the
+        # accelerations left at the rendezvous decay (the vertical floor then rises back to
+        # hs along the tail and the deck is unreachable at any horizon).
+        self.K_tail = self.base.lqr.K
+        self._T, self._t_lb, self._t_ub = T, T @ self.xs - tol, T @ self.xs + tol
+        self.hz = VHMPC(m.A, m.B, Q, R, lqr.P, lqr.K, cfg.horizontal, hc.G, hc.soft, hc.g_lb, hc.g_ub, hc.u_lb,
+                        hc.u_ub, T, T @ self.xs - tol, T @ self.xs + tol, hc.slack_l1, hc.slack_l2, self.xs, self.us)
+        self._hc = hc
+        # vertical: [h, gamma], input gamma_cmd; rows h >= floor (hard), gamma limits, touchdown rate (soft)
+        vc = fixedwing_vertical_config(cfg.vertical.N_max, zone=s.zone, b1_scaling=False, settings=s.settings)
+        self.vcfg = vc
+        Nv = cfg.vertical.N_max
+        A0, B0 = fixedwing_vertical_ltv(np.full(Nv, s.v_ref), s.dt, s.fw)
+        Qv, Rv = np.diag([vc.q_h, vc.q_rate]), np.array([[vc.r]])
+        lv = dlqr(A0[0], B0[0], Qv, Rv)
+        G = np.array([[1.0, 0.0], [0.0, 1.0], [-vc.k1, 1.0]])
+        # As control.mpc.vertical: with a one-step model error bound w_max the zone floor and the
+        # input limits are tightened along the horizon (Algorithm 8; LQR feedback at v_ref), so
+        # that a plan riding the floor stays feasible at the next sample.
+        self._nu_h = np.zeros(Nv + 1)
+        u_lb, u_ub = np.full((Nv, 1), vc.u_min), np.full((Nv, 1), vc.u_max)
+        if s.w_max is not None:
+            nu_x, nu_u = tightening_margins(A0[0], B0[0], -lv.K, np.array([[1.0, 0.0]]), np.asarray(s.w_max), Nv)
+            self._nu_h = nu_x[:, 0]
+            u_lb, u_ub = u_lb + nu_u, u_ub - nu_u
+        g_lb, g_ub = self._vertical_rows(np.zeros(Nv))
+        self.vt = VHMPC(A0, B0, Qv, Rv, lv.P, lv.K, cfg.vertical, G, np.array([False, True, True]), g_lb, g_ub,
+                        u_lb, u_ub, np.array([[1.0, 0.0]]), np.array([-np.inf]),
+                        np.array([cfg.deck_tol]), vc.slack_l1, vc.slack_l2, np.zeros(2), np.zeros(1))
+        self.replays = 0  # samples whose vertical command came from the previous plan
+        self._handed_over = False  # flying the hand-over LQR after the rendezvous
+        self._v_lin = np.full(Nv, float(s.v_ref))  # linearization speeds of the vertical model's stages
+        self.refactored = []  # per sample: (first re-linearized stage j, stages the vertical factorization redid)
+
+    def reset(self) -> None:
+        self.hz.reset()
+        self.vt.reset()
+        self.refactored.clear()
+        self.replays = 0
+        self._handed_over = False
+
+    # ---------------------------------------------------------------- pieces
+    def _vertical_rows(self, h_floor):
+        """(g_lb, g_ub) (N_max, 3) of the vertical rows for stages 1..N_max from the floor (m)."""
+        vc, n = self.vcfg, h_floor.size
+        g_lb = np.column_stack([h_floor, np.full(n, vc.rate_min), np.full(n, vc.td_rate)])
+        g_ub = np.column_stack([np.full(n, np.inf), np.full(n, vc.rate_max), np.full(n, np.inf)])
+        return g_lb, g_ub
+
+    def _extend(self, X, U, n):
+        """The horizontal plan extended to n inputs by the hand-over LQR u = u_s - K (x - x_s)."""
+        A, B, K = self.h_model.A, self.h_model.B, self.K_tail
+        X, U = list(X), list(U)
+        while len(U) < n:
+            u = self.us - K @ (X[-1] - self.xs)
+            U.append(u)
+            X.append(A @ X[-1] + B @ u)
+        return np.array(X[: n + 1]), np.array(U[:n])
+
+    def in_rendezvous(self, x_h) -> bool:
+        """Whether the reduced horizontal state is inside the rendezvous set (the VH terminal set)."""
+        y = self._T @ np.asarray(x_h, float)
+        return bool(np.all(y >= self._t_lb) and np.all(y <= self._t_ub))
+
+    def _horizontal_guess(self, x):
+        s = self.setup
+        dist = float(np.hypot(x[0], x[1]))
+        closing = -float(x[0] * (x[2] - x[6]) + x[1] * (x[2] * x[4] - x[6] * x[8])) / max(dist, 1e-6)
+        return initial_horizon(dist, closing, s.accel_limit, s.v_max - s.v_min, s.dt,
+                               N_min=self.hz.cfg.N_min, N_max=self.hz.cfg.N_max)
+
+    def _relinearize(self, v_star):
+        """New vertical model from the predicted speeds; returns the first changed stage and
+        the stages the factorization redid on the next solve (counted there)."""
+        s, mpc = self.setup, self.vt
+        v = np.round(np.asarray(v_star, float) / V_GRID) * V_GRID
+        diff = np.flatnonzero(v != self._v_lin)
+        j = int(diff[0]) if diff.size else mpc.cfg.N_max
+        self._v_lin = v
+        A, B = fixedwing_vertical_ltv(v, s.dt, s.fw)
+        if j < mpc.cfg.N_max:
+            mpc.set_model(A[j:], B[j:], from_stage=j)
+        return j
+
+    # ---------------------------------------------------------------- step
+    def step(self, x_h, h: float, gamma: float, warm: bool = True) -> FixedWingStep:
+        """x_h: reduced horizontal state [dx, dy, v_uav, a_uav, chi_uav, x3, v_ugv, a_ugv, chi_ugv];
+        h (m above the deck), gamma (rad). Command [a_uav, gamma_cmd, chi_uav, a_ugv, chi_ugv]."""
+        t0 = time.perf_counter()
+        vc = self.vcfg
+        x_h = np.asarray(x_h, float)
+        if motor_cut(h, gamma, vc.h_cut):
+            return FixedWingStep(Status.MOTOR_CUTOFF, np.zeros(5), None, None, time.perf_counter() - t0)
+        Nv_max = self.vt.cfg.N_max
+        hres = None
+        # once handed over the LQR stays on while its input is inside the limits (alternating
+        # with an N_min VH plan each sample measured slower to centre the relative position)
+        near = self._handed_over or self.in_rendezvous(x_h) or (
+            self.hz.N_prev is not None and self.hz.N_prev <= self.hz.cfg.N_min)
+        if self.base.in_terminal_set(x_h, self.r) or near:
+            # rendezvous reached (or N_min samples away): LQR hand-over. There the VH problem
+            # only asks to reach or stay in the box (token position weight), so the relative
+            # position wanders to the box edge and, with the course-model gap, out of it while
+            # the deck is approached; the hand-over LQR (position weight) centres it.
+            hres = self.base.lqr_command(x_h, self.r)
+            self._handed_over = hres.ok
+            if hres.ok:
+                hres.extra["N"] = 0
+                X, U = self._extend(hres.x_pred, hres.u_pred, Nv_max)
+                self.hz.reset()
+            elif self.base.in_terminal_set(x_h, self.r):
+                return FixedWingStep(hres.status, None, hres, None, time.perf_counter() - t0)
+            else:
+                hres = None  # LQR input outside its limits: the VH problem goes on
+        if hres is None:
+            r = self.hz.step(x_h, N_guess=self._horizontal_guess(x_h))
+            if not r.ok:
+                st = Status.INFEASIBLE if r.status == "primal infeasible" else Status.MAX_ITER
+                hres = MPCResult(st, None, None, None, r.seconds, message=f"horizontal VH-MPC: {r.status}",
+                                 extra={"N": np.nan, "trials": len(r.trials)})
+                return FixedWingStep(st, None, hres, None, time.perf_counter() - t0)
+            X, U = self._extend(r.X, r.U, Nv_max)
+            u0 = np.clip(r.u0, self._hc.u_lb, self._hc.u_ub)  # ADMM tolerance can leave 1e-4 outside the box
+            hres = MPCResult(Status.SOLVED, u0, r.X, r.U, r.seconds,
+                             iterations=sum(t.iterations for t in r.trials), extra={"N": r.N, "trials": len(r.trials)})
+        # vertical: floor from the (extended) horizontal plan, model from its ground speed
+        # the ground part (h >= deck) is not backed off: touching the deck is the goal
+        # and held between samples (control.fixedwing.controller.intersample_worst)
+        floor = np.maximum(vc.zone.h_min(*intersample_worst(vc.zone, X[:, 0], X[:, 1]))[1:] + self._nu_h[1:], 0.0)
+        self.vt.set_state_bounds(*self._vertical_rows(floor))
+        before = self.vt.solver.stages_factored
+        j = self._relinearize(np.maximum(X[:-1, 2], 1.0))
+        guess = self.vt.N_prev if self.vt.N_prev is not None else max(int(hres.extra["N"]) + 5, 10)
+        rv = self.vt.step(np.array([h, gamma]), N_guess=min(guess, Nv_max))
+        self.refactored.append((j, self.vt.solver.stages_factored - before))
+        if not rv.ok:
+            prev = self.vt._prev
+            if rv.status == "primal infeasible" or prev is None or prev[1].shape[0] == 0:
+                st = Status.INFEASIBLE if rv.status == "primal infeasible" else Status.MAX_ITER
+                vres = MPCResult(st, None, None, None, rv.seconds, message=f"vertical VH-MPC: {rv.status}",
+                                 extra={"N": np.nan, "trials": len(rv.trials)})
+                return FixedWingStep(st, None, hres, vres, time.perf_counter() - t0)
+            # out of budget, not infeasible: the previous plan, one sample on (VHMPC kept it shifted)
+            self.replays += 1
+            g_cmd = float(np.clip(prev[1][0, 0], vc.u_min, vc.u_max))
+            vres = MPCResult(Status.SOLVED, np.array([g_cmd]), prev[0], prev[1], rv.seconds,
+                             message=f"vertical VH-MPC {rv.status}: previous plan replayed",
+                             extra={"N": prev[1].shape[0], "trials": len(rv.trials), "replayed": True,
+                                    "relinearized_from": j})
+            u = hres.command
+            return FixedWingStep(Status.SOLVED, np.array([u[0], g_cmd, u[1], u[2], u[3]]), hres, vres,
+                                 time.perf_counter() - t0)
+        g_cmd = float(np.clip(rv.u0[0], vc.u_min, vc.u_max))
+        vres = MPCResult(Status.SOLVED, np.array([g_cmd]), rv.X, rv.U, rv.seconds,
+                         iterations=sum(t.iterations for t in rv.trials),
+                         extra={"N": rv.N, "trials": len(rv.trials), "relinearized_from": j})
+        u = hres.command
+        cmd = np.array([u[0], g_cmd, u[1], u[2], u[3]])
+        status = Status.LQR if hres.status is Status.LQR else Status.SOLVED
+        return FixedWingStep(status, cmd, hres, vres, time.perf_counter() - t0)

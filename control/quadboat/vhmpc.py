@@ -1,0 +1,86 @@
+"""Ready-made VH-MPC problems: the quadcopter/boat horizontal rendezvous
+(thesis 4.5, B.2 weights) with a terminal set on the relative position and
+velocity instead of a penalty on dx, dy (5.1, 7.5)."""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from control.mpc.linear_model import c2d_zoh
+from control.mpc.target import steady_state_target
+from control.mpc.terminal import dlqr
+from control.quadboat.controller import QuadBoatSetup, quadboat_horizontal_config
+from control.quadboat.model import quadboat_horizontal_continuous, quadboat_horizontal_reduced
+from control.vhmpc.outer import VHConfig, VHMPC, initial_horizon
+
+# dx, dy keep a token weight so that the DARE (terminal cost and LQR tail) has a
+# stabilizing solution; the rendezvous itself is enforced by the terminal set.
+POSITION_WEIGHT = 1e-3
+
+
+@dataclass
+class QuadBoatVH:
+    mpc: VHMPC
+    A: np.ndarray
+    B: np.ndarray
+    xs: np.ndarray
+    us: np.ndarray
+    setup: QuadBoatSetup
+
+
+def quadboat_terminal_rows(v0: float) -> np.ndarray:
+    """Rows [dx, dy, vx - v_usv, vy - v0 dchi] of the reduced state (boat course chi0 = 0)."""
+    T = np.zeros((4, 10))
+    T[0, 0] = T[1, 1] = 1.0
+    T[2, 2], T[2, 8] = 1.0, -1.0
+    T[3, 3], T[3, 9] = 1.0, -v0
+    return T
+
+
+def quadboat_vh(setup: QuadBoatSetup = QuadBoatSetup(), cfg: VHConfig = VHConfig(), pos_tol: float = 0.3,
+                vel_tol: float = 0.3, psi_seq=None, Q=None) -> QuadBoatVH:
+    """Horizontal VH-MPC of the quadcopter/boat; ``psi_seq`` (N_max,) optional per-stage
+    linearization headings (rad) for an LTV model; Q (10, 10) replaces the B.2 state
+    weights (its dx, dy entries are set to POSITION_WEIGHT)."""
+    s = setup
+    full = quadboat_horizontal_continuous(s.quad, s.boat, psi0=s.psi0, v0=s.v_ref)
+    model = quadboat_horizontal_reduced(c2d_zoh(full, s.dt))
+    A, B = model.A, model.B
+    hc = quadboat_horizontal_config(s)
+    Q = np.array(hc.Q if Q is None else Q, float)
+    Q[0, 0] = Q[1, 1] = POSITION_WEIGHT
+    R = np.array(hc.R, float)
+    lqr = dlqr(A, B, Q, R)
+    xs, us = steady_state_target(A, B, hc.H, np.array([0.0, 0.0, s.v_ref, 0.0]))
+    T = quadboat_terminal_rows(s.v_ref)
+    t = np.array([pos_tol, pos_tol, vel_tol, vel_tol])
+    Tx = T @ xs
+    if psi_seq is not None:
+        A, B = ltv_quadboat_models(s, psi_seq)
+    mpc = VHMPC(A, B, Q, R, lqr.P, lqr.K, cfg, hc.G, hc.soft, hc.g_lb, hc.g_ub, hc.u_lb, hc.u_ub, T, Tx - t, Tx + t,
+                hc.slack_l1, hc.slack_l2, xs, us)
+    return QuadBoatVH(mpc, model.A, model.B, xs, us, s)
+
+
+def quadboat_initial_horizon(prob: QuadBoatVH, x, margin: float = 1.3) -> int:
+    """Time-to-rendezvous guess (samples) from the relative position and velocity of the
+    reduced state x, with the acceleration the attitude limit allows (g tan(limit))."""
+    s = prob.setup
+    rel_p = np.hypot(x[0], x[1])
+    rel_v = np.array([x[2] - x[8], x[3] - s.v_ref * x[9]])
+    closing = -float(rel_v @ np.array([x[0], x[1]])) / max(rel_p, 1e-9)
+    a_max = 9.81 * np.tan(s.attitude_limit)
+    return initial_horizon(rel_p, closing, a_max, s.drone_speed_max, s.dt, margin,
+                           prob.mpc.cfg.N_min, prob.mpc.cfg.N_max)
+
+
+def ltv_quadboat_models(s: QuadBoatSetup, psi_seq):
+    """Per-stage ZOH models linearized about the headings psi_seq (drone and boat course)."""
+    As, Bs = [], []
+    for psi in np.asarray(psi_seq, float):
+        full = quadboat_horizontal_continuous(s.quad, s.boat, psi0=float(psi), v0=s.v_ref)
+        m = quadboat_horizontal_reduced(c2d_zoh(full, s.dt))
+        As.append(m.A)
+        Bs.append(m.B)
+    return np.array(As), np.array(Bs)

@@ -1,0 +1,238 @@
+"""RTCM3 Multiple Signal Messages (MSM4/5/6/7 of GPS, GLONASS, Galileo, SBAS, QZSS, BeiDou).
+
+Why not pyrtcm for MSM: it decodes every cell field through Python attribute machinery, which
+makes it the bottleneck of reading a day of 1 Hz MSM7 (see benchmarks/ingest.py); the cell
+fields are fixed-width bit columns that numpy extracts in a few vector operations. pyrtcm is
+still used for the rarer message types, and the tests check our MSM values against it.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numba import njit
+
+from gnss.obs import CLIGHT
+
+RANGE_MS = CLIGHT * 1e-3  # metres per millisecond of range
+
+# message number -> (system, MSM type)
+MSM_SYSTEMS = {107: "G", 108: "R", 109: "E", 110: "S", 111: "J", 112: "C", 113: "I"}
+
+
+def msm_kind(msg_no: int) -> tuple[str, int] | None:
+    sys = MSM_SYSTEMS.get(msg_no // 10)
+    t = msg_no % 10
+    if sys is None or not 1 <= t <= 7:
+        return None
+    return sys, t
+
+
+# DF395 signal id (1..32) -> RINEX 3 signal code, per RTCM 10403.3 tables 3.5-91 ff.
+def _sig(table: dict[int, str]) -> list[str]:
+    return [table.get(i, "") for i in range(1, 33)]
+
+
+SIGNAL_CODES = {
+    "G": _sig({2: "1C", 3: "1P", 4: "1W", 8: "2C", 9: "2P", 10: "2W", 15: "2S", 16: "2L", 17: "2X",
+               22: "5I", 23: "5Q", 24: "5X", 30: "1S", 31: "1L", 32: "1X"}),
+    "R": _sig({2: "1C", 3: "1P", 8: "2C", 9: "2P"}),
+    "E": _sig({2: "1C", 3: "1A", 4: "1B", 5: "1X", 6: "1Z", 8: "6C", 9: "6A", 10: "6B", 11: "6X",
+               12: "6Z", 14: "7I", 15: "7Q", 16: "7X", 18: "8I", 19: "8Q", 20: "8X", 22: "5I",
+               23: "5Q", 24: "5X"}),
+    "S": _sig({2: "1C", 22: "5I", 23: "5Q", 24: "5X"}),
+    "J": _sig({2: "1C", 9: "6S", 10: "6L", 11: "6X", 15: "2S", 16: "2L", 17: "2X", 22: "5I",
+               23: "5Q", 24: "5X", 30: "1S", 31: "1L", 32: "1X"}),
+    "C": _sig({2: "2I", 3: "2Q", 4: "2X", 8: "6I", 9: "6Q", 10: "6X", 14: "7I", 15: "7Q", 16: "7X",
+               22: "5D", 23: "5P", 24: "5X", 25: "7D", 30: "1D", 31: "1P", 32: "1X"}),
+    "I": _sig({22: "5A"}),
+}
+
+# MSM satellite id (1..64) -> RINEX PRN number
+PRN_OFFSET = {"G": 0, "R": 0, "E": 0, "C": 0, "I": 0, "J": 0, "S": 19}  # S: 120 + i - 1 - 100
+
+
+@dataclass(slots=True)
+class MsmMessage:
+    """One decoded MSM: header and per-cell observables in physical units.
+
+    Per satellite arrays (length nsat): ``prn``, ``ext`` (extended info, GLONASS FCN + 7, or -1),
+    ``rough_m`` rough range [m] (NaN invalid), ``rough_rate`` [m/s] (NaN if absent/invalid).
+    Per cell arrays (length ncell, ordered satellite-major as in the message): ``cell_sat``
+    (index into the satellite arrays), ``cell_code`` (RINEX code, "" if unknown), ``pr_m``,
+    ``phase_m`` (phase range [m], to be divided by the wavelength), ``rate_mps`` phase-range
+    rate [m/s], ``lock_ms`` minimum lock time [ms], ``lock_hi_ms`` the next indicator level
+    (the lock time is below it; inf when saturated), ``half`` half-cycle ambiguity flag,
+    ``cn0`` [dB-Hz] (NaN if not given). ``epoch_raw``: the 30-bit epoch time field as sent
+    (GPS/GAL/QZS/SBAS/NavIC/BDS: ms of week in the system time; GLONASS: dow<<27 | tod_ms).
+    """
+
+    system: str
+    msm: int
+    station_id: int
+    epoch_raw: int
+    multiple: bool
+    iods: int
+    clock_steering: int
+    external_clock: int
+    prn: np.ndarray
+    ext: np.ndarray
+    rough_m: np.ndarray
+    rough_rate: np.ndarray
+    cell_sat: np.ndarray
+    cell_code: list[str]
+    pr_m: np.ndarray
+    phase_m: np.ndarray
+    rate_mps: np.ndarray
+    lock_ms: np.ndarray
+    lock_hi_ms: np.ndarray
+    half: np.ndarray
+    cn0: np.ndarray
+
+
+@njit(cache=True, nogil=True)
+def _cols_kernel(buf, start, width, count, signed):  # pragma: no cover - compiled
+    out = np.empty(count, dtype=np.int64)
+    pos = start
+    for k in range(count):
+        v = 0
+        for _ in range(width):
+            v = (v << 1) | ((buf[pos >> 3] >> (7 - (pos & 7))) & 1)
+            pos += 1
+        if signed and v >= (1 << (width - 1)):
+            v -= 1 << width
+        out[k] = v
+    return out
+
+
+def _cols(buf: np.ndarray, start: int, width: int, count: int, signed: bool) -> np.ndarray:
+    """``count`` consecutive ``width``-bit fields from bit ``start`` of ``buf`` (uint8) as int64
+    (two's complement if ``signed``). Compiled: ten such columns per MSM made numpy's
+    reshape/matmul per column a third of RTCM reading time."""
+    return _cols_kernel(buf, start, width, count, signed)
+
+
+def _lock_ext_table() -> np.ndarray:
+    """DF407 extended lock time indicator -> minimum lock time [ms] (RTCM 10403.3 table 3.5-76):
+    0..63 -> i; band k (k = 1..20, indices 64+32(k-1) .. +31) -> 2^k i - off_k, with off_k chosen
+    so the bands join; 704 and above (704 itself = 67108864 ms) saturate."""
+    t = np.zeros(1024, dtype=np.int64)
+    t[:64] = np.arange(64)
+    off = 0
+    for k in range(1, 21):
+        lo = 64 + 32 * (k - 1)
+        off = 2 ** (k - 1) * lo + off
+        i = np.arange(lo, lo + 32)
+        t[lo:lo + 32] = 2 ** k * i - off
+    t[704:] = 67108864
+    return t
+
+
+_LOCK_EXT_MS = _lock_ext_table()
+_LOCK_EXT_HI_MS = np.append(_LOCK_EXT_MS[1:], np.inf).astype(float)
+_LOCK_EXT_HI_MS[704:] = np.inf
+_LOCK_IND_MS = np.array([0, 32, 64, 128, 256, 512, 1024, 2048, 4096, 8192, 16384, 32768, 65536,
+                         131072, 262144, 524288], dtype=np.int64)
+_LOCK_IND_HI_MS = np.append(_LOCK_IND_MS[1:], np.inf).astype(float)
+
+
+def decode_msm(payload: bytes) -> MsmMessage:
+    """Decode an MSM payload (the bytes between the RTCM3 header and CRC).
+
+    Raises ValueError naming the field if the message is shorter than its masks require.
+    """
+    msg_no = (payload[0] << 4) | (payload[1] >> 4)
+    kind = msm_kind(msg_no)
+    if kind is None:
+        raise ValueError(f"message {msg_no} is not an MSM")
+    sys, mtype = kind
+    if mtype < 4:
+        raise ValueError(f"MSM{mtype} (message {msg_no}) carries no full observables; unsupported")
+    bits = np.frombuffer(payload, dtype=np.uint8)
+    nbits = bits.size * 8
+    if nbits < 169:
+        raise ValueError(f"message {msg_no}: {nbits} bits, shorter than the MSM header")
+    v = int.from_bytes(payload, "big")
+    total = len(payload) * 8
+
+    def u(pos: int, w: int) -> int:
+        return (v >> (total - pos - w)) & ((1 << w) - 1)
+
+    station = u(12, 12)
+    epoch_raw = u(24, 30)
+    multiple = bool(u(54, 1))
+    iods = u(55, 3)
+    clk_steer = u(65, 2)
+    ext_clk = u(67, 2)
+    sat_mask = u(73, 64)
+    sig_mask = u(137, 32)
+    sats = [i + 1 for i in range(64) if sat_mask & (1 << (63 - i))]
+    sigs = [i + 1 for i in range(32) if sig_mask & (1 << (31 - i))]
+    nsat, nsig = len(sats), len(sigs)
+    if nsat * nsig > 64:
+        raise ValueError(f"message {msg_no}: {nsat} satellites x {nsig} signals exceeds 64 cells")
+    pos = 169
+    if pos + nsat * nsig > nbits:
+        raise ValueError(f"message {msg_no}: truncated in the cell mask (DF396)")
+    cmask = _cols(bits, pos, 1, nsat * nsig, False).reshape(nsat, nsig).astype(bool)
+    pos += nsat * nsig
+    cell_sat, cell_sig = np.nonzero(cmask)
+    ncell = cell_sat.size
+
+    ext_w = 4 if mtype in (5, 7) else 0
+    sat_bits = nsat * (8 + ext_w + 10 + (14 if mtype in (5, 7) else 0))
+    fine_w = (15, 22, 4, 1, 6) if mtype in (4, 5) else (20, 24, 10, 1, 10)
+    cell_bits = ncell * (sum(fine_w) + (15 if mtype in (5, 7) else 0))
+    if pos + sat_bits + cell_bits > nbits:
+        raise ValueError(f"message {msg_no}: {nbits} bits, {pos + sat_bits + cell_bits} required "
+                         f"by {nsat} satellites / {ncell} cells")
+
+    rough_int = _cols(bits, pos, 8, nsat, False); pos += 8 * nsat
+    if ext_w:
+        ext = _cols(bits, pos, 4, nsat, False); pos += 4 * nsat
+    else:
+        ext = np.full(nsat, -1, dtype=np.int64)
+    rough_mod = _cols(bits, pos, 10, nsat, False); pos += 10 * nsat
+    if mtype in (5, 7):
+        rr = _cols(bits, pos, 14, nsat, True); pos += 14 * nsat
+        rough_rate = np.where(rr == -8192, np.nan, rr.astype(float))
+    else:
+        rough_rate = np.full(nsat, np.nan)
+    rough_ms = np.where(rough_int == 255, np.nan, rough_int + rough_mod / 1024.0)
+
+    wpr, wph, wlk, _, wcn = fine_w
+    fpr = _cols(bits, pos, wpr, ncell, True); pos += wpr * ncell
+    fph = _cols(bits, pos, wph, ncell, True); pos += wph * ncell
+    lock = _cols(bits, pos, wlk, ncell, False); pos += wlk * ncell
+    half = _cols(bits, pos, 1, ncell, False).astype(bool); pos += ncell
+    cnr = _cols(bits, pos, wcn, ncell, False); pos += wcn * ncell
+    if mtype in (5, 7):
+        frr = _cols(bits, pos, 15, ncell, True); pos += 15 * ncell
+
+    if mtype in (4, 5):
+        pr_scale, ph_scale = 2.0 ** -24, 2.0 ** -29
+        lock_ms = _LOCK_IND_MS[lock]
+        lock_hi = _LOCK_IND_HI_MS[lock]
+        cn0 = np.where(cnr == 0, np.nan, cnr.astype(float))
+    else:
+        pr_scale, ph_scale = 2.0 ** -29, 2.0 ** -31
+        lock_ms = _LOCK_EXT_MS[lock]
+        lock_hi = _LOCK_EXT_HI_MS[lock]
+        cn0 = np.where(cnr == 0, np.nan, cnr * 0.0625)
+    fpr_bad = fpr == -(1 << (wpr - 1))
+    fph_bad = fph == -(1 << (wph - 1))
+    r_cell = rough_ms[cell_sat]
+    pr_m = np.where(fpr_bad, np.nan, (r_cell + fpr * pr_scale) * RANGE_MS)
+    phase_m = np.where(fph_bad, np.nan, (r_cell + fph * ph_scale) * RANGE_MS)
+    if mtype in (5, 7):
+        rate = np.where(frr == -16384, np.nan, rough_rate[cell_sat] + frr * 1e-4)
+    else:
+        rate = np.full(ncell, np.nan)
+
+    codes = SIGNAL_CODES[sys]
+    cell_code = [codes[sigs[j] - 1] for j in cell_sig.tolist()]
+    prn = np.array(sats, dtype=np.int64) + PRN_OFFSET[sys]
+    return MsmMessage(sys, mtype, station, epoch_raw, multiple, iods, clk_steer, ext_clk, prn, ext,
+                      rough_ms * RANGE_MS, rough_rate, cell_sat, cell_code, pr_m, phase_m, rate,
+                      lock_ms, lock_hi, half, cn0)

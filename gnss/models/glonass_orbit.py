@@ -1,0 +1,116 @@
+"""GLONASS broadcast orbit: RK4 integration of the PZ-90 equations of motion (GLONASS ICD 2008
+A.3.1.2, as RTKLIB's glorbit) with J2, centrifugal/Coriolis terms and the broadcast luni-solar
+acceleration held constant. Vectorized: every satellite takes the same number of steps, each of
+at most ``max_step_s`` (``integrate``), or, for the solver, states cached on a 60 s grid from
+toe plus one final step (``glonass_states``).
+
+PZ-90.11 and WGS84 (G1762) agree to a few cm, below broadcast-orbit accuracy: no transformation.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Sequence
+
+import numpy as np
+
+from gnss.models.ephemeris import GlonassEphemeris
+from gnss.time import GPSTime
+
+MU_GLO = 3.9860044e14      # [m^3/s^2]
+J2_GLO = 1.0826257e-3
+RE_GLO = 6378136.0         # [m]
+OMGE_GLO = 7.292115e-5     # [rad/s]
+MAX_STEP_S = 60.0
+
+
+def _deriv(x: np.ndarray, acc: np.ndarray) -> np.ndarray:
+    """d/dt of states (n,6) [m, m/s] in the rotating PZ-90 frame."""
+    r2 = np.einsum("ij,ij->i", x[:, :3], x[:, :3])
+    r3 = r2 * np.sqrt(r2)
+    a = 1.5 * J2_GLO * MU_GLO * RE_GLO ** 2 / r2 / r3
+    b = 5.0 * x[:, 2] ** 2 / r2
+    c = -MU_GLO / r3 - a * (1.0 - b)
+    w2 = OMGE_GLO ** 2
+    out = np.empty_like(x)
+    out[:, :3] = x[:, 3:]
+    out[:, 3] = (c + w2) * x[:, 0] + 2.0 * OMGE_GLO * x[:, 4] + acc[:, 0]
+    out[:, 4] = (c + w2) * x[:, 1] - 2.0 * OMGE_GLO * x[:, 3] + acc[:, 1]
+    out[:, 5] = (c - 2.0 * a) * x[:, 2] + acc[:, 2]
+    return out
+
+
+def integrate(x0: np.ndarray, acc: np.ndarray, tk: np.ndarray,
+              max_step_s: float = MAX_STEP_S) -> np.ndarray:
+    """Propagate states ``x0`` (n,6) by ``tk`` (n,) [s] (either sign) with RK4."""
+    x = np.array(x0, dtype=float)
+    tk = np.asarray(tk, dtype=float)
+    if x.size == 0:
+        return x
+    nsteps = max(1, int(math.ceil(np.max(np.abs(tk)) / max_step_s - 1e-9)))
+    h = (tk / nsteps)[:, None]
+    for _ in range(nsteps):
+        k1 = _deriv(x, acc)
+        k2 = _deriv(x + 0.5 * h * k1, acc)
+        k3 = _deriv(x + 0.5 * h * k2, acc)
+        k4 = _deriv(x + h * k3, acc)
+        x = x + h / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+    return x
+
+
+# States on a 60 s grid from each ephemeris' toe, so that consecutive epochs (and the transmit-
+# time iterations) need one RK4 step from the nearest grid point instead of integrating from toe
+# again: identical step sequence to integrating from toe in 60 s steps plus a remainder (RTKLIB).
+_GRID: dict[tuple, dict[int, np.ndarray]] = {}
+_GRID_MAX_EPHS = 4096
+
+
+def _rk4_step(x: np.ndarray, acc: np.ndarray, h) -> np.ndarray:
+    h = np.asarray(h, dtype=float).reshape(-1, 1)
+    k1 = _deriv(x, acc)
+    k2 = _deriv(x + 0.5 * h * k1, acc)
+    k3 = _deriv(x + 0.5 * h * k2, acc)
+    k4 = _deriv(x + h * k3, acc)
+    return x + h / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+
+
+def _grid_state(eph: GlonassEphemeris, k: int, max_step_s: float) -> np.ndarray:
+    key = (eph.sat, eph.iode, eph.toe.seconds, eph.pos, eph.vel, eph.acc, max_step_s)
+    grid = _GRID.get(key)
+    if grid is None:
+        if len(_GRID) >= _GRID_MAX_EPHS:
+            _GRID.clear()
+        grid = _GRID[key] = {0: np.array([eph.pos + eph.vel], dtype=float)}
+    if k in grid:
+        return grid[k]
+    step = 1 if k > 0 else -1
+    j = max((i for i in grid if 0 <= i * step <= k * step), key=abs)
+    acc = np.array([eph.acc], dtype=float)
+    x = grid[j]
+    for m in range(j + step, k + step, step):
+        x = _rk4_step(x, acc, step * max_step_s)
+        grid[m] = x
+    return x
+
+
+def glonass_states(ephs: Sequence[GlonassEphemeris], t: GPSTime, dt=0.0,
+                   max_step_s: float = MAX_STEP_S):
+    """Position (n,3) [m], velocity (n,3) [m/s], clock bias (n,) [s] and drift (n,) [s/s] of
+    GLONASS satellites at ``t + dt[i]`` (GPST). Clock: dts = -taun + gamn (t - toe).
+    Integration: 60 s RK4 steps from toe (cached) and one final step for the remainder."""
+    n = len(ephs)
+    dt = np.broadcast_to(np.asarray(dt, dtype=float), (n,))
+    tk = np.array([t - e.toe for e in ephs], dtype=float) + dt
+    k = np.trunc(tk / max_step_s).astype(int)
+    acc = np.array([e.acc for e in ephs], dtype=float).reshape(n, 3)
+    # A state vector inside the Earth (corrupt ephemeris) would divide by ~0: NaN rows instead.
+    with np.errstate(all="ignore"):
+        x = np.vstack([_grid_state(e, int(ki), max_step_s) for e, ki in zip(ephs, k)]) if n \
+            else np.zeros((0, 6))
+        x = _rk4_step(x, acc, tk - k * max_step_s)
+    bad = np.array([sum(c * c for c in e.pos) < 1e12 for e in ephs], dtype=bool)
+    x[bad] = np.nan
+    taun = np.array([e.taun for e in ephs], dtype=float)
+    gamn = np.array([e.gamn for e in ephs], dtype=float)
+    clk = -taun + gamn * tk
+    return x[:, :3], x[:, 3:], clk, gamn.copy()

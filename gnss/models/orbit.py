@@ -1,0 +1,313 @@
+"""Broadcast orbits and clocks: satellite ECEF position [m], velocity [m/s], clock bias [s] and
+drift [s/s] at a transmit time (GPST), vectorized over satellites.
+
+Keplerian ephemerides (GPS, QZSS, Galileo, BeiDou incl. GEO) follow IS-GPS-200 Table 20-IV with
+the analytic time derivatives for the velocity; GLONASS is integrated in :mod:`gnss.models.glonass_orbit`.
+Positions are in the Earth-fixed frame *at the transmit time*; the rotation of the Earth during
+the signal flight (Sagnac) is applied by :func:`sagnac_rotate` / the range model of the solver.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Sequence
+
+import numpy as np
+
+from gnss.models.ephemeris import Ephemeris, EphemerisStore, GlonassEphemeris, KeplerEphemeris
+from gnss.models.glonass_orbit import glonass_states
+from gnss.obs import CLIGHT, carrier_frequency
+from gnss.time import GPSTime
+
+# Gravitational constants [m^3/s^2] and Earth rotation rates [rad/s] per system ICD.
+MU = {"G": 3.9860050e14, "J": 3.986005e14, "E": 3.986004418e14, "C": 3.986004418e14,
+      "I": 3.986005e14}
+OMGE = {"G": 7.2921151467e-5, "J": 7.2921151467e-5, "E": 7.2921151467e-5, "C": 7.292115e-5,
+        "I": 7.2921151467e-5}
+OMGE_WGS84 = 7.2921151467e-5
+_SIN5, _COS5 = math.sin(math.radians(-5.0)), math.cos(math.radians(-5.0))
+
+
+@dataclass(frozen=True, slots=True)
+class SatStates:
+    """States of n satellites: ``pos`` (n,3) ECEF [m], ``vel`` (n,3) [m/s], ``clk`` (n,) bias
+    [s] (already including the relativistic term; group delays NOT applied), ``drift`` (n,)
+    [s/s]. Rows whose ephemeris was missing are NaN."""
+
+    sats: tuple[str, ...]
+    pos: np.ndarray
+    vel: np.ndarray
+    clk: np.ndarray
+    drift: np.ndarray
+
+
+_KEPLER_FIELDS = ("sqrt_a", "e", "i0", "omega0", "omega", "m0", "delta_n", "idot", "omega_dot",
+                  "cuc", "cus", "crc", "crs", "cic", "cis", "af0", "af1", "af2", "toe_sys")
+# Parameter vectors per ephemeris object (the solver asks for the same ones every epoch); the
+# object is kept in the value so its id cannot be reused while cached.
+_PARAMS: dict[int, tuple[KeplerEphemeris, np.ndarray]] = {}
+
+
+def _param_vector(e: KeplerEphemeris) -> np.ndarray:
+    hit = _PARAMS.get(id(e))
+    if hit is not None and hit[0] is e:
+        return hit[1]
+    if len(_PARAMS) > 20000:
+        _PARAMS.clear()
+    sysc = e.sat[0]
+    v = np.array([getattr(e, n) for n in _KEPLER_FIELDS]
+                 + [MU.get(sysc, MU["G"]), OMGE.get(sysc, OMGE["G"]), float(e.is_beidou_geo)],
+                 dtype=float)
+    _PARAMS[id(e)] = (e, v)
+    return v
+
+
+def _kepler_arrays(ephs: Sequence[KeplerEphemeris]) -> dict[str, np.ndarray]:
+    m = np.stack([_param_vector(e) for e in ephs], axis=1)
+    out = {n: m[i] for i, n in enumerate(_KEPLER_FIELDS)}
+    k = len(_KEPLER_FIELDS)
+    out["mu"], out["omge"], out["geo"] = m[k], m[k + 1], m[k + 2].astype(bool)
+    return out
+
+
+def kepler_states(ephs: Sequence[KeplerEphemeris], t: GPSTime, dt=0.0):
+    """Position, velocity, clock and drift from Keplerian ephemerides at times ``t + dt[i]``.
+
+    ``t`` GPST, ``dt`` (n,) [s] per-satellite offsets (e.g. minus the flight time), so all
+    differences to toe/toc are formed in double precision without week arithmetic.
+    Returns pos (n,3) [m], vel (n,3) [m/s], clk (n,) [s] (polynomial + relativistic), drift (n,).
+    Physically impossible elements (semi-major axis below 1000 km, e outside [0, 1)) give NaN
+    rows instead of floating-point warnings.
+    """
+    with np.errstate(all="ignore"):
+        pos, vel, clk, drift = _kepler_states(ephs, t, dt)
+    p = _kepler_arrays(ephs)
+    bad = ~((p["sqrt_a"] ** 2 > 1e6) & (p["e"] >= 0.0) & (p["e"] < 1.0))
+    if bad.any():
+        pos[bad], vel[bad], clk[bad], drift[bad] = np.nan, np.nan, np.nan, np.nan
+    return pos, vel, clk, drift
+
+
+def _kepler_states(ephs: Sequence[KeplerEphemeris], t: GPSTime, dt):
+    n = len(ephs)
+    dt = np.broadcast_to(np.asarray(dt, dtype=float), (n,))
+    p = _kepler_arrays(ephs)
+    tk = np.array([t - e.toe for e in ephs], dtype=float) + dt
+    tc = np.array([t - e.toc for e in ephs], dtype=float) + dt
+
+    a = p["sqrt_a"] ** 2
+    e = p["e"]
+    n0 = np.sqrt(p["mu"] / a ** 3)
+    nn = n0 + p["delta_n"]
+    mk = p["m0"] + nn * tk
+    ek = mk.copy()
+    for _ in range(30):  # Newton on Kepler's equation; e < 0.03 converges in 3-4 steps
+        f = ek - e * np.sin(ek) - mk
+        step = f / (1.0 - e * np.cos(ek))
+        ek -= step
+        if np.all(np.abs(step) < 1e-14):
+            break
+    sin_e, cos_e = np.sin(ek), np.cos(ek)
+    den = 1.0 - e * cos_e
+    sq1e2 = np.sqrt(1.0 - e * e)
+    vk = np.arctan2(sq1e2 * sin_e, cos_e - e)
+    phi = vk + p["omega"]
+    s2, c2 = np.sin(2 * phi), np.cos(2 * phi)
+    uk = phi + p["cus"] * s2 + p["cuc"] * c2
+    rk = a * den + p["crs"] * s2 + p["crc"] * c2
+    ik = p["i0"] + p["idot"] * tk + p["cis"] * s2 + p["cic"] * c2
+
+    ek_dot = nn / den
+    vk_dot = ek_dot * sq1e2 / den
+    uk_dot = vk_dot * (1.0 + 2.0 * (p["cus"] * c2 - p["cuc"] * s2))
+    rk_dot = a * e * sin_e * ek_dot + 2.0 * vk_dot * (p["crs"] * c2 - p["crc"] * s2)
+    ik_dot = p["idot"] + 2.0 * vk_dot * (p["cis"] * c2 - p["cic"] * s2)
+
+    xp, yp = rk * np.cos(uk), rk * np.sin(uk)
+    xp_dot = rk_dot * np.cos(uk) - rk * uk_dot * np.sin(uk)
+    yp_dot = rk_dot * np.sin(uk) + rk * uk_dot * np.cos(uk)
+
+    geo = p["geo"]
+    omge = p["omge"]
+    # BeiDou GEO: ascending node in the inertial-like frame, then rotate (BDS ICD 5.2.4.12).
+    om_rate = np.where(geo, p["omega_dot"], p["omega_dot"] - omge)
+    om = np.where(geo, p["omega0"] + p["omega_dot"] * tk - omge * p["toe_sys"],
+                  p["omega0"] + (p["omega_dot"] - omge) * tk - omge * p["toe_sys"])
+    so, co = np.sin(om), np.cos(om)
+    si, ci = np.sin(ik), np.cos(ik)
+    x = xp * co - yp * ci * so
+    y = xp * so + yp * ci * co
+    z = yp * si
+    vx = xp_dot * co - yp_dot * ci * so + yp * si * so * ik_dot - y * om_rate
+    vy = xp_dot * so + yp_dot * ci * co - yp * si * co * ik_dot + x * om_rate
+    vz = yp_dot * si + yp * ci * ik_dot
+    pos = np.stack([x, y, z], axis=1)
+    vel = np.stack([vx, vy, vz], axis=1)
+    if geo.any():
+        g = np.flatnonzero(geo)
+        ang = omge[g] * tk[g]
+        sa, ca = np.sin(ang), np.cos(ang)
+        ra = x[g]
+        rb = y[g] * _COS5 + z[g] * _SIN5
+        rc = -y[g] * _SIN5 + z[g] * _COS5
+        va = vx[g]
+        vb = vy[g] * _COS5 + vz[g] * _SIN5
+        vc = -vy[g] * _SIN5 + vz[g] * _COS5
+        gx, gy = ra * ca + rb * sa, -ra * sa + rb * ca
+        pos[g] = np.stack([gx, gy, rc], axis=1)
+        vel[g] = np.stack([va * ca + vb * sa + omge[g] * gy,
+                           -va * sa + vb * ca - omge[g] * gx, vc], axis=1)
+
+    # Relativistic clock term -2 sqrt(mu a) e sin E / c^2 (IS-GPS-200 20.3.3.3.3.1).
+    fr = -2.0 * np.sqrt(p["mu"] * a) / CLIGHT ** 2
+    clk = p["af0"] + p["af1"] * tc + p["af2"] * tc * tc + fr * e * sin_e
+    drift = p["af1"] + 2.0 * p["af2"] * tc + fr * e * cos_e * ek_dot
+    return pos, vel, clk, drift
+
+
+def satellite_states(ephs: Sequence[Ephemeris | None], t: GPSTime, dt=0.0) -> SatStates:
+    """States for a mixed list of ephemerides (None -> NaN row) at ``t + dt[i]`` (GPST)."""
+    n = len(ephs)
+    dt = np.broadcast_to(np.asarray(dt, dtype=float), (n,)).copy()
+    pos = np.full((n, 3), np.nan)
+    vel = np.full((n, 3), np.nan)
+    clk = np.full(n, np.nan)
+    drift = np.full(n, np.nan)
+    kep = [i for i, e in enumerate(ephs) if isinstance(e, KeplerEphemeris)]
+    glo = [i for i, e in enumerate(ephs) if isinstance(e, GlonassEphemeris)]
+    if kep:
+        r = kepler_states([ephs[i] for i in kep], t, dt[kep])
+        pos[kep], vel[kep], clk[kep], drift[kep] = r
+    if glo:
+        r = glonass_states([ephs[i] for i in glo], t, dt[glo])
+        pos[glo], vel[glo], clk[glo], drift[glo] = r
+    sats = tuple("" if e is None else e.sat for e in ephs)
+    return SatStates(sats, pos, vel, clk, drift)
+
+
+def satellite_clock(ephs: Sequence[Ephemeris], t: GPSTime, dt=0.0) -> np.ndarray:
+    """Broadcast clock bias [s] (polynomial + relativistic for Kepler, -taun + gamn dt for
+    GLONASS) at ``t + dt``: cheaper than full states when only the clock is needed."""
+    return satellite_states(list(ephs), t, dt).clk
+
+
+def transmit_states(ephs: Sequence[Ephemeris | None], t_rx: GPSTime, pr_m,
+                    iterations: int = 2) -> SatStates:
+    """Satellite states at the signal transmit time for pseudoranges ``pr_m`` (n,) [m]
+    received at ``t_rx`` (receiver clock time, GPST).
+
+    Algorithm 9's travel time tau = (P - c dt_r + c dt_s)/c gives the transmit time
+    t_rx - dt_r - tau = t_rx - P/c - dt_s, independent of the receiver clock; only the
+    satellite clock needs iterating: after the second evaluation the clock error left is
+    drift x bias, about 1e-14 s.
+    """
+    pr = np.asarray(pr_m, dtype=float)
+    dt = -pr / CLIGHT
+    st = satellite_states(ephs, t_rx, dt)
+    for _ in range(iterations - 1):
+        clk = np.where(np.isfinite(st.clk), st.clk, 0.0)
+        st = satellite_states(ephs, t_rx, dt - clk)
+    return st
+
+
+def sagnac_rotate(pos, tau_s) -> np.ndarray:
+    """Rotate ECEF positions (n,3) at transmit time into the ECEF frame of the reception
+    instant, ``tau_s`` (n,) [s] after (Earth rotation during the signal flight)."""
+    pos = np.atleast_2d(np.asarray(pos, dtype=float))
+    ang = OMGE_WGS84 * np.asarray(tau_s, dtype=float)
+    c, s = np.cos(ang), np.sin(ang)
+    return np.stack([c * pos[:, 0] + s * pos[:, 1], -s * pos[:, 0] + c * pos[:, 1], pos[:, 2]],
+                    axis=1)
+
+
+def geometric_range(sat_pos, rcv) -> tuple[np.ndarray, np.ndarray]:
+    """Range [m] and unit line-of-sight vectors (receiver -> satellite) including the Sagnac
+    term omega_e (xs*yr - ys*xr)/c (RTKLIB geodist), for ``sat_pos`` (n,3), ``rcv`` (3,)."""
+    d = sat_pos - rcv
+    r = np.linalg.norm(d, axis=1)
+    e = d / r[:, None]
+    sag = OMGE_WGS84 * (sat_pos[:, 0] * rcv[1] - sat_pos[:, 1] * rcv[0]) / CLIGHT
+    return r + sag, e
+
+
+# --- group delays ------------------------------------------------------------------------
+_GPS_F1, _GPS_F2, _GPS_F5 = 1575.42e6, 1227.60e6, 1176.45e6
+
+
+def group_delay_m(eph: Ephemeris, code: str) -> float:
+    """Broadcast group delay [m] to subtract from a pseudorange of signal ``code`` (RINEX 3
+    code, e.g. "1C") before using the broadcast clock; NaN when the broadcast message carries
+    no delay for that signal (the signal can still enter an ionosphere-free combination whose
+    clock reference it matches, see :func:`gnss.spp.pseudorange`).
+
+    GPS/QZSS: L1 TGD, L2 gamma TGD with gamma = (f1/f2)^2 (IS-GPS-200 20.3.3.3.3.2);
+    Galileo: E1 BGD(E1,E5b) for I/NAV (BGD(E1,E5a) if only F/NAV is known), E5a gamma15 BGD(E1,E5a),
+    E5b gamma17 BGD(E1,E5b); BeiDou (clock referenced to B3I): B1I TGD1, B2I TGD2, B3I 0;
+    GLONASS (clock referenced to L1): L1 0, L2 dtaun.
+    """
+    sys, band = eph.sat[0], code[0]
+    if isinstance(eph, GlonassEphemeris):
+        return {"1": 0.0, "2": eph.dtaun * CLIGHT}.get(band, math.nan)
+    tgd, tgd2 = eph.tgd, eph.tgd2
+    if sys in "GJ":
+        if band == "1":
+            return tgd * CLIGHT
+        if band == "2":
+            return (_GPS_F1 / _GPS_F2) ** 2 * tgd * CLIGHT
+        return math.nan
+    if sys == "E":
+        return _galileo_delay_m(eph, code)
+    if sys == "C":
+        if band == "2":
+            return tgd * CLIGHT
+        if band == "7" and math.isfinite(tgd2):
+            return tgd2 * CLIGHT
+        if band == "6":
+            return 0.0
+        return math.nan
+    return 0.0 if sys == "S" else math.nan
+
+
+def _galileo_delay_m(eph: KeplerEphemeris, code: str) -> float:
+    # The clock of an F/NAV ephemeris is referenced to the E1/E5a ionosphere-free combination,
+    # that of I/NAV to E1/E5b; the delay of E1 with respect to each is its BGD, and the two
+    # clocks differ by BGD(E1,E5b) - BGD(E1,E5a) (Galileo OS SIS ICD 5.1.5).
+    b_a, b_b = eph.tgd, eph.tgd2
+    fnav = bool(eph.data_source & 0x2) or not math.isfinite(b_b)
+    band = code[0]
+    if band not in "157":
+        return math.nan
+    f = carrier_frequency(eph.sat, code)
+    g = (_GPS_F1 / f) ** 2
+    if fnav:
+        if band == "1":
+            return b_a * CLIGHT
+        if band == "5":
+            return g * b_a * CLIGHT
+        return (g * b_b + b_a - b_b) * CLIGHT if math.isfinite(b_b) else math.nan
+    if band == "1":
+        return b_b * CLIGHT
+    if band == "7":
+        return g * b_b * CLIGHT
+    return (g * b_a + b_b - b_a) * CLIGHT if math.isfinite(b_a) else math.nan
+
+
+def select_ephemerides(store: EphemerisStore, sats: Sequence[str], t: GPSTime
+                       ) -> tuple[list[Ephemeris | None], dict[str, str]]:
+    """The ephemeris ``store.select`` picks for each satellite at ``t`` (toe nearest, healthy,
+    within the system's age limit), and for the missing ones a reason."""
+    out: list[Ephemeris | None] = []
+    why: dict[str, str] = {}
+    for s in sats:
+        e = store.select(s, t)
+        if e is None:
+            cands = store.ephs.get(s)
+            if not cands:
+                why[s] = "no ephemeris"
+            elif all(c.health for c in cands.values()):
+                why[s] = "unhealthy"
+            else:
+                why[s] = "ephemeris too old"
+        out.append(e)
+    return out, why

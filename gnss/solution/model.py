@@ -1,0 +1,90 @@
+"""The position solution every mode produces (SPP now, DGPS/RTK later), RTKLIB-compatible.
+
+Status codes are RTKLIB's SOLQ_*: 0 none, 1 fix, 2 float, 3 SBAS, 4 DGPS, 5 single, 6 PPP.
+Times are GPST; positions ECEF WGS84 [m]; covariances [m^2] in ECEF.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from gnss.geodesy import covariance_ecef_to_enu, ecef_to_geodetic
+from gnss.time import GPSTime
+
+Q_NONE, Q_FIX, Q_FLOAT, Q_SBAS, Q_DGPS, Q_SINGLE, Q_PPP = 0, 1, 2, 3, 4, 5, 6
+STATUS_NAMES = {0: "none", 1: "fix", 2: "float", 3: "sbas", 4: "dgps", 5: "single", 6: "ppp"}
+
+
+@dataclass(frozen=True, slots=True)
+class Dop:
+    """Dilution of precision (unitless): geometric, position, horizontal, vertical, time."""
+
+    gdop: float = math.nan
+    pdop: float = math.nan
+    hdop: float = math.nan
+    vdop: float = math.nan
+    tdop: float = math.nan
+
+
+@dataclass(slots=True)
+class Solution:
+    """One epoch's solution.
+
+    ``time``: GPST of the solution (reception time corrected by the receiver clock).
+    ``pos`` (3,) ECEF [m]; ``cov`` (3,3) ECEF [m^2]; ``vel`` (3,) ECEF [m/s] or None, ``vel_cov``.
+    ``clock_m``: receiver clock per clock group in metres (c * dt_r of that system's signals;
+    the first is the reference, the others include their inter-system bias; QZSS shares "G")
+    and ``isb_m`` the differences to the reference. ``clock_drift_mps``: c * clock drift [m/s].
+    ``status``: RTKLIB Q code (0 = no solution, then ``reason`` says why). ``quality``: a short
+    flag ("ok", "raim-excluded", "raim-failed", "few-sats", "no-ephemeris", "diverged", ...).
+    ``residuals``: post-fit pseudorange residuals [m] per used satellite; ``excluded``:
+    satellite -> reason for every satellite observed but not used. ``azel_deg``: azimuth and
+    elevation [deg] of the used satellites.
+    ``base_pos``: ECEF [m] of the reference for relative (ENU baseline) output, else None.
+    ``age_s``: differential age [s]; ``ratio``: ambiguity ratio test (0 for single).
+    """
+
+    time: GPSTime
+    status: int = Q_NONE
+    pos: np.ndarray = field(default_factory=lambda: np.full(3, np.nan))
+    cov: np.ndarray = field(default_factory=lambda: np.full((3, 3), np.nan))
+    vel: np.ndarray | None = None
+    vel_cov: np.ndarray | None = None
+    clock_m: dict[str, float] = field(default_factory=dict)
+    isb_m: dict[str, float] = field(default_factory=dict)
+    clock_drift_mps: float = math.nan
+    ns: int = 0
+    sats: tuple[str, ...] = ()
+    residuals: dict[str, float] = field(default_factory=dict)
+    azel_deg: dict[str, tuple[float, float]] = field(default_factory=dict)
+    excluded: dict[str, str] = field(default_factory=dict)
+    dop: Dop = field(default_factory=Dop)
+    quality: str = ""
+    reason: str = ""
+    iterations: int = 0
+    chi2: float = math.nan
+    dof: int = 0
+    age_s: float = 0.0
+    ratio: float = 0.0
+    base_pos: np.ndarray | None = None
+
+    @property
+    def ok(self) -> bool:
+        return self.status != Q_NONE
+
+    @property
+    def llh(self) -> np.ndarray:
+        """Geodetic latitude [rad], longitude [rad], ellipsoidal height [m]."""
+        return ecef_to_geodetic(self.pos)
+
+    def cov_enu(self, at=None) -> np.ndarray:
+        """Position covariance [m^2] rotated into ENU at ``at`` (default the solution)."""
+        return covariance_ecef_to_enu(self.cov, self.pos if at is None else at)
+
+    @property
+    def sd_enu(self) -> np.ndarray:
+        """Standard deviations east, north, up [m]."""
+        return np.sqrt(np.abs(np.diag(self.cov_enu())))

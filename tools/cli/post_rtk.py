@@ -1,0 +1,234 @@
+"""RTK wiring for ``coopland post ROVER BASE``: options from the command line and/or a TOML
+file, the post-processing run with a progress bar, and the .pos output.
+
+The lead merges :func:`add_rtk_args` / :func:`run_rtk` into ``tools/cli/post.py``; ``main``
+runs the same code standalone (``python -m tools.cli.post_rtk ROVER BASE -o OUT.pos``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import sys
+from collections import Counter
+
+RTK_MODES = ("kinematic", "static", "moving-base")
+
+
+def add_rtk_args(parser: argparse.ArgumentParser, mode: bool = True) -> None:
+    """RTK options. ``mode=False`` leaves ``--mode`` to the caller (who must then accept the
+    RTK_MODES values)."""
+    g = parser.add_argument_group("RTK (rover + base double differences)")
+    if mode:
+        g.add_argument("--mode", choices=RTK_MODES, default=None,
+                       help="kinematic (default), static, or moving-base (base = its own SPP "
+                            "each epoch, output = relative vector)")
+    g.add_argument("--base-pos", nargs=3, type=float, metavar=("X", "Y", "Z"),
+                   help="base antenna ECEF [m] (default: the base log's RTCM 1005/1006 or "
+                        "RINEX header position)")
+    g.add_argument("--ar", choices=["continuous", "instantaneous", "fix-and-hold", "off"],
+                   default=None, help="integer ambiguity resolution mode (default fix-and-hold)")
+    g.add_argument("--ratio", type=float, default=None, metavar="R",
+                   help="ratio-test threshold (default 3)")
+    g.add_argument("--glonass-ar", choices=["auto", "on", "off"], default=None,
+                   help="GLONASS integer ambiguities: auto (default: at once when both logs "
+                        "name the same receiver type, else after calibrating the receivers' "
+                        "inter-channel biases from the data), on (same receiver make and "
+                        "firmware: biases cancel), off (float)")
+    g.add_argument("--enu", action="store_true",
+                   help="write the ENU baseline rover - base instead of positions")
+    g.add_argument("--config", metavar="FILE.toml",
+                   help="RTK options file (keys = gnss.rtk.RtkOptions fields, top level or "
+                        "[rtk]); command-line options override it")
+    g.add_argument("--baseline-length", type=float, default=None, metavar="L",
+                   help="known antenna separation [m] (moving-base constraint)")
+    g.add_argument("--max-age", type=float, default=None, metavar="S",
+                   help="largest age of differential [s] (default 30)")
+    g.add_argument("--atx", default=None, metavar="FILE",
+                   help="ANTEX file (e.g. IGS igs20.atx) of receiver antenna phase-centre "
+                        "offsets/variations: positions become antenna reference points "
+                        "(default: no antenna model)")
+    g.add_argument("--rover-antenna", default=None, metavar="NAME",
+                   help="rover antenna type + radome as in the ANTEX file, e.g. "
+                        "'LEIAR25.R3 NONE' (default: the log's RTCM 1008/1033 or RINEX "
+                        "ANT # / TYPE)")
+    g.add_argument("--base-antenna", default=None, metavar="NAME",
+                   help="base antenna type + radome (default: from the base log)")
+    g.add_argument("--rover-receiver", default=None, metavar="TYPE",
+                   help="rover receiver type, e.g. 'u-blox NEO-M8P-2 HPG 1.40' (default: the "
+                        "log's RTCM 1033, RINEX REC # / TYPE or UBX MON-VER); the same type "
+                        "on both sides lets --glonass-ar auto fix GLONASS at once")
+    g.add_argument("--base-receiver", default=None, metavar="TYPE",
+                   help="base receiver type (default: from the base log)")
+
+
+def rtk_options(args):
+    """RtkOptions from ``--config`` then the explicit command-line options."""
+    from gnss.rtk import RtkOptions, load_options
+
+    opt = load_options(args.config) if getattr(args, "config", None) else RtkOptions()
+    kw = {}
+    mode = getattr(args, "mode", None)
+    if mode in RTK_MODES:
+        kw["mode"] = mode
+    if getattr(args, "base_pos", None) is not None:
+        kw["base_pos"] = tuple(args.base_pos)
+    for name, field in (("ar", "ar"), ("ratio", "ratio"), ("glonass_ar", "glonass_ar"), ("baseline_length", "baseline_length_m"),
+                        ("max_age", "max_age_s"), ("atx", "antex_path"),
+                        ("rover_antenna", "rover_antenna"), ("base_antenna", "base_antenna"),
+                        ("rover_receiver", "rover_receiver"), ("base_receiver", "base_receiver")):
+        v = getattr(args, name, None)
+        if v is not None:
+            kw[field] = v
+    systems = getattr(args, "systems", None)
+    if systems:
+        letters = "".join(s.strip().upper() for s in systems.split(",") if s.strip())
+        kw["systems"] = "".join(c for c in letters if c in "GRECJ")
+    elev = getattr(args, "elev_mask", None)
+    if elev is not None:
+        kw["elev_mask_deg"] = elev
+    return opt.with_(**kw) if kw else opt
+
+
+def run_rtk(args, rover_log, base_log) -> list:
+    """Solve ``rover_log`` against ``base_log`` (both :class:`gnss.io.reader.LogData`) with the
+    options in ``args``; writes ``args.output`` (if set) and returns the solutions."""
+    from gnss.rtk import RtkSolver, post_process
+
+    opt = rtk_options(args)
+    solver = RtkSolver(opt)
+    bar = None
+    if not getattr(args, "no_progress", False):
+        from tqdm import tqdm
+
+        bar = tqdm(total=len(rover_log.epochs), unit="epoch", desc="rtk", file=sys.stderr,
+                   leave=False)
+    try:
+        sols = post_process(rover_log, base_log, opt, progress=bar.update if bar else None,
+                            solver=solver)
+    finally:
+        if bar:
+            bar.close()
+    glo = glonass_note(solver, sols)
+    notes = ([f"glonass ar: {glo}"] if glo else []) + run_notes(solver, rover_log, base_log)
+    if getattr(args, "output", None):
+        write_rtk_pos(args.output, sols, opt, enu=bool(getattr(args, "enu", False)),
+                      inputs=[rover_log.path, base_log.path],
+                      time_format=getattr(args, "time_format", "tow") or "tow", notes=notes)
+    for n in notes:
+        print(n.replace("glonass ar:", "GLONASS AR:", 1), file=sys.stderr)
+    summary = Counter(s.status for s in sols)
+    names = {1: "fix", 2: "float", 4: "dgps", 5: "single", 0: "none"}
+    print(f"{getattr(args, 'output', '') or 'rtk'}: {len(sols)} epochs, "
+          + ", ".join(f"{names.get(k, k)} {v}" for k, v in sorted(summary.items())),
+          file=sys.stderr)
+    return sols
+
+
+def run_notes(solver, rover_log, base_log) -> list[str]:
+    """Header/stderr lines about a finished run: the observation source used in each log
+    when it had several, slip tests switched off, and the ambiguity resets per satellite."""
+    out = []
+    for which, log in (("rover", rover_log), ("base", base_log)):
+        src = log.source
+        if len(log.sources) > 1 and src is not None:
+            others = ", ".join(r.name for r in log.sources if not r.used)
+            out.append(f"{which} source: {src.name} ({src.epochs} epochs; not used: {others})")
+    for which, tests in solver.slip_tests_off().items():
+        for test, why in tests.items():
+            out.append(f"slip test : {which} {test} off ({why})")
+    if solver.resets:
+        top = ", ".join(f"{s} {n}" for s, n in solver.resets.most_common(8))
+        more = " ..." if len(solver.resets) > 8 else ""
+        out.append(f"resets    : {sum(solver.resets.values())} ambiguity resets ({top}{more})")
+    if solver.stats.get("code_check_resets"):
+        out.append(f"code check: {solver.stats['code_check_resets']} fixes contradicted by the "
+                   "code, all ambiguities reset")
+    return out
+
+
+def glonass_note(solver, sols) -> str:
+    """What became of GLONASS AR in a finished run of ``solver`` (an RtkSolver) that gave
+    ``sols``; "" when no solution used a GLONASS satellite."""
+    if not any(sat[0] == "R" for s in sols for sat in s.sats):
+        return ""
+    g, opt = solver.glonass, solver.opt
+    if opt.glonass_ar == "off":
+        return "off"
+    if opt.glonass_ar == "on":
+        return "on, fixed (inter-channel biases taken to cancel)"
+    why = g.receiver_note()
+    if not g.on:
+        return (f"auto, stayed float: {why}, so the inter-channel biases had to be calibrated "
+                "from the data, and the GLONASS double differences did not allow it")
+    if g.icb is None:
+        return (f"auto, fixed from the start: both receivers are {g.receivers[0]} (inter-"
+                "channel biases cancel)")
+    names = {0: "G1", 1: "G2"}
+    icb = ", ".join(f"{names.get(k, k)} {v:+.4f}" for k, v in sorted(g.icb.items()))
+    return (f"auto ({why}), fixed from epoch {solver.stats.get('glonass_ar_on_epoch', '?')} "
+            f"with the calibrated inter-channel bias difference {icb} cycle per channel")
+
+
+def write_rtk_pos(path, sols, opt, enu: bool = False, inputs=(), time_format: str = "tow",
+                  notes=()) -> int:
+    """RTKLIB .pos of the solutions: ECEF-derived llh, or the ENU baseline (``enu``); epochs
+    without a relative vector are written as ``%`` comments with the reason. ``notes``:
+    further header lines."""
+    from gnss.solution.model import Q_NONE
+    from gnss.solution.output import PosWriter
+
+    fmt = "enu" if enu else "llh"
+    extra = [f"pos mode  : {opt.mode}", f"ar mode   : {opt.ar} (ratio {opt.ratio:g})",
+             f"systems   : {opt.systems}, {opt.frequencies} frequencies",
+             f"elev mask : {opt.elev_mask_deg:g} deg", f"max age   : {opt.max_age_s:g} s"]
+    if opt.baseline_length_m is not None:
+        extra.append(f"baseline  : {opt.baseline_length_m:g} m constraint")
+    if opt.antex_path is not None:
+        extra.append(f"antex     : {opt.antex_path}")
+    extra.extend(notes)
+    with open(path, "w") as out:
+        w = PosWriter(out, fmt, time_format, comment_failures=True, comment_reasons=True,
+                      program=f"coopland post --mode {opt.mode}", inputs=list(inputs),
+                      extra=extra)
+        good = [s for s in sols if s.ok]
+        w.write_header(good[0].time if good else None, good[-1].time if good else None)
+        for s in sols:
+            if enu and s.ok and s.base_pos is None:
+                s = dataclasses.replace(s, status=Q_NONE,
+                                        reason=f"no relative vector ({s.reason or 'no base'})")
+            w.write(s)
+    return w.written
+
+
+def main(argv=None) -> int:
+    from gnss.io.reader import read_log
+    from gnss.time import parse_time_hint
+
+    p = argparse.ArgumentParser(prog="python -m tools.cli.post_rtk",
+                                description="RTK / moving-baseline post-processing of a rover "
+                                            "log against a base log into an RTKLIB .pos file")
+    p.add_argument("rover")
+    p.add_argument("base")
+    p.add_argument("--nav", action="append", default=[], metavar="FILE",
+                   help="extra ephemeris source (RINEX nav or any log); repeatable")
+    p.add_argument("--time-hint", metavar="YYYY-MM-DD")
+    p.add_argument("--no-progress", action="store_true")
+    p.add_argument("-o", "--output", required=True, metavar="OUT.pos")
+    add_rtk_args(p)
+    args = p.parse_args(argv)
+    hint = parse_time_hint(args.time_hint) if args.time_hint else None
+    try:
+        rover = read_log(args.rover, time_hint=hint)
+        base = read_log(args.base, time_hint=hint or rover.time_hint)
+        for n in args.nav:
+            rover.nav.merge(read_log(n, time_hint=hint or rover.time_hint).nav)
+        sols = run_rtk(args, rover, base)
+    except (OSError, ValueError) as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+    return 0 if any(s.ok for s in sols) else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())
