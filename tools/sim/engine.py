@@ -23,7 +23,7 @@ from control.quadboat.supervisor import (BoatCommand, DroneCommand, Supervisor, 
 from control.supervision import Mode
 from estimation import CooperativeEKF, EkfConfig, HeaveEstimator, VehicleInit
 
-from tools.sim.blas import single_blas_thread
+from tools.blas import single_blas_thread
 from tools.sim.controllers import EVAL_ZONE, make_controller
 from tools.sim.gnss_model import ErrorModelGnss
 from tools.sim.link import Link
@@ -166,7 +166,7 @@ def run_landing(sc: Scenario, controller: str = "mpc", seed: int = 0, gnss: str 
                 start: Start | None = None, supervisor: SupervisorConfig | None = None,
                 record: bool = True) -> RunResult:
     """Simulate one landing attempt sequence (with retries) until touchdown, give-up or sc.t_max
-    (with one BLAS thread, tools.sim.blas)."""
+    (with one BLAS thread, tools.blas)."""
     with single_blas_thread():
         return _run_landing(sc, controller, seed, gnss, start, supervisor, record)
 

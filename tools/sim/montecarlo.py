@@ -29,7 +29,7 @@ def run_calls(fn, calls: list[tuple[tuple, dict]], jobs: int = 1, progress=None)
     Workers are forked where the platform can (Linux): they inherit the imported modules
     and the compiled numba kernels, so a pool starts in ~0.05 s; spawned workers (macOS,
     Windows) re-import everything and load numba's cache first (measured 3-6 s per pool).
-    Each run limits BLAS to one thread itself (tools.sim.blas)."""
+    Each run limits BLAS to one thread itself (tools.blas)."""
     if jobs < 1:
         raise ValueError(f"jobs must be >= 1, got {jobs}")
     if jobs == 1 or len(calls) <= 1:

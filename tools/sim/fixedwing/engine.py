@@ -23,7 +23,7 @@ from control.fixedwing.supervisor import (FixedWingSupervisor, FwSupervisorConfi
                                           vertical_config)
 from control.supervision import Event, Mode
 
-from tools.sim.blas import single_blas_thread
+from tools.blas import single_blas_thread
 from tools.sim.engine import VIOLATION_TOL_M, RunResult, Start
 from tools.sim.fixedwing.controllers import EVAL_ZONE, make_fw_controller
 from tools.sim.fixedwing.estimator import RelativeKF
@@ -127,7 +127,7 @@ def run_fixedwing_landing(sc: FixedWingScenario, controller: str = "mpc", seed: 
                           supervisor: FwSupervisorConfig | None = None, record: bool = True) -> FwRunResult:
     """Simulate one landing (with go-arounds and retries) until touchdown, give-up or sc.t_max.
     plant: 'model', 'jsbsim' or 'auto' (default: the scenario's). One BLAS thread while it runs
-    (tools.sim.blas)."""
+    (tools.blas)."""
     if gnss != "model":
         raise ValueError(f"fixedwing-car supports the error-model GNSS only (--gnss model), got {gnss!r}")
     with single_blas_thread():
