@@ -5,8 +5,6 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from gnss.io.rinex import RinexObsHeader, write_rinex_nav, write_rinex_obs
-
 from tools.cli.logargs import add_log_args, load, make_output_dir
 
 
@@ -20,6 +18,8 @@ def register(sub) -> None:
 
 
 def run(args) -> int:
+    from gnss.io.rinex import RinexObsHeader, write_rinex_nav, write_rinex_obs
+
     d = load(args, progress=True)
     out = make_output_dir(args.out)
     stem = Path(d.path).name.split(".")[0]

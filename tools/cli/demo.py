@@ -7,14 +7,9 @@ import json
 import time
 
 from tools.cli.logargs import make_output_dir
-from tools.sim.controllers import controller_note, preferred_controller
-from tools.sim.engine import Start, run_landing
-from tools.sim.montecarlo import summarize
-from tools.sim.report import write_report
-from tools.sim.scenarios import get_scenario
 
 DEMO_SCENARIO = "quad-boat-waves-gust"
-DEMO_START = Start(dx=-15.0, dy=6.0, h=8.0, speed=1.0)  # thesis Fig 6.9: dx 15, dy 6, dh 8 m
+DEMO_START = dict(dx=-15.0, dy=6.0, h=8.0, speed=1.0)  # tools.sim.Start; thesis Fig 6.9: dx 15, dy 6, dh 8 m
 DEMO_SEED = 7
 
 
@@ -31,6 +26,13 @@ def register(subparsers) -> None:
 
 
 def run(args) -> int:
+    from tools.sim.controllers import controller_note, preferred_controller
+    from tools.sim.engine import Start, run_landing
+    from tools.sim.montecarlo import summarize
+    from tools.sim.report import write_report
+    from tools.sim.scenarios import get_scenario
+
+    start = Start(**DEMO_START)
     sc = get_scenario(DEMO_SCENARIO)
     ctrl = preferred_controller()
     note = controller_note(ctrl)
@@ -38,11 +40,11 @@ def run(args) -> int:
     out = make_output_dir(args.output)
     t0 = time.perf_counter()
     try:
-        r = run_landing(sc, ctrl, seed=DEMO_SEED, gnss=gnss, start=DEMO_START)
+        r = run_landing(sc, ctrl, seed=DEMO_SEED, gnss=gnss, start=start)
     except ImportError as exc:  # raw GNSS pipeline not importable: fall back, and say so
         print(f"raw GNSS pipeline unavailable ({exc}); using the GNSS error model")
         gnss = "model"
-        r = run_landing(sc, ctrl, seed=DEMO_SEED, gnss=gnss, start=DEMO_START)
+        r = run_landing(sc, ctrl, seed=DEMO_SEED, gnss=gnss, start=start)
     wall = time.perf_counter() - t0
     summary = {ctrl: summarize([r], wall)}
     summary[ctrl].update(scenario=sc.name, gnss=gnss, seed=DEMO_SEED)
@@ -50,8 +52,8 @@ def run(args) -> int:
     notes = [sc.description, f"controller {ctrl}, GNSS {gnss}"] + ([note] if note else [])
     page = write_report(out, sc.name, {ctrl: [r]}, summary, notes)
     gn = ", ".join(f"{k} {v}" for k, v in r.gnss_counts.items() if v)
-    print(f"scenario {sc.name}: start dx {DEMO_START.dx:+.0f} m, dy {DEMO_START.dy:+.0f} m, "
-          f"h {DEMO_START.h:.0f} m above the deck; controller {ctrl}; GNSS {gnss} ({gn} epochs)")
+    print(f"scenario {sc.name}: start dx {start.dx:+.0f} m, dy {start.dy:+.0f} m, "
+          f"h {start.h:.0f} m above the deck; controller {ctrl}; GNSS {gnss} ({gn} epochs)")
     if note:
         print(note)
     if r.landed:

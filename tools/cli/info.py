@@ -4,9 +4,7 @@ from __future__ import annotations
 
 import json
 from collections import Counter, defaultdict
-
-from gnss.io.logdata import LogData
-from gnss.obs import SYSTEM_NAMES
+from typing import TYPE_CHECKING
 
 from tools.cli.logargs import add_log_args, load
 
@@ -20,6 +18,10 @@ def register(sub) -> None:
     p.add_argument("--max-rejects", type=int, default=50,
                    help="rejected ranges listed in the text output (all in --json; default 50)")
     p.set_defaults(func=run)
+
+
+if TYPE_CHECKING:  # gnss.io (and numba with it) is imported when the command runs
+    from gnss.io.logdata import LogData
 
 
 def summarise(d: LogData) -> dict:
@@ -59,6 +61,8 @@ def summarise(d: LogData) -> dict:
 
 
 def run(args) -> int:
+    from gnss.obs import SYSTEM_NAMES
+
     d = load(args)
     s = summarise(d)
     if args.json:

@@ -5,10 +5,10 @@ from __future__ import annotations
 import argparse
 import sys
 from pathlib import Path
+from typing import TYPE_CHECKING
 
-from gnss.io.logdata import LogData
-from gnss.io.reader import read_log
-from gnss.time import parse_time_hint
+if TYPE_CHECKING:  # gnss.io (and numba with it) is imported when a command reads a log
+    from gnss.io.logdata import LogData
 
 
 def add_log_args(p: argparse.ArgumentParser) -> None:
@@ -20,6 +20,9 @@ def add_log_args(p: argparse.ArgumentParser) -> None:
 
 def load(args, progress: bool = False) -> LogData:
     """Read ``args.log`` with ``args.time_hint``; ValueError/OSError carry the file name."""
+    from gnss.io.reader import read_log
+    from gnss.time import parse_time_hint
+
     hint = parse_time_hint(args.time_hint) if args.time_hint else None
     path = Path(args.log)
     bar = None

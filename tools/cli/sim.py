@@ -6,11 +6,7 @@ import sys
 import time
 
 from tools.cli.logargs import make_output_dir
-from tools.sim.controllers import CONTROLLERS, controller_note
-from tools.sim.fixedwing.scenario import FIXEDWING_SCENARIOS, PLANTS
-from tools.sim.montecarlo import run_record, run_seeds, summarize
-from tools.sim.report import write_report
-from tools.sim.scenarios import SCENARIOS, get_scenario
+from tools.sim.names import CONTROLLERS, FIXEDWING_SCENARIOS, PLANTS, QUAD_SCENARIOS as SCENARIOS
 
 
 def register(subparsers) -> None:
@@ -46,6 +42,11 @@ def _progress(total: int, desc: str):
 
 
 def run(args) -> int:
+    from tools.sim.controllers import controller_note
+    from tools.sim.montecarlo import run_record, run_seeds, summarize
+    from tools.sim.report import write_report
+    from tools.sim.scenarios import get_scenario
+
     if args.runs < 1:
         raise ValueError(f"--runs must be >= 1, got {args.runs}")
     if args.jobs < 1:

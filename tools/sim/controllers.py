@@ -7,9 +7,9 @@ from control.mpc.safety import SafetyZone
 from control.qp.osqp_solver import SolverSettings
 from control.quadboat.controller import QuadBoatLandingController, QuadBoatSetup
 
+from tools.sim.names import CONTROLLERS
 from tools.sim.scenarios import Scenario
 
-CONTROLLERS = ("mpc", "vhmpc", "dmpc", "pd", "mpc-hold")
 MPC_HORIZON = 50  # samples (5 s at 10 Hz; thesis B.2)
 # The vertical MPC plans the touchdown at -0.5 m/s relative; the velocity loop lag
 # (tau_w = 0.4 s at 10 Hz commands) and the heave-prediction error add up to ~0.15 m/s

@@ -11,9 +11,8 @@ from dataclasses import dataclass, field, replace
 
 from control.fixedwing.controller import FixedWingSetup
 
+from tools.sim.names import PLANTS
 from tools.sim.scenarios import GnssErrorModel
-
-PLANTS = ("auto", "model", "jsbsim")
 
 
 @dataclass(frozen=True)
