@@ -2,10 +2,12 @@
 
 from __future__ import annotations
 
+from functools import cache
+
 import numpy as np
-from numba import njit
 
 _POLY = 0x1864CFB
+_MAXLEN = 1029  # longest RTCM3 frame checked: 3 header + 1023 payload + 3 CRC bytes
 
 
 def _table() -> list[int]:
@@ -22,25 +24,39 @@ def _table() -> list[int]:
 
 _T = _table()
 
-_T_NP = np.array(_T, dtype=np.uint32)
 
-
-@njit(cache=True, nogil=True)
-def _crc24q_kernel(buf, table):  # pragma: no cover - compiled
-    crc = 0
-    for b in buf:
-        crc = ((crc << 8) & 0xFFFFFF) ^ table[(crc >> 16) ^ b]
-    return crc
+@cache
+def _position_table() -> tuple[np.ndarray, np.ndarray]:
+    """(table, offsets): ``table[k * 256 + b]`` = CRC-24Q of byte ``b`` followed by ``k`` zero
+    bytes; ``offsets[-L:]`` = the row offsets of an L-byte message, first byte first. 1 MB,
+    built on first use in a few ms."""
+    t8 = np.array(_T, dtype=np.uint32)
+    rows = np.empty((_MAXLEN, 256), dtype=np.uint32)
+    rows[0] = t8
+    for k in range(1, _MAXLEN):  # feed one zero byte into every row-(k-1) register
+        c = rows[k - 1]
+        rows[k] = ((c << 8) & 0xFFFFFF) ^ t8[c >> 16]
+    return rows.ravel(), np.arange(_MAXLEN - 1, -1, -1, dtype=np.intp) * 256
 
 
 def crc24q(data, start: int = 0, end: int | None = None) -> int:
     """CRC-24Q (RTCM 10403, Qualcomm) of ``data[start:end]``.
 
-    Compiled because it touches every byte of an RTCM stream: the pure-Python table loop took
-    0.33 s of the 2.2 s of reading STR17 (benchmarks/ingest.py); compiled it is ~1 % of that."""
+    Zero initial value and no final XOR make the CRC linear in the message: it is the XOR of
+    each byte's CRC shifted by the bytes after it, read from a position table in three numpy
+    operations. Why not the compiled byte loop used before: loading numba costs 0.5-1 s of
+    CPU in every process that reads a log (issue 22, benchmarks/startup.py), while this takes
+    10-25 us per frame against 5-15 us compiled -- about 0.1 s more on the 2.3 MB STR17 log
+    (benchmarks/ingest.py). The plain table loop, 0.33 s on STR17, remains for longer data."""
     end = len(data) if end is None else end
     buf = np.frombuffer(memoryview(data)[start:end], dtype=np.uint8)
-    return int(_crc24q_kernel(buf, _T_NP))
+    if buf.size > _MAXLEN:
+        crc = 0
+        for b in buf.tobytes():
+            crc = ((crc << 8) & 0xFFFFFF) ^ _T[(crc >> 16) ^ b]
+        return crc
+    table, offsets = _position_table()
+    return int(np.bitwise_xor.reduce(table[offsets[_MAXLEN - buf.size:] + buf], initial=0))
 
 
 def crc24q_bits(bits: np.ndarray) -> int:

@@ -11,7 +11,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from numba import njit
 
 from gnss.obs import CLIGHT
 
@@ -91,26 +90,21 @@ class MsmMessage:
     cn0: np.ndarray
 
 
-@njit(cache=True, nogil=True)
-def _cols_kernel(buf, start, width, count, signed):  # pragma: no cover - compiled
-    out = np.empty(count, dtype=np.int64)
-    pos = start
-    for k in range(count):
-        v = 0
-        for _ in range(width):
-            v = (v << 1) | ((buf[pos >> 3] >> (7 - (pos & 7))) & 1)
-            pos += 1
-        if signed and v >= (1 << (width - 1)):
-            v -= 1 << width
-        out[k] = v
-    return out
+_WEIGHTS = [1 << np.arange(w - 1, -1, -1, dtype=np.int64) for w in range(33)]  # MSB first
 
 
-def _cols(buf: np.ndarray, start: int, width: int, count: int, signed: bool) -> np.ndarray:
-    """``count`` consecutive ``width``-bit fields from bit ``start`` of ``buf`` (uint8) as int64
-    (two's complement if ``signed``). Compiled: ten such columns per MSM made numpy's
-    reshape/matmul per column a third of RTCM reading time."""
-    return _cols_kernel(buf, start, width, count, signed)
+def _cols(bits: np.ndarray, start: int, width: int, count: int, signed: bool) -> np.ndarray:
+    """``count`` consecutive ``width``-bit fields from bit ``start`` of ``bits`` (the message's
+    bits, one 0/1 int64 each, MSB first) as int64 (two's complement if ``signed``).
+
+    One reshape and one dot product per column on bits unpacked once per message. Why not the
+    compiled bit loop used before: loading numba costs 0.5-1 s of CPU in every process that
+    reads a log (issue 22, benchmarks/startup.py), and per column both take a few
+    microseconds -- numba's call dispatch is most of the compiled one."""
+    v = bits[start:start + width * count].reshape(count, width).dot(_WEIGHTS[width])
+    if signed:
+        v -= (v >> (width - 1)) << width
+    return v
 
 
 def _lock_ext_table() -> np.ndarray:
@@ -149,8 +143,7 @@ def decode_msm(payload: bytes) -> MsmMessage:
     sys, mtype = kind
     if mtype < 4:
         raise ValueError(f"MSM{mtype} (message {msg_no}) carries no full observables; unsupported")
-    bits = np.frombuffer(payload, dtype=np.uint8)
-    nbits = bits.size * 8
+    nbits = len(payload) * 8
     if nbits < 169:
         raise ValueError(f"message {msg_no}: {nbits} bits, shorter than the MSM header")
     v = int.from_bytes(payload, "big")
@@ -172,6 +165,7 @@ def decode_msm(payload: bytes) -> MsmMessage:
     nsat, nsig = len(sats), len(sigs)
     if nsat * nsig > 64:
         raise ValueError(f"message {msg_no}: {nsat} satellites x {nsig} signals exceeds 64 cells")
+    bits = np.unpackbits(np.frombuffer(payload, dtype=np.uint8)).astype(np.int64)
     pos = 169
     if pos + nsat * nsig > nbits:
         raise ValueError(f"message {msg_no}: truncated in the cell mask (DF396)")
