@@ -1,0 +1,134 @@
+"""Start-up of the ``coopland`` command line (issue 22): what ``--help`` and the log readers
+import, the light name lists against the registries, and the one-BLAS-thread rule.
+
+Timings are benchmarks/startup.py's job; these tests check the causes (imports, thread
+counts), which do not depend on the machine's load."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parent.parent
+HEAVY = ("numpy", "numba", "scipy", "matplotlib", "pandas", "threadpoolctl", "tqdm", "pyrtcm",
+         "pyubx2", "gnss", "estimation", "control")
+
+
+def _python(code: str, env: dict | None = None) -> subprocess.CompletedProcess:
+    e = {k: v for k, v in os.environ.items() if not k.endswith("_NUM_THREADS")}
+    e["PYTHONPATH"] = str(ROOT)
+    e.update(env or {})
+    return subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=e,
+                          cwd=ROOT, timeout=300)
+
+
+def _imported_by_help(argv: list[str]) -> list[str]:
+    code = ("import sys, json\n"
+            "from tools.cli import main\n"
+            f"try:\n    main({argv!r})\nexcept SystemExit:\n    pass\n"
+            f"heavy = {HEAVY!r}\n"
+            "bad = sorted(m for m in sys.modules if m.split('.')[0] in heavy or "
+            "(m.startswith('tools.sim.') and m != 'tools.sim.names'))\n"
+            "print(json.dumps(bad), file=sys.stderr)")
+    r = _python(code)
+    assert "usage" in r.stdout, r.stdout + r.stderr
+    return json.loads(r.stderr.strip().splitlines()[-1])
+
+
+def _commands() -> list[str]:
+    from tools.cli import build_parser
+
+    sub = next(a for a in build_parser()._actions if a.dest == "command")
+    return sorted(sub.choices)
+
+
+def test_top_level_help_imports_nothing_heavy():
+    assert _imported_by_help(["--help"]) == []
+
+
+@pytest.mark.parametrize("command", _commands())
+def test_command_help_imports_nothing_heavy(command):
+    """Every sub-command's parser is defined without its run-time imports (tools.cli docstring:
+    how to add a command)."""
+    assert _imported_by_help([command, "--help"]) == []
+
+
+def test_sim_names_match_the_registries():
+    from tools.sim import names
+    from tools.sim.controllers import CONTROLLERS
+    from tools.sim.fixedwing.scenario import FIXEDWING_SCENARIOS, PLANTS
+    from tools.sim.scenarios import SCENARIOS
+
+    assert sorted(names.QUAD_SCENARIOS) == sorted(SCENARIOS)
+    assert sorted(names.FIXEDWING_SCENARIOS) == sorted(FIXEDWING_SCENARIOS)
+    assert CONTROLLERS is names.CONTROLLERS and PLANTS is names.PLANTS
+
+
+def test_reading_a_log_does_not_load_numba():
+    """`coopland info` / `convert` on a log: the readers are numpy-only, so a small log is
+    summarised without numba's 0.5-1 s load (gnss.io.crc, gnss.io.rtcm.msm)."""
+    code = ("import sys\n"
+            "from tools.cli import main\n"
+            "rc = main(['info', 'data/sample_base.rtcm3', '--json'])\n"
+            "print(rc, 'numba' in sys.modules, file=sys.stderr)")
+    r = _python(code)
+    assert json.loads(r.stdout)["epochs"] == 120, r.stderr
+    assert r.stderr.strip().splitlines()[-1] == "0 False", r.stderr
+
+
+_BLAS_THREADS = ("import numpy, json, sys\n"
+                 "from threadpoolctl import threadpool_info\n"
+                 "print(json.dumps([i['num_threads'] for i in threadpool_info() "
+                 "if i['user_api'] == 'blas']), file=sys.stderr)")
+
+
+def _blas_threads_after(prelude: str, env: dict | None = None) -> tuple[str, list[int]]:
+    r = _python(prelude + "\n" + _BLAS_THREADS, env)
+    lines = r.stderr.strip().splitlines()
+    assert r.returncode == 0, r.stderr
+    return r.stdout.strip(), json.loads(lines[-1])
+
+
+def test_blas_limited_before_numpy_loads():
+    how, threads = _blas_threads_after("from tools.blas import limit_blas_threads\n"
+                                       "print(limit_blas_threads())")
+    assert how == "env" and threads and set(threads) == {1}
+
+
+def test_blas_limited_when_numpy_already_loaded():
+    how, threads = _blas_threads_after("import numpy\nfrom tools.blas import limit_blas_threads\n"
+                                       "print(limit_blas_threads())")
+    assert how == "runtime" and threads and set(threads) == {1}
+
+
+def test_blas_threads_set_by_the_user_are_kept():
+    how, threads = _blas_threads_after("from tools.blas import limit_blas_threads\n"
+                                       "print(limit_blas_threads())",
+                                       env={"OPENBLAS_NUM_THREADS": "2"})
+    assert how == "user" and threads and set(threads) == {2}
+
+
+def test_every_command_runs_with_one_blas_thread(tmp_path):
+    """The limit sits in tools.cli.main, before any command: a command's solver (here `post`
+    on the bundled sample, the RTK path) sees one BLAS thread without a line of its own."""
+    code = ("import tools.cli.post as post\n"
+            "from threadpoolctl import threadpool_info\n"
+            "import sys\n"
+            "run = post.run\n"
+            "def spy(args):\n"
+            "    rc = run(args)\n"
+            "    print('BLAS', sorted({i['num_threads'] for i in threadpool_info() "
+            "if i['user_api'] == 'blas'}), file=sys.stderr)\n"
+            "    return rc\n"
+            "post.run = spy\n"
+            "from tools.cli import main\n"
+            f"sys.exit(main(['post', 'data/sample_rover.rtcm3', 'data/sample_base.rtcm3', "
+            f"'--no-progress', '-o', {str(tmp_path / 'x.pos')!r}]))")
+    r = _python(code)
+    assert r.returncode == 0, r.stderr
+    assert "BLAS [1]" in r.stderr, r.stderr
