@@ -132,3 +132,30 @@ def test_every_command_runs_with_one_blas_thread(tmp_path):
     r = _python(code)
     assert r.returncode == 0, r.stderr
     assert "BLAS [1]" in r.stderr, r.stderr
+
+
+def test_compile_fills_the_cache_so_the_next_run_compiles_nothing(tmp_path):
+    """`coopland compile --only post` with an empty NUMBA_CACHE_DIR compiles post's kernels;
+    `coopland post` afterwards compiles none (tools.jit measures both with numba's events)."""
+    env = {"NUMBA_CACHE_DIR": str(tmp_path / "numba")}
+    r = _python("from tools.cli import main; import sys; "
+                "sys.exit(main(['compile', '--only', 'post', '--json']))", env)
+    assert r.returncode == 0, r.stdout + r.stderr
+    job = json.loads(r.stdout.strip().splitlines()[-1])["jobs"][0]
+    assert job["job"] == "post" and job["rc"] == 0
+    assert job["kernels_compiled"] > 0 and any("ambiguity" in k for k in job["kernels"])
+    again = _python("import json; from tools.jit import measure; "
+                    "print(json.dumps(measure(['post', 'data/sample_rover.rtcm3', "
+                    f"'data/sample_base.rtcm3', '--no-progress', '-o', {str(tmp_path / 'p.pos')!r}])))",
+                    env)
+    rec = json.loads(again.stdout.strip().splitlines()[-1])
+    assert rec["rc"] == 0 and rec["kernels_compiled"] == 0, rec
+
+
+def test_compile_refuses_bad_options():
+    r = _python("from tools.cli import main; import sys; sys.exit(main(['compile', '--jobs', '0']))")
+    assert r.returncode == 2 and "--jobs must be >= 1" in r.stderr
+    from tools.jit import compile_all
+
+    with pytest.raises(ValueError, match="unknown warm-up"):
+        compile_all(["nope"])

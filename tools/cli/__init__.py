@@ -35,6 +35,7 @@ COMMANDS = (
     "tools.cli.convert",
     "tools.cli.post",
     "tools.cli.report",
+    "tools.cli.compile",
 )
 
 

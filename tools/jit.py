@@ -1,0 +1,181 @@
+"""The numba kernels' compilation: what a command compiles, and compiling it ahead of the
+first run (``coopland compile``).
+
+Every kernel is ``@njit(cache=True)`` and compiled lazily, on its first call, so a command
+compiles only the kernels it runs; numba stores the machine code in ``__pycache__`` next to
+the source, or -- when that folder is not writable, as in a read-only system install -- in
+the user-wide cache (``~/.cache/numba``); ``NUMBA_CACHE_DIR`` overrides both. Later runs load
+it (a few ms per kernel) and compile nothing until a kernel's source file changes.
+
+What a first run compiles is large for the simulator: ``coopland demo`` compiles some 60
+kernels (the estimator, the QP solvers, the variable-horizon MPC, the plant, LAMBDA), about a
+minute of CPU; ``coopland post`` compiles the 6 LAMBDA kernels (benchmarks/startup.py measures
+both). Why not numba's ahead-of-time compiler (``numba.pycc``): it is deprecated, needs a C
+compiler and an explicit signature for every kernel at install, and cannot link kernels that
+call one another. Why not ship the cache: it is tied to the CPU model and the numba version.
+So ``coopland compile`` runs the commands' own work on small inputs once, at install time,
+in parallel worker processes (:data:`WARMUPS`), which fills the same cache the commands
+read; :func:`measure` reports what a command compiled (numba's event API)."""
+
+from __future__ import annotations
+
+import json
+import os
+import sys
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+SAMPLE = (ROOT / "data" / "sample_rover.rtcm3", ROOT / "data" / "sample_base.rtcm3")
+PROJECT = ("gnss", "estimation", "control", "tools")
+
+# name -> coopland arguments ({out} = a scratch folder). Each is the default path of a
+# command: post = RTK (LAMBDA); sim = the fixed-horizon MPC, GNSS error model; demo = VH-MPC,
+# raw GNSS through moving-baseline RTK.
+WARMUPS = {
+    "demo": ["demo", "-o", "{out}/demo"],
+    "sim": ["sim", "--scenario", "quad-boat", "--controller", "mpc", "--runs", "1", "--seed", "1",
+            "-o", "{out}/sim"],
+    "post": ["post", "{rover}", "{base}", "--no-progress", "-o", "{out}/post.pos"],
+}
+# Run in phases, the warm-ups of a phase side by side: post and sim compile disjoint kernel
+# sets (LAMBDA; estimator, QP solver, plant), the demo then loads those from the cache and
+# compiles only its own (VH-MPC). Run together, demo and sim compiled the shared kernels
+# twice (measured: 172 s of CPU for the three against 115 s for the demo alone).
+PHASES = (("post", "sim"), ("demo",))
+
+
+class CompileLog:
+    """Listens to numba's compile events: one record per project kernel compiled, with the
+    wall and thread-CPU seconds spent compiling it (nested compilations of the kernels and
+    numba internals it calls included, counted once at the outermost kernel)."""
+
+    def __init__(self):
+        from numba.core import event
+
+        self.kernels: list[dict] = []
+        self.compiled: set[str] = set()  # every project kernel compiled, nested ones too
+        self._stack: list[tuple[str, float, float]] = []
+        log = self
+
+        class _Listener(event.Listener):
+            def on_start(self, ev):
+                d = ev.data["dispatcher"]
+                log._stack.append((f"{d.py_func.__module__}.{d.py_func.__qualname__}",
+                                   time.perf_counter(), time.thread_time()))
+
+            def on_end(self, ev):
+                name, t0, c0 = log._stack.pop()
+                if name.split(".")[0] in PROJECT:
+                    log.compiled.add(name)
+                if not log._stack:
+                    log.kernels.append({"kernel": name, "s": time.perf_counter() - t0,
+                                        "cpu_s": time.thread_time() - c0})
+
+        event.register("numba:compile", _Listener())
+
+    def summary(self) -> dict:
+        return {"kernels_compiled": len(self.compiled),
+                "compile_s": round(sum(k["s"] for k in self.kernels), 3),
+                "compile_cpu_s": round(sum(k["cpu_s"] for k in self.kernels), 3),
+                "kernels": sorted(self.compiled)}
+
+
+def measure(argv: list[str]) -> dict:
+    """Run ``coopland ARGV`` in this process and report what it compiled:
+    ``{"rc", "wall_s", "kernels_compiled", "compile_s", "compile_cpu_s", "kernels"}``."""
+    from tools.cli import main
+
+    log = CompileLog()
+    t0 = time.perf_counter()
+    rc = main(argv)
+    return {"rc": rc, "wall_s": round(time.perf_counter() - t0, 3), **log.summary()}
+
+
+def _argv(name: str, out: Path) -> list[str]:
+    rover, base = SAMPLE
+    if name == "post" and not rover.exists():  # not a source checkout: make the sample
+        from tools.make_sample import main as make_sample
+
+        make_sample(["--out", str(out)])
+        rover, base = out / rover.name, out / base.name
+    return [a.format(out=out, rover=rover, base=base) for a in WARMUPS[name]]
+
+
+def _worker(name: str) -> dict:
+    import tempfile
+
+    with tempfile.TemporaryDirectory(prefix=f"coopland-compile-{name}-") as tmp:
+        argv = _argv(name, Path(tmp))
+        with open(os.devnull, "w") as quiet:  # the commands' own printout is not the point here
+            out, err = sys.stdout, sys.stderr
+            sys.stdout = sys.stderr = quiet
+            try:
+                r = measure(argv)
+            finally:
+                sys.stdout, sys.stderr = out, err
+    return {"job": name, **r}
+
+
+def compile_all(names=None, jobs: int | None = None, timeout_s: float = 1800.0,
+                progress=print) -> list[dict]:
+    """Run the warm-ups ``names`` (default all of :data:`WARMUPS`), phase by phase
+    (:data:`PHASES`), each phase in up to ``jobs`` worker processes (default: the CPU count);
+    returns each worker's :func:`measure` record (or ``{"job", "error"}``)."""
+    import subprocess
+    from concurrent.futures import ThreadPoolExecutor
+
+    names = list(names or WARMUPS)
+    bad = [n for n in names if n not in WARMUPS]
+    if bad:
+        raise ValueError(f"unknown warm-up {', '.join(bad)}; choose from {', '.join(WARMUPS)}")
+    jobs = max(1, jobs or os.cpu_count() or 1)
+
+    def one(name: str) -> dict:
+        cmd = [sys.executable, "-m", "tools.jit", name]
+        env = dict(os.environ, PYTHONPATH=os.pathsep.join(
+            [str(ROOT)] + ([os.environ["PYTHONPATH"]] if os.environ.get("PYTHONPATH") else [])))
+        try:
+            p = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout_s, env=env)
+        except subprocess.TimeoutExpired:
+            r = {"job": name, "error": f"timed out after {timeout_s:.0f} s"}
+        else:
+            lines = p.stdout.strip().splitlines()
+            try:
+                r = json.loads(lines[-1])
+            except (IndexError, json.JSONDecodeError):
+                tail = (p.stderr.strip().splitlines() or ["no output"])[-1]
+                r = {"job": name, "error": f"exit {p.returncode}: {tail}"}
+        progress(describe(r))
+        return r
+
+    out = []
+    for phase in PHASES:
+        todo = [n for n in phase if n in names]
+        if todo:
+            with ThreadPoolExecutor(min(jobs, len(todo))) as pool:
+                out += list(pool.map(one, todo))
+    return out
+
+
+def describe(r: dict) -> str:
+    if "error" in r:
+        return f"{r['job']}: FAILED ({r['error']})"
+    state = "" if r["rc"] == 0 else f" (the command returned {r['rc']})"
+    return (f"{r['job']}: {r['kernels_compiled']} kernels compiled in {r['compile_s']:.1f} s "
+            f"({r['compile_cpu_s']:.1f} s CPU), run {r['wall_s']:.1f} s{state}")
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Worker entry: ``python -m tools.jit NAME`` runs one warm-up, prints one JSON line."""
+    import argparse
+
+    ap = argparse.ArgumentParser(prog="python -m tools.jit")
+    ap.add_argument("name", choices=list(WARMUPS))
+    a = ap.parse_args(argv)
+    print(json.dumps(_worker(a.name)))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
