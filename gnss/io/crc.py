@@ -45,9 +45,10 @@ def crc24q(data, start: int = 0, end: int | None = None) -> int:
     Zero initial value and no final XOR make the CRC linear in the message: it is the XOR of
     each byte's CRC shifted by the bytes after it, read from a position table in three numpy
     operations. Why not the compiled byte loop used before: loading numba costs 0.5-1 s of
-    CPU in every process that reads a log (issue 22, benchmarks/startup.py), while this takes
-    10-25 us per frame against 5-15 us compiled -- about 0.1 s more on the 2.3 MB STR17 log
-    (benchmarks/ingest.py). The plain table loop, 0.33 s on STR17, remains for longer data."""
+    CPU in every process that reads a log (issue 22, benchmarks/startup.py), and this is
+    fast enough -- 5.6 us per frame against 2.5 us compiled, 0.05 s against 0.02 s for the
+    9384 frames (2.3 MB) of STR17, both timed in one process. Longer data (not an RTCM frame)
+    takes the plain table loop."""
     end = len(data) if end is None else end
     buf = np.frombuffer(memoryview(data)[start:end], dtype=np.uint8)
     if buf.size > _MAXLEN:

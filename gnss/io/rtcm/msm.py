@@ -9,6 +9,7 @@ still used for the rarer message types, and the tests check our MSM values again
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
 
@@ -90,21 +91,40 @@ class MsmMessage:
     cn0: np.ndarray
 
 
-_WEIGHTS = [1 << np.arange(w - 1, -1, -1, dtype=np.int64) for w in range(33)]  # MSB first
+@lru_cache(maxsize=512)
+def _layout(fields: tuple[tuple[int, int, bool], ...]) -> tuple[np.ndarray, np.ndarray, int]:
+    """(per-bit weights, start of every value, total bits) of consecutive bit fields
+    ``fields`` = ((width, count, signed), ...). A few dozen layouts occur per log (MSM type x
+    satellites x cells), so they are built once."""
+    widths = np.repeat(np.array([w for w, _, _ in fields], dtype=np.int64),
+                       [n for _, n, _ in fields])
+    starts = np.cumsum(widths) - widths
+    total = int(widths.sum())
+    left = np.repeat(starts + widths - 1, widths) - np.arange(total)  # bits after it in its value
+    return np.left_shift(1, left, dtype=np.int64), starts, total
 
 
-def _cols(bits: np.ndarray, start: int, width: int, count: int, signed: bool) -> np.ndarray:
-    """``count`` consecutive ``width``-bit fields from bit ``start`` of ``bits`` (the message's
-    bits, one 0/1 int64 each, MSB first) as int64 (two's complement if ``signed``).
+def _fields(bits: np.ndarray, start: int, fields: tuple[tuple[int, int, bool], ...]) -> list[np.ndarray]:
+    """Consecutive MSB-first bit fields from bit ``start`` of ``bits`` (one 0/1 uint8 per bit):
+    ``fields`` = ((width, count, signed), ...) -> one int64 array of ``count`` values per entry
+    (two's complement where ``signed``).
 
-    One reshape and one dot product per column on bits unpacked once per message. Why not the
-    compiled bit loop used before: loading numba costs 0.5-1 s of CPU in every process that
-    reads a log (issue 22, benchmarks/startup.py), and per column both take a few
-    microseconds -- numba's call dispatch is most of the compiled one."""
-    v = bits[start:start + width * count].reshape(count, width).dot(_WEIGHTS[width])
-    if signed:
-        v -= (v >> (width - 1)) << width
-    return v
+    All the fields of a message in one multiply and one ``add.reduceat``. Why not the compiled
+    bit loop per column used before: loading numba costs 0.5-1 s of CPU in every process that
+    reads a log (issue 22, benchmarks/startup.py), and decoding is about as fast without it:
+    89 us per MSM of STR17 against 80 us with the compiled loop (decode_msm, both timed in one
+    process), 2-3 % of reading the log."""
+    weights, starts, total = _layout(fields)
+    vals = (np.add.reduceat(bits[start:start + total] * weights, starts) if total
+            else np.zeros(0, dtype=np.int64))
+    out, k = [], 0
+    for width, count, signed in fields:
+        v = vals[k:k + count]
+        if signed:
+            v = v - ((v >> (width - 1)) << width)
+        out.append(v)
+        k += count
+    return out
 
 
 def _lock_ext_table() -> np.ndarray:
@@ -165,11 +185,11 @@ def decode_msm(payload: bytes) -> MsmMessage:
     nsat, nsig = len(sats), len(sigs)
     if nsat * nsig > 64:
         raise ValueError(f"message {msg_no}: {nsat} satellites x {nsig} signals exceeds 64 cells")
-    bits = np.unpackbits(np.frombuffer(payload, dtype=np.uint8)).astype(np.int64)
+    bits = np.unpackbits(np.frombuffer(payload, dtype=np.uint8))
     pos = 169
     if pos + nsat * nsig > nbits:
         raise ValueError(f"message {msg_no}: truncated in the cell mask (DF396)")
-    cmask = _cols(bits, pos, 1, nsat * nsig, False).reshape(nsat, nsig).astype(bool)
+    cmask = bits[pos:pos + nsat * nsig].reshape(nsat, nsig).astype(bool)
     pos += nsat * nsig
     cell_sat, cell_sig = np.nonzero(cmask)
     ncell = cell_sat.size
@@ -182,27 +202,25 @@ def decode_msm(payload: bytes) -> MsmMessage:
         raise ValueError(f"message {msg_no}: {nbits} bits, {pos + sat_bits + cell_bits} required "
                          f"by {nsat} satellites / {ncell} cells")
 
-    rough_int = _cols(bits, pos, 8, nsat, False); pos += 8 * nsat
-    if ext_w:
-        ext = _cols(bits, pos, 4, nsat, False); pos += 4 * nsat
-    else:
-        ext = np.full(nsat, -1, dtype=np.int64)
-    rough_mod = _cols(bits, pos, 10, nsat, False); pos += 10 * nsat
-    if mtype in (5, 7):
-        rr = _cols(bits, pos, 14, nsat, True); pos += 14 * nsat
+    full = mtype in (5, 7)  # MSM5/7: extended info, rough and fine phase-range rates
+    wpr, wph, wlk, _, wcn = fine_w
+    cols = _fields(bits, pos, ((8, nsat, False),) + (((4, nsat, False),) if ext_w else ())
+                   + ((10, nsat, False),) + (((14, nsat, True),) if full else ())
+                   + ((wpr, ncell, True), (wph, ncell, True), (wlk, ncell, False), (1, ncell, False),
+                      (wcn, ncell, False)) + (((15, ncell, True),) if full else ()))
+    rough_int = cols.pop(0)
+    ext = cols.pop(0) if ext_w else np.full(nsat, -1, dtype=np.int64)
+    rough_mod = cols.pop(0)
+    if full:
+        rr = cols.pop(0)
         rough_rate = np.where(rr == -8192, np.nan, rr.astype(float))
     else:
         rough_rate = np.full(nsat, np.nan)
     rough_ms = np.where(rough_int == 255, np.nan, rough_int + rough_mod / 1024.0)
-
-    wpr, wph, wlk, _, wcn = fine_w
-    fpr = _cols(bits, pos, wpr, ncell, True); pos += wpr * ncell
-    fph = _cols(bits, pos, wph, ncell, True); pos += wph * ncell
-    lock = _cols(bits, pos, wlk, ncell, False); pos += wlk * ncell
-    half = _cols(bits, pos, 1, ncell, False).astype(bool); pos += ncell
-    cnr = _cols(bits, pos, wcn, ncell, False); pos += wcn * ncell
-    if mtype in (5, 7):
-        frr = _cols(bits, pos, 15, ncell, True); pos += 15 * ncell
+    fpr, fph, lock, half, cnr = cols[:5]
+    half = half.astype(bool)
+    if full:
+        frr = cols[5]
 
     if mtype in (4, 5):
         pr_scale, ph_scale = 2.0 ** -24, 2.0 ** -29
