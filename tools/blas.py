@@ -5,10 +5,10 @@ to a few dozen rows per epoch, in ``coopland post`` and the live streams), the c
 the heave fits and the MPC QPs of the simulator (a few hundred thousand tiny problems per
 landing). OpenBLAS worker threads only spin on such matrices and take the cores from the
 solver itself. Measured on the 2-core machine: a closed-loop landing 27-40x real time with the
-default threads against 47-49x with one (benchmarks/sim.py); ``coopland post`` on a 301-epoch
-multi-GNSS static pair 17-23 s against 5.1-5.9 s (issue 22), identical output; the pair of
-benchmarks/startup.py is timed both ways in every run (``post_real_blas_default_s`` /
-``post_real_blas_1_s``).
+default threads against 47-49x with one (benchmarks/sim.py); ``coopland post`` on the cssrlib
+pair 3.75 s (2.51 s CPU) with one thread against 4.42 s (2.93 s CPU) with OpenBLAS's default
+two, identical output (benchmarks/startup.py, ``post_real_blas1_s`` /
+``post_real_blas_default_s``, timed both ways in every run).
 
 Two ways, both here:
 

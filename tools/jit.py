@@ -7,15 +7,16 @@ the source, or -- when that folder is not writable, as in a read-only system ins
 the user-wide cache (``~/.cache/numba``); ``NUMBA_CACHE_DIR`` overrides both. Later runs load
 it (a few ms per kernel) and compile nothing until a kernel's source file changes.
 
-What a first run compiles is large for the simulator: ``coopland demo`` compiles some 60
-kernels (the estimator, the QP solvers, the variable-horizon MPC, the plant, LAMBDA), about a
-minute of CPU; ``coopland post`` compiles the 6 LAMBDA kernels (benchmarks/startup.py measures
-both). Why not numba's ahead-of-time compiler (``numba.pycc``): it is deprecated, needs a C
-compiler and an explicit signature for every kernel at install, and cannot link kernels that
-call one another. Why not ship the cache: it is tied to the CPU model and the numba version.
-So ``coopland compile`` runs the commands' own work on small inputs once, at install time,
-in parallel worker processes (:data:`WARMUPS`), which fills the same cache the commands
-read; :func:`measure` reports what a command compiled (numba's event API)."""
+What a first run compiles is large for the simulator: ``coopland demo`` compiles 65 kernels
+(the estimator, the QP solvers, the variable-horizon MPC, the plant, LAMBDA), 110 s of CPU on
+the 2-core machine; ``coopland post`` compiles the 6 LAMBDA kernels, 10 s
+(benchmarks/startup.py measures both). Why not numba's ahead-of-time compiler (``numba.pycc``):
+it is deprecated, needs a C compiler and an explicit signature for every kernel at install,
+and cannot link kernels that call one another. Why not ship the cache: it is tied to the CPU
+model and the numba version. So ``coopland compile`` runs the commands' own work on small
+inputs once, at install time, in worker processes (:data:`WARMUPS`, :data:`PHASES`), which
+fills the same cache the commands read; :func:`measure` reports what a command compiled
+(numba's event API)."""
 
 from __future__ import annotations
 
