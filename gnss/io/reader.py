@@ -17,6 +17,7 @@ from gnss.io.events import Problem, ReceiverPvt
 from gnss.io.framing import RTCM3, UBX, Framer
 from gnss.io.logdata import LogData, collect
 from gnss.io.rtcm.decoder import RtcmDecoder
+from gnss.io.sources import separate
 from gnss.io.ubx import UbxDecoder
 from gnss.obs import Epoch
 from gnss.time import GPSTime
@@ -42,10 +43,14 @@ class StreamDecoder:
         self.nmea_counts: Counter = Counter()
 
     def feed(self, data: bytes) -> list:
-        out: list = self.rtcm.expire()
+        return list(self.feed_iter(data))
+
+    def feed_iter(self, data: bytes):
+        """:meth:`feed` as a generator: each object as soon as its frame is decoded, so a
+        live reader hands an epoch on before decoding the ephemerides that follow it."""
+        yield from self.rtcm.expire()
         for fr in self.framer.feed(data):
-            out.extend(self._frame(fr))
-        return out
+            yield from self._frame(fr)
 
     def poll(self) -> list:
         """Objects completed by the passing of time alone (epochs whose closing message was
@@ -89,6 +94,11 @@ class StreamDecoder:
     def problems(self) -> list[Problem]:
         ps = list(self.rtcm.problems)
         ps += [Problem(o, r) for o, r in self.ubx.problems]
+        n = self.ubx.counts.get("rawx_phase_std_too_large", 0)
+        if n:
+            ps.append(Problem(-1, f"RXM-RAWX: {n} carrier phases not used: cpStdev beyond "
+                                  f"{'14 (Gen9)' if self.ubx.generation == 9 else '5 (Gen8)'}, "
+                                  "the limit of RTKLIB demo5's u-blox decoder"))
         return sorted(ps, key=lambda p: p.offset)
 
 
@@ -135,7 +145,7 @@ def read_log(path: str | os.PathLike, time_hint: GPSTime | None = None,
     if is_rinex(p):
         from gnss.io.rinex_log import read_rinex_log
 
-        return read_rinex_log(p)
+        return split_sources(read_rinex_log(p))
     hint = time_hint or time_hint_from_name(p)
     data = LogData(str(p), "binary", p.stat().st_size, time_hint=hint)
     dec = StreamDecoder(hint)
@@ -152,7 +162,41 @@ def read_log(path: str | os.PathLike, time_hint: GPSTime | None = None,
     data.problems = dec.problems()
     kinds = {k for k, v in dec.framer.frame_counts.items() if v}
     data.format = "+".join(sorted(kinds)) if kinds else "unknown"
+    data = split_sources(data)
+    if hint is not None and "RTCM3" in kinds:
+        return _check_hint(p, data, hint, time_hint is not None, dec.rtcm.first_1013)
     return data
+
+
+def split_sources(data: LogData) -> LogData:
+    """Keep one observation source in ``data.epochs`` (:func:`gnss.io.sources.separate`), fill
+    ``sources``/``source_epochs`` and report several sources and bad Doppler as problems."""
+    used, reports, groups, problems = separate(data.epochs)
+    data.epochs, data.sources, data.source_epochs = used, reports, groups
+    data.problems = problems + data.problems
+    return data
+
+
+def _check_hint(p: Path, data: LogData, hint: GPSTime, explicit: bool, first_1013) -> LogData:
+    """The log read with ``hint`` if the log's own dates agree with it (gnss.io.time_hint); else a
+    ValueError for a hint the caller gave, or the log re-read with its own date for a hint taken
+    from the file name (and a problem saying so)."""
+    from gnss.io.time_hint import hint_conflict
+
+    bad = hint_conflict(hint, data.nav, first_1013)
+    if bad is None:
+        return data
+    own, what = bad
+    days = (own - hint) / 86400.0
+    day = lambda t: t.to_datetime().strftime("%Y-%m-%d")  # noqa: E731
+    if explicit:
+        raise ValueError(f"{p}: the time hint {day(hint)} contradicts the log: {what} date it "
+                         f"{own.iso()} GPST ({days:+.1f} days); give the hint {day(own)} or none "
+                         "(the log dates itself)")
+    fixed = read_log(p, own)
+    fixed.problems.insert(0, Problem(0, f"the date {day(hint)} in the file name contradicts {what} "
+                                        f"({own.iso()} GPST): dated by the log instead"))
+    return fixed
 
 
 def iter_log(chunks: Iterable[bytes], time_hint: GPSTime | None = None):

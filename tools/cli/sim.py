@@ -5,11 +5,7 @@ import sys
 
 from tools.cli.logargs import make_output_dir
 from tools.cluster import add_cluster_arg, require_dask
-from tools.sim.controllers import CONTROLLERS, controller_note
-from tools.sim.fixedwing.scenario import FIXEDWING_SCENARIOS, PLANTS
-from tools.sim.montecarlo import run_record, summarize
-from tools.sim.report import write_report
-from tools.sim.scenarios import SCENARIOS, get_scenario
+from tools.sim.names import CONTROLLERS, FIXEDWING_SCENARIOS, PLANTS, QUAD_SCENARIOS as SCENARIOS
 
 
 def register(subparsers) -> None:
@@ -42,10 +38,17 @@ def register(subparsers) -> None:
 
 
 def run(args) -> int:
+    from tools.sim.controllers import controller_note
+    from tools.sim.montecarlo import run_record, summarize
+    from tools.sim.report import write_report
+    from tools.sim.scenarios import get_scenario
+
     if args.runs < 1:
         raise ValueError(f"--runs must be >= 1, got {args.runs}")
     if args.jobs < 1:
         raise ValueError(f"--jobs must be >= 1, got {args.jobs}")
+    if args.seed < 0:
+        raise ValueError(f"--seed must be >= 0, got {args.seed}")
     if getattr(args, "cluster", None) and args.jobs != 1:
         raise ValueError("--jobs and --cluster are alternatives: the cluster's workers share the runs")
     if getattr(args, "cluster", None):

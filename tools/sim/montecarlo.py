@@ -25,7 +25,7 @@ def run_calls(fn, calls: list[tuple[tuple, dict]], jobs: int = 1, progress=None)
     """fn(*args, **kwargs) for each (args, kwargs) of calls, results in the order of calls;
     progress(result) as each finishes. jobs > 1: in that many worker processes
     (tools.tasks.run_tasks; every run depends on its own seed only, so the results are those of
-    jobs = 1). Each run limits BLAS to one thread itself (tools.sim.blas)."""
+    jobs = 1). Each run limits BLAS to one thread itself (tools.blas)."""
     from tools.tasks import Task, run_tasks
 
     out = [None] * len(calls)
