@@ -301,16 +301,17 @@ def test_batch_with_local_processes_and_a_toml_manifest(tmp_path):
     sub.mkdir()
     man = sub / "jobs.toml"
     rel = os.path.relpath(DATA, sub)
-    man.write_text(f'[defaults]\nmode = "kinematic"\noptions = {{ar = "instantaneous"}}\n\n'
+    man.write_text(f'[defaults]\nmode = "kinematic"\noptions = {{elev_mask = 15}}\n\n'
                    f'[[job]]\nrover = "{rel}/sample_rover.rtcm3"\nbase = "{rel}/sample_base.rtcm3"\n'
-                   f'truth = "{rel}/sample_truth.pos"\noptions = {{ratio = 2.5, max_age = 20}}\n\n'
+                   f'truth = "{rel}/sample_truth.pos"\noptions = {{ar = "instantaneous", ratio = 2.5, max_age = 20}}\n\n'
                    f'[[job]]\nrover = "{rel}/sample_rover.rtcm3"\nmode = "single"\n')
     assert _cli(["post", "--batch", str(man), "--jobs", "2", "-o", str(tmp_path / "out")]) == 0
     with open(tmp_path / "out" / "batch.csv", newline="") as f:
         rows = list(csv.DictReader(f))
     # default names from the rover file, made unique; the TOML tables became options
     assert [r["name"] for r in rows] == ["sample_rover", "sample_rover-2"]
-    assert rows[0]["options"] == "--ar instantaneous --ratio 2.5 --max-age 20" and rows[0]["mode"] == "kinematic"
+    assert rows[0]["options"] == "--elev-mask 15 --ar instantaneous --ratio 2.5 --max-age 20"
+    assert rows[0]["mode"] == "kinematic" and rows[1]["options"] == "--elev-mask 15"
     assert rows[1]["mode"] == "single" and all(r["status"] == "ok" for r in rows)
     head = (tmp_path / "out" / "sample_rover.pos").read_text()
     assert "instantaneous (ratio 2.5)" in head and "max age   : 20 s" in head
@@ -326,6 +327,10 @@ def test_batch_with_local_processes_and_a_toml_manifest(tmp_path):
     ("name,rover\nbad/name,x.ubx\n", "name 'bad/name'"),
     ("rover,truth\nx.ubx,1 2\n", "truth '1 2'"),
     ("rover\n", "no jobs"),
+    # coopland post's own option checks, before any job runs
+    ("rover,mode,options\nx.ubx,single,--ar fix-and-hold\n", "line 2: --ar applies to the RTK modes"),
+    ("rover,mode\nx.ubx,static\n", "line 2: --mode static needs a BASE log"),
+    ("rover,base,options\nx.ubx,b.ubx,--ratio 0.5\n", "line 2: --ratio 0.5: "),
 ])
 def test_manifest_errors_name_the_line_and_field(tmp_path, text, match):
     from tools.batch.manifest import read_manifest

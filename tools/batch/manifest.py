@@ -13,6 +13,7 @@ runs; a problem is a ValueError naming the file, line (CSV) or job number (TOML)
 from __future__ import annotations
 
 import argparse
+import copy
 import csv
 import os
 import re
@@ -172,6 +173,17 @@ def _abs(base_dir: Path, value: str) -> str:
     return os.path.abspath(base_dir / os.path.expanduser(value))
 
 
+def _check_options(where: str, args) -> None:
+    """coopland post's own checks of the job's options against each other and its mode, here so
+    that a job post would refuse stops the batch before any job starts."""
+    from tools.cli.post import resolve_args
+
+    try:
+        resolve_args(copy.copy(args))
+    except ValueError as exc:
+        raise ValueError(f"{where}: {exc}") from None
+
+
 def _job(parser, base_dir: Path, where: str, row: dict) -> BatchJob:
     rover = row.get("rover", "")
     if not rover:
@@ -195,6 +207,7 @@ def _job(parser, base_dir: Path, where: str, row: dict) -> BatchJob:
     except ValueError as exc:
         raise ValueError(f"{where}: {exc}") from None
     args.command, args.output, args.no_progress = "post", None, True
+    _check_options(where, args)
     for name in _PATH_OPTIONS:
         v = getattr(args, name, None)
         if isinstance(v, list):

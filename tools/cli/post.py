@@ -175,14 +175,9 @@ def _spp_options(args, cfg):
     return replace(cfg.spp if cfg is not None else SppOptions(), **kw)
 
 
-def run(args) -> int:
-    from gnss.config import load_config
-
-    if getattr(args, "batch", None) or getattr(args, "cluster", None) or getattr(args, "jobs", None):
-        from tools.batch.cli import run_batch
-        return run_batch(args)
-    if not args.log:
-        raise ValueError("give the (rover) LOG to post-process, or --batch MANIFEST")
+def resolve_args(args) -> None:
+    """The base log and the mode (``args.base``, ``args.mode``) from the command line, and every
+    check of its options that needs no input file (also run on each job of a --batch manifest)."""
     if args.systems:
         _systems(args.systems)
     if args.base_log and args.base and args.base_log != args.base:
@@ -196,6 +191,17 @@ def run(args) -> int:
     check_post_args(args)
     if args.mode not in RTK_MODES and args.pos_format == "enu" and args.mode != "baseline":
         raise ValueError("--pos-format enu is an ENU baseline: use it with --mode baseline or an RTK mode")
+
+
+def run(args) -> int:
+    from gnss.config import load_config
+
+    if getattr(args, "batch", None) or getattr(args, "cluster", None) or getattr(args, "jobs", None):
+        from tools.batch.cli import run_batch
+        return run_batch(args)
+    if not args.log:
+        raise ValueError("give the (rover) LOG to post-process, or --batch MANIFEST")
+    resolve_args(args)
     cfg = load_config(args.config) if args.config else None
     for note in config_notes(cfg, args.mode):
         print(f"note: {note}", file=sys.stderr)

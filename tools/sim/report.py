@@ -96,6 +96,9 @@ def fig_landing_map(results: list[RunResult], title: str, other: str = "boat (he
     return _png(fig)
 
 
+fig_landing_map.every_run = True
+
+
 QUAD_FIGURES = ((fig_h_vs_distance, "Height above the deck vs horizontal distance, with the danger zone"),
                 (fig_dxdy, "Relative position vs time (thesis Fig 6.7)"),
                 (fig_horizon_solver, "Horizon and controller step time vs time (thesis Fig 6.9)"),
@@ -119,7 +122,9 @@ def write_report(out_dir: Path, scenario: str, by_controller: dict, summary: dic
         if not recorded:
             continue
         for fn, cap in figures or QUAD_FIGURES:
-            parts.append(f"<h3>{html.escape(cap)}</h3><img src='data:image/png;base64,{fn(recorded, lab)}'/>")
+            # the map needs no traces: it shows every run of a campaign, not only the recorded ones
+            runs = results if getattr(fn, "every_run", False) else recorded
+            parts.append(f"<h3>{html.escape(cap)}</h3><img src='data:image/png;base64,{fn(runs, lab)}'/>")
     parts.append("</body></html>")
     path = out_dir / "index.html"
     path.write_text("\n".join(parts), encoding="utf-8")

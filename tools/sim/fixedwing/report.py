@@ -29,6 +29,9 @@ def fig_landing_map(results, title: str) -> str:
     return _fig_landing_map(results, title, other="car (along the runway)", equal_aspect=False)
 
 
+fig_landing_map.every_run = True
+
+
 FW_FIGURES = ((fig_h_vs_dx, "Height above the roof vs dx, with the danger zone (thesis Fig 7.7)"),
               (fig_dxdy, "Relative position vs time"),
               (fig_horizon_solver, "Horizon and controller step time vs time (thesis Figs 7.12, 7.13)"),
