@@ -8,7 +8,8 @@ start is reported apart (cluster_start_s).
 
 * campaign: the same RUNS quad-boat MPC landings (tools.sim.campaign.run_campaign, runs.jsonl
   streamed) with jobs = 1 here (serial_s) and on the cluster (cluster_s, client connection and
-  worker check included); speedup = serial_s / cluster_s; identical: every run record equal.
+  worker check included); speedup = serial_s / cluster_s; identical: every run record of runs.jsonl
+  equal, every field and trace sample, but the measured times (wall, CPU, solver step).
 * overhead_ms_per_task: what distributing costs per run, from the scheduler's task stream (the
   workers' own start/stop times of every task): the gaps on each worker between the end of one
   landing task and the start of its next (result hand-in, scheduling, transfer:
@@ -41,7 +42,7 @@ from dask_helpers import ProcessCluster  # noqa: E402
 from tools.batch.job import run_job  # noqa: E402
 from tools.batch.manifest import read_manifest  # noqa: E402
 from tools.cli import main as coopland  # noqa: E402
-from tools.sim.campaign import Campaign, landing_task, run_campaign  # noqa: E402
+from tools.sim.campaign import Campaign, landing_task, run_campaign, untimed  # noqa: E402
 from tools.sim.montecarlo import run_record  # noqa: E402
 from tools.sim.scenarios import get_scenario  # noqa: E402
 from tools.tasks import Task, run_tasks  # noqa: E402
@@ -95,6 +96,12 @@ def _timeline(stream: list[dict]) -> tuple[float, float]:
     return gaps, task
 
 
+def _untimed(out: Path) -> list[dict]:
+    """The campaign's run records without the measured times, every other field and trace sample."""
+    recs = [json.loads(ln) for ln in (out / "runs.jsonl").read_text().splitlines()]
+    return sorted((untimed(r) for r in recs if "controller" in r), key=lambda r: r["k"])
+
+
 def _rows(pos: Path) -> list[str]:
     """The solution lines of a .pos (its % header names the output file and the time of the run)."""
     return [ln for ln in pos.read_text().splitlines() if not ln.startswith("%")]
@@ -133,8 +140,8 @@ def main() -> dict:
             clu = run_campaign(camp, ["mpc"], RUNS, tmp / "cluster", cluster=cl.address, progress=False,
                                log=lambda m: None)
             cluster_s = time.perf_counter() - t0
-        identical = [run_record(r) for r in ser.results["mpc"]] == [run_record(r) for r in clu.results["mpc"]]
-        identical = identical and len(clu.results["mpc"]) == RUNS
+        identical = _untimed(tmp / "serial") == _untimed(tmp / "cluster") and len(clu.results["mpc"]) == RUNS
+        identical = identical and [run_record(r) for r in ser.results["mpc"]] == [run_record(r) for r in clu.results["mpc"]]
         run_s = sum(r.wall_time for r in clu.results["mpc"])
         gaps_s, task_s = _timeline(stream.data)
         with Client(cl.address) as c:

@@ -16,7 +16,7 @@ from pathlib import Path
 
 import pytest
 
-from tools.sim.campaign import Campaign, RunLog, decode, encode, read_outcome, run_campaign
+from tools.sim.campaign import Campaign, RunLog, decode, encode, read_outcome, run_campaign, untimed
 from tools.sim.montecarlo import run_record
 from tools.sim.scenarios import get_scenario
 
@@ -38,6 +38,10 @@ def _records(path: Path) -> list[dict]:
 
 def _runs_json(out: Path) -> list[dict]:
     return json.loads((out / "runs.json").read_text())["mpc"]
+
+
+def _untimed_runs(out: Path) -> list[dict]:
+    return sorted((untimed(r) for r in _records(out / "runs.jsonl")), key=lambda r: r["k"])
 
 
 def _as_json(results) -> list[dict]:
@@ -117,7 +121,8 @@ def test_resume_after_an_interrupted_campaign(serial, tmp_path):
     assert len(_records(out / "runs.jsonl")) == RUNS
 
 
-def test_a_failing_run_is_recorded_the_campaign_goes_on_and_resume_reruns_it(serial, tmp_path, monkeypatch):
+def test_a_failing_run_is_recorded_the_campaign_goes_on_and_resume_reruns_it(serial, tmp_path, monkeypatch,
+                                                                             capsys):
     import tools.sim.engine as engine
 
     done = {r["seed"]: decode(r["result"]) for r in _records(serial / "runs.jsonl")}
@@ -130,7 +135,9 @@ def test_a_failing_run_is_recorded_the_campaign_goes_on_and_resume_reruns_it(ser
 
     monkeypatch.setattr(engine, "run_landing", fake)
     camp = Campaign("quad-boat", get_scenario("quad-boat"), "model", SEED)
-    out = run_campaign(camp, ["mpc"], RUNS, tmp_path, progress=False)
+    out = run_campaign(camp, ["mpc"], RUNS, tmp_path, progress=True)
+    bar = capsys.readouterr().err.split("\r")[-1]       # the bar's last refresh: done, failed, rate
+    assert re.search(rf"quad-boat mpc: 100%.* {RUNS}/{RUNS} \[.*run/s, failed=1, landed=\d+\]", bar), bar
     assert len(out.results["mpc"]) == RUNS - 1
     assert out.failed["mpc"] == [{"k": 2, "seed": broken, "error": "FloatingPointError: solver blew up"}]
     assert _cli(["sim", "--runs", str(RUNS), "--seed", str(SEED), "--resume", "-o", str(tmp_path)]) == 1
@@ -234,6 +241,7 @@ def test_cluster_campaign_loses_a_worker_and_still_gives_every_serial_run_once(s
         lost = {int(key.split("-")[3]) - SEED * 100003 for key in held}
         assert lost <= {r["k"] for r in recs}          # the lost run was done again elsewhere
         assert _as_json(result["out"].results["mpc"]) == _runs_json(serial)
+        assert _untimed_runs(tmp_path) == _untimed_runs(serial)       # every field, every trace sample
     finally:
         cluster.add_worker()          # two workers again for the next test
 
@@ -242,11 +250,75 @@ def test_cluster_sim_command_gives_the_serial_runs(serial, cluster, tmp_path):
     assert _cli(["sim", "--runs", str(RUNS), "--seed", str(SEED), "--cluster", cluster.address,
                  "-o", str(tmp_path)]) == 0
     assert _runs_json(tmp_path) == _runs_json(serial)
+    assert _untimed_runs(tmp_path) == _untimed_runs(serial)
     s = json.loads((tmp_path / "summary.json").read_text())["mpc"]
     assert s["cluster"] == cluster.address and s["runs"] == RUNS
     workers = {r["worker"] for r in _records(tmp_path / "runs.jsonl")}
     assert len(workers) == 2                       # both workers took runs
     assert (tmp_path / "index.html").read_text().count("data:image/png;base64,") == 4
+
+
+# ---- the fixed-wing campaign ---------------------------------------------------------------------
+
+FW_CAMPAIGN = ["sim", "--scenario", "fixedwing-car", "--plant", "model", "--runs", "3", "--seed", "2"]
+
+
+@pytest.fixture(scope="module")
+def fw_serial(tmp_path_factory):
+    """`coopland sim --scenario fixedwing-car --plant model --runs 3 --seed 2`, one run after the other."""
+    out = tmp_path_factory.mktemp("fw-serial")
+    assert _cli(FW_CAMPAIGN + ["-o", str(out)]) == 0
+    return out
+
+
+def test_fixedwing_campaign_is_the_direct_runs_and_resumes(fw_serial, tmp_path):
+    from tools.sim.fixedwing.engine import FwRunResult, run_fixedwing_landing
+    from tools.sim.fixedwing.montecarlo import fw_run_record
+    from tools.sim.fixedwing.scenario import FIXEDWING_SCENARIOS
+
+    lines = (fw_serial / "runs.jsonl").read_text().splitlines()
+    head = json.loads(lines[0])["campaign"]
+    assert (head["scenario"], head["plant"], head["seed"]) == ("fixedwing-car", "model", 2)
+    recs = _records(fw_serial / "runs.jsonl")
+    assert sorted(r["k"] for r in recs) == [0, 1, 2] and all(r["ok"] for r in recs)
+    # a record is the FwRunResult of the same seed run directly, every field and trace sample
+    rec = recs[1]
+    r = run_fixedwing_landing(FIXEDWING_SCENARIOS["fixedwing-car"], "mpc", seed=rec["seed"], plant="model")
+    back = decode(rec["result"], FwRunResult)
+    assert isinstance(back, FwRunResult) and back.plant == "model"
+    assert json.dumps(fw_run_record(back)) == json.dumps(fw_run_record(r))
+    assert (back.touchdown_gamma, back.runway_used_m, back.crashed) == (r.touchdown_gamma, r.runway_used_m, r.crashed)
+    assert set(back.trace) == set(r.trace)
+    for k in set(r.trace) - {"solver_ms", "solver_cpu_ms"}:
+        assert back.trace[k].dtype == r.trace[k].dtype and back.trace[k].tolist() == r.trace[k].tolist(), k
+    assert untimed(dict(rec, result=encode(r))) == untimed(rec)
+
+    # another plant is another campaign
+    camp = Campaign("fixedwing-car", FIXEDWING_SCENARIOS["fixedwing-car"], "model", 2, plant="jsbsim")
+    with pytest.raises(ValueError, match="plant 'model' .now 'jsbsim'"):
+        RunLog(fw_serial / "runs.jsonl", camp, resume=True)
+    # stopped after its first run: the resumed campaign runs the other two, and is the serial one
+    out = tmp_path / "camp"
+    out.mkdir()
+    (out / "runs.jsonl").write_text("\n".join(lines[:3]) + "\n")      # header, session, first run
+    assert _cli(FW_CAMPAIGN + ["--resume", "-o", str(out)]) == 0
+    again = _records(out / "runs.jsonl")
+    assert [r["k"] for r in again][0] == recs[0]["k"] and sorted(r["k"] for r in again) == [0, 1, 2]
+    assert _untimed_runs(out) == _untimed_runs(fw_serial)
+    assert json.loads((out / "runs.json").read_text()) == json.loads((fw_serial / "runs.json").read_text())
+    s = json.loads((out / "summary.json").read_text())["mpc"]
+    assert s["runs"] == 3 and s["runs_failed"] == 0 and s["plant"] == ["model"]
+    assert (out / "index.html").read_text().count("data:image/png;base64,") == 4
+
+
+def test_cluster_fixedwing_campaign_gives_the_serial_runs(fw_serial, cluster, tmp_path):
+    assert _cli(FW_CAMPAIGN + ["--cluster", cluster.address, "-o", str(tmp_path)]) == 0
+    assert _untimed_runs(tmp_path) == _untimed_runs(fw_serial)
+    assert json.loads((tmp_path / "runs.json").read_text()) == json.loads((fw_serial / "runs.json").read_text())
+    s = json.loads((tmp_path / "summary.json").read_text())["mpc"]
+    assert s["cluster"] == cluster.address and s["runs"] == 3
+    alive = set().union(*(cluster.worker_pids(i) for i, w in enumerate(cluster.workers) if w.poll() is None))
+    assert {int(r["worker"].rsplit(":", 1)[1]) for r in _records(tmp_path / "runs.jsonl")} <= alive
 
 
 # ---- batch post-processing -----------------------------------------------------------------

@@ -101,6 +101,17 @@ def landing_task(camp: Campaign, controller: str, k: int, keep_trace: bool) -> d
     return rec
 
 
+def untimed(rec: dict) -> dict:
+    """A run record of runs.jsonl without what is a measured time (the run's wall and CPU time, its
+    solver times): the rest is the same bit for bit wherever and whenever the run ran."""
+    out = {k: rec.get(k) for k in ("controller", "k", "seed", "ok", "error")}
+    if rec.get("ok"):
+        res = {k: v for k, v in rec["result"].items() if k not in ("wall_time", "cpu_time")}
+        res["trace"] = {k: v for k, v in res.get("trace", {}).items() if k not in SOLVER_KEYS}
+        out["result"] = res
+    return out
+
+
 def encode(x):
     """JSON-ready copy of a RunResult (or any of its fields), exact: floats keep every digit,
     non-finite ones become {"__float__": "inf"}, arrays {"__array__": dtype, "data": [...]}."""
