@@ -45,3 +45,14 @@ def jsbsim_root_or_skip() -> str:
     except OSError as e:
         pytest.skip(f"JSBSim aircraft root not present: {e}")
     return JSB_ROOT
+
+
+@pytest.fixture(scope="session")
+def cluster(tmp_path_factory):
+    """A real Dask cluster on loopback: ``dask scheduler`` and two ``dask worker`` processes
+    (tests/dask_helpers.py), shared by the cluster tests of every module, stopped at the end."""
+    pytest.importorskip("distributed", reason="Dask is the optional extra: pip install -e \".[cluster]\"")
+    from dask_helpers import ProcessCluster
+
+    with ProcessCluster(workers=2, log_dir=tmp_path_factory.mktemp("dask")) as c:
+        yield c
