@@ -20,6 +20,11 @@ start is reported apart (cluster_start_s).
   noop_task_ms: the same pipeline (tools.tasks.run_tasks) on NOOP trivial tasks, wall per task.
 * batch: coopland post --batch of 20 jobs (the real pairs of ../shared/data and data/sample_*,
   repeated) with --jobs 1 and with --cluster; batch_speedup = serial / cluster wall time.
+* Both serial measurements are split in two halves timed before and after the cluster's (the
+  campaign's second half by --resume), so that a load drifting during the run weighs on both.
+  cores_used_serial / cores_used_cluster: the runs' CPU seconds over the wall time of each side -
+  the CPU the shared machine gave it (a speedup >= 1.8 needs the cluster to get >= 1.8x the
+  serial side's cores).
 
 The machine's 2 cores are shared with other work: the 1-minute load average before and after
 is given (load_avg_1min); speedups are depressed while it is above ~0.5. Last line: one JSON object.
@@ -79,6 +84,17 @@ def _manifest(path: Path) -> tuple[int, list[str]]:
     return len(pairs), missing
 
 
+def _halves(manifest: Path) -> tuple[Path, Path]:
+    """The manifest's jobs in two manifests (every other job: both halves hold every pair)."""
+    head, *jobs = manifest.read_text().splitlines()
+    out = []
+    for i in (0, 1):
+        p = manifest.with_name(f"{manifest.stem}-{i + 1}.csv")
+        p.write_text("\n".join([head] + jobs[i::2]) + "\n")
+        out.append(p)
+    return out[0], out[1]
+
+
 def _timeline(stream: list[dict]) -> tuple[float, float]:
     """(sum over workers of the gaps between consecutive landing tasks, sum of the tasks' compute
     spans) in s, from the scheduler's task stream."""
@@ -132,17 +148,26 @@ def main() -> dict:
                 assert row["status"] == "ok", row
         start_s = time.perf_counter() - t0
 
+        # serial, cluster, serial: the serial campaign in two sessions (its first half, then --resume)
+        # around the cluster's, so that a load that drifts during the benchmark weighs on both alike
         t0 = time.perf_counter()
-        ser = run_campaign(camp, ["mpc"], RUNS, tmp / "serial", progress=False, log=lambda m: None)
+        run_campaign(camp, ["mpc"], RUNS // 2, tmp / "serial", progress=False, log=lambda m: None)
         serial_s = time.perf_counter() - t0
         with Client(cl.address) as c, get_task_stream(client=c) as stream:   # the workers' own timeline
             t0 = time.perf_counter()
             clu = run_campaign(camp, ["mpc"], RUNS, tmp / "cluster", cluster=cl.address, progress=False,
                                log=lambda m: None)
             cluster_s = time.perf_counter() - t0
+        t0 = time.perf_counter()
+        ser = run_campaign(camp, ["mpc"], RUNS, tmp / "serial", resume=True, progress=False, log=lambda m: None)
+        serial_s += time.perf_counter() - t0
         identical = _untimed(tmp / "serial") == _untimed(tmp / "cluster") and len(clu.results["mpc"]) == RUNS
         identical = identical and [run_record(r) for r in ser.results["mpc"]] == [run_record(r) for r in clu.results["mpc"]]
         run_s = sum(r.wall_time for r in clu.results["mpc"])
+        # CPU the machine gave each side (in cores): under other load the 2 workers may get far
+        # less than twice the serial process's share, which caps the speedup whatever the cluster does
+        cores_serial = sum(r.cpu_time for r in ser.results["mpc"]) / serial_s
+        cores_cluster = sum(r.cpu_time for r in clu.results["mpc"]) / cluster_s
         gaps_s, task_s = _timeline(stream.data)
         with Client(cl.address) as c:
             t0 = time.perf_counter()
@@ -152,8 +177,11 @@ def main() -> dict:
 
         # the batch: serial in this process (warm after one job), then on the cluster
         coopland(["post", str(PAIRS[0][1]), str(PAIRS[0][2]), "--no-progress", "-o", str(tmp / "warm.pos")])
-        batch_serial_s, rc1 = _batch(manifest, tmp / "batch-serial", ["--jobs", "1"])
+        halves = _halves(manifest)      # serial, cluster, serial again, as the campaign
+        batch_serial_s, rc1 = _batch(halves[0], tmp / "batch-serial", ["--jobs", "1"])
         batch_cluster_s, rc2 = _batch(manifest, tmp / "batch-cluster", ["--cluster", cl.address])
+        more_s, rc3 = _batch(halves[1], tmp / "batch-serial", ["--jobs", "1"])
+        batch_serial_s, rc1 = batch_serial_s + more_s, rc1 or rc3
     same_pos = all(_rows(tmp / "batch-serial" / f.name) == _rows(f) for f in (tmp / "batch-cluster").glob("*.pos"))
     return {
         "benchmark": "cluster", "runs": RUNS, "workers": WORKERS, "scenario": "quad-boat", "controller": "mpc",
@@ -164,6 +192,7 @@ def main() -> dict:
         "in_task_ms_per_task": round((task_s - run_s) / RUNS * 1e3, 1),
         "idle_ms_per_task": round((WORKERS * cluster_s - run_s) / RUNS * 1e3, 1),
         "run_s_mean_on_workers": round(run_s / RUNS, 3), "noop_task_ms": round(noop_ms, 2),
+        "cores_used_serial": round(cores_serial, 2), "cores_used_cluster": round(cores_cluster, 2),
         "identical": bool(identical), "cluster_start_s": round(start_s, 1),
         "batch_jobs": BATCH_JOBS, "batch_pairs": n_pairs, "batch_pairs_missing": missing,
         "batch_serial_s": round(batch_serial_s, 2), "batch_cluster_s": round(batch_cluster_s, 2),

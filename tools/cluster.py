@@ -81,9 +81,12 @@ def dask_client(spec: str, log=None):
     cluster = None
     try:
         if kind == "local":
-            # processes, one thread each: a landing or an RTK run is single-threaded Python
+            # processes, one thread each: a landing or an RTK run is single-threaded Python. All on
+            # loopback, the scheduler's HTTP server too, on a free port (with dashboard_address=None
+            # it still binds 8787 on every interface: a real cluster's dashboard port)
             cluster = distributed.LocalCluster(n_workers=val, threads_per_worker=1, processes=True,
-                                               dashboard_address=None, silence_logs=40)
+                                               host="127.0.0.1", dashboard_address="127.0.0.1:0",
+                                               scheduler_kwargs={"dashboard": False}, silence_logs=40)
             client = distributed.Client(cluster)
         else:
             try:
