@@ -113,3 +113,17 @@ def test_random_garbage_and_empty():
     # random bytes almost never form a frame with a valid 24-bit CRC / 16-bit checksum
     assert sum(len(g.data) for g in got) + fr.rejected_bytes == len(data)
     assert len(got) <= 2
+
+
+def test_a_live_view_of_the_buffer_does_not_stop_the_framer():
+    """A sampling profiler (a Dask worker's) or a traceback can keep the frame of crc24q alive,
+    with its numpy view of the framer's buffer: feeding and scanning must not resize that buffer
+    (BufferError: Existing exports of data: object cannot be re-sized)."""
+    data = b"".join(sample_frames())
+    fr = Framer()
+    frames = fr.feed(data[:30])
+    view = memoryview(fr._buf)       # what such a frame holds
+    frames += fr.feed(data[30:])
+    frames += fr.finish()
+    assert b"".join(f.data for f in frames) == data and not fr.rejects
+    view.release()

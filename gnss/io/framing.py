@@ -96,7 +96,10 @@ class Framer:
 
     def feed(self, data: bytes) -> list[Frame]:
         """Add bytes; return the frames verified so far (in stream order)."""
-        self._buf += data
+        # a new buffer, never the old one resized: a view of it may still be alive (the CRC's
+        # numpy view, kept by a frame that a sampling profiler - a Dask worker's - or a traceback
+        # holds), and resizing a bytearray with a live view raises BufferError. Same copying cost
+        self._buf = self._buf + data
         return self._scan(final=False)
 
     def finish(self) -> list[Frame]:
@@ -134,8 +137,9 @@ class Framer:
             out.append(Frame(kind, self._base + pos, bytes(buf[pos:end])))
             self.frame_counts[kind] += 1
             pos = end
-        # Keep the undecided tail; junk before it stays open so a run is reported once.
-        del buf[:pos]
+        # Keep the undecided tail (a copy: see feed); junk before it stays open so a run is
+        # reported once.
+        self._buf = buf[pos:]
         self._base += pos
         return out
 
