@@ -8,6 +8,7 @@ import pytest
 
 from control.quadboat.supervisor import SupervisorConfig
 from estimation.quaternion import quat_multiply, quat_exp, quat_to_rot
+from page_helpers import check_page
 from tools.sim import Start, get_scenario, run_landing
 from tools.sim.controllers import EVAL_ZONE
 from tools.sim.gnss_model import FIX, FLOAT, ErrorModelGnss
@@ -239,7 +240,7 @@ def test_cli_sim_writes_summary_and_report(tmp_path):
               "solver_ms_p99", "realtime_factor"):
         assert k in s
     assert s["runs"] == 2 and s["landed"] + s["failures"] == 2
-    assert (tmp_path / "index.html").read_text().count("data:image/png;base64,") == 4
+    check_page((tmp_path / "index.html").read_text())
 
 
 def test_parallel_runs_give_the_serial_results(tmp_path):

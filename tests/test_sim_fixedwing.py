@@ -15,6 +15,7 @@ from control.fixedwing.model import FixedWingParams
 from control.fixedwing.supervisor import FixedWingSupervisor, FwSupervisorConfig, FwSupervisorInput
 from control.mpc.safety import SafetyZone
 from control.supervision import Mode
+from page_helpers import check_page
 from tools.sim.engine import Start
 from tools.sim.fixedwing.controllers import InterSampleVertical, make_fw_controller
 from tools.sim.fixedwing.engine import CourseObserver, run_fixedwing_landing
@@ -173,7 +174,7 @@ def test_cli_fixedwing_car(tmp_path):
               "crashes", "runway_violations"):
         assert k in s
     assert s["runs"] == 1 and s["plant"] == ["model"]
-    assert (tmp_path / "index.html").read_text().count("data:image/png;base64,") == 4
+    check_page((tmp_path / "index.html").read_text())
     bad = p.parse_args(["sim", "--scenario", "fixedwing-car", "--gnss", "raw", "-o", str(tmp_path / "x")])
     with pytest.raises(ValueError, match="gnss model"):
         bad.func(bad)

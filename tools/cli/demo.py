@@ -8,7 +8,7 @@ import time
 
 from tools.cli.logargs import make_output_dir
 from tools.sim.controllers import controller_note, preferred_controller
-from tools.sim.engine import Start, run_landing
+from tools.sim.engine import WARMUP_S, Start, run_landing
 from tools.sim.montecarlo import summarize
 from tools.sim.report import write_report
 from tools.sim.scenarios import get_scenario
@@ -16,6 +16,14 @@ from tools.sim.scenarios import get_scenario
 DEMO_SCENARIO = "quad-boat-waves-gust"
 DEMO_START = Start(dx=-15.0, dy=6.0, h=8.0, speed=1.0)  # thesis Fig 6.9: dx 15, dy 6, dh 8 m
 DEMO_SEED = 7
+
+
+def landing_start(r) -> tuple | None:
+    """(dx, dy, h) m at the first controller sample, when the supervisor took over (None: not recorded)."""
+    tr = r.trace
+    if not tr or not len(tr.get("dx", ())):
+        return None
+    return float(tr["dx"][0]), float(tr["dy"][0]), float(tr["h_rel"][0])
 
 
 def register(subparsers) -> None:
@@ -48,10 +56,16 @@ def run(args) -> int:
     summary[ctrl].update(scenario=sc.name, gnss=gnss, seed=DEMO_SEED)
     (out / "summary.json").write_text(json.dumps(summary, indent=1), encoding="utf-8")
     notes = [sc.description, f"controller {ctrl}, GNSS {gnss}"] + ([note] if note else [])
-    page = write_report(out, sc.name, {ctrl: [r]}, summary, notes)
+    page = write_report(out, sc.name, {ctrl: [r]}, summary, notes, generator="coopland demo",
+                        repeat=lambda res, k: "coopland demo" + (" --gnss model" if gnss == "model" else ""))
     gn = ", ".join(f"{k} {v}" for k, v in r.gnss_counts.items() if v)
     print(f"scenario {sc.name}: start dx {DEMO_START.dx:+.0f} m, dy {DEMO_START.dy:+.0f} m, "
           f"h {DEMO_START.h:.0f} m above the deck; controller {ctrl}; GNSS {gnss} ({gn} epochs)")
+    at = landing_start(r)
+    if at is not None:
+        print(f"after the {WARMUP_S:g} s estimator warm-up (relative drift at the speed difference) the supervisor "
+              f"takes over at dx {at[0]:+.2f} m, dy {at[1]:+.2f} m, h {at[2]:.2f} m: the landing start, t = 0 "
+              "on the page")
     if note:
         print(note)
     if r.landed:

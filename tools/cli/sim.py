@@ -34,6 +34,10 @@ def register(subparsers) -> None:
     p.add_argument("--jobs", type=int, default=1,
                    help="worker processes sharing the runs (default 1; results are the same for any value, "
                         "realtime_factor in summary.json is then the Monte Carlo throughput)")
+    p.add_argument("--run", type=int, default=None, metavar="K",
+                   help="run only run K (0-based) of the Monte Carlo of --seed, with its seed seed*100003+K: the "
+                        "same outcome it had there; writes the single-landing page (replay, events, maps); "
+                        "--runs and --jobs are not used")
     p.add_argument("-o", "--output", default="sim-out", help="output folder (default sim-out)")
     p.set_defaults(func=run)
 
@@ -52,6 +56,8 @@ def run(args) -> int:
         raise ValueError(f"--jobs must be >= 1, got {args.jobs}")
     if args.seed < 0:
         raise ValueError(f"--seed must be >= 0, got {args.seed}")
+    if getattr(args, "run", None) is not None and args.run < 0:
+        raise ValueError(f"--run must be >= 0 (a run index of the Monte Carlo), got {args.run}")
     if args.scenario in FIXEDWING_SCENARIOS:
         from tools.sim.fixedwing.cli import run_fixedwing
         return run_fixedwing(args, make_output_dir(args.output), _progress)
@@ -60,6 +66,9 @@ def run(args) -> int:
     sc = get_scenario(args.scenario)
     out = make_output_dir(args.output)
     ctrls = args.controller or ["mpc"]
+    if getattr(args, "run", None) is not None:
+        from tools.sim.rerun import run_alone
+        return run_alone(args, out, sc, list(dict.fromkeys(ctrls)), [])
     by_ctrl, summary, notes = {}, {}, []
     for name in dict.fromkeys(ctrls):
         note = controller_note(name)

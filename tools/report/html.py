@@ -29,6 +29,13 @@ def _f(v, unit: str = "", scale: float = 1.0, digits: int = 4) -> str:
     return f"{v * scale:.{digits}g}{(' ' + unit) if unit else ''}"
 
 
+def figure_html(caption: str, png: bytes) -> str:
+    """A figure embedded in the page: the PNG as a base64 data URI (the page needs no other file)."""
+    b64 = base64.b64encode(png).decode("ascii")
+    return (f"<figure><img alt='{escape(caption)}' src='data:image/png;base64,{b64}'>"
+            f"<figcaption>{escape(caption)}</figcaption></figure>")
+
+
 def _pct(v) -> str:
     return "&ndash;" if v is None else f"{100.0 * v:.2f} %"
 
@@ -148,8 +155,6 @@ def render_html(rep) -> str:
         parts.append(_status_table(label, s) + _baseline_table(label, s))
     parts.append("<h2>Figures</h2>")
     for caption, png in all_figures(series):
-        b64 = base64.b64encode(png).decode("ascii")
-        parts.append(f"<figure><img alt='{escape(caption)}' src='data:image/png;base64,{b64}'>"
-                     f"<figcaption>{escape(caption)}</figcaption></figure>")
+        parts.append(figure_html(caption, png))
     parts.append("</body></html>")
     return "\n".join(p for p in parts if p)

@@ -30,6 +30,7 @@ from tools.sim.link import Link
 from tools.sim.plant import Plant, draw_environment
 from tools.sim.plant_kernels import sinusoid_sum
 from tools.sim.scenarios import Scenario
+from tools.sim.track import Track
 
 VIOLATION_TOL_M = 0.05  # truth depth inside the danger zone counted as a violation (estimation noise ~2 cm)
 HEAVE_HISTORY_S = 50.0  # boat's heave estimator window (thesis M = 1000 samples at 20 Hz = 50 s),
@@ -215,7 +216,8 @@ def _run_landing(sc: Scenario, controller: str, seed: int, gnss: str, start: Sta
     boat_cmd_t = WARMUP_S
 
     T = {k: [] for k in ("t", "dx", "dy", "h_rel", "mode", "horizon", "solver_ms", "solver_cpu_ms", "est_dx",
-                         "est_dy", "gnss", "rel_sigma")}
+                         "est_dy", "gnss", "rel_sigma", "cmd_drone", "cmd_boat")}
+    track = Track()
     n_steps = int(round((sc.t_max + WARMUP_S) / dt))
     n_heave_fit = int(round(1.0 / dt))                    # boat's heave model refit: 1 Hz
     n_gnss = int(round(1.0 / (sc.gnss.rate_hz * dt)))
@@ -279,6 +281,9 @@ def _run_landing(sc: Scenario, controller: str, seed: int, gnss: str, start: Sta
             vehicle, ekf, heave_model if t - heave_rx_t < 5.0 else None, t)
         ekf.step(t, imu_drone=imu if not plant.motors_off else None, measurements=meas, accel_boat=accel_boat)
 
+        if record and i % n_ctrl == 0:  # world frame, from t = 0: the warm-up included
+            d, b = plant.drone, plant.boat
+            track.add(t, d[0], d[1], d[2], b[0], b[1], plant.deck_z(), b[3], d[5] - plant.deck_zdot())
         # ---- drone side: supervisor + controller at 10 Hz
         if i % n_ctrl == 0 and t >= WARMUP_S - 1e-9 and td is None:
             out = ekf.output()
@@ -316,6 +321,9 @@ def _run_landing(sc: Scenario, controller: str, seed: int, gnss: str, start: Sta
                 T["solver_cpu_ms"].append(1e3 * st.cpu_time if solved else np.nan)
                 T["est_dx"].append(rel.pos[0]), T["est_dy"].append(rel.pos[1]), T["gnss"].append(quality)
                 T["rel_sigma"].append(rel_sigma)
+                bc = vehicle.boat_cmd
+                T["cmd_drone"].append(plant.u_drone.tolist()), T["cmd_boat"].append((np.nan, np.nan) if bc is None
+                                                                                    else (bc.v, bc.chi))
             if res.mode == Mode.TOUCHDOWN:
                 dvz = plant.drone[5] - plant.deck_zdot()
                 td = (t, float(dvz), float(math.hypot(plant.drone[0] - plant.boat[0], plant.drone[1] - plant.boat[1])))
@@ -342,6 +350,8 @@ def _run_landing(sc: Scenario, controller: str, seed: int, gnss: str, start: Sta
             break
         plant.advance(dt)
     trace = {k: np.asarray(v) for k, v in T.items()} if record else {}
+    if record:
+        track.into(trace, sup.events, 0.0, plant.drone[0:3] if td else None, plant.boat_pos() if td else None)
     return RunResult(
         seed=seed, start=start, controller=controller, gnss_mode=gnss, landed=td is not None,
         attempts=1 + sup.retries, aborts=sup.aborts, abort_reasons=sup.abort_reasons,

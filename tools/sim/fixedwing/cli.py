@@ -30,6 +30,9 @@ def run_fixedwing(args, out, progress=None) -> int:
     notes = [f"plant: {plant_name}" + ("" if plant_name == "jsbsim" else
                                         " (identified closed-loop model of C.1; for the JSBSim Rascal 110: "
                                         + JSBSIM_HELP.split(": ", 1)[1] + ")")]
+    if getattr(args, "run", None) is not None:
+        from tools.sim.rerun import run_alone
+        return run_alone(args, out, sc, ctrls, notes, plant=plant_name)
     by_ctrl, summary = {}, {}
     for name in ctrls:
         notes.append(fw_controller_note(name, sc.ctrl_dt))

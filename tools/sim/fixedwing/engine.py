@@ -33,6 +33,7 @@ from tools.sim.fixedwing.scenario import FixedWingScenario
 from tools.sim.fixedwing.ugv import UgvPlant
 from tools.sim.gnss_model import ErrorModelGnss
 from tools.sim.link import Link
+from tools.sim.track import Track
 
 WARMUP_S = 0.5           # straight, level flight before the supervisor takes over (filter converges)
 GNSS_DIV_S = 0.1         # GNSS and car-state rate 10 Hz (thesis 6.2)
@@ -178,7 +179,8 @@ def _run_fixedwing_landing(sc: FixedWingScenario, controller: str, seed: int, st
     car_err = _NavErrors([nav.v, nav.a, nav.chi], nav.tau_s, GNSS_DIV_S, nav_rng)
 
     T = {k: [] for k in ("t", "dx", "dy", "h_rel", "mode", "horizon", "solver_ms", "solver_cpu_ms", "est_dx", "est_dy",
-                         "gnss", "rel_sigma", "car_x", "v_uav", "v_car", "gamma")}
+                         "gnss", "rel_sigma", "car_x", "v_uav", "v_car", "gamma", "cmd_uav", "cmd_car")}
+    track = Track()
     n_steps = int(round((sc.t_max + WARMUP_S) / dt))
     min_margin, viol, viol_at = math.inf, -math.inf, None
     td = None
@@ -191,6 +193,8 @@ def _run_fixedwing_landing(sc: FixedWingScenario, controller: str, seed: int, st
         cx = car.x
         # ---- car side: GNSS epoch and car state over the link
         if i % n_gnss == 0:
+            if record:  # world frame at 10 Hz, from t = 0: the warm-up included
+                track.add(t - WARMUP_S, tru.x, tru.y, tru.h, cx[0], cx[1], roof, cx[4], tru.vh)
             ant_uav = np.array([tru.x, tru.y, tru.h])
             vel_uav = np.array([tru.vx, tru.vy, tru.vh])
             ant_car = np.array([cx[0], cx[1], roof])
@@ -281,6 +285,7 @@ def _run_fixedwing_landing(sc: FixedWingScenario, controller: str, seed: int, st
                 T["rel_sigma"].append(rel.pos_sigma)
                 T["car_x"].append(cx[0] - car_x0), T["v_uav"].append(tru.v), T["v_car"].append(cx[2])
                 T["gamma"].append(tru.gamma)
+                T["cmd_uav"].append(u_uav.tolist()), T["cmd_car"].append(tuple(res.command[3:5]))
             if res.mode == Mode.TOUCHDOWN:
                 cut_t = t
             if sup.mode == Mode.FAILED:
@@ -317,6 +322,10 @@ def _run_fixedwing_landing(sc: FixedWingScenario, controller: str, seed: int, st
             td = (t - WARMUP_S, float(tru.vh), math.hypot(dx, dy), float(tru.gamma), r)
             break
     landed = td is not None and not crashed and not go_around
+    trace = {k: np.asarray(v) for k, v in T.items()} if record else {}
+    if record:
+        track.into(trace, sup.events, WARMUP_S, (tru.x, tru.y, tru.h) if td else None,
+                   (cx[0], cx[1], roof) if td else None)
     return FwRunResult(
         seed=seed, start=start, controller=controller, gnss_mode="model", landed=landed,
         attempts=1 + sup.retries, aborts=sup.aborts, climbs=sup.climbs, pauses=sup.pauses,
@@ -324,7 +333,7 @@ def _run_fixedwing_landing(sc: FixedWingScenario, controller: str, seed: int, st
         touchdown_t=td[0] if landed else None, touchdown_vz=td[1] if landed else None,
         touchdown_err=td[2] if landed else None, min_margin=min_margin, violation=viol,
         sim_time=t - WARMUP_S, wall_time=time.perf_counter() - wall0, contact_before_cutoff=contact_before_cut,
-        trace={k: np.asarray(v) for k, v in T.items()} if record else {},
+        trace=trace,
         gnss_counts=dict(gnss_src.counts), link_stats=dict(uplink.stats),
         ekf_rejected={"out_of_order": kf.rejected_old} if kf is not None else {}, clipped=sup.clipped,
         violation_at=viol_at, cpu_time=time.process_time() - cpu0, plant=plant_name,

@@ -1,39 +1,28 @@
-"""Plots of a set of fixed-wing landings on one HTML page: height vs dx with the danger
-zone (thesis Fig 7.7), dx/dy vs time, horizon and controller step time (Figs 7.12/7.13),
-time to land over the initial offsets (Fig 7.11). Truth values throughout."""
+"""index.html of the fixed-wing landings (``coopland sim --scenario fixedwing-car``): the landing
+page (tools.sim.report, tools.landing_report) with the UAV and the car, the side view against
+dx (the approach from behind, thesis Fig 7.7), the fixed-wing touchdown requirements and rows."""
 from __future__ import annotations
 
 from pathlib import Path
 
-import numpy as np
+from tools.landing_report.trace import Scene
+from tools.sim.report import write_report
 
-from tools.sim.report import MAX_TRACES, _png, fig_dxdy, fig_horizon_solver, plt, write_report
-from tools.sim.report import fig_landing_map as _fig_landing_map
-from tools.sim.fixedwing.controllers import EVAL_ZONE
-
-
-def fig_h_vs_dx(results, title: str) -> str:
-    fig, ax = plt.subplots(figsize=(7, 4))
-    x = np.linspace(-60, 20, 800)
-    ax.fill_between(x, 0, np.maximum(EVAL_ZONE.h_min(x, 0 * x), 0), color="tab:red", alpha=0.2,
-                    label="danger zone at dy = 0 (ds 2, hs 4, dl 0.5 m)")
-    for res in results[:MAX_TRACES]:
-        tr = res.trace
-        ax.plot(tr["dx"], tr["h_rel"], lw=0.8, alpha=0.7)
-    ax.set(xlim=(-60, 20), ylim=(0, 22), xlabel="dx UAV - car (m)", ylabel="height above the roof (m)", title=title)
-    ax.legend(loc="upper right", fontsize=8)
-    return _png(fig)
+FW_WARMUP_NOTE = ("The simulation starts {w:g} s before the landing start with straight, level flight while the "
+                  "relative-position filter converges; the vehicles are placed so that the drawn start offset holds "
+                  "at the landing start (t = 0). The shaded part is that warm-up.")
 
 
-def fig_landing_map(results, title: str) -> str:
-    return _fig_landing_map(results, title, other="car (along the runway)", equal_aspect=False)
-
-
-FW_FIGURES = ((fig_h_vs_dx, "Height above the roof vs dx, with the danger zone (thesis Fig 7.7)"),
-              (fig_dxdy, "Relative position vs time"),
-              (fig_horizon_solver, "Horizon and controller step time vs time (thesis Figs 7.12, 7.13)"),
-              (fig_landing_map, "Time to land over the initial relative positions (thesis Fig 7.11)"))
+def fw_scene(scenario: str, notes=()) -> Scene:
+    from tools.sim.fixedwing.controllers import EVAL_ZONE
+    from tools.sim.fixedwing.engine import WARMUP_S
+    from tools.sim.fixedwing.montecarlo import touchdown_requirements
+    from tools.sim.fixedwing.scenario import FIXEDWING_SCENARIOS
+    w_td, _, err_max = touchdown_requirements(FIXEDWING_SCENARIOS[scenario])
+    return Scene(title=f"Fixed-wing landing simulation: {scenario}", kind="fixedwing-car", zone=EVAL_ZONE,
+                 vz_min=w_td, err_max=err_max, drone="UAV", platform="car", side_axis="dx", warmup_s=WARMUP_S,
+                 warmup_note=FW_WARMUP_NOTE.format(w=WARMUP_S), notes=tuple(notes))
 
 
 def write_fw_report(out_dir: Path, scenario: str, by_controller: dict, summary: dict, notes=()) -> Path:
-    return write_report(out_dir, scenario, by_controller, summary, notes, figures=FW_FIGURES)
+    return write_report(out_dir, scenario, by_controller, summary, notes, scene=fw_scene(scenario, notes))
