@@ -75,7 +75,9 @@ def _platform_outline(ax, centre, course, kind, **kw):
     ax.fill(xy[:, 0], xy[:, 1], **kw)
 
 
-def _limits(*arrays, pad=0.06, min_span=1.0):
+def data_limits(*arrays, pad=0.06, min_span=1.0) -> tuple[float, float]:
+    """(lo, hi) of every finite value of the arrays, widened to min_span and padded by pad of
+    the span on each side: an axis scaled to its data."""
     v = np.concatenate([np.ravel(a) for a in arrays])
     v = v[np.isfinite(v)]
     if v.size == 0:
@@ -86,13 +88,35 @@ def _limits(*arrays, pad=0.06, min_span=1.0):
     return (mid - 0.5 * span * (1 + 2 * pad), mid + 0.5 * span * (1 + 2 * pad))
 
 
+def stretched_map(xlim, ylim) -> bool:
+    """A world map too long for one scale (the fixed-wing's runway): north is then stretched."""
+    return (xlim[1] - xlim[0]) > 8 * (ylim[1] - ylim[0])
+
+
+def equal_axes(ax, xlim, ylim) -> None:
+    """Limits covering xlim and ylim at one metre per metre on both axes, the shorter range widened
+    about its centre so that the data fill the axes box (instead of the box shrinking)."""
+    fig = ax.figure
+    pos = ax.get_position()
+    box = (pos.height * fig.get_figheight()) / max(pos.width * fig.get_figwidth(), 1e-9)  # height / width
+    (x0, x1), (y0, y1) = xlim, ylim
+    if (y1 - y0) < box * (x1 - x0):
+        c, h = 0.5 * (y0 + y1), 0.5 * box * (x1 - x0)
+        y0, y1 = c - h, c + h
+    else:
+        c, h = 0.5 * (x0 + x1), 0.5 * (y1 - y0) / box
+        x0, x1 = c - h, c + h
+    ax.set(xlim=(x0, x1), ylim=(y0, y1))
+    ax.set_aspect("equal", adjustable="box")
+
+
 def world_map(tr: LandingTrace, scene: Scene) -> bytes | None:
     """Top-down map of both tracks in the world frame (None without world positions)."""
     D, P = tr.drone_enu, tr.platform_enu
     if not (np.isfinite(D[:, :2]).any() and np.isfinite(P[:, :2]).any()):
         return None
-    xlim, ylim = _limits(D[:, 0], P[:, 0]), _limits(D[:, 1], P[:, 1], min_span=10.0)
-    stretched = (xlim[1] - xlim[0]) > 6 * (ylim[1] - ylim[0])
+    xlim, ylim = data_limits(D[:, 0], P[:, 0]), data_limits(D[:, 1], P[:, 1], min_span=10.0)
+    stretched = stretched_map(xlim, ylim)
     fig, ax = plt.subplots(figsize=(10, 5.2 if not stretched else 4.2))
     w = tr.t < 0
     last_w = int(np.flatnonzero(w)[-1]) + 1 if w.any() else 0
@@ -129,9 +153,11 @@ def world_map(tr: LandingTrace, scene: Scene) -> bytes | None:
                 else f"contact at t = {td.t:.1f} s: not a landing")
     else:
         ax.plot(*D[-1, :2], "s", color="#d62728", ms=8, label=f"end at t = {tr.t[-1]:.1f} s: not landed")
-    ax.set(xlim=xlim, ylim=ylim, xlabel="east (m)", ylabel="north (m)")
-    if not stretched:
-        ax.set_aspect("equal", adjustable="box")
+    ax.set(xlabel="east (m)", ylabel="north (m)")
+    if stretched:
+        ax.set(xlim=xlim, ylim=ylim)
+    else:
+        equal_axes(ax, xlim, ylim)
     ax.set_title(f"World frame, top-down: {tr.label}" + ("  (north axis stretched)" if stretched else ""))
     ax.grid(True, alpha=0.3)
     ax.legend(fontsize=8, loc="best", framealpha=0.85)
@@ -174,8 +200,8 @@ def relative_track(traces: list[LandingTrace], scene: Scene) -> bytes:
         if k == 0:
             xs = np.concatenate([t.rel[:, 0] for t in traces] + [[-zone.ds, zone.ds]])
             ys = np.concatenate([t.rel[:, 1] for t in traces] + [[-zone.ds, zone.ds]])
-            ax.set(xlim=_limits(xs), ylim=_limits(ys), title="whole approach (o: start)")
-            ax.set_aspect("equal", adjustable="box")
+            ax.set(title="whole approach (o: start)")
+            equal_axes(ax, data_limits(xs), data_limits(ys))
             ax.xaxis.set_major_locator(MaxNLocator(7))
             if one:
                 _mode_legend(ax, seen)
@@ -209,10 +235,10 @@ def side_view(traces: list[LandingTrace], scene: Scene) -> bytes:
             "horizontal distance max(|dx|, |dy|) (m)" if zone.shape == "square" else "horizontal distance (m)")
     for k, ax in enumerate(axs):
         if k == 0:
-            xlim = _limits(*xs, [0.0])
+            xlim = data_limits(*xs, [0.0])
             if not signed:
                 xlim = (0.0, xlim[1])
-            ylim = (min(0.0, _limits(*[t.rel[:, 2] for t in traces])[0]), _limits(*[t.rel[:, 2] for t in traces],
+            ylim = (min(0.0, data_limits(*[t.rel[:, 2] for t in traces])[0]), data_limits(*[t.rel[:, 2] for t in traces],
                                                                                  [zone.hs])[1])
         else:
             xlim = (-1.6 * zone.ds, 1.6 * zone.ds) if signed else (0.0, 1.6 * zone.ds)
@@ -270,7 +296,8 @@ def time_series(traces: list[LandingTrace], scene: Scene) -> bytes:
             ax.plot(tr.t, tr.rel[:, j], lw=1.3 if one else 0.7, color=DRONE_COLOUR if one else None,
                     alpha=1 if one else 0.6, label="truth" if one and j == 0 else None)
             if one and j < 2 and np.isfinite(tr.est_rel[:, j]).any():
-                ax.plot(tr.t, tr.est_rel[:, j], "--", lw=1, color="#ff7f0e", label="estimate" if j == 0 else None)
+                ax.plot(tr.t, tr.est_rel[:, j], "--", lw=0.9, color="#ff7f0e", alpha=0.9,
+                        label="estimate flown on" if j == 0 else None)
         if j < 2:
             for s in (-scene.zone.dl, scene.zone.dl):
                 ax.axhline(s, color="k", ls=":", lw=0.8)

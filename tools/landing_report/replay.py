@@ -11,7 +11,7 @@ from html import escape
 
 import numpy as np
 
-from tools.landing_report.figures import MODE_COLOURS, mode_colour, nice_step, side_x
+from tools.landing_report.figures import MODE_COLOURS, data_limits, mode_colour, nice_step, side_x, stretched_map
 from tools.landing_report.trace import WARMUP_MODE, LandingTrace, Scene
 
 W, H = 1100, 455           # SVG size (px)
@@ -126,14 +126,6 @@ class _Map:
         return "".join(out)
 
 
-def _lim(*a, pad=0.06, min_span=1.0):
-    v = np.concatenate([np.ravel(x) for x in a])
-    v = v[np.isfinite(v)]
-    lo, hi = (float(v.min()), float(v.max())) if v.size else (-1.0, 1.0)
-    mid, span = 0.5 * (lo + hi), max(hi - lo, min_span) * (1 + 2 * pad)
-    return mid - span / 2, mid + span / 2
-
-
 def _poly(m: _Map, x, y, **attrs) -> str:
     px, py = m(x, y)
     ok = np.isfinite(px) & np.isfinite(py)
@@ -162,16 +154,16 @@ def replay_html(tr: LandingTrace, scene: Scene, key: str, group: str = "", hidde
     have_world = np.isfinite(D[:, :2]).any() and np.isfinite(P[:, :2]).any()
     if not have_world:  # a record without world positions: the relative track stands for both
         D, P = np.column_stack([R[:, :2], R[:, 2]]), np.zeros_like(R)
-    xl, yl = _lim(D[:, 0], P[:, 0]), _lim(D[:, 1], P[:, 1], min_span=10.0)
-    stretched = (xl[1] - xl[0]) > 6 * (yl[1] - yl[0])
+    xl, yl = data_limits(D[:, 0], P[:, 0]), data_limits(D[:, 1], P[:, 1], min_span=10.0)
+    stretched = stretched_map(xl, yl)
     mw = _Map(PANELS["world"], xl, yl, equal=not stretched)
-    mr = _Map(PANELS["rel"], _lim(R[:, 0], [-zone.ds, zone.ds]), _lim(R[:, 1], [-zone.ds, zone.ds]), equal=True)
+    mr = _Map(PANELS["rel"], data_limits(R[:, 0], [-zone.ds, zone.ds]), data_limits(R[:, 1], [-zone.ds, zone.ds]), equal=True)
     zl = 1.6 * zone.ds
     mz = _Map(PANELS["rel"], (-zl, zl), (-zl, zl), equal=True)
     sx = side_x(tr, scene)
     signed = scene.side_axis == "dx"
-    sxl = _lim(sx, [0.0])
-    ms = _Map(PANELS["side"], sxl if signed else (0.0, sxl[1]), (min(-0.3, np.nanmin(R[:, 2])), _lim(R[:, 2], [zone.hs])[1]),
+    sxl = data_limits(sx, [0.0])
+    ms = _Map(PANELS["side"], sxl if signed else (0.0, sxl[1]), (min(-0.3, np.nanmin(R[:, 2])), data_limits(R[:, 2], [zone.hs])[1]),
               equal=False)
     # platform heading in pixels (the y axis is flipped; a stretched map bends the angle)
     c = np.nan_to_num(tr.platform_course)

@@ -40,7 +40,7 @@ def sections_of(scenario: str, by_controller: dict, summary: dict, repeat=None) 
         base, gnss = s.get("seed"), s.get("gnss", "model")
         outs, traces = [], []
         for r in results:
-            k = run_index(r.seed, base) if r.start is not None else None
+            k = run_index(r.seed, base)
             if repeat is not None:
                 cmd = repeat(r, k)
             elif k is not None:
