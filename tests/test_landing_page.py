@@ -228,3 +228,14 @@ def test_replay_script_scrubs_in_a_real_browser(tmp_path, near_run):
     assert lines[0].startswith("t = -2.0 s (warm-up)") and lines[0].endswith("|1")
     n = int(lines[2].split("|")[1])
     assert "mode: touchdown" in lines[2] and 1 < int(lines[1].split("|")[1]) < n
+
+
+def test_controller_values_held_between_samples_keep_their_names():
+    """Fixed-wing track samples (10 Hz) between controller samples (2.5 Hz) hold the mode; the
+    warm-up fill is never cut to the width of the recorded modes ('hold' is 4 characters)."""
+    from tools.sim.page_records import _hold
+    t_ctrl, t = np.array([0.0, 0.4]), np.array([-0.5, -0.1, 0.0, 0.1, 0.4, 0.5])
+    assert _hold(t_ctrl, np.array(["hold", "pause"]), t, False, "warmup").tolist() == \
+        ["warmup", "warmup", "hold", "hold", "pause", "pause"]
+    ms = _hold(t_ctrl, np.array([1.0, 2.0]), t, True, np.nan)
+    assert np.isnan(ms[[0, 1, 3, 5]]).all() and ms[2] == 1.0 and ms[4] == 2.0

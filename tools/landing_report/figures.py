@@ -200,8 +200,12 @@ def relative_track(traces: list[LandingTrace], scene: Scene) -> bytes:
         if k == 0:
             xs = np.concatenate([t.rel[:, 0] for t in traces] + [[-zone.ds, zone.ds]])
             ys = np.concatenate([t.rel[:, 1] for t in traces] + [[-zone.ds, zone.ds]])
-            ax.set(title="whole approach (o: start)")
-            equal_axes(ax, data_limits(xs), data_limits(ys))
+            xl, yl = data_limits(xs), data_limits(ys)
+            if max(xl[1] - xl[0], yl[1] - yl[0]) > 3 * min(xl[1] - xl[0], yl[1] - yl[0]):
+                ax.set(xlim=xl, ylim=yl, title="whole approach (o: start; axes not to scale)")
+            else:
+                ax.set(title="whole approach (o: start)")
+                equal_axes(ax, xl, yl)
             ax.xaxis.set_major_locator(MaxNLocator(7))
             if one:
                 _mode_legend(ax, seen)

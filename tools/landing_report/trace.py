@@ -14,15 +14,21 @@ estimators run). Relative quantities are drone minus platform; heights are above
 (quad on a boat) or the roof (fixed-wing on a car).
 
 Filling a trace from a flight log (tools.fly writes one JSON ``step`` line per controller
-sample and ``event`` lines): ``t`` from the step times minus the time the supervisor was
-engaged; ``drone_enu``/``platform_enu`` from the vehicle's and the platform's positions
-converted to the log's ENU frame origin (the ``meta`` record's); ``rel`` from the estimate
-(``est.rel``: dx, dy and height above the deck) when no truth exists, with ``truth=False``;
-``mode`` from the step's supervisor mode; ``horizon``/``solver_ms`` from the plan and step
-timing; ``command`` from ``cmd``; ``events`` from the event lines; ``touchdown`` from the
-touchdown event (None if there is none). Arrays a source does not have are left at their
-defaults (NaN-filled by :meth:`LandingTrace.checked`), and the page leaves out what depends on
-them.
+sample, ``event`` lines and an ``end`` line): ``t`` = the step's ``t`` minus the time the
+supervisor was engaged (the runtime's ``t_engaged``; samples before it are the warm-up, mode
+"warmup"); ``drone_enu``/``platform_enu`` = the step's ``inputs.vehicle_pos`` and
+``inputs.platform_pos`` (lat, lon, alt) converted to ENU about the ``meta`` record's frame origin;
+``rel`` = those positions' difference with the height above the deck, or the estimate (``est.rel``)
+where a position is missing; ``truth`` = True only when the step's ``truth`` block (SITL) was used
+instead; ``est_rel``/``rel_sigma`` = ``est.rel[:2]``/``est.sigma``; ``mode`` = the step's ``mode``;
+``solver_ms`` = ``wall_ms``; ``command`` = ``cmd`` (phi, theta, psidot, vz) with command_names;
+``gnss`` = ``inputs.gps``; ``events`` = the ``event`` lines (kind = their ``what``); ``touchdown``
+from the contact or touchdown event and the positions at it (None without one). The summary a
+flight's LandingSection carries uses the keys of tools.sim.montecarlo.summarize where it knows
+them (runs 1, landed, aborts, retries, touchdown_vz_min_mps, solver_ms_p50/p99, ...); a key it does
+not know shows as a dash; the abort table counts the RunOutcome's abort_reasons. The Scene of a
+quadcopter flight: tools.sim.report.quad_scene(name, title=...). Arrays a source does not have stay None (NaN-filled by
+:meth:`LandingTrace.checked`) and the page leaves out what depends on them.
 """
 from __future__ import annotations
 

@@ -52,15 +52,15 @@ def _hold(t_from: np.ndarray, v: np.ndarray, t_to: np.ndarray, exact: bool, fill
     """v sampled at t_from, at the times t_to: the last value at or before (zero-order hold; exact:
     only where the times coincide); fill before the first sample (or where none coincides)."""
     v = np.asarray(v)
-    out = np.full((t_to.size,) + v.shape[1:], fill, dtype=v.dtype if v.dtype.kind in "US" else float)
-    if t_from.size == 0:
-        return out
-    i = np.searchsorted(t_from, t_to + 1e-6, side="right") - 1
-    ok = i >= 0
-    if exact:
-        ok &= np.abs(t_from[np.clip(i, 0, None)] - t_to) < 1e-6
-    out[ok] = v[i[ok]]
-    return out
+    text = v.dtype.kind in "US"
+    out = np.full((t_to.size,) + v.shape[1:], fill, dtype=object if text else float)  # object: no truncated fill
+    if t_from.size:
+        i = np.searchsorted(t_from, t_to + 1e-6, side="right") - 1
+        ok = i >= 0
+        if exact:
+            ok &= np.abs(t_from[np.clip(i, 0, None)] - t_to) < 1e-6
+        out[ok] = v[i[ok]]
+    return out.astype(str) if text else out
 
 
 def trace_of(r, label: str = "", repeat: str = "") -> LandingTrace | None:

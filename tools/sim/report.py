@@ -19,11 +19,13 @@ QUAD_WARMUP_NOTE = (
     "console prints (dx, dy, h at t = -{w:g} s) is the first point of the plots; the shaded part is the warm-up.")
 
 
-def quad_scene(scenario: str, notes=()) -> Scene:
+def quad_scene(scenario: str, notes=(), title: str | None = None) -> Scene:
+    """The quadcopter-on-a-boat Scene: the evaluation danger zone, the touchdown requirements of
+    tools.sim.montecarlo, the simulator's warm-up (title default: "Landing simulation: <scenario>")."""
     from tools.sim.controllers import EVAL_ZONE
     from tools.sim.engine import WARMUP_S
     from tools.sim.montecarlo import TOUCHDOWN_ERR_MAX, TOUCHDOWN_VZ_MIN
-    return Scene(title=f"Landing simulation: {scenario}", kind="quad-boat", zone=EVAL_ZONE, vz_min=TOUCHDOWN_VZ_MIN,
+    return Scene(title=title or f"Landing simulation: {scenario}", kind="quad-boat", zone=EVAL_ZONE, vz_min=TOUCHDOWN_VZ_MIN,
                  err_max=TOUCHDOWN_ERR_MAX, drone="drone", platform="boat", side_axis="radius", warmup_s=WARMUP_S,
                  warmup_note=QUAD_WARMUP_NOTE.format(w=WARMUP_S), notes=tuple(notes))
 
