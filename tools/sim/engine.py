@@ -58,7 +58,9 @@ def draw_start(sc: Scenario, rng: np.random.Generator) -> Start:
 @dataclass
 class RunResult:
     """Outcome and traces of one landing. Traces at the controller rate:
-    t, dx, dy, h_rel (truth), mode, horizon, solver_ms; touchdown_* are truth values at motor cut-off.
+    t, dx, dy, h_rel (truth), mode, horizon, solver_ms, cmd_drone (phi, theta, psidot, vz), cmd_boat (v, chi);
+    from t = 0 (the warm-up included) the world track and the supervisor's events (tools.sim.track);
+    touchdown_* are truth values at motor cut-off.
     violation: deepest truth entry (m) into the danger zone, f_b - h where f_b > 0 (<= 0: never entered;
     the deck itself, f_b <= 0 inside dl, is where the drone lands)."""
 
