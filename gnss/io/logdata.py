@@ -4,8 +4,9 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-from gnss.io.events import Problem, ReceiverPvt, RelPosNed, StationInfo
+from gnss.io.events import Problem, ReceiverInfo, ReceiverPvt, RelPosNed, StationInfo
 from gnss.io.framing import Reject
+from gnss.io.sources import SourceReport
 from gnss.models.ephemeris import (EphemerisStore, GlonassEphemeris, KeplerEphemeris, KlobucharParams,
                                    UtcParams)
 from gnss.obs import Epoch
@@ -14,7 +15,12 @@ from gnss.time import GPSTime
 
 @dataclass
 class LogData:
-    """Everything read from one log. Times GPST; positions ECEF [m]."""
+    """Everything read from one log. Times GPST; positions ECEF [m].
+
+    ``epochs`` are those of one observation source, the richest (:mod:`gnss.io.sources`);
+    ``sources`` reports every source found (the used one first) and ``source_epochs`` holds
+    each source's epochs by name (:meth:`use_source` switches). ``receiver``: the receiver's
+    own description (UBX MON-VER), if the log has one."""
 
     path: str
     format: str
@@ -28,6 +34,31 @@ class LogData:
     rejects: list[Reject] = field(default_factory=list)
     problems: list[Problem] = field(default_factory=list)
     time_hint: GPSTime | None = None
+    sources: list[SourceReport] = field(default_factory=list)
+    source_epochs: dict[str, list[Epoch]] = field(default_factory=dict)
+    receiver: ReceiverInfo | None = None
+
+    @property
+    def source(self) -> SourceReport | None:
+        """The source whose epochs are in ``epochs``."""
+        return next((r for r in self.sources if r.used), None)
+
+    @property
+    def doppler_usable(self) -> bool:
+        """Whether the used source's Doppler agrees with its carrier phase (slip tests may
+        use it); True when unchecked."""
+        src = self.source
+        return src is None or src.doppler.usable
+
+    def use_source(self, name: str) -> None:
+        """Hand on the epochs of source ``name`` (one of ``sources``) instead of the
+        richest; ValueError naming the sources if there is none of that name."""
+        if name not in self.source_epochs:
+            raise ValueError(f"{self.path}: no observation source {name!r} (sources: "
+                             f"{', '.join(r.name for r in self.sources) or 'none'})")
+        self.epochs = self.source_epochs[name]
+        for r in self.sources:
+            r.used = r.name == name
 
     @property
     def rejected_bytes(self) -> int:
@@ -65,3 +96,5 @@ def collect(obj, data: LogData) -> None:
         data.pvt.append(obj)
     elif isinstance(obj, RelPosNed):
         data.relpos.append(obj)
+    elif isinstance(obj, ReceiverInfo):
+        data.receiver = obj

@@ -17,6 +17,7 @@ from gnss.io.events import Problem, ReceiverPvt
 from gnss.io.framing import RTCM3, UBX, Framer
 from gnss.io.logdata import LogData, collect
 from gnss.io.rtcm.decoder import RtcmDecoder
+from gnss.io.sources import separate
 from gnss.io.ubx import UbxDecoder
 from gnss.obs import Epoch
 from gnss.time import GPSTime
@@ -42,10 +43,14 @@ class StreamDecoder:
         self.nmea_counts: Counter = Counter()
 
     def feed(self, data: bytes) -> list:
-        out: list = self.rtcm.expire()
+        return list(self.feed_iter(data))
+
+    def feed_iter(self, data: bytes):
+        """:meth:`feed` as a generator: each object as soon as its frame is decoded, so a
+        live reader hands an epoch on before decoding the ephemerides that follow it."""
+        yield from self.rtcm.expire()
         for fr in self.framer.feed(data):
-            out.extend(self._frame(fr))
-        return out
+            yield from self._frame(fr)
 
     def poll(self) -> list:
         """Objects completed by the passing of time alone (epochs whose closing message was
@@ -89,6 +94,11 @@ class StreamDecoder:
     def problems(self) -> list[Problem]:
         ps = list(self.rtcm.problems)
         ps += [Problem(o, r) for o, r in self.ubx.problems]
+        n = self.ubx.counts.get("rawx_phase_std_too_large", 0)
+        if n:
+            ps.append(Problem(-1, f"RXM-RAWX: {n} carrier phases not used: cpStdev beyond "
+                                  f"{'14 (Gen9)' if self.ubx.generation == 9 else '5 (Gen8)'}, "
+                                  "the limit of RTKLIB demo5's u-blox decoder"))
         return sorted(ps, key=lambda p: p.offset)
 
 
@@ -135,7 +145,7 @@ def read_log(path: str | os.PathLike, time_hint: GPSTime | None = None,
     if is_rinex(p):
         from gnss.io.rinex_log import read_rinex_log
 
-        return read_rinex_log(p)
+        return split_sources(read_rinex_log(p))
     hint = time_hint or time_hint_from_name(p)
     data = LogData(str(p), "binary", p.stat().st_size, time_hint=hint)
     dec = StreamDecoder(hint)
@@ -152,8 +162,18 @@ def read_log(path: str | os.PathLike, time_hint: GPSTime | None = None,
     data.problems = dec.problems()
     kinds = {k for k, v in dec.framer.frame_counts.items() if v}
     data.format = "+".join(sorted(kinds)) if kinds else "unknown"
+    data = split_sources(data)
     if hint is not None and "RTCM3" in kinds:
         return _check_hint(p, data, hint, time_hint is not None, dec.rtcm.first_1013)
+    return data
+
+
+def split_sources(data: LogData) -> LogData:
+    """Keep one observation source in ``data.epochs`` (:func:`gnss.io.sources.separate`), fill
+    ``sources``/``source_epochs`` and report several sources and bad Doppler as problems."""
+    used, reports, groups, problems = separate(data.epochs)
+    data.epochs, data.sources, data.source_epochs = used, reports, groups
+    data.problems = problems + data.problems
     return data
 
 

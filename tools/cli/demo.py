@@ -7,14 +7,9 @@ import json
 import time
 
 from tools.cli.logargs import make_output_dir
-from tools.sim.controllers import controller_note, preferred_controller
-from tools.sim.engine import WARMUP_S, Start, run_landing
-from tools.sim.montecarlo import summarize
-from tools.sim.report import write_report
-from tools.sim.scenarios import get_scenario
 
 DEMO_SCENARIO = "quad-boat-waves-gust"
-DEMO_START = Start(dx=-15.0, dy=6.0, h=8.0, speed=1.0)  # thesis Fig 6.9: dx 15, dy 6, dh 8 m
+DEMO_START = dict(dx=-15.0, dy=6.0, h=8.0, speed=1.0)  # tools.sim.Start; thesis Fig 6.9: dx 15, dy 6, dh 8 m
 DEMO_SEED = 7
 
 
@@ -39,6 +34,13 @@ def register(subparsers) -> None:
 
 
 def run(args) -> int:
+    from tools.sim.controllers import controller_note, preferred_controller
+    from tools.sim.engine import WARMUP_S, Start, run_landing
+    from tools.sim.montecarlo import summarize
+    from tools.sim.report import write_report
+    from tools.sim.scenarios import get_scenario
+
+    start = Start(**DEMO_START)
     sc = get_scenario(DEMO_SCENARIO)
     ctrl = preferred_controller()
     note = controller_note(ctrl)
@@ -46,11 +48,11 @@ def run(args) -> int:
     out = make_output_dir(args.output)
     t0 = time.perf_counter()
     try:
-        r = run_landing(sc, ctrl, seed=DEMO_SEED, gnss=gnss, start=DEMO_START)
+        r = run_landing(sc, ctrl, seed=DEMO_SEED, gnss=gnss, start=start)
     except ImportError as exc:  # raw GNSS pipeline not importable: fall back, and say so
         print(f"raw GNSS pipeline unavailable ({exc}); using the GNSS error model")
         gnss = "model"
-        r = run_landing(sc, ctrl, seed=DEMO_SEED, gnss=gnss, start=DEMO_START)
+        r = run_landing(sc, ctrl, seed=DEMO_SEED, gnss=gnss, start=start)
     wall = time.perf_counter() - t0
     summary = {ctrl: summarize([r], wall)}
     summary[ctrl].update(scenario=sc.name, gnss=gnss, seed=DEMO_SEED)
@@ -59,8 +61,8 @@ def run(args) -> int:
     page = write_report(out, sc.name, {ctrl: [r]}, summary, notes, generator="coopland demo",
                         repeat=lambda res, k: "coopland demo" + (" --gnss model" if gnss == "model" else ""))
     gn = ", ".join(f"{k} {v}" for k, v in r.gnss_counts.items() if v)
-    print(f"scenario {sc.name}: start dx {DEMO_START.dx:+.0f} m, dy {DEMO_START.dy:+.0f} m, "
-          f"h {DEMO_START.h:.0f} m above the deck; controller {ctrl}; GNSS {gnss} ({gn} epochs)")
+    print(f"scenario {sc.name}: start dx {start.dx:+.0f} m, dy {start.dy:+.0f} m, "
+          f"h {start.h:.0f} m above the deck; controller {ctrl}; GNSS {gnss} ({gn} epochs)")
     at = landing_start(r)
     if at is not None:
         print(f"after the {WARMUP_S:g} s estimator warm-up (relative drift at the speed difference) the supervisor "

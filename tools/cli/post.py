@@ -132,6 +132,13 @@ def _summary(name: str, sols, n_epochs: int, written: int) -> None:
         print(f"  unsolved: {n} x {r}", file=sys.stderr)
 
 
+def spp_header_lines(opts) -> list[str]:
+    """The .pos header lines describing SppOptions (shared with ``coopland live``)."""
+    return [f"systems   : {opts.systems}", f"elev mask : {opts.elev_mask_deg:g} deg", f"iono      : {opts.iono}",
+            "tropo     : " + ("saastamoinen" if opts.tropo else "off"),
+            "smoothing : " + ("hatch (carrier-smoothed code)" if opts.smoothing else "off")]
+
+
 def _run_rtk(args, cfg, out: Outputs) -> int:
     from gnss.time import parse_time_hint
 
@@ -223,9 +230,7 @@ def _run_spp(args, cfg, out: Outputs) -> int:
         results = baseline_series(base_sols, sols)
         out_sols = [baseline_solution(b) for b in results]
     epochs = data.epochs
-    extra = [f"systems   : {opts.systems}", f"elev mask : {opts.elev_mask_deg:g} deg", f"iono      : {opts.iono}",
-             "tropo     : " + ("saastamoinen" if opts.tropo else "off"),
-             "smoothing : " + ("hatch (carrier-smoothed code)" if opts.smoothing else "off")]
+    extra = spp_header_lines(opts)
     if args.config:
         extra.append(f"config    : {args.config}")
     with open(out.tmp("-o"), "w") as f:
