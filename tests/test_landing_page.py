@@ -204,6 +204,21 @@ def test_runs_without_traces_are_in_the_tables_only(tmp_path, near_run):
     assert "(1 of 2 runs drawn)" in text
 
 
+def test_relative_only_trace_draws_a_page_without_world_maps(tmp_path, near_run):
+    """A RunResult whose trace holds the relative keys only (t, dx, dy, h_rel, mode, horizon,
+    solver_ms, rel_sigma: what a flight-log reader fills today) still draws the page: the world
+    map is left out, the estimate and GNSS quality are blank, nothing raises."""
+    from tools.sim.page_records import trace_of
+    from tools.sim.report import write_report
+    keep = ("t", "dx", "dy", "h_rel", "mode", "horizon", "solver_ms", "rel_sigma")
+    rel_only = dataclasses.replace(near_run, trace={k: near_run.trace[k] for k in keep})
+    t = trace_of(rel_only, "flight")
+    assert np.isnan(t.drone_enu).all() and np.isnan(t.est_rel).all() and set(t.gnss) == {""}
+    assert np.allclose(t.rel[:, 0], near_run.trace["dx"]) and t.t[0] == pytest.approx(0.0)
+    text = write_report(tmp_path, "flight", {"mpc": [rel_only]}, {"mpc": {"runs": 1, "landed": 1}}).read_text()
+    check_page(text, min_images=4)
+    assert "World frame, top-down" not in text
+
 CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
 _PROBE = """<script>document.addEventListener('DOMContentLoaded',function(){setTimeout(function(){
 var r=document.querySelector('.replay'),s=r.querySelector('input.scrub'),out=[];

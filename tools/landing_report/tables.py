@@ -61,7 +61,7 @@ def _rows(scene: Scene, single: bool, tol: float) -> list:
          lambda s, c: f"{_f(_get(s, 'solver_ms_p50'), 'ms')} / {_f(_get(s, 'solver_ms_p99'), 'ms')}"),
         ("controller step p50 / p99 (CPU time)",
          lambda s, c: f"{_f(_get(s, 'solver_cpu_ms_p50'), 'ms')} / {_f(_get(s, 'solver_cpu_ms_p99'), 'ms')}"),
-        ("real-time factor (wall clock / CPU time)",
+        ("real-time factor: simulated s per wall-clock s / per CPU s (&gt; 1: faster than real time)",
          lambda s, c: f"{_f(_get(s, 'realtime_factor'))}&times; / {_f(_get(s, 'cpu_realtime_factor'))}&times;"),
         ("descents paused / climb samples",
          lambda s, c: _of(_get(s, "paused_runs"), _get(s, "climb_samples"))),

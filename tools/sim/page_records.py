@@ -85,16 +85,22 @@ def trace_of(r, label: str = "", repeat: str = "") -> LandingTrace | None:
         pad = t.size - drone.shape[0]
         drone, plat = (np.vstack([a, np.full((pad, 3), np.nan)]) for a in (drone, plat))
         course, rel_vz = (np.concatenate([a, np.full(pad, np.nan)]) for a in (course, rel_vz))
-    mode = _hold(tc, np.asarray(tr["mode"]).astype(str), t, False, WARMUP_MODE)
+    def col(key, exact=False):  # a key this trace lacks (an older or foreign record): NaN throughout
+        v = np.asarray(tr[key], float) if key in tr and len(tr[key]) == tc.size else np.full(tc.size, np.nan)
+        return _hold(tc, v, t, exact, np.nan)
+
+    def text(key, fill):
+        v = np.asarray(tr[key]).astype(str) if key in tr and len(tr[key]) == tc.size else np.full(tc.size, fill)
+        return _hold(tc, v.astype(str), t, False, fill)
+
+    mode = text("mode", WARMUP_MODE)
     rel = drone - plat
-    ctrl_rel = np.column_stack([_hold(tc, np.asarray(tr[k], float), t, False, np.nan) for k in ("dx", "dy", "h_rel")])
+    ctrl_rel = np.column_stack([col(k) for k in ("dx", "dy", "h_rel")])
     no_track = ~np.isfinite(rel).all(axis=1)
     rel[no_track] = ctrl_rel[no_track]
-    est = np.column_stack([_hold(tc, np.asarray(tr[k], float), t, False, np.nan) for k in ("est_dx", "est_dy")])
-    sigma = _hold(tc, np.asarray(tr["rel_sigma"], float), t, False, np.nan)
-    horizon = _hold(tc, np.asarray(tr["horizon"], float), t, False, np.nan)
-    solver = _hold(tc, np.asarray(tr["solver_ms"], float), t, True, np.nan)
-    gnss = _hold(tc, np.asarray(tr["gnss"]).astype(str), t, False, "")
+    est = np.column_stack([col(k) for k in ("est_dx", "est_dy")])
+    sigma, horizon, solver = col("rel_sigma"), col("horizon"), col("solver_ms", exact=True)
+    gnss = text("gnss", "")
     cmd, names = None, ()
     for key, nm in (("cmd_drone", ("roll cmd (rad)", "pitch cmd (rad)", "yaw rate cmd (rad/s)", "vz cmd (m/s)")),
                     ("cmd_uav", ("accel cmd (m/s^2)", "flight-path cmd (rad)", "course cmd (rad)"))):
