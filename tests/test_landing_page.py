@@ -254,3 +254,17 @@ def test_controller_values_held_between_samples_keep_their_names():
         ["warmup", "warmup", "hold", "hold", "pause", "pause"]
     ms = _hold(t_ctrl, np.array([1.0, 2.0]), t, True, np.nan)
     assert np.isnan(ms[[0, 1, 3, 5]]).all() and ms[2] == 1.0 and ms[4] == 2.0
+
+
+def test_fixedwing_summary_rows_keep_each_requirement_under_its_quantity():
+    """The vertical-speed requirement line sits right under the touchdown vertical speed, the
+    fixed-wing's constraint and flight-path angle after it (not between the two)."""
+    import re
+    from tools.landing_report.tables import summary_table
+    from tools.sim.fixedwing.report import fw_scene
+    sec = LandingSection("mpc", {"runs": 2, "landed": 2, "touchdown_vz_ok": 2, "realtime_factor": None}, [], [])
+    rows = re.findall(r"<tr><th class='l'>(.*?)</th>", summary_table([sec], fw_scene("fixedwing-car")))
+    i = next(j for j, r in enumerate(rows) if r.startswith("touchdown vertical speed"))
+    assert rows[i + 1].startswith("&nbsp;&nbsp;meeting &ge;") and "constraint" in rows[i + 2]
+    assert rows[i + 3].startswith("touchdown flight-path angle")
+    assert "&times;" not in summary_table([sec], fw_scene("fixedwing-car")).split("real-time factor", 1)[1][:80]

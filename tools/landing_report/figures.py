@@ -346,16 +346,20 @@ def time_series(traces: list[LandingTrace], scene: Scene) -> bytes:
 
 
 def solver_figure(traces: list[LandingTrace], scene: Scene) -> bytes | None:
-    """The controller's horizon against time, and the distribution of its step times with p50
-    and p99 (None when no step time was recorded)."""
+    """The controller's horizon against time (where it varies; a fixed one is named in the
+    title), and the distribution of its step times with p50 and p99 (None when no step time
+    was recorded)."""
     ms = np.concatenate([t.solver_ms for t in traces])
     ms = ms[np.isfinite(ms)]
     if ms.size == 0:
         return None
-    have_n = any(np.isfinite(t.horizon).any() for t in traces)
+    hs = np.concatenate([t.horizon for t in traces])
+    hs = hs[np.isfinite(hs)]
+    fixed_n = hs.size > 0 and np.ptp(hs) == 0  # a fixed horizon: a flat line tells nothing, its value goes in the title
+    have_n = hs.size > 0 and not fixed_n
     if have_n:
         fig, (a1, a2) = plt.subplots(1, 2, figsize=(11, 3.8), gridspec_kw={"width_ratios": [1.5, 1]})
-    else:  # a controller without a horizon (the PD): the step times alone
+    else:  # no horizon (the PD) or a fixed one: the step times alone
         fig, a2 = plt.subplots(figsize=(6.5, 3.8))
     one = len(traces) == 1
     if have_n:
@@ -374,7 +378,7 @@ def solver_figure(traces: list[LandingTrace], scene: Scene) -> bytes | None:
         a2.axvline(v, color="k", ls=ls, lw=1, label=f"{name} {v:.1f} ms")
     a2.set_yscale("log")
     a2.set(xlabel="controller step (ms, wall clock; the last bin holds the slower ones)", ylabel="steps",
-           title=f"step times ({ms.size} steps)")
+           title=f"step times ({ms.size} steps" + (f", fixed horizon N = {hs[0]:g})" if fixed_n else ")"))
     a2.legend(fontsize=8)
     a2.grid(True, alpha=0.3)
     return _png(fig)

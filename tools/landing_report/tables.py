@@ -28,6 +28,11 @@ def _times(sec: LandingSection) -> np.ndarray:
     return np.array([o.touchdown_t for o in sec.outcomes if o.landed and o.touchdown_t is not None], float)
 
 
+def _times_of(v) -> str:
+    """A factor as "12.3×" (a dash when unknown)."""
+    return _f(v) if v is None else f"{_f(v)}&times;"
+
+
 def _time_cell(sec: LandingSection) -> str:
     t = _times(sec)
     if t.size == 0:
@@ -61,15 +66,15 @@ def _rows(scene: Scene, single: bool, tol: float) -> list:
          lambda s, c: f"{_f(_get(s, 'solver_ms_p50'), 'ms')} / {_f(_get(s, 'solver_ms_p99'), 'ms')}"),
         ("controller step p50 / p99 (CPU time)",
          lambda s, c: f"{_f(_get(s, 'solver_cpu_ms_p50'), 'ms')} / {_f(_get(s, 'solver_cpu_ms_p99'), 'ms')}"),
-        ("real-time factor: simulated s per wall-clock s / per CPU s (&gt; 1: faster than real time)",
-         lambda s, c: f"{_f(_get(s, 'realtime_factor'))}&times; / {_f(_get(s, 'cpu_realtime_factor'))}&times;"),
+        ("real-time factor (simulated s per wall-clock s / per CPU s)",
+         lambda s, c: f"{_times_of(_get(s, 'realtime_factor'))} / {_times_of(_get(s, 'cpu_realtime_factor'))}"),
         ("descents paused / climb samples",
          lambda s, c: _of(_get(s, "paused_runs"), _get(s, "climb_samples"))),
         ("GNSS epochs", lambda s, c: ", ".join(f"{escape(str(k))} {v}" for k, v in (_get(s, "gnss_epochs") or {}).items()
                                                if v) or "&ndash;"),
     ]
     if scene.kind == "fixedwing-car":
-        rows[9:9] = [(f"&nbsp;&nbsp;touchdown constraint w &ge; v0&middot;&gamma;_td met",
+        rows[10:10] = [(f"&nbsp;&nbsp;touchdown constraint w &ge; v0&middot;&gamma;_td met",
                       lambda s, c: _of(_get(s, "touchdown_constraint_met"), _get(s, "landed"))),
                      (f"touchdown flight-path angle{lo}", lambda s, c: _f(_get(s, "touchdown_gamma_min_deg"), "deg"))]
         rows += [("crashes (roof contact outside the landing area)", lambda s, c: _f(_get(s, "crashes"))),
