@@ -224,6 +224,10 @@ _PROBE = """<script>document.addEventListener('DOMContentLoaded',function(){setT
 var r=document.querySelector('.replay'),s=r.querySelector('input.scrub'),out=[];
 for(var v of [0, Math.floor(s.max/2), +s.max]){s.value=v;s.dispatchEvent(new Event('input'));
 out.push(r.querySelector('.r-time').textContent+'|'+r.querySelector('.trail-drone').getAttribute('points').split(' ').length);}
+var z=r.querySelector('input.zoom');z.checked=true;z.dispatchEvent(new Event('change'));
+var vis=function(c){return getComputedStyle(r.querySelector('.'+c)).display!=='none'?c:'';};
+out.push(['axes-full','axes-zoom','deck-full','deck-zoom'].map(vis).filter(String).join(',')+'|'+
+  Array.from(r.querySelectorAll('.axes-zoom text')).map(function(e){return e.textContent;}).join(' '));
 var p=document.createElement('pre');p.id='probe';p.textContent=out.join('\\n');document.body.appendChild(p);},0);});</script>"""
 
 
@@ -243,6 +247,9 @@ def test_replay_script_scrubs_in_a_real_browser(tmp_path, near_run):
     assert lines[0].startswith("t = -2.0 s (warm-up)") and lines[0].endswith("|1")
     n = int(lines[2].split("|")[1])
     assert "mode: touchdown" in lines[2] and 1 < int(lines[1].split("|")[1]) < n
+    shown, ticks = lines[3].split("|")
+    assert shown == "axes-zoom,deck-zoom"           # the close-up shows its own axes, to its own scale
+    assert {"-2", "2", "0"} <= set(ticks.split()) and "-5" not in ticks.split()
 
 
 def test_controller_values_held_between_samples_keep_their_names():

@@ -33,8 +33,9 @@ function coopReplay(root){
     q('trail-rel').setAttribute('points',pts(rel,i));
     q('trail-side').setAttribute('points',pts(d.side,i));
     q('full-rel').setAttribute('points',pts(rel,n-1));
-    q('deck-full').style.display=zoom&&zoom.checked?'none':'';
-    q('deck-zoom').style.display=zoom&&zoom.checked?'':'none';
+    var zm=zoom&&zoom.checked;  // the close-up: its own deck outline and its own axes
+    q('deck-full').style.display=zm?'none':''; q('axes-full').style.display=zm?'none':'';
+    q('deck-zoom').style.display=zm?'':'none'; q('axes-zoom').style.display=zm?'':'none';
     put(q('m-drone'),d.world_drone,i);put(q('m-rel'),rel,i);put(q('m-side'),d.side,i);
     q('m-plat').setAttribute('transform','translate('+d.world_plat[2*i]+','+d.world_plat[2*i+1]+') rotate('+d.plat_rot[i]+')');
     var m=d.mode[i]; q('m-drone').setAttribute('fill',d.colours[m]||'#17becf');
@@ -198,7 +199,8 @@ def replay_html(tr: LandingTrace, scene: Scene, key: str, group: str = "", hidde
              + "<polyline class='trail-drone' fill='none' stroke='#1f77b4' stroke-width='1.6'/>"
              + "<path class='m-plat' d='M -9 -4 L 5 -4 L 10 0 L 5 4 L -9 4 Z' fill='#555' fill-opacity='0.8'/>"
              + "<circle class='m-drone' r='4.5' stroke='#000' stroke-width='0.8'/></g>")
-    g.append(mr.axes(f"dx (m)", f"dy (m)"))
+    g.append(f"<g class='axes-full'>{mr.axes('dx (m)', 'dy (m)')}</g>"
+             f"<g class='axes-zoom' style='display:none'>{mz.axes('dx (m)', 'dy (m)')}</g>")
     g.append(f"<text x='{PANELS['rel'][0]}' y='20' font-size='12' font-weight='bold'>{drone_name} relative to the "
              f"{deck} centre, top-down</text>")
     g.append(f"<g clip-path='url(#{key}-rel)'><g class='deck-full'>"
