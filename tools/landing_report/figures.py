@@ -320,9 +320,10 @@ def time_series(traces: list[LandingTrace], scene: Scene) -> bytes:
         if one and traces[0].t[0] < 0 and traces[0].t[-1] >= 0:  # the warm-up drift, in numbers
             tr = traces[0]
             v0, v1 = tr.rel[0, j], tr.rel[int(np.searchsorted(tr.t, 0.0)), j]
-            ax.text(0.01, 0.06 if j < 2 and v1 < np.nanmean(tr.rel[:, j]) else 0.94, f"warm-up: {v0:+.2f} → {v1:+.2f} m",
-                    transform=ax.transAxes, fontsize=8, va="bottom" if j < 2 and v1 < np.nanmean(tr.rel[:, j]) else "top",
-                    bbox={"facecolor": "white", "alpha": 0.8, "lw": 0})
+            lo, hi = np.nanmin(tr.rel[:, j]), np.nanmax(tr.rel[:, j])
+            low = 0.5 * (v0 + v1) < 0.5 * (lo + hi)  # the warm-up runs low: its label at the top, off the line
+            ax.text(0.01, 0.94 if low else 0.06, f"warm-up: {v0:+.2f} → {v1:+.2f} m", transform=ax.transAxes,
+                    fontsize=8, va="top" if low else "bottom", bbox={"facecolor": "white", "alpha": 0.8, "lw": 0})
         ax.set_ylabel(labels[j], fontsize=9)
         ax.grid(True, alpha=0.3)
     axs[0].legend(fontsize=8, loc="lower center", bbox_to_anchor=(0.5, 1.0), ncol=5, frameon=False)
@@ -339,7 +340,8 @@ def time_series(traces: list[LandingTrace], scene: Scene) -> bytes:
         ax.set_yticks([])
         ax.set_ylabel("mode", fontsize=9)
     axs[-1].set_xlabel("time since the landing start (s)")
-    axs[0].set_xlim(min(t.t[0] for t in traces), max(t.t[-1] for t in traces))
+    t_lo, t_hi = min(t.t[0] for t in traces), max(t.t[-1] for t in traces)
+    axs[0].set_xlim(t_lo, t_hi + 0.015 * (t_hi - t_lo))  # the touchdown line clear of the frame
     fig.suptitle("Relative position vs time" + (f": {traces[0].label}" if one else f" ({len(traces)} runs)"), y=1.0)
     fig.tight_layout()
     return _png(fig)
