@@ -332,7 +332,7 @@ def time_series(traces: list[LandingTrace], scene: Scene) -> bytes:
         ax = axs[3]
         cut = np.flatnonzero(tr.mode[1:] != tr.mode[:-1]) + 1
         for a, b in zip(np.r_[0, cut], np.r_[cut, len(tr.t)]):
-            t1 = tr.t[min(b, len(tr.t) - 1)]
+            t1 = tr.t[b] if b < len(tr.t) else tr.t[-1] + 0.015 * (tr.t[-1] - tr.t[0])  # the last: to the frame
             ax.axvspan(tr.t[a], t1, color=mode_colour(str(tr.mode[a])), lw=0)
             if t1 - tr.t[a] > 0.06 * (tr.t[-1] - tr.t[0]):
                 ax.text(0.5 * (tr.t[a] + t1), 0.5, "warm-up" if tr.mode[a] == WARMUP_MODE else str(tr.mode[a]),
