@@ -16,13 +16,12 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from control.mpc.safety import SafetyZone
-from control.quadboat.controller import QuadBoatState
 from control.quadboat.model import boat_accel
-from control.quadboat.supervisor import (BoatCommand, DroneCommand, Supervisor, SupervisorConfig,
-                                         SupervisorInput)
+from control.quadboat.supervisor import BoatCommand, DroneCommand, Supervisor, SupervisorConfig
 from control.supervision import Mode
 from estimation import CooperativeEKF, EkfConfig, HeaveEstimator, VehicleInit
 
+from tools.onboard import supervisor_input
 from tools.sim.blas import single_blas_thread
 from tools.sim.controllers import EVAL_ZONE, make_controller
 from tools.sim.gnss_model import ErrorModelGnss
@@ -123,13 +122,6 @@ def _zone_bound(zone: SafetyZone, dx: float, dy: float) -> float:
     """zone.h_min for one point (m above the deck), without numpy's per-call cost (50 Hz)."""
     r = max(abs(dx), abs(dy)) if zone.shape == "square" else math.hypot(dx, dy)
     return zone.hs * min(1.0, (r - zone.dl) / (zone.ds - zone.dl))
-
-
-def _max_eig2(cov: np.ndarray) -> float:
-    """Largest eigenvalue of the symmetric 2x2 block cov[0:2, 0:2] (m^2), in closed form:
-    the same value as np.linalg.eigvalsh to round-off, without a LAPACK call per 10 Hz step."""
-    (a, b), (_, d) = cov[0:2, 0:2].tolist()
-    return 0.5 * (a + d) + math.hypot(0.5 * (a - d), b)
 
 
 def _heave_prediction(model, tk: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -282,22 +274,15 @@ def _run_landing(sc: Scenario, controller: str, seed: int, gnss: str, start: Sta
         # ---- drone side: supervisor + controller at 10 Hz
         if i % n_ctrl == 0 and t >= WARMUP_S - 1e-9 and td is None:
             out = ekf.output()
-            rel, dr, bo = out.relative, out.drone, out.boat
+            rel = out.relative
             heave = heave_rate = None
-            h_mean = float(rel.pos[2])
             if heave_model is not None and t - heave_rx_t < 5.0:
                 heave, heave_rate = _heave_prediction(heave_model, t + k_stage)
-                h_mean += float(heave[0])
-            vb = bo.vel
-            x_h = np.array([rel.pos[0], rel.pos[1], dr.vel[0], dr.vel[1], dr.euler[0], dr.euler[1],
-                            gyro[0], gyro[1], math.hypot(vb[0], vb[1]),
-                            math.atan2(vb[1], vb[0]) - ctrl.setup.psi0])
-            state = QuadBoatState(x_h, h_mean, float(dr.vel[2]), float(dr.euler[2]))
             # the quality the supervisor judges is that of the relative position the controller
             # uses: the filter's (fed by fixed baselines only), not the float solution's own sigma
-            rel_sigma = math.sqrt(max(_max_eig2(rel.cov), 0.0))
-            inp = SupervisorInput(t, state, out.t, bool(out.other_reliable), rel_sigma, heave, heave_rate,
-                                  other_age_s=t - last_boat_rx, gnss_quality=quality)
+            inp = supervisor_input(t, out, gyro, ctrl.setup.psi0, t - last_boat_rx, heave, heave_rate,
+                                   gnss_quality=quality)
+            rel_sigma = inp.rel_sigma_m
             if node is not None:
                 inp = ctrl.before_step(t, inp, out)
             res = sup.step(inp)
