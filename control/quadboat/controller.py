@@ -74,7 +74,11 @@ class LandingStep:
 
 @dataclass
 class QuadBoatSetup:
-    """Design choices of the quadcopter/boat controller (defaults from B.2 / Table 6.2)."""
+    """Design choices of the quadcopter/boat controller (defaults from B.2 / Table 6.2).
+
+    boat_commanded: False for a platform that cannot be commanded (it sails on its own): the
+    horizontal plan then holds the platform's inputs at the trim (speed v_ref, course psi0),
+    i.e. the platform is predicted to keep its speed and course instead of being planned for."""
 
     N: int = 50
     dt: float = 0.1
@@ -92,6 +96,7 @@ class QuadBoatSetup:
     attitude_correction: bool = True
     yaw_gain: float = 1.0
     settings: SolverSettings = field(default_factory=SolverSettings)
+    boat_commanded: bool = True
 
 
 def quadboat_horizontal_config(s: QuadBoatSetup) -> HorizontalConfig:
@@ -109,6 +114,8 @@ def quadboat_horizontal_config(s: QuadBoatSetup) -> HorizontalConfig:
     g_ub = np.array([vm, vm, a, a, s.boat_speed_max])
     u_lb = np.array([-a, -a, 0.0, -s.course_cmd_limit])
     u_ub = np.array([a, a, s.boat_speed_max, s.course_cmd_limit])
+    if not s.boat_commanded:
+        u_lb[2:4] = u_ub[2:4] = (s.v_ref, 0.0)  # predicted: the trim inputs (the stage IPM takes lb = ub)
     # Typical magnitudes for OSQP's variable scaling: relative positions of
     # tens of m, speeds of m/s, attitudes at their 0.25 rad limit, attitude
     # rates of ~2 rad/s (w ~ 10 rad/s natural frequency), boat course 0.5 rad.

@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 import sys
 
-from tools.cli import (convert as cmd_convert, demo as cmd_demo, info as cmd_info, post as cmd_post,
+from tools.cli import (convert as cmd_convert, demo as cmd_demo, fly as cmd_fly, info as cmd_info, post as cmd_post,
                        report as cmd_report, sim as cmd_sim)
 
 
@@ -15,7 +15,7 @@ def build_parser() -> argparse.ArgumentParser:
         description="GNSS relative positioning and cooperative landing on moving platforms.")
     sub = p.add_subparsers(dest="command", metavar="COMMAND")
     sub.required = True
-    for mod in (cmd_demo, cmd_sim, cmd_info, cmd_convert, cmd_post, cmd_report):
+    for mod in (cmd_demo, cmd_sim, cmd_fly, cmd_info, cmd_convert, cmd_post, cmd_report):
         mod.register(sub)
     return p
 

@@ -44,6 +44,12 @@ def make_controller(name: str, sc: Scenario):
     """(controller, horizon_of(step) -> samples) for a controller name."""
     setup = QuadBoatSetup(N=MPC_HORIZON, dt=sc.ctrl_dt, v_ref=sc.v_ref, zone=PLAN_ZONE,
                           offset_free=OFFSET_FREE, settings=SETTINGS)
+    return landing_controller(name, setup)
+
+
+def landing_controller(name: str, setup: QuadBoatSetup):
+    """(controller, horizon_of(step) -> samples) for a controller name on a given setup (the
+    simulator's: make_controller; the flight runtime's: tools.fly), with the planned touchdown rate."""
     if name == "mpc":
         c = QuadBoatLandingController(setup)
         c.vertical.cfg.td_rate = TOUCHDOWN_RATE_PLAN
