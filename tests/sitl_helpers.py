@@ -127,6 +127,7 @@ class Watch:
     touchdown: Touchdown | None = None
     min_height: float = math.inf
     armed_watch: bool = False  # touchdown detection on (set once the copter has flown)
+    ship_boot_s: float = math.nan
     descents_while_stale: list = field(default_factory=list)
     _prev: tuple | None = None
 
@@ -147,9 +148,10 @@ class Watch:
 
     def rel_truth(self, truth) -> tuple[float, float, float]:
         """(north, east, up) of the drone's truth minus the ship's reported position, the ship
-        carried to now by its velocity."""
+        carried to now by its velocity (ship and vehicle stamp their messages with the same
+        simulated clock: the ship's own time_boot_ms is used, not an alignment)."""
         s = self.ship()
-        dt = self.boot_s() - s.t
+        dt = self.boot_s() - self.ship_boot_s
         slat = s.lat + math.degrees(s.vn * dt / R_EARTH)
         slon = s.lon + math.degrees(s.ve * dt / (R_EARTH * math.cos(math.radians(s.lat))))
         n = math.radians(truth[1] - slat) * R_EARTH
@@ -157,6 +159,8 @@ class Watch:
         return n, e, truth[3] - (self.rest_alt if self.rest_alt is not None else s.alt)
 
     def on_message(self, m, mono) -> None:
+        if m.get_type() == "GLOBAL_POSITION_INT" and m.get_srcSystem() == SHIP:
+            self.ship_boot_s = m.time_boot_ms * 1e-3
         if m.get_type() != "SIM_STATE" or self.ship() is None or self.rest_alt is None:
             return
         truth = [0.0, m.lat_int * 1e-7, m.lon_int * 1e-7, m.alt, m.vn, m.ve, m.vd]

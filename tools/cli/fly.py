@@ -51,7 +51,7 @@ def run(a) -> int:
         opts = FlyOptions(controller=a.controller, max_time_s=a.max_time, guid_timeout_s=a.guid_timeout,
                           drag=a.drag, cut_height_m=a.cut_height,
                           psi0=None if a.psi0 is None else math.radians(a.psi0),
-                          estimator=EstimatorConfig(landed_height_m=landed_height or 0.0))
+                          estimator=EstimatorConfig(landed_height_m=landed_height or 0.0, nav_latency_s=a.nav_latency))
         mapping = ArduCopterMapping() if ses.profile.name == "arducopter" else Px4Mapping()
         vehicle = MavlinkVehicle(link, tel, ses.sysid, ses.profile, mapping, platform, dt=1.0 / opts.ctrl_hz)
         rt = FlightRuntime(link, tel, clock, vehicle, platform, opts, log, printer=say,
@@ -109,6 +109,9 @@ def register(subparsers) -> None:
     p.add_argument("--drag", type=float, metavar="K",
                    help="vehicle's horizontal drag k_d (1/s) in the controller's model (default: the M100's 0.1; "
                         "ArduCopter SITL: 0.33; the flight report prints the value each flight fits)")
+    p.add_argument("--nav-latency", type=float, default=0.0, metavar="S",
+                   help="how much the autopilot's reported position lags its time stamp (default %(default)s; "
+                        "ArduCopter SITL: 0.03)")
     p.add_argument("--cut-height", type=float, default=0.2, metavar="M",
                    help="height above the deck where the controller hands the last of the descent to the "
                         "autopilot at the touchdown rate (default %(default)s)")

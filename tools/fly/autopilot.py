@@ -19,7 +19,7 @@ PX4 = mavlink.MAV_AUTOPILOT_PX4
 class AutopilotProfile:
     name: str
     guided_mode: str   # the mode the landing is flown in
-    hold_mode: str     # where control is handed back when coopland gives up (position hold)
+    hold_mode: str     # where coopland leaves the vehicle when it gives up: a hold that needs no pilot input
     land_mode: str
 
     def mode_name(self, custom_mode: int | None, base_mode: int = 0) -> str:
@@ -44,8 +44,10 @@ class AutopilotProfile:
         return (mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, by_name[name], 0)
 
 
-ARDUCOPTER_PROFILE = AutopilotProfile("arducopter", "GUIDED", "LOITER", "LAND")
-PX4_PROFILE = AutopilotProfile("px4", "OFFBOARD", "POSCTL", "LAND")
+# BRAKE, not LOITER: LOITER follows the throttle stick, and with none (SITL without RC input, a
+# pilot not holding the sticks) it descended and hit the ground at 2.4 m/s, 5.8 m off the ship
+ARDUCOPTER_PROFILE = AutopilotProfile("arducopter", "GUIDED", "BRAKE", "LAND")
+PX4_PROFILE = AutopilotProfile("px4", "OFFBOARD", "LOITER", "LAND")
 
 
 def profile_for(autopilot: int | None) -> AutopilotProfile:

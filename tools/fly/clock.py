@@ -4,8 +4,8 @@ Two clocks, one interface (``now()`` in runtime seconds, ``wall(dt)`` for how ma
 runtime interval lasts, ``observe(t_src, mono)`` fed with the vehicle's own time stamps):
 
 * ``WallClock``: ``time.monotonic()``. For real flights: the autopilot runs in real time.
-* ``AutopilotClock``: the vehicle's ``time_boot_ms``, extrapolated between its messages at the
-  measured autopilot/wall rate. For SITL with ``--speedup`` > 1 every ArduPilot timeout
+* ``AutopilotClock``: the vehicle's ``time_boot_ms`` (ATTITUDE, 50 Hz), extrapolated between its
+  messages at the measured autopilot/wall rate. For SITL with ``--speedup`` > 1 every ArduPilot timeout
   (GUID_TIMEOUT, the land detector, FOLLOW's) runs in simulated seconds, and the achieved
   speedup is below the requested one and varies with the machine's load, so the 10 Hz loop must
   run on the autopilot's time, not the host's. Through a link outage it keeps running at the
@@ -49,20 +49,22 @@ class WallClock:
 
 
 class AutopilotClock:
-    """Runtime time = the autopilot's time (s), t = rate * mono + offset, where rate is the
-    autopilot/wall ratio over the last ``window_s`` wall seconds and offset puts the
-    least-delayed message of that window exactly on its own time stamp. ``now()`` never runs
-    backwards."""
+    """Runtime time = the autopilot's time (s): t = t_a + rate * (mono - m_a), anchored on the
+    least-delayed of the last second's messages (t_a their time stamp, m_a their receipt),
+    with rate the median of the autopilot/wall slopes between messages ~2 s apart over the
+    last ``window_s``: a burst of messages that queued up while this process was descheduled
+    arrives with compressed receipt times and moves a few slopes, not the median. ``now()``
+    never runs backwards."""
 
     name = "autopilot"
     RATE_MIN, RATE_MAX = 0.02, 100.0
 
-    def __init__(self, window_s: float = 2.0, refit_s: float = 0.05):
-        self.window_s, self.refit_s = float(window_s), float(refit_s)
-        self._obs: deque = deque()
+    def __init__(self, window_s: float = 10.0, sample_s: float = 0.1, span_s: float = 2.0):
+        self.window_s, self.sample_s, self.span_s = float(window_s), float(sample_s), float(span_s)
+        self._pts: deque = deque()   # (t_src, mono), one per sample_s
+        self._recent: deque = deque()  # every observation of the last second
         self._rate = 1.0
-        self._offset: float | None = None
-        self._fit_mono = -math.inf
+        self._anchor: tuple | None = None
         self._last_now = -math.inf
         self.resets = 0
 
@@ -71,34 +73,48 @@ class AutopilotClock:
         return self._rate
 
     def ready(self) -> bool:
-        return self._offset is not None
+        return self._anchor is not None
 
     def observe(self, t_src: float, mono: float) -> None:
         if not (math.isfinite(t_src) and math.isfinite(mono)):
             return
-        if self._obs and t_src < self._obs[-1][0] - 1.0:
-            self._obs.clear()  # the autopilot restarted: its time began again
+        if self._recent and t_src < self._recent[-1][0] - 1.0:
+            self._pts.clear()  # the autopilot restarted: its time began again
+            self._recent.clear()
             self._last_now = -math.inf
             self.resets += 1
-        self._obs.append((t_src, mono))
-        while self._obs and self._obs[0][1] < mono - self.window_s:
-            self._obs.popleft()
-        if self._offset is None or mono - self._fit_mono >= self.refit_s:
-            self._fit(mono)
-
-    def _fit(self, mono: float) -> None:
-        t0, m0 = self._obs[0]
-        t1, m1 = self._obs[-1]
-        if m1 - m0 > 0.25 and t1 > t0:
-            self._rate = min(max((t1 - t0) / (m1 - m0), self.RATE_MIN), self.RATE_MAX)
+        self._recent.append((t_src, mono))
+        while self._recent[0][1] < mono - 1.0:
+            self._recent.popleft()
+        refit = self._anchor is None or self._anchor[1] < mono - 1.0
+        if not self._pts or mono - self._pts[-1][1] >= self.sample_s:
+            self._pts.append((t_src, mono))
+            while self._pts[0][1] < mono - self.window_s:
+                self._pts.popleft()
+            self._fit_rate()
+            refit = True
         r = self._rate
-        self._offset = max(t - r * m for t, m in self._obs)
-        self._fit_mono = mono
+        if refit:
+            self._anchor = max(self._recent, key=lambda x: x[0] - r * x[1])
+        elif t_src - r * mono >= self._anchor[0] - r * self._anchor[1]:
+            self._anchor = (t_src, mono)
+
+    def _fit_rate(self) -> None:
+        pts = self._pts
+        k = max(1, int(round(self.span_s / self.sample_s)))
+        if len(pts) <= k:
+            return
+        slopes = [(pts[i + k][0] - pts[i][0]) / (pts[i + k][1] - pts[i][1]) for i in range(len(pts) - k)
+                  if pts[i + k][1] - pts[i][1] > 0.5 * self.span_s]
+        if slopes:
+            slopes.sort()
+            self._rate = min(max(slopes[len(slopes) // 2], self.RATE_MIN), self.RATE_MAX)
 
     def now(self) -> float:
-        if self._offset is None:
+        if self._anchor is None:
             raise RuntimeError("AutopilotClock: no time stamp from the autopilot yet")
-        t = self._rate * time.monotonic() + self._offset
+        t_a, m_a = self._anchor
+        t = t_a + self._rate * (time.monotonic() - m_a)
         if t < self._last_now:
             t = self._last_now
         self._last_now = t

@@ -27,19 +27,25 @@ from tools.fly.frames import LocalFrame, euler_frd_to_flu, frd_to_flu, ned_to_en
 class EstimatorConfig:
     """Sigmas of the drone's own aiding: position (m) and velocity (m/s) of the autopilot's
     solution, heading (rad); fix_hz: rate they are fused at; landed_height_m: the drone's
-    reported altitude minus the deck's when it stands on the deck."""
+    reported altitude minus the deck's when it stands on the deck; nav_latency_s: how much the
+    autopilot's reported position lags its own time stamp (s; ArduCopter 4.7 SITL: 0.03 —
+    riding its ship at 3 m/s, GLOBAL_POSITION_INT sat 9.5 cm behind the ship's report of the same
+    instant while the simulator's truth sat on it)."""
 
     pos_sigma_m: float = 0.1
     vel_sigma_mps: float = 0.1
     heading_sigma_rad: float = 0.03
     fix_hz: float = 10.0
     landed_height_m: float = 0.0
+    nav_latency_s: float = 0.0
 
     def __post_init__(self):
         for n in ("pos_sigma_m", "vel_sigma_mps", "heading_sigma_rad", "fix_hz"):
             v = getattr(self, n)
             if not (math.isfinite(v) and v > 0):
                 raise ValueError(f"EstimatorConfig.{n} must be finite and > 0, got {v!r}")
+        if not (math.isfinite(self.nav_latency_s) and 0.0 <= self.nav_latency_s <= 1.0):
+            raise ValueError(f"navigation latency {self.nav_latency_s!r} s outside [0, 1] s")
         if not (math.isfinite(self.landed_height_m) and abs(self.landed_height_m) < 5.0):
             raise ValueError(f"landed height {self.landed_height_m!r} m is not plausible (|h| < 5 m)")
 
@@ -83,6 +89,22 @@ class FlightEstimator:
                            np.concatenate([sd, [0.1] * 3, [0.05] * 3, [0.01] * 3]) ** 2)
         self.ekf = CooperativeEKF(t - 0.02, drone, boat, EkfConfig(own="drone"))
 
+    @staticmethod
+    def warm_up() -> None:
+        """Run the filter's compiled kernels once on made-up data (a first run in a new
+        environment compiles them: seconds that must not fall inside the landing loop)."""
+        cov = np.full(15, 0.1)
+        init = VehicleInit(np.zeros(3), np.zeros(3), np.array([1.0, 0, 0, 0]), cov)
+        ekf = CooperativeEKF(0.0, init, init, EkfConfig(own="drone"))
+        c3, c6 = np.eye(3) * 0.01, np.eye(6) * 0.01
+        for k in (1, 2, 3):
+            t = 0.02 * k
+            ekf.step(t, imu_drone=ImuSample.trusted(t, np.array([0.0, 0.0, 9.81]), np.zeros(3)),
+                     measurements=[GnssFix.trusted(t - 0.03, "drone", np.zeros(3), c3, np.zeros(3), c3),
+                                   SharedState(t - 0.01, "boat", np.zeros(3), np.zeros(3), c6),
+                                   HeadingFix(t, "drone", 0.0, 0.01)])
+        ekf.output()
+
     def _drone_measurements(self, samples) -> tuple[list, ImuSample | None]:
         meas, imus = [], []
         for kind, s in samples:
@@ -92,7 +114,8 @@ class FlightEstimator:
                 self.last_vehicle_t = max(self.last_vehicle_t, s.t)
                 if s.t - self._last_fix_t >= 1.0 / self.cfg.fix_hz - 1e-3:
                     p, v = self.drone_enu(s)
-                    meas.append(GnssFix.trusted(s.t, "drone", p, self._pos_cov, v, self._vel_cov))
+                    meas.append(GnssFix.trusted(s.t - self.cfg.nav_latency_s, "drone", p, self._pos_cov, v,
+                                                self._vel_cov))
                     self._last_fix_t = s.t
             elif kind == "attitude":
                 if s.t - self._last_hdg_t >= 1.0 / self.cfg.fix_hz - 1e-3:

@@ -65,7 +65,7 @@ def parse_platform(spec: str) -> PlatformSpec:
         except ImportError:
             raise ValueError("--platform live:...: needs coopland live (tools.live), which this installation "
                              f"does not have; use {forms}") from None
-        raise ValueError("--platform live:...: the live moving-baseline source is not wired into coopland fly yet "
+        raise ValueError("--platform live:...: coopland live's moving-baseline source is not wired into coopland fly yet "
                          f"(the PlatformSource interface is ready for it); use {forms}")
     if kind != "mavlink":
         raise ValueError(f"--platform {spec!r}: unknown source {kind!r}; expected {forms}")

@@ -16,11 +16,15 @@ Failsafes, checked every controller sample:
 * the autopilot left its guided mode or disarmed: stop commanding at once, log, exit
   (tools.fly.vehicle: never fight the pilot);
 * vehicle telemetry older than ``vehicle_stale_s``: abort (climb to the safe altitude) — the
-  supervisor then holds and retries once the estimate is healthy again;
+  supervisor then holds and retries once the estimate is healthy again; while the vehicle's
+  telemetry is that old, or the platform's older than the supervisor's replay can bridge
+  (max_other_age_s + replay_max samples), no descent is commanded at all, not even the hold's
+  way down to its safe altitude;
 * platform data older than the supervisor's limit, an unreliable platform estimate, a relative
   position too uncertain: the supervisor's own rules (replay, pause, abort, retry);
-* the supervisor gave up (FAILED) or the flight ran out of time: control is handed back in the
-  autopilot's position-hold mode.
+* the supervisor gave up (FAILED), the flight ran out of time, the user interrupted or the
+  runtime itself failed: the autopilot is left in a hold that needs no pilot input (ArduCopter
+  BRAKE, PX4 LOITER) for the pilot to take over.
 
 Touchdown: at the supervisor's motor cut-off the last attitude is held and the touchdown rate
 commanded (tools.fly.vehicle); once the autopilot reports ON_GROUND it is disarmed, and if the
@@ -237,6 +241,11 @@ class FlightRuntime:
         self.ctrl.vertical.cfg.h_cut = o.cut_height_m
         scfg = o.supervisor or SupervisorConfig(climb_rate=min(3.0, 0.9 * vz_max))
         self.warm_up()
+        # the link was not read while the kernels ran: let the queued messages pass and the
+        # clock see a clean stretch of time stamps again before engaging
+        t_end = time.monotonic() + 1.0
+        while time.monotonic() < t_end:
+            self.link.poll(0.02)
         self.sup = Supervisor(self.ctrl, self.vehicle, scfg)
         self.est = FlightEstimator(self.frame, o.estimator)
         self.meta.update(format=FORMAT, version=VERSION, controller=o.controller, clock=self.clock.name,
@@ -255,6 +264,7 @@ class FlightRuntime:
         x[0], x[8] = -15.0, self.v_ref
         self.ctrl.step(QuadBoatState(x, 10.0, 0.0, self.psi0))
         reset_controller(self.ctrl)
+        FlightEstimator.warm_up()
 
     def _event(self, t: float, what: str, **kw) -> None:
         self.log.write("event", t=t, what=what, **kw)
@@ -301,7 +311,9 @@ class FlightRuntime:
             while True:
                 now = self.clock.now()
                 if now < t_next:
+                    w = time.perf_counter()
                     self.link.poll(min(self.clock.wall(t_next - now), 0.02))
+                    self._slow(now, "reading the link", w)
                     continue
                 missed = int((now - t_next) // self.est_dt)
                 if missed:
@@ -313,10 +325,15 @@ class FlightRuntime:
                 k += 1
                 t = t_next
                 t_next += self.est_dt
+                w = time.perf_counter()
+                self.link.poll(0.0)  # what arrived while the last steps ran
                 self.est.step(t, self.tel.take("vehicle"), self.platform.poll())
+                self._slow(t, "estimator step", w)
                 if k % self.n_ctrl:
                     continue
+                w = time.perf_counter()
                 done = self._control_step(t, now, t_next - self.est_dt + self.dt, out)
+                self._slow(t, "controller step", w)
                 if done is not None:
                     out.result, out.reason = done
                     break
@@ -326,8 +343,21 @@ class FlightRuntime:
         except KeyboardInterrupt:
             out.result, out.reason = "interrupted", "interrupted by the user"
             self._hand_back(self.clock.now(), "interrupted by the user")
+        except Exception as exc:  # a bug must not leave the vehicle in GUIDED on its last setpoint
+            self._hand_back(self.clock.now(), f"internal error: {type(exc).__name__}: {exc}")
+            out.result, out.reason = "failed", f"internal error: {type(exc).__name__}: {exc}"
+            self._finish(out)
+            raise
         self._finish(out)
         return out
+
+    def _slow(self, t: float, what: str, w0: float, limit_s: float = 0.1) -> None:
+        """Log a part of the loop that held it for more than limit_s wall seconds (a stall:
+        the machine, a first-time compilation, a blocking call)."""
+        dw = time.perf_counter() - w0
+        if dw > limit_s:
+            self.counts["stalls"] += 1
+            self.log.write("event", t=t, what="stall", reason=f"{what} took {1e3 * dw:.0f} ms wall")
 
     def _hand_back(self, t: float, why: str) -> None:
         """Give control back in the autopilot's position-hold mode (unless it already left guided)."""
@@ -359,6 +389,10 @@ class FlightRuntime:
         if age_v > o.vehicle_stale_s and sup.mode in FLYING and self._inp is not None:
             self.counts["stale_vehicle_aborts"] += 1
             sup.abort(t, f"vehicle telemetry {age_v:.2f} s old (max {o.vehicle_stale_s:g} s)", self._inp)
+        age_p = t - self.est.last_platform_t
+        bridge = sup.cfg.max_other_age_s + sup.cfg.replay_max * self.dt  # what the supervisor's replay covers
+        v.hold_descent = (f"vehicle telemetry {age_v:.2f} s old" if age_v > o.vehicle_stale_s else
+                          f"platform data {age_p:.2f} s old" if age_p > bridge else None)
         ekf_out = self.est.ekf.output()
         vb = ekf_out.boat.vel
         if not self.frame_fixed and math.hypot(vb[0], vb[1]) >= 0.5:

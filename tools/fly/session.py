@@ -31,7 +31,7 @@ def open_session(url: str, clock, platform_sysid: int | None = None, vehicle_sys
         vehicle_sysid, autopilot = find_vehicle(link, platform_sysid, timeout_s)
     else:
         autopilot = None
-    tel = Telemetry(vehicle=vehicle_sysid, platform=platform_sysid)
+    tel = Telemetry(vehicle=vehicle_sysid, platform=platform_sysid, vehicle_clock=clock.name == "autopilot")
 
     def handle(m, mono):
         if m.get_srcSystem() == vehicle_sysid and hasattr(m, "time_boot_ms") and m.get_type() == "ATTITUDE":

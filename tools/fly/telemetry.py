@@ -121,6 +121,7 @@ class Telemetry:
     status: dict = field(default_factory=dict)
     texts: deque = field(default_factory=lambda: deque(maxlen=50))
     last_refusal: str = ""
+    vehicle_clock: bool = False  # the runtime clock is the vehicle's time_boot_ms (AutopilotClock)
 
     def __post_init__(self):
         self._align: dict = {}
@@ -135,6 +136,8 @@ class Telemetry:
         return None
 
     def _time(self, sysid: int, kind: str, t_src: float, t_rx: float) -> float:
+        if self.vehicle_clock and kind == "ms" and sysid == self.vehicle:
+            return t_src  # the runtime clock is this very time scale
         a = self._align.get((sysid, kind))
         if a is None:
             a = self._align[(sysid, kind)] = TimeAlign()

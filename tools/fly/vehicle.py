@@ -42,6 +42,7 @@ class MavlinkVehicle:
         self.last_cmd: DroneCommand | None = None
         self._flight_cmd: DroneCommand | None = None  # the last command before the motor cut
         self.t_cut: float | None = None
+        self.hold_descent: str | None = None  # set by the runtime while the data is stale: no descent
 
     # ------------------------------------------------------------------ mode watch
     def mode_name(self) -> str:
@@ -90,6 +91,11 @@ class MavlinkVehicle:
             cmd, vz = DroneCommand(base.phi, base.theta, 0.0, self.touchdown_rate), self.touchdown_rate
         else:
             self._flight_cmd = cmd
+            if self.hold_descent and cmd.vz < 0.0:
+                # never a descent on stale data (the supervisor's hold would take the drone down
+                # to its safe altitude on an estimate that is no longer fed)
+                cmd = DroneCommand(cmd.phi, cmd.theta, cmd.psidot, 0.0)
+                self.counts["descents_held_stale_data"] += 1
         yaw_t = self.yaw.step(-cmd.psidot, self.dt, yaw_meas)
         if isinstance(self.mapping, Px4Mapping):
             pos = self.tel.latest.get(("vehicle", "position"))
