@@ -308,3 +308,39 @@ def watch_until(w: Watch, speedup: float, pred, timeout_sim_s: float, fly: FlyPr
             return pred()
         sim_wait(w, 0.1, speedup)
     return True
+
+
+def follow_params() -> dict:
+    """ArduCopter FOLLOW on the ship (the peers of benchmarks/sitl_landing.py): NED offsets, the
+    target's relative altitude (the deck), yaw left alone."""
+    return {"FOLL_ENABLE": 1, "FOLL_SYSID": SHIP, "FOLL_OFS_TYPE": 0, "FOLL_ALT_TYPE": 1, "FOLL_YAW_BEHAVE": 0}
+
+
+def set_mode_num(w: Watch, num: int) -> None:
+    """MAV_CMD_DO_SET_MODE with an ArduCopter mode number; RuntimeError when refused."""
+    r = w.link.command_long(w.ses.sysid, mavlink.MAV_CMD_DO_SET_MODE, (1, num))
+    if r != mavlink.MAV_RESULT_ACCEPTED:
+        raise RuntimeError(f"mode {num} refused: {r}")
+    w.link.wait(lambda: w.tel.st("vehicle").custom_mode == num, 5.0, f"mode {num}")
+
+
+def follow_then(w: Watch, speedup: float, alt: float, then: str, timeout_sim_s: float = 120.0) -> float:
+    """FOLLOW 0 m from the ship at alt above the deck until within 1 m of it, then either 'land'
+    (LAND mode) or 'descend' (stay in FOLLOW with FOLL_OFS_Z = +0.5: a target below the deck);
+    returns the simulated time FOLLOW was entered. The touchdown lands in w.touchdown."""
+    for k, v in (("FOLL_OFS_X", 0.0), ("FOLL_OFS_Y", 0.0), ("FOLL_OFS_Z", -alt)):
+        w.link.set_param(w.ses.sysid, k, v)
+    t0 = w.boot_s()
+    set_mode_num(w, 23)  # FOLLOW
+
+    def over():
+        n, e, _ = w.rel_truth(w.tel.latest[("vehicle", "truth")])
+        return math.hypot(n, e) < 1.0
+    if not watch_until(w, speedup, over, timeout_sim_s):
+        raise TimeoutError("FOLLOW never got over the ship")
+    if then == "land":
+        set_mode_num(w, 9)  # LAND
+    else:
+        w.link.set_param(w.ses.sysid, "FOLL_OFS_Z", 0.5)
+    watch_until(w, speedup, lambda: w.touchdown is not None, timeout_sim_s)
+    return t0

@@ -18,6 +18,7 @@ def run(a) -> int:
     from tools.fly.session import open_session
     from tools.fly.vehicle import MavlinkVehicle
     from tools.fly.mapping import ArduCopterMapping, Px4Mapping
+    from tools.fly.models import load_model
 
     spec = parse_platform(a.platform)
     clock = make_clock(a.clock)
@@ -49,7 +50,7 @@ def run(a) -> int:
         platform = MavlinkPlatform(link, tel, spec.sysid, spec.commandable, pos_sigma_m=a.platform_sigma,
                                    vel_sigma_mps=a.platform_sigma, deck_height_m=a.deck_height)
         opts = FlyOptions(controller=a.controller, max_time_s=a.max_time, guid_timeout_s=a.guid_timeout,
-                          drag=a.drag, cut_height_m=a.cut_height,
+                          model=load_model(a.model), drag=a.drag, cut_height_m=a.cut_height,
                           psi0=None if a.psi0 is None else math.radians(a.psi0),
                           estimator=EstimatorConfig(landed_height_m=landed_height or 0.0, nav_latency_s=a.nav_latency))
         mapping = ArduCopterMapping() if ses.profile.name == "arducopter" else Px4Mapping()
@@ -106,9 +107,12 @@ def register(subparsers) -> None:
                    help="deck above the platform's reported altitude (default %(default)s)")
     p.add_argument("--platform-sigma", type=float, default=0.05, metavar="M",
                    help="1-sigma of the platform's reported position (m) and velocity (m/s) (default %(default)s)")
+    p.add_argument("--model", default="m100", metavar="NAME|FILE.toml",
+                   help="vehicle's closed-loop model for the controller: m100 (thesis Table C.1, default), "
+                        "arducopter-sitl (identified on ArduCopter SITL), or a TOML file of QuadParams fields")
     p.add_argument("--drag", type=float, metavar="K",
-                   help="vehicle's horizontal drag k_d (1/s) in the controller's model (default: the M100's 0.1; "
-                        "ArduCopter SITL: 0.33; the flight report prints the value each flight fits)")
+                   help="override the model's horizontal drag k_d (1/s); the flight report prints the value "
+                        "each flight fits")
     p.add_argument("--nav-latency", type=float, default=0.0, metavar="S",
                    help="how much the autopilot's reported position lags its time stamp (default %(default)s; "
                         "ArduCopter SITL: 0.03)")

@@ -36,7 +36,7 @@ from __future__ import annotations
 import math
 import time
 from collections import Counter
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -70,10 +70,10 @@ class FlyOptions:
     a fraction of the controller period; cut_height_m: height above the deck (m) of the
     supervisor's motor cut-off, from where the autopilot lands under power at the touchdown
     rate (the vertical MPC's plan approaches a flat deck asymptotically: from the thesis' 5 cm
-    its last half metre took 7 s on SITL, from 0.2 m it is about a second); drag: the
-    vehicle's linear horizontal drag k_d (1/s) in the controller's model (None: the M100's 0.1
-    of control.quadboat.model; ArduCopter SITL's fits 0.3-0.39, and with 0.1 the MPC trailed a
-    3 m/s ship by 0.25 m: the flight report prints the fit of every flight); psi0: the controller's reference course (rad ENU;
+    its last half metre took 7 s on SITL, from 0.2 m it is about a second); model: the
+    vehicle's closed-loop model the controller plans with (tools.fly.models; default the
+    M100's); drag: overrides its linear horizontal drag k_d (1/s) (with the M100's 0.1 the MPC
+    trailed ArduCopter SITL's 3 m/s ship by 0.25 m; its own is 0.31); psi0: the controller's reference course (rad ENU;
     None = the platform's course, or its heading when it is slower than 0.5 m/s)."""
 
     controller: str = "mpc"
@@ -85,6 +85,7 @@ class FlyOptions:
     touchdown_timeout_s: float = 5.0
     budget_fraction: float = 0.5
     cut_height_m: float = 0.2
+    model: QuadParams = field(default_factory=QuadParams)
     drag: float | None = None
     psi0: float | None = None
     estimator: EstimatorConfig = field(default_factory=EstimatorConfig)
@@ -229,7 +230,7 @@ class FlightRuntime:
             psi0 = math.pi / 2 - att.yaw
         self.psi0, self.v_ref = float(psi0), speed
         budget = max(o.budget_fraction * self.dt / self.clock.rate, 1e-3)
-        quad = QuadParams() if o.drag is None else QuadParams(kd_x=o.drag, kd_y=o.drag)
+        quad = o.model if o.drag is None else replace(o.model, kd_x=o.drag, kd_y=o.drag)
         setup = QuadBoatSetup(N=MPC_HORIZON, dt=self.dt, v_ref=speed, psi0=self.psi0, zone=PLAN_ZONE, quad=quad,
                               offset_free=OFFSET_FREE, settings=SolverSettings(time_limit=budget,
                                                                                first_time_limit=budget),
@@ -253,7 +254,7 @@ class FlightRuntime:
                          platform=self.platform.name, predicted=not self.frame_fixed, params=params,
                          frame_origin=[self.frame.lat_deg, self.frame.lon_deg, self.frame.alt_m],
                          psi0=self.psi0, v_ref=speed, solver_budget_s=budget,
-                         landed_height_m=o.estimator.landed_height_m, drag=quad.kd_x,
+                         landed_height_m=o.estimator.landed_height_m, model=vars(quad).copy(),
                          cut_height_m=o.cut_height_m, supervisor=vars(scfg).copy())
         self.meta["supervisor"].pop("limits", None)
 
@@ -489,7 +490,7 @@ class FlightRuntime:
                  "euler": ekf_out.drone.euler, "boat_vel": ekf_out.boat.vel, "other_reliable": inp.other_reliable,
                  "rejected": ekf_out.rejected},
             x_h=st.x_h, h=st.h, vz=st.vz, psi=st.psi, frame_yaw=self._frame_yaw,
-            plan=plan, replayed=None if res is None else res.replayed,
+            plan=plan, replayed=None if res is None else res.replayed, unexplained_accel=self.sup.unexplained_accel,
             cmd=None if cmd is None else [cmd.phi, cmd.theta, cmd.psidot, cmd.vz, cmd.motors_off],
             setpoint=None if sp is None else {"q": sp.q, "thrust": sp.thrust, "yaw_rate": sp.yaw_rate,
                                                "yaw": self.vehicle.yaw.target},
