@@ -189,3 +189,16 @@ def test_nan_attitude_is_refused_and_counted_not_flown_on(peer, tmp_path):
     assert refused.get("vehicle/ATTITUDE/non-finite angle or rate", 0) >= 10, refused
     for r in _records(log, "step"):
         assert all(math.isfinite(v) for v in r["x_h"]) and all(math.isfinite(v) for v in r["setpoint"]["q"])
+
+
+def test_flight_log_makes_the_landing_report(peer, tmp_path, capsys):
+    th, res, log = _fly(peer, tmp_path, max_time=3.0)
+    th.join(timeout=60)
+    out = tmp_path / "rep"
+    assert main(["report", str(log), "-o", str(out)]) == 0
+    s = json.loads((out / "summary.json").read_text())
+    assert s["result"] == "timeout" and s["steps"] == len(_records(log, "step")) and s["controller"] == "pd"
+    assert s["traces"].startswith("estimate") and (out / "index.html").stat().st_size > 10000
+    assert "flight: timeout" in capsys.readouterr().out
+    assert main(["report", str(log), "--truth", "1", "2", "3", "-o", str(out)]) == 2
+    assert "flight log" in capsys.readouterr().err

@@ -38,6 +38,9 @@ def _truth_for(a, kind: str):
 
 
 def run(a) -> int:
+    from tools.fly.flightlog import is_flight_log
+    if is_flight_log(a.solution):
+        return _flight(a)
     # Imported here so that `coopland --help` and other commands do not load pandas/matplotlib.
     from tools.report import make_report, read_pos
 
@@ -64,6 +67,22 @@ def run(a) -> int:
     return 0
 
 
+def _flight(a) -> int:
+    """A `coopland fly` flight log: the landing report (tools.fly.report)."""
+    if a.truth or a.truth_llh or a.truth_enu or a.ref or a.base:
+        raise ValueError(f"{a.solution} is a flight log: --truth/--truth-llh/--truth-enu/--ref/--base do not apply")
+    from tools.fly.report import flight_report
+    s = flight_report(a.solution, a.output)
+    cut = "-" if s["time_to_cut_s"] is None else f"{s['time_to_cut_s']:.1f} s"
+    print(f"flight: {s['result']} ({s['reason']}), attempts {s['attempts']}, motor cut-off after {cut}, "
+          f"{s['steps']} steps, {s['overruns']} overruns, step p99 {s['step_ms_p99']:.1f} ms, "
+          f"drag fit {s['drag_fit_per_s']} (model {s['model_drag_per_s']})")
+    for p in s["log_problems"]:
+        print(f"warning: {p}")
+    print(f"report written to {Path(a.output) / 'index.html'}")
+    return 0
+
+
 def _line(label, s) -> str:
     def mm(v):
         return "-" if v is None else f"{v * 1e3:.1f}"
@@ -78,12 +97,14 @@ def _line(label, s) -> str:
 
 def register(subparsers) -> None:
     p = subparsers.add_parser(
-        "report", help="accuracy statistics and plots of a .pos solution",
+        "report", help="accuracy statistics and plots of a .pos solution, or the report of a flight log",
         description="Accuracy report of a .pos solution (ours or RTKLIB's: llh, ECEF or ENU "
                     "baseline; GPST/UTC; date or week/TOW time) against a truth, optionally side "
                     "by side with a reference solution. Without a truth, precision about the mean "
-                    "of the fixed epochs is reported. Put SOLUTION first: --truth takes 1 or 3 values.")
-    p.add_argument("solution", help="solution .pos file")
+                    "of the fixed epochs is reported. Put SOLUTION first: --truth takes 1 or 3 values. "
+                    "Given a `coopland fly` flight log (JSON lines) instead, writes the landing report "
+                    "(summary.json, index.html).")
+    p.add_argument("solution", help="solution .pos file, or a coopland fly flight log")
     p.add_argument("--truth", nargs="+", metavar="TRUTH",
                    help="truth: X Y Z (ECEF m) of a static receiver, or TRAJ.pos, a trajectory (any .pos "
                         "variant, matched by time)")
