@@ -50,6 +50,7 @@ class MavlinkTestPeer:
         self.landed_state = 2      # IN_AIR
         self.vehicle_silent = False
         self.nan_attitude = False
+        self.gps_fix = 6           # GPS_RAW_INT.fix_type (6 = RTK fixed)
         self.received: list = []   # (monotonic, msg)
         self.counts: Counter = Counter()
         self.connections = 0
@@ -153,7 +154,7 @@ class MavlinkTestPeer:
                                int((ALT0 + u) * 1e3), int(u * 1e3), 0, 0, 0, 0)
                 if now - last["gps"] >= 0.2:
                     last["gps"] = now
-                    self._send(conn, veh, "gps_raw_int", tb * 1000, 6, int(LAT0 * 1e7), int(LON0 * 1e7),
+                    self._send(conn, veh, "gps_raw_int", tb * 1000, self.gps_fix, int(LAT0 * 1e7), int(LON0 * 1e7),
                                int(ALT0 * 1e3), 100, 100, 0, 0, 12)
             time.sleep(0.002)
 

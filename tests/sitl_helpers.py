@@ -27,7 +27,7 @@ from pathlib import Path
 from tools.fly.autopilot import ARDUCOPTER_PROFILE
 from tools.fly.clock import AutopilotClock
 from tools.fly.link import mavlink
-from tools.fly.preflight import set_mode, takeoff, wait_ready
+from tools.fly.preflight import takeoff, wait_ready
 from tools.fly.session import open_session
 
 HOME = (-35.363262, 149.165237, 584.0, 0.0)

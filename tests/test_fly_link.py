@@ -202,3 +202,24 @@ def test_flight_log_makes_the_landing_report(peer, tmp_path, capsys):
     assert "flight: timeout" in capsys.readouterr().out
     assert main(["report", str(log), "--truth", "1", "2", "3", "-o", str(out)]) == 2
     assert "flight log" in capsys.readouterr().err
+
+
+def test_takeoff_refuses_without_a_gps_fix_naming_the_reasons(peer, capsys):
+    peer.landed_state, peer.armed, peer.gps_fix = 1, False, 1
+    rc = main(["fly", "--vehicle", peer.url, "--platform", "mavlink:17", "--controller", "pd", "--takeoff", "10", "-q"])
+    assert rc == 2
+    err = capsys.readouterr().err
+    assert "not arming" in err and "GPS has no 3-D fix" in err and "no SYS_STATUS received" in err
+    assert not peer.armed and not [m for _, m in peer.of_type("COMMAND_LONG")
+                                   if m.command == mavlink.MAV_CMD_COMPONENT_ARM_DISARM]
+
+
+def test_px4_mapping_is_a_collective_thrust_around_hover():
+    from control.quadboat.vehicle import DroneCommand
+    from tools.fly.mapping import RATES_IGNORE, Px4Mapping
+
+    m = Px4Mapping(hover_thrust=0.45, thrust_gain=0.1)
+    sp = m.setpoint(DroneCommand(0.0, 0.1, 0.0, -0.5), yaw_target_ned=0.2, vz_meas=0.0)
+    assert sp.type_mask == RATES_IGNORE and sp.thrust == pytest.approx(0.4)
+    assert _euler_of(sp.q)[1] == pytest.approx(-0.1) and _euler_of(sp.q)[2] == pytest.approx(0.2)
+    assert m.thrust(20.0, 0.0) == (0.95, True)  # clipped, never full throttle from a rate error

@@ -13,7 +13,7 @@ import time
 
 import pytest
 
-from tests.sitl_helpers import (FLY_PORT, SHIP, FlyProcess, Sitl, fly_out, hold_until_engaged, ship_params,
+from tests.sitl_helpers import (FLY_PORT, FlyProcess, Sitl, fly_out, hold_until_engaged, ship_params,
                                 sim_wait, sitl_dir, sitl_skip_reason, start_watch, watch_until)
 
 pytestmark = pytest.mark.skipif(sitl_dir() is None, reason=sitl_skip_reason())

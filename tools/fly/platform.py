@@ -61,7 +61,7 @@ def parse_platform(spec: str) -> PlatformSpec:
     kind, rest = spec.split(":", 1)
     if kind == "live":
         try:
-            import tools.live  # noqa: F401
+            import tools.live  # noqa: F401 (only whether it exists)
         except ImportError:
             raise ValueError("--platform live:...: needs coopland live (tools.live), which this installation "
                              f"does not have; use {forms}") from None
