@@ -149,7 +149,9 @@ def test_different_receivers_are_calibrated_before_glonass_is_fixed():
         return np.mean([np.linalg.norm(s.pos - ROVER) for s in ss[on_at:] if s.status == Q_FIX])
 
     assert mean_err(sols) < mean_err(off_sols) + 0.001
-    assert mean_err(on_sols) > 1.5 * mean_err(sols)
+    # (1.47 x since the post-fit residual test and the fix validation keep the worst of the
+    # blind fixes out; 1.5 x before)
+    assert mean_err(on_sols) > 1.3 * mean_err(sols)
 
 
 def test_mixed_make_str_pair_calibrates_and_keeps_every_fix():
@@ -185,8 +187,10 @@ def test_cli_reports_what_became_of_glonass(tmp_path, capsys):
                "--glonass-ar", "auto", "--no-progress", "-o", str(out)])
     assert rc == 0
     head = [ln for ln in out.read_text().splitlines() if ln.startswith("% glonass ar")]
-    assert len(head) == 1 and "auto, fixed from epoch" in head[0] and "G1 -0.04" in head[0]
-    assert "GLONASS AR: auto, fixed" in capsys.readouterr().err
+    assert len(head) == 1 and "fixed from epoch" in head[0] and "G1 -0.04" in head[0]
+    # it says why it had to calibrate: the logs' RTCM 1033 name two makes
+    assert "auto (different receiver types (rover TRIMBLE NETR9, base SEPT POLARX5))" in head[0]
+    assert "GLONASS AR: auto (" in capsys.readouterr().err
     assert rtk_options(argparse.Namespace(glonass_ar="off")).glonass_ar == "off"
 
 
