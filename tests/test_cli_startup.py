@@ -16,7 +16,7 @@ import pytest
 
 ROOT = Path(__file__).resolve().parent.parent
 HEAVY = ("numpy", "numba", "scipy", "matplotlib", "pandas", "threadpoolctl", "tqdm", "pyrtcm",
-         "pyubx2", "gnss", "estimation", "control")
+         "pyubx2", "pymavlink", "gnss", "estimation", "control")
 
 
 def _python(code: str, env: dict | None = None) -> subprocess.CompletedProcess:

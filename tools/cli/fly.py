@@ -12,6 +12,7 @@ def run(a) -> int:
     # pymavlink and the controllers are loaded only for this command
     from tools.fly.estimator import EstimatorConfig
     from tools.fly.flightlog import FlightLog
+    from tools.fly.live_platform import LivePlatform, parse_live_spec
     from tools.fly.platform import MavlinkPlatform, parse_platform
     from tools.fly.preflight import FlyRefused, takeoff
     from tools.fly.runtime import FlightRuntime, FlyOptions, make_clock
@@ -20,8 +21,12 @@ def run(a) -> int:
     from tools.fly.mapping import ArduCopterMapping, Px4Mapping
     from tools.fly.models import load_model
 
-    spec = parse_platform(a.platform)
+    spec = parse_platform(a.platform)  # ValueError: named by tools.cli.main
     clock = make_clock(a.clock)
+    if spec.kind == "live" and clock.name != "wall":
+        print("coopland fly: error: --platform live: needs --clock wall (GNSS time runs at the wall clock's rate)",
+              file=sys.stderr)
+        return EXIT_REFUSED
     say = (lambda s: print(s, flush=True)) if not a.quiet else (lambda s: None)
     try:
         ses = open_session(a.vehicle, clock, spec.sysid, a.vehicle_sysid, truth=a.truth)
@@ -35,20 +40,31 @@ def run(a) -> int:
     if ses.refused_streams:
         say("warning: autopilot refused streams: " + "; ".join(ses.refused_streams))
     log = FlightLog(a.log)
-    rt = None
+    rt = platform = None
     try:
         landed_height = a.landed_height
         if a.takeoff is not None:
-            link.wait(lambda: ("vehicle", "position") in tel.latest and ("platform", "position") in tel.latest,
-                      10.0, "vehicle and platform positions")
-            vp, pp = tel.latest[("vehicle", "position")], tel.latest[("platform", "position")]
-            if landed_height is None and tel.st("vehicle").landed_state == 1:
-                landed_height = vp.alt - pp.alt  # standing on the deck: what it reads there
+            if spec.kind == "live":
+                platform = LivePlatform(parse_live_spec(spec.rest), tel, clock, deck_height_m=a.deck_height)
+                if landed_height is None and tel.st("vehicle").landed_state == 1:
+                    landed_height = platform.measure_landed_height(link)
+            elif landed_height is None:
+                link.wait(lambda: ("vehicle", "position") in tel.latest and ("platform", "position") in tel.latest,
+                          10.0, "vehicle and platform positions")
+                vp, pp = tel.latest[("vehicle", "position")], tel.latest[("platform", "position")]
+                if tel.st("vehicle").landed_state == 1:
+                    landed_height = vp.alt - pp.alt  # standing on the deck: what it reads there
+            if landed_height is not None and a.landed_height is None:
                 say(f"landed height measured on the deck: {landed_height:.3f} m")
             takeoff(link, tel, ses.sysid, ses.profile, a.takeoff)
             say(f"took off to {a.takeoff:g} m")
-        platform = MavlinkPlatform(link, tel, spec.sysid, spec.commandable, pos_sigma_m=a.platform_sigma,
-                                   vel_sigma_mps=a.platform_sigma, deck_height_m=a.deck_height)
+        if spec.kind == "live":
+            if platform is None:
+                platform = LivePlatform(parse_live_spec(spec.rest), tel, clock, deck_height_m=a.deck_height)
+            platform.set_landed_height(landed_height or 0.0)
+        else:
+            platform = MavlinkPlatform(link, tel, spec.sysid, spec.commandable, pos_sigma_m=a.platform_sigma,
+                                       vel_sigma_mps=a.platform_sigma, deck_height_m=a.deck_height)
         opts = FlyOptions(controller=a.controller, max_time_s=a.max_time, guid_timeout_s=a.guid_timeout,
                           model=load_model(a.model), drag=a.drag, cut_height_m=a.cut_height,
                           psi0=None if a.psi0 is None else math.radians(a.psi0),
@@ -68,6 +84,8 @@ def run(a) -> int:
             rt.close()
         else:
             log.close()
+        if platform is not None and hasattr(platform, "close"):
+            platform.close()
         link.close()
     s = out.summary()
     say(json.dumps({k: s[k] for k in ("result", "reason", "attempts", "aborts", "time_to_land_s", "steps",
@@ -90,7 +108,9 @@ def register(subparsers) -> None:
                         "/dev/ttyACM0,BAUD ...")
     p.add_argument("--platform", required=True, metavar="SPEC",
                    help="mavlink:SYSID (the platform as a MAVLink system on the same link, predicted), "
-                        "mavlink:SYSID,commandable (boat commands sent to it as velocity targets)")
+                        "mavlink:SYSID,commandable (boat commands sent to it as velocity targets), "
+                        "live:udp://[HOST]:PORT or live:tcp://HOST:PORT (coopland live --mode moving-base "
+                        "--out json+udp://... / json+tcpsrv://...: the fixed baselines, predicted; needs --clock wall)")
     p.add_argument("--controller", choices=("mpc", "vhmpc", "pd"), default="mpc",
                    help="landing controller (default %(default)s)")
     p.add_argument("--clock", choices=("wall", "autopilot"), default="wall",

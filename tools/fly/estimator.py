@@ -18,7 +18,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from estimation import CooperativeEKF, EkfConfig, GnssFix, HeadingFix, ImuSample, SharedState, VehicleInit
+from estimation import (CooperativeEKF, EkfConfig, GnssFix, HeadingFix, ImuSample, RelativeBaseline, SharedState,
+                        VehicleInit)
 from estimation.quaternion import euler_to_quat
 from tools.fly.frames import LocalFrame, euler_frd_to_flu, frd_to_flu, ned_to_enu, yaw_ned_to_enu
 
@@ -136,7 +137,7 @@ class FlightEstimator:
         meas, imu = self._drone_measurements(vehicle_samples)
         for z in platform_measurements:
             meas.append(z)
-            if isinstance(z, SharedState):
+            if isinstance(z, (SharedState, RelativeBaseline)):
                 self.last_platform_t = max(self.last_platform_t, z.t)
         if imu is not None and not (self.ekf.t - 0.01 <= imu.t <= t + 0.01):
             # averaged over samples that straddle steps: stamp it inside this step's interval

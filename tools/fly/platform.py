@@ -4,9 +4,9 @@ MAVLink implementation (``--platform mavlink:SYSID``).
 A source turns whatever it reads into cooperative-EKF measurements (estimation.SharedState,
 RelativeBaseline, HeadingFix) stamped on the runtime clock, in the runtime's local ENU frame.
 That is the whole contract, so other sources plug in without touching the runtime:
-``--platform live:...`` is meant for ``coopland live``'s moving-baseline solutions (the
-platform's receiver as base, the drone's as rover: each baseline a RelativeBaseline), once
-tools.live exists in this installation; until then it is refused with that reason.
+``--platform live:SPEC`` reads ``coopland live``'s moving-baseline solutions (the platform's
+receiver as base, the drone's as rover: each fixed baseline a RelativeBaseline;
+tools.fly.live_platform).
 
 A platform is either *predicted* (it sails on its own: the SITL ship) or *commandable*
 (``mavlink:SYSID,commandable``: the boat follows speed/course commands, the thesis'
@@ -34,6 +34,9 @@ class PlatformSource(Protocol):
     name: str
     commandable: bool
 
+    def origin(self):
+        """(lat deg, lon deg, alt m) to put the runtime's local frame at, or None while unknown."""
+
     def start(self, frame: LocalFrame) -> None: ...
 
     def initial(self):
@@ -54,19 +57,16 @@ class PlatformSpec:
 
 
 def parse_platform(spec: str) -> PlatformSpec:
-    """'mavlink:SYSID[,commandable]' or 'live:...'; ValueError naming the accepted forms."""
-    forms = "mavlink:SYSID (1-255) or mavlink:SYSID,commandable"
+    """'mavlink:SYSID[,commandable]' or 'live:SPEC'; ValueError naming the accepted forms."""
+    forms = "mavlink:SYSID (1-255), mavlink:SYSID,commandable or live:udp://[HOST]:PORT"
     if not isinstance(spec, str) or ":" not in spec:
         raise ValueError(f"--platform {spec!r}: expected {forms}")
     kind, rest = spec.split(":", 1)
     if kind == "live":
-        try:
-            import tools.live  # noqa: F401 (only whether it exists)
-        except ImportError:
-            raise ValueError("--platform live:...: needs coopland live (tools.live), which this installation "
-                             f"does not have; use {forms}") from None
-        raise ValueError("--platform live:...: coopland live's moving-baseline source is not wired into coopland fly yet "
-                         f"(the PlatformSource interface is ready for it); use {forms}")
+        from tools.fly.live_platform import parse_live_spec
+
+        parse_live_spec(rest)  # ValueError naming the forms
+        return PlatformSpec("live", None, False, rest)
     if kind != "mavlink":
         raise ValueError(f"--platform {spec!r}: unknown source {kind!r}; expected {forms}")
     parts = rest.split(",")
@@ -102,6 +102,10 @@ class MavlinkPlatform:
         self._hdg_var = heading_sigma_rad ** 2
         self.frame: LocalFrame | None = None
         self.sent = 0
+
+    def origin(self):
+        pos = self.tel.latest.get(("platform", "position"))
+        return None if pos is None else (pos.lat, pos.lon, pos.alt)
 
     def start(self, frame: LocalFrame) -> None:
         self.frame = frame

@@ -99,7 +99,7 @@ class FlightRuntime:
             self._wait_for(("vehicle", kind), timeout_s, f"vehicle {kind} telemetry")
         self.link.wait(self.clock.ready, timeout_s, "autopilot time stamps")
         t_end = time.monotonic() + timeout_s
-        while self.tel.latest.get(("platform", "position")) is None:
+        while (origin := self.platform.origin()) is None:
             if time.monotonic() > t_end:
                 raise FlyRefused(f"no position from the platform ({self.platform.name}) within {timeout_s:g} s")
             self.link.poll(0.05)
@@ -121,8 +121,7 @@ class FlightRuntime:
             vz_min, vz_max = -dn, up
         else:
             vz_min, vz_max = -1.0, 1.0  # PX4's climb-rate P loop (untested): stay gentle
-        pos = self.tel.latest[("platform", "position")]
-        self.frame = LocalFrame(pos.lat, pos.lon, pos.alt)
+        self.frame = LocalFrame(*origin)
         self.platform.start(self.frame)
         init = self.platform.initial()
         if init is None:
@@ -411,6 +410,7 @@ class FlightRuntime:
         out.attempts, out.aborts, out.abort_reasons = 1 + sup.retries, sup.aborts, sup.abort_reasons
         out.counts = {"runtime": dict(self.counts), "vehicle": dict(self.vehicle.counts),
                       "link": dict(self.link.stats), "estimator": dict(self.est.counts),
+                      "platform": dict(getattr(self.platform, "counts", {})),
                       "ekf_rejected": dict(self.est.ekf.rejected),
                       "telemetry_refused": {"/".join(map(str, k)): n for k, n in self.tel.refused.items()},
                       "clock_resets": getattr(self.clock, "resets", 0)}
