@@ -182,3 +182,39 @@ def test_flight_log_reader_names_bad_lines(tmp_path):
     assert not is_flight_log(q)
     with pytest.raises(ValueError, match="not a coopland flight log"):
         read_flight_log(q)
+
+
+def test_a_non_finite_drone_command_is_refused_before_it_touches_anything():
+    """A NaN in a command (control.inputs' rule, applied at the last seam before the wire):
+    nothing sent, the heading target and the last command untouched, the next good command
+    flies as if the bad one had never arrived."""
+    from control.quadboat.vehicle import DroneCommand
+    from tools.fly.autopilot import ARDUCOPTER_PROFILE
+    from tools.fly.mapping import ArduCopterMapping
+    from tools.fly.telemetry import Attitude
+    from tools.fly.vehicle import MavlinkVehicle
+
+    class Wire:
+        sent: list = []
+
+        def send(self, name, *args):
+            self.sent.append((name, args))
+            return True
+
+    tel = Telemetry(vehicle=1)
+    st = tel.st("vehicle")
+    st.custom_mode, st.base_mode = 4, 128 | 1  # GUIDED, armed
+    tel.latest[("vehicle", "attitude")] = Attitude(0.0, 0.0, 0.0, 0.3, 0.0, 0.0, 0.0)
+    wire = Wire()
+    v = MavlinkVehicle(wire, tel, 1, ARDUCOPTER_PROFILE, ArduCopterMapping())
+    v.engage()
+    good = DroneCommand(0.05, 0.02, 0.1, -0.5)
+    v.send_drone(0.0, good)
+    yaw0, n0 = v.yaw.target, len(wire.sent)
+    for bad in (DroneCommand(math.nan, 0.0, 0.0, 0.0), DroneCommand(0.0, 0.0, math.inf, 0.0),
+                DroneCommand(0.0, 0.0, 0.0, -math.nan)):
+        v.send_drone(0.1, bad)
+    assert len(wire.sent) == n0 and v.yaw.target == yaw0 and v.last_cmd is good
+    assert v.counts["drone_command_not_finite"] == 3
+    v.send_drone(0.2, good)
+    assert len(wire.sent) == n0 + 1 and all(math.isfinite(x) for x in wire.sent[-1][1][4])

@@ -77,6 +77,11 @@ class MavlinkVehicle:
 
     # ------------------------------------------------------------------ VehicleInterface
     def send_drone(self, t: float, cmd: DroneCommand) -> None:
+        if not all(math.isfinite(x) for x in (cmd.phi, cmd.theta, cmd.psidot, cmd.vz)):
+            # refused before anything is touched (control.inputs' rule): a NaN yaw rate would
+            # otherwise stay in the heading target for good; the autopilot's GUID_TIMEOUT levels it
+            self.counts["drone_command_not_finite"] += 1
+            return
         self.last_cmd = cmd
         if self.check_mode() is not None or not self.engaged:
             self.counts["drone_not_sent_released"] += 1
