@@ -105,6 +105,7 @@ def test_telemetry_refuses_untrusted_fields_and_counts_them():
         (_msg(G, 1, 1000, 0, 0, 584000, 0, 0, 0, 0, 0), "no position yet"),
         (_msg(G, 1, 1000, 950000000, 10, 584000, 0, 0, 0, 0, 0), "lat/lon out of range"),
         (_msg(G, 17, 1000, -353632620, 1491652370, 99999999, 0, 0, 0, 0, 0), "altitude"),
+        (_msg(G, 17, 1000, -353632620, 1491652370, 584000, 0, 20000, 0, 0, 0), "velocity beyond"),
         (_msg(I, 1, 10**6, float("inf"), 0, -9.8, 0, 0, 0, 0, 0, 0, 1000, 0, 0, 20, 0x3F), "non-finite"),
         (_msg(I, 1, 10**6, 0, 0, -9.8, 0, 0, 0, 0, 0, 0, 1000, 0, 0, 20, 0x07), "not updated"),
         (_msg(I, 1, 10**6, 0, 0, 0.0, 0, 0, 0, 0, 0, 0, 1000, 0, 0, 20, 0x3F), "free fall"),

@@ -17,13 +17,13 @@ from typing import Optional
 
 import numpy as np
 
+from control.inputs import ACCEL_MAX, RATE_MAX, SPEED_MAX
 from tools.fly.clock import TimeAlign
 
-# plausibility limits (beyond them a value is a fault, a corrupted message or a unit error)
-ACCEL_MAX = 16 * 9.80665     # m/s^2 (the EKF's own IMU limit)
-GYRO_MAX = 35.0              # rad/s
+# plausibility limits (beyond them a value is a fault, a corrupted message or a unit error):
+# the controllers' own (control.inputs), so that telemetry they would refuse never gets that far
 ALT_MIN_M, ALT_MAX_M = -1000.0, 10000.0
-SPEED_MAX = 150.0            # m/s
+GYRO_MAX = RATE_MAX
 HDG_UNKNOWN = 65535
 
 
@@ -212,6 +212,8 @@ class Telemetry:
         alt = m.alt * 1e-3
         if not ALT_MIN_M <= alt <= ALT_MAX_M:
             return f"altitude {alt:g} m outside [{ALT_MIN_M:g}, {ALT_MAX_M:g}]"
+        if max(abs(m.vx), abs(m.vy), abs(m.vz)) * 1e-2 > SPEED_MAX:
+            return f"velocity beyond {SPEED_MAX:g} m/s ({m.vx}, {m.vy}, {m.vz} cm/s)"
         hdg = None if m.hdg == HDG_UNKNOWN else m.hdg
         if hdg is not None and not 0 <= hdg <= 36000:
             return f"heading {hdg} cdeg out of range"
