@@ -32,6 +32,7 @@ import sys
 COMMANDS = (
     "tools.cli.demo",
     "tools.cli.sim",
+    "tools.cli.fly",
     "tools.cli.info",
     "tools.cli.convert",
     "tools.cli.post",

@@ -33,6 +33,10 @@ def register(subparsers) -> None:
     p.add_argument("--resume", action="store_true",
                    help="continue the campaign in the output folder's runs.jsonl: run only the runs missing "
                         "(or failed) there; the scenario, --gnss, --plant and --seed must be the same")
+    p.add_argument("--run", type=int, default=None, metavar="K",
+                   help="run only run K (0-based) of the Monte Carlo of --seed, with its seed seed*100003+K: the "
+                        "same outcome it had there; writes the single-landing page (replay, events, maps); "
+                        "--runs and --jobs are not used")
     p.add_argument("-o", "--output", default="sim-out", help="output folder (default sim-out)")
     p.set_defaults(func=run)
 
@@ -53,16 +57,23 @@ def run(args) -> int:
         raise ValueError("--jobs and --cluster are alternatives: the cluster's workers share the runs")
     if getattr(args, "cluster", None):
         require_dask(args.cluster)
+    if getattr(args, "run", None) is not None and args.run < 0:
+        raise ValueError(f"--run must be >= 0 (a run index of the Monte Carlo), got {args.run}")
+    if getattr(args, "run", None) is not None and (getattr(args, "cluster", None) or getattr(args, "resume", False)):
+        raise ValueError("--run K reruns one run in this process: --cluster and --resume are for campaigns")
     if args.scenario in FIXEDWING_SCENARIOS:
         from tools.sim.fixedwing.cli import run_fixedwing
         return run_fixedwing(args, make_output_dir(args.output))
     if getattr(args, "plant", None):
         raise ValueError(f"--plant applies to the fixed-wing scenarios ({', '.join(FIXEDWING_SCENARIOS)}) only")
-    from tools.sim.campaign import Campaign, campaign_options, failed_note, run_campaign, summaries, write_runs
-
     sc = get_scenario(args.scenario)
     out = make_output_dir(args.output)
     ctrls = args.controller or ["mpc"]
+    if getattr(args, "run", None) is not None:
+        from tools.sim.rerun import run_alone
+        return run_alone(args, out, sc, list(dict.fromkeys(ctrls)), [])
+    from tools.sim.campaign import Campaign, campaign_options, failed_note, run_campaign, summaries, write_runs
+
     ctrls = list(dict.fromkeys(ctrls))
     notes = [n for n in map(controller_note, ctrls) if n]
     outcome = run_campaign(Campaign(args.scenario, sc, args.gnss, args.seed), ctrls, args.runs, out,

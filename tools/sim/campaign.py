@@ -38,7 +38,7 @@ from tools.sim.montecarlo import run_seed
 from tools.tasks import Task, progress_bar, run_tasks
 
 FORMAT = 1
-TRACE_RUNS = 60          # = tools.sim.report.MAX_TRACES (not imported here: that module loads matplotlib)
+TRACE_RUNS = 60          # = tools.landing_report.page.MAX_TRACES (not imported here: it loads matplotlib)
 SOLVER_KEYS = ("solver_ms", "solver_cpu_ms")   # the trace summarize() reads from every run
 MAX_FAILED_LISTED = 20
 
@@ -114,11 +114,12 @@ def untimed(rec: dict) -> dict:
 
 def encode(x):
     """JSON-ready copy of a RunResult (or any of its fields), exact: floats keep every digit,
-    non-finite ones become {"__float__": "inf"}, arrays {"__array__": dtype, "data": [...]}."""
+    non-finite ones become {"__float__": "inf"}, arrays {"__array__": dtype, "shape": [...],
+    "data": [...]}."""
     if dataclasses.is_dataclass(x) and not isinstance(x, type):
         return {f.name: encode(getattr(x, f.name)) for f in dataclasses.fields(x)}
-    if isinstance(x, np.ndarray):
-        return {"__array__": x.dtype.str, "data": [encode(v) for v in x.tolist()]}
+    if isinstance(x, np.ndarray):   # the shape too: an empty (0, 3) array has no rows to tell it
+        return {"__array__": x.dtype.str, "shape": list(x.shape), "data": [encode(v) for v in x.tolist()]}
     if isinstance(x, (bool, np.bool_)):
         return bool(x)
     if isinstance(x, (int, np.integer)):
@@ -136,8 +137,9 @@ def _decode(x):
     if isinstance(x, dict):
         if set(x) == {"__float__"}:
             return float(x["__float__"])
-        if set(x) == {"__array__", "data"}:
-            return np.array([_decode(v) for v in x["data"]], dtype=np.dtype(x["__array__"]))
+        if set(x) in ({"__array__", "data"}, {"__array__", "shape", "data"}):
+            a = np.array([_decode(v) for v in x["data"]], dtype=np.dtype(x["__array__"]))
+            return a.reshape(x["shape"]) if "shape" in x else a
         return {k: _decode(v) for k, v in x.items()}
     if isinstance(x, list):
         return [_decode(v) for v in x]

@@ -16,20 +16,20 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from control.mpc.safety import SafetyZone
-from control.quadboat.controller import QuadBoatState
 from control.quadboat.model import boat_accel
-from control.quadboat.supervisor import (BoatCommand, DroneCommand, Supervisor, SupervisorConfig,
-                                         SupervisorInput)
+from control.quadboat.supervisor import BoatCommand, DroneCommand, Supervisor, SupervisorConfig
 from control.supervision import Mode
 from estimation import CooperativeEKF, EkfConfig, HeaveEstimator, VehicleInit
 
 from tools.blas import single_blas_thread
+from tools.onboard import supervisor_input
 from tools.sim.controllers import EVAL_ZONE, make_controller
 from tools.sim.gnss_model import ErrorModelGnss
 from tools.sim.link import Link
 from tools.sim.plant import Plant, draw_environment
 from tools.sim.plant_kernels import sinusoid_sum
 from tools.sim.scenarios import Scenario
+from tools.sim.track import Track
 
 VIOLATION_TOL_M = 0.05  # truth depth inside the danger zone counted as a violation (estimation noise ~2 cm)
 HEAVE_HISTORY_S = 50.0  # boat's heave estimator window (thesis M = 1000 samples at 20 Hz = 50 s),
@@ -57,7 +57,9 @@ def draw_start(sc: Scenario, rng: np.random.Generator) -> Start:
 @dataclass
 class RunResult:
     """Outcome and traces of one landing. Traces at the controller rate:
-    t, dx, dy, h_rel (truth), mode, horizon, solver_ms; touchdown_* are truth values at motor cut-off.
+    t, dx, dy, h_rel (truth), mode, horizon, solver_ms, cmd_drone (phi, theta, psidot, vz), cmd_boat (v, chi);
+    from t = 0 (the warm-up included) the world track and the supervisor's events (tools.sim.track);
+    touchdown_* are truth values at motor cut-off.
     violation: deepest truth entry (m) into the danger zone, f_b - h where f_b > 0 (<= 0: never entered;
     the deck itself, f_b <= 0 inside dl, is where the drone lands)."""
 
@@ -123,13 +125,6 @@ def _zone_bound(zone: SafetyZone, dx: float, dy: float) -> float:
     """zone.h_min for one point (m above the deck), without numpy's per-call cost (50 Hz)."""
     r = max(abs(dx), abs(dy)) if zone.shape == "square" else math.hypot(dx, dy)
     return zone.hs * min(1.0, (r - zone.dl) / (zone.ds - zone.dl))
-
-
-def _max_eig2(cov: np.ndarray) -> float:
-    """Largest eigenvalue of the symmetric 2x2 block cov[0:2, 0:2] (m^2), in closed form:
-    the same value as np.linalg.eigvalsh to round-off, without a LAPACK call per 10 Hz step."""
-    (a, b), (_, d) = cov[0:2, 0:2].tolist()
-    return 0.5 * (a + d) + math.hypot(0.5 * (a - d), b)
 
 
 def _heave_prediction(model, tk: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -215,7 +210,8 @@ def _run_landing(sc: Scenario, controller: str, seed: int, gnss: str, start: Sta
     boat_cmd_t = WARMUP_S
 
     T = {k: [] for k in ("t", "dx", "dy", "h_rel", "mode", "horizon", "solver_ms", "solver_cpu_ms", "est_dx",
-                         "est_dy", "gnss", "rel_sigma")}
+                         "est_dy", "gnss", "rel_sigma", "cmd_drone", "cmd_boat")}
+    track = Track()
     n_steps = int(round((sc.t_max + WARMUP_S) / dt))
     n_heave_fit = int(round(1.0 / dt))                    # boat's heave model refit: 1 Hz
     n_gnss = int(round(1.0 / (sc.gnss.rate_hz * dt)))
@@ -279,25 +275,21 @@ def _run_landing(sc: Scenario, controller: str, seed: int, gnss: str, start: Sta
             vehicle, ekf, heave_model if t - heave_rx_t < 5.0 else None, t)
         ekf.step(t, imu_drone=imu if not plant.motors_off else None, measurements=meas, accel_boat=accel_boat)
 
+        if record and i % n_ctrl == 0:  # world frame, from t = 0: the warm-up included
+            d, b = plant.drone, plant.boat
+            track.add(t, d[0], d[1], d[2], b[0], b[1], plant.deck_z(), b[3], d[5] - plant.deck_zdot())
         # ---- drone side: supervisor + controller at 10 Hz
         if i % n_ctrl == 0 and t >= WARMUP_S - 1e-9 and td is None:
             out = ekf.output()
-            rel, dr, bo = out.relative, out.drone, out.boat
+            rel = out.relative
             heave = heave_rate = None
-            h_mean = float(rel.pos[2])
             if heave_model is not None and t - heave_rx_t < 5.0:
                 heave, heave_rate = _heave_prediction(heave_model, t + k_stage)
-                h_mean += float(heave[0])
-            vb = bo.vel
-            x_h = np.array([rel.pos[0], rel.pos[1], dr.vel[0], dr.vel[1], dr.euler[0], dr.euler[1],
-                            gyro[0], gyro[1], math.hypot(vb[0], vb[1]),
-                            math.atan2(vb[1], vb[0]) - ctrl.setup.psi0])
-            state = QuadBoatState(x_h, h_mean, float(dr.vel[2]), float(dr.euler[2]))
             # the quality the supervisor judges is that of the relative position the controller
             # uses: the filter's (fed by fixed baselines only), not the float solution's own sigma
-            rel_sigma = math.sqrt(max(_max_eig2(rel.cov), 0.0))
-            inp = SupervisorInput(t, state, out.t, bool(out.other_reliable), rel_sigma, heave, heave_rate,
-                                  other_age_s=t - last_boat_rx, gnss_quality=quality)
+            inp = supervisor_input(t, out, gyro, ctrl.setup.psi0, t - last_boat_rx, heave, heave_rate,
+                                   gnss_quality=quality)
+            rel_sigma = inp.rel_sigma_m
             if node is not None:
                 inp = ctrl.before_step(t, inp, out)
             res = sup.step(inp)
@@ -316,6 +308,9 @@ def _run_landing(sc: Scenario, controller: str, seed: int, gnss: str, start: Sta
                 T["solver_cpu_ms"].append(1e3 * st.cpu_time if solved else np.nan)
                 T["est_dx"].append(rel.pos[0]), T["est_dy"].append(rel.pos[1]), T["gnss"].append(quality)
                 T["rel_sigma"].append(rel_sigma)
+                bc = vehicle.boat_cmd
+                T["cmd_drone"].append(plant.u_drone.tolist()), T["cmd_boat"].append((np.nan, np.nan) if bc is None
+                                                                                    else (bc.v, bc.chi))
             if res.mode == Mode.TOUCHDOWN:
                 dvz = plant.drone[5] - plant.deck_zdot()
                 td = (t, float(dvz), float(math.hypot(plant.drone[0] - plant.boat[0], plant.drone[1] - plant.boat[1])))
@@ -342,6 +337,8 @@ def _run_landing(sc: Scenario, controller: str, seed: int, gnss: str, start: Sta
             break
         plant.advance(dt)
     trace = {k: np.asarray(v) for k, v in T.items()} if record else {}
+    if record:
+        track.into(trace, sup.events, 0.0, plant.drone[0:3] if td else None, plant.boat_pos() if td else None)
     return RunResult(
         seed=seed, start=start, controller=controller, gnss_mode=gnss, landed=td is not None,
         attempts=1 + sup.retries, aborts=sup.aborts, abort_reasons=sup.abort_reasons,

@@ -31,6 +31,9 @@ def run_fixedwing(args, out) -> int:
     notes = [f"plant: {plant_name}" + ("" if plant_name == "jsbsim" else
                                         " (identified closed-loop model of C.1; for the JSBSim Rascal 110: "
                                         + JSBSIM_HELP.split(": ", 1)[1] + ")")]
+    if getattr(args, "run", None) is not None:
+        from tools.sim.rerun import run_alone
+        return run_alone(args, out, sc, ctrls, notes, plant=plant_name)
     notes += [fw_controller_note(name, sc.ctrl_dt) for name in ctrls]
     outcome = run_campaign(Campaign(args.scenario, sc, args.gnss, args.seed, plant=plant_name), ctrls, args.runs,
                            out, **campaign_options(args))
