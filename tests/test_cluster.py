@@ -44,6 +44,10 @@ def _untimed_runs(out: Path) -> list[dict]:
     return sorted((untimed(r) for r in _records(out / "runs.jsonl")), key=lambda r: r["k"])
 
 
+def _figures(out: Path) -> int:
+    return (out / "index.html").read_text().count("data:image/png;base64,")
+
+
 def _as_json(results) -> list[dict]:
     """run_record of each result as runs.json holds it (tuples become lists)."""
     return json.loads(json.dumps([run_record(r) for r in results]))
@@ -246,7 +250,7 @@ def test_cluster_sim_command_gives_the_serial_runs(serial, cluster, tmp_path):
     assert s["cluster"] == cluster.address and s["runs"] == RUNS
     workers = {r["worker"] for r in _records(tmp_path / "runs.jsonl")}
     assert len(workers) == 2                       # both workers took runs
-    assert (tmp_path / "index.html").read_text().count("data:image/png;base64,") == 4
+    assert _figures(tmp_path) == _figures(serial) > 0            # the page of the same runs
 
 
 # ---- the fixed-wing campaign ---------------------------------------------------------------------
@@ -299,7 +303,7 @@ def test_fixedwing_campaign_is_the_direct_runs_and_resumes(fw_serial, tmp_path):
     assert json.loads((out / "runs.json").read_text()) == json.loads((fw_serial / "runs.json").read_text())
     s = json.loads((out / "summary.json").read_text())["mpc"]
     assert s["runs"] == 3 and s["runs_failed"] == 0 and s["plant"] == ["model"]
-    assert (out / "index.html").read_text().count("data:image/png;base64,") == 4
+    assert _figures(out) == _figures(fw_serial) > 0
 
 
 def test_cluster_fixedwing_campaign_gives_the_serial_runs(fw_serial, cluster, tmp_path):
