@@ -179,6 +179,12 @@ def test_the_commands_do_not_import_dask():
     assert r.returncode == 0 and r.stdout.strip() == "[]", r.stderr
 
 
+def test_run_k_is_not_a_campaign(tmp_path):
+    for extra in (["--cluster", "local:1"], ["--resume"]):
+        with pytest.raises(ValueError, match="--run K reruns one run in this process"):
+            _cli(["sim", "--run", "2", *extra, "-o", str(tmp_path)])
+
+
 def test_cluster_addresses():
     from tools.cluster import parse_cluster
 
