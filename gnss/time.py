@@ -93,8 +93,19 @@ class GPSTime:
             return (self.week - other.week) * SECONDS_IN_WEEK + (self.tow - other.tow)
         return GPSTime(self.week, self.tow - float(other))
 
+    def week_tow(self, decimals: int) -> tuple[int, float]:
+        """(week, tow [s]) with the tow rounded to ``decimals`` places for printing; a tow that
+        rounds up to 604800 is tow 0 of the next week (a solution time a few nanoseconds
+        before the rollover prints as ``2010 0.000``, never ``2009 604800.000``; RTKLIB's
+        outsol does the same)."""
+        tow = round(self.tow, decimals)
+        if tow >= SECONDS_IN_WEEK:
+            return self.week + 1, 0.0
+        return self.week, tow
+
     def __str__(self) -> str:
-        return f"{self.iso()} GPST (week {self.week}, tow {self.tow:.3f})"
+        week, tow = self.week_tow(3)
+        return f"{self.iso()} GPST (week {week}, tow {tow:.3f})"
 
 
 def leap_seconds(utc: _dt.datetime) -> int:

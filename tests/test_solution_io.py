@@ -151,3 +151,47 @@ def test_spp_baseline_haversine_and_series():
     bs = baseline_solution(r, a)
     np.testing.assert_allclose(bs.pos, b, atol=1e-6)
     assert "30.0000" in pos_line(bs, "enu")
+
+
+def test_a_time_nanoseconds_before_the_week_rollover_prints_as_the_next_week():
+    """Solution times carry the receiver clock correction (STR24 at the rollover:
+    week 2009 tow 604799.9999999881): printed to the millisecond that is tow 0 of week 2010,
+    as RTKLIB writes it, never '2009 604800.000' (a tow outside the week)."""
+    t = GPSTime(2009, 604799.9999999881)
+    assert t.week_tow(3) == (2010, 0.0) and t.week_tow(9) == (2009, 604799.999999988)
+    assert format_time(t) == "2010      0.000"
+    assert format_time(t, "ymd") == "2018/07/15 00:00:00.000"
+    assert format_time(GPSTime(2009, 604799.9994)) == "2009 604799.999"
+    head = pos_header(start=GPSTime(2009, 604799.96), end=t)
+    assert "(week2010      0.0s)" in head and "604800" not in head
+    assert pos_line(Solution(time=t, status=Q_SINGLE, pos=np.array([-4467074.0, 2683011.0,
+                                                                    -3667008.0]))
+                    ).startswith("2010      0.000 ")
+
+
+def test_post_pos_file_across_the_str_week_rollover(shared, tmp_path):
+    """coopland post on STR24 (rover) / STR17 across the GPS week 2009 -> 2010 rollover: the
+    epoch at the rollover is '2010 0.000', times increase line by line, and the report's reader
+    reads them back at the same instants."""
+    from tools.cli import main
+    from tools.live.transports import epoch_bursts
+    from tools.report.posfile import read_pos
+
+    rover = shared("swift-gnss-converters/week-rollover-STR24.rtcm3")
+    base = shared("swift-gnss-converters/week-rollover-STR17.rtcm3")
+    cut = tmp_path / "rover.rtcm3"
+    with open(rover, "rb") as f, open(cut, "wb") as g:  # 23:59:00 .. 00:00:30 GPST
+        for t, data in epoch_bursts(f):
+            if t is not None and 86340.0 <= t <= 86430.0:
+                g.write(data)
+    out = tmp_path / "roll.pos"
+    assert main(["post", str(cut), str(base), "--nav", str(base), "--no-progress",
+                 "-o", str(out)]) == 0
+    lines = [ln for ln in out.read_text().splitlines() if ln and not ln.startswith("%")]
+    assert "604800" not in out.read_text()
+    weeks_tows = [(int(ln.split()[0]), float(ln.split()[1])) for ln in lines]
+    assert (2010, 0.0) in weeks_tows and (2009, 604799.0) in weeks_tows
+    secs = [w * 604800.0 + s for w, s in weeks_tows]
+    assert all(b - a == pytest.approx(1.0) for a, b in zip(secs, secs[1:]))
+    p = read_pos(out)
+    assert np.allclose(p.t, secs)

@@ -31,7 +31,8 @@ def _sqvar(c: float) -> float:
 
 def format_time(t: GPSTime, time_format: str = "tow") -> str:
     if time_format == "tow":
-        return f"{t.week:4d} {t.tow:10.3f}"
+        week, tow = t.week_tow(3)
+        return f"{week:4d} {tow:10.3f}"
     if time_format == "ymd":
         # Round to the millisecond first so 59.9996 s never prints as 60.000.
         ms = round(t.seconds * 1000.0)
@@ -48,8 +49,9 @@ def pos_header(pos_format: str = "llh", time_format: str = "tow", program: str =
     lines += [f"% inp file  : {p}" for p in inputs]
     for label, t in (("obs start", start), ("obs end  ", end)):
         if t is not None:
+            week, tow = t.week_tow(1)
             lines.append(f"% {label} : {format_time(t, 'ymd')[:21]} GPST "
-                         f"(week{t.week:04d} {t.tow:8.1f}s)")
+                         f"(week{week:04d} {tow:8.1f}s)")
     if ref_pos is not None:
         llh = ecef_to_geodetic(np.asarray(ref_pos, float))
         lines.append(f"% ref pos   :{math.degrees(llh[0]):14.9f}{math.degrees(llh[1]):15.9f}"

@@ -109,7 +109,8 @@ def solution_record(ls: LiveSolution) -> dict:
     """The JSON object of one solution (positions ECEF and geodetic WGS84, baseline ENU at
     the base [m], sigmas ENU [m], times GPST)."""
     s = ls.solution
-    rec = {"time": s.time.iso(), "week": s.time.week, "tow": round(s.time.tow, 3),
+    week, tow = s.time.week_tow(3)
+    rec = {"time": s.time.iso(), "week": week, "tow": tow,
            "status": ls.status_name, "q": s.status, "ns": s.ns, "sats": list(s.sats),
            "ratio": _num(s.ratio, 2), "age_s": _num(s.age_s, 3),
            "latency_ms": _num(1e3 * ls.latency_s, 2), "base_late": ls.base_late,
