@@ -293,29 +293,33 @@ class RtcmDecoder:
         slipped = self._locks.slipped
         sid = ep.station_id
         cur = None
+        last = -1
+        fcn = None
+        inv = 0
         lams: dict[tuple, float] = {}  # by (band, GLONASS channel): one system per message
         for c, (isat, code) in enumerate(zip(m.cell_sat.tolist(), m.cell_code)):
-            if not code:
-                self.counts["msm_unknown_signal"] += 1
-                continue
             p, f = pr[c], ph[c]
-            if p != p and f != f:
-                self.counts["msm_cell_invalid"] += 1  # both sentinels: nothing observed
+            if p != p and f != f or not code:
+                if code:
+                    inv += 1  # both sentinels: nothing observed
+                else:
+                    self.counts["msm_unknown_signal"] += 1
                 continue
-            sat = sats[isat]
-            if cur is None or cur.sat != sat:
+            if isat != last:
+                last, sat, fcn = isat, sats[isat], fcns[isat]
                 cur = ep.sats.get(sat)
                 if cur is None:
-                    cur = ep.sats[sat] = SatObs(sat, glo_fcn=fcns[isat])
-            key = (code[0], fcns[isat])
-            lam = lams.get(key)
+                    cur = ep.sats[sat] = SatObs(sat, glo_fcn=fcn)
+            lam = lams.get((code[0], fcn))
             if lam is None:
-                lam = lams[key] = _wavelength(sat, code, fcns[isat])
+                lam = lams[(code[0], fcn)] = _wavelength(sat, code, fcn)
             lk = lock[c] * 1e-3
             lli = LLI_SLIP if slipped((sid, sat, code), ts, lk, lock_hi[c] * 1e-3) else 0
             if half[c]:
                 lli |= LLI_HALF_CYCLE
             cur.signals[code] = SignalObs(code, p, f / lam, -rate[c] / lam, cn0[c], lk, lli)
+        if inv:
+            self.counts["msm_cell_invalid"] += inv
 
     # ------------------------------------------------------------------------------------
     def _on_1013(self, payload: bytes) -> list:

@@ -91,28 +91,6 @@ class MsmMessage:
     cn0: np.ndarray
 
 
-@njit(cache=True, nogil=True)
-def _cols_kernel(buf, start, width, count, signed):  # pragma: no cover - compiled
-    out = np.empty(count, dtype=np.int64)
-    pos = start
-    for k in range(count):
-        v = 0
-        for _ in range(width):
-            v = (v << 1) | ((buf[pos >> 3] >> (7 - (pos & 7))) & 1)
-            pos += 1
-        if signed and v >= (1 << (width - 1)):
-            v -= 1 << width
-        out[k] = v
-    return out
-
-
-def _cols(buf: np.ndarray, start: int, width: int, count: int, signed: bool) -> np.ndarray:
-    """``count`` consecutive ``width``-bit fields from bit ``start`` of ``buf`` (uint8) as int64
-    (two's complement if ``signed``). Compiled: ten such columns per MSM made numpy's
-    reshape/matmul per column a third of RTCM reading time."""
-    return _cols_kernel(buf, start, width, count, signed)
-
-
 def _lock_ext_table() -> np.ndarray:
     """DF407 extended lock time indicator -> minimum lock time [ms] (RTCM 10403.3 table 3.5-76):
     0..63 -> i; band k (k = 1..20, indices 64+32(k-1) .. +31) -> 2^k i - off_k, with off_k chosen
@@ -135,13 +113,141 @@ _LOCK_EXT_HI_MS[704:] = np.inf
 _LOCK_IND_MS = np.array([0, 32, 64, 128, 256, 512, 1024, 2048, 4096, 8192, 16384, 32768, 65536,
                          131072, 262144, 524288], dtype=np.int64)
 _LOCK_IND_HI_MS = np.append(_LOCK_IND_MS[1:], np.inf).astype(float)
+_LOCK_EXT_MS_F = _LOCK_EXT_MS.astype(float)
+_LOCK_IND_MS_F = _LOCK_IND_MS.astype(float)
+
+
+@njit(cache=True, nogil=True)
+def _field(buf, pos, width):  # pragma: no cover - compiled
+    """Unsigned ``width``-bit field (width <= 32) at bit ``pos`` of ``buf``, MSB first."""
+    end = (pos + width + 7) >> 3
+    v = 0
+    for k in range(pos >> 3, end):
+        v = (v << 8) | buf[k]
+    return (v >> (end * 8 - pos - width)) & ((1 << width) - 1)
+
+
+@njit(cache=True, nogil=True)
+def _signed(v, width):  # pragma: no cover - compiled
+    return v - (1 << width) if v >= (1 << (width - 1)) else v
+
+
+@njit(cache=True, nogil=True)
+def _msm_body(buf, mtype, lock_ms_t, lock_hi_t):  # pragma: no cover - compiled
+    """Masks and every satellite and cell field of an MSM4-7 payload (uint8) in physical
+    units, packed into few arrays (each array handed back to Python costs ~0.6 us):
+    ``info`` = [error, nsat, nsig, ncell, bits required] (error 0 ok, 1 more than 64 cells,
+    2 truncated in the cell mask, 3 truncated in the data fields); ``ints`` = satellite ids,
+    signal ids, extended info per satellite (-1 without), cell satellite index, cell signal
+    index; ``satf`` rows rough range [m], rough rate [m/s]; ``cellf`` rows pseudorange [m],
+    phase range [m], phase-range rate [m/s], lock [ms], next lock level [ms], half-cycle
+    flag, C/N0 [dB-Hz] (NaN: not valid / not given)."""
+    nbits = buf.size * 8
+    info = np.zeros(5, np.int64)
+    ints = np.empty(64 + 32 + 64 + 64 + 64, np.int64)
+    nsat = 0
+    for i in range(64):
+        if _field(buf, 73 + i, 1):
+            ints[nsat] = i + 1
+            nsat += 1
+    nsig = 0
+    for i in range(32):
+        if _field(buf, 137 + i, 1):
+            ints[nsat + nsig] = i + 1
+            nsig += 1
+    info[1] = nsat
+    info[2] = nsig
+    if nsat * nsig > 64:
+        info[0] = 1
+        return info, ints[:0], np.zeros((2, 0)), np.zeros((7, 0))
+    pos = 169
+    if pos + nsat * nsig > nbits:
+        info[0] = 2
+        return info, ints[:0], np.zeros((2, 0)), np.zeros((7, 0))
+    o_ext = nsat + nsig
+    o_cs = o_ext + nsat
+    ncell = 0
+    for i in range(nsat):
+        for j in range(nsig):
+            if _field(buf, pos, 1):
+                ints[o_cs + ncell] = i
+                ints[o_cs + nsat * nsig + ncell] = j
+                ncell += 1
+            pos += 1
+    info[3] = ncell
+    o_cg = o_cs + ncell
+    ints[o_cg:o_cg + ncell] = ints[o_cs + nsat * nsig:o_cs + nsat * nsig + ncell]
+    full = mtype == 5 or mtype == 7       # extended info, rough and fine range rates
+    hi_res = mtype >= 6
+    sat_bits = nsat * (8 + (4 if full else 0) + 10 + (14 if full else 0))
+    if hi_res:
+        wpr, wph, wlk, wcn = 20, 24, 10, 10
+    else:
+        wpr, wph, wlk, wcn = 15, 22, 4, 6
+    cell_bits = ncell * (wpr + wph + wlk + 1 + wcn + (15 if full else 0))
+    if pos + sat_bits + cell_bits > nbits:
+        info[0] = 3
+        info[4] = pos + sat_bits + cell_bits
+        return info, ints[:0], np.zeros((2, 0)), np.zeros((7, 0))
+    satf = np.full((2, nsat), np.nan)
+    for i in range(nsat):
+        v = _field(buf, pos + 8 * i, 8)
+        satf[0, i] = np.nan if v == 255 else v
+        ints[o_ext + i] = -1
+    pos += 8 * nsat
+    if full:
+        for i in range(nsat):
+            ints[o_ext + i] = _field(buf, pos + 4 * i, 4)
+        pos += 4 * nsat
+    for i in range(nsat):
+        satf[0, i] = satf[0, i] + _field(buf, pos + 10 * i, 10) / 1024.0  # [ms]
+    pos += 10 * nsat
+    if full:
+        for i in range(nsat):
+            v = _signed(_field(buf, pos + 14 * i, 14), 14)
+            satf[1, i] = np.nan if v == -8192 else float(v)
+        pos += 14 * nsat
+    pr_scale = 2.0 ** -29 if hi_res else 2.0 ** -24
+    ph_scale = 2.0 ** -31 if hi_res else 2.0 ** -29
+    cellf = np.full((7, ncell), np.nan)
+    p_pr = pos
+    p_ph = p_pr + wpr * ncell
+    p_lk = p_ph + wph * ncell
+    p_hf = p_lk + wlk * ncell
+    p_cn = p_hf + ncell
+    p_rr = p_cn + wcn * ncell
+    for c in range(ncell):
+        isat = ints[o_cs + c]
+        r = satf[0, isat]
+        v = _signed(_field(buf, p_pr + wpr * c, wpr), wpr)
+        if v != -(1 << (wpr - 1)):
+            cellf[0, c] = (r + v * pr_scale) * RANGE_MS
+        v = _signed(_field(buf, p_ph + wph * c, wph), wph)
+        if v != -(1 << (wph - 1)):
+            cellf[1, c] = (r + v * ph_scale) * RANGE_MS
+        if full:
+            v = _signed(_field(buf, p_rr + 15 * c, 15), 15)
+            if v != -16384:
+                cellf[2, c] = satf[1, isat] + v * 1e-4
+        v = _field(buf, p_lk + wlk * c, wlk)
+        cellf[3, c] = lock_ms_t[v]
+        cellf[4, c] = lock_hi_t[v]
+        cellf[5, c] = _field(buf, p_hf + c, 1)
+        v = _field(buf, p_cn + wcn * c, wcn)
+        if v != 0:
+            cellf[6, c] = v * 0.0625 if hi_res else float(v)
+    for i in range(nsat):
+        satf[0, i] *= RANGE_MS
+    return info, ints[:o_cg + ncell], satf, cellf
 
 
 def decode_msm(payload: bytes) -> MsmMessage:
     """Decode an MSM payload (the bytes between the RTCM3 header and CRC).
 
     Raises ValueError naming the field if the message is shorter than its masks require.
-    """
+    Why one compiled pass over the bits: the masks and ten cell columns extracted column by
+    column (numpy, then one compiled call each) left the per-call overhead as most of the
+    cost of reading a live epoch; one pass is ~6x faster."""
     msg_no = (payload[0] << 4) | (payload[1] >> 4)
     kind = msm_kind(msg_no)
     if kind is None:
@@ -149,90 +255,33 @@ def decode_msm(payload: bytes) -> MsmMessage:
     sys, mtype = kind
     if mtype < 4:
         raise ValueError(f"MSM{mtype} (message {msg_no}) carries no full observables; unsupported")
-    bits = np.frombuffer(payload, dtype=np.uint8)
-    nbits = bits.size * 8
+    nbits = len(payload) * 8
     if nbits < 169:
         raise ValueError(f"message {msg_no}: {nbits} bits, shorter than the MSM header")
-    v = int.from_bytes(payload, "big")
-    total = len(payload) * 8
-
-    def u(pos: int, w: int) -> int:
-        return (v >> (total - pos - w)) & ((1 << w) - 1)
-
-    station = u(12, 12)
-    epoch_raw = u(24, 30)
-    multiple = bool(u(54, 1))
-    iods = u(55, 3)
-    clk_steer = u(65, 2)
-    ext_clk = u(67, 2)
-    sat_mask = u(73, 64)
-    sig_mask = u(137, 32)
-    sats = [i + 1 for i in range(64) if sat_mask & (1 << (63 - i))]
-    sigs = [i + 1 for i in range(32) if sig_mask & (1 << (31 - i))]
-    nsat, nsig = len(sats), len(sigs)
-    if nsat * nsig > 64:
+    head = int.from_bytes(payload[:9], "big")  # the 72 bits up to the satellite mask
+    station = (head >> 48) & 0xFFF
+    epoch_raw = (head >> 18) & 0x3FFFFFFF
+    multiple = bool((head >> 17) & 1)
+    iods = (head >> 14) & 7
+    clk_steer = (head >> 5) & 3
+    ext_clk = (head >> 3) & 3
+    tables = (_LOCK_EXT_MS_F, _LOCK_EXT_HI_MS) if mtype >= 6 else (_LOCK_IND_MS_F, _LOCK_IND_HI_MS)
+    info, ints, satf, cellf = _msm_body(np.frombuffer(payload, dtype=np.uint8), mtype, *tables)
+    err, nsat, nsig, ncell, need = info.tolist()
+    if err == 1:
         raise ValueError(f"message {msg_no}: {nsat} satellites x {nsig} signals exceeds 64 cells")
-    pos = 169
-    if pos + nsat * nsig > nbits:
+    if err == 2:
         raise ValueError(f"message {msg_no}: truncated in the cell mask (DF396)")
-    cmask = _cols(bits, pos, 1, nsat * nsig, False).reshape(nsat, nsig).astype(bool)
-    pos += nsat * nsig
-    cell_sat, cell_sig = np.nonzero(cmask)
-    ncell = cell_sat.size
-
-    ext_w = 4 if mtype in (5, 7) else 0
-    sat_bits = nsat * (8 + ext_w + 10 + (14 if mtype in (5, 7) else 0))
-    fine_w = (15, 22, 4, 1, 6) if mtype in (4, 5) else (20, 24, 10, 1, 10)
-    cell_bits = ncell * (sum(fine_w) + (15 if mtype in (5, 7) else 0))
-    if pos + sat_bits + cell_bits > nbits:
-        raise ValueError(f"message {msg_no}: {nbits} bits, {pos + sat_bits + cell_bits} required "
-                         f"by {nsat} satellites / {ncell} cells")
-
-    rough_int = _cols(bits, pos, 8, nsat, False); pos += 8 * nsat
-    if ext_w:
-        ext = _cols(bits, pos, 4, nsat, False); pos += 4 * nsat
-    else:
-        ext = np.full(nsat, -1, dtype=np.int64)
-    rough_mod = _cols(bits, pos, 10, nsat, False); pos += 10 * nsat
-    if mtype in (5, 7):
-        rr = _cols(bits, pos, 14, nsat, True); pos += 14 * nsat
-        rough_rate = np.where(rr == -8192, np.nan, rr.astype(float))
-    else:
-        rough_rate = np.full(nsat, np.nan)
-    rough_ms = np.where(rough_int == 255, np.nan, rough_int + rough_mod / 1024.0)
-
-    wpr, wph, wlk, _, wcn = fine_w
-    fpr = _cols(bits, pos, wpr, ncell, True); pos += wpr * ncell
-    fph = _cols(bits, pos, wph, ncell, True); pos += wph * ncell
-    lock = _cols(bits, pos, wlk, ncell, False); pos += wlk * ncell
-    half = _cols(bits, pos, 1, ncell, False).astype(bool); pos += ncell
-    cnr = _cols(bits, pos, wcn, ncell, False); pos += wcn * ncell
-    if mtype in (5, 7):
-        frr = _cols(bits, pos, 15, ncell, True); pos += 15 * ncell
-
-    if mtype in (4, 5):
-        pr_scale, ph_scale = 2.0 ** -24, 2.0 ** -29
-        lock_ms = _LOCK_IND_MS[lock]
-        lock_hi = _LOCK_IND_HI_MS[lock]
-        cn0 = np.where(cnr == 0, np.nan, cnr.astype(float))
-    else:
-        pr_scale, ph_scale = 2.0 ** -29, 2.0 ** -31
-        lock_ms = _LOCK_EXT_MS[lock]
-        lock_hi = _LOCK_EXT_HI_MS[lock]
-        cn0 = np.where(cnr == 0, np.nan, cnr * 0.0625)
-    fpr_bad = fpr == -(1 << (wpr - 1))
-    fph_bad = fph == -(1 << (wph - 1))
-    r_cell = rough_ms[cell_sat]
-    pr_m = np.where(fpr_bad, np.nan, (r_cell + fpr * pr_scale) * RANGE_MS)
-    phase_m = np.where(fph_bad, np.nan, (r_cell + fph * ph_scale) * RANGE_MS)
-    if mtype in (5, 7):
-        rate = np.where(frr == -16384, np.nan, rough_rate[cell_sat] + frr * 1e-4)
-    else:
-        rate = np.full(ncell, np.nan)
-
+    if err == 3:
+        raise ValueError(f"message {msg_no}: {nbits} bits, {need} required by "
+                         f"{nsat} satellites / {ncell} cells")
+    o = nsat + nsig
+    sats, sigs, ext = ints[:nsat], ints[nsat:o], ints[o:o + nsat]
+    cell_sat, cell_sig = ints[o + nsat:o + nsat + ncell], ints[o + nsat + ncell:]
     codes = SIGNAL_CODES[sys]
-    cell_code = [codes[sigs[j] - 1] for j in cell_sig.tolist()]
-    prn = np.array(sats, dtype=np.int64) + PRN_OFFSET[sys]
+    sig_codes = [codes[j - 1] for j in sigs.tolist()]
+    cell_code = [sig_codes[j] for j in cell_sig.tolist()]
+    prn = sats + PRN_OFFSET[sys]
     return MsmMessage(sys, mtype, station, epoch_raw, multiple, iods, clk_steer, ext_clk, prn, ext,
-                      rough_ms * RANGE_MS, rough_rate, cell_sat, cell_code, pr_m, phase_m, rate,
-                      lock_ms, lock_hi, half, cn0)
+                      satf[0], satf[1], cell_sat, cell_code, cellf[0], cellf[1], cellf[2],
+                      cellf[3], cellf[4], cellf[5] != 0.0, cellf[6])
