@@ -102,7 +102,8 @@ class Feeder(threading.Thread):
             self.srv.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
             self.srv.bind((LOOP, port))
             self.srv.listen(4)
-            self.srv.settimeout(0.05)
+            self.srv.setblocking(False)  # never block the pacing loop (a blocked accept
+            # delayed every burst by up to 50 ms, and at 20x the delay grew without bound)
 
     def _accept(self) -> None:
         try:
@@ -137,6 +138,8 @@ class Feeder(threading.Thread):
         end = time.monotonic() + timeout
         while len(self.clients) < n and time.monotonic() < end:
             self._accept()
+            if len(self.clients) < n:
+                time.sleep(0.01)
         if len(self.clients) < n:
             raise RuntimeError(f"feeder :{self.port}: {len(self.clients)} of {n} clients")
 

@@ -112,7 +112,9 @@ def test_raw_logs_rerun_by_post_give_the_live_solutions(str_pair, tmp_path):
                         RtkOptions(base_pos=STR17_ECEF))
     assert len(live) == len(post) >= 140
     late = {i for i, a in enumerate(live) if a.base_late}
-    assert len(late) <= 3
+    # only rover epochs before the base log starts (9 s after the rover's) may be solved
+    # without their base epoch: once the base flows it comes with the rover's (learnt lag)
+    assert late <= set(range(9))
     assert_same(live, post, skip=late)
     assert sum(a.status == 1 for a in live) > 120
 

@@ -181,18 +181,15 @@ def _check_hint(p: Path, data: LogData, hint: GPSTime, explicit: bool, first_101
     """The log read with ``hint`` if the log's own dates agree with it (gnss.io.time_hint); else a
     ValueError for a hint the caller gave, or the log re-read with its own date for a hint taken
     from the file name (and a problem saying so)."""
-    from gnss.io.time_hint import hint_conflict
+    from gnss.io.time_hint import conflict_message, hint_conflict
 
     bad = hint_conflict(hint, data.nav, first_1013)
     if bad is None:
         return data
     own, what = bad
-    days = (own - hint) / 86400.0
     day = lambda t: t.to_datetime().strftime("%Y-%m-%d")  # noqa: E731
     if explicit:
-        raise ValueError(f"{p}: the time hint {day(hint)} contradicts the log: {what} date it "
-                         f"{own.iso()} GPST ({days:+.1f} days); give the hint {day(own)} or none "
-                         "(the log dates itself)")
+        raise ValueError(conflict_message(str(p), hint, own, what))
     fixed = read_log(p, own)
     fixed.problems.insert(0, Problem(0, f"the date {day(hint)} in the file name contradicts {what} "
                                         f"({own.iso()} GPST): dated by the log instead"))

@@ -201,7 +201,8 @@ def separate(epochs: list[Epoch]) -> tuple[list[Epoch], list[SourceReport],
 
 class SourceSelector:
     """The live-stream counterpart of :func:`separate`: epochs in, only those of one source
-    out. The first source with carrier phases is passed at once; a more lossless one (lower
+    out. Epochs without carrier phases pass while no source is chosen; the first source with
+    carrier phases is passed at once; a more lossless one (lower
     rank: RAWX before MSM before legacy) seen within ``settle_s`` of the first epoch takes
     over, once; after that the choice is final, and every epoch of another source is counted
     in ``dropped`` (source -> epochs). ``switched`` tells the caller the solver should
@@ -220,7 +221,7 @@ class SourceSelector:
         self.switched = False
         if self.source is None:
             if not _phases([epoch]):
-                return None
+                return epoch  # nothing to choose by yet (single point positioning uses it)
             self.source, self._t0 = key, epoch.time.seconds
             return epoch
         if key == self.source:

@@ -34,3 +34,15 @@ def hint_conflict(hint: GPSTime, nav, first_1013: GPSTime | None) -> tuple[GPSTi
     if own is None or abs(own[0] - hint) <= HINT_TOLERANCE_S:
         return None
     return own
+
+
+def conflict_message(subject: str, hint: GPSTime, own: GPSTime, what: str,
+                     kind: str = "log") -> str:
+    """The error for a time hint given by the user that ``subject`` (a log, or a stream:
+    ``kind``) contradicts: its own date ``own`` (from ``what``, see :func:`log_date`) and
+    the hint to give instead."""
+    days = (own - hint) / 86400.0
+    day = lambda t: t.to_datetime().strftime("%Y-%m-%d")  # noqa: E731
+    return (f"{subject}: the time hint {day(hint)} contradicts the {kind}: {what} date it "
+            f"{own.iso()} GPST ({days:+.1f} days); give the hint {day(own)} or none (the "
+            f"{kind} dates itself)")

@@ -13,11 +13,8 @@ from collections import Counter
 from pathlib import Path
 
 from tools.cli.outfiles import Outputs
-from tools.cli.post_options import check_post_args, config_notes
+from tools.cli.post_options import check_post_args, config_notes, parse_systems, spp_options
 from tools.cli.post_rtk import RTK_MODES, add_rtk_args, run_rtk, write_extra_outputs
-
-SYSTEM_LETTERS = "GRECJ"
-
 
 def register(sub) -> None:
     p = sub.add_parser("post", help="post-process a log into positions (.pos)",
@@ -56,15 +53,6 @@ def register(sub) -> None:
     p.add_argument("-o", "--output", required=True, metavar="OUT.pos", help="output .pos file")
     add_rtk_args(p, mode=False)
     p.set_defaults(func=run)
-
-
-def _systems(text: str) -> str:
-    letters = [s.strip().upper() for s in text.split(",") if s.strip()]
-    bad = [s for s in letters if len(s) != 1 or s not in SYSTEM_LETTERS]
-    if bad or not letters:
-        raise ValueError(f"--systems {text!r}: expected comma-separated letters from "
-                         f"{','.join(SYSTEM_LETTERS)}")
-    return "".join(letters)
 
 
 def _sibling_navs(path: Path) -> list[Path]:
@@ -154,29 +142,11 @@ def _run_rtk(args, cfg, out: Outputs) -> int:
     return 0 if any(s.ok for s in sols) else 1
 
 
-def _spp_options(args, cfg):
-    """SppOptions: the options file's (or the defaults), then the command line."""
-    from dataclasses import replace
-
-    from gnss.spp.solver import SppOptions
-
-    kw = {}
-    if args.systems:
-        kw["systems"] = _systems(args.systems)
-    if args.elev_mask is not None:
-        kw["elev_mask_deg"] = args.elev_mask
-    if args.iono is not None:
-        kw["iono"] = args.iono
-    if args.no_smoothing:
-        kw["smoothing"] = False
-    return replace(cfg.spp if cfg is not None else SppOptions(), **kw)
-
-
 def run(args) -> int:
     from gnss.config import load_config
 
     if args.systems:
-        _systems(args.systems)
+        parse_systems(args.systems)
     if args.base_log and args.base and args.base_log != args.base:
         raise ValueError(f"two base logs given: {args.base_log} and --base {args.base}")
     args.base = args.base or args.base_log
@@ -204,7 +174,7 @@ def _run_spp(args, cfg, out: Outputs) -> int:
     from gnss.solution.output import PosWriter
     from gnss.time import parse_time_hint
 
-    opts = _spp_options(args, cfg)
+    opts = spp_options(args, cfg)
     pos_format = args.pos_format or ("enu" if args.mode == "baseline" else "llh")
     hint = parse_time_hint(args.time_hint) if args.time_hint else None
     # A bar only on a terminal: redirected stderr (CI logs) would get every refresh line.

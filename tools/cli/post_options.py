@@ -10,6 +10,7 @@ from gnss.option_checks import ELEVATION_MASK, value_problem
 from gnss.rtk.options import RANGES, RtkOptions, base_pos_problem
 
 RTK_MODES = ("kinematic", "static", "moving-base")
+SYSTEM_LETTERS = "GRECJ"
 # options only the single-point modes use, with their defaults (the value when not given)
 SPP_ONLY = {"iono": ("--iono", None), "no_smoothing": ("--no-smoothing", False)}
 # options only the RTK modes use
@@ -22,6 +23,37 @@ RTK_ONLY = {"base_pos": ("--base-pos", None), "ar": ("--ar", None), "ratio": ("-
 # numeric options and the RtkOptions field whose range they take
 RTK_VALUES = {"ratio": ("--ratio", "ratio"), "max_age": ("--max-age", "max_age_s"),
               "baseline_length": ("--baseline-length", "baseline_length_m")}
+
+
+def parse_systems(text: str) -> str:
+    """``--systems G,R,E``: the letters as one string ("GRE"); ValueError naming the option
+    for anything but comma-separated letters of SYSTEM_LETTERS."""
+    letters = [s.strip().upper() for s in text.split(",") if s.strip()]
+    bad = [s for s in letters if len(s) != 1 or s not in SYSTEM_LETTERS]
+    if bad or not letters:
+        raise ValueError(f"--systems {text!r}: expected comma-separated letters from "
+                         f"{','.join(SYSTEM_LETTERS)}")
+    return "".join(letters)
+
+
+def spp_options(args, cfg):
+    """SppOptions of the single-point modes: the options file's (``cfg``, a read
+    gnss.config.Config, or the defaults), then the command line (--systems, --elev-mask,
+    --iono, --no-smoothing)."""
+    from dataclasses import replace
+
+    from gnss.spp.solver import SppOptions
+
+    kw = {}
+    if getattr(args, "systems", None):
+        kw["systems"] = parse_systems(args.systems)
+    if getattr(args, "elev_mask", None) is not None:
+        kw["elev_mask_deg"] = args.elev_mask
+    if getattr(args, "iono", None) is not None:
+        kw["iono"] = args.iono
+    if getattr(args, "no_smoothing", False):
+        kw["smoothing"] = False
+    return replace(cfg.spp if cfg is not None else SppOptions(), **kw)
 
 
 def _given(args, name: str, default) -> bool:

@@ -68,7 +68,7 @@ def rtk_options(args, config=None):
     named (tools.cli.post_options)."""
     from gnss.rtk import RtkOptions, load_options
 
-    from tools.cli.post_options import check_values
+    from tools.cli.post_options import check_values, parse_systems
 
     check_values(args)
     if config is not None:
@@ -90,8 +90,7 @@ def rtk_options(args, config=None):
             kw[field] = v
     systems = getattr(args, "systems", None)
     if systems:
-        letters = "".join(s.strip().upper() for s in systems.split(",") if s.strip())
-        kw["systems"] = "".join(c for c in letters if c in "GRECJ")
+        kw["systems"] = parse_systems(systems)
     elev = getattr(args, "elev_mask", None)
     if elev is not None:
         kw["elev_mask_deg"] = elev

@@ -7,8 +7,12 @@ solver are imported only when the command runs.
 from __future__ import annotations
 
 import argparse
+import json
+import math
 import signal
 import sys
+
+from gnss.option_checks import Range
 
 from tools.cli.post_rtk import RTK_MODES, add_rtk_args
 from tools.live.spec import forms_text
@@ -49,13 +53,15 @@ def register(sub) -> None:
     p.add_argument("--max-retries", type=int, default=None, metavar="N",
                    help="give a stream up after N failed reconnection attempts in a row "
                         "(backoff 1, 2, 4 ... 30 s; default: retry forever)")
-    p.add_argument("--base-wait", type=float, default=0.5, metavar="S",
-                   help="longest wait [s] of a rover epoch for the base epoch of its time "
-                        "before it is solved with older base data (default 0.5)")
+    p.add_argument("--base-wait", type=float, default=0.1, metavar="S",
+                   help="longest wait [s] of a rover epoch for the base epoch of its time: "
+                        "it waits as long as the base's recent epochs came after the "
+                        "rover's, not at all when that is longer than S; else it is solved "
+                        "at once with the newest base epoch, as rtkrcv does (default 0.1)")
     p.add_argument("--nav", action="append", default=[], metavar="FILE",
                    help="broadcast ephemerides to start with (RINEX nav or any log); "
                         "repeatable")
-    p.add_argument("--systems", default="G,R,E,C,J",
+    p.add_argument("--systems", default=None,
                    help="constellations, comma separated from G,R,E,C,J (default all)")
     p.add_argument("--elev-mask", type=float, default=None, metavar="DEG",
                    help="elevation mask [deg] (default 10 single, 15 RTK)")
@@ -63,15 +69,45 @@ def register(sub) -> None:
                    help="date of RTCM MSM streams (MSM carries no week number)")
     p.add_argument("--time-format", choices=["tow", "ymd"], default="tow",
                    help=".pos time column: GPS week + TOW (default) or date and time")
+    p.add_argument("--iono", choices=["auto", "iflc", "klobuchar", "off"], default=None,
+                   help="SPP ionosphere (--mode single): auto (default) = iono-free where "
+                        "dual frequency, else Klobuchar")
+    p.add_argument("--no-smoothing", action="store_true",
+                   help="SPP (--mode single) without carrier smoothing of the code")
     p.add_argument("--quiet", action="store_true", help="no status line on stderr")
+    p.add_argument("--json", action="store_true",
+                   help="status each second and the final summary as one JSON object per "
+                        "line on stderr instead of text")
     add_rtk_args(p, mode=False)
     p.set_defaults(func=run)
+
+
+LIVE_VALUES = {"base_wait": ("--base-wait", Range(0.0, 60.0, unit="s")),
+               "max_retries": ("--max-retries", Range(0, math.inf))}
+
+
+def check_live_args(args) -> None:
+    """The checks of ``coopland post`` (every value range-checked naming its option, RTK-only
+    options refused in single mode, SPP-only ones in the RTK modes) plus the live-only
+    options; ValueError naming the option."""
+    from tools.cli.post_options import check_mode_options, check_values, parse_systems
+
+    for name, (flag, rng) in LIVE_VALUES.items():
+        v = getattr(args, name, None)
+        if v is not None:
+            why = rng.problem(v) if v == v else "must be a finite number"
+            if why:
+                raise ValueError(f"{flag} {v:g}: {why}")
+    if args.systems:
+        parse_systems(args.systems)
+    check_values(args)
+    check_mode_options(args)
 
 
 def _session(args):
     from gnss.time import parse_time_hint
 
-    from tools.cli.post import _systems
+    from tools.cli.post_options import config_notes, spp_options
     from tools.cli.post_rtk import rtk_options
     from tools.live.session import LiveSession
     from tools.live.spec import parse_input, parse_output
@@ -79,26 +115,54 @@ def _session(args):
     rover = parse_input(args.rover)
     base = parse_input(args.base) if args.base else None
     outs = [parse_output(o) for o in (args.out or ["stdout"])]
-    systems = _systems(args.systems)
     mode = args.mode or ("kinematic" if base else "single")
     if mode != "single" and base is None:
         raise ValueError(f"--mode {mode} needs --base SPEC (the reference receiver's stream)")
     if mode == "single" and base is not None:
         raise ValueError("--mode single takes no --base (drop --base, or pick an RTK mode)")
     args.mode = mode
+    check_live_args(args)
+    cfg = None
+    if args.config:
+        from gnss.config import load_config
+
+        cfg = load_config(args.config)
+    for note in config_notes(cfg, mode):
+        print(f"note: {note}", file=sys.stderr)
     hint = parse_time_hint(args.time_hint) if args.time_hint else None
     opts = spp = None
     if mode == "single":
-        from gnss.spp.solver import SppOptions
-
-        spp = SppOptions(systems=systems, elev_mask_deg=10.0 if args.elev_mask is None
-                         else args.elev_mask)
+        spp = spp_options(args, cfg)
     else:
-        opts = rtk_options(args)
+        opts = rtk_options(args, cfg)
     return LiveSession(rover, base, opts, outs, base_wait_s=args.base_wait,
                        max_retries=args.max_retries, log_raw=args.log_raw, time_hint=hint,
                        nav=args.nav, spp_options=spp, enu=bool(args.enu),
                        time_format=args.time_format)
+
+
+class _JsonLog:
+    """--json: log messages as objects too, so that stderr stays one JSON object a line."""
+
+    def format(self, record) -> str:
+        return json.dumps({"log": record.levelname.lower(), "message": record.getMessage()})
+
+
+def summary_text(st) -> str:
+    """The last lines of a session on stderr: epochs per status, latency over the whole
+    session, rejects, reconnects, late base epochs, and each stream's observation source."""
+    counts = ", ".join(f"{k} {st.counts[k]}" for k in ("fix", "float", "dgps", "single",
+                                                       "none") if st.counts.get(k))
+    text = (f"coopland live: {st.epochs} epochs ({counts or 'none solved'}); latency "
+            f"p50 {st.latency_ms_p50:.1f} ms, max {st.latency_ms_max:.1f} ms; rejects "
+            f"{st.rejects} B; reconnects {st.reconnects}"
+            + (f"; base late {st.counts['base_late']}" if st.counts.get("base_late") else ""))
+    for s in st.streams:
+        if s.source:
+            other = ", ".join(f"{k} ({n} epochs)" for k, n in s.dropped.items())
+            text += (f"\n  {s.role} source: {s.source} ({s.epochs} epochs"
+                     + (f"; not used: {other})" if other else ")"))
+    return text
 
 
 def run(args) -> int:
@@ -107,7 +171,8 @@ def run(args) -> int:
     log = logging.getLogger("coopland.live")
     if not log.handlers:
         h = logging.StreamHandler(sys.stderr)
-        h.setFormatter(logging.Formatter("coopland live: %(message)s"))
+        h.setFormatter(_JsonLog() if args.json else
+                       logging.Formatter("coopland live: %(message)s"))
         log.addHandler(h)
         log.setLevel(logging.INFO)
         log.propagate = False
@@ -119,12 +184,13 @@ def run(args) -> int:
         session.stop()
 
     old = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
-    tty = sys.stderr.isatty()
+    tty = sys.stderr.isatty() and not args.json
     try:
         session.start()
         while not session.wait(1.0):
             if not args.quiet:
-                line = session.status().line()
+                st = session.status()
+                line = json.dumps(st.to_dict()) if args.json else st.line()
                 sys.stderr.write(("\r\033[K" + line) if tty else line + "\n")
                 sys.stderr.flush()
     finally:
@@ -134,16 +200,10 @@ def run(args) -> int:
     st = session.status(window_s=float("inf"))
     if tty and not args.quiet:
         sys.stderr.write("\n")
-    counts = ", ".join(f"{k} {st.counts[k]}" for k in ("fix", "float", "dgps", "single",
-                                                       "none") if st.counts.get(k))
-    lat = session.latencies_s()
-    from tools.live.status import latency_stats
-
-    p50, pmax = latency_stats(lat)
-    print(f"coopland live: {st.epochs} epochs ({counts or 'none solved'}); latency "
-          f"p50 {p50:.1f} ms, max {pmax:.1f} ms; rejects {st.rejects} B; reconnects "
-          f"{st.reconnects}" + (f"; base late {st.counts['base_late']}"
-                                if st.counts.get("base_late") else ""), file=sys.stderr)
+    if args.json:
+        print(json.dumps({"summary": True, **st.to_dict()}), file=sys.stderr)
+    else:
+        print(summary_text(st), file=sys.stderr)
     if stopped:
         return 0
     if session.error:

@@ -1,18 +1,23 @@
-"""Which base epoch a rover epoch is solved with, in arrival order — post-processing's rule.
+"""Which base epoch a rover epoch is solved with, in arrival order — post-processing's rule —
+and how long a live rover epoch waits for it.
 
 ``coopland post`` (:func:`gnss.rtk.post.match_base`) gives each rover epoch at ``t`` the
 latest base epoch at or before ``t + SYNC_TOL_S``, and hands the solver a base epoch only
 when it is a new one (the solver reuses the last one while its age is within max-age). Live,
 the same choice can be made as soon as it is *final*: once a base epoch at or after
 ``t - SYNC_TOL_S`` has arrived, or when the next base epoch (last + the base's interval) is
-due after ``t + SYNC_TOL_S``. Until then the session holds the rover epoch — for at most
-``base_wait_s`` of wall time on a live base; a file replayed at ``speed=max`` is never late,
-only ended. A rover epoch solved before its base epoch arrived is flagged ``base_late``.
+due after ``t + SYNC_TOL_S``. Until then the session holds the rover epoch; a file replayed at
+``speed=max`` is never late, only ended. On a live base the wait is bounded by
+:class:`BaseLag`: a rover epoch waits only as long as the base's recent epochs came after the
+rover's of the same time, and not at all when that is more than ``base_wait_s`` (it is then
+solved at once with the newest base epoch, as RTKLIB's rtkrcv always does). A rover epoch
+solved before its base epoch arrived is flagged ``base_late``.
 """
 
 from __future__ import annotations
 
 import bisect
+import collections
 
 from gnss.obs import Epoch
 from gnss.rtk.post import SYNC_TOL_S
@@ -84,3 +89,59 @@ class BaseMatcher:
         if k > 1:
             del self.epochs[:k - 1]
             del self.times[:k - 1]
+
+
+LAG_SAMPLES = 30     # recent (base - rover) arrival lags the wait is learnt from
+LAG_QUANTILE = 0.9   # the lag waited for: 9 in 10 base epochs come within it
+LAG_MARGIN_S = 0.01  # network jitter beyond that lag [s]
+
+
+class BaseLag:
+    """How much later than the rover's epoch of the same time the base's arrives (both
+    measured at the last byte's arrival, time.monotonic), learnt from the last LAG_SAMPLES
+    epoch pairs, and the wait it allows a rover epoch (:meth:`wait_s`)."""
+
+    def __init__(self, base_wait_s: float, tol_s: float = SYNC_TOL_S) -> None:
+        self.base_wait_s = base_wait_s
+        self.tol = tol_s
+        self._rover: collections.OrderedDict = collections.OrderedDict()  # time -> arrival
+        self._base: collections.OrderedDict = collections.OrderedDict()
+        self.lags: collections.deque = collections.deque(maxlen=LAG_SAMPLES)
+
+    def _note(self, mine: collections.OrderedDict, other: collections.OrderedDict,
+              t: float, mono: float, sign: float) -> None:
+        key = round(t / self.tol)
+        hit = other.pop(key, None)
+        if hit is not None:
+            self.lags.append(sign * (mono - hit))
+        else:
+            mine[key] = mono
+            while len(mine) > 2 * LAG_SAMPLES:
+                mine.popitem(last=False)
+
+    def rover(self, t: float, mono: float) -> None:
+        """A rover epoch at data time ``t`` [s] arrived at ``mono``."""
+        self._note(self._rover, self._base, t, mono, -1.0)
+
+    def base(self, t: float, mono: float) -> None:
+        """A base epoch at data time ``t`` [s] arrived at ``mono``."""
+        self._note(self._base, self._rover, t, mono, 1.0)
+
+    @property
+    def typical(self) -> float | None:
+        """The LAG_QUANTILE quantile of the recent lags [s] (None: no pair seen yet)."""
+        if not self.lags:
+            return None
+        v = sorted(self.lags)
+        return v[min(len(v) - 1, int(LAG_QUANTILE * len(v)))]
+
+    def wait_s(self) -> float:
+        """How long after its arrival a rover epoch waits for its base epoch [s]: the
+        typical lag plus LAG_MARGIN_S, when that is within ``base_wait_s``; 0 when the base
+        typically comes later than that (waiting would only delay every solution);
+        ``base_wait_s`` before any lag is known."""
+        lag = self.typical
+        if lag is None:
+            return self.base_wait_s
+        w = max(0.0, lag) + LAG_MARGIN_S
+        return w if w <= self.base_wait_s else 0.0

@@ -34,6 +34,7 @@ class OutputContext:
     enu: bool = False               # pos: ENU baseline columns instead of llh
     time_format: str = "tow"
     inputs: list = field(default_factory=list)
+    spp_options: object = None      # SppOptions of single mode (None: the defaults)
 
 
 # --- formats ---------------------------------------------------------------------------
@@ -46,7 +47,7 @@ class PosFormat:
 
             from tools.cli.post import spp_header_lines
 
-            extra = spp_header_lines(SppOptions())
+            extra = spp_header_lines(ctx.spp_options or SppOptions())
         else:
             from tools.cli.post_rtk import rtk_header_lines
 
@@ -113,7 +114,8 @@ def solution_record(ls: LiveSolution) -> dict:
     rec = {"time": s.time.iso(), "week": week, "tow": tow,
            "status": ls.status_name, "q": s.status, "ns": s.ns, "sats": list(s.sats),
            "ratio": _num(s.ratio, 2), "age_s": _num(s.age_s, 3),
-           "latency_ms": _num(1e3 * ls.latency_s, 2), "base_late": ls.base_late,
+           "latency_ms": _num(1e3 * ls.latency_s, 2), "wait_ms": _num(1e3 * ls.wait_s, 2),
+           "solve_ms": _num(1e3 * ls.solve_s, 2), "base_late": ls.base_late,
            "ecef": None, "llh": None, "enu": None, "sd_enu": None, "heading_deg": None}
     if s.ok and np.all(np.isfinite(s.pos)):
         lat, lon, h = s.llh

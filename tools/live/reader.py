@@ -1,9 +1,9 @@
-"""One thread per input: open (reconnecting with backoff), read, log raw, decode, hand over.
+"""One thread per input: open (reconnecting with backoff), read, log raw, hand the bytes over.
 
-Bytes go to the raw log first (nothing received is lost), then through the project's
-incremental :class:`gnss.io.reader.StreamDecoder`; the decoded objects go to the session's
-:class:`Inbox` stamped with the arrival time of the chunk that completed them. A dropped
-peer or a vanished device is retried after 1, 2, 4 ... 30 s (reset once data flows again);
+Bytes go to the raw log first (nothing received is lost), then, stamped with their arrival
+time, into the session's :class:`Inbox`; the session's engine decodes them (one thread decodes
+and solves, so decoding never competes with a solve for the interpreter). A dropped peer or a
+vanished device is retried after 1, 2, 4 ... 30 s (reset once data flows again);
 ``max_retries`` failed attempts in a row end the stream.
 """
 
@@ -15,22 +15,21 @@ import threading
 import time
 from dataclasses import dataclass, field, replace
 
-from gnss.io.reader import StreamDecoder
-from gnss.obs import Epoch
-
 from tools.live.rawlog import RawLog
 from tools.live.transports import Source, StreamEnded, StreamFatal, backoff_delays
 
 log = logging.getLogger("coopland.live")
 READ_TIMEOUT_S = 0.2
-INBOX_MAX = 20000  # objects queued per stream before its reader waits for the session
-YIELD_MAX_S = 0.05  # longest a live reader defers decoding to a running solve
+INBOX_MAX_BYTES = 8 << 20  # bytes queued per stream before its reader waits for the session
 
 
 @dataclass
 class StreamStats:
-    """Counters of one input (read by the status line; plain ints, updated by its reader).
-    ``state``: connecting, up, retrying, ended (end of file), failed (gave up / fatal)."""
+    """Counters of one input (read by the status line; plain values, updated by its reader
+    and, for what decoding finds, by the session). ``state``: connecting, up, retrying,
+    ended (end of file), failed (gave up / fatal). ``source``: the observation source used
+    (gnss.io.sources.source_key, e.g. "UBX RXM-RAWX", "RTCM MSM station 0"); ``dropped``:
+    epochs of other sources in the stream (source -> epochs), left out."""
 
     role: str
     spec: str
@@ -44,61 +43,86 @@ class StreamStats:
     failed_attempts: int = 0
     error: str = ""
     last_data: float = 0.0  # monotonic time of the last chunk
+    source: str = ""
+    dropped: dict = field(default_factory=dict)
 
     def snapshot(self) -> "StreamStats":
-        return replace(self)
+        return replace(self, dropped=dict(self.dropped))
+
+    def to_dict(self) -> dict:
+        return {"role": self.role, "spec": self.spec, "state": self.state,
+                "bytes_in": self.bytes_in, "rejected_bytes": self.rejected_bytes,
+                "problems": self.problems, "epochs": self.epochs, "drops": self.drops,
+                "reconnects": self.reconnects, "error": self.error, "source": self.source,
+                "dropped_epochs": dict(self.dropped)}
 
 
 @dataclass
-class Item:
-    """A decoded object with the arrival of the chunk that completed it: ``mono``
-    (time.monotonic) and ``wall`` (time.time, UTC epoch seconds)."""
+class Chunk:
+    """Bytes as read, with their arrival: ``mono`` (time.monotonic), ``wall`` (time.time)."""
 
-    obj: object
+    data: bytes
     mono: float
     wall: float
 
 
 @dataclass
 class Inbox:
-    """Per-stream FIFOs of decoded objects and the condition the session waits on."""
+    """Per-stream FIFOs of received chunks and the condition the session waits on."""
 
     roles: tuple[str, ...]
     cv: threading.Condition = field(default_factory=threading.Condition)
-    solves: int = 0  # epochs the session has solved (readers wait on it, see YIELD_MAX_S)
     queues: dict = field(default_factory=dict)
+    queued: dict = field(default_factory=dict)   # bytes waiting per stream
     ended: dict = field(default_factory=dict)
+    seq: int = 0   # counts puts and ends: a waiter that saw seq misses no wake-up
 
     def __post_init__(self) -> None:
         for r in self.roles:
             self.queues[r] = collections.deque()
+            self.queued[r] = 0
             self.ended[r] = False
 
-    def put(self, role: str, items: list[Item], stop: threading.Event) -> None:
+    def put(self, role: str, chunk: Chunk, stop: threading.Event) -> None:
         with self.cv:
-            while len(self.queues[role]) > INBOX_MAX and not stop.is_set():
+            while self.queued[role] > INBOX_MAX_BYTES and not stop.is_set():
                 self.cv.wait(0.2)
-            self.queues[role].extend(items)
+            self.queues[role].append(chunk)
+            self.queued[role] += len(chunk.data)
+            self.seq += 1
             self.cv.notify_all()
 
-    def solved(self) -> None:
+    def take(self, role: str) -> Chunk | None:
+        """The oldest chunk of ``role`` (None: none waiting)."""
         with self.cv:
-            self.solves += 1
+            q = self.queues[role]
+            if not q:
+                return None
+            c = q.popleft()
+            self.queued[role] -= len(c.data)
+            self.cv.notify_all()
+            return c
+
+    def end(self, role: str) -> None:
+        with self.cv:
+            self.ended[role] = True
+            self.seq += 1
             self.cv.notify_all()
 
-    def wait_solve(self, after: int, timeout: float) -> None:
-        """Wait until more than ``after`` epochs are solved, at most ``timeout`` s."""
+    def wait_for_more(self, seen: int, timeout: float) -> None:
+        """Wait until something was put or ended after ``seen`` (a value of ``seq``), or
+        ``timeout`` s passed, or :meth:`wake`."""
         end = time.monotonic() + timeout
         with self.cv:
-            while self.solves <= after:
+            while self.seq == seen:
                 left = end - time.monotonic()
                 if left <= 0:
                     return
                 self.cv.wait(left)
 
-    def end(self, role: str) -> None:
+    def wake(self) -> None:
         with self.cv:
-            self.ended[role] = True
+            self.seq += 1
             self.cv.notify_all()
 
 
@@ -106,24 +130,13 @@ class StreamReader(threading.Thread):
     """Reads ``source`` for ``role`` until ``stop`` is set, the file ends or it gives up."""
 
     def __init__(self, role: str, source: Source, inbox: Inbox, stop: threading.Event,
-                 time_hint=None, raw: RawLog | None = None, max_retries: int | None = None,
-                 epoch_timeout_s: float | None = 1.0) -> None:
+                 raw: RawLog | None = None, max_retries: int | None = None) -> None:
         super().__init__(name=f"live-{role}", daemon=True)
         self.role, self.source, self.inbox, self.stop = role, source, inbox, stop
         self.raw = raw
         self.max_retries = max_retries
-        self.dec = StreamDecoder(time_hint, epoch_timeout_s if source.realtime else None)
         self.stats = StreamStats(role, source.spec.redacted())
         self.fatal: str = ""
-
-    def _push(self, objs: list, mono: float, wall: float) -> None:
-        if objs:
-            self.inbox.put(self.role, [Item(o, mono, wall) for o in objs], self.stop)
-
-    def _count(self) -> None:
-        st, fr = self.stats, self.dec.framer
-        st.rejected_bytes = fr.rejected_bytes
-        st.problems = len(self.dec.rtcm.problems) + len(self.dec.ubx.problems)
 
     def run(self) -> None:
         try:
@@ -169,8 +182,6 @@ class StreamReader(threading.Thread):
                 self._read_loop()
                 return
             except StreamEnded:
-                self._push(self.dec.finish(), time.monotonic(), time.time())
-                self._count()
                 st.state = "ended"
                 return
             except StreamFatal as e:
@@ -192,27 +203,13 @@ class StreamReader(threading.Thread):
         while not self.stop.is_set():
             data = self.source.read(READ_TIMEOUT_S)
             if data is None:
-                self._push(self.dec.poll(), time.monotonic(), time.time())
                 continue
             mono, wall = time.monotonic(), time.time()
             if self.raw is not None:
                 self.raw.write(data)
             st.bytes_in += len(data)
             st.last_data = mono
-            objs: list = []
-            for o in self.dec.feed_iter(data):
-                objs.append(o)
-                if isinstance(o, Epoch):
-                    st.epochs += 1
-                    n = self.inbox.solves
-                    self._push(objs, mono, wall)
-                    objs = []
-                    if self.source.realtime:
-                        # what follows (ephemerides) can wait for the solve this epoch
-                        # allows: decoding them meanwhile would only share the GIL with it
-                        self.inbox.wait_solve(n, YIELD_MAX_S)
-            self._count()
-            self._push(objs, mono, wall)
+            self.inbox.put(self.role, Chunk(data, mono, wall), self.stop)
 
     def _give_up(self, why: str) -> None:
         self.fatal = why

@@ -1,12 +1,16 @@
 """``LiveSession``: rover (+ base) byte streams in, :class:`LiveSolution` s out, in real time.
 
-Threads: one :class:`~tools.live.reader.StreamReader` per input (bytes -> raw log ->
-:class:`gnss.io.reader.StreamDecoder` -> the inbox) and one engine thread that applies
-navigation data and station records as they arrive, matches each rover epoch with a base
-epoch by post-processing's rule (:mod:`tools.live.matching`), runs the project's incremental
-:class:`gnss.rtk.RtkSolver` (or :class:`gnss.spp.SppSolver` without a base), writes the
-outputs and hands the solution to the callback, the iterator and async iterators. Nothing
-here prints: problems go to the ``coopland.live`` logger and into :meth:`status`.
+Threads: one :class:`~tools.live.reader.StreamReader` per input (bytes -> raw log -> the
+inbox) and one engine thread that decodes every input (:class:`~tools.live.streams.StreamInput`:
+one observation source per stream), applies navigation data and station records as they
+arrive, matches each rover epoch with a base epoch by post-processing's rule
+(:mod:`tools.live.matching`), runs the project's incremental :class:`gnss.rtk.RtkSolver` (or
+:class:`gnss.spp.SppSolver` without a base), writes the outputs and hands the solution to the
+callback, the iterator and async iterators. Decoding and solving in one thread is what keeps
+the latency down: a reader thread decoding beside the solve would take the interpreter from
+it, and the engine decodes only as far as it needs (a rover epoch, then its base epoch), the
+ephemerides that follow them after the solve. Nothing here prints: problems go to the
+``coopland.live`` logger and into :meth:`status`.
 
 Objects are taken from each stream in the order they were received. The engine holds a rover
 epoch until its base match is final, and it takes no base object past that point, so a replay
@@ -26,7 +30,7 @@ import time
 from dataclasses import dataclass
 from typing import Callable, Iterable, Iterator
 
-from gnss.io.events import StationInfo
+from gnss.io.events import ReceiverInfo, StationInfo
 from gnss.models.ephemeris import EphemerisStore, GlonassEphemeris, KeplerEphemeris, KlobucharParams
 from gnss.models.ephemeris import UtcParams
 from gnss.obs import Epoch
@@ -34,10 +38,11 @@ from gnss.rtk import RtkOptions
 from gnss.solution.model import Q_NONE, STATUS_NAMES, Solution
 from gnss.time import GPSTime
 
-from tools.live.matching import BaseMatcher
+from tools.live.matching import BaseLag, BaseMatcher
 from tools.live.pacing import ReplayClock
 from tools.live.rawlog import RawLog
-from tools.live.reader import Inbox, Item, StreamReader, StreamStats
+from tools.live.reader import Inbox, StreamReader, StreamStats
+from tools.live.streams import Item, StreamInput
 from tools.live.spec import StreamSpec, parse_input
 from tools.live.status import LiveStatus, LiveSolution, latency_stats
 from tools.live.transports import Source, make_source
@@ -51,8 +56,9 @@ STALL_SILENCE_S = 2.0
 @dataclass
 class _Pending:
     epoch: Epoch
-    mono: float
+    mono: float      # the rover epoch's last byte in
     wall: float
+    decoded: float   # its decoding done
 
 
 class LiveSession:
@@ -67,7 +73,8 @@ class LiveSession:
     waits for its base epoch on a live base before it is solved with the newest base data
     it has (flagged ``base_late``). ``max_retries``: failed reconnection attempts in a row
     before a stream is given up (None: never). ``log_raw``: directory of the raw logs.
-    ``time_hint``: date of MSM streams (:func:`gnss.time.parse_time_hint`). ``nav``: files
+    ``time_hint``: date of MSM streams (:func:`gnss.time.parse_time_hint`); a stream whose
+    own dates (RTCM 1013, ephemerides) contradict it ends the session. ``nav``: files
     with broadcast ephemerides loaded before the start (RINEX nav or any log).
     ``spp_options``: :class:`gnss.spp.SppOptions` of single mode. ``queue_size``: solutions
     kept for the iterator (the oldest are dropped, and counted, when nobody reads).
@@ -78,13 +85,13 @@ class LiveSession:
 
     def __init__(self, rover, base=None, options: RtkOptions | None = None,
                  outputs: Iterable = (), *, on_solution: Callable[[LiveSolution], None] | None
-                 = None, base_wait_s: float = 0.5, max_retries: int | None = None,
+                 = None, base_wait_s: float = 0.1, max_retries: int | None = None,
                  log_raw: str | None = None, time_hint: GPSTime | None = None,
                  nav: Iterable[str] = (), spp_options=None, queue_size: int = 1000,
                  epoch_timeout_s: float = 1.0, enu: bool = False,
                  time_format: str = "tow") -> None:
-        if base_wait_s < 0:
-            raise ValueError(f"base_wait_s {base_wait_s!r}: must be >= 0")
+        if not base_wait_s >= 0 or math.isinf(base_wait_s):
+            raise ValueError(f"base_wait_s {base_wait_s!r}: must be a finite number >= 0")
         if max_retries is not None and max_retries < 0:
             raise ValueError(f"max_retries {max_retries!r}: must be >= 0 or None")
         self.options = options if options is not None else (RtkOptions() if base else None)
@@ -105,7 +112,8 @@ class LiveSession:
 
         ctx = OutputContext(mode=self.mode, options=self.options, enu=enu,
                             time_format=time_format,
-                            inputs=[str(s) for s in self._sources.values()])
+                            inputs=[str(s) for s in self._sources.values()],
+                            spp_options=spp_options)
         self.outputs = [make_output(o, ctx) for o in outputs]
         self._listeners: list[Callable] = []
         if on_solution is not None:
@@ -119,9 +127,12 @@ class LiveSession:
         self._solver = self._spp = None
         self._spp_options = spp_options
         self._matcher = BaseMatcher()
+        self._lag = BaseLag(base_wait_s)
+        self._inputs: dict[str, StreamInput] = {}
         self._pending: _Pending | None = None
         self._last_rover_t = -math.inf
-        self._receivers = {"rover": None, "base": None}
+        self._receivers = {"rover": None, "base": None}   # from station records (1033)
+        self._monver = {"rover": None, "base": None}      # from UBX MON-VER
         self._antenna_names = {"rover": None, "base": None}
         self._last: LiveSolution | None = None
         self._lat = collections.deque(maxlen=100000)
@@ -172,6 +183,7 @@ class LiveSession:
             from gnss.rtk import RtkSolver
 
             self._solver = RtkSolver(self.options)
+            self._set_receivers()
         opened = []
         try:
             for o in self.outputs:
@@ -185,9 +197,10 @@ class LiveSession:
             raw = RawLog(self.log_raw, role) if self.log_raw else None
             if raw is not None:
                 self._raw[role] = raw
-            self._readers[role] = StreamReader(role, src, self.inbox, self._stop,
-                                               self.time_hint, raw, self.max_retries,
-                                               self.epoch_timeout_s)
+            r = self._readers[role] = StreamReader(role, src, self.inbox, self._stop, raw,
+                                                   self.max_retries)
+            self._inputs[role] = StreamInput(role, self.inbox, r.stats, src.realtime,
+                                             self.time_hint, self.epoch_timeout_s)
         self.started = True
         self._t_start = time.monotonic()
         self._engine = threading.Thread(target=self._engine_main, name="live-engine",
@@ -200,8 +213,7 @@ class LiveSession:
     def stop(self) -> None:
         """Ask every thread to finish (returns at once; safe from any thread or a signal)."""
         self._stop.set()
-        with self.inbox.cv:
-            self.inbox.cv.notify_all()
+        self.inbox.wake()
 
     def wait(self, timeout: float | None = None) -> bool:
         """Block until the session has finished (the rover stream ended, a stream failed
@@ -338,9 +350,7 @@ class LiveSession:
             self.error = self.error or f"{type(e).__name__}: {e}"
             log.exception("live engine failed")
         finally:
-            for r in self._readers.values():
-                if r.fatal and not self.error:
-                    self.error = r.fatal
+            self.error = self.error or self._fatal()
             self.finished = True
             self._stop.set()
             for o in self.outputs:
@@ -351,49 +361,61 @@ class LiveSession:
             with self._lock:
                 self._emit(_END)
 
+    def _fatal(self) -> str:
+        for r in self._readers.values():
+            if r.fatal:
+                return r.fatal
+        for i in self._inputs.values():
+            if i.fatal:
+                return i.fatal
+        return ""
+
     def _next(self):
-        """The engine's next step under the inbox lock: ("solve", (pending, late)), (role,
-        Item), or None at the end. Waits while nothing can be done."""
+        """The engine's next step: ("solve", (pending, late)), (role, Item), or None at the
+        end. Decodes as far as the step needs; waits (bounded) while nothing can be done."""
         ib = self.inbox
-        rover_rt = self._sources["rover"].realtime
-        base_src = self._sources.get("base")
-        with ib.cv:
-            while True:
-                if self._stop.is_set():
-                    return None
-                for r in self._readers.values():
-                    if r.fatal:
-                        self.error = r.fatal
-                        return None
-                p = self._pending
-                rq = ib.queues["rover"]
-                bq = ib.queues.get("base")
-                if p is not None:
-                    if base_src is None or self._matcher.final_for(p.epoch.time.seconds):
+        rover = self._inputs["rover"]
+        base = self._inputs.get("base")
+        while True:
+            seen = ib.seq
+            if self._stop.is_set():
+                return None
+            why = self._fatal()
+            if why:
+                self.error = why
+                return None
+            for i in self._inputs.values():
+                i.poll()
+            p = self._pending
+            wait = TICK_S
+            if p is not None:
+                if base is None or self._matcher.final_for(p.epoch.time.seconds):
+                    self._pending = None
+                    return "solve", (p, False)
+                item = base.next()
+                if item is not None:
+                    return "base", item
+                if base.done:
+                    self._pending = None
+                    return "solve", (p, False)
+                if base.realtime:
+                    now = time.monotonic()
+                    left = p.mono + self._lag.wait_s() - now
+                    if left <= 0 or self._base_silent(now):
                         self._pending = None
-                        return "solve", (p, False)
-                    if bq:
-                        return "base", bq.popleft()
-                    if ib.ended["base"]:
-                        self._pending = None
-                        return "solve", (p, False)
-                    if base_src.realtime:
-                        now = time.monotonic()
-                        wait = p.mono + self.base_wait_s - now
-                        if wait <= 0 or self._base_silent(now):
-                            self._pending = None
-                            return "solve", (p, True)
-                        ib.cv.wait(min(wait, TICK_S))
-                    else:
-                        ib.cv.wait(TICK_S)
-                    continue
-                if rq:
-                    return "rover", rq.popleft()
-                if bq and (rover_rt or ib.ended["rover"]):
-                    return "base", bq.popleft()
-                if ib.ended["rover"]:
+                        return "solve", (p, True)
+                    wait = min(left, TICK_S)
+            else:
+                item = rover.next()
+                if item is not None:
+                    return "rover", item
+                if base is not None and (rover.realtime or rover.done):
+                    item = base.next()
+                    if item is not None:
+                        return "base", item
+                if rover.done:
                     return None
-                ib.cv.wait(TICK_S)
+            ib.wait_for_more(seen, wait)
 
     def _base_silent(self, now: float) -> bool:
         """A base that has sent no byte for STALL_SILENCE_S (at least 4 base_wait) is out:
@@ -409,6 +431,7 @@ class LiveSession:
             if role == "base":
                 if self._matcher.add(o):
                     self._matcher.prune(self._last_rover_t)
+                    self._lag.base(o.time.seconds, item.mono)
                 else:
                     self._counts["base_epochs_out_of_order"] += 1
                 return
@@ -417,7 +440,8 @@ class LiveSession:
                 self._counts["rover_epochs_out_of_order"] += 1
                 return
             self._last_rover_t = t
-            self._pending = _Pending(o, item.mono, item.wall)
+            self._lag.rover(t, item.mono)
+            self._pending = _Pending(o, item.mono, item.wall, item.decoded)
         elif isinstance(o, (KeplerEphemeris, GlonassEphemeris)):
             self.nav.add(o)
         elif isinstance(o, KlobucharParams):
@@ -429,6 +453,19 @@ class LiveSession:
             self.nav.utc = self.nav.utc or o
         elif isinstance(o, StationInfo):
             self._station(role, o)
+        elif isinstance(o, ReceiverInfo) and o.receiver.strip():
+            self._monver[role] = o.receiver
+            self._set_receivers()
+
+    def _set_receivers(self) -> None:
+        """Receiver types for GLONASS AR "auto", as coopland post takes them: the options'
+        rover_receiver / base_receiver, else the station record (RTCM 1033), else UBX
+        MON-VER."""
+        o = self.options
+        if self._solver is not None:
+            self._solver.glonass.set_receivers(
+                o.rover_receiver or self._receivers["rover"] or self._monver["rover"],
+                o.base_receiver or self._receivers["base"] or self._monver["base"])
 
     def _station(self, role: str, st: StationInfo) -> None:
         sv = self._solver
@@ -439,13 +476,14 @@ class LiveSession:
                 sv.set_base_position(st.ecef)
         if st.receiver and st.receiver.strip():
             self._receivers[role] = st.receiver
-            sv.glonass.set_receivers(self._receivers["rover"], self._receivers["base"])
+            self._set_receivers()
         if st.antenna and st.antenna.strip() and self.options.antex_path is not None:
             self._antenna_names[role] = st.antenna
             sv.set_antennas(**{role: st.antenna})
 
     def _solve(self, p: _Pending, late: bool) -> None:
         ep = p.epoch
+        start = time.monotonic()
         base_t = None
         if self._spp is not None:
             sol = self._spp.solve(ep)
@@ -467,7 +505,8 @@ class LiveSession:
             self._counts["base_late"] += 1
         ls = LiveSolution(solution=sol, index=self._counts["epochs"] - 1, mode=self.mode,
                           received_mono=p.mono, received_wall=p.wall,
-                          solved_mono=time.monotonic(), base_time=base_t, base_late=late)
+                          solved_mono=time.monotonic(), base_time=base_t, base_late=late,
+                          decoded_mono=p.decoded, solve_start_mono=start)
         for o in self.outputs:
             try:
                 o.write(ls)
@@ -477,7 +516,6 @@ class LiveSession:
         done = time.monotonic()
         self._lat.append((done, done - p.mono))
         self._last = ls
-        self.inbox.solved()
         with self._lock:
             self._emit(ls)
 

@@ -20,8 +20,10 @@ class LiveSolution:
     ``solution``: the :class:`gnss.solution.Solution` (GPST time, ECEF ``pos`` [m], ``cov``,
     ``base_pos`` of the reference, status 1 fix / 2 float / 5 single / 0 none, ``age_s``,
     ``ratio``, ``reason``). ``received_mono`` / ``received_wall``: when the rover epoch's
-    last byte arrived (time.monotonic; time.time, UTC epoch seconds); ``solved_mono``: when
-    the solution was ready (before the outputs). ``base_time``: the base epoch used (None:
+    last byte arrived (time.monotonic; time.time, UTC epoch seconds); ``decoded_mono``: when
+    the epoch was decoded; ``solve_start_mono``: when its solve began (its base data final
+    or waited for long enough); ``solved_mono``: when the solution was ready (before the
+    outputs). ``base_time``: the base epoch used (None:
     none); ``base_late``: solved without waiting for a base epoch of the same time (it was
     late or missing beyond ``base_wait_s``).
     """
@@ -34,6 +36,8 @@ class LiveSolution:
     solved_mono: float
     base_time: GPSTime | None = None
     base_late: bool = False
+    decoded_mono: float = math.nan
+    solve_start_mono: float = math.nan
 
     @property
     def time(self) -> GPSTime:
@@ -55,6 +59,16 @@ class LiveSolution:
     def latency_s(self) -> float:
         """Rover epoch's last byte in -> solution ready [s]."""
         return self.solved_mono - self.received_mono
+
+    @property
+    def wait_s(self) -> float:
+        """Rover epoch decoded -> its solve began [s]: the wait for the base data."""
+        return self.solve_start_mono - self.decoded_mono
+
+    @property
+    def solve_s(self) -> float:
+        """Duration of the solve [s]."""
+        return self.solved_mono - self.solve_start_mono
 
     @property
     def baseline_enu(self) -> np.ndarray | None:
@@ -92,6 +106,23 @@ class LiveStatus:
     running: bool = False
     error: str = ""
 
+    def to_dict(self) -> dict:
+        """The status as one JSON-ready object (``coopland live --json``)."""
+        last = self.last
+        sol = None
+        if last is not None:
+            s = last.solution
+            week, tow = s.time.week_tow(3)
+            sol = {"time": s.time.iso(), "week": week, "tow": tow, "status": last.status_name,
+                   "ns": s.ns, "age_s": _finite(s.age_s), "ratio": _finite(s.ratio),
+                   "base_late": last.base_late}
+        return {"mode": self.mode, "running": self.running, "epochs": self.epochs,
+                "last": sol, "latency_ms_p50": _finite(self.latency_ms_p50),
+                "latency_ms_max": _finite(self.latency_ms_max),
+                "rejects_bytes": self.rejects, "reconnects": self.reconnects,
+                "counts": dict(self.counts), "streams": [st.to_dict() for st in self.streams],
+                "error": self.error}
+
     @property
     def rejects(self) -> int:
         return sum(s.rejected_bytes for s in self.streams)
@@ -113,15 +144,27 @@ class LiveStatus:
                     + (" base-late" if last.base_late else ""))
         lat = (f"lat {self.latency_ms_p50:.0f}/{self.latency_ms_max:.0f}ms"
                if math.isfinite(self.latency_ms_p50) else "lat -")
-        streams = " ".join(f"{s.role} {_kb(s.bytes_in)}" + ("" if s.state == "up" else
-                                                           f" ({s.state})")
-                           for s in self.streams)
+        streams = " ".join(f"{s.role} {_kb(s.bytes_in)}" + _source(s) +
+                           ("" if s.state == "up" else f" ({s.state})") for s in self.streams)
         return (f"{head} | {lat} | {streams} | rejects {self.rejects} B | reconnects "
                 f"{self.reconnects} | epochs {self.epochs}")
 
 
+def _source(s: StreamStats) -> str:
+    """' [RTCM MSM station 0]', with the sources left out: ' [UBX RXM-RAWX; not used: RTCM
+    MSM station 0 230 epochs]'."""
+    if not s.source:
+        return ""
+    other = ", ".join(f"{k} {n} epochs" for k, n in s.dropped.items())
+    return f" [{s.source}" + (f"; not used: {other}]" if other else "]")
+
+
 def _kb(n: int) -> str:
     return f"{n / 1024:.0f}kB" if n >= 10240 else f"{n}B"
+
+
+def _finite(v: float, nd: int = 3):
+    return round(float(v), nd) if math.isfinite(v) else None
 
 
 def latency_stats(values_s: list[float]) -> tuple[float, float]:
