@@ -6,9 +6,6 @@ same checks for the options it shares."""
 
 from __future__ import annotations
 
-from gnss.option_checks import ELEVATION_MASK, value_problem
-from gnss.rtk.options import RANGES, RtkOptions, base_pos_problem
-
 RTK_MODES = ("kinematic", "static", "moving-base")
 SYSTEM_LETTERS = "GRECJ"
 # options only the single-point modes use, with their defaults (the value when not given)
@@ -62,6 +59,10 @@ def _given(args, name: str, default) -> bool:
 
 def check_values(args) -> None:
     """ValueError "--option value: why" for an out-of-range number (any mode)."""
+    # imported here: this module is part of every command's light registration
+    from gnss.option_checks import ELEVATION_MASK, value_problem
+    from gnss.rtk.options import RANGES, RtkOptions, base_pos_problem
+
     em = getattr(args, "elev_mask", None)
     if em is not None:
         why = ELEVATION_MASK.problem(em) if em == em else "must be a finite number"
