@@ -8,11 +8,8 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import signal
 import sys
-
-from gnss.option_checks import Range
 
 from tools.cli.post_rtk import RTK_MODES, add_rtk_args
 from tools.live.spec import forms_text
@@ -82,17 +79,19 @@ def register(sub) -> None:
     p.set_defaults(func=run)
 
 
-LIVE_VALUES = {"base_wait": ("--base-wait", Range(0.0, 60.0, unit="s")),
-               "max_retries": ("--max-retries", Range(0, math.inf))}
-
-
 def check_live_args(args) -> None:
     """The checks of ``coopland post`` (every value range-checked naming its option, RTK-only
     options refused in single mode, SPP-only ones in the RTK modes) plus the live-only
     options; ValueError naming the option."""
+    import math
+
+    from gnss.option_checks import Range
+
     from tools.cli.post_options import check_mode_options, check_values, parse_systems
 
-    for name, (flag, rng) in LIVE_VALUES.items():
+    live_values = {"base_wait": ("--base-wait", Range(0.0, 60.0, unit="s")),
+                   "max_retries": ("--max-retries", Range(0, math.inf))}
+    for name, (flag, rng) in live_values.items():
         v = getattr(args, name, None)
         if v is not None:
             why = rng.problem(v) if v == v else "must be a finite number"
