@@ -51,10 +51,11 @@ def register(sub) -> None:
                    help="give a stream up after N failed reconnection attempts in a row "
                         "(backoff 1, 2, 4 ... 30 s; default: retry forever)")
     p.add_argument("--base-wait", type=float, default=0.1, metavar="S",
-                   help="longest wait [s] of a rover epoch for the base epoch of its time: "
-                        "it waits as long as the base's recent epochs came after the "
-                        "rover's, not at all when that is longer than S; else it is solved "
-                        "at once with the newest base epoch, as rtkrcv does (default 0.1)")
+                   help="longest wait [s] of a rover epoch for the base epoch of its time "
+                        "(a base epoch that comes with the rover's ends it at once); when the "
+                        "base's epochs typically come more than S after the rover's, no wait: "
+                        "solved at once with the newest base epoch, as rtkrcv does "
+                        "(default 0.1)")
     p.add_argument("--nav", action="append", default=[], metavar="FILE",
                    help="broadcast ephemerides to start with (RINEX nav or any log); "
                         "repeatable")

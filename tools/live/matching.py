@@ -8,8 +8,8 @@ the same choice can be made as soon as it is *final*: once a base epoch at or af
 ``t - SYNC_TOL_S`` has arrived, or when the next base epoch (last + the base's interval) is
 due after ``t + SYNC_TOL_S``. Until then the session holds the rover epoch; a file replayed at
 ``speed=max`` is never late, only ended. On a live base the wait is bounded by
-:class:`BaseLag`: a rover epoch waits only as long as the base's recent epochs came after the
-rover's of the same time, and not at all when that is more than ``base_wait_s`` (it is then
+:class:`BaseLag`: a rover epoch waits at most ``base_wait_s``, and not at all when the base's
+recent epochs typically came more than that after the rover's of the same time (it is then
 solved at once with the newest base epoch, as RTKLIB's rtkrcv always does). A rover epoch
 solved before its base epoch arrived is flagged ``base_late``.
 """
@@ -92,8 +92,7 @@ class BaseMatcher:
 
 
 LAG_SAMPLES = 30     # recent (base - rover) arrival lags the wait is learnt from
-LAG_QUANTILE = 0.9   # the lag waited for: 9 in 10 base epochs come within it
-LAG_MARGIN_S = 0.01  # network jitter beyond that lag [s]
+LAG_QUANTILE = 0.9   # the typical lag: 9 in 10 base epochs come within it
 
 
 class BaseLag:
@@ -136,12 +135,15 @@ class BaseLag:
         return v[min(len(v) - 1, int(LAG_QUANTILE * len(v)))]
 
     def wait_s(self) -> float:
-        """How long after its arrival a rover epoch waits for its base epoch [s]: the
-        typical lag plus LAG_MARGIN_S, when that is within ``base_wait_s``; 0 when the base
-        typically comes later than that (waiting would only delay every solution);
-        ``base_wait_s`` before any lag is known."""
+        """How long after its arrival a rover epoch waits for its base epoch [s]:
+        ``base_wait_s`` while the base typically comes within it (or no lag is known yet),
+        0 when it typically comes later (waiting would only delay every solution, and the
+        newest base epoch is what it would get anyway). Why the whole bound and not the
+        typical lag plus a margin: on a loaded machine the base's reader thread is at times
+        scheduled tens of ms after the rover's, and a rover epoch solved without a base
+        epoch that was already in the socket changes the filter (and every later epoch) for
+        nothing; a base epoch that comes with the rover's ends the wait at once."""
         lag = self.typical
-        if lag is None:
+        if lag is None or lag <= self.base_wait_s:
             return self.base_wait_s
-        w = max(0.0, lag) + LAG_MARGIN_S
-        return w if w <= self.base_wait_s else 0.0
+        return 0.0
