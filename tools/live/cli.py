@@ -138,7 +138,7 @@ def _session(args):
     return LiveSession(rover, base, opts, outs, base_wait_s=args.base_wait,
                        max_retries=args.max_retries, log_raw=args.log_raw, time_hint=hint,
                        nav=args.nav, spp_options=spp, enu=bool(args.enu),
-                       time_format=args.time_format)
+                       time_format=args.time_format, idle_gc=True)
 
 
 class _JsonLog:

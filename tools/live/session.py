@@ -38,6 +38,7 @@ from gnss.rtk import RtkOptions
 from gnss.solution.model import Q_NONE, STATUS_NAMES, Solution
 from gnss.time import GPSTime
 
+from tools.live.idle_gc import IdleCollector
 from tools.live.matching import BaseLag, BaseMatcher
 from tools.live.pacing import ReplayClock
 from tools.live.rawlog import RawLog
@@ -89,6 +90,8 @@ class LiveSession:
     with broadcast ephemerides loaded before the start (RINEX nav or any log).
     ``spp_options``: :class:`gnss.spp.SppOptions` of single mode. ``queue_size``: solutions
     kept for the iterator (the oldest are dropped, and counted, when nobody reads).
+    ``idle_gc``: Python's cyclic garbage collection off the latency path while the session
+    runs (process-wide; :mod:`tools.live.idle_gc`).
 
     Lifecycle: ``start()``, then iterate / wait, ``stop()`` (any thread), ``close()`` (joins
     and flushes); or ``with LiveSession(...) as s: for sol in s: ...``; or ``run()``.
@@ -100,7 +103,7 @@ class LiveSession:
                  log_raw: str | None = None, time_hint: GPSTime | None = None,
                  nav: Iterable[str] = (), spp_options=None, queue_size: int = 1000,
                  epoch_timeout_s: float = 1.0, enu: bool = False,
-                 time_format: str = "tow") -> None:
+                 time_format: str = "tow", idle_gc: bool = False) -> None:
         if not base_wait_s >= 0 or math.isinf(base_wait_s):
             raise ValueError(f"base_wait_s {base_wait_s!r}: must be a finite number >= 0")
         if max_retries is not None and max_retries < 0:
@@ -150,6 +153,7 @@ class LiveSession:
         self._counts: collections.Counter = collections.Counter()
         self.error = ""
         self.started = self.finished = False
+        self._gc = IdleCollector() if idle_gc else None
 
     # ------------------------------------------------------------------------------------
     def _make_sources(self) -> dict[str, Source]:
@@ -215,6 +219,8 @@ class LiveSession:
                                              self.time_hint, self.epoch_timeout_s)
         self.started = True
         self._t_start = time.monotonic()
+        if self._gc is not None:
+            self._gc.start()   # before any byte: its first full collection takes a while
         self._engine = threading.Thread(target=self._engine_main, name="live-engine",
                                         daemon=True)
         self._engine.start()
@@ -348,6 +354,7 @@ class LiveSession:
 
     # ------------------------------------------------------------------------------------
     def _engine_main(self) -> None:
+        gcol = self._gc
         try:
             while True:
                 act = self._next()
@@ -356,12 +363,16 @@ class LiveSession:
                 kind, payload = act
                 if kind == "solve":
                     self._solve(*payload)
+                    if gcol is not None:
+                        gcol.collect()   # the solution is out: a pause costs no latency
                 else:
                     self._apply(kind, payload)
         except Exception as e:
             self.error = self.error or f"{type(e).__name__}: {e}"
             log.exception("live engine failed")
         finally:
+            if gcol is not None:
+                gcol.stop()
             self.error = self.error or self._fatal()
             self.finished = True
             self._stop.set()
@@ -427,6 +438,8 @@ class LiveSession:
                         return "base", item
                 if rover.done:
                     return None
+            if p is None and self._gc is not None:
+                self._gc.idle()
             ib.wait_for_more(seen, wait)
 
     def _base_silent(self, now: float) -> bool:
