@@ -24,7 +24,6 @@ from __future__ import annotations
 import collections
 import logging
 import math
-import queue
 import threading
 import time
 from dataclasses import dataclass
@@ -38,6 +37,7 @@ from gnss.rtk import RtkOptions
 from gnss.solution.model import Q_NONE, STATUS_NAMES, Solution
 from gnss.time import GPSTime
 
+from tools.live.feed import END, SolutionFeed
 from tools.live.idle_gc import IdleCollector
 from tools.live.matching import BaseLag, BaseMatcher
 from tools.live.pacing import ReplayClock
@@ -49,7 +49,6 @@ from tools.live.status import LiveStatus, LiveSolution, latency_stats
 from tools.live.transports import Source, make_source
 
 log = logging.getLogger("coopland.live")
-_END = object()
 TICK_S = 0.25
 STALL_SILENCE_S = 2.0
 
@@ -129,12 +128,6 @@ class LiveSession:
                             inputs=[str(s) for s in self._sources.values()],
                             spp_options=spp_options)
         self.outputs = [make_output(o, ctx) for o in outputs]
-        self._listeners: list[Callable] = []
-        if on_solution is not None:
-            self._listeners.append(lambda s: s is not _END and on_solution(s))
-        self._queue: queue.Queue = queue.Queue(maxsize=max(1, queue_size))
-        self._listeners.append(self._enqueue)
-        self._lock = threading.Lock()
         self._readers: dict[str, StreamReader] = {}
         self._engine: threading.Thread | None = None
         self._raw: dict[str, RawLog] = {}
@@ -151,6 +144,7 @@ class LiveSession:
         self._last: LiveSolution | None = None
         self._lat = collections.deque(maxlen=100000)
         self._counts: collections.Counter = collections.Counter()
+        self._feed = SolutionFeed(on_solution, queue_size, self._counts)
         self.error = ""
         self.started = self.finished = False
         self._gc = IdleCollector() if idle_gc else None
@@ -272,65 +266,16 @@ class LiveSession:
         self.close()
 
     # ------------------------------------------------------------------------------------
-    def _enqueue(self, item) -> None:
-        while True:
-            try:
-                self._queue.put_nowait(item)
-                return
-            except queue.Full:
-                try:
-                    self._queue.get_nowait()
-                    self._counts["dropped_by_reader"] += 1
-                except queue.Empty:
-                    pass
-
-    def _emit(self, item) -> None:
-        for fn in list(self._listeners):
-            try:
-                fn(item)
-            except Exception:
-                self._counts["callback_errors"] += 1
-                log.exception("solution callback failed")
-
     def solutions(self, timeout: float | None = None) -> Iterator[LiveSolution]:
         """The solutions, as they come, until the session ends (``timeout``: longest wait
         for one [s], then the iterator ends)."""
-        while True:
-            try:
-                item = self._queue.get(timeout=timeout)
-            except queue.Empty:
-                return
-            if item is _END:
-                self._queue.put(_END)  # other iterators end too
-                return
-            yield item
+        return self._feed.solutions(timeout)
 
     __iter__ = solutions
 
-    async def asolutions(self):
+    def asolutions(self):
         """``async for sol in session.asolutions()``: the solutions in an asyncio loop."""
-        import asyncio
-
-        loop = asyncio.get_running_loop()
-        aq: asyncio.Queue = asyncio.Queue()
-
-        def push(item):
-            loop.call_soon_threadsafe(aq.put_nowait, item)
-
-        with self._lock:
-            self._listeners.append(push)
-            if self.finished:
-                push(_END)
-        try:
-            while True:
-                item = await aq.get()
-                if item is _END:
-                    return
-                yield item
-        finally:
-            with self._lock:
-                if push in self._listeners:
-                    self._listeners.remove(push)
+        return self._feed.asolutions()
 
     # ------------------------------------------------------------------------------------
     def stream_stats(self) -> tuple[StreamStats, ...]:
@@ -381,8 +326,7 @@ class LiveSession:
                     o.flush()
                 except OSError:
                     pass
-            with self._lock:
-                self._emit(_END)
+            self._feed.emit(END)
 
     def _fatal(self) -> str:
         for r in self._readers.values():
@@ -541,6 +485,5 @@ class LiveSession:
         done = time.monotonic()
         self._lat.append((done, done - p.mono))
         self._last = ls
-        with self._lock:
-            self._emit(ls)
+        self._feed.emit(ls)
 
