@@ -51,6 +51,10 @@ from tools.live.transports import Source, make_source
 log = logging.getLogger("coopland.live")
 TICK_S = 0.25
 STALL_SILENCE_S = 2.0
+# how long a rover epoch waits for a silent base: a base returning (or starting, 9 s after
+# the rover as STR17 does) sends its first epoch with the rover's, and its reader thread may
+# be scheduled a few ms after the rover's
+SILENT_GRACE_S = 0.03
 
 
 @dataclass
@@ -367,8 +371,11 @@ class LiveSession:
                     return "solve", (p, False)
                 if base.realtime:
                     now = time.monotonic()
-                    left = p.mono + self._lag.wait_s() - now
-                    if left <= 0 or self._base_silent(now):
+                    wait_s = self._lag.wait_s()
+                    if self._base_silent(now):
+                        wait_s = min(wait_s, SILENT_GRACE_S)
+                    left = p.mono + wait_s - now
+                    if left <= 0:
                         self._pending = None
                         return "solve", (p, True)
                     wait = min(left, TICK_S)
@@ -388,7 +395,7 @@ class LiveSession:
 
     def _base_silent(self, now: float) -> bool:
         """A base that has sent no byte for STALL_SILENCE_S (at least 4 base_wait) is out:
-        rover epochs stop waiting for it (each would pay base_wait) until it speaks again.
+        rover epochs wait for it only SILENT_GRACE_S (each would pay base_wait) until it speaks again.
         A base that is merely slower than the rover is waited for, as post would match."""
         r = self._readers.get("base")
         last = r.stats.last_data if r is not None and r.stats.last_data else self._t_start
