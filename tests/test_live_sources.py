@@ -137,3 +137,21 @@ def test_code_only_epochs_pass_the_selector():
         ep.sats["G01"] = SatObs("G01", {"1C": SignalObs("1C", pr=2.1e7)})
         assert sel.feed(ep) is ep
     assert sel.source is None and sel.dropped == {}
+
+
+def test_idle_gc_same_solutions_and_gc_restored(pair):
+    """idle_gc (what coopland live runs with): the same solutions, automatic collection off
+    while the session runs and back on (nothing left frozen) after it."""
+    import gc
+
+    p, base, opts, post = pair
+    seen = []
+    s = LiveSession(f"file:{p.rover}?speed=max", f"file:{base}?speed=max", opts, nav=[p.nav],
+                    idle_gc=True, on_solution=lambda sol: seen.append(gc.isenabled()))
+    assert gc.isenabled()
+    with s:
+        live = list(s)
+    assert not s.error
+    assert_same(live, post)
+    assert seen and not any(seen)
+    assert gc.isenabled() and gc.get_freeze_count() == 0
