@@ -33,7 +33,8 @@ position (1e-6 m, from the full-precision JSON output) on every epoch not flagge
 two logs and ``--base-pos`` with the 1006 position, the a-priori information post has from
 the whole files; without them the first epochs differ until the ephemerides and 1006
 arrive). ``cpu_s_per_epoch``: CPU time (user+system) of the coopland live process per
-epoch (``rtkrcv_cpu_s_per_epoch`` likewise). Absolute times move with the machine's load
+epoch (``rtkrcv_cpu_s_per_epoch`` likewise, per epoch it output); ``cpu_ratio_vs_rtkrcv``:
+ours / rtkrcv's CPU time over the whole replay (both read every rover epoch). Absolute times move with the machine's load
 (printed as ``load_avg_1min``); the ratio is measured in one run.
 Last stdout line: one JSON object.
 """
@@ -326,6 +327,9 @@ def main() -> int:
         "rtkrcv_latency_ms_p50": pct(lat_r, 50),
         "rtkrcv_latency_ms_p99": pct(lat_r, 99),
         "rtkrcv_cpu_s_per_epoch": round((cpu1[rk.pid] - cpu0[rk.pid]) / max(1, len(rk_t)), 5),
+        # both processes read all n_ep rover epochs (rtkrcv outputs only some): CPU per epoch in
+        "cpu_ratio_vs_rtkrcv": round((cpu1[live.pid] - cpu0[live.pid]) /
+                                     max(1e-9, cpu1[rk.pid] - cpu0[rk.pid]), 3),
         "latency_ratio_vs_rtkrcv": (round(float(np.percentile(lat_o, 99) /
                                                 np.percentile(lat_r, 99)), 3)
                                     if len(lat_o) and len(lat_r) else None),
