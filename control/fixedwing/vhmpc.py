@@ -33,9 +33,8 @@ from control.mpc.terminal import dlqr
 from control.mpc.tightening import tightening_margins
 from control.mpc.vertical import fixedwing_vertical_config
 from control.results import MPCResult, Status
-from control.vhmpc.outer import VHConfig, VHMPC, initial_horizon
+from control.vhmpc.outer import ON_PLAN_TOL, REALTIME_TRIALS, VHConfig, VHMPC, initial_horizon, lqr_extend
 
-POSITION_WEIGHT = 1e-3  # dx, dy: a token weight (stabilizable DARE); the rendezvous is the terminal set
 # dx, dy weight of the hand-over LQR (the tail flown after the rendezvous, self.base): the
 # fixed-horizon MPC's 5 (thesis 7.5). With fw_horizontal_config's 1 against its course weights
 # 30 / 100 the hand-over let the relative position drift 0.3-0.5 m during the last seconds on
@@ -62,15 +61,24 @@ class FixedWingVHConfig:
     vel_tol (m/s), chi_tol (rad): half-widths of the rendezvous set; deck_tol (m): the
     vertical terminal set h_N <= deck_tol."""
 
-    horizontal: VHConfig = field(default_factory=lambda: VHConfig(N_max=100, c=50.0, t_max=0.05))
-    vertical: VHConfig = field(default_factory=lambda: VHConfig(N_max=120, c=10.0, t_max=0.02,
-                                                                settings=VERTICAL_ADMM))
+    horizontal: VHConfig = field(default_factory=lambda: VHConfig(
+        N_max=100, c=50.0, t_max=0.05, max_trials=REALTIME_TRIALS, max_trials_first=REALTIME_TRIALS,
+        on_plan_tol=ON_PLAN_TOL))
+    vertical: VHConfig = field(default_factory=lambda: VHConfig(
+        N_max=120, c=10.0, t_max=0.02, settings=VERTICAL_ADMM, max_trials=REALTIME_TRIALS,
+        max_trials_first=REALTIME_TRIALS, on_plan_tol=ON_PLAN_TOL))
     # inside the planning zone's landing area (dl 0.3 m): the token-weight plan rides the
     # rendezvous set's edge, and from an edge outside dl the floor keeps the deck out of reach
     pos_tol: float = 0.25
     vel_tol: float = 0.5
     chi_tol: float = 0.05
     deck_tol: float = 0.3
+    # dx, dy weight of the horizontal stage cost. The thesis' VH-MPC (7.5) has none (the rendezvous
+    # is the terminal set; a token 1e-3 keeps the DARE stabilizable): its plan then corrects a
+    # lateral offset only by the end of the horizon, while the descent may start only inside the
+    # descent area, and from close starts (dx -13..-34 m) it landed 0.5-1 s after the fixed-horizon
+    # MPC (6 starts, --plant model). With the MPC's weight 5 it landed no later from all 6.
+    position_weight: float = 5.0
 
 
 def fw_terminal_rows() -> np.ndarray:
@@ -96,7 +104,7 @@ class FixedWingVHController:
         hc.Q[0, 0] = hc.Q[1, 1] = HANDOVER_POSITION_WEIGHT
         self.base = HorizontalMPC(m, hc)  # its LQR terminal set: the hand-over after the rendezvous
         self.r = np.array([0.0, 0.0, s.v_ref, 0.0])
-        Q[0, 0] = Q[1, 1] = POSITION_WEIGHT
+        Q[0, 0] = Q[1, 1] = cfg.position_weight
         R = np.array(hc.R, float)
         lqr = dlqr(m.A, m.B, Q, R)
         self.xs, self.us = steady_state_target(m.A, m.B, hc.H, self.r)
@@ -156,13 +164,7 @@ class FixedWingVHController:
 
     def _extend(self, X, U, n):
         """The horizontal plan extended to n inputs by the hand-over LQR u = u_s - K (x - x_s)."""
-        A, B, K = self.h_model.A, self.h_model.B, self.K_tail
-        X, U = list(X), list(U)
-        while len(U) < n:
-            u = self.us - K @ (X[-1] - self.xs)
-            U.append(u)
-            X.append(A @ X[-1] + B @ u)
-        return np.array(X[: n + 1]), np.array(U[:n])
+        return lqr_extend(X, U, n, self.h_model.A, self.h_model.B, self.K_tail, self.xs, self.us)
 
     def in_rendezvous(self, x_h) -> bool:
         """Whether the reduced horizontal state is inside the rendezvous set (the VH terminal set)."""
@@ -235,11 +237,12 @@ class FixedWingVHController:
         # and held between samples (control.fixedwing.controller.intersample_worst)
         floor = np.maximum(vc.zone.h_min(*intersample_worst(vc.zone, X[:, 0], X[:, 1]))[1:] + self._nu_h[1:], 0.0)
         self.vt.set_state_bounds(*self._vertical_rows(floor))
-        before = self.vt.solver.stages_factored
+        adm = self.vt.admm  # the stage-wise factorization (inner "admm"): count what it redoes
+        before = adm.stages_factored if adm is not None else 0
         j = self._relinearize(np.maximum(X[:-1, 2], 1.0))
         guess = self.vt.N_prev if self.vt.N_prev is not None else max(int(hres.extra["N"]) + 5, 10)
         rv = self.vt.step(np.array([h, gamma]), N_guess=min(guess, Nv_max))
-        self.refactored.append((j, self.vt.solver.stages_factored - before))
+        self.refactored.append((j, adm.stages_factored - before if adm is not None else 0))
         if not rv.ok:
             prev = self.vt._prev
             if rv.status == "primal infeasible" or prev is None or prev[1].shape[0] == 0:

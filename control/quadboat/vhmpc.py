@@ -12,11 +12,14 @@ from control.mpc.target import steady_state_target
 from control.mpc.terminal import dlqr
 from control.quadboat.controller import QuadBoatSetup, quadboat_horizontal_config
 from control.quadboat.model import quadboat_horizontal_continuous, quadboat_horizontal_reduced
-from control.vhmpc.outer import VHConfig, VHMPC, initial_horizon
+from control.vhmpc.outer import ON_PLAN_TOL, REALTIME_TRIALS, VHConfig, VHMPC, initial_horizon
 
 # dx, dy keep a token weight so that the DARE (terminal cost and LQR tail) has a
 # stabilizing solution; the rendezvous itself is enforced by the terminal set.
 POSITION_WEIGHT = 1e-3
+# Relative speed (m/s) at which the VH plan approaches the boat (quadboat_horizon_weight): about
+# the peak closing speed of the fixed-horizon MPC with its position weight 5 (~6 m/s from 18 m).
+CRUISE_SPEED = 6.0
 
 
 @dataclass
@@ -27,6 +30,31 @@ class QuadBoatVH:
     xs: np.ndarray
     us: np.ndarray
     setup: QuadBoatSetup
+
+
+def horizon_weight(w_v: float, cruise_speed: float) -> float:
+    """Horizon weight c of (5.3) (cost per sample) whose optimal plan closes at about
+    ``cruise_speed`` (m/s) when a relative velocity v costs w_v v^2 per sample (our J_N, P = 2Q):
+    over a distance D the plan takes D / (v dt) samples, so J_N + c N ~ (w_v v + c / v) D / dt,
+    least at v = sqrt(c / w_v). The thesis' c = 5 (its J_N has the factor 1/2: c = 10 here)
+    against the B.2 velocity weight 5 is a 1-1.4 m/s approach."""
+    if not (w_v > 0 and cruise_speed > 0):
+        raise ValueError(f"horizon_weight: need w_v > 0 and cruise_speed > 0, got {w_v}, {cruise_speed}")
+    return float(w_v * cruise_speed ** 2)
+
+
+def quadboat_horizon_weight(setup: QuadBoatSetup = QuadBoatSetup(), cruise_speed: float = CRUISE_SPEED) -> float:
+    """c for the quadcopter/boat VH-MPC: horizon_weight with the B.2 weight of vx, vy."""
+    return horizon_weight(float(quadboat_horizontal_config(setup).Q[2, 2]), cruise_speed)
+
+
+def quadboat_vh_config(setup: QuadBoatSetup = QuadBoatSetup(), **kw) -> VHConfig:
+    """VHConfig of the quadcopter/boat landing: c from CRUISE_SPEED, N_max 200 (20 s at 10 Hz),
+    the real-time search budget of control.vhmpc.outer (REALTIME_TRIALS, ON_PLAN_TOL); kw override."""
+    cfg = dict(N_max=200, c=quadboat_horizon_weight(setup), max_trials=REALTIME_TRIALS,
+               max_trials_first=REALTIME_TRIALS, on_plan_tol=ON_PLAN_TOL)
+    cfg.update(kw)
+    return VHConfig(**cfg)
 
 
 def quadboat_terminal_rows(v0: float) -> np.ndarray:
@@ -59,7 +87,7 @@ def quadboat_vh(setup: QuadBoatSetup = QuadBoatSetup(), cfg: VHConfig = VHConfig
     if psi_seq is not None:
         A, B = ltv_quadboat_models(s, psi_seq)
     mpc = VHMPC(A, B, Q, R, lqr.P, lqr.K, cfg, hc.G, hc.soft, hc.g_lb, hc.g_ub, hc.u_lb, hc.u_ub, T, Tx - t, Tx + t,
-                hc.slack_l1, hc.slack_l2, xs, us)
+                hc.slack_l1, hc.slack_l2, xs, us, x_scale=hc.x_scale, u_scale=hc.u_scale)
     return QuadBoatVH(mpc, model.A, model.B, xs, us, s)
 
 

@@ -4,8 +4,19 @@ from the previous optimum minus one, within a time budget t_max.
 
 Prop. 1 (QN the infinite-horizon cost-to-go) makes J_N non-increasing in N,
 so J_N + c N is convex in N and a local search suffices. Each candidate
-horizon is solved by StageOSQP, whose factorization follows the horizon at
-O(|dN|) cost.
+horizon is solved either by StageOSQP (``VHConfig.inner = "admm"``), whose
+factorization follows the horizon at O(|dN|) cost, or by the interior-point
+solver of ``ipm_inner`` ("ipm", the default: 6-12 Newton steps whatever the
+active set, where ADMM needed 150-500 iterations on the candidates next to a
+near time-optimal horizon), on which a horizon change is a slice of its stage arrays.
+
+Fewer candidates (Fig 5.4's heuristic on the expected value): after a sample with the
+optimal horizon N*, the plan's tail is the optimum at the next sample over all
+horizons if the system follows the plan (principle of optimality), with value
+V_hat = V* - l(x_0, u_0) - c. A sample whose first candidate N* - 1 comes within
+``on_plan_tol`` c of V_hat is accepted without neighbours; otherwise the search walks
+first to the side the heuristic names (shorter if the value came out lower than
+expected, longer if higher), strides doubling while the value improves.
 """
 from __future__ import annotations
 
@@ -14,8 +25,22 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from control.mpc.linear_mpc import _recursion
 from control.vhmpc.admm import PRIMAL_INFEASIBLE, SOLVED, ADMMSettings, StageOSQP
+from control.vhmpc.ipm_inner import HARD_L1, HorizonIPM
 from control.vhmpc.mpc import MPCStages
+
+INNER = ("ipm", "admm")
+# status of a sample whose budget ran out while the horizon was still growing towards feasibility
+SEARCH_UNFINISHED = "horizon search unfinished"
+# The vehicles' closed-loop budget (deterministic, in place of the thesis' t_max): two candidate
+# horizons per sample, a search cut short going on at the next sample where it was improving
+# (Fig 7.14: the horizon settles within a few samples whatever the first guess), and a first
+# candidate within half a sample's horizon cost of the value the last plan predicted accepted
+# alone (measured on 3 quad-boat landings: 81 % of the samples, of which 5 % had a better
+# neighbour, by one sample). Step CPU p99 fell from 11 ms (4 candidates, no shortcut) to 6.6 ms.
+REALTIME_TRIALS = 2
+ON_PLAN_TOL = 0.5
 
 
 @dataclass
@@ -45,16 +70,30 @@ class VHResult:
         return self.status == SOLVED
 
 
+def rendezvous_time(dist: float, closing_speed: float, a_max: float, v_max: float) -> float:
+    """Least time (s) for a double integrator with |a| <= a_max and |v| <= v_max to cover
+    ``dist`` (m) and arrive at rest, starting at ``closing_speed`` (m/s, > 0 towards the
+    target): bang-bang, with a cruise at v_max when the peak would exceed it, and when the
+    stopping distance is longer than ``dist`` the overshoot and the way back."""
+    if not (a_max > 0 and v_max > 0):
+        raise ValueError("rendezvous_time: a_max and v_max must be positive")
+    p, v, a = max(float(dist), 0.0), float(np.clip(closing_speed, -v_max, v_max)), float(a_max)
+    if v > 0 and v * v / (2 * a) > p:  # cannot stop in time: stop past the target, then come back
+        return v / a + rendezvous_time(v * v / (2 * a) - p, 0.0, a, v_max)
+    peak = np.sqrt(a * p + 0.5 * v * v)  # accelerate to the peak, then brake at a_max
+    if peak <= v_max:
+        return (2 * peak - v) / a
+    run = p - (v_max ** 2 - v * v) / (2 * a) - v_max ** 2 / (2 * a)  # cruise distance at v_max
+    return (2 * v_max - v) / a + run / v_max
+
+
 def initial_horizon(dist: float, closing_speed: float, a_max: float, v_max: float, dt: float, margin: float = 1.3,
                     N_min: int = 2, N_max: int = 200) -> int:
-    """Time-to-rendezvous estimate (samples): rest-to-rest bang-bang with a speed cap
-    over the distance ``dist`` (m) left after the current closing speed (m/s) is used."""
+    """Time-to-rendezvous estimate (samples): ``margin`` times rendezvous_time over the
+    distance ``dist`` (m) from the closing speed (m/s)."""
     if not (a_max > 0 and v_max > 0 and dt > 0):
         raise ValueError("initial_horizon: a_max, v_max and dt must be positive")
-    d = max(float(dist), 0.0)
-    t_acc = v_max / a_max
-    t = 2 * np.sqrt(d / a_max) if d < v_max * t_acc else d / v_max + t_acc
-    t = max(t - 0.5 * max(closing_speed, 0.0) / a_max, 0.0)
+    t = rendezvous_time(dist, closing_speed, a_max, v_max)
     return int(np.clip(np.ceil(margin * t / dt), N_min, N_max))
 
 
@@ -70,6 +109,7 @@ class VHConfig:
     t_max: float = 0.05
     t_first: float = 2.0
     max_trials: int = 50
+    max_trials_first: int | None = None  # trial cap of a search without a previous optimum (None: max_trials)
     # Near the feasibility boundary ADMM converges slowly; an unconverged trial
     # counts as infeasible, so a trial is capped well below OSQP's 4000. Checks are
     # cheap in the compiled loop (~20 us at N = 100, under one iteration: every 5
@@ -78,6 +118,21 @@ class VHConfig:
     # 62 / 67 iterations at N ~ 100 / 200, at most 75, instead of 150 / 75).
     settings: ADMMSettings = field(default_factory=lambda: ADMMSettings(
         eps_abs=1e-4, eps_rel=1e-4, max_iter=500, check_termination=5, adaptive_rho_tolerance=2.0))
+    # candidate solver: "ipm" (ipm_inner.HorizonIPM) or "admm" (StageOSQP with ``settings``)
+    inner: str = "ipm"
+    # a first candidate within on_plan_tol * c of the value the last plan predicted is accepted
+    # alone (module doc); 0 always tests the neighbours
+    on_plan_tol: float = 0.0
+    ipm_eps: float = 1e-6      # interior-point tolerance (scaled units, as control.qp.ipm)
+    ipm_max_iter: int = 40
+    hard_l1: float = HARD_L1   # exact-penalty weight of the terminal set (and hard rows) on the IPM
+
+    def __post_init__(self):
+        if self.inner not in INNER:
+            raise ValueError(f"VHConfig.inner must be one of {INNER}, got {self.inner!r}")
+        if not (self.c >= 0 and self.on_plan_tol >= 0 and 1 <= self.N_min <= self.N_max):
+            raise ValueError(f"VHConfig: need c >= 0, on_plan_tol >= 0, 1 <= N_min <= N_max; got c={self.c}, "
+                             f"on_plan_tol={self.on_plan_tol}, N_min={self.N_min}, N_max={self.N_max}")
 
 
 class VHMPC:
@@ -86,10 +141,12 @@ class VHMPC:
     Model x+ = A x + B u + c (LTI: (nx, nx)/(nx, nu); LTV: per stage through
     ``set_model``). K: LQR gain for the warm-start tail (u = u_ref - K (x - x_ref)).
     G/soft/g_lb/g_ub: state rows; T/t_lb/t_ub: terminal set rows (hard).
+    x_scale (nx,), u_scale (nu,): typical magnitudes for the interior-point solver's scaling.
     """
 
     def __init__(self, A, B, Q, R, QN, K, cfg: VHConfig, G=None, soft=None, g_lb=None, g_ub=None, u_lb=None,
-                 u_ub=None, T=None, t_lb=None, t_ub=None, slack_l1=1e3, slack_l2=1.0, x_ref=None, u_ref=None):
+                 u_ub=None, T=None, t_lb=None, t_ub=None, slack_l1=1e3, slack_l2=1.0, x_ref=None, u_ref=None,
+                 x_scale=None, u_scale=None):
         self.cfg = cfg
         A, B = np.asarray(A, float), np.asarray(B, float)
         nx, nu = A.shape[-1], B.shape[-1]
@@ -101,14 +158,50 @@ class VHMPC:
         self._c = np.zeros((cfg.N_max, nx))
         self.x_ref = np.zeros(nx) if x_ref is None else np.asarray(x_ref, float)
         self.u_ref = np.zeros(nu) if u_ref is None else np.asarray(u_ref, float)
-        data = self.stages.build(self._A, self._B, Q, R, QN, np.zeros(nx), self.x_ref, self.u_ref, None, u_lb, u_ub,
-                                 g_lb, g_ub, t_lb, t_ub)
         inf = np.full(nu, np.inf)
         self._bounds = (-inf if u_lb is None else u_lb, inf if u_ub is None else u_ub, t_lb, t_ub)
-        self.solver = StageOSQP(data, cfg.settings, N=min(cfg.N_max, 10))
+        self._g = (g_lb, g_ub)
+        self._admm: StageOSQP | None = None
+        self.ipm: HorizonIPM | None = None
+        if cfg.inner == "ipm":
+            self.ipm = HorizonIPM(self._A, self._B, Q, R, QN, self.stages.G, self.stages.soft, self.stages.T,
+                                  slack_l1, slack_l2, x_scale, u_scale, eps=cfg.ipm_eps, max_iter=cfg.ipm_max_iter,
+                                  hard_l1=cfg.hard_l1)
+            self.ipm.set_bounds(self._bounds[0], self._bounds[1], g_lb, g_ub, t_lb, t_ub)
+            self.ipm.set_reference(self.x_ref, self.u_ref)
+        else:
+            self._admm = self._build_admm()
         self.N_prev: int | None = None
-        self._prev = None  # (X, U, yl, yc) of the last accepted plan
+        self._prev = None  # (X, U, yl, yc) of the last accepted plan (yl, yc None on the IPM)
+        self._prev_cand = None  # that plan's IPM candidate (its multipliers: the next warm start)
+        self._expected = None  # its value one sample on, if followed (V_hat of Fig 5.4)
+        self._open: int | None = None  # direction in which a search cut short by its budget was improving
+        self._complete = False  # the last search ended on a horizon whose neighbours are not better
         self._resume: int | None = None  # where an unfinished feasibility search continues
+
+    def _build_admm(self) -> StageOSQP:
+        u_lb, u_ub, t_lb, t_ub = self._bounds
+        data = self.stages.build(self._A, self._B, self.Q, self.R, self.QN, np.zeros(self.nx), self.x_ref,
+                                 self.u_ref, self._c, u_lb, u_ub, self._g[0], self._g[1], t_lb, t_ub)
+        return StageOSQP(data, self.cfg.settings, N=min(self.cfg.N_max, 10))
+
+    @property
+    def solver(self) -> StageOSQP:
+        """The ADMM solver on the stage-wise factorization (built on first use when the
+        candidates run on the interior-point solver)."""
+        if self._admm is None:
+            self._admm = self._build_admm()
+        return self._admm
+
+    @property
+    def terminal_bounds(self) -> tuple:
+        """(t_lb, t_ub) of the terminal set rows now."""
+        return self._bounds[2], self._bounds[3]
+
+    @property
+    def admm(self) -> StageOSQP | None:
+        """The ADMM solver if it exists (inner "admm", or built by a use of ``solver``)."""
+        return self._admm
 
     @property
     def nx(self) -> int:
@@ -121,41 +214,62 @@ class VHMPC:
         j = int(from_stage)
         A_seq, B_seq = np.asarray(A_seq, float), np.asarray(B_seq, float)
         self._A[j:], self._B[j:] = A_seq, B_seq
-        F = self.stages.coupling_F(A_seq, B_seq)
-        self.solver.update_model(j + 1, F=F)
         if c_seq is not None:
             self._c[j:] = c_seq
+        if self._admm is not None:
+            self._admm.update_model(j + 1, F=self.stages.coupling_F(A_seq, B_seq))
+        if self.ipm is not None:
+            self.ipm.set_model(j, A_seq, B_seq, c_seq)
 
     def set_reference(self, x_ref, u_ref):
         self.x_ref, self.u_ref = np.asarray(x_ref, float), np.asarray(u_ref, float)
-        P, q, Pt, qt, const, const_t = self.stages.cost(self.Q, self.R, self.QN, self.x_ref, self.u_ref)
-        self.solver.update_vectors(q=q, qt=qt, const=const, const_t=const_t)
+        if self._admm is not None:
+            P, q, Pt, qt, const, const_t = self.stages.cost(self.Q, self.R, self.QN, self.x_ref, self.u_ref)
+            self._admm.update_vectors(q=q, qt=qt, const=const, const_t=const_t)
+        if self.ipm is not None:
+            self.ipm.set_reference(self.x_ref, self.u_ref)
 
     def set_state_bounds(self, g_lb=None, g_ub=None):
         """Bounds of the state rows G for stages 1..N_max ((ng,) or (N_max, ng); None = unbounded),
         e.g. an altitude floor that follows another controller's plan. Refactors only if a
         row changes between equality/inequality/free (its rho changes, as in OSQP)."""
         u_lb, u_ub, t_lb, t_ub = self._bounds
-        l, u, lt, ut = self.stages.local_bounds(u_lb, u_ub, g_lb, g_ub, t_lb, t_ub)
-        self.solver.update_vectors(l=l, u=u, lt=lt, ut=ut)
+        self._g = (g_lb, g_ub)
+        if self._admm is not None:
+            l, u, lt, ut = self.stages.local_bounds(u_lb, u_ub, g_lb, g_ub, t_lb, t_ub)
+            self._admm.update_vectors(l=l, u=u, lt=lt, ut=ut)
+        if self.ipm is not None:
+            self.ipm.set_bounds(u_lb, u_ub, g_lb, g_ub, t_lb, t_ub)
+
+    def set_terminal_bounds(self, t_lb, t_ub):
+        """New bounds (nT,) of the terminal set rows T, e.g. a rendezvous box kept on the near
+        side of the target."""
+        u_lb, u_ub, _, _ = self._bounds
+        self._bounds = (u_lb, u_ub, np.asarray(t_lb, float), np.asarray(t_ub, float))
+        if self._admm is not None:
+            l, u, lt, ut = self.stages.local_bounds(u_lb, u_ub, self._g[0], self._g[1], t_lb, t_ub)
+            self._admm.update_vectors(l=l, u=u, lt=lt, ut=ut)
+        if self.ipm is not None:
+            self.ipm.set_terminal_bounds(t_lb, t_ub)
 
     def reset(self):
         self.N_prev, self._prev, self._resume = None, None, None
+        self._prev_cand, self._expected, self._open, self._complete = None, None, None, False
 
     # -------------------------------------------------------------- warm start
     def _rollout(self, x, k0, n):
-        """LQR tail of n steps from state x at stage k0."""
-        X, U = [x], []
-        xr = self.x_ref if self.x_ref.ndim == 1 else None
-        ur = self.u_ref if self.u_ref.ndim == 1 else None
-        for i in range(n):
-            k = min(k0 + i, self.cfg.N_max - 1)
-            xrk = xr if xr is not None else self.x_ref[min(k, len(self.x_ref) - 1)]
-            urk = ur if ur is not None else self.u_ref[min(k, len(self.u_ref) - 1)]
-            u = urk - self.K @ (X[-1] - xrk)
-            U.append(u)
-            X.append(self._A[k] @ X[-1] + self._B[k] @ u + self._c[k])
-        return np.array(X[1:]).reshape(n, -1), np.array(U).reshape(n, -1)
+        """LQR tail of n steps from state x at stage k0: (states 1..n, inputs 0..n-1)."""
+        ks = np.minimum(np.arange(k0, k0 + n), self.cfg.N_max - 1)
+        A, B, K = self._A[ks], self._B[ks], self.K
+        xr = np.broadcast_to(self.x_ref, (n, self.nx)) if self.x_ref.ndim == 1 else \
+            self.x_ref[np.minimum(ks, len(self.x_ref) - 1)]
+        ur = np.broadcast_to(self.u_ref, (n, K.shape[0])) if self.u_ref.ndim == 1 else \
+            self.u_ref[np.minimum(ks, len(self.u_ref) - 1)]
+        # u = u_r - K (x - x_r): x+ = (A - B K) x + B (u_r + K x_r) + c, in the compiled recursion
+        Acl = A - np.einsum("kij,jl->kil", B, K)
+        w = np.einsum("kij,kj->ki", B, ur + xr @ K.T) + self._c[ks]
+        X = _recursion(np.ascontiguousarray(Acl), np.ascontiguousarray(w), np.asarray(x, float))
+        return X[1:], ur - (X[:-1] - xr) @ K.T
 
     def _warm(self, x0, N):
         L = self.stages.lay
@@ -180,7 +294,6 @@ class VHMPC:
         ylw[N] = yl[-1]  # the terminal rows' multipliers go to the new terminal stage
         self.solver.warm_start(x=self.stages.join(Xw, Uw), y=(ylw, ycw))
 
-    # -------------------------------------------------------------- search
     def _warm_stretch(self, x0, N, ref):
         """Warm start for horizon N from this sample's solution at another horizon:
         the same manoeuvre stretched in time (samples k N_ref / N), multipliers alike."""
@@ -188,34 +301,60 @@ class VHMPC:
         L = self.stages.lay
         t_new = np.arange(N + 1) * (N_ref / N)
         t_ref = np.arange(N_ref + 1)
-        interp = lambda a, tn, tr: np.stack([np.interp(tn, tr, a[:, i]) for i in range(a.shape[1])], axis=1)
-        w = interp(sol.x[:N_ref], t_new[:N], t_ref[:N_ref])
+        w = _interp(sol.x[:N_ref], t_new[:N], t_ref[:N_ref])
         w = np.vstack([w, sol.x[N_ref:N_ref + 1]])
         w[0, L.xs()] = x0
-        yl = np.vstack([interp(sol.yl[:N_ref], t_new[:N], t_ref[:N_ref]), sol.yl[N_ref:N_ref + 1]])
-        yc = interp(sol.yc, t_new, t_ref)
+        yl = np.vstack([_interp(sol.yl[:N_ref], t_new[:N], t_ref[:N_ref]), sol.yl[N_ref:N_ref + 1]])
+        yc = _interp(sol.yc, t_new, t_ref)
         self.solver.warm_start(x=w, y=(yl, yc))
 
+    # -------------------------------------------------------------- candidates
     def _evaluate(self, N, x0, trials, ref=None, time_left=0.0):
+        """Value J_N + c N of horizon N (inf if infeasible or unsolved) and its candidate
+        (with .X, .U); ref = (N_ref, candidate) of this sample to warm-start from."""
         t0 = time.perf_counter()
-        self.solver.set_horizon(N)
-        if ref is None:
-            self._warm(x0, N)
+        if self.ipm is not None:
+            if ref is not None:
+                cand = self.ipm.solve(N, x0, _stretch(ref[1].U, N), warm=(ref[1], 0))
+            elif self._prev_cand is not None:
+                cand = self.ipm.solve(N, x0, _stretch(self._prev[1], N), warm=(self._prev_cand, 1))
+            else:
+                cand = self.ipm.solve(N, x0, self._rollout(x0, 0, N)[1])
+            ok, obj, status, iters = cand.ok, cand.obj, cand.status, cand.iterations
         else:
-            self._warm_stretch(x0, N, ref)
-        sol = self.solver.solve(time_limit=max(time_left, 1e-6))
-        v = sol.obj + self.solver.data.constant(N) + self.cfg.c * N if sol.ok else np.inf
-        trials.append(Trial(N, sol.status, v, sol.iterations, time.perf_counter() - t0))
-        return v, sol
+            self.solver.set_horizon(N)
+            if ref is None:
+                self._warm(x0, N)
+            else:
+                self._warm_stretch(x0, N, ref)
+            cand = self.solver.solve(time_limit=max(time_left, 1e-6))
+            ok, status, iters = cand.ok, cand.status, cand.iterations
+            obj = cand.obj + self.solver.data.constant(N) if ok else np.inf
+            if ok:
+                cand.X, cand.U, _ = self.stages.split(cand.x, N)
+        v = obj + self.cfg.c * N if ok else np.inf
+        trials.append(Trial(N, status, v, iters, time.perf_counter() - t0))
+        return v, cand
 
+    def _stage_cost(self, x0, u0) -> float:
+        """l(x_0, u_0) of the tracking cost (the stage the next sample no longer pays)."""
+        xr = self.x_ref if self.x_ref.ndim == 1 else self.x_ref[0]
+        ur = self.u_ref if self.u_ref.ndim == 1 else self.u_ref[0]
+        dx, du = x0 - xr, u0 - ur
+        return float(dx @ self.Q @ dx + du @ self.R @ du) if np.ndim(self.Q) == 2 else np.nan
+
+    # -------------------------------------------------------------- search
     def step(self, x0, N_guess: int | None = None) -> VHResult:
         """One VH-MPC sample from the measured state x0 (N_guess: initial horizon when
         there is no previous optimum)."""
         cfg = self.cfg
         t0 = time.perf_counter()
         x0 = np.asarray(x0, float)
-        lc, uc = self.stages.coupling_bounds(x0, self._c)
-        self.solver.update_vectors(lc=lc, uc=uc)
+        if self._admm is not None:
+            lc, uc = self.stages.coupling_bounds(x0, self._c)  # also checks x0
+            self._admm.update_vectors(lc=lc, uc=uc)
+        elif x0.shape != (self.nx,) or not np.all(np.isfinite(x0)):
+            raise ValueError(f"x0 must be a finite ({self.nx},) vector, got {x0}")
         if self.N_prev is None:
             if N_guess is None and self._resume is None:
                 raise ValueError("VHMPC.step: first call needs N_guess (e.g. from initial_horizon)")
@@ -224,16 +363,22 @@ class VHMPC:
             N_hat = self.N_prev - 1
         N_hat = int(np.clip(N_hat, cfg.N_min, cfg.N_max))
         trials: list = []
+        values: dict = {}
         best = (np.inf, None, None)
         t_max = cfg.t_first if self._prev is None else cfg.t_max
-        budget = lambda: time.perf_counter() - t0 < t_max and len(trials) < cfg.max_trials
+        n_max = cfg.max_trials if self._prev is None and cfg.max_trials_first is None else (
+            cfg.max_trials_first if self._prev is None else cfg.max_trials)
+        budget = lambda: time.perf_counter() - t0 < t_max and len(trials) < n_max
 
         def consider(N):
             nonlocal best
+            if N in values:
+                return values[N]
             # neighbours start from the best plan of this sample, stretched to N
             # a trial may use what is left of the budget, but the first one always runs
             left = t_max - (time.perf_counter() - t0) if trials else t_max
             v, sol = self._evaluate(N, x0, trials, None if best[2] is None else (best[1], best[2]), left)
+            values[N] = v
             if v < best[0]:
                 best = (v, N, sol)
             return v
@@ -241,41 +386,126 @@ class VHMPC:
         v_hat = consider(N_hat)
         # Feasibility first: grow the horizon until the terminal set is reachable.
         N = N_hat
-        while not np.isfinite(v_hat) and N < cfg.N_max and budget():
+        # without a previous plan there is nothing to fly meanwhile: the growth is bounded by the
+        # time budget only, not by the trial count
+        grow = budget if self._prev is not None else (lambda: time.perf_counter() - t0 < t_max)
+        while not np.isfinite(v_hat) and N < cfg.N_max and grow():
             N = min(cfg.N_max, N + max(2, N // 4))
             v_hat = consider(N)
+        complete = False
         if np.isfinite(v_hat):
-            N_hat = N
-            # Fig 5.4: try one neighbour, walk while improving; else try the other side.
-            for direction in (-1, +1):
-                N = N_hat + direction
-                improved = False
-                while cfg.N_min <= N <= cfg.N_max and budget():
-                    v = consider(N)
-                    if best[1] == N:  # consider() kept it: it improved
-                        improved = True
-                        N += direction
-                    else:
+            on_plan = (self._complete and len(trials) == 1 and self._expected is not None
+                       and abs(v_hat - self._expected) <= cfg.on_plan_tol * cfg.c)
+            if on_plan:
+                complete = True
+            else:
+                # Fig 5.4: first towards shorter horizons if the value came out below the one expected
+                # from the last plan (or there is none), else towards longer ones; a search that the
+                # budget cut short goes on where it was improving
+                first = self._open or (-1 if self._expected is None or v_hat <= self._expected else 1)
+                for d in (first, -first):
+                    if self._walk(best[1], d, consider, budget):
                         break
-                if improved:
-                    break
+                complete = self._polish(consider, budget, lambda: best[1], values)
+        self._complete = complete
+        self._open = None if complete or best[1] is None else (int(np.sign(best[1] - N_hat)) or None)
         last_tried = trials[-1].N
         v, N, sol = best
         secs = time.perf_counter() - t0
         if sol is None:
-            status = PRIMAL_INFEASIBLE if all(t.status == PRIMAL_INFEASIBLE for t in trials) else trials[-1].status
-            if status != PRIMAL_INFEASIBLE and self._prev is not None and self._prev[1].shape[0] > 1:
+            infeasible = all(t.status == PRIMAL_INFEASIBLE for t in trials)
+            # infeasible only once N_max is: a budget spent growing the horizon proves nothing yet
+            status = (PRIMAL_INFEASIBLE if last_tried >= cfg.N_max else SEARCH_UNFINISHED) if infeasible \
+                else trials[-1].status
+            self._prev_cand, self._expected, self._open, self._complete = None, None, None, False
+            if infeasible:
+                # the next sample resumes the growth of the horizon (from the old plan, if any)
+                self.N_prev = None
+                self._resume = int(min(cfg.N_max, last_tried + max(2, last_tried // 4)))
+                if self._prev is not None and self._prev[1].shape[0] > 1 and status == SEARCH_UNFINISHED:
+                    X, U, yl, yc = self._prev
+                    self._prev = (X[1:], U[1:], None if yl is None else yl[1:], None if yc is None else yc[1:])
+                else:
+                    self._prev = None
+            elif self._prev is not None and self._prev[1].shape[0] > 1:
                 # out of budget, not infeasible: keep the old plan, one more sample on, for the next warm start
                 X, U, yl, yc = self._prev
-                self._prev = (X[1:], U[1:], yl[1:], yc[1:])
+                self._prev = (X[1:], U[1:], None if yl is None else yl[1:], None if yc is None else yc[1:])
                 self.N_prev -= 1
             else:
-                # no feasible horizon: the next sample resumes the growth of the horizon
                 self.N_prev, self._prev = None, None
                 self._resume = int(min(cfg.N_max, last_tried + max(2, last_tried // 4)))
             return VHResult(status, -1, None, None, None, np.inf, trials, secs)
-        X, U, S = self.stages.split(sol.x, N)
+        X, U = sol.X, sol.U
         self.N_prev, self._resume = N, None
         # keep the plan shifted by one sample for the next warm start
-        self._prev = (X[1:], U[1:], sol.yl[1:], sol.yc[1:])
+        if self.ipm is not None:
+            self._prev, self._prev_cand = (X[1:], U[1:], None, None), sol
+        else:
+            self._prev = (X[1:], U[1:], sol.yl[1:], sol.yc[1:])
+        self._expected = v - self._stage_cost(x0, U[0]) - cfg.c
         return VHResult(SOLVED, N, U[0].copy(), X, U, v, trials, secs)
+
+    def _polish(self, consider, budget, best_N, values) -> bool:
+        """Unit steps to a horizon whose neighbours are not better (a stride > 1 can step over
+        the minimum). False if the budget ran out first (the search is then unfinished)."""
+        cfg = self.cfg
+        while True:
+            N0 = best_N()
+            for n in (N0 - 1, N0 + 1):
+                if cfg.N_min <= n <= cfg.N_max and n not in values:
+                    if not budget():
+                        return False
+                    consider(n)
+            if best_N() == N0:
+                return True
+
+    def _walk(self, N0, d, consider, budget) -> bool:
+        """From the best horizon N0 towards d (+1 longer, -1 shorter) while the value improves,
+        the stride doubling after each improvement and halving after a miss (J_N + c N is convex
+        in N, Prop. 1), down to unit steps. Returns whether a horizon on that side was better."""
+        cfg = self.cfg
+        best_N, best_v = N0, consider(N0)
+        stride, growing, improved = 1, True, False
+        while budget():
+            N = int(np.clip(best_N + d * stride, cfg.N_min, cfg.N_max))
+            v = consider(N) if N != best_N else np.inf
+            if v < best_v:
+                best_N, best_v, improved = N, v, True
+                if growing:
+                    stride *= 2
+            elif stride == 1:
+                break
+            else:
+                stride, growing = stride // 2, False
+        return improved
+
+
+def lqr_extend(X, U, n, A, B, K, x_ref, u_ref):
+    """A plan (X (m+1, nx), U (m, nu)) extended to n inputs by the LQR u = u_ref - K (x - x_ref)
+    on the LTI model x+ = A x + B u (the hand-over a plan's tail is flown with); (X (n+1, nx), U (n, nu))."""
+    X, U = np.asarray(X, float), np.asarray(U, float)
+    m = U.shape[0]
+    if m >= n:
+        return X[: n + 1], U[:n]
+    k = n - m
+    Acl = np.ascontiguousarray(np.broadcast_to(A - B @ K, (k,) + A.shape))
+    w = np.ascontiguousarray(np.broadcast_to(B @ (u_ref + K @ x_ref), (k, A.shape[0])))
+    Xt = _recursion(Acl, w, np.ascontiguousarray(X[-1]))
+    Ut = u_ref - (Xt[:-1] - x_ref) @ K.T
+    return np.vstack([X, Xt[1:]]), np.vstack([U.reshape(m, -1), Ut])
+
+
+def _interp(a, tn, tr):
+    """Columns of a (len(tr), n) sampled at tr, interpolated at tn."""
+    return np.stack([np.interp(tn, tr, a[:, i]) for i in range(a.shape[1])], axis=1)
+
+
+def _stretch(U, N):
+    """Input sequence U (n, nu) stretched in time to N samples (the same manoeuvre, slower or faster)."""
+    n = U.shape[0]
+    if n == N:
+        return U
+    if n == 0:
+        return np.zeros((N, U.shape[1]))
+    return _interp(U, np.arange(N) * (n / N), np.arange(n)) if n > 1 else np.repeat(U, N, axis=0)

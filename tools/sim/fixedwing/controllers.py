@@ -75,13 +75,12 @@ VH_T_MAX = 1e9  # s: the VH horizon searches are bounded by VHConfig.max_trials 
 
 
 def _vhmpc(setup: FixedWingSetup, uav_accel_limit: float | None = None):
+    from dataclasses import replace
+
     from control.fixedwing.vhmpc import FixedWingVHConfig, FixedWingVHController
-    from control.vhmpc.outer import VHConfig
     d = FixedWingVHConfig()
-    cfg = FixedWingVHConfig(
-        horizontal=VHConfig(N_max=d.horizontal.N_max, c=d.horizontal.c, t_max=VH_T_MAX, t_first=VH_T_MAX),
-        vertical=VHConfig(N_max=d.vertical.N_max, c=d.vertical.c, t_max=VH_T_MAX, t_first=VH_T_MAX,
-                          settings=d.vertical.settings))
+    cfg = replace(d, horizontal=replace(d.horizontal, t_max=VH_T_MAX, t_first=VH_T_MAX),
+                  vertical=replace(d.vertical, t_max=VH_T_MAX, t_first=VH_T_MAX))
     c = FixedWingVHController(setup, cfg)
 
     def horizon_of(step):
