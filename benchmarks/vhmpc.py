@@ -78,7 +78,7 @@ def refactor_vs_N(data, Ns):
 
 def vh_problem(eps=EPS, rho=0.1, check=CHECK, tol=RHO_TOL):
     """The rendezvous VH-MPC problem with the same ADMM settings as the osqp peers."""
-    return quadboat_vh(cfg=VHConfig(N_max=201, settings=ADMMSettings(
+    return quadboat_vh(cfg=VHConfig(N_max=201, inner="admm", settings=ADMMSettings(
         eps_abs=eps, eps_rel=eps, rho=rho, check_termination=check, adaptive_rho_tolerance=tol)))
 
 
@@ -173,10 +173,10 @@ def cpu_summary():
     return out
 
 
-def closed_loop(dx, dy, c=200.0):
+def closed_loop(dx, dy, c=200.0, inner="admm"):
     """VH-MPC landing on the linear quadcopter/boat model with the thesis budget t_max = 50 ms:
-    (N, wall ms) per sample from the start to the rendezvous."""
-    prob = quadboat_vh(cfg=VHConfig(N_max=201, c=c, t_max=0.05))
+    (N, wall ms) per sample from the start to the rendezvous; candidates on ``inner``."""
+    prob = quadboat_vh(cfg=VHConfig(N_max=201, c=c, t_max=0.05, inner=inner))
     x = prob.xs.copy()
     x[0], x[1] = dx, dy
     guess = quadboat_initial_horizon(prob, x)
@@ -278,17 +278,17 @@ def main():
         out["ltv_N100_cpu"] = cpu_summary()
         out["ltv_ratio_vs_setup"] = round(float(np.median(tc) / np.median(ta)), 3)
         out["ltv_N100_ms_p50"] = {"osqp_setup": round(ms(np.median(ta)), 3), "ours": round(ms(np.median(tc)), 3)}
-    for dx, dy in ((-15.0, 6.0), (-40.0, 10.0)):
-        guess, tr, missed = closed_loop(dx, dy)
+    for (dx, dy), inner in [(p, i) for i in ("admm", "ipm") for p in ((-15.0, 6.0), (-40.0, 10.0))]:
+        guess, tr, missed = closed_loop(dx, dy, inner=inner)
         dN = np.diff(tr[:, 0])
-        key = f"closed_loop_dx{int(-dx)}"
+        key = f"closed_loop_dx{int(-dx)}" + ("" if inner == "admm" else "_ipm")
         out[key] = {"N_guess": guess, "N_first": int(tr[0, 0]), "samples": len(tr) + missed, "missed": missed,
                     "share_dN_minus1": round(float(np.mean(dN == -1)), 3),
                     "step_ms_median_first10": round(float(np.median(tr[:10, 1])), 2),
                     "step_ms_median_last10": round(float(np.median(tr[-10:, 1])), 2),
                     "first_sample_ms": round(float(tr[0, 1]), 2),  # cold start, budget t_first
                     "step_ms_max_after_first": round(float(tr[1:, 1].max()), 2)}
-        print(f"closed loop from dx={dx}, dy={dy}: guess N={guess}, first N={int(tr[0, 0])}, {len(tr)} samples, "
+        print(f"closed loop ({inner}) from dx={dx}, dy={dy}: guess N={guess}, first N={int(tr[0, 0])}, {len(tr)} samples, "
               f"dN=-1 in {100 * np.mean(dN == -1):.0f}% of samples, step ms median first/last 10: "
               f"{np.median(tr[:10, 1]):.1f}/{np.median(tr[-10:, 1]):.1f}, samples without a plan in budget: {missed}")
     out["max_step_solution_diff_vs_osqp_eps1e-4"] = round(float(max(diffs)), 6)

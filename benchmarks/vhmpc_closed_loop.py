@@ -218,6 +218,36 @@ def overshoot_section(out):
         [r["vh_landing_samples"] - r["fixed_rendezvous_samples"] for r in res.values()]))
 
 
+def horizon_weight_section(out):
+    """Thesis Fig 7.9 as the first experiment of issue 23: the VH-MPC with the B.2 weights, dx, dy
+    at the token weight and the horizon weight c, against the fixed-horizon MPC with the position
+    penalty 5, from the same starts. A relative speed v costs w_v v^2 per sample (w_v = 5), so the
+    optimal plan approaches at about sqrt(c / w_v) (control.quadboat.vhmpc.horizon_weight):
+    c = 5 (the thesis' value; 10 in our J_N, which lacks its factor 1/2) is a 1-1.4 m/s approach."""
+    from control.quadboat.vhmpc import quadboat_horizon_weight
+    rows = {}
+    c_ours = quadboat_horizon_weight()
+    for dx, dy in ((-15.0, 6.0), (-10.0, -8.0), (0.0, 25.0)):
+        prob = vh()
+        x0 = start(prob, dx, dy)
+        _, t_f, _ = run_fixed(prob.setup, x0, prob.A, prob.B)
+        d = float(np.hypot(dx, dy))
+        row = {"fixed_rendezvous_samples": int(t_f)}
+        for c in (5.0, 10.0, 50.0, c_ours, 1000.0):
+            p = vh(c=c)
+            tr, t_vh, Xv, _ = run_vh(p, x0, quadboat_initial_horizon(p, x0))
+            row[f"c{c:g}"] = {"rendezvous_samples": int(t_vh), "N_first": int(tr[0, 0]), "N_max": int(tr[:, 0].max()),
+                              "mean_approach_mps": round(d / (t_vh * prob.setup.dt), 2),
+                              "cruise_mps_sqrt_c_over_wv": round(float(np.sqrt(c / 5.0)), 2),
+                              "overshoot_m": round(overshoot(Xv, x0), 3)}
+        rows[f"dx{int(dx)}_dy{int(dy)}"] = row
+        print(f"start ({dx}, {dy}) m: fixed MPC rendezvous {t_f} samples; VH " + ", ".join(
+            f"c={k[1:]}: {v['rendezvous_samples']} (N {v['N_first']}->{v['N_max']}, {v['mean_approach_mps']} m/s)"
+            for k, v in row.items() if k.startswith("c")))
+    out["horizon_weight"] = rows
+    out["c_quadboat"] = round(c_ours, 1)
+
+
 def fixedwing_section(out):
     """Fixed-wing on the UGV (nonlinear models of control.fixedwing.controller): VH-MPC against the
     fixed-horizon controller of 4.3 from the same starts; horizons, touchdown time and error."""
@@ -262,6 +292,7 @@ def fixedwing_section(out):
 def main():
     t0 = time.perf_counter()
     out = {"c_per_sample": C_HORIZON, "dt_s": QuadBoatSetup().dt}
+    horizon_weight_section(out)
     horizon_section(out)
     guess_section(out)
     overshoot_section(out)

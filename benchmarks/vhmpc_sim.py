@@ -9,7 +9,8 @@ measured in the loop.
 Overshoot (m), as of a step response: how far the truth relative position runs past the
 platform along the initial line of sight (a = p . p0/|p0|) from its first crossing of the
 platform (a <= 0) until the approach stops (a no longer decreasing); 0 if it never crosses.
-Excursion (m): the largest -a over the whole flight, which adds the station keeping over the
+Time to rendezvous: the first time the truth horizontal distance is within 0.3 m (the descent
+to the deck follows). Excursion (m): the largest -a over the whole flight, which adds the station keeping over the
 deck (GNSS noise, hover) to the overshoot and grows with the time spent hovering. Solve times: the controller step of each sample (horizontal
 search + vertical QP + command) in wall time (``solver_ms``) and CPU time of the stepping
 thread or process (``solver_cpu_ms``: insensitive to other load on the machine, which
@@ -34,6 +35,7 @@ import numpy as np  # noqa: E402
 QUAD = ("quad-boat", "quad-boat-waves-gust")
 FIXEDWING = ("fixedwing-car",)
 TARGET_P99_MS, TARGET_MAX_MS = 10.0, 25.0
+RENDEZVOUS_M = 0.3  # m: the touchdown error budget
 
 
 def _along(trace):
@@ -52,6 +54,14 @@ def overshoot_m(trace) -> float:
     stop = np.flatnonzero(np.diff(a[i0:]) >= 0.0)
     j = i0 + (int(stop[0]) if stop.size else a.size - 1 - i0)
     return float(max(0.0, -a[i0: j + 1].min()))
+
+
+def rendezvous_s(trace, tol: float = RENDEZVOUS_M) -> float:
+    """First time (s) the truth horizontal distance is within tol (m): the horizontal rendezvous,
+    which the descent then follows (nan if never)."""
+    d = np.hypot(np.asarray(trace["dx"], float), np.asarray(trace["dy"], float))
+    i = np.flatnonzero(d <= tol)
+    return float(trace["t"][i[0]] - trace["t"][0]) if i.size else float("nan")
 
 
 def excursion_m(trace) -> float:
@@ -100,6 +110,7 @@ def run_scenario(name: str, runs: int, seed: int, jobs: int, plant: str) -> dict
             f"{p}_time_to_land_median_s": _pct(landed, 50), f"{p}_time_to_land_p90_s": _pct(landed, 90),
             f"{p}_overshoot_m_max": _max([overshoot_m(r.trace) for r in res]),
             f"{p}_excursion_m_max": _max([excursion_m(r.trace) for r in res]),
+            f"{p}_time_to_rendezvous_median_s": _pct([rendezvous_s(r.trace) for r in res], 50),
             f"{p}_landed": s["landed"], f"{p}_first_attempt_rate": s["first_attempt_rate"],
             f"{p}_safety_violations": s["safety_violations"], f"{p}_touchdown_vz_min_mps": s["touchdown_vz_min_mps"],
             f"{p}_touchdown_err_max_m": s["touchdown_err_max_m"],

@@ -26,8 +26,9 @@ def test_initial_horizon_bang_bang_estimate():
         initial_horizon(10.0, 0.0, 0.0, 10.0, 0.1)
 
 
-def test_search_returns_the_minimum_of_a_full_scan():
-    prob = quadboat_vh(cfg=VHConfig(N_max=80, c=200.0, t_max=10.0, max_trials=60,
+@pytest.mark.parametrize("inner", ["ipm", "admm"])
+def test_search_returns_the_minimum_of_a_full_scan(inner):
+    prob = quadboat_vh(cfg=VHConfig(N_max=80, c=200.0, t_max=10.0, max_trials=60, inner=inner,
                                     settings=ADMMSettings(eps_abs=1e-6, eps_rel=1e-6, max_iter=20000)))
     x0 = start_state(prob)
     lc, uc = prob.mpc.stages.coupling_bounds(x0)
@@ -68,8 +69,9 @@ def closed_loop(prob, N_guess, kick_at=None, steps=120):
     raise AssertionError(f"no rendezvous in {steps} samples, horizons {Ns}")
 
 
-def test_horizon_shrinks_by_one_per_sample_and_regrows_after_a_gust():
-    prob = quadboat_vh(cfg=VHConfig(**CFG))
+@pytest.mark.parametrize("inner", ["ipm", "admm"])
+def test_horizon_shrinks_by_one_per_sample_and_regrows_after_a_gust(inner):
+    prob = quadboat_vh(cfg=VHConfig(**CFG, inner=inner))
     Ns, x, _ = closed_loop(prob, N_guess=60, kick_at=15)
     dN = np.diff(Ns)
     before, after = dN[1:14], dN[17:]
@@ -91,7 +93,8 @@ def test_landing_time_does_not_depend_on_the_initial_guess():
 
 
 def test_model_update_from_a_stage_and_bad_input():
-    prob = quadboat_vh(cfg=VHConfig(**CFG))
+    # the stage-wise factorization (thesis Alg. 3) of the ADMM candidates
+    prob = quadboat_vh(cfg=VHConfig(**CFG, inner="admm"))
     mpc = prob.mpc
     r = mpc.step(start_state(prob), N_guess=60)
     assert r.ok

@@ -42,6 +42,8 @@ HARD_L1 = 1e4
 HARD_L2 = 1.0
 # largest slack (in units of its row's scale) on a terminal or hard row of a feasible candidate
 FEAS_TOL = 1e-4
+# slack beyond which a candidate whose solve did not converge is counted infeasible, not unsolved
+FAR_MISS = 1e-2
 _INIT = (1.0, 0.1, 0.995)  # StageIPM's starting slack, multiplier and step fraction
 _COLD = (np.zeros(0), np.zeros((0, 0)), 0.0, 0.0)
 
@@ -370,7 +372,10 @@ class HorizonIPM:
         soft = np.flatnonzero(self.soft)
         Ssoft = S[:, soft] * self.row_scale[soft]
         if status != 0:
-            return IPMCandidate(NOT_CONVERGED, N, X, U, Ssoft, np.nan, miss, iters)
+            # an unfinished solve that still misses the set by far is a horizon too short (measured:
+            # candidates 12 m short of the rendezvous stopped on a non-positive-definite Newton
+            # matrix after ~18 steps, their terminal slacks already at the miss)
+            return IPMCandidate(INFEASIBLE if miss > FAR_MISS else NOT_CONVERGED, N, X, U, Ssoft, np.nan, miss, iters)
         obj = self.value(N, X, U, Ssoft)
         return IPMCandidate(SOLVED if miss <= FEAS_TOL else INFEASIBLE, N, X, U, Ssoft, obj, miss, iters, duals)
 

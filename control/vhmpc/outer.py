@@ -15,8 +15,9 @@ optimal horizon N*, the plan's tail is the optimum at the next sample over all
 horizons if the system follows the plan (principle of optimality), with value
 V_hat = V* - l(x_0, u_0) - c. A sample whose first candidate N* - 1 comes within
 ``on_plan_tol`` c of V_hat is accepted without neighbours; otherwise the search walks
-first to the side the heuristic names (shorter if the value came out lower than
-expected, longer if higher), strides doubling while the value improves.
+to the side the heuristic names (shorter if the value came out lower than expected,
+longer if higher), strides doubling while the value improves, and stops there if the
+first step does not improve (both sides only without an expected value).
 """
 from __future__ import annotations
 
@@ -29,6 +30,7 @@ from control.mpc.linear_mpc import _recursion
 from control.vhmpc.admm import PRIMAL_INFEASIBLE, SOLVED, ADMMSettings, StageOSQP
 from control.vhmpc.ipm_inner import HARD_L1, HorizonIPM
 from control.vhmpc.mpc import MPCStages
+from control.vhmpc.plans import initial_horizon, interp_columns, lqr_extend, rendezvous_time, stretch  # noqa: F401
 
 INNER = ("ipm", "admm")
 # status of a sample whose budget ran out while the horizon was still growing towards feasibility
@@ -68,33 +70,6 @@ class VHResult:
     @property
     def ok(self) -> bool:
         return self.status == SOLVED
-
-
-def rendezvous_time(dist: float, closing_speed: float, a_max: float, v_max: float) -> float:
-    """Least time (s) for a double integrator with |a| <= a_max and |v| <= v_max to cover
-    ``dist`` (m) and arrive at rest, starting at ``closing_speed`` (m/s, > 0 towards the
-    target): bang-bang, with a cruise at v_max when the peak would exceed it, and when the
-    stopping distance is longer than ``dist`` the overshoot and the way back."""
-    if not (a_max > 0 and v_max > 0):
-        raise ValueError("rendezvous_time: a_max and v_max must be positive")
-    p, v, a = max(float(dist), 0.0), float(np.clip(closing_speed, -v_max, v_max)), float(a_max)
-    if v > 0 and v * v / (2 * a) > p:  # cannot stop in time: stop past the target, then come back
-        return v / a + rendezvous_time(v * v / (2 * a) - p, 0.0, a, v_max)
-    peak = np.sqrt(a * p + 0.5 * v * v)  # accelerate to the peak, then brake at a_max
-    if peak <= v_max:
-        return (2 * peak - v) / a
-    run = p - (v_max ** 2 - v * v) / (2 * a) - v_max ** 2 / (2 * a)  # cruise distance at v_max
-    return (2 * v_max - v) / a + run / v_max
-
-
-def initial_horizon(dist: float, closing_speed: float, a_max: float, v_max: float, dt: float, margin: float = 1.3,
-                    N_min: int = 2, N_max: int = 200) -> int:
-    """Time-to-rendezvous estimate (samples): ``margin`` times rendezvous_time over the
-    distance ``dist`` (m) from the closing speed (m/s)."""
-    if not (a_max > 0 and v_max > 0 and dt > 0):
-        raise ValueError("initial_horizon: a_max, v_max and dt must be positive")
-    t = rendezvous_time(dist, closing_speed, a_max, v_max)
-    return int(np.clip(np.ceil(margin * t / dt), N_min, N_max))
 
 
 @dataclass
@@ -301,11 +276,11 @@ class VHMPC:
         L = self.stages.lay
         t_new = np.arange(N + 1) * (N_ref / N)
         t_ref = np.arange(N_ref + 1)
-        w = _interp(sol.x[:N_ref], t_new[:N], t_ref[:N_ref])
+        w = interp_columns(sol.x[:N_ref], t_new[:N], t_ref[:N_ref])
         w = np.vstack([w, sol.x[N_ref:N_ref + 1]])
         w[0, L.xs()] = x0
-        yl = np.vstack([_interp(sol.yl[:N_ref], t_new[:N], t_ref[:N_ref]), sol.yl[N_ref:N_ref + 1]])
-        yc = _interp(sol.yc, t_new, t_ref)
+        yl = np.vstack([interp_columns(sol.yl[:N_ref], t_new[:N], t_ref[:N_ref]), sol.yl[N_ref:N_ref + 1]])
+        yc = interp_columns(sol.yc, t_new, t_ref)
         self.solver.warm_start(x=w, y=(yl, yc))
 
     # -------------------------------------------------------------- candidates
@@ -315,9 +290,9 @@ class VHMPC:
         t0 = time.perf_counter()
         if self.ipm is not None:
             if ref is not None:
-                cand = self.ipm.solve(N, x0, _stretch(ref[1].U, N), warm=(ref[1], 0))
+                cand = self.ipm.solve(N, x0, stretch(ref[1].U, N), warm=(ref[1], 0))
             elif self._prev_cand is not None:
-                cand = self.ipm.solve(N, x0, _stretch(self._prev[1], N), warm=(self._prev_cand, 1))
+                cand = self.ipm.solve(N, x0, stretch(self._prev[1], N), warm=(self._prev_cand, 1))
             else:
                 cand = self.ipm.solve(N, x0, self._rollout(x0, 0, N)[1])
             ok, obj, status, iters = cand.ok, cand.obj, cand.status, cand.iterations
@@ -403,10 +378,17 @@ class VHMPC:
                 # from the last plan (or there is none), else towards longer ones; a search that the
                 # budget cut short goes on where it was improving
                 first = self._open or (-1 if self._expected is None or v_hat <= self._expected else 1)
-                for d in (first, -first):
-                    if self._walk(best[1], d, consider, budget):
+                # with an expected value the side it names is the only one tried, as in Fig 5.4 (a
+                # shorter horizon that is worse although the value came out lower than expected
+                # leaves N_hat the optimum); without one (a cold start) both sides are
+                jumped, finished = False, True
+                for d in (first,) if self._expected is not None and self._open is None else (first, -first):
+                    improved, j, finished = self._walk(best[1], d, consider, budget)
+                    jumped |= j
+                    if improved or not finished:
                         break
-                complete = self._polish(consider, budget, lambda: best[1], values)
+                # a stride > 1 can step over the minimum: then end on a horizon whose neighbours are not better
+                complete = finished and (not jumped or self._polish(consider, budget, lambda: best[1], values))
         self._complete = complete
         self._open = None if complete or best[1] is None else (int(np.sign(best[1] - N_hat)) or None)
         last_tried = trials[-1].N
@@ -460,52 +442,28 @@ class VHMPC:
             if best_N() == N0:
                 return True
 
-    def _walk(self, N0, d, consider, budget) -> bool:
+    def _walk(self, N0, d, consider, budget):
         """From the best horizon N0 towards d (+1 longer, -1 shorter) while the value improves,
         the stride doubling after each improvement and halving after a miss (J_N + c N is convex
-        in N, Prop. 1), down to unit steps. Returns whether a horizon on that side was better."""
+        in N, Prop. 1), down to unit steps. Returns (a horizon on that side was better, an
+        improvement came from a stride > 1, the walk ended by itself rather than the budget)."""
         cfg = self.cfg
         best_N, best_v = N0, consider(N0)
-        stride, growing, improved = 1, True, False
-        while budget():
+        stride, growing, improved, jumped = 1, True, False, False
+        while True:
             N = int(np.clip(best_N + d * stride, cfg.N_min, cfg.N_max))
-            v = consider(N) if N != best_N else np.inf
+            if N == best_N:
+                v = np.inf
+            elif not budget():
+                return improved, jumped, False
+            else:
+                v = consider(N)
             if v < best_v:
                 best_N, best_v, improved = N, v, True
+                jumped |= stride > 1
                 if growing:
                     stride *= 2
             elif stride == 1:
-                break
+                return improved, jumped, True
             else:
                 stride, growing = stride // 2, False
-        return improved
-
-
-def lqr_extend(X, U, n, A, B, K, x_ref, u_ref):
-    """A plan (X (m+1, nx), U (m, nu)) extended to n inputs by the LQR u = u_ref - K (x - x_ref)
-    on the LTI model x+ = A x + B u (the hand-over a plan's tail is flown with); (X (n+1, nx), U (n, nu))."""
-    X, U = np.asarray(X, float), np.asarray(U, float)
-    m = U.shape[0]
-    if m >= n:
-        return X[: n + 1], U[:n]
-    k = n - m
-    Acl = np.ascontiguousarray(np.broadcast_to(A - B @ K, (k,) + A.shape))
-    w = np.ascontiguousarray(np.broadcast_to(B @ (u_ref + K @ x_ref), (k, A.shape[0])))
-    Xt = _recursion(Acl, w, np.ascontiguousarray(X[-1]))
-    Ut = u_ref - (Xt[:-1] - x_ref) @ K.T
-    return np.vstack([X, Xt[1:]]), np.vstack([U.reshape(m, -1), Ut])
-
-
-def _interp(a, tn, tr):
-    """Columns of a (len(tr), n) sampled at tr, interpolated at tn."""
-    return np.stack([np.interp(tn, tr, a[:, i]) for i in range(a.shape[1])], axis=1)
-
-
-def _stretch(U, N):
-    """Input sequence U (n, nu) stretched in time to N samples (the same manoeuvre, slower or faster)."""
-    n = U.shape[0]
-    if n == N:
-        return U
-    if n == 0:
-        return np.zeros((N, U.shape[1]))
-    return _interp(U, np.arange(N) * (n / N), np.arange(n)) if n > 1 else np.repeat(U, N, axis=0)

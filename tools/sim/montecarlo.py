@@ -42,14 +42,23 @@ def run_calls(fn, calls: list[tuple[tuple, dict]], jobs: int = 1, progress=None)
     import multiprocessing as mp
     from concurrent.futures import ProcessPoolExecutor, as_completed
 
+    import gc
+
     out = [None] * len(calls)
     method = "fork" if "fork" in mp.get_all_start_methods() else "spawn"
-    with ProcessPoolExecutor(max_workers=min(jobs, len(calls)), mp_context=mp.get_context(method)) as ex:
-        futures = {ex.submit(fn, *a, **kw): i for i, (a, kw) in enumerate(calls)}
-        for f in as_completed(futures):
-            out[futures[f]] = f.result()
-            if progress is not None:
-                progress(out[futures[f]])
+    # Forked workers inherit the parent's objects (e.g. an earlier Monte Carlo's traces); frozen,
+    # the workers' garbage collector does not traverse them: a full collection over them landed
+    # in a timed controller step (90-100 ms measured in the second Monte Carlo of a run).
+    gc.freeze()
+    try:
+        with ProcessPoolExecutor(max_workers=min(jobs, len(calls)), mp_context=mp.get_context(method)) as ex:
+            futures = {ex.submit(fn, *a, **kw): i for i, (a, kw) in enumerate(calls)}
+            for f in as_completed(futures):
+                out[futures[f]] = f.result()
+                if progress is not None:
+                    progress(out[futures[f]])
+    finally:
+        gc.unfreeze()
     return out
 
 

@@ -1,7 +1,8 @@
 """Variable-horizon landing controller for the simulator: the horizontal VH-MPC of
 control.vhmpc (rendezvous terminal set, outer horizon search of Fig 5.4) in place
 of the fixed-horizon horizontal MPC of Algorithm 2, with the same vertical MPC,
-attitude correction, LQR hand-over inside the terminal set and motor cut-off.
+attitude correction and motor cut-off, and the fixed controller's LQR hand-over
+HANDOVER_N samples before the rendezvous.
 
 Same step() interface as control.quadboat.controller.QuadBoatLandingController, so the
 supervisor drives either. Lives in tools/sim because control.vhmpc (issue 8)
