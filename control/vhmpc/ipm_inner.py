@@ -218,6 +218,9 @@ class HorizonIPM:
         self._gub = np.broadcast_to(np.full(ng, np.inf) if g_ub is None else np.asarray(g_ub, float), (Nm, ng))
         self._tlb = np.full(nT, -np.inf) if t_lb is None else np.asarray(t_lb, float).reshape(nT)
         self._tub = np.full(nT, np.inf) if t_ub is None else np.asarray(t_ub, float).reshape(nT)
+        # scaled input bounds (the starting inputs are clipped to them) and their rows' right-hand sides
+        self._ulb_s, self._uub_s = self._ulb / self.us, self._uub / self.us
+        self._u_rhs = np.concatenate([[0.0], self._ulb_s.ravel(), -self._uub_s.ravel()])
         key = b"".join(np.packbits(np.isfinite(a)).tobytes() for a in (self._glb, self._gub, self._ulb, self._uub))
         if key == getattr(self, "_rows_key", None):
             # the same rows (e.g. a floor that moves every sample): new right-hand sides only
@@ -232,8 +235,7 @@ class HorizonIPM:
     def _rhs_source(self) -> np.ndarray:
         """All scaled bound values in one vector: g lower, -g upper, a zero (s >= 0 rows), u lower, -u upper."""
         e = self.row_scale[: self.ng]
-        return np.concatenate([(self._glb / e).ravel(), (-self._gub / e).ravel(), [0.0],
-                               (self._ulb / self.us).ravel(), (-self._uub / self.us).ravel()])
+        return np.concatenate([(self._glb / e).ravel(), (-self._gub / e).ravel(), self._u_rhs])
 
     def _build_rows(self):
         """Per part: all one-sided rows of stages 0..N_max ordered by (stage, state rows before
@@ -327,7 +329,7 @@ class HorizonIPM:
         xs, us = self.xs, self.us
         x0t = np.asarray(x0, float) / xs
         U0t = np.zeros((N, self.nu)) if U0 is None else np.clip(np.asarray(U0, float)[:N] / us,
-                                                                self._ulb[:N] / us, self._uub[:N] / us)
+                                                                self._ulb_s[:N], self._uub_s[:N])
         X = np.empty((N + 1, self.nx))
         U = np.empty((N, self.nu))
         S = np.empty((N + 1, self.Gx.shape[0]))
@@ -376,8 +378,9 @@ class HorizonIPM:
             # candidates 12 m short of the rendezvous stopped on a non-positive-definite Newton
             # matrix after ~18 steps, their terminal slacks already at the miss)
             return IPMCandidate(INFEASIBLE if miss > FAR_MISS else NOT_CONVERGED, N, X, U, Ssoft, np.nan, miss, iters)
-        obj = self.value(N, X, U, Ssoft)
-        return IPMCandidate(SOLVED if miss <= FEAS_TOL else INFEASIBLE, N, X, U, Ssoft, obj, miss, iters, duals)
+        if miss > FEAS_TOL:  # no value: the search only compares feasible horizons
+            return IPMCandidate(INFEASIBLE, N, X, U, Ssoft, np.nan, miss, iters, duals)
+        return IPMCandidate(SOLVED, N, X, U, Ssoft, self.value(N, X, U, Ssoft), miss, iters, duals)
 
     def value(self, N, X, U, S) -> float:
         """J_N of a plan (user units): tracking cost with the terminal weight and the soft-row penalties."""
