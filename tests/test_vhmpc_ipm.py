@@ -191,6 +191,9 @@ def test_growth_budget_and_infeasibility_verdict():
     x2[0] = -40.0
     r2 = mpc.step(x2)
     assert not r2.ok and r2.status == SEARCH_UNFINISHED
+    # ... with the longest horizon's plan, as close to the set as it gets, inside the input limits
+    assert r2.u0 is not None and r2.N == r2.trials[-1].N
+    assert abs(r2.X[-1, 0]) < abs(x2[0]) and np.all(np.abs(r2.U[:, :2]) <= 0.25 + 1e-6)
     # a terminal set out of reach at N_max is infeasible
     short = quadboat_vh(cfg=quadboat_vh_config(N_max=20, t_max=1e9, t_first=1e9))
     r3 = short.mpc.step(start(short), N_guess=10)

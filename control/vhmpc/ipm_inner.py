@@ -65,6 +65,13 @@ class IPMCandidate:
     miss: float
     iterations: int
     duals: list | None = None  # per part (row multipliers, dynamics multipliers): a warm start
+    row_miss: float = 0.0  # largest slack (scaled) on the hard state rows alone (the terminal rows aside)
+
+    @property
+    def flyable(self) -> bool:
+        """A converged plan that keeps every hard state row, short of the terminal set only: the
+        best a horizon too short for the set allows (flown while the horizon grows)."""
+        return self.duals is not None and self.row_miss <= FEAS_TOL
 
     @property
     def ok(self) -> bool:
@@ -280,6 +287,7 @@ class HorizonIPM:
             kinds = np.column_stack([p["rows"][i] for i in (1, 2, 3, 4, 5)])
             p["code"] = np.unique(kinds, axis=0, return_inverse=True)[1].ravel()
             p["thard"] = np.flatnonzero(self.is_hard[gi])  # local slacks that must vanish
+            p["rhard"] = np.flatnonzero(self.is_hard[gi] & (gi < self.ng))  # of them, the state rows
         self._terminal_rows()
 
     def set_terminal_bounds(self, t_lb, t_ub):
@@ -333,7 +341,7 @@ class HorizonIPM:
         X = np.empty((N + 1, self.nx))
         U = np.empty((N, self.nu))
         S = np.empty((N + 1, self.Gx.shape[0]))
-        status, iters, miss = 0, 0, 0.0
+        status, iters, miss, row_miss = 0, 0, 0.0, 0.0
         duals = []
         C = np.ascontiguousarray
         for p in self.parts:
@@ -369,18 +377,19 @@ class HorizonIPM:
             X[:, xi], U[:, ui], S[:, gi] = Xp * xs[xi], Up * us[ui], Sp
             status, iters = max(status, int(st)), max(iters, int(it))
             if p["thard"].size:
-                hard = Sp[1:, p["thard"]]
-                miss = max(miss, float(hard.max(initial=0.0)))
+                miss = max(miss, float(Sp[1:, p["thard"]].max(initial=0.0)))
+                row_miss = max(row_miss, float(Sp[1:, p["rhard"]].max(initial=0.0)))
         soft = np.flatnonzero(self.soft)
         Ssoft = S[:, soft] * self.row_scale[soft]
         if status != 0:
             # an unfinished solve that still misses the set by far is a horizon too short (measured:
             # candidates 12 m short of the rendezvous stopped on a non-positive-definite Newton
             # matrix after ~18 steps, their terminal slacks already at the miss)
-            return IPMCandidate(INFEASIBLE if miss > FAR_MISS else NOT_CONVERGED, N, X, U, Ssoft, np.nan, miss, iters)
+            return IPMCandidate(INFEASIBLE if miss > FAR_MISS else NOT_CONVERGED, N, X, U, Ssoft, np.nan, miss, iters,
+                                row_miss=row_miss)
         if miss > FEAS_TOL:  # no value: the search only compares feasible horizons
-            return IPMCandidate(INFEASIBLE, N, X, U, Ssoft, np.nan, miss, iters, duals)
-        return IPMCandidate(SOLVED, N, X, U, Ssoft, self.value(N, X, U, Ssoft), miss, iters, duals)
+            return IPMCandidate(INFEASIBLE, N, X, U, Ssoft, np.nan, miss, iters, duals, row_miss)
+        return IPMCandidate(SOLVED, N, X, U, Ssoft, self.value(N, X, U, Ssoft), miss, iters, duals, row_miss)
 
     def value(self, N, X, U, S) -> float:
         """J_N of a plan (user units): tracking cost with the terminal weight and the soft-row penalties."""

@@ -56,7 +56,9 @@ class Trial:
 
 @dataclass
 class VHResult:
-    """status 'solved' when a feasible horizon was found; X (N+1, nx), U (N, nu) its plan."""
+    """status 'solved' when a feasible horizon was found; X (N+1, nx), U (N, nu) its plan. A
+    SEARCH_UNFINISHED result may carry a plan too (u0 not None): the longest horizon tried,
+    short of the terminal set but within every other constraint."""
 
     status: str
     N: int
@@ -340,6 +342,7 @@ class VHMPC:
         trials: list = []
         values: dict = {}
         best = (np.inf, None, None)
+        short = [None, None]  # the longest horizon tried that falls short of the set with a flyable plan
         t_max = cfg.t_first if self._prev is None else cfg.t_max
         n_max = cfg.max_trials if self._prev is None and cfg.max_trials_first is None else (
             cfg.max_trials_first if self._prev is None else cfg.max_trials)
@@ -354,6 +357,8 @@ class VHMPC:
             left = t_max - (time.perf_counter() - t0) if trials else t_max
             v, sol = self._evaluate(N, x0, trials, None if best[2] is None else (best[1], best[2]), left)
             values[N] = v
+            if not np.isfinite(v) and getattr(sol, "flyable", False) and (short[0] is None or N > short[0]):
+                short[:] = [N, sol]
             if v < best[0]:
                 best = (v, N, sol)
             return v
@@ -404,6 +409,12 @@ class VHMPC:
                 # the next sample resumes the growth of the horizon (from the old plan, if any)
                 self.N_prev = None
                 self._resume = int(min(cfg.N_max, last_tried + max(2, last_tried // 4)))
+                if status == SEARCH_UNFINISHED and short[1] is not None:
+                    # the longest horizon's plan gets as close to the set as it can: better flown (and
+                    # the next warm start) than a plan made before the disturbance that moved the set
+                    Ns, cand = short
+                    self._prev, self._prev_cand = (cand.X[1:], cand.U[1:], None, None), cand
+                    return VHResult(status, Ns, cand.U[0].copy(), cand.X, cand.U, np.inf, trials, secs)
                 if self._prev is not None and self._prev[1].shape[0] > 1 and status == SEARCH_UNFINISHED:
                     X, U, yl, yc = self._prev
                     self._prev = (X[1:], U[1:], None if yl is None else yl[1:], None if yc is None else yc[1:])

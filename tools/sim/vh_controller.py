@@ -104,7 +104,8 @@ class VHLandingController:
                                 N_max=self.vh.mpc.cfg.N_max)
         self._near_side_box(x_h)
         res = self.vh.mpc.step(x_h, N_guess=guess)
-        if not res.ok:
+        # an unfinished search may still bring a plan: towards the set, as close as its horizon allows
+        if not res.ok and res.u0 is None:
             st = Status.INFEASIBLE if res.status == "primal infeasible" else Status.MAX_ITER
             hres = MPCResult(st, None, None, None, res.seconds, message=f"VH-MPC: {res.status}",
                              extra={"N": np.nan, "trials": len(res.trials)})
@@ -113,7 +114,7 @@ class VHLandingController:
         X, U = self._tail(res.X, res.U, s.N)
         u = np.clip(U[0], hz.cfg.u_lb, hz.cfg.u_ub)  # ADMM tolerance can leave 1e-4 outside the box
         hres = MPCResult(Status.SOLVED, u, X, U, res.seconds, iterations=sum(t.iterations for t in res.trials),
-                         extra={"N": res.N, "trials": len(res.trials)})
+                         extra={"N": res.N, "trials": len(res.trials), "reaches_set": res.ok})
         return self._finish(state, heave, heave_rate, hres, t0)
 
     def _near_side_box(self, x_h):
