@@ -12,8 +12,8 @@ from control.quadboat.vhmpc import (horizon_weight, ltv_quadboat_models, quadboa
                                     quadboat_vh_config)
 from control.vhmpc import ADMMSettings, StageOSQP
 from control.vhmpc.ipm_inner import INFEASIBLE, SOLVED
-from control.vhmpc.outer import (PRIMAL_INFEASIBLE, SEARCH_UNFINISHED, VHConfig, initial_horizon, lqr_extend,
-                                 rendezvous_time)
+from control.vhmpc.outer import (INVALID_INPUT, PRIMAL_INFEASIBLE, SEARCH_UNFINISHED, VHConfig, initial_horizon,
+                                 lqr_extend, rendezvous_time)
 
 TIGHT = ADMMSettings(eps_abs=1e-7, eps_rel=1e-7, max_iter=40000)
 
@@ -255,5 +255,8 @@ def test_config_rejects_bad_values():
         VHConfig(inner="simplex")
     with pytest.raises(ValueError):
         VHConfig(c=-1.0)
-    with pytest.raises(ValueError, match="x0"):
-        quadboat_vh(cfg=VHConfig(N_max=50)).mpc.step(np.full(10, np.nan), N_guess=20)
+    # a non-finite state is refused (control.inputs), never handed to the interior-point solver
+    mpc = quadboat_vh(cfg=VHConfig(N_max=50)).mpc
+    bad = mpc.step(np.full(10, np.nan), N_guess=20)
+    assert bad.status == INVALID_INPUT and bad.u0 is None and "x0[0] = nan is not finite" in bad.message
+    assert mpc.N_prev is None and mpc._prev is None

@@ -26,6 +26,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from control.inputs import check_finite
 from control.mpc.linear_mpc import _recursion
 from control.vhmpc.admm import PRIMAL_INFEASIBLE, SOLVED, ADMMSettings, StageOSQP
 from control.vhmpc.ipm_inner import HARD_L1, HorizonIPM
@@ -44,6 +45,9 @@ SEARCH_UNFINISHED = "horizon search unfinished"
 REALTIME_TRIALS = 2
 ON_PLAN_TOL = 0.5
 
+INVALID_INPUT = "invalid input"  # VHResult.status of a refused x0 (the search state is untouched)
+SOLVER_ERROR = "solver error"    # VHResult.status of a "solved" plan with a non-finite entry
+
 
 @dataclass
 class Trial:
@@ -58,7 +62,8 @@ class Trial:
 class VHResult:
     """status 'solved' when a feasible horizon was found; X (N+1, nx), U (N, nu) its plan. A
     SEARCH_UNFINISHED result may carry a plan too (u0 not None): the longest horizon tried,
-    short of the terminal set but within every other constraint."""
+    short of the terminal set but within every other constraint. message: why an input was
+    refused (status INVALID_INPUT) or a plan dropped (SOLVER_ERROR)."""
 
     status: str
     N: int
@@ -68,6 +73,7 @@ class VHResult:
     value: float
     trials: list[Trial] = field(default_factory=list)
     seconds: float = 0.0
+    message: str = ""
 
     @property
     def ok(self) -> bool:
@@ -323,15 +329,18 @@ class VHMPC:
     # -------------------------------------------------------------- search
     def step(self, x0, N_guess: int | None = None) -> VHResult:
         """One VH-MPC sample from the measured state x0 (N_guess: initial horizon when
-        there is no previous optimum)."""
+        there is no previous optimum). A non-finite x0 is refused (status INVALID_INPUT)
+        before the solver or the warm start is touched."""
         cfg = self.cfg
         t0 = time.perf_counter()
+        why = check_finite("x0", x0, (self.nx,))
+        if why:
+            return VHResult(INVALID_INPUT, -1, None, None, None, np.inf, [], time.perf_counter() - t0,
+                            "input refused: " + why)
         x0 = np.asarray(x0, float)
         if self._admm is not None:
-            lc, uc = self.stages.coupling_bounds(x0, self._c)  # also checks x0
+            lc, uc = self.stages.coupling_bounds(x0, self._c)
             self._admm.update_vectors(lc=lc, uc=uc)
-        elif x0.shape != (self.nx,) or not np.all(np.isfinite(x0)):
-            raise ValueError(f"x0 must be a finite ({self.nx},) vector, got {x0}")
         if self.N_prev is None:
             if N_guess is None and self._resume is None:
                 raise ValueError("VHMPC.step: first call needs N_guess (e.g. from initial_horizon)")
@@ -413,6 +422,10 @@ class VHMPC:
                     # the longest horizon's plan gets as close to the set as it can: better flown (and
                     # the next warm start) than a plan made before the disturbance that moved the set
                     Ns, cand = short
+                    bad = check_finite("plan", cand.X) or check_finite("u", cand.U)
+                    if bad:  # never a command from a non-finite plan
+                        self.reset()
+                        return VHResult(SOLVER_ERROR, -1, None, None, None, np.inf, trials, secs, bad)
                     self._prev, self._prev_cand = (cand.X[1:], cand.U[1:], None, None), cand
                     return VHResult(status, Ns, cand.U[0].copy(), cand.X, cand.U, np.inf, trials, secs)
                 if self._prev is not None and self._prev[1].shape[0] > 1 and status == SEARCH_UNFINISHED:
@@ -430,6 +443,10 @@ class VHMPC:
                 self._resume = int(min(cfg.N_max, last_tried + max(2, last_tried // 4)))
             return VHResult(status, -1, None, None, None, np.inf, trials, secs)
         X, U = sol.X, sol.U
+        bad = check_finite("plan", X) or check_finite("u", U)
+        if bad:  # never a command (a diverged iterate the termination test let through)
+            self.reset()
+            return VHResult(SOLVER_ERROR, -1, None, None, None, np.inf, trials, secs, bad)
         self.N_prev, self._resume = N, None
         # keep the plan shifted by one sample for the next warm start
         if self.ipm is not None:

@@ -14,12 +14,12 @@ import time
 
 import numpy as np
 
-from control.quadboat.controller import (LandingStep, QuadBoatLandingController, QuadBoatSetup,
+from control.quadboat.controller import (LandingStep, QuadBoatLandingController, QuadBoatSetup, checked_step,
                                          compose_command, motor_cutoff_step)
 from control.quadboat.model import G
 from control.quadboat.vhmpc import quadboat_vh, quadboat_vh_config
 from control.results import MPCResult, Status
-from control.vhmpc.outer import VHConfig, initial_horizon, lqr_extend
+from control.vhmpc.outer import SOLVER_ERROR, VHConfig, initial_horizon, lqr_extend
 
 VH_T_MAX = 1e9    # s; see tools.sim.controllers.SETTINGS (no wall-clock limits in the simulator)
 V_CLOSE_MAX = 6.0  # m/s, relative closing speed used for the first horizon guess
@@ -70,10 +70,8 @@ class VHLandingController:
         return lqr_extend(X, U, n, self.vh.A, self.vh.B, self.base.horizontal.lqr.K, self.vh.xs, self.vh.us)
 
     def step(self, state, heave=None, heave_rate=None, warm: bool = True) -> LandingStep:
-        c0 = time.thread_time()
-        out = self._step(state, heave, heave_rate)
-        out.cpu_time = time.thread_time() - c0
-        return out
+        """As QuadBoatLandingController.step (inputs checked by control.inputs first)."""
+        return checked_step(self._step, state, heave, heave_rate, self.setup.N + 1)
 
     def _step(self, state, heave, heave_rate) -> LandingStep:
         s = self.setup
@@ -106,7 +104,8 @@ class VHLandingController:
         res = self.vh.mpc.step(x_h, N_guess=guess)
         # an unfinished search may still bring a plan: towards the set, as close as its horizon allows
         if not res.ok and res.u0 is None:
-            st = Status.INFEASIBLE if res.status == "primal infeasible" else Status.MAX_ITER
+            st = {"primal infeasible": Status.INFEASIBLE, SOLVER_ERROR: Status.SOLVER_ERROR}.get(res.status,
+                                                                                                Status.MAX_ITER)
             hres = MPCResult(st, None, None, None, res.seconds, message=f"VH-MPC: {res.status}",
                              extra={"N": np.nan, "trials": len(res.trials)})
             return LandingStep(st, None, hres, None, False, time.perf_counter() - t0, "horizontal VH-MPC: " + res.status)
