@@ -9,6 +9,8 @@ measured in the loop.
 Overshoot (m), as of a step response: how far the truth relative position runs past the
 platform along the initial line of sight (a = p . p0/|p0|) from its first crossing of the
 platform (a <= 0) until the approach stops (a no longer decreasing); 0 if it never crosses.
+``targets`` names each target of issue 23 (true/false) for each scenario; the solve-time targets are
+judged on the CPU times (wall times on a shared machine measure the other load too).
 Time to rendezvous: the first time the truth horizontal distance is within 0.3 m (the descent
 to the deck follows). Excursion (m): the largest -a over the whole flight, which adds the station keeping over the
 deck (GNSS noise, hover) to the overshoot and grows with the time spent hovering. Solve times: the controller step of each sample (horizontal
@@ -36,6 +38,8 @@ QUAD = ("quad-boat", "quad-boat-waves-gust")
 FIXEDWING = ("fixedwing-car",)
 TARGET_P99_MS, TARGET_MAX_MS = 10.0, 25.0
 RENDEZVOUS_M = 0.3  # m: the touchdown error budget
+VZ_MIN_MPS = -0.5   # m/s: quadcopter touchdown relative vertical speed floor
+FW_TOUCHDOWN_M = 0.5  # m: fixed-wing roof contact radius of a landing
 
 
 def _along(trace):
@@ -132,11 +136,21 @@ def run_scenario(name: str, runs: int, seed: int, jobs: int, plant: str) -> dict
     d = [a.touchdown_t - b.touchdown_t for a, b in zip(by["vhmpc"], by["mpc"]) if a.landed and b.landed]
     out["paired_vh_minus_mpc_s_median"] = _pct(d, 50)
     out["paired_vh_later_by_0.5s_runs"] = int(np.sum(np.asarray(d) > 0.5))
-    out["targets_met"] = bool(
-        out["time_ratio_vh_vs_mpc"] <= 1.0 and out["time_ratio_p90_vh_vs_mpc"] <= 1.0
-        and out["vh_overshoot_m_max"] <= out["mpc_overshoot_m_max"] + 1e-9
-        and out["vh_first_attempt_rate"] == 1.0 and out["vh_safety_violations"] == 0
-        and out["vh_solver_cpu_ms_p99"] <= TARGET_P99_MS and out["vh_solver_cpu_ms_max"] <= TARGET_MAX_MS)
+    if name in FIXEDWING:  # a landing is a roof contact within 0.5 m meeting the touchdown constraint (3.11)
+        safe = (out["vh_touchdown_constraint_met"] == runs and out["vh_crashes"] == 0
+                and out["vh_runway_violations"] == 0 and out["vh_touchdown_err_max_m"] <= FW_TOUCHDOWN_M)
+    else:
+        safe = out["vh_touchdown_vz_min_mps"] >= VZ_MIN_MPS and out["vh_touchdown_err_max_m"] <= RENDEZVOUS_M
+    # each target of issue 23 on its own, so a report can say which one does not hold
+    out["targets"] = {
+        "median_time_ratio_le_1": out["time_ratio_vh_vs_mpc"] <= 1.0,
+        "p90_time_ratio_le_1": out["time_ratio_p90_vh_vs_mpc"] <= 1.0,
+        "overshoot_le_mpc": out["vh_overshoot_m_max"] <= out["mpc_overshoot_m_max"] + 1e-9,
+        "first_attempt_all_no_violations": out["vh_first_attempt_rate"] == 1.0 and out["vh_safety_violations"] == 0,
+        "touchdown_safe": bool(safe),
+        "cpu_p99_le_10ms": out["vh_solver_cpu_ms_p99"] <= TARGET_P99_MS,
+        "cpu_max_le_25ms": out["vh_solver_cpu_ms_max"] <= TARGET_MAX_MS}
+    out["targets_met"] = all(out["targets"].values())
     return out
 
 

@@ -226,7 +226,8 @@ class FixedWingVHController:
                 hres = None  # LQR input outside its limits: the VH problem goes on
         if hres is None:
             r = self.hz.step(x_h, N_guess=self._horizontal_guess(x_h))
-            if not r.ok:
+            # an unfinished search may still bring a plan (control.vhmpc.outer.VHResult): flown
+            if not r.ok and r.u0 is None:
                 st = Status.INFEASIBLE if r.status == "primal infeasible" else Status.MAX_ITER
                 hres = MPCResult(st, None, None, None, r.seconds, message=f"horizontal VH-MPC: {r.status}",
                                  extra={"N": np.nan, "trials": len(r.trials)})
@@ -246,7 +247,7 @@ class FixedWingVHController:
         guess = self.vt.N_prev if self.vt.N_prev is not None else max(int(hres.extra["N"]) + 5, 10)
         rv = self.vt.step(np.array([h, gamma]), N_guess=min(guess, Nv_max))
         self.refactored.append((j, adm.stages_factored - before if adm is not None else 0))
-        if not rv.ok:
+        if not rv.ok and rv.u0 is None:
             prev = self.vt._prev
             if rv.status == "primal infeasible" or prev is None or prev[1].shape[0] == 0:
                 st = Status.INFEASIBLE if rv.status == "primal infeasible" else Status.MAX_ITER
