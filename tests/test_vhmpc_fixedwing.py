@@ -76,3 +76,29 @@ def test_vertical_model_refactored_from_the_first_changed_stage():
     # the new speed is in the model: h' = v gamma over one sample
     A = ctrl.vt._A
     assert A[30, 0, 1] > A[29, 0, 1] * 21.0 / 20.0 * (1 - 1e-12)
+
+
+def test_an_unfinished_vertical_search_flies_its_plan():
+    """A vertical search that ran out of budget while its horizon grew brings the plan of its
+    longest horizon (short of the terminal set only): that plan's first input is flown, not the
+    next input of a replayed one."""
+    from control.vhmpc.outer import SEARCH_UNFINISHED, VHResult
+
+    ctrl = FixedWingVHController(FixedWingSetup(), deterministic_cfg())
+    x_h = np.array([-60.0, 2.0, 20.0, 0.0, 0.0, 0.0, 20.0, 0.0, 0.0])
+    assert ctrl.step(x_h, 10.0, 0.0).ok
+    real = ctrl.vt.step
+    seen = {}
+
+    def unfinished(*a, **k):
+        r = real(*a, **k)
+        seen["r"] = r
+        return VHResult(SEARCH_UNFINISHED, r.N, r.u0, r.X, r.U, np.inf, r.trials, r.seconds)
+
+    ctrl.vt.step = unfinished
+    step = ctrl.step(x_h, 9.9, 0.0)
+    r = seen["r"]
+    assert step.ok and not step.vertical.extra.get("replayed", False)
+    vc = ctrl.vcfg
+    assert step.command[1] == pytest.approx(float(np.clip(r.u0[0], vc.u_min, vc.u_max)))
+    assert r.U.shape[0] > 1 and r.U[1, 0] != pytest.approx(r.U[0, 0], abs=1e-9)
