@@ -65,3 +65,9 @@ class LocalFrame:
         """ENU (m) of a geodetic point (degrees, m)."""
         p = geodetic_to_ecef([math.radians(lat_deg), math.radians(lon_deg), alt_m])
         return self._rot @ (p - self._ecef0)
+
+    def enu_many(self, llh) -> np.ndarray:
+        """(n, 3) ENU m of (n, 3) geodetic points (lat, lon in degrees, alt m); NaN rows stay NaN."""
+        llh = np.asarray(llh, float).reshape(-1, 3)
+        p = geodetic_to_ecef(np.column_stack([np.radians(llh[:, 0]), np.radians(llh[:, 1]), llh[:, 2]]))
+        return (p - self._ecef0) @ self._rot.T

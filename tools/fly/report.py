@@ -1,22 +1,27 @@
-"""A flight log (tools.fly.flightlog) judged like a simulated landing: the simulator's report
-figures (tools.sim.report: height over distance with the danger zone, relative position over
-time, controller step time) drawn from the logged estimate, and summary.json with the outcome,
-timing, refusals and the vehicle's drag as this flight shows it.
+"""A flight log (tools.fly.flightlog) judged like a simulated landing: the landing page
+(tools.landing_report: summary table, aborts, replay, supervisor events, world map, relative
+track, side view over the danger zone, time series, controller step times) filled from the log
+by tools.fly.page_records, and summary.json with the outcome, timing, refusals and the
+vehicle's drag as this flight shows it.
 
-A real flight has no truth: the traces are the cooperative EKF's estimate (and the summary says
-so). The drag fit regresses the measured horizontal acceleration on the attitude and velocity of
-the vehicle's own telemetry (a = g tan(angle) - k_d v, body axes, controller samples outside
-the touchdown), to check the model's k_d (``coopland fly --model/--drag``).
+A real flight has no truth: positions are the autopilots' own reports, the touchdown and the
+danger-zone margin the cooperative EKF's estimate (and the page says so). Times are seconds since
+the supervisor was engaged (the runtime logs nothing before it: no warm-up). The drag fit
+regresses the measured horizontal acceleration on the attitude and velocity of the vehicle's own
+telemetry (a = g tan(angle) - k_d v, body axes, controller samples outside the touchdown), to
+check the model's k_d (``coopland fly --model/--drag``).
 """
 from __future__ import annotations
 
 import json
 import math
+from collections import Counter
 from pathlib import Path
 
 import numpy as np
 
 from tools.fly.flightlog import read_flight_log
+from tools.fly.page_records import engaged_time, flight_outcome, flight_trace, touchdown_step
 
 G = 9.81
 
@@ -46,61 +51,111 @@ def drag_fit(steps: list[dict]) -> dict | None:
     return out or None
 
 
-def _trace(steps: list[dict]) -> dict:
-    rel = np.array([r["est"]["rel"] for r in steps], float)
-    plan_ms = [r["plan"]["solve_ms"] if r.get("plan") and r["plan"].get("solve_ms") is not None else np.nan
-               for r in steps]
-    horizon = [r["plan"]["N"] if r.get("plan") and r["plan"].get("N") is not None else np.nan for r in steps]
-    return {"t": np.array([r["t"] for r in steps]), "dx": rel[:, 0], "dy": rel[:, 1],
-            "h_rel": np.array([r["h"] for r in steps], float), "mode": np.array([r["mode"] for r in steps]),
-            "horizon": np.array(horizon, float), "solver_ms": np.array(plan_ms, float),
-            "rel_sigma": np.array([r["est"]["sigma"] for r in steps], float)}
+def _margins(steps: list[dict]) -> tuple[float | None, float | None]:
+    """(least height above the danger zone's bound, deepest entry into it: <= 0 never entered)
+    in m, from the estimate (est.rel, h) of the samples before the touchdown; None without
+    such samples (the entry: without a sample where the zone bounds the height)."""
+    from tools.sim.controllers import EVAL_ZONE
+    rows = [r for r in steps if r.get("mode") != "touchdown" and (r.get("est") or {}).get("rel") and r.get("h") is not None]
+    if not rows:
+        return None, None
+    rel = np.array([r["est"]["rel"][:2] for r in rows], float)
+    h = np.array([r["h"] for r in rows], float)
+    fb = EVAL_ZONE.h_min(rel[:, 0], rel[:, 1])
+    inside = fb > 0  # a bound above the deck: the zone proper (below it is the touchdown itself)
+    return float(np.nanmin(h - fb)), float(np.nanmax((fb - h)[inside])) if inside.any() else None
+
+
+def flight_summary(path, meta: dict, steps: list[dict], events: list[dict], end: dict | None,
+                   problems: list[str], trace) -> dict:
+    """summary.json of a flight: the end record's outcome and counters, the touchdown and the
+    danger-zone margin from the estimate, step timing, refusals, the drag fit; with the keys of
+    tools.sim.montecarlo.summarize that apply to one flight (runs, landed, touchdown_*_ok, ...)."""
+    from tools.sim.montecarlo import TOUCHDOWN_ERR_MAX, TOUCHDOWN_VZ_MIN
+    e = end or {}
+    t0 = engaged_time(steps, events)
+    wall = np.array([r["wall_ms"] for r in steps], float)
+    cut = next((r for r in steps if r["mode"] == "touchdown"), None)
+    counts = e.get("counts") or {}
+    landed = e.get("result") == "landed"
+    td, at = trace.touchdown, touchdown_step(steps, events)
+    vz = None if td is None or not math.isfinite(td.rel_vz) else td.rel_vz
+    err = None if td is None else td.err_m
+    margin, violation = _margins(steps)
+    attempts = e.get("attempts")
+    gnss = Counter(str((r.get("inputs") or {}).get("gps") or "unknown") for r in steps)
+    return {
+        "log": str(path), "controller": meta.get("controller"), "autopilot": meta.get("autopilot"),
+        "vehicle_sysid": meta.get("vehicle_sysid"), "platform": meta.get("platform"), "clock": meta.get("clock"),
+        "traces": "estimate (no truth in a flight): positions as the autopilots report them, touchdown and "
+                  "margins from the cooperative EKF",
+        "t_engaged": t0, "result": e.get("result"), "reason": e.get("reason"),
+        "runs": 1, "landed": int(landed), "failures": int(not landed),
+        "first_attempt_rate": None if end is None else float(landed and attempts == 1),
+        "attempts": attempts, "aborts": e.get("aborts"), "retries": None if attempts is None else attempts - 1,
+        "abort_reasons": e.get("abort_reasons"),
+        "touchdown_source": None if at is None else at[1], "touchdown_t_s": None if td is None else td.t,
+        "touchdown_vz_min_mps": vz if landed else None, "touchdown_err_max_m": err if landed else None,
+        "touchdown_vz_ok": None if not landed or vz is None else int(vz >= TOUCHDOWN_VZ_MIN),
+        "touchdown_err_ok": None if not landed or err is None else int(err <= TOUCHDOWN_ERR_MAX),
+        "time_to_land_s": e.get("time_to_land_s"),
+        "time_to_cut_s": None if cut is None else cut["t"] - t0,
+        "cut_radius_m": None if cut is None else float(np.hypot(*cut["est"]["rel"][:2])),
+        "cut_vz_mps": None if cut is None else cut["vz"],
+        "min_safety_margin_m": margin, "max_violation_m": violation,
+        "steps": len(steps), "overruns": int(sum(bool(r["overrun"]) for r in steps)),
+        "missed_ticks": e.get("missed_ticks"),
+        "step_ms_p50": float(np.percentile(wall, 50)), "step_ms_p99": float(np.percentile(wall, 99)),
+        "step_ms_max": float(wall.max()),
+        "solver_ms_p50": float(np.percentile(wall, 50)), "solver_ms_p99": float(np.percentile(wall, 99)),
+        "stalls": sum(1 for x in events if x.get("what") == "stall"),
+        "refused_messages": sum((counts.get("telemetry_refused") or {}).values()) if end else None,
+        "ekf_rejected": sum((counts.get("ekf_rejected") or {}).values()) if end else None,
+        "estimate_not_finite": (counts.get("runtime") or {}).get("estimate_not_finite", 0) if end else None,
+        "rel_sigma_max_m": float(np.nanmax(trace.rel_sigma)) if np.isfinite(trace.rel_sigma).any() else None,
+        "gnss_epochs": dict(gnss),
+        "model_drag_per_s": (meta.get("model") or {}).get("kd_x"), "drag_fit_per_s": drag_fit(steps),
+        "counts": e.get("counts"), "log_problems": problems,
+        "events": [f"{x['t'] - t0:7.2f} {x['what']}" + (f": {x['reason']}" if x.get("reason") else "")
+                   for x in events if x.get("what") != "stall"],
+    }
+
+
+def flight_scene(path, meta: dict):
+    """The page's Scene of a quadcopter flight: the simulator's danger zone and touchdown
+    requirements, no warm-up, titled by the vehicle, autopilot, platform and log file."""
+    from dataclasses import replace
+
+    from tools.sim.report import quad_scene
+    who = f"{meta.get('autopilot') or 'autopilot'}" + (f" (sysid {meta['vehicle_sysid']})"
+                                                        if meta.get("vehicle_sysid") is not None else "")
+    title = (f"Landing flight: coopland fly, {who} onto {meta.get('platform') or 'the platform'}, "
+             f"controller {meta.get('controller')} ({Path(path).name})")
+    note = ("A real flight has no truth. Positions are what the autopilots report (the drone's and the "
+            "platform's GLOBAL_POSITION_INT); the dashed relative position is the cooperative EKF's estimate "
+            "the controller flew on; the touchdown error and speed and the danger-zone margin are that "
+            "EKF estimate too. Times count from the supervisor being engaged.")
+    return replace(quad_scene(Path(path).name, title=title), flight=True, warmup_s=0.0, warmup_note="",
+                   notes=(note,))
 
 
 def flight_report(path: str | Path, out_dir: str | Path) -> dict:
     """summary.json and index.html of one flight log in out_dir; returns the summary."""
-    from tools.sim.engine import RunResult, Start
-    from tools.sim.report import write_report
+    from tools.landing_report.page import write_landing_page
+    from tools.landing_report.trace import LandingSection
 
     meta, steps, events, end, problems = read_flight_log(path)
-    if not steps:
-        raise ValueError(f"{path}: the flight log has no controller samples")
+    if len(steps) < 2:
+        raise ValueError(f"{path}: the flight log has {len(steps)} controller sample(s); a report needs 2")
     out_dir = Path(out_dir)
-    tr = _trace(steps)
-    wall = np.array([r["wall_ms"] for r in steps], float)
-    cut = next((r for r in steps if r["mode"] == "touchdown"), None)
-    t0 = steps[0]["t"]
-    start = Start(float(tr["dx"][0]), float(tr["dy"][0]), float(tr["h_rel"][0]),
-                  float(np.hypot(*steps[0]["est"]["drone_vel"][:2])))
-    summary = {
-        "log": str(path), "controller": meta.get("controller"), "autopilot": meta.get("autopilot"),
-        "platform": meta.get("platform"), "clock": meta.get("clock"), "traces": "estimate (no truth in a flight)",
-        "result": None if end is None else end.get("result"), "reason": None if end is None else end.get("reason"),
-        "attempts": None if end is None else end.get("attempts"), "aborts": None if end is None else end.get("aborts"),
-        "abort_reasons": None if end is None else end.get("abort_reasons"),
-        "time_to_cut_s": None if cut is None else cut["t"] - t0,
-        "cut_radius_m": None if cut is None else float(np.hypot(*cut["est"]["rel"][:2])),
-        "cut_vz_mps": None if cut is None else cut["vz"],
-        "steps": len(steps), "overruns": int(sum(bool(r["overrun"]) for r in steps)),
-        "missed_ticks": None if end is None else end.get("missed_ticks"),
-        "step_ms_p50": float(np.percentile(wall, 50)), "step_ms_p99": float(np.percentile(wall, 99)),
-        "step_ms_max": float(wall.max()),
-        "stalls": sum(1 for e in events if e.get("what") == "stall"),
-        "rel_sigma_max_m": float(np.nanmax(tr["rel_sigma"])),
-        "model_drag_per_s": (meta.get("model") or {}).get("kd_x"), "drag_fit_per_s": drag_fit(steps),
-        "counts": None if end is None else end.get("counts"), "log_problems": problems,
-        "events": [f"{e['t'] - t0:7.2f} {e['what']}" + (f": {e['reason']}" if e.get("reason") else "")
-                   for e in events if e.get("what") != "stall"],
-    }
-    res = RunResult(seed=0, start=start, controller=str(meta.get("controller")), gnss_mode="mavlink",
-                    landed=summary["result"] == "landed", attempts=summary["attempts"] or 1,
-                    aborts=summary["aborts"] or 0, abort_reasons=summary["abort_reasons"] or [],
-                    touchdown_t=summary["time_to_cut_s"], touchdown_vz=summary["cut_vz_mps"],
-                    touchdown_err=summary["cut_radius_m"], min_margin=math.nan, violation=math.nan,
-                    sim_time=steps[-1]["t"] - t0, wall_time=math.nan, contact_before_cutoff=False, trace=tr)
+    trace = flight_trace(meta, steps, events, end, f"flight {Path(path).name}")
+    summary = flight_summary(path, meta, steps, events, end, problems, trace)
     out_dir.mkdir(parents=True, exist_ok=True)
     (out_dir / "summary.json").write_text(json.dumps(summary, indent=1), encoding="utf-8")
-    write_report(out_dir, f"flight {Path(path).name}", {summary["controller"]: [res]},
-                 {summary["controller"]: {k: v for k, v in summary.items() if k not in ("events", "counts")}},
-                 notes=["Traces are coopland's own estimate; a flight has no truth."] + summary["events"])
+    notes = [f"Flight log problem: {p}" for p in problems[:20]]
+    if end is None:
+        notes.append("The log has no end record (the flight was cut short): outcome and counters unknown.")
+    sec = LandingSection(f"{summary['controller']} flight", summary, [flight_outcome(trace, summary)], [trace], notes)
+    write_landing_page(out_dir / "index.html", flight_scene(path, meta), [sec],
+                       generator=f"coopland report {Path(path).name}")
     return summary
