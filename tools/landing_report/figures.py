@@ -298,7 +298,8 @@ def time_series(traces: list[LandingTrace], scene: Scene) -> bytes:
         _shade_warmup(ax, traces, scene, label=j == 0)
         for tr in traces:
             ax.plot(tr.t, tr.rel[:, j], lw=1.3 if one else 0.7, color=DRONE_COLOUR if one else None,
-                    alpha=1 if one else 0.6, label="truth" if one and j == 0 else None)
+                    alpha=1 if one else 0.6,
+                    label=(("truth" if tr.truth else "autopilots' positions") if one and j == 0 else None))
             if one and j < 2 and np.isfinite(tr.est_rel[:, j]).any():
                 ax.plot(tr.t, tr.est_rel[:, j], "--", lw=0.9, color="#ff7f0e", alpha=0.9,
                         label="estimate flown on" if j == 0 else None)

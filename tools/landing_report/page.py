@@ -81,7 +81,8 @@ def _single_section(sec: LandingSection, scene: Scene, key: str) -> list[str]:
     out.append(_fig("Side view of the descent with the danger zone (the drone must stay above the red area outside "
                     "the landing area)", F.side_view(tr, scene)))
     out.append(_warmup_note(scene, t))
-    out.append(_fig("Relative position, height and mode against time (truth solid, the estimate the controller "
+    solid = "the autopilots' reported positions" if not t.truth else "truth"
+    out.append(_fig(f"Relative position, height and mode against time ({solid} solid, the estimate the controller "
                     "flew on dashed; dotted lines: the landing area)", F.time_series(tr, scene)))
     out.append(_fig("Controller horizon and step times", F.solver_figure(tr, scene)))
     return out

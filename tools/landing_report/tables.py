@@ -85,6 +85,54 @@ def _rows(scene: Scene, single: bool, tol: float) -> list:
     return rows
 
 
+# The summary keys of a flight (Scene.flight: tools.fly.report fills them) beyond summarize's
+FLIGHT_KEYS = ("result", "reason", "attempts", "touchdown_source", "time_to_cut_s", "cut_radius_m", "steps",
+               "overruns", "missed_ticks", "stalls", "step_ms_p50", "step_ms_p99", "step_ms_max", "refused_messages",
+               "ekf_rejected", "estimate_not_finite", "rel_sigma_max_m", "drag_fit_per_s", "model_drag_per_s",
+               "log_problems")
+EST = "EKF estimate, not truth"
+
+
+def _flight_rows(scene: Scene) -> list:
+    """The summary rows of one flight: its outcome, the touchdown as the EKF saw it, timing,
+    refusals and the drag fit (FLIGHT_KEYS)."""
+    def drag(s, c):
+        fit = _get(s, "drag_fit_per_s") or {}
+        txt = " / ".join(f"{_f(fit.get(k), '1/s', digits=3)}" for k in ("forward", "left"))
+        return f"{txt} (model {_f(_get(s, 'model_drag_per_s'), '1/s', digits=3)})" if fit else \
+            f"&ndash; (flown too slowly or too short; model {_f(_get(s, 'model_drag_per_s'), '1/s', digits=3)})"
+    return [
+        ("outcome", lambda s, c: escape(f"{_get(s, 'result')}: {_get(s, 'reason')}") if _get(s, "result") else "&ndash;"),
+        ("landed", lambda s, c: _of(_get(s, "landed"), _get(s, "runs"))),
+        ("attempts; aborts / retries",
+         lambda s, c: f"{_f(_get(s, 'attempts'))}; {_of(_get(s, 'aborts'), _get(s, 'retries'))}"),
+        (f"touchdown vertical speed relative to the {scene.deck} ({EST})",
+         lambda s, c: _f(_get(s, "touchdown_vz_min_mps"), "m/s")),
+        (f"&nbsp;&nbsp;meeting &ge; {scene.vz_min:.3g} m/s", lambda s, c: _of(_get(s, "touchdown_vz_ok"), _get(s, "landed"))),
+        (f"touchdown horizontal error ({EST})", lambda s, c: _f(_get(s, "touchdown_err_max_m"), "m")),
+        (f"&nbsp;&nbsp;meeting &le; {scene.err_max:g} m", lambda s, c: _of(_get(s, "touchdown_err_ok"), _get(s, "landed"))),
+        ("touchdown told by", lambda s, c: escape(str(_get(s, "touchdown_source") or "")) or "&ndash;"),
+        ("time to land (engaged to touchdown)", lambda s, c: _time_cell(c)),
+        ("motor cut-off: time / radius", lambda s, c: f"{_f(_get(s, 'time_to_cut_s'), 's')} / "
+                                                      f"{_f(_get(s, 'cut_radius_m'), 'm', digits=3)}"),
+        (f"least height above the danger zone's bound ({EST})", lambda s, c: _f(_get(s, "min_safety_margin_m"), "m")),
+        ("controller step p50 / p99 / max (wall clock)",
+         lambda s, c: " / ".join(_f(_get(s, k), "ms") for k in ("step_ms_p50", "step_ms_p99", "step_ms_max"))),
+        ("overruns / controller steps; missed ticks",
+         lambda s, c: f"{_of(_get(s, 'overruns'), _get(s, 'steps'))}; {_f(_get(s, 'missed_ticks'))}"),
+        ("stalls (a part of the loop held &gt; 0.1 s)", lambda s, c: _f(_get(s, "stalls"))),
+        ("telemetry messages refused / EKF measurements rejected",
+         lambda s, c: _of(_get(s, "refused_messages"), _get(s, "ekf_rejected"))),
+        ("samples skipped on a non-finite estimate", lambda s, c: _f(_get(s, "estimate_not_finite"))),
+        ("relative position 1-sigma (max)", lambda s, c: _f(_get(s, "rel_sigma_max_m"), "m", digits=3)),
+        ("drag k_d fitted forward / left", drag),
+        ("GNSS quality (controller samples)",
+         lambda s, c: ", ".join(f"{escape(str(k))} {v}" for k, v in (_get(s, "gnss_epochs") or {}).items() if v)
+         or "&ndash;"),
+        ("flight log lines skipped", lambda s, c: _f(len(_get(s, "log_problems") or []))),
+    ]
+
+
 def violation_tol(sections: list[LandingSection]) -> float:
     """Depth (m) into the danger zone counted as a safety violation (the summaries' own)."""
     return next((float(s.summary["safety_violation_tol_m"]) for s in sections
@@ -95,9 +143,10 @@ def summary_table(sections: list[LandingSection], scene: Scene) -> str:
     """One column per controller, one row per quantity with its unit."""
     single = all(len(s.outcomes) <= 1 for s in sections)
     tol = violation_tol(sections)
+    rows = _flight_rows(scene) if scene.flight else _rows(scene, single, tol)
     head = "".join(f"<th>{escape(s.name)}</th>" for s in sections)
     body = []
-    for label, cell in _rows(scene, single, tol):
+    for label, cell in rows:
         tds = "".join(f"<td>{cell(s.summary, s)}</td>" for s in sections)
         body.append(f"<tr><th class='l'>{label}</th>{tds}</tr>")
     return f"<table class='summary'><tr><th class='l'>quantity</th>{head}</tr>{''.join(body)}</table>"

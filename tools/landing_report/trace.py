@@ -25,9 +25,11 @@ instead; ``est_rel``/``rel_sigma`` = ``est.rel[:2]``/``est.sigma``; ``mode`` = t
 ``gnss`` = ``inputs.gps``; ``events`` = the ``event`` lines (kind = their ``what``); ``touchdown``
 from the contact or touchdown event and the positions at it (None without one). The summary a
 flight's LandingSection carries uses the keys of tools.sim.montecarlo.summarize where it knows
-them (runs 1, landed, aborts, retries, touchdown_vz_min_mps, solver_ms_p50/p99, ...); a key it does
-not know shows as a dash; the abort table counts the RunOutcome's abort_reasons. The Scene of a
-quadcopter flight: tools.sim.report.quad_scene(name, title=...). Arrays a source does not have stay None (NaN-filled by
+them (runs 1, landed, aborts, retries, touchdown_vz_min_mps, solver_ms_p50/p99, ...) and the
+flight's own (tools.landing_report.tables.FLIGHT_KEYS: result, reason, overruns, refusals, drag
+fit, ...); a key it does not know shows as a dash; the abort table counts the RunOutcome's
+abort_reasons. The Scene of a quadcopter flight: tools.sim.report.quad_scene(name, title=...)
+with flight=True and no warm-up (tools.fly.page_records and tools.fly.report fill all this). Arrays a source does not have stay None (NaN-filled by
 :meth:`LandingTrace.checked`) and the page leaves out what depends on them.
 """
 from __future__ import annotations
@@ -214,7 +216,9 @@ class Scene:
     and around the deck; vz_min (m/s), err_max (m): the touchdown requirements (relative
     vertical speed at least vz_min, horizontal error at most err_max); side_axis: the side
     view's abscissa, "radius" (the zone's radius max(|dx|, |dy|), approaches from any side) or
-    "dx" (signed along-track offset, approaches from behind); warmup_s: the warm-up before the
+    "dx" (signed along-track offset, approaches from behind); flight: the page of a real flight
+    (a flight log: positions and touchdown are the vehicles' own estimates, the summary rows a
+    flight's, tools.landing_report.tables.FLIGHT_KEYS); warmup_s: the warm-up before the
     landing start (s, 0: none); warmup_note: why the start differs from the first controller
     sample (shown with the figures); notes: lines under the heading; repeat_hint: how to
     repeat a run (the worst-runs table's caption)."""
@@ -227,6 +231,7 @@ class Scene:
     drone: str = "drone"
     platform: str = "boat"
     side_axis: str = "radius"
+    flight: bool = False
     warmup_s: float = 0.0
     warmup_note: str = ""
     notes: tuple = ()
