@@ -19,6 +19,14 @@ from tools.landing_report.trace import LandingTrace, RunOutcome, TraceEvent, Tou
 
 COMMAND_NAMES = ("roll cmd (rad)", "pitch cmd (rad)", "yaw rate cmd (rad/s)", "vz cmd (m/s)")
 SINK_WINDOW_S = 1.0  # the touchdown speed: the fastest estimated sink over this long before contact
+CONTACT_H_M = 0.02   # estimated height above the deck (m) taken as contact after the motor cut-off
+ON_GROUND = 1        # MAV_LANDED_STATE_ON_GROUND
+
+
+def flight_frame(meta: dict) -> LocalFrame | None:
+    """The flight's local ENU frame (the meta record's frame_origin: lat, lon deg, alt m)."""
+    origin = meta.get("frame_origin")
+    return LocalFrame(*origin) if origin and len(origin) == 3 and None not in origin else None
 
 
 def engaged_time(steps: list[dict], events: list[dict]) -> float:
@@ -27,16 +35,22 @@ def engaged_time(steps: list[dict], events: list[dict]) -> float:
     return next((float(e["t"]) for e in events if e.get("what") == "engaged"), float(steps[0]["t"]))
 
 
-def _positions(frame: LocalFrame | None, steps: list[dict], key: str) -> np.ndarray:
-    """(n, 3) ENU m of the steps' inputs[key] (lat, lon, alt, ...); NaN where missing."""
-    llh = np.full((len(steps), 3), np.nan)
+def _positions(frame: LocalFrame | None, steps: list[dict], key: str, age_key: str | None = None) -> np.ndarray:
+    """(n, 3) ENU m of the steps' inputs[key] (lat, lon, alt, vn, ve, vd), carried forward by its
+    velocity over inputs[age_key] (s) when given, so that the platform is drawn at the sample's
+    time and not at its last report's (a ship reports at a few Hz; the log's vehicle_age is that
+    of any vehicle message, not of its position); NaN where missing."""
+    llh, vel = np.full((len(steps), 3), np.nan), np.zeros((len(steps), 3))
     for i, r in enumerate(steps):
-        p = (r.get("inputs") or {}).get(key)
+        inp = r.get("inputs") or {}
+        p, age = inp.get(key), inp.get(age_key)
         if p and all(v is not None for v in p[:3]):
             llh[i] = p[:3]
+            if age_key and len(p) >= 6 and None not in p[3:6] and age is not None and 0.0 <= age < 1.0:
+                vel[i] = np.array([p[4], p[3], -p[5]]) * age
     if frame is None:
         return llh * np.nan
-    return frame.enu_many(llh)
+    return frame.enu_many(llh) + vel
 
 
 def _event(e: dict, t0: float, mode_at) -> TraceEvent:
@@ -50,24 +64,52 @@ def _event(e: dict, t0: float, mode_at) -> TraceEvent:
 
 
 def touchdown_step(steps: list[dict], events: list[dict]) -> tuple[int, str] | None:
-    """(index of the step, how it was told) of the touchdown: the autopilot's ON_GROUND
-    (``contact`` event), else the supervisor's motor cut-off (first "touchdown" sample); None
-    when the drone never got there."""
-    ts = np.array([r["t"] for r in steps], float)
+    """(index of the step, how it was told) of the touchdown, from the estimate: the first sample
+    from the supervisor's motor cut-off on whose estimated height above the deck is at most
+    CONTACT_H_M (the autopilot's land detector reports ON_GROUND seconds later: 2 s on SITL),
+    else the autopilot's ON_GROUND (``contact`` event, or a sample's landed_state), else the
+    cut-off itself; None when the drone never got there."""
+    cut = next((i for i, r in enumerate(steps) if r.get("mode") == "touchdown"), None)
     contact = next((e for e in events if e.get("what") == "contact"), None)
+    if cut is not None:
+        k = next((i for i in range(cut, len(steps)) if steps[i].get("h") is not None
+                  and steps[i]["h"] <= CONTACT_H_M), None)
+        if k is not None:
+            return k, f"estimated height above the deck {CONTACT_H_M:g} m or less after the motor cut-off"
     if contact is not None:
+        ts = np.array([r["t"] for r in steps], float)
         return min(int(np.searchsorted(ts, float(contact["t"]) - 1e-6)), len(ts) - 1), "autopilot ON_GROUND"
-    k = next((i for i, r in enumerate(steps) if r.get("mode") == "touchdown"), None)
-    return None if k is None else (k, "motor cut-off")
+    if cut is not None:
+        k = next((i for i in range(cut, len(steps)) if steps[i].get("landed_state") == ON_GROUND), None)
+        return (k, "autopilot ON_GROUND") if k is not None else (cut, "motor cut-off (no contact seen)")
+    return None
+
+
+def truth_touchdown(frame: LocalFrame | None, steps: list[dict], k: int) -> dict | None:
+    """SITL's truth at touchdown step k (``coopland fly --truth`` logs SIM_STATE beside each
+    sample): {'err_m': drone to platform centre, horizontal; 'vz_mps': fastest sink relative to
+    the platform over SINK_WINDOW_S before it}; the platform as it reports itself (SITL's ship:
+    its own truth). None without truth in the log."""
+    def rel(r):
+        tr, pp = r.get("truth"), (r.get("inputs") or {}).get("platform_pos")
+        if not tr or not pp or len(tr) < 7 or len(pp) < 6 or None in tr[1:7] or None in pp[:6]:
+            return None
+        d = frame.enu_many([tr[1:4], pp[:3]])
+        return float(np.hypot(*(d[0] - d[1])[:2])), float(-tr[6] + pp[5])
+    if frame is None or rel(steps[k]) is None:
+        return None
+    tk = steps[k]["t"]
+    vz = [v[1] for v in (rel(r) for r in steps[:k + 1] if r["t"] >= tk - SINK_WINDOW_S) if v is not None]
+    return {"err_m": rel(steps[k])[0], "vz_mps": min(vz)}
 
 
 def flight_trace(meta: dict, steps: list[dict], events: list[dict], end: dict | None, label: str) -> LandingTrace:
     """The LandingTrace of a flight log (module docstring for the frames)."""
     t0 = engaged_time(steps, events)
     t = np.array([r["t"] for r in steps], float) - t0
-    origin = meta.get("frame_origin")
-    frame = LocalFrame(*origin) if origin and len(origin) == 3 else None
-    drone, plat = _positions(frame, steps, "vehicle_pos"), _positions(frame, steps, "platform_pos")
+    frame = flight_frame(meta)
+    drone = _positions(frame, steps, "vehicle_pos")
+    plat = _positions(frame, steps, "platform_pos", "platform_age")
     deck = float(meta.get("landed_height_m") or 0.0)
     rel = drone - plat
     rel[:, 2] -= deck

@@ -21,7 +21,8 @@ from pathlib import Path
 import numpy as np
 
 from tools.fly.flightlog import read_flight_log
-from tools.fly.page_records import engaged_time, flight_outcome, flight_trace, touchdown_step
+from tools.fly.page_records import (engaged_time, flight_frame, flight_outcome, flight_trace, touchdown_step,
+                                    truth_touchdown)
 
 G = 9.81
 
@@ -82,6 +83,7 @@ def flight_summary(path, meta: dict, steps: list[dict], events: list[dict], end:
     vz = None if td is None or not math.isfinite(td.rel_vz) else td.rel_vz
     err = None if td is None else td.err_m
     margin, violation = _margins(steps)
+    truth = None if at is None else truth_touchdown(flight_frame(meta), steps, at[0])
     attempts = e.get("attempts")
     gnss = Counter(str((r.get("inputs") or {}).get("gps") or "unknown") for r in steps)
     return {
@@ -98,6 +100,7 @@ def flight_summary(path, meta: dict, steps: list[dict], events: list[dict], end:
         "touchdown_vz_min_mps": vz if landed else None, "touchdown_err_max_m": err if landed else None,
         "touchdown_vz_ok": None if not landed or vz is None else int(vz >= TOUCHDOWN_VZ_MIN),
         "touchdown_err_ok": None if not landed or err is None else int(err <= TOUCHDOWN_ERR_MAX),
+        "touchdown_truth": truth,
         "time_to_land_s": e.get("time_to_land_s"),
         "time_to_cut_s": None if cut is None else cut["t"] - t0,
         "cut_radius_m": None if cut is None else float(np.hypot(*cut["est"]["rel"][:2])),

@@ -86,7 +86,7 @@ def _rows(scene: Scene, single: bool, tol: float) -> list:
 
 
 # The summary keys of a flight (Scene.flight: tools.fly.report fills them) beyond summarize's
-FLIGHT_KEYS = ("result", "reason", "attempts", "touchdown_source", "time_to_cut_s", "cut_radius_m", "steps",
+FLIGHT_KEYS = ("result", "reason", "attempts", "touchdown_source", "touchdown_truth", "time_to_cut_s", "cut_radius_m", "steps",
                "overruns", "missed_ticks", "stalls", "step_ms_p50", "step_ms_p99", "step_ms_max", "refused_messages",
                "ekf_rejected", "estimate_not_finite", "rel_sigma_max_m", "drag_fit_per_s", "model_drag_per_s",
                "log_problems")
@@ -112,6 +112,9 @@ def _flight_rows(scene: Scene) -> list:
         (f"touchdown horizontal error ({EST})", lambda s, c: _f(_get(s, "touchdown_err_max_m"), "m")),
         (f"&nbsp;&nbsp;meeting &le; {scene.err_max:g} m", lambda s, c: _of(_get(s, "touchdown_err_ok"), _get(s, "landed"))),
         ("touchdown told by", lambda s, c: escape(str(_get(s, "touchdown_source") or "")) or "&ndash;"),
+        ("touchdown error / vertical speed (simulator truth, where the log has it)",
+         lambda s, c: f"{_f((_get(s, 'touchdown_truth') or {}).get('err_m'), 'm')} / "
+                      f"{_f((_get(s, 'touchdown_truth') or {}).get('vz_mps'), 'm/s')}"),
         ("time to land (engaged to touchdown)", lambda s, c: _time_cell(c)),
         ("motor cut-off: time / radius", lambda s, c: f"{_f(_get(s, 'time_to_cut_s'), 's')} / "
                                                       f"{_f(_get(s, 'cut_radius_m'), 'm', digits=3)}"),
