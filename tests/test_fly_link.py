@@ -199,6 +199,13 @@ def test_flight_log_makes_the_landing_report(peer, tmp_path, capsys):
     s = json.loads((out / "summary.json").read_text())
     assert s["result"] == "timeout" and s["steps"] == len(_records(log, "step")) and s["controller"] == "pd"
     assert s["traces"].startswith("estimate") and (out / "index.html").stat().st_size > 10000
+    # the flight's own page: titled by coopland fly, times from the engaged event (no warm-up shift)
+    html = (out / "index.html").read_text()
+    engaged = next(e for e in _records(log, "event") if e["what"] == "engaged")
+    assert s["t_engaged"] == engaged["t"] and "<h1>Landing flight: coopland fly, arducopter" in html
+    assert "Landing simulation" not in html and "<th class='l'>outcome</th><td>timeout: no landing" in html
+    t0 = _records(log, "step")[0]["t"] - engaged["t"]
+    assert 0 < t0 < 0.5 and f'replay-data\'>{{"t":[{round(t0, 2)},' in html
     assert "flight: timeout" in capsys.readouterr().out
     assert main(["report", str(log), "--truth", "1", "2", "3", "-o", str(out)]) == 2
     assert "flight log" in capsys.readouterr().err
