@@ -77,7 +77,9 @@ def _flight(a) -> int:
     from tools.fly.report import flight_report
     s = flight_report(a.solution, a.output)
     cut = "-" if s["time_to_cut_s"] is None else f"{s['time_to_cut_s']:.1f} s"
-    print(f"flight: {s['result']} ({s['reason']}), attempts {s['attempts']}, motor cut-off after {cut}, "
+    td = ("" if s["touchdown_err_max_m"] is None or s["touchdown_vz_min_mps"] is None else
+          f"touchdown error {s['touchdown_err_max_m']:.3f} m, vz {s['touchdown_vz_min_mps']:+.2f} m/s (EKF estimate), ")
+    print(f"flight: {s['result']} ({s['reason']}), attempts {s['attempts']}, motor cut-off after {cut}, {td}"
           f"{s['steps']} steps, {s['overruns']} overruns, step p99 {s['step_ms_p99']:.1f} ms, "
           f"drag fit {s['drag_fit_per_s']} (model {s['model_drag_per_s']})")
     for p in s["log_problems"]:
