@@ -57,7 +57,8 @@ def _margins(steps: list[dict]) -> tuple[float | None, float | None]:
     in m, from the estimate (est.rel, h) of the samples before the touchdown; None without
     such samples (the entry: without a sample where the zone bounds the height)."""
     from tools.sim.controllers import EVAL_ZONE
-    rows = [r for r in steps if r.get("mode") != "touchdown" and (r.get("est") or {}).get("rel") and r.get("h") is not None]
+    rows = [r for r in steps
+            if r.get("mode") != "touchdown" and (r.get("est") or {}).get("rel") and r.get("h") is not None]
     if not rows:
         return None, None
     rel = np.array([r["est"]["rel"][:2] for r in rows], float)

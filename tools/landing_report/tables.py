@@ -60,7 +60,8 @@ def _rows(scene: Scene, single: bool, tol: float) -> list:
         (f"&nbsp;&nbsp;meeting &ge; {scene.vz_min:.3g} m/s",
          lambda s, c: _of(_get(s, "touchdown_vz_ok"), _get(s, "landed"))),
         (f"touchdown horizontal error{hi}", lambda s, c: _f(_get(s, "touchdown_err_max_m"), "m")),
-        (f"&nbsp;&nbsp;meeting &le; {scene.err_max:g} m", lambda s, c: _of(_get(s, "touchdown_err_ok"), _get(s, "landed"))),
+        (f"&nbsp;&nbsp;meeting &le; {scene.err_max:g} m",
+         lambda s, c: _of(_get(s, "touchdown_err_ok"), _get(s, "landed"))),
         ("time to land" + ("" if single else " (median)"), lambda s, c: _time_cell(c)),
         ("controller step p50 / p99 (wall clock)",
          lambda s, c: f"{_f(_get(s, 'solver_ms_p50'), 'ms')} / {_f(_get(s, 'solver_ms_p99'), 'ms')}"),
@@ -86,10 +87,10 @@ def _rows(scene: Scene, single: bool, tol: float) -> list:
 
 
 # The summary keys of a flight (Scene.flight: tools.fly.report fills them) beyond summarize's
-FLIGHT_KEYS = ("result", "reason", "attempts", "touchdown_source", "touchdown_truth", "time_to_cut_s", "cut_radius_m", "steps",
-               "overruns", "missed_ticks", "stalls", "step_ms_p50", "step_ms_p99", "step_ms_max", "refused_messages",
-               "ekf_rejected", "estimate_not_finite", "rel_sigma_max_m", "drag_fit_per_s", "model_drag_per_s",
-               "log_problems")
+FLIGHT_KEYS = ("result", "reason", "attempts", "touchdown_source", "touchdown_truth", "time_to_cut_s",
+               "cut_radius_m", "steps", "overruns", "missed_ticks", "stalls", "step_ms_p50", "step_ms_p99",
+               "step_ms_max", "refused_messages", "ekf_rejected", "estimate_not_finite", "rel_sigma_max_m",
+               "drag_fit_per_s", "model_drag_per_s", "log_problems", "gnss_epochs", "min_safety_margin_m")
 EST = "EKF estimate, not truth"
 
 
@@ -102,15 +103,18 @@ def _flight_rows(scene: Scene) -> list:
         return f"{txt} (model {_f(_get(s, 'model_drag_per_s'), '1/s', digits=3)})" if fit else \
             f"&ndash; (flown too slowly or too short; model {_f(_get(s, 'model_drag_per_s'), '1/s', digits=3)})"
     return [
-        ("outcome", lambda s, c: escape(f"{_get(s, 'result')}: {_get(s, 'reason')}") if _get(s, "result") else "&ndash;"),
+        ("outcome",
+         lambda s, c: escape(f"{_get(s, 'result')}: {_get(s, 'reason')}") if _get(s, "result") else "&ndash;"),
         ("landed", lambda s, c: _of(_get(s, "landed"), _get(s, "runs"))),
         ("attempts; aborts / retries",
          lambda s, c: f"{_f(_get(s, 'attempts'))}; {_of(_get(s, 'aborts'), _get(s, 'retries'))}"),
         (f"touchdown vertical speed relative to the {scene.deck} ({EST})",
          lambda s, c: _f(_get(s, "touchdown_vz_min_mps"), "m/s")),
-        (f"&nbsp;&nbsp;meeting &ge; {scene.vz_min:.3g} m/s", lambda s, c: _of(_get(s, "touchdown_vz_ok"), _get(s, "landed"))),
+        (f"&nbsp;&nbsp;meeting &ge; {scene.vz_min:.3g} m/s",
+         lambda s, c: _of(_get(s, "touchdown_vz_ok"), _get(s, "landed"))),
         (f"touchdown horizontal error ({EST})", lambda s, c: _f(_get(s, "touchdown_err_max_m"), "m")),
-        (f"&nbsp;&nbsp;meeting &le; {scene.err_max:g} m", lambda s, c: _of(_get(s, "touchdown_err_ok"), _get(s, "landed"))),
+        (f"&nbsp;&nbsp;meeting &le; {scene.err_max:g} m",
+         lambda s, c: _of(_get(s, "touchdown_err_ok"), _get(s, "landed"))),
         ("touchdown told by", lambda s, c: escape(str(_get(s, "touchdown_source") or "")) or "&ndash;"),
         ("touchdown error / vertical speed (simulator truth, where the log has it)",
          lambda s, c: f"{_f((_get(s, 'touchdown_truth') or {}).get('err_m'), 'm')} / "
