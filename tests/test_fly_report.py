@@ -24,7 +24,10 @@ def _llh(east, north, up):
     return [LAT0 + math.degrees(north / R), LON0 + math.degrees(east / (R * math.cos(math.radians(LAT0)))), ALT0 + up]
 
 
-def write_flight(path, n=150, landed=True):
+ABORT = "vehicle telemetry 0.62 s old (max 0.5 s)"
+
+
+def write_flight(path, n=150, landed=True, abort_at=None):
     """A made-up flight log: the drone closes from (8, -10, 10) m to the deck of a ship sailing
     north in n controller samples at 10 Hz, the motor cut-off at 0.2 m, on the deck after it."""
     log = FlightLog(path)
@@ -38,6 +41,9 @@ def write_flight(path, n=150, landed=True):
         s, sh = min(i / (0.4 * n), 1.0), min(i / (0.8 * n), 1.0)  # over the deck first, then down
         dx, dy, h = 8 * (1 - s) + 0.04, -10 * (1 - s) + 0.03, max(10 * (1 - sh) ** 1.5 - 0.01, 0.0)
         mode = "align" if h > 4 else "descend"
+        if i == abort_at:
+            log.write("event", t=t, what="supervisor mode: abort", reason=ABORT)
+            log.write("event", t=t + 0.05, what="supervisor mode: align", reason="retry 1 after the hold")
         if cut is None and h <= 0.2:
             cut = t
             log.write("event", t=t, what="supervisor mode: touchdown", reason="touchdown: motors cut")
@@ -57,7 +63,8 @@ def write_flight(path, n=150, landed=True):
     if landed:
         log.write("event", t=T_ENGAGED + 0.1 * n, what="disarmed on the deck")
         log.write("end", result="landed", reason="touched down, disarmed", landed=True, steps=n, overruns=1,
-                  missed_ticks=0, attempts=1, aborts=0, abort_reasons=[], time_to_land_s=cut - T_ENGAGED,
+                  missed_ticks=0, attempts=1 + (abort_at is not None), aborts=int(abort_at is not None),
+                  abort_reasons=[] if abort_at is None else [ABORT], time_to_land_s=cut - T_ENGAGED,
                   counts={"telemetry_refused": {"vehicle/ATTITUDE/non-finite angle or rate": 3},
                           "ekf_rejected": {"platform": 2}, "runtime": {}})
     log.close()
@@ -126,3 +133,20 @@ def test_flight_trace_positions_are_enu_about_the_origin(tmp_path):
     assert tr.rel[0] == pytest.approx(np.array(steps[0]["est"]["rel"]) - [0.01, 0, 0], rel=5e-3)
     assert tr.command.shape == (40, 4) and tr.touchdown.err_m == pytest.approx(math.hypot(0.05, 0.03))
     assert not tr.touchdown.landed  # no end record: not known to have landed
+
+
+def test_flight_abort_and_retry_are_the_supervisors_events_on_the_page(tmp_path):
+    from tools.fly.flightlog import read_flight_log
+    from tools.fly.page_records import flight_trace
+    from tools.fly.report import flight_report
+    log = tmp_path / "abort.jsonl"
+    write_flight(log, abort_at=30)
+    s = flight_report(log, tmp_path / "rep")
+    html = (tmp_path / "rep" / "index.html").read_text()
+    assert s["attempts"] == 2 and s["retries"] == 1 and s["first_attempt_rate"] == 0.0
+    assert _row(html, "attempts; aborts / retries") == "2; 1 / 1"
+    assert "<table class='aborts'>" in html and "vehicle telemetry # s old" in html
+    tr = flight_trace(*read_flight_log(log)[:4], "abort")
+    ev = [(e.kind, e.mode) for e in tr.events]
+    assert ("mode", "abort") in ev and ("mode", "align") in ev and ("disarmed on the deck", "touchdown") in ev
+    assert [e.t for e in tr.events if e.mode == "abort"] == [pytest.approx(3.0)]
