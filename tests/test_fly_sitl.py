@@ -62,6 +62,13 @@ def test_lands_on_the_moving_deck_first_time_and_rides_it(sitl, tmp_path):
     end = _records(log, "end")[0]
     assert end["attempts"] == 1 and end["aborts"] == 0 and end["result"] == "landed"
     assert not w.tel.st("vehicle").armed
+    # the flight's page: its touchdown by the EKF estimate and by SITL's truth agree with the watch's
+    from tools.fly.report import flight_report
+    s = flight_report(log, tmp_path / "report")
+    assert s["touchdown_err_ok"] == 1 and s["touchdown_vz_ok"] == 1, s
+    assert s["touchdown_truth"]["err_m"] == pytest.approx(td.err_m, abs=0.1), (s["touchdown_truth"], td)
+    assert s["touchdown_truth"]["vz_mps"] == pytest.approx(td.vz, abs=0.15), (s["touchdown_truth"], td)
+    assert s["touchdown_err_max_m"] == pytest.approx(td.err_m, abs=0.15) and s["time_to_land_s"] > 0
     # carried by the deck afterwards
     sim_wait(w, 5.0, SPEEDUP)
     n, e, up = w.rel_truth(w.tel.latest[("vehicle", "truth")])

@@ -80,12 +80,16 @@ def _flight(a) -> int:
     td = ("" if s["touchdown_err_max_m"] is None or s["touchdown_vz_min_mps"] is None else
           f"touchdown error {s['touchdown_err_max_m']:.3f} m, vz {s['touchdown_vz_min_mps']:+.2f} m/s (EKF estimate), ")
     print(f"flight: {s['result']} ({s['reason']}), attempts {s['attempts']}, motor cut-off after {cut}, {td}"
-          f"{s['steps']} steps, {s['overruns']} overruns, step p99 {s['step_ms_p99']:.1f} ms, "
+          f"{s['steps']} steps, {s['overruns']} overruns, step p99 {_ms(s['step_ms_p99'])}, "
           f"drag fit {s['drag_fit_per_s']} (model {s['model_drag_per_s']})")
     for p in s["log_problems"]:
         print(f"warning: {p}")
     print(f"report written to {Path(a.output) / 'index.html'}")
     return 0
+
+
+def _ms(v) -> str:
+    return "-" if v is None else f"{v:.1f} ms"
 
 
 def _line(label, s) -> str:

@@ -29,7 +29,7 @@ G = 9.81
 
 def drag_fit(steps: list[dict]) -> dict | None:
     """{'forward', 'left'} k_d (1/s) fitted over consecutive controller samples, or None."""
-    rows = [r for r in steps if r.get("mode") not in ("touchdown", None) and r["inputs"].get("vehicle_pos")
+    rows = [r for r in steps if r.get("mode") not in ("touchdown", None) and (r.get("inputs") or {}).get("vehicle_pos")
             and r["inputs"].get("vehicle_att")]
     if len(rows) < 20:
         return None
@@ -76,8 +76,8 @@ def flight_summary(path, meta: dict, steps: list[dict], events: list[dict], end:
     from tools.sim.montecarlo import TOUCHDOWN_ERR_MAX, TOUCHDOWN_VZ_MIN
     e = end or {}
     t0 = engaged_time(steps, events)
-    wall = np.array([r["wall_ms"] for r in steps], float)
-    cut = next((r for r in steps if r["mode"] == "touchdown"), None)
+    wall = np.array([np.nan if r.get("wall_ms") is None else r["wall_ms"] for r in steps], float)
+    cut = next((r for r in steps if r.get("mode") == "touchdown"), None)
     counts = e.get("counts") or {}
     landed = e.get("result") == "landed"
     td, at = trace.touchdown, touchdown_step(steps, events)
@@ -104,14 +104,13 @@ def flight_summary(path, meta: dict, steps: list[dict], events: list[dict], end:
         "touchdown_truth": truth,
         "time_to_land_s": e.get("time_to_land_s"),
         "time_to_cut_s": None if cut is None else cut["t"] - t0,
-        "cut_radius_m": None if cut is None else float(np.hypot(*cut["est"]["rel"][:2])),
-        "cut_vz_mps": None if cut is None else cut["vz"],
+        "cut_radius_m": None if cut is None else float(np.hypot(*trace.est_rel[steps.index(cut)])),
+        "cut_vz_mps": None if cut is None else cut.get("vz"),
         "min_safety_margin_m": margin, "max_violation_m": violation,
-        "steps": len(steps), "overruns": int(sum(bool(r["overrun"]) for r in steps)),
+        "steps": len(steps), "overruns": int(sum(bool(r.get("overrun")) for r in steps)),
         "missed_ticks": e.get("missed_ticks"),
-        "step_ms_p50": float(np.percentile(wall, 50)), "step_ms_p99": float(np.percentile(wall, 99)),
-        "step_ms_max": float(wall.max()),
-        "solver_ms_p50": float(np.percentile(wall, 50)), "solver_ms_p99": float(np.percentile(wall, 99)),
+        "step_ms_p50": _pct(wall, 50), "step_ms_p99": _pct(wall, 99), "step_ms_max": _pct(wall, 100),
+        "solver_ms_p50": _pct(wall, 50), "solver_ms_p99": _pct(wall, 99),
         "stalls": sum(1 for x in events if x.get("what") == "stall"),
         "refused_messages": sum((counts.get("telemetry_refused") or {}).values()) if end else None,
         "ekf_rejected": sum((counts.get("ekf_rejected") or {}).values()) if end else None,
@@ -120,9 +119,30 @@ def flight_summary(path, meta: dict, steps: list[dict], events: list[dict], end:
         "gnss_epochs": dict(gnss),
         "model_drag_per_s": (meta.get("model") or {}).get("kd_x"), "drag_fit_per_s": drag_fit(steps),
         "counts": e.get("counts"), "log_problems": problems,
-        "events": [f"{x['t'] - t0:7.2f} {x['what']}" + (f": {x['reason']}" if x.get("reason") else "")
+        "events": [f"{x['t'] - t0:7.2f} {x.get('what')}" + (f": {x['reason']}" if x.get("reason") else "")
                    for x in events if x.get("what") != "stall"],
     }
+
+
+def _pct(v: np.ndarray, q: float) -> float | None:
+    """The q-th percentile of v's finite values (None: none)."""
+    v = v[np.isfinite(v)]
+    return float(np.percentile(v, q)) if v.size else None
+
+
+def _timed(records: list[dict], what: str, path, problems: list[str], ordered: bool) -> list[dict]:
+    """The records with a finite time ``t`` (and, ordered, not before the previous one); each
+    dropped one named in problems."""
+    out, last = [], -math.inf
+    for i, r in enumerate(records, 1):
+        t = r.get("t")
+        ok = isinstance(t, (int, float)) and not isinstance(t, bool) and math.isfinite(t)
+        if ok and (not ordered or t >= last):
+            out.append(r)
+            last = t
+        else:
+            problems.append(f"{path}: {what} {i} skipped: " + ("its time goes back" if ok else f"no time (t = {t!r})"))
+    return out
 
 
 def flight_scene(path, meta: dict):
@@ -149,11 +169,16 @@ def flight_report(path: str | Path, out_dir: str | Path) -> dict:
     from tools.landing_report.trace import LandingSection
 
     meta, steps, events, end, problems = read_flight_log(path)
+    steps = _timed(steps, "controller sample", path, problems, ordered=True)
+    events = _timed(events, "event", path, problems, ordered=False)
     if len(steps) < 2:
-        raise ValueError(f"{path}: the flight log has {len(steps)} controller sample(s); a report needs 2")
+        raise ValueError(f"{path}: the flight log has {len(steps)} usable controller sample(s); a report needs 2")
     out_dir = Path(out_dir)
-    trace = flight_trace(meta, steps, events, end, f"flight {Path(path).name}")
-    summary = flight_summary(path, meta, steps, events, end, problems, trace)
+    try:
+        trace = flight_trace(meta, steps, events, end, f"flight {Path(path).name}")
+        summary = flight_summary(path, meta, steps, events, end, problems, trace)
+    except (KeyError, TypeError, ValueError, IndexError) as exc:  # a field of the wrong kind
+        raise ValueError(f"{path}: a record has a malformed field ({type(exc).__name__}: {exc})") from None
     out_dir.mkdir(parents=True, exist_ok=True)
     (out_dir / "summary.json").write_text(json.dumps(summary, indent=1), encoding="utf-8")
     notes = [f"Flight log problem: {p}" for p in problems[:20]]
