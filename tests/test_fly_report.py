@@ -150,3 +150,19 @@ def test_flight_abort_and_retry_are_the_supervisors_events_on_the_page(tmp_path)
     ev = [(e.kind, e.mode) for e in tr.events]
     assert ("mode", "abort") in ev and ("mode", "align") in ev and ("disarmed on the deck", "touchdown") in ev
     assert [e.t for e in tr.events if e.mode == "abort"] == [pytest.approx(3.0)]
+
+
+def test_records_without_time_are_skipped_and_a_bad_field_is_a_clear_error(tmp_path, capsys):
+    from tools.fly.report import flight_report
+    log = tmp_path / "odd.jsonl"
+    write_flight(log, n=40)
+    with open(log, "a") as f:
+        f.write('{"kind":"step","mode":"align"}\n{"kind":"event","what":"contact","t":"soon"}\n')
+    s = flight_report(log, tmp_path / "rep")
+    assert any("controller sample 41 skipped: no time" in p for p in s["log_problems"])
+    assert any("event 4 skipped: no time (t = 'soon')" in p for p in s["log_problems"]), s["log_problems"]
+    bad = tmp_path / "bad.jsonl"
+    bad.write_text(log.read_text().replace('"sigma":0.05', '"sigma":"high"', 1))
+    assert main(["report", str(bad), "-o", str(tmp_path / "rep2")]) == 2
+    err = capsys.readouterr().err
+    assert "bad.jsonl: a record has a malformed field" in err and "Traceback" not in err
