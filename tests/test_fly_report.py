@@ -117,7 +117,7 @@ def test_flight_without_end_record_is_reported_as_cut_short(tmp_path):
     html = (tmp_path / "rep" / "index.html").read_text()
     assert s["result"] is None and s["landed"] == 0 and s["touchdown_err_max_m"] is None
     assert len(s["log_problems"]) == 1 and "cut.jsonl:" in s["log_problems"][0]
-    assert "no end record" in html and _row(html, "flight log lines skipped") == "1"
+    assert "no end record" in html and _row(html, "flight log lines / records skipped") == "1"
 
 
 def test_flight_trace_positions_are_enu_about_the_origin(tmp_path):

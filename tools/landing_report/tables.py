@@ -119,7 +119,7 @@ def _flight_rows(scene: Scene) -> list:
         ("touchdown error / vertical speed (simulator truth, where the log has it)",
          lambda s, c: f"{_f((_get(s, 'touchdown_truth') or {}).get('err_m'), 'm')} / "
                       f"{_f((_get(s, 'touchdown_truth') or {}).get('vz_mps'), 'm/s')}"),
-        ("time to land (engaged to touchdown)", lambda s, c: _time_cell(c)),
+        ("time to land (engaged to contact with the deck, estimate)", lambda s, c: _time_cell(c)),
         ("motor cut-off: time / radius", lambda s, c: f"{_f(_get(s, 'time_to_cut_s'), 's')} / "
                                                       f"{_f(_get(s, 'cut_radius_m'), 'm', digits=3)}"),
         (f"least height above the danger zone's bound ({EST})", lambda s, c: _f(_get(s, "min_safety_margin_m"), "m")),
@@ -136,7 +136,7 @@ def _flight_rows(scene: Scene) -> list:
         ("GNSS quality (controller samples)",
          lambda s, c: ", ".join(f"{escape(str(k))} {v}" for k, v in (_get(s, "gnss_epochs") or {}).items() if v)
          or "&ndash;"),
-        ("flight log lines skipped", lambda s, c: _f(len(_get(s, "log_problems") or []))),
+        ("flight log lines / records skipped", lambda s, c: _f(len(_get(s, "log_problems") or []))),
     ]
 
 
