@@ -1,6 +1,6 @@
 """Integer carrier-phase ambiguity resolution: (M)LAMBDA search, validation, partial fixing.
 
-Self-contained (numpy, scipy, numba only). Ambiguities in cycles, covariances in cycles^2.
+Self-contained (numpy, numba only). Ambiguities in cycles, covariances in cycles^2.
 Entry points: :func:`lambda_search` (m best integer candidates) and :func:`resolve` (search,
 ratio test, success-rate gate, partial ambiguity resolution; what an RTK filter calls).
 """

@@ -2,8 +2,9 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
-from scipy.special import erf
 
 # RTKLIB demo5 (rtkpos.c, ``ar_poly_coeffs``): the threshold for n ambiguities is
 # c0/(n+1)^2 + c1/(n+1) + c2, each c_i a quartic in the nominal ratio. demo5 fitted these to
@@ -60,5 +61,6 @@ def success_rate(D: np.ndarray) -> float:
     d = np.asarray(D, dtype=float)
     if d.ndim != 1 or not np.all(d > 0):
         raise ValueError("D must be a 1-D array of positive conditional variances")
-    # 2 Phi(x) - 1 = erf(x / sqrt(2)).
-    return float(np.prod(erf(1.0 / (2.0 * np.sqrt(2.0 * d)))))
+    # 2 Phi(x) - 1 = erf(x / sqrt(2)). math.erf, not scipy.special's: importing scipy.special
+    # costs ~0.5 s of CPU per process (issue 22); the two agree to 3 ulp.
+    return float(np.prod([math.erf(v) for v in (1.0 / (2.0 * np.sqrt(2.0 * d))).tolist()]))

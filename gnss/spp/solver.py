@@ -18,8 +18,8 @@ from functools import lru_cache
 from typing import Mapping
 
 import numpy as np
-from scipy.stats import chi2 as _chi2
 
+from gnss.chisquare import chi2_isf
 from gnss.geodesy import azel, ecef_to_geodetic, enu_rotation
 from gnss.models.atmosphere import klobuchar_delay_m, saastamoinen_delay_m
 from gnss.models.ephemeris import EphemerisStore, KeplerEphemeris
@@ -174,7 +174,7 @@ def _measurement_model(x: np.ndarray, clk: dict[str, float], meas: CodeMeasureme
 @lru_cache(maxsize=256)
 def chi2_threshold(dof: int, alpha: float) -> float:
     """Chi-square test threshold for ``dof`` degrees of freedom at false-alarm rate ``alpha``."""
-    return float(_chi2.ppf(1.0 - alpha, dof))
+    return chi2_isf(alpha, dof)
 
 
 def _wls(g: _Geometry) -> tuple[np.ndarray, np.ndarray]:
