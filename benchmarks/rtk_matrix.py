@@ -16,14 +16,21 @@ Sets (``--sets`` picks some by name):
   sim-m8p-drive      the same with the rover in a car at 20 m/s, bridges, streets, slips
 RTKLIB gets the raw logs through 2.4.3's convbin (RTCM3 dated by -tr; UBX: RAWX only). Times:
 whole commands in child processes (interpreter start-up, reading, writing included): ours
-``python -m tools.cli post``; demo5 convbin + pyrtklib5 postpos; CPU = user + system of the
-children.
+``coopland post`` (tools.cli.main, this checkout's code); demo5 convbin + pyrtklib5 postpos;
+CPU = user + system of the children. Processing CPU (what grows with the data: reading the
+logs, solving every epoch, writing) is measured inside each child: ours from the call of the
+command after the modules the command runs on are imported and the compiled LAMBDA kernels
+loaded (start-up); demo5's postpos alone, plus the whole convbin runs. The children get the
+environment without thread-count settings (OPENBLAS_NUM_THREADS ...): each program's default.
 
 Per set and mode: epochs (rover epochs), fix_rate, peer_fix_rate (demo5), rtklib243_fix_rate,
 wrong_fixes (ours; vs truth, else vs demo5), peer_wrong_fixes (demo5 vs truth), no_solution_epochs
 (ours), no_solution_where_peer_has (epochs demo5 output and we did not), cpu_ratio_vs_demo5,
-wall_ratio_vs_demo5, targets (fix rate >= demo5's, 0 wrong fixes, no epoch without a solution
-where demo5 has one) and what fails. Last stdout line: one JSON object.
+wall_ratio_vs_demo5 (whole commands), epoch_cpu_ratio_vs_demo5 (processing CPU per epoch),
+startup_cpu_s (ours: whole CPU - processing), targets (fix rate >= demo5's, 0 wrong fixes, no
+epoch without a solution where demo5 has one) and what fails; speed_targets (issue 22: processing
+CPU per epoch <= 1.0x demo5's, whole-command wall <= 1.5x demo5's) and what fails. Last stdout
+line: one JSON object.
 """
 
 from __future__ import annotations
@@ -48,6 +55,8 @@ import rtklib_peers as peers  # noqa: E402
 
 DATA = (ROOT / ".." / "shared" / "data").resolve()
 WRONG_M = 0.10
+EPOCH_CPU_TARGET = 1.0   # issue 22: processing CPU per epoch <= 1.0x demo5's
+WALL_TARGET = 1.5        # issue 22: whole-command wall <= 1.5x demo5's
 
 
 @dataclass
@@ -150,18 +159,34 @@ def wrong(sol: Sol, truth, ref: Sol | None) -> int | None:
                    if k in rk and np.linalg.norm(x - rk[k]) > WRONG_M))
 
 
-def run_ours(s: PairSet, mode: str, out: Path) -> tuple[float, float]:
-    cmd = [sys.executable, "-m", "tools.cli", "post", str(s.rover), str(s.base), "--mode", mode,
+# `coopland post ARGS` as the console script runs it (tools.cli.main), with the start-up that
+# does not depend on the data done first and the CPU of the rest printed on stderr.
+OURS_SCRIPT = """import sys, time
+import numpy as np
+import gnss.io.reader, gnss.rtk, gnss.solution.output, tools.cli.post, tools.cli.post_rtk
+from gnss.ambiguity import lambda_search
+from tools.cli import main
+lambda_search(np.array([0.3, -0.2]), np.array([[0.02, 0.01], [0.01, 0.03]]))
+c = time.process_time()
+rc = main(sys.argv[1:])
+print("coopland-processing-cpu", time.process_time() - c, file=sys.stderr)
+sys.exit(rc)
+"""
+
+
+def run_ours(s: PairSet, mode: str, out: Path) -> tuple[float, float, float]:
+    """(wall, CPU) of the whole command, and its processing CPU [s]."""
+    cmd = [sys.executable, "-c", OURS_SCRIPT, "post", str(s.rover), str(s.base), "--mode", mode,
            "--base-pos", *map(repr, s.base_pos), "--elev-mask", "15", "--ratio", "3",
            "--ar", "fix-and-hold", "--no-progress", "-o", str(out)]
     for n in s.navs:
         cmd += ["--nav", str(n)]
     # this checkout's code, not an installed one
-    env = {**os.environ, "PYTHONPATH": str(ROOT)}
-    p, wall, cpu = peers.timed(cmd, cwd=ROOT, env=env)
+    p, wall, cpu = peers.timed(cmd, cwd=ROOT, env=peers.child_env({"PYTHONPATH": str(ROOT)}))
     if p.returncode != 0:
         raise RuntimeError(f"ours on {s.name}: {p.stderr[-400:]}")
-    return wall, cpu
+    words = p.stderr.split()
+    return wall, cpu, float(words[words.index("coopland-processing-cpu") + 1])
 
 
 def peer_inputs(s: PairSet, work: Path) -> tuple[list[Path], float, float]:
@@ -182,17 +207,18 @@ def peer_inputs(s: PairSet, work: Path) -> tuple[list[Path], float, float]:
 def evaluate(s: PairSet, mode: str, work: Path, inputs, conv) -> dict:
     res: dict = {"mode": mode, "truth": s.truth_label}
     ours_pos = work / f"ours-{mode}.pos"
-    wall, cpu = run_ours(s, mode, ours_pos)
+    wall, cpu, proc = run_ours(s, mode, ours_pos)
     ours, epochs = read_ours(ours_pos)
     res["epochs"] = epochs
     res["fixed"] = int((ours.q == 1).sum())
     res["fix_rate"] = round(res["fixed"] / epochs, 4)
     res["no_solution_epochs"] = epochs - len(ours.t)
     res["wall_s"], res["cpu_s"] = round(wall, 3), round(cpu, 3)
+    res["processing_cpu_s"], res["startup_cpu_s"] = round(proc, 3), round(cpu - proc, 3)
     demo5 = None
     if peers.have_demo5():
         conf = peers.rtklib_conf(mode, s.freq, s.base_pos, "fix-and-hold")
-        w5, c5 = peers.run_demo5(conf, inputs, work / f"demo5-{mode}.pos", work)
+        w5, c5, p5 = peers.run_demo5(conf, inputs, work / f"demo5-{mode}.pos", work)
         demo5 = read_rtklib(work / f"demo5-{mode}.pos")
         res["peer_fix_rate"] = round(int((demo5.q == 1).sum()) / epochs, 4)
         res["peer_epochs_output"] = len(demo5.t)
@@ -203,6 +229,8 @@ def evaluate(s: PairSet, mode: str, work: Path, inputs, conv) -> dict:
         res["demo5_wall_s"], res["demo5_cpu_s"] = round(conv[0] + w5, 3), round(conv[1] + c5, 3)
         res["wall_ratio_vs_demo5"] = round(wall / (conv[0] + w5), 3)
         res["cpu_ratio_vs_demo5"] = round(cpu / (conv[1] + c5), 3)
+        res["demo5_processing_cpu_s"] = round(conv[1] + p5, 3)
+        res["epoch_cpu_ratio_vs_demo5"] = round(proc / (conv[1] + p5), 3)
     if peers.have_rnx2rtkp():
         conf = peers.rtklib_conf(mode, s.freq, s.base_pos, "autocal")
         peers.run_rnx2rtkp(conf, inputs, work / f"r243-{mode}.pos", work)
@@ -220,6 +248,15 @@ def evaluate(s: PairSet, mode: str, work: Path, inputs, conv) -> dict:
                      "demo5 has one")
     res["targets_met"] = not fails
     res["failures"] = fails
+    slow = []
+    if "epoch_cpu_ratio_vs_demo5" in res:
+        if res["epoch_cpu_ratio_vs_demo5"] > EPOCH_CPU_TARGET:
+            slow.append(f"processing CPU {res['epoch_cpu_ratio_vs_demo5']:.2f}x demo5 "
+                        f"> {EPOCH_CPU_TARGET:g}x")
+        if res["wall_ratio_vs_demo5"] > WALL_TARGET:
+            slow.append(f"wall {res['wall_ratio_vs_demo5']:.2f}x demo5 > {WALL_TARGET:g}x")
+        res["speed_targets_met"] = not slow
+        res["speed_failures"] = slow
     return res
 
 
@@ -235,6 +272,7 @@ def main(argv=None) -> int:
     if not peers.have_convbin():
         print("note: RTKLIB's convbin is not installed (apt install rtklib): raw-log sets "
               "get no peer", file=sys.stderr)
+    load0 = peers.env_load()
     want = {x.strip() for x in a.sets.split(",") if x.strip()}
     tmp = Path(tempfile.mkdtemp(prefix="rtk_matrix_"))
     sets = real_sets()
@@ -269,13 +307,20 @@ def main(argv=None) -> int:
                   f"{r.get('rtklib243_fix_rate', float('nan')):.4f}  wrong {r['wrong_fixes']} "
                   f"(demo5 {r.get('peer_wrong_fixes')})  no-sol {r['no_solution_epochs']} "
                   f"(where demo5 has {r.get('no_solution_where_peer_has')})  cpu x"
-                  f"{r.get('cpu_ratio_vs_demo5')}  wall x{r.get('wall_ratio_vs_demo5')}"
-                  + ("" if r["targets_met"] else f"  FAILS: {'; '.join(r['failures'])}"),
+                  f"{r.get('cpu_ratio_vs_demo5')}  epoch cpu x{r.get('epoch_cpu_ratio_vs_demo5')}"
+                  f"  wall x{r.get('wall_ratio_vs_demo5')}"
+                  + ("" if r["targets_met"] else f"  FAILS: {'; '.join(r['failures'])}")
+                  + ("" if r.get("speed_targets_met", True) else
+                     f"  SLOW: {'; '.join(r['speed_failures'])}"),
                   flush=True)
     done = [v for v in out.values() if "targets_met" in v]
     shutil.rmtree(tmp, ignore_errors=True)
+    timed = [v for v in done if "speed_targets_met" in v]
     summary = {"sets": out, "all_targets_met": bool(done) and all(v["targets_met"] for v in done),
-               "load_avg_1min": peers.env_load(), "demo5": peers.have_demo5(),
+               "all_speed_targets_met": bool(timed) and all(v["speed_targets_met"] for v in timed),
+               "thread_env_removed": sorted(k for k in peers.THREAD_ENV if k in os.environ),
+               "load_avg_1min_start": load0, "load_avg_1min": peers.env_load(),
+               "demo5": peers.have_demo5(),
                "rtklib243": peers.have_rnx2rtkp()}
     print(json.dumps(summary))
     return 0

@@ -16,7 +16,8 @@ from datetime import datetime
 from pathlib import Path
 
 # demo5 (RTKLIB EX 2.5.0, the pyrtklib5 binding) in a child process: its option tables are C
-# globals. Prints the seconds postpos took.
+# globals. Prints the CPU seconds of postpos (reading, solving, writing: the process start-up
+# and the binding's import excluded) as "cpu S", then the wall seconds it took (last token).
 DEMO5_SCRIPT = """import sys, time, pyrtklib5 as p
 conf, out, *files = sys.argv[1:]
 p.resetsysopts()
@@ -24,8 +25,9 @@ if not p.loadopts(conf, p.sysopts[0]):
     sys.exit("demo5: cannot read " + conf)
 po, so, fo = p.prcopt_t(), p.solopt_t(), p.filopt_t()
 p.getsysopts(po, so, fo)
-t = time.perf_counter()
+t, c = time.perf_counter(), time.process_time()
 rc = p.postpos(p.gtime_t(), p.gtime_t(), 0.0, 0.0, po, so, fo, files, len(files), out, "", "")
+print("cpu", time.process_time() - c)
 print(time.perf_counter() - t)
 sys.exit(rc)
 """
@@ -55,9 +57,24 @@ ant2-pos3={z!r}
 """
 
 
+# Thread-count settings a user's shell may carry: removed from the children's environment, so
+# that every figure is each program's own default behaviour (issue 22: OpenBLAS threads).
+THREAD_ENV = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS", "BLIS_NUM_THREADS",
+              "VECLIB_MAXIMUM_THREADS", "NUMEXPR_NUM_THREADS")
+
+
+def child_env(extra: dict | None = None) -> dict:
+    """os.environ without :data:`THREAD_ENV`, plus ``extra``."""
+    env = {k: v for k, v in os.environ.items() if k not in THREAD_ENV}
+    env.update(extra or {})
+    return env
+
+
 def timed(cmd: list[str], timeout_s: float = 1800.0, cwd=None, env=None
           ) -> tuple[subprocess.CompletedProcess, float, float]:
-    """Run ``cmd``; (result, wall s, CPU s of the child: user + system)."""
+    """Run ``cmd`` (environment ``env``, default :func:`child_env`); (result, wall s, CPU s of
+    the child: user + system)."""
+    env = child_env() if env is None else env
     r0 = resource.getrusage(resource.RUSAGE_CHILDREN)
     t0 = time.perf_counter()
     p = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout_s, cwd=cwd, env=env)
@@ -97,16 +114,19 @@ def convbin(src: Path, fmt: str, out_obs: Path, out_nav: Path, start: str | None
     return wall, cpu
 
 
-def run_demo5(conf: str, files: list[Path], out: Path, work: Path) -> tuple[float, float]:
+def run_demo5(conf: str, files: list[Path], out: Path, work: Path
+              ) -> tuple[float, float, float]:
     """demo5 postpos on RINEX ``files`` (rover obs, base obs, nav...). (wall, CPU) seconds of
-    the whole child process (interpreter start-up and pyrtklib5 import included)."""
+    the whole child process (interpreter start-up and pyrtklib5 import included), and the CPU
+    seconds of postpos alone (reading, solving, writing)."""
     (work / "demo5.py").write_text(DEMO5_SCRIPT)
     (work / "demo5.conf").write_text(conf)
     p, wall, cpu = timed([sys.executable, str(work / "demo5.py"), str(work / "demo5.conf"),
                           str(out), *map(str, files)])
     if p.returncode != 0 or not out.exists():
         raise RuntimeError(f"demo5: {(p.stderr or p.stdout).strip()[-300:]}")
-    return wall, cpu
+    words = p.stdout.split()
+    return wall, cpu, float(words[words.index("cpu") + 1])
 
 
 def run_rnx2rtkp(conf: str, files: list[Path], out: Path, work: Path) -> tuple[float, float]:
