@@ -29,6 +29,12 @@ _V2_EPOCH = re.compile(r"^ [ \d]\d [ \d]\d [ \d]\d [ \d]\d [ \d]\d[ \d]{2}\d\.\d
 _V3_EPOCH = re.compile(r"^> \d{4} [ \d]\d [ \d]\d [ \d]\d [ \d]\d[ \d]{2}\d\.\d+  [0-6][ \d]{2}\d")
 
 
+# The characters of an undamaged observation record: with only these in a line, float() of a
+# field accepts exactly what obs_value's pattern does, and a flag column is blank or a digit.
+_RECORD_CHARS = str.maketrans("", "", " 0123456789.+-")
+_FLAG = {"": 0, " ": 0, **{d: i for i, d in enumerate(DIGITS)}}
+
+
 def _is_event(line: str, fc: int, n0: int, n1: int) -> bool:
     """An event epoch line (flag 2-6): the time fields may be blank for events."""
     if len(line) <= fc or line[fc] not in "23456" or line[fc - 2:fc] != "  ":
@@ -108,6 +114,8 @@ class RinexObsReader:
         self._default_sys = h.sat_system if h.sat_system in "GREJCS" else "G"
         # Per system: list of (column index, observable letter, signal code) for supported types.
         self._cols: dict[str, list[tuple[int, str, str]]] = {}
+        self._spans: dict[str, list[tuple[int, int, str, str]]] = {}
+        self._sat_ids: dict[str, str] = {}
         ignored: set[str] = set()
         for sys, types in h.obs_types.items():
             src = h.v2_obs_types if not self._v3 else types
@@ -121,6 +129,9 @@ class RinexObsReader:
                 elif self._v3 or t3 is None and sys == "G":
                     ignored.add(f"{sys}:{t}")
             self._cols[sys] = cols
+            # (line, first column, observable, code) of each field, for _put_fast
+            self._spans[sys] = [((j // 5, 16 * (j % 5)) if not self._v3 else (0, 3 + 16 * j))
+                                + (obs, code) for j, obs, code in cols]
         if ignored:
             self.rejects.append(Reject(name, h.n_header_lines, "observation types not in the "
                                        f"model, ignored: {' '.join(sorted(ignored))}"))
@@ -168,6 +179,53 @@ class RinexObsReader:
             if obs == "L" or sig.ssi == 0:
                 sig.ssi = ssi_v or sig.ssi
 
+    def _put_fast(self, so: SatObs, spans: list[tuple[int, int, str, str]], lines,
+                  first: int = 0) -> bool:
+        """:meth:`_put` for a record whose ``lines`` (from column ``first``) hold nothing but
+        blanks, digits, signs and points (nearly every record), without its per-field checks:
+        False, with nothing stored, when a field is not a number or a flag not a digit, and
+        _put must judge it. Reading RINEX field by field was most of the reading time of a
+        multi-GNSS log."""
+        for ln in lines:
+            if ln[first:].translate(_RECORD_CHARS):
+                return False
+        signals = so.signals
+        try:
+            for k, c, obs, code in spans:
+                ln = lines[k]
+                v = ln[c:c + 14].strip()
+                if not v:
+                    continue
+                val = float(v)
+                lli = _FLAG[ln[c + 14:c + 15]]
+                ssi_v = _FLAG[ln[c + 15:c + 16]]
+                sig = signals.get(code)
+                if sig is None:
+                    sig = signals[code] = SignalObs(code)
+                if obs == "C":
+                    sig.pr = val
+                elif obs == "L":
+                    sig.cp = val
+                    sig.lli = lli
+                elif obs == "D":
+                    sig.dop = val
+                else:
+                    sig.cn0 = val
+                if obs == "L" or sig.ssi == 0:
+                    sig.ssi = ssi_v or sig.ssi
+        except (ValueError, KeyError):
+            signals.clear()
+            return False
+        return True
+
+    def _sat_id(self, text: str) -> str:
+        sat = self._sat_ids.get(text)
+        if sat is None:
+            sat = sat_id(text, self._default_sys)  # ValueError for the caller
+            if len(self._sat_ids) < 4096:
+                self._sat_ids[text] = sat
+        return sat
+
     def _new_sat(self, sat: str) -> SatObs:
         return SatObs(sat, glo_fcn=self.header.glo_fcn.get(sat) if sat[0] == "R" else None)
 
@@ -213,7 +271,7 @@ class RinexObsReader:
                     break
                 sno, sline = sitem
                 try:
-                    sat = sat_id(sline[0:3], self._default_sys)
+                    sat = self._sat_id(sline[0:3])
                 except ValueError as e:
                     self._reject(sno, f"{e}: satellite line skipped")
                     continue
@@ -222,7 +280,8 @@ class RinexObsReader:
                     self._reject(sno, f"{sat}: system {sat[0]} has no SYS / # / OBS TYPES")
                     continue
                 so = self._new_sat(sat)
-                self._put(so, cols, lambda j: sline[3 + 16 * j:19 + 16 * j].ljust(16), sno)
+                if not self._put_fast(so, self._spans[sat[0]], (sline,), 3):
+                    self._put(so, cols, lambda j: sline[3 + 16 * j:19 + 16 * j].ljust(16), sno)
                 if so.signals:
                     ep.sats[sat] = so
             yield ep
@@ -257,7 +316,7 @@ class RinexObsReader:
                     if cont is None:
                         raise ValueError("file ends in the satellite list")
                     sats_txt += cont[1][32:68]
-                sats = [sat_id(sats_txt[3 * k:3 * k + 3], self._default_sys) for k in range(nsat)]
+                sats = [self._sat_id(sats_txt[3 * k:3 * k + 3]) for k in range(nsat)]
                 d = parse_datetime(int(line[1:3]), int(line[4:6]), int(line[7:9]),
                                    int(line[10:12]), int(line[13:15]), float(line[15:26]))
                 clk = line[68:80].strip()
@@ -287,13 +346,14 @@ class RinexObsReader:
                     self._reject(first_no, f"{sat}: system {sat[0]} not supported in RINEX 2")
                     continue
                 so = self._new_sat(sat)
+                if not self._put_fast(so, self._spans[sat[0]], rec):
 
-                def text_of(j: int, rec=rec) -> str:
-                    ln = rec[j // 5]
-                    c = 16 * (j % 5)
-                    return ln[c:c + 16].ljust(16)
+                    def text_of(j: int, rec=rec) -> str:
+                        ln = rec[j // 5]
+                        c = 16 * (j % 5)
+                        return ln[c:c + 16].ljust(16)
 
-                self._put(so, cols, text_of, first_no)
+                    self._put(so, cols, text_of, first_no)
                 if so.signals:
                     ep.sats[sat] = so
             yield ep
