@@ -146,7 +146,7 @@ def interpreted_lambda(a_float, Q, m=2):
     try:
         L, D, perm, _ = K.ltdl.py_func(Qs, True)
         Z = np.eye(a.size)[:, perm]
-        K.reduction.py_func(L, D, Z)
+        K.reduction.py_func(L, D, Z, np.ascontiguousarray(Z.T))
     finally:
         K._gauss, K._perm = jit_helpers
     a0 = np.floor(a + 0.5)

@@ -69,6 +69,20 @@ def test_ltdl_reconstructs_decorrelated_covariance_and_z_is_unimodular():
         assert np.all(np.abs(np.tril(dec.L, -1)) <= 0.5 + 1e-9)
 
 
+def test_tracked_inverse_is_the_exact_inverse_of_z():
+    """The reduction keeps Z^-1 along with Z: exactly the integer inverse, for strongly
+    correlated problems that need many Gauss steps and swaps."""
+    rng = np.random.default_rng(11)
+    for n in (1, 2, 5, 12, 30, 45):
+        for corr in (0.9, 0.999, 0.99999):
+            _, Q = random_problem(rng, n, corr=corr)
+            dec = decorrelate(Q)
+            assert dec.Zinv.dtype == np.int64
+            np.testing.assert_array_equal(dec.Zinv @ dec.Z, np.eye(n, dtype=np.int64))
+            np.testing.assert_array_equal(
+                dec.Zinv, np.rint(np.linalg.inv(dec.Z.astype(float))).astype(np.int64))
+
+
 def test_decorrelation_reduces_correlation_and_condition():
     rng = np.random.default_rng(4)
     _, Q = random_problem(rng, 10, corr=0.999)

@@ -82,8 +82,10 @@ def ltdl(Q, pivot):
 
 
 @njit(cache=True)
-def _gauss(L, Z, i, j):
-    """Integer Gauss transformation: make |L[i, j]| <= 1/2 by subtracting mu * column i."""
+def _gauss(L, Z, Zi, i, j):
+    """Integer Gauss transformation: make |L[i, j]| <= 1/2 by subtracting mu * column i; the
+    inverse Zi of Z gets mu * row j added to row i (Z G with G = I - mu e_i e_j^T, whose
+    inverse is I + mu e_i e_j^T)."""
     n = L.shape[0]
     mu = np.floor(L[i, j] + 0.5)
     if mu != 0.0:
@@ -91,11 +93,14 @@ def _gauss(L, Z, i, j):
             L[k, j] -= mu * L[k, i]
         for k in range(n):
             Z[k, j] -= mu * Z[k, i]
+        for k in range(n):
+            Zi[i, k] += mu * Zi[j, k]
 
 
 @njit(cache=True)
-def _perm(L, D, j, delta, Z):
-    """Swap ambiguities j and j+1 and update the factorization in place."""
+def _perm(L, D, j, delta, Z, Zi):
+    """Swap ambiguities j and j+1 and update the factorization in place (columns j, j+1 of Z,
+    rows j, j+1 of its inverse Zi)."""
     n = L.shape[0]
     eta = D[j] / delta
     lam = D[j + 1] * L[j + 1, j] / delta
@@ -115,12 +120,17 @@ def _perm(L, D, j, delta, Z):
         t = Z[k, j]
         Z[k, j] = Z[k, j + 1]
         Z[k, j + 1] = t
+        t = Zi[j, k]
+        Zi[j, k] = Zi[j + 1, k]
+        Zi[j + 1, k] = t
 
 
 @njit(cache=True)
-def reduction(L, D, Z):
+def reduction(L, D, Z, Zi):
     """Decorrelate L, D in place (LAMBDA reduction as in RTKLIB); Z (float, unimodular, e.g.
-    the pivoting permutation) is updated in place so that Z^T Q Z = L^T diag(D) L holds.
+    the pivoting permutation) is updated in place so that Z^T Q Z = L^T diag(D) L holds, and
+    Zi (its inverse on entry) so that it stays Z^-1: the integer transformations are exact in
+    floating point, so the inverse comes out exact, without inverting Z afterwards.
 
     A permutation is done only if it lowers D[j+1] by more than a relative 1e-12: RTKLIB uses
     an absolute 1e-6, which for well-determined ambiguities (D ~ 1e-5 cycle^2 after a few
@@ -133,10 +143,10 @@ def reduction(L, D, Z):
     while j >= 0:
         if j <= k:
             for i in range(j + 1, n):
-                _gauss(L, Z, i, j)
+                _gauss(L, Z, Zi, i, j)
         delta = D[j] + L[j + 1, j] * L[j + 1, j] * D[j + 1]
         if delta < D[j + 1] * (1.0 - 1e-12):
-            _perm(L, D, j, delta, Z)
+            _perm(L, D, j, delta, Z, Zi)
             k = j
             j = n - 2
         else:

@@ -28,12 +28,14 @@ class Decorrelation:
     """LtDL factorization of the decorrelated covariance Qz = Z^T Q Z = L^T diag(D) L.
 
     Z: (n, n) integer unimodular matrix, z = Z^T a. L: (n, n) unit lower triangular. D: (n,)
-    conditional variances (cycles^2); D[i] is conditioned on i+1..n-1.
+    conditional variances (cycles^2); D[i] is conditioned on i+1..n-1. Zinv: (n, n) integer
+    Z^-1 (from :func:`decorrelate`; None for a sub-problem that has no square Z).
     """
 
     Z: np.ndarray
     L: np.ndarray
     D: np.ndarray
+    Zinv: np.ndarray | None = None
 
 
 @dataclass(frozen=True)
@@ -93,10 +95,12 @@ def decorrelate(Q: np.ndarray) -> Decorrelation:
             f"Q is not positive definite: conditional variance {D[i]:.3g} <= 0 for ambiguity "
             f"{int(perm[i])} in the LtDL factorization")
     Z = np.ascontiguousarray(np.eye(Qm.shape[0])[:, perm])
-    K.reduction(L, D, Z)
-    # Rounding in the Gauss steps keeps Z integral; guard against a float drift anyway.
-    Zi = np.rint(Z).astype(np.int64)
-    return Decorrelation(Zi, L, D)
+    Zinv = np.ascontiguousarray(Z.T)  # of a permutation
+    K.reduction(L, D, Z, Zinv)
+    # Integer steps on integers are exact in floating point below 2^53.
+    if max(np.abs(Z).max(), np.abs(Zinv).max()) >= 2.0 ** 52:
+        raise ArithmeticError("the decorrelating Z or its inverse left the exact integer range")
+    return Decorrelation(np.rint(Z).astype(np.int64), L, D, np.rint(Zinv).astype(np.int64))
 
 
 def search_decorrelated(dec: Decorrelation, z_float: np.ndarray, m: int = 2,
@@ -139,8 +143,5 @@ def lambda_search(a_float: np.ndarray, Q: np.ndarray, m: int = 2,
     zf = dec.Z.T.astype(float) @ (a - a0)
     zc, s, status = search_decorrelated(dec, zf, int(m), maxloop)
     # N = Z^{-T} z; Z^{-1} is integral because Z is unimodular.
-    Zinv_T = np.rint(np.linalg.inv(dec.Z.astype(float)).T).astype(np.int64)
-    if not np.array_equal(Zinv_T.T @ dec.Z, np.eye(a.size, dtype=np.int64)):
-        raise ArithmeticError("inverse of the unimodular Z lost integrality (entries too large)")
-    cands = zc @ Zinv_T.T + a0.astype(np.int64)
+    cands = zc @ dec.Zinv + a0.astype(np.int64)
     return LambdaResult(cands, s, dec.Z, dec.L, dec.D, status)

@@ -178,13 +178,6 @@ def resolve(a_float, Q, ratio: float = 3.0, adaptive: bool = False, min_fixed: i
                      np.zeros(0, np.int64), 0, r, thr, ps, reason, tried)
 
 
-def _unimodular_inverse_T(Z):
-    Zi = np.rint(np.linalg.inv(Z.astype(float)).T).astype(np.int64)
-    if not np.array_equal(Zi.T @ Z, np.eye(Z.shape[0], dtype=np.int64)):
-        raise ArithmeticError("inverse of the unimodular Z lost integrality")
-    return Zi
-
-
 def _attempts_decorrelated(a, Q, min_fixed):
     """Attempts dropping leading decorrelated ambiguities (largest conditional variance)."""
     n = a.size
@@ -194,7 +187,7 @@ def _attempts_decorrelated(a, Q, min_fixed):
     a0 = np.floor(a + 0.5).astype(np.int64)
     zf = dec.Z.T.astype(float) @ (a - a0)
     z0 = dec.Z.T @ a0
-    Zinv_T = _unimodular_inverse_T(dec.Z)
+    Zinv_T = dec.Zinv.T
     # Full set: reported in the original space, exact integers, no conditioning needed.
     yield _Attempt(np.eye(n, dtype=np.int64), dec, zf, lambda c: Zinv_T @ c + a0)
     for k in range(1, n - min_fixed + 1):
@@ -212,5 +205,5 @@ def _attempts_priority(a, Q, priority, min_fixed):
         dec = decorrelate(Q[np.ix_(keep, keep)])
         a0 = np.floor(a[keep] + 0.5).astype(np.int64)
         zf = dec.Z.T.astype(float) @ (a[keep] - a0)
-        Zinv_T = _unimodular_inverse_T(dec.Z)
+        Zinv_T = dec.Zinv.T
         yield _Attempt(eye[:, keep], dec, zf, lambda c, Zi=Zinv_T, a0=a0: Zi @ c + a0)

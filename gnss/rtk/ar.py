@@ -41,23 +41,45 @@ def dd_ambiguity_map(cols: np.ndarray, group: np.ndarray, el: np.ndarray, nx: in
     """T (m, nx) mapping the state to DD ambiguities of eligible SD ambiguities at state
     columns ``cols`` with group ids ``group`` and elevations ``el``; also the elevation of
     each DD's non-reference satellite (for partial-fixing priority)."""
-    ii, rr = [], []
-    for g in np.unique(group):
-        idx = np.flatnonzero(group == g)
-        if len(idx) < 2:
-            continue
-        r = idx[np.argmax(el[idx])]
-        idx = idx[idx != r]
-        ii.append(idx)
-        rr.append(np.full(len(idx), r))
-    if not ii:
+    n = len(group)
+    if n == 0:
         return np.zeros((0, nx)), np.zeros(0)
-    ii, rr = np.concatenate(ii), np.concatenate(rr)
+    group = np.asarray(group)
+    pos = np.arange(n)
+    # Reference of each group: its highest elevation, the first of equal ones (argmax).
+    by_el = np.lexsort((pos, -np.asarray(el, float), group))
+    head = np.ones(n, bool)
+    head[1:] = group[by_el[1:]] != group[by_el[:-1]]
+    ref_of = np.full(int(group.max()) + 1, -1)
+    ref_of[group[by_el[head]]] = by_el[head]
+    # DD rows: groups ascending, satellites in row order, references and lone rows left out.
+    counts = np.bincount(group)
+    keep = (counts[group] >= 2) & (ref_of[group] != pos)
+    ii = pos[np.lexsort((pos, group))]
+    ii = ii[keep[ii]]
+    if len(ii) == 0:
+        return np.zeros((0, nx)), np.zeros(0)
+    rr = ref_of[group[ii]]
     T = np.zeros((len(ii), nx))
     k = np.arange(len(ii))
     T[k, cols[ii]] = 1.0
     T[k, cols[rr]] = -1.0
     return T, el[ii]
+
+
+def _plus_minus(A: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
+    """(column of the +1, column of the -1) of each row when every row of ``A`` is one +1,
+    one -1 and zeros (a DD of two SD ambiguities), else None. Products with such rows are
+    then differences of two entries, bit for bit what the matrix products give (each sum has
+    two non-zero terms, both exact), at a fraction of their cost."""
+    if A.size == 0:
+        return None
+    ip, im = A.argmax(axis=1), A.argmin(axis=1)
+    rows = np.arange(A.shape[0])
+    if not (np.all(A[rows, ip] == 1.0) and np.all(A[rows, im] == -1.0)
+            and np.count_nonzero(A) == 2 * A.shape[0]):
+        return None
+    return ip, im
 
 
 def resolve_state(x: np.ndarray, P: np.ndarray, T: np.ndarray, priority: np.ndarray,
@@ -72,8 +94,15 @@ def resolve_state(x: np.ndarray, P: np.ndarray, T: np.ndarray, priority: np.ndar
         empty.reason = f"{m} DD ambiguities eligible, fewer than {min_fixed}"
         return empty
     off = np.zeros(m) if offset is None else np.asarray(offset, float)
-    b = T @ x - off
-    Qb = T @ P @ T.T
+    pm = _plus_minus(T)
+    if pm is not None:
+        ip, im = pm
+        TP = P[ip] - P[im]
+        b = (x[ip] - x[im]) - off
+        Qb = TP[:, ip] - TP[:, im]
+    else:
+        b = T @ x - off
+        Qb = T @ P @ T.T
     Qb = 0.5 * (Qb + Qb.T)
     try:
         fr = resolve(b, Qb, ratio=ratio, adaptive=adaptive,
@@ -89,10 +118,18 @@ def resolve_state(x: np.ndarray, P: np.ndarray, T: np.ndarray, priority: np.ndar
         return empty
     C = fr.Z_fixed.T.astype(float) @ T
     z = fr.z_fixed.astype(float) + fr.Z_fixed.T.astype(float) @ off
-    PC = P @ C.T
-    S = C @ PC
+    pm = _plus_minus(C)
+    if pm is not None:
+        ip, im = pm
+        PC = P[:, ip] - P[:, im]
+        S = PC[ip] - PC[im]
+        Cx = x[ip] - x[im]
+    else:
+        PC = P @ C.T
+        S = C @ PC
+        Cx = C @ x
     K = np.linalg.solve(S, PC.T).T
-    xa = x + K @ (z - C @ x)
+    xa = x + K @ (z - Cx)
     Pa = P - K @ PC.T
     return ArOutcome(True, xa, 0.5 * (Pa + Pa.T), C, z, m, fr.n_fixed, float(fr.ratio),
                      float(fr.success_rate), "", bool(getattr(fr, "ratio_is_lower_bound", False)))

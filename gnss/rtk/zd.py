@@ -300,10 +300,11 @@ def _states(epoch, sats, ephs, pr, ref, orbit=None):
         pos[new] = st.pos - st.vel * c[:, None]
         clk[new] = st.clk - st.drift * c
         vel[new], drift[new] = st.vel, st.drift
-    states = {}
     t_tx_all = t_rx - pr / CLIGHT - np.where(np.isfinite(clk), clk, 0.0)
-    for i in new:
-        states[sats[i]] = (ephs[i], pos[i], vel[i], clk[i], drift[i], t_tx_all[i])
+    # Plain lists: indexing the arrays per satellite was a fifth of this function.
+    P, V, C, Dr, T = (a[new].tolist() for a in (pos, vel, clk, drift, t_tx_all))
+    states = {sats[i]: (ephs[i], p, v, c, d, t)
+              for i, p, v, c, d, t in zip(new.tolist(), P, V, C, Dr, T)}
     return pos, clk, states
 
 

@@ -1,0 +1,107 @@
+"""The RTK solver's shortcuts give bit for bit what the plain matrix forms give: the DD
+ambiguity map against the per-group loop it replaced, products with +1/-1 DD rows against
+the matrix products, and the conditioned state of resolve_state against the dense formulas."""
+
+import numpy as np
+import pytest
+
+from gnss.rtk.ar import _plus_minus, dd_ambiguity_map, resolve_state
+
+
+def _map_loop(cols, group, el, nx):
+    """The per-group loop dd_ambiguity_map replaced."""
+    ii, rr = [], []
+    for g in np.unique(group):
+        idx = np.flatnonzero(group == g)
+        if len(idx) < 2:
+            continue
+        r = idx[np.argmax(el[idx])]
+        idx = idx[idx != r]
+        ii.append(idx)
+        rr.append(np.full(len(idx), r))
+    if not ii:
+        return np.zeros((0, nx)), np.zeros(0)
+    ii, rr = np.concatenate(ii), np.concatenate(rr)
+    T = np.zeros((len(ii), nx))
+    k = np.arange(len(ii))
+    T[k, cols[ii]] = 1.0
+    T[k, cols[rr]] = -1.0
+    return T, el[ii]
+
+
+def _problem(rng, n_sd, nx):
+    cols = rng.permutation(np.arange(6, nx))[:n_sd]
+    group = rng.integers(0, 5, n_sd) * 3  # sparse ids, some groups single
+    el = np.round(rng.uniform(0.2, 1.5, n_sd), 1)  # ties in elevation
+    return cols, group, el
+
+
+@pytest.mark.parametrize("seed", range(40))
+def test_dd_map_matches_the_loop(seed):
+    rng = np.random.default_rng(seed)
+    nx = 60
+    cols, group, el = _problem(rng, int(rng.integers(0, 30)), nx)
+    T, e = dd_ambiguity_map(cols, group, el, nx)
+    T0, e0 = _map_loop(cols, group, el, nx)
+    np.testing.assert_array_equal(T, T0)
+    np.testing.assert_array_equal(e, e0)
+
+
+@pytest.mark.parametrize("seed", range(20))
+def test_plus_minus_products_are_the_matrix_products_bit_for_bit(seed):
+    rng = np.random.default_rng(seed)
+    nx = 70
+    cols, group, el = _problem(rng, 40, nx)
+    T, _ = dd_ambiguity_map(cols, group, el, nx)
+    A = rng.normal(size=(nx, nx)) * 10.0 ** rng.uniform(-6, 6, (nx, 1))
+    P = A @ A.T
+    x = rng.normal(size=nx) * 1e6
+    ip, im = _plus_minus(T)
+    assert np.array_equal(x[ip] - x[im], T @ x)
+    TP = P[ip] - P[im]
+    assert np.array_equal(TP, T @ P)
+    assert np.array_equal(TP[:, ip] - TP[:, im], T @ P @ T.T)
+    assert np.array_equal(P[:, ip] - P[:, im], P @ T.T)
+
+
+def test_plus_minus_refuses_other_rows():
+    assert _plus_minus(np.array([[1.0, -1.0, 0.0], [1.0, 1.0, -1.0]])) is None
+    assert _plus_minus(np.array([[2.0, -1.0, 0.0]])) is None
+    assert _plus_minus(np.array([[1.0, -1.0, 0.5]])) is None
+    assert _plus_minus(np.zeros((0, 3))) is None
+    ip, im = _plus_minus(np.array([[0.0, -1.0, 1.0]]))
+    assert ip.tolist() == [2] and im.tolist() == [1]
+
+
+def _resolve_dense(x, P, T, fr_Z, fr_z, off):
+    C = fr_Z.T.astype(float) @ T
+    z = fr_z.astype(float) + fr_Z.T.astype(float) @ off
+    PC = P @ C.T
+    S = C @ PC
+    K = np.linalg.solve(S, PC.T).T
+    xa = x + K @ (z - C @ x)
+    Pa = P - K @ PC.T
+    return xa, 0.5 * (Pa + Pa.T)
+
+
+@pytest.mark.parametrize("partial", [True, False])
+def test_resolve_state_matches_the_dense_formulas(partial):
+    rng = np.random.default_rng(5)
+    nx, n_sd = 40, 24
+    cols = np.arange(6, 6 + n_sd)
+    group = np.repeat([0, 1, 2], 8)
+    el = rng.uniform(0.3, 1.5, n_sd)
+    T, e = dd_ambiguity_map(cols, group, el, nx)
+    A = rng.normal(size=(nx, nx)) * 0.02
+    P = A @ A.T + np.eye(nx) * 1e-4
+    N = rng.integers(-50, 50, nx).astype(float)
+    x = N + rng.normal(size=nx) * 0.01
+    out = resolve_state(x, P, T, np.degrees(e), 3.0, False, 4, 0.0, partial)
+    assert out.fixed
+    Zf = np.rint(np.linalg.lstsq(T.T, out.C.T, rcond=None)[0]).astype(np.int64)  # C = Zf^T T
+    np.testing.assert_array_equal(Zf.T.astype(float) @ T, out.C)
+    zf = np.rint(out.z).astype(np.int64)
+    xa, Pa = _resolve_dense(x, P, T, Zf, zf, np.zeros(T.shape[0]))
+    if partial:  # priority order: Z_fixed selects DDs, the +1/-1 path is taken
+        assert _plus_minus(out.C) is not None
+    assert np.array_equal(out.x, xa) and np.array_equal(out.P, Pa)
