@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from functools import lru_cache
 from typing import Iterable, Iterator
 
 from gnss.time import GPSTime
@@ -51,6 +52,7 @@ def carrier_frequency(sat: str, code: str, glo_fcn: int | None = None) -> float:
     return _FREQ.get(sys, {}).get(band, NAN)
 
 
+@lru_cache(maxsize=1024, typed=True)  # called per signal by the decoders; a few hundred names
 def sat_name(system: str, prn: int) -> str:
     return f"{system}{prn:02d}"
 

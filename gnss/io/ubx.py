@@ -14,6 +14,7 @@ import datetime as _dt
 import math
 import struct
 from collections import Counter
+from functools import lru_cache
 
 import numpy as np
 from pyubx2 import UBXReader
@@ -54,6 +55,7 @@ _CPSTD_SLIP = 15
 _BDS_GEO = set(range(1, 6)) | set(range(59, 64))
 
 
+@lru_cache(maxsize=2048, typed=True)  # per RAWX measurement; a few hundred (gnssId, svId)
 def ubx_sat(gnss_id: int, sv_id: int) -> str | None:
     """u-blox (gnssId, svId) -> RINEX satellite name, or None if not representable."""
     sys = GNSS_ID.get(gnss_id)
