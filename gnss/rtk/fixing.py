@@ -112,11 +112,13 @@ class Fixer:
         # A satellite whose phase does not fit the fixed solution (multipath, an undetected
         # slip) spoils the whole fix: retry without it, as partial AR would have.
         excl: set[str] = set()
+        clean = False  # out.x known to pass the residual check (validation need not redo it)
         for _ in range(RESIDUAL_RETRIES):
             if out is None or not out.fixed:
                 break
             outliers = residual_outliers(sd, dd, out.x)
             if not outliers:
+                clean = True
                 break
             excl.add(outliers[0])
             retry, why2 = self._resolve(st, sd, used, excl)
@@ -129,7 +131,7 @@ class Fixer:
         if not out.fixed:
             self._float()
             return FixOutcome(False, st.x, st.P, out.ratio, reason=why)
-        bad = self._validate(st, sd, out, dd, t)
+        bad = self._validate(st, sd, out, dd, t, clean)
         if bad:
             self.stats["fix_rejected_validation"] += 1
             self._float()
@@ -194,10 +196,12 @@ class Fixer:
             return out, f"slips: {fresh} of {n_used} ambiguities just reset; {out.reason}"
         return out, f"{cat}: {out.reason}"
 
-    def _validate(self, st, sd: SingleDiff, out: ArOutcome, dd: dict, t: float) -> str:
-        """'' when the fix passes every check, else the float reason."""
+    def _validate(self, st, sd: SingleDiff, out: ArOutcome, dd: dict, t: float,
+                  clean: bool = False) -> str:
+        """'' when the fix passes every check, else the float reason. ``clean``: the phase
+        residuals of ``out.x`` were checked already and passed."""
         opt = self.opt
-        outliers = residual_outliers(sd, dd, out.x)
+        outliers = [] if clean else residual_outliers(sd, dd, out.x)
         if outliers:
             return (f"validation: fixed phase residuals beyond 4 sigma "
                     f"({', '.join(outliers[:4])})")
