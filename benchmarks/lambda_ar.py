@@ -145,8 +145,8 @@ def interpreted_lambda(a_float, Q, m=2):
     K._gauss, K._perm = K._gauss.py_func, K._perm.py_func  # reduction.py_func looks them up
     try:
         L, D, perm, _ = K.ltdl.py_func(Qs, True)
-        Z = np.eye(a.size)[:, perm]
-        K.reduction.py_func(L, D, Z, np.ascontiguousarray(Z.T))
+        Z = np.ascontiguousarray(np.eye(a.size)[:, perm])
+        K.reduction.py_func(L, D, Z, Z.T.copy())  # Z^-1 of a permutation, not a view of Z
     finally:
         K._gauss, K._perm = jit_helpers
     a0 = np.floor(a + 0.5)

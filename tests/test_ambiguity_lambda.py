@@ -83,6 +83,29 @@ def test_tracked_inverse_is_the_exact_inverse_of_z():
                 dec.Zinv, np.rint(np.linalg.inv(dec.Z.astype(float))).astype(np.int64))
 
 
+def test_interpreted_reduction_tracks_the_same_z_and_inverse():
+    """The reduction kernel run by the interpreter (what benchmarks/lambda_ar.py times as the
+    pure-numpy path) gives the compiled kernel's Z and Z^-1; Z^-1 starts as a copy of the
+    permutation's transpose, never a view of Z (the two are updated apart)."""
+    import gnss.ambiguity._kernels as K
+
+    rng = np.random.default_rng(12)
+    for n in (3, 9, 20):
+        _, Q = random_problem(rng, n, corr=0.999)
+        dec = decorrelate(Q)
+        helpers = K._gauss, K._perm
+        K._gauss, K._perm = K._gauss.py_func, K._perm.py_func
+        try:
+            L, D, perm, _ = K.ltdl.py_func(np.ascontiguousarray(Q), True)
+            Z = np.ascontiguousarray(np.eye(n)[:, perm])
+            Zi = Z.T.copy()
+            K.reduction.py_func(L, D, Z, Zi)
+        finally:
+            K._gauss, K._perm = helpers
+        np.testing.assert_array_equal(Z, dec.Z)
+        np.testing.assert_array_equal(Zi, dec.Zinv)
+
+
 def test_decorrelation_reduces_correlation_and_condition():
     rng = np.random.default_rng(4)
     _, Q = random_problem(rng, 10, corr=0.999)

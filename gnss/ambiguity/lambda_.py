@@ -95,7 +95,7 @@ def decorrelate(Q: np.ndarray) -> Decorrelation:
             f"Q is not positive definite: conditional variance {D[i]:.3g} <= 0 for ambiguity "
             f"{int(perm[i])} in the LtDL factorization")
     Z = np.ascontiguousarray(np.eye(Qm.shape[0])[:, perm])
-    Zinv = np.ascontiguousarray(Z.T)  # of a permutation
+    Zinv = Z.T.copy()  # of a permutation; a copy: the reduction updates Z and Zinv apart
     K.reduction(L, D, Z, Zinv)
     # Integer steps on integers are exact in floating point below 2^53.
     if max(np.abs(Z).max(), np.abs(Zinv).max()) >= 2.0 ** 52:
