@@ -105,3 +105,28 @@ def test_resolve_state_matches_the_dense_formulas(partial):
     if partial:  # priority order: Z_fixed selects DDs, the +1/-1 path is taken
         assert _plus_minus(out.C) is not None
     assert np.array_equal(out.x, xa) and np.array_equal(out.P, Pa)
+
+
+def test_each_nav_file_is_read_once_for_both_receivers(monkeypatch):
+    """`coopland post ROVER BASE --nav N` reads N once (the rover's and the base's inputs share
+    the read), and both receivers' ephemeris stores hold what reading it per receiver gave."""
+    from conftest import shared_file
+    import gnss.io.reader as reader
+    from tools.cli.post import load_inputs
+
+    rover, base, nav = (shared_file("cssrlib/" + n)
+                        for n in ("SEPT078M1.21O", "3034078M1.21O", "SEPT078M.21P"))
+    plain = [load_inputs(str(f), [str(nav)], None, False)[0] for f in (rover, base)]
+    calls = []
+    read = reader.read_log
+    monkeypatch.setattr(reader, "read_log",
+                        lambda p, **kw: calls.append(str(p)) or read(p, **kw))
+    cache: dict = {}
+    shared = [load_inputs(str(f), [str(nav)], None, False, cache)[0] for f in (rover, base)]
+    assert calls.count(str(nav)) == 1 and len(calls) == 3
+
+    def content(store):
+        return sorted((s, k, repr(e)) for s, per in store.ephs.items() for k, e in per.items())
+
+    for a, b in zip(plain, shared):
+        assert len(a.nav) > 0 and content(a.nav) == content(b.nav)

@@ -90,8 +90,11 @@ def nav_sources(log: str, navs: list[str]) -> list[str]:
     return list(navs) if navs or not _is_rinex(p) else [str(c) for c in _sibling_navs(p)]
 
 
-def load_inputs(log: str, navs: list[str], time_hint, progress: bool):
-    """Read the observation log and all ephemeris sources; returns (LogData, nav sources)."""
+def load_inputs(log: str, navs: list[str], time_hint, progress: bool,
+                nav_cache: dict | None = None):
+    """Read the observation log and all ephemeris sources; returns (LogData, nav sources).
+    ``nav_cache``: ephemeris files read so far (by path and time hint), shared by the rover's
+    and the base's call so that each --nav file is read once, not once per receiver."""
     from gnss.io.reader import read_log
 
     p = Path(log)
@@ -106,7 +109,13 @@ def load_inputs(log: str, navs: list[str], time_hint, progress: bool):
         bar.close()
     sources = nav_sources(log, navs)
     for nav in sources:
-        extra = read_log(nav, time_hint=time_hint or data.time_hint)
+        hint = time_hint or data.time_hint
+        key = (str(nav), None if hint is None else hint.seconds)
+        extra = None if nav_cache is None else nav_cache.get(key)
+        if extra is None:
+            extra = read_log(nav, time_hint=hint)
+            if nav_cache is not None:
+                nav_cache[key] = extra
         data.nav.merge(extra.nav)
     return data, sources
 
@@ -145,8 +154,9 @@ def _run_rtk(args, cfg, out: Outputs) -> int:
     hint = parse_time_hint(args.time_hint) if args.time_hint else None
     progress = not args.no_progress and sys.stderr.isatty()
     args.no_progress = not progress
-    rover, navs = load_inputs(args.log, args.nav, hint, progress)
-    base, base_navs = load_inputs(args.base, args.nav, hint or rover.time_hint, progress)
+    read: dict = {}
+    rover, navs = load_inputs(args.log, args.nav, hint, progress, read)
+    base, base_navs = load_inputs(args.base, args.nav, hint or rover.time_hint, progress, read)
     for name, d in ((args.log, rover), (args.base, base)):
         if not d.epochs:
             raise ValueError(f"{name}: no observation epochs found")
@@ -209,10 +219,11 @@ def _run_spp(args, cfg, out: Outputs) -> int:
     hint = parse_time_hint(args.time_hint) if args.time_hint else None
     # A bar only on a terminal: redirected stderr (CI logs) would get every refresh line.
     progress = not args.no_progress and sys.stderr.isatty()
-    data, navs = load_inputs(args.log, args.nav, hint, progress)
+    read: dict = {}
+    data, navs = load_inputs(args.log, args.nav, hint, progress, read)
     logs = [(args.log, data)]
     if args.mode == "baseline":
-        base, _ = load_inputs(args.base, args.nav, hint or data.time_hint, progress)
+        base, _ = load_inputs(args.base, args.nav, hint or data.time_hint, progress, read)
         # Broadcast ephemerides are the same for every receiver: both solve with the union.
         data.nav.merge(base.nav)
         base.nav.merge(data.nav)
