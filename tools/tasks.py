@@ -90,7 +90,13 @@ def _run_processes(tasks: list[Task], jobs: int, capture: bool) -> Iterator[Done
     import multiprocessing as mp
     from concurrent.futures import ProcessPoolExecutor, as_completed
 
+    import gc
+
     method = "fork" if "fork" in mp.get_all_start_methods() else "spawn"
+    # Forked workers inherit the parent's objects (e.g. an earlier Monte Carlo's traces); frozen,
+    # the workers' garbage collector does not traverse them: a full collection over them landed
+    # in a timed controller step (90-100 ms measured in the second Monte Carlo of a run).
+    gc.freeze()
     ex = ProcessPoolExecutor(max_workers=min(jobs, len(tasks)), mp_context=mp.get_context(method))
     try:
         futures = {ex.submit(_call, t): t for t in tasks}
@@ -105,6 +111,7 @@ def _run_processes(tasks: list[Task], jobs: int, capture: bool) -> Iterator[Done
                 raise exc
     finally:
         ex.shutdown(wait=True, cancel_futures=True)
+        gc.unfreeze()
 
 
 def _run_dask(tasks: list[Task], client) -> Iterator[Done]:

@@ -14,11 +14,8 @@ from pathlib import Path
 
 from tools.batch.cli import add_batch_args
 from tools.cli.outfiles import Outputs
-from tools.cli.post_options import check_post_args, config_notes
+from tools.cli.post_options import check_post_args, config_notes, parse_systems, spp_options
 from tools.cli.post_rtk import RTK_MODES, add_rtk_args, run_rtk, write_extra_outputs
-
-SYSTEM_LETTERS = "GRECJ"
-
 
 def register(sub) -> None:
     p = sub.add_parser("post", help="post-process a log into positions (.pos)",
@@ -61,15 +58,6 @@ def register(sub) -> None:
     p.set_defaults(func=run)
 
 
-def _systems(text: str) -> str:
-    letters = [s.strip().upper() for s in text.split(",") if s.strip()]
-    bad = [s for s in letters if len(s) != 1 or s not in SYSTEM_LETTERS]
-    if bad or not letters:
-        raise ValueError(f"--systems {text!r}: expected comma-separated letters from "
-                         f"{','.join(SYSTEM_LETTERS)}")
-    return "".join(letters)
-
-
 def _sibling_navs(path: Path) -> list[Path]:
     """RINEX 2 navigation files next to an observation file (``x.05o`` -> ``x.05n``/``x.05g``)."""
     if len(path.suffix) == 4 and path.suffix[-1] in "oO":
@@ -93,8 +81,11 @@ def nav_sources(log: str, navs: list[str]) -> list[str]:
     return list(navs) if navs or not _is_rinex(p) else [str(c) for c in _sibling_navs(p)]
 
 
-def load_inputs(log: str, navs: list[str], time_hint, progress: bool):
-    """Read the observation log and all ephemeris sources; returns (LogData, nav sources)."""
+def load_inputs(log: str, navs: list[str], time_hint, progress: bool,
+                nav_cache: dict | None = None):
+    """Read the observation log and all ephemeris sources; returns (LogData, nav sources).
+    ``nav_cache``: ephemeris files read so far (by path and time hint), shared by the rover's
+    and the base's call so that each --nav file is read once, not once per receiver."""
     from gnss.io.reader import read_log
 
     p = Path(log)
@@ -109,7 +100,13 @@ def load_inputs(log: str, navs: list[str], time_hint, progress: bool):
         bar.close()
     sources = nav_sources(log, navs)
     for nav in sources:
-        extra = read_log(nav, time_hint=time_hint or data.time_hint)
+        hint = time_hint or data.time_hint
+        key = (str(nav), None if hint is None else hint.seconds)
+        extra = None if nav_cache is None else nav_cache.get(key)
+        if extra is None:
+            extra = read_log(nav, time_hint=hint)
+            if nav_cache is not None:
+                nav_cache[key] = extra
         data.nav.merge(extra.nav)
     return data, sources
 
@@ -148,8 +145,9 @@ def _run_rtk(args, cfg, out: Outputs) -> int:
     hint = parse_time_hint(args.time_hint) if args.time_hint else None
     progress = not args.no_progress and sys.stderr.isatty()
     args.no_progress = not progress
-    rover, navs = load_inputs(args.log, args.nav, hint, progress)
-    base, base_navs = load_inputs(args.base, args.nav, hint or rover.time_hint, progress)
+    read: dict = {}
+    rover, navs = load_inputs(args.log, args.nav, hint, progress, read)
+    base, base_navs = load_inputs(args.base, args.nav, hint or rover.time_hint, progress, read)
     for name, d in ((args.log, rover), (args.base, base)):
         if not d.epochs:
             raise ValueError(f"{name}: no observation epochs found")
@@ -157,29 +155,11 @@ def _run_rtk(args, cfg, out: Outputs) -> int:
     return 0 if any(s.ok for s in sols) else 1
 
 
-def _spp_options(args, cfg):
-    """SppOptions: the options file's (or the defaults), then the command line."""
-    from dataclasses import replace
-
-    from gnss.spp.solver import SppOptions
-
-    kw = {}
-    if args.systems:
-        kw["systems"] = _systems(args.systems)
-    if args.elev_mask is not None:
-        kw["elev_mask_deg"] = args.elev_mask
-    if args.iono is not None:
-        kw["iono"] = args.iono
-    if args.no_smoothing:
-        kw["smoothing"] = False
-    return replace(cfg.spp if cfg is not None else SppOptions(), **kw)
-
-
 def resolve_args(args) -> None:
     """The base log and the mode (``args.base``, ``args.mode``) from the command line, and every
     check of its options that needs no input file (also run on each job of a --batch manifest)."""
     if args.systems:
-        _systems(args.systems)
+        parse_systems(args.systems)
     if args.base_log and args.base and args.base_log != args.base:
         raise ValueError(f"two base logs given: {args.base_log} and --base {args.base}")
     args.base = args.base or args.base_log
@@ -218,15 +198,16 @@ def _run_spp(args, cfg, out: Outputs) -> int:
     from gnss.solution.output import PosWriter
     from gnss.time import parse_time_hint
 
-    opts = _spp_options(args, cfg)
+    opts = spp_options(args, cfg)
     pos_format = args.pos_format or ("enu" if args.mode == "baseline" else "llh")
     hint = parse_time_hint(args.time_hint) if args.time_hint else None
     # A bar only on a terminal: redirected stderr (CI logs) would get every refresh line.
     progress = not args.no_progress and sys.stderr.isatty()
-    data, navs = load_inputs(args.log, args.nav, hint, progress)
+    read: dict = {}
+    data, navs = load_inputs(args.log, args.nav, hint, progress, read)
     logs = [(args.log, data)]
     if args.mode == "baseline":
-        base, _ = load_inputs(args.base, args.nav, hint or data.time_hint, progress)
+        base, _ = load_inputs(args.base, args.nav, hint or data.time_hint, progress, read)
         # Broadcast ephemerides are the same for every receiver: both solve with the union.
         data.nav.merge(base.nav)
         base.nav.merge(data.nav)
