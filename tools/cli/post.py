@@ -12,6 +12,7 @@ import sys
 from collections import Counter
 from pathlib import Path
 
+from tools.batch.cli import add_batch_args
 from tools.cli.outfiles import Outputs
 from tools.cli.post_options import check_post_args, config_notes, parse_systems, spp_options
 from tools.cli.post_rtk import RTK_MODES, add_rtk_args, run_rtk, write_extra_outputs
@@ -20,7 +21,7 @@ def register(sub) -> None:
     p = sub.add_parser("post", help="post-process a log into positions (.pos)",
                        description="Post-process a UBX / RTCM3 / RINEX log into an RTKLIB-"
                                    "compatible .pos file (GPST; RTKLIB column layout).")
-    p.add_argument("log", help="(rover) observation log: UBX, RTCM3 or RINEX observation file")
+    p.add_argument("log", nargs="?", help="(rover) observation log: UBX, RTCM3 or RINEX observation file")
     p.add_argument("base_log", nargs="?", metavar="BASE",
                    help="base receiver log for the relative modes (UBX, RTCM3 or RINEX)")
     p.add_argument("--mode", choices=["single", "baseline", *RTK_MODES], default=None,
@@ -50,8 +51,10 @@ def register(sub) -> None:
     p.add_argument("--nmea", metavar="FILE", help="also write NMEA GGA+RMC sentences (any mode)")
     p.add_argument("--csv", metavar="FILE", help="also write a CSV table of all epochs (any mode)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar (default: shown when stderr is a terminal)")
-    p.add_argument("-o", "--output", required=True, metavar="OUT.pos", help="output .pos file")
+    p.add_argument("-o", "--output", required=True, metavar="OUT.pos",
+                   help="output .pos file (with --batch: the output folder)")
     add_rtk_args(p, mode=False)
+    add_batch_args(p)
     p.set_defaults(func=run)
 
 
@@ -152,9 +155,9 @@ def _run_rtk(args, cfg, out: Outputs) -> int:
     return 0 if any(s.ok for s in sols) else 1
 
 
-def run(args) -> int:
-    from gnss.config import load_config
-
+def resolve_args(args) -> None:
+    """The base log and the mode (``args.base``, ``args.mode``) from the command line, and every
+    check of its options that needs no input file (also run on each job of a --batch manifest)."""
     if args.systems:
         parse_systems(args.systems)
     if args.base_log and args.base and args.base_log != args.base:
@@ -168,6 +171,17 @@ def run(args) -> int:
     check_post_args(args)
     if args.mode not in RTK_MODES and args.pos_format == "enu" and args.mode != "baseline":
         raise ValueError("--pos-format enu is an ENU baseline: use it with --mode baseline or an RTK mode")
+
+
+def run(args) -> int:
+    from gnss.config import load_config
+
+    if getattr(args, "batch", None) or getattr(args, "cluster", None) or getattr(args, "jobs", None):
+        from tools.batch.cli import run_batch
+        return run_batch(args)
+    if not args.log:
+        raise ValueError("give the (rover) LOG to post-process, or --batch MANIFEST")
+    resolve_args(args)
     cfg = load_config(args.config) if args.config else None
     for note in config_notes(cfg, args.mode):
         print(f"note: {note}", file=sys.stderr)
