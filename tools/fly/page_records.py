@@ -89,12 +89,18 @@ def truth_touchdown(frame: LocalFrame | None, steps: list[dict], k: int) -> dict
     """SITL's truth at touchdown step k (``coopland fly --truth`` logs SIM_STATE beside each
     sample): {'err_m': drone to platform centre, horizontal; 'vz_mps': fastest sink relative to
     the platform over SINK_WINDOW_S before it}; the platform as it reports itself (SITL's ship:
-    its own truth). None without truth in the log."""
+    its own truth). Both are carried by their velocities to the sample's time: SIM_STATE and the
+    ship's position arrive at different instants, and on a 2 m/s deck 0.15 s apart is 0.3 m.
+    None without truth in the log."""
     def rel(r):
-        tr, pp = r.get("truth"), (r.get("inputs") or {}).get("platform_pos")
-        if not tr or not pp or len(tr) < 7 or len(pp) < 6 or None in tr[1:7] or None in pp[:6]:
+        inp = r.get("inputs") or {}
+        tr, pp = r.get("truth"), inp.get("platform_pos")
+        if not tr or not pp or len(tr) < 7 or len(pp) < 6 or None in tr[:7] or None in pp[:6]:
             return None
         d = frame.enu_many([tr[1:4], pp[:3]])
+        ages = (float(r["t"]) - float(tr[0]), float(inp.get("platform_age") or 0.0))
+        for i, (v, age) in enumerate(((tr[4:7], ages[0]), (pp[3:6], ages[1]))):
+            d[i] += age * np.array([v[1], v[0], -v[2]], float)  # NED velocity -> ENU
         return float(np.hypot(*(d[0] - d[1])[:2])), float(-tr[6] + pp[5])
     if frame is None or rel(steps[k]) is None:
         return None
