@@ -102,3 +102,28 @@ def test_an_unfinished_vertical_search_flies_its_plan():
     vc = ctrl.vcfg
     assert step.command[1] == pytest.approx(float(np.clip(r.u0[0], vc.u_min, vc.u_max)))
     assert r.U.shape[0] > 1 and r.U[1, 0] != pytest.approx(r.U[0, 0], abs=1e-9)
+
+
+def test_a_floor_out_of_reach_is_infeasible_not_a_replay():
+    """Below the plateau's floor after a dive (JSBSim, seed 3 k 5: h 4.10 m under the 4.15 m floor
+    of stage 1, gamma -2.75 deg), no horizon is feasible. The two-candidate search only shows
+    'unfinished'; it used to replay the old plan's next input (-6.6 deg, 0.34 m into the danger
+    zone). It must report INFEASIBLE, on which the supervisor climbs on the horizontal plan."""
+    from tools.sim.fixedwing.controllers import make_fw_controller
+
+    ctrl, _ = make_fw_controller("vhmpc", 0.4)  # the simulator's real-time budget: two candidates
+    x_h = np.array([-6.0, 0.0, 25.0, 0.0, 0.0, 0.0, 27.0, 0.0, 0.0])  # 6 m behind: the plateau
+    first = ctrl.step(x_h, 6.0, np.radians(-3.0))
+    assert first.ok and ctrl.vt._prev is not None  # a plan to replay
+    A, B = ctrl._v_model
+    plateau = ctrl.vcfg.zone.hs + ctrl._nu_h[1]
+    climb = ctrl.floor_out_of_reach
+    g = np.radians(-2.75)
+    assert climb(4.10, g, np.full(A.shape[0], plateau)) == 1
+    assert climb(plateau + 0.3, g, np.full(A.shape[0], plateau)) == 0
+    # the steepest climb reaches the floor from just above it: not out of reach
+    assert climb(plateau + 0.05, np.radians(-1.0), np.full(A.shape[0], plateau)) == 0
+    step = ctrl.step(x_h, 4.10, g)
+    assert step.status is Status.INFEASIBLE and step.command is None
+    assert step.horizontal.ok and "out of reach at stage 1" in step.vertical.message
+    assert not step.vertical.extra.get("replayed", False)

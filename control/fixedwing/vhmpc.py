@@ -28,6 +28,7 @@ from control.fixedwing.model import (fixedwing_vertical_ltv, fw_ugv_horizontal_c
                                      fw_ugv_horizontal_reduced)
 from control.mpc.horizontal import HorizontalMPC
 from control.mpc.linear_model import c2d_zoh
+from control.mpc.linear_mpc import rollout
 from control.mpc.target import steady_state_target
 from control.mpc.terminal import dlqr
 from control.mpc.tightening import tightening_margins
@@ -44,6 +45,9 @@ HANDOVER_POSITION_WEIGHT = 5.0
 # moved by less keeps its model and its factors. The model error this adds to h' = v gamma is
 # at most 0.025 m/s * 0.17 rad * 0.4 s = 2 mm per step, inside the w_max tightening (5 cm).
 V_GRID = 0.05
+# m: a floor counts as out of reach when the steepest climb misses it by more than this (the
+# IPM's hard rows are met to 1e-4 m; a plan on the floor must not read as out of reach)
+FLOOR_TOL = 1e-3
 
 
 # The vertical problem (h in m, up to 20; gamma in rad; a hard floor riding the zone's plateau
@@ -142,6 +146,8 @@ class FixedWingVHController:
         self.vt = VHMPC(A0, B0, Qv, Rv, lv.P, lv.K, cfg.vertical, G, np.array([False, True, True]), g_lb, g_ub,
                         u_lb, u_ub, np.array([[1.0, 0.0]]), np.array([-np.inf]),
                         np.array([cfg.deck_tol]), vc.slack_l1, vc.slack_l2, np.zeros(2), np.zeros(1))
+        self._v_model = (A0, B0)  # the vertical model now (stages 0..N_max-1)
+        self._v_climb = u_ub      # the highest flight-path command of each stage (the tightened limit)
         self.replays = 0  # samples whose vertical command came from the previous plan
         self._handed_over = False  # flying the hand-over LQR after the rendezvous
         self._v_lin = np.full(Nv, float(s.v_ref))  # linearization speeds of the vertical model's stages
@@ -187,9 +193,24 @@ class FixedWingVHController:
         j = int(diff[0]) if diff.size else mpc.cfg.N_max
         self._v_lin = v
         A, B = fixedwing_vertical_ltv(v, s.dt, s.fw)
+        self._v_model = (A, B)
         if j < mpc.cfg.N_max:
             mpc.set_model(A[j:], B[j:], from_stage=j)
         return j
+
+    def floor_out_of_reach(self, h: float, gamma: float, floor) -> int:
+        """First stage k >= 1 whose zone floor (floor[k - 1], m) even the steepest climb from
+        [h, gamma] cannot reach on the vertical model now, or 0 if every floor is reachable.
+
+        Every entry of the model (4.10) is non-negative (h' = v gamma, a first-order gamma), so the
+        height of any plan is at most that of the plan commanding the highest gamma at every
+        stage: a floor above that rollout at stage k makes every horizon N >= k infeasible. The
+        horizon search cannot tell this from a horizon too short for the deck within its budget
+        of candidates (both show as infeasible candidates, the search as unfinished)."""
+        A, B = self._v_model
+        X = rollout(A, B, None, np.array([h, gamma], float), self._v_climb)
+        miss = np.flatnonzero(X[1:, 0] < np.asarray(floor, float) - FLOOR_TOL)
+        return int(miss[0]) + 1 if miss.size else 0
 
     # ---------------------------------------------------------------- step
     def step(self, x_h, h: float, gamma: float, warm: bool = True) -> FixedWingStep:
@@ -249,9 +270,15 @@ class FixedWingVHController:
         self.refactored.append((j, adm.stages_factored - before if adm is not None else 0))
         if not rv.ok and rv.u0 is None:
             prev = self.vt._prev
-            if rv.status == "primal infeasible" or prev is None or prev[1].shape[0] == 0:
-                st = Status.INFEASIBLE if rv.status == "primal infeasible" else Status.MAX_ITER
-                vres = MPCResult(st, None, None, None, rv.seconds, message=f"vertical VH-MPC: {rv.status}",
+            # A floor that no climb reaches is infeasible at every horizon: never a replay of the
+            # old plan (measured on JSBSim: 0.1 m below the plateau's floor after a dive, the search
+            # ran out of candidates and the replay commanded -6.6 deg, 0.34 m into the zone),
+            # but Status.INFEASIBLE, on which the supervisor climbs on the horizontal plan.
+            k_bad = self.floor_out_of_reach(h, gamma, floor)
+            if rv.status == "primal infeasible" or k_bad or prev is None or prev[1].shape[0] == 0:
+                st = Status.INFEASIBLE if rv.status == "primal infeasible" or k_bad else Status.MAX_ITER
+                why = f"zone floor {floor[k_bad - 1]:.2f} m out of reach at stage {k_bad}" if k_bad else rv.status
+                vres = MPCResult(st, None, None, None, rv.seconds, message=f"vertical VH-MPC: {why}",
                                  extra={"N": np.nan, "trials": len(rv.trials)})
                 return FixedWingStep(st, None, hres, vres, time.perf_counter() - t0)
             # out of budget, not infeasible: the previous plan, one sample on (VHMPC kept it shifted)
