@@ -81,8 +81,14 @@ class FixedWingVHConfig:
     # is the terminal set; a token 1e-3 keeps the DARE stabilizable): its plan then corrects a
     # lateral offset only by the end of the horizon, while the descent may start only inside the
     # descent area, and from close starts (dx -13..-34 m) it landed 0.5-1 s after the fixed-horizon
-    # MPC (6 starts, --plant model). With the MPC's weight 5 it landed no later from all 6.
-    position_weight: float = 5.0
+    # MPC (6 starts, --plant model). With the MPC's weight 5 it landed no later from all 6, but its
+    # plans overshoot the car: from dx +25 m (JSBSim, seed 3 k 5) the plan crossed dx = 0 at
+    # -5.5 m/s relative, the car at 28 m/s and the UAV accelerating to its 30 m/s limit, and swung
+    # to dx -7 m, where the floor is the plateau; riding it at full acceleration the Rascal's
+    # flight path lagged the identified model and sank 0.34 m into the danger zone (go-around).
+    # Weight 1 closes the distance without that planned swing past the car (same start: first
+    # attempt, 0.35 m above the zone, 2.5 s sooner than the token weight).
+    position_weight: float = 1.0
 
 
 def fw_terminal_rows() -> np.ndarray:
