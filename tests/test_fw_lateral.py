@@ -125,3 +125,14 @@ def test_jsbsim_landing_first_attempt_without_violation(controller, k, monkeypat
     assert r.landed and r.attempts == 1 and r.aborts == 0, r.abort_reasons
     assert r.violation <= VIOLATION_TOL_M
     assert r.touchdown_vz >= w_td and r.touchdown_err <= err_max and not r.runway_violation
+
+
+def test_jsbsim_vhmpc_start_that_swung_past_the_car(monkeypatch):
+    # seed 1 k 95: the horizontal plan kept N_prev - 1 alone (on-plan shortcut) while the Rascal
+    # lagged it, overshot the car by 2.4 m, left the descent area at 4.4 m sinking at 2 m/s and
+    # went 0.29 m into the zone (go-around); the horizontal search now always tries a neighbour
+    jsbsim_root_or_skip()
+    monkeypatch.setenv("COOPLAND_JSBSIM_ROOT", JSB_ROOT)
+    r = run_fixedwing_landing(SC, "vhmpc", seed=run_seed(1, 95), plant="jsbsim", record=False)
+    assert r.landed and r.attempts == 1 and r.aborts == 0, r.abort_reasons
+    assert r.violation <= VIOLATION_TOL_M

@@ -65,9 +65,13 @@ class FixedWingVHConfig:
     vel_tol (m/s), chi_tol (rad): half-widths of the rendezvous set; deck_tol (m): the
     vertical terminal set h_N <= deck_tol."""
 
+    # The horizontal search always tries a neighbour of N_prev - 1 (no on-plan shortcut): on JSBSim
+    # the Rascal leaves the plan every sample (its speed and course lag the identified model), and
+    # an N_prev - 1 kept alone for being near the predicted value held a horizon that overshot the
+    # car by 2.4 m over the plateau (seed 1 k 95: 0.29 m into the danger zone, go-around; with the
+    # neighbour: 100 of 100 starts first attempt, 0 violations).
     horizontal: VHConfig = field(default_factory=lambda: VHConfig(
-        N_max=100, c=50.0, t_max=0.05, max_trials=REALTIME_TRIALS, max_trials_first=REALTIME_TRIALS,
-        on_plan_tol=ON_PLAN_TOL))
+        N_max=100, c=50.0, t_max=0.05, max_trials=REALTIME_TRIALS, max_trials_first=REALTIME_TRIALS))
     vertical: VHConfig = field(default_factory=lambda: VHConfig(
         N_max=120, c=10.0, t_max=0.02, settings=VERTICAL_ADMM, max_trials=REALTIME_TRIALS,
         max_trials_first=REALTIME_TRIALS, on_plan_tol=ON_PLAN_TOL))
@@ -77,18 +81,15 @@ class FixedWingVHConfig:
     vel_tol: float = 0.5
     chi_tol: float = 0.05
     deck_tol: float = 0.3
-    # dx, dy weight of the horizontal stage cost. The thesis' VH-MPC (7.5) has none (the rendezvous
-    # is the terminal set; a token 1e-3 keeps the DARE stabilizable): its plan then corrects a
-    # lateral offset only by the end of the horizon, while the descent may start only inside the
-    # descent area, and from close starts (dx -13..-34 m) it landed 0.5-1 s after the fixed-horizon
-    # MPC (6 starts, --plant model). With the MPC's weight 5 it landed no later from all 6, but its
-    # plans overshoot the car: from dx +25 m (JSBSim, seed 3 k 5) the plan crossed dx = 0 at
-    # -5.5 m/s relative, the car at 28 m/s and the UAV accelerating to its 30 m/s limit, and swung
-    # to dx -7 m, where the floor is the plateau; riding it at full acceleration the Rascal's
-    # flight path lagged the identified model and sank 0.34 m into the danger zone (go-around).
-    # Weight 1 closes the distance without that planned swing past the car (same start: first
-    # attempt, 0.35 m above the zone, 2.5 s sooner than the token weight).
-    position_weight: float = 1.0
+    # dx, dy weight of the horizontal stage cost: the thesis' VH-MPC (7.5) has none (the rendezvous
+    # is the terminal set; a token 1e-3 keeps the DARE stabilizable). The MPC's weight 5 (tried for
+    # earlier landings from close starts on --plant model) makes plans that swing past the car: from
+    # dx +25 m (JSBSim, seed 3 k 5) the plan crossed dx = 0 at -5.5 m/s relative, the car at 28 m/s
+    # and the UAV accelerating to its 30 m/s limit, to dx -7 m over the plateau, where the Rascal's
+    # flight path at full acceleration lagged the model and sank 0.34 m into the danger zone. Over
+    # 100 JSBSim starts (seed 1): weight 5, 47 starts into the zone; weight 1, 18; token, 1 (0 with
+    # the horizontal search above).
+    position_weight: float = 1e-3
 
 
 def fw_terminal_rows() -> np.ndarray:
