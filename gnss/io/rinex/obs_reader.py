@@ -199,6 +199,8 @@ class RinexObsReader:
                 val = float(v)
                 lli = _FLAG[ln[c + 14:c + 15]]
                 ssi_v = _FLAG[ln[c + 15:c + 16]]
+                # _put's storing, kept inline on purpose: this loop runs once per field of every
+                # record, and the fast path exists only for its speed
                 sig = signals.get(code)
                 if sig is None:
                     sig = signals[code] = SignalObs(code)
