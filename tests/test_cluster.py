@@ -33,7 +33,9 @@ def _cli(argv: list[str]) -> int:
 
 
 def _records(path: Path) -> list[dict]:
-    return [r for r in map(json.loads, path.read_text().splitlines()) if "controller" in r]
+    # read while the campaign appends: a last line without its newline is still being written
+    lines = path.read_text().split("\n")[:-1]
+    return [r for r in map(json.loads, lines) if "controller" in r]
 
 
 def _runs_json(out: Path) -> list[dict]:
