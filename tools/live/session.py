@@ -141,6 +141,7 @@ class LiveSession:
         self._lag = BaseLag(base_wait_s)
         self._inputs: dict[str, StreamInput] = {}
         self._pending: _Pending | None = None
+        self._prefetched = False   # a base epoch's rows are waiting in the solver
         self._last_rover_t = -math.inf
         self._receivers = {"rover": None, "base": None}   # from station records (1033)
         self._monver = {"rover": None, "base": None}      # from UBX MON-VER
@@ -408,6 +409,7 @@ class LiveSession:
                 if self._matcher.add(o):
                     self._matcher.prune(self._last_rover_t)
                     self._lag.base(o.time.seconds, item.mono)
+                    self._prefetch(o)
                 else:
                     self._counts["base_epochs_out_of_order"] += 1
                 return
@@ -419,7 +421,8 @@ class LiveSession:
             self._lag.rover(t, item.mono)
             self._pending = _Pending(o, item.mono, item.wall, item.decoded)
         elif isinstance(o, (KeplerEphemeris, GlonassEphemeris)):
-            self.nav.add(o)
+            if self.nav.add(o):
+                self._nav_changed()
         elif isinstance(o, KlobucharParams):
             if o.source.startswith("BDS"):
                 self.nav.iono_bds = self.nav.iono_bds or o
@@ -432,6 +435,24 @@ class LiveSession:
         elif isinstance(o, ReceiverInfo) and o.receiver.strip():
             self._monver[role] = o.receiver
             self._set_receivers()
+
+    def _prefetch(self, base: Epoch) -> None:
+        """The base epoch's satellite states and rows, computed as it arrives: when it
+        comes before its rover epoch (about every other epoch on a live pair) this work
+        (a fifth of an RTK update) is off the latency path; when it comes after, it is the
+        work the solver would do anyway. The solver uses the rows only if the navigation
+        data did not change in between (:meth:`_nav_changed` drops them), so the answers
+        are those of computing them in the update (the rows depend on the ephemerides
+        only)."""
+        if self._solver is not None:
+            self._solver.prefetch_base([base], self.nav)
+            self._prefetched = True
+
+    def _nav_changed(self) -> None:
+        """A new ephemeris: a base epoch prefetched before it is computed again."""
+        if self._prefetched and self._solver is not None:
+            self._solver.prefetch_base([], self.nav)
+            self._prefetched = False
 
     def _set_receivers(self) -> None:
         """Receiver types for GLONASS AR "auto", as coopland post takes them: the options'
