@@ -34,7 +34,9 @@ two logs and ``--base-pos`` with the 1006 position, the a-priori information pos
 the whole files; without them the first epochs differ until the ephemerides and 1006
 arrive). ``cpu_s_per_epoch``: CPU time (user+system) of the coopland live process per
 epoch (``rtkrcv_cpu_s_per_epoch`` likewise, per epoch it output); ``cpu_ratio_vs_rtkrcv``:
-ours / rtkrcv's CPU time over the whole replay (both read every rover epoch). Absolute times move with the machine's load
+ours / rtkrcv's CPU time over the whole replay (both read every rover epoch).
+``parts_ms_p50`` / ``parts_ms_p99`` / ``parts_ms_slowest_5pct_mean``: our latency split into
+transport, decode, wait (for the base epoch) and solve (:func:`latency_parts`). Absolute times move with the machine's load
 (printed as ``load_avg_1min``); the ratio is measured in one run.
 Last stdout line: one JSON object.
 """
@@ -194,6 +196,31 @@ def pct(v, q):
     return round(float(np.percentile(v, q)), 2) if len(v) else None
 
 
+def latency_parts(recs: list[dict], total_s: dict[float, float]) -> dict:
+    """Where our latency goes, from the JSON output's per-epoch times: ``transport`` (the
+    probe's arrival -> our reader's, plus solved -> the line at this script's socket),
+    ``decode`` (our reader -> the rover epoch decoded, including the time the engine was
+    busy with something else), ``wait`` (decoded -> solve start: the base epoch of the same
+    time arriving and being decoded), ``solve`` (the RTK update). p50 and p99 of each over
+    ``total_s``'s epochs, and their means over the slowest 5 % (what makes the p99)."""
+    rows = []
+    for r in recs:
+        k = round(r["tow"], 1) % 604800.0
+        if k in total_s and r["latency_ms"] is not None:
+            tot = total_s[k] * 1e3
+            lat, w, sv = r["latency_ms"], r["wait_ms"], r["solve_ms"]
+            rows.append((tot, tot - lat, lat - w - sv, w, sv))
+    if not rows:
+        return {}
+    a = np.array(rows)
+    slow = a[a[:, 0] >= np.percentile(a[:, 0], 95)]
+    names = ("transport", "decode", "wait", "solve")
+    return {"parts_ms_p50": {n: pct(a[:, i + 1], 50) for i, n in enumerate(names)},
+            "parts_ms_p99": {n: pct(a[:, i + 1], 99) for i, n in enumerate(names)},
+            "parts_ms_slowest_5pct_mean": {n: round(float(slow[:, i + 1].mean()), 2)
+                                           for i, n in enumerate(names)}}
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--speed", type=float, default=10.0)
@@ -307,6 +334,7 @@ def main() -> int:
         if p.status != r["q"] or d > 1e-6 or p.ok != (r["ecef"] is not None):
             mismatch.append(f"tow {r['tow']}: live {r['status']} post {p.status} d {d:.2g} m")
     same = not mismatch
+    parts = latency_parts(recs, {k: ours_t[k] - arrival[k] for k in both})
     n_ep = len(arrival)
     out = {
         "speed": args.speed,
@@ -334,6 +362,7 @@ def main() -> int:
                                                 np.percentile(lat_r, 99)), 3)
                                     if len(lat_o) and len(lat_r) else None),
         "epochs_compared_with_rtkrcv": len(both),
+        **parts,
         "load_avg_1min": round(os.getloadavg()[0], 2),
     }
     if not os.environ.get("LIVE_BENCH_KEEP"):
