@@ -40,6 +40,15 @@ def _deriv(x: np.ndarray, acc: np.ndarray) -> np.ndarray:
     return out
 
 
+def ecef_acceleration(pos: np.ndarray, vel: np.ndarray) -> np.ndarray:
+    """Acceleration (n,3) [m/s^2] in the rotating Earth-fixed frame of bodies at ``pos`` (n,3)
+    [m] moving at ``vel`` (n,3) [m/s]: central gravity with J2, centrifugal and Coriolis
+    terms (no luni-solar part: ~1e-6 m/s^2). Any system's satellites, e.g. to move a state a
+    few milliseconds to second order."""
+    x = np.hstack([pos, vel])
+    return _deriv(x, np.zeros((len(x), 3)))[:, 3:]
+
+
 def integrate(x0: np.ndarray, acc: np.ndarray, tk: np.ndarray,
               max_step_s: float = MAX_STEP_S) -> np.ndarray:
     """Propagate states ``x0`` (n,6) by ``tk`` (n,) [s] (either sign) with RK4."""

@@ -97,17 +97,23 @@ def post_process(rover: LogData, base: LogData, options: RtkOptions = RtkOptions
     nav = merged_nav(rover, base)
     b_times = [e.time.seconds for e in b_ep]
     idx = match_base([e.time.seconds for e in r_ep], b_times)
+    # Only the base epochs some rover epoch is matched to are prefetched: a base log running
+    # on after the rover's (or at a higher rate) would otherwise have its satellites evaluated
+    # for nothing.
+    wanted = sorted({k for k in idx if k >= 0})
+    nxt = 0  # wanted[:nxt] handed to solver.prefetch_base
     out = []
     last = -1
-    fetched = -1  # base epochs [.. fetched) handed to solver.prefetch_base
     for ep, k in zip(r_ep, idx):
         b = None
         if k >= 0 and k != last:
             b = b_ep[k]
             last = k
-            if k >= fetched:
-                fetched = k + PREFETCH_EPOCHS
-                solver.prefetch_base(b_ep[k:fetched], nav)
+            if nxt < len(wanted) and k >= wanted[nxt]:
+                nxt = bisect.bisect_left(wanted, k)
+                batch = wanted[nxt:nxt + PREFETCH_EPOCHS]
+                nxt += len(batch)
+                solver.prefetch_base([b_ep[j] for j in batch], nav)
         out.append(solver.update(ep, b, nav))
         if progress:
             progress(1)

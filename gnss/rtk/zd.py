@@ -18,6 +18,7 @@ from gnss.geodesy import ecef_to_geodetic, enu_rotation
 from gnss.models.antex import ReceiverAntenna, row_corrections
 from gnss.models.atmosphere import saastamoinen_delay_m
 from gnss.models.ephemeris import MAX_AGE_S, EphemerisStore, GlonassEphemeris
+from gnss.models.glonass_orbit import ecef_acceleration
 from gnss.models.orbit import OMGE_WGS84, SatStates, satellite_states, select_ephemerides
 from gnss.obs import CLIGHT, LLI_HALF_CYCLE, LLI_SLIP, Epoch, carrier_frequency
 
@@ -35,6 +36,14 @@ SIGNAL_PRIORITY: dict[str, tuple[tuple[str, ...], ...]] = {
 
 
 _LAMBDA: dict[tuple[str, str, int | None], float] = {}  # wavelength [m] (0: unknown)
+# The other receiver's satellite states are reused when its epoch is this close [s]: within
+# SAME_INSTANT_S moved linearly (the acceleration term is below 0.3 micrometres), beyond it to
+# second order (gravity with J2, Coriolis, centrifugal; the neglected terms, higher harmonics,
+# luni-solar and the jerk, stay below 1e-8 m over 50 ms). Clock-steered receivers (the RTKLIB
+# 0759/3040 pair) tag epochs a few ms apart, and a fresh orbit evaluation per epoch was most
+# of the rover's zero-difference time there.
+REUSE_DT_S = 0.05
+SAME_INSTANT_S = 1e-3
 
 
 @dataclass
@@ -59,7 +68,8 @@ class ZdObs:
     sat_pos: np.ndarray
     sat_clk: np.ndarray
     excluded: dict
-    states: dict | None = None  # sat -> (ephemeris, pos, vel, clk, drift, transmit time [s])
+    # sat -> (ephemeris, pos, vel, clk, drift, transmit time, epoch time - transmit time [s])
+    states: dict | None = None
 
     @property
     def n(self) -> int:
@@ -102,50 +112,77 @@ def _signal_plan(sat: str, signals: dict, nfreq: int, fcn: int | None) -> tuple:
 
 
 _SEL_MARGIN_S = 1e-3
-_SELECTED: dict[str, tuple] = {}  # sat -> (store, n candidates, ephemeris, t_lo, t_hi)
+# sat -> (store, n candidates, ephemeris or None, t_lo, t_hi, reason when None)
+_SELECTED: dict[str, tuple] = {}
 
 
 def _select_ephemerides(nav: EphemerisStore, sats: list[str], t) -> tuple[list, dict]:
     """:func:`gnss.models.orbit.select_ephemerides`, remembering for each pick the open interval of
     times [GPST s] over which ``nav.select`` must give the same ephemeris (nearest toe of the
     healthy ones, within the age limit: bounded by the midpoints to the neighbouring toes and
-    toe +- limit, shrunk by 1 ms against rounding). The scan over every stored issue of every
-    satellite each epoch was a tenth of the RTK time; the store only grows, so a changed
+    toe +- limit, shrunk by 1 ms against rounding), and for a satellite without one the
+    interval over which it stays without (between the age windows of its healthy issues;
+    no healthy issue: always). The scan over every stored issue of every satellite each
+    epoch was a tenth of the RTK time, and most of it was spent on the satellites with no
+    usable issue (unhealthy, too old, not broadcast); the store only grows, so a changed
     issue count invalidates the entry."""
     ts = t.seconds
     out: list = []
+    reasons: list[str] = []
     todo: list[int] = []
     for i, s in enumerate(sats):
         c = _SELECTED.get(s)
         if c is not None and c[0] is nav and c[1] == len(nav.ephs.get(s, ())) and \
                 c[3] < ts < c[4]:
             out.append(c[2])
+            reasons.append(c[5])
         else:
-            out.append(None)
+            out.append(False)
+            reasons.append("")
             todo.append(i)
-    if not todo:
-        return out, {}
-    sel, why = select_ephemerides(nav, [sats[i] for i in todo], t)
-    if len(_SELECTED) > 5000:
-        _SELECTED.clear()
-    for i, e in zip(todo, sel):
-        out[i] = e
-        if e is None:
-            continue
-        cands = nav.ephs.get(sats[i], {})
-        limit = MAX_AGE_S.get(sats[i][0], 7200.0)
-        toe = e.toe.seconds
-        lo, hi = toe - limit, toe + limit
+    if todo:
+        sel, why_new = select_ephemerides(nav, [sats[i] for i in todo], t)
+        if len(_SELECTED) > 5000:
+            _SELECTED.clear()
+        for i, e in zip(todo, sel):
+            s = sats[i]
+            out[i], reasons[i] = e, why_new.get(s, "")
+            lo, hi = _valid_interval(nav, s, e, ts)
+            _SELECTED[s] = (nav, len(nav.ephs.get(s, ())), e, lo + _SEL_MARGIN_S,
+                            hi - _SEL_MARGIN_S, reasons[i])
+    # reasons in the order of ``sats``, as select_ephemerides gives them
+    return out, {s: r for s, e, r in zip(sats, out, reasons) if e is None}
+
+
+def _valid_interval(nav: EphemerisStore, sat: str, e, ts: float) -> tuple[float, float]:
+    """Times [GPST s] around ``ts`` over which ``nav.select(sat, .)`` gives ``e`` (None: no
+    usable issue), before the rounding margin."""
+    cands = nav.ephs.get(sat, {})
+    limit = MAX_AGE_S.get(sat[0], 7200.0)
+    if e is None:
+        lo, hi = -math.inf, math.inf
         for d in cands.values():
-            if d is e or d.health:
+            if d.health:
                 continue
             td = d.toe.seconds
-            if td > toe:
-                hi = min(hi, 0.5 * (toe + td))
-            elif td < toe:
-                lo = max(lo, 0.5 * (toe + td))
-        _SELECTED[sats[i]] = (nav, len(cands), e, lo + _SEL_MARGIN_S, hi - _SEL_MARGIN_S)
-    return out, why
+            if td + limit < ts:
+                lo = max(lo, td + limit)
+            elif td - limit > ts:
+                hi = min(hi, td - limit)
+            else:   # within the window yet not selected: do not cache
+                return ts, ts
+        return lo, hi
+    toe = e.toe.seconds
+    lo, hi = toe - limit, toe + limit
+    for d in cands.values():
+        if d is e or d.health:
+            continue
+        td = d.toe.seconds
+        if td > toe:
+            hi = min(hi, 0.5 * (toe + td))
+        elif td < toe:
+            lo = max(lo, 0.5 * (toe + td))
+    return lo, hi
 
 
 def build_zd(epoch: Epoch, nav: EphemerisStore, systems: str, nfreq: int,
@@ -154,9 +191,8 @@ def build_zd(epoch: Epoch, nav: EphemerisStore, systems: str, nfreq: int,
     without a pseudorange+phase on any slot are listed in ``excluded`` with the reason.
 
     ``ref``: the other receiver's rows (the base's): its ephemeris issue is used for every
-    satellite it has; at the same instant (within 1 ms) its states are moved linearly to this
-    receiver's transmit time (the transmit times differ by < 1 ms plus the clock offsets, so
-    the neglected acceleration term is below a micrometre) instead of evaluating the orbit.
+    satellite it has; within :data:`REUSE_DT_S` of this epoch its states are moved to second
+    order to this receiver's transmit time instead of evaluating the orbit again.
     """
     return _finish(epoch, *_flatten(epoch, nav, systems, nfreq, ref), ref)
 
@@ -267,7 +303,7 @@ def _states(epoch, sats, ephs, pr, ref, orbit=None):
     clk = np.full(n, np.nan)
     t_rx = epoch.time.seconds
     reuse = np.zeros(n, bool)
-    if ref is not None and ref.states and abs(ref.time.seconds - t_rx) < 1e-3:
+    if ref is not None and ref.states and abs(epoch.time - ref.time) < REUSE_DT_S:
         rs = ref.states
         for i, (s, e) in enumerate(zip(sats, ephs)):
             hit = rs.get(s)
@@ -280,10 +316,22 @@ def _states(epoch, sats, ephs, pr, ref, orbit=None):
             v0 = np.array([h[2] for h in hits])
             c0 = np.array([h[3] for h in hits])
             d0 = np.array([h[4] for h in hits])
-            t0 = np.array([h[5] for h in hits])
-            t_tx = t_rx - pr[idx] / CLIGHT - c0  # clock error left: drift x dt, ~1e-14 s
-            dt = t_tx - t0
-            pos[idx] = p0 + v0 * dt[:, None]
+            if abs(ref.time.seconds - t_rx) < SAME_INSTANT_S:
+                # Linear, from absolute transmit times, as the results pinned in the tests
+                # were made (the GPST seconds round to 1e-7 s: up to 0.5 mm along the orbit,
+                # which moves fixed STR solutions by 1e-4 m when formed exactly).
+                t0 = np.array([h[5] for h in hits])
+                dt = (t_rx - pr[idx] / CLIGHT - c0) - t0  # clock error left: drift x dt
+                pos[idx] = p0 + v0 * dt[:, None]
+            else:
+                # Transmit time minus the other's from small numbers, and the move to second
+                # order: the orbit evaluated at this receiver's transmit time to 1e-7 m.
+                lag0 = np.array([h[6] for h in hits])
+                dt = (epoch.time - ref.time) - (pr[idx] / CLIGHT + c0) + lag0
+                acc = ecef_acceleration(p0, v0)
+                # v0 is the velocity at the orbit evaluation, the satellite clock (c0) before
+                v0 = v0 - acc * c0[:, None]
+                pos[idx] = p0 + v0 * dt[:, None] + 0.5 * acc * (dt * dt)[:, None]
             clk[idx] = c0 + d0 * dt
     vel = np.full((n, 3), np.nan)
     drift = np.full(n, np.nan)
@@ -300,11 +348,13 @@ def _states(epoch, sats, ephs, pr, ref, orbit=None):
         pos[new] = st.pos - st.vel * c[:, None]
         clk[new] = st.clk - st.drift * c
         vel[new], drift[new] = st.vel, st.drift
-    t_tx_all = t_rx - pr / CLIGHT - np.where(np.isfinite(clk), clk, 0.0)
+    c = np.where(np.isfinite(clk), clk, 0.0)
+    t_tx_all = t_rx - pr / CLIGHT - c
+    lag = pr / CLIGHT + c   # reception - transmit time
     # Plain lists: indexing the arrays per satellite was a fifth of this function.
-    P, V, C, Dr, T = (a[new].tolist() for a in (pos, vel, clk, drift, t_tx_all))
-    states = {sats[i]: (ephs[i], p, v, c, d, t)
-              for i, p, v, c, d, t in zip(new.tolist(), P, V, C, Dr, T)}
+    P, V, C, Dr, T, L = (a[new].tolist() for a in (pos, vel, clk, drift, t_tx_all, lag))
+    states = {sats[i]: (ephs[i], p, v, c, d, t, g)
+              for i, p, v, c, d, t, g in zip(new.tolist(), P, V, C, Dr, T, L)}
     return pos, clk, states
 
 
