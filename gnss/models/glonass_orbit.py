@@ -113,9 +113,17 @@ def glonass_states(ephs: Sequence[GlonassEphemeris], t: GPSTime, dt=0.0,
     k = np.trunc(tk / max_step_s).astype(int)
     acc = np.array([e.acc for e in ephs], dtype=float).reshape(n, 3)
     # A state vector inside the Earth (corrupt ephemeris) would divide by ~0: NaN rows instead.
+    # A batch of many epochs (build_zd_many) asks for the same few grid states again and
+    # again: look each (ephemeris, grid point) up once.
+    grid: dict[tuple[int, int], np.ndarray] = {}
+    rows = []
     with np.errstate(all="ignore"):
-        x = np.vstack([_grid_state(e, int(ki), max_step_s) for e, ki in zip(ephs, k)]) if n \
-            else np.zeros((0, 6))
+        for e, ki in zip(ephs, k.tolist()):
+            g = grid.get((id(e), ki))
+            if g is None:
+                g = grid[(id(e), ki)] = _grid_state(e, ki, max_step_s)
+            rows.append(g)
+        x = np.vstack(rows) if n else np.zeros((0, 6))
         x = _rk4_step(x, acc, tk - k * max_step_s)
     bad = np.array([sum(c * c for c in e.pos) < 1e12 for e in ephs], dtype=bool)
     x[bad] = np.nan

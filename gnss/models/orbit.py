@@ -63,12 +63,28 @@ def _param_vector(e: KeplerEphemeris) -> np.ndarray:
     return v
 
 
-def _kepler_arrays(ephs: Sequence[KeplerEphemeris]) -> dict[str, np.ndarray]:
-    m = np.stack([_param_vector(e) for e in ephs], axis=1)
+def _kepler_arrays(ephs: Sequence[KeplerEphemeris], t: GPSTime
+                   ) -> tuple[dict[str, np.ndarray], np.ndarray, np.ndarray]:
+    """Parameter rows of ``ephs`` and their t - toe, t - toc [s]. Each distinct ephemeris is
+    converted once: a batch of many epochs (``build_zd_many``) repeats the same few dozen."""
+    first: dict[int, int] = {}
+    uniq: list[KeplerEphemeris] = []
+    idx = []
+    for e in ephs:
+        j = first.get(id(e))
+        if j is None:
+            j = first[id(e)] = len(uniq)
+            uniq.append(e)
+        idx.append(j)
+    m = np.stack([_param_vector(e) for e in uniq], axis=1)
+    tk = np.array([t - e.toe for e in uniq], dtype=float)
+    tc = np.array([t - e.toc for e in uniq], dtype=float)
+    if len(uniq) < len(idx):
+        m, tk, tc = m[:, idx], tk[idx], tc[idx]
     out = {n: m[i] for i, n in enumerate(_KEPLER_FIELDS)}
     k = len(_KEPLER_FIELDS)
     out["mu"], out["omge"], out["geo"] = m[k], m[k + 1], m[k + 2].astype(bool)
-    return out
+    return out, tk, tc
 
 
 def kepler_states(ephs: Sequence[KeplerEphemeris], t: GPSTime, dt=0.0):
@@ -80,21 +96,20 @@ def kepler_states(ephs: Sequence[KeplerEphemeris], t: GPSTime, dt=0.0):
     Physically impossible elements (semi-major axis below 1000 km, e outside [0, 1)) give NaN
     rows instead of floating-point warnings.
     """
+    p, tk, tc = _kepler_arrays(ephs, t)
     with np.errstate(all="ignore"):
-        pos, vel, clk, drift = _kepler_states(ephs, t, dt)
-    p = _kepler_arrays(ephs)
+        pos, vel, clk, drift = _kepler_states(p, tk, tc, dt)
     bad = ~((p["sqrt_a"] ** 2 > 1e6) & (p["e"] >= 0.0) & (p["e"] < 1.0))
     if bad.any():
         pos[bad], vel[bad], clk[bad], drift[bad] = np.nan, np.nan, np.nan, np.nan
     return pos, vel, clk, drift
 
 
-def _kepler_states(ephs: Sequence[KeplerEphemeris], t: GPSTime, dt):
-    n = len(ephs)
+def _kepler_states(p: dict[str, np.ndarray], tk: np.ndarray, tc: np.ndarray, dt):
+    n = len(tk)
     dt = np.broadcast_to(np.asarray(dt, dtype=float), (n,))
-    p = _kepler_arrays(ephs)
-    tk = np.array([t - e.toe for e in ephs], dtype=float) + dt
-    tc = np.array([t - e.toc for e in ephs], dtype=float) + dt
+    tk = tk + dt
+    tc = tc + dt
 
     a = p["sqrt_a"] ** 2
     e = p["e"]
