@@ -87,3 +87,32 @@ def test_states_moved_milliseconds_match_the_orbit(shared, dt_ms):
         lin = (st_b.pos - st_b.vel * st_b.clk[:, None]) + st_b.vel * (dt_ms * 1e-3 - 1500.0
                                                                      / CLIGHT)
         assert np.abs(lin - want).max() > 3 * err
+
+
+def test_only_matched_base_epochs_are_prefetched(shared, monkeypatch):
+    """post_process evaluates satellites in advance only for base epochs some rover epoch
+    uses (a base log running on after the rover's, or at a higher rate, costs nothing), and
+    the solutions are those of the plain per-epoch path."""
+    from gnss.io.reader import read_log
+    from gnss.rtk import RtkOptions, RtkSolver, post_process
+
+    d = "rtklib/rinex/"
+    rover, base = read_log(shared(d + "07590920.05o")), read_log(shared(d + "30400920.05o"))
+    rover.nav.merge(read_log(shared(d + "07590920.05n")).nav)
+    rover = type(rover)(**{**rover.__dict__, "epochs": rover.epochs[10:40:3]})
+    opt = RtkOptions(base_pos=(-3978241.958, 3382840.234, 3649900.853))
+    fetched = []
+    orig = RtkSolver.prefetch_base
+    monkeypatch.setattr(RtkSolver, "prefetch_base",
+                        lambda self, eps, nav: fetched.extend(eps) or orig(self, eps, nav))
+    used = []
+    upd = RtkSolver.update
+    monkeypatch.setattr(RtkSolver, "update",
+                        lambda self, r, b, nav: (b is not None and used.append(b)) or
+                        upd(self, r, b, nav))
+    sols = post_process(rover, base, opt)
+    assert len(used) == len(rover.epochs) and [id(e) for e in fetched] == [id(e) for e in used]
+    monkeypatch.setattr(RtkSolver, "prefetch_base", lambda self, eps, nav: None)
+    plain = post_process(rover, base, opt)
+    assert [s.status for s in sols] == [s.status for s in plain]
+    assert max(float(np.abs(a.pos - b.pos).max()) for a, b in zip(sols, plain)) < 1e-6
