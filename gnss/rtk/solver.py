@@ -137,7 +137,9 @@ class RtkSolver:
 
     def _drop(self, keys, counter: str) -> None:
         """Reset (remove) ambiguities, counted in ``stats[counter]`` and per satellite."""
-        keys = [k for k in keys if k in self.st.amb]
+        # sorted: ``keys`` is often a set, whose order changes with each process's string
+        # hashing, and the per-satellite counts list ties in the order they were first seen
+        keys = sorted(k for k in keys if k in self.st.amb)
         if keys:
             self._reset_keys.update(keys)
             self.stats[counter] += len(keys)
