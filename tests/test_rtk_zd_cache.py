@@ -9,10 +9,10 @@ import dataclasses
 import numpy as np
 import pytest
 
-import gnss.rtk.zd as zd
 from gnss.models.ephemeris import EphemerisStore
 from gnss.models.orbit import satellite_states, select_ephemerides
 from gnss.obs import CLIGHT
+from gnss.rtk import zd
 from gnss.time import GPSTime
 
 
@@ -27,7 +27,7 @@ def test_cached_selection_is_select_ephemerides_at_every_time(shared):
     nav = EphemerisStore()
     sats = sorted(src.ephs)
     for s in sats:
-        for k, e in src.ephs[s].items():
+        for e in src.ephs[s].values():
             # make one satellite's issues unhealthy, and leave one without any
             nav.add(dataclasses.replace(e, health=1) if s == sats[0] else e)
     sats = sats + ["G99"]
