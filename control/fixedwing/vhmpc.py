@@ -33,6 +33,7 @@ from control.mpc.target import steady_state_target
 from control.mpc.terminal import dlqr
 from control.mpc.tightening import tightening_margins
 from control.mpc.vertical import fixedwing_vertical_config
+from control.quadboat.vhmpc import horizon_weight
 from control.results import MPCResult, Status
 from control.vhmpc.outer import ON_PLAN_TOL, REALTIME_TRIALS, VHConfig, VHMPC, initial_horizon, lqr_extend
 
@@ -71,7 +72,8 @@ class FixedWingVHConfig:
     # car by 2.4 m over the plateau (seed 1 k 95: 0.29 m into the danger zone, go-around; with the
     # neighbour: 100 of 100 starts first attempt, 0 violations).
     horizontal: VHConfig = field(default_factory=lambda: VHConfig(
-        N_max=100, c=50.0, t_max=0.05, max_trials=REALTIME_TRIALS, max_trials_first=REALTIME_TRIALS))
+        N_max=100, c=fixedwing_horizon_weight(), t_max=0.05, max_trials=REALTIME_TRIALS,
+        max_trials_first=REALTIME_TRIALS))
     vertical: VHConfig = field(default_factory=lambda: VHConfig(
         N_max=120, c=10.0, t_max=0.02, settings=VERTICAL_ADMM, max_trials=REALTIME_TRIALS,
         max_trials_first=REALTIME_TRIALS, on_plan_tol=ON_PLAN_TOL))
@@ -90,6 +92,23 @@ class FixedWingVHConfig:
     # 100 JSBSim starts (seed 1): weight 5, 47 starts into the zone; weight 1, 18; token, 1 (0 with
     # the horizontal search above).
     position_weight: float = 1e-3
+
+
+def fixedwing_horizon_weight(setup: FixedWingSetup = FixedWingSetup()) -> float:
+    """c of the horizontal VH-MPC (5.3): control.quadboat.vhmpc.horizon_weight with the speed
+    weight of fw_horizontal_config (1 per (m/s)^2) at the largest relative speed the speed limits
+    allow, v_max - v_min (15 m/s): 225 per sample.
+
+    Why that speed: a start inside the braking distance (the UAV at 25 m/s closing 15 m/s on the
+    car) cannot avoid passing the car, and the plan that passes it least is the time-optimal one,
+    which brakes with both vehicles from the first sample. With c = 50 (a 7 m/s approach) the
+    UAV's braking eased off after 2 s, the plan preferring its speed near v_ref, and the pass
+    grew: over 100 starts on the identified model (seed 1) the largest overshoot was 30.02 m
+    against the fixed-horizon MPC's 29.82 m; 29.58 m with c = 225, the p90 time to land 19.06 s
+    instead of 19.86 s, the median 13.0 s (c = 200 and 800 flew identical landings from 9 close
+    starts: the horizon is then the shortest feasible one)."""
+    fc = fw_horizontal_config(setup)
+    return horizon_weight(float(fc.Q[2, 2]), setup.v_max - setup.v_min)
 
 
 def fw_terminal_rows() -> np.ndarray:
