@@ -25,6 +25,7 @@ from tools.blas import single_blas_thread
 from tools.onboard import supervisor_input
 from tools.sim.controllers import EVAL_ZONE, make_controller
 from tools.sim.gnss_model import ErrorModelGnss
+from tools.sim.idle_gc import collection_between_samples
 from tools.sim.link import Link
 from tools.sim.plant import Plant, draw_environment
 from tools.sim.plant_kernels import sinusoid_sum
@@ -162,12 +163,12 @@ def run_landing(sc: Scenario, controller: str = "mpc", seed: int = 0, gnss: str 
                 record: bool = True) -> RunResult:
     """Simulate one landing attempt sequence (with retries) until touchdown, give-up or sc.t_max
     (with one BLAS thread, tools.blas)."""
-    with single_blas_thread():
-        return _run_landing(sc, controller, seed, gnss, start, supervisor, record)
+    with single_blas_thread(), collection_between_samples() as collector:
+        return _run_landing(sc, controller, seed, gnss, start, supervisor, record, collector)
 
 
 def _run_landing(sc: Scenario, controller: str, seed: int, gnss: str, start: Start | None,
-                 supervisor: SupervisorConfig | None, record: bool) -> RunResult:
+                 supervisor: SupervisorConfig | None, record: bool, collector) -> RunResult:
     wall0, cpu0 = time.perf_counter(), time.process_time()
     rng = np.random.default_rng(seed)
     env_rng, sens_rng, link_rng, gnss_rng = (np.random.default_rng(s) for s in rng.integers(0, 2**63, 4))
@@ -293,6 +294,7 @@ def _run_landing(sc: Scenario, controller: str, seed: int, gnss: str, start: Sta
             if node is not None:
                 inp = ctrl.before_step(t, inp, out)
             res = sup.step(inp)
+            collector.collect()  # in the sample's idle time, after the timed step (tools.sim.idle_gc)
             if node is not None:
                 for m in ctrl.outbox(t):
                     downlink.send(t, ("plan", m))

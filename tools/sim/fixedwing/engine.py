@@ -24,6 +24,7 @@ from control.fixedwing.supervisor import (FixedWingSupervisor, FwSupervisorConfi
 from control.supervision import Event, Mode
 
 from tools.blas import single_blas_thread
+from tools.sim.idle_gc import collection_between_samples
 from tools.sim.engine import VIOLATION_TOL_M, RunResult, Start
 from tools.sim.fixedwing.controllers import EVAL_ZONE, make_fw_controller
 from tools.sim.fixedwing.estimator import RelativeKF
@@ -131,12 +132,13 @@ def run_fixedwing_landing(sc: FixedWingScenario, controller: str = "mpc", seed: 
     (tools.blas)."""
     if gnss != "model":
         raise ValueError(f"fixedwing-car supports the error-model GNSS only (--gnss model), got {gnss!r}")
-    with single_blas_thread():
-        return _run_fixedwing_landing(sc, controller, seed, start, plant, supervisor, record)
+    with single_blas_thread(), collection_between_samples() as collector:
+        return _run_fixedwing_landing(sc, controller, seed, start, plant, supervisor, record, collector)
 
 
 def _run_fixedwing_landing(sc: FixedWingScenario, controller: str, seed: int, start: Start | None,
-                           plant: str | None, supervisor: FwSupervisorConfig | None, record: bool) -> FwRunResult:
+                           plant: str | None, supervisor: FwSupervisorConfig | None, record: bool,
+                           collector) -> FwRunResult:
     wall0, cpu0 = time.perf_counter(), time.process_time()
     rng = np.random.default_rng(seed)
     nav_rng, link_rng, gnss_rng = (np.random.default_rng(s) for s in rng.integers(0, 2**63, 3))
@@ -266,6 +268,7 @@ def _run_fixedwing_landing(sc: FixedWingScenario, controller: str, seed: int, st
             c0 = time.process_time()
             res = sup.step(inp)
             step_cpu = time.process_time() - c0
+            collector.collect()  # in the sample's idle time, after the timed step (tools.sim.idle_gc)
             u_uav = res.command[0:3].copy()
             if res.mode == Mode.TOUCHDOWN:
                 # motor cut at h_cut: without thrust the aircraft settles onto the roof; the
