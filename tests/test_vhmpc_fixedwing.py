@@ -5,7 +5,8 @@ import numpy as np
 import pytest
 
 from control.fixedwing.controller import FixedWingSetup, simulate_fixedwing_landing
-from control.fixedwing.vhmpc import FixedWingVHConfig, FixedWingVHController
+from control.fixedwing.vhmpc import FixedWingVHConfig, FixedWingVHController, fixedwing_horizon_weight
+from control.quadboat.vhmpc import horizon_weight
 from control.results import Status
 from control.vhmpc.outer import VHConfig
 
@@ -13,8 +14,17 @@ from control.vhmpc.outer import VHConfig
 def deterministic_cfg():
     # budget by trial count only (no wall-clock limit: a cold numba cache compiles during the first
     # sample), so the run does not depend on the machine
-    return FixedWingVHConfig(horizontal=VHConfig(N_max=100, c=50.0, t_max=1e9, t_first=1e9, max_trials=8),
+    return FixedWingVHConfig(horizontal=VHConfig(N_max=100, c=fixedwing_horizon_weight(), t_max=1e9, t_first=1e9, max_trials=8),
                              vertical=VHConfig(N_max=120, c=10.0, t_max=1e9, t_first=1e9, max_trials=8))
+
+
+def test_horizon_weight_is_the_largest_relative_speed():
+    # c = w_v v^2 at v = v_max - v_min (15 m/s) with the plan's speed weight 1: 225 per sample
+    s = FixedWingSetup()
+    assert fixedwing_horizon_weight(s) == pytest.approx(horizon_weight(1.0, s.v_max - s.v_min)) == pytest.approx(225.0)
+    assert FixedWingVHConfig().horizontal.c == pytest.approx(225.0)
+    slow = FixedWingSetup(v_min=18.0)
+    assert fixedwing_horizon_weight(slow) == pytest.approx(144.0)
 
 
 @pytest.fixture(scope="module")

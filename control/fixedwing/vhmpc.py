@@ -99,14 +99,14 @@ def fixedwing_horizon_weight(setup: FixedWingSetup = FixedWingSetup()) -> float:
     weight of fw_horizontal_config (1 per (m/s)^2) at the largest relative speed the speed limits
     allow, v_max - v_min (15 m/s): 225 per sample.
 
-    Why that speed: a start inside the braking distance (the UAV at 25 m/s closing 15 m/s on the
-    car) cannot avoid passing the car, and the plan that passes it least is the time-optimal one,
-    which brakes with both vehicles from the first sample. With c = 50 (a 7 m/s approach) the
-    UAV's braking eased off after 2 s, the plan preferring its speed near v_ref, and the pass
-    grew: over 100 starts on the identified model (seed 1) the largest overshoot was 30.02 m
-    against the fixed-horizon MPC's 29.82 m; 29.58 m with c = 225, the p90 time to land 19.06 s
-    instead of 19.86 s, the median 13.0 s (c = 200 and 800 flew identical landings from 9 close
-    starts: the horizon is then the shortest feasible one)."""
+    Why: c prices a sample of the rendezvous against the plan's speed and acceleration costs.
+    At c = 50 (a 7 m/s approach) the plan from a start inside the braking distance (the UAV at
+    25 m/s closing 15 m/s on the car, which it cannot avoid passing) eased its braking sooner
+    and passed the car further: over 100 starts on the identified model (seed 1) the largest
+    overshoot was 30.02 m against the fixed-horizon MPC's 29.82 m; with c = 225 29.58 m, the
+    p90 time to land 19.06 s instead of 19.86 s and the median 13.0 s (c = 200 and 800 flew
+    identical landings from 9 close starts: the horizon is then the shortest feasible one).
+    On JSBSim the gap stays (README, VH-MPC section: the vertical plan dives while braking)."""
     fc = fw_horizontal_config(setup)
     return horizon_weight(float(fc.Q[2, 2]), setup.v_max - setup.v_min)
 
