@@ -17,9 +17,15 @@ from control.vhmpc.outer import ON_PLAN_TOL, REALTIME_TRIALS, VHConfig, VHMPC, i
 # dx, dy keep a token weight so that the DARE (terminal cost and LQR tail) has a
 # stabilizing solution; the rendezvous itself is enforced by the terminal set.
 POSITION_WEIGHT = 1e-3
-# Relative speed (m/s) at which the VH plan approaches the boat (quadboat_horizon_weight): about
-# the peak closing speed of the fixed-horizon MPC with its position weight 5 (~6 m/s from 18 m).
-CRUISE_SPEED = 6.0
+# Relative speed (m/s) at which the VH plan approaches the boat (quadboat_horizon_weight): 10 m/s
+# (c = 500), so that the attitude limit rather than c sets the pace over more of the approach. At
+# 6 m/s (c = 180, about the fixed-horizon MPC's peak closing speed) the plan eased off the attitude
+# limit about 1 s before the MPC did (seed 1 k 35, 20 m out), and after the gust of
+# quad-boat-waves-gust re-planned the return at that pace: from the same 60 starts (seed 1, even
+# k < 120) 10 landed later than the MPC and 4 earlier, one of them 7.6 s later (the deck's swell
+# had come up again); at 10 m/s 7 later and 11 earlier, the sum of the differences -0.8 s instead
+# of +7.9 s; on quad-boat (k < 60) 2 later and 6 earlier (was 3 and 6).
+CRUISE_SPEED = 10.0
 
 
 @dataclass
