@@ -233,7 +233,7 @@ def horizon_weight_section(out):
         _, t_f, _ = run_fixed(prob.setup, x0, prob.A, prob.B)
         d = float(np.hypot(dx, dy))
         row = {"fixed_rendezvous_samples": int(t_f)}
-        for c in (5.0, 10.0, 50.0, c_ours, 1000.0):
+        for c in sorted({5.0, 10.0, 50.0, 180.0, c_ours, 1000.0}):  # 180: the c of the README's table
             p = vh(c=c)
             tr, t_vh, Xv, _ = run_vh(p, x0, quadboat_initial_horizon(p, x0))
             row[f"c{c:g}"] = {"rendezvous_samples": int(t_vh), "N_first": int(tr[0, 0]), "N_max": int(tr[:, 0].max()),
