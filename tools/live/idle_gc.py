@@ -35,9 +35,14 @@ class IdleCollector:
         self.active = False
         self.collections = 0
 
-    def start(self) -> None:
+    def start(self, collect_first: bool = True) -> None:
+        """``collect_first``: a full collection before freezing, so that no garbage of the time
+        before is frozen for the whole session (which may run for days). A short owner (one
+        simulated landing) skips it: it costs 50-60 ms over the heap of a Monte Carlo worker,
+        and what it would free is collected anyway once :meth:`stop` unfreezes it."""
         self._was_enabled = gc.isenabled()
-        gc.collect()
+        if collect_first:
+            gc.collect()
         gc.freeze()
         gc.disable()
         self._last_full = self._last = time.monotonic()

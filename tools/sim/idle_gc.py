@@ -22,7 +22,7 @@ def collection_between_samples():
     """An IdleCollector started for the block (restored after it); call ``.collect()`` after
     each controller sample."""
     c = IdleCollector()
-    c.start()
+    c.start(collect_first=False)   # a full collection per landing was ~12 % of a quad-boat landing
     try:
         yield c
     finally:
