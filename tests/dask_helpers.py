@@ -32,7 +32,9 @@ class ProcessCluster:
         self.scheduler = None
         self.workers: list[subprocess.Popen] = []
         self.env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(ROOT)] + [p for p in [
-            os.environ.get("PYTHONPATH")] if p]), OMP_NUM_THREADS="1", OPENBLAS_NUM_THREADS="1")
+            os.environ.get("PYTHONPATH")] if p]), OMP_NUM_THREADS="1", OPENBLAS_NUM_THREADS="1",
+            # the worker command line of the README (tools.cluster.PROFILER_ENV)
+            DASK_DISTRIBUTED__WORKER__PROFILE__ENABLED="False")
 
     def _spawn(self, name: str, argv: list[str]) -> subprocess.Popen:
         self.log_dir.mkdir(parents=True, exist_ok=True)

@@ -210,6 +210,43 @@ def test_no_scheduler_is_a_clear_error(tmp_path, monkeypatch):
         _cli(["sim", "--runs", "1", "--cluster", f"127.0.0.1:{free_port()}", "-o", str(tmp_path)])
 
 
+def _profiling(client) -> dict:
+    import dask
+
+    from tools.cluster import PROFILER_KEY
+    return client.run(lambda: dask.config.get(PROFILER_KEY, True))
+
+
+def test_local_cluster_workers_run_without_dasks_profiler():
+    pytest.importorskip("distributed", reason="Dask is the optional extra: pip install -e \".[cluster]\"")
+    from tools.cluster import dask_client
+
+    msgs = []
+    with dask_client("local:1", log=msgs.append) as c:
+        assert list(_profiling(c).values()) == [False]
+    assert not [m for m in msgs if "profiler" in m]
+
+
+def test_workers_with_dasks_profiler_are_named_with_the_fix(cluster):
+    distributed = pytest.importorskip("distributed")
+    from tools.cluster import PROFILER_ENV, dask_client
+
+    with distributed.Client(cluster.address) as c:      # the README's command line: profiler off
+        assert set(_profiling(c).values()) == {False}
+    msgs = []
+    with dask_client(cluster.address, log=msgs.append):
+        pass
+    assert not [m for m in msgs if "profiler" in m]
+    # an in-process worker has this process's Dask settings: the default, profiler on
+    with distributed.LocalCluster(n_workers=1, processes=False, protocol="tcp", host="127.0.0.1",
+                                  dashboard_address="127.0.0.1:0") as lc:
+        msgs = []
+        with dask_client(lc.scheduler_address, log=msgs.append):
+            pass
+    warn = [m for m in msgs if "profiler" in m]
+    assert len(warn) == 1 and "1 worker(s)" in warn[0] and PROFILER_ENV in warn[0], msgs
+
+
 def test_cluster_campaign_loses_a_worker_and_still_gives_every_serial_run_once(serial, cluster, tmp_path):
     camp = Campaign("quad-boat", get_scenario("quad-boat"), "model", SEED)
     victim = cluster.worker_pids(1)

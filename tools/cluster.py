@@ -18,6 +18,13 @@ INSTALL_HINT = "pip install -e \".[cluster]\" (or pip install \"dask[distributed
 CONNECT_TIMEOUT_S = 15.0
 WORKER_WAIT_S = 60.0
 _PACKAGES = ("gnss", "estimation", "control", "tools")
+# Dask's statistical profiler (on by default) wakes every worker's event loop every 10 ms to walk
+# the stack of the running task. A landing is pure-Python numerics holding the GIL, so each wake
+# takes the GIL from it: measured on the 2-core machine, 16 landings on 2 workers took 5.9-6.2 s
+# of wall with it against 3.8-4.8 s without, for 5 % more CPU per landing. The profile only
+# feeds the dashboard's profile page, so coopland's workers run without it.
+PROFILER_KEY = "distributed.worker.profile.enabled"
+PROFILER_ENV = "DASK_DISTRIBUTED__WORKER__PROFILE__ENABLED=False"
 
 
 def add_cluster_arg(p) -> None:
@@ -55,8 +62,11 @@ def code_fingerprint() -> str:
     return h.hexdigest()[:12]
 
 
-def _probe() -> str:
-    return code_fingerprint()
+def _probe() -> tuple[str, bool]:
+    """(this worker's code fingerprint, whether Dask's profiler samples its tasks)."""
+    import dask
+
+    return code_fingerprint(), bool(dask.config.get(PROFILER_KEY, True))
 
 
 def require_dask(spec: str):
@@ -84,9 +94,12 @@ def dask_client(spec: str, log=None):
             # processes, one thread each: a landing or an RTK run is single-threaded Python. All on
             # loopback, the scheduler's HTTP server too, on a free port (with dashboard_address=None
             # it still binds 8787 on every interface: a real cluster's dashboard port)
-            cluster = distributed.LocalCluster(n_workers=val, threads_per_worker=1, processes=True,
-                                               host="127.0.0.1", dashboard_address="127.0.0.1:0",
-                                               scheduler_kwargs={"dashboard": False}, silence_logs=40)
+            import dask
+
+            with dask.config.set({PROFILER_KEY: False}):   # the nannies hand it to their workers
+                cluster = distributed.LocalCluster(n_workers=val, threads_per_worker=1, processes=True,
+                                                   host="127.0.0.1", dashboard_address="127.0.0.1:0",
+                                                   scheduler_kwargs={"dashboard": False}, silence_logs=40)
             client = distributed.Client(cluster)
         else:
             try:
@@ -121,7 +134,16 @@ def _check_workers(client, spec: str, say) -> None:
         raise ValueError(f"--cluster {spec}: the workers cannot run coopland ({type(exc).__name__}: {exc}); "
                          f"install it on every worker: {INSTALL_HINT}") from None
     here = code_fingerprint()
-    other = sorted(w for w, fp in seen.items() if fp != here)
+    other = sorted(w for w, (fp, _) in seen.items() if fp != here)
     if other:
         say(f"warning: {len(other)} worker(s) run other coopland source than this machine "
-            f"({', '.join(other[:3])}{' ...' if len(other) > 3 else ''}): results may differ from a local run")
+            f"({_some(other)}): results may differ from a local run")
+    profiled = sorted(w for w, (_, prof) in seen.items() if prof)
+    if profiled:
+        say(f"warning: {len(profiled)} worker(s) run Dask's profiler ({_some(profiled)}), which takes the "
+            f"interpreter from a running landing every 10 ms (up to 1.5x its wall time): start workers "
+            f"with {PROFILER_ENV} dask worker ...")
+
+
+def _some(workers: list[str]) -> str:
+    return ", ".join(workers[:3]) + (" ..." if len(workers) > 3 else "")
