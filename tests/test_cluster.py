@@ -247,6 +247,18 @@ def test_workers_with_dasks_profiler_are_named_with_the_fix(cluster):
     assert len(warn) == 1 and "1 worker(s)" in warn[0] and PROFILER_ENV in warn[0], msgs
 
 
+def test_the_scheduler_runs_a_campaign_without_importing_the_simulator(serial, cluster, tmp_path):
+    """Tasks reach the scheduler as opaque blobs: it unpickles every graph, and a Campaign in the
+    graph made it import the simulator and scipy before the first landing started (1 s)."""
+    distributed = pytest.importorskip("distributed")
+    camp = Campaign("quad-boat", get_scenario("quad-boat"), "model", SEED)
+    out = run_campaign(camp, ["mpc"], 2, tmp_path, cluster=cluster.address, progress=False, log=lambda m: None)
+    assert len(out.results["mpc"]) == 2
+    with distributed.Client(cluster.address) as c:
+        loaded = c.run_on_scheduler(lambda: sorted(m for m in sys.modules if m.startswith(("tools.sim", "scipy"))))
+    assert loaded == [], loaded[:5]
+
+
 def test_cluster_campaign_loses_a_worker_and_still_gives_every_serial_run_once(serial, cluster, tmp_path):
     camp = Campaign("quad-boat", get_scenario("quad-boat"), "model", SEED)
     victim = cluster.worker_pids(1)

@@ -53,6 +53,13 @@ def _call(task: Task):
     return task.fn(*task.args, **task.kwargs)
 
 
+def _call_blob(blob: bytes):
+    """A pickled Task run on a Dask worker (see _run_dask_tasks)."""
+    import pickle
+
+    return _call(pickle.loads(blob))
+
+
 def _error_text(exc: BaseException) -> str:
     return f"{type(exc).__name__}: {exc}"
 
@@ -115,11 +122,33 @@ def _run_processes(tasks: list[Task], jobs: int, capture: bool) -> Iterator[Done
 
 
 def _run_dask(tasks: list[Task], client) -> Iterator[Done]:
+    """The heap this process holds when the tasks start is frozen out of the garbage collector's
+    view until they end: every submission and every result passes through this process's Dask
+    event loop, which a full collection over a large heap stops for as long as it runs. Measured:
+    40 landings on 2 workers took 15.2 s instead of 10.3 s from a process holding 3 million
+    objects (a serial campaign's records before it: the same), the results handed in in bursts
+    a second apart while the workers idled; frozen, 10.3 s."""
+    import gc
+
+    gc.freeze()
+    try:
+        yield from _run_dask_tasks(tasks, client)
+    finally:
+        gc.unfreeze()
+
+
+def _run_dask_tasks(tasks: list[Task], client) -> Iterator[Done]:
     from distributed import as_completed
 
     # one submit per task, each with its own priority: the cluster starts them in this order
     # (a client.map batch shares one priority and the scheduler may order it by key)
-    futures = [client.submit(_call, t, key=t.key, retries=TASK_RETRIES, pure=True, priority=len(tasks) - i)
+    # each task goes as one opaque blob: the scheduler unpickles every graph it is given, and a
+    # task's own objects (a Campaign's scenario) made it import the simulator and scipy -- 1.0 s
+    # before the first landing started, measured; a blob only needs this light module there
+    import cloudpickle
+
+    futures = [client.submit(_call_blob, cloudpickle.dumps(t), key=t.key, retries=TASK_RETRIES, pure=True,
+                             priority=len(tasks) - i)
                for i, t in enumerate(tasks)]
     keys = {f.key: t.key for f, t in zip(futures, tasks)}
     try:
