@@ -21,6 +21,7 @@ def _engine(r, b, opts) -> LiveSession:
     """A session whose engine is driven by hand (no threads): the solver start() makes."""
     s = LiveSession(f"file:{r}?speed=max", f"file:{b}?speed=max", opts)
     s._solver = RtkSolver(opts)
+    s._records.attach(s._solver)
     return s
 
 

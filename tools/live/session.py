@@ -29,9 +29,7 @@ import time
 from dataclasses import dataclass
 from typing import Callable, Iterable, Iterator
 
-from gnss.io.events import ReceiverInfo, StationInfo
-from gnss.models.ephemeris import EphemerisStore, GlonassEphemeris, KeplerEphemeris, KlobucharParams
-from gnss.models.ephemeris import UtcParams
+from gnss.models.ephemeris import EphemerisStore
 from gnss.obs import Epoch
 from gnss.rtk import RtkOptions
 from gnss.solution.model import Q_NONE, STATUS_NAMES, Solution
@@ -42,6 +40,7 @@ from tools.live.idle_gc import IdleCollector
 from tools.live.matching import BaseLag, BaseMatcher
 from tools.live.pacing import ReplayClock
 from tools.live.rawlog import RawLog
+from tools.live.solver_records import SolverRecords
 from tools.live.reader import Inbox, StreamReader, StreamStats
 from tools.live.streams import Item, StreamInput
 from tools.live.spec import StreamSpec, parse_input
@@ -141,11 +140,8 @@ class LiveSession:
         self._lag = BaseLag(base_wait_s)
         self._inputs: dict[str, StreamInput] = {}
         self._pending: _Pending | None = None
-        self._prefetched = False   # a base epoch's rows are waiting in the solver
         self._last_rover_t = -math.inf
-        self._receivers = {"rover": None, "base": None}   # from station records (1033)
-        self._monver = {"rover": None, "base": None}      # from UBX MON-VER
-        self._antenna_names = {"rover": None, "base": None}
+        self._records = SolverRecords(self.options, self.nav)
         self._last: LiveSolution | None = None
         self._lat = collections.deque(maxlen=100000)
         self._counts: collections.Counter = collections.Counter()
@@ -197,7 +193,7 @@ class LiveSession:
             from gnss.rtk import RtkSolver
 
             self._solver = RtkSolver(self.options)
-            self._set_receivers()
+            self._records.attach(self._solver)
             _load_ambiguity_kernels()
         opened = []
         try:
@@ -409,7 +405,7 @@ class LiveSession:
                 if self._matcher.add(o):
                     self._matcher.prune(self._last_rover_t)
                     self._lag.base(o.time.seconds, item.mono)
-                    self._prefetch(o)
+                    self._records.prefetch(o)
                 else:
                     self._counts["base_epochs_out_of_order"] += 1
                 return
@@ -420,63 +416,8 @@ class LiveSession:
             self._last_rover_t = t
             self._lag.rover(t, item.mono)
             self._pending = _Pending(o, item.mono, item.wall, item.decoded)
-        elif isinstance(o, (KeplerEphemeris, GlonassEphemeris)):
-            if self.nav.add(o):
-                self._nav_changed()
-        elif isinstance(o, KlobucharParams):
-            if o.source.startswith("BDS"):
-                self.nav.iono_bds = self.nav.iono_bds or o
-            else:
-                self.nav.iono = self.nav.iono or o
-        elif isinstance(o, UtcParams):
-            self.nav.utc = self.nav.utc or o
-        elif isinstance(o, StationInfo):
-            self._station(role, o)
-        elif isinstance(o, ReceiverInfo) and o.receiver.strip():
-            self._monver[role] = o.receiver
-            self._set_receivers()
-
-    def _prefetch(self, base: Epoch) -> None:
-        """The base epoch's satellite states and rows, computed as it arrives: when it
-        comes before its rover epoch (about every other epoch on a live pair) this work
-        (a fifth of an RTK update) is off the latency path; when it comes after, it is the
-        work the solver would do anyway. The solver uses the rows only if the navigation
-        data did not change in between (:meth:`_nav_changed` drops them), so the answers
-        are those of computing them in the update (the rows depend on the ephemerides
-        only)."""
-        if self._solver is not None:
-            self._solver.prefetch_base([base], self.nav)
-            self._prefetched = True
-
-    def _nav_changed(self) -> None:
-        """A new ephemeris: a base epoch prefetched before it is computed again."""
-        if self._prefetched and self._solver is not None:
-            self._solver.prefetch_base([], self.nav)
-            self._prefetched = False
-
-    def _set_receivers(self) -> None:
-        """Receiver types for GLONASS AR "auto", as coopland post takes them: the options'
-        rover_receiver / base_receiver, else the station record (RTCM 1033), else UBX
-        MON-VER."""
-        o = self.options
-        if self._solver is not None:
-            self._solver.glonass.set_receivers(
-                o.rover_receiver or self._receivers["rover"] or self._monver["rover"],
-                o.base_receiver or self._receivers["base"] or self._monver["base"])
-
-    def _station(self, role: str, st: StationInfo) -> None:
-        sv = self._solver
-        if sv is None:
-            return
-        if role == "base" and st.ecef is not None and self.options.base_pos is None:
-            if sv.base_pos is None or tuple(sv.base_pos) != tuple(st.ecef):
-                sv.set_base_position(st.ecef)
-        if st.receiver and st.receiver.strip():
-            self._receivers[role] = st.receiver
-            self._set_receivers()
-        if st.antenna and st.antenna.strip() and self.options.antex_path is not None:
-            self._antenna_names[role] = st.antenna
-            sv.set_antennas(**{role: st.antenna})
+        else:
+            self._records.apply(role, o)
 
     def _solve(self, p: _Pending, late: bool) -> None:
         ep = p.epoch

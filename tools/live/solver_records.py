@@ -1,0 +1,91 @@
+"""What the streams tell the RTK solver besides the epochs, applied as it arrives.
+
+Navigation data (ephemerides, ionosphere, UTC) goes into the session's store; station records
+(RTCM 1005/1006/1033) give the base position (unless the options fix it), the receiver types
+that GLONASS AR "auto" compares and the antennas of an ANTEX model; UBX MON-VER gives receiver
+types too. A base epoch's satellite states and rows are computed as it arrives
+(:meth:`SolverRecords.prefetch`) and dropped when a new ephemeris comes before its rover
+epoch, so the answers are those of computing them in the update.
+"""
+from __future__ import annotations
+
+from gnss.io.events import ReceiverInfo, StationInfo
+from gnss.models.ephemeris import EphemerisStore, GlonassEphemeris, KeplerEphemeris, KlobucharParams
+from gnss.models.ephemeris import UtcParams
+from gnss.obs import Epoch
+from gnss.rtk import RtkOptions
+
+ROLES = ("rover", "base")
+
+
+class SolverRecords:
+    """The records of both streams for ``solver`` (None in single mode: navigation data only).
+    ``options``: the session's RtkOptions (None in single mode); ``nav``: its store."""
+
+    def __init__(self, options: RtkOptions | None, nav: EphemerisStore) -> None:
+        self.options, self.nav = options, nav
+        self.solver = None
+        self.prefetched = False                          # a base epoch's rows wait in the solver
+        self.receivers = dict.fromkeys(ROLES)            # from station records (1033)
+        self.monver = dict.fromkeys(ROLES)               # from UBX MON-VER
+
+    def attach(self, solver) -> None:
+        self.solver = solver
+        self._set_receivers()
+
+    def apply(self, role: str, o) -> None:
+        """A non-epoch object of stream ``role``."""
+        if isinstance(o, (KeplerEphemeris, GlonassEphemeris)):
+            if self.nav.add(o):
+                self._nav_changed()
+        elif isinstance(o, KlobucharParams):
+            if o.source.startswith("BDS"):
+                self.nav.iono_bds = self.nav.iono_bds or o
+            else:
+                self.nav.iono = self.nav.iono or o
+        elif isinstance(o, UtcParams):
+            self.nav.utc = self.nav.utc or o
+        elif isinstance(o, StationInfo):
+            self._station(role, o)
+        elif isinstance(o, ReceiverInfo) and o.receiver.strip():
+            self.monver[role] = o.receiver
+            self._set_receivers()
+
+    def prefetch(self, base: Epoch) -> None:
+        """The base epoch's satellite states and rows, computed as it arrives: when it comes
+        before its rover epoch (about every other epoch on a live pair) this work (a fifth of
+        an RTK update) is off the latency path; when it comes after, it is the work the solver
+        would do anyway. The solver uses the rows only if the navigation data did not change in
+        between (:meth:`_nav_changed` drops them): they depend on the ephemerides only."""
+        if self.solver is not None:
+            self.solver.prefetch_base([base], self.nav)
+            self.prefetched = True
+
+    def _nav_changed(self) -> None:
+        """A new ephemeris: a base epoch prefetched before it is computed again."""
+        if self.prefetched and self.solver is not None:
+            self.solver.prefetch_base([], self.nav)
+            self.prefetched = False
+
+    def _set_receivers(self) -> None:
+        """Receiver types for GLONASS AR "auto", as coopland post takes them: the options'
+        rover_receiver / base_receiver, else the station record (RTCM 1033), else UBX
+        MON-VER."""
+        o = self.options
+        if self.solver is not None:
+            self.solver.glonass.set_receivers(
+                o.rover_receiver or self.receivers["rover"] or self.monver["rover"],
+                o.base_receiver or self.receivers["base"] or self.monver["base"])
+
+    def _station(self, role: str, st: StationInfo) -> None:
+        sv = self.solver
+        if sv is None:
+            return
+        if role == "base" and st.ecef is not None and self.options.base_pos is None:
+            if sv.base_pos is None or tuple(sv.base_pos) != tuple(st.ecef):
+                sv.set_base_position(st.ecef)
+        if st.receiver and st.receiver.strip():
+            self.receivers[role] = st.receiver
+            self._set_receivers()
+        if st.antenna and st.antenna.strip() and self.options.antex_path is not None:
+            sv.set_antennas(**{role: st.antenna})
