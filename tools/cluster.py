@@ -141,7 +141,7 @@ def _check_workers(client, spec: str, say) -> None:
     profiled = sorted(w for w, (_, prof) in seen.items() if prof)
     if profiled:
         say(f"warning: {len(profiled)} worker(s) run Dask's profiler ({_some(profiled)}), which takes the "
-            f"interpreter from a running landing every 10 ms (up to 1.5x its wall time): start workers "
+            f"interpreter from a running landing every 10 ms (about 1.5x its wall time, measured): start workers "
             f"with {PROFILER_ENV} dask worker ...")
 
 

@@ -124,10 +124,8 @@ def _run_processes(tasks: list[Task], jobs: int, capture: bool) -> Iterator[Done
 def _run_dask(tasks: list[Task], client) -> Iterator[Done]:
     """The heap this process holds when the tasks start is frozen out of the garbage collector's
     view until they end: every submission and every result passes through this process's Dask
-    event loop, which a full collection over a large heap stops for as long as it runs. Measured:
-    40 landings on 2 workers took 15.2 s instead of 10.3 s from a process holding 3 million
-    objects (a serial campaign's records before it: the same), the results handed in in bursts
-    a second apart while the workers idled; frozen, 10.3 s."""
+    event loop, and from a process holding 3 million objects (a 20-run serial campaign before
+    it did the same) 40 landings on 2 workers took 15.2 s instead of 10.3 s; frozen, 10.3 s."""
     import gc
 
     gc.freeze()
