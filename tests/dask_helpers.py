@@ -12,6 +12,8 @@ import sys
 import time
 from pathlib import Path
 
+from tools.cluster import WORKER_ENV
+
 ROOT = Path(__file__).resolve().parent.parent
 START_TIMEOUT_S = 180.0   # a worker under load imports the project and numba's cache first
 
@@ -33,8 +35,8 @@ class ProcessCluster:
         self.workers: list[subprocess.Popen] = []
         self.env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(ROOT)] + [p for p in [
             os.environ.get("PYTHONPATH")] if p]), OMP_NUM_THREADS="1", OPENBLAS_NUM_THREADS="1",
-            # the worker command line of the README (tools.cluster.PROFILER_ENV)
-            DASK_DISTRIBUTED__WORKER__PROFILE__ENABLED="False")
+            # the worker command line of the README (tools.cluster.WORKER_ENV)
+            **dict(kv.split("=", 1) for kv in WORKER_ENV.split()))
 
     def _spawn(self, name: str, argv: list[str]) -> subprocess.Popen:
         self.log_dir.mkdir(parents=True, exist_ok=True)

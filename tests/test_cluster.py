@@ -217,14 +217,35 @@ def _profiling(client) -> dict:
     return client.run(lambda: dask.config.get(PROFILER_KEY, True))
 
 
+def _quiet(client) -> dict:
+    """Each worker's settings of the wakes tools.cluster.QUIET_WORKER makes rarer."""
+    import dask
+
+    from tools.cluster import QUIET_WORKER
+    return client.run(lambda: {k: dask.config.get(k) for k in QUIET_WORKER})
+
+
 def test_local_cluster_workers_run_without_dasks_profiler():
     pytest.importorskip("distributed", reason="Dask is the optional extra: pip install -e \".[cluster]\"")
-    from tools.cluster import dask_client
+    from tools.cluster import QUIET_WORKER, dask_client
 
     msgs = []
     with dask_client("local:1", log=msgs.append) as c:
         assert list(_profiling(c).values()) == [False]
+        assert list(_quiet(c).values()) == [QUIET_WORKER]
     assert not [m for m in msgs if "profiler" in m]
+
+
+def test_the_readmes_worker_command_line_sets_the_quiet_worker_settings(cluster):
+    """The README's `dask worker` line (tests/dask_helpers: its environment) gives the workers
+    every setting of QUIET_WORKER, not only the profiler's."""
+    distributed = pytest.importorskip("distributed")
+    from tools.cluster import QUIET_WORKER, WORKER_ENV
+
+    readme = (Path(__file__).resolve().parent.parent / "README.md").read_text()
+    assert all(kv in readme for kv in WORKER_ENV.split()), WORKER_ENV
+    with distributed.Client(cluster.address) as c:
+        assert set(map(lambda d: tuple(sorted(d.items())), _quiet(c).values())) == {tuple(sorted(QUIET_WORKER.items()))}
 
 
 def test_workers_with_dasks_profiler_are_named_with_the_fix(cluster):

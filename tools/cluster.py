@@ -25,6 +25,18 @@ _PACKAGES = ("gnss", "estimation", "control", "tools")
 # feeds the dashboard's profile page, so coopland's workers run without it.
 PROFILER_KEY = "distributed.worker.profile.enabled"
 PROFILER_ENV = "DASK_DISTRIBUTED__WORKER__PROFILE__ENABLED=False"
+# The other periodic wakes of a worker, for the same reason less often: the event loop's health
+# tick (20 ms; it only warns when the loop was blocked for seconds), the memory monitor (100 ms;
+# it pauses, spills or restarts a worker near its memory limit - a landing or an RTK job uses
+# ~100 MB and grows slowly, so once a second still catches it) and the system monitor (500 ms;
+# the dashboard's CPU/memory/network plots). Measured on a 1-worker LocalCluster, 12 landings:
+# the worker process's CPU outside the landings went from 0.18-0.24 s to 0.06-0.07 s, and the
+# landing thread's own CPU was 3-6 % lower (fewer forced GIL hand-overs).
+QUIET_WORKER = {PROFILER_KEY: False, "distributed.admin.tick.interval": "1s",
+                "distributed.worker.memory.monitor-interval": "1s",
+                "distributed.admin.system-monitor.interval": "5s"}
+WORKER_ENV = " ".join(
+    "DASK_" + k.upper().replace(".", "__").replace("-", "_") + "=" + str(v) for k, v in QUIET_WORKER.items())
 
 
 def add_cluster_arg(p) -> None:
@@ -96,7 +108,7 @@ def dask_client(spec: str, log=None):
             # it still binds 8787 on every interface: a real cluster's dashboard port)
             import dask
 
-            with dask.config.set({PROFILER_KEY: False}):   # the nannies hand it to their workers
+            with dask.config.set(QUIET_WORKER):   # the nannies hand it to their workers
                 cluster = distributed.LocalCluster(n_workers=val, threads_per_worker=1, processes=True,
                                                    host="127.0.0.1", dashboard_address="127.0.0.1:0",
                                                    scheduler_kwargs={"dashboard": False}, silence_logs=40)
@@ -142,7 +154,7 @@ def _check_workers(client, spec: str, say) -> None:
     if profiled:
         say(f"warning: {len(profiled)} worker(s) run Dask's profiler ({_some(profiled)}), which takes the "
             f"interpreter from a running landing every 10 ms (about 1.5x its wall time, measured): start workers "
-            f"with {PROFILER_ENV} dask worker ...")
+            f"with {WORKER_ENV} dask worker ...")
 
 
 def _some(workers: list[str]) -> str:
