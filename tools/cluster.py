@@ -8,6 +8,7 @@ a command is given ``--cluster``.
 """
 from __future__ import annotations
 
+import functools
 import hashlib
 import os
 import sys
@@ -63,8 +64,11 @@ def parse_cluster(spec: str) -> tuple[str, int | str]:
     return "remote", addr
 
 
+@functools.lru_cache(maxsize=1)
 def code_fingerprint() -> str:
-    """A hash of the project's source files: workers running other code would give other results."""
+    """A hash of the project's source files: workers running other code would give other results.
+    Once per process (20 ms, twice per campaign and once per worker check): a process runs the
+    code it imported, so a later edit on disk would not change what it computes anyway."""
     h = hashlib.sha1()
     root = Path(__file__).resolve().parent.parent
     for pkg in _PACKAGES:
