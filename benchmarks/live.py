@@ -17,10 +17,11 @@ position from the base stream's 1006, solutions to a TCP server read by this scr
 rtkrcv runs GLONASS AR off (its 2.4.3 has no calibration; ours calibrates and fixes
 GLONASS from epoch 25, more work for us) at its default 10 ms server cycle.
 
-Latency, defined the same way for both: from the moment the probe (a plain TCP client of
-the rover caster, decoding with the project's StreamDecoder) has received the rover epoch's
-last byte, to the moment this script receives that epoch's solution line from the peer's
-output socket. It covers the peer's read, decode, base matching (ours waits for the base
+Latency, defined the same way for both: from the moment the rover epoch's last byte reached
+the probe's socket (a plain TCP client of the rover caster, decoding with the project's
+StreamDecoder), to the moment that epoch's solution line reached this script's socket from the
+peer's output - both the kernel's receive timestamps (``recv_stamped``), so that the moments
+this script's own threads get the interpreter do not enter either peer's figure. It covers the peer's read, decode, base matching (ours waits for the base
 epoch of the same time; rtkrcv takes the base data it has), solve and output write, plus the
 loopback hops. ``latency_ms_p50/p99`` ours, ``rtkrcv_latency_ms_p50/p99`` rtkrcv's, over the
 epochs both output; ``latency_ratio_vs_rtkrcv`` = ours p99 / rtkrcv p99.
@@ -48,6 +49,7 @@ import json
 import os
 import shutil
 import socket
+import struct
 import sys
 import tempfile
 import threading
@@ -106,8 +108,33 @@ outstr1-format=xyz
 """
 
 
+SO_TIMESTAMPNS = getattr(socket, "SO_TIMESTAMPNS", 35)   # Linux: kernel receive time of the data
+
+
+def stamp_arrivals(sock: socket.socket) -> None:
+    """Ask the kernel to stamp the data this socket receives (see :func:`recv_stamped`)."""
+    try:
+        sock.setsockopt(socket.SOL_SOCKET, SO_TIMESTAMPNS, 1)
+    except OSError:
+        pass
+
+
+def recv_stamped(sock: socket.socket) -> tuple[bytes, float]:
+    """(data, when it arrived [s, time.time() clock]). The kernel's receive timestamp where it
+    gives one (Linux TCP: of the newest segment read), else the time recv returned. Why the
+    kernel's: this script's threads (the probe decoding, the feeders, the readers) share one
+    interpreter, and a reader waiting for it stamped a line milliseconds after the line was in
+    its socket - noise on both peers' latency that is the benchmark's, not theirs."""
+    data, anc, _, _ = sock.recvmsg(65536, socket.CMSG_SPACE(16))
+    for level, kind, raw in anc:
+        if level == socket.SOL_SOCKET and kind == SO_TIMESTAMPNS and len(raw) >= 16:
+            sec, nsec = struct.unpack("qq", raw[:16])
+            return data, sec + nsec * 1e-9
+    return data, time.time()
+
+
 class LineReader(threading.Thread):
-    """Reads a peer's solution socket; every line with its arrival (monotonic)."""
+    """Reads a peer's solution socket; every line with its arrival (:func:`recv_stamped`)."""
 
     def __init__(self, port: int, timeout: float = 10.0) -> None:
         super().__init__(daemon=True)
@@ -119,16 +146,16 @@ class LineReader(threading.Thread):
 
     def run(self) -> None:
         buf = b""
+        stamp_arrivals(self.sock)
         while not self.stop.is_set():
             try:
-                data = self.sock.recv(65536)
+                data, t = recv_stamped(self.sock)
             except socket.timeout:
                 continue
             except OSError:
                 break
             if not data:
                 break
-            t = time.monotonic()
             buf += data
             *lines, buf = buf.split(b"\n")
             self.lines += [(t, ln.decode("ascii", "replace").strip()) for ln in lines]
@@ -136,7 +163,8 @@ class LineReader(threading.Thread):
 
 
 class Probe(threading.Thread):
-    """A TCP client of the rover caster: when each rover epoch's last byte arrived."""
+    """A TCP client of the rover caster: when each rover epoch's last byte arrived
+    (:func:`recv_stamped`)."""
 
     def __init__(self, port: int, time_hint) -> None:
         super().__init__(daemon=True)
@@ -148,14 +176,14 @@ class Probe(threading.Thread):
         self.stop = threading.Event()
 
     def run(self) -> None:
+        stamp_arrivals(self.sock)
         while not self.stop.is_set():
             try:
-                data = self.sock.recv(65536)
+                data, t = recv_stamped(self.sock)
             except socket.timeout:
                 continue
             if not data:
                 break
-            t = time.monotonic()
             for o in self.dec.feed(data):
                 if isinstance(o, Epoch):
                     self.arrival.setdefault(round(o.time.tow, 1) % 604800.0, t)
