@@ -57,6 +57,23 @@ def test_rendezvous_box_is_kept_on_the_near_side():
     assert plan[:, 0].max() <= 1e-6  # it never goes past the deck
 
 
+def test_every_stage_of_a_diagonal_approach_stays_on_the_near_side():
+    # approaching diagonally, 1.1 m from the deck in dx and dy at 2.3 and 2.1 m/s (seed 1 k 177
+    # of quad-boat, 6.5 s in): a plan bounded at its last stage only reached the box in dx while
+    # dy still closed, swinging 0.30 m past the deck in dx on the way (the LQR then took over
+    # past the deck, still moving)
+    ctrl = VHLandingController(QuadBoatSetup(v_ref=2.0))
+    x = ctrl.vh.xs.copy()
+    x[0], x[1] = 1.08, 1.12
+    x[2] -= 2.3
+    x[3] -= 2.1
+    ctrl.step(QuadBoatState(x, h=4.0, vz=0.0))
+    g_lb, _ = ctrl._g_now
+    assert [g_lb[r] for r in ctrl.vh.approach_rows] == [0.0, 0.0]
+    plan = ctrl.vh.mpc._prev[0]
+    assert plan[:, 0].min() >= -0.05 and plan[:, 1].min() >= -0.05  # m: braking from 2.3 m/s over 1.1 m
+
+
 def test_at_most_two_candidates_per_sample():
     ctrl = VHLandingController(QuadBoatSetup(v_ref=2.0))
     x = ctrl.vh.xs.copy()

@@ -36,6 +36,9 @@ class QuadBoatVH:
     xs: np.ndarray
     us: np.ndarray
     setup: QuadBoatSetup
+    g_lb: np.ndarray | None = None  # (ng,) bounds of the state rows G (stages 1..N_max)
+    g_ub: np.ndarray | None = None
+    approach_rows: tuple = ()  # indices in G of the dx, dy rows (quadboat_vh(approach_bound=True))
 
 
 def horizon_weight(w_v: float, cruise_speed: float) -> float:
@@ -73,10 +76,12 @@ def quadboat_terminal_rows(v0: float) -> np.ndarray:
 
 
 def quadboat_vh(setup: QuadBoatSetup = QuadBoatSetup(), cfg: VHConfig = VHConfig(), pos_tol: float = 0.3,
-                vel_tol: float = 0.3, psi_seq=None, Q=None) -> QuadBoatVH:
+                vel_tol: float = 0.3, psi_seq=None, Q=None, approach_bound: bool = False) -> QuadBoatVH:
     """Horizontal VH-MPC of the quadcopter/boat; ``psi_seq`` (N_max,) optional per-stage
     linearization headings (rad) for an LTV model; Q (10, 10) replaces the B.2 state
-    weights (its dx, dy entries are set to POSITION_WEIGHT)."""
+    weights (its dx, dy entries are set to POSITION_WEIGHT). ``approach_bound``: two more soft
+    state rows, dx and dy (m) at every stage, unbounded until set_state_bounds bounds them (the
+    simulator's controller keeps every stage of the approach on the drone's side of the deck)."""
     s = setup
     full = quadboat_horizontal_continuous(s.quad, s.boat, psi0=s.psi0, v0=s.v_ref)
     model = quadboat_horizontal_reduced(c2d_zoh(full, s.dt))
@@ -90,11 +95,18 @@ def quadboat_vh(setup: QuadBoatSetup = QuadBoatSetup(), cfg: VHConfig = VHConfig
     T = quadboat_terminal_rows(s.v_ref)
     t = np.array([pos_tol, pos_tol, vel_tol, vel_tol])
     Tx = T @ xs
+    G, soft, g_lb, g_ub = hc.G, hc.soft, hc.g_lb, hc.g_ub
+    rows = ()
+    if approach_bound:
+        rows = (G.shape[0], G.shape[0] + 1)
+        G = np.vstack([G, np.eye(2, G.shape[1])])
+        soft = np.concatenate([soft, [True, True]])
+        g_lb, g_ub = np.concatenate([g_lb, [-np.inf] * 2]), np.concatenate([g_ub, [np.inf] * 2])
     if psi_seq is not None:
         A, B = ltv_quadboat_models(s, psi_seq)
-    mpc = VHMPC(A, B, Q, R, lqr.P, lqr.K, cfg, hc.G, hc.soft, hc.g_lb, hc.g_ub, hc.u_lb, hc.u_ub, T, Tx - t, Tx + t,
+    mpc = VHMPC(A, B, Q, R, lqr.P, lqr.K, cfg, G, soft, g_lb, g_ub, hc.u_lb, hc.u_ub, T, Tx - t, Tx + t,
                 hc.slack_l1, hc.slack_l2, xs, us, x_scale=hc.x_scale, u_scale=hc.u_scale)
-    return QuadBoatVH(mpc, model.A, model.B, xs, us, s)
+    return QuadBoatVH(mpc, model.A, model.B, xs, us, s, g_lb, g_ub, rows)
 
 
 def quadboat_initial_horizon(prob: QuadBoatVH, x, margin: float = 1.3) -> int:

@@ -44,12 +44,13 @@ class VHLandingController:
         # t_first too: a cold start's budget is wall-clock as well (a first run on a new machine
         # compiles the numba kernels inside it and aborted on 'time limit reached')
         cfg = cfg or quadboat_vh_config(setup, t_max=VH_T_MAX, t_first=VH_T_MAX)
-        self.vh = quadboat_vh(setup, cfg, pos_tol=POS_TOL, vel_tol=VEL_TOL)
+        self.vh = quadboat_vh(setup, cfg, pos_tol=POS_TOL, vel_tol=VEL_TOL, approach_bound=True)
         self.a_max = G * np.tan(setup.attitude_limit)
         self.last_N = 0
         self._handed_over = False  # flying the hand-over LQR after the rendezvous
         self._box = tuple(np.array(b, float) for b in self.vh.mpc.terminal_bounds)  # symmetric rendezvous box
         self._box_now = self._box
+        self._g_now = (self.vh.g_lb, self.vh.g_ub)  # state-row bounds now (the approach rows free)
 
     def reset(self) -> None:
         self.vh.mpc.reset()
@@ -118,19 +119,29 @@ class VHLandingController:
 
     def _near_side_box(self, x_h):
         """Keep the rendezvous box on the drone's side of the deck along dx and dy (the same width,
-        ending at the deck centre) while the drone is outside it. With the symmetric box the
-        near time-optimal plan brakes as late as it can and stops on the far edge: a planned
-        overshoot of POS_TOL, plus the estimation error at the end of a fast approach."""
+        ending at the deck centre) while the drone is outside it, and every stage of the plan on
+        that side too (the soft approach rows of quadboat_vh). With the symmetric box the near
+        time-optimal plan brakes as late as it can and stops on the far edge: a planned overshoot
+        of POS_TOL, plus the estimation error at the end of a fast approach. The box alone bounds
+        the last stage only: approaching diagonally, a plan could reach the box in dx while dy
+        was still closing, swinging past the deck in dx and back (seed 1 k 177 of quad-boat: the
+        LQR took over at dx = -0.05 m still moving and ran 0.097 m past the deck)."""
         lo, hi = (b.copy() for b in self._box)
-        for i in (0, 1):
+        g_lb, g_ub = self.vh.g_lb.copy(), self.vh.g_ub.copy()
+        for i, row in zip((0, 1), self.vh.approach_rows):
             c, w = 0.5 * (lo[i] + hi[i]), hi[i] - lo[i]
             if x_h[i] > hi[i]:
                 lo[i], hi[i] = c, c + w
+                g_lb[row] = c
             elif x_h[i] < lo[i]:
                 lo[i], hi[i] = c - w, c
+                g_ub[row] = c
         if not (np.array_equal(lo, self._box_now[0]) and np.array_equal(hi, self._box_now[1])):
             self.vh.mpc.set_terminal_bounds(lo, hi)
             self._box_now = (lo, hi)
+        if not (np.array_equal(g_lb, self._g_now[0]) and np.array_equal(g_ub, self._g_now[1])):
+            self.vh.mpc.set_state_bounds(g_lb, g_ub)
+            self._g_now = (g_lb, g_ub)
 
     def _finish(self, state, heave, heave_rate, hres, t0, used_lqr: bool = False) -> LandingStep:
         """The vertical MPC on the horizontal plan hres, and the command."""
