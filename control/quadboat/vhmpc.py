@@ -26,6 +26,10 @@ POSITION_WEIGHT = 1e-3
 # had come up again); at 10 m/s 7 later and 11 earlier, the sum of the differences -0.8 s instead
 # of +7.9 s; on quad-boat (k < 60) 2 later and 6 earlier (was 3 and 6).
 CRUISE_SPEED = 10.0
+# m: bound of the approach rows (quadboat_vh(approach_bound=True)) while they are free. Finite, so that
+# bounding one changes right-hand sides only: an infinite bound drops the row, and a row set that
+# changes rebuilds the interior-point solver's rows (measured 8 ms of CPU, in the closed-loop step).
+APPROACH_FREE_M = 1e3
 
 
 @dataclass
@@ -80,7 +84,7 @@ def quadboat_vh(setup: QuadBoatSetup = QuadBoatSetup(), cfg: VHConfig = VHConfig
     """Horizontal VH-MPC of the quadcopter/boat; ``psi_seq`` (N_max,) optional per-stage
     linearization headings (rad) for an LTV model; Q (10, 10) replaces the B.2 state
     weights (its dx, dy entries are set to POSITION_WEIGHT). ``approach_bound``: two more soft
-    state rows, dx and dy (m) at every stage, unbounded until set_state_bounds bounds them (the
+    state rows, dx and dy (m) at every stage, within +-APPROACH_FREE_M until set_state_bounds bounds them (the
     simulator's controller keeps every stage of the approach on the drone's side of the deck)."""
     s = setup
     full = quadboat_horizontal_continuous(s.quad, s.boat, psi0=s.psi0, v0=s.v_ref)
@@ -101,7 +105,7 @@ def quadboat_vh(setup: QuadBoatSetup = QuadBoatSetup(), cfg: VHConfig = VHConfig
         rows = (G.shape[0], G.shape[0] + 1)
         G = np.vstack([G, np.eye(2, G.shape[1])])
         soft = np.concatenate([soft, [True, True]])
-        g_lb, g_ub = np.concatenate([g_lb, [-np.inf] * 2]), np.concatenate([g_ub, [np.inf] * 2])
+        g_lb, g_ub = np.concatenate([g_lb, [-APPROACH_FREE_M] * 2]), np.concatenate([g_ub, [APPROACH_FREE_M] * 2])
     if psi_seq is not None:
         A, B = ltv_quadboat_models(s, psi_seq)
     mpc = VHMPC(A, B, Q, R, lqr.P, lqr.K, cfg, G, soft, g_lb, g_ub, hc.u_lb, hc.u_ub, T, Tx - t, Tx + t,
