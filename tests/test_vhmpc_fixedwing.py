@@ -137,3 +137,27 @@ def test_a_floor_out_of_reach_is_infeasible_not_a_replay():
     assert step.status is Status.INFEASIBLE and step.command is None
     assert step.horizontal.ok and "out of reach at stage 1" in step.vertical.message
     assert not step.vertical.extra.get("replayed", False)
+
+
+def test_height_weight_is_zero_outside_the_descent_area():
+    # 40 m behind, closing at 10 m/s, 10 m up: the height weight on the stages is b1 (4.11) of the
+    # horizontal plan, as in the fixed-horizon MPC, so the vertical plan does not dive at its
+    # -10 deg limit from the first sample (q_h at every stage did: on JSBSim the Rascal turned the
+    # dive into speed and passed the car further than under the MPC)
+    x = np.array([-40.0, 0.5, 25.0, 0, 0, 0, 15.0, 0, 0])
+    first = {}
+    for b1 in (True, False):
+        cfg = deterministic_cfg()
+        cfg.b1_height_weight = b1
+        ctrl = FixedWingVHController(FixedWingSetup(), cfg)
+        st = ctrl.step(x, 10.0, 0.0)
+        assert st.status is Status.SOLVED
+        first[b1] = np.rad2deg(st.command[1])
+        if b1:
+            q = ctrl.vt.Q[:, 0, 0]
+            X = st.horizontal.x_pred
+            outside = np.flatnonzero(ctrl.setup.zone.b1(X[:, 0], X[:, 1]) == 0)
+            assert outside.size and np.all(q[outside[outside < q.size]] == 0.0)
+            assert np.any(q > 0)
+    assert first[False] == pytest.approx(-10.0, abs=0.01)  # the old dive
+    assert first[True] > -8.0

@@ -260,3 +260,19 @@ def test_config_rejects_bad_values():
     bad = mpc.step(np.full(10, np.nan), N_guess=20)
     assert bad.status == INVALID_INPUT and bad.u0 is None and "x0[0] = nan is not finite" in bad.message
     assert mpc.N_prev is None and mpc._prev is None
+
+
+def test_stage_weights_match_admm():
+    # per-stage weights set after construction (the fixed-wing's b1-scaled height weight) on both
+    # paths: the interior-point candidates' new cost vectors against an ADMM built anew
+    prob = quadboat_vh(cfg=VHConfig(N_max=120))
+    mpc = prob.mpc
+    Q = np.broadcast_to(mpc.Q, (121, 10, 10)).copy()
+    Q[:, 2, 2] = Q[:, 3, 3] = np.linspace(1.0, 20.0, 121)
+    x0 = start(prob)
+    before = mpc.ipm.solve(60, x0).obj
+    mpc.set_state_weights(Q)
+    status, J, X = admm_reference(mpc, x0, 60)
+    c = mpc.ipm.solve(60, x0)
+    assert status == "solved" and c.ok and abs(c.obj - before) > 1e-3 * before
+    assert abs(c.obj - J) <= 1e-5 * J and np.abs(c.X - X).max() < 1e-3

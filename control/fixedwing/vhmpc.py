@@ -92,6 +92,12 @@ class FixedWingVHConfig:
     # 100 JSBSim starts (seed 1): weight 5, 47 starts into the zone; weight 1, 18; token, 1 (0 with
     # the horizontal search above).
     position_weight: float = 1e-3
+    # The vertical height weight q_h along the stages scaled by b1 (4.11) of the horizontal plan, as
+    # the fixed-horizon MPC's: zero outside the descent area. With q_h at every stage the vertical
+    # plan dived at its -10 deg limit from the first sample, and on JSBSim the Rascal's energy
+    # controller turned the dive into speed: from seed 1 k 89 (13 m behind, closing at 15 m/s) it
+    # slowed later than under the MPC and passed the car by 51.5 m against the MPC's 47.5 m.
+    b1_height_weight: bool = True
 
 
 def fixedwing_horizon_weight(setup: FixedWingSetup = FixedWingSetup()) -> float:
@@ -172,6 +178,8 @@ class FixedWingVHController:
         self.vt = VHMPC(A0, B0, Qv, Rv, lv.P, lv.K, cfg.vertical, G, np.array([False, True, True]), g_lb, g_ub,
                         u_lb, u_ub, np.array([[1.0, 0.0]]), np.array([-np.inf]),
                         np.array([cfg.deck_tol]), vc.slack_l1, vc.slack_l2, np.zeros(2), np.zeros(1))
+        self._qv = (Qv, vc.q_h)
+        self._b1 = None  # the b1 of the vertical stage weights now (None: q_h at every stage)
         self._v_model = (A0, B0)  # the vertical model now (stages 0..N_max-1)
         self._v_climb = u_ub      # the highest flight-path command of each stage (the tightened limit)
         self.replays = 0  # samples whose vertical command came from the previous plan
@@ -193,6 +201,17 @@ class FixedWingVHController:
         g_lb = np.column_stack([h_floor, np.full(n, vc.rate_min), np.full(n, vc.td_rate)])
         g_ub = np.column_stack([np.full(n, np.inf), np.full(n, vc.rate_max), np.full(n, np.inf)])
         return g_lb, g_ub
+
+    def _height_weights(self, b1):
+        """Vertical stage weights diag(q_h b1_k, q_rate) for stages 0..N_max from b1 (N_max+1,)
+        of the horizontal plan (new cost vectors only when b1 changed)."""
+        if self._b1 is not None and np.array_equal(b1, self._b1):
+            return
+        Qv, q_h = self._qv
+        Q = np.broadcast_to(Qv, (b1.size, 2, 2)).copy()
+        Q[:, 0, 0] = q_h * b1
+        self.vt.set_state_weights(Q)
+        self._b1 = b1
 
     def _extend(self, X, U, n):
         """The horizontal plan extended to n inputs by the hand-over LQR u = u_s - K (x - x_s)."""
@@ -288,6 +307,8 @@ class FixedWingVHController:
         # and held between samples (control.fixedwing.controller.intersample_worst)
         floor = np.maximum(vc.zone.h_min(*intersample_worst(vc.zone, X[:, 0], X[:, 1]))[1:] + self._nu_h[1:], 0.0)
         self.vt.set_state_bounds(*self._vertical_rows(floor))
+        if self.cfg.b1_height_weight:
+            self._height_weights(vc.zone.b1(X[:, 0], X[:, 1]))
         adm = self.vt.admm  # the stage-wise factorization (inner "admm"): count what it redoes
         before = adm.stages_factored if adm is not None else 0
         j = self._relinearize(np.maximum(X[:-1, 2], 1.0))

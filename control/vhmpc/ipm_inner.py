@@ -215,6 +215,13 @@ class HorizonIPM:
         self.u_ref = np.broadcast_to(np.asarray(u_ref, float), (self.N_max, self.nu)).copy()
         self._scale_cost()
 
+    def set_state_weights(self, Q):
+        """Stage weights Q (nx, nx) or (N_max+1, nx, nx) of the states (e.g. a height weight that
+        follows another controller's plan); the terminal weight QN stays."""
+        self.Q = np.broadcast_to(np.asarray(Q, float), (self.N_max + 1, self.nx, self.nx)).copy()
+        self._Q_const = np.ndim(Q) == 2
+        self._scale_cost()
+
     def set_bounds(self, u_lb, u_ub, g_lb, g_ub, t_lb, t_ub):
         """u bounds (nu,) or (N_max, nu) for stages 0..N_max-1; g bounds (ng,) or (N_max, ng) for
         stages 1..N_max; t bounds (nT,) of the terminal rows (None: unbounded)."""

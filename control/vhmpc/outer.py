@@ -212,6 +212,16 @@ class VHMPC:
         if self.ipm is not None:
             self.ipm.set_reference(self.x_ref, self.u_ref)
 
+    def set_state_weights(self, Q):
+        """Stage weights of the states, Q (nx, nx) or (N_max+1, nx, nx) for stages 0..N_max (a
+        candidate N uses stages 0..N-1 and QN at N). On the interior-point path new cost vectors
+        only; the ADMM factorization depends on them and is built anew on its next use."""
+        self.Q = np.asarray(Q, float)
+        if self.ipm is not None:
+            self.ipm.set_state_weights(self.Q)
+        if self._admm is not None:
+            self._admm = self._build_admm() if self.cfg.inner == "admm" else None
+
     def set_state_bounds(self, g_lb=None, g_ub=None):
         """Bounds of the state rows G for stages 1..N_max ((ng,) or (N_max, ng); None = unbounded),
         e.g. an altitude floor that follows another controller's plan. Refactors only if a
@@ -324,7 +334,8 @@ class VHMPC:
         xr = self.x_ref if self.x_ref.ndim == 1 else self.x_ref[0]
         ur = self.u_ref if self.u_ref.ndim == 1 else self.u_ref[0]
         dx, du = x0 - xr, u0 - ur
-        return float(dx @ self.Q @ dx + du @ self.R @ du) if np.ndim(self.Q) == 2 else np.nan
+        Q0 = self.Q if np.ndim(self.Q) == 2 else self.Q[0]
+        return float(dx @ Q0 @ dx + du @ self.R @ du)
 
     # -------------------------------------------------------------- search
     def step(self, x0, N_guess: int | None = None) -> VHResult:
