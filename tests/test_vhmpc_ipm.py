@@ -11,8 +11,8 @@ from control.quadboat.controller import QuadBoatSetup
 from control.quadboat.vhmpc import (horizon_weight, ltv_quadboat_models, quadboat_horizon_weight, quadboat_vh,
                                     quadboat_vh_config)
 from control.vhmpc import ADMMSettings, StageOSQP
-from control.vhmpc.ipm_inner import INFEASIBLE, SOLVED
-from control.vhmpc.outer import (INVALID_INPUT, PRIMAL_INFEASIBLE, SEARCH_UNFINISHED, VHConfig, initial_horizon,
+from control.vhmpc.ipm_inner import INFEASIBLE, NOT_CONVERGED, SOLVED
+from control.vhmpc.outer import (INVALID_INPUT, PRIMAL_INFEASIBLE, SEARCH_UNFINISHED, Trial, VHConfig, initial_horizon,
                                  lqr_extend, rendezvous_time)
 
 TIGHT = ADMMSettings(eps_abs=1e-7, eps_rel=1e-7, max_iter=40000)
@@ -276,3 +276,29 @@ def test_stage_weights_match_admm():
     c = mpc.ipm.solve(60, x0)
     assert status == "solved" and c.ok and abs(c.obj - before) > 1e-3 * before
     assert abs(c.obj - J) <= 1e-5 * J and np.abs(c.X - X).max() < 1e-3
+
+
+def test_an_unconverged_trial_while_growing_keeps_the_growth(monkeypatch):
+    # an unfinished growth to feasibility leaves no N_prev (the growth resumes next sample); a next
+    # sample whose only trial does not converge (neither solved nor infeasible) keeps the old plan
+    # for the warm start and the growth, as an unfinished search does (it raised on N_prev - 1)
+    prob = quadboat_vh(cfg=quadboat_vh_config(N_max=120, t_max=1e9, t_first=1e9, max_trials=1))
+    mpc = prob.mpc
+    x = start(prob)
+    assert mpc.step(x, N_guess=5).ok
+    x2 = x.copy()
+    x2[0] = -40.0
+    assert mpc.step(x2).status == SEARCH_UNFINISHED and mpc.N_prev is None
+    resume, plan = mpc._resume, mpc._prev[1]
+    real = mpc._evaluate
+
+    def unconverged(N, x0, trials, ref=None, time_left=0.0):
+        trials.append(Trial(N, NOT_CONVERGED, np.inf, 40, 0.0))
+        return np.inf, None
+
+    monkeypatch.setattr(mpc, "_evaluate", unconverged)
+    r = mpc.step(x2)
+    assert not r.ok and r.status == NOT_CONVERGED and r.u0 is None
+    assert mpc.N_prev is None and mpc._resume == resume and mpc._prev[1].shape[0] == plan.shape[0] - 1
+    monkeypatch.setattr(mpc, "_evaluate", real)
+    assert mpc.step(x2).trials[0].N == resume  # the growth goes on from where it was

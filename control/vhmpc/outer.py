@@ -448,7 +448,10 @@ class VHMPC:
                 # out of budget, not infeasible: keep the old plan, one more sample on, for the next warm start
                 X, U, yl, yc = self._prev
                 self._prev = (X[1:], U[1:], None if yl is None else yl[1:], None if yc is None else yc[1:])
-                self.N_prev -= 1
+                # after an unfinished growth to feasibility there is no N_prev: the growth resumes
+                # from self._resume (quad-boat-waves-gust, seed 1: a trial that did not converge there)
+                if self.N_prev is not None:
+                    self.N_prev -= 1
             else:
                 self.N_prev, self._prev = None, None
                 self._resume = int(min(cfg.N_max, last_tried + max(2, last_tried // 4)))
