@@ -112,7 +112,8 @@ def fixedwing_horizon_weight(setup: FixedWingSetup = FixedWingSetup()) -> float:
     overshoot was 30.02 m against the fixed-horizon MPC's 29.82 m; with c = 225 29.58 m, the
     p90 time to land 19.06 s instead of 19.86 s and the median 13.0 s (c = 200 and 800 flew
     identical landings from 9 close starts: the horizon is then the shortest feasible one).
-    On JSBSim the gap stays (README, VH-MPC section: the vertical plan dives while braking)."""
+    On JSBSim the gap stayed until the vertical height weight was b1-scaled (b1_height_weight: the
+    vertical plan no longer dives while braking; README, VH-MPC section)."""
     fc = fw_horizontal_config(setup)
     return horizon_weight(float(fc.Q[2, 2]), setup.v_max - setup.v_min)
 
