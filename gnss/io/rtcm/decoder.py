@@ -15,6 +15,7 @@ from __future__ import annotations
 import math
 import time as _time
 from collections import Counter, deque
+from functools import lru_cache
 
 from pyrtcm import RTCMReader
 
@@ -40,6 +41,11 @@ _LEGACY_OBS = {1001, 1002, 1003, 1004, 1009, 1010, 1011, 1012}
 def _wavelength(sat: str, code: str, fcn: int | None) -> float:
     f = carrier_frequency(sat, code, fcn)
     return CLIGHT / f if f == f else math.nan
+
+
+@lru_cache(maxsize=1024)  # per MSM cell: (system, signal, GLONASS channel) repeat all day
+def _cell_wavelength(system: str, code: str, fcn: int | None) -> float:
+    return _wavelength(system, code, fcn)
 
 
 class RtcmDecoder:
@@ -277,47 +283,49 @@ class RtcmDecoder:
         return t
 
     def _add_cells(self, ep: Epoch, m: MsmMessage) -> None:
-        # Hot loop of RTCM reading (one pass per cell): plain lists and locals on purpose.
+        # Hot loop of RTCM reading (one pass per cell): plain lists, one zip and locals on
+        # purpose. Why not numpy per message: with ~30 cells per MSM its calls cost more than
+        # this loop (each ~1 us), and the objects are made one by one anyway.
         sys = m.system
         ts = ep.time.seconds
-        sats = [sat_name(sys, int(p)) for p in m.prn.tolist()]
+        sats = [sat_name(sys, p) for p in m.prn.tolist()]
         fcns: list[int | None] = [None] * len(sats)
         if sys == "R":
             for i, (s, e) in enumerate(zip(sats, m.ext.tolist())):
                 if 0 <= e <= 13:
                     self.glo_fcn[s] = e - 7
                 fcns[i] = self.glo_fcn.get(s)
-        pr, ph, rate = m.pr_m.tolist(), m.phase_m.tolist(), m.rate_mps.tolist()
-        lock, lock_hi, half, cn0 = (m.lock_ms.tolist(), m.lock_hi_ms.tolist(), m.half.tolist(),
-                                    m.cn0.tolist())
         slipped = self._locks.slipped
         sid = ep.station_id
+        sats_of = ep.sats
         cur = None
         last = -1
+        sat = ""
         fcn = None
-        inv = 0
-        lams: dict[tuple, float] = {}  # by (band, GLONASS channel): one system per message
-        for c, (isat, code) in enumerate(zip(m.cell_sat.tolist(), m.cell_code)):
-            p, f = pr[c], ph[c]
+        inv = unknown = 0
+        for isat, code, p, f, r, lk, hi, h, cn in zip(
+                m.cell_sat.tolist(), m.cell_code, m.pr_m.tolist(), m.phase_m.tolist(),
+                m.rate_mps.tolist(), m.lock_ms.tolist(), m.lock_hi_ms.tolist(), m.half.tolist(),
+                m.cn0.tolist()):
             if p != p and f != f or not code:
                 if code:
                     inv += 1  # both sentinels: nothing observed
                 else:
-                    self.counts["msm_unknown_signal"] += 1
+                    unknown += 1
                 continue
             if isat != last:
                 last, sat, fcn = isat, sats[isat], fcns[isat]
-                cur = ep.sats.get(sat)
+                cur = sats_of.get(sat)
                 if cur is None:
-                    cur = ep.sats[sat] = SatObs(sat, glo_fcn=fcn)
-            lam = lams.get((code[0], fcn))
-            if lam is None:
-                lam = lams[(code[0], fcn)] = _wavelength(sat, code, fcn)
-            lk = lock[c] * 1e-3
-            lli = LLI_SLIP if slipped((sid, sat, code), ts, lk, lock_hi[c] * 1e-3) else 0
-            if half[c]:
+                    cur = sats_of[sat] = SatObs(sat, glo_fcn=fcn)
+            lam = _cell_wavelength(sys, code, fcn)
+            lk *= 1e-3
+            lli = LLI_SLIP if slipped((sid, sat, code), ts, lk, hi * 1e-3) else 0
+            if h:
                 lli |= LLI_HALF_CYCLE
-            cur.signals[code] = SignalObs(code, p, f / lam, -rate[c] / lam, cn0[c], lk, lli)
+            cur.signals[code] = SignalObs(code, p, f / lam, -r / lam, cn, lk, lli)
+        if unknown:
+            self.counts["msm_unknown_signal"] += unknown
         if inv:
             self.counts["msm_cell_invalid"] += inv
 

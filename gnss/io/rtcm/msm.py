@@ -91,40 +91,102 @@ class MsmMessage:
     cn0: np.ndarray
 
 
-@lru_cache(maxsize=512)
-def _layout(fields: tuple[tuple[int, int, bool], ...]) -> tuple[np.ndarray, np.ndarray, int]:
-    """(per-bit weights, start of every value, total bits) of consecutive bit fields
-    ``fields`` = ((width, count, signed), ...). A few dozen layouts occur per log (MSM type x
-    satellites x cells), so they are built once."""
+def _frozen(a: np.ndarray) -> np.ndarray:
+    a.setflags(write=False)
+    return a
+
+
+@lru_cache(maxsize=2048)
+def _bits_layout(fields: tuple[tuple[int, int, bool], ...]):
+    """(per-bit weights, start of every value, sign bit of every value (0: unsigned), total
+    bits) of consecutive MSB-first bit fields ``fields`` = ((width, count, signed), ...)."""
     widths = np.repeat(np.array([w for w, _, _ in fields], dtype=np.int64),
                        [n for _, n, _ in fields])
     starts = np.cumsum(widths) - widths
     total = int(widths.sum())
     left = np.repeat(starts + widths - 1, widths) - np.arange(total)  # bits after it in its value
-    return np.left_shift(1, left, dtype=np.int64), starts, total
+    sign = np.repeat(np.array([1 << (w - 1) if s else 0 for w, _, s in fields], dtype=np.int64),
+                     [n for _, n, _ in fields])
+    return (_frozen(np.left_shift(1, left, dtype=np.int64)), _frozen(starts), _frozen(sign),
+            total)
+
+
+def _values(bits: np.ndarray, start: int, layout) -> np.ndarray:
+    """Every value of a :func:`_bits_layout` from bit ``start`` of ``bits`` (one 0/1 uint8 per
+    bit), in one multiply and one ``add.reduceat``; two's complement where signed (v - 2 (v &
+    sign bit)). Why not the compiled bit loop used before: loading numba costs 0.5-1 s of CPU in
+    every process that reads a log (issue 22, benchmarks/startup.py)."""
+    weights, starts, sign, total = layout
+    if not total:
+        return np.zeros(0, dtype=np.int64)
+    vals = np.add.reduceat(bits[start:start + total] * weights, starts)
+    vals -= (vals & sign) << 1
+    return vals
 
 
 def _fields(bits: np.ndarray, start: int, fields: tuple[tuple[int, int, bool], ...]) -> list[np.ndarray]:
     """Consecutive MSB-first bit fields from bit ``start`` of ``bits`` (one 0/1 uint8 per bit):
     ``fields`` = ((width, count, signed), ...) -> one int64 array of ``count`` values per entry
-    (two's complement where ``signed``).
-
-    All the fields of a message in one multiply and one ``add.reduceat``. Why not the compiled
-    bit loop per column used before: loading numba costs 0.5-1 s of CPU in every process that
-    reads a log (issue 22, benchmarks/startup.py), and decoding is about as fast without it:
-    89 us per MSM of STR17 against 80 us with the compiled loop (decode_msm, both timed in one
-    process), 2-3 % of reading the log."""
-    weights, starts, total = _layout(fields)
-    vals = (np.add.reduceat(bits[start:start + total] * weights, starts) if total
-            else np.zeros(0, dtype=np.int64))
+    (two's complement where ``signed``)."""
+    vals = _values(bits, start, _bits_layout(fields))
     out, k = [], 0
-    for width, count, signed in fields:
-        v = vals[k:k + count]
-        if signed:
-            v = v - ((v >> (width - 1)) << width)
-        out.append(v)
+    for _, count, _ in fields:
+        out.append(vals[k:k + count])
         k += count
     return out
+
+
+class _Layout:
+    """Everything of an MSM that follows from its message number and masks alone: the cells,
+    their signal codes and the bit layout of the satellite and cell data. A few hundred masks
+    occur in a log (satellites rise and set, signals come and go), and each is met thousands of
+    times, so it is built once (``_msm_layout``). The arrays are shared by every message of the
+    layout and read-only."""
+
+    __slots__ = ("nsat", "ncell", "end", "prn", "cell_sat", "cell_code", "bits", "offsets",
+                 "cell_sat2", "scale2", "bad2", "no_ext", "no_rate_sat", "no_rate_cell")
+
+
+@lru_cache(maxsize=2048)
+def _msm_layout(msg_no: int, sat_mask: int, sig_mask: int, cell_mask: int) -> _Layout:
+    sys, mtype = msm_kind(msg_no)
+    sats = [i + 1 for i in range(64) if sat_mask & (1 << (63 - i))]
+    sigs = [i + 1 for i in range(32) if sig_mask & (1 << (31 - i))]
+    nsat, nsig = len(sats), len(sigs)
+    ncm = nsat * nsig
+    cells = [i for i in range(ncm) if cell_mask & (1 << (ncm - 1 - i))]
+    ncell = len(cells)
+    full = mtype in (5, 7)  # MSM5/7: extended info, rough and fine phase-range rates
+    wpr, wph, wlk, wcn = (15, 22, 4, 6) if mtype in (4, 5) else (20, 24, 10, 10)
+    # (width, count, signed) of the consecutive fields after the cell mask
+    fields = (((8, nsat, False),) + (((4, nsat, False),) if full else ()) + ((10, nsat, False),)
+              + (((14, nsat, True),) if full else ())
+              + ((wpr, ncell, True), (wph, ncell, True), (wlk, ncell, False), (1, ncell, False),
+                 (wcn, ncell, False)) + (((15, ncell, True),) if full else ()))
+    L = _Layout()
+    L.nsat, L.ncell = nsat, ncell
+    L.bits = _bits_layout(fields)
+    L.end = 169 + ncm + L.bits[3]
+    offsets, k = [], 0
+    for _, n, _ in fields:
+        offsets.append(k)
+        k += n
+    L.offsets = tuple(offsets)
+    cell_sat = np.array([c // nsig for c in cells], dtype=np.intp)
+    L.cell_sat = _frozen(cell_sat)
+    codes = SIGNAL_CODES[sys]
+    L.cell_code = tuple(codes[sigs[c % nsig] - 1] for c in cells)
+    L.prn = _frozen(np.array(sats, dtype=np.int64) + PRN_OFFSET[sys])
+    # fine pseudorange and fine phase range are adjacent: scaled in one pass
+    pr_scale, ph_scale = (2.0 ** -24, 2.0 ** -29) if mtype in (4, 5) else (2.0 ** -29, 2.0 ** -31)
+    L.cell_sat2 = _frozen(np.concatenate([cell_sat, cell_sat]))
+    L.scale2 = _frozen(np.repeat([pr_scale, ph_scale], ncell))
+    L.bad2 = _frozen(np.repeat(np.array([-(1 << (wpr - 1)), -(1 << (wph - 1))], dtype=np.int64),
+                               ncell))
+    L.no_ext = _frozen(np.full(nsat, -1, dtype=np.int64))
+    L.no_rate_sat = _frozen(np.full(nsat, np.nan))
+    L.no_rate_cell = _frozen(np.full(ncell, np.nan))
+    return L
 
 
 def _lock_ext_table() -> np.ndarray:
@@ -167,84 +229,60 @@ def decode_msm(payload: bytes) -> MsmMessage:
     if nbits < 169:
         raise ValueError(f"message {msg_no}: {nbits} bits, shorter than the MSM header")
     v = int.from_bytes(payload, "big")
-    total = len(payload) * 8
 
     def u(pos: int, w: int) -> int:
-        return (v >> (total - pos - w)) & ((1 << w) - 1)
+        return (v >> (nbits - pos - w)) & ((1 << w) - 1)
 
-    station = u(12, 12)
-    epoch_raw = u(24, 30)
-    multiple = bool(u(54, 1))
-    iods = u(55, 3)
-    clk_steer = u(65, 2)
-    ext_clk = u(67, 2)
     sat_mask = u(73, 64)
     sig_mask = u(137, 32)
-    sats = [i + 1 for i in range(64) if sat_mask & (1 << (63 - i))]
-    sigs = [i + 1 for i in range(32) if sig_mask & (1 << (31 - i))]
-    nsat, nsig = len(sats), len(sigs)
-    if nsat * nsig > 64:
-        raise ValueError(f"message {msg_no}: {nsat} satellites x {nsig} signals exceeds 64 cells")
-    bits = np.unpackbits(np.frombuffer(payload, dtype=np.uint8))
-    pos = 169
-    if pos + nsat * nsig > nbits:
+    ncm = sat_mask.bit_count() * sig_mask.bit_count()
+    if ncm > 64:
+        raise ValueError(f"message {msg_no}: {sat_mask.bit_count()} satellites x "
+                         f"{sig_mask.bit_count()} signals exceeds 64 cells")
+    if 169 + ncm > nbits:
         raise ValueError(f"message {msg_no}: truncated in the cell mask (DF396)")
-    cmask = bits[pos:pos + nsat * nsig].reshape(nsat, nsig).astype(bool)
-    pos += nsat * nsig
-    cell_sat, cell_sig = np.nonzero(cmask)
-    ncell = cell_sat.size
-
-    ext_w = 4 if mtype in (5, 7) else 0
-    sat_bits = nsat * (8 + ext_w + 10 + (14 if mtype in (5, 7) else 0))
-    fine_w = (15, 22, 4, 1, 6) if mtype in (4, 5) else (20, 24, 10, 1, 10)
-    cell_bits = ncell * (sum(fine_w) + (15 if mtype in (5, 7) else 0))
-    if pos + sat_bits + cell_bits > nbits:
-        raise ValueError(f"message {msg_no}: {nbits} bits, {pos + sat_bits + cell_bits} required "
+    L = _msm_layout(msg_no, sat_mask, sig_mask, u(169, ncm))
+    nsat, ncell = L.nsat, L.ncell
+    if L.end > nbits:
+        raise ValueError(f"message {msg_no}: {nbits} bits, {L.end} required "
                          f"by {nsat} satellites / {ncell} cells")
 
+    bits = np.unpackbits(np.frombuffer(payload, dtype=np.uint8, count=(L.end + 7) >> 3))
+    vals = _values(bits, 169 + ncm, L.bits)  # every field after the cell mask
+    o = L.offsets
     full = mtype in (5, 7)  # MSM5/7: extended info, rough and fine phase-range rates
-    wpr, wph, wlk, _, wcn = fine_w
-    cols = _fields(bits, pos, ((8, nsat, False),) + (((4, nsat, False),) if ext_w else ())
-                   + ((10, nsat, False),) + (((14, nsat, True),) if full else ())
-                   + ((wpr, ncell, True), (wph, ncell, True), (wlk, ncell, False), (1, ncell, False),
-                      (wcn, ncell, False)) + (((15, ncell, True),) if full else ()))
-    rough_int = cols.pop(0)
-    ext = cols.pop(0) if ext_w else np.full(nsat, -1, dtype=np.int64)
-    rough_mod = cols.pop(0)
+    rough_int = vals[o[0]:o[0] + nsat]
     if full:
-        rr = cols.pop(0)
+        ext = vals[o[1]:o[1] + nsat]
+        rough_mod = vals[o[2]:o[2] + nsat]
+        rr = vals[o[3]:o[3] + nsat]
         rough_rate = np.where(rr == -8192, np.nan, rr.astype(float))
+        o = o[4:]
     else:
-        rough_rate = np.full(nsat, np.nan)
+        ext, rough_mod, rough_rate = L.no_ext, vals[o[1]:o[1] + nsat], L.no_rate_sat
+        o = o[2:]
     rough_ms = np.where(rough_int == 255, np.nan, rough_int + rough_mod / 1024.0)
-    fpr, fph, lock, half, cnr = cols[:5]
-    half = half.astype(bool)
-    if full:
-        frr = cols[5]
-
+    fine = vals[o[0]:o[0] + 2 * ncell]  # fine pseudorange, fine phase range
+    both = (rough_ms[L.cell_sat2] + fine * L.scale2) * RANGE_MS
+    both[fine == L.bad2] = np.nan
+    pr_m, phase_m = both[:ncell], both[ncell:]
+    lock = vals[o[2]:o[2] + ncell]
+    half = vals[o[3]:o[3] + ncell].astype(bool)
+    cnr = vals[o[4]:o[4] + ncell]
     if mtype in (4, 5):
-        pr_scale, ph_scale = 2.0 ** -24, 2.0 ** -29
         lock_ms = _LOCK_IND_MS[lock]
         lock_hi = _LOCK_IND_HI_MS[lock]
         cn0 = np.where(cnr == 0, np.nan, cnr.astype(float))
     else:
-        pr_scale, ph_scale = 2.0 ** -29, 2.0 ** -31
         lock_ms = _LOCK_EXT_MS[lock]
         lock_hi = _LOCK_EXT_HI_MS[lock]
         cn0 = np.where(cnr == 0, np.nan, cnr * 0.0625)
-    fpr_bad = fpr == -(1 << (wpr - 1))
-    fph_bad = fph == -(1 << (wph - 1))
-    r_cell = rough_ms[cell_sat]
-    pr_m = np.where(fpr_bad, np.nan, (r_cell + fpr * pr_scale) * RANGE_MS)
-    phase_m = np.where(fph_bad, np.nan, (r_cell + fph * ph_scale) * RANGE_MS)
-    if mtype in (5, 7):
-        rate = np.where(frr == -16384, np.nan, rough_rate[cell_sat] + frr * 1e-4)
+    if full:
+        frr = vals[o[5]:o[5] + ncell]
+        rate = np.where(frr == -16384, np.nan, rough_rate[L.cell_sat] + frr * 1e-4)
     else:
-        rate = np.full(ncell, np.nan)
+        rate = L.no_rate_cell
 
-    codes = SIGNAL_CODES[sys]
-    cell_code = [codes[sigs[j] - 1] for j in cell_sig.tolist()]
-    prn = np.array(sats, dtype=np.int64) + PRN_OFFSET[sys]
-    return MsmMessage(sys, mtype, station, epoch_raw, multiple, iods, clk_steer, ext_clk, prn, ext,
-                      rough_ms * RANGE_MS, rough_rate, cell_sat, cell_code, pr_m, phase_m, rate,
-                      lock_ms, lock_hi, half, cn0)
+    return MsmMessage(sys, mtype, u(12, 12), u(24, 30), bool(u(54, 1)), u(55, 3), u(65, 2),
+                      u(67, 2), L.prn, ext, rough_ms * RANGE_MS, rough_rate, L.cell_sat,
+                      list(L.cell_code), pr_m, phase_m, rate, lock_ms, lock_hi, half, cn0)
