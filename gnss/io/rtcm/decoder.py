@@ -23,7 +23,7 @@ from gnss.io.events import Problem, StationInfo
 from gnss.io.nav.rtcm_eph import ephemeris_from_rtcm
 from gnss.io.rtcm import legacy
 from gnss.io.rtcm.msm import MsmMessage, decode_msm, msm_kind
-from gnss.io.slips import LockTracker
+from gnss.io.slips import LockTracker, slipped_in
 from gnss.obs import (CLIGHT, LLI_HALF_CYCLE, LLI_SLIP, Epoch, SatObs, SignalObs,
                       carrier_frequency, sat_name)
 from gnss.time import (BDT_GPST_OFFSET_S, SECONDS_IN_WEEK, GPSTime, glonass_tod_to_gpst,
@@ -38,14 +38,22 @@ _EPH_MSGS = {1019, 1020, 1041, 1042, 1044, 1045, 1046}
 _LEGACY_OBS = {1001, 1002, 1003, 1004, 1009, 1010, 1011, 1012}
 
 
+def _parse(frame: bytes):
+    """pyrtcm's message of a frame whose CRC the framer has verified (not again: pyrtcm's
+    pure-Python CRC is a third of its time for a 1019 ephemeris)."""
+    return RTCMReader.parse(bytes(frame), validate=0)
+
+
 def _wavelength(sat: str, code: str, fcn: int | None) -> float:
     f = carrier_frequency(sat, code, fcn)
     return CLIGHT / f if f == f else math.nan
 
 
-@lru_cache(maxsize=1024)  # per MSM cell: (system, signal, GLONASS channel) repeat all day
-def _cell_wavelength(system: str, code: str, fcn: int | None) -> float:
-    return _wavelength(system, code, fcn)
+@lru_cache(maxsize=64)
+def _wavelengths(system: str, fcn: int | None) -> dict[str, float]:
+    """Wavelength [m] by signal code of a system (and GLONASS channel), filled as signals are
+    met: one string-keyed lookup per MSM cell."""
+    return {}
 
 
 class RtcmDecoder:
@@ -94,7 +102,7 @@ class RtcmDecoder:
                 self._problem(offset, f"MSM{kind[1]} ({msg_no}) has no full observables: skipped")
                 return []
             if msg_no in _LEGACY_OBS:
-                return self._submit(RTCMReader.parse(bytes(frame)), offset)
+                return self._submit(_parse(frame), offset)
             if msg_no == 1013:
                 return self._on_1013(payload)
             if msg_no in _STATION_MSGS or msg_no in _EPH_MSGS:
@@ -173,7 +181,7 @@ class RtcmDecoder:
         decode it once the stream is dated; meanwhile its toe is a fallback date."""
         self._eph_held.append((frame, offset))
         if self._eph_clock is None:
-            eph = ephemeris_from_rtcm(RTCMReader.parse(bytes(frame)), None)
+            eph = ephemeris_from_rtcm(_parse(frame), None)
             if eph is not None and eph.sat[0] != "R":
                 self._eph_clock = eph.toe
         return []
@@ -184,7 +192,7 @@ class RtcmDecoder:
             held, self._eph_held = self._eph_held, []
             for frame, off in held:
                 try:
-                    out.extend(self._on_ephemeris(RTCMReader.parse(bytes(frame)), off))
+                    out.extend(self._on_ephemeris(_parse(frame), off))
                 except (ValueError, KeyError, AttributeError, TypeError, IndexError) as exc:
                     self._problem(off, f"ephemeris not decodable: {exc}")
         while self._undated and self.clock is not None:
@@ -295,13 +303,13 @@ class RtcmDecoder:
                 if 0 <= e <= 13:
                     self.glo_fcn[s] = e - 7
                 fcns[i] = self.glo_fcn.get(s)
-        slipped = self._locks.slipped
+        signals_of = self._locks.signals
         sid = ep.station_id
         sats_of = ep.sats
         cur = None
+        locks: dict = {}
+        lams: dict = {}
         last = -1
-        sat = ""
-        fcn = None
         inv = unknown = 0
         for isat, code, p, f, r, lk, hi, h, cn in zip(
                 m.cell_sat.tolist(), m.cell_code, m.pr_m.tolist(), m.phase_m.tolist(),
@@ -318,9 +326,13 @@ class RtcmDecoder:
                 cur = sats_of.get(sat)
                 if cur is None:
                     cur = sats_of[sat] = SatObs(sat, glo_fcn=fcn)
-            lam = _cell_wavelength(sys, code, fcn)
+                locks = signals_of((sid, sat))
+                lams = _wavelengths(sys, fcn)
+            lam = lams.get(code)
+            if lam is None:
+                lam = lams[code] = _wavelength(sys, code, fcn)
             lk *= 1e-3
-            lli = LLI_SLIP if slipped((sid, sat, code), ts, lk, hi * 1e-3) else 0
+            lli = LLI_SLIP if slipped_in(locks, code, ts, lk, hi * 1e-3) else 0
             if h:
                 lli |= LLI_HALF_CYCLE
             cur.signals[code] = SignalObs(code, p, f / lam, -r / lam, cn, lk, lli)
@@ -347,7 +359,7 @@ class RtcmDecoder:
         return self._drain()
 
     def _on_pyrtcm(self, msg_no: int, frame: bytes, offset: int) -> list:
-        msg = RTCMReader.parse(bytes(frame))
+        msg = _parse(frame)
         out: list = []
         if msg_no in _STATION_MSGS:
             info = legacy.station_info(msg)
