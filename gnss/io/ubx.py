@@ -20,7 +20,7 @@ import numpy as np
 from pyubx2 import UBXReader
 
 from gnss.io.events import ReceiverInfo, ReceiverPvt, RelPosNed
-from gnss.io.slips import LockTracker
+from gnss.io.slips import LockTracker, slipped_in
 from gnss.obs import LLI_HALF_CYCLE, LLI_SLIP, Epoch, SignalObs, sat_name
 from gnss.time import GPSTime
 
@@ -44,6 +44,7 @@ _RAWX_MEAS = np.dtype([("pr", "<f8"), ("cp", "<f8"), ("do", "<f4"), ("gnss", "u1
                        ("sig", "u1"), ("freq", "u1"), ("lock", "<u2"), ("cno", "u1"),
                        ("prstd", "u1"), ("cpstd", "u1"), ("dostd", "u1"), ("trk", "u1"),
                        ("res", "u1")])
+_RAWX_REC = struct.Struct("<ddfBBBBHBBBBBB")  # _RAWX_MEAS as a struct format
 _LOCK_MAX_MS = 64500  # RAWX lock time saturates here
 # Carrier-phase rules of RTKLIB demo5's u-blox decoder (rtklibexplorer's findings on M8 and
 # F9 logs, adopted so that our UBX reading and RINEX made by its convbin agree):
@@ -69,6 +70,22 @@ def ubx_sat(gnss_id: int, sv_id: int) -> str | None:
     if sys == "R" and not 1 <= sv_id <= 32:
         return None  # 255: slot unknown
     return sat_name(sys, sv_id) if 1 <= sv_id <= 63 else None
+
+
+@lru_cache(maxsize=4096)  # per RAWX measurement; a few hundred (gnssId, svId, sigId)
+def _ubx_signal(gnss_id: int, sv_id: int, sig_id: int) -> tuple[str, str, bool, bool] | None:
+    """(satellite, RINEX code, GLONASS?, BeiDou GEO?) of a RAWX measurement, None if unmapped."""
+    sat = ubx_sat(gnss_id, sv_id)
+    code = SIGNAL_CODE.get((gnss_id, sig_id))
+    if sat is None or code is None:
+        return None
+    return sat, code, sat[0] == "R", sat[0] == "C" and int(sat[1:]) in _BDS_GEO
+
+
+# RAWX standard deviations by their 4-bit index: pseudorange [m], carrier phase [cycles], Doppler [Hz]
+_PR_STD = [0.01 * 2 ** k for k in range(16)]
+_CP_STD = [0.004 * k for k in range(16)]
+_DOP_STD = [0.002 * 2 ** k for k in range(16)]
 
 
 def decode_rawx(payload: bytes) -> tuple[GPSTime, int, int, np.ndarray]:
@@ -112,6 +129,10 @@ def decode_mon_ver(payload: bytes) -> ReceiverInfo:
     return ReceiverInfo(receiver, sw, hw, ext, "UBX MON-VER")
 
 
+_DECODED = {(0x02, 0x15): "RXM-RAWX", (0x02, 0x13): "RXM-SFRBX", (0x01, 0x07): "NAV-PVT",
+            (0x01, 0x3C): "NAV-RELPOSNED", (0x0A, 0x04): "MON-VER"}
+
+
 class UbxDecoder:
     """Turns verified UBX frames into Epochs, ephemerides/iono/UTC, ReceiverPvt, RelPosNed."""
 
@@ -129,8 +150,7 @@ class UbxDecoder:
     def decode(self, frame: bytes, offset: int = 0) -> list:
         cls_id = (frame[2], frame[3])
         payload = frame[6:-2]
-        name = {(0x02, 0x15): "RXM-RAWX", (0x02, 0x13): "RXM-SFRBX", (0x01, 0x07): "NAV-PVT",
-                (0x01, 0x3C): "NAV-RELPOSNED", (0x0A, 0x04): "MON-VER"}.get(cls_id)
+        name = _DECODED.get(cls_id)
         self.counts[name or f"UBX-{cls_id[0]:02X}-{cls_id[1]:02X}"] += 1
         try:
             if name == "RXM-RAWX":
@@ -149,48 +169,60 @@ class UbxDecoder:
 
     # ------------------------------------------------------------------------------------
     def _rawx(self, payload: bytes) -> Epoch:
+        # Hot loop of UBX reading (one pass per measurement): locals, tables and the lock-time
+        # state of a satellite fetched once per satellite on purpose.
         t, _leap, rec_stat, meas = decode_rawx(payload)
         self.clock = t
         ep = Epoch(t, flag=1 if rec_stat & 0x02 else 0, source="UBX RXM-RAWX")
         ts = t.seconds
         if self.generation == 8 and len(meas) and int(meas["sig"].max()) > 1:
             self.generation = 9
-        for m in meas.tolist():
-            pr, cp, do, gnss, sv, sig, freq, lock, cno, prstd, cpstd, dostd, trk, _ = m
-            sat = ubx_sat(gnss, sv)
-            code = SIGNAL_CODE.get((gnss, sig))
-            if sat is None or code is None:
-                self.counts["rawx_unmapped_signal"] += 1
+        cp_valid = _CPSTD_VALID[self.generation]
+        counts, halfcs, slip_next = self.counts, self._halfc, self._slip_next
+        signals_of = self._locks.signals
+        add = ep.add
+        last_sat, locks = None, {}
+        # the records as tuples by struct: the same Python values as meas.tolist(), in a third
+        # of its time
+        for pr, cp, do, gnss, sv, sig, freq, lock, cno, prstd, cpstd, dostd, trk, _ in \
+                _RAWX_REC.iter_unpack(memoryview(payload)[16:]):
+            mapped = _ubx_signal(gnss, sv, sig)
+            if mapped is None:
+                counts["rawx_unmapped_signal"] += 1
                 continue
+            sat, code, glo, bds_geo = mapped
+            if sat != last_sat:
+                last_sat, locks = sat, signals_of((sat,))
             key = (sat, code)
-            pr_ok, cp_ok, half_ok = trk & 1, trk & 2, trk & 4
+            cp_ok = trk & 2
             std_idx = cpstd & 0x0F
             lock_s = lock * 1e-3
             hi = math.inf if lock >= _LOCK_MAX_MS else lock_s + 1e-3
-            lli = LLI_SLIP if self._locks.slipped(key, ts, lock_s, hi) else 0
+            lli = LLI_SLIP if slipped_in(locks, code, ts, lock_s, hi) else 0
             halfc = 1 if trk & 8 else 0
-            if self._halfc.get(key, halfc) != halfc:
+            if halfcs.get(key, halfc) != halfc:
                 lli |= LLI_SLIP
-                self.counts["rawx_half_cycle_subtract_changed"] += 1
-            self._halfc[key] = halfc
+                counts["rawx_half_cycle_subtract_changed"] += 1
+            halfcs[key] = halfc
             if std_idx >= _CPSTD_SLIP:
-                self._slip_next.add(key)
-            if cp_ok and (cp == -0.5 or std_idx > _CPSTD_VALID[self.generation]):
+                slip_next.add(key)
+            if cp_ok and (cp == -0.5 or std_idx > cp_valid):
                 cp_ok = 0
-                self.counts["rawx_phase_std_too_large"] += 1
-            if cp_ok and key in self._slip_next:
-                lli |= LLI_SLIP
-                self._slip_next.discard(key)
-            if cp_ok and sat[0] == "C" and int(sat[1:]) in _BDS_GEO:
-                cp += 0.5
-            if cp_ok and not half_ok:
-                lli |= LLI_HALF_CYCLE
-            ep.add(sat, SignalObs(
-                code, pr=pr if pr_ok else math.nan, cp=cp if cp_ok else math.nan, dop=do,
-                cn0=float(cno) if cno else math.nan, lock_s=lock_s, lli=lli,
-                pr_std=0.01 * 2 ** (prstd & 0x0F), cp_std=0.004 * std_idx if cp_ok else math.nan,
-                dop_std=0.002 * 2 ** (dostd & 0x0F)),
-                glo_fcn=freq - 7 if sat[0] == "R" else None)
+                counts["rawx_phase_std_too_large"] += 1
+            if cp_ok:
+                if key in slip_next:
+                    lli |= LLI_SLIP
+                    slip_next.discard(key)
+                if bds_geo:
+                    cp += 0.5
+                if not trk & 4:
+                    lli |= LLI_HALF_CYCLE
+            add(sat, SignalObs(code, pr if trk & 1 else math.nan, cp if cp_ok else math.nan, do,
+                               float(cno) if cno else math.nan, lock_s, lli,
+                               _PR_STD[prstd & 0x0F],
+                               _CP_STD[std_idx] if cp_ok else math.nan,
+                               _DOP_STD[dostd & 0x0F]),
+                freq - 7 if glo else None)
         return ep
 
     def _sfrbx(self, payload: bytes) -> list:
