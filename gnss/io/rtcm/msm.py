@@ -211,6 +211,9 @@ _LOCK_EXT_HI_MS[704:] = np.inf
 _LOCK_IND_MS = np.array([0, 32, 64, 128, 256, 512, 1024, 2048, 4096, 8192, 16384, 32768, 65536,
                          131072, 262144, 524288], dtype=np.int64)
 _LOCK_IND_HI_MS = np.append(_LOCK_IND_MS[1:], np.inf).astype(float)
+# C/N0 [dB-Hz] by indicator, 0 = not given: MSM4/5 DF403 (1 dB-Hz), MSM6/7 DF408 (1/16 dB-Hz)
+_CN0_DB = np.append(np.nan, np.arange(1, 64, dtype=np.int64).astype(float))
+_CN0_FINE_DB = np.append(np.nan, np.arange(1, 1024, dtype=np.int64) * 0.0625)
 
 
 def decode_msm(payload: bytes) -> MsmMessage:
@@ -272,11 +275,11 @@ def decode_msm(payload: bytes) -> MsmMessage:
     if mtype in (4, 5):
         lock_ms = _LOCK_IND_MS[lock]
         lock_hi = _LOCK_IND_HI_MS[lock]
-        cn0 = np.where(cnr == 0, np.nan, cnr.astype(float))
+        cn0 = _CN0_DB[cnr]
     else:
         lock_ms = _LOCK_EXT_MS[lock]
         lock_hi = _LOCK_EXT_HI_MS[lock]
-        cn0 = np.where(cnr == 0, np.nan, cnr * 0.0625)
+        cn0 = _CN0_FINE_DB[cnr]
     if full:
         frr = vals[o[5]:o[5] + ncell]
         rate = np.where(frr == -16384, np.nan, rough_rate[L.cell_sat] + frr * 1e-4)
