@@ -96,7 +96,7 @@ def _frozen(a: np.ndarray) -> np.ndarray:
     return a
 
 
-@lru_cache(maxsize=2048)
+@lru_cache(maxsize=256)
 def _bits_layout(fields: tuple[tuple[int, int, bool], ...]):
     """(per-bit weights, start of every value, sign bit of every value (0: unsigned), total
     bits) of consecutive MSB-first bit fields ``fields`` = ((width, count, signed), ...)."""
@@ -138,8 +138,8 @@ def _fields(bits: np.ndarray, start: int, fields: tuple[tuple[int, int, bool], .
 
 class _Layout:
     """Everything of an MSM that follows from its message number and masks alone: the cells,
-    their signal codes and the bit layout of the satellite and cell data. A few hundred masks
-    occur in a log (satellites rise and set, signals come and go), and each is met thousands of
+    their signal codes and the bit layout of the satellite and cell data. Few mask sets occur
+    (they change as satellites rise and set and signals come and go) and each is met hundreds of
     times, so it is built once (``_msm_layout``). The arrays are shared by every message of the
     layout and read-only."""
 
@@ -147,7 +147,7 @@ class _Layout:
                  "cell_sat2", "scale2", "bad2", "no_ext", "no_rate_sat", "no_rate_cell")
 
 
-@lru_cache(maxsize=2048)
+@lru_cache(maxsize=256)  # ~40 in STR17's or STR24's 19 minutes; a weights array is <= 40 kB
 def _msm_layout(msg_no: int, sat_mask: int, sig_mask: int, cell_mask: int) -> _Layout:
     sys, mtype = msm_kind(msg_no)
     sats = [i + 1 for i in range(64) if sat_mask & (1 << (63 - i))]
