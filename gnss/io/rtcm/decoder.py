@@ -15,6 +15,7 @@ from __future__ import annotations
 import math
 import time as _time
 from collections import Counter, deque
+from functools import lru_cache
 
 from pyrtcm import RTCMReader
 
@@ -22,7 +23,7 @@ from gnss.io.events import Problem, StationInfo
 from gnss.io.nav.rtcm_eph import ephemeris_from_rtcm
 from gnss.io.rtcm import legacy
 from gnss.io.rtcm.msm import MsmMessage, decode_msm, msm_kind
-from gnss.io.slips import LockTracker
+from gnss.io.slips import LockTracker, slipped_in
 from gnss.obs import (CLIGHT, LLI_HALF_CYCLE, LLI_SLIP, Epoch, SatObs, SignalObs,
                       carrier_frequency, sat_name)
 from gnss.time import (BDT_GPST_OFFSET_S, SECONDS_IN_WEEK, GPSTime, glonass_tod_to_gpst,
@@ -37,9 +38,22 @@ _EPH_MSGS = {1019, 1020, 1041, 1042, 1044, 1045, 1046}
 _LEGACY_OBS = {1001, 1002, 1003, 1004, 1009, 1010, 1011, 1012}
 
 
+def _parse(frame: bytes):
+    """pyrtcm's message of a frame whose CRC the framer has verified (not again: pyrtcm's
+    pure-Python CRC is a third of its time for a 1019 ephemeris)."""
+    return RTCMReader.parse(bytes(frame), validate=0)
+
+
 def _wavelength(sat: str, code: str, fcn: int | None) -> float:
     f = carrier_frequency(sat, code, fcn)
     return CLIGHT / f if f == f else math.nan
+
+
+@lru_cache(maxsize=64)
+def _wavelengths(system: str, fcn: int | None) -> dict[str, float]:
+    """Wavelength [m] by signal code of a system (and GLONASS channel), filled as signals are
+    met: one string-keyed lookup per MSM cell."""
+    return {}
 
 
 class RtcmDecoder:
@@ -88,7 +102,7 @@ class RtcmDecoder:
                 self._problem(offset, f"MSM{kind[1]} ({msg_no}) has no full observables: skipped")
                 return []
             if msg_no in _LEGACY_OBS:
-                return self._submit(RTCMReader.parse(bytes(frame)), offset)
+                return self._submit(_parse(frame), offset)
             if msg_no == 1013:
                 return self._on_1013(payload)
             if msg_no in _STATION_MSGS or msg_no in _EPH_MSGS:
@@ -167,7 +181,7 @@ class RtcmDecoder:
         decode it once the stream is dated; meanwhile its toe is a fallback date."""
         self._eph_held.append((frame, offset))
         if self._eph_clock is None:
-            eph = ephemeris_from_rtcm(RTCMReader.parse(bytes(frame)), None)
+            eph = ephemeris_from_rtcm(_parse(frame), None)
             if eph is not None and eph.sat[0] != "R":
                 self._eph_clock = eph.toe
         return []
@@ -178,7 +192,7 @@ class RtcmDecoder:
             held, self._eph_held = self._eph_held, []
             for frame, off in held:
                 try:
-                    out.extend(self._on_ephemeris(RTCMReader.parse(bytes(frame)), off))
+                    out.extend(self._on_ephemeris(_parse(frame), off))
                 except (ValueError, KeyError, AttributeError, TypeError, IndexError) as exc:
                     self._problem(off, f"ephemeris not decodable: {exc}")
         while self._undated and self.clock is not None:
@@ -277,47 +291,53 @@ class RtcmDecoder:
         return t
 
     def _add_cells(self, ep: Epoch, m: MsmMessage) -> None:
-        # Hot loop of RTCM reading (one pass per cell): plain lists and locals on purpose.
+        # Hot loop of RTCM reading (one pass per cell): plain lists, one zip and locals on
+        # purpose. Why not numpy per message: with ~30 cells per MSM its calls cost more than
+        # this loop (each ~1 us), and the objects are made one by one anyway.
         sys = m.system
         ts = ep.time.seconds
-        sats = [sat_name(sys, int(p)) for p in m.prn.tolist()]
+        sats = [sat_name(sys, p) for p in m.prn.tolist()]
         fcns: list[int | None] = [None] * len(sats)
         if sys == "R":
             for i, (s, e) in enumerate(zip(sats, m.ext.tolist())):
                 if 0 <= e <= 13:
                     self.glo_fcn[s] = e - 7
                 fcns[i] = self.glo_fcn.get(s)
-        pr, ph, rate = m.pr_m.tolist(), m.phase_m.tolist(), m.rate_mps.tolist()
-        lock, lock_hi, half, cn0 = (m.lock_ms.tolist(), m.lock_hi_ms.tolist(), m.half.tolist(),
-                                    m.cn0.tolist())
-        slipped = self._locks.slipped
+        signals_of = self._locks.signals
         sid = ep.station_id
+        sats_of = ep.sats
         cur = None
+        locks: dict = {}
+        lams: dict = {}
         last = -1
-        fcn = None
-        inv = 0
-        lams: dict[tuple, float] = {}  # by (band, GLONASS channel): one system per message
-        for c, (isat, code) in enumerate(zip(m.cell_sat.tolist(), m.cell_code)):
-            p, f = pr[c], ph[c]
+        inv = unknown = 0
+        for isat, code, p, f, r, lk, hi, h, cn in zip(
+                m.cell_sat.tolist(), m.cell_code, m.pr_m.tolist(), m.phase_m.tolist(),
+                m.rate_mps.tolist(), m.lock_ms.tolist(), m.lock_hi_ms.tolist(), m.half.tolist(),
+                m.cn0.tolist()):
             if p != p and f != f or not code:
                 if code:
                     inv += 1  # both sentinels: nothing observed
                 else:
-                    self.counts["msm_unknown_signal"] += 1
+                    unknown += 1
                 continue
             if isat != last:
                 last, sat, fcn = isat, sats[isat], fcns[isat]
-                cur = ep.sats.get(sat)
+                cur = sats_of.get(sat)
                 if cur is None:
-                    cur = ep.sats[sat] = SatObs(sat, glo_fcn=fcn)
-            lam = lams.get((code[0], fcn))
+                    cur = sats_of[sat] = SatObs(sat, glo_fcn=fcn)
+                locks = signals_of((sid, sat))
+                lams = _wavelengths(sys, fcn)
+            lam = lams.get(code)
             if lam is None:
-                lam = lams[(code[0], fcn)] = _wavelength(sat, code, fcn)
-            lk = lock[c] * 1e-3
-            lli = LLI_SLIP if slipped((sid, sat, code), ts, lk, lock_hi[c] * 1e-3) else 0
-            if half[c]:
+                lam = lams[code] = _wavelength(sys, code, fcn)
+            lk *= 1e-3
+            lli = LLI_SLIP if slipped_in(locks, code, ts, lk, hi * 1e-3) else 0
+            if h:
                 lli |= LLI_HALF_CYCLE
-            cur.signals[code] = SignalObs(code, p, f / lam, -rate[c] / lam, cn0[c], lk, lli)
+            cur.signals[code] = SignalObs(code, p, f / lam, -r / lam, cn, lk, lli)
+        if unknown:
+            self.counts["msm_unknown_signal"] += unknown
         if inv:
             self.counts["msm_cell_invalid"] += inv
 
@@ -339,7 +359,7 @@ class RtcmDecoder:
         return self._drain()
 
     def _on_pyrtcm(self, msg_no: int, frame: bytes, offset: int) -> list:
-        msg = RTCMReader.parse(bytes(frame))
+        msg = _parse(frame)
         out: list = []
         if msg_no in _STATION_MSGS:
             info = legacy.station_info(msg)
