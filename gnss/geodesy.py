@@ -23,7 +23,8 @@ def ecef_to_geodetic(xyz) -> np.ndarray:
     but the Earth's centre, which returns lat 0 / height -a)."""
     xyz = np.asarray(xyz, dtype=float)
     if xyz.shape == (3,):
-        return np.array(_ecef_to_geodetic_scalar(*xyz))
+        # as Python floats: numpy scalars make the same arithmetic twice as slow
+        return np.array(_ecef_to_geodetic_scalar(*xyz.tolist()))
     x, y, z = xyz[..., 0], xyz[..., 1], xyz[..., 2]
     p2 = x * x + y * y
     p = np.sqrt(p2)

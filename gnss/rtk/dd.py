@@ -92,10 +92,19 @@ def references(sd: SingleDiff, usable: np.ndarray) -> np.ndarray:
     group has fewer than two usable rows."""
     ng = len(sd.groups)
     ref = np.full(ng, -1, int)
-    for g in range(ng):
-        idx = np.flatnonzero((sd.group == g) & usable)
-        if len(idx) >= 2:
-            ref[g] = idx[np.argmax(sd.el[idx])]
+    idx = np.flatnonzero(usable)
+    if len(idx) == 0:
+        return ref
+    # One sort instead of a flatnonzero/argmax per group (a tenth of the DD system's time):
+    # by group, elevation descending, then row, so each group's head is argmax's pick (the
+    # first of equal maxima). Elevations here are finite (above the mask).
+    g = sd.group[idx]
+    o = np.lexsort((idx, -sd.el[idx], g))
+    head = np.ones(len(o), bool)
+    head[1:] = g[o[1:]] != g[o[:-1]]
+    gh = g[o[head]]
+    ok = np.bincount(g, minlength=ng)[gh] >= 2
+    ref[gh[ok]] = idx[o[head]][ok]
     return ref
 
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import bisect
+import gc
 from typing import Callable
 
 from gnss.io.logdata import LogData
@@ -97,12 +98,28 @@ def post_process(rover: LogData, base: LogData, options: RtkOptions = RtkOptions
     nav = merged_nav(rover, base)
     b_times = [e.time.seconds for e in b_ep]
     idx = match_base([e.time.seconds for e in r_ep], b_times)
-    # Only the base epochs some rover epoch is matched to are prefetched: a base log running
-    # on after the rover's (or at a higher rate) would otherwise have its satellites evaluated
-    # for nothing.
+    out: list[Solution] = []
+    # The logs' objects (epochs, signals, ephemerides: 10^5-10^6) live through the run; frozen,
+    # the collector's full passes over them (up to a twentieth of the loop) are skipped.
+    freeze = gc.isenabled() and gc.get_freeze_count() == 0
+    if freeze:
+        gc.freeze()
+    try:
+        _solve_all(solver, nav, r_ep, b_ep, idx, progress, out)
+    finally:
+        if freeze:
+            gc.unfreeze()
+    return out
+
+
+def _solve_all(solver, nav, r_ep, b_ep, idx, progress, out) -> None:
+    """The solver loop of :func:`post_process`: each rover epoch with its matched base epoch
+    (index into ``b_ep``, -1 none), base epochs prefetched in batches; appends to ``out``.
+    Only the base epochs some rover epoch is matched to are prefetched: a base log running on
+    after the rover's (or at a higher rate) would otherwise have its satellites evaluated for
+    nothing."""
     wanted = sorted({k for k in idx if k >= 0})
     nxt = 0  # wanted[:nxt] handed to solver.prefetch_base
-    out = []
     last = -1
     for ep, k in zip(r_ep, idx):
         b = None
@@ -117,4 +134,3 @@ def post_process(rover: LogData, base: LogData, options: RtkOptions = RtkOptions
         out.append(solver.update(ep, b, nav))
         if progress:
             progress(1)
-    return out

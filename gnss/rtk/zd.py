@@ -377,6 +377,22 @@ class ZdModel:
     res_l: np.ndarray
 
 
+_FRAMES: dict[bytes, tuple] = {}
+
+
+def _frame(rcv: np.ndarray) -> tuple:
+    """(lat, lon, h, ENU rotation) of a receiver ECEF position, remembered for the few
+    positions met again and again (a known base: once per base epoch otherwise)."""
+    key = np.asarray(rcv, float).tobytes()
+    hit = _FRAMES.get(key)
+    if hit is None:
+        if len(_FRAMES) > 64:
+            _FRAMES.clear()
+        lat, lon, h = ecef_to_geodetic(rcv)
+        hit = _FRAMES[key] = (lat, lon, h, enu_rotation(lat, lon))
+    return hit
+
+
 def model(zd: ZdObs, rcv: np.ndarray, tropo: bool = True,
           antenna: ReceiverAntenna | None = None) -> ZdModel:
     """Evaluate the range model of every row at receiver ECEF ``rcv`` [m].
@@ -389,10 +405,10 @@ def model(zd: ZdObs, rcv: np.ndarray, tropo: bool = True,
     r = np.sqrt(np.einsum("ij,ij->i", d, d))
     los = d / r[:, None]
     rng = r + OMGE_WGS84 * (zd.sat_pos[:, 0] * rcv[1] - zd.sat_pos[:, 1] * rcv[0]) / CLIGHT
-    lat, lon, h = ecef_to_geodetic(rcv)
-    rot = enu_rotation(lat, lon)
+    lat, lon, h, rot = _frame(rcv)
     up = rot[2]
-    el = np.arcsin(np.clip(los @ up, -1.0, 1.0))
+    # minimum/maximum: np.clip's values at a third of its call overhead
+    el = np.arcsin(np.minimum(np.maximum(los @ up, -1.0), 1.0))
     m = rng - CLIGHT * zd.sat_clk
     if tropo:
         m = m + saastamoinen_delay_m(lat, h, np.maximum(el, 0.01))
