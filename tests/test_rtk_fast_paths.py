@@ -5,7 +5,7 @@ the matrix products, and the conditioned state of resolve_state against the dens
 import numpy as np
 import pytest
 
-from gnss.rtk.ar import _plus_minus, dd_ambiguity_map, resolve_state
+from gnss.rtk.ar import _plus_minus, dd_ambiguity_map, dd_ambiguity_pairs, resolve_state
 
 
 def _map_loop(cols, group, el, nx):
@@ -130,3 +130,37 @@ def test_each_nav_file_is_read_once_for_both_receivers(monkeypatch):
 
     for a, b in zip(plain, shared):
         assert len(a.nav) > 0 and content(a.nav) == content(b.nav)
+
+
+def test_dd_pairs_are_the_rows_of_the_map():
+    rng = np.random.default_rng(3)
+    cols, group, el = _problem(rng, 30, 60)
+    T, e = dd_ambiguity_map(cols, group, el, 60)
+    plus, minus, e2 = dd_ambiguity_pairs(cols, group, el)
+    assert _plus_minus(T) is not None
+    np.testing.assert_array_equal(_plus_minus(T)[0], plus)
+    np.testing.assert_array_equal(_plus_minus(T)[1], minus)
+    np.testing.assert_array_equal(e, e2)
+
+
+@pytest.mark.parametrize("partial", [True, False])
+def test_resolve_state_with_known_pairs_is_bit_for_bit_the_same(partial):
+    """``pm`` given (the fixer's path) or found in T: the same fixed state and constraints."""
+    rng = np.random.default_rng(11)
+    nx, n_sd = 40, 24
+    cols = np.arange(6, 6 + n_sd)
+    group = np.repeat([0, 1, 2], 8)
+    el = rng.uniform(0.3, 1.5, n_sd)
+    T, e = dd_ambiguity_map(cols, group, el, nx)
+    plus, minus, _ = dd_ambiguity_pairs(cols, group, el)
+    A = rng.normal(size=(nx, nx)) * 0.02
+    P = A @ A.T + np.eye(nx) * 1e-4
+    x = rng.integers(-50, 50, nx).astype(float) + rng.normal(size=nx) * 0.01
+    off = rng.uniform(-0.1, 0.1, T.shape[0])
+    a = resolve_state(x, P, T, np.degrees(e), 3.0, False, 4, 0.0, partial, off)
+    b = resolve_state(x, P, T, np.degrees(e), 3.0, False, 4, 0.0, partial, off, (plus, minus))
+    assert a.fixed and b.fixed
+    for f in ("x", "P", "C", "z"):
+        assert np.array_equal(getattr(a, f), getattr(b, f)), f
+    if partial:  # priority order fixes a subset of the DDs: C's rows are rows of T
+        assert all(any(np.array_equal(c, t) for t in T) for c in b.C)

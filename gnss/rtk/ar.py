@@ -41,9 +41,21 @@ def dd_ambiguity_map(cols: np.ndarray, group: np.ndarray, el: np.ndarray, nx: in
     """T (m, nx) mapping the state to DD ambiguities of eligible SD ambiguities at state
     columns ``cols`` with group ids ``group`` and elevations ``el``; also the elevation of
     each DD's non-reference satellite (for partial-fixing priority)."""
+    plus, minus, e = dd_ambiguity_pairs(cols, group, el)
+    T = np.zeros((len(plus), nx))
+    k = np.arange(len(plus))
+    T[k, plus] = 1.0
+    T[k, minus] = -1.0
+    return T, e
+
+
+def dd_ambiguity_pairs(cols: np.ndarray, group: np.ndarray, el: np.ndarray
+                       ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The rows of :func:`dd_ambiguity_map`'s T as (state column of the +1, of the -1,
+    elevation of the non-reference satellite), what :func:`resolve_state` takes as ``pm``."""
     n = len(group)
     if n == 0:
-        return np.zeros((0, nx)), np.zeros(0)
+        return np.zeros(0, int), np.zeros(0, int), np.zeros(0)
     group = np.asarray(group)
     pos = np.arange(n)
     # Reference of each group: its highest elevation, the first of equal ones (argmax).
@@ -58,13 +70,8 @@ def dd_ambiguity_map(cols: np.ndarray, group: np.ndarray, el: np.ndarray, nx: in
     ii = pos[np.lexsort((pos, group))]
     ii = ii[keep[ii]]
     if len(ii) == 0:
-        return np.zeros((0, nx)), np.zeros(0)
-    rr = ref_of[group[ii]]
-    T = np.zeros((len(ii), nx))
-    k = np.arange(len(ii))
-    T[k, cols[ii]] = 1.0
-    T[k, cols[rr]] = -1.0
-    return T, el[ii]
+        return np.zeros(0, int), np.zeros(0, int), np.zeros(0)
+    return np.asarray(cols)[ii], np.asarray(cols)[ref_of[group[ii]]], el[ii]
 
 
 def _plus_minus(A: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
@@ -82,21 +89,34 @@ def _plus_minus(A: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
     return ip, im
 
 
+def _selection(Z: np.ndarray) -> np.ndarray | None:
+    """Row of the single 1 in each column of the integer matrix ``Z`` when every column is a
+    column of the identity (the fix is a subset of the DDs), else None."""
+    p = Z.shape[1]
+    if p == 0 or np.count_nonzero(Z) != p:
+        return None
+    r = Z.argmax(axis=0)
+    return r if np.all(Z[r, np.arange(p)] == 1) else None
+
+
 def resolve_state(x: np.ndarray, P: np.ndarray, T: np.ndarray, priority: np.ndarray,
                   ratio: float, adaptive: bool, min_fixed: int, min_success: float,
-                  partial: bool, offset: np.ndarray | None = None) -> ArOutcome:
+                  partial: bool, offset: np.ndarray | None = None,
+                  pm: tuple[np.ndarray, np.ndarray] | None = None) -> ArOutcome:
     """Resolve the DD ambiguities T x of the state (x, P) and condition the state on them.
     ``offset`` [cycles] (one per row of T): known non-integer parts, T x - offset is integer
-    (GLONASS inter-channel biases); the constraints then hold T x at integer + offset."""
+    (GLONASS inter-channel biases); the constraints then hold T x at integer + offset.
+    ``pm``: the columns of each row's +1 and -1 when T is known to be DD rows
+    (:func:`dd_ambiguity_pairs`); else they are looked for in T."""
     m = T.shape[0]
     empty = ArOutcome(False, x, P, np.zeros((0, x.size)), np.zeros(0), m, 0, 0.0, 0.0, "")
     if m < min_fixed:
         empty.reason = f"{m} DD ambiguities eligible, fewer than {min_fixed}"
         return empty
     off = np.zeros(m) if offset is None else np.asarray(offset, float)
-    pm = _plus_minus(T)
-    if pm is not None:
-        ip, im = pm
+    pm_t = pm if pm is not None else _plus_minus(T)
+    if pm_t is not None:
+        ip, im = pm_t
         TP = P[ip] - P[im]
         b = (x[ip] - x[im]) - off
         Qb = TP[:, ip] - TP[:, im]
@@ -116,9 +136,17 @@ def resolve_state(x: np.ndarray, P: np.ndarray, T: np.ndarray, priority: np.ndar
         empty.success_rate = float(fr.success_rate) if np.isfinite(fr.success_rate) else 0.0
         empty.reason = fr.reason
         return empty
-    C = fr.Z_fixed.T.astype(float) @ T
-    z = fr.z_fixed.astype(float) + fr.Z_fixed.T.astype(float) @ off
-    pm = _plus_minus(C)
+    sel = _selection(fr.Z_fixed) if pm_t is not None else None
+    if sel is not None:
+        # A subset of the DDs: C's rows are T's (the products with the one 1 per column are
+        # exact), and so are their +1/-1 columns.
+        C = T[sel]
+        z = fr.z_fixed.astype(float) + off[sel]
+        pm = (pm_t[0][sel], pm_t[1][sel])
+    else:
+        C = fr.Z_fixed.T.astype(float) @ T
+        z = fr.z_fixed.astype(float) + fr.Z_fixed.T.astype(float) @ off
+        pm = _plus_minus(C)
     if pm is not None:
         ip, im = pm
         PC = P[:, ip] - P[:, im]

@@ -24,7 +24,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from gnss.rtk.ar import ArOutcome, dd_ambiguity_map, resolve_state
+from gnss.rtk.ar import ArOutcome, dd_ambiguity_map, dd_ambiguity_pairs, resolve_state
 from gnss.rtk.dd import SingleDiff
 from gnss.rtk.glonass import GlonassAr
 from gnss.rtk.options import RtkOptions
@@ -177,16 +177,18 @@ class Fixer:
                 return None, f"slips: {fresh} of {n_used} ambiguities just reset; {why}"
             return None, f"satellites: {why}"
         cols = np.array([st.amb[keys[i]] for i in idx], int)
-        T, el = dd_ambiguity_map(cols, sd.group[idx], sd.el[idx], st.x.size)
+        plus, minus, el = dd_ambiguity_pairs(cols, sd.group[idx], sd.el[idx])
+        T, _ = dd_ambiguity_map(cols, sd.group[idx], sd.el[idx], st.x.size)
         lock = np.array([st.info[keys[i]].lock for i in idx], float)
         stable = np.zeros(st.x.size)
         stable[cols] = lock >= STABLE_LOCK
-        # a DD is stable when both of its ambiguities are: |T| @ stable == 2
-        pri = np.degrees(el) + 1000.0 * (np.abs(T) @ stable >= 2.0)
+        # a DD is stable when both of its ambiguities are (|T| @ stable == 2)
+        pri = np.degrees(el) + 1000.0 * (stable[plus] + stable[minus] >= 2.0)
         is_glo = sd.sat[idx].astype("U1") == "R"
-        off = self.glonass.offsets(T, cols, sd.lam[idx], sd.slot[idx], is_glo)
+        off = self.glonass.offsets(T, cols, sd.lam[idx], sd.slot[idx], is_glo, (plus, minus))
         out = resolve_state(st.x, st.P, T, pri, opt.ratio, opt.ratio_adaptive,
-                            opt.min_fix_ambiguities, opt.min_success, opt.partial_ar, off)
+                            opt.min_fix_ambiguities, opt.min_success, opt.partial_ar, off,
+                            (plus, minus))
         if out.fixed:
             return out, ""
         if not out.reason or out.n_amb < opt.min_fix_ambiguities:

@@ -110,16 +110,19 @@ class GlonassAr:
                 "REC # / TYPE or UBX MON-VER: name it with --rover-receiver/--base-receiver)")
 
     def offsets(self, T: np.ndarray, cols: np.ndarray, lam: np.ndarray, slot: np.ndarray,
-                is_glo: np.ndarray) -> np.ndarray | None:
+                is_glo: np.ndarray, pm: tuple[np.ndarray, np.ndarray] | None = None
+                ) -> np.ndarray | None:
         """Non-integer parts c dk [cycles] of the DD rows of T (state columns ``cols`` of the
-        eligible rows with their wavelengths, slots, GLONASS flags); None when all zero."""
+        eligible rows with their wavelengths, slots, GLONASS flags); None when all zero.
+        ``pm``: the columns of each row's +1 and -1 (:func:`~gnss.rtk.ar.dd_ambiguity_pairs`),
+        whose difference is T @ v bit for bit."""
         if self.icb is None or not is_glo.any():
             return None
         v = np.zeros(T.shape[1])
         k = channel_numbers(lam, slot)
         c = np.array([self.icb.get(int(s), 0.0) for s in slot.tolist()])
         v[cols[is_glo]] = (c * k)[is_glo]
-        return T @ v
+        return v[pm[0]] - v[pm[1]] if pm is not None else T @ v
 
     def test_fixed(self, sd, used: np.ndarray, st, el_mask: float, min_lock: int,
                    x: np.ndarray, P: np.ndarray) -> bool:
