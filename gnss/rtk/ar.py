@@ -34,6 +34,7 @@ class ArOutcome:
     success_rate: float
     reason: str
     ratio_is_lower_bound: bool = False
+    pm: tuple[np.ndarray, np.ndarray] | None = None   # C's rows as (+1 column, -1 column)
 
 
 def dd_ambiguity_map(cols: np.ndarray, group: np.ndarray, el: np.ndarray, nx: int
@@ -160,4 +161,5 @@ def resolve_state(x: np.ndarray, P: np.ndarray, T: np.ndarray, priority: np.ndar
     xa = x + K @ (z - Cx)
     Pa = P - K @ PC.T
     return ArOutcome(True, xa, 0.5 * (Pa + Pa.T), C, z, m, fr.n_fixed, float(fr.ratio),
-                     float(fr.success_rate), "", bool(getattr(fr, "ratio_is_lower_bound", False)))
+                     float(fr.success_rate), "", bool(getattr(fr, "ratio_is_lower_bound", False)),
+                     pm)

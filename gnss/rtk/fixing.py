@@ -28,7 +28,8 @@ from gnss.rtk.ar import ArOutcome, dd_ambiguity_map, dd_ambiguity_pairs, resolve
 from gnss.rtk.dd import SingleDiff
 from gnss.rtk.glonass import GlonassAr
 from gnss.rtk.options import RtkOptions
-from gnss.rtk.validate import CodeMonitor, fixed_float_distance, jump_distance, residual_outliers
+from gnss.rtk.validate import (CodeMonitor, fixed_float_distance, jump_distance, largest_variance,
+                               residual_outliers)
 
 # Categories of a float (or no-fix) reason, the text before the first colon.
 REASONS = ("ar off", "no base", "satellites", "slips", "ratio", "success rate", "validation",
@@ -73,7 +74,8 @@ class Fixer:
         self.stats = stats
         self.nfix = 0              # validated fixes in a row
         self.ar_sats = 0
-        self._prev: tuple[np.ndarray, np.ndarray] | None = None  # (fixed - float offset, cov)
+        # previous fix: (fixed - float offset, its covariance, largest_variance of that)
+        self._prev: tuple[np.ndarray, np.ndarray, float] | None = None
         self._confirm = 0          # fixes still to agree before output, after a jump
         self.code = CodeMonitor(opt.code_check_sigma, opt.code_check_min_m,
                                 opt.code_check_tau_s)
@@ -149,7 +151,10 @@ class Fixer:
         if opt.ar == "fix-and-hold" and self.nfix >= opt.hold_after and \
                 self.ar_sats >= opt.min_hold_sats:
             R = np.eye(len(out.z)) * opt.hold_sigma_cycles ** 2
-            st.update(out.C, out.z - out.C @ st.x, R)
+            if out.pm is not None:
+                st.update(out.C, out.z - (st.x[out.pm[0]] - st.x[out.pm[1]]), R, out.pm)
+            else:
+                st.update(out.C, out.z - out.C @ st.x, R)
             self.stats["hold_updates"] += 1
             res.held = True
             res.quality += ", held"
@@ -213,15 +218,18 @@ class Fixer:
                     f"(> {opt.fix_float_sigma:g})")
         offset = out.x[:3] - st.x[:3]
         cov = st.P[:3, :3] - out.P[:3, :3]
+        var = largest_variance(cov)   # kept: the next fix's jump test needs it again
         if self._prev is not None:
-            jump, tol = jump_distance(offset, cov, *self._prev, opt.jump_sigma, opt.jump_min_m)
+            prev, prev_cov, prev_var = self._prev
+            jump, tol = jump_distance(offset, cov, prev, prev_cov, opt.jump_sigma, opt.jump_min_m,
+                                      var, prev_var)
             if jump > tol:
-                self._prev = (offset, cov)
+                self._prev = (offset, cov, var)
                 self._confirm = opt.jump_confirm
                 self.code.reset()
                 return (f"jump: fixed solution moved {jump:.3f} m against the float since the "
                         f"previous fix (> {tol:.3f} m)")
-        self._prev = (offset, cov)
+        self._prev = (offset, cov, var)
         bad = self.code.add(out.x[:3], sd, dd, t)
         if bad:
             self._prev = None

@@ -75,10 +75,18 @@ class FilterState:
         remap = {int(old): new for new, old in enumerate(keep)}
         self.amb = {k: remap[i] for k, i in self.amb.items()}
 
-    def update(self, H: np.ndarray, v: np.ndarray, R: np.ndarray) -> None:
-        """Kalman measurement update with innovations ``v`` = z - h(x) (linearized at x)."""
-        PHt = self.P @ H.T
-        S = H @ PHt + R
+    def update(self, H: np.ndarray, v: np.ndarray, R: np.ndarray,
+               pm: tuple[np.ndarray, np.ndarray] | None = None) -> None:
+        """Kalman measurement update with innovations ``v`` = z - h(x) (linearized at x).
+        ``pm``: when every row of H is one +1 and one -1 (DD ambiguity constraints), their
+        columns; the products are then differences of columns, the matrix products' bits."""
+        if pm is not None:
+            ip, im = pm
+            PHt = self.P[:, ip] - self.P[:, im]
+            S = (PHt[ip] - PHt[im]) + R
+        else:
+            PHt = self.P @ H.T
+            S = H @ PHt + R
         try:
             K = np.linalg.solve(S, PHt.T).T
         except np.linalg.LinAlgError:  # singular S (duplicate rows): least squares gain

@@ -56,13 +56,20 @@ def fixed_float_distance(x: np.ndarray, P: np.ndarray, xa: np.ndarray, Pa: np.nd
         return math.inf
 
 
+def largest_variance(cov: np.ndarray) -> float:
+    """Largest eigenvalue of a (symmetrized) covariance, floored at 0 [its units]."""
+    return max(float(np.linalg.eigvalsh(0.5 * (cov + cov.T))[-1]), 0.0)
+
+
 def jump_distance(offset: np.ndarray, cov: np.ndarray, prev: np.ndarray, prev_cov: np.ndarray,
-                  k: float, floor_m: float) -> tuple[float, float]:
+                  k: float, floor_m: float, var: float | None = None,
+                  prev_var: float | None = None) -> tuple[float, float]:
     """(|offset - prev| [m], tolerance k sigma + floor [m]) of the fixed-minus-float offsets
-    of this fix and the previous one, with their covariances (largest eigenvalues)."""
+    of this fix and the previous one, with their covariances (largest eigenvalues; ``var``,
+    ``prev_var``: those :func:`largest_variance` gave already)."""
     jump = float(np.linalg.norm(offset - prev))
-    var = max(float(np.linalg.eigvalsh(0.5 * (cov + cov.T))[-1]), 0.0) + \
-        max(float(np.linalg.eigvalsh(0.5 * (prev_cov + prev_cov.T))[-1]), 0.0)
+    var = (largest_variance(cov) if var is None else var) + \
+        (largest_variance(prev_cov) if prev_var is None else prev_var)
     return jump, k * math.sqrt(var) + floor_m
 
 
