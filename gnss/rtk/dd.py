@@ -120,14 +120,31 @@ def dd_operator(sd: SingleDiff, usable: np.ndarray, ref: np.ndarray
     return D, rows
 
 
+def dd_covariance(var: np.ndarray, rows: np.ndarray, refs: np.ndarray) -> np.ndarray:
+    """D diag(var) D^T of the DD operator with +1 at ``rows`` and -1 at ``refs`` (one pair per
+    DD): var[row] + var[ref] on the diagonal, the shared reference's var between DDs of one
+    group, 0 across groups. Bit for bit the matrix product (each sum has at most two
+    non-zero terms, each exact), without the (m, n_sd) products."""
+    C = np.where(refs[:, None] == refs[None, :], var[refs][:, None], 0.0)
+    k = np.arange(len(rows))
+    C[k, k] = var[rows] + var[refs]
+    return C
+
+
 def dd_system(x: np.ndarray, sd: SingleDiff, cols: np.ndarray, use_l: np.ndarray,
               use_p: np.ndarray):
     """The epoch's double differences for a filter state ``x`` (baseline first, ambiguities
     at columns ``cols`` of the SD rows): H, innovations v = z - h(x), covariance R of the
     phase DDs then the code DDs, and ``m`` describing the blocks: counts ``n_l``/``n_p``,
-    DD rows ``rows_l``/``rows_p``, references ``ref`` per group (``refs`` the used ones), DD
-    operators ``Dl``/``Dp``, the ambiguity part ``Hamb`` of the phase rows, and the phase DD
-    variances ``var_l`` [m^2]."""
+    DD rows ``rows_l``/``rows_p`` and their references ``refs_l``/``refs_p``, references
+    ``ref`` per group (``refs`` the used ones), DD operators ``Dl``/``Dp``, the ambiguity
+    part ``Hamb`` of the phase rows, the phase DD variances ``var_l`` [m^2], and the DD
+    products Dl/Dp @ -los (``los_l``/``los_p``) and Dl @ sd_l, Dp @ sd_p (``dd_l``/``dd_p``)
+    [m].
+
+    Every product with a DD operator is formed as the difference of the two rows it picks:
+    with one +1 and one -1 per row that is the matrix product bit for bit, at a fraction of
+    the cost (the dense (m, n_sd) products were a third of this function)."""
     ref = references(sd, use_l & use_p)
     Dl, rows_l = dd_operator(sd, use_l, ref)
     Dp, rows_p = dd_operator(sd, use_p, ref)
@@ -136,21 +153,26 @@ def dd_system(x: np.ndarray, sd: SingleDiff, cols: np.ndarray, use_l: np.ndarray
     # +lam of the satellite, -lam of its group's reference.
     k = np.arange(len(rows_l))
     refs_l = ref[sd.group[rows_l]]
+    refs_p = ref[sd.group[rows_p]]
     Hamb = np.zeros((len(rows_l), nx))
     Hamb[k, cols[rows_l]] = sd.lam[rows_l]
     Hamb[k, cols[refs_l]] = -sd.lam[refs_l]
     mlos = -sd.los
-    Hl = Hamb.copy()
-    Hl[:, :3] += Dl @ mlos
-    Hp = np.zeros((len(rows_p), nx))
-    Hp[:, :3] = Dp @ mlos
-    vl = Dl @ sd.sd_l - Hamb @ x
-    vp = Dp @ sd.sd_p
+    los_l = mlos[rows_l] - mlos[refs_l]
+    los_p = mlos[rows_p] - mlos[refs_p]
     nl, npr = len(rows_l), len(rows_p)
+    H = np.zeros((nl + npr, nx))
+    H[:nl] = Hamb
+    H[:nl, :3] += los_l
+    H[nl:, :3] = los_p
+    dd_l = sd.sd_l[rows_l] - sd.sd_l[refs_l]
+    dd_p = sd.sd_p[rows_p] - sd.sd_p[refs_p]
+    vl = dd_l - Hamb @ x
     R = np.zeros((nl + npr, nl + npr))
-    R[:nl, :nl] = (Dl * sd.var_l) @ Dl.T
-    R[nl:, nl:] = (Dp * sd.var_p) @ Dp.T
-    m = {"n_l": nl, "n_p": npr, "rows_l": rows_l, "rows_p": rows_p, "ref": ref,
-         "refs": ref[ref >= 0], "Dl": Dl, "Dp": Dp, "Hamb": Hamb,
-         "var_l": np.diag(R)[:nl].copy()}
-    return np.vstack([Hl, Hp]), np.concatenate([vl, vp]), R, m
+    R[:nl, :nl] = dd_covariance(sd.var_l, rows_l, refs_l)
+    R[nl:, nl:] = dd_covariance(sd.var_p, rows_p, refs_p)
+    m = {"n_l": nl, "n_p": npr, "rows_l": rows_l, "rows_p": rows_p, "refs_l": refs_l,
+         "refs_p": refs_p, "ref": ref, "refs": ref[ref >= 0], "Dl": Dl, "Dp": Dp,
+         "Hamb": Hamb, "var_l": np.diag(R)[:nl].copy(), "los_l": los_l, "los_p": los_p,
+         "dd_l": dd_l, "dd_p": dd_p}
+    return H, np.concatenate([vl, dd_p]), R, m

@@ -26,7 +26,7 @@ import math
 
 import numpy as np
 
-from gnss.rtk.dd import SingleDiff
+from gnss.rtk.dd import SingleDiff, dd_covariance
 
 _FLOOR_M2 = 1e-6  # (1 mm)^2 added to difference covariances (held fixes make them ~0)
 VAR_FACTOR_MIN = 0.05  # the code is never taken to be better than 0.22 x its model sigma
@@ -37,8 +37,11 @@ def residual_outliers(sd: SingleDiff, dd: dict, xa: np.ndarray) -> list[str]:
     (empty: the fix passes)."""
     if dd["n_l"] == 0:
         return []
-    Dl = dd["Dl"]
-    res = Dl @ sd.sd_l - (Dl @ (-sd.los)) @ (xa[:3] - dd["xlin"]) - dd["Hamb"] @ xa
+    if "dd_l" in dd:   # from dd_system: the same products, formed once
+        res = dd["dd_l"] - dd["los_l"] @ (xa[:3] - dd["xlin"]) - dd["Hamb"] @ xa
+    else:
+        Dl = dd["Dl"]
+        res = Dl @ sd.sd_l - (Dl @ (-sd.los)) @ (xa[:3] - dd["xlin"]) - dd["Hamb"] @ xa
     w = res ** 2 / (16.0 * dd["var_l"])
     bad = np.flatnonzero(w > 1.0)
     names = [str(sd.sat[dd["rows_l"][j]]) for j in bad[np.argsort(-w[bad])]]
@@ -99,12 +102,18 @@ class CodeMonitor:
     def add(self, pos_fix: np.ndarray, sd: SingleDiff, dd: dict, t: float) -> str:
         if self.sigma <= 0:
             return ""
-        Dp = dd["Dp"][sd.sat[dd["rows_p"]].astype("U1") != "R"]
-        if len(Dp) < 4:
+        keep = sd.sat[dd["rows_p"]].astype("U1") != "R"
+        if int(keep.sum()) < 4:
             return ""
-        H = Dp @ (-sd.los)
-        v = Dp @ sd.sd_p - H @ (pos_fix - dd["xlin"])
-        R = (Dp * sd.var_p) @ Dp.T
+        if "los_p" in dd:   # from dd_system: the rows of the same products (dd_covariance)
+            H = dd["los_p"][keep]
+            v = dd["dd_p"][keep] - H @ (pos_fix - dd["xlin"])
+            R = dd_covariance(sd.var_p, dd["rows_p"][keep], dd["refs_p"][keep])
+        else:
+            Dp = dd["Dp"][keep]
+            H = Dp @ (-sd.los)
+            v = Dp @ sd.sd_p - H @ (pos_fix - dd["xlin"])
+            R = (Dp * sd.var_p) @ Dp.T
         try:
             L = np.linalg.cholesky(R)
         except np.linalg.LinAlgError:
