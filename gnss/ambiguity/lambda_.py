@@ -103,22 +103,31 @@ def decorrelate(Q: np.ndarray) -> Decorrelation:
     return Decorrelation(np.rint(Z).astype(np.int64), L, D, np.rint(Zinv).astype(np.int64))
 
 
+def start_radius(dec: Decorrelation, z_float: np.ndarray, m: int = 2) -> float:
+    """The squared radius :func:`search_decorrelated` starts from for the m best (the m-th
+    smallest norm of the bootstrapped vector and its neighbours), for searches that share it."""
+    z = np.asarray(z_float, dtype=float)
+    zf = z - np.floor(z + 0.5)
+    # Slightly enlarged so the bounding vectors themselves are not lost to rounding.
+    return K.initial_radius(dec.L, dec.D, zf, int(m)) * (1.0 + 1e-9) + 1e-12
+
+
 def search_decorrelated(dec: Decorrelation, z_float: np.ndarray, m: int = 2,
-                        maxloop: int = 10_000_000,
-                        radius: float | None = None) -> tuple[np.ndarray, np.ndarray, str]:
+                        maxloop: int = 10_000_000, radius: float | None = None,
+                        start: float | None = None) -> tuple[np.ndarray, np.ndarray, str]:
     """Search the m best integer z given the decorrelated factorization; z-space output.
 
     The integer part of z_float is removed before the search and added back, so precision and
     the result do not depend on how large the ambiguities are (integer-shift invariance).
     radius: optional cap on the squared norm; then only vectors with norm < radius are found
-    and missing candidates have sq_norm inf (their rows are meaningless).
+    and missing candidates have sq_norm inf (their rows are meaningless). start: the
+    :func:`start_radius` of (dec, z_float, m) when already known.
     Returns (zc (m, n) int64, sq_norms (m,), status).
     """
     z = np.asarray(z_float, dtype=float)
     z0 = np.floor(z + 0.5)
     zf = z - z0
-    # Slightly enlarged so the bounding vectors themselves are not lost to rounding.
-    r0 = K.initial_radius(dec.L, dec.D, zf, int(m)) * (1.0 + 1e-9) + 1e-12
+    r0 = start_radius(dec, z_float, m) if start is None else start
     if radius is not None:
         r0 = min(r0, float(radius))
     zn, s, st = K.search(dec.L, dec.D, zf, int(m), int(maxloop), r0)

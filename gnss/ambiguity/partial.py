@@ -24,7 +24,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from gnss.ambiguity.lambda_ import (Decorrelation, check_inputs, decorrelate,
-                                    search_decorrelated)
+                                    search_decorrelated, start_radius)
 from gnss.ambiguity.validate import ratio_threshold, success_rate
 
 
@@ -103,10 +103,12 @@ def _validate(att, ratio, adaptive, min_success, maxloop):
         return (False, None, np.nan, thr, ps, False,
                 f"success rate {ps:.6f} < {min_success} with {p} ambiguities")
     c1, s1, st = search_decorrelated(att.dec, att.zf, 1, maxloop)
+    r2 = None   # the start radius of the two 2-best searches below (one evaluation)
     if st == "ok":
         # Any rival inside thr * s1 makes the test fail; none inside means ratio >= thr.
         cap = thr * s1[0] * (1.0 + 1e-9) + 1e-12
-        c2, s2, st = search_decorrelated(att.dec, att.zf, 2, maxloop, radius=cap)
+        r2 = start_radius(att.dec, att.zf, 2)
+        c2, s2, st = search_decorrelated(att.dec, att.zf, 2, maxloop, radius=cap, start=r2)
     if st != "ok":
         return False, None, np.nan, thr, ps, False, f"{st} with {p} ambiguities"
     if s1[0] == 0.0:
@@ -116,7 +118,8 @@ def _validate(att, ratio, adaptive, min_success, maxloop):
     else:
         # Passed. The exact ratio is wanted for logs; it is cheap unless the fix is very
         # strong (second best far away), so try it on a small budget and else keep the bound.
-        c2, s2, st = search_decorrelated(att.dec, att.zf, 2, min(maxloop, _EXACT_RATIO_LOOPS))
+        c2, s2, st = search_decorrelated(att.dec, att.zf, 2, min(maxloop, _EXACT_RATIO_LOOPS),
+                                         start=r2)
         if st == "ok":
             r, bound = float(s2[1] / s2[0]), False
         else:

@@ -48,12 +48,20 @@ class SingleDiff:
         return len(self.ir)
 
     def keys(self) -> list[tuple[str, int]]:
-        return list(zip(self.sat.tolist(), self.slot.tolist()))
+        """(sat, slot) per row; made once (filter, fixing and GLONASS AR ask again): read
+        only."""
+        k = self.__dict__.get("_keys")
+        if k is None:
+            k = self._keys = list(zip(self.sat.tolist(), self.slot.tolist()))
+        return k
 
 
-def zd_variance(sat: np.ndarray, el: np.ndarray, a: float, b: float) -> np.ndarray:
-    """RTKLIB's zero-difference phase variance fac^2 (a^2 + b^2 / sin^2 el) [m^2]."""
-    fac = np.array([SYS_FACTOR.get(s[0], 1.0) for s in sat.tolist()])
+def zd_variance(sat: np.ndarray, el: np.ndarray, a: float, b: float,
+                fac: np.ndarray | None = None) -> np.ndarray:
+    """RTKLIB's zero-difference phase variance fac^2 (a^2 + b^2 / sin^2 el) [m^2]; ``fac``
+    the system factors of ``sat`` (:data:`SYS_FACTOR`) when known."""
+    if fac is None:
+        fac = np.array([SYS_FACTOR.get(s[0], 1.0) for s in sat.tolist()])
     s = np.maximum(np.sin(el), 0.05)
     return fac * fac * (a * a + b * b / (s * s))
 
@@ -63,7 +71,7 @@ def match(rz: ZdObs, rm: ZdModel, bz: ZdObs, bm: ZdModel, elev_mask: float, a: f
     """Single differences of the rows both receivers have, above ``elev_mask`` [rad] at both.
     ``qzss_as_gps``: QZSS satellites share the GPS reference (same signals; assumes no
     GPS-QZSS inter-system phase bias between the two receivers)."""
-    bidx = {k: i for i, k in enumerate(bz.keys())}
+    bidx = bz.index()
     jb = np.array([bidx.get(k, -1) for k in rz.keys()], int)
     ir = np.flatnonzero(jb >= 0)
     ib = jb[ir]
@@ -72,8 +80,9 @@ def match(rz: ZdObs, rm: ZdModel, bz: ZdObs, bm: ZdModel, elev_mask: float, a: f
         ir, ib = ir[ok], ib[ok]
     sat = rz.sat[ir]
     slot = rz.slot[ir]
-    var_r = zd_variance(sat, rm.el[ir], a, b)
-    var_b = zd_variance(sat, bm.el[ib], a, b)
+    fac = np.array([SYS_FACTOR.get(s[0], 1.0) for s in sat.tolist()])
+    var_r = zd_variance(sat, rm.el[ir], a, b, fac)
+    var_b = zd_variance(sat, bm.el[ib], a, b, fac)
     var_l = var_r + var_b
     dd_sys = {"J": "G"} if qzss_as_gps else {}
     keys = [(dd_sys.get(s[0], s[0]), f, rc, bc)

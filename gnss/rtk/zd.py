@@ -76,7 +76,20 @@ class ZdObs:
         return len(self.sat)
 
     def keys(self) -> list[tuple[str, int]]:
-        return list(zip(self.sat.tolist(), self.slot.tolist()))
+        """(sat, slot) per row; made once (the detector and the matching ask again): read
+        only."""
+        k = self.__dict__.get("_keys")
+        if k is None:
+            k = self._keys = list(zip(self.sat.tolist(), self.slot.tolist()))
+        return k
+
+    def index(self) -> dict[tuple[str, int], int]:
+        """(sat, slot) -> row; made once (a base epoch is matched by every rover epoch it
+        serves): read only."""
+        d = self.__dict__.get("_index")
+        if d is None:
+            d = self._index = {k: i for i, k in enumerate(self.keys())}
+        return d
 
 
 _PLANS: dict[tuple, tuple] = {}
