@@ -94,7 +94,7 @@ class SlipDetector:
                 self._doppler(zd, keys, cur, cp_p, dop_p, dt, slipped)
         self._geometry_free(zd, keys, slipped)
         self._t_prev = t
-        self._idx = {k: i for i, k in enumerate(keys)}
+        self._idx = zd.index()
         self._arr = (cp_now, dop, lock_s, half)
         return slipped
 

@@ -68,7 +68,8 @@ class ZdObs:
     sat_pos: np.ndarray
     sat_clk: np.ndarray
     excluded: dict
-    # sat -> (ephemeris, pos, vel, clk, drift, transmit time, epoch time - transmit time [s])
+    # sat -> (ephemeris, pos, vel, clk, drift, transmit time, epoch time - transmit time [s],
+    # row of the _States arrays)
     states: dict | None = None
 
     @property
@@ -325,21 +326,27 @@ def _states(epoch, sats, ephs, pr, ref, orbit=None):
         if reuse.any():
             idx = np.flatnonzero(reuse)
             hits = [rs[sats[i]] for i in idx]
-            p0 = np.array([h[1] for h in hits])
-            v0 = np.array([h[2] for h in hits])
-            c0 = np.array([h[3] for h in hits])
-            d0 = np.array([h[4] for h in hits])
+            if isinstance(rs, _States):   # the same numbers, taken from the arrays
+                j = [h[7] for h in hits]
+                p0, v0, c0, d0, t0_all, lag0_all = (a[j] for a in rs.arrays)
+            else:
+                p0 = np.array([h[1] for h in hits])
+                v0 = np.array([h[2] for h in hits])
+                c0 = np.array([h[3] for h in hits])
+                d0 = np.array([h[4] for h in hits])
+                t0_all = np.array([h[5] for h in hits])
+                lag0_all = np.array([h[6] for h in hits])
             if abs(ref.time.seconds - t_rx) < SAME_INSTANT_S:
                 # Linear, from absolute transmit times, as the results pinned in the tests
                 # were made (the GPST seconds round to 1e-7 s: up to 0.5 mm along the orbit,
                 # which moves fixed STR solutions by 1e-4 m when formed exactly).
-                t0 = np.array([h[5] for h in hits])
+                t0 = t0_all
                 dt = (t_rx - pr[idx] / CLIGHT - c0) - t0  # clock error left: drift x dt
                 pos[idx] = p0 + v0 * dt[:, None]
             else:
                 # Transmit time minus the other's from small numbers, and the move to second
                 # order: the orbit evaluated at this receiver's transmit time to 1e-7 m.
-                lag0 = np.array([h[6] for h in hits])
+                lag0 = lag0_all
                 dt = (epoch.time - ref.time) - (pr[idx] / CLIGHT + c0) + lag0
                 acc = ecef_acceleration(p0, v0)
                 # v0 is the velocity at the orbit evaluation, the satellite clock (c0) before
@@ -365,10 +372,21 @@ def _states(epoch, sats, ephs, pr, ref, orbit=None):
     t_tx_all = t_rx - pr / CLIGHT - c
     lag = pr / CLIGHT + c   # reception - transmit time
     # Plain lists: indexing the arrays per satellite was a fifth of this function.
-    P, V, C, Dr, T, L = (a[new].tolist() for a in (pos, vel, clk, drift, t_tx_all, lag))
-    states = {sats[i]: (ephs[i], p, v, c, d, t, g)
-              for i, p, v, c, d, t, g in zip(new.tolist(), P, V, C, Dr, T, L)}
+    arrays = tuple(a[new] for a in (pos, vel, clk, drift, t_tx_all, lag))
+    P, V, C, Dr, T, L = (a.tolist() for a in arrays)
+    states = _States({sats[i]: (ephs[i], p, v, c, d, t, g, j)
+                      for j, (i, p, v, c, d, t, g) in enumerate(zip(new.tolist(), P, V, C, Dr,
+                                                                    T, L))})
+    states.arrays = arrays
     return pos, clk, states
+
+
+class _States(dict):
+    """sat -> (ephemeris, pos, vel, clk, drift, transmit time, lag, row) of one receiver
+    epoch, with ``arrays`` (pos, vel, clk, drift, transmit time, lag) by row: the other
+    receiver takes its rows by fancy indexing instead of building arrays from the lists."""
+
+    __slots__ = ("arrays",)
 
 
 def subset(zd: ZdObs, mask) -> ZdObs:
