@@ -222,3 +222,26 @@ def test_glonass_icd_appendix_j_example():
     x = integrate(x0, np.array([[0.0, 1.7e-6, -5.41e-6]]), np.array([600.0]))
     assert np.linalg.norm(x[0, :3] - j1_pos) < 0.6
     assert np.linalg.norm(x[0, 3:] - j1_vel) < 2e-3
+
+
+def test_glonass_batch_is_the_one_satellite_integration_bit_for_bit():
+    """Grid points missing for many satellites (and epochs) are integrated for all of them at
+    once: each state is bit for bit the one a call for that satellite alone gives."""
+    import dataclasses
+
+    import gnss.models.glonass_orbit as go
+
+    base = _glo_eph()
+    ephs = [dataclasses.replace(base, sat=f"R{i + 1:02d}", iode=i,
+                                pos=tuple(np.array(base.pos) * (1.0 + 1e-3 * i)),
+                                acc=(1e-6 * i, -2e-6, 3e-6)) for i in range(6)]
+    tk = np.array([1234.5, -777.7, 30.0, 3000.0, -2500.0, 61.0] * 3)
+    tk[6:] += 15.0 * np.arange(12)
+    batch_ephs = ephs * 3
+    go._GRID.clear()
+    got = glonass_states(batch_ephs, T0, tk)
+    for i, (e, t) in enumerate(zip(batch_ephs, tk)):
+        go._GRID.clear()
+        one = glonass_states([e], T0, [t])
+        for a, b in zip(got, one):
+            assert np.array_equal(a[i], b[0]), i

@@ -83,23 +83,71 @@ def _rk4_step(x: np.ndarray, acc: np.ndarray, h) -> np.ndarray:
     return x + h / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
 
 
-def _grid_state(eph: GlonassEphemeris, k: int, max_step_s: float) -> np.ndarray:
+def _grid_of(eph: GlonassEphemeris, max_step_s: float) -> dict[int, np.ndarray]:
+    """The cached grid of one ephemeris: grid index -> state (1,6) at toe + index * step."""
     key = (eph.sat, eph.iode, eph.toe.seconds, eph.pos, eph.vel, eph.acc, max_step_s)
     grid = _GRID.get(key)
     if grid is None:
         if len(_GRID) >= _GRID_MAX_EPHS:
             _GRID.clear()
         grid = _GRID[key] = {0: np.array([eph.pos + eph.vel], dtype=float)}
-    if k in grid:
-        return grid[k]
-    step = 1 if k > 0 else -1
-    j = max((i for i in grid if 0 <= i * step <= k * step), key=abs)
-    acc = np.array([eph.acc], dtype=float)
-    x = grid[j]
-    for m in range(j + step, k + step, step):
-        x = _rk4_step(x, acc, step * max_step_s)
-        grid[m] = x
-    return x
+    return grid
+
+
+def _grid_rows(ephs: Sequence[GlonassEphemeris], ks: list[int], max_step_s: float
+               ) -> np.ndarray:
+    """Grid states (n,6) of ``ephs`` at grid indices ``ks``. Missing grid points are
+    integrated for every satellite at once, one 60 s step per round, each chain from the
+    ephemeris' nearest known point as a per-satellite integration would (the same step
+    sequence; the row-wise arithmetic does not depend on the number of rows): stepping one
+    satellite at a time was most of the orbit time of a 15 s log."""
+    grids: dict[int, dict[int, np.ndarray]] = {}
+    for e in ephs:
+        if id(e) not in grids:
+            grids[id(e)] = _grid_of(e, max_step_s)
+    while True:
+        # per ephemeris and direction the farthest missing point: its chain passes the
+        # nearer ones (a grid's points are contiguous from 0; another pass if not)
+        far: dict[tuple[int, int], tuple] = {}
+        for e, ki in zip(ephs, ks):
+            if ki not in grids[id(e)]:
+                step = 1 if ki > 0 else -1
+                hit = far.get((id(e), step))
+                if hit is None or ki * step > hit[1] * step:
+                    far[(id(e), step)] = (e, ki, step)
+        if not far:
+            break
+        todo = []   # [grid, ephemeris, current index, target index, step]
+        for e, ki, step in far.values():
+            g = grids[id(e)]
+            j = max((i for i in g if 0 <= i * step <= ki * step), key=abs)
+            todo.append([g, e, j, ki, step])
+        _step_chains(todo, max_step_s)
+    rows: dict[tuple[int, int], np.ndarray] = {}
+    out = []
+    for e, ki in zip(ephs, ks):
+        r = rows.get((id(e), ki))
+        if r is None:
+            r = rows[(id(e), ki)] = grids[id(e)][ki]
+        out.append(r)
+    return np.vstack(out)
+
+
+def _step_chains(todo: list, max_step_s: float) -> None:
+    """Advance every chain [grid, ephemeris, index, target, step] to its target, one RK4 step
+    of all chains per round, storing each new grid point."""
+    while todo:
+        x = np.vstack([g[j] for g, _, j, _, _ in todo])
+        acc = np.array([e.acc for _, e, _, _, _ in todo], dtype=float).reshape(-1, 3)
+        h = np.array([step * max_step_s for *_, step in todo], dtype=float)
+        x = _rk4_step(x, acc, h)
+        nxt = []
+        for r, item in enumerate(todo):
+            item[2] += item[4]
+            item[0][item[2]] = x[r:r + 1].copy()
+            if item[2] != item[3]:
+                nxt.append(item)
+        todo = nxt
 
 
 def glonass_states(ephs: Sequence[GlonassEphemeris], t: GPSTime, dt=0.0,
@@ -114,16 +162,9 @@ def glonass_states(ephs: Sequence[GlonassEphemeris], t: GPSTime, dt=0.0,
     acc = np.array([e.acc for e in ephs], dtype=float).reshape(n, 3)
     # A state vector inside the Earth (corrupt ephemeris) would divide by ~0: NaN rows instead.
     # A batch of many epochs (build_zd_many) asks for the same few grid states again and
-    # again: look each (ephemeris, grid point) up once.
-    grid: dict[tuple[int, int], np.ndarray] = {}
-    rows = []
+    # again: each (ephemeris, grid point) is looked up once.
     with np.errstate(all="ignore"):
-        for e, ki in zip(ephs, k.tolist()):
-            g = grid.get((id(e), ki))
-            if g is None:
-                g = grid[(id(e), ki)] = _grid_state(e, ki, max_step_s)
-            rows.append(g)
-        x = np.vstack(rows) if n else np.zeros((0, 6))
+        x = _grid_rows(ephs, k.tolist(), max_step_s) if n else np.zeros((0, 6))
         x = _rk4_step(x, acc, tk - k * max_step_s)
     bad = np.array([sum(c * c for c in e.pos) < 1e12 for e in ephs], dtype=bool)
     x[bad] = np.nan
