@@ -102,9 +102,14 @@ def _grid_rows(ephs: Sequence[GlonassEphemeris], ks: list[int], max_step_s: floa
     sequence; the row-wise arithmetic does not depend on the number of rows): stepping one
     satellite at a time was most of the orbit time of a 15 s log."""
     grids: dict[int, dict[int, np.ndarray]] = {}
-    for e in ephs:
-        if id(e) not in grids:
-            grids[id(e)] = _grid_of(e, max_step_s)
+    out = []
+    for e, ki in zip(ephs, ks):
+        g = grids.get(id(e))
+        if g is None:
+            g = grids[id(e)] = _grid_of(e, max_step_s)
+        out.append(g.get(ki))
+    if all(r is not None for r in out):   # the usual case: every point known
+        return np.vstack(out)
     while True:
         # per ephemeris and direction the farthest missing point: its chain passes the
         # nearer ones (a grid's points are contiguous from 0; another pass if not)
@@ -123,14 +128,7 @@ def _grid_rows(ephs: Sequence[GlonassEphemeris], ks: list[int], max_step_s: floa
             j = max((i for i in g if 0 <= i * step <= ki * step), key=abs)
             todo.append([g, e, j, ki, step])
         _step_chains(todo, max_step_s)
-    rows: dict[tuple[int, int], np.ndarray] = {}
-    out = []
-    for e, ki in zip(ephs, ks):
-        r = rows.get((id(e), ki))
-        if r is None:
-            r = rows[(id(e), ki)] = grids[id(e)][ki]
-        out.append(r)
-    return np.vstack(out)
+    return np.vstack([grids[id(e)][ki] for e, ki in zip(ephs, ks)])
 
 
 def _step_chains(todo: list, max_step_s: float) -> None:
