@@ -48,12 +48,20 @@ class SingleDiff:
         return len(self.ir)
 
     def keys(self) -> list[tuple[str, int]]:
-        return list(zip(self.sat.tolist(), self.slot.tolist()))
+        """(sat, slot) per row; made once (filter, fixing and GLONASS AR ask again): read
+        only."""
+        k = self.__dict__.get("_keys")
+        if k is None:
+            k = self._keys = list(zip(self.sat.tolist(), self.slot.tolist()))
+        return k
 
 
-def zd_variance(sat: np.ndarray, el: np.ndarray, a: float, b: float) -> np.ndarray:
-    """RTKLIB's zero-difference phase variance fac^2 (a^2 + b^2 / sin^2 el) [m^2]."""
-    fac = np.array([SYS_FACTOR.get(s[0], 1.0) for s in sat.tolist()])
+def zd_variance(sat: np.ndarray, el: np.ndarray, a: float, b: float,
+                fac: np.ndarray | None = None) -> np.ndarray:
+    """RTKLIB's zero-difference phase variance fac^2 (a^2 + b^2 / sin^2 el) [m^2]; ``fac``
+    the system factors of ``sat`` (:data:`SYS_FACTOR`) when known."""
+    if fac is None:
+        fac = np.array([SYS_FACTOR.get(s[0], 1.0) for s in sat.tolist()])
     s = np.maximum(np.sin(el), 0.05)
     return fac * fac * (a * a + b * b / (s * s))
 
@@ -63,7 +71,7 @@ def match(rz: ZdObs, rm: ZdModel, bz: ZdObs, bm: ZdModel, elev_mask: float, a: f
     """Single differences of the rows both receivers have, above ``elev_mask`` [rad] at both.
     ``qzss_as_gps``: QZSS satellites share the GPS reference (same signals; assumes no
     GPS-QZSS inter-system phase bias between the two receivers)."""
-    bidx = {k: i for i, k in enumerate(bz.keys())}
+    bidx = bz.index()
     jb = np.array([bidx.get(k, -1) for k in rz.keys()], int)
     ir = np.flatnonzero(jb >= 0)
     ib = jb[ir]
@@ -72,8 +80,9 @@ def match(rz: ZdObs, rm: ZdModel, bz: ZdObs, bm: ZdModel, elev_mask: float, a: f
         ir, ib = ir[ok], ib[ok]
     sat = rz.sat[ir]
     slot = rz.slot[ir]
-    var_r = zd_variance(sat, rm.el[ir], a, b)
-    var_b = zd_variance(sat, bm.el[ib], a, b)
+    fac = np.array([SYS_FACTOR.get(s[0], 1.0) for s in sat.tolist()])
+    var_r = zd_variance(sat, rm.el[ir], a, b, fac)
+    var_b = zd_variance(sat, bm.el[ib], a, b, fac)
     var_l = var_r + var_b
     dd_sys = {"J": "G"} if qzss_as_gps else {}
     keys = [(dd_sys.get(s[0], s[0]), f, rc, bc)
@@ -92,10 +101,19 @@ def references(sd: SingleDiff, usable: np.ndarray) -> np.ndarray:
     group has fewer than two usable rows."""
     ng = len(sd.groups)
     ref = np.full(ng, -1, int)
-    for g in range(ng):
-        idx = np.flatnonzero((sd.group == g) & usable)
-        if len(idx) >= 2:
-            ref[g] = idx[np.argmax(sd.el[idx])]
+    idx = np.flatnonzero(usable)
+    if len(idx) == 0:
+        return ref
+    # One sort instead of a flatnonzero/argmax per group (a tenth of the DD system's time):
+    # by group, elevation descending, then row, so each group's head is argmax's pick (the
+    # first of equal maxima). Elevations here are finite (above the mask).
+    g = sd.group[idx]
+    o = np.lexsort((idx, -sd.el[idx], g))
+    head = np.ones(len(o), bool)
+    head[1:] = g[o[1:]] != g[o[:-1]]
+    gh = g[o[head]]
+    ok = np.bincount(g, minlength=ng)[gh] >= 2
+    ref[gh[ok]] = idx[o[head]][ok]
     return ref
 
 
@@ -111,14 +129,31 @@ def dd_operator(sd: SingleDiff, usable: np.ndarray, ref: np.ndarray
     return D, rows
 
 
+def dd_covariance(var: np.ndarray, rows: np.ndarray, refs: np.ndarray) -> np.ndarray:
+    """D diag(var) D^T of the DD operator with +1 at ``rows`` and -1 at ``refs`` (one pair per
+    DD): var[row] + var[ref] on the diagonal, the shared reference's var between DDs of one
+    group, 0 across groups. Bit for bit the matrix product (each sum has at most two
+    non-zero terms, each exact), without the (m, n_sd) products."""
+    C = np.where(refs[:, None] == refs[None, :], var[refs][:, None], 0.0)
+    k = np.arange(len(rows))
+    C[k, k] = var[rows] + var[refs]
+    return C
+
+
 def dd_system(x: np.ndarray, sd: SingleDiff, cols: np.ndarray, use_l: np.ndarray,
               use_p: np.ndarray):
     """The epoch's double differences for a filter state ``x`` (baseline first, ambiguities
     at columns ``cols`` of the SD rows): H, innovations v = z - h(x), covariance R of the
     phase DDs then the code DDs, and ``m`` describing the blocks: counts ``n_l``/``n_p``,
-    DD rows ``rows_l``/``rows_p``, references ``ref`` per group (``refs`` the used ones), DD
-    operators ``Dl``/``Dp``, the ambiguity part ``Hamb`` of the phase rows, and the phase DD
-    variances ``var_l`` [m^2]."""
+    DD rows ``rows_l``/``rows_p`` and their references ``refs_l``/``refs_p``, references
+    ``ref`` per group (``refs`` the used ones), DD operators ``Dl``/``Dp``, the ambiguity
+    part ``Hamb`` of the phase rows, the phase DD variances ``var_l`` [m^2], and the DD
+    products Dl/Dp @ -los (``los_l``/``los_p``) and Dl @ sd_l, Dp @ sd_p (``dd_l``/``dd_p``)
+    [m].
+
+    Every product with a DD operator is formed as the difference of the two rows it picks:
+    with one +1 and one -1 per row that is the matrix product bit for bit, at a fraction of
+    the cost (the dense (m, n_sd) products were a third of this function)."""
     ref = references(sd, use_l & use_p)
     Dl, rows_l = dd_operator(sd, use_l, ref)
     Dp, rows_p = dd_operator(sd, use_p, ref)
@@ -127,21 +162,26 @@ def dd_system(x: np.ndarray, sd: SingleDiff, cols: np.ndarray, use_l: np.ndarray
     # +lam of the satellite, -lam of its group's reference.
     k = np.arange(len(rows_l))
     refs_l = ref[sd.group[rows_l]]
+    refs_p = ref[sd.group[rows_p]]
     Hamb = np.zeros((len(rows_l), nx))
     Hamb[k, cols[rows_l]] = sd.lam[rows_l]
     Hamb[k, cols[refs_l]] = -sd.lam[refs_l]
     mlos = -sd.los
-    Hl = Hamb.copy()
-    Hl[:, :3] += Dl @ mlos
-    Hp = np.zeros((len(rows_p), nx))
-    Hp[:, :3] = Dp @ mlos
-    vl = Dl @ sd.sd_l - Hamb @ x
-    vp = Dp @ sd.sd_p
+    los_l = mlos[rows_l] - mlos[refs_l]
+    los_p = mlos[rows_p] - mlos[refs_p]
     nl, npr = len(rows_l), len(rows_p)
+    H = np.zeros((nl + npr, nx))
+    H[:nl] = Hamb
+    H[:nl, :3] += los_l
+    H[nl:, :3] = los_p
+    dd_l = sd.sd_l[rows_l] - sd.sd_l[refs_l]
+    dd_p = sd.sd_p[rows_p] - sd.sd_p[refs_p]
+    vl = dd_l - Hamb @ x
     R = np.zeros((nl + npr, nl + npr))
-    R[:nl, :nl] = (Dl * sd.var_l) @ Dl.T
-    R[nl:, nl:] = (Dp * sd.var_p) @ Dp.T
-    m = {"n_l": nl, "n_p": npr, "rows_l": rows_l, "rows_p": rows_p, "ref": ref,
-         "refs": ref[ref >= 0], "Dl": Dl, "Dp": Dp, "Hamb": Hamb,
-         "var_l": np.diag(R)[:nl].copy()}
-    return np.vstack([Hl, Hp]), np.concatenate([vl, vp]), R, m
+    R[:nl, :nl] = dd_covariance(sd.var_l, rows_l, refs_l)
+    R[nl:, nl:] = dd_covariance(sd.var_p, rows_p, refs_p)
+    m = {"n_l": nl, "n_p": npr, "rows_l": rows_l, "rows_p": rows_p, "refs_l": refs_l,
+         "refs_p": refs_p, "ref": ref, "refs": ref[ref >= 0], "Dl": Dl, "Dp": Dp,
+         "Hamb": Hamb, "var_l": np.diag(R)[:nl].copy(), "los_l": los_l, "los_p": los_p,
+         "dd_l": dd_l, "dd_p": dd_p}
+    return H, np.concatenate([vl, dd_p]), R, m

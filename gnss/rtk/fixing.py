@@ -24,11 +24,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from gnss.rtk.ar import ArOutcome, dd_ambiguity_map, resolve_state
+from gnss.rtk.ar import ArOutcome, dd_ambiguity_map, dd_ambiguity_pairs, resolve_state
 from gnss.rtk.dd import SingleDiff
 from gnss.rtk.glonass import GlonassAr
 from gnss.rtk.options import RtkOptions
-from gnss.rtk.validate import CodeMonitor, fixed_float_distance, jump_distance, residual_outliers
+from gnss.rtk.validate import (CodeMonitor, fixed_float_distance, jump_distance, largest_variance,
+                               residual_outliers)
 
 # Categories of a float (or no-fix) reason, the text before the first colon.
 REASONS = ("ar off", "no base", "satellites", "slips", "ratio", "success rate", "validation",
@@ -73,7 +74,8 @@ class Fixer:
         self.stats = stats
         self.nfix = 0              # validated fixes in a row
         self.ar_sats = 0
-        self._prev: tuple[np.ndarray, np.ndarray] | None = None  # (fixed - float offset, cov)
+        # previous fix: (fixed - float offset, its covariance, largest_variance of that)
+        self._prev: tuple[np.ndarray, np.ndarray, float] | None = None
         self._confirm = 0          # fixes still to agree before output, after a jump
         self.code = CodeMonitor(opt.code_check_sigma, opt.code_check_min_m,
                                 opt.code_check_tau_s)
@@ -149,7 +151,10 @@ class Fixer:
         if opt.ar == "fix-and-hold" and self.nfix >= opt.hold_after and \
                 self.ar_sats >= opt.min_hold_sats:
             R = np.eye(len(out.z)) * opt.hold_sigma_cycles ** 2
-            st.update(out.C, out.z - out.C @ st.x, R)
+            if out.pm is not None:
+                st.update(out.C, out.z - (st.x[out.pm[0]] - st.x[out.pm[1]]), R, out.pm)
+            else:
+                st.update(out.C, out.z - out.C @ st.x, R)
             self.stats["hold_updates"] += 1
             res.held = True
             res.quality += ", held"
@@ -177,16 +182,18 @@ class Fixer:
                 return None, f"slips: {fresh} of {n_used} ambiguities just reset; {why}"
             return None, f"satellites: {why}"
         cols = np.array([st.amb[keys[i]] for i in idx], int)
-        T, el = dd_ambiguity_map(cols, sd.group[idx], sd.el[idx], st.x.size)
+        plus, minus, el = dd_ambiguity_pairs(cols, sd.group[idx], sd.el[idx])
+        T, _ = dd_ambiguity_map(cols, sd.group[idx], sd.el[idx], st.x.size)
         lock = np.array([st.info[keys[i]].lock for i in idx], float)
         stable = np.zeros(st.x.size)
         stable[cols] = lock >= STABLE_LOCK
-        # a DD is stable when both of its ambiguities are: |T| @ stable == 2
-        pri = np.degrees(el) + 1000.0 * (np.abs(T) @ stable >= 2.0)
+        # a DD is stable when both of its ambiguities are (|T| @ stable == 2)
+        pri = np.degrees(el) + 1000.0 * (stable[plus] + stable[minus] >= 2.0)
         is_glo = sd.sat[idx].astype("U1") == "R"
-        off = self.glonass.offsets(T, cols, sd.lam[idx], sd.slot[idx], is_glo)
+        off = self.glonass.offsets(T, cols, sd.lam[idx], sd.slot[idx], is_glo, (plus, minus))
         out = resolve_state(st.x, st.P, T, pri, opt.ratio, opt.ratio_adaptive,
-                            opt.min_fix_ambiguities, opt.min_success, opt.partial_ar, off)
+                            opt.min_fix_ambiguities, opt.min_success, opt.partial_ar, off,
+                            (plus, minus))
         if out.fixed:
             return out, ""
         if not out.reason or out.n_amb < opt.min_fix_ambiguities:
@@ -211,15 +218,18 @@ class Fixer:
                     f"(> {opt.fix_float_sigma:g})")
         offset = out.x[:3] - st.x[:3]
         cov = st.P[:3, :3] - out.P[:3, :3]
+        var = largest_variance(cov)   # kept: the next fix's jump test needs it again
         if self._prev is not None:
-            jump, tol = jump_distance(offset, cov, *self._prev, opt.jump_sigma, opt.jump_min_m)
+            prev, prev_cov, prev_var = self._prev
+            jump, tol = jump_distance(offset, cov, prev, prev_cov, opt.jump_sigma, opt.jump_min_m,
+                                      var, prev_var)
             if jump > tol:
-                self._prev = (offset, cov)
+                self._prev = (offset, cov, var)
                 self._confirm = opt.jump_confirm
                 self.code.reset()
                 return (f"jump: fixed solution moved {jump:.3f} m against the float since the "
                         f"previous fix (> {tol:.3f} m)")
-        self._prev = (offset, cov)
+        self._prev = (offset, cov, var)
         bad = self.code.add(out.x[:3], sd, dd, t)
         if bad:
             self._prev = None

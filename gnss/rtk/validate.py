@@ -26,7 +26,7 @@ import math
 
 import numpy as np
 
-from gnss.rtk.dd import SingleDiff
+from gnss.rtk.dd import SingleDiff, dd_covariance
 
 _FLOOR_M2 = 1e-6  # (1 mm)^2 added to difference covariances (held fixes make them ~0)
 VAR_FACTOR_MIN = 0.05  # the code is never taken to be better than 0.22 x its model sigma
@@ -37,8 +37,11 @@ def residual_outliers(sd: SingleDiff, dd: dict, xa: np.ndarray) -> list[str]:
     (empty: the fix passes)."""
     if dd["n_l"] == 0:
         return []
-    Dl = dd["Dl"]
-    res = Dl @ sd.sd_l - (Dl @ (-sd.los)) @ (xa[:3] - dd["xlin"]) - dd["Hamb"] @ xa
+    if "dd_l" in dd:   # from dd_system: the same products, formed once
+        res = dd["dd_l"] - dd["los_l"] @ (xa[:3] - dd["xlin"]) - dd["Hamb"] @ xa
+    else:
+        Dl = dd["Dl"]
+        res = Dl @ sd.sd_l - (Dl @ (-sd.los)) @ (xa[:3] - dd["xlin"]) - dd["Hamb"] @ xa
     w = res ** 2 / (16.0 * dd["var_l"])
     bad = np.flatnonzero(w > 1.0)
     names = [str(sd.sat[dd["rows_l"][j]]) for j in bad[np.argsort(-w[bad])]]
@@ -56,13 +59,20 @@ def fixed_float_distance(x: np.ndarray, P: np.ndarray, xa: np.ndarray, Pa: np.nd
         return math.inf
 
 
+def largest_variance(cov: np.ndarray) -> float:
+    """Largest eigenvalue of a (symmetrized) covariance, floored at 0 [its units]."""
+    return max(float(np.linalg.eigvalsh(0.5 * (cov + cov.T))[-1]), 0.0)
+
+
 def jump_distance(offset: np.ndarray, cov: np.ndarray, prev: np.ndarray, prev_cov: np.ndarray,
-                  k: float, floor_m: float) -> tuple[float, float]:
+                  k: float, floor_m: float, var: float | None = None,
+                  prev_var: float | None = None) -> tuple[float, float]:
     """(|offset - prev| [m], tolerance k sigma + floor [m]) of the fixed-minus-float offsets
-    of this fix and the previous one, with their covariances (largest eigenvalues)."""
+    of this fix and the previous one, with their covariances (largest eigenvalues; ``var``,
+    ``prev_var``: those :func:`largest_variance` gave already)."""
     jump = float(np.linalg.norm(offset - prev))
-    var = max(float(np.linalg.eigvalsh(0.5 * (cov + cov.T))[-1]), 0.0) + \
-        max(float(np.linalg.eigvalsh(0.5 * (prev_cov + prev_cov.T))[-1]), 0.0)
+    var = (largest_variance(cov) if var is None else var) + \
+        (largest_variance(prev_cov) if prev_var is None else prev_var)
     return jump, k * math.sqrt(var) + floor_m
 
 
@@ -92,12 +102,18 @@ class CodeMonitor:
     def add(self, pos_fix: np.ndarray, sd: SingleDiff, dd: dict, t: float) -> str:
         if self.sigma <= 0:
             return ""
-        Dp = dd["Dp"][sd.sat[dd["rows_p"]].astype("U1") != "R"]
-        if len(Dp) < 4:
+        keep = sd.sat[dd["rows_p"]].astype("U1") != "R"
+        if int(keep.sum()) < 4:
             return ""
-        H = Dp @ (-sd.los)
-        v = Dp @ sd.sd_p - H @ (pos_fix - dd["xlin"])
-        R = (Dp * sd.var_p) @ Dp.T
+        if "los_p" in dd:   # from dd_system: the rows of the same products (dd_covariance)
+            H = dd["los_p"][keep]
+            v = dd["dd_p"][keep] - H @ (pos_fix - dd["xlin"])
+            R = dd_covariance(sd.var_p, dd["rows_p"][keep], dd["refs_p"][keep])
+        else:
+            Dp = dd["Dp"][keep]
+            H = Dp @ (-sd.los)
+            v = Dp @ sd.sd_p - H @ (pos_fix - dd["xlin"])
+            R = (Dp * sd.var_p) @ Dp.T
         try:
             L = np.linalg.cholesky(R)
         except np.linalg.LinAlgError:

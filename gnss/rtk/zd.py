@@ -68,7 +68,8 @@ class ZdObs:
     sat_pos: np.ndarray
     sat_clk: np.ndarray
     excluded: dict
-    # sat -> (ephemeris, pos, vel, clk, drift, transmit time, epoch time - transmit time [s])
+    # sat -> (ephemeris, pos, vel, clk, drift, transmit time, epoch time - transmit time [s],
+    # row of the _States arrays)
     states: dict | None = None
 
     @property
@@ -76,7 +77,20 @@ class ZdObs:
         return len(self.sat)
 
     def keys(self) -> list[tuple[str, int]]:
-        return list(zip(self.sat.tolist(), self.slot.tolist()))
+        """(sat, slot) per row; made once (the detector and the matching ask again): read
+        only."""
+        k = self.__dict__.get("_keys")
+        if k is None:
+            k = self._keys = list(zip(self.sat.tolist(), self.slot.tolist()))
+        return k
+
+    def index(self) -> dict[tuple[str, int], int]:
+        """(sat, slot) -> row; made once (a base epoch is matched by every rover epoch it
+        serves): read only."""
+        d = self.__dict__.get("_index")
+        if d is None:
+            d = self._index = {k: i for i, k in enumerate(self.keys())}
+        return d
 
 
 _PLANS: dict[tuple, tuple] = {}
@@ -312,21 +326,27 @@ def _states(epoch, sats, ephs, pr, ref, orbit=None):
         if reuse.any():
             idx = np.flatnonzero(reuse)
             hits = [rs[sats[i]] for i in idx]
-            p0 = np.array([h[1] for h in hits])
-            v0 = np.array([h[2] for h in hits])
-            c0 = np.array([h[3] for h in hits])
-            d0 = np.array([h[4] for h in hits])
+            if isinstance(rs, _States):   # the same numbers, taken from the arrays
+                j = [h[7] for h in hits]
+                p0, v0, c0, d0, t0_all, lag0_all = (a[j] for a in rs.arrays)
+            else:
+                p0 = np.array([h[1] for h in hits])
+                v0 = np.array([h[2] for h in hits])
+                c0 = np.array([h[3] for h in hits])
+                d0 = np.array([h[4] for h in hits])
+                t0_all = np.array([h[5] for h in hits])
+                lag0_all = np.array([h[6] for h in hits])
             if abs(ref.time.seconds - t_rx) < SAME_INSTANT_S:
                 # Linear, from absolute transmit times, as the results pinned in the tests
                 # were made (the GPST seconds round to 1e-7 s: up to 0.5 mm along the orbit,
                 # which moves fixed STR solutions by 1e-4 m when formed exactly).
-                t0 = np.array([h[5] for h in hits])
+                t0 = t0_all
                 dt = (t_rx - pr[idx] / CLIGHT - c0) - t0  # clock error left: drift x dt
                 pos[idx] = p0 + v0 * dt[:, None]
             else:
                 # Transmit time minus the other's from small numbers, and the move to second
                 # order: the orbit evaluated at this receiver's transmit time to 1e-7 m.
-                lag0 = np.array([h[6] for h in hits])
+                lag0 = lag0_all
                 dt = (epoch.time - ref.time) - (pr[idx] / CLIGHT + c0) + lag0
                 acc = ecef_acceleration(p0, v0)
                 # v0 is the velocity at the orbit evaluation, the satellite clock (c0) before
@@ -352,10 +372,21 @@ def _states(epoch, sats, ephs, pr, ref, orbit=None):
     t_tx_all = t_rx - pr / CLIGHT - c
     lag = pr / CLIGHT + c   # reception - transmit time
     # Plain lists: indexing the arrays per satellite was a fifth of this function.
-    P, V, C, Dr, T, L = (a[new].tolist() for a in (pos, vel, clk, drift, t_tx_all, lag))
-    states = {sats[i]: (ephs[i], p, v, c, d, t, g)
-              for i, p, v, c, d, t, g in zip(new.tolist(), P, V, C, Dr, T, L)}
+    arrays = tuple(a[new] for a in (pos, vel, clk, drift, t_tx_all, lag))
+    P, V, C, Dr, T, L = (a.tolist() for a in arrays)
+    states = _States({sats[i]: (ephs[i], p, v, c, d, t, g, j)
+                      for j, (i, p, v, c, d, t, g) in enumerate(zip(new.tolist(), P, V, C, Dr,
+                                                                    T, L))})
+    states.arrays = arrays
     return pos, clk, states
+
+
+class _States(dict):
+    """sat -> (ephemeris, pos, vel, clk, drift, transmit time, lag, row) of one receiver
+    epoch, with ``arrays`` (pos, vel, clk, drift, transmit time, lag) by row: the other
+    receiver takes its rows by fancy indexing instead of building arrays from the lists."""
+
+    __slots__ = ("arrays",)
 
 
 def subset(zd: ZdObs, mask) -> ZdObs:
@@ -377,6 +408,22 @@ class ZdModel:
     res_l: np.ndarray
 
 
+_FRAMES: dict[bytes, tuple] = {}
+
+
+def _frame(rcv: np.ndarray) -> tuple:
+    """(lat, lon, h, ENU rotation) of a receiver ECEF position, remembered for the few
+    positions met again and again (a known base: once per base epoch otherwise)."""
+    key = np.asarray(rcv, float).tobytes()
+    hit = _FRAMES.get(key)
+    if hit is None:
+        if len(_FRAMES) > 64:
+            _FRAMES.clear()
+        lat, lon, h = ecef_to_geodetic(rcv)
+        hit = _FRAMES[key] = (lat, lon, h, enu_rotation(lat, lon))
+    return hit
+
+
 def model(zd: ZdObs, rcv: np.ndarray, tropo: bool = True,
           antenna: ReceiverAntenna | None = None) -> ZdModel:
     """Evaluate the range model of every row at receiver ECEF ``rcv`` [m].
@@ -389,10 +436,10 @@ def model(zd: ZdObs, rcv: np.ndarray, tropo: bool = True,
     r = np.sqrt(np.einsum("ij,ij->i", d, d))
     los = d / r[:, None]
     rng = r + OMGE_WGS84 * (zd.sat_pos[:, 0] * rcv[1] - zd.sat_pos[:, 1] * rcv[0]) / CLIGHT
-    lat, lon, h = ecef_to_geodetic(rcv)
-    rot = enu_rotation(lat, lon)
+    lat, lon, h, rot = _frame(rcv)
     up = rot[2]
-    el = np.arcsin(np.clip(los @ up, -1.0, 1.0))
+    # minimum/maximum: np.clip's values at a third of its call overhead
+    el = np.arcsin(np.minimum(np.maximum(los @ up, -1.0), 1.0))
     m = rng - CLIGHT * zd.sat_clk
     if tropo:
         m = m + saastamoinen_delay_m(lat, h, np.maximum(el, 0.01))
