@@ -84,18 +84,23 @@ def _resolve_dense(x, P, T, fr_Z, fr_z, off):
     return xa, 0.5 * (Pa + Pa.T)
 
 
-@pytest.mark.parametrize("partial", [True, False])
-def test_resolve_state_matches_the_dense_formulas(partial):
-    rng = np.random.default_rng(5)
-    nx, n_sd = 40, 24
-    cols = np.arange(6, 6 + n_sd)
+def _fixable(seed: int, nx: int = 40):
+    """A float state near integers with its DD map (3 groups of 8 single differences): (rng,
+    cols, group, el, T, e, P, x); ``rng`` goes on where the state's draws stopped."""
+    rng = np.random.default_rng(seed)
+    cols = np.arange(6, 6 + 24)
     group = np.repeat([0, 1, 2], 8)
-    el = rng.uniform(0.3, 1.5, n_sd)
+    el = rng.uniform(0.3, 1.5, 24)
     T, e = dd_ambiguity_map(cols, group, el, nx)
     A = rng.normal(size=(nx, nx)) * 0.02
     P = A @ A.T + np.eye(nx) * 1e-4
-    N = rng.integers(-50, 50, nx).astype(float)
-    x = N + rng.normal(size=nx) * 0.01
+    x = rng.integers(-50, 50, nx).astype(float) + rng.normal(size=nx) * 0.01
+    return rng, cols, group, el, T, e, P, x
+
+
+@pytest.mark.parametrize("partial", [True, False])
+def test_resolve_state_matches_the_dense_formulas(partial):
+    _, _, _, _, T, e, P, x = _fixable(5)
     out = resolve_state(x, P, T, np.degrees(e), 3.0, False, 4, 0.0, partial)
     assert out.fixed
     Zf = np.rint(np.linalg.lstsq(T.T, out.C.T, rcond=None)[0]).astype(np.int64)  # C = Zf^T T
@@ -146,16 +151,8 @@ def test_dd_pairs_are_the_rows_of_the_map():
 @pytest.mark.parametrize("partial", [True, False])
 def test_resolve_state_with_known_pairs_is_bit_for_bit_the_same(partial):
     """``pm`` given (the fixer's path) or found in T: the same fixed state and constraints."""
-    rng = np.random.default_rng(11)
-    nx, n_sd = 40, 24
-    cols = np.arange(6, 6 + n_sd)
-    group = np.repeat([0, 1, 2], 8)
-    el = rng.uniform(0.3, 1.5, n_sd)
-    T, e = dd_ambiguity_map(cols, group, el, nx)
+    rng, cols, group, el, T, e, P, x = _fixable(11)
     plus, minus, _ = dd_ambiguity_pairs(cols, group, el)
-    A = rng.normal(size=(nx, nx)) * 0.02
-    P = A @ A.T + np.eye(nx) * 1e-4
-    x = rng.integers(-50, 50, nx).astype(float) + rng.normal(size=nx) * 0.01
     off = rng.uniform(-0.1, 0.1, T.shape[0])
     a = resolve_state(x, P, T, np.degrees(e), 3.0, False, 4, 0.0, partial, off)
     b = resolve_state(x, P, T, np.degrees(e), 3.0, False, 4, 0.0, partial, off, (plus, minus))
