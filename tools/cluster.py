@@ -32,7 +32,8 @@ PROFILER_ENV = "DASK_DISTRIBUTED__WORKER__PROFILE__ENABLED=False"
 # ~100 MB and grows slowly, so once a second still catches it) and the system monitor (500 ms;
 # the dashboard's CPU/memory/network plots). Measured on a 1-worker LocalCluster, 12 landings:
 # the worker process's CPU outside the landings went from 0.18-0.24 s to 0.06-0.07 s, and the
-# landing thread's own CPU was 3-6 % lower (fewer forced GIL hand-overs).
+# landing thread's own CPU was 3-6 % lower (fewer forced GIL hand-overs); on benchmarks/cluster.py's
+# 2 workers a landing's wall time went from 0.486-0.517 s to 0.447-0.449 s (0.44 s serially).
 QUIET_WORKER = {PROFILER_KEY: False, "distributed.admin.tick.interval": "1s",
                 "distributed.worker.memory.monitor-interval": "1s",
                 "distributed.admin.system-monitor.interval": "5s"}
