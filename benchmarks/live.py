@@ -21,10 +21,11 @@ Latency, defined the same way for both: from the moment the rover epoch's last b
 the probe's socket (a plain TCP client of the rover caster, decoding with the project's
 StreamDecoder), to the moment that epoch's solution line reached this script's socket from the
 peer's output - both the kernel's receive timestamps (``recv_stamped``), so that the moments
-this script's own threads get the interpreter do not enter either peer's figure. It covers the peer's read, decode, base matching (ours waits for the base
-epoch of the same time; rtkrcv takes the base data it has), solve and output write, plus the
-loopback hops. ``latency_ms_p50/p99`` ours, ``rtkrcv_latency_ms_p50/p99`` rtkrcv's, over the
-epochs both output; ``latency_ratio_vs_rtkrcv`` = ours p99 / rtkrcv p99.
+this script's own threads get the interpreter do not enter either peer's figure. It covers the
+peer's read, decode, base matching (ours waits for the base epoch of the same time; rtkrcv
+takes the base data it has), solve and output write, plus the loopback hops.
+``latency_ms_p50/p99`` ours, ``rtkrcv_latency_ms_p50/p99`` rtkrcv's, over the epochs both
+output; ``latency_ratio_vs_rtkrcv`` = ours p99 / rtkrcv p99.
 
 ``epochs``: rover epochs the probe saw; ``epochs_out``: of them, those our live solution
 stream reported (a .pos line or a "% no solution" line); ``same_as_post``: ``coopland post``
