@@ -13,6 +13,20 @@ import math
 import numpy as np
 from numba import njit
 
+
+@njit(cache=True)
+def assign(dst, src):
+    """dst[...] = src for C-contiguous arrays of the same size. Why not slice assignment: numba
+    compiles a shape check with a formatted message into every kernel that assigns arrays, ~1.5 s
+    of a first run's compilation here (as control.qp.ipm_riccati.assign, which estimation may
+    not import)."""
+    if dst.size != src.size:
+        raise ValueError("assign: arrays of different sizes")
+    d = dst.reshape(dst.size)
+    s = src.reshape(src.size)
+    for i in range(d.size):
+        d[i] = s[i]
+
 # noise row layout: accel_nd, gyro_nd, accel_bias_rw, gyro_bias_rw, free_accel_nd, free_rot_nd,
 # known_accel_nd
 G = -9.80665
@@ -169,15 +183,15 @@ def predict_safe(X, P, F, Q, f, w, mode, dt, max_substep, noise, X0, P0):
     are held. X0, P0: work arrays shaped like X, P. Returns 0 (as asked), 1 (free model) or 2 (held)."""
     n_sub = max(1, int(math.ceil(dt / max_substep - 1e-9)))
     h = dt / n_sub
-    X0[:, :] = X
-    P0[:, :] = P
+    assign(X0, X)
+    assign(P0, P)
     for attempt in range(2):
         for _ in range(n_sub):
             predict_joint(X, P, F, Q, f, w, mode, h, noise)
         if np.all(np.isfinite(X)) and np.all(np.isfinite(P)):
             return attempt
-        X[:, :] = X0
-        P[:, :] = P0
+        assign(X, X0)
+        assign(P, P0)
         mode[:] = MODE_FREE
     return 2
 
@@ -188,8 +202,8 @@ def predict_into(X, P, F, Q, hf, hw, huse, s, dt, max_substep, noise, X0, P0, hX
     gives up are cleared there), then X, P stored in that slot as well: a filter step's
     prediction and history push in one call. Returns predict_safe's status."""
     status = predict_safe(X, P, F, Q, hf[s], hw[s], huse[s], dt, max_substep, noise, X0, P0)
-    hX[s] = X
-    hP[s] = P
+    assign(hX[s], X)
+    assign(hP[s], P)
     return status
 
 
@@ -199,10 +213,10 @@ def predict_slots(X, P, F, Q, hX, hP, hf, hw, huse, hdt, slots, max_substep, noi
     predict_safe over its interval hdt[s] with its stored inputs (hf, hw, huse; huse itself is
     left as recorded), then store X, P in hX[s], hP[s]. use: (2,) int8 work array."""
     for s in slots:
-        use[:] = huse[s]
+        assign(use, huse[s])
         predict_safe(X, P, F, Q, hf[s], hw[s], use, hdt[s], max_substep, noise, X0, P0)
-        hX[s] = X
-        hP[s] = P
+        assign(hX[s], X)
+        assign(hP[s], P)
 
 
 @njit(cache=True)

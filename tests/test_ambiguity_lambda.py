@@ -206,3 +206,41 @@ def test_plain_and_pivoted_ltdl_kernels():
     assert np.prod(Dp) == pytest.approx(np.prod(D), rel=1e-9)
     # Pivoting puts the smallest diagonal entry last.
     assert Dp[-1] == pytest.approx(np.min(np.diag(Q)))
+
+
+def test_kernel_sort_orders_as_numpy_nan_last_and_stable():
+    """The LAMBDA kernels' own sort (numba's np.sort costs seconds of compilation): np.sort's
+    order with NaN last, ties in their original order (np.argsort kind='stable')."""
+    from gnss.ambiguity._kernels import _sort_nan_last
+
+    rng = np.random.default_rng(5)
+    for n in (1, 2, 3, 14, 15, 40, 101):
+        x = rng.integers(0, 6, n).astype(float)  # many ties
+        x[rng.random(n) < 0.2] = np.nan
+        x[rng.random(n) < 0.1] = np.inf
+        want = np.argsort(x, kind="stable")
+        y, order = x.copy(), np.arange(n)
+        _sort_nan_last(y, order)
+        np.testing.assert_array_equal(order, want)
+        np.testing.assert_array_equal(y, np.sort(x))
+        z = x.copy()
+        _sort_nan_last(z)
+        np.testing.assert_array_equal(z, np.sort(x))
+
+
+def test_many_candidates_come_out_sorted_by_norm():
+    """m = 16 (past the 15 where numba's argsort stops being an insertion sort) against an
+    enumeration of a box that provably holds the 16 best (the textbook 3-D example)."""
+    m, w = 16, 6
+    r = lambda_search(A3, Q3, m=m)
+    assert r.ok and r.candidates.shape == (m, 3)
+    assert np.all(np.diff(r.sq_norms) >= 0)
+    ranges = [np.arange(np.rint(x) - w, np.rint(x) + w + 1) for x in A3]
+    grid = np.stack(np.meshgrid(*ranges, indexing="ij"), -1).reshape(-1, 3)
+    e = grid - A3
+    d = np.einsum("ij,jk,ik->i", e, np.linalg.inv(Q3), e)
+    idx = np.argsort(d, kind="stable")[:m]
+    # every vector with a norm <= the 16th lies within sqrt(d16 Q_ii) of A3: inside the box
+    assert np.all(np.sqrt(d[idx[-1]] * np.diag(Q3)) < w - 0.5)
+    np.testing.assert_array_equal(r.candidates, grid[idx])
+    np.testing.assert_allclose(r.sq_norms, d[idx], rtol=1e-9)

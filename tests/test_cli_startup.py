@@ -159,3 +159,30 @@ def test_compile_refuses_bad_options():
 
     with pytest.raises(ValueError, match="unknown warm-up"):
         compile_all(["nope"])
+
+
+def test_post_kernels_compile_without_numbas_sort_and_formatted_shape_checks(tmp_path):
+    """A first `coopland post` compiles the LAMBDA kernels only, not numba's quicksort nor the
+    shape checks with formatted messages of array assignment (4.8 s and 1.8 s of its 13.4 s of
+    compiler CPU before gnss/ambiguity/_kernels.py avoided them)."""
+    code = ("import json\n"
+            "from numba.core import event\n"
+            "seen = set()\n"
+            "class L(event.Listener):\n"
+            "    def on_start(self, ev):\n"
+            "        f = ev.data['dispatcher'].py_func\n"
+            "        seen.add(f.__module__ + '.' + f.__qualname__)\n"
+            "    def on_end(self, ev):\n"
+            "        pass\n"
+            "event.register('numba:compile', L())\n"
+            "from tools.cli import main\n"
+            "rc = main(['post', 'data/sample_rover.rtcm3', 'data/sample_base.rtcm3', '--no-progress', "
+            f"'-o', {str(tmp_path / 'p.pos')!r}])\n"
+            "print(json.dumps({'rc': rc, 'seen': sorted(seen)}))\n")
+    r = _python(code, {"NUMBA_CACHE_DIR": str(tmp_path / "numba")})
+    assert r.returncode == 0, r.stderr
+    rec = json.loads(r.stdout.strip().splitlines()[-1])
+    assert rec["rc"] == 0
+    assert any(k.startswith("gnss.ambiguity._kernels.search") for k in rec["seen"]), rec
+    heavy = [k for k in rec["seen"] if "quicksort" in k or "raise_with_shape" in k or "unicode" in k]
+    assert not heavy, heavy

@@ -186,3 +186,16 @@ def test_a_warm_start_far_from_the_solution_still_converges_and_reset_goes_cold(
     again = _solve(mpc, p, far)
     assert again.iterations == c.iterations
     np.testing.assert_allclose(again.u_pred, c.u_pred, atol=1e-9)
+
+
+@pytest.mark.parametrize("where", ["control.qp.ipm_riccati", "estimation.kernels"])
+def test_kernel_assign_copies_and_refuses_a_size_mismatch(where):
+    import importlib
+
+    assign = importlib.import_module(where).assign
+    dst, src = np.zeros((2, 3, 4)), np.arange(24.0).reshape(2, 3, 4)
+    assign(dst[1], src[0])
+    np.testing.assert_array_equal(dst[1], src[0])
+    assert not dst[0].any()
+    with pytest.raises(ValueError, match="different sizes"):
+        assign(dst[0], src[0, 0])

@@ -9,6 +9,7 @@ import numpy as np
 from numba import njit
 
 from control.qp.ipm import StageIPM
+from control.qp.ipm_riccati import assign
 from control.qp.osqp_solver import OSQPSolver, QPSolution, SolverSettings
 from control.qp.problem import QPData, StageQP, _stage_view, _stagewise, stage_scales
 from control.results import MPCResult, Status
@@ -18,7 +19,7 @@ from control.results import MPCResult, Status
 def _recursion(As, W, x0):  # pragma: no cover - compiled
     N, nx = W.shape
     X = np.empty((N + 1, nx))
-    X[0] = x0
+    assign(X[0], x0)
     for k in range(N):
         for i in range(nx):
             acc = W[k, i]

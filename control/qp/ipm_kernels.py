@@ -22,7 +22,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from control.qp.ipm_riccati import _factor, _newton_solve
+from control.qp.ipm_riccati import _factor, _newton_solve, assign
 
 
 @njit(cache=True, fastmath=True, error_model="numpy")
@@ -123,7 +123,7 @@ def ipm_solve(As, Bs, c, Hx, qx, Hu, qu, hs, qs, G, rk, rg, rgs, rj, rv, rvs, rd
     X = np.zeros((N + 1, nx))
     U = U0.copy()
     S = np.zeros((N + 1, ns))
-    X[0] = x0
+    assign(X[0], x0)
     # G rows as (count, columns, values) of their nonzeros: most rows are one state
     ng = G.shape[0]
     gnz = np.zeros(ng, np.int64)
@@ -139,7 +139,7 @@ def ipm_solve(As, Bs, c, Hx, qx, Hu, qu, hs, qs, G, rk, rg, rgs, rj, rv, rvs, rd
     acnt, aidx = _column_rows(As)
     bcnt, bidx = _column_rows(Bs)
     for k in range(N):
-        X[k + 1] = As[k] @ X[k] + Bs[k] @ U[k] + c[k]
+        assign(X[k + 1], As[k] @ X[k] + Bs[k] @ U[k] + c[k])
     nu_ = np.zeros((N + 1, nx))  # dynamics multipliers (nu_[k] of the row defining x_k)
     r = np.empty(m)
     _rows_value(X, U, S, gnz, gidx, gval, rk, rg, rgs, rj, rv, rvs, rd, r)
@@ -163,7 +163,7 @@ def ipm_solve(As, Bs, c, Hx, qx, Hu, qu, hs, qs, G, rk, rg, rgs, rj, rv, rvs, rd
             t[i] = max(r[i], t0)
             lam[i] = lam0 * gscale
     if warm:
-        nu_[:, :] = nu_w
+        assign(nu_, nu_w)
         # Mehrotra's starting-point shift: both sides of every pair move by the mean
         # complementarity, so pairs the changed problem left near zero (a row the old
         # multipliers call active that the new x0 moved away from) do not start the
@@ -268,9 +268,9 @@ def ipm_solve(As, Bs, c, Hx, qx, Hu, qu, hs, qs, G, rk, rg, rgs, rj, rv, rvs, rd
         mu = mu / max(m, 1)
         if pres <= eps and cmax <= eps:
             # only now the full stationarity residual (one more C' pass)
-            gx[:, :] = rdx
-            gs[:, :] = rds
-            gu[:, :] = rdu
+            assign(gx, rdx)
+            assign(gs, rds)
+            assign(gu, rdu)
             for i in range(m):
                 v[i] = -lam[i]
             _rows_transpose(v, gnz, gidx, gval, rk, rg, rgs, rj, rv, rvs, gx, gs, gu)
@@ -285,9 +285,9 @@ def ipm_solve(As, Bs, c, Hx, qx, Hu, qu, hs, qs, G, rk, rg, rgs, rj, rv, rvs, rd
         for i in range(m):
             W[i] = lam[i] / t[i]
             v[i] = W[i] * rc[i]
-        gx[:, :] = rdx
-        gs[:, :] = rds
-        gu[:, :] = rdu
+        assign(gx, rdx)
+        assign(gs, rds)
+        assign(gu, rdu)
         _rows_transpose(v, gnz, gidx, gval, rk, rg, rgs, rj, rv, rvs, gx, gs, gu)
         if not _factor(As, Bs, acnt, aidx, bcnt, bidx, Hx, Hu, hs, gnz, gidx, gval, rk, rg, rgs, rj, rv, W,
                        Hd_s, Hxs, Ls, Ys, Ks, Ps, Hk, Hd_u, PA, PB, col):
@@ -313,9 +313,9 @@ def ipm_solve(As, Bs, c, Hx, qx, Hu, qu, hs, qs, G, rk, rg, rgs, rj, rv, rvs, rd
         for i in range(m):
             rs = t[i] * lam[i] + dta[i] * dlama[i] - sigma * mu
             v[i] = W[i] * rc[i] + rs / t[i] - lam[i]
-        gx[:, :] = rdx
-        gs[:, :] = rds
-        gu[:, :] = rdu
+        assign(gx, rdx)
+        assign(gs, rds)
+        assign(gu, rdu)
         _rows_transpose(v, gnz, gidx, gval, rk, rg, rgs, rj, rv, rvs, gx, gs, gu)
         _newton_solve(As, Bs, gx, gs, gu, f, Hd_s, Hxs, Ls, Ys, Ks, Ps, ps, kf, dX, dU, dS, gk, Pf)
         _rows_value(dX, dU, dS, gnz, gidx, gval, rk, rg, rgs, rj, rv, rvs, zero_m, Cdx)

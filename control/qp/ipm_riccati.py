@@ -7,6 +7,21 @@ import numpy as np
 from numba import njit
 
 
+# Why element copies (assign) instead of slice assignment (dst[...] = src): numba compiles a
+# shape check with a formatted error message (its unicode and repr machinery) into every kernel
+# with an array-valued setitem -- ~2-3 s of a first run's compilation per kernel family,
+# measured with numba's compile events (tools.jit); the copies are the same bits.
+@njit(cache=True)
+def assign(dst, src):  # pragma: no cover - compiled
+    """dst[...] = src for C-contiguous arrays of the same size (any shapes)."""
+    if dst.size != src.size:
+        raise ValueError("assign: arrays of different sizes")
+    d = dst.reshape(dst.size)
+    s = src.reshape(src.size)
+    for i in range(d.size):
+        d[i] = s[i]
+
+
 @njit(cache=True, fastmath=True, error_model="numpy")
 def _chol_solve_inplace(M, b, n):  # pragma: no cover - compiled
     """Cholesky of the leading n x n of M (overwritten by L), then solve M y = b in place.
@@ -56,7 +71,7 @@ def _factor(As, Bs, acnt, aidx, bcnt, bidx, Hx, Hu, hs, gnz, gidx, gval, rk, rg,
     is not positive definite."""
     N, nx, nu = Bs.shape[0], Bs.shape[1], Bs.shape[2]
     ns = hs.size
-    Hk[:, :, :] = Hx
+    assign(Hk, Hx)
     Hd_u[:, :] = 0.0  # barrier weights of the input rows (added to Hu's diagonal)
     for k in range(N + 1):
         for j in range(ns):
@@ -85,7 +100,7 @@ def _factor(As, Bs, acnt, aidx, bcnt, bidx, Hx, Hu, hs, gnz, gidx, gval, rk, rg,
                 if ca != 0.0:
                     for b in range(nx):
                         Hk[k, a, b] -= ca * Hxs[k, b, j] * inv
-    Ps[N] = Hk[N]
+    assign(Ps[N], Hk[N])
     for k in range(N - 1, -1, -1):
         A, B, P, L = As[k], Bs[k], Ps[k + 1], Ls[k]
         for a in range(nx):
@@ -147,13 +162,13 @@ def _newton_solve(As, Bs, gx, gs, gu, f, Hd_s, Hxs, Ls, Ys, Ks, Ps, ps, kf, dX, 
     ps (N+1, nx) receives the cost-to-go gradients (the dynamics multipliers' step)."""
     N, nx, nu = Bs.shape[0], Bs.shape[1], Bs.shape[2]
     ns = gs.shape[1]
-    gk[:, :] = gx
+    assign(gk, gx)
     for k in range(N + 1):
         for j in range(ns):
             inv = gs[k, j] / Hd_s[k, j]
             for a in range(nx):
                 gk[k, a] -= Hxs[k, a, j] * inv
-    ps[N] = gk[N]
+    assign(ps[N], gk[N])
     for k in range(N - 1, -1, -1):
         A, B, P, p, L = As[k], Bs[k], Ps[k + 1], ps[k + 1], Ls[k]
         for a in range(nx):

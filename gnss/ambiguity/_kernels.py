@@ -29,6 +29,29 @@ NOT_POSITIVE_DEFINITE = 1
 LOOP_LIMIT = 2
 
 
+# Why hand-written sorts and element loops below instead of np.sort / np.argsort, slice
+# assignment and fancy indexing: numba compiles its quicksort and the shape-checking (with
+# formatted error message) paths of those array operations into every kernel using them --
+# measured, 4.8 s and 1.8 s of the 13.4 s of CPU that a first `coopland post` spent compiling
+# the LAMBDA kernels. The arrays sorted here hold m (1-2) or n + 1 (<= ~100) values.
+@njit(cache=True)
+def _sort_nan_last(x, order=None):
+    """Stable insertion sort of x in place, NaN last (np.sort's order; for fewer than 15
+    values also numba's np.argsort, an insertion sort there); ``order`` permuted alike."""
+    for i in range(1, x.shape[0]):
+        v = x[i]
+        o = order[i] if order is not None else 0
+        j = i - 1
+        while j >= 0 and (x[j] > v or (x[j] != x[j] and v == v)):
+            x[j + 1] = x[j]
+            if order is not None:
+                order[j + 1] = order[j]
+            j -= 1
+        x[j + 1] = v
+        if order is not None:
+            order[j + 1] = o
+
+
 @njit(cache=True)
 def ltdl(Q, pivot):
     """Q[perm][:, perm] = L^T diag(D) L. Returns (L, D, perm, status).
@@ -44,7 +67,9 @@ def ltdl(Q, pivot):
     A = Q.copy()
     L = np.zeros((n, n))
     D = np.zeros(n)
-    perm = np.arange(n)
+    perm = np.empty(n, np.int64)
+    for i in range(n):
+        perm[i] = i
     for i in range(n - 1, -1, -1):
         if pivot:
             p = i
@@ -202,7 +227,7 @@ def initial_radius(L, D, zs, m):
             for i in range(j):
                 srow[i] += (zj - zbj) * L[j, i]
         norms[k] = d
-    norms.sort()
+    _sort_nan_last(norms)
     return norms[m - 1]
 
 
@@ -221,7 +246,9 @@ def search(L, D, zs, m, maxloop, radius=np.inf):
     z = np.zeros(n)
     step = np.zeros(n)
     zn = np.zeros((m, n))
-    s = np.full(m, np.inf)
+    s = np.empty(m)
+    for i in range(m):
+        s[i] = np.inf
     nn = 0
     imax = 0
     maxdist = radius
@@ -248,14 +275,16 @@ def search(L, D, zs, m, maxloop, radius=np.inf):
                 if nn < m:
                     if nn == 0 or newdist > s[imax]:
                         imax = nn
-                    zn[nn, :] = z
+                    for i in range(n):
+                        zn[nn, i] = z[i]
                     s[nn] = newdist
                     nn += 1
                     if nn == m:
                         maxdist = s[imax]
                 else:
                     if newdist < s[imax]:
-                        zn[imax, :] = z
+                        for i in range(n):
+                            zn[imax, i] = z[i]
                         s[imax] = newdist
                         imax = 0
                         for i in range(1, m):
@@ -273,5 +302,12 @@ def search(L, D, zs, m, maxloop, radius=np.inf):
             z[k] += step[k]
             y = zb[k] - z[k]
             step[k] = -step[k] - (-1.0 if step[k] <= 0.0 else 1.0)
-    order = np.argsort(s)
-    return zn[order], s[order], status
+    order = np.empty(m, np.int64)
+    for i in range(m):
+        order[i] = i
+    _sort_nan_last(s, order)
+    zo = np.empty((m, n))
+    for i in range(m):
+        for j in range(n):
+            zo[i, j] = zn[order[i], j]
+    return zo, s, status
