@@ -150,6 +150,7 @@ def test_compile_fills_the_cache_so_the_next_run_compiles_nothing(tmp_path):
                     env)
     rec = json.loads(again.stdout.strip().splitlines()[-1])
     assert rec["rc"] == 0 and rec["kernels_compiled"] == 0, rec
+    assert "compiling numba kernels" not in again.stderr   # the first-run notice: nothing to compile
 
 
 def test_compile_refuses_bad_options():
@@ -186,3 +187,5 @@ def test_post_kernels_compile_without_numbas_sort_and_formatted_shape_checks(tmp
     assert any(k.startswith("gnss.ambiguity._kernels.search") for k in rec["seen"]), rec
     heavy = [k for k in rec["seen"] if "quicksort" in k or "raise_with_shape" in k or "unicode" in k]
     assert not heavy, heavy
+    # and says so first, once (tools.jit.announce_compilation): a silent first run looks hung
+    assert r.stderr.count("post: compiling numba kernels into the cache first") == 1, r.stderr

@@ -83,6 +83,34 @@ class CompileLog:
                 "kernels": sorted(self.compiled)}
 
 
+def announce_compilation(command: str, say=None) -> None:
+    """One line on stderr (or to ``say``) when this process starts compiling a project kernel:
+    an empty or outdated numba cache (the first run on a machine, or after the source changed)
+    makes a command compile before its first output -- about a minute for ``coopland demo`` -- and
+    without a word it looks hung. Costs nothing when the cache is filled (no compile events)."""
+    from numba.core import event
+
+    say = say or (lambda m: print(m, file=sys.stderr, flush=True))
+    told = []
+
+    class _Announce(event.Listener):
+        def on_start(self, ev):
+            if not told and ev.data["dispatcher"].py_func.__module__.split(".")[0] in PROJECT:
+                told.append(True)
+                say(f"{command}: compiling numba kernels into the cache first (once per machine and code "
+                    f"version; about {FIRST_RUN.get(command, 'a few seconds')}; `coopland compile` does it "
+                    "ahead of time)")
+
+        def on_end(self, ev):
+            pass
+
+    event.register("numba:compile", _Announce())
+
+
+# what a first run compiles, roughly (benchmarks/startup.py, 2-core machine): for the notice above
+FIRST_RUN = {"demo": "1-2 minutes", "sim": "1-2 minutes", "post": "5-10 s"}
+
+
 def measure(argv: list[str]) -> dict:
     """Run ``coopland ARGV`` in this process and report what it compiled:
     ``{"rc", "wall_s", "kernels_compiled", "compile_s", "compile_cpu_s", "kernels"}``."""

@@ -40,6 +40,9 @@ def run(args) -> int:
     from tools.sim.report import write_report
     from tools.sim.scenarios import get_scenario
 
+    from tools.jit import announce_compilation
+
+    announce_compilation("demo")
     start = Start(**DEMO_START)
     sc = get_scenario(DEMO_SCENARIO)
     ctrl = preferred_controller()

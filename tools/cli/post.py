@@ -141,6 +141,9 @@ def spp_header_lines(opts) -> list[str]:
 
 def _run_rtk(args, cfg, out: Outputs) -> int:
     from gnss.time import parse_time_hint
+    from tools.jit import announce_compilation
+
+    announce_compilation("post")
 
     hint = parse_time_hint(args.time_hint) if args.time_hint else None
     progress = not args.no_progress and sys.stderr.isatty()

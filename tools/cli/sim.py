@@ -61,6 +61,9 @@ def run(args) -> int:
         raise ValueError(f"--run must be >= 0 (a run index of the Monte Carlo), got {args.run}")
     if getattr(args, "run", None) is not None and (getattr(args, "cluster", None) or getattr(args, "resume", False)):
         raise ValueError("--run K reruns one run in this process: --cluster and --resume are for campaigns")
+    from tools.jit import announce_compilation
+
+    announce_compilation("sim")
     if args.scenario in FIXEDWING_SCENARIOS:
         from tools.sim.fixedwing.cli import run_fixedwing
         return run_fixedwing(args, make_output_dir(args.output))
