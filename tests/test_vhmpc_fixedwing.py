@@ -143,12 +143,14 @@ def test_height_weight_is_zero_outside_the_descent_area():
     # 40 m behind, closing at 10 m/s, 10 m up: the height weight on the stages is b1 (4.11) of the
     # horizontal plan, as in the fixed-horizon MPC, so the vertical plan does not dive at its
     # -10 deg limit from the first sample (q_h at every stage did: on JSBSim the Rascal turned the
-    # dive into speed and passed the car further than under the MPC)
+    # dive into speed and passed the car further than under the MPC); the braking rows of
+    # level_while_braking off, as they hold the dive too (test_no_descent_planned_while_braking)
     x = np.array([-40.0, 0.5, 25.0, 0, 0, 0, 15.0, 0, 0])
     first = {}
     for b1 in (True, False):
         cfg = deterministic_cfg()
         cfg.b1_height_weight = b1
+        cfg.level_while_braking = False
         ctrl = FixedWingVHController(FixedWingSetup(), cfg)
         st = ctrl.step(x, 10.0, 0.0)
         assert st.status is Status.SOLVED
@@ -161,3 +163,29 @@ def test_height_weight_is_zero_outside_the_descent_area():
             assert np.any(q > 0)
     assert first[False] == pytest.approx(-10.0, abs=0.01)  # the old dive
     assert first[True] > -8.0
+
+
+def test_no_descent_planned_while_braking():
+    # 4.7 m behind closing at 15 m/s: the horizontal plan brakes at -3 m/s^2 for its first stages.
+    # The vertical plan holds the flight path at >= 0 over them (a fixed-wing at full deceleration
+    # has no energy for a dive: on JSBSim the Rascal turned it into speed), and descends after;
+    # without the rows it descends through the braking. Stage 1 is left out: the plan passes over
+    # the car there (b1 = 1), and the soft row gives way to that stage's height weight.
+    x = np.array([-4.7, -1.1, 25.0, 0, 0, 0, 10.0, 0, 0])
+    lowest = {}
+    for on in (True, False):
+        cfg = deterministic_cfg()
+        cfg.level_while_braking = on
+        ctrl = FixedWingVHController(FixedWingSetup(), cfg)
+        st = ctrl.step(x, 20.0, 0.0)
+        assert st.status is Status.SOLVED
+        braking = np.flatnonzero(st.horizontal.u_pred[:, 0] <= -0.95 * ctrl.setup.accel_limit)
+        assert braking.size >= 4 and braking[0] == 0
+        gamma = st.vertical.x_pred[:, 1]
+        stages = braking[1:] + 1  # the stage after each braking input
+        lowest[on] = float(np.rad2deg(gamma[stages].min()))
+        if on:
+            after = np.arange(stages[-1] + 1, gamma.size)
+            assert np.rad2deg(gamma[after].min()) < -2.0  # the descent comes after the braking
+    assert lowest[True] >= -0.01
+    assert lowest[False] < -2.0

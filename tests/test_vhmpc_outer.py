@@ -111,3 +111,32 @@ def test_model_update_from_a_stage_and_bad_input():
     assert not bad.ok and bad.status == INVALID_INPUT and "x0 must have shape (10,)" in bad.message
     with pytest.raises(ValueError, match="N_guess"):
         quadboat_vh(cfg=VHConfig(**CFG)).mpc.step(start_state(prob))
+
+
+def test_growth_from_a_flown_plan_strides_by_grow_step():
+    # A gust after a plan: N_prev - 1 is infeasible and the horizon grows. The default strides
+    # N // 4 (N 40 -> 50: samples of slack the next plan spends); grow_step 1 strides 1, 2, 4 ...
+    # and ends on a horizon no longer than the default's, whose predecessor was infeasible.
+    grown = {}
+    for g in (0, 1):
+        prob = quadboat_vh(cfg=VHConfig(**CFG, grow_step=g))
+        x = start_state(prob)
+        r = prob.mpc.step(x, N_guess=60)
+        assert r.ok
+        x = prob.A @ x + prob.B @ r.u0
+        x[0] -= 4.0
+        r2 = prob.mpc.step(x)
+        assert r2.ok, r2.status
+        Ns = [t.N for t in r2.trials]
+        feasible = [bool(np.isfinite(t.value)) for t in r2.trials]
+        assert Ns[0] == r.N - 1 and not feasible[0]
+        first_ok = feasible.index(True)
+        growth = np.diff(Ns[: first_ok + 1])
+        if g == 0:
+            assert all(d == max(2, n // 4) for d, n in zip(growth, Ns)), Ns
+        else:
+            assert list(growth) == [2 ** i for i in range(growth.size)], Ns
+        grown[g] = Ns[first_ok]
+    assert grown[1] <= grown[0]
+    with pytest.raises(ValueError, match="grow_step"):
+        VHConfig(grow_step=-1)

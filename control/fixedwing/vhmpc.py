@@ -49,6 +49,12 @@ V_GRID = 0.05
 # m: a floor counts as out of reach when the steepest climb misses it by more than this (the
 # IPM's hard rows are met to 1e-4 m; a plan on the floor must not read as out of reach)
 FLOOR_TOL = 1e-3
+# an acceleration command at or below this fraction of -accel_limit counts as braking at the limit
+# (FixedWingVHConfig.level_while_braking): the plan's inputs sit on the bound up to the solver's tolerance
+BRAKING_FRACTION = 0.95
+# candidates of the horizontal cold start (FixedWingVHConfig.horizontal): the growth to a feasible
+# horizon and a walk back towards the least feasible one (measured: the first step's CPU 9-15 ms)
+FIRST_TRIALS = 6
 
 
 # The vertical problem (h in m, up to 20; gamma in rad; a hard floor riding the zone's plateau
@@ -71,9 +77,18 @@ class FixedWingVHConfig:
     # an N_prev - 1 kept alone for being near the predicted value held a horizon that overshot the
     # car by 2.4 m over the plateau (seed 1 k 95: 0.29 m into the danger zone, go-around; with the
     # neighbour: 100 of 100 starts first attempt, 0 violations).
+    # A horizon that turned infeasible while a plan is flown grows by 1, 2, 4 ... samples
+    # (grow_step), and the cold start walks FIRST_TRIALS candidates: a horizon left longer than
+    # the least feasible one gives the plan slack, which it spends easing the braking. From seed 1
+    # k 142 (4.7 m behind, closing at 15 m/s) the cold start took 37 (infeasible), then 46 and
+    # stopped; the next samples walked down two a sample, and meanwhile the plan eased off the
+    # -3 m/s^2 braking 1.2 s before the MPC did and passed the car by 36.99 m (MPC 36.59 m). With
+    # the least feasible 38 found at once and one sample more on each re-growth (not N // 4, 37 -> 46)
+    # 36.40 m. From k 111 (39 m behind, 9 m aside) the N // 4 re-growth kept 4-5 samples of slack:
+    # landing at 13.9 s against the MPC's 10.9 s; 12.9 s now.
     horizontal: VHConfig = field(default_factory=lambda: VHConfig(
         N_max=100, c=fixedwing_horizon_weight(), t_max=0.05, max_trials=REALTIME_TRIALS,
-        max_trials_first=REALTIME_TRIALS))
+        max_trials_first=FIRST_TRIALS, grow_step=1))
     vertical: VHConfig = field(default_factory=lambda: VHConfig(
         N_max=120, c=10.0, t_max=0.02, settings=VERTICAL_ADMM, max_trials=REALTIME_TRIALS,
         max_trials_first=REALTIME_TRIALS, on_plan_tol=ON_PLAN_TOL))
@@ -98,6 +113,15 @@ class FixedWingVHConfig:
     # controller turned the dive into speed: from seed 1 k 89 (13 m behind, closing at 15 m/s) it
     # slowed later than under the MPC and passed the car by 51.5 m against the MPC's 47.5 m.
     b1_height_weight: bool = True
+    # No descent planned while the horizontal plan brakes at the acceleration limit (the vertical
+    # plan's flight-path rows bounded at 0 in those stages; soft, as the rows are): a fixed-wing at
+    # full deceleration has no energy to spare for a dive. Its drag is the only energy sink, so on
+    # JSBSim the Rascal's energy controller (TECS) turned the planned descent into speed: from seed 1
+    # k 89 (13 m behind, closing at 15 m/s) under the same full -3 m/s^2 commands it passed the car by
+    # 46.94 m (MPC 47.49); with the descent deferred 42.26 m, landing at 20.9 instead of 21.0 s. On
+    # the identified model (C.1, speed and flight path decoupled) the rows cost little: k 142, 36.43
+    # against 36.40 m with the tight horizontal search below.
+    level_while_braking: bool = True
 
 
 def fixedwing_horizon_weight(setup: FixedWingSetup = FixedWingSetup()) -> float:
@@ -196,12 +220,25 @@ class FixedWingVHController:
         self._handed_over = False
 
     # ---------------------------------------------------------------- pieces
-    def _vertical_rows(self, h_floor):
+    def _vertical_rows(self, h_floor, rate_min=None):
         """(g_lb, g_ub) (N_max, 3) of the vertical rows for stages 1..N_max from the floor (m)."""
         vc, n = self.vcfg, h_floor.size
-        g_lb = np.column_stack([h_floor, np.full(n, vc.rate_min), np.full(n, vc.td_rate)])
+        rmin = np.full(n, vc.rate_min) if rate_min is None else rate_min
+        g_lb = np.column_stack([h_floor, rmin, np.full(n, vc.td_rate)])
         g_ub = np.column_stack([np.full(n, np.inf), np.full(n, vc.rate_max), np.full(n, np.inf)])
         return g_lb, g_ub
+
+    def _braking_rate_min(self, U):
+        """Lower bounds (N_max,) of the flight-path row for stages 1..N_max: 0 where the horizontal
+        plan U (N_max, 4) commands the UAV's braking limit over the stage before
+        (FixedWingVHConfig.level_while_braking), else the descent limit; None when off."""
+        if not self.cfg.level_while_braking:
+            return None
+        vc = self.vcfg
+        braking = np.asarray(U, float)[: self.vt.cfg.N_max, 0] <= -BRAKING_FRACTION * self.setup.accel_limit
+        rmin = np.full(self.vt.cfg.N_max, vc.rate_min)
+        rmin[: braking.size][braking] = 0.0
+        return rmin
 
     def _height_weights(self, b1):
         """Vertical stage weights diag(q_h b1_k, q_rate) for stages 0..N_max from b1 (N_max+1,)
@@ -307,7 +344,7 @@ class FixedWingVHController:
         # the ground part (h >= deck) is not backed off: touching the deck is the goal
         # and held between samples (control.fixedwing.controller.intersample_worst)
         floor = np.maximum(vc.zone.h_min(*intersample_worst(vc.zone, X[:, 0], X[:, 1]))[1:] + self._nu_h[1:], 0.0)
-        self.vt.set_state_bounds(*self._vertical_rows(floor))
+        self.vt.set_state_bounds(*self._vertical_rows(floor, self._braking_rate_min(U)))
         if self.cfg.b1_height_weight:
             self._height_weights(vc.zone.b1(X[:, 0], X[:, 1]))
         adm = self.vt.admm  # the stage-wise factorization (inner "admm"): count what it redoes

@@ -82,6 +82,9 @@ class VHConfig:
     # a first candidate within on_plan_tol * c of the value the last plan predicted is accepted
     # alone (module doc); 0 always tests the neighbours
     on_plan_tol: float = 0.0
+    # horizon growth when the first candidate is infeasible: 0, N + max(2, N // 4) per candidate;
+    # k > 0, while a plan is being flown, strides k, 2k, 4k ... (doubling over the growth's candidates)
+    grow_step: int = 0
     ipm_eps: float = 1e-6      # interior-point tolerance (scaled units, as control.qp.ipm)
     ipm_max_iter: int = 40
     hard_l1: float = HARD_L1   # exact-penalty weight of the terminal set (and hard rows) on the IPM
@@ -89,6 +92,7 @@ class VHConfig:
     def __post_init__(self):
         if self.inner not in INNER:
             raise ValueError(f"VHConfig.inner must be one of {INNER}, got {self.inner!r}")
-        if not (self.c >= 0 and self.on_plan_tol >= 0 and 1 <= self.N_min <= self.N_max):
-            raise ValueError(f"VHConfig: need c >= 0, on_plan_tol >= 0, 1 <= N_min <= N_max; got c={self.c}, "
-                             f"on_plan_tol={self.on_plan_tol}, N_min={self.N_min}, N_max={self.N_max}")
+        if not (self.c >= 0 and self.on_plan_tol >= 0 and 1 <= self.N_min <= self.N_max and self.grow_step >= 0):
+            raise ValueError(f"VHConfig: need c >= 0, on_plan_tol >= 0, 1 <= N_min <= N_max, grow_step >= 0; got c={self.c}, "
+                             f"on_plan_tol={self.on_plan_tol}, N_min={self.N_min}, N_max={self.N_max}, "
+                             f"grow_step={self.grow_step}")

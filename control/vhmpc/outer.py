@@ -78,6 +78,7 @@ class VHMPC:
         self._open: int | None = None  # direction in which a search cut short by its budget was improving
         self._complete = False  # the last search ended on a horizon whose neighbours are not better
         self._resume: int | None = None  # where an unfinished feasibility search continues
+        self._grown = 0  # candidates of the current growth from a flown plan (VHConfig.grow_step)
 
     def _build_admm(self) -> StageOSQP:
         u_lb, u_ub, t_lb, t_ub = self._bounds
@@ -163,7 +164,7 @@ class VHMPC:
             self.ipm.set_terminal_bounds(t_lb, t_ub)
 
     def reset(self):
-        self.N_prev, self._prev, self._resume = None, None, None
+        self.N_prev, self._prev, self._resume, self._grown = None, None, None, 0
         self._prev_cand, self._expected, self._open, self._complete = None, None, None, False
 
     # -------------------------------------------------------------- warm start
@@ -305,9 +306,10 @@ class VHMPC:
         N = N_hat
         # without a previous plan there is nothing to fly meanwhile: the growth is bounded by the
         # time budget only, not by the trial count
-        grow = budget if self._prev is not None else (lambda: time.perf_counter() - t0 < t_max)
+        from_plan = self._prev is not None
+        grow = budget if from_plan else (lambda: time.perf_counter() - t0 < t_max)
         while not np.isfinite(v_hat) and N < cfg.N_max and grow():
-            N = min(cfg.N_max, N + max(2, N // 4))
+            N = self._grow(N, from_plan)
             v_hat = consider(N)
         complete = False
         if np.isfinite(v_hat):
@@ -345,7 +347,7 @@ class VHMPC:
             if infeasible:
                 # the next sample resumes the growth of the horizon (from the old plan, if any)
                 self.N_prev = None
-                self._resume = int(min(cfg.N_max, last_tried + max(2, last_tried // 4)))
+                self._resume = self._grow(last_tried, from_plan)
                 if status == SEARCH_UNFINISHED and short[1] is not None:
                     # the longest horizon's plan gets as close to the set as it can: better flown (and
                     # the next warm start) than a plan made before the disturbance that moved the set
@@ -371,14 +373,14 @@ class VHMPC:
                     self.N_prev -= 1
             else:
                 self.N_prev, self._prev = None, None
-                self._resume = int(min(cfg.N_max, last_tried + max(2, last_tried // 4)))
+                self._resume = self._grow(last_tried, from_plan)
             return VHResult(status, -1, None, None, None, np.inf, trials, secs)
         X, U = sol.X, sol.U
         bad = check_finite("plan", X) or check_finite("u", U)
         if bad:  # never a command (a diverged iterate the termination test let through)
             self.reset()
             return VHResult(SOLVER_ERROR, -1, None, None, None, np.inf, trials, secs, bad)
-        self.N_prev, self._resume = N, None
+        self.N_prev, self._resume, self._grown = N, None, 0
         # keep the plan shifted by one sample for the next warm start
         if self.ipm is not None:
             self._prev, self._prev_cand = (X[1:], U[1:], None, None), sol
@@ -386,6 +388,18 @@ class VHMPC:
             self._prev = (X[1:], U[1:], sol.yl[1:], sol.yc[1:])
         self._expected = v - self._stage_cost(x0, U[0]) - cfg.c
         return VHResult(SOLVED, N, U[0].copy(), X, U, v, trials, secs)
+
+    def _grow(self, N: int, from_plan: bool) -> int:
+        """The next horizon of a growth towards feasibility from N: N + max(2, N // 4), or with
+        VHConfig.grow_step > 0 and a plan being flown, strides grow_step, 2 grow_step, 4 grow_step ...
+        over the growth's candidates (of this sample and of the samples it resumes in)."""
+        cfg = self.cfg
+        if cfg.grow_step > 0 and from_plan:
+            step = cfg.grow_step * 2 ** self._grown
+            self._grown += 1
+        else:
+            step = max(2, N // 4)
+        return int(min(cfg.N_max, N + step))
 
     def _polish(self, consider, budget, best_N, values) -> bool:
         """Unit steps to a horizon whose neighbours are not better (a stride > 1 can step over
