@@ -93,6 +93,6 @@ class VHConfig:
         if self.inner not in INNER:
             raise ValueError(f"VHConfig.inner must be one of {INNER}, got {self.inner!r}")
         if not (self.c >= 0 and self.on_plan_tol >= 0 and 1 <= self.N_min <= self.N_max and self.grow_step >= 0):
-            raise ValueError(f"VHConfig: need c >= 0, on_plan_tol >= 0, 1 <= N_min <= N_max, grow_step >= 0; got c={self.c}, "
-                             f"on_plan_tol={self.on_plan_tol}, N_min={self.N_min}, N_max={self.N_max}, "
-                             f"grow_step={self.grow_step}")
+            raise ValueError(f"VHConfig: need c >= 0, on_plan_tol >= 0, 1 <= N_min <= N_max, grow_step >= 0; "
+                             f"got c={self.c}, on_plan_tol={self.on_plan_tol}, N_min={self.N_min}, "
+                             f"N_max={self.N_max}, grow_step={self.grow_step}")
