@@ -52,9 +52,6 @@ FLOOR_TOL = 1e-3
 # an acceleration command at or below this fraction of -accel_limit counts as braking at the limit
 # (FixedWingVHConfig.level_while_braking): the plan's inputs sit on the bound up to the solver's tolerance
 BRAKING_FRACTION = 0.95
-# candidates of the horizontal cold start (FixedWingVHConfig.horizontal): the growth to a feasible
-# horizon and a walk back towards the least feasible one (measured: the first step's CPU 9-15 ms)
-FIRST_TRIALS = 6
 
 
 # The vertical problem (h in m, up to 20; gamma in rad; a hard floor riding the zone's plateau
@@ -77,18 +74,18 @@ class FixedWingVHConfig:
     # an N_prev - 1 kept alone for being near the predicted value held a horizon that overshot the
     # car by 2.4 m over the plateau (seed 1 k 95: 0.29 m into the danger zone, go-around; with the
     # neighbour: 100 of 100 starts first attempt, 0 violations).
-    # A horizon that turned infeasible while a plan is flown grows by 1, 2, 4 ... samples
-    # (grow_step), and the cold start walks FIRST_TRIALS candidates: a horizon left longer than
-    # the least feasible one gives the plan slack, which it spends easing the braking. From seed 1
-    # k 142 (4.7 m behind, closing at 15 m/s) the cold start took 37 (infeasible), then 46 and
-    # stopped; the next samples walked down two a sample, and meanwhile the plan eased off the
-    # -3 m/s^2 braking 1.2 s before the MPC did and passed the car by 36.99 m (MPC 36.59 m). With
-    # the least feasible 38 found at once and one sample more on each re-growth (not N // 4, 37 -> 46)
-    # 36.40 m. From k 111 (39 m behind, 9 m aside) the N // 4 re-growth kept 4-5 samples of slack:
-    # landing at 13.9 s against the MPC's 10.9 s; 12.9 s now.
+    # A horizon that turned out infeasible grows by 1, 2, 4 ... samples (grow_step), not N // 4: a
+    # horizon left longer than the least feasible one gives the plan slack, which it spends easing
+    # the braking. From seed 1 k 142 (4.7 m behind, closing at 15 m/s) the cold start took 37
+    # (infeasible), then 46 and stopped (two candidates); the next samples walked down two a sample,
+    # and meanwhile the plan eased off the -3 m/s^2 braking 1.2 s before the MPC did and passed the
+    # car by 36.99 m (MPC 36.59 m). Now 37, 38: 36.43 m (with level_while_braking). From k 111 (39 m
+    # behind, 9 m aside) each N // 4 re-growth left 4-5 samples of slack: landing at 13.9 s against
+    # the MPC's 10.9 s; 12.95 s now. (A 6-candidate cold start that walked back from 46 found 38
+    # too, but its first step took 8-15 ms of CPU: over 300 starts the step p99 was 12.3 ms.)
     horizontal: VHConfig = field(default_factory=lambda: VHConfig(
         N_max=100, c=fixedwing_horizon_weight(), t_max=0.05, max_trials=REALTIME_TRIALS,
-        max_trials_first=FIRST_TRIALS, grow_step=1))
+        max_trials_first=REALTIME_TRIALS, grow_step=1))
     vertical: VHConfig = field(default_factory=lambda: VHConfig(
         N_max=120, c=10.0, t_max=0.02, settings=VERTICAL_ADMM, max_trials=REALTIME_TRIALS,
         max_trials_first=REALTIME_TRIALS, on_plan_tol=ON_PLAN_TOL))
@@ -120,7 +117,7 @@ class FixedWingVHConfig:
     # k 89 (13 m behind, closing at 15 m/s) under the same full -3 m/s^2 commands it passed the car by
     # 46.94 m (MPC 47.49); with the descent deferred 42.26 m, landing at 20.9 instead of 21.0 s. On
     # the identified model (C.1, speed and flight path decoupled) the rows cost little: k 142, 36.43
-    # against 36.40 m with the tight horizontal search below.
+    # against 36.40 m (with the tight horizontal search below and a 6-candidate cold start).
     level_while_braking: bool = True
 
 

@@ -83,7 +83,7 @@ class VHConfig:
     # alone (module doc); 0 always tests the neighbours
     on_plan_tol: float = 0.0
     # horizon growth when the first candidate is infeasible: 0, N + max(2, N // 4) per candidate;
-    # k > 0, while a plan is being flown, strides k, 2k, 4k ... (doubling over the growth's candidates)
+    # k > 0, strides k, 2k, 4k ... (doubling over the growth's candidates)
     grow_step: int = 0
     ipm_eps: float = 1e-6      # interior-point tolerance (scaled units, as control.qp.ipm)
     ipm_max_iter: int = 40

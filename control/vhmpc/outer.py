@@ -78,7 +78,7 @@ class VHMPC:
         self._open: int | None = None  # direction in which a search cut short by its budget was improving
         self._complete = False  # the last search ended on a horizon whose neighbours are not better
         self._resume: int | None = None  # where an unfinished feasibility search continues
-        self._grown = 0  # candidates of the current growth from a flown plan (VHConfig.grow_step)
+        self._grown = 0  # candidates of the current growth towards feasibility (VHConfig.grow_step)
 
     def _build_admm(self) -> StageOSQP:
         u_lb, u_ub, t_lb, t_ub = self._bounds
@@ -306,10 +306,9 @@ class VHMPC:
         N = N_hat
         # without a previous plan there is nothing to fly meanwhile: the growth is bounded by the
         # time budget only, not by the trial count
-        from_plan = self._prev is not None
-        grow = budget if from_plan else (lambda: time.perf_counter() - t0 < t_max)
+        grow = budget if self._prev is not None else (lambda: time.perf_counter() - t0 < t_max)
         while not np.isfinite(v_hat) and N < cfg.N_max and grow():
-            N = self._grow(N, from_plan)
+            N = self._grow(N)
             v_hat = consider(N)
         complete = False
         if np.isfinite(v_hat):
@@ -347,7 +346,7 @@ class VHMPC:
             if infeasible:
                 # the next sample resumes the growth of the horizon (from the old plan, if any)
                 self.N_prev = None
-                self._resume = self._grow(last_tried, from_plan)
+                self._resume = self._grow(last_tried)
                 if status == SEARCH_UNFINISHED and short[1] is not None:
                     # the longest horizon's plan gets as close to the set as it can: better flown (and
                     # the next warm start) than a plan made before the disturbance that moved the set
@@ -373,7 +372,7 @@ class VHMPC:
                     self.N_prev -= 1
             else:
                 self.N_prev, self._prev = None, None
-                self._resume = self._grow(last_tried, from_plan)
+                self._resume = self._grow(last_tried)
             return VHResult(status, -1, None, None, None, np.inf, trials, secs)
         X, U = sol.X, sol.U
         bad = check_finite("plan", X) or check_finite("u", U)
@@ -389,12 +388,12 @@ class VHMPC:
         self._expected = v - self._stage_cost(x0, U[0]) - cfg.c
         return VHResult(SOLVED, N, U[0].copy(), X, U, v, trials, secs)
 
-    def _grow(self, N: int, from_plan: bool) -> int:
+    def _grow(self, N: int) -> int:
         """The next horizon of a growth towards feasibility from N: N + max(2, N // 4), or with
-        VHConfig.grow_step > 0 and a plan being flown, strides grow_step, 2 grow_step, 4 grow_step ...
-        over the growth's candidates (of this sample and of the samples it resumes in)."""
+        VHConfig.grow_step > 0 strides grow_step, 2 grow_step, 4 grow_step ... over the growth's
+        candidates (of this sample and of the samples it resumes in)."""
         cfg = self.cfg
-        if cfg.grow_step > 0 and from_plan:
+        if cfg.grow_step > 0:
             step = cfg.grow_step * 2 ** self._grown
             self._grown += 1
         else:
