@@ -136,3 +136,21 @@ def test_jsbsim_vhmpc_start_that_swung_past_the_car(monkeypatch):
     r = run_fixedwing_landing(SC, "vhmpc", seed=run_seed(1, 95), plant="jsbsim", record=False)
     assert r.landed and r.attempts == 1 and r.aborts == 0, r.abort_reasons
     assert r.violation <= VIOLATION_TOL_M
+
+
+def test_jsbsim_vhmpc_passes_the_car_no_further_than_the_mpc(monkeypatch):
+    # seed 1 k 89 (13 m behind, closing at 15 m/s): the UAV cannot avoid passing the car; both
+    # controllers command full braking. The VH's vertical plan descended through the braking and
+    # the Rascal's energy controller turned the dive into speed (overshoot 51.5 m, then 46.9 m with
+    # the b1-scaled height weight and a slack horizon, 48.4 m with the tight horizon growth). With
+    # no descent planned while braking at the limit (level_while_braking) the largest dx is 42.4 m,
+    # the MPC's 47.6 m.
+    jsbsim_root_or_skip()
+    monkeypatch.setenv("COOPLAND_JSBSIM_ROOT", JSB_ROOT)
+    peak = {}
+    for controller in ("mpc", "vhmpc"):
+        r = run_fixedwing_landing(SC, controller, seed=run_seed(1, 89), plant="jsbsim")
+        assert r.landed and r.attempts == 1 and r.violation <= VIOLATION_TOL_M, r.abort_reasons
+        assert r.trace["dx"][0] < -10.0
+        peak[controller] = float(np.max(r.trace["dx"]))
+    assert peak["vhmpc"] < peak["mpc"] - 2.0, peak
