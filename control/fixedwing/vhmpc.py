@@ -117,7 +117,7 @@ class FixedWingVHConfig:
     # k 89 (13 m behind, closing at 15 m/s) under the same full -3 m/s^2 commands it passed the car by
     # 46.94 m (MPC 47.49); with the descent deferred 42.26 m, landing at 20.9 instead of 21.0 s. On
     # the identified model (C.1, speed and flight path decoupled) the rows cost little: k 142, 36.43
-    # against 36.40 m (with the tight horizontal search below and a 6-candidate cold start).
+    # against 36.40 m (with the tight horizontal search below and a cold start of up to 12 candidates).
     level_while_braking: bool = True
 
 
