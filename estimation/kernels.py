@@ -27,6 +27,7 @@ def assign(dst, src):
     for i in range(d.size):
         d[i] = s[i]
 
+
 # noise row layout: accel_nd, gyro_nd, accel_bias_rw, gyro_bias_rw, free_accel_nd, free_rot_nd,
 # known_accel_nd
 G = -9.80665
