@@ -138,8 +138,19 @@ def read_log(path: str | os.PathLike, time_hint: GPSTime | None = None,
     """Read a whole UBX / RTCM3 / RINEX log. ``time_hint`` dates MSM streams (default: a date in
     the file name, then the week of decoded ephemerides). ``progress(nbytes)`` is called per
     chunk. Raises OSError for a missing/unreadable path; content problems are reported in the
-    returned ``rejects``/``problems``, never raised."""
+    returned ``rejects``/``problems``, never raised. A gzip/bzip2/zip file is read unpacked
+    (:mod:`gnss.io.compressed`); ValueError for .Z and Hatanaka files, naming the file."""
     p = _check_path(path)
+    from gnss.io.compressed import compression, unpacked
+
+    kind = compression(p)
+    if kind is not None:
+        with unpacked(p, kind) as inner:
+            data = read_log(inner, time_hint or time_hint_from_name(p))
+        data.path, data.format = str(p), f"{kind}: {data.format}"
+        if progress:
+            progress(p.stat().st_size)
+        return data
     from gnss.io.rinex import is_rinex
 
     if is_rinex(p):

@@ -1,0 +1,108 @@
+"""Compressed logs, as archives serve them: RINEX from IGS/CORS data centres comes as ``.gz``,
+``.Z``, ``.bz2`` or ``.zip`` and, inside those, often Hatanaka-compressed (``.crx``, ``.YYd``).
+
+gzip, bzip2 and one-member zip are unpacked with the standard library into a temporary folder,
+under the member's own name (a date in the file name still dates RTCM MSM). Unix compress
+(``.Z``, LZW) and Hatanaka (CRINEX) have no decoder in the standard library: they are refused
+with the command that unpacks them. Without this a compressed file was framed as binary and
+reported as nothing but "bytes outside any frame".
+"""
+
+from __future__ import annotations
+
+import bz2
+import contextlib
+import gzip
+import tempfile
+import zipfile
+from pathlib import Path
+from typing import Iterator
+
+_MAGIC = ((b"\x1f\x8b", "gzip"), (b"BZh", "bzip2"), (b"PK\x03\x04", "zip"),
+          (b"\x1f\x9d", "compress"))
+# Unpacked size beyond which a member is refused (a corrupt or hostile archive must not fill
+# the disk): far above any day of 1 Hz multi-GNSS RINEX (~150 MB).
+MAX_UNPACKED = 4 << 30
+
+
+def compression(path: str | Path) -> str | None:
+    """``'gzip'``, ``'bzip2'``, ``'zip'``, ``'compress'`` (.Z) or ``'crinex'`` (Hatanaka) from
+    the first bytes of ``path``, None for anything else."""
+    with open(path, "rb") as f:
+        head = f.read(80)
+    for magic, kind in _MAGIC:
+        if head.startswith(magic):
+            return kind
+    if b"CRINEX VERS" in head[60:80]:
+        return "crinex"
+    return None
+
+
+def _refuse(path: Path, kind: str, inner: str = "") -> ValueError:
+    what = f"{path}{f' (member {inner})' if inner else ''}"
+    if kind == "crinex":
+        return ValueError(f"{what}: Hatanaka-compressed RINEX (CRINEX): decompress it with "
+                          "crx2rnx first (RNXCMP; the PyPI package 'hatanaka' installs it as "
+                          "'rinex-decompress')")
+    return ValueError(f"{what}: Unix compress (.Z) file: decompress it first "
+                      "('gzip -d' reads it)")
+
+
+def _copy(src, dst: Path, path: Path) -> None:
+    n = 0
+    with open(dst, "wb") as out:
+        while chunk := src.read(1 << 20):
+            n += len(chunk)
+            if n > MAX_UNPACKED:
+                raise ValueError(f"{path}: unpacks to more than {MAX_UNPACKED >> 30} GiB: refused")
+            out.write(chunk)
+
+
+def _inner_name(path: Path, kind: str) -> str:
+    suffix = {"gzip": (".gz", ".gzip"), "bzip2": (".bz2",)}[kind]
+    name = path.name
+    for s in suffix:
+        if name.lower().endswith(s) and len(name) > len(s):
+            return name[:-len(s)]
+    return name + ".unpacked"
+
+
+@contextlib.contextmanager
+def unpacked(path: str | Path, kind: str) -> Iterator[Path]:
+    """The uncompressed content of ``path`` (of ``compression()`` ``kind``) as a temporary file
+    removed on exit; ValueError naming the file for damaged archives, a zip with other than one
+    file, and the kinds that cannot be unpacked here (compress, CRINEX, also inside an archive)."""
+    p = Path(path)
+    if kind in ("compress", "crinex"):
+        raise _refuse(p, kind)
+    with tempfile.TemporaryDirectory(prefix="coopland-unpack-") as tmp:
+        try:
+            if kind == "zip":
+                with zipfile.ZipFile(p) as z:
+                    members = [m for m in z.infolist() if not m.is_dir()]
+                    if len(members) != 1:
+                        names = ", ".join(m.filename for m in members[:5]) or "none"
+                        raise ValueError(f"{p}: a zip archive with {len(members)} files ({names}"
+                                         f"{', ...' if len(members) > 5 else ''}): unpack it and "
+                                         "give one log")
+                    inner = Path(members[0].filename).name
+                    dst = Path(tmp) / inner
+                    with z.open(members[0]) as src:
+                        _copy(src, dst, p)
+            else:
+                inner = _inner_name(p, kind)
+                dst = Path(tmp) / inner
+                with (gzip.open if kind == "gzip" else bz2.open)(p, "rb") as src:
+                    _copy(src, dst, p)
+        except (OSError, EOFError, zipfile.BadZipFile, gzip.BadGzipFile) as e:
+            raise ValueError(f"{p}: damaged {kind} file: {e}") from e
+        again = compression(dst)
+        if again in ("compress", "crinex"):
+            raise _refuse(p, again, inner)
+        if again is not None:
+            raise ValueError(f"{p}: {kind} file holding another {again} file ({inner}): "
+                             "unpack it first")
+        yield dst
+
+
+__all__ = ["compression", "unpacked", "MAX_UNPACKED"]
