@@ -311,12 +311,26 @@ def solve_spp(epoch: Epoch, store: EphemerisStore, opts: SppOptions = SppOptions
     sol.dop = dop
     sol.chi2, sol.dof, sol.iterations = chi, dof, iters
     sol.quality = quality
+    sol.reason = _flag_reason(quality, chi, dof, dop.gdop, opts)
     sol.time = t - clk[ref] / CLIGHT
     if opts.velocity:
         vel = doppler_velocity(x, st, meas, ok, g.el)
         if vel is not None:
             sol.vel, sol.vel_cov, sol.clock_drift_mps = vel
     return sol
+
+
+def _flag_reason(quality: str, chi: float, dof: int, gdop: float, opts: SppOptions) -> str:
+    """Why a position that is output may be wrong ('' when nothing is suspect): a .pos line of
+    a RAIM failure (on real logs: kilometres off) must say so, not only a count on stderr."""
+    if quality == "raim-failed":
+        return (f"raim-failed: chi-square {chi:.1f} > {chi2_threshold(max(dof, 1), opts.raim_alpha):.1f}"
+                f" (dof {dof}) after exclusion: the position may be far off")
+    if quality == "no-redundancy":
+        return "no-redundancy: as many satellites as unknowns, RAIM cannot check the position"
+    if quality == "high-gdop":
+        return f"high-gdop: GDOP {gdop:.1f} > {opts.max_gdop:g}"
+    return ""
 
 
 def _raim(res, meas, st, use, opts, store, tow, ura, excluded):

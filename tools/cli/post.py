@@ -233,7 +233,7 @@ def _run_spp(args, cfg, out: Outputs) -> int:
         extra.append(f"config    : {args.config}")
     with open(out.tmp("-o"), "w") as f:
         writer = PosWriter(f, pos_format, args.time_format, comment_failures=True,
-                           program=f"coopland post --mode {args.mode}",
+                           comment_reasons=True, program=f"coopland post --mode {args.mode}",
                            inputs=[args.log] + ([args.base] if args.base else []) + navs, extra=extra)
         writer.write_header(epochs[0].time, epochs[-1].time)
         for s in out_sols:
