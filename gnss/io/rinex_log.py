@@ -30,6 +30,9 @@ def read_rinex_log(path: Path):
         f = read_rinex_nav(path)
         data.nav = f.store
         data.messages = {f"RINEX nav {s}": n for s, n in sorted(f.records.items())}
+        if f.duplicates:
+            data.problems.append(Problem(0, f"{f.duplicates} navigation records repeat one "
+                                            "already read (same satellite and issue): not counted"))
         for reason, n in f.skipped.items():
             data.problems.append(Problem(0, f"{n} navigation records skipped: {reason}"))
         rejects = f.rejects

@@ -102,7 +102,18 @@ def fnum(text: str, blank: float = 0.0) -> float:
     s = text.strip()
     if not s:
         return blank
-    return float(s.replace("D", "E").replace("d", "e"))
+    try:
+        return float(s.replace("D", "E").replace("d", "e"))
+    except ValueError:
+        # FORTRAN's Ew.d drops the exponent letter when the exponent needs three digits:
+        # 0.499063314480-269 is 0.499063314480D-269 (IGS brdc3050.12n, in spare fields).
+        m = _LETTERLESS.fullmatch(s)
+        if m is None:
+            raise
+        return float(f"{m[1]}e{m[2]}")
+
+
+_LETTERLESS = re.compile(r"([+-]?\d*\.\d+)([+-]\d{3})")
 
 
 _NUMBER = re.compile(r"[+-]?(?:\d+\.?\d*|\.\d+)(?:[DEde][+-]?\d+)?")

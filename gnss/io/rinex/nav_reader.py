@@ -1,4 +1,4 @@
-"""RINEX 2.10/2.11 (GPS ``.n``, GLONASS ``.g``) and 3.0x (mixed ``.P``/``.rnx``) navigation reader.
+"""RINEX 2.10-2.12 (GPS ``.n``, GLONASS ``.g``, 2.12 Galileo ``.e``/``.l`` and QZSS) and 3.0x (mixed ``.P``/``.rnx``) navigation reader.
 
 Records become :class:`gnss.models.ephemeris.KeplerEphemeris` (G, E, J, C) or
 :class:`gnss.models.ephemeris.GlonassEphemeris` (R), all times GPST:
@@ -34,7 +34,9 @@ from gnss.time import GPSTime, SECONDS_IN_WEEK, leap_seconds
 SOURCE = "RINEX"
 NAN = math.nan
 _ORBIT_LINES = {"G": 7, "E": 7, "J": 7, "C": 7, "I": 7, "R": 3, "S": 3}
-_V2_SYSTEM = {"N": "G", "G": "R", "H": "S"}
+# RINEX 2 file type -> system; 2.12 (teqc, JAXA) adds E/L (Galileo) and J (QZSS), and JAXA's
+# QZSS files are type N with system J in column 41 (the header's system letter then wins).
+_V2_SYSTEM = {"N": "G", "G": "R", "H": "S", "E": "E", "L": "E", "J": "J"}
 
 
 @dataclass
@@ -88,11 +90,13 @@ def _parse_header(head: list[str], name: str, rejects: list[Reject]) -> RinexNav
     kind = sniff_line(head[0])
     if kind is None:
         raise not_rinex(name, head[0])
-    if kind.file_type not in "NGH" or (kind.version >= 3 and kind.file_type != "N"):
+    if kind.file_type not in _V2_SYSTEM or (kind.version >= 3 and kind.file_type != "N"):
         raise ValueError(f"{name}: RINEX type {kind.file_type!r} is not a navigation file")
     if not 2.0 <= kind.version < 4.0:
         raise ValueError(f"{name}: RINEX version {kind.version} not supported (2.xx, 3.xx)")
     system = _V2_SYSTEM[kind.file_type] if kind.version < 3 else (kind.system.strip() or "M")
+    if kind.version < 3 and kind.file_type == "N" and kind.system in ("E", "J"):
+        system = kind.system
     h = RinexNavHeader(kind.version, kind.file_type, system)
     for i, line in enumerate(head[1:], start=2):
         lab = label(line)
@@ -233,12 +237,18 @@ class RinexNavReader:
             for ln in rec[1:]:
                 d += fields(ln, 4, 19, 4, NAN)
         else:
-            sat = sat_id(self.header.system + first[0:2].replace(" ", "0"))
-            toc = parse_datetime(int(first[3:5]), int(first[6:8]), int(first[9:11]),
-                                 int(first[12:14]), int(first[15:17]), float(first[17:22]))
-            d = fields(first, 22, 19, 3, NAN)
+            # JAXA's RINEX 2.12 QZSS records name the satellite in 3 columns ('J 1'), moving
+            # every field one column right (RTKLIB reads them so); others have a 2-digit PRN.
+            c = 1 if first[:1].isalpha() else 0
+            sat = sat_id(first[0:3] if c else self.header.system + first[0:2].replace(" ", "0"))
+            if c and sat[0] != self.header.system:
+                raise ValueError(f"{sat} in a {self.header.system} navigation file")
+            toc = parse_datetime(int(first[3 + c:5 + c]), int(first[6 + c:8 + c]),
+                                 int(first[9 + c:11 + c]), int(first[12 + c:14 + c]),
+                                 int(first[15 + c:17 + c]), float(first[17 + c:22 + c]))
+            d = fields(first, 22 + c, 19, 3, NAN)
             for ln in rec[1:]:
-                d += fields(ln, 3, 19, 4, NAN)
+                d += fields(ln, 3 + c, 19, 4, NAN)
         sys = sat[0]
         need = _ORBIT_LINES[sys]
         if len(rec) - 1 < need:
