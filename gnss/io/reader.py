@@ -18,7 +18,7 @@ from gnss.io.framing import RTCM3, UBX, Framer
 from gnss.io.logdata import LogData, collect
 from gnss.io.rtcm.decoder import RtcmDecoder
 from gnss.io.sources import separate
-from gnss.io.ubx import UbxDecoder
+from gnss.io.ubx import NOT_DECODED, UbxDecoder
 from gnss.obs import Epoch
 from gnss.time import GPSTime
 
@@ -94,6 +94,10 @@ class StreamDecoder:
     def problems(self) -> list[Problem]:
         ps = list(self.rtcm.problems)
         ps += [Problem(o, r) for o, r in self.ubx.problems]
+        for name, why in NOT_DECODED.values():
+            if self.ubx.counts.get(name):
+                ps.append(Problem(-1, f"UBX {name}: {self.ubx.counts[name]} messages not decoded: "
+                                      f"{why}"))
         n = self.ubx.counts.get("rawx_phase_std_too_large", 0)
         if n:
             ps.append(Problem(-1, f"RXM-RAWX: {n} carrier phases not used: cpStdev beyond "
@@ -173,6 +177,10 @@ def read_log(path: str | os.PathLike, time_hint: GPSTime | None = None,
     data.problems = dec.problems()
     kinds = {k for k, v in dec.framer.frame_counts.items() if v}
     data.format = "+".join(sorted(kinds)) if kinds else "unknown"
+    if not kinds and data.size:
+        data.problems.insert(0, Problem(0, "no UBX, RTCM3, NMEA or RINEX content: not a format "
+                                           "coopland reads (convert other receivers' logs to "
+                                           "RINEX first, e.g. with RTKLIB's convbin)"))
     data = split_sources(data)
     if hint is not None and "RTCM3" in kinds:
         return _check_hint(p, data, hint, time_hint is not None, dec.rtcm.first_1013)

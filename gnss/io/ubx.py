@@ -131,6 +131,15 @@ def decode_mon_ver(payload: bytes) -> ReceiverInfo:
 
 _DECODED = {(0x02, 0x15): "RXM-RAWX", (0x02, 0x13): "RXM-SFRBX", (0x01, 0x07): "NAV-PVT",
             (0x01, 0x3C): "NAV-RELPOSNED", (0x0A, 0x04): "MON-VER"}
+# Measurement messages of older receivers that are counted by name but not decoded: a log of
+# them has no epochs, and the problems must say why rather than leave "no epochs" unexplained.
+NOT_DECODED = {(0x02, 0x10): ("RXM-RAW", "raw measurements of u-blox 5/6 (LEA-6T, NEO-6P); "
+                                         "only RXM-RAWX (M8/F9) is decoded"),
+               (0x02, 0x11): ("RXM-SFRB", "navigation subframes of u-blox 5/6; only RXM-SFRBX "
+                                          "is decoded"),
+               (0x03, 0x10): ("TRK-MEAS", "undocumented tracking data; only RXM-RAWX is decoded"),
+               (0x03, 0x0F): ("TRK-SFRBX", "undocumented subframe data; only RXM-SFRBX is "
+                                           "decoded")}
 
 
 class UbxDecoder:
@@ -151,7 +160,8 @@ class UbxDecoder:
         cls_id = (frame[2], frame[3])
         payload = frame[6:-2]
         name = _DECODED.get(cls_id)
-        self.counts[name or f"UBX-{cls_id[0]:02X}-{cls_id[1]:02X}"] += 1
+        other = NOT_DECODED.get(cls_id)
+        self.counts[name or (other[0] if other else f"UBX-{cls_id[0]:02X}-{cls_id[1]:02X}")] += 1
         try:
             if name == "RXM-RAWX":
                 return [self._rawx(payload)]

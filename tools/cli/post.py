@@ -111,6 +111,13 @@ def load_inputs(log: str, navs: list[str], time_hint, progress: bool,
     return data, sources
 
 
+def no_epochs_error(name, d) -> ValueError:
+    """The error for a log without observation epochs, with the first problem that explains
+    it (an unsupported format, u-blox 6 RXM-RAW, ...)."""
+    why = f" ({d.problems[0].reason}; see `coopland info`)" if d.problems else ""
+    return ValueError(f"{name}: no observation epochs found{why}")
+
+
 def _solve_all(data, opts, progress: bool, desc: str):
     from gnss.spp.solver import SppSolver
 
@@ -153,7 +160,7 @@ def _run_rtk(args, cfg, out: Outputs) -> int:
     base, base_navs = load_inputs(args.base, args.nav, hint or rover.time_hint, progress, read)
     for name, d in ((args.log, rover), (args.base, base)):
         if not d.epochs:
-            raise ValueError(f"{name}: no observation epochs found")
+            raise no_epochs_error(name, d)
     sols = run_rtk(args, rover, base, outputs=out, navs=list(dict.fromkeys(navs + base_navs)), config=cfg)
     return 0 if any(s.ok for s in sols) else 1
 
@@ -217,7 +224,7 @@ def _run_spp(args, cfg, out: Outputs) -> int:
         logs.append((args.base, base))
     for name, d in logs:
         if not d.epochs:
-            raise ValueError(f"{name}: no observation epochs found")
+            raise no_epochs_error(name, d)
         if len(d.nav) == 0:
             raise ValueError(f"{name}: no ephemerides in the log or in --nav sources "
                              f"({', '.join(navs) or 'none given'})")

@@ -1,0 +1,41 @@
+"""Logs coopland cannot read say why: a receiver format it does not decode (Javad, NovAtel,
+Septentrio SBF, RTCM 2) and u-blox 5/6 RXM-RAW/RXM-SFRB logs, in `info` and in `post`'s error,
+instead of an unexplained "no observation epochs found"."""
+
+import random
+
+from gnss.io.reader import read_log
+from gnss.io.ubx_encode import ubx_frame
+from tools.cli import main
+
+
+def _rxm_raw_log(tmp_path):
+    # RXM-RAW: rcvTow (ms), week, numSV, reserved, then 24 bytes per satellite
+    raw = ubx_frame(0x02, 0x10, (123456000).to_bytes(4, "little", signed=True) + (1480).to_bytes(2, "little")
+                    + bytes([1, 0]) + bytes(24))
+    sfrb = ubx_frame(0x02, 0x11, bytes(42))
+    p = tmp_path / "lea6t.ubx"
+    p.write_bytes((raw + sfrb + sfrb) * 3)
+    return p
+
+
+def test_ublox6_raw_messages_are_named_not_decoded(tmp_path, capsys):
+    p = _rxm_raw_log(tmp_path)
+    d = read_log(p)
+    assert not d.epochs and d.messages == {"UBX RXM-RAW": 3, "UBX RXM-SFRB": 6}
+    reasons = [pr.reason for pr in d.problems]
+    assert any(r.startswith("UBX RXM-RAW: 3 messages not decoded") for r in reasons)
+    assert any(r.startswith("UBX RXM-SFRB: 6 messages not decoded") for r in reasons)
+    assert main(["post", str(p), "--no-progress", "-o", str(tmp_path / "o.pos")]) == 2
+    err = capsys.readouterr().err
+    assert "lea6t.ubx: no observation epochs found (UBX RXM-RAW: 3 messages not decoded" in err
+
+
+def test_a_foreign_binary_format_is_named_as_such(tmp_path, capsys):
+    p = tmp_path / "javad.jps"
+    p.write_bytes(bytes(random.Random(7).randrange(256) for _ in range(3000)).replace(b"\xb5b", b"").replace(b"\xd3", b"").replace(b"$", b""))
+    d = read_log(p)
+    assert d.format == "unknown"
+    assert d.problems[0].reason.startswith("no UBX, RTCM3, NMEA or RINEX content: not a format")
+    assert main(["post", str(p), "--no-progress", "-o", str(tmp_path / "o.pos")]) == 2
+    assert "javad.jps: no observation epochs found (no UBX, RTCM3, NMEA or RINEX content" in capsys.readouterr().err
