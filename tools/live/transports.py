@@ -213,6 +213,22 @@ class SerialSource(Source):
                 self.port = None
 
 
+def _check_replayable(p: Path, name: str) -> None:
+    """StreamFatal for a file the byte-stream decoder would reject whole (every byte
+    "outside any frame", 0 epochs and no word why): RINEX text and compressed files."""
+    from gnss.io.compressed import compression
+    from gnss.io.rinex import sniff
+
+    kind = sniff(p)
+    if kind is not None:
+        raise StreamFatal(f"{name}: a RINEX {kind.version:.2f} file: live replays UBX/RTCM3/NMEA "
+                          "byte streams; process RINEX with `coopland post`")
+    packed = compression(p)
+    if packed is not None:
+        raise StreamFatal(f"{name}: a {packed}-compressed file: unpack it first (live replays "
+                          "the bytes as recorded)")
+
+
 class FileSource(Source):
     """``file:PATH?speed=S``: the log's bytes, one burst per epoch, paced by ``clock``
     (:mod:`tools.live.pacing`); ``speed=max`` reads as fast as the session consumes."""
@@ -230,6 +246,7 @@ class FileSource(Source):
         p = Path(self.spec.path)
         if not p.is_file():
             raise StreamFatal(f"{self.spec.redacted()}: no such file")
+        _check_replayable(p, self.spec.redacted())
         self.f = open(p, "rb")
         self._segments = epoch_bursts(self.f) if not math.isinf(self.spec.speed) else self._blocks()
         first = None

@@ -1,0 +1,32 @@
+"""`coopland live --rover file:...` replays byte streams: a RINEX or compressed file is refused
+at once with the reason, not read as thousands of bytes "outside any frame" giving 0 epochs."""
+
+import gzip
+
+import pytest
+
+from tools.live.spec import parse_input
+from tools.live.transports import FileSource, StreamFatal
+from tools.cli import main
+
+from conftest import ROOT
+
+
+def test_rinex_and_compressed_files_are_refused(shared, tmp_path):
+    with pytest.raises(StreamFatal, match=r"07590920.05o\?speed=max: a RINEX 2.10 file: live "
+                                          r"replays UBX/RTCM3/NMEA byte streams; process RINEX "
+                                          r"with `coopland post`"):
+        FileSource(parse_input(f"file:{shared('rtklib/rinex/07590920.05o')}?speed=max")).open()
+    gz = tmp_path / "rover.rtcm3.gz"
+    gz.write_bytes(gzip.compress((ROOT / "data" / "sample_rover.rtcm3").read_bytes()[:5000]))
+    with pytest.raises(StreamFatal, match=r"rover.rtcm3.gz\?speed=max: a gzip-compressed file: "
+                                          r"unpack it first"):
+        FileSource(parse_input(f"file:{gz}?speed=max")).open()
+    FileSource(parse_input(f"file:{ROOT / 'data' / 'sample_rover.rtcm3'}?speed=max")).open()
+
+
+def test_cli_live_says_why(shared, capsys):
+    rnx = shared("rtklib/rinex/07590920.05o")
+    assert main(["live", "--rover", f"file:{rnx}?speed=max", "--out", "stdout"]) == 2
+    err = capsys.readouterr().err
+    assert "a RINEX 2.10 file: live replays" in err and "Traceback" not in err
