@@ -39,3 +39,12 @@ def test_a_foreign_binary_format_is_named_as_such(tmp_path, capsys):
     assert d.problems[0].reason.startswith("no UBX, RTCM3, NMEA or RINEX content: not a format")
     assert main(["post", str(p), "--no-progress", "-o", str(tmp_path / "o.pos")]) == 2
     assert "javad.jps: no observation epochs found (no UBX, RTCM3, NMEA or RINEX content" in capsys.readouterr().err
+
+
+def test_a_rinex_header_after_a_blank_line_is_named(shared, tmp_path):
+    p = tmp_path / "blank1st.05o"
+    p.write_bytes(b"\n" + shared("rtklib/rinex/07590920.05o").read_bytes())
+    d = read_log(p)
+    assert not d.epochs
+    assert d.problems[0].reason == ("the RINEX VERSION / TYPE line is line 2, not line 1: "
+                                    "remove the lines before it")

@@ -178,13 +178,24 @@ def read_log(path: str | os.PathLike, time_hint: GPSTime | None = None,
     kinds = {k for k, v in dec.framer.frame_counts.items() if v}
     data.format = "+".join(sorted(kinds)) if kinds else "unknown"
     if not kinds and data.size:
-        data.problems.insert(0, Problem(0, "no UBX, RTCM3, NMEA or RINEX content: not a format "
-                                           "coopland reads (convert other receivers' logs to "
-                                           "RINEX first, e.g. with RTKLIB's convbin)"))
+        data.problems.insert(0, Problem(0, _unknown_format(p)))
     data = split_sources(data)
     if hint is not None and "RTCM3" in kinds:
         return _check_hint(p, data, hint, time_hint is not None, dec.rtcm.first_1013)
     return data
+
+
+def _unknown_format(p: Path) -> str:
+    """Why a log without a single frame was not read."""
+    with open(p, "rb") as f:
+        head = f.read(4096)
+    at = head.find(b"RINEX VERSION / TYPE")
+    if at >= 0:
+        line = head.count(b"\n", 0, at) + 1
+        return (f"the RINEX VERSION / TYPE line is line {line}, not line 1: remove the lines "
+                "before it")
+    return ("no UBX, RTCM3, NMEA or RINEX content: not a format coopland reads (convert other "
+            "receivers' logs to RINEX first, e.g. with RTKLIB's convbin)")
 
 
 def split_sources(data: LogData) -> LogData:
