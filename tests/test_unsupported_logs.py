@@ -48,3 +48,16 @@ def test_a_rinex_header_after_a_blank_line_is_named(shared, tmp_path):
     assert not d.epochs
     assert d.problems[0].reason == ("the RINEX VERSION / TYPE line is line 2, not line 1: "
                                     "remove the lines before it")
+
+
+def test_a_log_of_positions_only_says_what_it_holds(tmp_path, capsys):
+    def nmea(body):
+        ck = 0
+        for c in body.encode():
+            ck ^= c
+        return f"${body}*{ck:02X}\r\n"
+    p = tmp_path / "nav.nmea"
+    p.write_text(nmea("GPGGA,123519,4807.038,N,01131.000,E,1,08,0.9,545.4,M,46.9,M,,") * 3)
+    assert main(["post", str(p), "--no-progress", "-o", str(tmp_path / "o.pos")]) == 2
+    err = capsys.readouterr().err
+    assert "nav.nmea: no observation epochs found (it holds NMEA GGA x3: no raw measurements" in err

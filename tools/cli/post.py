@@ -114,7 +114,14 @@ def load_inputs(log: str, navs: list[str], time_hint, progress: bool,
 def no_epochs_error(name, d) -> ValueError:
     """The error for a log without observation epochs, with the first problem that explains
     it (an unsupported format, u-blox 6 RXM-RAW, ...)."""
-    why = f" ({d.problems[0].reason}; see `coopland info`)" if d.problems else ""
+    if d.problems:
+        why = f" ({d.problems[0].reason}; see `coopland info`)"
+    elif d.messages:
+        held = ", ".join(f"{k} x{v}" for k, v in list(d.messages.items())[:6])
+        why = (f" (it holds {held}{', ...' if len(d.messages) > 6 else ''}: no raw measurements "
+               "such as UBX RXM-RAWX, RTCM3 MSM/1004/1012 or RINEX observations)")
+    else:
+        why = ""
     return ValueError(f"{name}: no observation epochs found{why}")
 
 
