@@ -18,7 +18,7 @@ from gnss.io.framing import RTCM3, UBX, Framer
 from gnss.io.logdata import LogData, collect
 from gnss.io.rtcm.decoder import RtcmDecoder
 from gnss.io.sources import separate
-from gnss.io.ubx import UbxDecoder
+from gnss.io.ubx import NOT_DECODED, UbxDecoder
 from gnss.obs import Epoch
 from gnss.time import GPSTime
 
@@ -94,6 +94,10 @@ class StreamDecoder:
     def problems(self) -> list[Problem]:
         ps = list(self.rtcm.problems)
         ps += [Problem(o, r) for o, r in self.ubx.problems]
+        for name, why in NOT_DECODED.values():
+            if self.ubx.counts.get(name):
+                ps.append(Problem(-1, f"UBX {name}: {self.ubx.counts[name]} messages not decoded: "
+                                      f"{why}"))
         n = self.ubx.counts.get("rawx_phase_std_too_large", 0)
         if n:
             ps.append(Problem(-1, f"RXM-RAWX: {n} carrier phases not used: cpStdev beyond "
@@ -138,8 +142,19 @@ def read_log(path: str | os.PathLike, time_hint: GPSTime | None = None,
     """Read a whole UBX / RTCM3 / RINEX log. ``time_hint`` dates MSM streams (default: a date in
     the file name, then the week of decoded ephemerides). ``progress(nbytes)`` is called per
     chunk. Raises OSError for a missing/unreadable path; content problems are reported in the
-    returned ``rejects``/``problems``, never raised."""
+    returned ``rejects``/``problems``, never raised. A gzip/bzip2/zip file is read unpacked
+    (:mod:`gnss.io.compressed`); ValueError for .Z and Hatanaka files, naming the file."""
     p = _check_path(path)
+    from gnss.io.compressed import compression, unpacked
+
+    kind = compression(p)
+    if kind is not None:
+        with unpacked(p, kind) as inner:
+            data = read_log(inner, time_hint or time_hint_from_name(p))
+        data.path, data.format = str(p), f"{kind}: {data.format}"
+        if progress:
+            progress(p.stat().st_size)
+        return data
     from gnss.io.rinex import is_rinex
 
     if is_rinex(p):
@@ -162,10 +177,25 @@ def read_log(path: str | os.PathLike, time_hint: GPSTime | None = None,
     data.problems = dec.problems()
     kinds = {k for k, v in dec.framer.frame_counts.items() if v}
     data.format = "+".join(sorted(kinds)) if kinds else "unknown"
+    if not kinds and data.size:
+        data.problems.insert(0, Problem(0, _unknown_format(p)))
     data = split_sources(data)
     if hint is not None and "RTCM3" in kinds:
         return _check_hint(p, data, hint, time_hint is not None, dec.rtcm.first_1013)
     return data
+
+
+def _unknown_format(p: Path) -> str:
+    """Why a log without a single frame was not read."""
+    with open(p, "rb") as f:
+        head = f.read(4096)
+    at = head.find(b"RINEX VERSION / TYPE")
+    if at >= 0:
+        line = head.count(b"\n", 0, at) + 1
+        return (f"the RINEX VERSION / TYPE line is line {line}, not line 1: remove the lines "
+                "before it")
+    return ("no UBX, RTCM3, NMEA or RINEX content: not a format coopland reads (convert other "
+            "receivers' logs to RINEX first, e.g. with RTKLIB's convbin)")
 
 
 def split_sources(data: LogData) -> LogData:

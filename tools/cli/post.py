@@ -111,6 +111,20 @@ def load_inputs(log: str, navs: list[str], time_hint, progress: bool,
     return data, sources
 
 
+def no_epochs_error(name, d) -> ValueError:
+    """The error for a log without observation epochs, with the first problem that explains
+    it (an unsupported format, u-blox 6 RXM-RAW, ...)."""
+    if d.problems:
+        why = f" ({d.problems[0].reason}; see `coopland info`)"
+    elif d.messages:
+        held = ", ".join(f"{k} x{v}" for k, v in list(d.messages.items())[:6])
+        why = (f" (it holds {held}{', ...' if len(d.messages) > 6 else ''}: no raw measurements "
+               "such as UBX RXM-RAWX, RTCM3 MSM/1004/1012 or RINEX observations)")
+    else:
+        why = ""
+    return ValueError(f"{name}: no observation epochs found{why}")
+
+
 def _solve_all(data, opts, progress: bool, desc: str):
     from gnss.spp.solver import SppSolver
 
@@ -153,7 +167,7 @@ def _run_rtk(args, cfg, out: Outputs) -> int:
     base, base_navs = load_inputs(args.base, args.nav, hint or rover.time_hint, progress, read)
     for name, d in ((args.log, rover), (args.base, base)):
         if not d.epochs:
-            raise ValueError(f"{name}: no observation epochs found")
+            raise no_epochs_error(name, d)
     sols = run_rtk(args, rover, base, outputs=out, navs=list(dict.fromkeys(navs + base_navs)), config=cfg)
     return 0 if any(s.ok for s in sols) else 1
 
@@ -217,7 +231,7 @@ def _run_spp(args, cfg, out: Outputs) -> int:
         logs.append((args.base, base))
     for name, d in logs:
         if not d.epochs:
-            raise ValueError(f"{name}: no observation epochs found")
+            raise no_epochs_error(name, d)
         if len(d.nav) == 0:
             raise ValueError(f"{name}: no ephemerides in the log or in --nav sources "
                              f"({', '.join(navs) or 'none given'})")
@@ -233,7 +247,7 @@ def _run_spp(args, cfg, out: Outputs) -> int:
         extra.append(f"config    : {args.config}")
     with open(out.tmp("-o"), "w") as f:
         writer = PosWriter(f, pos_format, args.time_format, comment_failures=True,
-                           program=f"coopland post --mode {args.mode}",
+                           comment_reasons=True, program=f"coopland post --mode {args.mode}",
                            inputs=[args.log] + ([args.base] if args.base else []) + navs, extra=extra)
         writer.write_header(epochs[0].time, epochs[-1].time)
         for s in out_sols:
