@@ -38,7 +38,10 @@ arrive). ``cpu_s_per_epoch``: CPU time (user+system) of the coopland live proces
 epoch (``rtkrcv_cpu_s_per_epoch`` likewise, per epoch it output); ``cpu_ratio_vs_rtkrcv``:
 ours / rtkrcv's CPU time over the whole replay (both read every rover epoch).
 ``parts_ms_p50`` / ``parts_ms_p99`` / ``parts_ms_slowest_5pct_mean``: our latency split into
-transport, decode, wait (for the base epoch) and solve (:func:`latency_parts`). Absolute times move with the machine's load
+transport, decode, wait (for the base epoch) and solve (:func:`latency_parts`); with
+``--probe-base`` also ``base_lag_ms_*`` (how much later than the rover epoch its base epoch
+reached a probe of the base caster: the casters' own timing, not ours) and ``after_base_ms_*``
+(our latency minus that lag) (:func:`base_lag_parts`). Absolute times move with the machine's load
 (printed as ``load_avg_1min``); the ratio is measured in one run.
 Last stdout line: one JSON object.
 """
@@ -164,8 +167,8 @@ class LineReader(threading.Thread):
 
 
 class Probe(threading.Thread):
-    """A TCP client of the rover caster: when each rover epoch's last byte arrived
-    (:func:`recv_stamped`)."""
+    """A TCP client of a caster (the rover's; with ``--probe-base`` the base's too): when each
+    epoch's last byte arrived (:func:`recv_stamped`)."""
 
     def __init__(self, port: int, time_hint) -> None:
         super().__init__(daemon=True)
@@ -250,10 +253,33 @@ def latency_parts(recs: list[dict], total_s: dict[float, float]) -> dict:
                                            for i, n in enumerate(names)}}
 
 
+def base_lag_parts(rover_at: dict, base_at: dict, total_s: dict[float, float]) -> dict:
+    """``--probe-base``: how much later than the rover's epoch the base epoch of the same time
+    reached the probes (``base_lag_ms``: 0 when it came first), and our latency after it
+    (``after_base_ms`` = latency - lag: base decoding, satellite states, solve, output), p50
+    and p99 over ``total_s``'s epochs and their means over the slowest 5 % of our latency."""
+    rows = [(tot * 1e3, max(0.0, base_at[k] - rover_at[k]) * 1e3)
+            for k, tot in total_s.items() if k in base_at]
+    if not rows:
+        return {}
+    a = np.array(rows)
+    after = a[:, 0] - a[:, 1]
+    slow = a[:, 0] >= np.percentile(a[:, 0], 95)
+    return {"base_lag_ms_p50": pct(a[:, 1], 50), "base_lag_ms_p99": pct(a[:, 1], 99),
+            "base_lag_ms_slowest_5pct_mean": round(float(a[slow, 1].mean()), 2),
+            "after_base_ms_p50": pct(after, 50), "after_base_ms_p99": pct(after, 99),
+            "after_base_ms_slowest_5pct_mean": round(float(after[slow].mean()), 2),
+            "epochs_with_base_probe": len(rows)}
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--speed", type=float, default=10.0)
     ap.add_argument("--epochs", type=int, default=0, help="stop after N rover epochs (0: all)")
+    ap.add_argument("--probe-base", action="store_true",
+                    help="also stamp the base epochs' arrival (a second decoding probe in this "
+                         "script: more load on the machine) and split our latency into the "
+                         "base's lag behind the rover and what follows it (base_lag_*)")
     args = ap.parse_args()
     for tool in ("str2str", "rtkrcv", "faketime"):
         if shutil.which(tool) is None:
@@ -272,6 +298,7 @@ def main() -> int:
     work = Path(tempfile.mkdtemp(prefix="live-bench-"))
     procs: list[Proc] = []
     threads = []
+    probe_b = None
     clock = ReplayClock(args.speed, 2)
     fr = Feeder(ROVER, args.speed, clock, port=free_port())
     fb = Feeder(BASE, args.speed, clock, port=free_port())
@@ -302,6 +329,9 @@ def main() -> int:
         ours, theirs = LineReader(ours_port, 120.0), LineReader(rk_port)
         probe = Probe(r_tcp, hint)
         threads = [ours, theirs, probe]
+        probe_b = Probe(b_tcp, hint) if args.probe_base else None
+        if probe_b is not None:
+            threads.append(probe_b)
         for t in threads:
             t.start()
         # both peers connected to both casters before the first byte
@@ -364,6 +394,9 @@ def main() -> int:
             mismatch.append(f"tow {r['tow']}: live {r['status']} post {p.status} d {d:.2g} m")
     same = not mismatch
     parts = latency_parts(recs, {k: ours_t[k] - arrival[k] for k in both})
+    if probe_b is not None:
+        parts.update(base_lag_parts(arrival, probe_b.arrival,
+                                    {k: ours_t[k] - arrival[k] for k in both}))
     n_ep = len(arrival)
     out = {
         "speed": args.speed,
