@@ -12,7 +12,46 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
+from numba import njit, types
+
+# numba's C helper for LAPACK ?gesv (kind, n, nrhs, a, lda, ipiv, b, ldb) -> info: the routine its
+# np.linalg.solve calls (dgesv of scipy.linalg.cython_lapack). Declared by symbol name, not as
+# a ctypes pointer, so the kernels that call it stay cacheable.
+_xgesv = types.ExternalFunction("numba_xgesv", types.intc(
+    types.char, types.intp, types.intp, types.CPointer(types.float64), types.intp,
+    types.CPointer(types.int32), types.CPointer(types.float64), types.intp))
+
+
+@njit(cache=True)
+def _solve(M, v):
+    """np.linalg.solve(M, v) for a square C-contiguous M ((m, m)) and v ((m,)): the same LAPACK
+    call on the same copies as numba's, so the same bits, and the same LinAlgError on
+    non-finite input or a singular M (estimation.heave stops adding components on it). Why not
+    numba's: its copy of v goes through an array slice assignment whose shape check formats an
+    error message, which compiles numba's string and repr machinery -- ~4 s of the first
+    `coopland demo`'s compilation (numba's compile events, tools.jit)."""
+    m = M.shape[0]
+    if M.shape[1] != m or v.size != m:
+        raise np.linalg.LinAlgError("Incompatible array sizes, system is not dimensionally valid.")
+    for r in range(m):
+        for c in range(m):
+            if not math.isfinite(M[r, c]):
+                raise np.linalg.LinAlgError("Array must not contain infs or NaNs.")
+    for r in range(m):
+        if not math.isfinite(v[r]):
+            raise np.linalg.LinAlgError("Array must not contain infs or NaNs.")
+    a = np.empty((m, m))  # LAPACK overwrites its matrix: a copy, column-major (a[c, r] = M[r, c])
+    for r in range(m):
+        for c in range(m):
+            a[c, r] = M[r, c]
+    b = v.copy()  # overwritten by the solution
+    ipiv = np.empty(m, np.int32)
+    info = _xgesv(ord("d"), m, 1, a.ctypes, m, ipiv.ctypes, b.ctypes, m)
+    if info < 0:
+        raise RuntimeError("LAPACK dgesv: invalid argument")
+    if info > 0:
+        raise np.linalg.LinAlgError("Matrix is singular to machine precision.")
+    return b
 
 
 @njit(cache=True, fastmath={"reassoc", "contract"})
@@ -53,7 +92,7 @@ def _linear_fit(tau, a, w, At, resid):
             At[1 + i, j] = math.cos(ph)
             At[1 + K + i, j] = math.sin(ph)
     M, v = _normal_eq(At, a)
-    coef = np.linalg.solve(M, v)
+    coef = _solve(M, v)
     for j in range(n):
         resid[j] = a[j]
     for r in range(m):
@@ -82,7 +121,7 @@ def fit(tau, a, w0, max_iter):
             for j in range(n):
                 Jt[1 + 2 * K + i, j] = tau[j] * span * (-al * At[1 + K + i, j] + be * At[1 + i, j])
         M, v = _normal_eq(Jt, resid)
-        sol = np.linalg.solve(M, v)
+        sol = _solve(M, v)
         big = 0.0
         for i in range(K):
             dw = sol[1 + 2 * K + i] * span
