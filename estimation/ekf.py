@@ -33,7 +33,7 @@ from estimation.measurements import (MEASUREMENT_TYPES, PACK_LEN, ROWS, ImuSampl
 from estimation.outputs import FilterOutput, RelativeState, VehicleEstimate
 from estimation.quaternion import quat_exp, quat_multiply, quat_normalize, quat_to_rot, rot_to_euler
 from estimation.step_inputs import check_accel, check_imu
-from estimation.kernels import MODE_ACCEL, MODE_FREE, MODE_IMU, assemble_rows, predict_into, predict_slots, publish, update_joint
+from estimation.kernels import MODE_ACCEL, MODE_FREE, MODE_IMU, assemble_rows, predict_slots, publish, update_joint
 from estimation.update import MAX_ROWS, gate_thresholds, joseph_update, mahalanobis2, measurement_rows, write_rows
 from estimation.vehicle_model import NE, NX, ProcessNoise, propagate_free, propagate_strapdown
 
@@ -149,6 +149,7 @@ class CooperativeEKF:
         self._hw = np.zeros((nh, 2, 3))
         self._huse = np.zeros((nh, 2), dtype=np.int8)  # kernels.MODE_* of each vehicle per slot
         self._use_tmp = np.zeros(2, dtype=np.int8)
+        self._slot = np.zeros(1, dtype=np.int64)  # the one slot a filter step predicts
         self._hmeas: list = [[] for _ in range(nh)]
         self._nh = nh
         self._head = -1  # slot of the newest step
@@ -157,7 +158,7 @@ class CooperativeEKF:
     # ------------------------------------------------------------------ prediction
     def _predict(self, dt: float, imu: tuple) -> None:
         """The numpy reference prediction (use_numba=False); the compiled path is
-        kernels.predict_into, called from _safe_predict. imu: per vehicle an ImuSample, a known
+        kernels.predict_slots, called from _safe_predict. imu: per vehicle an ImuSample, a known
         acceleration (3,) ENU m/s^2, or None (free model)."""
         n_sub = max(1, int(math.ceil(dt / self.cfg.max_substep_s - 1e-9)))
         h = dt / n_sub
@@ -192,8 +193,11 @@ class CooperativeEKF:
                 else:
                     use[i] = MODE_ACCEL
                     f[i] = u
-            status = predict_into(self.X, self.P, self._F, self._Q, self._hf, self._hw, self._huse, s, dt,
-                                  self.cfg.max_substep_s, self._noise_arr, self._X0, self._P0, self._hX, self._hP)
+            self._hdt[s] = dt  # as _push records it right after
+            self._slot[0] = s
+            status = predict_slots(self.X, self.P, self._F, self._Q, self._hX, self._hP, self._hf, self._hw,
+                                   self._huse, self._hdt, self._slot, self.cfg.max_substep_s, self._noise_arr,
+                                   self._X0, self._P0, self._use_tmp, False)
             if status == 0:
                 return imu
             if count:
@@ -382,7 +386,7 @@ class CooperativeEKF:
                 k += 1
             predict_slots(self.X, self.P, self._F, self._Q, self._hX, self._hP, self._hf, self._hw, self._huse,
                           self._hdt, np.array(rest[j:k + 1], dtype=np.int64), self.cfg.max_substep_s,
-                          self._noise_arr, self._X0, self._P0, self._use_tmp)
+                          self._noise_arr, self._X0, self._P0, self._use_tmp, True)
             self._update(self._ht[rest[k]], self._hmeas[rest[k]], new_ids)
             j = k + 1
         return True

@@ -175,7 +175,10 @@ def _add_offdiag_rows(F, src, dst):
                         dst[r, i] += e * src[k, i]
 
 
-@njit(cache=True)
+# inline="always": numba inlines this body into predict_slots' own code instead of compiling it
+# as a function of its own, which numba would optimize and emit once for itself and again
+# inside predict_slots (~1.3 s of a first run's compilation each, numba's compile events)
+@njit(cache=True, inline="always")
 def predict_safe(X, P, F, Q, f, w, mode, dt, max_substep, noise, X0, P0):
     """Advance X, P by dt s in ceil(dt / max_substep) predict_joint steps, never leaving a
     non-finite X or P (the compiled form of CooperativeEKF._safe_predict: one call per filter
@@ -198,26 +201,24 @@ def predict_safe(X, P, F, Q, f, w, mode, dt, max_substep, noise, X0, P0):
 
 
 @njit(cache=True)
-def predict_into(X, P, F, Q, hf, hw, huse, s, dt, max_substep, noise, X0, P0, hX, hP):
-    """predict_safe with the inputs stored in history slot s (hf[s], hw[s], huse[s]; the modes it
-    gives up are cleared there), then X, P stored in that slot as well: a filter step's
-    prediction and history push in one call. Returns predict_safe's status."""
-    status = predict_safe(X, P, F, Q, hf[s], hw[s], huse[s], dt, max_substep, noise, X0, P0)
-    assign(hX[s], X)
-    assign(hP[s], P)
-    return status
-
-
-@njit(cache=True)
-def predict_slots(X, P, F, Q, hX, hP, hf, hw, huse, hdt, slots, max_substep, noise, X0, P0, use):
-    """Re-predict the history slots `slots` in order (a late-measurement replay): for each,
-    predict_safe over its interval hdt[s] with its stored inputs (hf, hw, huse; huse itself is
-    left as recorded), then store X, P in hX[s], hP[s]. use: (2,) int8 work array."""
+def predict_slots(X, P, F, Q, hX, hP, hf, hw, huse, hdt, slots, max_substep, noise, X0, P0, use, keep_modes):
+    """Predict the history slots `slots` in order: for each, predict_safe over its interval
+    hdt[s] with its stored inputs (hf[s], hw[s], huse[s]), then store X, P in hX[s], hP[s].
+    A filter step predicts the one slot it is about to push (keep_modes False: the modes
+    predict_safe gives up are cleared in huse[s]); a late-measurement replay re-predicts a run
+    of slots (keep_modes True: huse is left as recorded, `use` ((2,) int8) is the work copy).
+    Returns predict_safe's status of the last slot. One kernel for both, so numba compiles the
+    prediction once."""
+    status = 0
     for s in slots:
-        assign(use, huse[s])
-        predict_safe(X, P, F, Q, hf[s], hw[s], use, hdt[s], max_substep, noise, X0, P0)
+        mode = huse[s]
+        if keep_modes:
+            assign(use, mode)
+            mode = use
+        status = predict_safe(X, P, F, Q, hf[s], hw[s], mode, hdt[s], max_substep, noise, X0, P0)
         assign(hX[s], X)
         assign(hP[s], P)
+    return status
 
 
 @njit(cache=True)
