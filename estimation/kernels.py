@@ -72,7 +72,7 @@ def _qmul_exp(q, v, left):
     q[0], q[1], q[2], q[3] = rw / n, rx / n, ry / n, rz / n
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")  # into predict_safe, inlined into predict_slots: see there
 def predict_joint(X, P, F, Q, f, w, mode, dt, noise):
     """Advance the (2, 16) nominal state X and the 30x30 covariance P by dt (s), in place.
     mode: (2,) per vehicle, MODE_FREE / MODE_IMU (f, w: IMU specific force / rate, FLU) /
@@ -141,7 +141,7 @@ def predict_joint(X, P, F, Q, f, w, mode, dt, noise):
     _propagate_cov(F, P, Q)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")  # into predict_joint
 def _propagate_cov(F, P, Q):
     """P <- F P F^T + Q for the transition predict_joint builds: F = I + E with E nonzero only
     in rows o..o+8 and columns o+3..o+14 of each vehicle's block (o = 0, 15). The products are
