@@ -20,6 +20,7 @@ from numba import njit, types
 _xgesv = types.ExternalFunction("numba_xgesv", types.intc(
     types.char, types.intp, types.intp, types.CPointer(types.float64), types.intp,
     types.CPointer(types.int32), types.CPointer(types.float64), types.intp))
+_DOUBLE = 100  # ord("d"): the kind argument (a constant: ord() in a kernel compiles numba's unicode support)
 
 
 @njit(cache=True)
@@ -46,7 +47,7 @@ def _solve(M, v):
             a[c, r] = M[r, c]
     b = v.copy()  # overwritten by the solution
     ipiv = np.empty(m, np.int32)
-    info = _xgesv(ord("d"), m, 1, a.ctypes, m, ipiv.ctypes, b.ctypes, m)
+    info = _xgesv(_DOUBLE, m, 1, a.ctypes, m, ipiv.ctypes, b.ctypes, m)
     if info < 0:
         raise RuntimeError("LAPACK dgesv: invalid argument")
     if info > 0:

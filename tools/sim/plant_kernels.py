@@ -55,7 +55,7 @@ def _quad_deriv(x, u, p, ax_ext, ay_ext, d):
     d[11] = (-x[11] + p[6] * u[2]) / p[7]
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")  # into plant_step: see drone_imu_ideal
 def drone_rk4(x, u, t, dt, substeps, p, steady, g_t0, g_t1, g_acc):
     """x (12,) after dt s of RK4 with the command u (4,) held; wind evaluated at every stage time."""
     h = dt / substeps
@@ -91,7 +91,7 @@ def _boat_deriv(x, u, p, d):
     d[3] = (p[2] * u[1] - x[3]) / p[3]
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")  # into plant_step: see drone_imu_ideal
 def boat_rk4(x, u, dt, p):
     """Boat state [x, y, v, chi] after one RK4 step of dt s (command held)."""
     k1, k2, k3, k4, xt = np.empty(4), np.empty(4), np.empty(4), np.empty(4), np.empty(4)
@@ -111,7 +111,11 @@ def boat_rk4(x, u, dt, p):
     return out
 
 
-@njit(cache=True)
+# inline="always": numba inlines the body into its one compiled caller (drone_imu_noisy; the rk4s:
+# plant_step) instead of also compiling, optimizing and emitting it as a function of its own
+# (~0.3-0.5 s of a first run's compilation each, numba's compile events); called from Python it
+# compiles as any kernel.
+@njit(cache=True, inline="always")
 def drone_imu_ideal(x, u, t, p, steady, g_t0, g_t1, g_acc, gravity_z):
     """Noise-free specific force (m/s^2) and angular rate (rad/s), both FLU, of the drone at
     state x under command u: f = R^T (a - g) with R the ZYX rotation, rates from the Euler rates."""
