@@ -7,8 +7,8 @@ the source, or -- when that folder is not writable, as in a read-only system ins
 the user-wide cache (``~/.cache/numba``); ``NUMBA_CACHE_DIR`` overrides both. Later runs load
 it (a few ms per kernel) and compile nothing until a kernel's source file changes.
 
-What a first run compiles is large for the simulator: ``coopland demo`` compiles 47 kernels
-(the estimator, the QP solvers, the variable-horizon MPC, the plant, LAMBDA), 50 s of CPU on
+What a first run compiles is large for the simulator: ``coopland demo`` compiles 41 kernels
+(the estimator, the QP solvers, the variable-horizon MPC, the plant, LAMBDA), 32 s of CPU on
 the 2-core machine; ``coopland post`` compiles the 7 LAMBDA kernels, 5 s
 (benchmarks/startup.py measures both; the kernels avoid numba's sort and array-assignment shape
 checks, which cost seconds of compilation each, see gnss/ambiguity/_kernels.py). Why not numba's ahead-of-time compiler (``numba.pycc``):
