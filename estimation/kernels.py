@@ -28,6 +28,17 @@ def assign(dst, src):
         d[i] = s[i]
 
 
+@njit(cache=True, inline="always")
+def _all_finite(a):
+    """np.all(np.isfinite(a)) for a C-contiguous array, in a loop: numba compiles its ufunc and
+    reduction machinery for the numpy form into every kernel that uses it."""
+    v = a.reshape(a.size)
+    for i in range(v.size):
+        if not math.isfinite(v[i]):
+            return False
+    return True
+
+
 # noise row layout: accel_nd, gyro_nd, accel_bias_rw, gyro_bias_rw, free_accel_nd, free_rot_nd,
 # known_accel_nd
 G = -9.80665
@@ -192,7 +203,7 @@ def predict_safe(X, P, F, Q, f, w, mode, dt, max_substep, noise, X0, P0):
     for attempt in range(2):
         for _ in range(n_sub):
             predict_joint(X, P, F, Q, f, w, mode, h, noise)
-        if np.all(np.isfinite(X)) and np.all(np.isfinite(P)):
+        if _all_finite(X) and _all_finite(P):
             return attempt
         assign(X, X0)
         assign(P, P0)
@@ -413,12 +424,17 @@ def update_joint(X, P, H, R, y, m, starts, gate, accepted):
         d = 1.0 / L[r, r]
         for i in range(n):
             Kt[r, i] *= d
-    K = np.ascontiguousarray(Kt.T)
+    K = np.empty((n, na))  # Kt.T, C-contiguous
+    for i in range(n):
+        for a in range(na):
+            K[i, a] = Kt[a, i]
     dx = np.zeros(n)
     for a in range(na):
         for i in range(n):
             dx[i] += Kt[a, i] * ya[a]
-    IKH = np.eye(n)
+    IKH = np.zeros((n, n))
+    for i in range(n):
+        IKH[i, i] = 1.0
     for a in range(na):
         r = idx[a]
         for k in range(nnz[r]):
@@ -426,7 +442,7 @@ def update_joint(X, P, H, R, y, m, starts, gate, accepted):
             for i in range(n):
                 IKH[i, j] -= Kt[a, i] * v
     Pn = (IKH @ P) @ IKH.T + (K @ Ra) @ Kt
-    if not (np.all(np.isfinite(dx)) and np.all(np.isfinite(Pn))):
+    if not (_all_finite(dx) and _all_finite(Pn)):
         return 3
     for r in range(n):
         for c in range(r, n):
