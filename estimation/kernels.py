@@ -28,6 +28,17 @@ def assign(dst, src):
         d[i] = s[i]
 
 
+@njit(cache=True, inline="always")
+def _all_finite(a):
+    """np.all(np.isfinite(a)) for a C-contiguous array, in a loop: numba compiles its ufunc and
+    reduction machinery for the numpy form into every kernel that uses it."""
+    v = a.reshape(a.size)
+    for i in range(v.size):
+        if not math.isfinite(v[i]):
+            return False
+    return True
+
+
 # noise row layout: accel_nd, gyro_nd, accel_bias_rw, gyro_bias_rw, free_accel_nd, free_rot_nd,
 # known_accel_nd
 G = -9.80665
@@ -72,7 +83,7 @@ def _qmul_exp(q, v, left):
     q[0], q[1], q[2], q[3] = rw / n, rx / n, ry / n, rz / n
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")  # into predict_safe, inlined into predict_slots: see there
 def predict_joint(X, P, F, Q, f, w, mode, dt, noise):
     """Advance the (2, 16) nominal state X and the 30x30 covariance P by dt (s), in place.
     mode: (2,) per vehicle, MODE_FREE / MODE_IMU (f, w: IMU specific force / rate, FLU) /
@@ -141,7 +152,7 @@ def predict_joint(X, P, F, Q, f, w, mode, dt, noise):
     _propagate_cov(F, P, Q)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")  # into predict_joint
 def _propagate_cov(F, P, Q):
     """P <- F P F^T + Q for the transition predict_joint builds: F = I + E with E nonzero only
     in rows o..o+8 and columns o+3..o+14 of each vehicle's block (o = 0, 15). The products are
@@ -175,7 +186,10 @@ def _add_offdiag_rows(F, src, dst):
                         dst[r, i] += e * src[k, i]
 
 
-@njit(cache=True)
+# inline="always": numba inlines this body into predict_slots' own code instead of compiling it
+# as a function of its own, which numba would optimize and emit once for itself and again
+# inside predict_slots (~1.3 s of a first run's compilation each, numba's compile events)
+@njit(cache=True, inline="always")
 def predict_safe(X, P, F, Q, f, w, mode, dt, max_substep, noise, X0, P0):
     """Advance X, P by dt s in ceil(dt / max_substep) predict_joint steps, never leaving a
     non-finite X or P (the compiled form of CooperativeEKF._safe_predict: one call per filter
@@ -189,7 +203,7 @@ def predict_safe(X, P, F, Q, f, w, mode, dt, max_substep, noise, X0, P0):
     for attempt in range(2):
         for _ in range(n_sub):
             predict_joint(X, P, F, Q, f, w, mode, h, noise)
-        if np.all(np.isfinite(X)) and np.all(np.isfinite(P)):
+        if _all_finite(X) and _all_finite(P):
             return attempt
         assign(X, X0)
         assign(P, P0)
@@ -198,26 +212,24 @@ def predict_safe(X, P, F, Q, f, w, mode, dt, max_substep, noise, X0, P0):
 
 
 @njit(cache=True)
-def predict_into(X, P, F, Q, hf, hw, huse, s, dt, max_substep, noise, X0, P0, hX, hP):
-    """predict_safe with the inputs stored in history slot s (hf[s], hw[s], huse[s]; the modes it
-    gives up are cleared there), then X, P stored in that slot as well: a filter step's
-    prediction and history push in one call. Returns predict_safe's status."""
-    status = predict_safe(X, P, F, Q, hf[s], hw[s], huse[s], dt, max_substep, noise, X0, P0)
-    assign(hX[s], X)
-    assign(hP[s], P)
-    return status
-
-
-@njit(cache=True)
-def predict_slots(X, P, F, Q, hX, hP, hf, hw, huse, hdt, slots, max_substep, noise, X0, P0, use):
-    """Re-predict the history slots `slots` in order (a late-measurement replay): for each,
-    predict_safe over its interval hdt[s] with its stored inputs (hf, hw, huse; huse itself is
-    left as recorded), then store X, P in hX[s], hP[s]. use: (2,) int8 work array."""
+def predict_slots(X, P, F, Q, hX, hP, hf, hw, huse, hdt, slots, max_substep, noise, X0, P0, use, keep_modes):
+    """Predict the history slots `slots` in order: for each, predict_safe over its interval
+    hdt[s] with its stored inputs (hf[s], hw[s], huse[s]), then store X, P in hX[s], hP[s].
+    A filter step predicts the one slot it is about to push (keep_modes False: the modes
+    predict_safe gives up are cleared in huse[s]); a late-measurement replay re-predicts a run
+    of slots (keep_modes True: huse is left as recorded, `use` ((2,) int8) is the work copy).
+    Returns predict_safe's status of the last slot. One kernel for both, so numba compiles the
+    prediction once."""
+    status = 0
     for s in slots:
-        assign(use, huse[s])
-        predict_safe(X, P, F, Q, hf[s], hw[s], use, hdt[s], max_substep, noise, X0, P0)
+        mode = huse[s]
+        if keep_modes:
+            assign(use, mode)
+            mode = use
+        status = predict_safe(X, P, F, Q, hf[s], hw[s], mode, hdt[s], max_substep, noise, X0, P0)
         assign(hX[s], X)
         assign(hP[s], P)
+    return status
 
 
 @njit(cache=True)
@@ -412,12 +424,17 @@ def update_joint(X, P, H, R, y, m, starts, gate, accepted):
         d = 1.0 / L[r, r]
         for i in range(n):
             Kt[r, i] *= d
-    K = np.ascontiguousarray(Kt.T)
+    K = np.empty((n, na))  # Kt.T, C-contiguous
+    for i in range(n):
+        for a in range(na):
+            K[i, a] = Kt[a, i]
     dx = np.zeros(n)
     for a in range(na):
         for i in range(n):
             dx[i] += Kt[a, i] * ya[a]
-    IKH = np.eye(n)
+    IKH = np.zeros((n, n))
+    for i in range(n):
+        IKH[i, i] = 1.0
     for a in range(na):
         r = idx[a]
         for k in range(nnz[r]):
@@ -425,7 +442,7 @@ def update_joint(X, P, H, R, y, m, starts, gate, accepted):
             for i in range(n):
                 IKH[i, j] -= Kt[a, i] * v
     Pn = (IKH @ P) @ IKH.T + (K @ Ra) @ Kt
-    if not (np.all(np.isfinite(dx)) and np.all(np.isfinite(Pn))):
+    if not (_all_finite(dx) and _all_finite(Pn)):
         return 3
     for r in range(n):
         for c in range(r, n):
