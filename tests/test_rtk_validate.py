@@ -2,6 +2,7 @@
 float epoch (in the .pos and counted by the report), every epoch with a solution output,
 slip tests that cannot reset ambiguities epoch after epoch, u-blox RAWX phase rules."""
 
+import dataclasses
 import math
 import struct
 
@@ -273,3 +274,57 @@ def test_ublox_rawx_phase_rules():
     assert eps[0].sats["C02"].signals["2I"].cp == 5000.5                # BeiDou GEO
     assert not eps[0].sats["G01"].signals["1C"].lli
     assert s and dec.counts["rawx_phase_std_too_large"] == 2
+
+
+@pytest.fixture(scope="module")
+def gps_l1_run(const):
+    """120 s of GPS L1 only, with the rover's satellites ordered by elevation (all visible
+    throughout): a sky whose ambiguity sets can be made as weak as a single-frequency u-blox's."""
+    from gnss.models.orbit import satellite_states
+
+    sim = ObservationSimulator(const, {"base": BASE, "rover": ROVER}, ErrorModel(), seed=4)
+    nav, eps = sim.store(T0, T0 + 120), sim.run(T0, 120)
+    r0 = eps["rover"][0]
+    gps = sorted(s for s in r0.epoch.sats
+                 if s[0] == "G" and all(s in r.epoch.sats for r in eps["rover"]))
+    pos = satellite_states([nav.select(s, r0.truth.t_true) for s in gps], r0.truth.t_true).pos
+    up = enu_to_ecef([0.0, 0.0, 1.0], ROVER) - ROVER
+    el = [float((p - ROVER) @ up / np.linalg.norm(p - ROVER)) for p in pos]
+    return nav, eps, [s for _, s in sorted(zip(el, gps), reverse=True)]
+
+
+def _sky(sats, fewer=None, from_epoch=None):
+    """Rover epochs with only ``sats`` (the first ``fewer`` of them from ``from_epoch`` on)."""
+    def tamper(k, r):
+        e = r.epoch
+        use = sats if from_epoch is None or k < from_epoch else sats[:fewer]
+        return type(e)(e.time, {s: e.sats[s] for s in use}, station_id=e.station_id)
+    return tamper
+
+
+def test_a_run_of_fixes_starts_only_from_a_strong_set(gps_l1_run):
+    """The first fix of a run needs first_fix_min_ambiguities and first_fix_ratio (a walking
+    u-blox pair's wrong fixes began as 5-7 ambiguity sets at ratio 3.7-5.1); fixes that
+    continue a run need only min_fix_ambiguities, since the jump test checks them against the
+    previous fix."""
+    nav, eps, sats = gps_l1_run
+    opts = RtkOptions(systems="G", frequencies=1, first_fix_min_ambiguities=7)
+    # 8 satellites: 7 DD ambiguities, the run starts
+    sols, _ = _solve(opts, nav, eps, _sky(sats[:8]))
+    fixed = [k for k, s in enumerate(sols) if s.status == Q_FIX]
+    assert len(fixed) >= 60
+    # 7 satellites: 6 ambiguities pass LAMBDA but may not start a run
+    sols, _ = _solve(opts, nav, eps, _sky(sats[:7]))
+    assert not any(s.status == Q_FIX for s in sols)
+    weak = [s.reason for s in sols if s.reason.startswith("validation: a first fix needs")]
+    assert len(weak) >= 30 and "needs >= 7 ambiguities and ratio >= 5 (got 6," in weak[0]
+    loose = dataclasses.replace(opts, first_fix_min_ambiguities=6)
+    sols, _ = _solve(loose, nav, eps, _sky(sats[:7]))
+    assert sum(s.status == Q_FIX for s in sols) >= 60
+    # a run started with 8 satellites goes on fixing after one of them sets at epoch 90
+    sols, _ = _solve(opts, nav, eps, _sky(sats[:8], 7, from_epoch=90))
+    assert fixed[0] < 90 and all(s.status == Q_FIX for s in sols[90:])
+    assert {s.ns for s in sols[90:]} == {7}
+    # the ratio a run starts from is the larger of first_fix_ratio and ratio
+    sols, _ = _solve(dataclasses.replace(opts, first_fix_ratio=1e9), nav, eps, _sky(sats[:8]))
+    assert not any(s.status == Q_FIX for s in sols)

@@ -208,6 +208,12 @@ class Fixer:
         """'' when the fix passes every check, else the float reason. ``clean``: the phase
         residuals of ``out.x`` were checked already and passed."""
         opt = self.opt
+        if self.nfix == 0:
+            need = max(opt.first_fix_ratio, opt.ratio)
+            if out.n_fixed < opt.first_fix_min_ambiguities or out.ratio < need:
+                return (f"validation: a first fix needs >= {opt.first_fix_min_ambiguities} "
+                        f"ambiguities and ratio >= {need:g} (got {out.n_fixed}, ratio "
+                        f"{out.ratio:.1f})")
         outliers = [] if clean else residual_outliers(sd, dd, out.x)
         if outliers:
             return (f"validation: fixed phase residuals beyond 4 sigma "
