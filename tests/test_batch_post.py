@@ -88,7 +88,7 @@ def test_batch_with_local_processes_and_a_toml_manifest(tmp_path):
     assert rows[0]["mode"] == "kinematic" and rows[1]["options"] == "--elev-mask 15"
     assert rows[1]["mode"] == "single" and all(r["status"] == "ok" for r in rows)
     head = (tmp_path / "out" / "sample_rover.pos").read_text()
-    assert "instantaneous (ratio 2.5)" in head and "max age   : 20 s" in head
+    assert "instantaneous (ratio 2.5;" in head and "max age   : 20 s" in head
 
 
 @pytest.mark.parametrize("text, match", [

@@ -169,8 +169,12 @@ def test_post_writes_a_reason_for_every_float_epoch_and_report_counts_them(pair,
     p = read_pos(out)
     floats = int((p.q != 1).sum())
     assert floats >= 1 and len(p.reasons) == floats
+    # "validation": a run's first fix held back (the start rule) before the float converges
     assert all(st == "float" and r.split(":")[0] in ("success rate", "ratio", "slips",
-                                                      "satellites") for st, r in p.reasons)
+                                                      "satellites", "validation")
+               for st, r in p.reasons)
+    assert all(r.startswith("validation: a first fix needs") for st, r in p.reasons
+               if r.startswith("validation"))
     truth = [f"{v:.4f}" for v in pair.pos[0]]
     assert main(["report", str(out), "--truth", *truth, "-o", str(tmp_path / "rep")]) == 0
     summary = json.loads((tmp_path / "rep" / "summary.json").read_text())

@@ -317,7 +317,8 @@ def test_a_run_of_fixes_starts_only_from_a_strong_set(gps_l1_run):
     sols, _ = _solve(opts, nav, eps, _sky(sats[:7]))
     assert not any(s.status == Q_FIX for s in sols)
     weak = [s.reason for s in sols if s.reason.startswith("validation: a first fix needs")]
-    assert len(weak) >= 30 and "needs >= 7 ambiguities and ratio >= 5 (got 6," in weak[0]
+    assert len(weak) >= 30 and "needs >= 7 ambiguities, ratio >= 5 and success rate >= " \
+        "0.9999 (got 6," in weak[0]
     loose = dataclasses.replace(opts, first_fix_min_ambiguities=6)
     sols, _ = _solve(loose, nav, eps, _sky(sats[:7]))
     assert sum(s.status == Q_FIX for s in sols) >= 60
@@ -325,6 +326,33 @@ def test_a_run_of_fixes_starts_only_from_a_strong_set(gps_l1_run):
     sols, _ = _solve(opts, nav, eps, _sky(sats[:8], 7, from_epoch=90))
     assert fixed[0] < 90 and all(s.status == Q_FIX for s in sols[90:])
     assert {s.ns for s in sols[90:]} == {7}
-    # the ratio a run starts from is the larger of first_fix_ratio and ratio
-    sols, _ = _solve(dataclasses.replace(opts, first_fix_ratio=1e9), nav, eps, _sky(sats[:8]))
-    assert not any(s.status == Q_FIX for s in sols)
+    # the ratio a run starts from is the larger of first_fix_ratio and ratio, the success
+    # rate the larger of first_fix_success and min_success
+    for strict in ({"first_fix_ratio": 1e9}, {"ratio": 1e9}):
+        sols, _ = _solve(dataclasses.replace(opts, **strict), nav, eps, _sky(sats[:8]))
+        assert not any(s.status == Q_FIX for s in sols), strict
+
+
+def test_a_first_fix_needs_a_higher_success_rate_than_one_that_continues_a_run():
+    """first_fix_success (0.9999, or min_success if higher) gates the start of a run only."""
+    from types import SimpleNamespace
+
+    from gnss.rtk.ar import ArOutcome
+    from gnss.rtk.fixing import Fixer
+    from gnss.rtk.glonass import GlonassAr
+
+    opts = RtkOptions(code_check_sigma=0.0)
+    st = SimpleNamespace(x=np.zeros(8), P=np.eye(8))
+    out = ArOutcome(True, np.zeros(8), 0.5 * np.eye(8), np.zeros((0, 8)), np.zeros(0), 8, 8,
+                    10.0, 0.99985, "")
+    fixer = Fixer(opts, GlonassAr(opts.glonass_ar), {})
+    why = fixer._validate(st, None, out, None, 0.0, clean=True)
+    assert why.startswith("validation: a first fix needs") and "success rate 0.999850" in why
+    fixer.nfix = 3        # the same set continuing a run: min_success (0.999) applies
+    assert fixer._validate(st, None, out, None, 1.0, clean=True) == ""
+    fixer.nfix = 0
+    loose = Fixer(dataclasses.replace(opts, first_fix_success=0.999), GlonassAr(opts.glonass_ar), {})
+    assert loose._validate(st, None, out, None, 0.0, clean=True) == ""
+    strict = Fixer(dataclasses.replace(opts, first_fix_success=0.0, min_success=0.99999),
+                   GlonassAr(opts.glonass_ar), {})
+    assert "success rate >= 0.99999" in strict._validate(st, None, out, None, 0.0, clean=True)

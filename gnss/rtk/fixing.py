@@ -210,10 +210,13 @@ class Fixer:
         opt = self.opt
         if self.nfix == 0:
             need = max(opt.first_fix_ratio, opt.ratio)
-            if out.n_fixed < opt.first_fix_min_ambiguities or out.ratio < need:
+            need_sr = max(opt.first_fix_success, opt.min_success)
+            if out.n_fixed < opt.first_fix_min_ambiguities or out.ratio < need or \
+                    out.success_rate < need_sr:
                 return (f"validation: a first fix needs >= {opt.first_fix_min_ambiguities} "
-                        f"ambiguities and ratio >= {need:g} (got {out.n_fixed}, ratio "
-                        f"{out.ratio:.1f})")
+                        f"ambiguities, ratio >= {need:g} and success rate >= {need_sr:g} (got "
+                        f"{out.n_fixed}, ratio {out.ratio:.1f}, success rate "
+                        f"{out.success_rate:.6f})")
         outliers = [] if clean else residual_outliers(sd, dd, out.x)
         if outliers:
             return (f"validation: fixed phase residuals beyond 4 sigma "

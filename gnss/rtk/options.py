@@ -29,6 +29,7 @@ RANGES = {
     "code_phase_ratio": at_least(1.0), "ratio": at_least(1.0), "min_success": Range(0.0, 1.0),
     "min_fix_ambiguities": at_least(1), "min_lock_epochs": at_least(0), "min_fix_sats": at_least(2),
     "first_fix_min_ambiguities": at_least(1), "first_fix_ratio": at_least(1.0),
+    "first_fix_success": Range(0.0, 1.0),
     "min_hold_sats": at_least(2), "hold_after": at_least(0), "hold_sigma_cycles": positive("cycles"),
     "max_age_s": positive("s"), "max_outage_epochs": at_least(0), "slip_gf_m": positive("m"),
     "slip_doppler_cycles": at_least(0.0, "cycles"), "reject_sigma": positive(), "max_innovation_m": positive("m"),
@@ -93,14 +94,17 @@ class RtkOptions:
         fixed (RTKLIB minfixsats, 4 there); min_hold_sats: fewest for the fix-and-hold feedback
         (minholdsats, 5 there). One more than RTKLIB each: with 4 satellites a wrong integer
         set can fit the phases exactly (no redundancy) and holding it is fatal.
-    first_fix_min_ambiguities, first_fix_ratio: a fix that starts a run (the previous epoch
-        was not fixed) needs at least this many fixed DD ambiguities and a ratio of at least
-        max(first_fix_ratio, ratio); fixes that continue a run need only min_fix_ambiguities
-        and ratio, because the jump test checks them against the previous fix. A run's first
-        fix has no such check, and single-frequency logs give weak sets: on two walking
-        u-blox M8P pairs (L1 GPS+GLONASS) first fixes of 5 ambiguities at ratio 5.1, 6 at 4.4
-        and 7 at 3.7 were 0.9-8.6 m wrong and then held, while the real pairs' correct first
-        fixes had 8 or more ambiguities.
+    first_fix_min_ambiguities, first_fix_ratio, first_fix_success: a fix that starts a run
+        (the previous epoch was not fixed) needs at least this many fixed DD ambiguities, a
+        ratio of at least max(first_fix_ratio, ratio) and a bootstrapped success rate of at
+        least max(first_fix_success, min_success); fixes that continue a run need only
+        min_fix_ambiguities, ratio and min_success, because the jump test checks them against
+        the previous fix. A run's first fix has no such check, and single-frequency logs give
+        weak sets: on two walking u-blox M8P pairs (L1 GPS+GLONASS) first fixes of 5
+        ambiguities at ratio 5.1, 6 at 4.4 and 7 at 3.7 were 0.9-8.6 m wrong and then held,
+        while the real pairs' correct first fixes had 8 or more ambiguities; with the base
+        thinned to one epoch in 10 s, wrong first fixes of a static M8P pair had success
+        rates of 0.9991-0.99992.
     hold_after: consecutive validated fixes before fix-and-hold starts feeding back (RTKLIB's
         arminfix); hold_sigma_cycles: sigma of the hold constraint.
     fix_float_sigma: a fix whose position lies beyond this Mahalanobis distance from the
@@ -157,6 +161,7 @@ class RtkOptions:
     min_hold_sats: int = 6
     first_fix_min_ambiguities: int = 6
     first_fix_ratio: float = 5.0
+    first_fix_success: float = 0.9999
     hold_after: int = 5
     hold_sigma_cycles: float = 0.03
     fix_float_sigma: float = 4.0
