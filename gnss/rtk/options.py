@@ -99,8 +99,9 @@ class RtkOptions:
         this many fixed DD ambiguities, a ratio of at least max(first_fix_ratio, ratio) and a
         bootstrapped success rate of at least max(first_fix_success, min_success); fixes that
         continue a run need only min_fix_ambiguities, ratio and min_success, because the jump
-        test checks them against the previous fix. A run's first fix has no such check, and single-frequency logs give
-        weak sets: on two walking u-blox M8P pairs (L1 GPS+GLONASS) first fixes of 5
+        test checks them against the previous fix. A run's first fix has no such check, and
+        single-frequency logs give weak sets: on two walking u-blox M8P pairs (L1
+        GPS+GLONASS) first fixes of 5
         ambiguities at ratio 5.1, 6 at 4.4 and 7 at 3.7 were 0.9-8.6 m wrong and then held,
         while the real pairs' correct first fixes had 8 or more ambiguities. The success part:
         with a static M8P pair's base thinned to one epoch in 5 / 10 s, 14 / 63 fixed epochs
