@@ -102,9 +102,10 @@ class RtkOptions:
         the jump test checks them against the previous fix. A run's first fix has no such
         check, and single-frequency logs give weak sets: on two walking u-blox M8P pairs (L1
         GPS+GLONASS) first fixes of 5 ambiguities at ratio 5.1, 6 at 4.4 and 7 at 3.7 were
-        0.9-8.6 m wrong and then held, while the real pairs' correct first fixes had 8 or
-        more ambiguities. The success part: with a static M8P pair's base thinned to one
-        epoch in 5 / 10 s, 14 / 63 fixed epochs were ~1 m wrong without it, 3 / 0 with it.
+        0.9-8.6 m wrong and then held, while the correct first fixes on those pairs and a
+        static one had 8 or more ambiguities but one (5, at ratio 318). The success part:
+        with a static M8P pair's base thinned to one epoch in 5 / 10 s, 14 / 63 fixed epochs
+        were ~1 m wrong without it, 3 / 0 with it.
     hold_after: consecutive validated fixes before fix-and-hold starts feeding back (RTKLIB's
         arminfix); hold_sigma_cycles: sigma of the hold constraint.
     fix_float_sigma: a fix whose position lies beyond this Mahalanobis distance from the
