@@ -209,11 +209,9 @@ class Fixer:
         residuals of ``out.x`` were checked already and passed."""
         opt = self.opt
         if self.nfix == 0:
-            need = max(opt.first_fix_ratio, opt.ratio)
-            need_sr = max(opt.first_fix_success, opt.min_success)
-            if out.n_fixed < opt.first_fix_min_ambiguities or out.ratio < need or \
-                    out.success_rate < need_sr:
-                return (f"validation: a first fix needs >= {opt.first_fix_min_ambiguities} "
+            need_n, need, need_sr = opt.start_rule()
+            if out.n_fixed < need_n or out.ratio < need or out.success_rate < need_sr:
+                return (f"validation: a first fix needs >= {need_n} "
                         f"ambiguities, ratio >= {need:g} and success rate >= {need_sr:g} (got "
                         f"{out.n_fixed}, ratio {out.ratio:.1f}, success rate "
                         f"{out.success_rate:.6f})")

@@ -214,6 +214,12 @@ class RtkOptions:
     def with_(self, **kw) -> "RtkOptions":
         return replace(self, **kw)
 
+    def start_rule(self) -> tuple[int, float, float]:
+        """(ambiguities, ratio, success rate) a fix that starts a run needs: each the larger of
+        the first_fix_* value and the one every fix needs (the gate and the .pos header)."""
+        return (self.first_fix_min_ambiguities, max(self.first_fix_ratio, self.ratio),
+                max(self.first_fix_success, self.min_success))
+
 
 def rtk_table(doc: dict, path) -> dict:
     """The RTK options table of a parsed config: ``[rtk]``, else the top level without the

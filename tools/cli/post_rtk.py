@@ -243,10 +243,10 @@ def write_rtk_pos(path, sols, opt, enu: bool = False, inputs=(), time_format: st
 
 def rtk_header_lines(opt) -> list[str]:
     """The .pos header lines describing the RTK options (shared with ``coopland live``)."""
-    extra = [f"pos mode  : {opt.mode}", f"ar mode   : {opt.ar} (ratio {opt.ratio:g}; a run starts from "
-             f">= {opt.first_fix_min_ambiguities} ambiguities at ratio >= "
-             f"{max(opt.first_fix_ratio, opt.ratio):g}, success rate >= "
-             f"{max(opt.first_fix_success, opt.min_success):g})",
+    n, ratio, success = opt.start_rule()
+    extra = [f"pos mode  : {opt.mode}",
+             f"ar mode   : {opt.ar} (ratio {opt.ratio:g}; a run starts from >= {n} ambiguities "
+             f"at ratio >= {ratio:g}, success rate >= {success:g})",
              f"systems   : {opt.systems}, {opt.frequencies} frequencies",
              f"elev mask : {opt.elev_mask_deg:g} deg", f"max age   : {opt.max_age_s:g} s"]
     if opt.baseline_length_m is not None:
