@@ -268,6 +268,35 @@ def test_workers_with_dasks_profiler_are_named_with_the_fix(cluster):
     assert len(warn) == 1 and "1 worker(s)" in warn[0] and PROFILER_ENV in warn[0], msgs
 
 
+def test_results_come_in_on_the_submitting_clients_loop_not_the_callers(cluster):
+    """A caller inside its own ``with Client(...)`` block (a notebook, benchmarks/cluster.py
+    recording the task stream) makes that client the current one. The results of run_tasks must
+    still be seen on the loop of the client that submitted them: here the caller's loop is held
+    busy for the whole test, and every result must come in while it is. (Waited for on the
+    caller's loop, they came only when that loop next woke: in 1 s bursts on an idle one.)"""
+    distributed = pytest.importorskip("distributed")
+    from tools.cluster import dask_client
+    from tools.tasks import Task, run_tasks
+
+    release, unblocked = threading.Event(), threading.Event()
+
+    def hold():   # the caller's loop, blocked (at most 60 s: then the results come, too late)
+        release.wait(60)
+        unblocked.set()
+
+    with distributed.Client(cluster.address) as outer:
+        outer.loop.add_callback(hold)
+        try:
+            with dask_client(cluster.address, log=lambda m: None) as c:
+                assert c.loop is not outer.loop
+                done = list(run_tasks([Task(f"loop-test-{i}", abs, (-i,)) for i in range(6)], client=c))
+            blocked_throughout = not unblocked.is_set()
+        finally:
+            release.set()
+    assert blocked_throughout, "the results waited for the caller's client's loop"
+    assert sorted(d.value for d in done) == list(range(6)), [d.error for d in done]
+
+
 def test_the_scheduler_runs_a_campaign_without_importing_the_simulator(serial, cluster, tmp_path):
     """Tasks reach the scheduler as opaque blobs: it unpickles every graph, and a Campaign in the
     graph made it import the simulator and scipy before the first landing started (1 s)."""

@@ -150,7 +150,12 @@ def _run_dask_tasks(tasks: list[Task], client) -> Iterator[Done]:
                for i, t in enumerate(tasks)]
     keys = {f.key: t.key for f, t in zip(futures, tasks)}
     try:
-        for f in as_completed(futures):
+        # on the loop of the client the futures belong to: as_completed otherwise takes the
+        # *current* client's (a caller's own ``with Client(...)`` block, e.g. to record the task
+        # stream), and a future's completion, set on the other loop, only reached the waiting
+        # iterator when that loop next woke - in 1 s bursts, measured: the last of 40 landings
+        # was seen 0.4-1.1 s after it ended, and a worker's result 0.1-1.9 s late throughout
+        for f in as_completed(futures, loop=client.loop):
             key = keys[f.key]
             if f.status == "finished":
                 done = Done(key, f.result())
