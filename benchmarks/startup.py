@@ -17,7 +17,10 @@ empty ``python -c pass``, the floor of any Python command here.
   ``NUMBA_CACHE_DIR`` (numba's event API: the seconds spent in its compiler; ``_cpu_s`` the
   thread's CPU seconds), ``first_run_post_s`` that run's wall time to its output, and
   ``second_run_kernels_compiled`` what the next run with that cache compiled (target 0).
-  ``demo_first_run_compile_s``: the same for ``coopland demo`` (skipped with ``--no-demo``).
+  ``demo_first_run_compile_s``: the same for ``coopland demo`` (skipped with ``--no-demo``),
+  whose first run compiles part of its kernels in a helper process beside it (tools.jit.BESIDE):
+  the figure is the demo process's own compilation, what delays its output;
+  ``demo_first_run_all_cpu_s`` the CPU seconds of the whole run, the helper's included.
   Target 10 s. ``coopland compile`` at install makes both first runs compile nothing.
 - ``post_real_blas1_s`` / ``post_real_blas_default_s``: ``coopland post`` on a real pair (cssrlib
   Septentrio rover vs Trimble base, RINEX 3.04, 60 epochs G/E/J) with the one BLAS thread
@@ -109,14 +112,14 @@ def first_run(job: str, runs: int) -> dict:
             r = json.loads(p.stdout.strip().splitlines()[-1])
             if r.get("rc") != 0:
                 raise RuntimeError(f"first run of {job}: {r}")
-            recs.append(r)
+            recs.append({**r, "all_cpu_s": cpu})
             if second is None:
                 _, _, p2 = run_once([sys.executable, "-m", "tools.jit", job], env)
                 second = json.loads(p2.stdout.strip().splitlines()[-1])
         finally:
             shutil.rmtree(cache, ignore_errors=True)
     med = lambda k: round(statistics.median(r[k] for r in recs), 3)  # noqa: E731
-    return {"compile_s": med("compile_s"), "compile_cpu_s": med("compile_cpu_s"),
+    return {"compile_s": med("compile_s"), "compile_cpu_s": med("compile_cpu_s"), "all_cpu_s": med("all_cpu_s"),
             "wall_s": med("wall_s"), "kernels": recs[0]["kernels_compiled"],
             "kernel_names": recs[0]["kernels"],
             "second_run_kernels_compiled": second["kernels_compiled"],
@@ -178,6 +181,7 @@ def main(argv=None) -> int:
             res.update(demo_first_run_compile_s=fd["compile_s"],
                        demo_first_run_compile_cpu_s=fd["compile_cpu_s"],
                        demo_first_run_s=fd["wall_s"], demo_first_run_kernels=fd["kernels"],
+                       demo_first_run_all_cpu_s=fd["all_cpu_s"],
                        demo_second_run_kernels_compiled=fd["second_run_kernels_compiled"])
             print(f"demo first run: {fd['kernels']} kernels, compile {fd['compile_s']} s "
                   f"({fd['compile_cpu_s']} s CPU), then {fd['second_run_kernels_compiled']}",

@@ -189,3 +189,65 @@ def test_post_kernels_compile_without_numbas_sort_and_formatted_shape_checks(tmp
     assert not heavy, heavy
     # and says so first, once (tools.jit.announce_compilation): a silent first run looks hung
     assert r.stderr.count("post: compiling numba kernels into the cache first") == 1, r.stderr
+
+
+def _demo_first_run(tmp_path, out: str) -> tuple[dict, str]:
+    """`coopland demo` in a fresh process on tmp_path's numba cache: (tools.jit.measure's record
+    with the process's kernel signatures, its stderr)."""
+    code = ("import json, sys\n"
+            "from tools.jit import measure, signatures\n"
+            f"r = measure(['demo', '-o', {str(tmp_path / out)!r}])\n"
+            "print(json.dumps({**r, 'signatures': signatures()}))\n")
+    r = _python(code, {"NUMBA_CACHE_DIR": str(tmp_path / "numba")})
+    assert r.returncode == 0, r.stderr[-2000:]
+    return json.loads(r.stdout.strip().splitlines()[-1]), r.stderr
+
+
+def _untimed_summary(path: Path) -> dict:
+    d = json.loads(path.read_text())
+    return {c: {k: v for k, v in s.items() if not any(t in k for t in ("solver", "realtime", "wall", "cpu"))}
+            for c, s in d.items()}
+
+
+@pytest.mark.skipif((os.cpu_count() or 1) < 2, reason="the helper process needs a second CPU")
+def test_a_first_demo_compiles_beside_itself_and_leaves_a_sound_cache(tmp_path):
+    """On an empty cache the demo starts the tools.jit.BESIDE helper (a PD landing of its scenario,
+    raw GNSS) and stops it when its landing is done; a second demo on that cache compiles nothing
+    and lands the same. The helper's kernels are a subset of the demo's, one signature each, and
+    it never loads the QP kernels the demo compiles itself: so two processes never write two
+    signatures of one kernel into the cache at once (numba's index would take either's entry)."""
+    first, err = _demo_first_run(tmp_path, "one")
+    assert first["rc"] == 0 and first["kernels_compiled"] > 0, first
+    assert "part of them in a second process" in err, err[-2000:]
+    helpers = subprocess.run(["pgrep", "-f", "tools.jit --beside"], capture_output=True, text=True)
+    assert helpers.stdout.strip() == "", helpers.stdout           # stopped by its PID
+    second, err2 = _demo_first_run(tmp_path, "two")
+    assert second["kernels_compiled"] == 0, second["kernels"]
+    assert "compiling numba kernels" not in err2
+    assert _untimed_summary(tmp_path / "one" / "summary.json") == _untimed_summary(tmp_path / "two" / "summary.json")
+    e = {k: v for k, v in os.environ.items() if not k.endswith("_NUM_THREADS")}
+    e.update(PYTHONPATH=str(ROOT), NUMBA_CACHE_DIR=str(tmp_path / "numba"))
+    h = subprocess.run([sys.executable, "-m", "tools.jit", "--beside", "demo"], capture_output=True, text=True,
+                       env=e, cwd=ROOT, timeout=300)
+    assert h.returncode == 0, h.stderr[-2000:]
+    helper = json.loads(h.stdout.strip().splitlines()[-1])
+    assert helper["rc"] == 0 and helper["kernels_compiled"] == 0, helper["kernels"]   # a subset of the demo's
+    sigs = helper["signatures"]
+    assert sigs and all(n == 1 for n in sigs.values()), sigs
+    demo_only = {k for k, n in second["signatures"].items() if n > 1}
+    assert demo_only and not demo_only & set(sigs), (demo_only, sigs)
+
+
+def test_the_compile_helper_is_refused_where_it_would_not_help(monkeypatch):
+    from tools import jit
+
+    with pytest.raises(ValueError, match="unknown beside warm-up"):
+        jit.start_beside("nope")
+    monkeypatch.setenv("COOPLAND_COMPILE_BESIDE", "0")
+    assert jit.start_beside("demo") is False and jit.stop_beside() is None
+    monkeypatch.delenv("COOPLAND_COMPILE_BESIDE")
+    monkeypatch.setattr(jit.os, "cpu_count", lambda: 1)
+    assert jit.start_beside("demo") is False
+    from tools.cli.demo import DEMO_SCENARIO   # the helper lands in the demo's own scenario
+
+    assert jit.BESIDE["demo"][jit.BESIDE["demo"].index("--scenario") + 1] == DEMO_SCENARIO

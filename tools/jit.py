@@ -8,8 +8,10 @@ the user-wide cache (``~/.cache/numba``); ``NUMBA_CACHE_DIR`` overrides both. La
 it (a few ms per kernel) and compile nothing until a kernel's source file changes.
 
 What a first run compiles is large for the simulator: ``coopland demo`` compiles 41 kernels
-(the estimator, the QP solvers, the variable-horizon MPC, the plant, LAMBDA), 32 s of CPU on
-the 2-core machine; ``coopland post`` compiles the 7 LAMBDA kernels, 5 s
+(the estimator, the QP solvers, the variable-horizon MPC, the plant, LAMBDA), about 30 s of
+CPU on the 2-core machine -- on two CPUs part of them in a helper process beside it
+(:data:`BESIDE`), which brings the demo's own compilation down to about 20 s;
+``coopland post`` compiles the 7 LAMBDA kernels, 5 s
 (benchmarks/startup.py measures both; the kernels avoid numba's sort and array-assignment shape
 checks, which cost seconds of compilation each, see gnss/ambiguity/_kernels.py). Why not numba's ahead-of-time compiler (``numba.pycc``):
 it is deprecated, needs a C compiler and an explicit signature for every kernel at install,
@@ -83,11 +85,13 @@ class CompileLog:
                 "kernels": sorted(self.compiled)}
 
 
-def announce_compilation(command: str, say=None) -> None:
+def announce_compilation(command: str, say=None, beside: str | None = None) -> None:
     """One line on stderr (or to ``say``) when this process starts compiling a project kernel:
     an empty or outdated numba cache (the first run on a machine, or after the source changed)
     makes a command compile before its first output -- about a minute for ``coopland demo`` -- and
-    without a word it looks hung. Costs nothing when the cache is filled (no compile events)."""
+    without a word it looks hung. Costs nothing when the cache is filled (no compile events).
+    ``beside``: a :data:`BESIDE` warm-up to start then in a helper process on another CPU
+    (:func:`start_beside`; the command calls :func:`stop_beside` when it is done)."""
     from numba.core import event
 
     say = say or (lambda m: print(m, file=sys.stderr, flush=True))
@@ -97,8 +101,10 @@ def announce_compilation(command: str, say=None) -> None:
         def on_start(self, ev):
             if not told and ev.data["dispatcher"].py_func.__module__.split(".")[0] in PROJECT:
                 told.append(True)
+                helper = start_beside(beside) if beside else False
                 say(f"{command}: compiling numba kernels into the cache first (once per machine and code "
-                    f"version; about {FIRST_RUN.get(command, 'a few seconds')}; `coopland compile` does it "
+                    f"version; about {FIRST_RUN.get(command, 'a few seconds')}"
+                    f"{', part of them in a second process' if helper else ''}; `coopland compile` does it "
                     "ahead of time)")
 
         def on_end(self, ev):
@@ -108,7 +114,64 @@ def announce_compilation(command: str, say=None) -> None:
 
 
 # what a first run compiles, roughly (benchmarks/startup.py, 2-core machine): for the notice above
-FIRST_RUN = {"demo": "1-2 minutes", "sim": "1-2 minutes", "post": "5-10 s"}
+FIRST_RUN = {"demo": "half a minute", "sim": "1-2 minutes", "post": "5-10 s"}
+
+# Warm-ups run *beside* a command's first run, in a helper process on another CPU, compiling the
+# kernels the command needs after its first ones, so that it loads them from the cache when it
+# gets there. The demo compiles the QP solver first (14 s, when its controller is built), then
+# the estimator, heave fit, LAMBDA and plant kernels (21 s); a PD landing of the same scenario
+# with raw GNSS compiles exactly those, with the same signatures (measured: a demo run after it
+# compiled the QP kernels only), in the demo's own order. Both processes compile a kernel the
+# helper has not finished when the command reaches it: the cache files are written atomically,
+# and each of those kernels has one signature in both (tests/test_cli_startup.py), so their
+# index entries agree whichever process writes last.
+BESIDE = {
+    "demo": ["sim", "--scenario", "quad-boat-waves-gust", "--controller", "pd", "--gnss", "raw",
+             "--runs", "1", "--seed", "7", "-o", "{out}/beside"],
+}
+_beside: list = []   # the running helper (subprocess.Popen, its scratch folder), if any
+
+
+def start_beside(name: str) -> bool:
+    """Start the :data:`BESIDE` warm-up ``name`` in a helper process (``python -m tools.jit
+    --beside NAME``, its output discarded), unless this machine has one CPU (it would only
+    take the CPU from the command) or ``COOPLAND_COMPILE_BESIDE=0``. True when started."""
+    import atexit
+    import subprocess
+
+    if name not in BESIDE:
+        raise ValueError(f"unknown beside warm-up {name}; choose from {', '.join(BESIDE)}")
+    if _beside or (os.cpu_count() or 1) < 2 or os.environ.get("COOPLAND_COMPILE_BESIDE", "1") == "0":
+        return False
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join(
+        [str(ROOT)] + ([os.environ["PYTHONPATH"]] if os.environ.get("PYTHONPATH") else [])))
+    try:
+        p = subprocess.Popen([sys.executable, "-m", "tools.jit", "--beside", name], env=env,
+                             stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
+                             stderr=subprocess.DEVNULL)
+    except OSError:
+        return False     # the command compiles everything itself, as without the helper
+    _beside.append(p)
+    atexit.register(stop_beside)
+    return True
+
+
+def stop_beside(timeout_s: float = 5.0) -> int | None:
+    """Stop the helper of :func:`start_beside`, if one runs (SIGTERM, then SIGKILL after
+    ``timeout_s``); its return code, or None when there was none."""
+    import subprocess
+
+    if not _beside:
+        return None
+    p = _beside.pop()
+    if p.poll() is None:
+        p.terminate()
+        try:
+            p.wait(timeout_s)
+        except subprocess.TimeoutExpired:
+            p.kill()
+            p.wait()
+    return p.returncode
 
 
 def measure(argv: list[str]) -> dict:
@@ -132,11 +195,11 @@ def _argv(name: str, out: Path) -> list[str]:
     return [a.format(out=out, rover=rover, base=base) for a in WARMUPS[name]]
 
 
-def _worker(name: str) -> dict:
+def _worker(name: str, beside: bool = False) -> dict:
     import tempfile
 
     with tempfile.TemporaryDirectory(prefix=f"coopland-compile-{name}-") as tmp:
-        argv = _argv(name, Path(tmp))
+        argv = [a.format(out=tmp) for a in BESIDE[name]] if beside else _argv(name, Path(tmp))
         with open(os.devnull, "w") as quiet:  # the commands' own printout is not the point here
             out, err = sys.stdout, sys.stderr
             sys.stdout = sys.stderr = quiet
@@ -144,7 +207,23 @@ def _worker(name: str) -> dict:
                 r = measure(argv)
             finally:
                 sys.stdout, sys.stderr = out, err
-    return {"job": name, **r}
+    return {"job": name, **r, "signatures": signatures()}
+
+
+def signatures() -> dict[str, int]:
+    """Project kernel -> how many signatures this process compiled or loaded for it (what the
+    :data:`BESIDE` note relies on: a kernel both processes compile has one)."""
+    import gc
+
+    from numba.core.dispatcher import Dispatcher
+
+    out = {}
+    for d in gc.get_objects():
+        if isinstance(d, Dispatcher) and d.signatures:
+            f = d.py_func
+            if f.__module__.split(".")[0] in PROJECT:
+                out[f"{f.__module__}.{f.__qualname__}"] = len(d.signatures)
+    return dict(sorted(out.items()))
 
 
 def compile_all(names=None, jobs: int | None = None, timeout_s: float = 1800.0,
@@ -197,13 +276,16 @@ def describe(r: dict) -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Worker entry: ``python -m tools.jit NAME`` runs one warm-up, prints one JSON line."""
+    """Worker entry: ``python -m tools.jit NAME`` runs one warm-up, ``--beside NAME`` one
+    :data:`BESIDE` warm-up; prints one JSON line."""
     import argparse
 
     ap = argparse.ArgumentParser(prog="python -m tools.jit")
-    ap.add_argument("name", choices=list(WARMUPS))
+    g = ap.add_mutually_exclusive_group(required=True)
+    g.add_argument("name", nargs="?", choices=list(WARMUPS))
+    g.add_argument("--beside", choices=list(BESIDE))
     a = ap.parse_args(argv)
-    print(json.dumps(_worker(a.name)))
+    print(json.dumps(_worker(a.beside, beside=True) if a.beside else _worker(a.name)))
     return 0
 
 

@@ -40,9 +40,11 @@ def run(args) -> int:
     from tools.sim.report import write_report
     from tools.sim.scenarios import get_scenario
 
-    from tools.jit import announce_compilation
+    from tools.jit import announce_compilation, stop_beside
 
-    announce_compilation("demo")
+    # on a cold cache, the raw-GNSS demo's estimator, LAMBDA and plant kernels compile in a
+    # helper process while this one compiles the controller's (tools.jit.BESIDE)
+    announce_compilation("demo", beside="demo" if args.gnss == "raw" else None)
     start = Start(**DEMO_START)
     sc = get_scenario(DEMO_SCENARIO)
     ctrl = preferred_controller()
@@ -56,6 +58,8 @@ def run(args) -> int:
         print(f"raw GNSS pipeline unavailable ({exc}); using the GNSS error model")
         gnss = "model"
         r = run_landing(sc, ctrl, seed=DEMO_SEED, gnss=gnss, start=start)
+    finally:
+        stop_beside()   # its work is done or no longer needed: every kernel ran here
     wall = time.perf_counter() - t0
     summary = {ctrl: summarize([r], wall)}
     summary[ctrl].update(scenario=sc.name, gnss=gnss, seed=DEMO_SEED)
