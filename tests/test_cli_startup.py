@@ -198,7 +198,8 @@ def _demo_first_run(tmp_path, out: str) -> tuple[dict, str]:
             "from tools.jit import measure, signatures\n"
             f"r = measure(['demo', '-o', {str(tmp_path / out)!r}])\n"
             "print(json.dumps({**r, 'signatures': signatures()}))\n")
-    r = _python(code, {"NUMBA_CACHE_DIR": str(tmp_path / "numba")})
+    (tmp_path / "tmp").mkdir(exist_ok=True)
+    r = _python(code, {"NUMBA_CACHE_DIR": str(tmp_path / "numba"), "TMPDIR": str(tmp_path / "tmp")})
     assert r.returncode == 0, r.stderr[-2000:]
     return json.loads(r.stdout.strip().splitlines()[-1]), r.stderr
 
@@ -221,6 +222,7 @@ def test_a_first_demo_compiles_beside_itself_and_leaves_a_sound_cache(tmp_path):
     assert "part of them in a second process" in err, err[-2000:]
     helpers = subprocess.run(["pgrep", "-f", "tools.jit --beside"], capture_output=True, text=True)
     assert helpers.stdout.strip() == "", helpers.stdout           # stopped by its PID
+    assert list((tmp_path / "tmp").iterdir()) == []                 # and its scratch folder removed
     second, err2 = _demo_first_run(tmp_path, "two")
     assert second["kernels_compiled"] == 0, second["kernels"]
     assert "compiling numba kernels" not in err2

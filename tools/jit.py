@@ -129,7 +129,7 @@ BESIDE = {
     "demo": ["sim", "--scenario", "quad-boat-waves-gust", "--controller", "pd", "--gnss", "raw",
              "--runs", "1", "--seed", "7", "-o", "{out}/beside"],
 }
-_beside: list = []   # the running helper (subprocess.Popen, its scratch folder), if any
+_beside: list = []   # the running helper's subprocess.Popen, if any
 
 
 def start_beside(name: str) -> bool:
@@ -285,7 +285,14 @@ def main(argv: list[str] | None = None) -> int:
     g.add_argument("name", nargs="?", choices=list(WARMUPS))
     g.add_argument("--beside", choices=list(BESIDE))
     a = ap.parse_args(argv)
-    print(json.dumps(_worker(a.beside, beside=True) if a.beside else _worker(a.name)))
+    if a.beside:
+        import signal
+
+        # stop_beside's SIGTERM: unwind, so that the scratch folder of the landing is removed
+        signal.signal(signal.SIGTERM, lambda *_: sys.exit(143))
+        print(json.dumps(_worker(a.beside, beside=True)))
+    else:
+        print(json.dumps(_worker(a.name)))
     return 0
 
 
