@@ -242,6 +242,7 @@ def test_a_first_demo_compiles_beside_itself_and_leaves_a_sound_cache(tmp_path):
 
 def test_the_compile_helper_is_refused_where_it_would_not_help(monkeypatch):
     from tools import jit
+    from tools.cli.demo import DEMO_SCENARIO   # the helper lands in the demo's own scenario
 
     with pytest.raises(ValueError, match="unknown beside warm-up"):
         jit.start_beside("nope")
@@ -250,6 +251,4 @@ def test_the_compile_helper_is_refused_where_it_would_not_help(monkeypatch):
     monkeypatch.delenv("COOPLAND_COMPILE_BESIDE")
     monkeypatch.setattr(jit.os, "cpu_count", lambda: 1)
     assert jit.start_beside("demo") is False
-    from tools.cli.demo import DEMO_SCENARIO   # the helper lands in the demo's own scenario
-
     assert jit.BESIDE["demo"][jit.BESIDE["demo"].index("--scenario") + 1] == DEMO_SCENARIO
