@@ -297,6 +297,43 @@ def test_results_come_in_on_the_submitting_clients_loop_not_the_callers(cluster)
     assert sorted(d.value for d in done) == list(range(6)), [d.error for d in done]
 
 
+def _heap_frozen_after_a_landings_collector(_):
+    import gc
+
+    from tools.sim.idle_gc import collection_between_samples
+
+    with collection_between_samples() as c:
+        c.collect()
+    return gc.get_freeze_count()
+
+
+def test_a_worker_keeps_its_heap_frozen_after_its_first_task(cluster):
+    """tools.tasks freezes a Dask worker's heap after its first task (its full collections
+    traversed it all, ~125 ms every few landings); a landing's collector must not give it back."""
+    import cloudpickle
+
+    cloudpickle.register_pickle_by_value(sys.modules[__name__])   # the workers cannot import tests/
+    try:
+        _heap_rounds(cluster)
+    finally:
+        cloudpickle.unregister_pickle_by_value(sys.modules[__name__])
+
+
+def _heap_rounds(cluster) -> None:
+    from distributed import Client
+
+    from tools.tasks import Task, run_tasks
+
+    with Client(cluster.address) as c:
+        workers = list(c.scheduler_info()["workers"])
+        rounds = [list(run_tasks([Task(f"heap-{r}-{i}", _heap_frozen_after_a_landings_collector, (i,))
+                                  for i in range(4)], client=c)) for r in range(2)]
+        frozen_now = c.run(lambda: __import__("gc").get_freeze_count(), workers=workers)
+    assert all(d.error is None for rd in rounds for d in rd), [d.error for rd in rounds for d in rd][:2]
+    assert all(d.value > 0 for d in rounds[1]), [d.value for d in rounds[1]]
+    assert all(n > 0 for n in frozen_now.values()), frozen_now
+
+
 def test_the_scheduler_runs_a_campaign_without_importing_the_simulator(serial, cluster, tmp_path):
     """Tasks reach the scheduler as opaque blobs: it unpickles every graph, and a Campaign in the
     graph made it import the simulator and scipy before the first landing started (1 s)."""

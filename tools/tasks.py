@@ -53,11 +53,32 @@ def _call(task: Task):
     return task.fn(*task.args, **task.kwargs)
 
 
+_WORKER_HEAP_FROZEN = False
+
+
 def _call_blob(blob: bytes):
     """A pickled Task run on a Dask worker (see _run_dask_tasks)."""
     import pickle
 
-    return _call(pickle.loads(blob))
+    try:
+        return _call(pickle.loads(blob))
+    finally:
+        if not _WORKER_HEAP_FROZEN:
+            _freeze_worker_heap()
+
+
+def _freeze_worker_heap() -> None:
+    """After a worker's first task (it has imported what its tasks run on: numba, the project),
+    its heap is moved out of the garbage collector's view, as the local worker processes inherit
+    theirs frozen (:func:`_run_processes`): Python's full collections traversed it all, about
+    125 ms each on a worker of a landing campaign, measured in the tasks, one every few
+    landings (a fifth of a landing on average). One collection first, so that what the first
+    task left as garbage is not kept for good; what later tasks leave is collected as usual."""
+    from tools import heap
+
+    global _WORKER_HEAP_FROZEN
+    _WORKER_HEAP_FROZEN = True
+    heap.freeze(collect_first=True)
 
 
 def _error_text(exc: BaseException) -> str:
@@ -97,13 +118,13 @@ def _run_processes(tasks: list[Task], jobs: int, capture: bool) -> Iterator[Done
     import multiprocessing as mp
     from concurrent.futures import ProcessPoolExecutor, as_completed
 
-    import gc
+    from tools import heap
 
     method = "fork" if "fork" in mp.get_all_start_methods() else "spawn"
     # Forked workers inherit the parent's objects (e.g. an earlier Monte Carlo's traces); frozen,
     # the workers' garbage collector does not traverse them: a full collection over them landed
     # in a timed controller step (90-100 ms measured in the second Monte Carlo of a run).
-    gc.freeze()
+    heap.freeze()
     ex = ProcessPoolExecutor(max_workers=min(jobs, len(tasks)), mp_context=mp.get_context(method))
     try:
         futures = {ex.submit(_call, t): t for t in tasks}
@@ -118,7 +139,7 @@ def _run_processes(tasks: list[Task], jobs: int, capture: bool) -> Iterator[Done
                 raise exc
     finally:
         ex.shutdown(wait=True, cancel_futures=True)
-        gc.unfreeze()
+        heap.unfreeze()
 
 
 def _run_dask(tasks: list[Task], client) -> Iterator[Done]:
@@ -126,13 +147,13 @@ def _run_dask(tasks: list[Task], client) -> Iterator[Done]:
     view until they end: every submission and every result passes through this process's Dask
     event loop, and from a process holding 3 million objects (a 20-run serial campaign before
     it did the same) 40 landings on 2 workers took 15.2 s instead of 10.3 s; frozen, 10.3 s."""
-    import gc
+    from tools import heap
 
-    gc.freeze()
+    heap.freeze()
     try:
         yield from _run_dask_tasks(tasks, client)
     finally:
-        gc.unfreeze()
+        heap.unfreeze()
 
 
 def _run_dask_tasks(tasks: list[Task], client) -> Iterator[Done]:

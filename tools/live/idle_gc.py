@@ -21,6 +21,8 @@ from __future__ import annotations
 import gc
 import time
 
+from tools import heap
+
 FULL_EVERY_S = 30.0   # longest time between two full collections [s]
 IDLE_EVERY_S = 1.0    # at idle ticks, collect if none ran for this long [s]
 
@@ -31,6 +33,7 @@ class IdleCollector:
 
     def __init__(self) -> None:
         self._was_enabled = False
+        self._froze = False
         self._last_full = 0.0
         self.active = False
         self.collections = 0
@@ -39,11 +42,17 @@ class IdleCollector:
         """``collect_first``: a full collection before freezing, so that no garbage of the time
         before is frozen for the whole session (which may run for days). A short owner (one
         simulated landing) skips it: it costs 50-60 ms over the heap of a Monte Carlo worker,
-        and what it would free is collected anyway once :meth:`stop` unfreezes it."""
+        and what it would free is collected anyway once :meth:`stop` unfreezes it.
+
+        A heap its owner froze already (:mod:`tools.heap`: a Dask worker after its first
+        task, the forked ``--jobs`` workers) is left as it is: frozen, not frozen again, not
+        given back at :meth:`stop`. Unfreezing it after every landing made each later full
+        collection of such a worker traverse its whole heap again (~125 ms, one every few
+        landings, measured)."""
         self._was_enabled = gc.isenabled()
-        if collect_first:
-            gc.collect()
-        gc.freeze()
+        self._froze = not heap.frozen()
+        if self._froze:
+            heap.freeze(collect_first)
         gc.disable()
         self._last_full = self._last = time.monotonic()
         self.active = True
@@ -70,6 +79,7 @@ class IdleCollector:
         if not self.active:
             return
         self.active = False
-        gc.unfreeze()
+        if self._froze:
+            heap.unfreeze()
         if self._was_enabled:
             gc.enable()

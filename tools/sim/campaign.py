@@ -35,6 +35,7 @@ import numpy as np
 
 from tools.sim.engine import RunResult, Start
 from tools.sim.montecarlo import run_seed
+from tools import heap
 from tools.tasks import Task, progress_bar, run_tasks
 
 FORMAT = 1
@@ -344,8 +345,16 @@ def _run_controller(store: RunLog, camp: Campaign, c: str, todo: list[int], runs
     tasks = [Task(key, landing_task, (camp, c, k, k < TRACE_RUNS)) for key, k in keys.items()]
     bar = progress_bar(runs, f"{camp.scenario} {c}", "run", initial=runs - len(todo), show=progress)
     counts = {"failed": 0, "landed": 0}
+    # Runs in this process: once the first has loaded what landings need, that heap is frozen
+    # out of the collector's view, as a worker's is (tools.tasks): unfrozen, every full
+    # collection traversed it all again
+    in_process = client is None and (jobs == 1 or len(tasks) <= 1)
+    froze = False
     try:
         for done in run_tasks(tasks, jobs, client):
+            if in_process and not froze:
+                heap.freeze(collect_first=True)
+                froze = True
             rec = done.value
             if done.error is not None:   # the task itself was lost (its workers kept dying)
                 k = keys[done.key]
@@ -358,6 +367,8 @@ def _run_controller(store: RunLog, camp: Campaign, c: str, todo: list[int], runs
                 bar.update(1)
                 bar.set_postfix(counts)
     finally:
+        if froze:
+            heap.unfreeze()
         if bar is not None:
             bar.close()
 
