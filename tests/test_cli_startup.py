@@ -212,9 +212,10 @@ def _untimed_summary(path: Path) -> dict:
 
 @pytest.mark.skipif((os.cpu_count() or 1) < 2, reason="the helper process needs a second CPU")
 def test_a_first_demo_compiles_beside_itself_and_leaves_a_sound_cache(tmp_path):
-    """On an empty cache the demo starts the tools.jit.BESIDE helper (a PD landing of its scenario,
-    raw GNSS) and stops it when its landing is done; a second demo on that cache compiles nothing
-    and lands the same. The helper's kernels are a subset of the demo's, one signature each, and
+    """On an empty cache the demo starts the tools.jit.BESIDE helper (LAMBDA's and the EKF's
+    compile_kernels) and stops it when its landing is done; a second demo on that cache compiles
+    nothing and lands the same; the demo asks numba's index whether the helper is needed
+    (tools.jit.beside_needed: yes on an empty cache, no on that one). The helper's kernels are a subset of the demo's, one signature each, and
     it never loads the QP kernels the demo compiles itself: so two processes never write two
     signatures of one kernel into the cache at once (numba's index would take either's entry)."""
     first, err = _demo_first_run(tmp_path, "one")
@@ -238,11 +239,18 @@ def test_a_first_demo_compiles_beside_itself_and_leaves_a_sound_cache(tmp_path):
     assert sigs and all(n == 1 for n in sigs.values()), sigs
     demo_only = {k for k, n in second["signatures"].items() if n > 1}
     assert demo_only and not demo_only & set(sigs), (demo_only, sigs)
+    # every kernel of the helper's is one the demo runs, with the same single signature
+    assert all(second["signatures"].get(k) == 1 for k in sigs), (sigs, second["signatures"])
+    ask = "from tools.jit import beside_needed; print(beside_needed('demo'))"
+    for cache, expected in ((tmp_path / "numba", "False"), (tmp_path / "empty", "True")):
+        r = _python(ask, {"NUMBA_CACHE_DIR": str(cache)})
+        assert r.returncode == 0 and r.stdout.strip() == expected, (cache, r.stdout, r.stderr[-1000:])
 
 
 def test_the_compile_helper_is_refused_where_it_would_not_help(monkeypatch):
+    import importlib
+
     from tools import jit
-    from tools.cli.demo import DEMO_SCENARIO   # the helper lands in the demo's own scenario
 
     with pytest.raises(ValueError, match="unknown beside warm-up"):
         jit.start_beside("nope")
@@ -251,4 +259,6 @@ def test_the_compile_helper_is_refused_where_it_would_not_help(monkeypatch):
     monkeypatch.delenv("COOPLAND_COMPILE_BESIDE")
     monkeypatch.setattr(jit.os, "cpu_count", lambda: 1)
     assert jit.start_beside("demo") is False
-    assert jit.BESIDE["demo"][jit.BESIDE["demo"].index("--scenario") + 1] == DEMO_SCENARIO
+    for ref in jit.BESIDE["demo"] + jit.BESIDE_KERNELS["demo"]:   # what the helper names exists
+        mod, _, attr = ref.partition(":")
+        assert callable(getattr(importlib.import_module(mod), attr)), ref

@@ -8,10 +8,11 @@ the user-wide cache (``~/.cache/numba``); ``NUMBA_CACHE_DIR`` overrides both. La
 it (a few ms per kernel) and compile nothing until a kernel's source file changes.
 
 What a first run compiles is large for the simulator: ``coopland demo`` compiles 41 kernels
-(the estimator, the QP solvers, the variable-horizon MPC, the plant, LAMBDA), about 30 s of
-CPU on the 2-core machine -- on two CPUs part of them in a helper process beside it
-(:data:`BESIDE`), which brings the demo's own compilation down to about 20 s;
-``coopland post`` compiles the 7 LAMBDA kernels, 5 s
+(the estimator, the QP solvers, the variable-horizon MPC, the plant, LAMBDA), 16-30 s of
+CPU on the 2-core machine (hosts differ) -- on two CPUs part of them in a helper process beside it
+(:data:`BESIDE`), which brings the demo's own compilation down to 9.3-9.5 s (16.4 s alone, on
+the host of benchmarks/startup.py's figures in the README);
+``coopland post`` compiles the 7 LAMBDA kernels, 2-5 s
 (benchmarks/startup.py measures both; the kernels avoid numba's sort and array-assignment shape
 checks, which cost seconds of compilation each, see gnss/ambiguity/_kernels.py). Why not numba's ahead-of-time compiler (``numba.pycc``):
 it is deprecated, needs a C compiler and an explicit signature for every kernel at install,
@@ -101,7 +102,7 @@ def announce_compilation(command: str, say=None, beside: str | None = None) -> N
         def on_start(self, ev):
             if not told and ev.data["dispatcher"].py_func.__module__.split(".")[0] in PROJECT:
                 told.append(True)
-                helper = start_beside(beside) if beside else False
+                helper = start_beside_if_cold(beside) if beside else False
                 say(f"{command}: compiling numba kernels into the cache first (once per machine and code "
                     f"version; about {FIRST_RUN.get(command, 'a few seconds')}"
                     f"{', part of them in a second process' if helper else ''}; `coopland compile` does it "
@@ -114,34 +115,43 @@ def announce_compilation(command: str, say=None, beside: str | None = None) -> N
 
 
 # what a first run compiles, roughly (benchmarks/startup.py, 2-core machine): for the notice above
-FIRST_RUN = {"demo": "half a minute", "sim": "1-2 minutes", "post": "5-10 s"}
+FIRST_RUN = {"demo": "10-30 s", "sim": "1-2 minutes", "post": "5-10 s"}
 
-# Warm-ups run *beside* a command's first run, in a helper process on another CPU, compiling the
+# Warm-ups run *beside* a command's first run, in a helper process on another CPU, compiling
 # kernels the command needs after its first ones, so that it loads them from the cache when it
-# gets there. The demo compiles the QP solver first (14 s, when its controller is built), then
-# the estimator, heave fit, LAMBDA and plant kernels (21 s); a PD landing of the same scenario
-# with raw GNSS compiles exactly those, with the same signatures (measured: a demo run after it
-# compiled the QP kernels only), in the demo's own order. Both processes compile a kernel the
-# helper has not finished when the command reaches it: the cache files are written atomically,
-# and each of those kernels has one signature in both (tests/test_cli_startup.py), so their
-# index entries agree whichever process writes last.
-BESIDE = {
-    "demo": ["sim", "--scenario", "quad-boat-waves-gust", "--controller", "pd", "--gnss", "raw",
-             "--runs", "1", "--seed", "7", "-o", "{out}/beside"],
-}
+# gets there. The demo compiles its controller's QP first (6-7 s on the 2-core machine, when the
+# controller is built), then the heave fit (1.1 s), LAMBDA (1.8 s), the plant's IMU, the EKF's
+# prediction and update (5 s) and the plant step, in that order. The helper compiles LAMBDA, then
+# the EKF: the two it can finish before the demo reaches them (started with the demo, it gets
+# through both in the demo's QP time plus the heave fit, measured; the demo's next kernel
+# after the QP, the heave fit, and the small plant kernels are left to the demo, which would
+# otherwise catch up with the helper and compile the same kernel beside it). Each warm-up is
+# the project's own ``compile_kernels`` of that part, whose argument types are those of every
+# caller: one signature per kernel in both processes (tests/test_cli_startup.py), so whichever
+# writes a cache index entry last writes the same. Measured, fresh cache, 2-core machine: the
+# demo's own compilation 10.6-11.9 s with the earlier helper (a PD landing of the demo's scenario,
+# compiling the same kernels in the demo's order, started at the demo's first compilation),
+# 9.1 s with this one started with the demo.
+BESIDE = {"demo": ("gnss.ambiguity:compile_kernels", "estimation.ekf:compile_kernels")}
+# a kernel of each warm-up: when numba's cache holds all of them for this machine, the helper
+# would compile nothing (:func:`beside_needed`)
+BESIDE_KERNELS = {"demo": ("gnss.ambiguity._kernels:search", "estimation.kernels:update_joint")}
 _beside: list = []   # the running helper's subprocess.Popen, if any
 
 
 def start_beside(name: str) -> bool:
     """Start the :data:`BESIDE` warm-up ``name`` in a helper process (``python -m tools.jit
     --beside NAME``, its output discarded), unless this machine has one CPU (it would only
-    take the CPU from the command) or ``COOPLAND_COMPILE_BESIDE=0``. True when started."""
+    take the CPU from the command) or ``COOPLAND_COMPILE_BESIDE=0``. True when a helper was
+    started (now, or earlier and perhaps done by now)."""
     import atexit
     import subprocess
 
     if name not in BESIDE:
         raise ValueError(f"unknown beside warm-up {name}; choose from {', '.join(BESIDE)}")
-    if _beside or (os.cpu_count() or 1) < 2 or os.environ.get("COOPLAND_COMPILE_BESIDE", "1") == "0":
+    if _beside:
+        return True
+    if (os.cpu_count() or 1) < 2 or os.environ.get("COOPLAND_COMPILE_BESIDE", "1") == "0":
         return False
     env = dict(os.environ, PYTHONPATH=os.pathsep.join(
         [str(ROOT)] + ([os.environ["PYTHONPATH"]] if os.environ.get("PYTHONPATH") else [])))
@@ -154,6 +164,35 @@ def start_beside(name: str) -> bool:
     _beside.append(p)
     atexit.register(stop_beside)
     return True
+
+
+def beside_needed(name: str) -> bool:
+    """Whether the :data:`BESIDE` warm-up ``name`` would compile anything: one of its kernels
+    (:data:`BESIDE_KERNELS`) has no entry for this machine's CPU in numba's cache index, or the
+    index cannot be read (then the helper decides for itself, loading what is there). A command
+    asks before it compiles anything of its own, so that the helper starts with it (its own
+    start-up, ~1 s of imports, then overlaps the command's) instead of at its first compilation."""
+    import importlib
+
+    try:
+        from numba.core.registry import cpu_target
+
+        here = cpu_target.target_context.codegen().magic_tuple()
+        for ref in BESIDE_KERNELS[name]:
+            mod, _, attr = ref.partition(":")
+            # numba's own index (private API, hence the fallback): the entries whose source
+            # stamp and numba version match, keyed (signature, CPU, ...)
+            index = getattr(importlib.import_module(mod), attr)._cache._cache_file._load_index()
+            if not any(key[1] == here for key in index):
+                return True
+        return False
+    except Exception:  # noqa: BLE001 - another numba's internals: let the helper find out
+        return True
+
+
+def start_beside_if_cold(name: str) -> bool:
+    """:func:`start_beside` when :func:`beside_needed`; True when a helper was started."""
+    return bool(_beside) or (beside_needed(name) and start_beside(name))
 
 
 def stop_beside(timeout_s: float = 5.0) -> int | None:
@@ -198,16 +237,29 @@ def _argv(name: str, out: Path) -> list[str]:
 def _worker(name: str, beside: bool = False) -> dict:
     import tempfile
 
+    if beside:
+        return {"job": name, **_run_calls(BESIDE[name]), "signatures": signatures()}
     with tempfile.TemporaryDirectory(prefix=f"coopland-compile-{name}-") as tmp:
-        argv = [a.format(out=tmp) for a in BESIDE[name]] if beside else _argv(name, Path(tmp))
         with open(os.devnull, "w") as quiet:  # the commands' own printout is not the point here
             out, err = sys.stdout, sys.stderr
             sys.stdout = sys.stderr = quiet
             try:
-                r = measure(argv)
+                r = measure(_argv(name, Path(tmp)))
             finally:
                 sys.stdout, sys.stderr = out, err
     return {"job": name, **r, "signatures": signatures()}
+
+
+def _run_calls(calls) -> dict:
+    """Call each ``"module:function"`` of ``calls`` in turn; :func:`measure`'s record of them."""
+    import importlib
+
+    log = CompileLog()
+    t0 = time.perf_counter()
+    for ref in calls:
+        mod, _, fn = ref.partition(":")
+        getattr(importlib.import_module(mod), fn)()
+    return {"rc": 0, "wall_s": round(time.perf_counter() - t0, 3), **log.summary()}
 
 
 def signatures() -> dict[str, int]:
@@ -288,7 +340,7 @@ def main(argv: list[str] | None = None) -> int:
     if a.beside:
         import signal
 
-        # stop_beside's SIGTERM: unwind, so that the scratch folder of the landing is removed
+        # stop_beside's SIGTERM: exit at once, the cache files numba writes are atomic
         signal.signal(signal.SIGTERM, lambda *_: sys.exit(143))
         print(json.dumps(_worker(a.beside, beside=True)))
     else:

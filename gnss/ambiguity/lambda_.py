@@ -154,3 +154,10 @@ def lambda_search(a_float: np.ndarray, Q: np.ndarray, m: int = 2,
     # N = Z^{-T} z; Z^{-1} is integral because Z is unimodular.
     cands = zc @ dec.Zinv + a0.astype(np.int64)
     return LambdaResult(cands, s, dec.Z, dec.L, dec.D, status)
+
+
+def compile_kernels() -> None:
+    """Load (or, without a numba cache, compile) the search's kernels on a 2-ambiguity problem,
+    with the argument types every caller passes (one signature per kernel): a live session does
+    it before its streams open, the demo's compile helper ahead of the demo (tools.jit.BESIDE)."""
+    lambda_search(np.array([0.3, -0.2]), np.array([[0.02, 0.01], [0.01, 0.03]]))

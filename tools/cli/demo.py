@@ -34,17 +34,21 @@ def register(subparsers) -> None:
 
 
 def run(args) -> int:
+    from tools.jit import announce_compilation, start_beside_if_cold, stop_beside
+
+    # on a cold cache, the raw-GNSS demo's LAMBDA and estimator kernels compile in a helper
+    # process while this one compiles the controller's (tools.jit.BESIDE), started before this
+    # one's imports so that the helper's own overlap them
+    beside = "demo" if args.gnss == "raw" else None
+    if beside:
+        start_beside_if_cold(beside)
     from tools.sim.controllers import controller_note, preferred_controller
     from tools.sim.engine import WARMUP_S, Start, run_landing
     from tools.sim.montecarlo import summarize
     from tools.sim.report import write_report
     from tools.sim.scenarios import get_scenario
 
-    from tools.jit import announce_compilation, stop_beside
-
-    # on a cold cache, the raw-GNSS demo's estimator, LAMBDA and plant kernels compile in a
-    # helper process while this one compiles the controller's (tools.jit.BESIDE)
-    announce_compilation("demo", beside="demo" if args.gnss == "raw" else None)
+    announce_compilation("demo", beside=beside)
     start = Start(**DEMO_START)
     sc = get_scenario(DEMO_SCENARIO)
     ctrl = preferred_controller()

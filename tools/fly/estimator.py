@@ -94,17 +94,9 @@ class FlightEstimator:
     def warm_up() -> None:
         """Run the filter's compiled kernels once on made-up data (a first run in a new
         environment compiles them: seconds that must not fall inside the landing loop)."""
-        cov = np.full(15, 0.1)
-        init = VehicleInit(np.zeros(3), np.zeros(3), np.array([1.0, 0, 0, 0]), cov)
-        ekf = CooperativeEKF(0.0, init, init, EkfConfig(own="drone"))
-        c3, c6 = np.eye(3) * 0.01, np.eye(6) * 0.01
-        for k in (1, 2, 3):
-            t = 0.02 * k
-            ekf.step(t, imu_drone=ImuSample.trusted(t, np.array([0.0, 0.0, 9.81]), np.zeros(3)),
-                     measurements=[GnssFix.trusted(t - 0.03, "drone", np.zeros(3), c3, np.zeros(3), c3),
-                                   SharedState(t - 0.01, "boat", np.zeros(3), np.zeros(3), c6),
-                                   HeadingFix(t, "drone", 0.0, 0.01)])
-        ekf.output()
+        from estimation.ekf import compile_kernels
+
+        compile_kernels()
 
     def _drone_measurements(self, samples) -> tuple[list, ImuSample | None]:
         meas, imus = [], []

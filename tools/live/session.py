@@ -64,17 +64,6 @@ class _Pending:
     decoded: float   # its decoding done
 
 
-def _load_ambiguity_kernels() -> None:
-    """Load (or, without a numba cache, compile) the LAMBDA kernels before any stream is
-    opened: done lazily by the first integer search, it cost the first RTK epoch ~1 s (numba
-    and the cached machine code loaded), and the 10 rover epochs behind it at 10 Hz queued."""
-    import numpy as np
-
-    from gnss.ambiguity import lambda_search
-
-    lambda_search(np.array([0.3, -0.2]), np.array([[0.02, 0.01], [0.01, 0.03]]))
-
-
 class LiveSession:
     """Live relative (or single) positioning of ``rover`` against ``base``.
 
@@ -194,7 +183,11 @@ class LiveSession:
 
             self._solver = RtkSolver(self.options)
             self._records.attach(self._solver)
-            _load_ambiguity_kernels()
+            # loaded lazily by the first integer search, the kernels cost the first RTK epoch
+            # ~1 s (numba and the cached machine code), and the 10 rover epochs behind it queued
+            from gnss.ambiguity import compile_kernels
+
+            compile_kernels()
         opened = []
         try:
             for o in self.outputs:
