@@ -14,7 +14,10 @@ start is reported apart (cluster_start_s).
   workers' own start/stop times of every task): the gaps on each worker between the end of one
   landing task and the start of its next (result hand-in, scheduling, transfer:
   worker_gap_ms_per_task) plus the time inside each task outside the landing itself (seed, record
-  encoding: in_task_ms_per_task), over the runs. idle_ms_per_task = (workers x cluster_s - sum of
+  encoding: in_task_ms_per_task), over the runs; in_task_ms_median / _max the same per task: the
+  first task on each worker carries the one-time collection before its heap is frozen
+  (tools.tasks._freeze_worker_heap, 60-150 ms), which makes most of the mean - as the serial side
+  pays its own, once per session (tools.sim.campaign._run_controller). idle_ms_per_task = (workers x cluster_s - sum of
   the runs' own wall times) / runs also counts the start and the tail, where one worker idles while
   the other finishes its last run (that part shrinks with campaign size, not per task).
   noop_task_ms: the same pipeline (tools.tasks.run_tasks) on NOOP trivial tasks, wall per task.
@@ -38,6 +41,8 @@ import sys
 import tempfile
 import time
 from pathlib import Path
+
+import numpy as np
 
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))            # benchmarks/ holds estimation.py: the project first
@@ -95,21 +100,25 @@ def _halves(manifest: Path) -> tuple[Path, Path]:
     return out[0], out[1]
 
 
-def _timeline(stream: list[dict]) -> tuple[float, float]:
+def _timeline(stream: list[dict]) -> tuple[float, float, dict[int, float]]:
     """(sum over workers of the gaps between consecutive landing tasks, sum of the tasks' compute
-    spans) in s, from the scheduler's task stream."""
+    spans) in s, and each task's compute span by its run's seed, from the scheduler's task
+    stream (keys coopland-landing-CONTROLLER-SEED-TOKEN)."""
     spans: dict = {}
+    by_seed: dict[int, float] = {}
     for rec in stream:
-        if str(rec.get("key", "")).startswith("coopland-landing"):
+        key = str(rec.get("key", ""))
+        if key.startswith("coopland-landing"):
             for ss in rec.get("startstops", ()):
                 if ss["action"] == "compute":
                     spans.setdefault(rec["worker"], []).append((ss["start"], ss["stop"]))
+                    by_seed[int(key.split("-")[3])] = ss["stop"] - ss["start"]
     gaps = task = 0.0
     for sp in spans.values():
         sp.sort()
         gaps += sum(max(b[0] - a[1], 0.0) for a, b in zip(sp, sp[1:]))
         task += sum(b - a for a, b in sp)
-    return gaps, task
+    return gaps, task, by_seed
 
 
 def _untimed(out: Path) -> list[dict]:
@@ -168,7 +177,8 @@ def main() -> dict:
         # less than twice the serial process's share, which caps the speedup whatever the cluster does
         cores_serial = sum(r.cpu_time for r in ser.results["mpc"]) / serial_s
         cores_cluster = sum(r.cpu_time for r in clu.results["mpc"]) / cluster_s
-        gaps_s, task_s = _timeline(stream.data)
+        gaps_s, task_s, span_by_seed = _timeline(stream.data)
+        in_task = [span_by_seed[r.seed] - r.wall_time for r in clu.results["mpc"] if r.seed in span_by_seed]
         with Client(cl.address) as c:
             t0 = time.perf_counter()
             done = list(run_tasks([Task(f"noop-{i}", abs, (-i,)) for i in range(NOOP)], client=c))
@@ -190,6 +200,8 @@ def main() -> dict:
         "overhead_ms_per_task": round((gaps_s + task_s - run_s) / RUNS * 1e3, 1), "goal_overhead_ms": 50,
         "worker_gap_ms_per_task": round(gaps_s / RUNS * 1e3, 1),
         "in_task_ms_per_task": round((task_s - run_s) / RUNS * 1e3, 1),
+        "in_task_ms_median": round(float(np.median(in_task)) * 1e3, 2) if in_task else None,
+        "in_task_ms_max": round(max(in_task) * 1e3, 1) if in_task else None,
         "idle_ms_per_task": round((WORKERS * cluster_s - run_s) / RUNS * 1e3, 1),
         "run_s_mean_on_workers": round(run_s / RUNS, 3), "noop_task_ms": round(noop_ms, 2),
         "cores_used_serial": round(cores_serial, 2), "cores_used_cluster": round(cores_cluster, 2),
