@@ -4,7 +4,16 @@ The cluster is real: ``dask scheduler`` and two ``dask worker --nthreads 1`` pro
 loopback (tests/dask_helpers.ProcessCluster). Both sides are warm when timed - this process has
 run a landing and a post-processing job, every worker has imported the project and run one
 landing and one post-processing job (numba's kernels loaded) - so the figures compare steady-state throughput; the cluster
-start is reported apart (cluster_start_s).
+start is reported apart (cluster_start_s). Steady state also for the garbage collector: this
+process's heap and each worker's are frozen before the timing (as a serial campaign freezes its
+own after its first run, a worker after its first task), so the one-time collection before a
+freeze (60-150 ms) falls in no timed repetition.
+
+The campaign is measured ``--repeat`` times (default 3), serial and cluster each time; every
+figure of the campaign is that of the repetition with the median speedup (``speedups``,
+``speedup_min``, ``serial_s_all``, ``cluster_s_all`` list them all): on this shared machine one
+40-landing measurement moves by several per cent from run to run (1.78-1.91 in seven single
+runs of one afternoon).
 
 * campaign: the same RUNS quad-boat MPC landings (tools.sim.campaign.run_campaign, runs.jsonl
   streamed) with jobs = 1 here (serial_s) and on the cluster (cluster_s, client connection and
@@ -42,6 +51,7 @@ import tempfile
 import time
 from pathlib import Path
 
+import cloudpickle
 import numpy as np
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -55,7 +65,8 @@ from tools.cli import main as coopland  # noqa: E402
 from tools.sim.campaign import Campaign, landing_task, run_campaign, untimed  # noqa: E402
 from tools.sim.montecarlo import run_record  # noqa: E402
 from tools.sim.scenarios import get_scenario  # noqa: E402
-from tools.tasks import Task, run_tasks  # noqa: E402
+from tools import heap  # noqa: E402
+from tools.tasks import Task, _call_blob, run_tasks  # noqa: E402
 
 RUNS, SEED, WORKERS, BATCH_JOBS, NOOP = 40, 7, 2, 20, 200
 SHARED = (ROOT / ".." / "shared" / "data").resolve()
@@ -138,47 +149,76 @@ def _batch(manifest: Path, out: Path, extra: list[str]) -> tuple[float, int]:
     return time.perf_counter() - t0, rc
 
 
-def main() -> dict:
+def _campaign(cl, camp: Campaign, out: Path) -> dict:
+    """One serial / cluster measurement of the RUNS-landing campaign (outputs under ``out``)."""
+    from distributed import Client, get_task_stream
+
+    # serial, cluster, serial: the serial campaign in two sessions (its first half, then --resume)
+    # around the cluster's, so that a load that drifts during the benchmark weighs on both alike
+    t0 = time.perf_counter()
+    run_campaign(camp, ["mpc"], RUNS // 2, out / "serial", progress=False, log=lambda m: None)
+    serial_s = time.perf_counter() - t0
+    with Client(cl.address) as c, get_task_stream(client=c) as stream:   # the workers' own timeline
+        t0 = time.perf_counter()
+        clu = run_campaign(camp, ["mpc"], RUNS, out / "cluster", cluster=cl.address, progress=False,
+                           log=lambda m: None)
+        cluster_s = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    ser = run_campaign(camp, ["mpc"], RUNS, out / "serial", resume=True, progress=False, log=lambda m: None)
+    serial_s += time.perf_counter() - t0
+    identical = _untimed(out / "serial") == _untimed(out / "cluster") and len(clu.results["mpc"]) == RUNS
+    identical = identical and [run_record(r) for r in ser.results["mpc"]] == [run_record(r) for r in clu.results["mpc"]]
+    run_s = sum(r.wall_time for r in clu.results["mpc"])
+    gaps_s, task_s, span_by_seed = _timeline(stream.data)
+    in_task = [span_by_seed[r.seed] - r.wall_time for r in clu.results["mpc"] if r.seed in span_by_seed]
+    return {
+        "serial_s": round(serial_s, 2), "cluster_s": round(cluster_s, 2),
+        "speedup": round(serial_s / cluster_s, 3),
+        "overhead_ms_per_task": round((gaps_s + task_s - run_s) / RUNS * 1e3, 1),
+        "worker_gap_ms_per_task": round(gaps_s / RUNS * 1e3, 1),
+        "in_task_ms_per_task": round((task_s - run_s) / RUNS * 1e3, 1),
+        "in_task_ms_median": round(float(np.median(in_task)) * 1e3, 2) if in_task else None,
+        "in_task_ms_max": round(max(in_task) * 1e3, 1) if in_task else None,
+        "idle_ms_per_task": round((WORKERS * cluster_s - run_s) / RUNS * 1e3, 1),
+        "run_s_mean_on_workers": round(run_s / RUNS, 3),
+        # CPU the machine gave each side (in cores): under other load the 2 workers may get far
+        # less than twice the serial process's share, which caps the speedup whatever the cluster does
+        "cores_used_serial": round(sum(r.cpu_time for r in ser.results["mpc"]) / serial_s, 2),
+        "cores_used_cluster": round(sum(r.cpu_time for r in clu.results["mpc"]) / cluster_s, 2),
+        "identical": bool(identical),
+    }
+
+
+def main(repeat: int = 3) -> dict:
     load0 = os.getloadavg()[0]
     tmp = Path(tempfile.mkdtemp(prefix="coopland-cluster-bench-"))
     camp = Campaign("quad-boat", get_scenario("quad-boat"), "model", SEED)
     landing_task(camp, "mpc", RUNS, False)          # warm: numba kernels, imports (a run not timed)
+    # steady state on both sides: this process's heap frozen as a serial campaign freezes it after
+    # its first run, each worker's as after its first task (below), so that no repetition pays
+    # the one-time collection before a freeze (60-150 ms) and the others not
+    heap.freeze(collect_first=True)
     manifest = tmp / "jobs.csv"
     n_pairs, missing = _manifest(manifest)
     t0 = time.perf_counter()
     with ProcessCluster(workers=WORKERS, log_dir=tmp / "dask") as cl:
-        from distributed import Client, get_task_stream
+        from distributed import Client
         with Client(cl.address) as c:   # every worker runs one landing and one post job: kernels loaded
-            c.run(landing_task, camp, "mpc", RUNS + 1, False)
             warm = read_manifest(manifest)[0]
             for i, w in enumerate(c.scheduler_info()["workers"]):
                 job = dataclasses.replace(warm, name=f"warm{i}")
                 row = c.submit(run_job, job, str(tmp / "warm"), workers=[w], pure=False).result()
                 assert row["status"] == "ok", row
+                # then a landing as the campaign's tasks go (tools.tasks): the worker collects and
+                # freezes its heap after it, the post job's garbage gone
+                blob = cloudpickle.dumps(Task(f"warm-landing-{i}", landing_task, (camp, "mpc", RUNS + 1, False)))
+                rec = c.submit(_call_blob, blob, workers=[w], pure=False).result()
+                assert rec["ok"], rec
         start_s = time.perf_counter() - t0
 
-        # serial, cluster, serial: the serial campaign in two sessions (its first half, then --resume)
-        # around the cluster's, so that a load that drifts during the benchmark weighs on both alike
-        t0 = time.perf_counter()
-        run_campaign(camp, ["mpc"], RUNS // 2, tmp / "serial", progress=False, log=lambda m: None)
-        serial_s = time.perf_counter() - t0
-        with Client(cl.address) as c, get_task_stream(client=c) as stream:   # the workers' own timeline
-            t0 = time.perf_counter()
-            clu = run_campaign(camp, ["mpc"], RUNS, tmp / "cluster", cluster=cl.address, progress=False,
-                               log=lambda m: None)
-            cluster_s = time.perf_counter() - t0
-        t0 = time.perf_counter()
-        ser = run_campaign(camp, ["mpc"], RUNS, tmp / "serial", resume=True, progress=False, log=lambda m: None)
-        serial_s += time.perf_counter() - t0
-        identical = _untimed(tmp / "serial") == _untimed(tmp / "cluster") and len(clu.results["mpc"]) == RUNS
-        identical = identical and [run_record(r) for r in ser.results["mpc"]] == [run_record(r) for r in clu.results["mpc"]]
-        run_s = sum(r.wall_time for r in clu.results["mpc"])
-        # CPU the machine gave each side (in cores): under other load the 2 workers may get far
-        # less than twice the serial process's share, which caps the speedup whatever the cluster does
-        cores_serial = sum(r.cpu_time for r in ser.results["mpc"]) / serial_s
-        cores_cluster = sum(r.cpu_time for r in clu.results["mpc"]) / cluster_s
-        gaps_s, task_s, span_by_seed = _timeline(stream.data)
-        in_task = [span_by_seed[r.seed] - r.wall_time for r in clu.results["mpc"] if r.seed in span_by_seed]
+        reps = [_campaign(cl, camp, tmp / f"rep{i + 1}") for i in range(repeat)]
+        # the repetition of median speedup gives every figure: one noisy repetition cannot make it
+        med = sorted(reps, key=lambda r: r["speedup"])[len(reps) // 2]
         with Client(cl.address) as c:
             t0 = time.perf_counter()
             done = list(run_tasks([Task(f"noop-{i}", abs, (-i,)) for i in range(NOOP)], client=c))
@@ -192,20 +232,17 @@ def main() -> dict:
         batch_cluster_s, rc2 = _batch(manifest, tmp / "batch-cluster", ["--cluster", cl.address])
         more_s, rc3 = _batch(halves[1], tmp / "batch-serial", ["--jobs", "1"])
         batch_serial_s, rc1 = batch_serial_s + more_s, rc1 or rc3
+    heap.unfreeze()
     same_pos = all(_rows(tmp / "batch-serial" / f.name) == _rows(f) for f in (tmp / "batch-cluster").glob("*.pos"))
     return {
         "benchmark": "cluster", "runs": RUNS, "workers": WORKERS, "scenario": "quad-boat", "controller": "mpc",
-        "serial_s": round(serial_s, 2), "cluster_s": round(cluster_s, 2),
-        "speedup": round(serial_s / cluster_s, 3), "goal_speedup": 1.8,
-        "overhead_ms_per_task": round((gaps_s + task_s - run_s) / RUNS * 1e3, 1), "goal_overhead_ms": 50,
-        "worker_gap_ms_per_task": round(gaps_s / RUNS * 1e3, 1),
-        "in_task_ms_per_task": round((task_s - run_s) / RUNS * 1e3, 1),
-        "in_task_ms_median": round(float(np.median(in_task)) * 1e3, 2) if in_task else None,
-        "in_task_ms_max": round(max(in_task) * 1e3, 1) if in_task else None,
-        "idle_ms_per_task": round((WORKERS * cluster_s - run_s) / RUNS * 1e3, 1),
-        "run_s_mean_on_workers": round(run_s / RUNS, 3), "noop_task_ms": round(noop_ms, 2),
-        "cores_used_serial": round(cores_serial, 2), "cores_used_cluster": round(cores_cluster, 2),
-        "identical": bool(identical), "cluster_start_s": round(start_s, 1),
+        **{k: v for k, v in med.items() if k != "identical"}, "goal_speedup": 1.8, "goal_overhead_ms": 50,
+        "repeats": repeat, "speedups": [r["speedup"] for r in reps],
+        "speedup_min": min(r["speedup"] for r in reps),
+        "serial_s_all": [r["serial_s"] for r in reps], "cluster_s_all": [r["cluster_s"] for r in reps],
+        "overhead_ms_per_task_max": max(r["overhead_ms_per_task"] for r in reps),
+        "noop_task_ms": round(noop_ms, 2),
+        "identical": all(r["identical"] for r in reps), "cluster_start_s": round(start_s, 1),
         "batch_jobs": BATCH_JOBS, "batch_pairs": n_pairs, "batch_pairs_missing": missing,
         "batch_serial_s": round(batch_serial_s, 2), "batch_cluster_s": round(batch_cluster_s, 2),
         "batch_speedup": round(batch_serial_s / batch_cluster_s, 3), "batch_all_ok": rc1 == 0 and rc2 == 0,
@@ -215,4 +252,9 @@ def main() -> dict:
 
 
 if __name__ == "__main__":
-    print(json.dumps(main()))
+    import argparse
+
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--repeat", type=int, default=3,
+                    help="serial / cluster measurements of the campaign, one after the other (default 3)")
+    print(json.dumps(main(max(1, ap.parse_args().repeat))))
