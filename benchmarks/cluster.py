@@ -23,10 +23,9 @@ runs of one afternoon).
   workers' own start/stop times of every task): the gaps on each worker between the end of one
   landing task and the start of its next (result hand-in, scheduling, transfer:
   worker_gap_ms_per_task) plus the time inside each task outside the landing itself (seed, record
-  encoding: in_task_ms_per_task), over the runs; in_task_ms_median / _max the same per task: the
-  first task on each worker carries the one-time collection before its heap is frozen
-  (tools.tasks._freeze_worker_heap, 60-150 ms), which makes most of the mean - as the serial side
-  pays its own, once per session (tools.sim.campaign._run_controller). idle_ms_per_task = (workers x cluster_s - sum of
+  encoding: in_task_ms_per_task), over the runs; in_task_ms_median / _max the same per task
+  (a first task that collected before freezing its worker's heap, tools.tasks._freeze_worker_heap,
+  60-150 ms, would show as the max; the warm-up above takes it out of the timing). idle_ms_per_task = (workers x cluster_s - sum of
   the runs' own wall times) / runs also counts the start and the tail, where one worker idles while
   the other finishes its last run (that part shrinks with campaign size, not per task).
   noop_task_ms: the same pipeline (tools.tasks.run_tasks) on NOOP trivial tasks, wall per task.
@@ -257,4 +256,7 @@ if __name__ == "__main__":
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeat", type=int, default=3,
                     help="serial / cluster measurements of the campaign, one after the other (default 3)")
-    print(json.dumps(main(max(1, ap.parse_args().repeat))))
+    a = ap.parse_args()
+    if a.repeat < 1:
+        ap.error(f"--repeat {a.repeat}: needs at least one measurement")
+    print(json.dumps(main(a.repeat)))

@@ -496,22 +496,3 @@ class CooperativeEKF:
         return FilterOutput(t=self.t, drone=veh[0], boat=veh[1], relative=rel, other_reliable=rel.reliable,
                             rejected=dict(self.rejected))
 
-
-def compile_kernels() -> None:
-    """Load (or, without a numba cache, compile) the filter's kernels -- prediction, update,
-    publication -- on made-up data, with the argument types of every filter (one signature
-    each): a flight runtime does it before its landing loop starts, the demo's compile helper
-    ahead of the demo (tools.jit.BESIDE)."""
-    from estimation.measurements import GnssFix, HeadingFix, SharedState
-
-    cov = np.full(15, 0.1)
-    init = VehicleInit(np.zeros(3), np.zeros(3), np.array([1.0, 0, 0, 0]), cov)
-    ekf = CooperativeEKF(0.0, init, init, EkfConfig(own="drone"))
-    c3, c6 = np.eye(3) * 0.01, np.eye(6) * 0.01
-    for k in (1, 2, 3):
-        t = 0.02 * k
-        ekf.step(t, imu_drone=ImuSample.trusted(t, np.array([0.0, 0.0, 9.81]), np.zeros(3)),
-                 measurements=[GnssFix.trusted(t - 0.03, "drone", np.zeros(3), c3, np.zeros(3), c3),
-                               SharedState(t - 0.01, "boat", np.zeros(3), np.zeros(3), c6),
-                               HeadingFix(t, "drone", 0.0, 0.01)])
-    ekf.output()

@@ -10,8 +10,8 @@ it (a few ms per kernel) and compile nothing until a kernel's source file change
 What a first run compiles is large for the simulator: ``coopland demo`` compiles 41 kernels
 (the estimator, the QP solvers, the variable-horizon MPC, the plant, LAMBDA), 16-30 s of
 CPU on the 2-core machine (hosts differ) -- on two CPUs part of them in a helper process beside it
-(:data:`BESIDE`), which brings the demo's own compilation down to 9.3-9.5 s (16.4 s alone, on
-the host of benchmarks/startup.py's figures in the README);
+(:data:`BESIDE`), which brings the demo's own compilation down to 9.3-12.4 s as the host's speed goes (16.4 s
+alone on its fast phase; benchmarks/startup.py, figures in the README);
 ``coopland post`` compiles the 7 LAMBDA kernels, 2-5 s
 (benchmarks/startup.py measures both; the kernels avoid numba's sort and array-assignment shape
 checks, which cost seconds of compilation each, see gnss/ambiguity/_kernels.py). Why not numba's ahead-of-time compiler (``numba.pycc``):
@@ -89,7 +89,7 @@ class CompileLog:
 def announce_compilation(command: str, say=None, beside: str | None = None) -> None:
     """One line on stderr (or to ``say``) when this process starts compiling a project kernel:
     an empty or outdated numba cache (the first run on a machine, or after the source changed)
-    makes a command compile before its first output -- about a minute for ``coopland demo`` -- and
+    makes a command compile before its first output -- 10-30 s for ``coopland demo`` -- and
     without a word it looks hung. Costs nothing when the cache is filled (no compile events).
     ``beside``: a :data:`BESIDE` warm-up to start then in a helper process on another CPU
     (:func:`start_beside`; the command calls :func:`stop_beside` when it is done)."""
@@ -132,7 +132,7 @@ FIRST_RUN = {"demo": "10-30 s", "sim": "1-2 minutes", "post": "5-10 s"}
 # demo's own compilation 10.6-11.9 s with the earlier helper (a PD landing of the demo's scenario,
 # compiling the same kernels in the demo's order, started at the demo's first compilation),
 # 9.1 s with this one started with the demo.
-BESIDE = {"demo": ("gnss.ambiguity:compile_kernels", "estimation.ekf:compile_kernels")}
+BESIDE = {"demo": ("gnss.ambiguity:compile_kernels", "estimation.warmup:compile_kernels")}
 # a kernel of each warm-up: when numba's cache holds all of them for this machine, the helper
 # would compile nothing (:func:`beside_needed`)
 BESIDE_KERNELS = {"demo": ("gnss.ambiguity._kernels:search", "estimation.kernels:update_joint")}

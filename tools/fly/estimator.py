@@ -94,7 +94,7 @@ class FlightEstimator:
     def warm_up() -> None:
         """Run the filter's compiled kernels once on made-up data (a first run in a new
         environment compiles them: seconds that must not fall inside the landing loop)."""
-        from estimation.ekf import compile_kernels
+        from estimation.warmup import compile_kernels
 
         compile_kernels()
 
