@@ -41,7 +41,9 @@ def need(tool: str) -> str:
 
 
 def assert_same(live, post, tol=1e-6, skip=()):
-    """Epoch for epoch: same time, same status, positions within ``tol`` [m]."""
+    """Epoch for epoch: same time (to 1 ns: a solution's time is the epoch's tag minus the
+    receiver clock estimated with its position, so it moves with the last bits of the position
+    just as the position does), same status, positions within ``tol`` [m]."""
     assert len(live) == len(post)
     bad = []
     for i, (a, p) in enumerate(zip(live, post)):
@@ -49,7 +51,7 @@ def assert_same(live, post, tol=1e-6, skip=()):
             continue
         s = a.solution
         d = float(np.max(np.abs(s.pos - p.pos))) if s.ok and p.ok else 0.0
-        if s.time != p.time or s.status != p.status or s.ok != p.ok or d > tol:
+        if abs(s.time - p.time) > 1e-9 or s.status != p.status or s.ok != p.ok or d > tol:
             bad.append((i, s.status, p.status, d, s.reason, p.reason))
     assert not bad, f"{len(bad)} epochs differ from post, first: {bad[:3]}"
 

@@ -1,5 +1,5 @@
-"""The live engine computes a base epoch's rows when the base epoch arrives (off the latency
-path when it comes before its rover epoch); navigation data arriving in between must not be
+"""The live engine computes a rover epoch's rows when the rover epoch arrives (off the latency
+path while its base epoch is on the way); navigation data arriving in between must not be
 missed: the answers stay those of computing the rows in the update."""
 
 from __future__ import annotations
@@ -40,12 +40,13 @@ def test_rows_prefetched_before_new_ephemerides_are_computed_again():
     ref = RtkSolver(opts).update(rover, base, nav)
     assert ref.ok and ref.ns >= 10
 
-    # the base epoch first (prefetched with no ephemeris known), then the ephemerides
+    # the rover epoch first (prefetched with no ephemeris known), then the ephemerides
     s = _engine(r, b, opts)
-    s._apply("base", _item(base))
-    for eph in nav.all():
-        s._apply("rover", _item(eph))
     s._apply("rover", _item(rover))
+    assert s._solver._prefetched
+    for eph in nav.all():
+        s._apply("base", _item(eph))
+    s._apply("base", _item(base))
     s._solve(s._pending, False)
     got = s._last.solution
     assert got.status == ref.status and got.ns == ref.ns
@@ -54,11 +55,14 @@ def test_rows_prefetched_before_new_ephemerides_are_computed_again():
     # navigation data first: the prefetched rows are the ones the update uses
     s = _engine(r, b, opts)
     for eph in nav.all():
-        s._apply("rover", _item(eph))
-    s._apply("base", _item(base))
-    assert s._solver._prefetched
+        s._apply("base", _item(eph))
     s._apply("rover", _item(rover))
+    rows = s._solver._prefetched[id(rover)][2]
+    s._apply("base", _item(base))
+    taken = []
+    orig = s._solver._rover_rows
+    s._solver._rover_rows = lambda ep, nv: taken.append(orig(ep, nv)) or taken[-1]
     s._solve(s._pending, False)
-    assert not s._solver._prefetched   # taken by the update
+    assert not s._solver._prefetched and taken == [rows]   # taken by the update
     got = s._last.solution
-    assert got.status == ref.status and np.max(np.abs(got.pos - ref.pos)) < 1e-6
+    assert got.status == ref.status and np.max(np.abs(got.pos - ref.pos)) < 1e-9

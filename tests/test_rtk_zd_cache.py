@@ -89,10 +89,9 @@ def test_states_moved_milliseconds_match_the_orbit(shared, dt_ms):
         assert np.abs(lin - want).max() > 3 * err
 
 
-def test_only_matched_base_epochs_are_prefetched(shared, monkeypatch):
-    """post_process evaluates satellites in advance only for base epochs some rover epoch
-    uses (a base log running on after the rover's, or at a higher rate, costs nothing), and
-    the solutions are those of the plain per-epoch path."""
+def test_rover_epochs_are_prefetched_once_in_order(shared, monkeypatch):
+    """post_process evaluates every rover epoch's satellites in advance, each once and in
+    order, and the solutions are those of the plain per-epoch path."""
     from gnss.io.reader import read_log
     from gnss.rtk import RtkOptions, RtkSolver, post_process
 
@@ -102,17 +101,95 @@ def test_only_matched_base_epochs_are_prefetched(shared, monkeypatch):
     rover = type(rover)(**{**rover.__dict__, "epochs": rover.epochs[10:40:3]})
     opt = RtkOptions(base_pos=(-3978241.958, 3382840.234, 3649900.853))
     fetched = []
-    orig = RtkSolver.prefetch_base
-    monkeypatch.setattr(RtkSolver, "prefetch_base",
+    orig = RtkSolver.prefetch_rover
+    monkeypatch.setattr(RtkSolver, "prefetch_rover",
                         lambda self, eps, nav: fetched.extend(eps) or orig(self, eps, nav))
     used = []
-    upd = RtkSolver.update
-    monkeypatch.setattr(RtkSolver, "update",
-                        lambda self, r, b, nav: (b is not None and used.append(b)) or
-                        upd(self, r, b, nav))
+    rows = RtkSolver._rover_rows
+    monkeypatch.setattr(RtkSolver, "_rover_rows",
+                        lambda self, r, nav: used.append(id(r) in self._prefetched) or
+                        rows(self, r, nav))
     sols = post_process(rover, base, opt)
-    assert len(used) == len(rover.epochs) and [id(e) for e in fetched] == [id(e) for e in used]
-    monkeypatch.setattr(RtkSolver, "prefetch_base", lambda self, eps, nav: None)
+    assert [id(e) for e in fetched] == [id(e) for e in rover.epochs] and all(used)
+    monkeypatch.setattr(RtkSolver, "prefetch_rover", lambda self, eps, nav: None)
     plain = post_process(rover, base, opt)
     assert [s.status for s in sols] == [s.status for s in plain]
     assert max(float(np.abs(a.pos - b.pos).max()) for a, b in zip(sols, plain)) < 1e-6
+
+
+def test_a_kept_base_epoch_imposes_its_ephemeris_issues_on_later_rover_epochs(shared):
+    """The rover is evaluated with its own ephemeris choice and the base moved from it; a base
+    epoch kept for later rover epochs (no newer one yet) was made with the issues of the first:
+    when a later rover epoch would pick another issue (a new ephemeris), its rows are made
+    again with the base's, or the clock difference between issues would enter the single
+    differences."""
+    from gnss.io.reader import read_log
+    from gnss.rtk import RtkOptions, RtkSolver
+
+    d = "rtklib/rinex/"
+    rover, base = read_log(shared(d + "07590920.05o")), read_log(shared(d + "30400920.05o"))
+    nav = read_log(shared(d + "07590920.05n")).nav
+    r1, r2 = rover.epochs[10], rover.epochs[11]
+    b1 = min(base.epochs, key=lambda e: abs(e.time - r1.time))
+    s = RtkSolver(RtkOptions(base_pos=(-3978241.958, 3382840.234, 3649900.853)))
+    s.update(r1, b1, nav)
+    kept = s._base_zd.ephs
+    assert s._same_issues(s._rover_rows(r2, nav), r2, nav).ephs == \
+        {k: kept[k] for k in s._rover_rows(r2, nav).ephs if k in kept}
+    sat = sorted(kept)[0]
+    new = dataclasses.replace(kept[sat], iode=(kept[sat].iode + 1) % 256, toe=r2.time)
+    assert nav.add(new)
+    own = s._rover_rows(r2, nav)
+    assert own.ephs[sat] is new
+    fixed = s._same_issues(own, r2, nav)
+    assert fixed is not own and fixed.ephs[sat] is kept[sat]
+    assert all(fixed.ephs[k] is kept[k] for k in fixed.ephs if k in kept)
+    same = [k for k in own.ephs if k != sat]
+    i_own = [i for i, k in enumerate(own.sat.tolist()) if k != sat]
+    i_fix = [i for i, k in enumerate(fixed.sat.tolist()) if k != sat]
+    assert same and np.array_equal(own.sat_pos[i_own], fixed.sat_pos[i_fix])
+    assert not np.allclose(own.sat_pos[own.sat == sat], fixed.sat_pos[fixed.sat == sat])
+
+
+def test_deferred_updates_and_prepared_rover_epochs_give_the_same_bits(shared):
+    """Live runs each update with ``defer=True`` (the hold of the fix and the dropping of
+    stale ambiguities after the solution is out, by ``finish``) and prepares each rover epoch
+    (rows and slip detection) before its base epoch arrives; post does neither. Same bits,
+    also when a prepared epoch's rows are made again (new navigation data) or a prepared
+    epoch is never updated (the detector is put back)."""
+    from gnss.io.reader import read_log
+    from gnss.rtk import RtkOptions, RtkSolver
+    from gnss.rtk.post import match_base, merged_nav
+
+    d = "swift-gnss-converters/week-rollover-"
+    rover, base = read_log(shared(d + "STR24.rtcm3")), read_log(shared(d + "STR17.rtcm3"))
+    nav = merged_nav(rover, base)
+    opt = RtkOptions(mode="kinematic", base_pos=base.station_ecef)
+    eps = rover.epochs[:160]
+    idx = match_base([e.time.seconds for e in eps], [e.time.seconds for e in base.epochs])
+
+    def run(live: bool):
+        s, out, last = RtkSolver(opt), [], -1
+        for n, (ep, k) in enumerate(zip(eps, idx)):
+            b = base.epochs[k] if k >= 0 and k != last else None
+            last = k if b is not None else last
+            if live:
+                if n % 17 == 5:   # prepared, then not updated: as if it had not been
+                    s.prepare_rover(eps[n + 1], nav)
+                s.prepare_rover(ep, nav)
+                if n % 11 == 3:   # new navigation data in between: rows made again
+                    s.prefetch_rover([], nav)
+            out.append(s.update(ep, b, nav, defer=live))
+            if live and n % 2:
+                s.finish()        # else the next update does it first
+        s.finish()
+        return out, s
+
+    post, sp = run(False)
+    live, sl = run(True)
+    assert sum(p.status == 1 for p in post) > 100 and sp.stats["hold_updates"] > 50
+    assert [p.status for p in post] == [q.status for q in live]
+    assert all(np.array_equal(p.pos, q.pos) and np.array_equal(p.cov, q.cov) and
+               p.time == q.time for p, q in zip(post, live))
+    assert sp.stats == sl.stats and sp._slip_r.counts == sl._slip_r.counts
+    assert np.array_equal(sp.st.x, sl.st.x) and np.array_equal(sp.st.P, sl.st.P)

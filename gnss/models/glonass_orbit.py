@@ -155,7 +155,8 @@ def glonass_states(ephs: Sequence[GlonassEphemeris], t: GPSTime, dt=0.0,
     Integration: 60 s RK4 steps from toe (cached) and one final step for the remainder."""
     n = len(ephs)
     dt = np.broadcast_to(np.asarray(dt, dtype=float), (n,))
-    tk = np.array([t - e.toe for e in ephs], dtype=float) + dt
+    ts = [t] * n if isinstance(t, GPSTime) else t   # one time, or one per ephemeris
+    tk = np.array([ti - e.toe for ti, e in zip(ts, ephs)], dtype=float) + dt
     k = np.trunc(tk / max_step_s).astype(int)
     acc = np.array([e.acc for e in ephs], dtype=float).reshape(n, 3)
     # A state vector inside the Earth (corrupt ephemeris) would divide by ~0: NaN rows instead.

@@ -65,8 +65,9 @@ def _param_vector(e: KeplerEphemeris) -> np.ndarray:
 
 def _kepler_arrays(ephs: Sequence[KeplerEphemeris], t: GPSTime
                    ) -> tuple[dict[str, np.ndarray], np.ndarray, np.ndarray]:
-    """Parameter rows of ``ephs`` and their t - toe, t - toc [s]. Each distinct ephemeris is
-    converted once: a batch of many epochs (``build_zd_many``) repeats the same few dozen."""
+    """Parameter rows of ``ephs`` and their t - toe, t - toc [s] (``t``: one GPSTime, or one
+    per ephemeris). Each distinct ephemeris is converted once: a batch of many epochs
+    (``build_zd_many``) repeats the same few dozen."""
     first: dict[int, int] = {}
     uniq: list[KeplerEphemeris] = []
     idx = []
@@ -77,10 +78,16 @@ def _kepler_arrays(ephs: Sequence[KeplerEphemeris], t: GPSTime
             uniq.append(e)
         idx.append(j)
     m = np.stack([_param_vector(e) for e in uniq], axis=1)
-    tk = np.array([t - e.toe for e in uniq], dtype=float)
-    tc = np.array([t - e.toc for e in uniq], dtype=float)
-    if len(uniq) < len(idx):
-        m, tk, tc = m[:, idx], tk[idx], tc[idx]
+    if isinstance(t, GPSTime):
+        tk = np.array([t - e.toe for e in uniq], dtype=float)
+        tc = np.array([t - e.toc for e in uniq], dtype=float)
+        if len(uniq) < len(idx):
+            m, tk, tc = m[:, idx], tk[idx], tc[idx]
+    else:
+        tk = np.array([ti - e.toe for ti, e in zip(t, ephs)], dtype=float)
+        tc = np.array([ti - e.toc for ti, e in zip(t, ephs)], dtype=float)
+        if len(uniq) < len(idx):
+            m = m[:, idx]
     out = {n: m[i] for i, n in enumerate(_KEPLER_FIELDS)}
     k = len(_KEPLER_FIELDS)
     out["mu"], out["omge"], out["geo"] = m[k], m[k + 1], m[k + 2].astype(bool)
@@ -181,8 +188,10 @@ def _kepler_states(p: dict[str, np.ndarray], tk: np.ndarray, tc: np.ndarray, dt)
     return pos, vel, clk, drift
 
 
-def satellite_states(ephs: Sequence[Ephemeris | None], t: GPSTime, dt=0.0) -> SatStates:
-    """States for a mixed list of ephemerides (None -> NaN row) at ``t + dt[i]`` (GPST)."""
+def satellite_states(ephs: Sequence[Ephemeris | None], t, dt=0.0) -> SatStates:
+    """States for a mixed list of ephemerides (None -> NaN row) at ``t + dt[i]`` (GPST).
+    ``t``: one GPSTime, or one per ephemeris (a batch of epochs: each row's differences to
+    toe/toc are then formed exactly as for its epoch alone, so the batch gives the same bits)."""
     n = len(ephs)
     dt = np.broadcast_to(np.asarray(dt, dtype=float), (n,)).copy()
     pos = np.full((n, 3), np.nan)
@@ -191,11 +200,12 @@ def satellite_states(ephs: Sequence[Ephemeris | None], t: GPSTime, dt=0.0) -> Sa
     drift = np.full(n, np.nan)
     kep = [i for i, e in enumerate(ephs) if isinstance(e, KeplerEphemeris)]
     glo = [i for i, e in enumerate(ephs) if isinstance(e, GlonassEphemeris)]
+    one = isinstance(t, GPSTime)
     if kep:
-        r = kepler_states([ephs[i] for i in kep], t, dt[kep])
+        r = kepler_states([ephs[i] for i in kep], t if one else [t[i] for i in kep], dt[kep])
         pos[kep], vel[kep], clk[kep], drift[kep] = r
     if glo:
-        r = glonass_states([ephs[i] for i in glo], t, dt[glo])
+        r = glonass_states([ephs[i] for i in glo], t if one else [t[i] for i in glo], dt[glo])
         pos[glo], vel[glo], clk[glo], drift[glo] = r
     sats = tuple("" if e is None else e.sat for e in ephs)
     return SatStates(sats, pos, vel, clk, drift)

@@ -42,7 +42,9 @@ RESIDUAL_RETRIES = 2  # fixes retried without the satellites whose fixed residua
 class FixOutcome:
     """What the epoch's solution gets: ``fixed``; state ``x``/``P`` to report; ``ratio``;
     ``quality`` ("fix 12/14" or "float"); ``reason`` for a float; ``held`` whether the fix
-    was fed back; ``reset_all`` the ambiguities must all be reset (a held fix failed)."""
+    is fed back (:meth:`Fixer.hold` with ``hold_args``, once the solution is out: it changes
+    only the state the next epoch starts from); ``reset_all`` the ambiguities must all be
+    reset (a held fix failed)."""
 
     fixed: bool
     x: np.ndarray
@@ -52,6 +54,7 @@ class FixOutcome:
     reason: str = ""
     held: bool = False
     reset_all: bool = False
+    hold_args: tuple | None = None
 
 
 def ar_category(reason: str) -> str:
@@ -150,15 +153,21 @@ class Fixer:
                              f", ratio >= {out.ratio:g}" if out.ratio_is_lower_bound else ""))
         if opt.ar == "fix-and-hold" and self.nfix >= opt.hold_after and \
                 self.ar_sats >= opt.min_hold_sats:
-            R = np.eye(len(out.z)) * opt.hold_sigma_cycles ** 2
-            if out.pm is not None:
-                st.update(out.C, out.z - (st.x[out.pm[0]] - st.x[out.pm[1]]), R, out.pm)
-            else:
-                st.update(out.C, out.z - out.C @ st.x, R)
             self.stats["hold_updates"] += 1
             res.held = True
+            res.hold_args = (out.C, out.z, out.pm)
             res.quality += ", held"
         return res
+
+    def hold(self, st, args: tuple) -> None:
+        """Fix-and-hold: the fixed DD ambiguities ``args`` (C, z, +1/-1 columns or None) of
+        :attr:`FixOutcome.hold_args` as tight measurements of the float state ``st``."""
+        C, z, pm = args
+        R = np.eye(len(z)) * self.opt.hold_sigma_cycles ** 2
+        if pm is not None:
+            st.update(C, z - (st.x[pm[0]] - st.x[pm[1]]), R, pm)
+        else:
+            st.update(C, z - C @ st.x, R)
 
     def _float(self) -> None:
         self.nfix = 0

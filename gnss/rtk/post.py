@@ -13,7 +13,7 @@ from gnss.rtk.solver import RtkSolver
 from gnss.solution.model import Solution
 
 SYNC_TOL_S = 0.005  # base epochs up to this much after the rover epoch count as simultaneous
-PREFETCH_EPOCHS = 300  # base epochs whose satellite states are evaluated in one batch
+PREFETCH_EPOCHS = 300  # rover epochs whose satellite states are evaluated in one batch
 
 
 def merged_nav(*logs: LogData) -> EphemerisStore:
@@ -114,23 +114,15 @@ def post_process(rover: LogData, base: LogData, options: RtkOptions = RtkOptions
 
 def _solve_all(solver, nav, r_ep, b_ep, idx, progress, out) -> None:
     """The solver loop of :func:`post_process`: each rover epoch with its matched base epoch
-    (index into ``b_ep``, -1 none), base epochs prefetched in batches; appends to ``out``.
-    Only the base epochs some rover epoch is matched to are prefetched: a base log running on
-    after the rover's (or at a higher rate) would otherwise have its satellites evaluated for
-    nothing."""
-    wanted = sorted({k for k in idx if k >= 0})
-    nxt = 0  # wanted[:nxt] handed to solver.prefetch_base
+    (index into ``b_ep``, -1 none), rover epochs prefetched in batches; appends to ``out``."""
     last = -1
-    for ep, k in zip(r_ep, idx):
+    for i, (ep, k) in enumerate(zip(r_ep, idx)):
+        if i % PREFETCH_EPOCHS == 0:
+            solver.prefetch_rover(r_ep[i:i + PREFETCH_EPOCHS], nav)
         b = None
         if k >= 0 and k != last:
             b = b_ep[k]
             last = k
-            if nxt < len(wanted) and k >= wanted[nxt]:
-                nxt = bisect.bisect_left(wanted, k)
-                batch = wanted[nxt:nxt + PREFETCH_EPOCHS]
-                nxt += len(batch)
-                solver.prefetch_base([b_ep[j] for j in batch], nav)
         out.append(solver.update(ep, b, nav))
         if progress:
             progress(1)

@@ -52,6 +52,18 @@ class SlipDetector:
         self._watch = {t: deque(maxlen=MONITOR_EPOCHS) for t in _TESTS}
         self.lli_majority_epochs = 0
 
+    def state(self) -> tuple:
+        """Everything :meth:`detect` changes, for :meth:`restore`."""
+        return (self._t_prev, self._idx, self._arr, self._gf, dict(self.counts),
+                dict(self.disabled), {t: deque(w, w.maxlen) for t, w in self._watch.items()},
+                self.lli_majority_epochs)
+
+    def restore(self, state: tuple) -> None:
+        """Back to a :meth:`state`: as if the detections since had not been made."""
+        (self._t_prev, self._idx, self._arr, self._gf, counts, disabled, watch,
+         self.lli_majority_epochs) = state
+        self.counts, self.disabled, self._watch = dict(counts), dict(disabled), watch
+
     def disable(self, test: str, why: str) -> None:
         """Switch a test ("doppler", "gf", "lock", "half") off for this receiver."""
         if test not in _TESTS:

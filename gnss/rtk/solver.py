@@ -70,6 +70,9 @@ class RtkSolver:
         self._base_epoch: Epoch | None = None
         self._base_zd: ZdObs | None = None
         self._prefetched: dict[int, tuple] = {}
+        self._after = None   # the deferred rest of the last update (see finish)
+        self._prepared = None   # (rover epoch, its rows, its slips, detector before)
+        self._hold = None    # its fix to hold
         self._base_model = None
         self._base_slips: set = set()
         self._rover_slips: set = set()
@@ -150,13 +153,55 @@ class RtkSolver:
         """Known base antenna position ECEF [m] (RTK modes); ignored in moving-base mode."""
         self.base_pos = np.asarray(ecef, float)
 
-    def prefetch_base(self, epochs: list[Epoch], nav: EphemerisStore) -> None:
-        """Prepare the zero-difference rows of base epochs that :meth:`update` will be given
-        later (post-processing knows them ahead): their satellite states are evaluated in
-        one vectorized call instead of one per epoch. Results are unchanged; epochs never
-        passed to ``update`` are simply dropped at the next prefetch."""
+    def prefetch_rover(self, epochs: list[Epoch], nav: EphemerisStore) -> None:
+        """Prepare the zero-difference rows of rover epochs that :meth:`update` will be given
+        later (post-processing knows them ahead; live has each while it waits for the base
+        epoch): their satellite states are evaluated in one vectorized call instead of one per
+        epoch. Results are unchanged; epochs never passed to ``update`` are simply dropped at
+        the next prefetch."""
         zds = build_zd_many(list(epochs), nav, self.opt.systems, self.opt.frequencies)
         self._prefetched = {id(e): (e, nav, z) for e, z in zip(epochs, zds)}
+
+    def prepare_rover(self, rover: Epoch, nav: EphemerisStore) -> None:
+        """The next :meth:`update`'s rover epoch, ahead (live: while its base epoch is on the
+        way): its rows (:meth:`prefetch_rover`) and its slip detection, which needs only the
+        rover's own epochs. The update uses both if it gets this epoch with these rows (the
+        navigation data unchanged, the base's ephemeris issues the same); otherwise the
+        detector is put back and detects again on the rows the update makes."""
+        if self._prepared is not None:   # one prepared before and not updated: undone
+            self._slip_r.restore(self._prepared[3])
+        self.prefetch_rover([rover], nav)
+        z = self._prefetched[id(rover)][2]
+        snap = self._slip_r.state()
+        self._prepared = (rover, z, self._slip_r.detect(z), snap)
+
+    def _rover_slips_of(self, rover: Epoch, rz: ZdObs) -> set:
+        p, self._prepared = self._prepared, None
+        if p is not None:
+            if p[0] is rover and p[1] is rz:
+                return p[2]
+            self._slip_r.restore(p[3])
+        return self._slip_r.detect(rz)
+
+    def _rover_rows(self, rover: Epoch, nav: EphemerisStore) -> ZdObs:
+        """The rover epoch's rows, its satellites evaluated with its own ephemeris choice. The
+        rover is evaluated and the base moved from it (not the reverse): live, the rover epoch
+        is in hand while its base epoch is still on the way, so this work is done before the
+        base arrives instead of after it."""
+        hit = self._prefetched.pop(id(rover), None)
+        if hit is not None and hit[0] is rover and hit[1] is nav:
+            return hit[2]
+        return build_zd(rover, nav, self.opt.systems, self.opt.frequencies)
+
+    def _same_issues(self, rz: ZdObs, rover: Epoch, nav: EphemerisStore) -> ZdObs:
+        """``rz`` again with the base's ephemeris issues where they differ (a base epoch kept
+        for several rover epochs across an ephemeris change): the clock difference between
+        issues (decimetres) would otherwise stay in the single difference."""
+        bz = self._base_zd
+        be = bz.ephs if bz is not None else None
+        if not be or all(be.get(s, e) is e for s, e in rz.ephs.items()):
+            return rz
+        return build_zd(rover, nav, self.opt.systems, self.opt.frequencies, issues=be)
 
     def _spp(self, which: str, nav: EphemerisStore, epoch: Epoch) -> Solution:
         attr = "_rover_spp" if which == "rover" else "_base_spp"
@@ -166,14 +211,11 @@ class RtkSolver:
             setattr(self, attr, s)
         return s.solve(epoch)
 
-    def _set_base(self, base_epoch: Epoch, nav: EphemerisStore) -> str:
-        """Cache the rows and model of a new base epoch; '' or why it cannot be used."""
+    def _set_base(self, base_epoch: Epoch, nav: EphemerisStore, rz: ZdObs) -> str:
+        """Cache the rows (moved from the rover's ``rz``) and model of a new base epoch; '' or
+        why it cannot be used."""
         self._base_epoch = base_epoch
-        hit = self._prefetched.pop(id(base_epoch), None)
-        if hit is not None and hit[0] is base_epoch and hit[1] is nav:
-            self._base_zd = hit[2]
-        else:
-            self._base_zd = build_zd(base_epoch, nav, self.opt.systems, self.opt.frequencies)
+        self._base_zd = build_zd(base_epoch, nav, self.opt.systems, self.opt.frequencies, rz)
         self._base_slips = self._slip_b.detect(self._base_zd)
         self._base_model = None
         if self.opt.mode == "moving-base":
@@ -192,25 +234,40 @@ class RtkSolver:
         return ""
 
     # ------------------------------------------------------------------------------------
-    def update(self, rover: Epoch, base: Epoch | None, nav: EphemerisStore) -> Solution:
-        """Process one rover epoch with the base epoch matched to it (or None)."""
+    def update(self, rover: Epoch, base: Epoch | None, nav: EphemerisStore,
+               defer: bool = False) -> Solution:
+        """Process one rover epoch with the base epoch matched to it (or None).
+
+        ``defer``: return the solution before the work that only prepares the next epoch
+        (the hold of a fix, dropping stale ambiguities); the caller runs it with
+        :meth:`finish` once the solution is out (live: after the outputs are written).
+        The results are the same bits either way."""
+        self.finish()
+        sol = self._update(rover, base, nav)
+        if not defer:
+            self.finish()
+        return sol
+
+    def _update(self, rover: Epoch, base: Epoch | None, nav: EphemerisStore) -> Solution:
         opt = self.opt
         if self.stats["epochs"] == 0:
             self._check_antennas()
         self.stats["epochs"] += 1
         why = ""
+        rz = self._rover_rows(rover, nav)
         if base is not None and base is not self._base_epoch:
-            why = self._set_base(base, nav)
+            why = self._set_base(base, nav, rz)
         elif self._base_epoch is None:
             why = "no base: no base observations yet"
+        else:
+            rz = self._same_issues(rz, rover, nav)
         age = rover.time - self._base_epoch.time if self._base_epoch is not None else math.inf
         if not why and self._base_model is None:
             why = "no base: base epoch unusable"
         if not why and abs(age) > opt.max_age_s:
             why = f"no base: age of differential {age:.1f} s > {opt.max_age_s:g} s"
-        rz = build_zd(rover, nav, opt.systems, opt.frequencies, self._base_zd)
         # Slips seen while no differential solution is possible still count later.
-        self._rover_slips |= self._slip_r.detect(rz)
+        self._rover_slips |= self._rover_slips_of(rover, rz)
         if why:
             return self._single(rover, nav, why, age)
         t = rover.time.seconds
@@ -354,11 +411,26 @@ class RtkSolver:
             if abs(dtr) < 1.0:
                 sol.time = rover.time - dtr
                 sol.clock_m = {sysk: dtr * CLIGHT}
-        # Ambiguities rejected on 2 consecutive epochs or missing too long: drop them.
+        self._after = self._maintain
+        return sol
+
+    def _maintain(self) -> None:
+        """What an epoch changes only for the next one, after its solution: the hold of its
+        fix, and the ambiguities rejected on 2 consecutive epochs or missing too long."""
+        st = self.st
+        if self._hold is not None:
+            self.fixer.hold(st, self._hold)
+            self._hold = None
         self._drop([k for k, inf in st.info.items() if inf.rejects >= 2], "amb_resets")
         st.remove_ambiguities([k for k, inf in st.info.items()
-                               if inf.outage > opt.max_outage_epochs])
-        return sol
+                               if inf.outage > self.opt.max_outage_epochs])
+
+    def finish(self) -> None:
+        """Complete the last :meth:`update` made with ``defer=True`` (nothing otherwise; the
+        next update does it first if it was not called)."""
+        after, self._after = self._after, None
+        if after is not None:
+            after()
 
     def _update_checked(self, st, sd, keys, cols, use_l, use_p, H, v, R, m):
         """Kalman update, then the post-fit phase residuals against their sigma: the
@@ -421,6 +493,7 @@ class RtkSolver:
         sol = Solution(time=rover.time, age_s=float(age))
         sol.base_pos = self._base_xyz.copy()
         out = self.fixer.step(st, sd, used, m, rover.time.seconds)
+        self._hold = out.hold_args
         sol.status = Q_FIX if out.fixed else Q_FLOAT
         sol.ratio, sol.quality, sol.reason = out.ratio, out.quality, out.reason
         x, P = out.x, out.P

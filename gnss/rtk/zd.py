@@ -69,8 +69,10 @@ class ZdObs:
     sat_clk: np.ndarray
     excluded: dict
     # sat -> (ephemeris, pos, vel, clk, drift, transmit time, epoch time - transmit time [s],
-    # row of the _States arrays)
+    # row of the _States arrays) of the satellites evaluated here (not moved from a ``ref``)
     states: dict | None = None
+    # sat -> the ephemeris issue used, for every satellite with rows
+    ephs: dict | None = None
 
     @property
     def n(self) -> int:
@@ -200,32 +202,35 @@ def _valid_interval(nav: EphemerisStore, sat: str, e, ts: float) -> tuple[float,
 
 
 def build_zd(epoch: Epoch, nav: EphemerisStore, systems: str, nfreq: int,
-             ref: ZdObs | None = None) -> ZdObs:
+             ref: ZdObs | None = None, issues: dict | None = None) -> ZdObs:
     """Flatten ``epoch`` into rows with satellite states; satellites without an ephemeris or
     without a pseudorange+phase on any slot are listed in ``excluded`` with the reason.
 
-    ``ref``: the other receiver's rows (the base's): its ephemeris issue is used for every
-    satellite it has; within :data:`REUSE_DT_S` of this epoch its states are moved to second
-    order to this receiver's transmit time instead of evaluating the orbit again.
+    ``ref``: the other receiver's rows (the rover's): its ephemeris issue is used for every
+    satellite it has; within :data:`REUSE_DT_S` of this epoch the states it evaluated are
+    moved to second order to this receiver's transmit time instead of evaluating the orbit
+    again. ``issues`` (sat -> ephemeris, without ``ref``): the issues to use where given.
     """
-    return _finish(epoch, *_flatten(epoch, nav, systems, nfreq, ref), ref)
+    if ref is not None:
+        issues = ref.ephs
+    return _finish(epoch, *_flatten(epoch, nav, systems, nfreq, issues), ref)
 
 
 def build_zd_many(epochs: list[Epoch], nav: EphemerisStore, systems: str, nfreq: int
                   ) -> list[ZdObs]:
     """``[build_zd(e, nav, systems, nfreq) for e in epochs]`` (no ``ref``) with one orbit
     evaluation for all epochs' satellites: per-epoch evaluation of ~40 satellites was a fifth
-    of the RTK time, almost all of it numpy call overhead. Same results to rounding (the
-    transmit times enter as offsets from the first epoch, ~1e-12 s)."""
+    of the RTK time, almost all of it numpy call overhead. The same bits: each row's time
+    differences are formed from its own epoch's time, as :func:`build_zd` forms them."""
     if not epochs:
         return []
     flats = [_flatten(e, nav, systems, nfreq, None) for e in epochs]
-    t0 = epochs[0].time
-    ephs, dts = [], []
+    ephs, ts, dts = [], [], []
     for e, f in zip(epochs, flats):
         ephs.extend(f[3])
-        dts.append((e.time - t0) - np.array(f[4], float) / CLIGHT)
-    st = satellite_states(ephs, t0, np.concatenate(dts)) if ephs else None
+        ts.extend([e.time] * len(f[3]))
+        dts.append(-np.array(f[4], float) / CLIGHT)
+    st = satellite_states(ephs, ts, np.concatenate(dts)) if ephs else None
     out, k = [], 0
     for e, f in zip(epochs, flats):
         n = len(f[3])
@@ -237,7 +242,7 @@ def build_zd_many(epochs: list[Epoch], nav: EphemerisStore, systems: str, nfreq:
 
 
 def _flatten(epoch: Epoch, nav: EphemerisStore, systems: str, nfreq: int,
-             ref: ZdObs | None):
+             issues: dict | None):
     """Rows of :func:`build_zd` before satellite states: (excluded, rows, sat names,
     ephemerides and first pseudoranges of the satellites with rows)."""
     excluded: dict[str, str] = {}
@@ -247,12 +252,12 @@ def _flatten(epoch: Epoch, nav: EphemerisStore, systems: str, nfreq: int,
             excluded[s] = f"system {s[0]} not selected"
     # Both receivers must use the same issue of a satellite's ephemeris, or the clock
     # difference between issues (decimetres) would stay in the single difference.
-    shared = ref.states if ref is not None and ref.states else {}
+    shared = issues or {}
     own = [s for s in cand if s not in shared]
     sel, why = _select_ephemerides(nav, own, epoch.time)
     excluded.update(why)
     chosen = dict(zip(own, sel))
-    ephs = [shared[s][0] if s in shared else chosen[s] for s in cand]
+    ephs = [shared[s] if s in shared else chosen[s] for s in cand]
     rows: list = []
     add, isfinite = rows.append, math.isfinite
     sat_eph, sat_pr, sat_names = [], [], []
@@ -292,14 +297,15 @@ def _finish(epoch: Epoch, excluded: dict, rows: list, sat_names: list, sat_eph: 
     if not rows:
         e = np.zeros(0)
         return ZdObs(epoch.time, np.zeros(0, "U3"), np.zeros(0, int), np.zeros(0, "U2"), e, e, e,
-                     e, np.zeros(0, int), e, e, np.zeros((0, 3)), e, excluded, {})
+                     e, np.zeros(0, int), e, e, np.zeros((0, 3)), e, excluded, {}, {})
     pos, clk, states = _states(epoch, sat_names, sat_eph, np.array(sat_pr), ref, orbit)
     cols = list(zip(*rows))
     isat = np.array(cols[10], int)
     zd = ZdObs(epoch.time, np.array(cols[0]), np.array(cols[1], int), np.array(cols[2]),
                np.array(cols[3], float), np.array(cols[4], float), np.array(cols[5], float),
                np.array(cols[6], float), np.array(cols[7], int), np.array(cols[8], float),
-               np.array(cols[9], float), pos[isat], clk[isat], excluded, states)
+               np.array(cols[9], float), pos[isat], clk[isat], excluded, states,
+               dict(zip(sat_names, sat_eph)))
     ok = np.all(np.isfinite(zd.sat_pos), axis=1) & np.isfinite(zd.sat_clk)
     if not ok.all():
         for s in set(zd.sat[~ok].tolist()):
@@ -392,7 +398,7 @@ class _States(dict):
 def subset(zd: ZdObs, mask) -> ZdObs:
     return ZdObs(zd.time, zd.sat[mask], zd.slot[mask], zd.code[mask], zd.pr[mask], zd.cp[mask],
                  zd.dop[mask], zd.lam[mask], zd.lli[mask], zd.lock_s[mask], zd.cn0[mask],
-                 zd.sat_pos[mask], zd.sat_clk[mask], zd.excluded, zd.states)
+                 zd.sat_pos[mask], zd.sat_clk[mask], zd.excluded, zd.states, zd.ephs)
 
 
 @dataclass

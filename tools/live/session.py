@@ -398,7 +398,6 @@ class LiveSession:
                 if self._matcher.add(o):
                     self._matcher.prune(self._last_rover_t)
                     self._lag.base(o.time.seconds, item.mono)
-                    self._records.prefetch(o)
                 else:
                     self._counts["base_epochs_out_of_order"] += 1
                 return
@@ -409,6 +408,7 @@ class LiveSession:
             self._last_rover_t = t
             self._lag.rover(t, item.mono)
             self._pending = _Pending(o, item.mono, item.wall, item.decoded)
+            self._records.prefetch(o)
         else:
             self._records.apply(role, o)
 
@@ -427,7 +427,7 @@ class LiveSession:
                 sol = Solution(time=ep.time, status=Q_NONE, reason="no antenna type yet for "
                                f"the {' and '.join(missing)} (RTCM 1008/1033) for antex_path")
             else:
-                sol = self._solver.update(ep, b, self.nav)
+                sol = self._solver.update(ep, b, self.nav, defer=True)
             late = late and (matched is None or ep.time.seconds - matched.time.seconds
                              > self._matcher.tol)
         self._counts["epochs"] += 1
@@ -445,6 +445,8 @@ class LiveSession:
                 self._counts["output_errors"] += 1
                 log.warning("output %s: %s", o, e)
         done = time.monotonic()
+        if self._spp is None:
+            self._solver.finish()   # the hold of the fix etc., now that the solution is out
         self._lat.append((done, done - p.mono))
         self._last = ls
         self._feed.emit(ls)

@@ -3,9 +3,9 @@
 Navigation data (ephemerides, ionosphere, UTC) goes into the session's store; station records
 (RTCM 1005/1006/1033) give the base position (unless the options fix it), the receiver types
 that GLONASS AR "auto" compares and the antennas of an ANTEX model; UBX MON-VER gives receiver
-types too. A base epoch's satellite states and rows are computed as it arrives
-(:meth:`SolverRecords.prefetch`) and dropped when a new ephemeris comes before its rover
-epoch, so the answers are those of computing them in the update.
+types too. A rover epoch's satellite states and rows are computed as it arrives
+(:meth:`SolverRecords.prefetch`) and dropped when a new ephemeris comes before its update,
+so the answers are those of computing them in the update.
 """
 from __future__ import annotations
 
@@ -25,7 +25,7 @@ class SolverRecords:
     def __init__(self, options: RtkOptions | None, nav: EphemerisStore) -> None:
         self.options, self.nav = options, nav
         self.solver = None
-        self.prefetched = False                          # a base epoch's rows wait in the solver
+        self.prefetched = False                          # a rover epoch's rows wait in the solver
         self.receivers = dict.fromkeys(ROLES)            # from station records (1033)
         self.monver = dict.fromkeys(ROLES)               # from UBX MON-VER
 
@@ -51,20 +51,21 @@ class SolverRecords:
             self.monver[role] = o.receiver
             self._set_receivers()
 
-    def prefetch(self, base: Epoch) -> None:
-        """The base epoch's satellite states and rows, computed as it arrives: when it comes
-        before its rover epoch (about every other epoch on a live pair) this work (a fifth of
-        an RTK update) is off the latency path; when it comes after, it is the work the solver
-        would do anyway. The solver uses the rows only if the navigation data did not change in
-        between (:meth:`_nav_changed` drops them): they depend on the ephemerides only."""
+    def prefetch(self, rover: Epoch) -> None:
+        """The rover epoch's satellite states, rows and slip detection, computed as it
+        arrives: when its base epoch comes later (about every other epoch on a live pair)
+        this work is done while waiting instead of after the base arrives; the base's states
+        are then moved from these (:meth:`gnss.rtk.RtkSolver.prepare_rover`). The solver uses
+        them only if the navigation data did not change in between (:meth:`_nav_changed`
+        drops them)."""
         if self.solver is not None:
-            self.solver.prefetch_base([base], self.nav)
+            self.solver.prepare_rover(rover, self.nav)
             self.prefetched = True
 
     def _nav_changed(self) -> None:
-        """A new ephemeris: a base epoch prefetched before it is computed again."""
+        """A new ephemeris: a rover epoch prefetched before it is computed again."""
         if self.prefetched and self.solver is not None:
-            self.solver.prefetch_base([], self.nav)
+            self.solver.prefetch_rover([], self.nav)
             self.prefetched = False
 
     def _set_receivers(self) -> None:
