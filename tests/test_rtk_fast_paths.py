@@ -79,7 +79,7 @@ def _resolve_dense(x, P, T, fr_Z, fr_z, off):
     PC = P @ C.T
     S = C @ PC
     K = np.linalg.solve(S, PC.T).T
-    xa = x + K @ (z - C @ x)
+    xa = x + PC @ np.linalg.solve(S, z - C @ x)
     Pa = P - K @ PC.T
     return xa, 0.5 * (Pa + Pa.T)
 
@@ -109,7 +109,12 @@ def test_resolve_state_matches_the_dense_formulas(partial):
     xa, Pa = _resolve_dense(x, P, T, Zf, zf, np.zeros(T.shape[0]))
     if partial:  # priority order: Z_fixed selects DDs, the +1/-1 path is taken
         assert _plus_minus(out.C) is not None
-    assert np.array_equal(out.x, xa) and np.array_equal(out.P, Pa)
+    assert np.array_equal(out.x, xa) and np.array_equal(np.asarray(out.P), Pa)
+    # the position/velocity block alone, as the solution and the validation read it
+    head = resolve_state(x, P, T, np.degrees(e), 3.0, False, 4, 0.0, partial).P
+    np.testing.assert_allclose(head[:3, :3], Pa[:3, :3], rtol=1e-12, atol=1e-15)
+    np.testing.assert_allclose(head[3:6, 3:6], Pa[3:6, 3:6], rtol=1e-12, atol=1e-15)
+    assert head._full is None and np.array_equal(head[:, 7], Pa[:, 7])
 
 
 def test_each_nav_file_is_read_once_for_both_receivers(monkeypatch):
@@ -158,6 +163,6 @@ def test_resolve_state_with_known_pairs_is_bit_for_bit_the_same(partial):
     b = resolve_state(x, P, T, np.degrees(e), 3.0, False, 4, 0.0, partial, off, (plus, minus))
     assert a.fixed and b.fixed
     for f in ("x", "P", "C", "z"):
-        assert np.array_equal(getattr(a, f), getattr(b, f)), f
+        assert np.array_equal(np.asarray(getattr(a, f)), np.asarray(getattr(b, f))), f
     if partial:  # priority order fixes a subset of the DDs: C's rows are rows of T
         assert all(any(np.array_equal(c, t) for t in T) for c in b.C)

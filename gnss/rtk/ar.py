@@ -19,7 +19,7 @@ from gnss.ambiguity import resolve
 @dataclass
 class ArOutcome:
     """``fixed``: a validated fix; ``x``/``P`` the fixed state and covariance (float ones when
-    not fixed); ``C``/``z`` the fixed constraints (C x = z) over the full state; ``n_amb``
+    not fixed; a fix's ``P`` is a :class:`FixedCovariance`, ``np.asarray(P)`` the matrix); ``C``/``z`` the fixed constraints (C x = z) over the full state; ``n_amb``
     DD ambiguities tried, ``n_fixed`` constraints fixed; ``ratio`` (a lower bound when
     ``ratio_is_lower_bound``: the rival was not searched exactly); ``reason`` if not fixed."""
 
@@ -35,6 +35,45 @@ class ArOutcome:
     reason: str
     ratio_is_lower_bound: bool = False
     pm: tuple[np.ndarray, np.ndarray] | None = None   # C's rows as (+1 column, -1 column)
+
+
+class FixedCovariance:
+    """The fixed state's covariance P - PC S^-1 PC^T (the conditioning on C x = z), formed
+    only as far as it is read: an epoch's solution and validation read its position and
+    velocity block, and only GLONASS AR's calibration the whole (n, n) matrix, whose gain
+    solve and product were a sixth of the fixing's time. Indexing the leading ``head`` rows
+    and columns (``P[:3, :3]``, ``P[3:6, 3:6]``) forms that block alone; anything else, or
+    ``np.asarray``, the whole matrix (then kept)."""
+
+    def __init__(self, P: np.ndarray, PC: np.ndarray, S: np.ndarray, head: int = 6) -> None:
+        self._P, self._PC, self._S = P, PC, S
+        self.shape = P.shape
+        self._head_n = min(head, P.shape[0])
+        self._head: np.ndarray | None = None
+        self._full: np.ndarray | None = None
+
+    def full(self) -> np.ndarray:
+        if self._full is None:
+            K = np.linalg.solve(self._S, self._PC.T).T
+            Pa = self._P - K @ self._PC.T
+            self._full = 0.5 * (Pa + Pa.T)
+        return self._full
+
+    def __array__(self, dtype=None, copy=None):
+        a = self.full()
+        return a if dtype is None else a.astype(dtype)
+
+    def __getitem__(self, key):
+        if self._full is None and isinstance(key, tuple) and len(key) == 2 and \
+                all(isinstance(k, slice) and k.step is None and (k.stop or 0) <= self._head_n
+                    and k.stop is not None for k in key):
+            if self._head is None:
+                h = self._head_n
+                PCh = self._PC[:h]
+                B = self._P[:h, :h] - PCh @ np.linalg.solve(self._S, PCh.T)
+                self._head = 0.5 * (B + B.T)
+            return self._head[key]
+        return self.full()[key]
 
 
 def dd_ambiguity_map(cols: np.ndarray, group: np.ndarray, el: np.ndarray, nx: int
@@ -157,9 +196,7 @@ def resolve_state(x: np.ndarray, P: np.ndarray, T: np.ndarray, priority: np.ndar
         PC = P @ C.T
         S = C @ PC
         Cx = C @ x
-    K = np.linalg.solve(S, PC.T).T
-    xa = x + K @ (z - Cx)
-    Pa = P - K @ PC.T
-    return ArOutcome(True, xa, 0.5 * (Pa + Pa.T), C, z, m, fr.n_fixed, float(fr.ratio),
+    xa = x + PC @ np.linalg.solve(S, z - Cx)
+    return ArOutcome(True, xa, FixedCovariance(P, PC, S), C, z, m, fr.n_fixed, float(fr.ratio),
                      float(fr.success_rate), "", bool(getattr(fr, "ratio_is_lower_bound", False)),
                      pm)

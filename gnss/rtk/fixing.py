@@ -144,7 +144,7 @@ class Fixer:
             return FixOutcome(False, st.x, st.P, out.ratio, reason=bad, reset_all=reset)
         if not self.glonass.on and opt.glonass_ar == "auto" and \
                 self.glonass.test_fixed(sd, used, st, math.radians(opt.ar_elev_mask_deg),
-                                        opt.min_lock_epochs, out.x, out.P):
+                                        opt.min_lock_epochs, out.x, np.asarray(out.P)):
             self.stats["glonass_ar_on_epoch"] = self.stats["epochs"]
         self.nfix += 1
         self.stats["fixed"] += 1
