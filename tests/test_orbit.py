@@ -1,6 +1,7 @@
 """Broadcast orbit and clock checks against independent facts: finite differences, a different
 integrator, published constants, and two ephemeris issues of the same satellite."""
 
+import dataclasses
 import math
 
 import numpy as np
@@ -245,3 +246,34 @@ def test_glonass_batch_is_the_one_satellite_integration_bit_for_bit():
         one = glonass_states([e], T0, [t])
         for a, b in zip(got, one):
             assert np.array_equal(a[i], b[0]), i
+
+
+def test_few_satellites_one_by_one_give_the_vectorized_states(shared):
+    """kepler_states_few (a base epoch's satellites its rover lacks, one by one in floats)
+    gives what the vectorized path gives, to rounding: GPS, Galileo, QZSS and BeiDou
+    including a GEO (STR's navigation data), positions 1e-7 m, clocks 1e-15 s."""
+    from gnss.io.reader import read_log
+    from gnss.models.ephemeris import KeplerEphemeris
+    from gnss.models.orbit import FEW_SATELLITES, satellite_states
+
+    from gnss.rtk.post import merged_nav
+
+    logs = [read_log(shared(f"swift-gnss-converters/week-rollover-STR{n}.rtcm3"))
+            for n in (24, 17)]
+    nav = merged_nav(*logs)
+    t = logs[0].epochs[len(logs[0].epochs) // 2].time
+    ephs = [e for e in (nav.select(s, t) for s in sorted(nav.ephs))
+            if isinstance(e, KeplerEphemeris)]
+    assert {e.sat[0] for e in ephs} >= {"G", "E", "C", "J"}
+    assert any(e.is_beidou_geo for e in ephs)
+    dt = -0.07 - np.arange(len(ephs)) * 1e-3
+    want = satellite_states(ephs, t, dt)
+    for i in range(0, len(ephs), FEW_SATELLITES):
+        j = slice(i, i + FEW_SATELLITES)
+        got = satellite_states(ephs[j], t, dt[j], few=True)
+        np.testing.assert_allclose(got.pos, want.pos[j], rtol=0, atol=1e-7)
+        np.testing.assert_allclose(got.vel, want.vel[j], rtol=0, atol=1e-9)
+        np.testing.assert_allclose(got.clk, want.clk[j], rtol=0, atol=1e-15)
+        np.testing.assert_allclose(got.drift, want.drift[j], rtol=0, atol=1e-18)
+    bad = dataclasses.replace(ephs[0], e=1.5)   # impossible elements: a NaN row, as vectorized
+    assert np.isnan(satellite_states([bad], t, [0.0], few=True).pos).all()

@@ -188,10 +188,89 @@ def _kepler_states(p: dict[str, np.ndarray], tk: np.ndarray, tc: np.ndarray, dt)
     return pos, vel, clk, drift
 
 
-def satellite_states(ephs: Sequence[Ephemeris | None], t, dt=0.0) -> SatStates:
+def kepler_states_few(ephs: Sequence[KeplerEphemeris], t: GPSTime, dt) -> tuple:
+    """:func:`kepler_states` for a few satellites, one at a time in floats: numpy's ~100
+    operations on length-1 arrays cost ~100 us per call, most of a base epoch's own work
+    when it tracks one or two satellites its rover does not. The same formulas, but its
+    bits are not those of the vectorized path (libm against numpy's loops): callers use it
+    for the same satellites in post-processing and live alike (:func:`gnss.rtk.zd.build_zd`
+    for the satellites a ``ref`` does not have)."""
+    n = len(ephs)
+    pos, vel = np.full((n, 3), np.nan), np.full((n, 3), np.nan)
+    clk, drift = np.full(n, np.nan), np.full(n, np.nan)
+    sin, cos, sqrt = math.sin, math.cos, math.sqrt
+    for i, eph in enumerate(ephs):
+        (sqrt_a, e, i0, omega0, omega, m0, delta_n, idot, omega_dot, cuc, cus, crc, crs, cic,
+         cis, af0, af1, af2, toe_sys, mu, omge, geo) = _param_vector(eph).tolist()
+        if not (sqrt_a ** 2 > 1e6 and 0.0 <= e < 1.0):
+            continue
+        tk = (t - eph.toe) + float(dt[i])
+        tc = (t - eph.toc) + float(dt[i])
+        a = sqrt_a ** 2
+        nn = sqrt(mu / a ** 3) + delta_n
+        mk = m0 + nn * tk
+        ek = mk
+        for _ in range(30):
+            step = (ek - e * sin(ek) - mk) / (1.0 - e * cos(ek))
+            ek -= step
+            if abs(step) < 1e-14:
+                break
+        sin_e, cos_e = sin(ek), cos(ek)
+        den = 1.0 - e * cos_e
+        sq1e2 = sqrt(1.0 - e * e)
+        phi = math.atan2(sq1e2 * sin_e, cos_e - e) + omega
+        s2, c2 = sin(2 * phi), cos(2 * phi)
+        uk = phi + cus * s2 + cuc * c2
+        rk = a * den + crs * s2 + crc * c2
+        ik = i0 + idot * tk + cis * s2 + cic * c2
+        ek_dot = nn / den
+        vk_dot = ek_dot * sq1e2 / den
+        uk_dot = vk_dot * (1.0 + 2.0 * (cus * c2 - cuc * s2))
+        rk_dot = a * e * sin_e * ek_dot + 2.0 * vk_dot * (crs * c2 - crc * s2)
+        ik_dot = idot + 2.0 * vk_dot * (cis * c2 - cic * s2)
+        su, cu = sin(uk), cos(uk)
+        xp, yp = rk * cu, rk * su
+        xp_dot = rk_dot * cu - rk * uk_dot * su
+        yp_dot = rk_dot * su + rk * uk_dot * cu
+        if geo:
+            om_rate = omega_dot
+            om = omega0 + omega_dot * tk - omge * toe_sys
+        else:
+            om_rate = omega_dot - omge
+            om = omega0 + (omega_dot - omge) * tk - omge * toe_sys
+        so, co = sin(om), cos(om)
+        si, ci = sin(ik), cos(ik)
+        x = xp * co - yp * ci * so
+        y = xp * so + yp * ci * co
+        z = yp * si
+        vx = xp_dot * co - yp_dot * ci * so + yp * si * so * ik_dot - y * om_rate
+        vy = xp_dot * so + yp_dot * ci * co - yp * si * co * ik_dot + x * om_rate
+        vz = yp_dot * si + yp * ci * ik_dot
+        if geo:
+            ang = omge * tk
+            sa, ca = sin(ang), cos(ang)
+            rb, rc = y * _COS5 + z * _SIN5, -y * _SIN5 + z * _COS5
+            vb, vc = vy * _COS5 + vz * _SIN5, -vy * _SIN5 + vz * _COS5
+            gx, gy = x * ca + rb * sa, -x * sa + rb * ca
+            x, y, z = gx, gy, rc
+            vx, vy, vz = vx * ca + vb * sa + omge * gy, -vx * sa + vb * ca - omge * gx, vc
+        pos[i] = x, y, z
+        vel[i] = vx, vy, vz
+        fr = -2.0 * sqrt(mu * a) / CLIGHT ** 2
+        clk[i] = af0 + af1 * tc + af2 * tc * tc + fr * e * sin_e
+        drift[i] = af1 + 2.0 * af2 * tc + fr * e * cos_e * ek_dot
+    return pos, vel, clk, drift
+
+
+FEW_SATELLITES = 4   # up to this many Kepler satellites: kepler_states_few when asked
+
+
+def satellite_states(ephs: Sequence[Ephemeris | None], t, dt=0.0, few: bool = False) -> SatStates:
     """States for a mixed list of ephemerides (None -> NaN row) at ``t + dt[i]`` (GPST).
     ``t``: one GPSTime, or one per ephemeris (a batch of epochs: each row's differences to
-    toe/toc are then formed exactly as for its epoch alone, so the batch gives the same bits)."""
+    toe/toc are then formed exactly as for its epoch alone, so the batch gives the same bits).
+    ``few``: up to :data:`FEW_SATELLITES` Kepler satellites at one ``t`` are evaluated by
+    :func:`kepler_states_few` (the same values to rounding, not the same bits)."""
     n = len(ephs)
     dt = np.broadcast_to(np.asarray(dt, dtype=float), (n,)).copy()
     pos = np.full((n, 3), np.nan)
@@ -201,7 +280,10 @@ def satellite_states(ephs: Sequence[Ephemeris | None], t, dt=0.0) -> SatStates:
     kep = [i for i, e in enumerate(ephs) if isinstance(e, KeplerEphemeris)]
     glo = [i for i, e in enumerate(ephs) if isinstance(e, GlonassEphemeris)]
     one = isinstance(t, GPSTime)
-    if kep:
+    if kep and few and one and len(kep) <= FEW_SATELLITES:
+        r = kepler_states_few([ephs[i] for i in kep], t, dt[kep])
+        pos[kep], vel[kep], clk[kep], drift[kep] = r
+    elif kep:
         r = kepler_states([ephs[i] for i in kep], t if one else [t[i] for i in kep], dt[kep])
         pos[kep], vel[kep], clk[kep], drift[kep] = r
     if glo:

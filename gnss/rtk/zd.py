@@ -369,7 +369,10 @@ def _states(epoch, sats, ephs, pr, ref, orbit=None):
         if orbit is not None:
             st = SatStates(tuple(sats), *orbit)
         else:
-            st = satellite_states([ephs[i] for i in new], epoch.time, -pr[new] / CLIGHT)
+            # With a ``ref``, what is left are the few satellites it lacks (post and live
+            # alike): evaluated one by one, not through numpy's per-call overhead.
+            st = satellite_states([ephs[i] for i in new], epoch.time, -pr[new] / CLIGHT,
+                                  few=ref is not None)
         c = np.where(np.isfinite(st.clk), st.clk, 0.0)
         pos[new] = st.pos - st.vel * c[:, None]
         clk[new] = st.clk - st.drift * c
