@@ -43,7 +43,7 @@ def test_rows_prefetched_before_new_ephemerides_are_computed_again():
     # the rover epoch first (prefetched with no ephemeris known), then the ephemerides
     s = _engine(r, b, opts)
     s._apply("rover", _item(rover))
-    assert s._solver._prefetched
+    assert s._solver._rows.prefetched
     for eph in nav.all():
         s._apply("base", _item(eph))
     s._apply("base", _item(base))
@@ -57,12 +57,12 @@ def test_rows_prefetched_before_new_ephemerides_are_computed_again():
     for eph in nav.all():
         s._apply("base", _item(eph))
     s._apply("rover", _item(rover))
-    rows = s._solver._prefetched[id(rover)][2]
+    rows = s._solver._rows.prefetched[id(rover)][2]
     s._apply("base", _item(base))
     taken = []
-    orig = s._solver._rover_rows
-    s._solver._rover_rows = lambda ep, nv: taken.append(orig(ep, nv)) or taken[-1]
+    orig = s._solver._rows.rows
+    s._solver._rows.rows = lambda ep, nv: taken.append(orig(ep, nv)) or taken[-1]
     s._solve(s._pending, False)
-    assert not s._solver._prefetched and taken == [rows]   # taken by the update
+    assert not s._solver._rows.prefetched and taken == [rows]   # taken by the update
     got = s._last.solution
     assert got.status == ref.status and np.max(np.abs(got.pos - ref.pos)) < 1e-9

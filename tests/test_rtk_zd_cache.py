@@ -104,10 +104,12 @@ def test_rover_epochs_are_prefetched_once_in_order(shared, monkeypatch):
     orig = RtkSolver.prefetch_rover
     monkeypatch.setattr(RtkSolver, "prefetch_rover",
                         lambda self, eps, nav: fetched.extend(eps) or orig(self, eps, nav))
+    from gnss.rtk.rover_rows import RoverRows
+
     used = []
-    rows = RtkSolver._rover_rows
-    monkeypatch.setattr(RtkSolver, "_rover_rows",
-                        lambda self, r, nav: used.append(id(r) in self._prefetched) or
+    rows = RoverRows.rows
+    monkeypatch.setattr(RoverRows, "rows",
+                        lambda self, r, nav: used.append(id(r) in self.prefetched) or
                         rows(self, r, nav))
     sols = post_process(rover, base, opt)
     assert [id(e) for e in fetched] == [id(e) for e in rover.epochs] and all(used)
@@ -134,14 +136,15 @@ def test_a_kept_base_epoch_imposes_its_ephemeris_issues_on_later_rover_epochs(sh
     s = RtkSolver(RtkOptions(base_pos=(-3978241.958, 3382840.234, 3649900.853)))
     s.update(r1, b1, nav)
     kept = s._base_zd.ephs
-    assert s._same_issues(s._rover_rows(r2, nav), r2, nav).ephs == \
-        {k: kept[k] for k in s._rover_rows(r2, nav).ephs if k in kept}
+    rr = s._rows
+    assert rr.same_issues(rr.rows(r2, nav), r2, nav, s._base_zd).ephs == \
+        {k: kept[k] for k in rr.rows(r2, nav).ephs if k in kept}
     sat = sorted(kept)[0]
     new = dataclasses.replace(kept[sat], iode=(kept[sat].iode + 1) % 256, toe=r2.time)
     assert nav.add(new)
-    own = s._rover_rows(r2, nav)
+    own = rr.rows(r2, nav)
     assert own.ephs[sat] is new
-    fixed = s._same_issues(own, r2, nav)
+    fixed = rr.same_issues(own, r2, nav, s._base_zd)
     assert fixed is not own and fixed.ephs[sat] is kept[sat]
     assert all(fixed.ephs[k] is kept[k] for k in fixed.ephs if k in kept)
     same = [k for k in own.ephs if k != sat]

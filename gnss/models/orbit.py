@@ -112,6 +112,67 @@ def kepler_states(ephs: Sequence[KeplerEphemeris], t: GPSTime, dt=0.0):
     return pos, vel, clk, drift
 
 
+def _from_anomaly(f, p: dict, a, e, nn, ek, tk, tc, om, om_rate) -> tuple:
+    """Position, velocity, clock and drift from the eccentric anomaly ``ek`` (IS-GPS-200 table
+    20-IV), without the BeiDou GEO rotation: one text for arrays (``f`` = numpy) and floats
+    (``f`` = :data:`_SCALAR`, :func:`kepler_states_few`). ``om``/``om_rate``: the node's
+    longitude and rate in the frame of the result."""
+    sin_e, cos_e = f.sin(ek), f.cos(ek)
+    den = 1.0 - e * cos_e
+    sq1e2 = f.sqrt(1.0 - e * e)
+    vk = f.arctan2(sq1e2 * sin_e, cos_e - e)
+    phi = vk + p["omega"]
+    s2, c2 = f.sin(2 * phi), f.cos(2 * phi)
+    uk = phi + p["cus"] * s2 + p["cuc"] * c2
+    rk = a * den + p["crs"] * s2 + p["crc"] * c2
+    ik = p["i0"] + p["idot"] * tk + p["cis"] * s2 + p["cic"] * c2
+
+    ek_dot = nn / den
+    vk_dot = ek_dot * sq1e2 / den
+    uk_dot = vk_dot * (1.0 + 2.0 * (p["cus"] * c2 - p["cuc"] * s2))
+    rk_dot = a * e * sin_e * ek_dot + 2.0 * vk_dot * (p["crs"] * c2 - p["crc"] * s2)
+    ik_dot = p["idot"] + 2.0 * vk_dot * (p["cis"] * c2 - p["cic"] * s2)
+
+    cu, su = f.cos(uk), f.sin(uk)
+    xp, yp = rk * cu, rk * su
+    xp_dot = rk_dot * cu - rk * uk_dot * su
+    yp_dot = rk_dot * su + rk * uk_dot * cu
+
+    so, co = f.sin(om), f.cos(om)
+    si, ci = f.sin(ik), f.cos(ik)
+    x = xp * co - yp * ci * so
+    y = xp * so + yp * ci * co
+    z = yp * si
+    vx = xp_dot * co - yp_dot * ci * so + yp * si * so * ik_dot - y * om_rate
+    vy = xp_dot * so + yp_dot * ci * co - yp * si * co * ik_dot + x * om_rate
+    vz = yp_dot * si + yp * ci * ik_dot
+
+    # Relativistic clock term -2 sqrt(mu a) e sin E / c^2 (IS-GPS-200 20.3.3.3.3.1).
+    fr = -2.0 * f.sqrt(p["mu"] * a) / CLIGHT ** 2
+    clk = p["af0"] + p["af1"] * tc + p["af2"] * tc * tc + fr * e * sin_e
+    drift = p["af1"] + 2.0 * p["af2"] * tc + fr * e * cos_e * ek_dot
+    return x, y, z, vx, vy, vz, clk, drift
+
+
+def _geo_rotate(f, x, y, z, vx, vy, vz, omge, tk) -> tuple:
+    """BeiDou GEO: from the inertial-like frame of its ascending node into ECEF (BDS ICD
+    5.2.4.12): -5 deg about x, then the Earth's rotation since toe."""
+    ang = omge * tk
+    sa, ca = f.sin(ang), f.cos(ang)
+    rb = y * _COS5 + z * _SIN5
+    rc = -y * _SIN5 + z * _COS5
+    vb = vy * _COS5 + vz * _SIN5
+    vc = -vy * _SIN5 + vz * _COS5
+    gx, gy = x * ca + rb * sa, -x * sa + rb * ca
+    return gx, gy, rc, vx * ca + vb * sa + omge * gy, -vx * sa + vb * ca - omge * gx, vc
+
+
+class _SCALAR:
+    """The functions :func:`_from_anomaly` needs, for floats."""
+
+    sin, cos, sqrt, arctan2 = math.sin, math.cos, math.sqrt, math.atan2
+
+
 def _kepler_states(p: dict[str, np.ndarray], tk: np.ndarray, tc: np.ndarray, dt):
     n = len(tk)
     dt = np.broadcast_to(np.asarray(dt, dtype=float), (n,))
@@ -130,135 +191,61 @@ def _kepler_states(p: dict[str, np.ndarray], tk: np.ndarray, tc: np.ndarray, dt)
         ek -= step
         if np.all(np.abs(step) < 1e-14):
             break
-    sin_e, cos_e = np.sin(ek), np.cos(ek)
-    den = 1.0 - e * cos_e
-    sq1e2 = np.sqrt(1.0 - e * e)
-    vk = np.arctan2(sq1e2 * sin_e, cos_e - e)
-    phi = vk + p["omega"]
-    s2, c2 = np.sin(2 * phi), np.cos(2 * phi)
-    uk = phi + p["cus"] * s2 + p["cuc"] * c2
-    rk = a * den + p["crs"] * s2 + p["crc"] * c2
-    ik = p["i0"] + p["idot"] * tk + p["cis"] * s2 + p["cic"] * c2
-
-    ek_dot = nn / den
-    vk_dot = ek_dot * sq1e2 / den
-    uk_dot = vk_dot * (1.0 + 2.0 * (p["cus"] * c2 - p["cuc"] * s2))
-    rk_dot = a * e * sin_e * ek_dot + 2.0 * vk_dot * (p["crs"] * c2 - p["crc"] * s2)
-    ik_dot = p["idot"] + 2.0 * vk_dot * (p["cis"] * c2 - p["cic"] * s2)
-
-    xp, yp = rk * np.cos(uk), rk * np.sin(uk)
-    xp_dot = rk_dot * np.cos(uk) - rk * uk_dot * np.sin(uk)
-    yp_dot = rk_dot * np.sin(uk) + rk * uk_dot * np.cos(uk)
-
     geo = p["geo"]
     omge = p["omge"]
     # BeiDou GEO: ascending node in the inertial-like frame, then rotate (BDS ICD 5.2.4.12).
     om_rate = np.where(geo, p["omega_dot"], p["omega_dot"] - omge)
     om = np.where(geo, p["omega0"] + p["omega_dot"] * tk - omge * p["toe_sys"],
                   p["omega0"] + (p["omega_dot"] - omge) * tk - omge * p["toe_sys"])
-    so, co = np.sin(om), np.cos(om)
-    si, ci = np.sin(ik), np.cos(ik)
-    x = xp * co - yp * ci * so
-    y = xp * so + yp * ci * co
-    z = yp * si
-    vx = xp_dot * co - yp_dot * ci * so + yp * si * so * ik_dot - y * om_rate
-    vy = xp_dot * so + yp_dot * ci * co - yp * si * co * ik_dot + x * om_rate
-    vz = yp_dot * si + yp * ci * ik_dot
+    x, y, z, vx, vy, vz, clk, drift = _from_anomaly(np, p, a, e, nn, ek, tk, tc, om, om_rate)
     pos = np.stack([x, y, z], axis=1)
     vel = np.stack([vx, vy, vz], axis=1)
     if geo.any():
         g = np.flatnonzero(geo)
-        ang = omge[g] * tk[g]
-        sa, ca = np.sin(ang), np.cos(ang)
-        ra = x[g]
-        rb = y[g] * _COS5 + z[g] * _SIN5
-        rc = -y[g] * _SIN5 + z[g] * _COS5
-        va = vx[g]
-        vb = vy[g] * _COS5 + vz[g] * _SIN5
-        vc = -vy[g] * _SIN5 + vz[g] * _COS5
-        gx, gy = ra * ca + rb * sa, -ra * sa + rb * ca
-        pos[g] = np.stack([gx, gy, rc], axis=1)
-        vel[g] = np.stack([va * ca + vb * sa + omge[g] * gy,
-                           -va * sa + vb * ca - omge[g] * gx, vc], axis=1)
-
-    # Relativistic clock term -2 sqrt(mu a) e sin E / c^2 (IS-GPS-200 20.3.3.3.3.1).
-    fr = -2.0 * np.sqrt(p["mu"] * a) / CLIGHT ** 2
-    clk = p["af0"] + p["af1"] * tc + p["af2"] * tc * tc + fr * e * sin_e
-    drift = p["af1"] + 2.0 * p["af2"] * tc + fr * e * cos_e * ek_dot
+        r = _geo_rotate(np, x[g], y[g], z[g], vx[g], vy[g], vz[g], omge[g], tk[g])
+        pos[g] = np.stack(r[:3], axis=1)
+        vel[g] = np.stack(r[3:], axis=1)
     return pos, vel, clk, drift
 
 
 def kepler_states_few(ephs: Sequence[KeplerEphemeris], t: GPSTime, dt) -> tuple:
     """:func:`kepler_states` for a few satellites, one at a time in floats: numpy's ~100
     operations on length-1 arrays cost ~100 us per call, most of a base epoch's own work
-    when it tracks one or two satellites its rover does not. The same formulas, but its
-    bits are not those of the vectorized path (libm against numpy's loops): callers use it
-    for the same satellites in post-processing and live alike (:func:`gnss.rtk.zd.build_zd`
-    for the satellites a ``ref`` does not have)."""
+    when it tracks a satellite its rover does not. The same formulas (:func:`_from_anomaly`),
+    but its bits are not those of the vectorized path (libm against numpy's loops): callers
+    use it for the same satellites in post-processing and live alike
+    (:func:`gnss.rtk.zd.build_zd` for the satellites a ``ref`` does not have)."""
     n = len(ephs)
     pos, vel = np.full((n, 3), np.nan), np.full((n, 3), np.nan)
     clk, drift = np.full(n, np.nan), np.full(n, np.nan)
-    sin, cos, sqrt = math.sin, math.cos, math.sqrt
+    names = _KEPLER_FIELDS + ("mu", "omge", "geo")
     for i, eph in enumerate(ephs):
-        (sqrt_a, e, i0, omega0, omega, m0, delta_n, idot, omega_dot, cuc, cus, crc, crs, cic,
-         cis, af0, af1, af2, toe_sys, mu, omge, geo) = _param_vector(eph).tolist()
-        if not (sqrt_a ** 2 > 1e6 and 0.0 <= e < 1.0):
+        p = dict(zip(names, _param_vector(eph).tolist()))
+        e, omge = p["e"], p["omge"]
+        if not (p["sqrt_a"] ** 2 > 1e6 and 0.0 <= e < 1.0):
             continue
         tk = (t - eph.toe) + float(dt[i])
         tc = (t - eph.toc) + float(dt[i])
-        a = sqrt_a ** 2
-        nn = sqrt(mu / a ** 3) + delta_n
-        mk = m0 + nn * tk
+        a = p["sqrt_a"] ** 2
+        nn = math.sqrt(p["mu"] / a ** 3) + p["delta_n"]
+        mk = p["m0"] + nn * tk
         ek = mk
         for _ in range(30):
-            step = (ek - e * sin(ek) - mk) / (1.0 - e * cos(ek))
+            step = (ek - e * math.sin(ek) - mk) / (1.0 - e * math.cos(ek))
             ek -= step
             if abs(step) < 1e-14:
                 break
-        sin_e, cos_e = sin(ek), cos(ek)
-        den = 1.0 - e * cos_e
-        sq1e2 = sqrt(1.0 - e * e)
-        phi = math.atan2(sq1e2 * sin_e, cos_e - e) + omega
-        s2, c2 = sin(2 * phi), cos(2 * phi)
-        uk = phi + cus * s2 + cuc * c2
-        rk = a * den + crs * s2 + crc * c2
-        ik = i0 + idot * tk + cis * s2 + cic * c2
-        ek_dot = nn / den
-        vk_dot = ek_dot * sq1e2 / den
-        uk_dot = vk_dot * (1.0 + 2.0 * (cus * c2 - cuc * s2))
-        rk_dot = a * e * sin_e * ek_dot + 2.0 * vk_dot * (crs * c2 - crc * s2)
-        ik_dot = idot + 2.0 * vk_dot * (cis * c2 - cic * s2)
-        su, cu = sin(uk), cos(uk)
-        xp, yp = rk * cu, rk * su
-        xp_dot = rk_dot * cu - rk * uk_dot * su
-        yp_dot = rk_dot * su + rk * uk_dot * cu
-        if geo:
-            om_rate = omega_dot
-            om = omega0 + omega_dot * tk - omge * toe_sys
+        if p["geo"]:
+            om_rate = p["omega_dot"]
+            om = p["omega0"] + p["omega_dot"] * tk - omge * p["toe_sys"]
         else:
-            om_rate = omega_dot - omge
-            om = omega0 + (omega_dot - omge) * tk - omge * toe_sys
-        so, co = sin(om), cos(om)
-        si, ci = sin(ik), cos(ik)
-        x = xp * co - yp * ci * so
-        y = xp * so + yp * ci * co
-        z = yp * si
-        vx = xp_dot * co - yp_dot * ci * so + yp * si * so * ik_dot - y * om_rate
-        vy = xp_dot * so + yp_dot * ci * co - yp * si * co * ik_dot + x * om_rate
-        vz = yp_dot * si + yp * ci * ik_dot
-        if geo:
-            ang = omge * tk
-            sa, ca = sin(ang), cos(ang)
-            rb, rc = y * _COS5 + z * _SIN5, -y * _SIN5 + z * _COS5
-            vb, vc = vy * _COS5 + vz * _SIN5, -vy * _SIN5 + vz * _COS5
-            gx, gy = x * ca + rb * sa, -x * sa + rb * ca
-            x, y, z = gx, gy, rc
-            vx, vy, vz = vx * ca + vb * sa + omge * gy, -vx * sa + vb * ca - omge * gx, vc
-        pos[i] = x, y, z
-        vel[i] = vx, vy, vz
-        fr = -2.0 * sqrt(mu * a) / CLIGHT ** 2
-        clk[i] = af0 + af1 * tc + af2 * tc * tc + fr * e * sin_e
-        drift[i] = af1 + 2.0 * af2 * tc + fr * e * cos_e * ek_dot
+            om_rate = p["omega_dot"] - omge
+            om = p["omega0"] + (p["omega_dot"] - omge) * tk - omge * p["toe_sys"]
+        r = _from_anomaly(_SCALAR, p, a, e, nn, ek, tk, tc, om, om_rate)
+        clk[i], drift[i] = r[6], r[7]
+        if p["geo"]:
+            r = _geo_rotate(_SCALAR, *r[:6], omge, tk)
+        pos[i], vel[i] = r[:3], r[3:6]
     return pos, vel, clk, drift
 
 

@@ -19,8 +19,9 @@ from gnss.ambiguity import resolve
 @dataclass
 class ArOutcome:
     """``fixed``: a validated fix; ``x``/``P`` the fixed state and covariance (float ones when
-    not fixed; a fix's ``P`` is a :class:`FixedCovariance`, ``np.asarray(P)`` the matrix); ``C``/``z`` the fixed constraints (C x = z) over the full state; ``n_amb``
-    DD ambiguities tried, ``n_fixed`` constraints fixed; ``ratio`` (a lower bound when
+    not fixed; a fix's ``P`` is a :class:`FixedCovariance`, ``np.asarray(P)`` the matrix);
+    ``C``/``z`` the fixed constraints (C x = z) over the full state; ``n_amb`` DD ambiguities
+    tried, ``n_fixed`` constraints fixed; ``ratio`` (a lower bound when
     ``ratio_is_lower_bound``: the rival was not searched exactly); ``reason`` if not fixed."""
 
     fixed: bool
@@ -63,10 +64,14 @@ class FixedCovariance:
         a = self.full()
         return a if dtype is None else a.astype(dtype)
 
+    def _in_head(self, k) -> bool:
+        return isinstance(k, slice) and k.step is None and k.stop is not None and \
+            0 <= (k.start or 0) and 0 <= k.stop <= self._head_n
+
     def __getitem__(self, key):
-        if self._full is None and isinstance(key, tuple) and len(key) == 2 and \
-                all(isinstance(k, slice) and k.step is None and (k.stop or 0) <= self._head_n
-                    and k.stop is not None for k in key):
+        # The head block, once formed, answers every read of it (the solution's covariance
+        # and the validation's then agree to the bit even after the whole was formed).
+        if isinstance(key, tuple) and len(key) == 2 and all(map(self._in_head, key)):
             if self._head is None:
                 h = self._head_n
                 PCh = self._PC[:h]

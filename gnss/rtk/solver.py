@@ -34,9 +34,10 @@ from gnss.rtk.dd import SingleDiff, dd_system, match
 from gnss.rtk.fixing import Fixer
 from gnss.rtk.glonass import GlonassAr
 from gnss.rtk.options import RtkOptions
+from gnss.rtk.rover_rows import RoverRows
 from gnss.rtk.slipdetect import SlipDetector
 from gnss.rtk.state import AmbInfo, FilterState, length_constraint, process_noise_cv
-from gnss.rtk.zd import ZdObs, build_zd, build_zd_many, model, slip_flags
+from gnss.rtk.zd import ZdObs, build_zd, model, slip_flags
 from gnss.solution.model import Q_FIX, Q_FLOAT, Q_NONE, Solution
 from gnss.spp.solver import SppOptions, SppSolver
 
@@ -69,9 +70,8 @@ class RtkSolver:
         self._slip_b = SlipDetector(options.slip_gf_m, options.slip_doppler_cycles)
         self._base_epoch: Epoch | None = None
         self._base_zd: ZdObs | None = None
-        self._prefetched: dict[int, tuple] = {}
         self._after = None   # the deferred rest of the last update (see finish)
-        self._prepared = None   # (rover epoch, its rows, its slips, detector before)
+        self._rows = RoverRows(options.systems, options.frequencies, self._slip_r)
         self._hold = None    # its fix to hold
         self._base_model = None
         self._base_slips: set = set()
@@ -154,54 +154,17 @@ class RtkSolver:
         self.base_pos = np.asarray(ecef, float)
 
     def prefetch_rover(self, epochs: list[Epoch], nav: EphemerisStore) -> None:
-        """Prepare the zero-difference rows of rover epochs that :meth:`update` will be given
-        later (post-processing knows them ahead; live has each while it waits for the base
-        epoch): their satellite states are evaluated in one vectorized call instead of one per
-        epoch. Results are unchanged; epochs never passed to ``update`` are simply dropped at
-        the next prefetch."""
-        zds = build_zd_many(list(epochs), nav, self.opt.systems, self.opt.frequencies)
-        self._prefetched = {id(e): (e, nav, z) for e, z in zip(epochs, zds)}
+        """Prepare the rows of rover epochs that :meth:`update` will be given later
+        (post-processing knows them ahead): their satellite states are evaluated in one
+        vectorized call instead of one per epoch (:mod:`gnss.rtk.rover_rows`). Results are
+        unchanged; epochs never passed to ``update`` are dropped at the next prefetch."""
+        self._rows.prefetch(epochs, nav)
 
     def prepare_rover(self, rover: Epoch, nav: EphemerisStore) -> None:
         """The next :meth:`update`'s rover epoch, ahead (live: while its base epoch is on the
-        way): its rows (:meth:`prefetch_rover`) and its slip detection, which needs only the
-        rover's own epochs. The update uses both if it gets this epoch with these rows (the
-        navigation data unchanged, the base's ephemeris issues the same); otherwise the
-        detector is put back and detects again on the rows the update makes."""
-        if self._prepared is not None:   # one prepared before and not updated: undone
-            self._slip_r.restore(self._prepared[3])
-        self.prefetch_rover([rover], nav)
-        z = self._prefetched[id(rover)][2]
-        snap = self._slip_r.state()
-        self._prepared = (rover, z, self._slip_r.detect(z), snap)
-
-    def _rover_slips_of(self, rover: Epoch, rz: ZdObs) -> set:
-        p, self._prepared = self._prepared, None
-        if p is not None:
-            if p[0] is rover and p[1] is rz:
-                return p[2]
-            self._slip_r.restore(p[3])
-        return self._slip_r.detect(rz)
-
-    def _rover_rows(self, rover: Epoch, nav: EphemerisStore) -> ZdObs:
-        """The rover epoch's rows, its satellites evaluated with its own ephemeris choice. The
-        rover is evaluated and the base moved from it (not the reverse): live, the rover epoch
-        is in hand while its base epoch is still on the way, so this work is done before the
-        base arrives instead of after it."""
-        hit = self._prefetched.pop(id(rover), None)
-        if hit is not None and hit[0] is rover and hit[1] is nav:
-            return hit[2]
-        return build_zd(rover, nav, self.opt.systems, self.opt.frequencies)
-
-    def _same_issues(self, rz: ZdObs, rover: Epoch, nav: EphemerisStore) -> ZdObs:
-        """``rz`` again with the base's ephemeris issues where they differ (a base epoch kept
-        for several rover epochs across an ephemeris change): the clock difference between
-        issues (decimetres) would otherwise stay in the single difference."""
-        bz = self._base_zd
-        be = bz.ephs if bz is not None else None
-        if not be or all(be.get(s, e) is e for s, e in rz.ephs.items()):
-            return rz
-        return build_zd(rover, nav, self.opt.systems, self.opt.frequencies, issues=be)
+        way): its rows and its slip detection. The update uses both if it gets this epoch
+        with these rows; otherwise the detector is put back (:mod:`gnss.rtk.rover_rows`)."""
+        self._rows.prepare(rover, nav)
 
     def _spp(self, which: str, nav: EphemerisStore, epoch: Epoch) -> Solution:
         attr = "_rover_spp" if which == "rover" else "_base_spp"
@@ -254,20 +217,20 @@ class RtkSolver:
             self._check_antennas()
         self.stats["epochs"] += 1
         why = ""
-        rz = self._rover_rows(rover, nav)
+        rz = self._rows.rows(rover, nav)
         if base is not None and base is not self._base_epoch:
             why = self._set_base(base, nav, rz)
         elif self._base_epoch is None:
             why = "no base: no base observations yet"
         else:
-            rz = self._same_issues(rz, rover, nav)
+            rz = self._rows.same_issues(rz, rover, nav, self._base_zd)
         age = rover.time - self._base_epoch.time if self._base_epoch is not None else math.inf
         if not why and self._base_model is None:
             why = "no base: base epoch unusable"
         if not why and abs(age) > opt.max_age_s:
             why = f"no base: age of differential {age:.1f} s > {opt.max_age_s:g} s"
         # Slips seen while no differential solution is possible still count later.
-        self._rover_slips |= self._rover_slips_of(rover, rz)
+        self._rover_slips |= self._rows.slips_of(rover, rz)
         if why:
             return self._single(rover, nav, why, age)
         t = rover.time.seconds
