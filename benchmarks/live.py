@@ -194,16 +194,27 @@ class Probe(threading.Thread):
         self.sock.close()
 
 
-def caster(feed_port: int, mount: str) -> tuple[Proc, int, int]:
+def caster(feed_port: int, mount: str, tries: int = 3) -> tuple[Proc, int, int]:
     # -s 0: no inactivity timeout (str2str drops an input silent for 10 s and the first
-    # burst after its reconnection is lost)
-    ntrip, tcp = free_port(), free_port()
-    p = Proc([shutil.which("str2str"), "-in", f"tcpcli://{LOOP}:{feed_port}",
-              "-out", f"ntripc://:{ntrip}/{mount}:benchmark", "-out", f"tcpsvr://:{tcp}",
-              "-r", "200", "-s", "0"])
-    wait_port(ntrip)
-    wait_port(tcp)
-    return p, ntrip, tcp
+    # burst after its reconnection is lost). A port free_port() found free can be taken
+    # before str2str binds it (str2str then exits: "stream server start error"; seen once
+    # in some fifty runs): new ports, up to ``tries`` times.
+    why = ""
+    for _ in range(tries):
+        ntrip, tcp = free_port(), free_port()
+        if ntrip == tcp:
+            continue
+        p = Proc([shutil.which("str2str"), "-in", f"tcpcli://{LOOP}:{feed_port}",
+                  "-out", f"ntripc://:{ntrip}/{mount}:benchmark", "-out", f"tcpsvr://:{tcp}",
+                  "-r", "200", "-s", "0"])
+        try:
+            wait_port(ntrip, proc=p)
+            wait_port(tcp, proc=p)
+            return p, ntrip, tcp
+        except RuntimeError as e:
+            why = str(e)
+            p.stop()
+    raise RuntimeError(f"caster {mount}: {why or 'no two free ports'} ({tries} tries)")
 
 
 def cpu_s(pid: int) -> float:

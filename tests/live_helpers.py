@@ -208,13 +208,18 @@ class Proc:
         return self.p.returncode
 
 
-def wait_port(port: int, timeout: float = 10.0) -> None:
+def wait_port(port: int, timeout: float = 10.0, proc: "Proc | None" = None) -> None:
+    """Until something listens on ``port``; RuntimeError after ``timeout`` s, or at once when
+    ``proc`` (the process that should listen) has exited."""
     end = time.monotonic() + timeout
     while time.monotonic() < end:
         try:
             with socket.create_connection((LOOP, port), timeout=0.2):
                 return
         except OSError:
+            if proc is not None and proc.p.poll() is not None:
+                raise RuntimeError(f"{Path(proc.args[0]).name} exited ({proc.p.returncode}) "
+                                   f"before listening on {LOOP}:{port}") from None
             time.sleep(0.05)
     raise RuntimeError(f"nothing listens on {LOOP}:{port} after {timeout} s")
 
@@ -229,7 +234,7 @@ def caster(feed_port: int, port: int, mount: str, user: str = "", password: str 
     if relay_back:
         args += ["-b", "1"]
     p = Proc(args)
-    wait_port(port)
+    wait_port(port, proc=p)
     return p
 
 
@@ -237,7 +242,7 @@ def tcp_server(feed_port: int, port: int) -> Proc:
     """RTKLIB str2str as a TCP server (tcpsvr://) of the bytes of a TCP server."""
     p = Proc([need("str2str"), "-in", f"tcpcli://{LOOP}:{feed_port}",
               "-out", f"tcpsvr://:{port}", "-r", "200", "-s", "0"])
-    wait_port(port)
+    wait_port(port, proc=p)
     return p
 
 

@@ -154,15 +154,23 @@ def test_a_kept_base_epoch_imposes_its_ephemeris_issues_on_later_rover_epochs(sh
     assert not np.allclose(own.sat_pos[own.sat == sat], fixed.sat_pos[fixed.sat == sat])
 
 
-def test_deferred_updates_and_prepared_rover_epochs_give_the_same_bits(shared):
+def test_deferred_updates_and_prepared_rover_epochs_give_the_same_bits(shared, monkeypatch):
     """Live runs each update with ``defer=True`` (the hold of the fix and the dropping of
     stale ambiguities after the solution is out, by ``finish``) and prepares each rover epoch
-    (rows and slip detection) before its base epoch arrives; post does neither. Same bits,
-    also when a prepared epoch's rows are made again (new navigation data) or a prepared
-    epoch is never updated (the detector is put back)."""
+    (rows, slip detection, time update and rover model) before its base epoch arrives; post
+    does neither. Same bits, also when a prepared epoch's rows are made again (new navigation
+    data), a prepared epoch is never updated (the detector is put back), the base position
+    changes in between or the last update's deferred step is still pending (the time update
+    made ahead is then not taken)."""
     from gnss.io.reader import read_log
     from gnss.rtk import RtkOptions, RtkSolver
     from gnss.rtk.post import match_base, merged_nav
+    from gnss.rtk.time_update import Ahead
+
+    taken = []
+    valid_for = Ahead.valid_for
+    monkeypatch.setattr(Ahead, "valid_for", lambda self, *a: taken.append(valid_for(self, *a))
+                        or taken[-1])
 
     d = "swift-gnss-converters/week-rollover-"
     rover, base = read_log(shared(d + "STR24.rtcm3")), read_log(shared(d + "STR17.rtcm3"))
@@ -182,6 +190,8 @@ def test_deferred_updates_and_prepared_rover_epochs_give_the_same_bits(shared):
                 s.prepare_rover(ep, nav)
                 if n % 11 == 3:   # new navigation data in between: rows made again
                     s.prefetch_rover([], nav)
+            if n in (80, 81):     # a new 1005/1006 after the rover epoch came
+                s.set_base_position(np.asarray(base.station_ecef) + [0.01 * (n - 79), 0, 0])
             out.append(s.update(ep, b, nav, defer=live))
             if live and n % 2:
                 s.finish()        # else the next update does it first
@@ -189,7 +199,10 @@ def test_deferred_updates_and_prepared_rover_epochs_give_the_same_bits(shared):
         return out, s
 
     post, sp = run(False)
+    assert not taken
     live, sl = run(True)
+    # taken where the last update was finished (odd n) and the base position stayed
+    assert 60 < sum(taken) < 80 and not all(taken), (sum(taken), len(taken))
     assert sum(p.status == 1 for p in post) > 100 and sp.stats["hold_updates"] > 50
     assert [p.status for p in post] == [q.status for q in live]
     assert all(np.array_equal(p.pos, q.pos) and np.array_equal(p.cov, q.cov) and

@@ -26,7 +26,6 @@ from collections import Counter
 
 import numpy as np
 
-from gnss.geodesy import ecef_to_geodetic, enu_rotation
 from gnss.models.antex import ReceiverAntenna, load_antex
 from gnss.models.ephemeris import EphemerisStore
 from gnss.obs import CLIGHT, Epoch
@@ -36,12 +35,12 @@ from gnss.rtk.glonass import GlonassAr
 from gnss.rtk.options import RtkOptions
 from gnss.rtk.rover_rows import RoverRows
 from gnss.rtk.slipdetect import SlipDetector
-from gnss.rtk.state import AmbInfo, FilterState, length_constraint, process_noise_cv
-from gnss.rtk.zd import ZdObs, build_zd, model, slip_flags
+from gnss.rtk.state import AmbInfo, FilterState, length_constraint
+from gnss.rtk.time_update import VAR_POS_INIT, Ahead, predicted
+from gnss.rtk.zd import ZdModel, ZdObs, build_zd, model, slip_flags
 from gnss.solution.model import Q_FIX, Q_FLOAT, Q_NONE, Solution
 from gnss.spp.solver import SppOptions, SppSolver
 
-VAR_POS_INIT = 30.0 ** 2     # [m^2] position from SPP
 MAX_GAP_S = 120.0            # longer gaps restart the baseline from SPP
 MAX_REJECT_PASSES = 8        # one-by-one rejections before all failing rows go at once
 
@@ -71,6 +70,7 @@ class RtkSolver:
         self._base_epoch: Epoch | None = None
         self._base_zd: ZdObs | None = None
         self._after = None   # the deferred rest of the last update (see finish)
+        self._ahead: Ahead | None = None   # the next epoch's time update, made ahead
         self._rows = RoverRows(options.systems, options.frequencies, self._slip_r)
         self._hold = None    # its fix to hold
         self._base_model = None
@@ -162,9 +162,28 @@ class RtkSolver:
 
     def prepare_rover(self, rover: Epoch, nav: EphemerisStore) -> None:
         """The next :meth:`update`'s rover epoch, ahead (live: while its base epoch is on the
-        way): its rows and its slip detection. The update uses both if it gets this epoch
-        with these rows; otherwise the detector is put back (:mod:`gnss.rtk.rover_rows`)."""
+        way): its rows and its slip detection, and with a known base position its time update
+        and range model (:mod:`gnss.rtk.time_update`). The update uses them if it gets this
+        epoch with these rows and nothing they depend on changed; otherwise the detector is
+        put back (:mod:`gnss.rtk.rover_rows`) and the rest made anew."""
         self._rows.prepare(rover, nav)
+        self._ahead = self._time_update_ahead(rover)
+
+    def _time_update_ahead(self, rover: Epoch) -> Ahead | None:
+        """The time update and rover model of ``rover``'s update where they do not need its
+        base epoch (known base position, running filter, no restart, nothing deferred)."""
+        opt, st = self.opt, self.st
+        if opt.mode == "moving-base" or self.base_pos is None or self._after is not None or \
+                opt.ar == "instantaneous" or not st.initialized or self._t_prev is None:
+            return None
+        dt, rz = rover.time.seconds - self._t_prev, self._rows.prepared[1]
+        if abs(dt) > MAX_GAP_S:
+            return None
+        base_xyz = np.array(self.base_pos, float)   # as _set_base will set it
+        x, P = predicted(st, dt, opt, base_xyz)
+        rm = model(rz, base_xyz + x[:3], opt.tropo, self._antennas["rover"])
+        return Ahead(rover, rz, self._t_prev, st.x, st.P, base_xyz, x, P, rm,
+                     self._antennas["rover"])
 
     def _spp(self, which: str, nav: EphemerisStore, epoch: Epoch) -> Solution:
         attr = "_rover_spp" if which == "rover" else "_base_spp"
@@ -216,6 +235,7 @@ class RtkSolver:
         if self.stats["epochs"] == 0:
             self._check_antennas()
         self.stats["epochs"] += 1
+        ahead, self._ahead = self._ahead, None
         why = ""
         rz = self._rows.rows(rover, nav)
         if base is not None and base is not self._base_epoch:
@@ -241,8 +261,14 @@ class RtkSolver:
                 return self._fail(rover, f"spp: no rover SPP to start the filter from "
                                          f"({sol.reason})", age)
             self._restart(sol.pos)
+            ahead = None
         else:
-            self._predict(t - self._t_prev)
+            st = self.st
+            if ahead is not None and ahead.valid_for(rover, st, self._t_prev, self._base_xyz):
+                st.x, st.P = ahead.x, ahead.P
+            else:
+                ahead = None
+                st.x, st.P = predicted(st, t - self._t_prev, opt, self._base_xyz)
         self._t_prev = t
         for info in self.st.info.values():
             info.outage += 1
@@ -250,40 +276,17 @@ class RtkSolver:
         self._drop((self._rover_slips | self._base_slips) & set(self.st.amb), "slips")
         self._base_slips = set()
         self._rover_slips = set()
-        return self._measure(rover, rz, age, nav)
+        rm = ahead.model_for(rz, self._antennas["rover"]) if ahead is not None else None
+        return self._measure(rover, rz, age, nav, rm=rm)
 
     # ------------------------------------------------------------------------------------
-    def _predict(self, dt: float) -> None:
-        st, opt = self.st, self.opt
-        if opt.mode != "static":
-            if st.npos == 6:
-                F = np.eye(6)
-                F[:3, 3:] = np.eye(3) * dt
-                x6 = F @ st.x[:6]
-                P = st.P.copy()
-                P[:6, :] = F @ P[:6, :]
-                P[:, :6] = P[:, :6] @ F.T
-                rover = self._base_xyz + st.x[:3]
-                lat, lon, _ = ecef_to_geodetic(rover)
-                q = np.array([opt.accel_h_mps2 ** 2, opt.accel_h_mps2 ** 2, opt.accel_v_mps2 ** 2])
-                P[:6, :6] += process_noise_cv(abs(dt), q, enu_rotation(lat, lon))
-                st.x[:6] = x6
-                st.P = P
-            else:
-                st.P[:3, :] = 0.0
-                st.P[:, :3] = 0.0
-                st.P[:3, :3] = np.eye(3) * VAR_POS_INIT
-        n = st.npos
-        if st.x.size > n:
-            idx = np.arange(n, st.x.size)
-            st.P[idx, idx] += opt.amb_process_noise ** 2 * abs(dt)
-
     def _measure(self, rover: Epoch, rz: ZdObs, age: float, nav: EphemerisStore,
-                 restarted: bool = False) -> Solution:
+                 restarted: bool = False, rm: ZdModel | None = None) -> Solution:
+        """``rm``: the rover model at the predicted position, made ahead (or None)."""
         opt, st = self.opt, self.st
         bz, bm = self._base_zd, self._base_model
-        rpos = self._base_xyz + st.x[:3]
-        rm = model(rz, rpos, opt.tropo, self._antennas["rover"])
+        if rm is None:
+            rm = model(rz, self._base_xyz + st.x[:3], opt.tropo, self._antennas["rover"])
         sd = match(rz, rm, bz, bm, math.radians(opt.elev_mask_deg), opt.phase_sigma_a_m,
                    opt.phase_sigma_b_m, opt.code_phase_ratio, opt.qzss_as_gps)
         if sd.n < 2:
