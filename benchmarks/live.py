@@ -69,7 +69,7 @@ sys.path.insert(0, str(ROOT / "tests"))
 from gnss.io.reader import StreamDecoder, read_log  # noqa: E402
 from gnss.obs import Epoch  # noqa: E402
 from gnss.rtk import RtkOptions, post_process  # noqa: E402
-from live_helpers import Feeder, Proc, free_port, wait_port  # noqa: E402
+from live_helpers import Feeder, Proc, free_port, listening, wait_port  # noqa: E402
 from tools.live.pacing import ReplayClock  # noqa: E402
 
 DATA = (ROOT / ".." / "shared" / "data" / "swift-gnss-converters").resolve()
@@ -204,16 +204,13 @@ def caster(feed_port: int, mount: str, tries: int = 3) -> tuple[Proc, int, int]:
         ntrip, tcp = free_port(), free_port()
         if ntrip == tcp:
             continue
-        p = Proc([shutil.which("str2str"), "-in", f"tcpcli://{LOOP}:{feed_port}",
-                  "-out", f"ntripc://:{ntrip}/{mount}:benchmark", "-out", f"tcpsvr://:{tcp}",
-                  "-r", "200", "-s", "0"])
         try:
-            wait_port(ntrip, proc=p)
-            wait_port(tcp, proc=p)
-            return p, ntrip, tcp
+            return listening([shutil.which("str2str"), "-in", f"tcpcli://{LOOP}:{feed_port}",
+                              "-out", f"ntripc://:{ntrip}/{mount}:benchmark", "-out",
+                              f"tcpsvr://:{tcp}", "-r", "200", "-s", "0"], ntrip, tcp,
+                             tries=1), ntrip, tcp
         except RuntimeError as e:
             why = str(e)
-            p.stop()
     raise RuntimeError(f"caster {mount}: {why or 'no two free ports'} ({tries} tries)")
 
 

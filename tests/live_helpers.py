@@ -233,17 +233,37 @@ def caster(feed_port: int, port: int, mount: str, user: str = "", password: str 
             "-out", f"ntripc://{cred}:{port}/{mount}:coopland test", "-r", "200", "-s", "0"]
     if relay_back:
         args += ["-b", "1"]
-    p = Proc(args)
-    wait_port(port, proc=p)
-    return p
+    return listening(args, port)
 
 
 def tcp_server(feed_port: int, port: int) -> Proc:
     """RTKLIB str2str as a TCP server (tcpsvr://) of the bytes of a TCP server."""
-    p = Proc([need("str2str"), "-in", f"tcpcli://{LOOP}:{feed_port}",
-              "-out", f"tcpsvr://:{port}", "-r", "200", "-s", "0"])
-    wait_port(port, proc=p)
-    return p
+    return listening([need("str2str"), "-in", f"tcpcli://{LOOP}:{feed_port}",
+                      "-out", f"tcpsvr://:{port}", "-r", "200", "-s", "0"], port)
+
+
+def listening(args, *ports: int, tries: int = 3) -> Proc:
+    """``args`` started until it listens on every one of ``ports``. A port free_port() found
+    free can be taken by another socket before the server binds it (str2str then exits at
+    once: "stream server start error"); the tests keep their ports (the fault tests restart
+    a caster on the same one), so the same ports are tried again after a moment, ``tries``
+    times in all."""
+    for k in range(tries):
+        p = Proc(args)
+        try:
+            for port in ports:
+                wait_port(port, proc=p)
+            time.sleep(0.05)   # a server that lost a port exits within ms, another answers
+            if p.p.poll() is not None:
+                raise RuntimeError(f"{Path(args[0]).name} exited ({p.p.returncode}): one of "
+                                   f"ports {ports} on {LOOP} is another's")
+            return p
+        except RuntimeError:
+            p.stop()
+            if k == tries - 1:
+                raise
+            time.sleep(0.5)
+    raise AssertionError("unreachable")
 
 
 def pty_pair(dir_: Path, name: str) -> tuple[Proc, Path, Path]:
