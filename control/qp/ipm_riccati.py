@@ -60,7 +60,15 @@ def _ltsolve(L, b, n):  # pragma: no cover - compiled
         b[i] = a / L[i, i]
 
 
-@njit(cache=True, fastmath=True, error_model="numpy")
+# No 'reassoc' here (the other fast-math flags kept): with it, ipm_solve freshly compiled
+# in a process and the same ipm_solve loaded from numba's cache gave different last bits
+# (a first run on a machine and the next ones, a Dask worker and the process that compiled,
+# landed differently; tests/test_kernel_cache_bits.py). Without it they agree, at the same
+# speed (12 random stage QPs, N = 40: 8.70 against 8.64 ms median per solve).
+_FACTOR_MATH = {"nnan", "ninf", "nsz", "arcp", "afn", "contract"}
+
+
+@njit(cache=True, fastmath=_FACTOR_MATH, error_model="numpy")
 def _factor(As, Bs, acnt, aidx, bcnt, bidx, Hx, Hu, hs, gnz, gidx, gval, rk, rg, rgs, rj, rv, W, Hd_s, Hxs, Ls, Ys,
             Ks, Ps, Hk, Hd_u, PA, PB, col):  # pragma: no cover
     """Riccati factorization of the Newton matrix H + C' W C (W the barrier weights per row):

@@ -194,7 +194,10 @@ def resolve_state(x: np.ndarray, P: np.ndarray, T: np.ndarray, priority: np.ndar
         pm = _plus_minus(C)
     if pm is not None:
         ip, im = pm
-        PC = P[:, ip] - P[:, im]
+        # C order, as P @ C.T gives it: OpenBLAS's gemv sums in another order for a
+        # column-major PC on some CPUs (AVX-512 kernels), so the fixed state would differ from
+        # the matrix form's by an ulp on those machines only.
+        PC = np.subtract(P[:, ip], P[:, im], order="C")
         S = PC[ip] - PC[im]
         Cx = x[ip] - x[im]
     else:
