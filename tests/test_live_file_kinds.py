@@ -30,3 +30,25 @@ def test_cli_live_says_why(shared, capsys):
     assert main(["live", "--rover", f"file:{rnx}?speed=max", "--out", "stdout"]) == 2
     err = capsys.readouterr().err
     assert "a RINEX 2.10 file: live replays" in err and "Traceback" not in err
+
+
+def test_cli_run_leaves_no_log_handler_behind(tmp_path, capsys):
+    """Each in-process run logs in its own format to the stderr of its time, and leaves the
+    `coopland.live` logger as it found it (a handler left behind kept the first run's format
+    and wrote to a stream that had since been closed)."""
+    import json
+    import logging
+
+    lg = logging.getLogger("coopland.live")
+    before = (list(lg.handlers), lg.level, lg.propagate)
+    rover = f"file:{ROOT / 'data' / 'sample_rover.rtcm3'}?speed=max"
+    assert main(["live", "--rover", rover, "--quiet", "--out", f"file:{tmp_path}/a.pos"]) == 0
+    assert (list(lg.handlers), lg.level, lg.propagate) == before
+    text = capsys.readouterr().err
+    assert "coopland live: rover " in text
+    assert main(["live", "--rover", rover, "--quiet", "--json",
+                 "--out", f"file:{tmp_path}/b.pos"]) == 0
+    assert (list(lg.handlers), lg.level, lg.propagate) == before
+    err = capsys.readouterr().err
+    logs = [json.loads(x) for x in err.splitlines() if x.startswith("{")]
+    assert logs and "coopland live: rover " not in err

@@ -92,7 +92,8 @@ def test_raw_logs_rerun_by_post_give_the_live_solutions(str_pair, tmp_path):
         fb.wait_clients(1)
         s = LiveSession(f"tcp://127.0.0.1:{pr}", f"tcp://127.0.0.1:{pb}",
                         RtkOptions(base_pos=STR17_ECEF), nav=[rx, bx], time_hint=hint,
-                        log_raw=str(tmp_path / "raw"), outputs=[f"file:{tmp_path}/l.pos"])
+                        log_raw=str(tmp_path / "raw"), outputs=[f"file:{tmp_path}/l.pos"],
+                        base_wait_s=2.0)  # the default 0.1 s is exceeded on a loaded machine
         s.start()
         time.sleep(0.5)
         fr.start()

@@ -169,13 +169,27 @@ def run(args) -> int:
     import logging
 
     log = logging.getLogger("coopland.live")
+    # the handler lives for this run only: one left behind would keep writing to the stderr
+    # (and in the format) of a run that has ended when run() is called again in one process
+    h = None
     if not log.handlers:
         h = logging.StreamHandler(sys.stderr)
         h.setFormatter(_JsonLog() if args.json else
                        logging.Formatter("coopland live: %(message)s"))
         log.addHandler(h)
+        saved = log.level, log.propagate
         log.setLevel(logging.INFO)
         log.propagate = False
+    try:
+        return _run(args)
+    finally:
+        if h is not None:
+            log.removeHandler(h)
+            log.setLevel(saved[0])
+            log.propagate = saved[1]
+
+
+def _run(args) -> int:
     session = _session(args)
     stopped = []
 
