@@ -144,6 +144,8 @@ def test_ntrip_errors_are_one_clear_line(logs):
     try:
         e = _fatal(f"ntrip://alice:wrong-{SECRET}@127.0.0.1:{pc}/ROVER")
         assert "401" in e and "user 'alice'" in e and SECRET not in e
+        e = _fatal(f"ntrip://127.0.0.1:{pc}/ROVER")   # no credentials at all: say so
+        assert "401" in e and "none given" in e and "password" not in e
         e = _fatal(f"ntrip://bob:wrong@127.0.0.1:{c2.port}/ROVER?v=2")
         assert "401" in e and "wrong" not in e.replace("wrong-", "")
         e = _fatal(f"ntrip://alice:{SECRET}@127.0.0.1:{pc}/NOPE")
@@ -178,3 +180,5 @@ def test_cli_ntrip_error_exit_2_without_the_password(logs):
     assert r.returncode == 2
     assert "error: " in r.stderr and "401" in r.stderr and SECRET not in r.stderr
     assert "Traceback" not in r.stderr
+    # the summary of a session that solved nothing has no latency to give, not "nan ms"
+    assert "0 epochs (none solved); no latency" in r.stderr and "nan" not in r.stderr

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import signal
 import sys
 
@@ -153,8 +154,9 @@ def summary_text(st) -> str:
     session, rejects, reconnects, late base epochs, and each stream's observation source."""
     counts = ", ".join(f"{k} {st.counts[k]}" for k in ("fix", "float", "dgps", "single",
                                                        "none") if st.counts.get(k))
-    text = (f"coopland live: {st.epochs} epochs ({counts or 'none solved'}); latency "
-            f"p50 {st.latency_ms_p50:.1f} ms, max {st.latency_ms_max:.1f} ms; rejects "
+    lat = (f"latency p50 {st.latency_ms_p50:.1f} ms, max {st.latency_ms_max:.1f} ms"
+           if math.isfinite(st.latency_ms_p50) else "no latency (no solution written)")
+    text = (f"coopland live: {st.epochs} epochs ({counts or 'none solved'}); {lat}; rejects "
             f"{st.rejects} B; reconnects {st.reconnects}"
             + (f"; base late {st.counts['base_late']}" if st.counts.get("base_late") else ""))
     for s in st.streams:

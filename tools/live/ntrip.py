@@ -184,9 +184,11 @@ class NtripSource(TcpClientSource):
             table = rest + self._drain_body()
             raise StreamFatal(self._unknown_mount(table.decode("latin-1", "replace")))
         if code == 401 or "unauthorized" in status.lower() or "bad pas" in status.lower():
-            who = f"user {self.spec.user!r}" if self.spec.user else "no credentials"
-            raise StreamFatal(f"{name}: the caster refused the credentials (401 "
-                              f"Unauthorized, {who}; the password is not shown)")
+            if self.spec.user:
+                raise StreamFatal(f"{name}: the caster refused the credentials (401 "
+                                  f"Unauthorized, user {self.spec.user!r}; the password is not shown)")
+            raise StreamFatal(f"{name}: the caster wants credentials (401 Unauthorized; none "
+                              "given: ntrip://USER:PASS@HOST:PORT/MOUNT)")
         if code == 404 or "bad mountpoint" in status.lower():
             table = self._fetch_sourcetable()
             if table is None:
