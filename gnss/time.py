@@ -128,14 +128,33 @@ def resolve_tow(tow: float, near: GPSTime) -> GPSTime:
     return t
 
 
-def resolve_week(week_mod: int, modulus: int, near: GPSTime | None, offset: int = 0) -> int:
+# A system clock before this is broken (a board without a real-time clock boots in 1970):
+# take this date instead.
+_CLOCK_FLOOR = _dt.datetime(2024, 1, 1)
+
+
+def current_week() -> int:
+    """The GPS week of the system clock (never before :data:`_CLOCK_FLOOR`'s)."""
+    now = _dt.datetime.now(_dt.timezone.utc).replace(tzinfo=None)
+    return GPSTime.from_datetime(max(now, _CLOCK_FLOOR)).week
+
+
+def resolve_week(week_mod: int, modulus: int, near: GPSTime | None, offset: int = 0,
+                 now_week: int | None = None) -> int:
     """Full GPS week from a truncated broadcast week (10-bit GPS, 12-bit Galileo, 13-bit BDS).
 
-    ``offset`` converts the system's week to the GPS week (Galileo 1024, BeiDou 1356). Without a
-    reference time the most recent rollover before 2036 is assumed.
+    ``offset`` converts the system's week to the GPS week (Galileo 1024, BeiDou 1356). With a
+    reference time ``near``, the week closest to it. Without one, the latest week not after
+    ``now_week`` + 1 (default: the system clock's week, :func:`current_week`), as RTKLIB's
+    ``adjgpsweek`` does: a log was recorded in the past, so a 2009 log read in 2026 is dated
+    2009, not one 10-bit rollover later in 2029 (the week nearest to a fixed epoch would
+    be); the one week of slack covers a week number of transmission that names the next week.
     """
-    ref = near.week if near is not None else GPSTime.from_datetime(_dt.datetime(2024, 1, 1)).week
     w = week_mod + offset
+    if near is None:
+        latest = (current_week() if now_week is None else now_week) + 1
+        return w + ((latest - w) // modulus) * modulus
+    ref = near.week
     while w + modulus / 2 <= ref:
         w += modulus
     while w - modulus / 2 > ref:

@@ -206,6 +206,19 @@ def test_legacy_1004_1012_with_glonass(shared):
     assert d.station_ecef == pytest.approx((-3869297.5138, 3436571.3345, 3717369.3757), abs=1e-3)
 
 
+def test_legacy_log_without_hint_is_dated_in_the_past(shared):
+    """testglo (2009-12-18) has only 10-bit GPS weeks (1019) to date it by. The week nearest a
+    fixed 2024 epoch was 2029-08-03, a date still to come; with it the GLONASS epochs (1012,
+    GLONASS time of day) took 2029's leap seconds, 3 s off the GPS ones, and 186 epochs became
+    372. Now the latest week not after today, as RTKLIB does: the hinted read's epochs."""
+    d = read_log(shared("rtklib/rcvraw/testglo.rtcm3"))
+    hinted = read_log(shared("rtklib/rcvraw/testglo.rtcm3"), parse_time_hint("2009-12-18"))
+    assert len(d.epochs) == 186 == len(hinted.epochs)
+    assert [e.time for e in d.epochs] == [e.time for e in hinted.epochs]
+    assert all(e.sats.keys() == h.sats.keys() for e, h in zip(d.epochs, hinted.epochs))
+    assert {"G", "R"} <= d.epochs[20].systems
+
+
 def test_msm_without_any_date_is_reported_not_misdated(shared):
     d = read_log(shared(SW + "mixed-msm-legacy.rtcm"))
     assert d.epochs == []

@@ -43,7 +43,15 @@ def test_tow_resolution_across_rollover():
 def test_truncated_weeks():
     near = GPSTime(2009, 0.0)
     assert resolve_week(2009 % 1024, 1024, near) == 2009           # GPS 10-bit
-    assert resolve_week(985, 1024, None) == 2009                   # default epoch (2024)
+    assert resolve_week(985, 1024, None) == 2009                   # the system clock's era
+    # without a reference: the latest week not after the current one (+1), as RTKLIB's
+    # adjgpsweek: a 2009-12 log (week 1563) read in 2026 (week 2450) is not dated 2029 (2587)
+    assert resolve_week(1563 % 1024, 1024, None, now_week=2450) == 1563
+    assert resolve_week(1563 % 1024, 1024, None, now_week=2587) == 2587
+    assert resolve_week(2450 % 1024, 1024, None, now_week=2450) == 2450
+    assert resolve_week(2451 % 1024, 1024, None, now_week=2450) == 2451   # the week's slack
+    assert resolve_week(2452 % 1024, 1024, None, now_week=2450) == 2452 - 1024
+    assert resolve_week(653, 8192, None, offset=1356, now_week=2450) == 2009
     assert resolve_week((2009 - 1024) % 4096, 4096, near, offset=1024) == 2009   # Galileo
     assert resolve_week(653, 8192, near, offset=1356) == 2009      # BeiDou week 653
 
