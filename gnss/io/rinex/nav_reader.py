@@ -1,4 +1,13 @@
-"""RINEX 2.10-2.12 (GPS ``.n``, GLONASS ``.g``, 2.12 Galileo ``.e``/``.l`` and QZSS) and 3.0x (mixed ``.P``/``.rnx``) navigation reader.
+"""RINEX 2.10-2.12 (GPS ``.n``, GLONASS ``.g``, 2.12 Galileo ``.e``/``.l`` and QZSS), 3.0x (mixed
+``.P``/``.rnx``) and 4.0x navigation reader.
+
+RINEX 4 puts a line ``> TYPE SV MESSAGE`` before every record: ``EPH`` records of the legacy
+messages (GPS/QZSS LNAV, Galileo INAV/FNAV, BeiDou D1/D2, GLONASS FDMA) have a RINEX 3 body
+and are read as RINEX 3 records (GLONASS FDMA's fourth orbit line, status flags and group
+delay, is not used); the GPS Klobuchar coefficients, in RINEX 3 a header line, come as ``ION``
+records (``> ION G.. LNAV``: the latest one read is ``store.iono`` when the header has none).
+Ephemerides of the modernized messages (CNAV, CNV1-3, L1OC ...) and the STO, EOP and other
+ION records are counted in ``skipped`` by type: the models here use none of them.
 
 Records become :class:`gnss.models.ephemeris.KeplerEphemeris` (G, E, J, C) or
 :class:`gnss.models.ephemeris.GlonassEphemeris` (R), all times GPST:
@@ -34,6 +43,10 @@ from gnss.time import GPSTime, SECONDS_IN_WEEK, leap_seconds
 SOURCE = "RINEX"
 NAN = math.nan
 _ORBIT_LINES = {"G": 7, "E": 7, "J": 7, "C": 7, "I": 7, "R": 3, "S": 3}
+# RINEX 4 EPH message types whose body is a RINEX 3 record (SBAS and NavIC are then skipped
+# as in RINEX 3: no model type)
+_V4_LEGACY = {"G": ("LNAV",), "J": ("LNAV",), "E": ("INAV", "FNAV"), "C": ("D1", "D2"),
+              "R": ("FDMA",), "S": ("SBAS",), "I": ("LNAV",)}
 # RINEX 2 file type -> system; 2.12 (teqc, JAXA) adds E/L (Galileo) and J (QZSS), and JAXA's
 # QZSS files are type N with system J in column 41 (the header's system letter then wins).
 _V2_SYSTEM = {"N": "G", "G": "R", "H": "S", "E": "E", "L": "E", "J": "J"}
@@ -92,8 +105,8 @@ def _parse_header(head: list[str], name: str, rejects: list[Reject]) -> RinexNav
         raise not_rinex(name, head[0])
     if kind.file_type not in _V2_SYSTEM or (kind.version >= 3 and kind.file_type != "N"):
         raise ValueError(f"{name}: RINEX type {kind.file_type!r} is not a navigation file")
-    if not 2.0 <= kind.version < 4.0:
-        raise ValueError(f"{name}: RINEX version {kind.version} not supported (2.xx, 3.xx)")
+    if not 2.0 <= kind.version < 5.0:
+        raise ValueError(f"{name}: RINEX version {kind.version} not supported (2.xx, 3.xx, 4.xx)")
     system = _V2_SYSTEM[kind.file_type] if kind.version < 3 else (kind.system.strip() or "M")
     if kind.version < 3 and kind.file_type == "N" and kind.system in ("E", "J"):
         system = kind.system
@@ -194,6 +207,8 @@ class RinexNavReader:
                 break
         self.header = _parse_header(head, name, self.rejects)
         self._v3 = self.header.version >= 3.0
+        self._v4 = self.header.version >= 4.0
+        self._ion_gps: tuple[tuple[float, ...], tuple[float, ...]] | None = None  # RINEX 4 ION
 
     def _records(self) -> Iterator[tuple[int, list[str]]]:
         rec: list[str] = []
@@ -202,6 +217,17 @@ class RinexNavReader:
             self._no += 1
             line = line.rstrip("\r\n")
             if not line.strip():
+                continue
+            if self._v4:   # a record runs from its '>' line to the next one
+                if line[:1] == ">":
+                    if rec:
+                        yield start, rec
+                    rec, start = [line], self._no
+                elif rec:
+                    rec.append(line)
+                else:
+                    self.rejects.append(Reject(self.name, self._no,
+                                               "line before the first '>' record line: skipped"))
                 continue
             if line[:3] == "   ":
                 if rec:
@@ -227,7 +253,31 @@ class RinexNavReader:
                 self.records[eph.sat[0]] += 1
                 yield eph
 
-    def _convert(self, rec: list[str]) -> Ephemeris | None:
+    def _convert_v4(self, rec: list[str]) -> Ephemeris | None:
+        head = rec[0][1:].split()
+        if len(head) < 3:
+            raise ValueError(f"record line {rec[0].strip()!r} is not '> TYPE SV MESSAGE'")
+        rtype, sv, msg = head[0], head[1], head[2]
+        if rtype == "EPH":
+            if msg not in _V4_LEGACY.get(sv[:1], ()):
+                self.skipped[f"{sv[:1]} {msg} ephemerides (message type not used)"] += 1
+                return None
+            if len(rec) < 2:
+                raise ValueError(f"{sv} {msg}: no data lines")
+            return self._convert(rec[1:], v4=False)
+        if rtype == "ION" and sv[:1] == "G" and msg == "LNAV":
+            # 4X,I4,5(1X,I2.2) transmission time, then alpha0-2 | alpha3 beta0-2 | beta3
+            if len(rec) < 4:
+                raise ValueError(f"ION {sv} LNAV: {len(rec) - 1} of 3 data lines")
+            v = fields(rec[1], 23, 19, 3) + fields(rec[2], 4, 19, 4) + fields(rec[3], 4, 19, 1)
+            self._ion_gps = (tuple(v[:4]), tuple(v[4:]))
+            return None
+        self.skipped[f"{rtype} {msg} records (not used)"] += 1
+        return None
+
+    def _convert(self, rec: list[str], v4: bool | None = None) -> Ephemeris | None:
+        if self._v4 if v4 is None else v4:
+            return self._convert_v4(rec)
         first = rec[0]
         if self._v3:
             sat = sat_id(first[0:3])
@@ -271,6 +321,8 @@ class RinexNavReader:
         gps = bds = utc = None
         if "GPSA" in h.iono and "GPSB" in h.iono:
             gps = KlobucharParams(h.iono["GPSA"], h.iono["GPSB"], SOURCE)
+        elif self._ion_gps is not None:
+            gps = KlobucharParams(*self._ion_gps, SOURCE)
         if "BDSA" in h.iono and "BDSB" in h.iono:
             bds = KlobucharParams(h.iono["BDSA"], h.iono["BDSB"], SOURCE)
         if "GPUT" in h.time_corr:

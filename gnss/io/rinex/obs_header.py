@@ -124,8 +124,10 @@ def parse_obs_header(lines: list[str], name: str, rejects: list[Reject]) -> Rine
         raise not_rinex(name, lines[0])
     if kind.file_type != "O":
         raise ValueError(f"{name}: RINEX type {kind.file_type!r} is not an observation file")
-    if not 2.0 <= kind.version < 4.0:
-        raise ValueError(f"{name}: RINEX version {kind.version} not supported (2.xx, 3.xx)")
+    # RINEX 4 observation records are RINEX 3.05's; its header only adds labels (DOI, LICENSE
+    # OF USE, STATION INFORMATION) that a reader may pass over
+    if not 2.0 <= kind.version < 5.0:
+        raise ValueError(f"{name}: RINEX version {kind.version} not supported (2.xx, 3.xx, 4.xx)")
     h = RinexObsHeader(version=kind.version, file_type="O", sat_system=kind.system.strip() or "G")
     h.time_system = "GLO" if (kind.version < 3 and h.sat_system == "R") else "GPS"
     v3_pending: tuple[str, int] | None = None  # (system, count) of a continued OBS TYPES
