@@ -1,5 +1,6 @@
-"""Compressed logs as archives serve them (.gz, .bz2, .zip read; .Z and Hatanaka refused with the
-command that unpacks them), never framed as binary and reported as "bytes outside any frame"."""
+"""Compressed logs as archives serve them (.gz, .bz2, .zip read; .Z and Hatanaka read with the
+optional decoders of the ``rinex`` extra, refused with the command that unpacks them without),
+never framed as binary and reported as "bytes outside any frame"."""
 
 import bz2
 import gzip
@@ -53,7 +54,10 @@ def test_gzipped_rtcm_keeps_its_date_from_the_name(tmp_path):
     assert packed.format == "gzip: " + plain.format and not packed.rejects
 
 
-def test_compress_and_hatanaka_are_refused_naming_the_file(tmp_path):
+def test_compress_and_hatanaka_are_refused_naming_the_file(tmp_path, monkeypatch):
+    import gnss.io.compressed as comp
+
+    monkeypatch.setattr(comp, "decoder", lambda kind: None)   # the rinex extra not installed
     z = tmp_path / "ab660270.18o.Z"
     z.write_bytes(b"\x1f\x9d\x90" + bytes(range(200)))
     with pytest.raises(ValueError, match=r"ab660270.18o.Z: Unix compress \(.Z\).*gzip -d"):
@@ -64,8 +68,56 @@ def test_compress_and_hatanaka_are_refused_naming_the_file(tmp_path):
         read_log(crx)
     gz = tmp_path / "X_MO.crx.gz"
     gz.write_bytes(gzip.compress(CRINEX.encode()))
-    with pytest.raises(ValueError, match=r"X_MO.crx.gz \(member X_MO.crx\): Hatanaka"):
+    with pytest.raises(ValueError, match=r"X_MO.crx.gz \(member X_MO.crx\): Hatanaka.*\[rinex\]"):
         read_log(gz)
+
+
+def _need_decoders():
+    from gnss.io.compressed import decoder
+
+    if decoder("crinex") is None or decoder("compress") is None:
+        pytest.skip("the rinex extra (hatanaka, ncompress) is not installed: pip install -e '.[rinex]'")
+
+
+@pytest.mark.parametrize("rel", ["cssrlib/SEPT078M1.21O", OBS2])
+def test_hatanaka_and_compress_read_as_the_plain_file(shared, tmp_path, rel):
+    """A real RINEX 3.04 and 2.10 file Hatanaka-compressed by RNXCMP (hatanaka.rnx2crx), as
+    .crx/.YYd, inside a gzip and a .Z as the archives serve them: the plain file's epochs."""
+    _need_decoders()
+    import hatanaka
+    import ncompress
+
+    from tests.test_rinex_roundtrip import assert_epochs_equal
+
+    src = shared(rel)
+    v2 = src.suffix.lower().endswith("o") and src.suffix[1:3].isdigit()
+    crx_name = src.name[:-1] + "d" if v2 else src.stem + ".crx"
+    crx = hatanaka.rnx2crx(src.read_bytes())
+    files = {"crinex": tmp_path / crx_name, "gzip: crinex": tmp_path / (crx_name + ".gz"),
+             "compress: crinex": tmp_path / (crx_name + ".Z"),
+             "compress": tmp_path / (src.name + ".Z")}
+    files["crinex"].write_bytes(crx)
+    files["gzip: crinex"].write_bytes(gzip.compress(crx))
+    files["compress: crinex"].write_bytes(ncompress.compress(crx))
+    files["compress"].write_bytes(ncompress.compress(src.read_bytes()))
+    plain = read_log(src)
+    for kind, p in files.items():
+        packed = read_log(p)
+        assert packed.format == f"{kind}: {plain.format}", p
+        assert assert_epochs_equal(plain.epochs, packed.epochs) > 1000
+        assert packed.path == str(p) and not packed.rejects
+
+
+def test_damaged_hatanaka_and_compress_name_the_file(tmp_path):
+    _need_decoders()
+    z = tmp_path / "ab660270.18o.Z"
+    z.write_bytes(b"\x1f\x9d\x90" + bytes(range(200)))
+    with pytest.raises(ValueError, match=r"ab660270.18o.Z: damaged Unix compress \(.Z\) file"):
+        read_log(z)
+    crx = tmp_path / "york0440.15d"
+    crx.write_text(CRINEX)
+    with pytest.raises(ValueError, match=r"york0440.15d: damaged Hatanaka-compressed RINEX.*truncated"):
+        read_log(crx)
 
 
 def test_damaged_and_many_member_archives_are_errors(tmp_path):
@@ -97,4 +149,4 @@ def test_cli_info_and_post_read_a_gzipped_log(shared, tmp_path, capsys):
     z.write_bytes(b"\x1f\x9d\x90abc")
     assert main(["info", str(z)]) == 2
     err = capsys.readouterr().err
-    assert "a.18o.Z: Unix compress" in err and "Traceback" not in err
+    assert "a.18o.Z: " in err and "Unix compress" in err and "Traceback" not in err

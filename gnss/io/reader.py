@@ -143,7 +143,8 @@ def read_log(path: str | os.PathLike, time_hint: GPSTime | None = None,
     the file name, then the week of decoded ephemerides). ``progress(nbytes)`` is called per
     chunk. Raises OSError for a missing/unreadable path; content problems are reported in the
     returned ``rejects``/``problems``, never raised. A gzip/bzip2/zip file is read unpacked
-    (:mod:`gnss.io.compressed`); ValueError for .Z and Hatanaka files, naming the file."""
+    (:mod:`gnss.io.compressed`), .Z and Hatanaka (CRINEX) files too with the ``rinex`` extra;
+    without it a ValueError names the file and the command that unpacks it."""
     p = _check_path(path)
     from gnss.io.compressed import compression, unpacked
 
