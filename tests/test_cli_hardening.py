@@ -144,6 +144,7 @@ def test_rtk_header_lists_nav_files_and_the_approximate_base(tmp_path, capsys):
     assert main(["post", str(rover), str(base), "--nav", str(nav), "--no-progress", "-o", str(out)]) == 0
     err = capsys.readouterr().err
     assert "warning: base position" in err and "RINEX APPROX POSITION XYZ" in err and "--base-pos" in err
+    assert "baseline  :" not in err   # 5.3 km: no long-baseline note
     head = [ln for ln in out.read_text().splitlines() if ln.startswith("%")]
     assert f"% inp file  : {nav}" in head
     assert any(ln.startswith("% ref pos   :") for ln in head)
@@ -154,6 +155,29 @@ def test_rtk_header_lists_nav_files_and_the_approximate_base(tmp_path, capsys):
     assert main(["report", str(out), "--baseline-length", "5290", "-o", str(tmp_path / "rep")]) == 0
     s = json.loads((tmp_path / "rep" / "summary.json").read_text())
     assert s["stats"]["baseline"]["mean_length_m"] == pytest.approx(5290, abs=10)
+
+
+def test_a_long_baseline_is_said_in_the_header_and_on_stderr():
+    """No ionosphere estimation: beyond 20 km the run says the fixed positions carry the
+    differential delay (README "Baseline length"); not for float-less runs, moving-base or
+    shorter baselines."""
+    import numpy as np
+
+    from gnss.solution.model import Solution
+    from gnss.time import GPSTime
+    from tools.cli.post_rtk import long_baseline_note
+
+    ref = np.array([4277853.0, 639329.0, 4672310.0])
+    up = ref / np.linalg.norm(ref)
+    east = np.cross([0.0, 0.0, 1.0], up)
+    east /= np.linalg.norm(east)
+    sols = lambda km, q=1: [Solution(GPSTime(2410, float(k)), status=q, pos=ref + east * km * 1000.0)
+                              for k in range(5)]  # noqa: E731
+    assert long_baseline_note(sols(30.0), ref).startswith("baseline  : 30.0 km from the base")
+    assert "ionosphere" in long_baseline_note(sols(25.0, 2), ref)
+    assert long_baseline_note(sols(19.9), ref) == ""
+    assert long_baseline_note(sols(30.0, 5), ref) == ""     # single: not an RTK position
+    assert long_baseline_note(sols(30.0), None) == ""       # moving-base: no base position
 
 
 # ------------------------------------------------------------------ item 11: the small ones
