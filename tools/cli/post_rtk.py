@@ -165,27 +165,11 @@ def run_rtk(args, rover_log, base_log, outputs=None, navs=(), config=None) -> li
     return sols
 
 
-LONG_BASELINE_KM = 20.0
+def long_baseline_note(sols, ref) -> str:
+    """:func:`gnss.rtk.limits.long_baseline_note` of the run's float and fixed solutions."""
+    from gnss.rtk.limits import long_baseline_note as note
 
-
-def long_baseline_note(sols, ref, limit_km: float = LONG_BASELINE_KM) -> str:
-    """A header/stderr line when the median rover-base distance of the solutions exceeds
-    ``limit_km``: the filter does not estimate the ionosphere, so the differential delay of a
-    long baseline goes into the fixed positions (decimetres on a disturbed day; README,
-    "Baseline length"). Empty otherwise, and without a base position (moving-base)."""
-    if ref is None:
-        return ""
-    import numpy as np
-
-    pos = np.array([s.pos for s in sols if s.status in (1, 2) and s.pos is not None], float)
-    if not len(pos):
-        return ""
-    km = float(np.median(np.linalg.norm(pos - np.asarray(ref, float), axis=1))) / 1000.0
-    if km <= limit_km:
-        return ""
-    return (f"baseline  : {km:.1f} km from the base: no ionosphere estimation, so beyond "
-            f"{limit_km:.0f} km fixed solutions carry the differential ionospheric delay "
-            "(decimetres on a disturbed day); use a closer base for centimetres")
+    return note([s.pos for s in sols if s.status in (1, 2)], ref)
 
 
 def run_notes(solver, rover_log, base_log) -> list[str]:

@@ -48,6 +48,21 @@ from tools.live.status import LiveStatus, LiveSolution, latency_stats
 from tools.live.transports import Source, make_source
 
 log = logging.getLogger("coopland.live")
+
+
+def _tell_long_baseline(sol, base_pos) -> bool:
+    """Log, once per session, that the rover is far from the base for this model
+    (:mod:`gnss.rtk.limits`); True once that has been decided (said, or not needed)."""
+    from gnss.rtk.limits import long_baseline_note
+
+    if base_pos is None:
+        return False
+    note = long_baseline_note([sol.pos], base_pos)
+    if note:
+        log.warning("%s", note)
+    return True
+
+
 TICK_S = 0.25
 STALL_SILENCE_S = 2.0
 # how long a rover epoch waits for a silent base: a base returning (or starting, 9 s after
@@ -132,6 +147,7 @@ class LiveSession:
         self._last_rover_t = -math.inf
         self._records = SolverRecords(self.options, self.nav)
         self._last: LiveSolution | None = None
+        self._far_told = False   # the long-baseline note (gnss.rtk.limits) decided
         self._lat = collections.deque(maxlen=100000)
         self._counts: collections.Counter = collections.Counter()
         self._feed = SolutionFeed(on_solution, queue_size, self._counts)
@@ -447,6 +463,8 @@ class LiveSession:
         done = time.monotonic()
         if self._spp is None:
             self._solver.finish()   # the hold of the fix etc., now that the solution is out
+            if not self._far_told and sol.status in (1, 2):
+                self._far_told = _tell_long_baseline(sol, self._solver.base_pos)
         self._lat.append((done, done - p.mono))
         self._last = ls
         self._feed.emit(ls)
