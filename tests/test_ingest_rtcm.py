@@ -206,11 +206,15 @@ def test_legacy_1004_1012_with_glonass(shared):
     assert d.station_ecef == pytest.approx((-3869297.5138, 3436571.3345, 3717369.3757), abs=1e-3)
 
 
-def test_legacy_log_without_hint_is_dated_in_the_past(shared):
+def test_legacy_log_without_hint_is_dated_in_the_past(shared, monkeypatch):
     """testglo (2009-12-18) has only 10-bit GPS weeks (1019) to date it by. The week nearest a
     fixed 2024 epoch was 2029-08-03, a date still to come; with it the GLONASS epochs (1012,
     GLONASS time of day) took 2029's leap seconds, 3 s off the GPS ones, and 186 epochs became
-    372. Now the latest week not after today, as RTKLIB does: the hinted read's epochs."""
+    372. Now the latest week not after today, as RTKLIB does: the hinted read's epochs. (Today
+    is pinned to 2026-12-24: from 2029-08 on the rule, RTKLIB's too, dates it 2029.)"""
+    import gnss.time
+
+    monkeypatch.setattr(gnss.time, "current_week", lambda: 2450)
     d = read_log(shared("rtklib/rcvraw/testglo.rtcm3"))
     hinted = read_log(shared("rtklib/rcvraw/testglo.rtcm3"), parse_time_hint("2009-12-18"))
     assert len(d.epochs) == 186 == len(hinted.epochs)
