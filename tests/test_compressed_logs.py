@@ -54,16 +54,22 @@ def test_gzipped_rtcm_keeps_its_date_from_the_name(tmp_path):
     assert packed.format == "gzip: " + plain.format and not packed.rejects
 
 
+def _bad_z_and_crinex(tmp_path):
+    """A .Z whose LZW stream is garbage and a CRINEX file cut after its first header line."""
+    z = tmp_path / "ab660270.18o.Z"
+    z.write_bytes(b"\x1f\x9d\x90" + bytes(range(200)))
+    crx = tmp_path / "york0440.15d"
+    crx.write_text(CRINEX)
+    return z, crx
+
+
 def test_compress_and_hatanaka_are_refused_naming_the_file(tmp_path, monkeypatch):
     import gnss.io.compressed as comp
 
     monkeypatch.setattr(comp, "decoder", lambda kind: None)   # the rinex extra not installed
-    z = tmp_path / "ab660270.18o.Z"
-    z.write_bytes(b"\x1f\x9d\x90" + bytes(range(200)))
+    z, crx = _bad_z_and_crinex(tmp_path)
     with pytest.raises(ValueError, match=r"ab660270.18o.Z: Unix compress \(.Z\).*gzip -d"):
         read_log(z)
-    crx = tmp_path / "york0440.15d"
-    crx.write_text(CRINEX)
     with pytest.raises(ValueError, match=r"york0440.15d: Hatanaka-compressed.*crx2rnx"):
         read_log(crx)
     gz = tmp_path / "X_MO.crx.gz"
@@ -108,16 +114,23 @@ def test_hatanaka_and_compress_read_as_the_plain_file(shared, tmp_path, rel):
         assert packed.path == str(p) and not packed.rejects
 
 
-def test_damaged_hatanaka_and_compress_name_the_file(tmp_path):
+def test_damaged_hatanaka_and_compress_name_the_file(tmp_path, monkeypatch):
     _need_decoders()
-    z = tmp_path / "ab660270.18o.Z"
-    z.write_bytes(b"\x1f\x9d\x90" + bytes(range(200)))
+    import ncompress
+
+    import gnss.io.compressed as comp
+
+    z, crx = _bad_z_and_crinex(tmp_path)
     with pytest.raises(ValueError, match=r"ab660270.18o.Z: damaged Unix compress \(.Z\) file"):
         read_log(z)
-    crx = tmp_path / "york0440.15d"
-    crx.write_text(CRINEX)
     with pytest.raises(ValueError, match=r"york0440.15d: damaged Hatanaka-compressed RINEX.*truncated"):
         read_log(crx)
+    # LZW expands without bound: the unpacked size is capped while it streams, not after
+    bomb = tmp_path / "bomb.18o.Z"
+    bomb.write_bytes(ncompress.compress(b"0" * 200_000))
+    monkeypatch.setattr(comp, "MAX_UNPACKED", 100_000)
+    with pytest.raises(ValueError, match=r"bomb.18o.Z: unpacks to more than"):
+        read_log(bomb)
 
 
 def test_damaged_and_many_member_archives_are_errors(tmp_path):

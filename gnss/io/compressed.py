@@ -104,13 +104,31 @@ def _unpack_optional(p: Path, kind: str, dst: Path) -> None:
     try:
         if kind == "compress":
             with open(p, "rb") as src, open(dst, "wb") as out:
-                lib.decompress(src, out)
-        else:
+                lib.decompress(src, _Capped(out, p))
+        else:   # in memory: CRINEX packs RINEX only ~3-4x, far from MAX_UNPACKED
             dst.write_bytes(lib.crx2rnx(p.read_bytes()))
+    except _TooBig as e:
+        raise ValueError(str(e)) from None
     except (ValueError, RuntimeError, OSError, EOFError) as e:   # HatanakaException: RuntimeError
         raise ValueError(f"{p}: damaged {_NAMES[kind]} file: {e}") from e
-    if dst.stat().st_size > MAX_UNPACKED:
-        raise ValueError(f"{p}: unpacks to more than {MAX_UNPACKED >> 30} GiB: refused")
+
+
+class _TooBig(Exception):
+    pass
+
+
+class _Capped:
+    """A binary output that refuses to grow beyond MAX_UNPACKED (LZW can expand a small
+    hostile file without bound, and ncompress streams into it before any size is known)."""
+
+    def __init__(self, out, path: Path):
+        self.out, self.path, self.n = out, path, 0
+
+    def write(self, b) -> int:
+        self.n += len(b)
+        if self.n > MAX_UNPACKED:
+            raise _TooBig(f"{self.path}: unpacks to more than {MAX_UNPACKED >> 30} GiB: refused")
+        return self.out.write(b)
 
 
 @contextlib.contextmanager

@@ -32,6 +32,7 @@ from typing import Callable, Iterable, Iterator
 from gnss.models.ephemeris import EphemerisStore
 from gnss.obs import Epoch
 from gnss.rtk import RtkOptions
+from gnss.rtk.limits import long_baseline_note
 from gnss.solution.model import Q_NONE, STATUS_NAMES, Solution
 from gnss.time import GPSTime
 
@@ -52,11 +53,10 @@ log = logging.getLogger("coopland.live")
 
 def _tell_long_baseline(sol, base_pos) -> bool:
     """Log, once per session, that the rover is far from the base for this model
-    (:mod:`gnss.rtk.limits`); True once that has been decided (said, or not needed)."""
-    from gnss.rtk.limits import long_baseline_note
-
+    (:mod:`gnss.rtk.limits`); True once that has been decided (said, or not needed: no base
+    position, as in moving-base mode)."""
     if base_pos is None:
-        return False
+        return True
     note = long_baseline_note([sol.pos], base_pos)
     if note:
         log.warning("%s", note)

@@ -218,23 +218,16 @@ class RinexNavReader:
             line = line.rstrip("\r\n")
             if not line.strip():
                 continue
-            if self._v4:   # a record runs from its '>' line to the next one
-                if line[:1] == ">":
-                    if rec:
-                        yield start, rec
-                    rec, start = [line], self._no
-                elif rec:
-                    rec.append(line)
-                else:
-                    self.rejects.append(Reject(self.name, self._no,
-                                               "line before the first '>' record line: skipped"))
-                continue
-            if line[:3] == "   ":
+            # RINEX 4: a record runs from its '>' line to the next one; 2/3: from a line that
+            # does not start with blanks (the orbit lines do)
+            starts = line[:1] == ">" if self._v4 else line[:3] != "   "
+            if not starts:
                 if rec:
                     rec.append(line)
                 else:
-                    self.rejects.append(Reject(self.name, self._no,
-                                               "orbit line outside a record: skipped"))
+                    self.rejects.append(Reject(self.name, self._no, (
+                        "line before the first '>' record line" if self._v4 else
+                        "orbit line outside a record") + ": skipped"))
                 continue
             if rec:
                 yield start, rec
@@ -245,7 +238,7 @@ class RinexNavReader:
     def __iter__(self) -> Iterator[Ephemeris]:
         for no, rec in self._records():
             try:
-                eph = self._convert(rec)
+                eph = self._convert_v4(rec) if self._v4 else self._convert(rec)
             except (ValueError, IndexError) as e:
                 self.rejects.append(Reject(self.name, no, f"bad navigation record: {e}"))
                 continue
@@ -264,7 +257,7 @@ class RinexNavReader:
                 return None
             if len(rec) < 2:
                 raise ValueError(f"{sv} {msg}: no data lines")
-            return self._convert(rec[1:], v4=False)
+            return self._convert(rec[1:])
         if rtype == "ION" and sv[:1] == "G" and msg == "LNAV":
             # 4X,I4,5(1X,I2.2) transmission time, then alpha0-2 | alpha3 beta0-2 | beta3
             if len(rec) < 4:
@@ -275,9 +268,7 @@ class RinexNavReader:
         self.skipped[f"{rtype} {msg} records (not used)"] += 1
         return None
 
-    def _convert(self, rec: list[str], v4: bool | None = None) -> Ephemeris | None:
-        if self._v4 if v4 is None else v4:
-            return self._convert_v4(rec)
+    def _convert(self, rec: list[str]) -> Ephemeris | None:
         first = rec[0]
         if self._v3:
             sat = sat_id(first[0:3])
