@@ -197,3 +197,47 @@ def test_observation_fields_are_plain_decimals(shared, tmp_path, text):
     (rej,) = f.rejects
     assert rej.line == i + 1 and f"bad number {text!r}" in rej.reason
     assert math.isnan(f.epochs[0].sats["G03"].signals["1C"].cp)
+
+
+def test_rinex3_epoch_line_ending_inside_its_count_field(shared, tmp_path):
+    """A RINEX 3 epoch line that ends inside its I3 satellite-count field (trailing blanks
+    trimmed, or the count written a column early: '  0 2' then the line ends) is read as
+    Fortran and RTKLIB read it; it was rejected, and with it every satellite of the epoch."""
+    lines = _lines(shared(OBS3))
+    h = _end_of_header(lines) + 1
+    starts = [i for i in range(h, len(lines)) if lines[i].startswith(">")]
+    bad = list(lines)
+    for i in starts[:5]:  # the count (1-2 digits) one column early, the line ending there
+        bad[i] = bad[i][:32] + bad[i][32:35].strip().rjust(2) + "\n"
+    p = tmp_path / "short.21o"
+    p.write_text("".join(bad), encoding="latin-1")
+    f, full = read_rinex_obs(p), read_rinex_obs(shared(OBS3))
+    assert f.rejects == [] and f.n_epochs == full.n_epochs
+    assert [sorted(e.sats) for e in f.epochs[:5]] == [sorted(e.sats) for e in full.epochs[:5]]
+    # still refused: a count that is not a number
+    bad[starts[0]] = bad[starts[0]][:32] + " x\n"
+    p.write_text("".join(bad), encoding="latin-1")
+    f = read_rinex_obs(p)
+    assert f.n_epochs == full.n_epochs - 1 and f.rejects[0].line == starts[0] + 1
+
+
+def test_observation_types_beyond_the_count_are_named(tmp_path):
+    """A header whose count says fewer types than it lists: the records are read by the count
+    (RINEX, RTKLIB), and the types past it are named in the rejects, not dropped silently."""
+    rec = (" 10  3  5  0  0 30.0000000  0  1G13\n"
+           " 130321269.80108 101549030.34908  24799319.672 9  24799319.752 9  24799318.768 7\n"
+           "        62.000          80.000\n")
+    head = ("     2.11           OBSERVATION DATA    G (GPS)             RINEX VERSION / TYPE\n"
+            "     {n}    L1    L2    P1    P2    C1    S1    S2            # / TYPES OF OBSERV\n"
+            "  2010     3     5     0     0     0.0000000     GPS        TIME OF FIRST OBS\n"
+            "                                                            END OF HEADER\n")
+    p = tmp_path / "count.10o"
+    p.write_text(head.format(n=6) + rec)
+    f = read_rinex_obs(p)
+    (rej,) = f.rejects
+    assert rej.line == 2 and "beyond the header's count, not read: S2" in rej.reason
+    sig = f.epochs[0].sats["G13"].signals
+    assert sig["1C"].cn0 == 62.0 and "2W" in sig and math.isnan(sig["2W"].cn0)
+    p.write_text(head.format(n=7) + rec)
+    f = read_rinex_obs(p)
+    assert f.rejects == [] and f.epochs[0].sats["G13"].signals["2W"].cn0 == 80.0

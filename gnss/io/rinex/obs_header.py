@@ -132,6 +132,7 @@ def parse_obs_header(lines: list[str], name: str, rejects: list[Reject]) -> Rine
     h.time_system = "GLO" if (kind.version < 3 and h.sat_system == "R") else "GPS"
     v3_pending: tuple[str, int] | None = None  # (system, count) of a continued OBS TYPES
     v2_count = 0
+    extra_types: list[tuple[int, str]] = []  # (line, type) listed beyond the header's count
     for i, line in enumerate(lines[1:], start=2):
         lab = label(line)
         try:
@@ -166,6 +167,8 @@ def parse_obs_header(lines: list[str], name: str, rejects: list[Reject]) -> Rine
                     t = line[6 + 6 * k:12 + 6 * k].strip()
                     if t and len(h.v2_obs_types) < v2_count:
                         h.v2_obs_types.append(t)
+                    elif t:
+                        extra_types.append((i, t))
             elif lab == "SYS / # / OBS TYPES":
                 if line[0] != " ":
                     v3_pending = (line[0], int(line[3:6]))
@@ -177,6 +180,8 @@ def parse_obs_header(lines: list[str], name: str, rejects: list[Reject]) -> Rine
                     t = line[7 + 4 * k:10 + 4 * k].strip()
                     if t and len(h.obs_types[sys]) < n:
                         h.obs_types[sys].append(t)
+                    elif t:
+                        extra_types.append((i, f"{sys} {t}"))
             elif lab == "INTERVAL":
                 h.interval = fnum(line[0:10]) or None
             elif lab == "TIME OF FIRST OBS":
@@ -195,6 +200,11 @@ def parse_obs_header(lines: list[str], name: str, rejects: list[Reject]) -> Rine
             rejects.append(Reject(name, i, f"malformed header line {lab!r}: {e}"))
     else:
         raise ValueError(f"{name}: RINEX header has no END OF HEADER ({len(lines)} lines)")
+    if extra_types:
+        # the records are read by the count, as RINEX says and RTKLIB does; the types past it
+        # have no column, so their values in the records are passed over -- say so
+        rejects.append(Reject(name, extra_types[0][0], "observation types listed beyond the header's "
+                              f"count, not read: {' '.join(t for _, t in extra_types)}"))
     if kind.version < 3:
         if not h.v2_obs_types:
             raise ValueError(f"{name}: RINEX 2 header has no '# / TYPES OF OBSERV'")

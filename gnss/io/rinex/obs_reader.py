@@ -26,7 +26,10 @@ from gnss.io.rinex.obs_header import RinexObsHeader, parse_obs_header, v2_to_v3
 from gnss.obs import Epoch, SatObs, SignalObs
 
 _V2_EPOCH = re.compile(r"^ [ \d]\d [ \d]\d [ \d]\d [ \d]\d [ \d]\d[ \d]{2}\d\.\d+  [0-6][ \d]{2}\d")
-_V3_EPOCH = re.compile(r"^> \d{4} [ \d]\d [ \d]\d [ \d]\d [ \d]\d[ \d]{2}\d\.\d+  [0-6][ \d]{2}\d")
+# RINEX 3's satellite count is I3 in columns 33-35; a line that ends inside that field (a
+# writer that trims trailing blanks, or one that wrote the count a column early) is read as
+# Fortran and RTKLIB read it: " 2" or "12" ending the line is 2 or 12 satellites
+_V3_EPOCH = re.compile(r"^> \d{4} [ \d]\d [ \d]\d [ \d]\d [ \d]\d[ \d]{2}\d\.\d+  [0-6](?:[ \d]{2}\d|[ \d]?\d *$)")
 
 
 # The characters of an undamaged observation record: with only these in a line, float() of a
