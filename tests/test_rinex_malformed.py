@@ -241,3 +241,30 @@ def test_observation_types_beyond_the_count_are_named(tmp_path):
     p.write_text(head.format(n=7) + rec)
     f = read_rinex_obs(p)
     assert f.rejects == [] and f.epochs[0].sats["G13"].signals["2W"].cn0 == 80.0
+
+
+def test_writers_one_column_off_lose_no_epoch_and_no_position(tmp_path):
+    """gLAB's example files put APPROX POSITION XYZ a column right of F14.4 (the position was
+    lost: '1    176610.01' is no number) and write a RINEX 3 count as I2 with the clock a
+    column early (the epoch was rejected with all its satellites, the clock read unsigned)."""
+    sat = "G13  24799319.672 9 130321269.80108\n"
+    text = ("     3.03           OBSERVATION DATA    G (GPS)             RINEX VERSION / TYPE\n"
+            "   4789028.4701    176610.0133   4195017.0310               APPROX POSITION XYZ\n"
+            "         0.9030         0.0000         0.0000               ANTENNA: DELTA H/E/N\n"
+            "G    2 C1C L1C                                              SYS / # / OBS TYPES\n"
+            "                                                            END OF HEADER\n"
+            "> 2010 03 05 00 00 00.0000000  0  1      -0.123456789012\n" + sat +
+            "> 2010 03 05 00 00 30.0000000  0 1      -0.123456789012\n" + sat +
+            "> 2010 03 05 00 01 00.0000000  0 1\n" + sat +
+            "> 2010 03 05 00 01 30.0000000  0 1x\n" + sat)
+    p = tmp_path / "glab.10o"
+    p.write_text(text)
+    f = read_rinex_obs(p)
+    assert f.header.approx_pos == (4789028.4701, 176610.0133, 4195017.031)
+    assert f.header.antenna_delta_hen == (0.903, 0.0, 0.0)
+    assert f.n_epochs == 3 and all(list(e.sats) == ["G13"] for e in f.epochs)
+    assert [e.clock_offset_s for e in f.epochs[:2]] == [-0.123456789012] * 2
+    assert math.isnan(f.epochs[2].clock_offset_s)
+    assert f.epochs[1].sats["G13"].signals["1C"].pr == 24799319.672
+    # a count that is no number still refuses its epoch, named by line
+    assert [r.line for r in f.rejects] == [12, 13]

@@ -111,6 +111,18 @@ def _time_line(line: str, h: RinexObsHeader) -> GPSTime:
     return to_gpst(d, ts)
 
 
+def _three(line: str) -> tuple[float, float, float]:
+    """The three F14.4 fields of an APPROX POSITION XYZ / ANTENNA: DELTA H/E/N line. F14.4
+    keeps a blank before every value a station can have, so the fields are read as blank-
+    separated numbers: that is the same for a file that follows the columns and right for
+    writers one column off (gLAB's demo files: '   4789028.4701    176610.0133 ...', whose
+    second column field read '1    176610.01' and the position was lost)."""
+    parts = line[:60].split()
+    if len(parts) == 3:
+        return fnum(parts[0]), fnum(parts[1]), fnum(parts[2])
+    return fnum(line[0:14]), fnum(line[14:28]), fnum(line[28:42])
+
+
 def parse_obs_header(lines: list[str], name: str, rejects: list[Reject]) -> RinexObsHeader:
     """Parse the header from ``lines`` (all lines of the file or at least the header).
 
@@ -156,10 +168,10 @@ def parse_obs_header(lines: list[str], name: str, rejects: list[Reject]) -> Rine
             elif lab == "ANT # / TYPE":
                 h.antenna_number, h.antenna_type = line[0:20].strip(), line[20:40].strip()
             elif lab == "APPROX POSITION XYZ":
-                pos = (fnum(line[0:14]), fnum(line[14:28]), fnum(line[28:42]))
+                pos = _three(line)
                 h.approx_pos = None if pos == (0.0, 0.0, 0.0) else pos
             elif lab == "ANTENNA: DELTA H/E/N":
-                h.antenna_delta_hen = (fnum(line[0:14]), fnum(line[14:28]), fnum(line[28:42]))
+                h.antenna_delta_hen = _three(line)
             elif lab == "# / TYPES OF OBSERV":
                 if line[0:6].strip():
                     v2_count = int(line[0:6])

@@ -26,10 +26,10 @@ from gnss.io.rinex.obs_header import RinexObsHeader, parse_obs_header, v2_to_v3
 from gnss.obs import Epoch, SatObs, SignalObs
 
 _V2_EPOCH = re.compile(r"^ [ \d]\d [ \d]\d [ \d]\d [ \d]\d [ \d]\d[ \d]{2}\d\.\d+  [0-6][ \d]{2}\d")
-# RINEX 3's satellite count is I3 in columns 33-35; a line that ends inside that field (a
-# writer that trims trailing blanks, or one that wrote the count a column early) is read as
-# Fortran and RTKLIB read it: " 2" or "12" ending the line is 2 or 12 satellites
-_V3_EPOCH = re.compile(r"^> \d{4} [ \d]\d [ \d]\d [ \d]\d [ \d]\d[ \d]{2}\d\.\d+  [0-6](?:[ \d]{2}\d|[ \d]?\d *$)")
+# RINEX 3's satellite count is I3 in columns 33-35; a count written a column early (' 8'
+# in columns 33-34, then a blank or the end of a trimmed line) is read as Fortran and RTKLIB
+# read the field: ' 8 ' is 8 satellites
+_V3_EPOCH = re.compile(r"^> \d{4} [ \d]\d [ \d]\d [ \d]\d [ \d]\d[ \d]{2}\d\.\d+  [0-6](?:[ \d]{2}\d|[ \d]?\d(?= |$))")
 
 
 # The characters of an undamaged observation record: with only these in a line, float() of a
@@ -261,7 +261,9 @@ class RinexObsReader:
                 flag, nsat = int(line[31]), int(line[32:35])
                 d = parse_datetime(int(line[2:6]), int(line[7:9]), int(line[10:12]),
                                    int(line[13:15]), int(line[16:18]), float(line[18:29]))
-                clk = line[41:56].strip()
+                # the clock offset (F15.12, columns 42-56, the last field) read as the number
+                # after the count: a line whose count came a column early has it there too
+                clk = line[35:].strip()
                 ep = Epoch(self._epoch_time(d), flag=flag,
                            clock_offset_s=float(clk) if clk else math.nan, source="RINEX")
             except ValueError as e:
