@@ -268,3 +268,22 @@ def test_writers_one_column_off_lose_no_epoch_and_no_position(tmp_path):
     assert f.epochs[1].sats["G13"].signals["1C"].pr == 24799319.672
     # a count that is no number still refuses its epoch, named by line
     assert [r.line for r in f.rejects] == [12, 13]
+
+
+def test_rinex2_types_of_another_system_are_not_called_unread(tmp_path):
+    """RINEX 2 lists one set of types for every system: C7 / L7 (Galileo E5b) are read for
+    Galileo satellites and were reported as 'not in the model' (for GPS); a type no system
+    has is still named."""
+    head = ("     2.11           OBSERVATION DATA    M (MIXED)           RINEX VERSION / TYPE\n"
+            "     4    C1    L1    C7    Q9                              # / TYPES OF OBSERV\n"
+            "                                                            END OF HEADER\n"
+            " 21 12 21  0  0  0.0000000  0  2G05E11\n"
+            "  21000000.000   110000000.000                                   \n"
+            "  23000000.000   120000000.000    23000001.000                   \n")
+    p = tmp_path / "types.21o"
+    p.write_text(head)
+    f = read_rinex_obs(p)
+    (rej,) = f.rejects
+    assert "not in the model, ignored: Q9" in rej.reason
+    assert f.epochs[0].sats["E11"].signals["7X"].pr == 23000001.0
+    assert list(f.epochs[0].sats["G05"].signals) == ["1C"]

@@ -90,6 +90,10 @@ class _Lines:
         self._back = item
 
 
+def _readable(t3: str | None) -> bool:
+    return bool(t3) and len(t3) == 3 and t3[0] in "CLDS"
+
+
 class RinexObsReader:
     """Iterate the epochs of a RINEX observation stream; ``header`` is available at once.
 
@@ -127,14 +131,19 @@ class RinexObsReader:
                 t3 = v2_to_v3(sys, t) if not self._v3 else t
                 if self._v3 and sys == "C" and h.version < 3.025 and t3[1:2] == "1":
                     t3 = t3[0] + "2" + t3[2:]  # RINEX 3.02 named BeiDou B1I band 1 (3.03+: 2)
-                if t3 and len(t3) == 3 and t3[0] in "CLDS":
+                if _readable(t3):
                     cols.append((j, t3[0], t3[1:]))
-                elif self._v3 or t3 is None and sys == "G":
+                elif self._v3:
                     ignored.add(f"{sys}:{t}")
             self._cols[sys] = cols
             # (line, first column, observable, code) of each field, for _put_fast
             self._spans[sys] = [((j // 5, 16 * (j % 5)) if not self._v3 else (0, 3 + 16 * j))
                                 + (obs, code) for j, obs, code in cols]
+        if not self._v3:
+            # one list for every system: a type is unread only when no system has it (C7 is
+            # Galileo E5b, no GPS signal, and is read for Galileo satellites)
+            ignored = {t for t in h.v2_obs_types
+                       if not any(_readable(v2_to_v3(sys, t)) for sys in h.obs_types)}
         if ignored:
             self.rejects.append(Reject(name, h.n_header_lines, "observation types not in the "
                                        f"model, ignored: {' '.join(sorted(ignored))}"))
