@@ -61,3 +61,19 @@ def test_a_log_of_positions_only_says_what_it_holds(tmp_path, capsys):
     assert main(["post", str(p), "--no-progress", "-o", str(tmp_path / "o.pos")]) == 2
     err = capsys.readouterr().err
     assert "nav.nmea: no observation epochs found (it holds NMEA GGA x3: no raw measurements" in err
+
+
+def test_an_android_gnsslogger_log_is_named(tmp_path, capsys):
+    body = "GPGGA,101530.00,4807.038000,N,01131.000000,E,1,20,0.5,545.4,M,46.9,M,,"
+    ck = 0
+    for c in body.encode():
+        ck ^= c
+    p = tmp_path / "gnss_log_2024_05_01.txt"
+    p.write_text("# Version: v3.0.6.0 Platform: 14\n"
+                 f"NMEA,${body}*{ck:02X},1714558530000\n"
+                 "Fix,GPS,48.1173,11.5167,545.4,0.0,3.9,0.0,1714558530000\n" * 3)
+    d = read_log(p)
+    assert not d.epochs and d.problems[0].reason.startswith("an Android GnssLogger log")
+    assert main(["post", str(p), "--no-progress", "-o", str(tmp_path / "o.pos")]) == 2
+    assert "gnss_log_2024_05_01.txt: no observation epochs found (an Android GnssLogger log" \
+        in capsys.readouterr().err

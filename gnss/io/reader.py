@@ -195,6 +195,13 @@ def _unknown_format(p: Path) -> str:
         line = head.count(b"\n", 0, at) + 1
         return (f"the RINEX VERSION / TYPE line is line {line}, not line 1: remove the lines "
                 "before it")
+    # Android's GnssLogger writes its records as CSV lines tagged by kind, NMEA included
+    # ("NMEA,$GPGGA,...*63,<ms>"): the sentences end in a timestamp, not CRLF, so none frames
+    if any(line.split(b",", 1)[0] in (b"Raw", b"Fix", b"NMEA", b"Status", b"OrientationDeg")
+           for line in head.splitlines()):
+        return ("an Android GnssLogger log (CSV records 'Raw,' / 'Fix,' / 'NMEA,'): not a format "
+                "coopland reads; convert its Raw measurements to RINEX first (GnssLogger's own "
+                "RINEX output, or gnss_lib_py)")
     return ("no UBX, RTCM3, NMEA or RINEX content: not a format coopland reads (convert other "
             "receivers' logs to RINEX first, e.g. with RTKLIB's convbin)")
 
