@@ -74,3 +74,22 @@ def test_live_says_once_that_the_base_is_far(caplog):
         assert _tell_long_baseline(Solution(GPSTime(2410, 2.0), status=1, pos=base), None)  # moving-base
     said = [r.getMessage() for r in caplog.records if r.name == "coopland.live"]
     assert len(said) == 1 and said[0].startswith("baseline  : 30.0 km from the base")
+
+
+def test_summary_says_a_speed_max_latency_is_queueing(tmp_path, capsys):
+    """At speed=max the whole file is in at once: the summary's latency is the epochs' wait in
+    the queue (hundreds of ms on the sample), and it says so; a paced replay's does not."""
+    rover = ROOT / "data" / "sample_rover.rtcm3"
+    assert main(["live", "--rover", f"file:{rover}?speed=max", "--quiet", "--mode", "single",
+                 "--out", f"file:{tmp_path}/a.pos"]) == 0
+    last = capsys.readouterr().err.strip().splitlines()
+    line = next(x for x in last if x.startswith("coopland live: 120 epochs"))
+    assert "(a speed=max replay: time queued behind earlier epochs" in line
+    from tools.live.cli import summary_text
+    from tools.live.reader import StreamStats
+    from tools.live.status import LiveStatus
+
+    st = LiveStatus("kinematic", 3, None, 4.0, 9.0,
+                    streams=(StreamStats("rover", "file:r.rtcm3?speed=10"),))
+    assert summary_text(st).startswith("coopland live: 3 epochs (none solved); latency p50 4.0 ms, "
+                                       "max 9.0 ms; rejects")

@@ -156,6 +156,10 @@ def summary_text(st) -> str:
                                                        "none") if st.counts.get(k))
     lat = (f"latency p50 {st.latency_ms_p50:.1f} ms, max {st.latency_ms_max:.1f} ms"
            if math.isfinite(st.latency_ms_p50) else "no latency (no solution written)")
+    if math.isfinite(st.latency_ms_p50) and not all(s.realtime for s in st.streams if s.role == "rover"):
+        # the whole file is in at once, so an epoch's latency is mostly its wait behind the
+        # epochs before it: a figure a user would take for the engine's is not one
+        lat += " (a speed=max replay: time queued behind earlier epochs; speed=1 or 10 for real-time latency)"
     text = (f"coopland live: {st.epochs} epochs ({counts or 'none solved'}); {lat}; rejects "
             f"{st.rejects} B; reconnects {st.reconnects}"
             + (f"; base late {st.counts['base_late']}" if st.counts.get("base_late") else ""))

@@ -45,6 +45,7 @@ class StreamStats:
     last_data: float = 0.0  # monotonic time of the last chunk
     source: str = ""
     dropped: dict = field(default_factory=dict)
+    realtime: bool = True  # False for a file replayed at speed=max (its data comes at once)
 
     def snapshot(self) -> "StreamStats":
         return replace(self, dropped=dict(self.dropped))
@@ -135,7 +136,7 @@ class StreamReader(threading.Thread):
         self.role, self.source, self.inbox, self.stop = role, source, inbox, stop
         self.raw = raw
         self.max_retries = max_retries
-        self.stats = StreamStats(role, source.spec.redacted())
+        self.stats = StreamStats(role, source.spec.redacted(), realtime=source.spec.realtime)
         self.fatal: str = ""
 
     def run(self) -> None:
