@@ -1,6 +1,7 @@
 """Bad RINEX input: clear errors naming the file, rejects with line numbers, no tracebacks."""
 
 import math
+from pathlib import Path
 import random
 
 import pytest
@@ -287,3 +288,32 @@ def test_rinex2_types_of_another_system_are_not_called_unread(tmp_path):
     assert "not in the model, ignored: Q9" in rej.reason
     assert f.epochs[0].sats["E11"].signals["7X"].pr == 23000001.0
     assert list(f.epochs[0].sats["G05"].signals) == ["1C"]
+
+
+@pytest.mark.parametrize("rel", [NAV2, NAV3, "rinex4"])
+def test_a_damaged_orbit_field_is_named_at_its_line(shared, tmp_path, rel):
+    """A bad number on an orbit line was reported at the record's first line, up to 7 lines
+    above it; now at its own line, with the record's line beside it (RINEX 2, 3 and 4)."""
+    if rel == "rinex4":
+        from tests.test_rinex4 import NAVS, to_rinex4
+
+        src = tmp_path / "v4.rnx"
+        to_rinex4(Path(shared(NAVS[0])), src)
+        lines = src.read_text().splitlines(keepends=True)
+    else:
+        lines = _lines(shared(rel))
+    h = _end_of_header(lines) + 1
+    if rel == "rinex4":  # a record read (GPS LNAV), its '>' line named
+        first = next(i for i in range(h, len(lines)) if lines[i].startswith("> EPH G")
+                     and lines[i].split()[3:4] == ["LNAV"])
+        k = first + 6
+    else:
+        first = next(i for i in range(h, len(lines)) if lines[i][:1] != " ")
+        k = first + 5                      # the 5th orbit line of the first ephemeris
+    bad = list(lines)
+    bad[k] = bad[k][:6] + ". " + bad[k][8:]
+    p = tmp_path / "orbit.rnx"
+    p.write_text("".join(bad), encoding="latin-1")
+    (rej,) = read_rinex_nav(p).rejects
+    assert rej.line == k + 1 and f"(record of line {first + 1})" in rej.reason
+    assert "could not convert" in rej.reason

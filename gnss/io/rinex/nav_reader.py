@@ -187,6 +187,25 @@ def _glonass(sat: str, toc_utc: _dt.datetime, d: list[float], v3: bool) -> Glona
         taun=-d[0], gamn=d[1], health=int(d[6]), age_d=int(d[14]), source=SOURCE)
 
 
+class _OrbitLineError(ValueError):
+    """A bad field on a record's orbit line ``offset`` (1 = the line after the first)."""
+
+    def __init__(self, offset: int, message: str) -> None:
+        super().__init__(message)
+        self.offset = offset
+
+
+def _orbit_fields(rec: list[str], first_col: int) -> list[float]:
+    """The 4 x D19.12 fields of each orbit line of ``rec`` (blank: NaN), read from ``first_col``."""
+    out: list[float] = []
+    for k, ln in enumerate(rec[1:], 1):
+        try:
+            out += fields(ln, first_col, 19, 4, NAN)
+        except ValueError as e:
+            raise _OrbitLineError(k, str(e)) from None
+    return out
+
+
 class RinexNavReader:
     """Iterate the ephemerides of a RINEX navigation text stream; ``header`` parsed at once."""
 
@@ -240,7 +259,11 @@ class RinexNavReader:
             try:
                 eph = self._convert_v4(rec) if self._v4 else self._convert(rec)
             except (ValueError, IndexError) as e:
-                self.rejects.append(Reject(self.name, no, f"bad navigation record: {e}"))
+                # a damaged orbit field is named at its own line, the record's first line said
+                # nothing of where among its 8 lines it was
+                at = no + e.offset if isinstance(e, _OrbitLineError) else no
+                where = f" (record of line {no})" if at != no else ""
+                self.rejects.append(Reject(self.name, at, f"bad navigation record{where}: {e}"))
                 continue
             if eph is not None:
                 self.records[eph.sat[0]] += 1
@@ -257,7 +280,10 @@ class RinexNavReader:
                 return None
             if len(rec) < 2:
                 raise ValueError(f"{sv} {msg}: no data lines")
-            return self._convert(rec[1:])
+            try:
+                return self._convert(rec[1:])
+            except _OrbitLineError as e:
+                raise _OrbitLineError(e.offset + 1, str(e)) from None
         if rtype == "ION" and sv[:1] == "G" and msg == "LNAV":
             # 4X,I4,5(1X,I2.2) transmission time, then alpha0-2 | alpha3 beta0-2 | beta3
             if len(rec) < 4:
@@ -275,8 +301,7 @@ class RinexNavReader:
             toc = parse_datetime(int(first[4:8]), int(first[9:11]), int(first[12:14]),
                                  int(first[15:17]), int(first[18:20]), float(first[21:23]))
             d = fields(first, 23, 19, 3, NAN)
-            for ln in rec[1:]:
-                d += fields(ln, 4, 19, 4, NAN)
+            d += _orbit_fields(rec, 4)
         else:
             # JAXA's RINEX 2.12 QZSS records name the satellite in 3 columns ('J 1'), moving
             # every field one column right (RTKLIB reads them so); others have a 2-digit PRN.
@@ -288,8 +313,7 @@ class RinexNavReader:
                                  int(first[9 + c:11 + c]), int(first[12 + c:14 + c]),
                                  int(first[15 + c:17 + c]), float(first[17 + c:22 + c]))
             d = fields(first, 22 + c, 19, 3, NAN)
-            for ln in rec[1:]:
-                d += fields(ln, 3 + c, 19, 4, NAN)
+            d += _orbit_fields(rec, 3 + c)
         sys = sat[0]
         need = _ORBIT_LINES[sys]
         if len(rec) - 1 < need:
