@@ -270,9 +270,10 @@ class RinexObsReader:
                 flag, nsat = int(line[31]), int(line[32:35])
                 d = parse_datetime(int(line[2:6]), int(line[7:9]), int(line[10:12]),
                                    int(line[13:15]), int(line[16:18]), float(line[18:29]))
-                # the clock offset (F15.12, columns 42-56, the last field) read as the number
-                # after the count: a line whose count came a column early has it there too
-                clk = line[35:].strip()
+                # the clock offset (F15.12, columns 42-56) read as the number after the count:
+                # a line whose count came a column early has it there too (text after it,
+                # past a blank, is passed over)
+                clk = (line[35:].split() or ("",))[0]
                 ep = Epoch(self._epoch_time(d), flag=flag,
                            clock_offset_s=float(clk) if clk else math.nan, source="RINEX")
             except ValueError as e:
