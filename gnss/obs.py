@@ -162,3 +162,10 @@ def epochs_to_dataframe(epochs: Iterable[Epoch]):
     cols = ["time", "week", "tow", "sat", "system", "code", "pr", "cp", "dop", "cn0", "lock_s",
             "lli", "pr_std", "cp_std", "dop_std", "glo_fcn"]
     return pd.DataFrame(rows, columns=cols)
+
+
+def observed_systems(epochs: list[Epoch], sample: int = 200) -> str:
+    """The system letters of the satellites in ``epochs`` (up to ``sample`` of them, evenly
+    spread: a check of what navigation data is needed, not a census)."""
+    step = max(1, len(epochs) // sample)
+    return "".join(sorted({sat[0] for ep in epochs[::step] for sat in ep.sats}))

@@ -203,3 +203,60 @@ def test_readme_epoch_example_is_true_on_str24():
     from gnss.io.reader import read_log
     ep = read_log(shared_file(STR24)).epochs[int(m[1])]
     assert ep.sats[m[2]].signals[m[3]].pr > 1e7
+
+
+def _glonass_only_nav(src, dst):
+    """``src`` (RINEX 3 navigation) with only its GLONASS records."""
+    lines = src.read_text().splitlines(keepends=True)
+    end = next(i for i, ln in enumerate(lines) if "END OF HEADER" in ln) + 1
+    keep, on = [], False
+    for ln in lines[end:]:
+        if ln[:1] != " ":
+            on = ln[:1] == "R"
+        if on:
+            keep.append(ln)
+    assert keep
+    dst.write_text("".join(lines[:end] + keep))
+
+
+@pytest.mark.parametrize("mode", ["single", "kinematic"])
+def test_navigation_data_that_cannot_apply_is_named(tmp_path, capsys, mode):
+    """A --nav file of another day, or of constellations the receivers did not track, left
+    every epoch unsolved: SPP said 'too few satellites', RTK only 'none 60' (exit 1). Now an
+    error before solving names what the navigation data holds and what the epochs need."""
+    rover = shared_file("cssrlib/SEPT078M1.21O")
+    base = [str(shared_file("cssrlib/3034078M1.21O"))] if mode != "single" else []
+    other_day = shared_file("rtklib/rinex/07590920.05n")
+    out = tmp_path / "o.pos"
+    argv = ["post", str(rover), *base, "--mode", mode, "--no-progress", "-o", str(out)]
+    assert main(argv + ["--nav", str(other_day)]) == 2
+    err = capsys.readouterr().err
+    assert ("none of the 162 GPS ephemerides is within its age limit of the observations "
+            "2021-03-19T12:00:00.000 .. 2021-03-19T12:00:59.000 GPST: their reference times are "
+            "2005-04-01T23:59:44.000 .. 2005-04-03T00:00:00.000 GPST (navigation data of another day?)") in err
+    assert not out.exists()
+    glo = tmp_path / "glo.21p"
+    _glonass_only_nav(shared_file("geofis-ppk/base_2022-02-25_00-00-00_GNSS-1.nav"), glo)
+    assert main(argv + ["--nav", str(glo)]) == 2
+    err = capsys.readouterr().err
+    assert re.search(r"the \d+ ephemerides are of GLONASS only, the observations "
+                     r"2021-03-19T12:00:00.000 .. 2021-03-19T12:00:59.000 GPST of Galileo, GPS, QZSS", err)
+    # the right file solves as before
+    assert main(argv + ["--nav", str(shared_file("cssrlib/SEPT078M.21P"))]) == 0
+
+
+def test_coverage_gap_of_the_bundled_sample():
+    from gnss.io.reader import read_log
+    from gnss.models.ephemeris import EphemerisStore
+    from gnss.obs import observed_systems
+
+    d = read_log(ROVER, time_hint=None)
+    t0, t1 = d.epochs[0].time, d.epochs[-1].time
+    systems = observed_systems(d.epochs)
+    assert systems and d.nav.coverage_gap(t0, t1, systems) == ""
+    day = 86400.0
+    why = d.nav.coverage_gap(t0 + day, t1 + day, systems)
+    assert why.startswith(f"none of the {len(d.nav)} ") and "(navigation data of another day?)" in why
+    assert "R" not in {s[0] for s in d.nav.satellites()}   # the sample has no GLONASS
+    assert d.nav.coverage_gap(t0, t1, "R").startswith(f"the {len(d.nav)} ephemerides are of ")
+    assert EphemerisStore().coverage_gap(t0, t1, systems).startswith("no ephemerides (observations ")

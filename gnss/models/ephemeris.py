@@ -194,6 +194,34 @@ class EphemerisStore:
     def satellites(self) -> list[str]:
         return sorted(self.ephs)
 
+    def coverage_gap(self, t0: GPSTime, t1: GPSTime, systems: str) -> str:
+        """'' when some ephemeris of the observed ``systems`` (letters) is within its age
+        limit of an observation time in [t0, t1] (health not asked); else why not, naming
+        what the store holds. Catches the navigation file of another day or another
+        constellation, which otherwise leaves every epoch unsolved without a word why."""
+        mine = [e for sys in systems for sat, per in self.ephs.items() if sat[0] == sys
+                for e in per.values()]
+        lo, hi = t0.seconds, t1.seconds
+        for e in mine:
+            limit = MAX_AGE_S.get(e.sat[0], 7200.0)
+            if lo - limit <= e.toe.seconds <= hi + limit:
+                return ""
+        span = f"observations {t0.iso()} .. {t1.iso()} GPST"
+        if not len(self):
+            return f"no ephemerides ({span})"
+        from gnss.obs import SYSTEM_NAMES
+
+        names = ", ".join(SYSTEM_NAMES.get(c, c) for c in sorted(systems))
+        if not mine:
+            held = ", ".join(SYSTEM_NAMES.get(c, c) for c in sorted({s[0] for s in self.ephs}))
+            return (f"the {len(self)} ephemerides are of {held} only, the {span} of {names}")
+        toes = sorted(e.toe.seconds for e in mine)
+        a, b = GPSTime.from_seconds(toes[0]), GPSTime.from_seconds(toes[-1])
+        names = ", ".join(SYSTEM_NAMES.get(c, c) for c in sorted({e.sat[0] for e in mine}))
+        return (f"none of the {len(mine)} {names} ephemerides is within its age limit of the "
+                f"{span}: their reference times are {a.iso()} .. {b.iso()} GPST "
+                "(navigation data of another day?)")
+
     def merge(self, other: "EphemerisStore") -> None:
         for e in other.all():
             self.add(e)

@@ -8,6 +8,7 @@ from typing import Callable
 
 from gnss.io.logdata import LogData
 from gnss.models.ephemeris import EphemerisStore
+from gnss.obs import observed_systems
 from gnss.rtk.options import RtkOptions
 from gnss.rtk.solver import RtkSolver
 from gnss.solution.model import Solution
@@ -96,6 +97,9 @@ def post_process(rover: LogData, base: LogData, options: RtkOptions = RtkOptions
                              "message, no RINEX APPROX POSITION); give --base-pos X Y Z")
         solver.set_base_position(base.station_ecef)
     nav = merged_nav(rover, base)
+    why = nav.coverage_gap(r0, r1, observed_systems(r_ep))
+    if why:
+        raise ValueError(f"{rover.path}, {base.path} and their navigation data: {why}")
     b_times = [e.time.seconds for e in b_ep]
     idx = match_base([e.time.seconds for e in r_ep], b_times)
     out: list[Solution] = []

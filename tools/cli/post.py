@@ -211,6 +211,7 @@ def run(args) -> int:
 
 
 def _run_spp(args, cfg, out: Outputs) -> int:
+    from gnss.obs import observed_systems
     from gnss.spp.baseline import baseline_series, baseline_solution, baseline_stats
     from gnss.solution.output import PosWriter
     from gnss.time import parse_time_hint
@@ -235,6 +236,9 @@ def _run_spp(args, cfg, out: Outputs) -> int:
         if len(d.nav) == 0:
             raise ValueError(f"{name}: no ephemerides in the log or in --nav sources "
                              f"({', '.join(navs) or 'none given'})")
+        why = d.nav.coverage_gap(d.epochs[0].time, d.epochs[-1].time, observed_systems(d.epochs))
+        if why:
+            raise ValueError(f"{name} and its navigation data ({', '.join(navs) or 'the log'}): {why}")
     sols = _solve_all(data, opts, progress, "solve")
     out_sols = sols
     if args.mode == "baseline":
