@@ -169,3 +169,13 @@ def observed_systems(epochs: list[Epoch], sample: int = 200) -> str:
     spread: a check of what navigation data is needed, not a census)."""
     step = max(1, len(epochs) // sample)
     return "".join(sorted({sat[0] for ep in epochs[::step] for sat in ep.sats}))
+
+
+def systems_gap(selected: str, observed: str) -> str:
+    """'' when the ``selected`` constellations (letters) include one the log ``observed``; else
+    why not (a --systems / config ``systems`` that leaves nothing to solve with)."""
+    if set(selected) & set(observed):
+        return ""
+    name = lambda letters: ", ".join(SYSTEM_NAMES.get(c, c) for c in sorted(letters)) or "none"  # noqa: E731
+    return (f"systems {','.join(selected)} (--systems or the config's systems) selects {name(selected)}, "
+            f"and the log has observations of {name(observed)} only")

@@ -260,3 +260,21 @@ def test_coverage_gap_of_the_bundled_sample():
     assert "R" not in {s[0] for s in d.nav.satellites()}   # the sample has no GLONASS
     assert d.nav.coverage_gap(t0, t1, "R").startswith(f"the {len(d.nav)} ephemerides are of ")
     assert EphemerisStore().coverage_gap(t0, t1, systems).startswith("no ephemerides (observations ")
+
+
+@pytest.mark.parametrize("mode", ["single", "kinematic"])
+def test_systems_the_logs_do_not_have_are_refused(tmp_path, capsys, mode):
+    """--systems R on logs without GLONASS solved nothing: RTK said only 'none 120' (exit 1)."""
+    rc, out = _post(tmp_path, "--systems", "R", "--mode", mode, base=BASE if mode != "single" else None)
+    assert rc == 2 and not out.exists()
+    assert ("sample_rover.rtcm3: systems R (--systems or the config's systems) selects GLONASS, and "
+            "the log has observations of BeiDou, Galileo, GPS only") in capsys.readouterr().err
+    rc, out = _post(tmp_path, "--systems", "R,E", "--mode", mode, base=BASE if mode != "single" else None)
+    assert rc == 0
+
+
+def test_rtk_summary_says_why_epochs_are_single(tmp_path, capsys):
+    rc, _ = _post(tmp_path, "--elev-mask", "89")
+    err = capsys.readouterr().err
+    assert rc == 0 and "o.pos: 120 epochs, single 120\n" in err
+    assert "  single: 120 x satellites: 0 signals common to rover and base above the mask" in err

@@ -8,7 +8,7 @@ from typing import Callable
 
 from gnss.io.logdata import LogData
 from gnss.models.ephemeris import EphemerisStore
-from gnss.obs import observed_systems
+from gnss.obs import observed_systems, systems_gap
 from gnss.rtk.options import RtkOptions
 from gnss.rtk.solver import RtkSolver
 from gnss.solution.model import Solution
@@ -96,6 +96,10 @@ def post_process(rover: LogData, base: LogData, options: RtkOptions = RtkOptions
             raise ValueError(f"{base.path}: no base position (no RTCM 1005/1006 station "
                              "message, no RINEX APPROX POSITION); give --base-pos X Y Z")
         solver.set_base_position(base.station_ecef)
+    for lg, eps in ((rover, r_ep), (base, b_ep)):
+        why = systems_gap(options.systems, observed_systems(eps))
+        if why:
+            raise ValueError(f"{lg.path}: {why}")
     nav = merged_nav(rover, base)
     why = nav.coverage_gap(r0, r1, observed_systems(r_ep))
     if why:

@@ -15,7 +15,7 @@ from pathlib import Path
 from tools.batch.cli import add_batch_args
 from tools.cli.outfiles import Outputs
 from tools.cli.post_options import check_post_args, config_notes, parse_systems, spp_options
-from tools.cli.post_rtk import RTK_MODES, add_rtk_args, run_rtk, write_extra_outputs
+from tools.cli.post_rtk import RTK_MODES, add_rtk_args, print_unsolved, run_rtk, write_extra_outputs
 
 def register(sub) -> None:
     p = sub.add_parser("post", help="post-process a log into positions (.pos)",
@@ -142,8 +142,7 @@ def _summary(name: str, sols, n_epochs: int, written: int) -> None:
     reasons = Counter(s.reason.split(" (")[0].split(":")[0] for s in sols if not s.ok)
     print(f"{name}: {written} of {n_epochs} epochs written "
           f"({', '.join(f'{k} {v}' for k, v in quality.most_common())})", file=sys.stderr)
-    for r, n in reasons.most_common():
-        print(f"  unsolved: {n} x {r}", file=sys.stderr)
+    print_unsolved(reasons)
 
 
 def spp_header_lines(opts) -> list[str]:
@@ -211,7 +210,7 @@ def run(args) -> int:
 
 
 def _run_spp(args, cfg, out: Outputs) -> int:
-    from gnss.obs import observed_systems
+    from gnss.obs import observed_systems, systems_gap
     from gnss.spp.baseline import baseline_series, baseline_solution, baseline_stats
     from gnss.solution.output import PosWriter
     from gnss.time import parse_time_hint
@@ -236,7 +235,11 @@ def _run_spp(args, cfg, out: Outputs) -> int:
         if len(d.nav) == 0:
             raise ValueError(f"{name}: no ephemerides in the log or in --nav sources "
                              f"({', '.join(navs) or 'none given'})")
-        why = d.nav.coverage_gap(d.epochs[0].time, d.epochs[-1].time, observed_systems(d.epochs))
+        seen = observed_systems(d.epochs)
+        why = systems_gap(opts.systems, seen)
+        if why:
+            raise ValueError(f"{name}: {why}")
+        why = d.nav.coverage_gap(d.epochs[0].time, d.epochs[-1].time, seen)
         if why:
             raise ValueError(f"{name} and its navigation data ({', '.join(navs) or 'the log'}): {why}")
     sols = _solve_all(data, opts, progress, "solve")

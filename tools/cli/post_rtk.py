@@ -162,7 +162,18 @@ def run_rtk(args, rover_log, base_log, outputs=None, navs=(), config=None) -> li
     print(f"{getattr(args, 'output', '') or 'rtk'}: {len(sols)} epochs, "
           + ", ".join(f"{names.get(k, k)} {v}" for k, v in sorted(summary.items())),
           file=sys.stderr)
+    # why epochs have no solution, or only a single-point one, as the SPP summary says it
+    # (the .pos has it per epoch): "none 60" alone left a user with nothing to go on
+    for status, word in ((0, "unsolved"), (5, "single")):
+        print_unsolved(Counter(s.reason.split(" (")[0] for s in sols if s.status == status and s.reason),
+                       5, word)
     return sols
+
+
+def print_unsolved(reasons: Counter, limit: int | None = None, word: str = "unsolved") -> None:
+    """The summary's ``  unsolved: N x REASON`` lines on stderr, most frequent first."""
+    for r, n in reasons.most_common(limit):
+        print(f"  {word}: {n} x {r}", file=sys.stderr)
 
 
 def long_baseline_note(sols, ref) -> str:
