@@ -278,3 +278,14 @@ def test_rtk_summary_says_why_epochs_are_single(tmp_path, capsys):
     err = capsys.readouterr().err
     assert rc == 0 and "o.pos: 120 epochs, single 120\n" in err
     assert "  single: 120 x satellites: 0 signals common to rover and base above the mask" in err
+
+
+def test_a_given_base_position_far_from_the_logs_own_is_warned(tmp_path, capsys):
+    """A --base-pos 1 km from the base log's RTCM 1005 (a typo, another station's) left every
+    epoch float without a word; now a warning names both positions. 96 m off: none."""
+    rc, _ = _post(tmp_path, "--base-pos", "2812594.9648", "516207.7735", "5683113.4902")
+    err = capsys.readouterr().err
+    assert rc == 0 and ("warning: the given base position is 1.000 km from the RTCM 1005 of "
+                        f"{BASE} (2812594.9648 516207.7735 5682113.4902 m)") in err
+    rc, _ = _post(tmp_path, "--base-pos", "2812574.0", "516242.5", "5682200.4")
+    assert rc == 0 and "given base position is" not in capsys.readouterr().err

@@ -102,13 +102,37 @@ def base_position(opt, base_log):
     the options' base_pos, else the base log's station record (None in moving-base mode)."""
     if opt.mode == "moving-base":
         return None, "", False
+    st = next((s for s in base_log.stations.values() if s.ecef is not None), None)
     if opt.base_pos is not None:
         return opt.base_pos, "given (--base-pos / base_pos)", False
-    st = next((s for s in base_log.stations.values() if s.ecef is not None), None)
     if st is None:
         return None, "", False
     approx = "APPROX POSITION" in st.source
     return st.ecef, f"{st.source} of {base_log.path}", approx
+
+
+# a receiver's own position (RINEX APPROX POSITION, an unfinished survey-in) is metres to tens
+# of metres off; a given position this far from it is more likely a typo or another station's
+GIVEN_BASE_FAR_M = 100.0
+
+
+def given_base_far(opt, base_log) -> str:
+    """Why a given base position (``opt.base_pos``) looks wrong: '' unless the base log has a
+    station position of its own more than GIVEN_BASE_FAR_M away from it."""
+    import numpy as np
+
+    if opt.mode == "moving-base" or opt.base_pos is None:
+        return ""
+    st = next((s for s in base_log.stations.values() if s.ecef is not None), None)
+    if st is None:
+        return ""
+    d = float(np.linalg.norm(np.asarray(opt.base_pos, float) - np.asarray(st.ecef, float)))
+    if d <= GIVEN_BASE_FAR_M:
+        return ""
+    own = " ".join(f"{v:.4f}" for v in st.ecef)
+    return (f"the given base position is {d / 1000:.3f} km from the {st.source} of {base_log.path} "
+            f"({own} m): every solution moves with an error in it; check it is this base antenna's, "
+            "ECEF in metres")
 
 
 def run_rtk(args, rover_log, base_log, outputs=None, navs=(), config=None) -> list:
@@ -120,6 +144,9 @@ def run_rtk(args, rover_log, base_log, outputs=None, navs=(), config=None) -> li
 
     opt = rtk_options(args, config)
     ref, ref_src, approx = base_position(opt, base_log)
+    far = given_base_far(opt, base_log)
+    if far:
+        print(f"warning: {far}", file=sys.stderr)
     if approx:
         print(f"warning: base position {' '.join(f'{v:.4f}' for v in ref)} m is the {ref_src}: a receiver's "
               "approximate position, often metres off, and every fixed solution inherits its error; give "
