@@ -93,3 +93,18 @@ def test_summary_says_a_speed_max_latency_is_queueing(tmp_path, capsys):
                     streams=(StreamStats("rover", "file:r.rtcm3?speed=10"),))
     assert summary_text(st).startswith("coopland live: 3 epochs (none solved); latency p50 4.0 ms, "
                                        "max 9.0 ms; rejects")
+
+
+def test_live_warns_once_of_a_given_base_position_the_stream_contradicts(tmp_path, capsys):
+    """--base-pos 1 km from the base stream's RTCM 1005: said once (as coopland post says it),
+    not at every 1005; 96 m off (a receiver's own position may be tens of metres off): not."""
+    data = ROOT / "data"
+    argv = ["live", "--rover", f"file:{data / 'sample_rover.rtcm3'}?speed=max",
+            "--base", f"file:{data / 'sample_base.rtcm3'}?speed=max", "--quiet",
+            "--out", f"file:{tmp_path}/a.pos", "--base-pos"]
+    assert main(argv + ["2812594.9648", "516207.7735", "5683113.4902"]) == 0
+    err = capsys.readouterr().err
+    assert err.count("the given base position is 1.000 km from the base stream's RTCM 1005 "
+                     "(2812594.9648 516207.7735 5682113.4902 m)") == 1
+    assert main(argv + ["2812574.0", "516242.5", "5682200.4"]) == 0
+    assert "given base position" not in capsys.readouterr().err

@@ -111,28 +111,15 @@ def base_position(opt, base_log):
     return st.ecef, f"{st.source} of {base_log.path}", approx
 
 
-# a receiver's own position (RINEX APPROX POSITION, an unfinished survey-in) is metres to tens
-# of metres off; a given position this far from it is more likely a typo or another station's
-GIVEN_BASE_FAR_M = 100.0
-
-
 def given_base_far(opt, base_log) -> str:
-    """Why a given base position (``opt.base_pos``) looks wrong: '' unless the base log has a
-    station position of its own more than GIVEN_BASE_FAR_M away from it."""
-    import numpy as np
+    """:func:`gnss.rtk.limits.given_base_far` of ``opt.base_pos`` against the base log's own
+    station position (RTK modes but moving-base)."""
+    from gnss.rtk.limits import given_base_far as far
 
     if opt.mode == "moving-base" or opt.base_pos is None:
         return ""
     st = next((s for s in base_log.stations.values() if s.ecef is not None), None)
-    if st is None:
-        return ""
-    d = float(np.linalg.norm(np.asarray(opt.base_pos, float) - np.asarray(st.ecef, float)))
-    if d <= GIVEN_BASE_FAR_M:
-        return ""
-    own = " ".join(f"{v:.4f}" for v in st.ecef)
-    return (f"the given base position is {d / 1000:.3f} km from the {st.source} of {base_log.path} "
-            f"({own} m): every solution moves with an error in it; check it is this base antenna's, "
-            "ECEF in metres")
+    return far(opt.base_pos, st.ecef, f"{st.source} of {base_log.path}") if st else ""
 
 
 def run_rtk(args, rover_log, base_log, outputs=None, navs=(), config=None) -> list:

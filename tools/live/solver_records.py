@@ -9,11 +9,16 @@ so the answers are those of computing them in the update.
 """
 from __future__ import annotations
 
+import logging
+
 from gnss.io.events import ReceiverInfo, StationInfo
 from gnss.models.ephemeris import EphemerisStore, GlonassEphemeris, KeplerEphemeris, KlobucharParams
 from gnss.models.ephemeris import UtcParams
 from gnss.obs import Epoch
 from gnss.rtk import RtkOptions
+from gnss.rtk.limits import given_base_far
+
+log = logging.getLogger("coopland.live")
 
 ROLES = ("rover", "base")
 
@@ -28,6 +33,7 @@ class SolverRecords:
         self.prefetched = False                          # a rover epoch's rows wait in the solver
         self.receivers = dict.fromkeys(ROLES)            # from station records (1033)
         self.monver = dict.fromkeys(ROLES)               # from UBX MON-VER
+        self._far_told = False                           # --base-pos far from the 1005: said
 
     def attach(self, solver) -> None:
         self.solver = solver
@@ -85,6 +91,12 @@ class SolverRecords:
         if role == "base" and st.ecef is not None and self.options.base_pos is None:
             if sv.base_pos is None or tuple(sv.base_pos) != tuple(st.ecef):
                 sv.set_base_position(st.ecef)
+        elif role == "base" and st.ecef is not None and not self._far_told \
+                and self.options.mode != "moving-base":
+            why = given_base_far(self.options.base_pos, st.ecef, f"base stream's {st.source}")
+            if why:
+                self._far_told = True
+                log.warning("%s", why)
         if st.receiver and st.receiver.strip():
             self.receivers[role] = st.receiver
             self._set_receivers()
