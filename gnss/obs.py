@@ -176,6 +176,10 @@ def systems_gap(selected: str, observed: str) -> str:
     why not (a --systems / config ``systems`` that leaves nothing to solve with)."""
     if set(selected) & set(observed):
         return ""
-    name = lambda letters: ", ".join(SYSTEM_NAMES.get(c, c) for c in sorted(letters)) or "none"  # noqa: E731
-    return (f"systems {','.join(selected)} (--systems or the config's systems) selects {name(selected)}, "
-            f"and the log has observations of {name(observed)} only")
+    return (f"systems {','.join(selected)} (--systems or the config's systems) selects "
+            f"{system_list(selected)}, and the log has observations of {system_list(observed)} only")
+
+
+def system_list(letters) -> str:
+    """'BeiDou, Galileo, GPS' for 'CEG' (sorted by letter); 'none' for none."""
+    return ", ".join(SYSTEM_NAMES.get(c, c) for c in sorted(set(letters))) or "none"

@@ -209,15 +209,14 @@ class EphemerisStore:
         span = f"observations {t0.iso()} .. {t1.iso()} GPST"
         if not len(self):
             return f"no ephemerides ({span})"
-        from gnss.obs import SYSTEM_NAMES
+        from gnss.obs import system_list
 
-        names = ", ".join(SYSTEM_NAMES.get(c, c) for c in sorted(systems))
         if not mine:
-            held = ", ".join(SYSTEM_NAMES.get(c, c) for c in sorted({s[0] for s in self.ephs}))
-            return (f"the {len(self)} ephemerides are of {held} only, the {span} of {names}")
+            return (f"the {len(self)} ephemerides are of {system_list(s[0] for s in self.ephs)} "
+                    f"only, the {span} of {system_list(systems)}")
         toes = sorted(e.toe.seconds for e in mine)
         a, b = GPSTime.from_seconds(toes[0]), GPSTime.from_seconds(toes[-1])
-        names = ", ".join(SYSTEM_NAMES.get(c, c) for c in sorted({e.sat[0] for e in mine}))
+        names = system_list(e.sat[0] for e in mine)
         return (f"none of the {len(mine)} {names} ephemerides is within its age limit of the "
                 f"{span}: their reference times are {a.iso()} .. {b.iso()} GPST "
                 "(navigation data of another day?)")

@@ -102,9 +102,9 @@ def base_position(opt, base_log):
     the options' base_pos, else the base log's station record (None in moving-base mode)."""
     if opt.mode == "moving-base":
         return None, "", False
-    st = next((s for s in base_log.stations.values() if s.ecef is not None), None)
     if opt.base_pos is not None:
         return opt.base_pos, "given (--base-pos / base_pos)", False
+    st = next((s for s in base_log.stations.values() if s.ecef is not None), None)
     if st is None:
         return None, "", False
     approx = "APPROX POSITION" in st.source
