@@ -171,13 +171,14 @@ def observed_systems(epochs: list[Epoch], sample: int = 200) -> str:
     return "".join(sorted({sat[0] for ep in epochs[::step] for sat in ep.sats}))
 
 
-def systems_gap(selected: str, observed: str) -> str:
+def systems_gap(selected: str, observed: str, what: str = "the log has") -> str:
     """'' when the ``selected`` constellations (letters) include one the log ``observed``; else
-    why not (a --systems / config ``systems`` that leaves nothing to solve with)."""
+    why not (a --systems / config ``systems`` that leaves nothing to solve with). ``what``:
+    the subject of the observations in the message."""
     if set(selected) & set(observed):
         return ""
     return (f"systems {','.join(selected)} (--systems or the config's systems) selects "
-            f"{system_list(selected)}, and the log has observations of {system_list(observed)} only")
+            f"{system_list(selected)}, and {what} observations of {system_list(observed)} only")
 
 
 def system_list(letters) -> str:

@@ -108,3 +108,16 @@ def test_live_warns_once_of_a_given_base_position_the_stream_contradicts(tmp_pat
                      "(2812594.9648 516207.7735 5682113.4902 m)") == 1
     assert main(argv + ["2812574.0", "516242.5", "5682200.4"]) == 0
     assert "given base position" not in capsys.readouterr().err
+
+
+def test_live_warns_of_systems_the_rover_stream_does_not_have(tmp_path, capsys):
+    """--systems R on a stream without GLONASS: said once at the first epoch (post refuses the
+    run; a live stream goes on, as its receiver may be reconfigured)."""
+    rover = f"file:{ROOT / 'data' / 'sample_rover.rtcm3'}?speed=max"
+    argv = ["live", "--rover", rover, "--quiet", "--mode", "single", "--out", f"file:{tmp_path}/a.pos"]
+    assert main(argv + ["--systems", "R"]) == 0
+    err = capsys.readouterr().err
+    assert err.count("systems R (--systems or the config's systems) selects GLONASS, and the rover "
+                     "stream's first epoch has observations of BeiDou, Galileo, GPS only") == 1
+    assert main(argv + ["--systems", "R,G"]) == 0
+    assert "selects" not in capsys.readouterr().err

@@ -51,6 +51,17 @@ from tools.live.transports import Source, make_source
 log = logging.getLogger("coopland.live")
 
 
+def _tell_systems(epoch: Epoch, systems: str) -> None:
+    """Warn once, at the first rover epoch, when the options' systems select none of the
+    constellations it has (``coopland post`` refuses such a run; a live stream may change,
+    so here it is said, after the outputs, and the session goes on)."""
+    from gnss.obs import observed_systems, systems_gap
+
+    why = systems_gap(systems, observed_systems([epoch]), "the rover stream's first epoch has")
+    if why:
+        log.warning("%s", why)
+
+
 def _tell_long_baseline(sol, base_pos) -> bool:
     """Log, once per session, that the rover is far from the base for this model
     (:mod:`gnss.rtk.limits`); True once that has been decided (said, or not needed: no base
@@ -461,6 +472,8 @@ class LiveSession:
                 self._counts["output_errors"] += 1
                 log.warning("output %s: %s", o, e)
         done = time.monotonic()
+        if self._counts["epochs"] == 1:
+            _tell_systems(ep, self._spp.opts.systems if self._spp is not None else self.options.systems)
         if self._spp is None:
             self._solver.finish()   # the hold of the fix etc., now that the solution is out
             if not self._far_told and sol.status in (1, 2):
