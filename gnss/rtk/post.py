@@ -96,12 +96,13 @@ def post_process(rover: LogData, base: LogData, options: RtkOptions = RtkOptions
             raise ValueError(f"{base.path}: no base position (no RTCM 1005/1006 station "
                              "message, no RINEX APPROX POSITION); give --base-pos X Y Z")
         solver.set_base_position(base.station_ecef)
-    for lg, eps in ((rover, r_ep), (base, b_ep)):
-        why = systems_gap(options.systems, observed_systems(eps))
+    seen = {"rover": observed_systems(r_ep), "base": observed_systems(b_ep)}
+    for lg, role in ((rover, "rover"), (base, "base")):
+        why = systems_gap(options.systems, seen[role])
         if why:
             raise ValueError(f"{lg.path}: {why}")
     nav = merged_nav(rover, base)
-    why = nav.coverage_gap(r0, r1, observed_systems(r_ep))
+    why = nav.coverage_gap(r0, r1, seen["rover"])
     if why:
         raise ValueError(f"{rover.path}, {base.path} and their navigation data: {why}")
     b_times = [e.time.seconds for e in b_ep]
