@@ -121,3 +121,42 @@ def test_live_warns_of_systems_the_rover_stream_does_not_have(tmp_path, capsys):
                      "stream's first epoch has observations of BeiDou, Galileo, GPS only") == 1
     assert main(argv + ["--systems", "R,G"]) == 0
     assert "selects" not in capsys.readouterr().err
+
+
+def _sample_at(monkeypatch, tmp_path, hour: int):
+    """The bundled sample pair made again by tools.make_sample from ``hour``:00 GPST."""
+    import datetime as dt
+
+    import tools.make_sample as ms
+    from gnss.time import GPSTime
+
+    monkeypatch.setattr(ms, "T0", GPSTime.from_datetime(dt.datetime(2026, 3, 15, hour, 0, 0)))
+    for name, data in ms.build_sample().items():
+        (tmp_path / f"{hour}_{name}").write_bytes(data)
+    return tmp_path / f"{hour}_sample_rover.rtcm3", tmp_path / f"{hour}_sample_base.rtcm3"
+
+
+@pytest.mark.parametrize("base_hour, says", [
+    (13, "its epochs begin at 2026-03-15T13:00:00.000, 03:00:00 later (GPST)"),
+    (7, "its newest epoch is 2026-03-15T07:01:59.000, 02:58:01 earlier (GPST)")])
+def test_live_says_once_why_a_base_of_another_time_gives_no_fix(monkeypatch, tmp_path, capsys,
+                                                                base_hour, says):
+    """A base stream of other times than the rover's (another day's log, a wrong --time-hint):
+    every epoch single. Post refuses such a pair; live says it once, with both times, and its
+    summary counts why the epochs were single, as post's does. The right pair: not a word."""
+    _, base = _sample_at(monkeypatch, tmp_path, base_hour)
+    rover = ROOT / "data" / "sample_rover.rtcm3"
+    argv = ["live", "--rover", f"file:{rover}?speed=max", "--base", f"file:{base}?speed=max",
+            "--quiet", "--out", f"file:{tmp_path}/a.pos"]
+    assert main(argv) == 0
+    err = capsys.readouterr().err
+    assert err.count("has no base epoch within --max-age 30 s") == 1, err
+    assert says in err and "rover and base streams of different times" in err, err
+    single = [ln for ln in err.splitlines() if ln.startswith("  single: ")]
+    assert single and single[0].startswith("  single: 1"), err
+    assert "no base" in single[0], err
+    fix = [ln for ln in (tmp_path / "a.pos").read_text().splitlines() if not ln.startswith("%")]
+    assert fix and all(ln.split()[5] == "5" for ln in fix)   # all single: nothing to fix from
+    _, base = _sample_at(monkeypatch, tmp_path, 10)          # the bundled pair's own time
+    assert main(argv[:4] + [f"file:{base}?speed=max"] + argv[5:]) == 0
+    assert "no base epoch within" not in capsys.readouterr().err

@@ -195,3 +195,18 @@ def test_post_pos_file_across_the_str_week_rollover(shared, tmp_path):
     assert all(b - a == pytest.approx(1.0) for a, b in zip(secs, secs[1:]))
     p = read_pos(out)
     assert np.allclose(p.t, secs)
+
+
+def test_reason_group_counts_an_outage_of_the_base_as_one_reason():
+    """A base silent for a minute makes 60 single epochs whose reasons differ only in the age:
+    the summaries (post and live) must say it in one line, not five lines of one epoch each."""
+    from collections import Counter
+
+    from gnss.solution.model import reason_group
+
+    reasons = [f"no base: age of differential {30.0 + k:.1f} s > 30 s" for k in range(1, 61)]
+    reasons += ["no base: no base observations yet; no rover SPP either (too few satellites: 3)"]
+    assert Counter(map(reason_group, reasons)) == {
+        "no base: age of differential > 30 s": 60,
+        "no base: no base observations yet; no rover SPP either": 1}
+    assert reason_group("no base: age of differential -5.5 s > 2 s") == "no base: age of differential > 2 s"

@@ -7,6 +7,7 @@ Times are GPST; positions ECEF WGS84 [m]; covariances [m^2] in ECEF.
 from __future__ import annotations
 
 import math
+import re
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -17,6 +18,15 @@ from gnss.time import GPSTime
 Q_NONE, Q_FIX, Q_FLOAT, Q_SBAS, Q_DGPS, Q_SINGLE, Q_PPP = 0, 1, 2, 3, 4, 5, 6
 STATUS_NAMES = {0: "none", 1: "fix", 2: "float", 3: "sbas", 4: "dgps", 5: "single", 6: "ppp"}
 
+
+_AGE = re.compile(r"age of differential -?\d+(?:\.\d+)? s")
+
+
+def reason_group(reason: str) -> str:
+    """``reason`` without its per-epoch detail -- the text before " (" and the age figure of
+    "age of differential 31.0 s > 30 s" -- so that a run's summary counts like epochs together
+    (a base that stops for a minute gives one line, not sixty)."""
+    return _AGE.sub("age of differential", reason.split(" (")[0])
 
 @dataclass(frozen=True, slots=True)
 class Dop:

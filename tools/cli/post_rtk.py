@@ -178,8 +178,10 @@ def run_rtk(args, rover_log, base_log, outputs=None, navs=(), config=None) -> li
           file=sys.stderr)
     # why epochs have no solution, or only a single-point one, as the SPP summary says it
     # (the .pos has it per epoch): "none 60" alone left a user with nothing to go on
+    from gnss.solution.model import reason_group
+
     for status, word in ((0, "unsolved"), (5, "single")):
-        print_unsolved(Counter(s.reason.split(" (")[0] for s in sols if s.status == status and s.reason),
+        print_unsolved(Counter(reason_group(s.reason) for s in sols if s.status == status and s.reason),
                        5, word)
     return sols
 

@@ -151,7 +151,8 @@ class _JsonLog:
 
 def summary_text(st) -> str:
     """The last lines of a session on stderr: epochs per status, latency over the whole
-    session, rejects, reconnects, late base epochs, and each stream's observation source."""
+    session, rejects, reconnects, late base epochs, each stream's observation source, and
+    the most frequent reasons of the unsolved and single epochs."""
     counts = ", ".join(f"{k} {st.counts[k]}" for k in ("fix", "float", "dgps", "single",
                                                        "none") if st.counts.get(k))
     lat = (f"latency p50 {st.latency_ms_p50:.1f} ms, max {st.latency_ms_max:.1f} ms"
@@ -168,6 +169,10 @@ def summary_text(st) -> str:
             other = ", ".join(f"{k} ({n} epochs)" for k, n in s.dropped.items())
             text += (f"\n  {s.role} source: {s.source} ({s.epochs} epochs"
                      + (f"; not used: {other})" if other else ")"))
+    # why epochs had no solution or only a single-point one, as post's summary says it
+    for status, word in (("none", "unsolved"), ("single", "single")):
+        for why, n in list(st.reasons.get(status, {}).items())[:5]:
+            text += f"\n  {word}: {n} x {why}"
     return text
 
 

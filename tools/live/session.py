@@ -33,7 +33,7 @@ from gnss.models.ephemeris import EphemerisStore
 from gnss.obs import Epoch
 from gnss.rtk import RtkOptions
 from gnss.rtk.limits import long_baseline_note
-from gnss.solution.model import Q_NONE, STATUS_NAMES, Solution
+from gnss.solution.model import Q_NONE, Q_SINGLE, STATUS_NAMES, Solution, reason_group
 from gnss.time import GPSTime
 
 from tools.live.feed import END, SolutionFeed
@@ -60,6 +60,38 @@ def _tell_systems(epoch: Epoch, systems: str) -> None:
     why = systems_gap(systems, observed_systems([epoch]), "the rover stream's first epoch has")
     if why:
         log.warning("%s", why)
+
+
+MAX_REASONS = 64      # distinct (status, reason) kept for the summary; further ones counted as "other"
+MISMATCH_S = 3600.0   # a newest base epoch this much older than the rover's: streams of other times
+
+
+def _span(s: float) -> str:
+    """A duration [s] as "4 d 03:38:41" / "00:12:05"."""
+    d, r = divmod(int(round(abs(s))), 86400)
+    text = f"{r // 3600:02d}:{r // 60 % 60:02d}:{r % 60:02d}"
+    return f"{d} d {text}" if d else text
+
+
+def _tell_time_gap(epoch: Epoch, matcher: BaseMatcher, max_age_s: float) -> bool:
+    """Warn, once per session, when the base stream's epochs are not of the rover epoch's time:
+    all later than it by more than ``max_age_s``, or the newest more than MISMATCH_S older (a
+    base of another day, or a wrong --time-hint on one MSM stream: every epoch is single and
+    "no base" alone does not say why; ``coopland post`` refuses such a pair). True once said."""
+    if not matcher.times:
+        return False
+    t = epoch.time.seconds
+    first, newest = matcher.epochs[0], matcher.epochs[-1]
+    if first.time.seconds - t > max_age_s + matcher.tol:
+        where = f"its epochs begin at {first.time.iso()}, {_span(first.time.seconds - t)} later"
+    elif t - newest.time.seconds > MISMATCH_S:
+        where = f"its newest epoch is {newest.time.iso()}, {_span(t - newest.time.seconds)} earlier"
+    else:
+        return False
+    log.warning("rover epoch %s has no base epoch within --max-age %g s: %s (GPST); rover and base "
+                "streams of different times (another day's log, or a wrong --time-hint?)",
+                epoch.time.iso(), max_age_s, where)
+    return True
 
 
 def _tell_long_baseline(sol, base_pos) -> bool:
@@ -159,6 +191,8 @@ class LiveSession:
         self._records = SolverRecords(self.options, self.nav)
         self._last: LiveSolution | None = None
         self._far_told = False   # the long-baseline note (gnss.rtk.limits) decided
+        self._gap_told = False   # the rover/base time mismatch warned of
+        self._reasons: collections.Counter = collections.Counter()  # (status, reason group) -> epochs
         self._lat = collections.deque(maxlen=100000)
         self._counts: collections.Counter = collections.Counter()
         self._feed = SolutionFeed(on_solution, queue_size, self._counts)
@@ -312,7 +346,17 @@ class LiveSession:
         return LiveStatus(mode=self.mode, epochs=self._counts["epochs"],
                           last=last, latency_ms_p50=p50, latency_ms_max=pmax,
                           streams=self.stream_stats(), counts=dict(self._counts),
+                          reasons=self.reasons(),
                           running=self.started and not self.finished, error=self.error)
+
+    def reasons(self) -> dict[str, dict[str, int]]:
+        """Why epochs had no solution or only a single-point one: {"none"|"single": {reason
+        group (gnss.solution.model.reason_group): epochs}}, most frequent first."""
+        out: dict[str, dict[str, int]] = {}
+        snap = dict(self._reasons)   # one C-level copy: the engine thread adds to it meanwhile
+        for (status, why), n in sorted(snap.items(), key=lambda kv: -kv[1]):
+            out.setdefault(status, {})[why] = n
+        return out
 
     def latencies_s(self) -> list[float]:
         """Latency of every solution so far [s]: rover epoch's last byte in -> written."""
@@ -461,6 +505,13 @@ class LiveSession:
         self._counts[STATUS_NAMES.get(sol.status, str(sol.status))] += 1
         if late:
             self._counts["base_late"] += 1
+        if sol.status in (Q_NONE, Q_SINGLE) and sol.reason:
+            key = (STATUS_NAMES[sol.status], reason_group(sol.reason))
+            # bounded: a stream that runs for months must not grow it without end
+            if key in self._reasons or len(self._reasons) < MAX_REASONS:
+                self._reasons[key] += 1
+            else:
+                self._reasons[(key[0], "other reasons")] += 1
         ls = LiveSolution(solution=sol, index=self._counts["epochs"] - 1, mode=self.mode,
                           received_mono=p.mono, received_wall=p.wall,
                           solved_mono=time.monotonic(), base_time=base_t, base_late=late,
@@ -478,6 +529,8 @@ class LiveSession:
             self._solver.finish()   # the hold of the fix etc., now that the solution is out
             if not self._far_told and sol.status in (1, 2):
                 self._far_told = _tell_long_baseline(sol, self._solver.base_pos)
+            if not self._gap_told and sol.status not in (1, 2):
+                self._gap_told = _tell_time_gap(ep, self._matcher, self.options.max_age_s)
         self._lat.append((done, done - p.mono))
         self._last = ls
         self._feed.emit(ls)

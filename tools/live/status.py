@@ -94,7 +94,8 @@ class LiveSolution:
 class LiveStatus:
     """A snapshot of a session. ``last``: the newest solution; latency over a recent
     window [ms]; ``streams``: per-input counters; ``counts``: epochs per status name,
-    ``base_late``, out-of-order epochs, output and callback errors."""
+    ``base_late``, out-of-order epochs, output and callback errors; ``reasons``: why epochs
+    had no solution or only a single one, {"none"|"single": {reason: epochs}}."""
 
     mode: str
     epochs: int
@@ -103,6 +104,7 @@ class LiveStatus:
     latency_ms_max: float
     streams: tuple[StreamStats, ...] = ()
     counts: dict = field(default_factory=dict)
+    reasons: dict = field(default_factory=dict)
     running: bool = False
     error: str = ""
 
@@ -120,7 +122,7 @@ class LiveStatus:
                 "last": sol, "latency_ms_p50": _finite(self.latency_ms_p50),
                 "latency_ms_max": _finite(self.latency_ms_max),
                 "rejects_bytes": self.rejects, "reconnects": self.reconnects,
-                "counts": dict(self.counts), "streams": [st.to_dict() for st in self.streams],
+                "counts": dict(self.counts), "reasons": self.reasons, "streams": [st.to_dict() for st in self.streams],
                 "error": self.error}
 
     @property
