@@ -123,17 +123,17 @@ def test_live_warns_of_systems_the_rover_stream_does_not_have(tmp_path, capsys):
     assert "selects" not in capsys.readouterr().err
 
 
-def _sample_at(monkeypatch, tmp_path, hour: int):
-    """The bundled sample pair made again by tools.make_sample from ``hour``:00 GPST."""
+def _sample_at(monkeypatch, tmp_path, hour: int, day: int = 15):
+    """The bundled sample pair made again by tools.make_sample from 2026-03-DAY ``hour``:00 GPST."""
     import datetime as dt
 
     import tools.make_sample as ms
     from gnss.time import GPSTime
 
-    monkeypatch.setattr(ms, "T0", GPSTime.from_datetime(dt.datetime(2026, 3, 15, hour, 0, 0)))
+    monkeypatch.setattr(ms, "T0", GPSTime.from_datetime(dt.datetime(2026, 3, day, hour, 0, 0)))
     for name, data in ms.build_sample().items():
-        (tmp_path / f"{hour}_{name}").write_bytes(data)
-    return tmp_path / f"{hour}_sample_rover.rtcm3", tmp_path / f"{hour}_sample_base.rtcm3"
+        (tmp_path / f"{day}_{hour}_{name}").write_bytes(data)
+    return tmp_path / f"{day}_{hour}_sample_rover.rtcm3", tmp_path / f"{day}_{hour}_sample_base.rtcm3"
 
 
 @pytest.mark.parametrize("base_hour, says", [
@@ -160,3 +160,22 @@ def test_live_says_once_why_a_base_of_another_time_gives_no_fix(monkeypatch, tmp
     _, base = _sample_at(monkeypatch, tmp_path, 10)          # the bundled pair's own time
     assert main(argv[:4] + [f"file:{base}?speed=max"] + argv[5:]) == 0
     assert "no base epoch within" not in capsys.readouterr().err
+
+
+def test_live_warns_of_nav_files_of_another_time(monkeypatch, tmp_path, capsys):
+    """--nav with a log of the day before (its ephemerides a day from the stream's epochs): post
+    refuses it; live says so once, at the first epoch, and goes on with the stream's own
+    ephemerides (the bundled rover stream carries them: it still solves)."""
+    _, other = _sample_at(monkeypatch, tmp_path, 10, day=14)
+    rover = ROOT / "data" / "sample_rover.rtcm3"
+    argv = ["live", "--rover", f"file:{rover}?speed=max", "--quiet", "--mode", "single",
+            "--out", f"file:{tmp_path}/a.pos", "--nav"]
+    assert main(argv + [str(other)]) == 0
+    err = capsys.readouterr().err
+    assert err.count(f"--nav {other}: none of the ") == 1, err
+    assert ("ephemerides is within its age limit of the rover stream's first epoch "
+            "2026-03-15T10:00:00.000 GPST: their reference times are 2026-03-14T") in err, err
+    assert "only the streams' own ephemerides are used" in err
+    assert "(single 120)" in err, err
+    assert main(argv + [str(rover)]) == 0      # ephemerides of the stream's own time: not a word
+    assert "--nav" not in capsys.readouterr().err

@@ -194,10 +194,11 @@ class EphemerisStore:
     def satellites(self) -> list[str]:
         return sorted(self.ephs)
 
-    def coverage_gap(self, t0: GPSTime, t1: GPSTime, systems: str) -> str:
+    def coverage_gap(self, t0: GPSTime, t1: GPSTime, systems: str, span: str = "") -> str:
         """'' when some ephemeris of the observed ``systems`` (letters) is within its age
         limit of an observation time in [t0, t1] (health not asked); else why not, naming
-        what the store holds. Catches the navigation file of another day or another
+        what the store holds (``span``: how to name [t0, t1] in it; default "observations
+        T0 .. T1 GPST"). Catches the navigation file of another day or another
         constellation, which otherwise leaves every epoch unsolved without a word why."""
         mine = [e for sys in systems for sat, per in self.ephs.items() if sat[0] == sys
                 for e in per.values()]
@@ -206,7 +207,7 @@ class EphemerisStore:
             limit = MAX_AGE_S.get(e.sat[0], 7200.0)
             if lo - limit <= e.toe.seconds <= hi + limit:
                 return ""
-        span = f"observations {t0.iso()} .. {t1.iso()} GPST"
+        span = span or f"observations {t0.iso()} .. {t1.iso()} GPST"
         if not len(self):
             return f"no ephemerides ({span})"
         from gnss.obs import system_list

@@ -62,6 +62,20 @@ def _tell_systems(epoch: Epoch, systems: str) -> None:
         log.warning("%s", why)
 
 
+def _tell_nav(epoch: Epoch, given: EphemerisStore, files: list) -> None:
+    """Warn once, at the first rover epoch, when the --nav files hold no ephemeris of its
+    constellations within the age limit of its time (another day's or another constellation's
+    navigation data: ``coopland post`` refuses it; live goes on with the ephemerides the streams
+    bring, which may be all it needs, so it is a warning)."""
+    from gnss.obs import observed_systems
+
+    why = given.coverage_gap(epoch.time, epoch.time, observed_systems([epoch]),
+                             f"rover stream's first epoch {epoch.time.iso()} GPST")
+    if why:
+        log.warning("--nav %s: %s; only the streams' own ephemerides are used",
+                    ", ".join(map(str, files)), why)
+
+
 MAX_REASONS = 64      # distinct (status, reason) kept for the summary; further ones counted as "other"
 MISMATCH_S = 3600.0   # a newest base epoch this much older than the rover's: streams of other times
 
@@ -171,6 +185,7 @@ class LiveSession:
         self.epoch_timeout_s = epoch_timeout_s
         self.nav = EphemerisStore()
         self._nav_files = list(nav)
+        self._nav_given = EphemerisStore()   # the --nav files' alone (checked at the first epoch)
         from tools.live.outputs import OutputContext, make_output
 
         ctx = OutputContext(mode=self.mode, options=self.options, enu=enu,
@@ -234,7 +249,9 @@ class LiveSession:
         from gnss.io.reader import read_log
 
         for path in self._nav_files:
-            self.nav.merge(read_log(path, time_hint=self.time_hint).nav)
+            got = read_log(path, time_hint=self.time_hint).nav
+            self._nav_given.merge(got)
+            self.nav.merge(got)
         if self.mode == "single":
             from gnss.spp.solver import SppOptions, SppSolver
 
@@ -525,6 +542,8 @@ class LiveSession:
         done = time.monotonic()
         if self._counts["epochs"] == 1:
             _tell_systems(ep, self._spp.opts.systems if self._spp is not None else self.options.systems)
+            if self._nav_files:
+                _tell_nav(ep, self._nav_given, self._nav_files)
         if self._spp is None:
             self._solver.finish()   # the hold of the fix etc., now that the solution is out
             if not self._far_told and sol.status in (1, 2):
