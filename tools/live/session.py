@@ -207,6 +207,7 @@ class LiveSession:
         self._last: LiveSolution | None = None
         self._far_told = False   # the long-baseline note (gnss.rtk.limits) decided
         self._gap_told = False   # the rover/base time mismatch warned of
+        self._failed_outputs: set = set()   # outputs whose write error was shown
         self._reasons: collections.Counter = collections.Counter()  # (status, reason group) -> epochs
         self._lat = collections.deque(maxlen=100000)
         self._counts: collections.Counter = collections.Counter()
@@ -538,7 +539,10 @@ class LiveSession:
                 o.write(ls)
             except OSError as e:
                 self._counts["output_errors"] += 1
-                log.warning("output %s: %s", o, e)
+                if o not in self._failed_outputs:  # once per output: at 10 Hz it would flood stderr
+                    self._failed_outputs.add(o)
+                    log.warning("output %s: %s (further errors of this output are counted in "
+                                "output_errors, not shown)", o, e)
         done = time.monotonic()
         if self._counts["epochs"] == 1:
             _tell_systems(ep, self._spp.opts.systems if self._spp is not None else self.options.systems)
