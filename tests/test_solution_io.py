@@ -210,3 +210,42 @@ def test_reason_group_counts_an_outage_of_the_base_as_one_reason():
         "no base: age of differential > 30 s": 60,
         "no base: no base observations yet; no rover SPP either": 1}
     assert reason_group("no base: age of differential -5.5 s > 2 s") == "no base: age of differential > 2 s"
+
+
+def test_dop_from_los_is_rtklib_dops_of_the_satellites_azimuth_and_elevation():
+    """RTKLIB's dops(): rows (cos el sin az, cos el cos az, sin el, 1) of the local frame. Given
+    the same satellites as ECEF unit vectors at a receiver in Trondheim, the same numbers."""
+    import math
+
+    import numpy as np
+
+    from gnss.geodesy import enu_rotation, geodetic_to_ecef
+    from gnss.solution.model import Dop
+
+    lat, lon = math.radians(63.44), math.radians(10.4)
+    pos = geodetic_to_ecef([lat, lon, 42.0])
+    azel = np.radians([(0, 90), (30, 20), (150, 35), (260, 15), (310, 60), (95, 45)])
+    enu = np.c_[np.cos(azel[:, 1]) * np.sin(azel[:, 0]), np.cos(azel[:, 1]) * np.cos(azel[:, 0]),
+                np.sin(azel[:, 1])]
+    h = np.c_[enu, np.ones(len(enu))]
+    q = np.linalg.inv(h.T @ h)
+    d = Dop.from_los(enu @ enu_rotation(lat, lon), pos)   # ENU -> ECEF: the rotation's transpose
+    assert math.isclose(d.hdop, math.sqrt(q[0, 0] + q[1, 1]), rel_tol=1e-9)
+    assert math.isclose(d.vdop, math.sqrt(q[2, 2]), rel_tol=1e-9)
+    assert math.isclose(d.gdop, math.sqrt(np.trace(q)), rel_tol=1e-9)
+    assert math.isnan(Dop.from_los(enu[:3] @ enu_rotation(lat, lon), pos).hdop)   # 3 satellites
+
+
+def test_rtk_nmea_gga_gives_the_geometry_hdop(tmp_path):
+    """GGA of RTK solutions said HDOP 99.9 (no DOP computed): an autopilot reading our NMEA
+    (ArduPilot's EKF wants HDOP <= 2.5 to align on GPS) would refuse it."""
+    from conftest import ROOT
+    from tools.cli import main
+
+    data = ROOT / "data"
+    assert main(["post", str(data / "sample_rover.rtcm3"), str(data / "sample_base.rtcm3"),
+                 "-o", str(tmp_path / "a.pos"), "--nmea", str(tmp_path / "a.nmea"), "--no-progress"]) == 0
+    gga = [ln.split(",") for ln in (tmp_path / "a.nmea").read_text().splitlines() if "GGA" in ln]
+    assert len(gga) == 120 and all(f[6] == "4" for f in gga)
+    hdop = [float(f[8]) for f in gga]
+    assert all(0.3 <= h <= 2.0 for h in hdop), sorted(set(hdop))

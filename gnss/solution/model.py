@@ -12,7 +12,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from gnss.geodesy import covariance_ecef_to_enu, ecef_to_geodetic
+from gnss.geodesy import covariance_ecef_to_enu, ecef_to_geodetic, enu_rotation
 from gnss.time import GPSTime
 
 Q_NONE, Q_FIX, Q_FLOAT, Q_SBAS, Q_DGPS, Q_SINGLE, Q_PPP = 0, 1, 2, 3, 4, 5, 6
@@ -37,6 +37,28 @@ class Dop:
     hdop: float = math.nan
     vdop: float = math.nan
     tdop: float = math.nan
+
+    @classmethod
+    def from_los(cls, los: np.ndarray, pos: np.ndarray) -> "Dop":
+        """DOP of the unit vectors receiver -> satellite ``los`` (n, 3, ECEF) at ``pos`` (ECEF
+        m) with one receiver clock, as RTKLIB's dops() gives it for its NMEA GGA; all NaN
+        with fewer than 4 satellites or a singular geometry."""
+        if len(los) < 4:
+            return cls()
+        lat, lon, _ = ecef_to_geodetic(pos)
+        h = np.empty((len(los), 4))
+        h[:, :3] = -(los @ enu_rotation(lat, lon).T)
+        h[:, 3] = 1.0
+        try:
+            q = np.linalg.inv(h.T @ h)
+        except np.linalg.LinAlgError:
+            return cls()
+        d = np.diag(q)
+        if not np.all(d > 0):
+            return cls()
+        return cls(gdop=float(np.sqrt(d.sum())), pdop=float(np.sqrt(d[:3].sum())),
+                   hdop=float(np.sqrt(d[:2].sum())), vdop=float(np.sqrt(d[2])),
+                   tdop=float(np.sqrt(d[3])))
 
 
 @dataclass(slots=True)
