@@ -313,9 +313,12 @@ class ChunkedCaster(threading.Thread):
     ``GET /``. Data come from :meth:`send` (a Feeder's ``write``); chunks are cut at random
     sizes so frames straddle chunk boundaries."""
 
-    def __init__(self, mount: str, user: str = "", password: str = "", seed: int = 5) -> None:
+    def __init__(self, mount: str, user: str = "", password: str = "", seed: int = 5,
+                 need_gga: bool = False) -> None:
         super().__init__(daemon=True)
         self.mount, self.user, self.password = mount, user, password
+        self.need_gga = need_gga   # a network (VRS) caster: no data before the client's GGA
+        self.ggas: list[str] = []
         self.port = free_port()
         self.srv = socket.socket()
         self.srv.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
@@ -360,6 +363,21 @@ class ChunkedCaster(threading.Thread):
             return
         c.sendall(f"HTTP/1.1 200 OK\r\n{head}Content-Type: gnss/data\r\nTransfer-Encoding: "
                   "chunked\r\nCache-Control: no-store\r\n\r\n".encode())
+        rest = req.split(b"\r\n\r\n", 1)[1]
+        if self.need_gga:
+            c.settimeout(0.2)
+            while b"GGA," not in rest and not self.stop.is_set():
+                try:
+                    d = c.recv(4096)
+                except socket.timeout:
+                    continue
+                except OSError:
+                    d = b""
+                if not d:
+                    c.close()
+                    return
+                rest += d
+            self.ggas.append(rest[rest.index(b"$"):].split(b"\r\n")[0].decode("ascii", "replace"))
         c.settimeout(2.0)
         with self.lock:
             self.clients.append(c)

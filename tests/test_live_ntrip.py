@@ -9,7 +9,9 @@ import os
 import subprocess
 import sys
 import time
+from pathlib import Path
 
+import numpy as np
 import pytest
 
 from gnss.rtk import RtkOptions
@@ -182,3 +184,53 @@ def test_cli_ntrip_error_exit_2_without_the_password(logs):
     assert "Traceback" not in r.stderr
     # the summary of a session that solved nothing has no latency to give, not "nan ms"
     assert "0 epochs (none solved); no latency" in r.stderr and "nan" not in r.stderr
+
+
+def _without_ephemerides_with_gga(src, out):
+    """``src`` (RTCM3) without its ephemeris messages, an NMEA GGA of the receiver after each
+    frame: a rover receiver that outputs observations and its own NMEA, not navigation data."""
+    from gnss.io.framing import Framer
+    from gnss.solution.model import Q_SINGLE, Solution
+    from gnss.solution.output import nmea_gga
+    from tools.make_sample import BASE_ECEF, T0
+
+    gga = nmea_gga(Solution(time=T0, status=Q_SINGLE, pos=np.asarray(BASE_ECEF) + 30.0, ns=9)).encode() + b"\r\n"
+    fr = Framer()
+    keep = bytearray()
+    for f in fr.feed(src.read_bytes()) + fr.finish():
+        if f.kind == "RTCM3" and ((f.data[3] << 4) | (f.data[4] >> 4)) in (1019, 1020, 1042, 1044, 1045, 1046):
+            continue
+        keep += f.data + gga
+    out.write_bytes(bytes(keep))
+    return out
+
+
+def test_network_caster_that_waits_for_a_gga_gets_the_rover_receivers_own(tmp_path, caplog):
+    """A VRS caster sends nothing before the client's GGA. A rover stream without ephemerides
+    has no solution of ours before the base stream brings them: our GGA never came, nor the
+    base, and every epoch stayed unsolved. The rover receiver's own GGA starts it."""
+    data = Path(ROOT) / "data"
+    rover = _without_ephemerides_with_gga(data / "sample_rover.rtcm3", tmp_path / "r.rtcm3")
+    cb = ChunkedCaster("VRS", need_gga=True)
+    clock = ReplayClock(10, 1)
+    fb = Feeder(data / "sample_base.rtcm3", 10, clock, write=cb.send)
+    cb.start()
+    s = LiveSession(f"file:{rover}?speed=10", f"ntrip://127.0.0.1:{cb.port}/VRS?v=2&gga=1",
+                    RtkOptions())
+    try:
+        s.start()
+        end = time.monotonic() + 10
+        while not cb.clients and time.monotonic() < end:
+            time.sleep(0.05)
+        fb.start()
+        got = []
+        for sol in s.solutions(timeout=4.0):
+            got.append(sol)
+            if len(got) >= 60:
+                break
+    finally:
+        s.close()
+        fb.close()
+        cb.close()
+    assert cb.ggas and cb.ggas[0].startswith("$GPGGA,") and ",1,09," in cb.ggas[0], cb.ggas
+    assert sum(g.status_name == "fix" for g in got) >= 15, [g.status_name for g in got]

@@ -41,6 +41,9 @@ class StreamDecoder:
         self.rtcm = RtcmDecoder(time_hint, epoch_timeout_s)
         self.ubx = UbxDecoder()
         self.nmea_counts: Counter = Counter()
+        # the receiver's newest GGA with a position: what a live session sends a network
+        # (VRS) caster before it has a solution of its own (tools.live.session)
+        self.receiver_gga: str | None = None
 
     def feed(self, data: bytes) -> list:
         return list(self.feed_iter(data))
@@ -69,7 +72,12 @@ class StreamDecoder:
                         res = res + self.rtcm.external_time(t)
                         break
             return res
-        self.nmea_counts[_nmea_type(fr.data)] += 1
+        kind = _nmea_type(fr.data)
+        self.nmea_counts[kind] += 1
+        if kind == "GGA":
+            f = fr.data.split(b",")
+            if len(f) > 6 and f[6] not in (b"", b"0") and f[2] and f[4]:
+                self.receiver_gga = fr.data.decode("ascii", "replace").strip()
         return []
 
     def finish(self) -> list:

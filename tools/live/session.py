@@ -29,6 +29,7 @@ import time
 from dataclasses import dataclass
 from typing import Callable, Iterable, Iterator
 
+from gnss.io.events import ReceiverPvt
 from gnss.models.ephemeris import EphemerisStore
 from gnss.obs import Epoch
 from gnss.rtk import RtkOptions
@@ -208,6 +209,7 @@ class LiveSession:
         self._far_told = False   # the long-baseline note (gnss.rtk.limits) decided
         self._gap_told = False   # the rover/base time mismatch warned of
         self._failed_outputs: set = set()   # outputs whose write error was shown
+        self._rover_pvt = None   # the rover receiver's newest own fix (UBX NAV-PVT), for _gga
         self._reasons: collections.Counter = collections.Counter()  # (status, reason group) -> epochs
         self._lat = collections.deque(maxlen=100000)
         self._counts: collections.Counter = collections.Counter()
@@ -237,10 +239,27 @@ class LiveSession:
         return out
 
     def _gga(self) -> str | None:
+        """The GGA a network caster (``?gga=S``) gets: of our newest solution, else the rover
+        receiver's own position (its NMEA GGA, or UBX NAV-PVT) -- a VRS caster sends nothing
+        before a GGA, and a rover stream without ephemerides has no solution of ours before the
+        base stream brings them: without the receiver's own, neither would ever start (rtkrcv
+        asks for a position by hand there, nmeareq latlon)."""
         from gnss.solution.output import nmea_gga
 
         last = self._last
-        return nmea_gga(last.solution) if last is not None and last.solution.ok else None
+        if last is not None and last.solution.ok:
+            return nmea_gga(last.solution)
+        rover = self._inputs.get("rover")
+        own = rover.dec.receiver_gga if rover is not None else None
+        if own:
+            return own
+        pvt = self._rover_pvt
+        if pvt is not None and pvt.time is not None:
+            from gnss.geodesy import geodetic_to_ecef
+
+            pos = geodetic_to_ecef([math.radians(pvt.lat_deg), math.radians(pvt.lon_deg), pvt.height_m])
+            return nmea_gga(Solution(time=pvt.time, status=Q_SINGLE, pos=pos, ns=pvt.num_sv))
+        return None
 
     # ------------------------------------------------------------------------------------
     def start(self) -> "LiveSession":
@@ -499,6 +518,8 @@ class LiveSession:
             self._pending = _Pending(o, item.mono, item.wall, item.decoded)
             self._records.prefetch(o)
         else:
+            if role == "rover" and isinstance(o, ReceiverPvt) and o.fix_type in (2, 3, 4):
+                self._rover_pvt = o
             self._records.apply(role, o)
 
     def _solve(self, p: _Pending, late: bool) -> None:
