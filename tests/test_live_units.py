@@ -204,3 +204,17 @@ def test_json_and_nmea_outputs(tmp_path):
         for ch in body.encode():
             x ^= ch
         assert f"{x:02X}" == cs
+
+
+def test_gga_upstream_falls_back_to_the_rover_receivers_nav_pvt():
+    """Before our first solution, the GGA for a network caster is the rover receiver's own
+    fix: from its UBX NAV-PVT when its stream has no NMEA GGA (u-blox UBX-only output)."""
+    from gnss.io.events import ReceiverPvt
+    from tools.live import LiveSession
+
+    s = LiveSession("file:r.ubx", "ntrip://127.0.0.1:2101/VRS?gga=5")
+    assert s._gga() is None                       # nothing known yet: nothing sent
+    s._rover_pvt = ReceiverPvt(GPSTime(2410, 36000.0), 63.44, 10.4, 42.0, (0.0, 0.0, 0.0), 3, 0, 11)
+    f = s._gga().split(",")
+    assert f[0] == "$GPGGA" and f[2] == "6326.4000000" and f[3] == "N" and f[4] == "01024.0000000"
+    assert f[6] == "1" and f[7] == "11"
