@@ -208,7 +208,8 @@ class RtkSolver:
             pos = sol.pos
         else:
             if self.base_pos is None:
-                return "no base: no base position (give options.base_pos or RTCM 1005/1006)"
+                return ("no base: no base position yet (none given by --base-pos / "
+                        "RtkOptions.base_pos, no RTCM 1005/1006 of the base seen)")
             pos = self.base_pos
         self._base_xyz = np.array(pos, float)
         self._base_model = model(self._base_zd, self._base_xyz, self.opt.tropo,
