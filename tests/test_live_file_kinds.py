@@ -179,3 +179,19 @@ def test_live_warns_of_nav_files_of_another_time(monkeypatch, tmp_path, capsys):
     assert "(single 120)" in err, err
     assert main(argv + [str(rover)]) == 0      # ephemerides of the stream's own time: not a word
     assert "--nav" not in capsys.readouterr().err
+
+
+def test_a_stream_of_no_frame_at_all_is_said_once(tmp_path, capsys):
+    """A serial port at the wrong baud rate gives bytes, never a frame: the status line's
+    rejects grew and nothing said why. Said once, naming the likely causes."""
+    import random
+
+    junk = tmp_path / "wrong-baud.bin"
+    junk.write_bytes(bytes(random.Random(3).randrange(256) for _ in range(20000)))
+    argv = ["live", "--mode", "single", "--quiet", "--out", f"file:{tmp_path}/a.pos", "--rover"]
+    assert main(argv + [f"file:{junk}?speed=max"]) == 1       # no epoch at all
+    err = capsys.readouterr().err
+    assert err.count("bytes and not one UBX, RTCM3 or NMEA frame: the wrong baud rate, or not "
+                     "a GNSS receiver's output?") == 1, err
+    assert main(argv + [f"file:{ROOT / 'data' / 'sample_rover.rtcm3'}?speed=max"]) == 0
+    assert "not one UBX" not in capsys.readouterr().err

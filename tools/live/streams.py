@@ -12,6 +12,7 @@ afterwards.
 from __future__ import annotations
 
 import collections
+import logging
 import time
 from dataclasses import dataclass
 
@@ -23,6 +24,9 @@ from gnss.obs import LLI_SLIP, Epoch
 from gnss.time import GPSTime
 
 from tools.live.reader import Inbox, StreamStats
+
+log = logging.getLogger("coopland.live")
+NO_FRAME_BYTES = 4096   # bytes without one frame after which a stream is said to be unreadable
 
 
 @dataclass
@@ -56,6 +60,7 @@ class StreamInput:
         self._ready: collections.deque = collections.deque()
         self._own_nav = EphemerisStore()   # this stream's ephemerides: its own dates
         self._hint_checked = (0, None)
+        self._unreadable_told = False
 
     @property
     def done(self) -> bool:
@@ -123,6 +128,13 @@ class StreamInput:
         st, dec = self.stats, self.dec
         st.rejected_bytes = dec.framer.rejected_bytes
         st.problems = len(dec.rtcm.problems) + len(dec.ubx.problems)
+        if not self._unreadable_told and st.rejected_bytes >= NO_FRAME_BYTES \
+                and not dec.framer.frame_counts:
+            # a serial port at the wrong baud rate, or a source of something else, shows only
+            # as a rejects count growing in the status line: said once, with the likely causes
+            self._unreadable_told = True
+            log.warning("%s %s: %d bytes and not one UBX, RTCM3 or NMEA frame: the wrong baud "
+                        "rate, or not a GNSS receiver's output?", self.role, st.spec, st.rejected_bytes)
         if self.hint is not None and not self.fatal and dec.framer.frame_counts.get("RTCM3"):
             self._check_hint()
 
