@@ -38,7 +38,7 @@ from gnss.rtk.slipdetect import SlipDetector
 from gnss.rtk.state import AmbInfo, FilterState, length_constraint
 from gnss.rtk.time_update import VAR_POS_INIT, Ahead, predicted
 from gnss.rtk.zd import ZdModel, ZdObs, build_zd, model, slip_flags
-from gnss.solution.model import Q_FIX, Q_FLOAT, Q_NONE, Dop, Solution
+from gnss.solution.model import Q_FIX, Q_FLOAT, Q_NONE, Geometry, Solution
 from gnss.spp.solver import SppOptions, SppSolver
 
 MAX_GAP_S = 120.0            # longer gaps restart the baseline from SPP
@@ -476,13 +476,13 @@ class RtkSolver:
         if st.npos == 6:
             sol.vel = x[3:6].copy()
             sol.vel_cov = P[3:6, 3:6].copy()
-        rows = np.flatnonzero(used)
-        sats, first = np.unique(sd.sat[rows], return_index=True)
-        sol.sats = tuple(sats.tolist())
+        used_sats = sd.sat[used]
+        sats = sorted(set(used_sats.tolist()))
+        sol.sats = tuple(sats)
         sol.ns = len(sats)
-        # the geometry of the satellites used, for NMEA GGA's HDOP: without it GGA said 99.9,
-        # and an autopilot fed our NMEA (ArduPilot: EKF GPS checks, HDOP <= 2.5) refuses it
-        sol.dop = Dop.from_los(sd.los[rows[first]], sol.pos)
+        # the geometry of the satellites used, for NMEA GGA's HDOP (99.9 without it, which an
+        # autopilot fed our NMEA refuses): kept, its DOP computed only when asked (~0.1 ms)
+        sol.geometry = Geometry(sd.los[used], used_sats)
         return sol
 
     def _single(self, rover: Epoch, nav: EphemerisStore, why: str, age: float) -> Solution:

@@ -61,6 +61,23 @@ class Dop:
                    tdop=float(np.sqrt(d[3])))
 
 
+@dataclass(frozen=True, slots=True)
+class Geometry:
+    """The satellites a solution used, seen from its receiver: ``los`` (n, 3) unit vectors
+    receiver -> satellite (ECEF), ``sats`` (n,) their names, one row per signal used (a
+    satellite may repeat)."""
+
+    los: np.ndarray
+    sats: np.ndarray
+
+    def dop(self, pos: np.ndarray) -> Dop:
+        """:meth:`Dop.from_los` of the satellites, each once, at ``pos`` (ECEF m)."""
+        first: dict[str, int] = {}
+        for i, s in enumerate(self.sats.tolist()):
+            first.setdefault(s, i)
+        return Dop.from_los(self.los[list(first.values())], pos)
+
+
 @dataclass(slots=True)
 class Solution:
     """One epoch's solution.
@@ -77,6 +94,7 @@ class Solution:
     elevation [deg] of the used satellites.
     ``base_pos``: ECEF [m] of the reference for relative (ENU baseline) output, else None.
     ``age_s``: differential age [s]; ``ratio``: ambiguity ratio test (0 for single).
+    ``geometry``: the satellites used as seen from the receiver (RTK), for :meth:`dops`.
     """
 
     time: GPSTime
@@ -102,10 +120,17 @@ class Solution:
     age_s: float = 0.0
     ratio: float = 0.0
     base_pos: np.ndarray | None = None
+    geometry: Geometry | None = None
 
     @property
     def ok(self) -> bool:
         return self.status != Q_NONE
+
+    def dops(self) -> Dop:
+        """:attr:`dop`, or when the solver did not compute it (RTK), that of :attr:`geometry`."""
+        if math.isfinite(self.dop.hdop) or self.geometry is None or self.pos is None:
+            return self.dop
+        return self.geometry.dop(self.pos)
 
     @property
     def llh(self) -> np.ndarray:

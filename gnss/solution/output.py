@@ -210,7 +210,8 @@ def nmea_gga(sol: Solution, talker: str = "GP") -> str:
     lat, lon, h = ecef_to_geodetic(sol.pos)
     la, _ = _deg_min(math.degrees(lat), 2)
     lo, _ = _deg_min(math.degrees(lon), 3)
-    hdop = sol.dop.hdop if math.isfinite(sol.dop.hdop) else 99.9
+    hdop = sol.dops().hdop
+    hdop = hdop if math.isfinite(hdop) else 99.9
     age = f"{sol.age_s:.1f}" if sol.status in (Q_FIX, Q_FLOAT, Q_DGPS) else ""
     return _nmea(f"{talker}GGA,{tod},{la},{'N' if lat >= 0 else 'S'},{lo},"
                  f"{'E' if lon >= 0 else 'W'},{_GGA_QUALITY.get(sol.status, 0)},{sol.ns:02d},"
@@ -264,9 +265,10 @@ def solutions_to_dataframe(sols: Iterable[Solution]):
             sd = (math.nan,) * 3
         v = s.vel if s.vel is not None else (math.nan,) * 3
         ref_clk = next(iter(s.clock_m.values()), math.nan)
+        d = s.dops()
         rows.append((s.time.to_datetime(), s.time.week, s.time.tow, s.status, s.quality, s.ns,
                      *s.pos, math.degrees(lat), math.degrees(lon), h, sd[1], sd[0], sd[2], *v,
-                     ref_clk, s.clock_drift_mps, s.dop.gdop, s.dop.pdop, s.dop.hdop, s.dop.vdop,
+                     ref_clk, s.clock_drift_mps, d.gdop, d.pdop, d.hdop, d.vdop,
                      s.age_s, s.ratio, s.reason))
     return pd.DataFrame(rows, columns=DATAFRAME_COLUMNS)
 
