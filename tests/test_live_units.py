@@ -218,3 +218,23 @@ def test_gga_upstream_falls_back_to_the_rover_receivers_nav_pvt():
     f = s._gga().split(",")
     assert f[0] == "$GPGGA" and f[2] == "6326.4000000" and f[3] == "N" and f[4] == "01024.0000000"
     assert f[6] == "1" and f[7] == "11"
+
+
+def test_a_serial_device_the_user_may_not_open_names_the_remedy(monkeypatch):
+    """EACCES on a serial device (Linux: the user is not in 'dialout') is retried for ever and
+    said at each retry: the message says what cures it. (Run as root here, so the OS refusal is
+    stood in for by pyserial's own exception, as it raises it.)"""
+    import errno
+
+    import serial
+
+    from tools.live.transports import SerialSource
+
+    def refuse(*a, **k):
+        raise serial.SerialException(errno.EACCES, "could not open port /dev/ttyACM0: [Errno 13] "
+                                                   "Permission denied: '/dev/ttyACM0'")
+
+    monkeypatch.setattr(serial, "Serial", refuse)
+    with pytest.raises(ConnectionError, match=r"Permission denied.*add it to the device's group, "
+                                              r"usually 'dialout'"):
+        SerialSource(parse_input("serial:/dev/ttyACM0:115200")).open()

@@ -486,7 +486,9 @@ class SerialTransport:
         try:
             self.port = self._open_port()
         except serial.SerialException as e:
-            raise OSError(f"output serial:{self.spec.path}: {e}") from None
+            from tools.live.transports import serial_hint
+
+            raise OSError(f"output serial:{self.spec.path}: {e}{serial_hint(e)}") from None
         self.link.up()
         self.header = header.encode()
         self.backlog.put(self.header)

@@ -9,6 +9,8 @@ of a file, :class:`StreamFatal` for what retrying cannot fix (a missing file, NT
 
 from __future__ import annotations
 
+import errno
+
 import math
 import select
 import socket
@@ -171,6 +173,15 @@ class UdpSource(Source):
             self.sock = None
 
 
+def serial_hint(e: Exception) -> str:
+    """What to do about a serial device that cannot be opened for want of permission: the
+    commonest first-day failure on Linux, and retrying does not cure it."""
+    if getattr(e, "errno", None) == errno.EACCES:
+        return (" (the user may not open it: on Linux add it to the device's group, usually "
+                "'dialout' -- sudo usermod -aG dialout $USER -- and log in again)")
+    return ""
+
+
 class SerialSource(Source):
     """``serial:DEVICE[:BAUD]`` through pyserial; a vanished device is a ConnectionError."""
 
@@ -184,7 +195,7 @@ class SerialSource(Source):
         try:
             self.port = serial.Serial(self.spec.path, self.spec.baud, timeout=0)
         except serial.SerialException as e:
-            raise ConnectionError(str(e)) from None
+            raise ConnectionError(str(e) + serial_hint(e)) from None
 
     def read(self, timeout: float) -> bytes | None:
         import serial
