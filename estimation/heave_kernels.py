@@ -14,6 +14,9 @@ import math
 import numpy as np
 from numba import njit, types
 
+# kernels called only from kernels: no CPython/C wrappers to compile (control/qp/ipm_riccati.py)
+INNER = {"no_cpython_wrapper": True, "no_cfunc_wrapper": True}
+
 # numba's C helper for LAPACK ?gesv (kind, n, nrhs, a, lda, ipiv, b, ldb) -> info: the routine its
 # np.linalg.solve calls (dgesv of scipy.linalg.cython_lapack). Declared by symbol name, not as
 # a ctypes pointer, so the kernels that call it stay cacheable.
@@ -23,7 +26,7 @@ _xgesv = types.ExternalFunction("numba_xgesv", types.intc(
 _DOUBLE = 100  # ord("d"): the kind argument (a constant: ord() in a kernel compiles numba's unicode support)
 
 
-@njit(cache=True)
+@njit(cache=True, **INNER)
 def _solve(M, v):
     """np.linalg.solve(M, v) for a square C-contiguous M ((m, m)) and v ((m,)): the same LAPACK
     call on the same copies as numba's, so the same bits, and the same LinAlgError on
@@ -55,7 +58,7 @@ def _solve(M, v):
     return b
 
 
-@njit(cache=True, fastmath={"reassoc", "contract"})
+@njit(cache=True, fastmath={"reassoc", "contract"}, **INNER)
 def _dot(x, y):
     """x . y over the samples. Reassociation lets the loop vectorize (~3x); the sum then
     differs from numpy's BLAS dot by round-off only."""
@@ -65,7 +68,7 @@ def _dot(x, y):
     return s
 
 
-@njit(cache=True)
+@njit(cache=True, **INNER)
 def _normal_eq(Jt, y):
     """Normal equations (Jt Jt^T, Jt y) of the rows Jt ((m, n)) against y (n)."""
     m = Jt.shape[0]
@@ -78,7 +81,7 @@ def _normal_eq(Jt, y):
     return M, v
 
 
-@njit(cache=True)
+@njit(cache=True, **INNER)
 def _linear_fit(tau, a, w, At, resid):
     """Least-squares c0, α, β of a(τ) = c0 + Σ α_i cos(w_i τ) + β_i sin(w_i τ) at fixed w.
     Writes the design matrix transposed into At ((1 + 2K, n)) and the residual into resid;

@@ -13,6 +13,9 @@ import math
 import numpy as np
 from numba import njit
 
+# kernels called only from kernels: no CPython/C wrappers to compile (control/qp/ipm_riccati.py)
+INNER = {"no_cpython_wrapper": True, "no_cfunc_wrapper": True}
+
 
 @njit(cache=True)
 def assign(dst, src):
@@ -47,7 +50,7 @@ G = -9.80665
 MODE_FREE, MODE_IMU, MODE_ACCEL = 0, 1, 2
 
 
-@njit(cache=True)
+@njit(cache=True, **INNER)
 def _rot(q, R):
     w, x, y, z = q[0], q[1], q[2], q[3]
     R[0, 0] = 1.0 - 2.0 * (y * y + z * z)
@@ -61,7 +64,7 @@ def _rot(q, R):
     R[2, 2] = 1.0 - 2.0 * (x * x + y * y)
 
 
-@njit(cache=True)
+@njit(cache=True, **INNER)
 def _qmul_exp(q, v, left):
     """q <- q ⊗ Exp(v) (left=False) or Exp(v) ⊗ q (left=True), normalised, w >= 0."""
     ang = math.sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2])
@@ -172,7 +175,7 @@ def _propagate_cov(F, P, Q):
             P[r, i] += Q[r, i]
 
 
-@njit(cache=True)
+@njit(cache=True, **INNER)
 def _add_offdiag_rows(F, src, dst):
     """dst += (F - I) src over the nonzero block of F that _propagate_cov describes (dst
     already holds I src)."""
@@ -296,7 +299,7 @@ def assemble_rows(X, pk, nm, t_slot, H, y, R, starts):
     return r
 
 
-@njit(cache=True)
+@njit(cache=True, **INNER)
 def _chol_d2(S, y):
     """y^T S^-1 y via Cholesky; -1 when S is not positive definite."""
     n = S.shape[0]
@@ -324,7 +327,7 @@ def _chol_d2(S, y):
     return d2
 
 
-@njit(cache=True)
+@njit(cache=True, **INNER)
 def _cholesky(A, L):
     """Lower Cholesky factor of A into L; False when A is not positive definite."""
     n = A.shape[0]

@@ -22,10 +22,10 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from control.qp.ipm_riccati import _factor, _newton_solve, assign
+from control.qp.ipm_riccati import INNER, _factor, _newton_solve, assign
 
 
-@njit(cache=True, fastmath=True, error_model="numpy")
+@njit(cache=True, fastmath=True, error_model="numpy", **INNER)
 def _rows_value(X, U, S, gnz, gidx, gval, rk, rg, rgs, rj, rv, rvs, rd, out):  # pragma: no cover - compiled
     for i in range(rk.size):
         k = rk[i]
@@ -43,7 +43,7 @@ def _rows_value(X, U, S, gnz, gidx, gval, rk, rg, rgs, rj, rv, rvs, rd, out):  #
         out[i] = a
 
 
-@njit(cache=True, fastmath=True, error_model="numpy")
+@njit(cache=True, fastmath=True, error_model="numpy", **INNER)
 def _rows_transpose(v, gnz, gidx, gval, rk, rg, rgs, rj, rv, rvs, gx, gs, gu):  # pragma: no cover - compiled
     """gx, gs, gu += C' v (per stage)."""
     for i in range(rk.size):
@@ -58,7 +58,7 @@ def _rows_transpose(v, gnz, gidx, gval, rk, rg, rgs, rj, rv, rvs, gx, gs, gu):  
             gu[k, rv[i]] += rvs[i] * v[i]
 
 
-@njit(cache=True, fastmath=True, error_model="numpy")
+@njit(cache=True, fastmath=True, error_model="numpy", **INNER)
 def _max_abs(M, floor):  # pragma: no cover - compiled
     """max(floor, max |M_ij|) of a 2-D array."""
     out = floor
@@ -68,7 +68,7 @@ def _max_abs(M, floor):  # pragma: no cover - compiled
     return out
 
 
-@njit(cache=True, fastmath=True, error_model="numpy")
+@njit(cache=True, fastmath=True, error_model="numpy", **INNER)
 def _column_rows(Ms):  # pragma: no cover - compiled
     """(count (m,), rows (m, n)): the rows of the nonzeros in each column of the per-stage
     matrices Ms (N, n, m), union over the stages."""
@@ -85,7 +85,7 @@ def _column_rows(Ms):  # pragma: no cover - compiled
     return cnt, rows
 
 
-@njit(cache=True, fastmath=True, error_model="numpy")
+@njit(cache=True, fastmath=True, error_model="numpy", **INNER)
 def _max_step(t, dt, lam, dlam):  # pragma: no cover - compiled
     a = 1.0
     for i in range(t.size):
@@ -96,7 +96,7 @@ def _max_step(t, dt, lam, dlam):  # pragma: no cover - compiled
     return a
 
 
-@njit(cache=True, fastmath=True, error_model="numpy")
+@njit(cache=True, fastmath=True, error_model="numpy", no_cfunc_wrapper=True)
 def ipm_solve(As, Bs, c, Hx, qx, Hu, qu, hs, qs, G, rk, rg, rgs, rj, rv, rvs, rd, x0, U0,
               eps, max_iter, t0, lam0, step, lam_w, nu_w, t_floor, lam_floor):  # pragma: no cover - compiled
     """Mehrotra predictor-corrector on the stage QP (module docstring).

@@ -18,6 +18,9 @@ import math
 import numpy as np
 from numba import njit
 
+# kernels called only from kernels: no CPython/C wrappers to compile (control/qp/ipm_riccati.py)
+INNER = {"no_cpython_wrapper": True, "no_cfunc_wrapper": True}
+
 from control.quadboat.model import G, BoatParams, QuadParams
 
 
@@ -30,7 +33,7 @@ def boat_params(p: BoatParams) -> np.ndarray:
     return np.array([p.k_v, p.tau_v, p.k_chi, p.tau_chi], float)
 
 
-@njit(cache=True)
+@njit(cache=True, **INNER)
 def _wind(t, steady, g_t0, g_t1, g_acc, out):
     out[0], out[1] = steady[0], steady[1]
     for j in range(g_t0.size):
@@ -39,7 +42,7 @@ def _wind(t, steady, g_t0, g_t1, g_acc, out):
             out[1] += g_acc[j, 1]
 
 
-@njit(cache=True)
+@njit(cache=True, **INNER)
 def _quad_deriv(x, u, p, ax_ext, ay_ext, d):
     vz_dot = (p[8] * u[3] - x[5]) / p[9]
     phi, th, psi = x[6], x[7], x[8]
@@ -83,7 +86,7 @@ def drone_rk4(x, u, t, dt, substeps, p, steady, g_t0, g_t1, g_acc):
     return x
 
 
-@njit(cache=True)
+@njit(cache=True, **INNER)
 def _boat_deriv(x, u, p, d):
     d[0] = x[2] * math.cos(x[3])
     d[1] = x[2] * math.sin(x[3])
