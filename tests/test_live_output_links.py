@@ -142,3 +142,16 @@ def test_serial_output_whose_reader_stalls_gets_whole_lines_and_never_holds_the_
     dropped = s.outputs[0].transport.dropped
     assert dropped == 120 - len(recs) and dropped > 20      # 110 epochs out while it stalled
     assert f"{dropped} of 120 lines dropped (peer away or not reading)" in caplog.text
+
+
+def test_an_output_host_that_does_not_resolve_is_an_error_at_start(tmp_path, capsys):
+    """Resolved once, at start: a udp:// output used to ask the resolver at every datagram
+    (a slow DNS held every epoch; a name that does not resolve warned at every epoch)."""
+    from tools.cli import main
+
+    for spec in ("json+udp://no-such-host.invalid:5600", "tcp://no-such-host.invalid:5000"):
+        argv = ["live", "--rover", f"file:{SAMPLE / 'sample_rover.rtcm3'}?speed=max", "--mode",
+                "single", "--quiet", "--out", spec]
+        assert main(argv) == 2
+        err = capsys.readouterr().err
+        assert f"error: output {spec.split('+')[-1]}: " in err, err

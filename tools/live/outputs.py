@@ -442,6 +442,13 @@ class UdpTransport:
         self.sock = None
 
     def open(self, header: str) -> None:
+        # resolved once: sendto() with a host name asks the resolver at every datagram, and
+        # a slow DNS then holds the engine at every epoch
+        try:
+            info = socket.getaddrinfo(self.addr[0], self.addr[1], socket.AF_INET, socket.SOCK_DGRAM)
+        except OSError as e:
+            raise OSError(f"output udp://{self.addr[0]}:{self.addr[1]}: {e}") from None
+        self.addr = info[0][4]
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
 
     def send(self, text: str) -> None:
