@@ -155,3 +155,34 @@ def test_an_output_host_that_does_not_resolve_is_an_error_at_start(tmp_path, cap
         assert main(argv) == 2
         err = capsys.readouterr().err
         assert f"error: output {spec.split('+')[-1]}: " in err, err
+
+
+def test_a_raw_log_that_cannot_be_written_is_said_and_the_stream_goes_on(tmp_path):
+    """The raw log's files may not grow past 40 kB (RLIMIT_FSIZE: the write fails with EFBIG,
+    as a full disk fails with ENOSPC). Before, the error reached the stream's reader as if
+    the receiver had gone: the stream was dropped and reopened at every chunk. Now the session
+    solves every epoch, says once that the log stopped, and counts what it could not log
+    (the old code never ended: the file replay was reopened for ever)."""
+    import resource
+    import signal
+    import subprocess
+    import sys
+
+    def limit():
+        signal.signal(signal.SIGXFSZ, signal.SIG_IGN)   # the write fails instead of killing us
+        resource.setrlimit(resource.RLIMIT_FSIZE, (40_000, 40_000))
+
+    out = tmp_path / "a.pos"
+    p = subprocess.run([sys.executable, "-m", "tools.cli", "live", "--rover",
+                        f"file:{SAMPLE / 'sample_rover.rtcm3'}?speed=max", "--base",
+                        f"file:{SAMPLE / 'sample_base.rtcm3'}?speed=max", "--quiet",
+                        "--log-raw", str(tmp_path / "raw"), "--out", f"file:{out}"],
+                       cwd=ROOT, capture_output=True, text=True, timeout=120, preexec_fn=limit)
+    assert p.returncode == 0, p.stderr
+    assert "(fix 120)" in p.stderr and "reconnects 0" in p.stderr, p.stderr
+    assert "stream lost" not in p.stderr
+    for role in ("rover", "base"):
+        assert p.stderr.count(f"raw log {tmp_path / 'raw'}/{role}_") == 1, p.stderr   # said once
+        assert f"raw log of the {role}: " in p.stderr and "bytes received could not be logged" in p.stderr
+    assert "File too large" in p.stderr
+    assert len(_pos_lines(out)) == 120

@@ -9,9 +9,12 @@ decoded: ``cat DIR/rover_*.raw > rover.raw; coopland post rover.raw base.raw`` r
 from __future__ import annotations
 
 import datetime as _dt
+import logging
 import os
 from pathlib import Path
 from typing import Callable
+
+log = logging.getLogger("coopland.live")
 
 
 class RawLog:
@@ -28,6 +31,8 @@ class RawLog:
         self._hour = None
         self.paths: list[Path] = []
         self.bytes = 0
+        self.lost = 0          # bytes that could not be written
+        self.failing = False
 
     def _open(self, t: _dt.datetime) -> None:
         if self._f is not None:
@@ -42,12 +47,30 @@ class RawLog:
         self.paths.append(p)
 
     def write(self, data: bytes) -> None:
-        t = self._now()
-        if self._f is None or (t.year, t.month, t.day, t.hour) != self._hour:
-            self._open(t)
-        self._f.write(data)
-        self._f.flush()
+        """Log ``data``. A failed write (disk full, file too large) is said once and counted
+        in ``lost``, and the stream goes on: before, the error reached the stream's reader as
+        if the receiver had gone, which dropped and reopened the stream at every chunk."""
+        try:
+            t = self._now()
+            if self._f is None or (t.year, t.month, t.day, t.hour) != self._hour:
+                self._open(t)
+            self._f.write(data)
+            self._f.flush()
+        except OSError as e:
+            self.lost += len(data)
+            if not self.failing:
+                log.error("raw log %s: %s: the stream goes on, its bytes are not logged until "
+                          "this clears", self._where(), e.strerror or e)
+            self.failing = True
+            return
+        if self.failing:
+            log.warning("raw log %s: writing again (%d bytes could not be logged)", self._where(),
+                        self.lost)
+            self.failing = False
         self.bytes += len(data)
+
+    def _where(self) -> str:
+        return str(self.paths[-1]) if self.paths else f"{self.dir}/{self.stream}_*.raw"
 
     def close(self) -> None:
         if self._f is not None:

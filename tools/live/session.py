@@ -341,6 +341,9 @@ class LiveSession:
                 log.warning("closing %s: %s", o, e)
         for raw in self._raw.values():
             raw.close()
+            if raw.lost:
+                log.error("raw log of the %s: %d of %d bytes received could not be logged",
+                          raw.stream, raw.lost, raw.lost + raw.bytes)
 
     def run(self) -> LiveStatus:
         """start(), wait for the end, close(); the final status."""
