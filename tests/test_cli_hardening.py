@@ -289,3 +289,26 @@ def test_a_given_base_position_far_from_the_logs_own_is_warned(tmp_path, capsys)
                         f"{BASE} (2812594.9648 516207.7735 5682113.4902 m)") in err
     rc, _ = _post(tmp_path, "--base-pos", "2812574.0", "516242.5", "5682200.4")
     assert rc == 0 and "given base position is" not in capsys.readouterr().err
+
+
+def test_an_output_with_no_room_left_is_named(tmp_path):
+    """A full disk (here: RLIMIT_FSIZE, EFBIG) said only "[Errno 27] File too large": which of
+    the outputs, and whether a part of it was left, the user had to guess."""
+    import resource
+    import signal
+    import subprocess
+    import sys
+
+    def limit():
+        signal.signal(signal.SIGXFSZ, signal.SIG_IGN)
+        resource.setrlimit(resource.RLIMIT_FSIZE, (8000, 8000))
+
+    data = ROOT / "data"
+    out = tmp_path / "a.pos"
+    p = subprocess.run([sys.executable, "-m", "tools.cli", "post", str(data / "sample_rover.rtcm3"),
+                        str(data / "sample_base.rtcm3"), "-o", str(out), "--no-progress"],
+                       cwd=ROOT, capture_output=True, text=True, timeout=300, preexec_fn=limit)
+    assert p.returncode == 2
+    assert f"coopland post: error: -o {out}: cannot write: File too large (no output was left " \
+           "behind)" in p.stderr, p.stderr
+    assert not list(tmp_path.iterdir())

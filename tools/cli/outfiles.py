@@ -6,8 +6,11 @@ read or written."""
 
 from __future__ import annotations
 
+import errno
 import os
 from pathlib import Path
+
+_FULL = (errno.ENOSPC, errno.EFBIG, errno.EDQUOT)   # no room: disk full, file too large, quota
 
 
 def _same(a: Path, b: Path) -> bool:
@@ -39,6 +42,7 @@ class Outputs:
             if p.is_dir():
                 raise ValueError(f"{k} {p}: is a folder, expected a file name")
         self._tmp: dict[str, Path] = {}
+        self._tmp_all: dict[str, Path] = {}   # kept after discard(), for the error message
 
     def __enter__(self) -> "Outputs":
         try:
@@ -48,6 +52,7 @@ class Outputs:
                 # created now: an unwritable place fails before the work, not after it
                 t.open("w").close()
                 self._tmp[k] = t
+                self._tmp_all[k] = t
         except OSError as e:
             self.discard()
             raise OSError(f"{k} {p}: cannot write there: {e.strerror or e}") from None
@@ -76,5 +81,13 @@ class Outputs:
     def __exit__(self, exc_type, exc, tb) -> None:
         if exc_type is None:
             self.commit()
-        else:
-            self.discard()
+            return
+        self.discard()
+        if isinstance(exc, OSError) and exc.errno in _FULL:
+            # a write that failed for want of room names no file ("[Errno 28] No space left
+            # on device"): name the outputs it can have been, and that none was left behind
+            hit = [k for k, t in self._tmp_all.items() if exc.filename and Path(exc.filename) == t]
+            which = hit or list(self.final)
+            names = " / ".join(f"{k} {self.final[k]}" for k in which)
+            raise OSError(f"{names}: cannot write: {exc.strerror or exc} (no output was left "
+                          "behind)") from None
