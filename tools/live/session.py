@@ -88,18 +88,20 @@ def _span(s: float) -> str:
     return f"{d} d {text}" if d else text
 
 
-def _tell_time_gap(epoch: Epoch, matcher: BaseMatcher, max_age_s: float) -> bool:
+def _tell_time_gap(epoch: Epoch, matcher: BaseMatcher, max_age_s: float, base_talking: bool) -> bool:
     """Warn, once per session, when the base stream's epochs are not of the rover epoch's time:
-    all later than it by more than ``max_age_s``, or the newest more than MISMATCH_S older (a
-    base of another day, or a wrong --time-hint on one MSM stream: every epoch is single and
-    "no base" alone does not say why; ``coopland post`` refuses such a pair). True once said."""
+    all later than it by more than ``max_age_s``, or -- while the base still sends
+    (``base_talking``: a base that stopped an hour ago is an outage, shown as such) -- the newest
+    more than MISMATCH_S older (a base of another day, or a wrong --time-hint on one MSM stream:
+    every epoch is single and "no base" alone does not say why; ``coopland post`` refuses such
+    a pair). True once said."""
     if not matcher.times:
         return False
     t = epoch.time.seconds
     first, newest = matcher.epochs[0], matcher.epochs[-1]
     if first.time.seconds - t > max_age_s + matcher.tol:
         where = f"its epochs begin at {first.time.iso()}, {_span(first.time.seconds - t)} later"
-    elif t - newest.time.seconds > MISMATCH_S:
+    elif base_talking and t - newest.time.seconds > MISMATCH_S:
         where = f"its newest epoch is {newest.time.iso()}, {_span(t - newest.time.seconds)} earlier"
     else:
         return False
@@ -577,7 +579,8 @@ class LiveSession:
             if not self._far_told and sol.status in (1, 2):
                 self._far_told = _tell_long_baseline(sol, self._solver.base_pos)
             if not self._gap_told and sol.status not in (1, 2):
-                self._gap_told = _tell_time_gap(ep, self._matcher, self.options.max_age_s)
+                self._gap_told = _tell_time_gap(ep, self._matcher, self.options.max_age_s,
+                                                not self._base_silent(time.monotonic()))
         self._lat.append((done, done - p.mono))
         self._last = ls
         self._feed.emit(ls)
