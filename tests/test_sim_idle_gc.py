@@ -58,7 +58,11 @@ def test_a_heap_its_owner_froze_stays_frozen_through_a_landing():
             with collection_between_samples() as c:
                 assert not gc.isenabled()
                 c.collect()
-            assert gc.isenabled() and gc.get_freeze_count() == held
+            # not given back (-> 0) nor frozen again (-> held + the landing's objects); a frozen
+            # object freed meanwhile by refcount (a thread an earlier test left ending: seen once
+            # in a full run, 432472 against 432474) lowers the count by that object alone
+            n = gc.get_freeze_count()
+            assert gc.isenabled() and held - 1000 <= n <= held, (n, held)
     finally:
         heap.unfreeze()
     assert gc.get_freeze_count() == 0 and not heap.frozen()
