@@ -63,15 +63,15 @@ def test_live_says_once_that_the_base_is_far(caplog):
 
     from gnss.solution.model import Solution
     from gnss.time import GPSTime
-    from tools.live.session import _tell_long_baseline
+    from tools.live.notices import tell_long_baseline
 
     base = np.array([4277853.0, 639329.0, 4672310.0])
     east = np.cross([0.0, 0.0, 1.0], base / np.linalg.norm(base))
     east /= np.linalg.norm(east)
     with caplog.at_level(logging.WARNING, logger="coopland.live"):
-        assert _tell_long_baseline(Solution(GPSTime(2410, 0.0), status=1, pos=base + 3e4 * east), base)
-        assert _tell_long_baseline(Solution(GPSTime(2410, 1.0), status=2, pos=base + 5e3 * east), base)
-        assert _tell_long_baseline(Solution(GPSTime(2410, 2.0), status=1, pos=base), None)  # moving-base
+        assert tell_long_baseline(Solution(GPSTime(2410, 0.0), status=1, pos=base + 3e4 * east), base)
+        assert tell_long_baseline(Solution(GPSTime(2410, 1.0), status=2, pos=base + 5e3 * east), base)
+        assert tell_long_baseline(Solution(GPSTime(2410, 2.0), status=1, pos=base), None)  # moving-base
     said = [r.getMessage() for r in caplog.records if r.name == "coopland.live"]
     assert len(said) == 1 and said[0].startswith("baseline  : 30.0 km from the base")
 

@@ -42,7 +42,6 @@ class Outputs:
             if p.is_dir():
                 raise ValueError(f"{k} {p}: is a folder, expected a file name")
         self._tmp: dict[str, Path] = {}
-        self._tmp_all: dict[str, Path] = {}   # kept after discard(), for the error message
 
     def __enter__(self) -> "Outputs":
         try:
@@ -52,7 +51,6 @@ class Outputs:
                 # created now: an unwritable place fails before the work, not after it
                 t.open("w").close()
                 self._tmp[k] = t
-                self._tmp_all[k] = t
         except OSError as e:
             self.discard()
             raise OSError(f"{k} {p}: cannot write there: {e.strerror or e}") from None
@@ -82,11 +80,12 @@ class Outputs:
         if exc_type is None:
             self.commit()
             return
+        tmp = dict(self._tmp)
         self.discard()
         if isinstance(exc, OSError) and exc.errno in _FULL:
             # a write that failed for want of room names no file ("[Errno 28] No space left
             # on device"): name the outputs it can have been, and that none was left behind
-            hit = [k for k, t in self._tmp_all.items() if exc.filename and Path(exc.filename) == t]
+            hit = [k for k, t in tmp.items() if exc.filename and Path(exc.filename) == t]
             which = hit or list(self.final)
             names = " / ".join(f"{k} {self.final[k]}" for k in which)
             raise OSError(f"{names}: cannot write: {exc.strerror or exc} (no output was left "

@@ -33,13 +33,13 @@ from gnss.io.events import ReceiverPvt
 from gnss.models.ephemeris import EphemerisStore
 from gnss.obs import Epoch
 from gnss.rtk import RtkOptions
-from gnss.rtk.limits import long_baseline_note
 from gnss.solution.model import Q_NONE, Q_SINGLE, STATUS_NAMES, Solution, reason_group
 from gnss.time import GPSTime
 
 from tools.live.feed import END, SolutionFeed
 from tools.live.idle_gc import IdleCollector
 from tools.live.matching import BaseLag, BaseMatcher
+from tools.live.notices import tell_long_baseline, tell_nav, tell_systems, tell_time_gap
 from tools.live.pacing import ReplayClock
 from tools.live.rawlog import RawLog
 from tools.live.solver_records import SolverRecords
@@ -52,75 +52,7 @@ from tools.live.transports import Source, make_source
 log = logging.getLogger("coopland.live")
 
 
-def _tell_systems(epoch: Epoch, systems: str) -> None:
-    """Warn once, at the first rover epoch, when the options' systems select none of the
-    constellations it has (``coopland post`` refuses such a run; a live stream may change,
-    so here it is said, after the outputs, and the session goes on)."""
-    from gnss.obs import observed_systems, systems_gap
-
-    why = systems_gap(systems, observed_systems([epoch]), "the rover stream's first epoch has")
-    if why:
-        log.warning("%s", why)
-
-
-def _tell_nav(epoch: Epoch, given: EphemerisStore, files: list) -> None:
-    """Warn once, at the first rover epoch, when the --nav files hold no ephemeris of its
-    constellations within the age limit of its time (another day's or another constellation's
-    navigation data: ``coopland post`` refuses it; live goes on with the ephemerides the streams
-    bring, which may be all it needs, so it is a warning)."""
-    from gnss.obs import observed_systems
-
-    why = given.coverage_gap(epoch.time, epoch.time, observed_systems([epoch]),
-                             f"rover stream's first epoch {epoch.time.iso()} GPST")
-    if why:
-        log.warning("--nav %s: %s; only the streams' own ephemerides are used",
-                    ", ".join(map(str, files)), why)
-
-
 MAX_REASONS = 64      # distinct (status, reason) kept for the summary; further ones counted as "other"
-MISMATCH_S = 3600.0   # a newest base epoch this much older than the rover's: streams of other times
-
-
-def _span(s: float) -> str:
-    """A duration [s] as "4 d 03:38:41" / "00:12:05"."""
-    d, r = divmod(int(round(abs(s))), 86400)
-    text = f"{r // 3600:02d}:{r // 60 % 60:02d}:{r % 60:02d}"
-    return f"{d} d {text}" if d else text
-
-
-def _tell_time_gap(epoch: Epoch, matcher: BaseMatcher, max_age_s: float, base_talking: bool) -> bool:
-    """Warn, once per session, when the base stream's epochs are not of the rover epoch's time:
-    all later than it by more than ``max_age_s``, or -- while the base still sends
-    (``base_talking``: a base that stopped an hour ago is an outage, shown as such) -- the newest
-    more than MISMATCH_S older (a base of another day, or a wrong --time-hint on one MSM stream:
-    every epoch is single and "no base" alone does not say why; ``coopland post`` refuses such
-    a pair). True once said."""
-    if not matcher.times:
-        return False
-    t = epoch.time.seconds
-    first, newest = matcher.epochs[0], matcher.epochs[-1]
-    if first.time.seconds - t > max_age_s + matcher.tol:
-        where = f"its epochs begin at {first.time.iso()}, {_span(first.time.seconds - t)} later"
-    elif base_talking and t - newest.time.seconds > MISMATCH_S:
-        where = f"its newest epoch is {newest.time.iso()}, {_span(t - newest.time.seconds)} earlier"
-    else:
-        return False
-    log.warning("rover epoch %s has no base epoch within --max-age %g s: %s (GPST); rover and base "
-                "streams of different times (another day's log, or a wrong --time-hint?)",
-                epoch.time.iso(), max_age_s, where)
-    return True
-
-
-def _tell_long_baseline(sol, base_pos) -> bool:
-    """Log, once per session, that the rover is far from the base for this model
-    (:mod:`gnss.rtk.limits`); True once that has been decided (said, or not needed: no base
-    position, as in moving-base mode)."""
-    if base_pos is None:
-        return True
-    note = long_baseline_note([sol.pos], base_pos)
-    if note:
-        log.warning("%s", note)
-    return True
 
 
 TICK_S = 0.25
@@ -241,27 +173,12 @@ class LiveSession:
         return out
 
     def _gga(self) -> str | None:
-        """The GGA a network caster (``?gga=S``) gets: of our newest solution, else the rover
-        receiver's own position (its NMEA GGA, or UBX NAV-PVT) -- a VRS caster sends nothing
-        before a GGA, and a rover stream without ephemerides has no solution of ours before the
-        base stream brings them: without the receiver's own, neither would ever start (rtkrcv
-        asks for a position by hand there, nmeareq latlon)."""
-        from gnss.solution.output import nmea_gga
+        """:func:`tools.live.ntrip.upstream_gga` of the newest solution and the rover stream."""
+        from tools.live.ntrip import upstream_gga
 
-        last = self._last
-        if last is not None and last.solution.ok:
-            return nmea_gga(last.solution)
         rover = self._inputs.get("rover")
-        own = rover.dec.receiver_gga if rover is not None else None
-        if own:
-            return own
-        pvt = self._rover_pvt
-        if pvt is not None and pvt.time is not None:
-            from gnss.geodesy import geodetic_to_ecef
-
-            pos = geodetic_to_ecef([math.radians(pvt.lat_deg), math.radians(pvt.lon_deg), pvt.height_m])
-            return nmea_gga(Solution(time=pvt.time, status=Q_SINGLE, pos=pos, ns=pvt.num_sv))
-        return None
+        return upstream_gga(self._last.solution if self._last is not None else None,
+                            rover.dec.receiver_gga if rover is not None else None, self._rover_pvt)
 
     # ------------------------------------------------------------------------------------
     def start(self) -> "LiveSession":
@@ -571,15 +488,15 @@ class LiveSession:
                                 "output_errors, not shown)", o, e)
         done = time.monotonic()
         if self._counts["epochs"] == 1:
-            _tell_systems(ep, self._spp.opts.systems if self._spp is not None else self.options.systems)
+            tell_systems(ep, self._spp.opts.systems if self._spp is not None else self.options.systems)
             if self._nav_files:
-                _tell_nav(ep, self._nav_given, self._nav_files)
+                tell_nav(ep, self._nav_given, self._nav_files)
         if self._spp is None:
             self._solver.finish()   # the hold of the fix etc., now that the solution is out
             if not self._far_told and sol.status in (1, 2):
-                self._far_told = _tell_long_baseline(sol, self._solver.base_pos)
+                self._far_told = tell_long_baseline(sol, self._solver.base_pos)
             if not self._gap_told and sol.status not in (1, 2):
-                self._gap_told = _tell_time_gap(ep, self._matcher, self.options.max_age_s,
+                self._gap_told = tell_time_gap(ep, self._matcher, self.options.max_age_s,
                                                 not self._base_silent(time.monotonic()))
         self._lat.append((done, done - p.mono))
         self._last = ls
