@@ -16,6 +16,7 @@ from typing import IO, Iterable, Sequence
 import numpy as np
 
 from gnss.geodesy import covariance_ecef_to_enu, ecef_to_enu, ecef_to_geodetic, enu_rotation
+from gnss.models.geoid import msl_height
 from gnss.solution.model import Q_DGPS, Q_FIX, Q_FLOAT, Q_PPP, Q_SBAS, Q_SINGLE, STATUS_NAMES, Solution
 from gnss.time import GPSTime
 
@@ -200,14 +201,16 @@ def _deg_min(deg: float, width: int) -> tuple[str, float]:
     return f"{d:0{width}d}{m:010.7f}", a
 
 
-def nmea_gga(sol: Solution, talker: str = "GP") -> str:
-    """NMEA GGA for a solution (UTC time of day; altitude = ellipsoidal height with geoid
-    separation 0, since no geoid model is bundled; the receiver would report MSL)."""
+def nmea_gga(sol: Solution, talker: str = "GP", geoid=None) -> str:
+    """NMEA GGA for a solution: UTC time of day, altitude above mean sea level and geoid
+    separation N from ``geoid`` (a :class:`gnss.models.geoid.GeoidGrid`), as a receiver
+    reports them; without one the altitude is the ellipsoidal height with separation 0."""
     utc = sol.time.to_utc()
     tod = utc.strftime("%H%M%S") + f".{utc.microsecond // 10000:02d}"
     if not sol.ok:
         return _nmea(f"{talker}GGA,{tod},,,,,0,00,99.9,,M,,M,,")
     lat, lon, h = ecef_to_geodetic(sol.pos)
+    alt, sep = msl_height(geoid, lat, lon, h)
     la, _ = _deg_min(math.degrees(lat), 2)
     lo, _ = _deg_min(math.degrees(lon), 3)
     hdop = sol.dops().hdop
@@ -215,7 +218,7 @@ def nmea_gga(sol: Solution, talker: str = "GP") -> str:
     age = f"{sol.age_s:.1f}" if sol.status in (Q_FIX, Q_FLOAT, Q_DGPS) else ""
     return _nmea(f"{talker}GGA,{tod},{la},{'N' if lat >= 0 else 'S'},{lo},"
                  f"{'E' if lon >= 0 else 'W'},{_GGA_QUALITY.get(sol.status, 0)},{sol.ns:02d},"
-                 f"{hdop:.1f},{h:.3f},M,0.000,M,{age},")
+                 f"{hdop:.1f},{alt:.3f},M,{sep:.3f},M,{age},")
 
 
 def nmea_rmc(sol: Solution, talker: str = "GP") -> str:

@@ -14,7 +14,8 @@ from pathlib import Path
 
 from tools.batch.cli import add_batch_args
 from tools.cli.outfiles import Outputs
-from tools.cli.post_options import check_post_args, config_notes, parse_systems, spp_options
+from tools.cli.post_options import (GEOID_HELP, check_post_args, config_notes, nmea_geoid, parse_systems,
+                                     spp_options)
 from tools.cli.post_rtk import RTK_MODES, add_rtk_args, print_unsolved, run_rtk, write_extra_outputs
 
 def register(sub) -> None:
@@ -49,6 +50,7 @@ def register(sub) -> None:
     p.add_argument("--time-format", choices=["tow", "ymd"], default="tow",
                    help="time column: GPS week + TOW (default) or YYYY/MM/DD HH:MM:SS.SSS")
     p.add_argument("--nmea", metavar="FILE", help="also write NMEA GGA+RMC sentences (any mode)")
+    p.add_argument("--geoid", default="auto", metavar="FILE|auto|none", help=GEOID_HELP)
     p.add_argument("--csv", metavar="FILE", help="also write a CSV table of all epochs (any mode)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar (default: shown when stderr is a terminal)")
     p.add_argument("-o", "--output", required=True, metavar="OUT.pos",
@@ -204,6 +206,8 @@ def run(args) -> int:
     inputs = [args.log, args.base, *nav_sources(args.log, args.nav), args.config, getattr(args, "atx", None)]
     if args.base:
         inputs += nav_sources(args.base, args.nav)
+    args.geoid_grid = nmea_geoid(args.geoid, lambda t: print(f"warning: {t}", file=sys.stderr)) \
+        if args.nmea else None
     # every output under a temporary name until the run succeeded; none may be an input
     with Outputs({"-o": args.output, "--nmea": args.nmea, "--csv": args.csv}, inputs) as out:
         return _run_rtk(args, cfg, out) if args.mode in RTK_MODES else _run_spp(args, cfg, out)

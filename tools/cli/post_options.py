@@ -118,3 +118,26 @@ def config_notes(cfg, mode: str) -> list[str]:
             else []
     keys = cfg.rtk_only_keys
     return [f"{cfg.path}: {', '.join(keys)} applies to the RTK modes only: not used by --mode {mode}"] if keys else []
+
+
+GEOID_HELP = ("geoid grid for the NMEA altitude above mean sea level: a .gtx (PROJ, e.g. "
+              "/usr/share/proj/egm96_15.gtx of Debian's proj-data) or GeographicLib .pgm file; "
+              "auto (default: COOPLAND_GEOID, else found in PROJ's and GeographicLib's data "
+              "directories) or none (ellipsoidal height, separation 0)")
+
+
+def nmea_geoid(spec: str | None, warn) -> object:
+    """The :class:`gnss.models.geoid.GeoidGrid` of ``--geoid`` for the NMEA outputs, or None;
+    ``warn(text)`` is told when ``auto`` found none. ValueError naming a given file that
+    cannot be read."""
+    import os
+
+    from gnss.models.geoid import NO_GEOID_HINT, resolve_geoid
+
+    try:
+        grid = resolve_geoid(spec)
+    except (ValueError, OSError) as e:
+        raise ValueError(f"--geoid: {e}") from None
+    if grid is None and spec in (None, "auto") and os.environ.get("COOPLAND_GEOID") != "none":
+        warn(NO_GEOID_HINT)
+    return grid

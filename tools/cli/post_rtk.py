@@ -250,9 +250,10 @@ def write_extra_outputs(args, sols, dest=lambda key, path: path) -> None:
     from gnss.solution.output import nmea_gga, nmea_rmc, write_csv
 
     if getattr(args, "nmea", None):
+        geoid = getattr(args, "geoid_grid", None)
         with open(dest("--nmea", args.nmea), "w") as f:
             for s in sols:
-                f.write(nmea_gga(s) + "\r\n" + nmea_rmc(s) + "\r\n")
+                f.write(nmea_gga(s, geoid=geoid) + "\r\n" + nmea_rmc(s) + "\r\n")
     if getattr(args, "csv", None):
         write_csv(dest("--csv", args.csv), sols)
 

@@ -12,6 +12,7 @@ import math
 import signal
 import sys
 
+from tools.cli.post_options import GEOID_HELP
 from tools.cli.post_rtk import RTK_MODES, add_rtk_args
 from tools.live.spec import forms_text
 
@@ -73,6 +74,8 @@ def register(sub) -> None:
                         "dual frequency, else Klobuchar")
     p.add_argument("--no-smoothing", action="store_true",
                    help="SPP (--mode single) without carrier smoothing of the code")
+    p.add_argument("--geoid", default="auto", metavar="FILE|auto|none",
+                   help=GEOID_HELP + "; also for the GGA sent upstream to a caster")
     p.add_argument("--quiet", action="store_true", help="no status line on stderr")
     p.add_argument("--json", action="store_true",
                    help="status each second and the final summary as one JSON object per "
@@ -108,7 +111,7 @@ def check_live_args(args) -> None:
 def _session(args):
     from gnss.time import parse_time_hint
 
-    from tools.cli.post_options import config_notes, spp_options
+    from tools.cli.post_options import config_notes, nmea_geoid, spp_options
     from tools.cli.post_rtk import rtk_options
     from tools.live.session import LiveSession
     from tools.live.spec import parse_input, parse_output
@@ -131,6 +134,10 @@ def _session(args):
     for note in config_notes(cfg, mode):
         print(f"note: {note}", file=sys.stderr)
     hint = parse_time_hint(args.time_hint) if args.time_hint else None
+    # told of a missing grid only where it matters: an NMEA output an autopilot may read
+    nmea = any(o.fmt == "nmea" for o in outs)
+    geoid = nmea_geoid(args.geoid, (lambda t: print(f"coopland live: warning: {t}", file=sys.stderr))
+                       if nmea else (lambda t: None))
     opts = spp = None
     if mode == "single":
         spp = spp_options(args, cfg)
@@ -139,7 +146,7 @@ def _session(args):
     return LiveSession(rover, base, opts, outs, base_wait_s=args.base_wait,
                        max_retries=args.max_retries, log_raw=args.log_raw, time_hint=hint,
                        nav=args.nav, spp_options=spp, enu=bool(args.enu),
-                       time_format=args.time_format, idle_gc=True)
+                       time_format=args.time_format, idle_gc=True, geoid=geoid)
 
 
 class _JsonLog:

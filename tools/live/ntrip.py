@@ -269,17 +269,18 @@ class NtripSource(TcpClientSource):
             self.gga_sent += 1
 
 
-def upstream_gga(sol, receiver_gga: str | None, pvt) -> str | None:
+def upstream_gga(sol, receiver_gga: str | None, pvt, geoid=None) -> str | None:
     """The GGA a network caster (``?gga=S``) gets: of our newest solution ``sol`` when it has a
     position, else the rover receiver's own -- its NMEA GGA sentence, else its UBX NAV-PVT
     (:class:`gnss.io.events.ReceiverPvt`). A VRS caster sends nothing before a GGA, and a rover
     stream without ephemerides has no solution of ours before the base stream brings them:
     without the receiver's own, neither would ever start (rtkrcv asks for a position typed in
-    by hand there, nmeareq latlon). None when nothing is known yet."""
+    by hand there, nmeareq latlon). ``geoid``: the GeoidGrid of the altitude (None:
+    ellipsoidal). None when nothing is known yet."""
     from gnss.solution.output import nmea_gga
 
     if sol is not None and sol.ok:
-        return nmea_gga(sol)
+        return nmea_gga(sol, geoid=geoid)
     if receiver_gga:
         return receiver_gga
     if pvt is not None and pvt.time is not None:
@@ -289,7 +290,8 @@ def upstream_gga(sol, receiver_gga: str | None, pvt) -> str | None:
         from gnss.solution.model import Q_SINGLE, Solution
 
         pos = geodetic_to_ecef([math.radians(pvt.lat_deg), math.radians(pvt.lon_deg), pvt.height_m])
-        return nmea_gga(Solution(time=pvt.time, status=Q_SINGLE, pos=pos, ns=pvt.num_sv))
+        return nmea_gga(Solution(time=pvt.time, status=Q_SINGLE, pos=pos, ns=pvt.num_sv),
+                        geoid=geoid)
     return None
 
 

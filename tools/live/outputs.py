@@ -33,6 +33,7 @@ class OutputContext:
     time_format: str = "tow"
     inputs: list = field(default_factory=list)
     spp_options: object = None      # SppOptions of single mode (None: the defaults)
+    geoid: object = None            # GeoidGrid of the NMEA altitudes (None: ellipsoidal)
 
 
 # --- formats ---------------------------------------------------------------------------
@@ -79,12 +80,13 @@ class NmeaFormat:
 
     def __init__(self, ctx: OutputContext) -> None:
         self.heading = ctx.mode == "moving-base"
+        self.geoid = ctx.geoid
 
     def format(self, ls: LiveSolution) -> str:
         from gnss.solution.output import nmea_gga, nmea_hdt, nmea_rmc
 
         s = ls.solution
-        out = nmea_gga(s) + "\r\n" + nmea_rmc(s) + "\r\n"
+        out = nmea_gga(s, geoid=self.geoid) + "\r\n" + nmea_rmc(s) + "\r\n"
         if self.heading:
             out += nmea_hdt(ls.heading_deg) + "\r\n"
         return out

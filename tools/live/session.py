@@ -89,7 +89,10 @@ class LiveSession:
     ``spp_options``: :class:`gnss.spp.SppOptions` of single mode. ``queue_size``: solutions
     kept for the iterator (the oldest are dropped, and counted, when nobody reads).
     ``idle_gc``: Python's cyclic garbage collection off the latency path while the session
-    runs (process-wide; :mod:`tools.live.idle_gc`).
+    runs (process-wide; :mod:`tools.live.idle_gc`). ``geoid``: the altitude above mean sea level
+    of the NMEA outputs and the GGA sent to casters (:func:`gnss.models.geoid.resolve_geoid`:
+    a grid file, ``"auto"`` or ``"none"``; or a GeoidGrid); a given file that cannot be read
+    raises ValueError here.
 
     Lifecycle: ``start()``, then iterate / wait, ``stop()`` (any thread), ``close()`` (joins
     and flushes); or ``with LiveSession(...) as s: for sol in s: ...``; or ``run()``.
@@ -101,7 +104,8 @@ class LiveSession:
                  log_raw: str | None = None, time_hint: GPSTime | None = None,
                  nav: Iterable[str] = (), spp_options=None, queue_size: int = 1000,
                  epoch_timeout_s: float = 1.0, enu: bool = False,
-                 time_format: str = "tow", idle_gc: bool = False) -> None:
+                 time_format: str = "tow", idle_gc: bool = False,
+                 geoid="auto") -> None:
         if not base_wait_s >= 0 or math.isinf(base_wait_s):
             raise ValueError(f"base_wait_s {base_wait_s!r}: must be a finite number >= 0")
         if max_retries is not None and max_retries < 0:
@@ -121,12 +125,14 @@ class LiveSession:
         self.nav = EphemerisStore()
         self._nav_files = list(nav)
         self._nav_given = EphemerisStore()   # the --nav files' alone (checked at the first epoch)
+        from gnss.models.geoid import GeoidGrid, resolve_geoid
         from tools.live.outputs import OutputContext, make_output
 
+        self.geoid = geoid if isinstance(geoid, GeoidGrid) or geoid is None else resolve_geoid(geoid)
         ctx = OutputContext(mode=self.mode, options=self.options, enu=enu,
                             time_format=time_format,
                             inputs=[str(s) for s in self._sources.values()],
-                            spp_options=spp_options)
+                            spp_options=spp_options, geoid=self.geoid)
         self.outputs = [make_output(o, ctx) for o in outputs]
         self._readers: dict[str, StreamReader] = {}
         self._engine: threading.Thread | None = None
@@ -178,7 +184,8 @@ class LiveSession:
 
         rover = self._inputs.get("rover")
         return upstream_gga(self._last.solution if self._last is not None else None,
-                            rover.dec.receiver_gga if rover is not None else None, self._rover_pvt)
+                            rover.dec.receiver_gga if rover is not None else None, self._rover_pvt,
+                            self.geoid)
 
     # ------------------------------------------------------------------------------------
     def start(self) -> "LiveSession":
