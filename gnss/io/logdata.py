@@ -28,6 +28,11 @@ class LogData:
     epochs: list[Epoch] = field(default_factory=list)
     nav: EphemerisStore = field(default_factory=EphemerisStore)
     stations: dict[int, StationInfo] = field(default_factory=dict)
+    # (GPST [s] of the last epoch decoded before it, or None; station ID; ECEF [m]) of every
+    # station position record that differs from the one before it: a stream that switches
+    # stations (an NTRIP nearest-station mount) changes position part-way
+    station_positions: list[tuple[float | None, int, tuple]] = field(default_factory=list)
+    station_receivers: list[str] = field(default_factory=list)   # receiver types named, in order
     pvt: list[ReceiverPvt] = field(default_factory=list)
     relpos: list[RelPosNed] = field(default_factory=list)
     messages: dict[str, int] = field(default_factory=dict)
@@ -64,6 +69,16 @@ class LogData:
     def rejected_bytes(self) -> int:
         return sum(r.length for r in self.rejects)
 
+    def base_positions(self) -> list[tuple[float | None, tuple]]:
+        """The station position over the log: [(GPST [s] after which it holds (None: from
+        the start), ECEF [m])]: the first record's, then each change as the stream sent it
+        (what ``coopland live`` applies as it arrives); [(None, station_ecef)] for a log with
+        one position (RINEX APPROX POSITION), [] without one."""
+        out = [(None if i == 0 else t, ecef) for i, (t, _, ecef) in enumerate(self.station_positions)]
+        if not out and self.station_ecef is not None:
+            out.append((None, self.station_ecef))
+        return out
+
     @property
     def station_ecef(self) -> tuple[float, float, float] | None:
         for st in self.stations.values():
@@ -92,6 +107,12 @@ def collect(obj, data: LogData) -> None:
         data.nav.utc = obj
     elif isinstance(obj, StationInfo):
         data.stations[obj.station_id] = obj
+        if obj.ecef is not None and (not data.station_positions
+                                     or data.station_positions[-1][2] != tuple(obj.ecef)):
+            data.station_positions.append((data.epochs[-1].time.seconds if data.epochs else None,
+                                           obj.station_id, tuple(obj.ecef)))
+        if obj.receiver and obj.receiver.strip() and obj.receiver not in data.station_receivers:
+            data.station_receivers.append(obj.receiver)
     elif isinstance(obj, ReceiverPvt):
         data.pvt.append(obj)
     elif isinstance(obj, RelPosNed):

@@ -36,7 +36,11 @@ def log_antenna(log: LogData) -> str | None:
 
 def log_receiver(log: LogData) -> str | None:
     """The receiver type of a log: its station record (RTCM 1033, RINEX REC # / TYPE), else
-    the receiver's own description (UBX MON-VER), else None."""
+    the receiver's own description (UBX MON-VER), else None. Several named by its station
+    records (a stream that switched stations) are joined by " / ", which matches no single
+    type: GLONASS AR "auto" then calibrates."""
+    if len(log.station_receivers) > 1:
+        return " / ".join(log.station_receivers)
     for st in log.stations.values():
         if st.receiver and st.receiver.strip():
             return st.receiver
@@ -91,11 +95,14 @@ def post_process(rover: LogData, base: LogData, options: RtkOptions = RtkOptions
     solver.glonass.set_receivers(options.rover_receiver or log_receiver(rover),
                                  options.base_receiver or log_receiver(base))
     solver.set_doppler_usable(rover.doppler_usable, base.doppler_usable)
+    moves: list = []   # later base positions: (GPST [s] after which, ECEF [m])
     if options.mode != "moving-base" and options.base_pos is None:
-        if base.station_ecef is None:
+        positions = base.base_positions()
+        if not positions:
             raise ValueError(f"{base.path}: no base position (no RTCM 1005/1006 station "
                              "message, no RINEX APPROX POSITION); give --base-pos X Y Z")
-        solver.set_base_position(base.station_ecef)
+        solver.set_base_position(positions[0][1])
+        moves = positions[1:]
     seen = {"rover": observed_systems(r_ep), "base": observed_systems(b_ep)}
     for lg, role in ((rover, "rover"), (base, "base")):
         why = systems_gap(options.systems, seen[role])
@@ -114,18 +121,24 @@ def post_process(rover: LogData, base: LogData, options: RtkOptions = RtkOptions
     if freeze:
         gc.freeze()
     try:
-        _solve_all(solver, nav, r_ep, b_ep, idx, progress, out)
+        _solve_all(solver, nav, r_ep, b_ep, idx, progress, out, moves)
     finally:
         if freeze:
             gc.unfreeze()
     return out
 
 
-def _solve_all(solver, nav, r_ep, b_ep, idx, progress, out) -> None:
+def _solve_all(solver, nav, r_ep, b_ep, idx, progress, out, moves=()) -> None:
     """The solver loop of :func:`post_process`: each rover epoch with its matched base epoch
-    (index into ``b_ep``, -1 none), rover epochs prefetched in batches; appends to ``out``."""
+    (index into ``b_ep``, -1 none), rover epochs prefetched in batches; appends to ``out``.
+    ``moves``: base positions sent later in the base log, (GPST [s] of the base epoch they
+    followed, ECEF [m]), each given to the solver before the first rover epoch after that
+    base epoch, as ``coopland live`` applies them when they arrive."""
+    moves = list(moves)
     last = -1
     for i, (ep, k) in enumerate(zip(r_ep, idx)):
+        while moves and ep.time.seconds > moves[0][0] + SYNC_TOL_S:
+            solver.set_base_position(moves.pop(0)[1])
         if i % PREFETCH_EPOCHS == 0:
             solver.prefetch_rover(r_ep[i:i + PREFETCH_EPOCHS], nav)
         b = None

@@ -29,6 +29,7 @@ import numpy as np
 from gnss.models.antex import ReceiverAntenna, load_antex
 from gnss.models.ephemeris import EphemerisStore
 from gnss.obs import CLIGHT, Epoch
+from gnss.rtk.base_check import BASE_MOVED_M, BaseWatch, code_offset
 from gnss.rtk.dd import SingleDiff, dd_system, match
 from gnss.rtk.fixing import Fixer
 from gnss.rtk.glonass import GlonassAr
@@ -74,6 +75,9 @@ class RtkSolver:
         self._rows = RoverRows(options.systems, options.frequencies, self._slip_r)
         self._hold = None    # its fix to hold
         self._base_model = None
+        self._base_why = ""      # why the current base epoch cannot be used ("" if it can)
+        self._base_watch = BaseWatch()
+        self._restart_pending = False   # the base changed: the filter starts again
         self._base_slips: set = set()
         self._rover_slips: set = set()
         self._reset_keys: set = set()   # ambiguities reset by slips or rejections, not re-made
@@ -92,7 +96,7 @@ class RtkSolver:
         self.stats = {"epochs": 0, "fixed": 0, "float": 0, "single": 0, "none": 0,
                       "rejected_rows": 0, "amb_resets": 0, "slips": 0, "hold_updates": 0,
                       "fix_rejected_validation": 0, "length_updates": 0, "restarts": 0,
-                      "code_check_resets": 0}
+                      "code_check_resets": 0, "base_jumps": 0, "base_moves": 0}
         self.resets: Counter = Counter()   # satellite -> ambiguity resets (slips, rejections)
         self.fixer = Fixer(options, self.glonass, self.stats)
 
@@ -137,6 +141,7 @@ class RtkSolver:
         self.st.init_position(pos_ecef - self._base_xyz, VAR_POS_INIT)
         self.fixer.restart()
         self._reset_keys.clear()
+        self._restart_pending = False
 
     def _drop(self, keys, counter: str) -> None:
         """Reset (remove) ambiguities, counted in ``stats[counter]`` and per satellite."""
@@ -150,8 +155,16 @@ class RtkSolver:
             self.st.remove_ambiguities(keys)
 
     def set_base_position(self, ecef) -> None:
-        """Known base antenna position ECEF [m] (RTK modes); ignored in moving-base mode."""
-        self.base_pos = np.asarray(ecef, float)
+        """Known base antenna position ECEF [m] (RTK modes); ignored in moving-base mode.
+        A position that moves by more than BASE_MOVED_M (another station on the base stream,
+        whose RTCM 1005/1006 came) restarts the filter: its baseline and ambiguities were
+        relative to the old base."""
+        new = np.asarray(ecef, float)
+        if self.base_pos is not None and float(np.linalg.norm(new - self.base_pos)) > BASE_MOVED_M:
+            self._restart_pending = True
+            self._base_watch.reset()
+            self.stats["base_moves"] += 1
+        self.base_pos = new
 
     def prefetch_rover(self, epochs: list[Epoch], nav: EphemerisStore) -> None:
         """Prepare the rows of rover epochs that :meth:`update` will be given later
@@ -212,8 +225,22 @@ class RtkSolver:
                         "RtkOptions.base_pos, no RTCM 1005/1006 of the base seen)")
             pos = self.base_pos
         self._base_xyz = np.array(pos, float)
-        self._base_model = model(self._base_zd, self._base_xyz, self.opt.tropo,
-                                 self._antennas["base"])
+        bm = self._base_model = model(self._base_zd, self._base_xyz, self.opt.tropo,
+                                      self._antennas["base"])
+        if self.opt.mode != "moving-base":
+            jump = self._base_watch.check(code_offset(self._base_zd.sat, self._base_zd.slot,
+                                                      bm.res_p, bm.los, bm.el))
+            if jump is not None:
+                # another receiver behind the stream, its position not yet sent: every fix
+                # would be off by the distance between the two (gnss.rtk.base_check)
+                self._base_model = None
+                if not self._restart_pending:
+                    self.stats["base_jumps"] += 1
+                self._restart_pending = True
+                return ("no base: the base's observations left its position (its code puts it "
+                        f"{jump:.1f} m from where its earlier epochs were: another station on the "
+                        "base stream, or a base that moves, for --mode moving-base?); no RTK until "
+                        "a base position that agrees, its RTCM 1005/1006 or --base-pos")
         return ""
 
     # ------------------------------------------------------------------------------------
@@ -240,14 +267,14 @@ class RtkSolver:
         why = ""
         rz = self._rows.rows(rover, nav)
         if base is not None and base is not self._base_epoch:
-            why = self._set_base(base, nav, rz)
+            why = self._base_why = self._set_base(base, nav, rz)
         elif self._base_epoch is None:
             why = "no base: no base observations yet"
         else:
             rz = self._rows.same_issues(rz, rover, nav, self._base_zd)
         age = rover.time - self._base_epoch.time if self._base_epoch is not None else math.inf
         if not why and self._base_model is None:
-            why = "no base: base epoch unusable"
+            why = self._base_why or "no base: base epoch unusable"
         if not why and abs(age) > opt.max_age_s:
             why = f"no base: age of differential {age:.1f} s > {opt.max_age_s:g} s"
         # Slips seen while no differential solution is possible still count later.
@@ -255,7 +282,7 @@ class RtkSolver:
         if why:
             return self._single(rover, nav, why, age)
         t = rover.time.seconds
-        if opt.ar == "instantaneous" or not self.st.initialized or (
+        if opt.ar == "instantaneous" or not self.st.initialized or self._restart_pending or (
                 self._t_prev is not None and abs(t - self._t_prev) > MAX_GAP_S):
             sol = self._spp("rover", nav, rover)
             if not sol.ok:

@@ -108,7 +108,28 @@ def base_position(opt, base_log):
     if st is None:
         return None, "", False
     approx = "APPROX POSITION" in st.source
-    return st.ecef, f"{st.source} of {base_log.path}", approx
+    first = base_log.base_positions()[0][1]   # where the log starts (it may switch stations)
+    return first, f"{st.source} of {base_log.path}", approx
+
+
+def base_moves_note(opt, base_log) -> str:
+    """The note of a base log whose station position changes (a stream that switched
+    stations), '' otherwise or when --base-pos fixes it."""
+    import math
+
+    from gnss.time import GPSTime
+
+    if opt.mode == "moving-base" or opt.base_pos is not None:
+        return ""
+    pos = base_log.base_positions()
+    if len(pos) < 2:
+        return ""
+    (_, a), (t, b) = pos[0], pos[1]
+    when = GPSTime.from_seconds(t).iso() if t is not None else "the start"
+    return (f"base moves: the base log's station position changes {len(pos) - 1} time(s) "
+            f"(RTCM 1005/1006; first after {when} GPST, by {math.dist(a, b):.3f} m): each "
+            "part is solved against its own position, the filter restarting where it moves "
+            "farther than 0.5 m")
 
 
 def given_base_far(opt, base_log) -> str:
@@ -156,6 +177,9 @@ def run_rtk(args, rover_log, base_log, outputs=None, navs=(), config=None) -> li
     far = long_baseline_note(sols, ref)
     if far:
         notes.append(far)
+    moves = base_moves_note(opt, base_log)
+    if moves:
+        notes.append(moves)
     if ref is not None:
         notes.append(f"ref source: {ref_src}" + (" - APPROXIMATE (a receiver's own estimate, often metres off: "
                                                  "fixed solutions inherit its error)" if approx else ""))
