@@ -14,6 +14,7 @@ import pytest
 from conftest import shared_file
 from gnss.io.crc import crc24q
 from gnss.io.rtcm.msm import decode_msm, msm_kind
+from gnss.io.sources import TAKEOVER
 from gnss.rtk.base_check import BASE_JUMP_M, BaseWatch, code_offset
 
 STR24 = np.array([-4467074.3577, 2683011.9038, -3667008.2845])
@@ -47,13 +48,32 @@ def _first_at(frames: list[bytes], tow: float) -> int:
     raise AssertionError("no such epoch")
 
 
+_WITH_STATION = {1005, 1006, 1007, 1008, 1013, 1033, 1230}
+
+
+def _restation(f: bytes, sid: int) -> bytes:
+    """The frame with station ID (DF003, payload bits 12-23) ``sid`` where it has one."""
+    p = bytearray(f[3:-3])
+    n = (p[0] << 4) | (p[1] >> 4)
+    if not (msm_kind(n) or n in _WITH_STATION):
+        return f
+    p[1] = (p[1] & 0xF0) | (sid >> 8)
+    p[2] = sid & 0xFF
+    body = f[:3] + bytes(p)
+    return body + crc24q(body).to_bytes(3, "big")
+
+
 @pytest.fixture(scope="module")
 def switched(tmp_path_factory):
     a = _frames(shared_file("swift-gnss-converters/week-rollover-STR17.rtcm3").read_bytes())
     b = _frames(shared_file("swift-gnss-converters/week-rollover-STR24.rtcm3").read_bytes())
     path = tmp_path_factory.mktemp("switch") / "base.rtcm3"
     path.write_bytes(b"".join(a[:_first_at(a, SWITCH_TOW)] + b[_first_at(b, SWITCH_TOW):]))
-    return shared_file("swift-gnss-converters/week-rollover-STR24.rtcm3"), path
+    # the same with the stations' own IDs (17, then 24), as a network mount sends them
+    ids = path.with_name("base_ids.rtcm3")
+    ids.write_bytes(b"".join([_restation(f, 17) for f in a[:_first_at(a, SWITCH_TOW)]]
+                             + [_restation(f, 24) for f in b[_first_at(b, SWITCH_TOW):]]))
+    return shared_file("swift-gnss-converters/week-rollover-STR24.rtcm3"), path, ids
 
 
 def _pos_rows(path):
@@ -71,7 +91,7 @@ def _pos_rows(path):
 def test_post_solves_each_station_against_its_own_position_and_never_fixes_wrong(switched, tmp_path, capsys):
     from tools.cli import main
 
-    rover, base = switched
+    rover, base, _ = switched
     out = tmp_path / "a.pos"
     assert main(["post", str(rover), str(base), "-o", str(out), "--pos-format", "xyz",
                  "--no-progress"]) == 0
@@ -92,7 +112,7 @@ def test_post_solves_each_station_against_its_own_position_and_never_fixes_wrong
 def test_post_with_a_given_base_position_refuses_rtk_after_the_switch(switched, tmp_path, capsys):
     from tools.cli import main
 
-    rover, base = switched
+    rover, base, _ = switched
     out = tmp_path / "a.pos"
     assert main(["post", str(rover), str(base), "-o", str(out), "--pos-format", "xyz",
                  "--base-pos", *map(str, STR17), "--no-progress"]) == 0
@@ -107,7 +127,7 @@ def test_live_waits_for_the_new_station_position_instead_of_fixing_70_m_off(swit
     from gnss.rtk import RtkOptions
     from tools.live.session import LiveSession
 
-    rover, base = switched
+    rover, base, _ = switched
     out = tmp_path / "l.json"
     s = LiveSession(f"file:{rover}?speed=max", f"file:{base}?speed=max", RtkOptions(),
                     [f"json+file:{out}"])
@@ -156,3 +176,50 @@ def test_base_watch_learns_the_base_own_offset_then_flags_a_jump():
     # too few epochs to know the base's own: a disagreement starts the learning again
     w2 = BaseWatch()
     assert w2.check(own) is None and w2.check(own + 80.0) is None and w2.check(own + 80.5) is None
+
+
+@pytest.mark.parametrize("where", ["post", "live"])
+def test_a_change_of_station_id_waits_for_the_new_station_position(switched, tmp_path, where):
+    """Station IDs 17 then 24: the ID change alone stops RTK until station 24's 1006 (stations
+    closer than the code test's 30 m would be caught too), then the filter starts again."""
+    rover, _, base = switched
+    if where == "post":
+        from tools.cli import main
+
+        out = tmp_path / "a.pos"
+        assert main(["post", str(rover), str(base), "-o", str(out), "--pos-format", "xyz",
+                     "--no-progress"]) == 0
+        rows = _pos_rows(out)
+        text = out.read_text()
+    else:
+        from gnss.rtk import RtkOptions
+        from tools.live.session import LiveSession
+
+        out = tmp_path / "l.pos"
+        s = LiveSession(f"file:{rover}?speed=max", f"file:{base}?speed=max",
+                        RtkOptions(), [f"file:{out}"])
+        with s:
+            got = [ls.solution for ls in s]
+        rows = [((sol.time.week - 2010) * 604800.0 + sol.time.tow, sol.status, sol.pos) for sol in got]
+        text = " ".join(s.reasons()["single"])
+    fixes = [(t, np.linalg.norm(p - STR24)) for t, q, p in rows if q == 1]
+    assert len(fixes) > 1090 and not [f for f in fixes if f[1] > 0.2]
+    # station 24's first TAKEOVER - 1 epochs are not taken (the rover epochs then use station
+    # 17's last, 1-2 s old); from its takeover to its 1006: no RTK
+    gap = [q for t, q, _ in rows if SWITCH_TOW + TAKEOVER - 1 <= t < SWITCH_TOW + 6]
+    assert gap and all(q == 5 for q in gap)
+    assert "changed from station 17 to station 24, whose position has not come yet" in text
+
+
+def test_station_follower_takes_over_only_from_a_station_gone_quiet():
+    from gnss.io.sources import StationFollower
+
+    f = StationFollower("RTCM MSM station 17")
+    seq = ["RTCM MSM station 17", "RTCM MSM station 24"] * 5   # two stations interleaved
+    assert [f.feed(k, t) for t, k in enumerate(seq)] == [True, False] * 5 and not f.changes
+    g = StationFollower("RTCM MSM station 17")
+    seq = ["RTCM MSM station 17"] * 3 + ["RTCM MSM station 24"] * 4   # 17 stops, 24 goes on
+    got = [g.feed(k, float(t)) for t, k in enumerate(seq)]
+    assert got == [True] * 3 + [False] * (TAKEOVER - 1) + [True] * (5 - TAKEOVER)
+    assert g.changes == [("RTCM MSM station 17", "RTCM MSM station 24", 2.0 + TAKEOVER)]
+    assert g.dropped == TAKEOVER - 1 and g.key == "RTCM MSM station 24"

@@ -69,14 +69,15 @@ class LogData:
     def rejected_bytes(self) -> int:
         return sum(r.length for r in self.rejects)
 
-    def base_positions(self) -> list[tuple[float | None, tuple]]:
+    def base_positions(self) -> list[tuple[float | None, int | None, tuple]]:
         """The station position over the log: [(GPST [s] after which it holds (None: from
-        the start), ECEF [m])]: the first record's, then each change as the stream sent it
-        (what ``coopland live`` applies as it arrives); [(None, station_ecef)] for a log with
-        one position (RINEX APPROX POSITION), [] without one."""
-        out = [(None if i == 0 else t, ecef) for i, (t, _, ecef) in enumerate(self.station_positions)]
+        the start), station ID, ECEF [m])]: the first record's, then each change as the stream
+        sent it (what ``coopland live`` applies as it arrives); [(None, None, station_ecef)]
+        for a log with one position (RINEX APPROX POSITION), [] without one."""
+        out = [(None if i == 0 else t, sid, ecef)
+               for i, (t, sid, ecef) in enumerate(self.station_positions)]
         if not out and self.station_ecef is not None:
-            out.append((None, self.station_ecef))
+            out.append((None, None, self.station_ecef))
         return out
 
     @property

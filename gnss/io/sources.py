@@ -24,6 +24,7 @@ from dataclasses import dataclass
 
 from gnss.io.events import Problem
 from gnss.obs import CLIGHT, LLI_SLIP, Epoch, carrier_frequency
+from gnss.time import GPSTime
 
 # Lower is more precise/lossless: near ties of richness go to the lowest rank.
 _RANK = {"UBX RXM-RAWX": 0, "RINEX": 1, "simulated": 1, "RTCM MSM": 2, "RTCM legacy": 3}
@@ -93,6 +94,44 @@ def source_key(epoch: Epoch) -> str:
     if fam.startswith("RTCM") and epoch.station_id is not None:
         return f"{fam} station {epoch.station_id}"
     return fam
+
+
+TAKEOVER = 3   # epochs another RTCM station of the family sends, the current one none, to take over
+
+
+def _family(key: str) -> str:
+    return key.split(" station ")[0]
+
+
+class StationFollower:
+    """Which RTCM station of one source family a stream's epochs are taken from, epoch by
+    epoch: the first; another station takes over once it has sent :data:`TAKEOVER` epochs
+    in a row with none of the current one's between them. An NTRIP mount that serves the
+    nearest station of a network switches so (the base stream goes on as another
+    receiver), while a stream that interleaves two stations' epochs keeps the first. The
+    newcomer's epochs before it took over are not passed (``dropped``)."""
+
+    def __init__(self, key: str) -> None:
+        self.key = key
+        self.changes: list[tuple[str, str, float]] = []   # (from, to, GPST [s] of the first passed)
+        self.dropped = 0
+        self._cand: str | None = None
+        self._n = 0
+
+    def feed(self, key: str, t: float) -> bool:
+        """Whether an epoch of source ``key`` (same family) at GPST ``t`` [s] is passed."""
+        if key == self.key:
+            self._cand, self._n = None, 0
+            return True
+        if key != self._cand:
+            self._cand, self._n = key, 0
+        self._n += 1
+        if self._n < TAKEOVER:
+            self.dropped += 1
+            return False
+        self.changes.append((self.key, key, t))
+        self.key, self._cand, self._n = key, None, 0
+        return True
 
 
 def _phases(epochs: list[Epoch]) -> int:
@@ -182,11 +221,51 @@ def separate(epochs: list[Epoch]) -> tuple[list[Epoch], list[SourceReport],
         reports.append(SourceReport(k, len(g), phases[k], g[0].time.iso(), g[-1].time.iso(),
                                     k == used, doppler_check(g), fmts))
     problems: list[Problem] = []
+    chain = _station_chain(used, groups)
+    if chain is not None:
+        epochs_used, follower = chain
+        steps = ", then ".join(f"station {b.split(' station ')[1]} from {GPSTime.from_seconds(t).iso()}"
+                               for _, b, t in follower.changes)
+        problems.append(Problem(-1, f"the stream changed RTCM station: {follower.changes[0][0]} "
+                                    f"first, then {steps}; {follower.dropped} epochs of a newcomer "
+                                    f"before it took over ({TAKEOVER} in a row with none of the "
+                                    "current one's) not used"))
+        return epochs_used, reports, groups, problems + _doppler_problems(reports)
     if len(groups) > 1:
         others = ", ".join(f"{r.name} ({r.epochs} epochs)" for r in reports[1:])
         problems.append(Problem(-1, f"{len(groups)} observation sources of one receiver: "
                                     f"{used} used ({len(groups[used])} epochs, richest), "
                                     f"not used: {others}"))
+    return groups[used], reports, groups, problems + _doppler_problems(reports)
+
+
+def _station_chain(used: str, groups: dict[str, list[Epoch]]):
+    """(epochs, StationFollower) when ``used``'s family has other RTCM stations and one takes
+    over from another at some point (a stream that switched stations), else None: the
+    family's epochs in time order, from the first station, as a live stream passes them."""
+    fam = _family(used)
+    keys = [k for k in groups if _family(k) == fam]
+    if len(keys) < 2 or " station " not in used:
+        return None
+    seq = sorted(((e.time.seconds, k, e) for k in keys for e in groups[k]), key=lambda x: (x[0], x[1]))
+    f = StationFollower(seq[0][1])
+    out = []
+    for t, k, e in seq:
+        if f.feed(k, t):
+            if f.changes and f.changes[-1][2] == t and f.key == k:
+                _all_slipped(e)   # as a live stream marks a new source's first epoch
+            out.append(e)
+    return (out, f) if f.changes else None
+
+
+def _all_slipped(epoch: Epoch) -> None:
+    for so in epoch.sats.values():
+        for sig in so.signals.values():
+            sig.lli |= LLI_SLIP
+
+
+def _doppler_problems(reports) -> list[Problem]:
+    problems: list[Problem] = []
     for r in reports:
         if r.doppler.verdict in ("opposite sign", "inconsistent"):
             what = ("has the sign of the carrier-phase rate (expected the opposite)"
@@ -196,7 +275,7 @@ def separate(epochs: list[Epoch]) -> tuple[list[Epoch], list[SourceReport],
                                         f"{r.doppler.checks - r.doppler.agree} of "
                                         f"{r.doppler.checks} checks: not used for slip "
                                         "detection"))
-    return groups[used], reports, groups, problems
+    return problems
 
 
 class SourceSelector:
@@ -215,6 +294,7 @@ class SourceSelector:
         self.switched = False
         self._t0: float | None = None
         self._final = False
+        self._stations: StationFollower | None = None   # RTCM stations of the source's family
 
     def feed(self, epoch: Epoch) -> Epoch | None:
         key = source_key(epoch)
@@ -223,7 +303,15 @@ class SourceSelector:
             if not _phases([epoch]):
                 return epoch  # nothing to choose by yet (single point positioning uses it)
             self.source, self._t0 = key, epoch.time.seconds
+            self._stations = StationFollower(key)
             return epoch
+        if " station " in key and _family(key) == _family(self.source):
+            if self._stations.feed(key, epoch.time.seconds):
+                if key != self.source:   # another station took over (:class:`StationFollower`)
+                    self.source, self.switched = key, True
+                return epoch
+            self.dropped[key] = self.dropped.get(key, 0) + 1
+            return None
         if key == self.source:
             return epoch
         rank = _RANK.get(key.split(" station ")[0], 9)
@@ -232,6 +320,7 @@ class SourceSelector:
                 epoch.time.seconds - self._t0 <= self.settle_s:
             self.dropped[self.source] = self.dropped.get(self.source, 0)
             self.source, self._final, self.switched = key, True, True
+            self._stations = StationFollower(key)
             return epoch
         self.dropped[key] = self.dropped.get(key, 0) + 1
         return None

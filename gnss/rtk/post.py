@@ -101,7 +101,7 @@ def post_process(rover: LogData, base: LogData, options: RtkOptions = RtkOptions
         if not positions:
             raise ValueError(f"{base.path}: no base position (no RTCM 1005/1006 station "
                              "message, no RINEX APPROX POSITION); give --base-pos X Y Z")
-        solver.set_base_position(positions[0][1])
+        solver.set_base_position(positions[0][2], positions[0][1])
         moves = positions[1:]
     seen = {"rover": observed_systems(r_ep), "base": observed_systems(b_ep)}
     for lg, role in ((rover, "rover"), (base, "base")):
@@ -132,13 +132,14 @@ def _solve_all(solver, nav, r_ep, b_ep, idx, progress, out, moves=()) -> None:
     """The solver loop of :func:`post_process`: each rover epoch with its matched base epoch
     (index into ``b_ep``, -1 none), rover epochs prefetched in batches; appends to ``out``.
     ``moves``: base positions sent later in the base log, (GPST [s] of the base epoch they
-    followed, ECEF [m]), each given to the solver before the first rover epoch after that
-    base epoch, as ``coopland live`` applies them when they arrive."""
+    followed, station ID, ECEF [m]), each given to the solver before the first rover epoch
+    after that base epoch, as ``coopland live`` applies them when they arrive."""
     moves = list(moves)
     last = -1
     for i, (ep, k) in enumerate(zip(r_ep, idx)):
         while moves and ep.time.seconds > moves[0][0] + SYNC_TOL_S:
-            solver.set_base_position(moves.pop(0)[1])
+            _, sid, ecef = moves.pop(0)
+            solver.set_base_position(ecef, sid)
         if i % PREFETCH_EPOCHS == 0:
             solver.prefetch_rover(r_ep[i:i + PREFETCH_EPOCHS], nav)
         b = None

@@ -78,6 +78,9 @@ class RtkSolver:
         self._base_why = ""      # why the current base epoch cannot be used ("" if it can)
         self._base_watch = BaseWatch()
         self._restart_pending = False   # the base changed: the filter starts again
+        self._base_sid = None    # station ID of the base epochs so far
+        self._pos_sid = None     # station ID the base position was sent for (None: not known)
+        self._sid_wait = None    # (old, new): station IDs changed, waiting for the new one's position
         self._base_slips: set = set()
         self._rover_slips: set = set()
         self._reset_keys: set = set()   # ambiguities reset by slips or rejections, not re-made
@@ -96,7 +99,8 @@ class RtkSolver:
         self.stats = {"epochs": 0, "fixed": 0, "float": 0, "single": 0, "none": 0,
                       "rejected_rows": 0, "amb_resets": 0, "slips": 0, "hold_updates": 0,
                       "fix_rejected_validation": 0, "length_updates": 0, "restarts": 0,
-                      "code_check_resets": 0, "base_jumps": 0, "base_moves": 0}
+                      "code_check_resets": 0, "base_jumps": 0, "base_moves": 0,
+                      "base_station_changes": 0}
         self.resets: Counter = Counter()   # satellite -> ambiguity resets (slips, rejections)
         self.fixer = Fixer(options, self.glonass, self.stats)
 
@@ -154,12 +158,16 @@ class RtkSolver:
             self.resets.update(k[0] for k in keys)
             self.st.remove_ambiguities(keys)
 
-    def set_base_position(self, ecef) -> None:
+    def set_base_position(self, ecef, station_id: int | None = None) -> None:
         """Known base antenna position ECEF [m] (RTK modes); ignored in moving-base mode.
+        ``station_id``: the RTCM station the position was sent for (1005/1006), if known.
         A position that moves by more than BASE_MOVED_M (another station on the base stream,
         whose RTCM 1005/1006 came) restarts the filter: its baseline and ambiguities were
         relative to the old base."""
         new = np.asarray(ecef, float)
+        self._pos_sid = station_id
+        if self._sid_wait is not None and station_id in (None, self._sid_wait[1]):
+            self._sid_wait = None   # (a position of no named station is taken as the current one's)
         if self.base_pos is not None and float(np.linalg.norm(new - self.base_pos)) > BASE_MOVED_M:
             self._restart_pending = True
             self._base_watch.reset()
@@ -210,6 +218,17 @@ class RtkSolver:
         """Cache the rows (moved from the rover's ``rz``) and model of a new base epoch; '' or
         why it cannot be used."""
         self._base_epoch = base_epoch
+        sid = base_epoch.station_id
+        if sid is not None and self._base_sid is not None and sid != self._base_sid:
+            # another station's observations: its ambiguities are not the old ones, and a
+            # position sent for the old station is not its position (the stations may be
+            # closer than the code test below can tell)
+            self._restart_pending = True
+            self.stats["base_station_changes"] += 1
+            if self.opt.base_pos is None and self.opt.mode != "moving-base" and self._pos_sid != sid:
+                self._sid_wait = (self._base_sid, sid)
+        if sid is not None:
+            self._base_sid = sid
         self._base_zd = build_zd(base_epoch, nav, self.opt.systems, self.opt.frequencies, rz)
         self._base_slips = self._slip_b.detect(self._base_zd)
         self._base_model = None
@@ -224,6 +243,10 @@ class RtkSolver:
                 return ("no base: no base position yet (none given by --base-pos / "
                         "RtkOptions.base_pos, no RTCM 1005/1006 of the base seen)")
             pos = self.base_pos
+        if self._sid_wait is not None and self.opt.mode != "moving-base":
+            old, new = self._sid_wait
+            return (f"no base: the base stream changed from station {old} to station {new}, "
+                    f"whose position has not come yet (RTCM 1005/1006 of station {new})")
         self._base_xyz = np.array(pos, float)
         bm = self._base_model = model(self._base_zd, self._base_xyz, self.opt.tropo,
                                       self._antennas["base"])

@@ -108,7 +108,7 @@ def base_position(opt, base_log):
     if st is None:
         return None, "", False
     approx = "APPROX POSITION" in st.source
-    first = base_log.base_positions()[0][1]   # where the log starts (it may switch stations)
+    first = base_log.base_positions()[0][2]   # where the log starts (it may switch stations)
     return first, f"{st.source} of {base_log.path}", approx
 
 
@@ -124,7 +124,7 @@ def base_moves_note(opt, base_log) -> str:
     pos = base_log.base_positions()
     if len(pos) < 2:
         return ""
-    (_, a), (t, b) = pos[0], pos[1]
+    (_, _, a), (t, _, b) = pos[0], pos[1]
     when = GPSTime.from_seconds(t).iso() if t is not None else "the start"
     return (f"base moves: the base log's station position changes {len(pos) - 1} time(s) "
             f"(RTCM 1005/1006; first after {when} GPST, by {math.dist(a, b):.3f} m): each "

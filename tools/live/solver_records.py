@@ -90,7 +90,7 @@ class SolverRecords:
             return
         if role == "base" and st.ecef is not None and self.options.base_pos is None:
             if sv.base_pos is None or tuple(sv.base_pos) != tuple(st.ecef):
-                sv.set_base_position(st.ecef)
+                sv.set_base_position(st.ecef, st.station_id)
         elif role == "base" and st.ecef is not None and not self._far_told \
                 and self.options.mode != "moving-base":
             why = given_base_far(self.options.base_pos, st.ecef, f"base stream's {st.source}")
