@@ -296,6 +296,16 @@ class SourceSelector:
         self._final = False
         self._stations: StationFollower | None = None   # RTCM stations of the source's family
 
+    def describe(self) -> str | None:
+        """The source in use, with the RTCM stations it went through ("RTCM MSM station 17,
+        then station 24 from 2018-07-15T00:05:02.000")."""
+        f = self._stations
+        if f is None or not f.changes:
+            return self.source
+        return ", then ".join([f.changes[0][0]] + [
+            f"station {b.split(' station ')[1]} from {GPSTime.from_seconds(t).iso()}"
+            for _, b, t in f.changes])
+
     def feed(self, epoch: Epoch) -> Epoch | None:
         key = source_key(epoch)
         self.switched = False

@@ -109,7 +109,7 @@ class StreamInput:
         if isinstance(o, Epoch):
             used = self.selector.feed(o)
             st = self.stats
-            st.source = self.selector.source or source_key(o)
+            st.source = self.selector.describe() or source_key(o)
             st.dropped = dict(self.selector.dropped)
             if used is None:
                 return None
