@@ -223,3 +223,17 @@ def test_station_follower_takes_over_only_from_a_station_gone_quiet():
     assert got == [True] * 3 + [False] * (TAKEOVER - 1) + [True] * (5 - TAKEOVER)
     assert g.changes == [("RTCM MSM station 17", "RTCM MSM station 24", 2.0 + TAKEOVER)]
     assert g.dropped == TAKEOVER - 1 and g.key == "RTCM MSM station 24"
+
+
+def test_base_positions_over_a_log():
+    """Records before the first epoch make the start's position (the last of them wins);
+    later changes are moves at the epoch they followed; a RINEX-like log has one."""
+    from gnss.io.logdata import LogData
+
+    lg = LogData("x", "RTCM3")
+    lg.station_positions = [(None, 17, (1.0, 2.0, 3.0)), (None, 17, (1.5, 2.0, 3.0)),
+                            (300.0, 24, (4.0, 5.0, 6.0))]
+    assert lg.base_positions() == [(None, 17, (1.5, 2.0, 3.0)), (300.0, 24, (4.0, 5.0, 6.0))]
+    lg.station_positions = [(12.0, 17, (1.0, 2.0, 3.0))]   # first sent after some epochs
+    assert lg.base_positions() == [(None, 17, (1.0, 2.0, 3.0))]
+    assert LogData("y", "RINEX").base_positions() == []

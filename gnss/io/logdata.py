@@ -74,8 +74,12 @@ class LogData:
         the start), station ID, ECEF [m])]: the first record's, then each change as the stream
         sent it (what ``coopland live`` applies as it arrives); [(None, None, station_ecef)]
         for a log with one position (RINEX APPROX POSITION), [] without one."""
-        out = [(None if i == 0 else t, sid, ecef)
-               for i, (t, sid, ecef) in enumerate(self.station_positions)]
+        out: list[tuple[float | None, int | None, tuple]] = []
+        for t, sid, ecef in self.station_positions:
+            if t is None or not out:   # sent before the first epoch: the start's, the last such
+                out[:1] = [(None, sid, ecef)]
+            else:
+                out.append((t, sid, ecef))
         if not out and self.station_ecef is not None:
             out.append((None, None, self.station_ecef))
         return out
