@@ -194,3 +194,10 @@ def test_live_nmea_and_upstream_gga_use_the_grid(tmp_path):
     assert up[11] == gga[-1][11] and up[9] == gga[-1][9]
     with pytest.raises(ValueError, match=r"missing\.gtx"):
         LiveSession(f"file:{data / 'sample_rover.rtcm3'}", geoid=str(tmp_path / "missing.gtx"))
+
+
+def test_a_bad_coopland_geoid_is_named(tmp_path, monkeypatch):
+    monkeypatch.setenv("COOPLAND_GEOID", str(tmp_path / "gone.gtx"))
+    with pytest.raises(ValueError, match=r"COOPLAND_GEOID=.*gone\.gtx: geoid grid .*No such file"):
+        G.resolve_geoid("auto")
+    assert G.resolve_geoid("none") is None

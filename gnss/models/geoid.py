@@ -203,13 +203,17 @@ def resolve_geoid(spec: str | None = None) -> GeoidGrid | None:
     """``spec``: a grid file, ``"none"`` (no geoid: ellipsoidal heights, separation 0) or
     None / ``"auto"`` (``COOPLAND_GEOID``, else :func:`find_geoid`). Loaded once per path.
     Raises ValueError naming the file when a given grid cannot be read."""
-    s = spec if spec not in (None, "auto") else os.environ.get("COOPLAND_GEOID", "auto")
+    env = spec in (None, "auto")
+    s = os.environ.get("COOPLAND_GEOID", "auto") if env else spec
     if s == "none":
         return None
     if s == "auto":
         p = find_geoid()
         return _load(str(p)) if p is not None else None
-    return _load(str(Path(s).expanduser()))
+    try:
+        return _load(str(Path(s).expanduser()))
+    except ValueError as e:
+        raise ValueError(f"COOPLAND_GEOID={s}: {e}" if env else str(e)) from None
 
 
 def msl_height(grid: GeoidGrid | None, lat_rad: float, lon_rad: float, h: float) -> tuple[float, float]:

@@ -91,3 +91,74 @@ class BaseWatch:
                 self._hist.clear()   # too few to tell which is the base's own: learn anew
         self._hist.append(offset)
         return None
+
+
+class BaseGuard:
+    """Whether the solver's base may be used, as the base stream changes under it: a change
+    of the base epochs' RTCM station ID, a base position that moves (a new 1005/1006), and
+    base epochs whose code left the position (:class:`BaseWatch`). ``restart`` tells the
+    solver to start its filter again (the baseline and ambiguities were the old base's);
+    :meth:`blocked` and :meth:`judge` say why a base epoch gives no RTK.
+
+    ``watch``: positions are known and static (not moving-base mode); ``from_stream``: the
+    base position comes from the stream's station records (no ``base_pos`` option), so after
+    a station change it is waited for. ``stats``: the solver's counters."""
+
+    def __init__(self, stats: dict, watch: bool, from_stream: bool) -> None:
+        self.stats, self.watch, self.from_stream = stats, watch, from_stream
+        self.restart = False
+        self._code = BaseWatch()
+        self._sid = None        # station ID of the base epochs so far
+        self._pos_sid = None    # station ID the base position was sent for (None: not known)
+        self._wait = None       # (old, new): the station changed, its position not come yet
+
+    def position(self, old: np.ndarray | None, new: np.ndarray, station_id: int | None) -> None:
+        """A base position ``new`` [ECEF m] replaces ``old`` (None: the first), sent for
+        ``station_id`` (None: not known, taken as the current station's)."""
+        self._pos_sid = station_id
+        if self._wait is not None and station_id in (None, self._wait[1]):
+            self._wait = None
+        if old is not None and float(np.linalg.norm(new - old)) > BASE_MOVED_M:
+            self.restart = True
+            self._code.reset()
+            self.stats["base_moves"] += 1
+
+    def station(self, sid: int | None) -> None:
+        """The next base epoch's RTCM station ID (None: not RTCM)."""
+        if sid is not None and self._sid is not None and sid != self._sid:
+            # another station's observations: its ambiguities are not the old ones, and a
+            # position sent for the old station is not its position (the stations may be
+            # closer than the code test can tell)
+            self.restart = True
+            self.stats["base_station_changes"] += 1
+            if self.watch and self.from_stream and self._pos_sid != sid:
+                self._wait = (self._sid, sid)
+        if sid is not None:
+            self._sid = sid
+
+    def blocked(self) -> str:
+        """Why no base epoch can be used before the new station's position comes, or ''."""
+        if self._wait is None or not self.watch:
+            return ""
+        old, new = self._wait
+        return (f"no base: the base stream changed from station {old} to station {new}, "
+                f"whose position has not come yet (RTCM 1005/1006 of station {new})")
+
+    def judge(self, sat: np.ndarray, slot: np.ndarray, res_p: np.ndarray, los: np.ndarray,
+              el: np.ndarray) -> str:
+        """Why a base epoch, modelled at the base position (:func:`code_offset`'s rows),
+        gives no RTK, or ''."""
+        if not self.watch:
+            return ""
+        jump = self._code.check(code_offset(sat, slot, res_p, los, el))
+        if jump is None:
+            return ""
+        # another receiver behind the stream, its position not yet sent: every fix would be
+        # off by the distance between the two
+        if not self.restart:
+            self.stats["base_jumps"] += 1
+        self.restart = True
+        return ("no base: the base's observations left its position (its code puts it "
+                f"{jump:.1f} m from where its earlier epochs were: another station on the "
+                "base stream, or a base that moves, for --mode moving-base?); no RTK until "
+                "a base position that agrees, its RTCM 1005/1006 or --base-pos")

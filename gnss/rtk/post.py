@@ -95,7 +95,7 @@ def post_process(rover: LogData, base: LogData, options: RtkOptions = RtkOptions
     solver.glonass.set_receivers(options.rover_receiver or log_receiver(rover),
                                  options.base_receiver or log_receiver(base))
     solver.set_doppler_usable(rover.doppler_usable, base.doppler_usable)
-    moves: list = []   # later base positions: (GPST [s] after which, ECEF [m])
+    moves: list = []   # later base positions: (GPST [s] after which, station ID, ECEF [m])
     if options.mode != "moving-base" and options.base_pos is None:
         positions = base.base_positions()
         if not positions:

@@ -29,7 +29,7 @@ import numpy as np
 from gnss.models.antex import ReceiverAntenna, load_antex
 from gnss.models.ephemeris import EphemerisStore
 from gnss.obs import CLIGHT, Epoch
-from gnss.rtk.base_check import BASE_MOVED_M, BaseWatch, code_offset
+from gnss.rtk.base_check import BaseGuard
 from gnss.rtk.dd import SingleDiff, dd_system, match
 from gnss.rtk.fixing import Fixer
 from gnss.rtk.glonass import GlonassAr
@@ -76,11 +76,6 @@ class RtkSolver:
         self._hold = None    # its fix to hold
         self._base_model = None
         self._base_why = ""      # why the current base epoch cannot be used ("" if it can)
-        self._base_watch = BaseWatch()
-        self._restart_pending = False   # the base changed: the filter starts again
-        self._base_sid = None    # station ID of the base epochs so far
-        self._pos_sid = None     # station ID the base position was sent for (None: not known)
-        self._sid_wait = None    # (old, new): station IDs changed, waiting for the new one's position
         self._base_slips: set = set()
         self._rover_slips: set = set()
         self._reset_keys: set = set()   # ambiguities reset by slips or rejections, not re-made
@@ -103,6 +98,9 @@ class RtkSolver:
                       "base_station_changes": 0}
         self.resets: Counter = Counter()   # satellite -> ambiguity resets (slips, rejections)
         self.fixer = Fixer(options, self.glonass, self.stats)
+        # the base stream changing station under the solver (gnss.rtk.base_check)
+        self._guard = BaseGuard(self.stats, watch=options.mode != "moving-base",
+                                from_stream=options.base_pos is None)
 
     # ------------------------------------------------------------------------------------
     def set_antennas(self, rover: str | None = None, base: str | None = None) -> None:
@@ -145,7 +143,7 @@ class RtkSolver:
         self.st.init_position(pos_ecef - self._base_xyz, VAR_POS_INIT)
         self.fixer.restart()
         self._reset_keys.clear()
-        self._restart_pending = False
+        self._guard.restart = False
 
     def _drop(self, keys, counter: str) -> None:
         """Reset (remove) ambiguities, counted in ``stats[counter]`` and per satellite."""
@@ -161,17 +159,10 @@ class RtkSolver:
     def set_base_position(self, ecef, station_id: int | None = None) -> None:
         """Known base antenna position ECEF [m] (RTK modes); ignored in moving-base mode.
         ``station_id``: the RTCM station the position was sent for (1005/1006), if known.
-        A position that moves by more than BASE_MOVED_M (another station on the base stream,
-        whose RTCM 1005/1006 came) restarts the filter: its baseline and ambiguities were
-        relative to the old base."""
+        A position that moves by more than 0.5 m (another station on the base stream, whose
+        RTCM 1005/1006 came) restarts the filter (:class:`gnss.rtk.base_check.BaseGuard`)."""
         new = np.asarray(ecef, float)
-        self._pos_sid = station_id
-        if self._sid_wait is not None and station_id in (None, self._sid_wait[1]):
-            self._sid_wait = None   # (a position of no named station is taken as the current one's)
-        if self.base_pos is not None and float(np.linalg.norm(new - self.base_pos)) > BASE_MOVED_M:
-            self._restart_pending = True
-            self._base_watch.reset()
-            self.stats["base_moves"] += 1
+        self._guard.position(self.base_pos, new, station_id)
         self.base_pos = new
 
     def prefetch_rover(self, epochs: list[Epoch], nav: EphemerisStore) -> None:
@@ -218,17 +209,7 @@ class RtkSolver:
         """Cache the rows (moved from the rover's ``rz``) and model of a new base epoch; '' or
         why it cannot be used."""
         self._base_epoch = base_epoch
-        sid = base_epoch.station_id
-        if sid is not None and self._base_sid is not None and sid != self._base_sid:
-            # another station's observations: its ambiguities are not the old ones, and a
-            # position sent for the old station is not its position (the stations may be
-            # closer than the code test below can tell)
-            self._restart_pending = True
-            self.stats["base_station_changes"] += 1
-            if self.opt.base_pos is None and self.opt.mode != "moving-base" and self._pos_sid != sid:
-                self._sid_wait = (self._base_sid, sid)
-        if sid is not None:
-            self._base_sid = sid
+        self._guard.station(base_epoch.station_id)
         self._base_zd = build_zd(base_epoch, nav, self.opt.systems, self.opt.frequencies, rz)
         self._base_slips = self._slip_b.detect(self._base_zd)
         self._base_model = None
@@ -243,28 +224,16 @@ class RtkSolver:
                 return ("no base: no base position yet (none given by --base-pos / "
                         "RtkOptions.base_pos, no RTCM 1005/1006 of the base seen)")
             pos = self.base_pos
-        if self._sid_wait is not None and self.opt.mode != "moving-base":
-            old, new = self._sid_wait
-            return (f"no base: the base stream changed from station {old} to station {new}, "
-                    f"whose position has not come yet (RTCM 1005/1006 of station {new})")
+        why = self._guard.blocked()
+        if why:
+            return why
         self._base_xyz = np.array(pos, float)
         bm = self._base_model = model(self._base_zd, self._base_xyz, self.opt.tropo,
                                       self._antennas["base"])
-        if self.opt.mode != "moving-base":
-            jump = self._base_watch.check(code_offset(self._base_zd.sat, self._base_zd.slot,
-                                                      bm.res_p, bm.los, bm.el))
-            if jump is not None:
-                # another receiver behind the stream, its position not yet sent: every fix
-                # would be off by the distance between the two (gnss.rtk.base_check)
-                self._base_model = None
-                if not self._restart_pending:
-                    self.stats["base_jumps"] += 1
-                self._restart_pending = True
-                return ("no base: the base's observations left its position (its code puts it "
-                        f"{jump:.1f} m from where its earlier epochs were: another station on the "
-                        "base stream, or a base that moves, for --mode moving-base?); no RTK until "
-                        "a base position that agrees, its RTCM 1005/1006 or --base-pos")
-        return ""
+        why = self._guard.judge(self._base_zd.sat, self._base_zd.slot, bm.res_p, bm.los, bm.el)
+        if why:
+            self._base_model = None
+        return why
 
     # ------------------------------------------------------------------------------------
     def update(self, rover: Epoch, base: Epoch | None, nav: EphemerisStore,
@@ -305,7 +274,7 @@ class RtkSolver:
         if why:
             return self._single(rover, nav, why, age)
         t = rover.time.seconds
-        if opt.ar == "instantaneous" or not self.st.initialized or self._restart_pending or (
+        if opt.ar == "instantaneous" or not self.st.initialized or self._guard.restart or (
                 self._t_prev is not None and abs(t - self._t_prev) > MAX_GAP_S):
             sol = self._spp("rover", nav, rover)
             if not sol.ok:
