@@ -168,16 +168,21 @@ class LineReader(threading.Thread):
 
 class Probe(threading.Thread):
     """A TCP client of a caster (the rover's; with ``--probe-base`` the base's too): when each
-    epoch's last byte arrived (:func:`recv_stamped`)."""
+    epoch's last byte arrived (:func:`recv_stamped`). The chunks are kept with their kernel
+    stamps and decoded after the run (:meth:`arrivals`): decoding them as they come put this
+    script's interpreter on a core at the very moment both peers work on the epoch (about
+    1 ms of CPU per epoch and probe on the 2-core machine), and the stamps do not depend on
+    when the chunk is decoded."""
 
     def __init__(self, port: int, time_hint) -> None:
         super().__init__(daemon=True)
         wait_port(port)
         self.sock = socket.create_connection((LOOP, port))
         self.sock.settimeout(0.2)
-        self.dec = StreamDecoder(time_hint)
-        self.arrival: dict[float, float] = {}
+        self.time_hint = time_hint
+        self.chunks: list[tuple[bytes, float]] = []
         self.stop = threading.Event()
+        self._arrival: dict[float, float] | None = None
 
     def run(self) -> None:
         stamp_arrivals(self.sock)
@@ -188,10 +193,21 @@ class Probe(threading.Thread):
                 continue
             if not data:
                 break
-            for o in self.dec.feed(data):
-                if isinstance(o, Epoch):
-                    self.arrival.setdefault(round(o.time.tow, 1) % 604800.0, t)
+            self.chunks.append((data, t))
         self.sock.close()
+
+    @property
+    def arrival(self) -> dict[float, float]:
+        """Epoch time of week [s, 0.1 s keys] -> when its last byte arrived [s]; decoded
+        once, after the run."""
+        if self._arrival is None:
+            dec, out = StreamDecoder(self.time_hint), {}
+            for data, t in list(self.chunks):
+                for o in dec.feed(data):
+                    if isinstance(o, Epoch):
+                        out.setdefault(round(o.time.tow, 1) % 604800.0, t)
+            self._arrival = out
+        return self._arrival
 
 
 def caster(feed_port: int, mount: str, tries: int = 3) -> tuple[Proc, int, int]:
@@ -283,7 +299,8 @@ def base_lag_parts(rover_at: dict, base_at: dict, total_s: dict[float, float]) -
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--speed", type=float, default=10.0)
-    ap.add_argument("--epochs", type=int, default=0, help="stop after N rover epochs (0: all)")
+    ap.add_argument("--epochs", type=int, default=0,
+                    help="stop after about N rover epochs (N / speed s of the 1 Hz replay; 0: all)")
     ap.add_argument("--probe-base", action="store_true",
                     help="also stamp the base epochs' arrival (a second decoding probe in this "
                          "script: more load on the machine) and split our latency into the "
@@ -351,8 +368,9 @@ def main() -> int:
         cpu0 = {p.pid: cpu_s(p.pid) for p in (live, rk)}
         fr.start()
         fb.start()
-        n_stop = args.epochs or 10 ** 9
-        while not (fr.done.is_set() and fb.done.is_set()) and len(probe.arrival) < n_stop:
+        # --epochs N: N / speed seconds of the 1 Hz replay (the probe decodes after the run)
+        t_stop = time.monotonic() + (args.epochs / args.speed if args.epochs else 1e9)
+        while not (fr.done.is_set() and fb.done.is_set()) and time.monotonic() < t_stop:
             time.sleep(0.2)
         time.sleep(3.0)  # the last solutions
         cpu1 = {p.pid: cpu_s(p.pid) for p in (live, rk)}
@@ -368,6 +386,8 @@ def main() -> int:
         for p in procs:
             p.stop()
     arrival = probe.arrival
+    if args.epochs:   # the first N epochs: those the probe saw after the stop are not counted
+        arrival = dict(sorted(arrival.items(), key=lambda kv: kv[1])[:args.epochs])
     ours_t = {}
     for t, ln in ours.lines:
         tow = tow_of(ln) if ln[:1].isdigit() or "no solution" in ln else None

@@ -41,9 +41,20 @@ def test_a_foreign_binary_format_is_named_as_such(tmp_path, capsys):
     assert "javad.jps: no observation epochs found (no UBX, RTCM3, NMEA or RINEX content" in capsys.readouterr().err
 
 
-def test_a_rinex_header_after_a_blank_line_is_named(shared, tmp_path):
+def test_a_rinex_header_after_blank_lines_is_read_and_the_lines_counted(shared, tmp_path):
+    src = shared("rtklib/rinex/07590920.05o")
     p = tmp_path / "blank1st.05o"
-    p.write_bytes(b"\n" + shared("rtklib/rinex/07590920.05o").read_bytes())
+    p.write_bytes(b"\n  \r\n" + src.read_bytes())
+    d, ref = read_log(p), read_log(src)
+    assert len(d.epochs) == len(ref.epochs) == 120
+    assert [e.sats for e in d.epochs] == [e.sats for e in ref.epochs]
+    assert d.problems[0].reason == ("line 1: 2 blank lines before the RINEX VERSION / TYPE line "
+                                    "skipped")
+
+
+def test_text_before_a_rinex_header_is_named(shared, tmp_path):
+    p = tmp_path / "text1st.05o"
+    p.write_bytes(b"converted by hand\n" + shared("rtklib/rinex/07590920.05o").read_bytes())
     d = read_log(p)
     assert not d.epochs
     assert d.problems[0].reason == ("the RINEX VERSION / TYPE line is line 2, not line 1: "

@@ -69,6 +69,23 @@ class LogData:
     def rejected_bytes(self) -> int:
         return sum(r.length for r in self.rejects)
 
+    def left_out(self) -> str:
+        """'' or what reading the log left out: bytes not decoded and records skipped,
+        counted, with the first of each (what a command says so that nothing is lost
+        silently; ``coopland info`` lists every one). Findings about the whole log (several
+        observation sources, Doppler: offset < 0) lose no data and are not counted."""
+        parts = []
+        if self.rejects:
+            first, n = self.rejects[0], len(self.rejects)
+            where = f"{n} ranges, the first {first.length} at" if n > 1 else "at"
+            parts.append(f"{self.rejected_bytes} bytes not decoded ({where} offset "
+                         f"{first.offset}: {first.reason})")
+        probs = [pr for pr in self.problems if pr.offset >= 0]
+        if probs:
+            parts.append(f"{len(probs)} problem{'s' if len(probs) != 1 else ''} "
+                         f"(first: {probs[0].reason})")
+        return "; ".join(parts)
+
     def base_positions(self) -> list[tuple[float | None, int | None, tuple]]:
         """The station position over the log: [(GPST [s] after which it holds (None: from
         the start), station ID, ECEF [m])]: the first record's, then each change as the stream

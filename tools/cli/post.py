@@ -83,12 +83,28 @@ def nav_sources(log: str, navs: list[str]) -> list[str]:
     return list(navs) if navs or not _is_rinex(p) else [str(c) for c in _sibling_navs(p)]
 
 
+def read_note(name: str, d) -> str:
+    """'' or the .pos header line saying what reading the log ``name`` (a LogData) left out
+    (:meth:`gnss.io.logdata.LogData.left_out`)."""
+    what = d.left_out()
+    return f"read      : {name}: {what}; `coopland info` lists them" if what else ""
+
+
 def load_inputs(log: str, navs: list[str], time_hint, progress: bool,
-                nav_cache: dict | None = None):
+                nav_cache: dict | None = None, notes: list | None = None):
     """Read the observation log and all ephemeris sources; returns (LogData, nav sources).
     ``nav_cache``: ephemeris files read so far (by path and time hint), shared by the rover's
-    and the base's call so that each --nav file is read once, not once per receiver."""
+    and the base's call so that each --nav file is read once, not once per receiver.
+    What reading a file left out (:func:`read_note`) is printed on stderr at once and appended
+    to ``notes`` (the .pos header's lines)."""
     from gnss.io.reader import read_log
+
+    def told(name, d):
+        n = read_note(name, d)
+        if n:
+            print(f"note: {n[len('read      : '):]}", file=sys.stderr)
+            if notes is not None:
+                notes.append(n)
 
     p = Path(log)
     bar = None
@@ -100,6 +116,7 @@ def load_inputs(log: str, navs: list[str], time_hint, progress: bool,
     data = read_log(log, time_hint=time_hint, progress=bar.update if bar else None)
     if bar:
         bar.close()
+    told(log, data)
     sources = nav_sources(log, navs)
     for nav in sources:
         hint = time_hint or data.time_hint
@@ -107,6 +124,7 @@ def load_inputs(log: str, navs: list[str], time_hint, progress: bool,
         extra = None if nav_cache is None else nav_cache.get(key)
         if extra is None:
             extra = read_log(nav, time_hint=hint)
+            told(nav, extra)
             if nav_cache is not None:
                 nav_cache[key] = extra
         data.nav.merge(extra.nav)
@@ -164,12 +182,14 @@ def _run_rtk(args, cfg, out: Outputs) -> int:
     progress = not args.no_progress and sys.stderr.isatty()
     args.no_progress = not progress
     read: dict = {}
-    rover, navs = load_inputs(args.log, args.nav, hint, progress, read)
-    base, base_navs = load_inputs(args.base, args.nav, hint or rover.time_hint, progress, read)
+    notes: list[str] = []
+    rover, navs = load_inputs(args.log, args.nav, hint, progress, read, notes)
+    base, base_navs = load_inputs(args.base, args.nav, hint or rover.time_hint, progress, read, notes)
     for name, d in ((args.log, rover), (args.base, base)):
         if not d.epochs:
             raise no_epochs_error(name, d)
-    sols = run_rtk(args, rover, base, outputs=out, navs=list(dict.fromkeys(navs + base_navs)), config=cfg)
+    sols = run_rtk(args, rover, base, outputs=out, navs=list(dict.fromkeys(navs + base_navs)), config=cfg,
+                   read_notes=notes)
     return 0 if any(s.ok for s in sols) else 1
 
 
@@ -225,10 +245,11 @@ def _run_spp(args, cfg, out: Outputs) -> int:
     # A bar only on a terminal: redirected stderr (CI logs) would get every refresh line.
     progress = not args.no_progress and sys.stderr.isatty()
     read: dict = {}
-    data, navs = load_inputs(args.log, args.nav, hint, progress, read)
+    notes: list[str] = []
+    data, navs = load_inputs(args.log, args.nav, hint, progress, read, notes)
     logs = [(args.log, data)]
     if args.mode == "baseline":
-        base, _ = load_inputs(args.base, args.nav, hint or data.time_hint, progress, read)
+        base, _ = load_inputs(args.base, args.nav, hint or data.time_hint, progress, read, notes)
         # Broadcast ephemerides are the same for every receiver: both solve with the union.
         data.nav.merge(base.nav)
         base.nav.merge(data.nav)
@@ -253,7 +274,7 @@ def _run_spp(args, cfg, out: Outputs) -> int:
         results = baseline_series(base_sols, sols)
         out_sols = [baseline_solution(b) for b in results]
     epochs = data.epochs
-    extra = spp_header_lines(opts)
+    extra = spp_header_lines(opts) + notes
     if args.config:
         extra.append(f"config    : {args.config}")
     with open(out.tmp("-o"), "w") as f:

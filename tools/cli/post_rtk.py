@@ -143,11 +143,12 @@ def given_base_far(opt, base_log) -> str:
     return far(opt.base_pos, st.ecef, f"{st.source} of {base_log.path}") if st else ""
 
 
-def run_rtk(args, rover_log, base_log, outputs=None, navs=(), config=None) -> list:
+def run_rtk(args, rover_log, base_log, outputs=None, navs=(), config=None, read_notes=()) -> list:
     """Solve ``rover_log`` against ``base_log`` (both :class:`gnss.io.reader.LogData`) with the
     options in ``args``; writes ``args.output`` (if set; to ``outputs.tmp("-o")`` with a
     tools.cli.outfiles.Outputs, and --nmea / --csv likewise) and returns the solutions.
-    ``navs``: the extra ephemeris files read (listed in the .pos header)."""
+    ``navs``: the extra ephemeris files read (listed in the .pos header); ``read_notes``: what
+    reading the inputs left out (tools.cli.post.read_note; header lines, already on stderr)."""
     from gnss.rtk import RtkSolver, post_process
 
     opt = rtk_options(args, config)
@@ -173,7 +174,8 @@ def run_rtk(args, rover_log, base_log, outputs=None, navs=(), config=None) -> li
         if bar:
             bar.close()
     glo = glonass_note(solver, sols)
-    notes = ([f"glonass ar: {glo}"] if glo else []) + run_notes(solver, rover_log, base_log)
+    notes = list(read_notes) + ([f"glonass ar: {glo}"] if glo else []) + \
+        run_notes(solver, rover_log, base_log)
     far = long_baseline_note(sols, ref)
     if far:
         notes.append(far)
@@ -193,7 +195,7 @@ def run_rtk(args, rover_log, base_log, outputs=None, navs=(), config=None) -> li
                       ref_pos=ref)
     write_extra_outputs(args, sols, dest)
     for n in notes:
-        if not n.startswith(("ref source", "config")):
+        if not n.startswith(("ref source", "config", "read      :")):
             print(n.replace("glonass ar:", "GLONASS AR:", 1), file=sys.stderr)
     summary = Counter(s.status for s in sols)
     names = {1: "fix", 2: "float", 4: "dgps", 5: "single", 0: "none"}

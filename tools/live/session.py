@@ -195,7 +195,10 @@ class LiveSession:
         from gnss.io.reader import read_log
 
         for path in self._nav_files:
-            got = read_log(path, time_hint=self.time_hint).nav
+            d = read_log(path, time_hint=self.time_hint)
+            if d.left_out():
+                log.warning("--nav %s: %s; `coopland info` lists them", path, d.left_out())
+            got = d.nav
             self._nav_given.merge(got)
             self.nav.merge(got)
         if self.mode == "single":

@@ -76,11 +76,29 @@ def not_rinex(name: str, first: str) -> ValueError:
     return ValueError(f"{name}: not a RINEX file ({why})")
 
 
+# Blank lines before the first header line: RTKLIB reads such files (its header parser passes
+# over lines without a label), so a file an editor or a transfer left them in is read too;
+# the readers count them as a reject ("skipped"). Bounded so that sniffing binary data that
+# happens to start with newlines stays cheap.
+MAX_LEADING_BLANK_LINES = 100
+
+
+def leading_blank_reject(name: str, blanks: int) -> Reject:
+    """The reject that reports ``blanks`` blank lines skipped before the header."""
+    return Reject(name, 1, f"{blanks} blank line{'s' if blanks != 1 else ''} before the "
+                           "RINEX VERSION / TYPE line skipped")
+
+
 def sniff(path: str | os.PathLike) -> RinexKind | None:
-    """The RINEX kind of a file from its first line, or None (not RINEX, unreadable, a folder)."""
+    """The RINEX kind of a file from its first line that is not blank (up to
+    :data:`MAX_LEADING_BLANK_LINES` blank lines before it), or None (not RINEX, unreadable,
+    a folder)."""
     try:
         with open(path, "r", encoding="latin-1") as f:
-            first = f.readline(200)
+            for _ in range(MAX_LEADING_BLANK_LINES + 1):
+                first = f.readline(200)
+                if first.strip() or not first:
+                    break
     except OSError:
         return None
     return sniff_line(first.rstrip("\r\n"))

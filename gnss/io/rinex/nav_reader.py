@@ -34,7 +34,8 @@ from collections import Counter
 from dataclasses import dataclass, field
 from typing import Iterable, Iterator
 
-from gnss.io.rinex.common import (Reject, fields, fint, fnum, label, not_rinex, numbers, parse_datetime,
+from gnss.io.rinex.common import (MAX_LEADING_BLANK_LINES, Reject, fields, fint, fnum, label,
+                                  leading_blank_reject, not_rinex, numbers, parse_datetime,
                                   read_lines, sat_id, sniff_line, to_gpst)
 from gnss.models.ephemeris import (Ephemeris, EphemerisStore, GlonassEphemeris, KeplerEphemeris,
                                    KlobucharParams, UtcParams)
@@ -97,7 +98,9 @@ def _time_corr(line: str, start: int, ends: tuple[int, int, int, int]):
         return v[0], v[1], int(v[2]), int(v[3])
 
 
-def _parse_header(head: list[str], name: str, rejects: list[Reject]) -> RinexNavHeader:
+def _parse_header(head: list[str], name: str, rejects: list[Reject],
+                  first_line: int = 1) -> RinexNavHeader:
+    """``first_line``: the file's line number of ``head[0]`` (1-based)."""
     if not head or not head[0].strip():
         raise ValueError(f"{name}: empty file, not a RINEX navigation file")
     kind = sniff_line(head[0])
@@ -111,7 +114,7 @@ def _parse_header(head: list[str], name: str, rejects: list[Reject]) -> RinexNav
     if kind.version < 3 and kind.file_type == "N" and kind.system in ("E", "J"):
         system = kind.system
     h = RinexNavHeader(kind.version, kind.file_type, system)
-    for i, line in enumerate(head[1:], start=2):
+    for i, line in enumerate(head[1:], start=first_line + 1):
         lab = label(line)
         try:
             if lab == "END OF HEADER":
@@ -217,14 +220,20 @@ class RinexNavReader:
         self._it = iter(lines)
         self._no = 0
         head: list[str] = []
+        blanks = 0
         for line in self._it:
             self._no += 1
+            if not head and not line.strip() and blanks < MAX_LEADING_BLANK_LINES:
+                blanks += 1
+                continue
             head.append(line.rstrip("\r\n"))
             if len(head) == 1 and "RINEX VERSION / TYPE" not in head[0][60:80]:
                 break
             if label(head[-1]) == "END OF HEADER":
                 break
-        self.header = _parse_header(head, name, self.rejects)
+        if blanks and head:
+            self.rejects.append(leading_blank_reject(name, blanks))
+        self.header = _parse_header(head, name, self.rejects, first_line=blanks + 1)
         self._v3 = self.header.version >= 3.0
         self._v4 = self.header.version >= 4.0
         self._ion_gps: tuple[tuple[float, ...], tuple[float, ...]] | None = None  # RINEX 4 ION

@@ -123,8 +123,10 @@ def _three(line: str) -> tuple[float, float, float]:
     return fnum(line[0:14]), fnum(line[14:28]), fnum(line[28:42])
 
 
-def parse_obs_header(lines: list[str], name: str, rejects: list[Reject]) -> RinexObsHeader:
-    """Parse the header from ``lines`` (all lines of the file or at least the header).
+def parse_obs_header(lines: list[str], name: str, rejects: list[Reject],
+                     first_line: int = 1) -> RinexObsHeader:
+    """Parse the header from ``lines`` (all lines of the file or at least the header), the
+    first of them line ``first_line`` of the file (1-based; the lines of rejects count from it).
 
     ValueError (naming ``name``) if this is not a RINEX observation file or the header never ends;
     malformed optional lines are appended to ``rejects``.
@@ -145,7 +147,7 @@ def parse_obs_header(lines: list[str], name: str, rejects: list[Reject]) -> Rine
     v3_pending: tuple[str, int] | None = None  # (system, count) of a continued OBS TYPES
     v2_count = 0
     extra_types: list[tuple[int, str]] = []  # (line, type) listed beyond the header's count
-    for i, line in enumerate(lines[1:], start=2):
+    for i, line in enumerate(lines[1:], start=first_line + 1):
         lab = label(line)
         try:
             if lab == "END OF HEADER":

@@ -20,7 +20,8 @@ import re
 from dataclasses import dataclass, field
 from typing import Iterable, Iterator
 
-from gnss.io.rinex.common import (DIGITS, Reject, flag_digit, label, obs_value, parse_datetime, read_lines,
+from gnss.io.rinex.common import (DIGITS, MAX_LEADING_BLANK_LINES, Reject, flag_digit, label,
+                                  leading_blank_reject, obs_value, parse_datetime, read_lines,
                                   sat_id, to_gpst)
 from gnss.io.rinex.obs_header import RinexObsHeader, parse_obs_header, v2_to_v3
 from gnss.obs import Epoch, SatObs, SignalObs
@@ -106,16 +107,22 @@ class RinexObsReader:
         self.slip_records = 0
         self._lines = _Lines(lines)
         head: list[str] = []
+        blanks = 0
         while True:
             item = self._lines.next()
             if item is None:
                 break
+            if not head and not item[1].strip() and blanks < MAX_LEADING_BLANK_LINES:
+                blanks += 1
+                continue
             head.append(item[1])
             if len(head) == 1 and "RINEX VERSION / TYPE" not in item[1][60:80]:
                 break  # not RINEX: let the parser raise without reading the whole stream
             if label(item[1]) == "END OF HEADER":
                 break
-        self.header = parse_obs_header(head, name, self.rejects)
+        if blanks and head:
+            self.rejects.append(leading_blank_reject(name, blanks))
+        self.header = parse_obs_header(head, name, self.rejects, first_line=blanks + 1)
         h = self.header
         self._v3 = h.version >= 3.0
         self._default_sys = h.sat_system if h.sat_system in "GREJCS" else "G"
