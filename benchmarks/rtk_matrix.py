@@ -174,11 +174,12 @@ sys.exit(rc)
 """
 
 
-def run_ours(s: PairSet, mode: str, out: Path) -> tuple[float, float, float]:
+def run_ours(s: PairSet, mode: str, out: Path, solution: str = "forward"
+             ) -> tuple[float, float, float]:
     """(wall, CPU) of the whole command, and its processing CPU [s]."""
     cmd = [sys.executable, "-c", OURS_SCRIPT, "post", str(s.rover), str(s.base), "--mode", mode,
            "--base-pos", *map(repr, s.base_pos), "--elev-mask", "15", "--ratio", "3",
-           "--ar", "fix-and-hold", "--no-progress", "-o", str(out)]
+           "--ar", "fix-and-hold", "--solution", solution, "--no-progress", "-o", str(out)]
     for n in s.navs:
         cmd += ["--nav", str(n)]
     # this checkout's code, not an installed one
@@ -204,10 +205,10 @@ def peer_inputs(s: PairSet, work: Path) -> tuple[list[Path], float, float]:
     return files + [n for n in navs if n.exists() and n.stat().st_size > 0] + s.navs, w, c
 
 
-def evaluate(s: PairSet, mode: str, work: Path, inputs, conv) -> dict:
-    res: dict = {"mode": mode, "truth": s.truth_label}
+def evaluate(s: PairSet, mode: str, work: Path, inputs, conv, solution: str = "forward") -> dict:
+    res: dict = {"mode": mode, "solution": solution, "truth": s.truth_label}
     ours_pos = work / f"ours-{mode}.pos"
-    wall, cpu, proc = run_ours(s, mode, ours_pos)
+    wall, cpu, proc = run_ours(s, mode, ours_pos, solution)
     ours, epochs = read_ours(ours_pos)
     res["epochs"] = epochs
     res["fixed"] = int((ours.q == 1).sum())
@@ -217,7 +218,7 @@ def evaluate(s: PairSet, mode: str, work: Path, inputs, conv) -> dict:
     res["processing_cpu_s"], res["startup_cpu_s"] = round(proc, 3), round(cpu - proc, 3)
     demo5 = None
     if peers.have_demo5():
-        conf = peers.rtklib_conf(mode, s.freq, s.base_pos, "fix-and-hold")
+        conf = peers.rtklib_conf(mode, s.freq, s.base_pos, "fix-and-hold", solution)
         w5, c5, p5 = peers.run_demo5(conf, inputs, work / f"demo5-{mode}.pos", work)
         demo5 = read_rtklib(work / f"demo5-{mode}.pos")
         res["peer_fix_rate"] = round(int((demo5.q == 1).sum()) / epochs, 4)
@@ -232,7 +233,7 @@ def evaluate(s: PairSet, mode: str, work: Path, inputs, conv) -> dict:
         res["demo5_processing_cpu_s"] = round(conv[1] + p5, 3)
         res["epoch_cpu_ratio_vs_demo5"] = round(proc / (conv[1] + p5), 3)
     if peers.have_rnx2rtkp():
-        conf = peers.rtklib_conf(mode, s.freq, s.base_pos, "autocal")
+        conf = peers.rtklib_conf(mode, s.freq, s.base_pos, "autocal", solution)
         peers.run_rnx2rtkp(conf, inputs, work / f"r243-{mode}.pos", work)
         r243 = read_rtklib(work / f"r243-{mode}.pos")
         res["rtklib243_fix_rate"] = round(int((r243.q == 1).sum()) / epochs, 4)
@@ -265,6 +266,9 @@ def main(argv=None) -> int:
     ap.add_argument("--sets", default="", help="comma-separated set names (default all)")
     ap.add_argument("--sim-seconds", type=int, default=1200,
                     help="length of the simulated pairs [s] (default 1200)")
+    ap.add_argument("--solution", choices=["forward", "backward", "combined"],
+                    default="forward", help="every program's solution type (RTKLIB's "
+                    "pos1-soltype; ours --solution); default forward")
     a = ap.parse_args(argv)
     if not DATA.exists():
         print(json.dumps({"error": f"shared data not found under {DATA}"}))
@@ -300,7 +304,7 @@ def main(argv=None) -> int:
             if inputs is None:
                 out[key] = {"skipped": "no convbin for the peers"}
                 continue
-            out[key] = evaluate(s, mode, work, inputs, conv)
+            out[key] = evaluate(s, mode, work, inputs, conv, a.solution)
             r = out[key]
             print(f"{key:32s} {r['epochs']:5d} ep  fix {r['fix_rate']:.4f}  demo5 "
                   f"{r.get('peer_fix_rate', float('nan')):.4f}  2.4.3 "
@@ -316,7 +320,7 @@ def main(argv=None) -> int:
     done = [v for v in out.values() if "targets_met" in v]
     shutil.rmtree(tmp, ignore_errors=True)
     timed = [v for v in done if "speed_targets_met" in v]
-    summary = {"sets": out, "all_targets_met": bool(done) and all(v["targets_met"] for v in done),
+    summary = {"solution": a.solution, "sets": out, "all_targets_met": bool(done) and all(v["targets_met"] for v in done),
                "all_speed_targets_met": bool(timed) and all(v["speed_targets_met"] for v in timed),
                "thread_env_removed": sorted(k for k in peers.THREAD_ENV if k in os.environ),
                "load_avg_1min_start": load0, "load_avg_1min": peers.env_load(),

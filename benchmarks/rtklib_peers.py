@@ -33,14 +33,16 @@ sys.exit(rc)
 """
 
 
-def rtklib_conf(mode: str, freq: str, base_pos, gloarmode: str) -> str:
+def rtklib_conf(mode: str, freq: str, base_pos, gloarmode: str,
+                soltype: str = "forward") -> str:
     """RTKLIB options matching ours: ``mode`` kinematic/static, ``freq`` l1 / l1+l2, all
     systems (GPS+GLO+GAL+QZS+BDS), 15 deg mask, Saastamoinen, broadcast ionosphere,
-    fix-and-hold with ratio 3, BeiDou AR on, base at ``base_pos`` (ECEF m), ECEF output."""
+    fix-and-hold with ratio 3, BeiDou AR on, base at ``base_pos`` (ECEF m), ECEF output;
+    ``soltype`` forward / backward / combined."""
     x, y, z = base_pos
     return f"""pos1-posmode={mode}
 pos1-frequency={freq}
-pos1-soltype=forward
+pos1-soltype={soltype}
 pos1-elmask=15
 pos1-navsys=61
 pos1-tropopt=saas

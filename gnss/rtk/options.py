@@ -15,6 +15,9 @@ from gnss.option_checks import (ELEVATION_MASK, Range, at_least, check_fields, p
 from gnss.rtk.glonass import GLONASS_AR_MODES
 
 MODES = ("kinematic", "static", "moving-base")
+# post-processing's direction (RTKLIB's pos1-soltype): the filter forward in time, backward,
+# or both combined epoch by epoch (gnss.rtk.combine)
+SOLUTIONS = ("forward", "backward", "combined")
 AR_MODES = ("continuous", "instantaneous", "fix-and-hold", "off")
 # An ECEF antenna position is this far from the Earth's centre [m] (the geoid lies 6357-6378
 # km out; the Dead Sea shore to a high mountain or a drone's flight adds or removes ~10 km).
@@ -22,7 +25,8 @@ EARTH_RADIUS_RANGE_M = (6.34e6, 6.40e6)
 
 # Ranges and choices of the options (gnss.option_checks; the types come from the annotations).
 RANGES = {
-    "mode": Range(choices=MODES), "ar": Range(choices=AR_MODES), "glonass_ar": Range(choices=GLONASS_AR_MODES),
+    "mode": Range(choices=MODES), "solution": Range(choices=SOLUTIONS), "ar": Range(choices=AR_MODES),
+    "glonass_ar": Range(choices=GLONASS_AR_MODES),
     "baseline_length_m": positive("m"), "baseline_sigma_m": positive("m"), "frequencies": Range(1, 3),
     "elev_mask_deg": ELEVATION_MASK, "ar_elev_mask_deg": ELEVATION_MASK,
     "phase_sigma_a_m": Range(0.0, 1.0, unit="m"), "phase_sigma_b_m": Range(0.0, 1.0, unit="m"),
@@ -122,6 +126,11 @@ class RtkOptions:
         by glonass_ar "auto" (the same type on both sides fixes GLONASS at once).
     max_age_s: largest differential age (rover time - base time) [s] used.
     max_outage_epochs: epochs a satellite may be missing before its ambiguity is dropped.
+    solution: post-processing only (:func:`gnss.rtk.post_process`; RTKLIB's pos1-soltype):
+        "forward" (the filter in time order, as in real time), "backward" (in reverse), or
+        "combined" (both, each epoch's two solutions combined as RTKLIB's: a fix where one
+        direction fixed, the smoothed position where both fixed alike, float where their
+        fixes disagree beyond 4 sigma). Not in moving-base mode.
     slip_gf_m: geometry-free jump [m] taken as a slip; slip_doppler_cycles: phase vs.
         Doppler-predicted change [cycles] taken as a slip (0 disables; 5 leaves room for
         the trapezoidal Doppler integration under ~10 m/s^3 jerk over 1 s).
@@ -174,6 +183,7 @@ class RtkOptions:
     code_check_tau_s: float = 30.0
     max_age_s: float = 30.0
     max_outage_epochs: int = 5
+    solution: str = "forward"
     slip_gf_m: float = 0.05
     slip_doppler_cycles: float = 5.0
     reject_sigma: float = 5.0
@@ -196,6 +206,9 @@ class RtkOptions:
         bad = set(self.systems) - set("GRECJ")
         if bad or not self.systems:
             raise ValueError(f"systems {self.systems!r}: letters from GRECJ")
+        if self.solution != "forward" and self.mode == "moving-base":
+            raise ValueError(f"solution {self.solution!r}: moving-base mode is solved forward "
+                             "only")
         if self.phase_sigma_a_m + self.phase_sigma_b_m <= 0:
             raise ValueError("phase_sigma_a_m and phase_sigma_b_m are both 0: the phase would have no noise")
         if self.base_pos is not None:

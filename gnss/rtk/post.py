@@ -9,7 +9,9 @@ from typing import Callable
 from gnss.io.logdata import LogData
 from gnss.models.ephemeris import EphemerisStore
 from gnss.obs import observed_systems, systems_gap
+from gnss.rtk.combine import combine
 from gnss.rtk.options import RtkOptions
+from gnss.rtk.slip_record import SlipRecord
 from gnss.rtk.solver import RtkSolver
 from gnss.solution.model import Solution
 
@@ -73,7 +75,10 @@ def post_process(rover: LogData, base: LogData, options: RtkOptions = RtkOptions
     receiver types (``options.rover_receiver``/``base_receiver`` first, else
     :func:`log_receiver`) can put GLONASS into AR at once (:meth:`GlonassAr.set_receivers`).
     A log whose Doppler disagrees with its phase (:attr:`LogData.doppler_usable`) gets no
-    Doppler slip test.
+    Doppler slip test. ``options.solution`` "backward" / "combined": a second filter runs
+    the epochs back in time (``progress`` is then called twice per epoch) and its solutions,
+    or both runs' combined (:mod:`gnss.rtk.combine`), are returned; ``solver`` is the
+    forward run's.
     """
     if not rover.epochs:
         raise ValueError(f"{rover.path}: no observation epochs")
@@ -88,21 +93,12 @@ def post_process(rover: LogData, base: LogData, options: RtkOptions = RtkOptions
                          f"{options.max_age_s:g} s age limit: {rover.path} {r0.iso()} .. "
                          f"{r1.iso()}, {base.path} {b0.iso()} .. {b1.iso()} (GPST)")
     solver = solver or RtkSolver(options)
-    if options.antex_path is not None:
-        # Antenna types from the logs (RTCM 1008/1033, RINEX ANT # / TYPE) where the options
-        # name none; the solver raises before the first epoch if one is still unknown.
-        solver.set_antennas(log_antenna(rover), log_antenna(base))
-    solver.glonass.set_receivers(options.rover_receiver or log_receiver(rover),
-                                 options.base_receiver or log_receiver(base))
-    solver.set_doppler_usable(rover.doppler_usable, base.doppler_usable)
-    moves: list = []   # later base positions: (GPST [s] after which, station ID, ECEF [m])
-    if options.mode != "moving-base" and options.base_pos is None:
-        positions = base.base_positions()
-        if not positions:
-            raise ValueError(f"{base.path}: no base position (no RTCM 1005/1006 station "
-                             "message, no RINEX APPROX POSITION); give --base-pos X Y Z")
-        solver.set_base_position(positions[0][2], positions[0][1])
-        moves = positions[1:]
+    moves = _set_up(solver, rover, base, options)
+    if moves and options.solution != "forward":
+        raise ValueError(f"{base.path}: the base position changes in the log ({len(moves)} "
+                         f"times: another station on the stream); solution "
+                         f"{options.solution!r} needs one base position: solve it forward, "
+                         "or give --base-pos")
     seen = {"rover": observed_systems(r_ep), "base": observed_systems(b_ep)}
     for lg, role in ((rover, "rover"), (base, "base")):
         why = systems_gap(options.systems, seen[role])
@@ -121,11 +117,45 @@ def post_process(rover: LogData, base: LogData, options: RtkOptions = RtkOptions
     if freeze:
         gc.freeze()
     try:
+        if options.solution != "forward":
+            solver.slip_record = SlipRecord()
         _solve_all(solver, nav, r_ep, b_ep, idx, progress, out, moves)
+        if options.solution != "forward":
+            # the same epochs run back in time by a second filter, with the slips the first
+            # found (gnss.rtk.slip_record); combined: both runs' solutions per epoch
+            back = RtkSolver(options)
+            _set_up(back, rover, base, options)
+            back.use_slips(solver.slip_record.backward(r_ep))
+            solver.slip_record = None
+            bwd: list[Solution] = []
+            _solve_all(back, nav, r_ep[::-1], b_ep, idx[::-1], progress, bwd)
+            bwd.reverse()
+            out = bwd if options.solution == "backward" else combine(out, bwd)
     finally:
         if freeze:
             gc.unfreeze()
     return out
+
+
+def _set_up(solver: RtkSolver, rover: LogData, base: LogData, options: RtkOptions) -> list:
+    """What a solver of the two logs is told before its first epoch: antennas, receiver
+    types, whether each Doppler is usable, the base position. Returns the later base
+    positions, (GPST [s] after which, station ID, ECEF [m])."""
+    if options.antex_path is not None:
+        # Antenna types from the logs (RTCM 1008/1033, RINEX ANT # / TYPE) where the options
+        # name none; the solver raises before the first epoch if one is still unknown.
+        solver.set_antennas(log_antenna(rover), log_antenna(base))
+    solver.glonass.set_receivers(options.rover_receiver or log_receiver(rover),
+                                 options.base_receiver or log_receiver(base))
+    solver.set_doppler_usable(rover.doppler_usable, base.doppler_usable)
+    if options.mode == "moving-base" or options.base_pos is not None:
+        return []
+    positions = base.base_positions()
+    if not positions:
+        raise ValueError(f"{base.path}: no base position (no RTCM 1005/1006 station "
+                         "message, no RINEX APPROX POSITION); give --base-pos X Y Z")
+    solver.set_base_position(positions[0][2], positions[0][1])
+    return positions[1:]
 
 
 def _solve_all(solver, nav, r_ep, b_ep, idx, progress, out, moves=()) -> None:

@@ -35,6 +35,7 @@ from gnss.rtk.fixing import Fixer
 from gnss.rtk.glonass import GlonassAr
 from gnss.rtk.options import RtkOptions
 from gnss.rtk.rover_rows import RoverRows
+from gnss.rtk.slip_record import BackwardSlips, SlipRecord
 from gnss.rtk.slipdetect import SlipDetector
 from gnss.rtk.state import AmbInfo, FilterState, length_constraint
 from gnss.rtk.time_update import VAR_POS_INIT, Ahead, predicted
@@ -101,6 +102,10 @@ class RtkSolver:
         # the base stream changing station under the solver (gnss.rtk.base_check)
         self._guard = BaseGuard(self.stats, watch=options.mode != "moving-base",
                                 from_stream=options.base_pos is None)
+        # a backward run's slips, found by the forward run (gnss.rtk.slip_record); a
+        # forward run of a combined solution records them in slip_record
+        self._given_slips: BackwardSlips | None = None
+        self.slip_record: SlipRecord | None = None
 
     # ------------------------------------------------------------------------------------
     def set_antennas(self, rover: str | None = None, base: str | None = None) -> None:
@@ -133,6 +138,11 @@ class RtkSolver:
         for ok, det in ((rover, self._slip_r), (base, self._slip_b)):
             if not ok:
                 det.disable("doppler", "the log's Doppler disagrees with its carrier phase")
+
+    def use_slips(self, slips: BackwardSlips) -> None:
+        """Run backward in time: each epoch's slips are ``slips``' (those the forward run
+        found at the next later epoch) instead of this solver's own tests."""
+        self._given_slips = slips
 
     def slip_tests_off(self) -> dict[str, dict[str, str]]:
         """Slip tests switched off per receiver ("rover"/"base"): test -> why."""
@@ -211,7 +221,10 @@ class RtkSolver:
         self._base_epoch = base_epoch
         self._guard.station(base_epoch.station_id)
         self._base_zd = build_zd(base_epoch, nav, self.opt.systems, self.opt.frequencies, rz)
-        self._base_slips = self._slip_b.detect(self._base_zd)
+        given = self._given_slips
+        self._base_slips = given.base(base_epoch) if given else self._slip_b.detect(self._base_zd)
+        if self.slip_record is not None:
+            self.slip_record.note_base(base_epoch, self._base_slips)
         self._base_model = None
         if self.opt.mode == "moving-base":
             sol = self._spp("base", nav, base_epoch)
@@ -270,7 +283,11 @@ class RtkSolver:
         if not why and abs(age) > opt.max_age_s:
             why = f"no base: age of differential {age:.1f} s > {opt.max_age_s:g} s"
         # Slips seen while no differential solution is possible still count later.
-        self._rover_slips |= self._rows.slips_of(rover, rz)
+        found = self._given_slips.rover(rover) if self._given_slips else \
+            self._rows.slips_of(rover, rz)
+        if self.slip_record is not None:
+            self.slip_record.note_rover(rover, found)
+        self._rover_slips |= found
         if why:
             return self._single(rover, nav, why, age)
         t = rover.time.seconds

@@ -56,6 +56,11 @@ def register(sub) -> None:
     p.add_argument("-o", "--output", required=True, metavar="OUT.pos",
                    help="output .pos file (with --batch: the output folder)")
     add_rtk_args(p, mode=False)
+    p.add_argument("--solution", choices=["forward", "backward", "combined"], default=None,
+                   help="RTK modes: the filter forward in time (default), backward, or both "
+                        "combined per epoch (RTKLIB's pos1-soltype; combined: a fix where "
+                        "either direction fixed, float where their fixes disagree); not "
+                        "moving-base")
     add_batch_args(p)
     p.set_defaults(func=run)
 

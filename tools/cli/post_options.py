@@ -16,7 +16,7 @@ RTK_ONLY = {"base_pos": ("--base-pos", None), "ar": ("--ar", None), "ratio": ("-
             "baseline_length": ("--baseline-length", None), "max_age": ("--max-age", None),
             "atx": ("--atx", None), "rover_antenna": ("--rover-antenna", None),
             "base_antenna": ("--base-antenna", None), "rover_receiver": ("--rover-receiver", None),
-            "base_receiver": ("--base-receiver", None)}
+            "base_receiver": ("--base-receiver", None), "solution": ("--solution", None)}
 # numeric options and the RtkOptions field whose range they take
 RTK_VALUES = {"ratio": ("--ratio", "ratio"), "max_age": ("--max-age", "max_age_s"),
               "baseline_length": ("--baseline-length", "baseline_length_m")}

@@ -84,7 +84,8 @@ def rtk_options(args, config=None):
     for name, field in (("ar", "ar"), ("ratio", "ratio"), ("glonass_ar", "glonass_ar"), ("baseline_length", "baseline_length_m"),
                         ("max_age", "max_age_s"), ("atx", "antex_path"),
                         ("rover_antenna", "rover_antenna"), ("base_antenna", "base_antenna"),
-                        ("rover_receiver", "rover_receiver"), ("base_receiver", "base_receiver")):
+                        ("rover_receiver", "rover_receiver"), ("base_receiver", "base_receiver"),
+                        ("solution", "solution")):
         v = getattr(args, name, None)
         if v is not None:
             kw[field] = v
@@ -165,8 +166,9 @@ def run_rtk(args, rover_log, base_log, outputs=None, navs=(), config=None, read_
     if not getattr(args, "no_progress", False):
         from tqdm import tqdm
 
-        bar = tqdm(total=len(rover_log.epochs), unit="epoch", desc="rtk", file=sys.stderr,
-                   leave=False)
+        passes = 1 if opt.solution == "forward" else 2   # a second run, backward
+        bar = tqdm(total=passes * len(rover_log.epochs), unit="epoch", desc="rtk",
+                   file=sys.stderr, leave=False)
     try:
         sols = post_process(rover_log, base_log, opt, progress=bar.update if bar else None,
                             solver=solver)
@@ -313,6 +315,11 @@ def rtk_header_lines(opt) -> list[str]:
              f"at ratio >= {ratio:g}, success rate >= {success:g})",
              f"systems   : {opt.systems}, {opt.frequencies} frequencies",
              f"elev mask : {opt.elev_mask_deg:g} deg", f"max age   : {opt.max_age_s:g} s"]
+    if opt.solution != "forward":
+        extra.insert(1, f"solution  : {opt.solution}" + (
+            " (forward and backward runs per epoch: a fix where either fixed, both smoothed "
+            "where both did alike, float where their fixes disagree beyond 4 sigma)"
+            if opt.solution == "combined" else " (the filter run back in time)"))
     if opt.baseline_length_m is not None:
         extra.append(f"baseline  : {opt.baseline_length_m:g} m constraint")
     if opt.antex_path is not None:

@@ -143,6 +143,10 @@ def _session(args):
         spp = spp_options(args, cfg)
     else:
         opts = rtk_options(args, cfg)
+        if opts.solution != "forward":
+            raise ValueError(f"{args.config}: solution = {opts.solution!r}: coopland live "
+                             "solves forward in time, as the data comes; backward and "
+                             "combined are for coopland post")
     return LiveSession(rover, base, opts, outs, base_wait_s=args.base_wait,
                        max_retries=args.max_retries, log_raw=args.log_raw, time_hint=hint,
                        nav=args.nav, spp_options=spp, enu=bool(args.enu),
