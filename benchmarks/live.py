@@ -18,8 +18,9 @@ rtkrcv runs GLONASS AR off (its 2.4.3 has no calibration; ours calibrates and fi
 GLONASS from epoch 25, more work for us) at its default 10 ms server cycle.
 
 Latency, defined the same way for both: from the moment the rover epoch's last byte reached
-the probe's socket (a plain TCP client of the rover caster, decoding with the project's
-StreamDecoder), to the moment that epoch's solution line reached this script's socket from the
+the probe's socket (a plain TCP client of the rover caster that keeps every chunk with its
+kernel receive stamp and decodes them with the project's StreamDecoder after the run, so that
+its decoding does not take a core while the peers work), to the moment that epoch's solution line reached this script's socket from the
 peer's output - both the kernel's receive timestamps (``recv_stamped``), so that the moments
 this script's own threads get the interpreter do not enter either peer's figure. It covers the
 peer's read, decode, base matching (ours waits for the base epoch of the same time; rtkrcv
