@@ -318,7 +318,7 @@ def rtk_header_lines(opt) -> list[str]:
     if opt.solution != "forward":
         extra.insert(1, f"solution  : {opt.solution}" + (
             " (forward and backward runs per epoch: a fix where either fixed, both smoothed "
-            "where both did alike, float where their fixes disagree beyond 4 sigma)"
+            "where both did alike, float where their fixes disagree beyond 4 sigma and 5 cm)"
             if opt.solution == "combined" else " (the filter run back in time)"))
     if opt.baseline_length_m is not None:
         extra.append(f"baseline  : {opt.baseline_length_m:g} m constraint")
