@@ -44,7 +44,7 @@ def test_skipped_rinex_observations_are_counted(tmp_path, capsys):
     obs.write_text("".join(lines))
     d = read_log(obs)
     note = read_note(str(obs), d)
-    assert note.startswith(f"read      : {obs}: ") and f"(first: line {sat_line + 1}: " in note
+    assert note.startswith(f"{obs}: ") and f"(first: line {sat_line + 1}: " in note
     out = tmp_path / "o.pos"
     # the navigation data from the RTCM log itself
     assert main(["post", str(obs), str(BASE), "--nav", str(ROVER), "--no-progress",

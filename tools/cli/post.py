@@ -89,10 +89,10 @@ def nav_sources(log: str, navs: list[str]) -> list[str]:
 
 
 def read_note(name: str, d) -> str:
-    """'' or the .pos header line saying what reading the log ``name`` (a LogData) left out
-    (:meth:`gnss.io.logdata.LogData.left_out`)."""
+    """'' or what reading the log ``name`` (a LogData) left out
+    (:meth:`gnss.io.logdata.LogData.left_out`), said on stderr and in the .pos header."""
     what = d.left_out()
-    return f"read      : {name}: {what}; `coopland info` lists them" if what else ""
+    return f"{name}: {what}; `coopland info` lists them" if what else ""
 
 
 def load_inputs(log: str, navs: list[str], time_hint, progress: bool,
@@ -101,15 +101,15 @@ def load_inputs(log: str, navs: list[str], time_hint, progress: bool,
     ``nav_cache``: ephemeris files read so far (by path and time hint), shared by the rover's
     and the base's call so that each --nav file is read once, not once per receiver.
     What reading a file left out (:func:`read_note`) is printed on stderr at once and appended
-    to ``notes`` (the .pos header's lines)."""
+    to ``notes`` as a .pos header line."""
     from gnss.io.reader import read_log
 
     def told(name, d):
         n = read_note(name, d)
         if n:
-            print(f"note: {n[len('read      : '):]}", file=sys.stderr)
+            print(f"note: {n}", file=sys.stderr)
             if notes is not None:
-                notes.append(n)
+                notes.append(f"read      : {n}")
 
     p = Path(log)
     bar = None

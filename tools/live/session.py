@@ -196,9 +196,9 @@ class LiveSession:
 
         for path in self._nav_files:
             d = read_log(path, time_hint=self.time_hint)
-            if d.left_out():
-                log.warning("--nav %s: %s; `coopland info` lists them", path, d.left_out())
-            got = d.nav
+            what, got = d.left_out(), d.nav
+            if what:
+                log.warning("--nav %s: %s; `coopland info` lists them", path, what)
             self._nav_given.merge(got)
             self.nav.merge(got)
         if self.mode == "single":
