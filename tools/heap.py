@@ -7,10 +7,13 @@ freezes for a block of its own (tools.live.idle_gc: a live session, a simulated 
 then leave that heap frozen: ``gc.unfreeze`` gives back everything, not only what it froze.
 This module keeps the count; why not ask ``gc.get_freeze_count()``: it walks the frozen
 objects one by one, 20 ms for a worker's 190 000 (measured), once per landing.
+:func:`collection_paused` is the other tool of an owner: no automatic collection while a
+command reads its logs.
 """
 from __future__ import annotations
 
 import gc
+from contextlib import contextmanager
 
 _depth = 0
 
@@ -37,3 +40,21 @@ def unfreeze() -> None:
     _depth = max(0, _depth - 1)
     if _depth == 0:
         gc.unfreeze()
+
+
+@contextmanager
+def collection_paused():
+    """Automatic collection off for a block that builds objects which all stay alive, such
+    as reading a log (its epochs, signals and ephemerides: 10^5-10^6 objects kept). With the
+    default thresholds a young collection starts every 700 allocations and keeps traversing
+    what the block made so far: measured, 10-25 % of reading a log (STR24 + STR17: 2.13 s of
+    CPU against 1.83 s paused; geofis-ppk's rover RINEX 0.29 s against 0.22 s). For the
+    process's owner (a command), as :func:`freeze`; the state before is restored, and
+    garbage cycles made in the block are found by the first collection after it."""
+    was = gc.isenabled()
+    gc.disable()
+    try:
+        yield
+    finally:
+        if was:
+            gc.enable()

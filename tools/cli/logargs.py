@@ -22,6 +22,7 @@ def load(args, progress: bool = False) -> LogData:
     """Read ``args.log`` with ``args.time_hint``; ValueError/OSError carry the file name."""
     from gnss.io.reader import read_log
     from gnss.time import parse_time_hint
+    from tools.heap import collection_paused
 
     hint = parse_time_hint(args.time_hint) if args.time_hint else None
     path = Path(args.log)
@@ -32,7 +33,8 @@ def load(args, progress: bool = False) -> LogData:
         bar = tqdm(total=path.stat().st_size, unit="B", unit_scale=True, desc=path.name,
                    file=sys.stderr)
     try:
-        return read_log(path, hint, progress=bar.update if bar else None)
+        with collection_paused():
+            return read_log(path, hint, progress=bar.update if bar else None)
     finally:
         if bar:
             bar.close()

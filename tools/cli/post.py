@@ -103,6 +103,7 @@ def load_inputs(log: str, navs: list[str], time_hint, progress: bool,
     What reading a file left out (:func:`read_note`) is printed on stderr at once and appended
     to ``notes`` as a .pos header line."""
     from gnss.io.reader import read_log
+    from tools.heap import collection_paused
 
     def told(name, d):
         n = read_note(name, d)
@@ -118,7 +119,8 @@ def load_inputs(log: str, navs: list[str], time_hint, progress: bool,
 
         bar = tqdm(total=p.stat().st_size, unit="B", unit_scale=True, desc="read",
                    file=sys.stderr, leave=False)
-    data = read_log(log, time_hint=time_hint, progress=bar.update if bar else None)
+    with collection_paused():
+        data = read_log(log, time_hint=time_hint, progress=bar.update if bar else None)
     if bar:
         bar.close()
     told(log, data)
@@ -128,7 +130,8 @@ def load_inputs(log: str, navs: list[str], time_hint, progress: bool,
         key = (str(nav), None if hint is None else hint.seconds)
         extra = None if nav_cache is None else nav_cache.get(key)
         if extra is None:
-            extra = read_log(nav, time_hint=hint)
+            with collection_paused():
+                extra = read_log(nav, time_hint=hint)
             told(nav, extra)
             if nav_cache is not None:
                 nav_cache[key] = extra
