@@ -184,6 +184,9 @@ def run_rtk(args, rover_log, base_log, outputs=None, navs=(), config=None, read_
     moves = base_moves_note(opt, base_log)
     if moves:
         notes.append(moves)
+    still = static_moving_note(opt, solver, sols, rover_log, base_log)
+    if still:
+        notes.append(still)
     if ref is not None:
         notes.append(f"ref source: {ref_src}" + (" - APPROXIMATE (a receiver's own estimate, often metres off: "
                                                  "fixed solutions inherit its error)" if approx else ""))
@@ -225,6 +228,33 @@ def long_baseline_note(sols, ref) -> str:
     from gnss.rtk.limits import long_baseline_note as note
 
     return note([s.pos for s in sols if s.status in (1, 2)], ref)
+
+
+# a static run this poor is worth asking whether the rover was at rest at all
+STATIC_CHECK_FIXED_BELOW = 0.9   # share of the epochs fixed ...
+STATIC_CHECK_RESETS_PER_EPOCH = 1.0   # ... or ambiguity resets per epoch above this
+
+
+def static_moving_note(opt, solver, sols, rover_log, base_log) -> str:
+    """In static mode, when few epochs fixed or the ambiguities were reset again and again:
+    the note of a rover that moves (gnss.rtk.static_check), '' otherwise. Only then: the
+    check solves 60 rover epochs single-point (0.1-0.3 s), which a good static run is spared."""
+    if opt.mode != "static" or not sols:
+        return ""
+    from gnss.rtk.post import merged_nav
+    from gnss.rtk.static_check import rover_motion
+    from gnss.solution.model import Q_FIX
+
+    fixed = sum(1 for s in sols if s.status == Q_FIX) / len(sols)
+    resets = sum(solver.resets.values()) / len(sols)
+    if fixed >= STATIC_CHECK_FIXED_BELOW and resets <= STATIC_CHECK_RESETS_PER_EPOCH:
+        return ""
+    why = rover_motion(rover_log.epochs, merged_nav(rover_log, base_log), opt.systems).describe()
+    if not why:
+        return ""
+    return (f"static    : the rover moves: {why}; static mode takes it to be at rest (one "
+            f"position for the whole log; {fixed:.0%} fixed, {resets:.1f} ambiguity resets per "
+            "epoch): use --mode kinematic")
 
 
 def run_notes(solver, rover_log, base_log) -> list[str]:
