@@ -45,6 +45,14 @@ def register(sub) -> None:
                         "repeatable")
     p.add_argument("--time-hint", metavar="YYYY-MM-DD",
                    help="date of an RTCM MSM log (MSM carries no week number)")
+    p.add_argument("--start", metavar="TIME", default=None,
+                   help="first rover epoch to process, GPST: 'YYYY/MM/DD HH:MM:SS', "
+                        "YYYY-MM-DDTHH:MM:SS or WEEK:TOW (RTKLIB rnx2rtkp -ts)")
+    p.add_argument("--end", metavar="TIME", default=None,
+                   help="last rover epoch to process, GPST, the same forms (rnx2rtkp -te)")
+    p.add_argument("--interval", type=float, default=None, metavar="S",
+                   help="process only the epochs at multiples of S seconds of GPS time "
+                        "(rnx2rtkp -ti; e.g. 30 for a 1 Hz log at 30 s)")
     p.add_argument("--pos-format", choices=["llh", "xyz", "enu"], default=None,
                    help="position columns (default llh; enu baseline in --mode baseline)")
     p.add_argument("--time-format", choices=["tow", "ymd"], default="tow",
@@ -139,6 +147,38 @@ def load_inputs(log: str, navs: list[str], time_hint, progress: bool,
     return data, sources
 
 
+def time_window(args):
+    """The gnss.io.window.TimeWindow of --start / --end / --interval (ValueError naming the
+    option); the window of everything when none is given."""
+    from gnss.io.window import TimeWindow, parse_gpst
+
+    start, end = getattr(args, "start", None), getattr(args, "end", None)
+    interval = getattr(args, "interval", None)
+    if interval is not None and not interval > 0:   # NaN too
+        raise ValueError(f"--interval {interval:g}: must be > 0 s")
+    t0 = parse_gpst(start, "--start") if start else None
+    t1 = parse_gpst(end, "--end") if end else None
+    if t0 is not None and t1 is not None and t1 < t0:
+        raise ValueError(f"--end {end!r} is before --start {start!r}")
+    return TimeWindow(t0, t1, interval)
+
+
+def apply_window(window, name: str, d, notes: list, role: str) -> None:
+    """Keep the epochs of log ``d`` (LogData, named ``name``) in ``window``; says how many on
+    stderr and ``notes`` (a .pos header line) and names the log's own span when none is
+    left."""
+    if window.everything or not d.epochs:
+        return
+    n = len(d.epochs)
+    span = f"{d.epochs[0].time.iso()} .. {d.epochs[-1].time.iso()}"
+    d.epochs = window.apply(d.epochs)
+    if not d.epochs:
+        raise ValueError(f"{name}: no epochs in {window.describe()} (the log runs {span} GPST)")
+    note = f"window    : {window.describe()}: {len(d.epochs)} of {n} {role} epochs"
+    print(note, file=sys.stderr)
+    notes.append(note)
+
+
 def no_epochs_error(name, d) -> ValueError:
     """The error for a log without observation epochs, with the first problem that explains
     it (an unsupported format, u-blox 6 RXM-RAW, ...)."""
@@ -196,6 +236,9 @@ def _run_rtk(args, cfg, out: Outputs) -> int:
     for name, d in ((args.log, rover), (args.base, base)):
         if not d.epochs:
             raise no_epochs_error(name, d)
+    # the rover's epochs only: a base epoch just before --start still serves the first rover
+    # epoch (and base epochs off the interval serve a rover whose clock is not on the second)
+    apply_window(args.window, args.log, rover, notes, "rover")
     sols = run_rtk(args, rover, base, outputs=out, navs=list(dict.fromkeys(navs + base_navs)), config=cfg,
                    read_notes=notes)
     return 0 if any(s.ok for s in sols) else 1
@@ -215,6 +258,7 @@ def resolve_args(args) -> None:
         raise ValueError(f"--mode {args.mode} needs a BASE log (positional or --base LOG: "
                          "the reference receiver's log)")
     check_post_args(args)
+    args.window = time_window(args)
     if args.mode not in RTK_MODES and args.pos_format == "enu" and args.mode != "baseline":
         raise ValueError("--pos-format enu is an ENU baseline: use it with --mode baseline or an RTK mode")
 
@@ -262,9 +306,10 @@ def _run_spp(args, cfg, out: Outputs) -> int:
         data.nav.merge(base.nav)
         base.nav.merge(data.nav)
         logs.append((args.base, base))
-    for name, d in logs:
+    for (name, d), role in zip(logs, ("rover" if args.mode == "baseline" else "log", "base")):
         if not d.epochs:
             raise no_epochs_error(name, d)
+        apply_window(args.window, name, d, notes, role)
         if len(d.nav) == 0:
             raise ValueError(f"{name}: no ephemerides in the log or in --nav sources "
                              f"({', '.join(navs) or 'none given'})")

@@ -200,7 +200,7 @@ def run_rtk(args, rover_log, base_log, outputs=None, navs=(), config=None, read_
                       ref_pos=ref)
     write_extra_outputs(args, sols, dest)
     for n in notes:
-        if not n.startswith(("ref source", "config", "read      :")):
+        if not n.startswith(("ref source", "config", "read      :", "window    :")):
             print(n.replace("glonass ar:", "GLONASS AR:", 1), file=sys.stderr)
     summary = Counter(s.status for s in sols)
     names = {1: "fix", 2: "float", 4: "dgps", 5: "single", 0: "none"}

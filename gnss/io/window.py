@@ -1,0 +1,93 @@
+"""Which epochs of a log to process: a time window and an interval (RTKLIB rnx2rtkp's
+``-ts``, ``-te`` and ``-ti``), so that a user solves the flight and not the hour on the ground
+before it, or a 1 Hz log at 30 s, without cutting the log first.
+
+Times are GPST. The interval keeps epochs whose GPS time of week is a multiple of it, within
+:data:`TOLERANCE_S` (as RTKLIB's ``screent``): the same instants in every log, whatever its
+first epoch.
+"""
+
+from __future__ import annotations
+
+import datetime as _dt
+import math
+from dataclasses import dataclass
+
+from gnss.obs import Epoch
+from gnss.time import SECONDS_IN_WEEK, GPSTime
+
+TOLERANCE_S = 0.005   # receiver clock steering keeps epoch tags this close to the second
+FORMS = ("YYYY/MM/DD HH:MM:SS[.S]", "YYYY-MM-DDTHH:MM:SS[.S]", "YYYY/MM/DD (midnight)",
+         "WEEK:TOW (GPS week, seconds of week)")
+
+
+def parse_gpst(text: str, what: str = "time") -> GPSTime:
+    """A GPST instant from ``text`` in one of :data:`FORMS`; ValueError naming ``what`` and the
+    forms otherwise."""
+    s = text.strip()
+    if ":" in s and s.split(":", 1)[0].isdigit() and "/" not in s and "-" not in s \
+            and s.count(":") == 1:
+        week, tow = s.split(":")
+        try:
+            w, t = int(week), float(tow)
+        except ValueError:
+            w, t = -1, math.nan
+        if w >= 0 and 0.0 <= t < SECONDS_IN_WEEK:
+            return GPSTime(w, t)
+        raise ValueError(f"{what} {text!r}: WEEK:TOW needs a week >= 0 and 0 <= TOW < 604800")
+    for fmt in ("%Y/%m/%d %H:%M:%S.%f", "%Y/%m/%d %H:%M:%S", "%Y-%m-%dT%H:%M:%S.%f",
+                "%Y-%m-%dT%H:%M:%S", "%Y-%m-%d %H:%M:%S.%f", "%Y-%m-%d %H:%M:%S", "%Y/%m/%d",
+                "%Y-%m-%d"):
+        try:
+            return GPSTime.from_datetime(_dt.datetime.strptime(s, fmt))
+        except ValueError:
+            continue
+    raise ValueError(f"{what} {text!r}: not a GPST time; use {', '.join(FORMS)}")
+
+
+@dataclass(frozen=True)
+class TimeWindow:
+    """Epochs from ``start`` to ``end`` (GPST, both included; None: open) at multiples of
+    ``interval_s`` seconds of GPS time (None: every epoch)."""
+
+    start: GPSTime | None = None
+    end: GPSTime | None = None
+    interval_s: float | None = None
+
+    def __post_init__(self) -> None:
+        if self.interval_s is not None and not (math.isfinite(self.interval_s)
+                                                and self.interval_s > 0):
+            raise ValueError(f"interval {self.interval_s!r} s: must be > 0")
+        if self.start is not None and self.end is not None and self.end < self.start:
+            raise ValueError(f"end {self.end.iso()} is before start {self.start.iso()} (GPST)")
+
+    @property
+    def everything(self) -> bool:
+        return self.start is None and self.end is None and self.interval_s is None
+
+    def keeps(self, t: GPSTime) -> bool:
+        if self.start is not None and t - self.start < -TOLERANCE_S:
+            return False
+        if self.end is not None and t - self.end > TOLERANCE_S:
+            return False
+        if self.interval_s is not None:
+            r = math.fmod(t.tow + TOLERANCE_S, self.interval_s)
+            return r <= 2 * TOLERANCE_S
+        return True
+
+    def apply(self, epochs: list[Epoch]) -> list[Epoch]:
+        return epochs if self.everything else [e for e in epochs if self.keeps(e.time)]
+
+    def describe(self) -> str:
+        """The window as the .pos header gives it."""
+        parts = []
+        if self.start is not None or self.end is not None:
+            parts.append(f"{_ymd(self.start) if self.start else 'the start'} .. "
+                         f"{_ymd(self.end) if self.end else 'the end'} GPST")
+        if self.interval_s is not None:
+            parts.append(f"every {self.interval_s:g} s")
+        return ", ".join(parts)
+
+
+def _ymd(t: GPSTime) -> str:
+    return t.to_datetime().strftime("%Y/%m/%d %H:%M:%S.%f")[:-5]
