@@ -11,7 +11,7 @@ SYSTEM_LETTERS = "GRECJ"
 # options only the single-point modes use, with their defaults (the value when not given)
 SPP_ONLY = {"iono": ("--iono", None), "no_smoothing": ("--no-smoothing", False)}
 # options only the RTK modes use
-RTK_ONLY = {"base_pos": ("--base-pos", None), "ar": ("--ar", None), "ratio": ("--ratio", None),
+RTK_ONLY = {"base_llh": ("--base-llh", None), "base_pos": ("--base-pos", None), "ar": ("--ar", None), "ratio": ("--ratio", None),
             "glonass_ar": ("--glonass-ar", None), "enu": ("--enu", False),
             "baseline_length": ("--baseline-length", None), "max_age": ("--max-age", None),
             "atx": ("--atx", None), "rover_antenna": ("--rover-antenna", None),
@@ -74,11 +74,41 @@ def check_values(args) -> None:
             why = value_problem(RtkOptions, field, v, RANGES)
             if why:
                 raise ValueError(f"{flag} {v:g}: {why}")
+    base_llh_to_ecef(args)
     bp = getattr(args, "base_pos", None)
     if bp is not None:
         why = base_pos_problem(bp)
         if why:
             raise ValueError(f"--base-pos {' '.join(f'{v:g}' for v in bp)}: {why}")
+
+
+def base_llh_to_ecef(args) -> None:
+    """``--base-llh LAT LON HGT`` (WGS84 deg, deg, m) as ``args.base_pos`` (ECEF m), which every
+    later step reads; ValueError naming the option for values off the Earth or for both
+    forms given."""
+    llh = getattr(args, "base_llh", None)
+    if llh is None:
+        return
+    import math
+
+    text = " ".join(f"{v:g}" for v in llh)
+    given = getattr(args, "base_pos", None)
+    if given is not None and getattr(args, "base_pos_from_llh", None) != tuple(given):
+        raise ValueError(f"--base-pos and --base-llh {text}: give the base position once")
+    lat, lon, h = llh
+    if not all(math.isfinite(v) for v in llh):
+        raise ValueError(f"--base-llh {text}: expected finite numbers")
+    if not -90.0 <= lat <= 90.0:
+        raise ValueError(f"--base-llh {text}: latitude must be in [-90, 90] deg")
+    if not -180.0 <= lon <= 360.0:
+        raise ValueError(f"--base-llh {text}: longitude must be in [-180, 360] deg")
+    if not -1000.0 <= h <= 100000.0:
+        raise ValueError(f"--base-llh {text}: height must be in [-1000, 100000] m above the ellipsoid")
+    from gnss.geodesy import geodetic_to_ecef
+
+    xyz = tuple(float(v) for v in geodetic_to_ecef([math.radians(lat), math.radians(lon), h]))
+    args.base_pos = list(xyz)
+    args.base_pos_from_llh = xyz   # the checks run more than once (a batch job's, then its run's)
 
 
 def check_mode_options(args) -> None:

@@ -26,6 +26,9 @@ def add_rtk_args(parser: argparse.ArgumentParser, mode: bool = True) -> None:
     g.add_argument("--base-pos", nargs=3, type=float, metavar=("X", "Y", "Z"),
                    help="base antenna ECEF [m] (default: the base log's RTCM 1005/1006 or "
                         "RINEX header position)")
+    g.add_argument("--base-llh", nargs=3, type=float, metavar=("LAT", "LON", "HGT"),
+                   help="base antenna as WGS84 latitude, longitude [deg] and ellipsoidal "
+                        "height [m] (RTKLIB rnx2rtkp -l), instead of --base-pos")
     g.add_argument("--ar", choices=["continuous", "instantaneous", "fix-and-hold", "off"],
                    default=None, help="integer ambiguity resolution mode (default fix-and-hold)")
     g.add_argument("--ratio", type=float, default=None, metavar="R",
@@ -98,12 +101,15 @@ def rtk_options(args, config=None):
     return opt.with_(**kw) if kw else opt
 
 
-def base_position(opt, base_log):
+def base_position(opt, base_log, llh=None):
     """(ECEF [m] or None, where it came from, approximate?) of the base antenna the run uses:
-    the options' base_pos, else the base log's station record (None in moving-base mode)."""
+    the options' base_pos, else the base log's station record (None in moving-base mode).
+    ``llh``: the --base-llh values the base_pos was made from, if it was."""
     if opt.mode == "moving-base":
         return None, "", False
     if opt.base_pos is not None:
+        if llh is not None:
+            return opt.base_pos, f"given (--base-llh {' '.join(f'{v:.10g}' for v in llh)})", False
         return opt.base_pos, "given (--base-pos / base_pos)", False
     st = next((s for s in base_log.stations.values() if s.ecef is not None), None)
     if st is None:
@@ -153,7 +159,7 @@ def run_rtk(args, rover_log, base_log, outputs=None, navs=(), config=None, read_
     from gnss.rtk import RtkSolver, post_process
 
     opt = rtk_options(args, config)
-    ref, ref_src, approx = base_position(opt, base_log)
+    ref, ref_src, approx = base_position(opt, base_log, getattr(args, "base_llh", None))
     far = given_base_far(opt, base_log)
     if far:
         print(f"warning: {far}", file=sys.stderr)
