@@ -3,8 +3,9 @@
 
 Position formats: "llh" (latitude/longitude deg, ellipsoidal height m; sd in ENU), "xyz" (ECEF
 m, sd in ECEF), "enu" (baseline from the solution's ``base_pos`` or a given reference, ENU m).
-Time formats: "tow" (GPS week + seconds of week, as RTKLIB's default) or "ymd"
-(``YYYY/MM/DD HH:MM:SS.SSS`` GPST).
+Time formats: "tow" (GPS week + seconds of week, as RTKLIB's default), "ymd"
+(``YYYY/MM/DD HH:MM:SS.SSS`` GPST) or "utc" (the same in UTC, the column titled UTC: RTKLIB
+rnx2rtkp's ``-t -u``, for matching camera or flight-controller logs kept in UTC).
 """
 
 from __future__ import annotations
@@ -18,10 +19,10 @@ import numpy as np
 from gnss.geodesy import covariance_ecef_to_enu, ecef_to_enu, ecef_to_geodetic, enu_rotation
 from gnss.models.geoid import msl_height
 from gnss.solution.model import Q_DGPS, Q_FIX, Q_FLOAT, Q_PPP, Q_SBAS, Q_SINGLE, STATUS_NAMES, Solution
-from gnss.time import GPSTime
+from gnss.time import GPSTime, leap_seconds
 
 POS_FORMATS = ("llh", "xyz", "enu")
-TIME_FORMATS = ("tow", "ymd")
+TIME_FORMATS = ("tow", "ymd", "utc")
 _QDESC = "Q=1:fix,2:float,3:sbas,4:dgps,5:single,6:ppp,ns=# of satellites"
 
 
@@ -39,6 +40,8 @@ def format_time(t: GPSTime, time_format: str = "tow") -> str:
         ms = round(t.seconds * 1000.0)
         d = GPSTime.from_seconds(ms / 1000.0).to_datetime()
         return d.strftime("%Y/%m/%d %H:%M:%S") + f".{(ms % 1000):03d}"
+    if time_format == "utc":
+        return format_time(t - leap_seconds(t.to_datetime()), "ymd")
     raise ValueError(f"time format {time_format!r}: expected one of {TIME_FORMATS}")
 
 
@@ -77,7 +80,8 @@ def pos_header(pos_format: str = "llh", time_format: str = "tow", program: str =
                 f" {'sden(m)':>8s} {'sdnu(m)':>8s} {'sdue(m)':>8s}")
     else:
         raise ValueError(f"position format {pos_format!r}: expected one of {POS_FORMATS}")
-    lines.append(f"%  {'GPST':<{tw}s} {cols} {'age(s)':>6s} {'ratio':>6s}")
+    label = "UTC" if time_format == "utc" else "GPST"
+    lines.append(f"%  {label:<{tw}s} {cols} {'age(s)':>6s} {'ratio':>6s}")
     return "\n".join(lines) + "\n"
 
 

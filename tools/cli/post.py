@@ -55,8 +55,9 @@ def register(sub) -> None:
                         "(rnx2rtkp -ti; e.g. 30 for a 1 Hz log at 30 s)")
     p.add_argument("--pos-format", choices=["llh", "xyz", "enu"], default=None,
                    help="position columns (default llh; enu baseline in --mode baseline)")
-    p.add_argument("--time-format", choices=["tow", "ymd"], default="tow",
-                   help="time column: GPS week + TOW (default) or YYYY/MM/DD HH:MM:SS.SSS")
+    p.add_argument("--time-format", choices=["tow", "ymd", "utc"], default="tow",
+                   help="time column: GPS week + TOW (default), YYYY/MM/DD HH:MM:SS.SSS GPST "
+                        "(ymd) or the same in UTC (utc; RTKLIB rnx2rtkp -t -u)")
     p.add_argument("--nmea", metavar="FILE", help="also write NMEA GGA+RMC sentences (any mode)")
     p.add_argument("--geoid", default="auto", metavar="FILE|auto|none", help=GEOID_HELP)
     p.add_argument("--csv", metavar="FILE", help="also write a CSV table of all epochs (any mode)")

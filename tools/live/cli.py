@@ -67,8 +67,9 @@ def register(sub) -> None:
                    help="elevation mask [deg] (default 10 single, 15 RTK)")
     p.add_argument("--time-hint", metavar="YYYY-MM-DD",
                    help="date of RTCM MSM streams (MSM carries no week number)")
-    p.add_argument("--time-format", choices=["tow", "ymd"], default="tow",
-                   help=".pos time column: GPS week + TOW (default) or date and time")
+    p.add_argument("--time-format", choices=["tow", "ymd", "utc"], default="tow",
+                   help=".pos time column: GPS week + TOW (default), date and time GPST (ymd) "
+                        "or UTC (utc)")
     p.add_argument("--iono", choices=["auto", "iflc", "klobuchar", "off"], default=None,
                    help="SPP ionosphere (--mode single): auto (default) = iono-free where "
                         "dual frequency, else Klobuchar")
