@@ -7,10 +7,12 @@ Per epoch (RTKLIB rtkpos.c's relpos, written anew and vectorized):
      moving-base: as kinematic) and of the ambiguities (tiny random walk);
   3. slips (LLI, half-cycle flag, lock time, geometry-free, Doppler; a test that fires on
      most satellites epoch after epoch is switched off for that receiver) and outages
-     reset/drop single ambiguities, counted per satellite in ``resets``; new (satellite,
-     slot) pairs get an ambiguity from phase - code;
-  4. DD phase and code innovations with the D diag(var) D^T covariance; innovation test
-     (|v| > k sigma or > max) rejects rows, repeated phase rejection resets the ambiguity;
+     reset/drop single ambiguities, counted per satellite in ``resets``
+     (:mod:`gnss.rtk.epoch_slips`); new (satellite, slot) pairs get an ambiguity from
+     phase - code;
+  4. DD phase and code innovations with the D diag(var) D^T covariance; innovation and
+     post-fit tests (|v| > k sigma or > max) reject rows (:mod:`gnss.rtk.rejection`),
+     repeated phase rejection resets the ambiguity;
   5. Kalman update, then integer fixing with its validation and hold (:mod:`gnss.rtk.fixing`).
 Every epoch with a solution gives one: without double differences (too few satellites per
 system, no base data) the rover's SPP, flagged single, with the reason.
@@ -30,10 +32,12 @@ from gnss.models.antex import ReceiverAntenna, load_antex
 from gnss.models.ephemeris import EphemerisStore
 from gnss.obs import CLIGHT, Epoch
 from gnss.rtk.base_check import BaseGuard
-from gnss.rtk.dd import SingleDiff, dd_system, match
+from gnss.rtk.dd import SingleDiff, match
+from gnss.rtk.epoch_slips import EpochSlips
 from gnss.rtk.fixing import Fixer
 from gnss.rtk.glonass import GlonassAr
 from gnss.rtk.options import RtkOptions
+from gnss.rtk.rejection import NO_DD, RowRejector
 from gnss.rtk.rover_rows import RoverRows
 from gnss.rtk.slip_record import BackwardSlips, SlipRecord
 from gnss.rtk.slipdetect import SlipDetector
@@ -44,7 +48,6 @@ from gnss.solution.model import Q_FIX, Q_FLOAT, Q_NONE, Geometry, Solution
 from gnss.spp.solver import SppOptions, SppSolver
 
 MAX_GAP_S = 120.0            # longer gaps restart the baseline from SPP
-MAX_REJECT_PASSES = 8        # one-by-one rejections before all failing rows go at once
 
 
 class RtkSolver:
@@ -69,6 +72,10 @@ class RtkSolver:
         self._base_spp: SppSolver | None = None
         self._slip_r = SlipDetector(options.slip_gf_m, options.slip_doppler_cycles)
         self._slip_b = SlipDetector(options.slip_gf_m, options.slip_doppler_cycles)
+        # a backward run's slips, found by the forward run (gnss.rtk.slip_record), or the
+        # detectors'; a forward run of a combined solution records them in slip_record
+        self._slips = EpochSlips(self._slip_b)
+        self.slip_record: SlipRecord | None = None
         self._base_epoch: Epoch | None = None
         self._base_zd: ZdObs | None = None
         self._after = None   # the deferred rest of the last update (see finish)
@@ -77,8 +84,6 @@ class RtkSolver:
         self._hold = None    # its fix to hold
         self._base_model = None
         self._base_why = ""      # why the current base epoch cannot be used ("" if it can)
-        self._base_slips: set = set()
-        self._rover_slips: set = set()
         self._reset_keys: set = set()   # ambiguities reset by slips or rejections, not re-made
         self._base_sol: Solution | None = None
         self._t_prev: float | None = None
@@ -102,10 +107,6 @@ class RtkSolver:
         # the base stream changing station under the solver (gnss.rtk.base_check)
         self._guard = BaseGuard(self.stats, watch=options.mode != "moving-base",
                                 from_stream=options.base_pos is None)
-        # a backward run's slips, found by the forward run (gnss.rtk.slip_record); a
-        # forward run of a combined solution records them in slip_record
-        self._given_slips: BackwardSlips | None = None
-        self.slip_record: SlipRecord | None = None
 
     # ------------------------------------------------------------------------------------
     def set_antennas(self, rover: str | None = None, base: str | None = None) -> None:
@@ -142,7 +143,7 @@ class RtkSolver:
     def use_slips(self, slips: BackwardSlips) -> None:
         """Run backward in time: each epoch's slips are ``slips``' (those the forward run
         found at the next later epoch) instead of this solver's own tests."""
-        self._given_slips = slips
+        self._slips.given = slips
 
     def slip_tests_off(self) -> dict[str, dict[str, str]]:
         """Slip tests switched off per receiver ("rover"/"base"): test -> why."""
@@ -221,10 +222,7 @@ class RtkSolver:
         self._base_epoch = base_epoch
         self._guard.station(base_epoch.station_id)
         self._base_zd = build_zd(base_epoch, nav, self.opt.systems, self.opt.frequencies, rz)
-        given = self._given_slips
-        self._base_slips = given.base(base_epoch) if given else self._slip_b.detect(self._base_zd)
-        if self.slip_record is not None:
-            self.slip_record.note_base(base_epoch, self._base_slips)
+        self._slips.base_epoch(base_epoch, self._base_zd, self.slip_record)
         self._base_model = None
         if self.opt.mode == "moving-base":
             sol = self._spp("base", nav, base_epoch)
@@ -283,11 +281,7 @@ class RtkSolver:
         if not why and abs(age) > opt.max_age_s:
             why = f"no base: age of differential {age:.1f} s > {opt.max_age_s:g} s"
         # Slips seen while no differential solution is possible still count later.
-        found = self._given_slips.rover(rover) if self._given_slips else \
-            self._rows.slips_of(rover, rz)
-        if self.slip_record is not None:
-            self.slip_record.note_rover(rover, found)
-        self._rover_slips |= found
+        self._slips.rover_epoch(rover, rz, self._rows, self.slip_record)
         if why:
             return self._single(rover, nav, why, age)
         t = rover.time.seconds
@@ -310,9 +304,7 @@ class RtkSolver:
         for info in self.st.info.values():
             info.outage += 1
         # Slips of either receiver reset that ambiguity only.
-        self._drop((self._rover_slips | self._base_slips) & set(self.st.amb), "slips")
-        self._base_slips = set()
-        self._rover_slips = set()
+        self._drop(self._slips.take() & set(self.st.amb), "slips")
         rm = ahead.model_for(rz, self._antennas["rover"]) if ahead is not None else None
         return self._measure(rover, rz, age, nav, rm=rm)
 
@@ -347,50 +339,25 @@ class RtkSolver:
                 st.add_ambiguity(k, n0, opt.amb_init_sigma_cycles ** 2, info)
             info.half_cycle = half[i]
         cols = np.array([st.amb[k] for k in keys], int)
-        use_l = np.ones(sd.n, bool)
-        use_p = np.ones(sd.n, bool)
-        self._blamed: set[int] = set()   # groups whose reference was blamed this epoch
-        self._xlin = st.x[:3].copy()
-        for attempt in range(MAX_REJECT_PASSES + 1):
-            H, v, R, m = dd_system(st.x, sd, cols, use_l, use_p)
-            self._last_ref = m["ref"]
-            if len(v) == 0:
-                return self._single(rover, nav, "satellites: no double differences (fewer "
-                                                "than two satellites in every system)", age)
-            vp = v[m["n_l"]:m["n_l"] + m["n_p"]]
-            if attempt == 0 and not restarted and len(vp) >= 3 and \
-                    statistics.median(np.abs(vp).tolist()) > opt.max_innovation_m / 3.0:
-                # Most code DDs disagree with the predicted baseline: the filter has lost the
-                # rover (long outage, wrong dynamics). Restart from SPP, or without one from
-                # the prediction with the SPP's uncertainty (the code DDs then place it).
-                sol = self._spp("rover", nav, rover)
-                self.stats["restarts"] += 1
-                self._restart(sol.pos if sol.ok else self._base_xyz + st.x[:3])
-                return self._measure(rover, rz, age, nav, restarted=True)
-            S_diag = ((H @ st.P) * H).sum(axis=1) + np.diag(R)
-            w = np.abs(v) / np.sqrt(S_diag)
-            bad = (w > opt.reject_sigma) | (np.abs(v) > opt.max_innovation_m)
-            if not bad.any():
-                break
-            if attempt == MAX_REJECT_PASSES:
-                # Still failing after one-by-one rejection: drop every failing row at once
-                # rather than update with them (a few metres pulled into the float).
-                rows_l, rows_p = m["rows_l"][bad[:m["n_l"]]], m["rows_p"][bad[m["n_l"]:]]
-                self.stats["rejected_rows"] += len(rows_l) + len(rows_p)
-                use_l[rows_l] = False
-                use_p[rows_p] = False
-                for r in rows_l.tolist():
-                    st.info[keys[r]].rejects += 1
-                H, v, R, m = dd_system(st.x, sd, cols, use_l, use_p)
-                self._last_ref = m["ref"]
-                if len(v) == 0:
-                    return self._single(rover, nav, "satellites: every double difference "
-                                                    "rejected", age)
-                break
-            self.stats["rejected_rows"] += 1
-            self._reject(sd, keys, m, bad, w, use_l, use_p)
-        H, v, R, m = self._update_checked(st, sd, keys, cols, use_l, use_p, H, v, R, m)
-        m["xlin"] = self._xlin
+        rej = RowRejector(st, sd, keys, cols, opt, self.stats)
+        H, v, R, m = rej.system()
+        if len(v) == 0:
+            return self._single(rover, nav, NO_DD, age)
+        vp = v[m["n_l"]:m["n_l"] + m["n_p"]]
+        if not restarted and len(vp) >= 3 and \
+                statistics.median(np.abs(vp).tolist()) > opt.max_innovation_m / 3.0:
+            # Most code DDs disagree with the predicted baseline: the filter has lost the
+            # rover (long outage, wrong dynamics). Restart from SPP, or without one from
+            # the prediction with the SPP's uncertainty (the code DDs then place it).
+            sol = self._spp("rover", nav, rover)
+            self.stats["restarts"] += 1
+            self._restart(sol.pos if sol.ok else self._base_xyz + st.x[:3])
+            return self._measure(rover, rz, age, nav, restarted=True)
+        passed = rej.innovation_test(H, v, R, m)
+        if isinstance(passed, str):
+            return self._single(rover, nav, passed, age)
+        H, v, R, m = rej.update(*passed)
+        m["xlin"] = rej.xlin
         if opt.baseline_length_m is not None and \
                 length_constraint(st, opt.baseline_length_m, opt.baseline_sigma_m):
             self.stats["length_updates"] += 1
@@ -434,60 +401,6 @@ class RtkSolver:
         after, self._after = self._after, None
         if after is not None:
             after()
-
-    def _update_checked(self, st, sd, keys, cols, use_l, use_p, H, v, R, m):
-        """Kalman update, then the post-fit phase residuals against their sigma: the
-        innovation test alone passes gross phase errors whenever the prior position is
-        loose (kinematic process noise: metres), and two sets of precise phases that
-        disagree (an undetected jump of several satellites) then meet half way. Rows beyond
-        ``reject_sigma`` after the update are rejected one by one from the prior state."""
-        x0, P0 = st.x.copy(), st.P.copy()
-        for _ in range(MAX_REJECT_PASSES):
-            st.update(H, v, R)
-            nl = m["n_l"]
-            if nl == 0:
-                break
-            r = v[:nl] - H[:nl] @ (st.x - x0)
-            w = np.zeros(len(v))
-            w[:nl] = np.abs(r) / np.sqrt(np.diag(R)[:nl])
-            bad = w > self.opt.reject_sigma
-            if not bad.any():
-                break
-            st.x, st.P = x0.copy(), P0.copy()
-            self.stats["rejected_rows"] += 1
-            self._reject(sd, keys, m, bad, w, use_l, use_p)
-            H, v, R, m = dd_system(st.x, sd, cols, use_l, use_p)
-            self._last_ref = m["ref"]
-        return H, v, R, m
-
-    def _reject(self, sd, keys, m, bad, w, use_l, use_p) -> None:
-        """Drop the worst row; when most of a group's DDs fail together, blame its reference
-        satellite (an undetected slip on the reference spoils every DD of the group). If they
-        still fail against the next reference, most of the group jumped at once (an
-        undetected slip of many satellites): all its phases are dropped this epoch and its
-        ambiguities reset, rather than blaming one reference after the other for ever."""
-        n_l = m["n_l"]
-        j = int(np.argmax(np.where(bad, w, -1.0)))
-        phase = j < n_l
-        rows = m["rows_l"] if phase else m["rows_p"]
-        jj = j if phase else j - n_l
-        sel = bad[:n_l] if phase else bad[n_l:n_l + m["n_p"]]
-        i = rows[jj]
-        g = sd.group[i]
-        in_g = sd.group[rows] == g
-        if in_g.sum() >= 2 and (sel & in_g).sum() > 0.5 * in_g.sum():
-            if phase and g in self._blamed:
-                for r in np.flatnonzero((sd.group == g) & use_l).tolist():
-                    use_l[r] = False
-                    self.st.info[keys[r]].rejects = 2
-                return
-            if phase:
-                self._blamed.add(g)
-            i = self._last_ref[g]
-        mask = use_l if phase else use_p
-        mask[i] = False
-        if phase:
-            self.st.info[keys[i]].rejects += 1
 
     # ------------------------------------------------------------------------------------
     def _solution(self, rover: Epoch, sd: SingleDiff, used: np.ndarray, m: dict,

@@ -1,0 +1,52 @@
+"""The slips of both receivers that reset ambiguities at an RTK epoch.
+
+:class:`EpochSlips` collects them for :class:`gnss.rtk.RtkSolver`: found by each receiver's
+:class:`~gnss.rtk.slipdetect.SlipDetector` (the rover's through
+:class:`~gnss.rtk.rover_rows.RoverRows`, which may have run it ahead), or in a backward run
+those the forward run found (:mod:`gnss.rtk.slip_record`); a forward run of a combined
+solution notes them in its :class:`~gnss.rtk.slip_record.SlipRecord`. The rover's are kept
+until an epoch with double differences resets their ambiguities: a slip seen while no
+differential solution is possible (no base yet, base too old) still counts then.
+"""
+
+from __future__ import annotations
+
+from gnss.obs import Epoch
+from gnss.rtk.rover_rows import RoverRows
+from gnss.rtk.slip_record import BackwardSlips, SlipRecord
+from gnss.rtk.slipdetect import SlipDetector
+from gnss.rtk.zd import ZdObs
+
+
+class EpochSlips:
+    """Slipped (satellite, slot) keys not yet applied. ``base``: the base receiver's
+    detector; ``given``: a backward run's slips, used instead of the detectors (None: the
+    detectors')."""
+
+    def __init__(self, base: SlipDetector) -> None:
+        self.base = base
+        self.given: BackwardSlips | None = None
+        self._base: set = set()    # the current base epoch's
+        self._rover: set = set()   # every rover epoch's since they were last taken
+
+    def base_epoch(self, epoch: Epoch, zd: ZdObs, record: SlipRecord | None) -> None:
+        """The slips of a new base epoch (rows ``zd``), noted in ``record`` if given; they
+        replace those of the base epoch before if these were not taken."""
+        self._base = self.given.base(epoch) if self.given else self.base.detect(zd)
+        if record is not None:
+            record.note_base(epoch, self._base)
+
+    def rover_epoch(self, epoch: Epoch, rz: ZdObs, rows: RoverRows,
+                    record: SlipRecord | None) -> None:
+        """The slips of a rover epoch (rows ``rz``: :meth:`RoverRows.slips_of`), noted in
+        ``record`` if given."""
+        found = self.given.rover(epoch) if self.given else rows.slips_of(epoch, rz)
+        if record is not None:
+            record.note_rover(epoch, found)
+        self._rover |= found
+
+    def take(self) -> set:
+        """Every slip kept, of both receivers; none are kept after."""
+        out = self._rover | self._base
+        self._base, self._rover = set(), set()
+        return out
