@@ -5,8 +5,9 @@ serial / TCP / UDP / NTRIP / file byte streams into :class:`LiveSolution` s in r
 (iterator, callback or ``async for``). Modules: :mod:`.spec` (the SPEC grammar),
 :mod:`.transports` and :mod:`.ntrip` (bytes in), :mod:`.pacing` (file replays),
 :mod:`.reader` (reconnecting reader threads, raw logs in :mod:`.rawlog`), :mod:`.matching`
-(post-processing's base epoch rule in arrival order), :mod:`.session`, :mod:`.outputs`,
-:mod:`.cli`. Importing this package is light; the session loads the solvers.
+(post-processing's base epoch rule in arrival order), :mod:`.session` (its engine thread:
+:mod:`.engine`), :mod:`.outputs`, :mod:`.cli`. Importing this package is light; the session
+loads the solvers.
 """
 
 from __future__ import annotations
