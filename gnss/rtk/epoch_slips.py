@@ -4,9 +4,9 @@
 :class:`~gnss.rtk.slipdetect.SlipDetector` (the rover's through
 :class:`~gnss.rtk.rover_rows.RoverRows`, which may have run it ahead), or in a backward run
 those the forward run found (:mod:`gnss.rtk.slip_record`); a forward run of a combined
-solution notes them in its :class:`~gnss.rtk.slip_record.SlipRecord`. The rover's are kept
-until an epoch with double differences resets their ambiguities: a slip seen while no
-differential solution is possible (no base yet, base too old) still counts then.
+solution notes them in its :class:`~gnss.rtk.slip_record.SlipRecord`. Both receivers' are
+kept until an epoch with double differences resets their ambiguities: a slip seen while no
+differential solution is possible (no base yet, base too old, base unusable) still counts then.
 """
 
 from __future__ import annotations
@@ -26,15 +26,19 @@ class EpochSlips:
     def __init__(self, base: SlipDetector) -> None:
         self.base = base
         self.given: BackwardSlips | None = None
-        self._base: set = set()    # the current base epoch's
+        self._base: set = set()    # every base epoch's since they were last taken
         self._rover: set = set()   # every rover epoch's since they were last taken
 
     def base_epoch(self, epoch: Epoch, zd: ZdObs, record: SlipRecord | None) -> None:
-        """The slips of a new base epoch (rows ``zd``), noted in ``record`` if given; they
-        replace those of the base epoch before if these were not taken."""
-        self._base = self.given.base(epoch) if self.given else self.base.detect(zd)
+        """The slips of a new base epoch (rows ``zd``), noted in ``record`` if given; kept
+        with those of earlier base epochs not yet taken. (They used to replace them: a base
+        epoch whose rover epoch got no differential solution -- the base judged unusable --
+        then lost its slips, and the detector, comparing the next base epoch with it, does
+        not see them again.)"""
+        found = self.given.base(epoch) if self.given else self.base.detect(zd)
         if record is not None:
-            record.note_base(epoch, self._base)
+            record.note_base(epoch, found)
+        self._base |= found
 
     def rover_epoch(self, epoch: Epoch, rz: ZdObs, rows: RoverRows,
                     record: SlipRecord | None) -> None:
