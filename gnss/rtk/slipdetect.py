@@ -6,7 +6,8 @@ The geometry-free combination lam1 L1 - lamk Lk removes geometry and clocks and 
 slowly with the ionosphere, so a jump beyond ``gf_m`` between epochs is a slip on one of the
 two signals: both are reset (which one slipped is not observable). The Doppler test compares
 the phase change with the mean Doppler times the interval; the median over the receiver's
-satellites is removed first because receiver clock drift and jumps shift every satellite alike.
+satellites is removed first because receiver clock drift and jumps shift every satellite alike,
+and the tolerance grows with the interval beyond 1 s (:func:`doppler_threshold`).
 A change of the half-cycle flag (the receiver resolved, or lost, the half-cycle ambiguity and
 may have shifted the phase by half a cycle) is a slip, as in RTKLIB demo5.
 
@@ -30,6 +31,17 @@ from gnss.rtk.zd import ZdObs, slip_flags
 MONITOR_EPOCHS = 20      # epochs over which each test's firing is watched
 MONITOR_MIN_ROWS = 3     # an epoch counts for a test only with this many rows checked
 _TESTS = ("lock", "half", "doppler", "gf")
+
+
+def doppler_threshold(cycles: float, dt: float) -> float:
+    """The Doppler test's tolerance [cycles] over an interval of ``dt`` seconds: ``cycles`` up
+    to 1 s, growing as dt^3 beyond. Why: the test predicts the phase change by the trapezoid
+    rule on the two Dopplers, whose error is dt^3/12 times the jerk of the range, and a
+    vehicle's jerk does not cancel between satellites. Measured on the simulated M8P car drive
+    (gnss.sim.ublox_logs), deviations of unslipped signals, 99.9th percentile: 3.8 cycles at
+    1 s, 42 at 2 s, 65 at 3 s, 240 at 5 s; with a fixed 5 cycles, 10-32 % of them flagged at
+    2-5 s, every epoch, and the drive at 5 s never fixed (1145 resets in 240 epochs)."""
+    return cycles * max(1.0, dt) ** 3
 
 
 class SlipDetector:
@@ -122,6 +134,7 @@ class SlipDetector:
 
     def _doppler(self, zd, keys, cur, cp_p, dop_p, dt, slipped: set) -> None:
         # RINEX: positive Doppler = approaching = phase (range) decreasing.
+        thr = doppler_threshold(self.doppler_cycles, dt)
         dn = zd.dop[cur]
         ok = np.isfinite(dn) & np.isfinite(dop_p)
         dev = (zd.cp[cur] - cp_p) + 0.5 * (dn + dop_p) * dt
@@ -138,7 +151,7 @@ class SlipDetector:
             d = dev[sel]
             checked += int(sel.sum())
             med = statistics.median(d.tolist())  # numpy's: same value, 10x the cost
-            found.extend(rows[sel][np.abs(d - med) > self.doppler_cycles].tolist())
+            found.extend(rows[sel][np.abs(d - med) > thr].tolist())
         self._flag("doppler", keys, found, slipped, checked)
 
     def _geometry_free(self, zd, keys, slipped: set) -> None:

@@ -347,11 +347,20 @@ class RtkSolver:
         if not restarted and len(vp) >= 3 and \
                 statistics.median(np.abs(vp).tolist()) > opt.max_innovation_m / 3.0:
             # Most code DDs disagree with the predicted baseline: the filter has lost the
-            # rover (long outage, wrong dynamics). Restart from SPP, or without one from
-            # the prediction with the SPP's uncertainty (the code DDs then place it).
+            # rover (long outage, dynamics the model does not follow: a car logged every 5
+            # s). The position (and velocity) start again from the SPP, or without one from
+            # the prediction with the SPP's uncertainty (the code DDs then place it); the
+            # ambiguities stay, their phases judged by the innovation test against the new
+            # position. (A full restart, ambiguities dropped, made such a log restart at
+            # every epoch and never fix: the simulated M8P drive at 5 s, 233 restarts in
+            # 240 epochs, no fix.)
             sol = self._spp("rover", nav, rover)
             self.stats["restarts"] += 1
-            self._restart(sol.pos if sol.ok else self._base_xyz + st.x[:3])
+            pos = sol.pos if sol.ok else self._base_xyz + st.x[:3]
+            vel = sol.vel if sol.ok and sol.vel is not None and np.all(np.isfinite(sol.vel)) \
+                else None
+            st.reseed_position(pos - self._base_xyz, VAR_POS_INIT, vel)
+            self.fixer.restart()
             return self._measure(rover, rz, age, nav, restarted=True)
         passed = rej.innovation_test(H, v, R, m)
         if isinstance(passed, str):

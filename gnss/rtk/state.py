@@ -51,6 +51,24 @@ class FilterState:
         self.amb.clear()
         self.info.clear()
 
+    def reseed_position(self, b: np.ndarray, var_pos: float, v: np.ndarray | None = None,
+                        var_vel: float = 100.0) -> None:
+        """A new baseline ``b`` [m] (and velocity ``v`` [m/s], ECEF) from outside the filter
+        (the rover's SPP) with variances ``var_pos`` / ``var_vel`` [m^2, (m/s)^2], keeping the
+        ambiguities and their covariance: their correlations with the old position are
+        dropped, as RTKLIB's udpos re-seeds a kinematic position every epoch."""
+        n = self.npos
+        self.x = self.x.copy()
+        self.P = self.P.copy()
+        self.x[:3] = b
+        self.P[:n, :] = 0.0
+        self.P[:, :n] = 0.0
+        self.P[:3, :3] = np.eye(3) * var_pos
+        if n == 6:
+            if v is not None:
+                self.x[3:6] = v
+            self.P[3:6, 3:6] = np.eye(3) * var_vel
+
     def add_ambiguity(self, key, value: float, var: float, info: AmbInfo) -> None:
         n = self.x.size
         self.x = np.append(self.x, value)
