@@ -29,6 +29,7 @@ RANGES = {
     "glonass_ar": Range(choices=GLONASS_AR_MODES),
     "baseline_length_m": positive("m"), "baseline_sigma_m": positive("m"), "frequencies": Range(1, 3),
     "elev_mask_deg": ELEVATION_MASK, "ar_elev_mask_deg": ELEVATION_MASK,
+    "snr_mask_dbhz": Range(0.0, 60.0, unit="dB-Hz"),
     "phase_sigma_a_m": Range(0.0, 1.0, unit="m"), "phase_sigma_b_m": Range(0.0, 1.0, unit="m"),
     "code_phase_ratio": at_least(1.0), "ratio": at_least(1.0), "min_success": Range(0.0, 1.0),
     "min_fix_ambiguities": at_least(1), "min_lock_epochs": at_least(0), "min_fix_sats": at_least(2),
@@ -74,6 +75,10 @@ class RtkOptions:
     systems: constellation letters used. frequencies: carrier bands per system (1-3; slot 1 =
         L1/E1/B1I, 2 = L2/E5b/B2I, 3 = L5/E5a/B3I).
     elev_mask_deg: elevation mask [deg]; ar_elev_mask_deg: mask for ambiguities that are fixed.
+    snr_mask_dbhz: signals of either receiver weaker than this C/N0 [dB-Hz] are not used
+        (0: all; RTKLIB's pos1-snrmask_r/_b with one value for every band and elevation, as
+        rtklibexplorer's u-blox configurations use it, e.g. 35). A signal whose log gives no
+        C/N0 (RINEX without S observations) is used: there is nothing to judge.
     phase_sigma_a_m, phase_sigma_b_m: zero-difference phase sigma a + b/sin(el) model [m]
         (variance a^2 + b^2/sin^2 el, RTKLIB's); code_phase_ratio: code sigma / phase sigma.
     tropo: Saastamoinen troposphere in both receivers' models (matters for height
@@ -154,6 +159,7 @@ class RtkOptions:
     frequencies: int = 2
     elev_mask_deg: float = 15.0
     ar_elev_mask_deg: float = 15.0
+    snr_mask_dbhz: float = 0.0
     phase_sigma_a_m: float = 0.003
     phase_sigma_b_m: float = 0.003
     code_phase_ratio: float = 300.0

@@ -20,17 +20,18 @@ from gnss.rtk.zd import ZdObs, build_zd, build_zd_many
 
 class RoverRows:
     """Rows of rover epochs made ahead for :class:`gnss.rtk.RtkSolver`, whose rover slip
-    detector ``slips`` they share. ``systems``/``nfreq``: the options' selection."""
+    detector ``slips`` they share. ``systems``/``nfreq``/``cn0_min``: the options' selection
+    (systems, bands, C/N0 mask [dB-Hz])."""
 
-    def __init__(self, systems: str, nfreq: int, slips: SlipDetector) -> None:
-        self.systems, self.nfreq, self.slips = systems, nfreq, slips
+    def __init__(self, systems: str, nfreq: int, slips: SlipDetector, cn0_min: float = 0.0) -> None:
+        self.systems, self.nfreq, self.slips, self.cn0_min = systems, nfreq, slips, cn0_min
         self.prefetched: dict[int, tuple] = {}   # id(epoch) -> (epoch, nav, rows)
         self.prepared: tuple | None = None       # (epoch, its rows, its slips, detector before)
 
     def prefetch(self, epochs: list[Epoch], nav: EphemerisStore) -> None:
         """Rows of ``epochs``, their satellites evaluated in one vectorized call; any made
         before and not taken are dropped."""
-        zds = build_zd_many(list(epochs), nav, self.systems, self.nfreq)
+        zds = build_zd_many(list(epochs), nav, self.systems, self.nfreq, self.cn0_min)
         self.prefetched = {id(e): (e, nav, z) for e, z in zip(epochs, zds)}
 
     def prepare(self, rover: Epoch, nav: EphemerisStore) -> None:
@@ -48,7 +49,7 @@ class RoverRows:
         hit = self.prefetched.pop(id(rover), None)
         if hit is not None and hit[0] is rover and hit[1] is nav:
             return hit[2]
-        return build_zd(rover, nav, self.systems, self.nfreq)
+        return build_zd(rover, nav, self.systems, self.nfreq, cn0_min=self.cn0_min)
 
     def same_issues(self, rz: ZdObs, rover: Epoch, nav: EphemerisStore,
                     base: ZdObs | None) -> ZdObs:
@@ -59,7 +60,7 @@ class RoverRows:
         be = base.ephs if base is not None else None
         if not be or all(be.get(s, e) is e for s, e in rz.ephs.items()):
             return rz
-        return build_zd(rover, nav, self.systems, self.nfreq, issues=be)
+        return build_zd(rover, nav, self.systems, self.nfreq, issues=be, cn0_min=self.cn0_min)
 
     def slips_of(self, rover: Epoch, rz: ZdObs) -> set:
         """The slips of the rows ``rz`` the update uses for ``rover``: those found when it

@@ -80,7 +80,8 @@ class RtkSolver:
         self._base_zd: ZdObs | None = None
         self._after = None   # the deferred rest of the last update (see finish)
         self._ahead: Ahead | None = None   # the next epoch's time update, made ahead
-        self._rows = RoverRows(options.systems, options.frequencies, self._slip_r)
+        self._rows = RoverRows(options.systems, options.frequencies, self._slip_r,
+                               options.snr_mask_dbhz)
         self._hold = None    # its fix to hold
         self._base_model = None
         self._base_why = ""      # why the current base epoch cannot be used ("" if it can)
@@ -221,7 +222,8 @@ class RtkSolver:
         why it cannot be used."""
         self._base_epoch = base_epoch
         self._guard.station(base_epoch.station_id)
-        self._base_zd = build_zd(base_epoch, nav, self.opt.systems, self.opt.frequencies, rz)
+        self._base_zd = build_zd(base_epoch, nav, self.opt.systems, self.opt.frequencies, rz,
+                                 cn0_min=self.opt.snr_mask_dbhz)
         self._slips.base_epoch(base_epoch, self._base_zd, self.slip_record)
         self._base_model = None
         if self.opt.mode == "moving-base":

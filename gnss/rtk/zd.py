@@ -202,7 +202,8 @@ def _valid_interval(nav: EphemerisStore, sat: str, e, ts: float) -> tuple[float,
 
 
 def build_zd(epoch: Epoch, nav: EphemerisStore, systems: str, nfreq: int,
-             ref: ZdObs | None = None, issues: dict | None = None) -> ZdObs:
+             ref: ZdObs | None = None, issues: dict | None = None,
+             cn0_min: float = 0.0) -> ZdObs:
     """Flatten ``epoch`` into rows with satellite states; satellites without an ephemeris or
     without a pseudorange+phase on any slot are listed in ``excluded`` with the reason.
 
@@ -210,21 +211,22 @@ def build_zd(epoch: Epoch, nav: EphemerisStore, systems: str, nfreq: int,
     satellite it has; within :data:`REUSE_DT_S` of this epoch the states it evaluated are
     moved to second order to this receiver's transmit time instead of evaluating the orbit
     again. ``issues`` (sat -> ephemeris, without ``ref``): the issues to use where given.
+    ``cn0_min``: signals weaker [dB-Hz] are not used (a slot takes its next signal).
     """
     if ref is not None:
         issues = ref.ephs
-    return _finish(epoch, *_flatten(epoch, nav, systems, nfreq, issues), ref)
+    return _finish(epoch, *_flatten(epoch, nav, systems, nfreq, issues, cn0_min), ref)
 
 
-def build_zd_many(epochs: list[Epoch], nav: EphemerisStore, systems: str, nfreq: int
-                  ) -> list[ZdObs]:
+def build_zd_many(epochs: list[Epoch], nav: EphemerisStore, systems: str, nfreq: int,
+                  cn0_min: float = 0.0) -> list[ZdObs]:
     """``[build_zd(e, nav, systems, nfreq) for e in epochs]`` (no ``ref``) with one orbit
     evaluation for all epochs' satellites: per-epoch evaluation of ~40 satellites was a fifth
     of the RTK time, almost all of it numpy call overhead. The same bits: each row's time
     differences are formed from its own epoch's time, as :func:`build_zd` forms them."""
     if not epochs:
         return []
-    flats = [_flatten(e, nav, systems, nfreq, None) for e in epochs]
+    flats = [_flatten(e, nav, systems, nfreq, None, cn0_min) for e in epochs]
     ephs, ts, dts = [], [], []
     for e, f in zip(epochs, flats):
         ephs.extend(f[3])
@@ -242,7 +244,7 @@ def build_zd_many(epochs: list[Epoch], nav: EphemerisStore, systems: str, nfreq:
 
 
 def _flatten(epoch: Epoch, nav: EphemerisStore, systems: str, nfreq: int,
-             issues: dict | None):
+             issues: dict | None, cn0_min: float = 0.0):
     """Rows of :func:`build_zd` before satellite states: (excluded, rows, sat names,
     ephemerides and first pseudoranges of the satellites with rows)."""
     excluded: dict[str, str] = {}
@@ -271,11 +273,15 @@ def _flatten(epoch: Epoch, nav: EphemerisStore, systems: str, nfreq: int,
         signals = so.signals
         first_pr = math.nan
         k = len(sat_eph)
+        weak = False
         for slot, options in _signal_plan(sat, signals, nfreq, fcn):
             for code, lam in options:
                 sig = signals[code]
                 cp = sig.cp
                 if not (sig.pr > 0 and isfinite(cp) and cp != 0):
+                    continue
+                if sig.cn0 < cn0_min:   # NaN (not given) is not below
+                    weak = True
                     continue
                 if lam == 0.0:
                     break
@@ -287,6 +293,8 @@ def _flatten(epoch: Epoch, nav: EphemerisStore, systems: str, nfreq: int,
             sat_eph.append(eph)
             sat_pr.append(first_pr)
             sat_names.append(sat)
+        elif weak:
+            excluded[sat] = f"C/N0 below the {cn0_min:g} dB-Hz mask"
         else:
             excluded[sat] = "no pseudorange+phase on a used signal"
     return excluded, rows, sat_names, sat_eph, sat_pr

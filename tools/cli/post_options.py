@@ -14,11 +14,13 @@ SPP_ONLY = {"iono": ("--iono", None), "no_smoothing": ("--no-smoothing", False)}
 RTK_ONLY = {"base_llh": ("--base-llh", None), "base_pos": ("--base-pos", None), "ar": ("--ar", None), "ratio": ("--ratio", None),
             "glonass_ar": ("--glonass-ar", None), "enu": ("--enu", False),
             "baseline_length": ("--baseline-length", None), "max_age": ("--max-age", None),
+            "snr_mask": ("--snr-mask", None),
             "atx": ("--atx", None), "rover_antenna": ("--rover-antenna", None),
             "base_antenna": ("--base-antenna", None), "rover_receiver": ("--rover-receiver", None),
             "base_receiver": ("--base-receiver", None), "solution": ("--solution", None)}
 # numeric options and the RtkOptions field whose range they take
 RTK_VALUES = {"ratio": ("--ratio", "ratio"), "max_age": ("--max-age", "max_age_s"),
+              "snr_mask": ("--snr-mask", "snr_mask_dbhz"),
               "baseline_length": ("--baseline-length", "baseline_length_m")}
 
 

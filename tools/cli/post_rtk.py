@@ -45,6 +45,9 @@ def add_rtk_args(parser: argparse.ArgumentParser, mode: bool = True) -> None:
                         "[rtk]); command-line options override it")
     g.add_argument("--baseline-length", type=float, default=None, metavar="L",
                    help="known antenna separation [m] (moving-base constraint)")
+    g.add_argument("--snr-mask", type=float, default=None, metavar="DBHZ",
+                   help="leave out signals of either receiver weaker than this C/N0 [dB-Hz] "
+                        "(default 0: all; RTKLIB pos1-snrmask, e.g. 35 for u-blox)")
     g.add_argument("--max-age", type=float, default=None, metavar="S",
                    help="largest age of differential [s] (default 30)")
     g.add_argument("--atx", default=None, metavar="FILE",
@@ -85,7 +88,7 @@ def rtk_options(args, config=None):
     if getattr(args, "base_pos", None) is not None:
         kw["base_pos"] = tuple(args.base_pos)
     for name, field in (("ar", "ar"), ("ratio", "ratio"), ("glonass_ar", "glonass_ar"), ("baseline_length", "baseline_length_m"),
-                        ("max_age", "max_age_s"), ("atx", "antex_path"),
+                        ("max_age", "max_age_s"), ("atx", "antex_path"), ("snr_mask", "snr_mask_dbhz"),
                         ("rover_antenna", "rover_antenna"), ("base_antenna", "base_antenna"),
                         ("rover_receiver", "rover_receiver"), ("base_receiver", "base_receiver"),
                         ("solution", "solution")):
@@ -190,6 +193,7 @@ def run_rtk(args, rover_log, base_log, outputs=None, navs=(), config=None, read_
     moves = base_moves_note(opt, base_log)
     if moves:
         notes.append(moves)
+    notes += snr_mask_notes(opt, rover_log, base_log)
     still = static_moving_note(opt, solver, sols, rover_log, base_log)
     if still:
         notes.append(still)
@@ -234,6 +238,22 @@ def long_baseline_note(sols, ref) -> str:
     from gnss.rtk.limits import long_baseline_note as note
 
     return note([s.pos for s in sols if s.status in (1, 2)], ref)
+
+
+def snr_mask_notes(opt, rover_log, base_log) -> list[str]:
+    """With a C/N0 mask: a note for each log that gives no C/N0 (RINEX without S
+    observations), to which the mask then does not apply."""
+    import math
+
+    if opt.snr_mask_dbhz <= 0:
+        return []
+    out = []
+    for which, log in (("rover", rover_log), ("base", base_log)):
+        if not any(math.isfinite(sig.cn0) for ep in log.epochs[:50] for so in ep.sats.values()
+                   for sig in so.signals.values()):
+            out.append(f"snr mask  : the {which} log gives no C/N0 (RINEX without S "
+                       "observations): the mask does not apply to its signals")
+    return out
 
 
 # a static run this poor is worth asking whether the rover was at rest at all
@@ -351,6 +371,8 @@ def rtk_header_lines(opt) -> list[str]:
              f"at ratio >= {ratio:g}, success rate >= {success:g})",
              f"systems   : {opt.systems}, {opt.frequencies} frequencies",
              f"elev mask : {opt.elev_mask_deg:g} deg", f"max age   : {opt.max_age_s:g} s"]
+    if opt.snr_mask_dbhz > 0:
+        extra.insert(4, f"snr mask  : {opt.snr_mask_dbhz:g} dB-Hz (both receivers, every band)")
     if opt.solution != "forward":
         extra.insert(1, f"solution  : {opt.solution}" + (
             " (forward and backward runs per epoch: a fix where either fixed, both smoothed "
