@@ -68,7 +68,10 @@ def test_rtk_every_10_s(tmp_path):
     out = tmp_path / "i.pos"
     assert main(["post", str(ROVER), str(BASE), "--interval", "10", "--no-progress", "-o", str(out)]) == 0
     assert _epoch_tows(out) == [36000.0 + 10 * k for k in range(12)]
-    assert "% window    : every 10 s: 12 of 120 rover epochs" in out.read_text().splitlines()
+    # the sample's loss-of-lock flags in left-out epochs are carried (see the last test)
+    assert any(ln.startswith("% window    : every 10 s: 12 of 120 rover epochs; ") and
+               ln.endswith("loss-of-lock flags of left-out epochs carried to the signal's next "
+                           "epoch used") for ln in out.read_text().splitlines())
 
 
 def test_single_point_and_the_baseline_mode_too(tmp_path):
@@ -79,8 +82,8 @@ def test_single_point_and_the_baseline_mode_too(tmp_path):
     assert main(["post", str(ROVER), str(BASE), "--mode", "baseline", "--interval", "30",
                  "--no-progress", "-o", str(out)]) == 0
     head = out.read_text().splitlines()
-    assert "% window    : every 30 s: 4 of 120 rover epochs" in head
-    assert "% window    : every 30 s: 4 of 120 base epochs" in head
+    assert any(ln.startswith("% window    : every 30 s: 4 of 120 rover epochs") for ln in head)
+    assert any(ln.startswith("% window    : every 30 s: 4 of 120 base epochs") for ln in head)
     assert _epoch_tows(out) == [36000.0, 36030.0, 36060.0, 36090.0]
 
 
@@ -107,3 +110,32 @@ def test_a_batch_job_takes_the_window_as_an_option(tmp_path):
     man.write_text(f"name,rover,base,options\nw,{ROVER},{BASE},--interval 20\n")
     assert main(["post", "--batch", str(man), "-o", str(tmp_path / "out")]) == 0
     assert _epoch_tows(tmp_path / "out" / "w.pos") == [36000.0 + 20 * k for k in range(6)]
+
+
+def test_a_slip_flagged_in_a_left_out_epoch_reaches_the_next_kept_one():
+    """The slip tests compare kept epochs only: a loss-of-lock flag of an epoch the interval
+    leaves out is set on the signal's next kept epoch (a copy; the log's epochs untouched)."""
+    import copy
+
+    from gnss.io.reader import read_log
+    from gnss.obs import LLI_SLIP
+
+    eps = copy.deepcopy(read_log(ROVER).epochs[:25])        # 36000 .. 36024
+    for ep in eps:                                         # the sample's own flags off
+        for so in ep.sats.values():
+            for sig in so.signals.values():
+                sig.lli &= ~LLI_SLIP
+    sat = sorted(eps[13].sats)[0]
+    code = sorted(eps[13].sats[sat].signals)[0]
+    eps[13].sats[sat].signals[code].lli |= LLI_SLIP        # at 36013, left out by --interval 10
+    kept, carried = TimeWindow(interval_s=10.0).select(eps)
+    assert [e.time.tow for e in kept] == [36000.0, 36010.0, 36020.0] and carried == 1
+    assert kept[2].signal(sat, code).lli & LLI_SLIP        # 36020: the next kept epoch
+    assert not eps[20].signal(sat, code).lli & LLI_SLIP    # a copy: the log's epoch untouched
+    assert not kept[1].signal(sat, code).lli & LLI_SLIP and kept[0] is eps[0]
+    # a flag before the first kept epoch concerns no ambiguity of the run: not carried
+    eps[13].sats[sat].signals[code].lli &= ~LLI_SLIP
+    eps[7].sats[sat].signals[code].lli |= LLI_SLIP         # 36007, before the first kept 36010
+    kept, carried = TimeWindow(start=eps[5].time, interval_s=10.0).select(eps)
+    assert [e.time.tow for e in kept] == [36010.0, 36020.0] and carried == 0
+    assert not kept[0].signal(sat, code).lli & LLI_SLIP

@@ -1,6 +1,7 @@
 """A kinematic rover logged at a low rate (a car every 5 s) or solved without a dynamics model:
 the filter follows it (the lost-rover test re-seeds the position from the SPP and keeps the
-ambiguities; the Doppler slip test's tolerance grows with the interval) and never fixes wrong.
+ambiguities; the Doppler slip test's tolerance grows with the interval; the left-out epochs'
+loss-of-lock flags reach the next kept one, gnss.io.window) and never fixes wrong.
 Before, the simulated M8P drive at 5 s restarted at 233 of 240 epochs and never fixed, and
 without dynamics at 1 Hz fixed 9.6 % of its epochs."""
 
@@ -48,7 +49,7 @@ def _run(drive, interval=None, **kw):
 def test_a_car_logged_every_5_s_fixes_and_never_wrong(drive):
     rate, err, stats = _run(drive, 5.0)
     assert stats["restarts"] > 0          # the lost-rover test does fire at this rate
-    assert rate >= 0.15, rate             # 0.0 before (0.21 now on these 600 s, 0.45 on 1200 s)
+    assert rate >= 0.6, rate              # 0.0 before; 0.84 now on these 600 s
     assert (err < 0.1).all(), err.max()
 
 

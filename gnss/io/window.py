@@ -4,16 +4,18 @@ before it, or a 1 Hz log at 30 s, without cutting the log first.
 
 Times are GPST. The interval keeps epochs whose GPS time of week is a multiple of it, within
 :data:`TOLERANCE_S` (as RTKLIB's ``screent``): the same instants in every log, whatever its
-first epoch.
+first epoch. A loss-of-lock flag of a left-out epoch is carried to the signal's next kept
+epoch: the slip tests compare kept epochs only, and a receiver's LLI is often the only word
+of a slip (RINEX without lock times, single frequency; RTKLIB's ``-ti`` drops it).
 """
 
 from __future__ import annotations
 
 import datetime as _dt
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
-from gnss.obs import Epoch
+from gnss.obs import LLI_SLIP, Epoch, SatObs
 from gnss.time import SECONDS_IN_WEEK, GPSTime
 
 TOLERANCE_S = 0.005   # receiver clock steering keeps epoch tags this close to the second
@@ -76,7 +78,27 @@ class TimeWindow:
         return True
 
     def apply(self, epochs: list[Epoch]) -> list[Epoch]:
-        return epochs if self.everything else [e for e in epochs if self.keeps(e.time)]
+        return self.select(epochs)[0]
+
+    def select(self, epochs: list[Epoch]) -> tuple[list[Epoch], int]:
+        """(the kept epochs, in order; how many loss-of-lock flags of left-out epochs after
+        the first kept one were carried to their signal's next kept epoch). Kept epochs that
+        get a flag are copies; ``epochs`` are left as they are."""
+        if self.everything:
+            return epochs, 0
+        out: list[Epoch] = []
+        pending: set[tuple[str, str]] = set()
+        carried = 0
+        for e in epochs:
+            if self.keeps(e.time):
+                if pending:
+                    e, n = _with_slips(e, pending)
+                    carried += n
+                out.append(e)
+            elif out:
+                pending.update((sat, sig.code) for sat, sig in e.iter_signals()
+                               if sig.lli & LLI_SLIP)
+        return out, carried
 
     def describe(self) -> str:
         """The window as the .pos header gives it."""
@@ -87,6 +109,22 @@ class TimeWindow:
         if self.interval_s is not None:
             parts.append(f"every {self.interval_s:g} s")
         return ", ".join(parts)
+
+
+def _with_slips(e: Epoch, pending: set[tuple[str, str]]) -> tuple[Epoch, int]:
+    """``e`` with LLI_SLIP set on its signals in ``pending`` (taken out of it), and how many."""
+    hit = [k for k in pending if e.signal(*k) is not None]
+    if not hit:
+        return e, 0
+    sats = dict(e.sats)
+    for sat, code in hit:
+        so = sats[sat]
+        if so is e.sats[sat]:
+            so = sats[sat] = SatObs(so.sat, dict(so.signals), so.glo_fcn)
+        sig = so.signals[code]
+        so.signals[code] = replace(sig, lli=sig.lli | LLI_SLIP)
+        pending.discard((sat, code))
+    return replace(e, sats=sats), len(hit)
 
 
 def _ymd(t: GPSTime) -> str:

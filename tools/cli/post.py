@@ -172,10 +172,13 @@ def apply_window(window, name: str, d, notes: list, role: str) -> None:
         return
     n = len(d.epochs)
     span = f"{d.epochs[0].time.iso()} .. {d.epochs[-1].time.iso()}"
-    d.epochs = window.apply(d.epochs)
+    d.epochs, carried = window.select(d.epochs)
     if not d.epochs:
         raise ValueError(f"{name}: no epochs in {window.describe()} (the log runs {span} GPST)")
     note = f"window    : {window.describe()}: {len(d.epochs)} of {n} {role} epochs"
+    if carried:
+        note += (f"; {carried} loss-of-lock flags of left-out epochs carried to the signal's "
+                 "next epoch used")
     print(note, file=sys.stderr)
     notes.append(note)
 
