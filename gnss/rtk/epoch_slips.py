@@ -11,7 +11,7 @@ differential solution is possible (no base yet, base too old, base unusable) sti
 
 from __future__ import annotations
 
-from gnss.obs import Epoch
+from gnss.obs import LLI_SLIP, Epoch
 from gnss.rtk.rover_rows import RoverRows
 from gnss.rtk.slip_record import BackwardSlips, SlipRecord
 from gnss.rtk.slipdetect import SlipDetector
@@ -27,6 +27,8 @@ class EpochSlips:
         self.base = base
         self.given: BackwardSlips | None = None
         self._base: set = set()    # every base epoch's since they were last taken
+        # (sat, code) flagged loss-of-lock in base epochs the solver was not given
+        self._skipped: set[tuple[str, str]] = set()
         self._rover: set = set()   # every rover epoch's since they were last taken
 
     def base_epoch(self, epoch: Epoch, zd: ZdObs, record: SlipRecord | None) -> None:
@@ -36,9 +38,23 @@ class EpochSlips:
         then lost its slips, and the detector, comparing the next base epoch with it, does
         not see them again.)"""
         found = self.given.base(epoch) if self.given else self.base.detect(zd)
+        if self._skipped:
+            for key, sat, code in zip(zd.keys(), zd.sat.tolist(), zd.code.tolist()):
+                if (sat, code) in self._skipped:
+                    found.add(key)
+                    self._skipped.discard((sat, code))
         if record is not None:
             record.note_base(epoch, found)
         self._base |= found
+
+    def skipped_base(self, epoch: Epoch) -> None:
+        """A base epoch between two the solver is given (a base logging faster than the rover,
+        or the rover's epochs thinned by --interval): its loss-of-lock flags reach the signal's
+        next base epoch given, since the detector compares given epochs only. A backward run
+        takes the forward run's slips instead (which include these)."""
+        if self.given is None:
+            self._skipped.update((sat, sig.code) for sat, sig in epoch.iter_signals()
+                                 if sig.lli & LLI_SLIP)
 
     def rover_epoch(self, epoch: Epoch, rz: ZdObs, rows: RoverRows,
                     record: SlipRecord | None) -> None:

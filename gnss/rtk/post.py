@@ -174,6 +174,9 @@ def _solve_all(solver, nav, r_ep, b_ep, idx, progress, out, moves=()) -> None:
             solver.prefetch_rover(r_ep[i:i + PREFETCH_EPOCHS], nav)
         b = None
         if k >= 0 and k != last:
+            if last >= 0:   # after the first base epoch used, as coopland live (BaseMatcher)
+                for j in range(last + 1, k):   # a backward run (k < last) is given its slips
+                    solver.skip_base(b_ep[j])
             b = b_ep[k]
             last = k
         out.append(solver.update(ep, b, nav))

@@ -249,6 +249,11 @@ class RtkSolver:
         return why
 
     # ------------------------------------------------------------------------------------
+    def skip_base(self, base: Epoch) -> None:
+        """A base epoch not given to :meth:`update` (between two that are): its loss-of-lock
+        flags are applied with the next base epoch given (:meth:`EpochSlips.skipped_base`)."""
+        self._slips.skipped_base(base)
+
     def update(self, rover: Epoch, base: Epoch | None, nav: EphemerisStore,
                defer: bool = False) -> Solution:
         """Process one rover epoch with the base epoch matched to it (or None).

@@ -224,6 +224,8 @@ class SessionEngine:
             sol = self._spp.solve(ep)
         else:
             b, matched = self._matcher.select(ep.time.seconds)
+            for skipped in self._matcher.skipped:
+                self._solver.skip_base(skipped)
             base_t = matched.time if matched is not None else None
             missing = [w for w, a in self._solver.antennas.items() if a is None] \
                 if self.options.antex_path is not None else []

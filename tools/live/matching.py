@@ -36,6 +36,9 @@ class BaseMatcher:
         self._recent: list[float] = []
         self._last_used: Epoch | None = None
         self.out_of_order = 0
+        # base epochs the last select passed over (between the one used before and the one
+        # matched): the solver is told of them (RtkSolver.skip_base), as post_process does
+        self.skipped: list[Epoch] = []
 
     @property
     def latest(self) -> float | None:
@@ -72,10 +75,14 @@ class BaseMatcher:
         """(base epoch to hand to the solver or None to reuse the last one, the matched
         epoch or None). Epochs no later rover epoch can match are dropped."""
         k = bisect.bisect_right(self.times, t + self.tol) - 1
+        self.skipped = []
         if k < 0:
             return None, None
         b = self.epochs[k]
         new = b is not self._last_used
+        if new and self._last_used is not None:
+            first = 1 if self.epochs[0] is self._last_used else 0
+            self.skipped = self.epochs[first:k]
         self._last_used = b
         # later rover epochs match this one or newer ones: drop the older
         if k > 0:
