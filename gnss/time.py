@@ -183,11 +183,25 @@ def glonass_tod_to_gpst(day_of_week: int | None, tod_s: float, near: GPSTime) ->
     return near + d
 
 
-def parse_time_hint(text: str) -> GPSTime:
-    """``YYYY-MM-DD`` or ``YYYY/MM/DD[ HH:MM:SS]`` (GPST) to a GPSTime; ValueError names the input."""
-    for fmt in ("%Y-%m-%d", "%Y/%m/%d", "%Y-%m-%dT%H:%M:%S", "%Y-%m-%d %H:%M:%S", "%Y/%m/%d %H:%M:%S"):
+# the calendar forms of a GPST instant the command line takes (--time-hint, --start, --end)
+DATETIME_FORMATS = ("%Y/%m/%d %H:%M:%S.%f", "%Y/%m/%d %H:%M:%S", "%Y-%m-%dT%H:%M:%S.%f",
+                    "%Y-%m-%dT%H:%M:%S", "%Y-%m-%d %H:%M:%S.%f", "%Y-%m-%d %H:%M:%S",
+                    "%Y/%m/%d", "%Y-%m-%d")
+
+
+def parse_datetime(text: str) -> GPSTime | None:
+    """A calendar date and time (GPST) in one of :data:`DATETIME_FORMATS`, else None."""
+    for fmt in DATETIME_FORMATS:
         try:
             return GPSTime.from_datetime(_dt.datetime.strptime(text.strip(), fmt))
         except ValueError:
             continue
+    return None
+
+
+def parse_time_hint(text: str) -> GPSTime:
+    """``YYYY-MM-DD`` or ``YYYY/MM/DD[ HH:MM:SS]`` (GPST) to a GPSTime; ValueError names the input."""
+    t = parse_datetime(text)
+    if t is not None:
+        return t
     raise ValueError(f"time hint {text!r} is not a date YYYY-MM-DD (optionally with HH:MM:SS)")

@@ -9,7 +9,6 @@ import numpy as np
 import pytest
 
 from conftest import read_str_pair
-from gnss.io.reader import read_log
 from gnss.obs import Epoch
 from gnss.rtk import RtkOptions, post_process
 from gnss.rtk.combine import VALID_MIN_M, combine, combine_one, fixes_agree, smoothed
@@ -99,13 +98,9 @@ def test_solution_option_is_checked():
 @pytest.fixture(scope="module")
 def drive(tmp_path_factory):
     """A simulated u-blox M8P car drive (bridges, streets, slips, half cycles), 400 s."""
-    from gnss.sim.ublox_logs import write_ublox_pair
+    from sim_pair_helpers import read_sim_pair
 
-    p = write_ublox_pair(tmp_path_factory.mktemp("drive"), "drive", 400)
-    r, b, n = read_log(p.rover), read_log(p.base), read_log(p.nav)
-    r.nav.merge(n.nav)
-    b.nav.merge(n.nav)
-    return p, r, b
+    return read_sim_pair(tmp_path_factory.mktemp("drive"), "drive", 400)
 
 
 def _runs(r, b, **kw):

@@ -6,10 +6,12 @@ Before, the simulated M8P drive at 5 s restarted at 233 of 240 epochs and never 
 without dynamics at 1 Hz fixed 9.6 % of its epochs."""
 
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
+from sim_pair_helpers import read_sim_pair
 
-from gnss.io.reader import read_log
 from gnss.io.window import TimeWindow
 from gnss.rtk import RtkOptions, RtkSolver, post_process
 from gnss.rtk.slipdetect import doppler_threshold
@@ -23,20 +25,12 @@ def test_the_doppler_tolerance_grows_as_the_cube_of_the_interval_beyond_1_s():
 
 @pytest.fixture(scope="module")
 def drive(tmp_path_factory):
-    from gnss.sim.ublox_logs import write_ublox_pair
-
-    p = write_ublox_pair(tmp_path_factory.mktemp("drive"), "drive", 600)
-    r, b, n = read_log(p.rover), read_log(p.base), read_log(p.nav)
-    r.nav.merge(n.nav)
-    b.nav.merge(n.nav)
-    return p, r, b
+    return read_sim_pair(tmp_path_factory.mktemp("drive"), "drive", 600)
 
 
 def _run(drive, interval=None, **kw):
     p, r, b = drive
-    r = read_log(p.rover)
-    r.nav.merge(read_log(p.nav).nav)
-    r.epochs = TimeWindow(interval_s=interval).apply(r.epochs)
+    r = replace(r, epochs=TimeWindow(interval_s=interval).apply(r.epochs))   # the fixture's kept
     opt = RtkOptions(base_pos=tuple(float(v) for v in p.base_ecef), **kw)
     solver = RtkSolver(opt)
     sols = post_process(r, b, opt, solver=solver)

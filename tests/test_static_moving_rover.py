@@ -39,15 +39,10 @@ def test_kinematic_mode_on_the_same_pair_has_no_such_note(tmp_path, capsys):
 
 @pytest.fixture(scope="module")
 def sim(tmp_path_factory):
-    from gnss.sim.ublox_logs import write_ublox_pair
+    from sim_pair_helpers import read_sim_pair
 
-    out = {}
-    for kind in ("static", "drive"):
-        p = write_ublox_pair(tmp_path_factory.mktemp(kind), kind, 120)
-        r, b = read_log(p.rover), read_log(p.base)
-        r.nav.merge(read_log(p.nav).nav)
-        out[kind] = (p, r, b)
-    return out
+    return {kind: read_sim_pair(tmp_path_factory.mktemp(kind), kind, 120)
+            for kind in ("static", "drive")}
 
 
 def test_a_receiver_at_rest_does_not_move_and_a_car_does(sim):

@@ -11,12 +11,11 @@ of a slip (RINEX without lock times, single frequency; RTKLIB's ``-ti`` drops it
 
 from __future__ import annotations
 
-import datetime as _dt
 import math
 from dataclasses import dataclass, replace
 
 from gnss.obs import LLI_SLIP, Epoch, SatObs
-from gnss.time import SECONDS_IN_WEEK, GPSTime
+from gnss.time import SECONDS_IN_WEEK, GPSTime, parse_datetime
 
 TOLERANCE_S = 0.005   # receiver clock steering keeps epoch tags this close to the second
 FORMS = ("YYYY/MM/DD HH:MM:SS[.S]", "YYYY-MM-DDTHH:MM:SS[.S]", "YYYY/MM/DD (midnight)",
@@ -26,24 +25,18 @@ FORMS = ("YYYY/MM/DD HH:MM:SS[.S]", "YYYY-MM-DDTHH:MM:SS[.S]", "YYYY/MM/DD (midn
 def parse_gpst(text: str, what: str = "time") -> GPSTime:
     """A GPST instant from ``text`` in one of :data:`FORMS`; ValueError naming ``what`` and the
     forms otherwise."""
-    s = text.strip()
-    if ":" in s and s.split(":", 1)[0].isdigit() and "/" not in s and "-" not in s \
-            and s.count(":") == 1:
-        week, tow = s.split(":")
+    week, sep, tow = text.strip().partition(":")
+    if sep and week.isdigit() and ":" not in tow:
         try:
-            w, t = int(week), float(tow)
+            t = float(tow)
         except ValueError:
-            w, t = -1, math.nan
-        if w >= 0 and 0.0 <= t < SECONDS_IN_WEEK:
-            return GPSTime(w, t)
+            t = math.nan
+        if 0.0 <= t < SECONDS_IN_WEEK:
+            return GPSTime(int(week), t)
         raise ValueError(f"{what} {text!r}: WEEK:TOW needs a week >= 0 and 0 <= TOW < 604800")
-    for fmt in ("%Y/%m/%d %H:%M:%S.%f", "%Y/%m/%d %H:%M:%S", "%Y-%m-%dT%H:%M:%S.%f",
-                "%Y-%m-%dT%H:%M:%S", "%Y-%m-%d %H:%M:%S.%f", "%Y-%m-%d %H:%M:%S", "%Y/%m/%d",
-                "%Y-%m-%d"):
-        try:
-            return GPSTime.from_datetime(_dt.datetime.strptime(s, fmt))
-        except ValueError:
-            continue
+    t = parse_datetime(text)
+    if t is not None:
+        return t
     raise ValueError(f"{what} {text!r}: not a GPST time; use {', '.join(FORMS)}")
 
 
